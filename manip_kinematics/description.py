@@ -46,6 +46,15 @@ class JointType(enum.Enum):
     PRISMATIC = "prismatic"
 
 
+def _frozen(value: Any, shape: tuple[int, ...]) -> FloatArray:
+    """A read-only float64 copy: the model is immutable, so its arrays cannot change in place."""
+    array = np.array(value, dtype=np.float64)
+    if array.shape != shape:
+        raise ValueError(f"expected shape {shape}, got {array.shape}")
+    array.flags.writeable = False
+    return array
+
+
 @dataclass(frozen=True)
 class RigidBody:
     """Mass ``m`` (kg), centre of mass ``com`` (m) and inertia ``inertia`` (kg m^2, 3x3, about the
@@ -54,6 +63,11 @@ class RigidBody:
     mass: float
     com: FloatArray
     inertia: FloatArray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mass", float(self.mass))
+        object.__setattr__(self, "com", _frozen(self.com, (3,)))
+        object.__setattr__(self, "inertia", _frozen(self.inertia, (3, 3)))
 
     @staticmethod
     def massless() -> RigidBody:
@@ -79,6 +93,10 @@ class Joint:
     axis: FloatArray
     link: Link
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "origin", _frozen(self.origin, (4, 4)))
+        object.__setattr__(self, "axis", _frozen(self.axis, (3,)))
+
 
 @dataclass(frozen=True)
 class Gripper:
@@ -86,6 +104,9 @@ class Gripper:
 
     name: str
     origin: FloatArray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "origin", _frozen(self.origin, (4, 4)))
 
 
 @dataclass(frozen=True)
@@ -98,6 +119,10 @@ class Robot:
     joints: tuple[Joint, ...]
     gripper: Gripper
     payload: RigidBody = field(default_factory=RigidBody.massless)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "gravity", _frozen(self.gravity, (3,)))
+        object.__setattr__(self, "joints", tuple(self.joints))
 
     @property
     def dof(self) -> int:
@@ -370,6 +395,8 @@ def robot_from_dict(data: Any, source: str = "<description>") -> Robot:
     for i, j in enumerate(joints):
         if j.name in (k.name for k in joints[:i]):
             problems.add(f"joints[{i}].name", f"duplicate joint name {j.name!r}")
+    if joints and gripper_name == joints[-1].link.name and np.allclose(gripper_origin, np.eye(4), rtol=0.0, atol=1e-15):
+        frames.remove(("gripper.name", gripper_name))  # the gripper frame is the last link frame itself
     for path, frame in frames:
         if frame in seen:
             problems.add(path, f"duplicate frame name {frame!r} (also {seen[frame]})")

@@ -1,0 +1,7 @@
+<?xml version="1.0"?>
+<robot name="unknown_link">
+  <link name="a"/>
+  <link name="b"><inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="a"/><child link="b"/></joint>
+  <joint name="j2" type="revolute"><parent link="b"/><child link="ghost_link"/></joint>
+</robot>

@@ -1,0 +1,6 @@
+<?xml version="1.0"?>
+<robot name="zero_axis">
+  <link name="a"/>
+  <link name="b"><inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="elbow" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 0"/></joint>
+</robot>
