@@ -1,0 +1,44 @@
+# Parameters of kinematics_node, each with its default. Use with
+#   ros2 run manip_kinematics kinematics_node --ros-args --params-file kinematics_node.params.yaml
+# Read-only after start-up unless marked "runtime". Units: SI (m, kg, s, rad), REP 103.
+manip_kinematics:
+  ros__parameters:
+    # --- robot model: a YAML description, or a URDF (file, string or transient-local topic) ---
+    description: angular_3dof        # YAML path or bundled name; ignored when a URDF source is set
+    urdf_path: ""                    # URDF file ("" = unused)
+    robot_description: ""            # URDF XML text ("" = unused)
+    robot_description_topic: ""      # e.g. /robot_description (std_msgs/String, transient local); "" = off
+    base_link: ""                    # URDF: first link of the chain (required with a URDF source)
+    tip_link: ""                     # URDF: last link; its origin (+ tip_offset) is the gripper centre M
+    tip_offset: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # URDF: [x, y, z, roll, pitch, yaw] in the tip link
+    off_chain_links: error           # URDF: links off the chain on moving joints: error | ignore | lump
+
+    # --- outputs ---
+    wrench_frame: link               # reactions/<joint> axes: link | base (moment about the joint origin)
+    input_qos: reliable              # joint_states QoS: reliable | sensor_data (best effort)
+    publish_unstamped: true          # gripper/twist, gripper/accel (+ _local)
+    publish_local: true              # the gripper-axes forms (*_local, *_local_stamped)
+    publish_stamped: true            # gripper/*_stamped twins
+    publish_reactions: true          # reactions/<joint>
+    publish_efforts: true            # joint_efforts
+    diagnostics_period: 1.0          # s, /diagnostics period; 0 = off
+    echo_period: 0.0                 # runtime; s, log a one-line summary at most this often; 0 = off
+
+    # --- JointState stream: estimator, merging, time, limits ---
+    estimator:
+      window: 15                     # samples in the causal Savitzky-Golay fit
+      order: 2                       # polynomial order of the fit to velocities (positions: order + 1)
+    max_age: 0.1                     # s, every joint's newest value must be this fresh
+    reset_gap: 0.25                  # s, a longer stamp gap resets the estimator
+    limits:
+      max_abs_position: 10000.0      # rad or m; larger values are rejected
+      max_abs_velocity: 10000.0      # rad/s or m/s
+      max_abs_effort: 10000000.0     # N m or N
+
+    # --- payload (runtime; validated, a refused change keeps the old payload) ---
+    # The defaults come from the description's payload, so they are not set here (setting them
+    # here would give every robot this file's payload). To set one, uncomment it:
+    # payload:
+    #   mass: 1.0                    # kg
+    #   com: [0.0, 0.0, 0.03]        # m, gripper frame
+    #   inertia: {ixx: 0.0006, iyy: 0.0006, izz: 0.0006, ixy: 0.0, ixz: 0.0, iyz: 0.0}   # kg m^2 about the COM

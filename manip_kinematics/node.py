@@ -1,0 +1,488 @@
+"""The ``kinematics_node``: a thin rclpy adapter over the core.
+
+    joint_states --JointStream--> q, qd, qdd --compute_outputs--> Outputs --OutputMessages--> topics
+
+It declares the parameters (:mod:`manip_kinematics.params`), loads the robot (YAML description,
+URDF file, URDF string, or URDF from a transient-local topic), subscribes to ``joint_states``,
+publishes the topics of :func:`manip_kinematics.outputs.output_topics` (minus those switched off
+by the ``publish_*`` flags) with the input's stamp, and reports on ``/diagnostics``. The math
+lives in the core; nothing here computes kinematics.
+
+Stamps: the header stamp of the JointState (or the receive time for a zero stamp, warned once)
+is carried to every stamped output. Internally stamps are seconds relative to a fixed integer
+``epoch`` second (the first message's second minus ``EPOCH_MARGIN_S``), so nanoseconds survive float64.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header, String
+
+from manip_kinematics import outputs as contract
+from manip_kinematics.description import RigidBody, Robot, load_description
+from manip_kinematics.errors import DescriptionError, JointStateError
+from manip_kinematics.messages import (
+    MESSAGE_TYPES,
+    OutputMessages,
+    diagnostic_status,
+    outputs_finite,
+    stamp_message,
+)
+from manip_kinematics.outputs import Topic, WrenchFrame, compute_outputs, output_topics
+from manip_kinematics.params import (
+    OUTPUT_SPECS,
+    PAYLOAD_PARAMETERS,
+    SOURCE_SPECS,
+    STREAM_PARAMETERS,
+    ParameterError,
+    PayloadValues,
+    declare,
+    parse_payload,
+    payload_rejection,
+    payload_specs,
+    stream_specs,
+)
+from manip_kinematics.stream import REJECTION_REASONS, JointStream, StreamConfig, StreamStats, stamp_to_seconds
+
+NODE_NAME = "manip_kinematics"
+DIAGNOSTICS_TOPIC = "/diagnostics"
+INPUT_DEPTH = 10
+OUTPUT_DEPTH = 10
+WARN_THROTTLE_S = 5.0
+#: Internal stamps are seconds after ``first stamp's second - EPOCH_MARGIN_S``; the margin keeps
+#: them far from 0.0 (the zero-stamp marker) even if stamps later jump back by a lot.
+EPOCH_MARGIN_S = 1_000_000
+EXIT_BAD_CONFIGURATION = 2
+#: Counters of the node itself, next to the stream's rejection reasons.
+NODE_FAULTS = ("internal_error", "non_finite_output")
+URDF_SOURCES = ("urdf_path", "robot_description", "robot_description_topic")
+
+
+def selected_topics(topics: Sequence[Topic], flags: dict[str, Any]) -> list[Topic]:
+    """The topics the ``publish_*`` flags keep: ``publish_unstamped`` gates Twist/Accel,
+    ``publish_stamped`` their stamped twins, ``publish_local`` (together with those) the
+    gripper-axes forms, ``publish_reactions`` reactions/*, ``publish_efforts`` joint_efforts."""
+    local = {contract.TWIST_LOCAL_TOPIC, contract.ACCEL_LOCAL_TOPIC,
+             contract.TWIST_LOCAL_STAMPED_TOPIC, contract.ACCEL_LOCAL_STAMPED_TOPIC}
+    keep = []
+    for topic in topics:
+        if topic.name.startswith(contract.REACTIONS_PREFIX):
+            wanted = flags["publish_reactions"]
+        elif topic.name == contract.EFFORTS_TOPIC:
+            wanted = flags["publish_efforts"]
+        else:
+            stamped = topic.frame_id is not None
+            wanted = flags["publish_stamped"] if stamped else flags["publish_unstamped"]
+            if topic.name in local:
+                wanted = wanted and flags["publish_local"]
+        if wanted:
+            keep.append(topic)
+    return keep
+
+
+def _named(parameter: str, error: DescriptionError) -> list[str]:
+    """The description's problems, each prefixed by the parameter that named the source (and the
+    file, where the problem does not already say it)."""
+    named = []
+    for problem in error.problems or [str(error)]:
+        if error.source and error.source not in problem:
+            problem = f"{error.source}: {problem}"
+        named.append(problem if problem.startswith(parameter + ":") else f"{parameter}: {problem}")
+    return named
+
+
+def _urdf_loader() -> Any:
+    """``manip_kinematics.urdf.robot_from_urdf``, imported only when a URDF source is used."""
+    from manip_kinematics.urdf import robot_from_urdf
+
+    return robot_from_urdf
+
+
+class KinematicsNode(Node):
+    """Gripper twist and acceleration, joint reactions and efforts from ``joint_states``.
+
+    ``KinematicsNode(context=ctx, parameter_overrides=[...])``: keyword arguments go to ``Node``.
+    Raises :class:`ParameterError` (every bad parameter, each named) when it cannot start.
+    """
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        try:
+            self._configure()
+        except Exception:
+            self.destroy_node()
+            raise
+
+    # -- start-up -----------------------------------------------------------------------------
+
+    def _configure(self) -> None:
+        robot = self._declare_parameters()
+        self._init_state()
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, OUTPUT_DEPTH)
+        period = float(self._settings["diagnostics_period"])
+        if period > 0.0:
+            self.create_timer(period, self._publish_diagnostics)
+        if robot is not None:
+            self._start(robot)
+        else:
+            topic = self._source["robot_description_topic"]
+            latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self.create_subscription(String, topic, self._on_robot_description, latched)
+            self._description_waiting = f"waiting for the robot description on {topic}"
+            self.get_logger().info(self._description_waiting + "; nothing is published until it arrives")
+
+    def _declare_parameters(self) -> Robot | None:
+        """Declare and validate every parameter; load the robot unless it comes from a topic.
+        Raises :class:`ParameterError` listing every bad parameter."""
+        problems: list[str] = []
+        source, found = declare(self, SOURCE_SPECS)
+        problems += found
+        self._settings, found = declare(self, OUTPUT_SPECS)
+        problems += found
+        stream_values, found = declare(self, stream_specs(StreamConfig))
+        problems += found
+        self._source = source
+
+        robot = None
+        try:
+            robot = self._load_robot(source)
+        except ParameterError as error:
+            problems += error.problems
+
+        payload, found = declare(self, payload_specs(robot.payload if robot else RigidBody.massless()))
+        problems += found
+        self._payload_values = PayloadValues(
+            payload["payload.mass"], payload["payload.com"],
+            {name.rsplit(".", 1)[1]: payload[name] for name in PAYLOAD_PARAMETERS[2:]},
+        )
+        try:
+            self._payload = parse_payload(self._payload_values)
+        except DescriptionError as error:
+            problems += error.problems
+
+        self._config = StreamConfig(**{field: stream_values[name] for name, field in STREAM_PARAMETERS.items()})
+        fields_to_parameters = {field: name for name, field in STREAM_PARAMETERS.items()}
+        for problem in self._config.problems():
+            field = problem.split(" ", 1)[0]
+            problems.append(f"{fields_to_parameters.get(field, field)}: {problem}")
+        if problems:
+            raise ParameterError(problems)
+
+        self._wrench_frame = WrenchFrame(self._settings["wrench_frame"])
+        self._echo_period = float(self._settings["echo_period"])
+        self._pending_payload: tuple[PayloadValues, RigidBody] | None = None
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        return robot
+
+    def _init_state(self) -> None:
+        self._robot: Robot | None = None
+        self._stream: JointStream | None = None
+        self._messages: OutputMessages | None = None
+        self._publishers_by_topic: dict[str, Any] = {}
+        self._epoch: int | None = None
+        self._zero_stamp_warned = False
+        self._faults = dict.fromkeys(NODE_FAULTS, 0)
+        self._published = 0
+        self._compute_sum = 0.0
+        self._compute_max = 0.0
+        self._compute_count = 0
+        self._last_echo = -math.inf
+        self._description_text: str | None = None
+        self._description_waiting = ""
+        self._publish_list: list[tuple[Any, Any]] = []
+
+    def _load_robot(self, source: dict[str, Any]) -> Robot | None:
+        """The robot from the configured source; ``None`` when it will come from a topic."""
+        given = [key for key in URDF_SOURCES if source[key]]
+        if len(given) > 1:
+            raise ParameterError([f"{key}: give only one URDF source, got {', '.join(given)}" for key in given[1:]])
+        if not given:
+            try:
+                return load_description(source["description"])
+            except DescriptionError as error:
+                raise ParameterError(_named("description", error)) from None
+        problems = [f"{key}: required with {given[0]}" for key in ("base_link", "tip_link") if not source[key]]
+        try:
+            _urdf_loader()
+        except ImportError as error:
+            problems.append(f"{given[0]}: URDF support is not available ({error})")
+        if problems:
+            raise ParameterError(problems)
+        if given[0] == "robot_description_topic":
+            return None
+        if given[0] == "urdf_path":
+            try:
+                with open(source["urdf_path"], encoding="utf-8") as file:
+                    text = file.read()
+            except (OSError, UnicodeDecodeError) as error:
+                raise ParameterError([f"urdf_path: cannot read {source['urdf_path']!r}: {error}"]) from None
+            where = source["urdf_path"]
+        else:
+            text, where = source["robot_description"], "robot_description"
+        try:
+            return self._robot_from_urdf(text, where)
+        except DescriptionError as error:
+            raise ParameterError(_named(given[0], error)) from None
+
+    def _robot_from_urdf(self, text: str, where: str) -> Robot:
+        s = self._source
+        robot: Robot = _urdf_loader()(
+            text, s["base_link"], s["tip_link"], tuple(s["tip_offset"]), s["off_chain_links"], source=where
+        )
+        return robot
+
+    def _on_robot_description(self, message: String) -> None:
+        """The URDF from the topic: start on the first valid one; later changes need a restart."""
+        if message.data == self._description_text:
+            return
+        self._description_text = message.data
+        if self._robot is not None:
+            self.get_logger().warning("robot description changed on the topic; restart the node to use it")
+            return
+        try:
+            robot = self._robot_from_urdf(message.data, self._source["robot_description_topic"])
+        except DescriptionError as error:
+            self._description_waiting = "the robot description on the topic is invalid (see log)"
+            self.get_logger().error(f"{self._source['robot_description_topic']}: {error}")
+            return
+        self._start(robot)
+        self.get_logger().info(f"robot description received: {robot.name}, {robot.dof} joints")
+
+    def _start(self, robot: Robot) -> None:
+        """Stream, publishers and the joint_states subscription for ``robot``."""
+        self._robot = robot
+        self._description_waiting = ""
+        self._stream = JointStream(robot.joint_names, self._config)
+        topics = selected_topics(output_topics(robot, self._wrench_frame), self._settings)
+        self._messages = OutputMessages(robot.joint_names, topics, self._wrench_frame)
+        for topic in topics:
+            self._publishers_by_topic[topic.name] = self.create_publisher(
+                MESSAGE_TYPES[topic.type], topic.name, OUTPUT_DEPTH
+            )
+        self._publish_list = [(self._publishers_by_topic[name], message) for name, message in self._messages.messages()]
+        if self._settings["input_qos"] == "sensor_data":
+            qos = qos_profile_sensor_data
+        else:
+            qos = QoSProfile(depth=INPUT_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+        self.create_subscription(JointState, contract.INPUT_TOPIC, self._on_joint_state, qos)
+        self.get_logger().info(
+            f"{robot.name}: {robot.dof} joints ({', '.join(robot.joint_names)}); {len(topics)} output topics; "
+            f"listening on {self.resolve_topic_name(contract.INPUT_TOPIC)} ({self._settings['input_qos']})"
+        )
+
+    # -- state, for diagnostics and tests -----------------------------------------------------
+
+    @property
+    def robot(self) -> Robot | None:
+        """The robot model in use; ``None`` while waiting for the description topic."""
+        return self._robot
+
+    @property
+    def payload(self) -> RigidBody:
+        """The payload the outputs use now."""
+        return self._payload
+
+    @property
+    def faults(self) -> dict[str, int]:
+        """The node's own fault counters (internal_error, non_finite_output)."""
+        return dict(self._faults)
+
+    @property
+    def published_topics(self) -> list[Topic]:
+        """The output topics this node publishes (after the publish_* flags), in order."""
+        return self._messages.topics if self._messages is not None else []
+
+    def stream_stats(self) -> StreamStats | None:
+        """The stream's counters; ``None`` before the robot is known."""
+        return self._stream.stats() if self._stream is not None else None
+
+    # -- parameters at runtime ----------------------------------------------------------------
+
+    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Refuse a payload that is not physical (reason returned, old payload kept)."""
+        changes = {p.name: p.value for p in parameters if p.name in PAYLOAD_PARAMETERS}
+        self._pending_payload = None
+        if changes:
+            candidate = self._payload_values.with_changes(changes)
+            try:
+                body = parse_payload(candidate)
+            except DescriptionError as error:
+                return SetParametersResult(successful=False, reason=payload_rejection(error))
+            self._pending_payload = (candidate, body)
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: list[Parameter]) -> None:
+        """After a successful set: the next outputs use the new payload / echo period."""
+        if self._pending_payload is not None:
+            self._payload_values, self._payload = self._pending_payload
+            self._pending_payload = None
+            self.get_logger().info(f"payload changed: mass {self._payload.mass:g} kg")
+        for p in parameters:
+            if p.name == "echo_period":
+                self._echo_period = float(p.value)
+
+    # -- the 1 kHz path -----------------------------------------------------------------------
+
+    def _seconds(self, sec: int, nanosec: int) -> float:
+        assert self._epoch is not None
+        return stamp_to_seconds(sec, nanosec, self._epoch)
+
+    def _now_seconds(self) -> float:
+        sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
+        if self._epoch is None:
+            return float(sec) + 1e-9 * nanosec
+        return float(sec - self._epoch) + 1e-9 * nanosec
+
+    def _on_joint_state(self, message: JointState) -> None:
+        started = time.perf_counter()
+        stream, robot, messages = self._stream, self._robot, self._messages
+        assert stream is not None and robot is not None and messages is not None
+        try:
+            stamp = message.header.stamp
+            now_sec, now_nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
+            zero_stamp = stamp.sec == 0 and stamp.nanosec == 0
+            if self._epoch is None:
+                self._epoch = (now_sec if zero_stamp else stamp.sec) - EPOCH_MARGIN_S
+            if zero_stamp and not self._zero_stamp_warned:
+                self._zero_stamp_warned = True
+                self.get_logger().warning("joint_states with a zero stamp: using the receive time instead")
+            sample = stream.push(
+                self._seconds(stamp.sec, stamp.nanosec), self._seconds(now_sec, now_nanosec),
+                message.name, message.position, message.velocity, message.effort,
+            )
+        except JointStateError as error:
+            self.get_logger().warning(f"joint_states rejected ({error.reason}): {error.detail}",
+                                      throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        except Exception as error:  # never let a message kill the node
+            self._fault("internal_error", f"joint_states callback failed: {error!r}")
+            return
+        if sample is None:
+            return
+        try:
+            outputs = compute_outputs(robot, sample.q, sample.qd, sample.qdd, self._payload)
+            if not outputs_finite(outputs, self._wrench_frame):
+                self._fault("non_finite_output", "non-finite outputs withheld")
+                return
+            assert self._epoch is not None
+            nanoseconds = round(sample.stamp * 1e9) + self._epoch * 1_000_000_000
+            messages.fill(outputs, stamp_message(nanoseconds), sample.q, sample.qd)
+            for publisher, out in self._publish_list:
+                publisher.publish(out)
+            self._published += 1
+        except Exception as error:
+            self._fault("internal_error", f"computing outputs failed: {error!r}")
+            return
+        elapsed = time.perf_counter() - started
+        self._compute_sum += elapsed
+        self._compute_count += 1
+        self._compute_max = max(self._compute_max, elapsed)
+        if self._echo_period > 0.0 and started - self._last_echo >= self._echo_period:
+            self._last_echo = started
+            self._echo(outputs)
+
+    def _fault(self, key: str, text: str) -> None:
+        self._faults[key] += 1
+        self.get_logger().error(text, throttle_duration_sec=WARN_THROTTLE_S)
+
+    def _echo(self, outputs: Any) -> None:
+        g = outputs.gripper
+        efforts = ", ".join(f"{v:.3g}" for v in outputs.reactions.effort[0])
+        self.get_logger().info(
+            f"|v_M| {float(np.linalg.norm(g.velocity[0])):.4f} m/s  "
+            f"|a_M| {float(np.linalg.norm(g.acceleration[0])):.4f} m/s^2  efforts [{efforts}]"
+        )
+
+    # -- diagnostics --------------------------------------------------------------------------
+
+    def diagnostic_values(self) -> list[tuple[str, object]]:
+        """Key-value pairs of the current diagnostics (also used by tests)."""
+        values: list[tuple[str, object]] = []
+        if self._stream is None:
+            values.append(("waiting", self._description_waiting))
+            return values
+        stats = self._stream.stats()
+        mean = self._compute_sum / self._compute_count if self._compute_count else 0.0
+        age = stats.freshest_age(self._now_seconds())
+        values += [
+            ("robot", self._robot.name if self._robot else ""),
+            ("input rate (Hz)", f"{stats.input_rate_hz:.1f}"),
+            ("messages received", stats.received),
+            ("messages processed", stats.processed),
+            ("outputs published", self._published),
+        ]
+        values += [(f"rejected: {reason}", stats.rejected.get(reason, 0)) for reason in REJECTION_REASONS]
+        values += [(f"fault: {key}", count) for key, count in self._faults.items()]
+        values += [
+            ("compute time mean (ms)", f"{mean * 1e3:.3f}"),
+            ("compute time max (ms)", f"{self._compute_max * 1e3:.3f}"),
+            ("estimator state", stats.estimator_state),
+            ("estimator resets", ", ".join(f"{k} {v}" for k, v in stats.resets.items())),
+            ("zero stamps", stats.zero_stamps),
+            ("freshest data age (s)", "none yet" if age is None else f"{age:.3f}"),
+            ("waiting", stats.waiting),
+        ]
+        return values
+
+    def _publish_diagnostics(self) -> None:
+        values = self.diagnostic_values()
+        waiting = dict(values).get("waiting", "")
+        faults = sum(self._faults.values())
+        if faults:
+            level, text = DiagnosticStatus.ERROR, f"{faults} internal fault(s), see log"
+        elif waiting:
+            level, text = DiagnosticStatus.WARN, f"not publishing: {waiting}"
+        else:
+            level, text = DiagnosticStatus.OK, "publishing"
+        robot = self._robot.name if self._robot else ""
+        status = diagnostic_status(f"{self.get_fully_qualified_name()}: joint_states", robot, level, text, values)
+        self._diagnostics.publish(DiagnosticArray(header=self._header_now(), status=[status]))
+        self._compute_sum, self._compute_max, self._compute_count = 0.0, 0.0, 0
+
+    def _header_now(self) -> Header:
+        return Header(stamp=self.get_clock().now().to_msg())
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """``ros2 run manip_kinematics kinematics_node``: exit status 0, or 2 for a bad configuration
+    (one message naming each bad parameter, no traceback)."""
+    try:
+        rclpy.init(args=args)
+    except Exception as error:  # e.g. an unreadable --params-file
+        print(f"{NODE_NAME}: cannot start: {error}", file=sys.stderr)
+        return EXIT_BAD_CONFIGURATION
+    node = None
+    status = 0
+    try:
+        node = KinematicsNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParameterError as error:
+        rclpy.logging.get_logger(NODE_NAME).error(f"cannot start: {error}")
+        status = EXIT_BAD_CONFIGURATION
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

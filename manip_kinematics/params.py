@@ -1,0 +1,271 @@
+"""The node's parameters: one table of declarations (type, default, range, description), their
+start-up validation, and the payload parameters' parsing.
+
+Every parameter is declared with a ``ParameterDescriptor``; numeric ones with a range carry a
+``FloatingPointRange`` or ``IntegerRange``. Parameters that shape the node's topics, its model or
+its estimator are read-only after start-up (set them with ``-p`` or ``--params-file``); the
+payload and ``echo_period`` can change at runtime. ``config/kinematics_node.params.yaml`` lists
+every parameter with its default.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+
+from manip_kinematics.description import RigidBody, parse_body
+from manip_kinematics.errors import DescriptionError, ManipKinematicsError
+
+ParameterValue = str | bool | int | float | list[float]
+
+WRENCH_FRAMES = ("link", "base")
+INPUT_QOS_CHOICES = ("reliable", "sensor_data")
+OFF_CHAIN_CHOICES = ("error", "ignore", "lump")
+INERTIA_TERMS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
+
+PAYLOAD_MASS = "payload.mass"
+PAYLOAD_COM = "payload.com"
+PAYLOAD_INERTIA_PREFIX = "payload.inertia."
+PAYLOAD_PARAMETERS = (PAYLOAD_MASS, PAYLOAD_COM) + tuple(PAYLOAD_INERTIA_PREFIX + t for t in INERTIA_TERMS)
+
+#: Stream parameters and the ``StreamConfig`` field each one sets.
+STREAM_PARAMETERS: dict[str, str] = {
+    "estimator.window": "window",
+    "estimator.order": "order",
+    "max_age": "max_age",
+    "reset_gap": "reset_gap",
+    "limits.max_abs_position": "max_abs_position",
+    "limits.max_abs_velocity": "max_abs_velocity",
+    "limits.max_abs_effort": "max_abs_effort",
+}
+
+_INF = math.inf
+
+
+class ParameterError(ManipKinematicsError):
+    """Start-up parameters are invalid. ``problems`` lists each, starting with the parameter name."""
+
+    def __init__(self, problems: Sequence[str]) -> None:
+        self.problems = list(problems)
+        lines = "\n".join(f"  - {p}" for p in self.problems)
+        super().__init__(f"invalid parameters: {len(self.problems)} problem(s)\n{lines}")
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One parameter: name, default (its type is the parameter's type), description, and optional
+    numeric range ``(low, high)`` (inclusive), allowed string ``choices`` or array ``length``."""
+
+    name: str
+    default: ParameterValue
+    description: str
+    read_only: bool = True
+    range: tuple[float, float] | None = None
+    choices: tuple[str, ...] = ()
+    length: int | None = None
+
+    def descriptor(self) -> ParameterDescriptor:
+        d = ParameterDescriptor(
+            name=self.name, type=_parameter_type(self.default), description=self.description,
+            read_only=self.read_only,
+        )
+        if self.choices:
+            d.additional_constraints = "one of: " + ", ".join(self.choices)
+        if self.length is not None:
+            d.additional_constraints = f"exactly {self.length} numbers"
+        if self.range is not None:
+            low, high = self.range
+            if isinstance(self.default, int) and not isinstance(self.default, bool):
+                d.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
+            else:
+                d.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+        return d
+
+    def problem(self, value: Any) -> str | None:
+        """Why ``value`` is not acceptable for this parameter, or None."""
+        if self.choices and value not in self.choices:
+            return f"{self.name}: {value!r} is not one of {', '.join(self.choices)}"
+        if self.length is not None:
+            values = list(value)
+            if len(values) != self.length:
+                return f"{self.name}: expected {self.length} numbers, got {len(values)}"
+            if not all(math.isfinite(v) for v in values):
+                return f"{self.name}: expected finite numbers, got {values}"
+        if self.range is not None:
+            low, high = self.range
+            if not (low <= value <= high):  # also rejects NaN
+                return f"{self.name}: {value!r} is outside [{low}, {high}]"
+        return None
+
+
+def _parameter_type(default: ParameterValue) -> int:
+    if isinstance(default, bool):
+        return ParameterType.PARAMETER_BOOL
+    if isinstance(default, int):
+        return ParameterType.PARAMETER_INTEGER
+    if isinstance(default, float):
+        return ParameterType.PARAMETER_DOUBLE
+    if isinstance(default, str):
+        return ParameterType.PARAMETER_STRING
+    return ParameterType.PARAMETER_DOUBLE_ARRAY
+
+
+# --- the table -------------------------------------------------------------------------------
+
+SOURCE_SPECS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("description", "angular_3dof",
+                  "Robot description: a YAML file path or a bundled name (angular_3dof, spherical_3dof, "
+                  "cylindrical_3dof, cartesian_3dof, ur5e). Ignored when a URDF source is set."),
+    ParameterSpec("urdf_path", "", "URDF file to read the chain from ('' = unused)."),
+    ParameterSpec("robot_description", "", "URDF XML text to read the chain from ('' = unused)."),
+    ParameterSpec("robot_description_topic", "",
+                  "Topic serving the URDF as std_msgs/String, transient-local ('' = off), e.g. "
+                  "/robot_description. Nothing is published until it arrives."),
+    ParameterSpec("base_link", "", "URDF: first link of the chain (the base frame). Required with a URDF source."),
+    ParameterSpec("tip_link", "",
+                  "URDF: last link of the chain; its origin (plus tip_offset) is the gripper centre M. "
+                  "Required with a URDF source."),
+    ParameterSpec("tip_offset", [0.0] * 6, "URDF: fixed gripper offset in the tip link [x, y, z, roll, pitch, yaw] "
+                  "(m, rad).", length=6),
+    ParameterSpec("off_chain_links", "error",
+                  "URDF: links hanging off the chain on moving joints: error, ignore, or lump (rigidly).",
+                  choices=OFF_CHAIN_CHOICES),
+)
+
+OUTPUT_SPECS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("wrench_frame", "link",
+                  "Axes of reactions/<joint>: link (the frame of the link the joint moves) or base. The moment "
+                  "is about the joint origin either way.", choices=WRENCH_FRAMES),
+    ParameterSpec("input_qos", "reliable",
+                  "QoS of the joint_states subscription: reliable (depth 10) or sensor_data (best effort).",
+                  choices=INPUT_QOS_CHOICES),
+    ParameterSpec("publish_unstamped", True, "Publish gripper/twist, gripper/accel (and their _local forms)."),
+    ParameterSpec("publish_local", True, "Publish the gripper-axes forms (*_local, *_local_stamped)."),
+    ParameterSpec("publish_stamped", True, "Publish the stamped twins (*_stamped, *_local_stamped)."),
+    ParameterSpec("publish_reactions", True, "Publish reactions/<joint> (WrenchStamped)."),
+    ParameterSpec("publish_efforts", True, "Publish joint_efforts (JointState)."),
+    ParameterSpec("diagnostics_period", 1.0, "Period of /diagnostics (s); 0 = off.", range=(0.0, 3600.0)),
+    ParameterSpec("echo_period", 0.0,
+                  "Log a one-line summary (|v_M|, |a_M|, efforts) at most this often (s); 0 = off.",
+                  read_only=False, range=(0.0, 3600.0)),
+)
+
+#: Ranges of the stream parameters (their defaults come from ``StreamConfig``).
+_STREAM_DOCS: dict[str, tuple[str, tuple[float, float]]] = {
+    "estimator.window": ("Samples in the causal Savitzky-Golay window.", (2, 10_000)),
+    "estimator.order": ("Order of the fitted polynomial (>= 2 for accelerations).", (1, 10)),
+    "max_age": ("Largest age (s) of a joint's newest value for it to count as fresh when merging.", (0.0, _INF)),
+    "reset_gap": ("A stamp gap longer than this (s) resets the estimator.", (0.0, _INF)),
+    "limits.max_abs_position": ("Reject messages with |position| above this (rad or m).", (0.0, _INF)),
+    "limits.max_abs_velocity": ("Reject messages with |velocity| above this (rad/s or m/s).", (0.0, _INF)),
+    "limits.max_abs_effort": ("Reject messages with |effort| above this (N m or N).", (0.0, _INF)),
+}
+
+
+def stream_specs(config_type: type) -> tuple[ParameterSpec, ...]:
+    """Specs of the stream parameters, defaults taken from the ``StreamConfig`` dataclass."""
+    defaults = {f.name: f.default for f in fields(config_type)}
+    specs = []
+    for name, field_name in STREAM_PARAMETERS.items():
+        doc, value_range = _STREAM_DOCS[name]
+        default = defaults[field_name]
+        default = int(default) if isinstance(default, int) and not isinstance(default, bool) else float(default)
+        specs.append(ParameterSpec(name, default, doc, range=value_range))
+    return tuple(specs)
+
+
+def payload_specs(payload: RigidBody) -> tuple[ParameterSpec, ...]:
+    """Specs of the payload parameters, defaults from ``payload`` (the description's)."""
+    inertia = payload.inertia
+    values = dict(zip(INERTIA_TERMS, (inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2])))
+    specs = [
+        ParameterSpec(PAYLOAD_MASS, float(payload.mass), "Payload mass (kg), fixed in the gripper frame.",
+                      read_only=False, range=(0.0, _INF)),
+        ParameterSpec(PAYLOAD_COM, [float(v) for v in payload.com], "Payload centre of mass in the gripper frame (m).",
+                      read_only=False, length=3),
+    ]
+    for term in INERTIA_TERMS:
+        diagonal = term in ("ixx", "iyy", "izz")
+        specs.append(ParameterSpec(
+            PAYLOAD_INERTIA_PREFIX + term, float(values[term]),
+            f"Payload inertia term {term} (kg m^2) about its centre of mass, gripper axes.",
+            read_only=False, range=(0.0, _INF) if diagonal else None,
+        ))
+    return tuple(specs)
+
+
+# --- declaring and reading -------------------------------------------------------------------
+
+
+def declare(node: Node, specs: Sequence[ParameterSpec]) -> tuple[dict[str, Any], list[str]]:
+    """Declare ``specs`` on ``node``; return their values and the problems found, each naming its
+    parameter. A value ROS refuses (wrong type, out of range) is reported and the default kept, so
+    that every bad key is reported at once."""
+    values: dict[str, Any] = {}
+    problems: list[str] = []
+    for spec in specs:
+        try:
+            parameter = node.declare_parameter(spec.name, spec.default, spec.descriptor())
+        except ParameterException as exc:
+            problems.append(f"{spec.name}: {_exception_reason(exc)}")
+            parameter = node.declare_parameter(spec.name, spec.default, spec.descriptor(), ignore_override=True)
+        value = parameter.value
+        if isinstance(spec.default, list):
+            value = [float(v) for v in value]
+        problem = spec.problem(value)
+        if problem is not None:
+            problems.append(problem)
+            value = spec.default
+        values[spec.name] = value
+    return values, problems
+
+
+def _exception_reason(exc: Exception) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+# --- payload -----------------------------------------------------------------------------------
+
+
+@dataclass
+class PayloadValues:
+    """The payload parameters' current values, updated one parameter at a time."""
+
+    mass: float
+    com: list[float]
+    inertia: dict[str, float] = field(default_factory=dict)
+
+    def with_changes(self, changes: Mapping[str, Any]) -> PayloadValues:
+        """A copy with the payload parameters in ``changes`` applied (others ignored)."""
+        out = PayloadValues(self.mass, list(self.com), dict(self.inertia))
+        for name, value in changes.items():
+            if name == PAYLOAD_MASS:
+                out.mass = value
+            elif name == PAYLOAD_COM:
+                out.com = list(value)
+            elif name.startswith(PAYLOAD_INERTIA_PREFIX) and name[len(PAYLOAD_INERTIA_PREFIX):] in INERTIA_TERMS:
+                out.inertia[name[len(PAYLOAD_INERTIA_PREFIX):]] = value
+        return out
+
+
+def parse_payload(values: PayloadValues) -> RigidBody:
+    """The payload body from its parameter values; raises :class:`DescriptionError` naming each bad
+    parameter (negative mass, ``payload.com`` not 3 numbers, an inertia that is not positive
+    semi-definite or breaks the triangle inequality)."""
+    com: Any = [float(v) for v in values.com]
+    data = {"mass": float(values.mass), "com": com, "inertia": {k: float(v) for k, v in values.inertia.items()}}
+    body = parse_body(data, "payload")
+    return RigidBody(body.mass, np.asarray(body.com, dtype=float), np.asarray(body.inertia, dtype=float))
+
+
+def payload_rejection(error: DescriptionError) -> str:
+    """One-line reason for a refused payload change."""
+    return "payload refused, old payload kept: " + "; ".join(error.problems)

@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Set up (if needed) and run the main job on the embedded default: the node on the bundled
+# angular_3dof arm, fed by the demo publisher, with its live output printed once a second.
+# Then record the node's outputs for a few seconds into a rosbag2 (MCAP) and render the
+# peak-load report and plots from that recording into out/demo/.
+#   DEMO_SECONDS=10 DESCRIPTION=angular_3dof bash scripts/demo.sh
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+bash "$root/scripts/setup.sh"
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( (RANDOM % 90) + 10 ))}"
+seconds="${DEMO_SECONDS:-10}"
+description="${DESCRIPTION:-angular_3dof}"
+record_seconds="${RECORD_SECONDS:-4}"
+out="${DEMO_OUT:-$root/out/demo}"
+bin="$root/.venv/lib/manip_kinematics"
+
+pids=()
+cleanup() { for pid in "${pids[@]}"; do kill -INT "$pid" 2>/dev/null || true; done; wait 2>/dev/null || true; }
+trap cleanup EXIT
+
+echo "== node on '$description' fed by joint_state_demo for ${seconds}s (ROS_DOMAIN_ID=$ROS_DOMAIN_ID)"
+"$bin/kinematics_node" --ros-args -p "description:=$description" -p echo_period:=1.0 &
+pids+=($!)
+"$bin/joint_state_demo" --ros-args -p "description:=$description" -p rate_hz:=100.0 &
+pids+=($!)
+
+rm -rf "$out"
+mkdir -p "$(dirname "$out")"
+sleep 2
+echo "== recording the node's outputs for ${record_seconds}s into $out/recording"
+"$bin/record_outputs" --description "$description" --duration "$record_seconds" -o "$out/recording"
+remaining=$(( seconds - 2 - record_seconds ))
+if [ "$remaining" -gt 0 ]; then sleep "$remaining"; fi
+cleanup
+trap - EXIT
+pids=()
+
+echo "== report and plots from the recording"
+"$bin/process_bag" "$out/recording" -o "$out/report" --description "$description" --quiet
+echo "== written: $out/report (report.md, report.json, outputs.csv, plots/*.png, outputs bag)"
+sed -n '1,40p' "$out/report/report.md" 2>/dev/null || true

@@ -1,0 +1,109 @@
+"""msg_examples/: each JointState is valid for ``ros2 topic pub``, its expected outputs are
+Pinocchio's (regenerated here), and the node fed the example publishes them."""
+
+from __future__ import annotations
+
+import array
+from pathlib import Path
+
+import generate_msg_examples as generator
+import numpy as np
+import pytest
+import yaml
+from conftest import assert_outputs_match, joint_state, output_collector, stamps, wait_for_outputs
+from sensor_msgs.msg import JointState
+
+from manip_kinematics import outputs as contract
+
+EXAMPLES_DIR = Path(__file__).resolve().parent.parent / "msg_examples"
+ARMS = sorted(generator.EXAMPLES)
+RATE_HZ = 100.0
+#: Window of the default estimator plus a few samples.
+SAMPLES = 20
+
+
+def load(name: str) -> dict:
+    return yaml.safe_load((EXAMPLES_DIR / name).read_text(encoding="utf-8"))
+
+
+def fill_message(message, fields, path="message"):
+    """Set ``fields`` into a ROS message the way ``ros2 topic pub`` does (rosidl_runtime_py's
+    set_message_fields, which is not installed here): an unknown key or a wrong type fails."""
+    for key, value in fields.items():
+        assert hasattr(message, key), f"{path}.{key}: no such field in {type(message).__name__}"
+        current = getattr(message, key)
+        if isinstance(value, dict):
+            fill_message(current, value, f"{path}.{key}")
+        elif isinstance(current, array.array):  # float64[] fields
+            setattr(message, key, [float(v) for v in value])
+        elif isinstance(current, list):  # string[] fields
+            setattr(message, key, list(value))
+        else:
+            setattr(message, key, type(current)(value))
+    return message
+
+
+def expected_values(document: dict) -> dict:
+    """The expected file as ``{topic: (linear, angular)}`` / ``{joint_efforts: effort}``."""
+    out = {}
+    for topic, entry in document["outputs"].items():
+        if topic == contract.EFFORTS_TOPIC:
+            out[topic] = np.array(entry["effort"])
+        elif "force" in entry:
+            out[topic] = (np.array(entry["force"]), np.array(entry["torque"]))
+        else:
+            out[topic] = (np.array(entry["linear"]), np.array(entry["angular"]))
+    return out
+
+
+@pytest.mark.parametrize("arm", ARMS)
+def test_example_is_a_joint_state_ros2_topic_pub_accepts(arm):
+    document = load(f"{arm}.yaml")
+    message = fill_message(JointState(), document)
+    assert len(message.name) == len(message.position) == len(message.velocity) > 0
+    assert message.header.stamp.sec == 0 and message.header.stamp.nanosec == 0
+
+
+def test_expected_outputs_are_pinocchio_values_and_up_to_date():
+    """Regenerating from Pinocchio gives exactly the files on disk (no stale or hand-edited file)."""
+    for path, text in generator.files().items():
+        assert path.is_file(), f"missing {path.name}: run test/generate_msg_examples.py"
+        assert path.read_text(encoding="utf-8") == text, f"{path.name} is stale: run test/generate_msg_examples.py"
+
+
+def run_example(ros, arm, stamped):
+    example, expected = load(f"{arm}.yaml"), load(f"{arm}.expected.yaml")
+    node = ros.kinematics_node(description=expected["description"], wrench_frame=expected["wrench_frame"])
+    robot = node.robot
+    collector = output_collector(ros, robot, expected["wrench_frame"])
+    pub = ros.node("driver").create_publisher(JointState, "joint_states", 10)
+    assert ros.wait_for(lambda: pub.get_subscription_count() > 0 and collector.connected())
+    if stamped:  # the example's q and qd at advancing wall-clock stamps: qdd = 0
+        messages = [joint_state(example["name"], s, example["position"], example["velocity"]) for s in stamps(RATE_HZ, SAMPLES)]
+        last = stamps_of(messages)[-1]
+    else:  # exactly what `ros2 topic pub` sends: zero stamps, the node uses receive times
+        messages = [fill_message(JointState(), example) for _ in range(SAMPLES)]
+        last = None
+    ros.feed(node, pub, messages)
+    assert wait_for_outputs(ros, node, collector)
+    assert_outputs_match(collector, robot, expected_values(expected), last, expected["tolerance"], expected["wrench_frame"])
+    efforts = collector.last(contract.EFFORTS_TOPIC)
+    want = expected["outputs"][contract.EFFORTS_TOPIC]
+    assert list(efforts.name) == want["name"]
+    np.testing.assert_allclose(efforts.position, want["position"], rtol=0, atol=expected["tolerance"])
+    np.testing.assert_allclose(efforts.velocity, want["velocity"], rtol=0, atol=expected["tolerance"])
+
+
+def stamps_of(messages):
+    return [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in messages]
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("arm", ARMS)
+def test_node_fed_the_example_at_advancing_stamps_gives_the_expected_outputs(ros, arm):
+    run_example(ros, arm, stamped=True)
+
+
+@pytest.mark.ros
+def test_node_fed_the_example_as_ros2_topic_pub_sends_it_gives_the_expected_outputs(ros):
+    run_example(ros, "angular_3dof", stamped=False)
