@@ -32,16 +32,7 @@ MESSAGE_TYPES: dict[str, type] = {
 }
 
 # (linear source, angular source) of each gripper topic, as GripperMotion attribute names.
-_GRIPPER_FIELDS: dict[str, tuple[str, str]] = {
-    contract.TWIST_TOPIC: ("velocity", "omega"),
-    contract.ACCEL_TOPIC: ("acceleration", "epsilon"),
-    contract.TWIST_LOCAL_TOPIC: ("velocity_local", "omega_local"),
-    contract.ACCEL_LOCAL_TOPIC: ("acceleration_local", "epsilon_local"),
-    contract.TWIST_STAMPED_TOPIC: ("velocity", "omega"),
-    contract.ACCEL_STAMPED_TOPIC: ("acceleration", "epsilon"),
-    contract.TWIST_LOCAL_STAMPED_TOPIC: ("velocity_local", "omega_local"),
-    contract.ACCEL_LOCAL_STAMPED_TOPIC: ("acceleration_local", "epsilon_local"),
-}
+_GRIPPER_FIELDS = contract.GRIPPER_FIELDS
 
 
 def set_vector(target: Vector3, values: FloatArray) -> None:

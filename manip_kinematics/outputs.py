@@ -69,6 +69,19 @@ WRENCH_STAMPED_TYPE = "geometry_msgs/msg/WrenchStamped"
 JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
 
 
+GRIPPER_FIELDS: dict[str, tuple[str, str]] = {
+    TWIST_TOPIC: ("velocity", "omega"),
+    ACCEL_TOPIC: ("acceleration", "epsilon"),
+    TWIST_LOCAL_TOPIC: ("velocity_local", "omega_local"),
+    ACCEL_LOCAL_TOPIC: ("acceleration_local", "epsilon_local"),
+    TWIST_STAMPED_TOPIC: ("velocity", "omega"),
+    ACCEL_STAMPED_TOPIC: ("acceleration", "epsilon"),
+    TWIST_LOCAL_STAMPED_TOPIC: ("velocity_local", "omega_local"),
+    ACCEL_LOCAL_STAMPED_TOPIC: ("acceleration_local", "epsilon_local"),
+}
+"""Gripper topic -> the :class:`GripperMotion` fields of its (linear, angular) parts."""
+
+
 @dataclass(frozen=True)
 class Topic:
     """One output topic: relative name, ROS type name, and the ``frame_id`` its header carries

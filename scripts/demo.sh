@@ -11,7 +11,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( (RANDOM % 90) + 10 ))}"
 seconds="${DEMO_SECONDS:-10}"
 description="${DESCRIPTION:-angular_3dof}"
-record_seconds="${RECORD_SECONDS:-4}"
+record_seconds="${RECORD_SECONDS:-6}"
 out="${DEMO_OUT:-$root/out/demo}"
 bin="$root/.venv/lib/manip_kinematics"
 
@@ -26,17 +26,15 @@ pids+=($!)
 pids+=($!)
 
 rm -rf "$out"
-mkdir -p "$(dirname "$out")"
+mkdir -p "$out"
 sleep 2
-echo "== recording the node's outputs for ${record_seconds}s into $out/recording"
-"$bin/record_outputs" --description "$description" --duration "$record_seconds" -o "$out/recording"
+echo "== recording the node's outputs for ${record_seconds}s into $out/recording, then the report from it"
+"$bin/record_outputs" --description "$description" --duration "$record_seconds" \
+  -o "$out/recording" --report "$out/report"
 remaining=$(( seconds - 2 - record_seconds ))
 if [ "$remaining" -gt 0 ]; then sleep "$remaining"; fi
 cleanup
 trap - EXIT
-pids=()
-
-echo "== report and plots from the recording"
-"$bin/process_bag" "$out/recording" -o "$out/report" --description "$description" --quiet
-echo "== written: $out/report (report.md, report.json, outputs.csv, plots/*.png, outputs bag)"
-sed -n '1,40p' "$out/report/report.md" 2>/dev/null || true
+echo "== written: $out/recording (MCAP rosbag2 of the outputs and joint_states), $out/report"
+ls "$out/report"
+sed -n '1,40p' "$out/report/summary.md"

@@ -1,0 +1,441 @@
+"""Real JointState streams to joint vectors ``q, qd, qdd`` in the robot's joint order (no ROS).
+
+:class:`JointStream` takes the fields of each sensor_msgs/JointState message (already unpacked by
+the node) and returns a :class:`Sample` when every configured joint is known and fresh and the
+estimator is warm; otherwise ``None``, with the reason in ``stats().waiting``. Invalid messages
+raise :class:`~manip_kinematics.errors.JointStateError` with one of :data:`REJECTION_REASONS`,
+counted in ``stats().rejected``. Nothing else is ever raised and no output is non-finite.
+
+Rules, in the order they are applied to a message:
+
+1. Rejections (the message changes nothing but the counters):
+   ``empty`` (no names), ``length_mismatch`` (``position`` not one value per name, or a
+   non-empty ``velocity``/``effort`` not one per name), ``duplicate_name`` (a name twice),
+   ``non_finite`` (a stamp, or a position/velocity/effort of a *configured* joint, is NaN/inf
+   or not a number), ``absurd_magnitude`` (such a value above ``max_abs_*``),
+   ``missing_joints`` (the message names none of the configured joints). Names that are not
+   configured joints (or not strings) are ignored, values included.
+2. Time: the time used is the header ``stamp``, or ``receive_time`` when the stamp is exactly 0
+   (counted in ``stats().zero_stamps``, so the node can warn once). A time within
+   :data:`SAME_STAMP_TOLERANCE` of the previous one is the same sample: its values are merged
+   into the estimator's newest sample (no division by a zero time step). A *late* message (older
+   than the newest time by at most ``max_age``, yet newer than the last value of each of its
+   joints: another source, delivered out of order) is merged without a sample of its own
+   (``None``, counted in ``stats().late_merges``). Any other time older than the previous one
+   goes backwards: the estimator resets and the merged values are forgotten (a new timeline,
+   e.g. a replayed bag). A gap longer than ``reset_gap`` resets the estimator.
+3. Merge: each configured joint in the message takes the message's values and time; joints not
+   in it keep theirs (several sources or partial messages combine by name, newest wins).
+4. Readiness: every configured joint must have a value whose time is within ``max_age`` of the
+   current time. Otherwise nothing is computed, the estimator resets (the held values would make
+   a spike) and ``waiting`` names the missing or stale joints.
+5. Estimation (:class:`~manip_kinematics.estimation.CausalSavitzkyGolay`): where a joint's
+   message carried velocities, ``qd`` is the measured velocity and ``qdd`` its derivative by a
+   fit of ``order`` over ``window`` samples; where it did not, ``qd`` and ``qdd`` are derivatives
+   of positions by a fit of ``order + 1`` (so both paths are exact for the same motions: cubic
+   positions with the default ``order = 2``). A change of which joints have measured velocities
+   resets the estimator. Until the window is full, samples are *held back* (``None``), never
+   published with a partial estimate.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from manip_kinematics.errors import JointStateError
+from manip_kinematics.estimation import CausalSavitzkyGolay
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Keys of ``StreamStats.rejected``, one per rejection rule.
+REJECTION_REASONS = (
+    "empty",
+    "length_mismatch",
+    "duplicate_name",
+    "non_finite",
+    "absurd_magnitude",
+    "missing_joints",
+)
+#: Keys of ``StreamStats.resets``, one per cause of an estimator reset.
+RESET_REASONS = ("stamp_backwards", "gap", "stale_joints", "velocity_source_changed", "non_finite_estimate")
+#: Times closer than this are one sample (ROS stamps have nanosecond resolution).
+SAME_STAMP_TOLERANCE = 1e-9
+#: Receive times kept for the input-rate estimate.
+RATE_HISTORY = 64
+
+
+def stamp_to_seconds(sec: int, nanosec: int, epoch_sec: int = 0) -> float:
+    """Seconds of a ROS stamp ``sec + 1e-9 nanosec``, relative to ``epoch_sec``.
+
+    float64 holds an epoch stamp (~1.7e9 s) only to ~0.24 us; subtracting a fixed ``epoch_sec``
+    (integer, so exact) first keeps nanoseconds. Pass 0 (``sec == nanosec == 0``) through as 0.0
+    so :class:`JointStream` can recognise a zero stamp.
+    """
+    if sec == 0 and nanosec == 0:
+        return 0.0
+    return float(sec - epoch_sec) + 1e-9 * float(nanosec)
+
+
+def _is_integer(value: object) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+@dataclass(frozen=True)
+class StreamConfig:
+    """Parameters of :class:`JointStream` (units: s, rad or m)."""
+
+    window: int = 15  # samples in the estimator's fit
+    order: int = 2  # polynomial order of the fit to velocities (positions: order + 1)
+    max_age: float = 0.1  # s, every joint's value must be this fresh
+    reset_gap: float = 0.25  # s, a longer gap between samples resets the estimator
+    max_abs_position: float = 1e4  # rad or m; larger is absurd
+    max_abs_velocity: float = 1e4  # rad/s or m/s
+    max_abs_effort: float = 1e7  # N m or N
+
+    def problems(self) -> list[str]:
+        """Every invalid field, named; empty when the configuration is usable."""
+        found = []
+        if not (_is_integer(self.order) and self.order >= 1):
+            found.append(f"order must be an integer >= 1, got {self.order!r}")
+        elif not (_is_integer(self.window) and self.window >= self.order + 2):
+            found.append(f"window must be an integer >= order + 2 = {self.order + 2}, got {self.window!r}")
+        for name in ("max_age", "reset_gap", "max_abs_position", "max_abs_velocity", "max_abs_effort"):
+            value = getattr(self, name)
+            if not (isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value) and value > 0):
+                found.append(f"{name} must be a finite number > 0, got {value!r}")
+        return found
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One estimated joint state, arrays ``(n,)`` in the robot's joint order."""
+
+    stamp: float  # s, the time used: header stamp, or receive time for a zero stamp
+    q: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
+    velocity_estimated: bool  # True when qd of at least one joint came from positions
+
+
+@dataclass(frozen=True)
+class StreamStats:
+    """Snapshot of a :class:`JointStream`'s counters and state."""
+
+    received: int  # push() calls
+    processed: int  # samples returned
+    rejected: dict[str, int]  # by reason, every key of REJECTION_REASONS
+    waiting: str  # why no sample is returned now; "" when publishing
+    estimator_state: str  # "warming i/N", "warm" or "reset: <why>"
+    input_rate_hz: float  # accepted messages per second of receive time, recent
+    resets: dict[str, int]  # estimator resets by reason, every key of RESET_REASONS
+    zero_stamps: int = 0  # messages whose zero stamp was replaced by the receive time
+    late_merges: int = 0  # out-of-order messages from another source, merged without a sample
+    last_receive_time: float | None = None  # receive time of the newest accepted message
+    last_stamp: float | None = None  # time used for the newest accepted message
+
+    def freshest_age(self, now: float) -> float | None:
+        """Seconds from the newest accepted message's receive time to ``now``; ``None`` if none."""
+        if self.last_receive_time is None:
+            return None
+        return float(now) - self.last_receive_time
+
+
+@dataclass
+class _Merged:
+    """The newest value of every configured joint (NaN time: never received)."""
+
+    size: int
+    q: FloatArray = field(init=False)
+    qd: FloatArray = field(init=False)
+    measured: npt.NDArray[np.bool_] = field(init=False)
+    time: FloatArray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.clear()
+
+    def clear(self) -> None:
+        self.q = np.zeros(self.size)
+        self.qd = np.zeros(self.size)
+        self.measured = np.zeros(self.size, dtype=bool)
+        self.time = np.full(self.size, np.nan)
+
+
+class JointStream:
+    """Merge, validate and differentiate a JointState stream (see the module docstring)."""
+
+    def __init__(self, joint_names: Sequence[str], config: StreamConfig = StreamConfig()) -> None:
+        names = list(joint_names)
+        if not names or not all(isinstance(n, str) and n for n in names):
+            raise ValueError(f"joint_names must be non-empty strings, got {names!r}")
+        if len(set(names)) != len(names):
+            raise ValueError(f"joint_names must be unique, got {names!r}")
+        problems = config.problems()
+        if problems:
+            raise ValueError("invalid StreamConfig: " + "; ".join(problems))
+        self.joint_names = tuple(names)
+        self.config = config
+        self._index = {name: i for i, name in enumerate(names)}
+        n = len(names)
+        self._positions = CausalSavitzkyGolay(n, int(config.window), int(config.order) + 1)
+        self._velocities = CausalSavitzkyGolay(n, int(config.window), int(config.order))
+        self._merged = _Merged(n)
+        self._received = 0
+        self._processed = 0
+        self._zero_stamps = 0
+        self._late_merges = 0
+        self._rejected = dict.fromkeys(REJECTION_REASONS, 0)
+        self._resets = dict.fromkeys(RESET_REASONS, 0)
+        self._waiting = "no message yet"
+        self._reset_note = ""
+        self._last_time: float | None = None
+        self._last_receive: float | None = None
+        self._receive_times: deque[float] = deque(maxlen=RATE_HISTORY)
+        self._mask: npt.NDArray[np.bool_] | None = None  # measured-velocity joints in the estimator
+
+    # -- public -------------------------------------------------------------------------------
+
+    def push(
+        self,
+        stamp: float,
+        receive_time: float,
+        names: Sequence[str],
+        position: Sequence[float],
+        velocity: Sequence[float],
+        effort: Sequence[float],
+    ) -> Sample | None:
+        """Take one JointState message; return the new :class:`Sample`, or ``None`` while not
+        ready (reason in ``stats().waiting``). Raises ``JointStateError(reason, detail)`` when the
+        message is rejected, ``reason`` one of :data:`REJECTION_REASONS`."""
+        self._received += 1
+        try:
+            time, columns, pos, vel = self._validate(stamp, receive_time, names, position, velocity, effort)
+        except JointStateError as error:
+            self._rejected[error.reason] += 1
+            raise
+        self._last_receive = float(receive_time)
+        self._receive_times.append(self._last_receive)
+        if float(stamp) == 0.0:
+            self._zero_stamps += 1
+        if self._is_late(time, columns):
+            self._late_merges += 1
+            self._merge(time, columns, pos, vel)  # used by the next in-order sample
+            return None
+        time = self._advance_time(time)
+        self._merge(time, columns, pos, vel)
+        if not self._ready(time):
+            return None
+        return self._estimate(time)
+
+    def reset(self) -> None:
+        """Forget merged values, estimator state and timeline (counters are kept)."""
+        self._merged.clear()
+        self._reset_estimators("requested")
+        self._last_time = None
+        self._waiting = "no message since reset"
+
+    def stats(self) -> StreamStats:
+        """A snapshot of counters and state."""
+        count = self._warm_count()
+        if count >= self.config.window:
+            state = "warm"
+        elif self._reset_note and count <= 1:
+            state = f"reset: {self._reset_note}"
+        else:
+            state = f"warming {count}/{self.config.window}"
+        return StreamStats(
+            received=self._received,
+            processed=self._processed,
+            rejected=dict(self._rejected),
+            waiting=self._waiting,
+            estimator_state=state,
+            input_rate_hz=self._input_rate(),
+            resets=dict(self._resets),
+            zero_stamps=self._zero_stamps,
+            late_merges=self._late_merges,
+            last_receive_time=self._last_receive,
+            last_stamp=self._last_time,
+        )
+
+    # -- steps --------------------------------------------------------------------------------
+
+    def _validate(
+        self,
+        stamp: float,
+        receive_time: float,
+        names: Sequence[str],
+        position: Sequence[float],
+        velocity: Sequence[float],
+        effort: Sequence[float],
+    ) -> tuple[float, list[int], list[float], list[float] | None]:
+        """Apply the rejection rules; return the time used, the configured joints' columns and
+        their positions and velocities (``None`` when the message has none)."""
+        try:
+            name_list = list(names)
+            lengths = {"position": len(position), "velocity": len(velocity), "effort": len(effort)}
+        except Exception as error:  # noqa: BLE001 - any malformed field is a rejection
+            raise JointStateError("length_mismatch", f"a field is not a sequence: {error}") from None
+        if not name_list:
+            raise JointStateError("empty", f"no joint names ({lengths['position']} positions)")
+        count = len(name_list)
+        if lengths["position"] != count:
+            raise JointStateError("length_mismatch", f"{lengths['position']} positions for {count} names")
+        for key in ("velocity", "effort"):
+            if lengths[key] not in (0, count):
+                raise JointStateError("length_mismatch", f"{lengths[key]} {key} values for {count} names")
+        text_names = [n for n in name_list if isinstance(n, str)]
+        if len(set(text_names)) != len(text_names):
+            seen: set[str] = set()
+            repeated = sorted({n for n in text_names if n in seen or seen.add(n)})
+            raise JointStateError("duplicate_name", f"names given more than once: {', '.join(repeated)}")
+        time = self._time(stamp, receive_time)
+        rows = [k for k, n in enumerate(name_list) if isinstance(n, str) and n in self._index]
+        if not rows:
+            shown = ", ".join(map(str, name_list[:5])) + (", ..." if count > 5 else "")
+            raise JointStateError("missing_joints", f"none of the configured joints in the message ({shown})")
+        columns = [self._index[name_list[k]] for k in rows]
+        pos = self._numbers(position, rows, name_list, "position", self.config.max_abs_position)
+        vel = self._numbers(velocity, rows, name_list, "velocity", self.config.max_abs_velocity) if lengths["velocity"] else None
+        if lengths["effort"]:
+            self._numbers(effort, rows, name_list, "effort", self.config.max_abs_effort)
+        return time, columns, pos, vel
+
+    def _time(self, stamp: float, receive_time: float) -> float:
+        """The time used: the stamp, or the receive time for a zero stamp."""
+        try:
+            stamp_value, receive_value = float(stamp), float(receive_time)
+        except Exception:  # noqa: BLE001 - any malformed stamp is a rejection
+            raise JointStateError("non_finite", f"stamp {stamp!r} or receive time {receive_time!r} is not a number") from None
+        if not (math.isfinite(stamp_value) and math.isfinite(receive_value)):
+            raise JointStateError("non_finite", f"stamp {stamp_value} or receive time {receive_value} is not finite")
+        return receive_value if stamp_value == 0.0 else stamp_value
+
+    @staticmethod
+    def _numbers(values: Sequence[float], rows: list[int], names: list[str], key: str, limit: float) -> list[float]:
+        """The configured joints' ``key`` values, checked finite and within ``limit``."""
+        picked = []
+        for k in rows:
+            try:
+                value = float(values[k])
+            except Exception:  # noqa: BLE001 - any malformed value is a rejection
+                raise JointStateError("non_finite", f"{key} of joint '{names[k]}' is not a number: {values[k]!r}") from None
+            if not math.isfinite(value):
+                raise JointStateError("non_finite", f"{key} of joint '{names[k]}' is {value}")
+            if abs(value) > limit:
+                raise JointStateError("absurd_magnitude", f"|{key}| of joint '{names[k]}' = {abs(value):g} > {limit:g}")
+            picked.append(value)
+        return picked
+
+    def _merge(self, time: float, columns: list[int], pos: list[float], vel: list[float] | None) -> None:
+        merged = self._merged
+        merged.q[columns] = pos
+        if vel is None:
+            merged.measured[columns] = False
+        else:
+            merged.qd[columns] = vel
+            merged.measured[columns] = True
+        merged.time[columns] = time
+
+    def _is_late(self, time: float, columns: list[int]) -> bool:
+        """Whether a message older than the newest time is a *late* one from another source: no
+        older than ``max_age`` and, for each of its joints, newer than that joint's last value."""
+        last = self._last_time
+        if last is None or time >= last - SAME_STAMP_TOLERANCE or time < last - self.config.max_age:
+            return False
+        previous = self._merged.time[columns]  # NaN (never received) compares False
+        return not bool((previous > time + SAME_STAMP_TOLERANCE).any())
+
+    def _advance_time(self, time: float) -> float:
+        """Apply the time rules before merging a message taken at ``time``; return the time to
+        use (the previous one when within :data:`SAME_STAMP_TOLERANCE` of it)."""
+        last = self._last_time
+        if last is not None:
+            if time < last - SAME_STAMP_TOLERANCE:
+                self._merged.clear()  # a new timeline: values from the old one are not fresh
+                self._reset_estimators("stamp_backwards")
+            elif time - last > self.config.reset_gap:
+                self._reset_estimators("gap")
+            elif time - last <= SAME_STAMP_TOLERANCE:
+                time = last  # the same sample: the estimator merges it, no zero time step
+        self._last_time = time
+        return time
+
+    def _ready(self, time: float) -> bool:
+        """Whether every joint has a fresh value; else set ``waiting`` and reset the estimator."""
+        times = self._merged.time
+        ages = time - times  # NaN for joints never received
+        if ages.max() <= self.config.max_age:  # False when any age is NaN
+            return True
+        missing = [self.joint_names[i] for i in np.flatnonzero(np.isnan(times))]
+        if missing:
+            self._waiting = "missing joints: " + ", ".join(missing)
+            return False
+        stale = np.flatnonzero(ages > self.config.max_age)
+        self._waiting = "stale joints: " + ", ".join(f"{self.joint_names[i]} ({ages[i]:.3g} s)" for i in stale)
+        if self._positions.count or self._velocities.count:
+            self._reset_estimators("stale_joints")
+        return False
+
+    def _estimate(self, time: float) -> Sample | None:
+        merged = self._merged
+        if self._mask is not None and (self._mask != merged.measured).any():
+            self._reset_estimators("velocity_source_changed")
+        self._mask = merged.measured.copy()
+        measured = merged.measured
+        any_measured, any_estimated = bool(measured.any()), not bool(measured.all())
+        # Only the fits in use are fed; a change of which are in use resets both (above).
+        from_velocities = self._velocities._update_checked(time, merged.qd) if any_measured else None
+        from_positions = self._positions._update_checked(time, merged.q) if any_estimated else None
+        if (any_measured and from_velocities is None) or (any_estimated and from_positions is None):
+            self._waiting = f"estimator warming {self._warm_count()}/{self.config.window}"
+            return None
+        qd, qdd = merged.qd.copy(), np.zeros(measured.size)
+        if from_velocities is not None:
+            qdd[measured] = from_velocities[0][measured]
+        if from_positions is not None:
+            qd[~measured] = from_positions[0][~measured]
+            qdd[~measured] = from_positions[1][~measured]
+        if not (np.all(np.isfinite(qd)) and np.all(np.isfinite(qdd))):
+            self._reset_estimators("non_finite_estimate")
+            self._waiting = "estimate not finite (estimator reset)"
+            return None
+        self._waiting = ""
+        self._processed += 1
+        return Sample(
+            stamp=time,
+            q=merged.q.copy(),
+            qd=qd,
+            qdd=qdd,
+            velocity_estimated=any_estimated,
+        )
+
+    def _reset_estimators(self, reason: str) -> None:
+        if reason in self._resets:
+            self._resets[reason] += 1
+        self._reset_note = reason
+        self._positions.reset()
+        self._velocities.reset()
+        self._mask = None
+
+    def _warm_count(self) -> int:
+        """Samples held by the fits in use (the larger count when both are idle)."""
+        if self._mask is None:
+            return max(self._positions.count, self._velocities.count)
+        counts = []
+        if self._mask.any():
+            counts.append(self._velocities.count)
+        if not self._mask.all():
+            counts.append(self._positions.count)
+        return min(counts)
+
+    def _input_rate(self) -> float:
+        times = self._receive_times
+        if len(times) < 2 or times[-1] <= times[0]:
+            return 0.0
+        return (len(times) - 1) / (times[-1] - times[0])

@@ -1,0 +1,821 @@
+"""rosbag2 input and output through ``rosbags`` (optional extra, imported lazily).
+
+Reading: :class:`JointStateBag` opens a rosbag2 directory as ``ros2 bag record`` writes it (sqlite3
+or mcap storage, embedded message definitions or the ROS 2 Jazzy typestore) and yields the
+JointState samples of one topic in chunks, as arrays in the description's joint order.
+
+Writing: :class:`OutputBagWriter` writes the node's outputs (topics, types and frame ids from
+:func:`manip_kinematics.outputs.output_topics`) into a version-9 rosbag2 in MCAP storage with
+rosbags' ``Writer``, message definitions and type hashes from its ``ROS2_JAZZY`` typestore.
+Messages are CDR, little endian, byte for byte as ``rosbags.serialize_cdr`` produces them (rclpy's
+differ only in the alignment padding, which CDR leaves unspecified):
+every output type has a fixed layout for a given frame id and joint count, so each topic gets a
+*template* serialised once by rosbags with marker values, and the samples of a chunk are written
+into copies of it by numpy (tests compare the bytes with rosbags' and rclpy's serialisers).
+:class:`RawBagWriter` writes already-serialised messages (the recorder).
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from manip_kinematics import outputs as contract
+from manip_kinematics.description import Robot
+from manip_kinematics.outputs import Outputs, Topic, WrenchFrame, wrench_arrays
+from manip_kinematics.tools import ToolError, require
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+#: rosbag2 metadata version written (ROS 2 Jazzy's rosbag2 writes and reads version 9).
+BAG_VERSION = 9
+#: QoS durations rosbag2 records for "infinite" (RMW_DURATION_INFINITE, INT64_MAX ns).
+INFINITE_NS = 2**63 - 1
+#: History depth of the node's publishers (rclpy ``create_publisher(..., 10)``).
+PUBLISHER_DEPTH = 10
+NS_PER_S = 1_000_000_000
+#: rosbag2 storage plugins the reader understands.
+SUPPORTED_STORAGE = ("sqlite3", "mcap")
+
+# (linear, angular) GripperMotion attributes of each gripper topic: the node's mapping
+# (manip_kinematics.messages); tests check the bytes against that module's messages.
+GRIPPER_FIELDS = contract.GRIPPER_FIELDS
+
+
+class BagError(ToolError):
+    """A bag cannot be read or written; the message names the bag, topic or message."""
+
+
+def typestore() -> Any:
+    """rosbags' ROS 2 Jazzy typestore (message classes, definitions, RIHS01 hashes)."""
+    typesys = require("rosbags.typesys")
+    return typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
+
+
+def absolute_topic(name: str, namespace: str = "/") -> str:
+    """``/namespace/name`` for a relative topic name; absolute names are kept."""
+    if name.startswith("/"):
+        return name
+    prefix = "/" + namespace.strip("/")
+    return (prefix.rstrip("/") + "/" + name) if prefix != "/" else "/" + name
+
+
+def stamp_ns(sec: int, nanosec: int) -> int:
+    """Integer nanoseconds of a ROS time ``sec + 1e-9 nanosec``."""
+    return int(sec) * NS_PER_S + int(nanosec)
+
+
+# --- reading -------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RawJointState:
+    """The fields of a sensor_msgs/JointState the tools use, and where they sit in the bytes."""
+
+    sec: int
+    nanosec: int
+    name: list[str]
+    position: FloatArray
+    velocity: FloatArray
+    layout: JointStateLayout | None  # None when decoded by rosbags
+
+
+@dataclass(frozen=True)
+class JointStateLayout:
+    """Byte positions in one serialised JointState (offsets into the whole message, header
+    included). Every message with the same length and the same bytes at :attr:`key_slices` (frame
+    id, names, sequence counts) has the same layout: only stamps and values differ."""
+
+    size: int
+    position_offset: int
+    velocity_offset: int
+    count: int  # joints named
+    velocity_count: int
+    key_slices: tuple[tuple[int, int], ...]
+    key: bytes
+
+    def matches(self, raw: bytes) -> bool:
+        return len(raw) == self.size and b"".join(raw[a:b] for a, b in self.key_slices) == self.key
+
+
+_CDR_LE = b"\x00\x01"
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+_HEADER = 4  # CDR encapsulation header
+_STAMP_END = _HEADER + 8
+
+
+def parse_joint_state(raw: bytes | memoryview) -> RawJointState | None:
+    """Decode a little-endian CDR sensor_msgs/JointState (what DDS on x86/ARM carries), or
+    ``None`` when it is not little-endian CDR (the caller falls back to rosbags).
+
+    Layout after the 4-byte encapsulation header, each field aligned to its size relative to the
+    header's end: ``int32 sec, uint32 nanosec, string frame_id, sequence<string> name,
+    sequence<float64> position, velocity, effort`` (string = uint32 length incl. NUL, then the
+    bytes; sequence = uint32 count, then the elements). Raises ``ValueError`` when the bytes are
+    truncated or inconsistent.
+    """
+    data = bytes(raw)
+    if data[:2] != _CDR_LE:
+        return None
+    body = memoryview(data)[_HEADER:]
+    size = len(body)
+
+    def u32(offset: int) -> tuple[int, int]:
+        offset = (offset + 3) & ~3
+        if offset + 4 > size:
+            raise ValueError("truncated JointState")
+        return _U32.unpack_from(body, offset)[0], offset + 4
+
+    def string(offset: int) -> tuple[str, int]:
+        length, offset = u32(offset)
+        if length < 1 or offset + length > size:
+            raise ValueError("bad string in JointState")
+        return bytes(body[offset:offset + length - 1]).decode("utf-8"), offset + length
+
+    def doubles(offset: int) -> tuple[FloatArray, int, int, int]:
+        """values, offset of the count, offset of the first value, end."""
+        count, start = u32(offset)
+        count_at = start - 4
+        if count == 0:
+            return np.empty(0), count_at, start, start
+        start = (start + 7) & ~7
+        end = start + 8 * count
+        if end > size:
+            raise ValueError("truncated float64 sequence in JointState")
+        return np.frombuffer(body, dtype="<f8", count=count, offset=start).astype(np.float64), count_at, start, end
+
+    if size < 8:
+        raise ValueError("truncated JointState")
+    sec, nanosec = _STAMP.unpack_from(body, 0)
+    _, offset = string(8)
+    count, offset = u32(offset)
+    if count > size:
+        raise ValueError("bad name count in JointState")
+    names = []
+    for _ in range(count):
+        name, offset = string(offset)
+        names.append(name)
+    position, position_count_at, position_at, offset = doubles(offset)
+    velocity, velocity_count_at, velocity_at, offset = doubles(offset)
+    _, effort_count_at, _, end = doubles(offset)
+    if end != size:
+        raise ValueError(f"{size - end} stray bytes after the JointState")
+    h = _HEADER
+    slices = ((0, _HEADER), (_STAMP_END, h + position_count_at + 4), (h + velocity_count_at, h + velocity_count_at + 4),
+              (h + effort_count_at, h + effort_count_at + 4))
+    layout = JointStateLayout(len(data), h + position_at, h + velocity_at, len(names), len(velocity), slices,
+                              b"".join(data[a:b] for a, b in slices))
+    return RawJointState(sec, nanosec, names, position, velocity, layout)
+
+
+@dataclass(frozen=True)
+class JointSamples:
+    """A chunk of JointState samples in the description's joint order.
+
+    ``time_ns``: the time used per sample (header stamp, or the bag time when the stamp is 0, as
+    the live node does); ``bag_ns``: the bag (receive) timestamp; ``position``/``velocity``:
+    ``(k, n)``, ``velocity`` ``None`` when the messages carry none.
+    """
+
+    time_ns: IntArray
+    bag_ns: IntArray
+    position: FloatArray
+    velocity: FloatArray | None
+
+    def __len__(self) -> int:
+        return int(self.time_ns.shape[0])
+
+
+@dataclass
+class ReadStats:
+    """What the reader skipped, by reason (reported in the summary)."""
+
+    messages: int = 0
+    samples: int = 0
+    skipped: dict[str, int] = field(default_factory=lambda: {
+        "malformed": 0, "non_finite": 0, "stamp_not_increasing": 0,
+    })
+    zero_stamps: int = 0
+    velocity_source: str = ""  # "measured" or "differentiated positions"
+
+
+def open_reader(path: Path) -> Any:
+    """An open rosbags ``AnyReader`` on the rosbag2 directory ``path``, or :class:`BagError`."""
+    highlevel = require("rosbags.highlevel")
+    if not path.exists():
+        raise BagError(f"bag {str(path)!r} does not exist")
+    if not (path / "metadata.yaml").is_file():
+        raise BagError(f"bag {str(path)!r} is not a rosbag2 directory (no metadata.yaml)")
+    storage = _storage_identifier(path)
+    if storage not in SUPPORTED_STORAGE:
+        raise BagError(
+            f"bag {str(path)!r}: unknown storage format {storage!r} (metadata.yaml storage_identifier; "
+            f"supported: {', '.join(SUPPORTED_STORAGE)})"
+        )
+    try:
+        reader = highlevel.AnyReader([path], default_typestore=typestore())
+        reader.open()
+    except Exception as error:  # rosbags raises several types for bad files
+        raise BagError(f"cannot open bag {str(path)!r} ({storage}; corrupt file?): {_describe(error)}") from None
+    return reader
+
+
+def _storage_identifier(path: Path) -> str:
+    """``storage_identifier`` of the bag's metadata.yaml, or :class:`BagError`."""
+    import yaml
+
+    try:
+        info = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+        return str(info.get("storage_identifier", ""))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, AttributeError) as error:
+        raise BagError(f"bag {str(path)!r}: unreadable metadata.yaml ({_describe(error)})") from None
+
+
+def _describe(error: BaseException) -> str:
+    text = str(error).strip() or type(error).__name__
+    return text.splitlines()[0] if text else type(error).__name__
+
+
+def find_connections(reader: Any, topic: str, msgtype: str, bag: Path) -> list[Any]:
+    """The connections of ``topic`` (leading ``/`` optional), checked to carry ``msgtype``."""
+    wanted = absolute_topic(topic)
+    connections = [c for c in reader.connections if absolute_topic(c.topic) == wanted]
+    if not connections:
+        present = ", ".join(sorted({c.topic for c in reader.connections})) or "none"
+        raise BagError(f"bag {str(bag)!r} has no topic {wanted!r} (topics: {present})")
+    wrong = sorted({c.msgtype for c in connections if c.msgtype != msgtype})
+    if wrong:
+        raise BagError(f"topic {wanted!r} in bag {str(bag)!r} carries {', '.join(wrong)}, not {msgtype}")
+    return connections
+
+
+class JointStateBag:
+    """JointState samples of one topic of a rosbag2, in chunks (use as a context manager).
+
+    Rules: every message must name every joint of the description (extra names are ignored),
+    else :class:`BagError`. Velocities are used when the first message carries them; then every
+    message must. Malformed messages (field lengths), non-finite values and times not after the
+    previous sample are skipped and counted in :attr:`stats`.
+    """
+
+    def __init__(self, path: Path | str, topic: str, joint_names: Sequence[str], description: str = "") -> None:
+        self.path = Path(path)
+        self.topic = absolute_topic(topic)
+        self.joint_names = tuple(joint_names)
+        self.description = description
+        self.stats = ReadStats()
+        self._reader = open_reader(self.path)
+        try:
+            self._connections = find_connections(self._reader, self.topic, contract.JOINT_STATE_TYPE, self.path)
+        except BaseException:
+            self._reader.close()
+            raise
+        self.message_count = int(sum(c.msgcount for c in self._connections))
+        self._use_velocity: bool | None = None
+
+    def __enter__(self) -> JointStateBag:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._reader.close()
+
+    def chunks(self, size: int) -> Iterator[JointSamples]:
+        """Yield chunks of at most ``size`` samples, in bag order.
+
+        Consecutive messages with one :class:`JointStateLayout` (the usual case: one driver) are
+        decoded together by numpy; any other message is decoded alone (rosbags for non-CDR-LE)."""
+        pending = _Columns()
+        batch: list[bytes] = []
+        batch_ts: list[int] = []
+        layout: _CheckedLayout | None = None
+        messages = self._reader.messages(connections=self._connections)
+        while True:
+            try:
+                item = next(messages, None)
+            except Exception as error:
+                raise BagError(f"cannot read bag {str(self.path)!r} (corrupt file?): {_describe(error)}") from None
+            if item is None:
+                break
+            _, timestamp, raw = item
+            raw = bytes(raw)
+            self.stats.messages += 1
+            if layout is not None and layout.layout.matches(raw):
+                batch.append(raw)
+                batch_ts.append(timestamp)
+                if len(batch) >= size:
+                    self._decode(layout, batch, batch_ts, pending)
+                    batch, batch_ts = [], []
+                    yield from pending.take(size, self, final=False)
+                continue
+            if batch:
+                assert layout is not None
+                self._decode(layout, batch, batch_ts, pending)
+                batch, batch_ts = [], []
+            layout = self._single(item, raw, pending)
+            yield from pending.take(size, self, final=False)
+        if batch and layout is not None:
+            self._decode(layout, batch, batch_ts, pending)
+        yield from pending.take(size, self, final=True)
+
+    def _single(self, item: tuple[Any, int, Any], raw: bytes, pending: _Columns) -> _CheckedLayout | None:
+        """Decode one message on its own; returns its layout if it can start a batch."""
+        connection, timestamp, _ = item
+        try:
+            message = parse_joint_state(raw)
+            if message is None:  # not little-endian CDR: rosbags decodes it
+                full = self._reader.deserialize(raw, connection.msgtype)
+                message = RawJointState(full.header.stamp.sec, full.header.stamp.nanosec, list(full.name),
+                                        np.asarray(full.position, dtype=np.float64),
+                                        np.asarray(full.velocity, dtype=np.float64), None)
+        except Exception as error:
+            raise BagError(
+                f"message {self.stats.messages} on {self.topic} in bag {str(self.path)!r} "
+                f"cannot be deserialised (corrupt file?): {_describe(error)}"
+            ) from None
+        names = message.name
+        missing = [j for j in self.joint_names if j not in names]
+        if missing:
+            raise BagError(
+                f"joints do not match the description {self.description!r}: message "
+                f"{self.stats.messages} on {self.topic} names {names}, missing {missing} "
+                f"(the description has {list(self.joint_names)})"
+            )
+        count = len(names)
+        if message.position.shape != (count,) or message.velocity.shape not in ((0,), (count,)) or len(set(names)) != count:
+            self.stats.skipped["malformed"] += 1
+            return None
+        has_velocity = message.velocity.shape == (count,)
+        self._check_velocity(has_velocity)
+        columns = np.array([names.index(j) for j in self.joint_names], dtype=np.intp)
+        checked = _CheckedLayout(message.layout, columns, has_velocity) if message.layout is not None else None
+        pending.add(self, np.array([stamp_ns(message.sec, message.nanosec)], dtype=np.int64),
+                    np.array([timestamp], dtype=np.int64), message.position[columns][None, :],
+                    message.velocity[columns][None, :] if has_velocity else None)
+        return checked
+
+    def _check_velocity(self, has_velocity: bool) -> None:
+        if self._use_velocity is None:
+            self._use_velocity = has_velocity
+            self.stats.velocity_source = "measured" if has_velocity else "differentiated positions"
+        elif has_velocity != self._use_velocity:
+            raise BagError(
+                f"message {self.stats.messages} on {self.topic} "
+                f"{'has' if has_velocity else 'has no'} velocities, unlike the first message; "
+                f"a bag must be consistent (velocities in every message or in none)"
+            )
+
+    def _decode(self, checked: _CheckedLayout, batch: list[bytes], batch_ts: list[int], pending: _Columns) -> None:
+        """Decode messages of one layout at once: stamps and value columns by offset."""
+        layout = checked.layout
+        rows = np.frombuffer(b"".join(batch), dtype=np.uint8).reshape(len(batch), layout.size)
+        sec = rows[:, _HEADER:_HEADER + 4].copy().view("<i4")[:, 0].astype(np.int64)
+        nanosec = rows[:, _HEADER + 4:_STAMP_END].copy().view("<u4")[:, 0].astype(np.int64)
+
+        def values(offset: int) -> FloatArray:
+            block = rows[:, offset:offset + 8 * layout.count].copy().view("<f8").astype(np.float64)
+            return block[:, checked.columns]
+
+        position = values(layout.position_offset)
+        velocity = values(layout.velocity_offset) if checked.has_velocity else None
+        pending.add(self, sec * NS_PER_S + nanosec, np.asarray(batch_ts, dtype=np.int64), position, velocity)
+
+
+@dataclass(frozen=True)
+class _CheckedLayout:
+    """A layout whose names were checked against the description: ``columns`` picks the
+    description's joints, ``has_velocity`` whether the velocity sequence is filled."""
+
+    layout: JointStateLayout
+    columns: npt.NDArray[np.intp]
+    has_velocity: bool
+
+
+class _Columns:
+    """Accepted samples not yet yielded; applies the skip rules (non-finite values, times not
+    after the previous sample) and the zero-stamp rule to every added block."""
+
+    def __init__(self) -> None:
+        self.time: list[IntArray] = []
+        self.bag: list[IntArray] = []
+        self.position: list[FloatArray] = []
+        self.velocity: list[FloatArray] = []
+        self.count = 0
+        self.last_time: int | None = None
+
+    def add(self, source: JointStateBag, time: IntArray, bag: IntArray, position: FloatArray, velocity: FloatArray | None) -> None:
+        stats = source.stats
+        zero = time == 0
+        stats.zero_stamps += int(zero.sum())
+        time = np.where(zero, bag, time)
+        finite = np.isfinite(position).all(axis=1)
+        if velocity is not None:
+            finite &= np.isfinite(velocity).all(axis=1)
+        stats.skipped["non_finite"] += int((~finite).sum())
+        time, bag, position = time[finite], bag[finite], position[finite]
+        velocity = velocity[finite] if velocity is not None else None
+        # a sample is kept when its time is after every earlier one (skipped ones are never later)
+        before = np.maximum.accumulate(np.concatenate([[self.last_time if self.last_time is not None else -2**62], time]))[:-1]
+        increasing = time > before
+        stats.skipped["stamp_not_increasing"] += int((~increasing).sum())
+        if not increasing.all():
+            time, bag, position = time[increasing], bag[increasing], position[increasing]
+            velocity = velocity[increasing] if velocity is not None else None
+        if time.shape[0] == 0:
+            return
+        self.last_time = int(time[-1])
+        self.time.append(time)
+        self.bag.append(bag)
+        self.position.append(position)
+        if velocity is not None:
+            self.velocity.append(velocity)
+        self.count += int(time.shape[0])
+
+    def take(self, size: int, source: JointStateBag, final: bool) -> Iterator[JointSamples]:
+        """Yield full chunks of ``size`` (and the rest when ``final``)."""
+        if self.count < size and not (final and self.count):
+            return
+        time, bag = np.concatenate(self.time), np.concatenate(self.bag)
+        position = np.concatenate(self.position)
+        velocity = np.concatenate(self.velocity) if self.velocity else None
+        start = 0
+        while self.count - start >= size or (final and start < self.count):
+            stop = min(start + size, self.count)
+            source.stats.samples += stop - start
+            yield JointSamples(time[start:stop], bag[start:stop], position[start:stop],
+                               None if velocity is None else velocity[start:stop])
+            start = stop
+        self.time, self.bag, self.position = [time[start:]], [bag[start:]], [position[start:]]
+        self.velocity = [velocity[start:]] if velocity is not None else []
+        self.count -= start
+
+
+# --- serialisation templates ---------------------------------------------------------------------
+
+_FLOAT_MARKER = 2.0**49 + 0.125  # marker k = _FLOAT_MARKER + k: exact, distinct 8-byte patterns
+_SEC_MARKER = 0x5EC0_C0DE
+_NANOSEC_MARKER = 0x0AC0_FFEE
+
+
+class MessageTemplate:
+    """A message type whose CDR bytes are fixed except for ``slots`` float64 values and an
+    optional header stamp; ``encode`` writes ``k`` samples into ``k`` copies of the template."""
+
+    def __init__(self, serialized: bytes, slots: int, stamped: bool) -> None:
+        self.template = np.frombuffer(serialized, dtype=np.uint8).copy()
+        self.slots = slots
+        self.float_offsets = [self._find(np.float64(_FLOAT_MARKER + k).tobytes()) for k in range(slots)]
+        self.stamp_offsets = (
+            (self._find(np.int32(_SEC_MARKER).tobytes()), self._find(np.uint32(_NANOSEC_MARKER).tobytes()))
+            if stamped else None
+        )
+
+    def _find(self, pattern: bytes) -> int:
+        data = self.template.tobytes()
+        offset = data.find(pattern)
+        if offset < 0 or data.find(pattern, offset + 1) >= 0:
+            raise AssertionError(f"marker {pattern.hex()} not found exactly once in the message template")
+        return offset
+
+    def encode(self, values: FloatArray, time_ns: IntArray | None) -> npt.NDArray[np.uint8]:
+        """``(k, size)`` bytes: row ``i`` is the message with ``values[i]`` (``(k, slots)``) and
+        header stamp ``time_ns[i]``."""
+        count = values.shape[0]
+        rows = np.tile(self.template, (count, 1))
+        floats = np.ascontiguousarray(values, dtype="<f8").view(np.uint8).reshape(count, self.slots, 8)
+        for k, offset in enumerate(self.float_offsets):
+            rows[:, offset:offset + 8] = floats[:, k]
+        if self.stamp_offsets is not None:
+            assert time_ns is not None
+            sec, nanosec = np.divmod(np.asarray(time_ns, dtype=np.int64), NS_PER_S)
+            sec_off, nsec_off = self.stamp_offsets
+            rows[:, sec_off:sec_off + 4] = sec.astype("<i4").view(np.uint8).reshape(count, 4)
+            rows[:, nsec_off:nsec_off + 4] = nanosec.astype("<u4").view(np.uint8).reshape(count, 4)
+        return rows
+
+
+def _markers(start: int, count: int) -> list[float]:
+    return [_FLOAT_MARKER + k for k in range(start, start + count)]
+
+
+def build_template(store: Any, topic: Topic, joint_names: Sequence[str]) -> MessageTemplate:
+    """The :class:`MessageTemplate` of one output topic (see :func:`topic_values` for slots)."""
+    types = store.types
+    vector = types["geometry_msgs/msg/Vector3"]
+    header = None
+    if topic.frame_id is not None:
+        header = types["std_msgs/msg/Header"](
+            stamp=types["builtin_interfaces/msg/Time"](sec=_SEC_MARKER, nanosec=_NANOSEC_MARKER),
+            frame_id=topic.frame_id,
+        )
+    m = _markers(0, 6)
+    linear, angular = vector(*m[:3]), vector(*m[3:])
+    n = len(joint_names)
+    if topic.type in (contract.TWIST_TYPE, contract.ACCEL_TYPE):
+        message, slots = types[topic.type](linear=linear, angular=angular), 6
+    elif topic.type == contract.TWIST_STAMPED_TYPE:
+        message, slots = types[topic.type](header=header, twist=types[contract.TWIST_TYPE](linear=linear, angular=angular)), 6
+    elif topic.type == contract.ACCEL_STAMPED_TYPE:
+        message, slots = types[topic.type](header=header, accel=types[contract.ACCEL_TYPE](linear=linear, angular=angular)), 6
+    elif topic.type == contract.WRENCH_STAMPED_TYPE:
+        wrench = types["geometry_msgs/msg/Wrench"](force=linear, torque=angular)
+        message, slots = types[topic.type](header=header, wrench=wrench), 6
+    elif topic.type == contract.JOINT_STATE_TYPE:
+        arrays = [np.array(_markers(k * n, n), dtype=np.float64) for k in range(3)]
+        message = types[topic.type](header=header, name=list(joint_names), position=arrays[0], velocity=arrays[1], effort=arrays[2])
+        slots = 3 * n
+    else:
+        raise ValueError(f"no template for topic {topic.name!r} ({topic.type})")
+    serialized = bytes(store.serialize_cdr(message, topic.type))
+    return MessageTemplate(serialized, slots, header is not None)
+
+
+def topic_values(
+    topic: Topic, outputs: Outputs, wrench_frame: WrenchFrame, joint_names: Sequence[str], q: FloatArray, qd: FloatArray,
+) -> FloatArray:
+    """The template slots of ``topic`` for every sample, ``(N, slots)``: ``(linear, angular)``
+    for gripper topics (:data:`GRIPPER_FIELDS`), ``(force, torque)`` for ``reactions/<joint>``,
+    ``(q, qd, effort)`` for ``joint_efforts`` -- the node's mapping."""
+    g = outputs.gripper
+    if topic.name in GRIPPER_FIELDS:
+        linear, angular = GRIPPER_FIELDS[topic.name]
+        return np.concatenate([getattr(g, linear), getattr(g, angular)], axis=1)
+    if topic.name.startswith(contract.REACTIONS_PREFIX):
+        joint = list(joint_names).index(topic.name[len(contract.REACTIONS_PREFIX):])
+        force, moment = wrench_arrays(outputs, wrench_frame)
+        return np.concatenate([force[:, joint], moment[:, joint]], axis=1)
+    if topic.type == contract.JOINT_STATE_TYPE:
+        return np.concatenate([q, qd, outputs.reactions.effort], axis=1)
+    raise ValueError(f"no values for topic {topic.name!r} ({topic.type})")
+
+
+# --- writing -------------------------------------------------------------------------------------
+
+
+def qos_profile(
+    reliable: bool = True, transient_local: bool = False, depth: int = PUBLISHER_DEPTH,
+    deadline_ns: int = INFINITE_NS, lifespan_ns: int = INFINITE_NS, lease_ns: int = INFINITE_NS,
+    liveliness_manual: bool = False, history: str = "keep_last",
+) -> Any:
+    """A rosbags ``Qos`` as rosbag2 records a publisher's offered profile. ``history`` is a
+    QosHistory name (lower case); discovery reports ``unknown`` history and depth 0."""
+    interfaces = require("rosbags.interfaces")
+
+    def duration(ns: int) -> Any:
+        sec, nsec = divmod(int(ns), NS_PER_S)
+        return interfaces.QosTime(sec, nsec)
+
+    return interfaces.Qos(
+        interfaces.QosHistory[history.upper()],
+        int(depth),
+        interfaces.QosReliability.RELIABLE if reliable else interfaces.QosReliability.BEST_EFFORT,
+        interfaces.QosDurability.TRANSIENT_LOCAL if transient_local else interfaces.QosDurability.VOLATILE,
+        duration(deadline_ns),
+        duration(lifespan_ns),
+        interfaces.QosLiveliness.MANUAL_BY_TOPIC if liveliness_manual else interfaces.QosLiveliness.AUTOMATIC,
+        duration(lease_ns),
+        False,
+    )
+
+
+class RawBagWriter:
+    """A version-9 MCAP rosbag2 of serialised messages (use as a context manager; on an exception
+    the bag is aborted). Connections may be added at any time while open."""
+
+    def __init__(self, path: Path | str) -> None:
+        rosbag2 = require("rosbags.rosbag2")
+        self.path = Path(path)
+        self.store = typestore()
+        self._writer = rosbag2.Writer(self.path, version=BAG_VERSION, storage_plugin=rosbag2.StoragePlugin.MCAP)
+        self._connections: dict[str, Any] = {}
+        self._open = False
+
+    def __enter__(self) -> RawBagWriter:
+        self.open()
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+    def open(self) -> None:
+        try:
+            self._writer.open()
+        except Exception as error:
+            raise BagError(f"cannot create bag {str(self.path)!r}: {_describe(error)}") from None
+        self._open = True
+
+    def add_topic(self, name: str, msgtype: str, qos: Sequence[Any] = ()) -> Any:
+        """Register ``name`` (absolute) with ``msgtype`` from the Jazzy typestore; returns the
+        connection (registering the same name twice returns the first)."""
+        if name not in self._connections:
+            self._connections[name] = self._writer.add_connection(
+                name, msgtype, typestore=self.store, offered_qos_profiles=list(qos)
+            )
+        return self._connections[name]
+
+    def write(self, connection: Any, timestamp_ns: int, data: bytes | memoryview) -> None:
+        self._writer.write(connection, int(timestamp_ns), data)
+
+    def write_batch(self, connections: Sequence[Any], rows: Sequence[npt.NDArray[np.uint8]], timestamps: IntArray) -> None:
+        """Write ``k`` samples of fixed-size messages: sample ``i`` is ``rows[c][i]`` on
+        ``connections[c]`` for every ``c`` in order, all at ``timestamps[i]``.
+
+        Same bytes as calling :meth:`write` for each message (a test compares the files); with
+        rosbags' MCAP storage the records are built by numpy and appended to the open chunk."""
+        storage = getattr(self._writer, "storage", None)
+        if not _fast_mcap(storage) or self._writer.compression_mode.name != "NONE":
+            for i, timestamp in enumerate(timestamps.tolist()):
+                for connection, data in zip(connections, rows):
+                    self.write(connection, timestamp, data[i].tobytes())
+            return
+        _append_mcap_records(self._writer, storage, connections, rows, timestamps)
+
+    def close(self) -> None:
+        if self._open:
+            self._open = False
+            self._writer.close()
+
+    def abort(self) -> None:
+        if self._open:
+            self._open = False
+            self._writer.abort()
+
+
+#: rosbags' MCAP writer closes a chunk after the message that takes it past this many bytes.
+_MCAP_CHUNK_BYTES = 2**20
+_MCAP_MESSAGE_OP = 0x05
+_MCAP_MESSAGE_HEADER = 1 + 8 + 2 + 4 + 8 + 8  # op, record length, channel, sequence, log and publish time
+
+
+#: rosbags releases whose McapWriter internals the fast path was checked against (byte-identical
+#: files, test_batch_mcap_writer_writes_the_same_file_as_rosbags_write); others use the public API.
+VERIFIED_ROSBAGS = ("0.11.",)
+
+
+def _fast_mcap(storage: Any) -> bool:
+    """Whether ``storage`` is rosbags' McapWriter with the internals the fast path writes to."""
+    if storage is None or type(storage).__name__ != "McapWriter":
+        return False
+    from importlib.metadata import version
+
+    if not version("rosbags").startswith(VERIFIED_ROSBAGS):
+        return False
+    chunk = getattr(storage, "chunk", None)
+    return all(hasattr(chunk, a) for a in ("bio", "msgs", "message_start_time", "message_end_time")) and all(
+        hasattr(storage, a) for a in ("close_chunk", "channel_stats", "message_start_time", "message_end_time", "compression")
+    )
+
+
+def _append_mcap_records(writer: Any, storage: Any, connections: Sequence[Any], rows: Sequence[npt.NDArray[np.uint8]], timestamps: IntArray) -> None:
+    """MCAP Message records ``op | u64 length | u16 channel | u32 sequence 0 | u64 log_time |
+    u64 publish_time | data`` for every message, in the order of rosbags' ``write``, split into
+    chunks exactly where rosbags would close them."""
+    count = int(timestamps.shape[0])
+    if count == 0:
+        return
+    topics = len(connections)
+    sizes = np.array([_MCAP_MESSAGE_HEADER + r.shape[1] for r in rows], dtype=np.int64)
+    stamp_bytes = timestamps.astype("<u8").view(np.uint8).reshape(count, 8)
+    parts = []
+    for connection, data in zip(connections, rows):
+        header = np.zeros((count, _MCAP_MESSAGE_HEADER), dtype=np.uint8)
+        header[:, 0] = _MCAP_MESSAGE_OP
+        header[:, 1:9] = np.frombuffer(int(_MCAP_MESSAGE_HEADER - 9 + data.shape[1]).to_bytes(8, "little"), dtype=np.uint8)
+        header[:, 9:11] = np.frombuffer(int(connection.id).to_bytes(2, "little"), dtype=np.uint8)
+        header[:, 15:23] = stamp_bytes
+        header[:, 23:31] = stamp_bytes
+        parts += [header, data]
+    flat = np.concatenate(parts, axis=1).reshape(-1)  # sample-major, topic order within a sample
+    record_sizes = np.tile(sizes, count)
+    record_ends = np.cumsum(record_sizes)
+    record_starts = record_ends - record_sizes
+    record_stamps = np.repeat(timestamps, topics)
+    done = 0
+    total = count * topics
+    if not getattr(storage, "_batch_close_chunk", False):
+        storage.close_chunk = _batch_close_chunk.__get__(storage)
+        storage._batch_close_chunk = True
+    while done < total:
+        chunk = storage.chunk
+        base = chunk.bio.tell() - int(record_starts[done])
+        # the first record whose end passes the limit closes the chunk (rosbags: tell() > limit)
+        over = np.flatnonzero(base + record_ends[done:] > _MCAP_CHUNK_BYTES)
+        stop = done + int(over[0]) + 1 if over.size else total
+        start_byte, stop_byte = int(record_starts[done]), int(record_ends[stop - 1])
+        chunk.bio.write(flat[start_byte:stop_byte].tobytes())
+        stamps = record_stamps[done:stop]
+        offsets = (base + record_starts[done:stop]).tolist()
+        stamp_list = stamps.tolist()
+        for first in range(min(topics, stop - done)):  # channels in order of first appearance
+            connection = connections[(done + first) % topics]
+            picked = slice(first, None, topics)
+            chunk.msgs[connection.id].extend(zip(stamp_list[picked], offsets[picked]))
+            sent = len(stamp_list[picked])
+            storage.channel_stats[connection.id] += sent
+            writer.counts[connection.id] += sent
+        low, high = int(stamps.min()), int(stamps.max())
+        chunk.message_start_time = min(low, chunk.message_start_time)
+        chunk.message_end_time = max(high, chunk.message_end_time)
+        storage.message_start_time = min(low, storage.message_start_time)
+        storage.message_end_time = max(high, storage.message_end_time)
+        writer.min_timestamp = min(low, writer.min_timestamp)
+        writer.max_timestamp = max(high, writer.max_timestamp)
+        done = stop
+        if chunk.bio.tell() > _MCAP_CHUNK_BYTES:
+            storage.close_chunk()
+
+
+class OutputBagWriter:
+    """The node's output topics (``output_topics(robot, wrench_frame)``, under ``namespace``),
+    optionally with the input JointState topic, in an MCAP rosbag2."""
+
+    def __init__(
+        self, path: Path | str, robot: Robot, wrench_frame: WrenchFrame = WrenchFrame.LINK,
+        namespace: str = "/",
+    ) -> None:
+        self.robot = robot
+        self.wrench_frame = wrench_frame
+        self.bag = RawBagWriter(path)
+        self.topics = contract.output_topics(robot, wrench_frame)
+        self.joint_names = robot.joint_names
+        self.namespace = namespace
+        self._templates = [build_template(self.bag.store, t, self.joint_names) for t in self.topics]
+        self._connections: list[Any] = []
+
+    def __enter__(self) -> OutputBagWriter:
+        self.bag.open()
+        qos = [qos_profile()]
+        self._connections = [
+            self.bag.add_topic(absolute_topic(t.name, self.namespace), t.type, qos) for t in self.topics
+        ]
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        self.bag.__exit__(exc_type, exc, tb)
+
+    def write(self, outputs: Outputs, q: FloatArray, qd: FloatArray, time_ns: IntArray, bag_ns: IntArray) -> None:
+        """Write ``N`` samples: for each sample every topic in publication order, header stamps
+        ``time_ns`` and bag timestamps ``bag_ns``."""
+        encoded = [
+            template.encode(topic_values(topic, outputs, self.wrench_frame, self.joint_names, q, qd), time_ns)
+            for topic, template in zip(self.topics, self._templates)
+        ]
+        self.bag.write_batch(self._connections, encoded, np.asarray(bag_ns, dtype=np.int64))
+
+
+def _batch_close_chunk(self: Any) -> None:
+    """rosbags' ``McapWriter.close_chunk`` with the message index records built by numpy: a Chunk
+    record, then per channel ``op 0x07 | u64 length | u16 channel | u32 bytes | (u64 log_time,
+    u64 offset)*``, then the ChunkIndex kept for the summary. Same bytes as rosbags writes."""
+    from rosbags.rosbag2.storage_mcap import PendingChunk, write_record, write_string, write_uint32, write_uint64
+
+    from io import BytesIO
+    from collections import defaultdict
+
+    chunk = self.chunk
+    rec = BytesIO()
+    write_uint64(rec, chunk.message_start_time)
+    write_uint64(rec, chunk.message_end_time)
+    write_uint64(rec, chunk.bio.tell())
+    write_uint32(rec, 0)
+    compressed = self.compressor(chunk.bio.getvalue())
+    write_string(rec, self.compression)
+    write_uint64(rec, len(compressed))
+    rec.write(compressed)
+    chunk_start = self.bio.tell()
+    write_record(self.bio, 0x06, rec)
+    chunk_end = self.bio.tell()
+    offsets: list[tuple[int, int]] = []
+    for cid, msgs in chunk.msgs.items():
+        offsets.append((cid, self.bio.tell()))
+        entries = np.array(msgs, dtype="<u8").tobytes()
+        body = int(cid).to_bytes(2, "little") + len(entries).to_bytes(4, "little") + entries
+        self.bio.write(b"\x07" + len(body).to_bytes(8, "little") + body)
+    rec = BytesIO()
+    write_uint64(rec, chunk.message_start_time)
+    write_uint64(rec, chunk.message_end_time)
+    write_uint64(rec, chunk_start)
+    write_uint64(rec, chunk_end - chunk_start)
+    write_uint32(rec, len(offsets) * 10)
+    for cid, offset in offsets:
+        rec.write(int(cid).to_bytes(2, "little"))
+        write_uint64(rec, offset)
+    write_uint64(rec, self.bio.tell() - chunk_end)
+    write_string(rec, self.compression)
+    write_uint64(rec, len(compressed))
+    write_uint64(rec, chunk.bio.tell())
+    self.chunks.append(rec)
+    self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))

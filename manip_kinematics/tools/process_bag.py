@@ -1,0 +1,410 @@
+"""``process_bag``: a recorded JointState rosbag2 to the node's outputs, a CSV, a peak-load report
+and plots, offline.
+
+    process_bag INPUT_BAG_DIR -o OUT_DIR [--topic /joint_states] [--description NAME_OR_PATH]
+                [--wrench-frame link|base] [--differentiator savgol|central] [--window N]
+                [--order P] [--chunk N] [--no-plots] [--no-csv] [--quiet] [--force]
+    process_bag --report-only OUTPUTS_BAG_DIR -o OUT_DIR [--description ...] [--namespace /]
+
+The whole series is known, so the derivatives are *non-causal*
+(:func:`manip_kinematics.estimation.smooth_derivatives`): ``savgol`` fits a polynomial of order
+``P`` to the ``N`` samples centred on each sample (exact for polynomials of order <= P);
+``central`` is second-order central differences. Where the messages carry velocities, ``qd`` is
+the measured velocity and ``qdd = d qd / dt``; otherwise ``qd = dq/dt`` and ``qdd = d2q/dt2``.
+The time of a sample is its header stamp (the bag time when the stamp is 0), as in the live node.
+
+The bag is read in chunks of ``--chunk`` samples; each chunk is differentiated together with
+``halo`` neighbouring samples on each side (``window`` for savgol, 4 for central), more than the
+estimator's reach, so the result does not depend on the chunk size. Output (in OUT_DIR, written
+into a temporary directory next to it and renamed at the end; removed on failure):
+
+- ``outputs_bag/``: MCAP rosbag2 of every output topic (``output_topics``), input stamps as header
+  stamps and the input bag times as bag timestamps;
+- ``loads.csv``, ``summary.md``, ``summary.json``, ``gripper.png``, ``joint_<name>.png``.
+
+``--report-only`` reads a bag of the node's *outputs* (e.g. made by ``record_outputs``) and writes
+the report, CSV and plots from the recorded values (:func:`report_from_outputs_bag`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from manip_kinematics import outputs as contract
+from manip_kinematics.description import Robot, load_description
+from manip_kinematics.estimation import OFFLINE_METHODS, smooth_derivatives
+from manip_kinematics.outputs import WrenchFrame, compute_outputs
+from manip_kinematics.tools import Progress, ToolError, run_tool, staged_directory
+from manip_kinematics.tools.bagio import (
+    NS_PER_S, BagError, JointSamples, JointStateBag, OutputBagWriter, absolute_topic, find_connections,
+    open_reader, stamp_ns,
+)
+from manip_kinematics.tools.report import (
+    CSV_NAME, CsvColumns, LoadReport, Summary, load_series, series_of_vectors, write_plots, write_summary,
+)
+
+FloatArray = npt.NDArray[np.float64]
+
+DEFAULT_TOPIC = "/joint_states"
+DEFAULT_DESCRIPTION = "angular_3dof"
+DEFAULT_METHOD = "savgol"
+DEFAULT_WINDOW = 15
+DEFAULT_ORDER = 3
+DEFAULT_CHUNK = 20_000
+#: Halo of a central-difference chunk: d2x/dt2 at the ends uses 4 samples (edge_order=2, twice).
+CENTRAL_HALO = 4
+OUTPUT_BAG = "outputs_bag"
+#: Most output stamps waiting for their last topic in --report-only (dropped messages).
+PENDING_LIMIT = 10_000
+
+
+@dataclass(frozen=True)
+class Differentiator:
+    """Which non-causal derivative estimator, with its window and polynomial order."""
+
+    method: str = DEFAULT_METHOD
+    window: int = DEFAULT_WINDOW
+    order: int = DEFAULT_ORDER
+
+    def problems(self) -> list[str]:
+        found = []
+        if self.method not in OFFLINE_METHODS:
+            found.append(f"--differentiator must be one of {', '.join(OFFLINE_METHODS)}, got {self.method!r}")
+        elif self.method == "savgol":
+            if self.order < 2:
+                found.append(f"--order must be >= 2 for savgol, got {self.order}")
+            if self.window % 2 == 0 or self.window <= self.order:
+                found.append(f"--window must be odd and > --order = {self.order}, got {self.window}")
+        return found
+
+    @property
+    def halo(self) -> int:
+        """Neighbours each side a chunk needs (>= the reach of the estimator, window - 1 at the ends)."""
+        return self.window if self.method == "savgol" else CENTRAL_HALO
+
+    def derivatives(self, t: FloatArray, position: FloatArray, velocity: FloatArray | None) -> tuple[FloatArray, FloatArray]:
+        """``(qd, qdd)``: measured ``qd`` and ``d qd/dt``, or ``dq/dt`` and ``d2q/dt2``."""
+        try:
+            if velocity is not None:
+                return velocity, smooth_derivatives(t, velocity, self.method, self.window, self.order)[0]
+            return smooth_derivatives(t, position, self.method, self.window, self.order)
+        except ValueError as error:
+            raise ToolError(f"differentiator {self.method!r}: {error}") from None
+
+
+@dataclass(frozen=True)
+class Processed:
+    """One chunk, differentiated: times ``t`` (s from the first sample) and joint state."""
+
+    samples: JointSamples
+    t: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
+
+
+def differentiate_chunks(chunks: Iterator[JointSamples], differentiator: Differentiator, first_ns: list[int]) -> Iterator[Processed]:
+    """Differentiate a chunked series so that each sample's result equals that of the whole series.
+
+    Each sample is emitted once ``halo`` later samples are buffered; the computation runs over the
+    buffer, which also keeps up to ``halo`` already-emitted samples in front. ``first_ns[0]`` is
+    set to the first time (the origin of ``t``)."""
+    halo = differentiator.halo
+    buffer: JointSamples | None = None
+    context = 0  # leading samples of the buffer already emitted
+
+    def compute(buf: JointSamples, start: int, stop: int) -> Processed:
+        t = (buf.time_ns - first_ns[0]).astype(np.float64) / NS_PER_S
+        qd, qdd = differentiator.derivatives(t, buf.position, buf.velocity)
+        part = _slice(buf, start, stop)
+        return Processed(part, t[start:stop], np.array(qd[start:stop]), np.array(qdd[start:stop]))
+
+    for chunk in chunks:
+        if not first_ns:
+            first_ns.append(int(chunk.time_ns[0]))
+        buffer = chunk if buffer is None else _concat(buffer, chunk)
+        ready = len(buffer) - context - halo
+        if ready <= 0:
+            continue
+        yield compute(buffer, context, context + ready)
+        keep_from = max(0, context + ready - halo)
+        buffer = _slice(buffer, keep_from, len(buffer))
+        context = context + ready - keep_from
+    if buffer is not None and len(buffer) > context:
+        yield compute(buffer, context, len(buffer))
+
+
+def _slice(s: JointSamples, start: int, stop: int) -> JointSamples:
+    return JointSamples(s.time_ns[start:stop], s.bag_ns[start:stop], s.position[start:stop],
+                        None if s.velocity is None else s.velocity[start:stop])
+
+
+def _concat(a: JointSamples, b: JointSamples) -> JointSamples:
+    velocity = None if a.velocity is None or b.velocity is None else np.concatenate([a.velocity, b.velocity])
+    return JointSamples(np.concatenate([a.time_ns, b.time_ns]), np.concatenate([a.bag_ns, b.bag_ns]),
+                        np.concatenate([a.position, b.position]), velocity)
+
+
+def process_bag(
+    bag: Path | str,
+    out_dir: Path | str,
+    *,
+    topic: str = DEFAULT_TOPIC,
+    description: str = DEFAULT_DESCRIPTION,
+    wrench_frame: WrenchFrame = WrenchFrame.LINK,
+    differentiator: Differentiator = Differentiator(),
+    chunk: int = DEFAULT_CHUNK,
+    plots: bool = True,
+    csv: bool = True,
+    progress: bool = True,
+    force: bool = False,
+) -> Summary:
+    """Process a JointState bag into ``out_dir`` (module doc); returns the summary."""
+    problems = differentiator.problems() + ([f"--chunk must be >= 1, got {chunk}"] if chunk < 1 else [])
+    if problems:
+        raise ToolError("; ".join(problems))
+    robot = load_description(description)
+    bag, out_dir = Path(bag), Path(out_dir)
+    with JointStateBag(bag, topic, robot.joint_names, description) as source, staged_directory(out_dir, force) as stage:
+        bar = Progress("process_bag", source.message_count, progress)
+        first_ns: list[int] = []
+        csv_file = (stage / CSV_NAME).open("w", encoding="utf-8", newline="") if csv else None
+        try:
+            report = LoadReport(robot, source.message_count, wrench_frame, csv_file)
+            with OutputBagWriter(stage / OUTPUT_BAG, robot, wrench_frame) as writer:
+                for part in differentiate_chunks(source.chunks(chunk), differentiator, first_ns):
+                    s = part.samples
+                    outputs = compute_outputs(robot, s.position, part.qd, part.qdd)
+                    series = load_series(outputs, part.t, s.time_ns)
+                    if not np.isfinite(series.columns()).all():
+                        raise ToolError(f"non-finite outputs near t = {part.t[0]:.6f} s (absurd input values?); nothing written")
+                    writer.write(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
+                    report.add(series, CsvColumns.of(outputs, wrench_frame, s.position, part.qd, part.qdd) if csv else None)
+                    bar.advance(len(s))
+        finally:
+            if csv_file is not None:
+                csv_file.close()
+            bar.close()
+        if report.samples == 0:
+            raise BagError(f"topic {source.topic} in bag {str(bag)!r} has no usable JointState samples")
+        stats = source.stats
+        settings = {
+            "topic": source.topic, "description": description, "differentiator": differentiator.method,
+            "window": differentiator.window if differentiator.method == "savgol" else "-",
+            "order": differentiator.order if differentiator.method == "savgol" else "-",
+            "velocity source": stats.velocity_source,
+        }
+        notes = {"messages read": stats.messages, "skipped": dict(stats.skipped), "zero stamps (bag time used)": stats.zero_stamps}
+        summary = report.summary("process_bag", str(bag), settings, notes)
+        write_summary(summary, stage)
+        if plots:
+            write_plots(report, summary, stage)
+    return summary
+
+
+# --- report from a recording of the outputs -----------------------------------------------------
+
+
+def report_from_outputs_bag(
+    bag_dir: Path | str,
+    out_dir: Path | str,
+    *,
+    description: str = DEFAULT_DESCRIPTION,
+    wrench_frame: WrenchFrame = WrenchFrame.LINK,
+    namespace: str = "/",
+    plots: bool = True,
+    csv: bool = True,
+    progress: bool = True,
+    force: bool = False,
+) -> Summary:
+    """Report, CSV and plots from a bag of the node's output topics (``record_outputs``).
+
+    Samples are joined by header stamp over ``gripper/twist_stamped`` (v_M, omega),
+    ``gripper/accel_stamped`` (a_M, epsilon), every ``reactions/<joint>`` and ``joint_efforts``
+    (q, qd, effort); a stamp missing on some topic (a dropped message) is left out and counted.
+    ``wrench_frame`` only labels the CSV's force/moment axes (magnitudes do not depend on it).
+    """
+    robot = load_description(description)
+    bag_dir, out_dir = Path(bag_dir), Path(out_dir)
+    names = {
+        "twist": absolute_topic(contract.TWIST_STAMPED_TOPIC, namespace),
+        "accel": absolute_topic(contract.ACCEL_STAMPED_TOPIC, namespace),
+        "efforts": absolute_topic(contract.EFFORTS_TOPIC, namespace),
+    }
+    types = {"twist": contract.TWIST_STAMPED_TYPE, "accel": contract.ACCEL_STAMPED_TYPE, "efforts": contract.JOINT_STATE_TYPE}
+    for j in robot.joint_names:
+        names[j] = absolute_topic(contract.REACTIONS_PREFIX + j, namespace)
+        types[j] = contract.WRENCH_STAMPED_TYPE
+    reader = open_reader(bag_dir)
+    try:
+        by_key = {key: find_connections(reader, names[key], types[key], bag_dir) for key in names}
+        key_of = {c.id: key for key, conns in by_key.items() for c in conns}
+        connections = [c for conns in by_key.values() for c in conns]
+        expected = int(sum(c.msgcount for c in by_key["efforts"]))
+        with staged_directory(out_dir, force) as stage:
+            csv_file = (stage / CSV_NAME).open("w", encoding="utf-8", newline="") if csv else None
+            bar = Progress("report", expected, progress)
+            try:
+                report = LoadReport(robot, expected, wrench_frame, csv_file, csv_qdd=False)
+                incomplete = _stream_records(reader, connections, key_of, robot, report, bar, csv)
+            finally:
+                if csv_file is not None:
+                    csv_file.close()
+                bar.close()
+            if report.samples == 0:
+                raise BagError(f"bag {str(bag_dir)!r} has no complete output sample (every topic at one stamp)")
+            summary = report.summary(
+                "process_bag --report-only", str(bag_dir),
+                {"namespace": namespace, "description": description, "source": "recorded outputs"},
+                {"incomplete stamps (left out)": incomplete},
+            )
+            write_summary(summary, stage)
+            if plots:
+                write_plots(report, summary, stage)
+    finally:
+        reader.close()
+    return summary
+
+
+def _stream_records(reader: Any, connections: list[Any], key_of: dict[int, str], robot: Robot,
+                    report: LoadReport, bar: Progress, csv: bool) -> int:
+    """Join messages by stamp and feed complete samples to ``report`` in chunks; returns the
+    number of stamps left out because a topic was missing."""
+    keys = set(key_of.values())
+    pending: dict[int, dict[str, Any]] = {}
+    complete: list[tuple[int, dict[str, Any]]] = []
+    first_ns: list[int] = []
+    incomplete = 0
+    last_emitted = -1
+
+    def flush() -> None:
+        if not complete:
+            return
+        complete.sort(key=lambda item: item[0])
+        _feed(complete, robot, report, first_ns, csv)
+        bar.advance(len(complete))
+        complete.clear()
+
+    try:
+        for connection, _, raw in reader.messages(connections=connections):
+            message = reader.deserialize(raw, connection.msgtype)
+            stamp = stamp_ns(message.header.stamp.sec, message.header.stamp.nanosec)
+            if stamp <= last_emitted:
+                continue
+            record = pending.setdefault(stamp, {})
+            record[key_of[connection.id]] = message
+            if len(record) == len(keys):
+                complete.append((stamp, pending.pop(stamp)))
+                if len(complete) >= DEFAULT_CHUNK:
+                    last_emitted = max(s for s, _ in complete)
+                    flush()
+            if len(pending) > PENDING_LIMIT:
+                del pending[next(iter(pending))]  # the stamp waiting longest (dicts keep insertion order)
+                incomplete += 1
+    except ToolError:
+        raise
+    except Exception as error:
+        raise BagError(f"cannot read bag (corrupt file?): {str(error).splitlines()[0] if str(error) else type(error).__name__}") from None
+    flush()
+    return incomplete + len(pending)
+
+
+def _feed(records: list[tuple[int, dict[str, Any]]], robot: Robot, report: LoadReport, first_ns: list[int], csv: bool) -> None:
+    def vec(v: Any) -> list[float]:
+        return [v.x, v.y, v.z]
+
+    time_ns = np.array([s for s, _ in records], dtype=np.int64)
+    if not first_ns:
+        first_ns.append(int(time_ns[0]))
+    t = (time_ns - first_ns[0]).astype(np.float64) / NS_PER_S
+    velocity = np.array([vec(r["twist"].twist.linear) for _, r in records])
+    omega = np.array([vec(r["twist"].twist.angular) for _, r in records])
+    acceleration = np.array([vec(r["accel"].accel.linear) for _, r in records])
+    epsilon = np.array([vec(r["accel"].accel.angular) for _, r in records])
+    force = np.array([[vec(r[j].wrench.force) for j in robot.joint_names] for _, r in records])
+    moment = np.array([[vec(r[j].wrench.torque) for j in robot.joint_names] for _, r in records])
+    columns = [_ordered(r["efforts"], robot.joint_names) for _, r in records]
+    q = np.array([c[0] for c in columns])
+    qd = np.array([c[1] for c in columns])
+    effort = np.array([c[2] for c in columns])
+    series = series_of_vectors(t, time_ns, velocity, acceleration, force, moment, effort)
+    data = CsvColumns(q, qd, None, velocity, omega, acceleration, epsilon, force, moment) if csv else None
+    report.add(series, data)
+
+
+def _ordered(message: Any, joints: Sequence[str]) -> tuple[list[float], list[float], list[float]]:
+    names = list(message.name)
+    missing = [j for j in joints if j not in names]
+    if missing:
+        raise BagError(f"joint_efforts names {names}, missing {missing} of the description")
+    index = [names.index(j) for j in joints]
+
+    def pick(values: Any) -> list[float]:
+        values = list(values)
+        return [float(values[i]) for i in index] if len(values) == len(names) else [0.0] * len(joints)
+
+    return pick(message.position), pick(message.velocity), pick(message.effort)
+
+
+# --- command line -------------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="process_bag",
+        description="Compute the node's outputs, a peak-load report, a CSV and plots from a rosbag2 "
+                    "of sensor_msgs/JointState (sqlite3 or mcap), offline.",
+    )
+    parser.add_argument("bag", type=Path, help="input rosbag2 directory")
+    parser.add_argument("-o", "--output", type=Path, required=True, help="output directory (must not exist, or be empty)")
+    parser.add_argument("--topic", default=DEFAULT_TOPIC, help=f"JointState topic (default {DEFAULT_TOPIC})")
+    parser.add_argument("--description", default=DEFAULT_DESCRIPTION, help="bundled description name or YAML path")
+    parser.add_argument("--wrench-frame", choices=[f.value for f in WrenchFrame], default="link",
+                        help="axes of the reaction wrenches (as the node's wrench_frame parameter)")
+    parser.add_argument("--differentiator", choices=OFFLINE_METHODS, default=DEFAULT_METHOD,
+                        help="non-causal derivative estimator (default savgol)")
+    parser.add_argument("--window", type=int, default=DEFAULT_WINDOW, help="savgol window, odd (default 15)")
+    parser.add_argument("--order", type=int, default=DEFAULT_ORDER, help="savgol polynomial order (default 3)")
+    parser.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="samples per processing chunk")
+    parser.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    parser.add_argument("--no-csv", action="store_true", help="do not write the CSV")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--force", action="store_true", help="replace an existing output directory")
+    parser.add_argument("--report-only", action="store_true",
+                        help="the bag holds the node's outputs (record_outputs): only report, CSV and plots")
+    parser.add_argument("--namespace", default="/", help="namespace of the output topics for --report-only")
+    return parser
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    args = build_parser().parse_args(argv)
+    frame = WrenchFrame(args.wrench_frame)
+    if args.report_only:
+        summary = report_from_outputs_bag(
+            args.bag, args.output, description=args.description, wrench_frame=frame, namespace=args.namespace,
+            plots=not args.no_plots, csv=not args.no_csv, progress=not args.quiet, force=args.force,
+        )
+    else:
+        summary = process_bag(
+            args.bag, args.output, topic=args.topic, description=args.description, wrench_frame=frame,
+            differentiator=Differentiator(args.differentiator, args.window, args.order), chunk=args.chunk,
+            plots=not args.no_plots, csv=not args.no_csv, progress=not args.quiet, force=args.force,
+        )
+    if not args.quiet:
+        print(f"process_bag: {summary.samples} samples -> {args.output}", file=sys.stderr)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run_tool("process_bag", _main, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,268 @@
+"""``record_outputs``: record the node's topics into a rosbag2 where there is no ``ros2 bag``
+(pip-installed ROS), then optionally render the report and plots from the recording.
+
+    record_outputs -o BAG_DIR [--duration 5] [--description NAME_OR_PATH] [--wrench-frame link]
+                   [--namespace /] [--report REPORT_DIR] [--no-input]
+
+Topics: every topic of :func:`manip_kinematics.outputs.output_topics` plus the input
+``joint_states`` (so ``process_bag`` can run on the same bag), resolved under ``--namespace``.
+Each topic is subscribed *raw* (``raw=True``: the callback gets the CDR bytes DDS carried,
+written to the bag untouched) once a publisher of it is discovered, with a QoS that matches every
+publisher (reliable only if all publishers are, transient-local only if all are), as rosbag2
+does; the publishers' offered QoS profiles go into the bag's metadata. Bag timestamps are the
+receive times. The bag is an MCAP rosbag2 (version 9) written by ``rosbags`` with the ROS 2 Jazzy
+typestore's message definitions; it is written next to BAG_DIR and renamed when complete.
+
+On a full ROS install ``ros2 bag record`` does the same:
+``ros2 bag record -s mcap /joint_states /gripper/twist ...`` (``docs/offline.md``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from manip_kinematics import outputs as contract
+from manip_kinematics.description import load_description
+from manip_kinematics.outputs import WrenchFrame, output_topics
+from manip_kinematics.tools import ToolError, run_tool, staged_directory
+from manip_kinematics.tools.bagio import RawBagWriter, absolute_topic, qos_profile
+
+DEFAULT_DURATION_S = 5.0
+#: Queue depth of the recording subscriptions (deep, so a burst is not dropped).
+RECORD_DEPTH = 1000
+#: Seconds between looks for publishers of topics not yet subscribed.
+DISCOVERY_PERIOD_S = 0.1
+SPIN_STEP_S = 0.01
+
+
+@dataclass(frozen=True)
+class RecordedTopic:
+    name: str  # absolute
+    type: str  # ROS type name, e.g. geometry_msgs/msg/Twist
+
+
+def recorded_topics(description: str, wrench_frame: WrenchFrame, namespace: str = "/", with_input: bool = True) -> list[RecordedTopic]:
+    """The node's topics (input first when ``with_input``) as absolute names under ``namespace``."""
+    robot = load_description(description)
+    topics = [RecordedTopic(absolute_topic(contract.INPUT_TOPIC, namespace), contract.JOINT_STATE_TYPE)] if with_input else []
+    topics += [RecordedTopic(absolute_topic(t.name, namespace), t.type) for t in output_topics(robot, wrench_frame)]
+    return topics
+
+
+def message_class(type_name: str) -> type:
+    """The rclpy message class of ``pkg/msg/Name``."""
+    package, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)  # type: ignore[no-any-return]
+
+
+def _bag_qos(profile: Any) -> Any:
+    """A publisher's rclpy QoSProfile as the rosbags Qos rosbag2 stores in the metadata."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, ReliabilityPolicy
+
+    history = {HistoryPolicy.KEEP_LAST: "keep_last", HistoryPolicy.KEEP_ALL: "keep_all",
+               HistoryPolicy.SYSTEM_DEFAULT: "system_default"}.get(profile.history, "unknown")
+    return qos_profile(
+        history=history,
+        reliable=profile.reliability == ReliabilityPolicy.RELIABLE,
+        transient_local=profile.durability == DurabilityPolicy.TRANSIENT_LOCAL,
+        depth=int(profile.depth),
+        deadline_ns=profile.deadline.nanoseconds,
+        lifespan_ns=profile.lifespan.nanoseconds,
+        lease_ns=profile.liveliness_lease_duration.nanoseconds,
+        liveliness_manual=profile.liveliness == LivelinessPolicy.MANUAL_BY_TOPIC,
+    )
+
+
+def make_recorder(bag: RawBagWriter, topics: Sequence[RecordedTopic], context: Any = None, node_name: str = "record_outputs") -> Any:
+    """An rclpy node that records ``topics`` raw into ``bag`` (already open). Its ``counts``
+    maps topic to messages written; ``missing()`` lists topics without a subscription yet."""
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    class OutputRecorder(Node):  # type: ignore[misc]
+        def __init__(self) -> None:
+            super().__init__(node_name, context=context, start_parameter_services=False)
+            self.bag = bag
+            self.wanted = list(topics)
+            self.counts: dict[str, int] = {t.name: 0 for t in topics}
+            self.type_mismatch: dict[str, str] = {}
+            self._recording: dict[str, Any] = {}
+            self.create_timer(DISCOVERY_PERIOD_S, self.discover)
+            self.discover()
+
+        def missing(self) -> list[str]:
+            return [t.name for t in self.wanted if t.name not in self._recording]
+
+        def discover(self) -> None:
+            for topic in self.wanted:
+                if topic.name in self._recording:
+                    continue
+                publishers = self.get_publishers_info_by_topic(topic.name)
+                if not publishers:
+                    continue
+                types = {p.topic_type for p in publishers}
+                if types != {topic.type}:
+                    self.type_mismatch[topic.name] = ", ".join(sorted(types))
+                    continue
+                profiles = [p.qos_profile for p in publishers]
+                reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+                latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+                qos = QoSProfile(
+                    depth=RECORD_DEPTH,
+                    reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+                )
+                connection = self.bag.add_topic(topic.name, topic.type, [_bag_qos(p) for p in profiles])
+                self._recording[topic.name] = self.create_subscription(
+                    message_class(topic.type), topic.name, self._writer(topic.name, connection), qos, raw=True
+                )
+
+        def _writer(self, name: str, connection: Any) -> Any:
+            clock = self.get_clock()
+
+            def write(raw: bytes) -> None:
+                self.bag.write(connection, clock.now().nanoseconds, raw)
+                self.counts[name] += 1
+
+            return write
+
+    return OutputRecorder()
+
+
+def record_outputs(
+    out_dir: Path | str,
+    *,
+    duration: float = DEFAULT_DURATION_S,
+    description: str = "angular_3dof",
+    wrench_frame: WrenchFrame = WrenchFrame.LINK,
+    namespace: str = "/",
+    with_input: bool = True,
+    force: bool = False,
+    args: Sequence[str] | None = None,
+) -> dict[str, int]:
+    """Record for ``duration`` s (until Ctrl-C when ``duration <= 0``); returns messages per topic.
+
+    An interrupted recording (Ctrl-C, external shutdown) is closed and kept: it is complete up to
+    that moment. Nothing recorded at all is an error (and no bag is left)."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    out_dir = Path(out_dir)
+    topics = recorded_topics(description, wrench_frame, namespace, with_input)
+    restore = _stop_on_sigterm()
+    context = rclpy.context.Context()
+    rclpy.init(args=list(args) if args is not None else None, context=context)
+    recorder = None
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        with staged_directory(out_dir, force) as stage:
+            with RawBagWriter(stage / out_dir.name) as bag:
+                recorder = make_recorder(bag, topics, context)
+                executor.add_node(recorder)
+                print(f"record_outputs: recording {len(topics)} topics for "
+                      f"{'ever (Ctrl-C to stop)' if duration <= 0 else f'{duration:g} s'} -> {out_dir}", file=sys.stderr)
+                deadline = time.monotonic() + duration
+                try:
+                    while context.ok() and (duration <= 0 or time.monotonic() < deadline):
+                        executor.spin_once(timeout_sec=SPIN_STEP_S)
+                except (KeyboardInterrupt, ExternalShutdownException):
+                    print("record_outputs: stopped, closing the bag", file=sys.stderr)
+                counts = dict(recorder.counts)
+                for name, types in recorder.type_mismatch.items():
+                    print(f"record_outputs: warning: {name} carries {types}, not the expected type; not recorded", file=sys.stderr)
+                silent = [name for name, count in counts.items() if count == 0]
+                if silent:
+                    print(f"record_outputs: warning: no message on {', '.join(silent)}", file=sys.stderr)
+                if not any(counts.values()):
+                    raise ToolError(
+                        f"nothing recorded in {duration:g} s on {len(topics)} topics under namespace {namespace!r} "
+                        f"(is the node running, with the same ROS_DOMAIN_ID = {os.environ.get('ROS_DOMAIN_ID', '0')}?)"
+                    )
+            _flatten(stage, out_dir.name)
+    finally:
+        if recorder is not None:
+            executor.remove_node(recorder)
+            recorder.destroy_node()
+        executor.shutdown()
+        context.try_shutdown()
+        restore()
+    return counts
+
+
+def _stop_on_sigterm() -> Any:
+    """Make SIGTERM stop a recording like Ctrl-C (a private Context installs no rclpy handler);
+    returns the function that restores the previous handler."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def stop(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    return lambda: signal.signal(signal.SIGTERM, previous)
+
+
+def _flatten(stage: Path, name: str) -> None:
+    """Move the bag's files from ``stage/name`` up into ``stage`` (which becomes the bag)."""
+    inner = stage / name
+    for item in inner.iterdir():
+        item.rename(stage / item.name)
+    inner.rmdir()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="record_outputs",
+        description="Record the kinematics node's topics (raw CDR) into an MCAP rosbag2 without the ros2 CLI.",
+    )
+    parser.add_argument("-o", "--output", type=Path, required=True, help="bag directory to create")
+    parser.add_argument("--duration", type=float, default=DEFAULT_DURATION_S, help="seconds to record (<= 0: until Ctrl-C)")
+    parser.add_argument("--description", default="angular_3dof", help="the node's description (topic names per joint)")
+    parser.add_argument("--wrench-frame", choices=[f.value for f in WrenchFrame], default="link",
+                        help="the node's wrench_frame (frame ids of reactions/<joint>)")
+    parser.add_argument("--namespace", default="/", help="namespace the node runs in")
+    parser.add_argument("--no-input", action="store_true", help="do not record joint_states")
+    parser.add_argument("--report", type=Path, default=None, help="then write report, CSV and plots into this directory")
+    parser.add_argument("--force", action="store_true", help="replace existing output directories")
+    return parser
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    args = build_parser().parse_args(argv[:split])  # ROS arguments (remapping, ...) go to rclpy
+    ros_args = ["record_outputs"] + argv[split:]
+    frame = WrenchFrame(args.wrench_frame)
+    counts = record_outputs(
+        args.output, duration=args.duration, description=args.description, wrench_frame=frame,
+        namespace=args.namespace, with_input=not args.no_input, force=args.force, args=ros_args,
+    )
+    print(f"record_outputs: {sum(counts.values())} messages -> {args.output}", file=sys.stderr)
+    if args.report is not None:
+        from manip_kinematics.tools.process_bag import report_from_outputs_bag
+
+        summary = report_from_outputs_bag(
+            args.output, args.report, description=args.description, wrench_frame=frame,
+            namespace=args.namespace, force=args.force,
+        )
+        print(f"record_outputs: report of {summary.samples} samples -> {args.report}", file=sys.stderr)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run_tool("record_outputs", _main, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,324 @@
+"""``trajectory_loads``: the loads of a *planned* motion, before the robot moves.
+
+    trajectory_loads TRAJ.yaml -o OUT_DIR [--description NAME_OR_PATH] [--dense-rate 1000]
+                     [--wrench-frame link|base] [--no-plots] [--force]
+
+Input: a trajectory_msgs/JointTrajectory in YAML (as ``ros2 topic echo`` prints it; ``header`` is
+ignored)::
+
+    joint_names: [phi, theta1, theta2]
+    points:
+      - positions: [0.0, 0.0, 0.0]       # rad or m, one per joint name
+        velocities: [0.0, 0.0, 0.0]      # rad/s or m/s
+        accelerations: [0.0, 0.0, 0.0]   # rad/s^2 or m/s^2
+        time_from_start: {sec: 0, nanosec: 0}
+
+The loads are computed at the points and densely in between. Between points ``k`` and ``k+1``
+(duration ``h``, local time ``s = (t - t_k) / h``) each joint follows the quintic Hermite
+polynomial that matches position, velocity and acceleration at both ends,
+
+    q(s) = c0 + c1 s + c2 s^2 + c3 s^3 + c4 s^4 + c5 s^5,
+    c0 = q_k, c1 = h qd_k, c2 = h^2 qdd_k / 2, with d = q_{k+1} - q_k:
+    c3 = 10 d - (6 qd_k + 4 qd_{k+1}) h - (3 qdd_k - qdd_{k+1}) h^2 / 2
+    c4 = -15 d + (8 qd_k + 7 qd_{k+1}) h + (3 qdd_k - 2 qdd_{k+1}) h^2 / 2
+    c5 = 6 d - 3 (qd_k + qd_{k+1}) h - (qdd_k - qdd_{k+1}) h^2 / 2,
+
+so the dense ``q, qd = dq/dt, qdd = d2q/dt2`` are consistent and continuous up to
+accelerations (any quintic trajectory is reproduced exactly). The dense grid is ``1/dense_rate``
+plus every point's time. Output in OUT_DIR: ``loads.csv`` (dense), ``points.csv`` (at the
+points), ``summary.md``/``summary.json`` (peaks over the dense series), ``gripper.png`` and
+``joint_<name>.png`` with the points marked.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import yaml
+
+from manip_kinematics.description import Robot, load_description
+from manip_kinematics.errors import ManipKinematicsError
+from manip_kinematics.outputs import WrenchFrame, compute_outputs
+from manip_kinematics.tools import ToolError, run_tool, staged_directory
+from manip_kinematics.tools.report import (
+    CSV_NAME, CsvColumns, LoadReport, Summary, load_series, write_plots, write_summary,
+)
+
+FloatArray = npt.NDArray[np.float64]
+
+DEFAULT_DENSE_RATE = 1000.0
+#: Most dense samples (a guard against a typo in --dense-rate or in the times).
+MAX_DENSE_SAMPLES = 50_000_000
+#: Dense samples computed at once.
+DENSE_CHUNK = 20_000
+POINTS_CSV = "points.csv"
+NS_PER_S = 1_000_000_000
+
+
+class TrajectoryError(ManipKinematicsError):
+    """A trajectory file is invalid; ``problems`` lists each with its key path."""
+
+    def __init__(self, problems: Sequence[str], source: str) -> None:
+        self.problems = list(problems)
+        self.source = source
+        lines = "\n".join(f"  - {p}" for p in self.problems)
+        super().__init__(f"invalid trajectory {source}: {len(self.problems)} problem(s)\n{lines}")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Waypoints in the description's joint order: ``time`` (s from start, ``(K,)``), ``q``,
+    ``qd``, ``qdd`` (``(K, n)``)."""
+
+    time: FloatArray
+    time_ns: npt.NDArray[np.int64]
+    q: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
+
+
+def parse_trajectory(data: Any, robot: Robot, source: str = "<trajectory>") -> Trajectory:
+    """Validate a JointTrajectory mapping (module doc) against ``robot``; every problem is
+    collected and raised together as :class:`TrajectoryError`."""
+    problems: list[str] = []
+    if not isinstance(data, dict):
+        raise TrajectoryError([f"top level: expected a mapping with joint_names and points, got {type(data).__name__}"], source)
+    names = data.get("joint_names")
+    points = data.get("points")
+    if names is None:
+        problems.append("joint_names: missing")
+    elif not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        problems.append(f"joint_names: expected a list of strings, got {names!r}")
+        names = None
+    else:
+        unknown = [n for n in names if n not in robot.joint_names]
+        if unknown:
+            problems.append(f"joint_names: unknown joints {unknown} (the description {robot.name!r} has {list(robot.joint_names)})")
+        missing = [n for n in robot.joint_names if n not in names]
+        if missing:
+            problems.append(f"joint_names: missing joints {missing} of the description {robot.name!r}")
+        if len(set(names)) != len(names):
+            problems.append(f"joint_names: a name is given more than once: {names}")
+    if points is None:
+        problems.append("points: missing")
+    elif not isinstance(points, list) or len(points) < 2:
+        problems.append(f"points: expected a list of at least 2 points, got {points!r:.80}")
+        points = None
+    count = len(names) if names is not None else None
+    times_ns: list[int | None] = []
+    rows: dict[str, list[list[float]]] = {"positions": [], "velocities": [], "accelerations": []}
+    for k, point in enumerate(points or []):
+        path = f"points[{k}]"
+        if not isinstance(point, dict):
+            problems.append(f"{path}: expected a mapping, got {point!r:.60}")
+            times_ns.append(None)
+            continue
+        for key in rows:
+            value = point.get(key)
+            if value is None or (isinstance(value, list) and not value):
+                problems.append(f"{path}.{key}: missing (quintic interpolation needs positions, velocities and accelerations)")
+                continue
+            if not isinstance(value, list) or not all(_is_number(v) for v in value):
+                problems.append(f"{path}.{key}: expected a list of numbers, got {value!r:.60}")
+                continue
+            if count is not None and len(value) != count:
+                problems.append(f"{path}.{key}: {len(value)} values for {count} joint_names")
+                continue
+            if not all(math.isfinite(float(v)) for v in value):
+                problems.append(f"{path}.{key}: values must be finite, got {value}")
+                continue
+            rows[key].append([float(v) for v in value])
+        times_ns.append(_time_ns(point.get("time_from_start"), f"{path}.time_from_start", problems))
+    known = [t for t in times_ns if t is not None]
+    if len(known) == len(times_ns):
+        for k in range(1, len(known)):
+            if known[k] <= known[k - 1]:
+                problems.append(
+                    f"points[{k}].time_from_start: {known[k] / NS_PER_S:.9f} s is not after "
+                    f"points[{k - 1}] ({known[k - 1] / NS_PER_S:.9f} s); times must increase"
+                )
+    if problems:
+        raise TrajectoryError(problems, source)
+    assert names is not None and points is not None
+    order = [names.index(j) for j in robot.joint_names]
+    stamps = np.array(known, dtype=np.int64)
+    arrays = {key: np.array(value, dtype=np.float64)[:, order] for key, value in rows.items()}
+    return Trajectory(stamps.astype(np.float64) / NS_PER_S, stamps, arrays["positions"], arrays["velocities"], arrays["accelerations"])
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _time_ns(value: Any, path: str, problems: list[str]) -> int | None:
+    if not isinstance(value, dict):
+        problems.append(f"{path}: missing or not a mapping {{sec, nanosec}}, got {value!r}")
+        return None
+    sec, nanosec = value.get("sec"), value.get("nanosec", 0)
+    bad = False
+    if not isinstance(sec, int) or isinstance(sec, bool):
+        problems.append(f"{path}.sec: expected an integer, got {sec!r}")
+        bad = True
+    if not isinstance(nanosec, int) or isinstance(nanosec, bool) or not 0 <= nanosec < NS_PER_S:
+        problems.append(f"{path}.nanosec: expected an integer in [0, 1e9), got {nanosec!r}")
+        bad = True
+    if bad:
+        return None
+    if sec < 0:
+        problems.append(f"{path}.sec: must be >= 0, got {sec}")
+        return None
+    return sec * NS_PER_S + nanosec
+
+
+def load_trajectory(path: Path | str, robot: Robot) -> Trajectory:
+    """Read and validate a trajectory YAML file."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
+        raise TrajectoryError([f"could not load YAML: {error}"], str(path)) from None
+    return parse_trajectory(data, robot, str(path))
+
+
+def quintic_coefficients(h: FloatArray, q0: FloatArray, v0: FloatArray, a0: FloatArray,
+                         q1: FloatArray, v1: FloatArray, a1: FloatArray) -> FloatArray:
+    """``c0..c5`` (module doc) of each segment, ``(6, S, n)``; ``h`` has shape ``(S,)``."""
+    h = h[:, None]
+    d = q1 - q0
+    h2 = h * h
+    return np.stack([
+        q0,
+        h * v0,
+        0.5 * h2 * a0,
+        10.0 * d - (6.0 * v0 + 4.0 * v1) * h - 0.5 * (3.0 * a0 - a1) * h2,
+        -15.0 * d + (8.0 * v0 + 7.0 * v1) * h + 0.5 * (3.0 * a0 - 2.0 * a1) * h2,
+        6.0 * d - 3.0 * (v0 + v1) * h - 0.5 * (a0 - a1) * h2,
+    ])
+
+
+def interpolate(trajectory: Trajectory, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``q, qd, qdd`` at times ``t`` (within the trajectory) by the quintic Hermite segments."""
+    times = trajectory.time
+    segment = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+    h_all = np.diff(times)
+    c = quintic_coefficients(
+        h_all, trajectory.q[:-1], trajectory.qd[:-1], trajectory.qdd[:-1],
+        trajectory.q[1:], trajectory.qd[1:], trajectory.qdd[1:],
+    )[:, segment]  # (6, N, n)
+    h = h_all[segment][:, None]
+    s = ((t - times[segment]) / h_all[segment])[:, None]
+    q = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
+    dq_ds = c[1] + s * (2.0 * c[2] + s * (3.0 * c[3] + s * (4.0 * c[4] + s * 5.0 * c[5])))
+    d2q_ds2 = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * 20.0 * c[5]))
+    return q, dq_ds / h, d2q_ds2 / (h * h)
+
+
+def dense_times(trajectory: Trajectory, rate: float) -> npt.NDArray[np.int64]:
+    """Nanosecond times of the dense series: the grid ``t_0 + k / rate`` and every point."""
+    start, stop = int(trajectory.time_ns[0]), int(trajectory.time_ns[-1])
+    step = NS_PER_S / rate
+    count = int(math.floor((stop - start) / step)) + 1
+    if count > MAX_DENSE_SAMPLES:
+        raise ToolError(f"--dense-rate {rate:g} Hz over {(stop - start) / NS_PER_S:g} s gives {count} samples, more than {MAX_DENSE_SAMPLES}")
+    grid = start + np.round(np.arange(count) * step).astype(np.int64)
+    return np.union1d(grid, trajectory.time_ns)
+
+
+def _write_series(robot: Robot, trajectory: Trajectory, time_ns: npt.NDArray[np.int64], report: LoadReport) -> None:
+    for a in range(0, len(time_ns), DENSE_CHUNK):
+        stamps = time_ns[a:a + DENSE_CHUNK]
+        t = stamps.astype(np.float64) / NS_PER_S
+        q, qd, qdd = interpolate(trajectory, t)
+        outputs = compute_outputs(robot, q, qd, qdd)
+        series = load_series(outputs, t, stamps)
+        if not np.isfinite(series.columns()).all():
+            raise ToolError("non-finite loads (absurd trajectory values?)")
+        report.add(series, CsvColumns.of(outputs, report.wrench_frame, q, qd, qdd))
+
+
+def trajectory_loads(
+    trajectory_file: Path | str,
+    out_dir: Path | str,
+    *,
+    description: str = "angular_3dof",
+    dense_rate: float = DEFAULT_DENSE_RATE,
+    wrench_frame: WrenchFrame = WrenchFrame.LINK,
+    plots: bool = True,
+    force: bool = False,
+) -> Summary:
+    """Loads of the planned trajectory in ``trajectory_file`` into ``out_dir`` (module doc)."""
+    if not (math.isfinite(dense_rate) and dense_rate > 0):
+        raise ToolError(f"--dense-rate must be a positive number of Hz, got {dense_rate}")
+    robot = load_description(description)
+    trajectory = load_trajectory(trajectory_file, robot)
+    time_ns = dense_times(trajectory, dense_rate)
+    with staged_directory(Path(out_dir), force) as stage:
+        with (stage / POINTS_CSV).open("w", encoding="utf-8", newline="") as points_csv:
+            at_points = LoadReport(robot, len(trajectory.time), wrench_frame, points_csv)
+            outputs = compute_outputs(robot, trajectory.q, trajectory.qd, trajectory.qdd)
+            at_points.add(load_series(outputs, trajectory.time, trajectory.time_ns),
+                          CsvColumns.of(outputs, wrench_frame, trajectory.q, trajectory.qd, trajectory.qdd))
+        with (stage / CSV_NAME).open("w", encoding="utf-8", newline="") as dense_csv:
+            report = LoadReport(robot, len(time_ns), wrench_frame, dense_csv)
+            _write_series(robot, trajectory, time_ns, report)
+        points_summary = at_points.summary("trajectory_loads (at the points)", str(trajectory_file), {})
+        summary = report.summary(
+            "trajectory_loads", str(trajectory_file),
+            {"description": description, "dense rate [Hz]": dense_rate, "interpolation": "quintic Hermite"},
+            {
+                "points": len(trajectory.time),
+                "peaks at the points only": {
+                    "speed [m/s]": points_summary.peak_speed.value,
+                    "acceleration [m/s^2]": points_summary.peak_acceleration.value,
+                    **{f"{j.name} |effort| [{j.peak_effort.unit}]": abs(j.peak_effort.value) for j in points_summary.joints},
+                },
+            },
+        )
+        summary.time_origin = "the trajectory's start (time_from_start)"
+        write_summary(summary, stage)
+        if plots:
+            write_plots(report, summary, stage, markers=trajectory.time.tolist())
+    return summary
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="trajectory_loads",
+        description="Loads (reactions, efforts, gripper speed and acceleration) of a planned "
+                    "trajectory_msgs/JointTrajectory given in YAML, at its points and densely.",
+    )
+    parser.add_argument("trajectory", type=Path, help="JointTrajectory YAML file")
+    parser.add_argument("-o", "--output", type=Path, required=True, help="output directory (must not exist, or be empty)")
+    parser.add_argument("--description", default="angular_3dof", help="bundled description name or YAML path")
+    parser.add_argument("--dense-rate", type=float, default=DEFAULT_DENSE_RATE, help="dense samples per second (default 1000)")
+    parser.add_argument("--wrench-frame", choices=[f.value for f in WrenchFrame], default="link",
+                        help="axes of the reaction wrench components in the CSV")
+    parser.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    parser.add_argument("--force", action="store_true", help="replace an existing output directory")
+    return parser
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    args = build_parser().parse_args(argv)
+    summary = trajectory_loads(
+        args.trajectory, args.output, description=args.description, dense_rate=args.dense_rate,
+        wrench_frame=WrenchFrame(args.wrench_frame), plots=not args.no_plots, force=args.force,
+    )
+    print(f"trajectory_loads: {summary.samples} dense samples -> {args.output}", file=sys.stderr)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run_tool("trajectory_loads", _main, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,650 @@
+"""process_bag: bags made here (rosbags Writer, sqlite3 and mcap) of known motions, the output bag
+read back through rosbags and rclpy, peaks against closed forms, bad input, chunking, and the live
+node against the offline tool."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+rosbags = pytest.importorskip("rosbags", reason="the offline extra (rosbags) is not installed")
+
+from rosbags.highlevel import AnyReader  # noqa: E402
+from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
+
+from manip_kinematics import outputs as contract  # noqa: E402
+from manip_kinematics.description import load_description, load_description_text  # noqa: E402
+from manip_kinematics.outputs import WrenchFrame, output_topics  # noqa: E402
+from manip_kinematics.tools import EXIT_BAD_INPUT  # noqa: E402
+from manip_kinematics.tools.process_bag import (  # noqa: E402
+    OUTPUT_BAG, Differentiator, main, process_bag, report_from_outputs_bag,
+)
+
+STORE = get_typestore(Stores.ROS2_JAZZY)
+NS = 1_000_000_000
+START_NS = 1_700_000_000 * NS  # an epoch stamp, as a real driver writes
+BAG_DELAY_NS = 250_000  # bag (receive) time after the header stamp
+RATE_HZ = 1000.0
+#: savgol of order 3 reproduces cubics; what is left is float rounding of the fit.
+EXACT_TOLERANCE = 1e-9
+#: Live against offline where both estimators are exact: the node keeps times as float seconds
+#: after (first second - EPOCH_MARGIN_S = 1e6 s), a resolution of ulp(1e6) = 1.2e-10 s, which
+#: moves a fitted acceleration by up to ~|qdd| 1e-10 / (dt / 2) = 2e-9 at 200 Hz (seen: 1.6e-9).
+LIVE_TIME_ROUNDING_TOLERANCE = 1e-8
+#: Pinocchio against our outputs for the same q, qd, qdd (the core agrees to ~1e-14).
+PINOCCHIO_TOLERANCE = 1e-8
+#: Relative error of a centred order-3 fit of a 0.5 Hz sinusoid at 1 kHz (leading term ~(w h)^4).
+SINUSOID_RELATIVE_TOLERANCE = 1e-6
+STORAGES = ["sqlite3", "mcap"]
+#: Alignment padding in one of our output messages: before the doubles and, in JointState, before
+#: each float64 sequence (at most 7 bytes each).
+MAX_PADDING_BYTES = 7 * 4
+
+PENDULUM = """
+name: pendulum
+base_frame: base
+joints:
+  - name: swing
+    type: revolute
+    origin: {xyz: [0.0, 0.0, 0.0]}
+    axis: [0.0, 1.0, 0.0]
+    link: {name: rod, mass: 2.0, com: [0.0, 0.0, 0.25], inertia: {ixx: 0.01, iyy: 0.01, izz: 0.001}}
+gripper: {name: tip, origin: {xyz: [0.0, 0.0, 0.5]}}
+"""
+PENDULUM_MASS, PENDULUM_COM = 2.0, 0.25
+TURNTABLE = """
+name: turntable
+base_frame: base
+joints:
+  - name: turn
+    type: revolute
+    axis: [0.0, 0.0, 1.0]
+    link: {name: table, mass: 1.0, com: [0.0, 0.0, 0.0], inertia: {ixx: 0.1, iyy: 0.1, izz: 0.1}}
+gripper: {name: tip, origin: {xyz: [0.4, 0.0, 0.0]}}
+"""
+TURNTABLE_RADIUS = 0.4
+GRAVITY = 9.80665
+
+
+# --- helpers ---------------------------------------------------------------------------------
+
+
+def write_description(tmp_path: Path, text: str, name: str) -> str:
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(text, encoding="utf-8")
+    return str(path)
+
+
+def write_joint_state_bag(path: Path, storage: str, names: list[str], stamps_ns: np.ndarray, positions: np.ndarray,
+                          velocities: np.ndarray | None = None, topic: str = "/joint_states") -> Path:
+    """A rosbag2 as ``ros2 bag record`` writes it: JointState with header stamps, bag times later."""
+    types = STORE.types
+    writer = Writer(path, version=9, storage_plugin=StoragePlugin[storage.upper()])
+    writer.open()
+    connection = writer.add_connection(topic, contract.JOINT_STATE_TYPE, typestore=STORE)
+    empty = np.array([], dtype=np.float64)
+    for k, stamp in enumerate(stamps_ns.tolist()):
+        header = types["std_msgs/msg/Header"](
+            stamp=types["builtin_interfaces/msg/Time"](sec=stamp // NS, nanosec=stamp % NS), frame_id="")
+        message = types[contract.JOINT_STATE_TYPE](
+            header=header, name=list(names), position=np.asarray(positions[k], dtype=np.float64),
+            velocity=empty if velocities is None else np.asarray(velocities[k], dtype=np.float64), effort=empty)
+        writer.write(connection, stamp + BAG_DELAY_NS, bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE)))
+    writer.close()
+    return path
+
+
+def sample_stamps(count: int, rate_hz: float = RATE_HZ) -> np.ndarray:
+    return START_NS + np.round(np.arange(count) * NS / rate_hz).astype(np.int64)
+
+
+def seconds(stamps_ns: np.ndarray) -> np.ndarray:
+    return (stamps_ns - stamps_ns[0]).astype(np.float64) / NS
+
+
+def read_bag(path: Path) -> dict[str, list[tuple[int, bytes, str]]]:
+    """``{topic: [(bag timestamp, raw bytes, msgtype)]}`` through rosbags."""
+    out: dict[str, list[tuple[int, bytes, str]]] = {}
+    with AnyReader([path], default_typestore=STORE) as reader:
+        for connection, timestamp, raw in reader.messages():
+            out.setdefault(connection.topic, []).append((timestamp, bytes(raw), connection.msgtype))
+    return out
+
+
+def cubic_motion(count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Stamps and q, qd, qdd of cubic joint trajectories (savgol of order 3 is exact on them)."""
+    stamps = sample_stamps(count)
+    t = seconds(stamps)[:, None]
+    c0, c1, c2, c3 = np.array([0.1, 0.4, -0.3]), np.array([0.5, -0.2, 0.3]), np.array([-0.4, 0.6, 0.2]), np.array([0.3, -0.5, 0.4])
+    q = c0 + c1 * t + c2 * t**2 + c3 * t**3
+    qd = c1 + 2 * c2 * t + 3 * c3 * t**2
+    qdd = 2 * c2 + 6 * c3 * t
+    return stamps, q, qd, qdd
+
+
+def run_main(capsys, args: list[str]) -> tuple[int, str]:
+    code = main([str(a) for a in args] + ["--quiet"])
+    return code, capsys.readouterr().err
+
+
+# --- reading both storages, peaks against closed forms --------------------------------------
+
+
+@pytest.mark.parametrize("storage", STORAGES)
+def test_turntable_sinusoid_peaks_match_closed_forms_in_both_storages(tmp_path, storage):
+    # q = A sin(w t) on a turntable of radius R: |v_M| = R |qd| peaks at t = 0 with R A w;
+    # |a_M| = R sqrt(qdd^2 + qd^4) peaks (A < 1) where qd = 0: t = pi / (2 w), value R A w^2.
+    amplitude, omega = 0.5, math.pi
+    stamps = sample_stamps(2001)
+    t = seconds(stamps)
+    q = (amplitude * np.sin(omega * t))[:, None]
+    qd = (amplitude * omega * np.cos(omega * t))[:, None]
+    bag = write_joint_state_bag(tmp_path / "in", storage, ["turn"], stamps, q, qd)
+    summary = process_bag(bag, tmp_path / "out", description=write_description(tmp_path, TURNTABLE, "turntable"),
+                          progress=False, plots=False)
+    assert summary.samples == len(stamps)
+    assert summary.peak_speed.value == pytest.approx(TURNTABLE_RADIUS * amplitude * omega, rel=1e-12)
+    assert summary.peak_speed.time_s == 0.0
+    assert summary.peak_acceleration.value == pytest.approx(
+        TURNTABLE_RADIUS * amplitude * omega**2, rel=SINUSOID_RELATIVE_TOLERANCE)
+    assert summary.peak_acceleration.time_s == pytest.approx(math.pi / (2 * omega), abs=0.5 / RATE_HZ)
+    assert summary.peak_acceleration.stamp_ns == START_NS + 500_000_000
+    assert summary.settings["velocity source"] == "measured"
+
+
+def test_static_pendulum_peak_effort_is_the_weight_moment(tmp_path):
+    # at rest at angle q0 about the horizontal y axis: |F| = m g, effort = -m g c sin(q0)
+    q0 = 0.7
+    stamps = sample_stamps(50)
+    q = np.full((50, 1), q0)
+    bag = write_joint_state_bag(tmp_path / "in", "mcap", ["swing"], stamps, q, np.zeros((50, 1)))
+    summary = process_bag(bag, tmp_path / "out", description=write_description(tmp_path, PENDULUM, "pendulum"),
+                          progress=False, plots=False)
+    (joint,) = summary.joints
+    assert joint.peak_effort.value == pytest.approx(-PENDULUM_MASS * GRAVITY * PENDULUM_COM * math.sin(q0), rel=1e-12)
+    assert joint.peak_effort.unit == "N m"
+    assert joint.peak_force.value == pytest.approx(PENDULUM_MASS * GRAVITY, rel=1e-12)
+    assert summary.peak_speed.value == 0.0
+
+
+def test_positions_only_are_differentiated_twice(tmp_path):
+    stamps, q, qd, qdd = cubic_motion(400)
+    bag = write_joint_state_bag(tmp_path / "in", "sqlite3", ["phi", "theta1", "theta2"], stamps, q)
+    process_bag(bag, tmp_path / "out", progress=False, plots=False)
+    data = np.genfromtxt(tmp_path / "out" / "loads.csv", delimiter=",", skip_header=1)
+    header = (tmp_path / "out" / "loads.csv").read_text().splitlines()[0].split(",")
+    assert header[:5] == ["time [s]", "stamp [ns]", "phi.q [rad]", "phi.qd [rad/s]", "phi.qdd [rad/s^2]"]
+    np.testing.assert_allclose(data[:, header.index("theta1.qd [rad/s]")], qd[:, 1], rtol=0, atol=EXACT_TOLERANCE)
+    np.testing.assert_allclose(data[:, header.index("theta2.qdd [rad/s^2]")], qdd[:, 2], rtol=0, atol=1e-6)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["settings"]["velocity source"] == "differentiated positions"
+
+
+def test_fast_joint_state_decoder_agrees_with_rosbags():
+    from manip_kinematics.tools.bagio import parse_joint_state
+
+    types = STORE.types
+    rng = np.random.default_rng(2)
+    for k in range(100):
+        n = int(rng.integers(0, 7))
+        names = ["j" * int(rng.integers(1, 6)) + str(i) for i in range(n)]
+        header = types["std_msgs/msg/Header"](
+            stamp=types["builtin_interfaces/msg/Time"](sec=int(rng.integers(0, 2**31 - 1)), nanosec=int(rng.integers(0, NS))),
+            frame_id="f" * int(rng.integers(0, 9)))
+        message = types[contract.JOINT_STATE_TYPE](
+            header=header, name=names, position=rng.normal(size=n), velocity=rng.normal(size=n if k % 2 else 0),
+            effort=rng.normal(size=n if k % 3 else 0))
+        raw = bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE))
+        decoded = parse_joint_state(raw)
+        assert (decoded.sec, decoded.nanosec, decoded.name) == (header.stamp.sec, header.stamp.nanosec, names)
+        np.testing.assert_array_equal(decoded.position, message.position)
+        np.testing.assert_array_equal(decoded.velocity, message.velocity)
+        assert decoded.layout.matches(raw) and decoded.layout.size == len(raw)
+        with pytest.raises(ValueError):
+            parse_joint_state(raw + b"\x00" * 9)
+        big_endian = bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE, little_endian=False))
+        assert parse_joint_state(big_endian) is None  # left to rosbags
+
+
+def test_big_endian_messages_are_read_through_rosbags(tmp_path):
+    stamps, q, qd, _ = cubic_motion(60)
+    types = STORE.types
+    writer = Writer(tmp_path / "in", version=9, storage_plugin=StoragePlugin.SQLITE3)
+    writer.open()
+    connection = writer.add_connection("/joint_states", contract.JOINT_STATE_TYPE, typestore=STORE)
+    for k, stamp in enumerate(stamps.tolist()):
+        header = types["std_msgs/msg/Header"](stamp=types["builtin_interfaces/msg/Time"](sec=stamp // NS, nanosec=stamp % NS), frame_id="")
+        message = types[contract.JOINT_STATE_TYPE](header=header, name=["phi", "theta1", "theta2"], position=q[k],
+                                                   velocity=qd[k], effort=np.array([]))
+        little = k % 2 == 0  # alternate, so both decoders and the batching switch are used
+        writer.write(connection, stamp, bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE, little_endian=little)))
+    writer.close()
+    process_bag(tmp_path / "in", tmp_path / "out", progress=False, plots=False)
+    csv = tmp_path / "out" / "loads.csv"
+    np.testing.assert_array_equal(np.loadtxt(csv, delimiter=",", skiprows=1, usecols=1, dtype=np.int64), stamps)
+    got = np.loadtxt(csv, delimiter=",", skiprows=1, usecols=(2, 3))
+    np.testing.assert_allclose(got, np.column_stack([q[:, 0], qd[:, 0]]), rtol=1e-9)
+
+
+# --- the output bag ------------------------------------------------------------------------
+
+
+@pytest.fixture
+def cubic_run(tmp_path):
+    stamps, q, qd, qdd = cubic_motion(300)
+    bag = write_joint_state_bag(tmp_path / "in", "mcap", ["theta2", "phi", "extra", "theta1"], stamps,
+                                np.column_stack([q[:, 2], q[:, 0], np.zeros(len(q)), q[:, 1]]))
+    process_bag(bag, tmp_path / "out", progress=False, plots=False)
+    return tmp_path / "out", stamps, q, qd, qdd
+
+
+def test_output_bag_carries_the_node_topic_contract_and_input_stamps(cubic_run):
+    out, stamps, *_ = cubic_run
+    robot = load_description("angular_3dof")
+    topics = output_topics(robot, WrenchFrame.LINK)
+    recorded = read_bag(out / OUTPUT_BAG)
+    assert set(recorded) == {"/" + t.name for t in topics}
+    for topic in topics:
+        entries = recorded["/" + topic.name]
+        assert {e[2] for e in entries} == {topic.type}
+        assert [e[0] for e in entries] == (stamps + BAG_DELAY_NS).tolist()
+        if topic.frame_id is not None:
+            messages = [STORE.deserialize_cdr(e[1], topic.type) for e in entries]
+            assert {m.header.frame_id for m in messages} == {topic.frame_id}
+            assert [m.header.stamp.sec * NS + m.header.stamp.nanosec for m in messages] == stamps.tolist()
+
+
+def test_output_bag_values_match_pinocchio_through_rosbags_and_rclpy(cubic_run):
+    from reference_pinocchio import build, reference
+
+    rclpy_serialization = pytest.importorskip("rclpy.serialization")
+    from manip_kinematics.messages import MESSAGE_TYPES
+
+    out, stamps, q, qd, qdd = cubic_run
+    robot = load_description("angular_3dof")
+    arm = build(robot)
+    recorded = read_bag(out / OUTPUT_BAG)
+    picks = [0, 7, 150, len(stamps) - 1]  # ends included: the shifted windows are exact too
+    for k in picks:
+        ref = reference(arm, q[k], qd[k], qdd[k])
+        expected = {
+            contract.TWIST_STAMPED_TOPIC: (ref.velocity, ref.omega),
+            contract.ACCEL_TOPIC: (ref.acceleration, ref.epsilon),
+            contract.ACCEL_LOCAL_STAMPED_TOPIC: (ref.acceleration_local, ref.epsilon_local),
+            contract.REACTIONS_PREFIX + "theta1": (ref.force_local[1], ref.moment_local[1]),
+        }
+        for name, (linear, angular) in expected.items():
+            raw, msgtype = recorded["/" + name][k][1], recorded["/" + name][k][2]
+            for message in (STORE.deserialize_cdr(raw, msgtype),
+                            rclpy_serialization.deserialize_message(raw, MESSAGE_TYPES[msgtype])):
+                body = getattr(message, "twist", None) or getattr(message, "accel", None) or getattr(message, "wrench", None) or message
+                first, second = (body.force, body.torque) if hasattr(body, "force") else (body.linear, body.angular)
+                np.testing.assert_allclose([first.x, first.y, first.z], linear, rtol=0, atol=PINOCCHIO_TOLERANCE, err_msg=name)
+                np.testing.assert_allclose([second.x, second.y, second.z], angular, rtol=0, atol=PINOCCHIO_TOLERANCE, err_msg=name)
+        efforts = rclpy_serialization.deserialize_message(recorded["/" + contract.EFFORTS_TOPIC][k][1], MESSAGE_TYPES[contract.JOINT_STATE_TYPE])
+        assert list(efforts.name) == list(robot.joint_names)
+        np.testing.assert_allclose(efforts.position, q[k], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(efforts.effort, ref.effort, rtol=0, atol=PINOCCHIO_TOLERANCE)
+
+
+@pytest.mark.parametrize("wrench_frame", list(WrenchFrame))
+def test_output_bytes_equal_what_the_node_serialises(wrench_frame):
+    rclpy_serialization = pytest.importorskip("rclpy.serialization")
+    from manip_kinematics.messages import OutputMessages, stamp_message
+    from manip_kinematics.outputs import compute_outputs
+    from manip_kinematics.tools import bagio
+
+    robot = load_description("ur5e")
+    rng = np.random.default_rng(11)
+    q, qd, qdd = (rng.normal(size=(5, robot.dof)) for _ in range(3))
+    stamps = sample_stamps(5)
+    outputs = compute_outputs(robot, q, qd, qdd)
+    topics = output_topics(robot, wrench_frame)
+    node_messages = OutputMessages(robot.joint_names, topics, wrench_frame)
+    store = bagio.typestore()
+    encoded = {t.name: bagio.build_template(store, t, robot.joint_names).encode(
+        bagio.topic_values(t, outputs, wrench_frame, robot.joint_names, q, qd), stamps) for t in topics}
+    for k in range(len(stamps)):
+        node_messages.fill(outputs, stamp_message(int(stamps[k])), q[k], qd[k], sample=k)
+        for name, message in node_messages.messages():
+            ours = encoded[name][k].tobytes()
+            theirs = bytes(rclpy_serialization.serialize_message(message))
+            assert len(ours) == len(theirs), name
+            # CDR leaves alignment padding unspecified (rosbags writes 0, Fast-CDR leaves what was
+            # in its buffer): every other byte must be equal, and the message must read back equal
+            differing = [i for i in range(len(ours)) if ours[i] != theirs[i]]
+            assert all(ours[i] == 0 for i in differing), f"{name}: a non-padding byte differs"
+            assert len(differing) <= MAX_PADDING_BYTES, name
+            assert rclpy_serialization.deserialize_message(ours, type(message)) == message, name
+
+
+def test_output_metadata_is_rosbag2_version_9_mcap(cubic_run):
+    out, stamps, *_ = cubic_run
+    info = yaml.safe_load((out / OUTPUT_BAG / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["version"] == 9
+    assert info["storage_identifier"] == "mcap"
+    (relative,) = info["relative_file_paths"]
+    assert (out / OUTPUT_BAG / relative).is_file()
+    assert info["starting_time"]["nanoseconds_since_epoch"] == int(stamps[0]) + BAG_DELAY_NS
+    assert info["duration"]["nanoseconds"] == int(stamps[-1] - stamps[0])
+    robot = load_description("angular_3dof")
+    topics = info["topics_with_message_count"]
+    assert len(topics) == len(output_topics(robot))
+    assert info["message_count"] == len(topics) * len(stamps)
+    for entry in topics:
+        meta = entry["topic_metadata"]
+        assert meta["serialization_format"] == "cdr"
+        assert meta["type_description_hash"].startswith("RIHS01_")
+        (qos,) = meta["offered_qos_profiles"]
+        assert (qos["reliability"], qos["durability"], qos["history"], qos["depth"]) == ("reliable", "volatile", "keep_last", 10)
+
+
+def test_batch_mcap_writer_writes_the_same_file_as_rosbags_write(tmp_path, monkeypatch):
+    from manip_kinematics.outputs import compute_outputs
+    from manip_kinematics.tools import bagio
+
+    robot = load_description("angular_3dof")
+    rng = np.random.default_rng(3)
+    count = 9001  # several 1 MiB MCAP chunks, batches that end mid-chunk
+    q, qd, qdd = (rng.normal(size=(count, 3)) for _ in range(3))
+    stamps = sample_stamps(count)
+    paths = []
+    for fast in (True, False):
+        if not fast:
+            monkeypatch.setattr(bagio, "_fast_mcap", lambda storage: False)
+        (tmp_path / str(fast)).mkdir()
+        path = tmp_path / str(fast) / "bag"
+        with bagio.OutputBagWriter(path, robot) as writer:
+            for a in range(0, count, 2345):
+                part = slice(a, a + 2345)
+                writer.write(compute_outputs(robot, q[part], qd[part], qdd[part]), q[part], qd[part], stamps[part], stamps[part] + 1)
+        paths.append(path)
+    assert (paths[0] / "bag.mcap").read_bytes() == (paths[1] / "bag.mcap").read_bytes()
+    assert (paths[0] / "metadata.yaml").read_text() == (paths[1] / "metadata.yaml").read_text()
+
+
+# --- chunking --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("method", "tolerance"), [("savgol", 0.0), ("central", 1e-9)])
+def test_chunked_processing_equals_unchunked(tmp_path, method, tolerance):
+    count = 700
+    stamps = sample_stamps(count) + np.random.default_rng(5).integers(0, 300_000, count)  # jittered
+    t = seconds(stamps)[:, None]
+    q = np.sin(np.array([1.0, 2.0, 3.0]) * t) + 0.1 * t
+    bag = write_joint_state_bag(tmp_path / "in", "mcap", ["phi", "theta1", "theta2"], stamps, q)
+    results = []
+    for chunk in (count + 1, 97, 16):
+        out = tmp_path / f"out{chunk}"
+        summary = process_bag(bag, out, differentiator=Differentiator(method), chunk=chunk, progress=False, plots=False)
+        csv = np.genfromtxt(out / "loads.csv", delimiter=",", skip_header=1)
+        raw = [e[1] for e in read_bag(out / OUTPUT_BAG)["/" + contract.ACCEL_STAMPED_TOPIC]]
+        results.append((summary, csv, raw))
+    whole_summary, whole_csv, whole_raw = results[0]
+    for summary, csv, raw in results[1:]:
+        assert len(csv) == count
+        if tolerance == 0.0:
+            assert raw == whole_raw
+            assert summary.joints == whole_summary.joints
+        np.testing.assert_allclose(csv, whole_csv, rtol=tolerance, atol=tolerance)
+
+
+# --- bad input ---------------------------------------------------------------------------------
+
+
+def make_good_bag(tmp_path: Path, storage: str = "mcap", names: tuple[str, ...] = ("phi", "theta1", "theta2"),
+                  topic: str = "/joint_states", count: int = 40) -> Path:
+    stamps, q, _, _ = cubic_motion(count)
+    return write_joint_state_bag(tmp_path / f"in_{storage}", storage, list(names), stamps, q, topic=topic)
+
+
+def corrupt_storage_file(bag: Path, how: str) -> None:
+    (data,) = [p for p in bag.iterdir() if p.suffix in (".mcap", ".db3")]
+    content = data.read_bytes()
+    data.write_bytes(b"\x00garbage" * 64 if how == "garbage" else content[: len(content) // 2])
+
+
+BAD_INPUTS = {
+    "missing topic": (lambda p: make_good_bag(p, topic="/other"), "has no topic '/joint_states'"),
+    "unknown storage": (lambda p: _with_storage_id(make_good_bag(p), "parquet"), "unknown storage format 'parquet'"),
+    "garbage sqlite3": (lambda p: _corrupted(make_good_bag(p, "sqlite3"), "garbage"), "(sqlite3; corrupt file?)"),
+    "garbage mcap": (lambda p: _corrupted(make_good_bag(p, "mcap"), "garbage"), "(mcap; corrupt file?)"),
+    "truncated mcap": (lambda p: _corrupted(make_good_bag(p, "mcap"), "truncate"), "(mcap; corrupt file?)"),
+    "damaged mcap chunk": (lambda p: _damaged(make_good_bag(p, "mcap", count=3000)), "(corrupt file?)"),
+    "other joints": (lambda p: make_good_bag(p, names=("a", "b", "c")), "joints do not match the description"),
+    "not a bag": (lambda p: p, "not a rosbag2 directory"),
+}
+
+
+def _with_storage_id(bag: Path, storage: str) -> Path:
+    meta = bag / "metadata.yaml"
+    meta.write_text(meta.read_text().replace("storage_identifier: mcap", f"storage_identifier: {storage}"))
+    return bag
+
+
+def _damaged(bag: Path) -> Path:
+    """64 bytes of 0xff in the middle of the storage file: inside a chunk, past the header."""
+    (data,) = [p for p in bag.iterdir() if p.suffix == ".mcap"]
+    content = bytearray(data.read_bytes())
+    middle = len(content) // 2
+    content[middle:middle + 64] = b"\xff" * 64
+    data.write_bytes(bytes(content))
+    return bag
+
+
+def _corrupted(bag: Path, how: str) -> Path:
+    corrupt_storage_file(bag, how)
+    return bag
+
+
+@pytest.mark.parametrize("case", sorted(BAD_INPUTS))
+def test_bad_input_stops_with_one_message_and_leaves_nothing(tmp_path, capsys, case):
+    make, expected = BAD_INPUTS[case]
+    source = tmp_path / "src"
+    source.mkdir()
+    bag = make(source)
+    results = tmp_path / "results"
+    results.mkdir()
+    out = results / "out"
+    code, err = run_main(capsys, [bag, "-o", out])
+    assert code == EXIT_BAD_INPUT
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("process_bag: error: ")
+    assert expected in lines[0]
+    assert "Traceback" not in err
+    assert list(results.iterdir()) == []  # neither OUT_DIR nor a partial directory
+
+
+def test_existing_output_directory_is_not_overwritten(tmp_path, capsys):
+    bag = make_good_bag(tmp_path)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    code, err = run_main(capsys, [bag, "-o", out])
+    assert code == EXIT_BAD_INPUT and "exists and is not empty" in err
+    assert (out / "keep.txt").read_text() == "mine"
+    code, _ = run_main(capsys, [bag, "-o", out, "--force", "--no-plots"])
+    assert code == 0 and not (out / "keep.txt").exists() and (out / "summary.json").is_file()
+
+
+def test_failure_midway_removes_the_partial_directory(tmp_path, capsys):
+    # the first 40 messages are fine, then a message without the description's joints
+    stamps, q, _, _ = cubic_motion(80)
+    bag_path = tmp_path / "in"
+    writer = Writer(bag_path, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    connection = writer.add_connection("/joint_states", contract.JOINT_STATE_TYPE, typestore=STORE)
+    types = STORE.types
+    for k, stamp in enumerate(stamps.tolist()):
+        names = ["phi", "theta1", "theta2"] if k < 40 else ["phi", "theta1", "wrist"]
+        header = types["std_msgs/msg/Header"](stamp=types["builtin_interfaces/msg/Time"](sec=stamp // NS, nanosec=stamp % NS), frame_id="")
+        message = types[contract.JOINT_STATE_TYPE](header=header, name=names, position=q[k], velocity=np.array([]), effort=np.array([]))
+        writer.write(connection, stamp, bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE)))
+    writer.close()
+    results = tmp_path / "results"
+    results.mkdir()
+    code, err = run_main(capsys, [bag_path, "-o", results / "out", "--chunk", "10"])
+    assert code == EXIT_BAD_INPUT and "missing ['theta2']" in err
+    assert list(results.iterdir()) == []
+
+
+def test_bad_differentiator_settings_are_named(tmp_path, capsys):
+    bag = make_good_bag(tmp_path)
+    code, err = run_main(capsys, [bag, "-o", tmp_path / "out", "--window", "4"])
+    assert code == EXIT_BAD_INPUT and "--window must be odd" in err
+    code, err = run_main(capsys, [bag, "-o", tmp_path / "out", "--window", "41"])
+    assert code == EXIT_BAD_INPUT and "needs at least window = 41 samples, got 40" in err
+    assert not (tmp_path / "out").exists()
+
+
+# --- report from an outputs bag ------------------------------------------------------------------
+
+
+def test_report_from_the_output_bag_reproduces_the_peaks(tmp_path):
+    stamps, q, qd, _ = cubic_motion(500)
+    bag = write_joint_state_bag(tmp_path / "in", "mcap", ["phi", "theta1", "theta2"], stamps, q, qd)
+    first = process_bag(bag, tmp_path / "out", progress=False, plots=False)
+    again = report_from_outputs_bag(tmp_path / "out" / OUTPUT_BAG, tmp_path / "report", progress=False)
+    assert again.samples == first.samples
+    assert again.peak_speed.value == pytest.approx(first.peak_speed.value, rel=1e-15)
+    assert again.peak_acceleration.stamp_ns == first.peak_acceleration.stamp_ns
+    for a, b in zip(again.joints, first.joints):
+        assert a.peak_effort.value == pytest.approx(b.peak_effort.value, rel=1e-15)
+        assert a.peak_moment.time_s == b.peak_moment.time_s
+    assert {p.name for p in (tmp_path / "report").iterdir()} >= {"summary.md", "summary.json", "loads.csv", "gripper.png"}
+
+
+# --- live node against the offline tool (written last) ---------------------------------------------
+
+
+def _live_outputs(ros, description: str, messages: list, robot) -> dict[int, dict[str, object]]:
+    from conftest import output_collector, stamp_ns
+
+    node = ros.kinematics_node(description=description)
+    collector = output_collector(ros, robot)
+    publisher = ros.node("feeder").create_publisher(type(messages[0]), contract.INPUT_TOPIC, 10)
+    assert ros.wait_for(lambda: publisher.get_subscription_count() > 0), "node never subscribed"
+    assert ros.wait_for(collector.connected), "outputs never matched"
+    ros.feed(node, publisher, messages)
+    processed = node.stream_stats().processed
+    assert ros.wait_for(lambda: all(len(v) >= processed for v in collector.messages.values()))
+    by_stamp: dict[int, dict[str, object]] = {}
+    for name, received in collector.messages.items():
+        for message in received:
+            if hasattr(message, "header"):
+                by_stamp.setdefault(stamp_ns(message.header.stamp), {})[name] = message
+    return by_stamp
+
+
+def _offline_outputs(bag_dir: Path) -> dict[int, dict[str, object]]:
+    from manip_kinematics.messages import MESSAGE_TYPES
+    from rclpy.serialization import deserialize_message
+
+    by_stamp: dict[int, dict[str, object]] = {}
+    for topic, entries in read_bag(bag_dir).items():
+        for _, raw, msgtype in entries:
+            message = deserialize_message(raw, MESSAGE_TYPES[msgtype])
+            if hasattr(message, "header"):
+                stamp = message.header.stamp.sec * NS + message.header.stamp.nanosec
+                by_stamp.setdefault(stamp, {})[topic.lstrip("/")] = message
+    return by_stamp
+
+
+def _values(message) -> np.ndarray:
+    from conftest import message_values
+
+    got = message_values(message)
+    return np.concatenate(got) if isinstance(got, tuple) else np.asarray(got)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("method", ["savgol", "central"])
+def test_live_node_and_process_bag_agree_exactly_under_constant_acceleration(ros, tmp_path, method):
+    pytest.importorskip("manip_kinematics.node", reason="the live node is not available")
+    from conftest import ConstantAcceleration, expected_outputs
+
+    robot = load_description("angular_3dof")
+    motion = ConstantAcceleration([0.1, 0.5, -0.4], [0.3, -0.2, 0.6], [0.8, -0.5, 0.7])
+    messages, _ = motion.messages(list(robot.joint_names), 200.0, 60)
+    live = _live_outputs(ros, "angular_3dof", messages, robot)
+    stamps = np.array([m.header.stamp.sec * NS + m.header.stamp.nanosec for m in messages], dtype=np.int64)
+    positions = np.array([m.position for m in messages])
+    velocities = np.array([m.velocity for m in messages])
+    bag = write_joint_state_bag(tmp_path / "in", "mcap", list(robot.joint_names), stamps, positions, velocities)
+    process_bag(bag, tmp_path / "out", differentiator=Differentiator(method), progress=False, plots=False)
+    offline = _offline_outputs(tmp_path / "out" / OUTPUT_BAG)
+    assert set(live) <= set(offline), "a live output stamp is not an input stamp"
+    common = sorted(live)
+    assert len(common) >= len(messages) // 2, "the live node published too few samples"
+    for stamp in common:
+        for name, message in live[stamp].items():
+            np.testing.assert_allclose(_values(offline[stamp][name]), _values(message), rtol=0,
+                                       atol=LIVE_TIME_ROUNDING_TOLERANCE, err_msg=f"{name} at {stamp}")
+    # and the offline side is exact against Pinocchio at the analytic q, qd, qdd
+    for stamp in (common[0], common[len(common) // 2], common[-1]):
+        expected = expected_outputs(robot, *motion.at(stamp))
+        for name in offline[stamp]:  # the stamped topics and joint_efforts
+            want = expected[name]
+            got = _values(offline[stamp][name])
+            np.testing.assert_allclose(got, np.concatenate(want) if isinstance(want, tuple) else want, rtol=0,
+                                       atol=EXACT_TOLERANCE, err_msg=f"offline {name} at {stamp}")
+
+
+def _fit_slope_error_constant(window: int, order: int) -> float:
+    """|slope at the window's end| of the least-squares polynomial of ``order`` fitted to
+    ``t^(order+1) / (order+1)!`` at unit spacing (np.polyfit, independent of the package's
+    estimator). A fit's leading error for ``qdd = d qd/dt`` at a window end is this times
+    ``max|d^(order+1) qd / dt^(order+1)| dt^order``: the live causal fit (order 2) always, the
+    offline centred fit (order 3) at the first and last samples, where its window is shifted."""
+    t = np.arange(-(window - 1), 1, dtype=np.float64)
+    target = t ** (order + 1) / math.factorial(order + 1)
+    return abs(float(np.polyfit(t, target, order)[-2]))  # coefficient of t: the slope at t = 0
+
+
+#: Margin over the leading error terms (the next terms of the series are a few % here).
+ESTIMATOR_BOUND_MARGIN = 1.5
+
+
+@pytest.mark.ros
+def test_live_node_and_process_bag_agree_within_the_estimator_difference(ros, tmp_path):
+    pytest.importorskip("manip_kinematics.node", reason="the live node is not available")
+    from conftest import joint_state, stamps as wall_stamps
+
+    # turntable, qd = A w cos(w t) measured: the outputs differ only through qdd, whose two
+    # estimates differ by at most the fits' leading error terms (_fit_slope_error_constant)
+    description = write_description(tmp_path, TURNTABLE, "turntable")
+    robot = load_description_text(TURNTABLE)
+    amplitude, omega, rate, count, window = 0.5, 2.0 * math.pi, 1000.0, 150, 15
+    times = wall_stamps(rate, count)
+    t = (np.array(times) - times[0]) / NS
+    q, qd = amplitude * np.sin(omega * t), amplitude * omega * np.cos(omega * t)
+    messages = [joint_state(["turn"], s, [q[k]], [qd[k]]) for k, s in enumerate(times)]
+    live = _live_outputs(ros, description, messages, robot)
+    bag = write_joint_state_bag(tmp_path / "in", "sqlite3", ["turn"], np.array(times, dtype=np.int64), q[:, None], qd[:, None])
+    process_bag(bag, tmp_path / "out", description=description, progress=False, plots=False)
+    offline = _offline_outputs(tmp_path / "out" / OUTPUT_BAG)
+    dt = 1.0 / rate
+    live_error = _fit_slope_error_constant(window, 2) * amplitude * omega**4 * dt**2  # max|d3 qd/dt3| = A w^4
+    offline_error = _fit_slope_error_constant(window, 3) * amplitude * omega**5 * dt**3  # max|d4 qd/dt4| = A w^5
+    # accel_stamped = (a_M, epsilon): a_M differs by R dqdd (tangential), epsilon_z by dqdd itself
+    bound = max(1.0, TURNTABLE_RADIUS) * (live_error + offline_error) * ESTIMATOR_BOUND_MARGIN
+    assert set(live) <= set(offline), "a live output stamp is not an input stamp"
+    common = sorted(live)
+    assert len(common) >= count // 2
+    worst = 0.0
+    for stamp in common:
+        name = contract.ACCEL_STAMPED_TOPIC
+        difference = np.abs(_values(offline[stamp][name]) - _values(live[stamp][name])).max()
+        worst = max(worst, difference)
+        # the twist uses the measured velocity in both: identical
+        np.testing.assert_allclose(_values(offline[stamp][contract.TWIST_STAMPED_TOPIC]),
+                                   _values(live[stamp][contract.TWIST_STAMPED_TOPIC]), rtol=0, atol=EXACT_TOLERANCE)
+    assert worst <= bound, f"live - offline gripper acceleration {worst:.3g} > documented bound {bound:.3g}"
+    assert worst > 0.0  # the estimators do differ on a sinusoid: the test can fail the other way
