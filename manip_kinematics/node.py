@@ -10,7 +10,10 @@ lives in the core; nothing here computes kinematics.
 
 Stamps: the header stamp of the JointState (or the receive time for a zero stamp, warned once)
 is carried to every stamped output. Internally stamps are seconds relative to a fixed integer
-``epoch`` second (the first message's second minus ``EPOCH_MARGIN_S``), so nanoseconds survive float64.
+``epoch`` second (the first message's second), so float64 keeps them to ~1e-13 s for hours (an
+epoch-sized float would round them to 2.4e-7 s, which the double differentiation of positions
+amplifies). A real stamp that lands exactly on the epoch is passed as the smallest positive float,
+since 0.0 means "zero stamp" to the stream.
 """
 
 from __future__ import annotations
@@ -63,9 +66,12 @@ DIAGNOSTICS_TOPIC = "/diagnostics"
 INPUT_DEPTH = 10
 OUTPUT_DEPTH = 10
 WARN_THROTTLE_S = 5.0
-#: Internal stamps are seconds after ``first stamp's second - EPOCH_MARGIN_S``; the margin keeps
-#: them far from 0.0 (the zero-stamp marker) even if stamps later jump back by a lot.
-EPOCH_MARGIN_S = 1_000_000
+#: Internal stamps are seconds after ``first stamp's second - EPOCH_MARGIN_S``. No margin: float64
+#: resolves ``t`` to ulp(t), so small internal times keep the stamps' nanoseconds with room to spare
+#: (a margin of 1e6 s rounded them to 1.2e-10 s and positions-only accelerations by ~1e-5 rad/s^2).
+EPOCH_MARGIN_S = 0
+#: A real stamp equal to the epoch, passed to the stream instead of 0.0 (its zero-stamp marker).
+EPOCH_STAMP_S = math.ulp(0.0)
 EXIT_BAD_CONFIGURATION = 2
 #: Counters of the node itself, next to the stream's rejection reasons.
 NODE_FAULTS = ("internal_error", "non_finite_output")
@@ -362,8 +368,11 @@ class KinematicsNode(Node):
             if zero_stamp and not self._zero_stamp_warned:
                 self._zero_stamp_warned = True
                 self.get_logger().warning("joint_states with a zero stamp: using the receive time instead")
+            seconds = self._seconds(stamp.sec, stamp.nanosec)
+            if seconds == 0.0 and not zero_stamp:
+                seconds = EPOCH_STAMP_S
             sample = stream.push(
-                self._seconds(stamp.sec, stamp.nanosec), self._seconds(now_sec, now_nanosec),
+                seconds, self._seconds(now_sec, now_nanosec),
                 message.name, message.position, message.velocity, message.effort,
             )
         except JointStateError as error:

@@ -300,10 +300,16 @@ class JointStream:
             shown = ", ".join(map(str, name_list[:5])) + (", ..." if count > 5 else "")
             raise JointStateError("missing_joints", f"none of the configured joints in the message ({shown})")
         columns = [self._index[name_list[k]] for k in rows]
-        pos = self._numbers(position, rows, name_list, "position", self.config.max_abs_position)
-        vel = self._numbers(velocity, rows, name_list, "velocity", self.config.max_abs_velocity) if lengths["velocity"] else None
-        if lengths["effort"]:
-            self._numbers(effort, rows, name_list, "effort", self.config.max_abs_effort)
+        pos = self._numbers(position, rows, name_list, "position")
+        vel = self._numbers(velocity, rows, name_list, "velocity") if lengths["velocity"] else None
+        eff = self._numbers(effort, rows, name_list, "effort") if lengths["effort"] else None
+        # Only once every value is finite is any judged absurd (non_finite takes precedence).
+        config = self.config
+        for key, values, limit in (("position", pos, config.max_abs_position),
+                                   ("velocity", vel, config.max_abs_velocity), ("effort", eff, config.max_abs_effort)):
+            for k, value in zip(rows, values or ()):
+                if abs(value) > limit:
+                    raise JointStateError("absurd_magnitude", f"|{key}| of joint '{name_list[k]}' = {abs(value):g} > {limit:g}")
         return time, columns, pos, vel
 
     def _time(self, stamp: float, receive_time: float) -> float:
@@ -317,8 +323,8 @@ class JointStream:
         return receive_value if stamp_value == 0.0 else stamp_value
 
     @staticmethod
-    def _numbers(values: Sequence[float], rows: list[int], names: list[str], key: str, limit: float) -> list[float]:
-        """The configured joints' ``key`` values, checked finite and within ``limit``."""
+    def _numbers(values: Sequence[float], rows: list[int], names: list[str], key: str) -> list[float]:
+        """The configured joints' ``key`` values, checked finite."""
         picked = []
         for k in rows:
             try:
@@ -327,8 +333,6 @@ class JointStream:
                 raise JointStateError("non_finite", f"{key} of joint '{names[k]}' is not a number: {values[k]!r}") from None
             if not math.isfinite(value):
                 raise JointStateError("non_finite", f"{key} of joint '{names[k]}' is {value}")
-            if abs(value) > limit:
-                raise JointStateError("absurd_magnitude", f"|{key}| of joint '{names[k]}' = {abs(value):g} > {limit:g}")
             picked.append(value)
         return picked
 

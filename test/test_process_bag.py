@@ -33,10 +33,9 @@ BAG_DELAY_NS = 250_000  # bag (receive) time after the header stamp
 RATE_HZ = 1000.0
 #: savgol of order 3 reproduces cubics; what is left is float rounding of the fit.
 EXACT_TOLERANCE = 1e-9
-#: Live against offline where both estimators are exact: the node keeps times as float seconds
-#: after (first second - EPOCH_MARGIN_S = 1e6 s), a resolution of ulp(1e6) = 1.2e-10 s, which
-#: moves a fitted acceleration by up to ~|qdd| 1e-10 / (dt / 2) = 2e-9 at 200 Hz (seen: 1.6e-9).
-LIVE_TIME_ROUNDING_TOLERANCE = 1e-8
+#: Live against offline where both estimators are exact: both keep times as float seconds after
+#: an integer epoch second, but they fit over different windows, so their float rounding differs.
+LIVE_TIME_ROUNDING_TOLERANCE = 1e-9
 #: Pinocchio against our outputs for the same q, qd, qdd (the core agrees to ~1e-14).
 PINOCCHIO_TOLERANCE = 1e-8
 #: Relative error of a centred order-3 fit of a 0.5 Hz sinusoid at 1 kHz (leading term ~(w h)^4).
