@@ -22,11 +22,34 @@ fixed in link ``i`` at ``rho`` (link coordinates) has base-frame velocity ``Td_i
 
 Every function takes one sample (``q`` of shape ``(n,)``) or ``N`` samples along a leading axis
 (shape ``(N, n)``) and loops over joints only, never over samples.
+
+How it is evaluated (same formulas, fewer numpy calls):
+
+- Per robot, the constant matrices ``O``, ``O Lambda``, ``O Lambda^2`` of every joint are computed
+  once (:class:`ChainPlan`, cached per ``Robot`` object). For a revolute joint about a unit axis
+  ``[z]x^3 = -[z]x``, so with ``s = sin q``, ``c = cos q``
+
+      A = O + s O Lambda + (1 - c) O Lambda^2,  A Lambda = c O Lambda + s O Lambda^2,
+      A Lambda^2 = c O Lambda^2 - s O Lambda,
+
+  and for a prismatic joint ``Lambda^2 = 0``: ``A = O + q O Lambda``, ``A Lambda = O Lambda``. Then
+  ``Ad = qd A Lambda`` and ``Add = qdd A Lambda + qd^2 A Lambda^2`` for all joints at once.
+- The two derivative recursions are one product of block matrices (the product rule, written
+  as a matrix): ``[T_i, Td_i, Tdd_i] = [T_{i-1}, Td_{i-1}, Tdd_{i-1}] @ [[A, Ad, Add], [0, A, 2 Ad],
+  [0, 0, A]]``: one ``4x12 @ 12x12`` product per joint. ``T``, ``Td``, ``Tdd`` are views into
+  that row, stored joint-major ``(n, N, 4, 12)``. For a few samples the block matrices come out of
+  one product of the constants with ``(1, qd, qdd, qd^2) (x) (1, s, c)``; for many, they are
+  assembled block by block (cheaper per sample).
+- ``Rd Rd^T`` is symmetric, so its skew part is zero and ``e = vee(Rdd R^T)``.
+- Large batches run in chunks of :data:`CHUNK_SAMPLES` samples to bound the temporaries.
 """
 
 from __future__ import annotations
 
+import weakref
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Generic, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -34,6 +57,13 @@ import numpy.typing as npt
 from manip_kinematics.description import JointType, Robot
 
 FloatArray = npt.NDArray[np.float64]
+
+CHUNK_SAMPLES = 256
+"""Batches are processed this many samples at a time (keeps the block matrices in cache)."""
+
+SMALL_BATCH = 16
+"""Up to this many samples, cheaper-to-call forms are used (broadcast products, one product
+that builds the block matrices); above it, forms that are faster per sample."""
 
 
 def skew(v: FloatArray) -> FloatArray:
@@ -46,10 +76,35 @@ def skew(v: FloatArray) -> FloatArray:
 
 
 def vee(m: FloatArray) -> FloatArray:
-    """The vector of the skew-symmetric part of ``m`` (shape ``(..., 3, 3)``): ``vee([v]x) = v``."""
-    return 0.5 * np.stack(
-        [m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]], axis=-1
-    )
+    """The vector of the skew-symmetric part of ``m`` (shape ``(..., 3, 3)``): ``vee([v]x) = v``,
+    ``vee(m) = 0.5 (m_21 - m_12, m_02 - m_20, m_10 - m_01)``."""
+    return (m.reshape(-1, 9) @ _VEE).reshape(m.shape[:-1])
+
+
+_VEE = np.zeros((9, 3))  # vee as a linear map of the row-major flattened 3x3 matrix
+_VEE[7, 0], _VEE[5, 0] = 0.5, -0.5
+_VEE[2, 1], _VEE[6, 1] = 0.5, -0.5
+_VEE[3, 2], _VEE[1, 2] = 0.5, -0.5
+
+
+_LEVI_CIVITA = np.zeros((3, 3, 3))
+_LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
+_LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
+_CROSS = np.ascontiguousarray(_LEVI_CIVITA.transpose(1, 2, 0).reshape(9, 3))
+
+
+def cross_sum(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``sum_k a_k x b_k`` over the second-to-last axis: ``a``, ``b`` of shape ``(..., K, 3)``,
+    result ``(..., 3)``; the sum comes out of the same matrix product as the cross products."""
+    outer = a[..., :, None] * b[..., None, :]
+    terms = a.shape[-2]
+    summed = _CROSS_SUMS.get(terms)
+    if summed is None:
+        summed = _CROSS_SUMS.setdefault(terms, np.tile(_CROSS, (terms, 1)))
+    return (outer.reshape(-1, terms * 9) @ summed).reshape(outer.shape[:-3] + (3,))
+
+
+_CROSS_SUMS: dict[int, FloatArray] = {}
 
 
 def joint_generator(joint_type: JointType, axis: FloatArray) -> FloatArray:
@@ -76,7 +131,107 @@ def joint_motion(joint_type: JointType, axis: FloatArray, q: FloatArray) -> Floa
     return out
 
 
+Plan = TypeVar("Plan")
+
+
+class RobotCache(Generic[Plan]):
+    """Per-``Robot`` constants, built once and dropped when the robot is garbage collected.
+
+    Keyed by object identity (a ``Robot`` holds arrays, so it is not hashable); a weak reference
+    checks the entry still belongs to the same object.
+    """
+
+    def __init__(self, build: Callable[[Robot], Plan]) -> None:
+        self._build = build
+        self._entries: dict[int, tuple[weakref.ref[Robot], Plan]] = {}
+
+    def __call__(self, robot: Robot) -> Plan:
+        key = id(robot)
+        entry = self._entries.get(key)
+        if entry is not None and entry[0]() is robot:
+            return entry[1]
+        plan = self._build(robot)
+        entries = self._entries
+
+        def forget(ref: weakref.ref[Robot], key: int = key) -> None:
+            if entries.get(key, (None,))[0] is ref:
+                del entries[key]
+
+        self._entries[key] = (weakref.ref(robot, forget), plan)
+        return plan
+
+
+@dataclass(frozen=True)
+class ChainPlan:
+    """Constants of one robot's chain, computed once (module doc).
+
+    ``basis``: ``(n, 3, 48)``, per joint the coefficient rows of ``(A, A Lambda, A Lambda^2)``
+    (each a flattened 4x4) against the trigonometric vector ``t = (1, s, c)``, with ``s = sin q``,
+    ``c = cos q`` for a revolute joint and ``s = q`` (``c`` unused) for a prismatic one.
+    ``step_basis``: ``(n, 12, 144)``, the flattened block matrix ``[[A, Ad, Add], [0, A, 2 Ad],
+    [0, 0, A]]`` against ``w = (1, qd, qdd, qd^2) (x) t``. ``trig_scale``, ``trig_phase``:
+    ``(n, 1, 3)``, ``t = sin(q scale + phase)``. ``prismatic``: ``(n,)``.
+    """
+
+    basis: FloatArray
+    step_basis: FloatArray
+    prismatic: npt.NDArray[np.bool_]
+    any_prismatic: bool
+    trig_scale: FloatArray
+    trig_phase: FloatArray
+
+    @staticmethod
+    def build(robot: Robot) -> ChainPlan:
+        dof = robot.dof
+        basis = np.zeros((dof, 3, 3, 16))  # joint, trig term (1, s, c), (A, A Lambda, A Lambda^2)
+        prismatic = np.array([joint.type is JointType.PRISMATIC for joint in robot.joints], dtype=bool)
+        for i, joint in enumerate(robot.joints):
+            generator = joint_generator(joint.type, joint.axis)
+            o = np.asarray(joint.origin, dtype=float)
+            o_l = (o @ generator).ravel()
+            o_l2 = (o @ generator @ generator).ravel()
+            if joint.type is JointType.REVOLUTE:
+                # A = (O + O L^2) + s O L - c O L^2;  A L = c O L + s O L^2;  A L^2 = c O L^2 - s O L
+                basis[i, 0, 0] = o.ravel() + o_l2
+                basis[i, 1, 0] = o_l
+                basis[i, 2, 0] = -o_l2
+                basis[i, 2, 1] = o_l
+                basis[i, 1, 1] = o_l2
+                basis[i, 2, 2] = o_l2
+                basis[i, 1, 2] = -o_l
+            else:
+                # A = O + q O L;  A L = O L;  A L^2 = 0
+                basis[i, 0, 0] = o.ravel()
+                basis[i, 1, 0] = o_l
+                basis[i, 0, 1] = o_l
+        # t = sin(q scale + phase): (1, sin q, cos q) for revolute joints, (1, 0, 0) for prismatic
+        # ones (whose s = q is filled in afterwards).
+        trig_scale = np.where(prismatic[:, None, None], 0.0, np.array([0.0, 1.0, 1.0]))
+        trig_phase = np.where(
+            prismatic[:, None, None], np.array([0.5 * np.pi, 0.0, 0.0]), np.array([0.5 * np.pi, 0.0, 0.5 * np.pi])
+        )
+        # the block matrix [[A, Ad, Add], [0, A, 2 Ad], [0, 0, A]] against w = (1, qd, qdd, qd^2) (x) t
+        step_basis = np.zeros((dof, 4, 3, 12, 12))
+        part_a, part_l, part_l2 = (basis[:, :, k].reshape(dof, 3, 4, 4) for k in range(3))
+        for block in (slice(0, 4), slice(4, 8), slice(8, 12)):
+            step_basis[:, 0, :, block, block] = part_a
+        step_basis[:, 1, :, 0:4, 4:8] = part_l
+        step_basis[:, 1, :, 4:8, 8:12] = 2.0 * part_l
+        step_basis[:, 2, :, 0:4, 8:12] = part_l
+        step_basis[:, 3, :, 0:4, 8:12] = part_l2
+        return ChainPlan(
+            basis.reshape(dof, 3, 48), step_basis.reshape(dof, 12, 144), prismatic, bool(prismatic.any()),
+            trig_scale, trig_phase,
+        )
+
+
+chain_plan: RobotCache[ChainPlan] = RobotCache(ChainPlan.build)
+"""``chain_plan(robot)``: the robot's cached :class:`ChainPlan`."""
+
+
 def _as_samples(robot: Robot, name: str, value: npt.ArrayLike) -> FloatArray:
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (robot.dof,):
+        return value.reshape(1, -1)  # the common single sample, checked cheaply
     array = np.asarray(value, dtype=float)
     if array.ndim == 1:
         array = array[None, :]
@@ -112,45 +267,110 @@ class ChainMotion:
         return self.Tdd[:, link, :3, :3] @ rho + self.Tdd[:, link, :3, 3]
 
 
+def _trig_terms(plan: ChainPlan, q: FloatArray) -> FloatArray:
+    """``t = (1, s, c)`` per joint and sample, joint-major ``(n, N, 3)`` (:class:`ChainPlan`):
+    ``sin(q k + phase)`` with ``(k, phase) = ((0, pi/2), (1, 0), (1, pi/2))`` for a revolute joint;
+    a prismatic joint's ``s`` is ``q`` itself."""
+    terms = np.sin(q.T[..., None] * plan.trig_scale + plan.trig_phase)
+    if plan.any_prismatic:
+        terms[plan.prismatic, :, 1] = q.T[plan.prismatic]
+    return terms
+
+
+def _joint_matrices(plan: ChainPlan, q: FloatArray) -> FloatArray:
+    """``(A, A Lambda, A Lambda^2)`` of every joint, joint-major ``(n, N, 3, 4, 4)``: one
+    ``(N, 3) @ (3, 48)`` product per joint."""
+    return (_trig_terms(plan, q) @ plan.basis).reshape(q.shape[::-1] + (3, 4, 4))
+
+
+def _jet_rows(
+    plan: ChainPlan, q: FloatArray, qd: FloatArray, qdd: FloatArray, rows: FloatArray, step: FloatArray | None
+) -> None:
+    """Fill ``rows`` (joint-major ``(n, N, 4, 12)``) with ``[T_i, Td_i, Tdd_i]`` (module doc).
+
+    ``step`` (``(n, >= N, 12, 12)``, zero outside the blocks written here) receives the block
+    matrices ``[[A, Ad, Add], [0, A, 2 Ad], [0, 0, A]]``; with ``None`` (or at most
+    :data:`SMALL_BATCH` samples) they are built by one product instead.
+    """
+    dof, samples = rows.shape[:2]
+    qd4 = qd.T[:, :, None, None]
+    if step is None or samples <= SMALL_BATCH:
+        # every block entry is linear in w = (1, qd, qdd, qd^2) (x) t: one product builds them all
+        speeds = np.concatenate(
+            (np.ones((dof, samples, 1)), qd.T[..., None], qdd.T[..., None], (qd.T * qd.T)[..., None]), axis=2
+        )
+        w = (speeds[..., :, None] * _trig_terms(plan, q)[..., None, :]).reshape(dof, samples, 1, 12)
+        step = (w @ plan.step_basis[:, None]).reshape(dof, samples, 12, 12)
+    else:
+        step = step[:, :samples]
+        joint = _joint_matrices(plan, q)
+        A = joint[:, :, 0]
+        step[:, :, 0:4, 0:4] = A
+        step[:, :, 4:8, 4:8] = A
+        step[:, :, 8:12, 8:12] = A
+        Ad = np.multiply(qd4, joint[:, :, 1], out=step[:, :, 0:4, 4:8])
+        np.add(Ad, Ad, out=step[:, :, 4:8, 8:12])
+        Add = np.multiply(qdd.T[:, :, None, None], joint[:, :, 1], out=step[:, :, 0:4, 8:12])
+        Add += (qd4 * qd4) * joint[:, :, 2]
+    rows[0] = step[0, :, 0:4]  # [E, 0, 0] @ step_0
+    if samples == 1:  # plain 2-D products are cheaper to call
+        rows, step = rows[:, 0], step[:, 0]
+        for i in range(1, dof):
+            np.dot(rows[i - 1], step[i], out=rows[i])
+    else:
+        for i in range(1, dof):
+            np.matmul(rows[i - 1], step[i], out=rows[i])
+
+
 def chain_motion(robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> ChainMotion:
-    """All link frames ``T_i`` and their derivatives by the matrix-method recursion (module doc).
+    """All link frames ``T_i`` and their derivatives by the matrix-method recursion (module doc):
+    ``T_i = T_{i-1} A_i``, ``Td_i = Td_{i-1} A_i + T_{i-1} Ad_i``,
+    ``Tdd_i = Tdd_{i-1} A_i + 2 Td_{i-1} Ad_i + T_{i-1} Add_i``; ``[w]x = Rd R^T``,
+    ``[e]x = Rdd R^T + Rd Rd^T``.
 
     ``q``, ``qd``, ``qdd``: joint positions (rad or m), velocities and accelerations, shape
     ``(n,)`` or ``(N, n)``.
     """
-    q, qd, qdd = (_as_samples(robot, n, v) for n, v in (("q", q), ("qd", qd), ("qdd", qdd)))
+    q, qd, qdd = _as_samples(robot, "q", q), _as_samples(robot, "qd", qd), _as_samples(robot, "qdd", qdd)
+    plan = chain_plan(robot)
     samples, dof = q.shape
-    T = np.empty((samples, dof, 4, 4))
-    Td = np.empty_like(T)
-    Tdd = np.empty_like(T)
-    prev = np.broadcast_to(np.eye(4), (samples, 4, 4))
-    prev_d = np.zeros((samples, 4, 4))
-    prev_dd = np.zeros((samples, 4, 4))
-    for i, joint in enumerate(robot.joints):
-        generator = joint_generator(joint.type, joint.axis)
-        J = joint_motion(joint.type, joint.axis, q[:, i])
-        A = joint.origin @ J
-        A_gen = A @ generator  # O J Lambda = O Lambda J
-        Ad = qd[:, i, None, None] * A_gen
-        Add = qdd[:, i, None, None] * A_gen + (qd[:, i] ** 2)[:, None, None] * (A_gen @ generator)
-        T[:, i] = prev @ A
-        Td[:, i] = prev_d @ A + prev @ Ad
-        Tdd[:, i] = prev_dd @ A + 2.0 * (prev_d @ Ad) + prev @ Add
-        prev, prev_d, prev_dd = T[:, i], Td[:, i], Tdd[:, i]
-    R = T[..., :3, :3]
-    Rd = Td[..., :3, :3]
-    Rt = np.swapaxes(R, -1, -2)
-    omega = vee(Rd @ Rt)
-    epsilon = vee(Tdd[..., :3, :3] @ Rt + Rd @ np.swapaxes(Rd, -1, -2))
-    return ChainMotion(T, Td, Tdd, omega, epsilon)
+    if qd.shape[0] != samples or qdd.shape[0] != samples:
+        counts = {"q": samples, "qd": qd.shape[0], "qdd": qdd.shape[0]}
+        batch = max(counts.values())
+        wrong = [name for name, count in counts.items() if count not in (1, batch)]
+        if wrong:
+            raise ValueError(
+                f"{wrong[0]}: {counts[wrong[0]]} samples, but "
+                + ", ".join(f"{name} has {count}" for name, count in counts.items() if name != wrong[0])
+                + " (each must have N samples, or one to broadcast)"
+            )
+        q, qd, qdd = np.broadcast_arrays(q, qd, qdd)
+        samples = q.shape[0]
+    rows = np.empty((dof, samples, 4, 12))  # joint-major [T, Td, Tdd]
+    rates = np.empty((dof, samples, 2, 3, 3))  # Rd R^T, Rdd R^T
+    step = np.zeros((dof, min(samples, CHUNK_SAMPLES), 12, 12)) if samples > SMALL_BATCH else None
+    for start in range(0, samples, CHUNK_SAMPLES):
+        part = slice(start, start + CHUNK_SAMPLES) if samples > CHUNK_SAMPLES else slice(None)
+        chunk = rows[:, part]
+        _jet_rows(plan, q[part], qd[part], qdd[part], chunk, step)
+        blocks = chunk[:, :, :3].reshape(dof, -1, 3, 3, 4)  # row r, (T, Td, Tdd), column c
+        rotations = blocks[..., :3].swapaxes(-3, -2)  # (R, Rd, Rdd)
+        np.matmul(rotations[:, :, 1:], rotations[:, :, :1].mT, out=rates[:, part])
+    frames = rows.swapaxes(0, 1)
+    omega_epsilon = vee(rates).swapaxes(0, 1)
+    return ChainMotion(
+        frames[..., 0:4], frames[..., 4:8], frames[..., 8:12], omega_epsilon[:, :, 0], omega_epsilon[:, :, 1]
+    )
 
 
 def forward_kinematics(robot: Robot, q: npt.ArrayLike) -> FloatArray:
-    """The gripper pose ``T_M = T_n G`` in the base frame, shape ``(N, 4, 4)``."""
+    """The gripper pose ``T_M = T_n G`` in the base frame, ``T_n = A_1 ... A_n``; shape ``(N, 4, 4)``."""
     q = _as_samples(robot, "q", q)
-    pose = np.broadcast_to(np.eye(4), (q.shape[0], 4, 4))
-    for i, joint in enumerate(robot.joints):
-        pose = pose @ (joint.origin @ joint_motion(joint.type, joint.axis, q[:, i]))
+    plan = chain_plan(robot)
+    placements = _joint_matrices(plan, q)[:, :, 0]  # A_i, joint-major
+    pose = placements[0]
+    for i in range(1, robot.dof):
+        pose = pose @ placements[i]
     return pose @ robot.gripper.origin
 
 
@@ -178,15 +398,13 @@ def gripper_motion(robot: Robot, chain: ChainMotion) -> GripperMotion:
     """``v_M = Td_n [g; 1]``, ``a_M = Tdd_n [g; 1]`` with ``g`` the position of M in the last link
     frame, ``omega``, ``epsilon`` of the last link; then each rotated into gripper axes by
     ``R_M^T``, ``R_M = R_n R_G``."""
-    last = robot.dof - 1
-    m_in_last = robot.gripper.origin[:3, 3]
-    pose = chain.T[:, last] @ robot.gripper.origin
-    velocity = chain.point_velocity(last, m_in_last)
-    acceleration = chain.point_acceleration(last, m_in_last)
-    omega = chain.omega[:, last]
-    epsilon = chain.epsilon[:, last]
-    stacked = np.stack([velocity, acceleration, omega, epsilon], axis=1)  # (N, 4, 3)
+    origin = robot.gripper.origin
+    pose = chain.T[:, -1] @ origin
+    point = np.concatenate((chain.Td[:, -1, :3], chain.Tdd[:, -1, :3]), axis=1) @ origin[:, 3]  # v_M, a_M
+    samples = chain.samples
+    stacked = np.concatenate((point.reshape(samples, 2, 3), chain.omega[:, -1:], chain.epsilon[:, -1:]), axis=1)
     local = stacked @ pose[:, :3, :3]  # row vectors: x^T R = (R^T x)^T
     return GripperMotion(
-        pose, velocity, acceleration, omega, epsilon, local[:, 0], local[:, 1], local[:, 2], local[:, 3]
+        pose, stacked[:, 0], stacked[:, 1], stacked[:, 2], stacked[:, 3],
+        local[:, 0], local[:, 1], local[:, 2], local[:, 3],
     )

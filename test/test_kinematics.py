@@ -292,8 +292,6 @@ def test_compute_outputs_rejects_a_bad_shape_naming_the_argument() -> None:
         compute_outputs(load_description("ur5e"), np.zeros(6), np.zeros(6), np.zeros((2, 7)))
 
 
-@pytest.mark.xfail(strict=True, reason="core bug: mismatched sample counts raise numpy's broadcast error "
-                                        "('arg 0', 'arg 1'), which names no argument (see docs/verification.md)")
 def test_chain_motion_rejects_mismatched_sample_counts_naming_the_argument() -> None:
     robot = load_description("angular_3dof")
     with pytest.raises(ValueError, match=r"^(q|qd|qdd)\b"):

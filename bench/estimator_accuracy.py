@@ -1,0 +1,123 @@
+"""Accuracy and lag of the live joint-acceleration estimate (JointStream) on a smooth motion.
+
+The motion is a sinusoid per frequency, ``q = A sin(2 pi f t)``, sampled at each rate with
+wall-clock epoch stamps (plus optional stamp jitter and position quantisation). Each case runs the
+real :class:`manip_kinematics.stream.JointStream` twice: with measured velocities (``qdd`` from a
+fit of ``order`` to ``qd``) and with positions only (``qd``, ``qdd`` from a fit of ``order + 1``
+to ``q``). Printed per case, against the closed form ``qdd = -A (2 pi f)^2 sin(2 pi f t)``:
+
+- max and RMS acceleration error, in % of the acceleration amplitude ``A (2 pi f)^2``;
+- lag: the delay ``d`` minimising ``sum (qdd_est(t_k) - qdd(t_k - d))^2`` (golden-section search
+  on the closed form), in ms; positive means the estimate lags.
+
+Run: ``.venv/bin/python bench/estimator_accuracy.py`` (``--help`` for options).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+from manip_kinematics.stream import JointStream, StreamConfig
+
+EPOCH = 1.7e9  # s, wall-clock stamps as a ROS node sees them
+LAG_SEARCH = 0.2  # s, the lag is searched in [-LAG_SEARCH, LAG_SEARCH]
+GOLDEN_TOLERANCE = 1e-7  # s
+
+
+def run_case(rate: float, freq: float, window: int, order: int, measured_velocity: bool, args: argparse.Namespace):
+    rng = np.random.default_rng(args.seed)
+    count = int(args.duration * rate)
+    local = np.arange(count) / rate
+    if args.jitter > 0:
+        local = local + rng.uniform(-args.jitter, args.jitter, count) / rate
+    stamps = EPOCH + local
+    local = stamps - EPOCH  # the times the stamps really denote
+    omega = 2.0 * math.pi * freq
+    q = args.amplitude * np.sin(omega * local)
+    qd = args.amplitude * omega * np.cos(omega * local)
+    if args.resolution > 0:
+        q = np.round(q / args.resolution) * args.resolution
+    if args.velocity_noise > 0:
+        qd = qd + rng.normal(scale=args.velocity_noise, size=count)
+    stream = JointStream(["j"], StreamConfig(window=window, order=order))
+    times, estimates = [], []
+    for k in range(count):
+        velocity = [qd[k]] if measured_velocity else []
+        sample = stream.push(stamps[k], stamps[k], ["j"], [q[k]], velocity, [])
+        if sample is not None:
+            times.append(sample.stamp - EPOCH)
+            estimates.append(sample.qdd[0])
+    t = np.asarray(times)
+    est = np.asarray(estimates)
+    amplitude = args.amplitude * omega**2
+    keep = t >= args.settle
+    t, est = t[keep], est[keep]
+    truth = -amplitude * np.sin(omega * t)
+    error = est - truth
+    lag = fit_lag(t, est, lambda s: -amplitude * np.sin(omega * s))
+    return (
+        100.0 * np.max(np.abs(error)) / amplitude,
+        100.0 * np.sqrt(np.mean(error**2)) / amplitude,
+        1e3 * lag,
+    )
+
+
+def fit_lag(t, estimate, truth) -> float:
+    """The delay ``d`` in ``[-LAG_SEARCH, LAG_SEARCH]`` minimising ``|estimate - truth(t - d)|^2``."""
+
+    def cost(d: float) -> float:
+        return float(np.sum((estimate - truth(t - d)) ** 2))
+
+    grid = np.linspace(-LAG_SEARCH, LAG_SEARCH, 801)
+    best = grid[int(np.argmin([cost(d) for d in grid]))]
+    low, high = best - (grid[1] - grid[0]), best + (grid[1] - grid[0])
+    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+    while high - low > GOLDEN_TOLERANCE:
+        a, b = high - ratio * (high - low), low + ratio * (high - low)
+        if cost(a) < cost(b):
+            high = b
+        else:
+            low = a
+    return 0.5 * (low + high)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--rates", type=float, nargs="+", default=[100.0, 1000.0], help="Hz")
+    parser.add_argument("--freqs", type=float, nargs="+", default=[1.0, 2.0], help="motion frequencies, Hz")
+    parser.add_argument("--windows", type=int, nargs="+", default=[5, 7, 15, 31])
+    parser.add_argument("--order", type=int, default=2, help="StreamConfig.order")
+    parser.add_argument("--amplitude", type=float, default=1.0, help="rad")
+    parser.add_argument("--duration", type=float, default=3.0, help="s per case")
+    parser.add_argument("--settle", type=float, default=0.5, help="s ignored at the start")
+    parser.add_argument("--jitter", type=float, default=0.0, help="stamp jitter, fraction of the period (uniform +-)")
+    parser.add_argument("--resolution", type=float, default=0.0, help="position quantisation step, rad (0: none)")
+    parser.add_argument("--velocity-noise", type=float, default=0.0, help="std of white noise on measured qd, rad/s")
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args()
+    print(
+        f"motion q = {args.amplitude} sin(2 pi f t); order {args.order}; jitter {args.jitter}; "
+        f"resolution {args.resolution} rad; velocity noise {args.velocity_noise} rad/s; errors in % of the acceleration amplitude"
+    )
+    header = f"{'rate Hz':>8} {'f Hz':>5} {'window':>6} {'span ms':>8} | {'qd measured: max%':>17} {'rms%':>7} {'lag ms':>7} | {'positions only: max%':>20} {'rms%':>7} {'lag ms':>7}"
+    print(header)
+    print("-" * len(header))
+    for rate in args.rates:
+        for freq in args.freqs:
+            for window in args.windows:
+                if window < args.order + 3:
+                    continue
+                measured = run_case(rate, freq, window, args.order, True, args)
+                positions = run_case(rate, freq, window, args.order, False, args)
+                span = 1e3 * (window - 1) / rate
+                print(
+                    f"{rate:8.0f} {freq:5.1f} {window:6d} {span:8.1f} | {measured[0]:17.3f} {measured[1]:7.3f} {measured[2]:7.2f}"
+                    f" | {positions[0]:20.3f} {positions[1]:7.3f} {positions[2]:7.2f}"
+                )
+
+
+if __name__ == "__main__":
+    main()

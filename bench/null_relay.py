@@ -1,0 +1,89 @@
+"""A null relay: the live node's I/O with none of its work, the baseline of ``bench_live.py``.
+
+It subscribes to ``joint_states`` with the node's QoS and, for every message, publishes the same
+number and types of messages as ``kinematics_node`` would (the topics of
+:func:`manip_kinematics.outputs.output_topics`, filtered by the same ``publish_*`` flags), with the
+input's stamp in every header. The messages are built once; nothing is computed, estimated or
+validated. What the node costs beyond this relay is the math, the estimation and the message
+filling.
+
+    .venv/bin/python bench/null_relay.py --ros-args -p description:=ur5e -p publish_reactions:=false
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+
+from manip_kinematics import outputs as contract
+from manip_kinematics.description import load_description
+from manip_kinematics.messages import MESSAGE_TYPES
+from manip_kinematics.node import INPUT_DEPTH, OUTPUT_DEPTH, selected_topics
+from manip_kinematics.outputs import WrenchFrame, output_topics
+
+RELAY_NAME = "null_relay"
+FLAGS = ("publish_unstamped", "publish_local", "publish_stamped", "publish_reactions", "publish_efforts")
+
+
+class NullRelay(Node):
+    """Receives JointState, publishes the node's message set (same topics, types, frame ids)."""
+
+    def __init__(self, node_name: str = RELAY_NAME, **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        description = str(self.declare_parameter("description", "angular_3dof").value)
+        wrench_frame = WrenchFrame(str(self.declare_parameter("wrench_frame", "link").value))
+        input_qos = str(self.declare_parameter("input_qos", "reliable").value)
+        flags = {name: bool(self.declare_parameter(name, True).value) for name in FLAGS}
+        robot = load_description(description)
+        self.topics = selected_topics(output_topics(robot, wrench_frame), flags)
+        self._outgoing: list[tuple[Any, Any, bool]] = []
+        for topic in self.topics:
+            message = MESSAGE_TYPES[topic.type]()
+            stamped = topic.frame_id is not None
+            if stamped:
+                message.header.frame_id = topic.frame_id
+            if topic.type == contract.JOINT_STATE_TYPE:  # sized like the node's joint_efforts
+                message.name = list(robot.joint_names)
+                message.position = [0.0] * robot.dof
+                message.velocity = [0.0] * robot.dof
+                message.effort = [0.0] * robot.dof
+            publisher = self.create_publisher(MESSAGE_TYPES[topic.type], topic.name, OUTPUT_DEPTH)
+            self._outgoing.append((publisher, message, stamped))
+        qos = (qos_profile_sensor_data if input_qos == "sensor_data"
+               else QoSProfile(depth=INPUT_DEPTH, reliability=ReliabilityPolicy.RELIABLE))
+        self.create_subscription(JointState, contract.INPUT_TOPIC, self._on_joint_state, qos)
+        self.relayed = 0
+
+    def _on_joint_state(self, message: JointState) -> None:
+        stamp = message.header.stamp
+        for publisher, out, stamped in self._outgoing:
+            if stamped:
+                out.header.stamp = stamp
+            publisher.publish(out)
+        self.relayed += 1
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = NullRelay()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
