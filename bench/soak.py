@@ -149,6 +149,7 @@ def run_soak(args: argparse.Namespace) -> int:
     env = ros_environment()
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import AccelStamped
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -163,9 +164,24 @@ def run_soak(args: argparse.Namespace) -> int:
         stamp_ns = (message.header.stamp.sec - EPOCH_SEC) * 1_000_000_000 + message.header.stamp.nanosec
         received.append(round(stamp_ns / step_ns))
 
+    diagnostics: dict[str, str] = {}
+    compute_means: list[float] = []  # ms, one per diagnostics period with outputs
+
+    def on_diagnostics(message: DiagnosticArray) -> None:
+        for status in message.status:
+            if status.name.endswith(": joint_states"):
+                diagnostics.update({kv.key: kv.value for kv in status.values})
+                try:
+                    mean = float(diagnostics.get("compute time mean (ms)", "0"))
+                except ValueError:
+                    mean = 0.0
+                if mean > 0.0:
+                    compute_means.append(mean)
+
     context = rclpy.context.Context()
     rclpy.init(context=context)
     receiver = rclpy.create_node("soak_receiver", context=context)
+    receiver.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(receiver)
     receiver.create_subscription(
@@ -173,6 +189,8 @@ def run_soak(args: argparse.Namespace) -> int:
     )
     node_cmd = args.node_command.split() if args.node_command else [sys.executable, "-m", "manip_kinematics.node"]
     node_cmd += ["--ros-args", "-p", f"description:={args.description}"]
+    for parameter in args.node_parameter:
+        node_cmd += ["-p", parameter]
     log = tempfile.TemporaryFile(mode="w+")  # a file, not a pipe: a full pipe would stall the node
     node = subprocess.Popen(node_cmd, env=env, stdout=log, stderr=subprocess.STDOUT, text=True)
     publisher: subprocess.Popen | None = None
@@ -190,6 +208,7 @@ def run_soak(args: argparse.Namespace) -> int:
             env=env, stdout=subprocess.PIPE, text=True,
         )
         started = time.monotonic()
+        start_cpu = cpu_seconds(node.pid)
         baseline_rss = None
         peak_rss = 0
         baseline_cpu = None
@@ -243,9 +262,17 @@ def run_soak(args: argparse.Namespace) -> int:
     print(f"publisher: sent {sent} in {sent_info.get('elapsed', math.nan):.2f} s, late by > 10 ms: {sent_info.get('late_over_10ms')}")
     print(f"outputs received {len(received)} (expected {len(expected)} after a warm-up of {warmup}); "
           f"drops {drops}; duplicates {duplicates}")
+    node_received = int(diagnostics.get("messages received", -1))
+    node_published = int(diagnostics.get("outputs published", -1))
+    median_compute = sorted(compute_means)[len(compute_means) // 2] if compute_means else math.nan
+    print(f"node diagnostics (last): received {node_received}, published {node_published}; callback time "
+          f"(median of the periods' means) {median_compute:.3f} ms; lost before the node's callback "
+          f"{sent - node_received}, between node and receiver {node_published - len(received)}")
     print(f"node RSS: {baseline_rss} KiB after {args.settle:g} s settle, {final_rss} KiB at the end, peak {peak_rss} KiB; "
           f"growth {growth_mb:.2f} MB (limit {args.rss_limit_mb:g} MB)")
-    print(f"node CPU: {100 * cpu_share:.0f} % of one core")
+    per_message = (final_cpu - start_cpu) / max(node_received, 1) * 1e3 if final_cpu and start_cpu is not None else math.nan
+    print(f"node CPU: {100 * cpu_share:.0f} % of one core after the settle; ~{per_message:.2f} ms CPU per message "
+          f"the node received (whole run, all threads)")
     warnings = [line for line in node_log.splitlines() if "WARN" in line or "ERROR" in line]
     print(f"node log: {len(warnings)} warning/error lines" + (f"; first: {warnings[0]}" if warnings else ""))
     passed = drops == 0 and sent > 0 and growth_mb < args.rss_limit_mb
@@ -262,6 +289,8 @@ def main() -> int:
     parser.add_argument("--settle", type=float, default=None, help="s before the RSS baseline (default: 10 %% of the duration, >= 2 s)")
     parser.add_argument("--rss-limit-mb", type=float, default=5.0)
     parser.add_argument("--depth", type=int, default=100, help="publisher queue depth (reliable)")
+    parser.add_argument("--node-parameter", action="append", default=[], metavar="NAME:=VALUE",
+                        help="extra node parameter, repeatable (e.g. executor:=events)")
     parser.add_argument("--node-command", default="", help="command that starts the node (default: python -m manip_kinematics.node)")
     args = parser.parse_args()
     if args.settle is None:
