@@ -198,26 +198,10 @@ def expected_outputs(robot: Any, q: Any, qd: Any, qdd: Any, wrench_frame: str = 
     """Pinocchio's value of every contract topic, as ``{topic: (linear, angular)}`` or, for
     joint_efforts, ``{topic: effort}``."""
     import numpy as np
-    from reference_pinocchio import build, reference
-
-    from manip_kinematics import outputs as contract
+    from reference_pinocchio import build, reference, topic_values
 
     ref = reference(build(robot, payload), np.asarray(q, float), np.asarray(qd, float), np.asarray(qdd, float))
-    expected: dict[str, Any] = {
-        contract.TWIST_TOPIC: (ref.velocity, ref.omega),
-        contract.ACCEL_TOPIC: (ref.acceleration, ref.epsilon),
-        contract.TWIST_LOCAL_TOPIC: (ref.velocity_local, ref.omega_local),
-        contract.ACCEL_LOCAL_TOPIC: (ref.acceleration_local, ref.epsilon_local),
-        contract.TWIST_STAMPED_TOPIC: (ref.velocity, ref.omega),
-        contract.ACCEL_STAMPED_TOPIC: (ref.acceleration, ref.epsilon),
-        contract.TWIST_LOCAL_STAMPED_TOPIC: (ref.velocity_local, ref.omega_local),
-        contract.ACCEL_LOCAL_STAMPED_TOPIC: (ref.acceleration_local, ref.epsilon_local),
-        contract.EFFORTS_TOPIC: ref.effort,
-    }
-    force, moment = (ref.force_local, ref.moment_local) if wrench_frame == "link" else (ref.force, ref.moment)
-    for i, joint in enumerate(robot.joints):
-        expected[contract.REACTIONS_PREFIX + joint.name] = (force[i], moment[i])
-    return expected
+    return topic_values(robot, ref, wrench_frame)
 
 
 def message_values(message: Any) -> Any:

@@ -30,7 +30,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from reference_pinocchio import build, reference  # noqa: E402
+from reference_pinocchio import build, reference, topic_values  # noqa: E402
 
 from manip_kinematics import outputs as contract  # noqa: E402
 from manip_kinematics.description import load_description  # noqa: E402
@@ -105,18 +105,7 @@ def expected_document(arm: str) -> dict[str, Any]:
     names, q, qd = joint_vectors(arm)
     qdd = np.zeros(robot.dof)
     ref = reference(build(robot), q, qd, qdd)
-    values: dict[str, tuple[Any, Any]] = {
-        contract.TWIST_TOPIC: (ref.velocity, ref.omega),
-        contract.ACCEL_TOPIC: (ref.acceleration, ref.epsilon),
-        contract.TWIST_LOCAL_TOPIC: (ref.velocity_local, ref.omega_local),
-        contract.ACCEL_LOCAL_TOPIC: (ref.acceleration_local, ref.epsilon_local),
-        contract.TWIST_STAMPED_TOPIC: (ref.velocity, ref.omega),
-        contract.ACCEL_STAMPED_TOPIC: (ref.acceleration, ref.epsilon),
-        contract.TWIST_LOCAL_STAMPED_TOPIC: (ref.velocity_local, ref.omega_local),
-        contract.ACCEL_LOCAL_STAMPED_TOPIC: (ref.acceleration_local, ref.epsilon_local),
-    }
-    for i, joint in enumerate(robot.joints):
-        values[contract.REACTIONS_PREFIX + joint.name] = (ref.force_local[i], ref.moment_local[i])
+    values = topic_values(robot, ref, "link")
     topics: dict[str, Any] = {}
     for topic in output_topics(robot, WrenchFrame.LINK):
         entry: dict[str, Any] = {"type": topic.type}

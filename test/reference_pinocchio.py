@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from manip_kinematics import outputs as contract
 from manip_kinematics.description import JointType, RigidBody, Robot
 
 
@@ -88,3 +89,18 @@ def reference(arm: PinocchioArm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray)
         v_local.linear.copy(), v_local.angular.copy(), a_local.linear.copy(), a_local.angular.copy(),
         tau.copy(), force_local, moment_local, force, moment,
     )
+
+
+def topic_values(robot: Robot, ref: Reference, wrench_frame: str = "link") -> dict[str, object]:
+    """Pinocchio's value of every contract topic: ``(linear, angular)`` for the gripper topics,
+    ``(force, moment)`` for ``reactions/<joint>`` (link or base axes), the efforts for
+    ``joint_efforts``. ``Reference`` names its fields like ``GripperMotion``."""
+    values: dict[str, object] = {
+        topic: (getattr(ref, linear), getattr(ref, angular))
+        for topic, (linear, angular) in contract.GRIPPER_FIELDS.items()
+    }
+    force, moment = (ref.force_local, ref.moment_local) if wrench_frame == "link" else (ref.force, ref.moment)
+    for i, joint in enumerate(robot.joints):
+        values[contract.REACTIONS_PREFIX + joint.name] = (force[i], moment[i])
+    values[contract.EFFORTS_TOPIC] = ref.effort
+    return values
