@@ -140,7 +140,7 @@ class Robot:
 # --- homogeneous transforms -------------------------------------------------------------------
 
 
-def rpy_matrix(rpy: Sequence[float]) -> FloatArray:
+def rpy_matrix(rpy: Sequence[float] | FloatArray) -> FloatArray:
     """URDF fixed-axis roll-pitch-yaw: ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
     r, p, y = rpy
     cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)

@@ -74,7 +74,8 @@ class _EndpointWeights:
         except np.linalg.LinAlgError:  # numerically coincident stamps: the SVD route never fails
             return _derivative_weights(tau, self.powers.size - 1, span)
         scale = np.array([[2.0 / span], [(2.0 / span) ** 2]])
-        return scale * (self.end_derivatives @ coefficient_weights)  # (2, W)
+        weights: FloatArray = scale * (self.end_derivatives @ coefficient_weights)  # (2, W)
+        return weights
 
 
 class CausalSavitzkyGolay:
@@ -162,7 +163,7 @@ class CausalSavitzkyGolay:
 
     def _estimate(self) -> tuple[FloatArray, FloatArray]:
         offsets = self._t - self._t[-1]  # exact differences, newest at 0
-        if self._cached_weights is None or not np.array_equal(offsets, self._cached_tau):
+        if self._cached_weights is None or self._cached_tau is None or not np.array_equal(offsets, self._cached_tau):
             span = -float(offsets[0])
             self._cached_tau = offsets
             self._cached_weights = self._weights(offsets / span, span)

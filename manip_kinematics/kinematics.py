@@ -371,7 +371,8 @@ def forward_kinematics(robot: Robot, q: npt.ArrayLike) -> FloatArray:
     pose = placements[0]
     for i in range(1, robot.dof):
         pose = pose @ placements[i]
-    return pose @ robot.gripper.origin
+    gripper_pose: FloatArray = pose @ robot.gripper.origin
+    return gripper_pose
 
 
 @dataclass(frozen=True)

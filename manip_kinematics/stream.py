@@ -104,11 +104,11 @@ class StreamConfig:
         found = []
         if not (_is_integer(self.order) and self.order >= 1):
             found.append(f"order must be an integer >= 1, got {self.order!r}")
-        elif not (_is_integer(self.window) and self.window >= self.order + 2):
+        elif not (_is_integer(self.window) and self.window >= int(self.order) + 2):
             found.append(f"window must be an integer >= order + 2 = {self.order + 2}, got {self.window!r}")
         for name in ("max_age", "reset_gap", "max_abs_position", "max_abs_velocity", "max_abs_effort"):
             value = getattr(self, name)
-            if not (isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value) and value > 0):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
                 found.append(f"{name} must be a finite number > 0, got {value!r}")
         return found
 
@@ -291,8 +291,7 @@ class JointStream:
                 raise JointStateError("length_mismatch", f"{lengths[key]} {key} values for {count} names")
         text_names = [n for n in name_list if isinstance(n, str)]
         if len(set(text_names)) != len(text_names):
-            seen: set[str] = set()
-            repeated = sorted({n for n in text_names if n in seen or seen.add(n)})
+            repeated = sorted({n for n in text_names if text_names.count(n) > 1})
             raise JointStateError("duplicate_name", f"names given more than once: {', '.join(repeated)}")
         time = self._time(stamp, receive_time)
         rows = [k for k, n in enumerate(name_list) if isinstance(n, str) and n in self._index]
