@@ -12,10 +12,11 @@ orchestrator. Per run the driver reports:
 - latency: output arrival time minus the input stamp carried in the output header, p50/p90/p99/max;
 - CPU of the target process (utime + stime from ``/proc/<pid>/stat``) per input and in percent.
 
-Configurations: target node or null relay; executor ``spin`` (the deployed ``main()``, i.e.
-``rclpy.spin``), ``single`` (``SingleThreadedExecutor.spin_once`` loop) or ``events``
-(``rclpy.experimental.EventsExecutor.spin_once`` loop), and ``*-quiet`` variants whose publishers
-have no default QoS event handlers (a measurement-only patch, :func:`quiet_publishers`); topics ``default`` (all flags on: 8 gripper
+Configurations: target node or null relay, each run through its own main(); executor
+``single`` (SingleThreadedExecutor, ``-p executor:=single``) or ``events``
+(``rclpy.experimental.EventsExecutor`` in a ``spin_once`` loop, ``-p executor:=events``), each
+as deployed (one incompatible-QoS warning per endpoint), ``*-loud`` (rclpy's default QoS event
+handlers, as before) or ``*-bare`` (no handlers), see :func:`patch_event_handlers`; topics ``default`` (all flags on: 8 gripper
 topics + one wrench per joint + efforts) or ``minimal`` (``*_stamped`` base-frame twist and accel
 and ``joint_efforts``). Every configuration runs at 1 kHz; the highest sustained rate (no drops and
 the requested rate actually published) is searched for the default topics. The ratios node/relay
@@ -43,7 +44,12 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT = "ur5e"
 TARGETS = ("node", "relay")
-EXECUTORS = ("spin", "single", "events", "single-quiet", "events-quiet")
+EXECUTORS = ("single", "events", "single-nobatch", "events-nobatch", "single-loud", "events-loud",
+             "single-bare", "events-bare")
+"""``single`` / ``events``: the target's main() with ``-p executor:=single|events``, as deployed
+(one incompatible-QoS warning per publisher and subscription). ``*-loud``: with rclpy's default
+QoS event handlers instead (as before the speed work); ``*-bare``: with no event handler at all.
+``*-nobatch``: the node with ``BACKLOG_BATCH = 1``, one input per callback (the relay unchanged)."""
 TOPIC_SETS: dict[str, dict[str, bool]] = {
     "default": {"publish_unstamped": True, "publish_local": True, "publish_stamped": True,
                 "publish_reactions": True, "publish_efforts": True},
@@ -71,65 +77,54 @@ def _ros_environment() -> dict[str, str]:
 # --- target process (role serve): the node or the relay on a chosen executor -------------------
 
 
-def quiet_publishers() -> None:
-    """Measurement-only patch: publishers created without rclpy's default QoS event handlers
-    (incompatible QoS / incompatible type warnings), i.e. as if created with
-    ``event_callbacks=PublisherEventCallbacks(use_default_callbacks=False)``. Every default
-    handler is a waitable the executor adds to the wait set on every spin."""
-    from rclpy.event_handler import PublisherEventCallbacks
+def patch_event_handlers(handlers: str) -> None:
+    """Measurement-only patch of every publisher and subscription the target creates:
+    ``loud`` gives them rclpy's default QoS event handlers (incompatible QoS and incompatible type,
+    two waitables each: what the node and the relay had before), ``bare`` no handler at all (not
+    even the node's one incompatible-QoS warning)."""
+    from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
     from rclpy.node import Node
 
-    original = Node.create_publisher
+    create_publisher, create_subscription = Node.create_publisher, Node.create_subscription
 
-    def create_publisher(self: Node, *args: Any, **kwargs: Any) -> Any:
-        kwargs.setdefault("event_callbacks", PublisherEventCallbacks(use_default_callbacks=False))
-        return original(self, *args, **kwargs)
+    def publisher(self: Node, *args: Any, **kwargs: Any) -> Any:
+        kwargs["event_callbacks"] = None if handlers == "loud" else PublisherEventCallbacks(use_default_callbacks=False)
+        return create_publisher(self, *args, **kwargs)
 
-    Node.create_publisher = create_publisher  # type: ignore[method-assign]
+    def subscription(self: Node, *args: Any, **kwargs: Any) -> Any:
+        kwargs["event_callbacks"] = None if handlers == "loud" else SubscriptionEventCallbacks(use_default_callbacks=False)
+        return create_subscription(self, *args, **kwargs)
+
+    Node.create_publisher = publisher  # type: ignore[method-assign]
+    Node.create_subscription = subscription  # type: ignore[method-assign]
 
 
 def serve(target: str, executor_name: str, profile: str | None, ros_args: list[str]) -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    """The target's own main() (``-p executor:=...`` is in ``ros_args``), after the event-handler
+    patch of ``*-loud`` / ``*-bare`` and under cProfile with ``profile``."""
+    variant = executor_name.split("-", 1)[1] if "-" in executor_name else ""
+    if variant in ("loud", "bare"):
+        patch_event_handlers(variant)
+    elif variant == "nobatch":  # the node without draining a backlog into one compute_outputs
+        import manip_kinematics.node
 
-    if executor_name.endswith("-quiet"):
-        quiet_publishers()
-    rclpy.init(args=["serve", *ros_args])
+        manip_kinematics.node.BACKLOG_BATCH = 1
     if target == "node":
-        from manip_kinematics.node import KinematicsNode as Target
+        from manip_kinematics.node import main as target_main
     else:
         sys.path.insert(0, str(ROOT / "bench"))
-        from null_relay import NullRelay as Target
-    node = Target()
-    if executor_name.startswith("events"):
-        from rclpy.experimental import EventsExecutor
+        from null_relay import main as target_main
+    if not profile:
+        return int(target_main(["serve", *ros_args]))
+    import cProfile
 
-        executor: Any = EventsExecutor()
-    else:
-        executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    profiler = None
-    if profile:
-        import cProfile
-
-        profiler = cProfile.Profile()
-        profiler.enable()
+    profiler = cProfile.Profile()
+    profiler.enable()
     try:
-        if executor_name == "events-spin":  # known to spin at 100 % CPU here; measured on request
-            executor.spin()
-        else:
-            while rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        return int(target_main(["serve", *ros_args]))
     finally:
-        if profiler is not None:
-            profiler.disable()
-            profiler.dump_stats(profile)
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+        profiler.disable()
+        profiler.dump_stats(profile)
 
 
 # --- driver process (role drive): publisher and latency probe ------------------------------------
@@ -273,7 +268,8 @@ def _target_command(target: str, executor: str, topic_set: str, profile: str | N
     ros_args += [arg for name, value in TOPIC_SETS[topic_set].items() for arg in ("-p", f"{name}:={str(value).lower()}")]
     if target == "node":
         ros_args += ["-p", "diagnostics_period:=1.0"]
-    if executor == "spin" and not profile:
+    ros_args += ["-p", f"executor:={executor.split('-', 1)[0]}"]
+    if "-" not in executor and not profile:
         entry = ["-m", "manip_kinematics.node"] if target == "node" else [str(ROOT / "bench" / "null_relay.py")]
         return [python, *entry, *ros_args]
     command = [python, str(Path(__file__).resolve()), "--role", "serve", "--target", target, "--executor", executor]
@@ -341,14 +337,14 @@ def orchestrate(args: argparse.Namespace) -> int:
     print(f"# live benchmark  {time.strftime('%Y-%m-%d %H:%M %Z')}  robot {ROBOT}, ROS_DOMAIN_ID "
           f"{env['ROS_DOMAIN_ID']}, window {duration:.0f} s after {warmup:.0f} s warm-up")
     print("load average before: %.2f %.2f %.2f" % os.getloadavg())
-    executors = ("spin", "events") if args.quick else EXECUTORS
+    executors = ("single", "events") if args.quick else EXECUTORS
     topic_sets = ("default",) if args.quick else tuple(TOPIC_SETS)
     runs: list[Run] = []
     if args.only:
         print("\n## 1 kHz, selected configurations\n\n" + HEADER, flush=True)
         for spec in args.only:
             target, executor, topics = spec.split("/")
-            run = run_one(Run(target, executor, topics, 1000, 0), warmup, duration, drain, env)
+            run = run_one(Run(target, executor, topics, args.rate_hz, 0), warmup, duration, drain, env)
             runs.append(run)
             print(_row(run), flush=True)
         print("\nload average after: %.2f %.2f %.2f" % os.getloadavg())
@@ -360,15 +356,11 @@ def orchestrate(args: argparse.Namespace) -> int:
                 run = run_one(Run(target, executor, topics, 1000, 0), warmup, duration, drain, env)
                 runs.append(run)
                 print(_row(run), flush=True)
-    if args.events_spin:
-        run = run_one(Run("node", "events-spin", "default", 1000, 0), warmup, duration, drain, env)
-        runs.append(run)
-        print(_row(run), flush=True)
 
     print("\n## highest sustained rate (default topics)\n\n" + HEADER, flush=True)
     best: dict[tuple[str, str], int] = {}
     search = SEARCH_RATES_HZ[:3] if args.quick else SEARCH_RATES_HZ
-    for executor in ("spin", "events") if args.quick else ("spin", "events", "single-quiet"):
+    for executor in ("single", "events"):
         for target in TARGETS:
             best[(target, executor)] = 0
             for rate in search:
@@ -398,12 +390,13 @@ def orchestrate(args: argparse.Namespace) -> int:
         args.profile_dir.mkdir(parents=True, exist_ok=True)
         import pstats
 
-        for target in TARGETS:
-            path = str(args.profile_dir / f"{target}_single_1khz.prof")
-            run_one(Run(target, "single", "default", 1000, 0), warmup, duration, drain, env, profile=path)
-            print(f"\n## cProfile of the {target} (SingleThreadedExecutor, 1 kHz, default topics): top by tottime\n")
-            stats = pstats.Stats(path)
-            stats.sort_stats("tottime").print_stats(18)
+        for executor in ("single", "events"):
+            for target in TARGETS:
+                path = str(args.profile_dir / f"{target}_{executor}_1khz.prof")
+                run_one(Run(target, executor, "default", 1000, 0), warmup, duration, drain, env, profile=path)
+                print(f"\n## cProfile of the {target} (executor {executor}, 1 kHz, default topics): top by tottime\n")
+                stats = pstats.Stats(path)
+                stats.sort_stats("tottime").print_stats(18)
     if args.json:
         args.json.write_text(json.dumps([asdict(r) for r in runs], indent=2))
     return 0
@@ -420,11 +413,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="short windows, fewer configurations")
     parser.add_argument("--json", type=Path, help="write every run's figures here")
     parser.add_argument("--profile-dir", type=Path, help="also profile node and relay with cProfile into DIR")
-    parser.add_argument("--events-spin", action="store_true", help="also run the node with EventsExecutor.spin()")
     parser.add_argument("--target", choices=TARGETS, default="node")
-    parser.add_argument("--executor", choices=(*EXECUTORS, "events-spin"), default="single")
+    parser.add_argument("--executor", choices=EXECUTORS, default="single")
     parser.add_argument("--only", nargs="+", metavar="TARGET/EXECUTOR/TOPICS",
-                        help="run just these 1 kHz configurations, e.g. node/single-quiet/default")
+                        help="run just these 1 kHz configurations, e.g. node/events-loud/default")
+    parser.add_argument("--rate-hz", type=int, default=1000, help="with --only: the rate of those runs")
     parser.add_argument("--profile", help="serve: write a cProfile of the spin to this file")
     parser.add_argument("--rate", type=float, default=1000.0)
     parser.add_argument("--warmup", type=float, default=2.0)

@@ -4,7 +4,9 @@ It subscribes to ``joint_states`` with the node's QoS and, for every message, pu
 number and types of messages as ``kinematics_node`` would (the topics of
 :func:`manip_kinematics.outputs.output_topics`, filtered by the same ``publish_*`` flags), with the
 input's stamp in every header. The messages are built once; nothing is computed, estimated or
-validated. What the node costs beyond this relay is the math, the estimation and the message
+validated. Like the node, its publishers and subscription carry one incompatible-QoS warning
+instead of rclpy's default event handlers, and ``-p executor:=single|events`` picks the executor
+(the same :func:`manip_kinematics.node.spin_until_shutdown` loop as the node's main()). What the node costs beyond this relay is the math, the estimation and the message
 filling.
 
     .venv/bin/python bench/null_relay.py --ros-args -p description:=ur5e -p publish_reactions:=false
@@ -25,7 +27,15 @@ from sensor_msgs.msg import JointState
 from manip_kinematics import outputs as contract
 from manip_kinematics.description import load_description
 from manip_kinematics.messages import MESSAGE_TYPES
-from manip_kinematics.node import INPUT_DEPTH, OUTPUT_DEPTH, selected_topics
+from manip_kinematics.node import (
+    INPUT_DEPTH,
+    OUTPUT_DEPTH,
+    make_executor,
+    publisher_events,
+    selected_topics,
+    spin_until_shutdown,
+    subscription_events,
+)
 from manip_kinematics.outputs import WrenchFrame, output_topics
 
 RELAY_NAME = "null_relay"
@@ -40,6 +50,7 @@ class NullRelay(Node):
         description = str(self.declare_parameter("description", "angular_3dof").value)
         wrench_frame = WrenchFrame(str(self.declare_parameter("wrench_frame", "link").value))
         input_qos = str(self.declare_parameter("input_qos", "reliable").value)
+        self.executor_name = str(self.declare_parameter("executor", "single").value)
         flags = {name: bool(self.declare_parameter(name, True).value) for name in FLAGS}
         robot = load_description(description)
         self.topics = selected_topics(output_topics(robot, wrench_frame), flags)
@@ -54,11 +65,13 @@ class NullRelay(Node):
                 message.position = [0.0] * robot.dof
                 message.velocity = [0.0] * robot.dof
                 message.effort = [0.0] * robot.dof
-            publisher = self.create_publisher(MESSAGE_TYPES[topic.type], topic.name, OUTPUT_DEPTH)
+            publisher = self.create_publisher(MESSAGE_TYPES[topic.type], topic.name, OUTPUT_DEPTH,
+                                              event_callbacks=publisher_events(self, topic.name))
             self._outgoing.append((publisher, message, stamped))
         qos = (qos_profile_sensor_data if input_qos == "sensor_data"
                else QoSProfile(depth=INPUT_DEPTH, reliability=ReliabilityPolicy.RELIABLE))
-        self.create_subscription(JointState, contract.INPUT_TOPIC, self._on_joint_state, qos)
+        self.create_subscription(JointState, contract.INPUT_TOPIC, self._on_joint_state, qos,
+                                 event_callbacks=subscription_events(self, contract.INPUT_TOPIC))
         self.relayed = 0
 
     def _on_joint_state(self, message: JointState) -> None:
@@ -73,12 +86,17 @@ class NullRelay(Node):
 def main(args: Sequence[str] | None = None) -> int:
     rclpy.init(args=args)
     node = None
+    executor = None
     try:
         node = NullRelay()
-        rclpy.spin(node)
+        executor = make_executor(node.executor_name)
+        executor.add_node(node)
+        spin_until_shutdown(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -4,10 +4,11 @@
 #   bash bench/run_all.sh [--quick]
 #
 # --quick: a smoke run (a few minutes); without it the full run takes about 20 minutes.
-# Runs, in order: bench_core.py, bench_live.py (node vs null relay; with profiles when full),
+# Runs, in order: bench_core.py, bench_messages.py (message fill before/after), bench_live.py
+# (node vs null relay; with cProfile dumps of both, on both executors, when full),
 # then the other helpers' benchmarks: bench_process_bag.py, estimator_accuracy.py, soak.py.
 # Output goes to the terminal and to ${BENCH_OUT:-/tmp/manip_kinematics_bench}/<date>/ (core.txt,
-# live.txt, *.json, cProfile dumps of node and relay).
+# messages.txt, live.txt, *.json, cProfile dumps of node and relay).
 # Speed figures are only comparable within one run: run on a quiet machine and read the ratios.
 set -euo pipefail
 
@@ -35,8 +36,9 @@ cd "$root"
 echo "results: $out  (ROS_DOMAIN_ID=$ROS_DOMAIN_ID)"
 
 "$python" bench/bench_core.py "${quick[@]}" --json "$out/core.json" | tee "$out/core.txt"
+"$python" bench/bench_messages.py "${quick[@]}" --json "$out/messages.json" | tee "$out/messages.txt"
 profile=()
-[[ ${#quick[@]} -eq 0 ]] && profile=(--profile-dir "$out/profiles" --events-spin)
+[[ ${#quick[@]} -eq 0 ]] && profile=(--profile-dir "$out/profiles")
 "$python" bench/bench_live.py "${quick[@]}" "${profile[@]}" --json "$out/live.json" | tee "$out/live.txt"
 
 # The other benchmarks of bench/ (their own targets; a missed target does not stop this script).

@@ -59,6 +59,11 @@ class _Slot:
     joint: int = -1  # reactions: index of the joint
 
 
+#: Order of the gripper vectors in the flat row of :meth:`OutputMessages.gather`.
+_GRIPPER_ORDER = ("velocity", "omega", "acceleration", "epsilon",
+                  "velocity_local", "omega_local", "acceleration_local", "epsilon_local")
+
+
 def outputs_finite(outputs: Outputs, wrench_frame: WrenchFrame) -> bool:
     """True when every published number of ``outputs`` is finite (one ``isfinite`` over all)."""
     g = outputs.gripper
@@ -73,28 +78,50 @@ class OutputMessages:
 
     ``joint_efforts`` carries the joint names, the ``position`` and ``velocity`` the outputs were
     computed from (merged, in the robot's joint order) and the computed ``effort``.
+
+    Filling is one gather: every output of a sample goes into one flat row (:meth:`gather`: the
+    8 gripper vectors, then the ``n`` forces, the ``n`` moments and the ``n`` efforts), one fancy
+    index picks the published vector components in message order, and one ``tolist`` hands them
+    to the Vector3 setters: three attribute sets per vector and no per-topic Python calls.
     """
 
     def __init__(self, joint_names: Sequence[str], topics: Iterable[Topic], wrench_frame: WrenchFrame) -> None:
         self.wrench_frame = wrench_frame
         self._slots: list[_Slot] = []
+        dof = len(joint_names)
         reaction_index = {contract.REACTIONS_PREFIX + name: i for i, name in enumerate(joint_names)}
+        gripper_offset = {name: 3 * k for k, name in enumerate(_GRIPPER_ORDER)}
+        force_offset = 3 * len(_GRIPPER_ORDER)
+        moment_offset = force_offset + 3 * dof
+        self._effort_offset = moment_offset + 3 * dof
+        self._vectors: list[Vector3] = []
+        offsets: list[int] = []  # start of each vector of self._vectors in the gathered row
+        self._headers: list[object] = []
+        self._joint_state: JointState | None = None
         for topic in topics:
             message = MESSAGE_TYPES[topic.type]()
             header = getattr(message, "header", None)
             if header is not None:
                 header.frame_id = topic.frame_id or ""
+                self._headers.append(header)
             if topic.name in _GRIPPER_FIELDS:
                 body = getattr(message, "twist", None) or getattr(message, "accel", None) or message
                 self._slots.append(_Slot(topic, message, body.linear, body.angular, header))
+                linear, angular = _GRIPPER_FIELDS[topic.name]
+                self._vectors += [body.linear, body.angular]
+                offsets += [gripper_offset[linear], gripper_offset[angular]]
             elif topic.name in reaction_index:
-                wrench = message.wrench
-                self._slots.append(_Slot(topic, message, wrench.force, wrench.torque, header, reaction_index[topic.name]))
+                wrench, joint = message.wrench, reaction_index[topic.name]
+                self._slots.append(_Slot(topic, message, wrench.force, wrench.torque, header, joint))
+                self._vectors += [wrench.force, wrench.torque]
+                offsets += [force_offset + 3 * joint, moment_offset + 3 * joint]
             elif topic.type == contract.JOINT_STATE_TYPE:
                 message.name = list(joint_names)
                 self._slots.append(_Slot(topic, message, header=header))
+                self._joint_state = message
             else:
                 raise ValueError(f"no message mapping for topic {topic.name!r} ({topic.type})")
+        self._pick = (np.asarray(offsets, dtype=np.intp)[:, None] + np.arange(3)).ravel()
 
     @property
     def topics(self) -> list[Topic]:
@@ -104,26 +131,46 @@ class OutputMessages:
         """``(topic name, message)`` in publication order."""
         return [(s.topic.name, s.message) for s in self._slots]
 
-    def fill(self, outputs: Outputs, stamp: Time, q: FloatArray, qd: FloatArray, sample: int = 0) -> None:
-        """Write sample ``sample`` of ``outputs`` and the header ``stamp`` into every message."""
+    def gather(self, outputs: Outputs, sample: int = 0) -> FloatArray:
+        """Every output of sample ``sample`` in one flat row: the gripper's velocity, omega,
+        acceleration, epsilon and their gripper-axes forms (3 each), then the reaction forces and
+        moments in ``wrench_frame`` axes (``3 n`` each), then the efforts (``n``)."""
         g = outputs.gripper
         force, moment = wrench_arrays(outputs, self.wrench_frame)
-        force, moment = force[sample], moment[sample]
-        for slot in self._slots:
-            if slot.header is not None:
-                slot.header.stamp = stamp  # type: ignore[attr-defined]
-            if slot.joint >= 0:
-                set_vector(slot.linear, force[slot.joint])  # type: ignore[arg-type]
-                set_vector(slot.angular, moment[slot.joint])  # type: ignore[arg-type]
-            elif slot.linear is not None:
-                linear, angular = _GRIPPER_FIELDS[slot.topic.name]
-                set_vector(slot.linear, getattr(g, linear)[sample])
-                set_vector(slot.angular, getattr(g, angular)[sample])  # type: ignore[arg-type]
-            else:
-                message: JointState = slot.message  # type: ignore[assignment]
-                message.position = q.tolist()
-                message.velocity = qd.tolist()
-                message.effort = outputs.reactions.effort[sample].tolist()
+        return np.concatenate((
+            g.velocity[sample], g.omega[sample], g.acceleration[sample], g.epsilon[sample],
+            g.velocity_local[sample], g.omega_local[sample], g.acceleration_local[sample],
+            g.epsilon_local[sample], force[sample].ravel(), moment[sample].ravel(),
+            outputs.reactions.effort[sample],
+        ))
+
+    def fill(self, outputs: Outputs, stamp: Time, q: FloatArray, qd: FloatArray, sample: int = 0) -> None:
+        """Write sample ``sample`` of ``outputs`` and the header ``stamp`` into every message."""
+        self.fill_row(self.gather(outputs, sample), stamp, q, qd)
+
+    def fill_finite(self, outputs: Outputs, stamp: Time, q: FloatArray, qd: FloatArray, sample: int = 0) -> bool:
+        """:meth:`fill` when every output of the sample (published or not) is finite, as
+        :func:`outputs_finite` checks; otherwise write nothing and return False."""
+        row = self.gather(outputs, sample)
+        if not np.isfinite(row).all():
+            return False
+        self.fill_row(row, stamp, q, qd)
+        return True
+
+    def fill_row(self, row: FloatArray, stamp: Time, q: FloatArray, qd: FloatArray) -> None:
+        """Write a :meth:`gather` row, the header ``stamp`` and ``q``, ``qd`` into the messages."""
+        values = row[self._pick].tolist()
+        for vector, x, y, z in zip(self._vectors, values[0::3], values[1::3], values[2::3]):
+            vector.x = x
+            vector.y = y
+            vector.z = z
+        for header in self._headers:
+            header.stamp = stamp  # type: ignore[attr-defined]
+        joint_state = self._joint_state
+        if joint_state is not None:
+            joint_state.position = q.tolist()
+            joint_state.velocity = qd.tolist()
+            joint_state.effort = row[self._effort_offset:].tolist()
 
 
 def diagnostic_status(

@@ -5,7 +5,12 @@
 It declares the parameters (:mod:`manip_kinematics.params`), loads the robot (YAML description,
 URDF file, URDF string, or URDF from a transient-local topic), subscribes to ``joint_states``,
 publishes the topics of :func:`manip_kinematics.outputs.output_topics` (minus those switched off
-by the ``publish_*`` flags) with the input's stamp, and reports on ``/diagnostics``. The math
+by the ``publish_*`` flags) with the input's stamp, and reports on ``/diagnostics``. Every
+publisher and subscription has one incompatible-QoS warning (:func:`qos_warning`) instead of
+rclpy's two default event handlers, and ``main()`` spins the node with the executor named by the
+``executor`` parameter. When inputs queue up behind the one being handled (a backlog), the
+callback takes up to ``BACKLOG_BATCH - 1`` of them as well, pushes all through the stream in
+order, computes their samples in one ``compute_outputs`` call and publishes them in order. The math
 lives in the core; nothing here computes kinematics.
 
 Stamps: the header stamp of the JointState (or the receive time for a zero stamp, warned once)
@@ -18,6 +23,7 @@ since 0.0 means "zero stamp" to the stream.
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 import time
@@ -28,7 +34,9 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
+from rclpy.event_handler import PublisherEventCallbacks, QoSRequestedIncompatibleQoSInfo, SubscriptionEventCallbacks
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -42,7 +50,6 @@ from manip_kinematics.messages import (
     MESSAGE_TYPES,
     OutputMessages,
     diagnostic_status,
-    outputs_finite,
     stamp_message,
 )
 from manip_kinematics.outputs import Topic, WrenchFrame, compute_outputs, output_topics
@@ -59,11 +66,11 @@ from manip_kinematics.params import (
     payload_specs,
     stream_specs,
 )
-from manip_kinematics.stream import REJECTION_REASONS, JointStream, StreamConfig, StreamStats, stamp_to_seconds
+from manip_kinematics.stream import REJECTION_REASONS, JointStream, Sample, StreamConfig, StreamStats, stamp_to_seconds
 
 NODE_NAME = "manip_kinematics"
 DIAGNOSTICS_TOPIC = "/diagnostics"
-INPUT_DEPTH = 10
+INPUT_DEPTH = 100  # 0.1 s of input at 1 kHz, so a scheduling stall does not drop samples
 OUTPUT_DEPTH = 10
 WARN_THROTTLE_S = 5.0
 #: Internal stamps are seconds after ``first stamp's second - EPOCH_MARGIN_S``. No margin: float64
@@ -76,6 +83,59 @@ EXIT_BAD_CONFIGURATION = 2
 #: Counters of the node itself, next to the stream's rejection reasons.
 NODE_FAULTS = ("internal_error", "non_finite_output")
 URDF_SOURCES = ("urdf_path", "robot_description", "robot_description_topic")
+#: Period of main()'s spin_once loop when the EventsExecutor drives the node (s): how soon it
+#: notices a shutdown when no message arrives.
+EVENTS_SPIN_PERIOD_S = 0.1
+#: Inputs handled per callback at most: the current one and those already queued behind it (a
+#: backlog), whose samples share one ``compute_outputs`` call. 1 turns the draining off.
+BACKLOG_BATCH = 8
+
+
+def qos_warning(node: Node, topic: str, status: QoSRequestedIncompatibleQoSInfo) -> None:
+    """The one incompatible-QoS callback of every publisher and subscription: a throttled warning
+    naming the topic and the offending policy. It replaces rclpy's two default event handlers
+    (incompatible QoS, incompatible type) per entity: each is a waitable the executor adds to its
+    wait set on every spin, about 20 % of the node's CPU per input with 16 publishers."""
+    node.get_logger().warning(
+        f"{topic}: incompatible QoS with a matched endpoint (policy {status.last_policy_kind}, "
+        f"{status.total_count} so far)", throttle_duration_sec=WARN_THROTTLE_S)
+
+
+def publisher_events(node: Node, topic: str) -> PublisherEventCallbacks:
+    """Event callbacks for a publisher on ``topic``: :func:`qos_warning` only."""
+    return PublisherEventCallbacks(incompatible_qos=functools.partial(qos_warning, node, topic),
+                                   use_default_callbacks=False)
+
+
+def subscription_events(node: Node, topic: str) -> SubscriptionEventCallbacks:
+    """Event callbacks for a subscription on ``topic``: :func:`qos_warning` only."""
+    return SubscriptionEventCallbacks(incompatible_qos=functools.partial(qos_warning, node, topic),
+                                      use_default_callbacks=False)
+
+
+def make_executor(name: str, context: Any = None) -> Executor:
+    """``single``: SingleThreadedExecutor; ``events``: rclpy.experimental.EventsExecutor."""
+    if name == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def spin_until_shutdown(executor: Executor, context: Any = None) -> None:
+    """Spin until the context shuts down (SIGINT/SIGTERM through rclpy's signal handler). The
+    EventsExecutor is driven by ``spin_once``: its ``spin()`` received nothing and used 100 % CPU
+    here (rclpy Jazzy). A signal that shuts the context down while the executor builds its wait
+    set raises RCLError ("the given context is not valid"): that, too, is a shutdown."""
+    try:
+        if type(executor) is SingleThreadedExecutor:
+            executor.spin()
+            return
+        while rclpy.ok(context=context):
+            executor.spin_once(timeout_sec=EVENTS_SPIN_PERIOD_S)
+    except _rclpy.RCLError:
+        if rclpy.ok(context=context):
+            raise
 
 
 def selected_topics(topics: Sequence[Topic], flags: dict[str, Any]) -> list[Topic]:
@@ -138,7 +198,8 @@ class KinematicsNode(Node):
     def _configure(self) -> None:
         robot = self._declare_parameters()
         self._init_state()
-        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, OUTPUT_DEPTH)
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, OUTPUT_DEPTH,
+                                                  event_callbacks=publisher_events(self, DIAGNOSTICS_TOPIC))
         period = float(self._settings["diagnostics_period"])
         if period > 0.0:
             self.create_timer(period, self._publish_diagnostics)
@@ -148,7 +209,8 @@ class KinematicsNode(Node):
             topic = self._source["robot_description_topic"]
             latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
-            self.create_subscription(String, topic, self._on_robot_description, latched)
+            self.create_subscription(String, topic, self._on_robot_description, latched,
+                                     event_callbacks=subscription_events(self, topic))
             self._description_waiting = f"waiting for the robot description on {topic}"
             self.get_logger().info(self._description_waiting + "; nothing is published until it arrives")
 
@@ -212,6 +274,7 @@ class KinematicsNode(Node):
         self._description_text: str | None = None
         self._description_waiting = ""
         self._publish_list: list[tuple[Any, Any]] = []
+        self._subscription: Any = None
 
     def _load_robot(self, source: dict[str, Any]) -> Robot | None:
         """The robot from the configured source; ``None`` when it will come from a topic."""
@@ -279,14 +342,16 @@ class KinematicsNode(Node):
         self._messages = OutputMessages(robot.joint_names, topics, self._wrench_frame)
         for topic in topics:
             self._publishers_by_topic[topic.name] = self.create_publisher(
-                MESSAGE_TYPES[topic.type], topic.name, OUTPUT_DEPTH
+                MESSAGE_TYPES[topic.type], topic.name, OUTPUT_DEPTH, event_callbacks=publisher_events(self, topic.name)
             )
         self._publish_list = [(self._publishers_by_topic[name], message) for name, message in self._messages.messages()]
         if self._settings["input_qos"] == "sensor_data":
             qos = qos_profile_sensor_data
         else:
             qos = QoSProfile(depth=INPUT_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(JointState, contract.INPUT_TOPIC, self._on_joint_state, qos)
+        self._subscription = self.create_subscription(
+            JointState, contract.INPUT_TOPIC, self._on_joint_state, qos,
+            event_callbacks=subscription_events(self, contract.INPUT_TOPIC))
         self.get_logger().info(
             f"{robot.name}: {robot.dof} joints ({', '.join(robot.joint_names)}); {len(topics)} output topics; "
             f"listening on {self.resolve_topic_name(contract.INPUT_TOPIC)} ({self._settings['input_qos']})"
@@ -298,6 +363,11 @@ class KinematicsNode(Node):
     def robot(self) -> Robot | None:
         """The robot model in use; ``None`` while waiting for the description topic."""
         return self._robot
+
+    @property
+    def executor_name(self) -> str:
+        """The ``executor`` parameter: which executor main() spins this node with."""
+        return str(self._settings["executor"])
 
     @property
     def payload(self) -> RigidBody:
@@ -356,9 +426,45 @@ class KinematicsNode(Node):
         return float(sec - self._epoch) + 1e-9 * nanosec
 
     def _on_joint_state(self, message: JointState) -> None:
+        """One input, plus (``BACKLOG_BATCH`` > 1) the inputs already waiting behind it: each goes
+        through the stream in order, the samples of all of them through one ``compute_outputs``
+        call, and their outputs are published in input order."""
         started = time.perf_counter()
-        stream, robot, messages = self._stream, self._robot, self._messages
-        assert stream is not None and robot is not None and messages is not None
+        samples = [sample for sample in map(self._push, [message, *self._take_waiting()]) if sample is not None]
+        if not samples:
+            return
+        if not self._publish_samples(samples):
+            return
+        elapsed = time.perf_counter() - started
+        self._compute_sum += elapsed
+        self._compute_count += len(samples)
+        self._compute_max = max(self._compute_max, elapsed / len(samples))
+
+    def _take_waiting(self) -> list[JointState]:
+        """The joint_states messages already queued behind the current one, oldest first (at
+        most ``BACKLOG_BATCH - 1``); empty when there is no backlog."""
+        subscription = self._subscription
+        if subscription is None or BACKLOG_BATCH <= 1:
+            return []
+        waiting: list[JointState] = []
+        try:
+            # The handle-level take the executors use; not a documented user API, so if a
+            # future rclpy changes it, batching turns off and every message still arrives.
+            with subscription.handle:
+                while len(waiting) < BACKLOG_BATCH - 1:
+                    taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+                    if taken is None:
+                        break
+                    waiting.append(taken[0])
+        except Exception as error:  # noqa: BLE001 - never let batching kill the callback
+            self._subscription = None
+            self.get_logger().warning(f"backlog batching disabled: {error!r}")
+        return waiting
+
+    def _push(self, message: JointState) -> Sample | None:
+        """Stamp ``message`` and push it into the stream; ``None`` when rejected or not ready."""
+        stream = self._stream
+        assert stream is not None
         try:
             stamp = message.header.stamp
             now_sec, now_nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
@@ -371,51 +477,61 @@ class KinematicsNode(Node):
             seconds = self._seconds(stamp.sec, stamp.nanosec)
             if seconds == 0.0 and not zero_stamp:
                 seconds = EPOCH_STAMP_S
-            sample = stream.push(
+            return stream.push(
                 seconds, self._seconds(now_sec, now_nanosec),
                 message.name, message.position, message.velocity, message.effort,
             )
         except JointStateError as error:
             self.get_logger().warning(f"joint_states rejected ({error.reason}): {error.detail}",
                                       throttle_duration_sec=WARN_THROTTLE_S)
-            return
         except Exception as error:  # never let a message kill the node
             self._fault("internal_error", f"joint_states callback failed: {error!r}")
-            return
-        if sample is None:
-            return
+        return None
+
+    def _publish_samples(self, samples: list[Sample]) -> bool:
+        """Outputs of ``samples`` (one batched ``compute_outputs``), published sample by sample;
+        False when computing failed."""
+        robot, messages = self._robot, self._messages
+        assert robot is not None and messages is not None and self._epoch is not None
         try:
-            outputs = compute_outputs(robot, sample.q, sample.qd, sample.qdd, self._payload)
-            if not outputs_finite(outputs, self._wrench_frame):
-                self._fault("non_finite_output", "non-finite outputs withheld")
-                return
-            assert self._epoch is not None
-            nanoseconds = round(sample.stamp * 1e9) + self._epoch * 1_000_000_000
-            messages.fill(outputs, stamp_message(nanoseconds), sample.q, sample.qd)
-            for publisher, out in self._publish_list:
-                publisher.publish(out)
-            self._published += 1
+            if len(samples) == 1:
+                sample = samples[0]
+                outputs = compute_outputs(robot, sample.q, sample.qd, sample.qdd, self._payload)
+            else:
+                outputs = compute_outputs(robot, np.stack([s.q for s in samples]), np.stack([s.qd for s in samples]),
+                                          np.stack([s.qdd for s in samples]), self._payload)
         except Exception as error:
             self._fault("internal_error", f"computing outputs failed: {error!r}")
-            return
-        elapsed = time.perf_counter() - started
-        self._compute_sum += elapsed
-        self._compute_count += 1
-        self._compute_max = max(self._compute_max, elapsed)
-        if self._echo_period > 0.0 and started - self._last_echo >= self._echo_period:
-            self._last_echo = started
-            self._echo(outputs)
+            return False
+        epoch_ns = self._epoch * 1_000_000_000
+        for k, sample in enumerate(samples):
+            try:
+                stamp = stamp_message(round(sample.stamp * 1e9) + epoch_ns)
+                if not messages.fill_finite(outputs, stamp, sample.q, sample.qd, sample=k):
+                    self._fault("non_finite_output", "non-finite outputs withheld")
+                    continue
+                for publisher, out in self._publish_list:
+                    publisher.publish(out)
+                self._published += 1
+            except Exception as error:
+                self._fault("internal_error", f"publishing outputs failed: {error!r}")
+                continue
+            now = time.perf_counter()
+            if self._echo_period > 0.0 and now - self._last_echo >= self._echo_period:
+                self._last_echo = now
+                self._echo(outputs, k)
+        return True
 
     def _fault(self, key: str, text: str) -> None:
         self._faults[key] += 1
         self.get_logger().error(text, throttle_duration_sec=WARN_THROTTLE_S)
 
-    def _echo(self, outputs: Any) -> None:
+    def _echo(self, outputs: Any, sample: int = 0) -> None:
         g = outputs.gripper
-        efforts = ", ".join(f"{v:.3g}" for v in outputs.reactions.effort[0])
+        efforts = ", ".join(f"{v:.3g}" for v in outputs.reactions.effort[sample])
         self.get_logger().info(
-            f"|v_M| {float(np.linalg.norm(g.velocity[0])):.4f} m/s  "
-            f"|a_M| {float(np.linalg.norm(g.acceleration[0])):.4f} m/s^2  efforts [{efforts}]"
+            f"|v_M| {float(np.linalg.norm(g.velocity[sample])):.4f} m/s  "
+            f"|a_M| {float(np.linalg.norm(g.acceleration[sample])):.4f} m/s^2  efforts [{efforts}]"
         )
 
     # -- diagnostics --------------------------------------------------------------------------
@@ -444,6 +560,7 @@ class KinematicsNode(Node):
             ("estimator state", stats.estimator_state),
             ("estimator resets", ", ".join(f"{k} {v}" for k, v in stats.resets.items())),
             ("zero stamps", stats.zero_stamps),
+            ("late merges", stats.late_merges),
             ("freshest data age (s)", "none yet" if age is None else f"{age:.3f}"),
             ("waiting", stats.waiting),
         ]
@@ -470,23 +587,30 @@ class KinematicsNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run manip_kinematics kinematics_node``: exit status 0, or 2 for a bad configuration
-    (one message naming each bad parameter, no traceback)."""
+    (one message naming each bad parameter, no traceback). The ``executor`` parameter picks the
+    executor (:func:`make_executor`, :func:`spin_until_shutdown`); SIGINT and SIGTERM end either
+    one cleanly."""
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=None if args is None else list(args))
     except Exception as error:  # e.g. an unreadable --params-file
         print(f"{NODE_NAME}: cannot start: {error}", file=sys.stderr)
         return EXIT_BAD_CONFIGURATION
     node = None
+    executor: Executor | None = None
     status = 0
     try:
         node = KinematicsNode()
-        rclpy.spin(node)
+        executor = make_executor(node.executor_name)
+        executor.add_node(node)
+        spin_until_shutdown(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterError as error:
         rclpy.logging.get_logger(NODE_NAME).error(f"cannot start: {error}")
         status = EXIT_BAD_CONFIGURATION
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

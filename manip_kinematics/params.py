@@ -28,6 +28,7 @@ ParameterValue = str | bool | int | float | list[float]
 WRENCH_FRAMES = ("link", "base")
 INPUT_QOS_CHOICES = ("reliable", "sensor_data")
 OFF_CHAIN_CHOICES = ("error", "ignore", "lump")
+EXECUTOR_CHOICES = ("single", "events")
 INERTIA_TERMS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
 
 PAYLOAD_MASS = "payload.mass"
@@ -151,6 +152,10 @@ OUTPUT_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec("publish_stamped", True, "Publish the stamped twins (*_stamped, *_local_stamped)."),
     ParameterSpec("publish_reactions", True, "Publish reactions/<joint> (WrenchStamped)."),
     ParameterSpec("publish_efforts", True, "Publish joint_efforts (JointState)."),
+    ParameterSpec("executor", "single",
+                  "Executor main() spins the node with: single (SingleThreadedExecutor) or events "
+                  "(rclpy.experimental.EventsExecutor, driven by spin_once; about half the CPU per input).",
+                  choices=EXECUTOR_CHOICES),
     ParameterSpec("diagnostics_period", 1.0, "Period of /diagnostics (s); 0 = off.", range=(0.0, 3600.0)),
     ParameterSpec("echo_period", 0.0,
                   "Log a one-line summary (|v_M|, |a_M|, efforts) at most this often (s); 0 = off.",
@@ -159,8 +164,8 @@ OUTPUT_SPECS: tuple[ParameterSpec, ...] = (
 
 #: Ranges of the stream parameters (their defaults come from ``StreamConfig``).
 _STREAM_DOCS: dict[str, tuple[str, tuple[float, float]]] = {
-    "estimator.window": ("Samples in the causal Savitzky-Golay window.", (2, 10_000)),
-    "estimator.order": ("Order of the fitted polynomial (>= 2 for accelerations).", (1, 10)),
+    "estimator.window": ("Samples in the causal Savitzky-Golay window (>= estimator.order + 2).", (2, 10_000)),
+    "estimator.order": ("Order of the fit to measured velocities; positions are fitted with order + 1.", (1, 10)),
     "max_age": ("Largest age (s) of a joint's newest value for it to count as fresh when merging.", (0.0, _INF)),
     "reset_gap": ("A stamp gap longer than this (s) resets the estimator.", (0.0, _INF)),
     "limits.max_abs_position": ("Reject messages with |position| above this (rad or m).", (0.0, _INF)),

@@ -1,0 +1,189 @@
+"""kinematics_node's ``executor`` parameter: the deployed main() with each executor delivers
+outputs and ends with exit status 0 on SIGINT (and SIGTERM) within a bounded time."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from conftest import RosHarness
+from sensor_msgs.msg import JointState
+
+from manip_kinematics.description import load_description
+from manip_kinematics.stream import StreamConfig
+
+#: Upper bound for the node process to start and answer its first input (s).
+STARTUP_TIMEOUT_S = 60.0
+#: Upper bound for the process to exit after the signal (s).
+EXIT_TIMEOUT_S = 5.0
+#: Outputs that must arrive before the node counts as working.
+OUTPUTS_WANTED = 3
+PUBLISH_PERIOD_S = 0.01
+SPIN_STEP_S = 0.005
+EXIT_OK = 0
+EXIT_BAD_CONFIGURATION = 2
+ROBOT = "angular_3dof"
+
+
+def _start_node(executor: str, namespace: str) -> subprocess.Popen[str]:
+    command = [sys.executable, "-m", "manip_kinematics.node", "--ros-args", "-r", f"__ns:={namespace}",
+               "-p", f"description:={ROBOT}", "-p", f"executor:={executor}", "-p", "diagnostics_period:=0.0"]
+    return subprocess.Popen(command, env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _outputs_arrive(harness: RosHarness, namespace: str, process: subprocess.Popen[str]) -> int:
+    """Publish joint_states into ``namespace`` until OUTPUTS_WANTED joint_efforts arrived (or
+    the timeout); return how many arrived."""
+    node = harness.node("executor_probe", namespace=namespace)
+    arrived: list[JointState] = []
+    node.create_subscription(JointState, "joint_efforts", arrived.append, 10)
+    publisher = node.create_publisher(JointState, "joint_states", 10)
+    names = list(load_description(ROBOT).joint_names)
+    deadline = time.monotonic() + STARTUP_TIMEOUT_S
+    next_publish = time.monotonic()
+    k = 0
+    while time.monotonic() < deadline and len(arrived) < OUTPUTS_WANTED and process.poll() is None:
+        if time.monotonic() >= next_publish:
+            stamp = time.time_ns()
+            message = JointState(name=names, position=[0.01 * k, 0.2, -0.1], velocity=[0.1, 0.0, 0.0])
+            message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+            publisher.publish(message)
+            k += 1
+            next_publish += PUBLISH_PERIOD_S
+        harness.executor.spin_once(timeout_sec=SPIN_STEP_S)
+    return len(arrived)
+
+
+@pytest.mark.parametrize("executor", ["single", "events"])
+@pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_node_executor_publishes_and_exits_cleanly_on_signal(ros, executor, signal_number):
+    namespace = f"{ros.namespace}_{executor}_{signal_number.name}"
+    process = _start_node(executor, namespace)
+    try:
+        arrived = _outputs_arrive(ros, namespace, process)
+        assert process.poll() is None, process.communicate()[0]
+        assert arrived >= OUTPUTS_WANTED
+        signalled = time.monotonic()
+        process.send_signal(signal_number)
+        output, _ = process.communicate(timeout=EXIT_TIMEOUT_S)
+        assert time.monotonic() - signalled < EXIT_TIMEOUT_S
+        assert process.returncode == EXIT_OK, output
+        assert "Traceback" not in output, output
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+
+
+def test_node_rejects_unknown_executor():
+    result = subprocess.run(
+        [sys.executable, "-m", "manip_kinematics.node", "--ros-args", "-p", "executor:=multi"],
+        capture_output=True, text=True, timeout=STARTUP_TIMEOUT_S, env=dict(os.environ))
+    assert result.returncode == EXIT_BAD_CONFIGURATION, result.stdout + result.stderr
+    assert "executor" in result.stdout + result.stderr
+
+
+# --- QoS event handlers: one warning per endpoint instead of rclpy's defaults ---------------------
+
+#: Event handlers per publisher/subscription: the node's incompatible-QoS warning only (rclpy's
+#: defaults would add two: incompatible QoS and incompatible type).
+HANDLERS_PER_ENDPOINT = 1
+
+
+def test_node_endpoints_carry_only_the_qos_warning_handler(ros):
+    node = ros.kinematics_node(description=ROBOT)
+    own = {node.resolve_topic_name(t.name) for t in node.published_topics}
+    own |= {"/diagnostics", node.resolve_topic_name("joint_states")}
+    endpoints = [e for e in list(node.publishers) + list(node.subscriptions) if e.topic_name in own]
+    assert len(endpoints) == len(own)  # rclpy's own /parameter_events and /rosout are not ours
+    for endpoint in endpoints:
+        assert len(endpoint.event_handlers) == HANDLERS_PER_ENDPOINT, endpoint.topic_name
+
+
+def test_node_warns_of_a_subscriber_with_incompatible_qos(ros, monkeypatch):
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    import manip_kinematics.node as node_module
+
+    warned: list[str] = []
+    monkeypatch.setattr(node_module, "qos_warning", lambda node, topic, status: warned.append(topic))
+    ros.kinematics_node(description=ROBOT)
+    # a transient-local subscriber cannot match the node's volatile publisher
+    demanding = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    ros.node("demanding_listener").create_subscription(TwistStamped, "gripper/twist_stamped", lambda m: None, demanding)
+    assert ros.wait_for(lambda: bool(warned)), "no incompatible-QoS warning"
+    assert warned[0] == "gripper/twist_stamped"
+
+
+# --- a backlog is drained into one batched compute_outputs, outputs still exact and in order ------
+
+#: Messages published back to back without spinning the node (below the input depth of 10).
+BURST = 8
+#: Bursts tried until one reaches the node as a backlog (delivery is asynchronous).
+BURST_ATTEMPTS = 5
+WARM_UP = 20
+RATE_HZ = 1000.0
+#: Outputs vs Pinocchio (as test_node.py: the estimator is exact on constant acceleration).
+TOLERANCE = 1e-7
+Q0, QD0, QDD = np.array([0.3, 0.4, -0.6]), np.array([0.5, -0.3, 0.8]), np.array([1.5, 2.0, -1.0])
+
+
+def test_node_drains_a_backlog_into_one_batch_with_exact_outputs_in_order(ros, monkeypatch):
+    from conftest import joint_state
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from reference_pinocchio import build, reference
+
+    import manip_kinematics.node as node_module
+
+    batches: list[int] = []
+    original = node_module.compute_outputs
+
+    def recording(robot, q, qd, qdd, payload=None):
+        batches.append(int(np.atleast_2d(q).shape[0]))
+        return original(robot, q, qd, qdd, payload)
+
+    monkeypatch.setattr(node_module, "compute_outputs", recording)
+    robot = load_description(ROBOT)
+    node = ros.kinematics_node(description=ROBOT)
+    collector = ros.collector([("joint_efforts", JointState)])
+    publisher = ros.node("burst_driver").create_publisher(
+        JointState, "joint_states", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    assert ros.wait_for(lambda: publisher.get_subscription_count() > 0 and collector.connected())
+    start_ns = time.time_ns()
+    step_ns = round(1e9 / RATE_HZ)
+
+    def message(k: int) -> JointState:
+        t = k * step_ns * 1e-9
+        return joint_state(list(robot.joint_names), start_ns + k * step_ns,
+                           list(Q0 + QD0 * t + 0.5 * QDD * t * t), list(QD0 + QDD * t))
+
+    ros.feed(node, publisher, [message(k) for k in range(WARM_UP)])
+    window = StreamConfig().window
+    k = WARM_UP
+    for _ in range(BURST_ATTEMPTS):
+        batches.clear()
+        expected = k + BURST - (window - 1)  # outputs start with the window's first full fit
+        for _ in range(BURST):
+            publisher.publish(message(k))
+            k += 1
+        assert ros.wait_for(lambda: len(collector.messages["joint_efforts"]) >= expected)
+        if max(batches) > 1:
+            break
+    assert max(batches) > 1, f"no backlog reached the node in {BURST_ATTEMPTS} bursts: {batches}"
+
+    arm = build(robot)
+    outputs = collector.messages["joint_efforts"]
+    sent = [start_ns + j * step_ns for j in range(k)]
+    received = [int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec) for m in outputs]
+    first = sent.index(received[0])
+    assert received == sent[first:], (first, [(r - start_ns) // step_ns for r in received])  # all, in order
+    for m, stamp in zip(outputs, received):
+        t = (stamp - start_ns) * 1e-9
+        truth = reference(arm, Q0 + QD0 * t + 0.5 * QDD * t * t, QD0 + QDD * t, QDD)
+        np.testing.assert_allclose(m.effort, np.ravel(truth.effort), atol=TOLERANCE, rtol=0)
