@@ -25,6 +25,7 @@ from manip_kinematics.tools import EXIT_BAD_INPUT  # noqa: E402
 from manip_kinematics.tools.process_bag import (  # noqa: E402
     OUTPUT_BAG, Differentiator, main, process_bag, report_from_outputs_bag,
 )
+from small_arms import GRAVITY, PENDULUM, PENDULUM_COM, PENDULUM_MASS, TURNTABLE, TURNTABLE_RADIUS  # noqa: E402
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 NS = 1_000_000_000
@@ -45,30 +46,6 @@ STORAGES = ["sqlite3", "mcap"]
 #: each float64 sequence (at most 7 bytes each).
 MAX_PADDING_BYTES = 7 * 4
 
-PENDULUM = """
-name: pendulum
-base_frame: base
-joints:
-  - name: swing
-    type: revolute
-    origin: {xyz: [0.0, 0.0, 0.0]}
-    axis: [0.0, 1.0, 0.0]
-    link: {name: rod, mass: 2.0, com: [0.0, 0.0, 0.25], inertia: {ixx: 0.01, iyy: 0.01, izz: 0.001}}
-gripper: {name: tip, origin: {xyz: [0.0, 0.0, 0.5]}}
-"""
-PENDULUM_MASS, PENDULUM_COM = 2.0, 0.25
-TURNTABLE = """
-name: turntable
-base_frame: base
-joints:
-  - name: turn
-    type: revolute
-    axis: [0.0, 0.0, 1.0]
-    link: {name: table, mass: 1.0, com: [0.0, 0.0, 0.0], inertia: {ixx: 0.1, iyy: 0.1, izz: 0.1}}
-gripper: {name: tip, origin: {xyz: [0.4, 0.0, 0.0]}}
-"""
-TURNTABLE_RADIUS = 0.4
-GRAVITY = 9.80665
 
 
 # --- helpers ---------------------------------------------------------------------------------

@@ -16,33 +16,13 @@ from manip_kinematics.tools import EXIT_BAD_INPUT
 from manip_kinematics.tools.trajectory_loads import (
     POINTS_CSV, Trajectory, TrajectoryError, dense_times, interpolate, main, parse_trajectory, trajectory_loads,
 )
+from small_arms import GRAVITY, PENDULUM, TURNTABLE, TURNTABLE_RADIUS
 
 ROOT = Path(__file__).resolve().parent
 EXAMPLE = ROOT / "data" / "trajectories" / "angular_3dof_pick.yaml"
 NS = 1_000_000_000
 #: Interpolation of a quintic by quintic Hermite segments: exact up to float rounding.
 POLYNOMIAL_TOLERANCE = 1e-11
-GRAVITY = 9.80665
-
-TURNTABLE = """
-name: turntable
-joints:
-  - name: turn
-    type: revolute
-    axis: [0.0, 0.0, 1.0]
-    link: {name: table, mass: 1.0, com: [0.0, 0.0, 0.0], inertia: {ixx: 0.1, iyy: 0.1, izz: 0.1}}
-gripper: {name: tip, origin: {xyz: [0.4, 0.0, 0.0]}}
-"""
-RADIUS = 0.4
-PENDULUM = """
-name: pendulum
-joints:
-  - name: swing
-    type: revolute
-    axis: [0.0, 1.0, 0.0]
-    link: {name: rod, mass: 2.0, com: [0.0, 0.0, 0.25], inertia: {ixx: 0.01, iyy: 0.01, izz: 0.001}}
-gripper: {name: tip, origin: {xyz: [0.0, 0.0, 0.5]}}
-"""
 
 
 def point(positions, velocities, accelerations, sec, nanosec=0):
@@ -94,7 +74,7 @@ def test_rest_to_rest_peak_speed_is_the_minimum_jerk_closed_form(tmp_path):
     data = {"joint_names": ["turn"], "points": [point([0.0], [0.0], [0.0], 0), point([distance], [0.0], [0.0], 2)]}
     summary = trajectory_loads(write_yaml(tmp_path / "t.yaml", data), tmp_path / "out", description=str(description),
                                plots=False)
-    assert summary.peak_speed.value == pytest.approx(RADIUS * 15 * distance / (8 * duration), rel=1e-12)
+    assert summary.peak_speed.value == pytest.approx(TURNTABLE_RADIUS * 15 * distance / (8 * duration), rel=1e-12)
     assert summary.peak_speed.time_s == pytest.approx(duration / 2, abs=1e-12)
     assert summary.samples == 2001
 
