@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pytest
@@ -192,16 +193,22 @@ def _states(robot: Robot, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 # --- spherical arm: derivation vs core --------------------------------------------------------
 
+def _assert_core_matches_derivation(arm: Arm, description: str, seed: int) -> tuple[Any, ...]:
+    """Position, velocity and classical acceleration of M from the core equal the sympy
+    derivation of ``arm`` at random states; returns those states and the core's motion."""
+    robot = load_description(description)
+    q, qd, qdd = _states(robot, seed=seed)
+    motion = gripper_motion(robot, chain_motion(robot, q, qd, qdd))
+    for name, expr, ours in (("position", arm.position, motion.pose[:, :3, 3]),
+                             ("velocity", arm.velocity, motion.velocity),
+                             ("acceleration", arm.acceleration, motion.acceleration)):
+        expected = arm.numeric(expr)(q, qd, qdd)
+        assert np.max(np.abs(ours - expected)) < SYMPY_TOLERANCE, name
+    return q, qd, qdd, motion
+
 
 def test_spherical_arm_core_matches_the_symbolic_derivation(spherical: Arm) -> None:
-    robot = load_description("spherical_3dof")
-    q, qd, qdd = _states(robot, seed=31)
-    motion = gripper_motion(robot, chain_motion(robot, q, qd, qdd))
-    for name, expr, ours in (("position", spherical.position, motion.pose[:, :3, 3]),
-                             ("velocity", spherical.velocity, motion.velocity),
-                             ("acceleration", spherical.acceleration, motion.acceleration)):
-        expected = spherical.numeric(expr)(q, qd, qdd)
-        assert np.max(np.abs(ours - expected)) < SYMPY_TOLERANCE, name
+    _assert_core_matches_derivation(spherical, "spherical_3dof", seed=31)
 
 
 def test_spherical_arm_gripper_frame_components_are_the_spherical_components(spherical: Arm) -> None:
@@ -295,14 +302,7 @@ def test_spherical_corrected_magnitudes_match_the_core(spherical: Arm) -> None:
 
 
 def test_angular_arm_core_matches_the_symbolic_derivation(angular: Arm) -> None:
-    robot = load_description("angular_3dof")
-    q, qd, qdd = _states(robot, seed=34)
-    motion = gripper_motion(robot, chain_motion(robot, q, qd, qdd))
-    for name, expr, ours in (("position", angular.position, motion.pose[:, :3, 3]),
-                             ("velocity", angular.velocity, motion.velocity),
-                             ("acceleration", angular.acceleration, motion.acceleration)):
-        expected = angular.numeric(expr)(q, qd, qdd)
-        assert np.max(np.abs(ours - expected)) < SYMPY_TOLERANCE, name
+    q, qd, qdd, motion = _assert_core_matches_derivation(angular, "angular_3dof", seed=34)
     speed = angular.numeric(angular.printed["v"])(q, qd, qdd)
     assert np.max(np.abs(np.linalg.norm(motion.velocity, axis=1) - speed)) < SYMPY_TOLERANCE
 
