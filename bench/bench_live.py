@@ -12,7 +12,9 @@ orchestrator. Per run the driver reports:
 - latency: output arrival time minus the input stamp carried in the output header, p50/p90/p99/max;
 - CPU of the target process (utime + stime from ``/proc/<pid>/stat``) per input and in percent.
 
-Configurations: target node or null relay, each run through its own main(); executor
+Configurations: target node or null relay, each run through its own main() and publishing
+serialized messages as deployed (``node-objects`` / ``relay-objects``: message objects, with
+``-p publish_serialized:=false``, for the base executors and default topics); executor
 ``single`` (SingleThreadedExecutor, ``-p executor:=single``) or ``events``
 (``rclpy.experimental.EventsExecutor`` in a ``spin_once`` loop, ``-p executor:=events``), each
 as deployed (one incompatible-QoS warning per endpoint), ``*-loud`` (rclpy's default QoS event
@@ -44,6 +46,9 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT = "ur5e"
 TARGETS = ("node", "relay")
+"""As deployed: both publish serialized messages (``publish_serialized`` true, the default)."""
+OBJECT_TARGETS = ("node-objects", "relay-objects")
+"""The same two with ``-p publish_serialized:=false``: message objects, rclpy's usual publishing."""
 EXECUTORS = ("single", "events", "single-nobatch", "events-nobatch", "single-loud", "events-loud",
              "single-bare", "events-bare")
 """``single`` / ``events``: the target's main() with ``-p executor:=single|events``, as deployed
@@ -109,7 +114,7 @@ def serve(target: str, executor_name: str, profile: str | None, ros_args: list[s
         import manip_kinematics.node
 
         manip_kinematics.node.BACKLOG_BATCH = 1
-    if target == "node":
+    if target.startswith("node"):
         from manip_kinematics.node import main as target_main
     else:
         sys.path.insert(0, str(ROOT / "bench"))
@@ -266,13 +271,16 @@ def _target_command(target: str, executor: str, topic_set: str, profile: str | N
     python = sys.executable
     ros_args = ["--ros-args", "-p", f"description:={ROBOT}"]
     ros_args += [arg for name, value in TOPIC_SETS[topic_set].items() for arg in ("-p", f"{name}:={str(value).lower()}")]
-    if target == "node":
+    if target.startswith("node"):
         ros_args += ["-p", "diagnostics_period:=1.0"]
+    if target.endswith("-objects"):
+        ros_args += ["-p", "publish_serialized:=false"]
     ros_args += ["-p", f"executor:={executor.split('-', 1)[0]}"]
     if "-" not in executor and not profile:
-        entry = ["-m", "manip_kinematics.node"] if target == "node" else [str(ROOT / "bench" / "null_relay.py")]
+        entry = ["-m", "manip_kinematics.node"] if target.startswith("node") else [str(ROOT / "bench" / "null_relay.py")]
         return [python, *entry, *ros_args]
-    command = [python, str(Path(__file__).resolve()), "--role", "serve", "--target", target, "--executor", executor]
+    command = [python, str(Path(__file__).resolve()), "--role", "serve", "--target", target.split("-")[0],
+               "--executor", executor]
     if profile:
         command += ["--profile", profile]
     return command + ["--", *ros_args]
@@ -352,7 +360,8 @@ def orchestrate(args: argparse.Namespace) -> int:
     print("\n## 1 kHz\n\n" + HEADER, flush=True)
     for topics in topic_sets:
         for executor in executors:
-            for target in TARGETS:
+            objects = OBJECT_TARGETS if topics == "default" and executor in ("single", "events") else ()
+            for target in TARGETS + objects:
                 run = run_one(Run(target, executor, topics, 1000, 0), warmup, duration, drain, env)
                 runs.append(run)
                 print(_row(run), flush=True)
@@ -374,16 +383,20 @@ def orchestrate(args: argparse.Namespace) -> int:
           + ", ".join(f"{t}/{e} {r or '<' + str(search[0])}" for (t, e), r in best.items()))
 
     print("\n## node / relay at 1 kHz (same executor and topics)\n")
-    print("| executor | topics | drops node / relay | p99 node / relay (ms) | p99 ratio | CPU/input ratio |")
-    print("|---|---|---|---|---|---|")
+    print("node vs relay: both serialized (like for like, what the math adds); node-objects vs relay-objects: "
+          "both message objects; node vs relay-objects: the node as deployed against rclpy's usual publishing.\n")
+    print("| executor | topics | node / relay | drops | p99 (ms) | p99 ratio | CPU/input ratio |")
+    print("|---|---|---|---|---|---|---|")
     at_1k = {(r.target, r.executor, r.topics): r.result for r in runs if r.requested_hz == 1000 and "error" not in r.result}
+    pairs = (("node", "relay"), ("node-objects", "relay-objects"), ("node", "relay-objects"))
     for topics in topic_sets:
         for executor in executors:
-            node, relay = at_1k.get(("node", executor, topics)), at_1k.get(("relay", executor, topics))
-            if node and relay:
-                print(f"| {executor} | {topics} | {node['drops']} / {relay['drops']} | {node['p99_ms']:.2f} / "
-                      f"{relay['p99_ms']:.2f} | {node['p99_ms'] / relay['p99_ms']:.2f} | "
-                      f"{node['cpu_ms_per_output'] / relay['cpu_ms_per_output']:.2f} |")
+            for node_target, relay_target in pairs:
+                node, relay = at_1k.get((node_target, executor, topics)), at_1k.get((relay_target, executor, topics))
+                if node and relay:
+                    print(f"| {executor} | {topics} | {node_target} / {relay_target} | {node['drops']} / {relay['drops']} | "
+                          f"{node['p99_ms']:.2f} / {relay['p99_ms']:.2f} | {node['p99_ms'] / relay['p99_ms']:.2f} | "
+                          f"{node['cpu_ms_per_output'] / relay['cpu_ms_per_output']:.2f} |")
     print("\nload average after: %.2f %.2f %.2f" % os.getloadavg())
 
     if args.profile_dir:

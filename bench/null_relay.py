@@ -3,11 +3,14 @@
 It subscribes to ``joint_states`` with the node's QoS and, for every message, publishes the same
 number and types of messages as ``kinematics_node`` would (the topics of
 :func:`manip_kinematics.outputs.output_topics`, filtered by the same ``publish_*`` flags), with the
-input's stamp in every header. The messages are built once; nothing is computed, estimated or
-validated. Like the node, its publishers and subscription carry one incompatible-QoS warning
-instead of rclpy's default event handlers, and ``-p executor:=single|events`` picks the executor
-(the same :func:`manip_kinematics.node.spin_until_shutdown` loop as the node's main()). What the node costs beyond this relay is the math, the estimation and the message
-filling.
+input's stamp in every header. The messages are built once, by the node's own classes and in the
+same form (``-p publish_serialized:=true``, the default: serialized bytes from
+:class:`SerializedOutputMessages`; ``false``: message objects from :class:`OutputMessages`); per
+input only the stamp is written. Nothing is computed, estimated or validated. Like the node, its
+publishers and subscription carry one incompatible-QoS warning instead of rclpy's default event
+handlers, and ``-p executor:=single|events`` picks the executor (the same
+:func:`manip_kinematics.node.spin_until_shutdown` loop as the node's main()). What the node costs
+beyond this relay is the math, the estimation and the message filling.
 
     .venv/bin/python bench/null_relay.py --ros-args -p description:=ur5e -p publish_reactions:=false
 """
@@ -18,7 +21,9 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
 import rclpy
+from builtin_interfaces.msg import Time
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -26,7 +31,7 @@ from sensor_msgs.msg import JointState
 
 from manip_kinematics import outputs as contract
 from manip_kinematics.description import load_description
-from manip_kinematics.messages import MESSAGE_TYPES
+from manip_kinematics.messages import MESSAGE_TYPES, OutputMessages, SerializedOutputMessages
 from manip_kinematics.node import (
     INPUT_DEPTH,
     OUTPUT_DEPTH,
@@ -52,22 +57,18 @@ class NullRelay(Node):
         input_qos = str(self.declare_parameter("input_qos", "reliable").value)
         self.executor_name = str(self.declare_parameter("executor", "single").value)
         flags = {name: bool(self.declare_parameter(name, True).value) for name in FLAGS}
+        serialized = bool(self.declare_parameter("publish_serialized", True).value)
         robot = load_description(description)
         self.topics = selected_topics(output_topics(robot, wrench_frame), flags)
-        self._outgoing: list[tuple[Any, Any, bool]] = []
-        for topic in self.topics:
-            message = MESSAGE_TYPES[topic.type]()
-            stamped = topic.frame_id is not None
-            if stamped:
-                message.header.frame_id = topic.frame_id
-            if topic.type == contract.JOINT_STATE_TYPE:  # sized like the node's joint_efforts
-                message.name = list(robot.joint_names)
-                message.position = [0.0] * robot.dof
-                message.velocity = [0.0] * robot.dof
-                message.effort = [0.0] * robot.dof
-            publisher = self.create_publisher(MESSAGE_TYPES[topic.type], topic.name, OUTPUT_DEPTH,
-                                              event_callbacks=publisher_events(self, topic.name))
-            self._outgoing.append((publisher, message, stamped))
+        form = SerializedOutputMessages if serialized else OutputMessages
+        self._messages = form(robot.joint_names, self.topics, wrench_frame)
+        zeros = np.zeros(robot.dof)  # sizes joint_efforts like the node's
+        self._messages.fill_row(np.zeros(self._messages.row_size), Time(), zeros, zeros)
+        self._outgoing = [
+            self.create_publisher(MESSAGE_TYPES[topic.type], topic.name, OUTPUT_DEPTH,
+                                  event_callbacks=publisher_events(self, topic.name))
+            for topic in self.topics
+        ]
         qos = (qos_profile_sensor_data if input_qos == "sensor_data"
                else QoSProfile(depth=INPUT_DEPTH, reliability=ReliabilityPolicy.RELIABLE))
         self.create_subscription(JointState, contract.INPUT_TOPIC, self._on_joint_state, qos,
@@ -75,11 +76,9 @@ class NullRelay(Node):
         self.relayed = 0
 
     def _on_joint_state(self, message: JointState) -> None:
-        stamp = message.header.stamp
-        for publisher, out, stamped in self._outgoing:
-            if stamped:
-                out.header.stamp = stamp
-            publisher.publish(out)
+        self._messages.set_stamp(message.header.stamp)
+        for publisher, payload in zip(self._outgoing, self._messages.payloads()):
+            publisher.publish(payload)
         self.relayed += 1
 
 

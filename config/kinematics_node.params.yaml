@@ -21,6 +21,7 @@ manip_kinematics:
     publish_stamped: true            # gripper/*_stamped twins
     publish_reactions: true          # reactions/<joint>
     publish_efforts: true            # joint_efforts
+    publish_serialized: true         # publish CDR bytes laid out once (checked at start-up); false: message objects
     executor: single                 # single (SingleThreadedExecutor) | events (EventsExecutor, less CPU per input)
     diagnostics_period: 1.0          # s, /diagnostics period; 0 = off
     echo_period: 0.0                 # runtime; s, log a one-line summary at most this often; 0 = off

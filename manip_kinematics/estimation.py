@@ -55,27 +55,91 @@ class _EndpointWeights:
     """Fast weights for one causal window: the fit in ``u = 2 tau + 1`` (``u`` in ``[-1, 1]``, the
     newest sample at ``u = 1``) by the normal equations ``G c = V^T X``, ``G = V^T V``.
 
+    Only two functionals of ``c`` are wanted, the derivatives at ``u = 1``:
+    ``dx/dt = (2/h) sum_j j c_j = e_1 . c`` and ``d2x/dt2 = (2/h)^2 sum_j j (j-1) c_j = e_2 . c``.
+    So ``(dx/dt, d2x/dt2) = E G^-1 V^T X = (V Y)^T X`` with ``G Y = E^T``: a ``(p+1)``-square
+    system with two right-hand sides, solved by Cholesky (``G`` is symmetric positive definite).
     On ``[-1, 1]`` the monomials are well conditioned for the small orders used here, so the
-    normal equations lose only a few digits, and one ``solve`` replaces a per-sample SVD.
-    At ``u = 1``: ``dx/dt = (2/h) sum_j j c_j`` and ``d2x/dt2 = (2/h)^2 sum_j j (j-1) c_j``.
+    normal equations lose only a few digits. A non-positive pivot (numerically coincident stamps)
+    falls back to the SVD route, which never fails.
     """
 
-    def __init__(self, order: int) -> None:
-        self.powers = np.arange(order + 1)
-        self.end_derivatives = np.stack(
-            [self.powers.astype(np.float64), (self.powers * (self.powers - 1)).astype(np.float64)]
-        )  # (2, p+1)
+    def __init__(self, order: int, window: int) -> None:
+        self.order = order
+        self._end_derivatives = [(float(j), float(j * (j - 1))) for j in range(order + 1)]  # E^T
+        self._vandermonde = np.ones((window, order + 1))
 
-    def __call__(self, tau: FloatArray, span: float) -> FloatArray:
-        vandermonde = (2.0 * tau + 1.0)[:, None] ** self.powers  # V_kj = u_k^j, (W, p+1)
-        transposed = vandermonde.T
-        try:
-            coefficient_weights = np.linalg.solve(transposed @ vandermonde, transposed)  # G^-1 V^T, (p+1, W)
-        except np.linalg.LinAlgError:  # numerically coincident stamps: the SVD route never fails
-            return _derivative_weights(tau, self.powers.size - 1, span)
-        scale = np.array([[2.0 / span], [(2.0 / span) ** 2]])
-        weights: FloatArray = scale * (self.end_derivatives @ coefficient_weights)  # (2, W)
+    def __call__(self, offsets: FloatArray, span: float) -> FloatArray:
+        """Weights ``(2, W)`` for stamp ``offsets`` from the newest stamp (``<= 0``) over ``span``."""
+        vandermonde = self._vandermonde  # V_kj = u_k^j, (W, p+1), column 0 stays 1
+        scale = 2.0 / span
+        u = vandermonde[:, 1]
+        np.multiply(offsets, scale, out=u)
+        u += 1.0  # u = 2 tau + 1
+        for j in range(2, self.order + 1):
+            np.multiply(vandermonde[:, j - 1], u, out=vandermonde[:, j])
+        rhs = [[first * scale, second * scale * scale] for first, second in self._end_derivatives]
+        solution = _cholesky_solve((vandermonde.T @ vandermonde).tolist(), rhs)
+        if solution is None:
+            return _derivative_weights(offsets / span, self.order, span)
+        weights: FloatArray = (vandermonde @ np.array(solution)).T
         return weights
+
+
+def _cholesky_solve(gram: list[list[float]], rhs: list[list[float]]) -> list[list[float]] | None:
+    """``Y`` with ``G Y = B`` for a small symmetric positive definite ``G``: ``G = L L^T``, then
+    ``L Z = B`` forward and ``L^T Y = Z`` back. Plain float loops: at this size (3 or 4 unknowns)
+    cheaper than a LAPACK call. ``None`` when a pivot is not positive (``G`` singular to rounding)."""
+    size = len(gram)
+    floor = 1e-12 * gram[0][0]
+    if size == 3:
+        return _symmetric_3x3_solve(gram, rhs, floor)
+    lower = [[0.0] * size for _ in range(size)]
+    for i in range(size):
+        row = lower[i]
+        for j in range(i + 1):
+            other = lower[j]
+            value = gram[i][j]
+            for k in range(j):
+                value -= row[k] * other[k]
+            if i == j:
+                if not value > floor:
+                    return None
+                row[i] = math.sqrt(value)
+            else:
+                row[j] = value / other[j]
+    solution = [list(b) for b in rhs]
+    for i in range(size):  # L Z = B
+        row, target = lower[i], solution[i]
+        for k in range(i):
+            for c, value in enumerate(solution[k]):
+                target[c] -= row[k] * value
+        pivot = row[i]
+        solution[i] = [value / pivot for value in target]
+    for i in reversed(range(size)):  # L^T Y = Z
+        target = solution[i]
+        for k in range(i + 1, size):
+            factor = lower[k][i]
+            for c, value in enumerate(solution[k]):
+                target[c] -= factor * value
+        pivot = lower[i][i]
+        solution[i] = [value / pivot for value in target]
+    return solution
+
+
+def _symmetric_3x3_solve(gram: list[list[float]], rhs: list[list[float]], floor: float) -> list[list[float]] | None:
+    """:func:`_cholesky_solve` for the 3x3 case (the default order-2 fit), by the adjugate:
+    ``G^-1 = adj(G) / det G``, ``adj`` from the six distinct cofactors of a symmetric ``G``.
+    ``None`` when the smallest leading minor (``det G`` or the 2x2 one) is not positive."""
+    (a, b, c), (_, d, e), (_, _, f) = gram
+    minor = a * d - b * b
+    cof_a, cof_b, cof_c = d * f - e * e, c * e - b * f, b * e - c * d
+    det = a * cof_a + b * cof_b + c * cof_c
+    if not (minor > floor * a and det > floor * minor):
+        return None
+    cof_d, cof_e = a * f - c * c, b * c - a * e
+    inverse = ((cof_a, cof_b, cof_c), (cof_b, cof_d, cof_e), (cof_c, cof_e, minor))
+    return [[(r0 * x0 + r1 * x1 + r2 * x2) / det for x0, x1, x2 in zip(*rhs)] for r0, r1, r2 in inverse]
 
 
 class CausalSavitzkyGolay:
@@ -108,8 +172,8 @@ class CausalSavitzkyGolay:
         self._t = np.zeros(self.window)
         self._x = np.zeros((self.window, self.dof))
         self._count = 0
-        self._weights = _EndpointWeights(self.order)
-        self._cached_tau: FloatArray | None = None
+        self._weights = _EndpointWeights(self.order, self.window)
+        self._cached_offsets = b""  # the window's stamp offsets (bytes) the cached weights are for
         self._cached_weights: FloatArray | None = None
 
     @property
@@ -163,10 +227,11 @@ class CausalSavitzkyGolay:
 
     def _estimate(self) -> tuple[FloatArray, FloatArray]:
         offsets = self._t - self._t[-1]  # exact differences, newest at 0
-        if self._cached_weights is None or self._cached_tau is None or not np.array_equal(offsets, self._cached_tau):
+        key = offsets.tobytes()
+        if self._cached_weights is None or key != self._cached_offsets:  # uniform stamps reuse them
             span = -float(offsets[0])
-            self._cached_tau = offsets
-            self._cached_weights = self._weights(offsets / span, span)
+            self._cached_offsets = key
+            self._cached_weights = self._weights(offsets, span)
         derivatives = self._cached_weights @ self._x
         return derivatives[0], derivatives[1]
 

@@ -1,5 +1,7 @@
 """Core outputs to rclpy messages, on the 1 kHz path: one message object per topic, built once and
-refilled in place for every sample (rclpy serialises on ``publish``, so reuse is safe).
+refilled in place for every sample (rclpy serialises on ``publish``, so reuse is safe), or, with
+:class:`SerializedOutputMessages`, the messages' serialized (CDR) bytes, refilled in place and
+published as serialized messages, which skips rclpy's per-field conversion on every publish.
 
 Topic names, types and frame ids come from :func:`manip_kinematics.outputs.output_topics`, the
 contract shared with the offline tools.
@@ -7,6 +9,7 @@ contract shared with the offline tools.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -15,6 +18,7 @@ import numpy.typing as npt
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Accel, AccelStamped, Twist, TwistStamped, Vector3, WrenchStamped
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
 from manip_kinematics import outputs as contract
@@ -94,6 +98,7 @@ class OutputMessages:
         force_offset = 3 * len(_GRIPPER_ORDER)
         moment_offset = force_offset + 3 * dof
         self._effort_offset = moment_offset + 3 * dof
+        self.row_size = self._effort_offset + dof  # length of a :meth:`gather` row
         self._vectors: list[Vector3] = []
         offsets: list[int] = []  # start of each vector of self._vectors in the gathered row
         self._headers: list[object] = []
@@ -131,6 +136,19 @@ class OutputMessages:
         """``(topic name, message)`` in publication order."""
         return [(s.topic.name, s.message) for s in self._slots]
 
+    def payloads(self) -> list[object]:
+        """What to hand to each topic's ``publish`` after a fill, in publication order: the
+        message objects themselves."""
+        return [s.message for s in self._slots]
+
+    def set_stamp(self, stamp: Time) -> None:
+        """Write ``stamp`` into every header (the rest of the messages unchanged)."""
+        self._stamp_headers(stamp)
+
+    def _stamp_headers(self, stamp: Time) -> None:
+        for header in self._headers:
+            header.stamp = stamp  # type: ignore[attr-defined]
+
     def gather(self, outputs: Outputs, sample: int = 0) -> FloatArray:
         """Every output of sample ``sample`` in one flat row: the gripper's velocity, omega,
         acceleration, epsilon and their gripper-axes forms (3 each), then the reaction forces and
@@ -164,13 +182,140 @@ class OutputMessages:
             vector.x = x
             vector.y = y
             vector.z = z
-        for header in self._headers:
-            header.stamp = stamp  # type: ignore[attr-defined]
+        self._stamp_headers(stamp)
         joint_state = self._joint_state
         if joint_state is not None:
             joint_state.position = q.tolist()
             joint_state.velocity = qd.tolist()
             joint_state.effort = row[self._effort_offset:].tolist()
+
+
+#: CDR encapsulation header: plain CDR, little endian.
+CDR_LITTLE_ENDIAN = b"\x00\x01\x00\x00"
+
+
+class _CdrWriter:
+    """Lays out one message in CDR (XCDR1, little endian), as the ROS 2 middlewares serialize it:
+    primitives aligned to their size, counted from the end of the 4-byte encapsulation header;
+    a string is a uint32 length (NUL included), the bytes and a NUL; a sequence a uint32 count,
+    then its elements. Offsets returned are from the start of ``data`` (after the header)."""
+
+    def __init__(self) -> None:
+        self.data = bytearray()
+
+    def _align(self, size: int) -> int:
+        self.data += bytes(-len(self.data) % size)
+        return len(self.data)
+
+    def uint32(self, value: int = 0) -> int:
+        offset = self._align(4)
+        self.data += struct.pack("<I", value)
+        return offset
+
+    def string(self, text: str) -> None:
+        encoded = text.encode("utf-8") + b"\0"
+        self.uint32(len(encoded))
+        self.data += encoded
+
+    def float64s(self, count: int) -> int:
+        offset = self._align(8)
+        self.data += bytes(8 * count)
+        return offset
+
+    def header(self, frame_id: str) -> int:
+        """std_msgs/Header: ``stamp.sec`` (int32), ``stamp.nanosec`` (uint32), ``frame_id``;
+        returns the offset of ``sec``."""
+        offset = self.uint32()
+        self.uint32()
+        self.string(frame_id)
+        return offset
+
+
+class SerializedOutputMessages(OutputMessages):
+    """:class:`OutputMessages` as serialized messages: every topic's CDR bytes live in one buffer,
+    laid out once (:class:`_CdrWriter`), so a fill is one scatter of the gathered row into the
+    buffer's float64 slots and two of the stamp; :meth:`payloads` cuts each topic's bytes out.
+    rclpy publishes ``bytes`` as a serialized message, skipping the conversion of the Python
+    message (about 10 of the 15 µs a WrenchStamped costs to publish here).
+
+    :meth:`matches_rclpy` checks the layout against rclpy's own serializer for the middleware in
+    use; the node falls back to :class:`OutputMessages` when it does not match.
+    """
+
+    def __init__(self, joint_names: Sequence[str], topics: Iterable[Topic], wrench_frame: WrenchFrame) -> None:
+        super().__init__(joint_names, topics, wrench_frame)
+        names = list(joint_names)
+        data = bytearray()
+        doubles: list[int] = []  # buffer offset of each message's 6 doubles (linear, angular)
+        stamps: list[int] = []  # buffer offset of each header's stamp.sec
+        arrays: list[int] = []  # joint_efforts: buffer offsets of position, velocity, effort
+        self._spans: list[tuple[int, int]] = []
+        for slot in self._slots:
+            data += bytes(-(len(data) + 4) % 8)  # every message's data 8-aligned in the buffer
+            start = len(data)
+            base = start + len(CDR_LITTLE_ENDIAN)
+            writer = _CdrWriter()
+            if slot.header is not None:
+                stamps.append(base + writer.header(slot.topic.frame_id or ""))
+            if slot.topic.type == contract.JOINT_STATE_TYPE:
+                writer.uint32(len(names))
+                for name in names:
+                    writer.string(name)
+                for _ in range(3):
+                    writer.uint32(len(names))
+                    arrays.append(base + writer.float64s(len(names)))
+            else:
+                doubles.append(base + writer.float64s(6))
+            data += CDR_LITTLE_ENDIAN + writer.data
+            self._spans.append((start, len(data)))
+        data += bytes(-len(data) % 8)
+        self._buffer = np.frombuffer(bytes(data), dtype=np.uint8).copy()
+        self._float64 = self._buffer.view(np.float64)
+        self._uint32 = self._buffer.view(np.uint32)
+        self._double_slots = (np.asarray(doubles, dtype=np.intp)[:, None] // 8 + np.arange(6)).ravel()
+        self._sec_slots = np.asarray(stamps, dtype=np.intp) // 4
+        self._array_slots = [offset // 8 + np.arange(len(names)) for offset in arrays]
+        view = memoryview(self._buffer)
+        self._views = [view[start:end] for start, end in self._spans]
+
+    def fill_row(self, row: FloatArray, stamp: Time, q: FloatArray, qd: FloatArray) -> None:
+        """Write a :meth:`gather` row, the header ``stamp`` and ``q``, ``qd`` into the bytes."""
+        self._float64[self._double_slots] = row[self._pick]
+        self.set_stamp(stamp)
+        if self._array_slots:
+            position, velocity, effort = self._array_slots
+            self._float64[position] = q
+            self._float64[velocity] = qd
+            self._float64[effort] = row[self._effort_offset:]
+
+    def set_stamp(self, stamp: Time) -> None:
+        """Write ``stamp`` into every header's bytes."""
+        self._uint32[self._sec_slots] = stamp.sec & 0xFFFFFFFF  # int32 in two's complement
+        self._uint32[self._sec_slots + 1] = stamp.nanosec
+
+    def payloads(self) -> list[object]:
+        """Every topic's serialized message (``bytes``) as last filled, in publication order."""
+        return [bytes(view) for view in self._views]
+
+    def matches_rclpy(self, seed: int = 0) -> str:
+        """Fill both forms with random numbers; for each topic, deserialize the bytes with rclpy
+        and compare every field with the message object, and compare the length with rclpy's
+        serialization of it (the padding bytes themselves are unspecified): ``""`` when every
+        topic matches, else what differs."""
+        rng = np.random.default_rng(seed)
+        row = rng.normal(size=self.row_size)
+        q, qd = rng.normal(size=(2, self.row_size - self._effort_offset))
+        stamp = Time(sec=int(rng.integers(1, 2**31 - 1)), nanosec=int(rng.integers(0, 10**9)))
+        OutputMessages.fill_row(self, row, stamp, q, qd)
+        self.fill_row(row, stamp, q, qd)
+        for slot, payload in zip(self._slots, self.payloads()):
+            assert isinstance(payload, bytes)
+            message_type = type(slot.message)
+            if deserialize_message(payload, message_type) != slot.message:
+                return f"{slot.topic.name}: the serialized layout does not deserialize to the message"
+            if len(serialize_message(slot.message)) != len(payload):  # padding bytes may differ
+                return f"{slot.topic.name}: the serialized length differs from rclpy's"
+        return ""
 
 
 def diagnostic_status(

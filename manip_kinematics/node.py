@@ -49,6 +49,7 @@ from manip_kinematics.errors import DescriptionError, JointStateError
 from manip_kinematics.messages import (
     MESSAGE_TYPES,
     OutputMessages,
+    SerializedOutputMessages,
     diagnostic_status,
     stamp_message,
 )
@@ -273,7 +274,7 @@ class KinematicsNode(Node):
         self._last_echo = -math.inf
         self._description_text: str | None = None
         self._description_waiting = ""
-        self._publish_list: list[tuple[Any, Any]] = []
+        self._output_publishers: list[Any] = []
         self._subscription: Any = None
 
     def _load_robot(self, source: dict[str, Any]) -> Robot | None:
@@ -339,12 +340,12 @@ class KinematicsNode(Node):
         self._description_waiting = ""
         self._stream = JointStream(robot.joint_names, self._config)
         topics = selected_topics(output_topics(robot, self._wrench_frame), self._settings)
-        self._messages = OutputMessages(robot.joint_names, topics, self._wrench_frame)
+        self._messages = self._output_messages(robot, topics)
         for topic in topics:
             self._publishers_by_topic[topic.name] = self.create_publisher(
                 MESSAGE_TYPES[topic.type], topic.name, OUTPUT_DEPTH, event_callbacks=publisher_events(self, topic.name)
             )
-        self._publish_list = [(self._publishers_by_topic[name], message) for name, message in self._messages.messages()]
+        self._output_publishers = [self._publishers_by_topic[topic.name] for topic in topics]
         if self._settings["input_qos"] == "sensor_data":
             qos = qos_profile_sensor_data
         else:
@@ -356,6 +357,23 @@ class KinematicsNode(Node):
             f"{robot.name}: {robot.dof} joints ({', '.join(robot.joint_names)}); {len(topics)} output topics; "
             f"listening on {self.resolve_topic_name(contract.INPUT_TOPIC)} ({self._settings['input_qos']})"
         )
+
+    def _output_messages(self, robot: Robot, topics: list[Topic]) -> OutputMessages:
+        """The serialized form when ``publish_serialized`` is on and its layout matches rclpy's
+        serialization of every topic; otherwise message objects (with a warning saying why)."""
+        if not self._settings["publish_serialized"]:
+            return OutputMessages(robot.joint_names, topics, self._wrench_frame)
+        messages = SerializedOutputMessages(robot.joint_names, topics, self._wrench_frame)
+        mismatch = messages.matches_rclpy()
+        if not mismatch:
+            return messages
+        self.get_logger().warning(f"publishing message objects: {mismatch}")
+        return OutputMessages(robot.joint_names, topics, self._wrench_frame)
+
+    @property
+    def publishes_serialized(self) -> bool:
+        """Whether the outputs go out as serialized messages (:class:`SerializedOutputMessages`)."""
+        return isinstance(self._messages, SerializedOutputMessages)
 
     # -- state, for diagnostics and tests -----------------------------------------------------
 
@@ -510,8 +528,8 @@ class KinematicsNode(Node):
                 if not messages.fill_finite(outputs, stamp, sample.q, sample.qd, sample=k):
                     self._fault("non_finite_output", "non-finite outputs withheld")
                     continue
-                for publisher, out in self._publish_list:
-                    publisher.publish(out)
+                for publisher, payload in zip(self._output_publishers, messages.payloads()):
+                    publisher.publish(payload)
                 self._published += 1
             except Exception as error:
                 self._fault("internal_error", f"publishing outputs failed: {error!r}")

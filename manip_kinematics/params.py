@@ -152,6 +152,9 @@ OUTPUT_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec("publish_stamped", True, "Publish the stamped twins (*_stamped, *_local_stamped)."),
     ParameterSpec("publish_reactions", True, "Publish reactions/<joint> (WrenchStamped)."),
     ParameterSpec("publish_efforts", True, "Publish joint_efforts (JointState)."),
+    ParameterSpec("publish_serialized", True,
+                  "Publish the outputs as serialized (CDR) messages laid out once, checked against rclpy's "
+                  "serializer at start-up (message objects if the check fails); false: message objects.",),
     ParameterSpec("executor", "single",
                   "Executor main() spins the node with: single (SingleThreadedExecutor) or events "
                   "(rclpy.experimental.EventsExecutor, driven by spin_once; about half the CPU per input).",

@@ -40,6 +40,7 @@ Rules, in the order they are applied to a message:
 
 from __future__ import annotations
 
+import array
 import math
 import numbers
 from collections import deque
@@ -147,6 +148,43 @@ class StreamStats:
         return float(now) - self.last_receive_time
 
 
+Columns = list[int] | slice | npt.NDArray[np.intp]
+"""Where a message's configured joints go in the robot's joint order."""
+
+
+def _float_array(values: object) -> FloatArray | None:
+    """``values`` as a float64 array without copying when it already is one (rclpy's
+    ``array('d')``, a float64 ndarray; an empty list or tuple); ``None`` for anything else."""
+    if type(values) is array.array and values.typecode == "d":
+        return np.frombuffer(values, dtype=np.float64)
+    if type(values) is np.ndarray and values.dtype == np.float64 and values.ndim == 1:
+        return values
+    if type(values) in (list, tuple) and not values:
+        return _NO_VALUES
+    return None
+
+
+_NO_VALUES: FloatArray = np.zeros(0)
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """The joint names of a valid message and where their values go: ``rows`` picks the
+    configured joints' values out of the message (``None``: all, in order) and ``columns`` places
+    them in the robot's order (``slice(None)``: the message is in the robot's order)."""
+
+    names: list[str]
+    rows: npt.NDArray[np.intp] | None
+    columns: Columns
+
+    @staticmethod
+    def of(names: list[str], rows: list[int], columns: list[int], joint_names: Sequence[str]) -> _Layout:
+        if list(joint_names) == names:
+            return _Layout(list(names), None, slice(None))
+        picked = None if rows == list(range(len(names))) else np.array(rows, dtype=np.intp)
+        return _Layout(list(names), picked, np.array(columns, dtype=np.intp))
+
+
 @dataclass
 class _Merged:
     """The newest value of every configured joint (NaN time: never received)."""
@@ -198,6 +236,8 @@ class JointStream:
         self._last_receive: float | None = None
         self._receive_times: deque[float] = deque(maxlen=RATE_HISTORY)
         self._mask: npt.NDArray[np.bool_] | None = None  # measured-velocity joints in the estimator
+        self._layout: _Layout | None = None  # where the last valid message's joints went
+        self._mask_use = (False, False)  # (any velocity measured, any estimated) of the mask
 
     # -- public -------------------------------------------------------------------------------
 
@@ -273,9 +313,12 @@ class JointStream:
         position: Sequence[float],
         velocity: Sequence[float],
         effort: Sequence[float],
-    ) -> tuple[float, list[int], list[float], list[float] | None]:
+    ) -> tuple[float, Columns, FloatArray, FloatArray | None]:
         """Apply the rejection rules; return the time used, the configured joints' columns and
         their positions and velocities (``None`` when the message has none)."""
+        fast = self._validate_fast(stamp, receive_time, names, position, velocity, effort)
+        if fast is not None:
+            return fast
         try:
             name_list = list(names)
             lengths = {"position": len(position), "velocity": len(velocity), "effort": len(effort)}
@@ -309,7 +352,43 @@ class JointStream:
             for k, value in zip(rows, values or ()):
                 if abs(value) > limit:
                     raise JointStateError("absurd_magnitude", f"|{key}| of joint '{name_list[k]}' = {abs(value):g} > {limit:g}")
-        return time, columns, pos, vel
+        self._layout = _Layout.of(name_list, rows, columns, self.joint_names)
+        return time, columns, np.array(pos), None if vel is None else np.array(vel)
+
+    def _validate_fast(
+        self,
+        stamp: float,
+        receive_time: float,
+        names: Sequence[str],
+        position: Sequence[float],
+        velocity: Sequence[float],
+        effort: Sequence[float],
+    ) -> tuple[float, Columns, FloatArray, FloatArray | None] | None:
+        """:meth:`_validate` for the common message: the same names as the last valid one and
+        float64 arrays (rclpy's ``array('d')`` or numpy), every configured value finite and within
+        its limit, checked in a few vectorised calls. ``None`` whenever anything differs or fails:
+        the full rules then run (and name the problem). Same result as the full rules otherwise."""
+        layout = self._layout
+        if layout is None or names != layout.names:
+            return None
+        if not (isinstance(stamp, float) and isinstance(receive_time, float)
+                and math.isfinite(stamp) and math.isfinite(receive_time)):
+            return None
+        count = len(layout.names)
+        config = self.config
+        picked: list[FloatArray] = []
+        for values, limit in ((position, config.max_abs_position), (velocity, config.max_abs_velocity),
+                              (effort, config.max_abs_effort)):
+            array = _float_array(values)
+            if array is None or array.size not in (0, count) or (array.size == 0 and not picked):
+                return None  # positions must be given; velocity and effort may be empty
+            if array.size:
+                array = array if layout.rows is None else array[layout.rows]
+                if not np.abs(array).max() <= limit:  # False for NaN; inf is above any finite limit
+                    return None
+            picked.append(array)
+        time = receive_time if stamp == 0.0 else stamp
+        return time, layout.columns, picked[0], picked[1] if picked[1].size else None
 
     def _time(self, stamp: float, receive_time: float) -> float:
         """The time used: the stamp, or the receive time for a zero stamp."""
@@ -335,7 +414,7 @@ class JointStream:
             picked.append(value)
         return picked
 
-    def _merge(self, time: float, columns: list[int], pos: list[float], vel: list[float] | None) -> None:
+    def _merge(self, time: float, columns: Columns, pos: FloatArray, vel: FloatArray | None) -> None:
         merged = self._merged
         merged.q[columns] = pos
         if vel is None:
@@ -345,7 +424,7 @@ class JointStream:
             merged.measured[columns] = True
         merged.time[columns] = time
 
-    def _is_late(self, time: float, columns: list[int]) -> bool:
+    def _is_late(self, time: float, columns: Columns) -> bool:
         """Whether a message older than the newest time is a *late* one from another source: no
         older than ``max_age`` and, for each of its joints, newer than that joint's last value."""
         last = self._last_time
@@ -387,36 +466,36 @@ class JointStream:
 
     def _estimate(self, time: float) -> Sample | None:
         merged = self._merged
-        if self._mask is not None and (self._mask != merged.measured).any():
-            self._reset_estimators("velocity_source_changed")
-        self._mask = merged.measured.copy()
         measured = merged.measured
-        any_measured, any_estimated = bool(measured.any()), not bool(measured.all())
+        if self._mask is None or (self._mask != measured).any():
+            if self._mask is not None:
+                self._reset_estimators("velocity_source_changed")
+            self._mask = measured.copy()
+            self._mask_use = (bool(measured.any()), not bool(measured.all()))
+        any_measured, any_estimated = self._mask_use
         # Only the fits in use are fed; a change of which are in use resets both (above).
         from_velocities = self._velocities._update_checked(time, merged.qd) if any_measured else None
         from_positions = self._positions._update_checked(time, merged.q) if any_estimated else None
         if (any_measured and from_velocities is None) or (any_estimated and from_positions is None):
             self._waiting = f"estimator warming {self._warm_count()}/{self.config.window}"
             return None
-        qd, qdd = merged.qd.copy(), np.zeros(measured.size)
-        if from_velocities is not None:
-            qdd[measured] = from_velocities[0][measured]
-        if from_positions is not None:
-            qd[~measured] = from_positions[0][~measured]
-            qdd[~measured] = from_positions[1][~measured]
-        if not (np.all(np.isfinite(qd)) and np.all(np.isfinite(qdd))):
+        if from_positions is None:  # every velocity measured: qdd = d(qd)/dt
+            assert from_velocities is not None
+            qd, qdd = merged.qd.copy(), from_velocities[0]
+        elif from_velocities is None:  # none measured: qd = dq/dt, qdd = d2q/dt2
+            qd, qdd = from_positions
+        else:
+            qd, qdd = merged.qd.copy(), from_velocities[0].copy()
+            estimated = ~measured
+            qd[estimated] = from_positions[0][estimated]
+            qdd[estimated] = from_positions[1][estimated]
+        if not (np.isfinite(qd).all() and np.isfinite(qdd).all()):
             self._reset_estimators("non_finite_estimate")
             self._waiting = "estimate not finite (estimator reset)"
             return None
         self._waiting = ""
         self._processed += 1
-        return Sample(
-            stamp=time,
-            q=merged.q.copy(),
-            qd=qd,
-            qdd=qdd,
-            velocity_estimated=any_estimated,
-        )
+        return Sample(stamp=time, q=merged.q.copy(), qd=qd, qdd=qdd, velocity_estimated=any_estimated)
 
     def _reset_estimators(self, reason: str) -> None:
         if reason in self._resets:

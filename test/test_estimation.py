@@ -130,6 +130,43 @@ def test_causal_update_rejects_bad_samples(t: float, x: list, match: str) -> Non
         CausalSavitzkyGolay(dof=1).update(t, np.array(x))
 
 
+@pytest.mark.parametrize("size", [2, 3, 4, 5, 6])
+def test_small_normal_equation_solver_matches_numpy(size: int) -> None:
+    rng = np.random.default_rng(size)
+    factor = rng.normal(size=(size + 3, size))
+    gram, rhs = factor.T @ factor, rng.normal(size=(size, 2))
+    solution = estimation._cholesky_solve(gram.tolist(), rhs.tolist())
+    assert solution is not None
+    np.testing.assert_allclose(np.array(solution), np.linalg.solve(gram, rhs), rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("size", [3, 4])
+def test_small_normal_equation_solver_refuses_a_singular_matrix(size: int) -> None:
+    factor = np.ones((size + 2, size))  # rank one
+    assert estimation._cholesky_solve((factor.T @ factor).tolist(), np.ones((size, 2)).tolist()) is None
+
+
+@pytest.mark.parametrize("order", [1, 2, 3, 4, 5])
+def test_causal_weights_match_the_pseudo_inverse_route_for_every_order(order: int) -> None:
+    rng = np.random.default_rng(order)
+    window = order + 6
+    offsets = jittered_stamps(window, rng, start=0.0)
+    offsets -= offsets[-1]
+    span = -offsets[0]
+    fast = estimation._EndpointWeights(order, window)(offsets, span)
+    reference = estimation._derivative_weights(offsets / span, order, span)
+    for row in range(2):
+        scale = max(np.abs(reference[row]).max(), 1.0)
+        np.testing.assert_allclose(fast[row], reference[row], rtol=0, atol=1e-9 * scale)
+
+
+def test_causal_weights_fall_back_to_the_pseudo_inverse_when_stamps_coincide() -> None:
+    offsets = np.array([-1.0, -1.0, -1.0, -1.0, 0.0])  # two distinct times: order 2 is underdetermined
+    weights = estimation._EndpointWeights(2, 5)(offsets, 1.0)
+    np.testing.assert_array_equal(weights, estimation._derivative_weights(offsets, 2, 1.0))
+    assert np.all(np.isfinite(weights))
+
+
 # -- offline -------------------------------------------------------------------------------------
 
 

@@ -95,6 +95,27 @@ def test_every_output_matches_pinocchio_under_constant_acceleration(ros, name, r
     np.testing.assert_allclose(efforts.velocity, qd, rtol=0, atol=1e-12)
 
 
+def test_node_publishes_serialized_messages_by_default(ros):
+    assert ros.kinematics_node(description="ur5e").publishes_serialized
+
+
+def test_message_objects_carry_the_same_outputs_as_serialized_messages(ros):
+    node = ros.kinematics_node(description="angular_3dof", publish_serialized=False)
+    assert not node.publishes_serialized
+    collector, expected, last, _ = run_constant_acceleration(ros, node, node.robot, 100.0)
+    assert_outputs_match(collector, node.robot, expected, last, TOLERANCE)
+
+
+def test_node_publishes_message_objects_when_the_serialized_layout_does_not_match(ros, monkeypatch):
+    from manip_kinematics.messages import SerializedOutputMessages
+
+    monkeypatch.setattr(SerializedOutputMessages, "matches_rclpy", lambda self, seed=0: "gripper/twist: differs")
+    node = ros.kinematics_node(description="angular_3dof")
+    assert not node.publishes_serialized
+    collector, expected, last, _ = run_constant_acceleration(ros, node, node.robot, 100.0)
+    assert_outputs_match(collector, node.robot, expected, last, TOLERANCE)
+
+
 def test_joints_are_matched_by_name_in_any_order_and_extra_joints_ignored(ros):
     node = ros.kinematics_node(description="ur5e")
     robot = node.robot

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import array
 import math
 
 import numpy as np
@@ -340,6 +341,60 @@ def test_fuzzed_messages_raise_only_joint_state_errors_and_never_output_non_fini
     assert stats.received == 3000
     assert stats.processed == published
     assert all(stats.rejected[r] > 0 for r in REJECTION_REASONS)
+
+
+def test_fast_validation_of_float_arrays_agrees_with_the_full_rules(monkeypatch) -> None:
+    """rclpy delivers array('d') fields: the vectorised check must give exactly what the per-value
+    rules give for lists, sample for sample and rejection for rejection, and must be taken."""
+    rng = np.random.default_rng(11)
+    taken = []
+    original = JointStream._validate_fast
+
+    def counting(self, *args):
+        result = original(self, *args)
+        taken.append(result is not None)
+        return result
+
+    monkeypatch.setattr(JointStream, "_validate_fast", counting)
+    as_lists, as_arrays = JointStream(NAMES, StreamConfig(window=5)), JointStream(NAMES, StreamConfig(window=5))
+    layouts = [list(NAMES), ["wrist", "shoulder", "elbow"], ["extra", *NAMES], ["elbow", "wrist"]]
+    specials = [math.nan, math.inf, -math.inf, 2e4, -3e7]
+    t = EPOCH
+    outcomes = 0
+    with_velocity = True
+    for _ in range(4000):
+        t += float(rng.choice([PERIOD] * 20 + [0.0, -0.002]))
+        names = layouts[0] if rng.random() < 0.8 else layouts[int(rng.integers(len(layouts)))]
+        fields = [rng.normal(scale=2.0, size=len(names)).tolist() for _ in range(3)]
+        for field in fields:
+            if rng.random() < 0.03:
+                field[int(rng.integers(len(field)))] = specials[int(rng.integers(len(specials)))]
+        if rng.random() < 0.01:
+            with_velocity = not with_velocity
+        if not with_velocity:
+            fields[1] = []
+        if rng.random() < 0.7:
+            fields[2] = []
+        if rng.random() < 0.02:
+            fields[0] = fields[0][:-1]
+        results = []
+        for stream, convert in ((as_lists, list), (as_arrays, lambda v: array.array("d", v))):
+            try:
+                results.append(stream.push(t, t, list(names), *(convert(f) for f in fields)))
+            except JointStateError as error:
+                results.append(error.reason)
+        by_lists, by_arrays = results
+        if isinstance(by_lists, Sample):
+            assert isinstance(by_arrays, Sample)
+            for left, right in zip((by_lists.q, by_lists.qd, by_lists.qdd), (by_arrays.q, by_arrays.qd, by_arrays.qdd)):
+                np.testing.assert_array_equal(left, right)
+            assert by_lists.stamp == by_arrays.stamp
+            outcomes += 1
+        else:
+            assert by_lists == by_arrays
+    assert outcomes > 1000
+    assert as_lists.stats() == as_arrays.stats()
+    assert sum(taken) > 2000  # most array messages took the vectorised check
 
 
 # -- stats and configuration ---------------------------------------------------------------------
