@@ -57,9 +57,24 @@ def write_description(tmp_path: Path, text: str, name: str) -> str:
     return str(path)
 
 
+def rclpy_bytes(message) -> bytes:
+    """A rosbags JointState serialized by rclpy and the middleware in use, as ``ros2 bag record``
+    stores it (Fast DDS pads the end to 8 bytes)."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    ours = JointState(name=list(message.name), position=message.position.tolist(), velocity=message.velocity.tolist(),
+                      effort=message.effort.tolist())
+    ours.header.stamp.sec, ours.header.stamp.nanosec = message.header.stamp.sec, message.header.stamp.nanosec
+    ours.header.frame_id = message.header.frame_id
+    return bytes(serialize_message(ours))
+
+
 def write_joint_state_bag(path: Path, storage: str, names: list[str], stamps_ns: np.ndarray, positions: np.ndarray,
-                          velocities: np.ndarray | None = None, topic: str = "/joint_states") -> Path:
-    """A rosbag2 as ``ros2 bag record`` writes it: JointState with header stamps, bag times later."""
+                          velocities: np.ndarray | None = None, topic: str = "/joint_states",
+                          serializer: str = "rosbags") -> Path:
+    """A rosbag2 as ``ros2 bag record`` writes it: JointState with header stamps, bag times later;
+    the bytes from rosbags, or (``serializer="rclpy"``) from rclpy's middleware."""
     types = STORE.types
     writer = Writer(path, version=9, storage_plugin=StoragePlugin[storage.upper()])
     writer.open()
@@ -71,7 +86,8 @@ def write_joint_state_bag(path: Path, storage: str, names: list[str], stamps_ns:
         message = types[contract.JOINT_STATE_TYPE](
             header=header, name=list(names), position=np.asarray(positions[k], dtype=np.float64),
             velocity=empty if velocities is None else np.asarray(velocities[k], dtype=np.float64), effort=empty)
-        writer.write(connection, stamp + BAG_DELAY_NS, bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE)))
+        raw = rclpy_bytes(message) if serializer == "rclpy" else bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE))
+        writer.write(connection, stamp + BAG_DELAY_NS, raw)
     writer.close()
     return path
 
@@ -186,6 +202,19 @@ def test_fast_joint_state_decoder_agrees_with_rosbags():
             parse_joint_state(raw + b"\x00" * 9)
         big_endian = bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE, little_endian=False))
         assert parse_joint_state(big_endian) is None  # left to rosbags
+
+
+def test_joint_states_serialized_by_the_middleware_with_end_padding_are_read(tmp_path):
+    stamps, q, qd, _ = cubic_motion(60)
+    names = ["phi", "theta1", "theta2"]
+    bag = write_joint_state_bag(tmp_path / "in", "mcap", names, stamps, q, qd, serializer="rclpy")
+    raw = read_bag(bag)["/joint_states"][0][1]
+    assert len(raw) % 8 == 4  # 4-byte encapsulation header, then data padded to 8 bytes
+    process_bag(bag, tmp_path / "out", progress=False, plots=False)
+    csv = tmp_path / "out" / "loads.csv"
+    np.testing.assert_array_equal(np.loadtxt(csv, delimiter=",", skiprows=1, usecols=1, dtype=np.int64), stamps)
+    got = np.loadtxt(csv, delimiter=",", skiprows=1, usecols=(2, 3))
+    np.testing.assert_allclose(got, np.column_stack([q[:, 0], qd[:, 0]]), rtol=1e-9)
 
 
 def test_big_endian_messages_are_read_through_rosbags(tmp_path):

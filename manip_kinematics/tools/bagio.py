@@ -119,7 +119,8 @@ def parse_joint_state(raw: bytes | memoryview) -> RawJointState | None:
     Layout after the 4-byte encapsulation header, each field aligned to its size relative to the
     header's end: ``int32 sec, uint32 nanosec, string frame_id, sequence<string> name,
     sequence<float64> position, velocity, effort`` (string = uint32 length incl. NUL, then the
-    bytes; sequence = uint32 count, then the elements). Raises ``ValueError`` when the bytes are
+    bytes; sequence = uint32 count, then the elements), then up to 7 bytes of end padding (what
+    Fast DDS, and so ``ros2 bag record``, leaves). Raises ``ValueError`` when the bytes are
     truncated or inconsistent.
     """
     data = bytes(raw)
@@ -166,7 +167,7 @@ def parse_joint_state(raw: bytes | memoryview) -> RawJointState | None:
     position, position_count_at, position_at, offset = doubles(offset)
     velocity, velocity_count_at, velocity_at, offset = doubles(offset)
     _, effort_count_at, _, end = doubles(offset)
-    if end != size:
+    if not 0 <= size - end < 8:  # rmw_fastrtps pads the data to a multiple of 8 bytes
         raise ValueError(f"{size - end} stray bytes after the JointState")
     h = _HEADER
     slices = ((0, _HEADER), (_STAMP_END, h + position_count_at + 4), (h + velocity_count_at, h + velocity_count_at + 4),
