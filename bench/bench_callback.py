@@ -5,8 +5,9 @@ the same run, with where the node's extra time goes.
 
 Both targets live in one process and one rclpy context, with nobody subscribed to their outputs
 (rclpy still converts and hands every message to the middleware). Their callbacks are called
-directly with real ``sensor_msgs/JointState`` messages (ur5e, positions and velocities as rclpy
-delivers them, 1 kHz stamps with 20 % jitter), so the figure is the callback's own CPU time
+directly with real serialized ``sensor_msgs/JointState`` messages (ur5e, positions and
+velocities, serialized by rclpy as their raw subscriptions receive them, 1 kHz stamps with 20 %
+jitter), so the figure is the callback's own CPU time
 without the executor, the DDS receive path or scheduling: the part of the live cost that this
 package controls. ``bench_live.py`` measures the whole path across processes.
 
@@ -49,7 +50,9 @@ STAGES = (
 
 
 def joint_states(names: list[str], count: int, start_ns: int) -> list[Any]:
-    """``count`` JointState messages of a smooth motion, stamps at RATE_HZ with jitter."""
+    """``count`` serialized JointState messages (as the raw subscriptions receive them) of a
+    smooth motion, stamps at RATE_HZ with jitter."""
+    from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
     rng = np.random.default_rng(SEED)
@@ -65,7 +68,7 @@ def joint_states(names: list[str], count: int, start_ns: int) -> list[Any]:
         message.header.stamp.sec, message.header.stamp.nanosec = divmod(int(stamps[k]), 1_000_000_000)
         message.position = array.array("d", q[k].tolist())
         message.velocity = array.array("d", qd[k].tolist())
-        messages.append(message)
+        messages.append(bytes(serialize_message(message)))
     return messages
 
 

@@ -6,7 +6,8 @@ number and types of messages as ``kinematics_node`` would (the topics of
 input's stamp in every header. The messages are built once, by the node's own classes and in the
 same form (``-p publish_serialized:=true``, the default: serialized bytes from
 :class:`SerializedOutputMessages`; ``false``: message objects from :class:`OutputMessages`); per
-input only the stamp is written. Nothing is computed, estimated or validated. Like the node, its
+input only the stamp is written. Like the node, it subscribes raw and reads the input's stamp from
+its CDR bytes. Nothing is computed, estimated or validated. Like the node, its
 publishers and subscription carry one incompatible-QoS warning instead of rclpy's default event
 handlers, and ``-p executor:=single|events`` picks the executor (the same
 :func:`manip_kinematics.node.spin_until_shutdown` loop as the node's main()). What the node costs
@@ -17,6 +18,7 @@ beyond this relay is the math, the estimation and the message filling.
 
 from __future__ import annotations
 
+import struct
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -27,9 +29,11 @@ from builtin_interfaces.msg import Time
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from manip_kinematics import outputs as contract
+from manip_kinematics.cdr import CDR_HEADER_SIZE, CDR_LITTLE_ENDIAN
 from manip_kinematics.description import load_description
 from manip_kinematics.messages import MESSAGE_TYPES, OutputMessages, SerializedOutputMessages
 from manip_kinematics.node import (
@@ -44,6 +48,7 @@ from manip_kinematics.node import (
 from manip_kinematics.outputs import WrenchFrame, output_topics
 
 RELAY_NAME = "null_relay"
+STAMP = struct.Struct("<iI")  # header.stamp: int32 sec, uint32 nanosec
 FLAGS = ("publish_unstamped", "publish_local", "publish_stamped", "publish_reactions", "publish_efforts")
 
 
@@ -72,11 +77,16 @@ class NullRelay(Node):
         qos = (qos_profile_sensor_data if input_qos == "sensor_data"
                else QoSProfile(depth=INPUT_DEPTH, reliability=ReliabilityPolicy.RELIABLE))
         self.create_subscription(JointState, contract.INPUT_TOPIC, self._on_joint_state, qos,
-                                 event_callbacks=subscription_events(self, contract.INPUT_TOPIC))
+                                 event_callbacks=subscription_events(self, contract.INPUT_TOPIC), raw=True)
         self.relayed = 0
 
-    def _on_joint_state(self, message: JointState) -> None:
-        self._messages.set_stamp(message.header.stamp)
+    def _on_joint_state(self, message: bytes) -> None:
+        if message[:2] == CDR_LITTLE_ENDIAN[:2]:  # the stamp is all it reads
+            sec, nanosec = STAMP.unpack_from(message, CDR_HEADER_SIZE)
+            stamp = Time(sec=sec, nanosec=nanosec)
+        else:
+            stamp = deserialize_message(message, JointState).header.stamp
+        self._messages.set_stamp(stamp)
         for publisher, payload in zip(self._outgoing, self._messages.payloads()):
             publisher.publish(payload)
         self.relayed += 1

@@ -9,7 +9,6 @@ contract shared with the offline tools.
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -22,6 +21,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
 from manip_kinematics import outputs as contract
+from manip_kinematics.cdr import CDR_LITTLE_ENDIAN, CdrWriter
 from manip_kinematics.outputs import Outputs, Topic, WrenchFrame, wrench_arrays
 
 FloatArray = npt.NDArray[np.float64]
@@ -190,50 +190,9 @@ class OutputMessages:
             joint_state.effort = row[self._effort_offset:].tolist()
 
 
-#: CDR encapsulation header: plain CDR, little endian.
-CDR_LITTLE_ENDIAN = b"\x00\x01\x00\x00"
-
-
-class _CdrWriter:
-    """Lays out one message in CDR (XCDR1, little endian), as the ROS 2 middlewares serialize it:
-    primitives aligned to their size, counted from the end of the 4-byte encapsulation header;
-    a string is a uint32 length (NUL included), the bytes and a NUL; a sequence a uint32 count,
-    then its elements. Offsets returned are from the start of ``data`` (after the header)."""
-
-    def __init__(self) -> None:
-        self.data = bytearray()
-
-    def _align(self, size: int) -> int:
-        self.data += bytes(-len(self.data) % size)
-        return len(self.data)
-
-    def uint32(self, value: int = 0) -> int:
-        offset = self._align(4)
-        self.data += struct.pack("<I", value)
-        return offset
-
-    def string(self, text: str) -> None:
-        encoded = text.encode("utf-8") + b"\0"
-        self.uint32(len(encoded))
-        self.data += encoded
-
-    def float64s(self, count: int) -> int:
-        offset = self._align(8)
-        self.data += bytes(8 * count)
-        return offset
-
-    def header(self, frame_id: str) -> int:
-        """std_msgs/Header: ``stamp.sec`` (int32), ``stamp.nanosec`` (uint32), ``frame_id``;
-        returns the offset of ``sec``."""
-        offset = self.uint32()
-        self.uint32()
-        self.string(frame_id)
-        return offset
-
-
 class SerializedOutputMessages(OutputMessages):
     """:class:`OutputMessages` as serialized messages: every topic's CDR bytes live in one buffer,
-    laid out once (:class:`_CdrWriter`), so a fill is one scatter of the gathered row into the
+    laid out once (:class:`~manip_kinematics.cdr.CdrWriter`), so a fill is one scatter of the gathered row into the
     buffer's float64 slots and two of the stamp; :meth:`payloads` cuts each topic's bytes out.
     rclpy publishes ``bytes`` as a serialized message, skipping the conversion of the Python
     message (about 10 of the 15 µs a WrenchStamped costs to publish here).
@@ -254,7 +213,7 @@ class SerializedOutputMessages(OutputMessages):
             data += bytes(-(len(data) + 4) % 8)  # every message's data 8-aligned in the buffer
             start = len(data)
             base = start + len(CDR_LITTLE_ENDIAN)
-            writer = _CdrWriter()
+            writer = CdrWriter()
             if slot.header is not None:
                 stamps.append(base + writer.header(slot.topic.frame_id or ""))
             if slot.topic.type == contract.JOINT_STATE_TYPE:

@@ -1,11 +1,15 @@
 """The ``kinematics_node``: a thin rclpy adapter over the core.
 
-    joint_states --JointStream--> q, qd, qdd --compute_outputs--> Outputs --OutputMessages--> topics
+    joint_states (bytes) --parse_joint_state--> --JointStream--> q, qd, qdd --compute_outputs-->
+        Outputs --SerializedOutputMessages--> topics (bytes)
 
 It declares the parameters (:mod:`manip_kinematics.params`), loads the robot (YAML description,
 URDF file, URDF string, or URDF from a transient-local topic), subscribes to ``joint_states``,
 publishes the topics of :func:`manip_kinematics.outputs.output_topics` (minus those switched off
-by the ``publish_*`` flags) with the input's stamp, and reports on ``/diagnostics``. Every
+by the ``publish_*`` flags) with the input's stamp, and reports on ``/diagnostics``. Both ends
+stay serialized: the subscription is raw and the JointState is read from its CDR bytes
+(:mod:`manip_kinematics.cdr`), and the outputs go out as serialized messages
+(``publish_serialized``), which skips rclpy's conversions between Python and C messages. Every
 publisher and subscription has one incompatible-QoS warning (:func:`qos_warning`) instead of
 rclpy's two default event handlers, and ``main()`` spins the node with the executor named by the
 ``executor`` parameter. When inputs queue up behind the one being handled (a backlog), the
@@ -40,10 +44,12 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
 from manip_kinematics import outputs as contract
+from manip_kinematics.cdr import JointStateLayout, RawJointState, parse_joint_state
 from manip_kinematics.description import RigidBody, Robot, load_description
 from manip_kinematics.errors import DescriptionError, JointStateError
 from manip_kinematics.messages import (
@@ -276,6 +282,7 @@ class KinematicsNode(Node):
         self._description_waiting = ""
         self._output_publishers: list[Any] = []
         self._subscription: Any = None
+        self._input_layout: JointStateLayout | None = None  # of the last joint_states bytes read
 
     def _load_robot(self, source: dict[str, Any]) -> Robot | None:
         """The robot from the configured source; ``None`` when it will come from a topic."""
@@ -352,7 +359,7 @@ class KinematicsNode(Node):
             qos = QoSProfile(depth=INPUT_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
         self._subscription = self.create_subscription(
             JointState, contract.INPUT_TOPIC, self._on_joint_state, qos,
-            event_callbacks=subscription_events(self, contract.INPUT_TOPIC))
+            event_callbacks=subscription_events(self, contract.INPUT_TOPIC), raw=True)
         self.get_logger().info(
             f"{robot.name}: {robot.dof} joints ({', '.join(robot.joint_names)}); {len(topics)} output topics; "
             f"listening on {self.resolve_topic_name(contract.INPUT_TOPIC)} ({self._settings['input_qos']})"
@@ -443,7 +450,7 @@ class KinematicsNode(Node):
             return float(sec) + 1e-9 * nanosec
         return float(sec - self._epoch) + 1e-9 * nanosec
 
-    def _on_joint_state(self, message: JointState) -> None:
+    def _on_joint_state(self, message: bytes | JointState) -> None:
         """One input, plus (``BACKLOG_BATCH`` > 1) the inputs already waiting behind it: each goes
         through the stream in order, the samples of all of them through one ``compute_outputs``
         call, and their outputs are published in input order."""
@@ -458,13 +465,13 @@ class KinematicsNode(Node):
         self._compute_count += len(samples)
         self._compute_max = max(self._compute_max, elapsed / len(samples))
 
-    def _take_waiting(self) -> list[JointState]:
+    def _take_waiting(self) -> list[bytes | JointState]:
         """The joint_states messages already queued behind the current one, oldest first (at
         most ``BACKLOG_BATCH - 1``); empty when there is no backlog."""
         subscription = self._subscription
         if subscription is None or BACKLOG_BATCH <= 1:
             return []
-        waiting: list[JointState] = []
+        waiting: list[bytes | JointState] = []
         try:
             # The handle-level take the executors use; not a documented user API, so if a
             # future rclpy changes it, batching turns off and every message still arrives.
@@ -479,25 +486,43 @@ class KinematicsNode(Node):
             self.get_logger().warning(f"backlog batching disabled: {error!r}")
         return waiting
 
-    def _push(self, message: JointState) -> Sample | None:
+    def _joint_state(self, message: bytes | JointState) -> RawJointState:
+        """The fields of a joint_states message: serialized bytes (the subscription is raw) are
+        read by :func:`parse_joint_state`, and later messages of the same layout straight from
+        their bytes; other encodings are deserialized by rclpy. Raises ``ValueError`` on bytes
+        that are not a JointState."""
+        if isinstance(message, bytes):
+            layout = self._input_layout
+            if layout is not None and layout.matches(message):
+                return layout.read(message)
+            fields = parse_joint_state(message)
+            if fields is not None:
+                self._input_layout = fields.layout
+                return fields
+            message = deserialize_message(message, JointState)
+        stamp = message.header.stamp
+        return RawJointState(stamp.sec, stamp.nanosec, message.name, message.position, message.velocity,
+                             message.effort, None)
+
+    def _push(self, message: bytes | JointState) -> Sample | None:
         """Stamp ``message`` and push it into the stream; ``None`` when rejected or not ready."""
         stream = self._stream
         assert stream is not None
         try:
-            stamp = message.header.stamp
+            fields = self._joint_state(message)
             now_sec, now_nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
-            zero_stamp = stamp.sec == 0 and stamp.nanosec == 0
+            zero_stamp = fields.sec == 0 and fields.nanosec == 0
             if self._epoch is None:
-                self._epoch = (now_sec if zero_stamp else stamp.sec) - EPOCH_MARGIN_S
+                self._epoch = (now_sec if zero_stamp else fields.sec) - EPOCH_MARGIN_S
             if zero_stamp and not self._zero_stamp_warned:
                 self._zero_stamp_warned = True
                 self.get_logger().warning("joint_states with a zero stamp: using the receive time instead")
-            seconds = self._seconds(stamp.sec, stamp.nanosec)
+            seconds = self._seconds(fields.sec, fields.nanosec)
             if seconds == 0.0 and not zero_stamp:
                 seconds = EPOCH_STAMP_S
             return stream.push(
                 seconds, self._seconds(now_sec, now_nanosec),
-                message.name, message.position, message.velocity, message.effort,
+                fields.name, fields.position, fields.velocity, fields.effort,
             )
         except JointStateError as error:
             self.get_logger().warning(f"joint_states rejected ({error.reason}): {error.detail}",

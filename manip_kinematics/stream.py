@@ -238,6 +238,7 @@ class JointStream:
         self._mask: npt.NDArray[np.bool_] | None = None  # measured-velocity joints in the estimator
         self._layout: _Layout | None = None  # where the last valid message's joints went
         self._mask_use = (False, False)  # (any velocity measured, any estimated) of the mask
+        self._mask_bytes = b""
 
     # -- public -------------------------------------------------------------------------------
 
@@ -451,9 +452,9 @@ class JointStream:
     def _ready(self, time: float) -> bool:
         """Whether every joint has a fresh value; else set ``waiting`` and reset the estimator."""
         times = self._merged.time
-        ages = time - times  # NaN for joints never received
-        if ages.max() <= self.config.max_age:  # False when any age is NaN
+        if time - times.min() <= self.config.max_age:  # False when any time is NaN (never received)
             return True
+        ages = time - times
         missing = [self.joint_names[i] for i in np.flatnonzero(np.isnan(times))]
         if missing:
             self._waiting = "missing joints: " + ", ".join(missing)
@@ -467,10 +468,11 @@ class JointStream:
     def _estimate(self, time: float) -> Sample | None:
         merged = self._merged
         measured = merged.measured
-        if self._mask is None or (self._mask != measured).any():
+        if self._mask is None or measured.tobytes() != self._mask_bytes:
             if self._mask is not None:
                 self._reset_estimators("velocity_source_changed")
             self._mask = measured.copy()
+            self._mask_bytes = measured.tobytes()
             self._mask_use = (bool(measured.any()), not bool(measured.all()))
         any_measured, any_estimated = self._mask_use
         # Only the fits in use are fed; a change of which are in use resets both (above).
@@ -489,7 +491,7 @@ class JointStream:
             estimated = ~measured
             qd[estimated] = from_positions[0][estimated]
             qdd[estimated] = from_positions[1][estimated]
-        if not (np.isfinite(qd).all() and np.isfinite(qdd).all()):
+        if not math.isfinite(float(qd.sum() + qdd.sum())):  # NaN and inf propagate through sums
             self._reset_estimators("non_finite_estimate")
             self._waiting = "estimate not finite (estimator reset)"
             return None

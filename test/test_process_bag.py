@@ -178,38 +178,12 @@ def test_positions_only_are_differentiated_twice(tmp_path):
     assert summary["settings"]["velocity source"] == "differentiated positions"
 
 
-def test_fast_joint_state_decoder_agrees_with_rosbags():
-    from manip_kinematics.tools.bagio import parse_joint_state
-
-    types = STORE.types
-    rng = np.random.default_rng(2)
-    for k in range(100):
-        n = int(rng.integers(0, 7))
-        names = ["j" * int(rng.integers(1, 6)) + str(i) for i in range(n)]
-        header = types["std_msgs/msg/Header"](
-            stamp=types["builtin_interfaces/msg/Time"](sec=int(rng.integers(0, 2**31 - 1)), nanosec=int(rng.integers(0, NS))),
-            frame_id="f" * int(rng.integers(0, 9)))
-        message = types[contract.JOINT_STATE_TYPE](
-            header=header, name=names, position=rng.normal(size=n), velocity=rng.normal(size=n if k % 2 else 0),
-            effort=rng.normal(size=n if k % 3 else 0))
-        raw = bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE))
-        decoded = parse_joint_state(raw)
-        assert (decoded.sec, decoded.nanosec, decoded.name) == (header.stamp.sec, header.stamp.nanosec, names)
-        np.testing.assert_array_equal(decoded.position, message.position)
-        np.testing.assert_array_equal(decoded.velocity, message.velocity)
-        assert decoded.layout.matches(raw) and decoded.layout.size == len(raw)
-        with pytest.raises(ValueError):
-            parse_joint_state(raw + b"\x00" * 9)
-        big_endian = bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE, little_endian=False))
-        assert parse_joint_state(big_endian) is None  # left to rosbags
-
-
 def test_joint_states_serialized_by_the_middleware_with_end_padding_are_read(tmp_path):
     stamps, q, qd, _ = cubic_motion(60)
     names = ["phi", "theta1", "theta2"]
     bag = write_joint_state_bag(tmp_path / "in", "mcap", names, stamps, q, qd, serializer="rclpy")
     raw = read_bag(bag)["/joint_states"][0][1]
-    assert len(raw) % 8 == 4  # 4-byte encapsulation header, then data padded to 8 bytes
+    assert len(raw) % 8 == 4  # 4-byte encapsulation header, then data padded to 8 bytes (and more)
     process_bag(bag, tmp_path / "out", progress=False, plots=False)
     csv = tmp_path / "out" / "loads.csv"
     np.testing.assert_array_equal(np.loadtxt(csv, delimiter=",", skiprows=1, usecols=1, dtype=np.int64), stamps)

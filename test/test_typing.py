@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-CORE = ("description", "errors", "kinematics", "kinetostatics", "outputs", "estimation", "stream", "urdf")
+CORE = ("description", "errors", "kinematics", "kinetostatics", "outputs", "estimation", "stream", "urdf", "cdr")
 MYPY_TIMEOUT_S = 300
 
 

@@ -17,7 +17,6 @@ into copies of it by numpy (tests compare the bytes with rosbags' and rclpy's se
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from manip_kinematics import outputs as contract
+from manip_kinematics.cdr import CDR_HEADER_SIZE, STAMP_END, JointStateLayout, RawJointState, parse_joint_state
 from manip_kinematics.description import Robot
 from manip_kinematics.outputs import Outputs, Topic, WrenchFrame, wrench_arrays
 from manip_kinematics.tools import ToolError, require
@@ -73,108 +73,6 @@ def stamp_ns(sec: int, nanosec: int) -> int:
 
 
 # --- reading -------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class RawJointState:
-    """The fields of a sensor_msgs/JointState the tools use, and where they sit in the bytes."""
-
-    sec: int
-    nanosec: int
-    name: list[str]
-    position: FloatArray
-    velocity: FloatArray
-    layout: JointStateLayout | None  # None when decoded by rosbags
-
-
-@dataclass(frozen=True)
-class JointStateLayout:
-    """Byte positions in one serialised JointState (offsets into the whole message, header
-    included). Every message with the same length and the same bytes at :attr:`key_slices` (frame
-    id, names, sequence counts) has the same layout: only stamps and values differ."""
-
-    size: int
-    position_offset: int
-    velocity_offset: int
-    count: int  # joints named
-    velocity_count: int
-    key_slices: tuple[tuple[int, int], ...]
-    key: bytes
-
-    def matches(self, raw: bytes) -> bool:
-        return len(raw) == self.size and b"".join(raw[a:b] for a, b in self.key_slices) == self.key
-
-
-_CDR_LE = b"\x00\x01"
-_U32 = struct.Struct("<I")
-_STAMP = struct.Struct("<iI")
-_HEADER = 4  # CDR encapsulation header
-_STAMP_END = _HEADER + 8
-
-
-def parse_joint_state(raw: bytes | memoryview) -> RawJointState | None:
-    """Decode a little-endian CDR sensor_msgs/JointState (what DDS on x86/ARM carries), or
-    ``None`` when it is not little-endian CDR (the caller falls back to rosbags).
-
-    Layout after the 4-byte encapsulation header, each field aligned to its size relative to the
-    header's end: ``int32 sec, uint32 nanosec, string frame_id, sequence<string> name,
-    sequence<float64> position, velocity, effort`` (string = uint32 length incl. NUL, then the
-    bytes; sequence = uint32 count, then the elements), then up to 7 bytes of end padding (what
-    Fast DDS, and so ``ros2 bag record``, leaves). Raises ``ValueError`` when the bytes are
-    truncated or inconsistent.
-    """
-    data = bytes(raw)
-    if data[:2] != _CDR_LE:
-        return None
-    body = memoryview(data)[_HEADER:]
-    size = len(body)
-
-    def u32(offset: int) -> tuple[int, int]:
-        offset = (offset + 3) & ~3
-        if offset + 4 > size:
-            raise ValueError("truncated JointState")
-        return _U32.unpack_from(body, offset)[0], offset + 4
-
-    def string(offset: int) -> tuple[str, int]:
-        length, offset = u32(offset)
-        if length < 1 or offset + length > size:
-            raise ValueError("bad string in JointState")
-        return bytes(body[offset:offset + length - 1]).decode("utf-8"), offset + length
-
-    def doubles(offset: int) -> tuple[FloatArray, int, int, int]:
-        """values, offset of the count, offset of the first value, end."""
-        count, start = u32(offset)
-        count_at = start - 4
-        if count == 0:
-            return np.empty(0), count_at, start, start
-        start = (start + 7) & ~7
-        end = start + 8 * count
-        if end > size:
-            raise ValueError("truncated float64 sequence in JointState")
-        return np.frombuffer(body, dtype="<f8", count=count, offset=start).astype(np.float64), count_at, start, end
-
-    if size < 8:
-        raise ValueError("truncated JointState")
-    sec, nanosec = _STAMP.unpack_from(body, 0)
-    _, offset = string(8)
-    count, offset = u32(offset)
-    if count > size:
-        raise ValueError("bad name count in JointState")
-    names = []
-    for _ in range(count):
-        name, offset = string(offset)
-        names.append(name)
-    position, position_count_at, position_at, offset = doubles(offset)
-    velocity, velocity_count_at, velocity_at, offset = doubles(offset)
-    _, effort_count_at, _, end = doubles(offset)
-    if not 0 <= size - end < 8:  # rmw_fastrtps pads the data to a multiple of 8 bytes
-        raise ValueError(f"{size - end} stray bytes after the JointState")
-    h = _HEADER
-    slices = ((0, _HEADER), (_STAMP_END, h + position_count_at + 4), (h + velocity_count_at, h + velocity_count_at + 4),
-              (h + effort_count_at, h + effort_count_at + 4))
-    layout = JointStateLayout(len(data), h + position_at, h + velocity_at, len(names), len(velocity), slices,
-                              b"".join(data[a:b] for a, b in slices))
-    return RawJointState(sec, nanosec, names, position, velocity, layout)
 
 
 @dataclass(frozen=True)
@@ -338,7 +236,8 @@ class JointStateBag:
                 full = self._reader.deserialize(raw, connection.msgtype)
                 message = RawJointState(full.header.stamp.sec, full.header.stamp.nanosec, list(full.name),
                                         np.asarray(full.position, dtype=np.float64),
-                                        np.asarray(full.velocity, dtype=np.float64), None)
+                                        np.asarray(full.velocity, dtype=np.float64),
+                                        np.asarray(full.effort, dtype=np.float64), None)
         except Exception as error:
             raise BagError(
                 f"message {self.stats.messages} on {self.topic} in bag {str(self.path)!r} "
@@ -380,11 +279,11 @@ class JointStateBag:
         """Decode messages of one layout at once: stamps and value columns by offset."""
         layout = checked.layout
         rows = np.frombuffer(b"".join(batch), dtype=np.uint8).reshape(len(batch), layout.size)
-        sec = rows[:, _HEADER:_HEADER + 4].copy().view("<i4")[:, 0].astype(np.int64)
-        nanosec = rows[:, _HEADER + 4:_STAMP_END].copy().view("<u4")[:, 0].astype(np.int64)
+        sec = rows[:, CDR_HEADER_SIZE:CDR_HEADER_SIZE + 4].copy().view("<i4")[:, 0].astype(np.int64)
+        nanosec = rows[:, CDR_HEADER_SIZE + 4:STAMP_END].copy().view("<u4")[:, 0].astype(np.int64)
 
         def values(offset: int) -> FloatArray:
-            block = rows[:, offset:offset + 8 * layout.count].copy().view("<f8").astype(np.float64)
+            block = rows[:, offset:offset + 8 * layout.position_count].copy().view("<f8").astype(np.float64)
             return block[:, checked.columns]
 
         position = values(layout.position_offset)
