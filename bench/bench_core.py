@@ -44,7 +44,7 @@ from reference_pinocchio import PinocchioArm, build  # noqa: E402
 
 from manip_kinematics.description import Robot, bundled_descriptions, load_description  # noqa: E402
 from manip_kinematics.kinematics import chain_motion, gripper_motion  # noqa: E402
-from manip_kinematics.kinetostatics import reactions  # noqa: E402
+from manip_kinematics.kinetostatics import SampleReactionWork, link_arrays, reactions  # noqa: E402
 from manip_kinematics.outputs import compute_outputs  # noqa: E402
 
 TARGET_ROBOT = "ur5e"
@@ -156,14 +156,21 @@ def bench_single(robot: Robot, repeats: int, calls: int) -> SingleResult:
 
 
 def bench_stages(robot: Robot, repeats: int, calls: int) -> dict[str, float]:
-    """Median µs per single-sample call of each core stage (where the time goes)."""
+    """Median µs per single-sample call of each core stage (where the time goes): the public
+    stage functions, then the stages of the one-sample path ``compute_outputs`` takes
+    (``path: ...``: the kinematics recursion, the gripper map, the reactions)."""
     states = random_states(robot, seed=2, samples=1)
     q, qd, qdd = states.q[0], states.qd[0], states.qdd[0]
     chain = chain_motion(robot, q, qd, qdd)
+    work = SampleReactionWork(robot).run(states.q, states.qd, states.qdd)
+    links = link_arrays(robot)
     stages: dict[str, Callable[[int], object]] = {
         "chain_motion": lambda k: chain_motion(robot, q, qd, qdd),
         "gripper_motion": lambda k: gripper_motion(robot, chain),
         "reactions": lambda k: reactions(robot, chain),
+        "path: kinematics": lambda k: work.run(states.q, states.qd, states.qdd),
+        "path: gripper": lambda k: work.gripper(),
+        "path: reactions": lambda k: work.reactions(links),
         "compute_outputs": lambda k: compute_outputs(robot, q, qd, qdd),
     }
     return {name: statistics.median(time_block(f, calls) for _ in range(repeats)) * 1e6 for name, f in stages.items()}

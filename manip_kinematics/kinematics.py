@@ -42,14 +42,22 @@ How it is evaluated (same formulas, fewer numpy calls):
   assembled block by block (cheaper per sample).
 - ``Rd Rd^T`` is symmetric, so its skew part is zero and ``e = vee(Rdd R^T)``.
 - Large batches run in chunks of :data:`CHUNK_SAMPLES` samples to bound the temporaries.
+- ``compute_outputs`` on N samples (:func:`batch_motion`) forms ``Rd R^T``, ``Rdd R^T`` for the
+  last link only: the gripper needs no other, the reactions none.
+- One sample (what the live node computes) takes :class:`SampleWork`: the same recursion in
+  per-robot work buffers whose views are made once, a plain 2-D ``np.dot`` per joint, and the
+  gripper vectors as one linear map of ``R_n^T [Rd_n, td_n, Rdd_n, tdd_n]`` and
+  ``(R_n, Rd_n, Rdd_n) R_n^T`` (``[w]x = Rd R^T`` in base axes, ``R^T Rd`` in link axes).
+  Results are fresh arrays, never views of the buffers.
 """
 
 from __future__ import annotations
 
+import threading
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Generic, TypeVar
+from typing import Generic, Self, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -85,26 +93,6 @@ _VEE = np.zeros((9, 3))  # vee as a linear map of the row-major flattened 3x3 ma
 _VEE[7, 0], _VEE[5, 0] = 0.5, -0.5
 _VEE[2, 1], _VEE[6, 1] = 0.5, -0.5
 _VEE[3, 2], _VEE[1, 2] = 0.5, -0.5
-
-
-_LEVI_CIVITA = np.zeros((3, 3, 3))
-_LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
-_LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
-_CROSS = np.ascontiguousarray(_LEVI_CIVITA.transpose(1, 2, 0).reshape(9, 3))
-
-
-def cross_sum(a: FloatArray, b: FloatArray) -> FloatArray:
-    """``sum_k a_k x b_k`` over the second-to-last axis: ``a``, ``b`` of shape ``(..., K, 3)``,
-    result ``(..., 3)``; the sum comes out of the same matrix product as the cross products."""
-    outer = a[..., :, None] * b[..., None, :]
-    terms = a.shape[-2]
-    summed = _CROSS_SUMS.get(terms)
-    if summed is None:
-        summed = _CROSS_SUMS.setdefault(terms, np.tile(_CROSS, (terms, 1)))
-    return (outer.reshape(-1, terms * 9) @ summed).reshape(outer.shape[:-3] + (3,))
-
-
-_CROSS_SUMS: dict[int, FloatArray] = {}
 
 
 def joint_generator(joint_type: JointType, axis: FloatArray) -> FloatArray:
@@ -229,6 +217,9 @@ chain_plan: RobotCache[ChainPlan] = RobotCache(ChainPlan.build)
 """``chain_plan(robot)``: the robot's cached :class:`ChainPlan`."""
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
 def _as_samples(robot: Robot, name: str, value: npt.ArrayLike) -> FloatArray:
     if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (robot.dof,):
         return value.reshape(1, -1)  # the common single sample, checked cheaply
@@ -238,6 +229,32 @@ def _as_samples(robot: Robot, name: str, value: npt.ArrayLike) -> FloatArray:
     if array.ndim != 2 or array.shape[1] != robot.dof:
         raise ValueError(f"{name}: expected shape (N, {robot.dof}) or ({robot.dof},), got {np.shape(value)}")
     return array
+
+
+def joint_samples(
+    robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``q``, ``qd``, ``qdd`` as ``(N, n)`` arrays (a single sample broadcast against a batch);
+    ``ValueError`` naming the argument whose shape or sample count is wrong."""
+    if type(q) is np.ndarray and type(qd) is np.ndarray and type(qdd) is np.ndarray:
+        single = (len(robot.joints),)
+        if q.shape == qd.shape == qdd.shape == single and q.dtype is qd.dtype is qdd.dtype is _FLOAT64:
+            return q.reshape(1, -1), qd.reshape(1, -1), qdd.reshape(1, -1)  # the common single sample
+    q, qd, qdd = _as_samples(robot, "q", q), _as_samples(robot, "qd", qd), _as_samples(robot, "qdd", qdd)
+    samples = q.shape[0]
+    if qd.shape[0] == samples and qdd.shape[0] == samples:
+        return q, qd, qdd
+    counts = {"q": samples, "qd": qd.shape[0], "qdd": qdd.shape[0]}
+    batch = max(counts.values())
+    wrong = [name for name, count in counts.items() if count not in (1, batch)]
+    if wrong:
+        raise ValueError(
+            f"{wrong[0]}: {counts[wrong[0]]} samples, but "
+            + ", ".join(f"{name} has {count}" for name, count in counts.items() if name != wrong[0])
+            + " (each must have N samples, or one to broadcast)"
+        )
+    q, qd, qdd = np.broadcast_arrays(q, qd, qdd)
+    return q, qd, qdd
 
 
 @dataclass(frozen=True)
@@ -331,36 +348,31 @@ def chain_motion(robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.Arr
     ``q``, ``qd``, ``qdd``: joint positions (rad or m), velocities and accelerations, shape
     ``(n,)`` or ``(N, n)``.
     """
-    q, qd, qdd = _as_samples(robot, "q", q), _as_samples(robot, "qd", qd), _as_samples(robot, "qdd", qdd)
+    q, qd, qdd = joint_samples(robot, q, qd, qdd)
+    if q.shape[0] == 1:
+        return with_sample_work(_sample_work, robot, SampleWork, lambda work: work.run(q, qd, qdd).chain())
+    frames, rates = _chain_frames(robot, q, qd, qdd, slice(None))
+    return ChainMotion(frames[..., 0:4], frames[..., 4:8], frames[..., 8:12], rates[:, :, 0], rates[:, :, 1])
+
+
+def _chain_frames(
+    robot: Robot, q: FloatArray, qd: FloatArray, qdd: FloatArray, rate_links: slice
+) -> tuple[FloatArray, FloatArray]:
+    """``[T_i, Td_i, Tdd_i]`` of every link, ``(N, n, 4, 12)``, and ``(omega, epsilon)`` of the
+    links ``rate_links`` picks, ``(N, k, 2, 3)``, for ``(N, n)`` samples (:func:`chain_motion`)."""
     plan = chain_plan(robot)
     samples, dof = q.shape
-    if qd.shape[0] != samples or qdd.shape[0] != samples:
-        counts = {"q": samples, "qd": qd.shape[0], "qdd": qdd.shape[0]}
-        batch = max(counts.values())
-        wrong = [name for name, count in counts.items() if count not in (1, batch)]
-        if wrong:
-            raise ValueError(
-                f"{wrong[0]}: {counts[wrong[0]]} samples, but "
-                + ", ".join(f"{name} has {count}" for name, count in counts.items() if name != wrong[0])
-                + " (each must have N samples, or one to broadcast)"
-            )
-        q, qd, qdd = np.broadcast_arrays(q, qd, qdd)
-        samples = q.shape[0]
     rows = np.empty((dof, samples, 4, 12))  # joint-major [T, Td, Tdd]
-    rates = np.empty((dof, samples, 2, 3, 3))  # Rd R^T, Rdd R^T
+    rates = np.empty((len(range(dof)[rate_links]), samples, 2, 3, 3))  # Rd R^T, Rdd R^T
     step = np.zeros((dof, min(samples, CHUNK_SAMPLES), 12, 12)) if samples > SMALL_BATCH else None
     for start in range(0, samples, CHUNK_SAMPLES):
         part = slice(start, start + CHUNK_SAMPLES) if samples > CHUNK_SAMPLES else slice(None)
         chunk = rows[:, part]
         _jet_rows(plan, q[part], qd[part], qdd[part], chunk, step)
-        blocks = chunk[:, :, :3].reshape(dof, -1, 3, 3, 4)  # row r, (T, Td, Tdd), column c
+        blocks = chunk[rate_links, :, :3].reshape(rates.shape[0], -1, 3, 3, 4)  # row r, (T, Td, Tdd), column c
         rotations = blocks[..., :3].swapaxes(-3, -2)  # (R, Rd, Rdd)
         np.matmul(rotations[:, :, 1:], rotations[:, :, :1].mT, out=rates[:, part])
-    frames = rows.swapaxes(0, 1)
-    omega_epsilon = vee(rates).swapaxes(0, 1)
-    return ChainMotion(
-        frames[..., 0:4], frames[..., 4:8], frames[..., 8:12], omega_epsilon[:, :, 0], omega_epsilon[:, :, 1]
-    )
+    return rows.swapaxes(0, 1), vee(rates).swapaxes(0, 1)
 
 
 def forward_kinematics(robot: Robot, q: npt.ArrayLike) -> FloatArray:
@@ -399,13 +411,219 @@ def gripper_motion(robot: Robot, chain: ChainMotion) -> GripperMotion:
     """``v_M = Td_n [g; 1]``, ``a_M = Tdd_n [g; 1]`` with ``g`` the position of M in the last link
     frame, ``omega``, ``epsilon`` of the last link; then each rotated into gripper axes by
     ``R_M^T``, ``R_M = R_n R_G``."""
+    return _gripper_motion(robot, chain.T[:, -1], chain.Td[:, -1], chain.Tdd[:, -1], chain.omega[:, -1:], chain.epsilon[:, -1:])
+
+
+def _gripper_motion(
+    robot: Robot, T: FloatArray, Td: FloatArray, Tdd: FloatArray, omega: FloatArray, epsilon: FloatArray
+) -> GripperMotion:
+    """:func:`gripper_motion` from ``T_n``, ``Td_n``, ``Tdd_n`` ``(N, 4, 4)`` and ``omega_n``,
+    ``eps_n`` ``(N, 1, 3)``."""
     origin = robot.gripper.origin
-    pose = chain.T[:, -1] @ origin
-    point = np.concatenate((chain.Td[:, -1, :3], chain.Tdd[:, -1, :3]), axis=1) @ origin[:, 3]  # v_M, a_M
-    samples = chain.samples
-    stacked = np.concatenate((point.reshape(samples, 2, 3), chain.omega[:, -1:], chain.epsilon[:, -1:]), axis=1)
+    pose = T @ origin
+    point = np.concatenate((Td[:, :3], Tdd[:, :3]), axis=1) @ origin[:, 3]  # v_M, a_M
+    samples = T.shape[0]
+    stacked = np.concatenate((point.reshape(samples, 2, 3), omega, epsilon), axis=1)
     local = stacked @ pose[:, :3, :3]  # row vectors: x^T R = (R^T x)^T
     return GripperMotion(
         pose, stacked[:, 0], stacked[:, 1], stacked[:, 2], stacked[:, 3],
         local[:, 0], local[:, 1], local[:, 2], local[:, 3],
     )
+
+
+def batch_motion(
+    robot: Robot, q: FloatArray, qd: FloatArray, qdd: FloatArray
+) -> tuple[FloatArray, FloatArray, GripperMotion]:
+    """What :func:`~manip_kinematics.outputs.compute_outputs` needs of ``(N, n)`` samples:
+    ``T_i`` and ``Tdd_i`` of every link, ``(N, n, 4, 4)``, and the gripper motion (the angular
+    rates ``[w]x = Rd R^T`` of the last link only)."""
+    frames, rates = _chain_frames(robot, q, qd, qdd, slice(-1, None))
+    T, Td, Tdd = frames[..., 0:4], frames[..., 4:8], frames[..., 8:12]
+    return T, Tdd, _gripper_motion(robot, T[:, -1], Td[:, -1], Tdd[:, -1], rates[:, :, 0], rates[:, :, 1])
+
+
+# --- one sample -------------------------------------------------------------------------------
+
+_SAMPLE_TRIG_PHASE = np.array([[0.0], [0.5 * np.pi]])
+"""``(sin q, cos q) = sin(q + phase)``."""
+
+_VEE_PAIRS = ((2, 1), (0, 2), (1, 0))
+"""``vee(m)_j = 0.5 (m[a, b] - m[b, a])`` for ``(a, b) = _VEE_PAIRS[j]``."""
+
+
+def _gripper_map(origin: FloatArray, offset: FloatArray) -> FloatArray:
+    """The affine map of :meth:`SampleWork.gripper`, ``(100, 40)``: from the work entries
+    ``[T_n, Td_n, Tdd_n - offset e4^T]`` (48), ``R_n^T [Rd_n, td_n, Rdd_n, tdd_n - offset]`` (24),
+    ``(R_n, Rd_n, Rdd_n) R_n^T`` by rows (27) and a constant 1, to ``T_M = T_n G`` (16) and
+    ``v, a, omega, eps`` of M in base then gripper axes (8 x 3), with ``G = [[R_G, g], [0, 1]]``:
+
+        v = Td_n [g; 1],  a = Tdd_n [g; 1],  [omega]x = Rd_n R_n^T,  eps = vee(Rdd_n R_n^T),
+        R_M^T v = R_G^T (R_n^T Rd_n g + R_n^T td_n),  R_M^T a = R_G^T (R_n^T Rdd_n g + R_n^T tdd_n),
+        R_M^T omega = R_G^T vee(R_n^T Rd_n),  R_M^T eps = R_G^T vee(R_n^T Rdd_n).
+    """
+    out = np.zeros((100, 40))
+
+    def frame(r: int, c: int) -> int:
+        return 12 * r + c
+
+    def local(r: int, c: int) -> int:
+        return 48 + 8 * r + c
+
+    def base(r: int, k: int, c: int) -> int:
+        return 72 + 9 * r + 3 * k + c
+
+    one, rotation, point = 99, origin[:3, :3], origin[:, 3]
+    for r in range(4):
+        for c in range(4):
+            for j in range(4):
+                out[frame(r, j), 4 * r + c] += origin[j, c]  # T_M = T_n G
+    for r in range(3):
+        for j in range(4):
+            out[frame(r, 4 + j), 16 + r] += point[j]  # v
+            out[frame(r, 8 + j), 19 + r] += point[j]  # a
+        out[one, 19 + r] += offset[r]
+        for p in range(3):
+            for j in range(3):
+                out[local(r, j), 28 + p] += rotation[r, p] * point[j]
+                out[local(r, 4 + j), 31 + p] += rotation[r, p] * point[j]
+                out[frame(j, r), 31 + p] += rotation[r, p] * offset[j]  # R_n^T offset
+            out[local(r, 3), 28 + p] += rotation[r, p]
+            out[local(r, 7), 31 + p] += rotation[r, p]
+    for j, (a, b) in enumerate(_VEE_PAIRS):
+        for sign, (x, y) in ((0.5, (a, b)), (-0.5, (b, a))):
+            out[base(x, 1, y), 22 + j] += sign  # omega
+            out[base(x, 2, y), 25 + j] += sign  # eps
+            for p in range(3):
+                out[local(x, y), 34 + p] += sign * rotation[j, p]  # R_G^T vee(R_n^T Rd_n)
+                out[local(x, 4 + y), 37 + p] += sign * rotation[j, p]  # R_G^T vee(R_n^T Rdd_n)
+    return out
+
+
+class SampleWork:
+    """Work buffers of the one-sample path and fixed views into them, built once per robot.
+
+    The recursion of :func:`chain_motion` for one sample (:meth:`run`), with every view made here
+    once and plain 2-D products:
+
+    - per joint ``t = (1, sin q, cos q)`` and ``u = (1, qd, qdd, q, qd^2)``; every entry of the
+      block matrix ``[[A, Ad, Add], [0, A, 2 Ad], [0, 0, A]]`` is linear in ``u (x) t`` (the
+      ``q`` term carries a prismatic joint's ``A = O + q O Lambda``), so one batched
+      ``(1, 15) @ (15, 144)`` product gives all of them (``step``);
+    - ``rows[i] = rows[i-1] @ step[i]`` is ``[T_i, Td_i, Tdd_i]`` (``rows``, ``(n, 4, 12)``),
+      one 4x12 @ 12x12 dot per joint, from ``[T_0, Td_0, Tdd_0] = [E, 0, c e4^T]``.
+
+    ``c`` (``base_acceleration``, default zero) is an acceleration given to the base frame; then
+    ``Tdd_i + c e4^T`` stands in ``rows`` (``e4^T T_i = e4^T``: only the translation columns
+    change, by ``c``). :meth:`gripper` takes ``R_n^T [Rd_n, td_n, Rdd_n, tdd_n]`` and ``(R_n, Rd_n,
+    Rdd_n) R_n^T`` (two 3x3 dots) and gets ``T_M`` and every vector of :class:`GripperMotion` as
+    one affine map of those and ``rows[n-1]`` (:func:`_gripper_map`).
+
+    The buffers are overwritten call after call: what a caller keeps is copied out (:meth:`chain`)
+    or built fresh (:meth:`gripper`). ``lock`` guards them (:func:`with_sample_work`).
+    """
+
+    def __init__(self, robot: Robot, base_acceleration: FloatArray | None = None) -> None:
+        plan = chain_plan(robot)
+        dof = robot.dof
+        offset = np.zeros(3) if base_acceleration is None else np.asarray(base_acceleration, dtype=float)  # c
+        self.dof = dof
+        self.lock = threading.Lock()
+        self._offset = offset
+        # the block matrices against u (x) t: speed rows (1, qd, qdd, qd^2) as in the plan, the
+        # q row takes a prismatic joint's s = q term
+        step_basis = plan.step_basis.reshape(dof, 4, 3, 144)
+        basis = np.zeros((dof, 5, 3, 144))
+        basis[:, [0, 1, 2, 4]] = step_basis
+        basis[plan.prismatic, 3, 0] = step_basis[plan.prismatic, 0, 1]
+        basis[plan.prismatic, :, 1:] = 0.0
+        self._basis = basis.reshape(dof, 15, 144)
+        self._trig = np.ones((3, dof))  # t, joints along the rows
+        self._angles = self._trig[1:3]
+        self._speeds = np.ones((5, dof))  # u
+        self._speed_rows = self._speeds[1:4]
+        self._speed_square = self._speeds[4:5]
+        self._terms = np.empty((5, 3, dof))  # u (x) t
+        self._outer_operands = (self._speeds[:, None, :], self._trig[None, :, :])
+        self._terms_by_joint = self._terms.reshape(15, dof).T[:, None, :]
+        self._step = np.empty((dof, 1, 144))
+        steps = self._step.reshape(dof, 12, 12)
+        # rows, then the gripper stage's products and a constant 1 (the affine map's input)
+        self._work = np.empty(48 * dof + 52)
+        self._work[-1] = 1.0
+        self.rows = self._work[: 48 * dof].reshape(dof, 4, 12)
+        base_rows = np.zeros((4, 12))  # [T_0, Td_0, Tdd_0] = [E, 0, c e4^T]
+        base_rows[:, 0:4] = np.eye(4)
+        base_rows[:3, 11] = offset
+        previous = [base_rows] + list(self.rows[:-1])
+        self._recursion = list(zip(previous, steps, self.rows))
+        blocks = self.rows[:, :3].reshape(dof, 3, 3, 4)[..., :3].swapaxes(1, 2)  # (R, Rd, Rdd)
+        self.rotation = blocks[:, 0]
+        # every link: (Rdd R^T, Rd R^T), for chain()
+        self._rate_operands = (blocks[:, 2:0:-1], blocks[:, 0:1].mT)
+        self._rates = np.empty((dof, 2, 3, 3))
+        self._rates_flat = self._rates.reshape(dof, 2, 9)
+        # the gripper stage
+        tip = self.rows[-1]
+        self._local = self._work[48 * dof : 48 * dof + 24].reshape(3, 8)
+        self._local_operands = (tip[:3, 0:3].T, tip[:3, 4:12])
+        self._base = self._work[48 * dof + 24 : 48 * dof + 51].reshape(9, 3)
+        self._base_operands = (tip[:3].reshape(9, 4)[:, 0:3], tip[:3, 0:3].T)
+        self._gripper_input = self._work[48 * (dof - 1) :]
+        self._gripper_map = _gripper_map(np.asarray(robot.gripper.origin, dtype=float), -offset)
+        written = ((self._angles, self._trig), (self._speed_rows, self._speeds), (self._terms_by_joint, self._terms),
+                   (steps, self._step), (self._rates_flat, self._rates), (self._local, self._work), (self._base, self._work))
+        assert all(np.shares_memory(view, buffer) for view, buffer in written), "a work view must not be a copy"
+
+    def run(self, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> Self:
+        """Fill ``rows`` with ``[T_i, Td_i, Tdd_i]`` for one sample (``q``, ``qd``, ``qdd``: ``(1, n)``)."""
+        np.add(q, _SAMPLE_TRIG_PHASE, out=self._angles)
+        np.sin(self._angles, out=self._angles)  # t = (1, sin q, cos q)
+        np.concatenate((qd, qdd, q), out=self._speed_rows)
+        np.multiply(qd, qd, out=self._speed_square)  # u = (1, qd, qdd, q, qd^2)
+        np.multiply(*self._outer_operands, out=self._terms)
+        np.matmul(self._terms_by_joint, self._basis, out=self._step)  # [[A, Ad, Add], [0, A, 2 Ad], [0, 0, A]]
+        for previous, step, row in self._recursion:
+            np.dot(previous, step, out=row)  # [T_i, Td_i, Tdd_i] = [T_{i-1}, Td_{i-1}, Tdd_{i-1}] @ step_i
+        return self
+
+    def chain(self) -> ChainMotion:
+        """The :class:`ChainMotion` of the last :meth:`run`, in fresh arrays."""
+        np.matmul(*self._rate_operands, out=self._rates)  # Rdd R^T, Rd R^T
+        rates = (self._rates_flat @ _VEE)[None]  # eps = vee(Rdd R^T), omega = vee(Rd R^T)
+        frames = self.rows.copy()[None]
+        if self._offset.any():
+            frames[..., :3, 11] -= self._offset  # Tdd_i + c e4^T -> Tdd_i
+        return ChainMotion(frames[..., 0:4], frames[..., 4:8], frames[..., 8:12], rates[:, :, 1], rates[:, :, 0])
+
+    def gripper(self) -> GripperMotion:
+        """:func:`gripper_motion` of the last :meth:`run`, in fresh arrays (class doc)."""
+        np.dot(*self._local_operands, out=self._local)  # R_n^T [Rd_n, td_n, Rdd_n, tdd_n]
+        np.dot(*self._base_operands, out=self._base)  # (R_n, Rd_n, Rdd_n) R_n^T
+        values = np.dot(self._gripper_input, self._gripper_map)
+        vectors = values[16:40].reshape(8, 1, 3)
+        return GripperMotion(
+            values[0:16].reshape(1, 4, 4), vectors[0], vectors[1], vectors[2], vectors[3],
+            vectors[4], vectors[5], vectors[6], vectors[7],
+        )
+
+
+Work = TypeVar("Work", bound=SampleWork)
+Result = TypeVar("Result")
+
+
+def with_sample_work(
+    cache: RobotCache[Work], robot: Robot, build: Callable[[Robot], Work], use: Callable[[Work], Result]
+) -> Result:
+    """``use(work)`` with the robot's cached work buffers held, or with private ones built by
+    ``build`` while another thread holds them (results never alias buffers that another call
+    overwrites)."""
+    work = cache(robot)
+    if not work.lock.acquire(blocking=False):
+        return use(build(robot))
+    try:
+        return use(work)
+    finally:
+        work.lock.release()
+
+
+_sample_work: RobotCache[SampleWork] = RobotCache(SampleWork)

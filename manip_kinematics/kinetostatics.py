@@ -20,13 +20,28 @@ the 6 equations of link ``i`` give the force ``F_i`` and moment ``M_i`` (about t
 (``F_{n+1} = M_{n+1} = 0``). The drive effort is the component along the joint axis ``z_i``:
 ``M_i . z_i`` (the paper's M_o, N m) for a revolute joint, ``F_i . z_i`` (N) for a prismatic one.
 
-How it is evaluated (same equations, fewer numpy calls): the inertia terms of all links are formed
-at once (``I_S,i x = R_i I_i R_i^T x``); then the recursion is a suffix sum,
-``F_i = -sum_{k >= i} (m_k g + F_in,k)``. For the moments, the same equations taken about the base
-origin, ``M0_i = M_i + O_i x F_i``, read ``M0_i = M0_{i+1} - S_i x (m_i g + F_in,i) - M_in,i`` (the
-lever terms of the recursion above cancel), another suffix sum; then ``M_i = M0_i - O_i x F_i``.
-The link bodies (payload lumped in) are cached per robot and payload object. Large batches run in
-chunks of ``CHUNK_SAMPLES`` samples.
+How it is evaluated (same equations, fewer numpy calls). With ``rho`` a homogeneous point of link
+``i`` in its link frame, ``r = T_i rho`` its position and ``a - g = H_i rho`` its acceleration
+relative to free fall, ``H_i = Tdd_i - g e4^T``, and the link's pseudo-inertia
+``J_i = int rho rho^T dm = [[Sigma_i, m_i c_i], [m_i c_i^T, m_i]]`` (``Sigma = tr(I)/2 E - I +
+m c c^T``, constant in the link frame), the d'Alembert terms of every link come out of
+
+    Phi_i = H_i J_i T_i^T = int (a - g) r^T dm          (3x4, the top rows):
+    Phi_i e4 = m_i (a_S,i - g) = -(m_i g + F_in,i),
+    2 vee(Phi_i, 3x3) = int r x (a - g) dm = S_i x m_i (a_S,i - g) + I_S,i eps_i + omega_i x I_S,i omega_i
+                      = -(S_i x (m_i g + F_in,i) + M_in,i)
+
+(``2 vee(b r^T) = r x b``; the last line is the rigid body's ``d/dt (I_S omega)``, gyroscopic term
+included). Taken about the base origin, ``M0_i = M_i + O_i x F_i``, the recursion above reads
+``M0_i = M0_{i+1} - S_i x (m_i g + F_in,i) - M_in,i`` (its lever terms cancel), so both the force
+and the moment are suffix sums of the same terms:
+
+    F_i = sum_{k >= i} Phi_k e4,   M_i = M0_i - O_i x F_i = 2 vee(sum_{k >= i} Phi_k - F_i O_i^T),
+
+one linear map of ``(sum Phi, F O^T)``. The link bodies (payload lumped in) are cached per robot and
+payload object. Large batches run in chunks of ``CHUNK_SAMPLES`` samples. One sample
+(:func:`sample_outputs`) works in the kinematics' work buffers, whose recursion starts from a base
+accelerating at ``-g`` so that its rows already hold ``H_i``.
 """
 
 from __future__ import annotations
@@ -37,7 +52,15 @@ import numpy as np
 import numpy.typing as npt
 
 from manip_kinematics.description import JointType, RigidBody, Robot, combine_bodies
-from manip_kinematics.kinematics import CHUNK_SAMPLES, SMALL_BATCH, ChainMotion, RobotCache, cross_sum
+from manip_kinematics.kinematics import (
+    CHUNK_SAMPLES,
+    SMALL_BATCH,
+    ChainMotion,
+    GripperMotion,
+    RobotCache,
+    SampleWork,
+    with_sample_work,
+)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -71,34 +94,33 @@ def link_bodies(robot: Robot, payload: RigidBody | None = None) -> list[RigidBod
 
 @dataclass(frozen=True)
 class LinkArrays:
-    """The link bodies of :func:`link_bodies` as arrays: ``weight`` ``m g`` ``(n, 3)``,
-    ``com_pair`` the columns ``[c; 1]`` and ``[m c; m]`` ``(n, 4, 2)``, ``inertia_t`` the transposed
-    inertias ``(n, 3, 3)``, and ``axis_pick`` ``(n, 6)``, which picks ``M . z`` (revolute) or
-    ``F . z`` (prismatic) out of the link-axes wrench ``[F; M]``."""
+    """The link bodies of :func:`link_bodies` as arrays: ``pseudo_inertia`` ``J = [[Sigma, m c],
+    [m c^T, m]]`` ``(n, 4, 4)`` with the second moments ``Sigma = int rho rho^T dm = tr(I)/2 E - I
+    + m c c^T`` (link frame); ``gravity_column`` ``g e4^T`` ``(3, 4)``; ``axis_pick`` ``(n, 6)``,
+    which picks ``M . z`` (revolute) or ``F . z`` (prismatic) out of the link-axes wrench
+    ``[F; M]``, and the same as ``axis_column`` ``(n, 6, 1)``."""
 
-    weight: FloatArray
-    com_pair: FloatArray
-    inertia_t: FloatArray
+    pseudo_inertia: FloatArray
+    gravity_column: FloatArray
     axis_pick: FloatArray
+    axis_column: FloatArray
 
     @staticmethod
     def build(robot: Robot, payload: RigidBody | None) -> LinkArrays:
         bodies = link_bodies(robot, payload)
         dof = robot.dof
-        mass = np.array([body.mass for body in bodies], dtype=float)
-        com_pair = np.ones((dof, 4, 2))
-        com_pair[:, :3, 0] = [body.com for body in bodies]
-        com_pair[:, :, 1] = mass[:, None] * com_pair[:, :, 0]
+        pseudo_inertia = np.empty((dof, 4, 4))
+        for i, body in enumerate(bodies):
+            inertia, com = np.asarray(body.inertia, dtype=float), np.asarray(body.com, dtype=float)
+            pseudo_inertia[i, :3, :3] = 0.5 * np.trace(inertia) * np.eye(3) - inertia + body.mass * np.outer(com, com)
+            pseudo_inertia[i, :, 3] = pseudo_inertia[i, 3, :] = body.mass * np.append(com, 1.0)
+        gravity_column = np.zeros((3, 4))
+        gravity_column[:, 3] = robot.gravity
         axis_pick = np.zeros((dof, 6))
         for i, joint in enumerate(robot.joints):
             offset = 3 if joint.type is JointType.REVOLUTE else 0
             axis_pick[i, offset : offset + 3] = joint.axis
-        return LinkArrays(
-            mass[:, None] * np.asarray(robot.gravity, dtype=float),
-            com_pair,
-            np.array([np.asarray(body.inertia, dtype=float).T for body in bodies]),
-            axis_pick,
-        )
+        return LinkArrays(pseudo_inertia, gravity_column, axis_pick, axis_pick[:, :, None].copy())
 
 
 class _RobotLinks:
@@ -123,6 +145,11 @@ class _RobotLinks:
 _robot_links: RobotCache[_RobotLinks] = RobotCache(_RobotLinks)
 
 
+def link_arrays(robot: Robot, payload: RigidBody | None = None) -> LinkArrays:
+    """The robot's cached :class:`LinkArrays`; ``payload`` overrides ``robot.payload``."""
+    return _robot_links(robot).get(robot, payload)
+
+
 def per_joint_product(x: FloatArray, matrices: FloatArray) -> FloatArray:
     """``x[:, i] @ matrices[i]`` for every sample and joint: ``x`` ``(N, n, ..., k)``, ``matrices``
     ``(n, k, j)``. One ``(N ..., k) @ (k, j)`` product per joint instead of one per sample."""
@@ -137,7 +164,7 @@ def per_joint_product(x: FloatArray, matrices: FloatArray) -> FloatArray:
 
 
 def suffix_sum(x: FloatArray) -> FloatArray:
-    """``y_i = sum_{k >= i} x_k`` along axis 1 of ``x`` ``(N, n, 3)``, as one product with the
+    """``y_i = sum_{k >= i} x_k`` along axis 1 of ``x`` ``(N, n, k)``, as one product with the
     upper-triangular matrix of ones."""
     samples, dof = x.shape[:2]
     upper = _upper_ones(dof)
@@ -157,54 +184,122 @@ def _upper_ones(dof: int) -> FloatArray:
     return upper
 
 
-def _solve(
-    links: LinkArrays, T: FloatArray, Tdd: FloatArray, omega: FloatArray, epsilon: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray]:
+def _solve(links: LinkArrays, T: FloatArray, Tdd: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Wrenches ``[F_i; M_i]`` in base and link axes, ``(N, n, 2, 3)`` each, and the efforts."""
     samples, dof = T.shape[:2]
-    R = T[..., :3, :3]
-    origin = T[..., :3, 3]
-    # S_i = T_i [c; 1] and m_i a_S,i = Tdd_i [m c; m] in one product
-    points = per_joint_product(np.concatenate((T[..., :3, :], Tdd[..., :3, :]), axis=2), links.com_pair)
-    com = points[:, :, 0:3, 0]
-    applied = links.weight - points[:, :, 3:6, 1]  # m g + F_in = m g - m a_S
-    rates = np.concatenate((omega[:, :, None], epsilon[:, :, None]), axis=2)
-    inertia_rates = per_joint_product(rates @ R, links.inertia_t) @ R.mT  # rows (R I R^T w)^T, (R I R^T e)^T
-    # F_i = -sum_{k >= i} (m_k g + F_in,k)
-    lost = -applied  # -(m g + F_in)
-    wrench = np.empty((samples, dof, 2, 3))  # F_i, M_i
-    force = wrench[:, :, 0]
-    force[...] = suffix_sum(lost)
-    # about the base origin, M0_i = M_i + O_i x F_i = sum_{k >= i} [S_k x -(m g + F_in)_k - M_in,k]
-    # with -M_in = I e + w x I w (both cross products in one call); then M_i = M0_i + F_i x O_i
-    left = np.concatenate((com[:, :, None], omega[:, :, None]), axis=2)
-    right = np.concatenate((lost[:, :, None], inertia_rates[:, :, 0:1]), axis=2)
-    about_base = suffix_sum(cross_sum(left, right) + inertia_rates[:, :, 1])
-    wrench[:, :, 1] = about_base + cross_sum(force[:, :, None], origin[:, :, None])
-    local = wrench @ R  # rows: x^T R = (R^T x)^T
+    relative = Tdd[..., :3, :] - links.gravity_column  # H = Tdd - g e4^T
+    phi = per_joint_product(relative, links.pseudo_inertia) @ T.mT  # Phi = H J T^T
+    sums = suffix_sum(phi.reshape(samples, dof, 12))  # sum_{k >= i} Phi_k
+    shift = sums[..., 3::4, None] * T[..., None, :3, 3]  # F_i O_i^T
+    wrench = (np.concatenate((sums, shift.reshape(samples, dof, 9)), axis=2) @ _WRENCH_MAP).reshape(samples, dof, 2, 3)
+    local = wrench @ T[..., :3, :3]  # rows: x^T R = (R^T x)^T
     effort = (local.reshape(samples, dof, 6) * links.axis_pick).sum(axis=-1)
     return wrench, local, effort
+
+
+def _wrench_map() -> FloatArray:
+    """``[sum Phi (3x4), F O^T (3x3)]`` (flattened) to ``[F, M]``: ``F = (sum Phi) e4``,
+    ``M = 2 vee(sum Phi_3x3) - 2 vee(F O^T)`` (module doc)."""
+    out = np.zeros((21, 6))
+    for j, (a, b) in enumerate(((2, 1), (0, 2), (1, 0))):  # 2 vee(m) = (m_21 - m_12, m_02 - m_20, m_10 - m_01)
+        out[4 * j + 3, j] = 1.0
+        out[4 * a + b, 3 + j], out[4 * b + a, 3 + j] = 1.0, -1.0
+        out[12 + 3 * a + b, 3 + j], out[12 + 3 * b + a, 3 + j] = -1.0, 1.0
+    return out
+
+
+_WRENCH_MAP = _wrench_map()
 
 
 def reactions(robot: Robot, chain: ChainMotion, payload: RigidBody | None = None) -> Reactions:
     """Solve the kinetostatic equations (module doc) from the gripper back to the base:
     ``F_i = F_{i+1} - m_i g - F_in,i``,
     ``M_i = M_{i+1} + (O_{i+1} - O_i) x F_{i+1} - (S_i - O_i) x (m_i g + F_in,i) - M_in,i``,
-    ``effort_i = M_i . z_i`` (revolute) or ``F_i . z_i`` (prismatic).
+    ``effort_i = M_i . z_i`` (revolute) or ``F_i . z_i`` (prismatic); evaluated as
+    ``F_i = sum_{k >= i} Phi_k e4``, ``M_i = 2 vee(sum_{k >= i} Phi_k - F_i O_i^T)`` with
+    ``Phi_k = (Tdd_k - g e4^T) J_k T_k^T`` (module doc).
 
     ``payload`` overrides ``robot.payload`` (a part picked up at run time).
     """
-    links = _robot_links(robot).get(robot, payload)
-    samples, dof = chain.samples, robot.dof
+    return frame_reactions(robot, chain.T, chain.Tdd, payload)
+
+
+def frame_reactions(robot: Robot, T: FloatArray, Tdd: FloatArray, payload: RigidBody | None = None) -> Reactions:
+    """:func:`reactions` from the link frames ``T_i`` and ``Tdd_i`` alone, ``(N, n, 4, 4)``."""
+    links = link_arrays(robot, payload)
+    samples, dof = T.shape[:2]
     if samples <= CHUNK_SAMPLES:
-        wrench, local, effort = _solve(links, chain.T, chain.Tdd, chain.omega, chain.epsilon)
+        wrench, local, effort = _solve(links, T, Tdd)
     else:
         wrench = np.empty((samples, dof, 2, 3))
         local = np.empty((samples, dof, 2, 3))
         effort = np.empty((samples, dof))
         for start in range(0, samples, CHUNK_SAMPLES):
             part = slice(start, start + CHUNK_SAMPLES)
-            wrench[part], local[part], effort[part] = _solve(
-                links, chain.T[part], chain.Tdd[part], chain.omega[part], chain.epsilon[part]
-            )
+            wrench[part], local[part], effort[part] = _solve(links, T[part], Tdd[part])
     return Reactions(wrench[:, :, 0], wrench[:, :, 1], local[:, :, 0], local[:, :, 1], effort)
+
+
+# --- one sample -------------------------------------------------------------------------------
+
+
+class SampleReactionWork(SampleWork):
+    """:class:`SampleWork` plus the buffers of the kinetostatic equations for one sample
+    (:func:`sample_outputs`; module doc): every step one numpy call on views made once.
+
+    The kinematics runs from a base accelerating at ``-g``, so its rows hold ``H_i = Tdd_i - g e4^T``
+    (``relative``, top 3 rows) and its gripper map adds ``g`` back; ``phi``: ``Phi_i = H_i J_i T_i^T``;
+    ``sums``: ``sum_{k >= i} Phi_k`` (12 entries) then ``F_i O_i^T`` (9); the wrench is one linear
+    map of ``sums``.
+    """
+
+    def __init__(self, robot: Robot) -> None:
+        super().__init__(robot, base_acceleration=-np.asarray(robot.gravity, dtype=float))
+        dof = self.dof
+        rows = self.rows
+        self._relative = rows[:, :3, 8:12]  # H = Tdd - g e4^T
+        self._weighted = np.empty((dof, 3, 4))
+        self._frames_t = rows[:, :, 0:4].mT
+        self._phi = np.empty((dof, 3, 4))
+        self._phi_flat = self._phi.reshape(dof, 12)
+        self._upper = _upper_ones(dof)
+        self._sums = np.empty((dof, 21))
+        self._suffix = self._sums[:, 0:12]
+        sums = self._suffix.reshape(dof, 3, 4)
+        self._shift_operands = (sums[:, :, 3, None], rows[:, None, :3, 3])  # F_i, O_i
+        self._shift = self._sums[:, 12:21].reshape(dof, 3, 3)
+        self._rotation_4 = self.rotation[None]
+        written = ((self._phi_flat, self._phi), (sums, self._sums), (self._shift, self._sums))
+        assert all(np.shares_memory(view, buffer) for view, buffer in written), "a work view must not be a copy"
+
+    def reactions(self, links: LinkArrays) -> Reactions:
+        """:func:`reactions` of the last :meth:`run`, in fresh arrays (module doc)."""
+        dof = self.dof
+        np.matmul(self._relative, links.pseudo_inertia, out=self._weighted)
+        np.matmul(self._weighted, self._frames_t, out=self._phi)  # Phi = H J T^T
+        np.matmul(self._upper, self._phi_flat, out=self._suffix)  # sum_{k >= i} Phi_k
+        np.multiply(*self._shift_operands, out=self._shift)  # F_i O_i^T
+        wrench = (self._sums @ _WRENCH_MAP).reshape(1, dof, 2, 3)  # F_i, M_i
+        local = wrench @ self._rotation_4  # rows x^T R = (R^T x)^T
+        effort = (local.reshape(1, dof, 1, 6) @ links.axis_column).reshape(1, dof)
+        return Reactions(wrench[:, :, 0], wrench[:, :, 1], local[:, :, 0], local[:, :, 1], effort)
+
+    def outputs(self, links: LinkArrays) -> tuple[GripperMotion, Reactions]:
+        return self.gripper(), self.reactions(links)
+
+
+_sample_reaction_work: RobotCache[SampleReactionWork] = RobotCache(SampleReactionWork)
+
+
+def sample_outputs(
+    robot: Robot, q: FloatArray, qd: FloatArray, qdd: FloatArray, payload: RigidBody | None = None
+) -> tuple[GripperMotion, Reactions]:
+    """:func:`~manip_kinematics.kinematics.gripper_motion` and :func:`reactions` of one sample
+    (``q``, ``qd``, ``qdd``: ``(1, n)``) through one set of work buffers (module doc):
+    ``F_i = sum_{k >= i} Phi_k e4``, ``M_i = 2 vee(sum_{k >= i} Phi_k - F_i O_i^T)``,
+    ``Phi_k = (Tdd_k - g e4^T) J_k T_k^T``; ``effort_i = M_i . z_i`` (revolute) or ``F_i . z_i``
+    (prismatic). ``payload`` overrides ``robot.payload``."""
+    links = link_arrays(robot, payload)
+    return with_sample_work(
+        _sample_reaction_work, robot, SampleReactionWork, lambda work: work.run(q, qd, qdd).outputs(links)
+    )

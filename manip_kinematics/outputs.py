@@ -13,8 +13,8 @@ import numpy as np
 import numpy.typing as npt
 
 from manip_kinematics.description import RigidBody, Robot
-from manip_kinematics.kinematics import GripperMotion, chain_motion, gripper_motion
-from manip_kinematics.kinetostatics import Reactions, reactions
+from manip_kinematics.kinematics import GripperMotion, batch_motion, joint_samples
+from manip_kinematics.kinetostatics import Reactions, frame_reactions, sample_outputs
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -42,9 +42,17 @@ def compute_outputs(
     payload: RigidBody | None = None,
 ) -> Outputs:
     """Gripper twist and classical acceleration, joint reactions and efforts for ``(n,)`` or
-    ``(N, n)`` joint samples. ``payload`` overrides the description's payload."""
-    chain = chain_motion(robot, q, qd, qdd)
-    return Outputs(gripper_motion(robot, chain), reactions(robot, chain, payload))
+    ``(N, n)`` joint samples. ``payload`` overrides the description's payload.
+
+    ``q -> T_i = T_{i-1} A_i, Td_i, Tdd_i`` (product rule) ``-> v_M = Td_n [g; 1]``,
+    ``a_M = Tdd_n [g; 1]``, ``[w]x = Rd R^T`` ``->`` d'Alembert from the gripper back to the base.
+    One sample goes through :func:`~manip_kinematics.kinetostatics.sample_outputs` (work buffers
+    shared by the stages), a batch through the batch path; both return fresh arrays."""
+    q, qd, qdd = joint_samples(robot, q, qd, qdd)
+    if q.shape[0] == 1:
+        return Outputs(*sample_outputs(robot, q, qd, qdd, payload))
+    T, Tdd, gripper = batch_motion(robot, q, qd, qdd)
+    return Outputs(gripper, frame_reactions(robot, T, Tdd, payload))
 
 
 # --- topic contract (relative names: they remap and namespace cleanly) --------------------------

@@ -317,7 +317,7 @@ class JointStream:
     ) -> tuple[float, Columns, FloatArray, FloatArray | None]:
         """Apply the rejection rules; return the time used, the configured joints' columns and
         their positions and velocities (``None`` when the message has none)."""
-        fast = self._validate_fast(stamp, receive_time, names, position, velocity, effort)
+        fast = self._validate_fast(stamp, receive_time, names, (position, velocity, effort))
         if fast is not None:
             return fast
         try:
@@ -357,18 +357,13 @@ class JointStream:
         return time, columns, np.array(pos), None if vel is None else np.array(vel)
 
     def _validate_fast(
-        self,
-        stamp: float,
-        receive_time: float,
-        names: Sequence[str],
-        position: Sequence[float],
-        velocity: Sequence[float],
-        effort: Sequence[float],
+        self, stamp: float, receive_time: float, names: Sequence[str], fields: tuple[Sequence[float], ...]
     ) -> tuple[float, Columns, FloatArray, FloatArray | None] | None:
-        """:meth:`_validate` for the common message: the same names as the last valid one and
-        float64 arrays (rclpy's ``array('d')`` or numpy), every configured value finite and within
-        its limit, checked in a few vectorised calls. ``None`` whenever anything differs or fails:
-        the full rules then run (and name the problem). Same result as the full rules otherwise."""
+        """:meth:`_validate` of the ``(position, velocity, effort)`` ``fields`` for the common
+        message: the same names as the last valid one and float64 arrays (rclpy's ``array('d')``,
+        numpy, views of the raw bytes), every configured value finite and within its limit,
+        checked in a few vectorised calls. ``None`` whenever anything differs or fails: the full
+        rules then run (and name the problem). Same result as the full rules otherwise."""
         layout = self._layout
         if layout is None or names != layout.names:
             return None
@@ -378,8 +373,7 @@ class JointStream:
         count = len(layout.names)
         config = self.config
         picked: list[FloatArray] = []
-        for values, limit in ((position, config.max_abs_position), (velocity, config.max_abs_velocity),
-                              (effort, config.max_abs_effort)):
+        for values, limit in zip(fields, (config.max_abs_position, config.max_abs_velocity, config.max_abs_effort)):
             array = _float_array(values)
             if array is None or array.size not in (0, count) or (array.size == 0 and not picked):
                 return None  # positions must be given; velocity and effort may be empty
