@@ -7,8 +7,12 @@ Rows (ur5e, all 15 topics, ``wrench_frame`` link, one sample):
 - ``fill, per topic (before)``: ``outputs_finite`` and then the per-topic fill that the node used
   before (:class:`PerTopicMessages` below, a copy of it: per topic a ``set_vector`` call, a
   ``tolist`` and three attribute sets per vector);
-- ``fill_finite, gathered (now)``: :meth:`OutputMessages.fill_finite`, one gather, one
-  ``isfinite``, one fancy index and one ``tolist`` for all the topics;
+- ``fill_finite, gathered objects``: :meth:`OutputMessages.fill_finite`, one gather, one
+  ``isfinite``, one fancy index and one ``tolist`` for all the topics (``publish_serialized:=false``);
+- ``fill_finite + payloads, serialized (deployed)``: :class:`SerializedOutputMessages`, the same
+  gather scattered into the messages' CDR bytes, then each topic's bytes cut out (what the node
+  publishes by default; publishing these bytes also skips rclpy's message conversion, which this
+  row does not show: ``bench_callback.py`` and ``bench_live.py`` do);
 - ``compute_outputs`` for one sample, for scale (every output; the base-axes wrenches are the
   intermediate the link-axes ones are rotated from, so there is nothing to skip for
   ``wrench_frame=link``).
@@ -120,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     from builtin_interfaces.msg import Time
 
     from manip_kinematics.description import load_description
-    from manip_kinematics.messages import OutputMessages, outputs_finite
+    from manip_kinematics.messages import OutputMessages, SerializedOutputMessages, outputs_finite
     from manip_kinematics.outputs import WrenchFrame, compute_outputs, output_topics
 
     robot = load_description(ROBOT)
@@ -132,6 +136,8 @@ def main(argv: list[str] | None = None) -> int:
     stamp = Time(sec=1, nanosec=2)
     before = PerTopicMessages(robot.joint_names, topics, frame)
     now = OutputMessages(robot.joint_names, topics, frame)
+    serialized = SerializedOutputMessages(robot.joint_names, topics, frame)
+    assert serialized.matches_rclpy() == ""
 
     # same numbers in every message
     before.fill(outputs[3], stamp, states[3][0], states[3][1])
@@ -147,12 +153,16 @@ def main(argv: list[str] | None = None) -> int:
     def fill_now(k: int) -> None:
         now.fill_finite(outputs[k % STATES], stamp, states[k % STATES][0], states[k % STATES][1])
 
+    def fill_serialized(k: int) -> None:
+        serialized.fill_finite(outputs[k % STATES], stamp, states[k % STATES][0], states[k % STATES][1])
+        serialized.payloads()
+
     blocks, calls = (5, 500) if args.quick else (9, 2000)
     print(f"# message fill and one-sample compute_outputs, {ROBOT}, {len(topics)} topics  "
           f"{time.strftime('%Y-%m-%d %H:%M %Z')}")
     print("load average before: %.2f %.2f %.2f" % os.getloadavg())
-    fills = _block_median({"fill, per topic (before)": fill_before, "fill_finite, gathered (now)": fill_now},
-                          blocks, calls)
+    fills = _block_median({"fill, per topic (before)": fill_before, "fill_finite, gathered objects": fill_now,
+                           "fill_finite + payloads, serialized (deployed)": fill_serialized}, blocks, calls)
 
     computes: dict[str, Callable[[int], None]] = {
         "compute_outputs, all outputs": lambda k: compute_outputs(robot, *states[k % STATES]),

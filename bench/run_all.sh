@@ -4,11 +4,12 @@
 #   bash bench/run_all.sh [--quick]
 #
 # --quick: a smoke run (a few minutes); without it the full run takes about 20 minutes.
-# Runs, in order: bench_core.py, bench_messages.py (message fill before/after), bench_live.py
+# Runs, in order: bench_core.py, bench_messages.py (message fill before/after), bench_callback.py
+# (the node's joint_states callback against the relay's, in process), bench_live.py
 # (node vs null relay; with cProfile dumps of both, on both executors, when full),
 # then the other helpers' benchmarks: bench_process_bag.py, estimator_accuracy.py, soak.py.
 # Output goes to the terminal and to ${BENCH_OUT:-/tmp/manip_kinematics_bench}/<date>/ (core.txt,
-# messages.txt, live.txt, *.json, cProfile dumps of node and relay).
+# messages.txt, callback.txt, live.txt, *.json, cProfile dumps of node and relay).
 # Speed figures are only comparable within one run: run on a quiet machine and read the ratios.
 set -euo pipefail
 
@@ -37,6 +38,7 @@ echo "results: $out  (ROS_DOMAIN_ID=$ROS_DOMAIN_ID)"
 
 "$python" bench/bench_core.py "${quick[@]}" --json "$out/core.json" | tee "$out/core.txt"
 "$python" bench/bench_messages.py "${quick[@]}" --json "$out/messages.json" | tee "$out/messages.txt"
+"$python" bench/bench_callback.py "${quick[@]}" --json "$out/callback.json" 2>&1 | grep -v '^\[INFO\]' | tee "$out/callback.txt"
 profile=()
 [[ ${#quick[@]} -eq 0 ]] && profile=(--profile-dir "$out/profiles")
 "$python" bench/bench_live.py "${quick[@]}" "${profile[@]}" --json "$out/live.json" | tee "$out/live.txt"

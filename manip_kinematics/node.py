@@ -486,6 +486,12 @@ class KinematicsNode(Node):
             self.get_logger().warning(f"backlog batching disabled: {error!r}")
         return waiting
 
+    def _receive_time_ns(self) -> int:
+        """The node clock's time: with ROS time inactive (no use_sim_time) the ROS clock is the
+        system clock, which ``time.time_ns()`` reads at a third of the cost."""
+        clock = self.get_clock()
+        return clock.now().nanoseconds if clock.ros_time_is_active else time.time_ns()  # type: ignore[attr-defined]
+
     def _joint_state(self, message: bytes | JointState) -> RawJointState:
         """The fields of a joint_states message: serialized bytes (the subscription is raw) are
         read by :func:`parse_joint_state`, and later messages of the same layout straight from
@@ -510,7 +516,7 @@ class KinematicsNode(Node):
         assert stream is not None
         try:
             fields = self._joint_state(message)
-            now_sec, now_nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
+            now_sec, now_nanosec = divmod(self._receive_time_ns(), 1_000_000_000)
             zero_stamp = fields.sec == 0 and fields.nanosec == 0
             if self._epoch is None:
                 self._epoch = (now_sec if zero_stamp else fields.sec) - EPOCH_MARGIN_S
