@@ -67,7 +67,7 @@ def run_publisher(args: argparse.Namespace) -> int:
     names = [j.name for j in robot.joints]
     scales = [PRISMATIC_SCALE if j.type is JointType.PRISMATIC else 1.0 for j in robot.joints]
     context = rclpy.context.Context()
-    rclpy.init(context=context)
+    rclpy.init(args=sys.argv[:1], context=context)  # not our argv: "NAME:=VALUE" would read as a remap
     node = rclpy.create_node("soak_publisher", context=context)
     try:
         publisher = node.create_publisher(
@@ -179,7 +179,7 @@ def run_soak(args: argparse.Namespace) -> int:
                     compute_means.append(mean)
 
     context = rclpy.context.Context()
-    rclpy.init(context=context)
+    rclpy.init(args=sys.argv[:1], context=context)  # not our argv: "NAME:=VALUE" would read as a remap
     receiver = rclpy.create_node("soak_receiver", context=context)
     receiver.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
     executor = SingleThreadedExecutor(context=context)

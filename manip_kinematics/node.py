@@ -495,13 +495,16 @@ class KinematicsNode(Node):
     def _joint_state(self, message: bytes | JointState) -> RawJointState:
         """The fields of a joint_states message: serialized bytes (the subscription is raw) are
         read by :func:`parse_joint_state`, and later messages of the same layout straight from
-        their bytes; other encodings are deserialized by rclpy. Raises ``ValueError`` on bytes
-        that are not a JointState."""
+        their bytes; bytes it does not read (another encoding, a layout it refuses) are
+        deserialized by rclpy, which raises on bytes that are not a JointState."""
         if isinstance(message, bytes):
             layout = self._input_layout
             if layout is not None and layout.matches(message):
                 return layout.read(message)
-            fields = parse_joint_state(message)
+            try:
+                fields = parse_joint_state(message)
+            except ValueError:
+                fields = None
             if fields is not None:
                 self._input_layout = fields.layout
                 return fields

@@ -116,6 +116,21 @@ def test_node_publishes_message_objects_when_the_serialized_layout_does_not_matc
     assert_outputs_match(collector, node.robot, expected, last, TOLERANCE)
 
 
+def test_joint_state_bytes_the_fast_reader_refuses_go_to_rclpy_and_garbage_is_a_counted_fault(ros):
+    from rclpy.serialization import serialize_message
+
+    node = ros.kinematics_node(description="angular_3dof")
+    names = list(node.robot.joint_names)
+    message = joint_state(names, wall_clock_ns(), [0.1, 0.2, 0.3], [0.4, 0.5, 0.6])
+    padded = bytes(serialize_message(message)) + bytes(64)  # more end padding than the reader takes
+    fields = node._joint_state(padded)
+    assert fields.layout is None  # read by rclpy
+    assert (list(fields.name), list(fields.position), list(fields.velocity)) == (names, [0.1, 0.2, 0.3], [0.4, 0.5, 0.6])
+    node._on_joint_state(b"\x00\x01\x00\x00 not a JointState")
+    assert node.faults["internal_error"] == 1
+    assert node.stream_stats().received == 0
+
+
 def test_joints_are_matched_by_name_in_any_order_and_extra_joints_ignored(ros):
     node = ros.kinematics_node(description="ur5e")
     robot = node.robot
