@@ -566,6 +566,8 @@ class KinematicsNode(Node):
                     publisher.publish(payload)
                 self._published += 1
             except Exception as error:
+                if not self.context.ok():  # SIGINT/SIGTERM shut the context down mid-callback
+                    return True
                 self._fault("internal_error", f"publishing outputs failed: {error!r}")
                 continue
             now = time.perf_counter()

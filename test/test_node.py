@@ -95,6 +95,30 @@ def test_every_output_matches_pinocchio_under_constant_acceleration(ros, name, r
     np.testing.assert_allclose(efforts.velocity, qd, rtol=0, atol=1e-12)
 
 
+def test_a_shutdown_that_lands_in_the_callback_is_not_a_fault():
+    import rclpy
+    from rclpy.serialization import serialize_message
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = KinematicsNode(context=context, parameter_overrides=[Parameter("description", value="angular_3dof"),
+                                                                Parameter("diagnostics_period", value=0.0)])
+    names = list(node.robot.joint_names)
+    start = wall_clock_ns()
+    messages = [bytes(serialize_message(joint_state(names, start + k * 1_000_000, [0.1 * k] * 3, [0.1] * 3)))
+                for k in range(SAMPLES)]
+    try:
+        for message in messages[:-1]:
+            node._on_joint_state(message)
+        assert dict(node.diagnostic_values())["outputs published"] > 0
+        context.shutdown()  # what SIGINT does while a callback runs
+        node._on_joint_state(messages[-1])
+        assert node.faults == {"internal_error": 0, "non_finite_output": 0}
+    finally:
+        node.destroy_node()
+        context.try_shutdown()
+
+
 def test_node_publishes_serialized_messages_by_default(ros):
     assert ros.kinematics_node(description="ur5e").publishes_serialized
 
