@@ -3,11 +3,11 @@
 #
 #   bash bench/run_all.sh [--quick]
 #
-# --quick: a smoke run (a few minutes); without it the full run takes about 20 minutes.
+# --quick: a smoke run (a few minutes); without it the full run takes about 15 minutes.
 # Runs, in order: bench_core.py, bench_messages.py (message fill before/after), bench_callback.py
 # (the node's joint_states callback against the relay's, in process), bench_live.py
 # (node vs null relay; with cProfile dumps of both, on both executors, when full),
-# then the other helpers' benchmarks: bench_process_bag.py, estimator_accuracy.py, soak.py.
+# then executor_sim_time.py and the other benchmarks: bench_process_bag.py, estimator_accuracy.py, soak.py.
 # Output goes to the terminal and to ${BENCH_OUT:-/tmp/manip_kinematics_bench}/<date>/ (core.txt,
 # messages.txt, callback.txt, live.txt, *.json, cProfile dumps of node and relay).
 # Speed figures are only comparable within one run: run on a quiet machine and read the ratios.
@@ -45,6 +45,7 @@ profile=()
 
 # The other benchmarks of bench/ (their own targets; a missed target does not stop this script).
 if [[ ${#quick[@]} -eq 0 ]]; then bag_samples=300000; accuracy=(); soak_s=120; else bag_samples=30000; accuracy=(--duration 1); soak_s=10; fi
+"$python" bench/executor_sim_time.py | tee "$out/executor_sim_time.txt" || echo "executor_sim_time.py exited $?"
 "$python" bench/bench_process_bag.py "$bag_samples" | tee "$out/process_bag.txt" || echo "bench_process_bag.py exited $?"
 "$python" bench/estimator_accuracy.py "${accuracy[@]}" | tee "$out/estimator_accuracy.txt" || echo "estimator_accuracy.py exited $?"
 "$python" bench/soak.py --duration "$soak_s" --description ur5e | tee "$out/soak.txt" || echo "soak.py exited $?"

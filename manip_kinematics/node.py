@@ -129,6 +129,18 @@ def make_executor(name: str, context: Any = None) -> Executor:
     return SingleThreadedExecutor(context=context)
 
 
+def executor_warning(name: str, use_sim_time: bool) -> str:
+    """What to warn of at start-up about the executor ``name`` (``""``: nothing). With ROS time
+    the EventsExecutor of rclpy Jazzy fires ROS-time timers irregularly (``bench/executor_sim_time.py``:
+    a 1 s timer 0.2 to 15.6 s of /clock time apart, more fires than seconds); the node's only
+    timer is /diagnostics."""
+    if name == "events" and use_sim_time:
+        return ("executor:=events with use_sim_time: rclpy's EventsExecutor fires ROS-time timers "
+                "irregularly, so /diagnostics may come at uneven sim-time intervals; use executor:=single "
+                "for regular diagnostics (outputs are not affected)")
+    return ""
+
+
 def spin_until_shutdown(executor: Executor, context: Any = None) -> None:
     """Spin until the context shuts down (SIGINT/SIGTERM through rclpy's signal handler). The
     EventsExecutor is driven by ``spin_once``: its ``spin()`` received nothing and used 100 % CPU
@@ -655,6 +667,9 @@ def main(args: Sequence[str] | None = None) -> int:
     try:
         node = KinematicsNode()
         executor = make_executor(node.executor_name)
+        warning = executor_warning(node.executor_name, bool(node.get_parameter("use_sim_time").value))
+        if warning:
+            node.get_logger().warning(warning)
         executor.add_node(node)
         spin_until_shutdown(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
