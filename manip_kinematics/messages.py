@@ -192,8 +192,9 @@ class OutputMessages:
 
 class SerializedOutputMessages(OutputMessages):
     """:class:`OutputMessages` as serialized messages: every topic's CDR bytes live in one buffer,
-    laid out once (:class:`~manip_kinematics.cdr.CdrWriter`), so a fill is one scatter of the gathered row into the
-    buffer's float64 slots and two of the stamp; :meth:`payloads` cuts each topic's bytes out.
+    laid out once (:class:`~manip_kinematics.cdr.CdrWriter`), so a fill is one scatter of the
+    gathered row into the buffer's float64 slots and two of the stamp; :meth:`payloads` cuts each
+    topic's bytes out. The bytes are little-endian CDR on any host.
     rclpy publishes ``bytes`` as a serialized message, skipping the conversion of the Python
     message (about 10 of the 15 µs a WrenchStamped costs to publish here).
 
@@ -229,8 +230,8 @@ class SerializedOutputMessages(OutputMessages):
             self._spans.append((start, len(data)))
         data += bytes(-len(data) % 8)
         self._buffer = np.frombuffer(bytes(data), dtype=np.uint8).copy()
-        self._float64 = self._buffer.view(np.float64)
-        self._uint32 = self._buffer.view(np.uint32)
+        self._float64 = self._buffer.view("<f8")  # little endian, as the encapsulation header says
+        self._uint32 = self._buffer.view("<u4")
         self._double_slots = (np.asarray(doubles, dtype=np.intp)[:, None] // 8 + np.arange(6)).ravel()
         self._sec_slots = np.asarray(stamps, dtype=np.intp) // 4
         self._array_slots = [offset // 8 + np.arange(len(names)) for offset in arrays]
