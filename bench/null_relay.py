@@ -18,37 +18,32 @@ beyond this relay is the math, the estimation and the message filling.
 
 from __future__ import annotations
 
-import struct
 import sys
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from manip_kinematics import outputs as contract
-from manip_kinematics.cdr import CDR_HEADER_SIZE, CDR_LITTLE_ENDIAN
+from manip_kinematics.cdr import header_stamp
 from manip_kinematics.description import load_description
 from manip_kinematics.messages import MESSAGE_TYPES, OutputMessages, SerializedOutputMessages
 from manip_kinematics.node import (
     INPUT_DEPTH,
     OUTPUT_DEPTH,
-    make_executor,
     publisher_events,
+    run_node,
     selected_topics,
-    spin_until_shutdown,
     subscription_events,
 )
 from manip_kinematics.outputs import WrenchFrame, output_topics
 
 RELAY_NAME = "null_relay"
-STAMP = struct.Struct("<iI")  # header.stamp: int32 sec, uint32 nanosec
 FLAGS = ("publish_unstamped", "publish_local", "publish_stamped", "publish_reactions", "publish_efforts")
 
 
@@ -81,9 +76,9 @@ class NullRelay(Node):
         self.relayed = 0
 
     def _on_joint_state(self, message: bytes) -> None:
-        if message[:2] == CDR_LITTLE_ENDIAN[:2]:  # the stamp is all it reads
-            sec, nanosec = STAMP.unpack_from(message, CDR_HEADER_SIZE)
-            stamp = Time(sec=sec, nanosec=nanosec)
+        sec_nanosec = header_stamp(message)  # the stamp is all it reads
+        if sec_nanosec is not None:
+            stamp = Time(sec=sec_nanosec[0], nanosec=sec_nanosec[1])
         else:
             stamp = deserialize_message(message, JointState).header.stamp
         self._messages.set_stamp(stamp)
@@ -93,23 +88,7 @@ class NullRelay(Node):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    executor = None
-    try:
-        node = NullRelay()
-        executor = make_executor(node.executor_name)
-        executor.add_node(node)
-        spin_until_shutdown(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(NullRelay, args, RELAY_NAME)
 
 
 if __name__ == "__main__":

@@ -39,6 +39,15 @@ _STAMP = struct.Struct("<iI")
 _NO_VALUES: FloatArray = np.zeros(0)
 
 
+def header_stamp(raw: bytes) -> tuple[int, int] | None:
+    """``(sec, nanosec)`` of the Header that starts a little-endian CDR message, or ``None`` for
+    another encoding."""
+    if raw[:2] != CDR_LITTLE_ENDIAN[:2]:
+        return None
+    sec, nanosec = _STAMP.unpack_from(raw, CDR_HEADER_SIZE)
+    return int(sec), int(nanosec)
+
+
 class CdrWriter:
     """Lays out one message's data (after the encapsulation header); each method appends a field
     and returns its offset in :attr:`data`."""

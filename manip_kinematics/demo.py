@@ -23,10 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -45,7 +43,6 @@ BASE_FREQUENCY_HZ = 0.2
 FREQUENCY_STEP_HZ = 0.07
 DEFAULT_RATE_HZ = 100.0
 MAX_RATE_HZ = 10_000.0
-EXIT_BAD_CONFIGURATION = 2
 
 
 @dataclass(frozen=True)
@@ -117,22 +114,9 @@ class JointStateDemo(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run manip_kinematics joint_state_demo``: exit status 0, or 2 for a bad description."""
-    rclpy.init(args=args)
-    node = None
-    status = 0
-    try:
-        node = JointStateDemo()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (DescriptionError, ParameterException) as error:
-        rclpy.logging.get_logger(NODE_NAME).error(f"cannot start: {error}")
-        status = EXIT_BAD_CONFIGURATION
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+    from manip_kinematics.node import run_node
+
+    return run_node(JointStateDemo, args, NODE_NAME, (DescriptionError, ParameterException))
 
 
 if __name__ == "__main__":

@@ -186,11 +186,6 @@ class CausalSavitzkyGolay:
         """Samples held, at most ``window``."""
         return min(self._count, self.window)
 
-    @property
-    def newest_stamp(self) -> float | None:
-        """Stamp of the newest sample held, ``None`` when empty."""
-        return float(self._t[-1]) if self._count else None
-
     def reset(self) -> None:
         """Forget every sample; the next ``window`` updates warm up again."""
         self._count = 0

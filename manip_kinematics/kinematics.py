@@ -105,20 +105,6 @@ def joint_generator(joint_type: JointType, axis: FloatArray) -> FloatArray:
     return generator
 
 
-def joint_motion(joint_type: JointType, axis: FloatArray, q: FloatArray) -> FloatArray:
-    """``J(q) = exp(Lambda q)`` for ``q`` of shape ``(N,)``: Rodrigues' rotation
-    ``E + sin q [z]x + (1 - cos q) [z]x^2`` for a revolute joint, a translation ``z q`` otherwise."""
-    out = np.zeros(q.shape + (4, 4))
-    out[..., 3, 3] = 1.0
-    if joint_type is JointType.REVOLUTE:
-        k = skew(axis)
-        out[..., :3, :3] = np.eye(3) + np.sin(q)[..., None, None] * k + (1.0 - np.cos(q))[..., None, None] * (k @ k)
-    else:
-        out[..., :3, :3] = np.eye(3)
-        out[..., :3, 3] = q[..., None] * axis
-    return out
-
-
 Plan = TypeVar("Plan")
 
 

@@ -91,6 +91,7 @@ class OutputMessages:
 
     def __init__(self, joint_names: Sequence[str], topics: Iterable[Topic], wrench_frame: WrenchFrame) -> None:
         self.wrench_frame = wrench_frame
+        self.joint_names = tuple(joint_names)
         self._slots: list[_Slot] = []
         dof = len(joint_names)
         reaction_index = {contract.REACTIONS_PREFIX + name: i for i, name in enumerate(joint_names)}
@@ -143,9 +144,6 @@ class OutputMessages:
 
     def set_stamp(self, stamp: Time) -> None:
         """Write ``stamp`` into every header (the rest of the messages unchanged)."""
-        self._stamp_headers(stamp)
-
-    def _stamp_headers(self, stamp: Time) -> None:
         for header in self._headers:
             header.stamp = stamp  # type: ignore[attr-defined]
 
@@ -182,7 +180,7 @@ class OutputMessages:
             vector.x = x
             vector.y = y
             vector.z = z
-        self._stamp_headers(stamp)
+        self.set_stamp(stamp)
         joint_state = self._joint_state
         if joint_state is not None:
             joint_state.position = q.tolist()
@@ -204,7 +202,7 @@ class SerializedOutputMessages(OutputMessages):
 
     def __init__(self, joint_names: Sequence[str], topics: Iterable[Topic], wrench_frame: WrenchFrame) -> None:
         super().__init__(joint_names, topics, wrench_frame)
-        names = list(joint_names)
+        names = list(self.joint_names)
         data = bytearray()
         doubles: list[int] = []  # buffer offset of each message's 6 doubles (linear, angular)
         stamps: list[int] = []  # buffer offset of each header's stamp.sec
@@ -264,17 +262,17 @@ class SerializedOutputMessages(OutputMessages):
         topic matches, else what differs."""
         rng = np.random.default_rng(seed)
         row = rng.normal(size=self.row_size)
-        q, qd = rng.normal(size=(2, self.row_size - self._effort_offset))
+        q, qd = rng.normal(size=(2, len(self.joint_names)))
         stamp = Time(sec=int(rng.integers(1, 2**31 - 1)), nanosec=int(rng.integers(0, 10**9)))
-        OutputMessages.fill_row(self, row, stamp, q, qd)
+        objects = OutputMessages(self.joint_names, self.topics, self.wrench_frame)
+        objects.fill_row(row, stamp, q, qd)
         self.fill_row(row, stamp, q, qd)
-        for slot, payload in zip(self._slots, self.payloads()):
+        for (name, message), payload in zip(objects.messages(), self.payloads()):
             assert isinstance(payload, bytes)
-            message_type = type(slot.message)
-            if deserialize_message(payload, message_type) != slot.message:
-                return f"{slot.topic.name}: the serialized layout does not deserialize to the message"
-            if len(serialize_message(slot.message)) != len(payload):  # padding bytes may differ
-                return f"{slot.topic.name}: the serialized length differs from rclpy's"
+            if deserialize_message(payload, type(message)) != message:
+                return f"{name}: the serialized layout does not deserialize to the message"
+            if len(serialize_message(message)) != len(payload):  # padding bytes may differ
+                return f"{name}: the serialized length differs from rclpy's"
         return ""
 
 

@@ -31,7 +31,7 @@ import functools
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -651,31 +651,38 @@ class KinematicsNode(Node):
         return Header(stamp=self.get_clock().now().to_msg())
 
 
-def main(args: Sequence[str] | None = None) -> int:
-    """``ros2 run manip_kinematics kinematics_node``: exit status 0, or 2 for a bad configuration
-    (one message naming each bad parameter, no traceback). The ``executor`` parameter picks the
-    executor (:func:`make_executor`, :func:`spin_until_shutdown`); SIGINT and SIGTERM end either
-    one cleanly."""
+def run_node(
+    build: Callable[[], Node],
+    args: Sequence[str] | None = None,
+    name: str = NODE_NAME,
+    bad_configuration: tuple[type[BaseException], ...] = (ParameterError,),
+) -> int:
+    """The Jazzy ``main()`` of this package's executables: ``rclpy.init``, ``build()`` the node,
+    spin it with the executor its ``executor_name`` names (``single`` when it has none;
+    :func:`make_executor`, :func:`spin_until_shutdown`) until SIGINT or SIGTERM, then clean up
+    in ``finally``. Exit status 0, or 2 for a bad configuration (``bad_configuration`` raised by
+    ``build``, or rclpy refusing the arguments): one message, no traceback."""
     try:
         rclpy.init(args=None if args is None else list(args))
     except Exception as error:  # e.g. an unreadable --params-file
-        print(f"{NODE_NAME}: cannot start: {error}", file=sys.stderr)
+        print(f"{name}: cannot start: {error}", file=sys.stderr)
         return EXIT_BAD_CONFIGURATION
-    node = None
+    node: Node | None = None
     executor: Executor | None = None
     status = 0
     try:
-        node = KinematicsNode()
-        executor = make_executor(node.executor_name)
-        warning = executor_warning(node.executor_name, bool(node.get_parameter("use_sim_time").value))
+        node = build()
+        executor_name = str(getattr(node, "executor_name", "single"))
+        executor = make_executor(executor_name)
+        warning = executor_warning(executor_name, bool(node.get_parameter("use_sim_time").value))
         if warning:
             node.get_logger().warning(warning)
         executor.add_node(node)
         spin_until_shutdown(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ParameterError as error:
-        rclpy.logging.get_logger(NODE_NAME).error(f"cannot start: {error}")
+    except bad_configuration as error:
+        rclpy.logging.get_logger(name).error(f"cannot start: {error}")
         status = EXIT_BAD_CONFIGURATION
     finally:
         if executor is not None:
@@ -684,6 +691,13 @@ def main(args: Sequence[str] | None = None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return status
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """``ros2 run manip_kinematics kinematics_node``: exit status 0, or 2 for a bad configuration
+    (one message naming each bad parameter, no traceback). The ``executor`` parameter picks the
+    executor; SIGINT and SIGTERM end either one cleanly (:func:`run_node`)."""
+    return run_node(KinematicsNode, args)
 
 
 if __name__ == "__main__":

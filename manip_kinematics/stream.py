@@ -235,10 +235,9 @@ class JointStream:
         self._last_time: float | None = None
         self._last_receive: float | None = None
         self._receive_times: deque[float] = deque(maxlen=RATE_HISTORY)
-        self._mask: npt.NDArray[np.bool_] | None = None  # measured-velocity joints in the estimator
+        self._mask: bytes | None = None  # measured-velocity flags of the fits in use, as bytes
         self._layout: _Layout | None = None  # where the last valid message's joints went
-        self._mask_use = (False, False)  # (any velocity measured, any estimated) of the mask
-        self._mask_bytes = b""
+        self._mask_use = (False, False)  # (any velocity measured, any estimated) under the mask
 
     # -- public -------------------------------------------------------------------------------
 
@@ -462,11 +461,11 @@ class JointStream:
     def _estimate(self, time: float) -> Sample | None:
         merged = self._merged
         measured = merged.measured
-        if self._mask is None or measured.tobytes() != self._mask_bytes:
+        mask = measured.tobytes()
+        if mask != self._mask:
             if self._mask is not None:
                 self._reset_estimators("velocity_source_changed")
-            self._mask = measured.copy()
-            self._mask_bytes = measured.tobytes()
+            self._mask = mask
             self._mask_use = (bool(measured.any()), not bool(measured.all()))
         any_measured, any_estimated = self._mask_use
         # Only the fits in use are fed; a change of which are in use resets both (above).
@@ -505,10 +504,11 @@ class JointStream:
         """Samples held by the fits in use (the larger count when both are idle)."""
         if self._mask is None:
             return max(self._positions.count, self._velocities.count)
+        any_measured, any_estimated = self._mask_use
         counts = []
-        if self._mask.any():
+        if any_measured:
             counts.append(self._velocities.count)
-        if not self._mask.all():
+        if any_estimated:
             counts.append(self._positions.count)
         return min(counts)
 

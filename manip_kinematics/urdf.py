@@ -201,10 +201,17 @@ class _Reader:
         rpy = self.numbers(element, "rpy", 3, where, (0.0, 0.0, 0.0))
         return transform(rpy_matrix(rpy), xyz)
 
-    def link(self, element: _Element) -> _UrdfLink | None:
+    def name(self, element: _Element) -> str | None:
+        """The element's ``name`` attribute, or ``None`` (a problem noted) when it has none."""
         name = element.attrib.get("name")
         if not name:
-            self.problems.append(f"<link> at line {element.line} has no name")
+            self.problems.append(f"<{element.tag}> at line {element.line} has no name")
+            return None
+        return name
+
+    def link(self, element: _Element) -> _UrdfLink | None:
+        name = self.name(element)
+        if name is None:
             return None
         where = f"link {name!r}:"
         inertials = list(element.findall("inertial"))
@@ -226,9 +233,8 @@ class _Reader:
         return _UrdfLink(name, RigidBody(mass, placement[:3, 3].copy(), inertia))
 
     def joint(self, element: _Element) -> _UrdfJoint | None:
-        name = element.attrib.get("name")
-        if not name:
-            self.problems.append(f"<joint> at line {element.line} has no name")
+        name = self.name(element)
+        if name is None:
             return None
         where = f"joint {name!r}:"
         jtype = element.attrib.get("type", "")

@@ -12,7 +12,7 @@ from rosbags.typesys import Stores, get_typestore  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from manip_kinematics import outputs as contract  # noqa: E402
-from manip_kinematics.cdr import MAX_END_PADDING, parse_joint_state  # noqa: E402
+from manip_kinematics.cdr import MAX_END_PADDING, header_stamp, parse_joint_state  # noqa: E402
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 NS = 1_000_000_000
@@ -71,3 +71,11 @@ def test_a_layout_reads_later_messages_of_the_same_shape_and_refuses_others():
         assert layout.matches(raw) == same_shape
         if same_shape:
             assert_decoded(layout.read(raw), message)
+
+
+def test_header_stamp_reads_the_stamp_of_little_endian_bytes_only():
+    for theirs, ours in random_joint_states(20, seed=7):
+        stamp = (theirs.header.stamp.sec, theirs.header.stamp.nanosec)
+        assert header_stamp(bytes(serialize_message(ours))) == stamp
+        assert header_stamp(bytes(STORE.serialize_cdr(theirs, contract.JOINT_STATE_TYPE))) == stamp
+        assert header_stamp(bytes(STORE.serialize_cdr(theirs, contract.JOINT_STATE_TYPE, little_endian=False))) is None

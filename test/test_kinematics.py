@@ -197,6 +197,17 @@ def test_batch_of_samples_equals_samples_one_by_one(robot: Robot) -> None:
             assert np.allclose(getattr(batch.reactions, name)[k], getattr(single.reactions, name)[0], rtol=0.0, atol=BATCH_TOLERANCE)
 
 
+@pytest.mark.parametrize("robot", [load_description("ur5e"), seven_joint_chain()], ids=["ur5e", "seven_joint"])
+def test_velocity_and_acceleration_of_a_link_point_at_the_gripper_centre_are_the_gripper_s(robot: Robot) -> None:
+    states = random_states(robot, seed=4, samples=6)
+    chain = chain_motion(robot, states.q, states.qd, states.qdd)
+    gripper = gripper_motion(robot, chain)
+    centre = robot.gripper.origin[:3, 3]  # M in the last link frame
+    last = robot.dof - 1
+    np.testing.assert_allclose(chain.point_velocity(last, centre), gripper.velocity, rtol=0, atol=BATCH_TOLERANCE)
+    np.testing.assert_allclose(chain.point_acceleration(last, centre), gripper.acceleration, rtol=0, atol=BATCH_TOLERANCE)
+
+
 def _chunk_boundary_indices(samples_per_chunk: int, samples: int) -> list[int]:
     return sorted({0, samples_per_chunk - 1, samples_per_chunk, 2 * samples_per_chunk - 1, 2 * samples_per_chunk, samples - 1})
 
