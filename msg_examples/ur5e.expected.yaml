@@ -3,7 +3,7 @@
 # Vectors in SI units; wrenches: on the link by the previous one, link axes, about the joint origin.
 description: ur5e
 message: ur5e.yaml
-computed_by: Pinocchio (test/reference_pinocchio.py) via test/generate_msg_examples.py
+computed_by: Pinocchio on test/independent_model.py's model of the YAML, via test/generate_msg_examples.py
 wrench_frame: link
 tolerance: 1.0e-09
 joints: [shoulder_pan_joint, shoulder_lift_joint, elbow_joint, wrist_1_joint, wrist_2_joint, wrist_3_joint]

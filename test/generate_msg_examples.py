@@ -1,6 +1,6 @@
 """Write msg_examples/: one JointState per bundled arm and the outputs kinematics_node must give
-for it, computed by PINOCCHIO (test/reference_pinocchio.py, an independent rigid-body library),
-not by this package's core.
+for it, computed by PINOCCHIO (an independent rigid-body library) on a model built from the
+description's YAML text by test/independent_model.py, not by this package's loader or core.
 
     python test/generate_msg_examples.py           # rewrite msg_examples/*.yaml
     python test/generate_msg_examples.py --check   # exit 1 if a file differs from what it would write
@@ -14,8 +14,11 @@ For each arm ``<arm>`` two files:
   and, for every output topic (see manip_kinematics.outputs.output_topics), its frame_id and
   Pinocchio's values, wrenches in link axes (the node's default wrench_frame).
 
-The description (model) is read with the package's loader; every number of the outputs is
-Pinocchio's. The YAML keeps full float precision (``repr``).
+The description is read with ``yaml.safe_load`` and turned into a Pinocchio model by
+test/independent_model.py (its own rpy and DH math; Pinocchio places the bodies), so neither the
+package's loader nor its core contributes a number: a loader bug cannot be baked into the
+expected values. Joint, link and frame names come from the same YAML text. The YAML keeps full
+float precision (``repr``).
 """
 
 from __future__ import annotations
@@ -30,13 +33,14 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from reference_pinocchio import build, reference, topic_values  # noqa: E402
+from independent_model import IndependentArm, answers, build_from_text  # noqa: E402
 
 from manip_kinematics import outputs as contract  # noqa: E402
-from manip_kinematics.description import load_description  # noqa: E402
-from manip_kinematics.outputs import WrenchFrame, output_topics  # noqa: E402
 
-OUT_DIR = Path(__file__).resolve().parent.parent / "msg_examples"
+ROOT = Path(__file__).resolve().parent.parent
+OUT_DIR = ROOT / "msg_examples"
+#: The bundled descriptions, read as text (not through the package's loader).
+ROBOTS_DIR = ROOT / "config" / "robots"
 #: Agreement the node must reach with these values (SI units).
 TOLERANCE = 1e-9
 
@@ -71,17 +75,59 @@ EXAMPLES: dict[str, dict[str, Any]] = {
 }
 
 
+def independent_arm(arm: str) -> IndependentArm:
+    """Pinocchio's model of the bundled description ``arm``, from its YAML text."""
+    return build_from_text((ROBOTS_DIR / f"{arm}.yaml").read_text(encoding="utf-8"))
+
+
 def joint_vectors(arm: str) -> tuple[list[str], np.ndarray, np.ndarray]:
-    """The robot's joint names and the example's q, qd in the robot's joint order."""
-    robot = load_description(arm)
+    """The description's joint names and the example's q, qd in the description's joint order."""
+    joint_names = independent_arm(arm).joint_names
     example = EXAMPLES[arm]
     index = {name: k for k, name in enumerate(example["name"])}
-    missing = [n for n in robot.joint_names if n not in index]
+    missing = [n for n in joint_names if n not in index]
     if missing:
         raise SystemExit(f"{arm}: example lacks joints {missing}")
-    q = np.array([example["position"][index[n]] for n in robot.joint_names])
-    qd = np.array([example["velocity"][index[n]] for n in robot.joint_names])
-    return list(robot.joint_names), q, qd
+    q = np.array([example["position"][index[n]] for n in joint_names])
+    qd = np.array([example["velocity"][index[n]] for n in joint_names])
+    return list(joint_names), q, qd
+
+
+def topic_entries(model: IndependentArm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> dict[str, Any]:
+    """Every output topic in publication order (README's topic table: the gripper topics, one
+    ``reactions/<joint>`` per joint in link axes, ``joint_efforts``) with its frame_id and
+    Pinocchio's values."""
+    ref = answers(model, q, qd, qdd)
+    stamped_frames = {
+        contract.TWIST_STAMPED_TOPIC: model.base_frame, contract.ACCEL_STAMPED_TOPIC: model.base_frame,
+        contract.TWIST_LOCAL_STAMPED_TOPIC: model.gripper_name,
+        contract.ACCEL_LOCAL_STAMPED_TOPIC: model.gripper_name,
+    }
+    types = {
+        contract.TWIST_TOPIC: contract.TWIST_TYPE, contract.ACCEL_TOPIC: contract.ACCEL_TYPE,
+        contract.TWIST_LOCAL_TOPIC: contract.TWIST_TYPE, contract.ACCEL_LOCAL_TOPIC: contract.ACCEL_TYPE,
+        contract.TWIST_STAMPED_TOPIC: contract.TWIST_STAMPED_TYPE,
+        contract.ACCEL_STAMPED_TOPIC: contract.ACCEL_STAMPED_TYPE,
+        contract.TWIST_LOCAL_STAMPED_TOPIC: contract.TWIST_STAMPED_TYPE,
+        contract.ACCEL_LOCAL_STAMPED_TOPIC: contract.ACCEL_STAMPED_TYPE,
+    }
+    topics: dict[str, Any] = {}
+    for topic, (linear, angular) in contract.GRIPPER_FIELDS.items():
+        entry: dict[str, Any] = {"type": types[topic]}
+        if topic in stamped_frames:
+            entry["frame_id"] = stamped_frames[topic]
+        entry.update(linear=_floats(getattr(ref, linear)), angular=_floats(getattr(ref, angular)))
+        topics[topic] = entry
+    for i, (joint, link) in enumerate(zip(model.joint_names, model.link_names)):
+        topics[contract.REACTIONS_PREFIX + joint] = {
+            "type": contract.WRENCH_STAMPED_TYPE, "frame_id": link,
+            "force": _floats(ref.force_local[i]), "torque": _floats(ref.moment_local[i]),
+        }
+    topics[contract.EFFORTS_TOPIC] = {
+        "type": contract.JOINT_STATE_TYPE, "frame_id": model.base_frame, "name": list(model.joint_names),
+        "position": _floats(q), "velocity": _floats(qd), "effort": _floats(ref.effort),
+    }
+    return topics
 
 
 def _floats(values: Any) -> list[float]:
@@ -100,30 +146,15 @@ def message_document(arm: str) -> dict[str, Any]:
 
 
 def expected_document(arm: str) -> dict[str, Any]:
-    """Pinocchio's value of every output topic for the example (qdd = 0)."""
-    robot = load_description(arm)
+    """Pinocchio's value of every output topic for the example (qdd = 0), on the model built
+    from the description's YAML text."""
     names, q, qd = joint_vectors(arm)
-    qdd = np.zeros(robot.dof)
-    ref = reference(build(robot), q, qd, qdd)
-    values = topic_values(robot, ref, "link")
-    topics: dict[str, Any] = {}
-    for topic in output_topics(robot, WrenchFrame.LINK):
-        entry: dict[str, Any] = {"type": topic.type}
-        if topic.frame_id is not None:
-            entry["frame_id"] = topic.frame_id
-        if topic.name == contract.EFFORTS_TOPIC:
-            entry.update(name=names, position=_floats(q), velocity=_floats(qd), effort=_floats(ref.effort))
-        elif topic.type == contract.WRENCH_STAMPED_TYPE:
-            force, torque = values[topic.name]
-            entry.update(force=_floats(force), torque=_floats(torque))
-        else:
-            linear, angular = values[topic.name]
-            entry.update(linear=_floats(linear), angular=_floats(angular))
-        topics[topic.name] = entry
+    qdd = np.zeros(len(names))
+    topics = topic_entries(independent_arm(arm), q, qd, qdd)
     return {
         "description": arm,
         "message": f"{arm}.yaml",
-        "computed_by": "Pinocchio (test/reference_pinocchio.py) via test/generate_msg_examples.py",
+        "computed_by": "Pinocchio on test/independent_model.py's model of the YAML, via test/generate_msg_examples.py",
         "wrench_frame": "link",
         "tolerance": TOLERANCE,
         "joints": names,

@@ -1,5 +1,6 @@
 """msg_examples/: each JointState is valid for ``ros2 topic pub``, its expected outputs are
-Pinocchio's (regenerated here), and the node fed the example publishes them."""
+Pinocchio's on a model built from the YAML text without the package's loader (regenerated
+here), the package's core and the node fed the example give them."""
 
 from __future__ import annotations
 
@@ -14,6 +15,8 @@ from conftest import assert_outputs_match, joint_state, output_collector, stamps
 from sensor_msgs.msg import JointState
 
 from manip_kinematics import outputs as contract
+from manip_kinematics.description import load_description
+from manip_kinematics.outputs import WrenchFrame, compute_outputs, output_topics, wrench_arrays
 
 EXAMPLES_DIR = Path(__file__).resolve().parent.parent / "msg_examples"
 ARMS = sorted(generator.EXAMPLES)
@@ -65,10 +68,50 @@ def test_example_is_a_joint_state_ros2_topic_pub_accepts(arm):
 
 
 def test_expected_outputs_are_pinocchio_values_and_up_to_date():
-    """Regenerating from Pinocchio gives exactly the files on disk (no stale or hand-edited file)."""
+    """Regenerating from Pinocchio gives exactly the files on disk (no stale or hand-edited file);
+    the generator takes nothing from the package's loader."""
+    from_loader = [name for name, value in vars(generator).items()
+                   if getattr(value, "__module__", None) == "manip_kinematics.description"]
+    assert not from_loader, f"the generator uses the package's loader: {from_loader}"
     for path, text in generator.files().items():
         assert path.is_file(), f"missing {path.name}: run test/generate_msg_examples.py"
         assert path.read_text(encoding="utf-8") == text, f"{path.name} is stale: run test/generate_msg_examples.py"
+
+
+@pytest.mark.parametrize("arm", ARMS)
+def test_expected_topics_are_the_output_contract_of_the_loaded_description(arm):
+    """The generator reads names and frames from the YAML text itself; they are the topics,
+    types and frame_ids the package derives from its loaded description, in the same order."""
+    expected = load(f"{arm}.expected.yaml")
+    topics = output_topics(load_description(arm), WrenchFrame(expected["wrench_frame"]))
+    assert list(expected["outputs"]) == [t.name for t in topics]
+    for topic in topics:
+        entry = expected["outputs"][topic.name]
+        assert entry["type"] == topic.type, topic.name
+        assert entry.get("frame_id") == topic.frame_id, topic.name
+
+
+@pytest.mark.parametrize("arm", ARMS)
+def test_the_core_on_the_loaded_description_gives_the_expected_values(arm):
+    """The package's loader and core against the independent expected values, without DDS."""
+    expected = load(f"{arm}.expected.yaml")
+    robot = load_description(expected["description"])
+    assert list(robot.joint_names) == expected["joints"]
+    outputs = compute_outputs(robot, expected["q"], expected["qd"], expected["qdd"])
+    force, moment = wrench_arrays(outputs, WrenchFrame(expected["wrench_frame"]))
+    tolerance = expected["tolerance"]
+    for topic, want in expected_values(expected).items():
+        if topic == contract.EFFORTS_TOPIC:
+            got = (outputs.reactions.effort[0],)
+            want = (want,)
+        elif topic.startswith(contract.REACTIONS_PREFIX):
+            i = robot.joint_names.index(topic[len(contract.REACTIONS_PREFIX):])
+            got = (force[0, i], moment[0, i])
+        else:
+            linear, angular = contract.GRIPPER_FIELDS[topic]
+            got = (getattr(outputs.gripper, linear)[0], getattr(outputs.gripper, angular)[0])
+        for ours, theirs in zip(got, want):
+            np.testing.assert_allclose(ours, theirs, rtol=0, atol=tolerance, err_msg=f"{arm} {topic}")
 
 
 def run_example(ros, arm, stamped):
