@@ -4,6 +4,11 @@ gyroscopic term the paper leaves out.
 Expected values come from link poses computed here (a few lines of Rodrigues, independent of the
 core's recursion), from Pinocchio (RNEA efforts and the joint wrenches ``data.f``) and from a
 closed form for a body spinning about a non-principal axis.
+
+Every wrench test runs on both evaluation paths (``path``): the batch path (``reactions`` of a
+``chain_motion`` of several samples) and the one-sample path the live node takes
+(``compute_outputs`` of one sample: ``kinetostatics.sample_outputs`` in shared work buffers,
+whose recursion starts from a base accelerating at ``-g``).
 """
 
 from __future__ import annotations
@@ -16,7 +21,8 @@ import pytest
 
 from manip_kinematics.description import Gripper, RigidBody, Robot, load_description, robot_from_dict, transform
 from manip_kinematics.kinematics import ChainMotion, chain_motion
-from manip_kinematics.kinetostatics import reactions
+from manip_kinematics.kinetostatics import Reactions, reactions
+from manip_kinematics.outputs import compute_outputs
 from random_chains import random_chain, random_inertia, random_states, seven_joint_chain
 from reference_pinocchio import build, reference
 
@@ -35,6 +41,18 @@ SAMPLES = 4
 """Random joint states per chain."""
 
 WRENCHES = ("force", "moment", "force_local", "moment_local", "effort")
+
+PATHS = ("batch", "one_sample")
+"""The two evaluation paths of the reactions (module doc)."""
+
+
+def solve(robot: Robot, q, qd, qdd, path: str, payload: RigidBody | None = None) -> Reactions:
+    """Reactions of ``(N, n)`` samples on ``path``: one batch, or N one-sample calls stacked."""
+    q, qd, qdd = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, qd, qdd))
+    if path == "batch":
+        return reactions(robot, chain_motion(robot, q, qd, qdd), payload=payload)
+    rows = [compute_outputs(robot, q[k], qd[k], qdd[k], payload).reactions for k in range(q.shape[0])]
+    return Reactions(*(np.concatenate([getattr(r, field) for r in rows]) for field in WRENCHES))
 
 
 def _bundled_and_random() -> list[tuple[str, Robot]]:
@@ -76,13 +94,14 @@ def _point(pose: np.ndarray, local: np.ndarray) -> np.ndarray:
 # --- statics ----------------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("path", PATHS)
 @pytest.mark.parametrize(("name", "robot"), ROBOTS, ids=ROBOT_IDS)
-def test_rest_wrenches_balance_the_weight_of_everything_downstream(name: str, robot: Robot) -> None:
+def test_rest_wrenches_balance_the_weight_of_everything_downstream(name: str, robot: Robot, path: str) -> None:
     """At rest ``F_i = -g sum_{k>=i} m_k`` and ``M_i = -sum_{k>=i} (S_k - O_i) x m_k g``, payload
     included; the base joint carries the whole weight."""
     states = random_states(robot, seed=zlib.crc32(name.encode()), samples=SAMPLES)
     zero = np.zeros_like(states.q)
-    result = reactions(robot, chain_motion(robot, states.q, zero, zero))
+    result = solve(robot, states.q, zero, zero, path)
     g = robot.gravity
     for k, q in enumerate(states.q):
         poses = _link_poses(robot, q)
@@ -101,11 +120,12 @@ def test_rest_wrenches_balance_the_weight_of_everything_downstream(name: str, ro
             assert abs(result.effort[k, i] - along @ axis) < STATICS_TOLERANCE, (name, i)
 
 
-def test_base_joint_of_the_angular_arm_carries_its_total_weight() -> None:
+@pytest.mark.parametrize("path", PATHS)
+def test_base_joint_of_the_angular_arm_carries_its_total_weight(path: str) -> None:
     robot = load_description("angular_3dof")
     total_mass = sum(j.link.body.mass for j in robot.joints) + robot.payload.mass
     assert total_mass == pytest.approx(18.0)  # 10 + 4 + 3 kg links and a 1 kg payload (YAML)
-    result = reactions(robot, chain_motion(robot, [0.3, 0.4, -0.5], np.zeros(3), np.zeros(3)))
+    result = solve(robot, [0.3, 0.4, -0.5], np.zeros(3), np.zeros(3), path)
     assert np.allclose(result.force[0, 0], [0.0, 0.0, total_mass * 9.80665], rtol=0.0, atol=STATICS_TOLERANCE)
 
 
@@ -123,8 +143,9 @@ def _frame_at(robot: Robot, point_in_gripper: np.ndarray) -> Robot:
     return dataclasses.replace(robot, gripper=Gripper(robot.gripper.name, origin))
 
 
+@pytest.mark.parametrize("path", PATHS)
 @pytest.mark.parametrize(("name", "robot"), ROBOTS[:12], ids=ROBOT_IDS[:12])
-def test_point_payload_adds_m_times_a_minus_g_at_every_upstream_joint(name: str, robot: Robot) -> None:
+def test_point_payload_adds_m_times_a_minus_g_at_every_upstream_joint(name: str, robot: Robot, path: str) -> None:
     """A point mass ``m`` at P adds ``m (a_P - g)`` to every joint force and
     ``(P - O_i) x m (a_P - g)`` to every joint moment; ``a_P`` is Pinocchio's classical
     acceleration of P."""
@@ -133,9 +154,8 @@ def test_point_payload_adds_m_times_a_minus_g_at_every_upstream_joint(name: str,
     bare = _without_payload(robot)
     arm = build(_frame_at(bare, point))
     states = random_states(robot, seed=rng.integers(2**31), samples=SAMPLES)
-    chain = chain_motion(bare, states.q, states.qd, states.qdd)
-    without = reactions(bare, chain)
-    with_payload = reactions(bare, chain, payload=RigidBody(mass, point, np.zeros((3, 3))))
+    without = solve(bare, states.q, states.qd, states.qdd, path)
+    with_payload = solve(bare, states.q, states.qd, states.qdd, path, RigidBody(mass, point, np.zeros((3, 3))))
     for k in range(SAMPLES):
         a_point = reference(arm, states.q[k], states.qd[k], states.qdd[k]).acceleration
         poses = _link_poses(bare, states.q[k])
@@ -148,39 +168,41 @@ def test_point_payload_adds_m_times_a_minus_g_at_every_upstream_joint(name: str,
             assert np.max(np.abs(dm - np.cross(p - poses[i][:3, 3], share))) < PAYLOAD_TOLERANCE, (name, i)
 
 
+@pytest.mark.parametrize("path", PATHS)
 @pytest.mark.parametrize(("name", "robot"), [r for r in ROBOTS if r[1].payload.mass > 0.0][:8])
-def test_payload_argument_equals_the_description_payload(name: str, robot: Robot) -> None:
+def test_payload_argument_equals_the_description_payload(name: str, robot: Robot, path: str) -> None:
     states = random_states(robot, seed=8, samples=SAMPLES)
-    chain = chain_motion(robot, states.q, states.qd, states.qdd)
-    from_description = reactions(robot, chain)
-    from_argument = reactions(_without_payload(robot), chain, payload=robot.payload)
+    from_description = solve(robot, states.q, states.qd, states.qdd, path)
+    from_argument = solve(_without_payload(robot), states.q, states.qd, states.qdd, path, robot.payload)
     for field in WRENCHES:
         assert np.array_equal(getattr(from_description, field), getattr(from_argument, field)), field
 
 
-def test_payload_argument_overrides_the_description_payload() -> None:
+@pytest.mark.parametrize("path", PATHS)
+def test_payload_argument_overrides_the_description_payload(path: str) -> None:
     robot = load_description("angular_3dof")
     other = RigidBody(2.5, np.array([0.01, 0.0, 0.05]), np.diag([0.002, 0.003, 0.004]))
     states = random_states(robot, seed=9, samples=SAMPLES)
-    chain = chain_motion(robot, states.q, states.qd, states.qdd)
-    overridden = reactions(robot, chain, payload=other)
-    described = reactions(dataclasses.replace(robot, payload=other), chain)
-    dropped = reactions(robot, chain, payload=RigidBody.massless())
-    bare = reactions(_without_payload(robot), chain)
+    motion = (states.q, states.qd, states.qdd, path)
+    overridden = solve(robot, *motion, other)
+    described = solve(dataclasses.replace(robot, payload=other), *motion)
+    dropped = solve(robot, *motion, RigidBody.massless())
+    bare = solve(_without_payload(robot), *motion)
     for field in WRENCHES:
         assert np.array_equal(getattr(overridden, field), getattr(described, field)), field
         assert np.array_equal(getattr(dropped, field), getattr(bare, field)), field
-    assert not np.allclose(overridden.force, reactions(robot, chain).force)
+    assert not np.allclose(overridden.force, solve(robot, *motion).force)
 
 
 # --- Pinocchio --------------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("path", PATHS)
 @pytest.mark.parametrize(("name", "robot"), ROBOTS, ids=ROBOT_IDS)
-def test_reactions_match_pinocchio_rnea_and_joint_wrenches(name: str, robot: Robot) -> None:
+def test_reactions_match_pinocchio_rnea_and_joint_wrenches(name: str, robot: Robot, path: str) -> None:
     arm = build(robot)
     states = random_states(robot, seed=zlib.crc32(name.encode()) + 1, samples=SAMPLES)
-    result = reactions(robot, chain_motion(robot, states.q, states.qd, states.qdd))
+    result = solve(robot, states.q, states.qd, states.qdd, path)
     for k in range(SAMPLES):
         expected = reference(arm, states.q[k], states.qd[k], states.qdd[k])
         for field in WRENCHES:
@@ -196,32 +218,33 @@ def test_random_chains_for_reactions_have_prismatic_joints_and_payloads() -> Non
         assert np.linalg.norm(robot.gripper.origin[:3, 3]) > 1e-3
 
 
+@pytest.mark.parametrize("path", PATHS)
 @pytest.mark.parametrize("payload_seed", [1, 2, 3])
-def test_reactions_with_a_payload_argument_match_pinocchio(payload_seed: int) -> None:
+def test_reactions_with_a_payload_argument_match_pinocchio(payload_seed: int, path: str) -> None:
     robot = load_description("ur5e")
     rng = np.random.default_rng(payload_seed)
     payload = RigidBody(float(rng.uniform(0.5, 3.0)), rng.uniform(-0.1, 0.1, 3), random_inertia(rng, 1.0))
     arm = build(robot, payload)
     states = random_states(robot, seed=payload_seed, samples=SAMPLES)
-    result = reactions(robot, chain_motion(robot, states.q, states.qd, states.qdd), payload=payload)
+    result = solve(robot, states.q, states.qd, states.qdd, path, payload)
     for k in range(SAMPLES):
         expected = reference(arm, states.q[k], states.qd[k], states.qdd[k])
         for field in WRENCHES:
             assert np.max(np.abs(getattr(result, field)[k] - getattr(expected, field))) < PINOCCHIO_TOLERANCE, field
 
 
-def test_alternating_payload_arguments_each_match_pinocchio() -> None:
+@pytest.mark.parametrize("path", PATHS)
+def test_alternating_payload_arguments_each_match_pinocchio(path: str) -> None:
     """Payloads passed in turn (A, B, A, none, B) each give their own reactions."""
     robot = load_description("angular_3dof")
     rng = np.random.default_rng(17)
     a = RigidBody(1.5, rng.uniform(-0.05, 0.05, 3), random_inertia(rng, 1.5))
     b = RigidBody(0.4, rng.uniform(-0.05, 0.05, 3), random_inertia(rng, 0.4))
-    states = random_states(robot, seed=17, samples=1)
-    chain = chain_motion(robot, states.q, states.qd, states.qdd)
+    states = random_states(robot, seed=17, samples=2)
     for payload in (a, b, a, None, b, RigidBody(a.mass, a.com.copy(), a.inertia.copy())):
         arm = build(robot, payload)
         expected = reference(arm, states.q[0], states.qd[0], states.qdd[0])
-        result = reactions(robot, chain, payload=payload)
+        result = solve(robot, states.q, states.qd, states.qdd, path, payload)
         for field in WRENCHES:
             assert np.max(np.abs(getattr(result, field)[0] - getattr(expected, field))) < PINOCCHIO_TOLERANCE, field
 
