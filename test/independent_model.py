@@ -93,7 +93,9 @@ def _inertia(body: dict[str, Any]) -> pin.Inertia:
 def build_from_dict(description: dict[str, Any]) -> IndependentArm:
     """The Pinocchio model of a description mapping (module doc)."""
     model = pin.Model()
-    model.gravity.linear = np.array([float(v) for v in description.get("gravity", DEFAULT_GRAVITY)])
+    model.gravity.linear = np.array(
+        [float(v) for v in description.get("gravity", DEFAULT_GRAVITY)]
+    )
     parent, trailing = 0, pin.SE3.Identity()
     names, types, links = [], [], []
     for joint in description["joints"]:
@@ -127,10 +129,19 @@ def build_from_dict(description: dict[str, Any]) -> IndependentArm:
     payload = description.get("payload")
     if payload:
         model.appendBodyToJoint(parent, _inertia(payload), gripper_placement)
-    frame = model.addFrame(pin.Frame("independent_M", parent, 0, gripper_placement, pin.FrameType.OP_FRAME))
+    frame = model.addFrame(
+        pin.Frame("independent_M", parent, 0, gripper_placement, pin.FrameType.OP_FRAME)
+    )
     return IndependentArm(
-        model, model.createData(), frame, str(description["name"]), str(description.get("base_frame", "base")),
-        str(gripper.get("name", "gripper")), names, types, links,
+        model,
+        model.createData(),
+        frame,
+        str(description["name"]),
+        str(description.get("base_frame", "base")),
+        str(gripper.get("name", "gripper")),
+        names,
+        types,
+        links,
     )
 
 
@@ -180,11 +191,21 @@ def answers(arm: IndependentArm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray)
     force_local = np.array([data.f[i + 1].linear for i in range(n)])
     moment_local = np.array([data.f[i + 1].angular for i in range(n)])
     return Answers(
-        pose, v.linear.copy(), v.angular.copy(), a.linear.copy(), a.angular.copy(),
-        v_l.linear.copy(), v_l.angular.copy(), a_l.linear.copy(), a_l.angular.copy(),
-        force_local, moment_local,
-        np.einsum("nij,nj->ni", rotations, force_local), np.einsum("nij,nj->ni", rotations, moment_local),
-        effort, rotations,
+        pose,
+        v.linear.copy(),
+        v.angular.copy(),
+        a.linear.copy(),
+        a.angular.copy(),
+        v_l.linear.copy(),
+        v_l.angular.copy(),
+        a_l.linear.copy(),
+        a_l.angular.copy(),
+        force_local,
+        moment_local,
+        np.einsum("nij,nj->ni", rotations, force_local),
+        np.einsum("nij,nj->ni", rotations, moment_local),
+        effort,
+        rotations,
     )
 
 

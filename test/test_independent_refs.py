@@ -51,7 +51,9 @@ def _vee_skew(m: np.ndarray) -> np.ndarray:
 def _fd_robots() -> list[tuple[str, dict]]:
     robots = [("ur5e", yaml.safe_load(bundled_descriptions()["ur5e"].read_text(encoding="utf-8")))]
     robots.append(("seven_joint", random_chain_dict(7007, dof=7)))
-    robots += [(f"random_{seed}", random_chain_dict(seed, dof=2 + seed % 6)) for seed in range(400, 406)]
+    robots += [
+        (f"random_{seed}", random_chain_dict(seed, dof=2 + seed % 6)) for seed in range(400, 406)
+    ]
     return robots
 
 
@@ -89,7 +91,9 @@ def link_rates(request: pytest.FixtureRequest) -> dict:
 
 
 @pytest.mark.parametrize("path", ["batch", "one_sample"])
-def test_every_link_omega_and_epsilon_match_differences_of_its_rotation(link_rates: dict, path: str) -> None:
+def test_every_link_omega_and_epsilon_match_differences_of_its_rotation(
+    link_rates: dict, path: str
+) -> None:
     robot = link_rates["robot"]
     q, qd, qdd = link_rates["states"]
     if path == "batch":
@@ -100,7 +104,9 @@ def test_every_link_omega_and_epsilon_match_differences_of_its_rotation(link_rat
         omega = np.concatenate([c.omega for c in chains])
         epsilon = np.concatenate([c.epsilon for c in chains])
         T = np.concatenate([c.T for c in chains])
-    assert np.max(np.abs(T[..., :3, :3] - link_rates["rotation"])) < 1e-12, "link frames differ from Pinocchio's"
+    assert (
+        np.max(np.abs(T[..., :3, :3] - link_rates["rotation"])) < 1e-12
+    ), "link frames differ from Pinocchio's"
     omega_error = np.max(np.abs(omega - link_rates["omega"]))
     epsilon_error = np.max(np.abs(epsilon - link_rates["epsilon"]))
     assert omega_error < OMEGA_TOLERANCE, omega_error
@@ -146,14 +152,24 @@ def _dh_description() -> dict:
         return dict(zip(("ixx", "iyy", "izz", "ixy", "ixz", "iyz"), values))
 
     joints = [
-        {"name": f"j{i}", "type": kind, "dh": {"a": a, "alpha": alpha, "d": d, "theta": theta},
-         "link": {"name": f"l{i}", "mass": m, "com": com, "inertia": terms(inertia)}}
-        for i, ((kind, a, alpha, d, theta), (m, com, inertia)) in enumerate(zip(DH_ROWS, DH_BODIES))
+        {
+            "name": f"j{i}",
+            "type": kind,
+            "dh": {"a": a, "alpha": alpha, "d": d, "theta": theta},
+            "link": {"name": f"l{i}", "mass": m, "com": com, "inertia": terms(inertia)},
+        }
+        for i, ((kind, a, alpha, d, theta), (m, com, inertia)) in enumerate(
+            zip(DH_ROWS, DH_BODIES)
+        )
     ]
     mass, com, inertia = DH_PAYLOAD
-    return {"name": "dh_arm", "gravity": DH_GRAVITY, "joints": joints,
-            "gripper": {"name": "tool", "origin": DH_GRIPPER},
-            "payload": {"mass": mass, "com": com, "inertia": terms(inertia)}}
+    return {
+        "name": "dh_arm",
+        "gravity": DH_GRAVITY,
+        "joints": joints,
+        "gripper": {"name": "tool", "origin": DH_GRIPPER},
+        "payload": {"mass": mass, "com": com, "inertia": terms(inertia)},
+    }
 
 
 def _inertia_tensor(values: list[float]) -> np.ndarray:
@@ -169,17 +185,29 @@ def _dh_pinocchio(rotate_bodies: bool = True) -> tuple[pin.Model, int]:
     model = pin.Model()
     model.gravity.linear = np.array(DH_GRAVITY)
     previous, parent = pin.SE3.Identity(), 0
-    for i, ((kind, a, alpha, d, theta), (mass, com, inertia)) in enumerate(zip(DH_ROWS, DH_BODIES)):
-        placement = previous * pin.SE3(rotate("z", theta), np.zeros(3)) * pin.SE3(np.eye(3), np.array([0.0, 0.0, d]))
+    for i, ((kind, a, alpha, d, theta), (mass, com, inertia)) in enumerate(
+        zip(DH_ROWS, DH_BODIES)
+    ):
+        placement = (
+            previous
+            * pin.SE3(rotate("z", theta), np.zeros(3))
+            * pin.SE3(np.eye(3), np.array([0.0, 0.0, d]))
+        )
         joint = pin.JointModelRZ() if kind == "revolute" else pin.JointModelPZ()
         parent = model.addJoint(parent, joint, placement, f"j{i}")
-        previous = pin.SE3(np.eye(3), np.array([a, 0.0, 0.0])) * pin.SE3(rotate("x", alpha), np.zeros(3))
+        previous = pin.SE3(np.eye(3), np.array([a, 0.0, 0.0])) * pin.SE3(
+            rotate("x", alpha), np.zeros(3)
+        )
         body = pin.Inertia(mass, np.array(com), _inertia_tensor(inertia))
         model.appendBodyToJoint(parent, body, previous if rotate_bodies else pin.SE3.Identity())
     r, p, y = DH_GRIPPER["rpy"]
-    gripper = previous * pin.SE3(rotate("z", y) @ rotate("y", p) @ rotate("x", r), np.array(DH_GRIPPER["xyz"]))
+    gripper = previous * pin.SE3(
+        rotate("z", y) @ rotate("y", p) @ rotate("x", r), np.array(DH_GRIPPER["xyz"])
+    )
     mass, com, inertia = DH_PAYLOAD
-    model.appendBodyToJoint(parent, pin.Inertia(mass, np.array(com), _inertia_tensor(inertia)), gripper)
+    model.appendBodyToJoint(
+        parent, pin.Inertia(mass, np.array(com), _inertia_tensor(inertia)), gripper
+    )
     frame = model.addFrame(pin.Frame("tool", parent, 0, gripper, pin.FrameType.OP_FRAME))
     return model, frame
 
@@ -192,8 +220,12 @@ def _pinocchio_sample(model: pin.Model, frame: int, q, qd, qdd) -> dict:
     for suffix, reference in (("", pin.LOCAL_WORLD_ALIGNED), ("_local", pin.LOCAL)):
         v = pin.getFrameVelocity(model, data, frame, reference)
         a = pin.getFrameClassicalAcceleration(model, data, frame, reference)
-        out |= {"velocity" + suffix: v.linear, "omega" + suffix: v.angular,
-                "acceleration" + suffix: a.linear, "epsilon" + suffix: a.angular}
+        out |= {
+            "velocity" + suffix: v.linear,
+            "omega" + suffix: v.angular,
+            "acceleration" + suffix: a.linear,
+            "epsilon" + suffix: a.angular,
+        }
     out["effort"] = pin.rnea(model, data, q, qd, qdd)
     n = model.njoints - 1
     out["rotations"] = np.array([data.oMi[i + 1].rotation for i in range(n)])
@@ -205,8 +237,16 @@ def _pinocchio_sample(model: pin.Model, frame: int, q, qd, qdd) -> dict:
 
 
 DH_SAMPLES = 6
-GRIPPER_VECTORS = ("velocity", "omega", "acceleration", "epsilon",
-                   "velocity_local", "omega_local", "acceleration_local", "epsilon_local")
+GRIPPER_VECTORS = (
+    "velocity",
+    "omega",
+    "acceleration",
+    "epsilon",
+    "velocity_local",
+    "omega_local",
+    "acceleration_local",
+    "epsilon_local",
+)
 REACTION_FIELDS = ("force", "moment", "force_local", "moment_local", "effort")
 
 
@@ -228,7 +268,10 @@ def test_dh_arm_matches_pinocchio_built_by_hand_from_the_dh_numbers(path: str) -
         rows = [compute_outputs(robot, states.q, states.qd, states.qdd)]
         index = [(0, k) for k in range(DH_SAMPLES)]
     else:
-        rows = [compute_outputs(robot, states.q[k], states.qd[k], states.qdd[k]) for k in range(DH_SAMPLES)]
+        rows = [
+            compute_outputs(robot, states.q[k], states.qd[k], states.qdd[k])
+            for k in range(DH_SAMPLES)
+        ]
         index = [(k, 0) for k in range(DH_SAMPLES)]
     chain = chain_motion(robot, states.q, states.qd, states.qdd)
     for k, (row, sample) in enumerate(index):
@@ -254,8 +297,14 @@ def test_dh_link_data_left_unrotated_would_miss_pinocchio() -> None:
     ours = compute_outputs(robot, states.q, states.qd, states.qdd).reactions.effort
     for k in range(2):
         args = (states.q[k], states.qd[k], states.qdd[k])
-        assert np.max(np.abs(ours[k] - _pinocchio_sample(right, frame, *args)["effort"])) < PINOCCHIO_TOLERANCE
-        assert np.max(np.abs(ours[k] - _pinocchio_sample(wrong, frame, *args)["effort"])) > 1e6 * PINOCCHIO_TOLERANCE
+        assert (
+            np.max(np.abs(ours[k] - _pinocchio_sample(right, frame, *args)["effort"]))
+            < PINOCCHIO_TOLERANCE
+        )
+        assert (
+            np.max(np.abs(ours[k] - _pinocchio_sample(wrong, frame, *args)["effort"]))
+            > 1e6 * PINOCCHIO_TOLERANCE
+        )
 
 
 # --- random chains: the loader against a model built without it ----------------------------------
@@ -276,6 +325,12 @@ def test_loader_and_core_match_pinocchio_on_a_model_built_without_the_loader(see
         for ours, sample in ((batch, k), (single, 0)):
             assert np.max(np.abs(ours.gripper.pose[sample] - want.pose)) < PINOCCHIO_TOLERANCE
             for name in GRIPPER_VECTORS:
-                assert np.max(np.abs(getattr(ours.gripper, name)[sample] - getattr(want, name))) < PINOCCHIO_TOLERANCE, name
+                assert (
+                    np.max(np.abs(getattr(ours.gripper, name)[sample] - getattr(want, name)))
+                    < PINOCCHIO_TOLERANCE
+                ), name
             for name in REACTION_FIELDS:
-                assert np.max(np.abs(getattr(ours.reactions, name)[sample] - getattr(want, name))) < PINOCCHIO_TOLERANCE, name
+                assert (
+                    np.max(np.abs(getattr(ours.reactions, name)[sample] - getattr(want, name)))
+                    < PINOCCHIO_TOLERANCE
+                ), name

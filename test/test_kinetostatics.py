@@ -219,9 +219,14 @@ def test_random_chains_for_reactions_have_prismatic_joints_and_payloads() -> Non
 
 
 @pytest.mark.parametrize("path", PATHS)
+@pytest.mark.parametrize("robot_name", ["ur5e", "seven_joint"])
 @pytest.mark.parametrize("payload_seed", [1, 2, 3])
-def test_reactions_with_a_payload_argument_match_pinocchio(payload_seed: int, path: str) -> None:
-    robot = load_description("ur5e")
+def test_reactions_with_a_payload_argument_match_pinocchio(payload_seed: int, robot_name: str, path: str) -> None:
+    """ur5e's gripper frame has the last link's axes; the seven-joint chain's is turned (rpy), so
+    a payload left in gripper axes would miss there."""
+    robot = load_description(robot_name) if robot_name == "ur5e" else seven_joint_chain()
+    if robot_name == "seven_joint":
+        assert np.linalg.norm(robot.gripper.origin[:3, :3] - np.eye(3)) > 0.5
     rng = np.random.default_rng(payload_seed)
     payload = RigidBody(float(rng.uniform(0.5, 3.0)), rng.uniform(-0.1, 0.1, 3), random_inertia(rng, 1.0))
     arm = build(robot, payload)

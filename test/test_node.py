@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 import yaml
 from conftest import (
-    QUIET_WAIT_S,
     ConstantAcceleration,
     assert_outputs_match,
     expected_outputs,
@@ -460,11 +459,23 @@ def test_nothing_is_published_while_waiting_for_the_description_topic(ros):
 
 
 def advertised_or_empty(ros, node):
+    """The node's publishers in the test's namespace. Positive control instead of a quiet wait:
+    a publisher created on the node now, after everything it advertised, must be seen first;
+    endpoints the node made earlier are announced before it."""
+    from std_msgs.msg import Empty
+
     prefix = ros.namespace + "/"
     peer = ros.node("observer_empty")
-    ros.spin_for(QUIET_WAIT_S)
-    return [n for n, _ in peer.get_publisher_names_and_types_by_node(node.get_name(), node.get_namespace())
-            if n.startswith(prefix)]
+    control = node.create_publisher(Empty, "discovery_control", 1)
+    try:
+        def names():
+            return [n for n, _ in peer.get_publisher_names_and_types_by_node(node.get_name(), node.get_namespace())
+                    if n.startswith(prefix)]
+
+        assert ros.wait_for(lambda: control.topic_name in names()), "the control publisher was not discovered"
+        return [n for n in names() if n != control.topic_name]
+    finally:
+        node.destroy_publisher(control)
 
 
 @needs_urdf
@@ -521,11 +532,23 @@ def test_non_finite_outputs_are_withheld_and_counted(ros, monkeypatch):
     assert ros.wait_for(lambda: pub.get_subscription_count() > 0 and collector.connected())
     messages, _ = ConstantAcceleration(*MOTIONS["angular_3dof"]).messages(list(node.robot.joint_names), 100.0, SAMPLES)
     ros.feed(node, pub, messages)
-    ros.spin_for(QUIET_WAIT_S)
     processed = node.stream_stats().processed
     assert processed > 0
     assert node.faults == {"internal_error": 0, "non_finite_output": processed}
-    assert collector.count() == 0
+    # Positive control instead of a quiet wait: healthy outputs after the poisoned ones. Once the
+    # last of them arrived, any withheld output published before would have arrived too.
+    monkeypatch.setattr(node_module, "compute_outputs", real)
+    poisoned_stamps = {stamp_ns(m.header.stamp) for m in messages}
+    messages, last = ConstantAcceleration(*MOTIONS["angular_3dof"]).messages(list(node.robot.joint_names), 100.0,
+                                                                              SAMPLES)
+    ros.feed(node, pub, messages)
+    healthy = node.stream_stats().processed - processed
+    assert healthy > 0
+    assert ros.wait_for(lambda: all(len(v) >= healthy for v in collector.messages.values()))
+    assert collector.has_stamp(contract.TWIST_STAMPED_TOPIC, last)
+    assert collector.count() == healthy * len(collector.messages)
+    stamped = collector.messages[contract.TWIST_STAMPED_TOPIC]
+    assert not poisoned_stamps & {stamp_ns(m.header.stamp) for m in stamped}
 
 
 def test_an_exception_in_the_computation_is_counted_and_the_node_goes_on(ros, monkeypatch):

@@ -19,8 +19,9 @@ from manip_kinematics.stream import StreamConfig
 
 #: Upper bound for the node process to start and answer its first input (s).
 STARTUP_TIMEOUT_S = 60.0
-#: Upper bound for the process to exit after the signal (s).
-EXIT_TIMEOUT_S = 5.0
+#: Upper bound of the wait for the process to exit after the signal (s): a hang fails, a slow
+#: machine does not (no duration is asserted).
+EXIT_TIMEOUT_S = 60.0
 #: Outputs that must arrive before the node counts as working.
 OUTPUTS_WANTED = 3
 PUBLISH_PERIOD_S = 0.01
@@ -68,10 +69,8 @@ def test_node_executor_publishes_and_exits_cleanly_on_signal(ros, executor, sign
         arrived = _outputs_arrive(ros, namespace, process)
         assert process.poll() is None, process.communicate()[0]
         assert arrived >= OUTPUTS_WANTED
-        signalled = time.monotonic()
         process.send_signal(signal_number)
         output, _ = process.communicate(timeout=EXIT_TIMEOUT_S)
-        assert time.monotonic() - signalled < EXIT_TIMEOUT_S
         assert process.returncode == EXIT_OK, output
         assert "Traceback" not in output, output
     finally:
@@ -132,13 +131,44 @@ def test_node_warns_of_a_subscriber_with_incompatible_qos(ros, monkeypatch):
 
 #: Messages published back to back without spinning the node (below the input depth of 10).
 BURST = 8
-#: Bursts tried until one reaches the node as a backlog (delivery is asynchronous).
-BURST_ATTEMPTS = 5
+#: Upper bound of the bursts tried until one reaches the node as a backlog. Each burst is first
+#: seen whole by a probe subscriber spun apart from the node, so the node's reader holds it too
+#: before the node spins; the first burst is a backlog but for delivery delays.
+BURST_ATTEMPTS = 50
 WARM_UP = 20
 RATE_HZ = 1000.0
 #: Outputs vs Pinocchio (as test_node.py: the estimator is exact on constant acceleration).
 TOLERANCE = 1e-7
 Q0, QD0, QDD = np.array([0.3, 0.4, -0.6]), np.array([0.5, -0.3, 0.8]), np.array([1.5, 2.0, -1.0])
+
+
+class BurstProbe:
+    """A joint_states subscriber in its own executor: spinning it does not spin the node."""
+
+    def __init__(self, ros) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        self.received: list[JointState] = []
+        self.node = Node("burst_probe", context=ros.context, namespace=ros.namespace)
+        self.node.create_subscription(JointState, "joint_states", self.received.append,
+                                      QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        self.executor = SingleThreadedExecutor(context=ros.context)
+        self.executor.add_node(self.node)
+
+    def wait_for(self, predicate, timeout: float = STARTUP_TIMEOUT_S) -> bool:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=SPIN_STEP_S)
+        return True
+
+    def close(self) -> None:
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        self.executor.shutdown()
 
 
 def test_node_drains_a_backlog_into_one_batch_with_exact_outputs_in_order(ros, monkeypatch):
@@ -171,17 +201,24 @@ def test_node_drains_a_backlog_into_one_batch_with_exact_outputs_in_order(ros, m
                            list(Q0 + QD0 * t + 0.5 * QDD * t * t), list(QD0 + QDD * t))
 
     ros.feed(node, publisher, [message(k) for k in range(WARM_UP)])
+    probe = BurstProbe(ros)
+    assert ros.wait_for(lambda: publisher.get_subscription_count() >= 2)
     window = StreamConfig().window
     k = WARM_UP
-    for _ in range(BURST_ATTEMPTS):
-        batches.clear()
-        expected = k + BURST - (window - 1)  # outputs start with the window's first full fit
-        for _ in range(BURST):
-            publisher.publish(message(k))
-            k += 1
-        assert ros.wait_for(lambda: len(collector.messages["joint_efforts"]) >= expected)
-        if max(batches) > 1:
-            break
+    try:
+        for _ in range(BURST_ATTEMPTS):
+            batches.clear()
+            expected = k + BURST - (window - 1)  # outputs start with the window's first full fit
+            target = len(probe.received) + BURST
+            for _ in range(BURST):
+                publisher.publish(message(k))
+                k += 1
+            assert probe.wait_for(lambda: len(probe.received) >= target), "the probe missed a burst"
+            assert ros.wait_for(lambda: len(collector.messages["joint_efforts"]) >= expected)
+            if max(batches) > 1:
+                break
+    finally:
+        probe.close()
     assert max(batches) > 1, f"no backlog reached the node in {BURST_ATTEMPTS} bursts: {batches}"
 
     arm = build(robot)

@@ -1,9 +1,15 @@
-"""Reactions and efforts of the node, and the payload changed live over parameters."""
+"""Reactions and efforts of the node, and the payload changed live over parameters.
+
+The payload is given in the gripper frame. The tests that use a payload off the gripper centre
+run twice: on angular_3dof as bundled (gripper axes = last link axes) and on the same arm with a
+rotated and shifted gripper frame, where a payload centre of mass or inertia left in gripper axes
+(not turned into the last link's axes) misses Pinocchio."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import yaml
 from conftest import (
     ConstantAcceleration,
     assert_outputs_match,
@@ -17,7 +23,7 @@ from reference_pinocchio import build, reference
 from sensor_msgs.msg import JointState
 
 from manip_kinematics import outputs as contract
-from manip_kinematics.description import RigidBody
+from manip_kinematics.description import RigidBody, bundled_descriptions
 
 pytestmark = pytest.mark.ros
 
@@ -28,15 +34,32 @@ Q0, V0, A = [0.3, 0.4, -0.6], [0.5, -0.3, 0.8], [1.5, 2.0, -1.0]
 POINT_PAYLOAD = {"payload.mass": 1.0, "payload.com": [0.0, 0.0, 0.0], "payload.inertia.ixx": 0.0,
                  "payload.inertia.iyy": 0.0, "payload.inertia.izz": 0.0}
 NEW_MASS = 3.5
+#: The gripper frame of the "rotated" variant, in the forearm frame.
+ROTATED_GRIPPER = {"xyz": [0.02, -0.01, 0.3], "rpy": [0.6, -0.9, 1.3]}
+GRIPPERS = ("as_bundled", "rotated")
+
+
+@pytest.fixture(params=GRIPPERS)
+def description(request, tmp_path):
+    """angular_3dof, as bundled or with ROTATED_GRIPPER (a description file in tmp_path)."""
+    if request.param == "as_bundled":
+        return "angular_3dof"
+    data = yaml.safe_load(bundled_descriptions()["angular_3dof"].read_text(encoding="utf-8"))
+    data["gripper"]["origin"] = ROTATED_GRIPPER
+    path = tmp_path / "angular_rotated_gripper.yaml"
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    return str(path)
 
 
 class Rig:
     """A node on angular_3dof with base-axes wrenches, a driver and a collector on every topic."""
 
-    def __init__(self, ros, **parameters):
+    def __init__(self, ros, description="angular_3dof", **parameters):
         self.ros = ros
-        self.node = ros.kinematics_node(description="angular_3dof", wrench_frame="base", **parameters)
+        self.node = ros.kinematics_node(description=description, wrench_frame="base", **parameters)
         self.robot = self.node.robot
+        if description != "angular_3dof":  # the rotated variant really turns the gripper
+            assert np.linalg.norm(self.robot.gripper.origin[:3, :3] - np.eye(3)) > 1.0
         self.collector = output_collector(ros, self.robot, "base")
         self.pub = ros.node("driver").create_publisher(JointState, "joint_states", 10)
         assert ros.wait_for(lambda: self.pub.get_subscription_count() > 0 and self.collector.connected())
@@ -68,8 +91,8 @@ def wait_for_outputs_since(ros, node, collector, processed_before):
     return ros.wait_for(complete)
 
 
-def test_reactions_and_efforts_match_pinocchio_with_the_description_payload(ros):
-    rig = Rig(ros)
+def test_reactions_and_efforts_match_pinocchio_with_the_description_payload(ros, description):
+    rig = Rig(ros, description)
     q, qd, qdd, last = rig.run()
     assert_outputs_match(rig.collector, rig.robot, expected_outputs(rig.robot, q, qd, qdd, "base"), last,
                          TOLERANCE, "base")
@@ -92,10 +115,10 @@ def test_accepted_payload_change_adds_m_times_a_minus_g_to_every_upstream_force(
                          TOLERANCE, "base")
 
 
-def test_payload_change_through_the_atomic_parameter_service_is_used(ros):
+def test_payload_change_through_the_atomic_parameter_service_is_used(ros, description):
     """A new inertia must be set in one atomic request: term by term, the intermediate tensors
     (here ixx = 0.002 with iyy = izz = 0) are unphysical and each step would be refused."""
-    rig = Rig(ros, **POINT_PAYLOAD)
+    rig = Rig(ros, description, **POINT_PAYLOAD)
     client = ros.node("param_client").create_client(
         SetParametersAtomically, f"{rig.node.get_fully_qualified_name()}/set_parameters_atomically")
     assert ros.wait_for(client.service_is_ready)

@@ -14,7 +14,6 @@ from typing import Any
 import numpy as np
 import pytest
 from conftest import (
-    QUIET_WAIT_S,
     WAIT_TIMEOUT_S,
     ConstantAcceleration,
     Collector,
@@ -58,9 +57,6 @@ FUZZ_MESSAGES = 10_000
 FUZZ_SEED = 20261213
 #: Timeout of a wait for a whole burst (s); generous for a loaded 2-core machine.
 BURST_TIMEOUT_S = 30.0
-#: Upper bound of the diagnostics' "freshest data age" (s) right after feeding: a few periods of
-#: the diagnostics timer; an age in the wrong clock would be off by years.
-MAX_FRESH_AGE_S = 1.0
 #: Resolution of an age printed in diagnostics' "waiting" text (3 significant digits of ~0.1 s).
 PRINTED_AGE_RESOLUTION_S = 1e-3
 #: (q0, qd0, qdd) of the constant-acceleration motion used on angular_3dof (rad, rad/s, rad/s^2).
@@ -534,7 +530,8 @@ def test_two_drivers_merge_by_name_publish_only_when_all_fresh_and_a_stale_one_s
     assert node.stream_stats().processed == 0
     status = diagnostics.wait(ros, lambda s: s.get("messages received") == str(WINDOW + 5))
     assert status["waiting"] == "missing joints: theta2" and "theta2" in status["message"]
-    ros.spin_for(QUIET_WAIT_S)
+    # Nothing so far; an output of this phase arriving late would break the exact count of
+    # outputs below, once both drivers publish (the positive control), so no quiet wait here.
     assert collector.count() == 0
 
     # Both: outputs once all joints are there and the estimator is warm.
@@ -737,10 +734,19 @@ def test_replayed_clock_far_from_wall_time_keeps_stamps_diagnoses_in_sim_time_an
 
     received = str(node.stream_stats().received)
     status = diagnostics.wait(ros, lambda s: s.get("messages received") == received, spin=advance)
+    # Sim time only, no wall-clock bound: the node's clock at publication is at most the test's
+    # newest tick, and the last burst arrived at the clock of stamps[90] (an age in the wrong
+    # clock would be off by years).
+    newest_receive = stamps[len(stamps) - 10]
     age = float(status["freshest data age (s)"])
-    assert 0.0 <= age <= MAX_FRESH_AGE_S, age
-    rate = float(status["input rate (Hz)"])
-    assert 500.0 <= rate <= 2000.0, rate  # 1 kHz in sim time, receive times quantised by the 100 Hz clock
+    assert 0.0 <= age <= (now[0] - newest_receive) * 1e-9 + PRINTED_AGE_RESOLUTION_S, age
+    # Receive times are the /clock ticks (10 messages at each): the rate over the last
+    # RATE_HISTORY receive times, exactly, to the printed 0.1 Hz.
+    from manip_kinematics.stream import RATE_HISTORY
+
+    receive_times = [stamps[k - k % 10] for k in range(len(stamps))][-RATE_HISTORY:]
+    expected_rate = (len(receive_times) - 1) / ((receive_times[-1] - receive_times[0]) * 1e-9)
+    assert float(status["input rate (Hz)"]) == pytest.approx(expected_rate, abs=0.051)
 
     # The recording loops: the clock and the stamps jump back to the start.
     play()
@@ -753,7 +759,7 @@ def test_replayed_clock_far_from_wall_time_keeps_stamps_diagnoses_in_sim_time_an
     status = diagnostics.wait(ros, lambda s: s.get("messages received") == received and s["estimator state"] == "warm",
                               spin=advance)
     age = float(status["freshest data age (s)"])
-    assert 0.0 <= age <= MAX_FRESH_AGE_S, age
+    assert 0.0 <= age <= (now[0] - newest_receive) * 1e-9 + PRINTED_AGE_RESOLUTION_S, age
     assert status["waiting"] == ""
 
 

@@ -30,14 +30,18 @@ WEIGHT_TOLERANCE = 1e-9
 """Relative agreement of a weight with the exact one, against the largest weight of the row."""
 
 
-def estimator_weights(stamps: list[Fraction], window: int, order: int) -> tuple[np.ndarray, np.ndarray]:
+def estimator_weights(
+    stamps: list[Fraction], window: int, order: int
+) -> tuple[np.ndarray, np.ndarray]:
     """``(first, second)`` weight matrices ``(N, N)`` of smooth_derivatives, by impulses."""
     t = np.array([float(s) for s in stamps])
     identity = np.eye(len(stamps))
     return smooth_derivatives(t, identity, method="savgol", window=window, order=order)
 
 
-def exact_weights(stamps: list[Fraction], rows: range, centre: int, order: int) -> tuple[list, list]:
+def exact_weights(
+    stamps: list[Fraction], rows: range, centre: int, order: int
+) -> tuple[list, list]:
     """Exact least-squares derivative weights at ``stamps[centre]`` from the samples ``rows``."""
     tau = [sympy.Rational(stamps[k] - stamps[centre]) for k in rows]
     V = sympy.Matrix([[x**j for j in range(order + 1)] for x in tau])
@@ -67,25 +71,44 @@ PUBLISHED = [
     (5, 2, [-2, -1, 0, 1, 2], 10, [2, -1, -2, -1, 2], 7),
     (7, 2, [-3, -2, -1, 0, 1, 2, 3], 28, [5, 0, -3, -4, -3, 0, 5], 42),
     (7, 3, [22, -67, -58, 0, 58, 67, -22], 252, [5, 0, -3, -4, -3, 0, 5], 42),
-    (9, 3, [86, -142, -193, -126, 0, 126, 193, 142, -86], 1188, [28, 7, -8, -17, -20, -17, -8, 7, 28], 462),
+    (
+        9,
+        3,
+        [86, -142, -193, -126, 0, 126, 193, 142, -86],
+        1188,
+        [28, 7, -8, -17, -20, -17, -8, 7, 28],
+        462,
+    ),
 ]
 
 
-@pytest.mark.parametrize(("window", "order", "first", "first_norm", "second", "second_norm"), PUBLISHED)
-def test_interior_weights_are_savitzky_golay_s_published_coefficients(window, order, first, first_norm,
-                                                                      second, second_norm) -> None:
+@pytest.mark.parametrize(
+    ("window", "order", "first", "first_norm", "second", "second_norm"), PUBLISHED
+)
+def test_interior_weights_are_savitzky_golay_s_published_coefficients(
+    window, order, first, first_norm, second, second_norm
+) -> None:
     count = window + 6
     stamps = [k * STEP for k in range(count)]
     got_first, got_second = estimator_weights(stamps, window, order)
     for i in range(window // 2, count - window // 2):  # every interior sample
         rows = window_rows(i, count, window)
         assert rows.start == i - window // 2
-        assert_row(got_first[i], rows, [Fraction(c, first_norm) / STEP for c in first], f"first at {i}")
-        assert_row(got_second[i], rows, [Fraction(c, second_norm) / STEP**2 for c in second], f"second at {i}")
+        assert_row(
+            got_first[i], rows, [Fraction(c, first_norm) / STEP for c in first], f"first at {i}"
+        )
+        assert_row(
+            got_second[i],
+            rows,
+            [Fraction(c, second_norm) / STEP**2 for c in second],
+            f"second at {i}",
+        )
 
 
 @pytest.mark.parametrize(("window", "order"), [(5, 2), (7, 3), (9, 4)])
-def test_weights_at_every_window_position_equal_exact_least_squares(window: int, order: int) -> None:
+def test_weights_at_every_window_position_equal_exact_least_squares(
+    window: int, order: int
+) -> None:
     """Uniform stamps: the edge samples use the first/last window with the point off-centre."""
     count = window + 3
     stamps = [k * STEP for k in range(count)]

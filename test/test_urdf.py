@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,8 +34,6 @@ EXACT = 1e-12
 """Closed-form checks and round trips: only floating-point rounding may differ."""
 PINOCCHIO_TOLERANCE = 1e-9
 """Agreement with Pinocchio on real URDFs (issue 7)."""
-PARSE_TIME_LIMIT_S = 2.0
-"""A hostile document must be refused at once; expanding it would take far longer (or exhaust memory)."""
 SAMPLES = 6
 SEED = 7
 
@@ -273,11 +270,12 @@ def test_urdf_rejects_malformed_documents(text, pattern):
         robot_from_urdf(text, "a", "b")
 
 
-def test_urdf_refuses_billion_laughs_quickly():
-    start = time.perf_counter()
-    with pytest.raises(DescriptionError, match=r"DOCTYPE; DTDs, entities and external references are refused"):
+def test_urdf_refuses_billion_laughs_at_the_doctype_before_any_entity():
+    """Refused at the DOCTYPE's own line (2), before the first entity declaration (line 3) is
+    read: nothing is expanded, whatever the machine's speed (no duration is asserted)."""
+    with pytest.raises(DescriptionError, match=r"line 2: the document has a DOCTYPE; DTDs, entities and external "
+                                               r"references are refused"):
         robot_from_urdf_file(DATA / "billion_laughs.urdf", "a", "b")
-    assert time.perf_counter() - start < PARSE_TIME_LIMIT_S
 
 
 def test_urdf_refuses_external_entity_without_reading_it(tmp_path):
@@ -285,10 +283,10 @@ def test_urdf_refuses_external_entity_without_reading_it(tmp_path):
     marker = "TOP-SECRET-MARKER"
     secret.write_text(marker)
     hostile = (DATA / "external_entity.urdf").read_text().replace("SECRET_PATH", secret.as_uri())
-    start = time.perf_counter()
-    with pytest.raises(DescriptionError, match=r"DOCTYPE; DTDs, entities and external references are refused") as info:
+    # refused at the DOCTYPE's line (3), before the entity declaration on line 4
+    with pytest.raises(DescriptionError, match=r"line 3: the document has a DOCTYPE; DTDs, entities and external "
+                                               r"references are refused") as info:
         robot_from_urdf(hostile, "a", "b")
-    assert time.perf_counter() - start < PARSE_TIME_LIMIT_S
     assert marker not in str(info.value)
 
 

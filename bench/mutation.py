@@ -1,0 +1,405 @@
+"""Mutation check: plant realistic bugs one at a time and see which tests catch them.
+
+    .venv/bin/python bench/mutation.py              # every mutant
+    .venv/bin/python bench/mutation.py -m payload_com_unrotated -m gravity_sign_one_sample
+    .venv/bin/python bench/mutation.py --list       # the mutants and the tests that must kill them
+
+Each mutant is a snippet of one file of the package (``original``, which must occur exactly once)
+and its ``replacement``. For each mutant the tool copies the source tree (no .git, no .venv) to a
+temporary folder, edits the copy and runs each named test selection there with pytest, with the
+copy first on ``PYTHONPATH`` (the working tree is never edited). A selection *kills* the mutant
+when pytest reports a failing test (exit status 1); it *survives* when it passes. Before the
+mutants, every selection must pass on the unmutated copy (the baseline), else the tool stops.
+
+The table lists, per mutant, the selections that killed it and those it survived. Exit status 0
+when every selection killed every mutant it must kill, 1 otherwise, 2 when a snippet is not found
+exactly once (the code moved on: update the mutant) or the baseline fails.
+
+Selections are fast subsets (a file, ``file::test`` or ``file -k expr``), not the whole suite.
+A node-level selection uses real DDS: ROS_DOMAIN_ID is taken from the environment.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+COPY_IGNORE = shutil.ignore_patterns(
+    ".git",
+    ".venv",
+    "__pycache__",
+    ".pytest_cache",
+    ".mypy_cache",
+    "*.egg-info",
+    "build",
+    "install",
+    "log",
+    "out",
+)
+#: A selection that runs longer than this is stopped and reported as an error (s).
+SELECTION_TIMEOUT_S = 600
+
+
+@dataclass(frozen=True)
+class Mutant:
+    name: str
+    bug: str
+    path: str
+    original: str
+    replacement: str
+    killers: tuple[str, ...]
+    """Test selections that must each kill the mutant (pytest arguments, space separated)."""
+
+
+GYROSCOPIC_DROPPED = """ @ T.mT  # Phi = H J T^T
+    # MUTANT: the paper's -I_S eps alone. Rdd R^T = [eps]x + [w]x^2; the [w]x^2 part acting on the
+    # central second moments is the gyroscopic term w x I_S w: take it out.
+    R = T[..., :3, :3]
+    rates = Tdd[..., :3, :3] @ R.mT
+    w2 = 0.5 * (rates + rates.mT)
+    J = links.pseudo_inertia
+    mass = np.where(J[:, 3, 3] > 0.0, J[:, 3, 3], 1.0)[:, None, None]
+    central = J[:, :3, :3] - J[:, :3, 3, None] * J[:, None, 3, :3] / mass
+    phi = phi.copy()
+    phi[..., :3, :3] -= w2 @ R @ central @ R.mT"""
+
+MUTANTS: tuple[Mutant, ...] = (
+    Mutant(
+        "gyroscopic_term_dropped",
+        "inertia moment -I_S eps only, omega x I_S omega dropped (batch)",
+        "manip_kinematics/kinetostatics.py",
+        " @ T.mT  # Phi = H J T^T",
+        GYROSCOPIC_DROPPED,
+        (
+            "test/test_kinetostatics.py -k 'pinocchio and batch'",
+            "test/test_paper_arms.py -k lagrang",
+            "test/test_independent_refs.py -k 'dh_arm_matches and batch'",
+        ),
+    ),
+    Mutant(
+        "spatial_acceleration",
+        "gripper acceleration a - omega x v (spatial) instead of d2r/dt2 (batch)",
+        "manip_kinematics/kinematics.py",
+        "    stacked = np.concatenate((point.reshape(samples, 2, 3), omega, epsilon), axis=1)\n",
+        "    stacked = np.concatenate((point.reshape(samples, 2, 3), omega, epsilon), axis=1)\n"
+        "    stacked[:, 1] -= np.cross(stacked[:, 2], stacked[:, 0])  # MUTANT: spatial\n",
+        (
+            "test/test_kinematics.py -k 'finite_differences'",
+            "test/test_kinematics.py -k pinocchio",
+            "test/test_independent_refs.py -k loader_and_core",
+        ),
+    ),
+    Mutant(
+        "moment_about_base_origin",
+        "reaction moment about the base origin, not the joint origin O_i (batch)",
+        "manip_kinematics/kinetostatics.py",
+        "    shift = sums[..., 3::4, None] * T[..., None, :3, 3]  # F_i O_i^T",
+        "    shift = 0.0 * sums[..., 3::4, None] * T[..., None, :3, 3]  # MUTANT: no F_i O_i^T",
+        (
+            "test/test_kinetostatics.py -k 'batch and (rest or pinocchio)'",
+            "test/test_paper_arms.py -k lagrang",
+        ),
+    ),
+    Mutant(
+        "moment_about_base_origin_one_sample",
+        "the same, in the one-sample path (the live node's)",
+        "manip_kinematics/kinetostatics.py",
+        "        np.multiply(*self._shift_operands, out=self._shift)  # F_i O_i^T",
+        "        self._shift[...] = 0.0  # MUTANT: F_i O_i^T dropped",
+        (
+            "test/test_kinetostatics.py -k 'one_sample and (rest or pinocchio)'",
+            "test/test_outputs.py",
+            "test/test_node_reactions.py -k description_payload",
+        ),
+    ),
+    Mutant(
+        "stamps_rounded_to_microseconds",
+        "output stamps rounded to whole microseconds",
+        "manip_kinematics/node.py",
+        "stamp_message(round(sample.stamp * 1e9) + epoch_ns)",
+        "stamp_message(round(sample.stamp * 1e6) * 1000 + epoch_ns)  # MUTANT: microseconds",
+        (
+            "test/test_node_reactions.py -k description_payload",
+            "test/test_msg_examples.py -k advancing",
+        ),
+    ),
+    Mutant(
+        "dh_link_data_unrotated",
+        "DH link COM and inertia not moved by Tx(a) Rx(alpha) into the link frame",
+        "manip_kinematics/description.py",
+        "trailing[:3, :3] @ body.com + trailing[:3, 3], rot @ body.inertia @ rot.T)",
+        "body.com + trailing[:3, 3], body.inertia)  # MUTANT: not rotated",
+        (
+            "test/test_description.py -k dh",
+            "test/test_independent_refs.py -k dh_arm_matches",
+            "test/test_msg_examples.py -k core_on_the_loaded",
+        ),
+    ),
+    Mutant(
+        "non_finite_position_accepted",
+        "a NaN or inf position of a configured joint is accepted",
+        "manip_kinematics/stream.py",
+        '        pos = self._numbers(position, rows, name_list, "position")',
+        "        pos = [float(position[k]) for k in rows]  # MUTANT: positions not checked finite",
+        ("test/test_stream.py -k rejects_bad_messages",),
+    ),
+    Mutant(
+        "savgol_window_shifted",
+        "offline Savitzky-Golay window shifted by one sample",
+        "manip_kinematics/estimation.py",
+        "        starts = np.clip(centres - half, 0, count - window)",
+        "        starts = np.clip(centres - half + 1, 0, count - window)  # MUTANT: shifted",
+        ("test/test_estimation.py -k centred_polyfit", "test/test_savgol_reference.py"),
+    ),
+    Mutant(
+        "gravity_sign_one_sample",
+        "gravity sign flipped in the one-sample path (the live node's)",
+        "manip_kinematics/kinetostatics.py",
+        "super().__init__(robot, base_acceleration=-np.asarray(robot.gravity, dtype=float))",
+        "super().__init__(robot, base_acceleration=np.asarray(robot.gravity, dtype=float))",
+        (
+            "test/test_kinetostatics.py -k 'one_sample and rest'",
+            "test/test_outputs.py",
+            "test/test_node_reactions.py -k statics",
+        ),
+    ),
+    Mutant(
+        "payload_com_unrotated",
+        "payload COM left in gripper axes when lumped into the last link",
+        "manip_kinematics/kinetostatics.py",
+        "in_last = RigidBody(payload.mass, g[:3, :3] @ payload.com + g[:3, 3],",
+        "in_last = RigidBody(payload.mass, payload.com + g[:3, 3],  # MUTANT: unrotated\n",
+        (
+            "test/test_node_reactions.py -k 'rotated and (description_payload or atomic)'",
+            "test/test_kinetostatics.py -k 'payload_argument_match'",
+            "test/test_kinetostatics.py -k 'pinocchio_rnea'",
+        ),
+    ),
+    Mutant(
+        "centripetal_term_dropped",
+        "qd^2 Lambda^2 term of Add dropped (no centripetal acceleration)",
+        "manip_kinematics/kinematics.py",
+        "        step_basis[:, 3, :, 0:4, 8:12] = part_l2",
+        "        step_basis[:, 3, :, 0:4, 8:12] = 0.0 * part_l2  # MUTANT: no qd^2 term",
+        (
+            "test/test_kinematics.py -k finite_differences",
+            "test/test_independent_refs.py -k loader_and_core",
+        ),
+    ),
+    Mutant(
+        "link_omega_in_link_axes",
+        "link omega from R^T Rd (link axes) instead of Rd R^T (batch chain)",
+        "manip_kinematics/kinematics.py",
+        "        np.matmul(rotations[:, :, 1:], rotations[:, :, :1].mT, out=rates[:, part])",
+        "        np.matmul(rotations[:, :, :1].mT, rotations[:, :, 1:], out=rates[:, part])",
+        (
+            "test/test_independent_refs.py -k 'omega_and_epsilon and batch'",
+            "test/test_kinematics.py -k pinocchio",
+        ),
+    ),
+    Mutant(
+        "link_omega_epsilon_swapped_one_sample",
+        "one-sample chain_motion returns epsilon as omega and back",
+        "manip_kinematics/kinematics.py",
+        "frames[..., 8:12], rates[:, :, 1], rates[:, :, 0])",
+        "frames[..., 8:12], rates[:, :, 0], rates[:, :, 1])  # MUTANT: swapped",
+        ("test/test_independent_refs.py -k 'omega_and_epsilon and one_sample'",),
+    ),
+    Mutant(
+        "effort_axis_swapped",
+        "revolute effort read from the force, prismatic from the moment",
+        "manip_kinematics/kinetostatics.py",
+        "            offset = 3 if joint.type is JointType.REVOLUTE else 0",
+        "            offset = 0 if joint.type is JointType.REVOLUTE else 3  # MUTANT",
+        ("test/test_kinetostatics.py -k rest", "test/test_paper_arms.py -k lagrang"),
+    ),
+    Mutant(
+        "rpy_roll_yaw_swapped",
+        "URDF rpy read as (yaw, pitch, roll)",
+        "manip_kinematics/description.py",
+        "    r, p, y = rpy\n",
+        "    y, p, r = rpy  # MUTANT: roll and yaw swapped\n",
+        ("test/test_independent_refs.py -k loader_and_core", "test/test_description.py"),
+    ),
+    Mutant(
+        "wrench_local_axes_transposed",
+        "link-axes wrench as R x instead of R^T x (batch)",
+        "manip_kinematics/kinetostatics.py",
+        "    local = wrench @ T[..., :3, :3]  # rows: x^T R = (R^T x)^T",
+        "    local = wrench @ T[..., :3, :3].mT  # MUTANT: R x",
+        (
+            "test/test_kinetostatics.py -k 'pinocchio and batch'",
+            "test/test_independent_refs.py -k dh_arm_matches",
+        ),
+    ),
+    Mutant(
+        "non_finite_outputs_published",
+        "outputs published although a value is NaN or inf",
+        "manip_kinematics/messages.py",
+        "        if not np.isfinite(row).all():\n            return False\n",
+        "        if False:  # MUTANT: no finiteness check\n            return False\n",
+        ("test/test_node.py -k non_finite_outputs",),
+    ),
+    Mutant(
+        "stale_joint_accepted",
+        "freshness judged by the newest joint, not the oldest (max_age)",
+        "manip_kinematics/stream.py",
+        "if time - times.min() <= self.config.max_age:",
+        "if time - times.max() <= self.config.max_age:  # MUTANT",
+        ("test/test_stream.py -k stale",),
+    ),
+)
+
+
+@dataclass
+class Outcome:
+    selection: str
+    status: str  # "killed", "survived", "error"
+    detail: str
+
+
+def copy_tree(destination: Path) -> Path:
+    tree = destination / "src"
+    shutil.copytree(ROOT, tree, ignore=COPY_IGNORE)
+    return tree
+
+
+def apply(tree: Path, mutant: Mutant) -> str | None:
+    """Edit the copy; the reason when the snippet is not found exactly once."""
+    target = tree / mutant.path
+    text = target.read_text(encoding="utf-8")
+    count = text.count(mutant.original)
+    if count != 1:
+        return f"snippet found {count} times in {mutant.path}"
+    target.write_text(text.replace(mutant.original, mutant.replacement), encoding="utf-8")
+    return None
+
+
+def run_selection(tree: Path, selection: str) -> Outcome:
+    import shlex
+
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(tree), str(tree / "test")] + [p for p in [env.get("PYTHONPATH")] if p]
+    )
+    env["PYTHONDONTWRITEBYTECODE"] = "1"
+    args = [
+        sys.executable,
+        "-m",
+        "pytest",
+        "-x",
+        "-q",
+        "-p",
+        "no:cacheprovider",
+        *shlex.split(selection),
+    ]
+    try:
+        done = subprocess.run(
+            args, cwd=tree, env=env, capture_output=True, text=True, timeout=SELECTION_TIMEOUT_S
+        )
+    except subprocess.TimeoutExpired:
+        return Outcome(selection, "error", f"no result within {SELECTION_TIMEOUT_S} s")
+    lines = (done.stdout + done.stderr).strip().splitlines()
+    failed = [
+        line.split(" ", 1)[1].split(" - ")[0] for line in lines if line.startswith("FAILED ")
+    ]
+    summary = lines[-1] if lines else ""
+    if done.returncode == 0:
+        return Outcome(selection, "survived", summary)
+    if done.returncode == 1:
+        return Outcome(selection, "killed", failed[0] if failed else summary)
+    return Outcome(selection, "error", f"pytest exit {done.returncode}: {summary}")
+
+
+def check_copy_is_imported(tree: Path) -> None:
+    """The copy, not the working tree, must be what the tests import."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    code = "import manip_kinematics, sys; sys.stdout.write(manip_kinematics.__file__)"
+    found = subprocess.run(
+        [sys.executable, "-c", code], cwd=tree, env=env, capture_output=True, text=True
+    ).stdout
+    if not Path(found).resolve().is_relative_to(tree.resolve()):
+        raise SystemExit(f"the copy is not imported first (got {found!r})")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "-m", "--mutant", action="append", help="run only this mutant (repeatable)"
+    )
+    parser.add_argument("--list", action="store_true", help="list the mutants and exit")
+    parser.add_argument("--markdown", type=Path, help="also write the result table to this file")
+    args = parser.parse_args(argv)
+    chosen = [m for m in MUTANTS if not args.mutant or m.name in args.mutant]
+    unknown = set(args.mutant or ()) - {m.name for m in MUTANTS}
+    if unknown:
+        parser.error(f"unknown mutant(s): {', '.join(sorted(unknown))}")
+    if args.list:
+        for m in chosen:
+            print(f"{m.name}: {m.bug}\n  {m.path}\n  must be killed by: " + "; ".join(m.killers))
+        return 0
+    started = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="mutation-") as scratch:
+        baseline = copy_tree(Path(scratch) / "baseline")
+        check_copy_is_imported(baseline)
+        selections = sorted({s for m in chosen for s in m.killers})
+        for selection in selections:
+            outcome = run_selection(baseline, selection)
+            if outcome.status != "survived":
+                print(f"baseline fails: {selection}: {outcome.detail}")
+                return 2
+        print(f"baseline: {len(selections)} selections pass on the unmutated copy")
+        rows, missed, stale = [], 0, 0
+        for mutant in chosen:
+            tree = copy_tree(Path(scratch) / mutant.name)
+            problem = apply(tree, mutant)
+            if problem is not None:
+                stale += 1
+                rows.append((mutant, [], problem))
+                print(f"{mutant.name}: STALE ({problem})")
+                continue
+            outcomes = [run_selection(tree, s) for s in mutant.killers]
+            missed += sum(o.status != "killed" for o in outcomes)
+            rows.append((mutant, outcomes, ""))
+            print(f"{mutant.name}: " + ", ".join(f"{o.status}" for o in outcomes))
+            shutil.rmtree(tree)
+    table = render(rows)
+    print()
+    print(table)
+    print(
+        f"\n{len(chosen)} mutants, {missed} selection(s) not killing, {stale} stale; "
+        f"{time.monotonic() - started:.0f} s"
+    )
+    if args.markdown:
+        args.markdown.write_text(table + "\n", encoding="utf-8")
+    if stale:
+        return 2
+    return 1 if missed else 0
+
+
+def render(rows: list[tuple[Mutant, list[Outcome], str]]) -> str:
+    lines = ["| mutant | bug | killed by | survived |", "|---|---|---|---|"]
+    for mutant, outcomes, problem in rows:
+        if problem:
+            lines.append(f"| `{mutant.name}` | {mutant.bug} | STALE: {problem} | |")
+            continue
+        killed = "<br>".join(
+            f"`{o.selection}` ({o.detail})" for o in outcomes if o.status == "killed"
+        )
+        other = "<br>".join(
+            f"`{o.selection}` ({o.status}: {o.detail})" for o in outcomes if o.status != "killed"
+        )
+        lines.append(f"| `{mutant.name}` | {mutant.bug} | {killed or '—'} | {other or '—'} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
