@@ -211,7 +211,8 @@ MUTANTS: tuple[Mutant, ...] = (
         "manip_kinematics/kinematics.py",
         "frames[..., 8:12], rates[:, :, 1], rates[:, :, 0])",
         "frames[..., 8:12], rates[:, :, 0], rates[:, :, 1])  # MUTANT: swapped",
-        ("test/test_independent_refs.py -k 'omega_and_epsilon and one_sample'",),
+        ("test/test_independent_refs.py -k 'omega_and_epsilon and one_sample'",
+         "test/test_outputs.py -k chain_motion"),
     ),
     Mutant(
         "effort_axis_swapped",
