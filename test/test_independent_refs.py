@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
-from independent_model import answers, build_from_dict, link_rotations
+from independent_model import answers, build_from_dict, link_rotations, rot_x, rot_y, rot_z
 from pinocchio.utils import rotate
 from random_chains import random_chain_dict, random_states, random_trajectory
 
@@ -305,6 +305,14 @@ def test_dh_link_data_left_unrotated_would_miss_pinocchio() -> None:
             np.max(np.abs(ours[k] - _pinocchio_sample(wrong, frame, *args)["effort"]))
             > 1e6 * PINOCCHIO_TOLERANCE
         )
+
+
+def test_independent_rpy_is_pinocchio_s_rpy() -> None:
+    """The independent model's own URDF rpy (three elementary rotations) against Pinocchio's."""
+    rng = np.random.default_rng(1618)
+    for roll, pitch, yaw in rng.uniform(-np.pi, np.pi, size=(20, 3)):
+        ours = rot_z(yaw) @ rot_y(pitch) @ rot_x(roll)
+        assert np.max(np.abs(ours - pin.rpy.rpyToMatrix(roll, pitch, yaw))) < 1e-14
 
 
 # --- random chains: the loader against a model built without it ----------------------------------
