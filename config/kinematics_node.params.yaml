@@ -1,7 +1,9 @@
 # Parameters of kinematics_node, each with its default. Use with
 #   ros2 run manip_kinematics kinematics_node --ros-args --params-file kinematics_node.params.yaml
 # Read-only after start-up unless marked "runtime". Units: SI (m, kg, s, rad), REP 103.
-manip_kinematics:
+# Keyed "/**" (any node name, any namespace), so it applies as well to a renamed or namespaced
+# node (-r __node:=arm_kinematics -r __ns:=/arm, or a launch file's name= and namespace=).
+/**:
   ros__parameters:
     # --- robot model: a YAML description, or a URDF (file, string or transient-local topic) ---
     description: angular_3dof        # YAML path or bundled name; ignored when a URDF source is set
@@ -11,9 +13,11 @@ manip_kinematics:
     base_link: ""                    # URDF: first link of the chain (required with a URDF source)
     tip_link: ""                     # URDF: last link; its origin (+ tip_offset) is the gripper centre M
     tip_offset: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # URDF: [x, y, z, roll, pitch, yaw] in the tip link
+    gripper_frame: ""                # URDF: gripper frame name if tip_offset is not zero ("" = <tip_link>_gripper)
     off_chain_links: error           # URDF: links off the chain on moving joints: error | ignore | lump
 
     # --- outputs ---
+    frame_prefix: ""                 # prepended to every frame_id, as robot_state_publisher's frame_prefix
     wrench_frame: link               # reactions/<joint> axes: link | base (moment about the joint origin)
     input_qos: reliable              # joint_states QoS: reliable | sensor_data (best effort)
     publish_unstamped: true          # gripper/twist, gripper/accel (+ _local)

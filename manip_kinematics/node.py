@@ -68,6 +68,7 @@ from manip_kinematics.params import (
     ParameterError,
     PayloadValues,
     declare,
+    integer_widening,
     parse_payload,
     payload_rejection,
     payload_specs,
@@ -179,6 +180,16 @@ def selected_topics(topics: Sequence[Topic], flags: dict[str, Any]) -> list[Topi
     return keep
 
 
+def gripper_frame_hint(prefix: str, tip_link: str, gripper: str, offset: Sequence[float]) -> str:
+    """What to tell a user whose gripper frame is not a link of the URDF: its name, and the
+    command that puts it into the TF tree (tf2_ros on Jazzy: ``--x ... --yaw`` in the URDF's
+    fixed-axis roll-pitch-yaw, ``--frame-id``, ``--child-frame-id``)."""
+    values = " ".join(f"--{axis} {float(v):g}" for axis, v in zip(("x", "y", "z", "roll", "pitch", "yaw"), offset))
+    return (f"gripper frame {prefix + gripper!r} (tip_offset from {prefix + tip_link!r}) is not a link of the "
+            f"URDF; to put it into the TF tree: ros2 run tf2_ros static_transform_publisher {values} "
+            f"--frame-id {prefix + tip_link} --child-frame-id {prefix + gripper}")
+
+
 def _named(parameter: str, error: DescriptionError) -> list[str]:
     """The description's problems, each prefixed by the parameter that named the source (and the
     file, where the problem does not already say it)."""
@@ -251,7 +262,8 @@ class KinematicsNode(Node):
         except ParameterError as error:
             problems += error.problems
 
-        payload, found = declare(self, payload_specs(robot.payload if robot else RigidBody.massless()))
+        payload_parameters = payload_specs(robot.payload if robot else RigidBody.massless())
+        payload, found = declare(self, payload_parameters)
         problems += found
         self._payload_values = PayloadValues(
             payload["payload.mass"], payload["payload.com"],
@@ -273,6 +285,7 @@ class KinematicsNode(Node):
         self._wrench_frame = WrenchFrame(self._settings["wrench_frame"])
         self._echo_period = float(self._settings["echo_period"])
         self._pending_payload: tuple[PayloadValues, RigidBody] | None = None
+        self.add_pre_set_parameters_callback(integer_widening(OUTPUT_SPECS + payload_parameters))
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         return robot
@@ -332,8 +345,12 @@ class KinematicsNode(Node):
     def _robot_from_urdf(self, text: str, where: str) -> Robot:
         s = self._source
         robot: Robot = _urdf_loader()(
-            text, s["base_link"], s["tip_link"], tuple(s["tip_offset"]), s["off_chain_links"], source=where
+            text, s["base_link"], s["tip_link"], tuple(s["tip_offset"]), s["off_chain_links"], source=where,
+            gripper_frame=s["gripper_frame"],
         )
+        if robot.gripper.name != s["tip_link"]:
+            self.get_logger().info(gripper_frame_hint(self._settings["frame_prefix"], s["tip_link"],
+                                                      robot.gripper.name, s["tip_offset"]))
         return robot
 
     def _on_robot_description(self, message: String) -> None:
@@ -358,7 +375,8 @@ class KinematicsNode(Node):
         self._robot = robot
         self._description_waiting = ""
         self._stream = JointStream(robot.joint_names, self._config)
-        topics = selected_topics(output_topics(robot, self._wrench_frame), self._settings)
+        topics = selected_topics(output_topics(robot, self._wrench_frame, self._settings["frame_prefix"]),
+                                 self._settings)
         self._messages = self._output_messages(robot, topics)
         for topic in topics:
             self._publishers_by_topic[topic.name] = self.create_publisher(

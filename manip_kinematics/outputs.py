@@ -100,14 +100,18 @@ class Topic:
     frame_id: str | None
 
 
-def output_topics(robot: Robot, wrench_frame: WrenchFrame = WrenchFrame.LINK) -> list[Topic]:
+def output_topics(
+    robot: Robot, wrench_frame: WrenchFrame = WrenchFrame.LINK, frame_prefix: str = ""
+) -> list[Topic]:
     """Every topic the node publishes, in publication order.
 
     Stamped gripper twins carry the base frame (``*_stamped``) or the gripper frame
     (``*_local_stamped``). ``reactions/<joint>`` carries the frame of the link that joint moves,
     or the base frame when ``wrench_frame`` is ``BASE``. ``joint_efforts`` carries the base frame.
+    Every frame id is ``frame_prefix + name``, a plain concatenation with no separator added, as
+    robot_state_publisher prefixes each frame it publishes (``frame_prefix`` parameter).
     """
-    base, tip = robot.base_frame, robot.gripper.name
+    base, tip = frame_prefix + robot.base_frame, frame_prefix + robot.gripper.name
     topics = [
         Topic(TWIST_TOPIC, TWIST_TYPE, None),
         Topic(ACCEL_TOPIC, ACCEL_TYPE, None),
@@ -119,7 +123,7 @@ def output_topics(robot: Robot, wrench_frame: WrenchFrame = WrenchFrame.LINK) ->
         Topic(ACCEL_LOCAL_STAMPED_TOPIC, ACCEL_STAMPED_TYPE, tip),
     ]
     for joint in robot.joints:
-        frame = joint.link.name if wrench_frame is WrenchFrame.LINK else base
+        frame = frame_prefix + joint.link.name if wrench_frame is WrenchFrame.LINK else base
         topics.append(Topic(REACTIONS_PREFIX + joint.name, WRENCH_STAMPED_TYPE, frame))
     topics.append(Topic(EFFORTS_TOPIC, JOINT_STATE_TYPE, base))
     return topics

@@ -11,14 +11,15 @@ every parameter with its default.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from manip_kinematics.description import RigidBody, parse_body
 from manip_kinematics.errors import DescriptionError, ManipKinematicsError
@@ -135,12 +136,19 @@ SOURCE_SPECS: tuple[ParameterSpec, ...] = (
                   "Required with a URDF source."),
     ParameterSpec("tip_offset", [0.0] * 6, "URDF: fixed gripper offset in the tip link [x, y, z, roll, pitch, yaw] "
                   "(m, rad).", length=6),
+    ParameterSpec("gripper_frame", "",
+                  "URDF: name of the gripper frame when tip_offset is not zero ('' = <tip_link>_gripper); "
+                  "never the name of a link of the URDF. With a zero tip_offset the gripper frame is the "
+                  "tip link's."),
     ParameterSpec("off_chain_links", "error",
                   "URDF: links hanging off the chain on moving joints: error, ignore, or lump (rigidly).",
                   choices=OFF_CHAIN_CHOICES),
 )
 
 OUTPUT_SPECS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("frame_prefix", "",
+                  "Prepended to every frame_id the node publishes (base, link and gripper frames), "
+                  "as robot_state_publisher's frame_prefix: plain concatenation, no '/' added."),
     ParameterSpec("wrench_frame", "link",
                   "Axes of reactions/<joint>: link (the frame of the link the joint moves) or base. The moment "
                   "is about the joint origin either way.", choices=WRENCH_FRAMES),
@@ -212,15 +220,67 @@ def payload_specs(payload: RigidBody) -> tuple[ParameterSpec, ...]:
 # --- declaring and reading -------------------------------------------------------------------
 
 
+def widened(spec: ParameterSpec, value: Any) -> ParameterValue | None:
+    """``value`` as ``spec``'s type when it is an integer where the parameter is a double, or
+    integers where it is a double array (``None`` otherwise). YAML, and so ``-p``,
+    ``--params-file`` and launch arguments, types ``1`` as an integer and ``[0, 0, 1]`` as an
+    integer array; ROS would refuse them for a double parameter."""
+    if isinstance(spec.default, bool) or isinstance(value, (bool, str, bytes)):
+        return None
+    if isinstance(spec.default, float) and isinstance(value, int):
+        return float(value)
+    if isinstance(spec.default, list) and isinstance(value, Sequence) and len(value) > 0:
+        if all(isinstance(v, int) and not isinstance(v, bool) for v in value):
+            return [float(v) for v in value]
+    return None
+
+
+def integer_widening(specs: Sequence[ParameterSpec]) -> Callable[[list[Parameter]], list[Parameter]]:
+    """A pre-set parameters callback (``Node.add_pre_set_parameters_callback``) that turns the
+    integers given to double parameters of ``specs`` into doubles (:func:`widened`), so that
+    ``set_parameters`` with ``echo_period`` 1 sets 1.0 instead of failing on its type."""
+    by_name = {spec.name: spec for spec in specs}
+
+    def widen(parameters: list[Parameter]) -> list[Parameter]:
+        out = []
+        for parameter in parameters:
+            spec = by_name.get(parameter.name)
+            value = widened(spec, parameter.value) if spec is not None else None
+            out.append(parameter if value is None else Parameter(parameter.name, value=value))
+        return out
+
+    return widen
+
+
+def _override(node: Node, name: str) -> Any:
+    """The value that the overrides (``-p``, ``--params-file``) give ``name``, read through the
+    public API: declared as a dynamically typed stand-in, read, undeclared."""
+    value = node.declare_parameter(name, None, ParameterDescriptor(dynamic_typing=True)).value
+    node.undeclare_parameter(name)
+    return value
+
+
+def _declare_one(node: Node, spec: ParameterSpec) -> Any:
+    """Declare ``spec``; an integer override of a double parameter is declared as its double."""
+    try:
+        return node.declare_parameter(spec.name, spec.default, spec.descriptor())
+    except InvalidParameterTypeException:
+        value = widened(spec, _override(node, spec.name))
+        if value is None:
+            raise
+        return node.declare_parameter(spec.name, value, spec.descriptor(), ignore_override=True)
+
+
 def declare(node: Node, specs: Sequence[ParameterSpec]) -> tuple[dict[str, Any], list[str]]:
     """Declare ``specs`` on ``node``; return their values and the problems found, each naming its
-    parameter. A value ROS refuses (wrong type, out of range) is reported and the default kept, so
-    that every bad key is reported at once."""
+    parameter. An integer given to a double parameter is taken as that double (:func:`widened`).
+    A value ROS refuses (wrong type, out of range) is reported and the default kept, so that
+    every bad key is reported at once."""
     values: dict[str, Any] = {}
     problems: list[str] = []
     for spec in specs:
         try:
-            parameter = node.declare_parameter(spec.name, spec.default, spec.descriptor())
+            parameter = _declare_one(node, spec)
         except ParameterException as exc:
             problems.append(f"{spec.name}: {_exception_reason(exc)}")
             parameter = node.declare_parameter(spec.name, spec.default, spec.descriptor(), ignore_override=True)

@@ -8,7 +8,10 @@ to ``tip_link``. Its moving joints become the model's joints, in order from the 
   origin is ``T_a T_b T_joint``; a child body rigidly fixed in its parent at ``T = [R, p]`` moves
   into the parent frame as ``com' = R com + p``, ``I' = R I R^T`` and is combined by the
   parallel-axis theorem (:func:`~manip_kinematics.description.combine_bodies`);
-- the tip link's frame, times the fixed ``tip_offset``, is the gripper frame (origin M);
+- the tip link's frame, times the fixed ``tip_offset``, is the gripper frame (origin M). It is
+  named after the tip link only when the offset is zero (it is then that link's frame); with an
+  offset it is a frame of its own, ``gripper_frame`` or by default ``<tip_link>_gripper``, and a
+  name that another link of the URDF has is refused;
 - links hanging off the chain on fixed joints move with their parent and are lumped into it;
   links hanging off the chain on moving joints (fingers) follow ``off_chain_links``: ``error``
   (default, names them), ``ignore`` (drop them and their subtree) or ``lump`` (fix them rigidly
@@ -35,7 +38,7 @@ import re
 import sys
 import warnings
 import xml.parsers.expat
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -68,8 +71,8 @@ AXIS_NORM_MIN = 1e-12
 """An axis shorter than this is refused as zero."""
 
 GRIPPER_SUFFIX = "_gripper"
-"""Appended to the gripper frame name when the tip link is itself a moving link and a tip offset
-moves M off its origin (the link frame keeps the tip link's name)."""
+"""Appended to the tip link's name for the default name of the gripper frame when a tip offset
+moves it off the tip link frame (which keeps the tip link's name)."""
 
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _MOVING_TYPES = {"revolute": JointType.REVOLUTE, "continuous": JointType.REVOLUTE, "prismatic": JointType.PRISMATIC}
@@ -425,13 +428,16 @@ def robot_from_urdf(
     off_chain_links: str = "error",
     source: str = "<urdf>",
     gravity: Sequence[float] = STANDARD_GRAVITY,
+    gripper_frame: str = "",
 ) -> Robot:
     """The serial chain ``base_link`` -> ``tip_link`` of a URDF as a validated :class:`Robot`.
 
     Joint ``i``'s origin is ``T_f1 ... T_fk T_i``: the fixed placements met on the path since the
     previous moving link, then its own ``<origin>``. The gripper origin is
     ``T_f1 ... T_fk T_offset`` (tip link frame in the last moving link frame, times
-    ``tip_offset = (x, y, z, roll, pitch, yaw)``); the gripper frame is named after the tip link.
+    ``tip_offset = (x, y, z, roll, pitch, yaw)``). The gripper frame is named
+    :func:`gripper_frame_name`: the tip link's name when the offset is zero, else
+    ``gripper_frame`` (default ``<tip_link>_gripper``), never another link's name.
     ``gravity`` is in ``base_link`` axes. The result goes through the YAML validator
     (``robot_from_dict(robot_to_dict(...))``), so it is exactly what the emitted YAML loads to.
 
@@ -502,9 +508,7 @@ def robot_from_urdf(
     tip = groups[-1].tip
     assert tip is not None
     gripper_origin = tip @ offset
-    # The gripper frame may share the last link's name only where it is that same frame.
-    same_frame = np.allclose(gripper_origin, np.eye(4), rtol=0.0, atol=1e-15)
-    gripper_name = tip_link + GRIPPER_SUFFIX if tip_link == moving[-1].child and not same_frame else tip_link
+    gripper_name = gripper_frame_name(tree.links, tip_link, offset_values, gripper_frame, source)
     if massless:
         warnings.warn(
             UrdfWarning(f"{source}: links without <inertial>, taken as massless: {', '.join(massless)}"), stacklevel=2
@@ -518,6 +522,33 @@ def robot_from_urdf(
         "payload": _body_dict(RigidBody.massless()),
     }
     return robot_from_dict(data, source)
+
+
+def gripper_frame_name(
+    links: Sequence[str] | Mapping[str, Any], tip_link: str, tip_offset: Sequence[float],
+    gripper_frame: str = "", source: str = "<urdf>",
+) -> str:
+    """The name of the gripper frame: ``tip_link`` when ``tip_offset`` is zero (the gripper frame
+    is then the tip link's frame, which robot_state_publisher publishes), and otherwise
+    ``gripper_frame``, by default ``tip_link + GRIPPER_SUFFIX``. Raises :class:`DescriptionError`
+    when that name is a link of the URDF (``links``) other than a zero-offset tip link, since the
+    node would then label the gripper with a frame that is somewhere else in the TF tree."""
+    if not isinstance(gripper_frame, str):
+        raise DescriptionError([f"gripper_frame: expected a string, got {gripper_frame!r}"], source)
+    zero = all(float(v) == 0.0 for v in tip_offset)
+    name = gripper_frame or (tip_link if zero else tip_link + GRIPPER_SUFFIX)
+    if name in links and not (zero and name == tip_link):
+        if name == tip_link:
+            why = f"it is the tip link's frame, but tip_offset {list(map(float, tip_offset))} moves the gripper off it"
+        else:
+            why = "another frame of the URDF has that name"
+        raise DescriptionError(
+            [f"gripper_frame: {name!r} is a link of the URDF; {why}. Set gripper_frame to a name no "
+             "link has (the node publishes the gripper outputs in that frame; publish its transform "
+             "from the tip link, e.g. with tf2_ros static_transform_publisher)"],
+            source,
+        )
+    return name
 
 
 def robot_from_urdf_file(path: str | Path, base_link: str, tip_link: str, **kw: Any) -> Robot:
@@ -594,6 +625,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--tip-link", required=True, help="link whose frame is the gripper frame")
     parser.add_argument("--tip-offset", type=float, nargs=6, default=[0.0] * 6, metavar=("X", "Y", "Z", "R", "P", "Y"),
                         help="fixed offset of the gripper centre M from the tip link frame (m, rad)")
+    parser.add_argument("--gripper-frame", default="",
+                        help="name of the gripper frame when --tip-offset is not zero (default: "
+                        f"<tip-link>{GRIPPER_SUFFIX}); it may not be the name of a link of the URDF")
     parser.add_argument("--off-chain-links", choices=OFF_CHAIN_POLICIES, default="error",
                         help="links off the chain on moving joints: error (default), ignore or lump at q = 0")
     parser.add_argument("-o", "--output", help="output YAML file (default: standard output)")
@@ -612,6 +646,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             robot = robot_from_urdf_file(
                 args.urdf, args.base_link, args.tip_link,
                 tip_offset=args.tip_offset, off_chain_links=args.off_chain_links,
+                gripper_frame=args.gripper_frame,
             )
         except DescriptionError as exc:
             print(f"urdf_to_yaml: error: {exc}", file=sys.stderr)

@@ -75,6 +75,7 @@ def test_build_installs_the_bundled_descriptions_and_params(install_prefix: Path
     share = install_prefix / "share" / "manip_kinematics"
     for name in BUNDLED:
         assert (share / "config" / "robots" / f"{name}.yaml").is_file()
+        assert (share / "urdf" / f"{name}.urdf").is_file()
     assert (share / "config" / "kinematics_node.params.yaml").is_file()
     assert (share / "launch" / "kinematics.launch.py").is_file()
     assert any((share / "msg_examples").glob("*.yaml"))

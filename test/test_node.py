@@ -362,7 +362,7 @@ def test_params_file_lists_every_declared_parameter_with_its_default(ros):
 
     node = ros.kinematics_node()
     text = PARAMS_FILE.read_text()
-    listed = yaml.safe_load(text)["manip_kinematics"]["ros__parameters"]
+    listed = yaml.safe_load(text)["/**"]["ros__parameters"]
 
     def flatten(mapping, prefix=""):
         for key, value in mapping.items():

@@ -143,7 +143,7 @@ def test_urdf_rejects_unknown_off_chain_policy():
 def test_urdf_gripper_is_tip_link_frame_times_tip_offset():
     offset = (0.01, -0.02, 0.03, 0.3, -0.2, 0.1)
     robot = features(off_chain_links="ignore", tip_offset=offset)
-    assert robot.gripper.name == "tool"
+    assert robot.gripper.name == "tool" + GRIPPER_SUFFIX  # a frame of its own, not the link "tool"
     expected = transform(None, [0.0, 0.0, 0.1]) @ transform(rpy_matrix(offset[3:]), offset[:3])
     np.testing.assert_allclose(robot.gripper.origin, expected, atol=EXACT)
 
