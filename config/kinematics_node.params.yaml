@@ -13,11 +13,11 @@
     base_link: ""                    # URDF: first link of the chain (required with a URDF source)
     tip_link: ""                     # URDF: last link; its origin (+ tip_offset) is the gripper centre M
     tip_offset: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # URDF: [x, y, z, roll, pitch, yaw] in the tip link
-    gripper_frame: ""                # URDF: gripper frame name if tip_offset is not zero ("" = <tip_link>_gripper)
+    gripper_frame: ""                # URDF: gripper frame if tip_offset is not 0 ("": <tip>_gripper)
     off_chain_links: error           # URDF: links off the chain on moving joints: error | ignore | lump
 
     # --- outputs ---
-    frame_prefix: ""                 # prepended to every frame_id, as robot_state_publisher's frame_prefix
+    frame_prefix: ""                 # before every frame_id, as robot_state_publisher does
     wrench_frame: link               # reactions/<joint> axes: link | base (moment about the joint origin)
     input_qos: reliable              # joint_states QoS: reliable | sensor_data (best effort)
     publish_unstamped: true          # gripper/twist, gripper/accel (+ _local)

@@ -3,8 +3,9 @@ robot_state_publisher with the arm's URDF so that RViz or Foxglove show the arm 
 
     ros2 launch manip_kinematics kinematics.launch.py
     ros2 launch manip_kinematics kinematics.launch.py description:=ur5e demo:=true rsp:=true
-    ros2 launch manip_kinematics kinematics.launch.py namespace:=left frame_prefix:=left/ demo:=true rsp:=true
-    ros2 launch manip_kinematics kinematics.launch.py params_file:=/path/to/my.params.yaml echo_period:=1
+    ros2 launch manip_kinematics kinematics.launch.py \
+        namespace:=left frame_prefix:=left/ demo:=true rsp:=true
+    ros2 launch manip_kinematics kinematics.launch.py params_file:=my.params.yaml echo_period:=1
 
 Launch arguments override the parameters file. ``description`` names the arm for every node: the
 demo publishes its joints on the same ``joint_states``, and with ``rsp:=true``
@@ -40,52 +41,94 @@ def generate_launch_description():
     use_sim_time = LaunchConfiguration("use_sim_time")
     frame_prefix = ParameterValue(LaunchConfiguration("frame_prefix"), value_type=str)
     description_name = ParameterValue(description, value_type=str)
-    return LaunchDescription([
-        DeclareLaunchArgument("params_file", default_value=default_params,
-                              description="Parameters file of kinematics_node (keyed /**)."),
-        DeclareLaunchArgument("description", default_value="angular_3dof",
-                              description="YAML description path or bundled name."),
-        DeclareLaunchArgument("namespace", default_value="",
-                              description="Namespace of every node started here ('' = none)."),
-        DeclareLaunchArgument("use_sim_time", default_value="false",
-                              description="Use /clock time in every node started here."),
-        DeclareLaunchArgument("frame_prefix", default_value="",
-                              description="Prefix of every frame_id (node and robot_state_publisher), e.g. left/."),
-        DeclareLaunchArgument("echo_period", default_value="0.0",
-                              description="Log a one-line summary of the outputs this often (s); 0 = off."),
-        DeclareLaunchArgument("demo", default_value="false",
-                              description="Also run joint_state_demo for the same description."),
-        DeclareLaunchArgument("rsp", default_value="false",
-                              description="Also run robot_state_publisher with the URDF (for RViz, Foxglove)."),
-        DeclareLaunchArgument("urdf", default_value=[os.path.join(share, "urdf", ""), description, ".urdf"],
-                              description="URDF for robot_state_publisher (default: the bundled arm's)."),
-        Node(
-            package="manip_kinematics",
-            executable="kinematics_node",
-            name="manip_kinematics",
-            namespace=namespace,
-            output="screen",
-            parameters=[LaunchConfiguration("params_file"),
-                        {"description": description_name, "frame_prefix": frame_prefix,
-                         "echo_period": LaunchConfiguration("echo_period"), "use_sim_time": use_sim_time}],
-        ),
-        Node(
-            package="manip_kinematics",
-            executable="joint_state_demo",
-            name="joint_state_demo",
-            namespace=namespace,
-            output="screen",
-            parameters=[{"description": description_name, "use_sim_time": use_sim_time}],
-            condition=IfCondition(LaunchConfiguration("demo")),
-        ),
-        Node(
-            package="robot_state_publisher",
-            executable="robot_state_publisher",
-            name="robot_state_publisher",
-            namespace=namespace,
-            output="screen",
-            parameters=[{"robot_description": ParameterValue(FileContent(LaunchConfiguration("urdf")), value_type=str),
-                         "frame_prefix": frame_prefix, "use_sim_time": use_sim_time}],
-            condition=IfCondition(LaunchConfiguration("rsp")),
-        ),
-    ])
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                "params_file",
+                default_value=default_params,
+                description="Parameters file of kinematics_node (keyed /**).",
+            ),
+            DeclareLaunchArgument(
+                "description",
+                default_value="angular_3dof",
+                description="YAML description path or bundled name.",
+            ),
+            DeclareLaunchArgument(
+                "namespace",
+                default_value="",
+                description="Namespace of every node started here ('' = none).",
+            ),
+            DeclareLaunchArgument(
+                "use_sim_time",
+                default_value="false",
+                description="Use /clock time in every node started here.",
+            ),
+            DeclareLaunchArgument(
+                "frame_prefix",
+                default_value="",
+                description="Prefix of every frame_id (node, robot_state_publisher), e.g. left/.",
+            ),
+            DeclareLaunchArgument(
+                "echo_period",
+                default_value="0.0",
+                description="Log a one-line summary of the outputs this often (s); 0 = off.",
+            ),
+            DeclareLaunchArgument(
+                "demo",
+                default_value="false",
+                description="Also run joint_state_demo for the same description.",
+            ),
+            DeclareLaunchArgument(
+                "rsp",
+                default_value="false",
+                description="Also run robot_state_publisher with the URDF (for RViz, Foxglove).",
+            ),
+            DeclareLaunchArgument(
+                "urdf",
+                default_value=[os.path.join(share, "urdf", ""), description, ".urdf"],
+                description="URDF for robot_state_publisher (default: the bundled arm's).",
+            ),
+            Node(
+                package="manip_kinematics",
+                executable="kinematics_node",
+                name="manip_kinematics",
+                namespace=namespace,
+                output="screen",
+                parameters=[
+                    LaunchConfiguration("params_file"),
+                    {
+                        "description": description_name,
+                        "frame_prefix": frame_prefix,
+                        "echo_period": LaunchConfiguration("echo_period"),
+                        "use_sim_time": use_sim_time,
+                    },
+                ],
+            ),
+            Node(
+                package="manip_kinematics",
+                executable="joint_state_demo",
+                name="joint_state_demo",
+                namespace=namespace,
+                output="screen",
+                parameters=[{"description": description_name, "use_sim_time": use_sim_time}],
+                condition=IfCondition(LaunchConfiguration("demo")),
+            ),
+            Node(
+                package="robot_state_publisher",
+                executable="robot_state_publisher",
+                name="robot_state_publisher",
+                namespace=namespace,
+                output="screen",
+                parameters=[
+                    {
+                        "robot_description": ParameterValue(
+                            FileContent(LaunchConfiguration("urdf")), value_type=str
+                        ),
+                        "frame_prefix": frame_prefix,
+                        "use_sim_time": use_sim_time,
+                    }
+                ],
+                condition=IfCondition(LaunchConfiguration("rsp")),
+            ),
+        ]
+    )

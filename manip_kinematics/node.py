@@ -184,10 +184,12 @@ def gripper_frame_hint(prefix: str, tip_link: str, gripper: str, offset: Sequenc
     """What to tell a user whose gripper frame is not a link of the URDF: its name, and the
     command that puts it into the TF tree (tf2_ros on Jazzy: ``--x ... --yaw`` in the URDF's
     fixed-axis roll-pitch-yaw, ``--frame-id``, ``--child-frame-id``)."""
-    values = " ".join(f"--{axis} {float(v):g}" for axis, v in zip(("x", "y", "z", "roll", "pitch", "yaw"), offset))
-    return (f"gripper frame {prefix + gripper!r} (tip_offset from {prefix + tip_link!r}) is not a link of the "
-            f"URDF; to put it into the TF tree: ros2 run tf2_ros static_transform_publisher {values} "
-            f"--frame-id {prefix + tip_link} --child-frame-id {prefix + gripper}")
+    axes = ("x", "y", "z", "roll", "pitch", "yaw")
+    values = " ".join(f"--{axis} {float(v):g}" for axis, v in zip(axes, offset))
+    return (f"gripper frame {prefix + gripper!r} (tip_offset from {prefix + tip_link!r}) is not a "
+            "link of the URDF; to put it into the TF tree: ros2 run tf2_ros "
+            f"static_transform_publisher {values} --frame-id {prefix + tip_link} "
+            f"--child-frame-id {prefix + gripper}")
 
 
 def _named(parameter: str, error: DescriptionError) -> list[str]:
@@ -345,12 +347,13 @@ class KinematicsNode(Node):
     def _robot_from_urdf(self, text: str, where: str) -> Robot:
         s = self._source
         robot: Robot = _urdf_loader()(
-            text, s["base_link"], s["tip_link"], tuple(s["tip_offset"]), s["off_chain_links"], source=where,
-            gripper_frame=s["gripper_frame"],
+            text, s["base_link"], s["tip_link"], tuple(s["tip_offset"]), s["off_chain_links"],
+            source=where, gripper_frame=s["gripper_frame"],
         )
         if robot.gripper.name != s["tip_link"]:
-            self.get_logger().info(gripper_frame_hint(self._settings["frame_prefix"], s["tip_link"],
-                                                      robot.gripper.name, s["tip_offset"]))
+            hint = gripper_frame_hint(self._settings["frame_prefix"], s["tip_link"],
+                                      robot.gripper.name, s["tip_offset"])
+            self.get_logger().info(hint)
         return robot
 
     def _on_robot_description(self, message: String) -> None:
@@ -375,8 +378,8 @@ class KinematicsNode(Node):
         self._robot = robot
         self._description_waiting = ""
         self._stream = JointStream(robot.joint_names, self._config)
-        topics = selected_topics(output_topics(robot, self._wrench_frame, self._settings["frame_prefix"]),
-                                 self._settings)
+        prefix = self._settings["frame_prefix"]
+        topics = selected_topics(output_topics(robot, self._wrench_frame, prefix), self._settings)
         self._messages = self._output_messages(robot, topics)
         for topic in topics:
             self._publishers_by_topic[topic.name] = self.create_publisher(

@@ -5,7 +5,13 @@ Every parameter is declared with a ``ParameterDescriptor``; numeric ones with a 
 ``FloatingPointRange`` or ``IntegerRange``. Parameters that shape the node's topics, its model or
 its estimator are read-only after start-up (set them with ``-p`` or ``--params-file``); the
 payload and ``echo_period`` can change at runtime. ``config/kinematics_node.params.yaml`` lists
-every parameter with its default.
+every parameter with its default, keyed ``/**`` so that it applies under any node name and
+namespace.
+
+A double parameter takes an integer value as that double (``max_age:=1``, ``max_age: 1`` in a
+params file, ``echo_period:=1`` from a launch argument, all typed as integers by YAML), at
+start-up (:func:`declare`) and at runtime (:func:`integer_widening`); integer arrays likewise for
+double arrays. The parameter's type stays double.
 """
 
 from __future__ import annotations
@@ -137,9 +143,9 @@ SOURCE_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec("tip_offset", [0.0] * 6, "URDF: fixed gripper offset in the tip link [x, y, z, roll, pitch, yaw] "
                   "(m, rad).", length=6),
     ParameterSpec("gripper_frame", "",
-                  "URDF: name of the gripper frame when tip_offset is not zero ('' = <tip_link>_gripper); "
-                  "never the name of a link of the URDF. With a zero tip_offset the gripper frame is the "
-                  "tip link's."),
+                  "URDF: name of the gripper frame when tip_offset is not zero "
+                  "('' = <tip_link>_gripper); never the name of a link of the URDF. With a zero "
+                  "tip_offset the gripper frame is the tip link's."),
     ParameterSpec("off_chain_links", "error",
                   "URDF: links hanging off the chain on moving joints: error, ignore, or lump (rigidly).",
                   choices=OFF_CHAIN_CHOICES),
@@ -147,8 +153,9 @@ SOURCE_SPECS: tuple[ParameterSpec, ...] = (
 
 OUTPUT_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec("frame_prefix", "",
-                  "Prepended to every frame_id the node publishes (base, link and gripper frames), "
-                  "as robot_state_publisher's frame_prefix: plain concatenation, no '/' added."),
+                  "Prepended to every frame_id the node publishes (base, link and gripper "
+                  "frames), as robot_state_publisher's frame_prefix: plain concatenation, no '/' "
+                  "added."),
     ParameterSpec("wrench_frame", "link",
                   "Axes of reactions/<joint>: link (the frame of the link the joint moves) or base. The moment "
                   "is about the joint origin either way.", choices=WRENCH_FRAMES),
@@ -235,7 +242,9 @@ def widened(spec: ParameterSpec, value: Any) -> ParameterValue | None:
     return None
 
 
-def integer_widening(specs: Sequence[ParameterSpec]) -> Callable[[list[Parameter]], list[Parameter]]:
+def integer_widening(
+    specs: Sequence[ParameterSpec],
+) -> Callable[[list[Parameter]], list[Parameter]]:
     """A pre-set parameters callback (``Node.add_pre_set_parameters_callback``) that turns the
     integers given to double parameters of ``specs`` into doubles (:func:`widened`), so that
     ``set_parameters`` with ``echo_period`` 1 sets 1.0 instead of failing on its type."""

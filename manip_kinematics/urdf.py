@@ -508,7 +508,7 @@ def robot_from_urdf(
     tip = groups[-1].tip
     assert tip is not None
     gripper_origin = tip @ offset
-    gripper_name = gripper_frame_name(tree.links, tip_link, offset_values, gripper_frame, source)
+    gripper_name = gripper_frame_name(tree.links, tip_link, list(offset_values), gripper_frame, source)
     if massless:
         warnings.warn(
             UrdfWarning(f"{source}: links without <inertial>, taken as massless: {', '.join(massless)}"), stacklevel=2
@@ -534,18 +534,20 @@ def gripper_frame_name(
     when that name is a link of the URDF (``links``) other than a zero-offset tip link, since the
     node would then label the gripper with a frame that is somewhere else in the TF tree."""
     if not isinstance(gripper_frame, str):
-        raise DescriptionError([f"gripper_frame: expected a string, got {gripper_frame!r}"], source)
+        raise DescriptionError([f"gripper_frame: expected a string, got {gripper_frame!r}"],
+                               source)
     zero = all(float(v) == 0.0 for v in tip_offset)
     name = gripper_frame or (tip_link if zero else tip_link + GRIPPER_SUFFIX)
     if name in links and not (zero and name == tip_link):
         if name == tip_link:
-            why = f"it is the tip link's frame, but tip_offset {list(map(float, tip_offset))} moves the gripper off it"
+            offset = [float(v) for v in tip_offset]
+            why = f"it is the tip link's frame, but tip_offset {offset} moves the gripper off it"
         else:
             why = "another frame of the URDF has that name"
         raise DescriptionError(
-            [f"gripper_frame: {name!r} is a link of the URDF; {why}. Set gripper_frame to a name no "
-             "link has (the node publishes the gripper outputs in that frame; publish its transform "
-             "from the tip link, e.g. with tf2_ros static_transform_publisher)"],
+            [f"gripper_frame: {name!r} is a link of the URDF; {why}. Set gripper_frame to a "
+             "name no link has (the node publishes the gripper outputs in that frame; publish "
+             "its transform from the tip link, e.g. with tf2_ros static_transform_publisher)"],
             source,
         )
     return name
@@ -627,7 +629,7 @@ def _parser() -> argparse.ArgumentParser:
                         help="fixed offset of the gripper centre M from the tip link frame (m, rad)")
     parser.add_argument("--gripper-frame", default="",
                         help="name of the gripper frame when --tip-offset is not zero (default: "
-                        f"<tip-link>{GRIPPER_SUFFIX}); it may not be the name of a link of the URDF")
+                        f"<tip-link>{GRIPPER_SUFFIX}); not the name of a link of the URDF")
     parser.add_argument("--off-chain-links", choices=OFF_CHAIN_POLICIES, default="error",
                         help="links off the chain on moving joints: error (default), ignore or lump at q = 0")
     parser.add_argument("-o", "--output", help="output YAML file (default: standard output)")

@@ -16,6 +16,7 @@ robot_state_publisher publishes (every link, behind its frame_prefix).
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import warnings
 import xml.etree.ElementTree as ET
@@ -78,8 +79,10 @@ def last_link_with_payload(robot: Robot) -> RigidBody:
 
 def random_states(robot: Robot, rng: np.random.Generator) -> list[tuple[np.ndarray, ...]]:
     n = robot.dof
-    return [(rng.uniform(-1.5, 1.5, n), rng.uniform(-2.0, 2.0, n), rng.uniform(-3.0, 3.0, n))
-            for _ in range(STATES)]
+    return [
+        (rng.uniform(-1.5, 1.5, n), rng.uniform(-2.0, 2.0, n), rng.uniform(-3.0, 3.0, n))
+        for _ in range(STATES)
+    ]
 
 
 def urdf_link_names(path: Path) -> set[str]:
@@ -110,12 +113,20 @@ def test_pinocchio_link_and_gripper_placements_match_the_yaml_chain(arm):
         pin.framesForwardKinematics(model, data, q)
         for joint, expected in zip(robot.joints, hand_chain(robot, q)):
             frame = model.getFrameId(joint.link.name, pin.FrameType.BODY)
-            np.testing.assert_allclose(data.oMf[frame].homogeneous, expected, atol=PLACEMENT_TOLERANCE,
-                                       err_msg=f"{name}: {joint.link.name}")
+            np.testing.assert_allclose(
+                data.oMf[frame].homogeneous,
+                expected,
+                atol=PLACEMENT_TOLERANCE,
+                err_msg=f"{name}: {joint.link.name}",
+            )
         gripper = model.getFrameId(robot.gripper.name, pin.FrameType.BODY)
         assert gripper < len(model.frames), f"{name}: no gripper link {robot.gripper.name!r}"
-        np.testing.assert_allclose(data.oMf[gripper].homogeneous, forward_kinematics(robot, q)[0],
-                                   atol=PLACEMENT_TOLERANCE, err_msg=f"{name}: gripper")
+        np.testing.assert_allclose(
+            data.oMf[gripper].homogeneous,
+            forward_kinematics(robot, q)[0],
+            atol=PLACEMENT_TOLERANCE,
+            err_msg=f"{name}: gripper",
+        )
 
 
 def test_pinocchio_joint_types_and_axes_match_the_yaml(arm):
@@ -128,10 +139,14 @@ def test_pinocchio_joint_types_and_axes_match_the_yaml(arm):
         column = pin.getJointJacobian(model, data, index, pin.ReferenceFrame.LOCAL)[:, index - 1]
         linear, angular = column[:3], column[3:]
         if joint.type is JointType.REVOLUTE:
-            np.testing.assert_allclose(angular, joint.axis, atol=1e-15, err_msg=f"{name}: {joint.name}")
+            np.testing.assert_allclose(
+                angular, joint.axis, atol=1e-15, err_msg=f"{name}: {joint.name}"
+            )
             np.testing.assert_allclose(linear, 0.0, atol=1e-15, err_msg=f"{name}: {joint.name}")
         else:
-            np.testing.assert_allclose(linear, joint.axis, atol=1e-15, err_msg=f"{name}: {joint.name}")
+            np.testing.assert_allclose(
+                linear, joint.axis, atol=1e-15, err_msg=f"{name}: {joint.name}"
+            )
             np.testing.assert_allclose(angular, 0.0, atol=1e-15, err_msg=f"{name}: {joint.name}")
 
 
@@ -145,7 +160,9 @@ def test_pinocchio_masses_and_inertias_match_the_yaml_links_and_payload(arm):
         np.testing.assert_allclose(inertia.lever, body.com, atol=1e-12, err_msg=where)
         np.testing.assert_allclose(inertia.inertia, body.inertia, atol=1e-12, err_msg=where)
     total = sum(j.link.body.mass for j in robot.joints) + robot.payload.mass
-    assert sum(model.inertias[i].mass for i in range(1, model.njoints)) == pytest.approx(total, abs=1e-12)
+    assert sum(model.inertias[i].mass for i in range(1, model.njoints)) == pytest.approx(
+        total, abs=1e-12
+    )
 
 
 def test_pinocchio_efforts_of_the_urdf_match_the_outputs_of_the_yaml(arm):
@@ -162,8 +179,12 @@ def test_pinocchio_mass_matrix_of_the_urdf_matches_a_model_built_from_the_yaml(a
     reference = build(robot)
     data = model.createData()
     for q, _, _ in random_states(robot, np.random.default_rng(3)):
-        np.testing.assert_allclose(pin.crba(model, data, q), pin.crba(reference.model, reference.data, q),
-                                   atol=1e-12, err_msg=name)
+        np.testing.assert_allclose(
+            pin.crba(model, data, q),
+            pin.crba(reference.model, reference.data, q),
+            atol=1e-12,
+            err_msg=name,
+        )
 
 
 def test_the_demo_motion_stays_within_the_urdf_joint_limits(arm):
@@ -171,7 +192,9 @@ def test_the_demo_motion_stays_within_the_urdf_joint_limits(arm):
     law = MotionLaw.for_robot(robot)
     lowest, highest = law.centre - np.abs(law.amplitude), law.centre + np.abs(law.amplitude)
     assert np.all(model.lowerPositionLimit < model.upperPositionLimit), name
-    assert np.all(model.lowerPositionLimit <= lowest) and np.all(highest <= model.upperPositionLimit), name
+    assert np.all(model.lowerPositionLimit <= lowest) and np.all(
+        highest <= model.upperPositionLimit
+    ), name
     assert np.all(model.effortLimit > 0.0) and np.all(model.velocityLimit > 0.0), name
 
 
@@ -180,10 +203,16 @@ def test_ur5e_limits_are_universal_robots_published_ones():
     +-360 deg, elbow +-180 deg; 180 deg/s; 150 N m, wrists 28 N m."""
     model = pin.buildModelFromUrdf(str(urdf_path("ur5e")))
     tau = 2.0 * math.pi
-    np.testing.assert_allclose(model.upperPositionLimit, [tau, tau, math.pi, tau, tau, tau], rtol=1e-15)
-    np.testing.assert_allclose(model.lowerPositionLimit, [-tau, -tau, -math.pi, -tau, -tau, -tau], rtol=1e-15)
+    np.testing.assert_allclose(
+        model.upperPositionLimit, [tau, tau, math.pi, tau, tau, tau], rtol=1e-15
+    )
+    np.testing.assert_allclose(
+        model.lowerPositionLimit, [-tau, -tau, -math.pi, -tau, -tau, -tau], rtol=1e-15
+    )
     np.testing.assert_allclose(model.velocityLimit, [math.pi] * 6, rtol=1e-15)
-    np.testing.assert_allclose(model.effortLimit, [150.0, 150.0, 150.0, 28.0, 28.0, 28.0], rtol=1e-15)
+    np.testing.assert_allclose(
+        model.effortLimit, [150.0, 150.0, 150.0, 28.0, 28.0, 28.0], rtol=1e-15
+    )
 
 
 def test_ur5e_frames_are_placed_as_in_universal_robots_description():
@@ -198,20 +227,30 @@ def test_ur5e_frames_are_placed_as_in_universal_robots_description():
         "elbow_joint": ((-0.425, 0, 0), (0, 0, 0)),
         "wrist_1_joint": ((-0.3922, 0, 0.1333), (0, 0, 0)),
         "wrist_2_joint": ((0, -0.0997, -2.044881182297852e-11), (1.570796327, 0, 0)),
-        "wrist_3_joint": ((0, 0.09959999999999999, -2.042830148012698e-11),
-                          (1.570796326589793, 3.141592653589793, 3.141592653589793)),
+        "wrist_3_joint": (
+            (0, 0.09959999999999999, -2.042830148012698e-11),
+            (1.570796326589793, 3.141592653589793, 3.141592653589793),
+        ),
     }
     robot = load_description("ur5e")
     for joint in robot.joints:
         xyz, rpy = universal_robots[joint.name]
         np.testing.assert_allclose(joint.origin[:3, 3], xyz, atol=1e-9, err_msg=joint.name)
-        np.testing.assert_allclose(joint.origin[:3, :3], rpy_matrix(rpy), atol=1e-9, err_msg=joint.name)
+        np.testing.assert_allclose(
+            joint.origin[:3, :3], rpy_matrix(rpy), atol=1e-9, err_msg=joint.name
+        )
     tool0 = rpy_matrix((0, -math.pi / 2, -math.pi / 2)) @ rpy_matrix((math.pi / 2, 0, math.pi / 2))
     assert robot.gripper.name == "tool0"
     np.testing.assert_allclose(robot.gripper.origin[:3, :3], tool0, atol=1e-15)
     np.testing.assert_allclose(robot.gripper.origin[:3, 3], 0.0, atol=1e-15)
-    assert robot.link_names == ("shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link",
-                                "wrist_2_link", "wrist_3_link")
+    assert robot.link_names == (
+        "shoulder_link",
+        "upper_arm_link",
+        "forearm_link",
+        "wrist_1_link",
+        "wrist_2_link",
+        "wrist_3_link",
+    )
 
 
 # --- this package's URDF loader on the same files ---------------------------------------------
@@ -220,7 +259,9 @@ def test_ur5e_frames_are_placed_as_in_universal_robots_description():
 def urdf_robot(name: str, robot: Robot) -> Robot:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UrdfWarning)  # ur5e's tool0 has no <inertial>: massless
-        return robot_from_urdf_file(urdf_path(name), robot.base_frame, robot.gripper.name, gravity=robot.gravity)
+        return robot_from_urdf_file(
+            urdf_path(name), robot.base_frame, robot.gripper.name, gravity=robot.gravity
+        )
 
 
 @pytest.mark.parametrize("name", BUNDLED)
@@ -229,16 +270,22 @@ def test_urdf_loader_reads_back_the_yaml_description(name):
     loaded = urdf_robot(name, robot)
     assert loaded.base_frame == robot.base_frame
     assert loaded.gripper.name == robot.gripper.name
-    np.testing.assert_allclose(loaded.gripper.origin, robot.gripper.origin, atol=PLACEMENT_TOLERANCE)
+    np.testing.assert_allclose(
+        loaded.gripper.origin, robot.gripper.origin, atol=PLACEMENT_TOLERANCE
+    )
     assert loaded.joint_names == robot.joint_names and loaded.link_names == robot.link_names
     bodies = [j.link.body for j in robot.joints[:-1]] + [last_link_with_payload(robot)]
     for mine, theirs, body in zip(loaded.joints, robot.joints, bodies):
         assert mine.type is theirs.type, mine.name
-        np.testing.assert_allclose(mine.origin, theirs.origin, atol=PLACEMENT_TOLERANCE, err_msg=mine.name)
+        np.testing.assert_allclose(
+            mine.origin, theirs.origin, atol=PLACEMENT_TOLERANCE, err_msg=mine.name
+        )
         np.testing.assert_allclose(mine.axis, theirs.axis, atol=1e-15, err_msg=mine.name)
         assert mine.link.body.mass == pytest.approx(body.mass, abs=1e-12), mine.name
         np.testing.assert_allclose(mine.link.body.com, body.com, atol=1e-12, err_msg=mine.name)
-        np.testing.assert_allclose(mine.link.body.inertia, body.inertia, atol=1e-12, err_msg=mine.name)
+        np.testing.assert_allclose(
+            mine.link.body.inertia, body.inertia, atol=1e-12, err_msg=mine.name
+        )
 
 
 @pytest.mark.parametrize("name", BUNDLED)
@@ -248,11 +295,19 @@ def test_urdf_and_yaml_give_the_same_outputs(name):
     q, qd, qdd = (np.stack(s) for s in zip(*random_states(robot, np.random.default_rng(4))))
     yaml_out, urdf_out = compute_outputs(robot, q, qd, qdd), compute_outputs(loaded, q, qd, qdd)
     for field in ("velocity", "omega", "acceleration", "epsilon"):
-        np.testing.assert_allclose(getattr(urdf_out.gripper, field), getattr(yaml_out.gripper, field),
-                                   atol=1e-10, err_msg=field)
+        np.testing.assert_allclose(
+            getattr(urdf_out.gripper, field),
+            getattr(yaml_out.gripper, field),
+            atol=1e-10,
+            err_msg=field,
+        )
     for field in ("force_local", "moment_local", "effort"):
-        np.testing.assert_allclose(getattr(urdf_out.reactions, field), getattr(yaml_out.reactions, field),
-                                   atol=EFFORT_TOLERANCE, err_msg=field)
+        np.testing.assert_allclose(
+            getattr(urdf_out.reactions, field),
+            getattr(yaml_out.reactions, field),
+            atol=EFFORT_TOLERANCE,
+            err_msg=field,
+        )
 
 
 # --- frames: what the node publishes is what robot_state_publisher publishes ------------------
@@ -265,13 +320,16 @@ def test_every_frame_id_published_for_the_yaml_is_a_link_of_its_urdf(name, wrenc
     """robot_state_publisher publishes each link of the URDF as ``frame_prefix + name``
     (src/robot_state_publisher.cpp: ``frame_prefix + seg.root`` / ``+ seg.tip``)."""
     robot = load_description(name)
-    published = {t.frame_id for t in output_topics(robot, wrench_frame, prefix) if t.frame_id is not None}
+    published = {
+        t.frame_id for t in output_topics(robot, wrench_frame, prefix) if t.frame_id is not None
+    }
     tf_frames = {prefix + link for link in urdf_link_names(urdf_path(name))}
     assert published <= tf_frames, published - tf_frames
     # The node on the URDF itself (tip_link = the gripper link) publishes the same frame ids.
     loaded = urdf_robot(name, robot)
-    assert [t.frame_id for t in output_topics(loaded, wrench_frame, prefix)] == \
-        [t.frame_id for t in output_topics(robot, wrench_frame, prefix)]
+    assert [t.frame_id for t in output_topics(loaded, wrench_frame, prefix)] == [
+        t.frame_id for t in output_topics(robot, wrench_frame, prefix)
+    ]
 
 
 @pytest.mark.parametrize("name", BUNDLED)
@@ -293,3 +351,12 @@ def test_the_urdf_is_one_tree_rooted_at_the_base_frame(name):
             assert link not in seen
             seen.add(link)
             link = parents[link]
+
+
+def test_committed_urdfs_are_what_the_writer_gives_for_the_yaml_files():
+    """Maintenance: a YAML edited without rewriting its URDF (python scripts/yaml_to_urdf.py)."""
+    spec = importlib.util.spec_from_file_location("yaml_to_urdf", REPO / "scripts" / "yaml_to_urdf.py")
+    writer = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(writer)
+    for name in BUNDLED:
+        assert urdf_path(name).read_text(encoding="utf-8") == writer.bundled_urdf(name), name

@@ -15,7 +15,12 @@ import pytest
 from conftest import ConstantAcceleration, wait_for_outputs
 from sensor_msgs.msg import JointState
 
-from manip_kinematics.description import load_description, load_description_text, rpy_matrix, transform
+from manip_kinematics.description import (
+    load_description,
+    load_description_text,
+    rpy_matrix,
+    transform,
+)
 from manip_kinematics.errors import DescriptionError
 from manip_kinematics.messages import MESSAGE_TYPES
 from manip_kinematics.node import gripper_frame_hint
@@ -63,17 +68,23 @@ def test_frame_prefix_is_prepended_to_every_frame_id_without_a_separator(name, w
 @pytest.mark.parametrize("serialized", [True, False])
 def test_node_publishes_prefixed_frame_ids_on_every_stamped_topic(ros, serialized):
     prefix = "arm1/"
-    node = ros.kinematics_node(description="ur5e", frame_prefix=prefix, publish_serialized=serialized)
+    node = ros.kinematics_node(
+        description="ur5e", frame_prefix=prefix, publish_serialized=serialized
+    )
     assert node.publishes_serialized is serialized
     robot = node.robot
     topics = [t for t in output_topics(robot, WrenchFrame.LINK) if t.frame_id is not None]
     collector = ros.collector([(t.name, MESSAGE_TYPES[t.type]) for t in topics])
     publisher = ros.node("driver").create_publisher(JointState, "joint_states", 10)
     assert ros.wait_for(lambda: publisher.get_subscription_count() > 0 and collector.connected())
-    messages, _ = ConstantAcceleration([0.1] * 6, [0.2] * 6, [0.3] * 6).messages(list(robot.joint_names), 500.0, 20)
+    messages, _ = ConstantAcceleration([0.1] * 6, [0.2] * 6, [0.3] * 6).messages(
+        list(robot.joint_names), 500.0, 20
+    )
     ros.feed(node, publisher, messages)
     assert wait_for_outputs(ros, node, collector)
-    tf_frames = {prefix + link for link in links_of(UR5E_URDF)}  # what robot_state_publisher publishes
+    tf_frames = {
+        prefix + link for link in links_of(UR5E_URDF)
+    }  # what robot_state_publisher publishes
     for topic in topics:
         received = {m.header.frame_id for m in collector.messages[topic.name]}
         assert received == {prefix + topic.frame_id}, topic.name
@@ -110,19 +121,37 @@ def test_gripper_frame_with_zero_offset_may_not_be_another_link():
 
 
 def test_default_gripper_frame_name_that_a_link_has_is_refused():
-    text = FEATURES.read_text().replace("</robot>", '<link name="tool_gripper"/><joint name="tg" type="fixed">'
-                                        '<parent link="base"/><child link="tool_gripper"/></joint></robot>')
-    with pytest.raises(DescriptionError, match=r"gripper_frame: 'tool_gripper' is a link of the URDF.*Set gripper_frame"):
+    text = FEATURES.read_text().replace(
+        "</robot>",
+        '<link name="tool_gripper"/><joint name="tg" type="fixed">'
+        '<parent link="base"/><child link="tool_gripper"/></joint></robot>',
+    )
+    with pytest.raises(
+        DescriptionError,
+        match=r"gripper_frame: 'tool_gripper' is a link of the URDF.*Set gripper_frame",
+    ):
         robot_from_urdf(text, "base", "tool", tip_offset=OFFSET, off_chain_links="ignore")
-    assert robot_from_urdf(text, "base", "tool", tip_offset=OFFSET, off_chain_links="ignore",
-                           gripper_frame="tcp").gripper.name == "tcp"
+    assert (
+        robot_from_urdf(
+            text, "base", "tool", tip_offset=OFFSET, off_chain_links="ignore", gripper_frame="tcp"
+        ).gripper.name
+        == "tcp"
+    )
 
 
 def test_yaml_gripper_name_of_the_last_link_with_an_origin_is_refused():
-    text = (ROOT / "config" / "robots" / "angular_3dof.yaml").read_text().replace("name: gripper", "name: forearm")
-    with pytest.raises(DescriptionError, match=r"duplicate frame name 'forearm' \(also gripper\.name\)"):
+    text = (
+        (ROOT / "config" / "robots" / "angular_3dof.yaml")
+        .read_text()
+        .replace("name: gripper", "name: forearm")
+    )
+    with pytest.raises(
+        DescriptionError, match=r"duplicate frame name 'forearm' \(also gripper\.name\)"
+    ):
         load_description_text(text)
-    zero = text.replace("origin: {xyz: [0.0, 0.0, 0.3], rpy: [0.0, 0.0, 0.0]}", "origin: {xyz: [0.0, 0.0, 0.0]}")
+    zero = text.replace(
+        "origin: {xyz: [0.0, 0.0, 0.3], rpy: [0.0, 0.0, 0.0]}", "origin: {xyz: [0.0, 0.0, 0.0]}"
+    )
     assert load_description_text(zero).gripper.name == "forearm"  # the same frame: allowed
 
 
@@ -135,14 +164,21 @@ def test_gripper_frame_hint_gives_the_transform_from_the_tip_link():
     values = {k: float(v) for k, v in re.findall(r"--(x|y|z|roll|pitch|yaw) (\S+)", hint)}
     assert re.search(r"--frame-id p/tool --child-frame-id p/tool_gripper$", hint)
     tip = transform(None, [0.0, 0.0, 0.1])  # tool in link3 (features.urdf)
-    published = transform(rpy_matrix([values["roll"], values["pitch"], values["yaw"]]),
-                          [values["x"], values["y"], values["z"]])
+    published = transform(
+        rpy_matrix([values["roll"], values["pitch"], values["yaw"]]),
+        [values["x"], values["y"], values["z"]],
+    )
     np.testing.assert_allclose(tip @ published, robot.gripper.origin, atol=1e-5)  # printed with %g
 
 
 def test_node_with_urdf_and_offset_publishes_its_own_gripper_frame(ros):
-    node = ros.kinematics_node(urdf_path=str(UR5E_URDF), base_link="base", tip_link="tool0",
-                               tip_offset=list(OFFSET), frame_prefix="arm1/")
+    node = ros.kinematics_node(
+        urdf_path=str(UR5E_URDF),
+        base_link="base",
+        tip_link="tool0",
+        tip_offset=list(OFFSET),
+        frame_prefix="arm1/",
+    )
     frames = {t.name: t.frame_id for t in node.published_topics}
     assert frames["gripper/twist_local_stamped"] == "arm1/tool0" + GRIPPER_SUFFIX
     assert frames["gripper/twist_stamped"] == "arm1/base"
@@ -152,17 +188,40 @@ def test_node_with_urdf_and_offset_publishes_its_own_gripper_frame(ros):
 
 
 def test_node_refuses_a_gripper_frame_that_is_a_link_when_offset(ros):
-    with pytest.raises(ParameterError, match=r"gripper_frame: 'wrist_3_link' is a link of the URDF"):
-        ros.kinematics_node(urdf_path=str(UR5E_URDF), base_link="base", tip_link="tool0",
-                            tip_offset=list(OFFSET), gripper_frame="wrist_3_link")
+    with pytest.raises(
+        ParameterError, match=r"gripper_frame: 'wrist_3_link' is a link of the URDF"
+    ):
+        ros.kinematics_node(
+            urdf_path=str(UR5E_URDF),
+            base_link="base",
+            tip_link="tool0",
+            tip_offset=list(OFFSET),
+            gripper_frame="wrist_3_link",
+        )
 
 
 def test_executable_exits_2_on_a_gripper_frame_collision():
     result = subprocess.run(
-        [sys.executable, "-m", "manip_kinematics.node", "--ros-args", "-p", f"urdf_path:={UR5E_URDF}",
-         "-p", "base_link:=base", "-p", "tip_link:=tool0", "-p", "tip_offset:=[0.0, 0.0, 0.1, 0.0, 0.0, 0.0]",
-         "-p", "gripper_frame:=tool0"],
-        capture_output=True, text=True, timeout=STARTUP_TIMEOUT_S, env=dict(os.environ),
+        [
+            sys.executable,
+            "-m",
+            "manip_kinematics.node",
+            "--ros-args",
+            "-p",
+            f"urdf_path:={UR5E_URDF}",
+            "-p",
+            "base_link:=base",
+            "-p",
+            "tip_link:=tool0",
+            "-p",
+            "tip_offset:=[0.0, 0.0, 0.1, 0.0, 0.0, 0.0]",
+            "-p",
+            "gripper_frame:=tool0",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=STARTUP_TIMEOUT_S,
+        env=dict(os.environ),
     )
     output = result.stdout + result.stderr
     assert result.returncode == 2, output

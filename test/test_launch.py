@@ -27,8 +27,19 @@ PARAMS_FILE = ROOT / "config" / "kinematics_node.params.yaml"
 
 #: launch_ros.actions.Node.__init__ on jazzy: its own keywords, plus those of ExecuteProcess
 #: (``output``) and Action (``condition``) that this file uses.
-NODE_KEYWORDS = {"executable", "package", "name", "namespace", "exec_name", "parameters", "remappings",
-                 "ros_arguments", "arguments", "output", "condition"}
+NODE_KEYWORDS = {
+    "executable",
+    "package",
+    "name",
+    "namespace",
+    "exec_name",
+    "parameters",
+    "remappings",
+    "ros_arguments",
+    "arguments",
+    "output",
+    "condition",
+}
 #: What the file may import, as found on jazzy (launch 3.4, launch_ros 0.26).
 JAZZY_NAMES = {
     "launch": {"LaunchDescription"},
@@ -40,10 +51,25 @@ JAZZY_NAMES = {
     "ament_index_python.packages": {"get_package_share_directory"},
     "os": None,
 }
-#: robot_state_publisher's parameters (src/robot_state_publisher.cpp at 3.3.3, the release Jazzy has).
-RSP_PARAMETERS = {"robot_description", "publish_frequency", "frame_prefix", "ignore_timestamp", "use_sim_time"}
-REQUIRED_ARGUMENTS = {"params_file", "description", "namespace", "use_sim_time", "frame_prefix", "echo_period",
-                      "demo", "rsp", "urdf"}
+#: robot_state_publisher's parameters (src/robot_state_publisher.cpp, 3.3.3: Jazzy's release).
+RSP_PARAMETERS = {
+    "robot_description",
+    "publish_frequency",
+    "frame_prefix",
+    "ignore_timestamp",
+    "use_sim_time",
+}
+REQUIRED_ARGUMENTS = {
+    "params_file",
+    "description",
+    "namespace",
+    "use_sim_time",
+    "frame_prefix",
+    "echo_period",
+    "demo",
+    "rsp",
+    "urdf",
+}
 
 
 def tree() -> ast.Module:
@@ -51,11 +77,19 @@ def tree() -> ast.Module:
 
 
 def calls(module: ast.AST, name: str) -> list[ast.Call]:
-    return [n for n in ast.walk(module) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == name]
+    return [
+        n
+        for n in ast.walk(module)
+        if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == name
+    ]
 
 
 def string_argument(call: ast.Call) -> str:
-    assert call.args and isinstance(call.args[0], ast.Constant) and isinstance(call.args[0].value, str), ast.dump(call)
+    assert (
+        call.args
+        and isinstance(call.args[0], ast.Constant)
+        and isinstance(call.args[0].value, str)
+    ), ast.dump(call)
     return call.args[0].value
 
 
@@ -64,7 +98,10 @@ def keyword(call: ast.Call, name: str) -> ast.expr | None:
 
 
 def declared_arguments() -> dict[str, ast.expr | None]:
-    return {string_argument(c): keyword(c, "default_value") for c in calls(tree(), "DeclareLaunchArgument")}
+    return {
+        string_argument(c): keyword(c, "default_value")
+        for c in calls(tree(), "DeclareLaunchArgument")
+    }
 
 
 def nodes() -> dict[str, ast.Call]:
@@ -77,8 +114,11 @@ def nodes() -> dict[str, ast.Call]:
 
 
 def local_assignments() -> dict[str, ast.expr]:
-    return {n.targets[0].id: n.value for n in ast.walk(tree())
-            if isinstance(n, ast.Assign) and len(n.targets) == 1 and isinstance(n.targets[0], ast.Name)}
+    return {
+        n.targets[0].id: n.value
+        for n in ast.walk(tree())
+        if isinstance(n, ast.Assign) and len(n.targets) == 1 and isinstance(n.targets[0], ast.Name)
+    }
 
 
 def resolve(expr: ast.expr) -> ast.expr:
@@ -98,7 +138,12 @@ def parameter_dict(call: ast.Call) -> dict[str, ast.expr]:
 
 
 def kinematics_parameter_names() -> set[str]:
-    specs = SOURCE_SPECS + OUTPUT_SPECS + stream_specs(StreamConfig) + payload_specs(RigidBody.massless())
+    specs = (
+        SOURCE_SPECS
+        + OUTPUT_SPECS
+        + stream_specs(StreamConfig)
+        + payload_specs(RigidBody.massless())
+    )
     return {s.name for s in specs} | {"use_sim_time"}
 
 
@@ -133,7 +178,9 @@ def test_nodes_use_only_jazzy_keywords_and_all_take_the_namespace():
     for executable, call in found.items():
         assert {k.arg for k in call.keywords} <= NODE_KEYWORDS, executable
         namespace = resolve(keyword(call, "namespace"))
-        assert isinstance(namespace, ast.Call) and string_argument(namespace) == "namespace", executable
+        assert (
+            isinstance(namespace, ast.Call) and string_argument(namespace) == "namespace"
+        ), executable
 
 
 def test_kinematics_node_parameters_exist_in_params_py():
@@ -152,9 +199,14 @@ def test_robot_state_publisher_gets_the_urdf_and_the_same_frame_prefix():
     rsp = nodes()["robot_state_publisher"]
     given = parameter_dict(rsp)
     assert set(given) <= RSP_PARAMETERS
-    assert ast.dump(given["frame_prefix"]) == ast.dump(parameter_dict(nodes()["kinematics_node"])["frame_prefix"])
+    assert ast.dump(given["frame_prefix"]) == ast.dump(
+        parameter_dict(nodes()["kinematics_node"])["frame_prefix"]
+    )
     urdf = given["robot_description"]
-    assert ast.unparse(urdf) == "ParameterValue(FileContent(LaunchConfiguration('urdf')), value_type=str)"
+    assert (
+        ast.unparse(urdf)
+        == "ParameterValue(FileContent(LaunchConfiguration('urdf')), value_type=str)"
+    )
     default = declared_arguments()["urdf"]
     assert "'urdf'" in ast.unparse(default) and "'.urdf'" in ast.unparse(default)
     assert (ROOT / "urdf" / "angular_3dof.urdf").is_file()  # the default description's
@@ -169,7 +221,10 @@ def launch_values(arguments: dict[str, str]) -> dict[str, object]:
     """What kinematics_node gets from the launch file's parameter dict for these argument values
     (defaults for the others): launch_ros (utilities/evaluate_parameters.py) ``yaml.safe_load``s a
     substitution's text, and ``ParameterValue(..., value_type=str)`` keeps it a string."""
-    defaults = {k: (v.value if isinstance(v, ast.Constant) else None) for k, v in declared_arguments().items()}
+    defaults = {
+        k: (v.value if isinstance(v, ast.Constant) else None)
+        for k, v in declared_arguments().items()
+    }
     values = {}
     for name, expr in parameter_dict(nodes()["kinematics_node"]).items():
         text_type = isinstance(expr, ast.Call) and expr.func.id == "ParameterValue"
@@ -180,24 +235,36 @@ def launch_values(arguments: dict[str, str]) -> dict[str, object]:
     return values
 
 
-@pytest.mark.parametrize("arguments", [
-    {},
-    {"echo_period": "1", "use_sim_time": "true", "description": "ur5e"},
-    {"frame_prefix": "1", "description": "cartesian_3dof"},  # a string that YAML would make an int
-    {"frame_prefix": "true"},
-])
+@pytest.mark.parametrize(
+    "arguments",
+    [
+        {},
+        {"echo_period": "1", "use_sim_time": "true", "description": "ur5e"},
+        {
+            "frame_prefix": "1",
+            "description": "cartesian_3dof",
+        },  # a string that YAML would make an int
+        {"frame_prefix": "true"},
+    ],
+)
 def test_launch_argument_values_start_the_node(ros, arguments):
     values = launch_values(arguments)
-    node = ros.add(KinematicsNode(
-        context=ros.context, namespace=ros.namespace,
-        cli_args=["--ros-args", "--params-file", str(PARAMS_FILE)],
-        parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]))
+    node = ros.add(
+        KinematicsNode(
+            context=ros.context,
+            namespace=ros.namespace,
+            cli_args=["--ros-args", "--params-file", str(PARAMS_FILE)],
+            parameter_overrides=[Parameter(k, value=v) for k, v in values.items()],
+        )
+    )
     assert node.robot.name == values["description"]
     assert node.get_parameter("frame_prefix").value == arguments.get("frame_prefix", "")
     assert node.get_parameter("echo_period").value == float(arguments.get("echo_period", "0"))
 
 
-@pytest.mark.skipif(importlib.util.find_spec("launch_ros") is None, reason="launch_ros is not installed here")
+@pytest.mark.skipif(
+    importlib.util.find_spec("launch_ros") is None, reason="launch_ros is not installed here"
+)
 def test_launch_description_builds_with_launch_ros():
     spec = importlib.util.spec_from_file_location("kinematics_launch", LAUNCH_FILE)
     module = importlib.util.module_from_spec(spec)
