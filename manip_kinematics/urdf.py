@@ -508,7 +508,8 @@ def robot_from_urdf(
     tip = groups[-1].tip
     assert tip is not None
     gripper_origin = tip @ offset
-    gripper_name = gripper_frame_name(tree.links, tip_link, list(offset_values), gripper_frame, source)
+    gripper_name = gripper_frame_name(tree.links, tip_link, list(offset_values), gripper_frame,
+                                      source)
     if massless:
         warnings.warn(
             UrdfWarning(f"{source}: links without <inertial>, taken as massless: {', '.join(massless)}"), stacklevel=2

@@ -355,7 +355,8 @@ def test_the_urdf_is_one_tree_rooted_at_the_base_frame(name):
 
 def test_committed_urdfs_are_what_the_writer_gives_for_the_yaml_files():
     """Maintenance: a YAML edited without rewriting its URDF (python scripts/yaml_to_urdf.py)."""
-    spec = importlib.util.spec_from_file_location("yaml_to_urdf", REPO / "scripts" / "yaml_to_urdf.py")
+    script = REPO / "scripts" / "yaml_to_urdf.py"
+    spec = importlib.util.spec_from_file_location("yaml_to_urdf", script)
     writer = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(writer)
     for name in BUNDLED:
