@@ -187,6 +187,20 @@ def test_node_with_urdf_and_offset_publishes_its_own_gripper_frame(ros):
     assert {f for f in frames.values() if f} - tf_frames == {"arm1/tool0" + GRIPPER_SUFFIX}
 
 
+@pytest.mark.parametrize("wrench_frame", ["link", "base"])
+def test_node_with_urdf_and_no_offset_publishes_only_link_names(ros, wrench_frame):
+    node = ros.kinematics_node(
+        urdf_path=str(UR5E_URDF),
+        base_link="base",
+        tip_link="tool0",
+        wrench_frame=wrench_frame,
+        frame_prefix="arm1/",
+    )
+    frames = {t.frame_id for t in node.published_topics if t.frame_id}
+    assert frames <= {"arm1/" + link for link in links_of(UR5E_URDF)}
+    assert "arm1/tool0" in frames and "arm1/base" in frames
+
+
 def test_node_refuses_a_gripper_frame_that_is_a_link_when_offset(ros):
     with pytest.raises(
         ParameterError, match=r"gripper_frame: 'wrist_3_link' is a link of the URDF"
