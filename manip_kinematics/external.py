@@ -1,0 +1,344 @@
+"""Loads from outside the arm: the gripper Jacobian, an external wrench at the gripper centre M in
+the kinetostatic backward pass, and the external wrench estimated from measured efforts.
+
+Conventions (every function here):
+
+- ``W_ext = [F; M]`` is the wrench that the **environment exerts on the gripper**: the force ``F``
+  (N) acts at M, the moment ``M`` (N m) is taken **about M**. A 6-vector is always force first.
+- :class:`WrenchConvention` names the other common reading: ``BY_GRIPPER``, the wrench the gripper
+  exerts on the environment, is ``-W_ext`` (a force plate or fixture under the work piece, or a
+  driver reporting "the force the robot applies"). A wrist force/torque sensor between the flange
+  and the tool measures the wrench passing through it. The wrench **the tool applies to the
+  sensor** equals ``W_ext`` (``ON_GRIPPER``) once the sensor's reading of the tool's own weight and
+  inertia is removed (tared/compensated; the tool's mass belongs in ``payload``); the wrench the
+  sensor applies to the tool is ``-W_ext`` (``BY_GRIPPER``).
+- A wrench ``(F_O, M_O)`` given in the axes of a frame ``O`` (the base, a link of the chain, or the
+  gripper) with its moment about O's origin ``p_O`` moves to M as
+
+      F = R_O F_O,      M_M = R_O M_O + (p_O - p_M) x F                  (base axes).
+
+The gripper Jacobian by the matrix method: with the link frames ``T_i`` of the chain (the origin
+``p_i`` of link frame ``i`` lies on joint ``i``'s axis, the unit axis is ``z_i = R_i a_i`` in base
+axes), column ``i`` of ``J`` (6 x n, ``[v_M; omega] = J qd``) is
+
+    revolute:  [z_i x (p_M - p_i); z_i],        prismatic:  [z_i; 0].
+
+In gripper axes ``J_local = diag(R_M^T, R_M^T) J``. By virtual work a wrench on the gripper loads
+the drives by ``J^T W``; since the drive's effort (the component of the reaction on link ``i`` by
+link ``i-1`` along ``z_i``, the sign of a measured ``effort`` and of Pinocchio's ``rnea``) balances
+it,
+
+    tau = tau_model - J^T W_ext,
+
+and the reaction wrench on link ``i`` by link ``i-1`` (moment about ``O_i = p_i``) changes by
+minus ``W_ext`` transported to ``O_i``:
+
+    F_i <- F_i - F_ext,      M_i <- M_i - (M_ext + (p_M - p_i) x F_ext).
+
+The external wrench estimated from measured efforts solves ``J^T W = -(tau_meas - tau_model)`` in
+the least-squares sense (:func:`estimate_external_wrench`).
+
+Every function takes ``N`` samples along a leading axis and loops over joints only.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from manip_kinematics.description import JointType, Robot
+from manip_kinematics.kinetostatics import Reactions
+
+FloatArray = npt.NDArray[np.float64]
+
+SINGULAR_THRESHOLD = 1e-2
+"""Smallest singular value of ``J`` (SI units, m for the force rows of a revolute column) below
+which :func:`estimate_external_wrench` starts to damp."""
+
+MAX_DAMPING = 1e-1
+"""Damping factor ``lambda_max`` reached when ``J`` is exactly singular."""
+
+UNOBSERVABLE_TOLERANCE = 1e-9
+"""A wrench direction whose singular value of ``J^T`` is at most this is reported as unseen."""
+
+DIRECTION_LABELS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+"""Names of the 6 wrench components (gripper axes in :func:`describe_direction`)."""
+
+
+class WrenchConvention(enum.Enum):
+    """Which wrench the numbers of an input wrench are (module doc)."""
+
+    ON_GRIPPER = "on_gripper"
+    """The environment's wrench on the gripper, ``W_ext`` (a wrist sensor's tool-on-sensor)."""
+    BY_GRIPPER = "by_gripper"
+    """The gripper's wrench on the environment, ``-W_ext`` (a fixture's or force plate's)."""
+
+
+@dataclass(frozen=True)
+class ChainFrames:
+    """Link poses and the gripper pose in the base frame: ``link`` ``(N, n, 4, 4)`` (``T_i``),
+    ``gripper`` ``(N, 4, 4)`` (``T_M = T_n G``)."""
+
+    link: FloatArray
+    gripper: FloatArray
+
+    @property
+    def samples(self) -> int:
+        return int(self.gripper.shape[0])
+
+
+def _samples(robot: Robot, q: npt.ArrayLike) -> FloatArray:
+    array = np.asarray(q, dtype=np.float64)
+    if array.ndim == 1:
+        array = array[None, :]
+    if array.ndim != 2 or array.shape[1] != robot.dof:
+        raise ValueError(f"q: expected shape (N, {robot.dof}) or ({robot.dof},), got {np.shape(q)}")
+    return array
+
+
+def chain_frames(robot: Robot, q: npt.ArrayLike) -> ChainFrames:
+    """The link frames by the matrix method, ``T_i = T_{i-1} O_i J_i(q_i)``, with the joint motion
+    ``J_i = [[E + sin q [a]x + (1 - cos q) [a]x^2, 0], [0, 1]]`` (revolute, Rodrigues) or
+    ``[[E, q a], [0, 1]]`` (prismatic) for the unit axis ``a``; ``T_M = T_n G``.
+
+    ``q``: ``(n,)`` or ``(N, n)``.
+    """
+    q = _samples(robot, q)
+    samples = q.shape[0]
+    link = np.empty((samples, robot.dof, 4, 4))
+    pose = np.broadcast_to(np.eye(4), (samples, 4, 4))
+    for i, joint in enumerate(robot.joints):
+        motion = np.zeros((samples, 4, 4))
+        motion[:, 3, 3] = 1.0
+        axis = np.asarray(joint.axis, dtype=np.float64)
+        if joint.type is JointType.REVOLUTE:
+            k = _skew(axis)
+            s, c = np.sin(q[:, i])[:, None, None], np.cos(q[:, i])[:, None, None]
+            motion[:, :3, :3] = np.eye(3) + s * k + (1.0 - c) * (k @ k)
+        else:
+            motion[:, :3, :3] = np.eye(3)
+            motion[:, :3, 3] = q[:, i, None] * axis
+        pose = pose @ np.asarray(joint.origin, dtype=np.float64) @ motion
+        link[:, i] = pose
+    return ChainFrames(link, pose @ np.asarray(robot.gripper.origin, dtype=np.float64))
+
+
+def _skew(v: FloatArray) -> FloatArray:
+    """``[v]x`` with ``[v]x u = v x u``, for ``v`` of shape ``(..., 3)``."""
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
+def joint_axes(robot: Robot, frames: ChainFrames) -> FloatArray:
+    """``z_i = R_i a_i``, each joint's unit axis in base axes, ``(N, n, 3)`` (a rotation about
+    ``a_i`` leaves ``a_i`` fixed, so ``R_i a_i`` is also the axis of the joint frame before its
+    motion)."""
+    axes = np.array([joint.axis for joint in robot.joints], dtype=np.float64)  # (n, 3)
+    return np.einsum("sijk,ik->sij", frames.link[..., :3, :3], axes)
+
+
+def gripper_jacobian(robot: Robot, frames: ChainFrames, in_gripper_axes: bool = False) -> FloatArray:
+    """The gripper Jacobian at M, ``(N, 6, n)`` with ``[v_M; omega] = J qd`` (module doc):
+    column ``i`` is ``[z_i x (p_M - p_i); z_i]`` for a revolute joint, ``[z_i; 0]`` for a
+    prismatic one, in base axes; ``in_gripper_axes``: ``diag(R_M^T, R_M^T) J``.
+
+    Example: a one-joint arm turning about z with M at ``(0.4, 0, 0)`` has ``J = [0, 0.4, 0,
+    0, 0, 1]^T`` at ``q = 0``.
+    """
+    z = joint_axes(robot, frames)  # (N, n, 3)
+    lever = frames.gripper[:, None, :3, 3] - frames.link[..., :3, 3]  # p_M - p_i
+    prismatic = np.array([joint.type is JointType.PRISMATIC for joint in robot.joints], dtype=bool)
+    columns = np.empty(z.shape[:2] + (6,))
+    columns[..., :3] = np.where(prismatic[:, None], z, np.cross(z, lever))
+    columns[..., 3:] = np.where(prismatic[:, None], 0.0, z)
+    jacobian = columns.swapaxes(1, 2)
+    if in_gripper_axes:
+        rotation_t = frames.gripper[:, :3, :3].swapaxes(1, 2)
+        jacobian = np.concatenate((rotation_t @ jacobian[:, :3], rotation_t @ jacobian[:, 3:]), axis=1)
+    return np.ascontiguousarray(jacobian)
+
+
+# --- wrenches at M ------------------------------------------------------------------------------
+
+
+def frame_names(robot: Robot) -> tuple[str, ...]:
+    """The frames a wrench may be given in: the base frame, every link of the chain, the gripper."""
+    return (robot.base_frame,) + robot.link_names + (robot.gripper.name,)
+
+
+def frame_pose(robot: Robot, frames: ChainFrames, name: str) -> FloatArray:
+    """The pose ``(N, 4, 4)`` of the frame called ``name`` (:func:`frame_names`) in the base frame;
+    ``ValueError`` naming the known frames otherwise."""
+    if name == robot.gripper.name:
+        return frames.gripper
+    if name in robot.link_names:
+        return frames.link[:, robot.link_names.index(name)]
+    if name == robot.base_frame:
+        return np.broadcast_to(np.eye(4), (frames.samples, 4, 4))
+    raise ValueError(
+        f"unknown frame {name!r}: a wrench must be given in one of {', '.join(map(repr, frame_names(robot)))}"
+    )
+
+
+def wrench_at_gripper(
+    robot: Robot,
+    frames: ChainFrames,
+    wrench: npt.ArrayLike,
+    frame: str,
+    convention: WrenchConvention = WrenchConvention.ON_GRIPPER,
+    in_gripper_axes: bool = False,
+) -> FloatArray:
+    """``W_ext`` at M, ``(N, 6)``, from ``wrench`` ``[F_O; M_O]`` (``(6,)`` or ``(N, 6)``) given in
+    the axes of ``frame`` with the moment about its origin (module doc):
+    ``F = R_O F_O``, ``M_M = R_O M_O + (p_O - p_M) x F``, negated for ``BY_GRIPPER``. Base axes, or
+    gripper axes (``R_M^T F``, ``R_M^T M_M``) with ``in_gripper_axes``."""
+    values = np.asarray(wrench, dtype=np.float64)
+    if values.shape not in ((6,), (frames.samples, 6)):
+        raise ValueError(f"wrench: expected shape (6,) or ({frames.samples}, 6), got {values.shape}")
+    values = np.broadcast_to(values, (frames.samples, 6))
+    pose = frame_pose(robot, frames, frame)
+    rotation = pose[:, :3, :3]
+    force = np.einsum("sij,sj->si", rotation, values[:, :3])
+    moment = np.einsum("sij,sj->si", rotation, values[:, 3:]) + np.cross(pose[:, :3, 3] - frames.gripper[:, :3, 3], force)
+    out = np.concatenate((force, moment), axis=1)
+    if convention is WrenchConvention.BY_GRIPPER:
+        out = -out
+    return to_gripper_axes(frames, out) if in_gripper_axes else out
+
+
+def to_gripper_axes(frames: ChainFrames, wrench: FloatArray) -> FloatArray:
+    """A wrench at M from base axes to gripper axes: ``[R_M^T F; R_M^T M]``, ``(N, 6)``."""
+    rotation = frames.gripper[:, :3, :3]
+    return np.concatenate(
+        (np.einsum("sji,sj->si", rotation, wrench[:, :3]), np.einsum("sji,sj->si", rotation, wrench[:, 3:])), axis=1
+    )
+
+
+def to_base_axes(frames: ChainFrames, wrench: FloatArray) -> FloatArray:
+    """A wrench at M from gripper axes to base axes: ``[R_M F; R_M M]``, ``(N, 6)``."""
+    rotation = frames.gripper[:, :3, :3]
+    return np.concatenate(
+        (np.einsum("sij,sj->si", rotation, wrench[:, :3]), np.einsum("sij,sj->si", rotation, wrench[:, 3:])), axis=1
+    )
+
+
+def with_external_wrench(robot: Robot, reactions: Reactions, frames: ChainFrames, wrench: FloatArray) -> Reactions:
+    """The reactions and efforts with ``W_ext`` (``(N, 6)``, base axes, moment about M) acting on
+    the gripper, by superposition (the backward pass is linear in the loads; module doc):
+
+        F_i' = F_i - F_ext,    M_i' = M_i - (M_ext + (p_M - p_i) x F_ext)      (base axes),
+
+    rotated to link axes by ``R_i^T``; ``effort_i' = M_i' . z_i`` (revolute) or ``F_i' . z_i``
+    (prismatic), which is ``effort_i - (J^T W_ext)_i``."""
+    external = np.asarray(wrench, dtype=np.float64)
+    if external.shape != (frames.samples, 6):
+        raise ValueError(f"wrench: expected shape ({frames.samples}, 6), got {external.shape}")
+    f_ext, m_ext = external[:, None, :3], external[:, None, 3:]
+    lever = frames.gripper[:, None, :3, 3] - frames.link[..., :3, 3]  # p_M - p_i
+    force = reactions.force - f_ext
+    moment = reactions.moment - (m_ext + np.cross(lever, f_ext))
+    rotation = frames.link[..., :3, :3]
+    force_local = np.einsum("snji,snj->sni", rotation, force)
+    moment_local = np.einsum("snji,snj->sni", rotation, moment)
+    axes = np.array([joint.axis for joint in robot.joints], dtype=np.float64)
+    prismatic = np.array([joint.type is JointType.PRISMATIC for joint in robot.joints], dtype=bool)
+    effort = np.where(prismatic, (force_local * axes).sum(axis=-1), (moment_local * axes).sum(axis=-1))
+    return Reactions(force, moment, force_local, moment_local, effort)
+
+
+# --- the external wrench from measured efforts ---------------------------------------------------
+
+
+@dataclass(frozen=True)
+class WrenchEstimate:
+    """:func:`estimate_external_wrench` for ``N`` samples.
+
+    ``wrench``: ``W_ext`` ``(N, 6)`` in gripper axes, force at M, moment about M.
+    ``effort_residual``: ``tau_meas - tau_model`` ``(N, n)``, per joint.
+    ``unexplained``: ``tau_meas - tau_model + J^T W``, ``(N, n)``: what no wrench on the gripper
+    explains (friction, model errors, loads on other links), zero when ``n <= 6`` and undamped.
+    ``singular_values``: ``(N, 6)`` of ``J^T`` (gripper axes), descending, zero-padded for n < 6.
+    ``directions``: ``(N, 6, 6)``, row ``k`` the unit wrench direction (gripper axes) of singular
+    value ``k``. ``condition``: ``sigma_max / sigma_min`` over the ``min(n, 6)`` singular values
+    (inf when one is zero). ``damping``: ``lambda^2`` used, ``(N,)``.
+    """
+
+    wrench: FloatArray
+    effort_residual: FloatArray
+    unexplained: FloatArray
+    singular_values: FloatArray
+    directions: FloatArray
+    condition: FloatArray
+    damping: FloatArray
+
+    def unobservable(self, sample: int = 0, tolerance: float = UNOBSERVABLE_TOLERANCE) -> FloatArray:
+        """The wrench directions (gripper axes, rows of unit 6-vectors) that the efforts of
+        ``sample`` cannot see: the null space of ``J^T``, singular values ``<= tolerance``.
+        With fewer than 6 joints there are at least ``6 - n``."""
+        unseen = self.singular_values[sample] <= tolerance
+        return np.array(self.directions[sample][unseen])
+
+
+def estimate_external_wrench(
+    jacobian_local: FloatArray,
+    effort_residual: FloatArray,
+    singular_threshold: float = SINGULAR_THRESHOLD,
+    max_damping: float = MAX_DAMPING,
+) -> WrenchEstimate:
+    """The wrench on the gripper that best explains ``r = tau_meas - tau_model``: the damped
+    least-squares solution of ``J^T W = -r`` (module doc: ``tau = tau_model - J^T W_ext``).
+
+    ``jacobian_local``: ``(N, 6, n)``, :func:`gripper_jacobian` in gripper axes, so ``W`` comes in
+    gripper axes; ``effort_residual``: ``(N, n)``.
+
+    With the SVD ``J^T = U S V^T`` (``min(n, 6)`` singular values ``s_k``),
+
+        W = -V diag(s_k / (s_k^2 + lambda^2)) U^T r,
+
+    which is ``-(J J^T + lambda^2 E_6)^-1 J r`` for ``n >= 6`` (least squares; the exact solution
+    for n = 6) and ``-J (J^T J + lambda^2 E_n)^-1 r`` for ``n < 6`` (the minimum-norm wrench; the
+    ``6 - n`` directions of the null space of ``J^T`` get no component, :meth:`unobservable`).
+    Damping only near a singularity: ``lambda^2 = 0`` while ``s_min >= singular_threshold``, else
+    ``lambda^2 = max_damping^2 (1 - (s_min / singular_threshold)^2)``.
+    """
+    jacobian_local = np.asarray(jacobian_local, dtype=np.float64)
+    residual = np.asarray(effort_residual, dtype=np.float64)
+    samples, rows, dof = jacobian_local.shape
+    if rows != 6 or residual.shape != (samples, dof):
+        raise ValueError(
+            f"expected jacobian_local (N, 6, n) and effort_residual (N, n), got {jacobian_local.shape} and {residual.shape}"
+        )
+    transpose = jacobian_local.swapaxes(1, 2)  # J^T, (N, n, 6)
+    u, s, vt = np.linalg.svd(transpose, full_matrices=True)  # u (N, n, n), s (N, k), vt (N, 6, 6)
+    rank = s.shape[1]
+    s_min, s_max = s[:, -1], s[:, 0]
+    shortfall = np.clip(s_min / singular_threshold, 0.0, 1.0)
+    damping = np.where(s_min >= singular_threshold, 0.0, max_damping**2 * (1.0 - shortfall**2))
+    gain = np.divide(s, s**2 + damping[:, None], out=np.zeros_like(s), where=(s**2 + damping[:, None]) > 0.0)
+    projected = np.einsum("snk,sn->sk", u[:, :, :rank], residual)  # U^T r
+    wrench = -np.einsum("skj,sk->sj", vt[:, :rank], gain * projected)
+    unexplained = residual + np.einsum("snj,sj->sn", transpose, wrench)
+    padded = np.zeros((samples, 6))
+    padded[:, :rank] = s
+    with np.errstate(divide="ignore"):
+        condition = np.where(s_min > 0.0, s_max / np.where(s_min > 0.0, s_min, 1.0), np.inf)
+    return WrenchEstimate(wrench, residual, unexplained, padded, vt, condition, damping)
+
+
+def describe_direction(direction: Sequence[float] | FloatArray, threshold: float = 0.05) -> str:
+    """A unit wrench direction in words, its components of magnitude ``>= threshold`` (gripper
+    axes), sign fixed so that the largest is positive: ``[0, 0, 0, 0.6, 0.8, 0]`` ->
+    ``"0.60 Mx + 0.80 My"``."""
+    vector = np.asarray(direction, dtype=np.float64)
+    if vector[np.argmax(np.abs(vector))] < 0.0:
+        vector = -vector
+    terms = [(value, label) for value, label in zip(vector, DIRECTION_LABELS) if abs(value) >= threshold]
+    text = " ".join(f"{'-' if value < 0 else '+'} {abs(value):.2f} {label}" for value, label in terms)
+    return text[2:] if text.startswith("+ ") else text
