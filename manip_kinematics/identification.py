@@ -1,0 +1,559 @@
+"""Payload identification: the payload's 10 inertial parameters from measured efforts, by linear
+least squares, and static poses that determine its mass and centre of mass well.
+
+The payload is a rigid body fixed in the gripper frame. Its inertial parameters about the
+gripper centre M, in gripper axes, are
+
+    pi = (m, m c_x, m c_y, m c_z, I_xx, I_yy, I_zz, I_xy, I_xz, I_yz)        (PARAMETER_NAMES)
+
+with ``I = I_M = I_C + m (c^T c E - c c^T)`` the inertia about M (``I_C`` about the payload's
+COM ``c``). With ``a`` the classical acceleration of M, ``omega``, ``eps`` the gripper's angular
+velocity and acceleration and ``g`` gravity, all in gripper axes, and ``h = m c``, the wrench the
+gripper must exert on the payload (force, moment about M) is linear in ``pi``:
+
+    F = m (a - g) + eps x h + omega x (omega x h),
+    N = h x (a - g) + I eps + omega x (I omega),         [F; N] = Y(a - g, omega, eps) pi.
+
+The payload pushes on the gripper with ``-[F; N]``, an external wrench
+(:mod:`manip_kinematics.external`: ``tau = tau_model - J^T W_ext``), so it adds ``J_local^T Y pi``
+to the drive efforts, ``J_local`` the gripper Jacobian in gripper axes. For samples ``k`` with
+measured efforts,
+
+    tau_meas,k - tau_model,k (no payload) = A_k pi + noise,     A_k = J_local,k^T Y_k   (n x 10),
+
+linear least squares in ``pi`` (:class:`NormalEquations`, :func:`fit_payload`). At rest
+``a = omega = eps = 0`` and ``Y`` reduces to ``[[-g, 0], [0, [g]x]]`` in ``(m, h)``: static poses
+determine mass and COM, never the inertia.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from manip_kinematics.description import RigidBody, Robot, inertia_problem
+from manip_kinematics.external import chain_frames, gripper_jacobian
+from manip_kinematics.outputs import compute_outputs
+
+FloatArray = npt.NDArray[np.float64]
+
+PARAMETER_NAMES = ("m", "m*cx", "m*cy", "m*cz", "Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz")
+"""The payload's inertial parameters about M in gripper axes (kg, kg m, kg m^2; I about M)."""
+PARAMETERS = len(PARAMETER_NAMES)
+MASS_COM = slice(0, 4)
+INERTIA = slice(4, 10)
+
+RANK_TOLERANCE = 1e-7
+"""A direction of the column-equilibrated regressor with singular value at most this times the
+largest one is not determined by the recording."""
+ZERO_COLUMN = 1e-10
+"""A regressor column whose norm is at most this times the largest column's is zero (it holds
+only rounding errors; equilibration would blow it up)."""
+UNSEEN_COMPONENT = 1e-6
+"""A quantity whose derivative along an undetermined unit direction exceeds this depends on it."""
+INERTIA_TOLERANCE = 1e-3
+"""``Fit.AUTO`` keeps the fitted inertia only if every term's standard error (about the COM) is at
+most this, kg m^2."""
+LENGTH_SCALE = 0.1
+"""Length (m) that makes ``m c`` comparable with ``m`` in the pose criterion (``m c / L``, kg)."""
+FIXED_POINT_ITERATIONS = 50
+"""Most iterations of the mass-and-COM fit's parallel-axis term (it converges in a few)."""
+
+
+class Fit(enum.Enum):
+    """Which parameters are fitted."""
+
+    ALL = "all"
+    """All 10: needs motion that accelerates and turns the gripper."""
+    MASS_COM = "mass-com"
+    """Mass and COM; the inertia about the COM is kept from the prior (static or slow poses)."""
+    AUTO = "auto"
+    """All 10 if the inertia comes out to :data:`INERTIA_TOLERANCE`, else mass and COM."""
+
+
+def _skew(v: FloatArray) -> FloatArray:
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
+def _inertia_vector(inertia: FloatArray) -> FloatArray:
+    """``(I_xx, I_yy, I_zz, I_xy, I_xz, I_yz)`` of a 3x3 tensor."""
+    i = np.asarray(inertia, dtype=np.float64)
+    return np.array([i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]])
+
+
+def _inertia_tensor(terms: FloatArray) -> FloatArray:
+    xx, yy, zz, xy, xz, yz = terms
+    return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+
+def _shift_terms(h: FloatArray, mass: float) -> FloatArray:
+    """The parallel-axis terms ``(h^T h E - h h^T) / m = m (c^T c E - c c^T)`` as 6 terms."""
+    return _inertia_vector((h @ h * np.eye(3) - np.outer(h, h)) / mass)
+
+
+def payload_parameters(body: RigidBody) -> FloatArray:
+    """``pi`` of a body given in the gripper frame (module doc): ``m``, ``m c``, and the inertia
+    about M, ``I_C + m (c^T c E - c c^T)``."""
+    com = np.asarray(body.com, dtype=np.float64)
+    h = body.mass * com
+    about_m = np.asarray(body.inertia, dtype=np.float64) + body.mass * (com @ com * np.eye(3) - np.outer(com, com))
+    return np.concatenate(([body.mass], h, _inertia_vector(about_m)))
+
+
+def payload_body(parameters: Sequence[float] | FloatArray) -> RigidBody:
+    """The body of ``pi``: mass ``m``, COM ``c = h / m``, inertia about the COM
+    ``I_C = I_M - (h^T h E - h h^T) / m``; ``ValueError`` for ``m <= 0``."""
+    p = np.asarray(parameters, dtype=np.float64)
+    mass, h = float(p[0]), p[1:4]
+    if not mass > 0.0:
+        raise ValueError(f"mass {mass:.6g} kg is not positive: no centre of mass or inertia about it")
+    return RigidBody(mass, h / mass, _inertia_tensor(p[INERTIA] - _shift_terms(h, mass)))
+
+
+def body_jacobian(parameters: FloatArray) -> FloatArray:
+    """``d (m, c, I_C terms) / d pi`` (10 x 10) at ``pi``, for the standard errors of the body
+    (delta method): ``dc/dm = -h / m^2``, ``dc/dh = E / m``, ``dI_C/dI_M = E``,
+    ``dI_C/dm = S(h) / m^2``, ``dI_C/dh_k = -(2 h_k E - e_k h^T - h e_k^T) / m`` with
+    ``S(h) = h^T h E - h h^T``."""
+    mass, h = float(parameters[0]), np.asarray(parameters[1:4], dtype=np.float64)
+    out = np.zeros((PARAMETERS, PARAMETERS))
+    out[0, 0] = 1.0
+    out[1:4, 0] = -h / mass**2
+    out[1:4, 1:4] = np.eye(3) / mass
+    out[4:10, 4:10] = np.eye(6)
+    out[4:10, 0] = _shift_terms(h, mass) / mass
+    for k in range(3):
+        unit = np.zeros(3)
+        unit[k] = 1.0
+        out[4:10, 1 + k] = -_inertia_vector(2.0 * h[k] * np.eye(3) - np.outer(unit, h) - np.outer(h, unit)) / mass
+    return out
+
+
+def payload_regressor(relative_acceleration: FloatArray, omega: FloatArray, epsilon: FloatArray) -> FloatArray:
+    """``Y`` ``(N, 6, 10)`` with ``[F; N] = Y pi`` (module doc), from ``a - g``, ``omega``, ``eps``
+    ``(N, 3)`` in gripper axes:
+
+        F = (a - g) m + ([eps]x + [omega]x^2) h,
+        N = -[a - g]x h + (L(eps) + [omega]x L(omega)) (I terms),
+
+    ``L(v)`` the 3 x 6 matrix with ``I v = L(v) (I_xx, I_yy, I_zz, I_xy, I_xz, I_yz)``.
+    """
+    b, w, e = (np.asarray(v, dtype=np.float64) for v in (relative_acceleration, omega, epsilon))
+    out = np.zeros(b.shape[:-1] + (6, PARAMETERS))
+    w_cross = _skew(w)
+    out[..., :3, 0] = b
+    out[..., :3, 1:4] = _skew(e) + w_cross @ w_cross
+    out[..., 3:, 1:4] = -_skew(b)
+    out[..., 3:, 4:10] = _inertia_map(e) + w_cross @ _inertia_map(w)
+    return out
+
+
+def _inertia_map(v: FloatArray) -> FloatArray:
+    """``L(v)`` ``(N, 3, 6)``: ``I v`` as a linear map of the 6 inertia terms."""
+    out = np.zeros(v.shape[:-1] + (3, 6))
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    out[..., 0, 0], out[..., 0, 3], out[..., 0, 4] = x, y, z
+    out[..., 1, 1], out[..., 1, 3], out[..., 1, 5] = y, x, z
+    out[..., 2, 2], out[..., 2, 4], out[..., 2, 5] = z, x, y
+    return out
+
+
+@dataclass(frozen=True)
+class EffortRows:
+    """``regressor`` ``A`` ``(N, n, 10)`` and ``model_effort`` (efforts of the arm with no
+    payload) ``(N, n)`` of ``N`` samples: ``tau_meas - model_effort = A pi``."""
+
+    regressor: FloatArray
+    model_effort: FloatArray
+
+
+def effort_rows(robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> EffortRows:
+    """``A_k = J_local,k^T Y_k`` and the payload-free efforts (module doc): the gripper motion and
+    the efforts from :func:`~manip_kinematics.outputs.compute_outputs` with a massless payload,
+    ``J_local`` from :func:`~manip_kinematics.external.gripper_jacobian`."""
+    outputs = compute_outputs(robot, q, qd, qdd, payload=RigidBody.massless())
+    motion = outputs.gripper
+    gravity_local = np.einsum("sji,j->si", motion.pose[:, :3, :3], np.asarray(robot.gravity, dtype=np.float64))
+    regressor = payload_regressor(motion.acceleration_local - gravity_local, motion.omega_local, motion.epsilon_local)
+    jacobian = gripper_jacobian(robot, chain_frames(robot, np.atleast_2d(np.asarray(q, dtype=np.float64))), True)
+    return EffortRows(np.einsum("sjn,sjp->snp", jacobian, regressor), outputs.reactions.effort)
+
+
+def static_regressor(robot: Robot, q: npt.ArrayLike) -> FloatArray:
+    """``A`` of poses at rest, mass and COM columns only, ``(N, n, 4)``: ``J_local^T [[-g, 0],
+    [0, [g]x]]`` with ``g`` in gripper axes (module doc)."""
+    q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+    frames = chain_frames(robot, q)
+    gravity_local = np.einsum("sji,j->si", frames.gripper[:, :3, :3], np.asarray(robot.gravity, dtype=np.float64))
+    rest = np.zeros_like(gravity_local)
+    regressor = payload_regressor(-gravity_local, rest, rest)[..., MASS_COM]
+    return np.einsum("sjn,sjp->snp", gripper_jacobian(robot, frames, True), regressor)
+
+
+# --- least squares -------------------------------------------------------------------------------
+
+
+class NormalEquations:
+    """Per-joint normal equations of ``tau_meas - tau_model = A pi``, added chunk by chunk so a
+    recording of any length takes bounded memory: ``G_j = sum_k A_kj^T A_kj`` (10 x 10),
+    ``c_j = sum_k A_kj^T r_kj``, ``s_j = sum_k r_kj^2`` for each joint ``j`` (``A_kj`` is row
+    ``j`` of ``A_k``, ``r`` the effort residual)."""
+
+    def __init__(self, dof: int) -> None:
+        self.gram = np.zeros((dof, PARAMETERS, PARAMETERS))
+        self.moment = np.zeros((dof, PARAMETERS))
+        self.square = np.zeros(dof)
+        self.samples = 0
+
+    def add(self, regressor: FloatArray, residual: FloatArray) -> None:
+        """Add samples: ``regressor`` ``(N, n, 10)``, ``residual`` ``tau_meas - tau_model`` ``(N, n)``."""
+        if regressor.shape[1:] != self.gram.shape[:1] + (PARAMETERS,) or residual.shape != regressor.shape[:2]:
+            raise ValueError(f"expected regressor (N, {self.gram.shape[0]}, {PARAMETERS}) and residual (N, n), "
+                             f"got {regressor.shape} and {residual.shape}")
+        self.gram += np.einsum("snp,snq->npq", regressor, regressor)
+        self.moment += np.einsum("snp,sn->np", regressor, residual)
+        self.square += np.einsum("sn,sn->n", residual, residual)
+        self.samples += int(regressor.shape[0])
+
+    def residual_squares(self, parameters: FloatArray) -> FloatArray:
+        """``sum_k (r_kj - A_kj pi)^2`` per joint: ``s_j - 2 pi^T c_j + pi^T G_j pi`` (>= 0)."""
+        value = self.square - 2.0 * self.moment @ parameters + np.einsum("p,npq,q->n", parameters, self.gram, parameters)
+        return np.maximum(value, 0.0)
+
+
+@dataclass(frozen=True)
+class PayloadFit:
+    """The result of :func:`fit_payload`.
+
+    ``parameters`` ``pi`` (10, about M) with ``covariance`` (10 x 10, zero for parameters not
+    fitted, on the determined directions only); ``fitted``: the names fitted; ``undetermined``:
+    the parameter combinations the recording does not determine (they keep the prior's values),
+    in words, and ``null_basis`` (10 x k, orthonormal) the same directions;
+    ``singular_values``: of the column-equilibrated (and joint-weighted) regressor of the fitted
+    columns, descending, and ``condition`` their ratio over the determined ones. ``payload``: the
+    body (None when the mass is not positive), with standard errors ``mass_se`` (kg), ``com_se``
+    (m, 3) and ``inertia_se`` (kg m^2, about the COM, ``(I_xx, I_yy, I_zz, I_xy, I_xz, I_yz)``;
+    None when kept); ``inf`` for a quantity that depends on an undetermined direction. ``joint_noise``: RMS of the fit residual per joint; ``problems``: why the
+    payload is not physical; ``notes``: what the fit decided.
+    """
+
+    fit: Fit
+    parameters: FloatArray
+    covariance: FloatArray
+    fitted: tuple[str, ...]
+    undetermined: tuple[str, ...]
+    singular_values: FloatArray
+    condition: float
+    payload: RigidBody | None
+    mass_se: float
+    com_se: FloatArray
+    inertia_se: FloatArray | None
+    joint_noise: FloatArray
+    samples: int
+    null_basis: FloatArray
+    problems: tuple[str, ...] = ()
+    notes: tuple[str, ...] = field(default=())
+
+    @property
+    def standard_errors(self) -> FloatArray:
+        """Standard errors of ``pi`` (``inf`` along undetermined directions)."""
+        errors = np.sqrt(np.maximum(np.diag(self.covariance), 0.0))
+        errors[_touches(np.eye(PARAMETERS), self.null_basis)] = math.inf
+        return errors
+
+
+def _touches(jacobian: FloatArray, null_basis: FloatArray) -> npt.NDArray[np.bool_]:
+    """Which rows of ``jacobian`` (a map of ``pi``) change along an undetermined direction."""
+    if null_basis.shape[1] == 0:
+        return np.zeros(jacobian.shape[0], dtype=bool)
+    return np.asarray(np.abs(jacobian @ null_basis).max(axis=1) > UNSEEN_COMPONENT, dtype=bool)
+
+
+@dataclass(frozen=True)
+class _Solution:
+    parameters: FloatArray
+    covariance: FloatArray
+    undetermined: tuple[str, ...]
+    singular_values: FloatArray
+    condition: float
+    joint_noise: FloatArray
+    null_basis: FloatArray
+
+
+def describe_parameters(direction: FloatArray, columns: Sequence[int], threshold: float = 0.05) -> str:
+    """A parameter direction in words: ``"0.71 m*cx + 0.71 m*cy"`` (largest component positive)."""
+    vector = np.asarray(direction, dtype=np.float64) / np.linalg.norm(direction)
+    if vector[np.argmax(np.abs(vector))] < 0.0:
+        vector = -vector
+    terms = [(v, PARAMETER_NAMES[c]) for v, c in zip(vector, columns) if abs(v) >= threshold]
+    if len(terms) == 1:
+        return terms[0][1]
+    text = " ".join(f"{'-' if v < 0 else '+'} {abs(v):.2f} {name}" for v, name in terms)
+    return text[2:] if text.startswith("+ ") else text
+
+
+def _solve(
+    equations: NormalEquations, columns: Sequence[int], prior: FloatArray, weights: FloatArray, rank_tolerance: float
+) -> _Solution:
+    """Weighted least squares over ``columns``, the other parameters held at ``prior``;
+    directions that the data do not determine keep ``prior`` (module doc of :func:`fit_payload`)."""
+    cols = np.asarray(columns)
+    fixed = np.setdiff1d(np.arange(PARAMETERS), cols)
+    gram = np.einsum("n,npq->pq", weights, equations.gram)
+    moment = np.einsum("n,np->p", weights, equations.moment)
+    g = gram[np.ix_(cols, cols)]
+    rhs = moment[cols] - gram[np.ix_(cols, fixed)] @ prior[fixed] - g @ prior[cols]
+    diagonal = np.diag(g).copy()
+    diagonal[diagonal <= ZERO_COLUMN**2 * max(float(diagonal.max()), 0.0)] = 0.0  # rounding-level columns
+    scale = np.where(diagonal > 0.0, 1.0 / np.sqrt(np.where(diagonal > 0.0, diagonal, 1.0)), 0.0)
+    eigenvalues, vectors = np.linalg.eigh(scale[:, None] * g * scale[None, :])
+    order = np.argsort(eigenvalues)[::-1]
+    eigenvalues, vectors = np.maximum(eigenvalues[order], 0.0), vectors[:, order]
+    singular = np.sqrt(eigenvalues)
+    determined = singular > rank_tolerance * max(float(singular[0]), np.finfo(float).tiny)
+    zero_columns = diagonal <= 0.0
+    kept = vectors[:, determined] * scale[:, None]  # D V_d
+    inverse = (kept / eigenvalues[determined]) @ kept.T  # D V_d L_d^-1 V_d^T D
+    parameters = prior.copy()
+    parameters[cols] += inverse @ rhs
+    to_parameters = np.where(zero_columns, 1.0, scale)  # G (D' v) = 0 for a null v of D G D
+    null = to_parameters[:, None] * vectors[:, ~determined]
+    undetermined = [describe_parameters(null[:, k], cols) for k in range(null.shape[1])]
+    null_basis = np.zeros((PARAMETERS, null.shape[1]))
+    if null.shape[1]:
+        null_basis[cols] = np.linalg.qr(null)[0]
+    squares = equations.residual_squares(parameters)
+    dof_left = max(equations.samples * equations.gram.shape[0] - int(determined.sum()), 1)
+    scale_squared = float(weights @ squares) / dof_left
+    covariance = np.zeros((PARAMETERS, PARAMETERS))
+    covariance[np.ix_(cols, cols)] = scale_squared * inverse
+    condition = float(singular[0] / singular[determined][-1]) if determined.any() else math.inf
+    noise = np.sqrt(squares / max(equations.samples, 1))
+    return _Solution(parameters, covariance, tuple(undetermined), singular, condition, noise, null_basis)
+
+
+def _weights(noise: FloatArray) -> FloatArray:
+    """``1 / sigma_j^2`` from per-joint residual RMS, floored; equal weights for exact data."""
+    top = float(noise.max()) if noise.size else 0.0
+    if not top > 0.0:
+        return np.ones_like(noise)
+    floor = 1e-6 * top
+    return 1.0 / np.maximum(noise, floor) ** 2
+
+
+def _weighted_solve(
+    equations: NormalEquations, columns: Sequence[int], prior: FloatArray, rank_tolerance: float
+) -> _Solution:
+    """Feasible weighted least squares: an equal-weight fit gives each joint's noise ``sigma_j``,
+    the second fit weighs joint ``j`` by ``1 / sigma_j^2``."""
+    first = _solve(equations, columns, prior, np.ones(equations.gram.shape[0]), rank_tolerance)
+    return _solve(equations, columns, prior, _weights(first.joint_noise), rank_tolerance)
+
+
+def _mass_com_solve(equations: NormalEquations, prior: RigidBody, rank_tolerance: float) -> tuple[_Solution, int]:
+    """Mass and COM with the inertia about the COM held at ``prior.inertia``: the inertia about
+    M, ``I_C + (h^T h E - h h^T) / m``, depends on the fitted ``(m, h)``, so the fit is repeated with
+    that term from the previous one until it no longer changes (a fixed point)."""
+    start = payload_parameters(prior)
+    held = _inertia_vector(np.asarray(prior.inertia, dtype=np.float64))
+    current = start.copy()
+    solution = _weighted_solve(equations, range(4), current, rank_tolerance)
+    for iteration in range(1, FIXED_POINT_ITERATIONS + 1):
+        mass, h = float(solution.parameters[0]), solution.parameters[1:4]
+        if not mass > 0.0:
+            return solution, iteration
+        updated = start.copy()
+        updated[INERTIA] = held + _shift_terms(h, mass)
+        if np.allclose(updated[INERTIA], current[INERTIA], rtol=1e-13, atol=1e-15):
+            return solution, iteration
+        current = updated
+        solution = _weighted_solve(equations, range(4), current, rank_tolerance)
+        current = current.copy()
+        current[MASS_COM] = solution.parameters[MASS_COM]
+    return solution, FIXED_POINT_ITERATIONS
+
+
+def fit_payload(
+    equations: NormalEquations,
+    fit: Fit = Fit.AUTO,
+    prior: RigidBody | None = None,
+    rank_tolerance: float = RANK_TOLERANCE,
+    inertia_tolerance: float = INERTIA_TOLERANCE,
+) -> PayloadFit:
+    """The payload from accumulated normal equations (module doc).
+
+    Weighted linear least squares (each joint weighed by its residual noise, estimated by a first
+    equal-weight fit). The fitted columns are equilibrated ``D = diag(G)^-1/2`` and
+    eigen-decomposed, ``D G D = V L V^T``; a direction with ``sqrt(l_k) <= rank_tolerance
+    sqrt(l_max)`` is not determined and keeps the value of ``prior`` (the description's payload;
+    massless when None), the rest is ``pi = pi_prior + D V_d L_d^-1 V_d^T D (rhs - G pi_prior)``,
+    with covariance ``s^2 D V_d L_d^-1 V_d^T D``, ``s^2 = sum_j w_j RSS_j / (N n - rank)``. The
+    body's standard errors follow by the delta method (:func:`body_jacobian`).
+    """
+    prior = RigidBody.massless() if prior is None else prior
+    notes: list[str] = []
+    if fit is Fit.MASS_COM:
+        solution, iterations = _mass_com_solve(equations, prior, rank_tolerance)
+        notes.append(f"inertia about the COM kept from the prior ({iterations} parallel-axis iteration(s))")
+        return _result(Fit.MASS_COM, solution, tuple(PARAMETER_NAMES[:4]), equations, notes)
+    full = _weighted_solve(equations, range(PARAMETERS), payload_parameters(prior), rank_tolerance)
+    result = _result(Fit.ALL, full, PARAMETER_NAMES, equations, notes)
+    if fit is Fit.ALL:
+        return result
+    reason = None
+    if any(any(name in text for name in PARAMETER_NAMES[4:]) for text in full.undetermined):
+        reason = "the recording does not determine the inertia"
+    elif result.inertia_se is not None and float(result.inertia_se.max()) > inertia_tolerance:
+        reason = (f"inertia standard error up to {float(result.inertia_se.max()):.3g} kg m^2 > "
+                  f"{inertia_tolerance:g}")
+    elif result.problems:
+        reason = "the fitted inertia is not physical"
+    if reason is None:
+        return PayloadFit(**{**result.__dict__, "fit": Fit.AUTO, "notes": ("all 10 parameters fitted",)})
+    solution, iterations = _mass_com_solve(equations, prior, rank_tolerance)
+    notes = [f"mass and COM only: {reason}; inertia about the COM kept from the prior "
+             f"({iterations} parallel-axis iteration(s))"]
+    fallback = _result(Fit.MASS_COM, solution, tuple(PARAMETER_NAMES[:4]), equations, notes)
+    return PayloadFit(**{**fallback.__dict__, "fit": Fit.AUTO})
+
+
+def _result(fit: Fit, solution: _Solution, fitted: tuple[str, ...], equations: NormalEquations,
+            notes: list[str]) -> PayloadFit:
+    parameters, covariance = solution.parameters, solution.covariance
+    problems: list[str] = []
+    payload: RigidBody | None = None
+    mass_se, com_se, inertia_se = math.nan, np.full(3, math.nan), None
+    if parameters[0] > 0.0:
+        payload = payload_body(parameters)
+        jacobian = body_jacobian(parameters)
+        body_covariance = jacobian @ covariance @ jacobian.T
+        errors = np.sqrt(np.maximum(np.diag(body_covariance), 0.0))
+        errors[_touches(jacobian, solution.null_basis)] = math.inf
+        mass_se, com_se = float(errors[0]), errors[1:4]
+        if fit is Fit.ALL:
+            inertia_se = errors[4:10]
+        problem = inertia_problem(np.asarray(payload.inertia))
+        if problem is not None:
+            problems.append(f"inertia about the COM {problem}")
+    else:
+        problems.append(f"mass {parameters[0]:.6g} kg is not positive")
+    return PayloadFit(
+        fit, parameters, covariance, fitted, solution.undetermined, solution.singular_values, solution.condition,
+        payload, mass_se, com_se, inertia_se, solution.joint_noise, equations.samples, solution.null_basis,
+        tuple(problems), tuple(notes),
+    )
+
+
+# --- static poses that determine mass and COM ----------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PoseSet:
+    """Poses ``(K, n)`` chosen by :func:`propose_static_poses`, with the singular values of their
+    stacked static regressor in ``(m, m c / L)`` (N m/kg or N/kg), its structural ``rank`` (of
+    the 4 mass-and-COM directions, over all candidates) and the undetermined combinations."""
+
+    poses: FloatArray
+    singular_values: FloatArray
+    rank: int
+    undetermined: tuple[str, ...]
+
+    @property
+    def min_singular_value(self) -> float:
+        """The smallest of the ``rank`` determined singular values (what the choice maximises)."""
+        return float(self.singular_values[self.rank - 1]) if self.rank else 0.0
+
+    @property
+    def condition(self) -> float:
+        return float(self.singular_values[0] / self.singular_values[self.rank - 1]) if self.rank else math.inf
+
+
+def _scaled_static(robot: Robot, q: FloatArray, length_scale: float) -> FloatArray:
+    rows = static_regressor(robot, q)
+    rows[..., 1:4] *= length_scale  # columns of m c / L
+    return rows
+
+
+def propose_static_poses(
+    robot: Robot,
+    count: int,
+    lower: FloatArray,
+    upper: FloatArray,
+    seed: int = 0,
+    candidates: int = 2000,
+    length_scale: float = LENGTH_SCALE,
+) -> PoseSet:
+    """``count`` static poses within ``[lower, upper]`` that determine mass and COM well: from
+    ``candidates`` uniform random poses, a greedy choice maximising the smallest determined
+    singular value ``s_r`` of the stacked static regressor ``[A_1; ...; A_K]`` in ``(m, m c / L)``
+    (log det of the nonzero part while fewer than ``r`` directions are seen), then one pass of
+    single swaps that raise ``s_r``. ``r`` is the rank over all candidates: the directions no
+    pose can see (e.g. a COM offset along a horizontal joint axis that every pose keeps
+    horizontal) are named in ``undetermined``."""
+    if count < 1 or candidates < count:
+        raise ValueError(f"need 1 <= count <= candidates, got count {count}, candidates {candidates}")
+    lower, upper = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    pool = lower + rng.uniform(size=(candidates, robot.dof)) * (upper - lower)
+    rows = _scaled_static(robot, pool, length_scale)  # (C, n, 4)
+    grams = np.einsum("cnp,cnq->cpq", rows, rows)
+    total = grams.sum(axis=0)
+    eigenvalues, vectors = np.linalg.eigh(total)
+    rank = int((eigenvalues > RANK_TOLERANCE**2 * eigenvalues.max()).sum())
+    seen = vectors[:, eigenvalues > RANK_TOLERANCE**2 * eigenvalues.max()]  # (4, r)
+    undetermined = tuple(
+        describe_parameters(vectors[:, k] * [1.0, 1.0 / length_scale, 1.0 / length_scale, 1.0 / length_scale], range(4))
+        for k in np.flatnonzero(eigenvalues <= RANK_TOLERANCE**2 * eigenvalues.max())
+    )
+    reduced = seen.T @ grams @ seen  # (C, r, r): each candidate's information on the seen directions
+
+    def score(gram: FloatArray) -> tuple[float, float]:
+        values = np.linalg.eigvalsh(gram)
+        return float(values[..., 0]), float(np.sum(np.log(np.maximum(values, 1e-300))))
+
+    chosen: list[int] = []
+    current = np.zeros((rank, rank))
+    for _ in range(count):
+        trial = current + reduced
+        values = np.linalg.eigvalsh(trial)  # (C, r)
+        smallest = values[:, 0]
+        regular = np.sum(np.log(values + 1e-9 * max(float(values.max()), 1e-300)), axis=1)
+        key = np.where(smallest > 1e-12 * max(float(values.max()), 1e-300), smallest, -np.inf)
+        if np.all(np.isinf(key)):
+            key = regular
+        key[chosen] = -np.inf
+        best = int(np.argmax(key))
+        chosen.append(best)
+        current = current + reduced[best]
+    for slot in range(count):
+        without = current - reduced[chosen[slot]]
+        trial = np.linalg.eigvalsh(without + reduced)[:, 0]
+        trial[chosen] = -np.inf
+        best = int(np.argmax(trial))
+        if trial[best] > score(current)[0]:
+            chosen[slot] = best
+            current = without + reduced[best]
+    poses = pool[chosen]
+    stacked = _scaled_static(robot, poses, length_scale).reshape(-1, 4)
+    return PoseSet(poses, np.linalg.svd(stacked, compute_uv=False), rank, undetermined)
+
+
+def order_poses(poses: FloatArray, start: int = 0) -> FloatArray:
+    """The poses in nearest-neighbour order from ``poses[start]`` (largest joint move as the
+    distance), to keep the moves between them short."""
+    remaining = list(range(len(poses)))
+    order = [remaining.pop(start)]
+    while remaining:
+        last = poses[order[-1]]
+        distances = [float(np.max(np.abs(poses[k] - last))) for k in remaining]
+        order.append(remaining.pop(int(np.argmin(distances))))
+    return poses[order]
