@@ -33,6 +33,8 @@ setup(
             "trajectory_loads = manip_kinematics.tools.trajectory_loads:main",
             "record_outputs = manip_kinematics.tools.record:main",
             "urdf_to_yaml = manip_kinematics.urdf:main",
+            "identify_payload = manip_kinematics.tools.identify_payload:main",
+            "propose_payload_poses = manip_kinematics.tools.propose_payload_poses:main",
         ],
     },
 )

@@ -404,7 +404,7 @@ def fit_payload(
     if fit is Fit.MASS_COM:
         solution, iterations = _mass_com_solve(equations, prior, rank_tolerance)
         notes.append(f"inertia about the COM kept from the prior ({iterations} parallel-axis iteration(s))")
-        return _result(Fit.MASS_COM, solution, tuple(PARAMETER_NAMES[:4]), equations, notes)
+        return _result(Fit.MASS_COM, solution, tuple(PARAMETER_NAMES[:4]), equations, notes, prior.inertia)
     full = _weighted_solve(equations, range(PARAMETERS), payload_parameters(prior), rank_tolerance)
     result = _result(Fit.ALL, full, PARAMETER_NAMES, equations, notes)
     if fit is Fit.ALL:
@@ -422,18 +422,22 @@ def fit_payload(
     solution, iterations = _mass_com_solve(equations, prior, rank_tolerance)
     notes = [f"mass and COM only: {reason}; inertia about the COM kept from the prior "
              f"({iterations} parallel-axis iteration(s))"]
-    fallback = _result(Fit.MASS_COM, solution, tuple(PARAMETER_NAMES[:4]), equations, notes)
+    fallback = _result(Fit.MASS_COM, solution, tuple(PARAMETER_NAMES[:4]), equations, notes, prior.inertia)
     return PayloadFit(**{**fallback.__dict__, "fit": Fit.AUTO})
 
 
 def _result(fit: Fit, solution: _Solution, fitted: tuple[str, ...], equations: NormalEquations,
-            notes: list[str]) -> PayloadFit:
+            notes: list[str], kept_inertia: FloatArray | None = None) -> PayloadFit:
+    """The fit as a body with standard errors; ``kept_inertia``: the inertia about the COM that a
+    mass-and-COM fit held (exactly, not through the parallel-axis round trip)."""
     parameters, covariance = solution.parameters, solution.covariance
     problems: list[str] = []
     payload: RigidBody | None = None
     mass_se, com_se, inertia_se = math.nan, np.full(3, math.nan), None
     if parameters[0] > 0.0:
         payload = payload_body(parameters)
+        if kept_inertia is not None:
+            payload = RigidBody(payload.mass, payload.com, kept_inertia)
         jacobian = body_jacobian(parameters)
         body_covariance = jacobian @ covariance @ jacobian.T
         errors = np.sqrt(np.maximum(np.diag(body_covariance), 0.0))

@@ -1,0 +1,415 @@
+"""``identify_payload``: the payload's mass, centre of mass and inertia from a recording of
+JointState with measured efforts (:mod:`manip_kinematics.identification`).
+
+    identify_payload BAG -o PAYLOAD.yaml --description D [--params PARAMS.yaml] [--topic T]
+                     [--fit auto|all|mass-com] [--differentiator savgol|central] [--window N]
+                     [--order P] [--max-samples N] [--quiet] [--force]
+
+Every JointState sample with finite positions and finite efforts for every joint of the chain is
+used (a NaN effort, as ros2_control's joint_state_broadcaster fills an absent interface, skips
+the sample). ``qd`` and ``qdd`` come from the same offline differentiator as ``process_bag``
+(measured velocities when the first message has finite ones, else differentiated positions). The
+fit is linear least squares of ``tau_meas - tau_model(no payload) = A pi``; the description's own
+payload is the prior that undetermined directions keep.
+
+Writes ``PAYLOAD.yaml`` (the ``payload:`` block of a description, the report as comments) and
+``PARAMS.yaml`` (default ``PAYLOAD.params.yaml``: the matching ``payload.*`` parameters for
+``--params-file``). Neither may exist unless ``--force``, which replaces only those two files and
+never the bag or the description. Nothing is written when the estimate is not a physical body;
+the report says why (exit 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+from collections import deque
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from manip_kinematics import outputs as contract
+from manip_kinematics.cdr import RawJointState, parse_joint_state
+from manip_kinematics.description import RigidBody, Robot, load_description
+from manip_kinematics.identification import (
+    PARAMETER_NAMES, Fit, NormalEquations, PayloadFit, effort_rows, fit_payload,
+)
+from manip_kinematics.tools import Progress, ToolError, run_tool
+from manip_kinematics.tools.bagio import (
+    BagError, JointSamples, absolute_topic, find_connections, open_reader, stamp_ns,
+)
+from manip_kinematics.tools.process_bag import (
+    DEFAULT_METHOD, DEFAULT_ORDER, DEFAULT_TOPIC, DEFAULT_WINDOW, Differentiator, differentiate_chunks,
+)
+
+FloatArray = npt.NDArray[np.float64]
+
+DEFAULT_CHUNK = 5_000
+"""Samples per processing chunk (bounded memory for any recording length)."""
+DEFAULT_MAX_SAMPLES = 5_000_000
+"""Most messages read (about 3 hours at 500 Hz); ``--max-samples`` raises it."""
+PARAMS_SUFFIX = ".params.yaml"
+
+
+@dataclass
+class EffortStats:
+    """What the reader used and skipped, by reason."""
+
+    messages: int = 0
+    samples: int = 0
+    skipped: dict[str, int] = field(default_factory=lambda: {
+        "malformed": 0, "no_effort": 0, "non_finite": 0, "stamp_not_increasing": 0,
+    })
+    zero_stamps: int = 0
+    velocity_source: str = ""
+
+
+class EffortBag:
+    """JointState samples with efforts of one topic of a rosbag2, in chunks, in the description's
+    joint order. The rules of ``process_bag``'s reader (every message names every joint; a zero
+    stamp takes the bag time; non-finite values and times not after the previous sample are
+    skipped and counted), plus: a sample without a finite effort for every joint is skipped."""
+
+    def __init__(self, path: Path, topic: str, robot: Robot, description: str) -> None:
+        self.path, self.topic, self.description = path, absolute_topic(topic), description
+        self.joint_names = robot.joint_names
+        self.stats = EffortStats()
+        self._reader = open_reader(path)
+        try:
+            self._connections = find_connections(self._reader, self.topic, contract.JOINT_STATE_TYPE, path)
+        except BaseException:
+            self._reader.close()
+            raise
+        self.message_count = int(sum(c.msgcount for c in self._connections))
+        self._use_velocity: bool | None = None
+        self._last_ns: int | None = None
+
+    def __enter__(self) -> EffortBag:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._reader.close()
+
+    def chunks(self, size: int, efforts: deque[FloatArray]) -> Iterator[JointSamples]:
+        """Chunks of at most ``size`` samples; each chunk's efforts ``(k, n)`` are appended to
+        ``efforts`` as it is yielded."""
+        rows: list[tuple[int, int, FloatArray, FloatArray | None, FloatArray]] = []
+        messages = self._reader.messages(connections=self._connections)
+        while True:
+            try:
+                item = next(messages, None)
+            except Exception as error:
+                raise BagError(f"cannot read bag {str(self.path)!r} (corrupt file?): {_first_line(error)}") from None
+            if item is None:
+                break
+            self.stats.messages += 1
+            row = self._row(item)
+            if row is not None:
+                rows.append(row)
+            if len(rows) >= size:
+                yield self._chunk(rows, efforts)
+                rows = []
+        if rows:
+            yield self._chunk(rows, efforts)
+
+    def _chunk(self, rows: list[tuple[int, int, FloatArray, FloatArray | None, FloatArray]],
+               efforts: deque[FloatArray]) -> JointSamples:
+        self.stats.samples += len(rows)
+        efforts.append(np.array([r[4] for r in rows]))
+        velocity = np.array([r[3] for r in rows]) if self._use_velocity else None
+        return JointSamples(np.array([r[0] for r in rows], dtype=np.int64), np.array([r[1] for r in rows], dtype=np.int64),
+                            np.array([r[2] for r in rows]), velocity)
+
+    def _row(self, item: tuple[Any, int, Any]) -> tuple[int, int, FloatArray, FloatArray | None, FloatArray] | None:
+        connection, timestamp, raw = item
+        try:
+            message = parse_joint_state(bytes(raw))
+            if message is None:  # not little-endian CDR: rosbags decodes it
+                full = self._reader.deserialize(bytes(raw), connection.msgtype)
+                message = RawJointState(full.header.stamp.sec, full.header.stamp.nanosec, list(full.name),
+                                        np.asarray(full.position, dtype=np.float64),
+                                        np.asarray(full.velocity, dtype=np.float64),
+                                        np.asarray(full.effort, dtype=np.float64), None)
+        except Exception as error:
+            raise BagError(f"message {self.stats.messages} on {self.topic} in bag {str(self.path)!r} "
+                           f"cannot be deserialised (corrupt file?): {_first_line(error)}") from None
+        names = message.name
+        missing = [j for j in self.joint_names if j not in names]
+        if missing:
+            raise BagError(f"joints do not match the description {self.description!r}: message {self.stats.messages} "
+                           f"on {self.topic} names {names}, missing {missing}")
+        count = len(names)
+        if message.position.shape != (count,) or message.velocity.shape not in ((0,), (count,)) or len(set(names)) != count:
+            self.stats.skipped["malformed"] += 1
+            return None
+        columns = [names.index(j) for j in self.joint_names]
+        if message.effort.shape != (count,) or not np.all(np.isfinite(message.effort[columns])):
+            self.stats.skipped["no_effort"] += 1
+            return None
+        velocity = message.velocity[columns] if message.velocity.shape == (count,) else None
+        if self._use_velocity is None:
+            self._use_velocity = velocity is not None and bool(np.all(np.isfinite(velocity)))
+            self.stats.velocity_source = "measured" if self._use_velocity else "differentiated positions"
+        if self._use_velocity and velocity is None:
+            raise BagError(f"message {self.stats.messages} on {self.topic} has no velocities, unlike the first "
+                           f"message; a bag must be consistent (velocities in every message or in none)")
+        position = message.position[columns]
+        if not np.all(np.isfinite(position)) or (self._use_velocity and not np.all(np.isfinite(velocity))):
+            self.stats.skipped["non_finite"] += 1
+            return None
+        time_ns = stamp_ns(message.sec, message.nanosec)
+        if time_ns == 0:
+            self.stats.zero_stamps += 1
+            time_ns = int(timestamp)
+        if self._last_ns is not None and time_ns <= self._last_ns:
+            self.stats.skipped["stamp_not_increasing"] += 1
+            return None
+        self._last_ns = time_ns
+        return time_ns, int(timestamp), position, velocity if self._use_velocity else None, message.effort[columns]
+
+
+def _first_line(error: BaseException) -> str:
+    text = str(error).strip()
+    return text.splitlines()[0] if text else type(error).__name__
+
+
+@dataclass(frozen=True)
+class Identification:
+    """The fit and how it was made (for the report)."""
+
+    fit: PayloadFit
+    stats: EffortStats
+    settings: dict[str, Any]
+
+
+def identify(
+    bag: Path | str,
+    *,
+    description: str,
+    topic: str = DEFAULT_TOPIC,
+    fit: Fit = Fit.AUTO,
+    differentiator: Differentiator = Differentiator(DEFAULT_METHOD, DEFAULT_WINDOW, DEFAULT_ORDER),
+    chunk: int = DEFAULT_CHUNK,
+    max_samples: int = DEFAULT_MAX_SAMPLES,
+    progress: bool = True,
+) -> Identification:
+    """Read the bag, accumulate the normal equations chunk by chunk, fit (module doc)."""
+    problems = differentiator.problems() + ([f"--chunk must be >= 1, got {chunk}"] if chunk < 1 else [])
+    if problems:
+        raise ToolError("; ".join(problems))
+    robot = load_description(description)
+    bag = Path(bag)
+    equations = NormalEquations(robot.dof)
+    with EffortBag(bag, topic, robot, description) as source:
+        if source.message_count > max_samples:
+            raise ToolError(f"topic {source.topic} has {source.message_count} messages, more than --max-samples "
+                            f"{max_samples}; raise --max-samples to read them all")
+        bar = Progress("identify_payload", source.message_count, progress)
+        efforts: deque[FloatArray] = deque()
+        pending = np.zeros((0, robot.dof))
+        first_ns: list[int] = []
+        try:
+            for part in differentiate_chunks(source.chunks(chunk, efforts), differentiator, first_ns):
+                count = len(part.samples)
+                while pending.shape[0] < count:
+                    pending = np.concatenate([pending, efforts.popleft()])
+                measured, pending = pending[:count], pending[count:]
+                rows = effort_rows(robot, part.samples.position, part.qd, part.qdd)
+                residual = measured - rows.model_effort
+                if not (np.all(np.isfinite(rows.regressor)) and np.all(np.isfinite(residual))):
+                    raise ToolError(f"non-finite regressor near t = {part.t[0]:.6f} s (absurd input values?)")
+                equations.add(rows.regressor, residual)
+                bar.advance(count)
+        finally:
+            bar.close()
+        stats = source.stats
+    if equations.samples == 0:
+        raise BagError(f"topic {absolute_topic(topic)} in bag {str(bag)!r} has no sample with finite efforts for "
+                       f"every joint ({dict(stats.skipped)})")
+    result = fit_payload(equations, fit, prior=robot.payload)
+    settings = {"bag": str(bag), "topic": absolute_topic(topic), "description": description, "fit": fit.value,
+                "differentiator": differentiator.method, "velocity source": stats.velocity_source}
+    return Identification(result, stats, settings)
+
+
+# --- output -------------------------------------------------------------------------------------
+
+
+def _number(value: float) -> str:
+    return f"{value:.6g}" if value != 0.0 else "0.0"
+
+
+def _inertia_terms(inertia: FloatArray) -> dict[str, float]:
+    i = np.asarray(inertia)
+    return {"ixx": i[0, 0], "iyy": i[1, 1], "izz": i[2, 2], "ixy": i[0, 1], "ixz": i[0, 2], "iyz": i[1, 2]}
+
+
+def report_lines(result: Identification) -> list[str]:
+    """The report, one line each (printed, and the comments of the payload file)."""
+    fit, stats = result.fit, result.stats
+    lines = [f"identify_payload: {fit.samples} samples of {stats.messages} messages from {result.settings['bag']} "
+             f"({result.settings['topic']}, description {result.settings['description']})"]
+    skipped = {k: v for k, v in stats.skipped.items() if v}
+    if skipped or stats.zero_stamps:
+        lines.append(f"skipped: {skipped}; zero stamps (bag time used): {stats.zero_stamps}")
+    lines.append(f"fit: {fit.fit.value} ({', '.join(fit.notes)}); velocities: {stats.velocity_source}")
+    lines.append(f"condition of the regressor (columns equilibrated): {fit.condition:.4g}; "
+                 f"singular values {np.array2string(fit.singular_values, precision=3)}")
+    if fit.undetermined:
+        lines.append("not determined by this recording (kept from the description's payload): "
+                     + "; ".join(fit.undetermined))
+    if fit.payload is not None:
+        body = fit.payload
+        lines.append(f"mass: {body.mass:.6g} kg +- {fit.mass_se:.3g}")
+        lines.append("com (gripper frame): " + ", ".join(
+            f"{axis} {value:.6g} m +- {error:.3g}" for axis, value, error in zip("xyz", body.com, fit.com_se)))
+        terms = _inertia_terms(body.inertia)
+        if fit.inertia_se is None:
+            lines.append("inertia about the COM (kept): " + ", ".join(f"{k} {_number(v)}" for k, v in terms.items()))
+        else:
+            lines.append("inertia about the COM (kg m^2): " + ", ".join(
+                f"{k} {_number(v)} +- {e:.3g}" for (k, v), e in zip(terms.items(), fit.inertia_se)))
+    errors = fit.standard_errors
+    lines.append("parameters about M: " + ", ".join(
+        f"{name} {value:.6g} +- {error:.3g}" for name, value, error in zip(PARAMETER_NAMES, fit.parameters, errors)
+        if name in fit.fitted))
+    lines.append("residual RMS per joint: " + ", ".join(f"{v:.4g}" for v in fit.joint_noise))
+    lines.extend(f"NOT PHYSICAL: {problem}" for problem in fit.problems)
+    return lines
+
+
+def payload_yaml(body: RigidBody, comments: Sequence[str]) -> str:
+    """The ``payload:`` block of a description (gripper frame, inertia about the COM)."""
+    terms = _inertia_terms(body.inertia)
+    lines = [f"# {line}" for line in comments]
+    lines += [
+        "payload:",
+        f"  mass: {_number(body.mass)}",
+        f"  com: [{', '.join(_number(v) for v in body.com)}]",
+        "  inertia: {" + ", ".join(f"{k}: {_number(v)}" for k, v in terms.items()) + "}",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def payload_params_yaml(body: RigidBody, source: str) -> str:
+    """The matching ``payload.*`` parameters, for ``--ros-args --params-file`` (any node name)."""
+    terms = _inertia_terms(body.inertia)
+    return "\n".join([
+        f"# payload.* parameters of kinematics_node, identified by identify_payload from {source}",
+        "/**:",
+        "  ros__parameters:",
+        "    payload:",
+        f"      mass: {_number(body.mass)}",
+        f"      com: [{', '.join(_number(v) for v in body.com)}]",
+        "      inertia: {" + ", ".join(f"{k}: {_number(v)}" for k, v in terms.items()) + "}",
+    ]) + "\n"
+
+
+def check_output_file(path: Path, force: bool, protected: Sequence[Path]) -> None:
+    resolved = path.resolve()
+    for other in protected:
+        other = other.resolve()
+        if resolved == other or other in resolved.parents:
+            raise ToolError(f"refusing to write {str(path)!r}: it is (inside) the input {str(other)!r}")
+    if path.exists():
+        if path.is_dir():
+            raise ToolError(f"output {str(path)!r} is a directory; give a file name")
+        if not force:
+            raise ToolError(f"output file {str(path)!r} exists (use --force to replace it)")
+
+
+def write_file_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.partial-", dir=path.parent)
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8") as stream:
+            stream.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+def default_params_path(output: Path) -> Path:
+    name = output.name[: -len(".yaml")] if output.name.endswith(".yaml") else output.name
+    return output.with_name(name + PARAMS_SUFFIX)
+
+
+def write_outputs(result: Identification, output: Path, params: Path) -> None:
+    """Write both files, or raise :class:`ToolError` when the payload is not physical."""
+    fit = result.fit
+    if fit.payload is None or fit.problems:
+        raise ToolError("the estimate is not a physical payload, nothing written: " + "; ".join(fit.problems)
+                        + (" (try --fit mass-com, or record more motion)" if fit.fit is not Fit.MASS_COM else ""))
+    write_file_atomic(output, payload_yaml(fit.payload, report_lines(result)))
+    write_file_atomic(params, payload_params_yaml(fit.payload, result.settings["bag"]))
+
+
+# --- command line -------------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="identify_payload",
+        description="Estimate the payload (mass, centre of mass, inertia; gripper frame) from a rosbag2 of "
+                    "sensor_msgs/JointState with measured efforts, by linear least squares. Writes the payload: "
+                    "block of a description and the matching payload.* parameters. May overwrite only its two "
+                    "output files, and only with --force.",
+    )
+    parser.add_argument("bag", type=Path, help="input rosbag2 directory")
+    parser.add_argument("-o", "--output", type=Path, required=True, help="payload YAML file to write")
+    parser.add_argument("--params", type=Path, default=None,
+                        help=f"parameters file to write (default: the output's name with {PARAMS_SUFFIX})")
+    parser.add_argument("--description", required=True, help="bundled description name or YAML path")
+    parser.add_argument("--topic", default=DEFAULT_TOPIC, help=f"JointState topic (default {DEFAULT_TOPIC})")
+    parser.add_argument("--fit", choices=[f.value for f in Fit], default=Fit.AUTO.value,
+                        help="parameters to fit: all 10, mass and COM only, or auto (all if the motion determines the "
+                             "inertia, default)")
+    parser.add_argument("--differentiator", choices=("savgol", "central"), default=DEFAULT_METHOD,
+                        help="non-causal derivative estimator (default savgol, as process_bag)")
+    parser.add_argument("--window", type=int, default=DEFAULT_WINDOW, help="savgol window, odd (default 15)")
+    parser.add_argument("--order", type=int, default=DEFAULT_ORDER, help="savgol polynomial order (default 3)")
+    parser.add_argument("--max-samples", type=int, default=DEFAULT_MAX_SAMPLES,
+                        help=f"refuse bags with more messages than this (default {DEFAULT_MAX_SAMPLES})")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar and no report on stdout")
+    parser.add_argument("--force", action="store_true", help="replace existing output files")
+    return parser
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    args = build_parser().parse_args(argv)
+    params = args.params if args.params is not None else default_params_path(args.output)
+    protected = [args.bag] + ([Path(args.description)] if Path(args.description).exists() else [])
+    for target in (args.output, params):
+        check_output_file(target, args.force, protected)
+    if args.output.resolve() == params.resolve():
+        raise ToolError("--params must differ from -o")
+    result = identify(
+        args.bag, description=args.description, topic=args.topic, fit=Fit(args.fit),
+        differentiator=Differentiator(args.differentiator, args.window, args.order),
+        max_samples=args.max_samples, progress=not args.quiet,
+    )
+    if not args.quiet:
+        print("\n".join(report_lines(result)))
+    write_outputs(result, args.output, params)
+    if not args.quiet:
+        print(f"identify_payload: wrote {args.output} and {params}", file=sys.stderr)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run_tool("identify_payload", _main, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
