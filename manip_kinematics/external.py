@@ -96,7 +96,9 @@ def _samples(robot: Robot, q: npt.ArrayLike) -> FloatArray:
     if array.ndim == 1:
         array = array[None, :]
     if array.ndim != 2 or array.shape[1] != robot.dof:
-        raise ValueError(f"q: expected shape (N, {robot.dof}) or ({robot.dof},), got {np.shape(q)}")
+        raise ValueError(
+            f"q: expected shape (N, {robot.dof}) or ({robot.dof},), got {np.shape(q)}"
+        )
     return array
 
 
@@ -141,10 +143,13 @@ def joint_axes(robot: Robot, frames: ChainFrames) -> FloatArray:
     ``a_i`` leaves ``a_i`` fixed, so ``R_i a_i`` is also the axis of the joint frame before its
     motion)."""
     axes = np.array([joint.axis for joint in robot.joints], dtype=np.float64)  # (n, 3)
-    return np.einsum("sijk,ik->sij", frames.link[..., :3, :3], axes)
+    axes_base: FloatArray = np.einsum("sijk,ik->sij", frames.link[..., :3, :3], axes)
+    return axes_base
 
 
-def gripper_jacobian(robot: Robot, frames: ChainFrames, in_gripper_axes: bool = False) -> FloatArray:
+def gripper_jacobian(
+    robot: Robot, frames: ChainFrames, in_gripper_axes: bool = False
+) -> FloatArray:
     """The gripper Jacobian at M, ``(N, 6, n)`` with ``[v_M; omega] = J qd`` (module doc):
     column ``i`` is ``[z_i x (p_M - p_i); z_i]`` for a revolute joint, ``[z_i; 0]`` for a
     prismatic one, in base axes; ``in_gripper_axes``: ``diag(R_M^T, R_M^T) J``.
@@ -161,7 +166,9 @@ def gripper_jacobian(robot: Robot, frames: ChainFrames, in_gripper_axes: bool = 
     jacobian = columns.swapaxes(1, 2)
     if in_gripper_axes:
         rotation_t = frames.gripper[:, :3, :3].swapaxes(1, 2)
-        jacobian = np.concatenate((rotation_t @ jacobian[:, :3], rotation_t @ jacobian[:, 3:]), axis=1)
+        jacobian = np.concatenate(
+            (rotation_t @ jacobian[:, :3], rotation_t @ jacobian[:, 3:]), axis=1
+        )
     return np.ascontiguousarray(jacobian)
 
 
@@ -169,7 +176,7 @@ def gripper_jacobian(robot: Robot, frames: ChainFrames, in_gripper_axes: bool = 
 
 
 def frame_names(robot: Robot) -> tuple[str, ...]:
-    """The frames a wrench may be given in: the base frame, every link of the chain, the gripper."""
+    """The frames a wrench may be given in: the base frame, the chain's links, the gripper."""
     return (robot.base_frame,) + robot.link_names + (robot.gripper.name,)
 
 
@@ -183,7 +190,8 @@ def frame_pose(robot: Robot, frames: ChainFrames, name: str) -> FloatArray:
     if name == robot.base_frame:
         return np.broadcast_to(np.eye(4), (frames.samples, 4, 4))
     raise ValueError(
-        f"unknown frame {name!r}: a wrench must be given in one of {', '.join(map(repr, frame_names(robot)))}"
+        f"unknown frame {name!r}: a wrench must be given in one of "
+        + ", ".join(map(repr, frame_names(robot)))
     )
 
 
@@ -201,12 +209,16 @@ def wrench_at_gripper(
     gripper axes (``R_M^T F``, ``R_M^T M_M``) with ``in_gripper_axes``."""
     values = np.asarray(wrench, dtype=np.float64)
     if values.shape not in ((6,), (frames.samples, 6)):
-        raise ValueError(f"wrench: expected shape (6,) or ({frames.samples}, 6), got {values.shape}")
+        raise ValueError(
+            f"wrench: expected shape (6,) or ({frames.samples}, 6), got {values.shape}"
+        )
     values = np.broadcast_to(values, (frames.samples, 6))
     pose = frame_pose(robot, frames, frame)
     rotation = pose[:, :3, :3]
     force = np.einsum("sij,sj->si", rotation, values[:, :3])
-    moment = np.einsum("sij,sj->si", rotation, values[:, 3:]) + np.cross(pose[:, :3, 3] - frames.gripper[:, :3, 3], force)
+    moment = np.einsum("sij,sj->si", rotation, values[:, 3:]) + np.cross(
+        pose[:, :3, 3] - frames.gripper[:, :3, 3], force
+    )
     out = np.concatenate((force, moment), axis=1)
     if convention is WrenchConvention.BY_GRIPPER:
         out = -out
@@ -217,7 +229,11 @@ def to_gripper_axes(frames: ChainFrames, wrench: FloatArray) -> FloatArray:
     """A wrench at M from base axes to gripper axes: ``[R_M^T F; R_M^T M]``, ``(N, 6)``."""
     rotation = frames.gripper[:, :3, :3]
     return np.concatenate(
-        (np.einsum("sji,sj->si", rotation, wrench[:, :3]), np.einsum("sji,sj->si", rotation, wrench[:, 3:])), axis=1
+        (
+            np.einsum("sji,sj->si", rotation, wrench[:, :3]),
+            np.einsum("sji,sj->si", rotation, wrench[:, 3:]),
+        ),
+        axis=1,
     )
 
 
@@ -225,11 +241,17 @@ def to_base_axes(frames: ChainFrames, wrench: FloatArray) -> FloatArray:
     """A wrench at M from gripper axes to base axes: ``[R_M F; R_M M]``, ``(N, 6)``."""
     rotation = frames.gripper[:, :3, :3]
     return np.concatenate(
-        (np.einsum("sij,sj->si", rotation, wrench[:, :3]), np.einsum("sij,sj->si", rotation, wrench[:, 3:])), axis=1
+        (
+            np.einsum("sij,sj->si", rotation, wrench[:, :3]),
+            np.einsum("sij,sj->si", rotation, wrench[:, 3:]),
+        ),
+        axis=1,
     )
 
 
-def with_external_wrench(robot: Robot, reactions: Reactions, frames: ChainFrames, wrench: FloatArray) -> Reactions:
+def with_external_wrench(
+    robot: Robot, reactions: Reactions, frames: ChainFrames, wrench: FloatArray
+) -> Reactions:
     """The reactions and efforts with ``W_ext`` (``(N, 6)``, base axes, moment about M) acting on
     the gripper, by superposition (the backward pass is linear in the loads; module doc):
 
@@ -249,7 +271,9 @@ def with_external_wrench(robot: Robot, reactions: Reactions, frames: ChainFrames
     moment_local = np.einsum("snji,snj->sni", rotation, moment)
     axes = np.array([joint.axis for joint in robot.joints], dtype=np.float64)
     prismatic = np.array([joint.type is JointType.PRISMATIC for joint in robot.joints], dtype=bool)
-    effort = np.where(prismatic, (force_local * axes).sum(axis=-1), (moment_local * axes).sum(axis=-1))
+    effort = np.where(
+        prismatic, (force_local * axes).sum(axis=-1), (moment_local * axes).sum(axis=-1)
+    )
     return Reactions(force, moment, force_local, moment_local, effort)
 
 
@@ -278,7 +302,9 @@ class WrenchEstimate:
     condition: FloatArray
     damping: FloatArray
 
-    def unobservable(self, sample: int = 0, tolerance: float = UNOBSERVABLE_TOLERANCE) -> FloatArray:
+    def unobservable(
+        self, sample: int = 0, tolerance: float = UNOBSERVABLE_TOLERANCE
+    ) -> FloatArray:
         """The wrench directions (gripper axes, rows of unit 6-vectors) that the efforts of
         ``sample`` cannot see: the null space of ``J^T``, singular values ``<= tolerance``.
         With fewer than 6 joints there are at least ``6 - n``."""
@@ -313,7 +339,8 @@ def estimate_external_wrench(
     samples, rows, dof = jacobian_local.shape
     if rows != 6 or residual.shape != (samples, dof):
         raise ValueError(
-            f"expected jacobian_local (N, 6, n) and effort_residual (N, n), got {jacobian_local.shape} and {residual.shape}"
+            "expected jacobian_local (N, 6, n) and effort_residual (N, n), got "
+            f"{jacobian_local.shape} and {residual.shape}"
         )
     transpose = jacobian_local.swapaxes(1, 2)  # J^T, (N, n, 6)
     u, s, vt = np.linalg.svd(transpose, full_matrices=True)  # u (N, n, n), s (N, k), vt (N, 6, 6)
@@ -321,7 +348,9 @@ def estimate_external_wrench(
     s_min, s_max = s[:, -1], s[:, 0]
     shortfall = np.clip(s_min / singular_threshold, 0.0, 1.0)
     damping = np.where(s_min >= singular_threshold, 0.0, max_damping**2 * (1.0 - shortfall**2))
-    gain = np.divide(s, s**2 + damping[:, None], out=np.zeros_like(s), where=(s**2 + damping[:, None]) > 0.0)
+    gain = np.divide(
+        s, s**2 + damping[:, None], out=np.zeros_like(s), where=(s**2 + damping[:, None]) > 0.0
+    )
     projected = np.einsum("snk,sn->sk", u[:, :, :rank], residual)  # U^T r
     wrench = -np.einsum("skj,sk->sj", vt[:, :rank], gain * projected)
     unexplained = residual + np.einsum("snj,sj->sn", transpose, wrench)
@@ -339,6 +368,10 @@ def describe_direction(direction: Sequence[float] | FloatArray, threshold: float
     vector = np.asarray(direction, dtype=np.float64)
     if vector[np.argmax(np.abs(vector))] < 0.0:
         vector = -vector
-    terms = [(value, label) for value, label in zip(vector, DIRECTION_LABELS) if abs(value) >= threshold]
-    text = " ".join(f"{'-' if value < 0 else '+'} {abs(value):.2f} {label}" for value, label in terms)
+    terms = [
+        (value, label) for value, label in zip(vector, DIRECTION_LABELS) if abs(value) >= threshold
+    ]
+    text = " ".join(
+        f"{'-' if value < 0 else '+'} {abs(value):.2f} {label}" for value, label in terms
+    )
     return text[2:] if text.startswith("+ ") else text

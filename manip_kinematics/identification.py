@@ -105,7 +105,9 @@ def payload_parameters(body: RigidBody) -> FloatArray:
     about M, ``I_C + m (c^T c E - c c^T)``."""
     com = np.asarray(body.com, dtype=np.float64)
     h = body.mass * com
-    about_m = np.asarray(body.inertia, dtype=np.float64) + body.mass * (com @ com * np.eye(3) - np.outer(com, com))
+    about_m = np.asarray(body.inertia, dtype=np.float64) + body.mass * (
+        com @ com * np.eye(3) - np.outer(com, com)
+    )
     return np.concatenate(([body.mass], h, _inertia_vector(about_m)))
 
 
@@ -115,7 +117,9 @@ def payload_body(parameters: Sequence[float] | FloatArray) -> RigidBody:
     p = np.asarray(parameters, dtype=np.float64)
     mass, h = float(p[0]), p[1:4]
     if not mass > 0.0:
-        raise ValueError(f"mass {mass:.6g} kg is not positive: no centre of mass or inertia about it")
+        raise ValueError(
+            f"mass {mass:.6g} kg is not positive: no centre of mass or inertia about it"
+        )
     return RigidBody(mass, h / mass, _inertia_tensor(p[INERTIA] - _shift_terms(h, mass)))
 
 
@@ -134,11 +138,15 @@ def body_jacobian(parameters: FloatArray) -> FloatArray:
     for k in range(3):
         unit = np.zeros(3)
         unit[k] = 1.0
-        out[4:10, 1 + k] = -_inertia_vector(2.0 * h[k] * np.eye(3) - np.outer(unit, h) - np.outer(h, unit)) / mass
+        out[4:10, 1 + k] = (
+            -_inertia_vector(2.0 * h[k] * np.eye(3) - np.outer(unit, h) - np.outer(h, unit)) / mass
+        )
     return out
 
 
-def payload_regressor(relative_acceleration: FloatArray, omega: FloatArray, epsilon: FloatArray) -> FloatArray:
+def payload_regressor(
+    relative_acceleration: FloatArray, omega: FloatArray, epsilon: FloatArray
+) -> FloatArray:
     """``Y`` ``(N, 6, 10)`` with ``[F; N] = Y pi`` (module doc), from ``a - g``, ``omega``, ``eps``
     ``(N, 3)`` in gripper axes:
 
@@ -176,15 +184,23 @@ class EffortRows:
     model_effort: FloatArray
 
 
-def effort_rows(robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> EffortRows:
+def effort_rows(
+    robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike
+) -> EffortRows:
     """``A_k = J_local,k^T Y_k`` and the payload-free efforts (module doc): the gripper motion and
     the efforts from :func:`~manip_kinematics.outputs.compute_outputs` with a massless payload,
     ``J_local`` from :func:`~manip_kinematics.external.gripper_jacobian`."""
     outputs = compute_outputs(robot, q, qd, qdd, payload=RigidBody.massless())
     motion = outputs.gripper
-    gravity_local = np.einsum("sji,j->si", motion.pose[:, :3, :3], np.asarray(robot.gravity, dtype=np.float64))
-    regressor = payload_regressor(motion.acceleration_local - gravity_local, motion.omega_local, motion.epsilon_local)
-    jacobian = gripper_jacobian(robot, chain_frames(robot, np.atleast_2d(np.asarray(q, dtype=np.float64))), True)
+    gravity_local = np.einsum(
+        "sji,j->si", motion.pose[:, :3, :3], np.asarray(robot.gravity, dtype=np.float64)
+    )
+    regressor = payload_regressor(
+        motion.acceleration_local - gravity_local, motion.omega_local, motion.epsilon_local
+    )
+    jacobian = gripper_jacobian(
+        robot, chain_frames(robot, np.atleast_2d(np.asarray(q, dtype=np.float64))), True
+    )
     return EffortRows(np.einsum("sjn,sjp->snp", jacobian, regressor), outputs.reactions.effort)
 
 
@@ -193,10 +209,13 @@ def static_regressor(robot: Robot, q: npt.ArrayLike) -> FloatArray:
     [0, [g]x]]`` with ``g`` in gripper axes (module doc)."""
     q = np.atleast_2d(np.asarray(q, dtype=np.float64))
     frames = chain_frames(robot, q)
-    gravity_local = np.einsum("sji,j->si", frames.gripper[:, :3, :3], np.asarray(robot.gravity, dtype=np.float64))
+    gravity_local = np.einsum(
+        "sji,j->si", frames.gripper[:, :3, :3], np.asarray(robot.gravity, dtype=np.float64)
+    )
     rest = np.zeros_like(gravity_local)
     regressor = payload_regressor(-gravity_local, rest, rest)[..., MASS_COM]
-    return np.einsum("sjn,sjp->snp", gripper_jacobian(robot, frames, True), regressor)
+    rows: FloatArray = np.einsum("sjn,sjp->snp", gripper_jacobian(robot, frames, True), regressor)
+    return rows
 
 
 # --- least squares -------------------------------------------------------------------------------
@@ -215,10 +234,16 @@ class NormalEquations:
         self.samples = 0
 
     def add(self, regressor: FloatArray, residual: FloatArray) -> None:
-        """Add samples: ``regressor`` ``(N, n, 10)``, ``residual`` ``tau_meas - tau_model`` ``(N, n)``."""
-        if regressor.shape[1:] != self.gram.shape[:1] + (PARAMETERS,) or residual.shape != regressor.shape[:2]:
-            raise ValueError(f"expected regressor (N, {self.gram.shape[0]}, {PARAMETERS}) and residual (N, n), "
-                             f"got {regressor.shape} and {residual.shape}")
+        """Add samples: ``regressor`` ``(N, n, 10)``, ``residual`` ``tau_meas - tau_model``
+        ``(N, n)``."""
+        if (
+            regressor.shape[1:] != self.gram.shape[:1] + (PARAMETERS,)
+            or residual.shape != regressor.shape[:2]
+        ):
+            raise ValueError(
+                f"expected regressor (N, {self.gram.shape[0]}, {PARAMETERS}) and residual (N, n), "
+                f"got {regressor.shape} and {residual.shape}"
+            )
         self.gram += np.einsum("snp,snq->npq", regressor, regressor)
         self.moment += np.einsum("snp,sn->np", regressor, residual)
         self.square += np.einsum("sn,sn->n", residual, residual)
@@ -226,8 +251,13 @@ class NormalEquations:
 
     def residual_squares(self, parameters: FloatArray) -> FloatArray:
         """``sum_k (r_kj - A_kj pi)^2`` per joint: ``s_j - 2 pi^T c_j + pi^T G_j pi`` (>= 0)."""
-        value = self.square - 2.0 * self.moment @ parameters + np.einsum("p,npq,q->n", parameters, self.gram, parameters)
-        return np.maximum(value, 0.0)
+        value = (
+            self.square
+            - 2.0 * self.moment @ parameters
+            + np.einsum("p,npq,q->n", parameters, self.gram, parameters)
+        )
+        squares: FloatArray = np.maximum(value, 0.0)
+        return squares
 
 
 @dataclass(frozen=True)
@@ -242,8 +272,9 @@ class PayloadFit:
     columns, descending, and ``condition`` their ratio over the determined ones. ``payload``: the
     body (None when the mass is not positive), with standard errors ``mass_se`` (kg), ``com_se``
     (m, 3) and ``inertia_se`` (kg m^2, about the COM, ``(I_xx, I_yy, I_zz, I_xy, I_xz, I_yz)``;
-    None when kept); ``inf`` for a quantity that depends on an undetermined direction. ``joint_noise``: RMS of the fit residual per joint; ``problems``: why the
-    payload is not physical; ``notes``: what the fit decided.
+    None when kept); ``inf`` for a quantity that depends on an undetermined direction.
+    ``joint_noise``: RMS of the fit residual per joint; ``problems``: why the payload is not
+    physical; ``notes``: what the fit decided.
     """
 
     fit: Fit
@@ -289,7 +320,9 @@ class _Solution:
     null_basis: FloatArray
 
 
-def describe_parameters(direction: FloatArray, columns: Sequence[int], threshold: float = 0.05) -> str:
+def describe_parameters(
+    direction: FloatArray, columns: Sequence[int] | npt.NDArray[np.int_], threshold: float = 0.05
+) -> str:
     """A parameter direction in words: ``"0.71 m*cx + 0.71 m*cy"`` (largest component positive)."""
     vector = np.asarray(direction, dtype=np.float64) / np.linalg.norm(direction)
     if vector[np.argmax(np.abs(vector))] < 0.0:
@@ -302,10 +335,15 @@ def describe_parameters(direction: FloatArray, columns: Sequence[int], threshold
 
 
 def _solve(
-    equations: NormalEquations, columns: Sequence[int], prior: FloatArray, weights: FloatArray, rank_tolerance: float
+    equations: NormalEquations,
+    columns: Sequence[int],
+    prior: FloatArray,
+    weights: FloatArray,
+    rank_tolerance: float,
 ) -> _Solution:
     """Weighted least squares over ``columns``, the other parameters held at ``prior``;
-    directions that the data do not determine keep ``prior`` (module doc of :func:`fit_payload`)."""
+    directions that the data do not determine keep ``prior`` (module doc of :func:`fit_payload`).
+    """
     cols = np.asarray(columns)
     fixed = np.setdiff1d(np.arange(PARAMETERS), cols)
     gram = np.einsum("n,npq->pq", weights, equations.gram)
@@ -313,7 +351,9 @@ def _solve(
     g = gram[np.ix_(cols, cols)]
     rhs = moment[cols] - gram[np.ix_(cols, fixed)] @ prior[fixed] - g @ prior[cols]
     diagonal = np.diag(g).copy()
-    diagonal[diagonal <= ZERO_COLUMN**2 * max(float(diagonal.max()), 0.0)] = 0.0  # rounding-level columns
+    diagonal[diagonal <= ZERO_COLUMN**2 * max(float(diagonal.max()), 0.0)] = (
+        0.0  # rounding-level columns
+    )
     scale = np.where(diagonal > 0.0, 1.0 / np.sqrt(np.where(diagonal > 0.0, diagonal, 1.0)), 0.0)
     eigenvalues, vectors = np.linalg.eigh(scale[:, None] * g * scale[None, :])
     order = np.argsort(eigenvalues)[::-1]
@@ -338,7 +378,9 @@ def _solve(
     covariance[np.ix_(cols, cols)] = scale_squared * inverse
     condition = float(singular[0] / singular[determined][-1]) if determined.any() else math.inf
     noise = np.sqrt(squares / max(equations.samples, 1))
-    return _Solution(parameters, covariance, tuple(undetermined), singular, condition, noise, null_basis)
+    return _Solution(
+        parameters, covariance, tuple(undetermined), singular, condition, noise, null_basis
+    )
 
 
 def _weights(noise: FloatArray) -> FloatArray:
@@ -359,10 +401,12 @@ def _weighted_solve(
     return _solve(equations, columns, prior, _weights(first.joint_noise), rank_tolerance)
 
 
-def _mass_com_solve(equations: NormalEquations, prior: RigidBody, rank_tolerance: float) -> tuple[_Solution, int]:
+def _mass_com_solve(
+    equations: NormalEquations, prior: RigidBody, rank_tolerance: float
+) -> tuple[_Solution, int]:
     """Mass and COM with the inertia about the COM held at ``prior.inertia``: the inertia about
-    M, ``I_C + (h^T h E - h h^T) / m``, depends on the fitted ``(m, h)``, so the fit is repeated with
-    that term from the previous one until it no longer changes (a fixed point)."""
+    M, ``I_C + (h^T h E - h h^T) / m``, depends on the fitted ``(m, h)``, so the fit is repeated
+    with that term from the previous one until it no longer changes (a fixed point)."""
     start = payload_parameters(prior)
     held = _inertia_vector(np.asarray(prior.inertia, dtype=np.float64))
     current = start.copy()
@@ -403,8 +447,12 @@ def fit_payload(
     notes: list[str] = []
     if fit is Fit.MASS_COM:
         solution, iterations = _mass_com_solve(equations, prior, rank_tolerance)
-        notes.append(f"inertia about the COM kept from the prior ({iterations} parallel-axis iteration(s))")
-        return _result(Fit.MASS_COM, solution, tuple(PARAMETER_NAMES[:4]), equations, notes, prior.inertia)
+        notes.append(
+            f"inertia about the COM kept from the prior ({iterations} parallel-axis iteration(s))"
+        )
+        return _result(
+            Fit.MASS_COM, solution, tuple(PARAMETER_NAMES[:4]), equations, notes, prior.inertia
+        )
     full = _weighted_solve(equations, range(PARAMETERS), payload_parameters(prior), rank_tolerance)
     result = _result(Fit.ALL, full, PARAMETER_NAMES, equations, notes)
     if fit is Fit.ALL:
@@ -413,21 +461,35 @@ def fit_payload(
     if any(any(name in text for name in PARAMETER_NAMES[4:]) for text in full.undetermined):
         reason = "the recording does not determine the inertia"
     elif result.inertia_se is not None and float(result.inertia_se.max()) > inertia_tolerance:
-        reason = (f"inertia standard error up to {float(result.inertia_se.max()):.3g} kg m^2 > "
-                  f"{inertia_tolerance:g}")
+        reason = (
+            f"inertia standard error up to {float(result.inertia_se.max()):.3g} kg m^2 > "
+            f"{inertia_tolerance:g}"
+        )
     elif result.problems:
         reason = "the fitted inertia is not physical"
     if reason is None:
-        return PayloadFit(**{**result.__dict__, "fit": Fit.AUTO, "notes": ("all 10 parameters fitted",)})
+        return PayloadFit(
+            **{**result.__dict__, "fit": Fit.AUTO, "notes": ("all 10 parameters fitted",)}
+        )
     solution, iterations = _mass_com_solve(equations, prior, rank_tolerance)
-    notes = [f"mass and COM only: {reason}; inertia about the COM kept from the prior "
-             f"({iterations} parallel-axis iteration(s))"]
-    fallback = _result(Fit.MASS_COM, solution, tuple(PARAMETER_NAMES[:4]), equations, notes, prior.inertia)
+    notes = [
+        f"mass and COM only: {reason}; inertia about the COM kept from the prior "
+        f"({iterations} parallel-axis iteration(s))"
+    ]
+    fallback = _result(
+        Fit.MASS_COM, solution, tuple(PARAMETER_NAMES[:4]), equations, notes, prior.inertia
+    )
     return PayloadFit(**{**fallback.__dict__, "fit": Fit.AUTO})
 
 
-def _result(fit: Fit, solution: _Solution, fitted: tuple[str, ...], equations: NormalEquations,
-            notes: list[str], kept_inertia: FloatArray | None = None) -> PayloadFit:
+def _result(
+    fit: Fit,
+    solution: _Solution,
+    fitted: tuple[str, ...],
+    equations: NormalEquations,
+    notes: list[str],
+    kept_inertia: FloatArray | None = None,
+) -> PayloadFit:
     """The fit as a body with standard errors; ``kept_inertia``: the inertia about the COM that a
     mass-and-COM fit held (exactly, not through the parallel-axis round trip)."""
     parameters, covariance = solution.parameters, solution.covariance
@@ -451,9 +513,22 @@ def _result(fit: Fit, solution: _Solution, fitted: tuple[str, ...], equations: N
     else:
         problems.append(f"mass {parameters[0]:.6g} kg is not positive")
     return PayloadFit(
-        fit, parameters, covariance, fitted, solution.undetermined, solution.singular_values, solution.condition,
-        payload, mass_se, com_se, inertia_se, solution.joint_noise, equations.samples, solution.null_basis,
-        tuple(problems), tuple(notes),
+        fit,
+        parameters,
+        covariance,
+        fitted,
+        solution.undetermined,
+        solution.singular_values,
+        solution.condition,
+        payload,
+        mass_se,
+        com_se,
+        inertia_se,
+        solution.joint_noise,
+        equations.samples,
+        solution.null_basis,
+        tuple(problems),
+        tuple(notes),
     )
 
 
@@ -478,7 +553,11 @@ class PoseSet:
 
     @property
     def condition(self) -> float:
-        return float(self.singular_values[0] / self.singular_values[self.rank - 1]) if self.rank else math.inf
+        return (
+            float(self.singular_values[0] / self.singular_values[self.rank - 1])
+            if self.rank
+            else math.inf
+        )
 
 
 def _scaled_static(robot: Robot, q: FloatArray, length_scale: float) -> FloatArray:
@@ -504,7 +583,9 @@ def propose_static_poses(
     pose can see (e.g. a COM offset along a horizontal joint axis that every pose keeps
     horizontal) are named in ``undetermined``."""
     if count < 1 or candidates < count:
-        raise ValueError(f"need 1 <= count <= candidates, got count {count}, candidates {candidates}")
+        raise ValueError(
+            f"need 1 <= count <= candidates, got count {count}, candidates {candidates}"
+        )
     lower, upper = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
     rng = np.random.default_rng(seed)
     pool = lower + rng.uniform(size=(candidates, robot.dof)) * (upper - lower)
@@ -515,10 +596,15 @@ def propose_static_poses(
     rank = int((eigenvalues > RANK_TOLERANCE**2 * eigenvalues.max()).sum())
     seen = vectors[:, eigenvalues > RANK_TOLERANCE**2 * eigenvalues.max()]  # (4, r)
     undetermined = tuple(
-        describe_parameters(vectors[:, k] * [1.0, 1.0 / length_scale, 1.0 / length_scale, 1.0 / length_scale], range(4))
+        describe_parameters(
+            vectors[:, k] * [1.0, 1.0 / length_scale, 1.0 / length_scale, 1.0 / length_scale],
+            range(4),
+        )
         for k in np.flatnonzero(eigenvalues <= RANK_TOLERANCE**2 * eigenvalues.max())
     )
-    reduced = seen.T @ grams @ seen  # (C, r, r): each candidate's information on the seen directions
+    reduced = (
+        seen.T @ grams @ seen
+    )  # (C, r, r): each candidate's information on the seen directions
 
     def score(gram: FloatArray) -> tuple[float, float]:
         values = np.linalg.eigvalsh(gram)
@@ -548,7 +634,8 @@ def propose_static_poses(
             current = without + reduced[best]
     poses = pool[chosen]
     stacked = _scaled_static(robot, poses, length_scale).reshape(-1, 4)
-    return PoseSet(poses, np.linalg.svd(stacked, compute_uv=False), rank, undetermined)
+    singular = np.asarray(np.linalg.svd(stacked, compute_uv=False), dtype=np.float64)
+    return PoseSet(poses, singular, rank, undetermined)
 
 
 def order_poses(poses: FloatArray, start: int = 0) -> FloatArray:

@@ -9,10 +9,18 @@ import math
 import numpy as np
 import pytest
 
-from manip_kinematics.description import RigidBody, Robot, inertia_matrix, load_description
+from manip_kinematics.description import RigidBody, Robot, load_description
 from manip_kinematics.identification import (
-    PARAMETER_NAMES, Fit, NormalEquations, body_jacobian, effort_rows, fit_payload, payload_body,
-    payload_parameters, propose_static_poses, static_regressor,
+    PARAMETER_NAMES,
+    Fit,
+    NormalEquations,
+    body_jacobian,
+    effort_rows,
+    fit_payload,
+    payload_body,
+    payload_parameters,
+    propose_static_poses,
+    static_regressor,
 )
 from payload_recordings import TOOL, pinocchio_efforts, sine_motion
 from random_chains import random_chain, random_states, seven_joint_chain
@@ -26,30 +34,43 @@ STANDARD_ERRORS = 4.0
 NOISE = 0.05
 """Effort noise of the noisy cases (N m), about a UR5e's joint torque noise."""
 
-ROBOTS = [(name, load_description(name)) for name in ("ur5e", "angular_3dof", "spherical_3dof", "cylindrical_3dof")]
-ROBOTS += [("seven_joint", seven_joint_chain())] + [(f"random_{s}", random_chain(s, dof=2 + s % 6)) for s in range(400, 406)]
+ROBOTS = [
+    (name, load_description(name))
+    for name in ("ur5e", "angular_3dof", "spherical_3dof", "cylindrical_3dof")
+]
+ROBOTS += [("seven_joint", seven_joint_chain())] + [
+    (f"random_{s}", random_chain(s, dof=2 + s % 6)) for s in range(400, 406)
+]
 IDS = [name for name, _ in ROBOTS]
 
 
-def _equations(robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, measured: np.ndarray) -> NormalEquations:
+def _equations(
+    robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, measured: np.ndarray
+) -> NormalEquations:
     rows = effort_rows(robot, q, qd, qdd)
     equations = NormalEquations(robot.dof)
     equations.add(rows.regressor, measured - rows.model_effort)
     return equations
 
 
-def _static_poses(robot: Robot, count: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _static_poses(
+    robot: Robot, count: int, seed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     q = random_states(robot, seed=seed, samples=count).q
     return q, np.zeros_like(q), np.zeros_like(q)
 
 
 @pytest.mark.parametrize(("name", "robot"), ROBOTS, ids=IDS)
-def test_regressor_times_parameters_is_pinocchios_payload_share_of_the_efforts(name: str, robot: Robot) -> None:
+def test_regressor_times_parameters_is_pinocchios_payload_share_of_the_efforts(
+    name: str, robot: Robot
+) -> None:
     states = random_states(robot, seed=31, samples=6)
     with_tool = pinocchio_efforts(robot, TOOL, states.q, states.qd, states.qdd)
     without = pinocchio_efforts(robot, RigidBody.massless(), states.q, states.qd, states.qdd)
     rows = effort_rows(robot, states.q, states.qd, states.qdd)
-    np.testing.assert_allclose(rows.regressor @ payload_parameters(TOOL), with_tool - without, atol=REGRESSOR_TOLERANCE)
+    np.testing.assert_allclose(
+        rows.regressor @ payload_parameters(TOOL), with_tool - without, atol=REGRESSOR_TOLERANCE
+    )
     np.testing.assert_allclose(rows.model_effort, without, atol=REGRESSOR_TOLERANCE)
 
 
@@ -63,10 +84,17 @@ def test_parameters_and_body_round_trip_and_the_body_jacobian_matches_finite_dif
     def flat(p: np.ndarray) -> np.ndarray:
         b = payload_body(p)
         i = b.inertia
-        return np.concatenate([[b.mass], b.com, [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]])
+        return np.concatenate(
+            [[b.mass], b.com, [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]]
+        )
 
     step = 1e-7
-    numeric = np.array([(flat(parameters + step * e) - flat(parameters - step * e)) / (2 * step) for e in np.eye(10)]).T
+    numeric = np.array(
+        [
+            (flat(parameters + step * e) - flat(parameters - step * e)) / (2 * step)
+            for e in np.eye(10)
+        ]
+    ).T
     np.testing.assert_allclose(body_jacobian(parameters), numeric, atol=1e-6)
     with pytest.raises(ValueError, match="not positive"):
         payload_body(np.zeros(10))
@@ -97,7 +125,9 @@ def test_noisy_estimates_lie_within_their_standard_errors_and_the_errors_are_cal
     rng = np.random.default_rng(34)
     for _ in range(30):
         equations = NormalEquations(robot.dof)
-        equations.add(rows.regressor, exact + rng.normal(0.0, NOISE, exact.shape) - rows.model_effort)
+        equations.add(
+            rows.regressor, exact + rng.normal(0.0, NOISE, exact.shape) - rows.model_effort
+        )
         fit = fit_payload(equations, Fit.ALL)
         z = (fit.parameters - truth) / fit.standard_errors
         assert np.all(np.abs(z) < STANDARD_ERRORS), dict(zip(PARAMETER_NAMES, z))
@@ -114,7 +144,9 @@ def test_static_poses_give_mass_and_com_and_auto_says_the_inertia_is_not_determi
     equations = _equations(robot, q, qd, qdd, measured)
     full = fit_payload(equations, Fit.ALL)
     assert set(full.undetermined) == set(PARAMETER_NAMES[4:])  # each inertia term, alone
-    assert np.all(np.isinf(full.standard_errors[4:])) and np.all(np.isfinite(full.standard_errors[:4]))
+    assert np.all(np.isinf(full.standard_errors[4:])) and np.all(
+        np.isfinite(full.standard_errors[:4])
+    )
     auto = fit_payload(equations, Fit.AUTO)
     assert auto.fit is Fit.AUTO and auto.fitted == PARAMETER_NAMES[:4] and auto.inertia_se is None
     assert "does not determine the inertia" in auto.notes[0]
@@ -130,7 +162,9 @@ def test_mass_and_com_fit_is_exact_with_the_inertia_about_the_com_known_despite_
     robot = load_description("ur5e")
     _, q, qd, qdd = sine_motion(robot, seconds=4.0, rate_hz=50.0, seed=37, amplitude=1.5)
     equations = _equations(robot, q, qd, qdd, pinocchio_efforts(robot, TOOL, q, qd, qdd))
-    prior = RigidBody(0.3, np.zeros(3), TOOL.inertia)  # wrong mass and COM, right inertia about the COM
+    prior = RigidBody(
+        0.3, np.zeros(3), TOOL.inertia
+    )  # wrong mass and COM, right inertia about the COM
     fit = fit_payload(equations, Fit.MASS_COM, prior=prior)
     assert fit.payload is not None
     np.testing.assert_allclose(fit.payload.mass, TOOL.mass, atol=EXACT_TOLERANCE)
@@ -156,7 +190,9 @@ def test_three_joint_arm_names_the_com_component_along_its_pitch_axes_as_undeter
 def test_cartesian_arm_statics_determine_only_the_mass() -> None:
     robot = load_description("cartesian_3dof")
     q, qd, qdd = _static_poses(robot, 5, seed=40)
-    fit = fit_payload(_equations(robot, q, qd, qdd, pinocchio_efforts(robot, TOOL, q, qd, qdd)), Fit.MASS_COM)
+    fit = fit_payload(
+        _equations(robot, q, qd, qdd, pinocchio_efforts(robot, TOOL, q, qd, qdd)), Fit.MASS_COM
+    )
     assert set(fit.undetermined) == {"m*cx", "m*cy", "m*cz"}
     assert fit.payload is not None
     np.testing.assert_allclose(fit.payload.mass, TOOL.mass, atol=EXACT_TOLERANCE)
@@ -170,7 +206,7 @@ def test_normal_equations_added_in_chunks_equal_one_addition() -> None:
     whole, parts = NormalEquations(robot.dof), NormalEquations(robot.dof)
     whole.add(rows.regressor, residual)
     for start in range(0, len(q), 17):
-        parts.add(rows.regressor[start:start + 17], residual[start:start + 17])
+        parts.add(rows.regressor[start : start + 17], residual[start : start + 17])
     np.testing.assert_allclose(parts.gram, whole.gram, rtol=1e-12)
     np.testing.assert_allclose(parts.moment, whole.moment, rtol=1e-12)
     assert parts.samples == whole.samples == len(q)
@@ -209,15 +245,21 @@ def test_proposed_poses_beat_random_poses_and_stay_within_the_limits() -> None:
     chosen = propose_static_poses(robot, 8, lower, upper, seed=44, candidates=600)
     assert chosen.rank == 4 and chosen.undetermined == ()
     assert np.all(chosen.poses >= lower) and np.all(chosen.poses <= upper)
-    np.testing.assert_allclose(chosen.min_singular_value, _smallest_singular_value(robot, chosen.poses, 4))
+    np.testing.assert_allclose(
+        chosen.min_singular_value, _smallest_singular_value(robot, chosen.poses, 4)
+    )
     rng = np.random.default_rng(45)
-    random_sets = [_smallest_singular_value(robot, rng.uniform(lower, upper, (8, 6)), 4) for _ in range(50)]
+    random_sets = [
+        _smallest_singular_value(robot, rng.uniform(lower, upper, (8, 6)), 4) for _ in range(50)
+    ]
     assert chosen.min_singular_value > max(random_sets)
 
 
 def test_proposed_poses_for_a_three_joint_arm_report_what_no_pose_determines() -> None:
     robot = load_description("angular_3dof")
-    chosen = propose_static_poses(robot, 6, np.full(3, -np.pi), np.full(3, np.pi), seed=46, candidates=300)
+    chosen = propose_static_poses(
+        robot, 6, np.full(3, -np.pi), np.full(3, np.pi), seed=46, candidates=300
+    )
     assert chosen.rank == 3 and chosen.undetermined == ("m*cy",)
     assert chosen.min_singular_value > 0.0 and math.isfinite(chosen.condition)
 
@@ -226,4 +268,3 @@ def test_pose_proposal_refuses_more_poses_than_candidates() -> None:
     robot = load_description("ur5e")
     with pytest.raises(ValueError, match="count"):
         propose_static_poses(robot, 10, np.full(6, -1.0), np.full(6, 1.0), candidates=5)
-

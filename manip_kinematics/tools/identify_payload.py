@@ -22,7 +22,6 @@ the report says why (exit 2).
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 import tempfile
@@ -39,14 +38,29 @@ from manip_kinematics import outputs as contract
 from manip_kinematics.cdr import RawJointState, parse_joint_state
 from manip_kinematics.description import RigidBody, Robot, load_description
 from manip_kinematics.identification import (
-    PARAMETER_NAMES, Fit, NormalEquations, PayloadFit, effort_rows, fit_payload,
+    PARAMETER_NAMES,
+    Fit,
+    NormalEquations,
+    PayloadFit,
+    effort_rows,
+    fit_payload,
 )
 from manip_kinematics.tools import Progress, ToolError, run_tool
 from manip_kinematics.tools.bagio import (
-    BagError, JointSamples, absolute_topic, find_connections, open_reader, stamp_ns,
+    BagError,
+    JointSamples,
+    absolute_topic,
+    find_connections,
+    open_reader,
+    stamp_ns,
 )
 from manip_kinematics.tools.process_bag import (
-    DEFAULT_METHOD, DEFAULT_ORDER, DEFAULT_TOPIC, DEFAULT_WINDOW, Differentiator, differentiate_chunks,
+    DEFAULT_METHOD,
+    DEFAULT_ORDER,
+    DEFAULT_TOPIC,
+    DEFAULT_WINDOW,
+    Differentiator,
+    differentiate_chunks,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -64,9 +78,14 @@ class EffortStats:
 
     messages: int = 0
     samples: int = 0
-    skipped: dict[str, int] = field(default_factory=lambda: {
-        "malformed": 0, "no_effort": 0, "non_finite": 0, "stamp_not_increasing": 0,
-    })
+    skipped: dict[str, int] = field(
+        default_factory=lambda: {
+            "malformed": 0,
+            "no_effort": 0,
+            "non_finite": 0,
+            "stamp_not_increasing": 0,
+        }
+    )
     zero_stamps: int = 0
     velocity_source: str = ""
 
@@ -83,7 +102,9 @@ class EffortBag:
         self.stats = EffortStats()
         self._reader = open_reader(path)
         try:
-            self._connections = find_connections(self._reader, self.topic, contract.JOINT_STATE_TYPE, path)
+            self._connections = find_connections(
+                self._reader, self.topic, contract.JOINT_STATE_TYPE, path
+            )
         except BaseException:
             self._reader.close()
             raise
@@ -106,7 +127,9 @@ class EffortBag:
             try:
                 item = next(messages, None)
             except Exception as error:
-                raise BagError(f"cannot read bag {str(self.path)!r} (corrupt file?): {_first_line(error)}") from None
+                raise BagError(
+                    f"cannot read bag {str(self.path)!r} (corrupt file?): {_first_line(error)}"
+                ) from None
             if item is None:
                 break
             self.stats.messages += 1
@@ -119,34 +142,57 @@ class EffortBag:
         if rows:
             yield self._chunk(rows, efforts)
 
-    def _chunk(self, rows: list[tuple[int, int, FloatArray, FloatArray | None, FloatArray]],
-               efforts: deque[FloatArray]) -> JointSamples:
+    def _chunk(
+        self,
+        rows: list[tuple[int, int, FloatArray, FloatArray | None, FloatArray]],
+        efforts: deque[FloatArray],
+    ) -> JointSamples:
         self.stats.samples += len(rows)
         efforts.append(np.array([r[4] for r in rows]))
         velocity = np.array([r[3] for r in rows]) if self._use_velocity else None
-        return JointSamples(np.array([r[0] for r in rows], dtype=np.int64), np.array([r[1] for r in rows], dtype=np.int64),
-                            np.array([r[2] for r in rows]), velocity)
+        return JointSamples(
+            np.array([r[0] for r in rows], dtype=np.int64),
+            np.array([r[1] for r in rows], dtype=np.int64),
+            np.array([r[2] for r in rows]),
+            velocity,
+        )
 
-    def _row(self, item: tuple[Any, int, Any]) -> tuple[int, int, FloatArray, FloatArray | None, FloatArray] | None:
+    def _row(
+        self, item: tuple[Any, int, Any]
+    ) -> tuple[int, int, FloatArray, FloatArray | None, FloatArray] | None:
         connection, timestamp, raw = item
         try:
             message = parse_joint_state(bytes(raw))
             if message is None:  # not little-endian CDR: rosbags decodes it
                 full = self._reader.deserialize(bytes(raw), connection.msgtype)
-                message = RawJointState(full.header.stamp.sec, full.header.stamp.nanosec, list(full.name),
-                                        np.asarray(full.position, dtype=np.float64),
-                                        np.asarray(full.velocity, dtype=np.float64),
-                                        np.asarray(full.effort, dtype=np.float64), None)
+                message = RawJointState(
+                    full.header.stamp.sec,
+                    full.header.stamp.nanosec,
+                    list(full.name),
+                    np.asarray(full.position, dtype=np.float64),
+                    np.asarray(full.velocity, dtype=np.float64),
+                    np.asarray(full.effort, dtype=np.float64),
+                    None,
+                )
         except Exception as error:
-            raise BagError(f"message {self.stats.messages} on {self.topic} in bag {str(self.path)!r} "
-                           f"cannot be deserialised (corrupt file?): {_first_line(error)}") from None
+            raise BagError(
+                f"message {self.stats.messages} on {self.topic} in bag {str(self.path)!r} "
+                f"cannot be deserialised (corrupt file?): {_first_line(error)}"
+            ) from None
         names = message.name
         missing = [j for j in self.joint_names if j not in names]
         if missing:
-            raise BagError(f"joints do not match the description {self.description!r}: message {self.stats.messages} "
-                           f"on {self.topic} names {names}, missing {missing}")
+            raise BagError(
+                f"joints do not match the description {self.description!r}: "
+                f"message {self.stats.messages} "
+                f"on {self.topic} names {names}, missing {missing}"
+            )
         count = len(names)
-        if message.position.shape != (count,) or message.velocity.shape not in ((0,), (count,)) or len(set(names)) != count:
+        if (
+            message.position.shape != (count,)
+            or message.velocity.shape not in ((0,), (count,))
+            or len(set(names)) != count
+        ):
             self.stats.skipped["malformed"] += 1
             return None
         columns = [names.index(j) for j in self.joint_names]
@@ -156,12 +202,19 @@ class EffortBag:
         velocity = message.velocity[columns] if message.velocity.shape == (count,) else None
         if self._use_velocity is None:
             self._use_velocity = velocity is not None and bool(np.all(np.isfinite(velocity)))
-            self.stats.velocity_source = "measured" if self._use_velocity else "differentiated positions"
+            self.stats.velocity_source = (
+                "measured" if self._use_velocity else "differentiated positions"
+            )
         if self._use_velocity and velocity is None:
-            raise BagError(f"message {self.stats.messages} on {self.topic} has no velocities, unlike the first "
-                           f"message; a bag must be consistent (velocities in every message or in none)")
+            raise BagError(
+                f"message {self.stats.messages} on {self.topic} has no velocities, "
+                "unlike the first "
+                f"message; a bag must be consistent (velocities in every message or in none)"
+            )
         position = message.position[columns]
-        if not np.all(np.isfinite(position)) or (self._use_velocity and not np.all(np.isfinite(velocity))):
+        if not np.all(np.isfinite(position)) or (
+            velocity is not None and self._use_velocity and not np.all(np.isfinite(velocity))
+        ):
             self.stats.skipped["non_finite"] += 1
             return None
         time_ns = stamp_ns(message.sec, message.nanosec)
@@ -172,7 +225,13 @@ class EffortBag:
             self.stats.skipped["stamp_not_increasing"] += 1
             return None
         self._last_ns = time_ns
-        return time_ns, int(timestamp), position, velocity if self._use_velocity else None, message.effort[columns]
+        return (
+            time_ns,
+            int(timestamp),
+            position,
+            velocity if self._use_velocity else None,
+            message.effort[columns],
+        )
 
 
 def _first_line(error: BaseException) -> str:
@@ -201,7 +260,9 @@ def identify(
     progress: bool = True,
 ) -> Identification:
     """Read the bag, accumulate the normal equations chunk by chunk, fit (module doc)."""
-    problems = differentiator.problems() + ([f"--chunk must be >= 1, got {chunk}"] if chunk < 1 else [])
+    problems = differentiator.problems() + (
+        [f"--chunk must be >= 1, got {chunk}"] if chunk < 1 else []
+    )
     if problems:
         raise ToolError("; ".join(problems))
     robot = load_description(description)
@@ -209,14 +270,19 @@ def identify(
     equations = NormalEquations(robot.dof)
     with EffortBag(bag, topic, robot, description) as source:
         if source.message_count > max_samples:
-            raise ToolError(f"topic {source.topic} has {source.message_count} messages, more than --max-samples "
-                            f"{max_samples}; raise --max-samples to read them all")
+            raise ToolError(
+                f"topic {source.topic} has {source.message_count} messages, "
+                "more than --max-samples "
+                f"{max_samples}; raise --max-samples to read them all"
+            )
         bar = Progress("identify_payload", source.message_count, progress)
         efforts: deque[FloatArray] = deque()
         pending = np.zeros((0, robot.dof))
         first_ns: list[int] = []
         try:
-            for part in differentiate_chunks(source.chunks(chunk, efforts), differentiator, first_ns):
+            for part in differentiate_chunks(
+                source.chunks(chunk, efforts), differentiator, first_ns
+            ):
                 count = len(part.samples)
                 while pending.shape[0] < count:
                     pending = np.concatenate([pending, efforts.popleft()])
@@ -224,18 +290,29 @@ def identify(
                 rows = effort_rows(robot, part.samples.position, part.qd, part.qdd)
                 residual = measured - rows.model_effort
                 if not (np.all(np.isfinite(rows.regressor)) and np.all(np.isfinite(residual))):
-                    raise ToolError(f"non-finite regressor near t = {part.t[0]:.6f} s (absurd input values?)")
+                    raise ToolError(
+                        f"non-finite regressor near t = {part.t[0]:.6f} s (absurd input values?)"
+                    )
                 equations.add(rows.regressor, residual)
                 bar.advance(count)
         finally:
             bar.close()
         stats = source.stats
     if equations.samples == 0:
-        raise BagError(f"topic {absolute_topic(topic)} in bag {str(bag)!r} has no sample with finite efforts for "
-                       f"every joint ({dict(stats.skipped)})")
+        raise BagError(
+            f"topic {absolute_topic(topic)} in bag {str(bag)!r} has no sample "
+            "with finite efforts for "
+            f"every joint ({dict(stats.skipped)})"
+        )
     result = fit_payload(equations, fit, prior=robot.payload)
-    settings = {"bag": str(bag), "topic": absolute_topic(topic), "description": description, "fit": fit.value,
-                "differentiator": differentiator.method, "velocity source": stats.velocity_source}
+    settings = {
+        "bag": str(bag),
+        "topic": absolute_topic(topic),
+        "description": description,
+        "fit": fit.value,
+        "differentiator": differentiator.method,
+        "velocity source": stats.velocity_source,
+    }
     return Identification(result, stats, settings)
 
 
@@ -248,38 +325,72 @@ def _number(value: float) -> str:
 
 def _inertia_terms(inertia: FloatArray) -> dict[str, float]:
     i = np.asarray(inertia)
-    return {"ixx": i[0, 0], "iyy": i[1, 1], "izz": i[2, 2], "ixy": i[0, 1], "ixz": i[0, 2], "iyz": i[1, 2]}
+    return {
+        "ixx": i[0, 0],
+        "iyy": i[1, 1],
+        "izz": i[2, 2],
+        "ixy": i[0, 1],
+        "ixz": i[0, 2],
+        "iyz": i[1, 2],
+    }
 
 
 def report_lines(result: Identification) -> list[str]:
     """The report, one line each (printed, and the comments of the payload file)."""
     fit, stats = result.fit, result.stats
-    lines = [f"identify_payload: {fit.samples} samples of {stats.messages} messages from {result.settings['bag']} "
-             f"({result.settings['topic']}, description {result.settings['description']})"]
+    lines = [
+        f"identify_payload: {fit.samples} samples of {stats.messages} messages "
+        f"from {result.settings['bag']} "
+        f"({result.settings['topic']}, description {result.settings['description']})"
+    ]
     skipped = {k: v for k, v in stats.skipped.items() if v}
     if skipped or stats.zero_stamps:
         lines.append(f"skipped: {skipped}; zero stamps (bag time used): {stats.zero_stamps}")
-    lines.append(f"fit: {fit.fit.value} ({', '.join(fit.notes)}); velocities: {stats.velocity_source}")
-    lines.append(f"condition of the regressor (columns equilibrated): {fit.condition:.4g}; "
-                 f"singular values {np.array2string(fit.singular_values, precision=3)}")
+    lines.append(
+        f"fit: {fit.fit.value} ({', '.join(fit.notes)}); velocities: {stats.velocity_source}"
+    )
+    lines.append(
+        f"condition of the regressor (columns equilibrated): {fit.condition:.4g}; "
+        f"singular values {np.array2string(fit.singular_values, precision=3)}"
+    )
     if fit.undetermined:
-        lines.append("not determined by this recording (kept from the description's payload): "
-                     + "; ".join(fit.undetermined))
+        lines.append(
+            "not determined by this recording (kept from the description's payload): "
+            + "; ".join(fit.undetermined)
+        )
     if fit.payload is not None:
         body = fit.payload
         lines.append(f"mass: {body.mass:.6g} kg +- {fit.mass_se:.3g}")
-        lines.append("com (gripper frame): " + ", ".join(
-            f"{axis} {value:.6g} m +- {error:.3g}" for axis, value, error in zip("xyz", body.com, fit.com_se)))
+        lines.append(
+            "com (gripper frame): "
+            + ", ".join(
+                f"{axis} {value:.6g} m +- {error:.3g}"
+                for axis, value, error in zip("xyz", body.com, fit.com_se)
+            )
+        )
         terms = _inertia_terms(body.inertia)
         if fit.inertia_se is None:
-            lines.append("inertia about the COM (kept): " + ", ".join(f"{k} {_number(v)}" for k, v in terms.items()))
+            lines.append(
+                "inertia about the COM (kept): "
+                + ", ".join(f"{k} {_number(v)}" for k, v in terms.items())
+            )
         else:
-            lines.append("inertia about the COM (kg m^2): " + ", ".join(
-                f"{k} {_number(v)} +- {e:.3g}" for (k, v), e in zip(terms.items(), fit.inertia_se)))
+            lines.append(
+                "inertia about the COM (kg m^2): "
+                + ", ".join(
+                    f"{k} {_number(v)} +- {e:.3g}"
+                    for (k, v), e in zip(terms.items(), fit.inertia_se)
+                )
+            )
     errors = fit.standard_errors
-    lines.append("parameters about M: " + ", ".join(
-        f"{name} {value:.6g} +- {error:.3g}" for name, value, error in zip(PARAMETER_NAMES, fit.parameters, errors)
-        if name in fit.fitted))
+    lines.append(
+        "parameters about M: "
+        + ", ".join(
+            f"{name} {value:.6g} +- {error:.3g}"
+            for name, value, error in zip(PARAMETER_NAMES, fit.parameters, errors)
+            if name in fit.fitted
+        )
+    )
     lines.append("residual RMS per joint: " + ", ".join(f"{v:.4g}" for v in fit.joint_noise))
     lines.extend(f"NOT PHYSICAL: {problem}" for problem in fit.problems)
     return lines
@@ -301,15 +412,23 @@ def payload_yaml(body: RigidBody, comments: Sequence[str]) -> str:
 def payload_params_yaml(body: RigidBody, source: str) -> str:
     """The matching ``payload.*`` parameters, for ``--ros-args --params-file`` (any node name)."""
     terms = _inertia_terms(body.inertia)
-    return "\n".join([
-        f"# payload.* parameters of kinematics_node, identified by identify_payload from {source}",
-        "/**:",
-        "  ros__parameters:",
-        "    payload:",
-        f"      mass: {_number(body.mass)}",
-        f"      com: [{', '.join(_number(v) for v in body.com)}]",
-        "      inertia: {" + ", ".join(f"{k}: {_number(v)}" for k, v in terms.items()) + "}",
-    ]) + "\n"
+    return (
+        "\n".join(
+            [
+                "# payload.* parameters of kinematics_node, identified by identify_payload "
+                f"from {source}",
+                "/**:",
+                "  ros__parameters:",
+                "    payload:",
+                f"      mass: {_number(body.mass)}",
+                f"      com: [{', '.join(_number(v) for v in body.com)}]",
+                "      inertia: {"
+                + ", ".join(f"{k}: {_number(v)}" for k, v in terms.items())
+                + "}",
+            ]
+        )
+        + "\n"
+    )
 
 
 def check_output_file(path: Path, force: bool, protected: Sequence[Path]) -> None:
@@ -317,7 +436,9 @@ def check_output_file(path: Path, force: bool, protected: Sequence[Path]) -> Non
     for other in protected:
         other = other.resolve()
         if resolved == other or other in resolved.parents:
-            raise ToolError(f"refusing to write {str(path)!r}: it is (inside) the input {str(other)!r}")
+            raise ToolError(
+                f"refusing to write {str(path)!r}: it is (inside) the input {str(other)!r}"
+            )
     if path.exists():
         if path.is_dir():
             raise ToolError(f"output {str(path)!r} is a directory; give a file name")
@@ -349,8 +470,15 @@ def write_outputs(result: Identification, output: Path, params: Path) -> None:
     """Write both files, or raise :class:`ToolError` when the payload is not physical."""
     fit = result.fit
     if fit.payload is None or fit.problems:
-        raise ToolError("the estimate is not a physical payload, nothing written: " + "; ".join(fit.problems)
-                        + (" (try --fit mass-com, or record more motion)" if fit.fit is not Fit.MASS_COM else ""))
+        raise ToolError(
+            "the estimate is not a physical payload, nothing written: "
+            + "; ".join(fit.problems)
+            + (
+                " (try --fit mass-com, or record more motion)"
+                if fit.fit is not Fit.MASS_COM
+                else ""
+            )
+        )
     write_file_atomic(output, payload_yaml(fit.payload, report_lines(result)))
     write_file_atomic(params, payload_params_yaml(fit.payload, result.settings["bag"]))
 
@@ -361,27 +489,57 @@ def write_outputs(result: Identification, output: Path, params: Path) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="identify_payload",
-        description="Estimate the payload (mass, centre of mass, inertia; gripper frame) from a rosbag2 of "
-                    "sensor_msgs/JointState with measured efforts, by linear least squares. Writes the payload: "
-                    "block of a description and the matching payload.* parameters. May overwrite only its two "
-                    "output files, and only with --force.",
+        description="Estimate the payload (mass, centre of mass, inertia; gripper frame) from a "
+        "rosbag2 of sensor_msgs/JointState with measured efforts, by linear least squares. "
+        "Writes the payload: "
+        "block of a description and the matching payload.* parameters. May overwrite only its two "
+        "output files, and only with --force.",
     )
     parser.add_argument("bag", type=Path, help="input rosbag2 directory")
-    parser.add_argument("-o", "--output", type=Path, required=True, help="payload YAML file to write")
-    parser.add_argument("--params", type=Path, default=None,
-                        help=f"parameters file to write (default: the output's name with {PARAMS_SUFFIX})")
-    parser.add_argument("--description", required=True, help="bundled description name or YAML path")
-    parser.add_argument("--topic", default=DEFAULT_TOPIC, help=f"JointState topic (default {DEFAULT_TOPIC})")
-    parser.add_argument("--fit", choices=[f.value for f in Fit], default=Fit.AUTO.value,
-                        help="parameters to fit: all 10, mass and COM only, or auto (all if the motion determines the "
-                             "inertia, default)")
-    parser.add_argument("--differentiator", choices=("savgol", "central"), default=DEFAULT_METHOD,
-                        help="non-causal derivative estimator (default savgol, as process_bag)")
-    parser.add_argument("--window", type=int, default=DEFAULT_WINDOW, help="savgol window, odd (default 15)")
-    parser.add_argument("--order", type=int, default=DEFAULT_ORDER, help="savgol polynomial order (default 3)")
-    parser.add_argument("--max-samples", type=int, default=DEFAULT_MAX_SAMPLES,
-                        help=f"refuse bags with more messages than this (default {DEFAULT_MAX_SAMPLES})")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar and no report on stdout")
+    parser.add_argument(
+        "-o", "--output", type=Path, required=True, help="payload YAML file to write"
+    )
+    parser.add_argument(
+        "--params",
+        type=Path,
+        default=None,
+        help=f"parameters file to write (default: the output's name with {PARAMS_SUFFIX})",
+    )
+    parser.add_argument(
+        "--description", required=True, help="bundled description name or YAML path"
+    )
+    parser.add_argument(
+        "--topic", default=DEFAULT_TOPIC, help=f"JointState topic (default {DEFAULT_TOPIC})"
+    )
+    parser.add_argument(
+        "--fit",
+        choices=[f.value for f in Fit],
+        default=Fit.AUTO.value,
+        help="parameters to fit: all 10, mass and COM only, or auto (all if the motion "
+        "determines the "
+        "inertia, default)",
+    )
+    parser.add_argument(
+        "--differentiator",
+        choices=("savgol", "central"),
+        default=DEFAULT_METHOD,
+        help="non-causal derivative estimator (default savgol, as process_bag)",
+    )
+    parser.add_argument(
+        "--window", type=int, default=DEFAULT_WINDOW, help="savgol window, odd (default 15)"
+    )
+    parser.add_argument(
+        "--order", type=int, default=DEFAULT_ORDER, help="savgol polynomial order (default 3)"
+    )
+    parser.add_argument(
+        "--max-samples",
+        type=int,
+        default=DEFAULT_MAX_SAMPLES,
+        help=f"refuse bags with more messages than this (default {DEFAULT_MAX_SAMPLES})",
+    )
+    parser.add_argument(
+        "--quiet", action="store_true", help="no progress bar and no report on stdout"
+    )
     parser.add_argument("--force", action="store_true", help="replace existing output files")
     return parser
 
@@ -395,9 +553,13 @@ def _main(argv: Sequence[str] | None) -> int:
     if args.output.resolve() == params.resolve():
         raise ToolError("--params must differ from -o")
     result = identify(
-        args.bag, description=args.description, topic=args.topic, fit=Fit(args.fit),
+        args.bag,
+        description=args.description,
+        topic=args.topic,
+        fit=Fit(args.fit),
         differentiator=Differentiator(args.differentiator, args.window, args.order),
-        max_samples=args.max_samples, progress=not args.quiet,
+        max_samples=args.max_samples,
+        progress=not args.quiet,
     )
     if not args.quiet:
         print("\n".join(report_lines(result)))

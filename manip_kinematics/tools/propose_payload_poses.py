@@ -31,7 +31,12 @@ import numpy as np
 import numpy.typing as npt
 
 from manip_kinematics.description import JointType, Robot, load_description
-from manip_kinematics.identification import LENGTH_SCALE, PoseSet, order_poses, propose_static_poses
+from manip_kinematics.identification import (
+    LENGTH_SCALE,
+    PoseSet,
+    order_poses,
+    propose_static_poses,
+)
 from manip_kinematics.tools import ToolError, run_tool
 from manip_kinematics.tools.identify_payload import check_output_file, write_file_atomic
 
@@ -64,7 +69,10 @@ def parse_limits(robot: Robot, given: Sequence[str]) -> tuple[FloatArray, FloatA
         name, _, span = text.partition("=")
         lo_text, _, hi_text = span.partition(":")
         if name not in robot.joint_names:
-            problems.append(f"--limit {text!r}: unknown joint {name!r} (joints: {', '.join(robot.joint_names)})")
+            problems.append(
+                f"--limit {text!r}: unknown joint {name!r} "
+                f"(joints: {', '.join(robot.joint_names)})"
+            )
             continue
         try:
             lo, hi = float(lo_text), float(hi_text)
@@ -88,13 +96,22 @@ def parse_limits(robot: Robot, given: Sequence[str]) -> tuple[FloatArray, FloatA
 def move_duration_ns(distance: FloatArray, max_velocity: float, max_acceleration: float) -> int:
     """Duration of a rest-to-rest quintic move of ``distance`` (per joint) within both limits."""
     largest = float(np.max(np.abs(distance)))
-    seconds = max(QUINTIC_PEAK_VELOCITY * largest / max_velocity,
-                  math.sqrt(QUINTIC_PEAK_ACCELERATION * largest / max_acceleration), MIN_MOVE_S)
+    seconds = max(
+        QUINTIC_PEAK_VELOCITY * largest / max_velocity,
+        math.sqrt(QUINTIC_PEAK_ACCELERATION * largest / max_acceleration),
+        MIN_MOVE_S,
+    )
     return int(math.ceil(seconds * NS_PER_S / TIME_STEP_NS)) * TIME_STEP_NS
 
 
-def trajectory_yaml(robot: Robot, poses: FloatArray, hold_s: float, max_velocity: float, max_acceleration: float,
-                    header: Sequence[str]) -> str:
+def trajectory_yaml(
+    robot: Robot,
+    poses: FloatArray,
+    hold_s: float,
+    max_velocity: float,
+    max_acceleration: float,
+    header: Sequence[str],
+) -> str:
     """The JointTrajectory YAML (module doc)."""
     hold_ns = int(round(hold_s * NS_PER_S))
     times: list[int] = [0]
@@ -110,8 +127,13 @@ def trajectory_yaml(robot: Robot, poses: FloatArray, hold_s: float, max_velocity
             points.append(pose)
     zeros = "[" + ", ".join(["0.0"] * robot.dof) + "]"
     lines = [f"# {line}" for line in header]
-    lines += ["header:", "  stamp: {sec: 0, nanosec: 0}", f"  frame_id: {robot.base_frame}",
-              f"joint_names: [{', '.join(robot.joint_names)}]", "points:"]
+    lines += [
+        "header:",
+        "  stamp: {sec: 0, nanosec: 0}",
+        f"  frame_id: {robot.base_frame}",
+        f"joint_names: [{', '.join(robot.joint_names)}]",
+        "points:",
+    ]
     for time_ns, pose in zip(times, points):
         lines += [
             f"  - positions: [{', '.join(repr(round(float(v), 6)) for v in pose)}]",
@@ -122,36 +144,73 @@ def trajectory_yaml(robot: Robot, poses: FloatArray, hold_s: float, max_velocity
     return "\n".join(lines) + "\n"
 
 
-def summary_lines(robot: Robot, description: str, chosen: PoseSet, lower: FloatArray, upper: FloatArray) -> list[str]:
+def summary_lines(
+    robot: Robot, description: str, chosen: PoseSet, lower: FloatArray, upper: FloatArray
+) -> list[str]:
     lines = [
-        f"propose_payload_poses: {len(chosen.poses)} static poses for {description!r} ({robot.dof} joints)",
-        "limits: " + ", ".join(f"{n} [{lo:.4g}, {hi:.4g}]" for n, lo, hi in zip(robot.joint_names, lower, upper)),
-        f"static regressor in (m, m c / {LENGTH_SCALE} m): rank {chosen.rank} of 4, smallest singular value "
+        f"propose_payload_poses: {len(chosen.poses)} static poses for {description!r} "
+        f"({robot.dof} joints)",
+        "limits: "
+        + ", ".join(
+            f"{n} [{lo:.4g}, {hi:.4g}]" for n, lo, hi in zip(robot.joint_names, lower, upper)
+        ),
+        f"static regressor in (m, m c / {LENGTH_SCALE} m): rank {chosen.rank} of 4, "
+        "smallest singular value "
         f"{chosen.min_singular_value:.4g}, condition {chosen.condition:.4g}",
     ]
     if chosen.undetermined:
         lines.append("no static pose of this arm determines: " + "; ".join(chosen.undetermined))
-    lines.append("move the arm to the first pose before playing this; check it for collisions first")
+    lines.append(
+        "move the arm to the first pose before playing this; check it for collisions first"
+    )
     return lines
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="propose_payload_poses",
-        description="Propose static poses that determine a payload's mass and centre of mass, as a "
-                    "trajectory_msgs/JointTrajectory YAML (for trajectory_loads, and to record for "
-                    "identify_payload). May overwrite only its output file, and only with --force.",
+        description="Propose static poses that determine a payload's mass and centre of mass, "
+        "as a "
+        "trajectory_msgs/JointTrajectory YAML (for trajectory_loads, and to record for "
+        "identify_payload). May overwrite only its output file, and only with --force.",
     )
-    parser.add_argument("--description", required=True, help="bundled description name or YAML path")
-    parser.add_argument("-o", "--output", type=Path, required=True, help="trajectory YAML file to write")
-    parser.add_argument("--poses", type=int, default=DEFAULT_POSES, help=f"number of poses (default {DEFAULT_POSES})")
-    parser.add_argument("--limit", action="append", default=[], metavar="JOINT=LO:HI",
-                        help="joint limits (rad or m); revolute default [-pi, pi]; required for prismatic joints")
-    parser.add_argument("--hold", type=float, default=DEFAULT_HOLD_S, help="seconds at rest in each pose")
-    parser.add_argument("--max-velocity", type=float, default=DEFAULT_MAX_VELOCITY, help="joint speed limit of the moves")
-    parser.add_argument("--max-acceleration", type=float, default=DEFAULT_MAX_ACCELERATION,
-                        help="joint acceleration limit of the moves")
-    parser.add_argument("--candidates", type=int, default=DEFAULT_CANDIDATES, help="random candidate poses")
+    parser.add_argument(
+        "--description", required=True, help="bundled description name or YAML path"
+    )
+    parser.add_argument(
+        "-o", "--output", type=Path, required=True, help="trajectory YAML file to write"
+    )
+    parser.add_argument(
+        "--poses",
+        type=int,
+        default=DEFAULT_POSES,
+        help=f"number of poses (default {DEFAULT_POSES})",
+    )
+    parser.add_argument(
+        "--limit",
+        action="append",
+        default=[],
+        metavar="JOINT=LO:HI",
+        help="joint limits (rad or m); revolute default [-pi, pi]; required for prismatic joints",
+    )
+    parser.add_argument(
+        "--hold", type=float, default=DEFAULT_HOLD_S, help="seconds at rest in each pose"
+    )
+    parser.add_argument(
+        "--max-velocity",
+        type=float,
+        default=DEFAULT_MAX_VELOCITY,
+        help="joint speed limit of the moves",
+    )
+    parser.add_argument(
+        "--max-acceleration",
+        type=float,
+        default=DEFAULT_MAX_ACCELERATION,
+        help="joint acceleration limit of the moves",
+    )
+    parser.add_argument(
+        "--candidates", type=int, default=DEFAULT_CANDIDATES, help="random candidate poses"
+    )
     parser.add_argument("--seed", type=int, default=0, help="random seed of the candidates")
     parser.add_argument("--force", action="store_true", help="replace an existing output file")
     return parser
@@ -166,18 +225,29 @@ def _main(argv: Sequence[str] | None) -> int:
         problems.append(f"--candidates must be in [--poses, 100000], got {args.candidates}")
     for name in ("hold", "max_velocity", "max_acceleration"):
         value = getattr(args, name)
-        if not (math.isfinite(value) and value >= 0.0 and (name == "hold" or value > 0.0)) or value > 1e6:
-            problems.append(f"--{name.replace('_', '-')} must be a positive number (hold may be 0), got {value}")
+        if (
+            not (math.isfinite(value) and value >= 0.0 and (name == "hold" or value > 0.0))
+            or value > 1e6
+        ):
+            problems.append(
+                f"--{name.replace('_', '-')} must be a positive number (hold may be 0), "
+                f"got {value}"
+            )
     if problems:
         raise ToolError("; ".join(problems))
     robot = load_description(args.description)
     lower, upper = parse_limits(robot, args.limit)
     protected = [Path(args.description)] if Path(args.description).exists() else []
     check_output_file(args.output, args.force, protected)
-    chosen = propose_static_poses(robot, args.poses, lower, upper, seed=args.seed, candidates=args.candidates)
+    chosen = propose_static_poses(
+        robot, args.poses, lower, upper, seed=args.seed, candidates=args.candidates
+    )
     lines = summary_lines(robot, args.description, chosen, lower, upper)
     poses = order_poses(chosen.poses)
-    write_file_atomic(args.output, trajectory_yaml(robot, poses, args.hold, args.max_velocity, args.max_acceleration, lines))
+    write_file_atomic(
+        args.output,
+        trajectory_yaml(robot, poses, args.hold, args.max_velocity, args.max_acceleration, lines),
+    )
     print("\n".join(lines))
     return 0
 
