@@ -71,9 +71,12 @@ class Fit(enum.Enum):
     ALL = "all"
     """All 10: needs motion that accelerates and turns the gripper."""
     MASS_COM = "mass-com"
-    """Mass and COM; the inertia about the COM is kept from the prior (static or slow poses)."""
+    """Mass and COM, with the inertia about the COM held at the prior's: for recordings at rest,
+    or when that inertia is known (motion with a wrong held inertia biases mass and COM)."""
     AUTO = "auto"
-    """All 10 if the inertia comes out to :data:`INERTIA_TOLERANCE`, else mass and COM."""
+    """All 10; the fitted inertia is kept only if every term comes out to
+    :data:`INERTIA_TOLERANCE` and physical, else the prior's inertia about the COM is written
+    with the mass and COM of the 10-parameter fit."""
 
 
 def _skew(v: FloatArray) -> FloatArray:
@@ -471,15 +474,11 @@ def fit_payload(
         return PayloadFit(
             **{**result.__dict__, "fit": Fit.AUTO, "notes": ("all 10 parameters fitted",)}
         )
-    solution, iterations = _mass_com_solve(equations, prior, rank_tolerance)
     notes = [
-        f"mass and COM only: {reason}; inertia about the COM kept from the prior "
-        f"({iterations} parallel-axis iteration(s))"
+        f"inertia about the COM kept from the prior: {reason}; mass and COM from the fit of all "
+        "10 parameters (the inertia a nuisance, so motion does not bias them)"
     ]
-    fallback = _result(
-        Fit.MASS_COM, solution, tuple(PARAMETER_NAMES[:4]), equations, notes, prior.inertia
-    )
-    return PayloadFit(**{**fallback.__dict__, "fit": Fit.AUTO})
+    return _result(Fit.AUTO, full, PARAMETER_NAMES, equations, notes, prior.inertia)
 
 
 def _result(
@@ -490,8 +489,8 @@ def _result(
     notes: list[str],
     kept_inertia: FloatArray | None = None,
 ) -> PayloadFit:
-    """The fit as a body with standard errors; ``kept_inertia``: the inertia about the COM that a
-    mass-and-COM fit held (exactly, not through the parallel-axis round trip)."""
+    """The fit as a body with standard errors; ``kept_inertia``: the inertia about the COM to
+    write instead of the fitted one (exactly, not through the parallel-axis round trip)."""
     parameters, covariance = solution.parameters, solution.covariance
     problems: list[str] = []
     payload: RigidBody | None = None
@@ -505,7 +504,7 @@ def _result(
         errors = np.sqrt(np.maximum(np.diag(body_covariance), 0.0))
         errors[_touches(jacobian, solution.null_basis)] = math.inf
         mass_se, com_se = float(errors[0]), errors[1:4]
-        if fit is Fit.ALL:
+        if kept_inertia is None:
             inertia_se = errors[4:10]
         problem = inertia_problem(np.asarray(payload.inertia))
         if problem is not None:

@@ -148,7 +148,7 @@ def test_static_poses_give_mass_and_com_and_auto_says_the_inertia_is_not_determi
         np.isfinite(full.standard_errors[:4])
     )
     auto = fit_payload(equations, Fit.AUTO)
-    assert auto.fit is Fit.AUTO and auto.fitted == PARAMETER_NAMES[:4] and auto.inertia_se is None
+    assert auto.fit is Fit.AUTO and auto.inertia_se is None
     assert "does not determine the inertia" in auto.notes[0]
     assert auto.payload is not None
     assert abs(auto.payload.mass - TOOL.mass) < STANDARD_ERRORS * auto.mass_se

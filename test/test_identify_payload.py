@@ -112,7 +112,7 @@ def test_static_poses_recover_mass_and_com_within_their_standard_errors(
         block["mass"] == written["payload"]["mass"] and block["com"] == written["payload"]["com"]
     )
     assert set(block["inertia"]) == {"ixx", "iyy", "izz", "ixy", "ixz", "iyz"}
-    assert "# fit: auto (mass and COM only: " in out.read_text()
+    assert "# fit: auto (inertia about the COM kept from the prior: " in out.read_text()
     assert (
         body.inertia.tolist() == np.zeros((3, 3)).tolist()
     )  # kept from the massless prior, exactly
