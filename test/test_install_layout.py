@@ -24,6 +24,8 @@ EXECUTABLES = (
     "trajectory_loads",
     "record_outputs",
     "urdf_to_yaml",
+    "identify_payload",
+    "propose_payload_poses",
 )
 BUNDLED = ("angular_3dof", "spherical_3dof", "cylindrical_3dof", "cartesian_3dof", "ur5e")
 BUILD_TIMEOUT_S = 300
