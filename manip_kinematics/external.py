@@ -107,26 +107,33 @@ def chain_frames(robot: Robot, q: npt.ArrayLike) -> ChainFrames:
     ``J_i = [[E + sin q [a]x + (1 - cos q) [a]x^2, 0], [0, 1]]`` (revolute, Rodrigues) or
     ``[[E, q a], [0, 1]]`` (prismatic) for the unit axis ``a``; ``T_M = T_n G``.
 
-    ``q``: ``(n,)`` or ``(N, n)``.
+    ``q``: ``(n,)`` or ``(N, n)``. The joint motions of all joints are formed at once, then the
+    product runs along the chain.
     """
     q = _samples(robot, q)
-    samples = q.shape[0]
-    link = np.empty((samples, robot.dof, 4, 4))
-    pose = np.broadcast_to(np.eye(4), (samples, 4, 4))
-    for i, joint in enumerate(robot.joints):
-        motion = np.zeros((samples, 4, 4))
-        motion[:, 3, 3] = 1.0
-        axis = np.asarray(joint.axis, dtype=np.float64)
-        if joint.type is JointType.REVOLUTE:
-            k = _skew(axis)
-            s, c = np.sin(q[:, i])[:, None, None], np.cos(q[:, i])[:, None, None]
-            motion[:, :3, :3] = np.eye(3) + s * k + (1.0 - c) * (k @ k)
-        else:
-            motion[:, :3, :3] = np.eye(3)
-            motion[:, :3, 3] = q[:, i, None] * axis
-        pose = pose @ np.asarray(joint.origin, dtype=np.float64) @ motion
-        link[:, i] = pose
-    return ChainFrames(link, pose @ np.asarray(robot.gripper.origin, dtype=np.float64))
+    axes, prismatic = _axes(robot), _prismatic(robot)
+    k = _skew(axes)  # (n, 3, 3)
+    turn = np.where(prismatic, 0.0, q)
+    s, c = np.sin(turn)[..., None, None], np.cos(turn)[..., None, None]
+    motion = np.zeros(q.shape + (4, 4))
+    motion[..., :3, :3] = np.eye(3) + s * k + (1.0 - c) * (k @ k)  # E for a prismatic joint
+    motion[..., :3, 3] = np.where(prismatic, q, 0.0)[..., None] * axes
+    motion[..., 3, 3] = 1.0
+    origins = np.array([joint.origin for joint in robot.joints], dtype=np.float64)
+    placements = origins @ motion  # A_i = O_i J_i(q_i), (N, n, 4, 4)
+    link = np.empty_like(placements)
+    link[:, 0] = placements[:, 0]
+    for i in range(1, robot.dof):
+        np.matmul(link[:, i - 1], placements[:, i], out=link[:, i])
+    return ChainFrames(link, link[:, -1] @ np.asarray(robot.gripper.origin, dtype=np.float64))
+
+
+def _axes(robot: Robot) -> FloatArray:
+    return np.array([joint.axis for joint in robot.joints], dtype=np.float64)
+
+
+def _prismatic(robot: Robot) -> npt.NDArray[np.bool_]:
+    return np.array([joint.type is JointType.PRISMATIC for joint in robot.joints], dtype=bool)
 
 
 def _skew(v: FloatArray) -> FloatArray:
@@ -138,13 +145,35 @@ def _skew(v: FloatArray) -> FloatArray:
     return out
 
 
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a x b`` along the last axis (broadcast), written out: cheaper than ``np.cross`` on the
+    few vectors of one sample."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
+
+
+def _rotate(rotation: FloatArray, vectors: FloatArray) -> FloatArray:
+    """``R v`` for stacks of rotations ``(..., 3, 3)`` and vectors ``(..., 3)``."""
+    rotated: FloatArray = (rotation @ vectors[..., None])[..., 0]
+    return rotated
+
+
+def _rotate_back(rotation: FloatArray, vectors: FloatArray) -> FloatArray:
+    """``R^T v`` for stacks of rotations ``(..., 3, 3)`` and vectors ``(..., 3)``."""
+    rotated: FloatArray = (vectors[..., None, :] @ rotation)[..., 0, :]
+    return rotated
+
+
 def joint_axes(robot: Robot, frames: ChainFrames) -> FloatArray:
     """``z_i = R_i a_i``, each joint's unit axis in base axes, ``(N, n, 3)`` (a rotation about
     ``a_i`` leaves ``a_i`` fixed, so ``R_i a_i`` is also the axis of the joint frame before its
     motion)."""
-    axes = np.array([joint.axis for joint in robot.joints], dtype=np.float64)  # (n, 3)
-    axes_base: FloatArray = np.einsum("sijk,ik->sij", frames.link[..., :3, :3], axes)
-    return axes_base
+    return _rotate(frames.link[..., :3, :3], _axes(robot))
 
 
 def gripper_jacobian(
@@ -159,17 +188,14 @@ def gripper_jacobian(
     """
     z = joint_axes(robot, frames)  # (N, n, 3)
     lever = frames.gripper[:, None, :3, 3] - frames.link[..., :3, 3]  # p_M - p_i
-    prismatic = np.array([joint.type is JointType.PRISMATIC for joint in robot.joints], dtype=bool)
+    prismatic = _prismatic(robot)[:, None]
+    if in_gripper_axes:  # rotate z and the lever first: R^T (z x l) = (R^T z) x (R^T l)
+        rotation = frames.gripper[:, None, :3, :3]
+        z, lever = _rotate_back(rotation, z), _rotate_back(rotation, lever)
     columns = np.empty(z.shape[:2] + (6,))
-    columns[..., :3] = np.where(prismatic[:, None], z, np.cross(z, lever))
-    columns[..., 3:] = np.where(prismatic[:, None], 0.0, z)
-    jacobian = columns.swapaxes(1, 2)
-    if in_gripper_axes:
-        rotation_t = frames.gripper[:, :3, :3].swapaxes(1, 2)
-        jacobian = np.concatenate(
-            (rotation_t @ jacobian[:, :3], rotation_t @ jacobian[:, 3:]), axis=1
-        )
-    return np.ascontiguousarray(jacobian)
+    columns[..., :3] = np.where(prismatic, z, _cross(z, lever))
+    columns[..., 3:] = np.where(prismatic, 0.0, z)
+    return np.ascontiguousarray(columns.swapaxes(1, 2))
 
 
 # --- wrenches at M ------------------------------------------------------------------------------
@@ -214,12 +240,10 @@ def wrench_at_gripper(
         )
     values = np.broadcast_to(values, (frames.samples, 6))
     pose = frame_pose(robot, frames, frame)
-    rotation = pose[:, :3, :3]
-    force = np.einsum("sij,sj->si", rotation, values[:, :3])
-    moment = np.einsum("sij,sj->si", rotation, values[:, 3:]) + np.cross(
-        pose[:, :3, 3] - frames.gripper[:, :3, 3], force
-    )
-    out = np.concatenate((force, moment), axis=1)
+    rotated = _rotate(pose[:, None, :3, :3], values.reshape(-1, 2, 3))  # R_O F_O, R_O M_O
+    lever = pose[:, :3, 3] - frames.gripper[:, :3, 3]  # p_O - p_M
+    rotated[:, 1] += _cross(lever, rotated[:, 0])
+    out = rotated.reshape(-1, 6)
     if convention is WrenchConvention.BY_GRIPPER:
         out = -out
     return to_gripper_axes(frames, out) if in_gripper_axes else out
@@ -227,26 +251,12 @@ def wrench_at_gripper(
 
 def to_gripper_axes(frames: ChainFrames, wrench: FloatArray) -> FloatArray:
     """A wrench at M from base axes to gripper axes: ``[R_M^T F; R_M^T M]``, ``(N, 6)``."""
-    rotation = frames.gripper[:, :3, :3]
-    return np.concatenate(
-        (
-            np.einsum("sji,sj->si", rotation, wrench[:, :3]),
-            np.einsum("sji,sj->si", rotation, wrench[:, 3:]),
-        ),
-        axis=1,
-    )
+    return _rotate_back(frames.gripper[:, None, :3, :3], wrench.reshape(-1, 2, 3)).reshape(-1, 6)
 
 
 def to_base_axes(frames: ChainFrames, wrench: FloatArray) -> FloatArray:
     """A wrench at M from gripper axes to base axes: ``[R_M F; R_M M]``, ``(N, 6)``."""
-    rotation = frames.gripper[:, :3, :3]
-    return np.concatenate(
-        (
-            np.einsum("sij,sj->si", rotation, wrench[:, :3]),
-            np.einsum("sij,sj->si", rotation, wrench[:, 3:]),
-        ),
-        axis=1,
-    )
+    return _rotate(frames.gripper[:, None, :3, :3], wrench.reshape(-1, 2, 3)).reshape(-1, 6)
 
 
 def with_external_wrench(
@@ -265,14 +275,12 @@ def with_external_wrench(
     f_ext, m_ext = external[:, None, :3], external[:, None, 3:]
     lever = frames.gripper[:, None, :3, 3] - frames.link[..., :3, 3]  # p_M - p_i
     force = reactions.force - f_ext
-    moment = reactions.moment - (m_ext + np.cross(lever, f_ext))
-    rotation = frames.link[..., :3, :3]
-    force_local = np.einsum("snji,snj->sni", rotation, force)
-    moment_local = np.einsum("snji,snj->sni", rotation, moment)
-    axes = np.array([joint.axis for joint in robot.joints], dtype=np.float64)
-    prismatic = np.array([joint.type is JointType.PRISMATIC for joint in robot.joints], dtype=bool)
+    moment = reactions.moment - (m_ext + _cross(lever, f_ext))
+    local = _rotate_back(frames.link[:, :, None, :3, :3], np.stack((force, moment), axis=2))
+    force_local, moment_local = local[:, :, 0], local[:, :, 1]
+    axes = _axes(robot)
     effort = np.where(
-        prismatic, (force_local * axes).sum(axis=-1), (moment_local * axes).sum(axis=-1)
+        _prismatic(robot), (force_local * axes).sum(axis=-1), (moment_local * axes).sum(axis=-1)
     )
     return Reactions(force, moment, force_local, moment_local, effort)
 
