@@ -356,16 +356,14 @@ def estimate_external_wrench(
     s_min, s_max = s[:, -1], s[:, 0]
     shortfall = np.clip(s_min / singular_threshold, 0.0, 1.0)
     damping = np.where(s_min >= singular_threshold, 0.0, max_damping**2 * (1.0 - shortfall**2))
-    gain = np.divide(
-        s, s**2 + damping[:, None], out=np.zeros_like(s), where=(s**2 + damping[:, None]) > 0.0
-    )
-    projected = np.einsum("snk,sn->sk", u[:, :, :rank], residual)  # U^T r
-    wrench = -np.einsum("skj,sk->sj", vt[:, :rank], gain * projected)
-    unexplained = residual + np.einsum("snj,sj->sn", transpose, wrench)
+    denominator = s**2 + damping[:, None]
+    gain = s / np.where(denominator > 0.0, denominator, 1.0)  # s = 0 where the denominator is
+    projected = (residual[:, None, :] @ u[:, :, :rank])[:, 0]  # U^T r
+    wrench = -((gain * projected)[:, None, :] @ vt[:, :rank])[:, 0]
+    unexplained = residual + (transpose @ wrench[:, :, None])[:, :, 0]
     padded = np.zeros((samples, 6))
     padded[:, :rank] = s
-    with np.errstate(divide="ignore"):
-        condition = np.where(s_min > 0.0, s_max / np.where(s_min > 0.0, s_min, 1.0), np.inf)
+    condition = np.where(s_min > 0.0, s_max / np.where(s_min > 0.0, s_min, 1.0), np.inf)
     return WrenchEstimate(wrench, residual, unexplained, padded, vt, condition, damping)
 
 
