@@ -34,9 +34,8 @@ from manip_kinematics.identification import (  # noqa: E402
     NormalEquations,
     effort_rows,
     fit_payload,
-    order_poses,
-    propose_static_poses,
 )
+from manip_kinematics.payload_poses import order_poses, propose_static_poses  # noqa: E402
 from manip_kinematics.tools.identify_payload import identify  # noqa: E402
 from manip_kinematics.tools.propose_payload_poses import (
     parse_limits,

@@ -51,6 +51,7 @@ import numpy as np
 import numpy.typing as npt
 
 from manip_kinematics.description import JointType, Robot
+from manip_kinematics.kinematics import skew
 from manip_kinematics.kinetostatics import Reactions
 
 FloatArray = npt.NDArray[np.float64]
@@ -112,7 +113,7 @@ def chain_frames(robot: Robot, q: npt.ArrayLike) -> ChainFrames:
     """
     q = _samples(robot, q)
     axes, prismatic = _axes(robot), _prismatic(robot)
-    k = _skew(axes)  # (n, 3, 3)
+    k = skew(axes)  # (n, 3, 3)
     turn = np.where(prismatic, 0.0, q)
     s, c = np.sin(turn)[..., None, None], np.cos(turn)[..., None, None]
     motion = np.zeros(q.shape + (4, 4))
@@ -134,15 +135,6 @@ def _axes(robot: Robot) -> FloatArray:
 
 def _prismatic(robot: Robot) -> npt.NDArray[np.bool_]:
     return np.array([joint.type is JointType.PRISMATIC for joint in robot.joints], dtype=bool)
-
-
-def _skew(v: FloatArray) -> FloatArray:
-    """``[v]x`` with ``[v]x u = v x u``, for ``v`` of shape ``(..., 3)``."""
-    out = np.zeros(v.shape[:-1] + (3, 3))
-    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
-    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
-    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
-    return out
 
 
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:

@@ -1,5 +1,5 @@
 """Payload identification: the payload's 10 inertial parameters from measured efforts, by linear
-least squares, and static poses that determine its mass and centre of mass well.
+least squares (static poses that determine mass and COM: :mod:`manip_kinematics.payload_poses`).
 
 The payload is a rigid body fixed in the gripper frame. Its inertial parameters about the
 gripper centre M, in gripper axes, are
@@ -38,6 +38,7 @@ import numpy.typing as npt
 
 from manip_kinematics.description import RigidBody, Robot, inertia_problem
 from manip_kinematics.external import chain_frames, gripper_jacobian
+from manip_kinematics.kinematics import skew
 from manip_kinematics.outputs import compute_outputs
 
 FloatArray = npt.NDArray[np.float64]
@@ -59,8 +60,6 @@ UNSEEN_COMPONENT = 1e-6
 INERTIA_TOLERANCE = 1e-3
 """``Fit.AUTO`` keeps the fitted inertia only if every term's standard error (about the COM) is at
 most this, kg m^2."""
-LENGTH_SCALE = 0.1
-"""Length (m) that makes ``m c`` comparable with ``m`` in the pose criterion (``m c / L``, kg)."""
 FIXED_POINT_ITERATIONS = 50
 """Most iterations of the mass-and-COM fit's parallel-axis term (it converges in a few)."""
 
@@ -77,14 +76,6 @@ class Fit(enum.Enum):
     """All 10; the fitted inertia is kept only if every term comes out to
     :data:`INERTIA_TOLERANCE` and physical, else the prior's inertia about the COM is written
     with the mass and COM of the 10-parameter fit."""
-
-
-def _skew(v: FloatArray) -> FloatArray:
-    out = np.zeros(v.shape[:-1] + (3, 3))
-    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
-    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
-    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
-    return out
 
 
 def _inertia_vector(inertia: FloatArray) -> FloatArray:
@@ -160,10 +151,10 @@ def payload_regressor(
     """
     b, w, e = (np.asarray(v, dtype=np.float64) for v in (relative_acceleration, omega, epsilon))
     out = np.zeros(b.shape[:-1] + (6, PARAMETERS))
-    w_cross = _skew(w)
+    w_cross = skew(w)
     out[..., :3, 0] = b
-    out[..., :3, 1:4] = _skew(e) + w_cross @ w_cross
-    out[..., 3:, 1:4] = -_skew(b)
+    out[..., :3, 1:4] = skew(e) + w_cross @ w_cross
+    out[..., 3:, 1:4] = -skew(b)
     out[..., 3:, 4:10] = _inertia_map(e) + w_cross @ _inertia_map(w)
     return out
 
@@ -205,20 +196,6 @@ def effort_rows(
         robot, chain_frames(robot, np.atleast_2d(np.asarray(q, dtype=np.float64))), True
     )
     return EffortRows(np.einsum("sjn,sjp->snp", jacobian, regressor), outputs.reactions.effort)
-
-
-def static_regressor(robot: Robot, q: npt.ArrayLike) -> FloatArray:
-    """``A`` of poses at rest, mass and COM columns only, ``(N, n, 4)``: ``J_local^T [[-g, 0],
-    [0, [g]x]]`` with ``g`` in gripper axes (module doc)."""
-    q = np.atleast_2d(np.asarray(q, dtype=np.float64))
-    frames = chain_frames(robot, q)
-    gravity_local = np.einsum(
-        "sji,j->si", frames.gripper[:, :3, :3], np.asarray(robot.gravity, dtype=np.float64)
-    )
-    rest = np.zeros_like(gravity_local)
-    regressor = payload_regressor(-gravity_local, rest, rest)[..., MASS_COM]
-    rows: FloatArray = np.einsum("sjn,sjp->snp", gripper_jacobian(robot, frames, True), regressor)
-    return rows
 
 
 # --- least squares -------------------------------------------------------------------------------
@@ -511,139 +488,10 @@ def _result(
             problems.append(f"inertia about the COM {problem}")
     else:
         problems.append(f"mass {parameters[0]:.6g} kg is not positive")
+    # fmt: off
     return PayloadFit(
-        fit,
-        parameters,
-        covariance,
-        fitted,
-        solution.undetermined,
-        solution.singular_values,
-        solution.condition,
-        payload,
-        mass_se,
-        com_se,
-        inertia_se,
-        solution.joint_noise,
-        equations.samples,
-        solution.null_basis,
-        tuple(problems),
-        tuple(notes),
+        fit, parameters, covariance, fitted, solution.undetermined, solution.singular_values,
+        solution.condition, payload, mass_se, com_se, inertia_se, solution.joint_noise,
+        equations.samples, solution.null_basis, tuple(problems), tuple(notes),
     )
-
-
-# --- static poses that determine mass and COM ----------------------------------------------------
-
-
-@dataclass(frozen=True)
-class PoseSet:
-    """Poses ``(K, n)`` chosen by :func:`propose_static_poses`, with the singular values of their
-    stacked static regressor in ``(m, m c / L)`` (N m/kg or N/kg), its structural ``rank`` (of
-    the 4 mass-and-COM directions, over all candidates) and the undetermined combinations."""
-
-    poses: FloatArray
-    singular_values: FloatArray
-    rank: int
-    undetermined: tuple[str, ...]
-
-    @property
-    def min_singular_value(self) -> float:
-        """The smallest of the ``rank`` determined singular values (what the choice maximises)."""
-        return float(self.singular_values[self.rank - 1]) if self.rank else 0.0
-
-    @property
-    def condition(self) -> float:
-        return (
-            float(self.singular_values[0] / self.singular_values[self.rank - 1])
-            if self.rank
-            else math.inf
-        )
-
-
-def _scaled_static(robot: Robot, q: FloatArray, length_scale: float) -> FloatArray:
-    rows = static_regressor(robot, q)
-    rows[..., 1:4] *= length_scale  # columns of m c / L
-    return rows
-
-
-def propose_static_poses(
-    robot: Robot,
-    count: int,
-    lower: FloatArray,
-    upper: FloatArray,
-    seed: int = 0,
-    candidates: int = 2000,
-    length_scale: float = LENGTH_SCALE,
-) -> PoseSet:
-    """``count`` static poses within ``[lower, upper]`` that determine mass and COM well: from
-    ``candidates`` uniform random poses, a greedy choice maximising the smallest determined
-    singular value ``s_r`` of the stacked static regressor ``[A_1; ...; A_K]`` in ``(m, m c / L)``
-    (log det of the nonzero part while fewer than ``r`` directions are seen), then one pass of
-    single swaps that raise ``s_r``. ``r`` is the rank over all candidates: the directions no
-    pose can see (e.g. a COM offset along a horizontal joint axis that every pose keeps
-    horizontal) are named in ``undetermined``."""
-    if count < 1 or candidates < count:
-        raise ValueError(
-            f"need 1 <= count <= candidates, got count {count}, candidates {candidates}"
-        )
-    lower, upper = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
-    rng = np.random.default_rng(seed)
-    pool = lower + rng.uniform(size=(candidates, robot.dof)) * (upper - lower)
-    rows = _scaled_static(robot, pool, length_scale)  # (C, n, 4)
-    grams = np.einsum("cnp,cnq->cpq", rows, rows)
-    total = grams.sum(axis=0)
-    eigenvalues, vectors = np.linalg.eigh(total)
-    rank = int((eigenvalues > RANK_TOLERANCE**2 * eigenvalues.max()).sum())
-    seen = vectors[:, eigenvalues > RANK_TOLERANCE**2 * eigenvalues.max()]  # (4, r)
-    undetermined = tuple(
-        describe_parameters(
-            vectors[:, k] * [1.0, 1.0 / length_scale, 1.0 / length_scale, 1.0 / length_scale],
-            range(4),
-        )
-        for k in np.flatnonzero(eigenvalues <= RANK_TOLERANCE**2 * eigenvalues.max())
-    )
-    reduced = (
-        seen.T @ grams @ seen
-    )  # (C, r, r): each candidate's information on the seen directions
-
-    def score(gram: FloatArray) -> tuple[float, float]:
-        values = np.linalg.eigvalsh(gram)
-        return float(values[..., 0]), float(np.sum(np.log(np.maximum(values, 1e-300))))
-
-    chosen: list[int] = []
-    current = np.zeros((rank, rank))
-    for _ in range(count):
-        trial = current + reduced
-        values = np.linalg.eigvalsh(trial)  # (C, r)
-        smallest = values[:, 0]
-        regular = np.sum(np.log(values + 1e-9 * max(float(values.max()), 1e-300)), axis=1)
-        key = np.where(smallest > 1e-12 * max(float(values.max()), 1e-300), smallest, -np.inf)
-        if np.all(np.isinf(key)):
-            key = regular
-        key[chosen] = -np.inf
-        best = int(np.argmax(key))
-        chosen.append(best)
-        current = current + reduced[best]
-    for slot in range(count):
-        without = current - reduced[chosen[slot]]
-        trial = np.linalg.eigvalsh(without + reduced)[:, 0]
-        trial[chosen] = -np.inf
-        best = int(np.argmax(trial))
-        if trial[best] > score(current)[0]:
-            chosen[slot] = best
-            current = without + reduced[best]
-    poses = pool[chosen]
-    stacked = _scaled_static(robot, poses, length_scale).reshape(-1, 4)
-    singular = np.asarray(np.linalg.svd(stacked, compute_uv=False), dtype=np.float64)
-    return PoseSet(poses, singular, rank, undetermined)
-
-
-def order_poses(poses: FloatArray, start: int = 0) -> FloatArray:
-    """The poses in nearest-neighbour order from ``poses[start]`` (largest joint move as the
-    distance), to keep the moves between them short."""
-    remaining = list(range(len(poses)))
-    order = [remaining.pop(start)]
-    while remaining:
-        last = poses[order[-1]]
-        distances = [float(np.max(np.abs(poses[k] - last))) for k in remaining]
-        order.append(remaining.pop(int(np.argmin(distances))))
-    return poses[order]
+    # fmt: on

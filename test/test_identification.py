@@ -1,6 +1,6 @@
 """Payload identification: the regressor against Pinocchio, recovery of the 10 parameters from
 exact and noisy efforts, honest standard errors, what static poses and 3-joint arms cannot
-determine, and the static pose proposal."""
+determine."""
 
 from __future__ import annotations
 
@@ -19,8 +19,6 @@ from manip_kinematics.identification import (
     fit_payload,
     payload_body,
     payload_parameters,
-    propose_static_poses,
-    static_regressor,
 )
 from payload_recordings import TOOL, pinocchio_efforts, sine_motion
 from random_chains import random_chain, random_states, seven_joint_chain
@@ -228,43 +226,3 @@ def test_a_negative_mass_estimate_is_reported_not_turned_into_a_body() -> None:
     equations.add(rows.regressor, -(rows.regressor @ payload_parameters(TOOL)))  # efforts of -TOOL
     fit = fit_payload(equations, Fit.MASS_COM)
     assert fit.payload is None and any("not positive" in p for p in fit.problems)
-
-
-# --- static pose proposal ------------------------------------------------------------------------
-
-
-def _smallest_singular_value(robot: Robot, q: np.ndarray, rank: int) -> float:
-    rows = static_regressor(robot, q)
-    rows[..., 1:4] *= 0.1
-    return float(np.linalg.svd(rows.reshape(-1, 4), compute_uv=False)[rank - 1])
-
-
-def test_proposed_poses_beat_random_poses_and_stay_within_the_limits() -> None:
-    robot = load_description("ur5e")
-    lower, upper = np.full(6, -2.0), np.full(6, 2.0)
-    chosen = propose_static_poses(robot, 8, lower, upper, seed=44, candidates=600)
-    assert chosen.rank == 4 and chosen.undetermined == ()
-    assert np.all(chosen.poses >= lower) and np.all(chosen.poses <= upper)
-    np.testing.assert_allclose(
-        chosen.min_singular_value, _smallest_singular_value(robot, chosen.poses, 4)
-    )
-    rng = np.random.default_rng(45)
-    random_sets = [
-        _smallest_singular_value(robot, rng.uniform(lower, upper, (8, 6)), 4) for _ in range(50)
-    ]
-    assert chosen.min_singular_value > max(random_sets)
-
-
-def test_proposed_poses_for_a_three_joint_arm_report_what_no_pose_determines() -> None:
-    robot = load_description("angular_3dof")
-    chosen = propose_static_poses(
-        robot, 6, np.full(3, -np.pi), np.full(3, np.pi), seed=46, candidates=300
-    )
-    assert chosen.rank == 3 and chosen.undetermined == ("m*cy",)
-    assert chosen.min_singular_value > 0.0 and math.isfinite(chosen.condition)
-
-
-def test_pose_proposal_refuses_more_poses_than_candidates() -> None:
-    robot = load_description("ur5e")
-    with pytest.raises(ValueError, match="count"):
-        propose_static_poses(robot, 10, np.full(6, -1.0), np.full(6, 1.0), candidates=5)

@@ -6,7 +6,7 @@ as a trajectory to record for ``identify_payload``.
                           [--candidates 2000] [--seed 0] [--force]
 
 The poses are picked from random candidates within the joint limits to maximise the smallest
-singular value of the stacked static regressor (:func:`manip_kinematics.identification.
+singular value of the stacked static regressor (:func:`manip_kinematics.payload_poses.
 propose_static_poses`). The output is a trajectory_msgs/JointTrajectory in the YAML that
 ``trajectory_loads`` reads: the first pose at t = 0, then for each pose a rest-to-rest move and a
 hold of ``--hold`` s, every point at rest (zero velocity and acceleration); the quintic between
@@ -31,7 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from manip_kinematics.description import JointType, Robot, load_description
-from manip_kinematics.identification import (
+from manip_kinematics.payload_poses import (
     LENGTH_SCALE,
     PoseSet,
     order_poses,
