@@ -284,3 +284,109 @@ def diagnostic_status(
         level=level, name=name, hardware_id=hardware_id, message=message,
         values=[KeyValue(key=k, value=str(v)) for k, v in values],
     )
+
+
+class ExternalOutputMessages:
+    """``gripper/external_wrench`` and ``joint_efforts_residual`` (``external_topics``, any
+    subset), refilled per sample as serialized (CDR) bytes laid out once, like
+    :class:`SerializedOutputMessages`; ``serialized=False``, or a layout that
+    :meth:`matches_rclpy` refuses, gives message objects instead.
+
+    ``joint_efforts_residual`` carries the joint names, the ``position`` and ``velocity`` the
+    model used and, as ``effort``, the measured minus the model's efforts.
+    """
+
+    def __init__(self, joint_names: Sequence[str], topics: Iterable[Topic], serialized: bool = True) -> None:
+        self.joint_names = tuple(joint_names)
+        self.topics = list(topics)
+        self.serialized = serialized
+        self._objects: list[object] = []
+        data = bytearray()
+        self._spans: list[tuple[int, int]] = []
+        stamps: list[int] = []
+        wrench: list[int] = []
+        arrays: list[int] = []
+        for topic in self.topics:
+            message = MESSAGE_TYPES[topic.type]()
+            message.header.frame_id = topic.frame_id or ""  # type: ignore[attr-defined]
+            data += bytes(-(len(data) + 4) % 8)
+            start = len(data)
+            base = start + len(CDR_LITTLE_ENDIAN)
+            writer = CdrWriter()
+            stamps.append(base + writer.header(topic.frame_id or ""))
+            if topic.type == contract.WRENCH_STAMPED_TYPE:
+                wrench.append(base + writer.float64s(6))
+            elif topic.type == contract.JOINT_STATE_TYPE:
+                message.name = list(self.joint_names)  # type: ignore[attr-defined]
+                writer.uint32(len(self.joint_names))
+                for name in self.joint_names:
+                    writer.string(name)
+                for _ in range(3):
+                    writer.uint32(len(self.joint_names))
+                    arrays.append(base + writer.float64s(len(self.joint_names)))
+            else:
+                raise ValueError(f"no external message mapping for topic {topic.name!r} ({topic.type})")
+            self._objects.append(message)
+            data += CDR_LITTLE_ENDIAN + writer.data
+            self._spans.append((start, len(data)))
+        data += bytes(-len(data) % 8)
+        self._buffer = np.frombuffer(bytes(data), dtype=np.uint8).copy()
+        self._float64 = self._buffer.view("<f8")
+        self._uint32 = self._buffer.view("<u4")
+        self._sec_slots = np.asarray(stamps, dtype=np.intp) // 4
+        self._wrench_slots = [offset // 8 + np.arange(6) for offset in wrench]
+        n = len(self.joint_names)
+        self._array_slots = [offset // 8 + np.arange(n) for offset in arrays]
+        view = memoryview(self._buffer)
+        self._views = [view[a:b] for a, b in self._spans]
+
+    def fill(self, stamp: Time, wrench: FloatArray, q: FloatArray, qd: FloatArray,
+             residual: FloatArray) -> None:
+        """Write one sample: ``wrench`` ``[F; M]`` (6, gripper axes, at M), the joint state the
+        model used and the effort residual (``(n,)`` each), and the header ``stamp``."""
+        if self.serialized:
+            self._uint32[self._sec_slots] = stamp.sec & 0xFFFFFFFF
+            self._uint32[self._sec_slots + 1] = stamp.nanosec
+            for slots in self._wrench_slots:
+                self._float64[slots] = wrench
+            if self._array_slots:
+                position, velocity, effort = self._array_slots
+                self._float64[position] = q
+                self._float64[velocity] = qd
+                self._float64[effort] = residual
+            return
+        for message in self._objects:
+            message.header.stamp = stamp  # type: ignore[attr-defined]
+            if isinstance(message, WrenchStamped):
+                f = wrench.tolist()
+                w = message.wrench
+                w.force.x, w.force.y, w.force.z = f[:3]
+                w.torque.x, w.torque.y, w.torque.z = f[3:]
+            else:
+                message.position = q.tolist()  # type: ignore[attr-defined]
+                message.velocity = qd.tolist()  # type: ignore[attr-defined]
+                message.effort = residual.tolist()  # type: ignore[attr-defined]
+
+    def payloads(self) -> list[object]:
+        """What to hand to each topic's ``publish`` after a fill: bytes or message objects."""
+        if self.serialized:
+            return [bytes(view) for view in self._views]
+        return list(self._objects)
+
+    def matches_rclpy(self, seed: int = 0) -> str:
+        """Fill both forms with random numbers and compare every topic's bytes, deserialized by
+        rclpy, with the message object (and the lengths with rclpy's): ``""`` when all match."""
+        rng = np.random.default_rng(seed)
+        n = len(self.joint_names)
+        wrench, q, qd, residual = rng.normal(size=6), *rng.normal(size=(3, n))
+        stamp = Time(sec=int(rng.integers(1, 2**31 - 1)), nanosec=int(rng.integers(0, 10**9)))
+        objects = ExternalOutputMessages(self.joint_names, self.topics, serialized=False)
+        objects.fill(stamp, wrench, q, qd, residual)
+        self.fill(stamp, wrench, q, qd, residual)
+        for topic, message, payload in zip(self.topics, objects.payloads(), self.payloads()):
+            assert isinstance(payload, bytes)
+            if deserialize_message(payload, type(message)) != message:
+                return f"{topic.name}: the serialized layout does not deserialize to the message"
+            if len(serialize_message(message)) != len(payload):
+                return f"{topic.name}: the serialized length differs from rclpy's"
+        return ""

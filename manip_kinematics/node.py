@@ -52,6 +52,7 @@ from manip_kinematics import outputs as contract
 from manip_kinematics.cdr import JointStateLayout, RawJointState, parse_joint_state
 from manip_kinematics.description import RigidBody, Robot, load_description
 from manip_kinematics.errors import DescriptionError, JointStateError
+from manip_kinematics.external_node import ExternalWiring
 from manip_kinematics.messages import (
     MESSAGE_TYPES,
     OutputMessages,
@@ -61,6 +62,7 @@ from manip_kinematics.messages import (
 )
 from manip_kinematics.outputs import Topic, WrenchFrame, compute_outputs, output_topics
 from manip_kinematics.params import (
+    EXTERNAL_SPECS,
     OUTPUT_SPECS,
     PAYLOAD_PARAMETERS,
     SOURCE_SPECS,
@@ -256,6 +258,8 @@ class KinematicsNode(Node):
         problems += found
         stream_values, found = declare(self, stream_specs(StreamConfig))
         problems += found
+        self._external_settings, found = declare(self, EXTERNAL_SPECS)  # issue 14: external_node
+        problems += found
         self._source = source
 
         robot = None
@@ -310,6 +314,7 @@ class KinematicsNode(Node):
         self._output_publishers: list[Any] = []
         self._subscription: Any = None
         self._input_layout: JointStateLayout | None = None  # of the last joint_states bytes read
+        self._external: ExternalWiring | None = None  # tool_wrench and the external wrench estimate
 
     def _load_robot(self, source: dict[str, Any]) -> Robot | None:
         """The robot from the configured source; ``None`` when it will come from a topic."""
@@ -386,6 +391,7 @@ class KinematicsNode(Node):
                 MESSAGE_TYPES[topic.type], topic.name, OUTPUT_DEPTH, event_callbacks=publisher_events(self, topic.name)
             )
         self._output_publishers = [self._publishers_by_topic[topic.name] for topic in topics]
+        self._external = self._external_wiring(robot)
         if self._settings["input_qos"] == "sensor_data":
             qos = qos_profile_sensor_data
         else:
@@ -397,6 +403,19 @@ class KinematicsNode(Node):
             f"{robot.name}: {robot.dof} joints ({', '.join(robot.joint_names)}); {len(topics)} output topics; "
             f"listening on {self.resolve_topic_name(contract.INPUT_TOPIC)} ({self._settings['input_qos']})"
         )
+
+    def _external_wiring(self, robot: Robot) -> ExternalWiring | None:
+        """The tool_wrench input and the external wrench outputs (``None`` when all are off)."""
+        wiring = ExternalWiring(
+            self, robot, self._external_settings, self._settings["frame_prefix"], self._config.max_age,
+            self._config.max_abs_effort, self._receive_time_ns, publisher_events, subscription_events,
+            serialized=bool(self._settings["publish_serialized"]))
+        return wiring if wiring.loads.active else None
+
+    @property
+    def external(self) -> ExternalWiring | None:
+        """The tool_wrench input and external wrench outputs; ``None`` when all are off."""
+        return self._external
 
     def _output_messages(self, robot: Robot, topics: list[Topic]) -> OutputMessages:
         """The serialized form when ``publish_serialized`` is on and its layout matches rclpy's
@@ -585,6 +604,9 @@ class KinematicsNode(Node):
             else:
                 outputs = compute_outputs(robot, np.stack([s.q for s in samples]), np.stack([s.qd for s in samples]),
                                           np.stack([s.qdd for s in samples]), self._payload)
+            external = self._external
+            if external is not None:
+                outputs = external.adjust(outputs, samples, self._stamp_ns)
         except Exception as error:
             self._fault("internal_error", f"computing outputs failed: {error!r}")
             return False
@@ -598,6 +620,8 @@ class KinematicsNode(Node):
                 for publisher, payload in zip(self._output_publishers, messages.payloads()):
                     publisher.publish(payload)
                 self._published += 1
+                if external is not None:
+                    external.publish(k, stamp, sample.q, sample.qd)
             except Exception as error:
                 if not self.context.ok():  # SIGINT/SIGTERM shut the context down mid-callback
                     return True
@@ -608,6 +632,11 @@ class KinematicsNode(Node):
                 self._last_echo = now
                 self._echo(outputs, k)
         return True
+
+    def _stamp_ns(self, sample: Sample) -> int:
+        """The stamp (integer ns) that ``sample``'s outputs carry."""
+        assert self._epoch is not None
+        return round(sample.stamp * 1e9) + self._epoch * 1_000_000_000
 
     def _fault(self, key: str, text: str) -> None:
         self._faults[key] += 1
@@ -665,7 +694,11 @@ class KinematicsNode(Node):
             level, text = DiagnosticStatus.OK, "publishing"
         robot = self._robot.name if self._robot else ""
         status = diagnostic_status(f"{self.get_fully_qualified_name()}: joint_states", robot, level, text, values)
-        self._diagnostics.publish(DiagnosticArray(header=self._header_now(), status=[status]))
+        statuses = [status]
+        if self._external is not None:
+            statuses.append(self._external.diagnostic_status(
+                f"{self.get_fully_qualified_name()}: external loads", robot))
+        self._diagnostics.publish(DiagnosticArray(header=self._header_now(), status=statuses))
         self._compute_sum, self._compute_max, self._compute_count = 0.0, 0.0, 0
 
     def _header_now(self) -> Header:

@@ -135,3 +135,22 @@ def wrench_arrays(outputs: Outputs, wrench_frame: WrenchFrame) -> tuple[FloatArr
     if wrench_frame is WrenchFrame.LINK:
         return r.force_local, r.moment_local
     return r.force, r.moment
+
+
+# --- loads from outside the arm (issue 14; docs/external_loads.md) ------------------------------
+
+TOOL_WRENCH_TOPIC = "tool_wrench"
+"""Input: ``geometry_msgs/WrenchStamped``, a wrench on the gripper (a wrist force/torque sensor)."""
+EXTERNAL_WRENCH_TOPIC = "gripper/external_wrench"
+EFFORT_RESIDUAL_TOPIC = "joint_efforts_residual"
+
+
+def external_topics(robot: Robot, frame_prefix: str = "") -> list[Topic]:
+    """The topics published for samples whose JointState carries a finite effort for every joint:
+    ``gripper/external_wrench`` (the estimated wrench on the gripper, gripper frame: force at M,
+    moment about M, gripper axes) and ``joint_efforts_residual`` (measured minus model efforts,
+    base frame as ``joint_efforts``). Frame ids are prefixed as in :func:`output_topics`."""
+    return [
+        Topic(EXTERNAL_WRENCH_TOPIC, WRENCH_STAMPED_TYPE, frame_prefix + robot.gripper.name),
+        Topic(EFFORT_RESIDUAL_TOPIC, JOINT_STATE_TYPE, frame_prefix + robot.base_frame),
+    ]

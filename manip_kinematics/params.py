@@ -180,6 +180,27 @@ OUTPUT_SPECS: tuple[ParameterSpec, ...] = (
                   read_only=False, range=(0.0, 3600.0)),
 )
 
+WRENCH_CONVENTIONS = ("on_gripper", "by_gripper")
+
+#: Loads from outside the arm (issue 14, docs/external_loads.md): the tool_wrench input and the
+#: outputs of the external wrench estimate. Read-only after start-up.
+EXTERNAL_SPECS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("tool_wrench.enabled", False,
+                  "Subscribe to tool_wrench (geometry_msgs/WrenchStamped, best effort) and add the "
+                  "wrench it carries on the gripper to reactions/* and joint_efforts."),
+    ParameterSpec("tool_wrench.convention", "on_gripper",
+                  "What tool_wrench's numbers are: on_gripper (the environment's wrench on the "
+                  "gripper; a compensated wrist sensor's tool-on-sensor reading) or by_gripper "
+                  "(the gripper's wrench on the environment; its negative).",
+                  choices=WRENCH_CONVENTIONS),
+    ParameterSpec("publish_external_wrench", True,
+                  "Publish gripper/external_wrench (WrenchStamped, gripper frame), estimated from "
+                  "the measured efforts, for inputs with a finite effort for every joint."),
+    ParameterSpec("publish_effort_residual", True,
+                  "Publish joint_efforts_residual (JointState: measured minus model efforts) for "
+                  "inputs with a finite effort for every joint."),
+)
+
 #: Ranges of the stream parameters (their defaults come from ``StreamConfig``).
 _STREAM_DOCS: dict[str, tuple[str, tuple[float, float]]] = {
     "estimator.window": ("Samples in the causal Savitzky-Golay window (>= estimator.order + 2).", (2, 10_000)),

@@ -41,6 +41,7 @@ Rules, in the order they are applied to a message:
 from __future__ import annotations
 
 import array
+import dataclasses
 import math
 import numbers
 from collections import deque
@@ -123,6 +124,9 @@ class Sample:
     qd: FloatArray
     qdd: FloatArray
     velocity_estimated: bool  # True when qd of at least one joint came from positions
+    #: The message's efforts in the robot's joint order when it carries a finite effort for every
+    #: configured joint (N m or N); ``None`` otherwise (issue 14: the external wrench estimate).
+    effort: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -165,6 +169,13 @@ def _float_array(values: object) -> FloatArray | None:
 
 
 _NO_VALUES: FloatArray = np.zeros(0)
+
+
+def _with_effort(sample: Sample, effort: FloatArray | None) -> Sample:
+    """``sample`` carrying ``effort`` (:attr:`Sample.effort`)."""
+    if effort is None:
+        return sample
+    return dataclasses.replace(sample, effort=effort)
 
 
 @dataclass(frozen=True)
@@ -271,7 +282,10 @@ class JointStream:
         self._merge(time, columns, pos, vel)
         if not self._ready(time):
             return None
-        return self._estimate(time)
+        sample = self._estimate(time)
+        if sample is None or not len(effort):
+            return sample
+        return _with_effort(sample, self._chain_efforts(effort))
 
     def reset(self) -> None:
         """Forget merged values, estimator state and timeline (counters are kept)."""
@@ -491,6 +505,28 @@ class JointStream:
         self._waiting = ""
         self._processed += 1
         return Sample(stamp=time, q=merged.q.copy(), qd=qd, qdd=qdd, velocity_estimated=any_estimated)
+
+    def _chain_efforts(self, effort: Sequence[float]) -> FloatArray | None:
+        """The efforts of the message just validated (its layout is ``self._layout``) in the
+        robot's joint order when it names every configured joint and each has a finite effort;
+        ``None`` otherwise (a partial message, a NaN effort: an absent interface)."""
+        layout, count = self._layout, len(self.joint_names)
+        if layout is None or len(effort) != len(layout.names):
+            return None
+        rows = layout.rows
+        if (len(layout.names) if rows is None else len(rows)) != count:
+            return None
+        values = _float_array(effort)
+        try:
+            if values is None:
+                picked = np.array([float(effort[k]) for k in (range(count) if rows is None else rows)])
+            else:
+                picked = values if rows is None else values[rows]
+        except (TypeError, ValueError):
+            return None
+        out = np.empty(count)
+        out[layout.columns] = picked
+        return out if bool(np.isfinite(out).all()) else None
 
     def _reset_estimators(self, reason: str) -> None:
         if reason in self._resets:

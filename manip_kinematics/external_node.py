@@ -1,0 +1,206 @@
+"""The node's wiring of the loads from outside the arm (issue 14): the ``tool_wrench``
+subscription, the ``gripper/external_wrench`` and ``joint_efforts_residual`` publishers and their
+/diagnostics status. A thin rclpy adapter over :mod:`manip_kinematics.external_inputs`; the node
+calls :meth:`ExternalWiring.adjust` on every batch of samples and :meth:`ExternalWiring.publish`
+after each sample's outputs.
+
+``tool_wrench`` is read as raw bytes (:func:`parse_wrench_stamped`) on a best-effort
+subscription, which matches reliable and best-effort publishers alike (sensor drivers publish
+either way); a zero stamp takes the receive time, as a JointState's does.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
+
+from manip_kinematics import outputs as contract
+from manip_kinematics.cdr import CDR_HEADER_SIZE, CDR_LITTLE_ENDIAN
+from manip_kinematics.description import Robot
+from manip_kinematics.external import WrenchConvention
+from manip_kinematics.external_inputs import ExternalLoads, SampleEstimate, ToolWrenchBuffer
+from manip_kinematics.messages import MESSAGE_TYPES, ExternalOutputMessages, diagnostic_status
+from manip_kinematics.outputs import Outputs, external_topics
+
+FloatArray = npt.NDArray[np.float64]
+
+WARN_THROTTLE_S = 5.0
+OUTPUT_DEPTH = 10
+_STAMP = struct.Struct("<iI")
+_U32 = struct.Struct("<I")
+#: Most bytes after a WrenchStamped's last field (CDR end padding).
+_MAX_END_PADDING = 8
+
+
+def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
+    """``(sec, nanosec, frame_id, [fx, fy, fz, tx, ty, tz])`` of a little-endian CDR
+    geometry_msgs/WrenchStamped, or ``None`` for another encoding; ``ValueError`` for bytes that
+    are truncated or inconsistent. Layout after the encapsulation header: ``int32 sec, uint32
+    nanosec, string frame_id`` (uint32 length with the NUL, bytes, NUL), then 6 float64, 8-aligned
+    from the end of the encapsulation header."""
+    if raw[:2] != CDR_LITTLE_ENDIAN[:2]:
+        return None
+    body = memoryview(raw)[CDR_HEADER_SIZE:]
+    if len(body) < 12:
+        raise ValueError(f"truncated WrenchStamped ({len(raw)} bytes)")
+    sec, nanosec = _STAMP.unpack_from(body, 0)
+    length = _U32.unpack_from(body, 8)[0]
+    if length < 1 or 12 + length > len(body) or body[12 + length - 1] != 0:
+        raise ValueError("bad frame_id string in WrenchStamped")
+    frame_id = bytes(body[12:12 + length - 1]).decode("utf-8")
+    start = (12 + length + 7) & ~7
+    if not 0 <= len(body) - (start + 48) <= _MAX_END_PADDING:
+        raise ValueError(f"WrenchStamped of {len(raw)} bytes does not end after its 6 numbers")
+    values = np.frombuffer(body, dtype="<f8", count=6, offset=start).astype(np.float64)
+    return int(sec), int(nanosec), frame_id, values
+
+
+class ExternalWiring:
+    """The tool wrench input and the estimate's outputs of one node, for ``robot``.
+
+    ``settings``: the values of :data:`manip_kinematics.params.EXTERNAL_SPECS`; ``max_age_s`` and
+    ``max_abs`` the stream's ``max_age`` and ``limits.max_abs_effort``; ``receive_time_ns`` the
+    node's clock (for zero stamps); ``publisher_events``/``subscription_events`` the node's event
+    callbacks factories (one incompatible-QoS warning per entity)."""
+
+    def __init__(
+        self,
+        node: Node,
+        robot: Robot,
+        settings: dict[str, Any],
+        frame_prefix: str,
+        max_age_s: float,
+        max_abs: float,
+        receive_time_ns: Callable[[], int],
+        publisher_events: Callable[[Node, str], Any],
+        subscription_events: Callable[[Node, str], Any],
+        serialized: bool = True,
+    ) -> None:
+        self._node = node
+        self._receive_time_ns = receive_time_ns
+        convention = WrenchConvention(settings["tool_wrench.convention"])
+        tool = None
+        if settings["tool_wrench.enabled"]:
+            tool = ToolWrenchBuffer(robot, round(max_age_s * 1e9), max_abs, frame_prefix)
+        gates = {contract.EXTERNAL_WRENCH_TOPIC: settings["publish_external_wrench"],
+                 contract.EFFORT_RESIDUAL_TOPIC: settings["publish_effort_residual"]}
+        topics = [t for t in external_topics(robot, frame_prefix) if gates[t.name]]
+        self.loads = ExternalLoads(robot, tool, convention, estimate=bool(topics))
+        self.topics = topics
+        self.messages = ExternalOutputMessages(robot.joint_names, topics, serialized)
+        if serialized and topics:
+            mismatch = self.messages.matches_rclpy()
+            if mismatch:
+                node.get_logger().warning(f"external outputs as message objects: {mismatch}")
+                self.messages = ExternalOutputMessages(robot.joint_names, topics, serialized=False)
+        self._publishers = [
+            node.create_publisher(MESSAGE_TYPES[t.type], t.name, OUTPUT_DEPTH,
+                                  event_callbacks=publisher_events(node, t.name))
+            for t in topics
+        ]
+        self._estimates: list[SampleEstimate | None] = []
+        self.published = 0
+        if tool is not None:
+            node.create_subscription(
+                WrenchStamped, contract.TOOL_WRENCH_TOPIC, self._on_tool_wrench,
+                qos_profile_sensor_data, raw=True,
+                event_callbacks=subscription_events(node, contract.TOOL_WRENCH_TOPIC))
+            node.get_logger().info(
+                f"tool_wrench on {node.resolve_topic_name(contract.TOOL_WRENCH_TOPIC)} "
+                f"(best effort, convention {convention.value}, frames "
+                f"{', '.join(tool.known_frames())})")
+
+    @property
+    def tool(self) -> ToolWrenchBuffer | None:
+        return self.loads.tool
+
+    # -- per input ----------------------------------------------------------------------------
+
+    def _on_tool_wrench(self, raw: bytes | WrenchStamped) -> None:
+        """One tool_wrench message: decoded, checked and kept, or refused with a throttled
+        warning and a counter. Never raises."""
+        tool = self.loads.tool
+        assert tool is not None
+        try:
+            try:
+                fields = parse_wrench_stamped(raw) if isinstance(raw, bytes) else None
+                if fields is None:
+                    message = raw if isinstance(raw, WrenchStamped) else deserialize_message(raw, WrenchStamped)
+                    w = message.wrench
+                    fields = (message.header.stamp.sec, message.header.stamp.nanosec,
+                              message.header.frame_id,
+                              np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z]))
+            except Exception as error:  # noqa: BLE001 - whatever the decoder raises, the bytes are bad
+                self._warn(tool.refuse("undecodable", f"not a geometry_msgs/WrenchStamped: {error}"))
+                return
+            sec, nanosec, frame_id, values = fields
+            stamp = int(sec) * 1_000_000_000 + int(nanosec)
+            if stamp == 0:
+                stamp = self._receive_time_ns()
+            refusal = tool.offer(stamp, frame_id, values)
+            if refusal:
+                self._warn(refusal)
+        except Exception as error:  # noqa: BLE001 - never let a message kill the node
+            self._node.get_logger().error(f"tool_wrench callback failed: {error!r}",
+                                          throttle_duration_sec=WARN_THROTTLE_S)
+
+    def _warn(self, refusal: str) -> None:
+        self._node.get_logger().warning(f"tool_wrench refused ({refusal})",
+                                        throttle_duration_sec=WARN_THROTTLE_S)
+
+    def adjust(self, outputs: Outputs, samples: list[Any], stamp_ns: Callable[[Any], int]) -> Outputs:
+        """The batch's outputs with the tool wrench (where one is used; ``stamp_ns(sample)``: the
+        sample's stamp in integer ns); the estimates of the samples with measured efforts are kept
+        for :meth:`publish`. Without a tool wrench and without efforts it costs one scan."""
+        efforts = [getattr(s, "effort", None) for s in samples]
+        loads = self.loads
+        if loads.tool is None and all(e is None for e in efforts):
+            if loads.estimate:
+                loads.fit.without_efforts += len(samples)
+            self._estimates = []
+            return outputs
+        q = np.stack([s.q for s in samples])
+        stamps = [stamp_ns(s) for s in samples]
+        outputs, self._estimates = loads.apply(outputs, q, stamps, efforts)
+        return outputs
+
+    def publish(self, k: int, stamp: Any, q: FloatArray, qd: FloatArray) -> None:
+        """Publish sample ``k``'s estimate, if it has one, with header ``stamp`` (after its other
+        outputs)."""
+        estimate = self._estimates[k] if k < len(self._estimates) else None
+        if estimate is None or not self._publishers:
+            return
+        self.messages.fill(stamp, estimate.wrench, q, qd, estimate.residual)
+        for publisher, payload in zip(self._publishers, self.messages.payloads()):
+            publisher.publish(payload)
+        self.published += 1
+
+    # -- diagnostics --------------------------------------------------------------------------
+
+    def diagnostic_status(self, name: str, hardware_id: str) -> DiagnosticStatus:
+        """The ``<node>: external loads`` status: WARN when the period since the last one had a
+        refused tool wrench, samples without a fresh one or an ill-conditioned fit."""
+        warning, values = self.loads.report()
+        values = [("external outputs published", self.published)] + values
+        if warning:
+            level, text = DiagnosticStatus.WARN, warning
+        else:
+            level, text = DiagnosticStatus.OK, self._summary()
+        return diagnostic_status(name, hardware_id, level, text, values)
+
+    def _summary(self) -> str:
+        parts = []
+        if self.loads.tool is not None:
+            parts.append("tool_wrench in use" if self.loads.tool.used else "tool_wrench: none used yet")
+        if self.topics:
+            parts.append(f"external wrench estimated for {self.loads.fit.estimates} samples")
+        return "; ".join(parts) or "off"
