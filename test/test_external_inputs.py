@@ -1,0 +1,170 @@
+"""The rules of the node's external-load inputs without DDS: which tool wrench a sample uses,
+refusals, frame names with a prefix, the measured efforts a Sample carries, the WrenchStamped
+reader and the serialized layout of the two estimate topics (against rclpy's serializer)."""
+
+from __future__ import annotations
+
+import array
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import WrenchStamped
+from rclpy.serialization import serialize_message
+
+from manip_kinematics.description import load_description
+from manip_kinematics.external_inputs import FRAME_CACHE_LIMIT, TOOL_WRENCH_HISTORY, ToolWrenchBuffer
+from manip_kinematics.external_node import parse_wrench_stamped
+from manip_kinematics.messages import ExternalOutputMessages
+from manip_kinematics.outputs import external_topics
+from manip_kinematics.stream import JointStream, StreamConfig
+
+MS = 1_000_000
+ROBOT = load_description("angular_3dof")
+WRENCH = np.array([1.0, 2.0, 3.0, 0.1, 0.2, 0.3])
+
+
+def buffer(prefix: str = "") -> ToolWrenchBuffer:
+    return ToolWrenchBuffer(ROBOT, max_age_ns=100 * MS, max_abs=1e7, frame_prefix=prefix)
+
+
+def test_a_sample_uses_the_newest_wrench_at_or_before_its_stamp_within_max_age():
+    tool = buffer()
+    assert tool.select(1000 * MS) is None and tool.unused["none_received"] == 1
+    for stamp, fz in ((900 * MS, 1.0), (950 * MS, 2.0), (1010 * MS, 3.0)):
+        assert tool.offer(stamp, "gripper", [0, 0, fz, 0, 0, 0]) == ""
+    assert tool.select(1000 * MS).values[2] == 2.0  # not the newer one at 1010 ms
+    assert tool.select(950 * MS).values[2] == 2.0  # at the stamp itself
+    assert tool.select(1010 * MS).values[2] == 3.0
+    assert tool.select(1110 * MS).values[2] == 3.0  # exactly max_age old
+    assert tool.select(1110 * MS + 1) is None and tool.unused["stale"] == 1
+    assert tool.select(899 * MS) is None and tool.unused["ahead"] == 1
+    assert tool.used == 4
+
+
+def test_a_late_wrench_is_placed_by_its_stamp_and_the_history_is_bounded():
+    tool = buffer()
+    tool.offer(1000 * MS, "gripper", WRENCH)
+    tool.offer(980 * MS, "forearm", WRENCH)  # arrives after a newer one
+    assert tool.select(990 * MS).frame == "forearm"
+    assert tool.select(1000 * MS).frame == "gripper"
+    for k in range(3 * TOOL_WRENCH_HISTORY):
+        tool.offer(2000 * MS + k, "base", WRENCH)
+    assert len(tool._stamps) == TOOL_WRENCH_HISTORY
+    assert tool._stamps == sorted(tool._stamps)
+
+
+@pytest.mark.parametrize(("values", "reason"), [
+    ([np.nan, 0, 0, 0, 0, 0], "non_finite"),
+    ([0, 0, 0, 0, 0, np.inf], "non_finite"),
+    ([0, 0, 2e7, 0, 0, 0], "absurd_magnitude"),
+])
+def test_bad_values_are_refused_with_their_reason(values, reason):
+    tool = buffer()
+    refusal = tool.offer(1000 * MS, "gripper", values)
+    assert refusal.startswith(reason)
+    assert tool.refused[reason] == 1 and tool.received == 1
+    assert tool.select(1000 * MS) is None  # nothing was kept
+
+
+def test_frames_carry_the_prefix_and_unknown_ones_are_refused_naming_the_known():
+    tool = buffer("left/")
+    assert tool.offer(1000 * MS, "left/upper_arm", WRENCH) == ""
+    refusal = tool.offer(1000 * MS, "upper_arm", WRENCH)
+    assert refusal.startswith("unknown_frame")
+    for name in ("left/base", "left/column", "left/upper_arm", "left/forearm", "left/gripper"):
+        assert repr(name) in refusal
+    assert buffer().offer(0, "", WRENCH).startswith("unknown_frame")
+
+
+def test_the_frame_lookup_cache_stays_bounded_under_many_names():
+    tool = buffer()
+    for k in range(10 * FRAME_CACHE_LIMIT):
+        tool.offer(k, f"frame_{k}", WRENCH)
+    assert len(tool._frames) <= FRAME_CACHE_LIMIT
+    assert tool.refused["unknown_frame"] == 10 * FRAME_CACHE_LIMIT
+    assert tool.offer(1, "gripper", WRENCH) == ""  # still looked up correctly
+
+
+# --- measured efforts on a Sample ------------------------------------------------------------
+
+
+def _stream_samples(names, efforts_of, count=20, form=list):
+    """Push ``count`` messages of a constant-velocity motion; the efforts of message ``k`` are
+    ``efforts_of(k)`` (in the message's order of ``names``)."""
+    stream = JointStream(ROBOT.joint_names, StreamConfig())
+    index = {name: i for i, name in enumerate(ROBOT.joint_names)}
+    samples = []
+    for k in range(count):
+        t = 1.0 + 1e-3 * k
+        position = [0.1 * index.get(n, 0) + 0.5 * t for n in names]
+        sample = stream.push(t, t, list(names), form("d", position) if form is array.array else position,
+                             [], efforts_of(k))
+        if sample is not None:
+            samples.append(sample)
+    return samples
+
+
+@pytest.mark.parametrize("form", ["list", "array", "ndarray"])
+def test_a_sample_carries_the_efforts_in_the_robots_order(form):
+    names = ["theta2", "extra", "phi", "theta1"]  # reordered, with a joint of other hardware
+    values = {"theta2": 3.0, "extra": 99.0, "phi": 1.0, "theta1": 2.0}
+
+    def efforts(k):
+        row = [values[n] + k for n in names]
+        return {"list": row, "array": array.array("d", row), "ndarray": np.array(row)}[form]
+
+    samples = _stream_samples(names, efforts)
+    assert samples
+    last_k = 19
+    np.testing.assert_array_equal(samples[-1].effort, np.array([1.0, 2.0, 3.0]) + last_k)
+
+
+def test_no_efforts_on_a_sample_when_a_joint_lacks_one():
+    assert all(s.effort is None for s in _stream_samples(ROBOT.joint_names, lambda k: []))
+    # a message naming two of the three joints: the sample (merged with older values) has none
+    stream = JointStream(ROBOT.joint_names, StreamConfig())
+    got = []
+    for k in range(40):
+        t = 1.0 + 1e-3 * k
+        if k % 2 == 0:
+            got.append(stream.push(t, t, ["phi", "theta1", "theta2"], [t, t, t], [], [1.0, 2.0, 3.0]))
+        else:
+            got.append(stream.push(t, t, ["phi", "theta1"], [t, t], [], [1.0, 2.0]))
+    samples = [(k, s) for k, s in enumerate(got) if s is not None]
+    assert samples
+    assert all((s.effort is None) == (k % 2 == 1) for k, s in samples)
+
+
+# --- bytes ------------------------------------------------------------------------------------
+
+
+def test_wrench_stamped_reader_matches_rclpys_serializer():
+    for frame_id in ("", "a", "tool0", "left/wrist_3_link_with_a_long_name", "ü"):
+        message = WrenchStamped()
+        message.header.stamp = Time(sec=1_700_000_123, nanosec=456_789)
+        message.header.frame_id = frame_id
+        message.wrench.force.x, message.wrench.force.y, message.wrench.force.z = 1.5, -2.5, 3.5
+        message.wrench.torque.x, message.wrench.torque.y, message.wrench.torque.z = 0.25, -0.5, 0.75
+        sec, nanosec, frame, values = parse_wrench_stamped(serialize_message(message))
+        assert (sec, nanosec, frame) == (1_700_000_123, 456_789, frame_id)
+        np.testing.assert_array_equal(values, [1.5, -2.5, 3.5, 0.25, -0.5, 0.75])
+
+
+@pytest.mark.parametrize("raw", [b"\x00\x01\x00\x00", b"\x00\x01\x00\x00" + bytes(11),
+                                 b"\x00\x01\x00\x00" + bytes(8) + b"\xff\xff\xff\x00" + bytes(60)])
+def test_wrench_stamped_reader_refuses_truncated_bytes(raw):
+    with pytest.raises(ValueError):
+        parse_wrench_stamped(raw)
+
+
+def test_wrench_stamped_reader_leaves_other_encodings_to_rclpy():
+    assert parse_wrench_stamped(b"\x00\x00\x00\x00" + bytes(60)) is None  # big-endian CDR
+
+
+@pytest.mark.parametrize("name", ["angular_3dof", "ur5e"])
+def test_estimate_topics_serialized_layout_matches_rclpy(name):
+    robot = load_description(name)
+    topics = external_topics(robot, "arm/")
+    for subset in (topics, topics[:1], topics[1:]):
+        assert ExternalOutputMessages(robot.joint_names, subset).matches_rclpy(seed=3) == ""
