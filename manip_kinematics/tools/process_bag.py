@@ -47,6 +47,7 @@ from manip_kinematics.tools.bagio import (
     NS_PER_S, BagError, JointSamples, JointStateBag, OutputBagWriter, absolute_topic, find_connections,
     open_reader, stamp_ns,
 )
+from manip_kinematics.tools.external_io import OfflineExternal, ToolWrenchOptions, add_tool_wrench_arguments
 from manip_kinematics.tools.report import (
     CSV_NAME, CsvColumns, LoadReport, Summary, load_series, series_of_vectors, write_plots, write_summary,
 )
@@ -165,8 +166,10 @@ def process_bag(
     csv: bool = True,
     progress: bool = True,
     force: bool = False,
+    tool_wrench: ToolWrenchOptions | None = None,
 ) -> Summary:
-    """Process a JointState bag into ``out_dir`` (module doc); returns the summary."""
+    """Process a JointState bag into ``out_dir`` (module doc); returns the summary.
+    ``tool_wrench``: a constant wrench on the gripper or a bag topic (tools/external_io.py)."""
     problems = differentiator.problems() + ([f"--chunk must be >= 1, got {chunk}"] if chunk < 1 else [])
     if problems:
         raise ToolError("; ".join(problems))
@@ -178,13 +181,16 @@ def process_bag(
         csv_file = (stage / CSV_NAME).open("w", encoding="utf-8", newline="") if csv else None
         try:
             report = LoadReport(robot, source.message_count, wrench_frame, csv_file)
-            with OutputBagWriter(stage / OUTPUT_BAG, robot, wrench_frame) as writer:
+            with OutputBagWriter(stage / OUTPUT_BAG, robot, wrench_frame) as writer, \
+                    OfflineExternal(bag, source.topic, robot, description, tool_wrench, writer.bag) as external:
                 for part in differentiate_chunks(source.chunks(chunk), differentiator, first_ns):
                     s = part.samples
                     outputs = compute_outputs(robot, s.position, part.qd, part.qdd)
                     series = load_series(outputs, part.t, s.time_ns)
                     if not np.isfinite(series.columns()).all():
                         raise ToolError(f"non-finite outputs near t = {part.t[0]:.6f} s (absurd input values?); nothing written")
+                    outputs = external.apply(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
+                    series = load_series(outputs, part.t, s.time_ns) if external.changes_outputs else series
                     writer.write(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
                     report.add(series, CsvColumns.of(outputs, wrench_frame, s.position, part.qd, part.qdd) if csv else None)
                     bar.advance(len(s))
@@ -202,6 +208,7 @@ def process_bag(
             "velocity source": stats.velocity_source,
         }
         notes = {"messages read": stats.messages, "skipped": dict(stats.skipped), "zero stamps (bag time used)": stats.zero_stamps}
+        notes.update(external.notes())
         summary = report.summary("process_bag", str(bag), settings, notes)
         write_summary(summary, stage)
         if plots:
@@ -380,6 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--report-only", action="store_true",
                         help="the bag holds the node's outputs (record_outputs): only report, CSV and plots")
     parser.add_argument("--namespace", default="/", help="namespace of the output topics for --report-only")
+    add_tool_wrench_arguments(parser, topic=True)
     return parser
 
 
@@ -396,6 +404,7 @@ def _main(argv: Sequence[str] | None) -> int:
             args.bag, args.output, topic=args.topic, description=args.description, wrench_frame=frame,
             differentiator=Differentiator(args.differentiator, args.window, args.order), chunk=args.chunk,
             plots=not args.no_plots, csv=not args.no_csv, progress=not args.quiet, force=args.force,
+            tool_wrench=ToolWrenchOptions.from_args(args),
         )
     if not args.quiet:
         print(f"process_bag: {summary.samples} samples -> {args.output}", file=sys.stderr)

@@ -48,6 +48,7 @@ from manip_kinematics.description import Robot, load_description
 from manip_kinematics.errors import ManipKinematicsError
 from manip_kinematics.outputs import WrenchFrame, compute_outputs
 from manip_kinematics.tools import ToolError, run_tool, staged_directory
+from manip_kinematics.tools.external_io import ToolWrenchOptions, add_tool_wrench_arguments, constant_tool_wrench
 from manip_kinematics.tools.report import (
     CSV_NAME, CsvColumns, LoadReport, Summary, load_series, write_plots, write_summary,
 )
@@ -232,12 +233,15 @@ def dense_times(trajectory: Trajectory, rate: float) -> npt.NDArray[np.int64]:
     return np.union1d(grid, trajectory.time_ns)
 
 
-def _write_series(robot: Robot, trajectory: Trajectory, time_ns: npt.NDArray[np.int64], report: LoadReport) -> None:
+def _write_series(robot: Robot, trajectory: Trajectory, time_ns: npt.NDArray[np.int64], report: LoadReport,
+                  tool_wrench: ToolWrenchOptions | None = None) -> None:
     for a in range(0, len(time_ns), DENSE_CHUNK):
         stamps = time_ns[a:a + DENSE_CHUNK]
         t = stamps.astype(np.float64) / NS_PER_S
         q, qd, qdd = interpolate(trajectory, t)
         outputs = compute_outputs(robot, q, qd, qdd)
+        if tool_wrench is not None:
+            outputs = constant_tool_wrench(robot, outputs, q, tool_wrench)
         series = load_series(outputs, t, stamps)
         if not np.isfinite(series.columns()).all():
             raise ToolError("non-finite loads (absurd trajectory values?)")
@@ -253,22 +257,28 @@ def trajectory_loads(
     wrench_frame: WrenchFrame = WrenchFrame.LINK,
     plots: bool = True,
     force: bool = False,
+    tool_wrench: ToolWrenchOptions | None = None,
 ) -> Summary:
-    """Loads of the planned trajectory in ``trajectory_file`` into ``out_dir`` (module doc)."""
+    """Loads of the planned trajectory in ``trajectory_file`` into ``out_dir`` (module doc);
+    ``tool_wrench``: a constant wrench on the gripper (tools/external_io.py)."""
     if not (math.isfinite(dense_rate) and dense_rate > 0):
         raise ToolError(f"--dense-rate must be a positive number of Hz, got {dense_rate}")
     robot = load_description(description)
     trajectory = load_trajectory(trajectory_file, robot)
+    if tool_wrench is not None and tool_wrench.problems(robot):
+        raise ToolError("; ".join(tool_wrench.problems(robot)))
     time_ns = dense_times(trajectory, dense_rate)
     with staged_directory(Path(out_dir), force) as stage:
         with (stage / POINTS_CSV).open("w", encoding="utf-8", newline="") as points_csv:
             at_points = LoadReport(robot, len(trajectory.time), wrench_frame, points_csv)
             outputs = compute_outputs(robot, trajectory.q, trajectory.qd, trajectory.qdd)
+            if tool_wrench is not None:
+                outputs = constant_tool_wrench(robot, outputs, trajectory.q, tool_wrench)
             at_points.add(load_series(outputs, trajectory.time, trajectory.time_ns),
                           CsvColumns.of(outputs, wrench_frame, trajectory.q, trajectory.qd, trajectory.qdd))
         with (stage / CSV_NAME).open("w", encoding="utf-8", newline="") as dense_csv:
             report = LoadReport(robot, len(time_ns), wrench_frame, dense_csv)
-            _write_series(robot, trajectory, time_ns, report)
+            _write_series(robot, trajectory, time_ns, report, tool_wrench)
         points_summary = at_points.summary("trajectory_loads (at the points)", str(trajectory_file), {})
         summary = report.summary(
             "trajectory_loads", str(trajectory_file),
@@ -303,6 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="axes of the reaction wrench components in the CSV")
     parser.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     parser.add_argument("--force", action="store_true", help="replace an existing output directory")
+    add_tool_wrench_arguments(parser, topic=False)
     return parser
 
 
@@ -311,6 +322,7 @@ def _main(argv: Sequence[str] | None) -> int:
     summary = trajectory_loads(
         args.trajectory, args.output, description=args.description, dense_rate=args.dense_rate,
         wrench_frame=WrenchFrame(args.wrench_frame), plots=not args.no_plots, force=args.force,
+        tool_wrench=ToolWrenchOptions.from_args(args),
     )
     print(f"trajectory_loads: {summary.samples} dense samples -> {args.output}", file=sys.stderr)
     return 0

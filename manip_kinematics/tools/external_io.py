@@ -1,0 +1,407 @@
+"""Loads from outside the arm in the offline tools (issue 14): a tool wrench for
+``process_bag`` and ``trajectory_loads``, and the external wrench estimate that ``process_bag``
+writes when the bag has efforts. The rules are the node's (:mod:`manip_kinematics.external_inputs`,
+docs/external_loads.md).
+
+- **A constant tool wrench** (``--tool-wrench FX FY FZ TX TY TZ``, in ``--tool-wrench-frame``,
+  default the gripper frame, with ``--tool-wrench-convention``) acts on every sample.
+- **A WrenchStamped topic of the bag** (``process_bag --tool-wrench-topic /tool_wrench``): each
+  JointState sample uses the newest wrench stamped at or before it, at most
+  ``--tool-wrench-max-age`` older (the node's ``max_age`` rule), read in bag order alongside the
+  samples (memory bounded by the window between two samples). Unknown frames, non-finite or
+  absurd components are refused and counted, as the node counts them.
+- **The estimate**: where a JointState carries a finite effort for every joint (read by
+  :class:`manip_kinematics.tools.effortbag.EffortBag` in step with the samples, matched by
+  stamp), ``gripper/external_wrench`` and ``joint_efforts_residual`` go into the outputs bag,
+  against the model without the tool wrench, as the node publishes them. A bag whose first
+  message has no effort array is not read a second time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections import deque
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from manip_kinematics import outputs as contract
+from manip_kinematics.description import Robot
+from manip_kinematics.external import (
+    ChainFrames,
+    WrenchConvention,
+    chain_frames,
+    estimate_external_wrench,
+    frame_names,
+    gripper_jacobian,
+    with_external_wrench,
+    wrench_at_gripper,
+)
+from manip_kinematics.external_inputs import REFUSAL_REASONS, UNUSED_REASONS, ToolWrenchBuffer
+from manip_kinematics.outputs import Outputs, external_topics
+from manip_kinematics.tools import ToolError
+from manip_kinematics.tools.bagio import (
+    BagError,
+    RawBagWriter,
+    absolute_topic,
+    build_template,
+    find_connections,
+    open_reader,
+    qos_profile,
+)
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+DEFAULT_MAX_AGE_S = 0.1  # the node's max_age default
+#: Components above this are refused (N or N m), the node's default limits.max_abs_effort.
+MAX_ABS_WRENCH = 1e7
+#: Samples per read of the effort track.
+EFFORT_CHUNK = 20_000
+
+
+# --- arguments ---------------------------------------------------------------------------------
+
+
+def add_tool_wrench_arguments(parser: argparse.ArgumentParser, topic: bool) -> None:
+    """The ``--tool-wrench*`` options (with ``--tool-wrench-topic`` when ``topic``)."""
+    group = parser.add_argument_group("tool wrench (docs/external_loads.md)")
+    group.add_argument("--tool-wrench", type=float, nargs=6, metavar=("FX", "FY", "FZ", "TX", "TY", "TZ"),
+                       help="a constant wrench on the gripper (N, N m) in --tool-wrench-frame axes, "
+                            "moment about that frame's origin")
+    group.add_argument("--tool-wrench-frame", default=None,
+                       help="frame of --tool-wrench: the base, a link of the chain or the gripper "
+                            "frame (default the gripper frame)")
+    group.add_argument("--tool-wrench-convention", choices=[c.value for c in WrenchConvention],
+                       default=WrenchConvention.ON_GRIPPER.value,
+                       help="on_gripper: the environment's wrench on the gripper (default); "
+                            "by_gripper: the gripper's wrench on the environment")
+    if topic:
+        group.add_argument("--tool-wrench-topic", default=None,
+                           help="a geometry_msgs/WrenchStamped topic of the bag instead of a constant")
+        group.add_argument("--tool-wrench-max-age", type=float, default=DEFAULT_MAX_AGE_S,
+                           help="s; a sample uses the newest wrench at or before its stamp at most "
+                                f"this much older (default {DEFAULT_MAX_AGE_S})")
+        group.add_argument("--tool-wrench-frame-prefix", default="",
+                           help="prefix of the wrench topic's frame ids (the node's frame_prefix)")
+
+
+@dataclass(frozen=True)
+class ToolWrenchOptions:
+    """A constant tool wrench (``values`` in ``frame``) or a bag ``topic``, and the rules."""
+
+    values: tuple[float, ...] | None = None
+    frame: str | None = None
+    convention: WrenchConvention = WrenchConvention.ON_GRIPPER
+    topic: str | None = None
+    max_age_s: float = DEFAULT_MAX_AGE_S
+    frame_prefix: str = ""
+
+    @staticmethod
+    def from_args(args: argparse.Namespace) -> ToolWrenchOptions | None:
+        """The options the command line gave, ``None`` when it gave no tool wrench."""
+        values = getattr(args, "tool_wrench", None)
+        topic = getattr(args, "tool_wrench_topic", None)
+        if values is not None and topic is not None:
+            raise ToolError("give --tool-wrench or --tool-wrench-topic, not both")
+        if values is None and topic is None:
+            if args.tool_wrench_frame is not None:
+                raise ToolError("--tool-wrench-frame needs --tool-wrench")
+            return None
+        return ToolWrenchOptions(
+            None if values is None else tuple(float(v) for v in values), args.tool_wrench_frame,
+            WrenchConvention(args.tool_wrench_convention), topic,
+            float(getattr(args, "tool_wrench_max_age", DEFAULT_MAX_AGE_S)),
+            str(getattr(args, "tool_wrench_frame_prefix", "")))
+
+    def problems(self, robot: Robot) -> list[str]:
+        """What is wrong with these options for ``robot`` (each names its option)."""
+        found = []
+        if self.values is not None:
+            if not all(math.isfinite(v) for v in self.values):
+                found.append(f"--tool-wrench: expected 6 finite numbers, got {list(self.values)}")
+            elif max(abs(v) for v in self.values) > MAX_ABS_WRENCH:
+                found.append(f"--tool-wrench: a component is above {MAX_ABS_WRENCH:g}")
+            frame = self.frame if self.frame is not None else robot.gripper.name
+            if frame not in frame_names(robot):
+                found.append(f"--tool-wrench-frame: unknown frame {frame!r}: one of "
+                             + ", ".join(map(repr, frame_names(robot))))
+        if not (math.isfinite(self.max_age_s) and self.max_age_s > 0):
+            found.append(f"--tool-wrench-max-age must be a number > 0, got {self.max_age_s}")
+        return found
+
+
+def constant_tool_wrench(robot: Robot, outputs: Outputs, q: FloatArray,
+                         options: ToolWrenchOptions) -> Outputs:
+    """``outputs`` of the samples ``q`` with the constant tool wrench of ``options``."""
+    assert options.values is not None
+    frames = chain_frames(robot, q)
+    frame = options.frame if options.frame is not None else robot.gripper.name
+    external = wrench_at_gripper(robot, frames, np.array(options.values), frame, options.convention)
+    return Outputs(outputs.gripper, with_external_wrench(robot, outputs.reactions, frames, external))
+
+
+# --- a wrench topic of the bag -----------------------------------------------------------------
+
+
+class BagToolWrench:
+    """The WrenchStamped of one topic, read in bag order in step with the samples; each sample
+    uses the wrench the node would (:class:`ToolWrenchBuffer`). Use as a context manager."""
+
+    def __init__(self, path: Path, robot: Robot, options: ToolWrenchOptions) -> None:
+        assert options.topic is not None
+        self.robot, self.options = robot, options
+        self.buffer = ToolWrenchBuffer(robot, round(options.max_age_s * 1e9), MAX_ABS_WRENCH,
+                                       options.frame_prefix)
+        self._reader = open_reader(path)
+        try:
+            connections = find_connections(self._reader, options.topic, contract.WRENCH_STAMPED_TYPE, path)
+        except BaseException:
+            self._reader.close()
+            raise
+        self.topic = absolute_topic(options.topic)
+        self._messages = self._reader.messages(connections=connections)
+        self._pending: tuple[int, str, FloatArray] | None = None
+        self._done = False
+        self.path = path
+
+    def __enter__(self) -> BagToolWrench:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._reader.close()
+
+    def _next(self) -> tuple[int, str, FloatArray] | None:
+        """The next wrench of the topic in bag order (zero stamps take the bag time)."""
+        while not self._done:
+            try:
+                item = next(self._messages, None)
+            except Exception as error:
+                raise BagError(f"cannot read {self.topic} in bag {str(self.path)!r}: {error}") from None
+            if item is None:
+                self._done = True
+                return None
+            connection, timestamp, raw = item
+            try:
+                message = self._reader.deserialize(bytes(raw), connection.msgtype)
+            except Exception as error:  # noqa: BLE001 - counted like the node's undecodable
+                self.buffer.refuse("undecodable", str(error).splitlines()[0] if str(error) else "")
+                continue
+            w = message.wrench
+            stamp = int(message.header.stamp.sec) * 1_000_000_000 + int(message.header.stamp.nanosec)
+            values = np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z],
+                              dtype=np.float64)
+            return (stamp if stamp != 0 else int(timestamp)), str(message.header.frame_id), values
+        return None
+
+    def apply(self, outputs: Outputs, q: FloatArray, time_ns: IntArray) -> Outputs:
+        """``outputs`` of samples ``q`` at ``time_ns`` (increasing) with the wrench each uses."""
+        chosen: list[Any] = []
+        for stamp in time_ns.tolist():
+            while True:
+                if self._pending is None:
+                    self._pending = self._next()
+                if self._pending is None or self._pending[0] > stamp:
+                    break
+                self.buffer.offer(*self._pending)
+                self._pending = None
+            chosen.append(self.buffer.select(stamp))
+        used = [k for k, w in enumerate(chosen) if w is not None]
+        if not used:
+            return outputs
+        frames = chain_frames(self.robot, q)
+        external = np.zeros((len(chosen), 6))
+        for frame in {chosen[k].frame for k in used}:
+            rows = np.array([k for k in used if chosen[k].frame == frame], dtype=np.intp)
+            part = ChainFrames(frames.link[rows], frames.gripper[rows])
+            values = np.array([chosen[k].values for k in rows])
+            external[rows] = wrench_at_gripper(self.robot, part, values, frame, self.options.convention)
+        return Outputs(outputs.gripper, with_external_wrench(self.robot, outputs.reactions, frames, external))
+
+    def notes(self) -> dict[str, Any]:
+        b = self.buffer
+        return {
+            "tool wrench topic": self.topic,
+            "tool wrench messages": b.received,
+            "samples with a tool wrench": b.used,
+            "samples without a tool wrench": {r: b.unused[r] for r in UNUSED_REASONS},
+            "tool wrench refused": {r: b.refused[r] for r in REFUSAL_REASONS},
+            "tool wrench last refusal": b.last_refusal or "none",
+        }
+
+
+# --- efforts in step with the samples, and the estimate ----------------------------------------
+
+
+def first_message_has_efforts(path: Path, topic: str) -> bool:
+    """Whether the first JointState of ``topic`` carries an effort array (finite or not)."""
+    reader = open_reader(path)
+    try:
+        connections = find_connections(reader, topic, contract.JOINT_STATE_TYPE, path)
+        for connection, _, raw in reader.messages(connections=connections):
+            return len(reader.deserialize(bytes(raw), connection.msgtype).effort) > 0
+        return False
+    finally:
+        reader.close()
+
+
+class EffortTrack:
+    """The measured efforts of the samples, by stamp: an :class:`EffortBag` read in step."""
+
+    def __init__(self, path: Path, topic: str, robot: Robot, description: str) -> None:
+        from manip_kinematics.tools.effortbag import EffortBag
+
+        self._bag = EffortBag(path, topic, robot, description)
+        self._efforts: deque[FloatArray] = deque()
+        self._chunks: Iterator[Any] = self._bag.chunks(EFFORT_CHUNK, self._efforts)
+        self._time: IntArray = np.zeros(0, dtype=np.int64)
+        self._values: FloatArray = np.zeros((0, robot.dof))
+        self._done = False
+
+    def __enter__(self) -> EffortTrack:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._bag.__exit__(*exc)
+
+    def lookup(self, time_ns: IntArray) -> tuple[npt.NDArray[np.bool_], FloatArray]:
+        """``(found, efforts)`` for the samples at ``time_ns`` (increasing): the efforts of the
+        message with that stamp where it had a finite one for every joint."""
+        last = int(time_ns[-1])
+        while not self._done and (self._time.size == 0 or int(self._time[-1]) < last):
+            chunk = next(self._chunks, None)
+            if chunk is None:
+                self._done = True
+                break
+            self._time = np.concatenate([self._time, chunk.time_ns])
+            self._values = np.concatenate([self._values, self._efforts.popleft()])
+        index = np.searchsorted(self._time, time_ns)
+        inside = index < self._time.size
+        found = np.zeros(time_ns.shape, dtype=bool)
+        found[inside] = self._time[index[inside]] == time_ns[inside]
+        efforts = np.zeros((time_ns.shape[0], self._values.shape[1]))
+        efforts[found] = self._values[index[found]]
+        keep = self._time > last
+        self._time, self._values = self._time[keep], self._values[keep]
+        return found, efforts
+
+    @property
+    def skipped(self) -> dict[str, int]:
+        return dict(self._bag.stats.skipped)
+
+
+class EstimateWriter:
+    """``gripper/external_wrench`` and ``joint_efforts_residual`` into an open outputs bag
+    (topics added at the first estimate, under ``namespace``); counts for the summary."""
+
+    def __init__(self, bag: RawBagWriter, robot: Robot, namespace: str = "/") -> None:
+        self.bag, self.robot = bag, robot
+        self.topics = external_topics(robot)
+        self._templates = [build_template(bag.store, t, robot.joint_names) for t in self.topics]
+        self._connections: list[Any] = []
+        self.namespace = namespace
+        self.estimates = 0
+        self.without_efforts = 0
+        self.damped = 0
+        self.max_condition = 0.0
+        self.peak_force = 0.0
+        self.peak_moment = 0.0
+
+    def write(self, model: Outputs, q: FloatArray, qd: FloatArray, found: npt.NDArray[np.bool_],
+              efforts: FloatArray, time_ns: IntArray, bag_ns: IntArray) -> None:
+        """The estimate of every sample with ``found`` efforts, against ``model`` (the outputs
+        without a tool wrench)."""
+        self.without_efforts += int((~found).sum())
+        rows = np.flatnonzero(found)
+        if rows.size == 0:
+            return
+        frames = chain_frames(self.robot, q[rows])
+        jacobian = gripper_jacobian(self.robot, frames, in_gripper_axes=True)
+        estimate = estimate_external_wrench(jacobian, efforts[rows] - model.reactions.effort[rows])
+        finite = np.isfinite(estimate.wrench).all(axis=1) & np.isfinite(estimate.effort_residual).all(axis=1)
+        rows, wrench, residual = rows[finite], estimate.wrench[finite], estimate.effort_residual[finite]
+        if rows.size == 0:
+            return
+        if not self._connections:
+            qos = [qos_profile()]
+            self._connections = [self.bag.add_topic(absolute_topic(t.name, self.namespace), t.type, qos)
+                                 for t in self.topics]
+        values = [wrench, np.concatenate([q[rows], qd[rows], residual], axis=1)]
+        encoded = [template.encode(v, time_ns[rows]) for template, v in zip(self._templates, values)]
+        self.bag.write_batch(self._connections, encoded, np.asarray(bag_ns, dtype=np.int64)[rows])
+        self.estimates += int(rows.size)
+        self.damped += int((estimate.damping[finite] > 0).sum())
+        self.max_condition = max(self.max_condition, float(np.max(estimate.condition[finite])))
+        self.peak_force = max(self.peak_force, float(np.linalg.norm(wrench[:, :3], axis=1).max()))
+        self.peak_moment = max(self.peak_moment, float(np.linalg.norm(wrench[:, 3:], axis=1).max()))
+
+    def notes(self) -> dict[str, Any]:
+        return {
+            "external wrench estimates": self.estimates,
+            "samples without efforts for every joint": self.without_efforts,
+            "estimates damped (near a singularity)": self.damped,
+            "fit condition (max)": self.max_condition if math.isfinite(self.max_condition) else "inf",
+            "peak |F_ext| [N]": self.peak_force,
+            "peak |M_ext| [N m]": self.peak_moment,
+        }
+
+
+class OfflineExternal:
+    """Everything ``process_bag`` does for the loads from outside the arm, per chunk:
+    :meth:`apply` returns the outputs with the tool wrench and writes the estimate."""
+
+    def __init__(self, path: Path, topic: str, robot: Robot, description: str,
+                 options: ToolWrenchOptions | None, bag: RawBagWriter) -> None:
+        self.robot, self.options = robot, options
+        problems = options.problems(robot) if options is not None else []
+        if problems:
+            raise ToolError("; ".join(problems))
+        self.tool = BagToolWrench(path, robot, options) if options and options.topic else None
+        self.efforts = EffortTrack(path, topic, robot, description) if first_message_has_efforts(path, topic) else None
+        self.writer = EstimateWriter(bag, robot) if self.efforts is not None else None
+
+    def __enter__(self) -> OfflineExternal:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for part in (self.tool, self.efforts):
+            if part is not None:
+                part.__exit__(None, None, None)
+
+    @property
+    def changes_outputs(self) -> bool:
+        """Whether :meth:`apply` may change the outputs (a tool wrench is given)."""
+        return self.options is not None
+
+    def apply(self, model: Outputs, q: FloatArray, qd: FloatArray, time_ns: IntArray,
+              bag_ns: IntArray) -> Outputs:
+        """The outputs to write for one chunk (``model``: without a tool wrench); writes the
+        chunk's estimates."""
+        if self.efforts is not None and self.writer is not None and len(time_ns):
+            found, efforts = self.efforts.lookup(time_ns)
+            self.writer.write(model, q, qd, found, efforts, time_ns, bag_ns)
+        if self.options is None:
+            return model
+        if self.tool is not None:
+            return self.tool.apply(model, q, time_ns)
+        return constant_tool_wrench(self.robot, model, q, self.options)
+
+    def notes(self) -> dict[str, Any]:
+        notes: dict[str, Any] = {}
+        o = self.options
+        if o is not None and o.values is not None:
+            notes["tool wrench (constant)"] = {
+                "values": list(o.values), "frame": o.frame or self.robot.gripper.name,
+                "convention": o.convention.value}
+        if self.tool is not None:
+            notes.update(self.tool.notes())
+        if self.writer is not None:
+            notes.update(self.writer.notes())
+        else:
+            notes["external wrench estimates"] = "none (the first JointState has no efforts)"
+        return notes
