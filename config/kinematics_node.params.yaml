@@ -27,8 +27,15 @@
     publish_efforts: true            # joint_efforts
     publish_serialized: true         # publish CDR bytes laid out once (checked at start-up); false: message objects
     executor: single                 # single (SingleThreadedExecutor) | events (EventsExecutor, less CPU per input)
+    publish_external_wrench: true    # gripper/external_wrench, for inputs with efforts of every joint
+    publish_effort_residual: true    # joint_efforts_residual (measured minus model), same inputs
     diagnostics_period: 1.0          # s, /diagnostics period; 0 = off
     echo_period: 0.0                 # runtime; s, log a one-line summary at most this often; 0 = off
+
+    # --- wrist force/torque sensor (docs/external_loads.md) ---
+    tool_wrench:
+      enabled: false                 # subscribe to tool_wrench (WrenchStamped, best effort)
+      convention: on_gripper         # on_gripper (environment on gripper) | by_gripper (its negative)
 
     # --- JointState stream: estimator, merging, time, limits ---
     estimator:

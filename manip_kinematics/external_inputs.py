@@ -26,11 +26,13 @@ from __future__ import annotations
 
 import bisect
 import math
+import struct
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
+from manip_kinematics.cdr import CDR_HEADER_SIZE, CDR_LITTLE_ENDIAN
 from manip_kinematics.description import Robot
 from manip_kinematics.external import (
     ChainFrames,
@@ -58,6 +60,33 @@ REFUSAL_REASONS = ("unknown_frame", "non_finite", "absurd_magnitude", "undecodab
 UNUSED_REASONS = ("none_received", "stale", "ahead")
 #: A fit whose condition number is above this is reported as ill-conditioned on /diagnostics.
 ILL_CONDITIONED = 1e3
+#: Most bytes after a WrenchStamped's last field (CDR end padding).
+_MAX_END_PADDING = 8
+_STAMP = struct.Struct("<iI")
+_U32 = struct.Struct("<I")
+
+
+def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
+    """``(sec, nanosec, frame_id, [fx, fy, fz, tx, ty, tz])`` of a little-endian CDR
+    geometry_msgs/WrenchStamped, or ``None`` for another encoding; ``ValueError`` for bytes that
+    are truncated or inconsistent. Layout after the encapsulation header: ``int32 sec, uint32
+    nanosec, string frame_id`` (uint32 length with the NUL, bytes, NUL), then 6 float64, 8-aligned
+    from the end of the encapsulation header."""
+    if raw[:2] != CDR_LITTLE_ENDIAN[:2]:
+        return None
+    body = memoryview(raw)[CDR_HEADER_SIZE:]
+    if len(body) < 12:
+        raise ValueError(f"truncated WrenchStamped ({len(raw)} bytes)")
+    sec, nanosec = _STAMP.unpack_from(body, 0)
+    length = _U32.unpack_from(body, 8)[0]
+    if length < 1 or 12 + length > len(body) or body[12 + length - 1] != 0:
+        raise ValueError("bad frame_id string in WrenchStamped")
+    frame_id = bytes(body[12:12 + length - 1]).decode("utf-8")
+    start = (12 + length + 7) & ~7
+    if not 0 <= len(body) - (start + 48) <= _MAX_END_PADDING:
+        raise ValueError(f"WrenchStamped of {len(raw)} bytes does not end after its 6 numbers")
+    values = np.frombuffer(body, dtype="<f8", count=6, offset=start).astype(np.float64)
+    return int(sec), int(nanosec), frame_id, values
 
 
 @dataclass(frozen=True)

@@ -4,14 +4,14 @@ subscription, the ``gripper/external_wrench`` and ``joint_efforts_residual`` pub
 calls :meth:`ExternalWiring.adjust` on every batch of samples and :meth:`ExternalWiring.publish`
 after each sample's outputs.
 
-``tool_wrench`` is read as raw bytes (:func:`parse_wrench_stamped`) on a best-effort
+``tool_wrench`` is read as raw bytes
+(:func:`~manip_kinematics.external_inputs.parse_wrench_stamped`) on a best-effort
 subscription, which matches reliable and best-effort publishers alike (sensor drivers publish
 either way); a zero stamp takes the receive time, as a JointState's does.
 """
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Callable
 from typing import Any
 
@@ -24,10 +24,14 @@ from rclpy.qos import qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
 
 from manip_kinematics import outputs as contract
-from manip_kinematics.cdr import CDR_HEADER_SIZE, CDR_LITTLE_ENDIAN
 from manip_kinematics.description import Robot
 from manip_kinematics.external import WrenchConvention
-from manip_kinematics.external_inputs import ExternalLoads, SampleEstimate, ToolWrenchBuffer
+from manip_kinematics.external_inputs import (
+    ExternalLoads,
+    SampleEstimate,
+    ToolWrenchBuffer,
+    parse_wrench_stamped,
+)
 from manip_kinematics.messages import MESSAGE_TYPES, ExternalOutputMessages, diagnostic_status
 from manip_kinematics.outputs import Outputs, external_topics
 
@@ -35,33 +39,6 @@ FloatArray = npt.NDArray[np.float64]
 
 WARN_THROTTLE_S = 5.0
 OUTPUT_DEPTH = 10
-_STAMP = struct.Struct("<iI")
-_U32 = struct.Struct("<I")
-#: Most bytes after a WrenchStamped's last field (CDR end padding).
-_MAX_END_PADDING = 8
-
-
-def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
-    """``(sec, nanosec, frame_id, [fx, fy, fz, tx, ty, tz])`` of a little-endian CDR
-    geometry_msgs/WrenchStamped, or ``None`` for another encoding; ``ValueError`` for bytes that
-    are truncated or inconsistent. Layout after the encapsulation header: ``int32 sec, uint32
-    nanosec, string frame_id`` (uint32 length with the NUL, bytes, NUL), then 6 float64, 8-aligned
-    from the end of the encapsulation header."""
-    if raw[:2] != CDR_LITTLE_ENDIAN[:2]:
-        return None
-    body = memoryview(raw)[CDR_HEADER_SIZE:]
-    if len(body) < 12:
-        raise ValueError(f"truncated WrenchStamped ({len(raw)} bytes)")
-    sec, nanosec = _STAMP.unpack_from(body, 0)
-    length = _U32.unpack_from(body, 8)[0]
-    if length < 1 or 12 + length > len(body) or body[12 + length - 1] != 0:
-        raise ValueError("bad frame_id string in WrenchStamped")
-    frame_id = bytes(body[12:12 + length - 1]).decode("utf-8")
-    start = (12 + length + 7) & ~7
-    if not 0 <= len(body) - (start + 48) <= _MAX_END_PADDING:
-        raise ValueError(f"WrenchStamped of {len(raw)} bytes does not end after its 6 numbers")
-    values = np.frombuffer(body, dtype="<f8", count=6, offset=start).astype(np.float64)
-    return int(sec), int(nanosec), frame_id, values
 
 
 class ExternalWiring:
@@ -187,7 +164,7 @@ class ExternalWiring:
     # -- diagnostics --------------------------------------------------------------------------
 
     def diagnostic_status(self, name: str, hardware_id: str) -> DiagnosticStatus:
-        """The ``<node>: external loads`` status: WARN when the period since the last one had a
+        """The ``external loads (<node>)`` status: WARN when the period since the last one had a
         refused tool wrench, samples without a fresh one or an ill-conditioned fit."""
         warning, values = self.loads.report()
         values = [("external outputs published", self.published)] + values

@@ -697,7 +697,7 @@ class KinematicsNode(Node):
         statuses = [status]
         if self._external is not None:
             statuses.append(self._external.diagnostic_status(
-                f"{self.get_fully_qualified_name()}: external loads", robot))
+                f"external loads ({self.get_fully_qualified_name()})", robot))
         self._diagnostics.publish(DiagnosticArray(header=self._header_now(), status=statuses))
         self._compute_sum, self._compute_max, self._compute_count = 0.0, 0.0, 0
 

@@ -14,7 +14,7 @@ from rclpy.serialization import serialize_message
 
 from manip_kinematics.description import load_description
 from manip_kinematics.external_inputs import FRAME_CACHE_LIMIT, TOOL_WRENCH_HISTORY, ToolWrenchBuffer
-from manip_kinematics.external_node import parse_wrench_stamped
+from manip_kinematics.external_inputs import parse_wrench_stamped
 from manip_kinematics.messages import ExternalOutputMessages
 from manip_kinematics.outputs import external_topics
 from manip_kinematics.stream import JointStream, StreamConfig

@@ -32,7 +32,7 @@ from std_msgs.msg import String
 from manip_kinematics import outputs as contract
 from manip_kinematics.description import load_description
 from manip_kinematics.node import KinematicsNode
-from manip_kinematics.outputs import WrenchFrame, output_topics
+from manip_kinematics.outputs import WrenchFrame, external_topics, output_topics
 from manip_kinematics.params import ParameterError
 
 pytestmark = pytest.mark.ros
@@ -193,6 +193,7 @@ def advertised(ros, node):
 def test_node_advertises_exactly_the_contract_topics(ros):
     node = ros.kinematics_node(description="ur5e")
     want = {t.name: t.type for t in output_topics(node.robot, WrenchFrame.LINK)}
+    want.update({t.name: t.type for t in external_topics(node.robot)})  # issue 14, with efforts
     assert ros.wait_for(lambda: set(advertised(ros, node)) >= set(want))
     assert advertised(ros, node) == want
 
@@ -201,7 +202,8 @@ def test_publish_flags_cut_topics(ros):
     node = ros.kinematics_node(description="angular_3dof", publish_local=False, publish_reactions=False,
                                publish_unstamped=False)
     got = advertised(ros, node)
-    assert set(got) == {contract.TWIST_STAMPED_TOPIC, contract.ACCEL_STAMPED_TOPIC, contract.EFFORTS_TOPIC}
+    assert set(got) == {contract.TWIST_STAMPED_TOPIC, contract.ACCEL_STAMPED_TOPIC, contract.EFFORTS_TOPIC,
+                        contract.EXTERNAL_WRENCH_TOPIC, contract.EFFORT_RESIDUAL_TOPIC}
 
 
 def subscription_reliability(ros, node):

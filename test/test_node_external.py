@@ -126,7 +126,7 @@ class Rig:
         assert ros.wait_for(lambda: all(w() for w in wanted))
 
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
-        self.statuses += [s for s in message.status if s.name.endswith(": external loads")]
+        self.statuses += [s for s in message.status if s.name.startswith("external loads (")]
 
     def motion(self, efforts_wrench=None, count=SAMPLES):
         """Constant-acceleration JointStates (measured velocities); with ``efforts_wrench``, each

@@ -42,7 +42,13 @@ from manip_kinematics.external import (
     with_external_wrench,
     wrench_at_gripper,
 )
-from manip_kinematics.external_inputs import REFUSAL_REASONS, UNUSED_REASONS, ToolWrenchBuffer
+from manip_kinematics.cdr import parse_joint_state
+from manip_kinematics.external_inputs import (
+    REFUSAL_REASONS,
+    UNUSED_REASONS,
+    ToolWrenchBuffer,
+    parse_wrench_stamped,
+)
 from manip_kinematics.outputs import Outputs, external_topics
 from manip_kinematics.tools import ToolError
 from manip_kinematics.tools.bagio import (
@@ -188,15 +194,19 @@ class BagToolWrench:
                 return None
             connection, timestamp, raw = item
             try:
-                message = self._reader.deserialize(bytes(raw), connection.msgtype)
+                fields = parse_wrench_stamped(bytes(raw))  # the node's reader; rosbags otherwise
+                if fields is None:
+                    message = self._reader.deserialize(bytes(raw), connection.msgtype)
+                    w, stamp_of = message.wrench, message.header.stamp
+                    fields = (int(stamp_of.sec), int(stamp_of.nanosec), str(message.header.frame_id),
+                              np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z],
+                                       dtype=np.float64))
             except Exception as error:  # noqa: BLE001 - counted like the node's undecodable
                 self.buffer.refuse("undecodable", str(error).splitlines()[0] if str(error) else "")
                 continue
-            w = message.wrench
-            stamp = int(message.header.stamp.sec) * 1_000_000_000 + int(message.header.stamp.nanosec)
-            values = np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z],
-                              dtype=np.float64)
-            return (stamp if stamp != 0 else int(timestamp)), str(message.header.frame_id), values
+            sec, nanosec, frame_id, values = fields
+            stamp = sec * 1_000_000_000 + nanosec
+            return (stamp if stamp != 0 else int(timestamp)), frame_id, values
         return None
 
     def apply(self, outputs: Outputs, q: FloatArray, time_ns: IntArray) -> Outputs:
@@ -244,7 +254,13 @@ def first_message_has_efforts(path: Path, topic: str) -> bool:
     try:
         connections = find_connections(reader, topic, contract.JOINT_STATE_TYPE, path)
         for connection, _, raw in reader.messages(connections=connections):
-            return len(reader.deserialize(bytes(raw), connection.msgtype).effort) > 0
+            try:
+                message = parse_joint_state(bytes(raw))  # also takes a middleware's end padding
+            except ValueError:
+                message = None
+            if message is None:
+                return len(reader.deserialize(bytes(raw), connection.msgtype).effort) > 0
+            return len(message.effort) > 0
         return False
     finally:
         reader.close()
