@@ -125,6 +125,13 @@ class ToolWrenchOptions:
             float(getattr(args, "tool_wrench_max_age", DEFAULT_MAX_AGE_S)),
             str(getattr(args, "tool_wrench_frame_prefix", "")))
 
+    def describe(self, robot: Robot) -> str:
+        """One line for a summary."""
+        if self.values is None:
+            return f"topic {self.topic} ({self.convention.value}, max age {self.max_age_s:g} s)"
+        frame = self.frame if self.frame is not None else robot.gripper.name
+        return f"{list(self.values)} in {frame} ({self.convention.value})"
+
     def problems(self, robot: Robot) -> list[str]:
         """What is wrong with these options for ``robot`` (each names its option)."""
         found = []
@@ -411,9 +418,7 @@ class OfflineExternal:
         notes: dict[str, Any] = {}
         o = self.options
         if o is not None and o.values is not None:
-            notes["tool wrench (constant)"] = {
-                "values": list(o.values), "frame": o.frame or self.robot.gripper.name,
-                "convention": o.convention.value}
+            notes["tool wrench (constant)"] = o.describe(self.robot)
         if self.tool is not None:
             notes.update(self.tool.notes())
         if self.writer is not None:

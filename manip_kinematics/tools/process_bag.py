@@ -4,6 +4,7 @@ and plots, offline.
     process_bag INPUT_BAG_DIR -o OUT_DIR [--topic /joint_states] [--description NAME_OR_PATH]
                 [--wrench-frame link|base] [--differentiator savgol|central] [--window N]
                 [--order P] [--chunk N] [--no-plots] [--no-csv] [--quiet] [--force]
+                [--tool-wrench FX FY FZ TX TY TZ [--tool-wrench-frame F] | --tool-wrench-topic T]
     process_bag --report-only OUTPUTS_BAG_DIR -o OUT_DIR [--description ...] [--namespace /]
 
 The whole series is known, so the derivatives are *non-causal*

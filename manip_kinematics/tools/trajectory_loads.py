@@ -2,6 +2,7 @@
 
     trajectory_loads TRAJ.yaml -o OUT_DIR [--description NAME_OR_PATH] [--dense-rate 1000]
                      [--wrench-frame link|base] [--no-plots] [--force]
+                     [--tool-wrench FX FY FZ TX TY TZ [--tool-wrench-frame F]] (docs/offline.md)
 
 Input: a trajectory_msgs/JointTrajectory in YAML (as ``ros2 topic echo`` prints it; ``header`` is
 ignored)::
@@ -282,7 +283,8 @@ def trajectory_loads(
         points_summary = at_points.summary("trajectory_loads (at the points)", str(trajectory_file), {})
         summary = report.summary(
             "trajectory_loads", str(trajectory_file),
-            {"description": description, "dense rate [Hz]": dense_rate, "interpolation": "quintic Hermite"},
+            {"description": description, "dense rate [Hz]": dense_rate, "interpolation": "quintic Hermite",
+             **({"tool wrench": tool_wrench.describe(robot)} if tool_wrench is not None else {})},
             {
                 "points": len(trajectory.time),
                 "peaks at the points only": {
