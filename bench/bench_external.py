@@ -40,7 +40,9 @@ sys.path.insert(0, str(ROOT / "bench"))
 from bench_callback import JITTER, RATE_HZ, ROBOT, SEED  # noqa: E402
 
 
-def joint_states(names: list[str], count: int, start_ns: int, efforts: bool) -> tuple[list[bytes], list[int]]:
+def joint_states(
+    names: list[str], count: int, start_ns: int, efforts: bool
+) -> tuple[list[bytes], list[int]]:
     """Serialized JointStates of a smooth motion (with constant efforts when ``efforts``) and
     their stamps (ns)."""
     from rclpy.serialization import serialize_message
@@ -48,7 +50,9 @@ def joint_states(names: list[str], count: int, start_ns: int, efforts: bool) -> 
 
     rng = np.random.default_rng(SEED)
     period_ns = 1e9 / RATE_HZ
-    stamps = start_ns + np.round(np.cumsum(period_ns * (1.0 + rng.uniform(-JITTER, JITTER, count)))).astype(np.int64)
+    stamps = start_ns + np.round(
+        np.cumsum(period_ns * (1.0 + rng.uniform(-JITTER, JITTER, count)))
+    ).astype(np.int64)
     t = (stamps - start_ns) * 1e-9
     frequency = 0.5 + np.arange(len(names)) * 0.1
     q = np.sin(t[:, None] * frequency)
@@ -56,7 +60,9 @@ def joint_states(names: list[str], count: int, start_ns: int, efforts: bool) -> 
     messages = []
     for k in range(count):
         message = JointState(name=list(names))
-        message.header.stamp.sec, message.header.stamp.nanosec = divmod(int(stamps[k]), 1_000_000_000)
+        message.header.stamp.sec, message.header.stamp.nanosec = divmod(
+            int(stamps[k]), 1_000_000_000
+        )
         message.position = array.array("d", q[k].tolist())
         message.velocity = array.array("d", qd[k].tolist())
         if efforts:
@@ -70,7 +76,9 @@ def wrench_bytes(stamp_ns: int, frame: str) -> bytes:
     from rclpy.serialization import serialize_message
 
     message = WrenchStamped()
-    message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp_ns - 200_000, 1_000_000_000)
+    message.header.stamp.sec, message.header.stamp.nanosec = divmod(
+        stamp_ns - 200_000, 1_000_000_000
+    )
     message.header.frame_id = frame
     message.wrench.force.z = -10.0
     message.wrench.torque.x = 0.5
@@ -91,7 +99,10 @@ def main(argv: list[str] | None = None) -> int:
     context = rclpy.Context()
     rclpy.init(context=context)
     base = [Parameter("description", value=ROBOT), Parameter("diagnostics_period", value=0.0)]
-    off = [Parameter("publish_external_wrench", value=False), Parameter("publish_effort_residual", value=False)]
+    off = [
+        Parameter("publish_external_wrench", value=False),
+        Parameter("publish_effort_residual", value=False),
+    ]
     tool = [Parameter("tool_wrench.enabled", value=True)]
     targets: dict[str, tuple[list[Any], bool, bool]] = {
         "off": (off, False, False),
@@ -112,7 +123,9 @@ def main(argv: list[str] | None = None) -> int:
             node = KinematicsNode(context=context, parameter_overrides=base + extra)
             nodes[name] = node
             messages, stamps = joint_states(list(node.robot.joint_names), total, start_ns, efforts)
-            wrenches = [wrench_bytes(s, node.robot.gripper.name) for s in stamps] if with_tool else None
+            wrenches = (
+                [wrench_bytes(s, node.robot.gripper.name) for s in stamps] if with_tool else None
+            )
             inputs[name] = (messages, wrenches)
             for k in range(warm_up):
                 if wrenches is not None:
@@ -141,25 +154,39 @@ def main(argv: list[str] | None = None) -> int:
             for wrench in sample:
                 on_wrench(wrench)
             wrench_times.append((time.perf_counter() - started) / calls * 1e6)
-        checks = {name: (node.external.loads.fit.estimates if node.external else 0,
-                         node.external.tool.used if node.external and node.external.tool else 0,
-                         node.stream_stats().processed) for name, node in nodes.items()}
+        checks = {
+            name: (
+                node.external.loads.fit.estimates if node.external else 0,
+                node.external.tool.used if node.external and node.external.tool else 0,
+                node.stream_stats().processed,
+            )
+            for name, node in nodes.items()
+        }
     finally:
         for node in nodes.values():
             node.destroy_node()
         rclpy.try_shutdown(context=context)
 
     median = {name: statistics.median(v) for name, v in times.items()}
-    print(f"# loads from outside the arm, per input, in process, {ROBOT}  {time.strftime('%Y-%m-%d %H:%M %Z')}")
+    when = time.strftime("%Y-%m-%d %H:%M %Z")
+    print(f"# loads from outside the arm, per input, in process, {ROBOT}  {when}")
     print("load average: %.2f %.2f %.2f" % os.getloadavg())
-    print("\n| target | µs per input | minus `off` | estimates | samples with a tool wrench |\n|---|---|---|---|---|")
+    print("\n| target | µs per input | minus `off` | estimates | samples with a tool wrench |")
+    print("|---|---|---|---|---|")
     for name, value in median.items():
         estimates, used, _ = checks[name]
         print(f"| {name} | {value:.1f} | {value - median['off']:+.1f} | {estimates} | {used} |")
     print(f"\ntool_wrench callback alone: {statistics.median(wrench_times):.1f} µs per message")
     if args.json:
-        args.json.write_text(json.dumps({"us_per_input": median,
-                                         "tool_wrench_callback_us": statistics.median(wrench_times)}, indent=2))
+        args.json.write_text(
+            json.dumps(
+                {
+                    "us_per_input": median,
+                    "tool_wrench_callback_us": statistics.median(wrench_times),
+                },
+                indent=2,
+            )
+        )
     return 0
 
 

@@ -81,7 +81,7 @@ def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
     length = _U32.unpack_from(body, 8)[0]
     if length < 1 or 12 + length > len(body) or body[12 + length - 1] != 0:
         raise ValueError("bad frame_id string in WrenchStamped")
-    frame_id = bytes(body[12:12 + length - 1]).decode("utf-8")
+    frame_id = bytes(body[12 : 12 + length - 1]).decode("utf-8")
     start = (12 + length + 7) & ~7
     if not 0 <= len(body) - (start + 48) <= _MAX_END_PADDING:
         raise ValueError(f"WrenchStamped of {len(raw)} bytes does not end after its 6 numbers")
@@ -111,7 +111,9 @@ class _Period:
 class ToolWrenchBuffer:
     """The recent accepted tool wrenches and the counters of the rules in the module doc."""
 
-    def __init__(self, robot: Robot, max_age_ns: int, max_abs: float, frame_prefix: str = "") -> None:
+    def __init__(
+        self, robot: Robot, max_age_ns: int, max_abs: float, frame_prefix: str = ""
+    ) -> None:
         self.robot = robot
         self.max_age_ns = int(max_age_ns)
         self.max_abs = float(max_abs)
@@ -138,8 +140,11 @@ class ToolWrenchBuffer:
         if frame_id in self._frames:
             return self._frames[frame_id]
         name = None
-        if frame_id.startswith(self.frame_prefix) and frame_id[len(self.frame_prefix):] in self._known:
-            name = frame_id[len(self.frame_prefix):]
+        if (
+            frame_id.startswith(self.frame_prefix)
+            and frame_id[len(self.frame_prefix) :] in self._known
+        ):
+            name = frame_id[len(self.frame_prefix) :]
         if len(self._frames) < FRAME_CACHE_LIMIT:
             self._frames[frame_id] = name
         return name
@@ -157,14 +162,18 @@ class ToolWrenchBuffer:
         frame = self.frame_of(frame_id)
         if frame is None:
             shown = frame_id if len(frame_id) <= 80 else frame_id[:80] + "..."
-            return self.refuse("unknown_frame", f"frame_id {shown!r} is not one of "
-                               + ", ".join(map(repr, self.known_frames())))
+            return self.refuse(
+                "unknown_frame",
+                f"frame_id {shown!r} is not one of " + ", ".join(map(repr, self.known_frames())),
+            )
         array = np.asarray(values, dtype=np.float64)
         if array.shape != (6,) or not bool(np.isfinite(array).all()):
             return self.refuse("non_finite", f"components {array.tolist()} are not all finite")
         if float(np.abs(array).max()) > self.max_abs:
-            return self.refuse("absurd_magnitude", f"a component is above {self.max_abs:g} "
-                               "(limits.max_abs_effort)")
+            return self.refuse(
+                "absurd_magnitude",
+                f"a component is above {self.max_abs:g} " "(limits.max_abs_effort)",
+            )
         self.received += 1
         wrench = ToolWrench(int(stamp_ns), frame, array.copy())
         index = bisect.bisect_right(self._stamps, wrench.stamp)
@@ -199,7 +208,8 @@ class ToolWrenchBuffer:
 @dataclass(frozen=True)
 class SampleEstimate:
     """The external wrench estimate of one sample: ``wrench`` ``[F; M]`` ``(6,)`` on the gripper
-    (gripper axes, force at M, moment about M) and ``residual`` ``tau_meas - tau_model`` ``(n,)``."""
+    (gripper axes, force at M, moment about M) and ``residual`` ``tau_meas - tau_model`` ``(n,)``.
+    """
 
     wrench: FloatArray
     residual: FloatArray
@@ -252,7 +262,9 @@ class ExternalLoads:
         measured efforts) with the tool wrench added where one is used, and the estimate of each
         sample whose efforts were measured (``None`` elsewhere)."""
         count = len(stamps_ns)
-        chosen = [self.tool.select(s) for s in stamps_ns] if self.tool is not None else [None] * count
+        chosen = (
+            [self.tool.select(s) for s in stamps_ns] if self.tool is not None else [None] * count
+        )
         measured = [k for k, e in enumerate(efforts) if e is not None] if self.estimate else []
         if self.estimate:
             self.fit.without_efforts += count - len(measured)
@@ -266,21 +278,30 @@ class ExternalLoads:
             external = np.zeros((count, 6))
             for k, wrench in enumerate(chosen):
                 if wrench is not None:
-                    one = ChainFrames(frames.link[k:k + 1], frames.gripper[k:k + 1])
-                    external[k] = wrench_at_gripper(self.robot, one, wrench.values, wrench.frame,
-                                                    self.convention)[0]
+                    one = ChainFrames(frames.link[k : k + 1], frames.gripper[k : k + 1])
+                    external[k] = wrench_at_gripper(
+                        self.robot, one, wrench.values, wrench.frame, self.convention
+                    )[0]
             reactions = with_external_wrench(self.robot, outputs.reactions, frames, external)
             outputs = Outputs(outputs.gripper, reactions)
         return outputs, estimates
 
-    def _estimate(self, frames: ChainFrames, outputs: Outputs, measured: list[int],
-                  efforts: list[FloatArray | None], estimates: list[SampleEstimate | None]) -> None:
+    def _estimate(
+        self,
+        frames: ChainFrames,
+        outputs: Outputs,
+        measured: list[int],
+        efforts: list[FloatArray | None],
+        estimates: list[SampleEstimate | None],
+    ) -> None:
         """The fit for the samples ``measured``, against the model without the tool wrench."""
         rows = np.asarray(measured, dtype=np.intp)
         picked = ChainFrames(frames.link[rows], frames.gripper[rows])
         jacobian = gripper_jacobian(self.robot, picked, in_gripper_axes=True)
         measured_efforts = np.array([efforts[k] for k in measured])
-        result = estimate_external_wrench(jacobian, measured_efforts - outputs.reactions.effort[rows])
+        result = estimate_external_wrench(
+            jacobian, measured_efforts - outputs.reactions.effort[rows]
+        )
         fit = self.fit
         for i, k in enumerate(measured):
             wrench, residual = result.wrench[i], result.effort_residual[i]
@@ -325,14 +346,20 @@ class ExternalLoads:
             values += [(f"samples without tool_wrench: {r}", n) for r, n in tool.unused.items()]
             values += [(f"tool_wrench refused: {r}", n) for r, n in tool.refused.items()]
             values += [
-                ("tool_wrench age at the last sample (s)",
-                 "none yet" if age is None else f"{age * 1e-9:.4f}"),
+                (
+                    "tool_wrench age at the last sample (s)",
+                    "none yet" if age is None else f"{age * 1e-9:.4f}",
+                ),
                 ("tool_wrench last refusal", tool.last_refusal or "none"),
             ]
         fit = self.fit
         if not self.estimate:
-            values.append(("external wrench estimate", "off (publish_external_wrench and "
-                           "publish_effort_residual false)"))
+            values.append(
+                (
+                    "external wrench estimate",
+                    "off (publish_external_wrench and " "publish_effort_residual false)",
+                )
+            )
             return values
         values += [
             ("external wrench estimates", fit.estimates),
@@ -345,16 +372,21 @@ class ExternalLoads:
     def _fit_values(self) -> list[tuple[str, object]]:
         fit, dof = self.fit, self.robot.dof
         if fit.estimate is None:
-            seen = ("none yet" if dof >= 6 else f"at least {6 - dof} of 6 (the efforts of "
-                    f"{dof} joints cannot see every wrench direction); none estimated yet")
+            seen = (
+                "none yet"
+                if dof >= 6
+                else f"at least {6 - dof} of 6 (the efforts of "
+                f"{dof} joints cannot see every wrench direction); none estimated yet"
+            )
             return [("fit condition (last)", "none yet"), ("unobservable directions", seen)]
         estimate, i = fit.estimate, fit.sample
         unseen = estimate.unobservable(i)
         text = "none"
         if len(unseen):
-            text = (f"{len(unseen)} of 6 (gripper axes, {dof} joints): "
-                    + "; ".join(describe_direction(d) for d in unseen))
-        shown = estimate.singular_values[i][:min(dof, 6)]
+            text = f"{len(unseen)} of 6 (gripper axes, {dof} joints): " + "; ".join(
+                describe_direction(d) for d in unseen
+            )
+        shown = estimate.singular_values[i][: min(dof, 6)]
         return [
             ("fit condition (last)", _number(float(estimate.condition[i]))),
             ("fit condition (max of period)", _number(fit.period_max_condition)),
@@ -371,9 +403,15 @@ class ExternalLoads:
                 notes.append(f"{tool.period.refused} tool_wrench refused ({tool.last_refusal})")
             if tool.period.unused:
                 notes.append(f"{tool.period.unused} samples without a fresh tool_wrench")
-        if self.estimate and self.robot.dof >= 6 and self.fit.period_max_condition > ILL_CONDITIONED:
-            notes.append("external wrench fit ill-conditioned (condition "
-                         f"{_number(self.fit.period_max_condition)})")
+        if (
+            self.estimate
+            and self.robot.dof >= 6
+            and self.fit.period_max_condition > ILL_CONDITIONED
+        ):
+            notes.append(
+                "external wrench fit ill-conditioned (condition "
+                f"{_number(self.fit.period_max_condition)})"
+            )
         return "; ".join(notes)
 
 

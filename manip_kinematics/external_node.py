@@ -68,8 +68,10 @@ class ExternalWiring:
         tool = None
         if settings["tool_wrench.enabled"]:
             tool = ToolWrenchBuffer(robot, round(max_age_s * 1e9), max_abs, frame_prefix)
-        gates = {contract.EXTERNAL_WRENCH_TOPIC: settings["publish_external_wrench"],
-                 contract.EFFORT_RESIDUAL_TOPIC: settings["publish_effort_residual"]}
+        gates = {
+            contract.EXTERNAL_WRENCH_TOPIC: settings["publish_external_wrench"],
+            contract.EFFORT_RESIDUAL_TOPIC: settings["publish_effort_residual"],
+        }
         topics = [t for t in external_topics(robot, frame_prefix) if gates[t.name]]
         self.loads = ExternalLoads(robot, tool, convention, estimate=bool(topics))
         self.topics = topics
@@ -80,21 +82,30 @@ class ExternalWiring:
                 node.get_logger().warning(f"external outputs as message objects: {mismatch}")
                 self.messages = ExternalOutputMessages(robot.joint_names, topics, serialized=False)
         self._publishers = [
-            node.create_publisher(MESSAGE_TYPES[t.type], t.name, OUTPUT_DEPTH,
-                                  event_callbacks=publisher_events(node, t.name))
+            node.create_publisher(
+                MESSAGE_TYPES[t.type],
+                t.name,
+                OUTPUT_DEPTH,
+                event_callbacks=publisher_events(node, t.name),
+            )
             for t in topics
         ]
         self._estimates: list[SampleEstimate | None] = []
         self.published = 0
         if tool is not None:
             node.create_subscription(
-                WrenchStamped, contract.TOOL_WRENCH_TOPIC, self._on_tool_wrench,
-                qos_profile_sensor_data, raw=True,
-                event_callbacks=subscription_events(node, contract.TOOL_WRENCH_TOPIC))
+                WrenchStamped,
+                contract.TOOL_WRENCH_TOPIC,
+                self._on_tool_wrench,
+                qos_profile_sensor_data,
+                raw=True,
+                event_callbacks=subscription_events(node, contract.TOOL_WRENCH_TOPIC),
+            )
             node.get_logger().info(
                 f"tool_wrench on {node.resolve_topic_name(contract.TOOL_WRENCH_TOPIC)} "
                 f"(best effort, convention {convention.value}, frames "
-                f"{', '.join(tool.known_frames())})")
+                f"{', '.join(tool.known_frames())})"
+            )
 
     @property
     def tool(self) -> ToolWrenchBuffer | None:
@@ -111,13 +122,26 @@ class ExternalWiring:
             try:
                 fields = parse_wrench_stamped(raw) if isinstance(raw, bytes) else None
                 if fields is None:
-                    message = raw if isinstance(raw, WrenchStamped) else deserialize_message(raw, WrenchStamped)
+                    message = (
+                        raw
+                        if isinstance(raw, WrenchStamped)
+                        else deserialize_message(raw, WrenchStamped)
+                    )
                     w = message.wrench
-                    fields = (message.header.stamp.sec, message.header.stamp.nanosec,
-                              message.header.frame_id,
-                              np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z]))
-            except Exception as error:  # noqa: BLE001 - whatever the decoder raises, the bytes are bad
-                self._warn(tool.refuse("undecodable", f"not a geometry_msgs/WrenchStamped: {error}"))
+                    fields = (
+                        message.header.stamp.sec,
+                        message.header.stamp.nanosec,
+                        message.header.frame_id,
+                        np.array(
+                            [w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z]
+                        ),
+                    )
+            except (
+                Exception
+            ) as error:  # noqa: BLE001 - whatever the decoder raises, the bytes are bad
+                self._warn(
+                    tool.refuse("undecodable", f"not a geometry_msgs/WrenchStamped: {error}")
+                )
                 return
             sec, nanosec, frame_id, values = fields
             stamp = int(sec) * 1_000_000_000 + int(nanosec)
@@ -127,14 +151,18 @@ class ExternalWiring:
             if refusal:
                 self._warn(refusal)
         except Exception as error:  # noqa: BLE001 - never let a message kill the node
-            self._node.get_logger().error(f"tool_wrench callback failed: {error!r}",
-                                          throttle_duration_sec=WARN_THROTTLE_S)
+            self._node.get_logger().error(
+                f"tool_wrench callback failed: {error!r}", throttle_duration_sec=WARN_THROTTLE_S
+            )
 
     def _warn(self, refusal: str) -> None:
-        self._node.get_logger().warning(f"tool_wrench refused ({refusal})",
-                                        throttle_duration_sec=WARN_THROTTLE_S)
+        self._node.get_logger().warning(
+            f"tool_wrench refused ({refusal})", throttle_duration_sec=WARN_THROTTLE_S
+        )
 
-    def adjust(self, outputs: Outputs, samples: list[Any], stamp_ns: Callable[[Any], int]) -> Outputs:
+    def adjust(
+        self, outputs: Outputs, samples: list[Any], stamp_ns: Callable[[Any], int]
+    ) -> Outputs:
         """The batch's outputs with the tool wrench (where one is used; ``stamp_ns(sample)``: the
         sample's stamp in integer ns); the estimates of the samples with measured efforts are kept
         for :meth:`publish`. Without a tool wrench and without efforts it costs one scan."""
@@ -177,7 +205,9 @@ class ExternalWiring:
     def _summary(self) -> str:
         parts = []
         if self.loads.tool is not None:
-            parts.append("tool_wrench in use" if self.loads.tool.used else "tool_wrench: none used yet")
+            parts.append(
+                "tool_wrench in use" if self.loads.tool.used else "tool_wrench: none used yet"
+            )
         if self.topics:
             parts.append(f"external wrench estimated for {self.loads.fit.estimates} samples")
         return "; ".join(parts) or "off"

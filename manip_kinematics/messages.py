@@ -296,7 +296,9 @@ class ExternalOutputMessages:
     model used and, as ``effort``, the measured minus the model's efforts.
     """
 
-    def __init__(self, joint_names: Sequence[str], topics: Iterable[Topic], serialized: bool = True) -> None:
+    def __init__(
+        self, joint_names: Sequence[str], topics: Iterable[Topic], serialized: bool = True
+    ) -> None:
         self.joint_names = tuple(joint_names)
         self.topics = list(topics)
         self.serialized = serialized
@@ -325,7 +327,8 @@ class ExternalOutputMessages:
                     writer.uint32(len(self.joint_names))
                     arrays.append(base + writer.float64s(len(self.joint_names)))
             else:
-                raise ValueError(f"no external message mapping for topic {topic.name!r} ({topic.type})")
+                raise ValueError(
+                    f"no external message mapping for topic {topic.name!r} ({topic.type})")
             self._objects.append(message)
             data += CDR_LITTLE_ENDIAN + writer.data
             self._spans.append((start, len(data)))

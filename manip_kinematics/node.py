@@ -314,7 +314,7 @@ class KinematicsNode(Node):
         self._output_publishers: list[Any] = []
         self._subscription: Any = None
         self._input_layout: JointStateLayout | None = None  # of the last joint_states bytes read
-        self._external: ExternalWiring | None = None  # tool_wrench and the external wrench estimate
+        self._external: ExternalWiring | None = None  # tool_wrench, the external wrench estimate
 
     def _load_robot(self, source: dict[str, Any]) -> Robot | None:
         """The robot from the configured source; ``None`` when it will come from a topic."""
@@ -407,8 +407,9 @@ class KinematicsNode(Node):
     def _external_wiring(self, robot: Robot) -> ExternalWiring | None:
         """The tool_wrench input and the external wrench outputs (``None`` when all are off)."""
         wiring = ExternalWiring(
-            self, robot, self._external_settings, self._settings["frame_prefix"], self._config.max_age,
-            self._config.max_abs_effort, self._receive_time_ns, publisher_events, subscription_events,
+            self, robot, self._external_settings, self._settings["frame_prefix"],
+            self._config.max_age, self._config.max_abs_effort, self._receive_time_ns,
+            publisher_events, subscription_events,
             serialized=bool(self._settings["publish_serialized"]))
         return wiring if wiring.loads.active else None
 

@@ -140,7 +140,7 @@ def wrench_arrays(outputs: Outputs, wrench_frame: WrenchFrame) -> tuple[FloatArr
 # --- loads from outside the arm (issue 14; docs/external_loads.md) ------------------------------
 
 TOOL_WRENCH_TOPIC = "tool_wrench"
-"""Input: ``geometry_msgs/WrenchStamped``, a wrench on the gripper (a wrist force/torque sensor)."""
+"""Input: ``geometry_msgs/WrenchStamped``, a wrench on the gripper (a wrist F/T sensor)."""
 EXTERNAL_WRENCH_TOPIC = "gripper/external_wrench"
 EFFORT_RESIDUAL_TOPIC = "joint_efforts_residual"
 

@@ -186,8 +186,8 @@ WRENCH_CONVENTIONS = ("on_gripper", "by_gripper")
 #: outputs of the external wrench estimate. Read-only after start-up.
 EXTERNAL_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec("tool_wrench.enabled", False,
-                  "Subscribe to tool_wrench (geometry_msgs/WrenchStamped, best effort) and add the "
-                  "wrench it carries on the gripper to reactions/* and joint_efforts."),
+                  "Subscribe to tool_wrench (geometry_msgs/WrenchStamped, best effort) and add "
+                  "the wrench it carries on the gripper to reactions/* and joint_efforts."),
     ParameterSpec("tool_wrench.convention", "on_gripper",
                   "What tool_wrench's numbers are: on_gripper (the environment's wrench on the "
                   "gripper; a compensated wrist sensor's tool-on-sensor reading) or by_gripper "

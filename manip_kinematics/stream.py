@@ -519,7 +519,8 @@ class JointStream:
         values = _float_array(effort)
         try:
             if values is None:
-                picked = np.array([float(effort[k]) for k in (range(count) if rows is None else rows)])
+                order = range(count) if rows is None else rows
+                picked = np.array([float(effort[k]) for k in order])
             else:
                 picked = values if rows is None else values[rows]
         except (TypeError, ValueError):

@@ -13,7 +13,11 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import serialize_message
 
 from manip_kinematics.description import load_description
-from manip_kinematics.external_inputs import FRAME_CACHE_LIMIT, TOOL_WRENCH_HISTORY, ToolWrenchBuffer
+from manip_kinematics.external_inputs import (
+    FRAME_CACHE_LIMIT,
+    TOOL_WRENCH_HISTORY,
+    ToolWrenchBuffer,
+)
 from manip_kinematics.external_inputs import parse_wrench_stamped
 from manip_kinematics.messages import ExternalOutputMessages
 from manip_kinematics.outputs import external_topics
@@ -54,11 +58,14 @@ def test_a_late_wrench_is_placed_by_its_stamp_and_the_history_is_bounded():
     assert tool._stamps == sorted(tool._stamps)
 
 
-@pytest.mark.parametrize(("values", "reason"), [
-    ([np.nan, 0, 0, 0, 0, 0], "non_finite"),
-    ([0, 0, 0, 0, 0, np.inf], "non_finite"),
-    ([0, 0, 2e7, 0, 0, 0], "absurd_magnitude"),
-])
+@pytest.mark.parametrize(
+    ("values", "reason"),
+    [
+        ([np.nan, 0, 0, 0, 0, 0], "non_finite"),
+        ([0, 0, 0, 0, 0, np.inf], "non_finite"),
+        ([0, 0, 2e7, 0, 0, 0], "absurd_magnitude"),
+    ],
+)
 def test_bad_values_are_refused_with_their_reason(values, reason):
     tool = buffer()
     refusal = tool.offer(1000 * MS, "gripper", values)
@@ -98,8 +105,14 @@ def _stream_samples(names, efforts_of, count=20, form=list):
     for k in range(count):
         t = 1.0 + 1e-3 * k
         position = [0.1 * index.get(n, 0) + 0.5 * t for n in names]
-        sample = stream.push(t, t, list(names), form("d", position) if form is array.array else position,
-                             [], efforts_of(k))
+        sample = stream.push(
+            t,
+            t,
+            list(names),
+            form("d", position) if form is array.array else position,
+            [],
+            efforts_of(k),
+        )
         if sample is not None:
             samples.append(sample)
     return samples
@@ -128,7 +141,9 @@ def test_no_efforts_on_a_sample_when_a_joint_lacks_one():
     for k in range(40):
         t = 1.0 + 1e-3 * k
         if k % 2 == 0:
-            got.append(stream.push(t, t, ["phi", "theta1", "theta2"], [t, t, t], [], [1.0, 2.0, 3.0]))
+            got.append(
+                stream.push(t, t, ["phi", "theta1", "theta2"], [t, t, t], [], [1.0, 2.0, 3.0])
+            )
         else:
             got.append(stream.push(t, t, ["phi", "theta1"], [t, t], [], [1.0, 2.0]))
     samples = [(k, s) for k, s in enumerate(got) if s is not None]
@@ -145,14 +160,24 @@ def test_wrench_stamped_reader_matches_rclpys_serializer():
         message.header.stamp = Time(sec=1_700_000_123, nanosec=456_789)
         message.header.frame_id = frame_id
         message.wrench.force.x, message.wrench.force.y, message.wrench.force.z = 1.5, -2.5, 3.5
-        message.wrench.torque.x, message.wrench.torque.y, message.wrench.torque.z = 0.25, -0.5, 0.75
+        message.wrench.torque.x, message.wrench.torque.y, message.wrench.torque.z = (
+            0.25,
+            -0.5,
+            0.75,
+        )
         sec, nanosec, frame, values = parse_wrench_stamped(serialize_message(message))
         assert (sec, nanosec, frame) == (1_700_000_123, 456_789, frame_id)
         np.testing.assert_array_equal(values, [1.5, -2.5, 3.5, 0.25, -0.5, 0.75])
 
 
-@pytest.mark.parametrize("raw", [b"\x00\x01\x00\x00", b"\x00\x01\x00\x00" + bytes(11),
-                                 b"\x00\x01\x00\x00" + bytes(8) + b"\xff\xff\xff\x00" + bytes(60)])
+@pytest.mark.parametrize(
+    "raw",
+    [
+        b"\x00\x01\x00\x00",
+        b"\x00\x01\x00\x00" + bytes(11),
+        b"\x00\x01\x00\x00" + bytes(8) + b"\xff\xff\xff\x00" + bytes(60),
+    ],
+)
 def test_wrench_stamped_reader_refuses_truncated_bytes(raw):
     with pytest.raises(ValueError):
         parse_wrench_stamped(raw)

@@ -42,41 +42,74 @@ def cubic_motion(count: int = COUNT):
     stamps = START_NS + np.round(np.arange(count) * NS / RATE_HZ).astype(np.int64)
     t = ((stamps - stamps[0]) / NS)[:, None]
     c0 = np.array([0.3, -1.2, 1.4, -0.8, 1.1, 0.2])
-    c1, c2, c3 = (np.array(v) for v in ([0.2, -0.1, 0.15, 0.1, -0.2, 0.3],
-                                        [-0.3, 0.2, 0.1, -0.2, 0.25, 0.1],
-                                        [0.1, -0.15, 0.2, 0.1, -0.1, 0.2]))
-    return (stamps, c0 + c1 * t + c2 * t**2 + c3 * t**3, c1 + 2 * c2 * t + 3 * c3 * t**2,
-            2 * c2 + 6 * c3 * t)
+    c1, c2, c3 = (
+        np.array(v)
+        for v in (
+            [0.2, -0.1, 0.15, 0.1, -0.2, 0.3],
+            [-0.3, 0.2, 0.1, -0.2, 0.25, 0.1],
+            [0.1, -0.15, 0.2, 0.1, -0.1, 0.2],
+        )
+    )
+    return (
+        stamps,
+        c0 + c1 * t + c2 * t**2 + c3 * t**3,
+        c1 + 2 * c2 * t + 3 * c3 * t**2,
+        2 * c2 + 6 * c3 * t,
+    )
 
 
 def header(stamp: int, frame_id: str = ""):
     types = STORE.types
     return types["std_msgs/msg/Header"](
-        stamp=types["builtin_interfaces/msg/Time"](sec=stamp // NS, nanosec=stamp % NS), frame_id=frame_id)
+        stamp=types["builtin_interfaces/msg/Time"](sec=stamp // NS, nanosec=stamp % NS),
+        frame_id=frame_id,
+    )
 
 
 def write_bag(path: Path, stamps, q, qd, effort=None, wrenches=()) -> Path:
     """JointState (measured velocities, efforts or none) and, for ``wrenches`` ``[(stamp,
-    frame_id, values)]``, a /tool_wrench WrenchStamped topic; bag times 0.25 ms after the stamps."""
+    frame_id, values)]``, a /tool_wrench WrenchStamped topic; bag times 0.25 ms after the stamps.
+    """
     types = STORE.types
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.open()
     joints = writer.add_connection("/joint_states", contract.JOINT_STATE_TYPE, typestore=STORE)
-    tool = writer.add_connection("/tool_wrench", contract.WRENCH_STAMPED_TYPE, typestore=STORE) if wrenches else None
-    events = [(int(s), 0, k) for k, s in enumerate(stamps)] + [(int(w[0]), 1, k) for k, w in enumerate(wrenches)]
+    tool = (
+        writer.add_connection("/tool_wrench", contract.WRENCH_STAMPED_TYPE, typestore=STORE)
+        if wrenches
+        else None
+    )
+    events = [(int(s), 0, k) for k, s in enumerate(stamps)] + [
+        (int(w[0]), 1, k) for k, w in enumerate(wrenches)
+    ]
     for stamp, kind, k in sorted(events):
         if kind == 0:
             message = types[contract.JOINT_STATE_TYPE](
-                header=header(stamp), name=list(ROBOT.joint_names), position=q[k], velocity=qd[k],
-                effort=np.array([], dtype=np.float64) if effort is None else effort[k])
-            writer.write(joints, stamp + 250_000, bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE)))
+                header=header(stamp),
+                name=list(ROBOT.joint_names),
+                position=q[k],
+                velocity=qd[k],
+                effort=np.array([], dtype=np.float64) if effort is None else effort[k],
+            )
+            writer.write(
+                joints,
+                stamp + 250_000,
+                bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE)),
+            )
         else:
             w_stamp, frame, values = wrenches[k]
             vector = types["geometry_msgs/msg/Vector3"]
             message = types[contract.WRENCH_STAMPED_TYPE](
                 header=header(w_stamp, frame),
-                wrench=types["geometry_msgs/msg/Wrench"](force=vector(*values[:3]), torque=vector(*values[3:])))
-            writer.write(tool, w_stamp + 250_000, bytes(STORE.serialize_cdr(message, contract.WRENCH_STAMPED_TYPE)))
+                wrench=types["geometry_msgs/msg/Wrench"](
+                    force=vector(*values[:3]), torque=vector(*values[3:])
+                ),
+            )
+            writer.write(
+                tool,
+                w_stamp + 250_000,
+                bytes(STORE.serialize_cdr(message, contract.WRENCH_STAMPED_TYPE)),
+            )
     writer.close()
     return path
 
@@ -95,8 +128,18 @@ def read_topic(bag: Path, topic: str) -> dict[int, object]:
 
 
 def run(capsys, bag: Path, out: Path, *extra) -> tuple[int, str]:
-    code = process_bag_main([str(bag), "-o", str(out), "--description", "ur5e", "--no-plots",
-                             "--quiet", *map(str, extra)])
+    code = process_bag_main(
+        [
+            str(bag),
+            "-o",
+            str(out),
+            "--description",
+            "ur5e",
+            "--no-plots",
+            "--quiet",
+            *map(str, extra),
+        ]
+    )
     return code, capsys.readouterr().err
 
 
@@ -161,26 +204,43 @@ def assert_efforts_match(out: Path, stamps, q, qd, qdd, frame_of_stamp) -> None:
         frame = frame_of_stamp(stamp)
         fext = None if frame is None else pin_fext(build(ROBOT), qk, frame, ROBOT, WRENCH)
         want = pin_expected(ROBOT, qk, qdk, qddk, fext)[contract.EFFORTS_TOPIC]
-        np.testing.assert_allclose(efforts[stamp].effort, want, rtol=0, atol=TOLERANCE, err_msg=f"{stamp}")
+        np.testing.assert_allclose(
+            efforts[stamp].effort, want, rtol=0, atol=TOLERANCE, err_msg=f"{stamp}"
+        )
 
 
 @pytest.mark.parametrize("frame_kind", ["base", "link", "gripper"])
 def test_constant_tool_wrench_gives_pinocchio_rnea_with_fext(tmp_path, capsys, frame_kind):
-    frame = {"base": ROBOT.base_frame, "link": ROBOT.link_names[3], "gripper": ROBOT.gripper.name}[frame_kind]
+    frame = {"base": ROBOT.base_frame, "link": ROBOT.link_names[3], "gripper": ROBOT.gripper.name}[
+        frame_kind
+    ]
     stamps, q, qd, qdd = cubic_motion(40)
     bag = write_bag(tmp_path / "in", stamps, q, qd)
-    code, err = run(capsys, bag, tmp_path / "out", "--tool-wrench", *(-WRENCH), "--tool-wrench-frame", frame,
-                    "--tool-wrench-convention", "by_gripper")
+    code, err = run(
+        capsys,
+        bag,
+        tmp_path / "out",
+        "--tool-wrench",
+        *(-WRENCH),
+        "--tool-wrench-frame",
+        frame,
+        "--tool-wrench-convention",
+        "by_gripper",
+    )
     assert code == 0, err
     assert_efforts_match(tmp_path / "out", stamps, q, qd, qdd, lambda _: frame)
-    reactions = read_topic(tmp_path / "out" / "outputs_bag", "/" + contract.REACTIONS_PREFIX + ROBOT.joint_names[1])
+    reactions = read_topic(
+        tmp_path / "out" / "outputs_bag", "/" + contract.REACTIONS_PREFIX + ROBOT.joint_names[1]
+    )
     stamp = int(stamps[17])
     qk, qdk, qddk = motion_at(stamps, q, qd, qdd, stamp)
     want = pin_expected(ROBOT, qk, qdk, qddk, pin_fext(build(ROBOT), qk, frame, ROBOT, WRENCH))
     force, _ = want[contract.REACTIONS_PREFIX + ROBOT.joint_names[1]]
     # reactions go out in link axes by default: compare magnitudes (axes-free)
     got = reactions[stamp].wrench.force
-    assert np.linalg.norm([got.x, got.y, got.z]) == pytest.approx(np.linalg.norm(force), abs=TOLERANCE)
+    assert np.linalg.norm([got.x, got.y, got.z]) == pytest.approx(
+        np.linalg.norm(force), abs=TOLERANCE
+    )
 
 
 def test_tool_wrench_topic_uses_the_newest_fresh_wrench_and_counts_the_rest(tmp_path, capsys):
@@ -190,7 +250,11 @@ def test_tool_wrench_topic_uses_the_newest_fresh_wrench_and_counts_the_rest(tmp_
         (int(stamps[0]) - 2 * MS, gripper, WRENCH),  # used by samples 0..19 (0.1 s at 200 Hz)
         (int(stamps[30]) - 1 * MS, "sensor_link", WRENCH),  # unknown frame: refused
         (int(stamps[40]) - 1 * MS, link, WRENCH),  # used by samples 40..59
-        (int(stamps[60]) - 1 * MS, link, [np.nan, 0, 0, 0, 0, 0]),  # refused; the link one goes stale
+        (
+            int(stamps[60]) - 1 * MS,
+            link,
+            [np.nan, 0, 0, 0, 0, 0],
+        ),  # refused; the link one goes stale
     ]
     bag = write_bag(tmp_path / "in", stamps, q, qd, wrenches=wrenches)
     code, err = run(capsys, bag, tmp_path / "out", "--tool-wrench-topic", "/tool_wrench")
@@ -216,13 +280,18 @@ def test_tool_wrench_topic_uses_the_newest_fresh_wrench_and_counts_the_rest(tmp_
     assert notes["samples without a tool wrench"]["stale"] == COUNT - used
 
 
-@pytest.mark.parametrize(("args", "says"), [
-    (["--tool-wrench", 1, 2, 3, 4, 5, 6, "--tool-wrench-frame", "nowhere"], "'nowhere'"),
-    (["--tool-wrench", 1, 2, 3, 4, 5, 6, "--tool-wrench-topic", "/tool_wrench"], "not both"),
-    (["--tool-wrench", "nan", 2, 3, 4, 5, 6], "finite"),
-    (["--tool-wrench-topic", "/missing"], "/missing"),
-])
-def test_bad_tool_wrench_options_stop_with_a_message_and_leave_nothing(tmp_path, capsys, args, says):
+@pytest.mark.parametrize(
+    ("args", "says"),
+    [
+        (["--tool-wrench", 1, 2, 3, 4, 5, 6, "--tool-wrench-frame", "nowhere"], "'nowhere'"),
+        (["--tool-wrench", 1, 2, 3, 4, 5, 6, "--tool-wrench-topic", "/tool_wrench"], "not both"),
+        (["--tool-wrench", "nan", 2, 3, 4, 5, 6], "finite"),
+        (["--tool-wrench-topic", "/missing"], "/missing"),
+    ],
+)
+def test_bad_tool_wrench_options_stop_with_a_message_and_leave_nothing(
+    tmp_path, capsys, args, says
+):
     stamps, q, qd, _ = cubic_motion(30)
     bag = write_bag(tmp_path / "in", stamps, q, qd)
     code, err = run(capsys, bag, tmp_path / "out", *args)
@@ -235,22 +304,44 @@ def test_trajectory_loads_with_a_constant_tool_wrench(tmp_path, capsys):
     trajectory = {
         "joint_names": list(ROBOT.joint_names),
         "points": [
-            {"positions": [0.3, -1.2, 1.4, -0.8, 1.1, 0.2], "velocities": [0.0] * 6,
-             "accelerations": [0.0] * 6, "time_from_start": {"sec": 0, "nanosec": 0}},
-            {"positions": [0.5, -1.0, 1.2, -0.6, 1.3, 0.4], "velocities": [0.1] * 6,
-             "accelerations": [0.2] * 6, "time_from_start": {"sec": 1, "nanosec": 0}},
+            {
+                "positions": [0.3, -1.2, 1.4, -0.8, 1.1, 0.2],
+                "velocities": [0.0] * 6,
+                "accelerations": [0.0] * 6,
+                "time_from_start": {"sec": 0, "nanosec": 0},
+            },
+            {
+                "positions": [0.5, -1.0, 1.2, -0.6, 1.3, 0.4],
+                "velocities": [0.1] * 6,
+                "accelerations": [0.2] * 6,
+                "time_from_start": {"sec": 1, "nanosec": 0},
+            },
         ],
     }
     path = tmp_path / "traj.yaml"
     path.write_text(yaml.safe_dump(trajectory), encoding="utf-8")
     frame = ROBOT.link_names[4]
-    code = trajectory_main([str(path), "-o", str(tmp_path / "out"), "--description", "ur5e", "--no-plots",
-                            "--tool-wrench", *map(str, WRENCH), "--tool-wrench-frame", frame])
+    code = trajectory_main(
+        [
+            str(path),
+            "-o",
+            str(tmp_path / "out"),
+            "--description",
+            "ur5e",
+            "--no-plots",
+            "--tool-wrench",
+            *map(str, WRENCH),
+            "--tool-wrench-frame",
+            frame,
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     with (tmp_path / "out" / "points.csv").open(encoding="utf-8") as file:
         rows = list(csv.DictReader(file))
     for row, point in zip(rows, trajectory["points"]):
-        qk, qdk, qddk = (np.array(point[key]) for key in ("positions", "velocities", "accelerations"))
+        qk, qdk, qddk = (
+            np.array(point[key]) for key in ("positions", "velocities", "accelerations")
+        )
         want = pin_expected(ROBOT, qk, qdk, qddk, pin_fext(build(ROBOT), qk, frame, ROBOT, WRENCH))
         got = [float(row[f"{j}.effort [N m]"]) for j in ROBOT.joint_names]
         np.testing.assert_allclose(got, want[contract.EFFORTS_TOPIC], rtol=0, atol=1e-6)

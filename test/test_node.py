@@ -202,8 +202,9 @@ def test_publish_flags_cut_topics(ros):
     node = ros.kinematics_node(description="angular_3dof", publish_local=False, publish_reactions=False,
                                publish_unstamped=False)
     got = advertised(ros, node)
-    assert set(got) == {contract.TWIST_STAMPED_TOPIC, contract.ACCEL_STAMPED_TOPIC, contract.EFFORTS_TOPIC,
-                        contract.EXTERNAL_WRENCH_TOPIC, contract.EFFORT_RESIDUAL_TOPIC}
+    assert set(got) == {contract.TWIST_STAMPED_TOPIC, contract.ACCEL_STAMPED_TOPIC,
+                        contract.EFFORTS_TOPIC, contract.EXTERNAL_WRENCH_TOPIC,
+                        contract.EFFORT_RESIDUAL_TOPIC}
 
 
 def subscription_reliability(ros, node):

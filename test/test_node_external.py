@@ -32,8 +32,12 @@ pytestmark = pytest.mark.ros
 SAMPLES = 20
 TOLERANCE = 1e-7  # reactions and efforts (N, N m), as test_node_reactions
 ESTIMATE_TOLERANCE = 1e-6  # the issue's bound on the estimated wrench (N, N m)
-UR5E = ("ur5e", [0.3, -1.2, 1.4, -0.8, 1.1, 0.2], [0.2, -0.1, 0.15, 0.1, -0.2, 0.3],
-        [0.5, -0.4, 0.3, 0.6, -0.5, 0.4])
+UR5E = (
+    "ur5e",
+    [0.3, -1.2, 1.4, -0.8, 1.1, 0.2],
+    [0.2, -0.1, 0.15, 0.1, -0.2, 0.3],
+    [0.5, -0.4, 0.3, 0.6, -0.5, 0.4],
+)
 ANGULAR = ("angular_3dof", [0.3, 0.4, -0.6], [0.5, -0.3, 0.8], [1.5, 2.0, -1.0])
 #: A wrench on the gripper: [F (N); M (N m)] in the axes of the frame it is given in.
 WRENCH = np.array([12.0, -7.0, 25.0, 1.5, -2.0, 0.8])
@@ -78,8 +82,14 @@ def pin_expected(robot, q, qd, qdd, fext=None) -> dict:
 def pin_efforts(robot, q, qd, qdd, wrench_gripper) -> np.ndarray:
     """Pinocchio's efforts with ``wrench_gripper`` (gripper axes, about M) on the gripper."""
     arm = build(robot)
-    return pin.rnea(arm.model, arm.data, q, qd, qdd,
-                    pin_fext(arm, q, robot.gripper.name, robot, wrench_gripper)).copy()
+    return pin.rnea(
+        arm.model,
+        arm.data,
+        q,
+        qd,
+        qdd,
+        pin_fext(arm, q, robot.gripper.name, robot, wrench_gripper),
+    ).copy()
 
 
 def pin_jacobian_local(robot, q) -> np.ndarray:
@@ -112,10 +122,15 @@ class Rig:
         self.node = ros.kinematics_node(description=name, wrench_frame="base", **parameters)
         self.robot = self.node.robot
         self.outputs = output_collector(ros, self.robot, "base")
-        self.external = ros.collector([(contract.EXTERNAL_WRENCH_TOPIC, WrenchStamped),
-                                       (contract.EFFORT_RESIDUAL_TOPIC, JointState)])
+        self.external = ros.collector(
+            [
+                (contract.EXTERNAL_WRENCH_TOPIC, WrenchStamped),
+                (contract.EFFORT_RESIDUAL_TOPIC, JointState),
+            ]
+        )
         self.diagnostics = ros.node("diag_listener").create_subscription(
-            DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
+            DiagnosticArray, "/diagnostics", self._on_diagnostics, 10
+        )
         self.statuses: list[DiagnosticStatus] = []
         driver = ros.node("driver")
         self.pub = driver.create_publisher(JointState, "joint_states", 10)
@@ -152,8 +167,9 @@ class Rig:
             topic.clear()
         self.ros.feed(self.node, self.pub, messages)
         new = lambda: self.node.stream_stats().processed - processed  # noqa: E731
-        assert self.ros.wait_for(lambda: new() > 0 and all(
-            len(v) >= new() for v in self.outputs.messages.values()))
+        assert self.ros.wait_for(
+            lambda: new() > 0 and all(len(v) >= new() for v in self.outputs.messages.values())
+        )
         return new()
 
 
@@ -169,7 +185,9 @@ def first_stamp(messages) -> int:
 def test_tool_wrench_in_any_frame_gives_pinocchio_rnea_with_fext(ros, frame_kind, convention):
     rig = Rig(ros, **{"tool_wrench.enabled": True, "tool_wrench.convention": convention})
     robot = rig.robot
-    frame = {"base": robot.base_frame, "link": robot.link_names[2], "gripper": robot.gripper.name}[frame_kind]
+    frame = {"base": robot.base_frame, "link": robot.link_names[2], "gripper": robot.gripper.name}[
+        frame_kind
+    ]
     motion, messages, last = rig.motion()
     sent = WRENCH if convention == "on_gripper" else -WRENCH  # the gripper's wrench on the world
     rig.send_wrench(first_stamp(messages) - 1 * MS, frame, sent)
@@ -192,7 +210,9 @@ def test_stale_unknown_frame_and_non_finite_wrenches_are_not_used_and_counted(ro
         rig.run(messages)
         q, qd, qdd = motion.at(last)
         fext = None if fext_frame is None else pin_fext(build(robot), q, fext_frame, robot, WRENCH)
-        assert_outputs_match(rig.outputs, robot, pin_expected(robot, q, qd, qdd, fext), last, TOLERANCE, "base")
+        assert_outputs_match(
+            rig.outputs, robot, pin_expected(robot, q, qd, qdd, fext), last, TOLERANCE, "base"
+        )
 
     motion, messages, last = rig.motion()
     rig.send_wrench(first_stamp(messages) - 200 * MS, gripper, WRENCH)  # 0.2 s > max_age
@@ -255,7 +275,9 @@ def test_frame_prefix_applies_to_the_tool_wrench_frame(ros):
     processed = rig.node.stream_stats().processed
     rig.ros.feed(rig.node, rig.pub, messages)
     efforts = rig.outputs.messages[contract.EFFORTS_TOPIC]
-    assert rig.ros.wait_for(lambda: len(efforts) >= rig.node.stream_stats().processed - processed > 0)
+    assert rig.ros.wait_for(
+        lambda: len(efforts) >= rig.node.stream_stats().processed - processed > 0
+    )
     q, qd, qdd = motion.at(last)
     fext = pin_fext(build(robot), q, robot.link_names[1], robot, WRENCH)
     want = pin_expected(robot, q, qd, qdd, fext)[contract.EFFORTS_TOPIC]
@@ -279,16 +301,24 @@ def test_estimate_from_pinocchio_efforts_with_an_external_wrench_matches_it(ros)
     got = wrenches[-1]
     assert stamp_ns(got.header.stamp) == last
     assert got.header.frame_id == robot.gripper.name
-    np.testing.assert_allclose(vector(got.wrench.force) + vector(got.wrench.torque), WRENCH,
-                               rtol=0, atol=ESTIMATE_TOLERANCE)
+    np.testing.assert_allclose(
+        vector(got.wrench.force) + vector(got.wrench.torque),
+        WRENCH,
+        rtol=0,
+        atol=ESTIMATE_TOLERANCE,
+    )
     q, qd, qdd = motion.at(last)
     arm = build(robot)
     plain = pin.rnea(arm.model, arm.data, q, qd, qdd).copy()
     residual = residuals[-1]
     assert list(residual.name) == list(robot.joint_names)
     assert residual.header.frame_id == robot.base_frame and stamp_ns(residual.header.stamp) == last
-    np.testing.assert_allclose(residual.effort, pin_efforts(robot, q, qd, qdd, WRENCH) - plain,
-                               rtol=0, atol=ESTIMATE_TOLERANCE)
+    np.testing.assert_allclose(
+        residual.effort,
+        pin_efforts(robot, q, qd, qdd, WRENCH) - plain,
+        rtol=0,
+        atol=ESTIMATE_TOLERANCE,
+    )
     np.testing.assert_allclose(residual.position, q, rtol=0, atol=1e-12)
     assert np.abs(residual.effort).max() > 1.0  # the wrench is clearly visible in the efforts
 
@@ -305,11 +335,19 @@ def test_tool_wrench_and_measured_efforts_together(ros):
     wrenches = rig.external.messages[contract.EXTERNAL_WRENCH_TOPIC]
     assert ros.wait_for(lambda: len(wrenches) >= count)
     q, qd, qdd = motion.at(last)
-    np.testing.assert_allclose(rig.outputs.last(contract.EFFORTS_TOPIC).effort,
-                               pin_efforts(robot, q, qd, qdd, WRENCH), rtol=0, atol=ESTIMATE_TOLERANCE)
+    np.testing.assert_allclose(
+        rig.outputs.last(contract.EFFORTS_TOPIC).effort,
+        pin_efforts(robot, q, qd, qdd, WRENCH),
+        rtol=0,
+        atol=ESTIMATE_TOLERANCE,
+    )
     got = wrenches[-1]
-    np.testing.assert_allclose(vector(got.wrench.force) + vector(got.wrench.torque), WRENCH,
-                               rtol=0, atol=ESTIMATE_TOLERANCE)
+    np.testing.assert_allclose(
+        vector(got.wrench.force) + vector(got.wrench.torque),
+        WRENCH,
+        rtol=0,
+        atol=ESTIMATE_TOLERANCE,
+    )
 
 
 def test_three_joints_estimate_explains_the_efforts_and_diagnostics_name_the_unseen(ros):
@@ -323,7 +361,9 @@ def test_three_joints_estimate_explains_the_efforts_and_diagnostics_name_the_uns
     jacobian = pin_jacobian_local(robot, q)
     got = np.array(vector(wrenches[-1].wrench.force) + vector(wrenches[-1].wrench.torque))
     # what 3 joints see of a wrench is J^T W; the rest is not observable
-    np.testing.assert_allclose(jacobian.T @ got, jacobian.T @ WRENCH, rtol=0, atol=ESTIMATE_TOLERANCE)
+    np.testing.assert_allclose(
+        jacobian.T @ got, jacobian.T @ WRENCH, rtol=0, atol=ESTIMATE_TOLERANCE
+    )
     assert np.abs(got - WRENCH).max() > 1.0  # the unseen part of WRENCH is not recovered
     status = wait_for_status(rig)
     values = {kv.key: kv.value for kv in status.values}
@@ -351,15 +391,17 @@ def test_no_estimate_without_efforts_for_every_joint(ros):
 
 
 def test_publish_flags_and_enabled_switch_off_the_topics_and_the_subscription(ros):
-    node = ros.kinematics_node(description="angular_3dof", publish_external_wrench=False,
-                               publish_effort_residual=False)
+    node = ros.kinematics_node(
+        description="angular_3dof", publish_external_wrench=False, publish_effort_residual=False
+    )
     assert node.external is None
     assert node.count_publishers(contract.EFFORTS_TOPIC) > 0  # positive control
     assert node.count_publishers(contract.EXTERNAL_WRENCH_TOPIC) == 0
     assert node.count_publishers(contract.EFFORT_RESIDUAL_TOPIC) == 0
     assert node.count_subscribers(contract.TOOL_WRENCH_TOPIC) == 0
-    only = ros.kinematics_node(description="angular_3dof", publish_external_wrench=False,
-                               **{"tool_wrench.enabled": True})
+    only = ros.kinematics_node(
+        description="angular_3dof", publish_external_wrench=False, **{"tool_wrench.enabled": True}
+    )
     assert only.count_publishers(contract.EFFORT_RESIDUAL_TOPIC) > 0
     assert only.count_subscribers(contract.TOOL_WRENCH_TOPIC) > 0
 
@@ -374,9 +416,13 @@ def test_bad_convention_stops_start_up_naming_the_parameter(ros):
 def test_garbage_tool_wrench_bytes_are_refused_and_the_node_keeps_running(ros):
     rig = Rig(ros, ANGULAR, **{"tool_wrench.enabled": True})
     tool = rig.node.external.tool
-    rig.node.external._on_tool_wrench(b"\x00\x01\x00\x00\x01\x02")  # what the raw subscription gets
+    rig.node.external._on_tool_wrench(
+        b"\x00\x01\x00\x00\x01\x02"
+    )  # what the raw subscription gets
     assert tool.refused["undecodable"] == 1
     motion, messages, last = rig.motion()
     rig.run(messages)  # still publishing, without a wrench
     q, qd, qdd = motion.at(last)
-    assert_outputs_match(rig.outputs, rig.robot, pin_expected(rig.robot, q, qd, qdd), last, TOLERANCE, "base")
+    assert_outputs_match(
+        rig.outputs, rig.robot, pin_expected(rig.robot, q, qd, qdd), last, TOLERANCE, "base"
+    )

@@ -77,24 +77,45 @@ EFFORT_CHUNK = 20_000
 def add_tool_wrench_arguments(parser: argparse.ArgumentParser, topic: bool) -> None:
     """The ``--tool-wrench*`` options (with ``--tool-wrench-topic`` when ``topic``)."""
     group = parser.add_argument_group("tool wrench (docs/external_loads.md)")
-    group.add_argument("--tool-wrench", type=float, nargs=6, metavar=("FX", "FY", "FZ", "TX", "TY", "TZ"),
-                       help="a constant wrench on the gripper (N, N m) in --tool-wrench-frame axes, "
-                            "moment about that frame's origin")
-    group.add_argument("--tool-wrench-frame", default=None,
-                       help="frame of --tool-wrench: the base, a link of the chain or the gripper "
-                            "frame (default the gripper frame)")
-    group.add_argument("--tool-wrench-convention", choices=[c.value for c in WrenchConvention],
-                       default=WrenchConvention.ON_GRIPPER.value,
-                       help="on_gripper: the environment's wrench on the gripper (default); "
-                            "by_gripper: the gripper's wrench on the environment")
+    group.add_argument(
+        "--tool-wrench",
+        type=float,
+        nargs=6,
+        metavar=("FX", "FY", "FZ", "TX", "TY", "TZ"),
+        help="a constant wrench on the gripper (N, N m) in --tool-wrench-frame axes, "
+        "moment about that frame's origin",
+    )
+    group.add_argument(
+        "--tool-wrench-frame",
+        default=None,
+        help="frame of --tool-wrench: the base, a link of the chain or the gripper "
+        "frame (default the gripper frame)",
+    )
+    group.add_argument(
+        "--tool-wrench-convention",
+        choices=[c.value for c in WrenchConvention],
+        default=WrenchConvention.ON_GRIPPER.value,
+        help="on_gripper: the environment's wrench on the gripper (default); "
+        "by_gripper: the gripper's wrench on the environment",
+    )
     if topic:
-        group.add_argument("--tool-wrench-topic", default=None,
-                           help="a geometry_msgs/WrenchStamped topic of the bag instead of a constant")
-        group.add_argument("--tool-wrench-max-age", type=float, default=DEFAULT_MAX_AGE_S,
-                           help="s; a sample uses the newest wrench at or before its stamp at most "
-                                f"this much older (default {DEFAULT_MAX_AGE_S})")
-        group.add_argument("--tool-wrench-frame-prefix", default="",
-                           help="prefix of the wrench topic's frame ids (the node's frame_prefix)")
+        group.add_argument(
+            "--tool-wrench-topic",
+            default=None,
+            help="a geometry_msgs/WrenchStamped topic of the bag instead of a constant",
+        )
+        group.add_argument(
+            "--tool-wrench-max-age",
+            type=float,
+            default=DEFAULT_MAX_AGE_S,
+            help="s; a sample uses the newest wrench at or before its stamp at most "
+            f"this much older (default {DEFAULT_MAX_AGE_S})",
+        )
+        group.add_argument(
+            "--tool-wrench-frame-prefix",
+            default="",
+            help="prefix of the wrench topic's frame ids (the node's frame_prefix)",
+        )
 
 
 @dataclass(frozen=True)
@@ -120,10 +141,13 @@ class ToolWrenchOptions:
                 raise ToolError("--tool-wrench-frame needs --tool-wrench")
             return None
         return ToolWrenchOptions(
-            None if values is None else tuple(float(v) for v in values), args.tool_wrench_frame,
-            WrenchConvention(args.tool_wrench_convention), topic,
+            None if values is None else tuple(float(v) for v in values),
+            args.tool_wrench_frame,
+            WrenchConvention(args.tool_wrench_convention),
+            topic,
             float(getattr(args, "tool_wrench_max_age", DEFAULT_MAX_AGE_S)),
-            str(getattr(args, "tool_wrench_frame_prefix", "")))
+            str(getattr(args, "tool_wrench_frame_prefix", "")),
+        )
 
     def describe(self, robot: Robot) -> str:
         """One line for a summary."""
@@ -142,21 +166,28 @@ class ToolWrenchOptions:
                 found.append(f"--tool-wrench: a component is above {MAX_ABS_WRENCH:g}")
             frame = self.frame if self.frame is not None else robot.gripper.name
             if frame not in frame_names(robot):
-                found.append(f"--tool-wrench-frame: unknown frame {frame!r}: one of "
-                             + ", ".join(map(repr, frame_names(robot))))
+                found.append(
+                    f"--tool-wrench-frame: unknown frame {frame!r}: one of "
+                    + ", ".join(map(repr, frame_names(robot)))
+                )
         if not (math.isfinite(self.max_age_s) and self.max_age_s > 0):
             found.append(f"--tool-wrench-max-age must be a number > 0, got {self.max_age_s}")
         return found
 
 
-def constant_tool_wrench(robot: Robot, outputs: Outputs, q: FloatArray,
-                         options: ToolWrenchOptions) -> Outputs:
+def constant_tool_wrench(
+    robot: Robot, outputs: Outputs, q: FloatArray, options: ToolWrenchOptions
+) -> Outputs:
     """``outputs`` of the samples ``q`` with the constant tool wrench of ``options``."""
     assert options.values is not None
     frames = chain_frames(robot, q)
     frame = options.frame if options.frame is not None else robot.gripper.name
-    external = wrench_at_gripper(robot, frames, np.array(options.values), frame, options.convention)
-    return Outputs(outputs.gripper, with_external_wrench(robot, outputs.reactions, frames, external))
+    external = wrench_at_gripper(
+        robot, frames, np.array(options.values), frame, options.convention
+    )
+    return Outputs(
+        outputs.gripper, with_external_wrench(robot, outputs.reactions, frames, external)
+    )
 
 
 # --- a wrench topic of the bag -----------------------------------------------------------------
@@ -169,11 +200,14 @@ class BagToolWrench:
     def __init__(self, path: Path, robot: Robot, options: ToolWrenchOptions) -> None:
         assert options.topic is not None
         self.robot, self.options = robot, options
-        self.buffer = ToolWrenchBuffer(robot, round(options.max_age_s * 1e9), MAX_ABS_WRENCH,
-                                       options.frame_prefix)
+        self.buffer = ToolWrenchBuffer(
+            robot, round(options.max_age_s * 1e9), MAX_ABS_WRENCH, options.frame_prefix
+        )
         self._reader = open_reader(path)
         try:
-            connections = find_connections(self._reader, options.topic, contract.WRENCH_STAMPED_TYPE, path)
+            connections = find_connections(
+                self._reader, options.topic, contract.WRENCH_STAMPED_TYPE, path
+            )
         except BaseException:
             self._reader.close()
             raise
@@ -195,7 +229,9 @@ class BagToolWrench:
             try:
                 item = next(self._messages, None)
             except Exception as error:
-                raise BagError(f"cannot read {self.topic} in bag {str(self.path)!r}: {error}") from None
+                raise BagError(
+                    f"cannot read {self.topic} in bag {str(self.path)!r}: {error}"
+                ) from None
             if item is None:
                 self._done = True
                 return None
@@ -205,9 +241,15 @@ class BagToolWrench:
                 if fields is None:
                     message = self._reader.deserialize(bytes(raw), connection.msgtype)
                     w, stamp_of = message.wrench, message.header.stamp
-                    fields = (int(stamp_of.sec), int(stamp_of.nanosec), str(message.header.frame_id),
-                              np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z],
-                                       dtype=np.float64))
+                    fields = (
+                        int(stamp_of.sec),
+                        int(stamp_of.nanosec),
+                        str(message.header.frame_id),
+                        np.array(
+                            [w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z],
+                            dtype=np.float64,
+                        ),
+                    )
             except Exception as error:  # noqa: BLE001 - counted like the node's undecodable
                 self.buffer.refuse("undecodable", str(error).splitlines()[0] if str(error) else "")
                 continue
@@ -237,8 +279,12 @@ class BagToolWrench:
             rows = np.array([k for k in used if chosen[k].frame == frame], dtype=np.intp)
             part = ChainFrames(frames.link[rows], frames.gripper[rows])
             values = np.array([chosen[k].values for k in rows])
-            external[rows] = wrench_at_gripper(self.robot, part, values, frame, self.options.convention)
-        return Outputs(outputs.gripper, with_external_wrench(self.robot, outputs.reactions, frames, external))
+            external[rows] = wrench_at_gripper(
+                self.robot, part, values, frame, self.options.convention
+            )
+        return Outputs(
+            outputs.gripper, with_external_wrench(self.robot, outputs.reactions, frames, external)
+        )
 
     def notes(self) -> dict[str, Any]:
         b = self.buffer
@@ -335,8 +381,16 @@ class EstimateWriter:
         self.peak_force = 0.0
         self.peak_moment = 0.0
 
-    def write(self, model: Outputs, q: FloatArray, qd: FloatArray, found: npt.NDArray[np.bool_],
-              efforts: FloatArray, time_ns: IntArray, bag_ns: IntArray) -> None:
+    def write(
+        self,
+        model: Outputs,
+        q: FloatArray,
+        qd: FloatArray,
+        found: npt.NDArray[np.bool_],
+        efforts: FloatArray,
+        time_ns: IntArray,
+        bag_ns: IntArray,
+    ) -> None:
         """The estimate of every sample with ``found`` efforts, against ``model`` (the outputs
         without a tool wrench)."""
         self.without_efforts += int((~found).sum())
@@ -346,29 +400,43 @@ class EstimateWriter:
         frames = chain_frames(self.robot, q[rows])
         jacobian = gripper_jacobian(self.robot, frames, in_gripper_axes=True)
         estimate = estimate_external_wrench(jacobian, efforts[rows] - model.reactions.effort[rows])
-        finite = np.isfinite(estimate.wrench).all(axis=1) & np.isfinite(estimate.effort_residual).all(axis=1)
-        rows, wrench, residual = rows[finite], estimate.wrench[finite], estimate.effort_residual[finite]
+        finite = np.isfinite(estimate.wrench).all(axis=1) & np.isfinite(
+            estimate.effort_residual
+        ).all(axis=1)
+        rows, wrench, residual = (
+            rows[finite],
+            estimate.wrench[finite],
+            estimate.effort_residual[finite],
+        )
         if rows.size == 0:
             return
         if not self._connections:
             qos = [qos_profile()]
-            self._connections = [self.bag.add_topic(absolute_topic(t.name, self.namespace), t.type, qos)
-                                 for t in self.topics]
+            self._connections = [
+                self.bag.add_topic(absolute_topic(t.name, self.namespace), t.type, qos)
+                for t in self.topics
+            ]
         values = [wrench, np.concatenate([q[rows], qd[rows], residual], axis=1)]
-        encoded = [template.encode(v, time_ns[rows]) for template, v in zip(self._templates, values)]
+        encoded = [
+            template.encode(v, time_ns[rows]) for template, v in zip(self._templates, values)
+        ]
         self.bag.write_batch(self._connections, encoded, np.asarray(bag_ns, dtype=np.int64)[rows])
         self.estimates += int(rows.size)
         self.damped += int((estimate.damping[finite] > 0).sum())
         self.max_condition = max(self.max_condition, float(np.max(estimate.condition[finite])))
         self.peak_force = max(self.peak_force, float(np.linalg.norm(wrench[:, :3], axis=1).max()))
-        self.peak_moment = max(self.peak_moment, float(np.linalg.norm(wrench[:, 3:], axis=1).max()))
+        self.peak_moment = max(
+            self.peak_moment, float(np.linalg.norm(wrench[:, 3:], axis=1).max())
+        )
 
     def notes(self) -> dict[str, Any]:
         return {
             "external wrench estimates": self.estimates,
             "samples without efforts for every joint": self.without_efforts,
             "estimates damped (near a singularity)": self.damped,
-            "fit condition (max)": self.max_condition if math.isfinite(self.max_condition) else "inf",
+            "fit condition (max)": (
+                self.max_condition if math.isfinite(self.max_condition) else "inf"
+            ),
             "peak |F_ext| [N]": self.peak_force,
             "peak |M_ext| [N m]": self.peak_moment,
         }
@@ -378,14 +446,25 @@ class OfflineExternal:
     """Everything ``process_bag`` does for the loads from outside the arm, per chunk:
     :meth:`apply` returns the outputs with the tool wrench and writes the estimate."""
 
-    def __init__(self, path: Path, topic: str, robot: Robot, description: str,
-                 options: ToolWrenchOptions | None, bag: RawBagWriter) -> None:
+    def __init__(
+        self,
+        path: Path,
+        topic: str,
+        robot: Robot,
+        description: str,
+        options: ToolWrenchOptions | None,
+        bag: RawBagWriter,
+    ) -> None:
         self.robot, self.options = robot, options
         problems = options.problems(robot) if options is not None else []
         if problems:
             raise ToolError("; ".join(problems))
         self.tool = BagToolWrench(path, robot, options) if options and options.topic else None
-        self.efforts = EffortTrack(path, topic, robot, description) if first_message_has_efforts(path, topic) else None
+        self.efforts = (
+            EffortTrack(path, topic, robot, description)
+            if first_message_has_efforts(path, topic)
+            else None
+        )
         self.writer = EstimateWriter(bag, robot) if self.efforts is not None else None
 
     def __enter__(self) -> OfflineExternal:
@@ -401,8 +480,9 @@ class OfflineExternal:
         """Whether :meth:`apply` may change the outputs (a tool wrench is given)."""
         return self.options is not None
 
-    def apply(self, model: Outputs, q: FloatArray, qd: FloatArray, time_ns: IntArray,
-              bag_ns: IntArray) -> Outputs:
+    def apply(
+        self, model: Outputs, q: FloatArray, qd: FloatArray, time_ns: IntArray, bag_ns: IntArray
+    ) -> Outputs:
         """The outputs to write for one chunk (``model``: without a tool wrench); writes the
         chunk's estimates."""
         if self.efforts is not None and self.writer is not None and len(time_ns):

@@ -48,7 +48,9 @@ from manip_kinematics.tools.bagio import (
     NS_PER_S, BagError, JointSamples, JointStateBag, OutputBagWriter, absolute_topic, find_connections,
     open_reader, stamp_ns,
 )
-from manip_kinematics.tools.external_io import OfflineExternal, ToolWrenchOptions, add_tool_wrench_arguments
+from manip_kinematics.tools.external_io import (
+    OfflineExternal, ToolWrenchOptions, add_tool_wrench_arguments,
+)
 from manip_kinematics.tools.report import (
     CSV_NAME, CsvColumns, LoadReport, Summary, load_series, series_of_vectors, write_plots, write_summary,
 )
@@ -183,7 +185,8 @@ def process_bag(
         try:
             report = LoadReport(robot, source.message_count, wrench_frame, csv_file)
             with OutputBagWriter(stage / OUTPUT_BAG, robot, wrench_frame) as writer, \
-                    OfflineExternal(bag, source.topic, robot, description, tool_wrench, writer.bag) as external:
+                    OfflineExternal(bag, source.topic, robot, description, tool_wrench,
+                                    writer.bag) as external:
                 for part in differentiate_chunks(source.chunks(chunk), differentiator, first_ns):
                     s = part.samples
                     outputs = compute_outputs(robot, s.position, part.qd, part.qdd)
@@ -191,7 +194,8 @@ def process_bag(
                     if not np.isfinite(series.columns()).all():
                         raise ToolError(f"non-finite outputs near t = {part.t[0]:.6f} s (absurd input values?); nothing written")
                     outputs = external.apply(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
-                    series = load_series(outputs, part.t, s.time_ns) if external.changes_outputs else series
+                    if external.changes_outputs:
+                        series = load_series(outputs, part.t, s.time_ns)
                     writer.write(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
                     report.add(series, CsvColumns.of(outputs, wrench_frame, s.position, part.qd, part.qdd) if csv else None)
                     bar.advance(len(s))

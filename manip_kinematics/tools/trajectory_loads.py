@@ -49,7 +49,9 @@ from manip_kinematics.description import Robot, load_description
 from manip_kinematics.errors import ManipKinematicsError
 from manip_kinematics.outputs import WrenchFrame, compute_outputs
 from manip_kinematics.tools import ToolError, run_tool, staged_directory
-from manip_kinematics.tools.external_io import ToolWrenchOptions, add_tool_wrench_arguments, constant_tool_wrench
+from manip_kinematics.tools.external_io import (
+    ToolWrenchOptions, add_tool_wrench_arguments, constant_tool_wrench,
+)
 from manip_kinematics.tools.report import (
     CSV_NAME, CsvColumns, LoadReport, Summary, load_series, write_plots, write_summary,
 )
@@ -234,8 +236,8 @@ def dense_times(trajectory: Trajectory, rate: float) -> npt.NDArray[np.int64]:
     return np.union1d(grid, trajectory.time_ns)
 
 
-def _write_series(robot: Robot, trajectory: Trajectory, time_ns: npt.NDArray[np.int64], report: LoadReport,
-                  tool_wrench: ToolWrenchOptions | None = None) -> None:
+def _write_series(robot: Robot, trajectory: Trajectory, time_ns: npt.NDArray[np.int64],
+                  report: LoadReport, tool_wrench: ToolWrenchOptions | None = None) -> None:
     for a in range(0, len(time_ns), DENSE_CHUNK):
         stamps = time_ns[a:a + DENSE_CHUNK]
         t = stamps.astype(np.float64) / NS_PER_S
@@ -283,7 +285,8 @@ def trajectory_loads(
         points_summary = at_points.summary("trajectory_loads (at the points)", str(trajectory_file), {})
         summary = report.summary(
             "trajectory_loads", str(trajectory_file),
-            {"description": description, "dense rate [Hz]": dense_rate, "interpolation": "quintic Hermite",
+            {"description": description, "dense rate [Hz]": dense_rate,
+             "interpolation": "quintic Hermite",
              **({"tool wrench": tool_wrench.describe(robot)} if tool_wrench is not None else {})},
             {
                 "points": len(trajectory.time),
