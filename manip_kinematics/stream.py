@@ -8,31 +8,26 @@ counted in ``stats().rejected``. Nothing else is ever raised and no output is no
 
 Rules, in the order they are applied to a message:
 
+0. Wire-level rejections, found by the node before the fields reach :meth:`JointStream.push` and
+   counted here by :meth:`JointStream.refuse`: ``undecodable`` (the bytes are not a JointState)
+   and ``negative_stamp`` (a header stamp before 1970: rclcpp cannot represent it, so it is never
+   republished).
 1. Rejections (the message changes nothing but the counters):
    ``empty`` (no names), ``length_mismatch`` (``position`` not one value per name, or a
    non-empty ``velocity``/``effort`` not one per name), ``duplicate_name`` (a name twice),
-   ``non_finite`` (a stamp, or a position/velocity/effort of a *configured* joint, is NaN/inf
-   or not a number), ``absurd_magnitude`` (such a value above ``max_abs_*``),
-   ``missing_joints`` (the message names none of the configured joints). Names that are not
-   configured joints (or not strings) are ignored, values included.
-2. Time: the time used is the header ``stamp``, or ``receive_time`` when the stamp is exactly 0
-   (counted in ``stats().zero_stamps``, so the node can warn once). A time within
-   :data:`SAME_STAMP_TOLERANCE` of the previous one is the same sample: its values are merged
-   into the estimator's newest sample (no division by a zero time step). A *late* message (older
-   than the newest time by at most ``max_age``, yet newer than the last value of each of its
-   joints: another source, delivered out of order) is merged without a sample of its own
-   (``None``, counted in ``stats().late_merges``). Any other time older than the previous one
-   goes backwards: the estimator resets and the merged values are forgotten (a new timeline,
-   e.g. a replayed bag). A gap longer than ``reset_gap`` resets the estimator.
-3. Merge: each configured joint in the message takes the message's values and time; joints not
-   in it keep theirs (several sources or partial messages combine by name, newest wins).
-4. Readiness: every configured joint must have a value whose time is within ``max_age`` of the
-   current time. Otherwise nothing is computed, the estimator resets (the held values would make
-   a spike) and ``waiting`` names the missing or stale joints.
+   ``non_finite`` (the stamp, a position of a *configured* joint that is NaN/inf, a velocity or
+   effort of one that is +-inf, or any of these not a number), ``absurd_magnitude`` (a finite
+   such value above ``max_abs_*``), ``missing_joints`` (the message names none of the configured
+   joints). Names that are not configured joints (or not strings) are ignored, values included.
+   A NaN velocity or effort is what ros2_control's joint_state_broadcaster sends for an interface
+   the hardware lacks: not a rejection. A NaN velocity means the joint has no measured velocity
+   in this message (rule 5 estimates it from positions); a NaN effort is ignored. An infinite
+   value is no such marker (the broadcaster copies what the hardware reports), so it rejects.
 5. Estimation (:class:`~manip_kinematics.estimation.CausalSavitzkyGolay`): where a joint's
-   message carried velocities, ``qd`` is the measured velocity and ``qdd`` its derivative by a
-   fit of ``order`` over ``window`` samples; where it did not, ``qd`` and ``qdd`` are derivatives
-   of positions by a fit of ``order + 1`` (so both paths are exact for the same motions: cubic
+   message carried a velocity (a number, not NaN), ``qd`` is the measured velocity and ``qdd``
+   its derivative by a fit of ``order`` over ``window`` samples; where it did not (no
+   ``velocity`` array, or NaN for that joint), ``qd`` and ``qdd`` are derivatives of positions by
+   a fit of ``order + 1``, joint by joint (so both paths are exact for the same motions: cubic
    positions with the default ``order = 2``). A change of which joints have measured velocities
    resets the estimator. Until the window is full, samples are *held back* (``None``), never
    published with a partial estimate.
@@ -55,8 +50,10 @@ from manip_kinematics.estimation import CausalSavitzkyGolay
 
 FloatArray = npt.NDArray[np.float64]
 
-#: Keys of ``StreamStats.rejected``, one per rejection rule.
+#: Keys of ``StreamStats.rejected``, one per rejection rule, in the order they are checked.
 REJECTION_REASONS = (
+    "undecodable",
+    "negative_stamp",
     "empty",
     "length_mismatch",
     "duplicate_name",
@@ -64,6 +61,8 @@ REJECTION_REASONS = (
     "absurd_magnitude",
     "missing_joints",
 )
+#: The rule-0 reasons: found by the caller on the wire fields, counted by ``JointStream.refuse``.
+WIRE_REJECTION_REASONS = ("undecodable", "negative_stamp")
 #: Keys of ``StreamStats.resets``, one per cause of an estimator reset.
 RESET_REASONS = ("stamp_backwards", "gap", "stale_joints", "velocity_source_changed", "non_finite_estimate")
 #: Times closer than this are one sample (ROS stamps have nanosecond resolution).
@@ -123,6 +122,7 @@ class Sample:
     qd: FloatArray
     qdd: FloatArray
     velocity_estimated: bool  # True when qd of at least one joint came from positions
+    estimated_joints: tuple[str, ...] = ()  # the joints whose qd came from positions
 
 
 @dataclass(frozen=True)
@@ -140,6 +140,7 @@ class StreamStats:
     late_merges: int = 0  # out-of-order messages from another source, merged without a sample
     last_receive_time: float | None = None  # receive time of the newest accepted message
     last_stamp: float | None = None  # time used for the newest accepted message
+    estimated_joints: tuple[str, ...] = ()  # joints whose qd came from positions, newest sample
 
     def freshest_age(self, now: float) -> float | None:
         """Seconds from the newest accepted message's receive time to ``now``; ``None`` if none."""
@@ -150,6 +151,10 @@ class StreamStats:
 
 Columns = list[int] | slice | npt.NDArray[np.intp]
 """Where a message's configured joints go in the robot's joint order."""
+BoolArray = npt.NDArray[np.bool_]
+Validated = tuple[float, Columns, FloatArray, FloatArray | None, BoolArray | None]
+"""A valid message: the time used, the columns of its configured joints, their positions, their
+velocities (``None``: none measured) and which of those are measured (``None``: all)."""
 
 
 def _float_array(values: object) -> FloatArray | None:
@@ -165,6 +170,19 @@ def _float_array(values: object) -> FloatArray | None:
 
 
 _NO_VALUES: FloatArray = np.zeros(0)
+
+
+def _measured(velocity: FloatArray | None) -> tuple[FloatArray | None, BoolArray | None]:
+    """``(velocity, measured)`` of a message's configured joints (see :data:`Validated`): NaN
+    marks a joint without a measured velocity; NaN throughout is the same as no array."""
+    if velocity is None:
+        return None, None
+    absent = np.isnan(velocity)
+    if not absent.any():
+        return velocity, None
+    if absent.all():
+        return None, None
+    return velocity, ~absent
 
 
 @dataclass(frozen=True)
@@ -238,6 +256,7 @@ class JointStream:
         self._mask: bytes | None = None  # measured-velocity flags of the fits in use, as bytes
         self._layout: _Layout | None = None  # where the last valid message's joints went
         self._mask_use = (False, False)  # (any velocity measured, any estimated) under the mask
+        self._estimated_joints: tuple[str, ...] = ()  # joints with estimated qd under the mask
 
     # -- public -------------------------------------------------------------------------------
 
@@ -255,7 +274,7 @@ class JointStream:
         message is rejected, ``reason`` one of :data:`REJECTION_REASONS`."""
         self._received += 1
         try:
-            time, columns, pos, vel = self._validate(stamp, receive_time, names, position, velocity, effort)
+            time, columns, pos, vel, measured = self._validate(stamp, receive_time, names, position, velocity, effort)
         except JointStateError as error:
             self._rejected[error.reason] += 1
             raise
@@ -265,13 +284,21 @@ class JointStream:
             self._zero_stamps += 1
         if self._is_late(time, columns):
             self._late_merges += 1
-            self._merge(time, columns, pos, vel)  # used by the next in-order sample
+            self._merge(time, columns, pos, vel, measured)  # used by the next in-order sample
             return None
         time = self._advance_time(time)
-        self._merge(time, columns, pos, vel)
+        self._merge(time, columns, pos, vel, measured)
         if not self._ready(time):
             return None
         return self._estimate(time)
+
+    def refuse(self, error: JointStateError) -> None:
+        """Count a message that the caller found invalid before it could be pushed (rule 0:
+        ``undecodable``, ``negative_stamp``), as :meth:`push` counts its own rejections."""
+        if error.reason not in self._rejected:
+            raise ValueError(f"unknown rejection reason {error.reason!r}")
+        self._received += 1
+        self._rejected[error.reason] += 1
 
     def reset(self) -> None:
         """Forget merged values, estimator state and timeline (counters are kept)."""
@@ -301,6 +328,7 @@ class JointStream:
             late_merges=self._late_merges,
             last_receive_time=self._last_receive,
             last_stamp=self._last_time,
+            estimated_joints=self._estimated_joints,
         )
 
     # -- steps --------------------------------------------------------------------------------
@@ -313,9 +341,8 @@ class JointStream:
         position: Sequence[float],
         velocity: Sequence[float],
         effort: Sequence[float],
-    ) -> tuple[float, Columns, FloatArray, FloatArray | None]:
-        """Apply the rejection rules; return the time used, the configured joints' columns and
-        their positions and velocities (``None`` when the message has none)."""
+    ) -> Validated:
+        """Apply the rejection rules; return the message as :data:`Validated`."""
         fast = self._validate_fast(stamp, receive_time, names, (position, velocity, effort))
         if fast is not None:
             return fast
@@ -342,10 +369,11 @@ class JointStream:
             shown = ", ".join(map(str, name_list[:5])) + (", ..." if count > 5 else "")
             raise JointStateError("missing_joints", f"none of the configured joints in the message ({shown})")
         columns = [self._index[name_list[k]] for k in rows]
-        pos = self._numbers(position, rows, name_list, "position")
-        vel = self._numbers(velocity, rows, name_list, "velocity") if lengths["velocity"] else None
-        eff = self._numbers(effort, rows, name_list, "effort") if lengths["effort"] else None
-        # Only once every value is finite is any judged absurd (non_finite takes precedence).
+        pos = self._numbers(position, rows, name_list, "position", nan_is_absent=False)
+        vel = self._numbers(velocity, rows, name_list, "velocity", nan_is_absent=True) if lengths["velocity"] else None
+        eff = self._numbers(effort, rows, name_list, "effort", nan_is_absent=True) if lengths["effort"] else None
+        # Only once every value is a number (NaN: absent) is any judged absurd (non_finite takes
+        # precedence); abs(NaN) > limit is False, so absent values pass.
         config = self.config
         for key, values, limit in (("position", pos, config.max_abs_position),
                                    ("velocity", vel, config.max_abs_velocity), ("effort", eff, config.max_abs_effort)):
@@ -353,36 +381,55 @@ class JointStream:
                 if abs(value) > limit:
                     raise JointStateError("absurd_magnitude", f"|{key}| of joint '{name_list[k]}' = {abs(value):g} > {limit:g}")
         self._layout = _Layout.of(name_list, rows, columns, self.joint_names)
-        return time, columns, np.array(pos), None if vel is None else np.array(vel)
+        velocities, measured = _measured(None if vel is None else np.array(vel))
+        return time, columns, np.array(pos), velocities, measured
 
     def _validate_fast(
         self, stamp: float, receive_time: float, names: Sequence[str], fields: tuple[Sequence[float], ...]
-    ) -> tuple[float, Columns, FloatArray, FloatArray | None] | None:
+    ) -> Validated | None:
         """:meth:`_validate` of the ``(position, velocity, effort)`` ``fields`` for the common
         message: the same names as the last valid one and float64 arrays (rclpy's ``array('d')``,
-        numpy, views of the raw bytes), every configured value finite and within its limit,
-        checked in a few vectorised calls. ``None`` whenever anything differs or fails: the full
-        rules then run (and name the problem). Same result as the full rules otherwise."""
+        numpy, views of the raw bytes), every configured position finite, every configured
+        velocity and effort finite or NaN (absent), each within its limit, checked in a few
+        vectorised calls. ``None`` whenever anything differs or fails: the full rules then run
+        (and name the problem). Same result as the full rules otherwise."""
         layout = self._layout
         if layout is None or names != layout.names:
             return None
         if not (isinstance(stamp, float) and isinstance(receive_time, float)
                 and math.isfinite(stamp) and math.isfinite(receive_time)):
             return None
+        position, velocity, effort = _float_array(fields[0]), _float_array(fields[1]), _float_array(fields[2])
         count = len(layout.names)
-        config = self.config
-        picked: list[FloatArray] = []
-        for values, limit in zip(fields, (config.max_abs_position, config.max_abs_velocity, config.max_abs_effort)):
-            array = _float_array(values)
-            if array is None or array.size not in (0, count) or (array.size == 0 and not picked):
-                return None  # positions must be given; velocity and effort may be empty
-            if array.size:
-                array = array if layout.rows is None else array[layout.rows]
-                if not np.abs(array).max() <= limit:  # False for NaN; inf is above any finite limit
+        if (position is None or velocity is None or effort is None or position.size != count
+                or velocity.size not in (0, count) or effort.size not in (0, count)):
+            return None
+        rows, config = layout.rows, self.config
+        if rows is not None:
+            position = position[rows]
+        if not np.abs(position).max() <= config.max_abs_position:  # False for NaN; inf > any limit
+            return None
+        measured = None
+        if velocity.size:
+            if rows is not None:
+                velocity = velocity[rows]
+            if not np.abs(velocity).max() <= config.max_abs_velocity:
+                absent = np.isnan(velocity)
+                if absent.all():
+                    velocity = _NO_VALUES
+                elif np.abs(velocity[~absent]).max() <= config.max_abs_velocity:
+                    measured = ~absent
+                else:
                     return None
-            picked.append(array)
+        if effort.size:
+            if rows is not None:
+                effort = effort[rows]
+            if not np.abs(effort).max() <= config.max_abs_effort:
+                absent = np.isnan(effort)
+                if not (absent.all() or np.abs(effort[~absent]).max() <= config.max_abs_effort):
+                    return None
         time = receive_time if stamp == 0.0 else stamp
-        return time, layout.columns, picked[0], picked[1] if picked[1].size else None
+        return time, layout.columns, position, velocity if velocity.size else None, measured
 
     def _time(self, stamp: float, receive_time: float) -> float:
         """The time used: the stamp, or the receive time for a zero stamp."""
@@ -395,27 +442,36 @@ class JointStream:
         return receive_value if stamp_value == 0.0 else stamp_value
 
     @staticmethod
-    def _numbers(values: Sequence[float], rows: list[int], names: list[str], key: str) -> list[float]:
-        """The configured joints' ``key`` values, checked finite."""
+    def _numbers(values: Sequence[float], rows: list[int], names: list[str], key: str,
+                 nan_is_absent: bool) -> list[float]:
+        """The configured joints' ``key`` values, checked finite (or NaN, when ``nan_is_absent``:
+        the broadcaster's mark of an absent interface)."""
         picked = []
         for k in rows:
             try:
                 value = float(values[k])
             except Exception:  # noqa: BLE001 - any malformed value is a rejection
                 raise JointStateError("non_finite", f"{key} of joint '{names[k]}' is not a number: {values[k]!r}") from None
-            if not math.isfinite(value):
-                raise JointStateError("non_finite", f"{key} of joint '{names[k]}' is {value}")
+            if not math.isfinite(value) and not (nan_is_absent and math.isnan(value)):
+                note = " (only NaN marks an absent interface)" if nan_is_absent else ""
+                raise JointStateError("non_finite", f"{key} of joint '{names[k]}' is {value}{note}")
             picked.append(value)
         return picked
 
-    def _merge(self, time: float, columns: Columns, pos: FloatArray, vel: FloatArray | None) -> None:
+    def _merge(self, time: float, columns: Columns, pos: FloatArray, vel: FloatArray | None,
+               measured: BoolArray | None) -> None:
         merged = self._merged
         merged.q[columns] = pos
         if vel is None:
             merged.measured[columns] = False
-        else:
+        elif measured is None:
             merged.qd[columns] = vel
             merged.measured[columns] = True
+        else:  # some velocities NaN: those joints keep their last qd, unused while estimated
+            qd = merged.qd[columns]
+            qd[measured] = vel[measured]
+            merged.qd[columns] = qd
+            merged.measured[columns] = measured
         merged.time[columns] = time
 
     def _is_late(self, time: float, columns: Columns) -> bool:
@@ -467,6 +523,7 @@ class JointStream:
                 self._reset_estimators("velocity_source_changed")
             self._mask = mask
             self._mask_use = (bool(measured.any()), not bool(measured.all()))
+            self._estimated_joints = tuple(n for n, m in zip(self.joint_names, measured.tolist()) if not m)
         any_measured, any_estimated = self._mask_use
         # Only the fits in use are fed; a change of which are in use resets both (above).
         from_velocities = self._velocities._update_checked(time, merged.qd) if any_measured else None
@@ -490,7 +547,8 @@ class JointStream:
             return None
         self._waiting = ""
         self._processed += 1
-        return Sample(stamp=time, q=merged.q.copy(), qd=qd, qdd=qdd, velocity_estimated=any_estimated)
+        return Sample(stamp=time, q=merged.q.copy(), qd=qd, qdd=qdd, velocity_estimated=any_estimated,
+                      estimated_joints=self._estimated_joints)
 
     def _reset_estimators(self, reason: str) -> None:
         if reason in self._resets:

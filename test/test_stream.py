@@ -1,4 +1,9 @@
-"""JointStream: validation, merging, time rules and estimates against closed-form motions."""
+"""JointStream: validation, merging, time rules and estimates against closed-form motions.
+
+Every rule is exercised with the message fields in each form the stream meets: Python lists
+(the Python API), ``array('d')`` (rclpy's message fields) and read-only float64 ndarrays (the
+node's views of the raw CDR bytes), so the vectorised fast path and the per-value rules are both
+held to the same results."""
 
 from __future__ import annotations
 
@@ -11,6 +16,7 @@ import pytest
 from manip_kinematics.errors import JointStateError
 from manip_kinematics.stream import (
     REJECTION_REASONS,
+    WIRE_REJECTION_REASONS,
     JointStream,
     Sample,
     StreamConfig,
@@ -27,6 +33,26 @@ VELOCITY0 = np.array([0.4, 1.1, -0.2])  # rad/s at EPOCH
 POSITION0 = np.array([0.3, -0.1, 1.2])  # rad at EPOCH
 ACCURACY_TARGET = 0.01  # acceleration error / amplitude at 1 kHz on a smooth motion
 WINDOW = StreamConfig().window
+#: The forms of a message's float fields: Python list, rclpy's array('d'), the node's ndarray views.
+FORMS = ("list", "array", "ndarray")
+#: The reasons JointStream.push itself finds (the wire-level ones are counted by refuse()).
+PUSH_REASONS = tuple(r for r in REJECTION_REASONS if r not in WIRE_REJECTION_REASONS)
+
+
+@pytest.fixture(params=FORMS)
+def form(request) -> str:
+    return request.param
+
+
+def as_form(values, form: str):
+    """``values`` as the field type ``form`` names (``list`` keeps non-numbers as they are)."""
+    if form == "list":
+        return list(values)
+    if form == "array":
+        return array.array("d", values)
+    view = np.array(values, dtype=np.float64)
+    view.flags.writeable = False  # like np.frombuffer over the received bytes
+    return view
 
 
 def motion(local: float) -> tuple[np.ndarray, np.ndarray]:
@@ -39,10 +65,12 @@ def stamps(count: int, seed: int = 0, start: float = EPOCH + 1.0) -> np.ndarray:
     return start + np.cumsum(PERIOD * (1.0 + rng.uniform(-JITTER, JITTER, count)))
 
 
-def push_motion(stream: JointStream, t: float, with_velocity: bool = True, names=NAMES) -> Sample | None:
+def push_motion(stream: JointStream, t: float, with_velocity: bool = True, names=NAMES,
+                form: str = "list") -> Sample | None:
     q, qd = motion(t - EPOCH)
     index = [NAMES.index(n) for n in names]
-    return stream.push(t, t, list(names), q[index].tolist(), qd[index].tolist() if with_velocity else [], [])
+    velocity = qd[index].tolist() if with_velocity else []
+    return stream.push(t, t, list(names), as_form(q[index].tolist(), form), as_form(velocity, form), as_form([], form))
 
 
 def assert_exact(sample: Sample) -> None:
@@ -56,9 +84,9 @@ def assert_exact(sample: Sample) -> None:
 
 
 @pytest.mark.parametrize("with_velocity", [True, False], ids=["measured_velocity", "positions_only"])
-def test_stream_estimates_constant_acceleration_exactly_with_epoch_stamps(with_velocity: bool) -> None:
+def test_stream_estimates_constant_acceleration_exactly_with_epoch_stamps(with_velocity: bool, form) -> None:
     stream = JointStream(NAMES)
-    samples = [push_motion(stream, t, with_velocity) for t in stamps(3 * WINDOW)]
+    samples = [push_motion(stream, t, with_velocity, form=form) for t in stamps(3 * WINDOW)]
     assert all(s is None for s in samples[: WINDOW - 1])
     ready = [s for s in samples if s is not None]
     assert len(ready) == len(samples) - WINDOW + 1
@@ -79,35 +107,36 @@ def test_default_window_meets_accuracy_target_at_1khz_on_a_sinusoid() -> None:
     assert worst <= ACCURACY_TARGET * omega**2
 
 
-def test_stream_orders_joints_by_the_description_and_ignores_extra_names() -> None:
+@pytest.mark.parametrize("extra", [math.nan, math.inf, -math.inf, 1e300], ids=["nan", "inf", "-inf", "huge"])
+def test_stream_orders_joints_by_the_description_and_ignores_extra_names_whatever_they_carry(form, extra) -> None:
     stream = JointStream(NAMES)
     for t in stamps(WINDOW):
         q, qd = motion(t - EPOCH)
-        sample = stream.push(
-            t, t, ["wrist", "finger", "shoulder", "elbow"], [q[2], np.nan, q[0], q[1]], [qd[2], 1e9, qd[0], qd[1]], []
-        )
+        sample = stream.push(t, t, ["wrist", "finger", "shoulder", "elbow"], as_form([q[2], extra, q[0], q[1]], form),
+                             as_form([qd[2], extra, qd[0], qd[1]], form), as_form([0.0, extra, 0.0, 0.0], form))
     assert sample is not None
     assert_exact(sample)
+    assert stream.stats().rejected == dict.fromkeys(REJECTION_REASONS, 0)
 
 
-def test_stream_merges_partial_messages_with_shared_stamps_by_name() -> None:
+def test_stream_merges_partial_messages_with_shared_stamps_by_name(form) -> None:
     stream = JointStream(NAMES)
     results = []
     for t in stamps(2 * WINDOW):
-        push_motion(stream, t, names=("shoulder",))
-        results.append(push_motion(stream, t, names=("wrist", "elbow")))
+        push_motion(stream, t, names=("shoulder",), form=form)
+        results.append(push_motion(stream, t, names=("wrist", "elbow"), form=form))
     ready = [s for s in results if s is not None]
     assert len(ready) == len(results) - WINDOW + 1
     for sample in ready:
         assert_exact(sample)
 
 
-def test_stream_mixes_measured_and_estimated_velocities_per_joint() -> None:
+def test_stream_mixes_measured_and_estimated_velocities_per_joint(form) -> None:
     stream = JointStream(NAMES)
     results = []
     for t in stamps(2 * WINDOW):
-        push_motion(stream, t, with_velocity=True, names=("elbow",))
-        results.append(push_motion(stream, t, with_velocity=False, names=("shoulder", "wrist")))
+        push_motion(stream, t, with_velocity=True, names=("elbow",), form=form)
+        results.append(push_motion(stream, t, with_velocity=False, names=("shoulder", "wrist"), form=form))
     ready = [s for s in results if s is not None]
     assert len(ready) == len(results) - WINDOW + 1
     for sample in ready:
@@ -115,15 +144,15 @@ def test_stream_mixes_measured_and_estimated_velocities_per_joint() -> None:
         assert_exact(sample)
 
 
-def test_stream_waits_for_missing_joints_and_names_them() -> None:
+def test_stream_waits_for_missing_joints_and_names_them(form) -> None:
     stream = JointStream(NAMES)
     for t in stamps(2 * WINDOW):
-        assert push_motion(stream, t, names=("shoulder", "wrist")) is None
+        assert push_motion(stream, t, names=("shoulder", "wrist"), form=form) is None
     assert stream.stats().waiting == "missing joints: elbow"
     assert stream.stats().processed == 0
 
 
-def test_stream_holds_back_a_stale_joint_then_warms_up_again_without_a_spike() -> None:
+def test_stream_holds_back_a_stale_joint_then_warms_up_again_without_a_spike(form) -> None:
     config = StreamConfig()
     stream = JointStream(NAMES, config)
     times = stamps(400)
@@ -131,7 +160,7 @@ def test_stream_holds_back_a_stale_joint_then_warms_up_again_without_a_spike() -
     outputs = []
     for t in times:
         partial = t > stale_from and t < stale_from + 3 * config.max_age
-        outputs.append((t, push_motion(stream, t, names=("shoulder", "elbow") if partial else NAMES)))
+        outputs.append((t, push_motion(stream, t, names=("shoulder", "elbow") if partial else NAMES, form=form)))
         if partial and t - stale_from > 1.5 * config.max_age:
             assert outputs[-1][1] is None
             assert stream.stats().waiting.startswith("stale joints: wrist")
@@ -146,22 +175,22 @@ def test_stream_holds_back_a_stale_joint_then_warms_up_again_without_a_spike() -
 # -- time rules ----------------------------------------------------------------------------------
 
 
-def test_zero_stamp_uses_the_receive_time_and_is_counted() -> None:
+def test_zero_stamp_uses_the_receive_time_and_is_counted(form) -> None:
     stream = JointStream(NAMES)
     for t in stamps(WINDOW):
         q, qd = motion(t - EPOCH)
-        sample = stream.push(0.0, t, list(NAMES), q.tolist(), qd.tolist(), [])
+        sample = stream.push(0.0, t, list(NAMES), as_form(q.tolist(), form), as_form(qd.tolist(), form), [])
     assert sample is not None
     assert sample.stamp == t
     assert_exact(sample)
     assert stream.stats().zero_stamps == WINDOW
 
 
-def test_repeated_stamp_is_merged_without_changing_the_estimate() -> None:
+def test_repeated_stamp_is_merged_without_changing_the_estimate(form) -> None:
     stream = JointStream(NAMES)
     for t in stamps(WINDOW + 5):
-        first = push_motion(stream, t)
-        again = push_motion(stream, t)
+        first = push_motion(stream, t, form=form)
+        again = push_motion(stream, t, form=form)
     assert first is not None and again is not None
     assert again.stamp == first.stamp
     np.testing.assert_array_equal(again.qdd, first.qdd)
@@ -177,14 +206,14 @@ def test_repeated_stamp_with_positions_only_stays_finite() -> None:
             assert np.all(np.isfinite(sample.qd)) and np.all(np.isfinite(sample.qdd))
 
 
-def test_backwards_stamp_resets_the_estimator_then_warms_up_without_a_spike() -> None:
+def test_backwards_stamp_resets_the_estimator_then_warms_up_without_a_spike(form) -> None:
     stream = JointStream(NAMES)
     for t in stamps(2 * WINDOW):
-        push_motion(stream, t)
+        push_motion(stream, t, form=form)
     restart = stamps(2 * WINDOW, seed=1, start=EPOCH + 0.5)
-    outputs = [push_motion(stream, restart[0])]
+    outputs = [push_motion(stream, restart[0], form=form)]
     assert stream.stats().estimator_state == "reset: stamp_backwards"
-    outputs += [push_motion(stream, t) for t in restart[1:]]
+    outputs += [push_motion(stream, t, form=form) for t in restart[1:]]
     assert stream.stats().resets["stamp_backwards"] == 1
     assert all(s is None for s in outputs[: WINDOW - 1])
     assert stream.stats().rejected == dict.fromkeys(REJECTION_REASONS, 0)
@@ -193,26 +222,26 @@ def test_backwards_stamp_resets_the_estimator_then_warms_up_without_a_spike() ->
         assert_exact(sample)
 
 
-def test_small_backwards_step_of_one_source_resets_the_estimator() -> None:
+def test_small_backwards_step_of_one_source_resets_the_estimator(form) -> None:
     stream = JointStream(NAMES)
     times = stamps(2 * WINDOW)
     for t in times:
-        push_motion(stream, t)
-    assert push_motion(stream, times[-1] - 5 * PERIOD) is None
+        push_motion(stream, t, form=form)
+    assert push_motion(stream, times[-1] - 5 * PERIOD, form=form) is None
     assert stream.stats().resets["stamp_backwards"] == 1
     assert stream.stats().late_merges == 0
 
 
-def test_late_message_from_another_source_is_merged_without_a_reset() -> None:
+def test_late_message_from_another_source_is_merged_without_a_reset(form) -> None:
     delay = 0.3 * PERIOD  # the wrist source stamps earlier and is delivered after the arm's message
     stream = JointStream(NAMES)
     times = 1.0 + PERIOD * np.arange(3 * WINDOW)  # uniform: the held wrist is a pure time shift
     ready = []
     for t in times:
         q, qd = motion(t)
-        ready.append(stream.push(t, t, ["shoulder", "elbow"], q[:2].tolist(), qd[:2].tolist(), []))
+        ready.append(stream.push(t, t, ["shoulder", "elbow"], as_form(q[:2], form), as_form(qd[:2], form), []))
         q, qd = motion(t - delay)
-        assert stream.push(t - delay, t, ["wrist"], [q[2]], [qd[2]], []) is None
+        assert stream.push(t - delay, t, ["wrist"], as_form([q[2]], form), as_form([qd[2]], form), []) is None
     stats = stream.stats()
     assert stats.resets == dict.fromkeys(stats.resets, 0)
     assert stats.late_merges == len(times)  # every wrist message, the first included, is late
@@ -226,25 +255,25 @@ def test_late_message_from_another_source_is_merged_without_a_reset() -> None:
         np.testing.assert_allclose(sample.qdd, ACCELERATION, rtol=0, atol=EXACT)
 
 
-def test_gap_longer_than_reset_gap_resets_the_estimator() -> None:
+def test_gap_longer_than_reset_gap_resets_the_estimator(form) -> None:
     config = StreamConfig()
     stream = JointStream(NAMES, config)
     for t in stamps(2 * WINDOW):
-        last = push_motion(stream, t)
+        last = push_motion(stream, t, form=form)
     assert last is not None
     after_gap = stamps(WINDOW, seed=2, start=t + 2 * config.reset_gap)
-    outputs = [push_motion(stream, u) for u in after_gap]
+    outputs = [push_motion(stream, u, form=form) for u in after_gap]
     assert stream.stats().resets["gap"] == 1
     assert all(s is None for s in outputs[:-1])
     assert outputs[-1] is not None
     assert_exact(outputs[-1])
 
 
-def test_change_of_velocity_source_resets_the_estimator() -> None:
+def test_change_of_velocity_source_resets_the_estimator(form) -> None:
     stream = JointStream(NAMES)
     for t in stamps(2 * WINDOW):
-        push_motion(stream, t, with_velocity=True)
-    outputs = [push_motion(stream, t, with_velocity=False) for t in stamps(WINDOW, seed=4, start=t)]
+        push_motion(stream, t, with_velocity=True, form=form)
+    outputs = [push_motion(stream, t, with_velocity=False, form=form) for t in stamps(WINDOW, seed=4, start=t)]
     assert stream.stats().resets["velocity_source_changed"] == 1
     assert all(s is None for s in outputs[:-1])
     assert outputs[-1] is not None and outputs[-1].velocity_estimated
@@ -258,50 +287,180 @@ def test_stamp_to_seconds_keeps_nanoseconds_of_epoch_stamps() -> None:
 
 # -- rejections ----------------------------------------------------------------------------------
 
-GOOD = (["shoulder", "elbow", "wrist"], [0.1, 0.2, 0.3], [0.0, 0.0, 0.0], [])
+NAN, INF = math.nan, math.inf
+#: (stamp, names, position, velocity, effort, reason): one case per rule, and the NaN/inf cases
+#: of each field. Numbers only, so that every case runs in every form.
+REJECTIONS = [
+    (1.0, [], [], [], [], "empty"),
+    (1.0, ["shoulder", "elbow"], [0.1], [], [], "length_mismatch"),
+    (1.0, ["shoulder"], [0.1], [0.0, 0.0], [], "length_mismatch"),
+    (1.0, ["shoulder"], [0.1], [], [1.0, 2.0], "length_mismatch"),
+    (1.0, ["shoulder", "shoulder"], [0.1, 0.2], [], [], "duplicate_name"),
+    (1.0, ["shoulder"], [NAN], [], [], "non_finite"),
+    (1.0, ["shoulder"], [INF], [], [], "non_finite"),
+    (1.0, ["shoulder", "elbow"], [0.1, -INF], [NAN, NAN], [NAN, NAN], "non_finite"),
+    (1.0, ["shoulder"], [0.1], [INF], [], "non_finite"),
+    (1.0, ["shoulder", "elbow"], [0.1, 0.2], [NAN, -INF], [], "non_finite"),
+    (1.0, ["shoulder"], [0.1], [], [INF], "non_finite"),
+    (1.0, ["shoulder", "elbow"], [0.1, 0.2], [0.0, 0.0], [NAN, -INF], "non_finite"),
+    (NAN, ["shoulder"], [0.1], [], [], "non_finite"),
+    (INF, ["shoulder"], [0.1], [], [], "non_finite"),
+    (1.0, ["shoulder"], [2e4], [], [], "absurd_magnitude"),
+    (1.0, ["shoulder"], [0.1], [-2e4], [], "absurd_magnitude"),
+    (1.0, ["shoulder", "elbow"], [0.1, 0.2], [NAN, 2e4], [], "absurd_magnitude"),
+    (1.0, ["shoulder"], [0.1], [], [2e7], "absurd_magnitude"),
+    (1.0, ["shoulder", "elbow"], [0.1, 0.2], [], [NAN, -2e7], "absurd_magnitude"),
+    (1.0, ["finger", "thumb"], [0.1, 0.2], [], [], "missing_joints"),
+    (1.0, ["finger"], [NAN], [INF], [NAN], "missing_joints"),
+    (0.0, ["finger"], [0.1], [], [], "missing_joints"),
+]
 
 
-@pytest.mark.parametrize(
-    ("stamp", "names", "position", "velocity", "effort", "reason"),
-    [
-        (1.0, [], [], [], [], "empty"),
-        (1.0, ["shoulder", "elbow"], [0.1], [], [], "length_mismatch"),
-        (1.0, ["shoulder"], [0.1], [0.0, 0.0], [], "length_mismatch"),
-        (1.0, ["shoulder"], [0.1], [], [1.0, 2.0], "length_mismatch"),
-        (1.0, ["shoulder", "shoulder"], [0.1, 0.2], [], [], "duplicate_name"),
-        (1.0, ["shoulder"], [math.nan], [], [], "non_finite"),
-        (1.0, ["shoulder"], [0.1], [math.inf], [], "non_finite"),
-        (1.0, ["shoulder"], [0.1], [], [math.nan], "non_finite"),
-        (math.nan, ["shoulder"], [0.1], [], [], "non_finite"),
-        (1.0, ["shoulder"], ["a"], [], [], "non_finite"),
-        (1.0, ["shoulder"], [2e4], [], [], "absurd_magnitude"),
-        (1.0, ["shoulder"], [0.1], [-2e4], [], "absurd_magnitude"),
-        (1.0, ["shoulder"], [0.1], [], [2e7], "absurd_magnitude"),
-        (1.0, ["finger", "thumb"], [0.1, 0.2], [], [], "missing_joints"),
-        (0.0, ["finger"], [0.1], [], [], "missing_joints"),
-    ],
-)
-def test_stream_rejects_bad_messages_by_reason_and_counts_them(stamp, names, position, velocity, effort, reason) -> None:
-    stream = JointStream(NAMES)
-    with pytest.raises(JointStateError) as caught:
-        stream.push(stamp, 1.0, names, position, velocity, effort)
-    assert caught.value.reason == reason
+def assert_rejected_alone(stream: JointStream, reason: str, received: int) -> None:
     stats = stream.stats()
     assert stats.rejected[reason] == 1
     assert sum(stats.rejected.values()) == 1
-    assert stats.received == 1
+    assert stats.received == received
+
+
+@pytest.mark.parametrize(("stamp", "names", "position", "velocity", "effort", "reason"), REJECTIONS)
+def test_stream_rejects_bad_messages_by_reason_and_counts_them(form, stamp, names, position, velocity, effort,
+                                                               reason) -> None:
+    stream = JointStream(NAMES)
+    with pytest.raises(JointStateError) as caught:
+        stream.push(stamp, 1.0, names, as_form(position, form), as_form(velocity, form), as_form(effort, form))
+    assert caught.value.reason == reason
+    assert_rejected_alone(stream, reason, 1)
+    stats = stream.stats()
     assert stats.last_receive_time is None  # a rejected message changes no state
     assert stats.zero_stamps == 0
 
 
-def test_rejected_message_does_not_disturb_the_estimate() -> None:
+#: The cases whose names a valid message can carry (non-empty, unique, one configured joint).
+SAME_LAYOUT_REJECTIONS = [c for c in REJECTIONS if c[1] and len(set(c[1])) == len(c[1]) and set(c[1]) & set(NAMES)]
+
+
+@pytest.mark.parametrize(("stamp", "names", "position", "velocity", "effort", "reason"), SAME_LAYOUT_REJECTIONS)
+def test_stream_rejects_the_same_after_a_valid_message_of_the_same_layout(form, stamp, names, position, velocity,
+                                                                          effort, reason) -> None:
+    """After a valid message with the same names the vectorised check is tried first: it must
+    refuse what the rules refuse, with the same reason, and leave the state alone."""
+    stream = JointStream(NAMES)
+    good = [0.5] * len(names)
+    stream.push(0.5, 0.5, list(names), as_form(good, form), as_form(good if velocity else [], form),
+                as_form(good if effort else [], form))
+    before = stream.stats()
+    with pytest.raises(JointStateError) as caught:
+        stream.push(stamp, 1.0, list(names), as_form(position, form), as_form(velocity, form), as_form(effort, form))
+    assert caught.value.reason == reason
+    assert_rejected_alone(stream, reason, before.received + 1)
+    assert stream.stats().last_receive_time == before.last_receive_time
+
+
+def test_non_numbers_in_list_fields_are_non_finite() -> None:
+    stream = JointStream(NAMES)
+    for fields in ((["a"], [], []), ([0.1], [None], []), ([0.1], [], [object()])):
+        with pytest.raises(JointStateError) as caught:
+            stream.push(1.0, 1.0, ["shoulder"], *fields)
+        assert caught.value.reason == "non_finite"
+    assert stream.stats().rejected["non_finite"] == 3
+
+
+@pytest.mark.parametrize("reason", WIRE_REJECTION_REASONS)
+def test_wire_level_rejections_are_counted_like_the_others(reason) -> None:
+    stream = JointStream(NAMES)
+    stream.refuse(JointStateError(reason, "found by the caller"))
+    assert_rejected_alone(stream, reason, 1)
+    with pytest.raises(ValueError, match="unknown rejection reason"):
+        stream.refuse(JointStateError("made_up", "no such rule"))
+
+
+# -- ros2_control's joint_state_broadcaster: NaN marks an absent interface ------------------------
+
+
+def broadcaster_push(stream: JointStream, t: float, form: str, velocity_nan=(), effort_nan=True,
+                     extra: bool = True) -> Sample | None:
+    """What joint_state_broadcaster publishes for the motion at ``t``: every joint (its names
+    sorted, as the broadcaster orders joints from the URDF), velocity NaN for the joints in
+    ``velocity_nan`` and effort NaN everywhere (``effort_nan``), plus a gripper finger of other
+    hardware whose interfaces are all NaN (``extra``)."""
+    q, qd = motion(t - EPOCH)
+    order = sorted(NAMES)
+    names = order + (["finger_joint"] if extra else [])
+    index = [NAMES.index(n) for n in order]
+    position = q[index].tolist() + ([NAN] if extra else [])
+    velocity = [NAN if n in velocity_nan else v for n, v in zip(order, qd[index].tolist())] + ([NAN] if extra else [])
+    effort = [NAN if effort_nan else 1.5] * len(names)
+    return stream.push(t, t, names, as_form(position, form), as_form(velocity, form), as_form(effort, form))
+
+
+@pytest.mark.parametrize("effort_nan", [True, False], ids=["effort_nan", "effort_measured"])
+def test_nan_velocities_throughout_are_positions_only(form, effort_nan) -> None:
+    """A position-only hardware: velocity all NaN gives the very samples of a message without a
+    velocity array, and diagnostics can name every joint as estimated."""
+    nan_stream, plain = JointStream(NAMES), JointStream(NAMES)
+    times = stamps(3 * WINDOW)
+    got = [broadcaster_push(nan_stream, t, form, velocity_nan=NAMES, effort_nan=effort_nan) for t in times]
+    want = [push_motion(plain, t, with_velocity=False, form=form) for t in times]
+    assert [s is None for s in got] == [s is None for s in want]
+    ready = [(a, b) for a, b in zip(got, want) if a is not None]
+    assert len(ready) == len(times) - WINDOW + 1
+    for a, b in ready:
+        for left, right in ((a.q, b.q), (a.qd, b.qd), (a.qdd, b.qdd)):
+            np.testing.assert_array_equal(left, right)
+        assert a.velocity_estimated and a.estimated_joints == NAMES
+        assert_exact(a)
+    assert nan_stream.stats().estimated_joints == NAMES
+    assert nan_stream.stats().rejected == dict.fromkeys(REJECTION_REASONS, 0)
+
+
+def test_nan_effort_is_ignored(form) -> None:
+    with_nan, without = JointStream(NAMES), JointStream(NAMES)
+    for t in stamps(2 * WINDOW):
+        got = broadcaster_push(with_nan, t, form, effort_nan=True, extra=False)
+        want = push_motion(without, t, form=form)
+    assert got is not None and want is not None
+    np.testing.assert_array_equal(got.qdd, want.qdd)
+    assert not got.velocity_estimated and got.estimated_joints == ()
+    assert_exact(got)
+
+
+@pytest.mark.parametrize("estimated", [("elbow",), ("shoulder", "wrist")], ids=["one", "two"])
+def test_nan_velocity_of_some_joints_is_estimated_for_those_joints_only(form, estimated) -> None:
+    stream = JointStream(NAMES)
+    samples = [broadcaster_push(stream, t, form, velocity_nan=estimated) for t in stamps(3 * WINDOW)]
+    ready = [s for s in samples if s is not None]
+    assert len(ready) == len(samples) - WINDOW + 1
+    measured = [i for i, n in enumerate(NAMES) if n not in estimated]
+    for sample in ready:
+        assert sample.velocity_estimated and sample.estimated_joints == tuple(n for n in NAMES if n in estimated)
+        q, qd = motion(sample.stamp - EPOCH)
+        assert sample.qd[measured].tolist() == qd[measured].tolist()  # the measured values themselves
+        assert_exact(sample)
+    assert stream.stats().resets == dict.fromkeys(stream.stats().resets, 0)
+
+
+def test_a_joint_whose_velocity_becomes_nan_switches_to_estimation_after_a_reset(form) -> None:
+    stream = JointStream(NAMES)
+    times = stamps(4 * WINDOW)
+    first = [broadcaster_push(stream, t, form) for t in times[:2 * WINDOW]]
+    after = [broadcaster_push(stream, t, form, velocity_nan=("wrist",)) for t in times[2 * WINDOW:]]
+    assert first[-1] is not None and first[-1].estimated_joints == ()
+    assert stream.stats().resets["velocity_source_changed"] == 1
+    assert all(s is None for s in after[:WINDOW - 1])  # held back: a new window, no spike
+    for sample in after[WINDOW - 1:]:
+        assert sample is not None and sample.estimated_joints == ("wrist",)
+        assert_exact(sample)
+
+
+def test_rejected_message_does_not_disturb_the_estimate(form) -> None:
     stream = JointStream(NAMES)
     times = stamps(2 * WINDOW)
     for k, t in enumerate(times):
         if k == WINDOW + 3:
             with pytest.raises(JointStateError):
                 stream.push(t, t, list(NAMES), [0.0, math.nan, 0.0], [], [])
-        sample = push_motion(stream, t)
+        sample = push_motion(stream, t, form=form)
     assert sample is not None
     assert_exact(sample)
 
@@ -340,12 +499,14 @@ def test_fuzzed_messages_raise_only_joint_state_errors_and_never_output_non_fini
     stats = stream.stats()
     assert stats.received == 3000
     assert stats.processed == published
-    assert all(stats.rejected[r] > 0 for r in REJECTION_REASONS)
+    assert all(stats.rejected[r] > 0 for r in PUSH_REASONS)
 
 
 def test_fast_validation_of_float_arrays_agrees_with_the_full_rules(monkeypatch) -> None:
-    """rclpy delivers array('d') fields: the vectorised check must give exactly what the per-value
-    rules give for lists, sample for sample and rejection for rejection, and must be taken."""
+    """rclpy delivers array('d') fields and the node views of the raw bytes: the vectorised check
+    must give exactly what the per-value rules give for lists, sample for sample and rejection for
+    rejection, and must be taken; with the broadcaster's NaN for absent velocities and efforts
+    (all of them, or some joints') as well."""
     rng = np.random.default_rng(11)
     taken = []
     original = JointStream._validate_fast
@@ -356,12 +517,12 @@ def test_fast_validation_of_float_arrays_agrees_with_the_full_rules(monkeypatch)
         return result
 
     monkeypatch.setattr(JointStream, "_validate_fast", counting)
-    as_lists, as_arrays = JointStream(NAMES, StreamConfig(window=5)), JointStream(NAMES, StreamConfig(window=5))
+    streams = {form: JointStream(NAMES, StreamConfig(window=5)) for form in FORMS}
     layouts = [list(NAMES), ["wrist", "shoulder", "elbow"], ["extra", *NAMES], ["elbow", "wrist"]]
     specials = [math.nan, math.inf, -math.inf, 2e4, -3e7]
     t = EPOCH
-    outcomes = 0
-    with_velocity = True
+    outcomes = estimated = 0
+    with_velocity, nan_velocity = True, 0
     for _ in range(4000):
         t += float(rng.choice([PERIOD] * 20 + [0.0, -0.002]))
         names = layouts[0] if rng.random() < 0.8 else layouts[int(rng.integers(len(layouts)))]
@@ -373,38 +534,69 @@ def test_fast_validation_of_float_arrays_agrees_with_the_full_rules(monkeypatch)
             with_velocity = not with_velocity
         if not with_velocity:
             fields[1] = []
+        if rng.random() < 0.01:
+            nan_velocity = int(rng.integers(4))  # the broadcaster's absent velocities change
+        if fields[1] and nan_velocity:
+            picked = range(len(names)) if nan_velocity == 3 else [k for k, n in enumerate(names) if n == NAMES[0]]
+            for k in picked:
+                fields[1][k] = math.nan
         if rng.random() < 0.7:
             fields[2] = []
+        elif rng.random() < 0.5:
+            fields[2] = [math.nan] * len(names)
         if rng.random() < 0.02:
             fields[0] = fields[0][:-1]
         results = []
-        for stream, convert in ((as_lists, list), (as_arrays, lambda v: array.array("d", v))):
+        for form, stream in streams.items():
             try:
-                results.append(stream.push(t, t, list(names), *(convert(f) for f in fields)))
+                results.append(stream.push(t, t, list(names), *(as_form(f, form) for f in fields)))
             except JointStateError as error:
                 results.append(error.reason)
-        by_lists, by_arrays = results
+        by_lists = results[0]
         if isinstance(by_lists, Sample):
-            assert isinstance(by_arrays, Sample)
-            for left, right in zip((by_lists.q, by_lists.qd, by_lists.qdd), (by_arrays.q, by_arrays.qd, by_arrays.qdd)):
-                np.testing.assert_array_equal(left, right)
-            assert by_lists.stamp == by_arrays.stamp
+            for other in results[1:]:
+                assert isinstance(other, Sample)
+                for left, right in zip((by_lists.q, by_lists.qd, by_lists.qdd), (other.q, other.qd, other.qdd)):
+                    np.testing.assert_array_equal(left, right)
+                assert (by_lists.stamp, by_lists.estimated_joints) == (other.stamp, other.estimated_joints)
             outcomes += 1
+            estimated += bool(by_lists.estimated_joints)
         else:
-            assert by_lists == by_arrays
-    assert outcomes > 1000
-    assert as_lists.stats() == as_arrays.stats()
-    assert sum(taken) > 2000  # most array messages took the vectorised check
+            assert results[1:] == [by_lists] * 2
+    assert outcomes > 1000 and estimated > 100
+    stats = [stream.stats() for stream in streams.values()]
+    assert stats[1:] == stats[:1] * 2
+    assert sum(taken) > 4000  # most array messages took the vectorised check
+
+
+def test_broadcaster_messages_with_nan_take_the_vectorised_check(monkeypatch) -> None:
+    """Position-only hardware sends NaN velocities in every message: they must not fall back to
+    the per-value rules (the 1 kHz path), and neither must NaN efforts or a NaN finger."""
+    outcomes = []
+    original = JointStream._validate_fast
+
+    def recording(self, *args):
+        result = original(self, *args)
+        outcomes.append(result is not None)
+        return result
+
+    monkeypatch.setattr(JointStream, "_validate_fast", recording)
+    for velocity_nan in ((), ("elbow",), NAMES):
+        stream = JointStream(NAMES)
+        outcomes.clear()
+        for t in stamps(2 * WINDOW):
+            broadcaster_push(stream, t, "ndarray", velocity_nan=velocity_nan)
+        assert outcomes == [False] + [True] * (2 * WINDOW - 1), velocity_nan  # the first sets the layout
 
 
 # -- stats and configuration ---------------------------------------------------------------------
 
 
-def test_stats_report_rate_freshness_and_warm_up() -> None:
+def test_stats_report_rate_freshness_and_warm_up(form) -> None:
     stream = JointStream(NAMES)
     assert stream.stats().freshest_age(5.0) is None
     for k, t in enumerate(stamps(2 * WINDOW)):
-        push_motion(stream, t)
+        push_motion(stream, t, form=form)
         if k == 2:
             assert stream.stats().estimator_state == f"warming 3/{WINDOW}"
             assert stream.stats().waiting == f"estimator warming 3/{WINDOW}"
