@@ -6,7 +6,9 @@
 It declares the parameters (:mod:`manip_kinematics.params`), loads the robot (YAML description,
 URDF file, URDF string, or URDF from a transient-local topic), subscribes to ``joint_states``,
 publishes the topics of :func:`manip_kinematics.outputs.output_topics` (minus those switched off
-by the ``publish_*`` flags) with the input's stamp, and reports on ``/diagnostics``. Both ends
+by the ``publish_*`` flags) with the input's stamp, and reports on ``/diagnostics``
+(:mod:`manip_kinematics.diagnostics`, on a steady timer: reports come with ``use_sim_time`` and
+no ``/clock`` too). Both ends
 stay serialized: the subscription is raw and the JointState is read from its CDR bytes
 (:mod:`manip_kinematics.cdr`), and the outputs go out as serialized messages
 (``publish_serialized``), which skips rclpy's conversions between Python and C messages. Every
@@ -36,9 +38,11 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.event_handler import PublisherEventCallbacks, QoSRequestedIncompatibleQoSInfo, SubscriptionEventCallbacks
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -51,6 +55,7 @@ from std_msgs.msg import Header, String
 from manip_kinematics import outputs as contract
 from manip_kinematics.cdr import JointStateLayout, RawJointState, parse_joint_state
 from manip_kinematics.description import RigidBody, Robot, load_description
+from manip_kinematics.diagnostics import NodeState, Reporter
 from manip_kinematics.errors import DescriptionError, JointStateError
 from manip_kinematics.messages import (
     MESSAGE_TYPES,
@@ -73,7 +78,13 @@ from manip_kinematics.params import (
     payload_specs,
     stream_specs,
 )
-from manip_kinematics.stream import REJECTION_REASONS, JointStream, Sample, StreamConfig, StreamStats, stamp_to_seconds
+from manip_kinematics.stream import (
+    JointStream,
+    Sample,
+    StreamConfig,
+    StreamStats,
+    stamp_to_seconds,
+)
 
 NODE_NAME = "manip_kinematics"
 DIAGNOSTICS_TOPIC = "/diagnostics"
@@ -127,18 +138,6 @@ def make_executor(name: str, context: Any = None) -> Executor:
 
         return EventsExecutor(context=context)
     return SingleThreadedExecutor(context=context)
-
-
-def executor_warning(name: str, use_sim_time: bool) -> str:
-    """What to warn of at start-up about the executor ``name`` (``""``: nothing). With ROS time
-    the EventsExecutor of rclpy Jazzy fires ROS-time timers irregularly (``bench/executor_sim_time.py``:
-    a 1 s timer 0.2 to 15.6 s of /clock time apart, more fires than seconds); the node's only
-    timer is /diagnostics."""
-    if name == "events" and use_sim_time:
-        return ("executor:=events with use_sim_time: rclpy's EventsExecutor fires ROS-time timers "
-                "irregularly, so /diagnostics may come at uneven sim-time intervals; use executor:=single "
-                "for regular diagnostics (outputs are not affected)")
-    return ""
 
 
 def spin_until_shutdown(executor: Executor, context: Any = None) -> None:
@@ -220,8 +219,8 @@ class KinematicsNode(Node):
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, OUTPUT_DEPTH,
                                                   event_callbacks=publisher_events(self, DIAGNOSTICS_TOPIC))
         period = float(self._settings["diagnostics_period"])
-        if period > 0.0:
-            self.create_timer(period, self._publish_diagnostics)
+        if period > 0.0:  # steady: ROS time may stand still (use_sim_time, no /clock yet)
+            self.create_timer(period, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
         if robot is not None:
             self._start(robot)
         else:
@@ -295,6 +294,12 @@ class KinematicsNode(Node):
         self._output_publishers: list[Any] = []
         self._subscription: Any = None
         self._input_layout: JointStateLayout | None = None  # of the last joint_states bytes read
+        # Steady times (time.perf_counter) for the diagnostics: the current callback's start, and
+        # when the newest message, and the newest accepted one, arrived.
+        self._callback_started = 0.0
+        self._last_input: float | None = None
+        self._last_accepted: float | None = None
+        self._reporter = Reporter(time.perf_counter())
 
     def _load_robot(self, source: dict[str, Any]) -> Robot | None:
         """The robot from the configured source; ``None`` when it will come from a topic."""
@@ -456,17 +461,11 @@ class KinematicsNode(Node):
         assert self._epoch is not None
         return stamp_to_seconds(sec, nanosec, self._epoch)
 
-    def _now_seconds(self) -> float:
-        sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
-        if self._epoch is None:
-            return float(sec) + 1e-9 * nanosec
-        return float(sec - self._epoch) + 1e-9 * nanosec
-
     def _on_joint_state(self, message: bytes | JointState) -> None:
         """One input, plus (``BACKLOG_BATCH`` > 1) the inputs already waiting behind it: each goes
         through the stream in order, the samples of all of them through one ``compute_outputs``
         call, and their outputs are published in input order."""
-        started = time.perf_counter()
+        started = self._callback_started = time.perf_counter()
         samples = [sample for sample in map(self._push, [message, *self._take_waiting()]) if sample is not None]
         if not samples:
             return
@@ -508,29 +507,44 @@ class KinematicsNode(Node):
         """The fields of a joint_states message: serialized bytes (the subscription is raw) are
         read by :func:`parse_joint_state`, and later messages of the same layout straight from
         their bytes; bytes it does not read (another encoding, a layout it refuses) are
-        deserialized by rclpy, which raises on bytes that are not a JointState."""
+        deserialized by rclpy. Raises ``JointStateError("undecodable")`` for bytes that are not a
+        JointState, and ``JointStateError("negative_stamp")`` for a stamp before 1970, which
+        rclcpp subscribers cannot represent (``rclcpp::Time`` throws on it)."""
         if isinstance(message, bytes):
             layout = self._input_layout
             if layout is not None and layout.matches(message):
-                return layout.read(message)
+                return _stamp_checked(layout.read(message))
             try:
                 fields = parse_joint_state(message)
             except ValueError:
                 fields = None
             if fields is not None:
                 self._input_layout = fields.layout
-                return fields
-            message = deserialize_message(message, JointState)
+                return _stamp_checked(fields)
+            try:
+                message = deserialize_message(message, JointState)
+            except Exception as error:  # noqa: BLE001 - whatever rclpy raises, the bytes are bad
+                raise JointStateError("undecodable", f"{len(message)} bytes are not a sensor_msgs/JointState: "
+                                                     f"{error}") from None
         stamp = message.header.stamp
-        return RawJointState(stamp.sec, stamp.nanosec, message.name, message.position, message.velocity,
-                             message.effort, None)
+        return _stamp_checked(RawJointState(stamp.sec, stamp.nanosec, message.name, message.position,
+                                            message.velocity, message.effort, None))
 
     def _push(self, message: bytes | JointState) -> Sample | None:
         """Stamp ``message`` and push it into the stream; ``None`` when rejected or not ready."""
         stream = self._stream
         assert stream is not None
+        self._last_input = self._callback_started
         try:
             fields = self._joint_state(message)
+        except JointStateError as error:  # rule 0 of the stream: counted there
+            stream.refuse(error)
+            self._warn_rejected(error)
+            return None
+        except Exception as error:  # never let a message kill the node
+            self._fault("internal_error", f"joint_states callback failed: {error!r}")
+            return None
+        try:
             now_sec, now_nanosec = divmod(self._receive_time_ns(), 1_000_000_000)
             zero_stamp = fields.sec == 0 and fields.nanosec == 0
             if self._epoch is None:
@@ -541,16 +555,21 @@ class KinematicsNode(Node):
             seconds = self._seconds(fields.sec, fields.nanosec)
             if seconds == 0.0 and not zero_stamp:
                 seconds = EPOCH_STAMP_S
-            return stream.push(
+            sample = stream.push(
                 seconds, self._seconds(now_sec, now_nanosec),
                 fields.name, fields.position, fields.velocity, fields.effort,
             )
+            self._last_accepted = self._last_input
+            return sample
         except JointStateError as error:
-            self.get_logger().warning(f"joint_states rejected ({error.reason}): {error.detail}",
-                                      throttle_duration_sec=WARN_THROTTLE_S)
+            self._warn_rejected(error)
         except Exception as error:  # never let a message kill the node
             self._fault("internal_error", f"joint_states callback failed: {error!r}")
         return None
+
+    def _warn_rejected(self, error: JointStateError) -> None:
+        self.get_logger().warning(f"joint_states rejected ({error.reason}): {error.detail}",
+                                  throttle_duration_sec=WARN_THROTTLE_S)
 
     def _publish_samples(self, samples: list[Sample]) -> bool:
         """Outputs of ``samples`` (one batched ``compute_outputs``), published sample by sample;
@@ -602,53 +621,45 @@ class KinematicsNode(Node):
 
     # -- diagnostics --------------------------------------------------------------------------
 
-    def diagnostic_values(self) -> list[tuple[str, object]]:
-        """Key-value pairs of the current diagnostics (also used by tests)."""
-        values: list[tuple[str, object]] = []
-        if self._stream is None:
-            values.append(("waiting", self._description_waiting))
-            return values
-        stats = self._stream.stats()
+    def _clock_note(self) -> str:
+        """What keeps the node's clock from serving receive times ("" when nothing does)."""
+        clock = self.get_clock()
+        if clock.ros_time_is_active and clock.now().nanoseconds == 0:  # type: ignore[attr-defined]
+            return "use_sim_time is true and no /clock has arrived (ROS time is 0, so zero stamps cannot be replaced)"
+        return ""
+
+    def _diagnostics_report(self) -> Any:
+        """The :class:`~manip_kinematics.diagnostics.Report` of the period since the last one."""
         mean = self._compute_sum / self._compute_count if self._compute_count else 0.0
-        age = stats.freshest_age(self._now_seconds())
-        values += [
-            ("robot", self._robot.name if self._robot else ""),
-            ("input rate (Hz)", f"{stats.input_rate_hz:.1f}"),
-            ("messages received", stats.received),
-            ("messages processed", stats.processed),
-            ("outputs published", self._published),
-        ]
-        values += [(f"rejected: {reason}", stats.rejected.get(reason, 0)) for reason in REJECTION_REASONS]
-        values += [(f"fault: {key}", count) for key, count in self._faults.items()]
-        values += [
-            ("compute time mean (ms)", f"{mean * 1e3:.3f}"),
-            ("compute time max (ms)", f"{self._compute_max * 1e3:.3f}"),
-            ("estimator state", stats.estimator_state),
-            ("estimator resets", ", ".join(f"{k} {v}" for k, v in stats.resets.items())),
-            ("zero stamps", stats.zero_stamps),
-            ("late merges", stats.late_merges),
-            ("freshest data age (s)", "none yet" if age is None else f"{age:.3f}"),
-            ("waiting", stats.waiting),
-        ]
-        return values
+        report = self._reporter.report(NodeState(
+            now=time.perf_counter(), robot=self._robot.name if self._robot else "",
+            description_waiting=self._description_waiting, stats=self.stream_stats(), published=self._published,
+            faults=self._faults, last_input=self._last_input, last_accepted=self._last_accepted,
+            compute_mean=mean, compute_max=self._compute_max, clock_note=self._clock_note()))
+        self._compute_sum, self._compute_max, self._compute_count = 0.0, 0.0, 0
+        return report
+
+    def diagnostic_values(self) -> list[tuple[str, object]]:
+        """Key-value pairs of a report of the period since the last one (also used by tests)."""
+        return list(self._diagnostics_report().values)
 
     def _publish_diagnostics(self) -> None:
-        values = self.diagnostic_values()
-        waiting = dict(values).get("waiting", "")
-        faults = sum(self._faults.values())
-        if faults:
-            level, text = DiagnosticStatus.ERROR, f"{faults} internal fault(s), see log"
-        elif waiting:
-            level, text = DiagnosticStatus.WARN, f"not publishing: {waiting}"
-        else:
-            level, text = DiagnosticStatus.OK, "publishing"
+        report = self._diagnostics_report()
         robot = self._robot.name if self._robot else ""
-        status = diagnostic_status(f"{self.get_fully_qualified_name()}: joint_states", robot, level, text, values)
+        status = diagnostic_status(f"{self.get_fully_qualified_name()}: joint_states", robot,
+                                   bytes([report.level]), report.message, report.values)
         self._diagnostics.publish(DiagnosticArray(header=self._header_now(), status=[status]))
-        self._compute_sum, self._compute_max, self._compute_count = 0.0, 0.0, 0
 
     def _header_now(self) -> Header:
         return Header(stamp=self.get_clock().now().to_msg())
+
+
+def _stamp_checked(fields: RawJointState) -> RawJointState:
+    """``fields``, unless their stamp is negative (before 1970)."""
+    if fields.sec < 0:
+        raise JointStateError("negative_stamp", f"header stamp {fields.sec} s {fields.nanosec} ns is before 1970; "
+                                                "rclcpp cannot represent it")
+    return fields
 
 
 def run_node(
@@ -674,9 +685,6 @@ def run_node(
         node = build()
         executor_name = str(getattr(node, "executor_name", "single"))
         executor = make_executor(executor_name)
-        warning = executor_warning(executor_name, bool(node.get_parameter("use_sim_time").value))
-        if warning:
-            node.get_logger().warning(warning)
         executor.add_node(node)
         spin_until_shutdown(executor)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -80,13 +80,6 @@ def test_node_executor_publishes_and_exits_cleanly_on_signal(ros, executor, sign
             process.communicate()
 
 
-def test_events_executor_with_sim_time_is_warned_of_and_nothing_else():
-    from manip_kinematics.node import executor_warning
-
-    assert "use_sim_time" in executor_warning("events", True)
-    assert executor_warning("events", False) == executor_warning("single", True) == ""
-
-
 def test_node_rejects_unknown_executor():
     result = subprocess.run(
         [sys.executable, "-m", "manip_kinematics.node", "--ros-args", "-p", "executor:=multi"],

@@ -32,6 +32,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from manip_kinematics import outputs as contract
+from manip_kinematics.cdr import MAX_END_PADDING
 from manip_kinematics.node import KinematicsNode
 from manip_kinematics.outputs import WrenchFrame, output_topics
 from manip_kinematics.stream import REJECTION_REASONS, StreamConfig
@@ -58,9 +59,6 @@ FUZZ_MESSAGES = 10_000
 FUZZ_SEED = 20261213
 #: Timeout of a wait for a whole burst (s); generous for a loaded 2-core machine.
 BURST_TIMEOUT_S = 30.0
-#: Upper bound of the diagnostics' "freshest data age" (s) right after feeding: a few periods of
-#: the diagnostics timer; an age in the wrong clock would be off by years.
-MAX_FRESH_AGE_S = 1.0
 #: Resolution of an age printed in diagnostics' "waiting" text (3 significant digits of ~0.1 s).
 PRINTED_AGE_RESOLUTION_S = 1e-3
 #: (q0, qd0, qdd) of the constant-acceleration motion used on angular_3dof (rad, rad/s, rad/s^2).
@@ -254,16 +252,21 @@ def motion_from(start_ns: int, q0, v0, a) -> ConstantAcceleration:
 
 @dataclass
 class FuzzMessage:
-    message: JointState
+    message: JointState | bytes
     reason: str | None  # expected rejection reason; None = accepted
     zero_stamp: bool
 
 
-def expected_reason(names: Sequence[str], position: Sequence[float], velocity: Sequence[float],
-                    effort: Sequence[float], configured: set[str], limits: StreamConfig) -> str | None:
+def expected_reason(stamp_nanoseconds: int, names: Sequence[str], position: Sequence[float],
+                    velocity: Sequence[float], effort: Sequence[float], configured: set[str],
+                    limits: StreamConfig) -> str | None:
     """The rejection reason by the documented rules and precedence (docs/estimation.md, Rejection
-    rules): empty, length_mismatch, duplicate_name, non_finite, absurd_magnitude, missing_joints.
-    Only configured joints' values are checked; other names are ignored with their values."""
+    rules): negative_stamp, empty, length_mismatch, duplicate_name, non_finite, absurd_magnitude,
+    missing_joints. Only configured joints' values are checked; other names are ignored with their
+    values. A NaN velocity or effort is an absent interface (joint_state_broadcaster), not a fault;
+    +-inf is."""
+    if stamp_nanoseconds < 0:
+        return "negative_stamp"
     count = len(names)
     if count == 0:
         return "empty"
@@ -272,11 +275,12 @@ def expected_reason(names: Sequence[str], position: Sequence[float], velocity: S
     if len(set(names)) != count:
         return "duplicate_name"
     rows = [k for k, name in enumerate(names) if name in configured]
-    fields = [(position, limits.max_abs_position), (velocity, limits.max_abs_velocity), (effort, limits.max_abs_effort)]
-    checked = [(values[k], limit) for values, limit in fields if len(values) for k in rows]
-    if any(not math.isfinite(v) for v, _ in checked):
+    fields = [(position, limits.max_abs_position, False), (velocity, limits.max_abs_velocity, True),
+              (effort, limits.max_abs_effort, True)]
+    checked = [(values[k], limit, absent) for values, limit, absent in fields if len(values) for k in rows]
+    if any(not math.isfinite(v) and not (absent and math.isnan(v)) for v, _, absent in checked):
         return "non_finite"
-    if any(abs(v) > limit for v, limit in checked):
+    if any(abs(v) > limit for v, limit, _ in checked):
         return "absurd_magnitude"
     if not rows:
         return "missing_joints"
@@ -289,7 +293,9 @@ class Fuzzer:
     Valid messages follow a smooth motion at about 1 kHz with realistic stamp events: zero,
     duplicate, backwards (small and large), gaps, 1-ns steps, a foreign clock; partial messages,
     extra (unconfigured) names carrying anything, shuffled order, legal-but-huge values, changes of
-    velocity source. Malformed ones carry one or several faults (so the precedence is exercised).
+    velocity source, the broadcaster's NaN for absent velocities and efforts. Malformed ones carry
+    one or several faults (so the precedence is exercised); some stamps are before 1970 and some
+    messages are bytes that are no JointState (a serialized one, truncated).
     """
 
     UNKNOWN = ("finger_left", "finger_right", "gripper_joint", "")
@@ -333,6 +339,8 @@ class Fuzzer:
         event = rng.random()
         if event < 0.03:
             return 0, True
+        if event < 0.035:
+            return -int(rng.integers(1, 10 * NS_PER_S)), False  # before 1970
         if event < 0.07:
             return self.stamp, False  # duplicate
         if event < 0.08:
@@ -360,6 +368,11 @@ class Fuzzer:
         position = self.smooth(len(names))
         velocity = self.smooth(len(names)) if self.with_velocity ^ (rng.random() < 0.02) else []
         effort = [float(rng.normal(scale=10.0)) for _ in names] if rng.random() < 0.3 else []
+        if velocity and rng.random() < 0.1:  # the broadcaster: no velocity interface on some joints
+            for k in rng.choice(len(names), size=int(rng.integers(1, len(names) + 1)), replace=False):
+                velocity[k] = math.nan
+        if effort and rng.random() < 0.5:  # ... and no effort interface
+            effort = [math.nan] * len(names)
         if rng.random() < 0.02:
             k = int(rng.integers(len(names)))
             position[k] = self.legal_huge(self.config.max_abs_position)
@@ -416,8 +429,9 @@ class Fuzzer:
                                                              ("effort", effort, self.config.max_abs_effort)) if v]
                 key, values, limit = fields[int(rng.integers(len(fields)))]
                 k = int(rng.choice(rows)) if rows and rng.random() < 0.9 else int(rng.integers(max(len(values), 1)))
+                special = self.SPECIAL if key == "position" else self.SPECIAL[1:]  # NaN: absent
                 if k < len(values):
-                    values[k] = float(self.SPECIAL[rng.integers(3)]) if fault == "non_finite" else self.absurd(limit)
+                    values[k] = float(special[rng.integers(len(special))]) if fault == "non_finite" else self.absurd(limit)
                     if k in rows:
                         self.injected[str(fault), key] += 1
             elif fault == "missing":
@@ -431,12 +445,19 @@ class Fuzzer:
         return names, position, velocity, effort
 
     def messages(self, count: int) -> Iterator[FuzzMessage]:
+        from rclpy.serialization import serialize_message
+
         for _ in range(count):
             stamp, zero = self.next_stamp()
             fields = self.malformed() if self.rng.random() < 0.35 else self.valid()
-            reason = expected_reason(*fields, self.configured, self.config)
-            yield FuzzMessage(joint_state(fields[0], stamp, fields[1], fields[2] or None, fields[3] or None),
-                              reason, zero and reason is None)
+            reason = expected_reason(stamp, *fields, self.configured, self.config)
+            message = joint_state(fields[0], stamp, fields[1], fields[2] or None, fields[3] or None)
+            if self.rng.random() < 0.01:  # cut before the end padding: real data is missing
+                raw = bytes(serialize_message(message))
+                cut = int(self.rng.integers(4, max(len(raw) - MAX_END_PADDING, 5)))
+                yield FuzzMessage(raw[:cut], "undecodable", False)
+                continue
+            yield FuzzMessage(message, reason, zero and reason is None)
 
 
 def test_fuzzed_stream_never_crashes_never_publishes_non_finite_and_counts_each_rejection(ros):
@@ -557,6 +578,15 @@ def test_two_drivers_merge_by_name_publish_only_when_all_fresh_and_a_stale_one_s
     arm_stamps = [last_gripper + period // 2 + k * period for k in range(stale_ticks)]
     for s in arm_stamps:
         push(arm, arm_names, s)
+    # A few more once a diagnostics report has covered the fresh ones, so that the period of the
+    # last message holds stale ones only.
+    reports = len(diagnostics.statuses)
+    assert ros.wait_for(lambda: len(diagnostics.statuses) > reports), "no diagnostics"
+    more = [arm_stamps[-1] + (k + 1) * period for k in range(5)]
+    for s in more:
+        push(arm, arm_names, s)
+    arm_stamps += more
+    stale_ticks += len(more)
     assert ros.wait_for(outputs_complete(node, collector))
     stamps = output_stamps(collector)
     assert len(stamps) == len(expected_positions)
@@ -728,19 +758,11 @@ def test_replayed_clock_far_from_wall_time_keeps_stamps_diagnoses_in_sim_time_an
     assert got == stamps[WINDOW - 1:]  # the outputs carry the input (sim) stamps, to the nanosecond
     assert_exact(collector, truth)
 
-    # Diagnostics fire on the sim clock: advance it a little (as the player does) until one comes.
-    now = [stamps[-1]]
-
-    def advance() -> None:
-        now[0] += 10_000_000
-        tick(now[0])
-
+    # Diagnostics come on a steady timer, whatever the sim clock does.
     received = str(node.stream_stats().received)
-    status = diagnostics.wait(ros, lambda s: s.get("messages received") == received, spin=advance)
+    status = diagnostics.wait(ros, lambda s: s.get("messages received") == received)
     age = float(status["freshest data age (s)"])
-    assert 0.0 <= age <= MAX_FRESH_AGE_S, age
-    rate = float(status["input rate (Hz)"])
-    assert 500.0 <= rate <= 2000.0, rate  # 1 kHz in sim time, receive times quantised by the 100 Hz clock
+    assert 0.0 <= age <= WAIT_TIMEOUT_S, age  # steady seconds since the last input; a sim-time age would be years
 
     # The recording loops: the clock and the stamps jump back to the start.
     play()
@@ -748,13 +770,10 @@ def test_replayed_clock_far_from_wall_time_keeps_stamps_diagnoses_in_sim_time_an
     assert node.stream_stats().processed == 2 * first_pass
     assert output_stamps(collector) == 2 * stamps[WINDOW - 1:]
     assert_exact(since(collector, first_pass), truth)
-    now[0] = stamps[-1]
     received = str(node.stream_stats().received)
-    status = diagnostics.wait(ros, lambda s: s.get("messages received") == received and s["estimator state"] == "warm",
-                              spin=advance)
+    status = diagnostics.wait(ros, lambda s: s.get("messages received") == received and s["estimator state"] == "warm")
     age = float(status["freshest data age (s)"])
-    assert 0.0 <= age <= MAX_FRESH_AGE_S, age
-    assert status["waiting"] == ""
+    assert 0.0 <= age <= WAIT_TIMEOUT_S, age
 
 
 # --- 5. realistic rates ----------------------------------------------------------------------------
