@@ -33,7 +33,7 @@ from sensor_msgs.msg import JointState
 
 from manip_kinematics import outputs as contract
 from manip_kinematics.cdr import MAX_END_PADDING
-from manip_kinematics.node import KinematicsNode
+from manip_kinematics.node import KinematicsNode, make_executor
 from manip_kinematics.outputs import WrenchFrame, output_topics
 from manip_kinematics.stream import REJECTION_REASONS, StreamConfig
 
@@ -137,14 +137,15 @@ class Diagnostics:
         ros.node("diagnostics_listener").create_subscription(DiagnosticArray, "/diagnostics", take, 10)
 
     def wait(self, ros, predicate: Callable[[dict[str, Any]], bool], timeout: float = WAIT_TIMEOUT_S,
-             spin: Callable[[], None] | None = None) -> dict[str, Any]:
-        """The newest status for which ``predicate`` holds (``spin`` runs between spins)."""
+             spin: Callable[[], None] | None = None, after: int = 0) -> dict[str, Any]:
+        """The newest status from index ``after`` on for which ``predicate`` holds (``spin`` runs
+        between spins)."""
         def found() -> bool:
             if spin is not None:
                 spin()
-            return any(predicate(s) for s in self.statuses)
+            return any(predicate(s) for s in self.statuses[after:])
         assert ros.wait_for(found, timeout), self.statuses[-1:] or "no diagnostics"
-        return [s for s in self.statuses if predicate(s)][-1]
+        return [s for s in self.statuses[after:] if predicate(s)][-1]
 
 
 class Truth:
@@ -854,3 +855,150 @@ def test_stamps_on_whole_seconds_are_real_stamps_not_zero_stamps(ros):
     assert stats.zero_stamps == 0 and sum(stats.resets.values()) == 0
     assert output_stamps(collector) == stamps[WINDOW - 1:]
     assert_exact(collector, truth)
+
+
+# --- 6. diagnostics that tell the truth ---------------------------------------------------------
+
+OK, WARN, ERROR = b"\x00", b"\x01", b"\x02"
+
+
+class Feeder:
+    """Each call publishes the next message of a constant-acceleration motion (stamps 1 ms apart,
+    or zero) and waits until the node took it: input that flows while diagnostics are awaited."""
+
+    def __init__(self, ros, node, publisher, names: Sequence[str], zero_stamps: bool = False) -> None:
+        self.ros, self.node, self.publisher = ros, node, publisher
+        self.names = list(names)
+        self.zero_stamps = zero_stamps
+        self.stamp = wall_clock_ns() - 60 * NS_PER_S
+        self.motion = motion_from(self.stamp, *ARM_MOTION)
+        self.index: list[int] | None = None  # the columns of names, from the first full set
+
+    def message(self, stamp: int) -> JointState:
+        q, qd, _ = self.motion.at(stamp)
+        return joint_state(self.names, 0 if self.zero_stamps else stamp, q[:len(self.names)], qd[:len(self.names)])
+
+    def __call__(self, message: JointState | None = None) -> None:
+        self.stamp += 1_000_000
+        before = self.node.stream_stats().received
+        self.publisher.publish(message if message is not None else self.message(self.stamp))
+        assert self.ros.wait_for(lambda: self.node.stream_stats().received > before), "node got no message"
+
+
+def test_diagnostics_clear_after_bad_input_and_faults_and_keep_the_lifetime_counts(ros, monkeypatch):
+    import manip_kinematics.node as node_module
+
+    node = ros.kinematics_node(description="angular_3dof", diagnostics_period=0.1)
+    names = list(node.robot.joint_names)
+    diagnostics = Diagnostics(ros, node)
+    pub = driver(ros)
+    connect(ros, [pub])
+    good = Feeder(ros, node, pub, names)
+    first = diagnostics.wait(ros, lambda s: s["message"] == "publishing", spin=good)
+    assert first["level"] == OK
+
+    # A burst of malformed input alone in its period: said as such, then it clears.
+    def bad() -> None:
+        good(joint_state(names, good.stamp, [math.nan, 0.0, 0.0]))
+    mark = len(diagnostics.statuses)
+    rejected = diagnostics.wait(ros, lambda s: s["message"].startswith("not publishing"), spin=bad, after=mark)
+    assert rejected["level"] == WARN
+    assert rejected["message"].startswith("not publishing: every message of the last period rejected (non_finite ")
+    assert rejected["output rate (Hz)"] == "0.0" and rejected["rejected in the last period"].startswith("non_finite ")
+    mark = len(diagnostics.statuses)
+    cleared = diagnostics.wait(ros, lambda s: s["level"] == OK, spin=good, after=mark)
+    assert cleared["message"] == "publishing" and cleared["rejected in the last period"] == "none"
+    lifetime = node.stream_stats().rejected["non_finite"]
+    assert lifetime > 0 and int(cleared["rejected: non_finite"]) == lifetime
+
+    # Internal faults: ERROR while they happen, then it clears; the count stays.
+    def broken(*args: Any, **kwargs: Any) -> Any:
+        raise RuntimeError("injected")
+    monkeypatch.setattr(node_module, "compute_outputs", broken)
+    mark = len(diagnostics.statuses)
+    failed = diagnostics.wait(ros, lambda s: s["level"] == ERROR, spin=good, after=mark)
+    assert "internal fault(s) in the last period" in failed["message"]
+    monkeypatch.undo()
+    mark = len(diagnostics.statuses)
+    recovered = diagnostics.wait(ros, lambda s: s["level"] == OK, spin=good, after=mark)
+    assert recovered["message"] == "publishing"
+    assert int(recovered["fault: internal_error"]) == node.faults["internal_error"] > 0
+    assert int(recovered["rejected: non_finite"]) == lifetime
+
+
+def test_diagnostics_say_when_outputs_stop_and_when_input_stops(ros):
+    node = ros.kinematics_node(description="angular_3dof", diagnostics_period=0.1)
+    names = list(node.robot.joint_names)
+    diagnostics = Diagnostics(ros, node)
+    pub = driver(ros)
+    connect(ros, [pub])
+    full = Feeder(ros, node, pub, names)
+    publishing = diagnostics.wait(ros, lambda s: s["message"] == "publishing", spin=full)
+
+    # The driver of the last joint stops, the arm's goes on: outputs stop, and it says why.
+    partial = Feeder(ros, node, pub, names[:-1])
+    partial.stamp = full.stamp
+    mark = len(diagnostics.statuses)
+    stale = diagnostics.wait(ros, lambda s: s["level"] == WARN, spin=partial, after=mark)
+    assert stale["message"].startswith(f"not publishing: stale joints: {names[-1]} (")
+    assert float(stale["input rate (Hz)"]) > 0.0 and stale["output rate (Hz)"] == "0.0"
+    assert float(publishing["input rate (Hz)"]) > 0.0 and float(publishing["output rate (Hz)"]) > 0.0
+
+    # All input stops: the first report whose period had no input says so, at rate zero.
+    received = str(node.stream_stats().received)
+    assert ros.wait_for(lambda: sum(s["messages received"] == received for s in diagnostics.statuses) >= 2)
+    covering_last, after_last = [s for s in diagnostics.statuses if s["messages received"] == received][:2]
+    assert float(covering_last["input rate (Hz)"]) > 0.0  # the positive control: that period had input
+    assert after_last["level"] == WARN and after_last["message"].startswith("not publishing: no input for ")
+    assert after_last["input rate (Hz)"] == "0.0" and after_last["output rate (Hz)"] == "0.0"
+
+
+@pytest.mark.parametrize("executor", ["single", "events"])
+def test_diagnostics_come_with_sim_time_and_no_clock_and_say_why_nothing_is_published(ros, executor):
+    ros.executor.shutdown()
+    ros.executor = make_executor(executor, context=ros.context)
+    node = ros.add(KinematicsNode(
+        context=ros.context, namespace=ros.namespace,
+        cli_args=["--ros-args", "-r", f"/clock:={ros.namespace}/clock"],  # a clock nobody publishes
+        parameter_overrides=[Parameter("description", value="angular_3dof"), Parameter("use_sim_time", value=True),
+                             Parameter("diagnostics_period", value=0.1)]))
+    diagnostics = Diagnostics(ros, node)
+    before_input = diagnostics.wait(ros, lambda s: True)
+    assert before_input["message"].startswith("not publishing: no message yet; use_sim_time is true and no /clock")
+    pub = driver(ros)
+    connect(ros, [pub])
+    zero_stamped = Feeder(ros, node, pub, list(node.robot.joint_names), zero_stamps=True)
+    mark = len(diagnostics.statuses)
+    status = diagnostics.wait(ros, lambda s: s["messages received"] != "0", spin=zero_stamped, after=mark)
+    assert status["level"] == WARN
+    assert status["message"].startswith("not publishing: estimator warming 1/")  # every receive time is 0
+    assert "no /clock has arrived" in status["message"] and "no /clock has arrived" in status["clock"]
+
+
+def test_negative_stamps_and_garbage_bytes_are_rejections_not_faults(ros):
+    node = ros.kinematics_node(description="angular_3dof", diagnostics_period=0.1)
+    robot = node.robot
+    names = list(robot.joint_names)
+    collector = output_collector(ros, robot)
+    diagnostics = Diagnostics(ros, node)
+    pub = driver(ros)
+    connect(ros, [pub], collector)
+    truth = Truth(robot)
+    start = wall_clock_ns() - 10 * NS_PER_S
+    motion = motion_from(start, *ARM_MOTION)
+    good = motion_messages(motion, names, [start + k * 1_000_000 for k in range(WINDOW + 5)], truth)
+    before_1970 = [joint_state(names, stamp, [0.1, 0.2, 0.3], [0.0, 0.0, 0.0]) for stamp in (-1, -NS_PER_S, -5 * NS_PER_S + 7)]
+    from rclpy.serialization import serialize_message
+
+    whole = bytes(serialize_message(good[0]))
+    garbage = [b"\x00\x01\x00\x00", b"\x00\x01\x00\x00 not a JointState", whole[:len(whole) // 2]]
+    send(ros, node, pub, [*before_1970, *garbage, *good], collector)
+
+    stats = node.stream_stats()
+    assert stats.rejected == {**dict.fromkeys(REJECTION_REASONS, 0), "negative_stamp": 3, "undecodable": 3}
+    assert node.faults == {"internal_error": 0, "non_finite_output": 0}
+    assert output_stamps(collector) == [stamp_ns(m.header.stamp) for m in good[WINDOW - 1:]]  # and no other
+    assert_exact(collector, truth)
+    status = diagnostics.wait(ros, lambda s: s["messages received"] == str(len(before_1970) + len(garbage) + len(good)))
+    assert (status["rejected: negative_stamp"], status["rejected: undecodable"]) == ("3", "3")
+    assert status["fault: internal_error"] == "0"
