@@ -23,6 +23,20 @@ Rules, in the order they are applied to a message:
    the hardware lacks: not a rejection. A NaN velocity means the joint has no measured velocity
    in this message (rule 5 estimates it from positions); a NaN effort is ignored. An infinite
    value is no such marker (the broadcaster copies what the hardware reports), so it rejects.
+2. Time: the time used is the header ``stamp``, or ``receive_time`` when the stamp is exactly 0
+   (counted in ``stats().zero_stamps``, so the node can warn once). A time within
+   :data:`SAME_STAMP_TOLERANCE` of the previous one is the same sample: its values are merged
+   into the estimator's newest sample (no division by a zero time step). A *late* message (older
+   than the newest time by at most ``max_age``, yet newer than the last value of each of its
+   joints: another source, delivered out of order) is merged without a sample of its own
+   (``None``, counted in ``stats().late_merges``). Any other time older than the previous one
+   goes backwards: the estimator resets and the merged values are forgotten (a new timeline,
+   e.g. a replayed bag). A gap longer than ``reset_gap`` resets the estimator.
+3. Merge: each configured joint in the message takes the message's values and time; joints not
+   in it keep theirs (several sources or partial messages combine by name, newest wins).
+4. Readiness: every configured joint must have a value whose time is within ``max_age`` of the
+   current time. Otherwise nothing is computed, the estimator resets (the held values would make
+   a spike) and ``waiting`` names the missing or stale joints.
 5. Estimation (:class:`~manip_kinematics.estimation.CausalSavitzkyGolay`): where a joint's
    message carried a velocity (a number, not NaN), ``qd`` is the measured velocity and ``qdd``
    its derivative by a fit of ``order`` over ``window`` samples; where it did not (no
