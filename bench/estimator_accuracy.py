@@ -33,8 +33,9 @@ def run_case(rate: float, freq: float, window: int, order: int, measured_velocit
     local = np.arange(count) / rate
     if args.jitter > 0:
         local = local + rng.uniform(-args.jitter, args.jitter, count) / rate
-    stamps = EPOCH + local
-    local = stamps - EPOCH  # the times the stamps really denote
+    epoch_ns = round(EPOCH * 1e9)
+    stamps_ns = [epoch_ns + round(x * 1e9) for x in local]  # integer ns, as the node passes them
+    local = (np.array(stamps_ns, dtype=np.int64) - epoch_ns) * 1e-9  # the times the stamps denote
     omega = 2.0 * math.pi * freq
     q = args.amplitude * np.sin(omega * local)
     qd = args.amplitude * omega * np.cos(omega * local)
@@ -46,9 +47,9 @@ def run_case(rate: float, freq: float, window: int, order: int, measured_velocit
     times, estimates = [], []
     for k in range(count):
         velocity = [qd[k]] if measured_velocity else []
-        sample = stream.push(stamps[k], stamps[k], ["j"], [q[k]], velocity, [])
+        sample = stream.push(stamps_ns[k], stamps_ns[k], ["j"], [q[k]], velocity, [])
         if sample is not None:
-            times.append(sample.stamp - EPOCH)
+            times.append((sample.stamp - epoch_ns) * 1e-9)
             estimates.append(sample.qdd[0])
     t = np.asarray(times)
     est = np.asarray(estimates)

@@ -20,11 +20,9 @@ order, computes their samples in one ``compute_outputs`` call and publishes them
 lives in the core; nothing here computes kinematics.
 
 Stamps: the header stamp of the JointState (or the receive time for a zero stamp, warned once)
-is carried to every stamped output. Internally stamps are seconds relative to a fixed integer
-``epoch`` second (the first message's second), so float64 keeps them to ~1e-13 s for hours (an
-epoch-sized float would round them to 2.4e-7 s, which the double differentiation of positions
-amplifies). A real stamp that lands exactly on the epoch is passed as the smallest positive float,
-since 0.0 means "zero stamp" to the stream.
+is carried to every stamped output. They are integer nanoseconds from the bytes to the output
+(``sec * 10**9 + nanosec`` in, ``stamp_message(ns)`` out), so an output's stamp is exactly its
+input's, on any timeline; the zero-stamp rule lives in the stream alone.
 """
 
 from __future__ import annotations
@@ -83,7 +81,6 @@ from manip_kinematics.stream import (
     Sample,
     StreamConfig,
     StreamStats,
-    stamp_to_seconds,
 )
 
 NODE_NAME = "manip_kinematics"
@@ -91,12 +88,6 @@ DIAGNOSTICS_TOPIC = "/diagnostics"
 INPUT_DEPTH = 100  # 0.1 s of input at 1 kHz, so a scheduling stall does not drop samples
 OUTPUT_DEPTH = 10
 WARN_THROTTLE_S = 5.0
-#: Internal stamps are seconds after ``first stamp's second - EPOCH_MARGIN_S``. No margin: float64
-#: resolves ``t`` to ulp(t), so small internal times keep the stamps' nanoseconds with room to spare
-#: (a margin of 1e6 s rounded them to 1.2e-10 s and positions-only accelerations by ~1e-5 rad/s^2).
-EPOCH_MARGIN_S = 0
-#: A real stamp equal to the epoch, passed to the stream instead of 0.0 (its zero-stamp marker).
-EPOCH_STAMP_S = math.ulp(0.0)
 EXIT_BAD_CONFIGURATION = 2
 #: Counters of the node itself, next to the stream's rejection reasons.
 NODE_FAULTS = ("internal_error", "non_finite_output")
@@ -281,7 +272,6 @@ class KinematicsNode(Node):
         self._stream: JointStream | None = None
         self._messages: OutputMessages | None = None
         self._publishers_by_topic: dict[str, Any] = {}
-        self._epoch: int | None = None
         self._zero_stamp_warned = False
         self._faults = dict.fromkeys(NODE_FAULTS, 0)
         self._published = 0
@@ -457,10 +447,6 @@ class KinematicsNode(Node):
 
     # -- the 1 kHz path -----------------------------------------------------------------------
 
-    def _seconds(self, sec: int, nanosec: int) -> float:
-        assert self._epoch is not None
-        return stamp_to_seconds(sec, nanosec, self._epoch)
-
     def _on_joint_state(self, message: bytes | JointState) -> None:
         """One input, plus (``BACKLOG_BATCH`` > 1) the inputs already waiting behind it: each goes
         through the stream in order, the samples of all of them through one ``compute_outputs``
@@ -508,27 +494,26 @@ class KinematicsNode(Node):
         read by :func:`parse_joint_state`, and later messages of the same layout straight from
         their bytes; bytes it does not read (another encoding, a layout it refuses) are
         deserialized by rclpy. Raises ``JointStateError("undecodable")`` for bytes that are not a
-        JointState, and ``JointStateError("negative_stamp")`` for a stamp before 1970, which
-        rclcpp subscribers cannot represent (``rclcpp::Time`` throws on it)."""
+        JointState."""
         if isinstance(message, bytes):
             layout = self._input_layout
             if layout is not None and layout.matches(message):
-                return _stamp_checked(layout.read(message))
+                return layout.read(message)
             try:
                 fields = parse_joint_state(message)
             except ValueError:
                 fields = None
             if fields is not None:
                 self._input_layout = fields.layout
-                return _stamp_checked(fields)
+                return fields
             try:
                 message = deserialize_message(message, JointState)
             except Exception as error:  # noqa: BLE001 - whatever rclpy raises, the bytes are bad
                 raise JointStateError("undecodable", f"{len(message)} bytes are not a sensor_msgs/JointState: "
                                                      f"{error}") from None
         stamp = message.header.stamp
-        return _stamp_checked(RawJointState(stamp.sec, stamp.nanosec, message.name, message.position,
-                                            message.velocity, message.effort, None))
+        return RawJointState(stamp.sec, stamp.nanosec, message.name, message.position, message.velocity,
+                             message.effort, None)
 
     def _push(self, message: bytes | JointState) -> Sample | None:
         """Stamp ``message`` and push it into the stream; ``None`` when rejected or not ready."""
@@ -537,7 +522,7 @@ class KinematicsNode(Node):
         self._last_input = self._callback_started
         try:
             fields = self._joint_state(message)
-        except JointStateError as error:  # rule 0 of the stream: counted there
+        except JointStateError as error:  # rule 0 of the stream (undecodable): counted there
             stream.refuse(error)
             self._warn_rejected(error)
             return None
@@ -545,21 +530,12 @@ class KinematicsNode(Node):
             self._fault("internal_error", f"joint_states callback failed: {error!r}")
             return None
         try:
-            now_sec, now_nanosec = divmod(self._receive_time_ns(), 1_000_000_000)
-            zero_stamp = fields.sec == 0 and fields.nanosec == 0
-            if self._epoch is None:
-                self._epoch = (now_sec if zero_stamp else fields.sec) - EPOCH_MARGIN_S
-            if zero_stamp and not self._zero_stamp_warned:
+            sample = stream.push(fields.sec * 1_000_000_000 + fields.nanosec, self._receive_time_ns(),
+                                 fields.name, fields.position, fields.velocity, fields.effort)
+            self._last_accepted = self._last_input
+            if not self._zero_stamp_warned and stream.zero_stamps:
                 self._zero_stamp_warned = True
                 self.get_logger().warning("joint_states with a zero stamp: using the receive time instead")
-            seconds = self._seconds(fields.sec, fields.nanosec)
-            if seconds == 0.0 and not zero_stamp:
-                seconds = EPOCH_STAMP_S
-            sample = stream.push(
-                seconds, self._seconds(now_sec, now_nanosec),
-                fields.name, fields.position, fields.velocity, fields.effort,
-            )
-            self._last_accepted = self._last_input
             return sample
         except JointStateError as error:
             self._warn_rejected(error)
@@ -575,7 +551,7 @@ class KinematicsNode(Node):
         """Outputs of ``samples`` (one batched ``compute_outputs``), published sample by sample;
         False when computing failed."""
         robot, messages = self._robot, self._messages
-        assert robot is not None and messages is not None and self._epoch is not None
+        assert robot is not None and messages is not None
         try:
             if len(samples) == 1:
                 sample = samples[0]
@@ -586,10 +562,9 @@ class KinematicsNode(Node):
         except Exception as error:
             self._fault("internal_error", f"computing outputs failed: {error!r}")
             return False
-        epoch_ns = self._epoch * 1_000_000_000
         for k, sample in enumerate(samples):
             try:
-                stamp = stamp_message(round(sample.stamp * 1e9) + epoch_ns)
+                stamp = stamp_message(sample.stamp)
                 if not messages.fill_finite(outputs, stamp, sample.q, sample.qd, sample=k):
                     self._fault("non_finite_output", "non-finite outputs withheld")
                     continue
@@ -652,14 +627,6 @@ class KinematicsNode(Node):
 
     def _header_now(self) -> Header:
         return Header(stamp=self.get_clock().now().to_msg())
-
-
-def _stamp_checked(fields: RawJointState) -> RawJointState:
-    """``fields``, unless their stamp is negative (before 1970)."""
-    if fields.sec < 0:
-        raise JointStateError("negative_stamp", f"header stamp {fields.sec} s {fields.nanosec} ns is before 1970; "
-                                                "rclcpp cannot represent it")
-    return fields
 
 
 def run_node(

@@ -6,17 +6,21 @@ estimator is warm; otherwise ``None``, with the reason in ``stats().waiting``. I
 raise :class:`~manip_kinematics.errors.JointStateError` with one of :data:`REJECTION_REASONS`,
 counted in ``stats().rejected``. Nothing else is ever raised and no output is non-finite.
 
+Time is integer nanoseconds throughout (``sec * 10**9 + nanosec`` of a header stamp, and the
+node clock's ``nanoseconds``): a sample's ``stamp`` is exactly the input stamp it comes from, on
+any timeline. Floats appear only inside the estimator, as seconds from the first sample of the
+current estimator window. Durations of :class:`StreamConfig` are seconds, rounded once to ns.
+
 Rules, in the order they are applied to a message:
 
-0. Wire-level rejections, found by the node before the fields reach :meth:`JointStream.push` and
-   counted here by :meth:`JointStream.refuse`: ``undecodable`` (the bytes are not a JointState)
-   and ``negative_stamp`` (a header stamp before 1970: rclcpp cannot represent it, so it is never
-   republished).
-1. Rejections (the message changes nothing but the counters):
-   ``empty`` (no names), ``length_mismatch`` (``position`` not one value per name, or a
+0. ``undecodable``: the bytes are not a JointState; found by the node before the fields reach
+   :meth:`JointStream.push`, and counted here by :meth:`JointStream.refuse`.
+1. Rejections (the message changes nothing but the counters): ``negative_stamp`` (a stamp before
+   1970: rclcpp cannot represent it, so it is never republished), ``empty`` (no names), ``length_mismatch`` (``position`` not one value per name, or a
    non-empty ``velocity``/``effort`` not one per name), ``duplicate_name`` (a name twice),
-   ``non_finite`` (the stamp, a position of a *configured* joint that is NaN/inf, a velocity or
-   effort of one that is +-inf, or any of these not a number), ``absurd_magnitude`` (a finite
+   ``non_finite`` (a stamp or receive time that is not an integer, a position of a
+   *configured* joint that is NaN/inf, a velocity or effort of one that is +-inf, or any of these
+   not a number), ``absurd_magnitude`` (a finite
    such value above ``max_abs_*``), ``missing_joints`` (the message names none of the configured
    joints). Names that are not configured joints (or not strings) are ignored, values included.
    A NaN velocity or effort is what ros2_control's joint_state_broadcaster sends for an interface
@@ -24,7 +28,8 @@ Rules, in the order they are applied to a message:
    in this message (rule 5 estimates it from positions); a NaN effort is ignored. An infinite
    value is no such marker (the broadcaster copies what the hardware reports), so it rejects.
 2. Time: the time used is the header ``stamp``, or ``receive_time`` when the stamp is exactly 0
-   (counted in ``stats().zero_stamps``, so the node can warn once). A time within
+   (:data:`ZERO_STAMP`, the ROS convention for "unset"; counted in :attr:`JointStream.zero_stamps`,
+   so the node can warn once; this is the one place of the rule). A time within
    :data:`SAME_STAMP_TOLERANCE` of the previous one is the same sample: its values are merged
    into the estimator's newest sample (no division by a zero time step). A *late* message (older
    than the newest time by at most ``max_age``, yet newer than the last value of each of its
@@ -75,26 +80,29 @@ REJECTION_REASONS = (
     "absurd_magnitude",
     "missing_joints",
 )
-#: The rule-0 reasons: found by the caller on the wire fields, counted by ``JointStream.refuse``.
-WIRE_REJECTION_REASONS = ("undecodable", "negative_stamp")
+#: The rule-0 reasons: found by the caller on the wire bytes, counted by ``JointStream.refuse``.
+WIRE_REJECTION_REASONS = ("undecodable",)
 #: Keys of ``StreamStats.resets``, one per cause of an estimator reset.
 RESET_REASONS = ("stamp_backwards", "gap", "stale_joints", "velocity_source_changed", "non_finite_estimate")
-#: Times closer than this are one sample (ROS stamps have nanosecond resolution).
-SAME_STAMP_TOLERANCE = 1e-9
+#: Times at most this far apart (ns) are one sample.
+SAME_STAMP_TOLERANCE = 1
+#: The stamp that means "unset": the receive time is used instead.
+ZERO_STAMP = 0
 #: Receive times kept for the input-rate estimate.
 RATE_HISTORY = 64
+NS_PER_S = 1_000_000_000
+#: The time of a joint never received: older than any stamp, yet ``time - NEVER`` fits in int64
+#: for every stamp (int32 seconds, below 2**62 ns).
+NEVER = -(2**62)
 
 
-def stamp_to_seconds(sec: int, nanosec: int, epoch_sec: int = 0) -> float:
-    """Seconds of a ROS stamp ``sec + 1e-9 nanosec``, relative to ``epoch_sec``.
+def stamp_ns(sec: int, nanosec: int) -> int:
+    """Integer nanoseconds of a ROS stamp."""
+    return int(sec) * NS_PER_S + int(nanosec)
 
-    float64 holds an epoch stamp (~1.7e9 s) only to ~0.24 us; subtracting a fixed ``epoch_sec``
-    (integer, so exact) first keeps nanoseconds. Pass 0 (``sec == nanosec == 0``) through as 0.0
-    so :class:`JointStream` can recognise a zero stamp.
-    """
-    if sec == 0 and nanosec == 0:
-        return 0.0
-    return float(sec - epoch_sec) + 1e-9 * float(nanosec)
+
+def _seconds_to_ns(seconds: float) -> int:
+    return round(seconds * NS_PER_S)
 
 
 def _is_integer(value: object) -> bool:
@@ -131,7 +139,7 @@ class StreamConfig:
 class Sample:
     """One estimated joint state, arrays ``(n,)`` in the robot's joint order."""
 
-    stamp: float  # s, the time used: header stamp, or receive time for a zero stamp
+    stamp: int  # ns, the time used: header stamp, or receive time for a zero stamp
     q: FloatArray
     qd: FloatArray
     qdd: FloatArray
@@ -152,21 +160,22 @@ class StreamStats:
     resets: dict[str, int]  # estimator resets by reason, every key of RESET_REASONS
     zero_stamps: int = 0  # messages whose zero stamp was replaced by the receive time
     late_merges: int = 0  # out-of-order messages from another source, merged without a sample
-    last_receive_time: float | None = None  # receive time of the newest accepted message
-    last_stamp: float | None = None  # time used for the newest accepted message
+    last_receive_time: int | None = None  # ns, receive time of the newest accepted message
+    last_stamp: int | None = None  # ns, time used for the newest accepted message
     estimated_joints: tuple[str, ...] = ()  # joints whose qd came from positions, newest sample
 
-    def freshest_age(self, now: float) -> float | None:
-        """Seconds from the newest accepted message's receive time to ``now``; ``None`` if none."""
+    def freshest_age(self, now: int) -> float | None:
+        """Seconds from the newest accepted message's receive time to ``now`` (ns); ``None`` if
+        none."""
         if self.last_receive_time is None:
             return None
-        return float(now) - self.last_receive_time
+        return (int(now) - self.last_receive_time) / NS_PER_S
 
 
 Columns = list[int] | slice | npt.NDArray[np.intp]
 """Where a message's configured joints go in the robot's joint order."""
 BoolArray = npt.NDArray[np.bool_]
-Validated = tuple[float, Columns, FloatArray, FloatArray | None, BoolArray | None]
+Validated = tuple[int, Columns, FloatArray, FloatArray | None, BoolArray | None]
 """A valid message: the time used, the columns of its configured joints, their positions, their
 velocities (``None``: none measured) and which of those are measured (``None``: all)."""
 
@@ -219,13 +228,13 @@ class _Layout:
 
 @dataclass
 class _Merged:
-    """The newest value of every configured joint (NaN time: never received)."""
+    """The newest value of every configured joint (time :data:`NEVER`: never received)."""
 
     size: int
     q: FloatArray = field(init=False)
     qd: FloatArray = field(init=False)
     measured: npt.NDArray[np.bool_] = field(init=False)
-    time: FloatArray = field(init=False)
+    time: npt.NDArray[np.int64] = field(init=False)
 
     def __post_init__(self) -> None:
         self.clear()
@@ -234,7 +243,7 @@ class _Merged:
         self.q = np.zeros(self.size)
         self.qd = np.zeros(self.size)
         self.measured = np.zeros(self.size, dtype=bool)
-        self.time = np.full(self.size, np.nan)
+        self.time = np.full(self.size, NEVER, dtype=np.int64)
 
 
 class JointStream:
@@ -256,6 +265,9 @@ class JointStream:
         self._positions = CausalSavitzkyGolay(n, int(config.window), int(config.order) + 1)
         self._velocities = CausalSavitzkyGolay(n, int(config.window), int(config.order))
         self._merged = _Merged(n)
+        self._max_age = _seconds_to_ns(config.max_age)
+        self._reset_gap = _seconds_to_ns(config.reset_gap)
+        self._origin: int | None = None  # ns, time 0.0 of the estimators' samples
         self._received = 0
         self._processed = 0
         self._zero_stamps = 0
@@ -264,9 +276,9 @@ class JointStream:
         self._resets = dict.fromkeys(RESET_REASONS, 0)
         self._waiting = "no message yet"
         self._reset_note = ""
-        self._last_time: float | None = None
-        self._last_receive: float | None = None
-        self._receive_times: deque[float] = deque(maxlen=RATE_HISTORY)
+        self._last_time: int | None = None
+        self._last_receive: int | None = None
+        self._receive_times: deque[int] = deque(maxlen=RATE_HISTORY)
         self._mask: bytes | None = None  # measured-velocity flags of the fits in use, as bytes
         self._layout: _Layout | None = None  # where the last valid message's joints went
         self._mask_use = (False, False)  # (any velocity measured, any estimated) under the mask
@@ -276,25 +288,26 @@ class JointStream:
 
     def push(
         self,
-        stamp: float,
-        receive_time: float,
+        stamp: int,
+        receive_time: int,
         names: Sequence[str],
         position: Sequence[float],
         velocity: Sequence[float],
         effort: Sequence[float],
     ) -> Sample | None:
-        """Take one JointState message; return the new :class:`Sample`, or ``None`` while not
-        ready (reason in ``stats().waiting``). Raises ``JointStateError(reason, detail)`` when the
-        message is rejected, ``reason`` one of :data:`REJECTION_REASONS`."""
+        """Take one JointState message, its header ``stamp`` and ``receive_time`` in integer
+        nanoseconds; return the new :class:`Sample`, or ``None`` while not ready (reason in
+        ``stats().waiting``). Raises ``JointStateError(reason, detail)`` when the message is
+        rejected, ``reason`` one of :data:`REJECTION_REASONS`."""
         self._received += 1
         try:
             time, columns, pos, vel, measured = self._validate(stamp, receive_time, names, position, velocity, effort)
         except JointStateError as error:
             self._rejected[error.reason] += 1
             raise
-        self._last_receive = float(receive_time)
-        self._receive_times.append(self._last_receive)
-        if float(stamp) == 0.0:
+        self._last_receive = receive_time
+        self._receive_times.append(receive_time)
+        if stamp == ZERO_STAMP:
             self._zero_stamps += 1
         if self._is_late(time, columns):
             self._late_merges += 1
@@ -306,9 +319,14 @@ class JointStream:
             return None
         return self._estimate(time)
 
+    @property
+    def zero_stamps(self) -> int:
+        """Accepted messages whose zero stamp was replaced by the receive time."""
+        return self._zero_stamps
+
     def refuse(self, error: JointStateError) -> None:
         """Count a message that the caller found invalid before it could be pushed (rule 0:
-        ``undecodable``, ``negative_stamp``), as :meth:`push` counts its own rejections."""
+        ``undecodable``), as :meth:`push` counts its own rejections."""
         if error.reason not in self._rejected:
             raise ValueError(f"unknown rejection reason {error.reason!r}")
         self._received += 1
@@ -349,8 +367,8 @@ class JointStream:
 
     def _validate(
         self,
-        stamp: float,
-        receive_time: float,
+        stamp: int,
+        receive_time: int,
         names: Sequence[str],
         position: Sequence[float],
         velocity: Sequence[float],
@@ -360,6 +378,10 @@ class JointStream:
         fast = self._validate_fast(stamp, receive_time, names, (position, velocity, effort))
         if fast is not None:
             return fast
+        if _is_integer(stamp) and stamp < 0:
+            seconds, nanoseconds = divmod(int(stamp), NS_PER_S)
+            raise JointStateError("negative_stamp", f"stamp {seconds} s {nanoseconds} ns is before 1970; "
+                                                    "rclcpp cannot represent it")
         try:
             name_list = list(names)
             lengths = {"position": len(position), "velocity": len(velocity), "effort": len(effort)}
@@ -399,7 +421,7 @@ class JointStream:
         return time, columns, np.array(pos), velocities, measured
 
     def _validate_fast(
-        self, stamp: float, receive_time: float, names: Sequence[str], fields: tuple[Sequence[float], ...]
+        self, stamp: int, receive_time: int, names: Sequence[str], fields: tuple[Sequence[float], ...]
     ) -> Validated | None:
         """:meth:`_validate` of the ``(position, velocity, effort)`` ``fields`` for the common
         message: the same names as the last valid one and float64 arrays (rclpy's ``array('d')``,
@@ -410,8 +432,7 @@ class JointStream:
         layout = self._layout
         if layout is None or names != layout.names:
             return None
-        if not (isinstance(stamp, float) and isinstance(receive_time, float)
-                and math.isfinite(stamp) and math.isfinite(receive_time)):
+        if not (type(stamp) is int and type(receive_time) is int and stamp >= 0):
             return None
         position, velocity, effort = _float_array(fields[0]), _float_array(fields[1]), _float_array(fields[2])
         count = len(layout.names)
@@ -442,18 +463,16 @@ class JointStream:
                 absent = np.isnan(effort)
                 if not (absent.all() or np.abs(effort[~absent]).max() <= config.max_abs_effort):
                     return None
-        time = receive_time if stamp == 0.0 else stamp
+        time = receive_time if stamp == ZERO_STAMP else stamp
         return time, layout.columns, position, velocity if velocity.size else None, measured
 
-    def _time(self, stamp: float, receive_time: float) -> float:
-        """The time used: the stamp, or the receive time for a zero stamp."""
-        try:
-            stamp_value, receive_value = float(stamp), float(receive_time)
-        except Exception:  # noqa: BLE001 - any malformed stamp is a rejection
-            raise JointStateError("non_finite", f"stamp {stamp!r} or receive time {receive_time!r} is not a number") from None
-        if not (math.isfinite(stamp_value) and math.isfinite(receive_value)):
-            raise JointStateError("non_finite", f"stamp {stamp_value} or receive time {receive_value} is not finite")
-        return receive_value if stamp_value == 0.0 else stamp_value
+    @staticmethod
+    def _time(stamp: int, receive_time: int) -> int:
+        """The time used (ns): the stamp, or the receive time for a zero stamp."""
+        if not (_is_integer(stamp) and _is_integer(receive_time)):
+            raise JointStateError("non_finite", f"stamp {stamp!r} or receive time {receive_time!r} is not "
+                                                "an integer number of nanoseconds")
+        return int(receive_time) if stamp == ZERO_STAMP else int(stamp)
 
     @staticmethod
     def _numbers(values: Sequence[float], rows: list[int], names: list[str], key: str,
@@ -472,7 +491,7 @@ class JointStream:
             picked.append(value)
         return picked
 
-    def _merge(self, time: float, columns: Columns, pos: FloatArray, vel: FloatArray | None,
+    def _merge(self, time: int, columns: Columns, pos: FloatArray, vel: FloatArray | None,
                measured: BoolArray | None) -> None:
         merged = self._merged
         merged.q[columns] = pos
@@ -488,16 +507,16 @@ class JointStream:
             merged.measured[columns] = measured
         merged.time[columns] = time
 
-    def _is_late(self, time: float, columns: Columns) -> bool:
+    def _is_late(self, time: int, columns: Columns) -> bool:
         """Whether a message older than the newest time is a *late* one from another source: no
         older than ``max_age`` and, for each of its joints, newer than that joint's last value."""
         last = self._last_time
-        if last is None or time >= last - SAME_STAMP_TOLERANCE or time < last - self.config.max_age:
+        if last is None or time >= last - SAME_STAMP_TOLERANCE or time < last - self._max_age:
             return False
-        previous = self._merged.time[columns]  # NaN (never received) compares False
+        previous = self._merged.time[columns]  # NEVER (never received) is older than any time
         return not bool((previous > time + SAME_STAMP_TOLERANCE).any())
 
-    def _advance_time(self, time: float) -> float:
+    def _advance_time(self, time: int) -> int:
         """Apply the time rules before merging a message taken at ``time``; return the time to
         use (the previous one when within :data:`SAME_STAMP_TOLERANCE` of it)."""
         last = self._last_time
@@ -505,30 +524,31 @@ class JointStream:
             if time < last - SAME_STAMP_TOLERANCE:
                 self._merged.clear()  # a new timeline: values from the old one are not fresh
                 self._reset_estimators("stamp_backwards")
-            elif time - last > self.config.reset_gap:
+            elif time - last > self._reset_gap:
                 self._reset_estimators("gap")
             elif time - last <= SAME_STAMP_TOLERANCE:
                 time = last  # the same sample: the estimator merges it, no zero time step
         self._last_time = time
         return time
 
-    def _ready(self, time: float) -> bool:
+    def _ready(self, time: int) -> bool:
         """Whether every joint has a fresh value; else set ``waiting`` and reset the estimator."""
         times = self._merged.time
-        if time - times.min() <= self.config.max_age:  # False when any time is NaN (never received)
+        if time - int(times.min()) <= self._max_age:  # False when any time is NEVER
             return True
         ages = time - times
-        missing = [self.joint_names[i] for i in np.flatnonzero(np.isnan(times))]
+        missing = [self.joint_names[i] for i in np.flatnonzero(times == NEVER)]
         if missing:
             self._waiting = "missing joints: " + ", ".join(missing)
             return False
-        stale = np.flatnonzero(ages > self.config.max_age)
-        self._waiting = "stale joints: " + ", ".join(f"{self.joint_names[i]} ({ages[i]:.3g} s)" for i in stale)
+        stale = np.flatnonzero(ages > self._max_age)
+        self._waiting = "stale joints: " + ", ".join(f"{self.joint_names[i]} ({ages[i] / NS_PER_S:.3g} s)"
+                                                     for i in stale)
         if self._positions.count or self._velocities.count:
             self._reset_estimators("stale_joints")
         return False
 
-    def _estimate(self, time: float) -> Sample | None:
+    def _estimate(self, time: int) -> Sample | None:
         merged = self._merged
         measured = merged.measured
         mask = measured.tobytes()
@@ -539,9 +559,12 @@ class JointStream:
             self._mask_use = (bool(measured.any()), not bool(measured.all()))
             self._estimated_joints = tuple(n for n, m in zip(self.joint_names, measured.tolist()) if not m)
         any_measured, any_estimated = self._mask_use
+        if self._origin is None or not (self._positions.count or self._velocities.count):
+            self._origin = time  # empty fits: seconds count from here
+        seconds = (time - self._origin) / NS_PER_S  # the only float time, exact to ~1e-16 of it
         # Only the fits in use are fed; a change of which are in use resets both (above).
-        from_velocities = self._velocities._update_checked(time, merged.qd) if any_measured else None
-        from_positions = self._positions._update_checked(time, merged.q) if any_estimated else None
+        from_velocities = self._velocities._update_checked(seconds, merged.qd) if any_measured else None
+        from_positions = self._positions._update_checked(seconds, merged.q) if any_estimated else None
         if (any_measured and from_velocities is None) or (any_estimated and from_positions is None):
             self._waiting = f"estimator warming {self._warm_count()}/{self.config.window}"
             return None
@@ -588,4 +611,4 @@ class JointStream:
         times = self._receive_times
         if len(times) < 2 or times[-1] <= times[0]:
             return 0.0
-        return (len(times) - 1) / (times[-1] - times[0])
+        return (len(times) - 1) * NS_PER_S / (times[-1] - times[0])

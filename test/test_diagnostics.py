@@ -11,7 +11,7 @@ from manip_kinematics.stream import JointStream, StreamConfig
 
 NAMES = ("a", "b")
 PERIOD = 1.0  # s between reports (steady)
-STEP = 1e-3  # s between stamps
+STEP = 1_000_000  # ns between stamps
 
 
 class Node:
@@ -21,7 +21,7 @@ class Node:
         self.stream = JointStream(NAMES, StreamConfig(window=3, order=1))
         self.reporter = Reporter(0.0)
         self.now = 0.0
-        self.stamp = 100.0
+        self.stamp = 100 * 1_000_000_000
         self.published = 0
         self.faults = {"internal_error": 0, "non_finite_output": 0}
         self.last_input: float | None = None
@@ -32,7 +32,7 @@ class Node:
             self.stamp += STEP
             self.now += 1e-4
             self.last_input = self.now
-            values = [math.sin(self.stamp) if position is None else position] * len(names)
+            values = [math.sin(self.stamp * 1e-9) if position is None else position] * len(names)
             try:
                 sample = self.stream.push(self.stamp, self.stamp, list(names), values, [], [])
             except Exception:  # noqa: BLE001 - a rejection: counted by the stream

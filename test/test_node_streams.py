@@ -709,6 +709,29 @@ def test_stamps_jumping_back_and_forth_reset_the_estimator_without_a_spike(ros, 
     assert_exact(collector, truth)
 
 
+def test_output_stamps_are_the_input_stamps_exactly_after_a_switch_of_timeline(ros):
+    """A wall-clock stream, then a simulator's timeline near zero, then one far from both: every
+    output stamp equals its input stamp to the nanosecond (stamps are integers end to end)."""
+    node = ros.kinematics_node(description="angular_3dof")
+    robot = node.robot
+    names = list(robot.joint_names)
+    collector = output_collector(ros, robot)
+    pub = driver(ros)
+    connect(ros, [pub], collector)
+    truth = Truth(robot)
+    rng = np.random.default_rng(17)
+    starts = [wall_clock_ns() + 123_456_789, 12 * NS_PER_S + 987_654_321, 2_100_000_000 * NS_PER_S + 555_555_555]
+    sent = []
+    for start in starts:
+        stamps = [s + int(rng.integers(0, 1000)) for s in jittered_stamps(rng, start, 1000.0, WINDOW + 10)]
+        stamps = sorted(set(stamps))
+        send(ros, node, pub, motion_messages(motion_from(start, *ARM_MOTION), names, stamps, truth), collector)
+        sent += stamps[WINDOW - 1:]
+    assert node.stream_stats().resets["stamp_backwards"] == 1 and node.stream_stats().resets["gap"] == 1
+    assert output_stamps(collector) == sent
+    assert_exact(collector, truth)
+
+
 # --- 4. replayed clock -----------------------------------------------------------------------------
 
 def test_replayed_clock_far_from_wall_time_keeps_stamps_diagnoses_in_sim_time_and_loops_cleanly(ros):

@@ -20,11 +20,12 @@ from manip_kinematics.stream import (
     JointStream,
     Sample,
     StreamConfig,
-    stamp_to_seconds,
+    stamp_ns,
 )
 
-EPOCH = 1.7e9  # s, wall-clock stamps
-PERIOD = 1e-3  # s, 1 kHz
+NS = 1_000_000_000
+EPOCH = 1_700_000_000 * NS  # wall-clock stamps, integer ns as the stream takes them
+PERIOD = 1_000_000  # ns, 1 kHz
 JITTER = 0.3  # fraction of PERIOD, uniform +-
 EXACT = 1e-8  # absolute tolerance, "exact to rounding"
 NAMES = ("shoulder", "elbow", "wrist")
@@ -55,26 +56,37 @@ def as_form(values, form: str):
     return view
 
 
+def ns(seconds: float) -> int:
+    return round(seconds * NS)
+
+
+def seconds(t: int) -> float:
+    """Seconds from EPOCH to the stamp ``t`` (ns), the exact integer difference first."""
+    return (t - EPOCH) / NS
+
+
 def motion(local: float) -> tuple[np.ndarray, np.ndarray]:
     """Constant-acceleration motion: (q, qd) at ``local`` seconds after EPOCH."""
     return POSITION0 + VELOCITY0 * local + 0.5 * ACCELERATION * local**2, VELOCITY0 + ACCELERATION * local
 
 
-def stamps(count: int, seed: int = 0, start: float = EPOCH + 1.0) -> np.ndarray:
+def stamps(count: int, seed: int = 0, start: int = EPOCH + NS) -> list[int]:
+    """``count`` increasing stamps (ns) about PERIOD apart, with jitter."""
     rng = np.random.default_rng(seed)
-    return start + np.cumsum(PERIOD * (1.0 + rng.uniform(-JITTER, JITTER, count)))
+    steps = np.round(PERIOD * (1.0 + rng.uniform(-JITTER, JITTER, count))).astype(np.int64)
+    return [start + int(x) for x in np.cumsum(steps)]
 
 
-def push_motion(stream: JointStream, t: float, with_velocity: bool = True, names=NAMES,
+def push_motion(stream: JointStream, t: int, with_velocity: bool = True, names=NAMES,
                 form: str = "list") -> Sample | None:
-    q, qd = motion(t - EPOCH)
+    q, qd = motion(seconds(t))
     index = [NAMES.index(n) for n in names]
     velocity = qd[index].tolist() if with_velocity else []
     return stream.push(t, t, list(names), as_form(q[index].tolist(), form), as_form(velocity, form), as_form([], form))
 
 
 def assert_exact(sample: Sample) -> None:
-    q, qd = motion(sample.stamp - EPOCH)
+    q, qd = motion(seconds(sample.stamp))
     np.testing.assert_allclose(sample.q, q, rtol=0, atol=EXACT)
     np.testing.assert_allclose(sample.qd, qd, rtol=0, atol=EXACT)
     np.testing.assert_allclose(sample.qdd, ACCELERATION, rtol=0, atol=EXACT)
@@ -100,7 +112,7 @@ def test_default_window_meets_accuracy_target_at_1khz_on_a_sinusoid() -> None:
     stream = JointStream(["j"])
     worst = 0.0
     for t in stamps(1000, seed=3, start=EPOCH):
-        local = t - EPOCH
+        local = seconds(t)
         sample = stream.push(t, t, ["j"], [math.sin(omega * local)], [omega * math.cos(omega * local)], [])
         if sample is not None:
             worst = max(worst, abs(sample.qdd[0] + omega**2 * math.sin(omega * local)))
@@ -111,7 +123,7 @@ def test_default_window_meets_accuracy_target_at_1khz_on_a_sinusoid() -> None:
 def test_stream_orders_joints_by_the_description_and_ignores_extra_names_whatever_they_carry(form, extra) -> None:
     stream = JointStream(NAMES)
     for t in stamps(WINDOW):
-        q, qd = motion(t - EPOCH)
+        q, qd = motion(seconds(t))
         sample = stream.push(t, t, ["wrist", "finger", "shoulder", "elbow"], as_form([q[2], extra, q[0], q[1]], form),
                              as_form([qd[2], extra, qd[0], qd[1]], form), as_form([0.0, extra, 0.0, 0.0], form))
     assert sample is not None
@@ -159,13 +171,13 @@ def test_stream_holds_back_a_stale_joint_then_warms_up_again_without_a_spike(for
     stale_from = times[2 * WINDOW]
     outputs = []
     for t in times:
-        partial = t > stale_from and t < stale_from + 3 * config.max_age
+        partial = t > stale_from and t < stale_from + ns(3 * config.max_age)
         outputs.append((t, push_motion(stream, t, names=("shoulder", "elbow") if partial else NAMES, form=form)))
-        if partial and t - stale_from > 1.5 * config.max_age:
+        if partial and t - stale_from > ns(1.5 * config.max_age):
             assert outputs[-1][1] is None
             assert stream.stats().waiting.startswith("stale joints: wrist")
     assert stream.stats().resets["stale_joints"] == 1
-    resumed = [k for k, (t, _) in enumerate(outputs) if t >= stale_from + 3 * config.max_age][0]
+    resumed = [k for k, (t, _) in enumerate(outputs) if t >= stale_from + ns(3 * config.max_age)][0]
     assert all(s is None for _, s in outputs[resumed : resumed + WINDOW - 1])
     for _, sample in outputs[resumed + WINDOW - 1 :]:
         assert sample is not None
@@ -178,8 +190,8 @@ def test_stream_holds_back_a_stale_joint_then_warms_up_again_without_a_spike(for
 def test_zero_stamp_uses_the_receive_time_and_is_counted(form) -> None:
     stream = JointStream(NAMES)
     for t in stamps(WINDOW):
-        q, qd = motion(t - EPOCH)
-        sample = stream.push(0.0, t, list(NAMES), as_form(q.tolist(), form), as_form(qd.tolist(), form), [])
+        q, qd = motion(seconds(t))
+        sample = stream.push(0, t, list(NAMES), as_form(q.tolist(), form), as_form(qd.tolist(), form), [])
     assert sample is not None
     assert sample.stamp == t
     assert_exact(sample)
@@ -210,7 +222,7 @@ def test_backwards_stamp_resets_the_estimator_then_warms_up_without_a_spike(form
     stream = JointStream(NAMES)
     for t in stamps(2 * WINDOW):
         push_motion(stream, t, form=form)
-    restart = stamps(2 * WINDOW, seed=1, start=EPOCH + 0.5)
+    restart = stamps(2 * WINDOW, seed=1, start=EPOCH + ns(0.5))
     outputs = [push_motion(stream, restart[0], form=form)]
     assert stream.stats().estimator_state == "reset: stamp_backwards"
     outputs += [push_motion(stream, t, form=form) for t in restart[1:]]
@@ -233,14 +245,14 @@ def test_small_backwards_step_of_one_source_resets_the_estimator(form) -> None:
 
 
 def test_late_message_from_another_source_is_merged_without_a_reset(form) -> None:
-    delay = 0.3 * PERIOD  # the wrist source stamps earlier and is delivered after the arm's message
+    delay = 3 * PERIOD // 10  # the wrist source stamps earlier and is delivered after the arm's message
     stream = JointStream(NAMES)
-    times = 1.0 + PERIOD * np.arange(3 * WINDOW)  # uniform: the held wrist is a pure time shift
+    times = [EPOCH + NS + PERIOD * k for k in range(3 * WINDOW)]  # uniform: the held wrist is a pure time shift
     ready = []
     for t in times:
-        q, qd = motion(t)
+        q, qd = motion(seconds(t))
         ready.append(stream.push(t, t, ["shoulder", "elbow"], as_form(q[:2], form), as_form(qd[:2], form), []))
-        q, qd = motion(t - delay)
+        q, qd = motion(seconds(t - delay))
         assert stream.push(t - delay, t, ["wrist"], as_form([q[2]], form), as_form([qd[2]], form), []) is None
     stats = stream.stats()
     assert stats.resets == dict.fromkeys(stats.resets, 0)
@@ -248,8 +260,8 @@ def test_late_message_from_another_source_is_merged_without_a_reset(form) -> Non
     samples = [s for s in ready if s is not None]
     assert len(samples) == len(ready) - WINDOW  # the first arm message has no wrist value yet
     for sample in samples:
-        q, qd = motion(sample.stamp)
-        q_wrist, qd_wrist = motion(sample.stamp - PERIOD - delay)  # from the previous late message
+        q, qd = motion(seconds(sample.stamp))
+        q_wrist, qd_wrist = motion(seconds(sample.stamp - PERIOD - delay))  # from the previous late message
         np.testing.assert_allclose(sample.q, [q[0], q[1], q_wrist[2]], rtol=0, atol=EXACT)
         np.testing.assert_allclose(sample.qd, [qd[0], qd[1], qd_wrist[2]], rtol=0, atol=EXACT)
         np.testing.assert_allclose(sample.qdd, ACCELERATION, rtol=0, atol=EXACT)
@@ -261,7 +273,7 @@ def test_gap_longer_than_reset_gap_resets_the_estimator(form) -> None:
     for t in stamps(2 * WINDOW):
         last = push_motion(stream, t, form=form)
     assert last is not None
-    after_gap = stamps(WINDOW, seed=2, start=t + 2 * config.reset_gap)
+    after_gap = stamps(WINDOW, seed=2, start=t + ns(2 * config.reset_gap))
     outputs = [push_motion(stream, u, form=form) for u in after_gap]
     assert stream.stats().resets["gap"] == 1
     assert all(s is None for s in outputs[:-1])
@@ -280,9 +292,40 @@ def test_change_of_velocity_source_resets_the_estimator(form) -> None:
     assert_exact(outputs[-1])
 
 
-def test_stamp_to_seconds_keeps_nanoseconds_of_epoch_stamps() -> None:
-    assert stamp_to_seconds(1_700_000_123, 456_789_001, epoch_sec=1_700_000_000) == pytest.approx(123.456789001, abs=1e-12)
-    assert stamp_to_seconds(0, 0, epoch_sec=1_700_000_000) == 0.0
+def test_samples_carry_the_input_stamps_exactly_on_any_timeline(form) -> None:
+    """Integer nanoseconds in, the same integers out: epoch stamps with odd nanoseconds, then a
+    jump back to a sim-time timeline near zero, then one far in the future (int32 seconds)."""
+    stream = JointStream(NAMES)
+    timelines = [stamps(2 * WINDOW, seed=5, start=EPOCH + 123_456_789),
+                 stamps(2 * WINDOW, seed=6, start=7),
+                 stamps(2 * WINDOW, seed=7, start=(2**31 - 10) * NS + 999_999_000)]
+    for times in timelines:
+        got = []
+        for t in times:
+            q, qd = motion((t - times[0]) / NS)
+            got.append(stream.push(t, t, list(NAMES), as_form(q, form), as_form(qd, form), as_form([], form)))
+        assert [s.stamp for s in got if s is not None] == times[WINDOW - 1:]
+        assert all(type(s.stamp) is int for s in got if s is not None)
+        last = got[-1]
+        np.testing.assert_allclose(last.qdd, ACCELERATION, rtol=0, atol=EXACT)
+    assert stream.stats().resets["stamp_backwards"] == 1 and stream.stats().resets["gap"] == 1
+
+
+def test_stamp_ns_is_exact() -> None:
+    assert stamp_ns(1_700_000_123, 456_789_001) == 1_700_000_123_456_789_001
+    assert stamp_ns(0, 0) == 0
+
+
+def test_a_one_nanosecond_step_is_the_same_sample_and_two_are_not() -> None:
+    stream = JointStream(["j"], StreamConfig(window=4))
+    t = EPOCH
+    for k in range(8):
+        t += PERIOD
+        stream.push(t, t, ["j"], [0.1 * k], [1.0], [])
+    same = stream.push(t + 1, t + 1, ["j"], [0.5], [1.0], [])
+    assert same is not None and same.stamp == t  # merged into the newest sample
+    later = stream.push(t + 3, t + 3, ["j"], [0.5], [1.0], [])
+    assert later is not None and later.stamp == t + 3
 
 
 # -- rejections ----------------------------------------------------------------------------------
@@ -291,28 +334,31 @@ NAN, INF = math.nan, math.inf
 #: (stamp, names, position, velocity, effort, reason): one case per rule, and the NaN/inf cases
 #: of each field. Numbers only, so that every case runs in every form.
 REJECTIONS = [
-    (1.0, [], [], [], [], "empty"),
-    (1.0, ["shoulder", "elbow"], [0.1], [], [], "length_mismatch"),
-    (1.0, ["shoulder"], [0.1], [0.0, 0.0], [], "length_mismatch"),
-    (1.0, ["shoulder"], [0.1], [], [1.0, 2.0], "length_mismatch"),
-    (1.0, ["shoulder", "shoulder"], [0.1, 0.2], [], [], "duplicate_name"),
-    (1.0, ["shoulder"], [NAN], [], [], "non_finite"),
-    (1.0, ["shoulder"], [INF], [], [], "non_finite"),
-    (1.0, ["shoulder", "elbow"], [0.1, -INF], [NAN, NAN], [NAN, NAN], "non_finite"),
-    (1.0, ["shoulder"], [0.1], [INF], [], "non_finite"),
-    (1.0, ["shoulder", "elbow"], [0.1, 0.2], [NAN, -INF], [], "non_finite"),
-    (1.0, ["shoulder"], [0.1], [], [INF], "non_finite"),
-    (1.0, ["shoulder", "elbow"], [0.1, 0.2], [0.0, 0.0], [NAN, -INF], "non_finite"),
+    (NS, [], [], [], [], "empty"),
+    (NS, ["shoulder", "elbow"], [0.1], [], [], "length_mismatch"),
+    (NS, ["shoulder"], [0.1], [0.0, 0.0], [], "length_mismatch"),
+    (NS, ["shoulder"], [0.1], [], [1.0, 2.0], "length_mismatch"),
+    (NS, ["shoulder", "shoulder"], [0.1, 0.2], [], [], "duplicate_name"),
+    (NS, ["shoulder"], [NAN], [], [], "non_finite"),
+    (NS, ["shoulder"], [INF], [], [], "non_finite"),
+    (NS, ["shoulder", "elbow"], [0.1, -INF], [NAN, NAN], [NAN, NAN], "non_finite"),
+    (NS, ["shoulder"], [0.1], [INF], [], "non_finite"),
+    (NS, ["shoulder", "elbow"], [0.1, 0.2], [NAN, -INF], [], "non_finite"),
+    (NS, ["shoulder"], [0.1], [], [INF], "non_finite"),
+    (NS, ["shoulder", "elbow"], [0.1, 0.2], [0.0, 0.0], [NAN, -INF], "non_finite"),
     (NAN, ["shoulder"], [0.1], [], [], "non_finite"),
     (INF, ["shoulder"], [0.1], [], [], "non_finite"),
-    (1.0, ["shoulder"], [2e4], [], [], "absurd_magnitude"),
-    (1.0, ["shoulder"], [0.1], [-2e4], [], "absurd_magnitude"),
-    (1.0, ["shoulder", "elbow"], [0.1, 0.2], [NAN, 2e4], [], "absurd_magnitude"),
-    (1.0, ["shoulder"], [0.1], [], [2e7], "absurd_magnitude"),
-    (1.0, ["shoulder", "elbow"], [0.1, 0.2], [], [NAN, -2e7], "absurd_magnitude"),
-    (1.0, ["finger", "thumb"], [0.1, 0.2], [], [], "missing_joints"),
-    (1.0, ["finger"], [NAN], [INF], [NAN], "missing_joints"),
-    (0.0, ["finger"], [0.1], [], [], "missing_joints"),
+    (1.5, ["shoulder"], [0.1], [], [], "non_finite"),  # not integer nanoseconds
+    (-1, ["shoulder"], [0.1], [], [], "negative_stamp"),
+    (-5 * NS + 3, [], [], [], [], "negative_stamp"),  # checked first
+    (NS, ["shoulder"], [2e4], [], [], "absurd_magnitude"),
+    (NS, ["shoulder"], [0.1], [-2e4], [], "absurd_magnitude"),
+    (NS, ["shoulder", "elbow"], [0.1, 0.2], [NAN, 2e4], [], "absurd_magnitude"),
+    (NS, ["shoulder"], [0.1], [], [2e7], "absurd_magnitude"),
+    (NS, ["shoulder", "elbow"], [0.1, 0.2], [], [NAN, -2e7], "absurd_magnitude"),
+    (NS, ["finger", "thumb"], [0.1, 0.2], [], [], "missing_joints"),
+    (NS, ["finger"], [NAN], [INF], [NAN], "missing_joints"),
+    (0, ["finger"], [0.1], [], [], "missing_joints"),
 ]
 
 
@@ -328,7 +374,7 @@ def test_stream_rejects_bad_messages_by_reason_and_counts_them(form, stamp, name
                                                                reason) -> None:
     stream = JointStream(NAMES)
     with pytest.raises(JointStateError) as caught:
-        stream.push(stamp, 1.0, names, as_form(position, form), as_form(velocity, form), as_form(effort, form))
+        stream.push(stamp, NS, names, as_form(position, form), as_form(velocity, form), as_form(effort, form))
     assert caught.value.reason == reason
     assert_rejected_alone(stream, reason, 1)
     stats = stream.stats()
@@ -347,11 +393,11 @@ def test_stream_rejects_the_same_after_a_valid_message_of_the_same_layout(form, 
     refuse what the rules refuse, with the same reason, and leave the state alone."""
     stream = JointStream(NAMES)
     good = [0.5] * len(names)
-    stream.push(0.5, 0.5, list(names), as_form(good, form), as_form(good if velocity else [], form),
+    stream.push(NS // 2, NS // 2, list(names), as_form(good, form), as_form(good if velocity else [], form),
                 as_form(good if effort else [], form))
     before = stream.stats()
     with pytest.raises(JointStateError) as caught:
-        stream.push(stamp, 1.0, list(names), as_form(position, form), as_form(velocity, form), as_form(effort, form))
+        stream.push(stamp, NS, list(names), as_form(position, form), as_form(velocity, form), as_form(effort, form))
     assert caught.value.reason == reason
     assert_rejected_alone(stream, reason, before.received + 1)
     assert stream.stats().last_receive_time == before.last_receive_time
@@ -361,7 +407,7 @@ def test_non_numbers_in_list_fields_are_non_finite() -> None:
     stream = JointStream(NAMES)
     for fields in ((["a"], [], []), ([0.1], [None], []), ([0.1], [], [object()])):
         with pytest.raises(JointStateError) as caught:
-            stream.push(1.0, 1.0, ["shoulder"], *fields)
+            stream.push(NS, NS, ["shoulder"], *fields)
         assert caught.value.reason == "non_finite"
     assert stream.stats().rejected["non_finite"] == 3
 
@@ -384,7 +430,7 @@ def broadcaster_push(stream: JointStream, t: float, form: str, velocity_nan=(), 
     sorted, as the broadcaster orders joints from the URDF), velocity NaN for the joints in
     ``velocity_nan`` and effort NaN everywhere (``effort_nan``), plus a gripper finger of other
     hardware whose interfaces are all NaN (``extra``)."""
-    q, qd = motion(t - EPOCH)
+    q, qd = motion(seconds(t))
     order = sorted(NAMES)
     names = order + (["finger_joint"] if extra else [])
     index = [NAMES.index(n) for n in order]
@@ -434,7 +480,7 @@ def test_nan_velocity_of_some_joints_is_estimated_for_those_joints_only(form, es
     measured = [i for i, n in enumerate(NAMES) if n not in estimated]
     for sample in ready:
         assert sample.velocity_estimated and sample.estimated_joints == tuple(n for n in NAMES if n in estimated)
-        q, qd = motion(sample.stamp - EPOCH)
+        q, qd = motion(seconds(sample.stamp))
         assert sample.qd[measured].tolist() == qd[measured].tolist()  # the measured values themselves
         assert_exact(sample)
     assert stream.stats().resets == dict.fromkeys(stream.stats().resets, 0)
@@ -473,7 +519,7 @@ def test_fuzzed_messages_raise_only_joint_state_errors_and_never_output_non_fini
     t = EPOCH
     published = 0
     for _ in range(3000):
-        t += float(rng.choice([PERIOD, PERIOD, 0.0, -0.01, 1.0, 1e-12, 1e-10, 1.5e-9, 3e-9]))
+        t += int(rng.choice([PERIOD, PERIOD, 0, -ns(0.01), NS, 1, 2, 3]))
         count = int(rng.integers(0, 5))
         names = list(rng.choice(pool, size=count)) if count else []
 
@@ -486,7 +532,8 @@ def test_fuzzed_messages_raise_only_joint_state_errors_and_never_output_non_fini
         lengths = [count + int(rng.integers(-1, 2)) if rng.random() < 0.1 else count for _ in range(3)]
         velocity = values(max(lengths[1], 0)) if rng.random() < 0.5 else []
         effort = values(max(lengths[2], 0)) if rng.random() < 0.3 else []
-        stamp = 0.0 if rng.random() < 0.05 else (math.nan if rng.random() < 0.01 else t)
+        event = rng.random()
+        stamp = 0 if event < 0.05 else (math.nan if event < 0.06 else (-t if event < 0.07 else t))
         try:
             sample = stream.push(stamp, t, names, values(max(lengths[0], 0)), velocity, effort)
         except JointStateError as error:
@@ -524,7 +571,7 @@ def test_fast_validation_of_float_arrays_agrees_with_the_full_rules(monkeypatch)
     outcomes = estimated = 0
     with_velocity, nan_velocity = True, 0
     for _ in range(4000):
-        t += float(rng.choice([PERIOD] * 20 + [0.0, -0.002]))
+        t += int(rng.choice([PERIOD] * 20 + [0, -2 * PERIOD]))
         names = layouts[0] if rng.random() < 0.8 else layouts[int(rng.integers(len(layouts)))]
         fields = [rng.normal(scale=2.0, size=len(names)).tolist() for _ in range(3)]
         for field in fields:
@@ -594,7 +641,7 @@ def test_broadcaster_messages_with_nan_take_the_vectorised_check(monkeypatch) ->
 
 def test_stats_report_rate_freshness_and_warm_up(form) -> None:
     stream = JointStream(NAMES)
-    assert stream.stats().freshest_age(5.0) is None
+    assert stream.stats().freshest_age(5 * NS) is None
     for k, t in enumerate(stamps(2 * WINDOW)):
         push_motion(stream, t, form=form)
         if k == 2:
@@ -602,8 +649,8 @@ def test_stats_report_rate_freshness_and_warm_up(form) -> None:
             assert stream.stats().waiting == f"estimator warming 3/{WINDOW}"
     stats = stream.stats()
     assert stats.estimator_state == "warm" and stats.waiting == ""
-    assert stats.input_rate_hz == pytest.approx(1.0 / PERIOD, rel=0.05)
-    assert stats.freshest_age(t + 0.5) == pytest.approx(0.5)
+    assert stats.input_rate_hz == pytest.approx(NS / PERIOD, rel=0.05)
+    assert stats.freshest_age(t + NS // 2) == pytest.approx(0.5)
 
 
 @pytest.mark.parametrize(
