@@ -66,8 +66,8 @@ class _Counts:
         stats = state.stats
         if stats is None:
             return _Counts(faults=sum(state.faults.values()))
-        return _Counts(stats.received, state.published, tuple(stats.rejected[r] for r in REJECTION_REASONS),
-                       sum(state.faults.values()))
+        rejected = tuple(stats.rejected[r] for r in REJECTION_REASONS)
+        return _Counts(stats.received, state.published, rejected, sum(state.faults.values()))
 
 
 def _counted(counts: Mapping[str, int]) -> str:
@@ -93,17 +93,22 @@ class Reporter:
         stats = state.stats
         if stats is None:
             why = state.description_waiting + (f"; {state.clock_note}" if state.clock_note else "")
-            return Report(WARN, f"not publishing: {why}", [("waiting", why), *self._fault_values(state)])
+            waiting: list[tuple[str, object]] = [("waiting", why), *self._fault_values(state)]
+            return Report(WARN, f"not publishing: {why}", waiting)
 
         received = counts.received - previous.received
         published = counts.published - previous.published
         faults = counts.faults - previous.faults
-        rejected = {r: now - before for r, now, before in zip(REJECTION_REASONS, counts.rejected, previous.rejected)}
+        rejected = {reason: now - before for reason, now, before
+                    in zip(REJECTION_REASONS, counts.rejected, previous.rejected)}
         rejected_count = sum(rejected.values())
         why = ""
         if not published:
             if not received:
-                why = "no message yet" if state.last_input is None else f"no input for {state.now - state.last_input:.3g} s"
+                if state.last_input is None:
+                    why = "no message yet"
+                else:
+                    why = f"no input for {state.now - state.last_input:.3g} s"
             elif rejected_count == received:
                 why = f"every message of the last period rejected ({_counted(rejected)})"
             else:
@@ -117,7 +122,9 @@ class Reporter:
         elif why:
             level, message = WARN, f"not publishing: {why}"
         elif rejected_count:
-            level, message = WARN, f"publishing; {rejected_count} message(s) rejected in the last period ({_counted(rejected)})"
+            level = WARN
+            message = (f"publishing; {rejected_count} message(s) rejected in the last period "
+                       f"({_counted(rejected)})")
         else:
             level, message = OK, "publishing"
 

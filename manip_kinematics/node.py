@@ -211,7 +211,8 @@ class KinematicsNode(Node):
                                                   event_callbacks=publisher_events(self, DIAGNOSTICS_TOPIC))
         period = float(self._settings["diagnostics_period"])
         if period > 0.0:  # steady: ROS time may stand still (use_sim_time, no /clock yet)
-            self.create_timer(period, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self.create_timer(period, self._publish_diagnostics, clock=steady)
         if robot is not None:
             self._start(robot)
         else:
@@ -509,8 +510,8 @@ class KinematicsNode(Node):
             try:
                 message = deserialize_message(message, JointState)
             except Exception as error:  # noqa: BLE001 - whatever rclpy raises, the bytes are bad
-                raise JointStateError("undecodable", f"{len(message)} bytes are not a sensor_msgs/JointState: "
-                                                     f"{error}") from None
+                raise JointStateError("undecodable", f"{len(message)} bytes are not a "
+                                                     f"sensor_msgs/JointState: {error}") from None
         stamp = message.header.stamp
         return RawJointState(stamp.sec, stamp.nanosec, message.name, message.position, message.velocity,
                              message.effort, None)
@@ -530,8 +531,9 @@ class KinematicsNode(Node):
             self._fault("internal_error", f"joint_states callback failed: {error!r}")
             return None
         try:
-            sample = stream.push(fields.sec * 1_000_000_000 + fields.nanosec, self._receive_time_ns(),
-                                 fields.name, fields.position, fields.velocity, fields.effort)
+            stamp = fields.sec * 1_000_000_000 + fields.nanosec
+            sample = stream.push(stamp, self._receive_time_ns(), fields.name, fields.position,
+                                 fields.velocity, fields.effort)
             self._last_accepted = self._last_input
             if not self._zero_stamp_warned and stream.zero_stamps:
                 self._zero_stamp_warned = True
@@ -600,7 +602,8 @@ class KinematicsNode(Node):
         """What keeps the node's clock from serving receive times ("" when nothing does)."""
         clock = self.get_clock()
         if clock.ros_time_is_active and clock.now().nanoseconds == 0:  # type: ignore[attr-defined]
-            return "use_sim_time is true and no /clock has arrived (ROS time is 0, so zero stamps cannot be replaced)"
+            return ("use_sim_time is true and no /clock has arrived (ROS time is 0: zero stamps "
+                    "cannot be replaced)")
         return ""
 
     def _diagnostics_report(self) -> Any:
@@ -608,9 +611,10 @@ class KinematicsNode(Node):
         mean = self._compute_sum / self._compute_count if self._compute_count else 0.0
         report = self._reporter.report(NodeState(
             now=time.perf_counter(), robot=self._robot.name if self._robot else "",
-            description_waiting=self._description_waiting, stats=self.stream_stats(), published=self._published,
-            faults=self._faults, last_input=self._last_input, last_accepted=self._last_accepted,
-            compute_mean=mean, compute_max=self._compute_max, clock_note=self._clock_note()))
+            description_waiting=self._description_waiting, stats=self.stream_stats(),
+            published=self._published, faults=self._faults, last_input=self._last_input,
+            last_accepted=self._last_accepted, compute_mean=mean, compute_max=self._compute_max,
+            clock_note=self._clock_note()))
         self._compute_sum, self._compute_max, self._compute_count = 0.0, 0.0, 0
         return report
 

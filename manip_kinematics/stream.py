@@ -16,13 +16,14 @@ Rules, in the order they are applied to a message:
 0. ``undecodable``: the bytes are not a JointState; found by the node before the fields reach
    :meth:`JointStream.push`, and counted here by :meth:`JointStream.refuse`.
 1. Rejections (the message changes nothing but the counters): ``negative_stamp`` (a stamp before
-   1970: rclcpp cannot represent it, so it is never republished), ``empty`` (no names), ``length_mismatch`` (``position`` not one value per name, or a
-   non-empty ``velocity``/``effort`` not one per name), ``duplicate_name`` (a name twice),
-   ``non_finite`` (a stamp or receive time that is not an integer, a position of a
-   *configured* joint that is NaN/inf, a velocity or effort of one that is +-inf, or any of these
-   not a number), ``absurd_magnitude`` (a finite
-   such value above ``max_abs_*``), ``missing_joints`` (the message names none of the configured
-   joints). Names that are not configured joints (or not strings) are ignored, values included.
+   1970: rclcpp cannot represent it, so it is never republished), ``empty`` (no names),
+   ``length_mismatch`` (``position`` not one value per name, or a non-empty
+   ``velocity``/``effort`` not one per name), ``duplicate_name`` (a name twice), ``non_finite``
+   (a stamp or receive time that is not an integer, a position of a *configured* joint that is
+   NaN/inf, a velocity or effort of one that is +-inf, or any of these not a number),
+   ``absurd_magnitude`` (a finite such value above ``max_abs_*``), ``missing_joints`` (the
+   message names none of the configured joints). Names that are not configured joints (or not
+   strings) are ignored, values included.
    A NaN velocity or effort is what ros2_control's joint_state_broadcaster sends for an interface
    the hardware lacks: not a rejection. A NaN velocity means the joint has no measured velocity
    in this message (rule 5 estimates it from positions); a NaN effort is ignored. An infinite
@@ -83,7 +84,9 @@ REJECTION_REASONS = (
 #: The rule-0 reasons: found by the caller on the wire bytes, counted by ``JointStream.refuse``.
 WIRE_REJECTION_REASONS = ("undecodable",)
 #: Keys of ``StreamStats.resets``, one per cause of an estimator reset.
-RESET_REASONS = ("stamp_backwards", "gap", "stale_joints", "velocity_source_changed", "non_finite_estimate")
+RESET_REASONS = (
+    "stamp_backwards", "gap", "stale_joints", "velocity_source_changed", "non_finite_estimate",
+)
 #: Times at most this far apart (ns) are one sample.
 SAME_STAMP_TOLERANCE = 1
 #: The stamp that means "unset": the receive time is used instead.
@@ -127,10 +130,13 @@ class StreamConfig:
         if not (_is_integer(self.order) and self.order >= 1):
             found.append(f"order must be an integer >= 1, got {self.order!r}")
         elif not (_is_integer(self.window) and self.window >= int(self.order) + 2):
-            found.append(f"window must be an integer >= order + 2 = {self.order + 2}, got {self.window!r}")
-        for name in ("max_age", "reset_gap", "max_abs_position", "max_abs_velocity", "max_abs_effort"):
+            found.append(f"window must be an integer >= order + 2 = {self.order + 2}, "
+                         f"got {self.window!r}")
+        for name in ("max_age", "reset_gap", "max_abs_position", "max_abs_velocity",
+                     "max_abs_effort"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            number = not isinstance(value, bool) and isinstance(value, (int, float))
+            if not (number and math.isfinite(value) and value > 0):
                 found.append(f"{name} must be a finite number > 0, got {value!r}")
         return found
 
@@ -219,7 +225,8 @@ class _Layout:
     columns: Columns
 
     @staticmethod
-    def of(names: list[str], rows: list[int], columns: list[int], joint_names: Sequence[str]) -> _Layout:
+    def of(names: list[str], rows: list[int], columns: list[int],
+           joint_names: Sequence[str]) -> _Layout:
         if list(joint_names) == names:
             return _Layout(list(names), None, slice(None))
         picked = None if rows == list(range(len(names))) else np.array(rows, dtype=np.intp)
@@ -301,7 +308,8 @@ class JointStream:
         rejected, ``reason`` one of :data:`REJECTION_REASONS`."""
         self._received += 1
         try:
-            time, columns, pos, vel, measured = self._validate(stamp, receive_time, names, position, velocity, effort)
+            time, columns, pos, vel, measured = self._validate(
+                stamp, receive_time, names, position, velocity, effort)
         except JointStateError as error:
             self._rejected[error.reason] += 1
             raise
@@ -380,48 +388,59 @@ class JointStream:
             return fast
         if _is_integer(stamp) and stamp < 0:
             seconds, nanoseconds = divmod(int(stamp), NS_PER_S)
-            raise JointStateError("negative_stamp", f"stamp {seconds} s {nanoseconds} ns is before 1970; "
-                                                    "rclcpp cannot represent it")
+            raise JointStateError("negative_stamp", f"stamp {seconds} s {nanoseconds} ns is "
+                                                    "before 1970; rclcpp cannot represent it")
         try:
             name_list = list(names)
             lengths = {"position": len(position), "velocity": len(velocity), "effort": len(effort)}
         except Exception as error:  # noqa: BLE001 - any malformed field is a rejection
-            raise JointStateError("length_mismatch", f"a field is not a sequence: {error}") from None
+            raise JointStateError("length_mismatch",
+                                  f"a field is not a sequence: {error}") from None
         if not name_list:
             raise JointStateError("empty", f"no joint names ({lengths['position']} positions)")
         count = len(name_list)
         if lengths["position"] != count:
-            raise JointStateError("length_mismatch", f"{lengths['position']} positions for {count} names")
+            raise JointStateError("length_mismatch",
+                                  f"{lengths['position']} positions for {count} names")
         for key in ("velocity", "effort"):
             if lengths[key] not in (0, count):
-                raise JointStateError("length_mismatch", f"{lengths[key]} {key} values for {count} names")
+                raise JointStateError("length_mismatch",
+                                      f"{lengths[key]} {key} values for {count} names")
         text_names = [n for n in name_list if isinstance(n, str)]
         if len(set(text_names)) != len(text_names):
             repeated = sorted({n for n in text_names if text_names.count(n) > 1})
-            raise JointStateError("duplicate_name", f"names given more than once: {', '.join(repeated)}")
+            raise JointStateError("duplicate_name",
+                                  f"names given more than once: {', '.join(repeated)}")
         time = self._time(stamp, receive_time)
         rows = [k for k, n in enumerate(name_list) if isinstance(n, str) and n in self._index]
         if not rows:
             shown = ", ".join(map(str, name_list[:5])) + (", ..." if count > 5 else "")
-            raise JointStateError("missing_joints", f"none of the configured joints in the message ({shown})")
+            raise JointStateError("missing_joints",
+                                  f"none of the configured joints in the message ({shown})")
         columns = [self._index[name_list[k]] for k in rows]
         pos = self._numbers(position, rows, name_list, "position", nan_is_absent=False)
-        vel = self._numbers(velocity, rows, name_list, "velocity", nan_is_absent=True) if lengths["velocity"] else None
-        eff = self._numbers(effort, rows, name_list, "effort", nan_is_absent=True) if lengths["effort"] else None
+        vel = eff = None
+        if lengths["velocity"]:
+            vel = self._numbers(velocity, rows, name_list, "velocity", nan_is_absent=True)
+        if lengths["effort"]:
+            eff = self._numbers(effort, rows, name_list, "effort", nan_is_absent=True)
         # Only once every value is a number (NaN: absent) is any judged absurd (non_finite takes
         # precedence); abs(NaN) > limit is False, so absent values pass.
         config = self.config
         for key, values, limit in (("position", pos, config.max_abs_position),
-                                   ("velocity", vel, config.max_abs_velocity), ("effort", eff, config.max_abs_effort)):
+                                   ("velocity", vel, config.max_abs_velocity),
+                                   ("effort", eff, config.max_abs_effort)):
             for k, value in zip(rows, values or ()):
                 if abs(value) > limit:
-                    raise JointStateError("absurd_magnitude", f"|{key}| of joint '{name_list[k]}' = {abs(value):g} > {limit:g}")
+                    raise JointStateError("absurd_magnitude", f"|{key}| of joint '{name_list[k]}' "
+                                                              f"= {abs(value):g} > {limit:g}")
         self._layout = _Layout.of(name_list, rows, columns, self.joint_names)
         velocities, measured = _measured(None if vel is None else np.array(vel))
         return time, columns, np.array(pos), velocities, measured
 
     def _validate_fast(
-        self, stamp: int, receive_time: int, names: Sequence[str], fields: tuple[Sequence[float], ...]
+        self, stamp: int, receive_time: int, names: Sequence[str],
+        fields: tuple[Sequence[float], ...],
     ) -> Validated | None:
         """:meth:`_validate` of the ``(position, velocity, effort)`` ``fields`` for the common
         message: the same names as the last valid one and float64 arrays (rclpy's ``array('d')``,
@@ -434,7 +453,8 @@ class JointStream:
             return None
         if not (type(stamp) is int and type(receive_time) is int and stamp >= 0):
             return None
-        position, velocity, effort = _float_array(fields[0]), _float_array(fields[1]), _float_array(fields[2])
+        position, velocity, effort = (_float_array(fields[0]), _float_array(fields[1]),
+                                      _float_array(fields[2]))
         count = len(layout.names)
         if (position is None or velocity is None or effort is None or position.size != count
                 or velocity.size not in (0, count) or effort.size not in (0, count)):
@@ -470,8 +490,8 @@ class JointStream:
     def _time(stamp: int, receive_time: int) -> int:
         """The time used (ns): the stamp, or the receive time for a zero stamp."""
         if not (_is_integer(stamp) and _is_integer(receive_time)):
-            raise JointStateError("non_finite", f"stamp {stamp!r} or receive time {receive_time!r} is not "
-                                                "an integer number of nanoseconds")
+            raise JointStateError("non_finite", f"stamp {stamp!r} or receive time "
+                                                f"{receive_time!r} is not integer nanoseconds")
         return int(receive_time) if stamp == ZERO_STAMP else int(stamp)
 
     @staticmethod
@@ -484,10 +504,12 @@ class JointStream:
             try:
                 value = float(values[k])
             except Exception:  # noqa: BLE001 - any malformed value is a rejection
-                raise JointStateError("non_finite", f"{key} of joint '{names[k]}' is not a number: {values[k]!r}") from None
+                raise JointStateError("non_finite", f"{key} of joint '{names[k]}' is not a "
+                                                    f"number: {values[k]!r}") from None
             if not math.isfinite(value) and not (nan_is_absent and math.isnan(value)):
                 note = " (only NaN marks an absent interface)" if nan_is_absent else ""
-                raise JointStateError("non_finite", f"{key} of joint '{names[k]}' is {value}{note}")
+                raise JointStateError("non_finite",
+                                      f"{key} of joint '{names[k]}' is {value}{note}")
             picked.append(value)
         return picked
 
@@ -542,8 +564,8 @@ class JointStream:
             self._waiting = "missing joints: " + ", ".join(missing)
             return False
         stale = np.flatnonzero(ages > self._max_age)
-        self._waiting = "stale joints: " + ", ".join(f"{self.joint_names[i]} ({ages[i] / NS_PER_S:.3g} s)"
-                                                     for i in stale)
+        self._waiting = "stale joints: " + ", ".join(
+            f"{self.joint_names[i]} ({ages[i] / NS_PER_S:.3g} s)" for i in stale)
         if self._positions.count or self._velocities.count:
             self._reset_estimators("stale_joints")
         return False
@@ -557,15 +579,20 @@ class JointStream:
                 self._reset_estimators("velocity_source_changed")
             self._mask = mask
             self._mask_use = (bool(measured.any()), not bool(measured.all()))
-            self._estimated_joints = tuple(n for n, m in zip(self.joint_names, measured.tolist()) if not m)
+            self._estimated_joints = tuple(
+                name for name, m in zip(self.joint_names, measured.tolist()) if not m)
         any_measured, any_estimated = self._mask_use
         if self._origin is None or not (self._positions.count or self._velocities.count):
             self._origin = time  # empty fits: seconds count from here
         seconds = (time - self._origin) / NS_PER_S  # the only float time, exact to ~1e-16 of it
         # Only the fits in use are fed; a change of which are in use resets both (above).
-        from_velocities = self._velocities._update_checked(seconds, merged.qd) if any_measured else None
-        from_positions = self._positions._update_checked(seconds, merged.q) if any_estimated else None
-        if (any_measured and from_velocities is None) or (any_estimated and from_positions is None):
+        from_velocities = from_positions = None
+        if any_measured:
+            from_velocities = self._velocities._update_checked(seconds, merged.qd)
+        if any_estimated:
+            from_positions = self._positions._update_checked(seconds, merged.q)
+        if ((any_measured and from_velocities is None)
+                or (any_estimated and from_positions is None)):
             self._waiting = f"estimator warming {self._warm_count()}/{self.config.window}"
             return None
         if from_positions is None:  # every velocity measured: qdd = d(qd)/dt
@@ -584,8 +611,8 @@ class JointStream:
             return None
         self._waiting = ""
         self._processed += 1
-        return Sample(stamp=time, q=merged.q.copy(), qd=qd, qdd=qdd, velocity_estimated=any_estimated,
-                      estimated_joints=self._estimated_joints)
+        return Sample(stamp=time, q=merged.q.copy(), qd=qd, qdd=qdd,
+                      velocity_estimated=any_estimated, estimated_joints=self._estimated_joints)
 
     def _reset_estimators(self, reason: str) -> None:
         if reason in self._resets:

@@ -43,9 +43,9 @@ class Node:
     def report(self, clock_note: str = ""):
         self.now = (int(self.now / PERIOD) + 1) * PERIOD
         report = self.reporter.report(NodeState(
-            now=self.now, robot="arm", description_waiting="", stats=self.stream.stats(), published=self.published,
-            faults=dict(self.faults), last_input=self.last_input, last_accepted=self.last_accepted,
-            clock_note=clock_note))
+            now=self.now, robot="arm", description_waiting="", stats=self.stream.stats(),
+            published=self.published, faults=dict(self.faults), last_input=self.last_input,
+            last_accepted=self.last_accepted, clock_note=clock_note))
         return report, dict(report.values)
 
 
@@ -56,10 +56,11 @@ def test_before_any_input_it_warns_no_message_yet():
 
 
 def test_without_a_robot_it_says_what_it_waits_for():
-    report = Reporter(0.0).report(NodeState(now=1.0, robot="", description_waiting="waiting for /robot_description",
-                                            stats=None, published=0, faults={"internal_error": 0},
-                                            last_input=None, last_accepted=None))
-    assert (report.level, report.message) == (WARN, "not publishing: waiting for /robot_description")
+    waiting = "waiting for /robot_description"
+    state = NodeState(now=1.0, robot="", description_waiting=waiting, stats=None, published=0,
+                      faults={"internal_error": 0}, last_input=None, last_accepted=None)
+    report = Reporter(0.0).report(state)
+    assert (report.level, report.message) == (WARN, f"not publishing: {waiting}")
 
 
 def test_good_input_is_ok_with_its_rates_over_the_period():
@@ -67,7 +68,8 @@ def test_good_input_is_ok_with_its_rates_over_the_period():
     node.push(50)
     report, values = node.report()
     assert (report.level, report.message) == (OK, "publishing")
-    assert values["input rate (Hz)"] == "50.0" and values["output rate (Hz)"] == "48.0"  # 2 held back (window 3)
+    assert values["input rate (Hz)"] == "50.0"
+    assert values["output rate (Hz)"] == "48.0"  # 2 held back (window 3)
     assert values["waiting"] == "" and values["velocities estimated from positions"] == "a, b"
 
 
@@ -77,11 +79,13 @@ def test_rejections_warn_for_their_period_only_and_stay_counted():
     node.push(5, position=math.nan)
     node.push(10)
     report, values = node.report()
-    assert (report.level, report.message) == (WARN, "publishing; 5 message(s) rejected in the last period (non_finite 5)")
+    assert report.level == WARN
+    assert report.message == "publishing; 5 message(s) rejected in the last period (non_finite 5)"
     node.push(10, position=math.nan)
     report, values = node.report()
-    assert (report.level, report.message) == (WARN, "not publishing: every message of the last period rejected "
-                                                    "(non_finite 10)")
+    assert report.level == WARN
+    assert report.message == ("not publishing: every message of the last period rejected "
+                              "(non_finite 10)")
     node.push(10)
     report, values = node.report()
     assert (report.level, report.message) == (OK, "publishing")
@@ -93,7 +97,8 @@ def test_faults_are_an_error_for_their_period_only_and_stay_counted():
     node.push(10)
     node.faults["internal_error"] += 2
     report, _ = node.report()
-    assert (report.level, report.message) == (ERROR, "2 internal fault(s) in the last period, see log")
+    assert report.level == ERROR
+    assert report.message == "2 internal fault(s) in the last period, see log"
     node.push(10)
     report, values = node.report()
     assert (report.level, report.message) == (OK, "publishing")

@@ -140,7 +140,7 @@ def test_node_publishes_message_objects_when_the_serialized_layout_does_not_matc
     assert_outputs_match(collector, node.robot, expected, last, TOLERANCE)
 
 
-def test_joint_state_bytes_the_fast_reader_refuses_go_to_rclpy_and_garbage_is_a_counted_rejection(ros):
+def test_bytes_the_fast_reader_refuses_go_to_rclpy_and_garbage_is_a_counted_rejection(ros):
     from rclpy.serialization import serialize_message
 
     node = ros.kinematics_node(description="angular_3dof")
@@ -310,7 +310,8 @@ def test_rejected_messages_are_counted_by_reason_warned_throttled_and_outputs_co
     assert capfd.readouterr().err.count("joint_states rejected") == 1  # throttled: one line per 5 s
     stats = node.stream_stats()
     assert stats.rejected == {"non_finite": 1, "length_mismatch": 1, "duplicate_name": 1, "empty": 1,
-                              "missing_joints": 1, "absurd_magnitude": 1, "undecodable": 0, "negative_stamp": 0}
+                              "missing_joints": 1, "absurd_magnitude": 1, "undecodable": 0,
+                              "negative_stamp": 0}
     assert stats.processed == SAMPLES - (node.get_parameter("estimator.window").value - 1)
     assert node.faults == {"internal_error": 0, "non_finite_output": 0}
     status = diagnostics_of(ros, node, lambda s: s.get("messages processed") == str(stats.processed))

@@ -58,7 +58,8 @@ GRIPPER_POSITION = {"finger_joint": 0.42, "right_outer_knuckle_joint": NAN}
 #: Jitter of the controller manager's update time, as a fraction of the period (a real-time loop).
 JITTER = 0.05
 #: Constant-acceleration motion of ur5e (rad, rad/s, rad/s^2): the estimator is exact on it.
-MOTION = ([0.1, -1.2, 1.4, -0.5, 1.2, 0.3], [0.3, -0.2, 0.4, 0.5, -0.6, 0.7], [1.0, -0.5, 0.8, -1.2, 0.6, 2.0])
+MOTION = ([0.1, -1.2, 1.4, -0.5, 1.2, 0.3], [0.3, -0.2, 0.4, 0.5, -0.6, 0.7],
+          [1.0, -0.5, 0.8, -1.2, 0.6, 2.0])
 #: Messages per run: a full window, then enough published samples to compare.
 COUNT = WINDOW + 25
 
@@ -73,7 +74,8 @@ class Hardware:
     effort: tuple[str, ...]
 
 
-ARM = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
+ARM = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+       "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
 #: ur_robot_driver on an e-series arm (500 Hz): position, velocity and effort of every joint.
 UR_E_SERIES = Hardware("ur_e_series", ARM, ARM)
 #: mock_components/GenericSystem with position and velocity state interfaces: no effort.
@@ -84,7 +86,8 @@ POSITION_ONLY = Hardware("position_only", (), ())
 MIXED = Hardware("mixed", ARM[:3], ARM[:3])
 
 
-def broadcaster_message(stamp_ns: int, q: np.ndarray, qd: np.ndarray, hardware: Hardware) -> JointState:
+def broadcaster_message(stamp_ns: int, q: np.ndarray, qd: np.ndarray,
+                        hardware: Hardware) -> JointState:
     """The broadcaster's JointState for the arm at ``(q, qd)`` and the gripper beside it."""
     values = {name: (q[k], qd[k]) for k, name in enumerate(ARM)}
     names = sorted([*ARM, *GRIPPER_POSITION])
@@ -93,7 +96,8 @@ def broadcaster_message(stamp_ns: int, q: np.ndarray, qd: np.ndarray, hardware: 
         if name in values:
             position.append(values[name][0])
             velocity.append(values[name][1] if name in hardware.velocity else NAN)
-            effort.append(10.0 + ARM.index(name) if name in hardware.effort else NAN)  # measured, unused
+            measured = 10.0 + ARM.index(name)  # any number: the node does not use it
+            effort.append(measured if name in hardware.effort else NAN)
         else:
             position.append(GRIPPER_POSITION[name])
             velocity.append(NAN)
@@ -117,18 +121,23 @@ def test_messages_are_shaped_as_the_broadcaster_publishes_them():
     """The test's own premise: sorted names with the gripper among them, three full-length arrays,
     NaN exactly where an interface is absent."""
     message = broadcaster_message(1, np.arange(6.0), np.ones(6), MIXED)
-    assert list(message.name) == ["elbow_joint", "finger_joint", "right_outer_knuckle_joint", "shoulder_lift_joint",
-                                  "shoulder_pan_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
-    assert len(message.position) == len(message.velocity) == len(message.effort) == len(message.name)
+    assert list(message.name) == ["elbow_joint", "finger_joint", "right_outer_knuckle_joint",
+                                  "shoulder_lift_joint", "shoulder_pan_joint", "wrist_1_joint",
+                                  "wrist_2_joint", "wrist_3_joint"]
+    count = len(message.name)
+    assert len(message.position) == len(message.velocity) == len(message.effort) == count
     nan_velocity = [n for n, v in zip(message.name, message.velocity) if math.isnan(v)]
-    assert nan_velocity == ["finger_joint", "right_outer_knuckle_joint", "wrist_1_joint", "wrist_2_joint",
-                            "wrist_3_joint"]
-    assert [n for n, p in zip(message.name, message.position) if math.isnan(p)] == ["right_outer_knuckle_joint"]
+    assert nan_velocity == ["finger_joint", "right_outer_knuckle_joint", "wrist_1_joint",
+                            "wrist_2_joint", "wrist_3_joint"]
+    nan_position = [n for n, p in zip(message.name, message.position) if math.isnan(p)]
+    assert nan_position == ["right_outer_knuckle_joint"]
 
 
-@pytest.mark.parametrize("hardware", [UR_E_SERIES, MOCK_COMPONENTS, POSITION_ONLY, MIXED], ids=lambda h: h.name)
+@pytest.mark.parametrize("hardware", [UR_E_SERIES, MOCK_COMPONENTS, POSITION_ONLY, MIXED],
+                         ids=lambda h: h.name)
 @pytest.mark.parametrize("rate_hz", [500.0, 1000.0], ids=["500Hz", "1kHz"])
-def test_broadcaster_stream_gives_pinocchio_outputs_and_names_the_estimated_velocities(ros, rate_hz, hardware):
+def test_broadcaster_stream_matches_pinocchio_and_names_the_estimated_velocities(ros, rate_hz,
+                                                                                hardware):
     node = ros.kinematics_node(description=ROBOT, diagnostics_period=0.1)
     robot = node.robot
     assert robot.joint_names == ARM
@@ -138,7 +147,8 @@ def test_broadcaster_stream_gives_pinocchio_outputs_and_names_the_estimated_velo
     connect(ros, [pub], collector)
     rng = np.random.default_rng(int(rate_hz) + len(hardware.velocity))
     period_ns = int(NS_PER_S / rate_hz)
-    stamps = jittered_stamps(rng, wall_clock_ns() - COUNT * period_ns, rate_hz, COUNT, jitter=JITTER)
+    start = wall_clock_ns() - COUNT * period_ns
+    stamps = jittered_stamps(rng, start, rate_hz, COUNT, jitter=JITTER)
     truth = Truth(robot)
     send(ros, node, pub, broadcaster_run(stamps, hardware, truth), collector)
 
@@ -152,7 +162,8 @@ def test_broadcaster_stream_gives_pinocchio_outputs_and_names_the_estimated_velo
     assert stats.estimated_joints == estimated
 
     status = diagnostics.wait(ros, lambda s: s.get("messages received") == str(COUNT))
-    assert status["velocities estimated from positions"] == (", ".join(estimated) or "none (all measured)")
+    said = status["velocities estimated from positions"]
+    assert said == (", ".join(estimated) or "none (all measured)")
     assert (status["level"], status["message"]) == (b"\x00", "publishing")
 
 
@@ -167,11 +178,14 @@ def test_broken_arm_values_reject_the_message_and_the_stream_goes_on(ros, rate_h
     connect(ros, [pub], collector)
     rng = np.random.default_rng(3)
     period_ns = int(NS_PER_S / rate_hz)
-    stamps = jittered_stamps(rng, wall_clock_ns() - COUNT * period_ns, rate_hz, COUNT, jitter=JITTER)
+    start = wall_clock_ns() - COUNT * period_ns
+    stamps = jittered_stamps(rng, start, rate_hz, COUNT, jitter=JITTER)
     truth = Truth(robot)
     messages = broadcaster_run(stamps, UR_E_SERIES, truth)
-    broken = {WINDOW + 2: ("position", "elbow_joint", NAN), WINDOW + 5: ("position", "wrist_3_joint", math.inf),
-              WINDOW + 8: ("velocity", "shoulder_pan_joint", -math.inf), WINDOW + 11: ("effort", "wrist_1_joint", math.inf)}
+    broken = {WINDOW + 2: ("position", "elbow_joint", NAN),
+              WINDOW + 5: ("position", "wrist_3_joint", math.inf),
+              WINDOW + 8: ("velocity", "shoulder_pan_joint", -math.inf),
+              WINDOW + 11: ("effort", "wrist_1_joint", math.inf)}
     for k, (field, joint, value) in broken.items():
         values = list(getattr(messages[k], field))
         values[list(messages[k].name).index(joint)] = value
@@ -181,5 +195,6 @@ def test_broken_arm_values_reject_the_message_and_the_stream_goes_on(ros, rate_h
     stats = node.stream_stats()
     assert stats.rejected == {**dict.fromkeys(REJECTION_REASONS, 0), "non_finite": len(broken)}
     assert stats.processed == COUNT - (WINDOW - 1) - len(broken)
-    assert output_stamps(collector) == [s for k, s in enumerate(stamps) if k >= WINDOW - 1 and k not in broken]
+    published = [s for k, s in enumerate(stamps) if k >= WINDOW - 1 and k not in broken]
+    assert output_stamps(collector) == published
     assert_exact(collector, truth)

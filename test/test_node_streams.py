@@ -276,9 +276,10 @@ def expected_reason(stamp_nanoseconds: int, names: Sequence[str], position: Sequ
     if len(set(names)) != count:
         return "duplicate_name"
     rows = [k for k, name in enumerate(names) if name in configured]
-    fields = [(position, limits.max_abs_position, False), (velocity, limits.max_abs_velocity, True),
-              (effort, limits.max_abs_effort, True)]
-    checked = [(values[k], limit, absent) for values, limit, absent in fields if len(values) for k in rows]
+    fields = [(position, limits.max_abs_position, False),  # (values, limit, NaN means absent)
+              (velocity, limits.max_abs_velocity, True), (effort, limits.max_abs_effort, True)]
+    checked = [(values[k], limit, absent)
+               for values, limit, absent in fields if len(values) for k in rows]
     if any(not math.isfinite(v) and not (absent and math.isnan(v)) for v, _, absent in checked):
         return "non_finite"
     if any(abs(v) > limit for v, limit, _ in checked):
@@ -369,8 +370,9 @@ class Fuzzer:
         position = self.smooth(len(names))
         velocity = self.smooth(len(names)) if self.with_velocity ^ (rng.random() < 0.02) else []
         effort = [float(rng.normal(scale=10.0)) for _ in names] if rng.random() < 0.3 else []
-        if velocity and rng.random() < 0.1:  # the broadcaster: no velocity interface on some joints
-            for k in rng.choice(len(names), size=int(rng.integers(1, len(names) + 1)), replace=False):
+        if velocity and rng.random() < 0.1:  # the broadcaster: some joints without velocity
+            count = int(rng.integers(1, len(names) + 1))
+            for k in rng.choice(len(names), size=count, replace=False):
                 velocity[k] = math.nan
         if effort and rng.random() < 0.5:  # ... and no effort interface
             effort = [math.nan] * len(names)
@@ -432,7 +434,10 @@ class Fuzzer:
                 k = int(rng.choice(rows)) if rows and rng.random() < 0.9 else int(rng.integers(max(len(values), 1)))
                 special = self.SPECIAL if key == "position" else self.SPECIAL[1:]  # NaN: absent
                 if k < len(values):
-                    values[k] = float(special[rng.integers(len(special))]) if fault == "non_finite" else self.absurd(limit)
+                    if fault == "non_finite":
+                        values[k] = float(special[rng.integers(len(special))])
+                    else:
+                        values[k] = self.absurd(limit)
                     if k in rows:
                         self.injected[str(fault), key] += 1
             elif fault == "missing":
@@ -452,7 +457,8 @@ class Fuzzer:
             stamp, zero = self.next_stamp()
             fields = self.malformed() if self.rng.random() < 0.35 else self.valid()
             reason = expected_reason(stamp, *fields, self.configured, self.config)
-            message = joint_state(fields[0], stamp, fields[1], fields[2] or None, fields[3] or None)
+            message = joint_state(fields[0], stamp, fields[1], fields[2] or None,
+                                  fields[3] or None)
             if self.rng.random() < 0.01:  # cut before the end padding: real data is missing
                 raw = bytes(serialize_message(message))
                 cut = int(self.rng.integers(4, max(len(raw) - MAX_END_PADDING, 5)))
@@ -720,14 +726,17 @@ def test_output_stamps_are_the_input_stamps_exactly_after_a_switch_of_timeline(r
     connect(ros, [pub], collector)
     truth = Truth(robot)
     rng = np.random.default_rng(17)
-    starts = [wall_clock_ns() + 123_456_789, 12 * NS_PER_S + 987_654_321, 2_100_000_000 * NS_PER_S + 555_555_555]
+    starts = [wall_clock_ns() + 123_456_789, 12 * NS_PER_S + 987_654_321,
+              2_100_000_000 * NS_PER_S + 555_555_555]
     sent = []
     for start in starts:
-        stamps = [s + int(rng.integers(0, 1000)) for s in jittered_stamps(rng, start, 1000.0, WINDOW + 10)]
-        stamps = sorted(set(stamps))
-        send(ros, node, pub, motion_messages(motion_from(start, *ARM_MOTION), names, stamps, truth), collector)
+        stamps = sorted({s + int(rng.integers(0, 1000))
+                         for s in jittered_stamps(rng, start, 1000.0, WINDOW + 10)})
+        messages = motion_messages(motion_from(start, *ARM_MOTION), names, stamps, truth)
+        send(ros, node, pub, messages, collector)
         sent += stamps[WINDOW - 1:]
-    assert node.stream_stats().resets["stamp_backwards"] == 1 and node.stream_stats().resets["gap"] == 1
+    resets = node.stream_stats().resets
+    assert resets["stamp_backwards"] == 1 and resets["gap"] == 1
     assert output_stamps(collector) == sent
     assert_exact(collector, truth)
 
@@ -786,7 +795,7 @@ def test_replayed_clock_far_from_wall_time_keeps_stamps_diagnoses_in_sim_time_an
     received = str(node.stream_stats().received)
     status = diagnostics.wait(ros, lambda s: s.get("messages received") == received)
     age = float(status["freshest data age (s)"])
-    assert 0.0 <= age <= WAIT_TIMEOUT_S, age  # steady seconds since the last input; a sim-time age would be years
+    assert 0.0 <= age <= WAIT_TIMEOUT_S, age  # steady s since the last input; in sim time: years
 
     # The recording loops: the clock and the stamps jump back to the start.
     play()
@@ -795,7 +804,8 @@ def test_replayed_clock_far_from_wall_time_keeps_stamps_diagnoses_in_sim_time_an
     assert output_stamps(collector) == 2 * stamps[WINDOW - 1:]
     assert_exact(since(collector, first_pass), truth)
     received = str(node.stream_stats().received)
-    status = diagnostics.wait(ros, lambda s: s.get("messages received") == received and s["estimator state"] == "warm")
+    status = diagnostics.wait(ros, lambda s: s.get("messages received") == received
+                              and s["estimator state"] == "warm")
     age = float(status["freshest data age (s)"])
     assert 0.0 <= age <= WAIT_TIMEOUT_S, age
 
@@ -889,7 +899,8 @@ class Feeder:
     """Each call publishes the next message of a constant-acceleration motion (stamps 1 ms apart,
     or zero) and waits until the node took it: input that flows while diagnostics are awaited."""
 
-    def __init__(self, ros, node, publisher, names: Sequence[str], zero_stamps: bool = False) -> None:
+    def __init__(self, ros, node, publisher, names: Sequence[str],
+                 zero_stamps: bool = False) -> None:
         self.ros, self.node, self.publisher = ros, node, publisher
         self.names = list(names)
         self.zero_stamps = zero_stamps
@@ -899,16 +910,17 @@ class Feeder:
 
     def message(self, stamp: int) -> JointState:
         q, qd, _ = self.motion.at(stamp)
-        return joint_state(self.names, 0 if self.zero_stamps else stamp, q[:len(self.names)], qd[:len(self.names)])
+        count = len(self.names)
+        return joint_state(self.names, 0 if self.zero_stamps else stamp, q[:count], qd[:count])
 
     def __call__(self, message: JointState | None = None) -> None:
         self.stamp += 1_000_000
         before = self.node.stream_stats().received
         self.publisher.publish(message if message is not None else self.message(self.stamp))
-        assert self.ros.wait_for(lambda: self.node.stream_stats().received > before), "node got no message"
+        assert self.ros.wait_for(lambda: self.node.stream_stats().received > before), "no message"
 
 
-def test_diagnostics_clear_after_bad_input_and_faults_and_keep_the_lifetime_counts(ros, monkeypatch):
+def test_diagnostics_clear_after_bad_input_and_faults_and_keep_lifetime_counts(ros, monkeypatch):
     import manip_kinematics.node as node_module
 
     node = ros.kinematics_node(description="angular_3dof", diagnostics_period=0.1)
@@ -924,10 +936,13 @@ def test_diagnostics_clear_after_bad_input_and_faults_and_keep_the_lifetime_coun
     def bad() -> None:
         good(joint_state(names, good.stamp, [math.nan, 0.0, 0.0]))
     mark = len(diagnostics.statuses)
-    rejected = diagnostics.wait(ros, lambda s: s["message"].startswith("not publishing"), spin=bad, after=mark)
+    rejected = diagnostics.wait(ros, lambda s: s["message"].startswith("not publishing"), spin=bad,
+                                after=mark)
     assert rejected["level"] == WARN
-    assert rejected["message"].startswith("not publishing: every message of the last period rejected (non_finite ")
-    assert rejected["output rate (Hz)"] == "0.0" and rejected["rejected in the last period"].startswith("non_finite ")
+    assert rejected["message"].startswith(
+        "not publishing: every message of the last period rejected (non_finite ")
+    assert rejected["output rate (Hz)"] == "0.0"
+    assert rejected["rejected in the last period"].startswith("non_finite ")
     mark = len(diagnostics.statuses)
     cleared = diagnostics.wait(ros, lambda s: s["level"] == OK, spin=good, after=mark)
     assert cleared["message"] == "publishing" and cleared["rejected in the last period"] == "none"
@@ -965,37 +980,47 @@ def test_diagnostics_say_when_outputs_stop_and_when_input_stops(ros):
     stale = diagnostics.wait(ros, lambda s: s["level"] == WARN, spin=partial, after=mark)
     assert stale["message"].startswith(f"not publishing: stale joints: {names[-1]} (")
     assert float(stale["input rate (Hz)"]) > 0.0 and stale["output rate (Hz)"] == "0.0"
-    assert float(publishing["input rate (Hz)"]) > 0.0 and float(publishing["output rate (Hz)"]) > 0.0
+    assert float(publishing["input rate (Hz)"]) > 0.0
+    assert float(publishing["output rate (Hz)"]) > 0.0
 
     # All input stops: the first report whose period had no input says so, at rate zero.
     received = str(node.stream_stats().received)
-    assert ros.wait_for(lambda: sum(s["messages received"] == received for s in diagnostics.statuses) >= 2)
-    covering_last, after_last = [s for s in diagnostics.statuses if s["messages received"] == received][:2]
-    assert float(covering_last["input rate (Hz)"]) > 0.0  # the positive control: that period had input
-    assert after_last["level"] == WARN and after_last["message"].startswith("not publishing: no input for ")
+    def since_last() -> list[dict[str, Any]]:
+        return [s for s in diagnostics.statuses if s["messages received"] == received]
+    assert ros.wait_for(lambda: len(since_last()) >= 2)
+    covering_last, after_last = since_last()[:2]
+    assert float(covering_last["input rate (Hz)"]) > 0.0  # the positive control: it had input
+    assert after_last["level"] == WARN
+    assert after_last["message"].startswith("not publishing: no input for ")
     assert after_last["input rate (Hz)"] == "0.0" and after_last["output rate (Hz)"] == "0.0"
 
 
 @pytest.mark.parametrize("executor", ["single", "events"])
-def test_diagnostics_come_with_sim_time_and_no_clock_and_say_why_nothing_is_published(ros, executor):
+def test_diagnostics_come_with_sim_time_and_no_clock_and_say_why_nothing_is_published(ros,
+                                                                                      executor):
     ros.executor.shutdown()
     ros.executor = make_executor(executor, context=ros.context)
     node = ros.add(KinematicsNode(
         context=ros.context, namespace=ros.namespace,
-        cli_args=["--ros-args", "-r", f"/clock:={ros.namespace}/clock"],  # a clock nobody publishes
-        parameter_overrides=[Parameter("description", value="angular_3dof"), Parameter("use_sim_time", value=True),
+        cli_args=["--ros-args", "-r", f"/clock:={ros.namespace}/clock"],  # nobody publishes it
+        parameter_overrides=[Parameter("description", value="angular_3dof"),
+                             Parameter("use_sim_time", value=True),
                              Parameter("diagnostics_period", value=0.1)]))
     diagnostics = Diagnostics(ros, node)
     before_input = diagnostics.wait(ros, lambda s: True)
-    assert before_input["message"].startswith("not publishing: no message yet; use_sim_time is true and no /clock")
+    assert before_input["message"].startswith(
+        "not publishing: no message yet; use_sim_time is true and no /clock")
     pub = driver(ros)
     connect(ros, [pub])
     zero_stamped = Feeder(ros, node, pub, list(node.robot.joint_names), zero_stamps=True)
     mark = len(diagnostics.statuses)
-    status = diagnostics.wait(ros, lambda s: s["messages received"] != "0", spin=zero_stamped, after=mark)
+    status = diagnostics.wait(ros, lambda s: s["messages received"] != "0", spin=zero_stamped,
+                              after=mark)
     assert status["level"] == WARN
-    assert status["message"].startswith("not publishing: estimator warming 1/")  # every receive time is 0
-    assert "no /clock has arrived" in status["message"] and "no /clock has arrived" in status["clock"]
+    # every receive time is 0, so every zero-stamped message is the same sample
+    assert status["message"].startswith("not publishing: estimator warming 1/")
+    assert "no /clock has arrived" in status["message"]
+    assert "no /clock has arrived" in status["clock"]
 
 
 def test_negative_stamps_and_garbage_bytes_are_rejections_not_faults(ros):
@@ -1009,8 +1034,10 @@ def test_negative_stamps_and_garbage_bytes_are_rejections_not_faults(ros):
     truth = Truth(robot)
     start = wall_clock_ns() - 10 * NS_PER_S
     motion = motion_from(start, *ARM_MOTION)
-    good = motion_messages(motion, names, [start + k * 1_000_000 for k in range(WINDOW + 5)], truth)
-    before_1970 = [joint_state(names, stamp, [0.1, 0.2, 0.3], [0.0, 0.0, 0.0]) for stamp in (-1, -NS_PER_S, -5 * NS_PER_S + 7)]
+    good = motion_messages(motion, names, [start + k * 1_000_000 for k in range(WINDOW + 5)],
+                           truth)
+    before_1970 = [joint_state(names, stamp, [0.1, 0.2, 0.3], [0.0, 0.0, 0.0])
+                   for stamp in (-1, -NS_PER_S, -5 * NS_PER_S + 7)]
     from rclpy.serialization import serialize_message
 
     whole = bytes(serialize_message(good[0]))
@@ -1018,10 +1045,12 @@ def test_negative_stamps_and_garbage_bytes_are_rejections_not_faults(ros):
     send(ros, node, pub, [*before_1970, *garbage, *good], collector)
 
     stats = node.stream_stats()
-    assert stats.rejected == {**dict.fromkeys(REJECTION_REASONS, 0), "negative_stamp": 3, "undecodable": 3}
+    expected = {**dict.fromkeys(REJECTION_REASONS, 0), "negative_stamp": 3, "undecodable": 3}
+    assert stats.rejected == expected
     assert node.faults == {"internal_error": 0, "non_finite_output": 0}
-    assert output_stamps(collector) == [stamp_ns(m.header.stamp) for m in good[WINDOW - 1:]]  # and no other
+    assert output_stamps(collector) == [stamp_ns(m.header.stamp) for m in good[WINDOW - 1:]]
     assert_exact(collector, truth)
-    status = diagnostics.wait(ros, lambda s: s["messages received"] == str(len(before_1970) + len(garbage) + len(good)))
+    total = str(len(before_1970) + len(garbage) + len(good))
+    status = diagnostics.wait(ros, lambda s: s["messages received"] == total)
     assert (status["rejected: negative_stamp"], status["rejected: undecodable"]) == ("3", "3")
     assert status["fault: internal_error"] == "0"

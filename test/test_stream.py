@@ -34,7 +34,7 @@ VELOCITY0 = np.array([0.4, 1.1, -0.2])  # rad/s at EPOCH
 POSITION0 = np.array([0.3, -0.1, 1.2])  # rad at EPOCH
 ACCURACY_TARGET = 0.01  # acceleration error / amplitude at 1 kHz on a smooth motion
 WINDOW = StreamConfig().window
-#: The forms of a message's float fields: Python list, rclpy's array('d'), the node's ndarray views.
+#: Forms of a message's float fields: Python list, rclpy's array('d'), the node's ndarray views.
 FORMS = ("list", "array", "ndarray")
 #: The reasons JointStream.push itself finds (the wire-level ones are counted by refuse()).
 PUSH_REASONS = tuple(r for r in REJECTION_REASONS if r not in WIRE_REJECTION_REASONS)
@@ -82,7 +82,8 @@ def push_motion(stream: JointStream, t: int, with_velocity: bool = True, names=N
     q, qd = motion(seconds(t))
     index = [NAMES.index(n) for n in names]
     velocity = qd[index].tolist() if with_velocity else []
-    return stream.push(t, t, list(names), as_form(q[index].tolist(), form), as_form(velocity, form), as_form([], form))
+    fields = (q[index].tolist(), velocity, [])
+    return stream.push(t, t, list(names), *(as_form(f, form) for f in fields))
 
 
 def assert_exact(sample: Sample) -> None:
@@ -96,7 +97,8 @@ def assert_exact(sample: Sample) -> None:
 
 
 @pytest.mark.parametrize("with_velocity", [True, False], ids=["measured_velocity", "positions_only"])
-def test_stream_estimates_constant_acceleration_exactly_with_epoch_stamps(with_velocity: bool, form) -> None:
+def test_stream_estimates_constant_acceleration_exactly_with_epoch_stamps(with_velocity: bool,
+                                                                          form) -> None:
     stream = JointStream(NAMES)
     samples = [push_motion(stream, t, with_velocity, form=form) for t in stamps(3 * WINDOW)]
     assert all(s is None for s in samples[: WINDOW - 1])
@@ -119,13 +121,16 @@ def test_default_window_meets_accuracy_target_at_1khz_on_a_sinusoid() -> None:
     assert worst <= ACCURACY_TARGET * omega**2
 
 
-@pytest.mark.parametrize("extra", [math.nan, math.inf, -math.inf, 1e300], ids=["nan", "inf", "-inf", "huge"])
-def test_stream_orders_joints_by_the_description_and_ignores_extra_names_whatever_they_carry(form, extra) -> None:
+@pytest.mark.parametrize("extra", [math.nan, math.inf, -math.inf, 1e300],
+                         ids=["nan", "inf", "-inf", "huge"])
+def test_stream_orders_joints_by_name_and_ignores_extra_names_whatever_they_carry(form, extra):
     stream = JointStream(NAMES)
     for t in stamps(WINDOW):
         q, qd = motion(seconds(t))
-        sample = stream.push(t, t, ["wrist", "finger", "shoulder", "elbow"], as_form([q[2], extra, q[0], q[1]], form),
-                             as_form([qd[2], extra, qd[0], qd[1]], form), as_form([0.0, extra, 0.0, 0.0], form))
+        sample = stream.push(t, t, ["wrist", "finger", "shoulder", "elbow"],
+                             as_form([q[2], extra, q[0], q[1]], form),
+                             as_form([qd[2], extra, qd[0], qd[1]], form),
+                             as_form([0.0, extra, 0.0, 0.0], form))
     assert sample is not None
     assert_exact(sample)
     assert stream.stats().rejected == dict.fromkeys(REJECTION_REASONS, 0)
@@ -148,7 +153,8 @@ def test_stream_mixes_measured_and_estimated_velocities_per_joint(form) -> None:
     results = []
     for t in stamps(2 * WINDOW):
         push_motion(stream, t, with_velocity=True, names=("elbow",), form=form)
-        results.append(push_motion(stream, t, with_velocity=False, names=("shoulder", "wrist"), form=form))
+        results.append(push_motion(stream, t, with_velocity=False, names=("shoulder", "wrist"),
+                                   form=form))
     ready = [s for s in results if s is not None]
     assert len(ready) == len(results) - WINDOW + 1
     for sample in ready:
@@ -172,12 +178,14 @@ def test_stream_holds_back_a_stale_joint_then_warms_up_again_without_a_spike(for
     outputs = []
     for t in times:
         partial = t > stale_from and t < stale_from + ns(3 * config.max_age)
-        outputs.append((t, push_motion(stream, t, names=("shoulder", "elbow") if partial else NAMES, form=form)))
+        names = ("shoulder", "elbow") if partial else NAMES
+        outputs.append((t, push_motion(stream, t, names=names, form=form)))
         if partial and t - stale_from > ns(1.5 * config.max_age):
             assert outputs[-1][1] is None
             assert stream.stats().waiting.startswith("stale joints: wrist")
     assert stream.stats().resets["stale_joints"] == 1
-    resumed = [k for k, (t, _) in enumerate(outputs) if t >= stale_from + ns(3 * config.max_age)][0]
+    back = stale_from + ns(3 * config.max_age)
+    resumed = [k for k, (t, _) in enumerate(outputs) if t >= back][0]
     assert all(s is None for _, s in outputs[resumed : resumed + WINDOW - 1])
     for _, sample in outputs[resumed + WINDOW - 1 :]:
         assert sample is not None
@@ -191,7 +199,7 @@ def test_zero_stamp_uses_the_receive_time_and_is_counted(form) -> None:
     stream = JointStream(NAMES)
     for t in stamps(WINDOW):
         q, qd = motion(seconds(t))
-        sample = stream.push(0, t, list(NAMES), as_form(q.tolist(), form), as_form(qd.tolist(), form), [])
+        sample = stream.push(0, t, list(NAMES), as_form(q, form), as_form(qd, form), [])
     assert sample is not None
     assert sample.stamp == t
     assert_exact(sample)
@@ -245,15 +253,18 @@ def test_small_backwards_step_of_one_source_resets_the_estimator(form) -> None:
 
 
 def test_late_message_from_another_source_is_merged_without_a_reset(form) -> None:
-    delay = 3 * PERIOD // 10  # the wrist source stamps earlier and is delivered after the arm's message
+    delay = 3 * PERIOD // 10  # the wrist's source stamps earlier, is delivered after the arm's
     stream = JointStream(NAMES)
-    times = [EPOCH + NS + PERIOD * k for k in range(3 * WINDOW)]  # uniform: the held wrist is a pure time shift
+    times = [EPOCH + NS + PERIOD * k for k in range(3 * WINDOW)]  # uniform: the wrist lags purely
     ready = []
     for t in times:
         q, qd = motion(seconds(t))
-        ready.append(stream.push(t, t, ["shoulder", "elbow"], as_form(q[:2], form), as_form(qd[:2], form), []))
+        ready.append(stream.push(t, t, ["shoulder", "elbow"], as_form(q[:2], form),
+                                 as_form(qd[:2], form), []))
         q, qd = motion(seconds(t - delay))
-        assert stream.push(t - delay, t, ["wrist"], as_form([q[2]], form), as_form([qd[2]], form), []) is None
+        late = stream.push(t - delay, t, ["wrist"], as_form([q[2]], form), as_form([qd[2]], form),
+                           [])
+        assert late is None
     stats = stream.stats()
     assert stats.resets == dict.fromkeys(stats.resets, 0)
     assert stats.late_merges == len(times)  # every wrist message, the first included, is late
@@ -261,7 +272,7 @@ def test_late_message_from_another_source_is_merged_without_a_reset(form) -> Non
     assert len(samples) == len(ready) - WINDOW  # the first arm message has no wrist value yet
     for sample in samples:
         q, qd = motion(seconds(sample.stamp))
-        q_wrist, qd_wrist = motion(seconds(sample.stamp - PERIOD - delay))  # from the previous late message
+        q_wrist, qd_wrist = motion(seconds(sample.stamp - PERIOD - delay))  # the previous late one
         np.testing.assert_allclose(sample.q, [q[0], q[1], q_wrist[2]], rtol=0, atol=EXACT)
         np.testing.assert_allclose(sample.qd, [qd[0], qd[1], qd_wrist[2]], rtol=0, atol=EXACT)
         np.testing.assert_allclose(sample.qdd, ACCELERATION, rtol=0, atol=EXACT)
@@ -285,7 +296,8 @@ def test_change_of_velocity_source_resets_the_estimator(form) -> None:
     stream = JointStream(NAMES)
     for t in stamps(2 * WINDOW):
         push_motion(stream, t, with_velocity=True, form=form)
-    outputs = [push_motion(stream, t, with_velocity=False, form=form) for t in stamps(WINDOW, seed=4, start=t)]
+    outputs = [push_motion(stream, u, with_velocity=False, form=form)
+               for u in stamps(WINDOW, seed=4, start=t)]
     assert stream.stats().resets["velocity_source_changed"] == 1
     assert all(s is None for s in outputs[:-1])
     assert outputs[-1] is not None and outputs[-1].velocity_estimated
@@ -303,7 +315,8 @@ def test_samples_carry_the_input_stamps_exactly_on_any_timeline(form) -> None:
         got = []
         for t in times:
             q, qd = motion((t - times[0]) / NS)
-            got.append(stream.push(t, t, list(NAMES), as_form(q, form), as_form(qd, form), as_form([], form)))
+            got.append(stream.push(t, t, list(NAMES), as_form(q, form), as_form(qd, form),
+                                   as_form([], form)))
         assert [s.stamp for s in got if s is not None] == times[WINDOW - 1:]
         assert all(type(s.stamp) is int for s in got if s is not None)
         last = got[-1]
@@ -369,12 +382,15 @@ def assert_rejected_alone(stream: JointStream, reason: str, received: int) -> No
     assert stats.received == received
 
 
-@pytest.mark.parametrize(("stamp", "names", "position", "velocity", "effort", "reason"), REJECTIONS)
-def test_stream_rejects_bad_messages_by_reason_and_counts_them(form, stamp, names, position, velocity, effort,
-                                                               reason) -> None:
+CASE = ("stamp", "names", "position", "velocity", "effort", "reason")
+
+
+@pytest.mark.parametrize(CASE, REJECTIONS)
+def test_stream_rejects_bad_messages_by_reason_and_counts_them(form, stamp, names, position,
+                                                               velocity, effort, reason):
     stream = JointStream(NAMES)
     with pytest.raises(JointStateError) as caught:
-        stream.push(stamp, NS, names, as_form(position, form), as_form(velocity, form), as_form(effort, form))
+        stream.push(stamp, NS, names, *(as_form(f, form) for f in (position, velocity, effort)))
     assert caught.value.reason == reason
     assert_rejected_alone(stream, reason, 1)
     stats = stream.stats()
@@ -383,21 +399,24 @@ def test_stream_rejects_bad_messages_by_reason_and_counts_them(form, stamp, name
 
 
 #: The cases whose names a valid message can carry (non-empty, unique, one configured joint).
-SAME_LAYOUT_REJECTIONS = [c for c in REJECTIONS if c[1] and len(set(c[1])) == len(c[1]) and set(c[1]) & set(NAMES)]
+SAME_LAYOUT_REJECTIONS = [c for c in REJECTIONS
+                          if c[1] and len(set(c[1])) == len(c[1]) and set(c[1]) & set(NAMES)]
 
 
-@pytest.mark.parametrize(("stamp", "names", "position", "velocity", "effort", "reason"), SAME_LAYOUT_REJECTIONS)
-def test_stream_rejects_the_same_after_a_valid_message_of_the_same_layout(form, stamp, names, position, velocity,
-                                                                          effort, reason) -> None:
+@pytest.mark.parametrize(CASE, SAME_LAYOUT_REJECTIONS)
+def test_stream_rejects_the_same_after_a_valid_message_of_the_same_layout(form, stamp, names,
+                                                                          position, velocity,
+                                                                          effort, reason):
     """After a valid message with the same names the vectorised check is tried first: it must
     refuse what the rules refuse, with the same reason, and leave the state alone."""
     stream = JointStream(NAMES)
     good = [0.5] * len(names)
-    stream.push(NS // 2, NS // 2, list(names), as_form(good, form), as_form(good if velocity else [], form),
-                as_form(good if effort else [], form))
+    stream.push(NS // 2, NS // 2, list(names), as_form(good, form),
+                as_form(good if velocity else [], form), as_form(good if effort else [], form))
     before = stream.stats()
     with pytest.raises(JointStateError) as caught:
-        stream.push(stamp, NS, list(names), as_form(position, form), as_form(velocity, form), as_form(effort, form))
+        stream.push(stamp, NS, list(names),
+                    *(as_form(f, form) for f in (position, velocity, effort)))
     assert caught.value.reason == reason
     assert_rejected_alone(stream, reason, before.received + 1)
     assert stream.stats().last_receive_time == before.last_receive_time
@@ -435,9 +454,10 @@ def broadcaster_push(stream: JointStream, t: float, form: str, velocity_nan=(), 
     names = order + (["finger_joint"] if extra else [])
     index = [NAMES.index(n) for n in order]
     position = q[index].tolist() + ([NAN] if extra else [])
-    velocity = [NAN if n in velocity_nan else v for n, v in zip(order, qd[index].tolist())] + ([NAN] if extra else [])
+    velocity = [NAN if n in velocity_nan else v for n, v in zip(order, qd[index].tolist())]
+    velocity += [NAN] if extra else []
     effort = [NAN if effort_nan else 1.5] * len(names)
-    return stream.push(t, t, names, as_form(position, form), as_form(velocity, form), as_form(effort, form))
+    return stream.push(t, t, names, *(as_form(f, form) for f in (position, velocity, effort)))
 
 
 @pytest.mark.parametrize("effort_nan", [True, False], ids=["effort_nan", "effort_measured"])
@@ -446,7 +466,8 @@ def test_nan_velocities_throughout_are_positions_only(form, effort_nan) -> None:
     velocity array, and diagnostics can name every joint as estimated."""
     nan_stream, plain = JointStream(NAMES), JointStream(NAMES)
     times = stamps(3 * WINDOW)
-    got = [broadcaster_push(nan_stream, t, form, velocity_nan=NAMES, effort_nan=effort_nan) for t in times]
+    got = [broadcaster_push(nan_stream, t, form, velocity_nan=NAMES, effort_nan=effort_nan)
+           for t in times]
     want = [push_motion(plain, t, with_velocity=False, form=form) for t in times]
     assert [s is None for s in got] == [s is None for s in want]
     ready = [(a, b) for a, b in zip(got, want) if a is not None]
@@ -474,14 +495,16 @@ def test_nan_effort_is_ignored(form) -> None:
 @pytest.mark.parametrize("estimated", [("elbow",), ("shoulder", "wrist")], ids=["one", "two"])
 def test_nan_velocity_of_some_joints_is_estimated_for_those_joints_only(form, estimated) -> None:
     stream = JointStream(NAMES)
-    samples = [broadcaster_push(stream, t, form, velocity_nan=estimated) for t in stamps(3 * WINDOW)]
+    samples = [broadcaster_push(stream, t, form, velocity_nan=estimated)
+               for t in stamps(3 * WINDOW)]
     ready = [s for s in samples if s is not None]
     assert len(ready) == len(samples) - WINDOW + 1
     measured = [i for i, n in enumerate(NAMES) if n not in estimated]
     for sample in ready:
-        assert sample.velocity_estimated and sample.estimated_joints == tuple(n for n in NAMES if n in estimated)
+        assert sample.velocity_estimated
+        assert sample.estimated_joints == tuple(n for n in NAMES if n in estimated)
         q, qd = motion(seconds(sample.stamp))
-        assert sample.qd[measured].tolist() == qd[measured].tolist()  # the measured values themselves
+        assert sample.qd[measured].tolist() == qd[measured].tolist()  # the measured values
         assert_exact(sample)
     assert stream.stats().resets == dict.fromkeys(stream.stats().resets, 0)
 
@@ -490,7 +513,8 @@ def test_a_joint_whose_velocity_becomes_nan_switches_to_estimation_after_a_reset
     stream = JointStream(NAMES)
     times = stamps(4 * WINDOW)
     first = [broadcaster_push(stream, t, form) for t in times[:2 * WINDOW]]
-    after = [broadcaster_push(stream, t, form, velocity_nan=("wrist",)) for t in times[2 * WINDOW:]]
+    after = [broadcaster_push(stream, t, form, velocity_nan=("wrist",))
+             for t in times[2 * WINDOW:]]
     assert first[-1] is not None and first[-1].estimated_joints == ()
     assert stream.stats().resets["velocity_source_changed"] == 1
     assert all(s is None for s in after[:WINDOW - 1])  # held back: a new window, no spike
@@ -584,7 +608,8 @@ def test_fast_validation_of_float_arrays_agrees_with_the_full_rules(monkeypatch)
         if rng.random() < 0.01:
             nan_velocity = int(rng.integers(4))  # the broadcaster's absent velocities change
         if fields[1] and nan_velocity:
-            picked = range(len(names)) if nan_velocity == 3 else [k for k, n in enumerate(names) if n == NAMES[0]]
+            first = [k for k, n in enumerate(names) if n == NAMES[0]]
+            picked = range(len(names)) if nan_velocity == 3 else first
             for k in picked:
                 fields[1][k] = math.nan
         if rng.random() < 0.7:
@@ -603,9 +628,10 @@ def test_fast_validation_of_float_arrays_agrees_with_the_full_rules(monkeypatch)
         if isinstance(by_lists, Sample):
             for other in results[1:]:
                 assert isinstance(other, Sample)
-                for left, right in zip((by_lists.q, by_lists.qd, by_lists.qdd), (other.q, other.qd, other.qdd)):
-                    np.testing.assert_array_equal(left, right)
-                assert (by_lists.stamp, by_lists.estimated_joints) == (other.stamp, other.estimated_joints)
+                for key in ("q", "qd", "qdd"):
+                    np.testing.assert_array_equal(getattr(by_lists, key), getattr(other, key))
+                assert by_lists.stamp == other.stamp
+                assert by_lists.estimated_joints == other.estimated_joints
             outcomes += 1
             estimated += bool(by_lists.estimated_joints)
         else:
@@ -633,7 +659,8 @@ def test_broadcaster_messages_with_nan_take_the_vectorised_check(monkeypatch) ->
         outcomes.clear()
         for t in stamps(2 * WINDOW):
             broadcaster_push(stream, t, "ndarray", velocity_nan=velocity_nan)
-        assert outcomes == [False] + [True] * (2 * WINDOW - 1), velocity_nan  # the first sets the layout
+        # the first message sets the layout
+        assert outcomes == [False] + [True] * (2 * WINDOW - 1), velocity_nan
 
 
 # -- stats and configuration ---------------------------------------------------------------------

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-CORE = ("description", "errors", "kinematics", "kinetostatics", "outputs", "estimation", "stream", "urdf", "cdr",
-        "diagnostics")
+CORE = ("description", "errors", "kinematics", "kinetostatics", "outputs", "estimation", "stream",
+        "urdf", "cdr", "diagnostics")
 MYPY_TIMEOUT_S = 300
 
 
