@@ -79,3 +79,27 @@ def test_header_stamp_reads_the_stamp_of_little_endian_bytes_only():
         assert header_stamp(bytes(serialize_message(ours))) == stamp
         assert header_stamp(bytes(STORE.serialize_cdr(theirs, contract.JOINT_STATE_TYPE))) == stamp
         assert header_stamp(bytes(STORE.serialize_cdr(theirs, contract.JOINT_STATE_TYPE, little_endian=False))) is None
+
+
+def test_damaged_bytes_raise_value_error_only():
+    """The node's fallback to rclpy and its 'undecodable' rejection rely on this: a truncated,
+    bit-flipped or random buffer is read or refused with ValueError, never another exception."""
+    message = JointState(name=["a", "bb", "ccc"], position=[1.0, 2.0, 3.0], velocity=[0.5] * 3)
+    message.header.frame_id = "base_link"
+    whole = bytes(serialize_message(message))
+    rng = np.random.default_rng(5)
+    refused = 0
+    for k in range(4000):
+        damaged = bytearray(whole)
+        if k % 3 == 0:
+            damaged = damaged[:int(rng.integers(0, len(damaged)))]
+        elif k % 3 == 1:
+            for _ in range(int(rng.integers(1, 5))):
+                damaged[int(rng.integers(len(damaged)))] = int(rng.integers(256))
+        else:
+            damaged = bytearray(b"\x00\x01\x00\x00") + bytearray(rng.bytes(int(rng.integers(0, 80))))
+        try:
+            parse_joint_state(bytes(damaged))
+        except ValueError:
+            refused += 1
+    assert refused > 1000  # the damage was real
