@@ -31,7 +31,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from manip_kinematics import outputs as contract
-from manip_kinematics.node import KinematicsNode
+from manip_kinematics.cdr import MAX_END_PADDING
+from manip_kinematics.node import KinematicsNode, make_executor
 from manip_kinematics.outputs import WrenchFrame, output_topics
 from manip_kinematics.stream import REJECTION_REASONS, StreamConfig
 
@@ -135,14 +136,15 @@ class Diagnostics:
         ros.node("diagnostics_listener").create_subscription(DiagnosticArray, "/diagnostics", take, 10)
 
     def wait(self, ros, predicate: Callable[[dict[str, Any]], bool], timeout: float = WAIT_TIMEOUT_S,
-             spin: Callable[[], None] | None = None) -> dict[str, Any]:
-        """The newest status for which ``predicate`` holds (``spin`` runs between spins)."""
+             spin: Callable[[], None] | None = None, after: int = 0) -> dict[str, Any]:
+        """The newest status from index ``after`` on for which ``predicate`` holds (``spin`` runs
+        between spins)."""
         def found() -> bool:
             if spin is not None:
                 spin()
-            return any(predicate(s) for s in self.statuses)
+            return any(predicate(s) for s in self.statuses[after:])
         assert ros.wait_for(found, timeout), self.statuses[-1:] or "no diagnostics"
-        return [s for s in self.statuses if predicate(s)][-1]
+        return [s for s in self.statuses[after:] if predicate(s)][-1]
 
 
 class Truth:
@@ -250,16 +252,21 @@ def motion_from(start_ns: int, q0, v0, a) -> ConstantAcceleration:
 
 @dataclass
 class FuzzMessage:
-    message: JointState
+    message: JointState | bytes
     reason: str | None  # expected rejection reason; None = accepted
     zero_stamp: bool
 
 
-def expected_reason(names: Sequence[str], position: Sequence[float], velocity: Sequence[float],
-                    effort: Sequence[float], configured: set[str], limits: StreamConfig) -> str | None:
+def expected_reason(stamp_nanoseconds: int, names: Sequence[str], position: Sequence[float],
+                    velocity: Sequence[float], effort: Sequence[float], configured: set[str],
+                    limits: StreamConfig) -> str | None:
     """The rejection reason by the documented rules and precedence (docs/estimation.md, Rejection
-    rules): empty, length_mismatch, duplicate_name, non_finite, absurd_magnitude, missing_joints.
-    Only configured joints' values are checked; other names are ignored with their values."""
+    rules): negative_stamp, empty, length_mismatch, duplicate_name, non_finite, absurd_magnitude,
+    missing_joints. Only configured joints' values are checked; other names are ignored with their
+    values. A NaN velocity or effort is an absent interface (joint_state_broadcaster), not a fault;
+    +-inf is."""
+    if stamp_nanoseconds < 0:
+        return "negative_stamp"
     count = len(names)
     if count == 0:
         return "empty"
@@ -268,11 +275,13 @@ def expected_reason(names: Sequence[str], position: Sequence[float], velocity: S
     if len(set(names)) != count:
         return "duplicate_name"
     rows = [k for k, name in enumerate(names) if name in configured]
-    fields = [(position, limits.max_abs_position), (velocity, limits.max_abs_velocity), (effort, limits.max_abs_effort)]
-    checked = [(values[k], limit) for values, limit in fields if len(values) for k in rows]
-    if any(not math.isfinite(v) for v, _ in checked):
+    fields = [(position, limits.max_abs_position, False),  # (values, limit, NaN means absent)
+              (velocity, limits.max_abs_velocity, True), (effort, limits.max_abs_effort, True)]
+    checked = [(values[k], limit, absent)
+               for values, limit, absent in fields if len(values) for k in rows]
+    if any(not math.isfinite(v) and not (absent and math.isnan(v)) for v, _, absent in checked):
         return "non_finite"
-    if any(abs(v) > limit for v, limit in checked):
+    if any(abs(v) > limit for v, limit, _ in checked):
         return "absurd_magnitude"
     if not rows:
         return "missing_joints"
@@ -285,7 +294,9 @@ class Fuzzer:
     Valid messages follow a smooth motion at about 1 kHz with realistic stamp events: zero,
     duplicate, backwards (small and large), gaps, 1-ns steps, a foreign clock; partial messages,
     extra (unconfigured) names carrying anything, shuffled order, legal-but-huge values, changes of
-    velocity source. Malformed ones carry one or several faults (so the precedence is exercised).
+    velocity source, the broadcaster's NaN for absent velocities and efforts. Malformed ones carry
+    one or several faults (so the precedence is exercised); some stamps are before 1970 and some
+    messages are bytes that are no JointState (a serialized one, truncated).
     """
 
     UNKNOWN = ("finger_left", "finger_right", "gripper_joint", "")
@@ -329,6 +340,8 @@ class Fuzzer:
         event = rng.random()
         if event < 0.03:
             return 0, True
+        if event < 0.035:
+            return -int(rng.integers(1, 10 * NS_PER_S)), False  # before 1970
         if event < 0.07:
             return self.stamp, False  # duplicate
         if event < 0.08:
@@ -356,6 +369,12 @@ class Fuzzer:
         position = self.smooth(len(names))
         velocity = self.smooth(len(names)) if self.with_velocity ^ (rng.random() < 0.02) else []
         effort = [float(rng.normal(scale=10.0)) for _ in names] if rng.random() < 0.3 else []
+        if velocity and rng.random() < 0.1:  # the broadcaster: some joints without velocity
+            count = int(rng.integers(1, len(names) + 1))
+            for k in rng.choice(len(names), size=count, replace=False):
+                velocity[k] = math.nan
+        if effort and rng.random() < 0.5:  # ... and no effort interface
+            effort = [math.nan] * len(names)
         if rng.random() < 0.02:
             k = int(rng.integers(len(names)))
             position[k] = self.legal_huge(self.config.max_abs_position)
@@ -412,8 +431,12 @@ class Fuzzer:
                                                              ("effort", effort, self.config.max_abs_effort)) if v]
                 key, values, limit = fields[int(rng.integers(len(fields)))]
                 k = int(rng.choice(rows)) if rows and rng.random() < 0.9 else int(rng.integers(max(len(values), 1)))
+                special = self.SPECIAL if key == "position" else self.SPECIAL[1:]  # NaN: absent
                 if k < len(values):
-                    values[k] = float(self.SPECIAL[rng.integers(3)]) if fault == "non_finite" else self.absurd(limit)
+                    if fault == "non_finite":
+                        values[k] = float(special[rng.integers(len(special))])
+                    else:
+                        values[k] = self.absurd(limit)
                     if k in rows:
                         self.injected[str(fault), key] += 1
             elif fault == "missing":
@@ -427,12 +450,20 @@ class Fuzzer:
         return names, position, velocity, effort
 
     def messages(self, count: int) -> Iterator[FuzzMessage]:
+        from rclpy.serialization import serialize_message
+
         for _ in range(count):
             stamp, zero = self.next_stamp()
             fields = self.malformed() if self.rng.random() < 0.35 else self.valid()
-            reason = expected_reason(*fields, self.configured, self.config)
-            yield FuzzMessage(joint_state(fields[0], stamp, fields[1], fields[2] or None, fields[3] or None),
-                              reason, zero and reason is None)
+            reason = expected_reason(stamp, *fields, self.configured, self.config)
+            message = joint_state(fields[0], stamp, fields[1], fields[2] or None,
+                                  fields[3] or None)
+            if self.rng.random() < 0.01:  # cut before the end padding: real data is missing
+                raw = bytes(serialize_message(message))
+                cut = int(self.rng.integers(4, max(len(raw) - MAX_END_PADDING, 5)))
+                yield FuzzMessage(raw[:cut], "undecodable", False)
+                continue
+            yield FuzzMessage(message, reason, zero and reason is None)
 
 
 def test_fuzzed_stream_never_crashes_never_publishes_non_finite_and_counts_each_rejection(ros):
@@ -554,6 +585,15 @@ def test_two_drivers_merge_by_name_publish_only_when_all_fresh_and_a_stale_one_s
     arm_stamps = [last_gripper + period // 2 + k * period for k in range(stale_ticks)]
     for s in arm_stamps:
         push(arm, arm_names, s)
+    # A few more once a diagnostics report has covered the fresh ones, so that the period of the
+    # last message holds stale ones only.
+    reports = len(diagnostics.statuses)
+    assert ros.wait_for(lambda: len(diagnostics.statuses) > reports), "no diagnostics"
+    more = [arm_stamps[-1] + (k + 1) * period for k in range(5)]
+    for s in more:
+        push(arm, arm_names, s)
+    arm_stamps += more
+    stale_ticks += len(more)
     assert ros.wait_for(outputs_complete(node, collector))
     stamps = output_stamps(collector)
     assert len(stamps) == len(expected_positions)
@@ -675,6 +715,32 @@ def test_stamps_jumping_back_and_forth_reset_the_estimator_without_a_spike(ros, 
     assert_exact(collector, truth)
 
 
+def test_output_stamps_are_the_input_stamps_exactly_after_a_switch_of_timeline(ros):
+    """A wall-clock stream, then a simulator's timeline near zero, then one far from both: every
+    output stamp equals its input stamp to the nanosecond (stamps are integers end to end)."""
+    node = ros.kinematics_node(description="angular_3dof")
+    robot = node.robot
+    names = list(robot.joint_names)
+    collector = output_collector(ros, robot)
+    pub = driver(ros)
+    connect(ros, [pub], collector)
+    truth = Truth(robot)
+    rng = np.random.default_rng(17)
+    starts = [wall_clock_ns() + 123_456_789, 12 * NS_PER_S + 987_654_321,
+              2_100_000_000 * NS_PER_S + 555_555_555]
+    sent = []
+    for start in starts:
+        stamps = sorted({s + int(rng.integers(0, 1000))
+                         for s in jittered_stamps(rng, start, 1000.0, WINDOW + 10)})
+        messages = motion_messages(motion_from(start, *ARM_MOTION), names, stamps, truth)
+        send(ros, node, pub, messages, collector)
+        sent += stamps[WINDOW - 1:]
+    resets = node.stream_stats().resets
+    assert resets["stamp_backwards"] == 1 and resets["gap"] == 1
+    assert output_stamps(collector) == sent
+    assert_exact(collector, truth)
+
+
 # --- 4. replayed clock -----------------------------------------------------------------------------
 
 def test_replayed_clock_far_from_wall_time_keeps_stamps_diagnoses_in_sim_time_and_loops_cleanly(ros):
@@ -725,28 +791,11 @@ def test_replayed_clock_far_from_wall_time_keeps_stamps_diagnoses_in_sim_time_an
     assert got == stamps[WINDOW - 1:]  # the outputs carry the input (sim) stamps, to the nanosecond
     assert_exact(collector, truth)
 
-    # Diagnostics fire on the sim clock: advance it a little (as the player does) until one comes.
-    now = [stamps[-1]]
-
-    def advance() -> None:
-        now[0] += 10_000_000
-        tick(now[0])
-
+    # Diagnostics come on a steady timer, whatever the sim clock does.
     received = str(node.stream_stats().received)
-    status = diagnostics.wait(ros, lambda s: s.get("messages received") == received, spin=advance)
-    # Sim time only, no wall-clock bound: the node's clock at publication is at most the test's
-    # newest tick, and the last burst arrived at the clock of stamps[90] (an age in the wrong
-    # clock would be off by years).
-    newest_receive = stamps[len(stamps) - 10]
+    status = diagnostics.wait(ros, lambda s: s.get("messages received") == received)
     age = float(status["freshest data age (s)"])
-    assert 0.0 <= age <= (now[0] - newest_receive) * 1e-9 + PRINTED_AGE_RESOLUTION_S, age
-    # Receive times are the /clock ticks (10 messages at each): the rate over the last
-    # RATE_HISTORY receive times, exactly, to the printed 0.1 Hz.
-    from manip_kinematics.stream import RATE_HISTORY
-
-    receive_times = [stamps[k - k % 10] for k in range(len(stamps))][-RATE_HISTORY:]
-    expected_rate = (len(receive_times) - 1) / ((receive_times[-1] - receive_times[0]) * 1e-9)
-    assert float(status["input rate (Hz)"]) == pytest.approx(expected_rate, abs=0.051)
+    assert 0.0 <= age <= WAIT_TIMEOUT_S, age  # steady s since the last input; in sim time: years
 
     # The recording loops: the clock and the stamps jump back to the start.
     play()
@@ -754,13 +803,11 @@ def test_replayed_clock_far_from_wall_time_keeps_stamps_diagnoses_in_sim_time_an
     assert node.stream_stats().processed == 2 * first_pass
     assert output_stamps(collector) == 2 * stamps[WINDOW - 1:]
     assert_exact(since(collector, first_pass), truth)
-    now[0] = stamps[-1]
     received = str(node.stream_stats().received)
-    status = diagnostics.wait(ros, lambda s: s.get("messages received") == received and s["estimator state"] == "warm",
-                              spin=advance)
+    status = diagnostics.wait(ros, lambda s: s.get("messages received") == received
+                              and s["estimator state"] == "warm")
     age = float(status["freshest data age (s)"])
-    assert 0.0 <= age <= (now[0] - newest_receive) * 1e-9 + PRINTED_AGE_RESOLUTION_S, age
-    assert status["waiting"] == ""
+    assert 0.0 <= age <= WAIT_TIMEOUT_S, age
 
 
 # --- 5. realistic rates ----------------------------------------------------------------------------
@@ -841,3 +888,169 @@ def test_stamps_on_whole_seconds_are_real_stamps_not_zero_stamps(ros):
     assert stats.zero_stamps == 0 and sum(stats.resets.values()) == 0
     assert output_stamps(collector) == stamps[WINDOW - 1:]
     assert_exact(collector, truth)
+
+
+# --- 6. diagnostics that tell the truth ---------------------------------------------------------
+
+OK, WARN, ERROR = b"\x00", b"\x01", b"\x02"
+
+
+class Feeder:
+    """Each call publishes the next message of a constant-acceleration motion (stamps 1 ms apart,
+    or zero) and waits until the node took it: input that flows while diagnostics are awaited."""
+
+    def __init__(self, ros, node, publisher, names: Sequence[str],
+                 zero_stamps: bool = False) -> None:
+        self.ros, self.node, self.publisher = ros, node, publisher
+        self.names = list(names)
+        self.zero_stamps = zero_stamps
+        self.stamp = wall_clock_ns() - 60 * NS_PER_S
+        self.motion = motion_from(self.stamp, *ARM_MOTION)
+        self.index: list[int] | None = None  # the columns of names, from the first full set
+
+    def message(self, stamp: int) -> JointState:
+        q, qd, _ = self.motion.at(stamp)
+        count = len(self.names)
+        return joint_state(self.names, 0 if self.zero_stamps else stamp, q[:count], qd[:count])
+
+    def __call__(self, message: JointState | None = None) -> None:
+        self.stamp += 1_000_000
+        before = self.node.stream_stats().received
+        self.publisher.publish(message if message is not None else self.message(self.stamp))
+        assert self.ros.wait_for(lambda: self.node.stream_stats().received > before), "no message"
+
+
+def test_diagnostics_clear_after_bad_input_and_faults_and_keep_lifetime_counts(ros, monkeypatch):
+    import manip_kinematics.node as node_module
+
+    node = ros.kinematics_node(description="angular_3dof", diagnostics_period=0.1)
+    names = list(node.robot.joint_names)
+    diagnostics = Diagnostics(ros, node)
+    pub = driver(ros)
+    connect(ros, [pub])
+    good = Feeder(ros, node, pub, names)
+    first = diagnostics.wait(ros, lambda s: s["message"] == "publishing", spin=good)
+    assert first["level"] == OK
+
+    # A burst of malformed input alone in its period: said as such, then it clears.
+    def bad() -> None:
+        good(joint_state(names, good.stamp, [math.nan, 0.0, 0.0]))
+    mark = len(diagnostics.statuses)
+    rejected = diagnostics.wait(ros, lambda s: s["message"].startswith("not publishing"), spin=bad,
+                                after=mark)
+    assert rejected["level"] == WARN
+    assert rejected["message"].startswith(
+        "not publishing: every message of the last period rejected (non_finite ")
+    assert rejected["output rate (Hz)"] == "0.0"
+    assert rejected["rejected in the last period"].startswith("non_finite ")
+    mark = len(diagnostics.statuses)
+    cleared = diagnostics.wait(ros, lambda s: s["level"] == OK, spin=good, after=mark)
+    assert cleared["message"] == "publishing" and cleared["rejected in the last period"] == "none"
+    lifetime = node.stream_stats().rejected["non_finite"]
+    assert lifetime > 0 and int(cleared["rejected: non_finite"]) == lifetime
+
+    # Internal faults: ERROR while they happen, then it clears; the count stays.
+    def broken(*args: Any, **kwargs: Any) -> Any:
+        raise RuntimeError("injected")
+    monkeypatch.setattr(node_module, "compute_outputs", broken)
+    mark = len(diagnostics.statuses)
+    failed = diagnostics.wait(ros, lambda s: s["level"] == ERROR, spin=good, after=mark)
+    assert "internal fault(s) in the last period" in failed["message"]
+    monkeypatch.undo()
+    mark = len(diagnostics.statuses)
+    recovered = diagnostics.wait(ros, lambda s: s["level"] == OK, spin=good, after=mark)
+    assert recovered["message"] == "publishing"
+    assert int(recovered["fault: internal_error"]) == node.faults["internal_error"] > 0
+    assert int(recovered["rejected: non_finite"]) == lifetime
+
+
+def test_diagnostics_say_when_outputs_stop_and_when_input_stops(ros):
+    node = ros.kinematics_node(description="angular_3dof", diagnostics_period=0.1)
+    names = list(node.robot.joint_names)
+    diagnostics = Diagnostics(ros, node)
+    pub = driver(ros)
+    connect(ros, [pub])
+    full = Feeder(ros, node, pub, names)
+    publishing = diagnostics.wait(ros, lambda s: s["message"] == "publishing", spin=full)
+
+    # The driver of the last joint stops, the arm's goes on: outputs stop, and it says why.
+    partial = Feeder(ros, node, pub, names[:-1])
+    partial.stamp = full.stamp
+    mark = len(diagnostics.statuses)
+    stale = diagnostics.wait(ros, lambda s: s["level"] == WARN, spin=partial, after=mark)
+    assert stale["message"].startswith(f"not publishing: stale joints: {names[-1]} (")
+    assert float(stale["input rate (Hz)"]) > 0.0 and stale["output rate (Hz)"] == "0.0"
+    assert float(publishing["input rate (Hz)"]) > 0.0
+    assert float(publishing["output rate (Hz)"]) > 0.0
+
+    # All input stops: the first report whose period had no input says so, at rate zero.
+    received = str(node.stream_stats().received)
+    def since_last() -> list[dict[str, Any]]:
+        return [s for s in diagnostics.statuses if s["messages received"] == received]
+    assert ros.wait_for(lambda: len(since_last()) >= 2)
+    covering_last, after_last = since_last()[:2]
+    assert float(covering_last["input rate (Hz)"]) > 0.0  # the positive control: it had input
+    assert after_last["level"] == WARN
+    assert after_last["message"].startswith("not publishing: no input for ")
+    assert after_last["input rate (Hz)"] == "0.0" and after_last["output rate (Hz)"] == "0.0"
+
+
+@pytest.mark.parametrize("executor", ["single", "events"])
+def test_diagnostics_come_with_sim_time_and_no_clock_and_say_why_nothing_is_published(ros,
+                                                                                      executor):
+    ros.executor.shutdown()
+    ros.executor = make_executor(executor, context=ros.context)
+    node = ros.add(KinematicsNode(
+        context=ros.context, namespace=ros.namespace,
+        cli_args=["--ros-args", "-r", f"/clock:={ros.namespace}/clock"],  # nobody publishes it
+        parameter_overrides=[Parameter("description", value="angular_3dof"),
+                             Parameter("use_sim_time", value=True),
+                             Parameter("diagnostics_period", value=0.1)]))
+    diagnostics = Diagnostics(ros, node)
+    before_input = diagnostics.wait(ros, lambda s: True)
+    assert before_input["message"].startswith(
+        "not publishing: no message yet; use_sim_time is true and no /clock")
+    pub = driver(ros)
+    connect(ros, [pub])
+    zero_stamped = Feeder(ros, node, pub, list(node.robot.joint_names), zero_stamps=True)
+    mark = len(diagnostics.statuses)
+    status = diagnostics.wait(ros, lambda s: s["messages received"] != "0", spin=zero_stamped,
+                              after=mark)
+    assert status["level"] == WARN
+    # every receive time is 0, so every zero-stamped message is the same sample
+    assert status["message"].startswith("not publishing: estimator warming 1/")
+    assert "no /clock has arrived" in status["message"]
+    assert "no /clock has arrived" in status["clock"]
+
+
+def test_negative_stamps_and_garbage_bytes_are_rejections_not_faults(ros):
+    node = ros.kinematics_node(description="angular_3dof", diagnostics_period=0.1)
+    robot = node.robot
+    names = list(robot.joint_names)
+    collector = output_collector(ros, robot)
+    diagnostics = Diagnostics(ros, node)
+    pub = driver(ros)
+    connect(ros, [pub], collector)
+    truth = Truth(robot)
+    start = wall_clock_ns() - 10 * NS_PER_S
+    motion = motion_from(start, *ARM_MOTION)
+    good = motion_messages(motion, names, [start + k * 1_000_000 for k in range(WINDOW + 5)],
+                           truth)
+    before_1970 = [joint_state(names, stamp, [0.1, 0.2, 0.3], [0.0, 0.0, 0.0])
+                   for stamp in (-1, -NS_PER_S, -5 * NS_PER_S + 7)]
+    from rclpy.serialization import serialize_message
+
+    whole = bytes(serialize_message(good[0]))
+    garbage = [b"\x00\x01\x00\x00", b"\x00\x01\x00\x00 not a JointState", whole[:len(whole) // 2]]
+    send(ros, node, pub, [*before_1970, *garbage, *good], collector)
+
+    stats = node.stream_stats()
+    expected = {**dict.fromkeys(REJECTION_REASONS, 0), "negative_stamp": 3, "undecodable": 3}
+    assert stats.rejected == expected
+    assert node.faults == {"internal_error": 0, "non_finite_output": 0}
+    assert output_stamps(collector) == [stamp_ns(m.header.stamp) for m in good[WINDOW - 1:]]
+    assert_exact(collector, truth)
+    total = str(len(before_1970) + len(garbage) + len(good))
+    status = diagnostics.wait(ros, lambda s: s["messages received"] == total)
+    assert (status["rejected: negative_stamp"], status["rejected: undecodable"]) == ("3", "3")
+    assert status["fault: internal_error"] == "0"

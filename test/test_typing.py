@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-CORE = ("description", "errors", "kinematics", "kinetostatics", "outputs", "estimation", "stream", "urdf", "cdr",
-        "external", "identification", "payload_poses")
+CORE = ("description", "errors", "kinematics", "kinetostatics", "outputs", "estimation", "stream",
+        "urdf", "cdr", "diagnostics", "external", "identification", "payload_poses")
 MYPY_TIMEOUT_S = 300
 
 
