@@ -47,12 +47,14 @@ def skew(v: FloatArray) -> FloatArray:
 
 
 def vee(m: FloatArray) -> FloatArray:
-    """The vector of the skew-symmetric part of ``m``: ``[vee(m)]x = (m - m^T) / 2``."""
+    """Return the vector ``v`` of the skew-symmetric part of ``m``: ``[v]x = (m - m^T) / 2``."""
     return 0.5 * np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
 
 
 def joint_motion(joint: Joint, q: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """``J(q)``, ``dJ/dq`` and ``d2J/dq2`` of one joint, 4x4 each, with ``K = [z]x``:
+    """Return ``J(q)``, ``dJ/dq`` and ``d2J/dq2`` of one joint, 4x4 each.
+
+    With ``K = [z]x`` for the unit axis ``z``:
 
     - revolute, a rotation by ``q`` about ``z`` (Rodrigues): ``J = [[Rot, 0], [0, 1]]``,
       ``Rot = E + sin q K + (1 - cos q) K^2``, ``dRot/dq = cos q K + sin q K^2``,
@@ -75,8 +77,11 @@ def joint_motion(joint: Joint, q: float) -> tuple[FloatArray, FloatArray, FloatA
 
 @dataclass(frozen=True)
 class LinkMotion:
-    """Link ``i``'s frame in the base frame: ``T`` (4x4) and its derivatives ``Td``, ``Tdd``;
-    its angular velocity ``omega`` and angular acceleration ``epsilon`` (base axes)."""
+    """The motion of link ``i``'s frame in the base frame.
+
+    ``T`` (4x4) and its time derivatives ``Td``, ``Tdd``; the link's angular velocity ``omega``
+    and angular acceleration ``epsilon`` (base axes).
+    """
 
     T: FloatArray
     Td: FloatArray
@@ -88,7 +93,9 @@ class LinkMotion:
 def forward_pass(
     robot: Robot, q: FloatArray, qd: FloatArray, qdd: FloatArray
 ) -> tuple[LinkMotion, ...]:
-    """Every link frame by the matrix method, base to gripper, from ``T_0 = E`` (fixed base):
+    """Compute every link frame by the matrix method, base to gripper.
+
+    From ``T_0 = E`` (the base is fixed):
 
         T_i   = T_{i-1} O_i J_i,                   Jd_i  = qd_i dJ_i/dq_i,
         Td_i  = Td_{i-1} O_i J_i + T_{i-1} O_i Jd_i,
@@ -101,14 +108,14 @@ def forward_pass(
     T, Td, Tdd = np.eye(4), np.zeros((4, 4)), np.zeros((4, 4))  # T_0 = E, at rest
     links = []
     for joint, q_i, qd_i, qdd_i in zip(robot.joints, q, qd, qdd):
-        O = joint.origin  # O_i, the joint's placement in frame i-1
+        O_i = joint.origin  # the joint's placement in frame i-1
         J, dJ, ddJ = joint_motion(joint, float(q_i))  # J_i, dJ_i/dq_i, d2J_i/dq_i2
         Jd = qd_i * dJ  # Jd_i = qd_i dJ/dq
         Jdd = qdd_i * dJ + qd_i**2 * ddJ  # Jdd_i = qdd_i dJ/dq + qd_i^2 d2J/dq2
         T, Td, Tdd = (
-            T @ O @ J,  # T_i = T_{i-1} O_i J_i
-            Td @ O @ J + T @ O @ Jd,  # Td_i = Td_{i-1} O_i J_i + T_{i-1} O_i Jd_i
-            Tdd @ O @ J + 2.0 * Td @ O @ Jd + T @ O @ Jdd,  # Tdd_i, product rule twice
+            T @ O_i @ J,  # T_i = T_{i-1} O_i J_i
+            Td @ O_i @ J + T @ O_i @ Jd,  # Td_i = Td_{i-1} O_i J_i + T_{i-1} O_i Jd_i
+            Tdd @ O_i @ J + 2.0 * Td @ O_i @ Jd + T @ O_i @ Jdd,  # Tdd_i, product rule twice
         )
         R, Rd, Rdd = T[:3, :3], Td[:3, :3], Tdd[:3, :3]
         omega = vee(Rd @ R.T)  # [omega_i]x = Rd_i R_i^T
@@ -146,7 +153,9 @@ def link_bodies(robot: Robot, payload: RigidBody | None = None) -> list[RigidBod
 def backward_pass(
     robot: Robot, links: Sequence[LinkMotion], payload: RigidBody | None = None
 ) -> tuple[FloatArray, FloatArray]:
-    """The six equations of every link, from the gripper back to the base (d'Alembert):
+    """Solve the six equations of every link, from the gripper back to the base.
+
+    By d'Alembert, with the inertia forces added the chain is in equilibrium:
 
         a_S,i = Tdd_i [c_i; 1],   S_i = T_i [c_i; 1],   I_S,i = R_i I_i R_i^T,
         F_in,i = -m_i a_S,i,      M_in,i = -(I_S,i eps_i + omega_i x I_S,i omega_i),
@@ -164,32 +173,32 @@ def backward_pass(
     force, moment = np.zeros((robot.dof, 3)), np.zeros((robot.dof, 3))
     F_next, M_next, O_next = np.zeros(3), np.zeros(3), np.zeros(3)  # F_{n+1} = M_{n+1} = 0
     for i in reversed(range(robot.dof)):
-        link, m, c, I = links[i], bodies[i].mass, bodies[i].com, bodies[i].inertia
-        R, O = link.T[:3, :3], link.T[:3, 3]  # R_i, O_i
-        S = R @ c + O  # S_i = T_i [c_i; 1]
+        link, m, c, I_i = links[i], bodies[i].mass, bodies[i].com, bodies[i].inertia
+        R, O_i = link.T[:3, :3], link.T[:3, 3]  # R_i, O_i
+        S = R @ c + O_i  # S_i = T_i [c_i; 1]
         a_S = link.Tdd[:3, :3] @ c + link.Tdd[:3, 3]  # a_S,i = Tdd_i [c_i; 1]
-        I_S = R @ I @ R.T  # I_S,i = R_i I_i R_i^T, about S_i, base axes
+        I_S = R @ I_i @ R.T  # I_S,i = R_i I_i R_i^T, about S_i, base axes
         w, eps = link.omega, link.epsilon
         F_in = -m * a_S  # F_in,i = -m_i a_S,i
         M_in = -(I_S @ eps + np.cross(w, I_S @ w))  # M_in,i = -(I_S eps + w x I_S w)
         F = F_next - m * g - F_in  # F_i = F_{i+1} - m_i g - F_in,i
         M = (
             M_next  # M_i = M_{i+1}
-            + np.cross(O_next - O, F_next)  # + (O_{i+1} - O_i) x F_{i+1}
-            - np.cross(S - O, m * g + F_in)  # - (S_i - O_i) x (m_i g + F_in,i)
+            + np.cross(O_next - O_i, F_next)  # + (O_{i+1} - O_i) x F_{i+1}
+            - np.cross(S - O_i, m * g + F_in)  # - (S_i - O_i) x (m_i g + F_in,i)
             - M_in  # - M_in,i
         )
         force[i], moment[i] = F, M
-        F_next, M_next, O_next = F, M, O
+        F_next, M_next, O_next = F, M, O_i
     return force, moment
 
 
 @dataclass(frozen=True)
 class ReferenceOutputs:
-    """Everything the package computes for one sample, named as the fast paths' fields
-    (:class:`~manip_kinematics.kinematics.GripperMotion`,
-    :class:`~manip_kinematics.kinetostatics.Reactions`), without their leading sample axis.
+    """Everything the package computes for one sample.
 
+    The fields are named as the fast paths' (:class:`~manip_kinematics.kinematics.GripperMotion`,
+    :class:`~manip_kinematics.kinetostatics.Reactions`), without their leading sample axis.
     ``links``: every link's :class:`LinkMotion`. ``pose``: ``T_M`` (4x4). ``velocity``,
     ``acceleration`` (classical ``d2r_M/dt2``) of M; ``omega``, ``epsilon`` of the gripper; base
     axes, ``*_local`` in gripper axes, ``(3,)`` each. ``force``, ``moment``: ``(n, 3)``, on link
@@ -228,8 +237,10 @@ def compute(
     qdd: npt.ArrayLike,
     payload: RigidBody | None = None,
 ) -> ReferenceOutputs:
-    """Gripper motion, joint reactions and efforts of one sample (``q``, ``qd``, ``qdd``: ``(n,)``,
-    rad or m and their rates), by the forward then the backward pass:
+    """Compute the gripper motion, joint reactions and efforts of one sample.
+
+    ``q``, ``qd``, ``qdd``: ``(n,)``, rad or m and their rates. The forward, then the backward
+    pass:
 
         T_M = T_n G,   v_M = Td_n [g; 1],   a_M = Tdd_n [g; 1],   omega_M = omega_n,
         x_local = R_M^T x (gripper axes);   F_i, M_i (backward pass), x_local = R_i^T x (link
