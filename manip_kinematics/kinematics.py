@@ -274,7 +274,7 @@ def _trig_terms(plan: ChainPlan, q: FloatArray) -> FloatArray:
     """``t = (1, s, c)`` per joint and sample, joint-major ``(n, N, 3)`` (:class:`ChainPlan`):
     ``sin(q k + phase)`` with ``(k, phase) = ((0, pi/2), (1, 0), (1, pi/2))`` for a revolute joint;
     a prismatic joint's ``s`` is ``q`` itself."""
-    terms = np.sin(q.T[..., None] * plan.trig_scale + plan.trig_phase)
+    terms: FloatArray = np.sin(q.T[..., None] * plan.trig_scale + plan.trig_phase)
     if plan.any_prismatic:
         terms[plan.prismatic, :, 1] = q.T[plan.prismatic]
     return terms
@@ -357,7 +357,7 @@ def _chain_frames(
         _jet_rows(plan, q[part], qd[part], qdd[part], chunk, step)
         blocks = chunk[rate_links, :, :3].reshape(rates.shape[0], -1, 3, 3, 4)  # row r, (T, Td, Tdd), column c
         rotations = blocks[..., :3].swapaxes(-3, -2)  # (R, Rd, Rdd)
-        np.matmul(rotations[:, :, 1:], rotations[:, :, :1].mT, out=rates[:, part])
+        np.matmul(rotations[:, :, 1:], rotations[:, :, :1].swapaxes(-1, -2), out=rates[:, part])
     return rows.swapaxes(0, 1), vee(rates).swapaxes(0, 1)
 
 
@@ -545,7 +545,7 @@ class SampleWork:
         blocks = self.rows[:, :3].reshape(dof, 3, 3, 4)[..., :3].swapaxes(1, 2)  # (R, Rd, Rdd)
         self.rotation = blocks[:, 0]
         # every link: (Rdd R^T, Rd R^T), for chain()
-        self._rate_operands = (blocks[:, 2:0:-1], blocks[:, 0:1].mT)
+        self._rate_operands = (blocks[:, 2:0:-1], blocks[:, 0:1].swapaxes(-1, -2))
         self._rates = np.empty((dof, 2, 3, 3))
         self._rates_flat = self._rates.reshape(dof, 2, 9)
         # the gripper stage

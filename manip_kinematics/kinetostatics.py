@@ -188,7 +188,7 @@ def _solve(links: LinkArrays, T: FloatArray, Tdd: FloatArray) -> tuple[FloatArra
     """Wrenches ``[F_i; M_i]`` in base and link axes, ``(N, n, 2, 3)`` each, and the efforts."""
     samples, dof = T.shape[:2]
     relative = Tdd[..., :3, :] - links.gravity_column  # H = Tdd - g e4^T
-    phi = per_joint_product(relative, links.pseudo_inertia) @ T.mT  # Phi = H J T^T
+    phi = per_joint_product(relative, links.pseudo_inertia) @ T.swapaxes(-1, -2)  # Phi = H J T^T
     sums = suffix_sum(phi.reshape(samples, dof, 12))  # sum_{k >= i} Phi_k
     shift = sums[..., 3::4, None] * T[..., None, :3, 3]  # F_i O_i^T
     wrench = (np.concatenate((sums, shift.reshape(samples, dof, 9)), axis=2) @ _WRENCH_MAP).reshape(samples, dof, 2, 3)
@@ -259,7 +259,7 @@ class SampleReactionWork(SampleWork):
         rows = self.rows
         self._relative = rows[:, :3, 8:12]  # H = Tdd - g e4^T
         self._weighted = np.empty((dof, 3, 4))
-        self._frames_t = rows[:, :, 0:4].mT
+        self._frames_t = rows[:, :, 0:4].swapaxes(-1, -2)
         self._phi = np.empty((dof, 3, 4))
         self._phi_flat = self._phi.reshape(dof, 12)
         self._upper = _upper_ones(dof)

@@ -1,10 +1,21 @@
 #!/usr/bin/env bash
-# Set up (if needed) and run the whole test suite. This is the command .ci/run calls.
+# Set up (if needed) and run the whole test suite on one stack. This is the command .ci/run calls,
+# once per supported stack:
+#   bash scripts/run_tests.sh [pytest args]                              (latest, .venv)
+#   MANIP_KINEMATICS_STACK=noble bash scripts/run_tests.sh [pytest args]  (noble, .venv-noble)
 # DDS traffic is isolated per run: a random ROS_DOMAIN_ID and localhost-only discovery.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-bash "$root/scripts/setup.sh"
+stack="${MANIP_KINEMATICS_STACK:-latest}"
+case "$stack" in
+  latest) default_venv="$root/.venv" ;;
+  noble) default_venv="$root/.venv-noble" ;;
+  *) echo "run_tests.sh: unknown stack '$stack' (choose latest or noble)" >&2; exit 2 ;;
+esac
+venv="${MANIP_KINEMATICS_VENV:-$default_venv}"
+MANIP_KINEMATICS_VENV="$venv" bash "$root/scripts/setup.sh" "$stack"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( (RANDOM % 90) + 10 ))}"
 cd "$root"
-exec "$root/.venv/bin/python" -m pytest "$@"
+echo "== stack $stack: $("$venv/bin/python" --version), numpy $("$venv/bin/python" -c 'import numpy; print(numpy.__version__)')"
+exec "$venv/bin/python" -m pytest "$@"

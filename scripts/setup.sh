@@ -1,20 +1,70 @@
 #!/usr/bin/env bash
-# Set up a virtual environment in .venv with the pinned dependencies and the package (editable).
-# Idempotent: a second run only checks. Usage: bash scripts/setup.sh
+# Set up a virtual environment with one supported stack's pinned dependencies and the package
+# (editable). Idempotent: a second run only checks its stamp.
+#   bash scripts/setup.sh [latest|noble]      (or MANIP_KINEMATICS_STACK=latest|noble)
+# latest (default): requirements/runtime.txt + test.txt under lock.txt, python3, venv .venv
+# noble: Ubuntu 24.04's Python stack, requirements/noble.txt under noble-lock.txt, Python 3.12,
+#        venv .venv-noble. A machine without Python 3.12 fails here, saying so.
+# MANIP_KINEMATICS_VENV overrides the venv folder. Prints nothing but errors when up to date.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-venv="${MANIP_KINEMATICS_VENV:-$root/.venv}"
+stack="${1:-${MANIP_KINEMATICS_STACK:-latest}}"
+req="$root/requirements"
+case "$stack" in
+  latest)
+    venv="${MANIP_KINEMATICS_VENV:-$root/.venv}"
+    inputs=("$req/runtime.txt" "$req/test.txt" "$req/lock.txt")
+    install=(-c "$req/lock.txt" -r "$req/test.txt")
+    want_python=""
+    ;;
+  noble)
+    venv="${MANIP_KINEMATICS_VENV:-$root/.venv-noble}"
+    inputs=("$req/noble.txt" "$req/noble-lock.txt")
+    install=(-c "$req/noble-lock.txt" -r "$req/noble.txt")
+    want_python="3.12"
+    ;;
+  *)
+    echo "setup.sh: unknown stack '$stack' (choose latest or noble)" >&2
+    exit 2
+    ;;
+esac
 stamp="$venv/.manip_kinematics_setup"
-want="$(cat "$root/requirements/"*.txt "$root/setup.py" | sha256sum | cut -d' ' -f1)"
-if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
+want="$(cat "${inputs[@]}" "$root/setup.py" | sha256sum | cut -d' ' -f1)"
+if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/python" ]; then
   exit 0
 fi
-python3 -m venv "$venv"
+
+# The interpreter: python3 for latest; for noble a working Python 3.12, on PATH or under pyenv.
+find_python() {
+  local version="$1" candidate
+  for candidate in "python$version" "${PYENV_ROOT:-$HOME/.pyenv}"/versions/"$version"*/bin/"python$version" \
+                   /usr/bin/"python$version" /usr/local/bin/"python$version"; do
+    # A pyenv shim exists on PATH even where it cannot run: try it, do not trust `command -v`.
+    if "$candidate" -c "import sys; sys.exit(sys.version_info[:2] != tuple(map(int, '$version'.split('.'))))" \
+        >/dev/null 2>&1; then
+      command -v "$candidate"
+      return 0
+    fi
+  done
+  return 1
+}
+if [ -n "$want_python" ]; then
+  if ! python="$(find_python "$want_python")"; then
+    echo "setup.sh: the '$stack' stack needs Python $want_python, and none runs on this machine" \
+         "(looked for python$want_python on PATH and in ${PYENV_ROOT:-$HOME/.pyenv}/versions/)." >&2
+    echo "setup.sh: install it (Ubuntu 24.04: python3 is 3.12; pyenv: pyenv install 3.12)." >&2
+    exit 1
+  fi
+else
+  python="python3"
+fi
+
+"$python" -m venv "$venv"
 pip_install() {
   # pip warns about every missing local index folder of this machine's pip config: keep it quiet.
   "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "$@" 2> >(grep -v "^WARNING: Location" >&2)
 }
-pip_install -c "$root/requirements/lock.txt" -r "$root/requirements/test.txt"
+pip_install "${install[@]}"
 pip_install --no-deps --no-build-isolation -e "$root"
 echo "$want" > "$stamp"
-echo "environment ready: $venv"
+echo "environment ready ($stack stack, $("$venv/bin/python" --version)): $venv"

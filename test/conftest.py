@@ -23,6 +23,13 @@ os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # `from reference_pinocchio import ...`
 
 import pytest  # noqa: E402
+from skip_policy import SkipPolicy  # noqa: E402
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Every skip is listed at the end; in CI one not in test/skip_policy.py fails the run."""
+    config.pluginmanager.register(SkipPolicy(), "manip_kinematics_skip_policy")
+
 
 DOMAIN_ID = int(os.environ["ROS_DOMAIN_ID"])
 #: Upper bound of every wait for a message that is expected to arrive (s).

@@ -38,7 +38,7 @@ def install_prefix(tmp_path_factory: pytest.TempPathFactory) -> Path:
     # Build from a copy so that colcon writes nothing into the checkout.
     source = work / "src" / "manip_kinematics"
     shutil.copytree(
-        REPO, source, ignore=shutil.ignore_patterns(".git", ".venv", "build", "install", "log", "__pycache__", "*.egg-info")
+        REPO, source, ignore=shutil.ignore_patterns(".git", ".venv*", "build", "install", "log", "__pycache__", "*.egg-info")
     )
     result = subprocess.run(
         [colcon, "build", "--base-paths", str(work / "src"), "--build-base", str(work / "build"),

@@ -431,7 +431,8 @@ def pinocchio_outputs(case: RealCase, path: Path, robot, gravity_base, q, qd, qd
 
     tip = model.frames[model.getFrameId(case.tip)]
     offset = pin.SE3(rpy_matrix(case.tip_offset[3:]), np.array(case.tip_offset[:3]))
-    gripper = model.addFrame(pin.Frame("gripper_M", tip.parentJoint, tip.placement * offset, pin.FrameType.OP_FRAME))
+    tip_joint = tip.parentJoint if hasattr(tip, "parentJoint") else tip.parent  # Pinocchio 2: parent
+    gripper = model.addFrame(pin.Frame("gripper_M", tip_joint, 0, tip.placement * offset, pin.FrameType.OP_FRAME))
     data = model.createData()
     ids = [model.getJointId(name) for name in robot.joint_names]
     v_index = [model.joints[jid].idx_v for jid in ids]
