@@ -8,6 +8,8 @@
   <maintainer email="maintainers@manip-kinematics.org">manip_kinematics maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every key was checked against ros/rosdistro (rosdep/python.yaml, rosdep/base.yaml and
+       jazzy/distribution.yaml); test/test_dependencies.py keeps imports and keys in step. -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -21,8 +23,21 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <!-- The offline tools (process_bag, trajectory_loads, record_outputs); the node runs without.
+       rosbags has no apt key, only this pip key: on Ubuntu 24.04 rosdep's pip installs need
+       PIP_BREAK_SYSTEM_PACKAGES=1 (PEP 668), or pip install rosbags in a venv instead. -->
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>pinocchio</test_depend>
+  <test_depend>python3-sympy</test_depend>
+  <test_depend>rosgraph_msgs</test_depend>
+  <test_depend>python3-catkin-pkg</test_depend>
+  <test_depend>python3-mypy</test_depend>
+  <test_depend>python3-colcon-common-extensions</test_depend>
+  <!-- example-robot-data (real URDFs in test_urdf.py, test_node.py) has neither a rosdep key
+       nor a Jazzy release: pip install example-robot-data; without it those cases skip. -->
 
   <export>
     <build_type>ament_python</build_type>

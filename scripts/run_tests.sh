@@ -17,5 +17,7 @@ MANIP_KINEMATICS_VENV="$venv" bash "$root/scripts/setup.sh" "$stack"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( (RANDOM % 90) + 10 ))}"
 cd "$root"
-echo "== stack $stack: $("$venv/bin/python" --version), numpy $("$venv/bin/python" -c 'import numpy; print(numpy.__version__)')"
+probe='import platform, numpy; print(platform.python_version(), numpy.__version__)'
+versions="$("$venv/bin/python" -c "$probe")"
+echo "== stack $stack: Python ${versions% *}, numpy ${versions#* }"
 exec "$venv/bin/python" -m pytest "$@"

@@ -37,10 +37,10 @@ fi
 # The interpreter: python3 for latest; for noble a working Python 3.12, on PATH or under pyenv.
 find_python() {
   local version="$1" candidate
-  for candidate in "python$version" "${PYENV_ROOT:-$HOME/.pyenv}"/versions/"$version"*/bin/"python$version" \
-                   /usr/bin/"python$version" /usr/local/bin/"python$version"; do
+  local pyenv="${PYENV_ROOT:-$HOME/.pyenv}"
+  for candidate in "python$version" "$pyenv"/versions/"$version"*/bin/"python$version"; do
     # A pyenv shim exists on PATH even where it cannot run: try it, do not trust `command -v`.
-    if "$candidate" -c "import sys; sys.exit(sys.version_info[:2] != tuple(map(int, '$version'.split('.'))))" \
+    if "$candidate" -c "import sys; sys.exit('%d.%d' % sys.version_info[:2] != '$version')" \
         >/dev/null 2>&1; then
       command -v "$candidate"
       return 0
@@ -50,8 +50,9 @@ find_python() {
 }
 if [ -n "$want_python" ]; then
   if ! python="$(find_python "$want_python")"; then
-    echo "setup.sh: the '$stack' stack needs Python $want_python, and none runs on this machine" \
-         "(looked for python$want_python on PATH and in ${PYENV_ROOT:-$HOME/.pyenv}/versions/)." >&2
+    echo "setup.sh: the '$stack' stack needs Python $want_python, and none runs on this" \
+         "machine (looked for python$want_python on PATH and in" \
+         "${PYENV_ROOT:-$HOME/.pyenv}/versions)." >&2
     echo "setup.sh: install it (Ubuntu 24.04: python3 is 3.12; pyenv: pyenv install 3.12)." >&2
     exit 1
   fi
@@ -62,7 +63,8 @@ fi
 "$python" -m venv "$venv"
 pip_install() {
   # pip warns about every missing local index folder of this machine's pip config: keep it quiet.
-  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "$@" 2> >(grep -v "^WARNING: Location" >&2)
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "$@" \
+    2> >(grep -v "^WARNING: Location" >&2)
 }
 pip_install "${install[@]}"
 pip_install --no-deps --no-build-isolation -e "$root"

@@ -78,7 +78,7 @@ class SkipPolicy:
         self.skips: list[Skip] = []
 
     def _record(self, report: Any) -> None:
-        if report.skipped and not hasattr(report, "wasxfail"):  # an xfail is reported as a skip too
+        if report.skipped and not hasattr(report, "wasxfail"):  # an xfail reports as a skip too
             self.skips.append(Skip(report.nodeid, _reason(report)))
 
     def pytest_runtest_logreport(self, report: pytest.TestReport) -> None:
@@ -100,8 +100,9 @@ class SkipPolicy:
         on = strict()
         write = terminalreporter.write_line
         terminalreporter.section("skip summary")
-        write(f"{len(self.skips)} skipped, {len(bad)} of them not in test/skip_policy.py ALLOWED_SKIPS "
-              f"({'strict: those fail the run' if on else f'not strict: {STRICT_ENV}=1 fails them'})")
+        mode = "strict: those fail the run" if on else f"not strict: {STRICT_ENV}=1 fails them"
+        write(f"{len(self.skips)} skipped, {len(bad)} of them not in test/skip_policy.py "
+              f"ALLOWED_SKIPS ({mode})")
         for skip in self.skips:
             write(f"  {'UNEXPECTED' if skip in bad else 'allowed'}: {skip.nodeid}: {skip.reason}",
                   red=skip in bad and on)

@@ -19,6 +19,7 @@ TEST_DIR = Path(__file__).resolve().parent
 RUN_TIMEOUT_S = 120
 
 PASSING = "def test_passes():\n    assert 1 + 1 == 2\n"
+BAG_SKIP = "\ndef test_bag():\n    import pytest\n    pytest.skip('rosbags is missing')\n"
 LAUNCH_SKIP = textwrap.dedent("""
     import pytest
 
@@ -28,7 +29,8 @@ LAUNCH_SKIP = textwrap.dedent("""
 """)
 
 
-def run_suite(tmp_path: Path, files: dict[str, str], strict_skips: bool) -> subprocess.CompletedProcess[str]:
+def run_suite(tmp_path: Path, files: dict[str, str],
+              strict_skips: bool) -> subprocess.CompletedProcess[str]:
     project = tmp_path / "project"
     (project / "test").mkdir(parents=True)
     (project / "pytest.ini").write_text("[pytest]\ntestpaths = test\n")
@@ -39,13 +41,13 @@ def run_suite(tmp_path: Path, files: dict[str, str], strict_skips: bool) -> subp
     env = {k: v for k, v in os.environ.items() if k not in ("CI", STRICT_ENV, "PYTEST_ADDOPTS")}
     if strict_skips:
         env[STRICT_ENV] = "1"
-    return subprocess.run([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q", "-rs"], cwd=project,
-                          env=env, capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
+    command = [sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q", "-rs"]
+    return subprocess.run(command, cwd=project, env=env, capture_output=True, text=True,
+                          timeout=RUN_TIMEOUT_S)
 
 
 def test_an_unexpected_skip_fails_a_strict_run_and_is_named(tmp_path):
-    files = {"test_bag.py": PASSING + "\ndef test_bag():\n    import pytest\n    pytest.skip('rosbags is missing')\n"}
-    result = run_suite(tmp_path, files, strict_skips=True)
+    result = run_suite(tmp_path, {"test_bag.py": PASSING + BAG_SKIP}, strict_skips=True)
     output = result.stdout + result.stderr
     assert result.returncode == 1, output
     assert "UNEXPECTED: test/test_bag.py::test_bag: rosbags is missing" in output
@@ -53,8 +55,7 @@ def test_an_unexpected_skip_fails_a_strict_run_and_is_named(tmp_path):
 
 
 def test_the_same_skip_outside_ci_is_listed_but_does_not_fail(tmp_path):
-    files = {"test_bag.py": PASSING + "\ndef test_bag():\n    import pytest\n    pytest.skip('rosbags is missing')\n"}
-    result = run_suite(tmp_path, files, strict_skips=False)
+    result = run_suite(tmp_path, {"test_bag.py": PASSING + BAG_SKIP}, strict_skips=False)
     output = result.stdout + result.stderr
     assert result.returncode == 0, output
     assert "UNEXPECTED: test/test_bag.py::test_bag: rosbags is missing" in output
@@ -62,7 +63,7 @@ def test_the_same_skip_outside_ci_is_listed_but_does_not_fail(tmp_path):
 
 def test_a_module_skipped_at_collection_fails_a_strict_run(tmp_path):
     files = {"test_ok.py": PASSING,
-             "test_node_cases.py": "import pytest\npytest.importorskip('no_such_module_xq')\n" + PASSING}
+             "test_node_cases.py": "import pytest\npytest.importorskip('no_such_xq')\n" + PASSING}
     result = run_suite(tmp_path, files, strict_skips=True)
     output = result.stdout + result.stderr
     assert result.returncode == 1, output
@@ -80,12 +81,14 @@ def test_the_allowed_launch_skip_passes_a_strict_run(tmp_path):
     result = run_suite(tmp_path, {"test_launch.py": PASSING + LAUNCH_SKIP}, strict_skips=True)
     output = result.stdout + result.stderr
     assert result.returncode == 0, output
-    assert "allowed: test/test_launch.py::test_launch_description: launch_ros is not installed here" in output
+    assert ("allowed: test/test_launch.py::test_launch_description: "
+            "launch_ros is not installed here") in output
     assert "1 skipped, 0 of them not in" in output
 
 
 def test_an_allowed_test_skipping_for_another_reason_fails_a_strict_run(tmp_path):
-    files = {"test_launch.py": PASSING + LAUNCH_SKIP.replace("launch_ros is not installed here", "flaky")}
+    other_reason = LAUNCH_SKIP.replace("launch_ros is not installed here", "flaky")
+    files = {"test_launch.py": PASSING + other_reason}
     result = run_suite(tmp_path, files, strict_skips=True)
     assert result.returncode == 1, result.stdout
 
@@ -108,7 +111,7 @@ def test_each_allowed_skip_says_why_and_matches_only_its_reason():
     assert ALLOWED_SKIPS, "the launch test's skip is the one legitimate skip today"
     for allowed in ALLOWED_SKIPS:
         assert allowed.nodeid and allowed.reason and len(allowed.why) > 20
-    rule = AllowedSkip("test/test_launch.py::*", "launch_ros", "needs apt ROS for the launch_ros package")
+    rule = AllowedSkip("test/test_launch.py::*", "launch_ros", "launch_ros needs apt ROS here")
     assert unexpected([Skip("test/test_launch.py::t", "launch_ros missing")], (rule,)) == []
     assert unexpected([Skip("test/test_launch.py::t", "other")], (rule,)) != []
     assert unexpected([Skip("test/test_node.py::t", "launch_ros missing")], (rule,)) != []

@@ -3,8 +3,8 @@
 
 They reuse the batch core (:func:`manip_kinematics.outputs.compute_outputs`) and the topic
 contract (:func:`manip_kinematics.outputs.output_topics`); none has its own copy of the math.
-The bag library (``rosbags``) and ``matplotlib`` are optional extras (``pip install
-.[offline]``), imported only when a tool needs them.
+The bag library (``rosbags``) and ``matplotlib`` are imported only when a tool needs them
+(package.xml declares them; with pip the ``offline`` extra: ``pip install .[offline]``).
 
 This module holds what every tool shares: the error class a tool stops with, the staged output
 directory (nothing half-written is left behind as if complete), the progress bar and the
@@ -39,15 +39,29 @@ class ToolError(ManipKinematicsError):
     """Bad input or a failed step of an offline tool; the message names the file, topic or field."""
 
 
+#: How to install each optional package: in a ROS workspace by its rosdep key (package.xml), by
+#: apt where Ubuntu packages it, else pip (python3-rosbags-pip is a pip key: on Ubuntu 24.04 rosdep
+#: runs pip only with PIP_BREAK_SYSTEM_PACKAGES=1, PEP 668).
+INSTALL_ROUTES = {
+    "rosbags": "in a ROS workspace: PIP_BREAK_SYSTEM_PACKAGES=1 rosdep install --from-paths "
+               "src --ignore-src (key python3-rosbags-pip: Ubuntu has no rosbags package), or "
+               "pip install rosbags in a venv made with --system-site-packages",
+    "matplotlib": "in a ROS workspace: rosdep install --from-paths src --ignore-src "
+                  "(key python3-matplotlib), or sudo apt install python3-matplotlib",
+}
+
+
 def require(module: str, extra: str = "offline") -> ModuleType:
     """Import an optional dependency, or raise :class:`ToolError` saying how to install it."""
     try:
         return importlib.import_module(module)
     except ImportError as error:
         package = module.split(".")[0]
+        route = INSTALL_ROUTES.get(package, "in a ROS workspace: rosdep install --from-paths src")
         raise ToolError(
             f"the Python package '{package}' is needed for this tool but is not installed "
-            f"({error}); install the optional extra: pip install 'manip_kinematics[{extra}]'"
+            f"({error}); {route}; from a checkout with pip: "
+            f"pip install 'manip_kinematics[{extra}]'"
         ) from None
 
 
