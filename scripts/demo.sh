@@ -13,7 +13,8 @@ seconds="${DEMO_SECONDS:-10}"
 description="${DESCRIPTION:-angular_3dof}"
 record_seconds="${RECORD_SECONDS:-6}"
 out="${DEMO_OUT:-$root/out/demo}"
-bin="$root/.venv/lib/manip_kinematics"
+venv=".venv"; [ "${MANIP_KINEMATICS_STACK:-latest}" = noble ] && venv=".venv-noble"  # setup.sh's
+bin="${MANIP_KINEMATICS_VENV:-$root/$venv}/lib/manip_kinematics"
 
 pids=()
 cleanup() { for pid in "${pids[@]}"; do kill -INT "$pid" 2>/dev/null || true; done; wait 2>/dev/null || true; }
