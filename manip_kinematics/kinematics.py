@@ -315,6 +315,7 @@ def _jet_rows(
         np.add(Ad, Ad, out=step[:, :, 4:8, 8:12])
         Add = np.multiply(qdd.T[:, :, None, None], joint[:, :, 1], out=step[:, :, 0:4, 8:12])
         Add += (qd4 * qd4) * joint[:, :, 2]
+    assert step is not None  # mypy < 1.11 (Noble's 1.9) does not narrow it through the branches
     rows[0] = step[0, :, 0:4]  # [E, 0, 0] @ step_0
     if samples == 1:  # plain 2-D products are cheaper to call
         rows, step = rows[:, 0], step[:, 0]
