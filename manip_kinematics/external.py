@@ -122,7 +122,7 @@ def chain_frames(robot: Robot, q: npt.ArrayLike) -> ChainFrames:
     motion[..., 3, 3] = 1.0
     origins = np.array([joint.origin for joint in robot.joints], dtype=np.float64)
     placements = origins @ motion  # A_i = O_i J_i(q_i), (N, n, 4, 4)
-    link = np.empty_like(placements)
+    link: FloatArray = np.empty(placements.shape, dtype=np.float64)
     link[:, 0] = placements[:, 0]
     for i in range(1, robot.dof):
         np.matmul(link[:, i - 1], placements[:, i], out=link[:, i])

@@ -102,7 +102,8 @@ def payload_parameters(body: RigidBody) -> FloatArray:
     about_m = np.asarray(body.inertia, dtype=np.float64) + body.mass * (
         com @ com * np.eye(3) - np.outer(com, com)
     )
-    return np.concatenate(([body.mass], h, _inertia_vector(about_m)))
+    parameters: FloatArray = np.concatenate((np.array([body.mass]), h, _inertia_vector(about_m)))
+    return parameters
 
 
 def payload_body(parameters: Sequence[float] | FloatArray) -> RigidBody:
@@ -277,7 +278,7 @@ class PayloadFit:
     @property
     def standard_errors(self) -> FloatArray:
         """Standard errors of ``pi`` (``inf`` along undetermined directions)."""
-        errors = np.sqrt(np.maximum(np.diag(self.covariance), 0.0))
+        errors: FloatArray = np.sqrt(np.maximum(np.diag(self.covariance), 0.0))
         errors[_touches(np.eye(PARAMETERS), self.null_basis)] = math.inf
         return errors
 
@@ -339,7 +340,7 @@ def _solve(
     order = np.argsort(eigenvalues)[::-1]
     eigenvalues, vectors = np.maximum(eigenvalues[order], 0.0), vectors[:, order]
     singular = np.sqrt(eigenvalues)
-    determined = singular > rank_tolerance * max(float(singular[0]), np.finfo(float).tiny)
+    determined = singular > rank_tolerance * max(float(singular[0]), float(np.finfo(float).tiny))
     zero_columns = diagonal <= 0.0
     kept = vectors[:, determined] * scale[:, None]  # D V_d
     inverse = (kept / eigenvalues[determined]) @ kept.T  # D V_d L_d^-1 V_d^T D
