@@ -24,6 +24,7 @@ from manip_kinematics.outputs import external_topics
 from manip_kinematics.stream import JointStream, StreamConfig
 
 MS = 1_000_000
+START_NS = 1_700_000_000 * 1_000_000_000
 ROBOT = load_description("angular_3dof")
 WRENCH = np.array([1.0, 2.0, 3.0, 0.1, 0.2, 0.3])
 
@@ -104,10 +105,11 @@ def _stream_samples(names, efforts_of, count=20, form=list):
     samples = []
     for k in range(count):
         t = 1.0 + 1e-3 * k
+        stamp = START_NS + k * MS
         position = [0.1 * index.get(n, 0) + 0.5 * t for n in names]
         sample = stream.push(
-            t,
-            t,
+            stamp,
+            stamp,
             list(names),
             form("d", position) if form is array.array else position,
             [],
@@ -139,16 +141,25 @@ def test_no_efforts_on_a_sample_when_a_joint_lacks_one():
     stream = JointStream(ROBOT.joint_names, StreamConfig())
     got = []
     for k in range(40):
-        t = 1.0 + 1e-3 * k
+        t, stamp = 1.0 + 1e-3 * k, START_NS + k * MS
         if k % 2 == 0:
             got.append(
-                stream.push(t, t, ["phi", "theta1", "theta2"], [t, t, t], [], [1.0, 2.0, 3.0])
+                stream.push(stamp, stamp, ["phi", "theta1", "theta2"], [t, t, t], [], [1.0, 2.0, 3.0])
             )
         else:
-            got.append(stream.push(t, t, ["phi", "theta1"], [t, t], [], [1.0, 2.0]))
+            got.append(stream.push(stamp, stamp, ["phi", "theta1"], [t, t], [], [1.0, 2.0]))
     samples = [(k, s) for k, s in enumerate(got) if s is not None]
     assert samples
     assert all((s.effort is None) == (k % 2 == 1) for k, s in samples)
+
+
+def test_no_efforts_on_a_sample_when_an_effort_is_nan_an_absent_interface():
+    """joint_state_broadcaster fills an absent effort interface with NaN: the message is used,
+    the sample carries no efforts; with every effort finite, it does (positive control)."""
+    nan_first = _stream_samples(ROBOT.joint_names, lambda k: [np.nan, 2.0, 3.0])
+    assert nan_first and all(s.effort is None for s in nan_first)
+    finite = _stream_samples(ROBOT.joint_names, lambda k: [1.0, 2.0, 3.0])
+    assert finite and all(s.effort is not None for s in finite)
 
 
 # --- bytes ------------------------------------------------------------------------------------

@@ -379,8 +379,14 @@ def test_no_estimate_without_efforts_for_every_joint(ros):
     for message in partial:  # efforts of two joints only: a message without the third joint
         message.name, message.position = list(message.name[:2]), list(message.position[:2])
         message.velocity, message.effort = list(message.velocity[:2]), list(message.effort[:2])
+    _, absent, _ = rig.motion(efforts_wrench=WRENCH)
+    for message in absent:  # joint_state_broadcaster: NaN for a joint without an effort interface
+        message.effort = [float("nan")] + list(message.effort[1:])
     rig.run(plain)
     rig.ros.feed(rig.node, rig.pub, partial)
+    processed = rig.node.stream_stats().processed
+    rig.run(absent)  # accepted and published, but not estimated
+    assert rig.node.stream_stats().processed > processed
     # positive control: with efforts for every joint, the estimate arrives
     _, full, _ = rig.motion(efforts_wrench=WRENCH)
     count = rig.run(full)

@@ -9,8 +9,9 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-CORE = ("description", "errors", "kinematics", "kinetostatics", "outputs", "estimation", "stream", "urdf", "cdr",
-        "external", "identification", "payload_poses", "external_inputs")
+CORE = ("description", "errors", "kinematics", "kinetostatics", "outputs", "estimation", "stream",
+        "urdf", "cdr", "diagnostics", "external", "identification", "payload_poses", "reference",
+        "external_inputs")
 MYPY_TIMEOUT_S = 300
 
 
