@@ -641,7 +641,7 @@ class JointStream:
         values = _float_array(effort)
         try:
             if values is None:
-                order = range(count) if rows is None else rows
+                order: Sequence[int] = range(count) if rows is None else rows.tolist()
                 picked = np.array([float(effort[k]) for k in order])
             else:
                 picked = values if rows is None else values[rows]
