@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import enum
 import math
+import unicodedata
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,9 +27,9 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import yaml
 
-from manip_kinematics.errors import DescriptionError
+from manip_kinematics.errors import MAX_PROBLEMS, DescriptionError
+from manip_kinematics.inputs import DESCRIPTION_BYTES, InputError, load_yaml, quote, read_bounded
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -37,6 +38,21 @@ STANDARD_GRAVITY: tuple[float, float, float] = (0.0, 0.0, -9.80665)
 
 INERTIA_TOLERANCE = 1e-12
 """Slack, in kg m^2, allowed in the positive semi-definite and triangle-inequality checks."""
+
+# Magnitude limits of a description, as ``limits.max_abs_*`` bound a JointState: far beyond any
+# arm, and small enough that every output of a JointState within its limits stays finite.
+MAX_ABS_LENGTH = 1e4
+"""Largest |coordinate| of a placement, centre of mass or DH length (m)."""
+MAX_ABS_ANGLE = 1e4
+"""Largest |angle| of an rpy or DH angle (rad)."""
+MAX_MASS = 1e6
+"""Largest mass of a link or payload (kg)."""
+MAX_ABS_INERTIA = 1e9
+"""Largest |term| of an inertia tensor (kg m^2)."""
+MAX_ABS_GRAVITY = 1e3
+"""Largest |component| of gravity (m/s^2)."""
+MAX_NAME_LENGTH = 256
+"""Longest joint, link or frame name (characters)."""
 
 
 class JointType(enum.Enum):
@@ -217,48 +233,79 @@ def combine_bodies(a: RigidBody, b: RigidBody) -> RigidBody:
 # --- loading ----------------------------------------------------------------------------------
 
 
+def _key_name(key: Any) -> str:
+    """A mapping key as it appears in a key path (quoted and shortened when it is not a name)."""
+    text = quote(key)
+    return key if isinstance(key, str) and text == repr(key) else text
+
+
 class _Problems:
-    """Collects every problem of a description with its key path, to report them all at once."""
+    """Collects every problem of a description with its key path, to report them all at once
+    (the first :data:`~manip_kinematics.errors.MAX_PROBLEMS`, then how many more)."""
 
     def __init__(self) -> None:
         self.items: list[str] = []
+        self.more = 0
 
     def add(self, path: str, message: str) -> None:
-        self.items.append(f"{path}: {message}")
+        if len(self.items) < MAX_PROBLEMS:
+            self.items.append(f"{path}: {message}")
+        else:
+            self.more += 1
 
-    def vector(self, value: Any, path: str, length: int = 3) -> FloatArray | None:
+    def found(self) -> list[str]:
+        """The problems, with a last line counting those not listed."""
+        return self.items + ([f"... and {self.more} more"] if self.more else [])
+
+    def vector(self, value: Any, path: str, length: int = 3, limit: float = math.inf,
+               unit: str = "") -> FloatArray | None:
         if not isinstance(value, (list, tuple)) or len(value) != length:
-            self.add(path, f"expected a list of {length} numbers, got {value!r}")
+            self.add(path, f"expected a list of {length} numbers, got {quote(value)}")
             return None
         out = np.empty(length)
         for k, item in enumerate(value):
-            number = self.number(item, f"{path}[{k}]")
+            number = self.number(item, f"{path}[{k}]", limit, unit)
             if number is None:
                 return None
             out[k] = number
         return out
 
-    def number(self, value: Any, path: str) -> float | None:
+    def number(self, value: Any, path: str, limit: float = math.inf, unit: str = "") -> float | None:
+        """``value`` as a float: a finite number with ``|value| <= limit``; else a problem."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.add(path, f"expected a number, got {value!r}")
+            self.add(path, f"expected a number, got {quote(value)}")
             return None
-        if not math.isfinite(value):
-            self.add(path, f"expected a finite number, got {value!r}")
+        try:
+            number = float(value)
+        except OverflowError:  # an int beyond the float range
+            self.add(path, f"expected a finite number, got {quote(value)}")
             return None
-        return float(value)
+        if not math.isfinite(number):
+            self.add(path, f"expected a finite number, got {quote(value)}")
+            return None
+        if abs(number) > limit:
+            self.add(path, f"{number:g} is absurd: the limit is |value| <= {limit:g} {unit}".rstrip())
+            return None
+        return number
 
     def mapping(self, value: Any, path: str, keys: Sequence[str]) -> Mapping[str, Any] | None:
         if not isinstance(value, Mapping):
-            self.add(path, f"expected a mapping, got {value!r}")
+            self.add(path, f"expected a mapping, got {quote(value)}")
             return None
         for key in value:
             if key not in keys:
-                self.add(f"{path}.{key}", f"unknown key (expected one of: {', '.join(keys)})")
+                self.add(f"{path}.{_key_name(key)}", f"unknown key (expected one of: {', '.join(keys)})")
         return value
 
     def name(self, value: Any, path: str) -> str:
         if not isinstance(value, str) or not value:
-            self.add(path, f"expected a non-empty string, got {value!r}")
+            self.add(path, f"expected a non-empty string, got {quote(value)}")
+            return "?"
+        if len(value) > MAX_NAME_LENGTH:
+            self.add(path, f"a name of {len(value)} characters; at most {MAX_NAME_LENGTH}")
+            return "?"
+        if any(unicodedata.category(c) in ("Cc", "Cs") for c in value):
+            self.add(path, f"{quote(value)} contains a control character")
             return "?"
         return value
 
@@ -269,6 +316,8 @@ _LINK_KEYS = ("name", "mass", "com", "inertia")
 _BODY_KEYS = ("mass", "com", "inertia")
 _ORIGIN_KEYS = ("xyz", "rpy")
 _DH_KEYS = ("a", "alpha", "d", "theta")
+_DH_LIMITS = {"a": (MAX_ABS_LENGTH, "m"), "alpha": (MAX_ABS_ANGLE, "rad"), "d": (MAX_ABS_LENGTH, "m"),
+              "theta": (MAX_ABS_ANGLE, "rad")}
 _INERTIA_KEYS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
 
 
@@ -278,8 +327,8 @@ def _origin(problems: _Problems, value: Any, path: str) -> FloatArray:
     origin = problems.mapping(value, path, _ORIGIN_KEYS)
     if origin is None:
         return np.eye(4)
-    xyz = problems.vector(origin.get("xyz", [0.0, 0.0, 0.0]), f"{path}.xyz")
-    rpy = problems.vector(origin.get("rpy", [0.0, 0.0, 0.0]), f"{path}.rpy")
+    xyz = problems.vector(origin.get("xyz", [0.0, 0.0, 0.0]), f"{path}.xyz", limit=MAX_ABS_LENGTH, unit="m")
+    rpy = problems.vector(origin.get("rpy", [0.0, 0.0, 0.0]), f"{path}.rpy", limit=MAX_ABS_ANGLE, unit="rad")
     if xyz is None or rpy is None:
         return np.eye(4)
     return transform(rpy_matrix(rpy), xyz)
@@ -295,14 +344,15 @@ def parse_body(value: Any, path: str, keys: Sequence[str] = _BODY_KEYS, problems
     body = problems.mapping(value, path, keys)
     result = RigidBody.massless()
     if body is not None:
-        mass = problems.number(body.get("mass", 0.0), f"{path}.mass")
+        mass = problems.number(body.get("mass", 0.0), f"{path}.mass", limit=MAX_MASS, unit="kg")
         if mass is not None and mass < 0.0:
             problems.add(f"{path}.mass", f"negative mass {mass}")
-        com = problems.vector(body.get("com", [0.0, 0.0, 0.0]), f"{path}.com")
+        com = problems.vector(body.get("com", [0.0, 0.0, 0.0]), f"{path}.com", limit=MAX_ABS_LENGTH, unit="m")
         terms = problems.mapping(body.get("inertia", {}), f"{path}.inertia", _INERTIA_KEYS)
         inertia = None
         if terms is not None:
-            values = {k: problems.number(terms.get(k, 0.0), f"{path}.inertia.{k}") for k in _INERTIA_KEYS}
+            values = {k: problems.number(terms.get(k, 0.0), f"{path}.inertia.{k}", limit=MAX_ABS_INERTIA,
+                                         unit="kg m^2") for k in _INERTIA_KEYS}
             if all(v is not None for v in values.values()):
                 inertia = inertia_matrix(**values)  # type: ignore[arg-type]
                 reason = inertia_problem(inertia)
@@ -311,7 +361,7 @@ def parse_body(value: Any, path: str, keys: Sequence[str] = _BODY_KEYS, problems
         if mass is not None and com is not None and inertia is not None:
             result = RigidBody(max(mass, 0.0), com, inertia)
     if own and problems.items:
-        raise DescriptionError(problems.items)
+        raise DescriptionError(problems.found(), omitted=problems.more)
     return result
 
 
@@ -321,14 +371,15 @@ def robot_from_dict(data: Any, source: str = "<description>") -> Robot:
     problems = _Problems()
     top = problems.mapping(data, "description", _DESCRIPTION_KEYS)
     if top is None:
-        raise DescriptionError(problems.items, source)
+        raise DescriptionError(problems.found(), source, problems.more)
     name = problems.name(top.get("name"), "name")
     base_frame = problems.name(top.get("base_frame", "base"), "base_frame")
-    gravity = problems.vector(top.get("gravity", list(STANDARD_GRAVITY)), "gravity")
+    gravity = problems.vector(top.get("gravity", list(STANDARD_GRAVITY)), "gravity", limit=MAX_ABS_GRAVITY,
+                              unit="m/s^2")
 
     raw_joints = top.get("joints")
     if not isinstance(raw_joints, list) or not raw_joints:
-        problems.add("joints", f"expected a non-empty list of joints, got {raw_joints!r}")
+        problems.add("joints", f"expected a non-empty list of joints, got {quote(raw_joints)}")
         raw_joints = []
 
     joints: list[Joint] = []
@@ -343,7 +394,7 @@ def robot_from_dict(data: Any, source: str = "<description>") -> Robot:
         try:
             jtype = JointType(jtype_text)
         except ValueError:
-            problems.add(f"{path}.type", f"unknown joint type {jtype_text!r} (expected revolute or prismatic)")
+            problems.add(f"{path}.type", f"unknown joint type {quote(jtype_text)} (expected revolute or prismatic)")
             jtype = JointType.REVOLUTE
 
         trailing = np.eye(4)
@@ -351,7 +402,7 @@ def robot_from_dict(data: Any, source: str = "<description>") -> Robot:
             if "origin" in joint or "axis" in joint:
                 problems.add(path, "give either dh or origin/axis, not both")
             dh = problems.mapping(joint["dh"], f"{path}.dh", _DH_KEYS)
-            values = {k: problems.number((dh or {}).get(k, 0.0), f"{path}.dh.{k}") for k in _DH_KEYS}
+            values = {k: problems.number((dh or {}).get(k, 0.0), f"{path}.dh.{k}", *_DH_LIMITS[k]) for k in _DH_KEYS}
             a, alpha, d, theta = (values[k] or 0.0 for k in _DH_KEYS)
             origin = pending @ dh_transform(0.0, 0.0, d, theta)
             axis = np.array([0.0, 0.0, 1.0])
@@ -361,11 +412,11 @@ def robot_from_dict(data: Any, source: str = "<description>") -> Robot:
             raw_axis = problems.vector(joint.get("axis", [1.0, 0.0, 0.0]), f"{path}.axis")
             axis = np.array([1.0, 0.0, 0.0])
             if raw_axis is not None:
-                norm = float(np.linalg.norm(raw_axis))
-                if norm < 1e-12:
+                scale = float(np.abs(raw_axis).max())  # first, so that no square overflows
+                if scale * float(np.linalg.norm(raw_axis / scale if scale > 0.0 else raw_axis)) < 1e-12:
                     problems.add(f"{path}.axis", "zero axis")
                 else:
-                    axis = raw_axis / norm
+                    axis = (raw_axis / scale) / float(np.linalg.norm(raw_axis / scale))
 
         raw_link = joint.get("link")
         lpath = f"{path}.link"
@@ -392,19 +443,20 @@ def robot_from_dict(data: Any, source: str = "<description>") -> Robot:
     frames = [("base_frame", base_frame), ("gripper.name", gripper_name)]
     for i, j in enumerate(joints):
         frames.append((f"joints[{i}].link.name", j.link.name))
+    first_joint: dict[str, int] = {}
     for i, j in enumerate(joints):
-        if j.name in (k.name for k in joints[:i]):
-            problems.add(f"joints[{i}].name", f"duplicate joint name {j.name!r}")
+        if first_joint.setdefault(j.name, i) != i:
+            problems.add(f"joints[{i}].name", f"duplicate joint name {quote(j.name)}")
     if joints and gripper_name == joints[-1].link.name and np.allclose(gripper_origin, np.eye(4), rtol=0.0, atol=1e-15):
         frames.remove(("gripper.name", gripper_name))  # the gripper frame is the last link frame itself
     for path, frame in frames:
         if frame in seen:
-            problems.add(path, f"duplicate frame name {frame!r} (also {seen[frame]})")
+            problems.add(path, f"duplicate frame name {quote(frame)} (also {seen[frame]})")
         else:
             seen[frame] = path
 
     if problems.items:
-        raise DescriptionError(problems.items, source)
+        raise DescriptionError(problems.found(), source, problems.more)
     assert gravity is not None
     return Robot(name, base_frame, gravity, tuple(joints), Gripper(gripper_name, gripper_origin), payload)
 
@@ -435,7 +487,9 @@ def bundled_descriptions() -> dict[str, Path]:
 
 
 def load_description(name_or_path: str) -> Robot:
-    """Load a description from a YAML file path, or by the name of a bundled one.
+    """Load a description from a YAML file path, or by the name of a bundled one. The file is
+    read as bytes (UTF-8, or UTF-16/32 with a byte order mark, as YAML allows) and parsed by
+    :func:`~manip_kinematics.inputs.load_yaml` within its size and node limits.
 
     >>> load_description("angular_3dof").joint_names
     ('phi', 'theta1', 'theta2')
@@ -444,21 +498,24 @@ def load_description(name_or_path: str) -> Robot:
     path = bundled.get(name_or_path, Path(name_or_path).expanduser())
     if not path.is_file():
         raise DescriptionError(
-            [f"description: no file {str(path)!r} and no bundled description of that name "
+            [f"description: no file {quote(str(path))} and no bundled description of that name "
              f"(bundled: {', '.join(bundled) or 'none found'})"],
-            name_or_path,
+            quote(name_or_path),
         )
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise DescriptionError([f"description: could not load YAML: {exc}"], str(path)) from exc
+        data = load_yaml(read_bounded(path, DESCRIPTION_BYTES, "description file"), "description")
+    except InputError as exc:
+        raise DescriptionError([str(exc)], str(path)) from None
     return robot_from_dict(data, str(path))
 
 
-def load_description_text(text: str, source: str = "<string>") -> Robot:
-    """Load a description from YAML text (``yaml.safe_load`` only)."""
+def load_description_text(text: str | bytes, source: str = "<string>") -> Robot:
+    """Load a description from YAML text (plain data only, within the limits of
+    :func:`~manip_kinematics.inputs.load_yaml` and :data:`~manip_kinematics.inputs.DESCRIPTION_BYTES`)."""
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise DescriptionError([f"description: could not load YAML: {exc}"], source) from exc
+        if len(text) > DESCRIPTION_BYTES.value():
+            raise InputError(DESCRIPTION_BYTES.refusal("description text", len(text)))
+        data = load_yaml(text, "description")
+    except InputError as exc:
+        raise DescriptionError([str(exc)], source) from None
     return robot_from_dict(data, source)

@@ -22,6 +22,7 @@ from sensor_msgs.msg import JointState
 
 from manip_kinematics import outputs as contract
 from manip_kinematics.cdr import CDR_LITTLE_ENDIAN, CdrWriter
+from manip_kinematics.names import topic_tokens
 from manip_kinematics.outputs import Outputs, Topic, WrenchFrame, wrench_arrays
 
 FloatArray = npt.NDArray[np.float64]
@@ -94,7 +95,8 @@ class OutputMessages:
         self.joint_names = tuple(joint_names)
         self._slots: list[_Slot] = []
         dof = len(joint_names)
-        reaction_index = {contract.REACTIONS_PREFIX + name: i for i, name in enumerate(joint_names)}
+        tokens = topic_tokens(joint_names)
+        reaction_index = {contract.REACTIONS_PREFIX + token: i for i, token in enumerate(tokens)}
         gripper_offset = {name: 3 * k for k, name in enumerate(_GRIPPER_ORDER)}
         force_offset = 3 * len(_GRIPPER_ORDER)
         moment_offset = force_offset + 3 * dof

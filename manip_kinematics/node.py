@@ -59,6 +59,7 @@ from manip_kinematics.messages import (
     diagnostic_status,
     stamp_message,
 )
+from manip_kinematics.names import renamed
 from manip_kinematics.outputs import Topic, WrenchFrame, compute_outputs, output_topics
 from manip_kinematics.params import (
     OUTPUT_SPECS,
@@ -190,11 +191,27 @@ def _named(parameter: str, error: DescriptionError) -> list[str]:
     return named
 
 
+def _topic_problem(node: Node, name: str) -> str:
+    """Why ``name`` cannot be a topic of ``node`` (rclpy's validation), or ``""``."""
+    try:
+        node.resolve_topic_name(name)
+    except Exception as error:  # rclpy raises InvalidTopicNameException, RCLError, ValueError
+        return str(error).splitlines()[0]
+    return ""
+
+
 def _urdf_loader() -> Any:
     """``manip_kinematics.urdf.robot_from_urdf``, imported only when a URDF source is used."""
     from manip_kinematics.urdf import robot_from_urdf
 
     return robot_from_urdf
+
+
+def _urdf_reader() -> Any:
+    """``manip_kinematics.urdf.read_urdf_file`` (bounded size, bytes), imported on use."""
+    from manip_kinematics.urdf import read_urdf_file
+
+    return read_urdf_file
 
 
 class KinematicsNode(Node):
@@ -315,21 +332,17 @@ class KinematicsNode(Node):
             raise ParameterError(problems)
         if given[0] == "robot_description_topic":
             return None
-        if given[0] == "urdf_path":
-            try:
-                with open(source["urdf_path"], encoding="utf-8") as file:
-                    text = file.read()
-            except (OSError, UnicodeDecodeError) as error:
-                raise ParameterError([f"urdf_path: cannot read {source['urdf_path']!r}: {error}"]) from None
-            where = source["urdf_path"]
-        else:
-            text, where = source["robot_description"], "robot_description"
         try:
+            if given[0] == "urdf_path":  # bytes: expat honours the file's encoding declaration
+                text: str | bytes = _urdf_reader()(source["urdf_path"])
+                where = source["urdf_path"]
+            else:
+                text, where = source["robot_description"], "robot_description"
             return self._robot_from_urdf(text, where)
         except DescriptionError as error:
             raise ParameterError(_named(given[0], error)) from None
 
-    def _robot_from_urdf(self, text: str, where: str) -> Robot:
+    def _robot_from_urdf(self, text: str | bytes, where: str) -> Robot:
         s = self._source
         robot: Robot = _urdf_loader()(
             text, s["base_link"], s["tip_link"], tuple(s["tip_offset"]), s["off_chain_links"], source=where
@@ -346,19 +359,22 @@ class KinematicsNode(Node):
             return
         try:
             robot = self._robot_from_urdf(message.data, self._source["robot_description_topic"])
-        except DescriptionError as error:
+            self._start(robot)
+        except (DescriptionError, ParameterError) as error:
             self._description_waiting = "the robot description on the topic is invalid (see log)"
             self.get_logger().error(f"{self._source['robot_description_topic']}: {error}")
             return
-        self._start(robot)
         self.get_logger().info(f"robot description received: {robot.name}, {robot.dof} joints")
 
     def _start(self, robot: Robot) -> None:
         """Stream, publishers and the joint_states subscription for ``robot``."""
+        topics = selected_topics(output_topics(robot, self._wrench_frame), self._settings)
+        invalid = [f"{topic.name}: {error}" for topic in topics if (error := _topic_problem(self, topic.name))]
+        if invalid:
+            raise ParameterError(invalid)
         self._robot = robot
         self._description_waiting = ""
         self._stream = JointStream(robot.joint_names, self._config)
-        topics = selected_topics(output_topics(robot, self._wrench_frame), self._settings)
         self._messages = self._output_messages(robot, topics)
         for topic in topics:
             self._publishers_by_topic[topic.name] = self.create_publisher(
@@ -376,6 +392,9 @@ class KinematicsNode(Node):
             f"{robot.name}: {robot.dof} joints ({', '.join(robot.joint_names)}); {len(topics)} output topics; "
             f"listening on {self.resolve_topic_name(contract.INPUT_TOPIC)} ({self._settings['input_qos']})"
         )
+        for name, token in renamed(robot.joint_names):
+            self.get_logger().info(f"joint {name!r} is not a topic-name token: its reactions go to "
+                                   f"{contract.REACTIONS_PREFIX}{token}")
 
     def _output_messages(self, robot: Robot, topics: list[Topic]) -> OutputMessages:
         """The serialized form when ``publish_serialized`` is on and its layout matches rclpy's

@@ -15,6 +15,7 @@ import numpy.typing as npt
 from manip_kinematics.description import RigidBody, Robot
 from manip_kinematics.kinematics import GripperMotion, batch_motion, joint_samples
 from manip_kinematics.kinetostatics import Reactions, frame_reactions, sample_outputs
+from manip_kinematics.names import topic_tokens
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -105,7 +106,9 @@ def output_topics(robot: Robot, wrench_frame: WrenchFrame = WrenchFrame.LINK) ->
 
     Stamped gripper twins carry the base frame (``*_stamped``) or the gripper frame
     (``*_local_stamped``). ``reactions/<joint>`` carries the frame of the link that joint moves,
-    or the base frame when ``wrench_frame`` is ``BASE``. ``joint_efforts`` carries the base frame.
+    or the base frame when ``wrench_frame`` is ``BASE``; ``<joint>`` is the joint's topic-name
+    token (:func:`~manip_kinematics.names.topic_tokens`: the name itself when it is a valid
+    token). ``joint_efforts`` carries the base frame.
     """
     base, tip = robot.base_frame, robot.gripper.name
     topics = [
@@ -118,9 +121,9 @@ def output_topics(robot: Robot, wrench_frame: WrenchFrame = WrenchFrame.LINK) ->
         Topic(TWIST_LOCAL_STAMPED_TOPIC, TWIST_STAMPED_TYPE, tip),
         Topic(ACCEL_LOCAL_STAMPED_TOPIC, ACCEL_STAMPED_TYPE, tip),
     ]
-    for joint in robot.joints:
+    for joint, token in zip(robot.joints, topic_tokens(robot.joint_names)):
         frame = joint.link.name if wrench_frame is WrenchFrame.LINK else base
-        topics.append(Topic(REACTIONS_PREFIX + joint.name, WRENCH_STAMPED_TYPE, frame))
+        topics.append(Topic(REACTIONS_PREFIX + token, WRENCH_STAMPED_TYPE, frame))
     topics.append(Topic(EFFORTS_TOPIC, JOINT_STATE_TYPE, base))
     return topics
 

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import re
 import sys
 import warnings
@@ -45,8 +46,13 @@ import numpy.typing as npt
 import yaml
 
 from manip_kinematics.description import (
-    STANDARD_GRAVITY,
     INERTIA_TOLERANCE,
+    MAX_ABS_ANGLE,
+    MAX_ABS_INERTIA,
+    MAX_ABS_LENGTH,
+    MAX_MASS,
+    MAX_NAME_LENGTH,
+    STANDARD_GRAVITY,
     JointType,
     RigidBody,
     Robot,
@@ -58,6 +64,8 @@ from manip_kinematics.description import (
     transform,
 )
 from manip_kinematics.errors import DescriptionError
+from manip_kinematics.inputs import URDF_BYTES, URDF_ELEMENTS, InputError, quote, read_bounded
+from manip_kinematics.names import renamed
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -109,10 +117,14 @@ def parse_xml(xml_text: str | bytes) -> _Element:
     no entity expansion (billion laughs) and no external reference; an undeclared ``&name;`` is a
     well-formedness error. Raises :class:`DescriptionError` on any problem.
     """
+    if len(xml_text) > URDF_BYTES.value():
+        raise DescriptionError([URDF_BYTES.refusal("urdf", len(xml_text))])
     parser = xml.parsers.expat.ParserCreate()
     parser.SetParamEntityParsing(xml.parsers.expat.XML_PARAM_ENTITY_PARSING_NEVER)
     stack: list[_Element] = []
     roots: list[_Element] = []
+    max_elements = URDF_ELEMENTS.value()
+    elements = 0
 
     def refuse_doctype(*_: Any) -> None:
         raise _Refused(
@@ -124,6 +136,10 @@ def parse_xml(xml_text: str | bytes) -> _Element:
         raise _Refused(f"line {parser.CurrentLineNumber}: entity declarations are refused in URDF")
 
     def start(tag: str, attrib: dict[str, str]) -> None:
+        nonlocal elements
+        elements += 1
+        if elements > max_elements:
+            raise _Refused(URDF_ELEMENTS.refusal(f"line {parser.CurrentLineNumber}", f"more than {max_elements}"))
         element = _Element(tag, attrib, parser.CurrentLineNumber)
         (stack[-1].children if stack else roots).append(element)
         stack.append(element)
@@ -172,18 +188,23 @@ class _Reader:
     def __init__(self) -> None:
         self.problems: list[str] = []
 
-    def numbers(self, element: _Element | None, attr: str, count: int, where: str, default: Sequence[float]) -> FloatArray:
+    def numbers(self, element: _Element | None, attr: str, count: int, where: str, default: Sequence[float],
+                limit: float = math.inf, unit: str = "") -> FloatArray:
         if element is None or attr not in element.attrib:
             return np.array(default, dtype=float)
         text = element.attrib[attr]
         tokens = text.split()
         if len(tokens) != count or not all(_NUMBER.fullmatch(t) for t in tokens):
             expected = "1 finite number" if count == 1 else f"{count} finite numbers"
-            self.problems.append(f"{where} {element.tag} {attr}: expected {expected}, got {text!r}")
+            self.problems.append(f"{where} {element.tag} {attr}: expected {expected}, got {quote(text)}")
             return np.array(default, dtype=float)
         values = np.array([float(t) for t in tokens])
         if not np.all(np.isfinite(values)):
-            self.problems.append(f"{where} {element.tag} {attr}: expected finite numbers, got {text!r}")
+            self.problems.append(f"{where} {element.tag} {attr}: expected finite numbers, got {quote(text)}")
+            return np.array(default, dtype=float)
+        if np.abs(values).max() > limit:
+            self.problems.append(f"{where} {element.tag} {attr}: {quote(text)} is absurd: the limit is "
+                                 f"|value| <= {limit:g} {unit}".rstrip())
             return np.array(default, dtype=float)
         return values
 
@@ -197,8 +218,8 @@ class _Reader:
         """``<origin xyz rpy>`` as a 4x4 matrix; missing element or attributes are identity/zero."""
         if element is None:
             return np.eye(4)
-        xyz = self.numbers(element, "xyz", 3, where, (0.0, 0.0, 0.0))
-        rpy = self.numbers(element, "rpy", 3, where, (0.0, 0.0, 0.0))
+        xyz = self.numbers(element, "xyz", 3, where, (0.0, 0.0, 0.0), MAX_ABS_LENGTH, "m")
+        rpy = self.numbers(element, "rpy", 3, where, (0.0, 0.0, 0.0), MAX_ABS_ANGLE, "rad")
         return transform(rpy_matrix(rpy), xyz)
 
     def name(self, element: _Element) -> str | None:
@@ -206,6 +227,10 @@ class _Reader:
         name = element.attrib.get("name")
         if not name:
             self.problems.append(f"<{element.tag}> at line {element.line} has no name")
+            return None
+        if len(name) > MAX_NAME_LENGTH:
+            self.problems.append(f"<{element.tag}> at line {element.line}: a name of {len(name)} characters; "
+                                 f"at most {MAX_NAME_LENGTH}")
             return None
         return name
 
@@ -239,7 +264,7 @@ class _Reader:
         where = f"joint {name!r}:"
         jtype = element.attrib.get("type", "")
         if jtype not in _JOINT_TYPES:
-            self.problems.append(f"{where} unknown type {jtype!r} (expected one of: {', '.join(_JOINT_TYPES)})")
+            self.problems.append(f"{where} unknown type {quote(jtype)} (expected one of: {', '.join(_JOINT_TYPES)})")
         ends = []
         for tag in ("parent", "child"):
             end = element.find(tag)
@@ -303,19 +328,42 @@ def _read_tree(xml_text: str | bytes, source: str) -> _Tree:
     for joint in joints.values():
         for role, link_name in (("parent", joint.parent), ("child", joint.child)):
             if link_name and link_name not in links:
-                reader.problems.append(f"joint {joint.name!r}: {role} link {link_name!r} is not defined")
+                reader.problems.append(f"joint {joint.name!r}: {role} link {quote(link_name)} is not defined")
         if joint.child in parent_joint:
             reader.problems.append(
-                f"joint {joint.name!r}: link {joint.child!r} already has parent joint "
+                f"joint {joint.name!r}: link {quote(joint.child)} already has parent joint "
                 f"{parent_joint[joint.child].name!r} (URDF must be a tree)"
             )
         parent_joint[joint.child] = joint
         child_joints.setdefault(joint.parent, []).append(joint)
         if joint.mimic and joint.mimic not in joints:
-            reader.problems.append(f"joint {joint.name!r}: mimics undefined joint {joint.mimic!r}")
+            reader.problems.append(f"joint {joint.name!r}: mimics undefined joint {quote(joint.mimic)}")
+    for loop in _loops(parent_joint):
+        names = ", ".join(repr(j.name) for j in loop)
+        reader.problems.append(f"joints {names} form a loop (link {quote(loop[0].child)} is its own "
+                               "ancestor); URDF must be a tree")
     if reader.problems:
         raise DescriptionError(reader.problems, source)
     return _Tree(name, links, joints, parent_joint, child_joints)
+
+
+def _loops(parent_joint: dict[str, _UrdfJoint]) -> list[list[_UrdfJoint]]:
+    """Every cycle of parent joints: walking up from each link, one parent joint at a time,
+    either ends at a root or comes back to a link of the same walk (a loop)."""
+    done: set[str] = set()
+    loops = []
+    for start in parent_joint:
+        walk: list[str] = []
+        on_walk: set[str] = set()
+        link = start
+        while link in parent_joint and link not in done and link not in on_walk:
+            walk.append(link)
+            on_walk.add(link)
+            link = parent_joint[link].parent
+        if link in on_walk:
+            loops.append([parent_joint[name] for name in walk[walk.index(link):]])
+        done.update(walk)
+    return loops
 
 
 def _chain_path(tree: _Tree, base_link: str, tip_link: str, source: str) -> list[_UrdfJoint]:
@@ -365,25 +413,38 @@ def _gather(
     group: _Group, off_chain: list[str], tip_link: str,
 ) -> None:
     """Depth-first: lump ``link`` (at ``placement`` in the group frame) and everything rigidly
-    fixed to it into ``group``; stop at the next chain joint."""
-    group.links.append(link)
-    own = tree.links[link].body
-    if own is not None:
-        rot, shift = placement[:3, :3], placement[:3, 3]
-        group.bodies.append(RigidBody(own.mass, rot @ own.com + shift, rot @ own.inertia @ rot.T))
-    if link == tip_link:
-        group.tip = placement
-    for joint in tree.child_joints.get(link, []):
-        where = placement @ joint.origin
-        if joint.name in on_path and joint.type != "fixed":
-            group.next_parent = placement
-        elif joint.name in on_path or joint.type == "fixed" or policy == "lump":
-            _gather(tree, joint.child, where, on_path, policy, group, off_chain, tip_link)
-        elif policy == "error":
-            off_chain.append(
-                f"link {joint.child!r} hangs off the chain on moving joint {joint.name!r} ({joint.type}); "
-                "set off_chain_links to 'ignore' (drop it) or 'lump' (fix it rigidly at q = 0)"
-            )
+    fixed to it into ``group``; stop at the next chain joint. Iterative (an explicit stack, in
+    the order of a recursive walk), so a long run of fixed joints costs no recursion."""
+    stack: list[tuple[str, FloatArray] | _UrdfJoint] = [(link, placement)]
+    where_of: dict[str, FloatArray] = {}
+    while stack:
+        task = stack.pop()
+        if isinstance(task, _UrdfJoint):  # a child joint that is not lumped
+            joint = task
+            if joint.name in on_path:
+                group.next_parent = where_of[joint.parent]
+            else:
+                off_chain.append(
+                    f"link {joint.child!r} hangs off the chain on moving joint {joint.name!r} ({joint.type}); "
+                    "set off_chain_links to 'ignore' (drop it) or 'lump' (fix it rigidly at q = 0)"
+                )
+            continue
+        link, placement = task
+        where_of[link] = placement
+        group.links.append(link)
+        own = tree.links[link].body
+        if own is not None:
+            rot, shift = placement[:3, :3], placement[:3, 3]
+            group.bodies.append(RigidBody(own.mass, rot @ own.com + shift, rot @ own.inertia @ rot.T))
+        if link == tip_link:
+            group.tip = placement
+        for joint in reversed(tree.child_joints.get(link, [])):
+            if joint.name in on_path and joint.type != "fixed":
+                stack.append(joint)
+            elif joint.name in on_path or joint.type == "fixed" or policy == "lump":
+                stack.append((joint.child, placement @ joint.origin))
+            elif policy == "error":
+                stack.append(joint)
 
 
 def _combined(bodies: Sequence[RigidBody]) -> RigidBody:
@@ -401,6 +462,12 @@ def _link_problems(tree: _Tree, used: Sequence[str]) -> list[str]:
             continue
         if body.mass < 0.0:
             problems.append(f"link {name!r}: <inertial> mass is negative ({body.mass})")
+        elif body.mass > MAX_MASS:
+            problems.append(f"link {name!r}: <inertial> mass {body.mass:g} is absurd: the limit is {MAX_MASS:g} kg")
+        if np.abs(body.inertia).max() > MAX_ABS_INERTIA:
+            problems.append(f"link {name!r}: <inertial> inertia {np.abs(body.inertia).max():g} is absurd: the limit "
+                            f"is |term| <= {MAX_ABS_INERTIA:g} kg m^2")
+            continue
         reason = inertia_problem(body.inertia, INERTIA_TOLERANCE)
         if reason is not None:
             problems.append(f"link {name!r}: <inertial> inertia {reason}")
@@ -410,10 +477,13 @@ def _link_problems(tree: _Tree, used: Sequence[str]) -> list[str]:
 def _six(value: Sequence[float], what: str, source: str) -> FloatArray:
     try:
         values = np.array([float(v) for v in value], dtype=float)
-    except (TypeError, ValueError):
-        raise DescriptionError([f"{what}: expected 6 numbers (x y z roll pitch yaw), got {value!r}"], source) from None
+    except (TypeError, ValueError, OverflowError):
+        raise DescriptionError([f"{what}: expected 6 numbers (x y z roll pitch yaw), got {quote(value)}"], source) from None
     if values.shape != (6,) or not np.all(np.isfinite(values)):
-        raise DescriptionError([f"{what}: expected 6 finite numbers (x y z roll pitch yaw), got {list(value)!r}"], source)
+        raise DescriptionError([f"{what}: expected 6 finite numbers (x y z roll pitch yaw), got {quote(list(value))}"], source)
+    if np.abs(values[:3]).max() > MAX_ABS_LENGTH or np.abs(values[3:]).max() > MAX_ABS_ANGLE:
+        raise DescriptionError([f"{what}: {quote(values.tolist())} is absurd: the limits are |x|, |y|, |z| <= "
+                                f"{MAX_ABS_LENGTH:g} m and |roll|, |pitch|, |yaw| <= {MAX_ABS_ANGLE:g} rad"], source)
     return values
 
 
@@ -443,7 +513,7 @@ def robot_from_urdf(
     """
     if off_chain_links not in OFF_CHAIN_POLICIES:
         raise DescriptionError(
-            [f"off_chain_links: expected one of {', '.join(OFF_CHAIN_POLICIES)}, got {off_chain_links!r}"], source
+            [f"off_chain_links: expected one of {', '.join(OFF_CHAIN_POLICIES)}, got {quote(off_chain_links)}"], source
         )
     offset_values = _six(tip_offset, "tip_offset", source)
     offset = transform(rpy_matrix(offset_values[3:]), offset_values[:3])
@@ -520,14 +590,20 @@ def robot_from_urdf(
     return robot_from_dict(data, source)
 
 
-def robot_from_urdf_file(path: str | Path, base_link: str, tip_link: str, **kw: Any) -> Robot:
-    """:func:`robot_from_urdf` on a file (its bytes, so the XML encoding declaration is honoured)."""
+def read_urdf_file(path: str | Path) -> bytes:
+    """The bytes of a URDF file, within :data:`~manip_kinematics.inputs.URDF_BYTES`. Bytes, not
+    text: expat then reads the encoding the XML declaration names (UTF-8, UTF-16, Latin-1...),
+    the one way every URDF source is parsed."""
     try:
-        data = Path(path).expanduser().read_bytes()
-    except OSError as exc:
-        raise DescriptionError([f"urdf: could not read file: {exc.strerror or exc}"], str(path)) from None
+        return read_bounded(path, URDF_BYTES, "urdf file")
+    except InputError as exc:
+        raise DescriptionError([str(exc)], str(path)) from None
+
+
+def robot_from_urdf_file(path: str | Path, base_link: str, tip_link: str, **kw: Any) -> Robot:
+    """:func:`robot_from_urdf` on a file (:func:`read_urdf_file`)."""
     kw.setdefault("source", str(path))
-    return robot_from_urdf(data, base_link, tip_link, **kw)
+    return robot_from_urdf(read_urdf_file(path), base_link, tip_link, **kw)
 
 
 # --- the canonical YAML form --------------------------------------------------------------------
@@ -596,8 +672,35 @@ def _parser() -> argparse.ArgumentParser:
                         help="fixed offset of the gripper centre M from the tip link frame (m, rad)")
     parser.add_argument("--off-chain-links", choices=OFF_CHAIN_POLICIES, default="error",
                         help="links off the chain on moving joints: error (default), ignore or lump at q = 0")
-    parser.add_argument("-o", "--output", help="output YAML file (default: standard output)")
+    parser.add_argument("-o", "--output",
+                        help="output YAML file (default: standard output). It may overwrite only an "
+                             "existing file named here, and only with --force; never the input URDF")
+    parser.add_argument("--force", action="store_true", help="replace an existing output file")
     return parser
+
+
+def _output_problem(output: Path, urdf: Path, force: bool) -> str:
+    """Why ``output`` must not be written, or ``""``."""
+    if output.exists() or output.is_symlink():
+        if urdf.exists() and output.exists() and os.path.samefile(output, urdf):
+            return f"{output} is the input URDF; choose another output file"
+        if output.is_dir():
+            return f"{output} is a directory; name a file"
+        if not force:
+            return f"{output} exists (use --force to replace it)"
+    return ""
+
+
+def _write_atomically(output: Path, text: str) -> None:
+    """Write ``text`` next to ``output`` and rename it over ``output``: a failure leaves the old
+    file as it was."""
+    temporary = output.with_name(f".{output.name}.partial-{os.getpid()}")
+    try:
+        temporary.write_text(text, encoding="utf-8")
+        os.replace(temporary, output)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -623,12 +726,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"# Generated by urdf_to_yaml from {Path(args.urdf).name}: base_link {args.base_link}, "
         f"tip_link {args.tip_link}, tip_offset [{offset}], off_chain_links {args.off_chain_links}.\n"
     )
-    text = header + yaml.safe_dump(robot_to_dict(robot), sort_keys=False, default_flow_style=None)
+    for name, token in renamed(robot.joint_names):  # the rule of manip_kinematics.names
+        note = f"joint {name!r} is not a topic-name token: its reactions go to reactions/{token}"
+        header += f"# {note}\n"
+        print(f"urdf_to_yaml: note: {note}", file=sys.stderr)
+    text = header + yaml.safe_dump(robot_to_dict(robot), sort_keys=False, default_flow_style=None, allow_unicode=True)
     if args.output is None:
         sys.stdout.write(text)
         return 0
+    output = Path(args.output).expanduser()
+    problem = _output_problem(output, Path(args.urdf).expanduser(), args.force)
+    if problem:
+        print(f"urdf_to_yaml: error: {problem}", file=sys.stderr)
+        return 2
     try:
-        Path(args.output).write_text(text, encoding="utf-8")
+        _write_atomically(output, text)
     except OSError as exc:
         print(f"urdf_to_yaml: error: could not write {args.output}: {exc.strerror or exc}", file=sys.stderr)
         return 2

@@ -522,3 +522,193 @@ def test_model_copies_the_arrays_it_is_given():
     body = RigidBody(1.0, com, np.zeros((3, 3)))
     com[2] = 5.0
     assert body.com[2] == 0.1
+
+
+# --- hardening: resources, tracebacks, absurd values, names, duplicate keys, encodings ---------
+
+ANGULAR_YAML = bundled_descriptions()["angular_3dof"]
+
+
+def _angular() -> dict[str, Any]:
+    return yaml.safe_load(ANGULAR_YAML.read_text(encoding="utf-8"))
+
+
+def _nested_aliases(levels: int = 9, fan: int = 9) -> str:
+    """A "billion laughs": each level lists the previous one ``fan`` times (1.9 KB, ~9^9 nodes)."""
+    lines = ["l0: &l0 [" + ", ".join(["0.0"] * fan) + "]"]
+    for k in range(1, levels + 1):
+        lines.append(f"l{k}: &l{k} [" + ", ".join([f"*l{k - 1}"] * fan) + "]")
+    return "\n".join(lines) + "\nname: bomb\njoints: *l%d\n" % levels
+
+
+def test_nested_aliases_are_refused_within_bounded_memory(tmp_path: Path) -> None:
+    """Run in a child limited to 1 GiB of address space: without the node count the child
+    dies of a MemoryError (or the CPU limit) quoting the expanded value."""
+    from bounded_run import run_python
+
+    path = tmp_path / "bomb.yaml"
+    path.write_text(_nested_aliases(), encoding="utf-8")
+    assert path.stat().st_size < 2_000
+    code = ("import sys\nfrom manip_kinematics.description import load_description\n"
+            "from manip_kinematics.errors import DescriptionError\n"
+            "try:\n    load_description(sys.argv[1])\nexcept DescriptionError as e:\n    print(e)\n")
+    result = run_python(code, str(path))
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "more than 100000 nodes with aliases expanded" in result.stdout
+    assert "MANIP_KINEMATICS_MAX_YAML_NODES" in result.stdout
+
+
+def test_an_alias_inside_the_node_it_names_is_refused() -> None:
+    with pytest.raises(DescriptionError, match=r"joints\[0\] \(line 1\): alias \*'a' inside the node it names"):
+        load_description_text("joints: &a [*a]\n")
+
+
+def test_a_description_file_over_the_size_limit_is_refused_before_it_is_read(tmp_path: Path, monkeypatch) -> None:
+    path = tmp_path / "big.yaml"
+    path.write_text("name: big\n" + "".join(f"unknown_{k}: 1\n" for k in range(120_000)), encoding="utf-8")
+    assert path.stat().st_size > 1 << 20
+    with pytest.raises(DescriptionError) as info:
+        load_description(str(path))
+    assert info.value.problems == [
+        f"description file {path}: {path.stat().st_size} bytes, over the limit of 1048576 bytes "
+        "(size of a YAML description; set MANIP_KINEMATICS_MAX_DESCRIPTION_BYTES to raise it)"]
+    monkeypatch.setenv("MANIP_KINEMATICS_MAX_DESCRIPTION_BYTES", str(4 << 20))
+    monkeypatch.setenv("MANIP_KINEMATICS_MAX_YAML_NODES", "1000000")
+    with pytest.raises(DescriptionError, match="unknown key") as info:
+        load_description(str(path))
+    assert len(info.value.problems) == 21  # 20 listed, then a count of the rest
+    assert info.value.problems[-1] == "... and 119981 more"
+    assert "120001 problem(s)" in str(info.value)
+
+
+def test_the_problem_list_is_capped_with_a_count_of_the_rest() -> None:
+    data = _angular()
+    data.update({f"extra_{k}": k for k in range(500)})
+    with pytest.raises(DescriptionError) as info:
+        robot_from_dict(data)
+    expected = "unknown key (expected one of: name, base_frame, gravity, joints, gripper, payload)"
+    assert info.value.problems[:20] == [f"description.extra_{k}: {expected}" for k in range(20)]
+    assert info.value.problems[-1] == "... and 480 more"
+    assert str(info.value).count("\n") == 21
+    assert "500 problem(s)" in str(info.value)
+
+
+def test_a_huge_value_is_quoted_short_in_the_message() -> None:
+    data = _angular()
+    data["joints"] = {"x": ["y" * 10_000] * 1_000}
+    with pytest.raises(DescriptionError) as info:
+        robot_from_dict(data)
+    assert len(str(info.value)) < 300
+
+
+@pytest.mark.parametrize("value", [10 ** 400, -(10 ** 309)], ids=["1e400", "-1e309"])
+def test_integers_beyond_the_float_range_are_a_problem_not_an_overflow(value: int) -> None:
+    data = _angular()
+    data["joints"][0]["link"]["mass"] = value
+    with pytest.raises(DescriptionError) as info:
+        robot_from_dict(data)
+    assert info.value.problems == [
+        "joints[0].link.mass: expected a finite number, got <an integer of about "
+        f"{len(str(abs(value)))} digits>"]
+
+
+def test_an_integer_of_over_4300_digits_in_yaml_is_refused() -> None:
+    text = ANGULAR_YAML.read_text(encoding="utf-8").replace("      mass: 4.0\n", "      mass: " + "7" * 5000 + "\n")
+    with pytest.raises(DescriptionError) as info:
+        load_description_text(text)
+    assert "an integer of 5000 characters; at most 100 are read" in info.value.problems[0]
+
+
+def test_deeply_nested_yaml_is_refused_not_a_recursion_error() -> None:
+    text = "name: deep\njoints: " + "[" * 900 + "]" * 900 + "\n"
+    with pytest.raises(DescriptionError) as info:
+        load_description_text(text)
+    assert "nested deeper than 64 levels" in info.value.problems[0]
+    assert "MANIP_KINEMATICS_MAX_YAML_DEPTH" in info.value.problems[0]
+
+
+def test_duplicate_keys_are_refused_with_their_key_path() -> None:
+    text = ANGULAR_YAML.read_text(encoding="utf-8").replace("      mass: 4.0\n", "      mass: 4.0\n      mass: 40.0\n")
+    assert text.count("mass: 40.0") == 1
+    with pytest.raises(DescriptionError) as info:
+        load_description_text(text)
+    assert info.value.problems[0].startswith("description: joints[1].link.mass: duplicate key (line ")
+    assert "first given at line" in info.value.problems[0]
+
+
+@pytest.mark.parametrize("where, value, message", [
+    (("payload", "mass"), 1e300, "payload.mass: 1e+300 is absurd: the limit is |value| <= 1e+06 kg"),
+    (("payload", "com"), [0.0, 1e200, 0.0], "payload.com[1]: 1e+200 is absurd: the limit is |value| <= 10000 m"),
+    (("joints", 0, "link", "mass"), 1e308, "joints[0].link.mass: 1e+308 is absurd: the limit is |value| <= 1e+06 kg"),
+    (("joints", 1, "origin", "xyz"), [1e20, 0, 0], "joints[1].origin.xyz[0]: 1e+20 is absurd"),
+    (("joints", 1, "origin", "rpy"), [0, 1e9, 0], "joints[1].origin.rpy[1]: 1e+09 is absurd: the limit is |value| <= 10000 rad"),
+    (("gravity",), [0.0, 0.0, -1e10], "gravity[2]: -1e+10 is absurd: the limit is |value| <= 1000 m/s^2"),
+    (("payload", "inertia", "ixx"), 1e30, "payload.inertia.ixx: 1e+30 is absurd: the limit is |value| <= 1e+09 kg m^2"),
+])
+def test_physically_absurd_values_are_refused(where: tuple[Any, ...], value: Any, message: str) -> None:
+    data = _angular()
+    data.setdefault("payload", {"mass": 1.0})
+    target = data
+    for key in where[:-1]:
+        target = target.setdefault(key, {}) if isinstance(key, str) else target[key]
+    target[where[-1]] = value
+    with pytest.raises(DescriptionError) as info:
+        robot_from_dict(data)
+    assert any(p.startswith(message) for p in info.value.problems), info.value.problems
+
+
+def test_absurd_payload_parameters_are_refused_as_the_description_would_be() -> None:
+    from manip_kinematics.params import PayloadValues, parse_payload
+
+    with pytest.raises(DescriptionError, match=r"payload.mass: 1e\+300 is absurd"):
+        parse_payload(PayloadValues(1e300, [0.0, 0.0, 0.0], {}))
+    with pytest.raises(DescriptionError, match=r"payload.com\[2\]: 1e\+200 is absurd"):
+        parse_payload(PayloadValues(1.0, [0.0, 0.0, 1e200], {}))
+
+
+def test_values_at_the_limits_give_finite_outputs_for_a_joint_state_at_its_limits() -> None:
+    """The limits are chosen so that nothing a description and a JointState within their limits
+    give overflows: the worst corner of both, through the core."""
+    data = _angular()
+    for joint in data["joints"]:
+        joint["origin"] = {"xyz": [1e4, 1e4, 1e4], "rpy": [1e4, 1e4, 1e4]}
+        joint["link"].update(mass=1e6, com=[1e4, 1e4, 1e4], inertia={"ixx": 1e9, "iyy": 1e9, "izz": 1e9})
+    data["gravity"] = [1e3, 1e3, 1e3]
+    data["payload"] = {"mass": 1e6, "com": [1e4, 1e4, 1e4], "inertia": {"ixx": 1e9, "iyy": 1e9, "izz": 1e9}}
+    robot = robot_from_dict(data)
+    outputs = compute_outputs(robot, [1e4] * 3, [1e4] * 3, [1e8] * 3)
+    for array in (outputs.gripper.velocity, outputs.gripper.acceleration, outputs.reactions.force,
+                  outputs.reactions.moment, outputs.reactions.effort):
+        assert np.isfinite(array).all()
+
+
+def test_an_axis_of_huge_components_is_normalised_without_overflow() -> None:
+    data = _angular()
+    data["joints"][0]["axis"] = [1e300, 1e300, 0.0]
+    robot = robot_from_dict(data)
+    np.testing.assert_allclose(robot.joints[0].axis, [math.sqrt(0.5), math.sqrt(0.5), 0.0], rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("name", ["a\x00b", "tab\there", "new\nline"])
+def test_control_characters_in_names_are_refused(name: str) -> None:
+    data = _angular()
+    data["joints"][1]["name"] = name
+    with pytest.raises(DescriptionError, match=r"joints\[1\]\.name: .*contains a control character"):
+        robot_from_dict(data)
+
+
+def test_overlong_names_are_refused() -> None:
+    data = _angular()
+    data["joints"][0]["link"]["name"] = "l" * 10_000
+    with pytest.raises(DescriptionError) as info:
+        robot_from_dict(data)
+    assert info.value.problems == ["joints[0].link.name: a name of 10000 characters; at most 256"]
+
+
+def test_a_utf16_description_with_a_byte_order_mark_loads_like_utf8(tmp_path: Path) -> None:
+    text = ANGULAR_YAML.read_text(encoding="utf-8").replace("name: angular_3dof", "name: épaule_3dof")
+    path = tmp_path / "utf16.yaml"
+    path.write_bytes(text.encode("utf-16"))  # with BOM
+    robot = load_description(str(path))
+    assert robot.name == "épaule_3dof"
+    assert robot.joint_names == load_description("angular_3dof").joint_names

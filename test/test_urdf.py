@@ -497,3 +497,142 @@ def test_urdf_real_panda_fingers_must_be_told_how_to_be_treated():
         robot_from_urdf_file(root / "panda_description/urdf/panda.urdf", "panda_link0", "panda_hand")
     with pytest.raises(DescriptionError, match=r"joint 'panda_finger_joint2': mimics 'panda_finger_joint1'"):
         robot_from_urdf_file(root / "panda_description/urdf/panda.urdf", "panda_link0", "panda_rightfinger", off_chain_links="lump")
+
+
+# --- hardening: long fixed runs, loops, limits, absurd values, encodings, urdf_to_yaml output ---
+
+BODY = '<inertial><origin xyz="{x} 0 0"/><mass value="{m}"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>'
+
+
+def fixed_run_urdf(count, mass=0.1, step=0.001):
+    """base -j (revolute)-> m, then ``count`` fixed joints in a row m -> f0 -> f1 ... (each +step in x)."""
+    links = ['<link name="base"/>', f'<link name="m">{BODY.format(x=0, m=1)}</link>']
+    joints = ['<joint name="j" type="revolute"><parent link="base"/><child link="m"/><axis xyz="0 0 1"/></joint>']
+    parent = "m"
+    for k in range(count):
+        links.append(f'<link name="f{k}">{BODY.format(x=0, m=mass)}</link>')
+        joints.append(f'<joint name="jf{k}" type="fixed"><parent link="{parent}"/><child link="f{k}"/>'
+                      f'<origin xyz="{step} 0 0"/></joint>')
+        parent = f"f{k}"
+    return '<robot name="run">' + "".join(links + joints) + "</robot>", parent
+
+
+def test_two_thousand_fixed_joints_in_a_row_are_merged_without_recursion():
+    text, tip = fixed_run_urdf(2000)
+    robot = robot_from_urdf(text, "base", tip)
+    body = robot.joints[0].link.body
+    # by hand: 1 kg at x = 0 and 2000 x 0.1 kg at x = 0.001 k, k = 1..2000
+    assert body.mass == pytest.approx(1.0 + 200.0, abs=1e-9)
+    assert body.com[0] == pytest.approx(0.1 * 0.001 * (2000 * 2001 / 2) / 201.0, abs=1e-12)
+    np.testing.assert_allclose(robot.gripper.origin[:3, 3], [2.0, 0.0, 0.0], atol=1e-9)
+
+
+def test_urdf_to_yaml_merges_a_long_fixed_run(tmp_path, capsys):
+    text, tip = fixed_run_urdf(2000)
+    path = tmp_path / "run.urdf"
+    path.write_text(text, encoding="utf-8")
+    assert main([str(path), "--base-link", "base", "--tip-link", tip, "-o", str(tmp_path / "run.yaml")]) == 0
+    assert load_description(str(tmp_path / "run.yaml")).joints[0].link.body.mass == pytest.approx(201.0)
+
+
+LOOP = """<robot name="loop"><link name="base">{heavy}</link><link name="a">{light}</link>
+<joint name="j1" type="revolute"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/></joint>
+<joint name="close" type="fixed"><parent link="a"/><child link="base"/></joint></robot>""".format(
+    heavy=BODY.format(x=0, m=50), light=BODY.format(x=0.1, m=1))
+
+
+def test_a_loop_closed_by_a_fixed_joint_is_an_error_naming_its_joints():
+    with pytest.raises(DescriptionError) as info:
+        robot_from_urdf(LOOP, "base", "a")
+    assert info.value.problems == ["joints 'j1', 'close' form a loop (link 'a' is its own ancestor); "
+                                   "URDF must be a tree"]
+
+
+def test_a_link_with_two_parents_names_both_joints():
+    text = """<robot name="two"><link name="base"/><link name="a"/><link name="b"/>
+    <joint name="ja" type="revolute"><parent link="base"/><child link="a"/></joint>
+    <joint name="jb" type="revolute"><parent link="a"/><child link="b"/></joint>
+    <joint name="jb2" type="fixed"><parent link="base"/><child link="b"/></joint></robot>"""
+    with pytest.raises(DescriptionError, match=r"joint 'jb2': link 'b' already has parent joint 'jb'"):
+        robot_from_urdf(text, "base", "b")
+
+
+def test_a_urdf_of_too_many_elements_is_refused_naming_the_limit():
+    text = '<robot name="r">' + "<link name='x'/>" * 200_001 + "</robot>"
+    with pytest.raises(DescriptionError) as info:
+        robot_from_urdf(text, "a", "b")
+    assert "more than 200000 elements" in info.value.problems[0]
+    assert "MANIP_KINEMATICS_MAX_URDF_ELEMENTS" in info.value.problems[0]
+
+
+def test_a_urdf_over_the_size_limit_is_refused(tmp_path, monkeypatch):
+    monkeypatch.setenv("MANIP_KINEMATICS_MAX_URDF_BYTES", "1000")
+    path = tmp_path / "big.urdf"
+    path.write_text(fixed_run_urdf(20)[0], encoding="utf-8")
+    with pytest.raises(DescriptionError, match=r"over the limit of 1000 bytes .*MANIP_KINEMATICS_MAX_URDF_BYTES"):
+        robot_from_urdf_file(path, "base", "f19")
+    with pytest.raises(DescriptionError, match=r"over the limit of 1000 bytes"):
+        robot_from_urdf(path.read_text(), "base", "f19")
+
+
+@pytest.mark.parametrize("text, message", [
+    (fixed_run_urdf(1, mass="1e300")[0], "link 'f0': <inertial> mass 1e+300 is absurd: the limit is 1e+06 kg"),
+    (fixed_run_urdf(1, step="1e200")[0], "joint 'jf0': origin xyz: '1e200 0 0' is absurd: the limit is |value| <= 10000 m"),
+])
+def test_physically_absurd_urdf_values_are_refused(text, message):
+    with pytest.raises(DescriptionError) as info:
+        robot_from_urdf(text, "base", "f0")
+    assert message in info.value.problems
+
+
+def test_an_absurd_tip_offset_is_refused():
+    text, tip = fixed_run_urdf(1)
+    with pytest.raises(DescriptionError, match=r"tip_offset: .* is absurd: the limits are"):
+        robot_from_urdf(text, "base", tip, tip_offset=(0, 0, 1e200, 0, 0, 0))
+    with pytest.raises(DescriptionError, match=r"tip_offset: expected 6 numbers"):
+        robot_from_urdf(text, "base", tip, tip_offset=(0, 0, 10 ** 400, 0, 0, 0))
+
+
+@pytest.mark.parametrize("encoding", ["ISO-8859-1", "UTF-16"])
+def test_a_urdf_declaring_its_encoding_loads_from_its_bytes(tmp_path, encoding):
+    text = fixed_run_urdf(1)[0].replace('name="f0"', 'name="bras_é"').replace('link="f0"', 'link="bras_é"')
+    path = tmp_path / "encoded.urdf"
+    path.write_bytes(f'<?xml version="1.0" encoding="{encoding}"?>\n{text}'.encode(encoding.lower()))
+    robot = robot_from_urdf_file(path, "base", "bras_é")
+    assert robot.gripper.name == "bras_é"
+    assert robot.joints[0].link.body.mass == pytest.approx(1.1)
+
+
+def test_urdf_to_yaml_never_writes_over_its_input(tmp_path, capsys):
+    path = tmp_path / "robot.urdf"
+    path.write_text(fixed_run_urdf(1)[0], encoding="utf-8")
+    before = path.read_bytes()
+    for extra in ([], ["--force"]):
+        assert main([str(path), "--base-link", "base", "--tip-link", "f0", "-o", str(path), *extra]) == 2
+        assert "is the input URDF" in capsys.readouterr().err
+    assert path.read_bytes() == before
+
+
+def test_urdf_to_yaml_replaces_an_existing_file_only_with_force(tmp_path, capsys):
+    path = tmp_path / "robot.urdf"
+    path.write_text(fixed_run_urdf(1)[0], encoding="utf-8")
+    out = tmp_path / "notes.yaml"
+    out.write_text("my notes\n", encoding="utf-8")
+    args = [str(path), "--base-link", "base", "--tip-link", "f0", "-o", str(out)]
+    assert main(args) == 2
+    assert "exists (use --force to replace it)" in capsys.readouterr().err
+    assert out.read_text() == "my notes\n"
+    assert main(args + ["--force"]) == 0
+    assert load_description(str(out)).joint_names == ("j",)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.yaml", "robot.urdf"]  # no temporary left
+
+
+def test_urdf_to_yaml_notes_the_topic_names_of_awkward_joint_names(tmp_path, capsys):
+    text = fixed_run_urdf(0)[0].replace('name="j"', 'name="joint-1"')
+    path = tmp_path / "robot.urdf"
+    path.write_text(text, encoding="utf-8")
+    assert main([str(path), "--base-link", "base", "--tip-link", "m"]) == 0
+    captured = capsys.readouterr()
+    note = "joint 'joint-1' is not a topic-name token: its reactions go to reactions/joint_1"
+    assert f"# {note}" in captured.out and note in captured.err
+    assert yaml.safe_load(captured.out)["joints"][0]["name"] == "joint-1"

@@ -28,6 +28,7 @@ import numpy.typing as npt
 from manip_kinematics import outputs as contract
 from manip_kinematics.cdr import CDR_HEADER_SIZE, STAMP_END, JointStateLayout, RawJointState, parse_joint_state
 from manip_kinematics.description import Robot
+from manip_kinematics.names import topic_tokens
 from manip_kinematics.outputs import Outputs, Topic, WrenchFrame, wrench_arrays
 from manip_kinematics.tools import ToolError, require
 
@@ -451,7 +452,8 @@ def topic_values(
         linear, angular = GRIPPER_FIELDS[topic.name]
         return np.concatenate([getattr(g, linear), getattr(g, angular)], axis=1)
     if topic.name.startswith(contract.REACTIONS_PREFIX):
-        joint = list(joint_names).index(topic.name[len(contract.REACTIONS_PREFIX):])
+        tokens = topic_tokens(joint_names)
+        joint = tokens.index(topic.name[len(contract.REACTIONS_PREFIX):])
         force, moment = wrench_arrays(outputs, wrench_frame)
         return np.concatenate([force[:, joint], moment[:, joint]], axis=1)
     if topic.type == contract.JOINT_STATE_TYPE:

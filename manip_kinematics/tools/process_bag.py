@@ -41,6 +41,7 @@ import numpy.typing as npt
 from manip_kinematics import outputs as contract
 from manip_kinematics.description import Robot, load_description
 from manip_kinematics.estimation import OFFLINE_METHODS, smooth_derivatives
+from manip_kinematics.names import topic_tokens
 from manip_kinematics.outputs import WrenchFrame, compute_outputs
 from manip_kinematics.tools import Progress, ToolError, run_tool, staged_directory
 from manip_kinematics.tools.bagio import (
@@ -64,6 +65,8 @@ CENTRAL_HALO = 4
 OUTPUT_BAG = "outputs_bag"
 #: Most output stamps waiting for their last topic in --report-only (dropped messages).
 PENDING_LIMIT = 10_000
+#: Record key of a joint's reaction in --report-only (so a joint named "twist" is no clash).
+_REACTION_KEY = "reaction:"
 
 
 @dataclass(frozen=True)
@@ -239,9 +242,9 @@ def report_from_outputs_bag(
         "efforts": absolute_topic(contract.EFFORTS_TOPIC, namespace),
     }
     types = {"twist": contract.TWIST_STAMPED_TYPE, "accel": contract.ACCEL_STAMPED_TYPE, "efforts": contract.JOINT_STATE_TYPE}
-    for j in robot.joint_names:
-        names[j] = absolute_topic(contract.REACTIONS_PREFIX + j, namespace)
-        types[j] = contract.WRENCH_STAMPED_TYPE
+    for j, token in zip(robot.joint_names, topic_tokens(robot.joint_names)):
+        names[_REACTION_KEY + j] = absolute_topic(contract.REACTIONS_PREFIX + token, namespace)
+        types[_REACTION_KEY + j] = contract.WRENCH_STAMPED_TYPE
     reader = open_reader(bag_dir)
     try:
         by_key = {key: find_connections(reader, names[key], types[key], bag_dir) for key in names}
@@ -328,8 +331,9 @@ def _feed(records: list[tuple[int, dict[str, Any]]], robot: Robot, report: LoadR
     omega = np.array([vec(r["twist"].twist.angular) for _, r in records])
     acceleration = np.array([vec(r["accel"].accel.linear) for _, r in records])
     epsilon = np.array([vec(r["accel"].accel.angular) for _, r in records])
-    force = np.array([[vec(r[j].wrench.force) for j in robot.joint_names] for _, r in records])
-    moment = np.array([[vec(r[j].wrench.torque) for j in robot.joint_names] for _, r in records])
+    keys = [_REACTION_KEY + j for j in robot.joint_names]
+    force = np.array([[vec(r[key].wrench.force) for key in keys] for _, r in records])
+    moment = np.array([[vec(r[key].wrench.torque) for key in keys] for _, r in records])
     columns = [_ordered(r["efforts"], robot.joint_names) for _, r in records]
     q = np.array([c[0] for c in columns])
     qd = np.array([c[1] for c in columns])
