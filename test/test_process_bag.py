@@ -449,8 +449,13 @@ def test_existing_output_directory_is_not_overwritten(tmp_path, capsys):
     code, err = run_main(capsys, [bag, "-o", out])
     assert code == EXIT_BAD_INPUT and "exists and is not empty" in err
     assert (out / "keep.txt").read_text() == "mine"
-    code, _ = run_main(capsys, [bag, "-o", out, "--force", "--no-plots"])
-    assert code == 0 and not (out / "keep.txt").exists() and (out / "summary.json").is_file()
+    code, err = run_main(capsys, [bag, "-o", out, "--force", "--no-plots"])
+    assert code == EXIT_BAD_INPUT and "was not written by these tools" in err  # --force keeps user files
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+    written = tmp_path / "written"
+    assert run_main(capsys, [bag, "-o", written, "--no-plots"])[0] == 0
+    code, _ = run_main(capsys, [bag, "-o", written, "--force", "--no-plots", "--no-csv"])
+    assert code == 0 and (written / "summary.json").is_file() and not (written / "loads.csv").exists()
 
 
 def test_failure_midway_removes_the_partial_directory(tmp_path, capsys):
@@ -627,3 +632,147 @@ def test_live_node_and_process_bag_agree_within_the_estimator_difference(ros, tm
                                    _values(live[stamp][contract.TWIST_STAMPED_TOPIC]), rtol=0, atol=EXACT_TOLERANCE)
     assert worst <= bound, f"live - offline gripper acceleration {worst:.3g} > documented bound {bound:.3g}"
     assert worst > 0.0  # the estimators do differ on a sinusoid: the test can fail the other way
+
+
+# --- hardening: --force never loses a user's file, SIGTERM, one bad sample, hostile descriptions --
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    """Every file under ``folder`` with its bytes (what must survive a refused run)."""
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("target", ["cwd", "bag", "inside_bag"])
+def test_force_never_removes_the_input_its_folder_or_the_current_directory(tmp_path, capsys, monkeypatch, target):
+    work = tmp_path / "work"
+    work.mkdir()
+    bag = make_good_bag(work)
+    (work / "notes.txt").write_text("my notes")
+    monkeypatch.chdir(work)
+    out = {"cwd": Path("."), "bag": bag, "inside_bag": bag / "sub"}[target]
+    before = _tree(tmp_path)
+    code, err = run_main(capsys, [bag, "-o", out, "--force", "--no-plots"])
+    assert code == EXIT_BAD_INPUT
+    expected = {"cwd": "is the current directory", "bag": "is the input", "inside_bag": "is inside the input"}[target]
+    assert expected in err and "Traceback" not in err
+    assert _tree(tmp_path) == before
+    assert not list(tmp_path.rglob(".*partial-*"))
+
+
+def test_force_refuses_a_parent_of_the_input_from_elsewhere(tmp_path, capsys, monkeypatch):
+    work = tmp_path / "work"
+    work.mkdir()
+    bag = make_good_bag(work)
+    monkeypatch.chdir(tmp_path)
+    code, err = run_main(capsys, [bag, "-o", work, "--force"])
+    assert code == EXIT_BAD_INPUT and "contains the input" in err
+    assert (bag / "metadata.yaml").is_file()
+
+
+def test_force_keeps_files_the_tool_did_not_write_in_its_own_output(tmp_path, capsys):
+    bag = make_good_bag(tmp_path)
+    out = tmp_path / "out"
+    assert run_main(capsys, [bag, "-o", out, "--no-plots"])[0] == 0
+    (out / "my_analysis.ipynb").write_text("{}")
+    code, err = run_main(capsys, [bag, "-o", out, "--force", "--no-plots"])
+    assert code == EXIT_BAD_INPUT and "holds files these tools did not write (my_analysis.ipynb)" in err
+    assert (out / "my_analysis.ipynb").read_text() == "{}" and (out / "loads.csv").is_file()
+
+
+def test_force_refuses_a_file_and_a_symbolic_link(tmp_path, capsys):
+    bag = make_good_bag(tmp_path)
+    a_file = tmp_path / "results"
+    a_file.write_text("keep")
+    link = tmp_path / "link"
+    link.symlink_to(tmp_path / "elsewhere", target_is_directory=True)
+    code, err = run_main(capsys, [bag, "-o", a_file, "--force"])
+    assert code == EXIT_BAD_INPUT and "exists and is not a directory" in err and a_file.read_text() == "keep"
+    code, err = run_main(capsys, [bag, "-o", link, "--force"])
+    assert code == EXIT_BAD_INPUT and "is a symbolic link" in err and link.is_symlink()
+
+
+def test_help_says_what_it_may_overwrite(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "only one these tools wrote" in text and "never an input" in text and "current directory" in text
+
+
+def test_sigterm_removes_the_partial_directory_like_sigint(tmp_path):
+    """The child sends itself SIGTERM while the output bag is being written: a deterministic
+    moment inside the run, with the hidden .partial-* directory present."""
+    import subprocess
+    import sys
+
+    bag = make_good_bag(tmp_path)
+    out = tmp_path / "out"
+    code = (
+        "import os, signal, sys\n"
+        "from manip_kinematics.tools import bagio, process_bag\n"
+        "original = bagio.OutputBagWriter.write\n"
+        "def write(self, *args):\n"
+        "    original(self, *args)\n"
+        "    assert [p for p in os.listdir(sys.argv[2]) if '.partial-' in p]\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "bagio.OutputBagWriter.write = write\n"
+        "sys.exit(process_bag.main([sys.argv[1], '-o', sys.argv[3], '--quiet', '--chunk', '10']))\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code, str(bag), str(tmp_path), str(out)],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 143, result.stderr
+    assert "process_bag: terminated" in result.stderr and "Traceback" not in result.stderr
+    assert not out.exists()
+    assert not [p for p in tmp_path.iterdir() if ".partial-" in p.name]
+
+
+def test_one_absurd_sample_is_skipped_counted_and_located_and_the_run_finishes(tmp_path, capsys):
+    stamps, q, qd, qdd = cubic_motion(2001)
+    velocity = qd.copy()
+    velocity[1000, 1] = 1e200  # at t = 1.000 s: message 1001
+    bag = write_joint_state_bag(tmp_path / "in", "mcap", ["phi", "theta1", "theta2"], stamps, q, velocity)
+    out = tmp_path / "out"
+    code, err = run_main(capsys, [bag, "-o", out, "--no-plots"])
+    assert code == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["samples"] == 2000
+    notes = summary["notes"]
+    assert notes["skipped"]["absurd_magnitude"] == 1
+    sec, nanosec = divmod(int(stamps[1000]), NS)
+    where = (f"message 1001, stamp {sec}.{nanosec:09d} s: absurd_magnitude: |velocity| of joint 'theta1' = 1e+200"
+             " > 10000")
+    assert notes["skipped samples (first ones)"] == [where]
+    assert where in err and where in (out / "summary.md").read_text()
+    efforts = read_bag(out / OUTPUT_BAG)["/joint_efforts"]
+    assert len(efforts) == 2000
+    assert stamps[1000] + BAG_DELAY_NS not in {t for t, _, _ in efforts}
+
+
+def test_non_finite_and_absurd_positions_are_skipped_as_the_node_rejects_them(tmp_path, capsys):
+    stamps, q, _, _ = cubic_motion(400)
+    q[100, 0], q[200, 2], q[300, 1] = np.nan, -2e4, np.inf
+    bag = write_joint_state_bag(tmp_path / "in", "mcap", ["phi", "theta1", "theta2"], stamps, q)
+    code, err = run_main(capsys, [bag, "-o", tmp_path / "out", "--no-plots"])
+    assert code == 0, err
+    notes = json.loads((tmp_path / "out" / "summary.json").read_text())["notes"]
+    assert notes["skipped"]["non_finite"] == 2 and notes["skipped"]["absurd_magnitude"] == 1
+    located = notes["skipped samples (first ones)"]
+    assert [w.split(",")[0] for w in located] == ["message 101", "message 201", "message 301"]
+    assert "position of joint 'phi' is nan" in located[0] and "|position| of joint 'theta2' = 20000 > 10000" in located[1]
+
+
+def test_a_hostile_description_exits_2_with_a_message_in_bounded_memory(tmp_path):
+    from bounded_run import run_bounded
+    import sys
+
+    bag = make_good_bag(tmp_path)
+    bomb = tmp_path / "bomb.yaml"
+    bomb.write_text("a: &a [" + ", ".join(["0"] * 9) + "]\n" + "".join(
+        f"{c}: &{c} [" + ", ".join([f"*{p}"] * 9) + "]\n" for p, c in zip("abcdefghi", "bcdefghij")), encoding="utf-8")
+    deep = tmp_path / "deep.yaml"
+    deep.write_text("joints: " + "[" * 3000 + "]" * 3000 + "\n", encoding="utf-8")
+    # libyaml's scanner may refuse the deep one first ("exceeded maximum nesting depth"): either way a message
+    for description, message in ((bomb, "nodes with aliases expanded"), (deep, "nest")):
+        result = run_bounded([sys.executable, "-m", "manip_kinematics.tools.process_bag", str(bag), "-o",
+                              str(tmp_path / "out"), "--description", str(description), "--quiet"])
+        assert result.returncode == EXIT_BAD_INPUT, result.stderr[-2000:]
+        assert message in result.stderr and "Traceback" not in result.stderr

@@ -140,3 +140,27 @@ def test_nothing_recorded_is_an_error_and_leaves_no_bag(tmp_path, capsys):
     assert code == EXIT_BAD_INPUT
     assert "record_outputs: error: nothing recorded in 0.3 s" in err and "Traceback" not in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_report_that_would_replace_the_recording_is_refused_before_recording(tmp_path, capsys):
+    out = tmp_path / "rec"
+    for report in (out, tmp_path):
+        code = main(["-o", str(out), "--report", str(report), "--force", "--duration", "0.1"])
+        err = capsys.readouterr().err
+        assert code == EXIT_BAD_INPUT and "--report: output directory" in err and "recording" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_force_never_replaces_the_current_directory(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine.txt").write_text("keep")
+    assert main(["-o", ".", "--force", "--duration", "0.1"]) == EXIT_BAD_INPUT
+    assert "is the current directory" in capsys.readouterr().err
+    assert [p.name for p in tmp_path.iterdir()] == ["mine.txt"]
+
+
+def test_help_says_what_it_may_overwrite(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "only one these tools wrote" in text and "never an input" in text and "(for -o and --report)" in text

@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from manip_kinematics.description import load_description, load_description_text
-from manip_kinematics.tools import EXIT_BAD_INPUT
+from manip_kinematics.tools import EXIT_BAD_INPUT, MANIFEST
 from manip_kinematics.tools.trajectory_loads import (
     POINTS_CSV, Trajectory, TrajectoryError, dense_times, interpolate, main, parse_trajectory, trajectory_loads,
 )
@@ -96,8 +96,10 @@ def test_example_trajectory_writes_report_csv_and_plots(tmp_path):
     summary = trajectory_loads(EXAMPLE, out)
     assert {p.name for p in out.iterdir()} == {
         "loads.csv", POINTS_CSV, "summary.md", "summary.json", "gripper.png",
-        "joint_phi.png", "joint_theta1.png", "joint_theta2.png",
+        "joint_phi.png", "joint_theta1.png", "joint_theta2.png", MANIFEST,
     }
+    assert (out / MANIFEST).read_text().splitlines()[1:] == sorted(
+        p.name for p in out.iterdir() if p.name != MANIFEST)
     points = np.genfromtxt(out / POINTS_CSV, delimiter=",", skip_header=1)
     header = (out / POINTS_CSV).read_text().splitlines()[0].split(",")
     source = yaml.safe_load(EXAMPLE.read_text())
@@ -179,3 +181,106 @@ def test_unreadable_yaml_is_reported(tmp_path, capsys):
     path.write_text("points: [1, 2\n")
     assert main([str(path), "-o", str(tmp_path / "out")]) == EXIT_BAD_INPUT
     assert "could not load YAML" in capsys.readouterr().err
+
+
+# --- hardening: --force, long trajectories, hostile YAML, absurd values ----------------------
+
+
+def test_force_never_removes_the_trajectory_and_the_notes_beside_it(tmp_path, monkeypatch, capsys):
+    work = tmp_path / "plans"
+    work.mkdir()
+    trajectory = work / "pick.yaml"
+    trajectory.write_bytes(EXAMPLE.read_bytes())
+    (work / "notes.txt").write_text("why this path")
+    monkeypatch.chdir(work)
+    for out in (".", str(work), str(trajectory)):
+        assert main(["pick.yaml", "-o", out, "--force", "--no-plots", "--quiet"]) == EXIT_BAD_INPUT
+        err = capsys.readouterr().err
+        assert "current directory" in err or "is the input" in err, err
+    assert sorted(p.name for p in work.iterdir()) == ["notes.txt", "pick.yaml"]
+    assert trajectory.read_bytes() == EXAMPLE.read_bytes()
+
+
+def test_help_says_what_it_may_overwrite(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "only one these tools wrote" in text and "never an input" in text and "--max-samples" in text
+
+
+def test_a_typo_of_20000_s_is_refused_naming_the_limit_and_how_to_raise_it(tmp_path, capsys):
+    data = good()
+    data["points"][1]["time_from_start"] = {"sec": 20_000, "nanosec": 0}
+    path = write_yaml(tmp_path / "typo.yaml", data)
+    assert main([str(path), "-o", str(tmp_path / "out"), "--quiet"]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert ("--dense-rate 1000 Hz over 20000 s gives 20000001 samples, more than the limit of 1000000 "
+            "(--max-samples)") in err and "raise --max-samples" in err
+    assert not (tmp_path / "out").exists()
+    assert main([str(path), "-o", str(tmp_path / "out"), "--dense-rate", "1", "--no-plots", "--quiet"]) == 0
+
+
+def test_the_dense_series_made_in_chunks_is_the_whole_grid_and_every_point(monkeypatch):
+    from manip_kinematics.tools import trajectory_loads as module
+
+    robot = load_description("angular_3dof")
+    times = [0, 7_000_000, 7_500_001, 20_000_000, 33_333_333, 40_000_000]
+    data = {"joint_names": ["phi", "theta1", "theta2"],
+            "points": [point([0, 0, 0], [0, 0, 0], [0, 0, 0], 0, t) for t in times]}
+    trajectory = parse_trajectory(data, robot)
+    grid = np.round(np.arange(0, 401) * NS / 10_000.0).astype(np.int64)  # 10 kHz over 40 ms, by hand
+    expected = np.union1d(grid, times)
+    chunks = list(module.dense_time_chunks(trajectory, 10_000.0, chunk=7))
+    assert len(chunks) > 50
+    np.testing.assert_array_equal(np.concatenate(chunks), expected)
+    assert module.dense_count(trajectory, 10_000.0) == (401, len(expected))
+
+
+def test_progress_is_shown_on_a_terminal(tmp_path, monkeypatch):
+    import io
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    terminal = Terminal()
+    monkeypatch.setattr("sys.stderr", terminal)
+    trajectory_loads(EXAMPLE, tmp_path / "out", plots=False)
+    assert "trajectory_loads [" in terminal.getvalue() and "2301/2301" in terminal.getvalue()
+
+
+HOSTILE = {
+    "duplicate key": ("joint_names: [phi, theta1, theta2]\njoint_names: [phi]\npoints: []\n",
+                      "joint_names: duplicate key (line 2, first given at line 1)"),
+    "integer of 5000 digits": ("joint_names: [phi, theta1, theta2]\npoints:\n - time_from_start: {sec: "
+                               + "9" * 5000 + "}\n", "an integer of 5000 characters; at most 100 are read"),
+    "deep nesting": ("points: " + "[" * 500 + "]" * 500 + "\n", "nested deeper than 64 levels"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(HOSTILE))
+def test_hostile_yaml_exits_2_with_a_message(tmp_path, capsys, case):
+    text, message = HOSTILE[case]
+    path = tmp_path / "t.yaml"
+    path.write_text(text, encoding="utf-8")
+    assert main([str(path), "-o", str(tmp_path / "out"), "--quiet"]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda d: d["points"][1]["time_from_start"].__setitem__("sec", 10 ** 400),
+     "points[1].time_from_start.sec: must be in [0, 2147483647]"),
+    (lambda d: d["points"][1].__setitem__("positions", [10 ** 400, 0, 0]), "points[1].positions: values must be finite"),
+    (lambda d: d["points"][1].__setitem__("velocities", [0, 1e200, 0]), "points[1].velocities: [0, 1e+200, 0] is absurd"),
+])
+def test_huge_and_absurd_values_are_problems_not_tracebacks(change, message):
+    with pytest.raises(TrajectoryError) as caught:
+        parse_trajectory(broken(change), load_description("angular_3dof"), "plan.yaml")
+    assert any(p.startswith(message) for p in caught.value.problems), caught.value.problems
+
+
+def test_a_trajectory_file_over_the_size_limit_is_refused(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("MANIP_KINEMATICS_MAX_TRAJECTORY_BYTES", "100")
+    assert main([str(EXAMPLE), "-o", str(tmp_path / "out"), "--quiet"]) == EXIT_BAD_INPUT
+    assert "over the limit of 100 bytes" in capsys.readouterr().err

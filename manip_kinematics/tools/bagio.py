@@ -30,6 +30,7 @@ from manip_kinematics.cdr import CDR_HEADER_SIZE, STAMP_END, JointStateLayout, R
 from manip_kinematics.description import Robot
 from manip_kinematics.names import topic_tokens
 from manip_kinematics.outputs import Outputs, Topic, WrenchFrame, wrench_arrays
+from manip_kinematics.stream import StreamConfig
 from manip_kinematics.tools import ToolError, require
 
 FloatArray = npt.NDArray[np.float64]
@@ -94,17 +95,30 @@ class JointSamples:
         return int(self.time_ns.shape[0])
 
 
+#: Skipped samples described one by one in the summary (the rest are counted).
+SKIPPED_LISTED = 10
+
+
 @dataclass
 class ReadStats:
-    """What the reader skipped, by reason (reported in the summary)."""
+    """What the reader skipped, by reason (reported in the summary), and where: the first
+    :data:`SKIPPED_LISTED` skipped samples, each with its message number, stamp and reason."""
 
     messages: int = 0
     samples: int = 0
     skipped: dict[str, int] = field(default_factory=lambda: {
-        "malformed": 0, "non_finite": 0, "stamp_not_increasing": 0,
+        "malformed": 0, "non_finite": 0, "absurd_magnitude": 0, "stamp_not_increasing": 0,
     })
+    skipped_at: list[str] = field(default_factory=list)
     zero_stamps: int = 0
     velocity_source: str = ""  # "measured" or "differentiated positions"
+
+    def note(self, message: int | None, time_ns: int, reason: str, detail: str) -> None:
+        """Note where a sample was skipped (``message``: its number in the topic, 1 first)."""
+        if len(self.skipped_at) < SKIPPED_LISTED:
+            sec, nanosec = divmod(int(time_ns), NS_PER_S)
+            where = f"message {message}, stamp" if message is not None else "stamp"
+            self.skipped_at.append(f"{where} {sec}.{nanosec:09d} s: {reason}: {detail}")
 
 
 def open_reader(path: Path) -> Any:
@@ -162,12 +176,17 @@ class JointStateBag:
 
     Rules: every message must name every joint of the description (extra names are ignored),
     else :class:`BagError`. Velocities are used when the first message carries them; then every
-    message must. Malformed messages (field lengths), non-finite values and times not after the
-    previous sample are skipped and counted in :attr:`stats`.
+    message must. Malformed messages (field lengths), times not after the previous sample, and
+    samples the live node rejects (:class:`~manip_kinematics.stream.JointStream`'s rules on the
+    description's joints: ``non_finite``, and ``absurd_magnitude`` past ``limits``, the node's
+    ``limits.max_abs_position`` and ``limits.max_abs_velocity``) are skipped and counted in
+    :attr:`stats`, the first ones with where they were.
     """
 
-    def __init__(self, path: Path | str, topic: str, joint_names: Sequence[str], description: str = "") -> None:
+    def __init__(self, path: Path | str, topic: str, joint_names: Sequence[str], description: str = "",
+                 limits: StreamConfig = StreamConfig()) -> None:
         self.path = Path(path)
+        self.limits = limits
         self.topic = absolute_topic(topic)
         self.joint_names = tuple(joint_names)
         self.description = description
@@ -198,6 +217,7 @@ class JointStateBag:
         pending = _Columns()
         batch: list[bytes] = []
         batch_ts: list[int] = []
+        first = 0  # number of the first message of the batch
         layout: _CheckedLayout | None = None
         messages = self._reader.messages(connections=self._connections)
         while True:
@@ -211,21 +231,23 @@ class JointStateBag:
             raw = bytes(raw)
             self.stats.messages += 1
             if layout is not None and layout.layout.matches(raw):
+                if not batch:
+                    first = self.stats.messages
                 batch.append(raw)
                 batch_ts.append(timestamp)
                 if len(batch) >= size:
-                    self._decode(layout, batch, batch_ts, pending)
+                    self._decode(layout, batch, batch_ts, pending, first)
                     batch, batch_ts = [], []
                     yield from pending.take(size, self, final=False)
                 continue
             if batch:
                 assert layout is not None
-                self._decode(layout, batch, batch_ts, pending)
+                self._decode(layout, batch, batch_ts, pending, first)
                 batch, batch_ts = [], []
             layout = self._single(item, raw, pending)
             yield from pending.take(size, self, final=False)
         if batch and layout is not None:
-            self._decode(layout, batch, batch_ts, pending)
+            self._decode(layout, batch, batch_ts, pending, first)
         yield from pending.take(size, self, final=True)
 
     def _single(self, item: tuple[Any, int, Any], raw: bytes, pending: _Columns) -> _CheckedLayout | None:
@@ -255,6 +277,9 @@ class JointStateBag:
         count = len(names)
         if message.position.shape != (count,) or message.velocity.shape not in ((0,), (count,)) or len(set(names)) != count:
             self.stats.skipped["malformed"] += 1
+            self.stats.note(self.stats.messages, stamp_ns(message.sec, message.nanosec), "malformed",
+                            f"{message.position.shape[0]} positions, {message.velocity.shape[0]} velocities "
+                            f"for {count} names" + (", a name twice" if len(set(names)) != count else ""))
             return None
         has_velocity = message.velocity.shape == (count,)
         self._check_velocity(has_velocity)
@@ -262,7 +287,7 @@ class JointStateBag:
         checked = _CheckedLayout(message.layout, columns, has_velocity) if message.layout is not None else None
         pending.add(self, np.array([stamp_ns(message.sec, message.nanosec)], dtype=np.int64),
                     np.array([timestamp], dtype=np.int64), message.position[columns][None, :],
-                    message.velocity[columns][None, :] if has_velocity else None)
+                    message.velocity[columns][None, :] if has_velocity else None, self.stats.messages)
         return checked
 
     def _check_velocity(self, has_velocity: bool) -> None:
@@ -276,7 +301,8 @@ class JointStateBag:
                 f"a bag must be consistent (velocities in every message or in none)"
             )
 
-    def _decode(self, checked: _CheckedLayout, batch: list[bytes], batch_ts: list[int], pending: _Columns) -> None:
+    def _decode(self, checked: _CheckedLayout, batch: list[bytes], batch_ts: list[int], pending: _Columns,
+                first: int) -> None:
         """Decode messages of one layout at once: stamps and value columns by offset."""
         layout = checked.layout
         rows = np.frombuffer(b"".join(batch), dtype=np.uint8).reshape(len(batch), layout.size)
@@ -289,7 +315,7 @@ class JointStateBag:
 
         position = values(layout.position_offset)
         velocity = values(layout.velocity_offset) if checked.has_velocity else None
-        pending.add(self, sec * NS_PER_S + nanosec, np.asarray(batch_ts, dtype=np.int64), position, velocity)
+        pending.add(self, sec * NS_PER_S + nanosec, np.asarray(batch_ts, dtype=np.int64), position, velocity, first)
 
 
 @dataclass(frozen=True)
@@ -300,6 +326,20 @@ class _CheckedLayout:
     layout: JointStateLayout
     columns: npt.NDArray[np.intp]
     has_velocity: bool
+
+
+def _why(source: JointStateBag, fields: list[tuple[str, FloatArray, float]], row: int) -> tuple[str, str]:
+    """The stream rule a skipped sample broke, with the joint and value, as the node says it."""
+    for key, values, _ in fields:
+        bad = np.flatnonzero(~np.isfinite(values[row]))
+        if bad.size:
+            return "non_finite", f"{key} of joint '{source.joint_names[bad[0]]}' is {values[row, bad[0]]}"
+    for key, values, limit in fields:
+        bad = np.flatnonzero(np.abs(values[row]) > limit)
+        if bad.size:
+            value = abs(float(values[row, bad[0]]))
+            return "absurd_magnitude", f"|{key}| of joint '{source.joint_names[bad[0]]}' = {value:g} > {limit:g}"
+    return "unknown", ""
 
 
 class _Columns:
@@ -314,22 +354,37 @@ class _Columns:
         self.count = 0
         self.last_time: int | None = None
 
-    def add(self, source: JointStateBag, time: IntArray, bag: IntArray, position: FloatArray, velocity: FloatArray | None) -> None:
+    def add(self, source: JointStateBag, time: IntArray, bag: IntArray, position: FloatArray, velocity: FloatArray | None,
+            first_message: int) -> None:
+        """Add a block of consecutive messages, the first of them message ``first_message``."""
         stats = source.stats
         zero = time == 0
         stats.zero_stamps += int(zero.sum())
         time = np.where(zero, bag, time)
-        finite = np.isfinite(position).all(axis=1)
+        number = first_message + np.arange(time.shape[0])
+        fields = [("position", position, source.limits.max_abs_position)]
         if velocity is not None:
-            finite &= np.isfinite(velocity).all(axis=1)
-        stats.skipped["non_finite"] += int((~finite).sum())
-        time, bag, position = time[finite], bag[finite], position[finite]
-        velocity = velocity[finite] if velocity is not None else None
+            fields.append(("velocity", velocity, source.limits.max_abs_velocity))
+        finite = np.ones(time.shape[0], dtype=bool)
+        for _, values, _ in fields:
+            finite &= np.isfinite(values).all(axis=1)
+        sane = finite.copy()
+        for _, values, limit in fields:
+            sane &= ~(np.abs(np.where(np.isfinite(values), values, 0.0)) > limit).any(axis=1)
+        if not sane.all():
+            stats.skipped["non_finite"] += int((~finite).sum())
+            stats.skipped["absurd_magnitude"] += int((finite & ~sane).sum())
+            for row in np.flatnonzero(~sane)[:SKIPPED_LISTED]:
+                stats.note(int(number[row]), int(time[row]), *_why(source, fields, row))
+            time, bag, position, number = time[sane], bag[sane], position[sane], number[sane]
+            velocity = velocity[sane] if velocity is not None else None
         # a sample is kept when its time is after every earlier one (skipped ones are never later)
         before = np.maximum.accumulate(np.concatenate([[self.last_time if self.last_time is not None else -2**62], time]))[:-1]
         increasing = time > before
         stats.skipped["stamp_not_increasing"] += int((~increasing).sum())
         if not increasing.all():
+            for row in np.flatnonzero(~increasing)[:SKIPPED_LISTED]:
+                stats.note(int(number[row]), int(time[row]), "stamp_not_increasing", "not after the previous sample")
             time, bag, position = time[increasing], bag[increasing], position[increasing]
             velocity = velocity[increasing] if velocity is not None else None
         if time.shape[0] == 0:

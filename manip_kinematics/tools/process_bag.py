@@ -42,10 +42,12 @@ from manip_kinematics import outputs as contract
 from manip_kinematics.description import Robot, load_description
 from manip_kinematics.estimation import OFFLINE_METHODS, smooth_derivatives
 from manip_kinematics.names import topic_tokens
-from manip_kinematics.outputs import WrenchFrame, compute_outputs
-from manip_kinematics.tools import Progress, ToolError, run_tool, staged_directory
+from manip_kinematics.outputs import Outputs, WrenchFrame, compute_outputs
+from manip_kinematics.tools import (
+    FORCE_HELP, OUTPUT_HELP, Progress, ToolError, input_paths, run_tool, staged_directory,
+)
 from manip_kinematics.tools.bagio import (
-    NS_PER_S, BagError, JointSamples, JointStateBag, OutputBagWriter, absolute_topic, find_connections,
+    NS_PER_S, BagError, JointSamples, JointStateBag, OutputBagWriter, ReadStats, absolute_topic, find_connections,
     open_reader, stamp_ns,
 )
 from manip_kinematics.tools.report import (
@@ -144,6 +146,25 @@ def differentiate_chunks(chunks: Iterator[JointSamples], differentiator: Differe
         yield compute(buffer, context, len(buffer))
 
 
+def _finite_outputs_only(robot: Robot, part: Processed, outputs: Outputs, series: Any,
+                         stats: ReadStats) -> tuple[Processed, Outputs, Any]:
+    """``part``, its outputs and series without the samples whose outputs are not finite (counted
+    as ``non_finite_output`` and noted with their stamps; the node withholds such outputs)."""
+    finite = np.isfinite(series.columns()).all(axis=1)
+    if finite.all():
+        return part, outputs, series
+    stats.skipped["non_finite_output"] = stats.skipped.get("non_finite_output", 0) + int((~finite).sum())
+    for row in np.flatnonzero(~finite):
+        stats.note(None, int(part.samples.time_ns[row]), "non_finite_output", "outputs not finite, withheld")
+    keep = np.flatnonzero(finite)
+    s = part.samples
+    samples = JointSamples(s.time_ns[keep], s.bag_ns[keep], s.position[keep],
+                           None if s.velocity is None else s.velocity[keep])
+    part = Processed(samples, part.t[keep], part.qd[keep], part.qdd[keep])
+    outputs = compute_outputs(robot, samples.position, part.qd, part.qdd)
+    return part, outputs, load_series(outputs, part.t, samples.time_ns)
+
+
 def _slice(s: JointSamples, start: int, stop: int) -> JointSamples:
     return JointSamples(s.time_ns[start:stop], s.bag_ns[start:stop], s.position[start:stop],
                         None if s.velocity is None else s.velocity[start:stop])
@@ -175,7 +196,9 @@ def process_bag(
         raise ToolError("; ".join(problems))
     robot = load_description(description)
     bag, out_dir = Path(bag), Path(out_dir)
-    with JointStateBag(bag, topic, robot.joint_names, description) as source, staged_directory(out_dir, force) as stage:
+    inputs = input_paths(bag, description)
+    with JointStateBag(bag, topic, robot.joint_names, description) as source, \
+            staged_directory(out_dir, force, inputs, "process_bag") as stage:
         bar = Progress("process_bag", source.message_count, progress)
         first_ns: list[int] = []
         csv_file = (stage / CSV_NAME).open("w", encoding="utf-8", newline="") if csv else None
@@ -186,8 +209,10 @@ def process_bag(
                     s = part.samples
                     outputs = compute_outputs(robot, s.position, part.qd, part.qdd)
                     series = load_series(outputs, part.t, s.time_ns)
-                    if not np.isfinite(series.columns()).all():
-                        raise ToolError(f"non-finite outputs near t = {part.t[0]:.6f} s (absurd input values?); nothing written")
+                    part, outputs, series = _finite_outputs_only(robot, part, outputs, series, source.stats)
+                    if len(part.samples) == 0:
+                        continue
+                    s = part.samples
                     writer.write(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
                     report.add(series, CsvColumns.of(outputs, wrench_frame, s.position, part.qd, part.qdd) if csv else None)
                     bar.advance(len(s))
@@ -204,7 +229,10 @@ def process_bag(
             "order": differentiator.order if differentiator.method == "savgol" else "-",
             "velocity source": stats.velocity_source,
         }
-        notes = {"messages read": stats.messages, "skipped": dict(stats.skipped), "zero stamps (bag time used)": stats.zero_stamps}
+        notes: dict[str, Any] = {"messages read": stats.messages, "skipped": dict(stats.skipped),
+                                 "zero stamps (bag time used)": stats.zero_stamps}
+        if stats.skipped_at:
+            notes["skipped samples (first ones)"] = list(stats.skipped_at)
         summary = report.summary("process_bag", str(bag), settings, notes)
         write_summary(summary, stage)
         if plots:
@@ -251,7 +279,7 @@ def report_from_outputs_bag(
         key_of = {c.id: key for key, conns in by_key.items() for c in conns}
         connections = [c for conns in by_key.values() for c in conns]
         expected = int(sum(c.msgcount for c in by_key["efforts"]))
-        with staged_directory(out_dir, force) as stage:
+        with staged_directory(out_dir, force, input_paths(bag_dir, description), "process_bag") as stage:
             csv_file = (stage / CSV_NAME).open("w", encoding="utf-8", newline="") if csv else None
             bar = Progress("report", expected, progress)
             try:
@@ -367,7 +395,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "of sensor_msgs/JointState (sqlite3 or mcap), offline.",
     )
     parser.add_argument("bag", type=Path, help="input rosbag2 directory")
-    parser.add_argument("-o", "--output", type=Path, required=True, help="output directory (must not exist, or be empty)")
+    parser.add_argument("-o", "--output", type=Path, required=True, help=OUTPUT_HELP)
     parser.add_argument("--topic", default=DEFAULT_TOPIC, help=f"JointState topic (default {DEFAULT_TOPIC})")
     parser.add_argument("--description", default=DEFAULT_DESCRIPTION, help="bundled description name or YAML path")
     parser.add_argument("--wrench-frame", choices=[f.value for f in WrenchFrame], default="link",
@@ -380,7 +408,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     parser.add_argument("--no-csv", action="store_true", help="do not write the CSV")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.add_argument("--force", action="store_true", help="replace an existing output directory")
+    parser.add_argument("--force", action="store_true", help=FORCE_HELP)
     parser.add_argument("--report-only", action="store_true",
                         help="the bag holds the node's outputs (record_outputs): only report, CSV and plots")
     parser.add_argument("--namespace", default="/", help="namespace of the output topics for --report-only")
@@ -401,6 +429,12 @@ def _main(argv: Sequence[str] | None) -> int:
             differentiator=Differentiator(args.differentiator, args.window, args.order), chunk=args.chunk,
             plots=not args.no_plots, csv=not args.no_csv, progress=not args.quiet, force=args.force,
         )
+    skipped = summary.notes.get("skipped", {})
+    if sum(skipped.values()):
+        counts = ", ".join(f"{count} {reason}" for reason, count in skipped.items() if count)
+        print(f"process_bag: warning: skipped {counts} (summary.md says where)", file=sys.stderr)
+        for where in summary.notes.get("skipped samples (first ones)", []):
+            print(f"process_bag:   {where}", file=sys.stderr)
     if not args.quiet:
         print(f"process_bag: {summary.samples} samples -> {args.output}", file=sys.stderr)
     return 0

@@ -32,7 +32,9 @@ from typing import Any
 from manip_kinematics import outputs as contract
 from manip_kinematics.description import load_description
 from manip_kinematics.outputs import WrenchFrame, output_topics
-from manip_kinematics.tools import ToolError, run_tool, staged_directory
+from manip_kinematics.tools import (
+    FORCE_HELP, OUTPUT_HELP, ToolError, input_paths, output_problem, run_tool, staged_directory,
+)
 from manip_kinematics.tools.bagio import RawBagWriter, absolute_topic, qos_profile
 
 DEFAULT_DURATION_S = 5.0
@@ -163,7 +165,7 @@ def record_outputs(
     recorder = None
     executor = SingleThreadedExecutor(context=context)
     try:
-        with staged_directory(out_dir, force) as stage:
+        with staged_directory(out_dir, force, input_paths(description), "record_outputs") as stage:
             with RawBagWriter(stage / out_dir.name) as bag:
                 recorder = make_recorder(bag, topics, context)
                 executor.add_node(recorder)
@@ -226,15 +228,16 @@ def build_parser() -> argparse.ArgumentParser:
         prog="record_outputs",
         description="Record the kinematics node's topics (raw CDR) into an MCAP rosbag2 without the ros2 CLI.",
     )
-    parser.add_argument("-o", "--output", type=Path, required=True, help="bag directory to create")
+    parser.add_argument("-o", "--output", type=Path, required=True, help="bag directory to create; " + OUTPUT_HELP)
     parser.add_argument("--duration", type=float, default=DEFAULT_DURATION_S, help="seconds to record (<= 0: until Ctrl-C)")
     parser.add_argument("--description", default="angular_3dof", help="the node's description (topic names per joint)")
     parser.add_argument("--wrench-frame", choices=[f.value for f in WrenchFrame], default="link",
                         help="the node's wrench_frame (frame ids of reactions/<joint>)")
     parser.add_argument("--namespace", default="/", help="namespace the node runs in")
     parser.add_argument("--no-input", action="store_true", help="do not record joint_states")
-    parser.add_argument("--report", type=Path, default=None, help="then write report, CSV and plots into this directory")
-    parser.add_argument("--force", action="store_true", help="replace existing output directories")
+    parser.add_argument("--report", type=Path, default=None,
+                        help="then write report, CSV and plots into this directory (the same rules as -o)")
+    parser.add_argument("--force", action="store_true", help=FORCE_HELP + " (for -o and --report)")
     return parser
 
 
@@ -244,6 +247,10 @@ def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv[:split])  # ROS arguments (remapping, ...) go to rclpy
     ros_args = ["record_outputs"] + argv[split:]
     frame = WrenchFrame(args.wrench_frame)
+    if args.report is not None:  # before recording: the report must not replace the recording
+        problem = output_problem(args.report, args.force, [args.output])
+        if problem:
+            raise ToolError(f"--report: {problem}")
     counts = record_outputs(
         args.output, duration=args.duration, description=args.description, wrench_frame=frame,
         namespace=args.namespace, with_input=not args.no_input, force=args.force, args=ros_args,

@@ -29,6 +29,7 @@ import numpy as np
 import numpy.typing as npt
 
 from manip_kinematics.description import JointType, Robot
+from manip_kinematics.names import topic_tokens
 from manip_kinematics.outputs import Outputs, WrenchFrame, wrench_arrays
 from manip_kinematics.tools import require
 
@@ -49,8 +50,15 @@ CSV_NAME = "loads.csv"
 GRIPPER_PLOT = "gripper.png"
 
 
-def joint_plot_name(joint: str) -> str:
-    return f"joint_{joint}.png"
+def joint_plot_name(token: str) -> str:
+    """The plot file of a joint, named by its topic-name token (:mod:`manip_kinematics.names`),
+    so that no joint name can make a path (``/``, ``..``) or an unusual file name."""
+    return f"joint_{token}.png"
+
+
+def _plain(text: str) -> str:
+    """``text`` for a matplotlib label: ``$`` escaped, so a name is never read as mathtext."""
+    return text.replace("$", r"\$")
 
 
 def units(joint_type: JointType) -> tuple[str, str, str, str]:
@@ -243,6 +251,8 @@ class Summary:
         for key, value in self.notes.items():
             if isinstance(value, dict):
                 value = ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}" for k, v in value.items())
+            elif isinstance(value, list):
+                value = "; ".join(str(v) for v in value)
             lines.append(f"- {key}: {value}")
         lines += [
             "",
@@ -426,13 +436,14 @@ def write_plots(report: LoadReport, summary: Summary, out_dir: Path, markers: Se
     panel(axes[0], 0, summary.peak_speed, "gripper speed |v_M|", "m/s", "tab:blue")
     panel(axes[1], 1, summary.peak_acceleration, "gripper acceleration |a_M|", "m/s^2", "tab:orange")
     axes[1].set_xlabel("time [s]")
-    figure.suptitle(f"{summary.robot}: gripper centre M")
+    figure.suptitle(_plain(f"{summary.robot}: gripper centre M"))
     figure.tight_layout()
     path = out_dir / GRIPPER_PLOT
     figure.savefig(path, dpi=FIGURE_DPI)
     pyplot.close(figure)
     written.append(path)
 
+    tokens = topic_tokens([joint.name for joint in summary.joints])
     for i, joint in enumerate(summary.joints):
         figure, axes = pyplot.subplots(3, 1, sharex=True, figsize=FIGURE_SIZE)
         panel(axes[0], 2 + i, joint.peak_force, "|F|", "N", "tab:green")
@@ -440,9 +451,10 @@ def write_plots(report: LoadReport, summary: Summary, out_dir: Path, markers: Se
         panel(axes[2], 2 + 2 * n + i, joint.peak_effort, "effort", joint.peak_effort.unit, "tab:brown")
         axes[2].axhline(0.0, color="black", linewidth=0.5)
         axes[2].set_xlabel("time [s]")
-        figure.suptitle(f"{summary.robot}: reaction at joint {joint.name} ({joint.type}), on link {report.robot.joints[i].link.name}")
+        figure.suptitle(_plain(f"{summary.robot}: reaction at joint {joint.name} ({joint.type}), "
+                               f"on link {report.robot.joints[i].link.name}"))
         figure.tight_layout()
-        path = out_dir / joint_plot_name(joint.name)
+        path = out_dir / joint_plot_name(tokens[i])
         figure.savefig(path, dpi=FIGURE_DPI)
         pyplot.close(figure)
         written.append(path)

@@ -1,7 +1,8 @@
 """``trajectory_loads``: the loads of a *planned* motion, before the robot moves.
 
     trajectory_loads TRAJ.yaml -o OUT_DIR [--description NAME_OR_PATH] [--dense-rate 1000]
-                     [--wrench-frame link|base] [--no-plots] [--force]
+                     [--max-samples 1000000] [--wrench-frame link|base] [--no-plots] [--quiet]
+                     [--force]
 
 Input: a trajectory_msgs/JointTrajectory in YAML (as ``ros2 topic echo`` prints it; ``header`` is
 ignored)::
@@ -25,7 +26,9 @@ polynomial that matches position, velocity and acceleration at both ends,
 
 so the dense ``q, qd = dq/dt, qdd = d2q/dt2`` are consistent and continuous up to
 accelerations (any quintic trajectory is reproduced exactly). The dense grid is ``1/dense_rate``
-plus every point's time. Output in OUT_DIR: ``loads.csv`` (dense), ``points.csv`` (at the
+plus every point's time, at most ``--max-samples`` samples (a guard against a typo in a time or
+the rate: the tool refuses and says how many it would be), computed and written in chunks with
+a progress bar. Output in OUT_DIR: ``loads.csv`` (dense), ``points.csv`` (at the
 points), ``summary.md``/``summary.json`` (peaks over the dense series), ``gripper.png`` and
 ``joint_<name>.png`` with the points marked.
 """
@@ -35,19 +38,22 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import yaml
 
 from manip_kinematics.description import Robot, load_description
-from manip_kinematics.errors import ManipKinematicsError
+from manip_kinematics.errors import ManipKinematicsError, problem_lines
+from manip_kinematics.inputs import TRAJECTORY_BYTES, TRAJECTORY_NODES, InputError, load_yaml, quote, read_bounded
+from manip_kinematics.stream import StreamConfig
 from manip_kinematics.outputs import WrenchFrame, compute_outputs
-from manip_kinematics.tools import ToolError, run_tool, staged_directory
+from manip_kinematics.tools import (
+    FORCE_HELP, OUTPUT_HELP, Progress, ToolError, input_paths, run_tool, staged_directory,
+)
 from manip_kinematics.tools.report import (
     CSV_NAME, CsvColumns, LoadReport, Summary, load_series, write_plots, write_summary,
 )
@@ -55,12 +61,18 @@ from manip_kinematics.tools.report import (
 FloatArray = npt.NDArray[np.float64]
 
 DEFAULT_DENSE_RATE = 1000.0
-#: Most dense samples (a guard against a typo in --dense-rate or in the times).
-MAX_DENSE_SAMPLES = 50_000_000
+#: Most dense samples by default (--max-samples): 1000 s at 1 kHz. A guard against a typo in
+#: --dense-rate or in the times; the CSV takes ~0.5 kB a sample.
+MAX_DENSE_SAMPLES = 1_000_000
 #: Dense samples computed at once.
 DENSE_CHUNK = 20_000
 POINTS_CSV = "points.csv"
 NS_PER_S = 1_000_000_000
+#: builtin_interfaces/Duration.sec is an int32.
+MAX_SECONDS = 2**31 - 1
+#: Magnitude limits of the points: positions and velocities as the node's JointState limits.
+LIMITS = {"positions": StreamConfig.max_abs_position, "velocities": StreamConfig.max_abs_velocity,
+          "accelerations": 1e8}
 
 
 class TrajectoryError(ManipKinematicsError):
@@ -69,8 +81,8 @@ class TrajectoryError(ManipKinematicsError):
     def __init__(self, problems: Sequence[str], source: str) -> None:
         self.problems = list(problems)
         self.source = source
-        lines = "\n".join(f"  - {p}" for p in self.problems)
-        super().__init__(f"invalid trajectory {source}: {len(self.problems)} problem(s)\n{lines}")
+        super().__init__(f"invalid trajectory {source}: {len(self.problems)} problem(s)\n"
+                         f"{problem_lines(self.problems)}")
 
 
 @dataclass(frozen=True)
@@ -90,27 +102,29 @@ def parse_trajectory(data: Any, robot: Robot, source: str = "<trajectory>") -> T
     collected and raised together as :class:`TrajectoryError`."""
     problems: list[str] = []
     if not isinstance(data, dict):
-        raise TrajectoryError([f"top level: expected a mapping with joint_names and points, got {type(data).__name__}"], source)
+        raise TrajectoryError([f"top level: expected a mapping with joint_names and points, got {type(data).__name__}"],
+                              source)
     names = data.get("joint_names")
     points = data.get("points")
     if names is None:
         problems.append("joint_names: missing")
     elif not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-        problems.append(f"joint_names: expected a list of strings, got {names!r}")
+        problems.append(f"joint_names: expected a list of strings, got {quote(names)}")
         names = None
     else:
         unknown = [n for n in names if n not in robot.joint_names]
         if unknown:
-            problems.append(f"joint_names: unknown joints {unknown} (the description {robot.name!r} has {list(robot.joint_names)})")
+            problems.append(f"joint_names: unknown joints {quote(unknown)} (the description {robot.name!r} has "
+                            f"{list(robot.joint_names)})")
         missing = [n for n in robot.joint_names if n not in names]
         if missing:
             problems.append(f"joint_names: missing joints {missing} of the description {robot.name!r}")
         if len(set(names)) != len(names):
-            problems.append(f"joint_names: a name is given more than once: {names}")
+            problems.append(f"joint_names: a name is given more than once: {quote(names)}")
     if points is None:
         problems.append("points: missing")
     elif not isinstance(points, list) or len(points) < 2:
-        problems.append(f"points: expected a list of at least 2 points, got {points!r:.80}")
+        problems.append(f"points: expected a list of at least 2 points, got {quote(points)}")
         points = None
     count = len(names) if names is not None else None
     times_ns: list[int | None] = []
@@ -118,7 +132,7 @@ def parse_trajectory(data: Any, robot: Robot, source: str = "<trajectory>") -> T
     for k, point in enumerate(points or []):
         path = f"points[{k}]"
         if not isinstance(point, dict):
-            problems.append(f"{path}: expected a mapping, got {point!r:.60}")
+            problems.append(f"{path}: expected a mapping, got {quote(point)}")
             times_ns.append(None)
             continue
         for key in rows:
@@ -127,15 +141,19 @@ def parse_trajectory(data: Any, robot: Robot, source: str = "<trajectory>") -> T
                 problems.append(f"{path}.{key}: missing (quintic interpolation needs positions, velocities and accelerations)")
                 continue
             if not isinstance(value, list) or not all(_is_number(v) for v in value):
-                problems.append(f"{path}.{key}: expected a list of numbers, got {value!r:.60}")
+                problems.append(f"{path}.{key}: expected a list of numbers, got {quote(value)}")
                 continue
             if count is not None and len(value) != count:
                 problems.append(f"{path}.{key}: {len(value)} values for {count} joint_names")
                 continue
-            if not all(math.isfinite(float(v)) for v in value):
-                problems.append(f"{path}.{key}: values must be finite, got {value}")
+            numbers = [_finite(v) for v in value]
+            if not all(v is not None for v in numbers):
+                problems.append(f"{path}.{key}: values must be finite, got {quote(value)}")
                 continue
-            rows[key].append([float(v) for v in value])
+            if max(abs(v) for v in numbers) > LIMITS[key]:  # type: ignore[arg-type]
+                problems.append(f"{path}.{key}: {quote(value)} is absurd: the limit is |value| <= {LIMITS[key]:g}")
+                continue
+            rows[key].append(numbers)  # type: ignore[arg-type]
         times_ns.append(_time_ns(point.get("time_from_start"), f"{path}.time_from_start", problems))
     known = [t for t in times_ns if t is not None]
     if len(known) == len(times_ns):
@@ -158,22 +176,31 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
+def _finite(value: int | float) -> float | None:
+    """``float(value)`` when finite (an int beyond the float range is not)."""
+    try:
+        number = float(value)
+    except OverflowError:
+        return None
+    return number if math.isfinite(number) else None
+
+
 def _time_ns(value: Any, path: str, problems: list[str]) -> int | None:
     if not isinstance(value, dict):
-        problems.append(f"{path}: missing or not a mapping {{sec, nanosec}}, got {value!r}")
+        problems.append(f"{path}: missing or not a mapping {{sec, nanosec}}, got {quote(value)}")
         return None
     sec, nanosec = value.get("sec"), value.get("nanosec", 0)
     bad = False
     if not isinstance(sec, int) or isinstance(sec, bool):
-        problems.append(f"{path}.sec: expected an integer, got {sec!r}")
+        problems.append(f"{path}.sec: expected an integer, got {quote(sec)}")
         bad = True
     if not isinstance(nanosec, int) or isinstance(nanosec, bool) or not 0 <= nanosec < NS_PER_S:
-        problems.append(f"{path}.nanosec: expected an integer in [0, 1e9), got {nanosec!r}")
+        problems.append(f"{path}.nanosec: expected an integer in [0, 1e9), got {quote(nanosec)}")
         bad = True
     if bad:
         return None
-    if sec < 0:
-        problems.append(f"{path}.sec: must be >= 0, got {sec}")
+    if not 0 <= sec <= MAX_SECONDS:
+        problems.append(f"{path}.sec: must be in [0, {MAX_SECONDS}] (an int32 Duration), got {quote(sec)}")
         return None
     return sec * NS_PER_S + nanosec
 
@@ -182,9 +209,9 @@ def load_trajectory(path: Path | str, robot: Robot) -> Trajectory:
     """Read and validate a trajectory YAML file."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
-        raise TrajectoryError([f"could not load YAML: {error}"], str(path)) from None
+        data = load_yaml(read_bounded(path, TRAJECTORY_BYTES, "trajectory file"), "trajectory", TRAJECTORY_NODES)
+    except InputError as error:
+        raise TrajectoryError([str(error)], str(path)) from None
     return parse_trajectory(data, robot, str(path))
 
 
@@ -221,20 +248,52 @@ def interpolate(trajectory: Trajectory, t: FloatArray) -> tuple[FloatArray, Floa
     return q, dq_ds / h, d2q_ds2 / (h * h)
 
 
-def dense_times(trajectory: Trajectory, rate: float) -> npt.NDArray[np.int64]:
-    """Nanosecond times of the dense series: the grid ``t_0 + k / rate`` and every point."""
+def dense_count(trajectory: Trajectory, rate: float) -> tuple[int, int]:
+    """``(grid, total)``: samples of the grid ``t_0 + k / rate`` and of the dense series (the
+    grid plus the point times off it), counted without making them."""
     start, stop = int(trajectory.time_ns[0]), int(trajectory.time_ns[-1])
     step = NS_PER_S / rate
-    count = int(math.floor((stop - start) / step)) + 1
-    if count > MAX_DENSE_SAMPLES:
-        raise ToolError(f"--dense-rate {rate:g} Hz over {(stop - start) / NS_PER_S:g} s gives {count} samples, more than {MAX_DENSE_SAMPLES}")
-    grid = start + np.round(np.arange(count) * step).astype(np.int64)
-    return np.union1d(grid, trajectory.time_ns)
+    grid = int(math.floor((stop - start) / step)) + 1
+    k = np.round((trajectory.time_ns - start) / step).astype(np.int64)
+    on_grid = (k < grid) & (start + np.round(k * step).astype(np.int64) == trajectory.time_ns)
+    return grid, grid + int((~on_grid).sum())
 
 
-def _write_series(robot: Robot, trajectory: Trajectory, time_ns: npt.NDArray[np.int64], report: LoadReport) -> None:
-    for a in range(0, len(time_ns), DENSE_CHUNK):
-        stamps = time_ns[a:a + DENSE_CHUNK]
+def check_dense_count(trajectory: Trajectory, rate: float, max_samples: int = MAX_DENSE_SAMPLES) -> int:
+    """The number of dense samples, or :class:`ToolError` past ``max_samples``, naming the
+    limit and how to raise it."""
+    _, total = dense_count(trajectory, rate)
+    if total > max_samples:
+        duration = (int(trajectory.time_ns[-1]) - int(trajectory.time_ns[0])) / NS_PER_S
+        raise ToolError(
+            f"--dense-rate {rate:g} Hz over {duration:g} s gives {total} samples, more than the limit of "
+            f"{max_samples} (--max-samples); check the times and the rate, lower --dense-rate or raise --max-samples")
+    return total
+
+
+def dense_time_chunks(trajectory: Trajectory, rate: float, chunk: int = DENSE_CHUNK) -> Iterator[npt.NDArray[np.int64]]:
+    """The nanosecond times of the dense series (the grid ``t_0 + k / rate`` and every point),
+    in increasing order, at most about ``chunk`` grid samples at a time."""
+    start = int(trajectory.time_ns[0])
+    step = NS_PER_S / rate
+    grid, _ = dense_count(trajectory, rate)
+    points = trajectory.time_ns
+    for a in range(0, grid, chunk):
+        b = min(a + chunk, grid)
+        times = start + np.round(np.arange(a, b) * step).astype(np.int64)
+        upper = start + round(b * step) if b < grid else int(points[-1]) + 1
+        inside = points[(points >= times[0]) & (points < upper)]
+        yield np.union1d(times, inside)
+
+
+def dense_times(trajectory: Trajectory, rate: float, max_samples: int = MAX_DENSE_SAMPLES) -> npt.NDArray[np.int64]:
+    """All nanosecond times of the dense series at once (:func:`dense_time_chunks`)."""
+    check_dense_count(trajectory, rate, max_samples)
+    return np.concatenate(list(dense_time_chunks(trajectory, rate)))
+
+
+def _write_series(robot: Robot, trajectory: Trajectory, rate: float, report: LoadReport, bar: Progress) -> None:
+    for stamps in dense_time_chunks(trajectory, rate):
         t = stamps.astype(np.float64) / NS_PER_S
         q, qd, qdd = interpolate(trajectory, t)
         outputs = compute_outputs(robot, q, qd, qdd)
@@ -242,6 +301,7 @@ def _write_series(robot: Robot, trajectory: Trajectory, time_ns: npt.NDArray[np.
         if not np.isfinite(series.columns()).all():
             raise ToolError("non-finite loads (absurd trajectory values?)")
         report.add(series, CsvColumns.of(outputs, report.wrench_frame, q, qd, qdd))
+        bar.advance(len(stamps))
 
 
 def trajectory_loads(
@@ -253,22 +313,29 @@ def trajectory_loads(
     wrench_frame: WrenchFrame = WrenchFrame.LINK,
     plots: bool = True,
     force: bool = False,
+    max_samples: int = MAX_DENSE_SAMPLES,
+    progress: bool = True,
 ) -> Summary:
     """Loads of the planned trajectory in ``trajectory_file`` into ``out_dir`` (module doc)."""
     if not (math.isfinite(dense_rate) and dense_rate > 0):
         raise ToolError(f"--dense-rate must be a positive number of Hz, got {dense_rate}")
     robot = load_description(description)
     trajectory = load_trajectory(trajectory_file, robot)
-    time_ns = dense_times(trajectory, dense_rate)
-    with staged_directory(Path(out_dir), force) as stage:
+    total = check_dense_count(trajectory, dense_rate, max_samples)
+    inputs = input_paths(trajectory_file, description)
+    with staged_directory(Path(out_dir), force, inputs, "trajectory_loads") as stage:
         with (stage / POINTS_CSV).open("w", encoding="utf-8", newline="") as points_csv:
             at_points = LoadReport(robot, len(trajectory.time), wrench_frame, points_csv)
             outputs = compute_outputs(robot, trajectory.q, trajectory.qd, trajectory.qdd)
             at_points.add(load_series(outputs, trajectory.time, trajectory.time_ns),
                           CsvColumns.of(outputs, wrench_frame, trajectory.q, trajectory.qd, trajectory.qdd))
         with (stage / CSV_NAME).open("w", encoding="utf-8", newline="") as dense_csv:
-            report = LoadReport(robot, len(time_ns), wrench_frame, dense_csv)
-            _write_series(robot, trajectory, time_ns, report)
+            report = LoadReport(robot, total, wrench_frame, dense_csv)
+            bar = Progress("trajectory_loads", total, progress)
+            try:
+                _write_series(robot, trajectory, dense_rate, report, bar)
+            finally:
+                bar.close()
         points_summary = at_points.summary("trajectory_loads (at the points)", str(trajectory_file), {})
         summary = report.summary(
             "trajectory_loads", str(trajectory_file),
@@ -296,13 +363,16 @@ def build_parser() -> argparse.ArgumentParser:
                     "trajectory_msgs/JointTrajectory given in YAML, at its points and densely.",
     )
     parser.add_argument("trajectory", type=Path, help="JointTrajectory YAML file")
-    parser.add_argument("-o", "--output", type=Path, required=True, help="output directory (must not exist, or be empty)")
+    parser.add_argument("-o", "--output", type=Path, required=True, help=OUTPUT_HELP)
     parser.add_argument("--description", default="angular_3dof", help="bundled description name or YAML path")
     parser.add_argument("--dense-rate", type=float, default=DEFAULT_DENSE_RATE, help="dense samples per second (default 1000)")
+    parser.add_argument("--max-samples", type=int, default=MAX_DENSE_SAMPLES,
+                        help=f"refuse a dense series longer than this (default {MAX_DENSE_SAMPLES})")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--wrench-frame", choices=[f.value for f in WrenchFrame], default="link",
                         help="axes of the reaction wrench components in the CSV")
     parser.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
-    parser.add_argument("--force", action="store_true", help="replace an existing output directory")
+    parser.add_argument("--force", action="store_true", help=FORCE_HELP)
     return parser
 
 
@@ -311,6 +381,7 @@ def _main(argv: Sequence[str] | None) -> int:
     summary = trajectory_loads(
         args.trajectory, args.output, description=args.description, dense_rate=args.dense_rate,
         wrench_frame=WrenchFrame(args.wrench_frame), plots=not args.no_plots, force=args.force,
+        max_samples=args.max_samples, progress=not args.quiet,
     )
     print(f"trajectory_loads: {summary.samples} dense samples -> {args.output}", file=sys.stderr)
     return 0
