@@ -503,7 +503,7 @@ def load_description(name_or_path: str) -> Robot:
             quote(name_or_path),
         )
     try:
-        data = load_yaml(read_bounded(path, DESCRIPTION_BYTES, "description file"), "description")
+        data = load_yaml(read_bounded(path, DESCRIPTION_BYTES, "description file"), "")
     except InputError as exc:
         raise DescriptionError([str(exc)], str(path)) from None
     return robot_from_dict(data, str(path))
@@ -515,7 +515,7 @@ def load_description_text(text: str | bytes, source: str = "<string>") -> Robot:
     try:
         if len(text) > DESCRIPTION_BYTES.value():
             raise InputError(DESCRIPTION_BYTES.refusal("description text", len(text)))
-        data = load_yaml(text, "description")
+        data = load_yaml(text, "")
     except InputError as exc:
         raise DescriptionError([str(exc)], source) from None
     return robot_from_dict(data, source)

@@ -133,7 +133,7 @@ def read_bounded(path: str | Path, limit: Limit, subject: str) -> bytes:
 # --- YAML -----------------------------------------------------------------------------------------
 
 
-class YamlRefused(yaml.YAMLError):
+class YamlRefused(yaml.YAMLError):  # type: ignore[misc]
     """The YAML document breaks a limit or a rule of :func:`load_yaml`."""
 
 
@@ -147,6 +147,7 @@ class _BoundedComposer:
 
     max_nodes = 0
     max_depth = 0
+    _limit: Limit
 
     def _start(self) -> None:
         self.anchors: dict[str, Node] = {}
@@ -271,7 +272,7 @@ class _BoundedComposer:
         return node
 
 
-class _BoundedConstructor(yaml.constructor.SafeConstructor):
+class _BoundedConstructor(yaml.constructor.SafeConstructor):  # type: ignore[misc]
     """``SafeConstructor`` that refuses integer literals longer than MAX_INTEGER_CHARACTERS."""
 
     def construct_yaml_int(self, node: ScalarNode) -> int:
@@ -293,7 +294,7 @@ _PARSER_BASES: tuple[type, ...] = (
 
 
 class _BoundedLoader(_BoundedComposer, *_PARSER_BASES, _BoundedConstructor,  # type: ignore[misc]
-                     yaml.resolver.Resolver):
+                     yaml.resolver.Resolver):  # type: ignore[misc]
     def __init__(self, stream: bytes | str, limit: Limit, max_depth: int) -> None:
         if _CParser is not None:
             _CParser.__init__(self, stream)
@@ -310,17 +311,19 @@ class _BoundedLoader(_BoundedComposer, *_PARSER_BASES, _BoundedConstructor,  # t
 
 def load_yaml(data: bytes | str, subject: str, nodes: Limit = YAML_NODES) -> Any:
     """The plain data of one YAML document (as ``yaml.safe_load``), or :class:`InputError`
-    naming ``subject``, the line and the rule or limit broken (module doc)."""
+    naming ``subject`` (when not empty), the key path, the line and the rule or limit broken
+    (module doc)."""
+    prefix = f"{subject}: " if subject else ""
     loader = None
     try:
         loader = _BoundedLoader(data, nodes, YAML_DEPTH.value())
         return loader.get_single_data()
     except YamlRefused as error:
-        raise InputError(f"{subject}: {error}") from None
+        raise InputError(f"{prefix}{error}") from None
     except yaml.YAMLError as error:
-        raise InputError(f"{subject}: could not load YAML: {_first_lines(error)}") from None
+        raise InputError(f"{prefix}could not load YAML: {_first_lines(error)}") from None
     except RecursionError:  # unreachable under the depth limit; kept as a last guard
-        raise InputError(f"{subject}: YAML nested too deeply") from None
+        raise InputError(f"{prefix}YAML nested too deeply") from None
     finally:
         if loader is not None:
             loader.dispose()

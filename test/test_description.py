@@ -632,7 +632,7 @@ def test_duplicate_keys_are_refused_with_their_key_path() -> None:
     assert text.count("mass: 40.0") == 1
     with pytest.raises(DescriptionError) as info:
         load_description_text(text)
-    assert info.value.problems[0].startswith("description: joints[1].link.mass: duplicate key (line ")
+    assert info.value.problems[0].startswith("joints[1].link.mass: duplicate key (line ")
     assert "first given at line" in info.value.problems[0]
 
 

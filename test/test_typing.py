@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-CORE = ("description", "errors", "kinematics", "kinetostatics", "outputs", "estimation", "stream", "urdf", "cdr")
+CORE = ("description", "errors", "kinematics", "kinetostatics", "outputs", "estimation", "stream", "urdf", "cdr",
+        "inputs", "names")
 MYPY_TIMEOUT_S = 300
 
 

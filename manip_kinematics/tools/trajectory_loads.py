@@ -199,6 +199,7 @@ def _time_ns(value: Any, path: str, problems: list[str]) -> int | None:
         bad = True
     if bad:
         return None
+    assert isinstance(sec, int) and isinstance(nanosec, int)
     if not 0 <= sec <= MAX_SECONDS:
         problems.append(f"{path}.sec: must be in [0, {MAX_SECONDS}] (an int32 Duration), got {quote(sec)}")
         return None
@@ -209,7 +210,7 @@ def load_trajectory(path: Path | str, robot: Robot) -> Trajectory:
     """Read and validate a trajectory YAML file."""
     path = Path(path)
     try:
-        data = load_yaml(read_bounded(path, TRAJECTORY_BYTES, "trajectory file"), "trajectory", TRAJECTORY_NODES)
+        data = load_yaml(read_bounded(path, TRAJECTORY_BYTES, "trajectory file"), "", TRAJECTORY_NODES)
     except InputError as error:
         raise TrajectoryError([str(error)], str(path)) from None
     return parse_trajectory(data, robot, str(path))
