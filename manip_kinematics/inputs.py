@@ -25,7 +25,12 @@ from typing import Any
 
 import yaml
 from yaml.events import (
-    AliasEvent, MappingEndEvent, MappingStartEvent, ScalarEvent, SequenceEndEvent, SequenceStartEvent,
+    AliasEvent,
+    MappingEndEvent,
+    MappingStartEvent,
+    ScalarEvent,
+    SequenceEndEvent,
+    SequenceStartEvent,
     StreamEndEvent,
 )
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
@@ -60,21 +65,41 @@ class Limit:
 
     def refusal(self, subject: str, amount: int | str) -> str:
         """``subject: amount unit, over the limit of N unit (set VARIABLE to raise it)``."""
-        return (f"{subject}: {amount} {self.unit}, over the limit of {self.value()} {self.unit} "
-                f"({self.what}; set {self.variable} to raise it)")
+        return (
+            f"{subject}: {amount} {self.unit}, over the limit of {self.value()} {self.unit} "
+            f"({self.what}; set {self.variable} to raise it)"
+        )
 
 
-DESCRIPTION_BYTES = Limit("size of a YAML description", 1 << 20,
-                          "MANIP_KINEMATICS_MAX_DESCRIPTION_BYTES", "bytes")
-YAML_NODES = Limit("YAML nodes of a description, aliases expanded", 100_000,
-                   "MANIP_KINEMATICS_MAX_YAML_NODES", "nodes")
-TRAJECTORY_BYTES = Limit("size of a trajectory file", 16 << 20,
-                         "MANIP_KINEMATICS_MAX_TRAJECTORY_BYTES", "bytes")
-TRAJECTORY_NODES = Limit("YAML nodes of a trajectory, aliases expanded", 1_000_000,
-                         "MANIP_KINEMATICS_MAX_TRAJECTORY_NODES", "nodes")
+DESCRIPTION_BYTES = Limit(
+    "size of a YAML description", 1 << 20, "MANIP_KINEMATICS_MAX_DESCRIPTION_BYTES", "bytes"
+)
+YAML_NODES = Limit(
+    "YAML nodes of a description, aliases expanded",
+    100_000,
+    "MANIP_KINEMATICS_MAX_YAML_NODES",
+    "nodes",
+)
+TRAJECTORY_BYTES = Limit(
+    "size of a trajectory file", 16 << 20, "MANIP_KINEMATICS_MAX_TRAJECTORY_BYTES", "bytes"
+)
+TRAJECTORY_NODES = Limit(
+    "YAML nodes of a trajectory, aliases expanded",
+    1_000_000,
+    "MANIP_KINEMATICS_MAX_TRAJECTORY_NODES",
+    "nodes",
+)
+METADATA_BYTES = Limit(
+    "size of a bag's metadata.yaml", 16 << 20, "MANIP_KINEMATICS_MAX_METADATA_BYTES", "bytes"
+)
+METADATA_NODES = Limit(
+    "YAML nodes of a bag's metadata.yaml, aliases expanded", 1_000_000,
+    "MANIP_KINEMATICS_MAX_METADATA_NODES", "nodes",
+)
 URDF_BYTES = Limit("size of a URDF", 16 << 20, "MANIP_KINEMATICS_MAX_URDF_BYTES", "bytes")
-URDF_ELEMENTS = Limit("XML elements of a URDF", 200_000, "MANIP_KINEMATICS_MAX_URDF_ELEMENTS",
-                      "elements")
+URDF_ELEMENTS = Limit(
+    "XML elements of a URDF", 200_000, "MANIP_KINEMATICS_MAX_URDF_ELEMENTS", "elements"
+)
 YAML_DEPTH = Limit("nesting depth of YAML", 64, "MANIP_KINEMATICS_MAX_YAML_DEPTH", "levels")
 
 
@@ -106,7 +131,7 @@ def quote(value: Any) -> str:
         text = _QUOTE.repr(value)
     except Exception:  # noqa: BLE001 - a message must never fail on the value it quotes
         text = f"<{type(value).__name__}>"
-    return text if len(text) <= QUOTE_LENGTH else text[:QUOTE_LENGTH - 3] + "..."
+    return text if len(text) <= QUOTE_LENGTH else text[: QUOTE_LENGTH - 3] + "..."
 
 
 # --- files ----------------------------------------------------------------------------------------
@@ -124,7 +149,9 @@ def read_bounded(path: str | Path, limit: Limit, subject: str) -> bytes:
         with path.open("rb") as file:
             data = file.read(maximum + 1)
     except OSError as error:
-        raise InputError(f"{subject} {path}: could not read file: {error.strerror or error}") from None
+        raise InputError(
+            f"{subject} {path}: could not read file: {error.strerror or error}"
+        ) from None
     if len(data) > maximum:
         raise InputError(limit.refusal(f"{subject} {path}", f"more than {maximum}"))
     return data
@@ -160,14 +187,17 @@ class _BoundedComposer:
         text = ""
         for part in self._path:
             text += part if part.startswith("[") or not text else "." + quote(part).strip("'")
-        return (text if len(text) <= QUOTE_LENGTH else text[:30] + "..." + text[-25:]) or "top level"
+        return (
+            text if len(text) <= QUOTE_LENGTH else text[:30] + "..." + text[-25:]
+        ) or "top level"
 
     def _count(self, amount: int, mark: Any) -> None:
         self._total += amount
         if self._total > self.max_nodes:
             raise YamlRefused(
                 f"{self._where()} (line {mark.line + 1}): more than {self.max_nodes} nodes with "
-                f"aliases expanded ({self._limit.what}; set {self._limit.variable} to raise it)")
+                f"aliases expanded ({self._limit.what}; set {self._limit.variable} to raise it)"
+            )
 
     def get_single_node(self) -> Node | None:
         self._start()
@@ -189,22 +219,29 @@ class _BoundedComposer:
             self.get_event()  # type: ignore[attr-defined]
             node = self.anchors.get(event.anchor)
             if node is None:
-                raise YamlRefused(f"{self._where()} (line {event.start_mark.line + 1}): "
-                                  f"undefined alias *{quote(event.anchor)}")
+                raise YamlRefused(
+                    f"{self._where()} (line {event.start_mark.line + 1}): "
+                    f"undefined alias *{quote(event.anchor)}"
+                )
             size = self._sizes.get(id(node))
             if size is None:
-                raise YamlRefused(f"{self._where()} (line {event.start_mark.line + 1}): alias "
-                                  f"*{quote(event.anchor)} inside the node it names (a cycle)")
+                raise YamlRefused(
+                    f"{self._where()} (line {event.start_mark.line + 1}): alias "
+                    f"*{quote(event.anchor)} inside the node it names (a cycle)"
+                )
             self._count(size, event.start_mark)
             return node
         anchor = event.anchor
         if anchor is not None and anchor in self.anchors:
-            raise YamlRefused(f"{self._where()} (line {event.start_mark.line + 1}): duplicate "
-                              f"anchor &{quote(anchor)}")
+            raise YamlRefused(
+                f"{self._where()} (line {event.start_mark.line + 1}): duplicate "
+                f"anchor &{quote(anchor)}"
+            )
         if len(self._path) >= self.max_depth:
             raise YamlRefused(
                 f"{self._where()} (line {event.start_mark.line + 1}): nested deeper than "
-                f"{self.max_depth} levels ({YAML_DEPTH.what}; set {YAML_DEPTH.variable} to raise it)")
+                f"{self.max_depth} levels ({YAML_DEPTH.what}; set {YAML_DEPTH.variable} to raise it)"
+            )
         before = self._total
         self._count(1, event.start_mark)
         if isinstance(event, ScalarEvent):
@@ -214,7 +251,9 @@ class _BoundedComposer:
         elif isinstance(event, MappingStartEvent):
             node = self._mapping(anchor)
         else:
-            raise YamlRefused(f"line {event.start_mark.line + 1}: unexpected {type(event).__name__}")
+            raise YamlRefused(
+                f"line {event.start_mark.line + 1}: unexpected {type(event).__name__}"
+            )
         if anchor is not None:
             self._sizes[id(node)] = self._total - before
         return node
@@ -227,16 +266,26 @@ class _BoundedComposer:
 
     def _scalar(self, anchor: str | None) -> Node:
         event = self.get_event()  # type: ignore[attr-defined]
-        node = ScalarNode(self._tag(event, ScalarNode, event.value), event.value,
-                          event.start_mark, event.end_mark, style=event.style)
+        node = ScalarNode(
+            self._tag(event, ScalarNode, event.value),
+            event.value,
+            event.start_mark,
+            event.end_mark,
+            style=event.style,
+        )
         if anchor is not None:
             self.anchors[anchor] = node
         return node
 
     def _sequence(self, anchor: str | None) -> Node:
         start = self.get_event()  # type: ignore[attr-defined]
-        node = SequenceNode(self._tag(start, SequenceNode, None), [], start.start_mark, None,
-                            flow_style=start.flow_style)
+        node = SequenceNode(
+            self._tag(start, SequenceNode, None),
+            [],
+            start.start_mark,
+            None,
+            flow_style=start.flow_style,
+        )
         if anchor is not None:
             self.anchors[anchor] = node
         index = 0
@@ -250,8 +299,13 @@ class _BoundedComposer:
 
     def _mapping(self, anchor: str | None) -> Node:
         start = self.get_event()  # type: ignore[attr-defined]
-        node = MappingNode(self._tag(start, MappingNode, None), [], start.start_mark, None,
-                           flow_style=start.flow_style)
+        node = MappingNode(
+            self._tag(start, MappingNode, None),
+            [],
+            start.start_mark,
+            None,
+            flow_style=start.flow_style,
+        )
         if anchor is not None:
             self.anchors[anchor] = node
         seen: dict[tuple[str, str], int] = {}
@@ -262,8 +316,10 @@ class _BoundedComposer:
             if isinstance(key, ScalarNode):
                 identity = (key.tag, key.value)
                 if identity in seen:
-                    raise YamlRefused(f"{self._where()}: duplicate key (line {key.start_mark.line + 1}, "
-                                      f"first given at line {seen[identity]})")
+                    raise YamlRefused(
+                        f"{self._where()}: duplicate key (line {key.start_mark.line + 1}, "
+                        f"first given at line {seen[identity]})"
+                    )
                 seen[identity] = key.start_mark.line + 1
             value = self.compose_node(node, key)
             self._path.pop()
@@ -277,24 +333,34 @@ class _BoundedConstructor(yaml.constructor.SafeConstructor):  # type: ignore[mis
 
     def construct_yaml_int(self, node: ScalarNode) -> int:
         if len(node.value) > MAX_INTEGER_CHARACTERS:
-            raise YamlRefused(f"line {node.start_mark.line + 1}: an integer of {len(node.value)} "
-                              f"characters; at most {MAX_INTEGER_CHARACTERS} are read")
+            raise YamlRefused(
+                f"line {node.start_mark.line + 1}: an integer of {len(node.value)} "
+                f"characters; at most {MAX_INTEGER_CHARACTERS} are read"
+            )
         return super().construct_yaml_int(node)  # type: ignore[no-any-return]
 
 
-_BoundedConstructor.add_constructor("tag:yaml.org,2002:int", _BoundedConstructor.construct_yaml_int)
+_BoundedConstructor.add_constructor(
+    "tag:yaml.org,2002:int", _BoundedConstructor.construct_yaml_int
+)
 
 try:  # libyaml's parser where PyYAML was built with it (fast), else PyYAML's own
     from yaml.cyaml import CParser as _CParser
 except ImportError:  # pragma: no cover - PyYAML without libyaml
     _CParser = None
 _PARSER_BASES: tuple[type, ...] = (
-    (_CParser,) if _CParser is not None else (yaml.reader.Reader, yaml.scanner.Scanner, yaml.parser.Parser)
+    (_CParser,)
+    if _CParser is not None
+    else (yaml.reader.Reader, yaml.scanner.Scanner, yaml.parser.Parser)
 )
 
 
-class _BoundedLoader(_BoundedComposer, *_PARSER_BASES, _BoundedConstructor,  # type: ignore[misc]
-                     yaml.resolver.Resolver):  # type: ignore[misc]
+_LOADER_BASES: tuple[type, ...] = (
+    _BoundedComposer, *_PARSER_BASES, _BoundedConstructor, yaml.resolver.Resolver
+)
+
+
+class _BoundedLoader(*_LOADER_BASES):  # type: ignore[misc]
     def __init__(self, stream: bytes | str, limit: Limit, max_depth: int) -> None:
         if _CParser is not None:
             _CParser.__init__(self, stream)

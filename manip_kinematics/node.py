@@ -364,6 +364,10 @@ class KinematicsNode(Node):
             self._description_waiting = "the robot description on the topic is invalid (see log)"
             self.get_logger().error(f"{self._source['robot_description_topic']}: {error}")
             return
+        except Exception as error:  # never let a message kill the node
+            self._description_waiting = "the robot description on the topic could not be used (see log)"
+            self._fault("internal_error", f"robot description from the topic failed: {error!r}")
+            return
         self.get_logger().info(f"robot description received: {robot.name}, {robot.dof} joints")
 
     def _start(self, robot: Robot) -> None:

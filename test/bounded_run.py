@@ -26,14 +26,29 @@ def _limits(memory: int, cpu: int) -> None:
     resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu))
 
 
-def run_bounded(args: Sequence[str], memory: int = MEMORY_LIMIT_BYTES, cpu: int = CPU_LIMIT_S,
-                env: dict[str, str] | None = None, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+def run_bounded(
+    args: Sequence[str],
+    memory: int = MEMORY_LIMIT_BYTES,
+    cpu: int = CPU_LIMIT_S,
+    env: dict[str, str] | None = None,
+    cwd: Path | None = None,
+) -> subprocess.CompletedProcess[str]:
     """``args`` under the limits; stdout and stderr captured as text."""
     child_env = dict(os.environ if env is None else env)
     child_env.setdefault("OPENBLAS_NUM_THREADS", "1")  # BLAS threads reserve address space
-    child_env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), child_env.get("PYTHONPATH", "")]))
-    return subprocess.run(list(args), capture_output=True, text=True, env=child_env, cwd=cwd,
-                          preexec_fn=lambda: _limits(memory, cpu), timeout=HANG_GUARD_S, check=False)
+    child_env["PYTHONPATH"] = os.pathsep.join(
+        filter(None, [str(ROOT), child_env.get("PYTHONPATH", "")])
+    )
+    return subprocess.run(
+        list(args),
+        capture_output=True,
+        text=True,
+        env=child_env,
+        cwd=cwd,
+        preexec_fn=lambda: _limits(memory, cpu),
+        timeout=HANG_GUARD_S,
+        check=False,
+    )
 
 
 def run_python(code: str, *args: str, **kwargs: object) -> subprocess.CompletedProcess[str]:

@@ -26,10 +26,26 @@ import yaml
 
 #: Classes whose presence alone makes a case invalid: the loader must refuse it.
 REFUSED = {
-    "nested_aliases", "deep_nesting", "long_integer", "huge_integer", "duplicate_key", "key_flood",
-    "absurd_value", "control_character", "non_finite", "wrong_type", "negative_mass", "loop",
-    "two_parents", "doctype", "element_flood", "broken_number", "truncated", "bad_policy",
-    "absurd_tip_offset", "undeclared_latin1",
+    "nested_aliases",
+    "deep_nesting",
+    "long_integer",
+    "huge_integer",
+    "duplicate_key",
+    "key_flood",
+    "absurd_value",
+    "control_character",
+    "non_finite",
+    "wrong_type",
+    "negative_mass",
+    "loop",
+    "two_parents",
+    "doctype",
+    "element_flood",
+    "broken_number",
+    "truncated",
+    "bad_policy",
+    "absurd_tip_offset",
+    "undeclared_latin1",
 }
 #: Classes that must load when nothing else is wrong with the case.
 LOADS = {"awkward_names", "utf16", "declared_encoding", "long_fixed_run", "off_chain_lump"}
@@ -38,7 +54,18 @@ EXTREME_STATE = (1e4, 1e4, 1e8)
 #: Longest message accepted from a refusal (characters): the problem list is capped.
 MESSAGE_LIMIT = 20_000
 
-AWKWARD_NAMES = ["joint-1", "joint_1", "elbow joint", "épaule", "1st", "~tool", "肩", "a/b", "x" * 120, "_x"]
+AWKWARD_NAMES = [
+    "joint-1",
+    "joint_1",
+    "elbow joint",
+    "épaule",
+    "1st",
+    "~tool",
+    "肩",
+    "a/b",
+    "x" * 120,
+    "_x",
+]
 
 
 @dataclass
@@ -63,30 +90,51 @@ def _name(rng: random.Random, prefix: str, k: int, classes: set[str]) -> str:
     ``joint-1`` and ``joint_1`` stay distinct names whose tokens would collide."""
     if rng.random() < 0.15:
         classes.add("awkward_names")
-        return rng.choice(AWKWARD_NAMES) + f"{prefix[0]}{k}" * rng.randint(0, 1) + ("" if k == 0 else f".{k}")
+        return (
+            rng.choice(AWKWARD_NAMES)
+            + f"{prefix[0]}{k}" * rng.randint(0, 1)
+            + ("" if k == 0 else f".{k}")
+        )
     return f"{prefix}{k}"
 
 
 def _valid_description(rng: random.Random, classes: set[str]) -> dict[str, Any]:
     joints = []
     for k in range(rng.randint(1, 7)):
-        joint: dict[str, Any] = {"name": _name(rng, "j", k, classes), "type": rng.choice(["revolute", "prismatic"])}
+        joint: dict[str, Any] = {
+            "name": _name(rng, "j", k, classes),
+            "type": rng.choice(["revolute", "prismatic"]),
+        }
         if rng.random() < 0.3:
-            joint["dh"] = {key: round(rng.uniform(-1, 1), 3) for key in ("a", "alpha", "d", "theta")}
+            joint["dh"] = {
+                key: round(rng.uniform(-1, 1), 3) for key in ("a", "alpha", "d", "theta")
+            }
         else:
-            joint["origin"] = {"xyz": [round(rng.uniform(-1, 1), 3) for _ in range(3)],
-                               "rpy": [round(rng.uniform(-3, 3), 3) for _ in range(3)]}
+            joint["origin"] = {
+                "xyz": [round(rng.uniform(-1, 1), 3) for _ in range(3)],
+                "rpy": [round(rng.uniform(-3, 3), 3) for _ in range(3)],
+            }
             joint["axis"] = [rng.choice([0.0, 1.0, -1.0, 0.5]) for _ in range(2)] + [1.0]
         moment = round(rng.uniform(0.01, 1.0), 3)
-        joint["link"] = {"name": _name(rng, "link", k, classes), "mass": round(rng.uniform(0, 20), 3),
-                         "com": [round(rng.uniform(-0.5, 0.5), 3) for _ in range(3)],
-                         "inertia": {"ixx": moment, "iyy": moment, "izz": moment}}
+        joint["link"] = {
+            "name": _name(rng, "link", k, classes),
+            "mass": round(rng.uniform(0, 20), 3),
+            "com": [round(rng.uniform(-0.5, 0.5), 3) for _ in range(3)],
+            "inertia": {"ixx": moment, "iyy": moment, "izz": moment},
+        }
         joints.append(joint)
-    data: dict[str, Any] = {"name": "fuzz", "base_frame": "base", "joints": joints,
-                            "gripper": {"name": "gripper", "origin": {"xyz": [0, 0, 0.1]}}}
+    data: dict[str, Any] = {
+        "name": "fuzz",
+        "base_frame": "base",
+        "joints": joints,
+        "gripper": {"name": "gripper", "origin": {"xyz": [0, 0, 0.1]}},
+    }
     if rng.random() < 0.5:
-        data["payload"] = {"mass": round(rng.uniform(0, 5), 3), "com": [0.0, 0.0, 0.05],
-                           "inertia": {"ixx": 0.01, "iyy": 0.01, "izz": 0.01}}
+        data["payload"] = {
+            "mass": round(rng.uniform(0, 5), 3),
+            "com": [0.0, 0.0, 0.05],
+            "inertia": {"ixx": 0.01, "iyy": 0.01, "izz": 0.01},
+        }
     return data
 
 
@@ -110,7 +158,10 @@ def _numeric_leaves(data: Any) -> list[tuple[Any, ...]]:
         for key in path:
             node = node[key]
         return node
-    return [p for p in _leaves(data) if isinstance(value(p), float) and "axis" not in p]  # axes are normalised
+
+    return [
+        p for p in _leaves(data) if isinstance(value(p), float) and "axis" not in p
+    ]  # axes are normalised
 
 
 def random_description(rng: random.Random) -> Case:
@@ -123,7 +174,11 @@ def random_description(rng: random.Random) -> Case:
         _set(data, rng.choice(numeric), rng.choice([1e300, -1e200, 1e20]))
     elif roll < 0.14:
         classes.add("huge_integer")
-        _set(data, rng.choice(numeric), rng.choice([10 ** 330, -(10 ** 99)]) if rng.random() < 0.5 else 10 ** 400)
+        _set(
+            data,
+            rng.choice(numeric),
+            rng.choice([10**330, -(10**99)]) if rng.random() < 0.5 else 10**400,
+        )
     elif roll < 0.2:
         classes.add("non_finite")
         _set(data, rng.choice(numeric), rng.choice([math.nan, math.inf, -math.inf]))
@@ -145,21 +200,37 @@ def random_description(rng: random.Random) -> Case:
         classes.add("nested_aliases")
         fan = rng.randint(8, 12)
         lines = ["l0: &l0 [" + ", ".join(["0.0"] * fan) + "]"]
-        lines += [f"l{k}: &l{k} [" + ", ".join([f"*l{k - 1}"] * fan) + "]" for k in range(1, rng.randint(6, 10))]
+        lines += [
+            f"l{k}: &l{k} [" + ", ".join([f"*l{k - 1}"] * fan) + "]"
+            for k in range(1, rng.randint(6, 10))
+        ]
         text = "\n".join(lines) + "\n" + text
     elif roll < 0.11:
         classes.add("deep_nesting")
         depth = rng.choice([70, 500, 3000])
-        text = text.replace("name: fuzz", "name: " + "[" * depth + "]" * depth, 1) if rng.random() < 0.5 else (
-            text + "extra:\n" + "".join("  " * (k + 1) + f"k{k}:\n" for k in range(depth // 10 + 65)) + "  " * (
-                depth // 10 + 66) + "x: 1\n")
+        text = (
+            text.replace("name: fuzz", "name: " + "[" * depth + "]" * depth, 1)
+            if rng.random() < 0.5
+            else (
+                text
+                + "extra:\n"
+                + "".join("  " * (k + 1) + f"k{k}:\n" for k in range(depth // 10 + 65))
+                + "  " * (depth // 10 + 66)
+                + "x: 1\n"
+            )
+        )
     elif roll < 0.16:
         classes.add("long_integer")
-        text = text.replace("name: fuzz", "name: fuzz\nmass_typo: " + "9" * rng.choice([101, 4301, 20000]), 1)
+        text = text.replace(
+            "name: fuzz", "name: fuzz\nmass_typo: " + "9" * rng.choice([101, 4301, 20000]), 1
+        )
     elif roll < 0.22:
         classes.add("duplicate_key")
-        text = text.replace("name: fuzz", "name: fuzz\nname: fuzz2", 1) if rng.random() < 0.5 else text.replace(
-            "    mass:", "    mass: 1.0\n    mass:", 1)
+        text = (
+            text.replace("name: fuzz", "name: fuzz\nname: fuzz2", 1)
+            if rng.random() < 0.5
+            else text.replace("    mass:", "    mass: 1.0\n    mass:", 1)
+        )
     elif roll < 0.26:
         classes.add("truncated")
         text = text[: rng.randint(1, max(2, len(text) // 3))] + "\n  - [unclosed"
@@ -185,8 +256,10 @@ def random_description(rng: random.Random) -> Case:
 
 def _inertial(rng: random.Random, mass: Any = None) -> str:
     mass = round(rng.uniform(0.1, 10), 3) if mass is None else mass
-    return (f'<inertial><origin xyz="0 0 {round(rng.uniform(0, 0.3), 3)}"/><mass value="{mass}"/>'
-            '<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>')
+    return (
+        f'<inertial><origin xyz="0 0 {round(rng.uniform(0, 0.3), 3)}"/><mass value="{mass}"/>'
+        '<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>'
+    )
 
 
 def random_urdf(rng: random.Random) -> Case:
@@ -202,11 +275,16 @@ def random_urdf(rng: random.Random) -> Case:
             link = f"l{k}"
         links.append(f'<link name="{link}">{_inertial(rng)}</link>')
         kind = rng.choice(["revolute", "continuous", "prismatic", "fixed", "revolute"])
-        joints.append(f'<joint name="{joint}" type="{kind}"><parent link="{names[-1]}"/><child link="{link}"/>'
-                      f'<origin xyz="0 0 {round(rng.uniform(0.05, 0.5), 3)}" rpy="0 {round(rng.uniform(-1, 1), 3)} 0"/>'
-                      f'<axis xyz="0 1 0"/></joint>')
+        joints.append(
+            f'<joint name="{joint}" type="{kind}"><parent link="{names[-1]}"/><child link="{link}"/>'
+            f'<origin xyz="0 0 {round(rng.uniform(0.05, 0.5), 3)}" rpy="0 {round(rng.uniform(-1, 1), 3)} 0"/>'
+            f'<axis xyz="0 1 0"/></joint>'
+        )
         names.append(link)
-    if not any('type="revolute"' in j or 'type="continuous"' in j or 'type="prismatic"' in j for j in joints):
+    if not any(
+        'type="revolute"' in j or 'type="continuous"' in j or 'type="prismatic"' in j
+        for j in joints
+    ):
         joints[0] = joints[0].replace('type="fixed"', 'type="revolute"')
     options: dict[str, Any] = {}
     tip = names[-1]
@@ -215,43 +293,60 @@ def random_urdf(rng: random.Random) -> Case:
         classes.add("long_fixed_run")
         for k in range(rng.choice([50, 1200, 2500])):
             links.append(f'<link name="f{k}">{_inertial(rng, 0.01)}</link>')
-            joints.append(f'<joint name="jf{k}" type="fixed"><parent link="{tip}"/><child link="f{k}"/>'
-                          '<origin xyz="0.001 0 0"/></joint>')
+            joints.append(
+                f'<joint name="jf{k}" type="fixed"><parent link="{tip}"/><child link="f{k}"/>'
+                '<origin xyz="0.001 0 0"/></joint>'
+            )
             tip = f"f{k}"
     elif roll < 0.13:
         classes.add("loop")
         a, b = sorted(rng.sample(range(len(names)), 2)) if len(names) > 2 else (0, 1)
-        joints.append(f'<joint name="closing" type="fixed"><parent link="{names[b]}"/><child link="{names[a]}"/></joint>')
+        joints.append(
+            f'<joint name="closing" type="fixed"><parent link="{names[b]}"/><child link="{names[a]}"/></joint>'
+        )
         if a != 0:
             classes.discard("loop")
             classes.add("two_parents")
     elif roll < 0.18:
         classes.add("two_parents")
-        joints.append(f'<joint name="second" type="fixed"><parent link="base"/><child link="{names[-1]}"/></joint>')
+        joints.append(
+            f'<joint name="second" type="fixed"><parent link="base"/><child link="{names[-1]}"/></joint>'
+        )
     elif roll < 0.24:
         classes.add("absurd_value")
-        links[-1] = f'<link name="{names[-1]}">{_inertial(rng, rng.choice(["1e300", "1e7", "1e200"]))}</link>'
+        links[-1] = (
+            f'<link name="{names[-1]}">{_inertial(rng, rng.choice(["1e300", "1e7", "1e200"]))}</link>'
+        )
     elif roll < 0.28:
         classes.add("broken_number")
-        joints[-1] = joints[-1].replace('xyz="0 0', 'xyz="0 NaN', 1) if rng.random() < 0.5 else joints[-1].replace(
-            'xyz="0 0', 'xyz="0 ' + "1" * 5000, 1)
+        joints[-1] = (
+            joints[-1].replace('xyz="0 0', 'xyz="0 NaN', 1)
+            if rng.random() < 0.5
+            else joints[-1].replace('xyz="0 0', 'xyz="0 ' + "1" * 5000, 1)
+        )
     elif roll < 0.33:
         classes.add("off_chain_lump")
         links.append(f'<link name="finger">{_inertial(rng)}</link>')
-        joints.append(f'<joint name="finger_joint" type="prismatic"><parent link="{names[-1]}"/>'
-                      '<child link="finger"/><axis xyz="1 0 0"/></joint>')
+        joints.append(
+            f'<joint name="finger_joint" type="prismatic"><parent link="{names[-1]}"/>'
+            '<child link="finger"/><axis xyz="1 0 0"/></joint>'
+        )
         options["off_chain_links"] = "lump"
     elif roll < 0.36:
         classes.add("bad_policy")
         options["off_chain_links"] = rng.choice(["keep", "", "LUMP"])
     elif roll < 0.4:
         classes.add("absurd_tip_offset")
-        options["tip_offset"] = (0.0, 0.0, rng.choice([1e200, 1e5, 10 ** 400]), 0.0, 0.0, 0.0)
+        options["tip_offset"] = (0.0, 0.0, rng.choice([1e200, 1e5, 10**400]), 0.0, 0.0, 0.0)
     body = '<robot name="fuzz">' + "".join(links + joints)
     roll = rng.random()
     if roll < 0.05:
         classes.add("doctype")
-        body = '<!DOCTYPE robot [<!ENTITY a "aaaaaaaaaa"><!ENTITY b "&a;&a;&a;&a;&a;&a;">]>' + body + "<x>&b;</x>"
+        body = (
+            '<!DOCTYPE robot [<!ENTITY a "aaaaaaaaaa"><!ENTITY b "&a;&a;&a;&a;&a;&a;">]>'
+            + body
+            + "<x>&b;</x>"
+        )
     elif roll < 0.07:
         classes.add("element_flood")
         body += "<foo/>" * 200_001
@@ -287,8 +382,13 @@ def _check_robot(robot: Any) -> str:
     n = robot.dof
     q, qd, qdd = (np.full(n, v) for v in EXTREME_STATE)
     outputs = compute_outputs(robot, q, qd, qdd)
-    for array in (outputs.gripper.velocity, outputs.gripper.acceleration, outputs.reactions.force,
-                  outputs.reactions.moment, outputs.reactions.effort):
+    for array in (
+        outputs.gripper.velocity,
+        outputs.gripper.acceleration,
+        outputs.reactions.force,
+        outputs.reactions.moment,
+        outputs.reactions.effort,
+    ):
         if not np.isfinite(array).all():
             return "non-finite outputs at the JointState limits"
     try:
@@ -347,9 +447,21 @@ def run_main(case: Case, folder: Path) -> tuple[int, str]:
         if case.kind == "urdf":
             from manip_kinematics.urdf import main
 
-            argv = [str(path), "--base-link", case.base, "--tip-link", case.tip, "-o", str(folder / "out.yaml"),
-                    "--force"]
-            if "off_chain_links" in case.options and case.options["off_chain_links"] in ("error", "ignore", "lump"):
+            argv = [
+                str(path),
+                "--base-link",
+                case.base,
+                "--tip-link",
+                case.tip,
+                "-o",
+                str(folder / "out.yaml"),
+                "--force",
+            ]
+            if "off_chain_links" in case.options and case.options["off_chain_links"] in (
+                "error",
+                "ignore",
+                "lump",
+            ):
                 argv += ["--off-chain-links", case.options["off_chain_links"]]
             code = main(argv)
         else:
@@ -357,22 +469,38 @@ def run_main(case: Case, folder: Path) -> tuple[int, str]:
 
             trajectory = folder / "trajectory.yaml"
             trajectory.write_text(TRAJECTORY, encoding="utf-8")
-            code = main([str(trajectory), "-o", str(folder / "out"), "--description", str(path), "--dense-rate", "10",
-                         "--no-plots", "--quiet", "--force"])
+            code = main(
+                [
+                    str(trajectory),
+                    "-o",
+                    str(folder / "out"),
+                    "--description",
+                    str(path),
+                    "--dense-rate",
+                    "10",
+                    "--no-plots",
+                    "--quiet",
+                    "--force",
+                ]
+            )
     return code, err.getvalue()
 
 
 #: A trajectory naming joints no generated description has: a description that loads is then
 #: refused by name, which keeps trajectory_loads runs short.
-TRAJECTORY = ("joint_names: [nobody]\npoints:\n"
-              "  - {positions: [0], velocities: [0], accelerations: [0], time_from_start: {sec: 0}}\n"
-              "  - {positions: [1], velocities: [0], accelerations: [0], time_from_start: {sec: 1}}\n")
+TRAJECTORY = (
+    "joint_names: [nobody]\npoints:\n"
+    "  - {positions: [0], velocities: [0], accelerations: [0], time_from_start: {sec: 0}}\n"
+    "  - {positions: [1], velocities: [0], accelerations: [0], time_from_start: {sec: 1}}\n"
+)
 
 
 def run(seed: int, descriptions: int, urdfs: int, mains: int) -> dict[str, Any]:
     """Generate and load every case; run ``mains`` of them through the command line too."""
     rng = random.Random(seed)
-    cases = [random_description(rng) for _ in range(descriptions)] + [random_urdf(rng) for _ in range(urdfs)]
+    cases = [random_description(rng) for _ in range(descriptions)] + [
+        random_urdf(rng) for _ in range(urdfs)
+    ]
     report: dict[str, Any] = {"outcomes": {}, "classes": {}, "failures": [], "mains": {}}
     with tempfile.TemporaryDirectory() as folder:
         for index, case in enumerate(cases):
@@ -382,20 +510,35 @@ def run(seed: int, descriptions: int, urdfs: int, mains: int) -> dict[str, Any]:
                 seen = report["classes"].setdefault(cls, {"loaded": 0, "refused": 0, "failed": 0})
                 seen[outcome] += 1
             wrong = (outcome == "loaded" and case.must_refuse) or (
-                outcome == "refused" and case.kind == "yaml" and case.classes and case.classes <= LOADS)
+                outcome == "refused"
+                and case.kind == "yaml"
+                and case.classes
+                and case.classes <= LOADS
+            )
             if outcome == "failed" or wrong:
-                report["failures"].append({"index": index, "kind": case.kind, "classes": sorted(case.classes),
-                                           "outcome": outcome, "detail": detail})
+                report["failures"].append(
+                    {
+                        "index": index,
+                        "kind": case.kind,
+                        "classes": sorted(case.classes),
+                        "outcome": outcome,
+                        "detail": detail,
+                    }
+                )
         for index in rng.sample(range(len(cases)), min(mains, len(cases))):
             case = cases[index]
             try:
                 code, err = run_main(case, Path(folder))
             except BaseException:  # noqa: BLE001 - SystemExit or a traceback: both are failures
-                report["failures"].append({"index": index, "main": True, "detail": traceback.format_exc()[-1500:]})
+                report["failures"].append(
+                    {"index": index, "main": True, "detail": traceback.format_exc()[-1500:]}
+                )
                 continue
             report["mains"][str(code)] = report["mains"].get(str(code), 0) + 1
             if code not in (0, 2) or (code == 2 and ": error: " not in err) or "Traceback" in err:
-                report["failures"].append({"index": index, "main": True, "code": code, "detail": err[-1500:]})
+                report["failures"].append(
+                    {"index": index, "main": True, "code": code, "detail": err[-1500:]}
+                )
     return report
 
 

@@ -23,9 +23,20 @@ MAINS = 40
 
 
 def fuzz(seed: int) -> dict:
-    result = run_bounded([sys.executable, str(TEST_DIR / "fuzz_inputs.py"), str(seed), str(DESCRIPTIONS),
-                          str(URDFS), str(MAINS)], cwd=TEST_DIR)
-    assert result.returncode == 0, f"the fuzz child died (limits: {MEMORY_LIMIT_BYTES} B):\n{result.stderr[-3000:]}"
+    result = run_bounded(
+        [
+            sys.executable,
+            str(TEST_DIR / "fuzz_inputs.py"),
+            str(seed),
+            str(DESCRIPTIONS),
+            str(URDFS),
+            str(MAINS),
+        ],
+        cwd=TEST_DIR,
+    )
+    assert (
+        result.returncode == 0
+    ), f"the fuzz child died (limits: {MEMORY_LIMIT_BYTES} B):\n{result.stderr[-3000:]}"
     return json.loads(result.stdout)
 
 
@@ -44,7 +55,10 @@ def test_the_fuzz_covers_every_attack_class_and_both_outcomes(report):
     refused (a loader that refused everything, or accepted everything, fails here)."""
     classes = report["classes"]
     assert sorted(REFUSED - set(classes)) == [] and sorted(LOADS - set(classes)) == []
-    assert report["outcomes"]["loaded"] > DESCRIPTIONS // 4 and report["outcomes"]["refused"] > DESCRIPTIONS // 4
+    assert (
+        report["outcomes"]["loaded"] > DESCRIPTIONS // 4
+        and report["outcomes"]["refused"] > DESCRIPTIONS // 4
+    )
     for name in REFUSED:
         assert classes[name]["loaded"] == 0 and classes[name]["refused"] > 0, name
     for name in LOADS:
@@ -57,9 +71,14 @@ def test_the_command_line_tools_exit_0_or_2_with_a_message(report):
 
 
 HOSTILE_YAML = {
-    "nested aliases": "a: &a [0,0,0,0,0,0,0,0,0]\n" + "".join(
-        f"{c}: &{c} [" + ",".join([f"*{p}"] * 9) + "]\n" for p, c in zip("abcdefgh", "bcdefghi")) + "name: x\njoints: *i\n",
-    "integer of 5000 digits": "name: x\njoints: [{name: j, type: revolute, link: {name: l, mass: " + "9" * 5000 + "}}]\n",
+    "nested aliases": "a: &a [0,0,0,0,0,0,0,0,0]\n"
+    + "".join(
+        f"{c}: &{c} [" + ",".join([f"*{p}"] * 9) + "]\n" for p, c in zip("abcdefgh", "bcdefghi")
+    )
+    + "name: x\njoints: *i\n",
+    "integer of 5000 digits": "name: x\njoints: [{name: j, type: revolute, link: {name: l, mass: "
+    + "9" * 5000
+    + "}}]\n",
     "deep nesting": "name: x\njoints: " + "[" * 900 + "]" * 900 + "\n",
     "duplicate key": "name: x\nname: y\njoints: []\n",
     "absurd payload": "name: x\njoints: [{name: j, type: revolute, link: {name: l, mass: 1}}]\npayload: {mass: 1.0e+300}\n",
@@ -73,8 +92,17 @@ def test_the_node_executable_exits_2_with_a_message_in_bounded_memory(tmp_path, 
     path = tmp_path / "hostile.yaml"
     path.write_text(HOSTILE_YAML[case], encoding="utf-8")
     env = dict(__import__("os").environ, ROS_DOMAIN_ID=str(DOMAIN_ID))
-    result = run_bounded([sys.executable, "-m", "manip_kinematics.node", "--ros-args", "-p", f"description:={path}"],
-                         env=env)
+    result = run_bounded(
+        [
+            sys.executable,
+            "-m",
+            "manip_kinematics.node",
+            "--ros-args",
+            "-p",
+            f"description:={path}",
+        ],
+        env=env,
+    )
     assert result.returncode == 2, result.stderr[-2000:]
     assert "cannot start: invalid parameters" in result.stderr and "Traceback" not in result.stderr
 
@@ -84,8 +112,19 @@ def test_trajectory_loads_with_a_hostile_description_exits_2_with_a_message(tmp_
     path = tmp_path / "hostile.yaml"
     path.write_text(HOSTILE_YAML[case], encoding="utf-8")
     trajectory = TEST_DIR / "data" / "trajectories" / "angular_3dof_pick.yaml"
-    result = run_bounded([sys.executable, "-m", "manip_kinematics.tools.trajectory_loads", str(trajectory), "-o",
-                          str(tmp_path / "out"), "--description", str(path), "--quiet"])
+    result = run_bounded(
+        [
+            sys.executable,
+            "-m",
+            "manip_kinematics.tools.trajectory_loads",
+            str(trajectory),
+            "-o",
+            str(tmp_path / "out"),
+            "--description",
+            str(path),
+            "--quiet",
+        ]
+    )
     assert result.returncode == 2, result.stderr[-2000:]
     assert "trajectory_loads: error: invalid robot description" in result.stderr
     assert "Traceback" not in result.stderr and not (tmp_path / "out").exists()

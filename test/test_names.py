@@ -69,14 +69,21 @@ def test_collisions_take_the_first_free_suffix_in_chain_order():
 def test_long_names_are_cut_and_stay_distinct():
     long_a, long_b = "é" + "a" * 300, "é" + "a" * 299 + "b"
     tokens = topic_tokens([long_a, long_b])
-    assert tokens == ("j_" + "a" * (MAX_TOKEN_LENGTH - 2), "j_" + "a" * (MAX_TOKEN_LENGTH - 2) + "_2")
+    assert tokens == (
+        "j_" + "a" * (MAX_TOKEN_LENGTH - 2),
+        "j_" + "a" * (MAX_TOKEN_LENGTH - 2) + "_2",
+    )
 
 
 def test_random_names_always_map_to_distinct_names_rclpy_accepts():
     rng = random.Random(FUZZ_SEED)
-    alphabet = "abcXYZ019_-~ /{}.é肩\t\u200b" + "".join(chr(rng.randrange(0x80, 0x3000)) for _ in range(20))
+    alphabet = "abcXYZ019_-~ /{}.é肩\t\u200b" + "".join(
+        chr(rng.randrange(0x80, 0x3000)) for _ in range(20)
+    )
     for _ in range(FUZZ_NAMES // 20):
-        names = list({"".join(rng.choice(alphabet) for _ in range(rng.randrange(1, 12))) for _ in range(20)})
+        names = list(
+            {"".join(rng.choice(alphabet) for _ in range(rng.randrange(1, 12))) for _ in range(20)}
+        )
         names += [names[0].replace("-", "_")]  # a likely collision with a mapped name
         names = list(dict.fromkeys(names))
         tokens = topic_tokens(names)
@@ -105,11 +112,16 @@ def test_node_with_awkward_joint_names_publishes_on_the_mapped_topics(ros, tmp_p
     node = ros.kinematics_node(description=str(path))
     robot = node.robot
     assert robot.joint_names == tuple(AWKWARD)
-    reactions = [t.name for t in node.published_topics if t.name.startswith(contract.REACTIONS_PREFIX)]
+    reactions = [
+        t.name for t in node.published_topics if t.name.startswith(contract.REACTIONS_PREFIX)
+    ]
     assert reactions == [contract.REACTIONS_PREFIX + t for t in AWKWARD_TOKENS]
 
-    motion = ConstantAcceleration([0.1, -1.2, 1.4, -0.5, 1.2, 0.3], [0.3, -0.2, 0.4, 0.5, -0.6, 0.7],
-                                  [1.0, -0.5, 0.8, -1.2, 0.6, 2.0])
+    motion = ConstantAcceleration(
+        [0.1, -1.2, 1.4, -0.5, 1.2, 0.3],
+        [0.3, -0.2, 0.4, 0.5, -0.6, 0.7],
+        [1.0, -0.5, 0.8, -1.2, 0.6, 2.0],
+    )
     messages, last = motion.messages(list(AWKWARD), 1000.0, SAMPLES)
     topics = output_topics(robot)
     collector = ros.collector([(t.name, MESSAGE_TYPES[t.type]) for t in topics])
@@ -136,16 +148,24 @@ def chain_urdf(joint_names):
     parent = "base"
     for k, name in enumerate(joint_names):
         child = f"l{k}"
-        links.append(f'<link name="{child}"><inertial><origin xyz="0 0 0.1"/><mass value="1"/>'
-                     '<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>')
-        joints.append(f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
-                      '<origin xyz="0 0 0.2"/><axis xyz="0 1 0"/></joint>')
+        links.append(
+            f'<link name="{child}"><inertial><origin xyz="0 0 0.1"/><mass value="1"/>'
+            '<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        )
+        joints.append(
+            f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+            '<origin xyz="0 0 0.2"/><axis xyz="0 1 0"/></joint>'
+        )
         parent = child
     return '<?xml version="1.0"?><robot name="chain">' + "".join(links + joints) + "</robot>"
 
 
 def latched_publisher(ros, topic):
-    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    qos = QoSProfile(
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
     return ros.node("robot_state_publisher").create_publisher(String, topic, qos)
 
 
@@ -155,7 +175,9 @@ def test_urdf_with_awkward_joint_names_on_the_topic_starts_the_node(ros):
     node = ros.kinematics_node(robot_description_topic=topic, base_link="base", tip_link="l5")
     assert ros.wait_for(lambda: node.robot is not None)
     assert node.robot.joint_names == tuple(AWKWARD)
-    reactions = [t.name for t in node.published_topics if t.name.startswith(contract.REACTIONS_PREFIX)]
+    reactions = [
+        t.name for t in node.published_topics if t.name.startswith(contract.REACTIONS_PREFIX)
+    ]
     assert reactions == [contract.REACTIONS_PREFIX + t for t in AWKWARD_TOKENS]
 
 
@@ -167,9 +189,17 @@ def test_a_urdf_whose_topics_cannot_exist_never_kills_the_waiting_node(ros):
 
     namespace = ros.namespace + "/" + "n" * (144 - len(ros.namespace))
     topic = ros.namespace + "/robot_description"
-    node = ros.add(KinematicsNode(context=ros.context, namespace=namespace, parameter_overrides=[
-        Parameter("robot_description_topic", value=topic), Parameter("base_link", value="base"),
-        Parameter("tip_link", value="l0")]))
+    node = ros.add(
+        KinematicsNode(
+            context=ros.context,
+            namespace=namespace,
+            parameter_overrides=[
+                Parameter("robot_description_topic", value=topic),
+                Parameter("base_link", value="base"),
+                Parameter("tip_link", value="l0"),
+            ],
+        )
+    )
     source = latched_publisher(ros, topic)
     assert ros.wait_for(lambda: source.get_subscription_count() > 0)
     source.publish(String(data=chain_urdf(["j" * MAX_TOKEN_LENGTH])))

@@ -38,10 +38,13 @@ def test_urdf_path_in_a_declared_encoding_loads_as_urdf_to_yaml_reads_it(ros, tm
     np.testing.assert_array_equal(node.robot.joints[0].axis, [0.0, 1.0, 0.0])
 
 
-@pytest.mark.parametrize("name, value, message", [
-    ("payload.mass", 1e300, "payload.mass: 1e+300 is absurd"),
-    ("payload.com", [0.0, 1e200, 0.0], "payload.com[1]: 1e+200 is absurd"),
-])
+@pytest.mark.parametrize(
+    "name, value, message",
+    [
+        ("payload.mass", 1e300, "payload.mass: 1e+300 is absurd"),
+        ("payload.com", [0.0, 1e200, 0.0], "payload.com[1]: 1e+200 is absurd"),
+    ],
+)
 def test_an_absurd_payload_stops_start_up_naming_the_parameter(ros, name, value, message):
     with pytest.raises(ParameterError) as info:
         ros.kinematics_node(description="angular_3dof", **{name: value})
@@ -51,7 +54,10 @@ def test_an_absurd_payload_stops_start_up_naming_the_parameter(ros, name, value,
 def test_an_absurd_payload_at_run_time_is_refused_and_the_outputs_stay_finite(ros):
     node = ros.kinematics_node(description="angular_3dof")
     before = node.payload
-    for parameter in (Parameter("payload.mass", value=1e308), Parameter("payload.com", value=[1e200, 0.0, 0.0])):
+    for parameter in (
+        Parameter("payload.mass", value=1e308),
+        Parameter("payload.com", value=[1e200, 0.0, 0.0]),
+    ):
         result = node.set_parameters([parameter])[0]
         assert not result.successful and "is absurd" in result.reason
     assert node.payload is before

@@ -776,3 +776,14 @@ def test_a_hostile_description_exits_2_with_a_message_in_bounded_memory(tmp_path
                               str(tmp_path / "out"), "--description", str(description), "--quiet"])
         assert result.returncode == EXIT_BAD_INPUT, result.stderr[-2000:]
         assert message in result.stderr and "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize("text, message", [
+    ("rosbag2_bagfile_information: " + "[" * 900 + "]" * 900 + "\n", "nested deeper than 64 levels"),
+    ("rosbag2_bagfile_information: {storage_identifier: mcap}\nrosbag2_bagfile_information: {}\n", "duplicate key"),
+])
+def test_a_hostile_metadata_yaml_is_refused_with_a_message(tmp_path, capsys, text, message):
+    bag = make_good_bag(tmp_path)
+    (bag / "metadata.yaml").write_text(text, encoding="utf-8")
+    code, err = run_main(capsys, [bag, "-o", tmp_path / "out"])
+    assert code == EXIT_BAD_INPUT and "unreadable metadata.yaml" in err and message in err

@@ -28,6 +28,7 @@ import numpy.typing as npt
 from manip_kinematics import outputs as contract
 from manip_kinematics.cdr import CDR_HEADER_SIZE, STAMP_END, JointStateLayout, RawJointState, parse_joint_state
 from manip_kinematics.description import Robot
+from manip_kinematics.inputs import METADATA_BYTES, METADATA_NODES, InputError, load_yaml, read_bounded
 from manip_kinematics.names import topic_tokens
 from manip_kinematics.outputs import Outputs, Topic, WrenchFrame, wrench_arrays
 from manip_kinematics.stream import StreamConfig
@@ -144,12 +145,11 @@ def open_reader(path: Path) -> Any:
 
 def _storage_identifier(path: Path) -> str:
     """``storage_identifier`` of the bag's metadata.yaml, or :class:`BagError`."""
-    import yaml
-
     try:
-        info = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
-        return str(info.get("storage_identifier", ""))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, AttributeError) as error:
+        data = load_yaml(read_bounded(path / "metadata.yaml", METADATA_BYTES, "metadata.yaml"), "",
+                         METADATA_NODES)
+        return str(data["rosbag2_bagfile_information"].get("storage_identifier", ""))
+    except (InputError, KeyError, TypeError, AttributeError) as error:
         raise BagError(f"bag {str(path)!r}: unreadable metadata.yaml ({_describe(error)})") from None
 
 
