@@ -257,8 +257,9 @@ class _Problems:
         """The problems, with a last line counting those not listed."""
         return self.items + ([f"... and {self.more} more"] if self.more else [])
 
-    def vector(self, value: Any, path: str, length: int = 3, limit: float = math.inf,
-               unit: str = "") -> FloatArray | None:
+    def vector(
+        self, value: Any, path: str, length: int = 3, limit: float = math.inf, unit: str = ""
+    ) -> FloatArray | None:
         if not isinstance(value, (list, tuple)) or len(value) != length:
             self.add(path, f"expected a list of {length} numbers, got {quote(value)}")
             return None
@@ -270,7 +271,9 @@ class _Problems:
             out[k] = number
         return out
 
-    def number(self, value: Any, path: str, limit: float = math.inf, unit: str = "") -> float | None:
+    def number(
+        self, value: Any, path: str, limit: float = math.inf, unit: str = ""
+    ) -> float | None:
         """``value`` as a float: a finite number with ``|value| <= limit``; else a problem."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             self.add(path, f"expected a number, got {quote(value)}")
@@ -284,7 +287,9 @@ class _Problems:
             self.add(path, f"expected a finite number, got {quote(value)}")
             return None
         if abs(number) > limit:
-            self.add(path, f"{number:g} is absurd: the limit is |value| <= {limit:g} {unit}".rstrip())
+            self.add(
+                path, f"{number:g} is absurd: the limit is |value| <= {limit:g} {unit}".rstrip()
+            )
             return None
         return number
 
@@ -294,7 +299,9 @@ class _Problems:
             return None
         for key in value:
             if key not in keys:
-                self.add(f"{path}.{_key_name(key)}", f"unknown key (expected one of: {', '.join(keys)})")
+                self.add(
+                    f"{path}.{_key_name(key)}", f"unknown key (expected one of: {', '.join(keys)})"
+                )
         return value
 
     def name(self, value: Any, path: str) -> str:
@@ -316,8 +323,12 @@ _LINK_KEYS = ("name", "mass", "com", "inertia")
 _BODY_KEYS = ("mass", "com", "inertia")
 _ORIGIN_KEYS = ("xyz", "rpy")
 _DH_KEYS = ("a", "alpha", "d", "theta")
-_DH_LIMITS = {"a": (MAX_ABS_LENGTH, "m"), "alpha": (MAX_ABS_ANGLE, "rad"), "d": (MAX_ABS_LENGTH, "m"),
-              "theta": (MAX_ABS_ANGLE, "rad")}
+_DH_LIMITS = {
+    "a": (MAX_ABS_LENGTH, "m"),
+    "alpha": (MAX_ABS_ANGLE, "rad"),
+    "d": (MAX_ABS_LENGTH, "m"),
+    "theta": (MAX_ABS_ANGLE, "rad"),
+}
 _INERTIA_KEYS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
 
 
@@ -327,8 +338,12 @@ def _origin(problems: _Problems, value: Any, path: str) -> FloatArray:
     origin = problems.mapping(value, path, _ORIGIN_KEYS)
     if origin is None:
         return np.eye(4)
-    xyz = problems.vector(origin.get("xyz", [0.0, 0.0, 0.0]), f"{path}.xyz", limit=MAX_ABS_LENGTH, unit="m")
-    rpy = problems.vector(origin.get("rpy", [0.0, 0.0, 0.0]), f"{path}.rpy", limit=MAX_ABS_ANGLE, unit="rad")
+    xyz = problems.vector(
+        origin.get("xyz", [0.0, 0.0, 0.0]), f"{path}.xyz", limit=MAX_ABS_LENGTH, unit="m"
+    )
+    rpy = problems.vector(
+        origin.get("rpy", [0.0, 0.0, 0.0]), f"{path}.rpy", limit=MAX_ABS_ANGLE, unit="rad"
+    )
     if xyz is None or rpy is None:
         return np.eye(4)
     return transform(rpy_matrix(rpy), xyz)
@@ -347,12 +362,18 @@ def parse_body(value: Any, path: str, keys: Sequence[str] = _BODY_KEYS, problems
         mass = problems.number(body.get("mass", 0.0), f"{path}.mass", limit=MAX_MASS, unit="kg")
         if mass is not None and mass < 0.0:
             problems.add(f"{path}.mass", f"negative mass {mass}")
-        com = problems.vector(body.get("com", [0.0, 0.0, 0.0]), f"{path}.com", limit=MAX_ABS_LENGTH, unit="m")
+        com = problems.vector(
+            body.get("com", [0.0, 0.0, 0.0]), f"{path}.com", limit=MAX_ABS_LENGTH, unit="m"
+        )
         terms = problems.mapping(body.get("inertia", {}), f"{path}.inertia", _INERTIA_KEYS)
         inertia = None
         if terms is not None:
-            values = {k: problems.number(terms.get(k, 0.0), f"{path}.inertia.{k}", limit=MAX_ABS_INERTIA,
-                                         unit="kg m^2") for k in _INERTIA_KEYS}
+            values = {
+                k: problems.number(
+                    terms.get(k, 0.0), f"{path}.inertia.{k}", limit=MAX_ABS_INERTIA, unit="kg m^2"
+                )
+                for k in _INERTIA_KEYS
+            }
             if all(v is not None for v in values.values()):
                 inertia = inertia_matrix(**values)  # type: ignore[arg-type]
                 reason = inertia_problem(inertia)
@@ -374,8 +395,9 @@ def robot_from_dict(data: Any, source: str = "<description>") -> Robot:
         raise DescriptionError(problems.found(), source, problems.more)
     name = problems.name(top.get("name"), "name")
     base_frame = problems.name(top.get("base_frame", "base"), "base_frame")
-    gravity = problems.vector(top.get("gravity", list(STANDARD_GRAVITY)), "gravity", limit=MAX_ABS_GRAVITY,
-                              unit="m/s^2")
+    gravity = problems.vector(
+        top.get("gravity", list(STANDARD_GRAVITY)), "gravity", limit=MAX_ABS_GRAVITY, unit="m/s^2"
+    )
 
     raw_joints = top.get("joints")
     if not isinstance(raw_joints, list) or not raw_joints:
@@ -394,7 +416,10 @@ def robot_from_dict(data: Any, source: str = "<description>") -> Robot:
         try:
             jtype = JointType(jtype_text)
         except ValueError:
-            problems.add(f"{path}.type", f"unknown joint type {quote(jtype_text)} (expected revolute or prismatic)")
+            problems.add(
+                f"{path}.type",
+                f"unknown joint type {quote(jtype_text)} (expected revolute or prismatic)",
+            )
             jtype = JointType.REVOLUTE
 
         trailing = np.eye(4)
@@ -402,7 +427,10 @@ def robot_from_dict(data: Any, source: str = "<description>") -> Robot:
             if "origin" in joint or "axis" in joint:
                 problems.add(path, "give either dh or origin/axis, not both")
             dh = problems.mapping(joint["dh"], f"{path}.dh", _DH_KEYS)
-            values = {k: problems.number((dh or {}).get(k, 0.0), f"{path}.dh.{k}", *_DH_LIMITS[k]) for k in _DH_KEYS}
+            values = {
+                k: problems.number((dh or {}).get(k, 0.0), f"{path}.dh.{k}", *_DH_LIMITS[k])
+                for k in _DH_KEYS
+            }
             a, alpha, d, theta = (values[k] or 0.0 for k in _DH_KEYS)
             origin = pending @ dh_transform(0.0, 0.0, d, theta)
             axis = np.array([0.0, 0.0, 1.0])
@@ -413,7 +441,10 @@ def robot_from_dict(data: Any, source: str = "<description>") -> Robot:
             axis = np.array([1.0, 0.0, 0.0])
             if raw_axis is not None:
                 scale = float(np.abs(raw_axis).max())  # first, so that no square overflows
-                if scale * float(np.linalg.norm(raw_axis / scale if scale > 0.0 else raw_axis)) < 1e-12:
+                if (
+                    scale * float(np.linalg.norm(raw_axis / scale if scale > 0.0 else raw_axis))
+                    < 1e-12
+                ):
                     problems.add(f"{path}.axis", "zero axis")
                 else:
                     axis = (raw_axis / scale) / float(np.linalg.norm(raw_axis / scale))
@@ -498,9 +529,9 @@ def load_description(name_or_path: str) -> Robot:
     path = bundled.get(name_or_path, Path(name_or_path).expanduser())
     if not path.is_file():
         raise DescriptionError(
-            [f"description: no file {quote(str(path))} and no bundled description of that name "
+            [f"description: no file {str(path)!r} and no bundled description of that name "
              f"(bundled: {', '.join(bundled) or 'none found'})"],
-            quote(name_or_path),
+            name_or_path,
         )
     try:
         data = load_yaml(read_bounded(path, DESCRIPTION_BYTES, "description file"), "")
@@ -511,7 +542,8 @@ def load_description(name_or_path: str) -> Robot:
 
 def load_description_text(text: str | bytes, source: str = "<string>") -> Robot:
     """Load a description from YAML text (plain data only, within the limits of
-    :func:`~manip_kinematics.inputs.load_yaml` and :data:`~manip_kinematics.inputs.DESCRIPTION_BYTES`)."""
+    :func:`~manip_kinematics.inputs.load_yaml` and :data:`~manip_kinematics.inputs.DESCRIPTION_BYTES`).
+    """
     try:
         if len(text) > DESCRIPTION_BYTES.value():
             raise InputError(DESCRIPTION_BYTES.refusal("description text", len(text)))

@@ -25,11 +25,15 @@ class DescriptionError(ManipKinematicsError):
     """A robot description is invalid. ``problems`` lists every problem, each with its key path
     (the loaders stop listing after :data:`MAX_PROBLEMS` and count the rest in a last line)."""
 
-    def __init__(self, problems: Sequence[str], source: str = "<description>", omitted: int = 0) -> None:
+    def __init__(
+        self, problems: Sequence[str], source: str = "<description>", omitted: int = 0
+    ) -> None:
         self.problems = list(problems)
         self.source = source
         count = len(self.problems) - (1 if omitted else 0) + omitted  # "... and N more" is not one
-        super().__init__(f"invalid robot description {source}: {count} problem(s)\n{problem_lines(self.problems)}")
+        super().__init__(
+            f"invalid robot description {source}: {count} problem(s)\n{problem_lines(self.problems)}"
+        )
 
 
 class JointStateError(ManipKinematicsError):

@@ -365,7 +365,9 @@ class KinematicsNode(Node):
             self.get_logger().error(f"{self._source['robot_description_topic']}: {error}")
             return
         except Exception as error:  # never let a message kill the node
-            self._description_waiting = "the robot description on the topic could not be used (see log)"
+            self._description_waiting = (
+                "the robot description on the topic could not be used (see log)"
+            )
             self._fault("internal_error", f"robot description from the topic failed: {error!r}")
             return
         self.get_logger().info(f"robot description received: {robot.name}, {robot.dof} joints")
@@ -373,7 +375,11 @@ class KinematicsNode(Node):
     def _start(self, robot: Robot) -> None:
         """Stream, publishers and the joint_states subscription for ``robot``."""
         topics = selected_topics(output_topics(robot, self._wrench_frame), self._settings)
-        invalid = [f"{topic.name}: {error}" for topic in topics if (error := _topic_problem(self, topic.name))]
+        invalid = [
+            f"{topic.name}: {error}"
+            for topic in topics
+            if (error := _topic_problem(self, topic.name))
+        ]
         if invalid:
             raise ParameterError(invalid)
         self._robot = robot
@@ -397,8 +403,10 @@ class KinematicsNode(Node):
             f"listening on {self.resolve_topic_name(contract.INPUT_TOPIC)} ({self._settings['input_qos']})"
         )
         for name, token in renamed(robot.joint_names):
-            self.get_logger().info(f"joint {name!r} is not a topic-name token: its reactions go to "
-                                   f"{contract.REACTIONS_PREFIX}{token}")
+            self.get_logger().info(
+                f"joint {name!r} is not a topic-name token: its reactions go to "
+                f"{contract.REACTIONS_PREFIX}{token}"
+            )
 
     def _output_messages(self, robot: Robot, topics: list[Topic]) -> OutputMessages:
         """The serialized form when ``publish_serialized`` is on and its layout matches rclpy's

@@ -139,7 +139,11 @@ def parse_xml(xml_text: str | bytes) -> _Element:
         nonlocal elements
         elements += 1
         if elements > max_elements:
-            raise _Refused(URDF_ELEMENTS.refusal(f"line {parser.CurrentLineNumber}", f"more than {max_elements}"))
+            raise _Refused(
+                URDF_ELEMENTS.refusal(
+                    f"line {parser.CurrentLineNumber}", f"more than {max_elements}"
+                )
+            )
         element = _Element(tag, attrib, parser.CurrentLineNumber)
         (stack[-1].children if stack else roots).append(element)
         stack.append(element)
@@ -188,23 +192,37 @@ class _Reader:
     def __init__(self) -> None:
         self.problems: list[str] = []
 
-    def numbers(self, element: _Element | None, attr: str, count: int, where: str, default: Sequence[float],
-                limit: float = math.inf, unit: str = "") -> FloatArray:
+    def numbers(
+        self,
+        element: _Element | None,
+        attr: str,
+        count: int,
+        where: str,
+        default: Sequence[float],
+        limit: float = math.inf,
+        unit: str = "",
+    ) -> FloatArray:
         if element is None or attr not in element.attrib:
             return np.array(default, dtype=float)
         text = element.attrib[attr]
         tokens = text.split()
         if len(tokens) != count or not all(_NUMBER.fullmatch(t) for t in tokens):
             expected = "1 finite number" if count == 1 else f"{count} finite numbers"
-            self.problems.append(f"{where} {element.tag} {attr}: expected {expected}, got {quote(text)}")
+            self.problems.append(
+                f"{where} {element.tag} {attr}: expected {expected}, got {quote(text)}"
+            )
             return np.array(default, dtype=float)
         values = np.array([float(t) for t in tokens])
         if not np.all(np.isfinite(values)):
-            self.problems.append(f"{where} {element.tag} {attr}: expected finite numbers, got {quote(text)}")
+            self.problems.append(
+                f"{where} {element.tag} {attr}: expected finite numbers, got {quote(text)}"
+            )
             return np.array(default, dtype=float)
         if np.abs(values).max() > limit:
-            self.problems.append(f"{where} {element.tag} {attr}: {quote(text)} is absurd: the limit is "
-                                 f"|value| <= {limit:g} {unit}".rstrip())
+            self.problems.append(
+                f"{where} {element.tag} {attr}: {quote(text)} is absurd: the limit is "
+                f"|value| <= {limit:g} {unit}".rstrip()
+            )
             return np.array(default, dtype=float)
         return values
 
@@ -229,8 +247,10 @@ class _Reader:
             self.problems.append(f"<{element.tag}> at line {element.line} has no name")
             return None
         if len(name) > MAX_NAME_LENGTH:
-            self.problems.append(f"<{element.tag}> at line {element.line}: a name of {len(name)} characters; "
-                                 f"at most {MAX_NAME_LENGTH}")
+            self.problems.append(
+                f"<{element.tag}> at line {element.line}: a name of {len(name)} characters; "
+                f"at most {MAX_NAME_LENGTH}"
+            )
             return None
         return name
 
@@ -264,7 +284,9 @@ class _Reader:
         where = f"joint {name!r}:"
         jtype = element.attrib.get("type", "")
         if jtype not in _JOINT_TYPES:
-            self.problems.append(f"{where} unknown type {quote(jtype)} (expected one of: {', '.join(_JOINT_TYPES)})")
+            self.problems.append(
+                f"{where} unknown type {quote(jtype)} (expected one of: {', '.join(_JOINT_TYPES)})"
+            )
         ends = []
         for tag in ("parent", "child"):
             end = element.find(tag)
@@ -328,7 +350,9 @@ def _read_tree(xml_text: str | bytes, source: str) -> _Tree:
     for joint in joints.values():
         for role, link_name in (("parent", joint.parent), ("child", joint.child)):
             if link_name and link_name not in links:
-                reader.problems.append(f"joint {joint.name!r}: {role} link {quote(link_name)} is not defined")
+                reader.problems.append(
+                    f"joint {joint.name!r}: {role} link {quote(link_name)} is not defined"
+                )
         if joint.child in parent_joint:
             reader.problems.append(
                 f"joint {joint.name!r}: link {quote(joint.child)} already has parent joint "
@@ -337,11 +361,15 @@ def _read_tree(xml_text: str | bytes, source: str) -> _Tree:
         parent_joint[joint.child] = joint
         child_joints.setdefault(joint.parent, []).append(joint)
         if joint.mimic and joint.mimic not in joints:
-            reader.problems.append(f"joint {joint.name!r}: mimics undefined joint {quote(joint.mimic)}")
+            reader.problems.append(
+                f"joint {joint.name!r}: mimics undefined joint {quote(joint.mimic)}"
+            )
     for loop in _loops(parent_joint):
         names = ", ".join(repr(j.name) for j in loop)
-        reader.problems.append(f"joints {names} form a loop (link {quote(loop[0].child)} is its own "
-                               "ancestor); URDF must be a tree")
+        reader.problems.append(
+            f"joints {names} form a loop (link {quote(loop[0].child)} is its own "
+            "ancestor); URDF must be a tree"
+        )
     if reader.problems:
         raise DescriptionError(reader.problems, source)
     return _Tree(name, links, joints, parent_joint, child_joints)
@@ -361,7 +389,7 @@ def _loops(parent_joint: dict[str, _UrdfJoint]) -> list[list[_UrdfJoint]]:
             on_walk.add(link)
             link = parent_joint[link].parent
         if link in on_walk:
-            loops.append([parent_joint[name] for name in walk[walk.index(link):]])
+            loops.append([parent_joint[name] for name in walk[walk.index(link) :]])
         done.update(walk)
     return loops
 
@@ -435,7 +463,9 @@ def _gather(
         own = tree.links[link].body
         if own is not None:
             rot, shift = placement[:3, :3], placement[:3, 3]
-            group.bodies.append(RigidBody(own.mass, rot @ own.com + shift, rot @ own.inertia @ rot.T))
+            group.bodies.append(
+                RigidBody(own.mass, rot @ own.com + shift, rot @ own.inertia @ rot.T)
+            )
         if link == tip_link:
             group.tip = placement
         for joint in reversed(tree.child_joints.get(link, [])):
@@ -463,10 +493,14 @@ def _link_problems(tree: _Tree, used: Sequence[str]) -> list[str]:
         if body.mass < 0.0:
             problems.append(f"link {name!r}: <inertial> mass is negative ({body.mass})")
         elif body.mass > MAX_MASS:
-            problems.append(f"link {name!r}: <inertial> mass {body.mass:g} is absurd: the limit is {MAX_MASS:g} kg")
+            problems.append(
+                f"link {name!r}: <inertial> mass {body.mass:g} is absurd: the limit is {MAX_MASS:g} kg"
+            )
         if np.abs(body.inertia).max() > MAX_ABS_INERTIA:
-            problems.append(f"link {name!r}: <inertial> inertia {np.abs(body.inertia).max():g} is absurd: the limit "
-                            f"is |term| <= {MAX_ABS_INERTIA:g} kg m^2")
+            problems.append(
+                f"link {name!r}: <inertial> inertia {np.abs(body.inertia).max():g} is absurd: the limit "
+                f"is |term| <= {MAX_ABS_INERTIA:g} kg m^2"
+            )
             continue
         reason = inertia_problem(body.inertia, INERTIA_TOLERANCE)
         if reason is not None:
@@ -478,12 +512,24 @@ def _six(value: Sequence[float], what: str, source: str) -> FloatArray:
     try:
         values = np.array([float(v) for v in value], dtype=float)
     except (TypeError, ValueError, OverflowError):
-        raise DescriptionError([f"{what}: expected 6 numbers (x y z roll pitch yaw), got {quote(value)}"], source) from None
+        raise DescriptionError(
+            [f"{what}: expected 6 numbers (x y z roll pitch yaw), got {quote(value)}"], source
+        ) from None
     if values.shape != (6,) or not np.all(np.isfinite(values)):
-        raise DescriptionError([f"{what}: expected 6 finite numbers (x y z roll pitch yaw), got {quote(list(value))}"], source)
+        raise DescriptionError(
+            [
+                f"{what}: expected 6 finite numbers (x y z roll pitch yaw), got {quote(list(value))}"
+            ],
+            source,
+        )
     if np.abs(values[:3]).max() > MAX_ABS_LENGTH or np.abs(values[3:]).max() > MAX_ABS_ANGLE:
-        raise DescriptionError([f"{what}: {quote(values.tolist())} is absurd: the limits are |x|, |y|, |z| <= "
-                                f"{MAX_ABS_LENGTH:g} m and |roll|, |pitch|, |yaw| <= {MAX_ABS_ANGLE:g} rad"], source)
+        raise DescriptionError(
+            [
+                f"{what}: {quote(values.tolist())} is absurd: the limits are |x|, |y|, |z| <= "
+                f"{MAX_ABS_LENGTH:g} m and |roll|, |pitch|, |yaw| <= {MAX_ABS_ANGLE:g} rad"
+            ],
+            source,
+        )
     return values
 
 
@@ -513,7 +559,10 @@ def robot_from_urdf(
     """
     if off_chain_links not in OFF_CHAIN_POLICIES:
         raise DescriptionError(
-            [f"off_chain_links: expected one of {', '.join(OFF_CHAIN_POLICIES)}, got {quote(off_chain_links)}"], source
+            [
+                f"off_chain_links: expected one of {', '.join(OFF_CHAIN_POLICIES)}, got {quote(off_chain_links)}"
+            ],
+            source,
         )
     offset_values = _six(tip_offset, "tip_offset", source)
     offset = transform(rpy_matrix(offset_values[3:]), offset_values[:3])
@@ -672,9 +721,12 @@ def _parser() -> argparse.ArgumentParser:
                         help="fixed offset of the gripper centre M from the tip link frame (m, rad)")
     parser.add_argument("--off-chain-links", choices=OFF_CHAIN_POLICIES, default="error",
                         help="links off the chain on moving joints: error (default), ignore or lump at q = 0")
-    parser.add_argument("-o", "--output",
-                        help="output YAML file (default: standard output). It may overwrite only an "
-                             "existing file named here, and only with --force; never the input URDF")
+    parser.add_argument(
+        "-o",
+        "--output",
+        help="output YAML file (default: standard output). It may overwrite only an "
+        "existing file named here, and only with --force; never the input URDF",
+    )
     parser.add_argument("--force", action="store_true", help="replace an existing output file")
     return parser
 
@@ -730,7 +782,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         note = f"joint {name!r} is not a topic-name token: its reactions go to reactions/{token}"
         header += f"# {note}\n"
         print(f"urdf_to_yaml: note: {note}", file=sys.stderr)
-    text = header + yaml.safe_dump(robot_to_dict(robot), sort_keys=False, default_flow_style=None, allow_unicode=True)
+    text = header + yaml.safe_dump(
+        robot_to_dict(robot), sort_keys=False, default_flow_style=None, allow_unicode=True
+    )
     if args.output is None:
         sys.stdout.write(text)
         return 0

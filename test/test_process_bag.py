@@ -787,3 +787,27 @@ def test_a_hostile_metadata_yaml_is_refused_with_a_message(tmp_path, capsys, tex
     (bag / "metadata.yaml").write_text(text, encoding="utf-8")
     code, err = run_main(capsys, [bag, "-o", tmp_path / "out"])
     assert code == EXIT_BAD_INPUT and "unreadable metadata.yaml" in err and message in err
+
+
+def test_awkward_joint_names_go_through_the_output_bag_and_the_report(tmp_path):
+    """Joints named ``twist`` and ``joint-1`` (a report key and a name that is no topic token):
+    reactions/twist and reactions/joint_1 in the output bag, plots named by token, the report of
+    that bag equal to the first."""
+    names = ["twist", "joint-1", "efforts"]
+    text = (Path(__file__).parent.parent / "config" / "robots" /
+            "angular_3dof.yaml").read_text(encoding="utf-8")
+    for old, new in zip(["phi", "theta1", "theta2"], names):
+        text = text.replace(f"name: {old}\n", f"name: '{new}'\n")
+    description = write_description(tmp_path, text, "awkward")
+    assert load_description(description).joint_names == tuple(names)
+    stamps, q, qd, _ = cubic_motion(300)
+    bag = write_joint_state_bag(tmp_path / "in", "mcap", names, stamps, q, qd)
+    first = process_bag(bag, tmp_path / "out", description=description, progress=False, plots=True, csv=False)
+    topics = read_bag(tmp_path / "out" / OUTPUT_BAG)
+    assert {"/reactions/twist", "/reactions/joint_1", "/reactions/efforts"} <= set(topics)
+    assert (tmp_path / "out" / "joint_joint_1.png").is_file()
+    again = report_from_outputs_bag(tmp_path / "out" / OUTPUT_BAG, tmp_path / "report", description=description,
+                                    progress=False, plots=False)
+    assert again.samples == first.samples
+    for a, b in zip(again.joints, first.joints):
+        assert a.name == b.name and a.peak_force.value == pytest.approx(b.peak_force.value, rel=1e-15)

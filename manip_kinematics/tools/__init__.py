@@ -64,11 +64,15 @@ LISTED_FILES = 5
 
 
 #: What ``--force`` says in every tool's ``--help``.
-FORCE_HELP = (f"replace an existing output directory, but only one these tools wrote (it holds their {MANIFEST} "
-              "and nothing else); never an input, a folder holding an input, or the current directory")
+FORCE_HELP = (
+    f"replace an existing output directory, but only one these tools wrote (it holds their {MANIFEST} "
+    "and nothing else); never an input, a folder holding an input, or the current directory"
+)
 #: What ``-o`` says in every tool's ``--help``.
-OUTPUT_HELP = ("output directory: must not exist, or be empty (see --force); written next to it under a "
-               "hidden .NAME.partial-* name and renamed when complete. Nothing else is written or removed")
+OUTPUT_HELP = (
+    "output directory: must not exist, or be empty (see --force); written next to it under a "
+    "hidden .NAME.partial-* name and renamed when complete. Nothing else is written or removed"
+)
 
 
 def input_paths(*given: Path | str) -> list[Path]:
@@ -127,24 +131,35 @@ def output_problem(out_dir: Path, force: bool, inputs: Sequence[Path | str] = ()
         return f"output directory {str(out_dir)!r} exists and is not empty (--force replaces one these tools wrote)"
     unknown = _unknown_files(out_dir)
     if unknown is None:
-        return (f"output directory {str(out_dir)!r} was not written by these tools (it has no {MANIFEST}); "
-                "--force replaces only such a directory: remove it yourself or choose another")
+        return (
+            f"output directory {str(out_dir)!r} was not written by these tools (it has no {MANIFEST}); "
+            "--force replaces only such a directory: remove it yourself or choose another"
+        )
     if unknown:
-        shown = ", ".join(unknown[:LISTED_FILES]) + (f" and {len(unknown) - LISTED_FILES} more"
-                                                    if len(unknown) > LISTED_FILES else "")
-        return (f"output directory {str(out_dir)!r} holds files these tools did not write ({shown}); "
-                "--force does not remove them: move them or choose another directory")
+        shown = ", ".join(unknown[:LISTED_FILES]) + (
+            f" and {len(unknown) - LISTED_FILES} more" if len(unknown) > LISTED_FILES else ""
+        )
+        return (
+            f"output directory {str(out_dir)!r} holds files these tools did not write ({shown}); "
+            "--force does not remove them: move them or choose another directory"
+        )
     return ""
 
 
 def _write_manifest(stage: Path, tool: str) -> None:
     written = sorted(path.relative_to(stage).as_posix() for path in stage.rglob("*"))
-    (stage / MANIFEST).write_text("\n".join([f"# written by {tool}"] + written) + "\n", encoding="utf-8")
+    (stage / MANIFEST).write_text(
+        "\n".join([f"# written by {tool}"] + written) + "\n", encoding="utf-8"
+    )
 
 
 @contextmanager
-def staged_directory(out_dir: Path, force: bool = False, inputs: Sequence[Path | str] = (),
-                     tool: str = "manip_kinematics") -> Iterator[Path]:
+def staged_directory(
+    out_dir: Path,
+    force: bool = False,
+    inputs: Sequence[Path | str] = (),
+    tool: str = "manip_kinematics",
+) -> Iterator[Path]:
     """Yield a fresh temporary directory next to ``out_dir``; on success rename it to ``out_dir``,
     on any error (or SIGINT/SIGTERM, see :func:`run_tool`) remove it. ``out_dir`` must pass
     :func:`output_problem` (``inputs``: the files and bags read), checked before anything is

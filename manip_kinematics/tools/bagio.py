@@ -28,7 +28,13 @@ import numpy.typing as npt
 from manip_kinematics import outputs as contract
 from manip_kinematics.cdr import CDR_HEADER_SIZE, STAMP_END, JointStateLayout, RawJointState, parse_joint_state
 from manip_kinematics.description import Robot
-from manip_kinematics.inputs import METADATA_BYTES, METADATA_NODES, InputError, load_yaml, read_bounded
+from manip_kinematics.inputs import (
+    METADATA_BYTES,
+    METADATA_NODES,
+    InputError,
+    load_yaml,
+    read_bounded,
+)
 from manip_kinematics.names import topic_tokens
 from manip_kinematics.outputs import Outputs, Topic, WrenchFrame, wrench_arrays
 from manip_kinematics.stream import StreamConfig
@@ -107,9 +113,14 @@ class ReadStats:
 
     messages: int = 0
     samples: int = 0
-    skipped: dict[str, int] = field(default_factory=lambda: {
-        "malformed": 0, "non_finite": 0, "absurd_magnitude": 0, "stamp_not_increasing": 0,
-    })
+    skipped: dict[str, int] = field(
+        default_factory=lambda: {
+            "malformed": 0,
+            "non_finite": 0,
+            "absurd_magnitude": 0,
+            "stamp_not_increasing": 0,
+        }
+    )
     skipped_at: list[str] = field(default_factory=list)
     zero_stamps: int = 0
     velocity_source: str = ""  # "measured" or "differentiated positions"
@@ -146,8 +157,11 @@ def open_reader(path: Path) -> Any:
 def _storage_identifier(path: Path) -> str:
     """``storage_identifier`` of the bag's metadata.yaml, or :class:`BagError`."""
     try:
-        data = load_yaml(read_bounded(path / "metadata.yaml", METADATA_BYTES, "metadata.yaml"), "",
-                         METADATA_NODES)
+        data = load_yaml(
+            read_bounded(path / "metadata.yaml", METADATA_BYTES, "metadata.yaml"),
+            "",
+            METADATA_NODES,
+        )
         return str(data["rosbag2_bagfile_information"].get("storage_identifier", ""))
     except (InputError, KeyError, TypeError, AttributeError) as error:
         raise BagError(f"bag {str(path)!r}: unreadable metadata.yaml ({_describe(error)})") from None
@@ -183,8 +197,14 @@ class JointStateBag:
     :attr:`stats`, the first ones with where they were.
     """
 
-    def __init__(self, path: Path | str, topic: str, joint_names: Sequence[str], description: str = "",
-                 limits: StreamConfig = StreamConfig()) -> None:
+    def __init__(
+        self,
+        path: Path | str,
+        topic: str,
+        joint_names: Sequence[str],
+        description: str = "",
+        limits: StreamConfig = StreamConfig(),
+    ) -> None:
         self.path = Path(path)
         self.limits = limits
         self.topic = absolute_topic(topic)
@@ -277,17 +297,26 @@ class JointStateBag:
         count = len(names)
         if message.position.shape != (count,) or message.velocity.shape not in ((0,), (count,)) or len(set(names)) != count:
             self.stats.skipped["malformed"] += 1
-            self.stats.note(self.stats.messages, stamp_ns(message.sec, message.nanosec), "malformed",
-                            f"{message.position.shape[0]} positions, {message.velocity.shape[0]} velocities "
-                            f"for {count} names" + (", a name twice" if len(set(names)) != count else ""))
+            self.stats.note(
+                self.stats.messages,
+                stamp_ns(message.sec, message.nanosec),
+                "malformed",
+                f"{message.position.shape[0]} positions, {message.velocity.shape[0]} velocities "
+                f"for {count} names" + (", a name twice" if len(set(names)) != count else ""),
+            )
             return None
         has_velocity = message.velocity.shape == (count,)
         self._check_velocity(has_velocity)
         columns = np.array([names.index(j) for j in self.joint_names], dtype=np.intp)
         checked = _CheckedLayout(message.layout, columns, has_velocity) if message.layout is not None else None
-        pending.add(self, np.array([stamp_ns(message.sec, message.nanosec)], dtype=np.int64),
-                    np.array([timestamp], dtype=np.int64), message.position[columns][None, :],
-                    message.velocity[columns][None, :] if has_velocity else None, self.stats.messages)
+        pending.add(
+            self,
+            np.array([stamp_ns(message.sec, message.nanosec)], dtype=np.int64),
+            np.array([timestamp], dtype=np.int64),
+            message.position[columns][None, :],
+            message.velocity[columns][None, :] if has_velocity else None,
+            self.stats.messages,
+        )
         return checked
 
     def _check_velocity(self, has_velocity: bool) -> None:
@@ -301,8 +330,14 @@ class JointStateBag:
                 f"a bag must be consistent (velocities in every message or in none)"
             )
 
-    def _decode(self, checked: _CheckedLayout, batch: list[bytes], batch_ts: list[int], pending: _Columns,
-                first: int) -> None:
+    def _decode(
+        self,
+        checked: _CheckedLayout,
+        batch: list[bytes],
+        batch_ts: list[int],
+        pending: _Columns,
+        first: int,
+    ) -> None:
         """Decode messages of one layout at once: stamps and value columns by offset."""
         layout = checked.layout
         rows = np.frombuffer(b"".join(batch), dtype=np.uint8).reshape(len(batch), layout.size)
@@ -315,7 +350,14 @@ class JointStateBag:
 
         position = values(layout.position_offset)
         velocity = values(layout.velocity_offset) if checked.has_velocity else None
-        pending.add(self, sec * NS_PER_S + nanosec, np.asarray(batch_ts, dtype=np.int64), position, velocity, first)
+        pending.add(
+            self,
+            sec * NS_PER_S + nanosec,
+            np.asarray(batch_ts, dtype=np.int64),
+            position,
+            velocity,
+            first,
+        )
 
 
 @dataclass(frozen=True)
@@ -328,17 +370,25 @@ class _CheckedLayout:
     has_velocity: bool
 
 
-def _why(source: JointStateBag, fields: list[tuple[str, FloatArray, float]], row: int) -> tuple[str, str]:
+def _why(
+    source: JointStateBag, fields: list[tuple[str, FloatArray, float]], row: int
+) -> tuple[str, str]:
     """The stream rule a skipped sample broke, with the joint and value, as the node says it."""
     for key, values, _ in fields:
         bad = np.flatnonzero(~np.isfinite(values[row]))
         if bad.size:
-            return "non_finite", f"{key} of joint '{source.joint_names[bad[0]]}' is {values[row, bad[0]]}"
+            return (
+                "non_finite",
+                f"{key} of joint '{source.joint_names[bad[0]]}' is {values[row, bad[0]]}",
+            )
     for key, values, limit in fields:
         bad = np.flatnonzero(np.abs(values[row]) > limit)
         if bad.size:
             value = abs(float(values[row, bad[0]]))
-            return "absurd_magnitude", f"|{key}| of joint '{source.joint_names[bad[0]]}' = {value:g} > {limit:g}"
+            return (
+                "absurd_magnitude",
+                f"|{key}| of joint '{source.joint_names[bad[0]]}' = {value:g} > {limit:g}",
+            )
     return "unknown", ""
 
 
@@ -354,8 +404,15 @@ class _Columns:
         self.count = 0
         self.last_time: int | None = None
 
-    def add(self, source: JointStateBag, time: IntArray, bag: IntArray, position: FloatArray, velocity: FloatArray | None,
-            first_message: int) -> None:
+    def add(
+        self,
+        source: JointStateBag,
+        time: IntArray,
+        bag: IntArray,
+        position: FloatArray,
+        velocity: FloatArray | None,
+        first_message: int,
+    ) -> None:
         """Add a block of consecutive messages, the first of them message ``first_message``."""
         stats = source.stats
         zero = time == 0
@@ -384,7 +441,12 @@ class _Columns:
         stats.skipped["stamp_not_increasing"] += int((~increasing).sum())
         if not increasing.all():
             for row in np.flatnonzero(~increasing)[:SKIPPED_LISTED]:
-                stats.note(int(number[row]), int(time[row]), "stamp_not_increasing", "not after the previous sample")
+                stats.note(
+                    int(number[row]),
+                    int(time[row]),
+                    "stamp_not_increasing",
+                    "not after the previous sample",
+                )
             time, bag, position = time[increasing], bag[increasing], position[increasing]
             velocity = velocity[increasing] if velocity is not None else None
         if time.shape[0] == 0:
@@ -508,7 +570,7 @@ def topic_values(
         return np.concatenate([getattr(g, linear), getattr(g, angular)], axis=1)
     if topic.name.startswith(contract.REACTIONS_PREFIX):
         tokens = topic_tokens(joint_names)
-        joint = tokens.index(topic.name[len(contract.REACTIONS_PREFIX):])
+        joint = tokens.index(topic.name[len(contract.REACTIONS_PREFIX) :])
         force, moment = wrench_arrays(outputs, wrench_frame)
         return np.concatenate([force[:, joint], moment[:, joint]], axis=1)
     if topic.type == contract.JOINT_STATE_TYPE:

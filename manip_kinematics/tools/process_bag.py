@@ -44,11 +44,25 @@ from manip_kinematics.estimation import OFFLINE_METHODS, smooth_derivatives
 from manip_kinematics.names import topic_tokens
 from manip_kinematics.outputs import Outputs, WrenchFrame, compute_outputs
 from manip_kinematics.tools import (
-    FORCE_HELP, OUTPUT_HELP, Progress, ToolError, input_paths, run_tool, staged_directory,
+    FORCE_HELP,
+    OUTPUT_HELP,
+    Progress,
+    ToolError,
+    input_paths,
+    run_tool,
+    staged_directory,
 )
 from manip_kinematics.tools.bagio import (
-    NS_PER_S, BagError, JointSamples, JointStateBag, OutputBagWriter, ReadStats, absolute_topic, find_connections,
-    open_reader, stamp_ns,
+    NS_PER_S,
+    BagError,
+    JointSamples,
+    JointStateBag,
+    OutputBagWriter,
+    ReadStats,
+    absolute_topic,
+    find_connections,
+    open_reader,
+    stamp_ns,
 )
 from manip_kinematics.tools.report import (
     CSV_NAME, CsvColumns, LoadReport, Summary, load_series, series_of_vectors, write_plots, write_summary,
@@ -146,20 +160,32 @@ def differentiate_chunks(chunks: Iterator[JointSamples], differentiator: Differe
         yield compute(buffer, context, len(buffer))
 
 
-def _finite_outputs_only(robot: Robot, part: Processed, outputs: Outputs, series: Any,
-                         stats: ReadStats) -> tuple[Processed, Outputs, Any]:
+def _finite_outputs_only(
+    robot: Robot, part: Processed, outputs: Outputs, series: Any, stats: ReadStats
+) -> tuple[Processed, Outputs, Any]:
     """``part``, its outputs and series without the samples whose outputs are not finite (counted
     as ``non_finite_output`` and noted with their stamps; the node withholds such outputs)."""
     finite = np.isfinite(series.columns()).all(axis=1)
     if finite.all():
         return part, outputs, series
-    stats.skipped["non_finite_output"] = stats.skipped.get("non_finite_output", 0) + int((~finite).sum())
+    stats.skipped["non_finite_output"] = stats.skipped.get("non_finite_output", 0) + int(
+        (~finite).sum()
+    )
     for row in np.flatnonzero(~finite):
-        stats.note(None, int(part.samples.time_ns[row]), "non_finite_output", "outputs not finite, withheld")
+        stats.note(
+            None,
+            int(part.samples.time_ns[row]),
+            "non_finite_output",
+            "outputs not finite, withheld",
+        )
     keep = np.flatnonzero(finite)
     s = part.samples
-    samples = JointSamples(s.time_ns[keep], s.bag_ns[keep], s.position[keep],
-                           None if s.velocity is None else s.velocity[keep])
+    samples = JointSamples(
+        s.time_ns[keep],
+        s.bag_ns[keep],
+        s.position[keep],
+        None if s.velocity is None else s.velocity[keep],
+    )
     part = Processed(samples, part.t[keep], part.qd[keep], part.qdd[keep])
     outputs = compute_outputs(robot, samples.position, part.qd, part.qdd)
     return part, outputs, load_series(outputs, part.t, samples.time_ns)
@@ -197,8 +223,10 @@ def process_bag(
     robot = load_description(description)
     bag, out_dir = Path(bag), Path(out_dir)
     inputs = input_paths(bag, description)
-    with JointStateBag(bag, topic, robot.joint_names, description) as source, \
-            staged_directory(out_dir, force, inputs, "process_bag") as stage:
+    with (
+        JointStateBag(bag, topic, robot.joint_names, description) as source,
+        staged_directory(out_dir, force, inputs, "process_bag") as stage,
+    ):
         bar = Progress("process_bag", source.message_count, progress)
         first_ns: list[int] = []
         csv_file = (stage / CSV_NAME).open("w", encoding="utf-8", newline="") if csv else None
@@ -209,7 +237,9 @@ def process_bag(
                     s = part.samples
                     outputs = compute_outputs(robot, s.position, part.qd, part.qdd)
                     series = load_series(outputs, part.t, s.time_ns)
-                    part, outputs, series = _finite_outputs_only(robot, part, outputs, series, source.stats)
+                    part, outputs, series = _finite_outputs_only(
+                        robot, part, outputs, series, source.stats
+                    )
                     if len(part.samples) == 0:
                         continue
                     s = part.samples
@@ -229,8 +259,11 @@ def process_bag(
             "order": differentiator.order if differentiator.method == "savgol" else "-",
             "velocity source": stats.velocity_source,
         }
-        notes: dict[str, Any] = {"messages read": stats.messages, "skipped": dict(stats.skipped),
-                                 "zero stamps (bag time used)": stats.zero_stamps}
+        notes: dict[str, Any] = {
+            "messages read": stats.messages,
+            "skipped": dict(stats.skipped),
+            "zero stamps (bag time used)": stats.zero_stamps,
+        }
         if stats.skipped_at:
             notes["skipped samples (first ones)"] = list(stats.skipped_at)
         summary = report.summary("process_bag", str(bag), settings, notes)
@@ -279,7 +312,9 @@ def report_from_outputs_bag(
         key_of = {c.id: key for key, conns in by_key.items() for c in conns}
         connections = [c for conns in by_key.values() for c in conns]
         expected = int(sum(c.msgcount for c in by_key["efforts"]))
-        with staged_directory(out_dir, force, input_paths(bag_dir, description), "process_bag") as stage:
+        with staged_directory(
+            out_dir, force, input_paths(bag_dir, description), "process_bag"
+        ) as stage:
             csv_file = (stage / CSV_NAME).open("w", encoding="utf-8", newline="") if csv else None
             bar = Progress("report", expected, progress)
             try:

@@ -33,7 +33,13 @@ from manip_kinematics import outputs as contract
 from manip_kinematics.description import load_description
 from manip_kinematics.outputs import WrenchFrame, output_topics
 from manip_kinematics.tools import (
-    FORCE_HELP, OUTPUT_HELP, ToolError, input_paths, output_problem, run_tool, staged_directory,
+    FORCE_HELP,
+    OUTPUT_HELP,
+    ToolError,
+    input_paths,
+    output_problem,
+    run_tool,
+    staged_directory,
 )
 from manip_kinematics.tools.bagio import RawBagWriter, absolute_topic, qos_profile
 
@@ -228,15 +234,21 @@ def build_parser() -> argparse.ArgumentParser:
         prog="record_outputs",
         description="Record the kinematics node's topics (raw CDR) into an MCAP rosbag2 without the ros2 CLI.",
     )
-    parser.add_argument("-o", "--output", type=Path, required=True, help="bag directory to create; " + OUTPUT_HELP)
+    parser.add_argument(
+        "-o", "--output", type=Path, required=True, help="bag directory to create; " + OUTPUT_HELP
+    )
     parser.add_argument("--duration", type=float, default=DEFAULT_DURATION_S, help="seconds to record (<= 0: until Ctrl-C)")
     parser.add_argument("--description", default="angular_3dof", help="the node's description (topic names per joint)")
     parser.add_argument("--wrench-frame", choices=[f.value for f in WrenchFrame], default="link",
                         help="the node's wrench_frame (frame ids of reactions/<joint>)")
     parser.add_argument("--namespace", default="/", help="namespace the node runs in")
     parser.add_argument("--no-input", action="store_true", help="do not record joint_states")
-    parser.add_argument("--report", type=Path, default=None,
-                        help="then write report, CSV and plots into this directory (the same rules as -o)")
+    parser.add_argument(
+        "--report",
+        type=Path,
+        default=None,
+        help="then write report, CSV and plots into this directory (the same rules as -o)",
+    )
     parser.add_argument("--force", action="store_true", help=FORCE_HELP + " (for -o and --report)")
     return parser
 

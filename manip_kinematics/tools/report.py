@@ -451,8 +451,12 @@ def write_plots(report: LoadReport, summary: Summary, out_dir: Path, markers: Se
         panel(axes[2], 2 + 2 * n + i, joint.peak_effort, "effort", joint.peak_effort.unit, "tab:brown")
         axes[2].axhline(0.0, color="black", linewidth=0.5)
         axes[2].set_xlabel("time [s]")
-        figure.suptitle(_plain(f"{summary.robot}: reaction at joint {joint.name} ({joint.type}), "
-                               f"on link {report.robot.joints[i].link.name}"))
+        figure.suptitle(
+            _plain(
+                f"{summary.robot}: reaction at joint {joint.name} ({joint.type}), "
+                f"on link {report.robot.joints[i].link.name}"
+            )
+        )
         figure.tight_layout()
         path = out_dir / joint_plot_name(tokens[i])
         figure.savefig(path, dpi=FIGURE_DPI)

@@ -48,11 +48,24 @@ import numpy.typing as npt
 
 from manip_kinematics.description import Robot, load_description
 from manip_kinematics.errors import ManipKinematicsError, problem_lines
-from manip_kinematics.inputs import TRAJECTORY_BYTES, TRAJECTORY_NODES, InputError, load_yaml, quote, read_bounded
+from manip_kinematics.inputs import (
+    TRAJECTORY_BYTES,
+    TRAJECTORY_NODES,
+    InputError,
+    load_yaml,
+    quote,
+    read_bounded,
+)
 from manip_kinematics.stream import StreamConfig
 from manip_kinematics.outputs import WrenchFrame, compute_outputs
 from manip_kinematics.tools import (
-    FORCE_HELP, OUTPUT_HELP, Progress, ToolError, input_paths, run_tool, staged_directory,
+    FORCE_HELP,
+    OUTPUT_HELP,
+    Progress,
+    ToolError,
+    input_paths,
+    run_tool,
+    staged_directory,
 )
 from manip_kinematics.tools.report import (
     CSV_NAME, CsvColumns, LoadReport, Summary, load_series, write_plots, write_summary,
@@ -71,8 +84,11 @@ NS_PER_S = 1_000_000_000
 #: builtin_interfaces/Duration.sec is an int32.
 MAX_SECONDS = 2**31 - 1
 #: Magnitude limits of the points: positions and velocities as the node's JointState limits.
-LIMITS = {"positions": StreamConfig.max_abs_position, "velocities": StreamConfig.max_abs_velocity,
-          "accelerations": 1e8}
+LIMITS = {
+    "positions": StreamConfig.max_abs_position,
+    "velocities": StreamConfig.max_abs_velocity,
+    "accelerations": 1e8,
+}
 
 
 class TrajectoryError(ManipKinematicsError):
@@ -81,8 +97,10 @@ class TrajectoryError(ManipKinematicsError):
     def __init__(self, problems: Sequence[str], source: str) -> None:
         self.problems = list(problems)
         self.source = source
-        super().__init__(f"invalid trajectory {source}: {len(self.problems)} problem(s)\n"
-                         f"{problem_lines(self.problems)}")
+        super().__init__(
+            f"invalid trajectory {source}: {len(self.problems)} problem(s)\n"
+            f"{problem_lines(self.problems)}"
+        )
 
 
 @dataclass(frozen=True)
@@ -102,8 +120,12 @@ def parse_trajectory(data: Any, robot: Robot, source: str = "<trajectory>") -> T
     collected and raised together as :class:`TrajectoryError`."""
     problems: list[str] = []
     if not isinstance(data, dict):
-        raise TrajectoryError([f"top level: expected a mapping with joint_names and points, got {type(data).__name__}"],
-                              source)
+        raise TrajectoryError(
+            [
+                f"top level: expected a mapping with joint_names and points, got {type(data).__name__}"
+            ],
+            source,
+        )
     names = data.get("joint_names")
     points = data.get("points")
     if names is None:
@@ -114,8 +136,10 @@ def parse_trajectory(data: Any, robot: Robot, source: str = "<trajectory>") -> T
     else:
         unknown = [n for n in names if n not in robot.joint_names]
         if unknown:
-            problems.append(f"joint_names: unknown joints {quote(unknown)} (the description {robot.name!r} has "
-                            f"{list(robot.joint_names)})")
+            problems.append(
+                f"joint_names: unknown joints {quote(unknown)} (the description {robot.name!r} has "
+                f"{list(robot.joint_names)})"
+            )
         missing = [n for n in robot.joint_names if n not in names]
         if missing:
             problems.append(f"joint_names: missing joints {missing} of the description {robot.name!r}")
@@ -151,7 +175,9 @@ def parse_trajectory(data: Any, robot: Robot, source: str = "<trajectory>") -> T
                 problems.append(f"{path}.{key}: values must be finite, got {quote(value)}")
                 continue
             if max(abs(v) for v in numbers) > LIMITS[key]:  # type: ignore[arg-type]
-                problems.append(f"{path}.{key}: {quote(value)} is absurd: the limit is |value| <= {LIMITS[key]:g}")
+                problems.append(
+                    f"{path}.{key}: {quote(value)} is absurd: the limit is |value| <= {LIMITS[key]:g}"
+                )
                 continue
             rows[key].append(numbers)  # type: ignore[arg-type]
         times_ns.append(_time_ns(point.get("time_from_start"), f"{path}.time_from_start", problems))
@@ -201,7 +227,9 @@ def _time_ns(value: Any, path: str, problems: list[str]) -> int | None:
         return None
     assert isinstance(sec, int) and isinstance(nanosec, int)
     if not 0 <= sec <= MAX_SECONDS:
-        problems.append(f"{path}.sec: must be in [0, {MAX_SECONDS}] (an int32 Duration), got {quote(sec)}")
+        problems.append(
+            f"{path}.sec: must be in [0, {MAX_SECONDS}] (an int32 Duration), got {quote(sec)}"
+        )
         return None
     return sec * NS_PER_S + nanosec
 
@@ -210,7 +238,9 @@ def load_trajectory(path: Path | str, robot: Robot) -> Trajectory:
     """Read and validate a trajectory YAML file."""
     path = Path(path)
     try:
-        data = load_yaml(read_bounded(path, TRAJECTORY_BYTES, "trajectory file"), "", TRAJECTORY_NODES)
+        data = load_yaml(
+            read_bounded(path, TRAJECTORY_BYTES, "trajectory file"), "", TRAJECTORY_NODES
+        )
     except InputError as error:
         raise TrajectoryError([str(error)], str(path)) from None
     return parse_trajectory(data, robot, str(path))
@@ -260,7 +290,9 @@ def dense_count(trajectory: Trajectory, rate: float) -> tuple[int, int]:
     return grid, grid + int((~on_grid).sum())
 
 
-def check_dense_count(trajectory: Trajectory, rate: float, max_samples: int = MAX_DENSE_SAMPLES) -> int:
+def check_dense_count(
+    trajectory: Trajectory, rate: float, max_samples: int = MAX_DENSE_SAMPLES
+) -> int:
     """The number of dense samples, or :class:`ToolError` past ``max_samples``, naming the
     limit and how to raise it."""
     _, total = dense_count(trajectory, rate)
@@ -268,11 +300,14 @@ def check_dense_count(trajectory: Trajectory, rate: float, max_samples: int = MA
         duration = (int(trajectory.time_ns[-1]) - int(trajectory.time_ns[0])) / NS_PER_S
         raise ToolError(
             f"--dense-rate {rate:g} Hz over {duration:g} s gives {total} samples, more than the limit of "
-            f"{max_samples} (--max-samples); check the times and the rate, lower --dense-rate or raise --max-samples")
+            f"{max_samples} (--max-samples); check the times and the rate, lower --dense-rate or raise --max-samples"
+        )
     return total
 
 
-def dense_time_chunks(trajectory: Trajectory, rate: float, chunk: int = DENSE_CHUNK) -> Iterator[npt.NDArray[np.int64]]:
+def dense_time_chunks(
+    trajectory: Trajectory, rate: float, chunk: int = DENSE_CHUNK
+) -> Iterator[npt.NDArray[np.int64]]:
     """The nanosecond times of the dense series (the grid ``t_0 + k / rate`` and every point),
     in increasing order, at most about ``chunk`` grid samples at a time."""
     start = int(trajectory.time_ns[0])
@@ -287,13 +322,17 @@ def dense_time_chunks(trajectory: Trajectory, rate: float, chunk: int = DENSE_CH
         yield np.union1d(times, inside)
 
 
-def dense_times(trajectory: Trajectory, rate: float, max_samples: int = MAX_DENSE_SAMPLES) -> npt.NDArray[np.int64]:
+def dense_times(
+    trajectory: Trajectory, rate: float, max_samples: int = MAX_DENSE_SAMPLES
+) -> npt.NDArray[np.int64]:
     """All nanosecond times of the dense series at once (:func:`dense_time_chunks`)."""
     check_dense_count(trajectory, rate, max_samples)
     return np.concatenate(list(dense_time_chunks(trajectory, rate)))
 
 
-def _write_series(robot: Robot, trajectory: Trajectory, rate: float, report: LoadReport, bar: Progress) -> None:
+def _write_series(
+    robot: Robot, trajectory: Trajectory, rate: float, report: LoadReport, bar: Progress
+) -> None:
     for stamps in dense_time_chunks(trajectory, rate):
         t = stamps.astype(np.float64) / NS_PER_S
         q, qd, qdd = interpolate(trajectory, t)
@@ -367,8 +406,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-o", "--output", type=Path, required=True, help=OUTPUT_HELP)
     parser.add_argument("--description", default="angular_3dof", help="bundled description name or YAML path")
     parser.add_argument("--dense-rate", type=float, default=DEFAULT_DENSE_RATE, help="dense samples per second (default 1000)")
-    parser.add_argument("--max-samples", type=int, default=MAX_DENSE_SAMPLES,
-                        help=f"refuse a dense series longer than this (default {MAX_DENSE_SAMPLES})")
+    parser.add_argument(
+        "--max-samples",
+        type=int,
+        default=MAX_DENSE_SAMPLES,
+        help=f"refuse a dense series longer than this (default {MAX_DENSE_SAMPLES})",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--wrench-frame", choices=[f.value for f in WrenchFrame], default="link",
                         help="axes of the reaction wrench components in the CSV")
@@ -380,9 +423,15 @@ def build_parser() -> argparse.ArgumentParser:
 def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     summary = trajectory_loads(
-        args.trajectory, args.output, description=args.description, dense_rate=args.dense_rate,
-        wrench_frame=WrenchFrame(args.wrench_frame), plots=not args.no_plots, force=args.force,
-        max_samples=args.max_samples, progress=not args.quiet,
+        args.trajectory,
+        args.output,
+        description=args.description,
+        dense_rate=args.dense_rate,
+        wrench_frame=WrenchFrame(args.wrench_frame),
+        plots=not args.no_plots,
+        force=args.force,
+        max_samples=args.max_samples,
+        progress=not args.quiet,
     )
     print(f"trajectory_loads: {summary.samples} dense samples -> {args.output}", file=sys.stderr)
     return 0
