@@ -811,3 +811,16 @@ def test_awkward_joint_names_go_through_the_output_bag_and_the_report(tmp_path):
     assert again.samples == first.samples
     for a, b in zip(again.joints, first.joints):
         assert a.name == b.name and a.peak_force.value == pytest.approx(b.peak_force.value, rel=1e-15)
+
+
+def test_the_magnitude_limits_follow_the_node_parameters_given(tmp_path, capsys):
+    stamps, q, _, _ = cubic_motion(300)
+    q[150, 1] = 50.0  # within the node's default 1e4, beyond a limit of 10 rad
+    bag = write_joint_state_bag(tmp_path / "in", "mcap", ["phi", "theta1", "theta2"], stamps, q)
+    assert run_main(capsys, [bag, "-o", tmp_path / "a", "--no-plots"])[0] == 0
+    assert json.loads((tmp_path / "a" / "summary.json").read_text())["samples"] == 300
+    code, err = run_main(capsys, [bag, "-o", tmp_path / "b", "--no-plots", "--max-abs-position", "10"])
+    assert code == 0 and "|position| of joint 'theta1' = 50 > 10" in err
+    assert json.loads((tmp_path / "b" / "summary.json").read_text())["samples"] == 299
+    code, err = run_main(capsys, [bag, "-o", tmp_path / "c", "--max-abs-velocity", "-1"])
+    assert code == EXIT_BAD_INPUT and "--max-abs-velocity must be a finite number > 0" in err

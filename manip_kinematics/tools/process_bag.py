@@ -3,7 +3,8 @@ and plots, offline.
 
     process_bag INPUT_BAG_DIR -o OUT_DIR [--topic /joint_states] [--description NAME_OR_PATH]
                 [--wrench-frame link|base] [--differentiator savgol|central] [--window N]
-                [--order P] [--chunk N] [--no-plots] [--no-csv] [--quiet] [--force]
+                [--order P] [--chunk N] [--max-abs-position X] [--max-abs-velocity V]
+                [--no-plots] [--no-csv] [--quiet] [--force]
     process_bag --report-only OUTPUTS_BAG_DIR -o OUT_DIR [--description ...] [--namespace /]
 
 The whole series is known, so the derivatives are *non-causal*
@@ -13,6 +14,8 @@ The whole series is known, so the derivatives are *non-causal*
 the measured velocity and ``qdd = d qd / dt``; otherwise ``qd = dq/dt`` and ``qdd = d2q/dt2``.
 The time of a sample is its header stamp (the bag time when the stamp is 0), as in the live node.
 
+A sample the live node would reject (non-finite, or above ``--max-abs-position`` /
+``--max-abs-velocity``) is skipped, counted and located in the summary, and the run goes on.
 The bag is read in chunks of ``--chunk`` samples; each chunk is differentiated together with
 ``halo`` neighbouring samples on each side (``window`` for savgol, 4 for central), more than the
 estimator's reach, so the result does not depend on the chunk size. Output (in OUT_DIR, written
@@ -20,7 +23,8 @@ into a temporary directory next to it and renamed at the end; removed on failure
 
 - ``outputs_bag/``: MCAP rosbag2 of every output topic (``output_topics``), input stamps as header
   stamps and the input bag times as bag timestamps;
-- ``loads.csv``, ``summary.md``, ``summary.json``, ``gripper.png``, ``joint_<name>.png``.
+- ``loads.csv``, ``summary.md``, ``summary.json``, ``gripper.png``, ``joint_<token>.png``, and
+  the manifest ``.manip_kinematics-output`` (what ``--force`` may replace later).
 
 ``--report-only`` reads a bag of the node's *outputs* (e.g. made by ``record_outputs``) and writes
 the report, CSV and plots from the recorded values (:func:`report_from_outputs_bag`).
@@ -42,6 +46,7 @@ from manip_kinematics import outputs as contract
 from manip_kinematics.description import Robot, load_description
 from manip_kinematics.estimation import OFFLINE_METHODS, smooth_derivatives
 from manip_kinematics.names import topic_tokens
+from manip_kinematics.stream import StreamConfig
 from manip_kinematics.outputs import Outputs, WrenchFrame, compute_outputs
 from manip_kinematics.tools import (
     FORCE_HELP,
@@ -215,16 +220,19 @@ def process_bag(
     csv: bool = True,
     progress: bool = True,
     force: bool = False,
+    limits: StreamConfig = StreamConfig(),
 ) -> Summary:
-    """Process a JointState bag into ``out_dir`` (module doc); returns the summary."""
+    """Process a JointState bag into ``out_dir`` (module doc); returns the summary. ``limits``:
+    the magnitude limits a sample must keep (the node's ``limits.max_abs_*``)."""
     problems = differentiator.problems() + ([f"--chunk must be >= 1, got {chunk}"] if chunk < 1 else [])
+    problems += [f"--{p.replace('_', '-')}" for p in limits.problems() if p.startswith("max_abs")]
     if problems:
         raise ToolError("; ".join(problems))
     robot = load_description(description)
     bag, out_dir = Path(bag), Path(out_dir)
     inputs = input_paths(bag, description)
     with (
-        JointStateBag(bag, topic, robot.joint_names, description) as source,
+        JointStateBag(bag, topic, robot.joint_names, description, limits) as source,
         staged_directory(out_dir, force, inputs, "process_bag") as stage,
     ):
         bar = Progress("process_bag", source.message_count, progress)
@@ -258,6 +266,7 @@ def process_bag(
             "window": differentiator.window if differentiator.method == "savgol" else "-",
             "order": differentiator.order if differentiator.method == "savgol" else "-",
             "velocity source": stats.velocity_source,
+            "limits": f"|position| <= {limits.max_abs_position:g}, |velocity| <= {limits.max_abs_velocity:g}",
         }
         notes: dict[str, Any] = {
             "messages read": stats.messages,
@@ -440,6 +449,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--window", type=int, default=DEFAULT_WINDOW, help="savgol window, odd (default 15)")
     parser.add_argument("--order", type=int, default=DEFAULT_ORDER, help="savgol polynomial order (default 3)")
     parser.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="samples per processing chunk")
+    defaults = StreamConfig()
+    parser.add_argument("--max-abs-position", type=float, default=defaults.max_abs_position,
+                        help="skip samples with a larger |position| (the node's limits.max_abs_position, "
+                             f"default {defaults.max_abs_position:g})")
+    parser.add_argument("--max-abs-velocity", type=float, default=defaults.max_abs_velocity,
+                        help="skip samples with a larger |velocity| (the node's limits.max_abs_velocity, "
+                             f"default {defaults.max_abs_velocity:g})")
     parser.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     parser.add_argument("--no-csv", action="store_true", help="do not write the CSV")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -463,6 +479,7 @@ def _main(argv: Sequence[str] | None) -> int:
             args.bag, args.output, topic=args.topic, description=args.description, wrench_frame=frame,
             differentiator=Differentiator(args.differentiator, args.window, args.order), chunk=args.chunk,
             plots=not args.no_plots, csv=not args.no_csv, progress=not args.quiet, force=args.force,
+            limits=StreamConfig(max_abs_position=args.max_abs_position, max_abs_velocity=args.max_abs_velocity),
         )
     skipped = summary.notes.get("skipped", {})
     if sum(skipped.values()):
