@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from conftest import ConstantAcceleration
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from manip_kinematics import outputs as contract
@@ -66,9 +67,10 @@ def test_an_absurd_payload_at_run_time_is_refused_and_the_outputs_stay_finite(ro
     messages, _ = motion.messages(list(robot.joint_names), 1000.0, 20)
     efforts = []
     listener = ros.node("listener")
-    listener.create_subscription(JointState, contract.EFFORTS_TOPIC, efforts.append, 100)
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    subscription = listener.create_subscription(JointState, contract.EFFORTS_TOPIC, efforts.append, qos)
     pub = ros.node("driver").create_publisher(JointState, "joint_states", 10)
-    assert ros.wait_for(lambda: pub.get_subscription_count() > 0)
+    assert ros.wait_for(lambda: pub.get_subscription_count() > 0 and subscription.get_publisher_count() > 0)
     ros.feed(node, pub, messages)
     assert ros.wait_for(lambda: len(efforts) >= node.stream_stats().processed > 0)
     values = np.array([m.effort for m in efforts])
