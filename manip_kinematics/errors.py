@@ -10,10 +10,12 @@ MAX_PROBLEMS = 20
 
 
 def problem_lines(problems: Sequence[str], limit: int = MAX_PROBLEMS) -> str:
-    """``  - problem`` lines, the first ``limit`` of them, then ``  - ... and N more``."""
+    """``  - problem`` lines, the first ``limit`` of them, then ``  - ... and N more`` (a list of
+    ``limit + 1``, such as a loader's capped list that ends in its own count, is shown whole)."""
+    if len(problems) <= limit + 1:
+        return "\n".join(f"  - {p}" for p in problems)
     shown = [f"  - {p}" for p in problems[:limit]]
-    if len(problems) > limit:
-        shown.append(f"  - ... and {len(problems) - limit} more")
+    shown.append(f"  - ... and {len(problems) - limit} more")
     return "\n".join(shown)
 
 

@@ -712,3 +712,12 @@ def test_a_utf16_description_with_a_byte_order_mark_loads_like_utf8(tmp_path: Pa
     robot = load_description(str(path))
     assert robot.name == "épaule_3dof"
     assert robot.joint_names == load_description("angular_3dof").joint_names
+
+
+def test_the_message_of_a_capped_list_shows_the_real_count_of_the_rest() -> None:
+    data = _angular()
+    data.update({f"extra_{k}": k for k in range(5000)})
+    with pytest.raises(DescriptionError) as info:
+        robot_from_dict(data)
+    lines = str(info.value).splitlines()
+    assert lines[0].endswith("5000 problem(s)") and lines[-1] == "  - ... and 4980 more" and len(lines) == 22
