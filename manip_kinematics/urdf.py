@@ -63,7 +63,7 @@ from manip_kinematics.description import (
     rpy_matrix,
     transform,
 )
-from manip_kinematics.errors import DescriptionError
+from manip_kinematics.errors import MAX_PROBLEMS, DescriptionError
 from manip_kinematics.inputs import URDF_BYTES, URDF_ELEMENTS, InputError, quote, read_bounded
 from manip_kinematics.names import renamed
 
@@ -625,8 +625,10 @@ def robot_from_urdf(
     same_frame = np.allclose(gripper_origin, np.eye(4), rtol=0.0, atol=1e-15)
     gripper_name = tip_link + GRIPPER_SUFFIX if tip_link == moving[-1].child and not same_frame else tip_link
     if massless:
+        listed = ", ".join(massless[:MAX_PROBLEMS])
+        more = f" and {len(massless) - MAX_PROBLEMS} more" if len(massless) > MAX_PROBLEMS else ""
         warnings.warn(
-            UrdfWarning(f"{source}: links without <inertial>, taken as massless: {', '.join(massless)}"), stacklevel=2
+            UrdfWarning(f"{source}: links without <inertial>, taken as massless: {listed}{more}"), stacklevel=2
         )
     data = {
         "name": tree.name,

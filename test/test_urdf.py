@@ -636,3 +636,16 @@ def test_urdf_to_yaml_notes_the_topic_names_of_awkward_joint_names(tmp_path, cap
     note = "joint 'joint-1' is not a topic-name token: its reactions go to reactions/joint_1"
     assert f"# {note}" in captured.out and note in captured.err
     assert yaml.safe_load(captured.out)["joints"][0]["name"] == "joint-1"
+
+
+def test_the_massless_links_warning_is_capped():
+    text, tip = fixed_run_urdf(0)
+    links = "".join(f'<link name="e{k}"/>' for k in range(100))
+    joints = "".join(f'<joint name="je{k}" type="fixed"><parent link="{"m" if k == 0 else f"e{k - 1}"}"/>'
+                     f'<child link="e{k}"/></joint>' for k in range(100))
+    text = text.replace("</robot>", links + joints + "</robot>")
+    with pytest.warns(UrdfWarning) as caught:
+        robot_from_urdf(text, "base", "e99")
+    message = str(caught[0].message)
+    assert message.endswith("e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11, e12, e13, e14, e15, e16, e17, e18, "
+                            "e19 and 80 more")
