@@ -10,7 +10,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 CORE = ("description", "errors", "kinematics", "kinetostatics", "outputs", "estimation", "stream",
-        "urdf", "cdr", "diagnostics", "external", "identification", "payload_poses", "reference")
+        "urdf", "cdr", "diagnostics", "external", "identification", "payload_poses", "reference",
+        "inputs", "names")
 MYPY_TIMEOUT_S = 300
 
 

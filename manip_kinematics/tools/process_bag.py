@@ -3,7 +3,8 @@ and plots, offline.
 
     process_bag INPUT_BAG_DIR -o OUT_DIR [--topic /joint_states] [--description NAME_OR_PATH]
                 [--wrench-frame link|base] [--differentiator savgol|central] [--window N]
-                [--order P] [--chunk N] [--no-plots] [--no-csv] [--quiet] [--force]
+                [--order P] [--chunk N] [--max-abs-position X] [--max-abs-velocity V]
+                [--no-plots] [--no-csv] [--quiet] [--force]
     process_bag --report-only OUTPUTS_BAG_DIR -o OUT_DIR [--description ...] [--namespace /]
 
 The whole series is known, so the derivatives are *non-causal*
@@ -13,6 +14,8 @@ The whole series is known, so the derivatives are *non-causal*
 the measured velocity and ``qdd = d qd / dt``; otherwise ``qd = dq/dt`` and ``qdd = d2q/dt2``.
 The time of a sample is its header stamp (the bag time when the stamp is 0), as in the live node.
 
+A sample the live node would reject (non-finite, or above ``--max-abs-position`` /
+``--max-abs-velocity``) is skipped, counted and located in the summary, and the run goes on.
 The bag is read in chunks of ``--chunk`` samples; each chunk is differentiated together with
 ``halo`` neighbouring samples on each side (``window`` for savgol, 4 for central), more than the
 estimator's reach, so the result does not depend on the chunk size. Output (in OUT_DIR, written
@@ -20,7 +23,8 @@ into a temporary directory next to it and renamed at the end; removed on failure
 
 - ``outputs_bag/``: MCAP rosbag2 of every output topic (``output_topics``), input stamps as header
   stamps and the input bag times as bag timestamps;
-- ``loads.csv``, ``summary.md``, ``summary.json``, ``gripper.png``, ``joint_<name>.png``.
+- ``loads.csv``, ``summary.md``, ``summary.json``, ``gripper.png``, ``joint_<token>.png``, and
+  the manifest ``.manip_kinematics-output`` (what ``--force`` may replace later).
 
 ``--report-only`` reads a bag of the node's *outputs* (e.g. made by ``record_outputs``) and writes
 the report, CSV and plots from the recorded values (:func:`report_from_outputs_bag`).
@@ -41,11 +45,29 @@ import numpy.typing as npt
 from manip_kinematics import outputs as contract
 from manip_kinematics.description import Robot, load_description
 from manip_kinematics.estimation import OFFLINE_METHODS, smooth_derivatives
-from manip_kinematics.outputs import WrenchFrame, compute_outputs
-from manip_kinematics.tools import Progress, ToolError, run_tool, staged_directory
+from manip_kinematics.names import topic_tokens
+from manip_kinematics.stream import StreamConfig
+from manip_kinematics.outputs import Outputs, WrenchFrame, compute_outputs
+from manip_kinematics.tools import (
+    FORCE_HELP,
+    OUTPUT_HELP,
+    Progress,
+    ToolError,
+    input_paths,
+    run_tool,
+    staged_directory,
+)
 from manip_kinematics.tools.bagio import (
-    NS_PER_S, BagError, JointSamples, JointStateBag, OutputBagWriter, absolute_topic, find_connections,
-    open_reader, stamp_ns,
+    NS_PER_S,
+    BagError,
+    JointSamples,
+    JointStateBag,
+    OutputBagWriter,
+    ReadStats,
+    absolute_topic,
+    find_connections,
+    open_reader,
+    stamp_ns,
 )
 from manip_kinematics.tools.report import (
     CSV_NAME, CsvColumns, LoadReport, Summary, load_series, series_of_vectors, write_plots, write_summary,
@@ -64,6 +86,8 @@ CENTRAL_HALO = 4
 OUTPUT_BAG = "outputs_bag"
 #: Most output stamps waiting for their last topic in --report-only (dropped messages).
 PENDING_LIMIT = 10_000
+#: Record key of a joint's reaction in --report-only (so a joint named "twist" is no clash).
+_REACTION_KEY = "reaction:"
 
 
 @dataclass(frozen=True)
@@ -141,6 +165,37 @@ def differentiate_chunks(chunks: Iterator[JointSamples], differentiator: Differe
         yield compute(buffer, context, len(buffer))
 
 
+def _finite_outputs_only(
+    robot: Robot, part: Processed, outputs: Outputs, series: Any, stats: ReadStats
+) -> tuple[Processed, Outputs, Any]:
+    """``part``, its outputs and series without the samples whose outputs are not finite (counted
+    as ``non_finite_output`` and noted with their stamps; the node withholds such outputs)."""
+    finite = np.isfinite(series.columns()).all(axis=1)
+    if finite.all():
+        return part, outputs, series
+    stats.skipped["non_finite_output"] = stats.skipped.get("non_finite_output", 0) + int(
+        (~finite).sum()
+    )
+    for row in np.flatnonzero(~finite):
+        stats.note(
+            None,
+            int(part.samples.time_ns[row]),
+            "non_finite_output",
+            "outputs not finite, withheld",
+        )
+    keep = np.flatnonzero(finite)
+    s = part.samples
+    samples = JointSamples(
+        s.time_ns[keep],
+        s.bag_ns[keep],
+        s.position[keep],
+        None if s.velocity is None else s.velocity[keep],
+    )
+    part = Processed(samples, part.t[keep], part.qd[keep], part.qdd[keep])
+    outputs = compute_outputs(robot, samples.position, part.qd, part.qdd)
+    return part, outputs, load_series(outputs, part.t, samples.time_ns)
+
+
 def _slice(s: JointSamples, start: int, stop: int) -> JointSamples:
     return JointSamples(s.time_ns[start:stop], s.bag_ns[start:stop], s.position[start:stop],
                         None if s.velocity is None else s.velocity[start:stop])
@@ -165,14 +220,21 @@ def process_bag(
     csv: bool = True,
     progress: bool = True,
     force: bool = False,
+    limits: StreamConfig = StreamConfig(),
 ) -> Summary:
-    """Process a JointState bag into ``out_dir`` (module doc); returns the summary."""
+    """Process a JointState bag into ``out_dir`` (module doc); returns the summary. ``limits``:
+    the magnitude limits a sample must keep (the node's ``limits.max_abs_*``)."""
     problems = differentiator.problems() + ([f"--chunk must be >= 1, got {chunk}"] if chunk < 1 else [])
+    problems += [f"--{p.replace('_', '-')}" for p in limits.problems() if p.startswith("max_abs")]
     if problems:
         raise ToolError("; ".join(problems))
     robot = load_description(description)
     bag, out_dir = Path(bag), Path(out_dir)
-    with JointStateBag(bag, topic, robot.joint_names, description) as source, staged_directory(out_dir, force) as stage:
+    inputs = input_paths(bag, description)
+    with (
+        JointStateBag(bag, topic, robot.joint_names, description, limits) as source,
+        staged_directory(out_dir, force, inputs, "process_bag") as stage,
+    ):
         bar = Progress("process_bag", source.message_count, progress)
         first_ns: list[int] = []
         csv_file = (stage / CSV_NAME).open("w", encoding="utf-8", newline="") if csv else None
@@ -183,8 +245,12 @@ def process_bag(
                     s = part.samples
                     outputs = compute_outputs(robot, s.position, part.qd, part.qdd)
                     series = load_series(outputs, part.t, s.time_ns)
-                    if not np.isfinite(series.columns()).all():
-                        raise ToolError(f"non-finite outputs near t = {part.t[0]:.6f} s (absurd input values?); nothing written")
+                    part, outputs, series = _finite_outputs_only(
+                        robot, part, outputs, series, source.stats
+                    )
+                    if len(part.samples) == 0:
+                        continue
+                    s = part.samples
                     writer.write(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
                     report.add(series, CsvColumns.of(outputs, wrench_frame, s.position, part.qd, part.qdd) if csv else None)
                     bar.advance(len(s))
@@ -200,8 +266,15 @@ def process_bag(
             "window": differentiator.window if differentiator.method == "savgol" else "-",
             "order": differentiator.order if differentiator.method == "savgol" else "-",
             "velocity source": stats.velocity_source,
+            "limits": f"|position| <= {limits.max_abs_position:g}, |velocity| <= {limits.max_abs_velocity:g}",
         }
-        notes = {"messages read": stats.messages, "skipped": dict(stats.skipped), "zero stamps (bag time used)": stats.zero_stamps}
+        notes: dict[str, Any] = {
+            "messages read": stats.messages,
+            "skipped": dict(stats.skipped),
+            "zero stamps (bag time used)": stats.zero_stamps,
+        }
+        if stats.skipped_at:
+            notes["skipped samples (first ones)"] = list(stats.skipped_at)
         summary = report.summary("process_bag", str(bag), settings, notes)
         write_summary(summary, stage)
         if plots:
@@ -239,16 +312,18 @@ def report_from_outputs_bag(
         "efforts": absolute_topic(contract.EFFORTS_TOPIC, namespace),
     }
     types = {"twist": contract.TWIST_STAMPED_TYPE, "accel": contract.ACCEL_STAMPED_TYPE, "efforts": contract.JOINT_STATE_TYPE}
-    for j in robot.joint_names:
-        names[j] = absolute_topic(contract.REACTIONS_PREFIX + j, namespace)
-        types[j] = contract.WRENCH_STAMPED_TYPE
+    for j, token in zip(robot.joint_names, topic_tokens(robot.joint_names)):
+        names[_REACTION_KEY + j] = absolute_topic(contract.REACTIONS_PREFIX + token, namespace)
+        types[_REACTION_KEY + j] = contract.WRENCH_STAMPED_TYPE
     reader = open_reader(bag_dir)
     try:
         by_key = {key: find_connections(reader, names[key], types[key], bag_dir) for key in names}
         key_of = {c.id: key for key, conns in by_key.items() for c in conns}
         connections = [c for conns in by_key.values() for c in conns]
         expected = int(sum(c.msgcount for c in by_key["efforts"]))
-        with staged_directory(out_dir, force) as stage:
+        with staged_directory(
+            out_dir, force, input_paths(bag_dir, description), "process_bag"
+        ) as stage:
             csv_file = (stage / CSV_NAME).open("w", encoding="utf-8", newline="") if csv else None
             bar = Progress("report", expected, progress)
             try:
@@ -328,8 +403,9 @@ def _feed(records: list[tuple[int, dict[str, Any]]], robot: Robot, report: LoadR
     omega = np.array([vec(r["twist"].twist.angular) for _, r in records])
     acceleration = np.array([vec(r["accel"].accel.linear) for _, r in records])
     epsilon = np.array([vec(r["accel"].accel.angular) for _, r in records])
-    force = np.array([[vec(r[j].wrench.force) for j in robot.joint_names] for _, r in records])
-    moment = np.array([[vec(r[j].wrench.torque) for j in robot.joint_names] for _, r in records])
+    keys = [_REACTION_KEY + j for j in robot.joint_names]
+    force = np.array([[vec(r[key].wrench.force) for key in keys] for _, r in records])
+    moment = np.array([[vec(r[key].wrench.torque) for key in keys] for _, r in records])
     columns = [_ordered(r["efforts"], robot.joint_names) for _, r in records]
     q = np.array([c[0] for c in columns])
     qd = np.array([c[1] for c in columns])
@@ -363,7 +439,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "of sensor_msgs/JointState (sqlite3 or mcap), offline.",
     )
     parser.add_argument("bag", type=Path, help="input rosbag2 directory")
-    parser.add_argument("-o", "--output", type=Path, required=True, help="output directory (must not exist, or be empty)")
+    parser.add_argument("-o", "--output", type=Path, required=True, help=OUTPUT_HELP)
     parser.add_argument("--topic", default=DEFAULT_TOPIC, help=f"JointState topic (default {DEFAULT_TOPIC})")
     parser.add_argument("--description", default=DEFAULT_DESCRIPTION, help="bundled description name or YAML path")
     parser.add_argument("--wrench-frame", choices=[f.value for f in WrenchFrame], default="link",
@@ -373,10 +449,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--window", type=int, default=DEFAULT_WINDOW, help="savgol window, odd (default 15)")
     parser.add_argument("--order", type=int, default=DEFAULT_ORDER, help="savgol polynomial order (default 3)")
     parser.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="samples per processing chunk")
+    defaults = StreamConfig()
+    parser.add_argument("--max-abs-position", type=float, default=defaults.max_abs_position,
+                        help="skip samples with a larger |position| (the node's limits.max_abs_position, "
+                             f"default {defaults.max_abs_position:g})")
+    parser.add_argument("--max-abs-velocity", type=float, default=defaults.max_abs_velocity,
+                        help="skip samples with a larger |velocity| (the node's limits.max_abs_velocity, "
+                             f"default {defaults.max_abs_velocity:g})")
     parser.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     parser.add_argument("--no-csv", action="store_true", help="do not write the CSV")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.add_argument("--force", action="store_true", help="replace an existing output directory")
+    parser.add_argument("--force", action="store_true", help=FORCE_HELP)
     parser.add_argument("--report-only", action="store_true",
                         help="the bag holds the node's outputs (record_outputs): only report, CSV and plots")
     parser.add_argument("--namespace", default="/", help="namespace of the output topics for --report-only")
@@ -396,7 +479,14 @@ def _main(argv: Sequence[str] | None) -> int:
             args.bag, args.output, topic=args.topic, description=args.description, wrench_frame=frame,
             differentiator=Differentiator(args.differentiator, args.window, args.order), chunk=args.chunk,
             plots=not args.no_plots, csv=not args.no_csv, progress=not args.quiet, force=args.force,
+            limits=StreamConfig(max_abs_position=args.max_abs_position, max_abs_velocity=args.max_abs_velocity),
         )
+    skipped = summary.notes.get("skipped", {})
+    if sum(skipped.values()):
+        counts = ", ".join(f"{count} {reason}" for reason, count in skipped.items() if count)
+        print(f"process_bag: warning: skipped {counts} (summary.md says where)", file=sys.stderr)
+        for where in summary.notes.get("skipped samples (first ones)", []):
+            print(f"process_bag:   {where}", file=sys.stderr)
     if not args.quiet:
         print(f"process_bag: {summary.samples} samples -> {args.output}", file=sys.stderr)
     return 0
