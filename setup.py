@@ -1,6 +1,6 @@
 from glob import glob
 
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 package_name = "manip_kinematics"
 
@@ -20,7 +20,10 @@ setup(
     ],
     install_requires=["setuptools"],
     extras_require={"offline": ["rosbags", "matplotlib"]},
-    zip_safe=True,
+    # The compiled per-sample kernel (manip_kinematics/kernel.py): optional, so a machine without
+    # a C compiler or Python headers still builds the package, which then runs the numpy path.
+    ext_modules=[Extension("manip_kinematics._kernel", ["manip_kinematics/_kernel.c"], optional=True)],
+    zip_safe=False,
     maintainer="manip_kinematics maintainers",
     maintainer_email="maintainers@manip-kinematics.org",
     description="Gripper kinematics and joint reactions of serial manipulators from JointState.",

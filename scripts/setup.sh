@@ -5,7 +5,7 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="${MANIP_KINEMATICS_VENV:-$root/.venv}"
 stamp="$venv/.manip_kinematics_setup"
-want="$(cat "$root/requirements/"*.txt "$root/setup.py" | sha256sum | cut -d' ' -f1)"
+want="$(cat "$root/requirements/"*.txt "$root/setup.py" "$root/manip_kinematics/"*.c | sha256sum | cut -d' ' -f1)"
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
   exit 0
 fi

@@ -1,0 +1,501 @@
+/* The per-input hot path of manip_kinematics in C: every output of outputs.compute_outputs for
+ * one sample (matrix-method kinematics, d'Alembert kinetostatics, efforts) in one call, and the
+ * causal Savitzky-Golay update of estimation.CausalSavitzkyGolay.
+ *
+ * Plain CPython API and the buffer protocol only (no numpy C API), so one build serves every
+ * numpy version. The Python face, the output layout and the reference it is held to are in
+ * manip_kinematics/kernel.py; the formulas are those of kinematics.py and kinetostatics.py:
+ *
+ *   T_i = T_{i-1} A_i,  Td_i = Td_{i-1} A_i + T_{i-1} Ad_i,
+ *   Tdd_i = Tdd_{i-1} A_i + 2 Td_{i-1} Ad_i + T_{i-1} Add_i,
+ *   A = O J(q), Ad = qd A Lambda, Add = qdd A Lambda + qd^2 A Lambda^2,
+ *   [w]x = skew part of Rd R^T, [e]x = skew part of Rdd R^T,
+ *   F_i = F_{i+1} + m_i (a_S,i - g),
+ *   M_i = M_{i+1} + (O_{i+1} - O_i) x F_{i+1} + (S_i - O_i) x m_i (a_S,i - g)
+ *         + I_S,i e_i + w_i x I_S,i w_i,
+ *   effort_i = (R_i^T M_i) . z_i (revolute) or (R_i^T F_i) . z_i (prismatic).
+ *
+ * Matrices are row-major; a frame's 3x4 top rows are stored (the bottom row of T is e4^T, of its
+ * derivatives zero). The GIL is held throughout a call, so an object's work buffers are never
+ * used by two calls at once.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <string.h>
+
+/* Bumped whenever the layout or a signature changes: kernel.py refuses a stale build. */
+#define KERNEL_ABI 1
+#define GRIPPER_SIZE 40 /* T_M (16), v, a, w, e in base axes, the same in gripper axes (8 x 3) */
+
+/* ---- buffers -------------------------------------------------------------------------------- */
+
+static int is_float64(const Py_buffer *view)
+{
+    const char *f = view->format;
+    if (view->itemsize != 8 || f == NULL)
+        return 0;
+    if (f[0] == '<' || f[0] == '=' || f[0] == '@')
+        f++;
+    return f[0] == 'd' && f[1] == '\0';
+}
+
+/* A C-contiguous float64 buffer of `count` items (count < 0: any count), else an exception
+ * naming `name`. */
+static int get_doubles(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t count,
+                       const char *name)
+{
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, view, flags) < 0) {
+        PyErr_Clear();
+        PyErr_Format(PyExc_TypeError, "%s: expected a C-contiguous%s float64 array, got %.80s",
+                     name, writable ? " writable" : "", Py_TYPE(obj)->tp_name);
+        return -1;
+    }
+    if (!is_float64(view)) {
+        PyErr_Format(PyExc_TypeError, "%s: expected float64 items, got format '%s'", name,
+                     view->format ? view->format : "B");
+        PyBuffer_Release(view);
+        return -1;
+    }
+    if (count >= 0 && view->len != count * 8) {
+        PyErr_Format(PyExc_ValueError, "%s: expected %zd values, got %zd", name, count,
+                     view->len / 8);
+        PyBuffer_Release(view);
+        return -1;
+    }
+    return 0;
+}
+
+/* ---- small matrix helpers ------------------------------------------------------------------- */
+
+/* out (3x4) = x (top 3 rows of a 4x4) @ y (4x4) */
+static inline void top_times(const double *x, const double *y, double *out)
+{
+    for (int r = 0; r < 3; r++) {
+        const double *xr = x + 4 * r;
+        for (int c = 0; c < 4; c++)
+            out[4 * r + c] = xr[0] * y[c] + xr[1] * y[4 + c] + xr[2] * y[8 + c] + xr[3] * y[12 + c];
+    }
+}
+
+/* out (3x4) += scale * x (3x4 top rows) @ y (4x4) */
+static inline void top_times_add(const double *x, const double *y, double scale, double *out)
+{
+    for (int r = 0; r < 3; r++) {
+        const double *xr = x + 4 * r;
+        for (int c = 0; c < 4; c++)
+            out[4 * r + c] +=
+                scale * (xr[0] * y[c] + xr[1] * y[4 + c] + xr[2] * y[8 + c] + xr[3] * y[12 + c]);
+    }
+}
+
+/* vee of the skew part of a R^T, with a and R the 3x3 blocks of 3x4 rows:
+ * m = a R^T, vee(m) = 0.5 (m_21 - m_12, m_02 - m_20, m_10 - m_01) */
+static inline void vee_times_transpose(const double *a, const double *rot, double *out)
+{
+#define M(i, j) (a[4 * (i)] * rot[4 * (j)] + a[4 * (i) + 1] * rot[4 * (j) + 1] + \
+                 a[4 * (i) + 2] * rot[4 * (j) + 2])
+    out[0] = 0.5 * (M(2, 1) - M(1, 2));
+    out[1] = 0.5 * (M(0, 2) - M(2, 0));
+    out[2] = 0.5 * (M(1, 0) - M(0, 1));
+#undef M
+}
+
+/* out = R x and out = R^T x for the 3x3 block R of 3x4 rows */
+static inline void rotate(const double *rot, const double *x, double *out)
+{
+    for (int r = 0; r < 3; r++)
+        out[r] = rot[4 * r] * x[0] + rot[4 * r + 1] * x[1] + rot[4 * r + 2] * x[2];
+}
+
+static inline void rotate_back(const double *rot, const double *x, double *out)
+{
+    for (int c = 0; c < 3; c++)
+        out[c] = rot[c] * x[0] + rot[4 + c] * x[1] + rot[8 + c] * x[2];
+}
+
+static inline void cross_add(const double *a, const double *b, double *out)
+{
+    out[0] += a[1] * b[2] - a[2] * b[1];
+    out[1] += a[2] * b[0] - a[0] * b[2];
+    out[2] += a[0] * b[1] - a[1] * b[0];
+}
+
+static inline void symmetric_times(const double *m, const double *x, double *out)
+{
+    for (int r = 0; r < 3; r++)
+        out[r] = m[3 * r] * x[0] + m[3 * r + 1] * x[1] + m[3 * r + 2] * x[2];
+}
+
+/* ---- Kernel --------------------------------------------------------------------------------- */
+
+typedef struct {
+    PyObject_HEAD
+    int dof;
+    Py_ssize_t size;  /* doubles written per sample: GRIPPER_SIZE + 13 dof */
+    double *memory;   /* one block: the model constants, then the work buffers */
+    unsigned char *prismatic;
+    /* per joint: O, O Lambda, O Lambda^2 (4x4 each), axis z (3); per link: mass, com c (3),
+     * inertia I about the COM (3x3), all in link axes, the payload lumped in */
+    double *origin, *origin_l, *origin_l2, *axis, *mass, *com, *inertia;
+    double gripper[16], gravity[3];
+    double *frames; /* work: per link [T (3x4), Td (3x4), Tdd (3x4)] = 36 doubles */
+} KernelObject;
+
+static void Kernel_dealloc(KernelObject *self)
+{
+    PyMem_Free(self->memory);
+    PyMem_Free(self->prismatic);
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+/* Kernel(prismatic: bytes (n), origins (n*16), axes (n*3), masses (n), coms (n*3),
+ *        inertias (n*9), gripper (16), gravity (3)) */
+static int Kernel_init(KernelObject *self, PyObject *args, PyObject *kwargs)
+{
+    static char *keywords[] = {"prismatic", "origins", "axes", "masses", "coms", "inertias",
+                               "gripper", "gravity", NULL};
+    Py_buffer types;
+    PyObject *objects[7];
+    static const char *names[] = {"origins", "axes", "masses", "coms", "inertias", "gripper",
+                                  "gravity"};
+    static const int widths[] = {16, 3, 1, 3, 9, 0, 0};
+    Py_buffer views[7];
+    int held = 0, status = -1;
+    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "y*OOOOOOO", keywords, &types, &objects[0],
+                                     &objects[1], &objects[2], &objects[3], &objects[4],
+                                     &objects[5], &objects[6]))
+        return -1;
+    Py_ssize_t dof = types.len;
+    if (dof < 1 || dof > 4096) {
+        PyErr_Format(PyExc_ValueError, "prismatic: expected 1 to 4096 joints, got %zd", dof);
+        goto done;
+    }
+    for (; held < 7; held++) {
+        Py_ssize_t count = widths[held] ? widths[held] * dof : (held == 5 ? 16 : 3);
+        if (get_doubles(objects[held], &views[held], 0, count, names[held]) < 0)
+            goto done;
+    }
+    PyMem_Free(self->memory);
+    PyMem_Free(self->prismatic);
+    self->dof = (int)dof;
+    self->size = GRIPPER_SIZE + 13 * dof;
+    Py_ssize_t per_joint = 16 * 3 + 3 + 1 + 3 + 9 + 36;
+    self->memory = PyMem_Calloc((size_t)(per_joint * dof), sizeof(double));
+    self->prismatic = PyMem_Calloc((size_t)dof, 1);
+    if (self->memory == NULL || self->prismatic == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    double *p = self->memory;
+    self->origin = p; p += 16 * dof;
+    self->origin_l = p; p += 16 * dof;
+    self->origin_l2 = p; p += 16 * dof;
+    self->axis = p; p += 3 * dof;
+    self->mass = p; p += dof;
+    self->com = p; p += 3 * dof;
+    self->inertia = p; p += 9 * dof;
+    self->frames = p;
+    memcpy(self->origin, views[0].buf, 16 * dof * sizeof(double));
+    memcpy(self->axis, views[1].buf, 3 * dof * sizeof(double));
+    memcpy(self->mass, views[2].buf, dof * sizeof(double));
+    memcpy(self->com, views[3].buf, 3 * dof * sizeof(double));
+    memcpy(self->inertia, views[4].buf, 9 * dof * sizeof(double));
+    memcpy(self->gripper, views[5].buf, 16 * sizeof(double));
+    memcpy(self->gravity, views[6].buf, 3 * sizeof(double));
+    const unsigned char *kinds = types.buf;
+    for (Py_ssize_t i = 0; i < dof; i++) {
+        /* Lambda = [[ [z]x, 0 ], [0, 0]] (revolute) or [[0, z], [0, 0]] (prismatic) */
+        double generator[16] = {0.0};
+        const double *z = self->axis + 3 * i;
+        self->prismatic[i] = kinds[i] != 0;
+        if (self->prismatic[i]) {
+            generator[3] = z[0];
+            generator[7] = z[1];
+            generator[11] = z[2];
+        } else {
+            generator[1] = -z[2], generator[2] = z[1];
+            generator[4] = z[2], generator[6] = -z[0];
+            generator[8] = -z[1], generator[9] = z[0];
+        }
+        const double *o = self->origin + 16 * i;
+        double *ol = self->origin_l + 16 * i, *ol2 = self->origin_l2 + 16 * i;
+        for (int r = 0; r < 4; r++)
+            for (int c = 0; c < 4; c++) {
+                double sum = 0.0;
+                for (int k = 0; k < 4; k++)
+                    sum += o[4 * r + k] * generator[4 * k + c];
+                ol[4 * r + c] = sum;
+            }
+        for (int r = 0; r < 4; r++)
+            for (int c = 0; c < 4; c++) {
+                double sum = 0.0;
+                for (int k = 0; k < 4; k++)
+                    sum += ol[4 * r + k] * generator[4 * k + c];
+                ol2[4 * r + c] = sum;
+            }
+    }
+    status = 0;
+done:
+    for (int k = 0; k < held; k++)
+        PyBuffer_Release(&views[k]);
+    PyBuffer_Release(&types);
+    return status;
+}
+
+/* The link frames and their derivatives into self->frames. */
+static void chain(KernelObject *self, const double *q, const double *qd, const double *qdd)
+{
+    static const double identity_rows[12] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0};
+    static const double zero_rows[12] = {0};
+    double a[16], al[16], ad[16], add[16];
+    const double *t_prev = identity_rows, *td_prev = zero_rows, *tdd_prev = zero_rows;
+    for (int i = 0; i < self->dof; i++) {
+        const double *o = self->origin + 16 * i, *ol = self->origin_l + 16 * i;
+        const double *ol2 = self->origin_l2 + 16 * i;
+        const double v = qd[i], v2 = qd[i] * qd[i], w = qdd[i];
+        if (self->prismatic[i]) {
+            /* A = O + q O Lambda, A Lambda = O Lambda, A Lambda^2 = 0 */
+            for (int k = 0; k < 16; k++) {
+                a[k] = o[k] + q[i] * ol[k];
+                ad[k] = v * ol[k];
+                add[k] = w * ol[k];
+            }
+        } else {
+            /* A = O + s O L + (1 - c) O L^2, A L = c O L + s O L^2, A L^2 = c O L^2 - s O L */
+            const double s = sin(q[i]), c = cos(q[i]);
+            for (int k = 0; k < 16; k++) {
+                a[k] = o[k] + s * ol[k] + (1.0 - c) * ol2[k];
+                al[k] = c * ol[k] + s * ol2[k];
+                ad[k] = v * al[k];
+                add[k] = w * al[k] + v2 * (c * ol2[k] - s * ol[k]);
+            }
+        }
+        double *t = self->frames + 36 * i, *td = t + 12, *tdd = t + 24;
+        top_times(t_prev, a, t);
+        top_times(td_prev, a, td);
+        top_times_add(t_prev, ad, 1.0, td);
+        top_times(tdd_prev, a, tdd);
+        top_times_add(td_prev, ad, 2.0, tdd);
+        top_times_add(t_prev, add, 1.0, tdd);
+        t_prev = t, td_prev = td, tdd_prev = tdd;
+    }
+}
+
+/* Gripper outputs (GRIPPER_SIZE doubles) from the last link's frames. */
+static void gripper(const KernelObject *self, double *out)
+{
+    const double *t = self->frames + 36 * (self->dof - 1), *td = t + 12, *tdd = t + 24;
+    const double *g = self->gripper;
+    double *pose = out;
+    top_times(t, g, pose); /* T_M = T_n G */
+    pose[12] = pose[13] = pose[14] = 0.0;
+    pose[15] = 1.0;
+    double point[4] = {g[3], g[7], g[11], 1.0};
+    double *vectors = out + 16; /* v, a, w, e in base axes, then in gripper axes */
+    for (int r = 0; r < 3; r++) {
+        double v = 0.0, acc = 0.0;
+        for (int k = 0; k < 4; k++) {
+            v += td[4 * r + k] * point[k];
+            acc += tdd[4 * r + k] * point[k];
+        }
+        vectors[r] = v;       /* v_M = Td_n [g; 1] */
+        vectors[3 + r] = acc; /* a_M = Tdd_n [g; 1] */
+    }
+    vee_times_transpose(td, t, vectors + 6);   /* [w]x = Rd R^T */
+    vee_times_transpose(tdd, t, vectors + 9);  /* e = vee(Rdd R^T) */
+    /* pose is 4x4 row-major; its rotation block read as 3x4 rows: stride 4 */
+    for (int k = 0; k < 4; k++)
+        rotate_back(pose, vectors + 3 * k, vectors + 12 + 3 * k); /* R_M^T x */
+}
+
+/* Reactions and efforts (13 dof doubles) from the link frames. */
+static void reactions(const KernelObject *self, double *out)
+{
+    const int n = self->dof;
+    double *force = out, *moment = out + 3 * n, *force_local = out + 6 * n;
+    double *moment_local = out + 9 * n, *effort = out + 12 * n;
+    const double *gravity = self->gravity;
+    double f_next[3] = {0.0, 0.0, 0.0}, m_next[3] = {0.0, 0.0, 0.0}, o_next[3] = {0.0, 0.0, 0.0};
+    for (int i = n - 1; i >= 0; i--) {
+        const double *t = self->frames + 36 * i, *td = t + 12, *tdd = t + 24;
+        const double *c = self->com + 3 * i, *inertia = self->inertia + 9 * i;
+        const double m = self->mass[i];
+        const double origin[3] = {t[3], t[7], t[11]};
+        double omega[3], epsilon[3], lever[3], accel[3], weighted[3];
+        vee_times_transpose(td, t, omega);
+        vee_times_transpose(tdd, t, epsilon);
+        rotate(t, c, lever); /* S_i - O_i = R_i c_i */
+        rotate(tdd, c, accel);
+        for (int k = 0; k < 3; k++) /* m_i (a_S,i - g) = -(m_i g + F_in,i) */
+            weighted[k] = m * (accel[k] + tdd[4 * k + 3] - gravity[k]);
+        /* I_S eps + w x I_S w, with I_S = R I R^T: rotated to link axes and back */
+        double w_link[3], e_link[3], iw_link[3], ie_link[3], iw[3], ie[3];
+        rotate_back(t, omega, w_link);
+        rotate_back(t, epsilon, e_link);
+        symmetric_times(inertia, w_link, iw_link);
+        symmetric_times(inertia, e_link, ie_link);
+        rotate(t, iw_link, iw);
+        rotate(t, ie_link, ie);
+        double *f = force + 3 * i, *mo = moment + 3 * i;
+        double arm[3];
+        for (int k = 0; k < 3; k++) {
+            f[k] = f_next[k] + weighted[k]; /* F_i = F_{i+1} - m_i g - F_in,i */
+            mo[k] = m_next[k] + ie[k];
+            arm[k] = o_next[k] - origin[k];
+        }
+        /* M_i = M_{i+1} + (O_{i+1} - O_i) x F_{i+1} - (S_i - O_i) x (m_i g + F_in,i) - M_in,i */
+        if (i < n - 1)
+            cross_add(arm, f_next, mo);
+        cross_add(lever, weighted, mo);
+        cross_add(omega, iw, mo);
+        rotate_back(t, f, force_local + 3 * i);
+        rotate_back(t, mo, moment_local + 3 * i);
+        const double *z = self->axis + 3 * i;
+        const double *along = self->prismatic[i] ? force_local + 3 * i : moment_local + 3 * i;
+        effort[i] = along[0] * z[0] + along[1] * z[1] + along[2] * z[2];
+        memcpy(f_next, f, sizeof f_next);
+        memcpy(m_next, mo, sizeof m_next);
+        memcpy(o_next, origin, sizeof o_next);
+    }
+}
+
+static void compute_one(KernelObject *self, const double *q, const double *qd, const double *qdd,
+                        double *out)
+{
+    chain(self, q, qd, qdd);
+    gripper(self, out);
+    reactions(self, out + GRIPPER_SIZE);
+}
+
+/* compute(q, qd, qdd, out): one sample, every output into out (layout in kernel.py) */
+static PyObject *Kernel_compute(KernelObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 4) {
+        PyErr_Format(PyExc_TypeError, "compute() takes 4 arguments (q, qd, qdd, out), got %zd",
+                     nargs);
+        return NULL;
+    }
+    static const char *names[] = {"q", "qd", "qdd", "out"};
+    Py_buffer views[4];
+    int held = 0;
+    for (; held < 4; held++) {
+        Py_ssize_t count = held < 3 ? self->dof : self->size;
+        if (get_doubles(args[held], &views[held], held == 3, count, names[held]) < 0)
+            break;
+    }
+    if (held == 4)
+        compute_one(self, views[0].buf, views[1].buf, views[2].buf, views[3].buf);
+    for (int k = 0; k < held; k++)
+        PyBuffer_Release(&views[k]);
+    if (held < 4)
+        return NULL;
+    Py_RETURN_NONE;
+}
+
+/* compute_many(q, qd, qdd, out): N samples, (N, n) inputs, (N, size) out, row by row */
+static PyObject *Kernel_compute_many(KernelObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 4) {
+        PyErr_Format(PyExc_TypeError,
+                     "compute_many() takes 4 arguments (q, qd, qdd, out), got %zd", nargs);
+        return NULL;
+    }
+    static const char *names[] = {"q", "qd", "qdd", "out"};
+    Py_buffer views[4];
+    int held = 0;
+    Py_ssize_t samples = -1;
+    for (; held < 4; held++) {
+        if (get_doubles(args[held], &views[held], held == 3, -1, names[held]) < 0)
+            break;
+        Py_ssize_t width = held < 3 ? self->dof : self->size;
+        Py_ssize_t count = views[held].len / 8;
+        if (count % width != 0 || (samples >= 0 && count / width != samples)) {
+            PyErr_Format(PyExc_ValueError, "%s: expected %zd values per sample%s, got %zd values",
+                         names[held], width, samples >= 0 ? " for the samples of q" : "", count);
+            held++;
+            goto fail;
+        }
+        samples = count / width;
+    }
+    {
+        const double *q = views[0].buf, *qd = views[1].buf, *qdd = views[2].buf;
+        double *out = views[3].buf;
+        const int n = self->dof;
+        for (Py_ssize_t k = 0; k < samples; k++)
+            compute_one(self, q + k * n, qd + k * n, qdd + k * n, out + k * self->size);
+    }
+    for (int k = 0; k < 4; k++)
+        PyBuffer_Release(&views[k]);
+    return PyLong_FromSsize_t(samples);
+fail:
+    for (int k = 0; k < held; k++)
+        PyBuffer_Release(&views[k]);
+    return NULL;
+}
+
+static PyMethodDef Kernel_methods[] = {
+    {"compute", (PyCFunction)(void (*)(void))Kernel_compute, METH_FASTCALL,
+     "compute(q, qd, qdd, out): every output of one sample into out (float64, size values)."},
+    {"compute_many", (PyCFunction)(void (*)(void))Kernel_compute_many, METH_FASTCALL,
+     "compute_many(q, qd, qdd, out) -> N: N samples row by row; returns N."},
+    {NULL, NULL, 0, NULL},
+};
+
+static PyObject *Kernel_get_dof(KernelObject *self, void *closure)
+{
+    (void)closure;
+    return PyLong_FromLong(self->dof);
+}
+
+static PyObject *Kernel_get_size(KernelObject *self, void *closure)
+{
+    (void)closure;
+    return PyLong_FromSsize_t(self->size);
+}
+
+static PyGetSetDef Kernel_getset[] = {
+    {"dof", (getter)Kernel_get_dof, NULL, "joints", NULL},
+    {"size", (getter)Kernel_get_size, NULL, "doubles written per sample", NULL},
+    {NULL, NULL, NULL, NULL, NULL},
+};
+
+static PyTypeObject KernelType = {
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "manip_kinematics._kernel.Kernel",
+    .tp_basicsize = sizeof(KernelObject),
+    .tp_dealloc = (destructor)Kernel_dealloc,
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "Model constants and work buffers of one robot and payload (see kernel.py).",
+    .tp_methods = Kernel_methods,
+    .tp_getset = Kernel_getset,
+    .tp_init = (initproc)Kernel_init,
+    .tp_new = PyType_GenericNew,
+};
+
+/* ---- module --------------------------------------------------------------------------------- */
+
+static struct PyModuleDef kernel_module = {
+    PyModuleDef_HEAD_INIT, "manip_kinematics._kernel",
+    "Compiled per-sample kernel of manip_kinematics (see manip_kinematics/kernel.py).", -1,
+    NULL, NULL, NULL, NULL, NULL,
+};
+
+PyMODINIT_FUNC PyInit__kernel(void)
+{
+    if (PyType_Ready(&KernelType) < 0)
+        return NULL;
+    PyObject *module = PyModule_Create(&kernel_module);
+    if (module == NULL)
+        return NULL;
+    Py_INCREF(&KernelType);
+    if (PyModule_AddObject(module, "Kernel", (PyObject *)&KernelType) < 0 ||
+        PyModule_AddIntConstant(module, "ABI", KERNEL_ABI) < 0 ||
+        PyModule_AddIntConstant(module, "GRIPPER_SIZE", GRIPPER_SIZE) < 0) {
+        Py_DECREF(&KernelType);
+        Py_DECREF(module);
+        return NULL;
+    }
+    return module;
+}

@@ -1,0 +1,256 @@
+"""The compiled per-sample kernel (``_kernel.c``) and the switch between it and the numpy core.
+
+One call computes every output of :func:`~manip_kinematics.outputs.compute_outputs` for one
+sample, by the same equations (kinematics.py, kinetostatics.py):
+
+    T_i = T_{i-1} A_i,  Td_i = Td_{i-1} A_i + T_{i-1} Ad_i,
+    Tdd_i = Tdd_{i-1} A_i + 2 Td_{i-1} Ad_i + T_{i-1} Add_i,
+    v_M = Td_n [g; 1],  a_M = Tdd_n [g; 1],  [w]x = Rd R^T,  e = vee(Rdd R^T),
+    F_i = F_{i+1} + m_i (a_S,i - g),
+    M_i = M_{i+1} + (O_{i+1} - O_i) x F_{i+1} + (S_i - O_i) x m_i (a_S,i - g)
+          + I_S,i e_i + w_i x I_S,i w_i,
+    effort_i = M_i . z_i (revolute) or F_i . z_i (prismatic), in link axes.
+
+The reactions are the paper's backward pass link by link (the numpy core sums a pseudo-inertia
+instead), so the two paths share no code below the model: tests hold them to each other.
+
+:class:`Kernel` is built once from the immutable :class:`~manip_kinematics.description.Robot`,
+a payload and a wrench frame, and owns its work buffers (as Pinocchio's ``model``/``data``).
+``compute(q, qd, qdd, out)`` writes one sample's outputs into a caller-owned float64 buffer of
+:attr:`OutputLayout.size` values, laid out as :class:`OutputLayout` documents. The kernel does
+not check that inputs are finite (the numpy core does not either; the stream does).
+
+:func:`make_computer` picks the compiled kernel or the numpy core behind one signature and says
+which it picked and why.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from manip_kinematics.description import JointType, RigidBody, Robot
+from manip_kinematics.kinematics import GripperMotion, joint_samples
+from manip_kinematics.kinetostatics import Reactions, link_bodies
+from manip_kinematics.outputs import Outputs, WrenchFrame, compute_outputs
+
+FloatArray = npt.NDArray[np.float64]
+
+KERNEL_ABI = 1
+"""The ``ABI`` the compiled module must report; a build of another version is refused."""
+
+_extension: Any = None
+BUILD_PROBLEM: str | None = None
+"""Why the compiled kernel cannot be used (``None`` when it can)."""
+try:
+    from manip_kinematics import _kernel as _extension
+except ImportError as exc:
+    BUILD_PROBLEM = f"compiled kernel not built: {exc}"
+else:
+    if getattr(_extension, "ABI", None) != KERNEL_ABI:
+        BUILD_PROBLEM = (
+            f"compiled kernel is stale (ABI {getattr(_extension, 'ABI', None)}, expected "
+            f"{KERNEL_ABI}): rebuild it (bash scripts/setup.sh, or colcon build)"
+        )
+        _extension = None
+
+Prefer = Literal["auto", "numpy", "compiled"]
+PREFER_CHOICES: tuple[str, ...] = ("auto", "numpy", "compiled")
+
+
+class KernelUnavailable(RuntimeError):
+    """The compiled kernel was required but cannot be used; the message says why."""
+
+
+def kernel_available() -> bool:
+    """True when the compiled kernel is built and of the expected ABI."""
+    return _extension is not None
+
+
+GRIPPER_FIELDS = ("pose", "velocity", "acceleration", "omega", "epsilon",
+                  "velocity_local", "acceleration_local", "omega_local", "epsilon_local")
+REACTION_FIELDS = ("force", "moment", "force_local", "moment_local", "effort")
+
+
+@dataclass(frozen=True)
+class OutputLayout:
+    """Where each output of one sample stands in the flat float64 buffer, for ``dof`` joints:
+
+    ======================  ===================  ============================================
+    values                  offset               content
+    ======================  ===================  ============================================
+    ``pose``                0, 16                ``T_M``, 4x4 row-major
+    ``velocity`` ...        16, 3 each           ``v_M, a_M, w, e`` in base axes, then the
+    ``epsilon_local``       ... 40               same four in gripper axes (``R_M^T x``)
+    ``force``               40, 3 n              ``F_i`` base axes, joint-major ``(n, 3)``
+    ``moment``              40 + 3 n, 3 n        ``M_i`` about ``O_i``, base axes
+    ``force_local``         40 + 6 n, 3 n        ``R_i^T F_i`` (link ``i`` axes)
+    ``moment_local``        40 + 9 n, 3 n        ``R_i^T M_i``
+    ``effort``              40 + 12 n, n         ``M_i . z_i`` or ``F_i . z_i``
+    ======================  ===================  ============================================
+
+    ``size = 40 + 13 n``. Units SI (m/s, m/s^2, rad/s, rad/s^2, N, N m)."""
+
+    dof: int
+
+    @property
+    def size(self) -> int:
+        return 40 + 13 * self.dof
+
+    def slices(self) -> dict[str, tuple[slice, tuple[int, ...]]]:
+        """Field name -> (slice of one sample's buffer, shape of that field for one sample)."""
+        n = self.dof
+        fields: dict[str, tuple[slice, tuple[int, ...]]] = {"pose": (slice(0, 16), (4, 4))}
+        for k, name in enumerate(GRIPPER_FIELDS[1:]):
+            fields[name] = (slice(16 + 3 * k, 19 + 3 * k), (3,))
+        for k, name in enumerate(REACTION_FIELDS[:4]):
+            fields[name] = (slice(40 + 3 * n * k, 40 + 3 * n * (k + 1)), (n, 3))
+        fields["effort"] = (slice(40 + 12 * n, 40 + 13 * n), (n,))
+        return fields
+
+    def wrench_slices(self, wrench_frame: WrenchFrame) -> tuple[slice, slice]:
+        """The (force, moment) slices in the axes ``wrench_frame`` names."""
+        fields = self.slices()
+        if wrench_frame is WrenchFrame.LINK:
+            return fields["force_local"][0], fields["moment_local"][0]
+        return fields["force"][0], fields["moment"][0]
+
+    def new_buffer(self, samples: int | None = None) -> FloatArray:
+        """A zeroed buffer for one sample ``(size,)`` or ``samples`` of them ``(samples, size)``."""
+        return np.zeros(self.size if samples is None else (samples, self.size))
+
+    def unpack(self, values: FloatArray) -> Outputs:
+        """:class:`Outputs` (fresh arrays, leading sample axis) of ``(size,)`` or ``(N, size)``."""
+        rows = np.array(values, dtype=np.float64, ndmin=2)
+        samples = rows.shape[0]
+        parts = {name: rows[:, cut].reshape((samples,) + shape)
+                 for name, (cut, shape) in self.slices().items()}
+        return Outputs(GripperMotion(*(parts[name] for name in GRIPPER_FIELDS)),
+                       Reactions(*(parts[name] for name in REACTION_FIELDS)))
+
+    def pack(self, outputs: Outputs, out: FloatArray) -> None:
+        """Write ``outputs`` (one sample, or N into ``(N, size)``) into ``out`` in this layout."""
+        rows = out.reshape(-1, self.size)
+        samples = rows.shape[0]
+        for name, (cut, _) in self.slices().items():
+            source = outputs.gripper if name in GRIPPER_FIELDS else outputs.reactions
+            rows[:, cut] = getattr(source, name).reshape(samples, -1)
+
+
+def _contiguous(value: npt.ArrayLike) -> FloatArray:
+    array = np.ascontiguousarray(value, dtype=np.float64)
+    return array
+
+
+class Kernel:
+    """The compiled kernel for one robot, payload and wrench frame, owning its work buffers.
+
+    ``payload`` overrides ``robot.payload`` (lumped into the last link as the numpy core does,
+    :func:`~manip_kinematics.kinetostatics.link_bodies`). ``compute(q, qd, qdd, out)``: ``q``,
+    ``qd``, ``qdd`` C-contiguous float64 ``(n,)``; ``out`` C-contiguous writable float64 of
+    :attr:`layout` ``.size`` values. ``compute_many`` does ``(N, n)`` samples into
+    ``(N, size)``. Raises :class:`KernelUnavailable` when the extension is not built.
+    """
+
+    def __init__(
+        self, robot: Robot, payload: RigidBody | None = None,
+        wrench_frame: WrenchFrame = WrenchFrame.LINK,
+    ) -> None:
+        if _extension is None:
+            raise KernelUnavailable(BUILD_PROBLEM)
+        self.robot = robot
+        self.payload = robot.payload if payload is None else payload
+        self.wrench_frame = wrench_frame
+        self.layout = OutputLayout(robot.dof)
+        bodies = link_bodies(robot, payload)
+        kinds = bytes(1 if j.type is JointType.PRISMATIC else 0 for j in robot.joints)
+        self._native = _extension.Kernel(
+            kinds,
+            _contiguous([j.origin for j in robot.joints]),
+            _contiguous([j.axis for j in robot.joints]),
+            _contiguous([b.mass for b in bodies]),
+            _contiguous([b.com for b in bodies]),
+            _contiguous([b.inertia for b in bodies]),
+            _contiguous(robot.gripper.origin),
+            _contiguous(robot.gravity),
+        )
+        self.compute = self._native.compute
+        self.compute_many = self._native.compute_many
+
+    def outputs(self, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> Outputs:
+        """:func:`~manip_kinematics.outputs.compute_outputs` by the kernel, for ``(n,)`` or
+        ``(N, n)`` samples (fresh arrays with a leading sample axis)."""
+        q, qd, qdd = (_contiguous(x) for x in joint_samples(self.robot, q, qd, qdd))
+        out = self.layout.new_buffer(q.shape[0])
+        self.compute_many(q, qd, qdd, out)
+        return self.layout.unpack(out)
+
+
+class OutputComputer(Protocol):
+    """``computer(q, qd, qdd, out)``: one sample's outputs into ``out`` (:class:`OutputLayout`)."""
+
+    def __call__(self, q: FloatArray, qd: FloatArray, qdd: FloatArray, out: FloatArray) -> None:
+        ...
+
+
+@dataclass(frozen=True)
+class Computer:
+    """What :func:`make_computer` picked: ``compute(q, qd, qdd, out)`` of the same signature on
+    both paths, ``path`` (``"compiled"`` or ``"numpy"``) and ``reason``, a sentence for the
+    start-up log."""
+
+    compute: OutputComputer
+    path: Literal["compiled", "numpy"]
+    reason: str
+    layout: OutputLayout
+    wrench_frame: WrenchFrame
+
+    def __call__(self, q: FloatArray, qd: FloatArray, qdd: FloatArray, out: FloatArray) -> None:
+        self.compute(q, qd, qdd, out)
+
+    def outputs(self, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> Outputs:
+        """One sample's :class:`Outputs` through ``compute``."""
+        out = self.layout.new_buffer()
+        self.compute(q, qd, qdd, out)
+        return self.layout.unpack(out)
+
+
+def numpy_computer(robot: Robot, payload: RigidBody | None = None) -> OutputComputer:
+    """``compute(q, qd, qdd, out)`` by the numpy core: :func:`compute_outputs` packed into the
+    kernel's layout."""
+    layout = OutputLayout(robot.dof)
+
+    def compute(q: FloatArray, qd: FloatArray, qdd: FloatArray, out: FloatArray) -> None:
+        layout.pack(compute_outputs(robot, q, qd, qdd, payload), out)
+
+    return compute
+
+
+def make_computer(
+    robot: Robot, payload: RigidBody | None = None,
+    wrench_frame: WrenchFrame = WrenchFrame.LINK, prefer: str = "auto",
+) -> Computer:
+    """The output computer for ``robot``: the compiled kernel when ``prefer`` is ``"compiled"``
+    or ``"auto"`` and it is built, else the numpy core.
+
+    ``prefer="compiled"`` with no usable kernel raises :class:`KernelUnavailable` (the message
+    says why); ``"auto"`` falls back to numpy and ``reason`` says why; an unknown ``prefer`` is a
+    ``ValueError``.
+    """
+    if prefer not in PREFER_CHOICES:
+        raise ValueError(f"prefer: expected one of {', '.join(PREFER_CHOICES)}, got {prefer!r}")
+    layout = OutputLayout(robot.dof)
+    if prefer == "numpy":
+        return Computer(numpy_computer(robot, payload), "numpy", "numpy core requested", layout,
+                        wrench_frame)
+    if _extension is None:
+        if prefer == "compiled":
+            raise KernelUnavailable(f"compiled kernel requested, but {BUILD_PROBLEM}")
+        return Computer(numpy_computer(robot, payload), "numpy", str(BUILD_PROBLEM), layout,
+                        wrench_frame)
+    kernel = Kernel(robot, payload, wrench_frame)
+    reason = "compiled kernel requested" if prefer == "compiled" else "compiled kernel built"
+    return Computer(kernel.compute, "compiled", reason, layout, wrench_frame)
