@@ -8,6 +8,10 @@
   <maintainer email="maintainers@manip-kinematics.org">manip_kinematics maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- the optional compiled kernel (manip_kinematics/_kernel.c): Python headers; the C compiler
+       comes with the ROS build tools (rosdistro's base.yaml has no generic compiler key) -->
+  <build_depend>python3-dev</build_depend>
+
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -26,6 +26,7 @@ which it picked and why.
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol
 
@@ -46,7 +47,7 @@ _extension: Any = None
 BUILD_PROBLEM: str | None = None
 """Why the compiled kernel cannot be used (``None`` when it can)."""
 try:
-    from manip_kinematics import _kernel as _extension
+    _extension = importlib.import_module("manip_kinematics._kernel")
 except ImportError as exc:
     BUILD_PROBLEM = f"compiled kernel not built: {exc}"
 else:

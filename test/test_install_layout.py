@@ -40,7 +40,8 @@ def install_prefix(tmp_path_factory: pytest.TempPathFactory) -> Path:
     # Build from a copy so that colcon writes nothing into the checkout.
     source = work / "src" / "manip_kinematics"
     shutil.copytree(
-        REPO, source, ignore=shutil.ignore_patterns(".git", ".venv", "build", "install", "log", "__pycache__", "*.egg-info")
+        REPO, source, ignore=shutil.ignore_patterns(
+            ".git", ".venv", "build", "install", "log", "__pycache__", "*.egg-info", "*.so")
     )
     result = subprocess.run(
         [colcon, "build", "--base-paths", str(work / "src"), "--build-base", str(work / "build"),
@@ -95,6 +96,18 @@ def test_installed_package_resolves_bundled_descriptions_from_its_share(install_
     config_dir, dof = result.stdout.split()
     assert Path(config_dir) == install_prefix / "share" / "manip_kinematics" / "config"
     assert dof == "6"
+
+
+def test_build_installs_the_compiled_kernel_importable_from_the_install(install_prefix: Path) -> None:
+    site = next((install_prefix / "lib").glob("python3*/site-packages"))
+    assert list((site / "manip_kinematics").glob("_kernel*.so")), "colcon build did not install the kernel"
+    env = dict(os.environ, AMENT_PREFIX_PATH=str(install_prefix), PYTHONPATH=str(site))
+    code = "import manip_kinematics.kernel as k; print(k.kernel_available(), k._extension.__file__)"
+    result = subprocess.run([sys.executable, "-c", code], cwd=install_prefix, env=env, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    available, path = result.stdout.split()
+    assert available == "True"
+    assert Path(path).is_relative_to(site)
 
 
 def test_installed_node_executable_runs_and_rejects_a_broken_description(install_prefix: Path, tmp_path: Path) -> None:

@@ -10,7 +10,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 CORE = ("description", "errors", "kinematics", "kinetostatics", "outputs", "estimation", "stream", "urdf", "cdr",
-        "external", "identification", "payload_poses")
+        "external", "identification", "payload_poses", "kernel")
 MYPY_TIMEOUT_S = 300
 
 
