@@ -20,6 +20,9 @@ a payload and a wrench frame, and owns its work buffers (as Pinocchio's ``model`
 :attr:`OutputLayout.size` values, laid out as :class:`OutputLayout` documents. The kernel does
 not check that inputs are finite (the numpy core does not either; the stream does).
 
+:class:`CompiledCausalSavitzkyGolay` is :class:`~manip_kinematics.estimation.CausalSavitzkyGolay`
+(same stamp rules, same normal equations in the same order) with its window and weights in C.
+
 :func:`make_computer` picks the compiled kernel or the numpy core behind one signature and says
 which it picked and why.
 """
@@ -34,13 +37,14 @@ import numpy as np
 import numpy.typing as npt
 
 from manip_kinematics.description import JointType, RigidBody, Robot
+from manip_kinematics.estimation import CausalSavitzkyGolay, _derivative_weights
 from manip_kinematics.kinematics import GripperMotion, joint_samples
 from manip_kinematics.kinetostatics import Reactions, link_bodies
 from manip_kinematics.outputs import Outputs, WrenchFrame, compute_outputs
 
 FloatArray = npt.NDArray[np.float64]
 
-KERNEL_ABI = 1
+KERNEL_ABI = 2
 """The ``ABI`` the compiled module must report; a build of another version is refused."""
 
 _extension: Any = None
@@ -255,3 +259,57 @@ def make_computer(
     kernel = Kernel(robot, payload, wrench_frame)
     reason = "compiled kernel requested" if prefer == "compiled" else "compiled kernel built"
     return Computer(kernel.compute, "compiled", reason, layout, wrench_frame)
+
+
+class CompiledCausalSavitzkyGolay:
+    """:class:`~manip_kinematics.estimation.CausalSavitzkyGolay` in C: the last ``window``
+    samples, the polynomial of ``order`` fitted by least squares, its derivatives at the newest
+    stamp ``t_0`` (in ``u = 2 (t - t_0) / h + 1``: ``G Y = E^T``, ``G = V^T V``, weights
+    ``(V Y)^T``, cached while the stamp offsets repeat). Same stamp rules: an equal stamp merges
+    into the newest sample, an older one resets. When the normal equations are singular to
+    rounding, the weights come from numpy's SVD route, as in the numpy estimator.
+
+    ``update_into(t, x, out)`` writes ``(dx/dt, d2x/dt2)`` into ``out`` (``2 dof`` float64) and
+    returns True once warm; ``update(t, x)`` returns them as fresh arrays, or None.
+    """
+
+    def __init__(self, dof: int, window: int = 15, order: int = 2) -> None:
+        CausalSavitzkyGolay(dof, window, order)  # the same argument checks and messages
+        if _extension is None:
+            raise KernelUnavailable(BUILD_PROBLEM)
+        self.dof, self.window, self.order = int(dof), int(window), int(order)
+        self._fit = _extension.CausalFit(self.dof, self.window, self.order)
+        self._update = self._fit.update
+
+    @property
+    def warm(self) -> bool:
+        return int(self._fit.count) >= self.window
+
+    @property
+    def count(self) -> int:
+        return int(self._fit.count)
+
+    def reset(self) -> None:
+        self._fit.reset()
+
+    def update_into(self, t: float, x: FloatArray, out: FloatArray) -> bool:
+        """Add ``(t, x)``; True with the estimates in ``out`` once warm, else False. ``x``:
+        C-contiguous float64 ``(dof,)``. ``ValueError`` when ``t`` or ``x`` is not finite."""
+        status = self._update(t, x, out)
+        if status == 2:  # singular to rounding: the SVD route, as the numpy estimator
+            offsets = np.array(self._fit.offsets())
+            span = -float(offsets[0])
+            weights = _derivative_weights(offsets / span, self.order, span)
+            self._fit.set_weights(np.ascontiguousarray(weights))
+            self._fit.estimate(out)
+        return bool(status)
+
+    def update(self, t: float, x: npt.ArrayLike) -> tuple[FloatArray, FloatArray] | None:
+        """As :meth:`CausalSavitzkyGolay.update`: ``(dx/dt, d2x/dt2)``, or None while warming."""
+        values = np.ascontiguousarray(x, dtype=np.float64)
+        if values.shape != (self.dof,):
+            raise ValueError(f"x must have shape ({self.dof},), got {values.shape}")
+        out = np.empty(2 * self.dof)
+        if not self.update_into(float(t), values, out):
+            return None
+        return out[: self.dof], out[self.dof :]

@@ -5,7 +5,8 @@ The kernel's reactions are the paper's backward pass link by link; the numpy cor
 pseudo-inertia; Pinocchio runs RNEA. Checked: every output of ``compute_outputs`` to 1e-12 on
 random chains (revolute only, prismatic only, mixed, DH rows, with and without payloads, run-time
 payload overrides, any gravity direction) and on the bundled arms; to 1e-9 against Pinocchio; the
-buffer layout; bad arguments; the ``make_computer`` switch; an optional build without a compiler.
+buffer layout; bad arguments; the ``make_computer`` switch; an optional build without a compiler;
+the compiled Savitzky-Golay update against ``CausalSavitzkyGolay`` step by step.
 
 CI builds the extension (scripts/setup.sh), so a missing build FAILS these tests, it does not
 skip them.
@@ -27,7 +28,15 @@ import pytest
 
 from manip_kinematics import kernel
 from manip_kinematics.description import RigidBody, Robot, bundled_descriptions, load_description, robot_from_dict
-from manip_kinematics.kernel import GRIPPER_FIELDS, REACTION_FIELDS, Kernel, OutputLayout, make_computer
+from manip_kinematics.estimation import CausalSavitzkyGolay
+from manip_kinematics.kernel import (
+    GRIPPER_FIELDS,
+    REACTION_FIELDS,
+    CompiledCausalSavitzkyGolay,
+    Kernel,
+    OutputLayout,
+    make_computer,
+)
 from manip_kinematics.outputs import Outputs, WrenchFrame, compute_outputs
 from random_chains import random_chain, random_chain_dict, random_inertia, random_states, seven_joint_chain
 from reference_pinocchio import build, reference
@@ -288,7 +297,7 @@ def test_a_stale_build_is_refused_with_the_reason(tmp_path: Path) -> None:
     assert result.returncode == 0, result.stderr
     available, problem = result.stdout.strip().split("\n")
     assert available == "False"
-    assert "stale (ABI 0, expected 1)" in problem and "rebuild" in problem
+    assert f"stale (ABI 0, expected {kernel.KERNEL_ABI})" in problem and "rebuild" in problem
 
 
 def test_the_build_succeeds_without_a_compiler_and_the_package_runs_numpy(tmp_path: Path) -> None:
@@ -329,3 +338,96 @@ def test_building_and_running_a_kernel_leaves_the_model_unchanged() -> None:
     computer.outputs(states.q, states.qd, states.qdd)
     for a, b in zip(before, _model_arrays(robot)):
         assert np.array_equal(a, b)
+
+
+# --- the causal Savitzky-Golay update ------------------------------------------------------------
+
+SG_TOLERANCE = 1e-12
+"""Relative to the rounding scale of the fit, ``sum_k |w_k| |x_k|`` (the weights of the numpy
+estimator): the two evaluate the same normal equations, the numpy one through BLAS."""
+
+
+def _assert_same_estimate(compiled: object, numpy_fit: CausalSavitzkyGolay, ours: object, theirs: object,
+                          window_values: np.ndarray, context: object) -> None:
+    assert (ours is None) == (theirs is None), context
+    assert compiled.count == numpy_fit.count and compiled.warm == numpy_fit.warm, context  # type: ignore[attr-defined]
+    if theirs is None:
+        return
+    weights = numpy_fit._cached_weights
+    assert weights is not None
+    scale = np.abs(weights) @ np.abs(window_values)  # (2, dof)
+    for k in range(2):
+        error = np.abs(ours[k] - theirs[k])  # type: ignore[index]
+        assert np.all(error <= SG_TOLERANCE * (scale[k] + 1e-300)), (context, k, error / scale[k])
+
+
+@pytest.mark.parametrize("order", [1, 2, 3, 4])
+@pytest.mark.parametrize("window", [5, 15, 21])
+def test_compiled_savgol_equals_the_numpy_estimator_step_by_step(order: int, window: int) -> None:
+    """Jittered epoch stamps, uniform stretches (cached weights), repeated stamps (merge),
+    a stamp going backwards (reset), several joints."""
+    rng = np.random.default_rng(1000 * order + window)
+    dof = 1 + (order + window) % 6
+    compiled, numpy_fit = CompiledCausalSavitzkyGolay(dof, window, order), CausalSavitzkyGolay(dof, window, order)
+    t = 1.7e9
+    steps = 0
+    for k in range(6 * window):
+        if k == 3 * window:
+            t -= 1.0  # backwards: both reset
+        elif k % 11 == 5:
+            pass  # the same stamp: both merge
+        elif k < 2 * window:
+            t += 0.002  # uniform: cached weights
+        else:
+            t += float(rng.uniform(0.0005, 0.004))
+        x = rng.normal(size=dof) * 3.0
+        ours, theirs = compiled.update(t, x), numpy_fit.update(t, x)
+        _assert_same_estimate(compiled, numpy_fit, ours, theirs, numpy_fit._x, (order, window, k))
+        steps += theirs is not None
+    assert steps > 2 * window  # the comparison ran on many full windows
+
+
+def test_compiled_savgol_reproduces_a_polynomial_exactly() -> None:
+    """An independent check: x = 3 t^2 - t gives dx/dt = 6 t_0 - 1, d2x/dt2 = 6 at any stamps."""
+    fit = CompiledCausalSavitzkyGolay(1, 7, 2)
+    rng = np.random.default_rng(3)
+    t = 0.0
+    result = None
+    for _ in range(12):
+        t += float(rng.uniform(0.01, 0.02))
+        result = fit.update(t, np.array([3.0 * t * t - t]))
+    assert result is not None
+    assert abs(result[0][0] - (6.0 * t - 1.0)) < 1e-9 and abs(result[1][0] - 6.0) < 1e-7
+
+
+def test_compiled_savgol_on_a_window_singular_to_rounding_takes_the_svd_route() -> None:
+    """Three of four stamps within 1e-12 s: the normal equations lose their pivot; both
+    estimators then use the SVD route and agree."""
+    compiled, numpy_fit = CompiledCausalSavitzkyGolay(2, 4, 2), CausalSavitzkyGolay(2, 4, 2)
+    results = []
+    for t, x in ((0.0, [1.0, 2.0]), (1e-13, [1.5, 2.5]), (2e-13, [2.0, 2.0]), (1.0, [0.5, -1.0])):
+        results.append((compiled.update(t, np.array(x)), numpy_fit.update(t, np.array(x))))
+    ours, theirs = results[-1]
+    assert ours is not None and theirs is not None
+    for k in range(2):
+        assert np.allclose(ours[k], theirs[k], rtol=1e-12, atol=0.0), (ours, theirs)
+
+
+def test_compiled_savgol_refuses_what_the_numpy_estimator_refuses() -> None:
+    fit = CompiledCausalSavitzkyGolay(2, 5, 2)
+    with pytest.raises(ValueError, match="t and x must be finite"):
+        fit.update(float("nan"), np.zeros(2))
+    with pytest.raises(ValueError, match="t and x must be finite"):
+        fit.update(0.0, np.array([0.0, float("inf")]))
+    with pytest.raises(ValueError, match=r"x must have shape \(2,\), got \(3,\)"):
+        fit.update(0.0, np.zeros(3))
+    assert fit.count == 0  # refused samples are not taken
+    for args in ((0, 5, 2), (2, 2, 2), (2, 5, 0)):
+        with pytest.raises(ValueError) as compiled_error:
+            CompiledCausalSavitzkyGolay(*args)
+        with pytest.raises(ValueError) as numpy_error:
+            CausalSavitzkyGolay(*args)
+        assert str(compiled_error.value) == str(numpy_error.value)
+    fit.update(0.0, np.zeros(2))
+    fit.reset()
+    assert fit.count == 0 and not fit.warm
