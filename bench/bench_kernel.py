@@ -16,7 +16,10 @@ Each figure is the median over ``--repeats`` timing blocks, the three interleave
 see the same machine load. Batch: samples per second of the kernel over N samples (one
 ``compute_many`` call, the C loop; and a Python loop of ``compute``), against the numpy batch
 path ``compute_outputs`` on ``(N, n)`` arrays in chunks of ``--chunk``. Robots: ur5e and the
-7-joint chain of ``test/random_chains.py``. Before timing, the kernel's outputs are checked
+7-joint chain of ``test/random_chains.py``. Savitzky-Golay: one causal update (window 15, the
+node's position fit of order 3, jittered stamps so the weights are recomputed every call, and
+uniform stamps so they are cached), ``CompiledCausalSavitzkyGolay.update_into`` against
+``CausalSavitzkyGolay._update_checked`` (what the stream calls). Before timing, the kernel's outputs are checked
 against the numpy core (max |diff| printed; exit 1 above 1e-9).
 """
 
@@ -43,7 +46,14 @@ from random_chains import random_states, seven_joint_chain  # noqa: E402
 from reference_pinocchio import build  # noqa: E402
 
 from manip_kinematics.description import Robot, load_description  # noqa: E402
-from manip_kinematics.kernel import GRIPPER_FIELDS, REACTION_FIELDS, BUILD_PROBLEM, Kernel  # noqa: E402
+from manip_kinematics.estimation import CausalSavitzkyGolay  # noqa: E402
+from manip_kinematics.kernel import (  # noqa: E402
+    BUILD_PROBLEM,
+    GRIPPER_FIELDS,
+    REACTION_FIELDS,
+    CompiledCausalSavitzkyGolay,
+    Kernel,
+)
 from manip_kinematics.outputs import compute_outputs  # noqa: E402
 
 SINGLE_TARGET_US = 10.0
@@ -156,6 +166,38 @@ def bench_batch(robot: Robot, samples: int, chunk: int, repeats: int) -> BatchRe
     return BatchResult(robot.name, samples, c_rate, py_rate, np_rate, c_rate / np_rate, py_rate / np_rate)
 
 
+def bench_savgol(dof: int, jitter: bool, repeats: int, calls: int) -> tuple[float, float]:
+    """Median µs per update: (compiled, numpy)."""
+    window, order = 15, 3
+    rng = np.random.default_rng(4)
+    if jitter:  # epoch stamps with jitter: new weights every call
+        stamps = 1.7e9 + np.cumsum(0.002 + rng.uniform(-2e-4, 2e-4, size=4096))
+    else:  # exactly uniform binary steps: equal offsets, cached weights
+        stamps = np.arange(4096) * 2.0**-9
+    values = [np.ascontiguousarray(v) for v in rng.normal(size=(4096, dof))]
+    compiled, numpy_fit = CompiledCausalSavitzkyGolay(dof, window, order), CausalSavitzkyGolay(dof, window, order)
+    out = np.empty(2 * dof)
+    update_into, update = compiled.update_into, numpy_fit._update_checked
+    position = [0, 0]
+
+    def compiled_call(k: int) -> object:
+        i = position[0] = position[0] + 1
+        return update_into(float(stamps[i % 4096] + 8.0 * (i // 4096)), values[i % 4096], out)
+
+    def numpy_call(k: int) -> object:
+        i = position[1] = position[1] + 1
+        return update(float(stamps[i % 4096] + 8.0 * (i // 4096)), values[i % 4096])
+
+    for function in (compiled_call, numpy_call):
+        time_block(function, window + calls // 4)
+    times: list[list[float]] = [[], []]
+    for _ in range(repeats):
+        for slot, function in zip(times, (compiled_call, numpy_call)):
+            slot.append(time_block(function, calls))
+    compiled_us, numpy_us = (statistics.median(t) * 1e6 for t in times)
+    return compiled_us, numpy_us
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats and smaller batches")
@@ -193,6 +235,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {r.robot} | {r.dof} | {r.kernel_us:.2f} | {r.numpy_us:.1f} | {r.pinocchio_us:.1f} "
               f"| {r.numpy_over_kernel:.1f} | {r.pinocchio_over_kernel:.1f} |", flush=True)
 
+    print("\n## Savitzky-Golay causal update, 6 joints, window 15, order 3 "
+          f"(median of {repeats} blocks of {calls} calls)\n")
+    print("| stamps | compiled (µs) | numpy (µs) | numpy / compiled |")
+    print("|---|---|---|---|")
+    savgol = {}
+    for jitter in (False, True):
+        compiled_us, numpy_us = bench_savgol(6, jitter, repeats, calls)
+        label = "jittered (weights every call)" if jitter else "uniform (weights cached)"
+        savgol[label] = {"compiled_us": compiled_us, "numpy_us": numpy_us}
+        print(f"| {label} | {compiled_us:.2f} | {numpy_us:.1f} | {numpy_us / compiled_us:.1f} |",
+              flush=True)
+
     batch_repeats = 3
     print(f"\n## batch of {samples:,} samples (median of {batch_repeats} runs)\n")
     print("| robot | kernel, C loop (samples/s) | kernel, Python loop (samples/s) "
@@ -221,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
         args.json.write_text(json.dumps({
             "machine": info, "load_before": load_before, "load_after": load_after,
             "agreement": worst, "single": [asdict(r) for r in singles],
-            "batch": [asdict(b) for b in batches],
+            "batch": [asdict(b) for b in batches], "savgol": savgol,
         }, indent=2))
     return 0 if worst <= AGREEMENT_TOLERANCE else 1
 
