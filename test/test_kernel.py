@@ -19,6 +19,7 @@ import os
 import shutil
 import subprocess
 import sys
+import sysconfig
 import zlib
 from pathlib import Path
 from typing import Any
@@ -280,10 +281,13 @@ def test_make_computer_without_a_build_falls_back_or_refuses(monkeypatch: pytest
         make_computer(robot, prefer="fast")
 
 
-def _run_python(code: str, cwd: Path, **env: str) -> subprocess.CompletedProcess[str]:
-    """``python -c code`` in ``cwd`` (not the checkout, whose package would shadow PYTHONPATH)."""
-    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
-                          cwd=cwd, env=dict(os.environ, **env))
+def _run_python(code: str, cwd: Path, package_dir: Path) -> subprocess.CompletedProcess[str]:
+    """``python -S -c code`` in ``cwd`` importing the package from ``package_dir`` only: no
+    site processing, so the editable install's finder (which would supply ``_kernel`` from the
+    checkout) is not loaded; numpy and PyYAML come from the interpreter's site-packages."""
+    paths = [str(package_dir), sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]]
+    return subprocess.run([sys.executable, "-S", "-c", code], capture_output=True, text=True,
+                          timeout=120, cwd=cwd, env=dict(os.environ, PYTHONPATH=os.pathsep.join(paths)))
 
 
 def test_a_stale_build_is_refused_with_the_reason(tmp_path: Path) -> None:
@@ -292,7 +296,7 @@ def test_a_stale_build_is_refused_with_the_reason(tmp_path: Path) -> None:
     (fake / "_kernel.py").write_text("ABI = 0\n")  # a module of the right name, of another ABI
     result = _run_python(
         "import manip_kinematics.kernel as k; print(k.kernel_available()); print(k.BUILD_PROBLEM)",
-        tmp_path, PYTHONPATH=str(tmp_path),
+        tmp_path, tmp_path,
     )
     assert result.returncode == 0, result.stderr
     available, problem = result.stdout.strip().split("\n")
@@ -321,7 +325,7 @@ def test_the_build_succeeds_without_a_compiler_and_the_package_runs_numpy(tmp_pa
         f"c = make_computer(load_description({str(REPO / 'config' / 'robots' / 'ur5e.yaml')!r})); "
         "print(kernel_available(), c.path, c.reason)"
     )
-    run = _run_python(code, tmp_path, PYTHONPATH=str(lib))
+    run = _run_python(code, tmp_path, lib)
     assert run.returncode == 0, run.stderr
     assert run.stdout.startswith("False numpy compiled kernel not built:"), run.stdout
 
