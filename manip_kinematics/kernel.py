@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Literal, Protocol
 
 import numpy as np
@@ -127,14 +128,27 @@ class OutputLayout:
         """A zeroed buffer for one sample ``(size,)`` or ``samples`` of them ``(samples, size)``."""
         return np.zeros(self.size if samples is None else (samples, self.size))
 
+    @cached_property
+    def _cuts(self) -> tuple[tuple[slice, tuple[int, ...]], ...]:
+        """The slices and shapes of :data:`GRIPPER_FIELDS` then :data:`REACTION_FIELDS`."""
+        fields = self.slices()
+        return tuple(fields[name] for name in GRIPPER_FIELDS + REACTION_FIELDS)
+
+    def views(self, values: FloatArray) -> Outputs:
+        """:class:`Outputs` whose arrays are views of ``values`` ``(N, size)``: they show what
+        is written there later."""
+        samples = values.shape[0]
+        parts = [values[:, cut].reshape((samples, *shape)) for cut, shape in self._cuts]
+        assert all(np.shares_memory(part, values) for part in parts), "a view must not be a copy"
+        return Outputs(GripperMotion(*parts[:9]), Reactions(*parts[9:]))
+
     def unpack(self, values: FloatArray) -> Outputs:
-        """:class:`Outputs` (fresh arrays, leading sample axis) of ``(size,)`` or ``(N, size)``."""
+        """:class:`Outputs` of ``(size,)`` or ``(N, size)`` values, with a leading sample axis:
+        views of one fresh copy, never of ``values``."""
         rows = np.array(values, dtype=np.float64, ndmin=2)
         samples = rows.shape[0]
-        parts = {name: rows[:, cut].reshape((samples,) + shape)
-                 for name, (cut, shape) in self.slices().items()}
-        return Outputs(GripperMotion(*(parts[name] for name in GRIPPER_FIELDS)),
-                       Reactions(*(parts[name] for name in REACTION_FIELDS)))
+        parts = [rows[:, cut].reshape((samples, *shape)) for cut, shape in self._cuts]
+        return Outputs(GripperMotion(*parts[:9]), Reactions(*parts[9:]))
 
     def pack(self, outputs: Outputs, out: FloatArray) -> None:
         """Write ``outputs`` (one sample, or N into ``(N, size)``) into ``out`` in this layout."""
@@ -201,26 +215,73 @@ class OutputComputer(Protocol):
         ...
 
 
+class SampleOutputs(Protocol):
+    """``outputs(q, qd, qdd)``: :class:`Outputs` of ``(n,)`` or ``(N, n)`` samples."""
+
+    def __call__(self, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> Outputs:
+        ...
+
+
+class LiveOutputs:
+    """The kernel's outputs of ``(n,)`` or ``(N, n)`` samples as :class:`Outputs` whose arrays
+    are views of one buffer that this object owns and reuses: no copy, no new arrays per call.
+    A result is valid until the next call (the live node uses each one before computing the
+    next); its arrays have ``capacity`` rows, of which the first ``N`` are this call's."""
+
+    def __init__(self, kernel: Kernel, capacity: int = 8) -> None:
+        self._kernel = kernel
+        self._reserve(capacity)
+
+    def _reserve(self, capacity: int) -> None:
+        layout = self._kernel.layout
+        self._buffer = layout.new_buffer(capacity)
+        self._capacity = capacity
+        self._view = layout.views(self._buffer)
+
+    def __call__(self, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> Outputs:
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        samples = 1 if q.ndim == 1 else q.shape[0]
+        if samples > self._capacity:
+            self._reserve(max(samples, 2 * self._capacity))
+        self._kernel.compute_many(
+            q, np.ascontiguousarray(qd, dtype=np.float64), np.ascontiguousarray(qdd, dtype=np.float64),
+            self._buffer[:samples],
+        )
+        return self._view
+
+
 @dataclass(frozen=True)
 class Computer:
     """What :func:`make_computer` picked: ``compute(q, qd, qdd, out)`` of the same signature on
     both paths, ``path`` (``"compiled"`` or ``"numpy"``) and ``reason``, a sentence for the
-    start-up log."""
+    start-up log. ``live(q, qd, qdd)`` returns :class:`Outputs` of ``(n,)`` or ``(N, n)``
+    samples: on the numpy path fresh arrays from :func:`compute_outputs`, on the compiled path
+    the views of :class:`LiveOutputs` (valid until the next ``live`` call)."""
 
     compute: OutputComputer
     path: Literal["compiled", "numpy"]
     reason: str
     layout: OutputLayout
     wrench_frame: WrenchFrame
+    live: SampleOutputs
 
     def __call__(self, q: FloatArray, qd: FloatArray, qdd: FloatArray, out: FloatArray) -> None:
         self.compute(q, qd, qdd, out)
 
     def outputs(self, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> Outputs:
-        """One sample's :class:`Outputs` through ``compute``."""
+        """One sample's :class:`Outputs` through ``compute``, in fresh arrays."""
         out = self.layout.new_buffer()
         self.compute(q, qd, qdd, out)
         return self.layout.unpack(out)
+
+
+def numpy_outputs(robot: Robot, payload: RigidBody | None = None) -> SampleOutputs:
+    """``outputs(q, qd, qdd)`` = :func:`compute_outputs` with ``payload``."""
+
+    def outputs(q: FloatArray, qd: FloatArray, qdd: FloatArray) -> Outputs:
+        return compute_outputs(robot, q, qd, qdd, payload)
+
+    return outputs
 
 
 def numpy_computer(robot: Robot, payload: RigidBody | None = None) -> OutputComputer:
@@ -248,17 +309,15 @@ def make_computer(
     if prefer not in PREFER_CHOICES:
         raise ValueError(f"prefer: expected one of {', '.join(PREFER_CHOICES)}, got {prefer!r}")
     layout = OutputLayout(robot.dof)
-    if prefer == "numpy":
-        return Computer(numpy_computer(robot, payload), "numpy", "numpy core requested", layout,
-                        wrench_frame)
+    if prefer == "numpy" or (_extension is None and prefer == "auto"):
+        reason = "numpy core requested" if prefer == "numpy" else str(BUILD_PROBLEM)
+        return Computer(numpy_computer(robot, payload), "numpy", reason, layout, wrench_frame,
+                        numpy_outputs(robot, payload))
     if _extension is None:
-        if prefer == "compiled":
-            raise KernelUnavailable(f"compiled kernel requested, but {BUILD_PROBLEM}")
-        return Computer(numpy_computer(robot, payload), "numpy", str(BUILD_PROBLEM), layout,
-                        wrench_frame)
+        raise KernelUnavailable(f"compiled kernel requested, but {BUILD_PROBLEM}")
     kernel = Kernel(robot, payload, wrench_frame)
     reason = "compiled kernel requested" if prefer == "compiled" else "compiled kernel built"
-    return Computer(kernel.compute, "compiled", reason, layout, wrench_frame)
+    return Computer(kernel.compute, "compiled", reason, layout, wrench_frame, LiveOutputs(kernel))
 
 
 class CompiledCausalSavitzkyGolay:

@@ -435,3 +435,29 @@ def test_compiled_savgol_refuses_what_the_numpy_estimator_refuses() -> None:
     fit.update(0.0, np.zeros(2))
     fit.reset()
     assert fit.count == 0 and not fit.warm
+
+
+def test_live_outputs_equal_the_numpy_core_for_one_and_many_samples() -> None:
+    """``Computer.live``: views of one reused buffer on the compiled path, fresh arrays on the
+    numpy path; the first N rows are the call's samples, growing past the capacity works."""
+    robot = seven_joint_chain()
+    payload = _payload(31)
+    compiled = make_computer(robot, payload, prefer="compiled")
+    numpy_path = make_computer(robot, payload, prefer="numpy")
+    states = random_states(robot, seed=41, samples=20)
+    for count in (1, 3, 8, 20, 2):
+        q, qd, qdd = states.q[:count], states.qd[:count], states.qdd[:count]
+        expected = compute_outputs(robot, q, qd, qdd, payload)
+        for computer in (compiled, numpy_path):
+            result = computer.live(q, qd, qdd)
+            head = Outputs(*(type(part)(*(getattr(part, f)[:count] for f in part.__dataclass_fields__))
+                             for part in (result.gripper, result.reactions)))
+            _assert_close(head, expected, CORE_TOLERANCE, (computer.path, count))
+    one = compiled.live(states.q[0], states.qd[0], states.qdd[0])
+    _assert_close(Outputs(*(type(p)(*(getattr(p, f)[:1] for f in p.__dataclass_fields__))
+                            for p in (one.gripper, one.reactions))),
+                  compute_outputs(robot, states.q[0], states.qd[0], states.qdd[0], payload), CORE_TOLERANCE, "(n,)")
+    again = compiled.live(states.q[1], states.qd[1], states.qdd[1])
+    assert again is one  # the same views, now holding the second sample
+    assert np.max(np.abs(one.reactions.effort[0] - compute_outputs(
+        robot, states.q[1], states.qd[1], states.qdd[1], payload).reactions.effort[0])) < CORE_TOLERANCE
