@@ -27,6 +27,7 @@
     publish_efforts: true            # joint_efforts
     publish_serialized: true         # publish CDR bytes laid out once (checked at start-up); false: message objects
     executor: single                 # single (SingleThreadedExecutor) | events (EventsExecutor, less CPU per input)
+    compute_path: auto               # auto (compiled kernel if built, else numpy + warning) | numpy | compiled
     diagnostics_period: 1.0          # s, /diagnostics period; 0 = off
     echo_period: 0.0                 # runtime; s, log a one-line summary at most this often; 0 = off
 

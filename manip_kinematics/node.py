@@ -59,7 +59,8 @@ from manip_kinematics.messages import (
     diagnostic_status,
     stamp_message,
 )
-from manip_kinematics.outputs import Topic, WrenchFrame, compute_outputs, output_topics
+from manip_kinematics import kernel
+from manip_kinematics.outputs import Topic, WrenchFrame, output_topics
 from manip_kinematics.params import (
     OUTPUT_SPECS,
     PAYLOAD_PARAMETERS,
@@ -281,6 +282,8 @@ class KinematicsNode(Node):
         for problem in self._config.problems():
             field = problem.split(" ", 1)[0]
             problems.append(f"{fields_to_parameters.get(field, field)}: {problem}")
+        if self._settings["compute_path"] == "compiled" and not kernel.kernel_available():
+            problems.append(f"compute_path: compiled kernel requested, but {kernel.BUILD_PROBLEM}")
         if problems:
             raise ParameterError(problems)
 
@@ -296,6 +299,7 @@ class KinematicsNode(Node):
         self._robot: Robot | None = None
         self._stream: JointStream | None = None
         self._messages: OutputMessages | None = None
+        self._computer: kernel.Computer | None = None
         self._publishers_by_topic: dict[str, Any] = {}
         self._epoch: int | None = None
         self._zero_stamp_warned = False
@@ -378,6 +382,11 @@ class KinematicsNode(Node):
         self._robot = robot
         self._description_waiting = ""
         self._stream = JointStream(robot.joint_names, self._config)
+        self._computer = self._make_computer(robot)
+        if self._computer.path == "numpy" and self._settings["compute_path"] == "auto":
+            self.get_logger().warning(f"outputs by the numpy core: {self._computer.reason}")
+        else:
+            self.get_logger().info(f"outputs by the {self._computer.path} path ({self._computer.reason})")
         prefix = self._settings["frame_prefix"]
         topics = selected_topics(output_topics(robot, self._wrench_frame, prefix), self._settings)
         self._messages = self._output_messages(robot, topics)
@@ -397,6 +406,15 @@ class KinematicsNode(Node):
             f"{robot.name}: {robot.dof} joints ({', '.join(robot.joint_names)}); {len(topics)} output topics; "
             f"listening on {self.resolve_topic_name(contract.INPUT_TOPIC)} ({self._settings['input_qos']})"
         )
+
+    def _make_computer(self, robot: Robot) -> kernel.Computer:
+        """The outputs' computer for ``robot`` and the current payload (``compute_path``)."""
+        return kernel.make_computer(robot, self._payload, self._wrench_frame, self._settings["compute_path"])
+
+    @property
+    def compute_path(self) -> str:
+        """``compiled`` or ``numpy``: the path the outputs are computed by (``""`` before the robot)."""
+        return self._computer.path if self._computer is not None else ""
 
     def _output_messages(self, robot: Robot, topics: list[Topic]) -> OutputMessages:
         """The serialized form when ``publish_serialized`` is on and its layout matches rclpy's
@@ -467,6 +485,8 @@ class KinematicsNode(Node):
             self._payload_values, self._payload = self._pending_payload
             self._pending_payload = None
             self.get_logger().info(f"payload changed: mass {self._payload.mass:g} kg")
+            if self._robot is not None:
+                self._computer = self._make_computer(self._robot)
         for p in parameters:
             if p.name == "echo_period":
                 self._echo_period = float(p.value)
@@ -576,15 +596,15 @@ class KinematicsNode(Node):
     def _publish_samples(self, samples: list[Sample]) -> bool:
         """Outputs of ``samples`` (one batched ``compute_outputs``), published sample by sample;
         False when computing failed."""
-        robot, messages = self._robot, self._messages
-        assert robot is not None and messages is not None and self._epoch is not None
+        computer, messages = self._computer, self._messages
+        assert computer is not None and messages is not None and self._epoch is not None
         try:
             if len(samples) == 1:
                 sample = samples[0]
-                outputs = compute_outputs(robot, sample.q, sample.qd, sample.qdd, self._payload)
+                outputs = computer.live(sample.q, sample.qd, sample.qdd)
             else:
-                outputs = compute_outputs(robot, np.stack([s.q for s in samples]), np.stack([s.qd for s in samples]),
-                                          np.stack([s.qdd for s in samples]), self._payload)
+                outputs = computer.live(np.stack([s.q for s in samples]), np.stack([s.qd for s in samples]),
+                                        np.stack([s.qdd for s in samples]))
         except Exception as error:
             self._fault("internal_error", f"computing outputs failed: {error!r}")
             return False

@@ -36,6 +36,7 @@ WRENCH_FRAMES = ("link", "base")
 INPUT_QOS_CHOICES = ("reliable", "sensor_data")
 OFF_CHAIN_CHOICES = ("error", "ignore", "lump")
 EXECUTOR_CHOICES = ("single", "events")
+COMPUTE_PATH_CHOICES = ("auto", "numpy", "compiled")
 INERTIA_TERMS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
 
 PAYLOAD_MASS = "payload.mass"
@@ -174,6 +175,10 @@ OUTPUT_SPECS: tuple[ParameterSpec, ...] = (
                   "Executor main() spins the node with: single (SingleThreadedExecutor) or events "
                   "(rclpy.experimental.EventsExecutor, driven by spin_once; about half the CPU per input).",
                   choices=EXECUTOR_CHOICES),
+    ParameterSpec("compute_path", "auto",
+                  "Per-sample core: auto (the compiled kernel when it is built, else the numpy core, with "
+                  "a warning), numpy, or compiled (start-up fails, saying why, when it is not built).",
+                  choices=COMPUTE_PATH_CHOICES),
     ParameterSpec("diagnostics_period", 1.0, "Period of /diagnostics (s); 0 = off.", range=(0.0, 3600.0)),
     ParameterSpec("echo_period", 0.0,
                   "Log a one-line summary (|v_M|, |a_M|, efforts) at most this often (s); 0 = off.",

@@ -3,6 +3,8 @@ frames and stamps, flags, QoS, namespaces, diagnostics, URDF sources and start-u
 
 from __future__ import annotations
 
+import dataclasses
+
 import importlib.util
 import os
 import subprocess
@@ -516,17 +518,16 @@ def test_bundled_descriptions_all_start(ros):
 
 
 def test_non_finite_outputs_are_withheld_and_counted(ros, monkeypatch):
-    import manip_kinematics.node as node_module
-
-    real = node_module.compute_outputs
+    node = ros.kinematics_node(description="angular_3dof")
+    healthy_computer = node._computer
+    real = healthy_computer.live
 
     def poisoned(*args, **kwargs):
         outputs = real(*args, **kwargs)
         outputs.reactions.effort[...] = np.inf
         return outputs
 
-    monkeypatch.setattr(node_module, "compute_outputs", poisoned)
-    node = ros.kinematics_node(description="angular_3dof")
+    monkeypatch.setattr(node, "_computer", dataclasses.replace(healthy_computer, live=poisoned))
     collector = output_collector(ros, node.robot)
     pub = publisher(ros)
     assert ros.wait_for(lambda: pub.get_subscription_count() > 0 and collector.connected())
@@ -537,7 +538,7 @@ def test_non_finite_outputs_are_withheld_and_counted(ros, monkeypatch):
     assert node.faults == {"internal_error": 0, "non_finite_output": processed}
     # Positive control instead of a quiet wait: healthy outputs after the poisoned ones. Once the
     # last of them arrived, any withheld output published before would have arrived too.
-    monkeypatch.setattr(node_module, "compute_outputs", real)
+    monkeypatch.setattr(node, "_computer", healthy_computer)
     poisoned_stamps = {stamp_ns(m.header.stamp) for m in messages}
     messages, last = ConstantAcceleration(*MOTIONS["angular_3dof"]).messages(list(node.robot.joint_names), 100.0,
                                                                               SAMPLES)
@@ -552,15 +553,12 @@ def test_non_finite_outputs_are_withheld_and_counted(ros, monkeypatch):
 
 
 def test_an_exception_in_the_computation_is_counted_and_the_node_goes_on(ros, monkeypatch):
-    import manip_kinematics.node as node_module
-
-    real = node_module.compute_outputs
-
     def broken(*args, **kwargs):
         raise RuntimeError("injected")
 
-    monkeypatch.setattr(node_module, "compute_outputs", broken)
     node = ros.kinematics_node(description="angular_3dof")
+    healthy_computer = node._computer
+    monkeypatch.setattr(node, "_computer", dataclasses.replace(healthy_computer, live=broken))
     collector = output_collector(ros, node.robot)
     pub = publisher(ros)
     assert ros.wait_for(lambda: pub.get_subscription_count() > 0 and collector.connected())
@@ -569,7 +567,7 @@ def test_an_exception_in_the_computation_is_counted_and_the_node_goes_on(ros, mo
     ros.feed(node, pub, messages)
     failed = node.stream_stats().processed
     assert failed > 0 and node.faults["internal_error"] == failed
-    monkeypatch.setattr(node_module, "compute_outputs", real)
+    monkeypatch.setattr(node, "_computer", healthy_computer)
     messages, last = motion.messages(list(node.robot.joint_names), 100.0, SAMPLES)
     ros.feed(node, pub, messages)
     assert ros.wait_for(lambda: collector.has_stamp(contract.TWIST_STAMPED_TOPIC, last))

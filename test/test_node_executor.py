@@ -3,6 +3,8 @@ outputs and ends with exit status 0 on SIGINT (and SIGTERM) within a bounded tim
 
 from __future__ import annotations
 
+import dataclasses
+
 import os
 import signal
 import subprocess
@@ -176,18 +178,16 @@ def test_node_drains_a_backlog_into_one_batch_with_exact_outputs_in_order(ros, m
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from reference_pinocchio import build, reference
 
-    import manip_kinematics.node as node_module
-
     batches: list[int] = []
-    original = node_module.compute_outputs
-
-    def recording(robot, q, qd, qdd, payload=None):
-        batches.append(int(np.atleast_2d(q).shape[0]))
-        return original(robot, q, qd, qdd, payload)
-
-    monkeypatch.setattr(node_module, "compute_outputs", recording)
     robot = load_description(ROBOT)
     node = ros.kinematics_node(description=ROBOT)
+    original = node._computer.live
+
+    def recording(q, qd, qdd):
+        batches.append(int(np.atleast_2d(q).shape[0]))
+        return original(q, qd, qdd)
+
+    monkeypatch.setattr(node, "_computer", dataclasses.replace(node._computer, live=recording))
     collector = ros.collector([("joint_efforts", JointState)])
     publisher = ros.node("burst_driver").create_publisher(
         JointState, "joint_states", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
