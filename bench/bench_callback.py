@@ -44,6 +44,7 @@ SEED = 11
 STAGES = (
     ("stream: JointStream.push", "push", "stream.py"),
     ("compute_outputs", "compute_outputs", "outputs.py"),
+    ("compiled kernel (LiveOutputs)", "__call__", "kernel.py"),
     ("message fill", "fill_finite", "messages.py"),
     ("publish (all topics)", "publish", "publisher.py"),
 )
@@ -76,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--compute-path", default="auto", choices=("auto", "numpy", "compiled"),
+                        help="the node's compute_path parameter")
     args = parser.parse_args(argv)
     import rclpy
     from rclpy.parameter import Parameter
@@ -89,7 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     nodes: list[Any] = []
     try:
         overrides = [Parameter("description", value=ROBOT), Parameter("diagnostics_period", value=0.0)]
-        node = KinematicsNode(context=context, parameter_overrides=overrides)
+        node = KinematicsNode(context=context, parameter_overrides=overrides + [
+            Parameter("compute_path", value=args.compute_path)])
         nodes.append(node)
         relay = NullRelay(context=context, parameter_overrides=overrides[:1])
         nodes.append(relay)

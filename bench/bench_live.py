@@ -275,6 +275,8 @@ def _target_command(target: str, executor: str, topic_set: str, profile: str | N
         ros_args += ["-p", "diagnostics_period:=1.0"]
     if target.endswith("-objects"):
         ros_args += ["-p", "publish_serialized:=false"]
+    if target == "node-numpy":  # the numpy core instead of the compiled kernel (--only runs)
+        ros_args += ["-p", "compute_path:=numpy"]
     ros_args += ["-p", f"executor:={executor.split('-', 1)[0]}"]
     if "-" not in executor and not profile:
         entry = ["-m", "manip_kinematics.node"] if target.startswith("node") else [str(ROOT / "bench" / "null_relay.py")]
