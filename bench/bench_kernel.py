@@ -19,8 +19,8 @@ path ``compute_outputs`` on ``(N, n)`` arrays in chunks of ``--chunk``. Robots: 
 7-joint chain of ``test/random_chains.py``. Savitzky-Golay: one causal update (window 15, the
 node's position fit of order 3, jittered stamps so the weights are recomputed every call, and
 uniform stamps so they are cached), ``CompiledCausalSavitzkyGolay.update_into`` against
-``CausalSavitzkyGolay._update_checked`` (what the stream calls). Before timing, the kernel's outputs are checked
-against the numpy core (max |diff| printed; exit 1 above 1e-9).
+``CausalSavitzkyGolay._update_checked`` (what the stream calls). Before timing, the kernel's
+outputs are checked against the numpy core (max |diff| printed; exit 1 above 1e-9).
 """
 
 from __future__ import annotations
@@ -163,7 +163,8 @@ def bench_batch(robot: Robot, samples: int, chunk: int, repeats: int) -> BatchRe
         for slot, run in zip(runs, (c_loop, python_loop, numpy_batch)):
             slot.append(run())
     c_rate, py_rate, np_rate = (samples / statistics.median(t) for t in runs)
-    return BatchResult(robot.name, samples, c_rate, py_rate, np_rate, c_rate / np_rate, py_rate / np_rate)
+    return BatchResult(robot.name, samples, c_rate, py_rate, np_rate, c_rate / np_rate,
+                       py_rate / np_rate)
 
 
 def bench_savgol(dof: int, jitter: bool, repeats: int, calls: int) -> tuple[float, float]:
@@ -175,7 +176,8 @@ def bench_savgol(dof: int, jitter: bool, repeats: int, calls: int) -> tuple[floa
     else:  # exactly uniform binary steps: equal offsets, cached weights
         stamps = np.arange(4096) * 2.0**-9
     values = [np.ascontiguousarray(v) for v in rng.normal(size=(4096, dof))]
-    compiled, numpy_fit = CompiledCausalSavitzkyGolay(dof, window, order), CausalSavitzkyGolay(dof, window, order)
+    compiled = CompiledCausalSavitzkyGolay(dof, window, order)
+    numpy_fit = CausalSavitzkyGolay(dof, window, order)
     out = np.empty(2 * dof)
     update_into, update = compiled.update_into, numpy_fit._update_checked
     position = [0, 0]
@@ -202,7 +204,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats and smaller batches")
     parser.add_argument("--repeats", type=int, help="timing blocks per figure; default 9, quick 3")
-    parser.add_argument("--calls", type=int, help="calls per single-sample block; default 2000, quick 500")
+    parser.add_argument("--calls", type=int,
+                        help="calls per single-sample block; default 2000, quick 500")
     parser.add_argument("--batch", type=int, help="batch size; default 200000, quick 20000")
     parser.add_argument("--chunk", type=int, default=100_000, help="samples per numpy batch call")
     parser.add_argument("--json", type=Path, help="also write the results here")
@@ -232,7 +235,8 @@ def main(argv: list[str] | None = None) -> int:
     for robot in robots:
         r = bench_single(robot, repeats, calls)
         singles.append(r)
-        print(f"| {r.robot} | {r.dof} | {r.kernel_us:.2f} | {r.numpy_us:.1f} | {r.pinocchio_us:.1f} "
+        print(f"| {r.robot} | {r.dof} | {r.kernel_us:.2f} | {r.numpy_us:.1f} "
+              f"| {r.pinocchio_us:.1f} "
               f"| {r.numpy_over_kernel:.1f} | {r.pinocchio_over_kernel:.1f} |", flush=True)
 
     print("\n## Savitzky-Golay causal update, 6 joints, window 15, order 3 "

@@ -75,7 +75,8 @@ static inline void top_times(const double *x, const double *y, double *out)
     for (int r = 0; r < 3; r++) {
         const double *xr = x + 4 * r;
         for (int c = 0; c < 4; c++)
-            out[4 * r + c] = xr[0] * y[c] + xr[1] * y[4 + c] + xr[2] * y[8 + c] + xr[3] * y[12 + c];
+            out[4 * r + c] =
+                xr[0] * y[c] + xr[1] * y[4 + c] + xr[2] * y[8 + c] + xr[3] * y[12 + c];
     }
 }
 

@@ -125,7 +125,7 @@ class OutputLayout:
         return fields["force"][0], fields["moment"][0]
 
     def new_buffer(self, samples: int | None = None) -> FloatArray:
-        """A zeroed buffer for one sample ``(size,)`` or ``samples`` of them ``(samples, size)``."""
+        """A zeroed buffer: one sample ``(size,)``, or ``(samples, size)``."""
         return np.zeros(self.size if samples is None else (samples, self.size))
 
     @cached_property
@@ -239,14 +239,11 @@ class LiveOutputs:
         self._view = layout.views(self._buffer)
 
     def __call__(self, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> Outputs:
-        q = np.ascontiguousarray(q, dtype=np.float64)
+        q, qd, qdd = (np.ascontiguousarray(x, dtype=np.float64) for x in (q, qd, qdd))
         samples = 1 if q.ndim == 1 else q.shape[0]
         if samples > self._capacity:
             self._reserve(max(samples, 2 * self._capacity))
-        self._kernel.compute_many(
-            q, np.ascontiguousarray(qd, dtype=np.float64), np.ascontiguousarray(qdd, dtype=np.float64),
-            self._buffer[:samples],
-        )
+        self._kernel.compute_many(q, qd, qdd, self._buffer[:samples])
         return self._view
 
 

@@ -382,11 +382,11 @@ class KinematicsNode(Node):
         self._robot = robot
         self._description_waiting = ""
         self._stream = JointStream(robot.joint_names, self._config)
-        self._computer = self._make_computer(robot)
-        if self._computer.path == "numpy" and self._settings["compute_path"] == "auto":
-            self.get_logger().warning(f"outputs by the numpy core: {self._computer.reason}")
+        computer = self._computer = self._make_computer(robot)
+        if computer.path == "numpy" and self._settings["compute_path"] == "auto":
+            self.get_logger().warning(f"outputs by the numpy core: {computer.reason}")
         else:
-            self.get_logger().info(f"outputs by the {self._computer.path} path ({self._computer.reason})")
+            self.get_logger().info(f"outputs by the {computer.path} path ({computer.reason})")
         prefix = self._settings["frame_prefix"]
         topics = selected_topics(output_topics(robot, self._wrench_frame, prefix), self._settings)
         self._messages = self._output_messages(robot, topics)
@@ -409,11 +409,12 @@ class KinematicsNode(Node):
 
     def _make_computer(self, robot: Robot) -> kernel.Computer:
         """The outputs' computer for ``robot`` and the current payload (``compute_path``)."""
-        return kernel.make_computer(robot, self._payload, self._wrench_frame, self._settings["compute_path"])
+        prefer = self._settings["compute_path"]
+        return kernel.make_computer(robot, self._payload, self._wrench_frame, prefer)
 
     @property
     def compute_path(self) -> str:
-        """``compiled`` or ``numpy``: the path the outputs are computed by (``""`` before the robot)."""
+        """``compiled`` or ``numpy``: how the outputs are computed (``""`` before the robot)."""
         return self._computer.path if self._computer is not None else ""
 
     def _output_messages(self, robot: Robot, topics: list[Topic]) -> OutputMessages:
@@ -603,8 +604,8 @@ class KinematicsNode(Node):
                 sample = samples[0]
                 outputs = computer.live(sample.q, sample.qd, sample.qdd)
             else:
-                outputs = computer.live(np.stack([s.q for s in samples]), np.stack([s.qd for s in samples]),
-                                        np.stack([s.qdd for s in samples]))
+                outputs = computer.live(*(np.stack([getattr(s, name) for s in samples])
+                                          for name in ("q", "qd", "qdd")))
         except Exception as error:
             self._fault("internal_error", f"computing outputs failed: {error!r}")
             return False

@@ -176,8 +176,9 @@ OUTPUT_SPECS: tuple[ParameterSpec, ...] = (
                   "(rclpy.experimental.EventsExecutor, driven by spin_once; about half the CPU per input).",
                   choices=EXECUTOR_CHOICES),
     ParameterSpec("compute_path", "auto",
-                  "Per-sample core: auto (the compiled kernel when it is built, else the numpy core, with "
-                  "a warning), numpy, or compiled (start-up fails, saying why, when it is not built).",
+                  "Per-sample core: auto (the compiled kernel when it is built, else the numpy "
+                  "core, with a warning), numpy, or compiled (start-up fails, saying why, when "
+                  "it is not built).",
                   choices=COMPUTE_PATH_CHOICES),
     ParameterSpec("diagnostics_period", 1.0, "Period of /diagnostics (s); 0 = off.", range=(0.0, 3600.0)),
     ParameterSpec("echo_period", 0.0,

@@ -28,7 +28,13 @@ import numpy as np
 import pytest
 
 from manip_kinematics import kernel
-from manip_kinematics.description import RigidBody, Robot, bundled_descriptions, load_description, robot_from_dict
+from manip_kinematics.description import (
+    RigidBody,
+    Robot,
+    bundled_descriptions,
+    load_description,
+    robot_from_dict,
+)
 from manip_kinematics.estimation import CausalSavitzkyGolay
 from manip_kinematics.kernel import (
     GRIPPER_FIELDS,
@@ -39,7 +45,13 @@ from manip_kinematics.kernel import (
     make_computer,
 )
 from manip_kinematics.outputs import Outputs, WrenchFrame, compute_outputs
-from random_chains import random_chain, random_chain_dict, random_inertia, random_states, seven_joint_chain
+from random_chains import (
+    random_chain,
+    random_chain_dict,
+    random_inertia,
+    random_states,
+    seven_joint_chain,
+)
 from reference_pinocchio import build, reference
 
 REPO = Path(__file__).resolve().parent.parent
@@ -57,7 +69,8 @@ def _dh_chain(seed: int, dof: int) -> Robot:
     rng = np.random.default_rng(seed + 1)
     for joint in data["joints"]:
         del joint["origin"], joint["axis"]
-        a, alpha, d, theta = rng.uniform(-0.4, 0.4), rng.uniform(-np.pi, np.pi), rng.uniform(-0.4, 0.4), rng.uniform(-np.pi, np.pi)
+        a, d = rng.uniform(-0.4, 0.4, size=2)
+        alpha, theta = rng.uniform(-np.pi, np.pi, size=2)
         joint["dh"] = {"a": float(a), "alpha": float(alpha), "d": float(d), "theta": float(theta)}
     return robot_from_dict(data, f"dh_chain({seed})")
 
@@ -72,8 +85,10 @@ ROBOTS: list[tuple[str, Robot]] = [
     *((name, load_description(name)) for name in bundled_descriptions()),
     ("seven_joint", seven_joint_chain()),
     *((f"mixed_{s}", random_chain(s, dof=1 + s % 7)) for s in range(500, 514)),
-    *((f"revolute_{s}", random_chain(s, dof=6, prismatic_fraction=0.0, mixed=False)) for s in range(520, 524)),
-    *((f"prismatic_{s}", random_chain(s, dof=3, prismatic_fraction=1.0, mixed=False)) for s in range(530, 533)),
+    *((f"revolute_{s}", random_chain(s, dof=6, prismatic_fraction=0.0, mixed=False))
+      for s in range(520, 524)),
+    *((f"prismatic_{s}", random_chain(s, dof=3, prismatic_fraction=1.0, mixed=False))
+      for s in range(530, 533)),
     *((f"no_payload_{s}", random_chain(s, dof=5, payload=False)) for s in range(540, 543)),
     ("zero_gravity", random_chain(550, dof=6, gravity=(0.0, 0.0, 0.0))),
     *((f"dh_{s}", _dh_chain(s, dof=2 + s % 6)) for s in range(560, 566)),
@@ -122,7 +137,8 @@ def test_kernel_equals_the_numpy_core_one_sample_at_a_time(name: str, robot: Rob
             q, qd, qdd = states.q[k], states.qd[k], states.qdd[k]
             computer.compute(q, qd, qdd, out)
             expected = compute_outputs(robot, q, qd, qdd, payload)
-            _assert_close(computer.layout.unpack(out), expected, CORE_TOLERANCE, (name, payload is None, k))
+            context = (name, payload is None, k)
+            _assert_close(computer.layout.unpack(out), expected, CORE_TOLERANCE, context)
 
 
 @pytest.mark.parametrize(("name", "robot"), ROBOTS[::3], ids=ROBOT_IDS[::3])
@@ -130,7 +146,8 @@ def test_kernel_over_many_samples_equals_the_numpy_batch_path(name: str, robot: 
     states = random_states(robot, seed=zlib.crc32(name.encode()) + 2, samples=300)
     computer = Kernel(robot)
     ours = computer.outputs(states.q, states.qd, states.qdd)
-    _assert_close(ours, compute_outputs(robot, states.q, states.qd, states.qdd), CORE_TOLERANCE, name)
+    expected = compute_outputs(robot, states.q, states.qd, states.qdd)
+    _assert_close(ours, expected, CORE_TOLERANCE, name)
 
 
 @pytest.mark.parametrize(("name", "robot"), ROBOTS, ids=ROBOT_IDS)
@@ -188,7 +205,8 @@ def test_pack_then_unpack_returns_the_outputs() -> None:
 def test_wrench_slices_pick_the_chosen_axes() -> None:
     layout = OutputLayout(3)
     fields = layout.slices()
-    assert layout.wrench_slices(WrenchFrame.LINK) == (fields["force_local"][0], fields["moment_local"][0])
+    local = (fields["force_local"][0], fields["moment_local"][0])
+    assert layout.wrench_slices(WrenchFrame.LINK) == local
     assert layout.wrench_slices(WrenchFrame.BASE) == (fields["force"][0], fields["moment"][0])
 
 
@@ -201,8 +219,9 @@ def test_unpacked_outputs_do_not_alias_the_buffer_and_calls_do_not_interfere() -
     first = computer.layout.unpack(out)
     computer.compute(states.q[1], states.qd[1], states.qdd[1], out)
     second = computer.layout.unpack(out)
-    _assert_close(first, compute_outputs(robot, states.q[0], states.qd[0], states.qdd[0]), CORE_TOLERANCE, 0)
-    _assert_close(second, compute_outputs(robot, states.q[1], states.qd[1], states.qdd[1]), CORE_TOLERANCE, 1)
+    for k, result in enumerate((first, second)):
+        expected = compute_outputs(robot, states.q[k], states.qd[k], states.qdd[k])
+        _assert_close(result, expected, CORE_TOLERANCE, k)
     # two kernels of one robot own separate buffers: one's call leaves the other's results alone
     other = Kernel(robot)
     other_out = other.layout.new_buffer()
@@ -241,8 +260,10 @@ def test_bad_arguments_raise_naming_the_argument() -> None:
         computer.compute(good, good, good, read_only)
     with pytest.raises(TypeError, match=r"takes 4 arguments"):
         computer.compute(good, good, good)  # type: ignore[call-arg]
-    with pytest.raises(ValueError, match=r"qdd: expected 6 values per sample for the samples of q"):
-        computer.compute_many(np.zeros((3, 6)), np.zeros((3, 6)), np.zeros((2, 6)), computer.layout.new_buffer(3))
+    three, two = np.zeros((3, 6)), np.zeros((2, 6))
+    mismatch = r"qdd: expected 6 values per sample for the samples of q"
+    with pytest.raises(ValueError, match=mismatch):
+        computer.compute_many(three, three, two, computer.layout.new_buffer(3))
     assert not np.any(out)  # nothing was written by a refused call
 
 
@@ -267,17 +288,21 @@ def test_make_computer_numpy_and_compiled_paths_agree() -> None:
         _assert_close(auto.outputs(*args), expected, CORE_TOLERANCE, ("auto", k))
 
 
-def test_make_computer_without_a_build_falls_back_or_refuses(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_make_computer_without_a_build_falls_back_or_refuses(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     robot = load_description("ur5e")
     monkeypatch.setattr(kernel, "_extension", None)
     monkeypatch.setattr(kernel, "BUILD_PROBLEM", "compiled kernel not built: No module named 'x'")
     auto = make_computer(robot)
     assert auto.path == "numpy" and auto.reason == "compiled kernel not built: No module named 'x'"
-    with pytest.raises(kernel.KernelUnavailable, match=r"compiled kernel requested, but .*No module named 'x'"):
+    refusal = r"compiled kernel requested, but .*No module named 'x'"
+    with pytest.raises(kernel.KernelUnavailable, match=refusal):
         make_computer(robot, prefer="compiled")
     with pytest.raises(kernel.KernelUnavailable, match=r"No module named 'x'"):
         Kernel(robot)
-    with pytest.raises(ValueError, match=r"prefer: expected one of auto, numpy, compiled, got 'fast'"):
+    unknown = r"prefer: expected one of auto, numpy, compiled, got 'fast'"
+    with pytest.raises(ValueError, match=unknown):
         make_computer(robot, prefer="fast")
 
 
@@ -286,13 +311,15 @@ def _run_python(code: str, cwd: Path, package_dir: Path) -> subprocess.Completed
     site processing, so the editable install's finder (which would supply ``_kernel`` from the
     checkout) is not loaded; numpy and PyYAML come from the interpreter's site-packages."""
     paths = [str(package_dir), sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(paths))
     return subprocess.run([sys.executable, "-S", "-c", code], capture_output=True, text=True,
-                          timeout=120, cwd=cwd, env=dict(os.environ, PYTHONPATH=os.pathsep.join(paths)))
+                          timeout=120, cwd=cwd, env=env)
 
 
 def test_a_stale_build_is_refused_with_the_reason(tmp_path: Path) -> None:
     fake = tmp_path / "manip_kinematics"
-    shutil.copytree(REPO / "manip_kinematics", fake, ignore=shutil.ignore_patterns("*.so", "__pycache__"))
+    shutil.copytree(REPO / "manip_kinematics", fake,
+                    ignore=shutil.ignore_patterns("*.so", "__pycache__"))
     (fake / "_kernel.py").write_text("ABI = 0\n")  # a module of the right name, of another ABI
     result = _run_python(
         "import manip_kinematics.kernel as k; print(k.kernel_available()); print(k.BUILD_PROBLEM)",
@@ -307,7 +334,8 @@ def test_a_stale_build_is_refused_with_the_reason(tmp_path: Path) -> None:
 def test_the_build_succeeds_without_a_compiler_and_the_package_runs_numpy(tmp_path: Path) -> None:
     source = tmp_path / "src"
     shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(
-        ".git", ".venv", "build", "install", "log", "__pycache__", "*.egg-info", "*.so", "test", "bench"))
+        ".git", ".venv", "build", "install", "log", "__pycache__", "*.egg-info", "*.so", "test",
+        "bench"))
     result = subprocess.run(
         [sys.executable, "setup.py", "build", "--build-base", str(tmp_path / "build")],
         cwd=source, capture_output=True, text=True, timeout=300,
@@ -331,7 +359,8 @@ def test_the_build_succeeds_without_a_compiler_and_the_package_runs_numpy(tmp_pa
 
 
 def _model_arrays(robot: Robot) -> list[Any]:
-    return [np.array(j.origin) for j in robot.joints] + [robot.gravity.copy(), robot.gripper.origin.copy()]
+    fixed = [robot.gravity.copy(), robot.gripper.origin.copy()]
+    return [np.array(j.origin) for j in robot.joints] + fixed
 
 
 def test_building_and_running_a_kernel_leaves_the_model_unchanged() -> None:
@@ -351,17 +380,19 @@ SG_TOLERANCE = 1e-12
 estimator): the two evaluate the same normal equations, the numpy one through BLAS."""
 
 
-def _assert_same_estimate(compiled: object, numpy_fit: CausalSavitzkyGolay, ours: object, theirs: object,
-                          window_values: np.ndarray, context: object) -> None:
+def _assert_same_estimate(
+    compiled: CompiledCausalSavitzkyGolay, numpy_fit: CausalSavitzkyGolay, ours: Any, theirs: Any,
+    window_values: np.ndarray, context: object,
+) -> None:
     assert (ours is None) == (theirs is None), context
-    assert compiled.count == numpy_fit.count and compiled.warm == numpy_fit.warm, context  # type: ignore[attr-defined]
+    assert compiled.count == numpy_fit.count and compiled.warm == numpy_fit.warm, context
     if theirs is None:
         return
     weights = numpy_fit._cached_weights
     assert weights is not None
     scale = np.abs(weights) @ np.abs(window_values)  # (2, dof)
     for k in range(2):
-        error = np.abs(ours[k] - theirs[k])  # type: ignore[index]
+        error = np.abs(ours[k] - theirs[k])
         assert np.all(error <= SG_TOLERANCE * (scale[k] + 1e-300)), (context, k, error / scale[k])
 
 
@@ -372,7 +403,8 @@ def test_compiled_savgol_equals_the_numpy_estimator_step_by_step(order: int, win
     a stamp going backwards (reset), several joints."""
     rng = np.random.default_rng(1000 * order + window)
     dof = 1 + (order + window) % 6
-    compiled, numpy_fit = CompiledCausalSavitzkyGolay(dof, window, order), CausalSavitzkyGolay(dof, window, order)
+    compiled = CompiledCausalSavitzkyGolay(dof, window, order)
+    numpy_fit = CausalSavitzkyGolay(dof, window, order)
     t = 1.7e9
     steps = 0
     for k in range(6 * window):
@@ -437,6 +469,13 @@ def test_compiled_savgol_refuses_what_the_numpy_estimator_refuses() -> None:
     assert fit.count == 0 and not fit.warm
 
 
+def _head(outputs: Outputs, count: int) -> Outputs:
+    """The first ``count`` samples of ``outputs``."""
+    parts = (outputs.gripper, outputs.reactions)
+    return Outputs(*(type(p)(*(getattr(p, name)[:count] for name in p.__dataclass_fields__))
+                     for p in parts))
+
+
 def test_live_outputs_equal_the_numpy_core_for_one_and_many_samples() -> None:
     """``Computer.live``: views of one reused buffer on the compiled path, fresh arrays on the
     numpy path; the first N rows are the call's samples, growing past the capacity works."""
@@ -450,14 +489,12 @@ def test_live_outputs_equal_the_numpy_core_for_one_and_many_samples() -> None:
         expected = compute_outputs(robot, q, qd, qdd, payload)
         for computer in (compiled, numpy_path):
             result = computer.live(q, qd, qdd)
-            head = Outputs(*(type(part)(*(getattr(part, f)[:count] for f in part.__dataclass_fields__))
-                             for part in (result.gripper, result.reactions)))
-            _assert_close(head, expected, CORE_TOLERANCE, (computer.path, count))
-    one = compiled.live(states.q[0], states.qd[0], states.qdd[0])
-    _assert_close(Outputs(*(type(p)(*(getattr(p, f)[:1] for f in p.__dataclass_fields__))
-                            for p in (one.gripper, one.reactions))),
-                  compute_outputs(robot, states.q[0], states.qd[0], states.qdd[0], payload), CORE_TOLERANCE, "(n,)")
-    again = compiled.live(states.q[1], states.qd[1], states.qdd[1])
+            _assert_close(_head(result, count), expected, CORE_TOLERANCE, (computer.path, count))
+    sample = [(states.q[k], states.qd[k], states.qdd[k]) for k in range(2)]
+    one = compiled.live(*sample[0])
+    first = compute_outputs(robot, *sample[0], payload)
+    _assert_close(_head(one, 1), first, CORE_TOLERANCE, "(n,)")
+    again = compiled.live(*sample[1])
     assert again is one  # the same views, now holding the second sample
-    assert np.max(np.abs(one.reactions.effort[0] - compute_outputs(
-        robot, states.q[1], states.qd[1], states.qdd[1], payload).reactions.effort[0])) < CORE_TOLERANCE
+    second = compute_outputs(robot, *sample[1], payload)
+    _assert_close(_head(one, 1), second, CORE_TOLERANCE, "second call")

@@ -6,7 +6,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import ConstantAcceleration, assert_outputs_match, expected_outputs, output_collector, wait_for_outputs
+from conftest import (
+    ConstantAcceleration,
+    assert_outputs_match,
+    expected_outputs,
+    output_collector,
+    wait_for_outputs,
+)
 from sensor_msgs.msg import JointState
 
 from manip_kinematics import kernel
@@ -14,14 +20,17 @@ from manip_kinematics.params import ParameterError
 
 TOLERANCE = 1e-9
 SAMPLES = 40
-MOTION = ([0.1, -1.2, 1.4, -0.5, 1.2, 0.3], [0.3, -0.2, 0.4, 0.5, -0.6, 0.7], [1.0, -0.5, 0.8, -1.2, 0.6, 2.0])
+MOTION = ([0.1, -1.2, 1.4, -0.5, 1.2, 0.3], [0.3, -0.2, 0.4, 0.5, -0.6, 0.7],
+          [1.0, -0.5, 0.8, -1.2, 0.6, 2.0])
 
 
-@pytest.mark.parametrize(("compute_path", "expected_path"), [("auto", "compiled"), ("compiled", "compiled"),
-                                                             ("numpy", "numpy")])
-def test_each_compute_path_publishes_what_pinocchio_computes(ros, compute_path: str, expected_path: str) -> None:
-    node = ros.kinematics_node(description="ur5e", compute_path=compute_path, **{"payload.mass": 1.5,
-                               "payload.com": [0.01, -0.02, 0.05]})
+@pytest.mark.parametrize(("compute_path", "expected_path"),
+                         [("auto", "compiled"), ("compiled", "compiled"), ("numpy", "numpy")])
+def test_each_compute_path_publishes_what_pinocchio_computes(
+    ros, compute_path: str, expected_path: str,
+) -> None:
+    payload = {"payload.mass": 1.5, "payload.com": [0.01, -0.02, 0.05]}
+    node = ros.kinematics_node(description="ur5e", compute_path=compute_path, **payload)
     assert node.compute_path == expected_path
     robot = node.robot
     motion = ConstantAcceleration(*MOTION)
@@ -32,7 +41,8 @@ def test_each_compute_path_publishes_what_pinocchio_computes(ros, compute_path: 
     ros.feed(node, pub, messages)
     assert wait_for_outputs(ros, node, collector)
     q, qd, qdd = motion.at(last)
-    assert_outputs_match(collector, robot, expected_outputs(robot, q, qd, qdd, payload=node.payload), last, TOLERANCE)
+    expected = expected_outputs(robot, q, qd, qdd, payload=node.payload)
+    assert_outputs_match(collector, robot, expected, last, TOLERANCE)
 
 
 def test_a_payload_change_at_run_time_reaches_the_compiled_kernel(ros) -> None:
@@ -57,8 +67,9 @@ def test_compiled_required_but_not_built_stops_start_up_naming_why(ros, monkeypa
     monkeypatch.setattr(kernel, "BUILD_PROBLEM", "compiled kernel not built: No module named 'x'")
     with pytest.raises(ParameterError) as raised:
         ros.kinematics_node(description="ur5e", compute_path="compiled")
-    assert any("compute_path: compiled kernel requested, but compiled kernel not built: No module named 'x'" in p
-               for p in raised.value.problems), raised.value.problems
+    refusal = ("compute_path: compiled kernel requested, but compiled kernel not built: "
+               "No module named 'x'")
+    assert any(refusal in p for p in raised.value.problems), raised.value.problems
 
 
 def test_auto_without_a_build_runs_the_numpy_core(ros, monkeypatch) -> None:
