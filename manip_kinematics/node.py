@@ -62,8 +62,9 @@ from manip_kinematics.messages import (
     diagnostic_status,
     stamp_message,
 )
+from manip_kinematics import kernel
 from manip_kinematics.names import renamed
-from manip_kinematics.outputs import Topic, WrenchFrame, compute_outputs, output_topics
+from manip_kinematics.outputs import Topic, WrenchFrame, output_topics
 from manip_kinematics.params import (
     OUTPUT_SPECS,
     PAYLOAD_PARAMETERS,
@@ -289,6 +290,8 @@ class KinematicsNode(Node):
         for problem in self._config.problems():
             field = problem.split(" ", 1)[0]
             problems.append(f"{fields_to_parameters.get(field, field)}: {problem}")
+        if self._settings["compute_path"] == "compiled" and not kernel.kernel_available():
+            problems.append(f"compute_path: compiled kernel requested, but {kernel.BUILD_PROBLEM}")
         if problems:
             raise ParameterError(problems)
 
@@ -304,6 +307,7 @@ class KinematicsNode(Node):
         self._robot: Robot | None = None
         self._stream: JointStream | None = None
         self._messages: OutputMessages | None = None
+        self._computer: kernel.Computer | None = None
         self._publishers_by_topic: dict[str, Any] = {}
         self._zero_stamp_warned = False
         self._faults = dict.fromkeys(NODE_FAULTS, 0)
@@ -402,6 +406,11 @@ class KinematicsNode(Node):
         self._robot = robot
         self._description_waiting = ""
         self._stream = JointStream(robot.joint_names, self._config)
+        computer = self._computer = self._make_computer(robot)
+        if computer.path == "numpy" and self._settings["compute_path"] == "auto":
+            self.get_logger().warning(f"outputs by the numpy core: {computer.reason}")
+        else:
+            self.get_logger().info(f"outputs by the {computer.path} path ({computer.reason})")
         self._messages = self._output_messages(robot, topics)
         for topic in topics:
             self._publishers_by_topic[topic.name] = self.create_publisher(
@@ -424,6 +433,16 @@ class KinematicsNode(Node):
                 f"joint {name!r} is not a topic-name token: its reactions go to "
                 f"{contract.REACTIONS_PREFIX}{token}"
             )
+
+    def _make_computer(self, robot: Robot) -> kernel.Computer:
+        """The outputs' computer for ``robot`` and the current payload (``compute_path``)."""
+        prefer = self._settings["compute_path"]
+        return kernel.make_computer(robot, self._payload, self._wrench_frame, prefer)
+
+    @property
+    def compute_path(self) -> str:
+        """``compiled`` or ``numpy``: how the outputs are computed (``""`` before the robot)."""
+        return self._computer.path if self._computer is not None else ""
 
     def _output_messages(self, robot: Robot, topics: list[Topic]) -> OutputMessages:
         """The serialized form when ``publish_serialized`` is on and its layout matches rclpy's
@@ -494,6 +513,8 @@ class KinematicsNode(Node):
             self._payload_values, self._payload = self._pending_payload
             self._pending_payload = None
             self.get_logger().info(f"payload changed: mass {self._payload.mass:g} kg")
+            if self._robot is not None:
+                self._computer = self._make_computer(self._robot)
         for p in parameters:
             if p.name == "echo_period":
                 self._echo_period = float(p.value)
@@ -604,15 +625,15 @@ class KinematicsNode(Node):
     def _publish_samples(self, samples: list[Sample]) -> bool:
         """Outputs of ``samples`` (one batched ``compute_outputs``), published sample by sample;
         False when computing failed."""
-        robot, messages = self._robot, self._messages
-        assert robot is not None and messages is not None
+        computer, messages = self._computer, self._messages
+        assert computer is not None and messages is not None
         try:
             if len(samples) == 1:
                 sample = samples[0]
-                outputs = compute_outputs(robot, sample.q, sample.qd, sample.qdd, self._payload)
+                outputs = computer.live(sample.q, sample.qd, sample.qdd)
             else:
-                outputs = compute_outputs(robot, np.stack([s.q for s in samples]), np.stack([s.qd for s in samples]),
-                                          np.stack([s.qdd for s in samples]), self._payload)
+                outputs = computer.live(*(np.stack([getattr(s, name) for s in samples])
+                                          for name in ("q", "qd", "qdd")))
         except Exception as error:
             self._fault("internal_error", f"computing outputs failed: {error!r}")
             return False

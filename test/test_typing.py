@@ -11,7 +11,7 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 CORE = ("description", "errors", "kinematics", "kinetostatics", "outputs", "estimation", "stream",
         "urdf", "cdr", "diagnostics", "external", "identification", "payload_poses", "reference",
-        "inputs", "names")
+        "inputs", "names", "kernel")
 MYPY_TIMEOUT_S = 300
 
 
