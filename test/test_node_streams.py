@@ -5,6 +5,7 @@ replayed clock (use_sim_time), and realistic rates with jitter. Stamps are wall-
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
@@ -921,8 +922,6 @@ class Feeder:
 
 
 def test_diagnostics_clear_after_bad_input_and_faults_and_keep_lifetime_counts(ros, monkeypatch):
-    import manip_kinematics.node as node_module
-
     node = ros.kinematics_node(description="angular_3dof", diagnostics_period=0.1)
     names = list(node.robot.joint_names)
     diagnostics = Diagnostics(ros, node)
@@ -952,7 +951,7 @@ def test_diagnostics_clear_after_bad_input_and_faults_and_keep_lifetime_counts(r
     # Internal faults: ERROR while they happen, then it clears; the count stays.
     def broken(*args: Any, **kwargs: Any) -> Any:
         raise RuntimeError("injected")
-    monkeypatch.setattr(node_module, "compute_outputs", broken)
+    monkeypatch.setattr(node, "_computer", dataclasses.replace(node._computer, live=broken))
     mark = len(diagnostics.statuses)
     failed = diagnostics.wait(ros, lambda s: s["level"] == ERROR, spin=good, after=mark)
     assert "internal fault(s) in the last period" in failed["message"]
