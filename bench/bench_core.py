@@ -4,7 +4,8 @@ Pinocchio called from Python in the same run.
     .venv/bin/python bench/bench_core.py [--quick] [--json results.json]
 
 Single sample: every output the node publishes (gripper twist and classical acceleration in base
-and gripper axes, joint reactions in both axes, efforts) for one ``(q, qd, qdd)``, against
+and gripper axes, joint reactions in both axes, efforts) for one ``(q, qd, qdd)``, through a
+workspace kept across calls as the node keeps one (``compute_outputs(workspace, ...)``), against
 Pinocchio computing the same quantities: ``forwardKinematics`` with accelerations,
 ``updateFramePlacements``, frame velocity and classical acceleration in LOCAL_WORLD_ALIGNED and
 LOCAL, ``rnea``, and reading the joint wrenches ``data.f`` (link axes) into arrays. Robots: the
@@ -13,7 +14,8 @@ median over ``--repeats`` timing blocks (ours and Pinocchio's blocks interleaved
 the same machine load); the ratio is ours / Pinocchio's.
 
 Batch: samples per second of ``compute_outputs`` on 10^5 and 10^6 samples (handed over in chunks
-of ``--chunk`` samples to bound memory), against a Python loop of the Pinocchio calls above. The
+of ``--chunk`` samples to bound memory, one workspace for all chunks as the tools keep one),
+against a Python loop of the Pinocchio calls above. The
 loop is timed on a subset of ``--loop-samples`` samples and scaled (it is linear in the count).
 
 Speed is noisy on a shared machine: the script prints the load average before and after, and only
@@ -44,8 +46,8 @@ from reference_pinocchio import PinocchioArm, build  # noqa: E402
 
 from manip_kinematics.description import Robot, bundled_descriptions, load_description  # noqa: E402
 from manip_kinematics.kinematics import chain_motion, gripper_motion  # noqa: E402
-from manip_kinematics.kinetostatics import SampleReactionWork, link_arrays, reactions  # noqa: E402
-from manip_kinematics.outputs import compute_outputs  # noqa: E402
+from manip_kinematics.kinetostatics import reactions  # noqa: E402
+from manip_kinematics.outputs import compute_outputs, make_workspace  # noqa: E402
 
 TARGET_ROBOT = "ur5e"
 SINGLE_TARGET_US = 150.0
@@ -132,16 +134,17 @@ def bench_single(robot: Robot, repeats: int, calls: int) -> SingleResult:
     arm = build(robot)
     theirs = pinocchio_outputs(arm, robot.dof)
     pool = SAMPLE_POOL
+    workspace = make_workspace(robot)
 
     def ours_call(k: int) -> object:
         i = k % pool
-        return compute_outputs(robot, q[i], qd[i], qdd[i])
+        return compute_outputs(workspace, q[i], qd[i], qdd[i])
 
     def theirs_call(k: int) -> object:
         i = k % pool
         return theirs(q[i], qd[i], qdd[i])
 
-    time_block(ours_call, calls // 4 + 1)  # warm up (plan caches, allocator)
+    time_block(ours_call, calls // 4 + 1)  # warm up (allocator, branch caches)
     time_block(theirs_call, calls // 4 + 1)
     ours_t, theirs_t = [], []
     for _ in range(repeats):
@@ -157,13 +160,15 @@ def bench_single(robot: Robot, repeats: int, calls: int) -> SingleResult:
 
 def bench_stages(robot: Robot, repeats: int, calls: int) -> dict[str, float]:
     """Median µs per single-sample call of each core stage (where the time goes): the public
-    stage functions, then the stages of the one-sample path ``compute_outputs`` takes
-    (``path: ...``: the kinematics recursion, the gripper map, the reactions)."""
+    stage functions (they build the robot's constants per call), then the stages of the
+    one-sample path ``compute_outputs(workspace, ...)`` takes (``path: ...``: the kinematics
+    recursion, the gripper map, the reactions), the call itself, and the one-off forms: making a
+    workspace, and ``compute_outputs(robot, ...)``, which makes one per call."""
     states = random_states(robot, seed=2, samples=1)
     q, qd, qdd = states.q[0], states.qd[0], states.qdd[0]
     chain = chain_motion(robot, q, qd, qdd)
-    work = SampleReactionWork(robot).run(states.q, states.qd, states.qdd)
-    links = link_arrays(robot)
+    workspace = make_workspace(robot)
+    work, links = workspace.sample.run(states.q, states.qd, states.qdd), workspace.links
     stages: dict[str, Callable[[int], object]] = {
         "chain_motion": lambda k: chain_motion(robot, q, qd, qdd),
         "gripper_motion": lambda k: gripper_motion(robot, chain),
@@ -171,7 +176,9 @@ def bench_stages(robot: Robot, repeats: int, calls: int) -> dict[str, float]:
         "path: kinematics": lambda k: work.run(states.q, states.qd, states.qdd),
         "path: gripper": lambda k: work.gripper(),
         "path: reactions": lambda k: work.reactions(links),
-        "compute_outputs": lambda k: compute_outputs(robot, q, qd, qdd),
+        "compute_outputs": lambda k: compute_outputs(workspace, q, qd, qdd),
+        "make_workspace": lambda k: make_workspace(robot),
+        "compute_outputs(robot, ...)": lambda k: compute_outputs(robot, q, qd, qdd),
     }
     return {name: statistics.median(time_block(f, calls) for _ in range(repeats)) * 1e6 for name, f in stages.items()}
 
@@ -181,13 +188,14 @@ def bench_batch(robot: Robot, samples: int, chunk: int, loop_samples: int, repea
     q, qd, qdd = states.q, states.qd, states.qdd
     theirs = pinocchio_outputs(build(robot), robot.dof)
     loop_samples = min(loop_samples, samples, q.shape[0])
+    workspace = make_workspace(robot)
 
     def ours_run() -> float:
         started = time.perf_counter()
         done = 0
         while done < samples:
             count = min(chunk, samples - done)
-            compute_outputs(robot, q[:count], qd[:count], qdd[:count])
+            compute_outputs(workspace, q[:count], qd[:count], qdd[:count])
             done += count
         return time.perf_counter() - started
 
@@ -197,7 +205,7 @@ def bench_batch(robot: Robot, samples: int, chunk: int, loop_samples: int, repea
             theirs(q[k], qd[k], qdd[k])
         return (time.perf_counter() - started) * samples / loop_samples
 
-    compute_outputs(robot, q[:16], qd[:16], qdd[:16])
+    compute_outputs(workspace, q[:16], qd[:16], qdd[:16])
     ours_t, theirs_t = [], []
     for _ in range(repeats):
         ours_t.append(ours_run())

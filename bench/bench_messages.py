@@ -125,7 +125,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from manip_kinematics.description import load_description
     from manip_kinematics.messages import OutputMessages, SerializedOutputMessages, outputs_finite
-    from manip_kinematics.outputs import WrenchFrame, compute_outputs, output_topics
+    from manip_kinematics.outputs import WrenchFrame, compute_outputs, make_workspace
+    from manip_kinematics.outputs import output_topics
 
     robot = load_description(ROBOT)
     frame = WrenchFrame.LINK
@@ -164,8 +165,9 @@ def main(argv: list[str] | None = None) -> int:
     fills = _block_median({"fill, per topic (before)": fill_before, "fill_finite, gathered objects": fill_now,
                            "fill_finite + payloads, serialized (deployed)": fill_serialized}, blocks, calls)
 
+    workspace = make_workspace(robot)  # as the node keeps one
     computes: dict[str, Callable[[int], None]] = {
-        "compute_outputs, all outputs": lambda k: compute_outputs(robot, *states[k % STATES]),
+        "compute_outputs, all outputs": lambda k: compute_outputs(workspace, *states[k % STATES]),
     }
     compute = _block_median(computes, blocks, calls // 2)
 

@@ -59,7 +59,7 @@ class Mutant:
     """Test selections that must each kill the mutant (pytest arguments, space separated)."""
 
 
-GYROSCOPIC_DROPPED = """ @ T.mT  # Phi = H J T^T
+GYROSCOPIC_DROPPED = """ @ T.swapaxes(-1, -2)  # Phi = H J T^T
     # MUTANT: the paper's -I_S eps alone. Rdd R^T = [eps]x + [w]x^2; the [w]x^2 part acting on the
     # central second moments is the gyroscopic term w x I_S w: take it out.
     R = T[..., :3, :3]
@@ -76,7 +76,7 @@ MUTANTS: tuple[Mutant, ...] = (
         "gyroscopic_term_dropped",
         "inertia moment -I_S eps only, omega x I_S omega dropped (batch)",
         "manip_kinematics/kinetostatics.py",
-        " @ T.mT  # Phi = H J T^T",
+        " @ T.swapaxes(-1, -2)  # Phi = H J T^T",
         GYROSCOPIC_DROPPED,
         (
             "test/test_kinetostatics.py -k 'pinocchio and batch'",
@@ -163,8 +163,8 @@ MUTANTS: tuple[Mutant, ...] = (
         "gravity_sign_one_sample",
         "gravity sign flipped in the one-sample path (the live node's)",
         "manip_kinematics/kinetostatics.py",
-        "super().__init__(robot, base_acceleration=-np.asarray(robot.gravity, dtype=float))",
-        "super().__init__(robot, base_acceleration=np.asarray(robot.gravity, dtype=float))",
+        "super().__init__(robot, plan, base_acceleration=-np.asarray(robot.gravity, dtype=float))",
+        "super().__init__(robot, plan, base_acceleration=np.asarray(robot.gravity, dtype=float))",
         (
             "test/test_kinetostatics.py -k 'one_sample and rest'",
             "test/test_outputs.py",
@@ -198,7 +198,7 @@ MUTANTS: tuple[Mutant, ...] = (
         "link_omega_in_link_axes",
         "link omega from R^T Rd (link axes) instead of Rd R^T (batch chain)",
         "manip_kinematics/kinematics.py",
-        "        np.matmul(rotations[:, :, 1:], rotations[:, :, :1].mT, out=rates[:, part])",
+        "        np.matmul(rotations[:, :, 1:], rotations[:, :, :1].swapaxes(-1, -2), out=rates[:, part])",
         "        np.matmul(rotations[:, :, :1].mT, rotations[:, :, 1:], out=rates[:, part])",
         (
             "test/test_independent_refs.py -k 'omega_and_epsilon and batch'",

@@ -26,7 +26,8 @@ Every function takes one sample (``q`` of shape ``(n,)``) or ``N`` samples along
 How it is evaluated (same formulas, fewer numpy calls):
 
 - Per robot, the constant matrices ``O``, ``O Lambda``, ``O Lambda^2`` of every joint are computed
-  once (:class:`ChainPlan`, cached per ``Robot`` object). For a revolute joint about a unit axis
+  once (:class:`ChainPlan`; a caller keeps it, in a
+  :class:`~manip_kinematics.outputs.Workspace`). For a revolute joint about a unit axis
   ``[z]x^3 = -[z]x``, so with ``s = sin q``, ``c = cos q``
 
       A = O + s O Lambda + (1 - c) O Lambda^2,  A Lambda = c O Lambda + s O Lambda^2,
@@ -45,19 +46,22 @@ How it is evaluated (same formulas, fewer numpy calls):
 - ``compute_outputs`` on N samples (:func:`batch_motion`) forms ``Rd R^T``, ``Rdd R^T`` for the
   last link only: the gripper needs no other, the reactions none.
 - One sample (what the live node computes) takes :class:`SampleWork`: the same recursion in
-  per-robot work buffers whose views are made once, a plain 2-D ``np.dot`` per joint, and the
+  work buffers whose views are made once, a plain 2-D ``np.dot`` per joint, and the
   gripper vectors as one linear map of ``R_n^T [Rd_n, td_n, Rdd_n, tdd_n]`` and
   ``(R_n, Rd_n, Rdd_n) R_n^T`` (``[w]x = Rd R^T`` in base axes, ``R^T Rd`` in link axes).
   Results are fresh arrays, never views of the buffers.
+
+Who owns what (as Pinocchio's ``model`` and ``data``): the ``Robot`` is immutable and shared
+freely; the plan and the work buffers belong to the caller that made them, nothing is cached
+here. :func:`batch_motion` takes a plan; the other functions take the robot and build what they
+need per call (the reference forms, for tests and one-off use). A :class:`SampleWork` is
+overwritten by every call, so one thread uses it at a time: one per thread.
 """
 
 from __future__ import annotations
 
-import threading
-import weakref
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Generic, Self, TypeVar
+from typing import Self
 
 import numpy as np
 import numpy.typing as npt
@@ -105,36 +109,6 @@ def joint_generator(joint_type: JointType, axis: FloatArray) -> FloatArray:
     return generator
 
 
-Plan = TypeVar("Plan")
-
-
-class RobotCache(Generic[Plan]):
-    """Per-``Robot`` constants, built once and dropped when the robot is garbage collected.
-
-    Keyed by object identity (a ``Robot`` holds arrays, so it is not hashable); a weak reference
-    checks the entry still belongs to the same object.
-    """
-
-    def __init__(self, build: Callable[[Robot], Plan]) -> None:
-        self._build = build
-        self._entries: dict[int, tuple[weakref.ref[Robot], Plan]] = {}
-
-    def __call__(self, robot: Robot) -> Plan:
-        key = id(robot)
-        entry = self._entries.get(key)
-        if entry is not None and entry[0]() is robot:
-            return entry[1]
-        plan = self._build(robot)
-        entries = self._entries
-
-        def forget(ref: weakref.ref[Robot], key: int = key) -> None:
-            if entries.get(key, (None,))[0] is ref:
-                del entries[key]
-
-        self._entries[key] = (weakref.ref(robot, forget), plan)
-        return plan
-
-
 @dataclass(frozen=True)
 class ChainPlan:
     """Constants of one robot's chain, computed once (module doc).
@@ -144,7 +118,8 @@ class ChainPlan:
     ``c = cos q`` for a revolute joint and ``s = q`` (``c`` unused) for a prismatic one.
     ``step_basis``: ``(n, 12, 144)``, the flattened block matrix ``[[A, Ad, Add], [0, A, 2 Ad],
     [0, 0, A]]`` against ``w = (1, qd, qdd, qd^2) (x) t``. ``trig_scale``, ``trig_phase``:
-    ``(n, 1, 3)``, ``t = sin(q scale + phase)``. ``prismatic``: ``(n,)``.
+    ``(n, 1, 3)``, ``t = sin(q scale + phase)``. ``prismatic``: ``(n,)``. ``gripper_origin``:
+    ``G``, the gripper frame in the last link frame, ``(4, 4)``.
     """
 
     basis: FloatArray
@@ -153,9 +128,11 @@ class ChainPlan:
     any_prismatic: bool
     trig_scale: FloatArray
     trig_phase: FloatArray
+    gripper_origin: FloatArray
 
     @staticmethod
     def build(robot: Robot) -> ChainPlan:
+        """The plan of ``robot``'s chain (class doc); the caller keeps it."""
         dof = robot.dof
         basis = np.zeros((dof, 3, 3, 16))  # joint, trig term (1, s, c), (A, A Lambda, A Lambda^2)
         prismatic = np.array([joint.type is JointType.PRISMATIC for joint in robot.joints], dtype=bool)
@@ -194,13 +171,10 @@ class ChainPlan:
         step_basis[:, 2, :, 0:4, 8:12] = part_l
         step_basis[:, 3, :, 0:4, 8:12] = part_l2
         return ChainPlan(
-            basis.reshape(dof, 3, 48), step_basis.reshape(dof, 12, 144), prismatic, bool(prismatic.any()),
-            trig_scale, trig_phase,
+            basis.reshape(dof, 3, 48), step_basis.reshape(dof, 12, 144), prismatic,
+            bool(prismatic.any()), trig_scale, trig_phase,
+            np.asarray(robot.gripper.origin, dtype=float),
         )
-
-
-chain_plan: RobotCache[ChainPlan] = RobotCache(ChainPlan.build)
-"""``chain_plan(robot)``: the robot's cached :class:`ChainPlan`."""
 
 
 _FLOAT64 = np.dtype(np.float64)
@@ -274,7 +248,7 @@ def _trig_terms(plan: ChainPlan, q: FloatArray) -> FloatArray:
     """``t = (1, s, c)`` per joint and sample, joint-major ``(n, N, 3)`` (:class:`ChainPlan`):
     ``sin(q k + phase)`` with ``(k, phase) = ((0, pi/2), (1, 0), (1, pi/2))`` for a revolute joint;
     a prismatic joint's ``s`` is ``q`` itself."""
-    terms = np.sin(q.T[..., None] * plan.trig_scale + plan.trig_phase)
+    terms: FloatArray = np.sin(q.T[..., None] * plan.trig_scale + plan.trig_phase)
     if plan.any_prismatic:
         terms[plan.prismatic, :, 1] = q.T[plan.prismatic]
     return terms
@@ -315,6 +289,7 @@ def _jet_rows(
         np.add(Ad, Ad, out=step[:, :, 4:8, 8:12])
         Add = np.multiply(qdd.T[:, :, None, None], joint[:, :, 1], out=step[:, :, 0:4, 8:12])
         Add += (qd4 * qd4) * joint[:, :, 2]
+    assert step is not None  # mypy < 1.11 (Noble's 1.9) does not narrow it through the branches
     rows[0] = step[0, :, 0:4]  # [E, 0, 0] @ step_0
     if samples == 1:  # plain 2-D products are cheaper to call
         rows, step = rows[:, 0], step[:, 0]
@@ -332,21 +307,23 @@ def chain_motion(robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.Arr
     ``[e]x = Rdd R^T + Rd Rd^T``.
 
     ``q``, ``qd``, ``qdd``: joint positions (rad or m), velocities and accelerations, shape
-    ``(n,)`` or ``(N, n)``.
+    ``(n,)`` or ``(N, n)``. Builds the robot's :class:`ChainPlan` (and, for one sample, a
+    :class:`SampleWork`) per call.
     """
     q, qd, qdd = joint_samples(robot, q, qd, qdd)
+    plan = ChainPlan.build(robot)
     if q.shape[0] == 1:
-        return with_sample_work(_sample_work, robot, SampleWork, lambda work: work.run(q, qd, qdd).chain())
-    frames, rates = _chain_frames(robot, q, qd, qdd, slice(None))
-    return ChainMotion(frames[..., 0:4], frames[..., 4:8], frames[..., 8:12], rates[:, :, 0], rates[:, :, 1])
+        return SampleWork(robot, plan).run(q, qd, qdd).chain()
+    frames, rates = _chain_frames(plan, q, qd, qdd, slice(None))
+    T, Td, Tdd = frames[..., 0:4], frames[..., 4:8], frames[..., 8:12]
+    return ChainMotion(T, Td, Tdd, rates[:, :, 0], rates[:, :, 1])
 
 
 def _chain_frames(
-    robot: Robot, q: FloatArray, qd: FloatArray, qdd: FloatArray, rate_links: slice
+    plan: ChainPlan, q: FloatArray, qd: FloatArray, qdd: FloatArray, rate_links: slice
 ) -> tuple[FloatArray, FloatArray]:
     """``[T_i, Td_i, Tdd_i]`` of every link, ``(N, n, 4, 12)``, and ``(omega, epsilon)`` of the
     links ``rate_links`` picks, ``(N, k, 2, 3)``, for ``(N, n)`` samples (:func:`chain_motion`)."""
-    plan = chain_plan(robot)
     samples, dof = q.shape
     rows = np.empty((dof, samples, 4, 12))  # joint-major [T, Td, Tdd]
     rates = np.empty((len(range(dof)[rate_links]), samples, 2, 3, 3))  # Rd R^T, Rdd R^T
@@ -357,14 +334,15 @@ def _chain_frames(
         _jet_rows(plan, q[part], qd[part], qdd[part], chunk, step)
         blocks = chunk[rate_links, :, :3].reshape(rates.shape[0], -1, 3, 3, 4)  # row r, (T, Td, Tdd), column c
         rotations = blocks[..., :3].swapaxes(-3, -2)  # (R, Rd, Rdd)
-        np.matmul(rotations[:, :, 1:], rotations[:, :, :1].mT, out=rates[:, part])
+        np.matmul(rotations[:, :, 1:], rotations[:, :, :1].swapaxes(-1, -2), out=rates[:, part])
     return rows.swapaxes(0, 1), vee(rates).swapaxes(0, 1)
 
 
 def forward_kinematics(robot: Robot, q: npt.ArrayLike) -> FloatArray:
-    """The gripper pose ``T_M = T_n G`` in the base frame, ``T_n = A_1 ... A_n``; shape ``(N, 4, 4)``."""
+    """The gripper pose ``T_M = T_n G`` in the base frame, ``T_n = A_1 ... A_n``; shape
+    ``(N, 4, 4)``. Builds the robot's :class:`ChainPlan` per call."""
     q = _as_samples(robot, "q", q)
-    plan = chain_plan(robot)
+    plan = ChainPlan.build(robot)
     placements = _joint_matrices(plan, q)[:, :, 0]  # A_i, joint-major
     pose = placements[0]
     for i in range(1, robot.dof):
@@ -397,15 +375,18 @@ def gripper_motion(robot: Robot, chain: ChainMotion) -> GripperMotion:
     """``v_M = Td_n [g; 1]``, ``a_M = Tdd_n [g; 1]`` with ``g`` the position of M in the last link
     frame, ``omega``, ``epsilon`` of the last link; then each rotated into gripper axes by
     ``R_M^T``, ``R_M = R_n R_G``."""
-    return _gripper_motion(robot, chain.T[:, -1], chain.Td[:, -1], chain.Tdd[:, -1], chain.omega[:, -1:], chain.epsilon[:, -1:])
+    return _gripper_motion(
+        robot.gripper.origin, chain.T[:, -1], chain.Td[:, -1], chain.Tdd[:, -1],
+        chain.omega[:, -1:], chain.epsilon[:, -1:],
+    )
 
 
 def _gripper_motion(
-    robot: Robot, T: FloatArray, Td: FloatArray, Tdd: FloatArray, omega: FloatArray, epsilon: FloatArray
+    origin: FloatArray, T: FloatArray, Td: FloatArray, Tdd: FloatArray, omega: FloatArray,
+    epsilon: FloatArray,
 ) -> GripperMotion:
-    """:func:`gripper_motion` from ``T_n``, ``Td_n``, ``Tdd_n`` ``(N, 4, 4)`` and ``omega_n``,
-    ``eps_n`` ``(N, 1, 3)``."""
-    origin = robot.gripper.origin
+    """:func:`gripper_motion` from the gripper placement ``G`` ``(4, 4)``, ``T_n``, ``Td_n``,
+    ``Tdd_n`` ``(N, 4, 4)`` and ``omega_n``, ``eps_n`` ``(N, 1, 3)``."""
     pose = T @ origin
     point = np.concatenate((Td[:, :3], Tdd[:, :3]), axis=1) @ origin[:, 3]  # v_M, a_M
     samples = T.shape[0]
@@ -418,14 +399,18 @@ def _gripper_motion(
 
 
 def batch_motion(
-    robot: Robot, q: FloatArray, qd: FloatArray, qdd: FloatArray
+    plan: ChainPlan, q: FloatArray, qd: FloatArray, qdd: FloatArray
 ) -> tuple[FloatArray, FloatArray, GripperMotion]:
-    """What :func:`~manip_kinematics.outputs.compute_outputs` needs of ``(N, n)`` samples:
-    ``T_i`` and ``Tdd_i`` of every link, ``(N, n, 4, 4)``, and the gripper motion (the angular
-    rates ``[w]x = Rd R^T`` of the last link only)."""
-    frames, rates = _chain_frames(robot, q, qd, qdd, slice(-1, None))
+    """What :func:`~manip_kinematics.outputs.compute_outputs` needs of ``(N, n)`` samples
+    (:func:`joint_samples`), by the robot's ``plan``: ``T_i`` and ``Tdd_i`` of every link,
+    ``(N, n, 4, 4)``, and the gripper motion (the angular rates ``[w]x = Rd R^T`` of the last
+    link only)."""
+    frames, rates = _chain_frames(plan, q, qd, qdd, slice(-1, None))
     T, Td, Tdd = frames[..., 0:4], frames[..., 4:8], frames[..., 8:12]
-    return T, Tdd, _gripper_motion(robot, T[:, -1], Td[:, -1], Tdd[:, -1], rates[:, :, 0], rates[:, :, 1])
+    gripper = _gripper_motion(
+        plan.gripper_origin, T[:, -1], Td[:, -1], Tdd[:, -1], rates[:, :, 0], rates[:, :, 1]
+    )
+    return T, Tdd, gripper
 
 
 # --- one sample -------------------------------------------------------------------------------
@@ -486,7 +471,7 @@ def _gripper_map(origin: FloatArray, offset: FloatArray) -> FloatArray:
 
 
 class SampleWork:
-    """Work buffers of the one-sample path and fixed views into them, built once per robot.
+    """Work buffers of the one-sample path and fixed views into them, for one robot.
 
     The recursion of :func:`chain_motion` for one sample (:meth:`run`), with every view made here
     once and plain 2-D products:
@@ -505,15 +490,20 @@ class SampleWork:
     one affine map of those and ``rows[n-1]`` (:func:`_gripper_map`).
 
     The buffers are overwritten call after call: what a caller keeps is copied out (:meth:`chain`)
-    or built fresh (:meth:`gripper`). ``lock`` guards them (:func:`with_sample_work`).
+    or built fresh (:meth:`gripper`). Whoever made the work owns it: one thread at a time, no
+    lock (one work per thread). ``plan``: the robot's :class:`ChainPlan`, built when ``None``.
     """
 
-    def __init__(self, robot: Robot, base_acceleration: FloatArray | None = None) -> None:
-        plan = chain_plan(robot)
+    def __init__(
+        self, robot: Robot, plan: ChainPlan | None = None,
+        base_acceleration: FloatArray | None = None,
+    ) -> None:
+        plan = ChainPlan.build(robot) if plan is None else plan
         dof = robot.dof
-        offset = np.zeros(3) if base_acceleration is None else np.asarray(base_acceleration, dtype=float)  # c
+        offset = np.zeros(3)  # c
+        if base_acceleration is not None:
+            offset = np.array(base_acceleration, dtype=float)
         self.dof = dof
-        self.lock = threading.Lock()
         self._offset = offset
         # the block matrices against u (x) t: speed rows (1, qd, qdd, qd^2) as in the plan, the
         # q row takes a prismatic joint's s = q term
@@ -545,7 +535,7 @@ class SampleWork:
         blocks = self.rows[:, :3].reshape(dof, 3, 3, 4)[..., :3].swapaxes(1, 2)  # (R, Rd, Rdd)
         self.rotation = blocks[:, 0]
         # every link: (Rdd R^T, Rd R^T), for chain()
-        self._rate_operands = (blocks[:, 2:0:-1], blocks[:, 0:1].mT)
+        self._rate_operands = (blocks[:, 2:0:-1], blocks[:, 0:1].swapaxes(-1, -2))
         self._rates = np.empty((dof, 2, 3, 3))
         self._rates_flat = self._rates.reshape(dof, 2, 9)
         # the gripper stage
@@ -555,7 +545,7 @@ class SampleWork:
         self._base = self._work[48 * dof + 24 : 48 * dof + 51].reshape(9, 3)
         self._base_operands = (tip[:3].reshape(9, 4)[:, 0:3], tip[:3, 0:3].T)
         self._gripper_input = self._work[48 * (dof - 1) :]
-        self._gripper_map = _gripper_map(np.asarray(robot.gripper.origin, dtype=float), -offset)
+        self._gripper_map = _gripper_map(plan.gripper_origin, -offset)
         written = ((self._angles, self._trig), (self._speed_rows, self._speeds), (self._terms_by_joint, self._terms),
                    (steps, self._step), (self._rates_flat, self._rates), (self._local, self._work), (self._base, self._work))
         assert all(np.shares_memory(view, buffer) for view, buffer in written), "a work view must not be a copy"
@@ -591,25 +581,3 @@ class SampleWork:
             values[0:16].reshape(1, 4, 4), vectors[0], vectors[1], vectors[2], vectors[3],
             vectors[4], vectors[5], vectors[6], vectors[7],
         )
-
-
-Work = TypeVar("Work", bound=SampleWork)
-Result = TypeVar("Result")
-
-
-def with_sample_work(
-    cache: RobotCache[Work], robot: Robot, build: Callable[[Robot], Work], use: Callable[[Work], Result]
-) -> Result:
-    """``use(work)`` with the robot's cached work buffers held, or with private ones built by
-    ``build`` while another thread holds them (results never alias buffers that another call
-    overwrites)."""
-    work = cache(robot)
-    if not work.lock.acquire(blocking=False):
-        return use(build(robot))
-    try:
-        return use(work)
-    finally:
-        work.lock.release()
-
-
-_sample_work: RobotCache[SampleWork] = RobotCache(SampleWork)

@@ -38,10 +38,12 @@ and the moment are suffix sums of the same terms:
 
     F_i = sum_{k >= i} Phi_k e4,   M_i = M0_i - O_i x F_i = 2 vee(sum_{k >= i} Phi_k - F_i O_i^T),
 
-one linear map of ``(sum Phi, F O^T)``. The link bodies (payload lumped in) are cached per robot and
-payload object. Large batches run in chunks of ``CHUNK_SAMPLES`` samples. One sample
-(:func:`sample_outputs`) works in the kinematics' work buffers, whose recursion starts from a base
-accelerating at ``-g`` so that its rows already hold ``H_i``.
+one linear map of ``(sum Phi, F O^T)``. The link bodies (payload lumped in) become
+:class:`LinkArrays` once per robot and payload, kept by the caller (in a
+:class:`~manip_kinematics.outputs.Workspace`); nothing is cached here. Large batches run in chunks
+of ``CHUNK_SAMPLES`` samples. One sample (:class:`SampleReactionWork`) works in the kinematics'
+work buffers, whose recursion starts from a base accelerating at ``-g`` so that its rows already
+hold ``H_i``.
 """
 
 from __future__ import annotations
@@ -56,10 +58,9 @@ from manip_kinematics.kinematics import (
     CHUNK_SAMPLES,
     SMALL_BATCH,
     ChainMotion,
+    ChainPlan,
     GripperMotion,
-    RobotCache,
     SampleWork,
-    with_sample_work,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -98,15 +99,18 @@ class LinkArrays:
     [m c^T, m]]`` ``(n, 4, 4)`` with the second moments ``Sigma = int rho rho^T dm = tr(I)/2 E - I
     + m c c^T`` (link frame); ``gravity_column`` ``g e4^T`` ``(3, 4)``; ``axis_pick`` ``(n, 6)``,
     which picks ``M . z`` (revolute) or ``F . z`` (prismatic) out of the link-axes wrench
-    ``[F; M]``, and the same as ``axis_column`` ``(n, 6, 1)``."""
+    ``[F; M]``, and the same as ``axis_column`` ``(n, 6, 1)``; ``upper`` ``(n, n)``, the
+    upper-triangular matrix of ones (:func:`suffix_sum`)."""
 
     pseudo_inertia: FloatArray
     gravity_column: FloatArray
     axis_pick: FloatArray
     axis_column: FloatArray
+    upper: FloatArray
 
     @staticmethod
-    def build(robot: Robot, payload: RigidBody | None) -> LinkArrays:
+    def build(robot: Robot, payload: RigidBody | None = None) -> LinkArrays:
+        """The arrays of ``robot``'s links; ``payload`` overrides ``robot.payload``."""
         bodies = link_bodies(robot, payload)
         dof = robot.dof
         pseudo_inertia = np.empty((dof, 4, 4))
@@ -120,34 +124,10 @@ class LinkArrays:
         for i, joint in enumerate(robot.joints):
             offset = 3 if joint.type is JointType.REVOLUTE else 0
             axis_pick[i, offset : offset + 3] = joint.axis
-        return LinkArrays(pseudo_inertia, gravity_column, axis_pick, axis_pick[:, :, None].copy())
-
-
-class _RobotLinks:
-    """The robot's :class:`LinkArrays` for its own payload, and for the last payload passed in
-    (a run-time payload is usually the same object call after call)."""
-
-    def __init__(self, robot: Robot) -> None:
-        self.own = LinkArrays.build(robot, None)
-        self.last: tuple[RigidBody, LinkArrays] | None = None
-
-    def get(self, robot: Robot, payload: RigidBody | None) -> LinkArrays:
-        if payload is None or payload is robot.payload:
-            return self.own
-        last = self.last
-        if last is not None and last[0] is payload:
-            return last[1]
-        arrays = LinkArrays.build(robot, payload)
-        self.last = (payload, arrays)
-        return arrays
-
-
-_robot_links: RobotCache[_RobotLinks] = RobotCache(_RobotLinks)
-
-
-def link_arrays(robot: Robot, payload: RigidBody | None = None) -> LinkArrays:
-    """The robot's cached :class:`LinkArrays`; ``payload`` overrides ``robot.payload``."""
-    return _robot_links(robot).get(robot, payload)
+        return LinkArrays(
+            pseudo_inertia, gravity_column, axis_pick, axis_pick[:, :, None].copy(),
+            np.triu(np.ones((dof, dof))),
+        )
 
 
 def per_joint_product(x: FloatArray, matrices: FloatArray) -> FloatArray:
@@ -163,33 +143,24 @@ def per_joint_product(x: FloatArray, matrices: FloatArray) -> FloatArray:
     return product.reshape((dof, samples) + x.shape[2:-1] + matrices.shape[-1:]).swapaxes(0, 1)
 
 
-def suffix_sum(x: FloatArray) -> FloatArray:
+def suffix_sum(x: FloatArray, upper: FloatArray | None = None) -> FloatArray:
     """``y_i = sum_{k >= i} x_k`` along axis 1 of ``x`` ``(N, n, k)``, as one product with the
-    upper-triangular matrix of ones."""
+    upper-triangular matrix of ones ``upper`` ``(n, n)`` (made when ``None``)."""
     samples, dof = x.shape[:2]
-    upper = _upper_ones(dof)
+    if upper is None:
+        upper = np.triu(np.ones((dof, dof)))
     if samples <= SMALL_BATCH:
         return upper @ x
     flat = upper @ np.swapaxes(x, 0, 1).reshape(dof, -1)
     return flat.reshape((dof, samples) + x.shape[2:]).swapaxes(0, 1)
 
 
-_UPPER: dict[int, FloatArray] = {}
-
-
-def _upper_ones(dof: int) -> FloatArray:
-    upper = _UPPER.get(dof)
-    if upper is None:
-        upper = _UPPER.setdefault(dof, np.triu(np.ones((dof, dof))))
-    return upper
-
-
 def _solve(links: LinkArrays, T: FloatArray, Tdd: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Wrenches ``[F_i; M_i]`` in base and link axes, ``(N, n, 2, 3)`` each, and the efforts."""
     samples, dof = T.shape[:2]
     relative = Tdd[..., :3, :] - links.gravity_column  # H = Tdd - g e4^T
-    phi = per_joint_product(relative, links.pseudo_inertia) @ T.mT  # Phi = H J T^T
-    sums = suffix_sum(phi.reshape(samples, dof, 12))  # sum_{k >= i} Phi_k
+    phi = per_joint_product(relative, links.pseudo_inertia) @ T.swapaxes(-1, -2)  # Phi = H J T^T
+    sums = suffix_sum(phi.reshape(samples, dof, 12), links.upper)  # sum_{k >= i} Phi_k
     shift = sums[..., 3::4, None] * T[..., None, :3, 3]  # F_i O_i^T
     wrench = (np.concatenate((sums, shift.reshape(samples, dof, 9)), axis=2) @ _WRENCH_MAP).reshape(samples, dof, 2, 3)
     local = wrench @ T[..., :3, :3]  # rows: x^T R = (R^T x)^T
@@ -219,14 +190,15 @@ def reactions(robot: Robot, chain: ChainMotion, payload: RigidBody | None = None
     ``F_i = sum_{k >= i} Phi_k e4``, ``M_i = 2 vee(sum_{k >= i} Phi_k - F_i O_i^T)`` with
     ``Phi_k = (Tdd_k - g e4^T) J_k T_k^T`` (module doc).
 
-    ``payload`` overrides ``robot.payload`` (a part picked up at run time).
+    ``payload`` overrides ``robot.payload`` (a part picked up at run time). Builds the
+    :class:`LinkArrays` per call.
     """
-    return frame_reactions(robot, chain.T, chain.Tdd, payload)
+    return frame_reactions(LinkArrays.build(robot, payload), chain.T, chain.Tdd)
 
 
-def frame_reactions(robot: Robot, T: FloatArray, Tdd: FloatArray, payload: RigidBody | None = None) -> Reactions:
-    """:func:`reactions` from the link frames ``T_i`` and ``Tdd_i`` alone, ``(N, n, 4, 4)``."""
-    links = link_arrays(robot, payload)
+def frame_reactions(links: LinkArrays, T: FloatArray, Tdd: FloatArray) -> Reactions:
+    """:func:`reactions` from the robot's :class:`LinkArrays` (payload lumped in) and the link
+    frames ``T_i`` and ``Tdd_i`` alone, ``(N, n, 4, 4)``."""
     samples, dof = T.shape[:2]
     if samples <= CHUNK_SAMPLES:
         wrench, local, effort = _solve(links, T, Tdd)
@@ -245,24 +217,26 @@ def frame_reactions(robot: Robot, T: FloatArray, Tdd: FloatArray, payload: Rigid
 
 class SampleReactionWork(SampleWork):
     """:class:`SampleWork` plus the buffers of the kinetostatic equations for one sample
-    (:func:`sample_outputs`; module doc): every step one numpy call on views made once.
+    (:meth:`outputs`; module doc): every step one numpy call on views made once. Owned by its
+    maker, one thread at a time (:class:`~manip_kinematics.outputs.Workspace`).
 
     The kinematics runs from a base accelerating at ``-g``, so its rows hold ``H_i = Tdd_i - g e4^T``
     (``relative``, top 3 rows) and its gripper map adds ``g`` back; ``phi``: ``Phi_i = H_i J_i T_i^T``;
     ``sums``: ``sum_{k >= i} Phi_k`` (12 entries) then ``F_i O_i^T`` (9); the wrench is one linear
-    map of ``sums``.
+    map of ``sums``. ``plan``: the robot's :class:`~manip_kinematics.kinematics.ChainPlan`,
+    built when ``None``.
     """
 
-    def __init__(self, robot: Robot) -> None:
-        super().__init__(robot, base_acceleration=-np.asarray(robot.gravity, dtype=float))
+    def __init__(self, robot: Robot, plan: ChainPlan | None = None) -> None:
+        super().__init__(robot, plan, base_acceleration=-np.asarray(robot.gravity, dtype=float))
         dof = self.dof
         rows = self.rows
         self._relative = rows[:, :3, 8:12]  # H = Tdd - g e4^T
         self._weighted = np.empty((dof, 3, 4))
-        self._frames_t = rows[:, :, 0:4].mT
+        self._frames_t = rows[:, :, 0:4].swapaxes(-1, -2)
         self._phi = np.empty((dof, 3, 4))
         self._phi_flat = self._phi.reshape(dof, 12)
-        self._upper = _upper_ones(dof)
+        self._upper = np.triu(np.ones((dof, dof)))
         self._sums = np.empty((dof, 21))
         self._suffix = self._sums[:, 0:12]
         sums = self._suffix.reshape(dof, 3, 4)
@@ -285,21 +259,9 @@ class SampleReactionWork(SampleWork):
         return Reactions(wrench[:, :, 0], wrench[:, :, 1], local[:, :, 0], local[:, :, 1], effort)
 
     def outputs(self, links: LinkArrays) -> tuple[GripperMotion, Reactions]:
+        """:func:`~manip_kinematics.kinematics.gripper_motion` and :func:`reactions` of the last
+        :meth:`run` with the link bodies ``links``, in fresh arrays:
+        ``F_i = sum_{k >= i} Phi_k e4``, ``M_i = 2 vee(sum_{k >= i} Phi_k - F_i O_i^T)``,
+        ``Phi_k = (Tdd_k - g e4^T) J_k T_k^T``; ``effort_i = M_i . z_i`` (revolute) or
+        ``F_i . z_i`` (prismatic)."""
         return self.gripper(), self.reactions(links)
-
-
-_sample_reaction_work: RobotCache[SampleReactionWork] = RobotCache(SampleReactionWork)
-
-
-def sample_outputs(
-    robot: Robot, q: FloatArray, qd: FloatArray, qdd: FloatArray, payload: RigidBody | None = None
-) -> tuple[GripperMotion, Reactions]:
-    """:func:`~manip_kinematics.kinematics.gripper_motion` and :func:`reactions` of one sample
-    (``q``, ``qd``, ``qdd``: ``(1, n)``) through one set of work buffers (module doc):
-    ``F_i = sum_{k >= i} Phi_k e4``, ``M_i = 2 vee(sum_{k >= i} Phi_k - F_i O_i^T)``,
-    ``Phi_k = (Tdd_k - g e4^T) J_k T_k^T``; ``effort_i = M_i . z_i`` (revolute) or ``F_i . z_i``
-    (prismatic). ``payload`` overrides ``robot.payload``."""
-    links = link_arrays(robot, payload)
-    return with_sample_work(
-        _sample_reaction_work, robot, SampleReactionWork, lambda work: work.run(q, qd, qdd).outputs(links)
-    )

@@ -63,6 +63,7 @@ from manip_kinematics.messages import (
     stamp_message,
 )
 from manip_kinematics.outputs import Topic, WrenchFrame, compute_outputs, output_topics
+from manip_kinematics.outputs import Workspace, make_workspace
 from manip_kinematics.params import (
     OUTPUT_SPECS,
     PAYLOAD_PARAMETERS,
@@ -285,6 +286,7 @@ class KinematicsNode(Node):
 
     def _init_state(self) -> None:
         self._robot: Robot | None = None
+        self._workspace: Workspace | None = None  # compute_outputs' buffers: robot and payload
         self._stream: JointStream | None = None
         self._messages: OutputMessages | None = None
         self._publishers_by_topic: dict[str, Any] = {}
@@ -372,6 +374,7 @@ class KinematicsNode(Node):
     def _start(self, robot: Robot) -> None:
         """Stream, publishers and the joint_states subscription for ``robot``."""
         self._robot = robot
+        self._workspace = make_workspace(robot, self._payload)
         self._description_waiting = ""
         self._stream = JointStream(robot.joint_names, self._config)
         prefix = self._settings["frame_prefix"]
@@ -462,6 +465,8 @@ class KinematicsNode(Node):
         if self._pending_payload is not None:
             self._payload_values, self._payload = self._pending_payload
             self._pending_payload = None
+            if self._robot is not None:  # a new payload is a new workspace
+                self._workspace = make_workspace(self._robot, self._payload)
             self.get_logger().info(f"payload changed: mass {self._payload.mass:g} kg")
         for p in parameters:
             if p.name == "echo_period":
@@ -573,15 +578,16 @@ class KinematicsNode(Node):
     def _publish_samples(self, samples: list[Sample]) -> bool:
         """Outputs of ``samples`` (one batched ``compute_outputs``), published sample by sample;
         False when computing failed."""
-        robot, messages = self._robot, self._messages
-        assert robot is not None and messages is not None
+        workspace, messages = self._workspace, self._messages
+        assert workspace is not None and messages is not None
         try:
             if len(samples) == 1:
                 sample = samples[0]
-                outputs = compute_outputs(robot, sample.q, sample.qd, sample.qdd, self._payload)
+                outputs = compute_outputs(workspace, sample.q, sample.qd, sample.qdd)
             else:
-                outputs = compute_outputs(robot, np.stack([s.q for s in samples]), np.stack([s.qd for s in samples]),
-                                          np.stack([s.qdd for s in samples]), self._payload)
+                outputs = compute_outputs(workspace, np.stack([s.q for s in samples]),
+                                          np.stack([s.qd for s in samples]),
+                                          np.stack([s.qdd for s in samples]))
         except Exception as error:
             self._fault("internal_error", f"computing outputs failed: {error!r}")
             return False

@@ -2,6 +2,20 @@
 node and the offline tools (same topic names, message types and frame ids).
 
     q, qd, qdd --kinematics--> GripperMotion --kinetostatics--> Reactions
+
+Who owns what, as Pinocchio's ``model = ...; data = model.createData(); pin.rnea(model, data, q,
+v, a)``: the :class:`~manip_kinematics.description.Robot` is the model, immutable and shared
+freely; a :class:`Workspace` from :func:`make_workspace` is the data, owned by its caller::
+
+    workspace = make_workspace(robot, payload)        # once: at start, and on a payload change
+    outputs = compute_outputs(workspace, q, qd, qdd)  # per sample (or per batch)
+
+No module keeps a cache, a weak reference or a lock. A workspace's buffers are overwritten by
+every one-sample call (its results are fresh arrays), so one thread uses a workspace at a time:
+make one per thread. ``compute_outputs(robot, q, qd, qdd, payload)`` is the convenience for a
+one-off or batch call: it builds what the call needs and drops it, which costs little next to a
+batch but several times a one-sample computation; a caller computing sample after sample keeps
+a workspace.
 """
 
 from __future__ import annotations
@@ -13,8 +27,13 @@ import numpy as np
 import numpy.typing as npt
 
 from manip_kinematics.description import RigidBody, Robot
-from manip_kinematics.kinematics import GripperMotion, batch_motion, joint_samples
-from manip_kinematics.kinetostatics import Reactions, frame_reactions, sample_outputs
+from manip_kinematics.kinematics import ChainPlan, GripperMotion, batch_motion, joint_samples
+from manip_kinematics.kinetostatics import (
+    LinkArrays,
+    Reactions,
+    SampleReactionWork,
+    frame_reactions,
+)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -34,25 +53,73 @@ class Outputs:
     reactions: Reactions
 
 
+@dataclass(frozen=True)
+class Workspace:
+    """What :func:`compute_outputs` needs besides the robot, made once by :func:`make_workspace`
+    and owned by its caller (module doc): the robot and the payload it was made for, the chain's
+    constants ``plan`` (:class:`~manip_kinematics.kinematics.ChainPlan`), the link bodies with
+    the payload lumped into the last link ``links``
+    (:class:`~manip_kinematics.kinetostatics.LinkArrays`) and the one-sample work buffers
+    ``sample`` (:class:`~manip_kinematics.kinetostatics.SampleReactionWork`). A batch uses the
+    plan and the links only. One thread at a time; a new payload is a new workspace."""
+
+    robot: Robot
+    payload: RigidBody
+    plan: ChainPlan
+    links: LinkArrays
+    sample: SampleReactionWork
+
+
+def make_workspace(robot: Robot, payload: RigidBody | None = None) -> Workspace:
+    """A :class:`Workspace` for ``robot`` carrying ``payload`` (``None``: the description's),
+    as Pinocchio's ``model.createData()``."""
+    plan = ChainPlan.build(robot)
+    return Workspace(
+        robot, robot.payload if payload is None else payload, plan,
+        LinkArrays.build(robot, payload), SampleReactionWork(robot, plan),
+    )
+
+
 def compute_outputs(
-    robot: Robot,
+    model: Workspace | Robot,
     q: npt.ArrayLike,
     qd: npt.ArrayLike,
     qdd: npt.ArrayLike,
     payload: RigidBody | None = None,
 ) -> Outputs:
     """Gripper twist and classical acceleration, joint reactions and efforts for ``(n,)`` or
-    ``(N, n)`` joint samples. ``payload`` overrides the description's payload.
+    ``(N, n)`` joint samples, in fresh arrays.
 
     ``q -> T_i = T_{i-1} A_i, Td_i, Tdd_i`` (product rule) ``-> v_M = Td_n [g; 1]``,
     ``a_M = Tdd_n [g; 1]``, ``[w]x = Rd R^T`` ``->`` d'Alembert from the gripper back to the base.
-    One sample goes through :func:`~manip_kinematics.kinetostatics.sample_outputs` (work buffers
-    shared by the stages), a batch through the batch path; both return fresh arrays."""
+
+    ``model``: a :class:`Workspace` (its robot and payload; ``payload`` must then be ``None``),
+    or a ``Robot`` with ``payload`` overriding the description's, for which the call builds what
+    it needs and drops it (module doc). One sample goes through the workspace's work buffers
+    (:class:`~manip_kinematics.kinetostatics.SampleReactionWork`), a batch through the batch
+    path (:func:`~manip_kinematics.kinematics.batch_motion`,
+    :func:`~manip_kinematics.kinetostatics.frame_reactions`)."""
+    workspace: Workspace | None
+    if isinstance(model, Workspace):
+        if payload is not None:
+            raise ValueError("payload: a Workspace carries its payload; "
+                             "make_workspace(robot, payload) for another one")
+        workspace, robot = model, model.robot
+    elif isinstance(model, Robot):
+        workspace, robot = None, model
+    else:
+        raise TypeError(f"model: expected a Workspace or a Robot, got {type(model).__name__}")
     q, qd, qdd = joint_samples(robot, q, qd, qdd)
     if q.shape[0] == 1:
-        return Outputs(*sample_outputs(robot, q, qd, qdd, payload))
-    T, Tdd, gripper = batch_motion(robot, q, qd, qdd)
-    return Outputs(gripper, frame_reactions(robot, T, Tdd, payload))
+        if workspace is None:
+            workspace = make_workspace(robot, payload)
+        return Outputs(*workspace.sample.run(q, qd, qdd).outputs(workspace.links))
+    if workspace is None:
+        plan, links = ChainPlan.build(robot), LinkArrays.build(robot, payload)
+    else:
+        plan, links = workspace.plan, workspace.links
+    T, Tdd, gripper = batch_motion(plan, q, qd, qdd)
+    return Outputs(gripper, frame_reactions(links, T, Tdd))
 
 
 # --- topic contract (relative names: they remap and namespace cleanly) --------------------------

@@ -1,11 +1,12 @@
 """The one-sample path of ``compute_outputs`` against the batch path and Pinocchio.
 
-One sample goes through per-robot work buffers (``kinematics.SampleWork``,
-``kinetostatics.SampleReactionWork``): the same recursion, the reactions by the pseudo-inertia
-form of the same d'Alembert equations. Checked here: row for row equal to the batch path (both of
-its forms, small and large batches) on random chains with prismatic joints, gripper offsets and
-payloads, with and without a run-time payload; equal to Pinocchio; results that stay valid after
-later calls and never share memory with the work buffers; every input form; threads.
+One sample goes through a workspace's work buffers (``outputs.make_workspace``:
+``kinematics.SampleWork``, ``kinetostatics.SampleReactionWork``): the same recursion, the
+reactions by the pseudo-inertia form of the same d'Alembert equations. Checked here: row for row
+equal to the batch path (both of its forms, small and large batches) on random chains with
+prismatic joints, gripper offsets and payloads, with and without a run-time payload; equal to
+Pinocchio; results that stay valid after later calls and never share memory with the work
+buffers; every input form; a kept workspace equal to the per-call one; one workspace per thread.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import pytest
 from manip_kinematics import kinematics, kinetostatics
 from manip_kinematics.description import RigidBody, Robot, bundled_descriptions, load_description
 from manip_kinematics.kinematics import chain_motion
-from manip_kinematics.outputs import Outputs, compute_outputs
+from manip_kinematics.outputs import Outputs, Workspace, compute_outputs, make_workspace
 from random_chains import random_chain, random_inertia, random_states, seven_joint_chain
 from reference_pinocchio import build, reference
 
@@ -148,21 +149,22 @@ def test_alternating_payloads_on_one_sample_each_match_pinocchio() -> None:
 def test_results_are_safe_to_keep_and_never_alias_the_work_buffers() -> None:
     robot = load_description("ur5e")
     states = random_states(robot, seed=6, samples=4)
-    first = compute_outputs(robot, states.q[0], states.qd[0], states.qdd[0])
+    workspace = make_workspace(robot)
+    first = compute_outputs(workspace, states.q[0], states.qd[0], states.qdd[0])
     kept = {name: value.copy() for name, value in _fields(first).items()}
     chain = chain_motion(robot, states.q[0], states.qd[0], states.qdd[0])
     kept_chain = {field: getattr(chain, field).copy() for field in CHAIN_FIELDS}
     for k in range(1, 4):
-        later = compute_outputs(robot, states.q[k], states.qd[k], states.qdd[k])
+        later = compute_outputs(workspace, states.q[k], states.qd[k], states.qdd[k])
         chain_motion(robot, states.q[k], states.qd[k], states.qdd[k])
-        assert not any(np.shares_memory(a, b) for a in _fields(first).values() for b in _fields(later).values())
+        assert not any(np.shares_memory(a, b) for a in _fields(first).values()
+                       for b in _fields(later).values())
     for name, value in _fields(first).items():
         assert np.array_equal(value, kept[name]), name
     for field in CHAIN_FIELDS:
         assert np.array_equal(getattr(chain, field), kept_chain[field]), field
-    buffers = [kinetostatics._sample_reaction_work(robot)._work, kinematics._sample_work(robot)._work]
-    for value in list(_fields(first).values()) + [getattr(chain, field) for field in CHAIN_FIELDS]:
-        assert not any(np.shares_memory(value, buffer) for buffer in buffers)
+    for value in _fields(first).values():
+        assert not np.shares_memory(value, workspace.sample._work)
 
 
 def test_every_input_form_of_one_sample_gives_the_same_outputs() -> None:
@@ -198,9 +200,9 @@ def test_one_sample_broadcast_against_a_batch_takes_the_batch_path() -> None:
         _assert_rows_equal(single, batch, k, k)
 
 
-def test_threads_sharing_one_robot_each_get_their_own_results() -> None:
-    """Calls that find the robot's work buffers taken use private ones: every thread's results
-    match its own samples."""
+def test_threads_each_with_their_own_workspace_get_their_own_results() -> None:
+    """One workspace per thread (the documented rule): every thread's results match its own
+    samples, though all threads run the same robot at once."""
     robot = load_description("ur5e")
     states = random_states(robot, seed=9, samples=16)
     expected = compute_outputs(robot, states.q, states.qd, states.qdd)
@@ -208,10 +210,11 @@ def test_threads_sharing_one_robot_each_get_their_own_results() -> None:
     barrier = threading.Barrier(4)
 
     def worker(offset: int) -> None:
+        workspace = make_workspace(robot)
         barrier.wait()
         for repeat in range(200):
             k = (offset + repeat) % 16
-            result = compute_outputs(robot, states.q[k], states.qd[k], states.qdd[k])
+            result = compute_outputs(workspace, states.q[k], states.qd[k], states.qdd[k])
             for name, value in _fields(result).items():
                 if np.max(np.abs(value[0] - _fields(expected)[name][k])) > PATH_TOLERANCE:
                     failures.append(f"thread {offset}, sample {k}: {name}")
@@ -237,14 +240,51 @@ def test_the_free_fall_work_still_reports_the_robot_motion() -> None:
     assert np.max(np.abs(work.gripper().acceleration[0] - kinematics.gripper_motion(robot, chain).acceleration[0])) < PATH_TOLERANCE
 
 
-def test_a_call_that_finds_the_work_buffers_taken_uses_its_own() -> None:
+@pytest.mark.parametrize("samples", (1,) + BATCH_SIZES)
+@pytest.mark.parametrize(("name", "robot"), ROBOTS[::3], ids=ROBOT_IDS[::3])
+def test_a_kept_workspace_gives_what_the_per_call_one_gives(
+    name: str, robot: Robot, samples: int
+) -> None:
+    """``compute_outputs(workspace, ...)`` call after call equals ``compute_outputs(robot, ...,
+    payload)``, which builds a fresh workspace per call, on both paths; the workspace carries
+    the payload it was made for."""
+    states = random_states(robot, seed=zlib.crc32(name.encode()) + 12, samples=3 * samples)
+    override = _payload(zlib.crc32(name.encode()) + 12)
+    for payload in (None, override):
+        workspace = make_workspace(robot, payload)
+        assert workspace.payload is (robot.payload if payload is None else payload)
+        for start in range(0, 3 * samples, samples):
+            part = slice(start, start + samples) if samples > 1 else start
+            ours = compute_outputs(workspace, states.q[part], states.qd[part], states.qdd[part])
+            fresh = compute_outputs(robot, states.q[part], states.qd[part], states.qdd[part],
+                                    payload)
+            expected = _fields(fresh)
+            for field, value in _fields(ours).items():
+                assert value.shape == expected[field].shape, (name, field)
+                assert np.array_equal(value, expected[field]), (name, payload is None, field)
+
+
+def test_workspaces_of_one_robot_share_no_buffers() -> None:
+    """Two workspaces of the same robot are independent: computing in one leaves the other's
+    buffers untouched (nothing is shared through the robot: no cache)."""
     robot = load_description("ur5e")
-    states = random_states(robot, seed=11, samples=2)
-    expected = compute_outputs(robot, states.q, states.qd, states.qdd)
-    work = kinetostatics._sample_reaction_work(robot)
-    compute_outputs(robot, states.q[0], states.qd[0], states.qdd[0])
-    before = work._work.copy()
-    with work.lock:  # as if another thread were inside compute_outputs
-        result = compute_outputs(robot, states.q[1], states.qd[1], states.qdd[1])
-    assert np.array_equal(work._work, before)
-    _assert_rows_equal(result, expected, 1, "private buffers")
+    states = random_states(robot, seed=13, samples=2)
+    a, b = make_workspace(robot), make_workspace(robot)
+    compute_outputs(a, states.q[0], states.qd[0], states.qdd[0])
+    before = a.sample._work.copy()
+    compute_outputs(b, states.q[1], states.qd[1], states.qdd[1])
+    assert np.array_equal(a.sample._work, before)
+    assert not np.shares_memory(a.sample._work, b.sample._work)
+    assert a.plan is not b.plan and a.links is not b.links
+
+
+def test_a_workspace_refuses_a_payload_argument_and_compute_outputs_other_models() -> None:
+    robot = load_description("ur5e")
+    workspace = make_workspace(robot)
+    assert isinstance(workspace, Workspace)
+    with pytest.raises(ValueError, match="payload: a Workspace carries its payload"):
+        compute_outputs(workspace, np.zeros(6), np.zeros(6), np.zeros(6), RigidBody.massless())
+    with pytest.raises(TypeError, match="model: expected a Workspace or a Robot, got str"):
+        compute_outputs("ur5e", np.zeros(6), np.zeros(6), np.zeros(6))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="qdd: expected shape"):
+        compute_outputs(workspace, np.zeros(6), np.zeros(6), np.zeros((2, 7)))

@@ -41,7 +41,7 @@ import numpy.typing as npt
 from manip_kinematics import outputs as contract
 from manip_kinematics.description import Robot, load_description
 from manip_kinematics.estimation import OFFLINE_METHODS, smooth_derivatives
-from manip_kinematics.outputs import WrenchFrame, compute_outputs
+from manip_kinematics.outputs import WrenchFrame, compute_outputs, make_workspace
 from manip_kinematics.tools import Progress, ToolError, run_tool, staged_directory
 from manip_kinematics.tools.bagio import (
     NS_PER_S, BagError, JointSamples, JointStateBag, OutputBagWriter, absolute_topic, find_connections,
@@ -171,6 +171,7 @@ def process_bag(
     if problems:
         raise ToolError("; ".join(problems))
     robot = load_description(description)
+    workspace = make_workspace(robot)  # the batch path's plan and link bodies, for every chunk
     bag, out_dir = Path(bag), Path(out_dir)
     with JointStateBag(bag, topic, robot.joint_names, description) as source, staged_directory(out_dir, force) as stage:
         bar = Progress("process_bag", source.message_count, progress)
@@ -181,7 +182,7 @@ def process_bag(
             with OutputBagWriter(stage / OUTPUT_BAG, robot, wrench_frame) as writer:
                 for part in differentiate_chunks(source.chunks(chunk), differentiator, first_ns):
                     s = part.samples
-                    outputs = compute_outputs(robot, s.position, part.qd, part.qdd)
+                    outputs = compute_outputs(workspace, s.position, part.qd, part.qdd)
                     series = load_series(outputs, part.t, s.time_ns)
                     if not np.isfinite(series.columns()).all():
                         raise ToolError(f"non-finite outputs near t = {part.t[0]:.6f} s (absurd input values?); nothing written")

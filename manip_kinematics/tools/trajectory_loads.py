@@ -46,7 +46,7 @@ import yaml
 
 from manip_kinematics.description import Robot, load_description
 from manip_kinematics.errors import ManipKinematicsError
-from manip_kinematics.outputs import WrenchFrame, compute_outputs
+from manip_kinematics.outputs import Workspace, WrenchFrame, compute_outputs, make_workspace
 from manip_kinematics.tools import ToolError, run_tool, staged_directory
 from manip_kinematics.tools.report import (
     CSV_NAME, CsvColumns, LoadReport, Summary, load_series, write_plots, write_summary,
@@ -232,12 +232,15 @@ def dense_times(trajectory: Trajectory, rate: float) -> npt.NDArray[np.int64]:
     return np.union1d(grid, trajectory.time_ns)
 
 
-def _write_series(robot: Robot, trajectory: Trajectory, time_ns: npt.NDArray[np.int64], report: LoadReport) -> None:
+def _write_series(
+    workspace: Workspace, trajectory: Trajectory, time_ns: npt.NDArray[np.int64],
+    report: LoadReport,
+) -> None:
     for a in range(0, len(time_ns), DENSE_CHUNK):
         stamps = time_ns[a:a + DENSE_CHUNK]
         t = stamps.astype(np.float64) / NS_PER_S
         q, qd, qdd = interpolate(trajectory, t)
-        outputs = compute_outputs(robot, q, qd, qdd)
+        outputs = compute_outputs(workspace, q, qd, qdd)
         series = load_series(outputs, t, stamps)
         if not np.isfinite(series.columns()).all():
             raise ToolError("non-finite loads (absurd trajectory values?)")
@@ -260,15 +263,16 @@ def trajectory_loads(
     robot = load_description(description)
     trajectory = load_trajectory(trajectory_file, robot)
     time_ns = dense_times(trajectory, dense_rate)
+    workspace = make_workspace(robot)  # the batch path's plan and link bodies, for every chunk
     with staged_directory(Path(out_dir), force) as stage:
         with (stage / POINTS_CSV).open("w", encoding="utf-8", newline="") as points_csv:
             at_points = LoadReport(robot, len(trajectory.time), wrench_frame, points_csv)
-            outputs = compute_outputs(robot, trajectory.q, trajectory.qd, trajectory.qdd)
+            outputs = compute_outputs(workspace, trajectory.q, trajectory.qd, trajectory.qdd)
             at_points.add(load_series(outputs, trajectory.time, trajectory.time_ns),
                           CsvColumns.of(outputs, wrench_frame, trajectory.q, trajectory.qd, trajectory.qdd))
         with (stage / CSV_NAME).open("w", encoding="utf-8", newline="") as dense_csv:
             report = LoadReport(robot, len(time_ns), wrench_frame, dense_csv)
-            _write_series(robot, trajectory, time_ns, report)
+            _write_series(workspace, trajectory, time_ns, report)
         points_summary = at_points.summary("trajectory_loads (at the points)", str(trajectory_file), {})
         summary = report.summary(
             "trajectory_loads", str(trajectory_file),
