@@ -445,28 +445,23 @@ def _gripper_map(origin: FloatArray, offset: FloatArray) -> FloatArray:
 
     one, rotation, point = 99, origin[:3, :3], origin[:, 3]
     for r in range(4):
-        for c in range(4):
-            for j in range(4):
-                out[frame(r, j), 4 * r + c] += origin[j, c]  # T_M = T_n G
+        out[frame(r, 0) : frame(r, 4), 4 * r : 4 * r + 4] += origin  # T_M = T_n G
     for r in range(3):
-        for j in range(4):
-            out[frame(r, 4 + j), 16 + r] += point[j]  # v
-            out[frame(r, 8 + j), 19 + r] += point[j]  # a
-        out[one, 19 + r] += offset[r]
-        for p in range(3):
-            for j in range(3):
-                out[local(r, j), 28 + p] += rotation[r, p] * point[j]
-                out[local(r, 4 + j), 31 + p] += rotation[r, p] * point[j]
-                out[frame(j, r), 31 + p] += rotation[r, p] * offset[j]  # R_n^T offset
-            out[local(r, 3), 28 + p] += rotation[r, p]
-            out[local(r, 7), 31 + p] += rotation[r, p]
+        out[frame(r, 4) : frame(r, 8), 16 + r] += point  # v
+        out[frame(r, 8) : frame(r, 12), 19 + r] += point  # a
+        spread = np.outer(point[:3], rotation[r])  # [j, p]: rotation[r, p] point[j]
+        out[local(r, 0) : local(r, 3), 28:31] += spread
+        out[local(r, 4) : local(r, 7), 31:34] += spread
+        out[[frame(j, r) for j in range(3)], 31:34] += np.outer(offset, rotation[r])  # R_n^T offset
+        out[local(r, 3), 28:31] += rotation[r]
+        out[local(r, 7), 31:34] += rotation[r]
+    out[one, 19:22] += offset
     for j, (a, b) in enumerate(_VEE_PAIRS):
         for sign, (x, y) in ((0.5, (a, b)), (-0.5, (b, a))):
             out[base(x, 1, y), 22 + j] += sign  # omega
             out[base(x, 2, y), 25 + j] += sign  # eps
-            for p in range(3):
-                out[local(x, y), 34 + p] += sign * rotation[j, p]  # R_G^T vee(R_n^T Rd_n)
-                out[local(x, 4 + y), 37 + p] += sign * rotation[j, p]  # R_G^T vee(R_n^T Rdd_n)
+            out[local(x, y), 34:37] += sign * rotation[j]  # R_G^T vee(R_n^T Rd_n)
+            out[local(x, 4 + y), 37:40] += sign * rotation[j]  # R_G^T vee(R_n^T Rdd_n)
     return out
 
 

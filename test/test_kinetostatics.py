@@ -7,7 +7,7 @@ closed form for a body spinning about a non-principal axis.
 
 Every wrench test runs on both evaluation paths (``path``): the batch path (``reactions`` of a
 ``chain_motion`` of several samples) and the one-sample path the live node takes
-(``compute_outputs`` of one sample: ``kinetostatics.sample_outputs`` in shared work buffers,
+(``compute_outputs`` of one sample: a workspace's ``kinetostatics.SampleReactionWork`` buffers,
 whose recursion starts from a base accelerating at ``-g``).
 """
 
