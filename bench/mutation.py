@@ -198,7 +198,8 @@ MUTANTS: tuple[Mutant, ...] = (
         "link_omega_in_link_axes",
         "link omega from R^T Rd (link axes) instead of Rd R^T (batch chain)",
         "manip_kinematics/kinematics.py",
-        "        np.matmul(rotations[:, :, 1:], rotations[:, :, :1].swapaxes(-1, -2), out=rates[:, part])",
+        "        np.matmul(rotations[:, :, 1:], rotations[:, :, :1].swapaxes(-1, -2), "
+        "out=rates[:, part])",
         "        np.matmul(rotations[:, :, :1].mT, rotations[:, :, 1:], out=rates[:, part])",
         (
             "test/test_independent_refs.py -k 'omega_and_epsilon and batch'",

@@ -452,7 +452,8 @@ def _gripper_map(origin: FloatArray, offset: FloatArray) -> FloatArray:
         spread = np.outer(point[:3], rotation[r])  # [j, p]: rotation[r, p] point[j]
         out[local(r, 0) : local(r, 3), 28:31] += spread
         out[local(r, 4) : local(r, 7), 31:34] += spread
-        out[[frame(j, r) for j in range(3)], 31:34] += np.outer(offset, rotation[r])  # R_n^T offset
+        rows = [frame(j, r) for j in range(3)]
+        out[rows, 31:34] += np.outer(offset, rotation[r])  # R_n^T offset
         out[local(r, 3), 28:31] += rotation[r]
         out[local(r, 7), 31:34] += rotation[r]
     out[one, 19:22] += offset
