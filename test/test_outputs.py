@@ -12,12 +12,13 @@ buffers; every input form; a kept workspace equal to the per-call one; one works
 from __future__ import annotations
 
 import threading
+import types
 import zlib
 
 import numpy as np
 import pytest
 
-from manip_kinematics import kinematics, kinetostatics
+from manip_kinematics import kinematics, kinetostatics, outputs
 from manip_kinematics.description import RigidBody, Robot, bundled_descriptions, load_description
 from manip_kinematics.kinematics import chain_motion
 from manip_kinematics.outputs import Outputs, Workspace, compute_outputs, make_workspace
@@ -40,6 +41,7 @@ RANDOM_CHAIN_SEEDS = range(400, 424)
 and payloads."""
 BATCH_SIZES = (5, kinematics.SMALL_BATCH + 9)
 """A batch in the small-batch form and one in the large-batch form of the batch path."""
+SMALL_BATCH_PLUS = BATCH_SIZES[1]
 
 
 ROBOTS: list[tuple[str, Robot]] = [
@@ -288,3 +290,47 @@ def test_a_workspace_refuses_a_payload_argument_and_compute_outputs_other_models
         compute_outputs("ur5e", np.zeros(6), np.zeros(6), np.zeros(6))  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="qdd: expected shape"):
         compute_outputs(workspace, np.zeros(6), np.zeros(6), np.zeros((2, 7)))
+
+
+def _fingerprint(value: object, depth: int = 0) -> object:
+    """What a module-level value holds, to compare before and after: arrays by their bytes,
+    containers by their length and (two levels deep) contents, objects by their attributes."""
+    if isinstance(value, np.ndarray):
+        return ("array", value.shape, value.tobytes())
+    if isinstance(value, (types.ModuleType, type, types.FunctionType, types.BuiltinFunctionType)):
+        return ("name", id(value))
+    if isinstance(value, dict):
+        if depth >= 2:
+            return ("dict", len(value))
+        return ("dict", len(value), tuple(_fingerprint(v, depth + 1) for v in value.values()))
+    if isinstance(value, (list, tuple, set, frozenset)):
+        return (type(value).__name__, len(value))
+    if hasattr(value, "__dict__") and depth < 2:
+        return ("object", type(value).__name__, _fingerprint(vars(value), depth + 1))
+    return ("value", repr(value))
+
+
+def test_computing_leaves_no_state_in_the_core_modules() -> None:
+    """No global cache: one sample and a batch, with and without a payload, for robots the
+    modules have not seen, change no module-level value of the core (the caller's workspace
+    holds everything)."""
+    modules = (kinematics, kinetostatics, outputs)
+
+    def state() -> dict[str, object]:
+        return {f"{m.__name__}.{name}": _fingerprint(value)
+                for m in modules for name, value in vars(m).items() if not name.startswith("__")}
+
+    before = state()
+    for seed in (900, 901):
+        robot = random_chain(seed, dof=4 + seed % 2)
+        states = random_states(robot, seed=seed, samples=SMALL_BATCH_PLUS)
+        for payload in (None, _payload(seed)):
+            compute_outputs(robot, states.q[0], states.qd[0], states.qdd[0], payload)
+            compute_outputs(robot, states.q, states.qd, states.qdd, payload)
+        chain = chain_motion(robot, states.q[0], states.qd[0], states.qdd[0])
+        kinetostatics.reactions(robot, chain)
+        kinematics.forward_kinematics(robot, states.q)
+    after = state()
+    changed = sorted(name for name in before.keys() | after.keys()
+                     if before.get(name) != after.get(name))
+    assert not changed, changed
