@@ -7,7 +7,7 @@ Single sample (every output the node publishes: gripper twist and classical acce
 base and gripper axes, the gripper pose, reactions in link and base axes, efforts):
 
 - kernel: ``Kernel.compute(q, qd, qdd, out)`` into a preallocated buffer (the live path);
-- numpy: ``compute_outputs(robot, q, qd, qdd)`` (today's one-sample path);
+- numpy: ``compute_outputs(workspace, q, qd, qdd)`` (the node's one-sample path, a kept workspace);
 - Pinocchio: the calls of bench_core.py (``forwardKinematics`` with accelerations, frame
   placements, frame velocity and classical acceleration in two frames, ``rnea``, ``data.f`` read
   into arrays).
@@ -54,7 +54,7 @@ from manip_kinematics.kernel import (  # noqa: E402
     CompiledCausalSavitzkyGolay,
     Kernel,
 )
-from manip_kinematics.outputs import compute_outputs  # noqa: E402
+from manip_kinematics.outputs import compute_outputs, make_workspace  # noqa: E402
 
 SINGLE_TARGET_US = 10.0
 """Issue 15: one sample, all outputs, at most this many microseconds from Python."""
@@ -112,9 +112,11 @@ def bench_single(robot: Robot, repeats: int, calls: int) -> SingleResult:
         a, b, c = rows[k % pool]
         return compute(a, b, c, out)
 
+    workspace = make_workspace(robot)
+
     def numpy_call(k: int) -> object:
         a, b, c = rows[k % pool]
-        return compute_outputs(robot, a, b, c)
+        return compute_outputs(workspace, a, b, c)
 
     def pinocchio_call(k: int) -> object:
         a, b, c = rows[k % pool]
@@ -151,11 +153,13 @@ def bench_batch(robot: Robot, samples: int, chunk: int, repeats: int) -> BatchRe
             compute(q[k], qd[k], qdd[k], out[k])
         return time.perf_counter() - started
 
+    workspace = make_workspace(robot)
+
     def numpy_batch() -> float:
         started = time.perf_counter()
         for begin in range(0, samples, chunk):
             end = min(begin + chunk, samples)
-            compute_outputs(robot, q[begin:end], qd[begin:end], qdd[begin:end])
+            compute_outputs(workspace, q[begin:end], qd[begin:end], qdd[begin:end])
         return time.perf_counter() - started
 
     runs: list[list[float]] = [[], [], []]

@@ -41,7 +41,7 @@ from manip_kinematics.description import JointType, RigidBody, Robot
 from manip_kinematics.estimation import CausalSavitzkyGolay, _derivative_weights
 from manip_kinematics.kinematics import GripperMotion, joint_samples
 from manip_kinematics.kinetostatics import Reactions, link_bodies
-from manip_kinematics.outputs import Outputs, WrenchFrame, compute_outputs
+from manip_kinematics.outputs import Outputs, WrenchFrame, compute_outputs, make_workspace
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -273,21 +273,24 @@ class Computer:
 
 
 def numpy_outputs(robot: Robot, payload: RigidBody | None = None) -> SampleOutputs:
-    """``outputs(q, qd, qdd)`` = :func:`compute_outputs` with ``payload``."""
+    """``outputs(q, qd, qdd)`` = :func:`compute_outputs` with ``payload``, in a workspace of its
+    own (:func:`make_workspace`, made once)."""
+    workspace = make_workspace(robot, payload)
 
     def outputs(q: FloatArray, qd: FloatArray, qdd: FloatArray) -> Outputs:
-        return compute_outputs(robot, q, qd, qdd, payload)
+        return compute_outputs(workspace, q, qd, qdd)
 
     return outputs
 
 
 def numpy_computer(robot: Robot, payload: RigidBody | None = None) -> OutputComputer:
     """``compute(q, qd, qdd, out)`` by the numpy core: :func:`compute_outputs` packed into the
-    kernel's layout."""
+    kernel's layout (one workspace, made once)."""
     layout = OutputLayout(robot.dof)
+    workspace = make_workspace(robot, payload)
 
     def compute(q: FloatArray, qd: FloatArray, qdd: FloatArray, out: FloatArray) -> None:
-        layout.pack(compute_outputs(robot, q, qd, qdd, payload), out)
+        layout.pack(compute_outputs(workspace, q, qd, qdd), out)
 
     return compute
 

@@ -513,7 +513,7 @@ class KinematicsNode(Node):
             self._payload_values, self._payload = self._pending_payload
             self._pending_payload = None
             self.get_logger().info(f"payload changed: mass {self._payload.mass:g} kg")
-            if self._robot is not None:
+            if self._robot is not None:  # a new payload: a new kernel or numpy workspace
                 self._computer = self._make_computer(self._robot)
         for p in parameters:
             if p.name == "echo_period":

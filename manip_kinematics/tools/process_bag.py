@@ -47,7 +47,7 @@ from manip_kinematics.description import Robot, load_description
 from manip_kinematics.estimation import OFFLINE_METHODS, smooth_derivatives
 from manip_kinematics.names import topic_tokens
 from manip_kinematics.stream import StreamConfig
-from manip_kinematics.outputs import Outputs, WrenchFrame, compute_outputs
+from manip_kinematics.outputs import Outputs, WrenchFrame, compute_outputs, make_workspace
 from manip_kinematics.tools import (
     FORCE_HELP,
     OUTPUT_HELP,
@@ -229,6 +229,7 @@ def process_bag(
     if problems:
         raise ToolError("; ".join(problems))
     robot = load_description(description)
+    workspace = make_workspace(robot)  # the batch path's plan and link bodies, for every chunk
     bag, out_dir = Path(bag), Path(out_dir)
     inputs = input_paths(bag, description)
     with (
@@ -243,7 +244,7 @@ def process_bag(
             with OutputBagWriter(stage / OUTPUT_BAG, robot, wrench_frame) as writer:
                 for part in differentiate_chunks(source.chunks(chunk), differentiator, first_ns):
                     s = part.samples
-                    outputs = compute_outputs(robot, s.position, part.qd, part.qdd)
+                    outputs = compute_outputs(workspace, s.position, part.qd, part.qdd)
                     series = load_series(outputs, part.t, s.time_ns)
                     part, outputs, series = _finite_outputs_only(
                         robot, part, outputs, series, source.stats

@@ -57,7 +57,7 @@ from manip_kinematics.inputs import (
     read_bounded,
 )
 from manip_kinematics.stream import StreamConfig
-from manip_kinematics.outputs import WrenchFrame, compute_outputs
+from manip_kinematics.outputs import Workspace, WrenchFrame, compute_outputs, make_workspace
 from manip_kinematics.tools import (
     FORCE_HELP,
     OUTPUT_HELP,
@@ -331,12 +331,12 @@ def dense_times(
 
 
 def _write_series(
-    robot: Robot, trajectory: Trajectory, rate: float, report: LoadReport, bar: Progress
+    workspace: Workspace, trajectory: Trajectory, rate: float, report: LoadReport, bar: Progress
 ) -> None:
     for stamps in dense_time_chunks(trajectory, rate):
         t = stamps.astype(np.float64) / NS_PER_S
         q, qd, qdd = interpolate(trajectory, t)
-        outputs = compute_outputs(robot, q, qd, qdd)
+        outputs = compute_outputs(workspace, q, qd, qdd)
         series = load_series(outputs, t, stamps)
         if not np.isfinite(series.columns()).all():
             raise ToolError("non-finite loads (absurd trajectory values?)")
@@ -363,17 +363,18 @@ def trajectory_loads(
     trajectory = load_trajectory(trajectory_file, robot)
     total = check_dense_count(trajectory, dense_rate, max_samples)
     inputs = input_paths(trajectory_file, description)
+    workspace = make_workspace(robot)  # the batch path's plan and link bodies, for every chunk
     with staged_directory(Path(out_dir), force, inputs, "trajectory_loads") as stage:
         with (stage / POINTS_CSV).open("w", encoding="utf-8", newline="") as points_csv:
             at_points = LoadReport(robot, len(trajectory.time), wrench_frame, points_csv)
-            outputs = compute_outputs(robot, trajectory.q, trajectory.qd, trajectory.qdd)
+            outputs = compute_outputs(workspace, trajectory.q, trajectory.qd, trajectory.qdd)
             at_points.add(load_series(outputs, trajectory.time, trajectory.time_ns),
                           CsvColumns.of(outputs, wrench_frame, trajectory.q, trajectory.qd, trajectory.qdd))
         with (stage / CSV_NAME).open("w", encoding="utf-8", newline="") as dense_csv:
             report = LoadReport(robot, total, wrench_frame, dense_csv)
             bar = Progress("trajectory_loads", total, progress)
             try:
-                _write_series(robot, trajectory, dense_rate, report, bar)
+                _write_series(workspace, trajectory, dense_rate, report, bar)
             finally:
                 bar.close()
         points_summary = at_points.summary("trajectory_loads (at the points)", str(trajectory_file), {})
