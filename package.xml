@@ -10,6 +10,10 @@
 
   <!-- Every key was checked against ros/rosdistro (rosdep/python.yaml, rosdep/base.yaml and
        jazzy/distribution.yaml); test/test_dependencies.py keeps imports and keys in step. -->
+  <!-- the optional compiled kernel (manip_kinematics/_kernel.c): Python headers; the C compiler
+       comes with the ROS build tools (rosdistro's base.yaml has no generic compiler key) -->
+  <build_depend>python3-dev</build_depend>
+
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -27,6 +27,7 @@
     publish_efforts: true            # joint_efforts
     publish_serialized: true         # publish CDR bytes laid out once (checked at start-up); false: message objects
     executor: single                 # single (SingleThreadedExecutor) | events (EventsExecutor, less CPU per input)
+    compute_path: auto               # auto (compiled kernel if built, else numpy + warning) | numpy | compiled
     publish_external_wrench: true    # gripper/external_wrench, for inputs with efforts of every joint
     publish_effort_residual: true    # joint_efforts_residual (measured minus model), same inputs
     diagnostics_period: 1.0          # s, /diagnostics period; 0 = off

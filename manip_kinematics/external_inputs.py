@@ -46,6 +46,7 @@ from manip_kinematics.external import (
     with_external_wrench,
     wrench_at_gripper,
 )
+from manip_kinematics.kinetostatics import Reactions
 from manip_kinematics.outputs import Outputs
 
 FloatArray = npt.NDArray[np.float64]
@@ -271,6 +272,7 @@ class ExternalLoads:
         estimates: list[SampleEstimate | None] = [None] * count
         if not measured and all(w is None for w in chosen):
             return outputs, estimates
+        outputs = _first_samples(outputs, count)
         frames = chain_frames(self.robot, q)
         if measured:
             self._estimate(frames, outputs, measured, efforts, estimates)
@@ -413,6 +415,16 @@ class ExternalLoads:
                 f"{_number(self.fit.period_max_condition)})"
             )
         return "; ".join(notes)
+
+
+def _first_samples(outputs: Outputs, count: int) -> Outputs:
+    """``outputs`` with reactions of the first ``count`` samples only: the compiled path hands
+    out views of a buffer with room for more rows than the batch has."""
+    r = outputs.reactions
+    if r.effort.shape[0] == count:
+        return outputs
+    arrays = (r.force, r.moment, r.force_local, r.moment_local, r.effort)
+    return Outputs(outputs.gripper, Reactions(*(a[:count] for a in arrays)))
 
 
 def _number(value: float) -> str:

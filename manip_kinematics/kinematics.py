@@ -26,7 +26,8 @@ Every function takes one sample (``q`` of shape ``(n,)``) or ``N`` samples along
 How it is evaluated (same formulas, fewer numpy calls):
 
 - Per robot, the constant matrices ``O``, ``O Lambda``, ``O Lambda^2`` of every joint are computed
-  once (:class:`ChainPlan`, cached per ``Robot`` object). For a revolute joint about a unit axis
+  once (:class:`ChainPlan`; a caller keeps it, in a
+  :class:`~manip_kinematics.outputs.Workspace`). For a revolute joint about a unit axis
   ``[z]x^3 = -[z]x``, so with ``s = sin q``, ``c = cos q``
 
       A = O + s O Lambda + (1 - c) O Lambda^2,  A Lambda = c O Lambda + s O Lambda^2,
@@ -45,19 +46,22 @@ How it is evaluated (same formulas, fewer numpy calls):
 - ``compute_outputs`` on N samples (:func:`batch_motion`) forms ``Rd R^T``, ``Rdd R^T`` for the
   last link only: the gripper needs no other, the reactions none.
 - One sample (what the live node computes) takes :class:`SampleWork`: the same recursion in
-  per-robot work buffers whose views are made once, a plain 2-D ``np.dot`` per joint, and the
+  work buffers whose views are made once, a plain 2-D ``np.dot`` per joint, and the
   gripper vectors as one linear map of ``R_n^T [Rd_n, td_n, Rdd_n, tdd_n]`` and
   ``(R_n, Rd_n, Rdd_n) R_n^T`` (``[w]x = Rd R^T`` in base axes, ``R^T Rd`` in link axes).
   Results are fresh arrays, never views of the buffers.
+
+Who owns what (as Pinocchio's ``model`` and ``data``): the ``Robot`` is immutable and shared
+freely; the plan and the work buffers belong to the caller that made them, nothing is cached
+here. :func:`batch_motion` takes a plan; the other functions take the robot and build what they
+need per call (the reference forms, for tests and one-off use). A :class:`SampleWork` is
+overwritten by every call, so one thread uses it at a time: one per thread.
 """
 
 from __future__ import annotations
 
-import threading
-import weakref
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Generic, Self, TypeVar
+from typing import Self
 
 import numpy as np
 import numpy.typing as npt
@@ -105,36 +109,6 @@ def joint_generator(joint_type: JointType, axis: FloatArray) -> FloatArray:
     return generator
 
 
-Plan = TypeVar("Plan")
-
-
-class RobotCache(Generic[Plan]):
-    """Per-``Robot`` constants, built once and dropped when the robot is garbage collected.
-
-    Keyed by object identity (a ``Robot`` holds arrays, so it is not hashable); a weak reference
-    checks the entry still belongs to the same object.
-    """
-
-    def __init__(self, build: Callable[[Robot], Plan]) -> None:
-        self._build = build
-        self._entries: dict[int, tuple[weakref.ref[Robot], Plan]] = {}
-
-    def __call__(self, robot: Robot) -> Plan:
-        key = id(robot)
-        entry = self._entries.get(key)
-        if entry is not None and entry[0]() is robot:
-            return entry[1]
-        plan = self._build(robot)
-        entries = self._entries
-
-        def forget(ref: weakref.ref[Robot], key: int = key) -> None:
-            if entries.get(key, (None,))[0] is ref:
-                del entries[key]
-
-        self._entries[key] = (weakref.ref(robot, forget), plan)
-        return plan
-
-
 @dataclass(frozen=True)
 class ChainPlan:
     """Constants of one robot's chain, computed once (module doc).
@@ -144,7 +118,8 @@ class ChainPlan:
     ``c = cos q`` for a revolute joint and ``s = q`` (``c`` unused) for a prismatic one.
     ``step_basis``: ``(n, 12, 144)``, the flattened block matrix ``[[A, Ad, Add], [0, A, 2 Ad],
     [0, 0, A]]`` against ``w = (1, qd, qdd, qd^2) (x) t``. ``trig_scale``, ``trig_phase``:
-    ``(n, 1, 3)``, ``t = sin(q scale + phase)``. ``prismatic``: ``(n,)``.
+    ``(n, 1, 3)``, ``t = sin(q scale + phase)``. ``prismatic``: ``(n,)``. ``gripper_origin``:
+    ``G``, the gripper frame in the last link frame, ``(4, 4)``.
     """
 
     basis: FloatArray
@@ -153,9 +128,11 @@ class ChainPlan:
     any_prismatic: bool
     trig_scale: FloatArray
     trig_phase: FloatArray
+    gripper_origin: FloatArray
 
     @staticmethod
     def build(robot: Robot) -> ChainPlan:
+        """The plan of ``robot``'s chain (class doc); the caller keeps it."""
         dof = robot.dof
         basis = np.zeros((dof, 3, 3, 16))  # joint, trig term (1, s, c), (A, A Lambda, A Lambda^2)
         prismatic = np.array([joint.type is JointType.PRISMATIC for joint in robot.joints], dtype=bool)
@@ -194,13 +171,10 @@ class ChainPlan:
         step_basis[:, 2, :, 0:4, 8:12] = part_l
         step_basis[:, 3, :, 0:4, 8:12] = part_l2
         return ChainPlan(
-            basis.reshape(dof, 3, 48), step_basis.reshape(dof, 12, 144), prismatic, bool(prismatic.any()),
-            trig_scale, trig_phase,
+            basis.reshape(dof, 3, 48), step_basis.reshape(dof, 12, 144), prismatic,
+            bool(prismatic.any()), trig_scale, trig_phase,
+            np.asarray(robot.gripper.origin, dtype=float),
         )
-
-
-chain_plan: RobotCache[ChainPlan] = RobotCache(ChainPlan.build)
-"""``chain_plan(robot)``: the robot's cached :class:`ChainPlan`."""
 
 
 _FLOAT64 = np.dtype(np.float64)
@@ -333,21 +307,23 @@ def chain_motion(robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.Arr
     ``[e]x = Rdd R^T + Rd Rd^T``.
 
     ``q``, ``qd``, ``qdd``: joint positions (rad or m), velocities and accelerations, shape
-    ``(n,)`` or ``(N, n)``.
+    ``(n,)`` or ``(N, n)``. Builds the robot's :class:`ChainPlan` (and, for one sample, a
+    :class:`SampleWork`) per call.
     """
     q, qd, qdd = joint_samples(robot, q, qd, qdd)
+    plan = ChainPlan.build(robot)
     if q.shape[0] == 1:
-        return with_sample_work(_sample_work, robot, SampleWork, lambda work: work.run(q, qd, qdd).chain())
-    frames, rates = _chain_frames(robot, q, qd, qdd, slice(None))
-    return ChainMotion(frames[..., 0:4], frames[..., 4:8], frames[..., 8:12], rates[:, :, 0], rates[:, :, 1])
+        return SampleWork(robot, plan).run(q, qd, qdd).chain()
+    frames, rates = _chain_frames(plan, q, qd, qdd, slice(None))
+    T, Td, Tdd = frames[..., 0:4], frames[..., 4:8], frames[..., 8:12]
+    return ChainMotion(T, Td, Tdd, rates[:, :, 0], rates[:, :, 1])
 
 
 def _chain_frames(
-    robot: Robot, q: FloatArray, qd: FloatArray, qdd: FloatArray, rate_links: slice
+    plan: ChainPlan, q: FloatArray, qd: FloatArray, qdd: FloatArray, rate_links: slice
 ) -> tuple[FloatArray, FloatArray]:
     """``[T_i, Td_i, Tdd_i]`` of every link, ``(N, n, 4, 12)``, and ``(omega, epsilon)`` of the
     links ``rate_links`` picks, ``(N, k, 2, 3)``, for ``(N, n)`` samples (:func:`chain_motion`)."""
-    plan = chain_plan(robot)
     samples, dof = q.shape
     rows = np.empty((dof, samples, 4, 12))  # joint-major [T, Td, Tdd]
     rates = np.empty((len(range(dof)[rate_links]), samples, 2, 3, 3))  # Rd R^T, Rdd R^T
@@ -363,9 +339,10 @@ def _chain_frames(
 
 
 def forward_kinematics(robot: Robot, q: npt.ArrayLike) -> FloatArray:
-    """The gripper pose ``T_M = T_n G`` in the base frame, ``T_n = A_1 ... A_n``; shape ``(N, 4, 4)``."""
+    """The gripper pose ``T_M = T_n G`` in the base frame, ``T_n = A_1 ... A_n``; shape
+    ``(N, 4, 4)``. Builds the robot's :class:`ChainPlan` per call."""
     q = _as_samples(robot, "q", q)
-    plan = chain_plan(robot)
+    plan = ChainPlan.build(robot)
     placements = _joint_matrices(plan, q)[:, :, 0]  # A_i, joint-major
     pose = placements[0]
     for i in range(1, robot.dof):
@@ -398,15 +375,18 @@ def gripper_motion(robot: Robot, chain: ChainMotion) -> GripperMotion:
     """``v_M = Td_n [g; 1]``, ``a_M = Tdd_n [g; 1]`` with ``g`` the position of M in the last link
     frame, ``omega``, ``epsilon`` of the last link; then each rotated into gripper axes by
     ``R_M^T``, ``R_M = R_n R_G``."""
-    return _gripper_motion(robot, chain.T[:, -1], chain.Td[:, -1], chain.Tdd[:, -1], chain.omega[:, -1:], chain.epsilon[:, -1:])
+    return _gripper_motion(
+        robot.gripper.origin, chain.T[:, -1], chain.Td[:, -1], chain.Tdd[:, -1],
+        chain.omega[:, -1:], chain.epsilon[:, -1:],
+    )
 
 
 def _gripper_motion(
-    robot: Robot, T: FloatArray, Td: FloatArray, Tdd: FloatArray, omega: FloatArray, epsilon: FloatArray
+    origin: FloatArray, T: FloatArray, Td: FloatArray, Tdd: FloatArray, omega: FloatArray,
+    epsilon: FloatArray,
 ) -> GripperMotion:
-    """:func:`gripper_motion` from ``T_n``, ``Td_n``, ``Tdd_n`` ``(N, 4, 4)`` and ``omega_n``,
-    ``eps_n`` ``(N, 1, 3)``."""
-    origin = robot.gripper.origin
+    """:func:`gripper_motion` from the gripper placement ``G`` ``(4, 4)``, ``T_n``, ``Td_n``,
+    ``Tdd_n`` ``(N, 4, 4)`` and ``omega_n``, ``eps_n`` ``(N, 1, 3)``."""
     pose = T @ origin
     point = np.concatenate((Td[:, :3], Tdd[:, :3]), axis=1) @ origin[:, 3]  # v_M, a_M
     samples = T.shape[0]
@@ -419,14 +399,18 @@ def _gripper_motion(
 
 
 def batch_motion(
-    robot: Robot, q: FloatArray, qd: FloatArray, qdd: FloatArray
+    plan: ChainPlan, q: FloatArray, qd: FloatArray, qdd: FloatArray
 ) -> tuple[FloatArray, FloatArray, GripperMotion]:
-    """What :func:`~manip_kinematics.outputs.compute_outputs` needs of ``(N, n)`` samples:
-    ``T_i`` and ``Tdd_i`` of every link, ``(N, n, 4, 4)``, and the gripper motion (the angular
-    rates ``[w]x = Rd R^T`` of the last link only)."""
-    frames, rates = _chain_frames(robot, q, qd, qdd, slice(-1, None))
+    """What :func:`~manip_kinematics.outputs.compute_outputs` needs of ``(N, n)`` samples
+    (:func:`joint_samples`), by the robot's ``plan``: ``T_i`` and ``Tdd_i`` of every link,
+    ``(N, n, 4, 4)``, and the gripper motion (the angular rates ``[w]x = Rd R^T`` of the last
+    link only)."""
+    frames, rates = _chain_frames(plan, q, qd, qdd, slice(-1, None))
     T, Td, Tdd = frames[..., 0:4], frames[..., 4:8], frames[..., 8:12]
-    return T, Tdd, _gripper_motion(robot, T[:, -1], Td[:, -1], Tdd[:, -1], rates[:, :, 0], rates[:, :, 1])
+    gripper = _gripper_motion(
+        plan.gripper_origin, T[:, -1], Td[:, -1], Tdd[:, -1], rates[:, :, 0], rates[:, :, 1]
+    )
+    return T, Tdd, gripper
 
 
 # --- one sample -------------------------------------------------------------------------------
@@ -461,33 +445,29 @@ def _gripper_map(origin: FloatArray, offset: FloatArray) -> FloatArray:
 
     one, rotation, point = 99, origin[:3, :3], origin[:, 3]
     for r in range(4):
-        for c in range(4):
-            for j in range(4):
-                out[frame(r, j), 4 * r + c] += origin[j, c]  # T_M = T_n G
+        out[frame(r, 0) : frame(r, 4), 4 * r : 4 * r + 4] += origin  # T_M = T_n G
     for r in range(3):
-        for j in range(4):
-            out[frame(r, 4 + j), 16 + r] += point[j]  # v
-            out[frame(r, 8 + j), 19 + r] += point[j]  # a
-        out[one, 19 + r] += offset[r]
-        for p in range(3):
-            for j in range(3):
-                out[local(r, j), 28 + p] += rotation[r, p] * point[j]
-                out[local(r, 4 + j), 31 + p] += rotation[r, p] * point[j]
-                out[frame(j, r), 31 + p] += rotation[r, p] * offset[j]  # R_n^T offset
-            out[local(r, 3), 28 + p] += rotation[r, p]
-            out[local(r, 7), 31 + p] += rotation[r, p]
+        out[frame(r, 4) : frame(r, 8), 16 + r] += point  # v
+        out[frame(r, 8) : frame(r, 12), 19 + r] += point  # a
+        spread = np.outer(point[:3], rotation[r])  # [j, p]: rotation[r, p] point[j]
+        out[local(r, 0) : local(r, 3), 28:31] += spread
+        out[local(r, 4) : local(r, 7), 31:34] += spread
+        rows = [frame(j, r) for j in range(3)]
+        out[rows, 31:34] += np.outer(offset, rotation[r])  # R_n^T offset
+        out[local(r, 3), 28:31] += rotation[r]
+        out[local(r, 7), 31:34] += rotation[r]
+    out[one, 19:22] += offset
     for j, (a, b) in enumerate(_VEE_PAIRS):
         for sign, (x, y) in ((0.5, (a, b)), (-0.5, (b, a))):
             out[base(x, 1, y), 22 + j] += sign  # omega
             out[base(x, 2, y), 25 + j] += sign  # eps
-            for p in range(3):
-                out[local(x, y), 34 + p] += sign * rotation[j, p]  # R_G^T vee(R_n^T Rd_n)
-                out[local(x, 4 + y), 37 + p] += sign * rotation[j, p]  # R_G^T vee(R_n^T Rdd_n)
+            out[local(x, y), 34:37] += sign * rotation[j]  # R_G^T vee(R_n^T Rd_n)
+            out[local(x, 4 + y), 37:40] += sign * rotation[j]  # R_G^T vee(R_n^T Rdd_n)
     return out
 
 
 class SampleWork:
-    """Work buffers of the one-sample path and fixed views into them, built once per robot.
+    """Work buffers of the one-sample path and fixed views into them, for one robot.
 
     The recursion of :func:`chain_motion` for one sample (:meth:`run`), with every view made here
     once and plain 2-D products:
@@ -506,15 +486,20 @@ class SampleWork:
     one affine map of those and ``rows[n-1]`` (:func:`_gripper_map`).
 
     The buffers are overwritten call after call: what a caller keeps is copied out (:meth:`chain`)
-    or built fresh (:meth:`gripper`). ``lock`` guards them (:func:`with_sample_work`).
+    or built fresh (:meth:`gripper`). Whoever made the work owns it: one thread at a time, no
+    lock (one work per thread). ``plan``: the robot's :class:`ChainPlan`, built when ``None``.
     """
 
-    def __init__(self, robot: Robot, base_acceleration: FloatArray | None = None) -> None:
-        plan = chain_plan(robot)
+    def __init__(
+        self, robot: Robot, plan: ChainPlan | None = None,
+        base_acceleration: FloatArray | None = None,
+    ) -> None:
+        plan = ChainPlan.build(robot) if plan is None else plan
         dof = robot.dof
-        offset = np.zeros(3) if base_acceleration is None else np.asarray(base_acceleration, dtype=float)  # c
+        offset = np.zeros(3)  # c
+        if base_acceleration is not None:
+            offset = np.array(base_acceleration, dtype=float)
         self.dof = dof
-        self.lock = threading.Lock()
         self._offset = offset
         # the block matrices against u (x) t: speed rows (1, qd, qdd, qd^2) as in the plan, the
         # q row takes a prismatic joint's s = q term
@@ -556,7 +541,7 @@ class SampleWork:
         self._base = self._work[48 * dof + 24 : 48 * dof + 51].reshape(9, 3)
         self._base_operands = (tip[:3].reshape(9, 4)[:, 0:3], tip[:3, 0:3].T)
         self._gripper_input = self._work[48 * (dof - 1) :]
-        self._gripper_map = _gripper_map(np.asarray(robot.gripper.origin, dtype=float), -offset)
+        self._gripper_map = _gripper_map(plan.gripper_origin, -offset)
         written = ((self._angles, self._trig), (self._speed_rows, self._speeds), (self._terms_by_joint, self._terms),
                    (steps, self._step), (self._rates_flat, self._rates), (self._local, self._work), (self._base, self._work))
         assert all(np.shares_memory(view, buffer) for view, buffer in written), "a work view must not be a copy"
@@ -592,25 +577,3 @@ class SampleWork:
             values[0:16].reshape(1, 4, 4), vectors[0], vectors[1], vectors[2], vectors[3],
             vectors[4], vectors[5], vectors[6], vectors[7],
         )
-
-
-Work = TypeVar("Work", bound=SampleWork)
-Result = TypeVar("Result")
-
-
-def with_sample_work(
-    cache: RobotCache[Work], robot: Robot, build: Callable[[Robot], Work], use: Callable[[Work], Result]
-) -> Result:
-    """``use(work)`` with the robot's cached work buffers held, or with private ones built by
-    ``build`` while another thread holds them (results never alias buffers that another call
-    overwrites)."""
-    work = cache(robot)
-    if not work.lock.acquire(blocking=False):
-        return use(build(robot))
-    try:
-        return use(work)
-    finally:
-        work.lock.release()
-
-
-_sample_work: RobotCache[SampleWork] = RobotCache(SampleWork)

@@ -63,7 +63,9 @@ from manip_kinematics.messages import (
     diagnostic_status,
     stamp_message,
 )
-from manip_kinematics.outputs import Topic, WrenchFrame, compute_outputs, output_topics
+from manip_kinematics import kernel
+from manip_kinematics.names import renamed
+from manip_kinematics.outputs import Topic, WrenchFrame, output_topics
 from manip_kinematics.params import (
     EXTERNAL_SPECS,
     OUTPUT_SPECS,
@@ -195,11 +197,27 @@ def _named(parameter: str, error: DescriptionError) -> list[str]:
     return named
 
 
+def _topic_problem(node: Node, name: str) -> str:
+    """Why ``name`` cannot be a topic of ``node`` (rclpy's validation), or ``""``."""
+    try:
+        node.resolve_topic_name(name)
+    except Exception as error:  # rclpy raises InvalidTopicNameException, RCLError, ValueError
+        return str(error).splitlines()[0]
+    return ""
+
+
 def _urdf_loader() -> Any:
     """``manip_kinematics.urdf.robot_from_urdf``, imported only when a URDF source is used."""
     from manip_kinematics.urdf import robot_from_urdf
 
     return robot_from_urdf
+
+
+def _urdf_reader() -> Any:
+    """``manip_kinematics.urdf.read_urdf_file`` (bounded size, bytes), imported on use."""
+    from manip_kinematics.urdf import read_urdf_file
+
+    return read_urdf_file
 
 
 class KinematicsNode(Node):
@@ -276,6 +294,8 @@ class KinematicsNode(Node):
         for problem in self._config.problems():
             field = problem.split(" ", 1)[0]
             problems.append(f"{fields_to_parameters.get(field, field)}: {problem}")
+        if self._settings["compute_path"] == "compiled" and not kernel.kernel_available():
+            problems.append(f"compute_path: compiled kernel requested, but {kernel.BUILD_PROBLEM}")
         if problems:
             raise ParameterError(problems)
 
@@ -291,6 +311,7 @@ class KinematicsNode(Node):
         self._robot: Robot | None = None
         self._stream: JointStream | None = None
         self._messages: OutputMessages | None = None
+        self._computer: kernel.Computer | None = None
         self._publishers_by_topic: dict[str, Any] = {}
         self._zero_stamp_warned = False
         self._faults = dict.fromkeys(NODE_FAULTS, 0)
@@ -331,21 +352,17 @@ class KinematicsNode(Node):
             raise ParameterError(problems)
         if given[0] == "robot_description_topic":
             return None
-        if given[0] == "urdf_path":
-            try:
-                with open(source["urdf_path"], encoding="utf-8") as file:
-                    text = file.read()
-            except (OSError, UnicodeDecodeError) as error:
-                raise ParameterError([f"urdf_path: cannot read {source['urdf_path']!r}: {error}"]) from None
-            where = source["urdf_path"]
-        else:
-            text, where = source["robot_description"], "robot_description"
         try:
+            if given[0] == "urdf_path":  # bytes: expat honours the file's encoding declaration
+                text: str | bytes = _urdf_reader()(source["urdf_path"])
+                where = source["urdf_path"]
+            else:
+                text, where = source["robot_description"], "robot_description"
             return self._robot_from_urdf(text, where)
         except DescriptionError as error:
             raise ParameterError(_named(given[0], error)) from None
 
-    def _robot_from_urdf(self, text: str, where: str) -> Robot:
+    def _robot_from_urdf(self, text: str | bytes, where: str) -> Robot:
         s = self._source
         robot: Robot = _urdf_loader()(
             text, s["base_link"], s["tip_link"], tuple(s["tip_offset"]), s["off_chain_links"],
@@ -367,20 +384,38 @@ class KinematicsNode(Node):
             return
         try:
             robot = self._robot_from_urdf(message.data, self._source["robot_description_topic"])
-        except DescriptionError as error:
+            self._start(robot)
+        except (DescriptionError, ParameterError) as error:
             self._description_waiting = "the robot description on the topic is invalid (see log)"
             self.get_logger().error(f"{self._source['robot_description_topic']}: {error}")
             return
-        self._start(robot)
+        except Exception as error:  # never let a message kill the node
+            self._description_waiting = (
+                "the robot description on the topic could not be used (see log)"
+            )
+            self._fault("internal_error", f"robot description from the topic failed: {error!r}")
+            return
         self.get_logger().info(f"robot description received: {robot.name}, {robot.dof} joints")
 
     def _start(self, robot: Robot) -> None:
         """Stream, publishers and the joint_states subscription for ``robot``."""
+        prefix = self._settings["frame_prefix"]
+        topics = selected_topics(output_topics(robot, self._wrench_frame, prefix), self._settings)
+        invalid = [
+            f"{topic.name}: {error}"
+            for topic in topics
+            if (error := _topic_problem(self, topic.name))
+        ]
+        if invalid:
+            raise ParameterError(invalid)
         self._robot = robot
         self._description_waiting = ""
         self._stream = JointStream(robot.joint_names, self._config)
-        prefix = self._settings["frame_prefix"]
-        topics = selected_topics(output_topics(robot, self._wrench_frame, prefix), self._settings)
+        computer = self._computer = self._make_computer(robot)
+        if computer.path == "numpy" and self._settings["compute_path"] == "auto":
+            self.get_logger().warning(f"outputs by the numpy core: {computer.reason}")
+        else:
+            self.get_logger().info(f"outputs by the {computer.path} path ({computer.reason})")
         self._messages = self._output_messages(robot, topics)
         for topic in topics:
             self._publishers_by_topic[topic.name] = self.create_publisher(
@@ -399,6 +434,21 @@ class KinematicsNode(Node):
             f"{robot.name}: {robot.dof} joints ({', '.join(robot.joint_names)}); {len(topics)} output topics; "
             f"listening on {self.resolve_topic_name(contract.INPUT_TOPIC)} ({self._settings['input_qos']})"
         )
+        for name, token in renamed(robot.joint_names):
+            self.get_logger().info(
+                f"joint {name!r} is not a topic-name token: its reactions go to "
+                f"{contract.REACTIONS_PREFIX}{token}"
+            )
+
+    def _make_computer(self, robot: Robot) -> kernel.Computer:
+        """The outputs' computer for ``robot`` and the current payload (``compute_path``)."""
+        prefer = self._settings["compute_path"]
+        return kernel.make_computer(robot, self._payload, self._wrench_frame, prefer)
+
+    @property
+    def compute_path(self) -> str:
+        """``compiled`` or ``numpy``: how the outputs are computed (``""`` before the robot)."""
+        return self._computer.path if self._computer is not None else ""
 
     def _external_wiring(self, robot: Robot) -> ExternalWiring | None:
         """The tool_wrench input and the external wrench outputs (``None`` when all are off)."""
@@ -483,6 +533,8 @@ class KinematicsNode(Node):
             self._payload_values, self._payload = self._pending_payload
             self._pending_payload = None
             self.get_logger().info(f"payload changed: mass {self._payload.mass:g} kg")
+            if self._robot is not None:  # a new payload: a new kernel or numpy workspace
+                self._computer = self._make_computer(self._robot)
         for p in parameters:
             if p.name == "echo_period":
                 self._echo_period = float(p.value)
@@ -593,15 +645,15 @@ class KinematicsNode(Node):
     def _publish_samples(self, samples: list[Sample]) -> bool:
         """Outputs of ``samples`` (one batched ``compute_outputs``), published sample by sample;
         False when computing failed."""
-        robot, messages = self._robot, self._messages
-        assert robot is not None and messages is not None
+        computer, messages = self._computer, self._messages
+        assert computer is not None and messages is not None
         try:
             if len(samples) == 1:
                 sample = samples[0]
-                outputs = compute_outputs(robot, sample.q, sample.qd, sample.qdd, self._payload)
+                outputs = computer.live(sample.q, sample.qd, sample.qdd)
             else:
-                outputs = compute_outputs(robot, np.stack([s.q for s in samples]), np.stack([s.qd for s in samples]),
-                                          np.stack([s.qdd for s in samples]), self._payload)
+                outputs = computer.live(*(np.stack([getattr(s, name) for s in samples])
+                                          for name in ("q", "qd", "qdd")))
             external = self._external
             if external is not None:
                 outputs = external.adjust(outputs, samples, self._stamp_ns)

@@ -204,3 +204,24 @@ def test_estimate_topics_serialized_layout_matches_rclpy(name):
     topics = external_topics(robot, "arm/")
     for subset in (topics, topics[:1], topics[1:]):
         assert ExternalOutputMessages(robot.joint_names, subset).matches_rclpy(seed=3) == ""
+
+
+def test_apply_takes_outputs_with_spare_rows_as_the_compiled_path_hands_them_out():
+    """The compiled path's outputs are views of a buffer with room for 8 samples; a backlog of
+    3 uses the first 3 rows. The tool wrench must go into those, not fail on the shapes."""
+    from manip_kinematics.external_inputs import ExternalLoads
+    from manip_kinematics.outputs import Outputs, compute_outputs
+
+    rng = np.random.default_rng(4)
+    q, qd, qdd = rng.normal(size=(3, 8, ROBOT.dof))
+    spare = compute_outputs(ROBOT, q, qd, qdd)  # 8 rows, as the buffer
+    exact = compute_outputs(ROBOT, q[:3], qd[:3], qdd[:3])
+    tool = buffer()
+    tool.offer(0, "gripper", WRENCH)
+    stamps = [1, 2, 3]
+    with_spare, _ = ExternalLoads(ROBOT, tool, estimate=False).apply(spare, q[:3], stamps, [None] * 3)
+    tool2 = buffer()
+    tool2.offer(0, "gripper", WRENCH)
+    want, _ = ExternalLoads(ROBOT, tool2, estimate=False).apply(exact, q[:3], stamps, [None] * 3)
+    np.testing.assert_allclose(with_spare.reactions.effort[:3], want.reactions.effort, atol=1e-12)
+    assert isinstance(with_spare, Outputs)

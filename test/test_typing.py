@@ -11,7 +11,7 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 CORE = ("description", "errors", "kinematics", "kinetostatics", "outputs", "estimation", "stream",
         "urdf", "cdr", "diagnostics", "external", "identification", "payload_poses", "reference",
-        "external_inputs")
+        "inputs", "names", "kernel", "external_inputs")
 MYPY_TIMEOUT_S = 300
 
 
