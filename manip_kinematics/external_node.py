@@ -91,6 +91,7 @@ class ExternalWiring:
             for t in topics
         ]
         self._estimates: list[SampleEstimate | None] = []
+        self.pending = False  # whether the last batch has estimates to publish
         self.published = 0
         if tool is not None:
             node.create_subscription(
@@ -165,23 +166,28 @@ class ExternalWiring:
     ) -> Outputs:
         """The batch's outputs with the tool wrench (where one is used; ``stamp_ns(sample)``: the
         sample's stamp in integer ns); the estimates of the samples with measured efforts are kept
-        for :meth:`publish`. Without a tool wrench and without efforts it costs one scan."""
-        efforts = [getattr(s, "effort", None) for s in samples]
+        for :meth:`publish`, and :attr:`pending` says whether there are any. Without a tool wrench
+        and without efforts it costs a look at each sample's ``effort``."""
         loads = self.loads
-        if loads.tool is None and all(e is None for e in efforts):
-            if loads.estimate:
+        if loads.tool is None:
+            for sample in samples:
+                if sample.effort is not None:
+                    break
+            else:  # nothing external to do for this batch
                 loads.fit.without_efforts += len(samples)
-            self._estimates = []
-            return outputs
+                self.pending = False
+                return outputs
+        efforts = [s.effort for s in samples]
         q = np.stack([s.q for s in samples])
         stamps = [stamp_ns(s) for s in samples]
         outputs, self._estimates = loads.apply(outputs, q, stamps, efforts)
+        self.pending = bool(self._publishers) and any(e is not None for e in self._estimates)
         return outputs
 
     def publish(self, k: int, stamp: Any, q: FloatArray, qd: FloatArray) -> None:
         """Publish sample ``k``'s estimate, if it has one, with header ``stamp`` (after its other
         outputs)."""
-        estimate = self._estimates[k] if k < len(self._estimates) else None
+        estimate = self._estimates[k] if self.pending and k < len(self._estimates) else None
         if estimate is None or not self._publishers:
             return
         self.messages.fill(stamp, estimate.wrench, q, qd, estimate.residual)

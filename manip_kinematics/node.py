@@ -669,7 +669,7 @@ class KinematicsNode(Node):
                 for publisher, payload in zip(self._output_publishers, messages.payloads()):
                     publisher.publish(payload)
                 self._published += 1
-                if external is not None:
+                if external is not None and external.pending:
                     external.publish(k, stamp, sample.q, sample.qd)
             except Exception as error:
                 if not self.context.ok():  # SIGINT/SIGTERM shut the context down mid-callback
