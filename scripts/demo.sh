@@ -16,6 +16,17 @@ out="${DEMO_OUT:-$root/out/demo}"
 venv=".venv"; [ "${MANIP_KINEMATICS_STACK:-latest}" = noble ] && venv=".venv-noble"  # setup.sh's
 bin="${MANIP_KINEMATICS_VENV:-$root/$venv}/lib/manip_kinematics"
 
+# Only a folder this script made (it holds the marker file) is replaced; anything else is kept.
+marker="$out/.manip_kinematics-demo"
+if [ -e "$out" ] && [ ! -f "$marker" ]; then
+  echo "demo.sh: $out exists and was not written by the demo: not touching it" \
+       "(set DEMO_OUT to a new folder, or remove it yourself)" >&2
+  exit 2
+fi
+[ -f "$marker" ] && rm -rf -- "$out"
+mkdir -p "$out"
+touch "$marker"
+
 pids=()
 cleanup() { for pid in "${pids[@]}"; do kill -INT "$pid" 2>/dev/null || true; done; wait 2>/dev/null || true; }
 trap cleanup EXIT
@@ -26,8 +37,6 @@ pids+=($!)
 "$bin/joint_state_demo" --ros-args -p "description:=$description" -p rate_hz:=100.0 &
 pids+=($!)
 
-rm -rf "$out"
-mkdir -p "$out"
 sleep 2
 echo "== recording the node's outputs for ${record_seconds}s into $out/recording, then the report from it"
 "$bin/record_outputs" --description "$description" --duration "$record_seconds" \
