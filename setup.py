@@ -36,7 +36,7 @@ setup(
             "process_bag = manip_kinematics.tools.process_bag:main",
             "trajectory_loads = manip_kinematics.tools.trajectory_loads:main",
             "record_outputs = manip_kinematics.tools.record:main",
-            "urdf_to_yaml = manip_kinematics.urdf:main",
+            "urdf_to_yaml = manip_kinematics.urdf_cli:main",
             "identify_payload = manip_kinematics.tools.identify_payload:main",
             "propose_payload_poses = manip_kinematics.tools.propose_payload_poses:main",
         ],

@@ -1,10 +1,13 @@
 """Robot description: the immutable model of a serial chain, and its YAML loader.
 
-The model uses URDF semantics. Joint ``i`` has a fixed placement ``origin`` (the joint frame in the
-frame of link ``i-1`` at ``q = 0``) followed by its motion about or along ``axis`` (unit vector in the
-joint frame). The frame of link ``i`` is the joint frame after that motion, with its origin on the
-joint axis; link masses, centres of mass and inertias are given in it. The gripper frame is fixed
-in the last link frame; its origin is the gripper centre M.
+The model uses URDF semantics. Joint ``i`` has a fixed placement ``origin`` (the joint frame in
+the frame of link ``i-1`` at ``q = 0``) followed by its motion about or along ``axis`` (unit vector
+in the joint frame). The frame of link ``i`` is the joint frame after that motion, with its origin
+on the joint axis; link masses, centres of mass and inertias are given in it. The gripper frame is
+fixed in the last link frame; its origin is the gripper centre M.
+
+Each value is checked by :mod:`manip_kinematics.schema` (types, finite magnitudes within limits,
+known keys), every problem collected with its key path into one :class:`DescriptionError`.
 
 A joint may instead be placed by a standard Denavit-Hartenberg row ``{a, alpha, d, theta}``
 (``T = Rz(theta + q) Tz(d + q) Tx(a) Rx(alpha)``, the paper's frames: z_{i-1} on the joint axis,
@@ -19,7 +22,6 @@ from __future__ import annotations
 
 import enum
 import math
-import unicodedata
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,8 +30,15 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from manip_kinematics.errors import MAX_PROBLEMS, DescriptionError
+from manip_kinematics.errors import DescriptionError, Problem
 from manip_kinematics.inputs import DESCRIPTION_BYTES, InputError, load_yaml, quote, read_bounded
+from manip_kinematics.schema import MAX_ABS_ANGLE as MAX_ABS_ANGLE
+from manip_kinematics.schema import MAX_ABS_GRAVITY as MAX_ABS_GRAVITY
+from manip_kinematics.schema import MAX_ABS_INERTIA as MAX_ABS_INERTIA
+from manip_kinematics.schema import MAX_ABS_LENGTH as MAX_ABS_LENGTH
+from manip_kinematics.schema import MAX_MASS as MAX_MASS
+from manip_kinematics.schema import MAX_NAME_LENGTH as MAX_NAME_LENGTH
+from manip_kinematics.schema import Problems
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -38,22 +47,6 @@ STANDARD_GRAVITY: tuple[float, float, float] = (0.0, 0.0, -9.80665)
 
 INERTIA_TOLERANCE = 1e-12
 """Slack, in kg m^2, allowed in the positive semi-definite and triangle-inequality checks."""
-
-# Magnitude limits of a description, as ``limits.max_abs_*`` bound a JointState: far beyond any
-# arm, and small enough that every output of a JointState within its limits stays finite.
-MAX_ABS_LENGTH = 1e4
-"""Largest |coordinate| of a placement, centre of mass or DH length (m)."""
-MAX_ABS_ANGLE = 1e4
-"""Largest |angle| of an rpy or DH angle (rad)."""
-MAX_MASS = 1e6
-"""Largest mass of a link or payload (kg)."""
-MAX_ABS_INERTIA = 1e9
-"""Largest |term| of an inertia tensor (kg m^2)."""
-MAX_ABS_GRAVITY = 1e3
-"""Largest |component| of gravity (m/s^2)."""
-MAX_NAME_LENGTH = 256
-"""Longest joint, link or frame name (characters)."""
-
 
 class JointType(enum.Enum):
     """How a joint moves the next link: ``revolute`` rotates, ``prismatic`` translates."""
@@ -100,8 +93,9 @@ class Link:
 
 @dataclass(frozen=True)
 class Joint:
-    """Joint ``i``: ``origin`` is the 4x4 placement of the joint frame in the link ``i-1`` frame at
-    ``q = 0``; ``axis`` is the unit joint axis in the joint frame; ``link`` is the link it moves."""
+    """Joint ``i``: ``origin`` is the 4x4 placement of the joint frame in the link ``i-1`` frame
+    at ``q = 0``; ``axis`` is the unit joint axis in the joint frame; ``link`` is the link it
+    moves."""
 
     name: str
     type: JointType
@@ -116,7 +110,8 @@ class Joint:
 
 @dataclass(frozen=True)
 class Gripper:
-    """The gripper frame: ``origin`` is its 4x4 placement in the last link frame; its origin is M."""
+    """The gripper frame: ``origin`` is its 4x4 placement in the last link frame; its origin is
+    M."""
 
     name: str
     origin: FloatArray
@@ -159,7 +154,8 @@ class Robot:
 def rpy_matrix(rpy: Sequence[float] | FloatArray) -> FloatArray:
     """URDF fixed-axis roll-pitch-yaw: ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
     r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    cr, sr, cp, sp = math.cos(r), math.sin(r), math.cos(p), math.sin(p)
+    cy, sy = math.cos(y), math.sin(y)
     return np.array(
         [
             [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
@@ -169,7 +165,9 @@ def rpy_matrix(rpy: Sequence[float] | FloatArray) -> FloatArray:
     )
 
 
-def transform(rotation: FloatArray | None = None, translation: Sequence[float] | FloatArray | None = None) -> FloatArray:
+def transform(
+    rotation: FloatArray | None = None, translation: Sequence[float] | FloatArray | None = None
+) -> FloatArray:
     """The 4x4 homogeneous matrix ``[[R, p], [0, 1]]``."""
     t = np.eye(4)
     if rotation is not None:
@@ -192,7 +190,9 @@ def dh_transform(a: float, alpha: float, d: float, theta: float) -> FloatArray:
     )
 
 
-def inertia_matrix(ixx: float, iyy: float, izz: float, ixy: float = 0.0, ixz: float = 0.0, iyz: float = 0.0) -> FloatArray:
+def inertia_matrix(
+    ixx: float, iyy: float, izz: float, ixy: float = 0.0, ixz: float = 0.0, iyz: float = 0.0
+) -> FloatArray:
     """The symmetric 3x3 inertia tensor from its six URDF terms."""
     return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]], dtype=float)
 
@@ -208,10 +208,11 @@ def inertia_problem(inertia: FloatArray, tolerance: float = INERTIA_TOLERANCE) -
     if not np.allclose(inertia, inertia.T, rtol=0.0, atol=tolerance):
         return "not symmetric"
     moments = np.linalg.eigvalsh(inertia)
+    shown = np.array2string(moments, precision=6)
     if moments[0] < -tolerance:
-        return f"not positive semi-definite (principal moments {np.array2string(moments, precision=6)})"
+        return f"not positive semi-definite (principal moments {shown})"
     if moments[0] + moments[1] < moments[2] - tolerance:
-        return f"principal moments break the triangle inequality ({np.array2string(moments, precision=6)})"
+        return f"principal moments break the triangle inequality ({shown})"
     return None
 
 
@@ -233,90 +234,6 @@ def combine_bodies(a: RigidBody, b: RigidBody) -> RigidBody:
 # --- loading ----------------------------------------------------------------------------------
 
 
-def _key_name(key: Any) -> str:
-    """A mapping key as it appears in a key path (quoted and shortened when it is not a name)."""
-    text = quote(key)
-    return key if isinstance(key, str) and text == repr(key) else text
-
-
-class _Problems:
-    """Collects every problem of a description with its key path, to report them all at once
-    (the first :data:`~manip_kinematics.errors.MAX_PROBLEMS`, then how many more)."""
-
-    def __init__(self) -> None:
-        self.items: list[str] = []
-        self.more = 0
-
-    def add(self, path: str, message: str) -> None:
-        if len(self.items) < MAX_PROBLEMS:
-            self.items.append(f"{path}: {message}")
-        else:
-            self.more += 1
-
-    def found(self) -> list[str]:
-        """The problems, with a last line counting those not listed."""
-        return self.items + ([f"... and {self.more} more"] if self.more else [])
-
-    def vector(
-        self, value: Any, path: str, length: int = 3, limit: float = math.inf, unit: str = ""
-    ) -> FloatArray | None:
-        if not isinstance(value, (list, tuple)) or len(value) != length:
-            self.add(path, f"expected a list of {length} numbers, got {quote(value)}")
-            return None
-        out = np.empty(length)
-        for k, item in enumerate(value):
-            number = self.number(item, f"{path}[{k}]", limit, unit)
-            if number is None:
-                return None
-            out[k] = number
-        return out
-
-    def number(
-        self, value: Any, path: str, limit: float = math.inf, unit: str = ""
-    ) -> float | None:
-        """``value`` as a float: a finite number with ``|value| <= limit``; else a problem."""
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.add(path, f"expected a number, got {quote(value)}")
-            return None
-        try:
-            number = float(value)
-        except OverflowError:  # an int beyond the float range
-            self.add(path, f"expected a finite number, got {quote(value)}")
-            return None
-        if not math.isfinite(number):
-            self.add(path, f"expected a finite number, got {quote(value)}")
-            return None
-        if abs(number) > limit:
-            self.add(
-                path, f"{number:g} is absurd: the limit is |value| <= {limit:g} {unit}".rstrip()
-            )
-            return None
-        return number
-
-    def mapping(self, value: Any, path: str, keys: Sequence[str]) -> Mapping[str, Any] | None:
-        if not isinstance(value, Mapping):
-            self.add(path, f"expected a mapping, got {quote(value)}")
-            return None
-        for key in value:
-            if key not in keys:
-                self.add(
-                    f"{path}.{_key_name(key)}", f"unknown key (expected one of: {', '.join(keys)})"
-                )
-        return value
-
-    def name(self, value: Any, path: str) -> str:
-        if not isinstance(value, str) or not value:
-            self.add(path, f"expected a non-empty string, got {quote(value)}")
-            return "?"
-        if len(value) > MAX_NAME_LENGTH:
-            self.add(path, f"a name of {len(value)} characters; at most {MAX_NAME_LENGTH}")
-            return "?"
-        if any(unicodedata.category(c) in ("Cc", "Cs") for c in value):
-            self.add(path, f"{quote(value)} contains a control character")
-            return "?"
-        return value
-
-
 _DESCRIPTION_KEYS = ("name", "base_frame", "gravity", "joints", "gripper", "payload")
 _JOINT_KEYS = ("name", "type", "origin", "dh", "axis", "link")
 _LINK_KEYS = ("name", "mass", "com", "inertia")
@@ -332,7 +249,7 @@ _DH_LIMITS = {
 _INERTIA_KEYS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
 
 
-def _origin(problems: _Problems, value: Any, path: str) -> FloatArray:
+def _origin(problems: Problems, value: Any, path: str) -> FloatArray:
     if value is None:
         return np.eye(4)
     origin = problems.mapping(value, path, _ORIGIN_KEYS)
@@ -349,13 +266,15 @@ def _origin(problems: _Problems, value: Any, path: str) -> FloatArray:
     return transform(rpy_matrix(rpy), xyz)
 
 
-def parse_body(value: Any, path: str, keys: Sequence[str] = _BODY_KEYS, problems: _Problems | None = None) -> RigidBody:
+def parse_body(
+    value: Any, path: str, keys: Sequence[str] = _BODY_KEYS, problems: Problems | None = None
+) -> RigidBody:
     """Read ``{mass, com, inertia: {ixx, ...}}``; missing terms are 0, as in URDF.
 
     Without ``problems`` it raises :class:`DescriptionError` listing every bad key.
     """
     own = problems is None
-    problems = problems or _Problems()
+    problems = problems or Problems()
     body = problems.mapping(value, path, keys)
     result = RigidBody.massless()
     if body is not None:
@@ -389,7 +308,7 @@ def parse_body(value: Any, path: str, keys: Sequence[str] = _BODY_KEYS, problems
 def robot_from_dict(data: Any, source: str = "<description>") -> Robot:
     """Build and validate a :class:`Robot` from the YAML mapping; every problem is reported at once
     in one :class:`DescriptionError`, each with its key path."""
-    problems = _Problems()
+    problems = Problems()
     top = problems.mapping(data, "description", _DESCRIPTION_KEYS)
     if top is None:
         raise DescriptionError(problems.found(), source, problems.more)
@@ -453,18 +372,23 @@ def robot_from_dict(data: Any, source: str = "<description>") -> Robot:
         lpath = f"{path}.link"
         link_map = problems.mapping(raw_link, lpath, _LINK_KEYS)
         lname = problems.name((link_map or {}).get("name"), f"{lpath}.name")
-        body = parse_body({k: v for k, v in (link_map or {}).items() if k != "name"}, lpath, problems=problems)
+        link_data = {k: v for k, v in (link_map or {}).items() if k != "name"}
+        body = parse_body(link_data, lpath, problems=problems)
         if not np.array_equal(trailing, np.eye(4)):
             # Link data are given in the DH frame i = link frame * Tx(a) Rx(alpha).
             rot = trailing[:3, :3]
-            body = RigidBody(body.mass, trailing[:3, :3] @ body.com + trailing[:3, 3], rot @ body.inertia @ rot.T)
+            body = RigidBody(
+                body.mass, rot @ body.com + trailing[:3, 3], rot @ body.inertia @ rot.T
+            )
         joints.append(Joint(jname, jtype, origin, axis, Link(lname, body)))
         pending = trailing
 
     raw_gripper = top.get("gripper", {"name": "gripper"})
     gripper_map = problems.mapping(raw_gripper, "gripper", ("name", "origin"))
     gripper_name = problems.name((gripper_map or {}).get("name", "gripper"), "gripper.name")
-    gripper_origin = pending @ _origin(problems, (gripper_map or {}).get("origin"), "gripper.origin")
+    gripper_origin = pending @ _origin(
+        problems, (gripper_map or {}).get("origin"), "gripper.origin"
+    )
 
     payload = RigidBody.massless()
     if top.get("payload") is not None:
@@ -478,8 +402,10 @@ def robot_from_dict(data: Any, source: str = "<description>") -> Robot:
     for i, j in enumerate(joints):
         if first_joint.setdefault(j.name, i) != i:
             problems.add(f"joints[{i}].name", f"duplicate joint name {quote(j.name)}")
-    if joints and gripper_name == joints[-1].link.name and np.allclose(gripper_origin, np.eye(4), rtol=0.0, atol=1e-15):
-        frames.remove(("gripper.name", gripper_name))  # the gripper frame is the last link frame itself
+    at_last_link = np.allclose(gripper_origin, np.eye(4), rtol=0.0, atol=1e-15)
+    if joints and gripper_name == joints[-1].link.name and at_last_link:
+        # the gripper frame is the last link frame itself
+        frames.remove(("gripper.name", gripper_name))
     for path, frame in frames:
         if frame in seen:
             problems.add(path, f"duplicate frame name {quote(frame)} (also {seen[frame]})")
@@ -489,7 +415,8 @@ def robot_from_dict(data: Any, source: str = "<description>") -> Robot:
     if problems.items:
         raise DescriptionError(problems.found(), source, problems.more)
     assert gravity is not None
-    return Robot(name, base_frame, gravity, tuple(joints), Gripper(gripper_name, gripper_origin), payload)
+    gripper = Gripper(gripper_name, gripper_origin)
+    return Robot(name, base_frame, gravity, tuple(joints), gripper, payload)
 
 
 def bundled_config_dir() -> Path:
@@ -528,22 +455,26 @@ def load_description(name_or_path: str) -> Robot:
     bundled = bundled_descriptions()
     path = bundled.get(name_or_path, Path(name_or_path).expanduser())
     if not path.is_file():
-        raise DescriptionError(
-            [f"description: no file {str(path)!r} and no bundled description of that name "
-             f"(bundled: {', '.join(bundled) or 'none found'})"],
-            name_or_path,
+        missing = Problem(
+            "description", f"no file {str(path)!r} and no bundled description of that name "
+            f"(bundled: {', '.join(bundled) or 'none found'})"
         )
+        raise DescriptionError([missing], name_or_path, located=False)
     try:
-        data = load_yaml(read_bounded(path, DESCRIPTION_BYTES, "description file"), "")
+        data = read_bounded(path, DESCRIPTION_BYTES, "description file")
+    except InputError as exc:  # the message names the file
+        raise DescriptionError([str(exc)], str(path), located=False) from None
+    try:
+        tree = load_yaml(data, "")
     except InputError as exc:
         raise DescriptionError([str(exc)], str(path)) from None
-    return robot_from_dict(data, str(path))
+    return robot_from_dict(tree, str(path))
 
 
 def load_description_text(text: str | bytes, source: str = "<string>") -> Robot:
     """Load a description from YAML text (plain data only, within the limits of
-    :func:`~manip_kinematics.inputs.load_yaml` and :data:`~manip_kinematics.inputs.DESCRIPTION_BYTES`).
-    """
+    :func:`~manip_kinematics.inputs.load_yaml` and
+    :data:`~manip_kinematics.inputs.DESCRIPTION_BYTES`)."""
     try:
         if len(text) > DESCRIPTION_BYTES.value():
             raise InputError(DESCRIPTION_BYTES.refusal("description text", len(text)))

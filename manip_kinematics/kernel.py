@@ -38,6 +38,7 @@ import numpy as np
 import numpy.typing as npt
 
 from manip_kinematics.description import JointType, RigidBody, Robot
+from manip_kinematics.errors import ManipKinematicsError
 from manip_kinematics.estimation import CausalSavitzkyGolay, _derivative_weights
 from manip_kinematics.kinematics import GripperMotion, joint_samples
 from manip_kinematics.kinetostatics import Reactions, link_bodies
@@ -67,7 +68,7 @@ Prefer = Literal["auto", "numpy", "compiled"]
 PREFER_CHOICES: tuple[str, ...] = ("auto", "numpy", "compiled")
 
 
-class KernelUnavailable(RuntimeError):
+class KernelUnavailable(ManipKinematicsError, RuntimeError):
     """The compiled kernel was required but cannot be used; the message says why."""
 
 

@@ -54,7 +54,7 @@ from manip_kinematics import outputs as contract
 from manip_kinematics.cdr import JointStateLayout, RawJointState, parse_joint_state
 from manip_kinematics.description import RigidBody, Robot, load_description
 from manip_kinematics.diagnostics import NodeState, Reporter
-from manip_kinematics.errors import DescriptionError, JointStateError
+from manip_kinematics.errors import DescriptionError, JointStateError, Problem
 from manip_kinematics.messages import (
     MESSAGE_TYPES,
     OutputMessages,
@@ -184,15 +184,10 @@ def gripper_frame_hint(prefix: str, tip_link: str, gripper: str, offset: Sequenc
             f"--child-frame-id {prefix + gripper}")
 
 
-def _named(parameter: str, error: DescriptionError) -> list[str]:
-    """The description's problems, each prefixed by the parameter that named the source (and the
-    file, where the problem does not already say it)."""
-    named = []
-    for problem in error.problems or [str(error)]:
-        if error.source and error.source not in problem:
-            problem = f"{error.source}: {problem}"
-        named.append(problem if problem.startswith(parameter + ":") else f"{parameter}: {problem}")
-    return named
+def _named(parameter: str, error: DescriptionError) -> list[Problem]:
+    """The description's problems seen from the parameter that named its source (and the file,
+    for the problems inside it: :meth:`DescriptionError.named`)."""
+    return error.named(parameter) or [Problem(parameter, str(error))]
 
 
 def _topic_problem(node: Node, name: str) -> str:
@@ -258,7 +253,7 @@ class KinematicsNode(Node):
     def _declare_parameters(self) -> Robot | None:
         """Declare and validate every parameter; load the robot unless it comes from a topic.
         Raises :class:`ParameterError` listing every bad parameter."""
-        problems: list[str] = []
+        problems: list[Problem | str] = []
         source, found = declare(self, SOURCE_SPECS)
         problems += found
         self._settings, found = declare(self, OUTPUT_SPECS)

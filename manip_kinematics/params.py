@@ -28,7 +28,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from manip_kinematics.description import RigidBody, parse_body
-from manip_kinematics.errors import DescriptionError, ManipKinematicsError
+from manip_kinematics.errors import DescriptionError, Problem, ProblemsError
 
 ParameterValue = str | bool | int | float | list[float]
 
@@ -58,13 +58,13 @@ STREAM_PARAMETERS: dict[str, str] = {
 _INF = math.inf
 
 
-class ParameterError(ManipKinematicsError):
-    """Start-up parameters are invalid. ``problems`` lists each, starting with the parameter name."""
+class ParameterError(ProblemsError):
+    """Start-up parameters are invalid. ``items`` lists each problem, its path starting with the
+    parameter name (``problems``: their lines)."""
 
-    def __init__(self, problems: Sequence[str]) -> None:
-        self.problems = list(problems)
-        lines = "\n".join(f"  - {p}" for p in self.problems)
-        super().__init__(f"invalid parameters: {len(self.problems)} problem(s)\n{lines}")
+    def __init__(self, problems: Sequence[Problem | str]) -> None:
+        lines = "\n".join(f"  - {p}" for p in problems)
+        super().__init__(problems, f"invalid parameters: {len(problems)} problem(s)\n{lines}")
 
 
 @dataclass(frozen=True)
@@ -97,20 +97,20 @@ class ParameterSpec:
                 d.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
         return d
 
-    def problem(self, value: Any) -> str | None:
+    def problem(self, value: Any) -> Problem | None:
         """Why ``value`` is not acceptable for this parameter, or None."""
         if self.choices and value not in self.choices:
-            return f"{self.name}: {value!r} is not one of {', '.join(self.choices)}"
+            return Problem(self.name, f"{value!r} is not one of {', '.join(self.choices)}")
         if self.length is not None:
             values = list(value)
             if len(values) != self.length:
-                return f"{self.name}: expected {self.length} numbers, got {len(values)}"
+                return Problem(self.name, f"expected {self.length} numbers, got {len(values)}")
             if not all(math.isfinite(v) for v in values):
-                return f"{self.name}: expected finite numbers, got {values}"
+                return Problem(self.name, f"expected finite numbers, got {values}")
         if self.range is not None:
             low, high = self.range
             if not (low <= value <= high):  # also rejects NaN
-                return f"{self.name}: {value!r} is outside [{low}, {high}]"
+                return Problem(self.name, f"{value!r} is outside [{low}, {high}]")
         return None
 
 
@@ -286,19 +286,23 @@ def _declare_one(node: Node, spec: ParameterSpec) -> Any:
         return node.declare_parameter(spec.name, value, spec.descriptor(), ignore_override=True)
 
 
-def declare(node: Node, specs: Sequence[ParameterSpec]) -> tuple[dict[str, Any], list[str]]:
+def declare(
+    node: Node, specs: Sequence[ParameterSpec]
+) -> tuple[dict[str, Any], list[Problem]]:
     """Declare ``specs`` on ``node``; return their values and the problems found, each naming its
     parameter. An integer given to a double parameter is taken as that double (:func:`widened`).
     A value ROS refuses (wrong type, out of range) is reported and the default kept, so that
     every bad key is reported at once."""
     values: dict[str, Any] = {}
-    problems: list[str] = []
+    problems: list[Problem] = []
     for spec in specs:
         try:
             parameter = _declare_one(node, spec)
         except ParameterException as exc:
-            problems.append(f"{spec.name}: {_exception_reason(exc)}")
-            parameter = node.declare_parameter(spec.name, spec.default, spec.descriptor(), ignore_override=True)
+            problems.append(Problem(spec.name, _exception_reason(exc)))
+            parameter = node.declare_parameter(
+                spec.name, spec.default, spec.descriptor(), ignore_override=True
+            )
         value = parameter.value
         if isinstance(spec.default, list):
             value = [float(v) for v in value]
