@@ -60,8 +60,8 @@ from manip_kinematics.kinematics import (
     ChainMotion,
     ChainPlan,
     GripperMotion,
-    SampleWork,
 )
+from manip_kinematics.kinematics_sample import SampleWork
 
 FloatArray = npt.NDArray[np.float64]
 
