@@ -235,7 +235,7 @@ class SerializedOutputMessages(OutputMessages):
         self._double_slots = (np.asarray(doubles, dtype=np.intp)[:, None] // 8 + np.arange(6)).ravel()
         self._sec_slots = np.asarray(stamps, dtype=np.intp) // 4
         self._array_slots = [offset // 8 + np.arange(len(names)) for offset in arrays]
-        view = memoryview(self._buffer)
+        view = self._buffer.data  # a memoryview of the bytes
         self._views = [view[start:end] for start, end in self._spans]
 
     def fill_row(self, row: FloatArray, stamp: Time, q: FloatArray, qd: FloatArray) -> None:

@@ -115,15 +115,16 @@ class ParameterSpec:
 
 
 def _parameter_type(default: ParameterValue) -> int:
+    """The ``ParameterType`` constant of ``default``'s type (an int; the message is untyped)."""
     if isinstance(default, bool):
-        return ParameterType.PARAMETER_BOOL
+        return int(ParameterType.PARAMETER_BOOL)
     if isinstance(default, int):
-        return ParameterType.PARAMETER_INTEGER
+        return int(ParameterType.PARAMETER_INTEGER)
     if isinstance(default, float):
-        return ParameterType.PARAMETER_DOUBLE
+        return int(ParameterType.PARAMETER_DOUBLE)
     if isinstance(default, str):
-        return ParameterType.PARAMETER_STRING
-    return ParameterType.PARAMETER_DOUBLE_ARRAY
+        return int(ParameterType.PARAMETER_STRING)
+    return int(ParameterType.PARAMETER_DOUBLE_ARRAY)
 
 
 # --- the table -------------------------------------------------------------------------------
@@ -200,12 +201,13 @@ _STREAM_DOCS: dict[str, tuple[str, tuple[float, float]]] = {
 
 def stream_specs(config_type: type) -> tuple[ParameterSpec, ...]:
     """Specs of the stream parameters, defaults taken from the ``StreamConfig`` dataclass."""
-    defaults = {f.name: f.default for f in fields(config_type)}
+    defaults: dict[str, Any] = {f.name: f.default for f in fields(config_type)}
     specs = []
     for name, field_name in STREAM_PARAMETERS.items():
         doc, value_range = _STREAM_DOCS[name]
-        default = defaults[field_name]
-        default = int(default) if isinstance(default, int) and not isinstance(default, bool) else float(default)
+        given = defaults[field_name]
+        integer = isinstance(given, int) and not isinstance(given, bool)
+        default: int | float = int(given) if integer else float(given)
         specs.append(ParameterSpec(name, default, doc, range=value_range))
     return tuple(specs)
 

@@ -69,6 +69,8 @@ from manip_kinematics.errors import JointStateError
 from manip_kinematics.estimation import CausalSavitzkyGolay
 
 FloatArray = npt.NDArray[np.float64]
+#: One JointState field: a list, an ``array('d')`` (rclpy's) or a numpy array of floats.
+Values = Sequence[float] | FloatArray
 
 #: Keys of ``StreamStats.rejected``, one per rejection rule, in the order they are checked.
 REJECTION_REASONS = (
@@ -298,9 +300,9 @@ class JointStream:
         stamp: int,
         receive_time: int,
         names: Sequence[str],
-        position: Sequence[float],
-        velocity: Sequence[float],
-        effort: Sequence[float],
+        position: Values,
+        velocity: Values,
+        effort: Values,
     ) -> Sample | None:
         """Take one JointState message, its header ``stamp`` and ``receive_time`` in integer
         nanoseconds; return the new :class:`Sample`, or ``None`` while not ready (reason in
@@ -378,9 +380,9 @@ class JointStream:
         stamp: int,
         receive_time: int,
         names: Sequence[str],
-        position: Sequence[float],
-        velocity: Sequence[float],
-        effort: Sequence[float],
+        position: Values,
+        velocity: Values,
+        effort: Values,
     ) -> Validated:
         """Apply the rejection rules; return the message as :data:`Validated`."""
         fast = self._validate_fast(stamp, receive_time, names, (position, velocity, effort))
@@ -440,7 +442,7 @@ class JointStream:
 
     def _validate_fast(
         self, stamp: int, receive_time: int, names: Sequence[str],
-        fields: tuple[Sequence[float], ...],
+        fields: tuple[Values, ...],
     ) -> Validated | None:
         """:meth:`_validate` of the ``(position, velocity, effort)`` ``fields`` for the common
         message: the same names as the last valid one and float64 arrays (rclpy's ``array('d')``,
@@ -495,7 +497,7 @@ class JointStream:
         return int(receive_time) if stamp == ZERO_STAMP else int(stamp)
 
     @staticmethod
-    def _numbers(values: Sequence[float], rows: list[int], names: list[str], key: str,
+    def _numbers(values: Values, rows: list[int], names: list[str], key: str,
                  nan_is_absent: bool) -> list[float]:
         """The configured joints' ``key`` values, checked finite (or NaN, when ``nan_is_absent``:
         the broadcaster's mark of an absent interface)."""

@@ -1,4 +1,5 @@
-"""The pure-numpy core type-checks under ``mypy --strict`` (rclpy-free modules only)."""
+"""The whole package type-checks under ``mypy --strict``: the numpy core, the rclpy node and its
+parameters, the messages, the demo and the offline tools (settings in setup.cfg ``[mypy]``)."""
 
 from __future__ import annotations
 
@@ -9,17 +10,27 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-CORE = ("description", "errors", "kinematics", "kinetostatics", "outputs", "estimation", "stream",
-        "urdf", "cdr", "diagnostics", "external", "identification", "payload_poses", "reference",
-        "inputs", "names", "kernel")
+PACKAGE = REPO / "manip_kinematics"
 MYPY_TIMEOUT_S = 300
 
 
-def test_core_modules_pass_mypy_strict() -> None:
+def package_modules() -> list[Path]:
+    """Every module of the package, found on disk, so that a new one is checked too."""
+    return sorted(p for p in PACKAGE.rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def test_the_scan_finds_every_layer_of_the_package() -> None:
+    names = {p.relative_to(PACKAGE).as_posix() for p in package_modules()}
+    assert {"description.py", "kinematics.py", "node.py", "params.py", "messages.py",
+            "demo.py", "tools/__init__.py", "tools/process_bag.py", "tools/bagio.py"} <= names
+
+
+def test_every_module_passes_mypy_strict() -> None:
     pytest.importorskip("mypy")
-    files = [str(REPO / "manip_kinematics" / f"{name}.py") for name in CORE]
+    files = [str(p) for p in package_modules()]
     result = subprocess.run(
-        [sys.executable, "-m", "mypy", "--strict", "--ignore-missing-imports", "--no-incremental", *files],
+        [sys.executable, "-m", "mypy", "--strict", "--ignore-missing-imports", "--no-incremental",
+         *files],
         cwd=REPO, capture_output=True, text=True, timeout=MYPY_TIMEOUT_S,
     )
     assert result.returncode == 0, result.stdout + result.stderr

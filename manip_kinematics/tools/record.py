@@ -95,7 +95,7 @@ def make_recorder(bag: RawBagWriter, topics: Sequence[RecordedTopic], context: A
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    class OutputRecorder(Node):  # type: ignore[misc]
+    class OutputRecorder(Node):
         def __init__(self) -> None:
             super().__init__(node_name, context=context, start_parameter_services=False)
             self.bag = bag
