@@ -135,8 +135,8 @@ MUTANTS: tuple[Mutant, ...] = (
         "dh_link_data_unrotated",
         "DH link COM and inertia not moved by Tx(a) Rx(alpha) into the link frame",
         "manip_kinematics/description.py",
-        "trailing[:3, :3] @ body.com + trailing[:3, 3], rot @ body.inertia @ rot.T)",
-        "body.com + trailing[:3, 3], body.inertia)  # MUTANT: not rotated",
+        "rot @ body.com + trailing[:3, 3], rot @ body.inertia @ rot.T",
+        "body.com + trailing[:3, 3], body.inertia  # MUTANT: not rotated",
         (
             "test/test_description.py -k dh",
             "test/test_independent_refs.py -k dh_arm_matches",
@@ -209,9 +209,9 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "link_omega_epsilon_swapped_one_sample",
         "one-sample chain_motion returns epsilon as omega and back",
-        "manip_kinematics/kinematics.py",
-        "frames[..., 8:12], rates[:, :, 1], rates[:, :, 0])",
-        "frames[..., 8:12], rates[:, :, 0], rates[:, :, 1])  # MUTANT: swapped",
+        "manip_kinematics/kinematics_sample.py",
+        "frames[..., 8:12], rates[:, :, 1], rates[:, :, 0]",
+        "frames[..., 8:12], rates[:, :, 0], rates[:, :, 1]  # MUTANT: swapped",
         ("test/test_independent_refs.py -k 'omega_and_epsilon and one_sample'",
          "test/test_outputs.py -k chain_motion"),
     ),
