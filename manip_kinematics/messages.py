@@ -312,7 +312,7 @@ class ExternalOutputMessages:
         arrays: list[int] = []
         for topic in self.topics:
             message = MESSAGE_TYPES[topic.type]()
-            message.header.frame_id = topic.frame_id or ""  # type: ignore[attr-defined]
+            message.header.frame_id = topic.frame_id or ""
             data += bytes(-(len(data) + 4) % 8)
             start = len(data)
             base = start + len(CDR_LITTLE_ENDIAN)
@@ -321,7 +321,7 @@ class ExternalOutputMessages:
             if topic.type == contract.WRENCH_STAMPED_TYPE:
                 wrench.append(base + writer.float64s(6))
             elif topic.type == contract.JOINT_STATE_TYPE:
-                message.name = list(self.joint_names)  # type: ignore[attr-defined]
+                message.name = list(self.joint_names)
                 writer.uint32(len(self.joint_names))
                 for name in self.joint_names:
                     writer.string(name)
@@ -342,7 +342,7 @@ class ExternalOutputMessages:
         self._wrench_slots = [offset // 8 + np.arange(6) for offset in wrench]
         n = len(self.joint_names)
         self._array_slots = [offset // 8 + np.arange(n) for offset in arrays]
-        view = memoryview(self._buffer)
+        view = self._buffer.data  # a memoryview of the bytes
         self._views = [view[a:b] for a, b in self._spans]
 
     def fill(self, stamp: Time, wrench: FloatArray, q: FloatArray, qd: FloatArray,

@@ -630,7 +630,7 @@ class JointStream:
         return Sample(stamp=time, q=merged.q.copy(), qd=qd, qdd=qdd,
                       velocity_estimated=any_estimated, estimated_joints=self._estimated_joints)
 
-    def _chain_efforts(self, effort: Sequence[float]) -> FloatArray | None:
+    def _chain_efforts(self, effort: Values) -> FloatArray | None:
         """The efforts of the message just validated (its layout is ``self._layout``) in the
         robot's joint order when it names every configured joint and each has a finite effort;
         ``None`` otherwise (a partial message, a NaN effort: an absent interface)."""
