@@ -23,7 +23,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -31,6 +30,7 @@ from sensor_msgs.msg import JointState
 from manip_kinematics.description import JointType, Robot, load_description
 from manip_kinematics.errors import DescriptionError
 from manip_kinematics.outputs import INPUT_TOPIC
+from manip_kinematics.params import ParameterError, ParameterSpec, declare
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -43,6 +43,12 @@ BASE_FREQUENCY_HZ = 0.2
 FREQUENCY_STEP_HZ = 0.07
 DEFAULT_RATE_HZ = 100.0
 MAX_RATE_HZ = 10_000.0
+#: The demo's parameters, declared as the node declares its own (an integer rate is a double).
+DEMO_PARAMETERS = (
+    ParameterSpec("description", "angular_3dof",
+                  "Robot description: a YAML file path or a bundled name."),
+    ParameterSpec("rate_hz", DEFAULT_RATE_HZ, "Publication rate (Hz).", range=(0.1, MAX_RATE_HZ)),
+)
 
 
 @dataclass(frozen=True)
@@ -79,15 +85,11 @@ class JointStateDemo(Node):
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs: object) -> None:
         super().__init__(node_name, **kwargs)  # type: ignore[arg-type]
-        description = self.declare_parameter(
-            "description", "angular_3dof",
-            ParameterDescriptor(description="Robot description: a YAML file path or a bundled name.", read_only=True),
-        ).value
-        rate_hz = self.declare_parameter(
-            "rate_hz", DEFAULT_RATE_HZ,
-            ParameterDescriptor(description="Publication rate (Hz).", read_only=True,
-                                floating_point_range=[FloatingPointRange(from_value=0.1, to_value=MAX_RATE_HZ, step=0.0)]),
-        ).value
+        values, problems = declare(self, DEMO_PARAMETERS)
+        if problems:
+            self.destroy_node()
+            raise ParameterError(problems)
+        description, rate_hz = values["description"], float(values["rate_hz"])
         try:
             robot = load_description(description)
         except DescriptionError:
@@ -116,7 +118,8 @@ def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run manip_kinematics joint_state_demo``: exit status 0, or 2 for a bad description."""
     from manip_kinematics.node import run_node
 
-    return run_node(JointStateDemo, args, NODE_NAME, (DescriptionError, ParameterException))
+    return run_node(JointStateDemo, args, NODE_NAME,
+                    (DescriptionError, ParameterError, ParameterException))
 
 
 if __name__ == "__main__":

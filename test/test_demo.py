@@ -106,3 +106,26 @@ def test_demo_with_an_unknown_description_exits_nonzero_without_traceback():
     output = result.stdout + result.stderr
     assert result.returncode == 2, output
     assert "no_such_robot" in output and "Traceback" not in output
+
+
+@pytest.mark.ros
+def test_an_integer_rate_is_taken_as_that_rate(ros):
+    """``-p rate_hz:=100`` reaches the node as an integer (YAML typing); it is the double 100."""
+    node = demo(ros, "spherical_3dof", rate_hz=40)
+    assert node.get_parameter("rate_hz").value == 40.0
+    received = []
+    ros.node("listener").create_subscription(JointState, "joint_states", received.append, 100)
+    assert ros.wait_for(lambda: len(received) >= 3)
+    (timer,) = node.timers
+    assert timer.timer_period_ns == 25_000_000
+
+
+@pytest.mark.parametrize("value", ["0", "1.0e9", "fast"])
+def test_a_bad_rate_exits_with_status_2_naming_rate_hz(value):
+    result = subprocess.run(
+        [sys.executable, "-m", "manip_kinematics.demo", "--ros-args", "-p", f"rate_hz:={value}"],
+        capture_output=True, text=True, timeout=STARTUP_TIMEOUT_S, env=dict(os.environ),
+    )
+    output = result.stdout + result.stderr
+    assert result.returncode == 2, output
+    assert "rate_hz" in output and "Traceback" not in output
