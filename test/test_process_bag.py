@@ -72,7 +72,8 @@ def rclpy_bytes(message) -> bytes:
 
 def write_joint_state_bag(path: Path, storage: str, names: list[str], stamps_ns: np.ndarray, positions: np.ndarray,
                           velocities: np.ndarray | None = None, topic: str = "/joint_states",
-                          serializer: str = "rosbags") -> Path:
+                          serializer: str = "rosbags", efforts: np.ndarray | None = None,
+                          bag_ns: np.ndarray | None = None) -> Path:
     """A rosbag2 as ``ros2 bag record`` writes it: JointState with header stamps, bag times later;
     the bytes from rosbags, or (``serializer="rclpy"``) from rclpy's middleware."""
     types = STORE.types
@@ -85,9 +86,10 @@ def write_joint_state_bag(path: Path, storage: str, names: list[str], stamps_ns:
             stamp=types["builtin_interfaces/msg/Time"](sec=stamp // NS, nanosec=stamp % NS), frame_id="")
         message = types[contract.JOINT_STATE_TYPE](
             header=header, name=list(names), position=np.asarray(positions[k], dtype=np.float64),
-            velocity=empty if velocities is None else np.asarray(velocities[k], dtype=np.float64), effort=empty)
+            velocity=empty if velocities is None else np.asarray(velocities[k], dtype=np.float64),
+            effort=empty if efforts is None else np.asarray(efforts[k], dtype=np.float64))
         raw = rclpy_bytes(message) if serializer == "rclpy" else bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE))
-        writer.write(connection, stamp + BAG_DELAY_NS, raw)
+        writer.write(connection, stamp + BAG_DELAY_NS if bag_ns is None else int(bag_ns[k]), raw)
     writer.close()
     return path
 
@@ -824,3 +826,136 @@ def test_the_magnitude_limits_follow_the_node_parameters_given(tmp_path, capsys)
     assert json.loads((tmp_path / "b" / "summary.json").read_text())["samples"] == 299
     code, err = run_main(capsys, [bag, "-o", tmp_path / "c", "--max-abs-velocity", "-1"])
     assert code == EXIT_BAD_INPUT and "--max-abs-velocity must be a finite number > 0" in err
+
+
+# --- joint_state_broadcaster's NaN convention, as in the live node ------------------------------
+
+JOINTS = ["phi", "theta1", "theta2"]
+
+
+def csv_columns(out: Path, suffix: str) -> np.ndarray:
+    """The ``<joint>.<suffix>`` columns of loads.csv, in JOINTS order."""
+    header = (out / "loads.csv").read_text().splitlines()[0].split(",")
+    data = np.genfromtxt(out / "loads.csv", delimiter=",", skip_header=1)
+    return np.column_stack([data[:, [h.split(" ")[0] for h in header].index(f"{j}.{suffix}")]
+                            for j in JOINTS])
+
+
+def test_position_only_broadcaster_bag_is_differentiated_not_skipped(tmp_path):
+    """A position-only joint_state_broadcaster sends NaN in every velocity and effort slot."""
+    stamps, q, qd, qdd = cubic_motion(400)
+    nan = np.full(q.shape, np.nan)
+    bag = write_joint_state_bag(tmp_path / "in", "mcap", JOINTS, stamps, q, nan, efforts=nan)
+    summary = process_bag(bag, tmp_path / "out", progress=False, plots=False)
+    assert summary.samples == 400
+    notes = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert sum(notes["notes"]["skipped"].values()) == 0
+    assert notes["settings"]["velocity source"] == "differentiated positions"
+    np.testing.assert_allclose(csv_columns(tmp_path / "out", "qd"), qd, rtol=0, atol=EXACT_TOLERANCE)
+    np.testing.assert_allclose(csv_columns(tmp_path / "out", "qdd"), qdd, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("serializer", ["rosbags", "rclpy"])
+def test_mixed_broadcaster_bag_uses_measured_velocities_and_positions_joint_by_joint(tmp_path, serializer):
+    """theta1 has no velocity interface (NaN); phi's measured velocity is deliberately off by
+    0.01 rad/s so that its use is visible; efforts are NaN. Outputs against Pinocchio."""
+    from reference_pinocchio import build, reference
+
+    stamps, q, qd, qdd = cubic_motion(300)
+    measured = qd.copy()
+    measured[:, 0] += 0.01
+    measured[:, 1] = np.nan
+    bag = write_joint_state_bag(tmp_path / "in", "mcap", JOINTS, stamps, q, measured,
+                                serializer=serializer, efforts=np.full(q.shape, np.nan))
+    out = tmp_path / "out"
+    process_bag(bag, out, progress=False, plots=False)
+    settings = json.loads((out / "summary.json").read_text())["settings"]
+    assert settings["velocity source"] == ("phi: measured; theta1: differentiated positions; "
+                                           "theta2: measured")
+    want_qd = np.column_stack([qd[:, 0] + 0.01, qd[:, 1], qd[:, 2]])
+    np.testing.assert_allclose(csv_columns(out, "qd"), want_qd, rtol=0, atol=EXACT_TOLERANCE)
+    np.testing.assert_allclose(csv_columns(out, "qdd"), qdd, rtol=0, atol=1e-6)
+    arm, recorded = build(load_description("angular_3dof")), read_bag(out / OUTPUT_BAG)
+    for k in (0, 9, 150, len(stamps) - 1):
+        ref = reference(arm, q[k], want_qd[k], qdd[k])
+        twist = STORE.deserialize_cdr(recorded["/" + contract.TWIST_STAMPED_TOPIC][k][1],
+                                      contract.TWIST_STAMPED_TYPE).twist
+        np.testing.assert_allclose([twist.linear.x, twist.linear.y, twist.linear.z], ref.velocity,
+                                   rtol=0, atol=PINOCCHIO_TOLERANCE)
+        efforts = STORE.deserialize_cdr(recorded["/" + contract.EFFORTS_TOPIC][k][1],
+                                        contract.JOINT_STATE_TYPE)
+        np.testing.assert_allclose(efforts.effort, ref.effort, rtol=0, atol=1e-6)
+
+
+def test_a_velocity_nan_in_some_messages_takes_the_position_derivative_there(tmp_path):
+    """Per sample and joint: phi's velocity is NaN in messages 101..120 only, and measured
+    (off by 0.01) elsewhere, so its qd is the position derivative exactly there."""
+    stamps, q, qd, qdd = cubic_motion(300)
+    measured = qd.copy()
+    measured[:, 0] += 0.01
+    measured[100:120, 0] = np.nan
+    bag = write_joint_state_bag(tmp_path / "in", "sqlite3", JOINTS, stamps, q, measured)
+    process_bag(bag, tmp_path / "out", progress=False, plots=False, chunk=37)
+    got = csv_columns(tmp_path / "out", "qd")[:, 0]
+    want = qd[:, 0] + 0.01
+    want[100:120] = qd[100:120, 0]
+    np.testing.assert_allclose(got, want, rtol=0, atol=EXACT_TOLERANCE)
+    settings = json.loads((tmp_path / "out" / "summary.json").read_text())["settings"]
+    assert settings["velocity source"].startswith(
+        "phi: differentiated positions where NaN (20 of 300 samples); theta1: measured")
+
+
+def _node_reason(stamp: int, names, position, velocity, effort) -> str:
+    """The live node's rule for one message: a fresh JointStream's rejection, or ""."""
+    from manip_kinematics.errors import JointStateError
+    from manip_kinematics.stream import JointStream
+
+    try:
+        JointStream(JOINTS).push(stamp, stamp + BAG_DELAY_NS, names, position, velocity, effort)
+    except JointStateError as error:
+        return error.reason
+    return ""
+
+
+def test_skipped_samples_are_those_the_live_node_rejects(tmp_path):
+    """Random faults (NaN, inf, absurd values in each field, negative stamps) through a real bag:
+    each message is skipped, for the reason, exactly when the live node's stream rejects it."""
+    stamps, q, qd, _ = cubic_motion(600)
+    velocity, effort = qd.copy(), np.zeros(q.shape)
+    rng = np.random.default_rng(7)
+    faults = [np.nan, np.inf, -np.inf, 3e4, 2e7]
+    fields = {"position": q, "velocity": velocity, "effort": effort}
+    rows = rng.choice(np.arange(20, 580), size=120, replace=False)
+    for row in rows:
+        field_values = fields[rng.choice(list(fields))]
+        field_values[row, rng.integers(3)] = faults[rng.integers(len(faults))]
+    bag_ns = stamps + BAG_DELAY_NS
+    stamps[rows[:5]] = -stamps[rows[:5]]
+    bag = write_joint_state_bag(tmp_path / "in", "mcap", JOINTS, stamps, q, velocity, efforts=effort,
+                                bag_ns=bag_ns)
+    summary = process_bag(bag, tmp_path / "out", progress=False, plots=False)
+    want: dict[str, int] = {}
+    for k in range(len(stamps)):
+        reason = _node_reason(int(stamps[k]), JOINTS, q[k].tolist(), velocity[k].tolist(),
+                              effort[k].tolist())
+        want[reason] = want.get(reason, 0) + 1
+    notes = json.loads((tmp_path / "out" / "summary.json").read_text())["notes"]
+    got = {reason: count for reason, count in notes["skipped"].items() if count}
+    usable = want.pop("")
+    assert got == want and summary.samples == usable
+    assert want.keys() >= {"negative_stamp", "non_finite", "absurd_magnitude"}
+    assert "only NaN marks an absent interface" in " ".join(notes["skipped samples (first ones)"])
+
+
+def test_skip_notes_use_the_live_node_words(tmp_path):
+    stamps, q, qd, _ = cubic_motion(200)
+    velocity, effort = qd.copy(), np.full(q.shape, np.nan)
+    velocity[50, 1], effort[60, 2] = np.inf, -np.inf
+    bag = write_joint_state_bag(tmp_path / "in", "mcap", JOINTS, stamps, q, velocity, efforts=effort)
+    process_bag(bag, tmp_path / "out", progress=False, plots=False)
+    located = json.loads((tmp_path / "out" / "summary.json").read_text())["notes"][
+        "skipped samples (first ones)"]
+    assert [w.split(": ", 1)[1] for w in located] == [
+        "non_finite: velocity of joint 'theta1' is inf (only NaN marks an absent interface)",
+        "non_finite: effort of joint 'theta2' is -inf (only NaN marks an absent interface)",
+    ]

@@ -37,7 +37,8 @@ from manip_kinematics.inputs import (
 )
 from manip_kinematics.names import topic_tokens
 from manip_kinematics.outputs import Outputs, Topic, WrenchFrame, wrench_arrays
-from manip_kinematics.stream import StreamConfig
+from manip_kinematics.errors import JointStateError
+from manip_kinematics.stream import JointStream, StreamConfig
 from manip_kinematics.tools import ToolError, require
 
 FloatArray = npt.NDArray[np.float64]
@@ -90,7 +91,9 @@ class JointSamples:
 
     ``time_ns``: the time used per sample (header stamp, or the bag time when the stamp is 0, as
     the live node does); ``bag_ns``: the bag (receive) timestamp; ``position``/``velocity``:
-    ``(k, n)``, ``velocity`` ``None`` when the messages carry none.
+    ``(k, n)``; ``velocity`` NaN where a message has no measured velocity for that joint (NaN in
+    it, as joint_state_broadcaster sends, or no velocity array), ``None`` when none of the
+    chunk's samples has one.
     """
 
     time_ns: IntArray
@@ -116,6 +119,7 @@ class ReadStats:
     skipped: dict[str, int] = field(
         default_factory=lambda: {
             "malformed": 0,
+            "negative_stamp": 0,
             "non_finite": 0,
             "absurd_magnitude": 0,
             "stamp_not_increasing": 0,
@@ -123,7 +127,28 @@ class ReadStats:
     )
     skipped_at: list[str] = field(default_factory=list)
     zero_stamps: int = 0
-    velocity_source: str = ""  # "measured" or "differentiated positions"
+    velocity_source: str = ""  # "measured", "differentiated positions", or which joints had which
+    measured_velocities: dict[str, int] = field(default_factory=dict)  # samples, per joint
+    velocity_samples: int = 0  # accepted samples counted by count_velocities
+
+    def count_velocities(self, joint_names: Sequence[str],
+                         measured: npt.NDArray[np.bool_]) -> None:
+        """Count the accepted samples ``(k, n)`` whose velocity of each joint was measured (not
+        NaN) and say in :attr:`velocity_source` where ``qd`` comes from."""
+        self.velocity_samples += int(measured.shape[0])
+        for name, count in zip(joint_names, measured.sum(axis=0).tolist()):
+            self.measured_velocities[name] = self.measured_velocities.get(name, 0) + int(count)
+        total = self.velocity_samples
+        counts = [self.measured_velocities[name] for name in joint_names]
+        if all(c == total for c in counts):
+            self.velocity_source = "measured"
+        elif not any(counts):
+            self.velocity_source = "differentiated positions"
+        else:
+            self.velocity_source = "; ".join(
+                f"{name}: " + ("measured" if c == total else "differentiated positions")
+                + (f" where NaN ({total - c} of {total} samples)" if 0 < c < total else "")
+                for name, c in zip(joint_names, counts))
 
     def note(self, message: int | None, time_ns: int, reason: str, detail: str) -> None:
         """Note where a sample was skipped (``message``: its number in the topic, 1 first)."""
@@ -189,12 +214,14 @@ class JointStateBag:
     """JointState samples of one topic of a rosbag2, in chunks (use as a context manager).
 
     Rules: every message must name every joint of the description (extra names are ignored),
-    else :class:`BagError`. Velocities are used when the first message carries them; then every
-    message must. Malformed messages (field lengths), times not after the previous sample, and
-    samples the live node rejects (:class:`~manip_kinematics.stream.JointStream`'s rules on the
-    description's joints: ``non_finite``, and ``absurd_magnitude`` past ``limits``, the node's
-    ``limits.max_abs_position`` and ``limits.max_abs_velocity``) are skipped and counted in
-    :attr:`stats`, the first ones with where they were.
+    else :class:`BagError`. Malformed messages (field lengths), times not after the previous
+    sample, and samples the live node rejects (:class:`~manip_kinematics.stream.JointStream`'s
+    rules on the description's joints: ``negative_stamp``, ``non_finite`` for a NaN or inf
+    position or an inf velocity or effort, and ``absurd_magnitude`` past ``limits``, the node's
+    ``limits.max_abs_*``) are skipped and counted in :attr:`stats`, the first ones with where they
+    were and the stream's own words. As in the live node (joint_state_broadcaster's convention), a
+    NaN velocity is no measured velocity for that joint in that message (``qd`` then comes from
+    positions, joint by joint), the same as no velocity array; a NaN effort is ignored.
     """
 
     def __init__(
@@ -218,7 +245,6 @@ class JointStateBag:
             self._reader.close()
             raise
         self.message_count = int(sum(c.msgcount for c in self._connections))
-        self._use_velocity: bool | None = None
 
     def __enter__(self) -> JointStateBag:
         return self
@@ -295,40 +321,34 @@ class JointStateBag:
                 f"(the description has {list(self.joint_names)})"
             )
         count = len(names)
-        if message.position.shape != (count,) or message.velocity.shape not in ((0,), (count,)) or len(set(names)) != count:
+        optional = ((0,), (count,))
+        if (message.position.shape != (count,) or message.velocity.shape not in optional
+                or message.effort.shape not in optional or len(set(names)) != count):
             self.stats.skipped["malformed"] += 1
             self.stats.note(
                 self.stats.messages,
                 stamp_ns(message.sec, message.nanosec),
                 "malformed",
-                f"{message.position.shape[0]} positions, {message.velocity.shape[0]} velocities "
-                f"for {count} names" + (", a name twice" if len(set(names)) != count else ""),
+                f"{message.position.shape[0]} positions, {message.velocity.shape[0]} velocities, "
+                f"{message.effort.shape[0]} efforts for {count} names"
+                + (", a name twice" if len(set(names)) != count else ""),
             )
             return None
         has_velocity = message.velocity.shape == (count,)
-        self._check_velocity(has_velocity)
+        has_effort = message.effort.shape == (count,)
         columns = np.array([names.index(j) for j in self.joint_names], dtype=np.intp)
-        checked = _CheckedLayout(message.layout, columns, has_velocity) if message.layout is not None else None
+        checked = (_CheckedLayout(message.layout, columns, has_velocity, has_effort)
+                   if message.layout is not None else None)
         pending.add(
             self,
             np.array([stamp_ns(message.sec, message.nanosec)], dtype=np.int64),
             np.array([timestamp], dtype=np.int64),
             message.position[columns][None, :],
             message.velocity[columns][None, :] if has_velocity else None,
+            message.effort[columns][None, :] if has_effort else None,
             self.stats.messages,
         )
         return checked
-
-    def _check_velocity(self, has_velocity: bool) -> None:
-        if self._use_velocity is None:
-            self._use_velocity = has_velocity
-            self.stats.velocity_source = "measured" if has_velocity else "differentiated positions"
-        elif has_velocity != self._use_velocity:
-            raise BagError(
-                f"message {self.stats.messages} on {self.topic} "
-                f"{'has' if has_velocity else 'has no'} velocities, unlike the first message; "
-                f"a bag must be consistent (velocities in every message or in none)"
-            )
 
     def _decode(
         self,
@@ -350,12 +370,14 @@ class JointStateBag:
 
         position = values(layout.position_offset)
         velocity = values(layout.velocity_offset) if checked.has_velocity else None
+        effort = values(layout.effort_offset) if checked.has_effort else None
         pending.add(
             self,
             sec * NS_PER_S + nanosec,
             np.asarray(batch_ts, dtype=np.int64),
             position,
             velocity,
+            effort,
             first,
         )
 
@@ -363,33 +385,50 @@ class JointStateBag:
 @dataclass(frozen=True)
 class _CheckedLayout:
     """A layout whose names were checked against the description: ``columns`` picks the
-    description's joints, ``has_velocity`` whether the velocity sequence is filled."""
+    description's joints, ``has_velocity``/``has_effort`` whether those sequences are filled."""
 
     layout: JointStateLayout
     columns: npt.NDArray[np.intp]
     has_velocity: bool
+    has_effort: bool
 
 
-def _why(
-    source: JointStateBag, fields: list[tuple[str, FloatArray, float]], row: int
-) -> tuple[str, str]:
-    """The stream rule a skipped sample broke, with the joint and value, as the node says it."""
-    for key, values, _ in fields:
-        bad = np.flatnonzero(~np.isfinite(values[row]))
-        if bad.size:
-            return (
-                "non_finite",
-                f"{key} of joint '{source.joint_names[bad[0]]}' is {values[row, bad[0]]}",
-            )
-    for key, values, limit in fields:
-        bad = np.flatnonzero(np.abs(values[row]) > limit)
-        if bad.size:
-            value = abs(float(values[row, bad[0]]))
-            return (
-                "absurd_magnitude",
-                f"|{key}| of joint '{source.joint_names[bad[0]]}' = {value:g} > {limit:g}",
-            )
-    return "unknown", ""
+def _why(source: JointStateBag, stamp: int, bag: int, values: list[FloatArray | None],
+         row: int) -> tuple[str, str]:
+    """The rule a skipped sample breaks, in the live node's words: the sample is given to a fresh
+    :class:`~manip_kinematics.stream.JointStream` with the reader's limits, whose rejection names
+    the rule, the joint and the value."""
+    stream = JointStream(source.joint_names, source.limits)
+    position, velocity, effort = (() if v is None else v[row].tolist() for v in values)
+    try:
+        stream.push(stamp, bag, source.joint_names, position, velocity, effort)
+    except JointStateError as error:
+        return error.reason, error.detail
+    return "unknown", "accepted by the live node's rules"
+
+
+def skip_reasons(stamp: IntArray, position: FloatArray, velocity: FloatArray | None,
+                 effort: FloatArray | None, limits: StreamConfig) -> npt.NDArray[np.str_]:
+    """Per sample, the live node's rejection (:mod:`manip_kinematics.stream`, rules 1) of the
+    description's joints, or ``""`` for a usable one, vectorised: ``negative_stamp`` before
+    1970; ``non_finite`` for a NaN or inf position, or an inf velocity or effort (NaN: absent,
+    joint_state_broadcaster's mark); ``absurd_magnitude`` for a finite value past ``limits``."""
+    fields = [(position, limits.max_abs_position, False)]
+    if velocity is not None:
+        fields.append((velocity, limits.max_abs_velocity, True))
+    if effort is not None:
+        fields.append((effort, limits.max_abs_effort, True))
+    non_finite = np.zeros(stamp.shape[0], dtype=bool)
+    absurd = non_finite.copy()
+    for values, limit, nan_is_absent in fields:
+        bad = np.isinf(values) if nan_is_absent else ~np.isfinite(values)
+        non_finite |= bad.any(axis=1)
+        absurd |= (np.abs(values) > limit).any(axis=1)  # NaN > limit is False
+    reasons = np.full(stamp.shape[0], "", dtype="<U16")
+    reasons[absurd] = "absurd_magnitude"
+    reasons[non_finite] = "non_finite"  # the stream checks every value's finiteness first
+    reasons[stamp < 0] = "negative_stamp"
+    return reasons
 
 
 class _Columns:
@@ -411,30 +450,29 @@ class _Columns:
         bag: IntArray,
         position: FloatArray,
         velocity: FloatArray | None,
+        effort: FloatArray | None,
         first_message: int,
     ) -> None:
-        """Add a block of consecutive messages, the first of them message ``first_message``."""
+        """Add a block of consecutive messages, the first of them message ``first_message``
+        (``velocity``/``effort`` ``None``: the messages have no such array)."""
         stats = source.stats
+        number = first_message + np.arange(time.shape[0])
+        reasons = skip_reasons(time, position, velocity, effort, source.limits)
+        sane = reasons == ""
+        if not sane.all():
+            for reason in np.unique(reasons[~sane]).tolist():
+                stats.skipped[reason] += int((reasons == reason).sum())
+            for row in np.flatnonzero(~sane):
+                if len(stats.skipped_at) >= SKIPPED_LISTED:
+                    break
+                reason, detail = _why(source, int(time[row]), int(bag[row]),
+                                      [position, velocity, effort], int(row))
+                stats.note(int(number[row]), int(time[row]), reason, detail)
+            time, bag, position, number = time[sane], bag[sane], position[sane], number[sane]
+            velocity = velocity[sane] if velocity is not None else None
         zero = time == 0
         stats.zero_stamps += int(zero.sum())
         time = np.where(zero, bag, time)
-        number = first_message + np.arange(time.shape[0])
-        fields = [("position", position, source.limits.max_abs_position)]
-        if velocity is not None:
-            fields.append(("velocity", velocity, source.limits.max_abs_velocity))
-        finite = np.ones(time.shape[0], dtype=bool)
-        for _, values, _ in fields:
-            finite &= np.isfinite(values).all(axis=1)
-        sane = finite.copy()
-        for _, values, limit in fields:
-            sane &= ~(np.abs(np.where(np.isfinite(values), values, 0.0)) > limit).any(axis=1)
-        if not sane.all():
-            stats.skipped["non_finite"] += int((~finite).sum())
-            stats.skipped["absurd_magnitude"] += int((finite & ~sane).sum())
-            for row in np.flatnonzero(~sane)[:SKIPPED_LISTED]:
-                stats.note(int(number[row]), int(time[row]), *_why(source, fields, row))
-            time, bag, position, number = time[sane], bag[sane], position[sane], number[sane]
-            velocity = velocity[sane] if velocity is not None else None
         # a sample is kept when its time is after every earlier one (skipped ones are never later)
         before = np.maximum.accumulate(np.concatenate([[self.last_time if self.last_time is not None else -2**62], time]))[:-1]
         increasing = time > before
@@ -451,12 +489,14 @@ class _Columns:
             velocity = velocity[increasing] if velocity is not None else None
         if time.shape[0] == 0:
             return
+        if velocity is None:
+            velocity = np.full(position.shape, np.nan)  # no array: no joint measured
+        stats.count_velocities(source.joint_names, ~np.isnan(velocity))
         self.last_time = int(time[-1])
         self.time.append(time)
         self.bag.append(bag)
         self.position.append(position)
-        if velocity is not None:
-            self.velocity.append(velocity)
+        self.velocity.append(velocity)
         self.count += int(time.shape[0])
 
     def take(self, size: int, source: JointStateBag, final: bool) -> Iterator[JointSamples]:
@@ -464,17 +504,17 @@ class _Columns:
         if self.count < size and not (final and self.count):
             return
         time, bag = np.concatenate(self.time), np.concatenate(self.bag)
-        position = np.concatenate(self.position)
-        velocity = np.concatenate(self.velocity) if self.velocity else None
+        position, velocity = np.concatenate(self.position), np.concatenate(self.velocity)
         start = 0
         while self.count - start >= size or (final and start < self.count):
             stop = min(start + size, self.count)
             source.stats.samples += stop - start
+            part = velocity[start:stop]
             yield JointSamples(time[start:stop], bag[start:stop], position[start:stop],
-                               None if velocity is None else velocity[start:stop])
+                               None if np.isnan(part).all() else part)
             start = stop
         self.time, self.bag, self.position = [time[start:]], [bag[start:]], [position[start:]]
-        self.velocity = [velocity[start:]] if velocity is not None else []
+        self.velocity = [velocity[start:]]
         self.count -= start
 
 

@@ -14,7 +14,8 @@ The whole series is known, so the derivatives are *non-causal*
 the measured velocity and ``qdd = d qd / dt``; otherwise ``qd = dq/dt`` and ``qdd = d2q/dt2``.
 The time of a sample is its header stamp (the bag time when the stamp is 0), as in the live node.
 
-A sample the live node would reject (non-finite, or above ``--max-abs-position`` /
+A sample the live node would reject (its rules, joint_state_broadcaster NaN = absent velocity:
+``docs/offline.md``; non-finite, or above ``--max-abs-position`` /
 ``--max-abs-velocity``) is skipped, counted and located in the summary, and the run goes on.
 The bag is read in chunks of ``--chunk`` samples; each chunk is differentiated together with
 ``halo`` neighbouring samples on each side (``window`` for savgol, 4 for central), more than the
@@ -115,10 +116,19 @@ class Differentiator:
         return self.window if self.method == "savgol" else CENTRAL_HALO
 
     def derivatives(self, t: FloatArray, position: FloatArray, velocity: FloatArray | None) -> tuple[FloatArray, FloatArray]:
-        """``(qd, qdd)``: measured ``qd`` and ``d qd/dt``, or ``dq/dt`` and ``d2q/dt2``."""
+        """``(qd, qdd)``: measured ``qd`` and ``d qd/dt``, or ``dq/dt`` and ``d2q/dt2``, sample by
+        sample and joint by joint: where ``velocity`` is NaN (not measured, the broadcaster's
+        mark) ``qd``, ``qdd`` come from positions, and ``d qd/dt`` of a measured neighbour takes
+        that ``dq/dt`` in the NaN's place."""
         try:
             if velocity is not None:
-                return velocity, smooth_derivatives(t, velocity, self.method, self.window, self.order)[0]
+                absent = np.isnan(velocity)
+                if not absent.any():
+                    return velocity, smooth_derivatives(t, velocity, self.method, self.window, self.order)[0]
+                qd_p, qdd_p = smooth_derivatives(t, position, self.method, self.window, self.order)
+                qd = np.where(absent, qd_p, velocity)
+                qdd = smooth_derivatives(t, qd, self.method, self.window, self.order)[0]
+                return qd, np.where(absent, qdd_p, qdd)
             return smooth_derivatives(t, position, self.method, self.window, self.order)
         except ValueError as error:
             raise ToolError(f"differentiator {self.method!r}: {error}") from None
@@ -202,7 +212,10 @@ def _slice(s: JointSamples, start: int, stop: int) -> JointSamples:
 
 
 def _concat(a: JointSamples, b: JointSamples) -> JointSamples:
-    velocity = None if a.velocity is None or b.velocity is None else np.concatenate([a.velocity, b.velocity])
+    velocity = None
+    if a.velocity is not None or b.velocity is not None:  # None: no velocity measured, NaN
+        velocity = np.concatenate([np.full(s.position.shape, np.nan) if s.velocity is None
+                                   else s.velocity for s in (a, b)])
     return JointSamples(np.concatenate([a.time_ns, b.time_ns]), np.concatenate([a.bag_ns, b.bag_ns]),
                         np.concatenate([a.position, b.position]), velocity)
 
