@@ -959,3 +959,28 @@ def test_skip_notes_use_the_live_node_words(tmp_path):
         "non_finite: velocity of joint 'theta1' is inf (only NaN marks an absent interface)",
         "non_finite: effort of joint 'theta2' is -inf (only NaN marks an absent interface)",
     ]
+
+
+@pytest.mark.parametrize("wrench_frame", ["link", "base"])
+def test_frame_prefix_is_prepended_to_every_frame_id_of_the_output_bag(tmp_path, capsys, wrench_frame):
+    """``--frame-prefix``: the node's frame_prefix rule (plain concatenation, robot_state_publisher's)."""
+    stamps, q, qd, _ = cubic_motion(60)
+    bag = write_joint_state_bag(tmp_path / "in", "mcap", JOINTS, stamps, q, qd)
+    out = tmp_path / "out"
+    code, err = run_main(capsys, [bag, "-o", out, "--no-plots", "--wrench-frame", wrench_frame,
+                                  "--frame-prefix", "robot1/"])
+    assert code == 0, err
+    robot = load_description("angular_3dof")
+    recorded = read_bag(out / OUTPUT_BAG)
+    links = {j: "robot1/" + joint.link.name for j, joint in zip(robot.joint_names, robot.joints)}
+    base = "robot1/" + robot.base_frame
+    want = {contract.TWIST_STAMPED_TOPIC: base, contract.ACCEL_STAMPED_TOPIC: base,
+            contract.TWIST_LOCAL_STAMPED_TOPIC: "robot1/" + robot.gripper.name,
+            contract.ACCEL_LOCAL_STAMPED_TOPIC: "robot1/" + robot.gripper.name,
+            contract.EFFORTS_TOPIC: base}
+    for joint in robot.joint_names:
+        want[contract.REACTIONS_PREFIX + joint] = links[joint] if wrench_frame == "link" else base
+    for name, frame in want.items():
+        entries = recorded["/" + name]
+        assert {STORE.deserialize_cdr(e[1], e[2]).header.frame_id for e in entries} == {frame}, name
+        assert len(entries) == 60

@@ -164,3 +164,51 @@ def test_help_says_what_it_may_overwrite(capsys):
         main(["--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "only one these tools wrote" in text and "never an input" in text and "(for -o and --report)" in text
+
+
+def test_offline_frame_prefix_gives_the_frame_ids_the_live_node_publishes(ros, tmp_path):
+    """record_outputs keeps the node's bytes (frame ids included, it writes none of its own);
+    process_bag --frame-prefix on the recorded input writes the same frame id on every topic."""
+    pytest.importorskip("manip_kinematics.node", reason="the live node is not available")
+    from conftest import ConstantAcceleration
+
+    from manip_kinematics.tools.process_bag import process_bag
+
+    node = ros.kinematics_node(description="angular_3dof", frame_prefix="robot1/",
+                               wrench_frame="link")
+    topics = recorded_topics("angular_3dof", WrenchFrame.LINK, ros.namespace)
+    bag_dir = tmp_path / "rec"
+    bag = RawBagWriter(bag_dir)
+    bag.open()
+    recorder = ros.add(make_recorder(bag, topics, ros.context))
+    feeder = ros.node("feeder").create_publisher(
+        message_class(contract.JOINT_STATE_TYPE), contract.INPUT_TOPIC, 10)
+    assert ros.wait_for(lambda: not recorder.missing()), f"no publisher seen for {recorder.missing()}"
+    motion = ConstantAcceleration([0.1, 0.5, -0.4], [0.3, -0.2, 0.6], [0.8, -0.5, 0.7])
+    messages, _ = motion.messages(list(node.robot.joint_names), 200.0, 40)
+    ros.feed(node, feeder, messages)
+    processed = node.stream_stats().processed
+    assert processed > 0
+    assert ros.wait_for(lambda: all(recorder.counts[t.name] >= processed for t in topics[1:]))
+    bag.close()
+    process_bag(bag_dir, tmp_path / "offline", topic=f"{ros.namespace}/joint_states",
+                progress=False, plots=False, csv=False, frame_prefix="robot1/")
+
+    def frame_ids(path: Path, prefix: str) -> dict[str, set[str]]:
+        found: dict[str, set[str]] = {}
+        with AnyReader([path], default_typestore=STORE) as reader:
+            for connection, _, raw in reader.messages():
+                message = STORE.deserialize_cdr(bytes(raw), connection.msgtype)
+                header = getattr(message, "header", None)
+                if header is not None and connection.topic.startswith(prefix):
+                    name = connection.topic[len(prefix):].lstrip("/")
+                    found.setdefault(name, set()).add(header.frame_id)
+        return found
+
+    live = frame_ids(bag_dir, ros.namespace)
+    live.pop("joint_states", None)  # the input, the feeder's frame id
+    offline = frame_ids(tmp_path / "offline" / "outputs_bag", "/")
+    assert live == offline
+    stamped = [t for t in contract.output_topics(node.robot, WrenchFrame.LINK) if t.frame_id]
+    assert len(live) == len(stamped) == 8
+    assert all(i.startswith("robot1/") for ids in live.values() for i in ids)

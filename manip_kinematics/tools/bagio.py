@@ -798,17 +798,18 @@ def _append_mcap_records(writer: Any, storage: Any, connections: Sequence[Any], 
 
 
 class OutputBagWriter:
-    """The node's output topics (``output_topics(robot, wrench_frame)``, under ``namespace``),
-    optionally with the input JointState topic, in an MCAP rosbag2."""
+    """The node's output topics (``output_topics(robot, wrench_frame, frame_prefix)``, under
+    ``namespace``), optionally with the input JointState topic, in an MCAP rosbag2. Frame ids are
+    ``frame_prefix + name``, as the node's ``frame_prefix`` parameter makes them."""
 
     def __init__(
         self, path: Path | str, robot: Robot, wrench_frame: WrenchFrame = WrenchFrame.LINK,
-        namespace: str = "/",
+        namespace: str = "/", frame_prefix: str = "",
     ) -> None:
         self.robot = robot
         self.wrench_frame = wrench_frame
         self.bag = RawBagWriter(path)
-        self.topics = contract.output_topics(robot, wrench_frame)
+        self.topics = contract.output_topics(robot, wrench_frame, frame_prefix)
         self.joint_names = robot.joint_names
         self.namespace = namespace
         self._templates = [build_template(self.bag.store, t, self.joint_names) for t in self.topics]

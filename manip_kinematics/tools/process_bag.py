@@ -4,7 +4,7 @@ and plots, offline.
     process_bag INPUT_BAG_DIR -o OUT_DIR [--topic /joint_states] [--description NAME_OR_PATH]
                 [--wrench-frame link|base] [--differentiator savgol|central] [--window N]
                 [--order P] [--chunk N] [--max-abs-position X] [--max-abs-velocity V]
-                [--no-plots] [--no-csv] [--quiet] [--force]
+                [--no-plots] [--no-csv] [--quiet] [--force] [--frame-prefix PREFIX]
     process_bag --report-only OUTPUTS_BAG_DIR -o OUT_DIR [--description ...] [--namespace /]
 
 The whole series is known, so the derivatives are *non-causal*
@@ -234,9 +234,11 @@ def process_bag(
     progress: bool = True,
     force: bool = False,
     limits: StreamConfig = StreamConfig(),
+    frame_prefix: str = "",
 ) -> Summary:
     """Process a JointState bag into ``out_dir`` (module doc); returns the summary. ``limits``:
-    the magnitude limits a sample must keep (the node's ``limits.max_abs_*``)."""
+    the magnitude limits a sample must keep (the node's ``limits.max_abs_*``); ``frame_prefix``:
+    prepended to every frame id of the output bag (the node's ``frame_prefix``)."""
     problems = differentiator.problems() + ([f"--chunk must be >= 1, got {chunk}"] if chunk < 1 else [])
     problems += [f"--{p.replace('_', '-')}" for p in limits.problems() if p.startswith("max_abs")]
     if problems:
@@ -253,7 +255,8 @@ def process_bag(
         csv_file = (stage / CSV_NAME).open("w", encoding="utf-8", newline="") if csv else None
         try:
             report = LoadReport(robot, source.message_count, wrench_frame, csv_file)
-            with OutputBagWriter(stage / OUTPUT_BAG, robot, wrench_frame) as writer:
+            with OutputBagWriter(stage / OUTPUT_BAG, robot, wrench_frame,
+                                 frame_prefix=frame_prefix) as writer:
                 for part in differentiate_chunks(source.chunks(chunk), differentiator, first_ns):
                     s = part.samples
                     outputs = compute_outputs(robot, s.position, part.qd, part.qdd)
@@ -476,6 +479,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--report-only", action="store_true",
                         help="the bag holds the node's outputs (record_outputs): only report, CSV and plots")
     parser.add_argument("--namespace", default="/", help="namespace of the output topics for --report-only")
+    parser.add_argument("--frame-prefix", default="",
+                        help="prepended to every frame id of the output bag, as the node's "
+                             "frame_prefix parameter (plain concatenation, e.g. 'robot1/')")
     return parser
 
 
@@ -493,6 +499,7 @@ def _main(argv: Sequence[str] | None) -> int:
             differentiator=Differentiator(args.differentiator, args.window, args.order), chunk=args.chunk,
             plots=not args.no_plots, csv=not args.no_csv, progress=not args.quiet, force=args.force,
             limits=StreamConfig(max_abs_position=args.max_abs_position, max_abs_velocity=args.max_abs_velocity),
+            frame_prefix=args.frame_prefix,
         )
     skipped = summary.notes.get("skipped", {})
     if sum(skipped.values()):
