@@ -5,11 +5,15 @@
     .venv/bin/python bench/mutation.py --list       # the mutants and the tests that must kill them
 
 Each mutant is a snippet of one file of the package (``original``, which must occur exactly once)
-and its ``replacement``. For each mutant the tool copies the source tree (no .git, no .venv) to a
-temporary folder, edits the copy and runs each named test selection there with pytest, with the
-copy first on ``PYTHONPATH`` (the working tree is never edited). A selection *kills* the mutant
-when pytest reports a failing test (exit status 1); it *survives* when it passes. Before the
-mutants, every selection must pass on the unmutated copy (the baseline), else the tool stops.
+and its ``replacement``, plus optional further edits (``also``: one rule can live in two places,
+e.g. the stream's vectorised and full checks). The tool copies the source tree (no .git, no
+.venv) to a temporary folder (the baseline) and builds the compiled kernel there
+(``python setup.py build_ext --inplace``); each mutant gets a copy of the baseline, edited, and,
+when an edit touches a C source, the kernel rebuilt in that copy. Each named test selection runs
+there with pytest, with the copy first on ``PYTHONPATH`` (the working tree is never edited); the
+tool checks that the copy's package and kernel are the ones imported. A selection *kills* the
+mutant when pytest reports a failing test (exit status 1); it *survives* when it passes. Before
+the mutants, every selection must pass on the unmutated copy (the baseline), else the tool stops.
 
 The table lists, per mutant, the selections that killed it and those it survived. Exit status 0
 when every selection killed every mutant it must kill, 1 otherwise, 2 when a snippet is not found
@@ -57,26 +61,31 @@ class Mutant:
     replacement: str
     killers: tuple[str, ...]
     """Test selections that must each kill the mutant (pytest arguments, space separated)."""
+    also: tuple[tuple[str, str, str], ...] = ()
+    """Further edits ``(path, original, replacement)`` of the same bug."""
+
+    def edits(self) -> tuple[tuple[str, str, str], ...]:
+        return ((self.path, self.original, self.replacement), *self.also)
 
 
-GYROSCOPIC_DROPPED = """ @ T.mT  # Phi = H J T^T
+GYROSCOPIC_DROPPED = """ @ T.swapaxes(-1, -2)  # Phi = H J T^T
     # MUTANT: the paper's -I_S eps alone. Rdd R^T = [eps]x + [w]x^2; the [w]x^2 part acting on the
     # central second moments is the gyroscopic term w x I_S w: take it out.
     R = T[..., :3, :3]
-    rates = Tdd[..., :3, :3] @ R.mT
-    w2 = 0.5 * (rates + rates.mT)
+    rates = Tdd[..., :3, :3] @ R.swapaxes(-1, -2)
+    w2 = 0.5 * (rates + rates.swapaxes(-1, -2))
     J = links.pseudo_inertia
     mass = np.where(J[:, 3, 3] > 0.0, J[:, 3, 3], 1.0)[:, None, None]
     central = J[:, :3, :3] - J[:, :3, 3, None] * J[:, None, 3, :3] / mass
     phi = phi.copy()
-    phi[..., :3, :3] -= w2 @ R @ central @ R.mT"""
+    phi[..., :3, :3] -= w2 @ R @ central @ R.swapaxes(-1, -2)"""
 
 MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         "gyroscopic_term_dropped",
         "inertia moment -I_S eps only, omega x I_S omega dropped (batch)",
         "manip_kinematics/kinetostatics.py",
-        " @ T.mT  # Phi = H J T^T",
+        " @ T.swapaxes(-1, -2)  # Phi = H J T^T",
         GYROSCOPIC_DROPPED,
         (
             "test/test_kinetostatics.py -k 'pinocchio and batch'",
@@ -117,15 +126,15 @@ MUTANTS: tuple[Mutant, ...] = (
         (
             "test/test_kinetostatics.py -k 'one_sample and (rest or pinocchio)'",
             "test/test_outputs.py",
-            "test/test_node_reactions.py -k description_payload",
+            "test/test_node_kernel.py -k 'pinocchio and numpy'",
         ),
     ),
     Mutant(
         "stamps_rounded_to_microseconds",
         "output stamps rounded to whole microseconds",
         "manip_kinematics/node.py",
-        "stamp_message(round(sample.stamp * 1e9) + epoch_ns)",
-        "stamp_message(round(sample.stamp * 1e6) * 1000 + epoch_ns)  # MUTANT: microseconds",
+        "                stamp = stamp_message(sample.stamp)\n",
+        "                stamp = stamp_message(sample.stamp // 1000 * 1000)  # MUTANT: us\n",
         (
             "test/test_node_reactions.py -k description_payload",
             "test/test_msg_examples.py -k advancing",
@@ -147,7 +156,7 @@ MUTANTS: tuple[Mutant, ...] = (
         "non_finite_position_accepted",
         "a NaN or inf position of a configured joint is accepted",
         "manip_kinematics/stream.py",
-        '        pos = self._numbers(position, rows, name_list, "position")',
+        '        pos = self._numbers(position, rows, name_list, "position", nan_is_absent=False)',
         "        pos = [float(position[k]) for k in rows]  # MUTANT: positions not checked finite",
         ("test/test_stream.py -k rejects_bad_messages",),
     ),
@@ -168,7 +177,7 @@ MUTANTS: tuple[Mutant, ...] = (
         (
             "test/test_kinetostatics.py -k 'one_sample and rest'",
             "test/test_outputs.py",
-            "test/test_node_reactions.py -k statics",
+            "test/test_node_kernel.py -k 'pinocchio and numpy'",
         ),
     ),
     Mutant(
@@ -198,8 +207,10 @@ MUTANTS: tuple[Mutant, ...] = (
         "link_omega_in_link_axes",
         "link omega from R^T Rd (link axes) instead of Rd R^T (batch chain)",
         "manip_kinematics/kinematics.py",
-        "        np.matmul(rotations[:, :, 1:], rotations[:, :, :1].mT, out=rates[:, part])",
-        "        np.matmul(rotations[:, :, :1].mT, rotations[:, :, 1:], out=rates[:, part])",
+        "        np.matmul(rotations[:, :, 1:], rotations[:, :, :1].swapaxes(-1, -2), "
+        "out=rates[:, part])",
+        "        np.matmul(rotations[:, :, :1].swapaxes(-1, -2), rotations[:, :, 1:], "
+        "out=rates[:, part])",
         (
             "test/test_independent_refs.py -k 'omega_and_epsilon and batch'",
             "test/test_kinematics.py -k pinocchio",
@@ -235,7 +246,7 @@ MUTANTS: tuple[Mutant, ...] = (
         "link-axes wrench as R x instead of R^T x (batch)",
         "manip_kinematics/kinetostatics.py",
         "    local = wrench @ T[..., :3, :3]  # rows: x^T R = (R^T x)^T",
-        "    local = wrench @ T[..., :3, :3].mT  # MUTANT: R x",
+        "    local = wrench @ T[..., :3, :3].swapaxes(-1, -2)  # MUTANT: R x",
         (
             "test/test_kinetostatics.py -k 'pinocchio and batch'",
             "test/test_independent_refs.py -k dh_arm_matches",
@@ -253,9 +264,116 @@ MUTANTS: tuple[Mutant, ...] = (
         "stale_joint_accepted",
         "freshness judged by the newest joint, not the oldest (max_age)",
         "manip_kinematics/stream.py",
-        "if time - times.min() <= self.config.max_age:",
-        "if time - times.max() <= self.config.max_age:  # MUTANT",
+        "        if time - int(times.min()) <= self._max_age:  # False when any time is NEVER",
+        "        if time - int(times.max()) <= self._max_age:  # MUTANT: newest joint",
         ("test/test_stream.py -k stale",),
+    ),
+    Mutant(
+        "nan_velocity_rejected",
+        "a NaN velocity (broadcaster: no velocity interface) rejects the message, not estimated",
+        "manip_kinematics/stream.py",
+        '            vel = self._numbers(velocity, rows, name_list, "velocity", '
+        'nan_is_absent=True)',
+        '            vel = self._numbers(velocity, rows, name_list, "velocity", '
+        'nan_is_absent=False)',
+        (
+            "test/test_stream.py -k 'nan_velocit'",
+            "test/test_node_broadcaster.py -k matches_pinocchio",
+        ),
+        also=(("manip_kinematics/stream.py",
+               "            if not np.abs(velocity).max() <= config.max_abs_velocity:\n",
+               "            if not np.abs(velocity).max() <= config.max_abs_velocity:\n"
+               "                return None  # MUTANT: to the full rules\n"),),
+    ),
+    Mutant(
+        "nan_effort_rejected",
+        "a NaN effort (broadcaster: no effort interface) rejects the message, not ignored",
+        "manip_kinematics/stream.py",
+        '            eff = self._numbers(effort, rows, name_list, "effort", nan_is_absent=True)',
+        '            eff = self._numbers(effort, rows, name_list, "effort", nan_is_absent=False)',
+        (
+            "test/test_stream.py -k 'nan_effort or nan_velocities_throughout'",
+            "test/test_node_broadcaster.py -k matches_pinocchio",
+        ),
+        also=(("manip_kinematics/stream.py",
+               "            if not np.abs(effort).max() <= config.max_abs_effort:\n",
+               "            if not np.abs(effort).max() <= config.max_abs_effort:\n"
+               "                return None  # MUTANT: to the full rules\n"),),
+    ),
+    Mutant(
+        "negative_stamp_republished",
+        "a stamp before 1970 is accepted (and republished) instead of rejected",
+        "manip_kinematics/stream.py",
+        "        if _is_integer(stamp) and stamp < 0:\n",
+        "        if False:  # MUTANT: negative stamps accepted\n",
+        (
+            "test/test_stream.py -k rejects_bad_messages",
+            "test/test_node_streams.py -k negative_stamps",
+        ),
+    ),
+    Mutant(
+        "topic_tokens_not_unique",
+        "two joint names mapped to one topic token (collisions not suffixed)",
+        "manip_kinematics/names.py",
+        "        while token in taken:\n",
+        "        while False and token in taken:  # MUTANT: collisions kept\n",
+        ("test/test_names.py",),
+    ),
+    Mutant(
+        "force_removes_unlisted_files",
+        "--force replaces an output directory holding files its manifest does not list",
+        "manip_kinematics/tools/__init__.py",
+        "            if relative != MANIFEST and relative not in listed:\n",
+        "            if False:  # MUTANT: every file taken as the tool's own\n",
+        (
+            "test/test_process_bag.py -k force_keeps_files",
+            "test/test_record.py -k force_keeps",
+        ),
+    ),
+    Mutant(
+        "kernel_gyroscopic_term_dropped",
+        "compiled kernel: omega x I_S omega left out of the inertia moment (rebuilt in the copy)",
+        "manip_kinematics/_kernel.c",
+        "        cross_add(omega, iw, mo);\n",
+        "        /* MUTANT: gyroscopic term dropped */\n",
+        (
+            "test/test_kernel.py -k matches_pinocchio",
+            "test/test_kernel.py -k equals_the_numpy_core_one_sample",
+        ),
+    ),
+    Mutant(
+        "kernel_gravity_sign",
+        "compiled kernel: gravity added instead of subtracted in m_i (a_S,i - g)",
+        "manip_kinematics/_kernel.c",
+        "            weighted[k] = m * (accel[k] + tdd[4 * k + 3] - gravity[k]);",
+        "            weighted[k] = m * (accel[k] + tdd[4 * k + 3] + gravity[k]); /* MUTANT */",
+        (
+            "test/test_kernel.py -k matches_pinocchio",
+            "test/test_node_reactions.py -k statics",
+        ),
+    ),
+    Mutant(
+        "kernel_moment_not_transferred",
+        "compiled kernel: M_{i+1} not moved from O_{i+1} to O_i (no (O_{i+1} - O_i) x F_{i+1})",
+        "manip_kinematics/_kernel.c",
+        "            cross_add(arm, f_next, mo);\n",
+        "            (void)arm; /* MUTANT: moment not transferred */\n",
+        (
+            "test/test_kernel.py -k matches_pinocchio",
+            "test/test_node_reactions.py -k description_payload",
+        ),
+    ),
+    Mutant(
+        "frame_prefix_not_on_reaction_frames",
+        "frame_prefix not applied to the link frames of reactions/<joint>",
+        "manip_kinematics/outputs.py",
+        "        frame = frame_prefix + joint.link.name if wrench_frame is WrenchFrame.LINK "
+        "else base",
+        "        frame = joint.link.name if wrench_frame is WrenchFrame.LINK else base  # MUTANT",
+        (
+            "test/test_frames.py -k 'prefix and not node'",
+            "test/test_frames.py -k node_publishes_prefixed",
+        ),
     ),
 )
 
@@ -267,20 +385,42 @@ class Outcome:
     detail: str
 
 
-def copy_tree(destination: Path) -> Path:
+def copy_tree(destination: Path, source: Path = ROOT) -> Path:
     tree = destination / "src"
-    shutil.copytree(ROOT, tree, ignore=COPY_IGNORE)
+    shutil.copytree(source, tree, ignore=COPY_IGNORE)
     return tree
 
 
 def apply(tree: Path, mutant: Mutant) -> str | None:
-    """Edit the copy; the reason when the snippet is not found exactly once."""
-    target = tree / mutant.path
-    text = target.read_text(encoding="utf-8")
-    count = text.count(mutant.original)
-    if count != 1:
-        return f"snippet found {count} times in {mutant.path}"
-    target.write_text(text.replace(mutant.original, mutant.replacement), encoding="utf-8")
+    """Edit the copy; the reason when a snippet is not found exactly once."""
+    texts: dict[str, str] = {}
+    for path, original, replacement in mutant.edits():
+        text = texts.get(path, (tree / path).read_text(encoding="utf-8"))
+        count = text.count(original)
+        if count != 1:
+            return f"snippet found {count} times in {path}: {original.strip()[:60]!r}"
+        texts[path] = text.replace(original, replacement)
+    for path, text in texts.items():
+        (tree / path).write_text(text, encoding="utf-8")
+    return None
+
+
+def touches_c(mutant: Mutant) -> bool:
+    return any(path.endswith(".c") for path, _, _ in mutant.edits())
+
+
+def build_kernel(tree: Path) -> str | None:
+    """Build the compiled kernel in place in the copy; the reason when that fails."""
+    for old in (tree / "manip_kinematics").glob("_kernel*.so"):
+        old.unlink()  # so that a failed build cannot leave the working tree's build in use
+    done = subprocess.run(
+        [sys.executable, "setup.py", "-q", "build_ext", "--inplace"],
+        cwd=tree, capture_output=True, text=True, timeout=SELECTION_TIMEOUT_S,
+    )
+    built = list((tree / "manip_kinematics").glob("_kernel*.so"))
+    if done.returncode != 0 or not built:
+        lines = (done.stdout + done.stderr).strip().splitlines()
+        return f"kernel build failed: {lines[-1] if lines else done.returncode}"
     return None
 
 
@@ -321,14 +461,19 @@ def run_selection(tree: Path, selection: str) -> Outcome:
 
 
 def check_copy_is_imported(tree: Path) -> None:
-    """The copy, not the working tree, must be what the tests import."""
+    """The copy, not the working tree, must be what the tests import: the package and its
+    compiled kernel (an editable install's finder could supply the working tree's)."""
     env = dict(os.environ, PYTHONPATH=str(tree))
-    code = "import manip_kinematics, sys; sys.stdout.write(manip_kinematics.__file__)"
-    found = subprocess.run(
+    code = ("import sys, manip_kinematics, manip_kinematics._kernel as k; "
+            "sys.stdout.write(manip_kinematics.__file__ + '\\n' + k.__file__)")
+    done = subprocess.run(
         [sys.executable, "-c", code], cwd=tree, env=env, capture_output=True, text=True
-    ).stdout
-    if not Path(found).resolve().is_relative_to(tree.resolve()):
-        raise SystemExit(f"the copy is not imported first (got {found!r})")
+    )
+    found = done.stdout.splitlines()
+    if len(found) != 2 or not all(
+        Path(f).resolve().is_relative_to(tree.resolve()) for f in found
+    ):
+        raise SystemExit(f"the copy is not imported first (got {found!r}; {done.stderr.strip()})")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -350,6 +495,10 @@ def main(argv: list[str] | None = None) -> int:
     started = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="mutation-") as scratch:
         baseline = copy_tree(Path(scratch) / "baseline")
+        problem = build_kernel(baseline)
+        if problem is not None:
+            print(f"baseline: {problem}")
+            return 2
         check_copy_is_imported(baseline)
         selections = sorted({s for m in chosen for s in m.killers})
         for selection in selections:
@@ -360,8 +509,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"baseline: {len(selections)} selections pass on the unmutated copy")
         rows, missed, stale = [], 0, 0
         for mutant in chosen:
-            tree = copy_tree(Path(scratch) / mutant.name)
+            tree = copy_tree(Path(scratch) / mutant.name, baseline)
             problem = apply(tree, mutant)
+            if problem is None and touches_c(mutant):
+                problem = build_kernel(tree)
+                if problem is None:
+                    check_copy_is_imported(tree)
             if problem is not None:
                 stale += 1
                 rows.append((mutant, [], problem))

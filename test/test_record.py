@@ -159,6 +159,24 @@ def test_force_never_replaces_the_current_directory(tmp_path, capsys, monkeypatc
     assert [p.name for p in tmp_path.iterdir()] == ["mine.txt"]
 
 
+def test_force_keeps_a_file_the_manifest_does_not_list_and_refuses_before_recording(tmp_path,
+                                                                                   capsys):
+    from manip_kinematics.tools import MANIFEST
+
+    out = tmp_path / "rec"
+    out.mkdir()
+    (out / "metadata.yaml").write_text("old recording\n")
+    (out / MANIFEST).write_text("# written by record_outputs\nmetadata.yaml\n")
+    (out / "notes.txt").write_text("mine")
+    code = main(["-o", str(out), "--force", "--duration", "0.1",
+                 "--namespace", "/nobody_publishes_here_%d" % id(out)])
+    err = capsys.readouterr().err
+    assert code == EXIT_BAD_INPUT and "holds files these tools did not write (notes.txt)" in err
+    assert "recording" not in err
+    assert sorted(p.name for p in out.iterdir()) == sorted(["metadata.yaml", MANIFEST, "notes.txt"])
+    assert (out / "notes.txt").read_text() == "mine"
+
+
 def test_help_says_what_it_may_overwrite(capsys):
     with pytest.raises(SystemExit):
         main(["--help"])
