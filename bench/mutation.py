@@ -119,7 +119,7 @@ MUTANTS: tuple[Mutant, ...] = (
     ),
     Mutant(
         "moment_about_base_origin_one_sample",
-        "the same, in the one-sample path (the live node's)",
+        "the same, in the numpy one-sample path (the node's on compute_path numpy)",
         "manip_kinematics/kinetostatics.py",
         "        np.multiply(*self._shift_operands, out=self._shift)  # F_i O_i^T",
         "        self._shift[...] = 0.0  # MUTANT: F_i O_i^T dropped",
@@ -170,7 +170,7 @@ MUTANTS: tuple[Mutant, ...] = (
     ),
     Mutant(
         "gravity_sign_one_sample",
-        "gravity sign flipped in the one-sample path (the live node's)",
+        "gravity sign flipped in the numpy one-sample path (the node's on compute_path numpy)",
         "manip_kinematics/kinetostatics.py",
         "super().__init__(robot, base_acceleration=-np.asarray(robot.gravity, dtype=float))",
         "super().__init__(robot, base_acceleration=np.asarray(robot.gravity, dtype=float))",
