@@ -368,9 +368,11 @@ class EstimateWriter:
     """``gripper/external_wrench`` and ``joint_efforts_residual`` into an open outputs bag
     (topics added at the first estimate, under ``namespace``); counts for the summary."""
 
-    def __init__(self, bag: RawBagWriter, robot: Robot, namespace: str = "/") -> None:
+    def __init__(
+        self, bag: RawBagWriter, robot: Robot, namespace: str = "/", frame_prefix: str = ""
+    ) -> None:
         self.bag, self.robot = bag, robot
-        self.topics = external_topics(robot)
+        self.topics = external_topics(robot, frame_prefix)
         self._templates = [build_template(bag.store, t, robot.joint_names) for t in self.topics]
         self._connections: list[Any] = []
         self.namespace = namespace
@@ -454,6 +456,7 @@ class OfflineExternal:
         description: str,
         options: ToolWrenchOptions | None,
         bag: RawBagWriter,
+        frame_prefix: str = "",
     ) -> None:
         self.robot, self.options = robot, options
         problems = options.problems(robot) if options is not None else []
@@ -465,7 +468,8 @@ class OfflineExternal:
             if first_message_has_efforts(path, topic)
             else None
         )
-        self.writer = EstimateWriter(bag, robot) if self.efforts is not None else None
+        self.writer = (EstimateWriter(bag, robot, frame_prefix=frame_prefix)
+                       if self.efforts is not None else None)
 
     def __enter__(self) -> OfflineExternal:
         return self

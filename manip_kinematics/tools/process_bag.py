@@ -4,7 +4,7 @@ and plots, offline.
     process_bag INPUT_BAG_DIR -o OUT_DIR [--topic /joint_states] [--description NAME_OR_PATH]
                 [--wrench-frame link|base] [--differentiator savgol|central] [--window N]
                 [--order P] [--chunk N] [--max-abs-position X] [--max-abs-velocity V]
-                [--no-plots] [--no-csv] [--quiet] [--force]
+                [--no-plots] [--no-csv] [--quiet] [--force] [--frame-prefix PREFIX]
                 [--tool-wrench FX FY FZ TX TY TZ [--tool-wrench-frame F] | --tool-wrench-topic T]
     process_bag --report-only OUTPUTS_BAG_DIR -o OUT_DIR [--description ...] [--namespace /]
 
@@ -15,7 +15,8 @@ The whole series is known, so the derivatives are *non-causal*
 the measured velocity and ``qdd = d qd / dt``; otherwise ``qd = dq/dt`` and ``qdd = d2q/dt2``.
 The time of a sample is its header stamp (the bag time when the stamp is 0), as in the live node.
 
-A sample the live node would reject (non-finite, or above ``--max-abs-position`` /
+A sample the live node would reject (its rules, joint_state_broadcaster NaN = absent velocity:
+``docs/offline.md``; non-finite, or above ``--max-abs-position`` /
 ``--max-abs-velocity``) is skipped, counted and located in the summary, and the run goes on.
 The bag is read in chunks of ``--chunk`` samples; each chunk is differentiated together with
 ``halo`` neighbouring samples on each side (``window`` for savgol, 4 for central), more than the
@@ -119,10 +120,19 @@ class Differentiator:
         return self.window if self.method == "savgol" else CENTRAL_HALO
 
     def derivatives(self, t: FloatArray, position: FloatArray, velocity: FloatArray | None) -> tuple[FloatArray, FloatArray]:
-        """``(qd, qdd)``: measured ``qd`` and ``d qd/dt``, or ``dq/dt`` and ``d2q/dt2``."""
+        """``(qd, qdd)``: measured ``qd`` and ``d qd/dt``, or ``dq/dt`` and ``d2q/dt2``, sample by
+        sample and joint by joint: where ``velocity`` is NaN (not measured, the broadcaster's
+        mark) ``qd``, ``qdd`` come from positions, and ``d qd/dt`` of a measured neighbour takes
+        that ``dq/dt`` in the NaN's place."""
         try:
             if velocity is not None:
-                return velocity, smooth_derivatives(t, velocity, self.method, self.window, self.order)[0]
+                absent = np.isnan(velocity)
+                if not absent.any():
+                    return velocity, smooth_derivatives(t, velocity, self.method, self.window, self.order)[0]
+                qd_p, qdd_p = smooth_derivatives(t, position, self.method, self.window, self.order)
+                qd = np.where(absent, qd_p, velocity)
+                qdd = smooth_derivatives(t, qd, self.method, self.window, self.order)[0]
+                return qd, np.where(absent, qdd_p, qdd)
             return smooth_derivatives(t, position, self.method, self.window, self.order)
         except ValueError as error:
             raise ToolError(f"differentiator {self.method!r}: {error}") from None
@@ -206,7 +216,10 @@ def _slice(s: JointSamples, start: int, stop: int) -> JointSamples:
 
 
 def _concat(a: JointSamples, b: JointSamples) -> JointSamples:
-    velocity = None if a.velocity is None or b.velocity is None else np.concatenate([a.velocity, b.velocity])
+    velocity = None
+    if a.velocity is not None or b.velocity is not None:  # None: no velocity measured, NaN
+        velocity = np.concatenate([np.full(s.position.shape, np.nan) if s.velocity is None
+                                   else s.velocity for s in (a, b)])
     return JointSamples(np.concatenate([a.time_ns, b.time_ns]), np.concatenate([a.bag_ns, b.bag_ns]),
                         np.concatenate([a.position, b.position]), velocity)
 
@@ -226,10 +239,12 @@ def process_bag(
     force: bool = False,
     limits: StreamConfig = StreamConfig(),
     tool_wrench: ToolWrenchOptions | None = None,
+    frame_prefix: str = "",
 ) -> Summary:
     """Process a JointState bag into ``out_dir`` (module doc); returns the summary. ``limits``:
     the magnitude limits a sample must keep (the node's ``limits.max_abs_*``); ``tool_wrench``:
-    a constant wrench on the gripper or a bag topic (tools/external_io.py)."""
+    a constant wrench on the gripper or a bag topic (tools/external_io.py); ``frame_prefix``:
+    prepended to every frame id of the output bag (the node's ``frame_prefix``)."""
     problems = differentiator.problems() + ([f"--chunk must be >= 1, got {chunk}"] if chunk < 1 else [])
     problems += [f"--{p.replace('_', '-')}" for p in limits.problems() if p.startswith("max_abs")]
     if problems:
@@ -247,9 +262,10 @@ def process_bag(
         csv_file = (stage / CSV_NAME).open("w", encoding="utf-8", newline="") if csv else None
         try:
             report = LoadReport(robot, source.message_count, wrench_frame, csv_file)
-            with OutputBagWriter(stage / OUTPUT_BAG, robot, wrench_frame) as writer, \
+            with OutputBagWriter(stage / OUTPUT_BAG, robot, wrench_frame,
+                                 frame_prefix=frame_prefix) as writer, \
                     OfflineExternal(bag, source.topic, robot, description, tool_wrench,
-                                    writer.bag) as external:
+                                    writer.bag, frame_prefix) as external:
                 for part in differentiate_chunks(source.chunks(chunk), differentiator, first_ns):
                     s = part.samples
                     outputs = compute_outputs(workspace, s.position, part.qd, part.qdd)
@@ -476,6 +492,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--report-only", action="store_true",
                         help="the bag holds the node's outputs (record_outputs): only report, CSV and plots")
     parser.add_argument("--namespace", default="/", help="namespace of the output topics for --report-only")
+    parser.add_argument("--frame-prefix", default="",
+                        help="prepended to every frame id of the output bag, as the node's "
+                             "frame_prefix parameter (plain concatenation, e.g. 'robot1/')")
     add_tool_wrench_arguments(parser, topic=True)
     return parser
 
@@ -495,6 +514,7 @@ def _main(argv: Sequence[str] | None) -> int:
             plots=not args.no_plots, csv=not args.no_csv, progress=not args.quiet, force=args.force,
             limits=StreamConfig(max_abs_position=args.max_abs_position, max_abs_velocity=args.max_abs_velocity),
             tool_wrench=ToolWrenchOptions.from_args(args),
+            frame_prefix=args.frame_prefix,
         )
     skipped = summary.notes.get("skipped", {})
     if sum(skipped.values()):
