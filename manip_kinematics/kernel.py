@@ -30,8 +30,11 @@ which it picked and why.
 from __future__ import annotations
 
 import importlib
+import sys
 from dataclasses import dataclass
 from functools import cached_property
+from importlib.machinery import EXTENSION_SUFFIXES
+from pathlib import Path
 from typing import Any, Literal, Protocol
 
 import numpy as np
@@ -49,11 +52,45 @@ FloatArray = npt.NDArray[np.float64]
 KERNEL_ABI = 2
 """The ``ABI`` the compiled module must report; a build of another version is refused."""
 
+
+
+def _built_elsewhere() -> list[str]:
+    """Other ``manip_kinematics`` folders on ``sys.path`` that hold a built ``_kernel``: a source
+    folder run beside its install (``colcon test`` runs pytest in the source folder, and
+    ``colcon build`` puts the extension into ``install/`` only)."""
+    here = Path(__file__).resolve().parent
+    found = []
+    for entry in sys.path:
+        folder = Path(entry or ".") / "manip_kinematics"
+        try:
+            if folder.resolve() == here or not folder.is_dir():
+                continue
+        except OSError:
+            continue
+        if any((folder / f"_kernel{suffix}").is_file() for suffix in EXTENSION_SUFFIXES):
+            found.append(str(folder))
+    return found
+
+
+def _import_extension() -> Any:
+    """``manip_kinematics._kernel``: the package's own build, else one on ``sys.path`` beside it
+    (:func:`_built_elsewhere`); ImportError when there is none."""
+    try:
+        return importlib.import_module("manip_kinematics._kernel")
+    except ImportError:
+        elsewhere = _built_elsewhere()
+        if not elsewhere:
+            raise
+        package = sys.modules["manip_kinematics"]
+        package.__path__ = [*package.__path__, *elsewhere]  # modules stay the source's
+        return importlib.import_module("manip_kinematics._kernel")
+
+
 _extension: Any = None
 BUILD_PROBLEM: str | None = None
 """Why the compiled kernel cannot be used (``None`` when it can)."""
 try:
-    _extension = importlib.import_module("manip_kinematics._kernel")
+    _extension = _import_extension()
 except ImportError as exc:
     BUILD_PROBLEM = f"compiled kernel not built: {exc}"
 else:

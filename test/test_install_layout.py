@@ -12,6 +12,7 @@ import os
 import shutil
 import subprocess
 import sys
+import sysconfig
 from pathlib import Path
 
 import pytest
@@ -108,6 +109,27 @@ def test_build_installs_the_compiled_kernel_importable_from_the_install(install_
     available, path = result.stdout.split()
     assert available == "True"
     assert Path(path).is_relative_to(site)
+
+
+def test_the_source_folder_beside_its_install_finds_the_built_kernel(install_prefix: Path) -> None:
+    # colcon test runs pytest in the source folder, which has no compiled kernel (colcon build
+    # puts it into install/ only): the source's modules must still find the installed build.
+    source = install_prefix.parent.parent / "src" / "manip_kinematics"
+    assert not list((source / "manip_kinematics").glob("_kernel*.so"))
+    site = next((install_prefix / "lib").glob("python3*/site-packages"))
+    # -S: not this venv's editable install of the checkout; numpy from the interpreter's own
+    # site-packages, after the source folder and the install, as colcon test orders them.
+    paths = [str(source), str(site), sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(paths))
+    code = ("import manip_kinematics, manip_kinematics.kernel as k; "
+            "print(k.BUILD_PROBLEM is None, manip_kinematics.__file__, k._extension.__file__)")
+    result = subprocess.run([sys.executable, "-S", "-c", code], cwd=source, env=env,
+                            capture_output=True, text=True, timeout=BUILD_TIMEOUT_S)
+    assert result.returncode == 0, result.stderr
+    available, package, extension = result.stdout.split()
+    assert available == "True"
+    assert Path(package).is_relative_to(source)  # the source's modules, the install's kernel
+    assert Path(extension).is_relative_to(site)
 
 
 def test_installed_node_executable_runs_and_rejects_a_broken_description(install_prefix: Path, tmp_path: Path) -> None:
