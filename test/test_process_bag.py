@@ -326,7 +326,8 @@ def test_output_metadata_is_rosbag2_version_9_mcap(cubic_run):
         assert (qos["reliability"], qos["durability"], qos["history"], qos["depth"]) == ("reliable", "volatile", "keep_last", 10)
 
 
-def test_batch_mcap_writer_writes_the_same_file_as_rosbags_write(tmp_path, monkeypatch):
+def test_batch_mcap_writer_writes_the_same_file_as_rosbags_write(tmp_path):
+    """OutputBagWriter's batches against a plain rosbags Writer fed one message at a time."""
     from manip_kinematics.outputs import compute_outputs
     from manip_kinematics.tools import bagio
 
@@ -335,19 +336,32 @@ def test_batch_mcap_writer_writes_the_same_file_as_rosbags_write(tmp_path, monke
     count = 9001  # several 1 MiB MCAP chunks, batches that end mid-chunk
     q, qd, qdd = (rng.normal(size=(count, 3)) for _ in range(3))
     stamps = sample_stamps(count)
-    paths = []
-    for fast in (True, False):
-        if not fast:
-            monkeypatch.setattr(bagio, "_fast_mcap", lambda storage: False)
-        (tmp_path / str(fast)).mkdir()
-        path = tmp_path / str(fast) / "bag"
-        with bagio.OutputBagWriter(path, robot) as writer:
-            for a in range(0, count, 2345):
-                part = slice(a, a + 2345)
-                writer.write(compute_outputs(robot, q[part], qd[part], qdd[part]), q[part], qd[part], stamps[part], stamps[part] + 1)
-        paths.append(path)
-    assert (paths[0] / "bag.mcap").read_bytes() == (paths[1] / "bag.mcap").read_bytes()
-    assert (paths[0] / "metadata.yaml").read_text() == (paths[1] / "metadata.yaml").read_text()
+    (tmp_path / "batch").mkdir()
+    (tmp_path / "single").mkdir()
+    batch, single = tmp_path / "batch" / "bag", tmp_path / "single" / "bag"
+    with bagio.OutputBagWriter(batch, robot) as writer:
+        for a in range(0, count, 2345):
+            part = slice(a, a + 2345)
+            writer.write(compute_outputs(robot, q[part], qd[part], qdd[part]), q[part], qd[part],
+                         stamps[part], stamps[part] + 1)
+    store = get_typestore(Stores.ROS2_JAZZY)
+    topics = contract.output_topics(robot)
+    outputs = compute_outputs(robot, q, qd, qdd)
+    wrench_frame = contract.WrenchFrame.LINK
+    rows = [bagio.build_template(store, t, robot.joint_names).encode(
+        bagio.topic_values(t, outputs, wrench_frame, robot.joint_names, q, qd), stamps)
+        for t in topics]
+    plain = Writer(single, version=9, storage_plugin=StoragePlugin.MCAP)
+    plain.open()
+    connections = [plain.add_connection("/" + t.name, t.type, typestore=store,
+                                        offered_qos_profiles=[bagio.qos_profile()])
+                   for t in topics]
+    for i in range(count):
+        for connection, data in zip(connections, rows):
+            plain.write(connection, int(stamps[i]) + 1, data[i].tobytes())
+    plain.close()
+    assert (batch / "bag.mcap").read_bytes() == (single / "bag.mcap").read_bytes()
+    assert (batch / "metadata.yaml").read_text() == (single / "metadata.yaml").read_text()
 
 
 # --- chunking --------------------------------------------------------------------------------

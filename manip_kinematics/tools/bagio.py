@@ -688,19 +688,18 @@ class RawBagWriter:
     def write(self, connection: Any, timestamp_ns: int, data: bytes | memoryview) -> None:
         self._writer.write(connection, int(timestamp_ns), data)
 
-    def write_batch(self, connections: Sequence[Any], rows: Sequence[npt.NDArray[np.uint8]], timestamps: IntArray) -> None:
+    def write_batch(self, connections: Sequence[Any], rows: Sequence[npt.NDArray[np.uint8]],
+                    timestamps: IntArray) -> None:
         """Write ``k`` samples of fixed-size messages: sample ``i`` is ``rows[c][i]`` on
-        ``connections[c]`` for every ``c`` in order, all at ``timestamps[i]``.
-
-        Same bytes as calling :meth:`write` for each message (a test compares the files); with
-        rosbags' MCAP storage the records are built by numpy and appended to the open chunk."""
-        storage = getattr(self._writer, "storage", None)
-        if not _fast_mcap(storage) or self._writer.compression_mode.name != "NONE":
-            for i, timestamp in enumerate(timestamps.tolist()):
-                for connection, data in zip(connections, rows):
-                    self.write(connection, timestamp, data[i].tobytes())
-            return
-        _append_mcap_records(self._writer, storage, connections, rows, timestamps)
+        ``connections[c]`` for every ``c`` in order, all at ``timestamps[i]``, through rosbags'
+        public ``Writer.write`` (each message a zero-copy view of its row)."""
+        views = [memoryview(np.ascontiguousarray(r).tobytes()) for r in rows]
+        widths = [int(r.shape[1]) for r in rows]
+        pairs = list(zip(connections, views, widths))
+        write = self._writer.write
+        for i, timestamp in enumerate(timestamps.tolist()):
+            for connection, view, width in pairs:
+                write(connection, timestamp, view[i * width:(i + 1) * width])
 
     def close(self) -> None:
         if self._open:
@@ -711,90 +710,6 @@ class RawBagWriter:
         if self._open:
             self._open = False
             self._writer.abort()
-
-
-#: rosbags' MCAP writer closes a chunk after the message that takes it past this many bytes.
-_MCAP_CHUNK_BYTES = 2**20
-_MCAP_MESSAGE_OP = 0x05
-_MCAP_MESSAGE_HEADER = 1 + 8 + 2 + 4 + 8 + 8  # op, record length, channel, sequence, log and publish time
-
-
-#: rosbags releases whose McapWriter internals the fast path was checked against (byte-identical
-#: files, test_batch_mcap_writer_writes_the_same_file_as_rosbags_write); others use the public API.
-VERIFIED_ROSBAGS = ("0.11.",)
-
-
-def _fast_mcap(storage: Any) -> bool:
-    """Whether ``storage`` is rosbags' McapWriter with the internals the fast path writes to."""
-    if storage is None or type(storage).__name__ != "McapWriter":
-        return False
-    from importlib.metadata import version
-
-    if not version("rosbags").startswith(VERIFIED_ROSBAGS):
-        return False
-    chunk = getattr(storage, "chunk", None)
-    return all(hasattr(chunk, a) for a in ("bio", "msgs", "message_start_time", "message_end_time")) and all(
-        hasattr(storage, a) for a in ("close_chunk", "channel_stats", "message_start_time", "message_end_time", "compression")
-    )
-
-
-def _append_mcap_records(writer: Any, storage: Any, connections: Sequence[Any], rows: Sequence[npt.NDArray[np.uint8]], timestamps: IntArray) -> None:
-    """MCAP Message records ``op | u64 length | u16 channel | u32 sequence 0 | u64 log_time |
-    u64 publish_time | data`` for every message, in the order of rosbags' ``write``, split into
-    chunks exactly where rosbags would close them."""
-    count = int(timestamps.shape[0])
-    if count == 0:
-        return
-    topics = len(connections)
-    sizes = np.array([_MCAP_MESSAGE_HEADER + r.shape[1] for r in rows], dtype=np.int64)
-    stamp_bytes = timestamps.astype("<u8").view(np.uint8).reshape(count, 8)
-    parts = []
-    for connection, data in zip(connections, rows):
-        header = np.zeros((count, _MCAP_MESSAGE_HEADER), dtype=np.uint8)
-        header[:, 0] = _MCAP_MESSAGE_OP
-        header[:, 1:9] = np.frombuffer(int(_MCAP_MESSAGE_HEADER - 9 + data.shape[1]).to_bytes(8, "little"), dtype=np.uint8)
-        header[:, 9:11] = np.frombuffer(int(connection.id).to_bytes(2, "little"), dtype=np.uint8)
-        header[:, 15:23] = stamp_bytes
-        header[:, 23:31] = stamp_bytes
-        parts += [header, data]
-    flat = np.concatenate(parts, axis=1).reshape(-1)  # sample-major, topic order within a sample
-    record_sizes = np.tile(sizes, count)
-    record_ends = np.cumsum(record_sizes)
-    record_starts = record_ends - record_sizes
-    record_stamps = np.repeat(timestamps, topics)
-    done = 0
-    total = count * topics
-    if not getattr(storage, "_batch_close_chunk", False):
-        storage.close_chunk = _batch_close_chunk.__get__(storage)
-        storage._batch_close_chunk = True
-    while done < total:
-        chunk = storage.chunk
-        base = chunk.bio.tell() - int(record_starts[done])
-        # the first record whose end passes the limit closes the chunk (rosbags: tell() > limit)
-        over = np.flatnonzero(base + record_ends[done:] > _MCAP_CHUNK_BYTES)
-        stop = done + int(over[0]) + 1 if over.size else total
-        start_byte, stop_byte = int(record_starts[done]), int(record_ends[stop - 1])
-        chunk.bio.write(flat[start_byte:stop_byte].tobytes())
-        stamps = record_stamps[done:stop]
-        offsets = (base + record_starts[done:stop]).tolist()
-        stamp_list = stamps.tolist()
-        for first in range(min(topics, stop - done)):  # channels in order of first appearance
-            connection = connections[(done + first) % topics]
-            picked = slice(first, None, topics)
-            chunk.msgs[connection.id].extend(zip(stamp_list[picked], offsets[picked]))
-            sent = len(stamp_list[picked])
-            storage.channel_stats[connection.id] += sent
-            writer.counts[connection.id] += sent
-        low, high = int(stamps.min()), int(stamps.max())
-        chunk.message_start_time = min(low, chunk.message_start_time)
-        chunk.message_end_time = max(high, chunk.message_end_time)
-        storage.message_start_time = min(low, storage.message_start_time)
-        storage.message_end_time = max(high, storage.message_end_time)
-        writer.min_timestamp = min(low, writer.min_timestamp)
-        writer.max_timestamp = max(high, writer.max_timestamp)
-        done = stop
-        if chunk.bio.tell() > _MCAP_CHUNK_BYTES:
-            storage.close_chunk()
 
 
 class OutputBagWriter:
@@ -834,48 +749,3 @@ class OutputBagWriter:
             for topic, template in zip(self.topics, self._templates)
         ]
         self.bag.write_batch(self._connections, encoded, np.asarray(bag_ns, dtype=np.int64))
-
-
-def _batch_close_chunk(self: Any) -> None:
-    """rosbags' ``McapWriter.close_chunk`` with the message index records built by numpy: a Chunk
-    record, then per channel ``op 0x07 | u64 length | u16 channel | u32 bytes | (u64 log_time,
-    u64 offset)*``, then the ChunkIndex kept for the summary. Same bytes as rosbags writes."""
-    from rosbags.rosbag2.storage_mcap import PendingChunk, write_record, write_string, write_uint32, write_uint64
-
-    from io import BytesIO
-    from collections import defaultdict
-
-    chunk = self.chunk
-    rec = BytesIO()
-    write_uint64(rec, chunk.message_start_time)
-    write_uint64(rec, chunk.message_end_time)
-    write_uint64(rec, chunk.bio.tell())
-    write_uint32(rec, 0)
-    compressed = self.compressor(chunk.bio.getvalue())
-    write_string(rec, self.compression)
-    write_uint64(rec, len(compressed))
-    rec.write(compressed)
-    chunk_start = self.bio.tell()
-    write_record(self.bio, 0x06, rec)
-    chunk_end = self.bio.tell()
-    offsets: list[tuple[int, int]] = []
-    for cid, msgs in chunk.msgs.items():
-        offsets.append((cid, self.bio.tell()))
-        entries = np.array(msgs, dtype="<u8").tobytes()
-        body = int(cid).to_bytes(2, "little") + len(entries).to_bytes(4, "little") + entries
-        self.bio.write(b"\x07" + len(body).to_bytes(8, "little") + body)
-    rec = BytesIO()
-    write_uint64(rec, chunk.message_start_time)
-    write_uint64(rec, chunk.message_end_time)
-    write_uint64(rec, chunk_start)
-    write_uint64(rec, chunk_end - chunk_start)
-    write_uint32(rec, len(offsets) * 10)
-    for cid, offset in offsets:
-        rec.write(int(cid).to_bytes(2, "little"))
-        write_uint64(rec, offset)
-    write_uint64(rec, self.bio.tell() - chunk_end)
-    write_string(rec, self.compression)
-    write_uint64(rec, len(compressed))
-    write_uint64(rec, chunk.bio.tell())
-    self.chunks.append(rec)
-    self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
