@@ -23,6 +23,10 @@ INFINITE_NS = 2**63 - 1
 #: History depth of the node's publishers (rclpy ``create_publisher(..., 10)``).
 PUBLISHER_DEPTH = 10
 NS_PER_S = 1_000_000_000
+#: Default robot description of the bag tools.
+DEFAULT_DESCRIPTION = "angular_3dof"
+#: Samples per chunk the bag tools read and write at a time.
+DEFAULT_CHUNK = 20_000
 #: rosbag2 storage plugins the reader understands.
 SUPPORTED_STORAGE = ("sqlite3", "mcap")
 

@@ -7,6 +7,8 @@ The names of :mod:`~manip_kinematics.tools.bag_common` (shared),
 
 from manip_kinematics.tools.bag_common import (
     BAG_VERSION,
+    DEFAULT_CHUNK,
+    DEFAULT_DESCRIPTION,
     GRIPPER_FIELDS,
     INFINITE_NS,
     NS_PER_S,
@@ -38,6 +40,8 @@ from manip_kinematics.tools.bag_writer import (
 
 __all__ = [
     "BAG_VERSION",
+    "DEFAULT_CHUNK",
+    "DEFAULT_DESCRIPTION",
     "GRIPPER_FIELDS",
     "INFINITE_NS",
     "NS_PER_S",

@@ -269,7 +269,7 @@ def _main(argv: Sequence[str] | None) -> int:
     )
     print(f"record_outputs: {sum(counts.values())} messages -> {args.output}", file=sys.stderr)
     if args.report is not None:
-        from manip_kinematics.tools.process_bag import report_from_outputs_bag
+        from manip_kinematics.tools.outputs_report import report_from_outputs_bag
 
         summary = report_from_outputs_bag(
             args.output, args.report, description=args.description, wrench_frame=frame,
