@@ -170,6 +170,26 @@ def test_samples_without_efforts_are_skipped_and_counted(tmp_path: Path, ur5e_po
     assert result.fit.samples == len(stamps) - len(stamps[::10])
 
 
+def test_a_nan_velocity_is_an_absent_interface_not_a_bad_sample(
+    tmp_path: Path, ur5e_poses: Path
+) -> None:
+    """The live node's rule (process_bag's reader): a NaN velocity of one joint in some messages
+    is estimated from positions for that joint; the sample is used, not skipped."""
+    robot = load_description("ur5e")
+    stamps, q, qd, qdd = trajectory_motion(robot, ur5e_poses, RATE_HZ)
+    effort = pinocchio_efforts(robot, TOOL, q, qd, qdd, noise=NOISE, seed=55)
+    measured = qd.copy()
+    measured[::10, 0] = np.nan  # shoulder_pan's velocity interface absent in every 10th message
+    bag = write_effort_bag(tmp_path / "nan_velocity", robot, stamps, q, effort, measured)
+    result = tool.identify(bag, description="ur5e", progress=False)
+    fit = result.fit
+    assert result.stats.skipped["non_finite"] == 0 and fit.samples == len(stamps)
+    first = robot.joint_names[0]
+    assert f"{first}: differentiated positions where NaN" in result.stats.velocity_source
+    assert fit.payload is not None
+    assert abs(fit.payload.mass - TOOL.mass) < STANDARD_ERRORS * fit.mass_se
+
+
 def test_a_bag_without_efforts_is_refused_with_a_reason(
     tmp_path: Path, ur5e_poses: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -72,13 +72,15 @@ class JointSamples:
     the live node does); ``bag_ns``: the bag (receive) timestamp; ``position``/``velocity``:
     ``(k, n)``; ``velocity`` NaN where a message has no measured velocity for that joint (NaN in
     it, as joint_state_broadcaster sends, or no velocity array), ``None`` when none of the
-    chunk's samples has one.
+    chunk's samples has one; ``effort`` ``(k, n)``, NaN where not measured, only from a reader
+    made with ``efforts=True`` (else ``None``).
     """
 
     time_ns: IntArray
     bag_ns: IntArray
     position: FloatArray
     velocity: FloatArray | None
+    effort: FloatArray | None = None
 
     def __len__(self) -> int:
         return int(self.time_ns.shape[0])

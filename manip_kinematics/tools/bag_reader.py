@@ -7,6 +7,7 @@ samples of one topic in chunks, as arrays in the description's joint order.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -124,9 +125,11 @@ class JointStateBag:
         joint_names: Sequence[str],
         description: str = "",
         limits: StreamConfig = StreamConfig(),
+        efforts: bool = False,
     ) -> None:
         self.path = Path(path)
         self.limits = limits
+        self.keeps_efforts = efforts
         self.topic = absolute_topic(topic)
         self.joint_names = tuple(joint_names)
         self.description = description
@@ -192,6 +195,30 @@ class JointStateBag:
         if batch and layout is not None:
             self._decode(layout, batch, batch_ts, pending, first)
         yield from pending.take(size, self, final=True)
+
+    def effort_chunks(self, size: int, efforts: deque[FloatArray]) -> Iterator[JointSamples]:
+        """The samples of :meth:`chunks` (the reader made with ``efforts=True``) that carry a
+        finite effort for every joint; the rest are skipped and counted as ``no_effort``. Each
+        chunk's efforts ``(k, n)`` are appended to ``efforts`` as it is yielded (the chunk
+        itself carries none)."""
+        if not self.keeps_efforts:
+            raise ValueError("effort_chunks needs a JointStateBag made with efforts=True")
+        self.stats.skipped.setdefault("no_effort", 0)
+        for samples in self.chunks(size):
+            assert samples.effort is not None
+            kept = np.isfinite(samples.effort).all(axis=1)
+            self.stats.skipped["no_effort"] += int((~kept).sum())
+            self.stats.samples -= int((~kept).sum())
+            if not kept.any():
+                continue
+            velocity = None if samples.velocity is None else samples.velocity[kept]
+            efforts.append(samples.effort[kept])
+            yield JointSamples(
+                samples.time_ns[kept],
+                samples.bag_ns[kept],
+                samples.position[kept],
+                None if velocity is None or np.isnan(velocity).all() else velocity,
+            )
 
     def _single(
         self, item: tuple[Any, int, Any], raw: bytes, pending: _Columns
@@ -369,6 +396,7 @@ class _Columns:
         self.bag: list[IntArray] = []
         self.position: list[FloatArray] = []
         self.velocity: list[FloatArray] = []
+        self.effort: list[FloatArray] = []
         self.count = 0
         self.last_time: int | None = None
 
@@ -400,6 +428,7 @@ class _Columns:
                 stats.note(int(number[row]), int(time[row]), reason, detail)
             time, bag, position, number = time[sane], bag[sane], position[sane], number[sane]
             velocity = velocity[sane] if velocity is not None else None
+            effort = effort[sane] if effort is not None else None
         zero = time == 0
         stats.zero_stamps += int(zero.sum())
         time = np.where(zero, bag, time)
@@ -419,6 +448,7 @@ class _Columns:
                 )
             time, bag, position = time[increasing], bag[increasing], position[increasing]
             velocity = velocity[increasing] if velocity is not None else None
+            effort = effort[increasing] if effort is not None else None
         if time.shape[0] == 0:
             return
         if velocity is None:
@@ -429,6 +459,8 @@ class _Columns:
         self.bag.append(bag)
         self.position.append(position)
         self.velocity.append(velocity)
+        if source.keeps_efforts:
+            self.effort.append(np.full(position.shape, np.nan) if effort is None else effort)
         self.count += int(time.shape[0])
 
     def take(self, size: int, source: JointStateBag, final: bool) -> Iterator[JointSamples]:
@@ -437,6 +469,7 @@ class _Columns:
             return
         time, bag = np.concatenate(self.time), np.concatenate(self.bag)
         position, velocity = np.concatenate(self.position), np.concatenate(self.velocity)
+        effort = np.concatenate(self.effort) if source.keeps_efforts else None
         start = 0
         while self.count - start >= size or (final and start < self.count):
             stop = min(start + size, self.count)
@@ -447,8 +480,10 @@ class _Columns:
                 bag[start:stop],
                 position[start:stop],
                 None if np.isnan(part).all() else part,
+                None if effort is None else effort[start:stop],
             )
             start = stop
         self.time, self.bag, self.position = [time[start:]], [bag[start:]], [position[start:]]
         self.velocity = [velocity[start:]]
+        self.effort = [] if effort is None else [effort[start:]]
         self.count -= start

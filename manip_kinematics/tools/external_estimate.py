@@ -21,6 +21,7 @@ from manip_kinematics.description import Robot
 from manip_kinematics.external import chain_frames, estimate_external_wrench, gripper_jacobian
 from manip_kinematics.outputs import Outputs, external_topics
 from manip_kinematics.tools.bagio import (
+    JointStateBag,
     RawBagWriter,
     absolute_topic,
     build_template,
@@ -55,14 +56,13 @@ def first_message_has_efforts(path: Path, topic: str) -> bool:
 
 
 class EffortTrack:
-    """The measured efforts of the samples, by stamp: an :class:`EffortBag` read in step."""
+    """The measured efforts of the samples, by stamp: a second
+    :class:`~manip_kinematics.tools.bagio.JointStateBag` of the topic, read in step."""
 
     def __init__(self, path: Path, topic: str, robot: Robot, description: str) -> None:
-        from manip_kinematics.tools.effortbag import EffortBag
-
-        self._bag = EffortBag(path, topic, robot, description)
+        self._bag = JointStateBag(path, topic, robot.joint_names, description, efforts=True)
         self._efforts: deque[FloatArray] = deque()
-        self._chunks: Iterator[Any] = self._bag.chunks(EFFORT_CHUNK, self._efforts)
+        self._chunks: Iterator[Any] = self._bag.effort_chunks(EFFORT_CHUNK, self._efforts)
         self._time: IntArray = np.zeros(0, dtype=np.int64)
         self._values: FloatArray = np.zeros((0, robot.dof))
         self._done = False

@@ -5,10 +5,12 @@ JointState with measured efforts (:mod:`manip_kinematics.identification`).
                      [--fit auto|all|mass-com] [--differentiator savgol|central] [--window N]
                      [--order P] [--max-samples N] [--quiet] [--force]
 
-Every JointState sample with finite positions and finite efforts for every joint of the chain is
-used (a NaN effort, as ros2_control's joint_state_broadcaster fills an absent interface, skips
-the sample). ``qd`` and ``qdd`` come from the same offline differentiator as ``process_bag``
-(measured velocities when the first message has finite ones, else differentiated positions). The
+The samples are read by ``process_bag``'s reader (:class:`~manip_kinematics.tools.bagio.
+JointStateBag`, the live node's rules); each one with a finite effort for every joint of the
+chain is used (a NaN effort, as ros2_control's joint_state_broadcaster fills an absent
+interface, skips the sample, counted as ``no_effort``). ``qd`` and ``qdd`` come from the same
+offline differentiator as ``process_bag`` (measured velocities where finite, joint by joint,
+else differentiated positions). The
 fit is linear least squares of ``tau_meas - tau_model(no payload) = A pi``; the description's own
 payload is the prior that undetermined directions keep.
 
@@ -44,8 +46,7 @@ from manip_kinematics.identification import (
     fit_payload,
 )
 from manip_kinematics.tools import Progress, ToolError, run_tool
-from manip_kinematics.tools.bagio import BagError, absolute_topic
-from manip_kinematics.tools.effortbag import EffortBag, EffortStats
+from manip_kinematics.tools.bagio import BagError, JointStateBag, ReadStats, absolute_topic
 from manip_kinematics.tools.process_bag import (
     DEFAULT_METHOD,
     DEFAULT_ORDER,
@@ -69,7 +70,7 @@ class Identification:
     """The fit and how it was made (for the report)."""
 
     fit: PayloadFit
-    stats: EffortStats
+    stats: ReadStats
     settings: dict[str, Any]
 
 
@@ -93,7 +94,7 @@ def identify(
     robot = load_description(description)
     bag = Path(bag)
     equations = NormalEquations(robot.dof)
-    with EffortBag(bag, topic, robot, description) as source:
+    with JointStateBag(bag, topic, robot.joint_names, description, efforts=True) as source:
         if source.message_count > max_samples:
             raise ToolError(
                 f"topic {source.topic} has {source.message_count} messages, "
@@ -106,7 +107,7 @@ def identify(
         first_ns: list[int] = []
         try:
             for part in differentiate_chunks(
-                source.chunks(chunk, efforts), differentiator, first_ns
+                source.effort_chunks(chunk, efforts), differentiator, first_ns
             ):
                 count = len(part.samples)
                 while pending.shape[0] < count:
