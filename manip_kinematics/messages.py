@@ -190,6 +190,21 @@ class OutputMessages:
             joint_state.effort = row[self._effort_offset:].tolist()
 
 
+@dataclass(frozen=True)
+class SerializedSlots:
+    """The float64 and stamp positions of :class:`SerializedOutputMessages`'s buffer: what a
+    fill writes where. Indices count float64 items of the buffer, offsets bytes."""
+
+    buffer: npt.NDArray[np.uint8]  # the bytes :meth:`SerializedOutputMessages.payloads` cuts
+    doubles: npt.NDArray[np.intp]  # each vector component's item, taking row[pick[k]]
+    pick: npt.NDArray[np.intp]  # the :meth:`OutputMessages.gather` row index of each
+    stamps: npt.NDArray[np.intp]  # byte offset of each header's stamp.sec (nanosec follows)
+    position: npt.NDArray[np.intp]  # joint_efforts items: q (empty without that topic)
+    velocity: npt.NDArray[np.intp]  # qd
+    effort: npt.NDArray[np.intp]  # the row's efforts, from row[effort_row]
+    effort_row: int
+
+
 class SerializedOutputMessages(OutputMessages):
     """:class:`OutputMessages` as serialized messages: every topic's CDR bytes live in one buffer,
     laid out once (:class:`~manip_kinematics.cdr.CdrWriter`), so a fill is one scatter of the
@@ -237,6 +252,12 @@ class SerializedOutputMessages(OutputMessages):
         self._array_slots = [offset // 8 + np.arange(len(names)) for offset in arrays]
         view = memoryview(self._buffer)
         self._views = [view[start:end] for start, end in self._spans]
+
+    def slots(self) -> SerializedSlots:
+        """Where a fill writes in the buffer (for the compiled fast path, kernel.StreamFastPath)."""
+        arrays = self._array_slots or [np.zeros(0, dtype=np.intp)] * 3
+        return SerializedSlots(self._buffer, self._double_slots, self._pick, 4 * self._sec_slots,
+                               arrays[0], arrays[1], arrays[2], self._effort_offset)
 
     def fill_row(self, row: FloatArray, stamp: Time, q: FloatArray, qd: FloatArray) -> None:
         """Write a :meth:`gather` row, the header ``stamp`` and ``q``, ``qd`` into the bytes."""

@@ -55,6 +55,7 @@ from manip_kinematics.cdr import JointStateLayout, RawJointState, parse_joint_st
 from manip_kinematics.description import RigidBody, Robot, load_description
 from manip_kinematics.diagnostics import NodeState, Reporter
 from manip_kinematics.errors import DescriptionError, JointStateError
+from manip_kinematics.estimation import CausalSavitzkyGolay
 from manip_kinematics.messages import (
     MESSAGE_TYPES,
     OutputMessages,
@@ -308,6 +309,8 @@ class KinematicsNode(Node):
         self._stream: JointStream | None = None
         self._messages: OutputMessages | None = None
         self._computer: kernel.Computer | None = None
+        self._fast_path: kernel.StreamFastPath | None = None  # the compiled per-input path
+        self._fast_path_computer: kernel.Computer | None = None  # the computer it stands for
         self._publishers_by_topic: dict[str, Any] = {}
         self._zero_stamp_warned = False
         self._faults = dict.fromkeys(NODE_FAULTS, 0)
@@ -405,13 +408,15 @@ class KinematicsNode(Node):
             raise ParameterError(invalid)
         self._robot = robot
         self._description_waiting = ""
-        self._stream = JointStream(robot.joint_names, self._config)
         computer = self._computer = self._make_computer(robot)
+        fit = kernel.CompiledCausalSavitzkyGolay if computer.path == "compiled" else CausalSavitzkyGolay
+        self._stream = JointStream(robot.joint_names, self._config, fit=fit)
         if computer.path == "numpy" and self._settings["compute_path"] == "auto":
             self.get_logger().warning(f"outputs by the numpy core: {computer.reason}")
         else:
             self.get_logger().info(f"outputs by the {computer.path} path ({computer.reason})")
         self._messages = self._output_messages(robot, topics)
+        self._fast_path = self._make_fast_path()
         for topic in topics:
             self._publishers_by_topic[topic.name] = self.create_publisher(
                 MESSAGE_TYPES[topic.type], topic.name, OUTPUT_DEPTH, event_callbacks=publisher_events(self, topic.name)
@@ -438,6 +443,16 @@ class KinematicsNode(Node):
         """The outputs' computer for ``robot`` and the current payload (``compute_path``)."""
         prefer = self._settings["compute_path"]
         return kernel.make_computer(robot, self._payload, self._wrench_frame, prefer)
+
+    def _make_fast_path(self) -> kernel.StreamFastPath | None:
+        """The compiled per-input path (kernel.StreamFastPath) when the outputs are compiled and
+        serialized; ``None`` otherwise (every input then takes the Python path)."""
+        computer, messages, stream = self._computer, self._messages, self._stream
+        self._fast_path_computer = computer  # it computes what this computer computes, only
+        if (computer is None or computer.kernel is None or stream is None
+                or type(messages) is not SerializedOutputMessages):
+            return None
+        return kernel.StreamFastPath(stream, computer.kernel, messages)
 
     @property
     def compute_path(self) -> str:
@@ -515,6 +530,7 @@ class KinematicsNode(Node):
             self.get_logger().info(f"payload changed: mass {self._payload.mass:g} kg")
             if self._robot is not None:
                 self._computer = self._make_computer(self._robot)
+                self._fast_path = self._make_fast_path()
         for p in parameters:
             if p.name == "echo_period":
                 self._echo_period = float(p.value)
@@ -526,6 +542,13 @@ class KinematicsNode(Node):
         through the stream in order, the samples of all of them through one ``compute_outputs``
         call, and their outputs are published in input order."""
         started = self._callback_started = time.perf_counter()
+        fast = self._fast_path
+        if (fast is not None and type(message) is bytes and self._echo_period <= 0.0
+                and self._computer is self._fast_path_computer):
+            status = fast.push(message, self._receive_time_ns())
+            if status:
+                self._published_fast(status, started)
+                return
         samples = [sample for sample in map(self._push, [message, *self._take_waiting()]) if sample is not None]
         if not samples:
             return
@@ -535,6 +558,26 @@ class KinematicsNode(Node):
         self._compute_sum += elapsed
         self._compute_count += len(samples)
         self._compute_max = max(self._compute_max, elapsed / len(samples))
+
+    def _published_fast(self, status: int, started: float) -> None:
+        """Publish what the fast path wrote for an input it took (status from its push)."""
+        self._last_input = self._last_accepted = started
+        if status == kernel.StreamFastPath.OUTPUT_NON_FINITE:
+            self._fault("non_finite_output", "non-finite outputs withheld")
+        if status != kernel.StreamFastPath.PUBLISH:
+            return
+        try:
+            for publisher, payload in zip(self._output_publishers, self._messages.payloads()):  # type: ignore[union-attr]
+                publisher.publish(payload)
+            self._published += 1
+        except Exception as error:
+            if self.context.ok():  # not SIGINT/SIGTERM shutting the context down mid-callback
+                self._fault("internal_error", f"publishing outputs failed: {error!r}")
+            return
+        elapsed = time.perf_counter() - started
+        self._compute_sum += elapsed
+        self._compute_count += 1
+        self._compute_max = max(self._compute_max, elapsed)
 
     def _take_waiting(self) -> list[bytes | JointState]:
         """The joint_states messages already queued behind the current one, oldest first (at
@@ -607,6 +650,8 @@ class KinematicsNode(Node):
             stamp = fields.sec * 1_000_000_000 + fields.nanosec
             sample = stream.push(stamp, self._receive_time_ns(), fields.name, fields.position,
                                  fields.velocity, fields.effort)
+            if self._fast_path is not None:  # hand it the stream's state, or turn it off
+                self._fast_path.rearm(fields.layout, sample is not None)
             self._last_accepted = self._last_input
             if not self._zero_stamp_warned and stream.zero_stamps:
                 self._zero_stamp_warned = True

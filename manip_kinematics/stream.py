@@ -256,7 +256,10 @@ class _Merged:
 class JointStream:
     """Merge, validate and differentiate a JointState stream (see the module docstring)."""
 
-    def __init__(self, joint_names: Sequence[str], config: StreamConfig = StreamConfig()) -> None:
+    def __init__(self, joint_names: Sequence[str], config: StreamConfig = StreamConfig(),
+                 fit: type = CausalSavitzkyGolay) -> None:
+        """``fit``: the estimator class, ``fit(dof, window, order)`` (the compiled path passes
+        :class:`~manip_kinematics.kernel.CompiledCausalSavitzkyGolay`, the same fits in C)."""
         names = list(joint_names)
         if not names or not all(isinstance(n, str) and n for n in names):
             raise ValueError(f"joint_names must be non-empty strings, got {names!r}")
@@ -269,8 +272,8 @@ class JointStream:
         self.config = config
         self._index = {name: i for i, name in enumerate(names)}
         n = len(names)
-        self._positions = CausalSavitzkyGolay(n, int(config.window), int(config.order) + 1)
-        self._velocities = CausalSavitzkyGolay(n, int(config.window), int(config.order))
+        self._positions = fit(n, int(config.window), int(config.order) + 1)
+        self._velocities = fit(n, int(config.window), int(config.order))
         self._merged = _Merged(n)
         self._max_age = _seconds_to_ns(config.max_age)
         self._reset_gap = _seconds_to_ns(config.reset_gap)
