@@ -60,6 +60,7 @@ def fuzz_messages(robot: Robot, count: int, seed: int) -> list[tuple[bytes, int]
     nan_velocity = np.zeros(n, dtype=bool)  # the broadcaster's absent velocity interfaces
     with_effort = True
     for k in range(count):
+        previous = stamp
         stamp += int(1_000_000 * (1.0 + rng.uniform(-0.2, 0.2)))
         t = (stamp - START_NS) * 1e-9
         frequency = 0.5 + 0.1 * np.arange(n)
@@ -96,8 +97,8 @@ def fuzz_messages(robot: Robot, count: int, seed: int) -> list[tuple[bytes, int]
         elif event < 0.865:
             when = -5 * 10**9  # before 1970
         elif event < 0.88:
-            when = stamp - int(rng.integers(0, 3))  # the same sample again (tolerance 1 ns)
-            stamp = when if when > stamp - 2 else stamp
+            when = previous + int(rng.integers(-2, 2))  # the same sample again (tolerance 1 ns)
+            stamp = max(previous, when)
         elif event < 0.885:
             when = stamp - int(rng.choice([20_000_000, 500_000_000]))  # late or backwards
         elif event < 0.89:
