@@ -13,8 +13,10 @@ package controls. ``bench_live.py`` measures the whole path across processes.
 
 Rows: µs per input, median over blocks with the two targets interleaved block by block, and the
 node / relay ratio; then the node's callback split by cProfile into the stream (validation,
-merge, estimation), ``compute_outputs``, the message fill and the publishing (profiler overhead
-inflates all of them; read the shares).
+merge, estimation), ``compute_outputs``, the message fill and the publishing, or, on the
+compiled fast path (``kernel.StreamFastPath``: checks, fits, kernel and output bytes in one C
+call), that call and the publishing (profiler overhead inflates all of them; read the shares).
+``--no-fast-path`` turns the fast path off: the phase-1 path, for a before/after in one build.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ JITTER = 0.2  # fraction of the period, uniform +-
 SEED = 11
 #: The node's callback split: (row, function name as cProfile reports it, file suffix).
 STAGES = (
+    ("compiled fast path: StreamFastPath.push", "push", "kernel.py"),
     ("stream: JointStream.push", "push", "stream.py"),
     ("compute_outputs", "compute_outputs", "outputs.py"),
     ("compiled kernel (LiveOutputs)", "__call__", "kernel.py"),
@@ -79,6 +82,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path)
     parser.add_argument("--compute-path", default="auto", choices=("auto", "numpy", "compiled"),
                         help="the node's compute_path parameter")
+    parser.add_argument("--no-fast-path", action="store_true",
+                        help="turn the compiled per-input fast path off (every input through "
+                             "JointStream.push, the kernel and fill_finite: phase 1)")
     args = parser.parse_args(argv)
     import rclpy
     from rclpy.parameter import Parameter
@@ -95,6 +101,8 @@ def main(argv: list[str] | None = None) -> int:
         node = KinematicsNode(context=context, parameter_overrides=overrides + [
             Parameter("compute_path", value=args.compute_path)])
         nodes.append(node)
+        if args.no_fast_path:
+            node._fast_path = None
         relay = NullRelay(context=context, parameter_overrides=overrides[:1])
         nodes.append(relay)
         warm_up = 200
@@ -131,7 +139,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{time.strftime('%Y-%m-%d %H:%M %Z')}")
     print("load average: %.2f %.2f %.2f" % os.getloadavg())
     counts = dict(published)
-    print(f"(node: {counts['messages processed']} inputs processed, {counts['outputs published']} output sets published)")
+    print(f"(node: {counts['messages processed']} inputs processed, {counts['outputs published']} output sets published; "
+          f"fast path {'off' if node._fast_path is None else f'took {node._fast_path.taken}'})")
     print("\n| target | µs per input | ratio to the relay |\n|---|---|---|")
     print(f"| null relay | {relay_us:.1f} | 1.00 |")
     print(f"| node | {node_us:.1f} | {node_us / relay_us:.2f} |")

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -102,6 +103,9 @@ EVENTS_SPIN_PERIOD_S = 0.1
 #: Inputs handled per callback at most: the current one and those already queued behind it (a
 #: backlog), whose samples share one ``compute_outputs`` call. 1 turns the draining off.
 BACKLOG_BATCH = 8
+#: Environment variable: ``off`` keeps the compiled fast path off (a benchmarking switch: the
+#: before/after of docs/benchmarks.md in one build).
+FAST_PATH_SWITCH = "MANIP_KINEMATICS_FAST_PATH"
 
 
 def qos_warning(node: Node, topic: str, status: QoSRequestedIncompatibleQoSInfo) -> None:
@@ -450,7 +454,8 @@ class KinematicsNode(Node):
         computer, messages, stream = self._computer, self._messages, self._stream
         self._fast_path_computer = computer  # it computes what this computer computes, only
         if (computer is None or computer.kernel is None or stream is None
-                or type(messages) is not SerializedOutputMessages):
+                or type(messages) is not SerializedOutputMessages
+                or os.environ.get(FAST_PATH_SWITCH) == "off"):
             return None
         return kernel.StreamFastPath(stream, computer.kernel, messages)
 

@@ -383,3 +383,11 @@ def test_the_node_publishes_through_the_fast_path_what_pinocchio_computes(ros) -
 def test_the_numpy_path_has_no_fast_path(ros) -> None:
     node = ros.kinematics_node(description="ur5e", compute_path="numpy")
     assert node._fast_path is None
+
+
+def test_the_environment_switch_turns_the_fast_path_off(ros, monkeypatch) -> None:
+    from manip_kinematics.node import FAST_PATH_SWITCH
+
+    monkeypatch.setenv(FAST_PATH_SWITCH, "off")
+    node = ros.kinematics_node(description="ur5e", compute_path="compiled")
+    assert node.compute_path == "compiled" and node._fast_path is None
