@@ -550,7 +550,10 @@ class KinematicsNode(Node):
         fast = self._fast_path
         if (fast is not None and type(message) is bytes and self._echo_period <= 0.0
                 and self._computer is self._fast_path_computer):
-            status = fast.push(message, self._receive_time_ns())
+            try:
+                status = fast.push(message, self._receive_time_ns())
+            except Exception as error:  # never let the fast path kill the node: turn it off
+                status = self._fast_path_failed(error)
             if status:
                 self._published_fast(status, started)
                 return
@@ -563,6 +566,13 @@ class KinematicsNode(Node):
         self._compute_sum += elapsed
         self._compute_count += len(samples)
         self._compute_max = max(self._compute_max, elapsed / len(samples))
+
+    def _fast_path_failed(self, error: Exception) -> int:
+        """Count an error of the fast path and turn it off (every input then takes the Python
+        path); DECLINED, for the caller."""
+        self._fast_path = None
+        self._fault("internal_error", f"compiled fast path failed, turned off: {error!r}")
+        return kernel.StreamFastPath.DECLINED
 
     def _published_fast(self, status: int, started: float) -> None:
         """Publish what the fast path wrote for an input it took (status from its push)."""
@@ -656,7 +666,10 @@ class KinematicsNode(Node):
             sample = stream.push(stamp, self._receive_time_ns(), fields.name, fields.position,
                                  fields.velocity, fields.effort)
             if self._fast_path is not None:  # hand it the stream's state, or turn it off
-                self._fast_path.rearm(fields.layout, sample is not None)
+                try:
+                    self._fast_path.rearm(fields.layout, sample is not None)
+                except Exception as error:  # noqa: BLE001 - the sample is still good
+                    self._fast_path_failed(error)
             self._last_accepted = self._last_input
             if not self._zero_stamp_warned and stream.zero_stamps:
                 self._zero_stamp_warned = True

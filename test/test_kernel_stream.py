@@ -391,3 +391,21 @@ def test_the_environment_switch_turns_the_fast_path_off(ros, monkeypatch) -> Non
     monkeypatch.setenv(FAST_PATH_SWITCH, "off")
     node = ros.kinematics_node(description="ur5e", compute_path="compiled")
     assert node.compute_path == "compiled" and node._fast_path is None
+
+
+def test_a_failing_fast_path_is_counted_turned_off_and_the_input_still_published(ros) -> None:
+    node = ros.kinematics_node(description="ur5e", compute_path="compiled")
+
+    class Broken:
+        taken = 0
+
+        def push(self, raw: bytes, receive_time: int) -> int:
+            raise RuntimeError("injected")
+
+        def rearm(self, layout: Any, sampled: bool) -> None:
+            raise RuntimeError("injected")
+
+    node._fast_path = Broken()
+    _feed_and_check(ros, node, 20)  # every input through the Python path, outputs right
+    assert node._fast_path is None
+    assert node.faults["internal_error"] == 1
