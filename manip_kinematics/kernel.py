@@ -417,8 +417,9 @@ class StreamFastPath:
                  messages: SerializedOutputMessages) -> None:
         if _extension is None:
             raise KernelUnavailable(BUILD_PROBLEM)
-        fits = (stream._positions, stream._velocities)
-        if not all(isinstance(fit, CompiledCausalSavitzkyGolay) for fit in fits):
+        positions, velocities = stream._positions, stream._velocities
+        if not (isinstance(positions, CompiledCausalSavitzkyGolay)
+                and isinstance(velocities, CompiledCausalSavitzkyGolay)):
             raise ValueError("the stream's fits must be CompiledCausalSavitzkyGolay")
         if tuple(stream.joint_names) != tuple(kernel.robot.joint_names):
             raise ValueError("the stream and the kernel name different joints")
@@ -435,7 +436,7 @@ class StreamFastPath:
         config = stream.config
         self._stream = stream
         self._native = _extension.StreamFastPath(
-            kernel._native, fits[0]._fit, fits[1]._fit, slots.buffer, _int64s(doubles),
+            kernel._native, positions._fit, velocities._fit, slots.buffer, _int64s(doubles),
             _int64s(sources), _int64s(row), _int64s(slots.stamps),
             float(config.max_abs_position), float(config.max_abs_velocity),
             float(config.max_abs_effort), int(stream._reset_gap))

@@ -59,8 +59,9 @@ import array
 import math
 import numbers
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -110,6 +111,17 @@ def _seconds_to_ns(seconds: float) -> int:
 
 def _is_integer(value: object) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+class Fit(Protocol):
+    """What :class:`JointStream` uses of its estimators (:class:`CausalSavitzkyGolay`)."""
+
+    @property
+    def count(self) -> int: ...
+
+    def reset(self) -> None: ...
+
+    def _update_checked(self, t: float, values: FloatArray) -> tuple[FloatArray, FloatArray] | None: ...
 
 
 @dataclass(frozen=True)
@@ -257,7 +269,7 @@ class JointStream:
     """Merge, validate and differentiate a JointState stream (see the module docstring)."""
 
     def __init__(self, joint_names: Sequence[str], config: StreamConfig = StreamConfig(),
-                 fit: type = CausalSavitzkyGolay) -> None:
+                 fit: Callable[[int, int, int], Fit] = CausalSavitzkyGolay) -> None:
         """``fit``: the estimator class, ``fit(dof, window, order)`` (the compiled path passes
         :class:`~manip_kinematics.kernel.CompiledCausalSavitzkyGolay`, the same fits in C)."""
         names = list(joint_names)
