@@ -139,8 +139,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{time.strftime('%Y-%m-%d %H:%M %Z')}")
     print("load average: %.2f %.2f %.2f" % os.getloadavg())
     counts = dict(published)
-    print(f"(node: {counts['messages processed']} inputs processed, {counts['outputs published']} output sets published; "
-          f"fast path {'off' if node._fast_path is None else f'took {node._fast_path.taken}'})")
+    fast = "off" if node._fast_path is None else f"took {node._fast_path.taken}"
+    print(f"(node: {counts['messages processed']} inputs processed, "
+          f"{counts['outputs published']} output sets published; fast path {fast})")
     print("\n| target | µs per input | ratio to the relay |\n|---|---|---|")
     print(f"| null relay | {relay_us:.1f} | 1.00 |")
     print(f"| node | {node_us:.1f} | {node_us / relay_us:.2f} |")

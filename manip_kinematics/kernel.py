@@ -367,7 +367,9 @@ class CompiledCausalSavitzkyGolay:
             self._fit.estimate(out)
         return bool(status)
 
-    def _update_checked(self, t: float, values: FloatArray) -> tuple[FloatArray, FloatArray] | None:
+    def _update_checked(
+        self, t: float, values: FloatArray
+    ) -> tuple[FloatArray, FloatArray] | None:
         """:meth:`update` for a finite ``t`` and finite float64 ``values`` ``(dof,)`` (what
         :class:`~manip_kinematics.stream.JointStream` calls): fresh arrays, or None."""
         out = np.empty(2 * self.dof)

@@ -254,7 +254,7 @@ class SerializedOutputMessages(OutputMessages):
         self._views = [view[start:end] for start, end in self._spans]
 
     def slots(self) -> SerializedSlots:
-        """Where a fill writes in the buffer (for the compiled fast path, kernel.StreamFastPath)."""
+        """Where a fill writes in the buffer (for the compiled path, kernel.StreamFastPath)."""
         arrays = self._array_slots or [np.zeros(0, dtype=np.intp)] * 3
         return SerializedSlots(self._buffer, self._double_slots, self._pick, 4 * self._sec_slots,
                                arrays[0], arrays[1], arrays[2], self._effort_offset)

@@ -413,7 +413,8 @@ class KinematicsNode(Node):
         self._robot = robot
         self._description_waiting = ""
         computer = self._computer = self._make_computer(robot)
-        fit = kernel.CompiledCausalSavitzkyGolay if computer.path == "compiled" else CausalSavitzkyGolay
+        compiled = computer.path == "compiled"
+        fit = kernel.CompiledCausalSavitzkyGolay if compiled else CausalSavitzkyGolay
         self._stream = JointStream(robot.joint_names, self._config, fit=fit)
         if computer.path == "numpy" and self._settings["compute_path"] == "auto":
             self.get_logger().warning(f"outputs by the numpy core: {computer.reason}")
@@ -581,8 +582,10 @@ class KinematicsNode(Node):
             self._fault("non_finite_output", "non-finite outputs withheld")
         if status != kernel.StreamFastPath.PUBLISH:
             return
+        messages = self._messages
+        assert messages is not None
         try:
-            for publisher, payload in zip(self._output_publishers, self._messages.payloads()):  # type: ignore[union-attr]
+            for publisher, payload in zip(self._output_publishers, messages.payloads()):
                 publisher.publish(payload)
             self._published += 1
         except Exception as error:
