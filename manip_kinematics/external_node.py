@@ -74,6 +74,8 @@ class ExternalWiring:
         }
         topics = [t for t in external_topics(robot, frame_prefix) if gates[t.name]]
         self.loads = ExternalLoads(robot, tool, convention, estimate=bool(topics))
+        #: Whether inputs with efforts need the Python path: the estimate from them is published.
+        self.estimates = bool(topics)
         self.topics = topics
         self.messages = ExternalOutputMessages(robot.joint_names, topics, serialized)
         if serialized and topics:

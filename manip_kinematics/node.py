@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -55,6 +56,7 @@ from manip_kinematics.cdr import JointStateLayout, RawJointState, parse_joint_st
 from manip_kinematics.description import RigidBody, Robot, load_description
 from manip_kinematics.diagnostics import NodeState, Reporter
 from manip_kinematics.errors import DescriptionError, JointStateError, Problem
+from manip_kinematics.estimation import CausalSavitzkyGolay
 from manip_kinematics.external_node import ExternalWiring
 from manip_kinematics.messages import (
     MESSAGE_TYPES,
@@ -103,6 +105,9 @@ EVENTS_SPIN_PERIOD_S = 0.1
 #: Inputs handled per callback at most: the current one and those already queued behind it (a
 #: backlog), whose samples share one ``compute_outputs`` call. 1 turns the draining off.
 BACKLOG_BATCH = 8
+#: Environment variable: ``off`` keeps the compiled fast path off (a benchmarking switch: the
+#: before/after of docs/benchmarks.md in one build).
+FAST_PATH_SWITCH = "MANIP_KINEMATICS_FAST_PATH"
 
 
 def qos_warning(node: Node, topic: str, status: QoSRequestedIncompatibleQoSInfo) -> None:
@@ -307,6 +312,8 @@ class KinematicsNode(Node):
         self._stream: JointStream | None = None
         self._messages: OutputMessages | None = None
         self._computer: kernel.Computer | None = None
+        self._fast_path: kernel.StreamFastPath | None = None  # the compiled per-input path
+        self._fast_path_computer: kernel.Computer | None = None  # the computer it stands for
         self._publishers_by_topic: dict[str, Any] = {}
         self._zero_stamp_warned = False
         self._faults = dict.fromkeys(NODE_FAULTS, 0)
@@ -405,13 +412,16 @@ class KinematicsNode(Node):
             raise ParameterError(invalid)
         self._robot = robot
         self._description_waiting = ""
-        self._stream = JointStream(robot.joint_names, self._config)
         computer = self._computer = self._make_computer(robot)
+        compiled = computer.path == "compiled"
+        fit = kernel.CompiledCausalSavitzkyGolay if compiled else CausalSavitzkyGolay
+        self._stream = JointStream(robot.joint_names, self._config, fit=fit)
         if computer.path == "numpy" and self._settings["compute_path"] == "auto":
             self.get_logger().warning(f"outputs by the numpy core: {computer.reason}")
         else:
             self.get_logger().info(f"outputs by the {computer.path} path ({computer.reason})")
         self._messages = self._output_messages(robot, topics)
+        self._fast_path = self._make_fast_path()
         for topic in topics:
             self._publishers_by_topic[topic.name] = self.create_publisher(
                 MESSAGE_TYPES[topic.type], topic.name, OUTPUT_DEPTH, event_callbacks=publisher_events(self, topic.name)
@@ -439,6 +449,18 @@ class KinematicsNode(Node):
         """The outputs' computer for ``robot`` and the current payload (``compute_path``)."""
         prefer = self._settings["compute_path"]
         return kernel.make_computer(robot, self._payload, self._wrench_frame, prefer)
+
+    def _make_fast_path(self) -> kernel.StreamFastPath | None:
+        """The compiled per-input path (kernel.StreamFastPath) when the outputs are compiled and
+        serialized; ``None`` otherwise (every input then takes the Python path)."""
+        computer, messages, stream = self._computer, self._messages, self._stream
+        self._fast_path_computer = computer  # it computes what this computer computes, only
+        if (computer is None or computer.kernel is None or stream is None
+                or type(messages) is not SerializedOutputMessages
+                or self._external_settings["tool_wrench.enabled"]  # tool wrench: Python path
+                or os.environ.get(FAST_PATH_SWITCH) == "off"):
+            return None
+        return kernel.StreamFastPath(stream, computer.kernel, messages)
 
     @property
     def compute_path(self) -> str:
@@ -530,6 +552,7 @@ class KinematicsNode(Node):
             self.get_logger().info(f"payload changed: mass {self._payload.mass:g} kg")
             if self._robot is not None:  # a new payload: a new kernel or numpy workspace
                 self._computer = self._make_computer(self._robot)
+                self._fast_path = self._make_fast_path()
         for p in parameters:
             if p.name == "echo_period":
                 self._echo_period = float(p.value)
@@ -541,6 +564,18 @@ class KinematicsNode(Node):
         through the stream in order, the samples of all of them through one ``compute_outputs``
         call, and their outputs are published in input order."""
         started = self._callback_started = time.perf_counter()
+        fast = self._fast_path
+        if (fast is not None and type(message) is bytes and self._echo_period <= 0.0
+                and self._computer is self._fast_path_computer):
+            try:
+                status = (kernel.StreamFastPath.DECLINED
+                          if self._has_efforts_to_estimate(fast, message)
+                          else fast.push(message, self._receive_time_ns()))
+            except Exception as error:  # never let the fast path kill the node: turn it off
+                status = self._fast_path_failed(error)
+            if status:
+                self._published_fast(status, started)
+                return
         samples = [sample for sample in map(self._push, [message, *self._take_waiting()]) if sample is not None]
         if not samples:
             return
@@ -550,6 +585,51 @@ class KinematicsNode(Node):
         self._compute_sum += elapsed
         self._compute_count += len(samples)
         self._compute_max = max(self._compute_max, elapsed / len(samples))
+
+    def _estimates_from_efforts(self) -> bool:
+        """Whether an input with efforts gets the external-wrench estimate (Python path only)."""
+        return self._external is not None and self._external.estimates
+
+    def _has_efforts_to_estimate(self, fast: kernel.StreamFastPath, message: bytes) -> bool:
+        """Whether ``message`` (of the fast path's byte layout) carries a finite effort while the
+        estimate from efforts is on: such an input takes the Python path, which publishes it."""
+        layout = fast.layout
+        if layout is None or not layout.effort_count or not self._estimates_from_efforts():
+            return False
+        if len(message) < layout.effort_offset + 8 * layout.effort_count:
+            return False  # not of that layout: the fast path declines it anyway
+        efforts = np.frombuffer(message, dtype="<f8", count=layout.effort_count,
+                                offset=layout.effort_offset)
+        return bool(np.isfinite(efforts).any())
+
+    def _fast_path_failed(self, error: Exception) -> int:
+        """Count an error of the fast path and turn it off (every input then takes the Python
+        path); DECLINED, for the caller."""
+        self._fast_path = None
+        self._fault("internal_error", f"compiled fast path failed, turned off: {error!r}")
+        return kernel.StreamFastPath.DECLINED
+
+    def _published_fast(self, status: int, started: float) -> None:
+        """Publish what the fast path wrote for an input it took (status from its push)."""
+        self._last_input = self._last_accepted = started
+        if status == kernel.StreamFastPath.OUTPUT_NON_FINITE:
+            self._fault("non_finite_output", "non-finite outputs withheld")
+        if status != kernel.StreamFastPath.PUBLISH:
+            return
+        messages = self._messages
+        assert messages is not None
+        try:
+            for publisher, payload in zip(self._output_publishers, messages.payloads()):
+                publisher.publish(payload)
+            self._published += 1
+        except Exception as error:
+            if self.context.ok():  # not SIGINT/SIGTERM shutting the context down mid-callback
+                self._fault("internal_error", f"publishing outputs failed: {error!r}")
+            return
+        elapsed = time.perf_counter() - started
+        self._compute_sum += elapsed
+        self._compute_count += 1
+        self._compute_max = max(self._compute_max, elapsed)
 
     def _take_waiting(self) -> list[bytes | JointState]:
         """The joint_states messages already queued behind the current one, oldest first (at
@@ -622,6 +702,13 @@ class KinematicsNode(Node):
             stamp = fields.sec * 1_000_000_000 + fields.nanosec
             sample = stream.push(stamp, self._receive_time_ns(), fields.name, fields.position,
                                  fields.velocity, fields.effort)
+            if self._fast_path is not None:  # hand it the stream's state, or turn it off
+                try:
+                    steady = sample is not None and not (
+                        sample.effort is not None and self._estimates_from_efforts())
+                    self._fast_path.rearm(fields.layout, steady)
+                except Exception as error:  # noqa: BLE001 - the sample is still good
+                    self._fast_path_failed(error)
             self._last_accepted = self._last_input
             if not self._zero_stamp_warned and stream.zero_stamps:
                 self._zero_stamp_warned = True

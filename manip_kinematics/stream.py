@@ -60,8 +60,9 @@ import dataclasses
 import math
 import numbers
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -113,6 +114,17 @@ def _seconds_to_ns(seconds: float) -> int:
 
 def _is_integer(value: object) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+class Fit(Protocol):
+    """What :class:`JointStream` uses of its estimators (:class:`CausalSavitzkyGolay`)."""
+
+    @property
+    def count(self) -> int: ...
+
+    def reset(self) -> None: ...
+
+    def _update_checked(self, t: float, values: FloatArray) -> tuple[FloatArray, FloatArray] | None: ...
 
 
 @dataclass(frozen=True)
@@ -269,7 +281,10 @@ class _Merged:
 class JointStream:
     """Merge, validate and differentiate a JointState stream (see the module docstring)."""
 
-    def __init__(self, joint_names: Sequence[str], config: StreamConfig = StreamConfig()) -> None:
+    def __init__(self, joint_names: Sequence[str], config: StreamConfig = StreamConfig(),
+                 fit: Callable[[int, int, int], Fit] = CausalSavitzkyGolay) -> None:
+        """``fit``: the estimator class, ``fit(dof, window, order)`` (the compiled path passes
+        :class:`~manip_kinematics.kernel.CompiledCausalSavitzkyGolay`, the same fits in C)."""
         names = list(joint_names)
         if not names or not all(isinstance(n, str) and n for n in names):
             raise ValueError(f"joint_names must be non-empty strings, got {names!r}")
@@ -282,8 +297,8 @@ class JointStream:
         self.config = config
         self._index = {name: i for i, name in enumerate(names)}
         n = len(names)
-        self._positions = CausalSavitzkyGolay(n, int(config.window), int(config.order) + 1)
-        self._velocities = CausalSavitzkyGolay(n, int(config.window), int(config.order))
+        self._positions = fit(n, int(config.window), int(config.order) + 1)
+        self._velocities = fit(n, int(config.window), int(config.order))
         self._merged = _Merged(n)
         self._max_age = _seconds_to_ns(config.max_age)
         self._reset_gap = _seconds_to_ns(config.reset_gap)
