@@ -84,6 +84,7 @@ from manip_kinematics.params import (
     stream_specs,
 )
 from manip_kinematics.stream import (
+    Fit,
     JointStream,
     Sample,
     StreamConfig,
@@ -414,7 +415,9 @@ class KinematicsNode(Node):
         self._description_waiting = ""
         computer = self._computer = self._make_computer(robot)
         compiled = computer.path == "compiled"
-        fit = kernel.CompiledCausalSavitzkyGolay if compiled else CausalSavitzkyGolay
+        fit: Callable[[int, int, int], Fit] = CausalSavitzkyGolay
+        if compiled:
+            fit = kernel.CompiledCausalSavitzkyGolay
         self._stream = JointStream(robot.joint_names, self._config, fit=fit)
         if computer.path == "numpy" and self._settings["compute_path"] == "auto":
             self.get_logger().warning(f"outputs by the numpy core: {computer.reason}")
