@@ -567,19 +567,23 @@ class KinematicsNode(Node):
         through the stream in order, the samples of all of them through one ``compute_outputs``
         call, and their outputs are published in input order."""
         started = self._callback_started = time.perf_counter()
-        fast = self._fast_path
-        if (fast is not None and type(message) is bytes and self._echo_period <= 0.0
-                and self._computer is self._fast_path_computer):
-            try:
-                status = (kernel.StreamFastPath.DECLINED
-                          if self._has_efforts_to_estimate(fast, message)
-                          else fast.push(message, self._receive_time_ns()))
-            except Exception as error:  # never let the fast path kill the node: turn it off
-                status = self._fast_path_failed(error)
-            if status:
-                self._published_fast(status, started)
+        status = self._push_fast(message)
+        if not status:
+            inputs = [message, *self._take_waiting()]
+        else:
+            self._published_fast(status, started)
+            # The backlog: through the fast path while it takes them, the rest by the stream.
+            inputs = self._take_waiting()
+            while inputs:
+                status = self._push_fast(inputs[0])
+                if not status:
+                    break
+                self._published_fast(status, time.perf_counter())
+                inputs.pop(0)
+            if not inputs:
                 return
-        samples = [sample for sample in map(self._push, [message, *self._take_waiting()]) if sample is not None]
+            started = time.perf_counter()
+        samples = [sample for sample in map(self._push, inputs) if sample is not None]
         if not samples:
             return
         if not self._publish_samples(samples):
@@ -588,6 +592,20 @@ class KinematicsNode(Node):
         self._compute_sum += elapsed
         self._compute_count += len(samples)
         self._compute_max = max(self._compute_max, elapsed / len(samples))
+
+    def _push_fast(self, message: bytes | JointState) -> int:
+        """``message`` through the compiled fast path; its status, DECLINED (0) when the path is
+        off, when the message is not for it, or when the path declines it."""
+        fast = self._fast_path
+        if (fast is None or type(message) is not bytes or self._echo_period > 0.0
+                or self._computer is not self._fast_path_computer):
+            return kernel.StreamFastPath.DECLINED
+        try:
+            if self._has_efforts_to_estimate(fast, message):
+                return kernel.StreamFastPath.DECLINED
+            return fast.push(message, self._receive_time_ns())
+        except Exception as error:  # never let the fast path kill the node: turn it off
+            return self._fast_path_failed(error)
 
     def _estimates_from_efforts(self) -> bool:
         """Whether an input with efforts gets the external-wrench estimate (Python path only)."""

@@ -166,7 +166,10 @@ class BurstProbe:
         self.executor.shutdown()
 
 
-def test_node_drains_a_backlog_into_one_batch_with_exact_outputs_in_order(ros, monkeypatch):
+@pytest.mark.parametrize("path", ["python", "fast"])
+def test_node_drains_a_backlog_into_one_batch_with_exact_outputs_in_order(ros, monkeypatch, path):
+    """python: the backlog's samples go through one batched computation; fast: the compiled
+    fast path takes the backlog's inputs one by one in the same callback."""
     from conftest import joint_state
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from reference_pinocchio import build, reference
@@ -174,13 +177,24 @@ def test_node_drains_a_backlog_into_one_batch_with_exact_outputs_in_order(ros, m
     batches: list[int] = []
     robot = load_description(ROBOT)
     node = ros.kinematics_node(description=ROBOT)
-    original = node._computer.live
+    if path == "python":  # another computer: the fast path then declines every input
+        original = node._computer.live
 
-    def recording(q, qd, qdd):
-        batches.append(int(np.atleast_2d(q).shape[0]))
-        return original(q, qd, qdd)
+        def recording(q, qd, qdd):
+            batches.append(int(np.atleast_2d(q).shape[0]))
+            return original(q, qd, qdd)
 
-    monkeypatch.setattr(node, "_computer", dataclasses.replace(node._computer, live=recording))
+        monkeypatch.setattr(node, "_computer", dataclasses.replace(node._computer, live=recording))
+    else:
+        assert node._fast_path is not None, "the compiled fast path is not on"
+        take_waiting = node._take_waiting
+
+        def recording_take():  # a callback's first input plus those taken behind it
+            waiting = take_waiting()
+            batches.append(1 + len(waiting))
+            return waiting
+
+        monkeypatch.setattr(node, "_take_waiting", recording_take)
     collector = ros.collector([("joint_efforts", JointState)])
     publisher = ros.node("burst_driver").create_publisher(
         JointState, "joint_states", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
@@ -198,8 +212,11 @@ def test_node_drains_a_backlog_into_one_batch_with_exact_outputs_in_order(ros, m
     assert ros.wait_for(lambda: publisher.get_subscription_count() >= 2)
     window = StreamConfig().window
     k = WARM_UP
+    taken_before = node._fast_path.taken if path == "fast" else 0
+    bursts = 0
     try:
         for _ in range(BURST_ATTEMPTS):
+            bursts += 1
             batches.clear()
             expected = k + BURST - (window - 1)  # outputs start with the window's first full fit
             target = len(probe.received) + BURST
@@ -224,3 +241,7 @@ def test_node_drains_a_backlog_into_one_batch_with_exact_outputs_in_order(ros, m
         t = (stamp - start_ns) * 1e-9
         truth = reference(arm, Q0 + QD0 * t + 0.5 * QDD * t * t, QD0 + QDD * t, QDD)
         np.testing.assert_allclose(m.effort, np.ravel(truth.effort), atol=TOLERANCE, rtol=0)
+    if path == "fast":  # the bursts went through the compiled path, backlog included
+        assert node._fast_path is not None
+        assert node._fast_path.taken - taken_before >= bursts * (BURST - 1), (
+            node._fast_path.taken - taken_before, bursts)
