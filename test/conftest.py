@@ -34,8 +34,6 @@ def pytest_configure(config: pytest.Config) -> None:
 DOMAIN_ID = int(os.environ["ROS_DOMAIN_ID"])
 #: Upper bound of every wait for a message that is expected to arrive (s).
 WAIT_TIMEOUT_S = 10.0
-#: Upper bound of a wait for something that must *not* happen (s).
-QUIET_WAIT_S = 0.5
 SPIN_STEP_S = 0.005
 _namespaces = itertools.count()
 
@@ -94,12 +92,6 @@ class RosHarness:
                 return False
             self.executor.spin_once(timeout_sec=SPIN_STEP_S)
         return True
-
-    def spin_for(self, duration: float) -> None:
-        """Spin for ``duration`` s (only to check that something does *not* arrive)."""
-        deadline = time.monotonic() + duration
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=SPIN_STEP_S)
 
     def collector(self, topics: list[tuple[str, type]], depth: int = 100) -> Collector:
         """Subscribe to each ``(relative name, message type)``; messages land in ``.messages``."""
