@@ -1,6 +1,8 @@
-"""Run Python code or an executable in a subprocess under resource limits (address space and CPU
+"""
+Run Python code or an executable in a subprocess under resource limits (address space and CPU
 seconds, ``setrlimit``): a test of "bounded memory and time" that does not time anything. Past
-the limits the child dies (MemoryError, SIGXCPU/SIGKILL) and the test sees it in the result."""
+the limits the child dies (MemoryError, SIGXCPU/SIGKILL) and the test sees it in the result.
+"""
 
 from __future__ import annotations
 
@@ -35,9 +37,9 @@ def run_bounded(
 ) -> subprocess.CompletedProcess[str]:
     """``args`` under the limits; stdout and stderr captured as text."""
     child_env = dict(os.environ if env is None else env)
-    child_env.setdefault("OPENBLAS_NUM_THREADS", "1")  # BLAS threads reserve address space
-    child_env["PYTHONPATH"] = os.pathsep.join(
-        filter(None, [str(ROOT), child_env.get("PYTHONPATH", "")])
+    child_env.setdefault('OPENBLAS_NUM_THREADS', '1')  # BLAS threads reserve address space
+    child_env['PYTHONPATH'] = os.pathsep.join(
+        filter(None, [str(ROOT), child_env.get('PYTHONPATH', '')])
     )
     return subprocess.run(
         list(args),
@@ -53,4 +55,4 @@ def run_bounded(
 
 def run_python(code: str, *args: str, **kwargs: object) -> subprocess.CompletedProcess[str]:
     """``python -c code args...`` under the limits (:func:`run_bounded`)."""
-    return run_bounded([sys.executable, "-c", code, *args], **kwargs)  # type: ignore[arg-type]
+    return run_bounded([sys.executable, '-c', code, *args], **kwargs)  # type: ignore[arg-type]

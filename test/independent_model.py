@@ -1,4 +1,5 @@
-"""A Pinocchio model built straight from a description's YAML text, without the package's loader.
+"""
+A Pinocchio model built straight from a description's YAML text, without the package's loader.
 
 The golden files (test/generate_msg_examples.py) and test/test_independent_refs.py need a model
 of a description that does not pass through ``manip_kinematics.description``: a loader bug would
@@ -66,8 +67,8 @@ def rot_z(angle: float) -> np.ndarray:
 def _origin(entry: Any) -> pin.SE3:
     """``{xyz, rpy}`` (either may be missing, meaning zeros) as an SE3."""
     entry = entry or {}
-    roll, pitch, yaw = (float(v) for v in entry.get("rpy", (0.0, 0.0, 0.0)))
-    xyz = np.array([float(v) for v in entry.get("xyz", (0.0, 0.0, 0.0))])
+    roll, pitch, yaw = (float(v) for v in entry.get('rpy', (0.0, 0.0, 0.0)))
+    xyz = np.array([float(v) for v in entry.get('xyz', (0.0, 0.0, 0.0))])
     return pin.SE3(rot_z(yaw) @ rot_y(pitch) @ rot_x(roll), xyz)
 
 
@@ -82,63 +83,63 @@ def dh_leading(d: float, theta: float) -> pin.SE3:
 
 
 def _inertia(body: dict[str, Any]) -> pin.Inertia:
-    terms = {k: float(v) for k, v in (body.get("inertia") or {}).items()}
-    ixx, iyy, izz = terms.get("ixx", 0.0), terms.get("iyy", 0.0), terms.get("izz", 0.0)
-    ixy, ixz, iyz = terms.get("ixy", 0.0), terms.get("ixz", 0.0), terms.get("iyz", 0.0)
+    terms = {k: float(v) for k, v in (body.get('inertia') or {}).items()}
+    ixx, iyy, izz = terms.get('ixx', 0.0), terms.get('iyy', 0.0), terms.get('izz', 0.0)
+    ixy, ixz, iyz = terms.get('ixy', 0.0), terms.get('ixz', 0.0), terms.get('iyz', 0.0)
     tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    com = np.array([float(v) for v in body.get("com", (0.0, 0.0, 0.0))])
-    return pin.Inertia(float(body.get("mass", 0.0)), com, tensor)
+    com = np.array([float(v) for v in body.get('com', (0.0, 0.0, 0.0))])
+    return pin.Inertia(float(body.get('mass', 0.0)), com, tensor)
 
 
 def build_from_dict(description: dict[str, Any]) -> IndependentArm:
     """The Pinocchio model of a description mapping (module doc)."""
     model = pin.Model()
     model.gravity.linear = np.array(
-        [float(v) for v in description.get("gravity", DEFAULT_GRAVITY)]
+        [float(v) for v in description.get('gravity', DEFAULT_GRAVITY)]
     )
     parent, trailing = 0, pin.SE3.Identity()
     names, types, links = [], [], []
-    for joint in description["joints"]:
-        kind = joint["type"]
-        if kind not in ("revolute", "prismatic"):
+    for joint in description['joints']:
+        kind = joint['type']
+        if kind not in ('revolute', 'prismatic'):
             raise ValueError(f"joint {joint.get('name')!r}: unsupported type {kind!r}")
-        link = joint["link"]
-        if "dh" in joint:
-            dh = {k: float(v) for k, v in joint["dh"].items()}
-            placement = trailing * dh_leading(dh.get("d", 0.0), dh.get("theta", 0.0))
-            joint_model = pin.JointModelRZ() if kind == "revolute" else pin.JointModelPZ()
-            trailing = dh_trailing(dh.get("a", 0.0), dh.get("alpha", 0.0))
+        link = joint['link']
+        if 'dh' in joint:
+            dh = {k: float(v) for k, v in joint['dh'].items()}
+            placement = trailing * dh_leading(dh.get('d', 0.0), dh.get('theta', 0.0))
+            joint_model = pin.JointModelRZ() if kind == 'revolute' else pin.JointModelPZ()
+            trailing = dh_trailing(dh.get('a', 0.0), dh.get('alpha', 0.0))
             body_placement = trailing
         else:
-            placement = trailing * _origin(joint.get("origin"))
-            axis = np.array([float(v) for v in joint.get("axis", (1.0, 0.0, 0.0))])
+            placement = trailing * _origin(joint.get('origin'))
+            axis = np.array([float(v) for v in joint.get('axis', (1.0, 0.0, 0.0))])
             axis /= np.linalg.norm(axis)
-            if kind == "revolute":
+            if kind == 'revolute':
                 joint_model = pin.JointModelRevoluteUnaligned(axis)
             else:
                 joint_model = pin.JointModelPrismaticUnaligned(axis)
             trailing = pin.SE3.Identity()
             body_placement = pin.SE3.Identity()
-        parent = model.addJoint(parent, joint_model, placement, str(joint["name"]))
+        parent = model.addJoint(parent, joint_model, placement, str(joint['name']))
         model.appendBodyToJoint(parent, _inertia(link), body_placement)
-        names.append(str(joint["name"]))
+        names.append(str(joint['name']))
         types.append(kind)
-        links.append(str(link["name"]))
-    gripper = description.get("gripper") or {}
-    gripper_placement = trailing * _origin(gripper.get("origin"))
-    payload = description.get("payload")
+        links.append(str(link['name']))
+    gripper = description.get('gripper') or {}
+    gripper_placement = trailing * _origin(gripper.get('origin'))
+    payload = description.get('payload')
     if payload:
         model.appendBodyToJoint(parent, _inertia(payload), gripper_placement)
     frame = model.addFrame(
-        pin.Frame("independent_M", parent, 0, gripper_placement, pin.FrameType.OP_FRAME)
+        pin.Frame('independent_M', parent, 0, gripper_placement, pin.FrameType.OP_FRAME)
     )
     return IndependentArm(
         model,
         model.createData(),
         frame,
-        str(description["name"]),
-        str(description.get("base_frame", "base")),
-        str(gripper.get("name", "gripper")),
+        str(description['name']),
+        str(description.get('base_frame', 'base')),
+        str(gripper.get('name', 'gripper')),
         names,
         types,
         links,
@@ -152,9 +153,11 @@ def build_from_text(text: str) -> IndependentArm:
 
 @dataclass
 class Answers:
-    """Pinocchio's answers for one sample, base-frame axes unless ``_local`` (gripper axes for
+    """
+    Pinocchio's answers for one sample, base-frame axes unless ``_local`` (gripper axes for
     the gripper vectors, link axes for the wrenches); wrenches on link i by link i-1, moment about
-    the joint origin."""
+    the joint origin.
+    """
 
     pose: np.ndarray
     velocity: np.ndarray
@@ -202,8 +205,8 @@ def answers(arm: IndependentArm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray)
         a_l.angular.copy(),
         force_local,
         moment_local,
-        np.einsum("nij,nj->ni", rotations, force_local),
-        np.einsum("nij,nj->ni", rotations, moment_local),
+        np.einsum('nij,nj->ni', rotations, force_local),
+        np.einsum('nij,nj->ni', rotations, moment_local),
         effort,
         rotations,
     )

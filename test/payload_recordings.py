@@ -1,4 +1,5 @@
-"""Synthetic payload recordings for tests and the identification bench: joint motion, efforts by
+"""
+Synthetic payload recordings for tests and the identification bench: joint motion, efforts by
 Pinocchio with the payload as a body of its own (plus Gaussian effort noise), and real rosbag2
 files written through rosbags.
 
@@ -92,19 +93,21 @@ def write_effort_bag(
     q: np.ndarray,
     effort: np.ndarray,
     velocity: np.ndarray | None = None,
-    storage: str = "mcap",
-    topic: str = "/joint_states",
+    storage: str = 'mcap',
+    topic: str = '/joint_states',
     extra_joint: bool = True,
 ) -> Path:
-    """A rosbag2 of JointState with efforts, as ``ros2 bag record`` writes one from
+    """
+    A rosbag2 of JointState with efforts, as ``ros2 bag record`` writes one from
     joint_state_broadcaster: header stamps, bag times later, and (``extra_joint``) a gripper finger
-    joint riding along first, whose effort interface is absent (NaN)."""
+    joint riding along first, whose effort interface is absent (NaN).
+    """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS2_JAZZY)
     types = store.types
-    names = (["finger_joint"] if extra_joint else []) + list(robot.joint_names)
+    names = (['finger_joint'] if extra_joint else []) + list(robot.joint_names)
     writer = Writer(path, version=9, storage_plugin=StoragePlugin[storage.upper()])
     writer.open()
     connection = writer.add_connection(topic, contract.JOINT_STATE_TYPE, typestore=store)
@@ -118,9 +121,9 @@ def write_effort_bag(
         )
 
     for k, stamp in enumerate(stamps_ns.tolist()):
-        header = types["std_msgs/msg/Header"](
-            stamp=types["builtin_interfaces/msg/Time"](sec=stamp // NS, nanosec=stamp % NS),
-            frame_id="",
+        header = types['std_msgs/msg/Header'](
+            stamp=types['builtin_interfaces/msg/Time'](sec=stamp // NS, nanosec=stamp % NS),
+            frame_id='',
         )
         message = types[contract.JOINT_STATE_TYPE](
             header=header,

@@ -1,4 +1,5 @@
-"""Seeded random serial chains for tests and benchmarks.
+"""
+Seeded random serial chains for tests and benchmarks.
 
 A chain is drawn as a YAML-style description mapping (the schema of ``config/robots/*.yaml``) and
 built with :func:`manip_kinematics.description.robot_from_dict`, so every random robot is also a
@@ -77,24 +78,24 @@ def random_inertia(rng: np.random.Generator, mass: float, radius: float = BODY_R
 
 def _inertia_terms(inertia: FloatArray) -> dict[str, float]:
     return {
-        "ixx": float(inertia[0, 0]), "iyy": float(inertia[1, 1]), "izz": float(inertia[2, 2]),
-        "ixy": float(inertia[0, 1]), "ixz": float(inertia[0, 2]), "iyz": float(inertia[1, 2]),
+        'ixx': float(inertia[0, 0]), 'iyy': float(inertia[1, 1]), 'izz': float(inertia[2, 2]),
+        'ixy': float(inertia[0, 1]), 'ixz': float(inertia[0, 2]), 'iyz': float(inertia[1, 2]),
     }
 
 
 def _origin(rng: np.random.Generator, reach: float) -> dict[str, list[float]]:
     return {
-        "xyz": [float(x) for x in rng.uniform(-reach, reach, size=3)],
-        "rpy": [float(x) for x in rng.uniform(-np.pi, np.pi, size=3)],
+        'xyz': [float(x) for x in rng.uniform(-reach, reach, size=3)],
+        'rpy': [float(x) for x in rng.uniform(-np.pi, np.pi, size=3)],
     }
 
 
 def _body(rng: np.random.Generator, mass_range: tuple[float, float]) -> dict[str, Any]:
     mass = float(rng.uniform(*mass_range))
     return {
-        "mass": mass,
-        "com": [float(x) for x in rng.uniform(-0.2, 0.2, size=3)],
-        "inertia": _inertia_terms(random_inertia(rng, mass)),
+        'mass': mass,
+        'com': [float(x) for x in rng.uniform(-0.2, 0.2, size=3)],
+        'inertia': _inertia_terms(random_inertia(rng, mass)),
     }
 
 
@@ -106,14 +107,15 @@ def random_chain_dict(
     payload: bool = True,
     gravity: tuple[float, float, float] | None = None,
 ) -> dict[str, Any]:
-    """The description mapping of a random chain (module doc); same ``seed``, same chain.
+    """
+    The description mapping of a random chain (module doc); same ``seed``, same chain.
 
     ``prismatic_fraction`` is the probability of each joint being prismatic; with ``mixed`` (and
     ``dof >= 2``) a chain drawn all of one type gets one random joint switched to the other type.
     ``gravity`` defaults to a random direction of magnitude 9.80665 m/s^2.
     """
     if dof < 1:
-        raise ValueError(f"dof: expected at least 1 joint, got {dof}")
+        raise ValueError(f'dof: expected at least 1 joint, got {dof}')
     rng = np.random.default_rng(seed)
     prismatic = rng.uniform(size=dof) < prismatic_fraction
     if mixed and dof >= 2 and (prismatic.all() or not prismatic.any()):
@@ -123,11 +125,11 @@ def random_chain_dict(
     for i in range(dof):
         joints.append(
             {
-                "name": f"j{i}",
-                "type": "prismatic" if prismatic[i] else "revolute",
-                "origin": _origin(rng, PLACEMENT_REACH),
-                "axis": [float(x) for x in random_unit(rng)],
-                "link": {"name": f"link{i}", **_body(rng, MASS_RANGE)},
+                'name': f'j{i}',
+                'type': 'prismatic' if prismatic[i] else 'revolute',
+                'origin': _origin(rng, PLACEMENT_REACH),
+                'axis': [float(x) for x in random_unit(rng)],
+                'link': {'name': f'link{i}', **_body(rng, MASS_RANGE)},
             }
         )
     if gravity is None:
@@ -135,25 +137,27 @@ def random_chain_dict(
     else:
         gravity_vector = [float(x) for x in gravity]
     data: dict[str, Any] = {
-        "name": f"random_{seed}",
-        "base_frame": "base",
-        "gravity": gravity_vector,
-        "joints": joints,
-        "gripper": {"name": "gripper", "origin": _origin(rng, PLACEMENT_REACH)},
+        'name': f'random_{seed}',
+        'base_frame': 'base',
+        'gravity': gravity_vector,
+        'joints': joints,
+        'gripper': {'name': 'gripper', 'origin': _origin(rng, PLACEMENT_REACH)},
     }
     if payload:
-        data["payload"] = _body(rng, PAYLOAD_MASS_RANGE)
+        data['payload'] = _body(rng, PAYLOAD_MASS_RANGE)
     return data
 
 
 def random_chain(seed: int, dof: int = 6, **options: Any) -> Robot:
     """A random :class:`Robot`, built from :func:`random_chain_dict` by the loader."""
-    return robot_from_dict(random_chain_dict(seed, dof, **options), f"random_chain(seed={seed})")
+    return robot_from_dict(random_chain_dict(seed, dof, **options), f'random_chain(seed={seed})')
 
 
 def seven_joint_chain() -> Robot:
-    """A fixed 7-joint random chain (seed :data:`SEVEN_JOINT_SEED`) with prismatic joints, a
-    gripper offset and a payload: a shared stand-in for a redundant arm in tests and benchmarks."""
+    """
+    A fixed 7-joint random chain (seed :data:`SEVEN_JOINT_SEED`) with prismatic joints, a
+    gripper offset and a payload: a shared stand-in for a redundant arm in tests and benchmarks.
+    """
     return random_chain(SEVEN_JOINT_SEED, dof=7)
 
 
@@ -167,10 +171,12 @@ class JointSamples:
 
 
 def random_states(robot: Robot, seed: int, samples: int = 1, speed: float = 2.0, accel: float = 5.0) -> JointSamples:
-    """Random joint states: ``q`` in ``[-pi, pi]`` (revolute, rad) or ``[-0.5, 0.5]`` (prismatic, m),
-    ``qd`` in ``[-speed, speed]``, ``qdd`` in ``[-accel, accel]``."""
+    """
+    Random joint states: ``q`` in ``[-pi, pi]`` (revolute, rad) or ``[-0.5, 0.5]`` (prismatic, m),
+    ``qd`` in ``[-speed, speed]``, ``qdd`` in ``[-accel, accel]``.
+    """
     rng = np.random.default_rng(seed)
-    reach = np.array([np.pi if j.type.value == "revolute" else 0.5 for j in robot.joints])
+    reach = np.array([np.pi if j.type.value == 'revolute' else 0.5 for j in robot.joints])
     q = rng.uniform(-1.0, 1.0, size=(samples, robot.dof)) * reach
     qd = rng.uniform(-speed, speed, size=(samples, robot.dof))
     qdd = rng.uniform(-accel, accel, size=(samples, robot.dof))
@@ -179,8 +185,10 @@ def random_states(robot: Robot, seed: int, samples: int = 1, speed: float = 2.0,
 
 @dataclass(frozen=True)
 class SineTrajectory:
-    """A smooth joint trajectory ``q(t) = q0 + amplitude sin(frequency t + phase)`` per joint, with
-    its exact time derivatives."""
+    """
+    A smooth joint trajectory ``q(t) = q0 + amplitude sin(frequency t + phase)`` per joint, with
+    its exact time derivatives.
+    """
 
     q0: FloatArray
     amplitude: FloatArray
@@ -203,7 +211,7 @@ class SineTrajectory:
 def random_trajectory(robot: Robot, seed: int, max_frequency: float = 1.5) -> SineTrajectory:
     """A random :class:`SineTrajectory` for ``robot`` (amplitudes up to 1 rad or 0.3 m)."""
     rng = np.random.default_rng(seed)
-    revolute = np.array([j.type.value == "revolute" for j in robot.joints])
+    revolute = np.array([j.type.value == 'revolute' for j in robot.joints])
     scale = np.where(revolute, 1.0, 0.3)
     return SineTrajectory(
         q0=rng.uniform(-1.0, 1.0, robot.dof) * scale,

@@ -1,4 +1,5 @@
-"""Pinocchio as the independent reference, used only in tests and benchmarks.
+"""
+Pinocchio as the independent reference, used only in tests and benchmarks.
 
 The robot model is rebuilt joint by joint from the description's placements, axes and inertias;
 Pinocchio then does its own kinematics (forwardKinematics, frame velocity and classical
@@ -43,14 +44,16 @@ def build(robot: Robot, payload: RigidBody | None = None) -> PinocchioArm:
     payload = robot.payload if payload is None else payload
     gripper = _se3(robot.gripper.origin)
     model.appendBodyToJoint(parent, pin.Inertia(payload.mass, payload.com, payload.inertia), gripper)
-    frame = model.addFrame(pin.Frame("gripper_M", parent, 0, gripper, pin.FrameType.OP_FRAME))
+    frame = model.addFrame(pin.Frame('gripper_M', parent, 0, gripper, pin.FrameType.OP_FRAME))
     return PinocchioArm(model, model.createData(), frame)
 
 
 @dataclass
 class Reference:
-    """Pinocchio's answers for one sample, named like the package's outputs (base-frame axes
-    unless ``_local``)."""
+    """
+    Pinocchio's answers for one sample, named like the package's outputs (base-frame axes
+    unless ``_local``).
+    """
 
     velocity: np.ndarray
     omega: np.ndarray
@@ -91,15 +94,17 @@ def reference(arm: PinocchioArm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray)
     )
 
 
-def topic_values(robot: Robot, ref: Reference, wrench_frame: str = "link") -> dict[str, object]:
-    """Pinocchio's value of every contract topic: ``(linear, angular)`` for the gripper topics,
+def topic_values(robot: Robot, ref: Reference, wrench_frame: str = 'link') -> dict[str, object]:
+    """
+    Pinocchio's value of every contract topic: ``(linear, angular)`` for the gripper topics,
     ``(force, moment)`` for ``reactions/<joint>`` (link or base axes), the efforts for
-    ``joint_efforts``. ``Reference`` names its fields like ``GripperMotion``."""
+    ``joint_efforts``. ``Reference`` names its fields like ``GripperMotion``.
+    """
     values: dict[str, object] = {
         topic: (getattr(ref, linear), getattr(ref, angular))
         for topic, (linear, angular) in contract.GRIPPER_FIELDS.items()
     }
-    force, moment = (ref.force_local, ref.moment_local) if wrench_frame == "link" else (ref.force, ref.moment)
+    force, moment = (ref.force_local, ref.moment_local) if wrench_frame == 'link' else (ref.force, ref.moment)
     for i, joint in enumerate(robot.joints):
         values[contract.REACTIONS_PREFIX + joint.name] = (force[i], moment[i])
     values[contract.EFFORTS_TOPIC] = ref.effort

@@ -1,4 +1,5 @@
-"""The one list of skips the suite may have, and the pytest hooks that hold every run to it.
+"""
+The one list of skips the suite may have, and the pytest hooks that hold every run to it.
 
 A skip hides whatever it skips: a broken ``manip_kinematics.node`` would turn the node cases of
 ``test_process_bag`` into skips, a missing rosbags whole modules. So every skip is printed with
@@ -20,13 +21,15 @@ from typing import Any
 
 import pytest
 
-STRICT_ENV = "MANIP_KINEMATICS_STRICT_SKIPS"
+STRICT_ENV = 'MANIP_KINEMATICS_STRICT_SKIPS'
 
 
 @dataclass(frozen=True)
 class AllowedSkip:
-    """Tests whose node id matches ``nodeid`` (fnmatch pattern, relative to the repository) may
-    skip, but only with a reason that contains ``reason``; ``why`` says why that is legitimate."""
+    """
+    Tests whose node id matches ``nodeid`` (fnmatch pattern, relative to the repository) may
+    skip, but only with a reason that contains ``reason``; ``why`` says why that is legitimate.
+    """
 
     nodeid: str
     reason: str
@@ -38,9 +41,9 @@ class AllowedSkip:
 
 ALLOWED_SKIPS: tuple[AllowedSkip, ...] = (
     AllowedSkip(
-        "test/test_launch.py::*", "launch_ros is not installed",
-        "launch_ros comes only with apt ROS, which cannot be installed on the CI machines; the "
-        "launch file is still compiled there (test_launch_file_compiles)",
+        'test/test_launch.py::*', 'launch_ros is not installed',
+        'launch_ros comes only with apt ROS, which cannot be installed on the CI machines; the '
+        'launch file is still compiled there (test_launch_file_compiles)',
     ),
 )
 
@@ -53,7 +56,7 @@ class Skip:
 
 def strict(environ: Any = os.environ) -> bool:
     """Unexpected skips fail the run: set in CI, or asked for."""
-    return environ.get(STRICT_ENV, "") not in ("", "0") or environ.get("CI", "").lower() == "true"
+    return environ.get(STRICT_ENV, '') not in ('', '0') or environ.get('CI', '').lower() == 'true'
 
 
 def unexpected(skips: list[Skip], allowed: tuple[AllowedSkip, ...] = ALLOWED_SKIPS) -> list[Skip]:
@@ -65,20 +68,22 @@ def _reason(report: Any) -> str:
     longrepr = report.longrepr
     if isinstance(longrepr, tuple) and len(longrepr) == 3:
         text = str(longrepr[2])
-        return text[len("Skipped: "):] if text.startswith("Skipped: ") else text
+        return text[len('Skipped: '):] if text.startswith('Skipped: ') else text
     return str(longrepr)
 
 
 class SkipPolicy:
-    """The pytest plugin: records every skip, prints them all, fails the run on an unexpected one
-    when :func:`strict`. Registered by ``test/conftest.py``."""
+    """
+    The pytest plugin: records every skip, prints them all, fails the run on an unexpected one
+    when :func:`strict`. Registered by ``test/conftest.py``.
+    """
 
     def __init__(self, allowed: tuple[AllowedSkip, ...] = ALLOWED_SKIPS) -> None:
         self.allowed = allowed
         self.skips: list[Skip] = []
 
     def _record(self, report: Any) -> None:
-        if report.skipped and not hasattr(report, "wasxfail"):  # an xfail reports as a skip too
+        if report.skipped and not hasattr(report, 'wasxfail'):  # an xfail reports as a skip too
             self.skips.append(Skip(report.nodeid, _reason(report)))
 
     def pytest_runtest_logreport(self, report: pytest.TestReport) -> None:
@@ -99,13 +104,13 @@ class SkipPolicy:
         bad = self.unexpected()
         on = strict()
         write = terminalreporter.write_line
-        terminalreporter.section("skip summary")
-        mode = "strict: those fail the run" if on else f"not strict: {STRICT_ENV}=1 fails them"
-        write(f"{len(self.skips)} skipped, {len(bad)} of them not in test/skip_policy.py "
-              f"ALLOWED_SKIPS ({mode})")
+        terminalreporter.section('skip summary')
+        mode = 'strict: those fail the run' if on else f'not strict: {STRICT_ENV}=1 fails them'
+        write(f'{len(self.skips)} skipped, {len(bad)} of them not in test/skip_policy.py '
+              f'ALLOWED_SKIPS ({mode})')
         for skip in self.skips:
             write(f"  {'UNEXPECTED' if skip in bad else 'allowed'}: {skip.nodeid}: {skip.reason}",
                   red=skip in bad and on)
         if bad and on:
-            write(f"FAILED: {len(bad)} unexpected skip(s); a skip is allowed only by a row of "
-                  "ALLOWED_SKIPS in test/skip_policy.py", red=True, bold=True)
+            write(f'FAILED: {len(bad)} unexpected skip(s); a skip is allowed only by a row of '
+                  'ALLOWED_SKIPS in test/skip_policy.py', red=True, bold=True)

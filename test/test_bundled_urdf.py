@@ -1,4 +1,5 @@
-"""The bundled arms' URDFs (urdf/<name>.urdf) describe the same robots as their YAML files.
+"""
+The bundled arms' URDFs (urdf/<name>.urdf) describe the same robots as their YAML files.
 
 Checked by two paths that do not share the URDF writer (scripts/yaml_to_urdf.py):
 
@@ -41,20 +42,22 @@ from manip_kinematics.urdf import UrdfWarning, robot_from_urdf_file
 from reference_pinocchio import build
 
 REPO = Path(__file__).resolve().parent.parent
-URDF_DIR = REPO / "urdf"
-BUNDLED = ("angular_3dof", "spherical_3dof", "cylindrical_3dof", "cartesian_3dof", "ur5e")
+URDF_DIR = REPO / 'urdf'
+BUNDLED = ('angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof', 'ur5e')
 STATES = 20
 PLACEMENT_TOLERANCE = 1e-12  # m and rotation-matrix entries; the files carry 17 digits
 EFFORT_TOLERANCE = 1e-9  # N m or N
 
 
 def urdf_path(name: str) -> Path:
-    return URDF_DIR / f"{name}.urdf"
+    return URDF_DIR / f'{name}.urdf'
 
 
 def hand_chain(robot: Robot, q: np.ndarray) -> list[np.ndarray]:
-    """Link poses in the base frame, ``T_i = T_{i-1} O_i J_i(q_i)``, written out here from the
-    description's numbers (Rodrigues' formula for revolute joints)."""
+    """
+    Link poses in the base frame, ``T_i = T_{i-1} O_i J_i(q_i)``, written out here from the
+    description's numbers (Rodrigues' formula for revolute joints).
+    """
     poses, pose = [], np.eye(4)
     for joint, value in zip(robot.joints, q):
         motion = np.eye(4)
@@ -86,10 +89,10 @@ def random_states(robot: Robot, rng: np.random.Generator) -> list[tuple[np.ndarr
 
 
 def urdf_link_names(path: Path) -> set[str]:
-    return {link.attrib["name"] for link in ET.parse(path).getroot().findall("link")}
+    return {link.attrib['name'] for link in ET.parse(path).getroot().findall('link')}
 
 
-@pytest.fixture(scope="module", params=BUNDLED)
+@pytest.fixture(scope='module', params=BUNDLED)
 def arm(request):
     name = request.param
     robot = load_description(name)
@@ -99,7 +102,7 @@ def arm(request):
 
 
 def test_every_bundled_description_has_its_urdf():
-    assert sorted(p.stem for p in URDF_DIR.glob("*.urdf")) == sorted(BUNDLED)
+    assert sorted(p.stem for p in URDF_DIR.glob('*.urdf')) == sorted(BUNDLED)
 
 
 # --- Pinocchio's parse of the URDF against the YAML model -------------------------------------
@@ -117,15 +120,15 @@ def test_pinocchio_link_and_gripper_placements_match_the_yaml_chain(arm):
                 data.oMf[frame].homogeneous,
                 expected,
                 atol=PLACEMENT_TOLERANCE,
-                err_msg=f"{name}: {joint.link.name}",
+                err_msg=f'{name}: {joint.link.name}',
             )
         gripper = model.getFrameId(robot.gripper.name, pin.FrameType.BODY)
-        assert gripper < len(model.frames), f"{name}: no gripper link {robot.gripper.name!r}"
+        assert gripper < len(model.frames), f'{name}: no gripper link {robot.gripper.name!r}'
         np.testing.assert_allclose(
             data.oMf[gripper].homogeneous,
             forward_kinematics(robot, q)[0],
             atol=PLACEMENT_TOLERANCE,
-            err_msg=f"{name}: gripper",
+            err_msg=f'{name}: gripper',
         )
 
 
@@ -140,14 +143,14 @@ def test_pinocchio_joint_types_and_axes_match_the_yaml(arm):
         linear, angular = column[:3], column[3:]
         if joint.type is JointType.REVOLUTE:
             np.testing.assert_allclose(
-                angular, joint.axis, atol=1e-15, err_msg=f"{name}: {joint.name}"
+                angular, joint.axis, atol=1e-15, err_msg=f'{name}: {joint.name}'
             )
-            np.testing.assert_allclose(linear, 0.0, atol=1e-15, err_msg=f"{name}: {joint.name}")
+            np.testing.assert_allclose(linear, 0.0, atol=1e-15, err_msg=f'{name}: {joint.name}')
         else:
             np.testing.assert_allclose(
-                linear, joint.axis, atol=1e-15, err_msg=f"{name}: {joint.name}"
+                linear, joint.axis, atol=1e-15, err_msg=f'{name}: {joint.name}'
             )
-            np.testing.assert_allclose(angular, 0.0, atol=1e-15, err_msg=f"{name}: {joint.name}")
+            np.testing.assert_allclose(angular, 0.0, atol=1e-15, err_msg=f'{name}: {joint.name}')
 
 
 def test_pinocchio_masses_and_inertias_match_the_yaml_links_and_payload(arm):
@@ -155,7 +158,7 @@ def test_pinocchio_masses_and_inertias_match_the_yaml_links_and_payload(arm):
     bodies = [j.link.body for j in robot.joints[:-1]] + [last_link_with_payload(robot)]
     for index, (joint, body) in enumerate(zip(robot.joints, bodies), start=1):
         inertia = model.inertias[index]  # in the joint (= link) frame, fixed children merged
-        where = f"{name}: {joint.link.name}"
+        where = f'{name}: {joint.link.name}'
         assert inertia.mass == pytest.approx(body.mass, abs=1e-12), where
         np.testing.assert_allclose(inertia.lever, body.com, atol=1e-12, err_msg=where)
         np.testing.assert_allclose(inertia.inertia, body.inertia, atol=1e-12, err_msg=where)
@@ -199,9 +202,11 @@ def test_the_demo_motion_stays_within_the_urdf_joint_limits(arm):
 
 
 def test_ur5e_limits_are_universal_robots_published_ones():
-    """UR's joint_limits.yaml for the ur5e (Universal_Robots_ROS2_Description, config/ur5e/):
-    +-360 deg, elbow +-180 deg; 180 deg/s; 150 N m, wrists 28 N m."""
-    model = pin.buildModelFromUrdf(str(urdf_path("ur5e")))
+    """
+    UR's joint_limits.yaml for the ur5e (Universal_Robots_ROS2_Description, config/ur5e/):
+    +-360 deg, elbow +-180 deg; 180 deg/s; 150 N m, wrists 28 N m.
+    """
+    model = pin.buildModelFromUrdf(str(urdf_path('ur5e')))
     tau = 2.0 * math.pi
     np.testing.assert_allclose(
         model.upperPositionLimit, [tau, tau, math.pi, tau, tau, tau], rtol=1e-15
@@ -216,23 +221,25 @@ def test_ur5e_limits_are_universal_robots_published_ones():
 
 
 def test_ur5e_frames_are_placed_as_in_universal_robots_description():
-    """The ur5e's link frames are those of UR's own description, so that its TF tree and ours
+    """
+    The ur5e's link frames are those of UR's own description, so that its TF tree and ours
     agree: UR's config/ur5e/default_kinematics.yaml gives each joint's origin (xyz, rpy) in the
     parent link (``base`` there is base_link turned by pi about z, like base_link_inertia, the
     first joint's parent); tool0 is wrist_3_link turned by flange (0, -pi/2, -pi/2) then tool0
-    (pi/2, 0, pi/2). The ur5e YAML is given by DH rows, so this also checks the DH rewrite."""
+    (pi/2, 0, pi/2). The ur5e YAML is given by DH rows, so this also checks the DH rewrite.
+    """
     universal_robots = {  # joint: (xyz, rpy), numbers as in UR's file
-        "shoulder_pan_joint": ((0, 0, 0.1625), (0, 0, 0)),
-        "shoulder_lift_joint": ((0, 0, 0), (1.570796327, 0, 0)),
-        "elbow_joint": ((-0.425, 0, 0), (0, 0, 0)),
-        "wrist_1_joint": ((-0.3922, 0, 0.1333), (0, 0, 0)),
-        "wrist_2_joint": ((0, -0.0997, -2.044881182297852e-11), (1.570796327, 0, 0)),
-        "wrist_3_joint": (
+        'shoulder_pan_joint': ((0, 0, 0.1625), (0, 0, 0)),
+        'shoulder_lift_joint': ((0, 0, 0), (1.570796327, 0, 0)),
+        'elbow_joint': ((-0.425, 0, 0), (0, 0, 0)),
+        'wrist_1_joint': ((-0.3922, 0, 0.1333), (0, 0, 0)),
+        'wrist_2_joint': ((0, -0.0997, -2.044881182297852e-11), (1.570796327, 0, 0)),
+        'wrist_3_joint': (
             (0, 0.09959999999999999, -2.042830148012698e-11),
             (1.570796326589793, 3.141592653589793, 3.141592653589793),
         ),
     }
-    robot = load_description("ur5e")
+    robot = load_description('ur5e')
     for joint in robot.joints:
         xyz, rpy = universal_robots[joint.name]
         np.testing.assert_allclose(joint.origin[:3, 3], xyz, atol=1e-9, err_msg=joint.name)
@@ -240,16 +247,16 @@ def test_ur5e_frames_are_placed_as_in_universal_robots_description():
             joint.origin[:3, :3], rpy_matrix(rpy), atol=1e-9, err_msg=joint.name
         )
     tool0 = rpy_matrix((0, -math.pi / 2, -math.pi / 2)) @ rpy_matrix((math.pi / 2, 0, math.pi / 2))
-    assert robot.gripper.name == "tool0"
+    assert robot.gripper.name == 'tool0'
     np.testing.assert_allclose(robot.gripper.origin[:3, :3], tool0, atol=1e-15)
     np.testing.assert_allclose(robot.gripper.origin[:3, 3], 0.0, atol=1e-15)
     assert robot.link_names == (
-        "shoulder_link",
-        "upper_arm_link",
-        "forearm_link",
-        "wrist_1_link",
-        "wrist_2_link",
-        "wrist_3_link",
+        'shoulder_link',
+        'upper_arm_link',
+        'forearm_link',
+        'wrist_1_link',
+        'wrist_2_link',
+        'wrist_3_link',
     )
 
 
@@ -258,13 +265,13 @@ def test_ur5e_frames_are_placed_as_in_universal_robots_description():
 
 def urdf_robot(name: str, robot: Robot) -> Robot:
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UrdfWarning)  # ur5e's tool0 has no <inertial>: massless
+        warnings.simplefilter('ignore', UrdfWarning)  # ur5e's tool0 has no <inertial>: massless
         return robot_from_urdf_file(
             urdf_path(name), robot.base_frame, robot.gripper.name, gravity=robot.gravity
         )
 
 
-@pytest.mark.parametrize("name", BUNDLED)
+@pytest.mark.parametrize('name', BUNDLED)
 def test_urdf_loader_reads_back_the_yaml_description(name):
     robot = load_description(name)
     loaded = urdf_robot(name, robot)
@@ -288,20 +295,20 @@ def test_urdf_loader_reads_back_the_yaml_description(name):
         )
 
 
-@pytest.mark.parametrize("name", BUNDLED)
+@pytest.mark.parametrize('name', BUNDLED)
 def test_urdf_and_yaml_give_the_same_outputs(name):
     robot = load_description(name)
     loaded = urdf_robot(name, robot)
     q, qd, qdd = (np.stack(s) for s in zip(*random_states(robot, np.random.default_rng(4))))
     yaml_out, urdf_out = compute_outputs(robot, q, qd, qdd), compute_outputs(loaded, q, qd, qdd)
-    for field in ("velocity", "omega", "acceleration", "epsilon"):
+    for field in ('velocity', 'omega', 'acceleration', 'epsilon'):
         np.testing.assert_allclose(
             getattr(urdf_out.gripper, field),
             getattr(yaml_out.gripper, field),
             atol=1e-10,
             err_msg=field,
         )
-    for field in ("force_local", "moment_local", "effort"):
+    for field in ('force_local', 'moment_local', 'effort'):
         np.testing.assert_allclose(
             getattr(urdf_out.reactions, field),
             getattr(yaml_out.reactions, field),
@@ -313,12 +320,14 @@ def test_urdf_and_yaml_give_the_same_outputs(name):
 # --- frames: what the node publishes is what robot_state_publisher publishes ------------------
 
 
-@pytest.mark.parametrize("name", BUNDLED)
-@pytest.mark.parametrize("wrench_frame", list(WrenchFrame))
-@pytest.mark.parametrize("prefix", ["", "arm1/"])
+@pytest.mark.parametrize('name', BUNDLED)
+@pytest.mark.parametrize('wrench_frame', list(WrenchFrame))
+@pytest.mark.parametrize('prefix', ['', 'arm1/'])
 def test_every_frame_id_published_for_the_yaml_is_a_link_of_its_urdf(name, wrench_frame, prefix):
-    """robot_state_publisher publishes each link of the URDF as ``frame_prefix + name``
-    (src/robot_state_publisher.cpp: ``frame_prefix + seg.root`` / ``+ seg.tip``)."""
+    """
+    robot_state_publisher publishes each link of the URDF as ``frame_prefix + name``
+    (src/robot_state_publisher.cpp: ``frame_prefix + seg.root`` / ``+ seg.tip``).
+    """
     robot = load_description(name)
     published = {
         t.frame_id for t in output_topics(robot, wrench_frame, prefix) if t.frame_id is not None
@@ -332,16 +341,18 @@ def test_every_frame_id_published_for_the_yaml_is_a_link_of_its_urdf(name, wrenc
     ]
 
 
-@pytest.mark.parametrize("name", BUNDLED)
+@pytest.mark.parametrize('name', BUNDLED)
 def test_the_urdf_is_one_tree_rooted_at_the_base_frame(name):
-    """robot_state_publisher publishes a frame for each joint's child, relative to its parent:
-    every link must hang from the base frame through exactly one joint."""
+    """
+    robot_state_publisher publishes a frame for each joint's child, relative to its parent:
+    every link must hang from the base frame through exactly one joint.
+    """
     root = ET.parse(urdf_path(name)).getroot()
     parents = {}
-    for joint in root.findall("joint"):
-        child = joint.find("child").attrib["link"]
+    for joint in root.findall('joint'):
+        child = joint.find('child').attrib['link']
         assert child not in parents, child
-        parents[child] = joint.find("parent").attrib["link"]
+        parents[child] = joint.find('parent').attrib['link']
     links = urdf_link_names(urdf_path(name))
     base = load_description(name).base_frame
     assert set(parents) == links - {base}
@@ -355,9 +366,9 @@ def test_the_urdf_is_one_tree_rooted_at_the_base_frame(name):
 
 def test_committed_urdfs_are_what_the_writer_gives_for_the_yaml_files():
     """Maintenance: a YAML edited without rewriting its URDF (python scripts/yaml_to_urdf.py)."""
-    script = REPO / "scripts" / "yaml_to_urdf.py"
-    spec = importlib.util.spec_from_file_location("yaml_to_urdf", script)
+    script = REPO / 'scripts' / 'yaml_to_urdf.py'
+    spec = importlib.util.spec_from_file_location('yaml_to_urdf', script)
     writer = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(writer)
     for name in BUNDLED:
-        assert urdf_path(name).read_text(encoding="utf-8") == writer.bundled_urdf(name), name
+        assert urdf_path(name).read_text(encoding='utf-8') == writer.bundled_urdf(name), name

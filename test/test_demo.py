@@ -1,5 +1,7 @@
-"""The demo publisher: its motion law (against finite differences) and, in-process over DDS,
-its messages and the node running on them."""
+"""
+The demo publisher: its motion law (against finite differences) and, in-process over DDS,
+its messages and the node running on them.
+"""
 
 from __future__ import annotations
 
@@ -33,7 +35,7 @@ def fd_bound(law: MotionLaw, order: int) -> np.ndarray:
     return law.amplitude * law.omega ** (2 + order) * STEP_S**2 / 6.0 + rounding
 
 
-@pytest.mark.parametrize("name", sorted(bundled_descriptions()))
+@pytest.mark.parametrize('name', sorted(bundled_descriptions()))
 def test_motion_law_velocity_and_acceleration_are_the_derivatives_of_position(name):
     law = MotionLaw.for_robot(load_description(name))
     for t in SAMPLE_TIMES_S:
@@ -43,7 +45,7 @@ def test_motion_law_velocity_and_acceleration_are_the_derivatives_of_position(na
         assert np.all(np.abs((q_plus - 2 * q + q_minus) / STEP_S**2 - qdd) <= fd_bound(law, 2))
 
 
-@pytest.mark.parametrize("name", ["spherical_3dof", "cylindrical_3dof", "cartesian_3dof"])
+@pytest.mark.parametrize('name', ['spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof'])
 def test_prismatic_joints_stay_positive(name):
     robot = load_description(name)
     law = MotionLaw.for_robot(robot)
@@ -53,17 +55,17 @@ def test_prismatic_joints_stay_positive(name):
     assert positions[:, prismatic].min() > 0.0
 
 
-def demo(ros, description="angular_3dof", rate_hz=DEMO_RATE_HZ):
+def demo(ros, description='angular_3dof', rate_hz=DEMO_RATE_HZ):
     return ros.add(JointStateDemo(context=ros.context, namespace=ros.namespace, parameter_overrides=[
-        Parameter("description", value=description), Parameter("rate_hz", value=rate_hz)]))
+        Parameter('description', value=description), Parameter('rate_hz', value=rate_hz)]))
 
 
 @pytest.mark.ros
 def test_demo_publishes_wall_clock_stamps_and_velocities_consistent_with_positions(ros):
     started = wall_clock_ns()
-    node = demo(ros, "spherical_3dof")
+    node = demo(ros, 'spherical_3dof')
     received = []
-    ros.node("listener").create_subscription(JointState, "joint_states", received.append, 100)
+    ros.node('listener').create_subscription(JointState, 'joint_states', received.append, 100)
     assert ros.wait_for(lambda: len(received) >= MESSAGES)
     finished = wall_clock_ns()
     law = node.law
@@ -81,11 +83,11 @@ def test_demo_publishes_wall_clock_stamps_and_velocities_consistent_with_positio
 
 @pytest.mark.ros
 def test_node_running_on_the_demo_publishes_the_twist_pinocchio_gives(ros, capfd):
-    demo(ros, "ur5e")
-    node = ros.kinematics_node(description="ur5e", echo_period=0.05)
+    demo(ros, 'ur5e')
+    node = ros.kinematics_node(description='ur5e', echo_period=0.05)
     inputs, twists = {}, []
-    listener = ros.node("listener")
-    listener.create_subscription(JointState, "joint_states", lambda m: inputs.setdefault(stamp_ns(m.header.stamp), m), 100)
+    listener = ros.node('listener')
+    listener.create_subscription(JointState, 'joint_states', lambda m: inputs.setdefault(stamp_ns(m.header.stamp), m), 100)
     listener.create_subscription(TwistStamped, contract.TWIST_STAMPED_TOPIC, twists.append, 100)
     assert ros.wait_for(lambda: len(twists) >= 3 and stamp_ns(twists[-1].header.stamp) in inputs)
     twist = twists[-1]
@@ -95,37 +97,37 @@ def test_node_running_on_the_demo_publishes_the_twist_pinocchio_gives(ros, capfd
     got = twist.twist
     np.testing.assert_allclose([got.linear.x, got.linear.y, got.linear.z], want[0], rtol=0, atol=TWIST_TOLERANCE)
     np.testing.assert_allclose([got.angular.x, got.angular.y, got.angular.z], want[1], rtol=0, atol=TWIST_TOLERANCE)
-    assert ros.wait_for(lambda: "|v_M|" in capfd.readouterr().err)
+    assert ros.wait_for(lambda: '|v_M|' in capfd.readouterr().err)
 
 
 def test_demo_with_an_unknown_description_exits_nonzero_without_traceback():
     result = subprocess.run(
-        [sys.executable, "-m", "manip_kinematics.demo", "--ros-args", "-p", "description:=no_such_robot"],
+        [sys.executable, '-m', 'manip_kinematics.demo', '--ros-args', '-p', 'description:=no_such_robot'],
         capture_output=True, text=True, timeout=STARTUP_TIMEOUT_S, env=dict(os.environ),
     )
     output = result.stdout + result.stderr
     assert result.returncode == 2, output
-    assert "no_such_robot" in output and "Traceback" not in output
+    assert 'no_such_robot' in output and 'Traceback' not in output
 
 
 @pytest.mark.ros
 def test_an_integer_rate_is_taken_as_that_rate(ros):
     """``-p rate_hz:=100`` reaches the node as an integer (YAML typing); it is the double 100."""
-    node = demo(ros, "spherical_3dof", rate_hz=40)
-    assert node.get_parameter("rate_hz").value == 40.0
+    node = demo(ros, 'spherical_3dof', rate_hz=40)
+    assert node.get_parameter('rate_hz').value == 40.0
     received = []
-    ros.node("listener").create_subscription(JointState, "joint_states", received.append, 100)
+    ros.node('listener').create_subscription(JointState, 'joint_states', received.append, 100)
     assert ros.wait_for(lambda: len(received) >= 3)
     (timer,) = node.timers
     assert timer.timer_period_ns == 25_000_000
 
 
-@pytest.mark.parametrize("value", ["0", "1.0e9", "fast"])
+@pytest.mark.parametrize('value', ['0', '1.0e9', 'fast'])
 def test_a_bad_rate_exits_with_status_2_naming_rate_hz(value):
     result = subprocess.run(
-        [sys.executable, "-m", "manip_kinematics.demo", "--ros-args", "-p", f"rate_hz:={value}"],
+        [sys.executable, '-m', 'manip_kinematics.demo', '--ros-args', '-p', f'rate_hz:={value}'],
         capture_output=True, text=True, timeout=STARTUP_TIMEOUT_S, env=dict(os.environ),
     )
     output = result.stdout + result.stderr
     assert result.returncode == 2, output
-    assert "rate_hz" in output and "Traceback" not in output
+    assert 'rate_hz' in output and 'Traceback' not in output

@@ -1,4 +1,5 @@
-"""Every third-party module that the package, its launch file or the tests import is declared in
+"""
+Every third-party module that the package, its launch file or the tests import is declared in
 package.xml with its rosdep key, so `rosdep install --from-paths src` installs what `colcon test`
 needs.
 
@@ -19,42 +20,42 @@ import pytest
 from catkin_pkg.package import parse_package
 
 REPO = Path(__file__).resolve().parent.parent
-RUN_TIME_SOURCES = ("manip_kinematics", "launch")
-TEST_SOURCES = ("test",)
+RUN_TIME_SOURCES = ('manip_kinematics', 'launch')
+TEST_SOURCES = ('test',)
 #: Calls whose first string argument names a module that gets imported.
-IMPORTING_CALLS = ("importorskip", "import_module", "require")
+IMPORTING_CALLS = ('importorskip', 'import_module', 'require')
 
 #: import name -> rosdep key. Checked by reading ros/rosdistro (commit 8468e88, 2026-08-22):
 #: python3-* keys in rosdep/python.yaml, each with an ubuntu entry (python3-rosbags-pip: pip
 #: only); the others are packages released in jazzy/distribution.yaml.
 IMPORT_KEYS = {
-    "numpy": "python3-numpy",
-    "yaml": "python3-yaml",
-    "matplotlib": "python3-matplotlib",
-    "rosbags": "python3-rosbags-pip",
-    "pytest": "python3-pytest",
-    "sympy": "python3-sympy",
-    "catkin_pkg": "python3-catkin-pkg",
-    "mypy": "python3-mypy",
-    "pinocchio": "pinocchio",
-    "rclpy": "rclpy",
-    "ament_index_python": "ament_index_python",
-    "launch": "launch",
-    "launch_ros": "launch_ros",
-    "sensor_msgs": "sensor_msgs",
-    "geometry_msgs": "geometry_msgs",
-    "std_msgs": "std_msgs",
-    "diagnostic_msgs": "diagnostic_msgs",
-    "rcl_interfaces": "rcl_interfaces",
-    "builtin_interfaces": "builtin_interfaces",
-    "rosgraph_msgs": "rosgraph_msgs",
-    "trajectory_msgs": "trajectory_msgs",
+    'numpy': 'python3-numpy',
+    'yaml': 'python3-yaml',
+    'matplotlib': 'python3-matplotlib',
+    'rosbags': 'python3-rosbags-pip',
+    'pytest': 'python3-pytest',
+    'sympy': 'python3-sympy',
+    'catkin_pkg': 'python3-catkin-pkg',
+    'mypy': 'python3-mypy',
+    'pinocchio': 'pinocchio',
+    'rclpy': 'rclpy',
+    'ament_index_python': 'ament_index_python',
+    'launch': 'launch',
+    'launch_ros': 'launch_ros',
+    'sensor_msgs': 'sensor_msgs',
+    'geometry_msgs': 'geometry_msgs',
+    'std_msgs': 'std_msgs',
+    'diagnostic_msgs': 'diagnostic_msgs',
+    'rcl_interfaces': 'rcl_interfaces',
+    'builtin_interfaces': 'builtin_interfaces',
+    'rosgraph_msgs': 'rosgraph_msgs',
+    'trajectory_msgs': 'trajectory_msgs',
 }
 
 
 def local_modules() -> set[str]:
-    test_helpers = {p.stem for p in (REPO / "test").rglob("*.py")}
-    return {"manip_kinematics", "__future__"} | test_helpers
+    test_helpers = {p.stem for p in (REPO / 'test').rglob('*.py')}
+    return {'manip_kinematics', '__future__'} | test_helpers
 
 
 def imported_modules(source: str) -> set[str]:
@@ -66,10 +67,10 @@ def imported_modules(source: str) -> set[str]:
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
             found.add(node.module)
         elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant):
-            name = getattr(node.func, "attr", getattr(node.func, "id", None))
+            name = getattr(node.func, 'attr', getattr(node.func, 'id', None))
             if name in IMPORTING_CALLS and isinstance(node.args[0].value, str):
                 found.add(node.args[0].value)
-    return {name.split(".")[0] for name in found}
+    return {name.split('.')[0] for name in found}
 
 
 def third_party_imports(folders: tuple[str, ...]) -> dict[str, list[str]]:
@@ -77,14 +78,14 @@ def third_party_imports(folders: tuple[str, ...]) -> dict[str, list[str]]:
     skip = set(sys.stdlib_module_names) | local_modules()
     result: dict[str, list[str]] = {}
     for folder in folders:
-        for path in sorted((REPO / folder).rglob("*.py")):
-            for name in imported_modules(path.read_text(encoding="utf-8")) - skip:
+        for path in sorted((REPO / folder).rglob('*.py')):
+            for name in imported_modules(path.read_text(encoding='utf-8')) - skip:
                 result.setdefault(name, []).append(str(path.relative_to(REPO)))
     return result
 
 
 def declared(kinds: tuple[str, ...]) -> set[str]:
-    package = parse_package(str(REPO / "package.xml"))
+    package = parse_package(str(REPO / 'package.xml'))
     return {dependency.name for kind in kinds for dependency in getattr(package, kind)}
 
 
@@ -92,62 +93,62 @@ def undeclared(imports: dict[str, list[str]], keys: set[str]) -> list[str]:
     problems = []
     for name, files in sorted(imports.items()):
         if name not in IMPORT_KEYS:
-            problems.append(f"{name} (imported by {files[0]}): no rosdep key in IMPORT_KEYS of "
-                            f"{Path(__file__).name}")
+            problems.append(f'{name} (imported by {files[0]}): no rosdep key in IMPORT_KEYS of '
+                            f'{Path(__file__).name}')
         elif IMPORT_KEYS[name] not in keys:
-            problems.append(f"{name} (imported by {files[0]}): package.xml does not declare "
-                            f"{IMPORT_KEYS[name]}")
+            problems.append(f'{name} (imported by {files[0]}): package.xml does not declare '
+                            f'{IMPORT_KEYS[name]}')
     return problems
 
 
 def test_the_scan_finds_imports_of_every_form():
-    source = ("import numpy.linalg\nfrom yaml import safe_load\nimport os, json\nfrom . import x\n"
+    source = ('import numpy.linalg\nfrom yaml import safe_load\nimport os, json\nfrom . import x\n'
               "def f():\n    import sympy\n    pytest.importorskip('pinocchio')\n"
               "    require('rosbags')\n")
-    want = {"numpy", "yaml", "os", "json", "sympy", "pinocchio", "rosbags"}
+    want = {'numpy', 'yaml', 'os', 'json', 'sympy', 'pinocchio', 'rosbags'}
     assert imported_modules(source) == want
 
 
 def test_run_time_imports_are_exec_dependencies():
     imports = third_party_imports(RUN_TIME_SOURCES)
-    assert {"numpy", "yaml", "rclpy", "rosbags", "matplotlib"} <= set(imports)  # seen by the scan
-    assert undeclared(imports, declared(("exec_depends",))) == []
+    assert {'numpy', 'yaml', 'rclpy', 'rosbags', 'matplotlib'} <= set(imports)  # seen by the scan
+    assert undeclared(imports, declared(('exec_depends',))) == []
 
 
 def test_test_imports_are_test_or_exec_dependencies():
     imports = third_party_imports(TEST_SOURCES)
-    assert {"pytest", "pinocchio", "sympy", "rosbags"} <= set(imports)  # the scan sees them
-    assert undeclared(imports, declared(("test_depends", "exec_depends"))) == []
+    assert {'pytest', 'pinocchio', 'sympy', 'rosbags'} <= set(imports)  # the scan sees them
+    assert undeclared(imports, declared(('test_depends', 'exec_depends'))) == []
 
 
-@pytest.mark.parametrize("key", ["python3-sympy", "python3-rosbags-pip", "rclpy"])
+@pytest.mark.parametrize('key', ['python3-sympy', 'python3-rosbags-pip', 'rclpy'])
 def test_a_missing_declaration_is_reported_with_the_importing_file(key):
     imports = third_party_imports(RUN_TIME_SOURCES + TEST_SOURCES)
-    problems = undeclared(imports, declared(("test_depends", "exec_depends")) - {key})
-    assert problems and all(key in p and ".py" in p for p in problems)
+    problems = undeclared(imports, declared(('test_depends', 'exec_depends')) - {key})
+    assert problems and all(key in p and '.py' in p for p in problems)
 
 
 def test_an_import_without_a_key_is_reported():
-    problems = undeclared({"no_such_library": ["test/test_x.py"]}, declared(("exec_depends",)))
-    assert problems == ["no_such_library (imported by test/test_x.py): no rosdep key in "
-                        "IMPORT_KEYS of test_dependencies.py"]
+    problems = undeclared({'no_such_library': ['test/test_x.py']}, declared(('exec_depends',)))
+    assert problems == ['no_such_library (imported by test/test_x.py): no rosdep key in '
+                        'IMPORT_KEYS of test_dependencies.py']
 
 
-@pytest.mark.parametrize(("module", "routes"), [
-    ("rosbags.highlevel", ("rosdep install --from-paths src", "python3-rosbags-pip",
-                           "PIP_BREAK_SYSTEM_PACKAGES=1", "pip install rosbags")),
-    ("matplotlib.pyplot", ("rosdep install --from-paths src", "python3-matplotlib",
-                           "sudo apt install python3-matplotlib")),
+@pytest.mark.parametrize(('module', 'routes'), [
+    ('rosbags.highlevel', ('rosdep install --from-paths src', 'python3-rosbags-pip',
+                           'PIP_BREAK_SYSTEM_PACKAGES=1', 'pip install rosbags')),
+    ('matplotlib.pyplot', ('rosdep install --from-paths src', 'python3-matplotlib',
+                           'sudo apt install python3-matplotlib')),
 ])
 def test_a_missing_offline_package_names_the_rosdep_apt_and_pip_routes(monkeypatch, module, routes):
     from manip_kinematics.tools import ToolError, require
 
-    for name in (module.split(".")[0], module):
+    for name in (module.split('.')[0], module):
         monkeypatch.setitem(sys.modules, name, None)  # importing them now raises ImportError
     with pytest.raises(ToolError) as caught:
         require(module)
     message = str(caught.value)
     for route in routes + ("pip install 'manip_kinematics[offline]'",):
         assert route in message, message
-    key = next(r for r in routes if r.startswith("python3-"))
-    assert key == IMPORT_KEYS[module.split(".")[0]]  # the message names the declared key
+    key = next(r for r in routes if r.startswith('python3-'))
+    assert key == IMPORT_KEYS[module.split('.')[0]]  # the message names the declared key

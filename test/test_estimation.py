@@ -109,11 +109,11 @@ def test_order_one_gives_zero_second_derivative_and_exact_slope() -> None:
 
 
 @pytest.mark.parametrize(
-    ("kwargs", "match"),
+    ('kwargs', 'match'),
     [
-        ({"dof": 0}, "dof"),
-        ({"dof": 1, "order": 0}, "order"),
-        ({"dof": 1, "window": 3, "order": 3}, "window"),
+        ({'dof': 0}, 'dof'),
+        ({'dof': 1, 'order': 0}, 'order'),
+        ({'dof': 1, 'window': 3, 'order': 3}, 'window'),
     ],
 )
 def test_causal_estimator_rejects_bad_parameters(kwargs: dict, match: str) -> None:
@@ -122,15 +122,15 @@ def test_causal_estimator_rejects_bad_parameters(kwargs: dict, match: str) -> No
 
 
 @pytest.mark.parametrize(
-    ("t", "x", "match"),
-    [(np.nan, [1.0], "finite"), (0.0, [np.inf], "finite"), (0.0, [1.0, 2.0], "shape")],
+    ('t', 'x', 'match'),
+    [(np.nan, [1.0], 'finite'), (0.0, [np.inf], 'finite'), (0.0, [1.0, 2.0], 'shape')],
 )
 def test_causal_update_rejects_bad_samples(t: float, x: list, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         CausalSavitzkyGolay(dof=1).update(t, np.array(x))
 
 
-@pytest.mark.parametrize("size", [2, 3, 4, 5, 6])
+@pytest.mark.parametrize('size', [2, 3, 4, 5, 6])
 def test_small_normal_equation_solver_matches_numpy(size: int) -> None:
     rng = np.random.default_rng(size)
     factor = rng.normal(size=(size + 3, size))
@@ -140,13 +140,13 @@ def test_small_normal_equation_solver_matches_numpy(size: int) -> None:
     np.testing.assert_allclose(np.array(solution), np.linalg.solve(gram, rhs), rtol=1e-10, atol=1e-12)
 
 
-@pytest.mark.parametrize("size", [3, 4])
+@pytest.mark.parametrize('size', [3, 4])
 def test_small_normal_equation_solver_refuses_a_singular_matrix(size: int) -> None:
     factor = np.ones((size + 2, size))  # rank one
     assert estimation._cholesky_solve((factor.T @ factor).tolist(), np.ones((size, 2)).tolist()) is None
 
 
-@pytest.mark.parametrize("order", [1, 2, 3, 4, 5])
+@pytest.mark.parametrize('order', [1, 2, 3, 4, 5])
 def test_causal_weights_match_the_pseudo_inverse_route_for_every_order(order: int) -> None:
     rng = np.random.default_rng(order)
     window = order + 6
@@ -170,9 +170,9 @@ def test_causal_weights_fall_back_to_the_pseudo_inverse_when_stamps_coincide() -
 # -- offline -------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("chunk", [20_000, 7], ids=["one_chunk", "many_chunks"])
+@pytest.mark.parametrize('chunk', [20_000, 7], ids=['one_chunk', 'many_chunks'])
 def test_offline_savgol_is_exact_for_cubics_everywhere_including_the_ends(chunk: int, monkeypatch) -> None:
-    monkeypatch.setattr(estimation, "OFFLINE_CHUNK", chunk)
+    monkeypatch.setattr(estimation, 'OFFLINE_CHUNK', chunk)
     rng = np.random.default_rng(3)
     stamps = jittered_stamps(200, rng)
     local = stamps - EPOCH
@@ -180,7 +180,7 @@ def test_offline_savgol_is_exact_for_cubics_everywhere_including_the_ends(chunk:
     x = sum(coefficients[p] * local[:, None] ** p for p in range(4))
     dx = sum(p * coefficients[p] * local[:, None] ** (p - 1) for p in range(1, 4))
     ddx = sum(p * (p - 1) * coefficients[p] * local[:, None] ** (p - 2) for p in range(2, 4))
-    first, second = smooth_derivatives(stamps, x, method="savgol", window=15, order=3)
+    first, second = smooth_derivatives(stamps, x, method='savgol', window=15, order=3)
     assert first.shape == second.shape == x.shape
     np.testing.assert_allclose(first, dx, rtol=0, atol=EXACT)
     np.testing.assert_allclose(second, ddx, rtol=0, atol=EXACT * 10)
@@ -206,25 +206,25 @@ def test_offline_central_differences_are_exact_for_quadratics_on_nonuniform_stam
     stamps = jittered_stamps(50, rng)
     local = stamps - EPOCH
     x = np.stack([1.0 + 2.0 * local - 3.0 * local**2, 0.5 * local**2], axis=1)
-    first, second = smooth_derivatives(stamps, x, method="central")
+    first, second = smooth_derivatives(stamps, x, method='central')
     np.testing.assert_allclose(first, np.stack([2.0 - 6.0 * local, local], axis=1), rtol=0, atol=EXACT)
     np.testing.assert_allclose(second, np.broadcast_to([-6.0, 1.0], x.shape), rtol=0, atol=EXACT)
 
 
 @pytest.mark.parametrize(
-    ("t", "x", "kwargs", "match"),
+    ('t', 'x', 'kwargs', 'match'),
     [
-        (np.array([0.0, 0.1, 0.1, 0.2]), np.zeros(4), {"method": "central"}, "strictly increasing"),
-        (np.array([0.0, 0.2, 0.1, 0.3]), np.zeros(4), {"method": "central"}, "strictly increasing"),
-        (np.array([0.0, np.nan, 0.2]), np.zeros(3), {"method": "central"}, "t must be finite"),
-        (np.arange(5.0), np.array([0.0, 1.0, np.nan, 0.0, 0.0]), {"method": "central"}, "x must be finite"),
-        (np.arange(5.0), np.zeros((4, 2)), {}, "x must have shape"),
-        (np.arange(5.0)[:, None], np.zeros(5), {}, "t must be 1-D"),
-        (np.arange(20.0), np.zeros(20), {"window": 8}, "odd"),
-        (np.arange(20.0), np.zeros(20), {"order": 1}, "order"),
-        (np.arange(5.0), np.zeros(5), {"window": 7}, "at least window"),
-        (np.arange(2.0), np.zeros(2), {"method": "central"}, "at least 3"),
-        (np.arange(20.0), np.zeros(20), {"method": "spline"}, "method"),
+        (np.array([0.0, 0.1, 0.1, 0.2]), np.zeros(4), {'method': 'central'}, 'strictly increasing'),
+        (np.array([0.0, 0.2, 0.1, 0.3]), np.zeros(4), {'method': 'central'}, 'strictly increasing'),
+        (np.array([0.0, np.nan, 0.2]), np.zeros(3), {'method': 'central'}, 't must be finite'),
+        (np.arange(5.0), np.array([0.0, 1.0, np.nan, 0.0, 0.0]), {'method': 'central'}, 'x must be finite'),
+        (np.arange(5.0), np.zeros((4, 2)), {}, 'x must have shape'),
+        (np.arange(5.0)[:, None], np.zeros(5), {}, 't must be 1-D'),
+        (np.arange(20.0), np.zeros(20), {'window': 8}, 'odd'),
+        (np.arange(20.0), np.zeros(20), {'order': 1}, 'order'),
+        (np.arange(5.0), np.zeros(5), {'window': 7}, 'at least window'),
+        (np.arange(2.0), np.zeros(2), {'method': 'central'}, 'at least 3'),
+        (np.arange(20.0), np.zeros(20), {'method': 'spline'}, 'method'),
     ],
 )
 def test_offline_derivatives_reject_bad_input_with_a_clear_message(t, x, kwargs, match) -> None:

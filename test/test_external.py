@@ -1,4 +1,5 @@
-"""Loads from outside the arm: the gripper Jacobian, an external wrench in the backward pass, and
+"""
+Loads from outside the arm: the gripper Jacobian, an external wrench in the backward pass, and
 the external wrench estimated from measured efforts.
 
 References: finite differences of the forward kinematics, Pinocchio's frame Jacobian
@@ -43,10 +44,10 @@ WRENCH_TOLERANCE = 1e-9
 ESTIMATE_TOLERANCE = 1e-6
 """The issue's bound on the estimated wrench under constant-acceleration motion (N, N m)."""
 
-BUNDLED = ("ur5e", "angular_3dof", "spherical_3dof", "cylindrical_3dof", "cartesian_3dof")
+BUNDLED = ('ur5e', 'angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof')
 ROBOTS = [(name, load_description(name)) for name in BUNDLED]
-ROBOTS += [("seven_joint", seven_joint_chain())]
-ROBOTS += [(f"random_{seed}", random_chain(seed, dof=2 + seed % 6)) for seed in range(300, 312)]
+ROBOTS += [('seven_joint', seven_joint_chain())]
+ROBOTS += [(f'random_{seed}', random_chain(seed, dof=2 + seed % 6)) for seed in range(300, 312)]
 IDS = [name for name, _ in ROBOTS]
 
 
@@ -74,8 +75,10 @@ UR5E_REGULAR_POSE = np.array([0.3, -1.2, 1.4, -0.8, 1.1, 0.2])
 def _constant_acceleration(
     robot: Robot, seed: int, samples: int, start: np.ndarray | None = None, spread: float = 1.0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``q(t) = q0 + v0 t + a t^2 / 2`` over 1 s: exact ``q``, ``qd``, ``qdd``; ``q0``, ``v0``,
-    ``a`` uniform in ``[-spread, spread]`` (``q0`` about ``start``)."""
+    """
+    ``q(t) = q0 + v0 t + a t^2 / 2`` over 1 s: exact ``q``, ``qd``, ``qdd``; ``q0``, ``v0``,
+    ``a`` uniform in ``[-spread, spread]`` (``q0`` about ``start``).
+    """
     rng = np.random.default_rng(seed)
     t = np.linspace(0.0, 1.0, samples)[:, None]
     q0, v0, a = rng.uniform(-spread, spread, (3, robot.dof))
@@ -91,14 +94,14 @@ def _constant_acceleration(
 # --- frames and the Jacobian ------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("name", "robot"), ROBOTS, ids=IDS)
+@pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=IDS)
 def test_chain_frames_match_the_kinematics_forward_pass(name: str, robot: Robot) -> None:
     states = random_states(robot, seed=11, samples=5)
     frames = chain_frames(robot, states.q)
     np.testing.assert_allclose(frames.gripper, forward_kinematics(robot, states.q), atol=1e-12)
 
 
-@pytest.mark.parametrize(("name", "robot"), ROBOTS, ids=IDS)
+@pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=IDS)
 def test_jacobian_matches_central_differences_of_the_forward_kinematics(
     name: str, robot: Robot
 ) -> None:
@@ -121,14 +124,14 @@ def test_jacobian_matches_central_differences_of_the_forward_kinematics(
             [rate[2, 1] - rate[1, 2], rate[0, 2] - rate[2, 0], rate[1, 0] - rate[0, 1]]
         )
         np.testing.assert_allclose(
-            jacobian[:3, i], linear, atol=FD_TOLERANCE, err_msg=f"v column {i}"
+            jacobian[:3, i], linear, atol=FD_TOLERANCE, err_msg=f'v column {i}'
         )
         np.testing.assert_allclose(
-            jacobian[3:, i], angular, atol=FD_TOLERANCE, err_msg=f"omega column {i}"
+            jacobian[3:, i], angular, atol=FD_TOLERANCE, err_msg=f'omega column {i}'
         )
 
 
-@pytest.mark.parametrize(("name", "robot"), ROBOTS, ids=IDS)
+@pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=IDS)
 def test_jacobian_matches_pinocchio_frame_jacobian(name: str, robot: Robot) -> None:
     arm = build(robot)
     states = random_states(robot, seed=13, samples=3)
@@ -167,7 +170,7 @@ def test_jacobian_of_a_turntable_by_hand() -> None:
 # --- an external wrench in the backward pass ----------------------------------------
 
 
-@pytest.mark.parametrize(("name", "robot"), ROBOTS, ids=IDS)
+@pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=IDS)
 def test_external_wrench_reactions_and_efforts_match_pinocchio_rnea_with_fext(
     name: str, robot: Robot
 ) -> None:
@@ -197,9 +200,11 @@ def test_external_wrench_reactions_and_efforts_match_pinocchio_rnea_with_fext(
 
 
 def test_a_downward_push_on_a_horizontal_arm_adds_to_the_gravity_effort() -> None:
-    """angular_3dof with both arm links horizontal along +x (README worked example): 10 N down at
-    M, 0.7 m from the shoulder and 0.3 m from the elbow, adds -7 N m and -3 N m, like a weight."""
-    robot = load_description("angular_3dof")
+    """
+    angular_3dof with both arm links horizontal along +x (README worked example): 10 N down at
+    M, 0.7 m from the shoulder and 0.3 m from the elbow, adds -7 N m and -3 N m, like a weight.
+    """
+    robot = load_description('angular_3dof')
     q = np.array([[0.0, np.pi / 2, 0.0]])
     frames = chain_frames(robot, q)
     rest = compute_outputs(robot, q, np.zeros((1, 3)), np.zeros((1, 3))).reactions
@@ -210,7 +215,7 @@ def test_a_downward_push_on_a_horizontal_arm_adds_to_the_gravity_effort() -> Non
     np.testing.assert_allclose(pushed.force[0, :, 2] - rest.force[0, :, 2], [10.0] * 3, atol=1e-12)
 
 
-@pytest.mark.parametrize(("name", "robot"), ROBOTS[:6], ids=IDS[:6])
+@pytest.mark.parametrize(('name', 'robot'), ROBOTS[:6], ids=IDS[:6])
 def test_wrench_in_any_chain_frame_is_transported_to_m_as_pinocchio_transports_forces(
     name: str, robot: Robot
 ) -> None:
@@ -234,7 +239,7 @@ def test_wrench_in_any_chain_frame_is_transported_to_m_as_pinocchio_transports_f
 
 
 def test_gripper_axes_round_trip_and_a_wrench_given_at_m_in_the_gripper_frame() -> None:
-    robot = load_description("ur5e")
+    robot = load_description('ur5e')
     q = random_states(robot, seed=17, samples=2).q
     frames = chain_frames(robot, q)
     local = np.array([[1.0, 2.0, 3.0, 4.0, 5.0, 6.0], [-1.0, 0.5, 0.0, 0.2, 0.0, -3.0]])
@@ -249,10 +254,10 @@ def test_gripper_axes_round_trip_and_a_wrench_given_at_m_in_the_gripper_frame() 
 
 
 def test_unknown_wrench_frame_is_refused_naming_the_known_frames() -> None:
-    robot = load_description("angular_3dof")
+    robot = load_description('angular_3dof')
     frames = chain_frames(robot, np.zeros(3))
     with pytest.raises(ValueError, match=r"unknown frame 'tool0'.*'base'.*'column'.*'gripper'"):
-        wrench_at_gripper(robot, frames, np.zeros(6), "tool0")
+        wrench_at_gripper(robot, frames, np.zeros(6), 'tool0')
 
 
 # --- the external wrench from measured efforts ----------------------------------------
@@ -281,7 +286,7 @@ def _pinocchio_efforts_with(
 
 
 def test_estimate_recovers_the_external_wrench_of_a_ur5e_under_constant_acceleration() -> None:
-    robot = load_description("ur5e")
+    robot = load_description('ur5e')
     q, qd, qdd = _constant_acceleration(
         robot, seed=18, samples=20, start=UR5E_REGULAR_POSE, spread=0.2
     )
@@ -302,13 +307,13 @@ def test_estimate_recovers_the_external_wrench_of_a_ur5e_under_constant_accelera
 
 
 @pytest.mark.parametrize(
-    "name", ["angular_3dof", "spherical_3dof", "cylindrical_3dof", "cartesian_3dof"]
+    'name', ['angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof']
 )
 def test_estimate_for_three_joints_matches_the_observable_components(name: str) -> None:
     robot = load_description(name)
     q, qd, qdd = _constant_acceleration(robot, seed=20, samples=10)
     q[
-        :, [i for i, j in enumerate(robot.joints) if j.type.value == "prismatic"]
+        :, [i for i, j in enumerate(robot.joints) if j.type.value == 'prismatic']
     ] += 1.5  # reach out
     true = np.random.default_rng(21).normal(0.0, 10.0, (10, 6))
     measured = _pinocchio_efforts_with(robot, q, qd, qdd, true)
@@ -334,7 +339,7 @@ def test_seven_joints_overdetermined_fit_leaves_the_inconsistent_part_unexplaine
     q = random_states(robot, seed=22, samples=4).q
     jacobian = gripper_jacobian(robot, chain_frames(robot, q), in_gripper_axes=True)
     true = np.random.default_rng(23).normal(0.0, 5.0, (4, 6))
-    explained = -np.einsum("sjn,sj->sn", jacobian, true)
+    explained = -np.einsum('sjn,sj->sn', jacobian, true)
     null = np.array(
         [np.linalg.svd(jacobian[k])[2][-1] for k in range(4)]
     )  # J null: no wrench makes it
@@ -344,7 +349,7 @@ def test_seven_joints_overdetermined_fit_leaves_the_inconsistent_part_unexplaine
 
 
 def test_damping_only_near_a_singularity_and_the_estimate_stays_bounded() -> None:
-    robot = load_description("ur5e")
+    robot = load_description('ur5e')
     regular = UR5E_REGULAR_POSE
     singular = regular.copy()
     singular[4] = 0.0  # wrist singularity: wrist_1 and wrist_3 axes aligned
@@ -364,11 +369,11 @@ def test_damping_only_near_a_singularity_and_the_estimate_stays_bounded() -> Non
 
 
 def test_estimate_refuses_mismatched_shapes() -> None:
-    with pytest.raises(ValueError, match="effort_residual"):
+    with pytest.raises(ValueError, match='effort_residual'):
         estimate_external_wrench(np.zeros((2, 6, 3)), np.zeros((2, 4)))
 
 
 def test_direction_description_names_the_components() -> None:
-    assert describe_direction([0, 0, 0, -0.6, -0.8, 0]) == "0.60 Mx + 0.80 My"
-    assert describe_direction([0, 0, 1.0, 0, 0, 0]) == "1.00 Fz"
-    assert describe_direction([0.8, 0, 0, 0, -0.6, 0.01]) == "0.80 Fx - 0.60 My"
+    assert describe_direction([0, 0, 0, -0.6, -0.8, 0]) == '0.60 Mx + 0.80 My'
+    assert describe_direction([0, 0, 1.0, 0, 0, 0]) == '1.00 Fz'
+    assert describe_direction([0.8, 0, 0, 0, -0.6, 0.01]) == '0.80 Fx - 0.60 My'

@@ -1,5 +1,7 @@
-"""Frames that a TF tree has: the frame_prefix on every frame_id (as robot_state_publisher
-prefixes its frames), and a gripper frame that is the tip link's only when it is that frame."""
+"""
+Frames that a TF tree has: the frame_prefix on every frame_id (as robot_state_publisher
+prefixes its frames), and a gripper frame that is the tip link's only when it is that frame.
+"""
 
 from __future__ import annotations
 
@@ -29,32 +31,32 @@ from manip_kinematics.params import ParameterError
 from manip_kinematics.urdf import GRIPPER_SUFFIX, robot_from_urdf, robot_from_urdf_file
 
 ROOT = Path(__file__).resolve().parent.parent
-FEATURES = ROOT / "test" / "data" / "urdf" / "features.urdf"  # ... link3 -fixed 0.1 z-> tool
-UR5E_URDF = ROOT / "urdf" / "ur5e.urdf"
-BUNDLED = ("angular_3dof", "spherical_3dof", "cylindrical_3dof", "cartesian_3dof", "ur5e")
+FEATURES = ROOT / 'test' / 'data' / 'urdf' / 'features.urdf'  # ... link3 -fixed 0.1 z-> tool
+UR5E_URDF = ROOT / 'urdf' / 'ur5e.urdf'
+BUNDLED = ('angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof', 'ur5e')
 OFFSET = (0.0, 0.0, 0.1, 0.0, 0.0, 0.5)
 STARTUP_TIMEOUT_S = 60.0
-pytestmark = pytest.mark.filterwarnings("ignore::manip_kinematics.urdf.UrdfWarning")
+pytestmark = pytest.mark.filterwarnings('ignore::manip_kinematics.urdf.UrdfWarning')
 
 
 def links_of(path: Path) -> set[str]:
-    return {link.attrib["name"] for link in ET.parse(path).getroot().findall("link")}
+    return {link.attrib['name'] for link in ET.parse(path).getroot().findall('link')}
 
 
 def features(**kw):
-    kw.setdefault("off_chain_links", "ignore")
-    return robot_from_urdf_file(FEATURES, "base", kw.pop("tip_link", "tool"), **kw)
+    kw.setdefault('off_chain_links', 'ignore')
+    return robot_from_urdf_file(FEATURES, 'base', kw.pop('tip_link', 'tool'), **kw)
 
 
 # --- frame_prefix -----------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", BUNDLED)
-@pytest.mark.parametrize("wrench_frame", list(WrenchFrame))
+@pytest.mark.parametrize('name', BUNDLED)
+@pytest.mark.parametrize('wrench_frame', list(WrenchFrame))
 def test_frame_prefix_is_prepended_to_every_frame_id_without_a_separator(name, wrench_frame):
     robot = load_description(name)
     plain = output_topics(robot, wrench_frame)
-    for prefix in ("arm1/", "left_", "x"):
+    for prefix in ('arm1/', 'left_', 'x'):
         prefixed = output_topics(robot, wrench_frame, prefix)
         assert [t.name for t in prefixed] == [t.name for t in plain]
         for a, b in zip(plain, prefixed):
@@ -65,17 +67,17 @@ def test_frame_prefix_is_prepended_to_every_frame_id_without_a_separator(name, w
         assert frames >= set(robot.link_names)
 
 
-@pytest.mark.parametrize("serialized", [True, False])
+@pytest.mark.parametrize('serialized', [True, False])
 def test_node_publishes_prefixed_frame_ids_on_every_stamped_topic(ros, serialized):
-    prefix = "arm1/"
+    prefix = 'arm1/'
     node = ros.kinematics_node(
-        description="ur5e", frame_prefix=prefix, publish_serialized=serialized
+        description='ur5e', frame_prefix=prefix, publish_serialized=serialized
     )
     assert node.publishes_serialized is serialized
     robot = node.robot
     topics = [t for t in output_topics(robot, WrenchFrame.LINK) if t.frame_id is not None]
     collector = ros.collector([(t.name, MESSAGE_TYPES[t.type]) for t in topics])
-    publisher = ros.node("driver").create_publisher(JointState, "joint_states", 10)
+    publisher = ros.node('driver').create_publisher(JointState, 'joint_states', 10)
     assert ros.wait_for(lambda: publisher.get_subscription_count() > 0 and collector.connected())
     messages, _ = ConstantAcceleration([0.1] * 6, [0.2] * 6, [0.3] * 6).messages(
         list(robot.joint_names), 500.0, 20
@@ -95,20 +97,20 @@ def test_node_publishes_prefixed_frame_ids_on_every_stamped_topic(ros, serialize
 
 
 def test_gripper_frame_with_zero_offset_is_the_tip_link():
-    assert features().gripper.name == "tool"  # a link fixed below the last moving link
-    assert features(tip_link="link3").gripper.name == "link3"  # the last moving link itself
-    assert features(gripper_frame="tool").gripper.name == "tool"
+    assert features().gripper.name == 'tool'  # a link fixed below the last moving link
+    assert features(tip_link='link3').gripper.name == 'link3'  # the last moving link itself
+    assert features(gripper_frame='tool').gripper.name == 'tool'
 
 
 def test_gripper_frame_with_an_offset_is_a_frame_of_its_own():
     robot = features(tip_offset=OFFSET)
-    assert robot.gripper.name == "tool" + GRIPPER_SUFFIX
+    assert robot.gripper.name == 'tool' + GRIPPER_SUFFIX
     assert robot.gripper.name not in links_of(FEATURES)
-    assert features(tip_offset=OFFSET, gripper_frame="tcp").gripper.name == "tcp"
-    assert features(tip_link="link3", tip_offset=OFFSET).gripper.name == "link3" + GRIPPER_SUFFIX
+    assert features(tip_offset=OFFSET, gripper_frame='tcp').gripper.name == 'tcp'
+    assert features(tip_link='link3', tip_offset=OFFSET).gripper.name == 'link3' + GRIPPER_SUFFIX
 
 
-@pytest.mark.parametrize("name", ["tool", "link2", "base", "world", "sensor", "finger"])
+@pytest.mark.parametrize('name', ['tool', 'link2', 'base', 'world', 'sensor', 'finger'])
 def test_gripper_frame_with_an_offset_may_not_be_the_name_of_a_link(name):
     """Every link of the URDF, on the chain or not (robot_state_publisher publishes them all)."""
     with pytest.raises(DescriptionError, match=rf"gripper_frame: '{name}' is a link of the URDF"):
@@ -117,12 +119,12 @@ def test_gripper_frame_with_an_offset_may_not_be_the_name_of_a_link(name):
 
 def test_gripper_frame_with_zero_offset_may_not_be_another_link():
     with pytest.raises(DescriptionError, match=r"gripper_frame: 'link2' is a link of the URDF"):
-        features(gripper_frame="link2")
+        features(gripper_frame='link2')
 
 
 def test_default_gripper_frame_name_that_a_link_has_is_refused():
     text = FEATURES.read_text().replace(
-        "</robot>",
+        '</robot>',
         '<link name="tool_gripper"/><joint name="tg" type="fixed">'
         '<parent link="base"/><child link="tool_gripper"/></joint></robot>',
     )
@@ -130,43 +132,45 @@ def test_default_gripper_frame_name_that_a_link_has_is_refused():
         DescriptionError,
         match=r"gripper_frame: 'tool_gripper' is a link of the URDF.*Set gripper_frame",
     ):
-        robot_from_urdf(text, "base", "tool", tip_offset=OFFSET, off_chain_links="ignore")
+        robot_from_urdf(text, 'base', 'tool', tip_offset=OFFSET, off_chain_links='ignore')
     assert (
         robot_from_urdf(
-            text, "base", "tool", tip_offset=OFFSET, off_chain_links="ignore", gripper_frame="tcp"
+            text, 'base', 'tool', tip_offset=OFFSET, off_chain_links='ignore', gripper_frame='tcp'
         ).gripper.name
-        == "tcp"
+        == 'tcp'
     )
 
 
 def test_yaml_gripper_name_of_the_last_link_with_an_origin_is_refused():
     text = (
-        (ROOT / "config" / "robots" / "angular_3dof.yaml")
+        (ROOT / 'config' / 'robots' / 'angular_3dof.yaml')
         .read_text()
-        .replace("name: gripper", "name: forearm")
+        .replace('name: gripper', 'name: forearm')
     )
     with pytest.raises(
         DescriptionError, match=r"duplicate frame name 'forearm' \(also gripper\.name\)"
     ):
         load_description_text(text)
     zero = text.replace(
-        "origin: {xyz: [0.0, 0.0, 0.3], rpy: [0.0, 0.0, 0.0]}", "origin: {xyz: [0.0, 0.0, 0.0]}"
+        'origin: {xyz: [0.0, 0.0, 0.3], rpy: [0.0, 0.0, 0.0]}', 'origin: {xyz: [0.0, 0.0, 0.0]}'
     )
-    assert load_description_text(zero).gripper.name == "forearm"  # the same frame: allowed
+    assert load_description_text(zero).gripper.name == 'forearm'  # the same frame: allowed
 
 
 def test_gripper_frame_hint_gives_the_transform_from_the_tip_link():
-    """The static_transform_publisher command in the log puts the gripper frame where the node
-    has it: tip link frame (from the URDF) times the offset, in URDF roll-pitch-yaw."""
+    """
+    The static_transform_publisher command in the log puts the gripper frame where the node
+    has it: tip link frame (from the URDF) times the offset, in URDF roll-pitch-yaw.
+    """
     offset = (0.01, -0.02, 0.1, 0.3, -0.2, 0.5)
     robot = features(tip_offset=offset)
-    hint = gripper_frame_hint("p/", "tool", robot.gripper.name, offset)
-    values = {k: float(v) for k, v in re.findall(r"--(x|y|z|roll|pitch|yaw) (\S+)", hint)}
-    assert re.search(r"--frame-id p/tool --child-frame-id p/tool_gripper$", hint)
+    hint = gripper_frame_hint('p/', 'tool', robot.gripper.name, offset)
+    values = {k: float(v) for k, v in re.findall(r'--(x|y|z|roll|pitch|yaw) (\S+)', hint)}
+    assert re.search(r'--frame-id p/tool --child-frame-id p/tool_gripper$', hint)
     tip = transform(None, [0.0, 0.0, 0.1])  # tool in link3 (features.urdf)
     published = transform(
-        rpy_matrix([values["roll"], values["pitch"], values["yaw"]]),
-        [values["x"], values["y"], values["z"]],
+        rpy_matrix([values['roll'], values['pitch'], values['yaw']]),
+        [values['x'], values['y'], values['z']],
     )
     np.testing.assert_allclose(tip @ published, robot.gripper.origin, atol=1e-5)  # printed with %g
 
@@ -174,31 +178,31 @@ def test_gripper_frame_hint_gives_the_transform_from_the_tip_link():
 def test_node_with_urdf_and_offset_publishes_its_own_gripper_frame(ros):
     node = ros.kinematics_node(
         urdf_path=str(UR5E_URDF),
-        base_link="base",
-        tip_link="tool0",
+        base_link='base',
+        tip_link='tool0',
         tip_offset=list(OFFSET),
-        frame_prefix="arm1/",
+        frame_prefix='arm1/',
     )
     frames = {t.name: t.frame_id for t in node.published_topics}
-    assert frames["gripper/twist_local_stamped"] == "arm1/tool0" + GRIPPER_SUFFIX
-    assert frames["gripper/twist_stamped"] == "arm1/base"
-    assert frames["reactions/wrist_3_joint"] == "arm1/wrist_3_link"
-    tf_frames = {"arm1/" + link for link in links_of(UR5E_URDF)}
-    assert {f for f in frames.values() if f} - tf_frames == {"arm1/tool0" + GRIPPER_SUFFIX}
+    assert frames['gripper/twist_local_stamped'] == 'arm1/tool0' + GRIPPER_SUFFIX
+    assert frames['gripper/twist_stamped'] == 'arm1/base'
+    assert frames['reactions/wrist_3_joint'] == 'arm1/wrist_3_link'
+    tf_frames = {'arm1/' + link for link in links_of(UR5E_URDF)}
+    assert {f for f in frames.values() if f} - tf_frames == {'arm1/tool0' + GRIPPER_SUFFIX}
 
 
-@pytest.mark.parametrize("wrench_frame", ["link", "base"])
+@pytest.mark.parametrize('wrench_frame', ['link', 'base'])
 def test_node_with_urdf_and_no_offset_publishes_only_link_names(ros, wrench_frame):
     node = ros.kinematics_node(
         urdf_path=str(UR5E_URDF),
-        base_link="base",
-        tip_link="tool0",
+        base_link='base',
+        tip_link='tool0',
         wrench_frame=wrench_frame,
-        frame_prefix="arm1/",
+        frame_prefix='arm1/',
     )
     frames = {t.frame_id for t in node.published_topics if t.frame_id}
-    assert frames <= {"arm1/" + link for link in links_of(UR5E_URDF)}
-    assert "arm1/tool0" in frames and "arm1/base" in frames
+    assert frames <= {'arm1/' + link for link in links_of(UR5E_URDF)}
+    assert 'arm1/tool0' in frames and 'arm1/base' in frames
 
 
 def test_node_refuses_a_gripper_frame_that_is_a_link_when_offset(ros):
@@ -207,10 +211,10 @@ def test_node_refuses_a_gripper_frame_that_is_a_link_when_offset(ros):
     ):
         ros.kinematics_node(
             urdf_path=str(UR5E_URDF),
-            base_link="base",
-            tip_link="tool0",
+            base_link='base',
+            tip_link='tool0',
             tip_offset=list(OFFSET),
-            gripper_frame="wrist_3_link",
+            gripper_frame='wrist_3_link',
         )
 
 
@@ -218,19 +222,19 @@ def test_executable_exits_2_on_a_gripper_frame_collision():
     result = subprocess.run(
         [
             sys.executable,
-            "-m",
-            "manip_kinematics.node",
-            "--ros-args",
-            "-p",
-            f"urdf_path:={UR5E_URDF}",
-            "-p",
-            "base_link:=base",
-            "-p",
-            "tip_link:=tool0",
-            "-p",
-            "tip_offset:=[0.0, 0.0, 0.1, 0.0, 0.0, 0.0]",
-            "-p",
-            "gripper_frame:=tool0",
+            '-m',
+            'manip_kinematics.node',
+            '--ros-args',
+            '-p',
+            f'urdf_path:={UR5E_URDF}',
+            '-p',
+            'base_link:=base',
+            '-p',
+            'tip_link:=tool0',
+            '-p',
+            'tip_offset:=[0.0, 0.0, 0.1, 0.0, 0.0, 0.0]',
+            '-p',
+            'gripper_frame:=tool0',
         ],
         capture_output=True,
         text=True,
@@ -239,4 +243,4 @@ def test_executable_exits_2_on_a_gripper_frame_collision():
     )
     output = result.stdout + result.stderr
     assert result.returncode == 2, output
-    assert "gripper_frame: 'tool0' is a link of the URDF" in output and "Traceback" not in output
+    assert "gripper_frame: 'tool0' is a link of the URDF" in output and 'Traceback' not in output

@@ -1,6 +1,8 @@
-"""Payload identification: the regressor against Pinocchio, recovery of the 10 parameters from
+"""
+Payload identification: the regressor against Pinocchio, recovery of the 10 parameters from
 exact and noisy efforts, honest standard errors, what static poses and 3-joint arms cannot
-determine."""
+determine.
+"""
 
 from __future__ import annotations
 
@@ -34,10 +36,10 @@ NOISE = 0.05
 
 ROBOTS = [
     (name, load_description(name))
-    for name in ("ur5e", "angular_3dof", "spherical_3dof", "cylindrical_3dof")
+    for name in ('ur5e', 'angular_3dof', 'spherical_3dof', 'cylindrical_3dof')
 ]
-ROBOTS += [("seven_joint", seven_joint_chain())] + [
-    (f"random_{s}", random_chain(s, dof=2 + s % 6)) for s in range(400, 406)
+ROBOTS += [('seven_joint', seven_joint_chain())] + [
+    (f'random_{s}', random_chain(s, dof=2 + s % 6)) for s in range(400, 406)
 ]
 IDS = [name for name, _ in ROBOTS]
 
@@ -58,7 +60,7 @@ def _static_poses(
     return q, np.zeros_like(q), np.zeros_like(q)
 
 
-@pytest.mark.parametrize(("name", "robot"), ROBOTS, ids=IDS)
+@pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=IDS)
 def test_regressor_times_parameters_is_pinocchios_payload_share_of_the_efforts(
     name: str, robot: Robot
 ) -> None:
@@ -94,13 +96,13 @@ def test_parameters_and_body_round_trip_and_the_body_jacobian_matches_finite_dif
         ]
     ).T
     np.testing.assert_allclose(body_jacobian(parameters), numeric, atol=1e-6)
-    with pytest.raises(ValueError, match="not positive"):
+    with pytest.raises(ValueError, match='not positive'):
         payload_body(np.zeros(10))
 
 
-@pytest.mark.parametrize("name", ["ur5e", "seven_joint"])
+@pytest.mark.parametrize('name', ['ur5e', 'seven_joint'])
 def test_all_ten_parameters_are_recovered_exactly_from_exciting_motion(name: str) -> None:
-    robot = load_description("ur5e") if name == "ur5e" else seven_joint_chain()
+    robot = load_description('ur5e') if name == 'ur5e' else seven_joint_chain()
     _, q, qd, qdd = sine_motion(robot, seconds=6.0, rate_hz=50.0, seed=32)
     equations = _equations(robot, q, qd, qdd, pinocchio_efforts(robot, TOOL, q, qd, qdd))
     fit = fit_payload(equations, Fit.ALL)
@@ -111,10 +113,12 @@ def test_all_ten_parameters_are_recovered_exactly_from_exciting_motion(name: str
 
 
 def test_noisy_estimates_lie_within_their_standard_errors_and_the_errors_are_calibrated() -> None:
-    """30 noise draws on one motion: every estimate within STANDARD_ERRORS of the truth, and the
+    """
+    30 noise draws on one motion: every estimate within STANDARD_ERRORS of the truth, and the
     spread of (estimate - truth) / SE near 1 (the standard errors are neither optimistic nor
-    inflated)."""
-    robot = load_description("ur5e")
+    inflated).
+    """
+    robot = load_description('ur5e')
     _, q, qd, qdd = sine_motion(robot, seconds=8.0, rate_hz=50.0, seed=33)
     exact = pinocchio_efforts(robot, TOOL, q, qd, qdd)
     rows = effort_rows(robot, q, qd, qdd)
@@ -136,7 +140,7 @@ def test_noisy_estimates_lie_within_their_standard_errors_and_the_errors_are_cal
 
 
 def test_static_poses_give_mass_and_com_and_auto_says_the_inertia_is_not_determined() -> None:
-    robot = load_description("ur5e")
+    robot = load_description('ur5e')
     q, qd, qdd = _static_poses(robot, 12, seed=35)
     measured = pinocchio_efforts(robot, TOOL, q, qd, qdd, noise=NOISE, seed=36)
     equations = _equations(robot, q, qd, qdd, measured)
@@ -147,7 +151,7 @@ def test_static_poses_give_mass_and_com_and_auto_says_the_inertia_is_not_determi
     )
     auto = fit_payload(equations, Fit.AUTO)
     assert auto.fit is Fit.AUTO and auto.inertia_se is None
-    assert "does not determine the inertia" in auto.notes[0]
+    assert 'does not determine the inertia' in auto.notes[0]
     assert auto.payload is not None
     assert abs(auto.payload.mass - TOOL.mass) < STANDARD_ERRORS * auto.mass_se
     assert np.all(np.abs(auto.payload.com - TOOL.com) < STANDARD_ERRORS * auto.com_se)
@@ -155,9 +159,11 @@ def test_static_poses_give_mass_and_com_and_auto_says_the_inertia_is_not_determi
 
 
 def test_mass_and_com_fit_is_exact_with_the_inertia_about_the_com_known_despite_motion() -> None:
-    """The inertia about M depends on the fitted mass and COM (parallel axes); with the true
-    inertia about the COM as prior, the fixed point is exact even on fast motion."""
-    robot = load_description("ur5e")
+    """
+    The inertia about M depends on the fitted mass and COM (parallel axes); with the true
+    inertia about the COM as prior, the fixed point is exact even on fast motion.
+    """
+    robot = load_description('ur5e')
     _, q, qd, qdd = sine_motion(robot, seconds=4.0, rate_hz=50.0, seed=37, amplitude=1.5)
     equations = _equations(robot, q, qd, qdd, pinocchio_efforts(robot, TOOL, q, qd, qdd))
     prior = RigidBody(
@@ -171,13 +177,15 @@ def test_mass_and_com_fit_is_exact_with_the_inertia_about_the_com_known_despite_
 
 
 def test_three_joint_arm_names_the_com_component_along_its_pitch_axes_as_undetermined() -> None:
-    """angular_3dof: the base axis is vertical and both pitch axes stay parallel to the gripper's
-    y axis, so gravity never gives a moment from m c_y about any joint axis."""
-    robot = load_description("angular_3dof")
+    """
+    angular_3dof: the base axis is vertical and both pitch axes stay parallel to the gripper's
+    y axis, so gravity never gives a moment from m c_y about any joint axis.
+    """
+    robot = load_description('angular_3dof')
     q, qd, qdd = _static_poses(robot, 10, seed=38)
     measured = pinocchio_efforts(robot, TOOL, q, qd, qdd, noise=0.01, seed=39)
     fit = fit_payload(_equations(robot, q, qd, qdd, measured), Fit.MASS_COM)
-    assert fit.undetermined == ("m*cy",)
+    assert fit.undetermined == ('m*cy',)
     assert math.isinf(fit.com_se[1]) and np.isfinite(fit.com_se[[0, 2]]).all()
     assert fit.payload is not None
     assert abs(fit.payload.mass - TOOL.mass) < STANDARD_ERRORS * fit.mass_se
@@ -186,18 +194,18 @@ def test_three_joint_arm_names_the_com_component_along_its_pitch_axes_as_undeter
 
 
 def test_cartesian_arm_statics_determine_only_the_mass() -> None:
-    robot = load_description("cartesian_3dof")
+    robot = load_description('cartesian_3dof')
     q, qd, qdd = _static_poses(robot, 5, seed=40)
     fit = fit_payload(
         _equations(robot, q, qd, qdd, pinocchio_efforts(robot, TOOL, q, qd, qdd)), Fit.MASS_COM
     )
-    assert set(fit.undetermined) == {"m*cx", "m*cy", "m*cz"}
+    assert set(fit.undetermined) == {'m*cx', 'm*cy', 'm*cz'}
     assert fit.payload is not None
     np.testing.assert_allclose(fit.payload.mass, TOOL.mass, atol=EXACT_TOLERANCE)
 
 
 def test_normal_equations_added_in_chunks_equal_one_addition() -> None:
-    robot = load_description("ur5e")
+    robot = load_description('ur5e')
     _, q, qd, qdd = sine_motion(robot, seconds=2.0, rate_hz=50.0, seed=41)
     rows = effort_rows(robot, q, qd, qdd)
     residual = np.random.default_rng(42).normal(size=rows.model_effort.shape)
@@ -214,15 +222,15 @@ def test_normal_equations_added_in_chunks_equal_one_addition() -> None:
 
 
 def test_normal_equations_refuse_mismatched_shapes() -> None:
-    with pytest.raises(ValueError, match=r"expected regressor \(N, 3, 10\)"):
+    with pytest.raises(ValueError, match=r'expected regressor \(N, 3, 10\)'):
         NormalEquations(3).add(np.zeros((4, 6, 10)), np.zeros((4, 6)))
 
 
 def test_a_negative_mass_estimate_is_reported_not_turned_into_a_body() -> None:
-    robot = load_description("ur5e")
+    robot = load_description('ur5e')
     q, qd, qdd = _static_poses(robot, 8, seed=43)
     rows = effort_rows(robot, q, qd, qdd)
     equations = NormalEquations(robot.dof)
     equations.add(rows.regressor, -(rows.regressor @ payload_parameters(TOOL)))  # efforts of -TOOL
     fit = fit_payload(equations, Fit.MASS_COM)
-    assert fit.payload is None and any("not positive" in p for p in fit.problems)
+    assert fit.payload is None and any('not positive' in p for p in fit.problems)

@@ -1,4 +1,5 @@
-"""Matrix-method kinematics against finite differences and Pinocchio.
+"""
+Matrix-method kinematics against finite differences and Pinocchio.
 
 * Finite differences: along smooth sine trajectories, the velocity and classical acceleration of
   the gripper centre M, the angular velocity (from the rotation ``R``) and the angular acceleration
@@ -42,18 +43,18 @@ PINOCCHIO_SAMPLES = 4
 TRAJECTORY_TIMES = np.linspace(0.0, 3.0, 7)
 """Instants, s, at which finite differences are taken along each trajectory."""
 
-GRIPPER_VECTORS = ("velocity", "omega", "acceleration", "epsilon",
-                   "velocity_local", "omega_local", "acceleration_local", "epsilon_local")
+GRIPPER_VECTORS = ('velocity', 'omega', 'acceleration', 'epsilon',
+                   'velocity_local', 'omega_local', 'acceleration_local', 'epsilon_local')
 
 
-FD_ROBOTS = ("ur5e", "angular_3dof", "spherical_3dof", "cylindrical_3dof", "seven_joint", "random_4")
+FD_ROBOTS = ('ur5e', 'angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'seven_joint', 'random_4')
 """Robots followed along trajectories for the finite-difference checks."""
 
 
 def _fd_robot(name: str) -> Robot:
-    if name == "seven_joint":
+    if name == 'seven_joint':
         return seven_joint_chain()
-    if name == "random_4":
+    if name == 'random_4':
         return random_chain(5, dof=4)
     return load_description(name)
 
@@ -83,11 +84,14 @@ def _vee(m: np.ndarray) -> np.ndarray:
     return np.stack([m[..., 2, 1], m[..., 0, 2], m[..., 1, 0]], axis=-1)
 
 
-@pytest.fixture(scope="module", params=FD_ROBOTS)
+@pytest.fixture(scope='module', params=FD_ROBOTS)
 def fd_case(request: pytest.FixtureRequest) -> dict[str, np.ndarray]:
-    """Finite differences of forward_kinematics poses and the core's outputs at the same instants.
+    """
+    Finite differences of forward_kinematics poses and the core's outputs at the same instants.
+
     Epsilon is the time difference of the core's omega, itself checked against ``vee(Rd R^T)``
-    from differences of ``R``."""
+    from differences of ``R``.
+    """
     robot = _fd_robot(request.param)
     trajectory = random_trajectory(robot, seed=zlib.crc32(request.param.encode()))
     stencil = (TRAJECTORY_TIMES[:, None] + FD_STEP * _OFFSETS[None, :]).ravel()
@@ -102,62 +106,64 @@ def fd_case(request: pytest.FixtureRequest) -> dict[str, np.ndarray]:
     link_T = chain_motion(robot, trajectory.q(stencil), np.zeros((len(stencil), robot.dof)), np.zeros((len(stencil), robot.dof))).T
     link_T = link_T.reshape(len(TRAJECTORY_TIMES), 5, robot.dof, 4, 4)
     return {
-        "motion": gripper_motion(robot, chain),
-        "chain": chain,
-        "velocity": _first_derivative(position, FD_STEP),
-        "acceleration": _second_derivative(position, FD_STEP),
-        "omega": _vee(rotation_rate @ np.swapaxes(centre, -1, -2)),
-        "epsilon": _first_derivative(stencil_omega, FD_STEP),
-        "pose": poses[:, 2],
-        "Td": _first_derivative(link_T, FD_STEP),
-        "Tdd": _second_derivative(link_T, FD_STEP),
+        'motion': gripper_motion(robot, chain),
+        'chain': chain,
+        'velocity': _first_derivative(position, FD_STEP),
+        'acceleration': _second_derivative(position, FD_STEP),
+        'omega': _vee(rotation_rate @ np.swapaxes(centre, -1, -2)),
+        'epsilon': _first_derivative(stencil_omega, FD_STEP),
+        'pose': poses[:, 2],
+        'Td': _first_derivative(link_T, FD_STEP),
+        'Tdd': _second_derivative(link_T, FD_STEP),
     }
 
 
-@pytest.mark.parametrize("vector", ["velocity", "acceleration", "omega", "epsilon"])
+@pytest.mark.parametrize('vector', ['velocity', 'acceleration', 'omega', 'epsilon'])
 def test_gripper_motion_matches_finite_differences_of_forward_kinematics(fd_case: dict, vector: str) -> None:
-    ours = getattr(fd_case["motion"], vector)
+    ours = getattr(fd_case['motion'], vector)
     assert np.max(np.abs(ours - fd_case[vector])) < FD_TOLERANCE
 
 
 def test_gripper_pose_of_the_chain_equals_forward_kinematics(fd_case: dict) -> None:
-    assert np.allclose(fd_case["motion"].pose, fd_case["pose"], rtol=0.0, atol=BATCH_TOLERANCE)
+    assert np.allclose(fd_case['motion'].pose, fd_case['pose'], rtol=0.0, atol=BATCH_TOLERANCE)
 
 
-@pytest.mark.parametrize("derivative", ["Td", "Tdd"])
+@pytest.mark.parametrize('derivative', ['Td', 'Tdd'])
 def test_every_link_frame_derivative_matches_finite_differences(fd_case: dict, derivative: str) -> None:
-    ours = getattr(fd_case["chain"], derivative)
+    ours = getattr(fd_case['chain'], derivative)
     assert np.max(np.abs(ours - fd_case[derivative])) < FD_TOLERANCE
 
 
 def test_finite_differences_tell_classical_from_spatial_acceleration(fd_case: dict) -> None:
-    """The check has teeth: the spatial acceleration ``a - omega x v`` (what a twist derivative
-    gives) misses the finite differences by far more than FD_TOLERANCE."""
-    motion = fd_case["motion"]
+    """
+    The check has teeth: the spatial acceleration ``a - omega x v`` (what a twist derivative
+    gives) misses the finite differences by far more than FD_TOLERANCE.
+    """
+    motion = fd_case['motion']
     spatial = motion.acceleration - np.cross(motion.omega, motion.velocity)
-    assert np.max(np.abs(spatial - fd_case["acceleration"])) > 1e3 * FD_TOLERANCE
+    assert np.max(np.abs(spatial - fd_case['acceleration'])) > 1e3 * FD_TOLERANCE
 
 
 # --- Pinocchio --------------------------------------------------------------------------------
 
 
 def _pinocchio_robots() -> list[tuple[str, Robot]]:
-    robots = [(name, load_description(name)) for name in ("ur5e", "angular_3dof", "spherical_3dof", "cylindrical_3dof", "cartesian_3dof")]
-    robots.append(("seven_joint", seven_joint_chain()))
-    robots += [(f"random_{seed}", random_chain(seed, dof=_random_dof(seed))) for seed in RANDOM_CHAIN_SEEDS]
+    robots = [(name, load_description(name)) for name in ('ur5e', 'angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof')]
+    robots.append(('seven_joint', seven_joint_chain()))
+    robots += [(f'random_{seed}', random_chain(seed, dof=_random_dof(seed))) for seed in RANDOM_CHAIN_SEEDS]
     return robots
 
 
 def test_random_chains_have_prismatic_joints_and_gripper_offsets() -> None:
     for seed in RANDOM_CHAIN_SEEDS:
         robot = random_chain(seed, dof=_random_dof(seed))
-        assert any(j.type.value == "prismatic" for j in robot.joints)
-        assert any(j.type.value == "revolute" for j in robot.joints)
+        assert any(j.type.value == 'prismatic' for j in robot.joints)
+        assert any(j.type.value == 'revolute' for j in robot.joints)
         assert np.linalg.norm(robot.gripper.origin[:3, 3]) > 1e-3
         assert not np.allclose(robot.gripper.origin[:3, :3], np.eye(3))
 
 
-@pytest.mark.parametrize(("name", "robot"), _pinocchio_robots(), ids=[n for n, _ in _pinocchio_robots()])
+@pytest.mark.parametrize(('name', 'robot'), _pinocchio_robots(), ids=[n for n, _ in _pinocchio_robots()])
 def test_gripper_motion_matches_pinocchio(name: str, robot: Robot) -> None:
     arm = build(robot)
     states = random_states(robot, seed=zlib.crc32(name.encode()), samples=PINOCCHIO_SAMPLES)
@@ -184,20 +190,20 @@ def test_gripper_pose_matches_pinocchio_frame_placement() -> None:
 # --- batch, structure, inputs -----------------------------------------------------------------
 
 
-@pytest.mark.parametrize("robot", [load_description("ur5e"), seven_joint_chain()], ids=["ur5e", "seven_joint"])
+@pytest.mark.parametrize('robot', [load_description('ur5e'), seven_joint_chain()], ids=['ur5e', 'seven_joint'])
 def test_batch_of_samples_equals_samples_one_by_one(robot: Robot) -> None:
     states = random_states(robot, seed=3, samples=9)
     batch = compute_outputs(robot, states.q, states.qd, states.qdd)
     for k in range(9):
         single = compute_outputs(robot, states.q[k], states.qd[k], states.qdd[k])
-        for vector in GRIPPER_VECTORS + ("pose",):
+        for vector in GRIPPER_VECTORS + ('pose',):
             assert getattr(single.gripper, vector).shape[0] == 1
             assert np.allclose(getattr(batch.gripper, vector)[k], getattr(single.gripper, vector)[0], rtol=0.0, atol=BATCH_TOLERANCE)
-        for name in ("force", "moment", "force_local", "moment_local", "effort"):
+        for name in ('force', 'moment', 'force_local', 'moment_local', 'effort'):
             assert np.allclose(getattr(batch.reactions, name)[k], getattr(single.reactions, name)[0], rtol=0.0, atol=BATCH_TOLERANCE)
 
 
-@pytest.mark.parametrize("robot", [load_description("ur5e"), seven_joint_chain()], ids=["ur5e", "seven_joint"])
+@pytest.mark.parametrize('robot', [load_description('ur5e'), seven_joint_chain()], ids=['ur5e', 'seven_joint'])
 def test_velocity_and_acceleration_of_a_link_point_at_the_gripper_centre_are_the_gripper_s(robot: Robot) -> None:
     states = random_states(robot, seed=4, samples=6)
     chain = chain_motion(robot, states.q, states.qd, states.qdd)
@@ -212,7 +218,7 @@ def _chunk_boundary_indices(samples_per_chunk: int, samples: int) -> list[int]:
     return sorted({0, samples_per_chunk - 1, samples_per_chunk, 2 * samples_per_chunk - 1, 2 * samples_per_chunk, samples - 1})
 
 
-LARGE_BATCH_CHUNK = int(getattr(kinematics, "CHUNK_SAMPLES", 2048))
+LARGE_BATCH_CHUNK = int(getattr(kinematics, 'CHUNK_SAMPLES', 2048))
 """The core's internal batch chunk, if it has one; the large-batch tests straddle its edges."""
 
 
@@ -231,7 +237,7 @@ def test_a_batch_larger_than_the_internal_chunk_matches_pinocchio_at_the_chunk_e
 
 
 def test_a_single_sample_argument_broadcasts_against_a_batch() -> None:
-    robot = load_description("ur5e")
+    robot = load_description('ur5e')
     states = random_states(robot, seed=14, samples=5)
     batch = compute_outputs(robot, states.q[0], states.qd, states.qdd[0])
     for k in range(5):
@@ -241,8 +247,10 @@ def test_a_single_sample_argument_broadcasts_against_a_batch() -> None:
 
 
 def test_many_short_lived_robots_each_get_their_own_kinematics() -> None:
-    """Robots built and dropped one after another (object ids get reused) never share cached
-    constants: each matches its own Pinocchio model."""
+    """
+    Robots built and dropped one after another (object ids get reused) never share cached
+    constants: each matches its own Pinocchio model.
+    """
     for seed in range(300, 330):
         robot = random_chain(seed, dof=2 + seed % 6)
         states = random_states(robot, seed=seed, samples=1)
@@ -278,32 +286,32 @@ def test_angular_velocity_matrix_rd_rt_is_skew_symmetric() -> None:
 
 def test_link_rotations_stay_orthonormal() -> None:
     robot = seven_joint_chain()
-    chain = chain_motion(robot, *(getattr(random_states(robot, seed=6, samples=10), k) for k in ("q", "qd", "qdd")))
+    chain = chain_motion(robot, *(getattr(random_states(robot, seed=6, samples=10), k) for k in ('q', 'qd', 'qdd')))
     R = chain.T[..., :3, :3]
     assert np.allclose(R @ np.swapaxes(R, -1, -2), np.eye(3), rtol=0.0, atol=BATCH_TOLERANCE)
 
 
-@pytest.mark.parametrize("argument", ["q", "qd", "qdd"])
-@pytest.mark.parametrize("bad_shape", [(4,), (2, 4), (2, 3, 3), ()], ids=["short", "wide", "3d", "scalar"])
+@pytest.mark.parametrize('argument', ['q', 'qd', 'qdd'])
+@pytest.mark.parametrize('bad_shape', [(4,), (2, 4), (2, 3, 3), ()], ids=['short', 'wide', '3d', 'scalar'])
 def test_chain_motion_rejects_bad_shapes_naming_the_argument(argument: str, bad_shape: tuple[int, ...]) -> None:
-    robot = load_description("angular_3dof")
-    arrays = {"q": np.zeros(3), "qd": np.zeros(3), "qdd": np.zeros(3)}
+    robot = load_description('angular_3dof')
+    arrays = {'q': np.zeros(3), 'qd': np.zeros(3), 'qdd': np.zeros(3)}
     arrays[argument] = np.zeros(bad_shape)
-    with pytest.raises(ValueError, match=rf"^{argument}: expected shape \(N, 3\) or \(3,\)"):
-        chain_motion(robot, arrays["q"], arrays["qd"], arrays["qdd"])
+    with pytest.raises(ValueError, match=rf'^{argument}: expected shape \(N, 3\) or \(3,\)'):
+        chain_motion(robot, arrays['q'], arrays['qd'], arrays['qdd'])
 
 
 def test_forward_kinematics_rejects_a_bad_shape_naming_q() -> None:
-    with pytest.raises(ValueError, match=r"^q: expected shape"):
-        forward_kinematics(load_description("ur5e"), np.zeros(5))
+    with pytest.raises(ValueError, match=r'^q: expected shape'):
+        forward_kinematics(load_description('ur5e'), np.zeros(5))
 
 
 def test_compute_outputs_rejects_a_bad_shape_naming_the_argument() -> None:
-    with pytest.raises(ValueError, match=r"^qdd: expected shape"):
-        compute_outputs(load_description("ur5e"), np.zeros(6), np.zeros(6), np.zeros((2, 7)))
+    with pytest.raises(ValueError, match=r'^qdd: expected shape'):
+        compute_outputs(load_description('ur5e'), np.zeros(6), np.zeros(6), np.zeros((2, 7)))
 
 
 def test_chain_motion_rejects_mismatched_sample_counts_naming_the_argument() -> None:
-    robot = load_description("angular_3dof")
-    with pytest.raises(ValueError, match=r"^(q|qd|qdd)\b"):
+    robot = load_description('angular_3dof')
+    with pytest.raises(ValueError, match=r'^(q|qd|qdd)\b'):
         chain_motion(robot, np.zeros((5, 3)), np.zeros((3, 3)), np.zeros((5, 3)))

@@ -1,4 +1,5 @@
-"""d'Alembert kinetostatics: statics by hand, the payload's share, Pinocchio RNEA, and the
+"""
+d'Alembert kinetostatics: statics by hand, the payload's share, Pinocchio RNEA, and the
 gyroscopic term the paper leaves out.
 
 Expected values come from link poses computed here (a few lines of Rodrigues, independent of the
@@ -40,25 +41,25 @@ RANDOM_CHAIN_SEEDS = range(200, 222)
 SAMPLES = 4
 """Random joint states per chain."""
 
-WRENCHES = ("force", "moment", "force_local", "moment_local", "effort")
+WRENCHES = ('force', 'moment', 'force_local', 'moment_local', 'effort')
 
-PATHS = ("batch", "one_sample")
+PATHS = ('batch', 'one_sample')
 """The two evaluation paths of the reactions (module doc)."""
 
 
 def solve(robot: Robot, q, qd, qdd, path: str, payload: RigidBody | None = None) -> Reactions:
     """Reactions of ``(N, n)`` samples on ``path``: one batch, or N one-sample calls stacked."""
     q, qd, qdd = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, qd, qdd))
-    if path == "batch":
+    if path == 'batch':
         return reactions(robot, chain_motion(robot, q, qd, qdd), payload=payload)
     rows = [compute_outputs(robot, q[k], qd[k], qdd[k], payload).reactions for k in range(q.shape[0])]
     return Reactions(*(np.concatenate([getattr(r, field) for r in rows]) for field in WRENCHES))
 
 
 def _bundled_and_random() -> list[tuple[str, Robot]]:
-    robots = [(name, load_description(name)) for name in ("ur5e", "angular_3dof", "spherical_3dof", "cylindrical_3dof", "cartesian_3dof")]
-    robots.append(("seven_joint", seven_joint_chain()))
-    robots += [(f"random_{seed}", random_chain(seed, dof=2 + seed % 6)) for seed in RANDOM_CHAIN_SEEDS]
+    robots = [(name, load_description(name)) for name in ('ur5e', 'angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof')]
+    robots.append(('seven_joint', seven_joint_chain()))
+    robots += [(f'random_{seed}', random_chain(seed, dof=2 + seed % 6)) for seed in RANDOM_CHAIN_SEEDS]
     return robots
 
 
@@ -78,7 +79,7 @@ def _link_poses(robot: Robot, q: np.ndarray) -> list[np.ndarray]:
     pose, poses = np.eye(4), []
     for joint, qi in zip(robot.joints, q):
         motion = np.eye(4)
-        if joint.type.value == "revolute":
+        if joint.type.value == 'revolute':
             motion[:3, :3] = _rotation(joint.axis, qi)
         else:
             motion[:3, 3] = joint.axis * qi
@@ -94,11 +95,13 @@ def _point(pose: np.ndarray, local: np.ndarray) -> np.ndarray:
 # --- statics ----------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("path", PATHS)
-@pytest.mark.parametrize(("name", "robot"), ROBOTS, ids=ROBOT_IDS)
+@pytest.mark.parametrize('path', PATHS)
+@pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=ROBOT_IDS)
 def test_rest_wrenches_balance_the_weight_of_everything_downstream(name: str, robot: Robot, path: str) -> None:
-    """At rest ``F_i = -g sum_{k>=i} m_k`` and ``M_i = -sum_{k>=i} (S_k - O_i) x m_k g``, payload
-    included; the base joint carries the whole weight."""
+    """
+    At rest ``F_i = -g sum_{k>=i} m_k`` and ``M_i = -sum_{k>=i} (S_k - O_i) x m_k g``, payload
+    included; the base joint carries the whole weight.
+    """
     states = random_states(robot, seed=zlib.crc32(name.encode()), samples=SAMPLES)
     zero = np.zeros_like(states.q)
     result = solve(robot, states.q, zero, zero, path)
@@ -116,13 +119,13 @@ def test_rest_wrenches_balance_the_weight_of_everything_downstream(name: str, ro
             assert np.max(np.abs(result.force[k, i] + weight)) < STATICS_TOLERANCE, (name, i)
             assert np.max(np.abs(result.moment[k, i] - moment)) < STATICS_TOLERANCE, (name, i)
             axis = poses[i][:3, :3] @ robot.joints[i].axis
-            along = moment if robot.joints[i].type.value == "revolute" else -weight
+            along = moment if robot.joints[i].type.value == 'revolute' else -weight
             assert abs(result.effort[k, i] - along @ axis) < STATICS_TOLERANCE, (name, i)
 
 
-@pytest.mark.parametrize("path", PATHS)
+@pytest.mark.parametrize('path', PATHS)
 def test_base_joint_of_the_angular_arm_carries_its_total_weight(path: str) -> None:
-    robot = load_description("angular_3dof")
+    robot = load_description('angular_3dof')
     total_mass = sum(j.link.body.mass for j in robot.joints) + robot.payload.mass
     assert total_mass == pytest.approx(18.0)  # 10 + 4 + 3 kg links and a 1 kg payload (YAML)
     result = solve(robot, [0.3, 0.4, -0.5], np.zeros(3), np.zeros(3), path)
@@ -137,18 +140,22 @@ def _without_payload(robot: Robot) -> Robot:
 
 
 def _frame_at(robot: Robot, point_in_gripper: np.ndarray) -> Robot:
-    """The same robot with its gripper frame moved to a point fixed in the gripper frame, so that
-    Pinocchio reports that point's classical acceleration."""
+    """
+    The same robot with its gripper frame moved to a point fixed in the gripper frame, so that
+    Pinocchio reports that point's classical acceleration.
+    """
     origin = robot.gripper.origin @ transform(None, point_in_gripper)
     return dataclasses.replace(robot, gripper=Gripper(robot.gripper.name, origin))
 
 
-@pytest.mark.parametrize("path", PATHS)
-@pytest.mark.parametrize(("name", "robot"), ROBOTS[:12], ids=ROBOT_IDS[:12])
+@pytest.mark.parametrize('path', PATHS)
+@pytest.mark.parametrize(('name', 'robot'), ROBOTS[:12], ids=ROBOT_IDS[:12])
 def test_point_payload_adds_m_times_a_minus_g_at_every_upstream_joint(name: str, robot: Robot, path: str) -> None:
-    """A point mass ``m`` at P adds ``m (a_P - g)`` to every joint force and
+    """
+    A point mass ``m`` at P adds ``m (a_P - g)`` to every joint force and
     ``(P - O_i) x m (a_P - g)`` to every joint moment; ``a_P`` is Pinocchio's classical
-    acceleration of P."""
+    acceleration of P.
+    """
     rng = np.random.default_rng(zlib.crc32(name.encode()))
     mass, point = 1.7, rng.uniform(-0.2, 0.2, size=3)
     bare = _without_payload(robot)
@@ -168,8 +175,8 @@ def test_point_payload_adds_m_times_a_minus_g_at_every_upstream_joint(name: str,
             assert np.max(np.abs(dm - np.cross(p - poses[i][:3, 3], share))) < PAYLOAD_TOLERANCE, (name, i)
 
 
-@pytest.mark.parametrize("path", PATHS)
-@pytest.mark.parametrize(("name", "robot"), [r for r in ROBOTS if r[1].payload.mass > 0.0][:8])
+@pytest.mark.parametrize('path', PATHS)
+@pytest.mark.parametrize(('name', 'robot'), [r for r in ROBOTS if r[1].payload.mass > 0.0][:8])
 def test_payload_argument_equals_the_description_payload(name: str, robot: Robot, path: str) -> None:
     states = random_states(robot, seed=8, samples=SAMPLES)
     from_description = solve(robot, states.q, states.qd, states.qdd, path)
@@ -178,9 +185,9 @@ def test_payload_argument_equals_the_description_payload(name: str, robot: Robot
         assert np.array_equal(getattr(from_description, field), getattr(from_argument, field)), field
 
 
-@pytest.mark.parametrize("path", PATHS)
+@pytest.mark.parametrize('path', PATHS)
 def test_payload_argument_overrides_the_description_payload(path: str) -> None:
-    robot = load_description("angular_3dof")
+    robot = load_description('angular_3dof')
     other = RigidBody(2.5, np.array([0.01, 0.0, 0.05]), np.diag([0.002, 0.003, 0.004]))
     states = random_states(robot, seed=9, samples=SAMPLES)
     motion = (states.q, states.qd, states.qdd, path)
@@ -197,8 +204,8 @@ def test_payload_argument_overrides_the_description_payload(path: str) -> None:
 # --- Pinocchio --------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("path", PATHS)
-@pytest.mark.parametrize(("name", "robot"), ROBOTS, ids=ROBOT_IDS)
+@pytest.mark.parametrize('path', PATHS)
+@pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=ROBOT_IDS)
 def test_reactions_match_pinocchio_rnea_and_joint_wrenches(name: str, robot: Robot, path: str) -> None:
     arm = build(robot)
     states = random_states(robot, seed=zlib.crc32(name.encode()) + 1, samples=SAMPLES)
@@ -213,19 +220,21 @@ def test_reactions_match_pinocchio_rnea_and_joint_wrenches(name: str, robot: Rob
 def test_random_chains_for_reactions_have_prismatic_joints_and_payloads() -> None:
     for seed in RANDOM_CHAIN_SEEDS:
         robot = random_chain(seed, dof=2 + seed % 6)
-        assert any(j.type.value == "prismatic" for j in robot.joints)
+        assert any(j.type.value == 'prismatic' for j in robot.joints)
         assert robot.payload.mass > 0.0
         assert np.linalg.norm(robot.gripper.origin[:3, 3]) > 1e-3
 
 
-@pytest.mark.parametrize("path", PATHS)
-@pytest.mark.parametrize("robot_name", ["ur5e", "seven_joint"])
-@pytest.mark.parametrize("payload_seed", [1, 2, 3])
+@pytest.mark.parametrize('path', PATHS)
+@pytest.mark.parametrize('robot_name', ['ur5e', 'seven_joint'])
+@pytest.mark.parametrize('payload_seed', [1, 2, 3])
 def test_reactions_with_a_payload_argument_match_pinocchio(payload_seed: int, robot_name: str, path: str) -> None:
-    """ur5e's gripper frame has the last link's axes; the seven-joint chain's is turned (rpy), so
-    a payload left in gripper axes would miss there."""
-    robot = load_description(robot_name) if robot_name == "ur5e" else seven_joint_chain()
-    if robot_name == "seven_joint":
+    """
+    ur5e's gripper frame has the last link's axes; the seven-joint chain's is turned (rpy), so
+    a payload left in gripper axes would miss there.
+    """
+    robot = load_description(robot_name) if robot_name == 'ur5e' else seven_joint_chain()
+    if robot_name == 'seven_joint':
         assert np.linalg.norm(robot.gripper.origin[:3, :3] - np.eye(3)) > 0.5
     rng = np.random.default_rng(payload_seed)
     payload = RigidBody(float(rng.uniform(0.5, 3.0)), rng.uniform(-0.1, 0.1, 3), random_inertia(rng, 1.0))
@@ -238,10 +247,10 @@ def test_reactions_with_a_payload_argument_match_pinocchio(payload_seed: int, ro
             assert np.max(np.abs(getattr(result, field)[k] - getattr(expected, field))) < PINOCCHIO_TOLERANCE, field
 
 
-@pytest.mark.parametrize("path", PATHS)
+@pytest.mark.parametrize('path', PATHS)
 def test_alternating_payload_arguments_each_match_pinocchio(path: str) -> None:
     """Payloads passed in turn (A, B, A, none, B) each give their own reactions."""
-    robot = load_description("angular_3dof")
+    robot = load_description('angular_3dof')
     rng = np.random.default_rng(17)
     a = RigidBody(1.5, rng.uniform(-0.05, 0.05, 3), random_inertia(rng, 1.5))
     b = RigidBody(0.4, rng.uniform(-0.05, 0.05, 3), random_inertia(rng, 0.4))
@@ -257,7 +266,7 @@ def test_alternating_payload_arguments_each_match_pinocchio(path: str) -> None:
 def test_a_batch_larger_than_the_internal_chunk_matches_pinocchio_at_the_chunk_edges() -> None:
     from manip_kinematics import kinematics
 
-    chunk = int(getattr(kinematics, "CHUNK_SAMPLES", 2048))
+    chunk = int(getattr(kinematics, 'CHUNK_SAMPLES', 2048))
     samples = 2 * chunk + 5
     robot = seven_joint_chain()
     arm = build(robot)
@@ -273,16 +282,18 @@ def test_a_batch_larger_than_the_internal_chunk_matches_pinocchio_at_the_chunk_e
 
 
 def test_body_spinning_about_a_non_principal_axis_needs_the_gyroscopic_moment() -> None:
-    """One link spinning at constant rate w about z, centre of mass on the axis, no gravity: the
+    """
+    One link spinning at constant rate w about z, centre of mass on the axis, no gravity: the
     bearing must supply ``M = d/dt (I w) = w x I w = w^2 (-I_yz, I_xz, 0)`` and no force. The
-    paper's ``-I_S eps`` alone gives zero here."""
+    paper's ``-I_S eps`` alone gives zero here.
+    """
     i_xz, i_yz, rate = 0.004, -0.003, 3.0
     inertia = np.array([[0.05, 0.0, i_xz], [0.0, 0.06, i_yz], [i_xz, i_yz, 0.02]])
     data = {
-        "name": "spinner", "gravity": [0.0, 0.0, 0.0],
-        "joints": [{"name": "spin", "type": "revolute", "axis": [0.0, 0.0, 1.0],
-                    "link": {"name": "rotor", "mass": 2.0, "com": [0.0, 0.0, 0.1],
-                             "inertia": {"ixx": 0.05, "iyy": 0.06, "izz": 0.02, "ixz": i_xz, "iyz": i_yz}}}],
+        'name': 'spinner', 'gravity': [0.0, 0.0, 0.0],
+        'joints': [{'name': 'spin', 'type': 'revolute', 'axis': [0.0, 0.0, 1.0],
+                    'link': {'name': 'rotor', 'mass': 2.0, 'com': [0.0, 0.0, 0.1],
+                             'inertia': {'ixx': 0.05, 'iyy': 0.06, 'izz': 0.02, 'ixz': i_xz, 'iyz': i_yz}}}],
     }
     robot = robot_from_dict(data)
     assert np.array_equal(robot.joints[0].link.body.inertia, inertia)
@@ -294,22 +305,24 @@ def test_body_spinning_about_a_non_principal_axis_needs_the_gyroscopic_moment() 
 
 
 def _gyroscopic_share(robot: Robot, chain: ChainMotion) -> np.ndarray:
-    """``sum_{k>=i} omega_k x I_k omega_k`` in base axes, ``(N, n, 3)``, over every link body and
+    """
+    ``sum_{k>=i} omega_k x I_k omega_k`` in base axes, ``(N, n, 3)``, over every link body and
     the payload (a body of the last link, in gripper axes): what each joint moment loses when
-    the inertia moment of every body is only the paper's ``-I_S eps``."""
+    the inertia moment of every body is only the paper's ``-I_S eps``.
+    """
     R = chain.T[..., :3, :3]
     rotations = [R[:, i] for i in range(robot.dof)] + [R[:, -1] @ robot.gripper.origin[:3, :3]]
     inertias = [j.link.body.inertia for j in robot.joints] + [robot.payload.inertia]
     omegas = [chain.omega[:, i] for i in range(robot.dof)] + [chain.omega[:, -1]]
-    terms = [np.cross(w, np.einsum("nij,jk,nlk,nl->ni", r, inertia, r, w)) for r, inertia, w in zip(rotations, inertias, omegas)]
+    terms = [np.cross(w, np.einsum('nij,jk,nlk,nl->ni', r, inertia, r, w)) for r, inertia, w in zip(rotations, inertias, omegas)]
     per_link = np.stack(terms[:-1], axis=1)
     per_link[:, -1] += terms[-1]
     return np.cumsum(per_link[:, ::-1], axis=1)[:, ::-1]
 
 
-@pytest.mark.parametrize("name", ["ur5e", "angular_3dof", "spherical_3dof", "seven_joint"])
+@pytest.mark.parametrize('name', ['ur5e', 'angular_3dof', 'spherical_3dof', 'seven_joint'])
 def test_dropping_the_gyroscopic_term_fails_the_pinocchio_comparison(name: str) -> None:
-    robot = seven_joint_chain() if name == "seven_joint" else load_description(name)
+    robot = seven_joint_chain() if name == 'seven_joint' else load_description(name)
     arm = build(robot)
     states = random_states(robot, seed=21, samples=SAMPLES)
     chain = chain_motion(robot, states.q, states.qd, states.qdd)

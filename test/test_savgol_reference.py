@@ -1,4 +1,5 @@
-"""The offline Savitzky-Golay weights, read off the estimator and checked a second way.
+"""
+The offline Savitzky-Golay weights, read off the estimator and checked a second way.
 
 ``smooth_derivatives`` is linear in the samples, so feeding it the identity matrix (sample ``k``
 of column ``k`` is 1, all others 0) returns its weights: ``first[i, k]`` is the weight of sample
@@ -36,7 +37,7 @@ def estimator_weights(
     """``(first, second)`` weight matrices ``(N, N)`` of smooth_derivatives, by impulses."""
     t = np.array([float(s) for s in stamps])
     identity = np.eye(len(stamps))
-    return smooth_derivatives(t, identity, method="savgol", window=window, order=order)
+    return smooth_derivatives(t, identity, method='savgol', window=window, order=order)
 
 
 def exact_weights(
@@ -50,8 +51,10 @@ def exact_weights(
 
 
 def window_rows(i: int, count: int, window: int) -> range:
-    """The samples of the window for sample ``i``: centred, shifted inward at the ends (written
-    here from the documented rule)."""
+    """
+    The samples of the window for sample ``i``: centred, shifted inward at the ends (written
+    here from the documented rule).
+    """
     start = i - window // 2
     start = max(0, min(start, count - window))
     return range(start, start + window)
@@ -83,7 +86,7 @@ PUBLISHED = [
 
 
 @pytest.mark.parametrize(
-    ("window", "order", "first", "first_norm", "second", "second_norm"), PUBLISHED
+    ('window', 'order', 'first', 'first_norm', 'second', 'second_norm'), PUBLISHED
 )
 def test_interior_weights_are_savitzky_golay_s_published_coefficients(
     window, order, first, first_norm, second, second_norm
@@ -95,17 +98,17 @@ def test_interior_weights_are_savitzky_golay_s_published_coefficients(
         rows = window_rows(i, count, window)
         assert rows.start == i - window // 2
         assert_row(
-            got_first[i], rows, [Fraction(c, first_norm) / STEP for c in first], f"first at {i}"
+            got_first[i], rows, [Fraction(c, first_norm) / STEP for c in first], f'first at {i}'
         )
         assert_row(
             got_second[i],
             rows,
             [Fraction(c, second_norm) / STEP**2 for c in second],
-            f"second at {i}",
+            f'second at {i}',
         )
 
 
-@pytest.mark.parametrize(("window", "order"), [(5, 2), (7, 3), (9, 4)])
+@pytest.mark.parametrize(('window', 'order'), [(5, 2), (7, 3), (9, 4)])
 def test_weights_at_every_window_position_equal_exact_least_squares(
     window: int, order: int
 ) -> None:
@@ -116,8 +119,8 @@ def test_weights_at_every_window_position_equal_exact_least_squares(
     for i in range(count):
         rows = window_rows(i, count, window)
         first, second = exact_weights(stamps, rows, i, order)
-        assert_row(got_first[i], rows, first, f"first at {i}")
-        assert_row(got_second[i], rows, second, f"second at {i}")
+        assert_row(got_first[i], rows, first, f'first at {i}')
+        assert_row(got_second[i], rows, second, f'second at {i}')
 
 
 def test_weights_on_non_uniform_stamps_equal_exact_least_squares() -> None:
@@ -130,13 +133,15 @@ def test_weights_on_non_uniform_stamps_equal_exact_least_squares() -> None:
     for i in range(count):
         rows = window_rows(i, count, window)
         first, second = exact_weights(stamps, rows, i, order)
-        assert_row(got_first[i], rows, first, f"first at {i}")
-        assert_row(got_second[i], rows, second, f"second at {i}")
+        assert_row(got_first[i], rows, first, f'first at {i}')
+        assert_row(got_second[i], rows, second, f'second at {i}')
 
 
 def test_weights_reproduce_the_derivatives_of_a_polynomial_and_sum_to_zero() -> None:
-    """Sanity of the impulse read-out itself: weights applied to samples of a cubic give its
-    exact derivatives, and derivative weights of a constant sum to zero."""
+    """
+    Sanity of the impulse read-out itself: weights applied to samples of a cubic give its
+    exact derivatives, and derivative weights of a constant sum to zero.
+    """
     count, window, order = 15, 7, 3
     stamps = [k * STEP for k in range(count)]
     t = np.array([float(s) for s in stamps])
