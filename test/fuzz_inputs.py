@@ -55,18 +55,8 @@ EXTREME_STATE = (1e4, 1e4, 1e8)
 #: Longest message accepted from a refusal (characters): the problem list is capped.
 MESSAGE_LIMIT = 20_000
 
-AWKWARD_NAMES = [
-    'joint-1',
-    'joint_1',
-    'elbow joint',
-    'épaule',
-    '1st',
-    '~tool',
-    '肩',
-    'a/b',
-    'x' * 120,
-    '_x',
-]
+AWKWARD_NAMES = ['joint-1', 'joint_1', 'elbow joint', 'épaule', '1st', '~tool', '肩', 'a/b',
+                 'x' * 120, '_x']
 
 
 @dataclass
@@ -454,16 +444,8 @@ def run_main(case: Case, folder: Path) -> tuple[int, str]:
         if case.kind == 'urdf':
             from manip_kinematics.urdf import main
 
-            argv = [
-                str(path),
-                '--base-link',
-                case.base,
-                '--tip-link',
-                case.tip,
-                '-o',
-                str(folder / 'out.yaml'),
-                '--force',
-            ]
+            argv = [str(path), '--base-link', case.base, '--tip-link', case.tip, '-o',
+                    str(folder / 'out.yaml'), '--force']
             if 'off_chain_links' in case.options and case.options['off_chain_links'] in (
                 'error',
                 'ignore',
@@ -477,18 +459,8 @@ def run_main(case: Case, folder: Path) -> tuple[int, str]:
             trajectory = folder / 'trajectory.yaml'
             trajectory.write_text(TRAJECTORY, encoding='utf-8')
             code = main(
-                [
-                    str(trajectory),
-                    '-o',
-                    str(folder / 'out'),
-                    '--description',
-                    str(path),
-                    '--dense-rate',
-                    '10',
-                    '--no-plots',
-                    '--quiet',
-                    '--force',
-                ]
+                [str(trajectory), '-o', str(folder / 'out'), '--description', str(path),
+                 '--dense-rate', '10', '--no-plots', '--quiet', '--force']
             )
     return code, err.getvalue()
 

@@ -66,7 +66,9 @@ def random_unit(rng: np.random.Generator) -> FloatArray:
     return v / np.linalg.norm(v)
 
 
-def random_inertia(rng: np.random.Generator, mass: float, radius: float = BODY_RADIUS) -> FloatArray:
+def random_inertia(
+    rng: np.random.Generator, mass: float, radius: float = BODY_RADIUS
+) -> FloatArray:
     """A physically consistent inertia about the centre of mass (module doc), kg m^2."""
     second_moments = mass * (radius * rng.uniform(0.05, 1.0, size=3)) ** 2
     sx, sy, sz = second_moments
@@ -170,7 +172,9 @@ class JointSamples:
     qdd: FloatArray
 
 
-def random_states(robot: Robot, seed: int, samples: int = 1, speed: float = 2.0, accel: float = 5.0) -> JointSamples:
+def random_states(
+    robot: Robot, seed: int, samples: int = 1, speed: float = 2.0, accel: float = 5.0
+) -> JointSamples:
     """
     Random joint states: ``q`` in ``[-pi, pi]`` (revolute, rad) or ``[-0.5, 0.5]`` (prismatic, m),
     ``qd`` in ``[-speed, speed]``, ``qdd`` in ``[-accel, accel]``.
@@ -205,7 +209,9 @@ class SineTrajectory:
 
     def qdd(self, t: FloatArray) -> FloatArray:
         """``d2q/dt2 = -amplitude frequency^2 sin(frequency t + phase)``."""
-        return -self.amplitude * self.frequency**2 * np.sin(np.outer(t, self.frequency) + self.phase)
+        return (
+            -self.amplitude * self.frequency**2 * np.sin(np.outer(t, self.frequency) + self.phase)
+        )
 
 
 def random_trajectory(robot: Robot, seed: int, max_frequency: float = 1.5) -> SineTrajectory:

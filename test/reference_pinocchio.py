@@ -40,10 +40,14 @@ def build(robot: Robot, payload: RigidBody | None = None) -> PinocchioArm:
             joint_model = pin.JointModelPrismaticUnaligned(np.array(joint.axis))
         parent = model.addJoint(parent, joint_model, _se3(joint.origin), joint.name)
         body = joint.link.body
-        model.appendBodyToJoint(parent, pin.Inertia(body.mass, body.com, body.inertia), pin.SE3.Identity())
+        model.appendBodyToJoint(
+            parent, pin.Inertia(body.mass, body.com, body.inertia), pin.SE3.Identity()
+        )
     payload = robot.payload if payload is None else payload
     gripper = _se3(robot.gripper.origin)
-    model.appendBodyToJoint(parent, pin.Inertia(payload.mass, payload.com, payload.inertia), gripper)
+    model.appendBodyToJoint(
+        parent, pin.Inertia(payload.mass, payload.com, payload.inertia), gripper
+    )
     frame = model.addFrame(pin.Frame('gripper_M', parent, 0, gripper, pin.FrameType.OP_FRAME))
     return PinocchioArm(model, model.createData(), frame)
 
@@ -88,9 +92,19 @@ def reference(arm: PinocchioArm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray)
     force = np.array([r @ f for r, f in zip(rotations, force_local)])
     moment = np.array([r @ m for r, m in zip(rotations, moment_local)])
     return Reference(
-        v.linear.copy(), v.angular.copy(), a.linear.copy(), a.angular.copy(),
-        v_local.linear.copy(), v_local.angular.copy(), a_local.linear.copy(), a_local.angular.copy(),
-        tau.copy(), force_local, moment_local, force, moment,
+        v.linear.copy(),
+        v.angular.copy(),
+        a.linear.copy(),
+        a.angular.copy(),
+        v_local.linear.copy(),
+        v_local.angular.copy(),
+        a_local.linear.copy(),
+        a_local.angular.copy(),
+        tau.copy(),
+        force_local,
+        moment_local,
+        force,
+        moment,
     )
 
 
@@ -104,7 +118,9 @@ def topic_values(robot: Robot, ref: Reference, wrench_frame: str = 'link') -> di
         topic: (getattr(ref, linear), getattr(ref, angular))
         for topic, (linear, angular) in contract.GRIPPER_FIELDS.items()
     }
-    force, moment = (ref.force_local, ref.moment_local) if wrench_frame == 'link' else (ref.force, ref.moment)
+    force, moment = (
+        (ref.force_local, ref.moment_local) if wrench_frame == 'link' else (ref.force, ref.moment)
+    )
     for i, joint in enumerate(robot.joints):
         values[contract.REACTIONS_PREFIX + joint.name] = (force[i], moment[i])
     values[contract.EFFORTS_TOPIC] = ref.effort

@@ -56,8 +56,16 @@ def test_prismatic_joints_stay_positive(name):
 
 
 def demo(ros, description='angular_3dof', rate_hz=DEMO_RATE_HZ):
-    return ros.add(JointStateDemo(context=ros.context, namespace=ros.namespace, parameter_overrides=[
-        Parameter('description', value=description), Parameter('rate_hz', value=rate_hz)]))
+    return ros.add(
+        JointStateDemo(
+            context=ros.context,
+            namespace=ros.namespace,
+            parameter_overrides=[
+                Parameter('description', value=description),
+                Parameter('rate_hz', value=rate_hz),
+            ],
+        )
+    )
 
 
 @pytest.mark.ros
@@ -87,23 +95,35 @@ def test_node_running_on_the_demo_publishes_the_twist_pinocchio_gives(ros, capfd
     node = ros.kinematics_node(description='ur5e', echo_period=0.05)
     inputs, twists = {}, []
     listener = ros.node('listener')
-    listener.create_subscription(JointState, 'joint_states', lambda m: inputs.setdefault(stamp_ns(m.header.stamp), m), 100)
+    listener.create_subscription(
+        JointState, 'joint_states', lambda m: inputs.setdefault(stamp_ns(m.header.stamp), m), 100
+    )
     listener.create_subscription(TwistStamped, contract.TWIST_STAMPED_TOPIC, twists.append, 100)
     assert ros.wait_for(lambda: len(twists) >= 3 and stamp_ns(twists[-1].header.stamp) in inputs)
     twist = twists[-1]
     source = inputs[stamp_ns(twist.header.stamp)]
     robot = node.robot
-    want = expected_outputs(robot, source.position, source.velocity, np.zeros(robot.dof))[contract.TWIST_STAMPED_TOPIC]
+    want = expected_outputs(robot, source.position, source.velocity, np.zeros(robot.dof))[
+        contract.TWIST_STAMPED_TOPIC
+    ]
     got = twist.twist
-    np.testing.assert_allclose([got.linear.x, got.linear.y, got.linear.z], want[0], rtol=0, atol=TWIST_TOLERANCE)
-    np.testing.assert_allclose([got.angular.x, got.angular.y, got.angular.z], want[1], rtol=0, atol=TWIST_TOLERANCE)
+    np.testing.assert_allclose(
+        [got.linear.x, got.linear.y, got.linear.z], want[0], rtol=0, atol=TWIST_TOLERANCE
+    )
+    np.testing.assert_allclose(
+        [got.angular.x, got.angular.y, got.angular.z], want[1], rtol=0, atol=TWIST_TOLERANCE
+    )
     assert ros.wait_for(lambda: '|v_M|' in capfd.readouterr().err)
 
 
 def test_demo_with_an_unknown_description_exits_nonzero_without_traceback():
     result = subprocess.run(
-        [sys.executable, '-m', 'manip_kinematics.demo', '--ros-args', '-p', 'description:=no_such_robot'],
-        capture_output=True, text=True, timeout=STARTUP_TIMEOUT_S, env=dict(os.environ),
+        [sys.executable, '-m', 'manip_kinematics.demo', '--ros-args', '-p',
+         'description:=no_such_robot'],
+        capture_output=True,
+        text=True,
+        timeout=STARTUP_TIMEOUT_S,
+        env=dict(os.environ),
     )
     output = result.stdout + result.stderr
     assert result.returncode == 2, output

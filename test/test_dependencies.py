@@ -140,7 +140,9 @@ def test_an_import_without_a_key_is_reported():
     ('matplotlib.pyplot', ('rosdep install --from-paths src', 'python3-matplotlib',
                            'sudo apt install python3-matplotlib')),
 ])
-def test_a_missing_offline_package_names_the_rosdep_apt_and_pip_routes(monkeypatch, module, routes):
+def test_a_missing_offline_package_names_the_rosdep_apt_and_pip_routes(
+    monkeypatch, module, routes
+):
     from manip_kinematics.tools import ToolError, require
 
     for name in (module.split('.')[0], module):

@@ -88,7 +88,9 @@ def test_every_bundled_description_loads_as_written(name: str) -> None:
     assert robot.name == raw['name']
     assert robot.joint_names == tuple(j['name'] for j in raw['joints'])
     assert [j.type.value for j in robot.joints] == [j['type'] for j in raw['joints']]
-    assert [j.link.body.mass for j in robot.joints] == [j['link'].get('mass', 0.0) for j in raw['joints']]
+    assert [j.link.body.mass for j in robot.joints] == [
+        j['link'].get('mass', 0.0) for j in raw['joints']
+    ]
     for joint in robot.joints:
         assert np.linalg.norm(joint.axis) == pytest.approx(1.0, abs=1e-15)
         assert inertia_problem(joint.link.body.inertia) is None
@@ -96,7 +98,10 @@ def test_every_bundled_description_loads_as_written(name: str) -> None:
         assert np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-15)
     # Loading by path gives the same robot as loading by bundled name.
     by_path = load_description(str(path))
-    assert np.array_equal(forward_kinematics(by_path, np.zeros(robot.dof)), forward_kinematics(robot, np.zeros(robot.dof)))
+    assert np.array_equal(
+        forward_kinematics(by_path, np.zeros(robot.dof)),
+        forward_kinematics(robot, np.zeros(robot.dof)),
+    )
 
 
 def test_a_bundled_name_wins_over_a_file_of_that_name_in_the_working_directory(
@@ -201,11 +206,9 @@ def _explicit_from_dh(raw: dict[str, Any]) -> dict[str, Any]:
         link['com'] = list(rot @ np.array(link['com'], dtype=float) + [a, 0.0, 0.0])
         terms = link['inertia']
         inertia = np.array(
-            [
-                [terms.get('ixx', 0.0), terms.get('ixy', 0.0), terms.get('ixz', 0.0)],
-                [terms.get('ixy', 0.0), terms.get('iyy', 0.0), terms.get('iyz', 0.0)],
-                [terms.get('ixz', 0.0), terms.get('iyz', 0.0), terms.get('izz', 0.0)],
-            ]
+            [[terms.get('ixx', 0.0), terms.get('ixy', 0.0), terms.get('ixz', 0.0)],
+             [terms.get('ixy', 0.0), terms.get('iyy', 0.0), terms.get('iyz', 0.0)],
+             [terms.get('ixz', 0.0), terms.get('iyz', 0.0), terms.get('izz', 0.0)]]
         )
         moved = rot @ inertia @ rot.T
         link['inertia'] = {
@@ -216,7 +219,9 @@ def _explicit_from_dh(raw: dict[str, Any]) -> dict[str, Any]:
     tool = np.eye(4)
     tool[0, 3] = a_prev
     tool[:3, :3] = _rot_x(alpha_prev)
-    assert np.allclose(data['gripper']['origin']['xyz'], 0.0) and np.allclose(data['gripper']['origin']['rpy'], 0.0)
+    assert np.allclose(data['gripper']['origin']['xyz'], 0.0) and np.allclose(
+        data['gripper']['origin']['rpy'], 0.0
+    )
     data['gripper']['origin'] = {'xyz': list(tool[:3, 3]), 'rpy': [alpha_prev, 0.0, 0.0]}
     return data
 
@@ -248,24 +253,53 @@ def test_dh_rows_equal_the_explicit_origin_form() -> None:
     dh_robot = load_description('ur5e')
     explicit = robot_from_dict(_explicit_from_dh(_ur5e_raw()), 'ur5e_explicit')
     states = random_states(dh_robot, seed=12, samples=32)
-    assert np.allclose(forward_kinematics(dh_robot, states.q), forward_kinematics(explicit, states.q),
-                       rtol=0.0, atol=SAME_ARM_TOLERANCE)
+    assert np.allclose(
+        forward_kinematics(dh_robot, states.q),
+        forward_kinematics(explicit, states.q),
+        rtol=0.0,
+        atol=SAME_ARM_TOLERANCE,
+    )
     a = compute_outputs(dh_robot, states.q, states.qd, states.qdd)
     b = compute_outputs(explicit, states.q, states.qd, states.qdd)
-    for name in ('velocity', 'acceleration', 'omega', 'epsilon', 'velocity_local', 'acceleration_local'):
-        assert np.allclose(getattr(a.gripper, name), getattr(b.gripper, name), rtol=0.0, atol=SAME_ARM_TOLERANCE), name
+    for name in (
+        'velocity',
+        'acceleration',
+        'omega',
+        'epsilon',
+        'velocity_local',
+        'acceleration_local',
+    ):
+        assert np.allclose(
+            getattr(a.gripper, name), getattr(b.gripper, name), rtol=0.0, atol=SAME_ARM_TOLERANCE
+        ), name
     for name in ('force', 'moment', 'force_local', 'moment_local', 'effort'):
-        assert np.allclose(getattr(a.reactions, name), getattr(b.reactions, name), rtol=0.0, atol=SAME_ARM_TOLERANCE), name
+        assert np.allclose(
+            getattr(a.reactions, name),
+            getattr(b.reactions, name),
+            rtol=0.0,
+            atol=SAME_ARM_TOLERANCE,
+        ), name
 
 
 def test_dh_row_theta_offset_and_trailing_alpha_reach_the_gripper() -> None:
     """A one-joint DH arm with a theta offset and a non-zero a, alpha: the gripper is DH frame 1."""
     a, alpha, d, theta = 0.3, 0.7, 0.2, 0.4
-    data = {'name': 'dh1', 'joints': [{'name': 'j', 'type': 'revolute', 'dh': {'a': a, 'alpha': alpha, 'd': d, 'theta': theta},
-                                       'link': {'name': 'l', 'mass': 1.0}}]}
+    data = {
+        'name': 'dh1',
+        'joints': [
+            {
+                'name': 'j',
+                'type': 'revolute',
+                'dh': {'a': a, 'alpha': alpha, 'd': d, 'theta': theta},
+                'link': {'name': 'l', 'mass': 1.0},
+            }
+        ],
+    }
     robot = robot_from_dict(data)
     q = 0.9
-    assert np.allclose(forward_kinematics(robot, [q])[0], _dh_matrix(a, alpha, d, theta + q), rtol=0.0, atol=1e-15)
+    assert np.allclose(
+        forward_kinematics(robot, [q])[0], _dh_matrix(a, alpha, d, theta + q), rtol=0.0, atol=1e-15
+    )
 
 
 # --- validation: every problem at once, each with its key path --------------------------------
@@ -281,15 +315,12 @@ def test_loader_reports_every_problem_at_once_with_key_paths() -> None:
     data['joints'][1]['link']['inertia'] = {'ixx': -1.0, 'iyy': 1.0, 'izz': 1.0}
     data['payload']['com'] = [0.0, 'x', 0.0]
     problems = _problems(data)
-    expected_prefixes = [
-        'description.colour: unknown key',
-        'gravity: expected a list of 3 numbers',
-        "joints[0].type: unknown joint type 'screw'",
-        'joints[0].link.mass: negative mass',
-        'joints[1].axis: zero axis',
-        'joints[1].link.inertia: not positive semi-definite',
-        'payload.com[1]: expected a number',
-    ]
+    expected_prefixes = ['description.colour: unknown key',
+                         'gravity: expected a list of 3 numbers',
+                         "joints[0].type: unknown joint type 'screw'",
+                         'joints[0].link.mass: negative mass', 'joints[1].axis: zero axis',
+                         'joints[1].link.inertia: not positive semi-definite',
+                         'payload.com[1]: expected a number']
     for prefix in expected_prefixes:
         assert any(p.startswith(prefix) for p in problems), (prefix, problems)
     assert len(problems) == len(expected_prefixes), problems
@@ -300,7 +331,9 @@ def test_loader_rejects_non_positive_semi_definite_inertia() -> None:
     data['joints'].append(copy.deepcopy(data['joints'][1]))
     data['joints'][2]['name'], data['joints'][2]['link']['name'] = 'c', 'link_c'
     data['joints'][2]['link']['inertia'] = {'ixx': 1.0, 'iyy': 1.0, 'izz': 1.0, 'ixy': 2.0}
-    with pytest.raises(DescriptionError, match=r'joints\[2\]\.link\.inertia: not positive semi-definite') as info:
+    with pytest.raises(
+        DescriptionError, match=r'joints\[2\]\.link\.inertia: not positive semi-definite'
+    ) as info:
         robot_from_dict(data)
     assert len(info.value.problems) == 1
 
@@ -308,20 +341,29 @@ def test_loader_rejects_non_positive_semi_definite_inertia() -> None:
 def test_loader_rejects_inertia_breaking_the_triangle_inequality() -> None:
     data = _two_joint()
     data['joints'][0]['link']['inertia'] = {'ixx': 1.0, 'iyy': 1.0, 'izz': 3.0}
-    with pytest.raises(DescriptionError, match=r'joints\[0\]\.link\.inertia: principal moments break the triangle inequality'):
+    with pytest.raises(
+        DescriptionError,
+        match=r'joints\[0\]\.link\.inertia: principal moments break the triangle inequality',
+    ):
         robot_from_dict(data)
 
 
 def test_loader_accepts_a_thin_rod_on_the_triangle_boundary() -> None:
     data = _two_joint()
-    data['joints'][0]['link']['inertia'] = {'ixx': 1.0, 'iyy': 1.0, 'izz': 0.0}  # I1 + I3 = I2 exactly
+    data['joints'][0]['link']['inertia'] = {
+        'ixx': 1.0,
+        'iyy': 1.0,
+        'izz': 0.0,
+    }  # I1 + I3 = I2 exactly
     assert robot_from_dict(data).joints[0].link.body.inertia[0, 0] == 1.0
 
 
 def test_loader_rejects_unknown_joint_type() -> None:
     data = _two_joint()
     data['joints'][1]['type'] = 'spherical'
-    with pytest.raises(DescriptionError, match=r"joints\[1\]\.type: unknown joint type 'spherical'"):
+    with pytest.raises(
+        DescriptionError, match=r"joints\[1\]\.type: unknown joint type 'spherical'"
+    ):
         robot_from_dict(data)
 
 
@@ -334,13 +376,11 @@ def test_loader_rejects_negative_mass() -> None:
 
 @pytest.mark.parametrize(
     ('where', 'value', 'path'),
-    [
-        (('gravity',), [0.0, 0.0], 'gravity'),
-        (('joints', 0, 'axis'), [0.0, 1.0], r'joints\[0\]\.axis'),
-        (('joints', 0, 'origin', 'xyz'), [0.0, 0.0, 0.0, 1.0], r'joints\[0\]\.origin\.xyz'),
-        (('joints', 1, 'link', 'com'), 0.5, r'joints\[1\]\.link\.com'),
-        (('gripper', 'origin', 'rpy'), [0.0], r'gripper\.origin\.rpy'),
-    ],
+    [(('gravity',), [0.0, 0.0], 'gravity'),
+     (('joints', 0, 'axis'), [0.0, 1.0], r'joints\[0\]\.axis'),
+     (('joints', 0, 'origin', 'xyz'), [0.0, 0.0, 0.0, 1.0], r'joints\[0\]\.origin\.xyz'),
+     (('joints', 1, 'link', 'com'), 0.5, r'joints\[1\]\.link\.com'),
+     (('gripper', 'origin', 'rpy'), [0.0], r'gripper\.origin\.rpy')],
 )
 def test_loader_rejects_bad_vector_lengths(where: tuple[Any, ...], value: Any, path: str) -> None:
     data = _two_joint()
@@ -358,8 +398,12 @@ def test_loader_rejects_duplicate_joint_and_frame_names() -> None:
     data['joints'][1]['name'] = 'a'
     data['joints'][1]['link']['name'] = 'base'
     problems = _problems(data)
-    assert any(p.startswith("joints[1].name: duplicate joint name 'a'") for p in problems), problems
-    assert any(p.startswith("joints[1].link.name: duplicate frame name 'base'") for p in problems), problems
+    assert any(
+        p.startswith("joints[1].name: duplicate joint name 'a'") for p in problems
+    ), problems
+    assert any(
+        p.startswith("joints[1].link.name: duplicate frame name 'base'") for p in problems
+    ), problems
 
 
 def test_loader_rejects_gripper_named_like_a_link() -> None:
@@ -384,15 +428,11 @@ def test_loader_rejects_zero_axis() -> None:
 
 @pytest.mark.parametrize(
     ('where', 'path'),
-    [
-        ((), r'description\.colour'),
-        (('joints', 0), r'joints\[0\]\.colour'),
-        (('joints', 0, 'link'), r'joints\[0\]\.link\.colour'),
-        (('joints', 1, 'link', 'inertia'), r'joints\[1\]\.link\.inertia\.colour'),
-        (('joints', 0, 'origin'), r'joints\[0\]\.origin\.colour'),
-        (('gripper',), r'gripper\.colour'),
-        (('payload',), r'payload\.colour'),
-    ],
+    [((), r'description\.colour'), (('joints', 0), r'joints\[0\]\.colour'),
+     (('joints', 0, 'link'), r'joints\[0\]\.link\.colour'),
+     (('joints', 1, 'link', 'inertia'), r'joints\[1\]\.link\.inertia\.colour'),
+     (('joints', 0, 'origin'), r'joints\[0\]\.origin\.colour'), (('gripper',), r'gripper\.colour'),
+     (('payload',), r'payload\.colour')],
 )
 def test_loader_rejects_unknown_keys(where: tuple[Any, ...], path: str) -> None:
     data = _two_joint()
@@ -418,7 +458,9 @@ def test_loader_rejects_nan_and_infinity_from_yaml() -> None:
     with pytest.raises(DescriptionError) as info:
         load_description_text(text, 'nan.yaml')
     problems = info.value.problems
-    assert any(p.startswith('joints[0].link.inertia.ixx: expected a finite number') for p in problems), problems
+    assert any(
+        p.startswith('joints[0].link.inertia.ixx: expected a finite number') for p in problems
+    ), problems
     assert any(p.startswith('gravity[2]: expected a finite number') for p in problems), problems
     assert 'nan.yaml' in str(info.value)
 
@@ -433,7 +475,9 @@ def test_loader_rejects_a_mapping_where_a_list_of_joints_is_expected() -> None:
 def test_loader_rejects_both_dh_and_origin() -> None:
     data = _two_joint()
     data['joints'][0]['dh'] = {'a': 0.1}
-    with pytest.raises(DescriptionError, match=r'joints\[0\]: give either dh or origin/axis, not both'):
+    with pytest.raises(
+        DescriptionError, match=r'joints\[0\]: give either dh or origin/axis, not both'
+    ):
         robot_from_dict(data)
 
 
@@ -452,7 +496,10 @@ def test_parse_body_raises_with_every_bad_key() -> None:
 
 
 def test_parse_body_reads_a_valid_body() -> None:
-    body = parse_body({'mass': 2.0, 'com': [0.1, 0.0, 0.0], 'inertia': {'ixx': 0.3, 'iyy': 0.3, 'izz': 0.5}}, 'payload')
+    body = parse_body(
+        {'mass': 2.0, 'com': [0.1, 0.0, 0.0], 'inertia': {'ixx': 0.3, 'iyy': 0.3, 'izz': 0.5}},
+        'payload',
+    )
     assert isinstance(body, RigidBody)
     assert body.mass == 2.0 and np.array_equal(body.com, [0.1, 0.0, 0.0])
     assert np.array_equal(body.inertia, np.diag([0.3, 0.3, 0.5]))
@@ -467,7 +514,9 @@ def test_loader_does_not_execute_python_tags(tmp_path: Path) -> None:
     with pytest.raises(DescriptionError, match='could not load YAML'):
         load_description_text(text, 'evil.yaml')
     path = tmp_path / 'evil.yaml'
-    path.write_text('name: !!python/object:manip_kinematics.description.Robot {}\n', encoding='utf-8')
+    path.write_text(
+        'name: !!python/object:manip_kinematics.description.Robot {}\n', encoding='utf-8'
+    )
     with pytest.raises(DescriptionError, match='could not load YAML'):
         load_description(str(path))
     assert not marker.exists()
@@ -503,7 +552,9 @@ def test_a_file_with_problems_reports_its_path(tmp_path: Path) -> None:
     path.write_text(yaml.safe_dump(data), encoding='utf-8')
     with pytest.raises(DescriptionError, match='bad.yaml') as info:
         load_description(str(path))
-    assert info.value.problems == ["joints[0].type: unknown joint type 'screw' (expected revolute or prismatic)"]
+    assert info.value.problems == [
+        "joints[0].type: unknown joint type 'screw' (expected revolute or prismatic)"
+    ]
 
 
 def test_joint_types_are_read_from_text() -> None:
@@ -514,8 +565,15 @@ def test_joint_types_are_read_from_text() -> None:
 def test_model_arrays_are_read_only_so_cached_constants_cannot_go_stale():
     robot = load_description('angular_3dof')
     payload = RigidBody(2.0, [0.0, 0.0, 0.1], np.eye(3) * 1e-3)
-    for array in (robot.gravity, robot.joints[0].origin, robot.joints[0].axis, robot.joints[0].link.body.com,
-                  robot.gripper.origin, payload.com, payload.inertia):
+    for array in (
+        robot.gravity,
+        robot.joints[0].origin,
+        robot.joints[0].axis,
+        robot.joints[0].link.body.com,
+        robot.gripper.origin,
+        payload.com,
+        payload.inertia,
+    ):
         with pytest.raises(ValueError, match='read-only'):
             array[0] = 1.0
 
@@ -554,9 +612,11 @@ def test_nested_aliases_are_refused_within_bounded_memory(tmp_path: Path) -> Non
     path = tmp_path / 'bomb.yaml'
     path.write_text(_nested_aliases(), encoding='utf-8')
     assert path.stat().st_size < 2_000
-    code = ('import sys\nfrom manip_kinematics.description import load_description\n'
-            'from manip_kinematics.errors import DescriptionError\n'
-            'try:\n    load_description(sys.argv[1])\nexcept DescriptionError as e:\n    print(e)\n')
+    code = (
+        'import sys\nfrom manip_kinematics.description import load_description\n'
+        'from manip_kinematics.errors import DescriptionError\n'
+        'try:\n    load_description(sys.argv[1])\nexcept DescriptionError as e:\n    print(e)\n'
+    )
     result = run_python(code, str(path))
     assert result.returncode == 0, result.stderr[-2000:]
     assert 'more than 100000 nodes with aliases expanded' in result.stdout
@@ -564,13 +624,19 @@ def test_nested_aliases_are_refused_within_bounded_memory(tmp_path: Path) -> Non
 
 
 def test_an_alias_inside_the_node_it_names_is_refused() -> None:
-    with pytest.raises(DescriptionError, match=r"joints\[0\] \(line 1\): alias \*'a' inside the node it names"):
+    with pytest.raises(
+        DescriptionError, match=r"joints\[0\] \(line 1\): alias \*'a' inside the node it names"
+    ):
         load_description_text('joints: &a [*a]\n')
 
 
-def test_a_description_file_over_the_size_limit_is_refused_before_it_is_read(tmp_path: Path, monkeypatch) -> None:
+def test_a_description_file_over_the_size_limit_is_refused_before_it_is_read(
+    tmp_path: Path, monkeypatch
+) -> None:
     path = tmp_path / 'big.yaml'
-    path.write_text('name: big\n' + ''.join(f'unknown_{k}: 1\n' for k in range(120_000)), encoding='utf-8')
+    path.write_text(
+        'name: big\n' + ''.join(f'unknown_{k}: 1\n' for k in range(120_000)), encoding='utf-8'
+    )
     assert path.stat().st_size > 1 << 20
     with pytest.raises(DescriptionError) as info:
         load_description(str(path))
@@ -618,7 +684,9 @@ def test_integers_beyond_the_float_range_are_a_problem_not_an_overflow(value: in
 
 
 def test_an_integer_of_over_4300_digits_in_yaml_is_refused() -> None:
-    text = ANGULAR_YAML.read_text(encoding='utf-8').replace('      mass: 4.0\n', '      mass: ' + '7' * 5000 + '\n')
+    text = ANGULAR_YAML.read_text(encoding='utf-8').replace(
+        '      mass: 4.0\n', '      mass: ' + '7' * 5000 + '\n'
+    )
     with pytest.raises(DescriptionError) as info:
         load_description_text(text)
     assert 'an integer of 5000 characters; at most 100 are read' in info.value.problems[0]
@@ -633,7 +701,9 @@ def test_deeply_nested_yaml_is_refused_not_a_recursion_error() -> None:
 
 
 def test_duplicate_keys_are_refused_with_their_key_path() -> None:
-    text = ANGULAR_YAML.read_text(encoding='utf-8').replace('      mass: 4.0\n', '      mass: 4.0\n      mass: 40.0\n')
+    text = ANGULAR_YAML.read_text(encoding='utf-8').replace(
+        '      mass: 4.0\n', '      mass: 4.0\n      mass: 40.0\n'
+    )
     assert text.count('mass: 40.0') == 1
     with pytest.raises(DescriptionError) as info:
         load_description_text(text)
@@ -641,16 +711,27 @@ def test_duplicate_keys_are_refused_with_their_key_path() -> None:
     assert 'first given at line' in info.value.problems[0]
 
 
-@pytest.mark.parametrize('where, value, message', [
-    (('payload', 'mass'), 1e300, 'payload.mass: 1e+300 is absurd: the limit is |value| <= 1e+06 kg'),
-    (('payload', 'com'), [0.0, 1e200, 0.0], 'payload.com[1]: 1e+200 is absurd: the limit is |value| <= 10000 m'),
-    (('joints', 0, 'link', 'mass'), 1e308, 'joints[0].link.mass: 1e+308 is absurd: the limit is |value| <= 1e+06 kg'),
-    (('joints', 1, 'origin', 'xyz'), [1e20, 0, 0], 'joints[1].origin.xyz[0]: 1e+20 is absurd'),
-    (('joints', 1, 'origin', 'rpy'), [0, 1e9, 0], 'joints[1].origin.rpy[1]: 1e+09 is absurd: the limit is |value| <= 10000 rad'),
-    (('gravity',), [0.0, 0.0, -1e10], 'gravity[2]: -1e+10 is absurd: the limit is |value| <= 1000 m/s^2'),
-    (('payload', 'inertia', 'ixx'), 1e30, 'payload.inertia.ixx: 1e+30 is absurd: the limit is |value| <= 1e+09 kg m^2'),
-])
-def test_physically_absurd_values_are_refused(where: tuple[Any, ...], value: Any, message: str) -> None:
+@pytest.mark.parametrize(
+    'where, value, message',
+    [
+        (('payload', 'mass'), 1e300,
+         'payload.mass: 1e+300 is absurd: the limit is |value| <= 1e+06 kg'),
+        (('payload', 'com'), [0.0, 1e200, 0.0],
+         'payload.com[1]: 1e+200 is absurd: the limit is |value| <= 10000 m'),
+        (('joints', 0, 'link', 'mass'), 1e308,
+         'joints[0].link.mass: 1e+308 is absurd: the limit is |value| <= 1e+06 kg'),
+        (('joints', 1, 'origin', 'xyz'), [1e20, 0, 0], 'joints[1].origin.xyz[0]: 1e+20 is absurd'),
+        (('joints', 1, 'origin', 'rpy'), [0, 1e9, 0],
+         'joints[1].origin.rpy[1]: 1e+09 is absurd: the limit is |value| <= 10000 rad'),
+        (('gravity',), [0.0, 0.0, -1e10],
+         'gravity[2]: -1e+10 is absurd: the limit is |value| <= 1000 m/s^2'),
+        (('payload', 'inertia', 'ixx'), 1e30,
+         'payload.inertia.ixx: 1e+30 is absurd: the limit is |value| <= 1e+09 kg m^2'),
+    ],
+)
+def test_physically_absurd_values_are_refused(
+    where: tuple[Any, ...], value: Any, message: str
+) -> None:
     data = _angular()
     data.setdefault('payload', {'mass': 1.0})
     target = data
@@ -679,9 +760,15 @@ def test_values_at_the_limits_give_finite_outputs_for_a_joint_state_at_its_limit
     data = _angular()
     for joint in data['joints']:
         joint['origin'] = {'xyz': [1e4, 1e4, 1e4], 'rpy': [1e4, 1e4, 1e4]}
-        joint['link'].update(mass=1e6, com=[1e4, 1e4, 1e4], inertia={'ixx': 1e9, 'iyy': 1e9, 'izz': 1e9})
+        joint['link'].update(
+            mass=1e6, com=[1e4, 1e4, 1e4], inertia={'ixx': 1e9, 'iyy': 1e9, 'izz': 1e9}
+        )
     data['gravity'] = [1e3, 1e3, 1e3]
-    data['payload'] = {'mass': 1e6, 'com': [1e4, 1e4, 1e4], 'inertia': {'ixx': 1e9, 'iyy': 1e9, 'izz': 1e9}}
+    data['payload'] = {
+        'mass': 1e6,
+        'com': [1e4, 1e4, 1e4],
+        'inertia': {'ixx': 1e9, 'iyy': 1e9, 'izz': 1e9},
+    }
     robot = robot_from_dict(data)
     outputs = compute_outputs(robot, [1e4] * 3, [1e4] * 3, [1e8] * 3)
     for array in (outputs.gripper.velocity, outputs.gripper.acceleration, outputs.reactions.force,
@@ -693,14 +780,18 @@ def test_an_axis_of_huge_components_is_normalised_without_overflow() -> None:
     data = _angular()
     data['joints'][0]['axis'] = [1e300, 1e300, 0.0]
     robot = robot_from_dict(data)
-    np.testing.assert_allclose(robot.joints[0].axis, [math.sqrt(0.5), math.sqrt(0.5), 0.0], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        robot.joints[0].axis, [math.sqrt(0.5), math.sqrt(0.5), 0.0], rtol=0, atol=1e-15
+    )
 
 
 @pytest.mark.parametrize('name', ['a\x00b', 'tab\there', 'new\nline'])
 def test_control_characters_in_names_are_refused(name: str) -> None:
     data = _angular()
     data['joints'][1]['name'] = name
-    with pytest.raises(DescriptionError, match=r'joints\[1\]\.name: .*contains a control character'):
+    with pytest.raises(
+        DescriptionError, match=r'joints\[1\]\.name: .*contains a control character'
+    ):
         robot_from_dict(data)
 
 
@@ -713,7 +804,9 @@ def test_overlong_names_are_refused() -> None:
 
 
 def test_a_utf16_description_with_a_byte_order_mark_loads_like_utf8(tmp_path: Path) -> None:
-    text = ANGULAR_YAML.read_text(encoding='utf-8').replace('name: angular_3dof', 'name: épaule_3dof')
+    text = ANGULAR_YAML.read_text(encoding='utf-8').replace(
+        'name: angular_3dof', 'name: épaule_3dof'
+    )
     path = tmp_path / 'utf16.yaml'
     path.write_bytes(text.encode('utf-16'))  # with BOM
     robot = load_description(str(path))
@@ -727,4 +820,8 @@ def test_the_message_of_a_capped_list_shows_the_real_count_of_the_rest() -> None
     with pytest.raises(DescriptionError) as info:
         robot_from_dict(data)
     lines = str(info.value).splitlines()
-    assert lines[0].endswith('5000 problem(s)') and lines[-1] == '  - ... and 4980 more' and len(lines) == 22
+    assert (
+        lines[0].endswith('5000 problem(s)')
+        and lines[-1] == '  - ... and 4980 more'
+        and len(lines) == 22
+    )

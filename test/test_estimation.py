@@ -13,7 +13,9 @@ RATE = 1000.0  # Hz
 JITTER = 0.3  # fraction of the nominal period, uniform +-
 EXACT = 1e-8  # absolute tolerance for "exact to rounding" (values of order 1..10)
 POLYFIT = 1e-7  # absolute tolerance against numpy.polyfit, first derivative (values ~1e3)
-POLYFIT_SECOND = 1e-4  # the same for the second derivative (values ~1e5-1e6 on ms windows of noise)
+POLYFIT_SECOND = (
+    1e-4  # the same for the second derivative (values ~1e5-1e6 on ms windows of noise)
+)
 
 
 def jittered_stamps(count: int, rng: np.random.Generator, start: float = EPOCH) -> np.ndarray:
@@ -110,11 +112,8 @@ def test_order_one_gives_zero_second_derivative_and_exact_slope() -> None:
 
 @pytest.mark.parametrize(
     ('kwargs', 'match'),
-    [
-        ({'dof': 0}, 'dof'),
-        ({'dof': 1, 'order': 0}, 'order'),
-        ({'dof': 1, 'window': 3, 'order': 3}, 'window'),
-    ],
+    [({'dof': 0}, 'dof'), ({'dof': 1, 'order': 0}, 'order'),
+     ({'dof': 1, 'window': 3, 'order': 3}, 'window')],
 )
 def test_causal_estimator_rejects_bad_parameters(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
@@ -137,13 +136,18 @@ def test_small_normal_equation_solver_matches_numpy(size: int) -> None:
     gram, rhs = factor.T @ factor, rng.normal(size=(size, 2))
     solution = estimation._cholesky_solve(gram.tolist(), rhs.tolist())
     assert solution is not None
-    np.testing.assert_allclose(np.array(solution), np.linalg.solve(gram, rhs), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(
+        np.array(solution), np.linalg.solve(gram, rhs), rtol=1e-10, atol=1e-12
+    )
 
 
 @pytest.mark.parametrize('size', [3, 4])
 def test_small_normal_equation_solver_refuses_a_singular_matrix(size: int) -> None:
     factor = np.ones((size + 2, size))  # rank one
-    assert estimation._cholesky_solve((factor.T @ factor).tolist(), np.ones((size, 2)).tolist()) is None
+    assert (
+        estimation._cholesky_solve((factor.T @ factor).tolist(), np.ones((size, 2)).tolist())
+        is None
+    )
 
 
 @pytest.mark.parametrize('order', [1, 2, 3, 4, 5])
@@ -161,7 +165,9 @@ def test_causal_weights_match_the_pseudo_inverse_route_for_every_order(order: in
 
 
 def test_causal_weights_fall_back_to_the_pseudo_inverse_when_stamps_coincide() -> None:
-    offsets = np.array([-1.0, -1.0, -1.0, -1.0, 0.0])  # two distinct times: order 2 is underdetermined
+    offsets = np.array(
+        [-1.0, -1.0, -1.0, -1.0, 0.0]
+    )  # two distinct times: order 2 is underdetermined
     weights = estimation._EndpointWeights(2, 5)(offsets, 1.0)
     np.testing.assert_array_equal(weights, estimation._derivative_weights(offsets, 2, 1.0))
     assert np.all(np.isfinite(weights))
@@ -171,12 +177,16 @@ def test_causal_weights_fall_back_to_the_pseudo_inverse_when_stamps_coincide() -
 
 
 @pytest.mark.parametrize('chunk', [20_000, 7], ids=['one_chunk', 'many_chunks'])
-def test_offline_savgol_is_exact_for_cubics_everywhere_including_the_ends(chunk: int, monkeypatch) -> None:
+def test_offline_savgol_is_exact_for_cubics_everywhere_including_the_ends(
+    chunk: int, monkeypatch
+) -> None:
     monkeypatch.setattr(estimation, 'OFFLINE_CHUNK', chunk)
     rng = np.random.default_rng(3)
     stamps = jittered_stamps(200, rng)
     local = stamps - EPOCH
-    coefficients = np.array([[0.1, -0.2], [1.0, 0.5], [-2.0, 0.3], [4.0, -1.5]])  # rows: powers 0..3
+    coefficients = np.array(
+        [[0.1, -0.2], [1.0, 0.5], [-2.0, 0.3], [4.0, -1.5]]
+    )  # rows: powers 0..3
     x = sum(coefficients[p] * local[:, None] ** p for p in range(4))
     dx = sum(p * coefficients[p] * local[:, None] ** (p - 1) for p in range(1, 4))
     ddx = sum(p * (p - 1) * coefficients[p] * local[:, None] ** (p - 2) for p in range(2, 4))
@@ -207,17 +217,22 @@ def test_offline_central_differences_are_exact_for_quadratics_on_nonuniform_stam
     local = stamps - EPOCH
     x = np.stack([1.0 + 2.0 * local - 3.0 * local**2, 0.5 * local**2], axis=1)
     first, second = smooth_derivatives(stamps, x, method='central')
-    np.testing.assert_allclose(first, np.stack([2.0 - 6.0 * local, local], axis=1), rtol=0, atol=EXACT)
+    np.testing.assert_allclose(
+        first, np.stack([2.0 - 6.0 * local, local], axis=1), rtol=0, atol=EXACT
+    )
     np.testing.assert_allclose(second, np.broadcast_to([-6.0, 1.0], x.shape), rtol=0, atol=EXACT)
 
 
 @pytest.mark.parametrize(
     ('t', 'x', 'kwargs', 'match'),
     [
-        (np.array([0.0, 0.1, 0.1, 0.2]), np.zeros(4), {'method': 'central'}, 'strictly increasing'),
-        (np.array([0.0, 0.2, 0.1, 0.3]), np.zeros(4), {'method': 'central'}, 'strictly increasing'),
+        (np.array([0.0, 0.1, 0.1, 0.2]), np.zeros(4), {'method': 'central'},
+         'strictly increasing'),
+        (np.array([0.0, 0.2, 0.1, 0.3]), np.zeros(4), {'method': 'central'},
+         'strictly increasing'),
         (np.array([0.0, np.nan, 0.2]), np.zeros(3), {'method': 'central'}, 't must be finite'),
-        (np.arange(5.0), np.array([0.0, 1.0, np.nan, 0.0, 0.0]), {'method': 'central'}, 'x must be finite'),
+        (np.arange(5.0), np.array([0.0, 1.0, np.nan, 0.0, 0.0]), {'method': 'central'},
+         'x must be finite'),
         (np.arange(5.0), np.zeros((4, 2)), {}, 'x must have shape'),
         (np.arange(5.0)[:, None], np.zeros(5), {}, 't must be 1-D'),
         (np.arange(20.0), np.zeros(20), {'window': 8}, 'odd'),

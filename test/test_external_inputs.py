@@ -63,11 +63,8 @@ def test_a_late_wrench_is_placed_by_its_stamp_and_the_history_is_bounded():
 
 @pytest.mark.parametrize(
     ('values', 'reason'),
-    [
-        ([np.nan, 0, 0, 0, 0, 0], 'non_finite'),
-        ([0, 0, 0, 0, 0, np.inf], 'non_finite'),
-        ([0, 0, 2e7, 0, 0, 0], 'absurd_magnitude'),
-    ],
+    [([np.nan, 0, 0, 0, 0, 0], 'non_finite'), ([0, 0, 0, 0, 0, np.inf], 'non_finite'),
+     ([0, 0, 2e7, 0, 0, 0], 'absurd_magnitude')],
 )
 def test_bad_values_are_refused_with_their_reason(values, reason):
     tool = buffer()
@@ -148,7 +145,9 @@ def test_no_efforts_on_a_sample_when_a_joint_lacks_one():
         t, stamp = 1.0 + 1e-3 * k, START_NS + k * MS
         if k % 2 == 0:
             got.append(
-                stream.push(stamp, stamp, ['phi', 'theta1', 'theta2'], [t, t, t], [], [1.0, 2.0, 3.0])
+                stream.push(
+                    stamp, stamp, ['phi', 'theta1', 'theta2'], [t, t, t], [], [1.0, 2.0, 3.0]
+                )
             )
         else:
             got.append(stream.push(stamp, stamp, ['phi', 'theta1'], [t, t], [], [1.0, 2.0]))
@@ -189,11 +188,8 @@ def test_wrench_stamped_reader_matches_rclpys_serializer():
 
 @pytest.mark.parametrize(
     'raw',
-    [
-        b'\x00\x01\x00\x00',
-        b'\x00\x01\x00\x00' + bytes(11),
-        b'\x00\x01\x00\x00' + bytes(8) + b'\xff\xff\xff\x00' + bytes(60),
-    ],
+    [b'\x00\x01\x00\x00', b'\x00\x01\x00\x00' + bytes(11),
+     b'\x00\x01\x00\x00' + bytes(8) + b'\xff\xff\xff\x00' + bytes(60)],
 )
 def test_wrench_stamped_reader_refuses_truncated_bytes(raw):
     with pytest.raises(ValueError):
@@ -227,7 +223,9 @@ def test_apply_takes_outputs_with_spare_rows_as_the_compiled_path_hands_them_out
     tool = buffer()
     tool.offer(0, 'gripper', WRENCH)
     stamps = [1, 2, 3]
-    with_spare, _ = ExternalLoads(ROBOT, tool, estimate=False).apply(spare, q[:3], stamps, [None] * 3)
+    with_spare, _ = ExternalLoads(ROBOT, tool, estimate=False).apply(
+        spare, q[:3], stamps, [None] * 3
+    )
     tool2 = buffer()
     tool2.offer(0, 'gripper', WRENCH)
     want, _ = ExternalLoads(ROBOT, tool2, estimate=False).apply(exact, q[:3], stamps, [None] * 3)

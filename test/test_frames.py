@@ -220,22 +220,9 @@ def test_node_refuses_a_gripper_frame_that_is_a_link_when_offset(ros):
 
 def test_executable_exits_2_on_a_gripper_frame_collision():
     result = subprocess.run(
-        [
-            sys.executable,
-            '-m',
-            'manip_kinematics.node',
-            '--ros-args',
-            '-p',
-            f'urdf_path:={UR5E_URDF}',
-            '-p',
-            'base_link:=base',
-            '-p',
-            'tip_link:=tool0',
-            '-p',
-            'tip_offset:=[0.0, 0.0, 0.1, 0.0, 0.0, 0.0]',
-            '-p',
-            'gripper_frame:=tool0',
-        ],
+        [sys.executable, '-m', 'manip_kinematics.node', '--ros-args', '-p',
+         f'urdf_path:={UR5E_URDF}', '-p', 'base_link:=base', '-p', 'tip_link:=tool0', '-p',
+         'tip_offset:=[0.0, 0.0, 0.1, 0.0, 0.0, 0.0]', '-p', 'gripper_frame:=tool0'],
         capture_output=True,
         text=True,
         timeout=STARTUP_TIMEOUT_S,

@@ -26,14 +26,8 @@ MAINS = 40
 
 def fuzz(seed: int) -> dict:
     result = run_bounded(
-        [
-            sys.executable,
-            str(TEST_DIR / 'fuzz_inputs.py'),
-            str(seed),
-            str(DESCRIPTIONS),
-            str(URDFS),
-            str(MAINS),
-        ],
+        [sys.executable, str(TEST_DIR / 'fuzz_inputs.py'), str(seed), str(DESCRIPTIONS),
+         str(URDFS), str(MAINS)],
         cwd=TEST_DIR,
     )
     assert (
@@ -97,14 +91,8 @@ def test_the_node_executable_exits_2_with_a_message_in_bounded_memory(tmp_path, 
     path.write_text(HOSTILE_YAML[case], encoding='utf-8')
     env = dict(__import__('os').environ, ROS_DOMAIN_ID=str(DOMAIN_ID))
     result = run_bounded(
-        [
-            sys.executable,
-            '-m',
-            'manip_kinematics.node',
-            '--ros-args',
-            '-p',
-            f'description:={path}',
-        ],
+        [sys.executable, '-m', 'manip_kinematics.node', '--ros-args', '-p',
+         f'description:={path}'],
         env=env,
     )
     assert result.returncode == 2, result.stderr[-2000:]
@@ -117,17 +105,8 @@ def test_trajectory_loads_with_a_hostile_description_exits_2_with_a_message(tmp_
     path.write_text(HOSTILE_YAML[case], encoding='utf-8')
     trajectory = TEST_DIR / 'data' / 'trajectories' / 'angular_3dof_pick.yaml'
     result = run_bounded(
-        [
-            sys.executable,
-            '-m',
-            'manip_kinematics.tools.trajectory_loads',
-            str(trajectory),
-            '-o',
-            str(tmp_path / 'out'),
-            '--description',
-            str(path),
-            '--quiet',
-        ]
+        [sys.executable, '-m', 'manip_kinematics.tools.trajectory_loads', str(trajectory), '-o',
+         str(tmp_path / 'out'), '--description', str(path), '--quiet']
     )
     assert result.returncode == 2, result.stderr[-2000:]
     assert 'trajectory_loads: error: invalid robot description' in result.stderr

@@ -132,21 +132,15 @@ def test_link_rate_differences_tell_base_axes_from_link_axes(link_rates: dict) -
 # --- a DH arm built by hand ---------------------------------------------------------------------
 
 #: (type, a, alpha, d, theta): theta offsets everywhere, alpha != 0 on every row, one prismatic.
-DH_ROWS = [
-    ('revolute', 0.05, math.pi / 2, 0.30, 0.3),
-    ('revolute', 0.42, -0.4, 0.02, -0.7),
-    ('prismatic', 0.0, -1.2, 0.10, 0.5),
-    ('revolute', 0.03, 1.1, 0.25, math.pi / 2),
-    ('revolute', 0.0, -0.9, 0.08, -0.2),
-]
+DH_ROWS = [('revolute', 0.05, math.pi / 2, 0.30, 0.3), ('revolute', 0.42, -0.4, 0.02, -0.7),
+           ('prismatic', 0.0, -1.2, 0.10, 0.5), ('revolute', 0.03, 1.1, 0.25, math.pi / 2),
+           ('revolute', 0.0, -0.9, 0.08, -0.2)]
 #: Full inertia tensors (non-zero products), given in DH frame i, with COMs off every axis.
-DH_BODIES = [
-    (3.0, [0.02, -0.05, 0.11], [0.050, 0.060, 0.040, 0.004, -0.003, 0.002]),
-    (2.5, [-0.18, 0.01, 0.03], [0.010, 0.080, 0.075, -0.002, 0.0015, 0.001]),
-    (1.2, [0.01, 0.04, -0.06], [0.012, 0.010, 0.009, 0.001, 0.0008, -0.0012]),
-    (0.9, [0.0, -0.02, 0.05], [0.006, 0.007, 0.004, -0.0005, 0.0007, 0.0004]),
-    (0.6, [0.015, 0.01, 0.02], [0.002, 0.0025, 0.0018, 0.0003, -0.0002, 0.00025]),
-]
+DH_BODIES = [(3.0, [0.02, -0.05, 0.11], [0.050, 0.060, 0.040, 0.004, -0.003, 0.002]),
+             (2.5, [-0.18, 0.01, 0.03], [0.010, 0.080, 0.075, -0.002, 0.0015, 0.001]),
+             (1.2, [0.01, 0.04, -0.06], [0.012, 0.010, 0.009, 0.001, 0.0008, -0.0012]),
+             (0.9, [0.0, -0.02, 0.05], [0.006, 0.007, 0.004, -0.0005, 0.0007, 0.0004]),
+             (0.6, [0.015, 0.01, 0.02], [0.002, 0.0025, 0.0018, 0.0003, -0.0002, 0.00025])]
 DH_GRIPPER = {'xyz': [0.01, -0.02, 0.12], 'rpy': [0.3, -0.5, 0.8]}
 DH_PAYLOAD = (0.8, [0.02, 0.01, 0.04], [0.003, 0.004, 0.0035, 0.0004, -0.0003, 0.0002])
 DH_GRAVITY = [0.3, -0.2, -9.8]
@@ -244,16 +238,8 @@ def _pinocchio_sample(model: pin.Model, frame: int, q, qd, qdd) -> dict:
 
 
 DH_SAMPLES = 6
-GRIPPER_VECTORS = (
-    'velocity',
-    'omega',
-    'acceleration',
-    'epsilon',
-    'velocity_local',
-    'omega_local',
-    'acceleration_local',
-    'epsilon_local',
-)
+GRIPPER_VECTORS = ('velocity', 'omega', 'acceleration', 'epsilon', 'velocity_local', 'omega_local',
+                   'acceleration_local', 'epsilon_local')
 REACTION_FIELDS = ('force', 'moment', 'force_local', 'moment_local', 'effort')
 
 

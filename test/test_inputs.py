@@ -141,12 +141,8 @@ def test_a_file_that_grows_past_its_stat_size_is_cut_at_the_limit():
 
 @pytest.mark.parametrize(
     'value, expected',
-    [
-        (10**5000, '<an integer of about 5001 digits>'),
-        ('x' * 10**6, None),
-        ([[1] * 10**6] * 3, None),
-        ('short', "'short'"),
-    ],
+    [(10**5000, '<an integer of about 5001 digits>'), ('x' * 10**6, None),
+     ([[1] * 10**6] * 3, None), ('short', "'short'")],
     ids=['int of 5001 digits', 'string of 10^6', 'shared lists', 'short'],
 )
 def test_quote_is_short_whatever_the_value(value, expected):

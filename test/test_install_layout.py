@@ -19,16 +19,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-EXECUTABLES = (
-    'kinematics_node',
-    'joint_state_demo',
-    'process_bag',
-    'trajectory_loads',
-    'record_outputs',
-    'urdf_to_yaml',
-    'identify_payload',
-    'propose_payload_poses',
-)
+EXECUTABLES = ('kinematics_node', 'joint_state_demo', 'process_bag', 'trajectory_loads',
+               'record_outputs', 'urdf_to_yaml', 'identify_payload', 'propose_payload_poses')
 BUNDLED = ('angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof', 'ur5e')
 BUILD_TIMEOUT_S = 300
 
@@ -64,13 +56,22 @@ def test_colcon_sees_an_ament_python_package() -> None:
 
 
 def test_build_registers_the_package_in_the_ament_index(install_prefix: Path) -> None:
-    marker = install_prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'manip_kinematics'
+    marker = (
+        install_prefix
+        / 'share'
+        / 'ament_index'
+        / 'resource_index'
+        / 'packages'
+        / 'manip_kinematics'
+    )
     assert marker.is_file()
     assert (install_prefix / 'share' / 'manip_kinematics' / 'package.xml').is_file()
 
 
 @pytest.mark.parametrize('executable', EXECUTABLES)
-def test_build_installs_each_executable_where_ros2_run_looks(install_prefix: Path, executable: str) -> None:
+def test_build_installs_each_executable_where_ros2_run_looks(
+    install_prefix: Path, executable: str
+) -> None:
     path = install_prefix / 'lib' / 'manip_kinematics' / executable
     assert path.is_file()
     assert os.access(path, os.X_OK)
@@ -86,26 +87,38 @@ def test_build_installs_the_bundled_descriptions_and_params(install_prefix: Path
     assert any((share / 'msg_examples').glob('*.yaml'))
 
 
-def test_installed_package_resolves_bundled_descriptions_from_its_share(install_prefix: Path) -> None:
+def test_installed_package_resolves_bundled_descriptions_from_its_share(
+    install_prefix: Path,
+) -> None:
     site = next((install_prefix / 'lib').glob('python3*/site-packages'))
     env = dict(os.environ, AMENT_PREFIX_PATH=str(install_prefix), PYTHONPATH=str(site))
     code = (
         'import manip_kinematics.description as d; '
         "print(d.bundled_config_dir()); print(d.load_description('ur5e').dof)"
     )
-    result = subprocess.run([sys.executable, '-c', code], cwd=install_prefix, env=env, capture_output=True, text=True)
+    result = subprocess.run(
+        [sys.executable, '-c', code], cwd=install_prefix, env=env, capture_output=True, text=True
+    )
     assert result.returncode == 0, result.stderr
     config_dir, dof = result.stdout.split()
     assert Path(config_dir) == install_prefix / 'share' / 'manip_kinematics' / 'config'
     assert dof == '6'
 
 
-def test_build_installs_the_compiled_kernel_importable_from_the_install(install_prefix: Path) -> None:
+def test_build_installs_the_compiled_kernel_importable_from_the_install(
+    install_prefix: Path,
+) -> None:
     site = next((install_prefix / 'lib').glob('python3*/site-packages'))
-    assert list((site / 'manip_kinematics').glob('_kernel*.so')), 'colcon build did not install the kernel'
+    assert list(
+        (site / 'manip_kinematics').glob('_kernel*.so')
+    ), 'colcon build did not install the kernel'
     env = dict(os.environ, AMENT_PREFIX_PATH=str(install_prefix), PYTHONPATH=str(site))
-    code = 'import manip_kinematics.kernel as k; print(k.kernel_available(), k._extension.__file__)'
-    result = subprocess.run([sys.executable, '-c', code], cwd=install_prefix, env=env, capture_output=True, text=True)
+    code = (
+        'import manip_kinematics.kernel as k; print(k.kernel_available(), k._extension.__file__)'
+    )
+    result = subprocess.run(
+        [sys.executable, '-c', code], cwd=install_prefix, env=env, capture_output=True, text=True
+    )
     assert result.returncode == 0, result.stderr
     available, path = result.stdout.split()
     assert available == 'True'
@@ -120,7 +133,8 @@ def test_the_source_folder_beside_its_install_finds_the_built_kernel(install_pre
     site = next((install_prefix / 'lib').glob('python3*/site-packages'))
     # -S: not this venv's editable install of the checkout; numpy from the interpreter's own
     # site-packages, after the source folder and the install, as colcon test orders them.
-    paths = [str(source), str(site), sysconfig.get_paths()['purelib'], sysconfig.get_paths()['platlib']]
+    paths = [str(source), str(site), sysconfig.get_paths()['purelib'],
+             sysconfig.get_paths()['platlib']]
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(paths))
     code = ('import manip_kinematics, manip_kinematics.kernel as k; '
             'print(k.BUILD_PROBLEM is None, manip_kinematics.__file__, k._extension.__file__)')
@@ -133,9 +147,13 @@ def test_the_source_folder_beside_its_install_finds_the_built_kernel(install_pre
     assert Path(extension).is_relative_to(site)
 
 
-def test_installed_node_executable_runs_and_rejects_a_broken_description(install_prefix: Path, tmp_path: Path) -> None:
+def test_installed_node_executable_runs_and_rejects_a_broken_description(
+    install_prefix: Path, tmp_path: Path
+) -> None:
     broken = tmp_path / 'broken.yaml'
-    broken.write_text('name: broken\njoints:\n  - {name: j, type: helical, link: {name: l, mass: -1}}\n')
+    broken.write_text(
+        'name: broken\njoints:\n  - {name: j, type: helical, link: {name: l, mass: -1}}\n'
+    )
     site = next((install_prefix / 'lib').glob('python3*/site-packages'))
     env = dict(os.environ, AMENT_PREFIX_PATH=str(install_prefix), PYTHONPATH=str(site))
     exe = install_prefix / 'lib' / 'manip_kinematics' / 'kinematics_node'

@@ -47,7 +47,8 @@ GRIPPER_VECTORS = ('velocity', 'omega', 'acceleration', 'epsilon',
                    'velocity_local', 'omega_local', 'acceleration_local', 'epsilon_local')
 
 
-FD_ROBOTS = ('ur5e', 'angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'seven_joint', 'random_4')
+FD_ROBOTS = ('ur5e', 'angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'seven_joint',
+             'random_4')
 """Robots followed along trajectories for the finite-difference checks."""
 
 
@@ -95,15 +96,29 @@ def fd_case(request: pytest.FixtureRequest) -> dict[str, np.ndarray]:
     robot = _fd_robot(request.param)
     trajectory = random_trajectory(robot, seed=zlib.crc32(request.param.encode()))
     stencil = (TRAJECTORY_TIMES[:, None] + FD_STEP * _OFFSETS[None, :]).ravel()
-    poses = forward_kinematics(robot, trajectory.q(stencil)).reshape(len(TRAJECTORY_TIMES), 5, 4, 4)
+    poses = forward_kinematics(robot, trajectory.q(stencil)).reshape(
+        len(TRAJECTORY_TIMES), 5, 4, 4
+    )
     position, rotation = poses[..., :3, 3], poses[..., :3, :3]
     rotation_rate = _first_derivative(rotation, FD_STEP)
     centre = rotation[:, 2]
     # omega of the core at every stencil point, differentiated in time for epsilon.
-    stencil_chain = chain_motion(robot, trajectory.q(stencil), trajectory.qd(stencil), trajectory.qdd(stencil))
+    stencil_chain = chain_motion(
+        robot, trajectory.q(stencil), trajectory.qd(stencil), trajectory.qdd(stencil)
+    )
     stencil_omega = gripper_motion(robot, stencil_chain).omega.reshape(len(TRAJECTORY_TIMES), 5, 3)
-    chain = chain_motion(robot, trajectory.q(TRAJECTORY_TIMES), trajectory.qd(TRAJECTORY_TIMES), trajectory.qdd(TRAJECTORY_TIMES))
-    link_T = chain_motion(robot, trajectory.q(stencil), np.zeros((len(stencil), robot.dof)), np.zeros((len(stencil), robot.dof))).T
+    chain = chain_motion(
+        robot,
+        trajectory.q(TRAJECTORY_TIMES),
+        trajectory.qd(TRAJECTORY_TIMES),
+        trajectory.qdd(TRAJECTORY_TIMES),
+    )
+    link_T = chain_motion(
+        robot,
+        trajectory.q(stencil),
+        np.zeros((len(stencil), robot.dof)),
+        np.zeros((len(stencil), robot.dof)),
+    ).T
     link_T = link_T.reshape(len(TRAJECTORY_TIMES), 5, robot.dof, 4, 4)
     return {
         'motion': gripper_motion(robot, chain),
@@ -119,7 +134,9 @@ def fd_case(request: pytest.FixtureRequest) -> dict[str, np.ndarray]:
 
 
 @pytest.mark.parametrize('vector', ['velocity', 'acceleration', 'omega', 'epsilon'])
-def test_gripper_motion_matches_finite_differences_of_forward_kinematics(fd_case: dict, vector: str) -> None:
+def test_gripper_motion_matches_finite_differences_of_forward_kinematics(
+    fd_case: dict, vector: str
+) -> None:
     ours = getattr(fd_case['motion'], vector)
     assert np.max(np.abs(ours - fd_case[vector])) < FD_TOLERANCE
 
@@ -129,7 +146,9 @@ def test_gripper_pose_of_the_chain_equals_forward_kinematics(fd_case: dict) -> N
 
 
 @pytest.mark.parametrize('derivative', ['Td', 'Tdd'])
-def test_every_link_frame_derivative_matches_finite_differences(fd_case: dict, derivative: str) -> None:
+def test_every_link_frame_derivative_matches_finite_differences(
+    fd_case: dict, derivative: str
+) -> None:
     ours = getattr(fd_case['chain'], derivative)
     assert np.max(np.abs(ours - fd_case[derivative])) < FD_TOLERANCE
 
@@ -148,9 +167,21 @@ def test_finite_differences_tell_classical_from_spatial_acceleration(fd_case: di
 
 
 def _pinocchio_robots() -> list[tuple[str, Robot]]:
-    robots = [(name, load_description(name)) for name in ('ur5e', 'angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof')]
+    robots = [
+        (name, load_description(name))
+        for name in (
+            'ur5e',
+            'angular_3dof',
+            'spherical_3dof',
+            'cylindrical_3dof',
+            'cartesian_3dof',
+        )
+    ]
     robots.append(('seven_joint', seven_joint_chain()))
-    robots += [(f'random_{seed}', random_chain(seed, dof=_random_dof(seed))) for seed in RANDOM_CHAIN_SEEDS]
+    robots += [
+        (f'random_{seed}', random_chain(seed, dof=_random_dof(seed)))
+        for seed in RANDOM_CHAIN_SEEDS
+    ]
     return robots
 
 
@@ -163,7 +194,9 @@ def test_random_chains_have_prismatic_joints_and_gripper_offsets() -> None:
         assert not np.allclose(robot.gripper.origin[:3, :3], np.eye(3))
 
 
-@pytest.mark.parametrize(('name', 'robot'), _pinocchio_robots(), ids=[n for n, _ in _pinocchio_robots()])
+@pytest.mark.parametrize(
+    ('name', 'robot'), _pinocchio_robots(), ids=[n for n, _ in _pinocchio_robots()]
+)
 def test_gripper_motion_matches_pinocchio(name: str, robot: Robot) -> None:
     arm = build(robot)
     states = random_states(robot, seed=zlib.crc32(name.encode()), samples=PINOCCHIO_SAMPLES)
@@ -190,7 +223,9 @@ def test_gripper_pose_matches_pinocchio_frame_placement() -> None:
 # --- batch, structure, inputs -----------------------------------------------------------------
 
 
-@pytest.mark.parametrize('robot', [load_description('ur5e'), seven_joint_chain()], ids=['ur5e', 'seven_joint'])
+@pytest.mark.parametrize(
+    'robot', [load_description('ur5e'), seven_joint_chain()], ids=['ur5e', 'seven_joint']
+)
 def test_batch_of_samples_equals_samples_one_by_one(robot: Robot) -> None:
     states = random_states(robot, seed=3, samples=9)
     batch = compute_outputs(robot, states.q, states.qd, states.qdd)
@@ -198,24 +233,51 @@ def test_batch_of_samples_equals_samples_one_by_one(robot: Robot) -> None:
         single = compute_outputs(robot, states.q[k], states.qd[k], states.qdd[k])
         for vector in GRIPPER_VECTORS + ('pose',):
             assert getattr(single.gripper, vector).shape[0] == 1
-            assert np.allclose(getattr(batch.gripper, vector)[k], getattr(single.gripper, vector)[0], rtol=0.0, atol=BATCH_TOLERANCE)
+            assert np.allclose(
+                getattr(batch.gripper, vector)[k],
+                getattr(single.gripper, vector)[0],
+                rtol=0.0,
+                atol=BATCH_TOLERANCE,
+            )
         for name in ('force', 'moment', 'force_local', 'moment_local', 'effort'):
-            assert np.allclose(getattr(batch.reactions, name)[k], getattr(single.reactions, name)[0], rtol=0.0, atol=BATCH_TOLERANCE)
+            assert np.allclose(
+                getattr(batch.reactions, name)[k],
+                getattr(single.reactions, name)[0],
+                rtol=0.0,
+                atol=BATCH_TOLERANCE,
+            )
 
 
-@pytest.mark.parametrize('robot', [load_description('ur5e'), seven_joint_chain()], ids=['ur5e', 'seven_joint'])
-def test_velocity_and_acceleration_of_a_link_point_at_the_gripper_centre_are_the_gripper_s(robot: Robot) -> None:
+@pytest.mark.parametrize(
+    'robot', [load_description('ur5e'), seven_joint_chain()], ids=['ur5e', 'seven_joint']
+)
+def test_velocity_and_acceleration_of_a_link_point_at_the_gripper_centre_are_the_gripper_s(
+    robot: Robot,
+) -> None:
     states = random_states(robot, seed=4, samples=6)
     chain = chain_motion(robot, states.q, states.qd, states.qdd)
     gripper = gripper_motion(robot, chain)
     centre = robot.gripper.origin[:3, 3]  # M in the last link frame
     last = robot.dof - 1
-    np.testing.assert_allclose(chain.point_velocity(last, centre), gripper.velocity, rtol=0, atol=BATCH_TOLERANCE)
-    np.testing.assert_allclose(chain.point_acceleration(last, centre), gripper.acceleration, rtol=0, atol=BATCH_TOLERANCE)
+    np.testing.assert_allclose(
+        chain.point_velocity(last, centre), gripper.velocity, rtol=0, atol=BATCH_TOLERANCE
+    )
+    np.testing.assert_allclose(
+        chain.point_acceleration(last, centre), gripper.acceleration, rtol=0, atol=BATCH_TOLERANCE
+    )
 
 
 def _chunk_boundary_indices(samples_per_chunk: int, samples: int) -> list[int]:
-    return sorted({0, samples_per_chunk - 1, samples_per_chunk, 2 * samples_per_chunk - 1, 2 * samples_per_chunk, samples - 1})
+    return sorted(
+        {
+            0,
+            samples_per_chunk - 1,
+            samples_per_chunk,
+            2 * samples_per_chunk - 1,
+            2 * samples_per_chunk,
+            samples - 1,
+        }
+    )
 
 
 LARGE_BATCH_CHUNK = int(getattr(kinematics, 'CHUNK_SAMPLES', 2048))
@@ -232,8 +294,16 @@ def test_a_batch_larger_than_the_internal_chunk_matches_pinocchio_at_the_chunk_e
         expected = reference(arm, states.q[k], states.qd[k], states.qdd[k])
         single = compute_outputs(robot, states.q[k], states.qd[k], states.qdd[k]).gripper
         for vector in GRIPPER_VECTORS:
-            assert np.max(np.abs(getattr(motion, vector)[k] - getattr(expected, vector))) < PINOCCHIO_TOLERANCE, (k, vector)
-            assert np.allclose(getattr(motion, vector)[k], getattr(single, vector)[0], rtol=0.0, atol=BATCH_TOLERANCE), (k, vector)
+            assert (
+                np.max(np.abs(getattr(motion, vector)[k] - getattr(expected, vector)))
+                < PINOCCHIO_TOLERANCE
+            ), (k, vector)
+            assert np.allclose(
+                getattr(motion, vector)[k],
+                getattr(single, vector)[0],
+                rtol=0.0,
+                atol=BATCH_TOLERANCE,
+            ), (k, vector)
 
 
 def test_a_single_sample_argument_broadcasts_against_a_batch() -> None:
@@ -243,7 +313,12 @@ def test_a_single_sample_argument_broadcasts_against_a_batch() -> None:
     for k in range(5):
         single = compute_outputs(robot, states.q[0], states.qd[k], states.qdd[0])
         for vector in GRIPPER_VECTORS:
-            assert np.allclose(getattr(batch.gripper, vector)[k], getattr(single.gripper, vector)[0], rtol=0.0, atol=BATCH_TOLERANCE)
+            assert np.allclose(
+                getattr(batch.gripper, vector)[k],
+                getattr(single.gripper, vector)[0],
+                rtol=0.0,
+                atol=BATCH_TOLERANCE,
+            )
 
 
 def test_many_short_lived_robots_each_get_their_own_kinematics() -> None:
@@ -257,7 +332,10 @@ def test_many_short_lived_robots_each_get_their_own_kinematics() -> None:
         motion = compute_outputs(robot, states.q, states.qd, states.qdd).gripper
         expected = reference(build(robot), states.q[0], states.qd[0], states.qdd[0])
         for vector in GRIPPER_VECTORS:
-            assert np.max(np.abs(getattr(motion, vector)[0] - getattr(expected, vector))) < PINOCCHIO_TOLERANCE, (seed, vector)
+            assert (
+                np.max(np.abs(getattr(motion, vector)[0] - getattr(expected, vector)))
+                < PINOCCHIO_TOLERANCE
+            ), (seed, vector)
         del robot
 
 
@@ -286,14 +364,20 @@ def test_angular_velocity_matrix_rd_rt_is_skew_symmetric() -> None:
 
 def test_link_rotations_stay_orthonormal() -> None:
     robot = seven_joint_chain()
-    chain = chain_motion(robot, *(getattr(random_states(robot, seed=6, samples=10), k) for k in ('q', 'qd', 'qdd')))
+    chain = chain_motion(
+        robot, *(getattr(random_states(robot, seed=6, samples=10), k) for k in ('q', 'qd', 'qdd'))
+    )
     R = chain.T[..., :3, :3]
     assert np.allclose(R @ np.swapaxes(R, -1, -2), np.eye(3), rtol=0.0, atol=BATCH_TOLERANCE)
 
 
 @pytest.mark.parametrize('argument', ['q', 'qd', 'qdd'])
-@pytest.mark.parametrize('bad_shape', [(4,), (2, 4), (2, 3, 3), ()], ids=['short', 'wide', '3d', 'scalar'])
-def test_chain_motion_rejects_bad_shapes_naming_the_argument(argument: str, bad_shape: tuple[int, ...]) -> None:
+@pytest.mark.parametrize(
+    'bad_shape', [(4,), (2, 4), (2, 3, 3), ()], ids=['short', 'wide', '3d', 'scalar']
+)
+def test_chain_motion_rejects_bad_shapes_naming_the_argument(
+    argument: str, bad_shape: tuple[int, ...]
+) -> None:
     robot = load_description('angular_3dof')
     arrays = {'q': np.zeros(3), 'qd': np.zeros(3), 'qdd': np.zeros(3)}
     arrays[argument] = np.zeros(bad_shape)

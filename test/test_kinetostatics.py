@@ -20,7 +20,14 @@ import zlib
 import numpy as np
 import pytest
 
-from manip_kinematics.description import Gripper, RigidBody, Robot, load_description, robot_from_dict, transform
+from manip_kinematics.description import (
+    Gripper,
+    RigidBody,
+    Robot,
+    load_description,
+    robot_from_dict,
+    transform,
+)
 from manip_kinematics.kinematics import ChainMotion, chain_motion
 from manip_kinematics.kinetostatics import Reactions, reactions
 from manip_kinematics.outputs import compute_outputs
@@ -52,14 +59,27 @@ def solve(robot: Robot, q, qd, qdd, path: str, payload: RigidBody | None = None)
     q, qd, qdd = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, qd, qdd))
     if path == 'batch':
         return reactions(robot, chain_motion(robot, q, qd, qdd), payload=payload)
-    rows = [compute_outputs(robot, q[k], qd[k], qdd[k], payload).reactions for k in range(q.shape[0])]
+    rows = [
+        compute_outputs(robot, q[k], qd[k], qdd[k], payload).reactions for k in range(q.shape[0])
+    ]
     return Reactions(*(np.concatenate([getattr(r, field) for r in rows]) for field in WRENCHES))
 
 
 def _bundled_and_random() -> list[tuple[str, Robot]]:
-    robots = [(name, load_description(name)) for name in ('ur5e', 'angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof')]
+    robots = [
+        (name, load_description(name))
+        for name in (
+            'ur5e',
+            'angular_3dof',
+            'spherical_3dof',
+            'cylindrical_3dof',
+            'cartesian_3dof',
+        )
+    ]
     robots.append(('seven_joint', seven_joint_chain()))
-    robots += [(f'random_{seed}', random_chain(seed, dof=2 + seed % 6)) for seed in RANDOM_CHAIN_SEEDS]
+    robots += [
+        (f'random_{seed}', random_chain(seed, dof=2 + seed % 6)) for seed in RANDOM_CHAIN_SEEDS
+    ]
     return robots
 
 
@@ -97,7 +117,9 @@ def _point(pose: np.ndarray, local: np.ndarray) -> np.ndarray:
 
 @pytest.mark.parametrize('path', PATHS)
 @pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=ROBOT_IDS)
-def test_rest_wrenches_balance_the_weight_of_everything_downstream(name: str, robot: Robot, path: str) -> None:
+def test_rest_wrenches_balance_the_weight_of_everything_downstream(
+    name: str, robot: Robot, path: str
+) -> None:
     """
     At rest ``F_i = -g sum_{k>=i} m_k`` and ``M_i = -sum_{k>=i} (S_k - O_i) x m_k g``, payload
     included; the base joint carries the whole weight.
@@ -108,7 +130,10 @@ def test_rest_wrenches_balance_the_weight_of_everything_downstream(name: str, ro
     g = robot.gravity
     for k, q in enumerate(states.q):
         poses = _link_poses(robot, q)
-        bodies = [(j.link.body.mass, _point(pose, j.link.body.com)) for j, pose in zip(robot.joints, poses)]
+        bodies = [
+            (j.link.body.mass, _point(pose, j.link.body.com))
+            for j, pose in zip(robot.joints, poses)
+        ]
         gripper = poses[-1] @ robot.gripper.origin
         payload = (robot.payload.mass, _point(gripper, robot.payload.com))
         for i in range(robot.dof):
@@ -129,7 +154,9 @@ def test_base_joint_of_the_angular_arm_carries_its_total_weight(path: str) -> No
     total_mass = sum(j.link.body.mass for j in robot.joints) + robot.payload.mass
     assert total_mass == pytest.approx(18.0)  # 10 + 4 + 3 kg links and a 1 kg payload (YAML)
     result = solve(robot, [0.3, 0.4, -0.5], np.zeros(3), np.zeros(3), path)
-    assert np.allclose(result.force[0, 0], [0.0, 0.0, total_mass * 9.80665], rtol=0.0, atol=STATICS_TOLERANCE)
+    assert np.allclose(
+        result.force[0, 0], [0.0, 0.0, total_mass * 9.80665], rtol=0.0, atol=STATICS_TOLERANCE
+    )
 
 
 # --- payload ----------------------------------------------------------------------------------
@@ -150,7 +177,9 @@ def _frame_at(robot: Robot, point_in_gripper: np.ndarray) -> Robot:
 
 @pytest.mark.parametrize('path', PATHS)
 @pytest.mark.parametrize(('name', 'robot'), ROBOTS[:12], ids=ROBOT_IDS[:12])
-def test_point_payload_adds_m_times_a_minus_g_at_every_upstream_joint(name: str, robot: Robot, path: str) -> None:
+def test_point_payload_adds_m_times_a_minus_g_at_every_upstream_joint(
+    name: str, robot: Robot, path: str
+) -> None:
     """
     A point mass ``m`` at P adds ``m (a_P - g)`` to every joint force and
     ``(P - O_i) x m (a_P - g)`` to every joint moment; ``a_P`` is Pinocchio's classical
@@ -162,7 +191,9 @@ def test_point_payload_adds_m_times_a_minus_g_at_every_upstream_joint(name: str,
     arm = build(_frame_at(bare, point))
     states = random_states(robot, seed=rng.integers(2**31), samples=SAMPLES)
     without = solve(bare, states.q, states.qd, states.qdd, path)
-    with_payload = solve(bare, states.q, states.qd, states.qdd, path, RigidBody(mass, point, np.zeros((3, 3))))
+    with_payload = solve(
+        bare, states.q, states.qd, states.qdd, path, RigidBody(mass, point, np.zeros((3, 3)))
+    )
     for k in range(SAMPLES):
         a_point = reference(arm, states.q[k], states.qd[k], states.qdd[k]).acceleration
         poses = _link_poses(bare, states.q[k])
@@ -172,17 +203,26 @@ def test_point_payload_adds_m_times_a_minus_g_at_every_upstream_joint(name: str,
             df = with_payload.force[k, i] - without.force[k, i]
             dm = with_payload.moment[k, i] - without.moment[k, i]
             assert np.max(np.abs(df - share)) < PAYLOAD_TOLERANCE, (name, i)
-            assert np.max(np.abs(dm - np.cross(p - poses[i][:3, 3], share))) < PAYLOAD_TOLERANCE, (name, i)
+            assert np.max(np.abs(dm - np.cross(p - poses[i][:3, 3], share))) < PAYLOAD_TOLERANCE, (
+                name,
+                i,
+            )
 
 
 @pytest.mark.parametrize('path', PATHS)
 @pytest.mark.parametrize(('name', 'robot'), [r for r in ROBOTS if r[1].payload.mass > 0.0][:8])
-def test_payload_argument_equals_the_description_payload(name: str, robot: Robot, path: str) -> None:
+def test_payload_argument_equals_the_description_payload(
+    name: str, robot: Robot, path: str
+) -> None:
     states = random_states(robot, seed=8, samples=SAMPLES)
     from_description = solve(robot, states.q, states.qd, states.qdd, path)
-    from_argument = solve(_without_payload(robot), states.q, states.qd, states.qdd, path, robot.payload)
+    from_argument = solve(
+        _without_payload(robot), states.q, states.qd, states.qdd, path, robot.payload
+    )
     for field in WRENCHES:
-        assert np.array_equal(getattr(from_description, field), getattr(from_argument, field)), field
+        assert np.array_equal(
+            getattr(from_description, field), getattr(from_argument, field)
+        ), field
 
 
 @pytest.mark.parametrize('path', PATHS)
@@ -206,7 +246,9 @@ def test_payload_argument_overrides_the_description_payload(path: str) -> None:
 
 @pytest.mark.parametrize('path', PATHS)
 @pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=ROBOT_IDS)
-def test_reactions_match_pinocchio_rnea_and_joint_wrenches(name: str, robot: Robot, path: str) -> None:
+def test_reactions_match_pinocchio_rnea_and_joint_wrenches(
+    name: str, robot: Robot, path: str
+) -> None:
     arm = build(robot)
     states = random_states(robot, seed=zlib.crc32(name.encode()) + 1, samples=SAMPLES)
     result = solve(robot, states.q, states.qd, states.qdd, path)
@@ -228,7 +270,9 @@ def test_random_chains_for_reactions_have_prismatic_joints_and_payloads() -> Non
 @pytest.mark.parametrize('path', PATHS)
 @pytest.mark.parametrize('robot_name', ['ur5e', 'seven_joint'])
 @pytest.mark.parametrize('payload_seed', [1, 2, 3])
-def test_reactions_with_a_payload_argument_match_pinocchio(payload_seed: int, robot_name: str, path: str) -> None:
+def test_reactions_with_a_payload_argument_match_pinocchio(
+    payload_seed: int, robot_name: str, path: str
+) -> None:
     """
     ur5e's gripper frame has the last link's axes; the seven-joint chain's is turned (rpy), so
     a payload left in gripper axes would miss there.
@@ -237,14 +281,19 @@ def test_reactions_with_a_payload_argument_match_pinocchio(payload_seed: int, ro
     if robot_name == 'seven_joint':
         assert np.linalg.norm(robot.gripper.origin[:3, :3] - np.eye(3)) > 0.5
     rng = np.random.default_rng(payload_seed)
-    payload = RigidBody(float(rng.uniform(0.5, 3.0)), rng.uniform(-0.1, 0.1, 3), random_inertia(rng, 1.0))
+    payload = RigidBody(
+        float(rng.uniform(0.5, 3.0)), rng.uniform(-0.1, 0.1, 3), random_inertia(rng, 1.0)
+    )
     arm = build(robot, payload)
     states = random_states(robot, seed=payload_seed, samples=SAMPLES)
     result = solve(robot, states.q, states.qd, states.qdd, path, payload)
     for k in range(SAMPLES):
         expected = reference(arm, states.q[k], states.qd[k], states.qdd[k])
         for field in WRENCHES:
-            assert np.max(np.abs(getattr(result, field)[k] - getattr(expected, field))) < PINOCCHIO_TOLERANCE, field
+            assert (
+                np.max(np.abs(getattr(result, field)[k] - getattr(expected, field)))
+                < PINOCCHIO_TOLERANCE
+            ), field
 
 
 @pytest.mark.parametrize('path', PATHS)
@@ -260,7 +309,10 @@ def test_alternating_payload_arguments_each_match_pinocchio(path: str) -> None:
         expected = reference(arm, states.q[0], states.qd[0], states.qdd[0])
         result = solve(robot, states.q, states.qd, states.qdd, path, payload)
         for field in WRENCHES:
-            assert np.max(np.abs(getattr(result, field)[0] - getattr(expected, field))) < PINOCCHIO_TOLERANCE, field
+            assert (
+                np.max(np.abs(getattr(result, field)[0] - getattr(expected, field)))
+                < PINOCCHIO_TOLERANCE
+            ), field
 
 
 def test_a_batch_larger_than_the_internal_chunk_matches_pinocchio_at_the_chunk_edges() -> None:
@@ -275,7 +327,10 @@ def test_a_batch_larger_than_the_internal_chunk_matches_pinocchio_at_the_chunk_e
     for k in sorted({0, chunk - 1, chunk, 2 * chunk - 1, 2 * chunk, samples - 1}):
         expected = reference(arm, states.q[k], states.qd[k], states.qdd[k])
         for field in WRENCHES:
-            assert np.max(np.abs(getattr(result, field)[k] - getattr(expected, field))) < PINOCCHIO_TOLERANCE, (k, field)
+            assert (
+                np.max(np.abs(getattr(result, field)[k] - getattr(expected, field)))
+                < PINOCCHIO_TOLERANCE
+            ), (k, field)
 
 
 # --- the gyroscopic term ----------------------------------------------------------------------
@@ -290,10 +345,21 @@ def test_body_spinning_about_a_non_principal_axis_needs_the_gyroscopic_moment() 
     i_xz, i_yz, rate = 0.004, -0.003, 3.0
     inertia = np.array([[0.05, 0.0, i_xz], [0.0, 0.06, i_yz], [i_xz, i_yz, 0.02]])
     data = {
-        'name': 'spinner', 'gravity': [0.0, 0.0, 0.0],
-        'joints': [{'name': 'spin', 'type': 'revolute', 'axis': [0.0, 0.0, 1.0],
-                    'link': {'name': 'rotor', 'mass': 2.0, 'com': [0.0, 0.0, 0.1],
-                             'inertia': {'ixx': 0.05, 'iyy': 0.06, 'izz': 0.02, 'ixz': i_xz, 'iyz': i_yz}}}],
+        'name': 'spinner',
+        'gravity': [0.0, 0.0, 0.0],
+        'joints': [
+            {
+                'name': 'spin',
+                'type': 'revolute',
+                'axis': [0.0, 0.0, 1.0],
+                'link': {
+                    'name': 'rotor',
+                    'mass': 2.0,
+                    'com': [0.0, 0.0, 0.1],
+                    'inertia': {'ixx': 0.05, 'iyy': 0.06, 'izz': 0.02, 'ixz': i_xz, 'iyz': i_yz},
+                },
+            }
+        ],
     }
     robot = robot_from_dict(data)
     assert np.array_equal(robot.joints[0].link.body.inertia, inertia)
@@ -314,7 +380,10 @@ def _gyroscopic_share(robot: Robot, chain: ChainMotion) -> np.ndarray:
     rotations = [R[:, i] for i in range(robot.dof)] + [R[:, -1] @ robot.gripper.origin[:3, :3]]
     inertias = [j.link.body.inertia for j in robot.joints] + [robot.payload.inertia]
     omegas = [chain.omega[:, i] for i in range(robot.dof)] + [chain.omega[:, -1]]
-    terms = [np.cross(w, np.einsum('nij,jk,nlk,nl->ni', r, inertia, r, w)) for r, inertia, w in zip(rotations, inertias, omegas)]
+    terms = [
+        np.cross(w, np.einsum('nij,jk,nlk,nl->ni', r, inertia, r, w))
+        for r, inertia, w in zip(rotations, inertias, omegas)
+    ]
     per_link = np.stack(terms[:-1], axis=1)
     per_link[:, -1] += terms[-1]
     return np.cumsum(per_link[:, ::-1], axis=1)[:, ::-1]

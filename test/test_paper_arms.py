@@ -55,9 +55,13 @@ l, l1, l2 = sp.symbols('l l1 l2', positive=True)
 sin, cos, sqrt = sp.sin, sp.cos, sp.sqrt
 
 
-def time_derivative(expr: sp.Expr, q: Sequence[sp.Symbol], qd: Sequence[sp.Symbol], qdd: Sequence[sp.Symbol]) -> sp.Expr:
+def time_derivative(
+    expr: sp.Expr, q: Sequence[sp.Symbol], qd: Sequence[sp.Symbol], qdd: Sequence[sp.Symbol]
+) -> sp.Expr:
     """``d/dt expr(q, qd) = sum_j (d expr/d q_j) qd_j + (d expr/d qd_j) qdd_j`` (chain rule)."""
-    return sum(sp.diff(expr, a) * b for a, b in zip(q, qd)) + sum(sp.diff(expr, a) * b for a, b in zip(qd, qdd))
+    return sum(sp.diff(expr, a) * b for a, b in zip(q, qd)) + sum(
+        sp.diff(expr, a) * b for a, b in zip(qd, qdd)
+    )
 
 
 @dataclass
@@ -88,13 +92,17 @@ class Arm:
 
         def evaluate(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
             values = f(*q.T, *qd.T, *qdd.T, *lengths)
-            stacked = np.stack([np.broadcast_to(np.asarray(v, dtype=float), q.shape[:1]) for v in values], axis=1)
+            stacked = np.stack(
+                [np.broadcast_to(np.asarray(v, dtype=float), q.shape[:1]) for v in values], axis=1
+            )
             return stacked if isinstance(expr, sp.MatrixBase) else stacked[:, 0]
 
         return evaluate
 
 
-def _derive(q: tuple, qd: tuple, qdd: tuple, position: sp.Matrix, printed: dict, lengths: dict) -> Arm:
+def _derive(
+    q: tuple, qd: tuple, qdd: tuple, position: sp.Matrix, printed: dict, lengths: dict
+) -> Arm:
     velocity = position.applyfunc(lambda e: time_derivative(e, q, qd, qdd))
     acceleration = velocity.applyfunc(lambda e: time_derivative(e, q, qd, qdd))
     return Arm(q, qd, qdd, position, velocity, acceleration, printed, lengths)
@@ -109,10 +117,26 @@ def spherical() -> Arm:
         'V_y': r_d * st * sf + r * theta_d * ct * sf + r * phi_d * st * cf,
         'V_z': r_d * ct - r * theta_d * st,
         'V': sqrt(r_d**2 + r**2 * theta_d**2 + r**2 * st**2 * phi_d**2),
-        'a_x': (r_dd * st * cf + 2 * r_d * theta_d * ct * cf - 2 * r_d * phi_d * st * sf - r * theta_d**2 * st * cf
-                + r * theta_dd * ct * cf - 2 * r * theta_d * phi_d * ct * sf - r * phi_d**2 * st * cf - r * phi_dd * st * sf),
-        'a_y': (r_dd * st * sf + 2 * r_d * theta_d * ct * sf + 2 * r_d * phi_d * st * cf - r * theta_d**2 * st * sf
-                + r * theta_dd * ct * sf + 2 * r * theta_d * phi_d * ct * cf - r * phi_d**2 * st * sf - r * phi_dd * st * cf),
+        'a_x': (
+            r_dd * st * cf
+            + 2 * r_d * theta_d * ct * cf
+            - 2 * r_d * phi_d * st * sf
+            - r * theta_d**2 * st * cf
+            + r * theta_dd * ct * cf
+            - 2 * r * theta_d * phi_d * ct * sf
+            - r * phi_d**2 * st * cf
+            - r * phi_dd * st * sf
+        ),
+        'a_y': (
+            r_dd * st * sf
+            + 2 * r_d * theta_d * ct * sf
+            + 2 * r_d * phi_d * st * cf
+            - r * theta_d**2 * st * sf
+            + r * theta_dd * ct * sf
+            + 2 * r * theta_d * phi_d * ct * cf
+            - r * phi_d**2 * st * sf
+            - r * phi_dd * st * cf
+        ),
         'a_z': r_dd * ct - 2 * r_d * theta_d * st - r * theta_d**2 * st - r * theta_dd * st,
         # |a| is printed as the norm of three components: radial, along theta, along phi.
         'a_radial': r_dd - r * theta_d**2 - r**2 * phi_d**2 * st**2,
@@ -121,7 +145,9 @@ def spherical() -> Arm:
     }
     printed['a'] = sqrt(printed['a_radial'] ** 2 + printed['a_theta'] ** 2 + printed['a_phi'] ** 2)
     position = sp.Matrix([r * st * cf, r * st * sf, r * ct])
-    return _derive((phi, theta, r), (phi_d, theta_d, r_d), (phi_dd, theta_dd, r_dd), position, printed, {})
+    return _derive(
+        (phi, theta, r), (phi_d, theta_d, r_d), (phi_dd, theta_dd, r_dd), position, printed, {}
+    )
 
 
 @pytest.fixture(scope='module')
@@ -138,16 +164,35 @@ def angular() -> Arm:
         'x_d': -reach * phi_d * sf + reach_rate * cf,
         'y_d': reach * phi_d * cf + reach_rate * sf,
         'z_d': -l1 * theta1_d * s1 - l2 * (theta1_d + theta2_d) * s12,
-        'v': sqrt(l1**2 * theta1_d**2 + l2**2 * (theta1_d + theta2_d) ** 2
-                  + 2 * l1 * l2 * theta1_d * (theta1_d + theta2_d) * cos(theta2) + reach**2 * phi_d**2),
-        'x_dd': -reach * (phi_dd * sf + phi_d**2 * cf) - 2 * reach_rate * phi_d * sf + reach_accel * cf,
-        'y_dd': reach * (phi_dd * cf - phi_d**2 * sf) + 2 * reach_rate * phi_d * cf + reach_accel * sf,
-        'z_dd': (-l1 * theta1_dd * s1 - l1 * theta1_d**2 * c1
-                 - l2 * (theta1_dd + theta2_dd) * s12 - l2 * (theta1_d + theta2_d) ** 2 * c12),
+        'v': sqrt(
+            l1**2 * theta1_d**2
+            + l2**2 * (theta1_d + theta2_d) ** 2
+            + 2 * l1 * l2 * theta1_d * (theta1_d + theta2_d) * cos(theta2)
+            + reach**2 * phi_d**2
+        ),
+        'x_dd': -reach * (phi_dd * sf + phi_d**2 * cf)
+        - 2 * reach_rate * phi_d * sf
+        + reach_accel * cf,
+        'y_dd': reach * (phi_dd * cf - phi_d**2 * sf)
+        + 2 * reach_rate * phi_d * cf
+        + reach_accel * sf,
+        'z_dd': (
+            -l1 * theta1_dd * s1
+            - l1 * theta1_d**2 * c1
+            - l2 * (theta1_dd + theta2_dd) * s12
+            - l2 * (theta1_d + theta2_d) ** 2 * c12
+        ),
     }
     position = sp.Matrix([reach * cf, reach * sf, l + l1 * c1 + l2 * c12])
     lengths = {l: ANGULAR_L, l1: ANGULAR_L1, l2: ANGULAR_L2}
-    return _derive((phi, theta1, theta2), (phi_d, theta1_d, theta2_d), (phi_dd, theta1_dd, theta2_dd), position, printed, lengths)
+    return _derive(
+        (phi, theta1, theta2),
+        (phi_d, theta1_d, theta2_d),
+        (phi_dd, theta1_dd, theta2_dd),
+        position,
+        printed,
+        lengths,
+    )
 
 
 def _is_trig_identity(expr: sp.Expr) -> bool:
@@ -163,11 +208,23 @@ def _is_trig_identity(expr: sp.Expr) -> bool:
     angles = sorted({f.args[0] for f in expanded.atoms(sp.sin, sp.cos)}, key=str)
     s_syms = [sp.Symbol(f's_{a}') for a in angles]
     c_syms = [sp.Symbol(f'c_{a}') for a in angles]
-    polynomial = expanded.subs({**{sin(a): s for a, s in zip(angles, s_syms)}, **{cos(a): c for a, c in zip(angles, c_syms)}})
+    polynomial = expanded.subs(
+        {
+            **{sin(a): s for a, s in zip(angles, s_syms)},
+            **{cos(a): c for a, c in zip(angles, c_syms)},
+        }
+    )
     if polynomial == 0:
         return True
     others = sorted(polynomial.free_symbols - set(s_syms) - set(c_syms), key=str)
-    _, remainder = sp.reduced(polynomial, [s**2 + c**2 - 1 for s, c in zip(s_syms, c_syms)], *s_syms, *c_syms, *others, order='lex')
+    _, remainder = sp.reduced(
+        polynomial,
+        [s**2 + c**2 - 1 for s, c in zip(s_syms, c_syms)],
+        *s_syms,
+        *c_syms,
+        *others,
+        order='lex',
+    )
     return sp.expand(remainder) == 0
 
 
@@ -220,7 +277,9 @@ def test_spherical_arm_core_matches_the_symbolic_derivation(spherical: Arm) -> N
     _assert_core_matches_derivation(spherical, 'spherical_3dof', seed=31)
 
 
-def test_spherical_arm_gripper_frame_components_are_the_spherical_components(spherical: Arm) -> None:
+def test_spherical_arm_gripper_frame_components_are_the_spherical_components(
+    spherical: Arm,
+) -> None:
     """
     The gripper frame of the spherical arm is (e_theta, e_phi, e_r), so the gripper-frame
     vectors are the spherical components: v = (r theta_d, r sin(theta) phi_d, r_d) and a =
@@ -231,16 +290,26 @@ def test_spherical_arm_gripper_frame_components_are_the_spherical_components(sph
     motion = gripper_motion(robot, chain_motion(robot, q, qd, qdd))
     p = spherical.printed
     velocity = sp.Matrix([r * theta_d, r * sin(theta) * phi_d, r_d])
-    acceleration = sp.Matrix([p['a_theta'], p['a_phi'], r_dd - r * theta_d**2 - r * phi_d**2 * sin(theta) ** 2])
-    assert np.max(np.abs(motion.velocity_local - spherical.numeric(velocity)(q, qd, qdd))) < SYMPY_TOLERANCE
-    assert np.max(np.abs(motion.acceleration_local - spherical.numeric(acceleration)(q, qd, qdd))) < SYMPY_TOLERANCE
+    acceleration = sp.Matrix(
+        [p['a_theta'], p['a_phi'], r_dd - r * theta_d**2 - r * phi_d**2 * sin(theta) ** 2]
+    )
+    assert (
+        np.max(np.abs(motion.velocity_local - spherical.numeric(velocity)(q, qd, qdd)))
+        < SYMPY_TOLERANCE
+    )
+    assert (
+        np.max(np.abs(motion.acceleration_local - spherical.numeric(acceleration)(q, qd, qdd)))
+        < SYMPY_TOLERANCE
+    )
 
 
 # --- spherical arm: printed formulas ----------------------------------------------------------
 
 
 @pytest.mark.parametrize(('printed', 'component'), [('V_x', 0), ('V_y', 1), ('V_z', 2)])
-def test_spherical_printed_velocity_components_are_correct(spherical: Arm, printed: str, component: int) -> None:
+def test_spherical_printed_velocity_components_are_correct(
+    spherical: Arm, printed: str, component: int
+) -> None:
     assert _identical(spherical, spherical.printed[printed], spherical.velocity[component])
 
 
@@ -280,7 +349,9 @@ def test_spherical_printed_theta_and_phi_components_of_a_are_correct(spherical: 
     assert _identical(spherical, spherical.printed['a_phi'], spherical.acceleration.dot(e_phi))
 
 
-def test_spherical_printed_acceleration_magnitude_has_r_squared_in_the_radial_term(spherical: Arm) -> None:
+def test_spherical_printed_acceleration_magnitude_has_r_squared_in_the_radial_term(
+    spherical: Arm,
+) -> None:
     """
     Printed radial bracket ``r_dd - r theta_d^2 - r^2 phi_d^2 sin^2(theta)``; the derivation
     gives ``r phi_d^2 sin^2(theta)`` (the printed term is not even an acceleration: m^2/s^2).
@@ -288,7 +359,9 @@ def test_spherical_printed_acceleration_magnitude_has_r_squared_in_the_radial_te
     p, a = spherical.printed, spherical.acceleration
     e_r = sp.Matrix([sin(theta) * cos(phi), sin(theta) * sin(phi), cos(theta)])
     derived_radial = a.dot(e_r)
-    corrected_radial = p['a_radial'] + r**2 * phi_d**2 * sin(theta) ** 2 - r * phi_d**2 * sin(theta) ** 2
+    corrected_radial = (
+        p['a_radial'] + r**2 * phi_d**2 * sin(theta) ** 2 - r * phi_d**2 * sin(theta) ** 2
+    )
     assert not _identical(spherical, p['a_radial'], derived_radial)
     assert _identical(spherical, corrected_radial, derived_radial)
     assert not _identical(spherical, p['a'] ** 2, a.dot(a))
@@ -303,12 +376,20 @@ def test_spherical_corrected_magnitudes_match_the_core(spherical: Arm) -> None:
     motion = gripper_motion(robot, chain_motion(robot, q, qd, qdd))
     p = spherical.printed
     speed = spherical.numeric(p['V'])(q, qd, qdd)
-    corrected = sqrt((r_dd - r * theta_d**2 - r * phi_d**2 * sin(theta) ** 2) ** 2 + p['a_theta'] ** 2 + p['a_phi'] ** 2)
+    corrected = sqrt(
+        (r_dd - r * theta_d**2 - r * phi_d**2 * sin(theta) ** 2) ** 2
+        + p['a_theta'] ** 2
+        + p['a_phi'] ** 2
+    )
     magnitude = spherical.numeric(corrected)(q, qd, qdd)
     assert np.max(np.abs(np.linalg.norm(motion.velocity, axis=1) - speed)) < SYMPY_TOLERANCE
-    assert np.max(np.abs(np.linalg.norm(motion.acceleration, axis=1) - magnitude)) < SYMPY_TOLERANCE
+    assert (
+        np.max(np.abs(np.linalg.norm(motion.acceleration, axis=1) - magnitude)) < SYMPY_TOLERANCE
+    )
     as_printed = spherical.numeric(p['a'])(q, qd, qdd)
-    assert np.max(np.abs(np.linalg.norm(motion.acceleration, axis=1) - as_printed)) > MISPRINT_MINIMUM
+    assert (
+        np.max(np.abs(np.linalg.norm(motion.acceleration, axis=1) - as_printed)) > MISPRINT_MINIMUM
+    )
 
 
 # --- angular arm ------------------------------------------------------------------------------
@@ -320,9 +401,13 @@ def test_angular_arm_core_matches_the_symbolic_derivation(angular: Arm) -> None:
     assert np.max(np.abs(np.linalg.norm(motion.velocity, axis=1) - speed)) < SYMPY_TOLERANCE
 
 
-@pytest.mark.parametrize(('printed', 'order', 'component'),
-                         [('x_d', 1, 0), ('y_d', 1, 1), ('z_d', 1, 2), ('x_dd', 2, 0), ('y_dd', 2, 1), ('z_dd', 2, 2)])
-def test_angular_printed_velocity_and_acceleration_components_are_correct(angular: Arm, printed: str, order: int, component: int) -> None:
+@pytest.mark.parametrize(
+    ('printed', 'order', 'component'),
+    [('x_d', 1, 0), ('y_d', 1, 1), ('z_d', 1, 2), ('x_dd', 2, 0), ('y_dd', 2, 1), ('z_dd', 2, 2)],
+)
+def test_angular_printed_velocity_and_acceleration_components_are_correct(
+    angular: Arm, printed: str, order: int, component: int
+) -> None:
     derived = (angular.velocity if order == 1 else angular.acceleration)[component]
     assert _identical(angular, angular.printed[printed], derived)
 
@@ -355,7 +440,9 @@ class Frame:
     origin: sp.Matrix
 
 
-def _lagrange_efforts(robot: Robot, frames: list[Frame], gripper: Frame, q: tuple, qd: tuple, qdd: tuple) -> list[sp.Expr]:
+def _lagrange_efforts(
+    robot: Robot, frames: list[Frame], gripper: Frame, q: tuple, qd: tuple, qdd: tuple
+) -> list[sp.Expr]:
     """
     Joint efforts from the Euler-Lagrange equations ``tau = d/dt dL/dqd - dL/dq`` with
     ``L = 1/2 qd^T M(q) qd - V(q)``, written out as
@@ -367,7 +454,9 @@ def _lagrange_efforts(robot: Robot, frames: list[Frame], gripper: Frame, q: tupl
     ``vee(R^T dR/dq_j)`` (body angular velocity ``w = R^T Rd``, body axes), ``V = -sum m g . r_S``;
     body data from ``robot`` (the bundled YAML).
     """
-    bodies = [(frame, joint.link.body) for frame, joint in zip(frames, robot.joints)] + [(gripper, robot.payload)]
+    bodies = [(frame, joint.link.body) for frame, joint in zip(frames, robot.joints)] + [
+        (gripper, robot.payload)
+    ]
     gravity = sp.Matrix([float(x) for x in robot.gravity])
     mass_matrix, potential = sp.zeros(len(q), len(q)), sp.Integer(0)
     for frame, body in bodies:
@@ -384,7 +473,10 @@ def _lagrange_efforts(robot: Robot, frames: list[Frame], gripper: Frame, q: tupl
     rate, accel = sp.Matrix(qd), sp.Matrix(qdd)
     mass_rate = mass_matrix.applyfunc(lambda e: sum(sp.diff(e, a) * b for a, b in zip(q, qd)))
     momentum_rate = mass_matrix * accel + mass_rate * rate
-    return [momentum_rate[k] - (rate.T * mass_matrix.diff(a) * rate)[0, 0] / 2 + sp.diff(potential, a) for k, a in enumerate(q)]
+    return [
+        momentum_rate[k] - (rate.T * mass_matrix.diff(a) * rate)[0, 0] / 2 + sp.diff(potential, a)
+        for k, a in enumerate(q)
+    ]
 
 
 def _paper_efforts(robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
@@ -395,9 +487,16 @@ def _paper_efforts(robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray)
     """
     chain = chain_motion(robot, q, qd, qdd)
     R = chain.T[..., :3, :3]
-    bodies = [(R[:, i], j.link.body.inertia, chain.omega[:, i]) for i, j in enumerate(robot.joints)]
-    bodies.append((R[:, -1] @ robot.gripper.origin[:3, :3], robot.payload.inertia, chain.omega[:, -1]))
-    gyro = [np.cross(w, np.einsum('nij,jk,nlk,nl->ni', rot, inertia, rot, w)) for rot, inertia, w in bodies]
+    bodies = [
+        (R[:, i], j.link.body.inertia, chain.omega[:, i]) for i, j in enumerate(robot.joints)
+    ]
+    bodies.append(
+        (R[:, -1] @ robot.gripper.origin[:3, :3], robot.payload.inertia, chain.omega[:, -1])
+    )
+    gyro = [
+        np.cross(w, np.einsum('nij,jk,nlk,nl->ni', rot, inertia, rot, w))
+        for rot, inertia, w in bodies
+    ]
     gyro[-2] = gyro[-2] + gyro.pop()
     downstream = np.cumsum(np.stack(gyro, axis=1)[:, ::-1], axis=1)[:, ::-1]
     efforts = reactions(robot, chain).effort.copy()
@@ -407,12 +506,16 @@ def _paper_efforts(robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray)
     return efforts
 
 
-def _compare_efforts(robot: Robot, efforts: list[sp.Expr], q_syms: tuple, qd_syms: tuple, qdd_syms: tuple, seed: int) -> None:
+def _compare_efforts(
+    robot: Robot, efforts: list[sp.Expr], q_syms: tuple, qd_syms: tuple, qdd_syms: tuple, seed: int
+) -> None:
     """Our efforts equal the Lagrangian's; the paper's ``-I_S eps`` alone does not."""
     f = sp.lambdify(q_syms + qd_syms + qdd_syms, sp.Matrix(efforts), modules='numpy', cse=True)
     q, qd, qdd = _states(robot, seed)
     ours = reactions(robot, chain_motion(robot, q, qd, qdd)).effort
-    expected = np.array([np.asarray(f(*q[k], *qd[k], *qdd[k]), dtype=float).ravel() for k in range(STATES)])
+    expected = np.array(
+        [np.asarray(f(*q[k], *qd[k], *qdd[k]), dtype=float).ravel() for k in range(STATES)]
+    )
     assert np.max(np.abs(ours - expected)) < SYMPY_TOLERANCE, np.max(np.abs(ours - expected))
     assert np.max(np.abs(expected)) > 1.0  # the comparison is not between two zeros
     assert np.max(np.abs(_paper_efforts(robot, q, qd, qdd) - expected)) > MISPRINT_MINIMUM
@@ -427,7 +530,9 @@ def test_angular_arm_efforts_match_a_lagrangian_derivation(angular: Arm) -> None
     # The figure's frames put M where the paper's x, y, z say.
     lengths = {l: ANGULAR_L, l1: ANGULAR_L1, l2: ANGULAR_L2}
     assert all(_is_trig_identity(e) for e in gripper.origin - angular.position.subs(lengths))
-    efforts = _lagrange_efforts(robot, [column, upper, fore], gripper, angular.q, angular.qd, angular.qdd)
+    efforts = _lagrange_efforts(
+        robot, [column, upper, fore], gripper, angular.q, angular.qd, angular.qdd
+    )
     _compare_efforts(robot, efforts, angular.q, angular.qd, angular.qdd, seed=35)
 
 
@@ -437,5 +542,7 @@ def test_spherical_arm_efforts_match_a_lagrangian_derivation(spherical: Arm) -> 
     housing = Frame(_rz(phi) * _ry(theta), sp.zeros(3, 1))
     ram = Frame(housing.rotation, housing.rotation * _ez(r))
     assert all(_is_trig_identity(e) for e in ram.origin - spherical.position)
-    efforts = _lagrange_efforts(robot, [turret, housing, ram], ram, spherical.q, spherical.qd, spherical.qdd)
+    efforts = _lagrange_efforts(
+        robot, [turret, housing, ram], ram, spherical.q, spherical.qd, spherical.qdd
+    )
     _compare_efforts(robot, efforts, spherical.q, spherical.qd, spherical.qdd, seed=36)

@@ -52,10 +52,8 @@ BATCH_SIZES = (5, 40)
 """Batch sizes for the batch path: below and above ``kinematics.SMALL_BATCH`` (16), which
 switch between two ways of building the block matrices."""
 
-GRIPPER_FIELDS = (
-    'velocity', 'acceleration', 'omega', 'epsilon',
-    'velocity_local', 'acceleration_local', 'omega_local', 'epsilon_local',
-)
+GRIPPER_FIELDS = ('velocity', 'acceleration', 'omega', 'epsilon',
+                  'velocity_local', 'acceleration_local', 'omega_local', 'epsilon_local')
 WRENCH_FIELDS = ('force', 'moment', 'force_local', 'moment_local', 'effort')
 LINK_FIELDS = ('T', 'Td', 'Tdd', 'omega', 'epsilon')
 
@@ -282,13 +280,11 @@ def test_every_link_frame_of_the_reference_matches_pinocchio(name: str, robot: R
             velocity = pin.getVelocity(model, data, joint, world)
             classical = pin.getClassicalAcceleration(model, data, joint, world)
             spatial = pin.getAcceleration(model, data, joint, world)
-            pairs = (
-                ('T', link.T, data.oMi[joint].homogeneous),
-                ('v_O', link.Td[:3, 3], velocity.linear),
-                ('a_O', link.Tdd[:3, 3], classical.linear),
-                ('omega', link.omega, velocity.angular),
-                ('epsilon', link.epsilon, spatial.angular),
-            )
+            pairs = (('T', link.T, data.oMi[joint].homogeneous),
+                     ('v_O', link.Td[:3, 3], velocity.linear),
+                     ('a_O', link.Tdd[:3, 3], classical.linear),
+                     ('omega', link.omega, velocity.angular),
+                     ('epsilon', link.epsilon, spatial.angular))
             for what, ours, theirs in pairs:
                 _assert_close(ours, theirs, PINOCCHIO_TOLERANCE, f'{name} link {i} {what}')
 
@@ -310,11 +306,8 @@ def test_reference_matches_the_paper_s_formulas_for_the_angular_arm() -> None:
         rate2 = (l1 * t1dd * cos(t1) - l1 * t1d**2 * sin(t1) + l2 * (t1dd + t2dd) * cos(t1 + t2)
                  - l2 * (t1d + t2d) ** 2 * sin(t1 + t2))
         position = [reach * cos(f), reach * sin(f), l + l1 * cos(t1) + l2 * cos(t1 + t2)]
-        velocity = [
-            -reach * fd * sin(f) + rate * cos(f),
-            reach * fd * cos(f) + rate * sin(f),
-            -l1 * t1d * sin(t1) - l2 * (t1d + t2d) * sin(t1 + t2),
-        ]
+        velocity = [-reach * fd * sin(f) + rate * cos(f), reach * fd * cos(f) + rate * sin(f),
+                    -l1 * t1d * sin(t1) - l2 * (t1d + t2d) * sin(t1 + t2)]
         acceleration = [
             -reach * (fdd * sin(f) + fd**2 * cos(f)) - 2 * rate * fd * sin(f) + rate2 * cos(f),
             reach * (fdd * cos(f) - fd**2 * sin(f)) + 2 * rate * fd * cos(f) + rate2 * sin(f),

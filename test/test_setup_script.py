@@ -19,7 +19,9 @@ TOOLS = ('cat', 'sha256sum', 'cut', 'dirname', 'grep')
 TIMEOUT_S = 60
 
 
-def run_setup(tmp_path: Path, *arguments: str, **environment: str) -> subprocess.CompletedProcess[str]:
+def run_setup(
+    tmp_path: Path, *arguments: str, **environment: str
+) -> subprocess.CompletedProcess[str]:
     bin_dir = tmp_path / 'bin'
     bin_dir.mkdir(exist_ok=True)
     for tool in TOOLS:

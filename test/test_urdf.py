@@ -16,7 +16,13 @@ import numpy as np
 import pytest
 import yaml
 
-from manip_kinematics.description import JointType, load_description, load_description_text, rpy_matrix, transform
+from manip_kinematics.description import (
+    JointType,
+    load_description,
+    load_description_text,
+    rpy_matrix,
+    transform,
+)
 from manip_kinematics.errors import DescriptionError
 from manip_kinematics.outputs import compute_outputs
 from manip_kinematics.urdf import (
@@ -45,7 +51,9 @@ HALF_PI = math.pi / 2
 def features(**kw):
     with warnings.catch_warnings():
         warnings.simplefilter('ignore', UrdfWarning)
-        return robot_from_urdf_file(FEATURES, kw.pop('base_link', 'base'), kw.pop('tip_link', 'tool'), **kw)
+        return robot_from_urdf_file(
+            FEATURES, kw.pop('base_link', 'base'), kw.pop('tip_link', 'tool'), **kw
+        )
 
 
 def about_origin(mass, com, inertia):
@@ -60,7 +68,11 @@ def about_origin(mass, com, inertia):
 def test_urdf_joint_types_map_continuous_to_revolute_and_keep_prismatic():
     robot = features(off_chain_links='ignore')
     assert robot.joint_names == ('j1', 'j2', 'j3')
-    assert [j.type for j in robot.joints] == [JointType.REVOLUTE, JointType.REVOLUTE, JointType.PRISMATIC]
+    assert [j.type for j in robot.joints] == [
+        JointType.REVOLUTE,
+        JointType.REVOLUTE,
+        JointType.PRISMATIC,
+    ]
     assert robot.link_names == ('link1', 'link2', 'link3')
     assert robot.base_frame == 'base'
     assert robot.name == 'features'
@@ -73,20 +85,26 @@ def test_urdf_missing_origin_is_identity_and_missing_axis_is_x():
 
 
 def test_urdf_axis_is_normalised():
-    np.testing.assert_allclose(features(off_chain_links='ignore').joints[2].axis, [0.0, 1.0, 0.0], atol=EXACT)
+    np.testing.assert_allclose(
+        features(off_chain_links='ignore').joints[2].axis, [0.0, 1.0, 0.0], atol=EXACT
+    )
 
 
 def test_urdf_fixed_joint_composes_into_next_joint_origin():
     # j2 origin = Tz(0.5) Rz(pi/2) (mid_joint) times Tx(0.1) (j2): at (0, 0.1, 0.5), rotated Rz(pi/2).
     j2 = features(off_chain_links='ignore').joints[1]
-    expected = np.array([[0.0, -1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.1], [0.0, 0.0, 1.0, 0.5], [0.0, 0.0, 0.0, 1.0]])
+    expected = np.array(
+        [[0.0, -1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.1], [0.0, 0.0, 1.0, 0.5], [0.0, 0.0, 0.0, 1.0]]
+    )
     np.testing.assert_allclose(j2.origin, expected, atol=EXACT)
 
 
 def test_urdf_links_above_base_link_are_ground_and_compose_into_first_origin():
     robot = features(base_link='world', off_chain_links='ignore')
     assert robot.base_frame == 'world'
-    np.testing.assert_allclose(robot.joints[0].origin, transform(None, [0.0, 0.0, 1.0]), atol=EXACT)
+    np.testing.assert_allclose(
+        robot.joints[0].origin, transform(None, [0.0, 0.0, 1.0]), atol=EXACT
+    )
 
 
 def test_urdf_inertial_origin_rotates_inertia_and_fixed_child_is_merged_by_parallel_axis():
@@ -94,25 +112,29 @@ def test_urdf_inertial_origin_rotates_inertia_and_fixed_child_is_merged_by_paral
     # link1: m 1 at (0.1, 0, 0), diag(0.01, 0.02, 0.025) turned by Rz(pi/2) -> diag(0.02, 0.01, 0.025).
     # mid: m 2, com (0.2, 0, 0) in mid -> Rz(pi/2) (0.2, 0, 0) + (0, 0, 0.5) = (0, 0.2, 0.5) in link1,
     #      diag(0.003, 0.004, 0.005) -> diag(0.004, 0.003, 0.005).
-    parts = [(1.0, [0.1, 0.0, 0.0], np.diag([0.02, 0.01, 0.025])), (2.0, [0.0, 0.2, 0.5], np.diag([0.004, 0.003, 0.005]))]
+    parts = [(1.0, [0.1, 0.0, 0.0], np.diag([0.02, 0.01, 0.025])),
+             (2.0, [0.0, 0.2, 0.5], np.diag([0.004, 0.003, 0.005]))]
     assert body.mass == pytest.approx(3.0, abs=EXACT)
     np.testing.assert_allclose(body.com, [0.1 / 3, 0.4 / 3, 1.0 / 3], atol=EXACT)
     expected_about_origin = sum(about_origin(*p) for p in parts)
-    np.testing.assert_allclose(about_origin(body.mass, body.com, body.inertia), expected_about_origin, atol=EXACT)
+    np.testing.assert_allclose(
+        about_origin(body.mass, body.com, body.inertia), expected_about_origin, atol=EXACT
+    )
 
 
 def test_urdf_fixed_children_off_the_chain_and_the_tip_are_lumped_into_their_link():
     body = features(off_chain_links='ignore').joints[2].link.body
     # link3 1.5 kg at (0, 0, 0.05), tool 0.25 kg at (0, 0, 0.1), sensor 0.5 kg at (0.05, 0, 0).
-    parts = [
-        (1.5, [0.0, 0.0, 0.05], np.diag([0.002, 0.002, 0.001])),
-        (0.25, [0.0, 0.0, 0.1], 1e-4 * np.eye(3)),
-        (0.5, [0.05, 0.0, 0.0], 2e-4 * np.eye(3)),
-    ]
+    parts = [(1.5, [0.0, 0.0, 0.05], np.diag([0.002, 0.002, 0.001])),
+             (0.25, [0.0, 0.0, 0.1], 1e-4 * np.eye(3)), (0.5, [0.05, 0.0, 0.0], 2e-4 * np.eye(3))]
     assert body.mass == pytest.approx(2.25, abs=EXACT)
-    np.testing.assert_allclose(body.com, sum(m * np.array(c) for m, c, _ in parts) / 2.25, atol=EXACT)
     np.testing.assert_allclose(
-        about_origin(body.mass, body.com, body.inertia), sum(about_origin(*p) for p in parts), atol=EXACT
+        body.com, sum(m * np.array(c) for m, c, _ in parts) / 2.25, atol=EXACT
+    )
+    np.testing.assert_allclose(
+        about_origin(body.mass, body.com, body.inertia),
+        sum(about_origin(*p) for p in parts),
+        atol=EXACT,
     )
 
 
@@ -120,22 +142,28 @@ def test_urdf_lump_fixes_moving_off_chain_links_at_zero():
     ignored = features(off_chain_links='ignore').joints[2].link.body
     lumped = features(off_chain_links='lump').joints[2].link.body
     # finger 0.1 kg at (0, 0.02, 0.1) (q = 0), pad 0.05 kg at (0, 0.02, 0.13).
-    fingers = [(0.1, [0.0, 0.02, 0.1], 1e-5 * np.eye(3)), (0.05, [0.0, 0.02, 0.13], 1e-5 * np.eye(3))]
+    fingers = [(0.1, [0.0, 0.02, 0.1], 1e-5 * np.eye(3)),
+               (0.05, [0.0, 0.02, 0.13], 1e-5 * np.eye(3))]
     assert lumped.mass == pytest.approx(ignored.mass + 0.15, abs=EXACT)
     np.testing.assert_allclose(
         about_origin(lumped.mass, lumped.com, lumped.inertia),
-        about_origin(ignored.mass, ignored.com, ignored.inertia) + sum(about_origin(*f) for f in fingers),
+        about_origin(ignored.mass, ignored.com, ignored.inertia)
+        + sum(about_origin(*f) for f in fingers),
         atol=EXACT,
     )
 
 
 def test_urdf_off_chain_moving_links_are_an_error_by_default_naming_them():
-    with pytest.raises(DescriptionError, match=r"link 'finger' hangs off the chain on moving joint 'finger_joint'"):
+    with pytest.raises(
+        DescriptionError, match=r"link 'finger' hangs off the chain on moving joint 'finger_joint'"
+    ):
         features()
 
 
 def test_urdf_rejects_unknown_off_chain_policy():
-    with pytest.raises(DescriptionError, match=r"off_chain_links: expected one of error, ignore, lump, got 'keep'"):
+    with pytest.raises(
+        DescriptionError, match=r"off_chain_links: expected one of error, ignore, lump, got 'keep'"
+    ):
         features(off_chain_links='keep')
 
 
@@ -155,7 +183,9 @@ def test_urdf_tip_on_a_moving_link_is_the_gripper_frame_itself():
 
 
 def test_urdf_tip_on_a_moving_link_with_an_offset_gets_a_distinct_gripper_frame_name():
-    robot = features(tip_link='link3', off_chain_links='ignore', tip_offset=(0.0, 0.0, 0.05, 0.0, 0.0, 0.0))
+    robot = features(
+        tip_link='link3', off_chain_links='ignore', tip_offset=(0.0, 0.0, 0.05, 0.0, 0.0, 0.0)
+    )
     assert robot.gripper.name == 'link3' + GRIPPER_SUFFIX
     np.testing.assert_allclose(robot.gripper.origin[:3, 3], [0.0, 0.0, 0.05], atol=EXACT)
 
@@ -179,7 +209,12 @@ def test_urdf_link_without_inertial_is_massless_with_one_warning_naming_it():
 def test_urdf_ignores_visual_collision_transmission_and_limits():
     text = FEATURES.read_text()
     stripped = text
-    for start, end in (('<visual>', '</visual>'), ('<collision>', '</collision>'), ('<transmission', '</transmission>'), ('<limit', '/>')):
+    for start, end in (
+        ('<visual>', '</visual>'),
+        ('<collision>', '</collision>'),
+        ('<transmission', '</transmission>'),
+        ('<limit', '/>'),
+    ):
         while start in stripped:
             i = stripped.index(start)
             stripped = stripped[:i] + stripped[stripped.index(end, i) + len(end):]
@@ -194,7 +229,11 @@ def test_urdf_ignores_visual_collision_transmission_and_limits():
 def test_urdf_rpy_extraction_inverts_rpy_matrix_even_at_gimbal_lock():
     rng = np.random.default_rng(SEED)
     cases = [rng.uniform(-math.pi, math.pi, 3) for _ in range(50)]
-    cases += [np.array([0.3, HALF_PI, -1.1]), np.array([0.3, -HALF_PI, 0.7]), np.array([0.0, HALF_PI - 1e-9, 0.2])]
+    cases += [
+        np.array([0.3, HALF_PI, -1.1]),
+        np.array([0.3, -HALF_PI, 0.7]),
+        np.array([0.0, HALF_PI - 1e-9, 0.2]),
+    ]
     for rpy in cases:
         rotation = rpy_matrix(rpy)
         np.testing.assert_allclose(rpy_matrix(rotation_rpy(rotation)), rotation, atol=EXACT)
@@ -206,17 +245,24 @@ def test_urdf_rpy_extraction_inverts_rpy_matrix_even_at_gimbal_lock():
 @pytest.mark.parametrize(
     ('name', 'base', 'tip', 'pattern'),
     [
-        ('broken_number', 'a', 'b', r"joint 'shoulder': origin xyz: expected 3 finite numbers, got '1.0 abc 0'"),
-        ('nan_mass', 'a', 'forearm', r"link 'forearm': inertial mass value: expected 1 finite number, got 'NaN'"),
-        ('bad_inertia', 'a', 'wrist_link', r"link 'elbow_link': <inertial> inertia principal moments break the triangle"),
+        ('broken_number', 'a', 'b',
+         r"joint 'shoulder': origin xyz: expected 3 finite numbers, got '1.0 abc 0'"),
+        ('nan_mass', 'a', 'forearm',
+         r"link 'forearm': inertial mass value: expected 1 finite number, got 'NaN'"),
+        ('bad_inertia', 'a', 'wrist_link',
+         r"link 'elbow_link': <inertial> inertia principal moments break the triangle"),
         ('bad_inertia', 'a', 'wrist_link', r"link 'wrist_link': <inertial> mass is negative"),
-        ('missing_inertia_terms', 'a', 'b', r"link 'b': inertial <inertia> has no 'ixy' attribute"),
+        ('missing_inertia_terms', 'a', 'b',
+         r"link 'b': inertial <inertia> has no 'ixy' attribute"),
         ('zero_axis', 'a', 'b', r"joint 'elbow': zero axis"),
         ('unknown_link', 'a', 'b', r"joint 'j2': child link 'ghost_link' is not defined"),
         ('not_a_tree', 'a', 'c', r"joint 'loop': link 'c' already has parent joint 'j2'"),
-        ('floating_in_chain', 'a', 'd', r"joint 'free_joint': floating joints cannot be part of the serial chain"),
-        ('floating_in_chain', 'a', 'd', r"joint 'slide_joint': planar joints cannot be part of the serial chain"),
-        ('mimic_in_chain', 'a', 'c', r"joint 'coupled_joint': mimics 'j1'; coupled \(mimic\) joints are not supported"),
+        ('floating_in_chain', 'a', 'd',
+         r"joint 'free_joint': floating joints cannot be part of the serial chain"),
+        ('floating_in_chain', 'a', 'd',
+         r"joint 'slide_joint': planar joints cannot be part of the serial chain"),
+        ('mimic_in_chain', 'a', 'c',
+         r"joint 'coupled_joint': mimics 'j1'; coupled \(mimic\) joints are not supported"),
         ('unknown_type', 'a', 'b', r"joint 'twist_joint': unknown type 'helical'"),
     ],
 )
@@ -228,9 +274,13 @@ def test_urdf_rejects_bad_file_naming_the_element(name, base, tip, pattern):
 
 
 def test_urdf_mimic_joint_off_the_chain_follows_the_off_chain_rule():
-    with pytest.raises(DescriptionError, match=r"link 'c' hangs off the chain on moving joint 'coupled_joint'"):
+    with pytest.raises(
+        DescriptionError, match=r"link 'c' hangs off the chain on moving joint 'coupled_joint'"
+    ):
         robot_from_urdf_file(DATA / 'mimic_in_chain.urdf', 'a', 'b')
-    ignored = robot_from_urdf_file(DATA / 'mimic_in_chain.urdf', 'a', 'b', off_chain_links='ignore')
+    ignored = robot_from_urdf_file(
+        DATA / 'mimic_in_chain.urdf', 'a', 'b', off_chain_links='ignore'
+    )
     lumped = robot_from_urdf_file(DATA / 'mimic_in_chain.urdf', 'a', 'b', off_chain_links='lump')
     assert ignored.joint_names == lumped.joint_names == ('j1',)
     assert (ignored.joints[0].link.body.mass, lumped.joints[0].link.body.mass) == (1.0, 2.0)
@@ -241,7 +291,11 @@ def test_urdf_mimic_joint_off_the_chain_follows_the_off_chain_rule():
     [
         ('base', 'nowhere', r"tip_link 'nowhere' is not a link of the URDF"),
         ('nowhere', 'tool', r"base_link 'nowhere' is not a link of the URDF"),
-        ('tool', 'base', r"tip_link 'base' is not downstream of base_link 'tool' \(base_link is downstream of tip_link"),
+        (
+            'tool',
+            'base',
+            r"tip_link 'base' is not downstream of base_link 'tool' \(base_link is downstream of tip_link",
+        ),
         ('sensor', 'tool', r"tip_link 'tool' is not downstream of base_link 'sensor'$"),
         ('tool', 'tool', r"tip_link 'tool' is the base_link"),
         ('world', 'base', r"no moving joint between base_link 'world' and tip_link 'base'"),
@@ -252,7 +306,9 @@ def test_urdf_rejects_bad_chain_selection(base, tip, pattern):
         features(base_link=base, tip_link=tip, off_chain_links='ignore')
 
 
-@pytest.mark.parametrize('offset', [(0, 0, 0), (0, 0, 0, 0, 0, float('nan')), ('a', 0, 0, 0, 0, 0)])
+@pytest.mark.parametrize(
+    'offset', [(0, 0, 0), (0, 0, 0, 0, 0, float('nan')), ('a', 0, 0, 0, 0, 0)]
+)
 def test_urdf_rejects_bad_tip_offset(offset):
     with pytest.raises(DescriptionError, match=r'tip_offset: expected 6'):
         features(off_chain_links='ignore', tip_offset=offset)
@@ -264,7 +320,8 @@ def test_urdf_rejects_bad_tip_offset(offset):
         ("<robot name='r'><link name='a'>", r'not well-formed XML'),
         ("<model name='r'/>", r'root element is <model>, expected <robot>'),
         ("<robot><link name='a'/></robot>", r'<robot> has no name attribute'),
-        ("<robot name='r'><link name='a'/><link name='&undeclared;'/></robot>", r'not well-formed XML.*undefined entity'),
+        ("<robot name='r'><link name='a'/><link name='&undeclared;'/></robot>",
+         r'not well-formed XML.*undefined entity'),
     ],
 )
 def test_urdf_rejects_malformed_documents(text, pattern):
@@ -277,8 +334,11 @@ def test_urdf_refuses_billion_laughs_at_the_doctype_before_any_entity():
     Refused at the DOCTYPE's own line (2), before the first entity declaration (line 3) is
     read: nothing is expanded, whatever the machine's speed (no duration is asserted).
     """
-    with pytest.raises(DescriptionError, match=r'line 2: the document has a DOCTYPE; DTDs, entities and external '
-                                               r'references are refused'):
+    with pytest.raises(
+        DescriptionError,
+        match=r'line 2: the document has a DOCTYPE; DTDs, entities and external '
+        r'references are refused',
+    ):
         robot_from_urdf_file(DATA / 'billion_laughs.urdf', 'a', 'b')
 
 
@@ -288,8 +348,11 @@ def test_urdf_refuses_external_entity_without_reading_it(tmp_path):
     secret.write_text(marker)
     hostile = (DATA / 'external_entity.urdf').read_text().replace('SECRET_PATH', secret.as_uri())
     # refused at the DOCTYPE's line (3), before the entity declaration on line 4
-    with pytest.raises(DescriptionError, match=r'line 3: the document has a DOCTYPE; DTDs, entities and external '
-                                               r'references are refused') as info:
+    with pytest.raises(
+        DescriptionError,
+        match=r'line 3: the document has a DOCTYPE; DTDs, entities and external '
+        r'references are refused',
+    ) as info:
         robot_from_urdf(hostile, 'a', 'b')
     assert marker not in str(info.value)
 
@@ -306,15 +369,26 @@ def test_urdf_file_that_cannot_be_read_names_it(tmp_path):
 
 def random_state(robot, rng, samples=SAMPLES):
     n = robot.dof
-    return rng.uniform(-math.pi, math.pi, (samples, n)), rng.uniform(-2.0, 2.0, (samples, n)), rng.uniform(-5.0, 5.0, (samples, n))
+    return (
+        rng.uniform(-math.pi, math.pi, (samples, n)),
+        rng.uniform(-2.0, 2.0, (samples, n)),
+        rng.uniform(-5.0, 5.0, (samples, n)),
+    )
 
 
 def output_arrays(outputs):
     g, r = outputs.gripper, outputs.reactions
     return {
-        'velocity': g.velocity, 'acceleration': g.acceleration, 'omega': g.omega, 'epsilon': g.epsilon,
-        'velocity_local': g.velocity_local, 'acceleration_local': g.acceleration_local,
-        'force': r.force, 'moment': r.moment, 'force_local': r.force_local, 'moment_local': r.moment_local,
+        'velocity': g.velocity,
+        'acceleration': g.acceleration,
+        'omega': g.omega,
+        'epsilon': g.epsilon,
+        'velocity_local': g.velocity_local,
+        'acceleration_local': g.acceleration_local,
+        'force': r.force,
+        'moment': r.moment,
+        'force_local': r.force_local,
+        'moment_local': r.moment_local,
         'effort': r.effort,
     }
 
@@ -331,14 +405,18 @@ def test_urdf_round_trips_through_yaml_text_to_identical_outputs():
     robot = features(off_chain_links='lump', tip_offset=(0.01, 0.0, 0.02, 0.1, 0.2, 0.3))
     text = yaml.safe_dump(robot_to_dict(robot), sort_keys=False)
     reloaded = load_description_text(text, 'round-trip')
-    assert reloaded.joint_names == robot.joint_names and reloaded.gripper.name == robot.gripper.name
+    assert (
+        reloaded.joint_names == robot.joint_names and reloaded.gripper.name == robot.gripper.name
+    )
     assert_same_outputs(robot, reloaded)
 
 
 def test_urdf_to_yaml_writes_a_loadable_description(tmp_path, capsys):
     out = tmp_path / 'features.yaml'
-    code = main([str(FEATURES), '--base-link', 'base', '--tip-link', 'tool', '--off-chain-links', 'lump',
-                 '--tip-offset', '0', '0', '0.05', '0', '0', '0', '-o', str(out)])
+    code = main(
+        [str(FEATURES), '--base-link', 'base', '--tip-link', 'tool', '--off-chain-links', 'lump',
+         '--tip-offset', '0', '0', '0.05', '0', '0', '0', '-o', str(out)]
+    )
     assert code == 0
     assert 'warning' in capsys.readouterr().err  # link2 has no <inertial>
     assert out.read_text().startswith('# Generated by urdf_to_yaml')
@@ -347,7 +425,13 @@ def test_urdf_to_yaml_writes_a_loadable_description(tmp_path, capsys):
 
 
 def test_urdf_to_yaml_prints_to_stdout_without_output_option(capsys):
-    assert main([str(FEATURES), '--base-link', 'base', '--tip-link', 'tool', '--off-chain-links', 'ignore']) == 0
+    assert (
+        main(
+            [str(FEATURES), '--base-link', 'base', '--tip-link', 'tool', '--off-chain-links',
+             'ignore']
+        )
+        == 0
+    )
     data = yaml.safe_load(capsys.readouterr().out)
     assert [j['name'] for j in data['joints']] == ['j1', 'j2', 'j3']
 
@@ -355,11 +439,18 @@ def test_urdf_to_yaml_prints_to_stdout_without_output_option(capsys):
 @pytest.mark.parametrize(
     ('args', 'pattern'),
     [
-        ([str(DATA / 'broken_number.urdf'), '--base-link', 'a', '--tip-link', 'b'], "joint 'shoulder'"),
-        ([str(FEATURES), '--base-link', 'base', '--tip-link', 'tool'], "link 'finger' hangs off the chain"),
-        (['/nonexistent/robot.urdf', '--base-link', 'a', '--tip-link', 'b'], 'could not read file'),
+        ([str(DATA / 'broken_number.urdf'), '--base-link', 'a', '--tip-link', 'b'],
+         "joint 'shoulder'"),
+        ([str(FEATURES), '--base-link', 'base', '--tip-link', 'tool'],
+         "link 'finger' hangs off the chain"),
+        (['/nonexistent/robot.urdf', '--base-link', 'a', '--tip-link', 'b'],
+         'could not read file'),
         ([str(FEATURES), '--base-link', 'base'], '--tip-link'),
-        ([str(FEATURES), '--base-link', 'base', '--tip-link', 'tool', '--off-chain-links', 'keep'], 'invalid choice'),
+        (
+            [str(FEATURES), '--base-link', 'base', '--tip-link', 'tool', '--off-chain-links',
+             'keep'],
+            'invalid choice',
+        ),
     ],
 )
 def test_urdf_to_yaml_exits_2_with_one_clear_message(args, pattern, capsys):
@@ -394,9 +485,20 @@ class RealCase:
 
 REAL_CASES = [
     RealCase('ur_description/urdf/ur5_robot.urdf', 'base_link', 'tool0'),
-    RealCase('ur_description/urdf/ur5_robot.urdf', 'world', 'wrist_3_link', tip_offset=(0.0, 0.0, 0.12, 0.0, 0.4, 0.0)),
+    RealCase(
+        'ur_description/urdf/ur5_robot.urdf',
+        'world',
+        'wrist_3_link',
+        tip_offset=(0.0, 0.0, 0.12, 0.0, 0.4, 0.0),
+    ),
     RealCase('panda_description/urdf/panda.urdf', 'panda_link0', 'panda_link8', 'lump'),
-    RealCase('panda_description/urdf/panda.urdf', 'panda_link0', 'panda_hand', 'ignore', (0.0, 0.0, 0.1034, 0.0, 0.0, 0.0)),
+    RealCase(
+        'panda_description/urdf/panda.urdf',
+        'panda_link0',
+        'panda_hand',
+        'ignore',
+        (0.0, 0.0, 0.1034, 0.0, 0.0, 0.0),
+    ),
     RealCase('panda_description/urdf/panda.urdf', 'panda_link0', 'panda_leftfinger', 'lump'),
     # base_link inside the arm, turned against the URDF root: joints above it are locked at q = 0.
     RealCase('panda_description/urdf/panda.urdf', 'panda_link2', 'panda_hand', 'lump'),
@@ -422,7 +524,9 @@ def pinocchio_outputs(case: RealCase, path: Path, robot, gravity_base, q, qd, qd
     if case.off_chain_links == 'ignore':
         for jid in range(1, full.njoints):
             parent = full.parents[jid]
-            if jid not in ancestors_of_chain and parent in chain_set:  # a moving branch off the chain
+            if (
+                jid not in ancestors_of_chain and parent in chain_set
+            ):  # a moving branch off the chain
                 for sub in full.subtrees[jid]:
                     full.inertias[sub] = pin.Inertia.Zero()
     locked = [jid for jid in range(1, full.njoints) if jid not in chain_set]
@@ -435,26 +539,48 @@ def pinocchio_outputs(case: RealCase, path: Path, robot, gravity_base, q, qd, qd
 
     tip = model.frames[model.getFrameId(case.tip)]
     offset = pin.SE3(rpy_matrix(case.tip_offset[3:]), np.array(case.tip_offset[:3]))
-    tip_joint = tip.parentJoint if hasattr(tip, 'parentJoint') else tip.parent  # Pinocchio 2: parent
-    gripper = model.addFrame(pin.Frame('gripper_M', tip_joint, 0, tip.placement * offset, pin.FrameType.OP_FRAME))
+    tip_joint = (
+        tip.parentJoint if hasattr(tip, 'parentJoint') else tip.parent
+    )  # Pinocchio 2: parent
+    gripper = model.addFrame(
+        pin.Frame('gripper_M', tip_joint, 0, tip.placement * offset, pin.FrameType.OP_FRAME)
+    )
     data = model.createData()
     ids = [model.getJointId(name) for name in robot.joint_names]
     v_index = [model.joints[jid].idx_v for jid in ids]
     assert model.nv == robot.dof
 
-    result = {k: [] for k in ('velocity', 'acceleration', 'omega', 'epsilon', 'velocity_local', 'acceleration_local',
-                              'force', 'moment', 'force_local', 'moment_local', 'effort')}
+    result = {
+        k: []
+        for k in (
+            'velocity',
+            'acceleration',
+            'omega',
+            'epsilon',
+            'velocity_local',
+            'acceleration_local',
+            'force',
+            'moment',
+            'force_local',
+            'moment_local',
+            'effort',
+        )
+    }
     for k in range(q.shape[0]):
         dq, v, a = np.zeros(model.nv), np.zeros(model.nv), np.zeros(model.nv)
         dq[v_index], v[v_index], a[v_index] = q[k], qd[k], qdd[k]
-        q_pin = pin.integrate(model, pin.neutral(model), dq)  # angle q also for continuous (cos, sin) joints
+        q_pin = pin.integrate(
+            model, pin.neutral(model), dq
+        )  # angle q also for continuous (cos, sin) joints
         pin.forwardKinematics(model, data, q_pin, v, a)
         pin.updateFramePlacements(model, data)
         world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         vel = pin.getFrameVelocity(model, data, gripper, world)
         acc = pin.getFrameClassicalAcceleration(model, data, gripper, world)
         vel_local = pin.getFrameVelocity(model, data, gripper, pin.ReferenceFrame.LOCAL)
-        acc_local = pin.getFrameClassicalAcceleration(model, data, gripper, pin.ReferenceFrame.LOCAL)
+        acc_local = pin.getFrameClassicalAcceleration(
+            model, data, gripper, pin.ReferenceFrame.LOCAL
+        )
         tau = pin.rnea(model, data, q_pin, v, a)
         to_base = base_rotation.T
         result['velocity'].append(to_base @ vel.linear)
@@ -466,8 +592,12 @@ def pinocchio_outputs(case: RealCase, path: Path, robot, gravity_base, q, qd, qd
         result['effort'].append(tau[v_index])
         result['force_local'].append([data.f[jid].linear.copy() for jid in ids])
         result['moment_local'].append([data.f[jid].angular.copy() for jid in ids])
-        result['force'].append([to_base @ data.oMi[jid].rotation @ data.f[jid].linear for jid in ids])
-        result['moment'].append([to_base @ data.oMi[jid].rotation @ data.f[jid].angular for jid in ids])
+        result['force'].append(
+            [to_base @ data.oMi[jid].rotation @ data.f[jid].linear for jid in ids]
+        )
+        result['moment'].append(
+            [to_base @ data.oMi[jid].rotation @ data.f[jid].angular for jid in ids]
+        )
     return {key: np.array(value) for key, value in result.items()}
 
 
@@ -489,19 +619,35 @@ def test_urdf_real_robot_agrees_with_pinocchio_loading_the_same_file(case: RealC
     ours = output_arrays(compute_outputs(robot, q, qd, qdd))
     reference = pinocchio_outputs(case, path, robot, gravity_base, q, qd, qdd)
     for key, expected in reference.items():
-        np.testing.assert_allclose(ours[key], expected, atol=PINOCCHIO_TOLERANCE, rtol=0.0, err_msg=f'{case}: {key}')
+        np.testing.assert_allclose(
+            ours[key], expected, atol=PINOCCHIO_TOLERANCE, rtol=0.0, err_msg=f'{case}: {key}'
+        )
     # ... and the canonical YAML of the same robot loads to the same outputs.
-    assert_same_outputs(robot, load_description_text(yaml.safe_dump(robot_to_dict(robot)), str(case)))
+    assert_same_outputs(
+        robot, load_description_text(yaml.safe_dump(robot_to_dict(robot)), str(case))
+    )
 
 
 def test_urdf_real_panda_fingers_must_be_told_how_to_be_treated():
     root = robots_dir()
     if root is None:
         pytest.skip('example-robot-data is not installed (test-only dependency)')
-    with pytest.raises(DescriptionError, match=r"moving joint 'panda_finger_joint1'.*\n.*moving joint 'panda_finger_joint2'"):
-        robot_from_urdf_file(root / 'panda_description/urdf/panda.urdf', 'panda_link0', 'panda_hand')
-    with pytest.raises(DescriptionError, match=r"joint 'panda_finger_joint2': mimics 'panda_finger_joint1'"):
-        robot_from_urdf_file(root / 'panda_description/urdf/panda.urdf', 'panda_link0', 'panda_rightfinger', off_chain_links='lump')
+    with pytest.raises(
+        DescriptionError,
+        match=r"moving joint 'panda_finger_joint1'.*\n.*moving joint 'panda_finger_joint2'",
+    ):
+        robot_from_urdf_file(
+            root / 'panda_description/urdf/panda.urdf', 'panda_link0', 'panda_hand'
+        )
+    with pytest.raises(
+        DescriptionError, match=r"joint 'panda_finger_joint2': mimics 'panda_finger_joint1'"
+    ):
+        robot_from_urdf_file(
+            root / 'panda_description/urdf/panda.urdf',
+            'panda_link0',
+            'panda_rightfinger',
+            off_chain_links='lump',
+        )
 
 
 # --- hardening: long fixed runs, loops, limits, absurd values, encodings, urdf_to_yaml output ---
@@ -512,12 +658,16 @@ BODY = '<inertial><origin xyz="{x} 0 0"/><mass value="{m}"/><inertia ixx="0.01" 
 def fixed_run_urdf(count, mass=0.1, step=0.001):
     """base -j (revolute)-> m, then ``count`` fixed joints in a row m -> f0 -> f1 ... (each +step in x)."""
     links = ['<link name="base"/>', f'<link name="m">{BODY.format(x=0, m=1)}</link>']
-    joints = ['<joint name="j" type="revolute"><parent link="base"/><child link="m"/><axis xyz="0 0 1"/></joint>']
+    joints = [
+        '<joint name="j" type="revolute"><parent link="base"/><child link="m"/><axis xyz="0 0 1"/></joint>'
+    ]
     parent = 'm'
     for k in range(count):
         links.append(f'<link name="f{k}">{BODY.format(x=0, m=mass)}</link>')
-        joints.append(f'<joint name="jf{k}" type="fixed"><parent link="{parent}"/><child link="f{k}"/>'
-                      f'<origin xyz="{step} 0 0"/></joint>')
+        joints.append(
+            f'<joint name="jf{k}" type="fixed"><parent link="{parent}"/><child link="f{k}"/>'
+            f'<origin xyz="{step} 0 0"/></joint>'
+        )
         parent = f'f{k}'
     return '<robot name="run">' + ''.join(links + joints) + '</robot>', parent
 
@@ -536,8 +686,15 @@ def test_urdf_to_yaml_merges_a_long_fixed_run(tmp_path, capsys):
     text, tip = fixed_run_urdf(2000)
     path = tmp_path / 'run.urdf'
     path.write_text(text, encoding='utf-8')
-    assert main([str(path), '--base-link', 'base', '--tip-link', tip, '-o', str(tmp_path / 'run.yaml')]) == 0
-    assert load_description(str(tmp_path / 'run.yaml')).joints[0].link.body.mass == pytest.approx(201.0)
+    assert (
+        main(
+            [str(path), '--base-link', 'base', '--tip-link', tip, '-o', str(tmp_path / 'run.yaml')]
+        )
+        == 0
+    )
+    assert load_description(str(tmp_path / 'run.yaml')).joints[0].link.body.mass == pytest.approx(
+        201.0
+    )
 
 
 LOOP = """<robot name="loop"><link name="base">{heavy}</link><link name="a">{light}</link>
@@ -549,8 +706,9 @@ LOOP = """<robot name="loop"><link name="base">{heavy}</link><link name="a">{lig
 def test_a_loop_closed_by_a_fixed_joint_is_an_error_naming_its_joints():
     with pytest.raises(DescriptionError) as info:
         robot_from_urdf(LOOP, 'base', 'a')
-    assert info.value.problems == ["joints 'j1', 'close' form a loop (link 'a' is its own ancestor); "
-                                   'URDF must be a tree']
+    assert info.value.problems == [
+        "joints 'j1', 'close' form a loop (link 'a' is its own ancestor); " 'URDF must be a tree'
+    ]
 
 
 def test_a_link_with_two_parents_names_both_joints():
@@ -558,7 +716,9 @@ def test_a_link_with_two_parents_names_both_joints():
     <joint name="ja" type="revolute"><parent link="base"/><child link="a"/></joint>
     <joint name="jb" type="revolute"><parent link="a"/><child link="b"/></joint>
     <joint name="jb2" type="fixed"><parent link="base"/><child link="b"/></joint></robot>"""
-    with pytest.raises(DescriptionError, match=r"joint 'jb2': link 'b' already has parent joint 'jb'"):
+    with pytest.raises(
+        DescriptionError, match=r"joint 'jb2': link 'b' already has parent joint 'jb'"
+    ):
         robot_from_urdf(text, 'base', 'b')
 
 
@@ -574,16 +734,23 @@ def test_a_urdf_over_the_size_limit_is_refused(tmp_path, monkeypatch):
     monkeypatch.setenv('MANIP_KINEMATICS_MAX_URDF_BYTES', '1000')
     path = tmp_path / 'big.urdf'
     path.write_text(fixed_run_urdf(20)[0], encoding='utf-8')
-    with pytest.raises(DescriptionError, match=r'over the limit of 1000 bytes .*MANIP_KINEMATICS_MAX_URDF_BYTES'):
+    with pytest.raises(
+        DescriptionError, match=r'over the limit of 1000 bytes .*MANIP_KINEMATICS_MAX_URDF_BYTES'
+    ):
         robot_from_urdf_file(path, 'base', 'f19')
     with pytest.raises(DescriptionError, match=r'over the limit of 1000 bytes'):
         robot_from_urdf(path.read_text(), 'base', 'f19')
 
 
-@pytest.mark.parametrize('text, message', [
-    (fixed_run_urdf(1, mass='1e300')[0], "link 'f0': <inertial> mass 1e+300 is absurd: the limit is 1e+06 kg"),
-    (fixed_run_urdf(1, step='1e200')[0], "joint 'jf0': origin xyz: '1e200 0 0' is absurd: the limit is |value| <= 10000 m"),
-])
+@pytest.mark.parametrize(
+    'text, message',
+    [
+        (fixed_run_urdf(1, mass='1e300')[0],
+         "link 'f0': <inertial> mass 1e+300 is absurd: the limit is 1e+06 kg"),
+        (fixed_run_urdf(1, step='1e200')[0],
+         "joint 'jf0': origin xyz: '1e200 0 0' is absurd: the limit is |value| <= 10000 m"),
+    ],
+)
 def test_physically_absurd_urdf_values_are_refused(text, message):
     with pytest.raises(DescriptionError) as info:
         robot_from_urdf(text, 'base', 'f0')
@@ -600,9 +767,15 @@ def test_an_absurd_tip_offset_is_refused():
 
 @pytest.mark.parametrize('encoding', ['ISO-8859-1', 'UTF-16'])
 def test_a_urdf_declaring_its_encoding_loads_from_its_bytes(tmp_path, encoding):
-    text = fixed_run_urdf(1)[0].replace('name="f0"', 'name="bras_é"').replace('link="f0"', 'link="bras_é"')
+    text = (
+        fixed_run_urdf(1)[0]
+        .replace('name="f0"', 'name="bras_é"')
+        .replace('link="f0"', 'link="bras_é"')
+    )
     path = tmp_path / 'encoded.urdf'
-    path.write_bytes(f'<?xml version="1.0" encoding="{encoding}"?>\n{text}'.encode(encoding.lower()))
+    path.write_bytes(
+        f'<?xml version="1.0" encoding="{encoding}"?>\n{text}'.encode(encoding.lower())
+    )
     robot = robot_from_urdf_file(path, 'base', 'bras_é')
     assert robot.gripper.name == 'bras_é'
     assert robot.joints[0].link.body.mass == pytest.approx(1.1)
@@ -613,7 +786,10 @@ def test_urdf_to_yaml_never_writes_over_its_input(tmp_path, capsys):
     path.write_text(fixed_run_urdf(1)[0], encoding='utf-8')
     before = path.read_bytes()
     for extra in ([], ['--force']):
-        assert main([str(path), '--base-link', 'base', '--tip-link', 'f0', '-o', str(path), *extra]) == 2
+        assert (
+            main([str(path), '--base-link', 'base', '--tip-link', 'f0', '-o', str(path), *extra])
+            == 2
+        )
         assert 'is the input URDF' in capsys.readouterr().err
     assert path.read_bytes() == before
 
@@ -629,7 +805,10 @@ def test_urdf_to_yaml_replaces_an_existing_file_only_with_force(tmp_path, capsys
     assert out.read_text() == 'my notes\n'
     assert main(args + ['--force']) == 0
     assert load_description(str(out)).joint_names == ('j',)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ['notes.yaml', 'robot.urdf']  # no temporary left
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        'notes.yaml',
+        'robot.urdf',
+    ]  # no temporary left
 
 
 def test_urdf_to_yaml_notes_the_topic_names_of_awkward_joint_names(tmp_path, capsys):
@@ -646,11 +825,16 @@ def test_urdf_to_yaml_notes_the_topic_names_of_awkward_joint_names(tmp_path, cap
 def test_the_massless_links_warning_is_capped():
     text, tip = fixed_run_urdf(0)
     links = ''.join(f'<link name="e{k}"/>' for k in range(100))
-    joints = ''.join(f'<joint name="je{k}" type="fixed"><parent link="{"m" if k == 0 else f"e{k - 1}"}"/>'
-                     f'<child link="e{k}"/></joint>' for k in range(100))
+    joints = ''.join(
+        f'<joint name="je{k}" type="fixed"><parent link="{"m" if k == 0 else f"e{k - 1}"}"/>'
+        f'<child link="e{k}"/></joint>'
+        for k in range(100)
+    )
     text = text.replace('</robot>', links + joints + '</robot>')
     with pytest.warns(UrdfWarning) as caught:
         robot_from_urdf(text, 'base', 'e99')
     message = str(caught[0].message)
-    assert message.endswith('e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11, e12, e13, e14, e15, e16, e17, e18, '
-                            'e19 and 80 more')
+    assert message.endswith(
+        'e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11, e12, e13, e14, e15, e16, e17, e18, '
+        'e19 and 80 more'
+    )
