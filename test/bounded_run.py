@@ -6,12 +6,12 @@ the limits the child dies (MemoryError, SIGXCPU/SIGKILL) and the test sees it in
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 import os
+from pathlib import Path
 import resource
 import subprocess
 import sys
-from collections.abc import Sequence
-from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 #: Address space of a child: Python with numpy and the package imports take ~110 MB with one

@@ -12,15 +12,15 @@ meant to run in a child process under resource limits (``bounded_run``).
 from __future__ import annotations
 
 import contextlib
+from dataclasses import dataclass, field
 import io
 import json
 import math
+from pathlib import Path
 import random
 import sys
 import tempfile
 import traceback
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import yaml
@@ -368,9 +368,8 @@ def random_urdf(rng: random.Random) -> Case:
 
 def _check_robot(robot: Any) -> str:
     """``""``, or what is wrong with a loaded robot (non-finite outputs, topic names)."""
-    import numpy as np
-
     from manip_kinematics.outputs import compute_outputs
+    import numpy as np
 
     n = robot.dof
     q, qd, qdd = (np.full(n, v) for v in EXTREME_STATE)

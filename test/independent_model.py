@@ -23,8 +23,8 @@ refused (this is a reference, not a loader). Validation is the loader's job and 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Any
 
 import numpy as np

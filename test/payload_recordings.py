@@ -11,12 +11,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from manip_kinematics import outputs as contract
+from manip_kinematics.description import inertia_matrix, RigidBody, Robot
+from manip_kinematics.tools.trajectory_loads import interpolate, load_trajectory
 import numpy as np
 import pinocchio as pin
-
-from manip_kinematics import outputs as contract
-from manip_kinematics.description import RigidBody, Robot, inertia_matrix
-from manip_kinematics.tools.trajectory_loads import interpolate, load_trajectory
 from reference_pinocchio import build
 
 NS = 1_000_000_000
@@ -103,7 +102,7 @@ def write_effort_bag(
     joint riding along first, whose effort interface is absent (NaN).
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import get_typestore, Stores
 
     store = get_typestore(Stores.ROS2_JAZZY)
     types = store.types

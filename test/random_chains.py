@@ -28,10 +28,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from manip_kinematics.description import Robot, robot_from_dict
 import numpy as np
 import numpy.typing as npt
-
-from manip_kinematics.description import Robot, robot_from_dict
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -10,11 +10,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-import pinocchio as pin
-
 from manip_kinematics import outputs as contract
 from manip_kinematics.description import JointType, RigidBody, Robot
+import numpy as np
+import pinocchio as pin
 
 
 @dataclass

@@ -14,9 +14,9 @@ else. The hooks are imported by ``test/conftest.py``.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import fnmatch
 import os
-from dataclasses import dataclass
 from typing import Any
 
 import pytest

@@ -19,26 +19,19 @@ from __future__ import annotations
 
 import importlib.util
 import math
+from pathlib import Path
 import warnings
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
+from manip_kinematics.demo import MotionLaw
+from manip_kinematics.description import (combine_bodies, JointType, load_description, RigidBody,
+                                          Robot, rpy_matrix)
+from manip_kinematics.kinematics import forward_kinematics
+from manip_kinematics.outputs import compute_outputs, output_topics, WrenchFrame
+from manip_kinematics.urdf import robot_from_urdf_file, UrdfWarning
 import numpy as np
 import pinocchio as pin
 import pytest
-
-from manip_kinematics.demo import MotionLaw
-from manip_kinematics.description import (
-    JointType,
-    RigidBody,
-    Robot,
-    combine_bodies,
-    load_description,
-    rpy_matrix,
-)
-from manip_kinematics.kinematics import forward_kinematics
-from manip_kinematics.outputs import WrenchFrame, compute_outputs, output_topics
-from manip_kinematics.urdf import UrdfWarning, robot_from_urdf_file
 from reference_pinocchio import build
 
 REPO = Path(__file__).resolve().parent.parent

@@ -9,16 +9,15 @@ import os
 import subprocess
 import sys
 
-import numpy as np
-import pytest
 from conftest import expected_outputs, stamp_ns, wall_clock_ns
 from geometry_msgs.msg import TwistStamped
-from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
-
 from manip_kinematics import outputs as contract
 from manip_kinematics.demo import JointStateDemo, MotionLaw
-from manip_kinematics.description import JointType, bundled_descriptions, load_description
+from manip_kinematics.description import bundled_descriptions, JointType, load_description
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 
 #: Central-difference step (s) and the bound of its error, |q'''| h^2 / 6 <= A w^3 h^2 / 6.
 STEP_S = 1e-4

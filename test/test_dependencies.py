@@ -13,11 +13,11 @@ package.xml lacks.
 from __future__ import annotations
 
 import ast
-import sys
 from pathlib import Path
+import sys
 
-import pytest
 from catkin_pkg.package import parse_package
+import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 RUN_TIME_SOURCES = ('manip_kinematics', 'launch')
@@ -143,7 +143,7 @@ def test_an_import_without_a_key_is_reported():
 def test_a_missing_offline_package_names_the_rosdep_apt_and_pip_routes(
     monkeypatch, module, routes
 ):
-    from manip_kinematics.tools import ToolError, require
+    from manip_kinematics.tools import require, ToolError
 
     for name in (module.split('.')[0], module):
         monkeypatch.setitem(sys.modules, name, None)  # importing them now raises ImportError

@@ -12,24 +12,16 @@ import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import pytest
-import yaml
-
-from manip_kinematics.description import (
-    JointType,
-    RigidBody,
-    bundled_descriptions,
-    inertia_problem,
-    load_description,
-    load_description_text,
-    parse_body,
-    robot_from_dict,
-)
+from manip_kinematics.description import (bundled_descriptions, inertia_problem, JointType,
+                                          load_description, load_description_text, parse_body,
+                                          RigidBody, robot_from_dict)
 from manip_kinematics.errors import DescriptionError
 from manip_kinematics.kinematics import forward_kinematics
 from manip_kinematics.outputs import compute_outputs
+import numpy as np
+import pytest
 from random_chains import random_states
+import yaml
 
 EXPECTED_BUNDLED = {'angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof', 'ur5e'}
 SAME_ARM_TOLERANCE = 1e-12
@@ -744,7 +736,7 @@ def test_physically_absurd_values_are_refused(
 
 
 def test_absurd_payload_parameters_are_refused_as_the_description_would_be() -> None:
-    from manip_kinematics.params import PayloadValues, parse_payload
+    from manip_kinematics.params import parse_payload, PayloadValues
 
     with pytest.raises(DescriptionError, match=r'payload.mass: 1e\+300 is absurd'):
         parse_payload(PayloadValues(1e300, [0.0, 0.0, 0.0], {}))

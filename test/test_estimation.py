@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
-
 from manip_kinematics import estimation
 from manip_kinematics.estimation import CausalSavitzkyGolay, smooth_derivatives
+import numpy as np
+import pytest
 
 EPOCH = 1.7e9  # s, wall-clock stamps
 RATE = 1000.0  # Hz

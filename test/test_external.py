@@ -11,25 +11,16 @@ body, in its joint frame.
 
 from __future__ import annotations
 
+from manip_kinematics.description import load_description, Robot
+from manip_kinematics.external import (chain_frames, describe_direction, estimate_external_wrench,
+                                       frame_names, gripper_jacobian, to_base_axes,
+                                       to_gripper_axes, with_external_wrench, wrench_at_gripper,
+                                       WrenchConvention)
+from manip_kinematics.kinematics import forward_kinematics
+from manip_kinematics.outputs import compute_outputs
 import numpy as np
 import pinocchio as pin
 import pytest
-
-from manip_kinematics.description import Robot, load_description
-from manip_kinematics.external import (
-    WrenchConvention,
-    chain_frames,
-    describe_direction,
-    estimate_external_wrench,
-    frame_names,
-    gripper_jacobian,
-    to_base_axes,
-    to_gripper_axes,
-    with_external_wrench,
-    wrench_at_gripper,
-)
-from manip_kinematics.kinematics import forward_kinematics
-from manip_kinematics.outputs import compute_outputs
 from random_chains import random_chain, random_states, seven_joint_chain
 from reference_pinocchio import build
 
@@ -152,9 +143,8 @@ def test_jacobian_matches_pinocchio_frame_jacobian(name: str, robot: Robot) -> N
 
 def test_jacobian_of_a_turntable_by_hand() -> None:
     """One joint about z, M at (0.4, 0, 0) of the link: J = [-0.4 sin q, 0.4 cos q, 0, 0, 0, 1]."""
-    from small_arms import TURNTABLE, TURNTABLE_RADIUS
-
     from manip_kinematics.description import load_description_text
+    from small_arms import TURNTABLE, TURNTABLE_RADIUS
 
     robot = load_description_text(TURNTABLE)
     q = np.array([[0.0], [0.5]])

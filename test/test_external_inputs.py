@@ -8,22 +8,17 @@ from __future__ import annotations
 
 import array
 
-import numpy as np
-import pytest
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
-from rclpy.serialization import serialize_message
-
 from manip_kinematics.description import load_description
-from manip_kinematics.external_inputs import (
-    FRAME_CACHE_LIMIT,
-    TOOL_WRENCH_HISTORY,
-    ToolWrenchBuffer,
-)
-from manip_kinematics.external_inputs import parse_wrench_stamped
+from manip_kinematics.external_inputs import (FRAME_CACHE_LIMIT, parse_wrench_stamped,
+                                              TOOL_WRENCH_HISTORY, ToolWrenchBuffer)
 from manip_kinematics.messages import ExternalOutputMessages
 from manip_kinematics.outputs import external_topics
 from manip_kinematics.stream import JointStream, StreamConfig
+import numpy as np
+import pytest
+from rclpy.serialization import serialize_message
 
 MS = 1_000_000
 START_NS = 1_700_000_000 * 1_000_000_000
@@ -214,7 +209,7 @@ def test_apply_takes_outputs_with_spare_rows_as_the_compiled_path_hands_them_out
     3 uses the first 3 rows. The tool wrench must go into those, not fail on the shapes.
     """
     from manip_kinematics.external_inputs import ExternalLoads
-    from manip_kinematics.outputs import Outputs, compute_outputs
+    from manip_kinematics.outputs import compute_outputs, Outputs
 
     rng = np.random.default_rng(4)
     q, qd, qdd = rng.normal(size=(3, 8, ROBOT.dof))

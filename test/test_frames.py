@@ -6,29 +6,24 @@ prefixes its frames), and a gripper frame that is the tip link's only when it is
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
-import numpy as np
-import pytest
 from conftest import ConstantAcceleration, wait_for_outputs
-from sensor_msgs.msg import JointState
-
-from manip_kinematics.description import (
-    load_description,
-    load_description_text,
-    rpy_matrix,
-    transform,
-)
+from manip_kinematics.description import (load_description, load_description_text, rpy_matrix,
+                                          transform)
 from manip_kinematics.errors import DescriptionError
 from manip_kinematics.messages import MESSAGE_TYPES
 from manip_kinematics.node import gripper_frame_hint
-from manip_kinematics.outputs import WrenchFrame, output_topics
+from manip_kinematics.outputs import output_topics, WrenchFrame
 from manip_kinematics.params import ParameterError
 from manip_kinematics.urdf import GRIPPER_SUFFIX, robot_from_urdf, robot_from_urdf_file
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
 
 ROOT = Path(__file__).resolve().parent.parent
 FEATURES = ROOT / 'test' / 'data' / 'urdf' / 'features.urdf'  # ... link3 -fixed 0.1 z-> tool

@@ -9,12 +9,12 @@ runs them (1 GiB of address space, 120 CPU seconds; ``bounded_run``), not by tim
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
+import sys
 
-import pytest
 from bounded_run import MEMORY_LIMIT_BYTES, run_bounded
 from fuzz_inputs import LOADS, REFUSED
+import pytest
 
 TEST_DIR = Path(__file__).resolve().parent
 SEED = 20261215

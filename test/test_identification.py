@@ -8,21 +8,13 @@ from __future__ import annotations
 
 import math
 
+from manip_kinematics.description import load_description, RigidBody, Robot
+from manip_kinematics.identification import (body_jacobian, effort_rows, Fit, fit_payload,
+                                             NormalEquations, PARAMETER_NAMES, payload_body,
+                                             payload_parameters)
 import numpy as np
+from payload_recordings import pinocchio_efforts, sine_motion, TOOL
 import pytest
-
-from manip_kinematics.description import RigidBody, Robot, load_description
-from manip_kinematics.identification import (
-    PARAMETER_NAMES,
-    Fit,
-    NormalEquations,
-    body_jacobian,
-    effort_rows,
-    fit_payload,
-    payload_body,
-    payload_parameters,
-)
-from payload_recordings import TOOL, pinocchio_efforts, sine_motion
 from random_chains import random_chain, random_states, seven_joint_chain
 
 REGRESSOR_TOLERANCE = 1e-10

@@ -16,17 +16,16 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-import pinocchio as pin
-import pytest
-import yaml
 from independent_model import answers, build_from_dict, link_rotations, rot_x, rot_y, rot_z
-from pinocchio.utils import rotate
-from random_chains import random_chain_dict, random_states, random_trajectory
-
 from manip_kinematics.description import bundled_descriptions, robot_from_dict
 from manip_kinematics.kinematics import chain_motion
 from manip_kinematics.outputs import compute_outputs
+import numpy as np
+import pinocchio as pin
+from pinocchio.utils import rotate
+import pytest
+from random_chains import random_chain_dict, random_states, random_trajectory
+import yaml
 
 FD_STEP = 1e-3
 """Time step of the central differences (s); see docs/verification.md for the step study."""

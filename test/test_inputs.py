@@ -6,20 +6,12 @@ their environment variables; bounded file reads; short quotes of any value.
 
 from __future__ import annotations
 
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
+from manip_kinematics.inputs import InputError, Limit, load_yaml, quote, read_bounded, YAML_NODES
 import pytest
-
-from manip_kinematics.inputs import (
-    YAML_NODES,
-    InputError,
-    Limit,
-    load_yaml,
-    quote,
-    read_bounded,
-)
 
 ROOT = Path(__file__).resolve().parent.parent
 

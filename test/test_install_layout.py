@@ -10,11 +10,11 @@ that layout after a real colcon build, and run an installed executable from it.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import shutil
 import subprocess
 import sys
 import sysconfig
-from pathlib import Path
 
 import pytest
 

@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import zlib
 
-import numpy as np
-import pytest
-
 from manip_kinematics import kinematics
-from manip_kinematics.description import Robot, load_description
+from manip_kinematics.description import load_description, Robot
 from manip_kinematics.kinematics import chain_motion, forward_kinematics, gripper_motion
 from manip_kinematics.outputs import compute_outputs
+import numpy as np
+import pytest
 from random_chains import random_chain, random_states, random_trajectory, seven_joint_chain
 from reference_pinocchio import build, reference
 

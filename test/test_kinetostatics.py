@@ -17,20 +17,13 @@ from __future__ import annotations
 import dataclasses
 import zlib
 
-import numpy as np
-import pytest
-
-from manip_kinematics.description import (
-    Gripper,
-    RigidBody,
-    Robot,
-    load_description,
-    robot_from_dict,
-    transform,
-)
-from manip_kinematics.kinematics import ChainMotion, chain_motion
+from manip_kinematics.description import (Gripper, load_description, RigidBody, Robot,
+                                          robot_from_dict, transform)
+from manip_kinematics.kinematics import chain_motion, ChainMotion
 from manip_kinematics.kinetostatics import Reactions, reactions
 from manip_kinematics.outputs import compute_outputs
+import numpy as np
+import pytest
 from random_chains import random_chain, random_inertia, random_states, seven_joint_chain
 from reference_pinocchio import build, reference
 

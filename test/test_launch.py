@@ -12,18 +12,17 @@ from __future__ import annotations
 
 import ast
 import importlib.util
-import py_compile
 from pathlib import Path
-
-import pytest
-import yaml
-from rclpy.parameter import Parameter
+import py_compile
 
 from manip_kinematics.demo import JointStateDemo
 from manip_kinematics.description import RigidBody
 from manip_kinematics.node import KinematicsNode
-from manip_kinematics.params import OUTPUT_SPECS, SOURCE_SPECS, payload_specs, stream_specs
+from manip_kinematics.params import OUTPUT_SPECS, payload_specs, SOURCE_SPECS, stream_specs
 from manip_kinematics.stream import StreamConfig
+import pytest
+from rclpy.parameter import Parameter
+import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 LAUNCH_FILE = ROOT / 'launch' / 'kinematics.launch.py'

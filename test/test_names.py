@@ -10,20 +10,19 @@ from __future__ import annotations
 import copy
 import random
 
-import yaml
-from conftest import ConstantAcceleration, assert_outputs_match, expected_outputs, wait_for_outputs
+from conftest import assert_outputs_match, ConstantAcceleration, expected_outputs, wait_for_outputs
+from manip_kinematics import outputs as contract
+from manip_kinematics.description import bundled_descriptions, load_description
+from manip_kinematics.messages import MESSAGE_TYPES
+from manip_kinematics.names import MAX_TOKEN_LENGTH, topic_tokens
+from manip_kinematics.outputs import output_topics
 from rclpy.expand_topic_name import expand_topic_name
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.validate_full_topic_name import validate_full_topic_name
 from rclpy.validate_topic_name import validate_topic_name
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
-
-from manip_kinematics import outputs as contract
-from manip_kinematics.description import bundled_descriptions, load_description
-from manip_kinematics.messages import MESSAGE_TYPES
-from manip_kinematics.names import MAX_TOKEN_LENGTH, topic_tokens
-from manip_kinematics.outputs import output_topics
+import yaml
 
 #: Names legal in URDF and YAML but not as topic tokens, and a valid name they collide with.
 AWKWARD = ['joint-1', 'joint_1', 'elbow joint', 'épaule', '1st', '~tool']

@@ -23,14 +23,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-import pytest
-import sympy as sp
-
-from manip_kinematics.description import Robot, load_description
+from manip_kinematics.description import load_description, Robot
 from manip_kinematics.kinematics import chain_motion, gripper_motion
 from manip_kinematics.kinetostatics import reactions
+import numpy as np
+import pytest
 from random_chains import random_states
+import sympy as sp
 
 SYMPY_TOLERANCE = 1e-9
 """Absolute agreement of the core with lambdified sympy expressions (m, m/s, m/s^2, N, N m)."""

@@ -7,11 +7,10 @@ from __future__ import annotations
 
 import math
 
+from manip_kinematics.description import load_description, Robot
+from manip_kinematics.payload_poses import LENGTH_SCALE, propose_static_poses, static_regressor
 import numpy as np
 import pytest
-
-from manip_kinematics.description import Robot, load_description
-from manip_kinematics.payload_poses import LENGTH_SCALE, propose_static_poses, static_regressor
 
 
 def _smallest_singular_value(robot: Robot, q: np.ndarray, rank: int) -> float:

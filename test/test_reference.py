@@ -16,28 +16,22 @@ Two directions:
 from __future__ import annotations
 
 import copy
-import zlib
 from typing import Any
+import zlib
 
+from independent_model import answers, build_from_dict
+from manip_kinematics import reference
+from manip_kinematics.description import (bundled_descriptions, load_description, RigidBody, Robot,
+                                          robot_from_dict)
+from manip_kinematics.kinematics import chain_motion
+from manip_kinematics.outputs import compute_outputs
 import numpy as np
 import pinocchio as pin
 import pytest
-import yaml
-from independent_model import answers, build_from_dict
-
-from manip_kinematics import reference
-from manip_kinematics.description import (
-    RigidBody,
-    Robot,
-    bundled_descriptions,
-    load_description,
-    robot_from_dict,
-)
-from manip_kinematics.kinematics import chain_motion
-from manip_kinematics.outputs import compute_outputs
-from random_chains import SEVEN_JOINT_SEED, random_chain_dict, random_inertia, random_states
+from random_chains import random_chain_dict, random_inertia, random_states, SEVEN_JOINT_SEED
 from reference_pinocchio import build
 from reference_pinocchio import reference as pinocchio_reference
+import yaml
 
 FAST_PATH_TOLERANCE = 1e-10
 """Absolute agreement of the fast paths with the reference (m/s, m/s^2, rad/s, N, N m)."""

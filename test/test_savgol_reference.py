@@ -19,11 +19,10 @@ from __future__ import annotations
 
 from fractions import Fraction
 
+from manip_kinematics.estimation import smooth_derivatives
 import numpy as np
 import pytest
 import sympy
-
-from manip_kinematics.estimation import smooth_derivatives
 
 STEP = Fraction(1, 100)
 """Uniform stamp spacing (s), exact."""

@@ -9,9 +9,9 @@ found on any machine.
 
 from __future__ import annotations
 
+from pathlib import Path
 import shutil
 import subprocess
-from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 SETUP = REPO / 'scripts' / 'setup.sh'

@@ -8,13 +8,13 @@ Each case runs pytest in a subprocess on a small project whose test/ holds copie
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import shutil
 import subprocess
 import sys
 import textwrap
-from pathlib import Path
 
-from skip_policy import ALLOWED_SKIPS, STRICT_ENV, AllowedSkip, Skip, strict, unexpected
+from skip_policy import ALLOWED_SKIPS, AllowedSkip, Skip, strict, STRICT_ENV, unexpected
 
 TEST_DIR = Path(__file__).resolve().parent
 RUN_TIMEOUT_S = 120

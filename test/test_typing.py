@@ -5,9 +5,9 @@ parameters, the messages, the demo and the offline tools (settings in setup.cfg 
 
 from __future__ import annotations
 
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 

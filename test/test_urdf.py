@@ -6,34 +6,21 @@ Pinocchio loading the same real URDF files (example-robot-data, test-only).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
+from pathlib import Path
 import sys
 import warnings
-from dataclasses import dataclass
-from pathlib import Path
 
+from manip_kinematics.description import (JointType, load_description, load_description_text,
+                                          rpy_matrix, transform)
+from manip_kinematics.errors import DescriptionError
+from manip_kinematics.outputs import compute_outputs
+from manip_kinematics.urdf import (GRIPPER_SUFFIX, main, robot_from_urdf, robot_from_urdf_file,
+                                   robot_to_dict, rotation_rpy, UrdfWarning)
 import numpy as np
 import pytest
 import yaml
-
-from manip_kinematics.description import (
-    JointType,
-    load_description,
-    load_description_text,
-    rpy_matrix,
-    transform,
-)
-from manip_kinematics.errors import DescriptionError
-from manip_kinematics.outputs import compute_outputs
-from manip_kinematics.urdf import (
-    GRIPPER_SUFFIX,
-    UrdfWarning,
-    main,
-    robot_from_urdf,
-    robot_from_urdf_file,
-    robot_to_dict,
-    rotation_rpy,
-)
 
 DATA = Path(__file__).parent / 'data' / 'urdf'
 FEATURES = DATA / 'features.urdf'
