@@ -1,4 +1,6 @@
 """
+Run code in a subprocess under resource limits: bounded memory and time, with no timing.
+
 Run Python code or an executable in a subprocess under resource limits (address space and CPU
 seconds, ``setrlimit``): a test of "bounded memory and time" that does not time anything. Past
 the limits the child dies (MemoryError, SIGXCPU/SIGKILL) and the test sees it in the result.

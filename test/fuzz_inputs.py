@@ -73,13 +73,15 @@ class Case:
         return bool(self.classes & REFUSED)
 
 
-# --- YAML descriptions ------------------------------------------------------------------------------
+# --- YAML descriptions ---------------------------------------------------------------------------
 
 
 def _name(rng: random.Random, prefix: str, k: int, classes: set[str]) -> str:
     """
-    ``prefix + k``, or (15 %) an awkward name, distinct within a case for distinct ``(prefix, k)``:
-    ``joint-1`` and ``joint_1`` stay distinct names whose tokens would collide.
+    Return a joint or link name: ``prefix + k``, or (15 %) an awkward one.
+
+    Names are distinct within a case for distinct ``(prefix, k)``: ``joint-1`` and ``joint_1`` stay
+    distinct names whose tokens would collide.
     """
     if rng.random() < 0.15:
         classes.add('awkward_names')
@@ -244,7 +246,7 @@ def random_description(rng: random.Random) -> Case:
     return Case('yaml', raw, classes)
 
 
-# --- URDFs ------------------------------------------------------------------------------------------
+# --- URDFs ---------------------------------------------------------------------------------------
 
 
 def _inertial(rng: random.Random, mass: Any = None) -> str:
@@ -269,8 +271,10 @@ def random_urdf(rng: random.Random) -> Case:
         links.append(f'<link name="{link}">{_inertial(rng)}</link>')
         kind = rng.choice(['revolute', 'continuous', 'prismatic', 'fixed', 'revolute'])
         joints.append(
-            f'<joint name="{joint}" type="{kind}"><parent link="{names[-1]}"/><child link="{link}"/>'
-            f'<origin xyz="0 0 {round(rng.uniform(0.05, 0.5), 3)}" rpy="0 {round(rng.uniform(-1, 1), 3)} 0"/>'
+            f'<joint name="{joint}" type="{kind}"><parent link="{names[-1]}"/>'
+            f'<child link="{link}"/>'
+            f'<origin xyz="0 0 {round(rng.uniform(0.05, 0.5), 3)}" '
+            f'rpy="0 {round(rng.uniform(-1, 1), 3)} 0"/>'
             f'<axis xyz="0 1 0"/></joint>'
         )
         names.append(link)
@@ -295,7 +299,8 @@ def random_urdf(rng: random.Random) -> Case:
         classes.add('loop')
         a, b = sorted(rng.sample(range(len(names)), 2)) if len(names) > 2 else (0, 1)
         joints.append(
-            f'<joint name="closing" type="fixed"><parent link="{names[b]}"/><child link="{names[a]}"/></joint>'
+            f'<joint name="closing" type="fixed"><parent link="{names[b]}"/>'
+            f'<child link="{names[a]}"/></joint>'
         )
         if a != 0:
             classes.discard('loop')
@@ -303,12 +308,14 @@ def random_urdf(rng: random.Random) -> Case:
     elif roll < 0.18:
         classes.add('two_parents')
         joints.append(
-            f'<joint name="second" type="fixed"><parent link="base"/><child link="{names[-1]}"/></joint>'
+            f'<joint name="second" type="fixed"><parent link="base"/>'
+            f'<child link="{names[-1]}"/></joint>'
         )
     elif roll < 0.24:
         classes.add('absurd_value')
         links[-1] = (
-            f'<link name="{names[-1]}">{_inertial(rng, rng.choice(["1e300", "1e7", "1e200"]))}</link>'
+            f'<link name="{names[-1]}">'
+            f'{_inertial(rng, rng.choice(["1e300", "1e7", "1e200"]))}</link>'
         )
     elif roll < 0.28:
         classes.add('broken_number')
@@ -363,7 +370,7 @@ def random_urdf(rng: random.Random) -> Case:
     return Case('urdf', body.encode(encoding.lower()), classes, 'base', tip, options)
 
 
-# --- running ----------------------------------------------------------------------------------------
+# --- running -------------------------------------------------------------------------------------
 
 
 def _check_robot(robot: Any) -> str:
@@ -404,8 +411,10 @@ def _check_robot(robot: Any) -> str:
 
 def load_case(case: Case, folder: Path) -> tuple[str, str]:
     """
-    ``(outcome, detail)``: ``loaded``, ``refused`` (DescriptionError with a message) or
-    ``failed`` (anything else, or a check that did not hold).
+    Load a case and return ``(outcome, detail)``.
+
+    The outcome is ``loaded``, ``refused`` (DescriptionError with a message) or ``failed``
+    (anything else, or a check that did not hold).
     """
     from manip_kinematics.description import load_description
     from manip_kinematics.errors import DescriptionError
@@ -433,8 +442,10 @@ def load_case(case: Case, folder: Path) -> tuple[str, str]:
 
 def run_main(case: Case, folder: Path) -> tuple[int, str]:
     """
-    The case through the command line: ``urdf_to_yaml`` for a URDF, ``trajectory_loads
-    --description`` for a YAML description (exit status and stderr).
+    Run the case through the command line and return its exit status and stderr.
+
+    The tool is ``urdf_to_yaml`` for a URDF, ``trajectory_loads --description`` for a YAML
+    description.
     """
     path = folder / ('case.yaml' if case.kind == 'yaml' else 'case.urdf')
     path.write_bytes(case.data)

@@ -92,7 +92,7 @@ def _inertia(body: dict[str, Any]) -> pin.Inertia:
 
 
 def build_from_dict(description: dict[str, Any]) -> IndependentArm:
-    """The Pinocchio model of a description mapping (module doc)."""
+    """Build the Pinocchio model of a description mapping (module doc)."""
     model = pin.Model()
     model.gravity.linear = np.array(
         [float(v) for v in description.get('gravity', DEFAULT_GRAVITY)]
@@ -154,9 +154,10 @@ def build_from_text(text: str) -> IndependentArm:
 @dataclass
 class Answers:
     """
-    Pinocchio's answers for one sample, base-frame axes unless ``_local`` (gripper axes for
-    the gripper vectors, link axes for the wrenches); wrenches on link i by link i-1, moment about
-    the joint origin.
+    Pinocchio's answers for one sample.
+
+    Base-frame axes unless ``_local`` (gripper axes for the gripper vectors, link axes for the
+    wrenches); wrenches on link i by link i-1, moment about the joint origin.
     """
 
     pose: np.ndarray

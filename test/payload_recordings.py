@@ -1,7 +1,8 @@
 """
-Synthetic payload recordings for tests and the identification bench: joint motion, efforts by
-Pinocchio with the payload as a body of its own (plus Gaussian effort noise), and real rosbag2
-files written through rosbags.
+Synthetic payload recordings for tests and the identification bench.
+
+Joint motion, efforts by Pinocchio with the payload as a body of its own (plus Gaussian effort
+noise), and real rosbag2 files written through rosbags.
 
 Tests import it as ``from payload_recordings import ...``; the bench adds ``test/`` to
 ``sys.path`` first.
@@ -97,9 +98,11 @@ def write_effort_bag(
     extra_joint: bool = True,
 ) -> Path:
     """
-    A rosbag2 of JointState with efforts, as ``ros2 bag record`` writes one from
-    joint_state_broadcaster: header stamps, bag times later, and (``extra_joint``) a gripper finger
-    joint riding along first, whose effort interface is absent (NaN).
+    Write a rosbag2 of JointState with efforts, as ``ros2 bag record`` writes one.
+
+    The recording comes from joint_state_broadcaster: header stamps, bag times later, and
+    (``extra_joint``) a gripper finger joint riding along first, whose effort interface is absent
+    (NaN).
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_typestore, Stores

@@ -51,7 +51,7 @@ SEVEN_JOINT_SEED = 7007
 
 
 def random_rotation(rng: np.random.Generator) -> FloatArray:
-    """A uniformly random rotation matrix (QR of a Gaussian matrix, sign-fixed, det +1)."""
+    """Return a uniformly random rotation matrix (QR of a Gaussian matrix, sign-fixed, det +1)."""
     q, r = np.linalg.qr(rng.normal(size=(3, 3)))
     q = q @ np.diag(np.sign(np.diag(r)))
     if np.linalg.det(q) < 0.0:
@@ -60,7 +60,7 @@ def random_rotation(rng: np.random.Generator) -> FloatArray:
 
 
 def random_unit(rng: np.random.Generator) -> FloatArray:
-    """A uniformly random unit vector."""
+    """Return a uniformly random unit vector."""
     v = rng.normal(size=3)
     return v / np.linalg.norm(v)
 
@@ -68,7 +68,7 @@ def random_unit(rng: np.random.Generator) -> FloatArray:
 def random_inertia(
     rng: np.random.Generator, mass: float, radius: float = BODY_RADIUS
 ) -> FloatArray:
-    """A physically consistent inertia about the centre of mass (module doc), kg m^2."""
+    """Return a physically consistent inertia about the centre of mass (module doc), kg m^2."""
     second_moments = mass * (radius * rng.uniform(0.05, 1.0, size=3)) ** 2
     sx, sy, sz = second_moments
     principal = np.diag([sy + sz, sx + sz, sx + sy])
@@ -109,7 +109,7 @@ def random_chain_dict(
     gravity: tuple[float, float, float] | None = None,
 ) -> dict[str, Any]:
     """
-    The description mapping of a random chain (module doc); same ``seed``, same chain.
+    Return the description mapping of a random chain (module doc); same ``seed``, same chain.
 
     ``prismatic_fraction`` is the probability of each joint being prismatic; with ``mixed`` (and
     ``dof >= 2``) a chain drawn all of one type gets one random joint switched to the other type.
@@ -150,14 +150,16 @@ def random_chain_dict(
 
 
 def random_chain(seed: int, dof: int = 6, **options: Any) -> Robot:
-    """A random :class:`Robot`, built from :func:`random_chain_dict` by the loader."""
+    """Return a random :class:`Robot`, built from :func:`random_chain_dict` by the loader."""
     return robot_from_dict(random_chain_dict(seed, dof, **options), f'random_chain(seed={seed})')
 
 
 def seven_joint_chain() -> Robot:
     """
-    A fixed 7-joint random chain (seed :data:`SEVEN_JOINT_SEED`) with prismatic joints, a
-    gripper offset and a payload: a shared stand-in for a redundant arm in tests and benchmarks.
+    Return a fixed 7-joint random chain (seed :data:`SEVEN_JOINT_SEED`).
+
+    It has prismatic joints, a gripper offset and a payload: a shared stand-in for a redundant arm
+    in tests and benchmarks.
     """
     return random_chain(SEVEN_JOINT_SEED, dof=7)
 
@@ -175,7 +177,9 @@ def random_states(
     robot: Robot, seed: int, samples: int = 1, speed: float = 2.0, accel: float = 5.0
 ) -> JointSamples:
     """
-    Random joint states: ``q`` in ``[-pi, pi]`` (revolute, rad) or ``[-0.5, 0.5]`` (prismatic, m),
+    Return random joint states ``q``, ``qd``, ``qdd``.
+
+    ``q`` in ``[-pi, pi]`` (revolute, rad) or ``[-0.5, 0.5]`` (prismatic, m),
     ``qd`` in ``[-speed, speed]``, ``qdd`` in ``[-accel, accel]``.
     """
     rng = np.random.default_rng(seed)
@@ -189,8 +193,9 @@ def random_states(
 @dataclass(frozen=True)
 class SineTrajectory:
     """
-    A smooth joint trajectory ``q(t) = q0 + amplitude sin(frequency t + phase)`` per joint, with
-    its exact time derivatives.
+    A smooth joint trajectory with its exact time derivatives.
+
+    ``q(t) = q0 + amplitude sin(frequency t + phase)`` per joint.
     """
 
     q0: FloatArray
@@ -199,7 +204,7 @@ class SineTrajectory:
     phase: FloatArray
 
     def q(self, t: FloatArray) -> FloatArray:
-        """``q(t)``, shape ``(len(t), n)``."""
+        """Return the joint positions at ``t``, shape ``(len(t), n)``."""
         return self.q0 + self.amplitude * np.sin(np.outer(t, self.frequency) + self.phase)
 
     def qd(self, t: FloatArray) -> FloatArray:
@@ -214,7 +219,7 @@ class SineTrajectory:
 
 
 def random_trajectory(robot: Robot, seed: int, max_frequency: float = 1.5) -> SineTrajectory:
-    """A random :class:`SineTrajectory` for ``robot`` (amplitudes up to 1 rad or 0.3 m)."""
+    """Return a random :class:`SineTrajectory` for ``robot`` (amplitudes up to 1 rad or 0.3 m)."""
     rng = np.random.default_rng(seed)
     revolute = np.array([j.type.value == 'revolute' for j in robot.joints])
     scale = np.where(revolute, 1.0, 0.3)

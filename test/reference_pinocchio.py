@@ -28,7 +28,7 @@ def _se3(t: np.ndarray) -> pin.SE3:
 
 
 def build(robot: Robot, payload: RigidBody | None = None) -> PinocchioArm:
-    """A Pinocchio model of ``robot``; the payload is a separate body on the last joint."""
+    """Build a Pinocchio model of ``robot``; the payload is a separate body on the last joint."""
     model = pin.Model()
     model.gravity.linear = np.array(robot.gravity)
     parent = 0
@@ -54,8 +54,9 @@ def build(robot: Robot, payload: RigidBody | None = None) -> PinocchioArm:
 @dataclass
 class Reference:
     """
-    Pinocchio's answers for one sample, named like the package's outputs (base-frame axes
-    unless ``_local``).
+    Pinocchio's answers for one sample, named like the package's outputs.
+
+    Base-frame axes unless ``_local``.
     """
 
     velocity: np.ndarray
@@ -109,9 +110,11 @@ def reference(arm: PinocchioArm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray)
 
 def topic_values(robot: Robot, ref: Reference, wrench_frame: str = 'link') -> dict[str, object]:
     """
-    Pinocchio's value of every contract topic: ``(linear, angular)`` for the gripper topics,
-    ``(force, moment)`` for ``reactions/<joint>`` (link or base axes), the efforts for
-    ``joint_efforts``. ``Reference`` names its fields like ``GripperMotion``.
+    Return Pinocchio's value of every contract topic.
+
+    ``(linear, angular)`` for the gripper topics, ``(force, moment)`` for ``reactions/<joint>``
+    (link or base axes), the efforts for ``joint_efforts``. ``Reference`` names its fields like
+    ``GripperMotion``.
     """
     values: dict[str, object] = {
         topic: (getattr(ref, linear), getattr(ref, angular))

@@ -27,6 +27,8 @@ STRICT_ENV = 'MANIP_KINEMATICS_STRICT_SKIPS'
 @dataclass(frozen=True)
 class AllowedSkip:
     """
+    A row of the allowed skips: a node id pattern, a reason and why skipping is legitimate.
+
     Tests whose node id matches ``nodeid`` (fnmatch pattern, relative to the repository) may
     skip, but only with a reason that contains ``reason``; ``why`` says why that is legitimate.
     """
@@ -60,7 +62,7 @@ def strict(environ: Any = os.environ) -> bool:
 
 
 def unexpected(skips: list[Skip], allowed: tuple[AllowedSkip, ...] = ALLOWED_SKIPS) -> list[Skip]:
-    """The skips that no row of ``allowed`` covers."""
+    """Return the skips that no row of ``allowed`` covers."""
     return [s for s in skips if not any(a.allows(s.nodeid, s.reason) for a in allowed)]
 
 
@@ -74,8 +76,9 @@ def _reason(report: Any) -> str:
 
 class SkipPolicy:
     """
-    The pytest plugin: records every skip, prints them all, fails the run on an unexpected one
-    when :func:`strict`. Registered by ``test/conftest.py``.
+    The pytest plugin that records every skip and prints them all.
+
+    It fails the run on an unexpected one when :func:`strict`. Registered by ``test/conftest.py``.
     """
 
     def __init__(self, allowed: tuple[AllowedSkip, ...] = ALLOWED_SKIPS) -> None:

@@ -48,8 +48,10 @@ def urdf_path(name: str) -> Path:
 
 def hand_chain(robot: Robot, q: np.ndarray) -> list[np.ndarray]:
     """
-    Link poses in the base frame, ``T_i = T_{i-1} O_i J_i(q_i)``, written out here from the
-    description's numbers (Rodrigues' formula for revolute joints).
+    Return the link poses in the base frame, ``T_i = T_{i-1} O_i J_i(q_i)``.
+
+    They are written out here from the description's numbers (Rodrigues' formula for revolute
+    joints).
     """
     poses, pose = [], np.eye(4)
     for joint, value in zip(robot.joints, q):
@@ -66,7 +68,7 @@ def hand_chain(robot: Robot, q: np.ndarray) -> list[np.ndarray]:
 
 
 def last_link_with_payload(robot: Robot) -> RigidBody:
-    """The last link's body with the payload, fixed in the gripper frame, moved into it."""
+    """Return the last link's body with the payload, fixed in the gripper frame, moved into it."""
     g, p = robot.gripper.origin, robot.payload
     rotation = g[:3, :3]
     moved = RigidBody(p.mass, rotation @ p.com + g[:3, 3], rotation @ p.inertia @ rotation.T)
@@ -196,6 +198,8 @@ def test_the_demo_motion_stays_within_the_urdf_joint_limits(arm):
 
 def test_ur5e_limits_are_universal_robots_published_ones():
     """
+    The ur5e's limits are those of UR's joint_limits.yaml.
+
     UR's joint_limits.yaml for the ur5e (Universal_Robots_ROS2_Description, config/ur5e/):
     +-360 deg, elbow +-180 deg; 180 deg/s; 150 N m, wrists 28 N m.
     """
@@ -215,11 +219,13 @@ def test_ur5e_limits_are_universal_robots_published_ones():
 
 def test_ur5e_frames_are_placed_as_in_universal_robots_description():
     """
-    The ur5e's link frames are those of UR's own description, so that its TF tree and ours
-    agree: UR's config/ur5e/default_kinematics.yaml gives each joint's origin (xyz, rpy) in the
-    parent link (``base`` there is base_link turned by pi about z, like base_link_inertia, the
-    first joint's parent); tool0 is wrist_3_link turned by flange (0, -pi/2, -pi/2) then tool0
-    (pi/2, 0, pi/2). The ur5e YAML is given by DH rows, so this also checks the DH rewrite.
+    The ur5e's link frames are those of UR's own description.
+
+    So its TF tree and ours agree: UR's config/ur5e/default_kinematics.yaml gives each joint's
+    origin (xyz, rpy) in the parent link (``base`` there is base_link turned by pi about z, like
+    base_link_inertia, the first joint's parent); tool0 is wrist_3_link turned by flange
+    (0, -pi/2, -pi/2) then tool0 (pi/2, 0, pi/2). The ur5e YAML is given by DH rows, so this
+    also checks the DH rewrite.
     """
     universal_robots = {  # joint: (xyz, rpy), numbers as in UR's file
         'shoulder_pan_joint': ((0, 0, 0.1625), (0, 0, 0)),
@@ -318,6 +324,8 @@ def test_urdf_and_yaml_give_the_same_outputs(name):
 @pytest.mark.parametrize('prefix', ['', 'arm1/'])
 def test_every_frame_id_published_for_the_yaml_is_a_link_of_its_urdf(name, wrench_frame, prefix):
     """
+    Every frame_id published for the YAML is a link of its URDF.
+
     robot_state_publisher publishes each link of the URDF as ``frame_prefix + name``
     (src/robot_state_publisher.cpp: ``frame_prefix + seg.root`` / ``+ seg.tip``).
     """
@@ -337,6 +345,8 @@ def test_every_frame_id_published_for_the_yaml_is_a_link_of_its_urdf(name, wrenc
 @pytest.mark.parametrize('name', BUNDLED)
 def test_the_urdf_is_one_tree_rooted_at_the_base_frame(name):
     """
+    The URDF is one tree rooted at the base frame.
+
     robot_state_publisher publishes a frame for each joint's child, relative to its parent:
     every link must hang from the base frame through exactly one joint.
     """

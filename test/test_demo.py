@@ -1,6 +1,8 @@
 """
-The demo publisher: its motion law (against finite differences) and, in-process over DDS,
-its messages and the node running on them.
+The demo publisher: its motion law, its messages and the node running on them.
+
+The motion law against finite differences and, in-process over DDS, its messages and the node
+running on them.
 """
 
 from __future__ import annotations

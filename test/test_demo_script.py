@@ -1,4 +1,6 @@
 """
+The README's first command, scripts/demo.sh.
+
 scripts/demo.sh, the README's first command: it runs the node on the bundled arm fed by the demo
 publisher, prints the node's output and writes a report, and it never replaces a folder that it
 did not write itself.
@@ -22,8 +24,9 @@ DEMO_TIMEOUT_S = 300
 
 def run_demo(out: Path) -> subprocess.CompletedProcess[str]:
     """
-    demo.sh as the README runs it (its default durations), on the venv and stack of this test
-    run, writing to ``out``.
+    Run demo.sh as the README runs it (its default durations).
+
+    It runs on the venv and stack of this test run, writing to ``out``.
     """
     env = {k: v for k, v in os.environ.items() if k not in ('DEMO_SECONDS', 'RECORD_SECONDS')}
     env.update(

@@ -1,4 +1,6 @@
 """
+Every third-party module imported is declared in package.xml with its rosdep key.
+
 Every third-party module that the package, its launch file or the tests import is declared in
 package.xml with its rosdep key, so `rosdep install --from-paths src` installs what `colcon test`
 needs.

@@ -31,7 +31,7 @@ UR5E_HOME_TOLERANCE = 1e-12
 
 
 def _two_joint() -> dict[str, Any]:
-    """A small valid description mapping that each validation test breaks in one place."""
+    """Return a small valid description mapping that each validation test breaks in one place."""
     return {
         'name': 'two',
         'base_frame': 'base',
@@ -178,6 +178,8 @@ def _ur5e_raw() -> dict[str, Any]:
 
 def _explicit_from_dh(raw: dict[str, Any]) -> dict[str, Any]:
     """
+    Return the same arm with URDF-style placements.
+
     The same arm with URDF-style placements: joint i sits at ``Tx(a_{i-1}) Rx(alpha_{i-1})
     Tz(d_i)`` (xyz = (a, -sin(alpha) d, cos(alpha) d), rpy = (alpha, 0, 0)) with axis z, and link
     data move from DH frame i into the link frame by ``Tx(a_i) Rx(alpha_i)``.
@@ -274,7 +276,11 @@ def test_dh_rows_equal_the_explicit_origin_form() -> None:
 
 
 def test_dh_row_theta_offset_and_trailing_alpha_reach_the_gripper() -> None:
-    """A one-joint DH arm with a theta offset and a non-zero a, alpha: the gripper is DH frame 1."""
+    """
+    A one-joint DH arm with a theta offset and a non-zero a, alpha reaches the gripper.
+
+    The gripper is DH frame 1.
+    """
     a, alpha, d, theta = 0.3, 0.7, 0.2, 0.4
     data = {
         'name': 'dh1',
@@ -587,7 +593,11 @@ def _angular() -> dict[str, Any]:
 
 
 def _nested_aliases(levels: int = 9, fan: int = 9) -> str:
-    """A "billion laughs": each level lists the previous one ``fan`` times (1.9 KB, ~9^9 nodes)."""
+    """
+    Return a "billion laughs": each level lists the previous one ``fan`` times.
+
+    It is 1.9 KB of text for ~9^9 nodes.
+    """
     lines = ['l0: &l0 [' + ', '.join(['0.0'] * fan) + ']']
     for k in range(1, levels + 1):
         lines.append(f'l{k}: &l{k} [' + ', '.join([f'*l{k - 1}'] * fan) + ']')
@@ -596,6 +606,8 @@ def _nested_aliases(levels: int = 9, fan: int = 9) -> str:
 
 def test_nested_aliases_are_refused_within_bounded_memory(tmp_path: Path) -> None:
     """
+    Nested aliases are refused within bounded memory.
+
     Run in a child limited to 1 GiB of address space: without the node count the child
     dies of a MemoryError (or the CPU limit) quoting the expanded value.
     """
@@ -746,6 +758,8 @@ def test_absurd_payload_parameters_are_refused_as_the_description_would_be() -> 
 
 def test_values_at_the_limits_give_finite_outputs_for_a_joint_state_at_its_limits() -> None:
     """
+    Values at the limits give finite outputs for a JointState at its limits.
+
     The limits are chosen so that nothing a description and a JointState within their limits
     give overflows: the worst corner of both, through the core.
     """

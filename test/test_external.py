@@ -1,6 +1,8 @@
 """
-Loads from outside the arm: the gripper Jacobian, an external wrench in the backward pass, and
-the external wrench estimated from measured efforts.
+Loads from outside the arm.
+
+The gripper Jacobian, an external wrench in the backward pass, and the external wrench estimated
+from measured efforts.
 
 References: finite differences of the forward kinematics, Pinocchio's frame Jacobian
 (``getFrameJacobian``, LOCAL_WORLD_ALIGNED and LOCAL), Pinocchio's force transport
@@ -67,8 +69,9 @@ def _constant_acceleration(
     robot: Robot, seed: int, samples: int, start: np.ndarray | None = None, spread: float = 1.0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
-    ``q(t) = q0 + v0 t + a t^2 / 2`` over 1 s: exact ``q``, ``qd``, ``qdd``; ``q0``, ``v0``,
-    ``a`` uniform in ``[-spread, spread]`` (``q0`` about ``start``).
+    Return ``q(t) = q0 + v0 t + a t^2 / 2`` over 1 s with exact ``q``, ``qd``, ``qdd``.
+
+    ``q0``, ``v0``, ``a`` are uniform in ``[-spread, spread]`` (``q0`` about ``start``).
     """
     rng = np.random.default_rng(seed)
     t = np.linspace(0.0, 1.0, samples)[:, None]
@@ -191,6 +194,8 @@ def test_external_wrench_reactions_and_efforts_match_pinocchio_rnea_with_fext(
 
 def test_a_downward_push_on_a_horizontal_arm_adds_to_the_gravity_effort() -> None:
     """
+    A downward push on a horizontal arm adds to the gravity effort, like a weight.
+
     angular_3dof with both arm links horizontal along +x (README worked example): 10 N down at
     M, 0.7 m from the shoulder and 0.3 m from the elbow, adds -7 N m and -3 N m, like a weight.
     """

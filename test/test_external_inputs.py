@@ -1,4 +1,6 @@
 """
+The rules of the node's external-load inputs, without DDS.
+
 The rules of the node's external-load inputs without DDS: which tool wrench a sample uses,
 refusals, frame names with a prefix, the measured efforts a Sample carries, the WrenchStamped
 reader and the serialized layout of the two estimate topics (against rclpy's serializer).
@@ -93,8 +95,9 @@ def test_the_frame_lookup_cache_stays_bounded_under_many_names():
 
 def _stream_samples(names, efforts_of, count=20, form=list):
     """
-    Push ``count`` messages of a constant-velocity motion; the efforts of message ``k`` are
-    ``efforts_of(k)`` (in the message's order of ``names``).
+    Push ``count`` messages of a constant-velocity motion.
+
+    The efforts of message ``k`` are ``efforts_of(k)`` (in the message's order of ``names``).
     """
     stream = JointStream(ROBOT.joint_names, StreamConfig())
     index = {name: i for i, name in enumerate(ROBOT.joint_names)}
@@ -153,6 +156,8 @@ def test_no_efforts_on_a_sample_when_a_joint_lacks_one():
 
 def test_no_efforts_on_a_sample_when_an_effort_is_nan_an_absent_interface():
     """
+    A sample carries no efforts when an effort is NaN (an absent interface).
+
     joint_state_broadcaster fills an absent effort interface with NaN: the message is used,
     the sample carries no efforts; with every effort finite, it does (positive control).
     """
@@ -205,6 +210,8 @@ def test_estimate_topics_serialized_layout_matches_rclpy(name):
 
 def test_apply_takes_outputs_with_spare_rows_as_the_compiled_path_hands_them_out():
     """
+    The tool wrench goes into the used rows of outputs with spare rows.
+
     The compiled path's outputs are views of a buffer with room for 8 samples; a backlog of
     3 uses the first 3 rows. The tool wrench must go into those, not fail on the shapes.
     """

@@ -1,4 +1,6 @@
 """
+Frames that a TF tree has.
+
 Frames that a TF tree has: the frame_prefix on every frame_id (as robot_state_publisher
 prefixes its frames), and a gripper frame that is the tip link's only when it is that frame.
 """
@@ -154,6 +156,8 @@ def test_yaml_gripper_name_of_the_last_link_with_an_origin_is_refused():
 
 def test_gripper_frame_hint_gives_the_transform_from_the_tip_link():
     """
+    The gripper frame hint in the log gives the transform from the tip link.
+
     The static_transform_publisher command in the log puts the gripper frame where the node
     has it: tip link frame (from the URDF) times the offset, in URDF roll-pitch-yaw.
     """

@@ -1,4 +1,6 @@
 """
+Fuzz of the description loaders (issue 12), seeded, valid and hostile.
+
 Fuzz of the description loaders (issue 12): random YAML descriptions and URDFs, seeded, valid
 and hostile (the attack classes of ``fuzz_inputs``), each ending in a clean load or a
 DescriptionError with a message, and the command-line tools in exit 0 or 2 with a message, no
@@ -48,6 +50,8 @@ def test_every_case_loads_cleanly_or_is_refused_with_a_message(report):
 
 def test_the_fuzz_covers_every_attack_class_and_both_outcomes(report):
     """
+    The fuzz covers every attack class and both outcomes.
+
     Positive controls: the generator made every class, valid cases load, hostile ones are
     refused (a loader that refused everything, or accepted everything, fails here).
     """
@@ -79,7 +83,10 @@ HOSTILE_YAML = {
     + '}}]\n',
     'deep nesting': 'name: x\njoints: ' + '[' * 900 + ']' * 900 + '\n',
     'duplicate key': 'name: x\nname: y\njoints: []\n',
-    'absurd payload': 'name: x\njoints: [{name: j, type: revolute, link: {name: l, mass: 1}}]\npayload: {mass: 1.0e+300}\n',
+    'absurd payload': (
+        'name: x\njoints: [{name: j, type: revolute, link: {name: l, mass: 1}}]\n'
+        'payload: {mass: 1.0e+300}\n'
+    ),
 }
 
 

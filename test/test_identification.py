@@ -1,4 +1,6 @@
 """
+Payload identification.
+
 Payload identification: the regressor against Pinocchio, recovery of the 10 parameters from
 exact and noisy efforts, honest standard errors, what static poses and 3-joint arms cannot
 determine.
@@ -106,6 +108,8 @@ def test_all_ten_parameters_are_recovered_exactly_from_exciting_motion(name: str
 
 def test_noisy_estimates_lie_within_their_standard_errors_and_the_errors_are_calibrated() -> None:
     """
+    Noisy estimates lie within their standard errors, and the errors are calibrated.
+
     30 noise draws on one motion: every estimate within STANDARD_ERRORS of the truth, and the
     spread of (estimate - truth) / SE near 1 (the standard errors are neither optimistic nor
     inflated).
@@ -152,6 +156,8 @@ def test_static_poses_give_mass_and_com_and_auto_says_the_inertia_is_not_determi
 
 def test_mass_and_com_fit_is_exact_with_the_inertia_about_the_com_known_despite_motion() -> None:
     """
+    The mass and COM fit is exact, despite motion, with the inertia about the COM known.
+
     The inertia about M depends on the fitted mass and COM (parallel axes); with the true
     inertia about the COM as prior, the fixed point is exact even on fast motion.
     """
@@ -170,6 +176,8 @@ def test_mass_and_com_fit_is_exact_with_the_inertia_about_the_com_known_despite_
 
 def test_three_joint_arm_names_the_com_component_along_its_pitch_axes_as_undetermined() -> None:
     """
+    A three-joint arm names the COM component along its pitch axes as undetermined.
+
     angular_3dof: the base axis is vertical and both pitch axes stay parallel to the gripper's
     y axis, so gravity never gives a moment from m c_y about any joint axis.
     """
@@ -204,7 +212,7 @@ def test_normal_equations_added_in_chunks_equal_one_addition() -> None:
     whole, parts = NormalEquations(robot.dof), NormalEquations(robot.dof)
     whole.add(rows.regressor, residual)
     for start in range(0, len(q), 17):
-        parts.add(rows.regressor[start : start + 17], residual[start : start + 17])
+        parts.add(rows.regressor[start:start + 17], residual[start:start + 17])
     np.testing.assert_allclose(parts.gram, whole.gram, rtol=1e-12)
     np.testing.assert_allclose(parts.moment, whole.moment, rtol=1e-12)
     assert parts.samples == whole.samples == len(q)

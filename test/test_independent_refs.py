@@ -63,6 +63,8 @@ FD_ROBOTS = _fd_robots()
 @pytest.fixture(scope='module', params=FD_ROBOTS, ids=[name for name, _ in FD_ROBOTS])
 def link_rates(request: pytest.FixtureRequest) -> dict:
     """
+    Return omega_i and epsilon_i of every link at TIMES by finite differences of R_i(q(t)).
+
     omega_i and epsilon_i of every link at TIMES by finite differences of R_i(q(t)):
     ``[omega]x = Rd R^T`` with ``Rd`` from five points, and ``epsilon = d omega / dt`` from five
     differenced omegas (nine rotations per instant).
@@ -78,7 +80,7 @@ def link_rates(request: pytest.FixtureRequest) -> dict:
     # omega at offsets -2..2 (each from its own five rotations), then epsilon at the centre
     omegas = []
     for centre in range(2, 7):
-        window = rotations[:, centre - 2 : centre + 3]
+        window = rotations[:, centre - 2:centre + 3]
         rate = np.tensordot(_FIRST, window, axes=([0], [1])) / FD_STEP
         omegas.append(_vee_skew(rate @ np.swapaxes(rotations[:, centre], -1, -2)))
     omegas = np.stack(omegas, axis=1)  # (T, 5, n, 3)
@@ -117,6 +119,8 @@ def test_every_link_omega_and_epsilon_match_differences_of_its_rotation(
 
 def test_link_rate_differences_tell_base_axes_from_link_axes(link_rates: dict) -> None:
     """
+    The link rate differences tell base axes from link axes.
+
     The check has teeth: the link-axes omega ``R^T omega`` (what ``R^T Rd`` gives) and an
     epsilon without the ``Rd Rd^T`` part of ``d/dt (Rd R^T)`` miss the differences by far.
     """
@@ -177,6 +181,8 @@ def _inertia_tensor(values: list[float]) -> np.ndarray:
 
 def _dh_pinocchio(rotate_bodies: bool = True) -> tuple[pin.Model, int]:
     """
+    Build the DH arm in Pinocchio, by hand.
+
     The DH arm in Pinocchio, by hand: joint i at ``Tx(a_{i-1}) Rx(alpha_{i-1}) Rz(theta_i)
     Tz(d_i)``, moving about/along its z; link i's body at ``Tx(a_i) Rx(alpha_i)`` in the joint
     frame (Pinocchio moves COM and inertia). ``rotate_bodies=False`` is the bug to catch: the
@@ -281,6 +287,8 @@ def test_dh_arm_matches_pinocchio_built_by_hand_from_the_dh_numbers(path: str) -
 
 def test_dh_link_data_left_unrotated_would_miss_pinocchio() -> None:
     """
+    DH link data left unrotated would miss Pinocchio.
+
     The comparison has teeth: bodies read in the joint frame instead of DH frame i (no
     ``Tx(a) Rx(alpha)``) change the efforts by far more than the tolerance.
     """

@@ -25,9 +25,13 @@ from reference_pinocchio import build, reference
 FD_STEP = 1e-3
 """Time step of the finite-difference stencils, s."""
 FD_TOLERANCE = 1e-7
-"""Absolute tolerance against five-point central differences at ``FD_STEP``: truncation error
-``~h^4 f^(5) / 30 ~ 1e-12`` (first derivative) and ``~h^4 f^(6) / 90`` (second); rounding
-``~eps |f| / h^2 ~ 1e-10`` dominates for the second derivative. Units m/s, m/s^2, rad/s, rad/s^2."""
+"""
+Absolute tolerance against five-point central differences at ``FD_STEP``.
+
+Truncation error ``~h^4 f^(5) / 30 ~ 1e-12`` (first derivative) and ``~h^4 f^(6) / 90``
+(second); rounding ``~eps |f| / h^2 ~ 1e-10`` dominates for the second derivative. Units m/s,
+m/s^2, rad/s, rad/s^2.
+"""
 PINOCCHIO_TOLERANCE = 1e-9
 """Absolute agreement with Pinocchio (m/s, m/s^2, rad/s, rad/s^2)."""
 BATCH_TOLERANCE = 1e-12
@@ -36,7 +40,11 @@ SKEW_TOLERANCE = 1e-12
 """``Rd R^T + (Rd R^T)^T`` vanishes up to rounding, rad/s."""
 
 RANDOM_CHAIN_SEEDS = range(100, 124)
-"""24 random chains (>= 20 required), each mixing revolute and prismatic joints, with a gripper offset."""
+"""
+24 random chains (>= 20 required).
+
+Each mixes revolute and prismatic joints, with a gripper offset.
+"""
 PINOCCHIO_SAMPLES = 4
 """Random joint states per chain compared with Pinocchio."""
 TRAJECTORY_TIMES = np.linspace(0.0, 3.0, 7)
@@ -154,6 +162,8 @@ def test_every_link_frame_derivative_matches_finite_differences(
 
 def test_finite_differences_tell_classical_from_spatial_acceleration(fd_case: dict) -> None:
     """
+    Finite differences tell classical from spatial acceleration.
+
     The check has teeth: the spatial acceleration ``a - omega x v`` (what a twist derivative
     gives) misses the finite differences by far more than FD_TOLERANCE.
     """
@@ -322,6 +332,8 @@ def test_a_single_sample_argument_broadcasts_against_a_batch() -> None:
 
 def test_many_short_lived_robots_each_get_their_own_kinematics() -> None:
     """
+    Many short-lived robots each get their own kinematics.
+
     Robots built and dropped one after another (object ids get reused) never share cached
     constants: each matches its own Pinocchio model.
     """

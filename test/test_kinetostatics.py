@@ -1,4 +1,6 @@
 """
+d'Alembert kinetostatics.
+
 d'Alembert kinetostatics: statics by hand, the payload's share, Pinocchio RNEA, and the
 gyroscopic term the paper leaves out.
 
@@ -114,6 +116,8 @@ def test_rest_wrenches_balance_the_weight_of_everything_downstream(
     name: str, robot: Robot, path: str
 ) -> None:
     """
+    The rest wrenches balance the weight of everything downstream.
+
     At rest ``F_i = -g sum_{k>=i} m_k`` and ``M_i = -sum_{k>=i} (S_k - O_i) x m_k g``, payload
     included; the base joint carries the whole weight.
     """
@@ -161,8 +165,9 @@ def _without_payload(robot: Robot) -> Robot:
 
 def _frame_at(robot: Robot, point_in_gripper: np.ndarray) -> Robot:
     """
-    The same robot with its gripper frame moved to a point fixed in the gripper frame, so that
-    Pinocchio reports that point's classical acceleration.
+    Return the same robot with its gripper frame moved to a point fixed in the gripper frame.
+
+    Pinocchio then reports that point's classical acceleration.
     """
     origin = robot.gripper.origin @ transform(None, point_in_gripper)
     return dataclasses.replace(robot, gripper=Gripper(robot.gripper.name, origin))
@@ -174,6 +179,8 @@ def test_point_payload_adds_m_times_a_minus_g_at_every_upstream_joint(
     name: str, robot: Robot, path: str
 ) -> None:
     """
+    A point payload adds ``m (a - g)`` at every upstream joint.
+
     A point mass ``m`` at P adds ``m (a_P - g)`` to every joint force and
     ``(P - O_i) x m (a_P - g)`` to every joint moment; ``a_P`` is Pinocchio's classical
     acceleration of P.
@@ -267,6 +274,8 @@ def test_reactions_with_a_payload_argument_match_pinocchio(
     payload_seed: int, robot_name: str, path: str
 ) -> None:
     """
+    Reactions with a payload argument match Pinocchio.
+
     ur5e's gripper frame has the last link's axes; the seven-joint chain's is turned (rpy), so
     a payload left in gripper axes would miss there.
     """
@@ -331,6 +340,8 @@ def test_a_batch_larger_than_the_internal_chunk_matches_pinocchio_at_the_chunk_e
 
 def test_body_spinning_about_a_non_principal_axis_needs_the_gyroscopic_moment() -> None:
     """
+    A body spinning about a non-principal axis needs the gyroscopic moment.
+
     One link spinning at constant rate w about z, centre of mass on the axis, no gravity: the
     bearing must supply ``M = d/dt (I w) = w x I w = w^2 (-I_yz, I_xz, 0)`` and no force. The
     paper's ``-I_S eps`` alone gives zero here.
@@ -365,6 +376,8 @@ def test_body_spinning_about_a_non_principal_axis_needs_the_gyroscopic_moment() 
 
 def _gyroscopic_share(robot: Robot, chain: ChainMotion) -> np.ndarray:
     """
+    Return ``sum_{k>=i} omega_k x I_k omega_k`` in base axes, ``(N, n, 3)``.
+
     ``sum_{k>=i} omega_k x I_k omega_k`` in base axes, ``(N, n, 3)``, over every link body and
     the payload (a body of the last link, in gripper axes): what each joint moment loses when
     the inertia moment of every body is only the paper's ``-I_S eps``.

@@ -222,6 +222,8 @@ def test_robot_state_publisher_gets_the_urdf_and_the_same_frame_prefix():
 
 def launch_values(arguments: dict[str, str]) -> dict[str, object]:
     """
+    Return what kinematics_node gets from the launch file for these argument values.
+
     What kinematics_node gets from the launch file's parameter dict for these argument values
     (defaults for the others): launch_ros (utilities/evaluate_parameters.py) ``yaml.safe_load``s a
     substitution's text, and ``ParameterValue(..., value_type=str)`` keeps it a string.

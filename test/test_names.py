@@ -1,4 +1,6 @@
 """
+Joint names that are not topic-name tokens.
+
 Joint names that are not topic-name tokens: the mapping rule, checked against rclpy's own
 topic-name validation, and the node with such names from a YAML file and from the
 robot_description topic (it starts, publishes on the mapped topics, keeps the real names in
@@ -35,7 +37,7 @@ FUZZ_NAMES = 400
 
 
 def rclpy_accepts(relative: str, namespace: str = '/arm') -> bool:
-    """rclpy's validation of a relative topic name, then of its expanded full name."""
+    """Check a relative topic name, then its expanded full name, by rclpy's validation."""
     try:
         validate_topic_name(relative)
         validate_full_topic_name(expand_topic_name(relative, 'manip_kinematics', namespace))
@@ -143,7 +145,7 @@ def test_node_with_awkward_joint_names_publishes_on_the_mapped_topics(ros, tmp_p
 
 
 def chain_urdf(joint_names):
-    """A serial chain base -> l0 -> l1 ... of revolute joints with the given names."""
+    """Return a serial chain base -> l0 -> l1 ... of revolute joints with the given names."""
     links = ['<link name="base"/>']
     joints = []
     parent = 'base'
@@ -154,7 +156,8 @@ def chain_urdf(joint_names):
             '<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>'
         )
         joints.append(
-            f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+            f'<joint name="{name}" type="revolute"><parent link="{parent}"/>'
+            f'<child link="{child}"/>'
             '<origin xyz="0 0 0.2"/><axis xyz="0 1 0"/></joint>'
         )
         parent = child
@@ -184,6 +187,8 @@ def test_urdf_with_awkward_joint_names_on_the_topic_starts_the_node(ros):
 
 def test_a_urdf_whose_topics_cannot_exist_never_kills_the_waiting_node(ros):
     """
+    A URDF whose topics cannot exist never kills the waiting node.
+
     Under a namespace of 145 characters, reactions/<100 characters> passes rmw's 247-character
     limit: the node says so and keeps waiting; a usable URDF afterwards starts it.
     """

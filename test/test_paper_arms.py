@@ -82,8 +82,9 @@ class Arm:
 
     def numeric(self, expr: sp.Expr | sp.Matrix) -> Callable[..., np.ndarray]:
         """
-        ``f(q, qd, qdd)`` for ``(N, 3)`` arrays, the arm's lengths substituted: shape ``(N,)``
-        for an expression, ``(N, k)`` for a k-vector.
+        Return ``f(q, qd, qdd)`` for ``(N, 3)`` arrays, the arm's lengths substituted.
+
+        The shape is ``(N,)`` for an expression, ``(N, k)`` for a k-vector.
         """
         entries = list(expr) if isinstance(expr, sp.MatrixBase) else [expr]
         f = sp.lambdify(self.arguments, entries, modules='numpy', cse=True)
@@ -228,7 +229,11 @@ def _is_trig_identity(expr: sp.Expr) -> bool:
 
 
 def _identical(arm: Arm, a: sp.Expr, b: sp.Expr) -> bool:
-    """``a == b`` as functions: symbolically (:func:`_is_trig_identity`), confirmed at random points."""
+    """
+    Check ``a == b`` as functions.
+
+    It is checked symbolically (:func:`_is_trig_identity`) and confirmed at random points.
+    """
     symbolic = _is_trig_identity(a - b)
     rng = np.random.default_rng(0)
     f = sp.lambdify(arm.arguments, a - b, modules='numpy')
@@ -258,8 +263,10 @@ def _states(robot: Robot, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 def _assert_core_matches_derivation(arm: Arm, description: str, seed: int) -> tuple[Any, ...]:
     """
-    Position, velocity and classical acceleration of M from the core equal the sympy
-    derivation of ``arm`` at random states; returns those states and the core's motion.
+    Check position, velocity and classical acceleration of M from the core against the derivation.
+
+    They must equal the sympy derivation of ``arm`` at random states; returns those states and the
+    core's motion.
     """
     robot = load_description(description)
     q, qd, qdd = _states(robot, seed=seed)
@@ -280,6 +287,8 @@ def test_spherical_arm_gripper_frame_components_are_the_spherical_components(
     spherical: Arm,
 ) -> None:
     """
+    The spherical arm's gripper-frame components are the spherical components.
+
     The gripper frame of the spherical arm is (e_theta, e_phi, e_r), so the gripper-frame
     vectors are the spherical components: v = (r theta_d, r sin(theta) phi_d, r_d) and a =
     (a_theta, a_phi, a_r) with the corrected radial term.
@@ -352,6 +361,8 @@ def test_spherical_printed_acceleration_magnitude_has_r_squared_in_the_radial_te
     spherical: Arm,
 ) -> None:
     """
+    The spherical arm's printed acceleration magnitude has ``r^2`` in the radial term.
+
     Printed radial bracket ``r_dd - r theta_d^2 - r^2 phi_d^2 sin^2(theta)``; the derivation
     gives ``r phi_d^2 sin^2(theta)`` (the printed term is not even an acceleration: m^2/s^2).
     """
@@ -443,6 +454,8 @@ def _lagrange_efforts(
     robot: Robot, frames: list[Frame], gripper: Frame, q: tuple, qd: tuple, qdd: tuple
 ) -> list[sp.Expr]:
     """
+    Return the joint efforts from the Euler-Lagrange equations.
+
     Joint efforts from the Euler-Lagrange equations ``tau = d/dt dL/dqd - dL/dq`` with
     ``L = 1/2 qd^T M(q) qd - V(q)``, written out as
 
@@ -480,6 +493,8 @@ def _lagrange_efforts(
 
 def _paper_efforts(robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
     """
+    Return the efforts with the paper's inertia moment ``-I_S eps`` only.
+
     Efforts with the paper's inertia moment ``-I_S eps`` only: our efforts minus each joint's
     share ``(sum_{k>=i} omega_k x I_k omega_k) . z_i`` of the gyroscopic moments (payload body
     in gripper axes on the last link).

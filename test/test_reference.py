@@ -56,6 +56,8 @@ BUNDLED = ('angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof
 
 def dh_chain_dict(seed: int, dof: int) -> dict[str, Any]:
     """
+    Return a random chain placed by standard DH rows ``{a, alpha, d, theta}``.
+
     A random chain placed by standard DH rows ``{a, alpha, d, theta}`` instead of
     origin/axis: the bodies, gripper, payload and gravity of :func:`random_chain_dict`.
     """
@@ -72,6 +74,8 @@ def dh_chain_dict(seed: int, dof: int) -> dict[str, Any]:
 
 def _descriptions() -> list[tuple[str, dict[str, Any]]]:
     """
+    Return the description mappings that the reference is checked on.
+
     Description mappings: the bundled YAML files as read by ``yaml.safe_load``, the
     seven-joint chain and random chains of every kind.
     """
@@ -129,6 +133,8 @@ def _random_payload(seed: int) -> RigidBody:
 @pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=ROBOT_IDS)
 def test_one_sample_path_equals_the_reference(name: str, robot: Robot) -> None:
     """
+    The one-sample path equals the reference.
+
     ``compute_outputs`` of one sample (the live node's path): every gripper vector in both
     axes, the gripper pose, every reaction in both axes and every effort.
     """
@@ -150,6 +156,8 @@ def test_one_sample_path_equals_the_reference(name: str, robot: Robot) -> None:
 @pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=ROBOT_IDS)
 def test_batch_path_equals_the_reference_row_by_row(name: str, robot: Robot, samples: int) -> None:
     """
+    The batch path equals the reference row by row.
+
     ``compute_outputs`` of a batch (block matrices, pseudo-inertia suffix sums): each row
     equals the reference of that sample.
     """
@@ -169,6 +177,8 @@ def test_batch_path_equals_the_reference_row_by_row(name: str, robot: Robot, sam
 @pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=ROBOT_IDS)
 def test_every_link_frame_equals_the_reference_on_both_paths(name: str, robot: Robot) -> None:
     """
+    Every link frame equals the reference on both paths.
+
     ``chain_motion``: ``T_i``, ``Td_i``, ``Tdd_i``, ``omega_i``, ``epsilon_i`` of every link,
     for a batch and for one sample at a time.
     """
@@ -218,6 +228,8 @@ def test_a_payload_passed_at_run_time_gives_the_reference_s_reactions(
 @pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=ROBOT_IDS)
 def test_reference_matches_pinocchio(name: str, robot: Robot) -> None:
     """
+    The reference matches Pinocchio.
+
     Gripper motion (``getFrameVelocity``, ``getFrameClassicalAcceleration``, base and gripper
     axes), RNEA efforts and the joint wrenches ``data.f`` (link and base axes).
     """
@@ -237,6 +249,8 @@ def test_reference_matches_pinocchio_on_a_model_built_without_the_loader(
     name: str, data: dict[str, Any]
 ) -> None:
     """
+    The reference matches Pinocchio on a model built without the loader.
+
     The same comparison against ``independent_model``'s Pinocchio model of the description
     mapping itself (its own rpy and DH placements, Pinocchio moving the bodies), so that a
     loader bug, which the reference and ``reference_pinocchio`` would share, shows too.
@@ -257,6 +271,8 @@ def test_reference_matches_pinocchio_on_a_model_built_without_the_loader(
 @pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=ROBOT_IDS)
 def test_every_link_frame_of_the_reference_matches_pinocchio(name: str, robot: Robot) -> None:
     """
+    Every link frame of the reference matches Pinocchio.
+
     Link ``i``: ``T_i`` is ``oMi``; ``Td_i [0; 1]``, ``Tdd_i [0; 1]`` are the velocity and
     classical acceleration of ``O_i``; ``omega_i``, ``epsilon_i`` are the angular parts of the
     joint's velocity and acceleration (world-aligned axes at ``O_i``).
@@ -316,6 +332,8 @@ def test_reference_matches_the_paper_s_formulas_for_the_angular_arm() -> None:
 
 def test_reference_reproduces_the_readme_worked_example() -> None:
     """
+    The reference reproduces the README's worked example.
+
     ``angular_3dof`` at rest, ``theta1 = pi/2``, ``theta2 = 0``: both arm links horizontal
     along +x. Hand sums: elbow ``-g (3 * 0.15 + 1 * 0.33)``, shoulder ``-g (4 * 0.2 + 3 * 0.55 +
     1 * 0.73)``, base 0; the elbow carries ``(3 + 1) g``, the shoulder ``(4 + 3 + 1) g``, the
@@ -340,6 +358,8 @@ def test_reference_reproduces_the_readme_worked_example() -> None:
 
 def test_reference_keeps_the_gyroscopic_term() -> None:
     """
+    The reference keeps the gyroscopic term.
+
     One body spinning at a constant rate ``w`` about z with products of inertia ``I_xz``,
     ``I_yz``, its COM on the axis, no gravity: the bearing moment is ``w^2 (-I_yz, I_xz, 0)``
     and the force zero. The paper's ``-I_S eps`` alone gives 0 here (``eps = 0``).

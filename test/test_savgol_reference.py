@@ -51,8 +51,9 @@ def exact_weights(
 
 def window_rows(i: int, count: int, window: int) -> range:
     """
-    The samples of the window for sample ``i``: centred, shifted inward at the ends (written
-    here from the documented rule).
+    Return the samples of the window for sample ``i``.
+
+    They are centred, shifted inward at the ends (written here from the documented rule).
     """
     start = i - window // 2
     start = max(0, min(start, count - window))
@@ -132,6 +133,8 @@ def test_weights_on_non_uniform_stamps_equal_exact_least_squares() -> None:
 
 def test_weights_reproduce_the_derivatives_of_a_polynomial_and_sum_to_zero() -> None:
     """
+    The weights reproduce the derivatives of a polynomial and sum to zero.
+
     Sanity of the impulse read-out itself: weights applied to samples of a cubic give its
     exact derivatives, and derivative weights of a constant sum to zero.
     """

@@ -116,4 +116,3 @@ def test_each_allowed_skip_says_why_and_matches_only_its_reason():
     assert unexpected([Skip('test/test_launch.py::t', 'launch_ros missing')], (rule,)) == []
     assert unexpected([Skip('test/test_launch.py::t', 'other')], (rule,)) != []
     assert unexpected([Skip('test/test_node.py::t', 'launch_ros missing')], (rule,)) != []
-

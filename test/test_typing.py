@@ -1,4 +1,6 @@
 """
+The whole package type-checks under ``mypy --strict``.
+
 The whole package type-checks under ``mypy --strict``: the numpy core, the rclpy node and its
 parameters, the messages, the demo and the offline tools (settings in setup.cfg ``[mypy]``).
 """

@@ -1,4 +1,6 @@
 """
+URDF -> Robot.
+
 URDF -> Robot: mapping rules on hand-written URDFs (closed-form expectations), refusals of bad
 and hostile URDFs, the canonical YAML round trip, the urdf_to_yaml command, and agreement with
 Pinocchio loading the same real URDF files (example-robot-data, test-only).
@@ -44,7 +46,7 @@ def features(**kw):
 
 
 def about_origin(mass, com, inertia):
-    """Inertia about the frame origin (additive over bodies): ``I_O = I_C + m (|c|^2 E - c c^T)``."""
+    """Return the inertia about the frame origin, ``I_O = I_C + m (|c|^2 E - c c^T)``, additive."""
     com = np.asarray(com, dtype=float)
     return np.asarray(inertia, dtype=float) + mass * (com @ com * np.eye(3) - np.outer(com, com))
 
@@ -78,7 +80,8 @@ def test_urdf_axis_is_normalised():
 
 
 def test_urdf_fixed_joint_composes_into_next_joint_origin():
-    # j2 origin = Tz(0.5) Rz(pi/2) (mid_joint) times Tx(0.1) (j2): at (0, 0.1, 0.5), rotated Rz(pi/2).
+    # j2 origin = Tz(0.5) Rz(pi/2) (mid_joint) times Tx(0.1) (j2): at (0, 0.1, 0.5),
+    # rotated Rz(pi/2).
     j2 = features(off_chain_links='ignore').joints[1]
     expected = np.array(
         [[0.0, -1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.1], [0.0, 0.0, 1.0, 0.5], [0.0, 0.0, 0.0, 1.0]]
@@ -96,8 +99,10 @@ def test_urdf_links_above_base_link_are_ground_and_compose_into_first_origin():
 
 def test_urdf_inertial_origin_rotates_inertia_and_fixed_child_is_merged_by_parallel_axis():
     body = features(off_chain_links='ignore').joints[0].link.body
-    # link1: m 1 at (0.1, 0, 0), diag(0.01, 0.02, 0.025) turned by Rz(pi/2) -> diag(0.02, 0.01, 0.025).
-    # mid: m 2, com (0.2, 0, 0) in mid -> Rz(pi/2) (0.2, 0, 0) + (0, 0, 0.5) = (0, 0.2, 0.5) in link1,
+    # link1: m 1 at (0.1, 0, 0), diag(0.01, 0.02, 0.025) turned by Rz(pi/2)
+    #        -> diag(0.02, 0.01, 0.025).
+    # mid: m 2, com (0.2, 0, 0) in mid -> Rz(pi/2) (0.2, 0, 0) + (0, 0, 0.5) = (0, 0.2, 0.5)
+    #      in link1,
     #      diag(0.003, 0.004, 0.005) -> diag(0.004, 0.003, 0.005).
     parts = [(1.0, [0.1, 0.0, 0.0], np.diag([0.02, 0.01, 0.025])),
              (2.0, [0.0, 0.2, 0.5], np.diag([0.004, 0.003, 0.005]))]
@@ -278,11 +283,9 @@ def test_urdf_mimic_joint_off_the_chain_follows_the_off_chain_rule():
     [
         ('base', 'nowhere', r"tip_link 'nowhere' is not a link of the URDF"),
         ('nowhere', 'tool', r"base_link 'nowhere' is not a link of the URDF"),
-        (
-            'tool',
-            'base',
-            r"tip_link 'base' is not downstream of base_link 'tool' \(base_link is downstream of tip_link",
-        ),
+        ('tool', 'base',
+         r"tip_link 'base' is not downstream of base_link 'tool' "
+         r'\(base_link is downstream of tip_link'),
         ('sensor', 'tool', r"tip_link 'tool' is not downstream of base_link 'sensor'$"),
         ('tool', 'tool', r"tip_link 'tool' is the base_link"),
         ('world', 'base', r"no moving joint between base_link 'world' and tip_link 'base'"),
@@ -318,6 +321,8 @@ def test_urdf_rejects_malformed_documents(text, pattern):
 
 def test_urdf_refuses_billion_laughs_at_the_doctype_before_any_entity():
     """
+    A URDF with a billion laughs is refused at the DOCTYPE, before any entity.
+
     Refused at the DOCTYPE's own line (2), before the first entity declaration (line 3) is
     read: nothing is expanded, whatever the machine's speed (no duration is asserted).
     """
@@ -498,6 +503,8 @@ REAL_CASES = [
 
 def pinocchio_outputs(case: RealCase, path: Path, robot, gravity_base, q, qd, qdd):
     """
+    Return Pinocchio's outputs from its own URDF model of the same file.
+
     Pinocchio's own URDF model of the same file: joints off the chain are locked at q = 0
     (``buildReducedModel``), after zeroing the inertias of the subtrees we ignore.
     """
@@ -639,14 +646,23 @@ def test_urdf_real_panda_fingers_must_be_told_how_to_be_treated():
 
 # --- hardening: long fixed runs, loops, limits, absurd values, encodings, urdf_to_yaml output ---
 
-BODY = '<inertial><origin xyz="{x} 0 0"/><mass value="{m}"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>'
+BODY = (
+    '<inertial><origin xyz="{x} 0 0"/><mass value="{m}"/>'
+    '<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>'
+)
 
 
 def fixed_run_urdf(count, mass=0.1, step=0.001):
-    """base -j (revolute)-> m, then ``count`` fixed joints in a row m -> f0 -> f1 ... (each +step in x)."""
+    """
+    Return the URDF of one revolute joint followed by a row of ``count`` fixed joints.
+
+    base -j (revolute)-> m, then ``count`` fixed joints in a row m -> f0 -> f1 ... (each +step
+    in x).
+    """
     links = ['<link name="base"/>', f'<link name="m">{BODY.format(x=0, m=1)}</link>']
     joints = [
-        '<joint name="j" type="revolute"><parent link="base"/><child link="m"/><axis xyz="0 0 1"/></joint>'
+        '<joint name="j" type="revolute"><parent link="base"/><child link="m"/>'
+        '<axis xyz="0 0 1"/></joint>'
     ]
     parent = 'm'
     for k in range(count):
