@@ -61,10 +61,8 @@ def demo(ros, description='angular_3dof', rate_hz=DEMO_RATE_HZ):
         JointStateDemo(
             context=ros.context,
             namespace=ros.namespace,
-            parameter_overrides=[
-                Parameter('description', value=description),
-                Parameter('rate_hz', value=rate_hz),
-            ],
+            parameter_overrides=[Parameter('description', value=description),
+                                 Parameter('rate_hz', value=rate_hz)],
         )
     )
 

@@ -90,10 +90,8 @@ def test_every_bundled_description_loads_as_written(name: str) -> None:
         assert np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-15)
     # Loading by path gives the same robot as loading by bundled name.
     by_path = load_description(str(path))
-    assert np.array_equal(
-        forward_kinematics(by_path, np.zeros(robot.dof)),
-        forward_kinematics(robot, np.zeros(robot.dof)),
-    )
+    assert np.array_equal(forward_kinematics(by_path, np.zeros(robot.dof)),
+                          forward_kinematics(robot, np.zeros(robot.dof)))
 
 
 def test_a_bundled_name_wins_over_a_file_of_that_name_in_the_working_directory(
@@ -247,32 +245,18 @@ def test_dh_rows_equal_the_explicit_origin_form() -> None:
     dh_robot = load_description('ur5e')
     explicit = robot_from_dict(_explicit_from_dh(_ur5e_raw()), 'ur5e_explicit')
     states = random_states(dh_robot, seed=12, samples=32)
-    assert np.allclose(
-        forward_kinematics(dh_robot, states.q),
-        forward_kinematics(explicit, states.q),
-        rtol=0.0,
-        atol=SAME_ARM_TOLERANCE,
-    )
+    assert np.allclose(forward_kinematics(dh_robot, states.q),
+                       forward_kinematics(explicit, states.q), rtol=0.0, atol=SAME_ARM_TOLERANCE)
     a = compute_outputs(dh_robot, states.q, states.qd, states.qdd)
     b = compute_outputs(explicit, states.q, states.qd, states.qdd)
-    for name in (
-        'velocity',
-        'acceleration',
-        'omega',
-        'epsilon',
-        'velocity_local',
-        'acceleration_local',
-    ):
+    for name in ('velocity', 'acceleration', 'omega', 'epsilon', 'velocity_local',
+                 'acceleration_local'):
         assert np.allclose(
             getattr(a.gripper, name), getattr(b.gripper, name), rtol=0.0, atol=SAME_ARM_TOLERANCE
         ), name
     for name in ('force', 'moment', 'force_local', 'moment_local', 'effort'):
-        assert np.allclose(
-            getattr(a.reactions, name),
-            getattr(b.reactions, name),
-            rtol=0.0,
-            atol=SAME_ARM_TOLERANCE,
-        ), name
+        assert np.allclose(getattr(a.reactions, name), getattr(b.reactions, name), rtol=0.0,
+                           atol=SAME_ARM_TOLERANCE), name
 
 
 def test_dh_row_theta_offset_and_trailing_alpha_reach_the_gripper() -> None:
@@ -348,11 +332,8 @@ def test_loader_rejects_inertia_breaking_the_triangle_inequality() -> None:
 
 def test_loader_accepts_a_thin_rod_on_the_triangle_boundary() -> None:
     data = _two_joint()
-    data['joints'][0]['link']['inertia'] = {
-        'ixx': 1.0,
-        'iyy': 1.0,
-        'izz': 0.0,
-    }  # I1 + I3 = I2 exactly
+    # I1 + I3 = I2 exactly
+    data['joints'][0]['link']['inertia'] = {'ixx': 1.0, 'iyy': 1.0, 'izz': 0.0}
     assert robot_from_dict(data).joints[0].link.body.inertia[0, 0] == 1.0
 
 
@@ -563,15 +544,9 @@ def test_joint_types_are_read_from_text() -> None:
 def test_model_arrays_are_read_only_so_cached_constants_cannot_go_stale():
     robot = load_description('angular_3dof')
     payload = RigidBody(2.0, [0.0, 0.0, 0.1], np.eye(3) * 1e-3)
-    for array in (
-        robot.gravity,
-        robot.joints[0].origin,
-        robot.joints[0].axis,
-        robot.joints[0].link.body.com,
-        robot.gripper.origin,
-        payload.com,
-        payload.inertia,
-    ):
+    for array in (robot.gravity, robot.joints[0].origin, robot.joints[0].axis,
+                  robot.joints[0].link.body.com, robot.gripper.origin, payload.com,
+                  payload.inertia):
         with pytest.raises(ValueError, match='read-only'):
             array[0] = 1.0
 
@@ -770,11 +745,8 @@ def test_values_at_the_limits_give_finite_outputs_for_a_joint_state_at_its_limit
             mass=1e6, com=[1e4, 1e4, 1e4], inertia={'ixx': 1e9, 'iyy': 1e9, 'izz': 1e9}
         )
     data['gravity'] = [1e3, 1e3, 1e3]
-    data['payload'] = {
-        'mass': 1e6,
-        'com': [1e4, 1e4, 1e4],
-        'inertia': {'ixx': 1e9, 'iyy': 1e9, 'izz': 1e9},
-    }
+    data['payload'] = {'mass': 1e6, 'com': [1e4, 1e4, 1e4],
+                       'inertia': {'ixx': 1e9, 'iyy': 1e9, 'izz': 1e9}}
     robot = robot_from_dict(data)
     outputs = compute_outputs(robot, [1e4] * 3, [1e4] * 3, [1e8] * 3)
     for array in (outputs.gripper.velocity, outputs.gripper.acceleration, outputs.reactions.force,

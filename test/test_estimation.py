@@ -12,9 +12,8 @@ RATE = 1000.0  # Hz
 JITTER = 0.3  # fraction of the nominal period, uniform +-
 EXACT = 1e-8  # absolute tolerance for "exact to rounding" (values of order 1..10)
 POLYFIT = 1e-7  # absolute tolerance against numpy.polyfit, first derivative (values ~1e3)
-POLYFIT_SECOND = (
-    1e-4  # the same for the second derivative (values ~1e5-1e6 on ms windows of noise)
-)
+# POLYFIT_SECOND: the same for the second derivative (values ~1e5-1e6 on ms windows of noise)
+POLYFIT_SECOND = 1e-4
 
 
 def jittered_stamps(count: int, rng: np.random.Generator, start: float = EPOCH) -> np.ndarray:
@@ -164,9 +163,8 @@ def test_causal_weights_match_the_pseudo_inverse_route_for_every_order(order: in
 
 
 def test_causal_weights_fall_back_to_the_pseudo_inverse_when_stamps_coincide() -> None:
-    offsets = np.array(
-        [-1.0, -1.0, -1.0, -1.0, 0.0]
-    )  # two distinct times: order 2 is underdetermined
+    # two distinct times: order 2 is underdetermined
+    offsets = np.array([-1.0, -1.0, -1.0, -1.0, 0.0])
     weights = estimation._EndpointWeights(2, 5)(offsets, 1.0)
     np.testing.assert_array_equal(weights, estimation._derivative_weights(offsets, 2, 1.0))
     assert np.all(np.isfinite(weights))
@@ -183,9 +181,8 @@ def test_offline_savgol_is_exact_for_cubics_everywhere_including_the_ends(
     rng = np.random.default_rng(3)
     stamps = jittered_stamps(200, rng)
     local = stamps - EPOCH
-    coefficients = np.array(
-        [[0.1, -0.2], [1.0, 0.5], [-2.0, 0.3], [4.0, -1.5]]
-    )  # rows: powers 0..3
+    # rows: powers 0..3
+    coefficients = np.array([[0.1, -0.2], [1.0, 0.5], [-2.0, 0.3], [4.0, -1.5]])
     x = sum(coefficients[p] * local[:, None] ** p for p in range(4))
     dx = sum(p * coefficients[p] * local[:, None] ** (p - 1) for p in range(1, 4))
     ddx = sum(p * (p - 1) * coefficients[p] * local[:, None] ** (p - 2) for p in range(2, 4))

@@ -1,9 +1,9 @@
 """
 The rules of the node's external-load inputs, without DDS.
 
-The rules of the node's external-load inputs without DDS: which tool wrench a sample uses,
-refusals, frame names with a prefix, the measured efforts a Sample carries, the WrenchStamped
-reader and the serialized layout of the two estimate topics (against rclpy's serializer).
+Which tool wrench a sample uses, refusals, frame names with a prefix, the measured efforts a Sample
+carries, the WrenchStamped reader and the serialized layout of the two estimate topics (against
+rclpy's serializer).
 """
 
 from __future__ import annotations

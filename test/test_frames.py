@@ -1,8 +1,8 @@
 """
 Frames that a TF tree has.
 
-Frames that a TF tree has: the frame_prefix on every frame_id (as robot_state_publisher
-prefixes its frames), and a gripper frame that is the tip link's only when it is that frame.
+The frame_prefix on every frame_id (as robot_state_publisher prefixes its frames), and a gripper
+frame that is the tip link's only when it is that frame.
 """
 
 from __future__ import annotations

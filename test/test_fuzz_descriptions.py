@@ -1,11 +1,11 @@
 """
 Fuzz of the description loaders (issue 12), seeded, valid and hostile.
 
-Fuzz of the description loaders (issue 12): random YAML descriptions and URDFs, seeded, valid
-and hostile (the attack classes of ``fuzz_inputs``), each ending in a clean load or a
-DescriptionError with a message, and the command-line tools in exit 0 or 2 with a message, no
-traceback. Bounded time and memory are asserted by resource limits on the child process that
-runs them (1 GiB of address space, 120 CPU seconds; ``bounded_run``), not by timing.
+Random YAML descriptions and URDFs, seeded, valid and hostile (the attack classes of
+``fuzz_inputs``), each ending in a clean load or a DescriptionError with a message, and the
+command-line tools in exit 0 or 2 with a message, no traceback. Bounded time and memory are
+asserted by resource limits on the child process that runs them (1 GiB of address space, 120 CPU
+seconds; ``bounded_run``), not by timing.
 """
 
 from __future__ import annotations

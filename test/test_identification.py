@@ -1,9 +1,8 @@
 """
 Payload identification.
 
-Payload identification: the regressor against Pinocchio, recovery of the 10 parameters from
-exact and noisy efforts, honest standard errors, what static poses and 3-joint arms cannot
-determine.
+The regressor against Pinocchio, recovery of the 10 parameters from exact and noisy efforts, honest
+standard errors, what static poses and 3-joint arms cannot determine.
 """
 
 from __future__ import annotations

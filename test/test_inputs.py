@@ -1,9 +1,9 @@
 """
 Bounded input (manip_kinematics/inputs.py).
 
-Bounded input (manip_kinematics/inputs.py): the YAML loader's node count, depth, duplicate
-keys, cycles and integer length, with libyaml's parser and with PyYAML's own; limits raised by
-their environment variables; bounded file reads; short quotes of any value.
+The YAML loader's node count, depth, duplicate keys, cycles and integer length, with libyaml's
+parser and with PyYAML's own; limits raised by their environment variables; bounded file reads;
+short quotes of any value.
 """
 
 from __future__ import annotations

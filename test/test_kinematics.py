@@ -114,18 +114,10 @@ def fd_case(request: pytest.FixtureRequest) -> dict[str, np.ndarray]:
         robot, trajectory.q(stencil), trajectory.qd(stencil), trajectory.qdd(stencil)
     )
     stencil_omega = gripper_motion(robot, stencil_chain).omega.reshape(len(TRAJECTORY_TIMES), 5, 3)
-    chain = chain_motion(
-        robot,
-        trajectory.q(TRAJECTORY_TIMES),
-        trajectory.qd(TRAJECTORY_TIMES),
-        trajectory.qdd(TRAJECTORY_TIMES),
-    )
-    link_T = chain_motion(
-        robot,
-        trajectory.q(stencil),
-        np.zeros((len(stencil), robot.dof)),
-        np.zeros((len(stencil), robot.dof)),
-    ).T
+    chain = chain_motion(robot, trajectory.q(TRAJECTORY_TIMES), trajectory.qd(TRAJECTORY_TIMES),
+                         trajectory.qdd(TRAJECTORY_TIMES))
+    link_T = chain_motion(robot, trajectory.q(stencil), np.zeros((len(stencil), robot.dof)),
+                          np.zeros((len(stencil), robot.dof))).T
     link_T = link_T.reshape(len(TRAJECTORY_TIMES), 5, robot.dof, 4, 4)
     return {
         'motion': gripper_motion(robot, chain),
@@ -178,13 +170,8 @@ def test_finite_differences_tell_classical_from_spatial_acceleration(fd_case: di
 def _pinocchio_robots() -> list[tuple[str, Robot]]:
     robots = [
         (name, load_description(name))
-        for name in (
-            'ur5e',
-            'angular_3dof',
-            'spherical_3dof',
-            'cylindrical_3dof',
-            'cartesian_3dof',
-        )
+        for name in ('ur5e', 'angular_3dof', 'spherical_3dof', 'cylindrical_3dof',
+                     'cartesian_3dof')
     ]
     robots.append(('seven_joint', seven_joint_chain()))
     robots += [
@@ -242,19 +229,11 @@ def test_batch_of_samples_equals_samples_one_by_one(robot: Robot) -> None:
         single = compute_outputs(robot, states.q[k], states.qd[k], states.qdd[k])
         for vector in GRIPPER_VECTORS + ('pose',):
             assert getattr(single.gripper, vector).shape[0] == 1
-            assert np.allclose(
-                getattr(batch.gripper, vector)[k],
-                getattr(single.gripper, vector)[0],
-                rtol=0.0,
-                atol=BATCH_TOLERANCE,
-            )
+            assert np.allclose(getattr(batch.gripper, vector)[k],
+                               getattr(single.gripper, vector)[0], rtol=0.0, atol=BATCH_TOLERANCE)
         for name in ('force', 'moment', 'force_local', 'moment_local', 'effort'):
-            assert np.allclose(
-                getattr(batch.reactions, name)[k],
-                getattr(single.reactions, name)[0],
-                rtol=0.0,
-                atol=BATCH_TOLERANCE,
-            )
+            assert np.allclose(getattr(batch.reactions, name)[k],
+                               getattr(single.reactions, name)[0], rtol=0.0, atol=BATCH_TOLERANCE)
 
 
 @pytest.mark.parametrize(
@@ -278,14 +257,8 @@ def test_velocity_and_acceleration_of_a_link_point_at_the_gripper_centre_are_the
 
 def _chunk_boundary_indices(samples_per_chunk: int, samples: int) -> list[int]:
     return sorted(
-        {
-            0,
-            samples_per_chunk - 1,
-            samples_per_chunk,
-            2 * samples_per_chunk - 1,
-            2 * samples_per_chunk,
-            samples - 1,
-        }
+        {0, samples_per_chunk - 1, samples_per_chunk, 2 * samples_per_chunk - 1,
+         2 * samples_per_chunk, samples - 1}
     )
 
 
@@ -307,12 +280,8 @@ def test_a_batch_larger_than_the_internal_chunk_matches_pinocchio_at_the_chunk_e
                 np.max(np.abs(getattr(motion, vector)[k] - getattr(expected, vector)))
                 < PINOCCHIO_TOLERANCE
             ), (k, vector)
-            assert np.allclose(
-                getattr(motion, vector)[k],
-                getattr(single, vector)[0],
-                rtol=0.0,
-                atol=BATCH_TOLERANCE,
-            ), (k, vector)
+            assert np.allclose(getattr(motion, vector)[k], getattr(single, vector)[0], rtol=0.0,
+                               atol=BATCH_TOLERANCE), (k, vector)
 
 
 def test_a_single_sample_argument_broadcasts_against_a_batch() -> None:
@@ -322,12 +291,8 @@ def test_a_single_sample_argument_broadcasts_against_a_batch() -> None:
     for k in range(5):
         single = compute_outputs(robot, states.q[0], states.qd[k], states.qdd[0])
         for vector in GRIPPER_VECTORS:
-            assert np.allclose(
-                getattr(batch.gripper, vector)[k],
-                getattr(single.gripper, vector)[0],
-                rtol=0.0,
-                atol=BATCH_TOLERANCE,
-            )
+            assert np.allclose(getattr(batch.gripper, vector)[k],
+                               getattr(single.gripper, vector)[0], rtol=0.0, atol=BATCH_TOLERANCE)
 
 
 def test_many_short_lived_robots_each_get_their_own_kinematics() -> None:

@@ -1,8 +1,7 @@
 """
 d'Alembert kinetostatics.
 
-d'Alembert kinetostatics: statics by hand, the payload's share, Pinocchio RNEA, and the
-gyroscopic term the paper leaves out.
+Statics by hand, the payload's share, Pinocchio RNEA, and the gyroscopic term the paper leaves out.
 
 Expected values come from link poses computed here (a few lines of Rodrigues, independent of the
 core's recursion), from Pinocchio (RNEA efforts and the joint wrenches ``data.f``) and from a
@@ -63,13 +62,8 @@ def solve(robot: Robot, q, qd, qdd, path: str, payload: RigidBody | None = None)
 def _bundled_and_random() -> list[tuple[str, Robot]]:
     robots = [
         (name, load_description(name))
-        for name in (
-            'ur5e',
-            'angular_3dof',
-            'spherical_3dof',
-            'cylindrical_3dof',
-            'cartesian_3dof',
-        )
+        for name in ('ur5e', 'angular_3dof', 'spherical_3dof', 'cylindrical_3dof',
+                     'cartesian_3dof')
     ]
     robots.append(('seven_joint', seven_joint_chain()))
     robots += [

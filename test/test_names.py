@@ -1,10 +1,10 @@
 """
 Joint names that are not topic-name tokens.
 
-Joint names that are not topic-name tokens: the mapping rule, checked against rclpy's own
-topic-name validation, and the node with such names from a YAML file and from the
-robot_description topic (it starts, publishes on the mapped topics, keeps the real names in
-joint_efforts, and a description whose topics cannot exist never kills a running node).
+The mapping rule, checked against rclpy's own topic-name validation, and the node with such names
+from a YAML file and from the robot_description topic (it starts, publishes on the mapped topics,
+keeps the real names in joint_efforts, and a description whose topics cannot exist never kills a
+running node).
 """
 
 from __future__ import annotations

@@ -170,12 +170,10 @@ def angular() -> Arm:
             + 2 * l1 * l2 * theta1_d * (theta1_d + theta2_d) * cos(theta2)
             + reach**2 * phi_d**2
         ),
-        'x_dd': -reach * (phi_dd * sf + phi_d**2 * cf)
-        - 2 * reach_rate * phi_d * sf
-        + reach_accel * cf,
-        'y_dd': reach * (phi_dd * cf - phi_d**2 * sf)
-        + 2 * reach_rate * phi_d * cf
-        + reach_accel * sf,
+        'x_dd': (-reach * (phi_dd * sf + phi_d**2 * cf) - 2 * reach_rate * phi_d * sf
+                 + reach_accel * cf),
+        'y_dd': (reach * (phi_dd * cf - phi_d**2 * sf) + 2 * reach_rate * phi_d * cf
+                 + reach_accel * sf),
         'z_dd': (
             -l1 * theta1_dd * s1
             - l1 * theta1_d**2 * c1
@@ -185,14 +183,8 @@ def angular() -> Arm:
     }
     position = sp.Matrix([reach * cf, reach * sf, l + l1 * c1 + l2 * c12])
     lengths = {l: ANGULAR_L, l1: ANGULAR_L1, l2: ANGULAR_L2}
-    return _derive(
-        (phi, theta1, theta2),
-        (phi_d, theta1_d, theta2_d),
-        (phi_dd, theta1_dd, theta2_dd),
-        position,
-        printed,
-        lengths,
-    )
+    return _derive((phi, theta1, theta2), (phi_d, theta1_d, theta2_d),
+                   (phi_dd, theta1_dd, theta2_dd), position, printed, lengths)
 
 
 def _is_trig_identity(expr: sp.Expr) -> bool:
@@ -209,22 +201,14 @@ def _is_trig_identity(expr: sp.Expr) -> bool:
     s_syms = [sp.Symbol(f's_{a}') for a in angles]
     c_syms = [sp.Symbol(f'c_{a}') for a in angles]
     polynomial = expanded.subs(
-        {
-            **{sin(a): s for a, s in zip(angles, s_syms)},
-            **{cos(a): c for a, c in zip(angles, c_syms)},
-        }
+        {**{sin(a): s for a, s in zip(angles, s_syms)},
+         **{cos(a): c for a, c in zip(angles, c_syms)}}
     )
     if polynomial == 0:
         return True
     others = sorted(polynomial.free_symbols - set(s_syms) - set(c_syms), key=str)
-    _, remainder = sp.reduced(
-        polynomial,
-        [s**2 + c**2 - 1 for s, c in zip(s_syms, c_syms)],
-        *s_syms,
-        *c_syms,
-        *others,
-        order='lex',
-    )
+    _, remainder = sp.reduced(polynomial, [s**2 + c**2 - 1 for s, c in zip(s_syms, c_syms)],
+                              *s_syms, *c_syms, *others, order='lex')
     return sp.expand(remainder) == 0
 
 

@@ -1,8 +1,8 @@
 """
 Static poses for payload identification.
 
-Static poses for payload identification: the proposal beats random poses, stays within the
-limits, and names what no static pose of an arm can determine.
+The proposal beats random poses, stays within the limits, and names what no static pose of an arm
+can determine.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """
 The whole package type-checks under ``mypy --strict``.
 
-The whole package type-checks under ``mypy --strict``: the numpy core, the rclpy node and its
-parameters, the messages, the demo and the offline tools (settings in setup.cfg ``[mypy]``).
+The numpy core, the rclpy node and its parameters, the messages, the demo and the offline tools
+(settings in setup.cfg ``[mypy]``).
 """
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
 """
 URDF -> Robot.
 
-URDF -> Robot: mapping rules on hand-written URDFs (closed-form expectations), refusals of bad
-and hostile URDFs, the canonical YAML round trip, the urdf_to_yaml command, and agreement with
-Pinocchio loading the same real URDF files (example-robot-data, test-only).
+Mapping rules on hand-written URDFs (closed-form expectations), refusals of bad and hostile URDFs,
+the canonical YAML round trip, the urdf_to_yaml command, and agreement with Pinocchio loading the
+same real URDF files (example-robot-data, test-only).
 """
 
 from __future__ import annotations
@@ -57,11 +57,8 @@ def about_origin(mass, com, inertia):
 def test_urdf_joint_types_map_continuous_to_revolute_and_keep_prismatic():
     robot = features(off_chain_links='ignore')
     assert robot.joint_names == ('j1', 'j2', 'j3')
-    assert [j.type for j in robot.joints] == [
-        JointType.REVOLUTE,
-        JointType.REVOLUTE,
-        JointType.PRISMATIC,
-    ]
+    assert [j.type for j in robot.joints] == [JointType.REVOLUTE, JointType.REVOLUTE,
+                                              JointType.PRISMATIC]
     assert robot.link_names == ('link1', 'link2', 'link3')
     assert robot.base_frame == 'base'
     assert robot.name == 'features'
@@ -201,12 +198,8 @@ def test_urdf_link_without_inertial_is_massless_with_one_warning_naming_it():
 def test_urdf_ignores_visual_collision_transmission_and_limits():
     text = FEATURES.read_text()
     stripped = text
-    for start, end in (
-        ('<visual>', '</visual>'),
-        ('<collision>', '</collision>'),
-        ('<transmission', '</transmission>'),
-        ('<limit', '/>'),
-    ):
+    for start, end in (('<visual>', '</visual>'), ('<collision>', '</collision>'),
+                       ('<transmission', '</transmission>'), ('<limit', '/>')):
         while start in stripped:
             i = stripped.index(start)
             stripped = stripped[:i] + stripped[stripped.index(end, i) + len(end):]
@@ -221,11 +214,8 @@ def test_urdf_ignores_visual_collision_transmission_and_limits():
 def test_urdf_rpy_extraction_inverts_rpy_matrix_even_at_gimbal_lock():
     rng = np.random.default_rng(SEED)
     cases = [rng.uniform(-math.pi, math.pi, 3) for _ in range(50)]
-    cases += [
-        np.array([0.3, HALF_PI, -1.1]),
-        np.array([0.3, -HALF_PI, 0.7]),
-        np.array([0.0, HALF_PI - 1e-9, 0.2]),
-    ]
+    cases += [np.array([0.3, HALF_PI, -1.1]), np.array([0.3, -HALF_PI, 0.7]),
+              np.array([0.0, HALF_PI - 1e-9, 0.2])]
     for rpy in cases:
         rotation = rpy_matrix(rpy)
         np.testing.assert_allclose(rpy_matrix(rotation_rpy(rotation)), rotation, atol=EXACT)
@@ -361,11 +351,8 @@ def test_urdf_file_that_cannot_be_read_names_it(tmp_path):
 
 def random_state(robot, rng, samples=SAMPLES):
     n = robot.dof
-    return (
-        rng.uniform(-math.pi, math.pi, (samples, n)),
-        rng.uniform(-2.0, 2.0, (samples, n)),
-        rng.uniform(-5.0, 5.0, (samples, n)),
-    )
+    return (rng.uniform(-math.pi, math.pi, (samples, n)), rng.uniform(-2.0, 2.0, (samples, n)),
+            rng.uniform(-5.0, 5.0, (samples, n)))
 
 
 def output_arrays(outputs):
@@ -477,20 +464,11 @@ class RealCase:
 
 REAL_CASES = [
     RealCase('ur_description/urdf/ur5_robot.urdf', 'base_link', 'tool0'),
-    RealCase(
-        'ur_description/urdf/ur5_robot.urdf',
-        'world',
-        'wrist_3_link',
-        tip_offset=(0.0, 0.0, 0.12, 0.0, 0.4, 0.0),
-    ),
+    RealCase('ur_description/urdf/ur5_robot.urdf', 'world', 'wrist_3_link',
+             tip_offset=(0.0, 0.0, 0.12, 0.0, 0.4, 0.0)),
     RealCase('panda_description/urdf/panda.urdf', 'panda_link0', 'panda_link8', 'lump'),
-    RealCase(
-        'panda_description/urdf/panda.urdf',
-        'panda_link0',
-        'panda_hand',
-        'ignore',
-        (0.0, 0.0, 0.1034, 0.0, 0.0, 0.0),
-    ),
+    RealCase('panda_description/urdf/panda.urdf', 'panda_link0', 'panda_hand', 'ignore',
+             (0.0, 0.0, 0.1034, 0.0, 0.0, 0.0)),
     RealCase('panda_description/urdf/panda.urdf', 'panda_link0', 'panda_leftfinger', 'lump'),
     # base_link inside the arm, turned against the URDF root: joints above it are locked at q = 0.
     RealCase('panda_description/urdf/panda.urdf', 'panda_link2', 'panda_hand', 'lump'),
@@ -518,9 +496,8 @@ def pinocchio_outputs(case: RealCase, path: Path, robot, gravity_base, q, qd, qd
     if case.off_chain_links == 'ignore':
         for jid in range(1, full.njoints):
             parent = full.parents[jid]
-            if (
-                jid not in ancestors_of_chain and parent in chain_set
-            ):  # a moving branch off the chain
+            # a moving branch off the chain
+            if jid not in ancestors_of_chain and parent in chain_set:
                 for sub in full.subtrees[jid]:
                     full.inertias[sub] = pin.Inertia.Zero()
     locked = [jid for jid in range(1, full.njoints) if jid not in chain_set]
@@ -533,9 +510,8 @@ def pinocchio_outputs(case: RealCase, path: Path, robot, gravity_base, q, qd, qd
 
     tip = model.frames[model.getFrameId(case.tip)]
     offset = pin.SE3(rpy_matrix(case.tip_offset[3:]), np.array(case.tip_offset[:3]))
-    tip_joint = (
-        tip.parentJoint if hasattr(tip, 'parentJoint') else tip.parent
-    )  # Pinocchio 2: parent
+    # Pinocchio 2: parent
+    tip_joint = tip.parentJoint if hasattr(tip, 'parentJoint') else tip.parent
     gripper = model.addFrame(
         pin.Frame('gripper_M', tip_joint, 0, tip.placement * offset, pin.FrameType.OP_FRAME)
     )
@@ -546,26 +522,14 @@ def pinocchio_outputs(case: RealCase, path: Path, robot, gravity_base, q, qd, qd
 
     result = {
         k: []
-        for k in (
-            'velocity',
-            'acceleration',
-            'omega',
-            'epsilon',
-            'velocity_local',
-            'acceleration_local',
-            'force',
-            'moment',
-            'force_local',
-            'moment_local',
-            'effort',
-        )
+        for k in ('velocity', 'acceleration', 'omega', 'epsilon', 'velocity_local',
+                  'acceleration_local', 'force', 'moment', 'force_local', 'moment_local', 'effort')
     }
     for k in range(q.shape[0]):
         dq, v, a = np.zeros(model.nv), np.zeros(model.nv), np.zeros(model.nv)
         dq[v_index], v[v_index], a[v_index] = q[k], qd[k], qdd[k]
-        q_pin = pin.integrate(
-            model, pin.neutral(model), dq
-        )  # angle q also for continuous (cos, sin) joints
+        # angle q also for continuous (cos, sin) joints
+        q_pin = pin.integrate(model, pin.neutral(model), dq)
         pin.forwardKinematics(model, data, q_pin, v, a)
         pin.updateFramePlacements(model, data)
         world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -636,12 +600,8 @@ def test_urdf_real_panda_fingers_must_be_told_how_to_be_treated():
     with pytest.raises(
         DescriptionError, match=r"joint 'panda_finger_joint2': mimics 'panda_finger_joint1'"
     ):
-        robot_from_urdf_file(
-            root / 'panda_description/urdf/panda.urdf',
-            'panda_link0',
-            'panda_rightfinger',
-            off_chain_links='lump',
-        )
+        robot_from_urdf_file(root / 'panda_description/urdf/panda.urdf', 'panda_link0',
+                             'panda_rightfinger', off_chain_links='lump')
 
 
 # --- hardening: long fixed runs, loops, limits, absurd values, encodings, urdf_to_yaml output ---
@@ -808,10 +768,8 @@ def test_urdf_to_yaml_replaces_an_existing_file_only_with_force(tmp_path, capsys
     assert out.read_text() == 'my notes\n'
     assert main(args + ['--force']) == 0
     assert load_description(str(out)).joint_names == ('j',)
-    assert sorted(p.name for p in tmp_path.iterdir()) == [
-        'notes.yaml',
-        'robot.urdf',
-    ]  # no temporary left
+    # no temporary left
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['notes.yaml', 'robot.urdf']
 
 
 def test_urdf_to_yaml_notes_the_topic_names_of_awkward_joint_names(tmp_path, capsys):
