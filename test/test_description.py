@@ -211,9 +211,8 @@ def _explicit_from_dh(raw: dict[str, Any]) -> dict[str, Any]:
     tool = np.eye(4)
     tool[0, 3] = a_prev
     tool[:3, :3] = _rot_x(alpha_prev)
-    assert np.allclose(data['gripper']['origin']['xyz'], 0.0) and np.allclose(
-        data['gripper']['origin']['rpy'], 0.0
-    )
+    assert (np.allclose(data['gripper']['origin']['xyz'], 0.0)
+            and np.allclose(data['gripper']['origin']['rpy'], 0.0))
     data['gripper']['origin'] = {'xyz': list(tool[:3, 3]), 'rpy': [alpha_prev, 0.0, 0.0]}
     return data
 

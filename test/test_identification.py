@@ -31,9 +31,8 @@ ROBOTS = [
     (name, load_description(name))
     for name in ('ur5e', 'angular_3dof', 'spherical_3dof', 'cylindrical_3dof')
 ]
-ROBOTS += [('seven_joint', seven_joint_chain())] + [
-    (f'random_{s}', random_chain(s, dof=2 + s % 6)) for s in range(400, 406)
-]
+ROBOTS += ([('seven_joint', seven_joint_chain())]
+           + [(f'random_{s}', random_chain(s, dof=2 + s % 6)) for s in range(400, 406)])
 IDS = [name for name, _ in ROBOTS]
 
 

@@ -58,9 +58,8 @@ def time_derivative(
     expr: sp.Expr, q: Sequence[sp.Symbol], qd: Sequence[sp.Symbol], qdd: Sequence[sp.Symbol]
 ) -> sp.Expr:
     """``d/dt expr(q, qd) = sum_j (d expr/d q_j) qd_j + (d expr/d qd_j) qdd_j`` (chain rule)."""
-    return sum(sp.diff(expr, a) * b for a, b in zip(q, qd)) + sum(
-        sp.diff(expr, a) * b for a, b in zip(qd, qdd)
-    )
+    return (sum(sp.diff(expr, a) * b for a, b in zip(q, qd))
+            + sum(sp.diff(expr, a) * b for a, b in zip(qd, qdd)))
 
 
 @dataclass
@@ -450,9 +449,8 @@ def _lagrange_efforts(
     ``vee(R^T dR/dq_j)`` (body angular velocity ``w = R^T Rd``, body axes), ``V = -sum m g . r_S``;
     body data from ``robot`` (the bundled YAML).
     """
-    bodies = [(frame, joint.link.body) for frame, joint in zip(frames, robot.joints)] + [
-        (gripper, robot.payload)
-    ]
+    bodies = ([(frame, joint.link.body) for frame, joint in zip(frames, robot.joints)]
+              + [(gripper, robot.payload)])
     gravity = sp.Matrix([float(x) for x in robot.gravity])
     mass_matrix, potential = sp.zeros(len(q), len(q)), sp.Integer(0)
     for frame, body in bodies:
