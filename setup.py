@@ -2,43 +2,45 @@ from glob import glob
 
 from setuptools import Extension, find_packages, setup
 
-package_name = "manip_kinematics"
+package_name = 'manip_kinematics'
 
 setup(
     name=package_name,
-    version="0.1.0",
-    packages=find_packages(exclude=["test", "test.*"]),
-    package_data={package_name: ["py.typed"]},
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    package_data={package_name: ['py.typed']},
     data_files=[
-        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
-        ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", glob("config/*.yaml")),
-        ("share/" + package_name + "/config/robots", glob("config/robots/*.yaml")),
-        ("share/" + package_name + "/msg_examples", glob("msg_examples/*.yaml")),
-        ("share/" + package_name + "/launch", glob("launch/*.py")),
-        ("share/" + package_name + "/urdf", glob("urdf/*.urdf")),
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config/robots', glob('config/robots/*.yaml')),
+        ('share/' + package_name + '/msg_examples', glob('msg_examples/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.py')),
+        ('share/' + package_name + '/urdf', glob('urdf/*.urdf')),
     ],
-    install_requires=["setuptools"],
-    extras_require={"offline": ["rosbags", "matplotlib"]},
+    install_requires=['setuptools'],
+    extras_require={'offline': ['rosbags', 'matplotlib']},
     # The compiled per-sample kernel (manip_kinematics/kernel.py): optional, so a machine without
     # a C compiler or Python headers still builds the package, which then runs the numpy path.
-    ext_modules=[Extension("manip_kinematics._kernel", ["manip_kinematics/_kernel.c"], optional=True)],
+    ext_modules=[
+        Extension('manip_kinematics._kernel', ['manip_kinematics/_kernel.c'], optional=True)
+    ],
     zip_safe=False,
-    maintainer="manip_kinematics maintainers",
-    maintainer_email="maintainers@manip-kinematics.org",
-    description="Gripper kinematics and joint reactions of serial manipulators from JointState.",
-    license="Apache-2.0",
-    tests_require=["pytest"],
+    maintainer='manip_kinematics maintainers',
+    maintainer_email='maintainers@manip-kinematics.org',
+    description='Gripper kinematics and joint reactions of serial manipulators from JointState.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
     entry_points={
-        "console_scripts": [
-            "kinematics_node = manip_kinematics.node:main",
-            "joint_state_demo = manip_kinematics.demo:main",
-            "process_bag = manip_kinematics.tools.process_bag:main",
-            "trajectory_loads = manip_kinematics.tools.trajectory_loads:main",
-            "record_outputs = manip_kinematics.tools.record:main",
-            "urdf_to_yaml = manip_kinematics.urdf_cli:main",
-            "identify_payload = manip_kinematics.tools.identify_payload:main",
-            "propose_payload_poses = manip_kinematics.tools.propose_payload_poses:main",
+        'console_scripts': [
+            'kinematics_node = manip_kinematics.node:main',
+            'joint_state_demo = manip_kinematics.demo:main',
+            'process_bag = manip_kinematics.tools.process_bag:main',
+            'trajectory_loads = manip_kinematics.tools.trajectory_loads:main',
+            'record_outputs = manip_kinematics.tools.record:main',
+            'urdf_to_yaml = manip_kinematics.urdf_cli:main',
+            'identify_payload = manip_kinematics.tools.identify_payload:main',
+            'propose_payload_poses = manip_kinematics.tools.propose_payload_poses:main',
         ],
     },
 )

@@ -1,5 +1,8 @@
-"""Start kinematics_node with the shipped parameters file; optionally the demo publisher, and
-robot_state_publisher with the arm's URDF so that RViz or Foxglove show the arm and its frames.
+"""
+Start kinematics_node with the shipped parameters file.
+
+Optionally also the demo publisher, and robot_state_publisher with the arm's URDF so that RViz
+or Foxglove show the arm and its frames.
 
     ros2 launch manip_kinematics kinematics.launch.py
     ros2 launch manip_kinematics kinematics.launch.py description:=ur5e demo:=true rsp:=true
@@ -34,101 +37,101 @@ from launch_ros.parameter_descriptions import ParameterValue
 
 
 def generate_launch_description():
-    share = get_package_share_directory("manip_kinematics")
-    default_params = os.path.join(share, "config", "kinematics_node.params.yaml")
-    description = LaunchConfiguration("description")
-    namespace = LaunchConfiguration("namespace")
-    use_sim_time = LaunchConfiguration("use_sim_time")
-    frame_prefix = ParameterValue(LaunchConfiguration("frame_prefix"), value_type=str)
+    share = get_package_share_directory('manip_kinematics')
+    default_params = os.path.join(share, 'config', 'kinematics_node.params.yaml')
+    description = LaunchConfiguration('description')
+    namespace = LaunchConfiguration('namespace')
+    use_sim_time = LaunchConfiguration('use_sim_time')
+    frame_prefix = ParameterValue(LaunchConfiguration('frame_prefix'), value_type=str)
     description_name = ParameterValue(description, value_type=str)
     return LaunchDescription(
         [
             DeclareLaunchArgument(
-                "params_file",
+                'params_file',
                 default_value=default_params,
-                description="Parameters file of kinematics_node (keyed /**).",
+                description='Parameters file of kinematics_node (keyed /**).',
             ),
             DeclareLaunchArgument(
-                "description",
-                default_value="angular_3dof",
-                description="YAML description path or bundled name.",
+                'description',
+                default_value='angular_3dof',
+                description='YAML description path or bundled name.',
             ),
             DeclareLaunchArgument(
-                "namespace",
-                default_value="",
+                'namespace',
+                default_value='',
                 description="Namespace of every node started here ('' = none).",
             ),
             DeclareLaunchArgument(
-                "use_sim_time",
-                default_value="false",
-                description="Use /clock time in every node started here.",
+                'use_sim_time',
+                default_value='false',
+                description='Use /clock time in every node started here.',
             ),
             DeclareLaunchArgument(
-                "frame_prefix",
-                default_value="",
-                description="Prefix of every frame_id (node, robot_state_publisher), e.g. left/.",
+                'frame_prefix',
+                default_value='',
+                description='Prefix of every frame_id (node, robot_state_publisher), e.g. left/.',
             ),
             DeclareLaunchArgument(
-                "echo_period",
-                default_value="0.0",
-                description="Log a one-line summary of the outputs this often (s); 0 = off.",
+                'echo_period',
+                default_value='0.0',
+                description='Log a one-line summary of the outputs this often (s); 0 = off.',
             ),
             DeclareLaunchArgument(
-                "demo",
-                default_value="false",
-                description="Also run joint_state_demo for the same description.",
+                'demo',
+                default_value='false',
+                description='Also run joint_state_demo for the same description.',
             ),
             DeclareLaunchArgument(
-                "rsp",
-                default_value="false",
-                description="Also run robot_state_publisher with the URDF (for RViz, Foxglove).",
+                'rsp',
+                default_value='false',
+                description='Also run robot_state_publisher with the URDF (for RViz, Foxglove).',
             ),
             DeclareLaunchArgument(
-                "urdf",
-                default_value=[os.path.join(share, "urdf", ""), description, ".urdf"],
+                'urdf',
+                default_value=[os.path.join(share, 'urdf', ''), description, '.urdf'],
                 description="URDF for robot_state_publisher (default: the bundled arm's).",
             ),
             Node(
-                package="manip_kinematics",
-                executable="kinematics_node",
-                name="manip_kinematics",
+                package='manip_kinematics',
+                executable='kinematics_node',
+                name='manip_kinematics',
                 namespace=namespace,
-                output="screen",
+                output='screen',
                 parameters=[
-                    LaunchConfiguration("params_file"),
+                    LaunchConfiguration('params_file'),
                     {
-                        "description": description_name,
-                        "frame_prefix": frame_prefix,
-                        "echo_period": LaunchConfiguration("echo_period"),
-                        "use_sim_time": use_sim_time,
+                        'description': description_name,
+                        'frame_prefix': frame_prefix,
+                        'echo_period': LaunchConfiguration('echo_period'),
+                        'use_sim_time': use_sim_time,
                     },
                 ],
             ),
             Node(
-                package="manip_kinematics",
-                executable="joint_state_demo",
-                name="joint_state_demo",
+                package='manip_kinematics',
+                executable='joint_state_demo',
+                name='joint_state_demo',
                 namespace=namespace,
-                output="screen",
-                parameters=[{"description": description_name, "use_sim_time": use_sim_time}],
-                condition=IfCondition(LaunchConfiguration("demo")),
+                output='screen',
+                parameters=[{'description': description_name, 'use_sim_time': use_sim_time}],
+                condition=IfCondition(LaunchConfiguration('demo')),
             ),
             Node(
-                package="robot_state_publisher",
-                executable="robot_state_publisher",
-                name="robot_state_publisher",
+                package='robot_state_publisher',
+                executable='robot_state_publisher',
+                name='robot_state_publisher',
                 namespace=namespace,
-                output="screen",
+                output='screen',
                 parameters=[
                     {
-                        "robot_description": ParameterValue(
-                            FileContent(LaunchConfiguration("urdf")), value_type=str
+                        'robot_description': ParameterValue(
+                            FileContent(LaunchConfiguration('urdf')), value_type=str
                         ),
-                        "frame_prefix": frame_prefix,
-                        "use_sim_time": use_sim_time,
+                        'frame_prefix': frame_prefix,
+                        'use_sim_time': use_sim_time,
                     }
                 ],
-                condition=IfCondition(LaunchConfiguration("rsp")),
+                condition=IfCondition(LaunchConfiguration('rsp')),
             ),
         ]
     )

@@ -1,5 +1,9 @@
-"""manip_kinematics: gripper velocity and acceleration and joint reactions of serial manipulators,
-by the matrix method and d'Alembert kinetostatics."""
+"""
+manip_kinematics: gripper motion and joint reactions of serial manipulators.
 
-__all__ = ["__version__"]
-__version__ = "0.1.0"
+Gripper velocity and acceleration by the matrix method, and joint reactions by d'Alembert
+kinetostatics.
+"""
+
+__all__ = ['__version__']
+__version__ = '0.1.0'

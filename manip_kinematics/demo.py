@@ -1,5 +1,7 @@
-"""``joint_state_demo``: publishes a smooth motion of the configured robot's joints on
-``joint_states``, with exact (analytic) velocities and wall-clock header stamps.
+"""
+``joint_state_demo``: a smooth motion of the configured robot's joints on ``joint_states``.
+
+It publishes exact (analytic) velocities and wall-clock header stamps.
 
 Motion law, joint ``i`` of ``n`` (``t`` in s since the demo started):
 
@@ -16,25 +18,24 @@ same ``description`` (and ``echo_period`` on the node to see its outputs in the 
 
 from __future__ import annotations
 
-import math
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
+import math
+import sys
 
+from manip_kinematics.description import JointType, load_description, Robot
+from manip_kinematics.errors import DescriptionError
+from manip_kinematics.outputs import INPUT_TOPIC
+from manip_kinematics.params import declare, ParameterError, ParameterSpec
 import numpy as np
 import numpy.typing as npt
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from manip_kinematics.description import JointType, Robot, load_description
-from manip_kinematics.errors import DescriptionError
-from manip_kinematics.outputs import INPUT_TOPIC
-from manip_kinematics.params import ParameterError, ParameterSpec, declare
-
 FloatArray = npt.NDArray[np.float64]
 
-NODE_NAME = "joint_state_demo"
+NODE_NAME = 'joint_state_demo'
 REVOLUTE_CENTRE = 0.4  # rad
 REVOLUTE_AMPLITUDE = 0.5  # rad
 PRISMATIC_CENTRE = 0.4  # m
@@ -45,9 +46,9 @@ DEFAULT_RATE_HZ = 100.0
 MAX_RATE_HZ = 10_000.0
 #: The demo's parameters, declared as the node declares its own (an integer rate is a double).
 DEMO_PARAMETERS = (
-    ParameterSpec("description", "angular_3dof",
-                  "Robot description: a YAML file path or a bundled name."),
-    ParameterSpec("rate_hz", DEFAULT_RATE_HZ, "Publication rate (Hz).", range=(0.1, MAX_RATE_HZ)),
+    ParameterSpec('description', 'angular_3dof',
+                  'Robot description: a YAML file path or a bundled name.'),
+    ParameterSpec('rate_hz', DEFAULT_RATE_HZ, 'Publication rate (Hz).', range=(0.1, MAX_RATE_HZ)),
 )
 
 
@@ -62,7 +63,7 @@ class MotionLaw:
 
     @staticmethod
     def for_robot(robot: Robot) -> MotionLaw:
-        """The demo's law for ``robot`` (see the module docstring)."""
+        """Return the demo's law for ``robot`` (see the module docstring)."""
         index = np.arange(robot.dof, dtype=float)
         prismatic = np.array([j.type is JointType.PRISMATIC for j in robot.joints])
         return MotionLaw(
@@ -89,7 +90,7 @@ class JointStateDemo(Node):
         if problems:
             self.destroy_node()
             raise ParameterError(problems)
-        description, rate_hz = values["description"], float(values["rate_hz"])
+        description, rate_hz = values['description'], float(values['rate_hz'])
         try:
             robot = load_description(description)
         except DescriptionError:
@@ -115,12 +116,12 @@ class JointStateDemo(Node):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """``ros2 run manip_kinematics joint_state_demo``: exit status 0, or 2 for a bad description."""
+    """Run ``ros2 run manip_kinematics joint_state_demo``; exit 0, or 2 on a bad description."""
     from manip_kinematics.node import run_node
 
     return run_node(JointStateDemo, args, NODE_NAME,
                     (DescriptionError, ParameterError, ParameterException))
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -1,4 +1,5 @@
-"""Joint names as ROS topic-name tokens: the rule behind ``reactions/<joint>``.
+"""
+Joint names as ROS topic-name tokens: the rule behind ``reactions/<joint>``.
 
 URDF and YAML allow any string as a joint name (``joint-1``, ``elbow joint``, ``épaule``,
 ``1st``, ``~tool``), but a ROS topic-name token is ``[A-Za-z_][A-Za-z0-9_]*``. Each joint gets
@@ -22,17 +23,17 @@ descriptions. Only the topic name is mapped.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Sequence
+import re
 
 #: Longest token kept or produced before a collision suffix: with ``reactions/`` and a
 #: namespace of up to ~120 characters the full name stays within rmw's 247 characters.
 MAX_TOKEN_LENGTH = 100
 #: Prefix of a mapped name that would start with a digit or an underscore.
-TOKEN_PREFIX = "j"
+TOKEN_PREFIX = 'j'
 
-_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-_NOT_TOKEN_CHARACTER = re.compile(r"[^A-Za-z0-9_]")
+_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
+_NOT_TOKEN_CHARACTER = re.compile(r'[^A-Za-z0-9_]')
 
 
 def is_topic_token(name: str) -> bool:
@@ -44,8 +45,8 @@ def mapped_token(name: str) -> str:
     """Rule 2 of the module doc, without collision handling."""
     if is_topic_token(name):
         return name
-    token = _NOT_TOKEN_CHARACTER.sub("_", name)
-    if not token or token[0].isdigit() or token[0] == "_":
+    token = _NOT_TOKEN_CHARACTER.sub('_', name)
+    if not token or token[0].isdigit() or token[0] == '_':
         token = TOKEN_PREFIX + token
     return token[:MAX_TOKEN_LENGTH]
 
@@ -61,7 +62,7 @@ def topic_tokens(names: Sequence[str]) -> tuple[str, ...]:
         base = mapped_token(name)
         token, suffix = base, 2
         while token in taken:
-            token, suffix = f"{base}_{suffix}", suffix + 1
+            token, suffix = f'{base}_{suffix}', suffix + 1
         taken.add(token)
         tokens.append(token)
     return tuple(tokens)

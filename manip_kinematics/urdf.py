@@ -1,4 +1,5 @@
-"""URDF robot descriptions mapped onto the same :class:`Robot` the YAML loader produces.
+"""
+URDF robot descriptions mapped onto the same :class:`Robot` the YAML loader produces.
 
 ``base_link`` and ``tip_link`` select the serial chain: the path of joints from ``base_link`` down
 to ``tip_link``. Its moving joints become the model's joints, in order from the base:
@@ -33,46 +34,37 @@ nothing. The ``urdf_to_yaml`` command is :mod:`manip_kinematics.urdf_cli`.
 
 from __future__ import annotations
 
-import math
-import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+import math
 from pathlib import Path
 from typing import Any
+import warnings
 
+from manip_kinematics.description import (
+    combine_bodies, inertia_problem, INERTIA_TOLERANCE, JointType, RigidBody, Robot,
+    robot_from_dict, rpy_matrix, STANDARD_GRAVITY, transform,
+)
+from manip_kinematics.errors import DescriptionError, MAX_PROBLEMS, Problem
+from manip_kinematics.inputs import InputError, quote, read_bounded, URDF_BYTES
+from manip_kinematics.schema import MAX_ABS_ANGLE, MAX_ABS_INERTIA, MAX_ABS_LENGTH, MAX_MASS
+from manip_kinematics.urdf_tree import read_tree, UrdfJoint, UrdfTree
 import numpy as np
 import numpy.typing as npt
 
-from manip_kinematics.description import (
-    INERTIA_TOLERANCE,
-    STANDARD_GRAVITY,
-    JointType,
-    RigidBody,
-    Robot,
-    combine_bodies,
-    inertia_problem,
-    robot_from_dict,
-    rpy_matrix,
-    transform,
-)
-from manip_kinematics.errors import MAX_PROBLEMS, DescriptionError, Problem
-from manip_kinematics.inputs import URDF_BYTES, InputError, quote, read_bounded
-from manip_kinematics.schema import MAX_ABS_ANGLE, MAX_ABS_INERTIA, MAX_ABS_LENGTH, MAX_MASS
-from manip_kinematics.urdf_tree import UrdfJoint, UrdfTree, read_tree
-
 FloatArray = npt.NDArray[np.float64]
 
-OFF_CHAIN_POLICIES = ("error", "ignore", "lump")
+OFF_CHAIN_POLICIES = ('error', 'ignore', 'lump')
 """How links hanging off the chain on moving joints are treated."""
 
-GRIPPER_SUFFIX = "_gripper"
+GRIPPER_SUFFIX = '_gripper'
 """Appended to the tip link's name for the default name of the gripper frame when a tip offset
 moves it off the tip link frame (which keeps the tip link's name)."""
 
 _MOVING_TYPES = {
-    "revolute": JointType.REVOLUTE,
-    "continuous": JointType.REVOLUTE,
-    "prismatic": JointType.PRISMATIC,
+    'revolute': JointType.REVOLUTE,
+    'continuous': JointType.REVOLUTE,
+    'prismatic': JointType.PRISMATIC,
 }
 
 
@@ -84,17 +76,17 @@ class UrdfWarning(UserWarning):
 
 
 def _chain_path(tree: UrdfTree, base_link: str, tip_link: str, source: str) -> list[UrdfJoint]:
-    """The joints from ``base_link`` down to ``tip_link``, base first."""
-    selected = (("base_link", base_link), ("tip_link", tip_link))
+    """Return the joints from ``base_link`` down to ``tip_link``, base first."""
+    selected = (('base_link', base_link), ('tip_link', tip_link))
     unknown = [
-        Problem("", f"{role} {name!r} is not a link of the URDF")
+        Problem('', f'{role} {name!r} is not a link of the URDF')
         for role, name in selected
         if name not in tree.links
     ]
     if unknown:
         raise DescriptionError(unknown, source)
     if base_link == tip_link:
-        problem = Problem("", f"tip_link {tip_link!r} is the base_link; the chain has no joint")
+        problem = Problem('', f'tip_link {tip_link!r} is the base_link; the chain has no joint')
         raise DescriptionError([problem], source)
     path: list[UrdfJoint] = []
     link, seen = tip_link, {tip_link}
@@ -102,9 +94,9 @@ def _chain_path(tree: UrdfTree, base_link: str, tip_link: str, source: str) -> l
         joint = tree.parent_joint.get(link)
         if joint is None or joint.parent in seen:
             swapped = _is_below(tree, base_link, tip_link)
-            hint = " (base_link is downstream of tip_link; swap them)" if swapped else ""
+            hint = ' (base_link is downstream of tip_link; swap them)' if swapped else ''
             problem = Problem(
-                "", f"tip_link {tip_link!r} is not downstream of base_link {base_link!r}{hint}"
+                '', f'tip_link {tip_link!r} is not downstream of base_link {base_link!r}{hint}'
             )
             raise DescriptionError([problem], source)
         path.append(joint)
@@ -138,9 +130,13 @@ def _gather(
     tree: UrdfTree, link: str, placement: FloatArray, on_path: set[str], policy: str,
     group: _Group, off_chain: list[Problem], tip_link: str,
 ) -> None:
-    """Depth-first: lump ``link`` (at ``placement`` in the group frame) and everything rigidly
-    fixed to it into ``group``; stop at the next chain joint. Iterative (an explicit stack, in
-    the order of a recursive walk), so a long run of fixed joints costs no recursion."""
+    """
+    Lump ``link`` and everything rigidly fixed to it into ``group``, depth-first.
+
+    ``link`` is at ``placement`` in the group frame; the walk stops at the next chain joint.
+    Iterative (an explicit stack, in the order of a recursive walk), so a long run of fixed
+    joints costs no recursion.
+    """
     stack: list[tuple[str, FloatArray] | UrdfJoint] = [(link, placement)]
     where_of: dict[str, FloatArray] = {}
     while stack:
@@ -151,7 +147,7 @@ def _gather(
                 group.next_parent = where_of[joint.parent]
             else:
                 off_chain.append(Problem(
-                    "", f"link {joint.child!r} hangs off the chain on moving joint "
+                    '', f'link {joint.child!r} hangs off the chain on moving joint '
                     f"{joint.name!r} ({joint.type}); set off_chain_links to 'ignore' (drop it) "
                     "or 'lump' (fix it rigidly at q = 0)"
                 ))
@@ -168,11 +164,11 @@ def _gather(
         if link == tip_link:
             group.tip = placement
         for joint in reversed(tree.child_joints.get(link, [])):
-            if joint.name in on_path and joint.type != "fixed":
+            if joint.name in on_path and joint.type != 'fixed':
                 stack.append(joint)
-            elif joint.name in on_path or joint.type == "fixed" or policy == "lump":
+            elif joint.name in on_path or joint.type == 'fixed' or policy == 'lump':
                 stack.append((joint.child, placement @ joint.origin))
-            elif policy == "error":
+            elif policy == 'error':
                 stack.append(joint)
 
 
@@ -189,23 +185,23 @@ def _link_problems(tree: UrdfTree, used: Sequence[str]) -> list[Problem]:
         body = tree.links[name].body
         if body is None:
             continue
-        owner = f"link {name!r}"
+        owner = f'link {name!r}'
         if body.mass < 0.0:
-            problems.append(Problem(owner, f"<inertial> mass is negative ({body.mass})"))
+            problems.append(Problem(owner, f'<inertial> mass is negative ({body.mass})'))
         elif body.mass > MAX_MASS:
             problems.append(Problem(
-                owner, f"<inertial> mass {body.mass:g} is absurd: the limit is {MAX_MASS:g} kg"
+                owner, f'<inertial> mass {body.mass:g} is absurd: the limit is {MAX_MASS:g} kg'
             ))
         largest = np.abs(body.inertia).max()
         if largest > MAX_ABS_INERTIA:
             problems.append(Problem(
-                owner, f"<inertial> inertia {largest:g} is absurd: the limit is |term| <= "
-                f"{MAX_ABS_INERTIA:g} kg m^2"
+                owner, f'<inertial> inertia {largest:g} is absurd: the limit is |term| <= '
+                f'{MAX_ABS_INERTIA:g} kg m^2'
             ))
             continue
         reason = inertia_problem(body.inertia, INERTIA_TOLERANCE)
         if reason is not None:
-            problems.append(Problem(owner, f"<inertial> inertia {reason}"))
+            problems.append(Problem(owner, f'<inertial> inertia {reason}'))
     return problems
 
 
@@ -213,17 +209,17 @@ def _six(value: Sequence[float], what: str, source: str) -> FloatArray:
     try:
         values = np.array([float(v) for v in value], dtype=float)
     except (TypeError, ValueError, OverflowError):
-        problem = Problem(what, f"expected 6 numbers (x y z roll pitch yaw), got {quote(value)}")
+        problem = Problem(what, f'expected 6 numbers (x y z roll pitch yaw), got {quote(value)}')
         raise DescriptionError([problem], source) from None
     if values.shape != (6,) or not np.all(np.isfinite(values)):
         problem = Problem(
-            what, f"expected 6 finite numbers (x y z roll pitch yaw), got {quote(list(value))}"
+            what, f'expected 6 finite numbers (x y z roll pitch yaw), got {quote(list(value))}'
         )
         raise DescriptionError([problem], source)
     if np.abs(values[:3]).max() > MAX_ABS_LENGTH or np.abs(values[3:]).max() > MAX_ABS_ANGLE:
         problem = Problem(
-            what, f"{quote(values.tolist())} is absurd: the limits are |x|, |y|, |z| <= "
-            f"{MAX_ABS_LENGTH:g} m and |roll|, |pitch|, |yaw| <= {MAX_ABS_ANGLE:g} rad"
+            what, f'{quote(values.tolist())} is absurd: the limits are |x|, |y|, |z| <= '
+            f'{MAX_ABS_LENGTH:g} m and |roll|, |pitch|, |yaw| <= {MAX_ABS_ANGLE:g} rad'
         )
         raise DescriptionError([problem], source)
     return values
@@ -234,12 +230,13 @@ def robot_from_urdf(
     base_link: str,
     tip_link: str,
     tip_offset: Sequence[float] = (0, 0, 0, 0, 0, 0),
-    off_chain_links: str = "error",
-    source: str = "<urdf>",
+    off_chain_links: str = 'error',
+    source: str = '<urdf>',
     gravity: Sequence[float] = STANDARD_GRAVITY,
-    gripper_frame: str = "",
+    gripper_frame: str = '',
 ) -> Robot:
-    """The serial chain ``base_link`` -> ``tip_link`` of a URDF as a validated :class:`Robot`.
+    """
+    Return the serial chain ``base_link`` -> ``tip_link`` of a URDF as a validated Robot.
 
     Joint ``i``'s origin is ``T_f1 ... T_fk T_i``: the fixed placements met on the path since the
     previous moving link, then its own ``<origin>``. The gripper origin is
@@ -258,31 +255,31 @@ def robot_from_urdf(
     """
     if off_chain_links not in OFF_CHAIN_POLICIES:
         problem = Problem(
-            "off_chain_links",
+            'off_chain_links',
             f"expected one of {', '.join(OFF_CHAIN_POLICIES)}, got {quote(off_chain_links)}",
         )
         raise DescriptionError([problem], source)
-    offset_values = _six(tip_offset, "tip_offset", source)
+    offset_values = _six(tip_offset, 'tip_offset', source)
     offset = transform(rpy_matrix(offset_values[3:]), offset_values[:3])
     tree = read_tree(xml_text, source)
     path = _chain_path(tree, base_link, tip_link, source)
 
     refused = []
     for joint in path:
-        owner = f"joint {joint.name!r}"
-        if joint.type in ("floating", "planar"):
+        owner = f'joint {joint.name!r}'
+        if joint.type in ('floating', 'planar'):
             refused.append(
-                Problem(owner, f"{joint.type} joints cannot be part of the serial chain")
+                Problem(owner, f'{joint.type} joints cannot be part of the serial chain')
             )
         elif joint.mimic:
             refused.append(Problem(
-                owner, f"mimics {joint.mimic!r}; coupled (mimic) joints are not supported in "
-                "the chain (choose a tip_link above it)"
+                owner, f'mimics {joint.mimic!r}; coupled (mimic) joints are not supported in '
+                'the chain (choose a tip_link above it)'
             ))
     moving = [j for j in path if j.type in _MOVING_TYPES]
     if not moving and not refused:
         refused.append(Problem(
-            "", f"no moving joint between base_link {base_link!r} and tip_link {tip_link!r}"
+            '', f'no moving joint between base_link {base_link!r} and tip_link {tip_link!r}'
         ))
     if refused:
         raise DescriptionError(refused, source)
@@ -313,11 +310,11 @@ def robot_from_urdf(
         origin = pending @ joint.origin
         joints.append(
             {
-                "name": joint.name,
-                "type": _MOVING_TYPES[joint.type].value,
-                "origin": _origin_dict(origin),
-                "axis": [float(v) for v in joint.axis],
-                "link": {"name": joint.child, **_body_dict(_combined(group.bodies))},
+                'name': joint.name,
+                'type': _MOVING_TYPES[joint.type].value,
+                'origin': _origin_dict(origin),
+                'axis': [float(v) for v in joint.axis],
+                'link': {'name': joint.child, **_body_dict(_combined(group.bodies))},
             }
         )
         if k + 1 < len(groups):
@@ -329,34 +326,38 @@ def robot_from_urdf(
     gripper_name = gripper_frame_name(tree.links, tip_link, list(offset_values), gripper_frame,
                                       source)
     if massless:
-        listed = ", ".join(massless[:MAX_PROBLEMS])
-        more = f" and {len(massless) - MAX_PROBLEMS} more" if len(massless) > MAX_PROBLEMS else ""
+        listed = ', '.join(massless[:MAX_PROBLEMS])
+        more = f' and {len(massless) - MAX_PROBLEMS} more' if len(massless) > MAX_PROBLEMS else ''
         warnings.warn(
-            UrdfWarning(f"{source}: links without <inertial>, taken as massless: {listed}{more}"),
+            UrdfWarning(f'{source}: links without <inertial>, taken as massless: {listed}{more}'),
             stacklevel=2,
         )
     data = {
-        "name": tree.name,
-        "base_frame": base_link,
-        "gravity": [float(v) for v in gravity],
-        "joints": joints,
-        "gripper": {"name": gripper_name, "origin": _origin_dict(gripper_origin)},
-        "payload": _body_dict(RigidBody.massless()),
+        'name': tree.name,
+        'base_frame': base_link,
+        'gravity': [float(v) for v in gravity],
+        'joints': joints,
+        'gripper': {'name': gripper_name, 'origin': _origin_dict(gripper_origin)},
+        'payload': _body_dict(RigidBody.massless()),
     }
     return robot_from_dict(data, source)
 
 
 def gripper_frame_name(
     links: Sequence[str] | Mapping[str, Any], tip_link: str, tip_offset: Sequence[float],
-    gripper_frame: str = "", source: str = "<urdf>",
+    gripper_frame: str = '', source: str = '<urdf>',
 ) -> str:
-    """The name of the gripper frame: ``tip_link`` when ``tip_offset`` is zero (the gripper frame
-    is then the tip link's frame, which robot_state_publisher publishes), and otherwise
-    ``gripper_frame``, by default ``tip_link + GRIPPER_SUFFIX``. Raises :class:`DescriptionError`
-    when that name is a link of the URDF (``links``) other than a zero-offset tip link, since the
-    node would then label the gripper with a frame that is somewhere else in the TF tree."""
+    """
+    Return the name of the gripper frame.
+
+    It is ``tip_link`` when ``tip_offset`` is zero (the gripper frame is then the tip link's
+    frame, which robot_state_publisher publishes), and otherwise ``gripper_frame``, by default
+    ``tip_link + GRIPPER_SUFFIX``. Raises :class:`DescriptionError` when that name is a link of
+    the URDF (``links``) other than a zero-offset tip link, since the node would then label the
+    gripper with a frame that is somewhere else in the TF tree.
+    """
     if not isinstance(gripper_frame, str):
-        problem = Problem("gripper_frame", f"expected a string, got {gripper_frame!r}")
+        problem = Problem('gripper_frame', f'expected a string, got {gripper_frame!r}')
         raise DescriptionError([problem], source)
     zero = all(float(v) == 0.0 for v in tip_offset)
     name = gripper_frame or (tip_link if zero else tip_link + GRIPPER_SUFFIX)
@@ -365,29 +366,32 @@ def gripper_frame_name(
             offset = [float(v) for v in tip_offset]
             why = f"it is the tip link's frame, but tip_offset {offset} moves the gripper off it"
         else:
-            why = "robot_state_publisher publishes that frame, elsewhere in the tree"
+            why = 'robot_state_publisher publishes that frame, elsewhere in the tree'
         problem = Problem(
-            "gripper_frame", f"{name!r} is a link of the URDF: {why}. Set gripper_frame to a "
-            "name no link has (the node publishes the gripper outputs in that frame; publish "
-            "its transform from the tip link, e.g. with tf2_ros static_transform_publisher)"
+            'gripper_frame', f'{name!r} is a link of the URDF: {why}. Set gripper_frame to a '
+            'name no link has (the node publishes the gripper outputs in that frame; publish '
+            'its transform from the tip link, e.g. with tf2_ros static_transform_publisher)'
         )
         raise DescriptionError([problem], source)
     return name
 
 
 def read_urdf_file(path: str | Path) -> bytes:
-    """The bytes of a URDF file, within :data:`~manip_kinematics.inputs.URDF_BYTES`. Bytes, not
-    text: expat then reads the encoding the XML declaration names (UTF-8, UTF-16, Latin-1...),
-    the one way every URDF source is parsed."""
+    """
+    Return the bytes of a URDF file, within :data:`~manip_kinematics.inputs.URDF_BYTES`.
+
+    Bytes, not text: expat then reads the encoding the XML declaration names (UTF-8, UTF-16,
+    Latin-1...), the one way every URDF source is parsed.
+    """
     try:
-        return read_bounded(path, URDF_BYTES, "urdf file")
+        return read_bounded(path, URDF_BYTES, 'urdf file')
     except InputError as exc:  # the message names the file
         raise DescriptionError([str(exc)], str(path), located=False) from None
 
 
 def robot_from_urdf_file(path: str | Path, base_link: str, tip_link: str, **kw: Any) -> Robot:
     """:func:`robot_from_urdf` on a file (:func:`read_urdf_file`)."""
-    kw.setdefault("source", str(path))
+    kw.setdefault('source', str(path))
     return robot_from_urdf(read_urdf_file(path), base_link, tip_link, **kw)
 
 
@@ -395,9 +399,13 @@ def robot_from_urdf_file(path: str | Path, base_link: str, tip_link: str, **kw: 
 
 
 def rotation_rpy(rotation: FloatArray) -> FloatArray:
-    """Roll, pitch, yaw with ``rpy_matrix(rpy) == rotation``: ``yaw = atan2(R10, R00)``, then from
-    ``M = Rz(yaw)^T R = Ry(pitch) Rx(roll)``: ``roll = atan2(-M12, M11)``,
-    ``pitch = atan2(-M20, M00)``. Stable at pitch = +-pi/2 (any yaw then fits; roll follows it)."""
+    """
+    Return roll, pitch, yaw with ``rpy_matrix(rpy) == rotation``.
+
+    ``yaw = atan2(R10, R00)``, then from ``M = Rz(yaw)^T R = Ry(pitch) Rx(roll)``:
+    ``roll = atan2(-M12, M11)``, ``pitch = atan2(-M20, M00)``. Stable at pitch = +-pi/2 (any yaw
+    then fits; roll follows it).
+    """
     yaw = math.atan2(rotation[1, 0], rotation[0, 0])
     cy, sy = math.cos(yaw), math.sin(yaw)
     m00 = cy * rotation[0, 0] + sy * rotation[1, 0]
@@ -411,41 +419,45 @@ def _floats(values: FloatArray) -> list[float]:
 
 
 def _origin_dict(t: FloatArray) -> dict[str, list[float]]:
-    return {"xyz": _floats(t[:3, 3]), "rpy": _floats(rotation_rpy(t[:3, :3]))}
+    return {'xyz': _floats(t[:3, 3]), 'rpy': _floats(rotation_rpy(t[:3, :3]))}
 
 
 def _body_dict(body: RigidBody) -> dict[str, Any]:
     i = body.inertia
     terms = {
-        "ixx": i[0, 0], "ixy": i[0, 1], "ixz": i[0, 2], "iyy": i[1, 1], "iyz": i[1, 2],
-        "izz": i[2, 2],
+        'ixx': i[0, 0], 'ixy': i[0, 1], 'ixz': i[0, 2], 'iyy': i[1, 1], 'iyz': i[1, 2],
+        'izz': i[2, 2],
     }
     return {
-        "mass": float(body.mass),
-        "com": [float(v) for v in body.com],
-        "inertia": {k: float(v) for k, v in terms.items()},
+        'mass': float(body.mass),
+        'com': [float(v) for v in body.com],
+        'inertia': {k: float(v) for k, v in terms.items()},
     }
 
 
 def robot_to_dict(robot: Robot) -> dict[str, Any]:
-    """The canonical YAML description of ``robot`` (the keys :func:`robot_from_dict` reads), with
-    every placement as ``origin: {xyz, rpy}`` and plain floats, ready for ``yaml.safe_dump``."""
+    """
+    Return the canonical YAML description of ``robot``, ready for ``yaml.safe_dump``.
+
+    The keys are those :func:`robot_from_dict` reads, every placement is ``origin: {xyz, rpy}``,
+    every number a plain float.
+    """
     return {
-        "name": robot.name,
-        "base_frame": robot.base_frame,
-        "gravity": [float(v) for v in robot.gravity],
-        "joints": [
+        'name': robot.name,
+        'base_frame': robot.base_frame,
+        'gravity': [float(v) for v in robot.gravity],
+        'joints': [
             {
-                "name": j.name,
-                "type": j.type.value,
-                "origin": _origin_dict(j.origin),
-                "axis": [float(v) for v in j.axis],
-                "link": {"name": j.link.name, **_body_dict(j.link.body)},
+                'name': j.name,
+                'type': j.type.value,
+                'origin': _origin_dict(j.origin),
+                'axis': [float(v) for v in j.axis],
+                'link': {'name': j.link.name, **_body_dict(j.link.body)},
             }
             for j in robot.joints
         ],
-        "gripper": {"name": robot.gripper.name, "origin": _origin_dict(robot.gripper.origin)},
-        "payload": _body_dict(robot.payload),
+        'gripper': {'name': robot.gripper.name, 'origin': _origin_dict(robot.gripper.origin)},
+        'payload': _body_dict(robot.payload),
     }
 
 

@@ -1,4 +1,5 @@
-"""``urdf_to_yaml``: the serial chain of a URDF written as a manip_kinematics YAML description.
+"""
+``urdf_to_yaml``: the serial chain of a URDF written as a manip_kinematics YAML description.
 
 The chain is read by :func:`manip_kinematics.urdf.robot_from_urdf_file` and written in the
 canonical form of :func:`manip_kinematics.urdf.robot_to_dict`, after a comment header that
@@ -11,52 +12,47 @@ one message, on bad input.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 import os
+from pathlib import Path
 import sys
 import warnings
-from collections.abc import Sequence
-from pathlib import Path
-
-import yaml
 
 from manip_kinematics.errors import DescriptionError
 from manip_kinematics.names import renamed
 from manip_kinematics.urdf import (
-    GRIPPER_SUFFIX,
-    OFF_CHAIN_POLICIES,
-    UrdfWarning,
-    robot_from_urdf_file,
-    robot_to_dict,
+    GRIPPER_SUFFIX, OFF_CHAIN_POLICIES, robot_from_urdf_file, robot_to_dict, UrdfWarning,
 )
+import yaml
 
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="urdf_to_yaml",
-        description="Convert the serial chain base_link -> tip_link of a URDF into a "
-        "manip_kinematics YAML description.",
+        prog='urdf_to_yaml',
+        description='Convert the serial chain base_link -> tip_link of a URDF into a '
+        'manip_kinematics YAML description.',
     )
-    parser.add_argument("urdf", help="URDF file")
-    parser.add_argument("--base-link", required=True,
-                        help="link the chain starts from (fixed base)")
-    parser.add_argument("--tip-link", required=True, help="link whose frame is the gripper frame")
-    parser.add_argument("--tip-offset", type=float, nargs=6, default=[0.0] * 6,
-                        metavar=("X", "Y", "Z", "R", "P", "Y"),
-                        help="fixed offset of the gripper centre M from the tip link frame "
-                        "(m, rad)")
-    parser.add_argument("--gripper-frame", default="",
-                        help="name of the gripper frame when --tip-offset is not zero (default: "
-                        f"<tip-link>{GRIPPER_SUFFIX}); not the name of a link of the URDF")
-    parser.add_argument("--off-chain-links", choices=OFF_CHAIN_POLICIES, default="error",
-                        help="links off the chain on moving joints: error (default), ignore or "
-                        "lump at q = 0")
+    parser.add_argument('urdf', help='URDF file')
+    parser.add_argument('--base-link', required=True,
+                        help='link the chain starts from (fixed base)')
+    parser.add_argument('--tip-link', required=True, help='link whose frame is the gripper frame')
+    parser.add_argument('--tip-offset', type=float, nargs=6, default=[0.0] * 6,
+                        metavar=('X', 'Y', 'Z', 'R', 'P', 'Y'),
+                        help='fixed offset of the gripper centre M from the tip link frame '
+                        '(m, rad)')
+    parser.add_argument('--gripper-frame', default='',
+                        help='name of the gripper frame when --tip-offset is not zero (default: '
+                        f'<tip-link>{GRIPPER_SUFFIX}); not the name of a link of the URDF')
+    parser.add_argument('--off-chain-links', choices=OFF_CHAIN_POLICIES, default='error',
+                        help='links off the chain on moving joints: error (default), ignore or '
+                        'lump at q = 0')
     parser.add_argument(
-        "-o",
-        "--output",
-        help="output YAML file (default: standard output). It may overwrite only an "
-        "existing file named here, and only with --force; never the input URDF",
+        '-o',
+        '--output',
+        help='output YAML file (default: standard output). It may overwrite only an '
+        'existing file named here, and only with --force; never the input URDF',
     )
-    parser.add_argument("--force", action="store_true", help="replace an existing output file")
+    parser.add_argument('--force', action='store_true', help='replace an existing output file')
     return parser
 
 
@@ -64,20 +60,23 @@ def _output_problem(output: Path, urdf: Path, force: bool) -> str:
     """Why ``output`` must not be written, or ``""``."""
     if output.exists() or output.is_symlink():
         if urdf.exists() and output.exists() and os.path.samefile(output, urdf):
-            return f"{output} is the input URDF; choose another output file"
+            return f'{output} is the input URDF; choose another output file'
         if output.is_dir():
-            return f"{output} is a directory; name a file"
+            return f'{output} is a directory; name a file'
         if not force:
-            return f"{output} exists (use --force to replace it)"
-    return ""
+            return f'{output} exists (use --force to replace it)'
+    return ''
 
 
 def _write_atomically(output: Path, text: str) -> None:
-    """Write ``text`` next to ``output`` and rename it over ``output``: a failure leaves the old
-    file as it was."""
-    temporary = output.with_name(f".{output.name}.partial-{os.getpid()}")
+    """
+    Write ``text`` next to ``output`` and rename it over ``output``.
+
+    A failure leaves the old file as it was.
+    """
+    temporary = output.with_name(f'.{output.name}.partial-{os.getpid()}')
     try:
-        temporary.write_text(text, encoding="utf-8")
+        temporary.write_text(text, encoding='utf-8')
         os.replace(temporary, output)
     except BaseException:
         temporary.unlink(missing_ok=True)
@@ -85,14 +84,13 @@ def _write_atomically(output: Path, text: str) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``urdf_to_yaml URDF --base-link B --tip-link T [...] [-o out.yaml]``; exit 2 on bad
-    input."""
+    """Run ``urdf_to_yaml URDF --base-link B --tip-link T [...] [-o out.yaml]``; 2: bad input."""
     try:
         args = _parser().parse_args(argv)
     except SystemExit as exc:  # argparse has printed usage and the message
         return int(exc.code or 0)
     with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", UrdfWarning)
+        warnings.simplefilter('always', UrdfWarning)
         try:
             robot = robot_from_urdf_file(
                 args.urdf, args.base_link, args.tip_link,
@@ -100,20 +98,20 @@ def main(argv: Sequence[str] | None = None) -> int:
                 gripper_frame=args.gripper_frame,
             )
         except DescriptionError as exc:
-            print(f"urdf_to_yaml: error: {exc}", file=sys.stderr)
+            print(f'urdf_to_yaml: error: {exc}', file=sys.stderr)
             return 2
     for warning in caught:
-        print(f"urdf_to_yaml: warning: {warning.message}", file=sys.stderr)
-    offset = " ".join(f"{v:g}" for v in args.tip_offset)
+        print(f'urdf_to_yaml: warning: {warning.message}', file=sys.stderr)
+    offset = ' '.join(f'{v:g}' for v in args.tip_offset)
     header = (
-        f"# Generated by urdf_to_yaml from {Path(args.urdf).name}: base_link {args.base_link}, "
-        f"tip_link {args.tip_link}, tip_offset [{offset}], off_chain_links {args.off_chain_links}"
-        f"; gripper frame {robot.gripper.name}.\n"
+        f'# Generated by urdf_to_yaml from {Path(args.urdf).name}: base_link {args.base_link}, '
+        f'tip_link {args.tip_link}, tip_offset [{offset}], off_chain_links {args.off_chain_links}'
+        f'; gripper frame {robot.gripper.name}.\n'
     )
     for name, token in renamed(robot.joint_names):  # the rule of manip_kinematics.names
-        note = f"joint {name!r} is not a topic-name token: its reactions go to reactions/{token}"
-        header += f"# {note}\n"
-        print(f"urdf_to_yaml: note: {note}", file=sys.stderr)
+        note = f'joint {name!r} is not a topic-name token: its reactions go to reactions/{token}'
+        header += f'# {note}\n'
+        print(f'urdf_to_yaml: note: {note}', file=sys.stderr)
     text = header + yaml.safe_dump(
         robot_to_dict(robot), sort_keys=False, default_flow_style=None, allow_unicode=True
     )
@@ -123,16 +121,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     output = Path(args.output).expanduser()
     problem = _output_problem(output, Path(args.urdf).expanduser(), args.force)
     if problem:
-        print(f"urdf_to_yaml: error: {problem}", file=sys.stderr)
+        print(f'urdf_to_yaml: error: {problem}', file=sys.stderr)
         return 2
     try:
         _write_atomically(output, text)
     except OSError as exc:
         reason = exc.strerror or exc
-        print(f"urdf_to_yaml: error: could not write {args.output}: {reason}", file=sys.stderr)
+        print(f'urdf_to_yaml: error: could not write {args.output}: {reason}', file=sys.stderr)
         return 2
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -1,4 +1,5 @@
-"""Reading rosbag2 JointState topics through rosbags' public ``AnyReader``.
+"""
+Reading rosbag2 JointState topics through rosbags' public ``AnyReader``.
 
 :class:`JointStateBag` opens a rosbag2 directory as ``ros2 bag record`` writes it (sqlite3 or mcap
 storage, embedded message definitions or the ROS 2 Jazzy typestore) and yields the JointState
@@ -13,55 +14,38 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import numpy.typing as npt
-
 from manip_kinematics import outputs as contract
 from manip_kinematics.cdr import (
-    CDR_HEADER_SIZE,
-    STAMP_END,
-    JointStateLayout,
-    RawJointState,
-    parse_joint_state,
+    CDR_HEADER_SIZE, JointStateLayout, parse_joint_state, RawJointState, STAMP_END,
 )
 from manip_kinematics.errors import JointStateError
 from manip_kinematics.inputs import (
-    METADATA_BYTES,
-    METADATA_NODES,
-    InputError,
-    load_yaml,
-    read_bounded,
+    InputError, load_yaml, METADATA_BYTES, METADATA_NODES, read_bounded,
 )
 from manip_kinematics.stream import JointStream, StreamConfig
 from manip_kinematics.tools import require
 from manip_kinematics.tools.bag_common import (
-    NS_PER_S,
-    SKIPPED_LISTED,
-    SUPPORTED_STORAGE,
-    BagError,
-    JointSamples,
-    ReadStats,
-    absolute_topic,
-    first_line,
-    stamp_ns,
-    typestore,
+    absolute_topic, BagError, first_line, JointSamples, NS_PER_S, ReadStats, SKIPPED_LISTED,
+    stamp_ns, SUPPORTED_STORAGE, typestore,
 )
+import numpy as np
+import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
 
 def open_reader(path: Path) -> Any:
-    """An open rosbags ``AnyReader`` on the rosbag2 directory ``path``, or :class:`BagError`."""
-    highlevel = require("rosbags.highlevel")
+    """Open a rosbags ``AnyReader`` on the rosbag2 directory ``path``, or raise BagError."""
+    highlevel = require('rosbags.highlevel')
     if not path.exists():
-        raise BagError(f"bag {str(path)!r} does not exist")
-    if not (path / "metadata.yaml").is_file():
-        raise BagError(f"bag {str(path)!r} is not a rosbag2 directory (no metadata.yaml)")
+        raise BagError(f'bag {str(path)!r} does not exist')
+    if not (path / 'metadata.yaml').is_file():
+        raise BagError(f'bag {str(path)!r} is not a rosbag2 directory (no metadata.yaml)')
     storage = _storage_identifier(path)
     if storage not in SUPPORTED_STORAGE:
         raise BagError(
-            f"bag {str(path)!r}: unknown storage format {storage!r} "
+            f'bag {str(path)!r}: unknown storage format {storage!r} '
             f"(metadata.yaml storage_identifier; supported: {', '.join(SUPPORTED_STORAGE)})"
         )
     try:
@@ -69,7 +53,7 @@ def open_reader(path: Path) -> Any:
         reader.open()
     except Exception as error:  # rosbags raises several types for bad files
         raise BagError(
-            f"cannot open bag {str(path)!r} ({storage}; corrupt file?): {first_line(error)}"
+            f'cannot open bag {str(path)!r} ({storage}; corrupt file?): {first_line(error)}'
         ) from None
     return reader
 
@@ -78,24 +62,24 @@ def _storage_identifier(path: Path) -> str:
     """``storage_identifier`` of the bag's metadata.yaml, or :class:`BagError`."""
     try:
         data = load_yaml(
-            read_bounded(path / "metadata.yaml", METADATA_BYTES, "metadata.yaml"),
-            "",
+            read_bounded(path / 'metadata.yaml', METADATA_BYTES, 'metadata.yaml'),
+            '',
             METADATA_NODES,
         )
-        return str(data["rosbag2_bagfile_information"].get("storage_identifier", ""))
+        return str(data['rosbag2_bagfile_information'].get('storage_identifier', ''))
     except (InputError, KeyError, TypeError, AttributeError) as error:
         raise BagError(
-            f"bag {str(path)!r}: unreadable metadata.yaml ({first_line(error)})"
+            f'bag {str(path)!r}: unreadable metadata.yaml ({first_line(error)})'
         ) from None
 
 
 def find_connections(reader: Any, topic: str, msgtype: str, bag: Path) -> list[Any]:
-    """The connections of ``topic`` (leading ``/`` optional), checked to carry ``msgtype``."""
+    """Return the connections of ``topic`` (leading ``/`` optional), checked for ``msgtype``."""
     wanted = absolute_topic(topic)
     connections = [c for c in reader.connections if absolute_topic(c.topic) == wanted]
     if not connections:
-        present = ", ".join(sorted({c.topic for c in reader.connections})) or "none"
-        raise BagError(f"bag {str(bag)!r} has no topic {wanted!r} (topics: {present})")
+        present = ', '.join(sorted({c.topic for c in reader.connections})) or 'none'
+        raise BagError(f'bag {str(bag)!r} has no topic {wanted!r} (topics: {present})')
     wrong = sorted({c.msgtype for c in connections if c.msgtype != msgtype})
     if wrong:
         raise BagError(
@@ -105,7 +89,8 @@ def find_connections(reader: Any, topic: str, msgtype: str, bag: Path) -> list[A
 
 
 class JointStateBag:
-    """JointState samples of one topic of a rosbag2, in chunks (use as a context manager).
+    """
+    JointState samples of one topic of a rosbag2, in chunks (use as a context manager).
 
     Rules: every message must name every joint of the description (extra names are ignored),
     else :class:`BagError`. Malformed messages (field lengths), times not after the previous
@@ -123,7 +108,7 @@ class JointStateBag:
         path: Path | str,
         topic: str,
         joint_names: Sequence[str],
-        description: str = "",
+        description: str = '',
         limits: StreamConfig = StreamConfig(),
         efforts: bool = False,
     ) -> None:
@@ -154,10 +139,12 @@ class JointStateBag:
         self._reader.close()
 
     def chunks(self, size: int) -> Iterator[JointSamples]:
-        """Yield chunks of at most ``size`` samples, in bag order.
+        """
+        Yield chunks of at most ``size`` samples, in bag order.
 
         Consecutive messages with one :class:`JointStateLayout` (the usual case: one driver) are
-        decoded together by numpy; any other message is decoded alone (rosbags for non-CDR-LE)."""
+        decoded together by numpy; any other message is decoded alone (rosbags for non-CDR-LE).
+        """
         pending = _Columns()
         batch: list[bytes] = []
         batch_ts: list[int] = []
@@ -169,7 +156,7 @@ class JointStateBag:
                 item = next(messages, None)
             except Exception as error:
                 raise BagError(
-                    f"cannot read bag {str(self.path)!r} (corrupt file?): {first_line(error)}"
+                    f'cannot read bag {str(self.path)!r} (corrupt file?): {first_line(error)}'
                 ) from None
             if item is None:
                 break
@@ -197,17 +184,20 @@ class JointStateBag:
         yield from pending.take(size, self, final=True)
 
     def effort_chunks(self, size: int, efforts: deque[FloatArray]) -> Iterator[JointSamples]:
-        """The samples of :meth:`chunks` (the reader made with ``efforts=True``) that carry a
-        finite effort for every joint; the rest are skipped and counted as ``no_effort``. Each
-        chunk's efforts ``(k, n)`` are appended to ``efforts`` as it is yielded (the chunk
-        itself carries none)."""
+        """
+        Yield the samples of :meth:`chunks` that carry a finite effort for every joint.
+
+        The reader must be made with ``efforts=True``. The rest are skipped and counted as
+        ``no_effort``. Each chunk's efforts ``(k, n)`` are appended to ``efforts`` as it is
+        yielded (the chunk itself carries none).
+        """
         if not self.keeps_efforts:
-            raise ValueError("effort_chunks needs a JointStateBag made with efforts=True")
-        self.stats.skipped.setdefault("no_effort", 0)
+            raise ValueError('effort_chunks needs a JointStateBag made with efforts=True')
+        self.stats.skipped.setdefault('no_effort', 0)
         for samples in self.chunks(size):
             assert samples.effort is not None
             kept = np.isfinite(samples.effort).all(axis=1)
-            self.stats.skipped["no_effort"] += int((~kept).sum())
+            self.stats.skipped['no_effort'] += int((~kept).sum())
             self.stats.samples -= int((~kept).sum())
             if not kept.any():
                 continue
@@ -240,16 +230,16 @@ class JointStateBag:
                 )
         except Exception as error:
             raise BagError(
-                f"message {self.stats.messages} on {self.topic} in bag {str(self.path)!r} "
-                f"cannot be deserialised (corrupt file?): {first_line(error)}"
+                f'message {self.stats.messages} on {self.topic} in bag {str(self.path)!r} '
+                f'cannot be deserialised (corrupt file?): {first_line(error)}'
             ) from None
         names = message.name
         missing = [j for j in self.joint_names if j not in names]
         if missing:
             raise BagError(
-                f"joints do not match the description {self.description!r}: message "
-                f"{self.stats.messages} on {self.topic} names {names}, missing {missing} "
-                f"(the description has {list(self.joint_names)})"
+                f'joints do not match the description {self.description!r}: message '
+                f'{self.stats.messages} on {self.topic} names {names}, missing {missing} '
+                f'(the description has {list(self.joint_names)})'
             )
         count = len(names)
         optional = ((0,), (count,))
@@ -259,14 +249,14 @@ class JointStateBag:
             or message.effort.shape not in optional
             or len(set(names)) != count
         ):
-            self.stats.skipped["malformed"] += 1
+            self.stats.skipped['malformed'] += 1
             self.stats.note(
                 self.stats.messages,
                 stamp_ns(message.sec, message.nanosec),
-                "malformed",
-                f"{message.position.shape[0]} positions, {message.velocity.shape[0]} velocities, "
-                f"{message.effort.shape[0]} efforts for {count} names"
-                + (", a name twice" if len(set(names)) != count else ""),
+                'malformed',
+                f'{message.position.shape[0]} positions, {message.velocity.shape[0]} velocities, '
+                f'{message.effort.shape[0]} efforts for {count} names'
+                + (', a name twice' if len(set(names)) != count else ''),
             )
             return None
         has_velocity = message.velocity.shape == (count,)
@@ -298,22 +288,22 @@ class JointStateBag:
     ) -> None:
         """Decode messages of one layout at once: stamps and value columns by offset."""
         layout = checked.layout
-        rows = np.frombuffer(b"".join(batch), dtype=np.uint8).reshape(len(batch), layout.size)
+        rows = np.frombuffer(b''.join(batch), dtype=np.uint8).reshape(len(batch), layout.size)
         sec = (
             rows[:, CDR_HEADER_SIZE:CDR_HEADER_SIZE + 4]
             .copy()
-            .view("<i4")[:, 0]
+            .view('<i4')[:, 0]
             .astype(np.int64)
         )
         nanosec = (
-            rows[:, CDR_HEADER_SIZE + 4:STAMP_END].copy().view("<u4")[:, 0].astype(np.int64)
+            rows[:, CDR_HEADER_SIZE + 4:STAMP_END].copy().view('<u4')[:, 0].astype(np.int64)
         )
 
         def values(offset: int) -> FloatArray:
             block = (
                 rows[:, offset:offset + 8 * layout.position_count]
                 .copy()
-                .view("<f8")
+                .view('<f8')
                 .astype(np.float64)
             )
             return block[:, checked.columns]
@@ -334,8 +324,12 @@ class JointStateBag:
 
 @dataclass(frozen=True)
 class _CheckedLayout:
-    """A layout whose names were checked against the description: ``columns`` picks the
-    description's joints, ``has_velocity``/``has_effort`` whether those sequences are filled."""
+    """
+    A layout whose names were checked against the description.
+
+    ``columns`` picks the description's joints, ``has_velocity``/``has_effort`` whether those
+    sequences are filled.
+    """
 
     layout: JointStateLayout
     columns: npt.NDArray[np.intp]
@@ -346,16 +340,19 @@ class _CheckedLayout:
 def _why(
     source: JointStateBag, stamp: int, bag: int, values: list[FloatArray | None], row: int
 ) -> tuple[str, str]:
-    """The rule a skipped sample breaks, in the live node's words: the sample is given to a fresh
-    :class:`~manip_kinematics.stream.JointStream` with the reader's limits, whose rejection names
-    the rule, the joint and the value."""
+    """
+    Return the rule a skipped sample breaks, in the live node's words.
+
+    The sample is given to a fresh :class:`~manip_kinematics.stream.JointStream` with the
+    reader's limits, whose rejection names the rule, the joint and the value.
+    """
     stream = JointStream(source.joint_names, source.limits)
     position, velocity, effort = (() if v is None else v[row].tolist() for v in values)
     try:
         stream.push(stamp, bag, source.joint_names, position, velocity, effort)
     except JointStateError as error:
         return error.reason, error.detail
-    return "unknown", "accepted by the live node's rules"
+    return 'unknown', "accepted by the live node's rules"
 
 
 def skip_reasons(
@@ -365,10 +362,14 @@ def skip_reasons(
     effort: FloatArray | None,
     limits: StreamConfig,
 ) -> npt.NDArray[np.str_]:
-    """Per sample, the live node's rejection (:mod:`manip_kinematics.stream`, rules 1) of the
-    description's joints, or ``""`` for a usable one, vectorised: ``negative_stamp`` before
-    1970; ``non_finite`` for a NaN or inf position, or an inf velocity or effort (NaN: absent,
-    joint_state_broadcaster's mark); ``absurd_magnitude`` for a finite value past ``limits``."""
+    """
+    Return, per sample, the live node's rejection reason, or ``""`` for a usable sample.
+
+    The rules 1 of :mod:`manip_kinematics.stream` on the description's joints, vectorised:
+    ``negative_stamp`` before 1970; ``non_finite`` for a NaN or inf position, or an inf velocity
+    or effort (NaN: absent, joint_state_broadcaster's mark); ``absurd_magnitude`` for a finite
+    value past ``limits``.
+    """
     fields = [(position, limits.max_abs_position, False)]
     if velocity is not None:
         fields.append((velocity, limits.max_abs_velocity, True))
@@ -380,16 +381,20 @@ def skip_reasons(
         bad = np.isinf(values) if nan_is_absent else ~np.isfinite(values)
         non_finite |= bad.any(axis=1)
         absurd |= (np.abs(values) > limit).any(axis=1)  # NaN > limit is False
-    reasons = np.full(stamp.shape[0], "", dtype="<U16")
-    reasons[absurd] = "absurd_magnitude"
-    reasons[non_finite] = "non_finite"  # the stream checks every value's finiteness first
-    reasons[stamp < 0] = "negative_stamp"
+    reasons = np.full(stamp.shape[0], '', dtype='<U16')
+    reasons[absurd] = 'absurd_magnitude'
+    reasons[non_finite] = 'non_finite'  # the stream checks every value's finiteness first
+    reasons[stamp < 0] = 'negative_stamp'
     return reasons
 
 
 class _Columns:
-    """Accepted samples not yet yielded; applies the skip rules (non-finite values, times not
-    after the previous sample) and the zero-stamp rule to every added block."""
+    """
+    Accepted samples not yet yielded.
+
+    Applies the skip rules (non-finite values, times not after the previous sample) and the
+    zero-stamp rule to every added block.
+    """
 
     def __init__(self) -> None:
         self.time: list[IntArray] = []
@@ -410,12 +415,15 @@ class _Columns:
         effort: FloatArray | None,
         first_message: int,
     ) -> None:
-        """Add a block of consecutive messages, the first of them message ``first_message``
-        (``velocity``/``effort`` ``None``: the messages have no such array)."""
+        """
+        Add a block of consecutive messages, the first of them message ``first_message``.
+
+        ``velocity``/``effort`` ``None``: the messages have no such array.
+        """
         stats = source.stats
         number = first_message + np.arange(time.shape[0])
         reasons = skip_reasons(time, position, velocity, effort, source.limits)
-        sane = reasons == ""
+        sane = reasons == ''
         if not sane.all():
             for reason in np.unique(reasons[~sane]).tolist():
                 stats.skipped[reason] += int((reasons == reason).sum())
@@ -437,14 +445,14 @@ class _Columns:
             np.concatenate([[self.last_time if self.last_time is not None else -(2**62)], time])
         )[:-1]
         increasing = time > before
-        stats.skipped["stamp_not_increasing"] += int((~increasing).sum())
+        stats.skipped['stamp_not_increasing'] += int((~increasing).sum())
         if not increasing.all():
             for row in np.flatnonzero(~increasing)[:SKIPPED_LISTED]:
                 stats.note(
                     int(number[row]),
                     int(time[row]),
-                    "stamp_not_increasing",
-                    "not after the previous sample",
+                    'stamp_not_increasing',
+                    'not after the previous sample',
                 )
             time, bag, position = time[increasing], bag[increasing], position[increasing]
             velocity = velocity[increasing] if velocity is not None else None

@@ -1,7 +1,9 @@
-"""Loads from outside the arm in the offline tools (issue 14): a tool wrench for
-``process_bag`` and ``trajectory_loads``, and the external wrench estimate that ``process_bag``
-writes when the bag has efforts. The rules are the node's (:mod:`manip_kinematics.external_inputs`,
-docs/external_loads.md).
+"""
+Loads from outside the arm in the offline tools (issue 14).
+
+A tool wrench for ``process_bag`` and ``trajectory_loads``, and the external wrench estimate
+that ``process_bag`` writes when the bag has efforts. The rules are the node's
+(:mod:`manip_kinematics.external_inputs`, docs/external_loads.md).
 
 - **A constant tool wrench** (``--tool-wrench FX FY FZ TX TY TZ``, in ``--tool-wrench-frame``,
   default the gripper frame, with ``--tool-wrench-convention``) acts on every sample.
@@ -20,44 +22,30 @@ docs/external_loads.md).
 from __future__ import annotations
 
 import argparse
-import math
 from dataclasses import dataclass
+import math
 from pathlib import Path
 from typing import Any
-
-import numpy as np
-import numpy.typing as npt
 
 from manip_kinematics import outputs as contract
 from manip_kinematics.description import Robot
 from manip_kinematics.external import (
-    ChainFrames,
+    chain_frames, ChainFrames, frame_names, with_external_wrench, wrench_at_gripper,
     WrenchConvention,
-    chain_frames,
-    frame_names,
-    with_external_wrench,
-    wrench_at_gripper,
 )
 from manip_kinematics.external_inputs import (
-    REFUSAL_REASONS,
-    UNUSED_REASONS,
-    ToolWrenchBuffer,
-    parse_wrench_stamped,
+    parse_wrench_stamped, REFUSAL_REASONS, ToolWrenchBuffer, UNUSED_REASONS,
 )
 from manip_kinematics.outputs import Outputs
 from manip_kinematics.tools import ToolError
 from manip_kinematics.tools.bagio import (
-    BagError,
-    RawBagWriter,
-    absolute_topic,
-    find_connections,
-    open_reader,
+    absolute_topic, BagError, find_connections, open_reader, RawBagWriter,
 )
 from manip_kinematics.tools.external_estimate import (
-    EffortTrack,
-    EstimateWriter,
-    first_message_has_efforts,
+    EffortTrack, EstimateWriter, first_message_has_efforts,
 )
+import numpy as np
+import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -71,24 +59,24 @@ MAX_ABS_WRENCH = 1e7
 
 
 def add_tool_wrench_arguments(parser: argparse.ArgumentParser, topic: bool) -> None:
-    """The ``--tool-wrench*`` options (with ``--tool-wrench-topic`` when ``topic``)."""
-    group = parser.add_argument_group("tool wrench (docs/external_loads.md)")
+    """Add the ``--tool-wrench*`` options (with ``--tool-wrench-topic`` when ``topic``)."""
+    group = parser.add_argument_group('tool wrench (docs/external_loads.md)')
     group.add_argument(
-        "--tool-wrench",
+        '--tool-wrench',
         type=float,
         nargs=6,
-        metavar=("FX", "FY", "FZ", "TX", "TY", "TZ"),
-        help="a constant wrench on the gripper (N, N m) in --tool-wrench-frame axes, "
+        metavar=('FX', 'FY', 'FZ', 'TX', 'TY', 'TZ'),
+        help='a constant wrench on the gripper (N, N m) in --tool-wrench-frame axes, '
         "moment about that frame's origin",
     )
     group.add_argument(
-        "--tool-wrench-frame",
+        '--tool-wrench-frame',
         default=None,
-        help="frame of --tool-wrench: the base, a link of the chain or the gripper "
-        "frame (default the gripper frame)",
+        help='frame of --tool-wrench: the base, a link of the chain or the gripper '
+        'frame (default the gripper frame)',
     )
     group.add_argument(
-        "--tool-wrench-convention",
+        '--tool-wrench-convention',
         choices=[c.value for c in WrenchConvention],
         default=WrenchConvention.ON_GRIPPER.value,
         help="on_gripper: the environment's wrench on the gripper (default); "
@@ -96,20 +84,20 @@ def add_tool_wrench_arguments(parser: argparse.ArgumentParser, topic: bool) -> N
     )
     if topic:
         group.add_argument(
-            "--tool-wrench-topic",
+            '--tool-wrench-topic',
             default=None,
-            help="a geometry_msgs/WrenchStamped topic of the bag instead of a constant",
+            help='a geometry_msgs/WrenchStamped topic of the bag instead of a constant',
         )
         group.add_argument(
-            "--tool-wrench-max-age",
+            '--tool-wrench-max-age',
             type=float,
             default=DEFAULT_MAX_AGE_S,
-            help="s; a sample uses the newest wrench at or before its stamp at most "
-            f"this much older (default {DEFAULT_MAX_AGE_S})",
+            help='s; a sample uses the newest wrench at or before its stamp at most '
+            f'this much older (default {DEFAULT_MAX_AGE_S})',
         )
         group.add_argument(
-            "--tool-wrench-frame-prefix",
-            default="",
+            '--tool-wrench-frame-prefix',
+            default='',
             help="prefix of the wrench topic's frame ids (the node's frame_prefix)",
         )
 
@@ -123,58 +111,58 @@ class ToolWrenchOptions:
     convention: WrenchConvention = WrenchConvention.ON_GRIPPER
     topic: str | None = None
     max_age_s: float = DEFAULT_MAX_AGE_S
-    frame_prefix: str = ""
+    frame_prefix: str = ''
 
     @staticmethod
     def from_args(args: argparse.Namespace) -> ToolWrenchOptions | None:
-        """The options the command line gave, ``None`` when it gave no tool wrench."""
-        values = getattr(args, "tool_wrench", None)
-        topic = getattr(args, "tool_wrench_topic", None)
+        """Return the options the command line gave, ``None`` when it gave no tool wrench."""
+        values = getattr(args, 'tool_wrench', None)
+        topic = getattr(args, 'tool_wrench_topic', None)
         if values is not None and topic is not None:
-            raise ToolError("give --tool-wrench or --tool-wrench-topic, not both")
+            raise ToolError('give --tool-wrench or --tool-wrench-topic, not both')
         if values is None and topic is None:
             if args.tool_wrench_frame is not None:
-                raise ToolError("--tool-wrench-frame needs --tool-wrench")
+                raise ToolError('--tool-wrench-frame needs --tool-wrench')
             return None
         return ToolWrenchOptions(
             None if values is None else tuple(float(v) for v in values),
             args.tool_wrench_frame,
             WrenchConvention(args.tool_wrench_convention),
             topic,
-            float(getattr(args, "tool_wrench_max_age", DEFAULT_MAX_AGE_S)),
-            str(getattr(args, "tool_wrench_frame_prefix", "")),
+            float(getattr(args, 'tool_wrench_max_age', DEFAULT_MAX_AGE_S)),
+            str(getattr(args, 'tool_wrench_frame_prefix', '')),
         )
 
     def describe(self, robot: Robot) -> str:
         """One line for a summary."""
         if self.values is None:
-            return f"topic {self.topic} ({self.convention.value}, max age {self.max_age_s:g} s)"
+            return f'topic {self.topic} ({self.convention.value}, max age {self.max_age_s:g} s)'
         frame = self.frame if self.frame is not None else robot.gripper.name
-        return f"{list(self.values)} in {frame} ({self.convention.value})"
+        return f'{list(self.values)} in {frame} ({self.convention.value})'
 
     def problems(self, robot: Robot) -> list[str]:
-        """What is wrong with these options for ``robot`` (each names its option)."""
+        """Return what is wrong with these options for ``robot`` (each names its option)."""
         found = []
         if self.values is not None:
             if not all(math.isfinite(v) for v in self.values):
-                found.append(f"--tool-wrench: expected 6 finite numbers, got {list(self.values)}")
+                found.append(f'--tool-wrench: expected 6 finite numbers, got {list(self.values)}')
             elif max(abs(v) for v in self.values) > MAX_ABS_WRENCH:
-                found.append(f"--tool-wrench: a component is above {MAX_ABS_WRENCH:g}")
+                found.append(f'--tool-wrench: a component is above {MAX_ABS_WRENCH:g}')
             frame = self.frame if self.frame is not None else robot.gripper.name
             if frame not in frame_names(robot):
                 found.append(
-                    f"--tool-wrench-frame: unknown frame {frame!r}: one of "
-                    + ", ".join(map(repr, frame_names(robot)))
+                    f'--tool-wrench-frame: unknown frame {frame!r}: one of '
+                    + ', '.join(map(repr, frame_names(robot)))
                 )
         if not (math.isfinite(self.max_age_s) and self.max_age_s > 0):
-            found.append(f"--tool-wrench-max-age must be a number > 0, got {self.max_age_s}")
+            found.append(f'--tool-wrench-max-age must be a number > 0, got {self.max_age_s}')
         return found
 
 
 def constant_tool_wrench(
     robot: Robot, outputs: Outputs, q: FloatArray, options: ToolWrenchOptions
 ) -> Outputs:
-    """``outputs`` of the samples ``q`` with the constant tool wrench of ``options``."""
+    """Return ``outputs`` of the samples ``q`` with the constant tool wrench of ``options``."""
     assert options.values is not None
     frames = chain_frames(robot, q)
     frame = options.frame if options.frame is not None else robot.gripper.name
@@ -190,8 +178,12 @@ def constant_tool_wrench(
 
 
 class BagToolWrench:
-    """The WrenchStamped of one topic, read in bag order in step with the samples; each sample
-    uses the wrench the node would (:class:`ToolWrenchBuffer`). Use as a context manager."""
+    """
+    The WrenchStamped of one topic, read in bag order in step with the samples.
+
+    Each sample uses the wrench the node would (:class:`ToolWrenchBuffer`). Use as a context
+    manager.
+    """
 
     def __init__(self, path: Path, robot: Robot, options: ToolWrenchOptions) -> None:
         assert options.topic is not None
@@ -220,13 +212,13 @@ class BagToolWrench:
         self._reader.close()
 
     def _next(self) -> tuple[int, str, FloatArray] | None:
-        """The next wrench of the topic in bag order (zero stamps take the bag time)."""
+        """Return the next wrench of the topic in bag order (zero stamps take the bag time)."""
         while not self._done:
             try:
                 item = next(self._messages, None)
             except Exception as error:
                 raise BagError(
-                    f"cannot read {self.topic} in bag {str(self.path)!r}: {error}"
+                    f'cannot read {self.topic} in bag {str(self.path)!r}: {error}'
                 ) from None
             if item is None:
                 self._done = True
@@ -247,7 +239,7 @@ class BagToolWrench:
                         ),
                     )
             except Exception as error:  # noqa: BLE001 - counted like the node's undecodable
-                self.buffer.refuse("undecodable", str(error).splitlines()[0] if str(error) else "")
+                self.buffer.refuse('undecodable', str(error).splitlines()[0] if str(error) else '')
                 continue
             sec, nanosec, frame_id, values = fields
             stamp = sec * 1_000_000_000 + nanosec
@@ -255,7 +247,7 @@ class BagToolWrench:
         return None
 
     def apply(self, outputs: Outputs, q: FloatArray, time_ns: IntArray) -> Outputs:
-        """``outputs`` of samples ``q`` at ``time_ns`` (increasing) with the wrench each uses."""
+        """Return ``outputs`` of samples ``q`` at ``time_ns`` (increasing) with their wrenches."""
         chosen: list[Any] = []
         for stamp in time_ns.tolist():
             while True:
@@ -285,18 +277,21 @@ class BagToolWrench:
     def notes(self) -> dict[str, Any]:
         b = self.buffer
         return {
-            "tool wrench topic": self.topic,
-            "tool wrench messages": b.received,
-            "samples with a tool wrench": b.used,
-            "samples without a tool wrench": {r: b.unused[r] for r in UNUSED_REASONS},
-            "tool wrench refused": {r: b.refused[r] for r in REFUSAL_REASONS},
-            "tool wrench last refusal": b.last_refusal or "none",
+            'tool wrench topic': self.topic,
+            'tool wrench messages': b.received,
+            'samples with a tool wrench': b.used,
+            'samples without a tool wrench': {r: b.unused[r] for r in UNUSED_REASONS},
+            'tool wrench refused': {r: b.refused[r] for r in REFUSAL_REASONS},
+            'tool wrench last refusal': b.last_refusal or 'none',
         }
 
 
 class OfflineExternal:
-    """Everything ``process_bag`` does for the loads from outside the arm, per chunk:
-    :meth:`apply` returns the outputs with the tool wrench and writes the estimate."""
+    """
+    Everything ``process_bag`` does for the loads from outside the arm, per chunk.
+
+    :meth:`apply` returns the outputs with the tool wrench and writes the estimate.
+    """
 
     def __init__(
         self,
@@ -306,12 +301,12 @@ class OfflineExternal:
         description: str,
         options: ToolWrenchOptions | None,
         bag: RawBagWriter,
-        frame_prefix: str = "",
+        frame_prefix: str = '',
     ) -> None:
         self.robot, self.options = robot, options
         problems = options.problems(robot) if options is not None else []
         if problems:
-            raise ToolError("; ".join(problems))
+            raise ToolError('; '.join(problems))
         self.tool = BagToolWrench(path, robot, options) if options and options.topic else None
         self.efforts = (
             EffortTrack(path, topic, robot, description)
@@ -337,8 +332,11 @@ class OfflineExternal:
     def apply(
         self, model: Outputs, q: FloatArray, qd: FloatArray, time_ns: IntArray, bag_ns: IntArray
     ) -> Outputs:
-        """The outputs to write for one chunk (``model``: without a tool wrench); writes the
-        chunk's estimates."""
+        """
+        Return the outputs to write for one chunk (``model``: without a tool wrench).
+
+        Writes the chunk's estimates.
+        """
         if self.efforts is not None and self.writer is not None and len(time_ns):
             found, efforts = self.efforts.lookup(time_ns)
             self.writer.write(model, q, qd, found, efforts, time_ns, bag_ns)
@@ -352,11 +350,11 @@ class OfflineExternal:
         notes: dict[str, Any] = {}
         o = self.options
         if o is not None and o.values is not None:
-            notes["tool wrench (constant)"] = o.describe(self.robot)
+            notes['tool wrench (constant)'] = o.describe(self.robot)
         if self.tool is not None:
             notes.update(self.tool.notes())
         if self.writer is not None:
             notes.update(self.writer.notes())
         else:
-            notes["external wrench estimates"] = "none (the first JointState has no efforts)"
+            notes['external wrench estimates'] = 'none (the first JointState has no efforts)'
         return notes

@@ -1,5 +1,7 @@
-"""``propose_payload_poses``: static poses that determine a payload's mass and centre of mass well,
-as a trajectory to record for ``identify_payload``.
+"""
+``propose_payload_poses``: static poses that determine a payload's mass and centre of mass well.
+
+They come as a trajectory to record for ``identify_payload``.
 
     propose_payload_poses --description D -o POSES.yaml [--poses 12] [--limit JOINT=LO:HI ...]
                           [--hold 2.0] [--max-velocity 0.5] [--max-acceleration 1.0]
@@ -22,23 +24,17 @@ its output file, and only with ``--force``.
 from __future__ import annotations
 
 import argparse
-import math
-import sys
 from collections.abc import Sequence
+import math
 from pathlib import Path
+import sys
 
+from manip_kinematics.description import JointType, load_description, Robot
+from manip_kinematics.payload_poses import LENGTH_SCALE, order_poses, PoseSet, propose_static_poses
+from manip_kinematics.tools import run_tool, ToolError
+from manip_kinematics.tools.identify_payload import check_output_file, write_file_atomic
 import numpy as np
 import numpy.typing as npt
-
-from manip_kinematics.description import JointType, Robot, load_description
-from manip_kinematics.payload_poses import (
-    LENGTH_SCALE,
-    PoseSet,
-    order_poses,
-    propose_static_poses,
-)
-from manip_kinematics.tools import ToolError, run_tool
-from manip_kinematics.tools.identify_payload import check_output_file, write_file_atomic
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -59,37 +55,40 @@ NS_PER_S = 1_000_000_000
 
 
 def parse_limits(robot: Robot, given: Sequence[str]) -> tuple[FloatArray, FloatArray]:
-    """``lower``, ``upper`` from ``JOINT=LO:HI`` strings; revolute joints default to ``[-pi, pi]``.
-    Every problem is collected into one :class:`ToolError`."""
+    """
+    ``lower``, ``upper`` from ``JOINT=LO:HI`` strings; revolute joints default to ``[-pi, pi]``.
+
+    Every problem is collected into one :class:`ToolError`.
+    """
     lower = np.full(robot.dof, -math.pi)
     upper = np.full(robot.dof, math.pi)
     seen: set[str] = set()
     problems: list[str] = []
     for text in given:
-        name, _, span = text.partition("=")
-        lo_text, _, hi_text = span.partition(":")
+        name, _, span = text.partition('=')
+        lo_text, _, hi_text = span.partition(':')
         if name not in robot.joint_names:
             problems.append(
-                f"--limit {text!r}: unknown joint {name!r} "
+                f'--limit {text!r}: unknown joint {name!r} '
                 f"(joints: {', '.join(robot.joint_names)})"
             )
             continue
         try:
             lo, hi = float(lo_text), float(hi_text)
         except ValueError:
-            problems.append(f"--limit {text!r}: expected JOINT=LO:HI with numbers")
+            problems.append(f'--limit {text!r}: expected JOINT=LO:HI with numbers')
             continue
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            problems.append(f"--limit {text!r}: need finite LO < HI")
+            problems.append(f'--limit {text!r}: need finite LO < HI')
             continue
         k = robot.joint_names.index(name)
         lower[k], upper[k] = lo, hi
         seen.add(name)
     for joint in robot.joints:
         if joint.type is JointType.PRISMATIC and joint.name not in seen:
-            problems.append(f"prismatic joint {joint.name!r} needs --limit {joint.name}=LO:HI (m)")
+            problems.append(f'prismatic joint {joint.name!r} needs --limit {joint.name}=LO:HI (m)')
     if problems:
-        raise ToolError("; ".join(problems))
+        raise ToolError('; '.join(problems))
     return lower, upper
 
 
@@ -112,7 +111,7 @@ def trajectory_yaml(
     max_acceleration: float,
     header: Sequence[str],
 ) -> str:
-    """The JointTrajectory YAML (module doc)."""
+    """Return the JointTrajectory YAML (module doc)."""
     hold_ns = int(round(hold_s * NS_PER_S))
     times: list[int] = [0]
     points: list[FloatArray] = [poses[0]]
@@ -125,94 +124,94 @@ def trajectory_yaml(
         if hold_ns > 0:
             times.append(times[-1] + hold_ns)
             points.append(pose)
-    zeros = "[" + ", ".join(["0.0"] * robot.dof) + "]"
-    lines = [f"# {line}" for line in header]
+    zeros = '[' + ', '.join(['0.0'] * robot.dof) + ']'
+    lines = [f'# {line}' for line in header]
     lines += [
-        "header:",
-        "  stamp: {sec: 0, nanosec: 0}",
-        f"  frame_id: {robot.base_frame}",
+        'header:',
+        '  stamp: {sec: 0, nanosec: 0}',
+        f'  frame_id: {robot.base_frame}',
         f"joint_names: [{', '.join(robot.joint_names)}]",
-        "points:",
+        'points:',
     ]
     for time_ns, pose in zip(times, points):
         lines += [
             f"  - positions: [{', '.join(repr(round(float(v), 6)) for v in pose)}]",
-            f"    velocities: {zeros}",
-            f"    accelerations: {zeros}",
-            f"    time_from_start: {{sec: {time_ns // NS_PER_S}, nanosec: {time_ns % NS_PER_S}}}",
+            f'    velocities: {zeros}',
+            f'    accelerations: {zeros}',
+            f'    time_from_start: {{sec: {time_ns // NS_PER_S}, nanosec: {time_ns % NS_PER_S}}}',
         ]
-    return "\n".join(lines) + "\n"
+    return '\n'.join(lines) + '\n'
 
 
 def summary_lines(
     robot: Robot, description: str, chosen: PoseSet, lower: FloatArray, upper: FloatArray
 ) -> list[str]:
     lines = [
-        f"propose_payload_poses: {len(chosen.poses)} static poses for {description!r} "
-        f"({robot.dof} joints)",
-        "limits: "
-        + ", ".join(
-            f"{n} [{lo:.4g}, {hi:.4g}]" for n, lo, hi in zip(robot.joint_names, lower, upper)
+        f'propose_payload_poses: {len(chosen.poses)} static poses for {description!r} '
+        f'({robot.dof} joints)',
+        'limits: '
+        + ', '.join(
+            f'{n} [{lo:.4g}, {hi:.4g}]' for n, lo, hi in zip(robot.joint_names, lower, upper)
         ),
-        f"static regressor in (m, m c / {LENGTH_SCALE} m): rank {chosen.rank} of 4, "
-        "smallest singular value "
-        f"{chosen.min_singular_value:.4g}, condition {chosen.condition:.4g}",
+        f'static regressor in (m, m c / {LENGTH_SCALE} m): rank {chosen.rank} of 4, '
+        'smallest singular value '
+        f'{chosen.min_singular_value:.4g}, condition {chosen.condition:.4g}',
     ]
     if chosen.undetermined:
-        lines.append("no static pose of this arm determines: " + "; ".join(chosen.undetermined))
+        lines.append('no static pose of this arm determines: ' + '; '.join(chosen.undetermined))
     lines.append(
-        "move the arm to the first pose before playing this; check it for collisions first"
+        'move the arm to the first pose before playing this; check it for collisions first'
     )
     return lines
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="propose_payload_poses",
+        prog='propose_payload_poses',
         description="Propose static poses that determine a payload's mass and centre of mass, "
-        "as a "
-        "trajectory_msgs/JointTrajectory YAML (for trajectory_loads, and to record for "
-        "identify_payload). May overwrite only its output file, and only with --force.",
+        'as a '
+        'trajectory_msgs/JointTrajectory YAML (for trajectory_loads, and to record for '
+        'identify_payload). May overwrite only its output file, and only with --force.',
     )
     parser.add_argument(
-        "--description", required=True, help="bundled description name or YAML path"
+        '--description', required=True, help='bundled description name or YAML path'
     )
     parser.add_argument(
-        "-o", "--output", type=Path, required=True, help="trajectory YAML file to write"
+        '-o', '--output', type=Path, required=True, help='trajectory YAML file to write'
     )
     parser.add_argument(
-        "--poses",
+        '--poses',
         type=int,
         default=DEFAULT_POSES,
-        help=f"number of poses (default {DEFAULT_POSES})",
+        help=f'number of poses (default {DEFAULT_POSES})',
     )
     parser.add_argument(
-        "--limit",
-        action="append",
+        '--limit',
+        action='append',
         default=[],
-        metavar="JOINT=LO:HI",
-        help="joint limits (rad or m); revolute default [-pi, pi]; required for prismatic joints",
+        metavar='JOINT=LO:HI',
+        help='joint limits (rad or m); revolute default [-pi, pi]; required for prismatic joints',
     )
     parser.add_argument(
-        "--hold", type=float, default=DEFAULT_HOLD_S, help="seconds at rest in each pose"
+        '--hold', type=float, default=DEFAULT_HOLD_S, help='seconds at rest in each pose'
     )
     parser.add_argument(
-        "--max-velocity",
+        '--max-velocity',
         type=float,
         default=DEFAULT_MAX_VELOCITY,
-        help="joint speed limit of the moves",
+        help='joint speed limit of the moves',
     )
     parser.add_argument(
-        "--max-acceleration",
+        '--max-acceleration',
         type=float,
         default=DEFAULT_MAX_ACCELERATION,
-        help="joint acceleration limit of the moves",
+        help='joint acceleration limit of the moves',
     )
     parser.add_argument(
-        "--candidates", type=int, default=DEFAULT_CANDIDATES, help="random candidate poses"
+        '--candidates', type=int, default=DEFAULT_CANDIDATES, help='random candidate poses'
     )
-    parser.add_argument("--seed", type=int, default=0, help="random seed of the candidates")
-    parser.add_argument("--force", action="store_true", help="replace an existing output file")
+    parser.add_argument('--seed', type=int, default=0, help='random seed of the candidates')
+    parser.add_argument('--force', action='store_true', help='replace an existing output file')
     return parser
 
 
@@ -220,21 +219,21 @@ def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     problems = []
     if not 1 <= args.poses <= 1000:
-        problems.append(f"--poses must be in [1, 1000], got {args.poses}")
+        problems.append(f'--poses must be in [1, 1000], got {args.poses}')
     if not args.poses <= args.candidates <= 100_000:
-        problems.append(f"--candidates must be in [--poses, 100000], got {args.candidates}")
-    for name in ("hold", "max_velocity", "max_acceleration"):
+        problems.append(f'--candidates must be in [--poses, 100000], got {args.candidates}')
+    for name in ('hold', 'max_velocity', 'max_acceleration'):
         value = getattr(args, name)
         if (
-            not (math.isfinite(value) and value >= 0.0 and (name == "hold" or value > 0.0))
+            not (math.isfinite(value) and value >= 0.0 and (name == 'hold' or value > 0.0))
             or value > 1e6
         ):
             problems.append(
                 f"--{name.replace('_', '-')} must be a positive number (hold may be 0), "
-                f"got {value}"
+                f'got {value}'
             )
     if problems:
-        raise ToolError("; ".join(problems))
+        raise ToolError('; '.join(problems))
     robot = load_description(args.description)
     lower, upper = parse_limits(robot, args.limit)
     protected = [Path(args.description)] if Path(args.description).exists() else []
@@ -248,13 +247,13 @@ def _main(argv: Sequence[str] | None) -> int:
         args.output,
         trajectory_yaml(robot, poses, args.hold, args.max_velocity, args.max_acceleration, lines),
     )
-    print("\n".join(lines))
+    print('\n'.join(lines))
     return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return run_tool("propose_payload_poses", _main, argv)
+    return run_tool('propose_payload_poses', _main, argv)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())
