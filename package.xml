@@ -40,6 +40,16 @@
   <test_depend>python3-catkin-pkg</test_depend>
   <test_depend>python3-mypy</test_depend>
   <test_depend>python3-colcon-common-extensions</test_depend>
+  <!-- ROS's package checks (test/test_flake8.py, test_pep257.py, test_xmllint.py). The three
+       flake8 plugins that ament_flake8's own package.xml leaves commented out (for RHEL 9) are
+       declared here, so that rosdep installs every check this package's CI runs. -->
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
+  <test_depend>ament_xmllint</test_depend>
+  <test_depend>python3-flake8-blind-except</test_depend>
+  <test_depend>python3-flake8-class-newline</test_depend>
+  <test_depend>python3-flake8-deprecated</test_depend>
+  <test_depend>python3-lxml</test_depend>
   <!-- example-robot-data (real URDFs in test_urdf.py, test_node.py) has neither a rosdep key
        nor a Jazzy release: pip install example-robot-data; without it those cases skip. -->
 

@@ -51,6 +51,15 @@ IMPORT_KEYS = {
     "trajectory_msgs": "trajectory_msgs",
 }
 
+#: The ament linters' tests: ament_flake8, ament_pep257 and ament_xmllint are released in
+#: jazzy/distribution.yaml (ament_lint), python3-lxml is in rosdep/python.yaml (same commit).
+IMPORT_KEYS.update({
+    'ament_flake8': 'ament_flake8',
+    'ament_pep257': 'ament_pep257',
+    'ament_xmllint': 'ament_xmllint',
+    'lxml': 'python3-lxml',
+})
+
 
 def local_modules() -> set[str]:
     test_helpers = {p.stem for p in (REPO / "test").rglob("*.py")}
