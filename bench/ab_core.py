@@ -30,7 +30,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-MEASURE = r'''
+MEASURE = r"""
 import json, statistics, sys, time
 root = sys.argv[1]
 sys.path[:0] = [root + "/test", root + "/bench"]
@@ -81,42 +81,42 @@ try:
 finally:
     rclpy.try_shutdown(context=context)
 print(json.dumps(result))
-'''
+"""
 
 
 def measure(tree: Path) -> dict[str, float]:
     run = subprocess.run(
-        [sys.executable, "-c", MEASURE, str(tree)], cwd=tree, capture_output=True, text=True,
-        env={**os.environ, "PYTHONPATH": str(tree)},
+        [sys.executable, '-c', MEASURE, str(tree)], cwd=tree, capture_output=True, text=True,
+        env={**os.environ, 'PYTHONPATH': str(tree)},
     )
     if run.returncode != 0:
-        raise SystemExit(f"ab_core: measuring {tree} failed:\n{run.stderr}")
+        raise SystemExit(f'ab_core: measuring {tree} failed:\n{run.stderr}')
     return dict(json.loads(run.stdout.strip().splitlines()[-1]))
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("ref", nargs="?", default="HEAD~1", help="the 'before' git ref")
-    parser.add_argument("--rounds", type=int, default=6, help="old/new process pairs")
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('ref', nargs='?', default='HEAD~1', help="the 'before' git ref")
+    parser.add_argument('--rounds', type=int, default=6, help='old/new process pairs')
     args = parser.parse_args(argv)
-    with tempfile.TemporaryDirectory(prefix="ab_core_") as folder:
+    with tempfile.TemporaryDirectory(prefix='ab_core_') as folder:
         old = Path(folder)
-        archive = subprocess.run(["git", "archive", args.ref], cwd=ROOT, capture_output=True,
+        archive = subprocess.run(['git', 'archive', args.ref], cwd=ROOT, capture_output=True,
                                  check=True).stdout
-        subprocess.run(["tar", "-x", "-C", str(old)], input=archive, check=True)
-        results: dict[str, list[dict[str, float]]] = {"old": [], "new": []}
+        subprocess.run(['tar', '-x', '-C', str(old)], input=archive, check=True)
+        results: dict[str, list[dict[str, float]]] = {'old': [], 'new': []}
         for _ in range(args.rounds):
-            results["old"].append(measure(old))
-            results["new"].append(measure(ROOT))
-    print(f"# ab_core: {args.ref} (old) against the working tree (new), {args.rounds} rounds, "
-          "CPU time per process, median over rounds\n")
-    print("| figure | old | new | new / old |\n|---|---|---|---|")
-    for key in results["old"][0]:
-        before = statistics.median(r[key] for r in results["old"])
-        after = statistics.median(r[key] for r in results["new"])
-        print(f"| {key} | {before:,.1f} | {after:,.1f} | {after / before:.3f} |")
+            results['old'].append(measure(old))
+            results['new'].append(measure(ROOT))
+    print(f'# ab_core: {args.ref} (old) against the working tree (new), {args.rounds} rounds, '
+          'CPU time per process, median over rounds\n')
+    print('| figure | old | new | new / old |\n|---|---|---|---|')
+    for key in results['old'][0]:
+        before = statistics.median(r[key] for r in results['old'])
+        after = statistics.median(r[key] for r in results['new'])
+        print(f'| {key} | {before:,.1f} | {after:,.1f} | {after / before:.3f} |')
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

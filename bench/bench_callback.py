@@ -36,20 +36,20 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "bench"))
+sys.path.insert(0, str(ROOT / 'bench'))
 
-ROBOT = "ur5e"
+ROBOT = 'ur5e'
 RATE_HZ = 1000.0
 JITTER = 0.2  # fraction of the period, uniform +-
 SEED = 11
 #: The node's callback split: (row, function name as cProfile reports it, file suffix).
 STAGES = (
-    ("compiled fast path: StreamFastPath.push", "push", "kernel.py"),
-    ("stream: JointStream.push", "push", "stream.py"),
-    ("compute_outputs", "compute_outputs", "outputs.py"),
-    ("compiled kernel (LiveOutputs)", "__call__", "kernel.py"),
-    ("message fill", "fill_finite", "messages.py"),
-    ("publish (all topics)", "publish", "publisher.py"),
+    ('compiled fast path: StreamFastPath.push', 'push', 'kernel.py'),
+    ('stream: JointStream.push', 'push', 'stream.py'),
+    ('compute_outputs', 'compute_outputs', 'outputs.py'),
+    ('compiled kernel (LiveOutputs)', '__call__', 'kernel.py'),
+    ('message fill', 'fill_finite', 'messages.py'),
+    ('publish (all topics)', 'publish', 'publisher.py'),
 )
 
 
@@ -70,21 +70,21 @@ def joint_states(names: list[str], count: int, start_ns: int) -> list[Any]:
     for k in range(count):
         message = JointState(name=list(names))
         message.header.stamp.sec, message.header.stamp.nanosec = divmod(int(stamps[k]), 1_000_000_000)
-        message.position = array.array("d", q[k].tolist())
-        message.velocity = array.array("d", qd[k].tolist())
+        message.position = array.array('d', q[k].tolist())
+        message.velocity = array.array('d', qd[k].tolist())
         messages.append(bytes(serialize_message(message)))
     return messages
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--json", type=Path)
-    parser.add_argument("--compute-path", default="auto", choices=("auto", "numpy", "compiled"),
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--quick', action='store_true')
+    parser.add_argument('--json', type=Path)
+    parser.add_argument('--compute-path', default='auto', choices=('auto', 'numpy', 'compiled'),
                         help="the node's compute_path parameter")
-    parser.add_argument("--no-fast-path", action="store_true",
-                        help="turn the compiled per-input fast path off (every input through "
-                             "JointStream.push, the kernel and fill_finite: phase 1)")
+    parser.add_argument('--no-fast-path', action='store_true',
+                        help='turn the compiled per-input fast path off (every input through '
+                             'JointStream.push, the kernel and fill_finite: phase 1)')
     args = parser.parse_args(argv)
     import rclpy
     from rclpy.parameter import Parameter
@@ -97,9 +97,9 @@ def main(argv: list[str] | None = None) -> int:
     rclpy.init(context=context)
     nodes: list[Any] = []
     try:
-        overrides = [Parameter("description", value=ROBOT), Parameter("diagnostics_period", value=0.0)]
+        overrides = [Parameter('description', value=ROBOT), Parameter('diagnostics_period', value=0.0)]
         node = KinematicsNode(context=context, parameter_overrides=overrides + [
-            Parameter("compute_path", value=args.compute_path)])
+            Parameter('compute_path', value=args.compute_path)])
         nodes.append(node)
         if args.no_fast_path:
             node._fast_path = None
@@ -110,17 +110,17 @@ def main(argv: list[str] | None = None) -> int:
         for message in messages[:warm_up]:
             node._on_joint_state(message)
         stream = iter(messages[warm_up:])
-        times: dict[str, list[float]] = {"relay callback": [], "node callback": []}
+        times: dict[str, list[float]] = {'relay callback': [], 'node callback': []}
         for _ in range(blocks):
             start = time.perf_counter()
             for k in range(calls):
                 relay._on_joint_state(messages[k])
-            times["relay callback"].append((time.perf_counter() - start) / calls * 1e6)
+            times['relay callback'].append((time.perf_counter() - start) / calls * 1e6)
             batch = [next(stream) for _ in range(calls)]
             start = time.perf_counter()
             for message in batch:
                 node._on_joint_state(message)
-            times["node callback"].append((time.perf_counter() - start) / calls * 1e6)
+            times['node callback'].append((time.perf_counter() - start) / calls * 1e6)
         published = node.diagnostic_values()
         profile = cProfile.Profile()
         batch = [next(stream) for _ in range(calls)]
@@ -134,35 +134,35 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.try_shutdown(context=context)
 
     median = {name: statistics.median(values) for name, values in times.items()}
-    relay_us, node_us = median["relay callback"], median["node callback"]
-    print(f"# one input, in process: node callback vs null relay, {ROBOT}, {len(node.published_topics)} topics  "
+    relay_us, node_us = median['relay callback'], median['node callback']
+    print(f'# one input, in process: node callback vs null relay, {ROBOT}, {len(node.published_topics)} topics  '
           f"{time.strftime('%Y-%m-%d %H:%M %Z')}")
-    print("load average: %.2f %.2f %.2f" % os.getloadavg())
+    print('load average: %.2f %.2f %.2f' % os.getloadavg())
     counts = dict(published)
-    fast = "off" if node._fast_path is None else f"took {node._fast_path.taken}"
+    fast = 'off' if node._fast_path is None else f'took {node._fast_path.taken}'
     print(f"(node: {counts['messages processed']} inputs processed, "
           f"{counts['outputs published']} output sets published; fast path {fast})")
-    print("\n| target | µs per input | ratio to the relay |\n|---|---|---|")
-    print(f"| null relay | {relay_us:.1f} | 1.00 |")
-    print(f"| node | {node_us:.1f} | {node_us / relay_us:.2f} |")
+    print('\n| target | µs per input | ratio to the relay |\n|---|---|---|')
+    print(f'| null relay | {relay_us:.1f} | 1.00 |')
+    print(f'| node | {node_us:.1f} | {node_us / relay_us:.2f} |')
 
     stats = pstats.Stats(profile)
-    total = sum(entry[3] for key, entry in stats.stats.items() if key[2] == "_on_joint_state")  # type: ignore[attr-defined]
-    print(f"\nnode callback under cProfile: {total / calls * 1e6:.1f} µs per input\n")
-    print("| stage | µs per input (cProfile) | share |\n|---|---|---|")
+    total = sum(entry[3] for key, entry in stats.stats.items() if key[2] == '_on_joint_state')  # type: ignore[attr-defined]
+    print(f'\nnode callback under cProfile: {total / calls * 1e6:.1f} µs per input\n')
+    print('| stage | µs per input (cProfile) | share |\n|---|---|---|')
     stages = {}
     for row, function, suffix in STAGES:
         spent = sum(entry[3] for key, entry in stats.stats.items()  # type: ignore[attr-defined]
                     if key[2] == function and key[0].endswith(suffix))
         stages[row] = spent / calls * 1e6
-        print(f"| {row} | {stages[row]:.1f} | {spent / total:.0%} |")
+        print(f'| {row} | {stages[row]:.1f} | {spent / total:.0%} |')
     other = total / calls * 1e6 - sum(stages.values())
-    print(f"| rest of the callback | {other:.1f} | {other / (total / calls * 1e6):.0%} |")
+    print(f'| rest of the callback | {other:.1f} | {other / (total / calls * 1e6):.0%} |')
     if args.json:
-        args.json.write_text(json.dumps({"relay_us": relay_us, "node_us": node_us, "ratio": node_us / relay_us,
-                                         "stages_cprofile_us": stages}, indent=2))
+        args.json.write_text(json.dumps({'relay_us': relay_us, 'node_us': node_us, 'ratio': node_us / relay_us,
+                                         'stages_cprofile_us': stages}, indent=2))
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

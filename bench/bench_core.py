@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "test"))  # reference_pinocchio, random_chains
+sys.path.insert(0, str(ROOT / 'test'))  # reference_pinocchio, random_chains
 
 import pinocchio as pin  # noqa: E402
 from random_chains import random_states, seven_joint_chain  # noqa: E402
@@ -49,7 +49,7 @@ from manip_kinematics.kinematics import chain_motion, gripper_motion  # noqa: E4
 from manip_kinematics.kinetostatics import reactions  # noqa: E402
 from manip_kinematics.outputs import compute_outputs, make_workspace  # noqa: E402
 
-TARGET_ROBOT = "ur5e"
+TARGET_ROBOT = 'ur5e'
 SINGLE_TARGET_US = 150.0
 """Issue 6: all outputs of one ur5e sample within this many microseconds."""
 BATCH_TARGET_RATIO = 3.0
@@ -170,15 +170,15 @@ def bench_stages(robot: Robot, repeats: int, calls: int) -> dict[str, float]:
     workspace = make_workspace(robot)
     work, links = workspace.sample.run(states.q, states.qd, states.qdd), workspace.links
     stages: dict[str, Callable[[int], object]] = {
-        "chain_motion": lambda k: chain_motion(robot, q, qd, qdd),
-        "gripper_motion": lambda k: gripper_motion(robot, chain),
-        "reactions": lambda k: reactions(robot, chain),
-        "path: kinematics": lambda k: work.run(states.q, states.qd, states.qdd),
-        "path: gripper": lambda k: work.gripper(),
-        "path: reactions": lambda k: work.reactions(links),
-        "compute_outputs": lambda k: compute_outputs(workspace, q, qd, qdd),
-        "make_workspace": lambda k: make_workspace(robot),
-        "compute_outputs(robot, ...)": lambda k: compute_outputs(robot, q, qd, qdd),
+        'chain_motion': lambda k: chain_motion(robot, q, qd, qdd),
+        'gripper_motion': lambda k: gripper_motion(robot, chain),
+        'reactions': lambda k: reactions(robot, chain),
+        'path: kinematics': lambda k: work.run(states.q, states.qd, states.qdd),
+        'path: gripper': lambda k: work.gripper(),
+        'path: reactions': lambda k: work.reactions(links),
+        'compute_outputs': lambda k: compute_outputs(workspace, q, qd, qdd),
+        'make_workspace': lambda k: make_workspace(robot),
+        'compute_outputs(robot, ...)': lambda k: compute_outputs(robot, q, qd, qdd),
     }
     return {name: statistics.median(time_block(f, calls) for _ in range(repeats)) * 1e6 for name, f in stages.items()}
 
@@ -216,21 +216,21 @@ def bench_batch(robot: Robot, samples: int, chunk: int, loop_samples: int, repea
 
 
 def machine() -> dict[str, object]:
-    model = "unknown"
+    model = 'unknown'
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                model = line.split(':', 1)[1].strip()
                 break
     except OSError:
         pass
     return {
-        "cpu": model,
-        "cores": os.cpu_count(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "pinocchio": pin.__version__,
-        "date": time.strftime("%Y-%m-%d %H:%M %Z"),
+        'cpu': model,
+        'cores': os.cpu_count(),
+        'python': platform.python_version(),
+        'numpy': np.__version__,
+        'pinocchio': pin.__version__,
+        'date': time.strftime('%Y-%m-%d %H:%M %Z'),
     }
 
 
@@ -239,14 +239,14 @@ def robots() -> list[Robot]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="fewer repeats and smaller batches (a smoke run)")
-    parser.add_argument("--repeats", type=int, help="timing blocks per figure (median taken); default 9, quick 3")
-    parser.add_argument("--calls", type=int, help="calls per single-sample timing block; default 400, quick 100")
-    parser.add_argument("--batch", type=int, nargs="+", help="batch sizes; default 100000 1000000, quick 20000")
-    parser.add_argument("--chunk", type=int, default=100_000, help="samples per compute_outputs call in a batch")
-    parser.add_argument("--loop-samples", type=int, help="samples of the timed Pinocchio loop; default 20000, quick 2000")
-    parser.add_argument("--json", type=Path, help="also write the results here")
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--quick', action='store_true', help='fewer repeats and smaller batches (a smoke run)')
+    parser.add_argument('--repeats', type=int, help='timing blocks per figure (median taken); default 9, quick 3')
+    parser.add_argument('--calls', type=int, help='calls per single-sample timing block; default 400, quick 100')
+    parser.add_argument('--batch', type=int, nargs='+', help='batch sizes; default 100000 1000000, quick 20000')
+    parser.add_argument('--chunk', type=int, default=100_000, help='samples per compute_outputs call in a batch')
+    parser.add_argument('--loop-samples', type=int, help='samples of the timed Pinocchio loop; default 20000, quick 2000')
+    parser.add_argument('--json', type=Path, help='also write the results here')
     args = parser.parse_args(argv)
     repeats = args.repeats or (3 if args.quick else 9)
     calls = args.calls or (100 if args.quick else 400)
@@ -258,53 +258,53 @@ def main(argv: list[str] | None = None) -> int:
     print(f"# core benchmark  {info['date']}")
     print(f"machine: {info['cpu']}, {info['cores']} cores; python {info['python']}, numpy {info['numpy']}, "
           f"pinocchio {info['pinocchio']}")
-    print("load average (1, 5, 15 min) before: %.2f %.2f %.2f" % load_before)
-    print(f"\n## single sample, all outputs (median of {repeats} blocks of {calls} calls)\n")
-    print("| robot | joints | ours (µs) | Pinocchio (µs) | ours / Pinocchio | ours min..max (µs) | max |diff| |")
-    print("|---|---|---|---|---|---|---|")
+    print('load average (1, 5, 15 min) before: %.2f %.2f %.2f' % load_before)
+    print(f'\n## single sample, all outputs (median of {repeats} blocks of {calls} calls)\n')
+    print('| robot | joints | ours (µs) | Pinocchio (µs) | ours / Pinocchio | ours min..max (µs) | max |diff| |')
+    print('|---|---|---|---|---|---|---|')
     singles = []
     for robot in robots():
         result = bench_single(robot, repeats, calls)
         singles.append(result)
-        print(f"| {result.robot} | {result.dof} | {result.ours_us:.1f} | {result.pinocchio_us:.1f} | "
-              f"{result.ratio:.2f} | {result.ours_spread_us[0]:.1f}..{result.ours_spread_us[1]:.1f} | "
-              f"{result.max_difference:.1e} |", flush=True)
+        print(f'| {result.robot} | {result.dof} | {result.ours_us:.1f} | {result.pinocchio_us:.1f} | '
+              f'{result.ratio:.2f} | {result.ours_spread_us[0]:.1f}..{result.ours_spread_us[1]:.1f} | '
+              f'{result.max_difference:.1e} |', flush=True)
     target = load_description(TARGET_ROBOT)
     stages = bench_stages(target, repeats, calls)
-    print(f"\n{TARGET_ROBOT} stages (µs per call): " + ", ".join(f"{k} {v:.1f}" for k, v in stages.items()))
+    print(f'\n{TARGET_ROBOT} stages (µs per call): ' + ', '.join(f'{k} {v:.1f}' for k, v in stages.items()))
 
     batch_repeats = 3
-    print(f"\n## batch, {TARGET_ROBOT} (median of {batch_repeats} runs; Pinocchio loop timed "
-          f"on {loop_samples} samples and scaled)\n")
-    print("| samples | ours (samples/s) | Pinocchio loop (samples/s) | ours / Pinocchio |")
-    print("|---|---|---|---|")
+    print(f'\n## batch, {TARGET_ROBOT} (median of {batch_repeats} runs; Pinocchio loop timed '
+          f'on {loop_samples} samples and scaled)\n')
+    print('| samples | ours (samples/s) | Pinocchio loop (samples/s) | ours / Pinocchio |')
+    print('|---|---|---|---|')
     batch_results = []
     for samples in batches:
         result = bench_batch(target, samples, args.chunk, loop_samples, batch_repeats)
         batch_results.append(result)
-        print(f"| {samples:,} | {result.ours_samples_per_s:,.0f} | {result.pinocchio_loop_samples_per_s:,.0f} | "
-              f"{result.ratio:.2f} |", flush=True)
+        print(f'| {samples:,} | {result.ours_samples_per_s:,.0f} | {result.pinocchio_loop_samples_per_s:,.0f} | '
+              f'{result.ratio:.2f} |', flush=True)
 
     load_after = os.getloadavg()
-    print("\nload average (1, 5, 15 min) after: %.2f %.2f %.2f" % load_after)
+    print('\nload average (1, 5, 15 min) after: %.2f %.2f %.2f' % load_after)
     single_target = next(r for r in singles if r.robot == TARGET_ROBOT)
     agreement = max(r.max_difference for r in singles)
-    print("\n## targets (issue 6)\n")
-    print(f"- single sample {TARGET_ROBOT} <= {SINGLE_TARGET_US:.0f} µs: {single_target.ours_us:.1f} µs -> "
+    print('\n## targets (issue 6)\n')
+    print(f'- single sample {TARGET_ROBOT} <= {SINGLE_TARGET_US:.0f} µs: {single_target.ours_us:.1f} µs -> '
           f"{'met' if single_target.ours_us <= SINGLE_TARGET_US else 'NOT met'}")
     worst_batch = min(r.ratio for r in batch_results)
-    print(f"- batch >= {BATCH_TARGET_RATIO:.0f}x the Pinocchio loop: {worst_batch:.2f}x -> "
+    print(f'- batch >= {BATCH_TARGET_RATIO:.0f}x the Pinocchio loop: {worst_batch:.2f}x -> '
           f"{'met' if worst_batch >= BATCH_TARGET_RATIO else 'NOT met'}")
-    print(f"- agreement with Pinocchio: max |diff| {agreement:.1e} "
+    print(f'- agreement with Pinocchio: max |diff| {agreement:.1e} '
           f"({'ok' if agreement <= AGREEMENT_TOLERANCE else 'MISMATCH'})")
     if args.json:
         args.json.write_text(json.dumps({
-            "machine": info, "load_before": load_before, "load_after": load_after,
-            "single": [asdict(r) for r in singles], "stages_us": stages,
-            "batch": [asdict(r) for r in batch_results],
+            'machine': info, 'load_before': load_before, 'load_after': load_after,
+            'single': [asdict(r) for r in singles], 'stages_us': stages,
+            'batch': [asdict(r) for r in batch_results],
         }, indent=2))
     return 0 if agreement <= AGREEMENT_TOLERANCE else 1
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "bench"))
+sys.path.insert(0, str(ROOT / 'bench'))
 
 from bench_callback import JITTER, RATE_HZ, ROBOT, SEED  # noqa: E402
 
@@ -63,10 +63,10 @@ def joint_states(
         message.header.stamp.sec, message.header.stamp.nanosec = divmod(
             int(stamps[k]), 1_000_000_000
         )
-        message.position = array.array("d", q[k].tolist())
-        message.velocity = array.array("d", qd[k].tolist())
+        message.position = array.array('d', q[k].tolist())
+        message.velocity = array.array('d', qd[k].tolist())
         if efforts:
-            message.effort = array.array("d", [10.0, -20.0, 5.0, 1.0, 0.5, 0.2])
+            message.effort = array.array('d', [10.0, -20.0, 5.0, 1.0, 0.5, 0.2])
         messages.append(bytes(serialize_message(message)))
     return messages, stamps.tolist()
 
@@ -86,9 +86,9 @@ def wrench_bytes(stamp_ns: int, frame: str) -> bytes:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--json", type=Path)
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--quick', action='store_true')
+    parser.add_argument('--json', type=Path)
     args = parser.parse_args(argv)
     import rclpy
     from rclpy.parameter import Parameter
@@ -98,18 +98,18 @@ def main(argv: list[str] | None = None) -> int:
     blocks, calls = (5, 300) if args.quick else (9, 1200)
     context = rclpy.Context()
     rclpy.init(context=context)
-    base = [Parameter("description", value=ROBOT), Parameter("diagnostics_period", value=0.0)]
+    base = [Parameter('description', value=ROBOT), Parameter('diagnostics_period', value=0.0)]
     off = [
-        Parameter("publish_external_wrench", value=False),
-        Parameter("publish_effort_residual", value=False),
+        Parameter('publish_external_wrench', value=False),
+        Parameter('publish_effort_residual', value=False),
     ]
-    tool = [Parameter("tool_wrench.enabled", value=True)]
+    tool = [Parameter('tool_wrench.enabled', value=True)]
     targets: dict[str, tuple[list[Any], bool, bool]] = {
-        "off": (off, False, False),
-        "default, no efforts": ([], False, False),
-        "efforts": ([], True, False),
-        "tool_wrench": (tool, False, True),
-        "tool_wrench + efforts": (tool, True, True),
+        'off': (off, False, False),
+        'default, no efforts': ([], False, False),
+        'efforts': ([], True, False),
+        'tool_wrench': (tool, False, True),
+        'tool_wrench + efforts': (tool, True, True),
     }
     nodes: dict[str, Any] = {}
     times: dict[str, list[float]] = {name: [] for name in targets}
@@ -148,8 +148,8 @@ def main(argv: list[str] | None = None) -> int:
                         on_wrench(wrench)
                         node._on_joint_state(message)
                 times[name].append((time.perf_counter() - started) / calls * 1e6)
-            on_wrench = nodes["tool_wrench"].external._on_tool_wrench
-            sample = inputs["tool_wrench"][1][window]
+            on_wrench = nodes['tool_wrench'].external._on_tool_wrench
+            sample = inputs['tool_wrench'][1][window]
             started = time.perf_counter()
             for wrench in sample:
                 on_wrench(wrench)
@@ -168,21 +168,21 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.try_shutdown(context=context)
 
     median = {name: statistics.median(v) for name, v in times.items()}
-    when = time.strftime("%Y-%m-%d %H:%M %Z")
-    print(f"# loads from outside the arm, per input, in process, {ROBOT}  {when}")
-    print("load average: %.2f %.2f %.2f" % os.getloadavg())
-    print("\n| target | µs per input | minus `off` | estimates | samples with a tool wrench |")
-    print("|---|---|---|---|---|")
+    when = time.strftime('%Y-%m-%d %H:%M %Z')
+    print(f'# loads from outside the arm, per input, in process, {ROBOT}  {when}')
+    print('load average: %.2f %.2f %.2f' % os.getloadavg())
+    print('\n| target | µs per input | minus `off` | estimates | samples with a tool wrench |')
+    print('|---|---|---|---|---|')
     for name, value in median.items():
         estimates, used, _ = checks[name]
         print(f"| {name} | {value:.1f} | {value - median['off']:+.1f} | {estimates} | {used} |")
-    print(f"\ntool_wrench callback alone: {statistics.median(wrench_times):.1f} µs per message")
+    print(f'\ntool_wrench callback alone: {statistics.median(wrench_times):.1f} µs per message')
     if args.json:
         args.json.write_text(
             json.dumps(
                 {
-                    "us_per_input": median,
-                    "tool_wrench_callback_us": statistics.median(wrench_times),
+                    'us_per_input': median,
+                    'tool_wrench_callback_us': statistics.median(wrench_times),
                 },
                 indent=2,
             )
@@ -190,5 +190,5 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -38,8 +38,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "test"))  # reference_pinocchio, random_chains
-sys.path.insert(0, str(ROOT / "bench"))  # bench_core
+sys.path.insert(0, str(ROOT / 'test'))  # reference_pinocchio, random_chains
+sys.path.insert(0, str(ROOT / 'bench'))  # bench_core
 
 from bench_core import machine, pinocchio_outputs, time_block  # noqa: E402
 from random_chains import random_states, seven_joint_chain  # noqa: E402
@@ -93,7 +93,7 @@ def agreement(robot: Robot) -> float:
     theirs = compute_outputs(robot, states.q, states.qd, states.qdd)
     worst = 0.0
     for name in GRIPPER_FIELDS + REACTION_FIELDS:
-        group = "gripper" if name in GRIPPER_FIELDS else "reactions"
+        group = 'gripper' if name in GRIPPER_FIELDS else 'reactions'
         a, b = getattr(getattr(ours, group), name), getattr(getattr(theirs, group), name)
         worst = max(worst, float(np.max(np.abs(a - b))))
     return worst
@@ -205,88 +205,88 @@ def bench_savgol(dof: int, jitter: bool, repeats: int, calls: int) -> tuple[floa
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="fewer repeats and smaller batches")
-    parser.add_argument("--repeats", type=int, help="timing blocks per figure; default 9, quick 3")
-    parser.add_argument("--calls", type=int,
-                        help="calls per single-sample block; default 2000, quick 500")
-    parser.add_argument("--batch", type=int, help="batch size; default 200000, quick 20000")
-    parser.add_argument("--chunk", type=int, default=100_000, help="samples per numpy batch call")
-    parser.add_argument("--json", type=Path, help="also write the results here")
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--quick', action='store_true', help='fewer repeats and smaller batches')
+    parser.add_argument('--repeats', type=int, help='timing blocks per figure; default 9, quick 3')
+    parser.add_argument('--calls', type=int,
+                        help='calls per single-sample block; default 2000, quick 500')
+    parser.add_argument('--batch', type=int, help='batch size; default 200000, quick 20000')
+    parser.add_argument('--chunk', type=int, default=100_000, help='samples per numpy batch call')
+    parser.add_argument('--json', type=Path, help='also write the results here')
     args = parser.parse_args(argv)
     if BUILD_PROBLEM is not None:
-        print(f"bench_kernel: {BUILD_PROBLEM}", file=sys.stderr)
+        print(f'bench_kernel: {BUILD_PROBLEM}', file=sys.stderr)
         return 2
     repeats = args.repeats or (3 if args.quick else 9)
     calls = args.calls or (500 if args.quick else 2000)
     samples = args.batch or (20_000 if args.quick else 200_000)
-    robots = [load_description("ur5e"), seven_joint_chain()]
+    robots = [load_description('ur5e'), seven_joint_chain()]
 
     info = machine()
     load_before = os.getloadavg()
     print(f"# kernel benchmark  {info['date']}")
     print(f"machine: {info['cpu']}, {info['cores']} cores; python {info['python']}, "
           f"numpy {info['numpy']}, pinocchio {info['pinocchio']}")
-    print("load average (1, 5, 15 min) before: %.2f %.2f %.2f" % load_before)
+    print('load average (1, 5, 15 min) before: %.2f %.2f %.2f' % load_before)
     worst = max(agreement(robot) for robot in robots)
-    print(f"kernel vs numpy core, every output: max |diff| {worst:.1e}")
+    print(f'kernel vs numpy core, every output: max |diff| {worst:.1e}')
 
-    print(f"\n## single sample, all outputs (median of {repeats} blocks of {calls} calls)\n")
-    print("| robot | joints | kernel (µs) | numpy (µs) | Pinocchio (µs) | numpy / kernel "
-          "| Pinocchio / kernel |")
-    print("|---|---|---|---|---|---|---|")
+    print(f'\n## single sample, all outputs (median of {repeats} blocks of {calls} calls)\n')
+    print('| robot | joints | kernel (µs) | numpy (µs) | Pinocchio (µs) | numpy / kernel '
+          '| Pinocchio / kernel |')
+    print('|---|---|---|---|---|---|---|')
     singles = []
     for robot in robots:
         r = bench_single(robot, repeats, calls)
         singles.append(r)
-        print(f"| {r.robot} | {r.dof} | {r.kernel_us:.2f} | {r.numpy_us:.1f} "
-              f"| {r.pinocchio_us:.1f} "
-              f"| {r.numpy_over_kernel:.1f} | {r.pinocchio_over_kernel:.1f} |", flush=True)
+        print(f'| {r.robot} | {r.dof} | {r.kernel_us:.2f} | {r.numpy_us:.1f} '
+              f'| {r.pinocchio_us:.1f} '
+              f'| {r.numpy_over_kernel:.1f} | {r.pinocchio_over_kernel:.1f} |', flush=True)
 
-    print("\n## Savitzky-Golay causal update, 6 joints, window 15, order 3 "
-          f"(median of {repeats} blocks of {calls} calls)\n")
-    print("| stamps | compiled (µs) | numpy (µs) | numpy / compiled |")
-    print("|---|---|---|---|")
+    print('\n## Savitzky-Golay causal update, 6 joints, window 15, order 3 '
+          f'(median of {repeats} blocks of {calls} calls)\n')
+    print('| stamps | compiled (µs) | numpy (µs) | numpy / compiled |')
+    print('|---|---|---|---|')
     savgol = {}
     for jitter in (False, True):
         compiled_us, numpy_us = bench_savgol(6, jitter, repeats, calls)
-        label = "jittered (weights every call)" if jitter else "uniform (weights cached)"
-        savgol[label] = {"compiled_us": compiled_us, "numpy_us": numpy_us}
-        print(f"| {label} | {compiled_us:.2f} | {numpy_us:.1f} | {numpy_us / compiled_us:.1f} |",
+        label = 'jittered (weights every call)' if jitter else 'uniform (weights cached)'
+        savgol[label] = {'compiled_us': compiled_us, 'numpy_us': numpy_us}
+        print(f'| {label} | {compiled_us:.2f} | {numpy_us:.1f} | {numpy_us / compiled_us:.1f} |',
               flush=True)
 
     batch_repeats = 3
-    print(f"\n## batch of {samples:,} samples (median of {batch_repeats} runs)\n")
-    print("| robot | kernel, C loop (samples/s) | kernel, Python loop (samples/s) "
-          "| numpy batch (samples/s) | C loop / numpy | Python loop / numpy |")
-    print("|---|---|---|---|---|---|")
+    print(f'\n## batch of {samples:,} samples (median of {batch_repeats} runs)\n')
+    print('| robot | kernel, C loop (samples/s) | kernel, Python loop (samples/s) '
+          '| numpy batch (samples/s) | C loop / numpy | Python loop / numpy |')
+    print('|---|---|---|---|---|---|')
     batches = []
     for robot in robots:
         b = bench_batch(robot, samples, args.chunk, batch_repeats)
         batches.append(b)
-        print(f"| {b.robot} | {b.kernel_c_loop_per_s:,.0f} | {b.kernel_python_loop_per_s:,.0f} "
-              f"| {b.numpy_batch_per_s:,.0f} | {b.c_loop_over_numpy:.1f} "
-              f"| {b.python_loop_over_numpy:.1f} |", flush=True)
+        print(f'| {b.robot} | {b.kernel_c_loop_per_s:,.0f} | {b.kernel_python_loop_per_s:,.0f} '
+              f'| {b.numpy_batch_per_s:,.0f} | {b.c_loop_over_numpy:.1f} '
+              f'| {b.python_loop_over_numpy:.1f} |', flush=True)
 
     load_after = os.getloadavg()
-    print("\nload average (1, 5, 15 min) after: %.2f %.2f %.2f" % load_after)
-    print("\n## targets (issue 15)\n")
+    print('\nload average (1, 5, 15 min) after: %.2f %.2f %.2f' % load_after)
+    print('\n## targets (issue 15)\n')
     slowest = max(r.kernel_us for r in singles)
     behind = min(r.pinocchio_over_kernel for r in singles)
-    print(f"- one sample <= {SINGLE_TARGET_US:.0f} µs and ahead of Pinocchio: slowest "
-          f"{slowest:.2f} µs, Pinocchio / kernel >= {behind:.1f} -> "
+    print(f'- one sample <= {SINGLE_TARGET_US:.0f} µs and ahead of Pinocchio: slowest '
+          f'{slowest:.2f} µs, Pinocchio / kernel >= {behind:.1f} -> '
           f"{'met' if slowest <= SINGLE_TARGET_US and behind > 1.0 else 'NOT met'}")
     worst_batch = min(b.c_loop_over_numpy for b in batches)
-    print(f"- batch >= {BATCH_TARGET_RATIO:.0f}x the numpy batch path: {worst_batch:.1f}x -> "
+    print(f'- batch >= {BATCH_TARGET_RATIO:.0f}x the numpy batch path: {worst_batch:.1f}x -> '
           f"{'met' if worst_batch >= BATCH_TARGET_RATIO else 'NOT met'}")
     if args.json:
         args.json.write_text(json.dumps({
-            "machine": info, "load_before": load_before, "load_after": load_after,
-            "agreement": worst, "single": [asdict(r) for r in singles],
-            "batch": [asdict(b) for b in batches], "savgol": savgol,
+            'machine': info, 'load_before': load_before, 'load_after': load_after,
+            'agreement': worst, 'single': [asdict(r) for r in singles],
+            'batch': [asdict(b) for b in batches], 'savgol': savgol,
         }, indent=2))
     return 0 if worst <= AGREEMENT_TOLERANCE else 1
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

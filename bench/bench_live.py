@@ -44,22 +44,22 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-ROBOT = "ur5e"
-TARGETS = ("node", "relay")
+ROBOT = 'ur5e'
+TARGETS = ('node', 'relay')
 """As deployed: both publish serialized messages (``publish_serialized`` true, the default)."""
-OBJECT_TARGETS = ("node-objects", "relay-objects")
+OBJECT_TARGETS = ('node-objects', 'relay-objects')
 """The same two with ``-p publish_serialized:=false``: message objects, rclpy's usual publishing."""
-EXECUTORS = ("single", "events", "single-nobatch", "events-nobatch", "single-loud", "events-loud",
-             "single-bare", "events-bare")
+EXECUTORS = ('single', 'events', 'single-nobatch', 'events-nobatch', 'single-loud', 'events-loud',
+             'single-bare', 'events-bare')
 """``single`` / ``events``: the target's main() with ``-p executor:=single|events``, as deployed
 (one incompatible-QoS warning per publisher and subscription). ``*-loud``: with rclpy's default
 QoS event handlers instead (as before the speed work); ``*-bare``: with no event handler at all.
 ``*-nobatch``: the node with ``BACKLOG_BATCH = 1``, one input per callback (the relay unchanged)."""
 TOPIC_SETS: dict[str, dict[str, bool]] = {
-    "default": {"publish_unstamped": True, "publish_local": True, "publish_stamped": True,
-                "publish_reactions": True, "publish_efforts": True},
-    "minimal": {"publish_unstamped": False, "publish_local": False, "publish_stamped": True,
-                "publish_reactions": False, "publish_efforts": True},
+    'default': {'publish_unstamped': True, 'publish_local': True, 'publish_stamped': True,
+                'publish_reactions': True, 'publish_efforts': True},
+    'minimal': {'publish_unstamped': False, 'publish_local': False, 'publish_stamped': True,
+                'publish_reactions': False, 'publish_efforts': True},
 }
 DISCOVERY_TIMEOUT_S = 30.0
 SHUTDOWN_TIMEOUT_S = 10.0
@@ -68,14 +68,14 @@ SUSTAINED_RATE_FRACTION = 0.97
 SUSTAINED_DROP_FRACTION = 0.0
 """...and at most this fraction of its inputs were dropped."""
 SEARCH_RATES_HZ = (1000, 1500, 2000, 3000, 4000, 6000)
-LIVE_TARGETS = {"drops_vs_relay": "<=", "p99_ratio": 1.25, "cost_ratio": 1.25, "p99_ms": 2.0}
+LIVE_TARGETS = {'drops_vs_relay': '<=', 'p99_ratio': 1.25, 'cost_ratio': 1.25, 'p99_ms': 2.0}
 
 
 def _ros_environment() -> dict[str, str]:
     env = dict(os.environ)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 100)))
-    env["PYTHONUNBUFFERED"] = "1"
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 100)))
+    env['PYTHONUNBUFFERED'] = '1'
     return env
 
 
@@ -93,11 +93,11 @@ def patch_event_handlers(handlers: str) -> None:
     create_publisher, create_subscription = Node.create_publisher, Node.create_subscription
 
     def publisher(self: Node, *args: Any, **kwargs: Any) -> Any:
-        kwargs["event_callbacks"] = None if handlers == "loud" else PublisherEventCallbacks(use_default_callbacks=False)
+        kwargs['event_callbacks'] = None if handlers == 'loud' else PublisherEventCallbacks(use_default_callbacks=False)
         return create_publisher(self, *args, **kwargs)
 
     def subscription(self: Node, *args: Any, **kwargs: Any) -> Any:
-        kwargs["event_callbacks"] = None if handlers == "loud" else SubscriptionEventCallbacks(use_default_callbacks=False)
+        kwargs['event_callbacks'] = None if handlers == 'loud' else SubscriptionEventCallbacks(use_default_callbacks=False)
         return create_subscription(self, *args, **kwargs)
 
     Node.create_publisher = publisher  # type: ignore[method-assign]
@@ -107,26 +107,26 @@ def patch_event_handlers(handlers: str) -> None:
 def serve(target: str, executor_name: str, profile: str | None, ros_args: list[str]) -> int:
     """The target's own main() (``-p executor:=...`` is in ``ros_args``), after the event-handler
     patch of ``*-loud`` / ``*-bare`` and under cProfile with ``profile``."""
-    variant = executor_name.split("-", 1)[1] if "-" in executor_name else ""
-    if variant in ("loud", "bare"):
+    variant = executor_name.split('-', 1)[1] if '-' in executor_name else ''
+    if variant in ('loud', 'bare'):
         patch_event_handlers(variant)
-    elif variant == "nobatch":  # the node without draining a backlog into one compute_outputs
+    elif variant == 'nobatch':  # the node without draining a backlog into one compute_outputs
         import manip_kinematics.node
 
         manip_kinematics.node.BACKLOG_BATCH = 1
-    if target.startswith("node"):
+    if target.startswith('node'):
         from manip_kinematics.node import main as target_main
     else:
-        sys.path.insert(0, str(ROOT / "bench"))
+        sys.path.insert(0, str(ROOT / 'bench'))
         from null_relay import main as target_main
     if not profile:
-        return int(target_main(["serve", *ros_args]))
+        return int(target_main(['serve', *ros_args]))
     import cProfile
 
     profiler = cProfile.Profile()
     profiler.enable()
     try:
-        return int(target_main(["serve", *ros_args]))
+        return int(target_main(['serve', *ros_args]))
     finally:
         profiler.disable()
         profiler.dump_stats(profile)
@@ -136,8 +136,8 @@ def serve(target: str, executor_name: str, profile: str | None, ros_args: list[s
 
 
 def _cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')  # utime, stime
 
 
 def drive(args: argparse.Namespace) -> int:
@@ -153,7 +153,7 @@ def drive(args: argparse.Namespace) -> int:
     names = list(robot.joint_names)
     context = rclpy.context.Context()
     rclpy.init(context=context)
-    node = rclpy.create_node("bench_driver", context=context)
+    node = rclpy.create_node('bench_driver', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     sent: dict[int, int] = {}  # stamp ns -> publish monotonic ns, measurement window only
@@ -164,7 +164,7 @@ def drive(args: argparse.Namespace) -> int:
         arrivals.append((stamp.sec * 1_000_000_000 + stamp.nanosec, time.time_ns()))
 
     node.create_subscription(MESSAGE_TYPES[args.measure_type], args.measure_topic, on_output, 100)
-    publisher = node.create_publisher(JointState, "joint_states",
+    publisher = node.create_publisher(JointState, 'joint_states',
                                       QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     message = JointState(name=names, position=[0.0] * robot.dof, velocity=[0.0] * robot.dof)
     deadline = time.monotonic() + DISCOVERY_TIMEOUT_S
@@ -178,7 +178,7 @@ def drive(args: argparse.Namespace) -> int:
             if arrivals:
                 break
     if not arrivals:
-        print(json.dumps({"error": "target never answered"}))
+        print(json.dumps({'error': 'target never answered'}))
         return 1
 
     period_ns = round(1e9 / args.rate)
@@ -228,13 +228,13 @@ def drive(args: argparse.Namespace) -> int:
         return latencies[min(len(latencies) - 1, int(round(p / 100.0 * (len(latencies) - 1))))]
 
     print(json.dumps({
-        "requested_hz": args.rate, "published": published, "published_hz": published / window_s,
-        "received": received, "drops": published - received,
-        "p50_ms": percentile(50), "p90_ms": percentile(90), "p99_ms": percentile(99),
-        "max_ms": latencies[-1] if latencies else math.nan,
-        "cpu_s": cpu, "cpu_percent": 100.0 * cpu / window_s,
-        "cpu_ms_per_input": 1e3 * cpu / published if published else math.nan,
-        "cpu_ms_per_output": 1e3 * cpu / received if received else math.nan,
+        'requested_hz': args.rate, 'published': published, 'published_hz': published / window_s,
+        'received': received, 'drops': published - received,
+        'p50_ms': percentile(50), 'p90_ms': percentile(90), 'p99_ms': percentile(99),
+        'max_ms': latencies[-1] if latencies else math.nan,
+        'cpu_s': cpu, 'cpu_percent': 100.0 * cpu / window_s,
+        'cpu_ms_per_input': 1e3 * cpu / published if published else math.nan,
+        'cpu_ms_per_output': 1e3 * cpu / received if received else math.nan,
     }))
     executor.shutdown()
     node.destroy_node()
@@ -269,23 +269,23 @@ def _measured_topic(topic_set: str) -> tuple[str, str, int]:
 
 def _target_command(target: str, executor: str, topic_set: str, profile: str | None) -> list[str]:
     python = sys.executable
-    ros_args = ["--ros-args", "-p", f"description:={ROBOT}"]
-    ros_args += [arg for name, value in TOPIC_SETS[topic_set].items() for arg in ("-p", f"{name}:={str(value).lower()}")]
-    if target.startswith("node"):
-        ros_args += ["-p", "diagnostics_period:=1.0"]
-    if target.endswith("-objects"):
-        ros_args += ["-p", "publish_serialized:=false"]
-    if target == "node-numpy":  # the numpy core instead of the compiled kernel (--only runs)
-        ros_args += ["-p", "compute_path:=numpy"]
-    ros_args += ["-p", f"executor:={executor.split('-', 1)[0]}"]
-    if "-" not in executor and not profile:
-        entry = ["-m", "manip_kinematics.node"] if target.startswith("node") else [str(ROOT / "bench" / "null_relay.py")]
+    ros_args = ['--ros-args', '-p', f'description:={ROBOT}']
+    ros_args += [arg for name, value in TOPIC_SETS[topic_set].items() for arg in ('-p', f'{name}:={str(value).lower()}')]
+    if target.startswith('node'):
+        ros_args += ['-p', 'diagnostics_period:=1.0']
+    if target.endswith('-objects'):
+        ros_args += ['-p', 'publish_serialized:=false']
+    if target == 'node-numpy':  # the numpy core instead of the compiled kernel (--only runs)
+        ros_args += ['-p', 'compute_path:=numpy']
+    ros_args += ['-p', f"executor:={executor.split('-', 1)[0]}"]
+    if '-' not in executor and not profile:
+        entry = ['-m', 'manip_kinematics.node'] if target.startswith('node') else [str(ROOT / 'bench' / 'null_relay.py')]
         return [python, *entry, *ros_args]
-    command = [python, str(Path(__file__).resolve()), "--role", "serve", "--target", target.split("-")[0],
-               "--executor", executor]
+    command = [python, str(Path(__file__).resolve()), '--role', 'serve', '--target', target.split('-')[0],
+               '--executor', executor]
     if profile:
-        command += ["--profile", profile]
-    return command + ["--", *ros_args]
+        command += ['--profile', profile]
+    return command + ['--', *ros_args]
 
 
 def _stop(process: subprocess.Popen[bytes]) -> None:
@@ -305,16 +305,16 @@ def run_one(run: Run, warmup: float, duration: float, drain: float, env: dict[st
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=ROOT)
     try:
         driver = subprocess.run(
-            [sys.executable, str(Path(__file__).resolve()), "--role", "drive", "--rate", str(run.requested_hz),
-             "--warmup", str(warmup), "--duration", str(duration), "--drain", str(drain),
-             "--target-pid", str(target.pid), "--measure-topic", topic, "--measure-type", type_name],
+            [sys.executable, str(Path(__file__).resolve()), '--role', 'drive', '--rate', str(run.requested_hz),
+             '--warmup', str(warmup), '--duration', str(duration), '--drain', str(drain),
+             '--target-pid', str(target.pid), '--measure-topic', topic, '--measure-type', type_name],
             env=env, capture_output=True, text=True, cwd=ROOT,
             timeout=DISCOVERY_TIMEOUT_S + warmup + duration + drain + 30,
         )
-        lines = [line for line in driver.stdout.splitlines() if line.startswith("{")]
-        run.result = json.loads(lines[-1]) if lines else {"error": driver.stderr[-500:]}
+        lines = [line for line in driver.stdout.splitlines() if line.startswith('{')]
+        run.result = json.loads(lines[-1]) if lines else {'error': driver.stderr[-500:]}
     except subprocess.TimeoutExpired:
-        run.result = {"error": "driver timed out"}
+        run.result = {'error': 'driver timed out'}
     finally:
         _stop(target)
         if target.stderr is not None:
@@ -324,21 +324,21 @@ def run_one(run: Run, warmup: float, duration: float, drain: float, env: dict[st
 
 def _row(run: Run) -> str:
     r = run.result
-    if "error" in r:
+    if 'error' in r:
         return f"| {run.target} | {run.executor} | {run.topics} ({run.outputs_per_input}) | {run.requested_hz} | error: {r['error'][:60]} |||||"
-    return (f"| {run.target} | {run.executor} | {run.topics} ({run.outputs_per_input}) | {run.requested_hz} | "
+    return (f'| {run.target} | {run.executor} | {run.topics} ({run.outputs_per_input}) | {run.requested_hz} | '
             f"{r['published_hz']:.0f} | {r['drops']} / {r['published']} | {r['p50_ms']:.2f} / {r['p90_ms']:.2f} / "
             f"{r['p99_ms']:.2f} / {r['max_ms']:.1f} | {r['cpu_percent']:.0f} | {r['cpu_ms_per_output']:.3f} |")
 
 
-HEADER = ("| target | executor | topics (msgs/input) | requested Hz | published Hz | drops / inputs | "
-          "latency p50 / p90 / p99 / max (ms) | CPU % | CPU ms / processed input |\n|---|---|---|---|---|---|---|---|---|")
+HEADER = ('| target | executor | topics (msgs/input) | requested Hz | published Hz | drops / inputs | '
+          'latency p50 / p90 / p99 / max (ms) | CPU % | CPU ms / processed input |\n|---|---|---|---|---|---|---|---|---|')
 
 
 def sustained(run: Run) -> bool:
     r = run.result
-    return ("error" not in r and r["published_hz"] >= SUSTAINED_RATE_FRACTION * run.requested_hz
-            and r["drops"] <= SUSTAINED_DROP_FRACTION * r["published"])
+    return ('error' not in r and r['published_hz'] >= SUSTAINED_RATE_FRACTION * run.requested_hz
+            and r['drops'] <= SUSTAINED_DROP_FRACTION * r['published'])
 
 
 def orchestrate(args: argparse.Namespace) -> int:
@@ -346,51 +346,51 @@ def orchestrate(args: argparse.Namespace) -> int:
     warmup, duration, drain = (1.0, 2.0, 0.5) if args.quick else (2.0, 6.0, 1.0)
     print(f"# live benchmark  {time.strftime('%Y-%m-%d %H:%M %Z')}  robot {ROBOT}, ROS_DOMAIN_ID "
           f"{env['ROS_DOMAIN_ID']}, window {duration:.0f} s after {warmup:.0f} s warm-up")
-    print("load average before: %.2f %.2f %.2f" % os.getloadavg())
-    executors = ("single", "events") if args.quick else EXECUTORS
-    topic_sets = ("default",) if args.quick else tuple(TOPIC_SETS)
+    print('load average before: %.2f %.2f %.2f' % os.getloadavg())
+    executors = ('single', 'events') if args.quick else EXECUTORS
+    topic_sets = ('default',) if args.quick else tuple(TOPIC_SETS)
     runs: list[Run] = []
     if args.only:
-        print("\n## 1 kHz, selected configurations\n\n" + HEADER, flush=True)
+        print('\n## 1 kHz, selected configurations\n\n' + HEADER, flush=True)
         for spec in args.only:
-            target, executor, topics = spec.split("/")
+            target, executor, topics = spec.split('/')
             run = run_one(Run(target, executor, topics, args.rate_hz, 0), warmup, duration, drain, env)
             runs.append(run)
             print(_row(run), flush=True)
-        print("\nload average after: %.2f %.2f %.2f" % os.getloadavg())
+        print('\nload average after: %.2f %.2f %.2f' % os.getloadavg())
         return 0
-    print("\n## 1 kHz\n\n" + HEADER, flush=True)
+    print('\n## 1 kHz\n\n' + HEADER, flush=True)
     for topics in topic_sets:
         for executor in executors:
-            objects = OBJECT_TARGETS if topics == "default" and executor in ("single", "events") else ()
+            objects = OBJECT_TARGETS if topics == 'default' and executor in ('single', 'events') else ()
             for target in TARGETS + objects:
                 run = run_one(Run(target, executor, topics, 1000, 0), warmup, duration, drain, env)
                 runs.append(run)
                 print(_row(run), flush=True)
 
-    print("\n## highest sustained rate (default topics)\n\n" + HEADER, flush=True)
+    print('\n## highest sustained rate (default topics)\n\n' + HEADER, flush=True)
     best: dict[tuple[str, str], int] = {}
     search = SEARCH_RATES_HZ[:3] if args.quick else SEARCH_RATES_HZ
-    for executor in ("single", "events"):
+    for executor in ('single', 'events'):
         for target in TARGETS:
             best[(target, executor)] = 0
             for rate in search:
-                run = run_one(Run(target, executor, "default", rate, 0), warmup, duration, drain, env)
+                run = run_one(Run(target, executor, 'default', rate, 0), warmup, duration, drain, env)
                 runs.append(run)
                 print(_row(run), flush=True)
                 if not sustained(run):
                     break
                 best[(target, executor)] = rate
-    print("\nhighest sustained rate (Hz, of " + ", ".join(map(str, search)) + "): "
-          + ", ".join(f"{t}/{e} {r or '<' + str(search[0])}" for (t, e), r in best.items()))
+    print('\nhighest sustained rate (Hz, of ' + ', '.join(map(str, search)) + '): '
+          + ', '.join(f"{t}/{e} {r or '<' + str(search[0])}" for (t, e), r in best.items()))
 
-    print("\n## node / relay at 1 kHz (same executor and topics)\n")
-    print("node vs relay: both serialized (like for like, what the math adds); node-objects vs relay-objects: "
+    print('\n## node / relay at 1 kHz (same executor and topics)\n')
+    print('node vs relay: both serialized (like for like, what the math adds); node-objects vs relay-objects: '
           "both message objects; node vs relay-objects: the node as deployed against rclpy's usual publishing.\n")
-    print("| executor | topics | node / relay | drops | p99 (ms) | p99 ratio | CPU/input ratio |")
-    print("|---|---|---|---|---|---|---|")
-    at_1k = {(r.target, r.executor, r.topics): r.result for r in runs if r.requested_hz == 1000 and "error" not in r.result}
-    pairs = (("node", "relay"), ("node-objects", "relay-objects"), ("node", "relay-objects"))
+    print('| executor | topics | node / relay | drops | p99 (ms) | p99 ratio | CPU/input ratio |')
+    print('|---|---|---|---|---|---|---|')
+    at_1k = {(r.target, r.executor, r.topics): r.result for r in runs if r.requested_hz == 1000 and 'error' not in r.result}
+    pairs = (('node', 'relay'), ('node-objects', 'relay-objects'), ('node', 'relay-objects'))
     for topics in topic_sets:
         for executor in executors:
             for node_target, relay_target in pairs:
@@ -399,19 +399,19 @@ def orchestrate(args: argparse.Namespace) -> int:
                     print(f"| {executor} | {topics} | {node_target} / {relay_target} | {node['drops']} / {relay['drops']} | "
                           f"{node['p99_ms']:.2f} / {relay['p99_ms']:.2f} | {node['p99_ms'] / relay['p99_ms']:.2f} | "
                           f"{node['cpu_ms_per_output'] / relay['cpu_ms_per_output']:.2f} |")
-    print("\nload average after: %.2f %.2f %.2f" % os.getloadavg())
+    print('\nload average after: %.2f %.2f %.2f' % os.getloadavg())
 
     if args.profile_dir:
         args.profile_dir.mkdir(parents=True, exist_ok=True)
         import pstats
 
-        for executor in ("single", "events"):
+        for executor in ('single', 'events'):
             for target in TARGETS:
-                path = str(args.profile_dir / f"{target}_{executor}_1khz.prof")
-                run_one(Run(target, executor, "default", 1000, 0), warmup, duration, drain, env, profile=path)
-                print(f"\n## cProfile of the {target} (executor {executor}, 1 kHz, default topics): top by tottime\n")
+                path = str(args.profile_dir / f'{target}_{executor}_1khz.prof')
+                run_one(Run(target, executor, 'default', 1000, 0), warmup, duration, drain, env, profile=path)
+                print(f'\n## cProfile of the {target} (executor {executor}, 1 kHz, default topics): top by tottime\n')
                 stats = pstats.Stats(path)
-                stats.sort_stats("tottime").print_stats(18)
+                stats.sort_stats('tottime').print_stats(18)
     if args.json:
         args.json.write_text(json.dumps([asdict(r) for r in runs], indent=2))
     return 0
@@ -420,34 +420,34 @@ def orchestrate(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     ros_args: list[str] = []
-    if "--" in argv:
-        split = argv.index("--")
+    if '--' in argv:
+        split = argv.index('--')
         argv, ros_args = argv[:split], argv[split + 1:]
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--role", choices=("orchestrate", "serve", "drive"), default="orchestrate")
-    parser.add_argument("--quick", action="store_true", help="short windows, fewer configurations")
-    parser.add_argument("--json", type=Path, help="write every run's figures here")
-    parser.add_argument("--profile-dir", type=Path, help="also profile node and relay with cProfile into DIR")
-    parser.add_argument("--target", choices=TARGETS, default="node")
-    parser.add_argument("--executor", choices=EXECUTORS, default="single")
-    parser.add_argument("--only", nargs="+", metavar="TARGET/EXECUTOR/TOPICS",
-                        help="run just these 1 kHz configurations, e.g. node/events-loud/default")
-    parser.add_argument("--rate-hz", type=int, default=1000, help="with --only: the rate of those runs")
-    parser.add_argument("--profile", help="serve: write a cProfile of the spin to this file")
-    parser.add_argument("--rate", type=float, default=1000.0)
-    parser.add_argument("--warmup", type=float, default=2.0)
-    parser.add_argument("--duration", type=float, default=5.0)
-    parser.add_argument("--drain", type=float, default=1.0)
-    parser.add_argument("--target-pid", type=int, default=0)
-    parser.add_argument("--measure-topic", default="joint_efforts")
-    parser.add_argument("--measure-type", default="sensor_msgs/msg/JointState")
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--role', choices=('orchestrate', 'serve', 'drive'), default='orchestrate')
+    parser.add_argument('--quick', action='store_true', help='short windows, fewer configurations')
+    parser.add_argument('--json', type=Path, help="write every run's figures here")
+    parser.add_argument('--profile-dir', type=Path, help='also profile node and relay with cProfile into DIR')
+    parser.add_argument('--target', choices=TARGETS, default='node')
+    parser.add_argument('--executor', choices=EXECUTORS, default='single')
+    parser.add_argument('--only', nargs='+', metavar='TARGET/EXECUTOR/TOPICS',
+                        help='run just these 1 kHz configurations, e.g. node/events-loud/default')
+    parser.add_argument('--rate-hz', type=int, default=1000, help='with --only: the rate of those runs')
+    parser.add_argument('--profile', help='serve: write a cProfile of the spin to this file')
+    parser.add_argument('--rate', type=float, default=1000.0)
+    parser.add_argument('--warmup', type=float, default=2.0)
+    parser.add_argument('--duration', type=float, default=5.0)
+    parser.add_argument('--drain', type=float, default=1.0)
+    parser.add_argument('--target-pid', type=int, default=0)
+    parser.add_argument('--measure-topic', default='joint_efforts')
+    parser.add_argument('--measure-type', default='sensor_msgs/msg/JointState')
     args = parser.parse_args(argv)
-    if args.role == "serve":
+    if args.role == 'serve':
         return serve(args.target, args.executor, args.profile, ros_args)
-    if args.role == "drive":
+    if args.role == 'drive':
         return drive(args)
     return orchestrate(args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -35,11 +35,11 @@ def fire_times(executor_name: str, seconds: float) -> tuple[list[float], float]:
 
     context = rclpy.Context()
     rclpy.init(args=sys.argv[:1], context=context)
-    timed = rclpy.create_node("timed", context=context, parameter_overrides=[Parameter("use_sim_time", value=True)])
-    clock_node = rclpy.create_node("clock_publisher", context=context)
+    timed = rclpy.create_node('timed', context=context, parameter_overrides=[Parameter('use_sim_time', value=True)])
+    clock_node = rclpy.create_node('clock_publisher', context=context)
     fired: list[float] = []
     timed.create_timer(PERIOD_S, lambda: fired.append(timed.get_clock().now().nanoseconds * 1e-9))
-    publisher = clock_node.create_publisher(Clock, "/clock", 10)
+    publisher = clock_node.create_publisher(Clock, '/clock', 10)
     executor = make_executor(executor_name, context=context)
     executor.add_node(timed)
     executor.add_node(clock_node)
@@ -61,18 +61,18 @@ def fire_times(executor_name: str, seconds: float) -> tuple[list[float], float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seconds", type=float, default=3.0, help="wall-clock seconds per executor")
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--seconds', type=float, default=3.0, help='wall-clock seconds per executor')
     args = parser.parse_args(argv)
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 100)))
-    print("| executor | simulated s | fires | interval min / max (simulated s) |\n|---|---|---|---|")
-    for name in ("single", "events"):
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 100)))
+    print('| executor | simulated s | fires | interval min / max (simulated s) |\n|---|---|---|---|')
+    for name in ('single', 'events'):
         fired, covered = fire_times(name, args.seconds)
-        gaps = [b - a for a, b in zip(fired, fired[1:])] or [float("nan")]
-        print(f"| {name} | {covered:.1f} | {len(fired)} | {min(gaps):.2f} / {max(gaps):.2f} |")
+        gaps = [b - a for a, b in zip(fired, fired[1:])] or [float('nan')]
+        print(f'| {name} | {covered:.1f} | {len(fired)} | {min(gaps):.2f} / {max(gaps):.2f} |')
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "test"))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
 
 from manip_kinematics.description import load_description  # noqa: E402
 from manip_kinematics.identification import (  # noqa: E402
@@ -51,7 +51,7 @@ from payload_recordings import (  # noqa: E402
 
 RATE_HZ = 100.0
 HOLD_S = 2.0
-LIMITS = ["shoulder_lift_joint=-2.5:-0.5", "elbow_joint=-2.5:2.5", "wrist_2_joint=0.3:2.8"]
+LIMITS = ['shoulder_lift_joint=-2.5:-0.5', 'elbow_joint=-2.5:2.5', 'wrist_2_joint=0.3:2.8']
 POSE_COUNTS = (4, 6, 8, 12, 16)
 NOISES = (0.01, 0.05, 0.2)
 MOTION_SECONDS = (10.0, 30.0, 60.0)
@@ -65,7 +65,7 @@ def _inertia_terms(inertia: np.ndarray) -> np.ndarray:
 
 
 def _row(*cells: object) -> str:
-    return "| " + " | ".join(str(c) for c in cells) + " |"
+    return '| ' + ' | '.join(str(c) for c in cells) + ' |'
 
 
 def _rms(values: list[float] | list[np.ndarray]) -> float:
@@ -74,16 +74,16 @@ def _rms(values: list[float] | list[np.ndarray]) -> float:
 
 
 def static_rows(count: int, quick: bool) -> list[str]:
-    robot = load_description("ur5e")
+    robot = load_description('ur5e')
     lower, upper = parse_limits(robot, LIMITS)
     out = []
     for k in POSE_COUNTS[:3] if quick else POSE_COUNTS:
         chosen = propose_static_poses(robot, k, lower, upper, seed=k, candidates=600)
         with tempfile.TemporaryDirectory() as scratch:
-            path = Path(scratch) / "poses.yaml"
+            path = Path(scratch) / 'poses.yaml'
             path.write_text(
                 trajectory_yaml(robot, order_poses(chosen.poses), HOLD_S, 1.0, 2.0, []),
-                encoding="utf-8",
+                encoding='utf-8',
             )
             stamps, q, qd, qdd = trajectory_motion(robot, path, RATE_HZ)
             exact = pinocchio_efforts(robot, TOOL, q, qd, qdd)
@@ -91,14 +91,14 @@ def static_rows(count: int, quick: bool) -> list[str]:
             for sigma in NOISES[:2] if quick else NOISES:
                 rng = np.random.default_rng(1000 + k)
                 bag = write_effort_bag(
-                    Path(scratch) / f"bag_{sigma}",
+                    Path(scratch) / f'bag_{sigma}',
                     robot,
                     stamps,
                     q,
                     exact + rng.normal(0.0, sigma, exact.shape),
                     qd,
                 )
-                tool_fit = identify(bag, description="ur5e", progress=False).fit
+                tool_fit = identify(bag, description='ur5e', progress=False).fit
                 mass_errors, com_errors, mass_se, com_se, held_errors = [], [], [], [], []
                 fitted_inertia = 0
                 for _ in range(count):
@@ -120,24 +120,24 @@ def static_rows(count: int, quick: bool) -> list[str]:
                 out.append(
                     _row(
                         k,
-                        f"{len(stamps) / RATE_HZ:.0f}",
-                        f"{sigma:g}",
-                        f"{chosen.min_singular_value:.2f}",
-                        f"{_rms(mass_errors) * 1e3:.2f}",
-                        f"{np.mean(mass_se) * 1e3:.2f}",
-                        f"{_rms(com_errors) * 1e3:.3f}",
-                        f"{np.mean(com_se) * 1e3:.3f}",
-                        f"{_rms(held_errors) * 1e3:.3f}",
-                        f"{(tool_fit.payload.mass - TOOL.mass) * 1e3:+.2f}",
-                        f"{np.abs(tool_fit.payload.com - TOOL.com).max() * 1e3:.3f}",
-                        f"{fitted_inertia}/{count}",
+                        f'{len(stamps) / RATE_HZ:.0f}',
+                        f'{sigma:g}',
+                        f'{chosen.min_singular_value:.2f}',
+                        f'{_rms(mass_errors) * 1e3:.2f}',
+                        f'{np.mean(mass_se) * 1e3:.2f}',
+                        f'{_rms(com_errors) * 1e3:.3f}',
+                        f'{np.mean(com_se) * 1e3:.3f}',
+                        f'{_rms(held_errors) * 1e3:.3f}',
+                        f'{(tool_fit.payload.mass - TOOL.mass) * 1e3:+.2f}',
+                        f'{np.abs(tool_fit.payload.com - TOOL.com).max() * 1e3:.3f}',
+                        f'{fitted_inertia}/{count}',
                     )
                 )
     return out
 
 
 def motion_rows(count: int, quick: bool) -> list[str]:
-    robot = load_description("ur5e")
+    robot = load_description('ur5e')
     truth = _inertia_terms(TOOL.inertia)
     out = []
     for seconds in MOTION_SECONDS[:2] if quick else MOTION_SECONDS:
@@ -160,12 +160,12 @@ def motion_rows(count: int, quick: bool) -> list[str]:
             worst = np.sqrt(np.mean(np.square(errors), axis=0)).max()
             out.append(
                 _row(
-                    f"{seconds:.0f}",
-                    f"{sigma:g}",
-                    f"{_rms(mass_errors) * 1e3:.2f}",
-                    f"{_rms(errors) * 1e6:.0f}",
-                    f"{np.mean(ses) * 1e6:.0f}",
-                    f"{worst * 1e6:.0f}",
+                    f'{seconds:.0f}',
+                    f'{sigma:g}',
+                    f'{_rms(mass_errors) * 1e3:.2f}',
+                    f'{_rms(errors) * 1e6:.0f}',
+                    f'{np.mean(ses) * 1e6:.0f}',
+                    f'{worst * 1e6:.0f}',
                 )
             )
     return out
@@ -173,49 +173,49 @@ def motion_rows(count: int, quick: bool) -> list[str]:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer cases and draws")
-    parser.add_argument("--out", type=Path, default=None, help="also write the tables here")
+    parser.add_argument('--quick', action='store_true', help='fewer cases and draws')
+    parser.add_argument('--out', type=Path, default=None, help='also write the tables here')
     args = parser.parse_args()
     draws = 5 if args.quick else DRAWS
     start = time.monotonic()
     lines = [
-        f"Static poses, ur5e, mass and COM (`--fit auto`, the default), {draws} noise draws per "
-        "row: RMS error and mean reported standard error (COM: per component); `held`: "
-        "`--fit mass-com` with the inertia held at zero (biased by the moves between poses); "
-        "`bag`: one recording through the whole tool.",
-        "",
+        f'Static poses, ur5e, mass and COM (`--fit auto`, the default), {draws} noise draws per '
+        'row: RMS error and mean reported standard error (COM: per component); `held`: '
+        '`--fit mass-com` with the inertia held at zero (biased by the moves between poses); '
+        '`bag`: one recording through the whole tool.',
+        '',
         _row(
-            "poses",
-            "length [s]",
-            "sigma [N m]",
-            "s_min",
-            "mass RMS err [g]",
-            "mass SE [g]",
-            "COM RMS err [mm]",
-            "COM SE [mm]",
-            "held: COM RMS err [mm]",
-            "bag: mass err [g]",
-            "bag: COM max err [mm]",
-            "inertia kept as fitted",
+            'poses',
+            'length [s]',
+            'sigma [N m]',
+            's_min',
+            'mass RMS err [g]',
+            'mass SE [g]',
+            'COM RMS err [mm]',
+            'COM SE [mm]',
+            'held: COM RMS err [mm]',
+            'bag: mass err [g]',
+            'bag: COM max err [mm]',
+            'inertia kept as fitted',
         ),
-        _row(*["---"] * 12),
+        _row(*['---'] * 12),
         *static_rows(draws, args.quick),
-        "",
-        f"Exciting motion, ur5e, all 10 parameters (`--fit all`), {draws} noise draws per row; "
-        "inertia about the COM, RMS over the 6 terms and the worst term.",
-        "",
-        "| length [s] | sigma [N m] | mass RMS err [g] | inertia RMS err [1e-6 kg m^2] | "
-        "inertia SE [1e-6 kg m^2] | worst term RMS err [1e-6 kg m^2] |",
-        "|---|---|---|---|---|---|",
+        '',
+        f'Exciting motion, ur5e, all 10 parameters (`--fit all`), {draws} noise draws per row; '
+        'inertia about the COM, RMS over the 6 terms and the worst term.',
+        '',
+        '| length [s] | sigma [N m] | mass RMS err [g] | inertia RMS err [1e-6 kg m^2] | '
+        'inertia SE [1e-6 kg m^2] | worst term RMS err [1e-6 kg m^2] |',
+        '|---|---|---|---|---|---|',
         *motion_rows(draws, args.quick),
     ]
-    text = "\n".join(lines) + "\n"
+    text = '\n'.join(lines) + '\n'
     print(text)
-    print(f"({time.monotonic() - start:.0f} s)", file=sys.stderr)
+    print(f'({time.monotonic() - start:.0f} s)', file=sys.stderr)
     if args.out is not None:
-        args.out.write_text(text, encoding="utf-8")
+        args.out.write_text(text, encoding='utf-8')
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -43,8 +43,8 @@ from manip_kinematics.node import (
 )
 from manip_kinematics.outputs import WrenchFrame, output_topics
 
-RELAY_NAME = "null_relay"
-FLAGS = ("publish_unstamped", "publish_local", "publish_stamped", "publish_reactions", "publish_efforts")
+RELAY_NAME = 'null_relay'
+FLAGS = ('publish_unstamped', 'publish_local', 'publish_stamped', 'publish_reactions', 'publish_efforts')
 
 
 class NullRelay(Node):
@@ -52,12 +52,12 @@ class NullRelay(Node):
 
     def __init__(self, node_name: str = RELAY_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        description = str(self.declare_parameter("description", "angular_3dof").value)
-        wrench_frame = WrenchFrame(str(self.declare_parameter("wrench_frame", "link").value))
-        input_qos = str(self.declare_parameter("input_qos", "reliable").value)
-        self.executor_name = str(self.declare_parameter("executor", "single").value)
+        description = str(self.declare_parameter('description', 'angular_3dof').value)
+        wrench_frame = WrenchFrame(str(self.declare_parameter('wrench_frame', 'link').value))
+        input_qos = str(self.declare_parameter('input_qos', 'reliable').value)
+        self.executor_name = str(self.declare_parameter('executor', 'single').value)
         flags = {name: bool(self.declare_parameter(name, True).value) for name in FLAGS}
-        serialized = bool(self.declare_parameter("publish_serialized", True).value)
+        serialized = bool(self.declare_parameter('publish_serialized', True).value)
         robot = load_description(description)
         self.topics = selected_topics(output_topics(robot, wrench_frame), flags)
         form = SerializedOutputMessages if serialized else OutputMessages
@@ -69,7 +69,7 @@ class NullRelay(Node):
                                   event_callbacks=publisher_events(self, topic.name))
             for topic in self.topics
         ]
-        qos = (qos_profile_sensor_data if input_qos == "sensor_data"
+        qos = (qos_profile_sensor_data if input_qos == 'sensor_data'
                else QoSProfile(depth=INPUT_DEPTH, reliability=ReliabilityPolicy.RELIABLE))
         self.create_subscription(JointState, contract.INPUT_TOPIC, self._on_joint_state, qos,
                                  event_callbacks=subscription_events(self, contract.INPUT_TOPIC), raw=True)
@@ -91,5 +91,5 @@ def main(args: Sequence[str] | None = None) -> int:
     return run_node(NullRelay, args, RELAY_NAME)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -33,8 +33,8 @@ import time
 from pathlib import Path
 
 EPOCH_SEC = 1_700_000_000  # integer seconds: stamp = EPOCH_SEC + seq / rate, exact in nanoseconds
-OUTPUT_TOPIC = "gripper/accel_stamped"
-INPUT_TOPIC = "joint_states"
+OUTPUT_TOPIC = 'gripper/accel_stamped'
+INPUT_TOPIC = 'joint_states'
 MATCH_TIMEOUT = 60.0  # s to wait for the node and the subscriptions to appear
 DRAIN_TIMEOUT = 3.0  # s after the publisher ends with no new output before stopping
 STOP_TIMEOUT = 10.0  # s for a process to exit after SIGINT
@@ -47,9 +47,9 @@ WARMUP_MARGIN = 0  # extra input samples allowed to be held back beyond the esti
 
 def ros_environment() -> dict[str, str]:
     env = dict(os.environ)
-    env.setdefault("ROS_DOMAIN_ID", str(random.randint(10, 99)))
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.setdefault("PYTHONUNBUFFERED", "1")
+    env.setdefault('ROS_DOMAIN_ID', str(random.randint(10, 99)))
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.setdefault('PYTHONUNBUFFERED', '1')
     return env
 
 
@@ -68,7 +68,7 @@ def run_publisher(args: argparse.Namespace) -> int:
     scales = [PRISMATIC_SCALE if j.type is JointType.PRISMATIC else 1.0 for j in robot.joints]
     context = rclpy.context.Context()
     rclpy.init(args=sys.argv[:1], context=context)  # not our argv: "NAME:=VALUE" would read as a remap
-    node = rclpy.create_node("soak_publisher", context=context)
+    node = rclpy.create_node('soak_publisher', context=context)
     try:
         publisher = node.create_publisher(
             JointState, INPUT_TOPIC, QoSProfile(depth=args.depth, reliability=ReliabilityPolicy.RELIABLE)
@@ -76,7 +76,7 @@ def run_publisher(args: argparse.Namespace) -> int:
         deadline = time.monotonic() + MATCH_TIMEOUT
         while publisher.get_subscription_count() < 1:
             if time.monotonic() > deadline:
-                print(json.dumps({"error": "no subscriber on joint_states"}), flush=True)
+                print(json.dumps({'error': 'no subscriber on joint_states'}), flush=True)
                 return 2
             time.sleep(0.05)
         time.sleep(0.5)  # let the match settle on both sides
@@ -102,7 +102,7 @@ def run_publisher(args: argparse.Namespace) -> int:
             message.velocity = [MOTION_AMPLITUDE * s * omega * math.cos(p) for s, p in zip(scales, phases)]
             publisher.publish(message)
         elapsed = time.perf_counter() - start
-        print(json.dumps({"sent": count, "elapsed": elapsed, "late_over_10ms": late, "step_ns": step_ns}), flush=True)
+        print(json.dumps({'sent': count, 'elapsed': elapsed, 'late_over_10ms': late, 'step_ns': step_ns}), flush=True)
         time.sleep(1.0)  # keep the writer alive while reliable samples drain
         return 0
     finally:
@@ -115,8 +115,8 @@ def run_publisher(args: argparse.Namespace) -> int:
 
 def rss_kib(pid: int) -> int | None:
     try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
+        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+            if line.startswith('VmRSS:'):
                 return int(line.split()[1])
     except OSError:
         return None
@@ -125,10 +125,10 @@ def rss_kib(pid: int) -> int | None:
 
 def cpu_seconds(pid: int) -> float | None:
     try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
     except OSError:
         return None
-    ticks = os.sysconf("SC_CLK_TCK")
+    ticks = os.sysconf('SC_CLK_TCK')
     return (int(fields[11]) + int(fields[12])) / ticks  # utime + stime
 
 
@@ -147,7 +147,7 @@ def stop(process: subprocess.Popen) -> None:
 
 def run_soak(args: argparse.Namespace) -> int:
     env = ros_environment()
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import AccelStamped
@@ -169,10 +169,10 @@ def run_soak(args: argparse.Namespace) -> int:
 
     def on_diagnostics(message: DiagnosticArray) -> None:
         for status in message.status:
-            if status.name.endswith(": joint_states"):
+            if status.name.endswith(': joint_states'):
                 diagnostics.update({kv.key: kv.value for kv in status.values})
                 try:
-                    mean = float(diagnostics.get("compute time mean (ms)", "0"))
+                    mean = float(diagnostics.get('compute time mean (ms)', '0'))
                 except ValueError:
                     mean = 0.0
                 if mean > 0.0:
@@ -180,31 +180,31 @@ def run_soak(args: argparse.Namespace) -> int:
 
     context = rclpy.context.Context()
     rclpy.init(args=sys.argv[:1], context=context)  # not our argv: "NAME:=VALUE" would read as a remap
-    receiver = rclpy.create_node("soak_receiver", context=context)
-    receiver.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
+    receiver = rclpy.create_node('soak_receiver', context=context)
+    receiver.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(receiver)
     receiver.create_subscription(
         AccelStamped, OUTPUT_TOPIC, on_output, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     )
-    node_cmd = args.node_command.split() if args.node_command else [sys.executable, "-m", "manip_kinematics.node"]
-    node_cmd += ["--ros-args", "-p", f"description:={args.description}"]
+    node_cmd = args.node_command.split() if args.node_command else [sys.executable, '-m', 'manip_kinematics.node']
+    node_cmd += ['--ros-args', '-p', f'description:={args.description}']
     for parameter in args.node_parameter:
-        node_cmd += ["-p", parameter]
-    log = tempfile.TemporaryFile(mode="w+")  # a file, not a pipe: a full pipe would stall the node
+        node_cmd += ['-p', parameter]
+    log = tempfile.TemporaryFile(mode='w+')  # a file, not a pipe: a full pipe would stall the node
     node = subprocess.Popen(node_cmd, env=env, stdout=log, stderr=subprocess.STDOUT, text=True)
     publisher: subprocess.Popen | None = None
     try:
         deadline = time.monotonic() + MATCH_TIMEOUT
-        while receiver.count_publishers("/" + OUTPUT_TOPIC) < 1:
+        while receiver.count_publishers('/' + OUTPUT_TOPIC) < 1:
             executor.spin_once(timeout_sec=0.05)
             if node.poll() is not None or time.monotonic() > deadline:
                 log.seek(0)
-                print(f"the node did not start (exit status {node.poll()}):\n{log.read()[-4000:]}")
+                print(f'the node did not start (exit status {node.poll()}):\n{log.read()[-4000:]}')
                 return 2
         publisher = subprocess.Popen(
-            [sys.executable, __file__, "--role", "publisher", "--rate", str(args.rate), "--duration", str(args.duration),
-             "--description", args.description, "--depth", str(args.depth)],
+            [sys.executable, __file__, '--role', 'publisher', '--rate', str(args.rate), '--duration', str(args.duration),
+             '--description', args.description, '--depth', str(args.depth)],
             env=env, stdout=subprocess.PIPE, text=True,
         )
         started = time.monotonic()
@@ -230,7 +230,7 @@ def run_soak(args: argparse.Namespace) -> int:
             if publisher.poll() is not None and now - last_change > DRAIN_TIMEOUT:
                 break
             if node.poll() is not None:
-                print(f"the node exited during the run (status {node.returncode})")
+                print(f'the node exited during the run (status {node.returncode})')
                 break
         final_rss = rss_kib(node.pid)
         final_cpu, final_time = cpu_seconds(node.pid), time.monotonic()
@@ -247,7 +247,7 @@ def run_soak(args: argparse.Namespace) -> int:
         executor.shutdown()
         context.try_shutdown()
 
-    sent = int(sent_info.get("sent", 0))
+    sent = int(sent_info.get('sent', 0))
     expected = set(range(warmup, sent))
     got = set(received)
     drops = len(expected - got)
@@ -260,45 +260,45 @@ def run_soak(args: argparse.Namespace) -> int:
     )
     print(f"domain {env['ROS_DOMAIN_ID']}, rate {args.rate:g} Hz, duration {args.duration:g} s, robot {args.description}")
     print(f"publisher: sent {sent} in {sent_info.get('elapsed', math.nan):.2f} s, late by > 10 ms: {sent_info.get('late_over_10ms')}")
-    print(f"outputs received {len(received)} (expected {len(expected)} after a warm-up of {warmup}); "
-          f"drops {drops}; duplicates {duplicates}")
-    node_received = int(diagnostics.get("messages received", -1))
-    node_published = int(diagnostics.get("outputs published", -1))
+    print(f'outputs received {len(received)} (expected {len(expected)} after a warm-up of {warmup}); '
+          f'drops {drops}; duplicates {duplicates}')
+    node_received = int(diagnostics.get('messages received', -1))
+    node_published = int(diagnostics.get('outputs published', -1))
     median_compute = sorted(compute_means)[len(compute_means) // 2] if compute_means else math.nan
-    print(f"node diagnostics (last): received {node_received}, published {node_published}; callback time "
+    print(f'node diagnostics (last): received {node_received}, published {node_published}; callback time '
           f"(median of the periods' means) {median_compute:.3f} ms; lost before the node's callback "
-          f"{sent - node_received}, between node and receiver {node_published - len(received)}")
-    print(f"node RSS: {baseline_rss} KiB after {args.settle:g} s settle, {final_rss} KiB at the end, peak {peak_rss} KiB; "
-          f"growth {growth_mb:.2f} MB (limit {args.rss_limit_mb:g} MB)")
+          f'{sent - node_received}, between node and receiver {node_published - len(received)}')
+    print(f'node RSS: {baseline_rss} KiB after {args.settle:g} s settle, {final_rss} KiB at the end, peak {peak_rss} KiB; '
+          f'growth {growth_mb:.2f} MB (limit {args.rss_limit_mb:g} MB)')
     per_message = (final_cpu - start_cpu) / max(node_received, 1) * 1e3 if final_cpu and start_cpu is not None else math.nan
-    print(f"node CPU: {100 * cpu_share:.0f} % of one core after the settle; ~{per_message:.2f} ms CPU per message "
-          f"the node received (whole run, all threads)")
-    warnings = [line for line in node_log.splitlines() if "WARN" in line or "ERROR" in line]
-    print(f"node log: {len(warnings)} warning/error lines" + (f"; first: {warnings[0]}" if warnings else ""))
+    print(f'node CPU: {100 * cpu_share:.0f} % of one core after the settle; ~{per_message:.2f} ms CPU per message '
+          f'the node received (whole run, all threads)')
+    warnings = [line for line in node_log.splitlines() if 'WARN' in line or 'ERROR' in line]
+    print(f'node log: {len(warnings)} warning/error lines' + (f'; first: {warnings[0]}' if warnings else ''))
     passed = drops == 0 and sent > 0 and growth_mb < args.rss_limit_mb
-    print("PASS" if passed else "FAIL")
+    print('PASS' if passed else 'FAIL')
     return 0 if passed else 1
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--role", choices=("soak", "publisher"), default="soak", help=argparse.SUPPRESS)
-    parser.add_argument("--duration", type=float, default=600.0, help="s of publishing")
-    parser.add_argument("--rate", type=float, default=1000.0, help="Hz")
-    parser.add_argument("--description", default="angular_3dof", help="bundled description or YAML path")
-    parser.add_argument("--settle", type=float, default=None, help="s before the RSS baseline (default: 10 %% of the duration, >= 2 s)")
-    parser.add_argument("--rss-limit-mb", type=float, default=5.0)
-    parser.add_argument("--depth", type=int, default=100, help="publisher queue depth (reliable)")
-    parser.add_argument("--node-parameter", action="append", default=[], metavar="NAME:=VALUE",
-                        help="extra node parameter, repeatable (e.g. executor:=events)")
-    parser.add_argument("--node-command", default="", help="command that starts the node (default: python -m manip_kinematics.node)")
+    parser.add_argument('--role', choices=('soak', 'publisher'), default='soak', help=argparse.SUPPRESS)
+    parser.add_argument('--duration', type=float, default=600.0, help='s of publishing')
+    parser.add_argument('--rate', type=float, default=1000.0, help='Hz')
+    parser.add_argument('--description', default='angular_3dof', help='bundled description or YAML path')
+    parser.add_argument('--settle', type=float, default=None, help='s before the RSS baseline (default: 10 %% of the duration, >= 2 s)')
+    parser.add_argument('--rss-limit-mb', type=float, default=5.0)
+    parser.add_argument('--depth', type=int, default=100, help='publisher queue depth (reliable)')
+    parser.add_argument('--node-parameter', action='append', default=[], metavar='NAME:=VALUE',
+                        help='extra node parameter, repeatable (e.g. executor:=events)')
+    parser.add_argument('--node-command', default='', help='command that starts the node (default: python -m manip_kinematics.node)')
     args = parser.parse_args()
     if args.settle is None:
         args.settle = max(2.0, 0.1 * args.duration)
-    if args.role == "publisher":
+    if args.role == 'publisher':
         return run_publisher(args)
     return run_soak(args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

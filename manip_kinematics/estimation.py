@@ -31,7 +31,7 @@ import numpy.typing as npt
 FloatArray = npt.NDArray[np.float64]
 
 #: Methods of :func:`smooth_derivatives`.
-OFFLINE_METHODS = ("savgol", "central")
+OFFLINE_METHODS = ('savgol', 'central')
 #: Samples processed at once by the offline fit (bounds its memory to tens of MB).
 OFFLINE_CHUNK = 20_000
 
@@ -161,11 +161,11 @@ class CausalSavitzkyGolay:
 
     def __init__(self, dof: int, window: int = 15, order: int = 2) -> None:
         if int(dof) != dof or dof < 1:
-            raise ValueError(f"dof must be a positive integer, got {dof!r}")
+            raise ValueError(f'dof must be a positive integer, got {dof!r}')
         if int(order) != order or order < 1:
-            raise ValueError(f"order must be an integer >= 1, got {order!r}")
+            raise ValueError(f'order must be an integer >= 1, got {order!r}')
         if int(window) != window or window < order + 1:
-            raise ValueError(f"window must be an integer >= order + 1 = {order + 1}, got {window!r}")
+            raise ValueError(f'window must be an integer >= order + 1 = {order + 1}, got {window!r}')
         self.dof = int(dof)
         self.window = int(window)
         self.order = int(order)
@@ -173,7 +173,7 @@ class CausalSavitzkyGolay:
         self._x = np.zeros((self.window, self.dof))
         self._count = 0
         self._weights = _EndpointWeights(self.order, self.window)
-        self._cached_offsets = b""  # the window's stamp offsets (bytes) the cached weights are for
+        self._cached_offsets = b''  # the window's stamp offsets (bytes) the cached weights are for
         self._cached_weights: FloatArray | None = None
 
     @property
@@ -198,10 +198,10 @@ class CausalSavitzkyGolay:
         """
         values = np.asarray(x, dtype=np.float64)
         if values.shape != (self.dof,):
-            raise ValueError(f"x must have shape ({self.dof},), got {values.shape}")
+            raise ValueError(f'x must have shape ({self.dof},), got {values.shape}')
         t = float(t)
         if not (math.isfinite(t) and np.isfinite(values).all()):
-            raise ValueError("t and x must be finite")
+            raise ValueError('t and x must be finite')
         return self._update_checked(t, values)
 
     def _update_checked(self, t: float, values: FloatArray) -> tuple[FloatArray, FloatArray] | None:
@@ -234,7 +234,7 @@ class CausalSavitzkyGolay:
 def smooth_derivatives(
     t: FloatArray,
     x: FloatArray,
-    method: str = "savgol",
+    method: str = 'savgol',
     window: int = 15,
     order: int = 3,
 ) -> tuple[FloatArray, FloatArray]:
@@ -257,37 +257,37 @@ def smooth_derivatives(
     stamps = np.asarray(t, dtype=np.float64)
     values = np.asarray(x, dtype=np.float64)
     if stamps.ndim != 1:
-        raise ValueError(f"t must be 1-D, got shape {stamps.shape}")
+        raise ValueError(f't must be 1-D, got shape {stamps.shape}')
     if values.ndim not in (1, 2) or values.shape[0] != stamps.shape[0]:
-        raise ValueError(f"x must have shape (N,) or (N, n) with N = len(t) = {stamps.shape[0]}, got {values.shape}")
+        raise ValueError(f'x must have shape (N,) or (N, n) with N = len(t) = {stamps.shape[0]}, got {values.shape}')
     if not np.all(np.isfinite(stamps)):
-        raise ValueError(f"t must be finite; first bad index {int(np.argmin(np.isfinite(stamps)))}")
+        raise ValueError(f't must be finite; first bad index {int(np.argmin(np.isfinite(stamps)))}')
     if not np.all(np.isfinite(values)):
         bad = int(np.argwhere(~np.isfinite(values))[0][0])
-        raise ValueError(f"x must be finite; first bad sample index {bad}")
+        raise ValueError(f'x must be finite; first bad sample index {bad}')
     steps = np.diff(stamps)
     if np.any(steps <= 0.0):
         k = int(np.argmax(steps <= 0.0))
-        raise ValueError(f"t must be strictly increasing; t[{k + 1}] = {stamps[k + 1]!r} <= t[{k}] = {stamps[k]!r}")
+        raise ValueError(f't must be strictly increasing; t[{k + 1}] = {stamps[k + 1]!r} <= t[{k}] = {stamps[k]!r}')
     column = values.ndim == 1
     samples = values[:, None] if column else values
     count = stamps.shape[0]
-    if method == "central":
+    if method == 'central':
         if count < 3:
             raise ValueError(f"method 'central' needs at least 3 samples, got {count}")
         offsets = stamps - stamps[0]  # keep precision for epoch stamps
         first = np.gradient(samples, offsets, axis=0, edge_order=2)
         second = np.gradient(first, offsets, axis=0, edge_order=2)
-    elif method == "savgol":
+    elif method == 'savgol':
         if int(order) != order or order < 2:
             raise ValueError(f"order must be an integer >= 2 for method 'savgol', got {order!r}")
         if int(window) != window or window % 2 == 0 or window <= order:
-            raise ValueError(f"window must be an odd integer > order = {order}, got {window!r}")
+            raise ValueError(f'window must be an odd integer > order = {order}, got {window!r}')
         if count < window:
             raise ValueError(f"method 'savgol' needs at least window = {window} samples, got {count}")
         first, second = _centred_savgol(stamps, samples, int(window), int(order))
     else:
-        raise ValueError(f"method must be one of {OFFLINE_METHODS}, got {method!r}")
+        raise ValueError(f'method must be one of {OFFLINE_METHODS}, got {method!r}')
     if column:
         return first[:, 0], second[:, 0]
     return first, second
@@ -307,6 +307,6 @@ def _centred_savgol(
         offsets = stamps[index] - stamps[centres, None]  # exact local times, sample i at 0
         span = stamps[index[:, -1]] - stamps[index[:, 0]]
         weights = _derivative_weights(offsets / span[:, None], order, span)  # (C, 2, W)
-        derivatives = np.einsum("ikw,iwn->ikn", weights, samples[index])
+        derivatives = np.einsum('ikw,iwn->ikn', weights, samples[index])
         first[centres], second[centres] = derivatives[:, 0, :], derivatives[:, 1, :]
     return first, second

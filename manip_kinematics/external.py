@@ -66,16 +66,16 @@ MAX_DAMPING = 1e-1
 UNOBSERVABLE_TOLERANCE = 1e-9
 """A wrench direction whose singular value of ``J^T`` is at most this is reported as unseen."""
 
-DIRECTION_LABELS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+DIRECTION_LABELS = ('Fx', 'Fy', 'Fz', 'Mx', 'My', 'Mz')
 """Names of the 6 wrench components (gripper axes in :func:`describe_direction`)."""
 
 
 class WrenchConvention(enum.Enum):
     """Which wrench the numbers of an input wrench are (module doc)."""
 
-    ON_GRIPPER = "on_gripper"
+    ON_GRIPPER = 'on_gripper'
     """The environment's wrench on the gripper, ``W_ext`` (a wrist sensor's tool-on-sensor)."""
-    BY_GRIPPER = "by_gripper"
+    BY_GRIPPER = 'by_gripper'
     """The gripper's wrench on the environment, ``-W_ext`` (a fixture's or force plate's)."""
 
 
@@ -98,7 +98,7 @@ def _samples(robot: Robot, q: npt.ArrayLike) -> FloatArray:
         array = array[None, :]
     if array.ndim != 2 or array.shape[1] != robot.dof:
         raise ValueError(
-            f"q: expected shape (N, {robot.dof}) or ({robot.dof},), got {np.shape(q)}"
+            f'q: expected shape (N, {robot.dof}) or ({robot.dof},), got {np.shape(q)}'
         )
     return array
 
@@ -208,8 +208,8 @@ def frame_pose(robot: Robot, frames: ChainFrames, name: str) -> FloatArray:
     if name == robot.base_frame:
         return np.broadcast_to(np.eye(4), (frames.samples, 4, 4))
     raise ValueError(
-        f"unknown frame {name!r}: a wrench must be given in one of "
-        + ", ".join(map(repr, frame_names(robot)))
+        f'unknown frame {name!r}: a wrench must be given in one of '
+        + ', '.join(map(repr, frame_names(robot)))
     )
 
 
@@ -228,7 +228,7 @@ def wrench_at_gripper(
     values = np.asarray(wrench, dtype=np.float64)
     if values.shape not in ((6,), (frames.samples, 6)):
         raise ValueError(
-            f"wrench: expected shape (6,) or ({frames.samples}, 6), got {values.shape}"
+            f'wrench: expected shape (6,) or ({frames.samples}, 6), got {values.shape}'
         )
     values = np.broadcast_to(values, (frames.samples, 6))
     pose = frame_pose(robot, frames, frame)
@@ -263,7 +263,7 @@ def with_external_wrench(
     (prismatic), which is ``effort_i - (J^T W_ext)_i``."""
     external = np.asarray(wrench, dtype=np.float64)
     if external.shape != (frames.samples, 6):
-        raise ValueError(f"wrench: expected shape ({frames.samples}, 6), got {external.shape}")
+        raise ValueError(f'wrench: expected shape ({frames.samples}, 6), got {external.shape}')
     f_ext, m_ext = external[:, None, :3], external[:, None, 3:]
     lever = frames.gripper[:, None, :3, 3] - frames.link[..., :3, 3]  # p_M - p_i
     force = reactions.force - f_ext
@@ -339,8 +339,8 @@ def estimate_external_wrench(
     samples, rows, dof = jacobian_local.shape
     if rows != 6 or residual.shape != (samples, dof):
         raise ValueError(
-            "expected jacobian_local (N, 6, n) and effort_residual (N, n), got "
-            f"{jacobian_local.shape} and {residual.shape}"
+            'expected jacobian_local (N, 6, n) and effort_residual (N, n), got '
+            f'{jacobian_local.shape} and {residual.shape}'
         )
     transpose = jacobian_local.swapaxes(1, 2)  # J^T, (N, n, 6)
     u, s, vt = np.linalg.svd(transpose, full_matrices=True)  # u (N, n, n), s (N, k), vt (N, 6, 6)
@@ -369,7 +369,7 @@ def describe_direction(direction: Sequence[float] | FloatArray, threshold: float
     terms = [
         (value, label) for value, label in zip(vector, DIRECTION_LABELS) if abs(value) >= threshold
     ]
-    text = " ".join(
+    text = ' '.join(
         f"{'-' if value < 0 else '+'} {abs(value):.2f} {label}" for value, label in terms
     )
-    return text[2:] if text.startswith("+ ") else text
+    return text[2:] if text.startswith('+ ') else text

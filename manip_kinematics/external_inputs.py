@@ -56,15 +56,15 @@ TOOL_WRENCH_HISTORY = 32
 #: Distinct frame ids whose lookup is remembered (a hostile stream of names stays bounded).
 FRAME_CACHE_LIMIT = 64
 #: Why a tool_wrench message is refused (counted in ``ToolWrenchBuffer.refused``).
-REFUSAL_REASONS = ("unknown_frame", "non_finite", "absurd_magnitude", "undecodable")
+REFUSAL_REASONS = ('unknown_frame', 'non_finite', 'absurd_magnitude', 'undecodable')
 #: Why a sample uses no tool wrench (counted in ``ToolWrenchBuffer.unused``).
-UNUSED_REASONS = ("none_received", "stale", "ahead")
+UNUSED_REASONS = ('none_received', 'stale', 'ahead')
 #: A fit whose condition number is above this is reported as ill-conditioned on /diagnostics.
 ILL_CONDITIONED = 1e3
 #: Most bytes after a WrenchStamped's last field (CDR end padding).
 _MAX_END_PADDING = 8
-_STAMP = struct.Struct("<iI")
-_U32 = struct.Struct("<I")
+_STAMP = struct.Struct('<iI')
+_U32 = struct.Struct('<I')
 
 
 def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
@@ -77,16 +77,16 @@ def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
         return None
     body = memoryview(raw)[CDR_HEADER_SIZE:]
     if len(body) < 12:
-        raise ValueError(f"truncated WrenchStamped ({len(raw)} bytes)")
+        raise ValueError(f'truncated WrenchStamped ({len(raw)} bytes)')
     sec, nanosec = _STAMP.unpack_from(body, 0)
     length = _U32.unpack_from(body, 8)[0]
     if length < 1 or 12 + length > len(body) or body[12 + length - 1] != 0:
-        raise ValueError("bad frame_id string in WrenchStamped")
-    frame_id = bytes(body[12 : 12 + length - 1]).decode("utf-8")
+        raise ValueError('bad frame_id string in WrenchStamped')
+    frame_id = bytes(body[12 : 12 + length - 1]).decode('utf-8')
     start = (12 + length + 7) & ~7
     if not 0 <= len(body) - (start + 48) <= _MAX_END_PADDING:
-        raise ValueError(f"WrenchStamped of {len(raw)} bytes does not end after its 6 numbers")
-    values = np.frombuffer(body, dtype="<f8", count=6, offset=start).astype(np.float64)
+        raise ValueError(f'WrenchStamped of {len(raw)} bytes does not end after its 6 numbers')
+    values = np.frombuffer(body, dtype='<f8', count=6, offset=start).astype(np.float64)
     return int(sec), int(nanosec), frame_id, values
 
 
@@ -113,7 +113,7 @@ class ToolWrenchBuffer:
     """The recent accepted tool wrenches and the counters of the rules in the module doc."""
 
     def __init__(
-        self, robot: Robot, max_age_ns: int, max_abs: float, frame_prefix: str = ""
+        self, robot: Robot, max_age_ns: int, max_abs: float, frame_prefix: str = ''
     ) -> None:
         self.robot = robot
         self.max_age_ns = int(max_age_ns)
@@ -127,7 +127,7 @@ class ToolWrenchBuffer:
         self.used = 0
         self.refused = dict.fromkeys(REFUSAL_REASONS, 0)
         self.unused = dict.fromkeys(UNUSED_REASONS, 0)
-        self.last_refusal = ""
+        self.last_refusal = ''
         self.last_age_ns: int | None = None  # sample stamp minus the chosen (or nearest) wrench's
         self.period = _Period()
 
@@ -155,25 +155,25 @@ class ToolWrenchBuffer:
         self.received += 1
         self.refused[reason] += 1
         self.period.refused += 1
-        self.last_refusal = f"{reason}: {text}"
+        self.last_refusal = f'{reason}: {text}'
         return self.last_refusal
 
     def offer(self, stamp_ns: int, frame_id: str, values: FloatArray) -> str:
         """Take one tool wrench; ``""`` when accepted, else the refusal (reason: text)."""
         frame = self.frame_of(frame_id)
         if frame is None:
-            shown = frame_id if len(frame_id) <= 80 else frame_id[:80] + "..."
+            shown = frame_id if len(frame_id) <= 80 else frame_id[:80] + '...'
             return self.refuse(
-                "unknown_frame",
-                f"frame_id {shown!r} is not one of " + ", ".join(map(repr, self.known_frames())),
+                'unknown_frame',
+                f'frame_id {shown!r} is not one of ' + ', '.join(map(repr, self.known_frames())),
             )
         array = np.asarray(values, dtype=np.float64)
         if array.shape != (6,) or not bool(np.isfinite(array).all()):
-            return self.refuse("non_finite", f"components {array.tolist()} are not all finite")
+            return self.refuse('non_finite', f'components {array.tolist()} are not all finite')
         if float(np.abs(array).max()) > self.max_abs:
             return self.refuse(
-                "absurd_magnitude",
-                f"a component is above {self.max_abs:g} " "(limits.max_abs_effort)",
+                'absurd_magnitude',
+                f'a component is above {self.max_abs:g} ' '(limits.max_abs_effort)',
             )
         self.received += 1
         wrench = ToolWrench(int(stamp_ns), frame, array.copy())
@@ -182,21 +182,21 @@ class ToolWrenchBuffer:
         self._wrenches.insert(index, wrench)
         if len(self._stamps) > TOOL_WRENCH_HISTORY:
             del self._stamps[0], self._wrenches[0]
-        return ""
+        return ''
 
     def select(self, stamp_ns: int) -> ToolWrench | None:
         """The wrench a sample stamped ``stamp_ns`` uses, or ``None`` (counted by reason)."""
         index = bisect.bisect_right(self._stamps, stamp_ns) - 1
-        reason = ""
+        reason = ''
         if not self._stamps:
-            reason = "none_received"
+            reason = 'none_received'
         elif index < 0:
             self.last_age_ns = stamp_ns - self._stamps[0]
-            reason = "ahead"
+            reason = 'ahead'
         else:
             self.last_age_ns = stamp_ns - self._stamps[index]
             if self.last_age_ns > self.max_age_ns:
-                reason = "stale"
+                reason = 'stale'
         if reason:
             self.unused[reason] += 1
             self.period.unused += 1
@@ -336,38 +336,38 @@ class ExternalLoads:
         values: list[tuple[str, object]] = []
         tool = self.tool
         if tool is None:
-            values.append(("tool_wrench", "off (tool_wrench.enabled false)"))
+            values.append(('tool_wrench', 'off (tool_wrench.enabled false)'))
         else:
             age = tool.last_age_ns
             values += [
-                ("tool_wrench", f"on, convention {self.convention.value}"),
-                ("tool_wrench frames", ", ".join(tool.known_frames())),
-                ("tool_wrench received", tool.received),
-                ("samples with tool_wrench", tool.used),
+                ('tool_wrench', f'on, convention {self.convention.value}'),
+                ('tool_wrench frames', ', '.join(tool.known_frames())),
+                ('tool_wrench received', tool.received),
+                ('samples with tool_wrench', tool.used),
             ]
-            values += [(f"samples without tool_wrench: {r}", n) for r, n in tool.unused.items()]
-            values += [(f"tool_wrench refused: {r}", n) for r, n in tool.refused.items()]
+            values += [(f'samples without tool_wrench: {r}', n) for r, n in tool.unused.items()]
+            values += [(f'tool_wrench refused: {r}', n) for r, n in tool.refused.items()]
             values += [
                 (
-                    "tool_wrench age at the last sample (s)",
-                    "none yet" if age is None else f"{age * 1e-9:.4f}",
+                    'tool_wrench age at the last sample (s)',
+                    'none yet' if age is None else f'{age * 1e-9:.4f}',
                 ),
-                ("tool_wrench last refusal", tool.last_refusal or "none"),
+                ('tool_wrench last refusal', tool.last_refusal or 'none'),
             ]
         fit = self.fit
         if not self.estimate:
             values.append(
                 (
-                    "external wrench estimate",
-                    "off (publish_external_wrench and " "publish_effort_residual false)",
+                    'external wrench estimate',
+                    'off (publish_external_wrench and ' 'publish_effort_residual false)',
                 )
             )
             return values
         values += [
-            ("external wrench estimates", fit.estimates),
-            ("samples without efforts for every joint", fit.without_efforts),
-            ("estimates withheld (not finite)", fit.non_finite),
-            ("estimates damped (near a singularity)", fit.damped),
+            ('external wrench estimates', fit.estimates),
+            ('samples without efforts for every joint', fit.without_efforts),
+            ('estimates withheld (not finite)', fit.non_finite),
+            ('estimates damped (near a singularity)', fit.damped),
         ]
         return values + self._fit_values()
 
@@ -375,26 +375,26 @@ class ExternalLoads:
         fit, dof = self.fit, self.robot.dof
         if fit.estimate is None:
             seen = (
-                "none yet"
+                'none yet'
                 if dof >= 6
-                else f"at least {6 - dof} of 6 (the efforts of "
-                f"{dof} joints cannot see every wrench direction); none estimated yet"
+                else f'at least {6 - dof} of 6 (the efforts of '
+                f'{dof} joints cannot see every wrench direction); none estimated yet'
             )
-            return [("fit condition (last)", "none yet"), ("unobservable directions", seen)]
+            return [('fit condition (last)', 'none yet'), ('unobservable directions', seen)]
         estimate, i = fit.estimate, fit.sample
         unseen = estimate.unobservable(i)
-        text = "none"
+        text = 'none'
         if len(unseen):
-            text = f"{len(unseen)} of 6 (gripper axes, {dof} joints): " + "; ".join(
+            text = f'{len(unseen)} of 6 (gripper axes, {dof} joints): ' + '; '.join(
                 describe_direction(d) for d in unseen
             )
         shown = estimate.singular_values[i][: min(dof, 6)]
         return [
-            ("fit condition (last)", _number(float(estimate.condition[i]))),
-            ("fit condition (max of period)", _number(fit.period_max_condition)),
-            ("fit damping lambda^2 (last)", f"{float(estimate.damping[i]):.3g}"),
-            ("fit singular values (last)", ", ".join(f"{v:.3g}" for v in shown)),
-            ("unobservable directions", text),
+            ('fit condition (last)', _number(float(estimate.condition[i]))),
+            ('fit condition (max of period)', _number(fit.period_max_condition)),
+            ('fit damping lambda^2 (last)', f'{float(estimate.damping[i]):.3g}'),
+            ('fit singular values (last)', ', '.join(f'{v:.3g}' for v in shown)),
+            ('unobservable directions', text),
         ]
 
     def _warning(self) -> str:
@@ -402,19 +402,19 @@ class ExternalLoads:
         tool = self.tool
         if tool is not None:
             if tool.period.refused:
-                notes.append(f"{tool.period.refused} tool_wrench refused ({tool.last_refusal})")
+                notes.append(f'{tool.period.refused} tool_wrench refused ({tool.last_refusal})')
             if tool.period.unused:
-                notes.append(f"{tool.period.unused} samples without a fresh tool_wrench")
+                notes.append(f'{tool.period.unused} samples without a fresh tool_wrench')
         if (
             self.estimate
             and self.robot.dof >= 6
             and self.fit.period_max_condition > ILL_CONDITIONED
         ):
             notes.append(
-                "external wrench fit ill-conditioned (condition "
-                f"{_number(self.fit.period_max_condition)})"
+                'external wrench fit ill-conditioned (condition '
+                f'{_number(self.fit.period_max_condition)})'
             )
-        return "; ".join(notes)
+        return '; '.join(notes)
 
 
 def _first_samples(outputs: Outputs, count: int) -> Outputs:
@@ -428,4 +428,4 @@ def _first_samples(outputs: Outputs, count: int) -> Outputs:
 
 
 def _number(value: float) -> str:
-    return "inf" if not math.isfinite(value) else f"{value:.4g}"
+    return 'inf' if not math.isfinite(value) else f'{value:.4g}'

@@ -43,7 +43,7 @@ from manip_kinematics.outputs import compute_outputs
 
 FloatArray = npt.NDArray[np.float64]
 
-PARAMETER_NAMES = ("m", "m*cx", "m*cy", "m*cz", "Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz")
+PARAMETER_NAMES = ('m', 'm*cx', 'm*cy', 'm*cz', 'Ixx', 'Iyy', 'Izz', 'Ixy', 'Ixz', 'Iyz')
 """The payload's inertial parameters about M in gripper axes (kg, kg m, kg m^2; I about M)."""
 PARAMETERS = len(PARAMETER_NAMES)
 MASS_COM = slice(0, 4)
@@ -67,12 +67,12 @@ FIXED_POINT_ITERATIONS = 50
 class Fit(enum.Enum):
     """Which parameters are fitted."""
 
-    ALL = "all"
+    ALL = 'all'
     """All 10: needs motion that accelerates and turns the gripper."""
-    MASS_COM = "mass-com"
+    MASS_COM = 'mass-com'
     """Mass and COM, with the inertia about the COM held at the prior's: for recordings at rest,
     or when that inertia is known (motion with a wrong held inertia biases mass and COM)."""
-    AUTO = "auto"
+    AUTO = 'auto'
     """All 10; the fitted inertia is kept only if every term comes out to
     :data:`INERTIA_TOLERANCE` and physical, else the prior's inertia about the COM is written
     with the mass and COM of the 10-parameter fit."""
@@ -113,7 +113,7 @@ def payload_body(parameters: Sequence[float] | FloatArray) -> RigidBody:
     mass, h = float(p[0]), p[1:4]
     if not mass > 0.0:
         raise ValueError(
-            f"mass {mass:.6g} kg is not positive: no centre of mass or inertia about it"
+            f'mass {mass:.6g} kg is not positive: no centre of mass or inertia about it'
         )
     return RigidBody(mass, h / mass, _inertia_tensor(p[INERTIA] - _shift_terms(h, mass)))
 
@@ -188,7 +188,7 @@ def effort_rows(
     outputs = compute_outputs(robot, q, qd, qdd, payload=RigidBody.massless())
     motion = outputs.gripper
     gravity_local = np.einsum(
-        "sji,j->si", motion.pose[:, :3, :3], np.asarray(robot.gravity, dtype=np.float64)
+        'sji,j->si', motion.pose[:, :3, :3], np.asarray(robot.gravity, dtype=np.float64)
     )
     regressor = payload_regressor(
         motion.acceleration_local - gravity_local, motion.omega_local, motion.epsilon_local
@@ -196,7 +196,7 @@ def effort_rows(
     jacobian = gripper_jacobian(
         robot, chain_frames(robot, np.atleast_2d(np.asarray(q, dtype=np.float64))), True
     )
-    return EffortRows(np.einsum("sjn,sjp->snp", jacobian, regressor), outputs.reactions.effort)
+    return EffortRows(np.einsum('sjn,sjp->snp', jacobian, regressor), outputs.reactions.effort)
 
 
 # --- least squares -------------------------------------------------------------------------------
@@ -222,12 +222,12 @@ class NormalEquations:
             or residual.shape != regressor.shape[:2]
         ):
             raise ValueError(
-                f"expected regressor (N, {self.gram.shape[0]}, {PARAMETERS}) and residual (N, n), "
-                f"got {regressor.shape} and {residual.shape}"
+                f'expected regressor (N, {self.gram.shape[0]}, {PARAMETERS}) and residual (N, n), '
+                f'got {regressor.shape} and {residual.shape}'
             )
-        self.gram += np.einsum("snp,snq->npq", regressor, regressor)
-        self.moment += np.einsum("snp,sn->np", regressor, residual)
-        self.square += np.einsum("sn,sn->n", residual, residual)
+        self.gram += np.einsum('snp,snq->npq', regressor, regressor)
+        self.moment += np.einsum('snp,sn->np', regressor, residual)
+        self.square += np.einsum('sn,sn->n', residual, residual)
         self.samples += int(regressor.shape[0])
 
     def residual_squares(self, parameters: FloatArray) -> FloatArray:
@@ -235,7 +235,7 @@ class NormalEquations:
         value = (
             self.square
             - 2.0 * self.moment @ parameters
-            + np.einsum("p,npq,q->n", parameters, self.gram, parameters)
+            + np.einsum('p,npq,q->n', parameters, self.gram, parameters)
         )
         squares: FloatArray = np.maximum(value, 0.0)
         return squares
@@ -311,8 +311,8 @@ def describe_parameters(
     terms = [(v, PARAMETER_NAMES[c]) for v, c in zip(vector, columns) if abs(v) >= threshold]
     if len(terms) == 1:
         return terms[0][1]
-    text = " ".join(f"{'-' if v < 0 else '+'} {abs(v):.2f} {name}" for v, name in terms)
-    return text[2:] if text.startswith("+ ") else text
+    text = ' '.join(f"{'-' if v < 0 else '+'} {abs(v):.2f} {name}" for v, name in terms)
+    return text[2:] if text.startswith('+ ') else text
 
 
 def _solve(
@@ -327,8 +327,8 @@ def _solve(
     """
     cols = np.asarray(columns)
     fixed = np.setdiff1d(np.arange(PARAMETERS), cols)
-    gram = np.einsum("n,npq->pq", weights, equations.gram)
-    moment = np.einsum("n,np->p", weights, equations.moment)
+    gram = np.einsum('n,npq->pq', weights, equations.gram)
+    moment = np.einsum('n,np->p', weights, equations.moment)
     g = gram[np.ix_(cols, cols)]
     rhs = moment[cols] - gram[np.ix_(cols, fixed)] @ prior[fixed] - g @ prior[cols]
     diagonal = np.diag(g).copy()
@@ -429,7 +429,7 @@ def fit_payload(
     if fit is Fit.MASS_COM:
         solution, iterations = _mass_com_solve(equations, prior, rank_tolerance)
         notes.append(
-            f"inertia about the COM kept from the prior ({iterations} parallel-axis iteration(s))"
+            f'inertia about the COM kept from the prior ({iterations} parallel-axis iteration(s))'
         )
         return _result(
             Fit.MASS_COM, solution, tuple(PARAMETER_NAMES[:4]), equations, notes, prior.inertia
@@ -440,21 +440,21 @@ def fit_payload(
         return result
     reason = None
     if any(any(name in text for name in PARAMETER_NAMES[4:]) for text in full.undetermined):
-        reason = "the recording does not determine the inertia"
+        reason = 'the recording does not determine the inertia'
     elif result.inertia_se is not None and float(result.inertia_se.max()) > inertia_tolerance:
         reason = (
-            f"inertia standard error up to {float(result.inertia_se.max()):.3g} kg m^2 > "
-            f"{inertia_tolerance:g}"
+            f'inertia standard error up to {float(result.inertia_se.max()):.3g} kg m^2 > '
+            f'{inertia_tolerance:g}'
         )
     elif result.problems:
-        reason = "the fitted inertia is not physical"
+        reason = 'the fitted inertia is not physical'
     if reason is None:
         return PayloadFit(
-            **{**result.__dict__, "fit": Fit.AUTO, "notes": ("all 10 parameters fitted",)}
+            **{**result.__dict__, 'fit': Fit.AUTO, 'notes': ('all 10 parameters fitted',)}
         )
     notes = [
-        f"inertia about the COM kept from the prior: {reason}; mass and COM from the fit of all "
-        "10 parameters (the inertia a nuisance, so motion does not bias them)"
+        f'inertia about the COM kept from the prior: {reason}; mass and COM from the fit of all '
+        '10 parameters (the inertia a nuisance, so motion does not bias them)'
     ]
     return _result(Fit.AUTO, full, PARAMETER_NAMES, equations, notes, prior.inertia)
 
@@ -486,9 +486,9 @@ def _result(
             inertia_se = errors[4:10]
         problem = inertia_problem(np.asarray(payload.inertia))
         if problem is not None:
-            problems.append(f"inertia about the COM {problem}")
+            problems.append(f'inertia about the COM {problem}')
     else:
-        problems.append(f"mass {parameters[0]:.6g} kg is not positive")
+        problems.append(f'mass {parameters[0]:.6g} kg is not positive')
     # fmt: off
     return PayloadFit(
         fit, parameters, covariance, fitted, solution.undetermined, solution.singular_values,

@@ -189,7 +189,7 @@ def _as_samples(robot: Robot, name: str, value: npt.ArrayLike) -> FloatArray:
     if array.ndim == 1:
         array = array[None, :]
     if array.ndim != 2 or array.shape[1] != robot.dof:
-        raise ValueError(f"{name}: expected shape (N, {robot.dof}) or ({robot.dof},), got {np.shape(value)}")
+        raise ValueError(f'{name}: expected shape (N, {robot.dof}) or ({robot.dof},), got {np.shape(value)}')
     return array
 
 
@@ -202,18 +202,18 @@ def joint_samples(
         single = (len(robot.joints),)
         if q.shape == qd.shape == qdd.shape == single and q.dtype is qd.dtype is qdd.dtype is _FLOAT64:
             return q.reshape(1, -1), qd.reshape(1, -1), qdd.reshape(1, -1)  # the common single sample
-    q, qd, qdd = _as_samples(robot, "q", q), _as_samples(robot, "qd", qd), _as_samples(robot, "qdd", qdd)
+    q, qd, qdd = _as_samples(robot, 'q', q), _as_samples(robot, 'qd', qd), _as_samples(robot, 'qdd', qdd)
     samples = q.shape[0]
     if qd.shape[0] == samples and qdd.shape[0] == samples:
         return q, qd, qdd
-    counts = {"q": samples, "qd": qd.shape[0], "qdd": qdd.shape[0]}
+    counts = {'q': samples, 'qd': qd.shape[0], 'qdd': qdd.shape[0]}
     batch = max(counts.values())
     wrong = [name for name, count in counts.items() if count not in (1, batch)]
     if wrong:
         raise ValueError(
-            f"{wrong[0]}: {counts[wrong[0]]} samples, but "
-            + ", ".join(f"{name} has {count}" for name, count in counts.items() if name != wrong[0])
-            + " (each must have N samples, or one to broadcast)"
+            f'{wrong[0]}: {counts[wrong[0]]} samples, but '
+            + ', '.join(f'{name} has {count}' for name, count in counts.items() if name != wrong[0])
+            + ' (each must have N samples, or one to broadcast)'
         )
     q, qd, qdd = np.broadcast_arrays(q, qd, qdd)
     return q, qd, qdd
@@ -345,7 +345,7 @@ def _chain_frames(
 def forward_kinematics(robot: Robot, q: npt.ArrayLike) -> FloatArray:
     """The gripper pose ``T_M = T_n G`` in the base frame, ``T_n = A_1 ... A_n``; shape
     ``(N, 4, 4)``. Builds the robot's :class:`ChainPlan` per call."""
-    q = _as_samples(robot, "q", q)
+    q = _as_samples(robot, 'q', q)
     plan = ChainPlan.build(robot)
     placements = _joint_matrices(plan, q)[:, :, 0]  # A_i, joint-major
     pose = placements[0]

@@ -151,7 +151,7 @@ class SampleWork:
             (self._rates_flat, self._rates), (self._local, self._work), (self._base, self._work),
         )
         assert all(np.shares_memory(view, buffer) for view, buffer in written), (
-            "a work view must not be a copy"
+            'a work view must not be a copy'
         )
 
     def run(self, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> Self:

@@ -244,7 +244,7 @@ class SampleReactionWork(SampleWork):
         self._shift = self._sums[:, 12:21].reshape(dof, 3, 3)
         self._rotation_4 = self.rotation[None]
         written = ((self._phi_flat, self._phi), (sums, self._sums), (self._shift, self._sums))
-        assert all(np.shares_memory(view, buffer) for view, buffer in written), "a work view must not be a copy"
+        assert all(np.shares_memory(view, buffer) for view, buffer in written), 'a work view must not be a copy'
 
     def reactions(self, links: LinkArrays) -> Reactions:
         """:func:`reactions` of the last :meth:`run`, in fresh arrays (module doc)."""

@@ -38,11 +38,11 @@ def static_regressor(robot: Robot, q: npt.ArrayLike) -> FloatArray:
     q = np.atleast_2d(np.asarray(q, dtype=np.float64))
     frames = chain_frames(robot, q)
     gravity_local = np.einsum(
-        "sji,j->si", frames.gripper[:, :3, :3], np.asarray(robot.gravity, dtype=np.float64)
+        'sji,j->si', frames.gripper[:, :3, :3], np.asarray(robot.gravity, dtype=np.float64)
     )
     rest = np.zeros_like(gravity_local)
     regressor = payload_regressor(-gravity_local, rest, rest)[..., MASS_COM]
-    rows: FloatArray = np.einsum("sjn,sjp->snp", gripper_jacobian(robot, frames, True), regressor)
+    rows: FloatArray = np.einsum('sjn,sjp->snp', gripper_jacobian(robot, frames, True), regressor)
     return rows
 
 
@@ -95,13 +95,13 @@ def propose_static_poses(
     horizontal) are named in ``undetermined``."""
     if count < 1 or candidates < count:
         raise ValueError(
-            f"need 1 <= count <= candidates, got count {count}, candidates {candidates}"
+            f'need 1 <= count <= candidates, got count {count}, candidates {candidates}'
         )
     lower, upper = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
     rng = np.random.default_rng(seed)
     pool = lower + rng.uniform(size=(candidates, robot.dof)) * (upper - lower)
     rows = _scaled_static(robot, pool, length_scale)  # (C, n, 4)
-    grams = np.einsum("cnp,cnq->cpq", rows, rows)
+    grams = np.einsum('cnp,cnq->cpq', rows, rows)
     total = grams.sum(axis=0)
     eigenvalues, vectors = np.linalg.eigh(total)
     rank = int((eigenvalues > RANK_TOLERANCE**2 * eigenvalues.max()).sum())

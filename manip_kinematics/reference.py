@@ -226,7 +226,7 @@ class ReferenceOutputs:
 def _joint_vector(robot: Robot, name: str, value: npt.ArrayLike) -> FloatArray:
     vector = np.asarray(value, dtype=np.float64)
     if vector.shape != (robot.dof,):
-        raise ValueError(f"{name}: expected shape ({robot.dof},), got {vector.shape}")
+        raise ValueError(f'{name}: expected shape ({robot.dof},), got {vector.shape}')
     return vector
 
 
@@ -255,7 +255,7 @@ def compute(
     >>> print(np.round(out.effort, 3))  # elbow: -g (3 * 0.15 + 1 * 0.33)
     [  0.    -31.185  -7.649]
     """
-    q, qd, qdd = (_joint_vector(robot, n, v) for n, v in (("q", q), ("qd", qd), ("qdd", qdd)))
+    q, qd, qdd = (_joint_vector(robot, n, v) for n, v in (('q', q), ('qd', qd), ('qdd', qdd)))
     links = forward_pass(robot, q, qd, qdd)
 
     G, last = robot.gripper.origin, links[-1]
