@@ -1,4 +1,5 @@
-"""Before/after check of the core and the node callback against a git ref, in one run.
+"""
+Before/after check of the core and the node callback against a git ref, in one run.
 
     .venv/bin/python bench/ab_core.py [REF] [--rounds 6]     # REF: default HEAD~1
 

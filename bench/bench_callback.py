@@ -1,4 +1,5 @@
-"""In-process cost of one input: the node's joint_states callback against the null relay's, in
+"""
+In-process cost of one input: the node's joint_states callback against the null relay's, in
 the same run, with where the node's extra time goes.
 
     .venv/bin/python bench/bench_callback.py [--quick] [--json F]
@@ -54,8 +55,10 @@ STAGES = (
 
 
 def joint_states(names: list[str], count: int, start_ns: int) -> list[Any]:
-    """``count`` serialized JointState messages (as the raw subscriptions receive them) of a
-    smooth motion, stamps at RATE_HZ with jitter."""
+    """
+    ``count`` serialized JointState messages (as the raw subscriptions receive them) of a
+    smooth motion, stamps at RATE_HZ with jitter.
+    """
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 

@@ -1,4 +1,5 @@
-"""Core benchmark: single-sample latency and batch throughput of ``compute_outputs`` against
+"""
+Core benchmark: single-sample latency and batch throughput of ``compute_outputs`` against
 Pinocchio called from Python in the same run.
 
     .venv/bin/python bench/bench_core.py [--quick] [--json results.json]
@@ -159,11 +160,13 @@ def bench_single(robot: Robot, repeats: int, calls: int) -> SingleResult:
 
 
 def bench_stages(robot: Robot, repeats: int, calls: int) -> dict[str, float]:
-    """Median µs per single-sample call of each core stage (where the time goes): the public
+    """
+    Median µs per single-sample call of each core stage (where the time goes): the public
     stage functions (they build the robot's constants per call), then the stages of the
     one-sample path ``compute_outputs(workspace, ...)`` takes (``path: ...``: the kinematics
     recursion, the gripper map, the reactions), the call itself, and the one-off forms: making a
-    workspace, and ``compute_outputs(robot, ...)``, which makes one per call."""
+    workspace, and ``compute_outputs(robot, ...)``, which makes one per call.
+    """
     states = random_states(robot, seed=2, samples=1)
     q, qd, qdd = states.q[0], states.qd[0], states.qdd[0]
     chain = chain_motion(robot, q, qd, qdd)

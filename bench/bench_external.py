@@ -1,4 +1,5 @@
-"""In-process cost of the loads from outside the arm (issue 14) per input, against the same
+"""
+In-process cost of the loads from outside the arm (issue 14) per input, against the same
 node with them switched off, in one run.
 
     .venv/bin/python bench/bench_external.py [--quick] [--json F]
@@ -43,8 +44,10 @@ from bench_callback import JITTER, RATE_HZ, ROBOT, SEED  # noqa: E402
 def joint_states(
     names: list[str], count: int, start_ns: int, efforts: bool
 ) -> tuple[list[bytes], list[int]]:
-    """Serialized JointStates of a smooth motion (with constant efforts when ``efforts``) and
-    their stamps (ns)."""
+    """
+    Serialized JointStates of a smooth motion (with constant efforts when ``efforts``) and
+    their stamps (ns).
+    """
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 

@@ -1,4 +1,5 @@
-"""Compiled kernel benchmark: one sample, all outputs, and batches, against the numpy core and
+"""
+Compiled kernel benchmark: one sample, all outputs, and batches, against the numpy core and
 Pinocchio from Python, in the same run.
 
     .venv/bin/python bench/bench_kernel.py [--quick] [--json results.json]

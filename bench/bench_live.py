@@ -1,4 +1,5 @@
-"""Live benchmark: the node as its own process, fed by a separate publisher process.
+"""
+Live benchmark: the node as its own process, fed by a separate publisher process.
 
     .venv/bin/python bench/bench_live.py [--quick] [--json results.json] [--profile-dir DIR]
 
@@ -83,10 +84,12 @@ def _ros_environment() -> dict[str, str]:
 
 
 def patch_event_handlers(handlers: str) -> None:
-    """Measurement-only patch of every publisher and subscription the target creates:
+    """
+    Measurement-only patch of every publisher and subscription the target creates:
     ``loud`` gives them rclpy's default QoS event handlers (incompatible QoS and incompatible type,
     two waitables each: what the node and the relay had before), ``bare`` no handler at all (not
-    even the node's one incompatible-QoS warning)."""
+    even the node's one incompatible-QoS warning).
+    """
     from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
     from rclpy.node import Node
 
@@ -105,8 +108,12 @@ def patch_event_handlers(handlers: str) -> None:
 
 
 def serve(target: str, executor_name: str, profile: str | None, ros_args: list[str]) -> int:
-    """The target's own main() (``-p executor:=...`` is in ``ros_args``), after the event-handler
-    patch of ``*-loud`` / ``*-bare`` and under cProfile with ``profile``."""
+    """
+    The target's own main() (``-p executor:=...``
+
+    is in ``ros_args``), after the event-handler patch of ``*-loud`` / ``*-bare`` and under
+    cProfile with ``profile``.
+    """
     variant = executor_name.split('-', 1)[1] if '-' in executor_name else ''
     if variant in ('loud', 'bare'):
         patch_event_handlers(variant)
@@ -256,8 +263,10 @@ class Run:
 
 
 def _measured_topic(topic_set: str) -> tuple[str, str, int]:
-    """Last topic published per input (its arrival ends the input's work), its type, and the
-    number of topics."""
+    """
+    Last topic published per input (its arrival ends the input's work), its type, and the
+    number of topics.
+    """
     from manip_kinematics.node import selected_topics
     from manip_kinematics.description import load_description
     from manip_kinematics.outputs import output_topics

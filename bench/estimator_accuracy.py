@@ -1,4 +1,5 @@
-"""Accuracy and lag of the live joint-acceleration estimate (JointStream) on a smooth motion.
+"""
+Accuracy and lag of the live joint-acceleration estimate (JointStream) on a smooth motion.
 
 The motion is a sinusoid per frequency, ``q = A sin(2 pi f t)``, sampled at each rate with
 wall-clock epoch stamps (plus optional stamp jitter and position quantisation). Each case runs the

@@ -1,4 +1,5 @@
-"""A 1 s ROS-time timer under ``use_sim_time`` on each executor: when does it fire?
+"""
+A 1 s ROS-time timer under ``use_sim_time`` on each executor: when does it fire?
 
     .venv/bin/python bench/executor_sim_time.py [--seconds 3]
 

@@ -1,4 +1,5 @@
-"""Payload identification accuracy against effort noise, pose count and motion length.
+"""
+Payload identification accuracy against effort noise, pose count and motion length.
 
 Synthetic recordings of the bundled ur5e with the test payload (``test/payload_recordings.TOOL``:
 1.7 kg, COM (15, -25, 70) mm, a full inertia tensor): efforts by Pinocchio's RNEA with the
@@ -172,7 +173,7 @@ def motion_rows(count: int, quick: bool) -> list[str]:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('--quick', action='store_true', help='fewer cases and draws')
     parser.add_argument('--out', type=Path, default=None, help='also write the tables here')
     args = parser.parse_args()

@@ -1,4 +1,5 @@
-"""Mutation check: plant realistic bugs one at a time and see which tests catch them.
+"""
+Mutation check: plant realistic bugs one at a time and see which tests catch them.
 
     .venv/bin/python bench/mutation.py              # every mutant
     .venv/bin/python bench/mutation.py -m payload_com_unrotated -m gravity_sign_one_sample
@@ -461,8 +462,10 @@ def run_selection(tree: Path, selection: str) -> Outcome:
 
 
 def check_copy_is_imported(tree: Path) -> None:
-    """The copy, not the working tree, must be what the tests import: the package and its
-    compiled kernel (an editable install's finder could supply the working tree's)."""
+    """
+    The copy, not the working tree, must be what the tests import: the package and its
+    compiled kernel (an editable install's finder could supply the working tree's).
+    """
     env = dict(os.environ, PYTHONPATH=str(tree))
     code = ('import sys, manip_kinematics, manip_kinematics._kernel as k; '
             "sys.stdout.write(manip_kinematics.__file__ + '\\n' + k.__file__)")
@@ -477,7 +480,7 @@ def check_copy_is_imported(tree: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument(
         '-m', '--mutant', action='append', help='run only this mutant (repeatable)'
     )

@@ -1,4 +1,5 @@
-"""A null relay: the live node's I/O with none of its work, the baseline of ``bench_live.py``.
+"""
+A null relay: the live node's I/O with none of its work, the baseline of ``bench_live.py``.
 
 It subscribes to ``joint_states`` with the node's QoS and, for every message, publishes the same
 number and types of messages as ``kinematics_node`` would (the topics of

@@ -1,4 +1,5 @@
-"""Soak test: the kinematics node as its own process, fed at a fixed rate by another process.
+"""
+Soak test: the kinematics node as its own process, fed at a fixed rate by another process.
 
 Three processes on one DDS domain (``ROS_DOMAIN_ID`` from the environment, discovery limited to
 this host with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``):

@@ -1,4 +1,5 @@
-"""Derivatives of sampled joint signals by local least-squares polynomial fits (Savitzky-Golay).
+"""
+Derivatives of sampled joint signals by local least-squares polynomial fits (Savitzky-Golay).
 
 Around a time ``t_0`` a signal is approximated by the polynomial of order ``p`` that fits the
 ``W`` samples ``(t_k, x_k)`` of a window best in the least-squares sense. In local, normalised
@@ -37,8 +38,10 @@ OFFLINE_CHUNK = 20_000
 
 
 def _derivative_weights(tau: FloatArray, order: int, span: float) -> FloatArray:
-    """Rows ``(d/dt, d2/dt2)`` of weights ``w`` with ``derivative(t_0) = w @ X`` for local times
-    ``tau`` (normalised by ``span``) and a fit of ``order``; stacked over leading axes of ``tau``."""
+    """
+    Rows ``(d/dt, d2/dt2)`` of weights ``w`` with ``derivative(t_0) = w @ X`` for local times
+    ``tau`` (normalised by ``span``) and a fit of ``order``; stacked over leading axes of ``tau``.
+    """
     powers = np.arange(order + 1)
     vandermonde = tau[..., :, None] ** powers  # (..., W, p+1)
     pseudo_inverse = np.linalg.pinv(vandermonde)  # (..., p+1, W): c = V^+ X
@@ -52,7 +55,8 @@ def _derivative_weights(tau: FloatArray, order: int, span: float) -> FloatArray:
 
 
 class _EndpointWeights:
-    """Fast weights for one causal window: the fit in ``u = 2 tau + 1`` (``u`` in ``[-1, 1]``, the
+    """
+    Fast weights for one causal window: the fit in ``u = 2 tau + 1`` (``u`` in ``[-1, 1]``, the
     newest sample at ``u = 1``) by the normal equations ``G c = V^T X``, ``G = V^T V``.
 
     Only two functionals of ``c`` are wanted, the derivatives at ``u = 1``:
@@ -87,9 +91,11 @@ class _EndpointWeights:
 
 
 def _cholesky_solve(gram: list[list[float]], rhs: list[list[float]]) -> list[list[float]] | None:
-    """``Y`` with ``G Y = B`` for a small symmetric positive definite ``G``: ``G = L L^T``, then
+    """
+    ``Y`` with ``G Y = B`` for a small symmetric positive definite ``G``: ``G = L L^T``, then
     ``L Z = B`` forward and ``L^T Y = Z`` back. Plain float loops: at this size (3 or 4 unknowns)
-    cheaper than a LAPACK call. ``None`` when a pivot is not positive (``G`` singular to rounding)."""
+    cheaper than a LAPACK call. ``None`` when a pivot is not positive (``G`` singular to rounding).
+    """
     size = len(gram)
     floor = 1e-12 * gram[0][0]
     if size == 3:
@@ -128,9 +134,11 @@ def _cholesky_solve(gram: list[list[float]], rhs: list[list[float]]) -> list[lis
 
 
 def _symmetric_3x3_solve(gram: list[list[float]], rhs: list[list[float]], floor: float) -> list[list[float]] | None:
-    """:func:`_cholesky_solve` for the 3x3 case (the default order-2 fit), by the adjugate:
+    """
+    :func:`_cholesky_solve` for the 3x3 case (the default order-2 fit), by the adjugate:
     ``G^-1 = adj(G) / det G``, ``adj`` from the six distinct cofactors of a symmetric ``G``.
-    ``None`` when the smallest leading minor (``det G`` or the 2x2 one) is not positive."""
+    ``None`` when the smallest leading minor (``det G`` or the 2x2 one) is not positive.
+    """
     (a, b, c), (_, d, e), (_, _, f) = gram
     minor = a * d - b * b
     cof_a, cof_b, cof_c = d * f - e * e, c * e - b * f, b * e - c * d
@@ -143,7 +151,8 @@ def _symmetric_3x3_solve(gram: list[list[float]], rhs: list[list[float]], floor:
 
 
 class CausalSavitzkyGolay:
-    """Causal derivative estimator: least-squares polynomial of ``order`` over the last ``window``
+    """
+    Causal derivative estimator: least-squares polynomial of ``order`` over the last ``window``
     samples, evaluated at the newest sample ``t_0`` (see the module docstring for the formula).
 
     ``update(t, x)`` returns ``(dx/dt, d2x/dt2)`` at ``t`` once ``window`` samples are held, else
@@ -191,7 +200,8 @@ class CausalSavitzkyGolay:
         self._count = 0
 
     def update(self, t: float, x: FloatArray) -> tuple[FloatArray, FloatArray] | None:
-        """Add the sample ``(t, x)`` (``x`` of shape ``(dof,)``) and return ``(dx/dt, d2x/dt2)`` at
+        """
+        Add the sample ``(t, x)`` (``x`` of shape ``(dof,)``) and return ``(dx/dt, d2x/dt2)`` at
         ``t``, each ``(dof,)``, or ``None`` while fewer than ``window`` samples are held.
 
         Raises ``ValueError`` when ``t`` or ``x`` is not finite or ``x`` has the wrong shape.
@@ -238,7 +248,8 @@ def smooth_derivatives(
     window: int = 15,
     order: int = 3,
 ) -> tuple[FloatArray, FloatArray]:
-    """Offline (non-causal) ``(dx/dt, d2x/dt2)`` of samples ``x`` (shape ``(N, n)`` or ``(N,)``)
+    """
+    Offline (non-causal) ``(dx/dt, d2x/dt2)`` of samples ``x`` (shape ``(N, n)`` or ``(N,)``)
     at strictly increasing stamps ``t`` (shape ``(N,)``); outputs have the shape of ``x``.
 
     - ``"savgol"``: for each sample ``i`` the least-squares polynomial of ``order`` over the

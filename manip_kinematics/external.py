@@ -1,4 +1,5 @@
-"""Loads from outside the arm: the gripper Jacobian, an external wrench at the gripper centre M in
+"""
+Loads from outside the arm: the gripper Jacobian, an external wrench at the gripper centre M in
 the kinetostatic backward pass, and the external wrench estimated from measured efforts.
 
 Conventions (every function here):
@@ -81,8 +82,10 @@ class WrenchConvention(enum.Enum):
 
 @dataclass(frozen=True)
 class ChainFrames:
-    """Link poses and the gripper pose in the base frame: ``link`` ``(N, n, 4, 4)`` (``T_i``),
-    ``gripper`` ``(N, 4, 4)`` (``T_M = T_n G``)."""
+    """
+    Link poses and the gripper pose in the base frame: ``link`` ``(N, n, 4, 4)`` (``T_i``),
+    ``gripper`` ``(N, 4, 4)`` (``T_M = T_n G``).
+    """
 
     link: FloatArray
     gripper: FloatArray
@@ -104,7 +107,8 @@ def _samples(robot: Robot, q: npt.ArrayLike) -> FloatArray:
 
 
 def chain_frames(robot: Robot, q: npt.ArrayLike) -> ChainFrames:
-    """The link frames by the matrix method, ``T_i = T_{i-1} O_i J_i(q_i)``, with the joint motion
+    """
+    The link frames by the matrix method, ``T_i = T_{i-1} O_i J_i(q_i)``, with the joint motion
     ``J_i = [[E + sin q [a]x + (1 - cos q) [a]x^2, 0], [0, 1]]`` (revolute, Rodrigues) or
     ``[[E, q a], [0, 1]]`` (prismatic) for the unit axis ``a``; ``T_M = T_n G``.
 
@@ -138,8 +142,10 @@ def _prismatic(robot: Robot) -> npt.NDArray[np.bool_]:
 
 
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """``a x b`` along the last axis (broadcast), written out: cheaper than ``np.cross`` on the
-    few vectors of one sample."""
+    """
+    ``a x b`` along the last axis (broadcast), written out: cheaper than ``np.cross`` on the
+    few vectors of one sample.
+    """
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     out = np.empty(np.broadcast_shapes(a.shape, b.shape))
@@ -162,16 +168,19 @@ def _rotate_back(rotation: FloatArray, vectors: FloatArray) -> FloatArray:
 
 
 def joint_axes(robot: Robot, frames: ChainFrames) -> FloatArray:
-    """``z_i = R_i a_i``, each joint's unit axis in base axes, ``(N, n, 3)`` (a rotation about
+    """
+    ``z_i = R_i a_i``, each joint's unit axis in base axes, ``(N, n, 3)`` (a rotation about
     ``a_i`` leaves ``a_i`` fixed, so ``R_i a_i`` is also the axis of the joint frame before its
-    motion)."""
+    motion).
+    """
     return _rotate(frames.link[..., :3, :3], _axes(robot))
 
 
 def gripper_jacobian(
     robot: Robot, frames: ChainFrames, in_gripper_axes: bool = False
 ) -> FloatArray:
-    """The gripper Jacobian at M, ``(N, 6, n)`` with ``[v_M; omega] = J qd`` (module doc):
+    """
+    The gripper Jacobian at M, ``(N, 6, n)`` with ``[v_M; omega] = J qd`` (module doc):
     column ``i`` is ``[z_i x (p_M - p_i); z_i]`` for a revolute joint, ``[z_i; 0]`` for a
     prismatic one, in base axes; ``in_gripper_axes``: ``diag(R_M^T, R_M^T) J``.
 
@@ -199,8 +208,10 @@ def frame_names(robot: Robot) -> tuple[str, ...]:
 
 
 def frame_pose(robot: Robot, frames: ChainFrames, name: str) -> FloatArray:
-    """The pose ``(N, 4, 4)`` of the frame called ``name`` (:func:`frame_names`) in the base frame;
-    ``ValueError`` naming the known frames otherwise."""
+    """
+    The pose ``(N, 4, 4)`` of the frame called ``name`` (:func:`frame_names`) in the base frame;
+    ``ValueError`` naming the known frames otherwise.
+    """
     if name == robot.gripper.name:
         return frames.gripper
     if name in robot.link_names:
@@ -221,10 +232,12 @@ def wrench_at_gripper(
     convention: WrenchConvention = WrenchConvention.ON_GRIPPER,
     in_gripper_axes: bool = False,
 ) -> FloatArray:
-    """``W_ext`` at M, ``(N, 6)``, from ``wrench`` ``[F_O; M_O]`` (``(6,)`` or ``(N, 6)``) given in
+    """
+    ``W_ext`` at M, ``(N, 6)``, from ``wrench`` ``[F_O; M_O]`` (``(6,)`` or ``(N, 6)``) given in
     the axes of ``frame`` with the moment about its origin (module doc):
     ``F = R_O F_O``, ``M_M = R_O M_O + (p_O - p_M) x F``, negated for ``BY_GRIPPER``. Base axes, or
-    gripper axes (``R_M^T F``, ``R_M^T M_M``) with ``in_gripper_axes``."""
+    gripper axes (``R_M^T F``, ``R_M^T M_M``) with ``in_gripper_axes``.
+    """
     values = np.asarray(wrench, dtype=np.float64)
     if values.shape not in ((6,), (frames.samples, 6)):
         raise ValueError(
@@ -254,13 +267,15 @@ def to_base_axes(frames: ChainFrames, wrench: FloatArray) -> FloatArray:
 def with_external_wrench(
     robot: Robot, reactions: Reactions, frames: ChainFrames, wrench: FloatArray
 ) -> Reactions:
-    """The reactions and efforts with ``W_ext`` (``(N, 6)``, base axes, moment about M) acting on
+    """
+    The reactions and efforts with ``W_ext`` (``(N, 6)``, base axes, moment about M) acting on
     the gripper, by superposition (the backward pass is linear in the loads; module doc):
 
         F_i' = F_i - F_ext,    M_i' = M_i - (M_ext + (p_M - p_i) x F_ext)      (base axes),
 
     rotated to link axes by ``R_i^T``; ``effort_i' = M_i' . z_i`` (revolute) or ``F_i' . z_i``
-    (prismatic), which is ``effort_i - (J^T W_ext)_i``."""
+    (prismatic), which is ``effort_i - (J^T W_ext)_i``.
+    """
     external = np.asarray(wrench, dtype=np.float64)
     if external.shape != (frames.samples, 6):
         raise ValueError(f'wrench: expected shape ({frames.samples}, 6), got {external.shape}')
@@ -282,7 +297,8 @@ def with_external_wrench(
 
 @dataclass(frozen=True)
 class WrenchEstimate:
-    """:func:`estimate_external_wrench` for ``N`` samples.
+    """
+    :func:`estimate_external_wrench` for ``N`` samples.
 
     ``wrench``: ``W_ext`` ``(N, 6)`` in gripper axes, force at M, moment about M.
     ``effort_residual``: ``tau_meas - tau_model`` ``(N, n)``, per joint.
@@ -305,9 +321,11 @@ class WrenchEstimate:
     def unobservable(
         self, sample: int = 0, tolerance: float = UNOBSERVABLE_TOLERANCE
     ) -> FloatArray:
-        """The wrench directions (gripper axes, rows of unit 6-vectors) that the efforts of
+        """
+        The wrench directions (gripper axes, rows of unit 6-vectors) that the efforts of
         ``sample`` cannot see: the null space of ``J^T``, singular values ``<= tolerance``.
-        With fewer than 6 joints there are at least ``6 - n``."""
+        With fewer than 6 joints there are at least ``6 - n``.
+        """
         unseen = self.singular_values[sample] <= tolerance
         return np.array(self.directions[sample][unseen])
 
@@ -318,7 +336,8 @@ def estimate_external_wrench(
     singular_threshold: float = SINGULAR_THRESHOLD,
     max_damping: float = MAX_DAMPING,
 ) -> WrenchEstimate:
-    """The wrench on the gripper that best explains ``r = tau_meas - tau_model``: the damped
+    """
+    The wrench on the gripper that best explains ``r = tau_meas - tau_model``: the damped
     least-squares solution of ``J^T W = -r`` (module doc: ``tau = tau_model - J^T W_ext``).
 
     ``jacobian_local``: ``(N, 6, n)``, :func:`gripper_jacobian` in gripper axes, so ``W`` comes in
@@ -360,9 +379,11 @@ def estimate_external_wrench(
 
 
 def describe_direction(direction: Sequence[float] | FloatArray, threshold: float = 0.05) -> str:
-    """A unit wrench direction in words, its components of magnitude ``>= threshold`` (gripper
+    """
+    A unit wrench direction in words, its components of magnitude ``>= threshold`` (gripper
     axes), sign fixed so that the largest is positive: ``[0, 0, 0, 0.6, 0.8, 0]`` ->
-    ``"0.60 Mx + 0.80 My"``."""
+    ``"0.60 Mx + 0.80 My"``.
+    """
     vector = np.asarray(direction, dtype=np.float64)
     if vector[np.argmax(np.abs(vector))] < 0.0:
         vector = -vector

@@ -1,4 +1,5 @@
-"""Loads from outside the arm on the node's per-input path (no rclpy): the ``tool_wrench`` input
+"""
+Loads from outside the arm on the node's per-input path (no rclpy): the ``tool_wrench`` input
 and the external wrench estimated from measured efforts (issue 14; the method is
 :mod:`manip_kinematics.external`, the conventions docs/external_loads.md).
 
@@ -68,11 +69,13 @@ _U32 = struct.Struct('<I')
 
 
 def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
-    """``(sec, nanosec, frame_id, [fx, fy, fz, tx, ty, tz])`` of a little-endian CDR
+    """
+    ``(sec, nanosec, frame_id, [fx, fy, fz, tx, ty, tz])`` of a little-endian CDR
     geometry_msgs/WrenchStamped, or ``None`` for another encoding; ``ValueError`` for bytes that
     are truncated or inconsistent. Layout after the encapsulation header: ``int32 sec, uint32
     nanosec, string frame_id`` (uint32 length with the NUL, bytes, NUL), then 6 float64, 8-aligned
-    from the end of the encapsulation header."""
+    from the end of the encapsulation header.
+    """
     if raw[:2] != CDR_LITTLE_ENDIAN[:2]:
         return None
     body = memoryview(raw)[CDR_HEADER_SIZE:]
@@ -92,8 +95,10 @@ def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
 
 @dataclass(frozen=True)
 class ToolWrench:
-    """One accepted tool wrench: ``stamp`` (ns), ``frame`` (a name of ``frame_names(robot)``, the
-    prefix removed) and ``values`` ``[F; M]`` ``(6,)`` as given, before the convention."""
+    """
+    One accepted tool wrench: ``stamp`` (ns), ``frame`` (a name of ``frame_names(robot)``, the
+    prefix removed) and ``values`` ``[F; M]`` ``(6,)`` as given, before the convention.
+    """
 
     stamp: int
     frame: str
@@ -136,8 +141,10 @@ class ToolWrenchBuffer:
         return [self.frame_prefix + name for name in self._known]
 
     def frame_of(self, frame_id: str) -> str | None:
-        """The frame name (prefix removed) of ``frame_id``; ``None`` when it is not one of
-        :meth:`known_frames`."""
+        """
+        The frame name (prefix removed) of ``frame_id``; ``None`` when it is not one of
+        :meth:`known_frames`.
+        """
         if frame_id in self._frames:
             return self._frames[frame_id]
         name = None
@@ -208,7 +215,8 @@ class ToolWrenchBuffer:
 
 @dataclass(frozen=True)
 class SampleEstimate:
-    """The external wrench estimate of one sample: ``wrench`` ``[F; M]`` ``(6,)`` on the gripper
+    """
+    The external wrench estimate of one sample: ``wrench`` ``[F; M]`` ``(6,)`` on the gripper
     (gripper axes, force at M, moment about M) and ``residual`` ``tau_meas - tau_model`` ``(n,)``.
     """
 
@@ -231,8 +239,10 @@ class _Fit:
 
 
 class ExternalLoads:
-    """Per batch of samples: the tool wrench in the reactions and efforts, and the external
-    wrench estimate where the efforts were measured (module doc)."""
+    """
+    Per batch of samples: the tool wrench in the reactions and efforts, and the external
+    wrench estimate where the efforts were measured (module doc).
+    """
 
     def __init__(
         self,
@@ -259,9 +269,11 @@ class ExternalLoads:
         stamps_ns: list[int],
         efforts: list[FloatArray | None],
     ) -> tuple[Outputs, list[SampleEstimate | None]]:
-        """``outputs`` of ``N`` samples (joint positions ``q`` ``(N, n)``, their stamps and
+        """
+        ``outputs`` of ``N`` samples (joint positions ``q`` ``(N, n)``, their stamps and
         measured efforts) with the tool wrench added where one is used, and the estimate of each
-        sample whose efforts were measured (``None`` elsewhere)."""
+        sample whose efforts were measured (``None`` elsewhere).
+        """
         count = len(stamps_ns)
         chosen = (
             [self.tool.select(s) for s in stamps_ns] if self.tool is not None else [None] * count
@@ -322,9 +334,11 @@ class ExternalLoads:
     # -- diagnostics --------------------------------------------------------------------------
 
     def report(self) -> tuple[str, list[tuple[str, object]]]:
-        """What /diagnostics says: why the period since the last report deserves a WARN (``""``:
+        """
+        What /diagnostics says: why the period since the last report deserves a WARN (``""``:
         it does not) and the key-value pairs (lifetime counts, figures of the newest fit). Starts
-        a new period."""
+        a new period.
+        """
         warning = self._warning()
         values = self._values()
         self.fit.period_max_condition, self.fit.period_damped = 0.0, 0
@@ -418,8 +432,10 @@ class ExternalLoads:
 
 
 def _first_samples(outputs: Outputs, count: int) -> Outputs:
-    """``outputs`` with reactions of the first ``count`` samples only: the compiled path hands
-    out views of a buffer with room for more rows than the batch has."""
+    """
+    ``outputs`` with reactions of the first ``count`` samples only: the compiled path hands
+    out views of a buffer with room for more rows than the batch has.
+    """
     r = outputs.reactions
     if r.effort.shape[0] == count:
         return outputs

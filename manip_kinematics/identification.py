@@ -1,4 +1,5 @@
-"""Payload identification: the payload's 10 inertial parameters from measured efforts, by linear
+"""
+Payload identification: the payload's 10 inertial parameters from measured efforts, by linear
 least squares (static poses that determine mass and COM: :mod:`manip_kinematics.payload_poses`).
 
 The payload is a rigid body fixed in the gripper frame. Its inertial parameters about the
@@ -95,8 +96,10 @@ def _shift_terms(h: FloatArray, mass: float) -> FloatArray:
 
 
 def payload_parameters(body: RigidBody) -> FloatArray:
-    """``pi`` of a body given in the gripper frame (module doc): ``m``, ``m c``, and the inertia
-    about M, ``I_C + m (c^T c E - c c^T)``."""
+    """
+    ``pi`` of a body given in the gripper frame (module doc): ``m``, ``m c``, and the inertia
+    about M, ``I_C + m (c^T c E - c c^T)``.
+    """
     com = np.asarray(body.com, dtype=np.float64)
     h = body.mass * com
     about_m = np.asarray(body.inertia, dtype=np.float64) + body.mass * (
@@ -107,8 +110,10 @@ def payload_parameters(body: RigidBody) -> FloatArray:
 
 
 def payload_body(parameters: Sequence[float] | FloatArray) -> RigidBody:
-    """The body of ``pi``: mass ``m``, COM ``c = h / m``, inertia about the COM
-    ``I_C = I_M - (h^T h E - h h^T) / m``; ``ValueError`` for ``m <= 0``."""
+    """
+    The body of ``pi``: mass ``m``, COM ``c = h / m``, inertia about the COM
+    ``I_C = I_M - (h^T h E - h h^T) / m``; ``ValueError`` for ``m <= 0``.
+    """
     p = np.asarray(parameters, dtype=np.float64)
     mass, h = float(p[0]), p[1:4]
     if not mass > 0.0:
@@ -119,10 +124,12 @@ def payload_body(parameters: Sequence[float] | FloatArray) -> RigidBody:
 
 
 def body_jacobian(parameters: FloatArray) -> FloatArray:
-    """``d (m, c, I_C terms) / d pi`` (10 x 10) at ``pi``, for the standard errors of the body
+    """
+    ``d (m, c, I_C terms) / d pi`` (10 x 10) at ``pi``, for the standard errors of the body
     (delta method): ``dc/dm = -h / m^2``, ``dc/dh = E / m``, ``dI_C/dI_M = E``,
     ``dI_C/dm = S(h) / m^2``, ``dI_C/dh_k = -(2 h_k E - e_k h^T - h e_k^T) / m`` with
-    ``S(h) = h^T h E - h h^T``."""
+    ``S(h) = h^T h E - h h^T``.
+    """
     mass, h = float(parameters[0]), np.asarray(parameters[1:4], dtype=np.float64)
     out = np.zeros((PARAMETERS, PARAMETERS))
     out[0, 0] = 1.0
@@ -142,7 +149,8 @@ def body_jacobian(parameters: FloatArray) -> FloatArray:
 def payload_regressor(
     relative_acceleration: FloatArray, omega: FloatArray, epsilon: FloatArray
 ) -> FloatArray:
-    """``Y`` ``(N, 6, 10)`` with ``[F; N] = Y pi`` (module doc), from ``a - g``, ``omega``, ``eps``
+    """
+    ``Y`` ``(N, 6, 10)`` with ``[F; N] = Y pi`` (module doc), from ``a - g``, ``omega``, ``eps``
     ``(N, 3)`` in gripper axes:
 
         F = (a - g) m + ([eps]x + [omega]x^2) h,
@@ -172,8 +180,10 @@ def _inertia_map(v: FloatArray) -> FloatArray:
 
 @dataclass(frozen=True)
 class EffortRows:
-    """``regressor`` ``A`` ``(N, n, 10)`` and ``model_effort`` (efforts of the arm with no
-    payload) ``(N, n)`` of ``N`` samples: ``tau_meas - model_effort = A pi``."""
+    """
+    ``regressor`` ``A`` ``(N, n, 10)`` and ``model_effort`` (efforts of the arm with no
+    payload) ``(N, n)`` of ``N`` samples: ``tau_meas - model_effort = A pi``.
+    """
 
     regressor: FloatArray
     model_effort: FloatArray
@@ -182,9 +192,11 @@ class EffortRows:
 def effort_rows(
     robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike
 ) -> EffortRows:
-    """``A_k = J_local,k^T Y_k`` and the payload-free efforts (module doc): the gripper motion and
+    """
+    ``A_k = J_local,k^T Y_k`` and the payload-free efforts (module doc): the gripper motion and
     the efforts from :func:`~manip_kinematics.outputs.compute_outputs` with a massless payload,
-    ``J_local`` from :func:`~manip_kinematics.external.gripper_jacobian`."""
+    ``J_local`` from :func:`~manip_kinematics.external.gripper_jacobian`.
+    """
     outputs = compute_outputs(robot, q, qd, qdd, payload=RigidBody.massless())
     motion = outputs.gripper
     gravity_local = np.einsum(
@@ -203,10 +215,12 @@ def effort_rows(
 
 
 class NormalEquations:
-    """Per-joint normal equations of ``tau_meas - tau_model = A pi``, added chunk by chunk so a
+    """
+    Per-joint normal equations of ``tau_meas - tau_model = A pi``, added chunk by chunk so a
     recording of any length takes bounded memory: ``G_j = sum_k A_kj^T A_kj`` (10 x 10),
     ``c_j = sum_k A_kj^T r_kj``, ``s_j = sum_k r_kj^2`` for each joint ``j`` (``A_kj`` is row
-    ``j`` of ``A_k``, ``r`` the effort residual)."""
+    ``j`` of ``A_k``, ``r`` the effort residual).
+    """
 
     def __init__(self, dof: int) -> None:
         self.gram = np.zeros((dof, PARAMETERS, PARAMETERS))
@@ -215,8 +229,10 @@ class NormalEquations:
         self.samples = 0
 
     def add(self, regressor: FloatArray, residual: FloatArray) -> None:
-        """Add samples: ``regressor`` ``(N, n, 10)``, ``residual`` ``tau_meas - tau_model``
-        ``(N, n)``."""
+        """
+        Add samples: ``regressor`` ``(N, n, 10)``, ``residual`` ``tau_meas - tau_model``
+        ``(N, n)``.
+        """
         if (
             regressor.shape[1:] != self.gram.shape[:1] + (PARAMETERS,)
             or residual.shape != regressor.shape[:2]
@@ -243,7 +259,8 @@ class NormalEquations:
 
 @dataclass(frozen=True)
 class PayloadFit:
-    """The result of :func:`fit_payload`.
+    """
+    The result of :func:`fit_payload`.
 
     ``parameters`` ``pi`` (10, about M) with ``covariance`` (10 x 10, zero for parameters not
     fitted, on the determined directions only); ``fitted``: the names fitted; ``undetermined``:
@@ -322,7 +339,8 @@ def _solve(
     weights: FloatArray,
     rank_tolerance: float,
 ) -> _Solution:
-    """Weighted least squares over ``columns``, the other parameters held at ``prior``;
+    """
+    Weighted least squares over ``columns``, the other parameters held at ``prior``;
     directions that the data do not determine keep ``prior`` (module doc of :func:`fit_payload`).
     """
     cols = np.asarray(columns)
@@ -376,8 +394,10 @@ def _weights(noise: FloatArray) -> FloatArray:
 def _weighted_solve(
     equations: NormalEquations, columns: Sequence[int], prior: FloatArray, rank_tolerance: float
 ) -> _Solution:
-    """Feasible weighted least squares: an equal-weight fit gives each joint's noise ``sigma_j``,
-    the second fit weighs joint ``j`` by ``1 / sigma_j^2``."""
+    """
+    Feasible weighted least squares: an equal-weight fit gives each joint's noise ``sigma_j``,
+    the second fit weighs joint ``j`` by ``1 / sigma_j^2``.
+    """
     first = _solve(equations, columns, prior, np.ones(equations.gram.shape[0]), rank_tolerance)
     return _solve(equations, columns, prior, _weights(first.joint_noise), rank_tolerance)
 
@@ -385,9 +405,11 @@ def _weighted_solve(
 def _mass_com_solve(
     equations: NormalEquations, prior: RigidBody, rank_tolerance: float
 ) -> tuple[_Solution, int]:
-    """Mass and COM with the inertia about the COM held at ``prior.inertia``: the inertia about
+    """
+    Mass and COM with the inertia about the COM held at ``prior.inertia``: the inertia about
     M, ``I_C + (h^T h E - h h^T) / m``, depends on the fitted ``(m, h)``, so the fit is repeated
-    with that term from the previous one until it no longer changes (a fixed point)."""
+    with that term from the previous one until it no longer changes (a fixed point).
+    """
     start = payload_parameters(prior)
     held = _inertia_vector(np.asarray(prior.inertia, dtype=np.float64))
     current = start.copy()
@@ -414,7 +436,8 @@ def fit_payload(
     rank_tolerance: float = RANK_TOLERANCE,
     inertia_tolerance: float = INERTIA_TOLERANCE,
 ) -> PayloadFit:
-    """The payload from accumulated normal equations (module doc).
+    """
+    The payload from accumulated normal equations (module doc).
 
     Weighted linear least squares (each joint weighed by its residual noise, estimated by a first
     equal-weight fit). The fitted columns are equilibrated ``D = diag(G)^-1/2`` and
@@ -467,8 +490,10 @@ def _result(
     notes: list[str],
     kept_inertia: FloatArray | None = None,
 ) -> PayloadFit:
-    """The fit as a body with standard errors; ``kept_inertia``: the inertia about the COM to
-    write instead of the fitted one (exactly, not through the parallel-axis round trip)."""
+    """
+    The fit as a body with standard errors; ``kept_inertia``: the inertia about the COM to
+    write instead of the fitted one (exactly, not through the parallel-axis round trip).
+    """
     parameters, covariance = solution.parameters, solution.covariance
     problems: list[str] = []
     payload: RigidBody | None = None

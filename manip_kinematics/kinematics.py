@@ -1,4 +1,5 @@
-"""Kinematics by the matrix method.
+"""
+Kinematics by the matrix method.
 
 Every link ``i`` has a frame; its pose in the base frame is the 4x4 homogeneous matrix
 
@@ -88,8 +89,10 @@ def skew(v: FloatArray) -> FloatArray:
 
 
 def vee(m: FloatArray) -> FloatArray:
-    """The vector of the skew-symmetric part of ``m`` (shape ``(..., 3, 3)``): ``vee([v]x) = v``,
-    ``vee(m) = 0.5 (m_21 - m_12, m_02 - m_20, m_10 - m_01)``."""
+    """
+    The vector of the skew-symmetric part of ``m`` (shape ``(..., 3, 3)``): ``vee([v]x) = v``,
+    ``vee(m) = 0.5 (m_21 - m_12, m_02 - m_20, m_10 - m_01)``.
+    """
     return (m.reshape(-1, 9) @ VEE_MAP).reshape(m.shape[:-1])
 
 
@@ -113,7 +116,8 @@ def joint_generator(joint_type: JointType, axis: FloatArray) -> FloatArray:
 
 @dataclass(frozen=True)
 class ChainPlan:
-    """Constants of one robot's chain, computed once (module doc).
+    """
+    Constants of one robot's chain, computed once (module doc).
 
     ``basis``: ``(n, 3, 48)``, per joint the coefficient rows of ``(A, A Lambda, A Lambda^2)``
     (each a flattened 4x4) against the trigonometric vector ``t = (1, s, c)``, with ``s = sin q``,
@@ -196,8 +200,10 @@ def _as_samples(robot: Robot, name: str, value: npt.ArrayLike) -> FloatArray:
 def joint_samples(
     robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """``q``, ``qd``, ``qdd`` as ``(N, n)`` arrays (a single sample broadcast against a batch);
-    ``ValueError`` naming the argument whose shape or sample count is wrong."""
+    """
+    ``q``, ``qd``, ``qdd`` as ``(N, n)`` arrays (a single sample broadcast against a batch);
+    ``ValueError`` naming the argument whose shape or sample count is wrong.
+    """
     if type(q) is np.ndarray and type(qd) is np.ndarray and type(qdd) is np.ndarray:
         single = (len(robot.joints),)
         if q.shape == qd.shape == qdd.shape == single and q.dtype is qd.dtype is qdd.dtype is _FLOAT64:
@@ -221,7 +227,8 @@ def joint_samples(
 
 @dataclass(frozen=True)
 class ChainMotion:
-    """Poses and their first two time derivatives of every link frame, in the base frame.
+    """
+    Poses and their first two time derivatives of every link frame, in the base frame.
 
     ``T``, ``Td``, ``Tdd`` have shape ``(N, n, 4, 4)``; ``omega`` and ``epsilon`` (rad/s, rad/s^2)
     have shape ``(N, n, 3)``.
@@ -247,9 +254,11 @@ class ChainMotion:
 
 
 def _trig_terms(plan: ChainPlan, q: FloatArray) -> FloatArray:
-    """``t = (1, s, c)`` per joint and sample, joint-major ``(n, N, 3)`` (:class:`ChainPlan`):
+    """
+    ``t = (1, s, c)`` per joint and sample, joint-major ``(n, N, 3)`` (:class:`ChainPlan`):
     ``sin(q k + phase)`` with ``(k, phase) = ((0, pi/2), (1, 0), (1, pi/2))`` for a revolute joint;
-    a prismatic joint's ``s`` is ``q`` itself."""
+    a prismatic joint's ``s`` is ``q`` itself.
+    """
     terms: FloatArray = np.sin(q.T[..., None] * plan.trig_scale + plan.trig_phase)
     if plan.any_prismatic:
         terms[plan.prismatic, :, 1] = q.T[plan.prismatic]
@@ -257,15 +266,18 @@ def _trig_terms(plan: ChainPlan, q: FloatArray) -> FloatArray:
 
 
 def _joint_matrices(plan: ChainPlan, q: FloatArray) -> FloatArray:
-    """``(A, A Lambda, A Lambda^2)`` of every joint, joint-major ``(n, N, 3, 4, 4)``: one
-    ``(N, 3) @ (3, 48)`` product per joint."""
+    """
+    ``(A, A Lambda, A Lambda^2)`` of every joint, joint-major ``(n, N, 3, 4, 4)``: one
+    ``(N, 3) @ (3, 48)`` product per joint.
+    """
     return (_trig_terms(plan, q) @ plan.basis).reshape(q.shape[::-1] + (3, 4, 4))
 
 
 def _jet_rows(
     plan: ChainPlan, q: FloatArray, qd: FloatArray, qdd: FloatArray, rows: FloatArray, step: FloatArray | None
 ) -> None:
-    """Fill ``rows`` (joint-major ``(n, N, 4, 12)``) with ``[T_i, Td_i, Tdd_i]`` (module doc).
+    """
+    Fill ``rows`` (joint-major ``(n, N, 4, 12)``) with ``[T_i, Td_i, Tdd_i]`` (module doc).
 
     ``step`` (``(n, >= N, 12, 12)``, zero outside the blocks written here) receives the block
     matrices ``[[A, Ad, Add], [0, A, 2 Ad], [0, 0, A]]``; with ``None`` (or at most
@@ -303,7 +315,8 @@ def _jet_rows(
 
 
 def chain_motion(robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> ChainMotion:
-    """All link frames ``T_i`` and their derivatives by the matrix-method recursion (module doc):
+    """
+    All link frames ``T_i`` and their derivatives by the matrix-method recursion (module doc):
     ``T_i = T_{i-1} A_i``, ``Td_i = Td_{i-1} A_i + T_{i-1} Ad_i``,
     ``Tdd_i = Tdd_{i-1} A_i + 2 Td_{i-1} Ad_i + T_{i-1} Add_i``; ``[w]x = Rd R^T``,
     ``[e]x = Rdd R^T + Rd Rd^T``.
@@ -326,8 +339,10 @@ def chain_motion(robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.Arr
 def _chain_frames(
     plan: ChainPlan, q: FloatArray, qd: FloatArray, qdd: FloatArray, rate_links: slice
 ) -> tuple[FloatArray, FloatArray]:
-    """``[T_i, Td_i, Tdd_i]`` of every link, ``(N, n, 4, 12)``, and ``(omega, epsilon)`` of the
-    links ``rate_links`` picks, ``(N, k, 2, 3)``, for ``(N, n)`` samples (:func:`chain_motion`)."""
+    """
+    ``[T_i, Td_i, Tdd_i]`` of every link, ``(N, n, 4, 12)``, and ``(omega, epsilon)`` of the
+    links ``rate_links`` picks, ``(N, k, 2, 3)``, for ``(N, n)`` samples (:func:`chain_motion`).
+    """
     samples, dof = q.shape
     rows = np.empty((dof, samples, 4, 12))  # joint-major [T, Td, Tdd]
     rates = np.empty((len(range(dof)[rate_links]), samples, 2, 3, 3))  # Rd R^T, Rdd R^T
@@ -343,8 +358,11 @@ def _chain_frames(
 
 
 def forward_kinematics(robot: Robot, q: npt.ArrayLike) -> FloatArray:
-    """The gripper pose ``T_M = T_n G`` in the base frame, ``T_n = A_1 ... A_n``; shape
-    ``(N, 4, 4)``. Builds the robot's :class:`ChainPlan` per call."""
+    """
+    Return the gripper pose ``T_M = T_n G`` in the base frame.
+
+    ``T_n = A_1 ... A_n``; shape ``(N, 4, 4)``. Builds the robot's :class:`ChainPlan` per call.
+    """
     q = _as_samples(robot, 'q', q)
     plan = ChainPlan.build(robot)
     placements = _joint_matrices(plan, q)[:, :, 0]  # A_i, joint-major
@@ -357,7 +375,8 @@ def forward_kinematics(robot: Robot, q: npt.ArrayLike) -> FloatArray:
 
 @dataclass(frozen=True)
 class GripperMotion:
-    """Motion of the gripper centre M and the gripper body, shape ``(N, 3)`` per vector.
+    """
+    Motion of the gripper centre M and the gripper body, shape ``(N, 3)`` per vector.
 
     Base-frame vectors: ``velocity`` (m/s) and classical ``acceleration`` d2r_M/dt2 (m/s^2) of M,
     ``omega`` (rad/s) and ``epsilon`` = d omega/dt (rad/s^2) of the gripper. ``*_local`` are the
@@ -376,9 +395,11 @@ class GripperMotion:
 
 
 def gripper_motion(robot: Robot, chain: ChainMotion) -> GripperMotion:
-    """``v_M = Td_n [g; 1]``, ``a_M = Tdd_n [g; 1]`` with ``g`` the position of M in the last link
+    """
+    ``v_M = Td_n [g; 1]``, ``a_M = Tdd_n [g; 1]`` with ``g`` the position of M in the last link
     frame, ``omega``, ``epsilon`` of the last link; then each rotated into gripper axes by
-    ``R_M^T``, ``R_M = R_n R_G``."""
+    ``R_M^T``, ``R_M = R_n R_G``.
+    """
     return _gripper_motion(
         robot.gripper.origin, chain.T[:, -1], chain.Td[:, -1], chain.Tdd[:, -1],
         chain.omega[:, -1:], chain.epsilon[:, -1:],
@@ -389,8 +410,10 @@ def _gripper_motion(
     origin: FloatArray, T: FloatArray, Td: FloatArray, Tdd: FloatArray, omega: FloatArray,
     epsilon: FloatArray,
 ) -> GripperMotion:
-    """:func:`gripper_motion` from the gripper placement ``G`` ``(4, 4)``, ``T_n``, ``Td_n``,
-    ``Tdd_n`` ``(N, 4, 4)`` and ``omega_n``, ``eps_n`` ``(N, 1, 3)``."""
+    """
+    :func:`gripper_motion` from the gripper placement ``G`` ``(4, 4)``, ``T_n``, ``Td_n``,
+    ``Tdd_n`` ``(N, 4, 4)`` and ``omega_n``, ``eps_n`` ``(N, 1, 3)``.
+    """
     pose = T @ origin
     point = np.concatenate((Td[:, :3], Tdd[:, :3]), axis=1) @ origin[:, 3]  # v_M, a_M
     samples = T.shape[0]
@@ -405,10 +428,12 @@ def _gripper_motion(
 def batch_motion(
     plan: ChainPlan, q: FloatArray, qd: FloatArray, qdd: FloatArray
 ) -> tuple[FloatArray, FloatArray, GripperMotion]:
-    """What :func:`~manip_kinematics.outputs.compute_outputs` needs of ``(N, n)`` samples
+    """
+    What :func:`~manip_kinematics.outputs.compute_outputs` needs of ``(N, n)`` samples
     (:func:`joint_samples`), by the robot's ``plan``: ``T_i`` and ``Tdd_i`` of every link,
     ``(N, n, 4, 4)``, and the gripper motion (the angular rates ``[w]x = Rd R^T`` of the last
-    link only)."""
+    link only).
+    """
     frames, rates = _chain_frames(plan, q, qd, qdd, slice(-1, None))
     T, Td, Tdd = frames[..., 0:4], frames[..., 4:8], frames[..., 8:12]
     gripper = _gripper_motion(

@@ -1,4 +1,5 @@
-"""Kinematics of one sample, the live node's path: :class:`SampleWork`.
+"""
+Kinematics of one sample, the live node's path: :class:`SampleWork`.
 
 The recursion of :func:`~manip_kinematics.kinematics.chain_motion` for one sample, in work
 buffers whose views are made once, a plain 2-D ``np.dot`` per joint, and the gripper vectors as
@@ -25,7 +26,8 @@ _VEE_PAIRS = ((2, 1), (0, 2), (1, 0))
 
 
 def _gripper_map(origin: FloatArray, offset: FloatArray) -> FloatArray:
-    """The affine map of :meth:`SampleWork.gripper`, ``(100, 40)``: from the work entries
+    """
+    The affine map of :meth:`SampleWork.gripper`, ``(100, 40)``: from the work entries
     ``[T_n, Td_n, Tdd_n - offset e4^T]`` (48), ``R_n^T [Rd_n, td_n, Rdd_n, tdd_n - offset]`` (24),
     ``(R_n, Rd_n, Rdd_n) R_n^T`` by rows (27) and a constant 1, to ``T_M = T_n G`` (16) and
     ``v, a, omega, eps`` of M in base then gripper axes (8 x 3), with ``G = [[R_G, g], [0, 1]]``:
@@ -70,7 +72,8 @@ def _gripper_map(origin: FloatArray, offset: FloatArray) -> FloatArray:
 
 
 class SampleWork:
-    """Work buffers of the one-sample path and fixed views into them, for one robot.
+    """
+    Work buffers of the one-sample path and fixed views into them, for one robot.
 
     The recursion of :func:`chain_motion` for one sample (:meth:`run`), with every view made here
     once and plain 2-D products:
@@ -155,8 +158,10 @@ class SampleWork:
         )
 
     def run(self, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> Self:
-        """Fill ``rows`` with ``[T_i, Td_i, Tdd_i]`` for one sample (``q``, ``qd``, ``qdd``:
-        ``(1, n)``)."""
+        """
+        Fill ``rows`` with ``[T_i, Td_i, Tdd_i]`` for one sample (``q``, ``qd``, ``qdd``:
+        ``(1, n)``).
+        """
         np.add(q, _SAMPLE_TRIG_PHASE, out=self._angles)
         np.sin(self._angles, out=self._angles)  # t = (1, sin q, cos q)
         np.concatenate((qd, qdd, q), out=self._speed_rows)

@@ -1,4 +1,5 @@
-"""Joint reactions by d'Alembert kinetostatics.
+"""
+Joint reactions by d'Alembert kinetostatics.
 
 To each link's weight ``m_i g`` the method adds the inertia force and the inertia moment
 
@@ -68,7 +69,8 @@ FloatArray = npt.NDArray[np.float64]
 
 @dataclass(frozen=True)
 class Reactions:
-    """Wrench on link ``i`` by link ``i-1`` at joint ``i``, moment about the joint origin ``O_i``.
+    """
+    Wrench on link ``i`` by link ``i-1`` at joint ``i``, moment about the joint origin ``O_i``.
 
     ``force``, ``moment``: base-frame axes, ``(N, n, 3)`` (N, N m). ``force_local``,
     ``moment_local``: the same vectors in link-``i`` frame axes. ``effort``: ``(N, n)``, the
@@ -95,12 +97,14 @@ def link_bodies(robot: Robot, payload: RigidBody | None = None) -> list[RigidBod
 
 @dataclass(frozen=True)
 class LinkArrays:
-    """The link bodies of :func:`link_bodies` as arrays: ``pseudo_inertia`` ``J = [[Sigma, m c],
+    """
+    The link bodies of :func:`link_bodies` as arrays: ``pseudo_inertia`` ``J = [[Sigma, m c],
     [m c^T, m]]`` ``(n, 4, 4)`` with the second moments ``Sigma = int rho rho^T dm = tr(I)/2 E - I
     + m c c^T`` (link frame); ``gravity_column`` ``g e4^T`` ``(3, 4)``; ``axis_pick`` ``(n, 6)``,
     which picks ``M . z`` (revolute) or ``F . z`` (prismatic) out of the link-axes wrench
     ``[F; M]``, and the same as ``axis_column`` ``(n, 6, 1)``; ``upper`` ``(n, n)``, the
-    upper-triangular matrix of ones (:func:`suffix_sum`)."""
+    upper-triangular matrix of ones (:func:`suffix_sum`).
+    """
 
     pseudo_inertia: FloatArray
     gravity_column: FloatArray
@@ -131,8 +135,10 @@ class LinkArrays:
 
 
 def per_joint_product(x: FloatArray, matrices: FloatArray) -> FloatArray:
-    """``x[:, i] @ matrices[i]`` for every sample and joint: ``x`` ``(N, n, ..., k)``, ``matrices``
-    ``(n, k, j)``. One ``(N ..., k) @ (k, j)`` product per joint instead of one per sample."""
+    """
+    ``x[:, i] @ matrices[i]`` for every sample and joint: ``x`` ``(N, n, ..., k)``, ``matrices``
+    ``(n, k, j)``. One ``(N ..., k) @ (k, j)`` product per joint instead of one per sample.
+    """
     samples, dof = x.shape[:2]
     if samples <= SMALL_BATCH:
         if x.ndim == 4:
@@ -144,8 +150,10 @@ def per_joint_product(x: FloatArray, matrices: FloatArray) -> FloatArray:
 
 
 def suffix_sum(x: FloatArray, upper: FloatArray | None = None) -> FloatArray:
-    """``y_i = sum_{k >= i} x_k`` along axis 1 of ``x`` ``(N, n, k)``, as one product with the
-    upper-triangular matrix of ones ``upper`` ``(n, n)`` (made when ``None``)."""
+    """
+    ``y_i = sum_{k >= i} x_k`` along axis 1 of ``x`` ``(N, n, k)``, as one product with the
+    upper-triangular matrix of ones ``upper`` ``(n, n)`` (made when ``None``).
+    """
     samples, dof = x.shape[:2]
     if upper is None:
         upper = np.triu(np.ones((dof, dof)))
@@ -169,8 +177,10 @@ def _solve(links: LinkArrays, T: FloatArray, Tdd: FloatArray) -> tuple[FloatArra
 
 
 def _wrench_map() -> FloatArray:
-    """``[sum Phi (3x4), F O^T (3x3)]`` (flattened) to ``[F, M]``: ``F = (sum Phi) e4``,
-    ``M = 2 vee(sum Phi_3x3) - 2 vee(F O^T)`` (module doc)."""
+    """
+    ``[sum Phi (3x4), F O^T (3x3)]`` (flattened) to ``[F, M]``: ``F = (sum Phi) e4``,
+    ``M = 2 vee(sum Phi_3x3) - 2 vee(F O^T)`` (module doc).
+    """
     out = np.zeros((21, 6))
     for j, (a, b) in enumerate(((2, 1), (0, 2), (1, 0))):  # 2 vee(m) = (m_21 - m_12, m_02 - m_20, m_10 - m_01)
         out[4 * j + 3, j] = 1.0
@@ -183,7 +193,8 @@ _WRENCH_MAP = _wrench_map()
 
 
 def reactions(robot: Robot, chain: ChainMotion, payload: RigidBody | None = None) -> Reactions:
-    """Solve the kinetostatic equations (module doc) from the gripper back to the base:
+    """
+    Solve the kinetostatic equations (module doc) from the gripper back to the base:
     ``F_i = F_{i+1} - m_i g - F_in,i``,
     ``M_i = M_{i+1} + (O_{i+1} - O_i) x F_{i+1} - (S_i - O_i) x (m_i g + F_in,i) - M_in,i``,
     ``effort_i = M_i . z_i`` (revolute) or ``F_i . z_i`` (prismatic); evaluated as
@@ -197,8 +208,10 @@ def reactions(robot: Robot, chain: ChainMotion, payload: RigidBody | None = None
 
 
 def frame_reactions(links: LinkArrays, T: FloatArray, Tdd: FloatArray) -> Reactions:
-    """:func:`reactions` from the robot's :class:`LinkArrays` (payload lumped in) and the link
-    frames ``T_i`` and ``Tdd_i`` alone, ``(N, n, 4, 4)``."""
+    """
+    :func:`reactions` from the robot's :class:`LinkArrays` (payload lumped in) and the link
+    frames ``T_i`` and ``Tdd_i`` alone, ``(N, n, 4, 4)``.
+    """
     samples, dof = T.shape[:2]
     if samples <= CHUNK_SAMPLES:
         wrench, local, effort = _solve(links, T, Tdd)
@@ -216,7 +229,8 @@ def frame_reactions(links: LinkArrays, T: FloatArray, Tdd: FloatArray) -> Reacti
 
 
 class SampleReactionWork(SampleWork):
-    """:class:`SampleWork` plus the buffers of the kinetostatic equations for one sample
+    """
+    :class:`SampleWork` plus the buffers of the kinetostatic equations for one sample
     (:meth:`outputs`; module doc): every step one numpy call on views made once. Owned by its
     maker, one thread at a time (:class:`~manip_kinematics.outputs.Workspace`).
 
@@ -259,9 +273,11 @@ class SampleReactionWork(SampleWork):
         return Reactions(wrench[:, :, 0], wrench[:, :, 1], local[:, :, 0], local[:, :, 1], effort)
 
     def outputs(self, links: LinkArrays) -> tuple[GripperMotion, Reactions]:
-        """:func:`~manip_kinematics.kinematics.gripper_motion` and :func:`reactions` of the last
+        """
+        :func:`~manip_kinematics.kinematics.gripper_motion` and :func:`reactions` of the last
         :meth:`run` with the link bodies ``links``, in fresh arrays:
         ``F_i = sum_{k >= i} Phi_k e4``, ``M_i = 2 vee(sum_{k >= i} Phi_k - F_i O_i^T)``,
         ``Phi_k = (Tdd_k - g e4^T) J_k T_k^T``; ``effort_i = M_i . z_i`` (revolute) or
-        ``F_i . z_i`` (prismatic)."""
+        ``F_i . z_i`` (prismatic).
+        """
         return self.gripper(), self.reactions(links)

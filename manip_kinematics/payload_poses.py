@@ -1,4 +1,5 @@
-"""Static poses that determine a payload's mass and centre of mass well
+"""
+Static poses that determine a payload's mass and centre of mass well
 (:mod:`manip_kinematics.identification` for the parameters and the regressor).
 
 At rest ``a = omega = eps = 0``, so the payload wrench regressor reduces to
@@ -33,8 +34,10 @@ LENGTH_SCALE = 0.1
 
 
 def static_regressor(robot: Robot, q: npt.ArrayLike) -> FloatArray:
-    """``A`` of poses at rest, mass and COM columns only, ``(N, n, 4)``: ``J_local^T [[-g, 0],
-    [0, [g]x]]`` with ``g`` in gripper axes (module doc)."""
+    """
+    ``A`` of poses at rest, mass and COM columns only, ``(N, n, 4)``: ``J_local^T [[-g, 0],
+    [0, [g]x]]`` with ``g`` in gripper axes (module doc).
+    """
     q = np.atleast_2d(np.asarray(q, dtype=np.float64))
     frames = chain_frames(robot, q)
     gravity_local = np.einsum(
@@ -48,9 +51,11 @@ def static_regressor(robot: Robot, q: npt.ArrayLike) -> FloatArray:
 
 @dataclass(frozen=True)
 class PoseSet:
-    """Poses ``(K, n)`` chosen by :func:`propose_static_poses`, with the singular values of their
+    """
+    Poses ``(K, n)`` chosen by :func:`propose_static_poses`, with the singular values of their
     stacked static regressor in ``(m, m c / L)`` (N m/kg or N/kg), its structural ``rank`` (of
-    the 4 mass-and-COM directions, over all candidates) and the undetermined combinations."""
+    the 4 mass-and-COM directions, over all candidates) and the undetermined combinations.
+    """
 
     poses: FloatArray
     singular_values: FloatArray
@@ -86,13 +91,15 @@ def propose_static_poses(
     candidates: int = 2000,
     length_scale: float = LENGTH_SCALE,
 ) -> PoseSet:
-    """``count`` static poses within ``[lower, upper]`` that determine mass and COM well: from
+    """
+    ``count`` static poses within ``[lower, upper]`` that determine mass and COM well: from
     ``candidates`` uniform random poses, a greedy choice maximising the smallest determined
     singular value ``s_r`` of the stacked static regressor ``[A_1; ...; A_K]`` in ``(m, m c / L)``
     (log det of the nonzero part while fewer than ``r`` directions are seen), then one pass of
     single swaps that raise ``s_r``. ``r`` is the rank over all candidates: the directions no
     pose can see (e.g. a COM offset along a horizontal joint axis that every pose keeps
-    horizontal) are named in ``undetermined``."""
+    horizontal) are named in ``undetermined``.
+    """
     if count < 1 or candidates < count:
         raise ValueError(
             f'need 1 <= count <= candidates, got count {count}, candidates {candidates}'
@@ -150,8 +157,10 @@ def propose_static_poses(
 
 
 def order_poses(poses: FloatArray, start: int = 0) -> FloatArray:
-    """The poses in nearest-neighbour order from ``poses[start]`` (largest joint move as the
-    distance), to keep the moves between them short."""
+    """
+    The poses in nearest-neighbour order from ``poses[start]`` (largest joint move as the
+    distance), to keep the moves between them short.
+    """
     remaining = list(range(len(poses)))
     order = [remaining.pop(start)]
     while remaining:

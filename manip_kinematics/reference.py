@@ -1,4 +1,5 @@
-"""The paper's method, readable: a reference implementation, one sample, plain loops over links.
+"""
+The paper's method, readable: a reference implementation, one sample, plain loops over links.
 
 A forward pass by the matrix method (A.V. Loktionov, A.V. Gusakov) gives every link frame and its
 time derivatives, the angular velocity from the skew-symmetric matrix ``[w]x = Rd R^T``, and the
@@ -52,7 +53,8 @@ def vee(m: FloatArray) -> FloatArray:
 
 
 def joint_motion(joint: Joint, q: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Return ``J(q)``, ``dJ/dq`` and ``d2J/dq2`` of one joint, 4x4 each.
+    """
+    Return ``J(q)``, ``dJ/dq`` and ``d2J/dq2`` of one joint, 4x4 each.
 
     With ``K = [z]x`` for the unit axis ``z``:
 
@@ -77,7 +79,8 @@ def joint_motion(joint: Joint, q: float) -> tuple[FloatArray, FloatArray, FloatA
 
 @dataclass(frozen=True)
 class LinkMotion:
-    """The motion of link ``i``'s frame in the base frame.
+    """
+    The motion of link ``i``'s frame in the base frame.
 
     ``T`` (4x4) and its time derivatives ``Td``, ``Tdd``; the link's angular velocity ``omega``
     and angular acceleration ``epsilon`` (base axes).
@@ -93,7 +96,8 @@ class LinkMotion:
 def forward_pass(
     robot: Robot, q: FloatArray, qd: FloatArray, qdd: FloatArray
 ) -> tuple[LinkMotion, ...]:
-    """Compute every link frame by the matrix method, base to gripper.
+    """
+    Compute every link frame by the matrix method, base to gripper.
 
     From ``T_0 = E`` (the base is fixed):
 
@@ -125,7 +129,8 @@ def forward_pass(
 
 
 def link_bodies(robot: Robot, payload: RigidBody | None = None) -> list[RigidBody]:
-    """Each link's body in its link frame, the payload lumped into the last link.
+    """
+    Each link's body in its link frame, the payload lumped into the last link.
 
     The payload (gripper frame ``G = [[R_G, g], [0, 1]]`` in the last link frame) moves into the
     last link frame, ``c_p = R_G c + g``, ``I_p = R_G I R_G^T``; then the two bodies are one:
@@ -153,7 +158,8 @@ def link_bodies(robot: Robot, payload: RigidBody | None = None) -> list[RigidBod
 def backward_pass(
     robot: Robot, links: Sequence[LinkMotion], payload: RigidBody | None = None
 ) -> tuple[FloatArray, FloatArray]:
-    """Solve the six equations of every link, from the gripper back to the base.
+    """
+    Solve the six equations of every link, from the gripper back to the base.
 
     By d'Alembert, with the inertia forces added the chain is in equilibrium:
 
@@ -195,7 +201,8 @@ def backward_pass(
 
 @dataclass(frozen=True)
 class ReferenceOutputs:
-    """Everything the package computes for one sample.
+    """
+    Everything the package computes for one sample.
 
     The fields are named as the fast paths' (:class:`~manip_kinematics.kinematics.GripperMotion`,
     :class:`~manip_kinematics.kinetostatics.Reactions`), without their leading sample axis.
@@ -237,7 +244,8 @@ def compute(
     qdd: npt.ArrayLike,
     payload: RigidBody | None = None,
 ) -> ReferenceOutputs:
-    """Compute the gripper motion, joint reactions and efforts of one sample.
+    """
+    Compute the gripper motion, joint reactions and efforts of one sample.
 
     ``q``, ``qd``, ``qdd``: ``(n,)``, rad or m and their rates. The forward, then the backward
     pass:
