@@ -6,8 +6,8 @@ Every link ``i`` has a frame; its pose in the base frame is the 4x4 homogeneous 
     T_i = T_{i-1} A_i(q_i),   A_i = O_i J_i(q_i),
 
 with ``O_i`` the joint's fixed placement and ``J_i`` its motion: ``J = exp(Lambda q)`` where the
-generator ``Lambda`` is ``[[ [z]x, 0 ], [0, 0]]`` for a revolute joint about the unit axis ``z`` and
-``[[0, z], [0, 0]]`` for a prismatic one. Because ``Lambda`` commutes with ``J``,
+generator ``Lambda`` is ``[[ [z]x, 0 ], [0, 0]]`` for a revolute joint about the unit axis ``z``
+and ``[[0, z], [0, 0]]`` for a prismatic one. Because ``Lambda`` commutes with ``J``,
 
     dJ/dt = qd Lambda J,      d2J/dt2 = (qdd Lambda + qd^2 Lambda^2) J,
 
@@ -17,9 +17,9 @@ and the chain rule gives the derivatives of every frame with no differentiation 
     Tdd_i = Tdd_{i-1} A_i + 2 Td_{i-1} Ad_i + T_{i-1} Add_i.
 
 With ``R`` the rotation block of ``T``, the angular velocity is the skew-symmetric matrix
-``[w]x = Rd R^T`` and the angular acceleration ``[e]x = d/dt (Rd R^T) = Rdd R^T + Rd Rd^T``. A point
-fixed in link ``i`` at ``rho`` (link coordinates) has base-frame velocity ``Td_i [rho; 1]`` and
-*classical* acceleration ``d2r/dt2 = Tdd_i [rho; 1]``.
+``[w]x = Rd R^T`` and the angular acceleration ``[e]x = d/dt (Rd R^T) = Rdd R^T + Rd Rd^T``. A
+point fixed in link ``i`` at ``rho`` (link coordinates) has base-frame velocity ``Td_i [rho; 1]``
+and *classical* acceleration ``d2r/dt2 = Tdd_i [rho; 1]``.
 
 Every function takes one sample (``q`` of shape ``(n,)``) or ``N`` samples along a leading axis
 (shape ``(N, n)``) and loops over joints only, never over samples.
@@ -37,11 +37,11 @@ How it is evaluated (same formulas, fewer numpy calls):
   and for a prismatic joint ``Lambda^2 = 0``: ``A = O + q O Lambda``, ``A Lambda = O Lambda``. Then
   ``Ad = qd A Lambda`` and ``Add = qdd A Lambda + qd^2 A Lambda^2`` for all joints at once.
 - The two derivative recursions are one product of block matrices (the product rule, written
-  as a matrix): ``[T_i, Td_i, Tdd_i] = [T_{i-1}, Td_{i-1}, Tdd_{i-1}] @ [[A, Ad, Add], [0, A, 2 Ad],
-  [0, 0, A]]``: one ``4x12 @ 12x12`` product per joint. ``T``, ``Td``, ``Tdd`` are views into
-  that row, stored joint-major ``(n, N, 4, 12)``. For a few samples the block matrices come out of
-  one product of the constants with ``(1, qd, qdd, qd^2) (x) (1, s, c)``; for many, they are
-  assembled block by block (cheaper per sample).
+  as a matrix): ``[T_i, Td_i, Tdd_i] = [T_{i-1}, Td_{i-1}, Tdd_{i-1}] @ [[A, Ad, Add],
+  [0, A, 2 Ad], [0, 0, A]]``: one ``4x12 @ 12x12`` product per joint. ``T``, ``Td``, ``Tdd`` are
+  views into that row, stored joint-major ``(n, N, 4, 12)``. For a few samples the block matrices
+  come out of one product of the constants with ``(1, qd, qdd, qd^2) (x) (1, s, c)``; for many,
+  they are assembled block by block (cheaper per sample).
 - ``Rd Rd^T`` is symmetric, so its skew part is zero and ``e = vee(Rdd R^T)``.
 - Large batches run in chunks of :data:`CHUNK_SAMPLES` samples to bound the temporaries.
 - ``compute_outputs`` on N samples (:func:`batch_motion`) forms ``Rd R^T``, ``Rdd R^T`` for the
@@ -64,10 +64,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from manip_kinematics.description import JointType, Robot
 import numpy as np
 import numpy.typing as npt
-
-from manip_kinematics.description import JointType, Robot
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -80,7 +79,7 @@ that builds the block matrices); above it, forms that are faster per sample."""
 
 
 def skew(v: FloatArray) -> FloatArray:
-    """``[v]x``, the skew-symmetric matrix with ``[v]x u = v x u``; ``v`` has shape ``(..., 3)``."""
+    """Return ``[v]x``, the skew-symmetric matrix with ``[v]x u = v x u``; ``v``: ``(..., 3)``."""
     out = np.zeros(v.shape[:-1] + (3, 3))
     out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
     out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
@@ -90,8 +89,9 @@ def skew(v: FloatArray) -> FloatArray:
 
 def vee(m: FloatArray) -> FloatArray:
     """
-    The vector of the skew-symmetric part of ``m`` (shape ``(..., 3, 3)``): ``vee([v]x) = v``,
-    ``vee(m) = 0.5 (m_21 - m_12, m_02 - m_20, m_10 - m_01)``.
+    Return the vector of the skew-symmetric part of ``m`` (shape ``(..., 3, 3)``).
+
+    ``vee([v]x) = v``, ``vee(m) = 0.5 (m_21 - m_12, m_02 - m_20, m_10 - m_01)``.
     """
     return (m.reshape(-1, 9) @ VEE_MAP).reshape(m.shape[:-1])
 
@@ -105,7 +105,7 @@ VEE_MAP[3, 2], VEE_MAP[1, 2] = 0.5, -0.5
 
 
 def joint_generator(joint_type: JointType, axis: FloatArray) -> FloatArray:
-    """The 4x4 generator ``Lambda`` of a joint's motion, ``J(q) = exp(Lambda q)``."""
+    """Return the 4x4 generator ``Lambda`` of a joint's motion, ``J(q) = exp(Lambda q)``."""
     generator = np.zeros((4, 4))
     if joint_type is JointType.REVOLUTE:
         generator[:3, :3] = skew(axis)
@@ -138,17 +138,21 @@ class ChainPlan:
 
     @staticmethod
     def build(robot: Robot) -> ChainPlan:
-        """The plan of ``robot``'s chain (class doc); the caller keeps it."""
+        """Build the plan of ``robot``'s chain (class doc); the caller keeps it."""
         dof = robot.dof
-        basis = np.zeros((dof, 3, 3, 16))  # joint, trig term (1, s, c), (A, A Lambda, A Lambda^2)
-        prismatic = np.array([joint.type is JointType.PRISMATIC for joint in robot.joints], dtype=bool)
+        # joint, trig term (1, s, c), (A, A Lambda, A Lambda^2)
+        basis = np.zeros((dof, 3, 3, 16))
+        prismatic = np.array(
+            [joint.type is JointType.PRISMATIC for joint in robot.joints], dtype=bool
+        )
         for i, joint in enumerate(robot.joints):
             generator = joint_generator(joint.type, joint.axis)
             o = np.asarray(joint.origin, dtype=float)
             o_l = (o @ generator).ravel()
             o_l2 = (o @ generator @ generator).ravel()
             if joint.type is JointType.REVOLUTE:
-                # A = (O + O L^2) + s O L - c O L^2;  A L = c O L + s O L^2;  A L^2 = c O L^2 - s O L
+                # A = (O + O L^2) + s O L - c O L^2;  A L = c O L + s O L^2;
+                # A L^2 = c O L^2 - s O L
                 basis[i, 0, 0] = o.ravel() + o_l2
                 basis[i, 1, 0] = o_l
                 basis[i, 2, 0] = -o_l2
@@ -165,9 +169,12 @@ class ChainPlan:
         # ones (whose s = q is filled in afterwards).
         trig_scale = np.where(prismatic[:, None, None], 0.0, np.array([0.0, 1.0, 1.0]))
         trig_phase = np.where(
-            prismatic[:, None, None], np.array([0.5 * np.pi, 0.0, 0.0]), np.array([0.5 * np.pi, 0.0, 0.5 * np.pi])
+            prismatic[:, None, None],
+            np.array([0.5 * np.pi, 0.0, 0.0]),
+            np.array([0.5 * np.pi, 0.0, 0.5 * np.pi]),
         )
-        # the block matrix [[A, Ad, Add], [0, A, 2 Ad], [0, 0, A]] against w = (1, qd, qdd, qd^2) (x) t
+        # the block matrix [[A, Ad, Add], [0, A, 2 Ad], [0, 0, A]] against
+        # w = (1, qd, qdd, qd^2) (x) t
         step_basis = np.zeros((dof, 4, 3, 12, 12))
         part_a, part_l, part_l2 = (basis[:, :, k].reshape(dof, 3, 4, 4) for k in range(3))
         for block in (slice(0, 4), slice(4, 8), slice(8, 12)):
@@ -193,7 +200,9 @@ def _as_samples(robot: Robot, name: str, value: npt.ArrayLike) -> FloatArray:
     if array.ndim == 1:
         array = array[None, :]
     if array.ndim != 2 or array.shape[1] != robot.dof:
-        raise ValueError(f'{name}: expected shape (N, {robot.dof}) or ({robot.dof},), got {np.shape(value)}')
+        raise ValueError(
+            f'{name}: expected shape (N, {robot.dof}) or ({robot.dof},), got {np.shape(value)}'
+        )
     return array
 
 
@@ -201,14 +210,22 @@ def joint_samples(
     robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """
-    ``q``, ``qd``, ``qdd`` as ``(N, n)`` arrays (a single sample broadcast against a batch);
-    ``ValueError`` naming the argument whose shape or sample count is wrong.
+    Return ``q``, ``qd``, ``qdd`` as ``(N, n)`` arrays.
+
+    A single sample is broadcast against a batch; ``ValueError`` naming the argument whose shape or
+    sample count is wrong.
     """
     if type(q) is np.ndarray and type(qd) is np.ndarray and type(qdd) is np.ndarray:
         single = (len(robot.joints),)
-        if q.shape == qd.shape == qdd.shape == single and q.dtype is qd.dtype is qdd.dtype is _FLOAT64:
-            return q.reshape(1, -1), qd.reshape(1, -1), qdd.reshape(1, -1)  # the common single sample
-    q, qd, qdd = _as_samples(robot, 'q', q), _as_samples(robot, 'qd', qd), _as_samples(robot, 'qdd', qdd)
+        if (
+            q.shape == qd.shape == qdd.shape == single
+            and q.dtype is qd.dtype is qdd.dtype is _FLOAT64
+        ):
+            # the common single sample
+            return q.reshape(1, -1), qd.reshape(1, -1), qdd.reshape(1, -1)
+    q, qd, qdd = (
+        _as_samples(robot, 'q', q), _as_samples(robot, 'qd', qd), _as_samples(robot, 'qdd', qdd)
+    )
     samples = q.shape[0]
     if qd.shape[0] == samples and qdd.shape[0] == samples:
         return q, qd, qdd
@@ -218,7 +235,9 @@ def joint_samples(
     if wrong:
         raise ValueError(
             f'{wrong[0]}: {counts[wrong[0]]} samples, but '
-            + ', '.join(f'{name} has {count}' for name, count in counts.items() if name != wrong[0])
+            + ', '.join(
+                f'{name} has {count}' for name, count in counts.items() if name != wrong[0]
+            )
             + ' (each must have N samples, or one to broadcast)'
         )
     q, qd, qdd = np.broadcast_arrays(q, qd, qdd)
@@ -245,19 +264,24 @@ class ChainMotion:
         return int(self.T.shape[0])
 
     def point_velocity(self, link: int, rho: FloatArray) -> FloatArray:
-        """``v = Td_link [rho; 1]`` for a point fixed at ``rho`` in the link frame; ``(N, 3)``."""
+        """Return ``v = Td_link [rho; 1]`` of a point fixed at ``rho`` in the link; ``(N, 3)``."""
         return self.Td[:, link, :3, :3] @ rho + self.Td[:, link, :3, 3]
 
     def point_acceleration(self, link: int, rho: FloatArray) -> FloatArray:
-        """Classical ``a = d2r/dt2 = Tdd_link [rho; 1]`` for a point fixed at ``rho``; ``(N, 3)``."""
+        """
+        Return the classical acceleration of a point fixed at ``rho`` in the link frame.
+
+        ``a = d2r/dt2 = Tdd_link [rho; 1]``; ``(N, 3)``.
+        """
         return self.Tdd[:, link, :3, :3] @ rho + self.Tdd[:, link, :3, 3]
 
 
 def _trig_terms(plan: ChainPlan, q: FloatArray) -> FloatArray:
     """
-    ``t = (1, s, c)`` per joint and sample, joint-major ``(n, N, 3)`` (:class:`ChainPlan`):
-    ``sin(q k + phase)`` with ``(k, phase) = ((0, pi/2), (1, 0), (1, pi/2))`` for a revolute joint;
-    a prismatic joint's ``s`` is ``q`` itself.
+    Return ``t = (1, s, c)`` per joint and sample, joint-major ``(n, N, 3)`` (:class:`ChainPlan`).
+
+    ``t = sin(q k + phase)`` with ``(k, phase) = ((0, pi/2), (1, 0), (1, pi/2))`` for a revolute
+    joint; a prismatic joint's ``s`` is ``q`` itself.
     """
     terms: FloatArray = np.sin(q.T[..., None] * plan.trig_scale + plan.trig_phase)
     if plan.any_prismatic:
@@ -267,14 +291,20 @@ def _trig_terms(plan: ChainPlan, q: FloatArray) -> FloatArray:
 
 def _joint_matrices(plan: ChainPlan, q: FloatArray) -> FloatArray:
     """
-    ``(A, A Lambda, A Lambda^2)`` of every joint, joint-major ``(n, N, 3, 4, 4)``: one
-    ``(N, 3) @ (3, 48)`` product per joint.
+    Return ``(A, A Lambda, A Lambda^2)`` of every joint, joint-major ``(n, N, 3, 4, 4)``.
+
+    One ``(N, 3) @ (3, 48)`` product per joint.
     """
     return (_trig_terms(plan, q) @ plan.basis).reshape(q.shape[::-1] + (3, 4, 4))
 
 
 def _jet_rows(
-    plan: ChainPlan, q: FloatArray, qd: FloatArray, qdd: FloatArray, rows: FloatArray, step: FloatArray | None
+    plan: ChainPlan,
+    q: FloatArray,
+    qd: FloatArray,
+    qdd: FloatArray,
+    rows: FloatArray,
+    step: FloatArray | None,
 ) -> None:
     """
     Fill ``rows`` (joint-major ``(n, N, 4, 12)``) with ``[T_i, Td_i, Tdd_i]`` (module doc).
@@ -288,9 +318,17 @@ def _jet_rows(
     if step is None or samples <= SMALL_BATCH:
         # every block entry is linear in w = (1, qd, qdd, qd^2) (x) t: one product builds them all
         speeds = np.concatenate(
-            (np.ones((dof, samples, 1)), qd.T[..., None], qdd.T[..., None], (qd.T * qd.T)[..., None]), axis=2
+            (
+                np.ones((dof, samples, 1)),
+                qd.T[..., None],
+                qdd.T[..., None],
+                (qd.T * qd.T)[..., None],
+            ),
+            axis=2,
         )
-        w = (speeds[..., :, None] * _trig_terms(plan, q)[..., None, :]).reshape(dof, samples, 1, 12)
+        w = (speeds[..., :, None] * _trig_terms(plan, q)[..., None, :]).reshape(
+            dof, samples, 1, 12
+        )
         step = (w @ plan.step_basis[:, None]).reshape(dof, samples, 12, 12)
     else:
         step = step[:, :samples]
@@ -314,10 +352,13 @@ def _jet_rows(
             np.matmul(rows[i - 1], step[i], out=rows[i])
 
 
-def chain_motion(robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> ChainMotion:
+def chain_motion(
+    robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike
+) -> ChainMotion:
     """
-    All link frames ``T_i`` and their derivatives by the matrix-method recursion (module doc):
-    ``T_i = T_{i-1} A_i``, ``Td_i = Td_{i-1} A_i + T_{i-1} Ad_i``,
+    Compute all link frames ``T_i`` and their derivatives by the matrix-method recursion.
+
+    The recursion (module doc): ``T_i = T_{i-1} A_i``, ``Td_i = Td_{i-1} A_i + T_{i-1} Ad_i``,
     ``Tdd_i = Tdd_{i-1} A_i + 2 Td_{i-1} Ad_i + T_{i-1} Add_i``; ``[w]x = Rd R^T``,
     ``[e]x = Rdd R^T + Rd Rd^T``.
 
@@ -340,8 +381,10 @@ def _chain_frames(
     plan: ChainPlan, q: FloatArray, qd: FloatArray, qdd: FloatArray, rate_links: slice
 ) -> tuple[FloatArray, FloatArray]:
     """
-    ``[T_i, Td_i, Tdd_i]`` of every link, ``(N, n, 4, 12)``, and ``(omega, epsilon)`` of the
-    links ``rate_links`` picks, ``(N, k, 2, 3)``, for ``(N, n)`` samples (:func:`chain_motion`).
+    Return ``[T_i, Td_i, Tdd_i]`` of every link and ``(omega, epsilon)`` of some.
+
+    ``[T_i, Td_i, Tdd_i]``: ``(N, n, 4, 12)``; ``(omega, epsilon)`` of the links ``rate_links``
+    picks: ``(N, k, 2, 3)``; for ``(N, n)`` samples (:func:`chain_motion`).
     """
     samples, dof = q.shape
     rows = np.empty((dof, samples, 4, 12))  # joint-major [T, Td, Tdd]
@@ -351,7 +394,8 @@ def _chain_frames(
         part = slice(start, start + CHUNK_SAMPLES) if samples > CHUNK_SAMPLES else slice(None)
         chunk = rows[:, part]
         _jet_rows(plan, q[part], qd[part], qdd[part], chunk, step)
-        blocks = chunk[rate_links, :, :3].reshape(rates.shape[0], -1, 3, 3, 4)  # row r, (T, Td, Tdd), column c
+        # row r, (T, Td, Tdd), column c
+        blocks = chunk[rate_links, :, :3].reshape(rates.shape[0], -1, 3, 3, 4)
         rotations = blocks[..., :3].swapaxes(-3, -2)  # (R, Rd, Rdd)
         np.matmul(rotations[:, :, 1:], rotations[:, :, :1].swapaxes(-1, -2), out=rates[:, part])
     return rows.swapaxes(0, 1), vee(rates).swapaxes(0, 1)
@@ -396,6 +440,8 @@ class GripperMotion:
 
 def gripper_motion(robot: Robot, chain: ChainMotion) -> GripperMotion:
     """
+    Compute the gripper's motion from the chain's.
+
     ``v_M = Td_n [g; 1]``, ``a_M = Tdd_n [g; 1]`` with ``g`` the position of M in the last link
     frame, ``omega``, ``epsilon`` of the last link; then each rotated into gripper axes by
     ``R_M^T``, ``R_M = R_n R_G``.
@@ -411,8 +457,10 @@ def _gripper_motion(
     epsilon: FloatArray,
 ) -> GripperMotion:
     """
-    :func:`gripper_motion` from the gripper placement ``G`` ``(4, 4)``, ``T_n``, ``Td_n``,
-    ``Tdd_n`` ``(N, 4, 4)`` and ``omega_n``, ``eps_n`` ``(N, 1, 3)``.
+    Compute :func:`gripper_motion` from the last link's motion.
+
+    Inputs: the gripper placement ``G`` ``(4, 4)``, ``T_n``, ``Td_n``, ``Tdd_n`` ``(N, 4, 4)`` and
+    ``omega_n``, ``eps_n`` ``(N, 1, 3)``.
     """
     pose = T @ origin
     point = np.concatenate((Td[:, :3], Tdd[:, :3]), axis=1) @ origin[:, 3]  # v_M, a_M
@@ -429,6 +477,8 @@ def batch_motion(
     plan: ChainPlan, q: FloatArray, qd: FloatArray, qdd: FloatArray
 ) -> tuple[FloatArray, FloatArray, GripperMotion]:
     """
+    Compute the motion that ``compute_outputs`` needs of a batch.
+
     What :func:`~manip_kinematics.outputs.compute_outputs` needs of ``(N, n)`` samples
     (:func:`joint_samples`), by the robot's ``plan``: ``T_i`` and ``Tdd_i`` of every link,
     ``(N, n, 4, 4)``, and the gripper motion (the angular rates ``[w]x = Rd R^T`` of the last
