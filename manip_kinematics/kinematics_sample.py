@@ -13,10 +13,9 @@ from __future__ import annotations
 
 from typing import Self
 
-import numpy as np
-
 from manip_kinematics.description import Robot
-from manip_kinematics.kinematics import VEE_MAP, ChainMotion, ChainPlan, FloatArray, GripperMotion
+from manip_kinematics.kinematics import ChainMotion, ChainPlan, FloatArray, GripperMotion, VEE_MAP
+import numpy as np
 
 _SAMPLE_TRIG_PHASE = np.array([[0.0], [0.5 * np.pi]])
 """``(sin q, cos q) = sin(q + phase)``."""
@@ -27,10 +26,12 @@ _VEE_PAIRS = ((2, 1), (0, 2), (1, 0))
 
 def _gripper_map(origin: FloatArray, offset: FloatArray) -> FloatArray:
     """
-    The affine map of :meth:`SampleWork.gripper`, ``(100, 40)``: from the work entries
-    ``[T_n, Td_n, Tdd_n - offset e4^T]`` (48), ``R_n^T [Rd_n, td_n, Rdd_n, tdd_n - offset]`` (24),
-    ``(R_n, Rd_n, Rdd_n) R_n^T`` by rows (27) and a constant 1, to ``T_M = T_n G`` (16) and
-    ``v, a, omega, eps`` of M in base then gripper axes (8 x 3), with ``G = [[R_G, g], [0, 1]]``:
+    Build the affine map of :meth:`SampleWork.gripper`, ``(100, 40)``.
+
+    It maps the work entries ``[T_n, Td_n, Tdd_n - offset e4^T]`` (48),
+    ``R_n^T [Rd_n, td_n, Rdd_n, tdd_n - offset]`` (24), ``(R_n, Rd_n, Rdd_n) R_n^T`` by rows (27)
+    and a constant 1, to ``T_M = T_n G`` (16) and ``v, a, omega, eps`` of M in base then gripper
+    axes (8 x 3), with ``G = [[R_G, g], [0, 1]]``:
 
         v = Td_n [g; 1],  a = Tdd_n [g; 1],  [omega]x = Rd_n R_n^T,  eps = vee(Rdd_n R_n^T),
         R_M^T v = R_G^T (R_n^T Rd_n g + R_n^T td_n),
@@ -50,13 +51,13 @@ def _gripper_map(origin: FloatArray, offset: FloatArray) -> FloatArray:
 
     one, rotation, point = 99, origin[:3, :3], origin[:, 3]
     for r in range(4):
-        out[frame(r, 0) : frame(r, 4), 4 * r : 4 * r + 4] += origin  # T_M = T_n G
+        out[frame(r, 0):frame(r, 4), 4 * r:4 * r + 4] += origin  # T_M = T_n G
     for r in range(3):
-        out[frame(r, 4) : frame(r, 8), 16 + r] += point  # v
-        out[frame(r, 8) : frame(r, 12), 19 + r] += point  # a
+        out[frame(r, 4):frame(r, 8), 16 + r] += point  # v
+        out[frame(r, 8):frame(r, 12), 19 + r] += point  # a
         spread = np.outer(point[:3], rotation[r])  # [j, p]: rotation[r, p] point[j]
-        out[local(r, 0) : local(r, 3), 28:31] += spread
-        out[local(r, 4) : local(r, 7), 31:34] += spread
+        out[local(r, 0):local(r, 3), 28:31] += spread
+        out[local(r, 4):local(r, 7), 31:34] += spread
         rows = [frame(j, r) for j in range(3)]
         out[rows, 31:34] += np.outer(offset, rotation[r])  # R_n^T offset
         out[local(r, 3), 28:31] += rotation[r]
@@ -128,7 +129,7 @@ class SampleWork:
         # rows, then the gripper stage's products and a constant 1 (the affine map's input)
         self._work = np.empty(48 * dof + 52)
         self._work[-1] = 1.0
-        self.rows = self._work[: 48 * dof].reshape(dof, 4, 12)
+        self.rows = self._work[:48 * dof].reshape(dof, 4, 12)
         base_rows = np.zeros((4, 12))  # [T_0, Td_0, Tdd_0] = [E, 0, c e4^T]
         base_rows[:, 0:4] = np.eye(4)
         base_rows[:3, 11] = offset
@@ -142,11 +143,11 @@ class SampleWork:
         self._rates_flat = self._rates.reshape(dof, 2, 9)
         # the gripper stage
         tip = self.rows[-1]
-        self._local = self._work[48 * dof : 48 * dof + 24].reshape(3, 8)
+        self._local = self._work[48 * dof:48 * dof + 24].reshape(3, 8)
         self._local_operands = (tip[:3, 0:3].T, tip[:3, 4:12])
-        self._base = self._work[48 * dof + 24 : 48 * dof + 51].reshape(9, 3)
+        self._base = self._work[48 * dof + 24:48 * dof + 51].reshape(9, 3)
         self._base_operands = (tip[:3].reshape(9, 4)[:, 0:3], tip[:3, 0:3].T)
-        self._gripper_input = self._work[48 * (dof - 1) :]
+        self._gripper_input = self._work[48 * (dof - 1):]
         self._gripper_map = _gripper_map(plan.gripper_origin, -offset)
         written = (
             (self._angles, self._trig), (self._speed_rows, self._speeds),
@@ -159,8 +160,9 @@ class SampleWork:
 
     def run(self, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> Self:
         """
-        Fill ``rows`` with ``[T_i, Td_i, Tdd_i]`` for one sample (``q``, ``qd``, ``qdd``:
-        ``(1, n)``).
+        Fill ``rows`` with ``[T_i, Td_i, Tdd_i]`` for one sample.
+
+        ``q``, ``qd``, ``qdd``: ``(1, n)``.
         """
         np.add(q, _SAMPLE_TRIG_PHASE, out=self._angles)
         np.sin(self._angles, out=self._angles)  # t = (1, sin q, cos q)
@@ -175,7 +177,7 @@ class SampleWork:
         return self
 
     def chain(self) -> ChainMotion:
-        """The :class:`ChainMotion` of the last :meth:`run`, in fresh arrays."""
+        """Return the :class:`ChainMotion` of the last :meth:`run`, in fresh arrays."""
         np.matmul(*self._rate_operands, out=self._rates)  # Rdd R^T, Rd R^T
         rates = (self._rates_flat @ VEE_MAP)[None]  # eps = vee(Rdd R^T), omega = vee(Rd R^T)
         frames = self.rows.copy()[None]
@@ -186,7 +188,7 @@ class SampleWork:
         )
 
     def gripper(self) -> GripperMotion:
-        """:func:`gripper_motion` of the last :meth:`run`, in fresh arrays (class doc)."""
+        """Return :func:`gripper_motion` of the last :meth:`run`, in fresh arrays (class doc)."""
         np.dot(*self._local_operands, out=self._local)  # R_n^T [Rd_n, td_n, Rdd_n, tdd_n]
         np.dot(*self._base_operands, out=self._base)  # (R_n, Rd_n, Rdd_n) R_n^T
         values = np.dot(self._gripper_input, self._gripper_map)
