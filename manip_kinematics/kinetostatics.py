@@ -5,10 +5,10 @@ To each link's weight ``m_i g`` the method adds the inertia force and the inerti
 
     F_in,i = -m_i a_S,i,        M_in,i = -(I_S,i eps_i + omega_i x I_S,i omega_i),
 
-with ``a_S,i`` the classical acceleration of the link's centre of mass S_i and ``I_S,i`` its inertia
-about S_i in base-frame axes (``R_i I R_i^T``). The paper writes only ``-I_S eps``; for spatial
-motion the gyroscopic term ``omega x I_S omega`` belongs too. The payload, fixed in the gripper
-frame, is lumped into the last link.
+with ``a_S,i`` the classical acceleration of the link's centre of mass S_i and ``I_S,i`` its
+inertia about S_i in base-frame axes (``R_i I R_i^T``). The paper writes only ``-I_S eps``; for
+spatial motion the gyroscopic term ``omega x I_S omega`` belongs too. The payload, fixed in the
+gripper frame, is lumped into the last link.
 
 The chain is then in quasi-static equilibrium. Starting at the gripper and going back to the base,
 the 6 equations of link ``i`` give the force ``F_i`` and moment ``M_i`` (about the joint origin
@@ -29,7 +29,8 @@ m c c^T``, constant in the link frame), the d'Alembert terms of every link come 
 
     Phi_i = H_i J_i T_i^T = int (a - g) r^T dm          (3x4, the top rows):
     Phi_i e4 = m_i (a_S,i - g) = -(m_i g + F_in,i),
-    2 vee(Phi_i, 3x3) = int r x (a - g) dm = S_i x m_i (a_S,i - g) + I_S,i eps_i + omega_i x I_S,i omega_i
+    2 vee(Phi_i, 3x3) = int r x (a - g) dm
+                      = S_i x m_i (a_S,i - g) + I_S,i eps_i + omega_i x I_S,i omega_i
                       = -(S_i x (m_i g + F_in,i) + M_in,i)
 
 (``2 vee(b r^T) = r x b``; the last line is the rigid body's ``d/dt (I_S omega)``, gyroscopic term
@@ -51,18 +52,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-import numpy.typing as npt
-
-from manip_kinematics.description import JointType, RigidBody, Robot, combine_bodies
+from manip_kinematics.description import combine_bodies, JointType, RigidBody, Robot
 from manip_kinematics.kinematics import (
-    CHUNK_SAMPLES,
-    SMALL_BATCH,
     ChainMotion,
     ChainPlan,
+    CHUNK_SAMPLES,
     GripperMotion,
+    SMALL_BATCH,
 )
 from manip_kinematics.kinematics_sample import SampleWork
+import numpy as np
+import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -85,12 +85,13 @@ class Reactions:
 
 
 def link_bodies(robot: Robot, payload: RigidBody | None = None) -> list[RigidBody]:
-    """Each link's body in its link frame, the payload (gripper frame) lumped into the last link."""
+    """Return each link's body in its link frame, the payload lumped into the last link."""
     payload = robot.payload if payload is None else payload
     bodies = [joint.link.body for joint in robot.joints]
     if payload.mass > 0.0 or np.any(payload.inertia):
         g = robot.gripper.origin
-        in_last = RigidBody(payload.mass, g[:3, :3] @ payload.com + g[:3, 3], g[:3, :3] @ payload.inertia @ g[:3, :3].T)
+        in_last = RigidBody(payload.mass, g[:3, :3] @ payload.com + g[:3, 3],
+                            g[:3, :3] @ payload.inertia @ g[:3, :3].T)
         bodies[-1] = combine_bodies(bodies[-1], in_last)
     return bodies
 
@@ -98,7 +99,9 @@ def link_bodies(robot: Robot, payload: RigidBody | None = None) -> list[RigidBod
 @dataclass(frozen=True)
 class LinkArrays:
     """
-    The link bodies of :func:`link_bodies` as arrays: ``pseudo_inertia`` ``J = [[Sigma, m c],
+    Arrays of the link bodies of :func:`link_bodies`.
+
+    ``pseudo_inertia`` ``J = [[Sigma, m c],
     [m c^T, m]]`` ``(n, 4, 4)`` with the second moments ``Sigma = int rho rho^T dm = tr(I)/2 E - I
     + m c c^T`` (link frame); ``gravity_column`` ``g e4^T`` ``(3, 4)``; ``axis_pick`` ``(n, 6)``,
     which picks ``M . z`` (revolute) or ``F . z`` (prismatic) out of the link-axes wrench
@@ -114,20 +117,22 @@ class LinkArrays:
 
     @staticmethod
     def build(robot: Robot, payload: RigidBody | None = None) -> LinkArrays:
-        """The arrays of ``robot``'s links; ``payload`` overrides ``robot.payload``."""
+        """Build the arrays of ``robot``'s links; ``payload`` overrides ``robot.payload``."""
         bodies = link_bodies(robot, payload)
         dof = robot.dof
         pseudo_inertia = np.empty((dof, 4, 4))
         for i, body in enumerate(bodies):
             inertia, com = np.asarray(body.inertia, dtype=float), np.asarray(body.com, dtype=float)
-            pseudo_inertia[i, :3, :3] = 0.5 * np.trace(inertia) * np.eye(3) - inertia + body.mass * np.outer(com, com)
+            pseudo_inertia[i, :3, :3] = (
+                0.5 * np.trace(inertia) * np.eye(3) - inertia + body.mass * np.outer(com, com)
+            )
             pseudo_inertia[i, :, 3] = pseudo_inertia[i, 3, :] = body.mass * np.append(com, 1.0)
         gravity_column = np.zeros((3, 4))
         gravity_column[:, 3] = robot.gravity
         axis_pick = np.zeros((dof, 6))
         for i, joint in enumerate(robot.joints):
             offset = 3 if joint.type is JointType.REVOLUTE else 0
-            axis_pick[i, offset : offset + 3] = joint.axis
+            axis_pick[i, offset:offset + 3] = joint.axis
         return LinkArrays(
             pseudo_inertia, gravity_column, axis_pick, axis_pick[:, :, None].copy(),
             np.triu(np.ones((dof, dof))),
@@ -136,8 +141,10 @@ class LinkArrays:
 
 def per_joint_product(x: FloatArray, matrices: FloatArray) -> FloatArray:
     """
-    ``x[:, i] @ matrices[i]`` for every sample and joint: ``x`` ``(N, n, ..., k)``, ``matrices``
-    ``(n, k, j)``. One ``(N ..., k) @ (k, j)`` product per joint instead of one per sample.
+    Return ``x[:, i] @ matrices[i]`` for every sample and joint.
+
+    ``x``: ``(N, n, ..., k)``, ``matrices``: ``(n, k, j)``. One ``(N ..., k) @ (k, j)`` product per
+    joint instead of one per sample.
     """
     samples, dof = x.shape[:2]
     if samples <= SMALL_BATCH:
@@ -151,8 +158,10 @@ def per_joint_product(x: FloatArray, matrices: FloatArray) -> FloatArray:
 
 def suffix_sum(x: FloatArray, upper: FloatArray | None = None) -> FloatArray:
     """
-    ``y_i = sum_{k >= i} x_k`` along axis 1 of ``x`` ``(N, n, k)``, as one product with the
-    upper-triangular matrix of ones ``upper`` ``(n, n)`` (made when ``None``).
+    Return ``y_i = sum_{k >= i} x_k`` along axis 1 of ``x`` ``(N, n, k)``.
+
+    One product with the upper-triangular matrix of ones ``upper`` ``(n, n)`` (made when
+    ``None``).
     """
     samples, dof = x.shape[:2]
     if upper is None:
@@ -163,14 +172,18 @@ def suffix_sum(x: FloatArray, upper: FloatArray | None = None) -> FloatArray:
     return flat.reshape((dof, samples) + x.shape[2:]).swapaxes(0, 1)
 
 
-def _solve(links: LinkArrays, T: FloatArray, Tdd: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Wrenches ``[F_i; M_i]`` in base and link axes, ``(N, n, 2, 3)`` each, and the efforts."""
+def _solve(
+    links: LinkArrays, T: FloatArray, Tdd: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Return the wrenches ``[F_i; M_i]`` in base and link axes (``(N, n, 2, 3)``), the efforts."""
     samples, dof = T.shape[:2]
     relative = Tdd[..., :3, :] - links.gravity_column  # H = Tdd - g e4^T
     phi = per_joint_product(relative, links.pseudo_inertia) @ T.swapaxes(-1, -2)  # Phi = H J T^T
     sums = suffix_sum(phi.reshape(samples, dof, 12), links.upper)  # sum_{k >= i} Phi_k
     shift = sums[..., 3::4, None] * T[..., None, :3, 3]  # F_i O_i^T
-    wrench = (np.concatenate((sums, shift.reshape(samples, dof, 9)), axis=2) @ _WRENCH_MAP).reshape(samples, dof, 2, 3)
+    wrench = (
+        np.concatenate((sums, shift.reshape(samples, dof, 9)), axis=2) @ _WRENCH_MAP
+    ).reshape(samples, dof, 2, 3)
     local = wrench @ T[..., :3, :3]  # rows: x^T R = (R^T x)^T
     effort = (local.reshape(samples, dof, 6) * links.axis_pick).sum(axis=-1)
     return wrench, local, effort
@@ -178,11 +191,13 @@ def _solve(links: LinkArrays, T: FloatArray, Tdd: FloatArray) -> tuple[FloatArra
 
 def _wrench_map() -> FloatArray:
     """
-    ``[sum Phi (3x4), F O^T (3x3)]`` (flattened) to ``[F, M]``: ``F = (sum Phi) e4``,
-    ``M = 2 vee(sum Phi_3x3) - 2 vee(F O^T)`` (module doc).
+    Build the linear map of ``[sum Phi (3x4), F O^T (3x3)]`` (flattened) to ``[F, M]``.
+
+    ``F = (sum Phi) e4``, ``M = 2 vee(sum Phi_3x3) - 2 vee(F O^T)`` (module doc).
     """
     out = np.zeros((21, 6))
-    for j, (a, b) in enumerate(((2, 1), (0, 2), (1, 0))):  # 2 vee(m) = (m_21 - m_12, m_02 - m_20, m_10 - m_01)
+    # 2 vee(m) = (m_21 - m_12, m_02 - m_20, m_10 - m_01)
+    for j, (a, b) in enumerate(((2, 1), (0, 2), (1, 0))):
         out[4 * j + 3, j] = 1.0
         out[4 * a + b, 3 + j], out[4 * b + a, 3 + j] = 1.0, -1.0
         out[12 + 3 * a + b, 3 + j], out[12 + 3 * b + a, 3 + j] = -1.0, 1.0
@@ -194,7 +209,8 @@ _WRENCH_MAP = _wrench_map()
 
 def reactions(robot: Robot, chain: ChainMotion, payload: RigidBody | None = None) -> Reactions:
     """
-    Solve the kinetostatic equations (module doc) from the gripper back to the base:
+    Solve the kinetostatic equations (module doc) from the gripper back to the base.
+
     ``F_i = F_{i+1} - m_i g - F_in,i``,
     ``M_i = M_{i+1} + (O_{i+1} - O_i) x F_{i+1} - (S_i - O_i) x (m_i g + F_in,i) - M_in,i``,
     ``effort_i = M_i . z_i`` (revolute) or ``F_i . z_i`` (prismatic); evaluated as
@@ -209,8 +225,10 @@ def reactions(robot: Robot, chain: ChainMotion, payload: RigidBody | None = None
 
 def frame_reactions(links: LinkArrays, T: FloatArray, Tdd: FloatArray) -> Reactions:
     """
-    :func:`reactions` from the robot's :class:`LinkArrays` (payload lumped in) and the link
-    frames ``T_i`` and ``Tdd_i`` alone, ``(N, n, 4, 4)``.
+    Compute :func:`reactions` from the link bodies and the link frames alone.
+
+    ``links``: the robot's :class:`LinkArrays` (payload lumped in); ``T_i`` and ``Tdd_i``:
+    ``(N, n, 4, 4)``.
     """
     samples, dof = T.shape[:2]
     if samples <= CHUNK_SAMPLES:
@@ -230,15 +248,17 @@ def frame_reactions(links: LinkArrays, T: FloatArray, Tdd: FloatArray) -> Reacti
 
 class SampleReactionWork(SampleWork):
     """
-    :class:`SampleWork` plus the buffers of the kinetostatic equations for one sample
-    (:meth:`outputs`; module doc): every step one numpy call on views made once. Owned by its
-    maker, one thread at a time (:class:`~manip_kinematics.outputs.Workspace`).
+    Work buffers of the one-sample path: :class:`SampleWork` plus the kinetostatic equations.
 
-    The kinematics runs from a base accelerating at ``-g``, so its rows hold ``H_i = Tdd_i - g e4^T``
-    (``relative``, top 3 rows) and its gripper map adds ``g`` back; ``phi``: ``Phi_i = H_i J_i T_i^T``;
-    ``sums``: ``sum_{k >= i} Phi_k`` (12 entries) then ``F_i O_i^T`` (9); the wrench is one linear
-    map of ``sums``. ``plan``: the robot's :class:`~manip_kinematics.kinematics.ChainPlan`,
-    built when ``None``.
+    The buffers of the kinetostatic equations for one sample (:meth:`outputs`; module doc): every
+    step one numpy call on views made once. Owned by its maker, one thread at a time
+    (:class:`~manip_kinematics.outputs.Workspace`).
+
+    The kinematics runs from a base accelerating at ``-g``, so its rows hold
+    ``H_i = Tdd_i - g e4^T`` (``relative``, top 3 rows) and its gripper map adds ``g`` back;
+    ``phi``: ``Phi_i = H_i J_i T_i^T``; ``sums``: ``sum_{k >= i} Phi_k`` (12 entries) then
+    ``F_i O_i^T`` (9); the wrench is one linear map of ``sums``. ``plan``: the robot's
+    :class:`~manip_kinematics.kinematics.ChainPlan`, built when ``None``.
     """
 
     def __init__(self, robot: Robot, plan: ChainPlan | None = None) -> None:
@@ -258,10 +278,12 @@ class SampleReactionWork(SampleWork):
         self._shift = self._sums[:, 12:21].reshape(dof, 3, 3)
         self._rotation_4 = self.rotation[None]
         written = ((self._phi_flat, self._phi), (sums, self._sums), (self._shift, self._sums))
-        assert all(np.shares_memory(view, buffer) for view, buffer in written), 'a work view must not be a copy'
+        assert all(np.shares_memory(view, buffer) for view, buffer in written), (
+            'a work view must not be a copy'
+        )
 
     def reactions(self, links: LinkArrays) -> Reactions:
-        """:func:`reactions` of the last :meth:`run`, in fresh arrays (module doc)."""
+        """Return :func:`reactions` of the last :meth:`run`, in fresh arrays (module doc)."""
         dof = self.dof
         np.matmul(self._relative, links.pseudo_inertia, out=self._weighted)
         np.matmul(self._weighted, self._frames_t, out=self._phi)  # Phi = H J T^T
@@ -274,10 +296,11 @@ class SampleReactionWork(SampleWork):
 
     def outputs(self, links: LinkArrays) -> tuple[GripperMotion, Reactions]:
         """
-        :func:`~manip_kinematics.kinematics.gripper_motion` and :func:`reactions` of the last
-        :meth:`run` with the link bodies ``links``, in fresh arrays:
-        ``F_i = sum_{k >= i} Phi_k e4``, ``M_i = 2 vee(sum_{k >= i} Phi_k - F_i O_i^T)``,
-        ``Phi_k = (Tdd_k - g e4^T) J_k T_k^T``; ``effort_i = M_i . z_i`` (revolute) or
-        ``F_i . z_i`` (prismatic).
+        Return the gripper motion and the reactions of the last :meth:`run`, in fresh arrays.
+
+        :func:`~manip_kinematics.kinematics.gripper_motion` and :func:`reactions` with the link
+        bodies ``links``: ``F_i = sum_{k >= i} Phi_k e4``,
+        ``M_i = 2 vee(sum_{k >= i} Phi_k - F_i O_i^T)``, ``Phi_k = (Tdd_k - g e4^T) J_k T_k^T``;
+        ``effort_i = M_i . z_i`` (revolute) or ``F_i . z_i`` (prismatic).
         """
         return self.gripper(), self.reactions(links)
