@@ -1,6 +1,7 @@
 """
-Static poses that determine a payload's mass and centre of mass well
-(:mod:`manip_kinematics.identification` for the parameters and the regressor).
+Static poses that determine a payload's mass and centre of mass well.
+
+:mod:`manip_kinematics.identification` holds the parameters and the regressor.
 
 At rest ``a = omega = eps = 0``, so the payload wrench regressor reduces to
 ``Y = [[-g, 0], [0, [g]x]]`` in ``(m, h = m c)`` with ``g`` gravity in gripper axes, and a pose
@@ -12,20 +13,19 @@ are in kg.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-
-import numpy as np
-import numpy.typing as npt
+import math
 
 from manip_kinematics.description import Robot
 from manip_kinematics.external import chain_frames, gripper_jacobian
 from manip_kinematics.identification import (
-    MASS_COM,
-    RANK_TOLERANCE,
     describe_parameters,
+    MASS_COM,
     payload_regressor,
+    RANK_TOLERANCE,
 )
+import numpy as np
+import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -35,8 +35,10 @@ LENGTH_SCALE = 0.1
 
 def static_regressor(robot: Robot, q: npt.ArrayLike) -> FloatArray:
     """
-    ``A`` of poses at rest, mass and COM columns only, ``(N, n, 4)``: ``J_local^T [[-g, 0],
-    [0, [g]x]]`` with ``g`` in gripper axes (module doc).
+    Return the static regressor ``A`` of poses at rest, mass and COM columns only.
+
+    ``A = J_local^T [[-g, 0], [0, [g]x]]``, ``(N, n, 4)``, with ``g`` in gripper axes (module
+    doc).
     """
     q = np.atleast_2d(np.asarray(q, dtype=np.float64))
     frames = chain_frames(robot, q)
@@ -52,9 +54,11 @@ def static_regressor(robot: Robot, q: npt.ArrayLike) -> FloatArray:
 @dataclass(frozen=True)
 class PoseSet:
     """
-    Poses ``(K, n)`` chosen by :func:`propose_static_poses`, with the singular values of their
-    stacked static regressor in ``(m, m c / L)`` (N m/kg or N/kg), its structural ``rank`` (of
-    the 4 mass-and-COM directions, over all candidates) and the undetermined combinations.
+    Poses ``(K, n)`` chosen by :func:`propose_static_poses` and how well they determine.
+
+    With the singular values of their stacked static regressor in ``(m, m c / L)`` (N m/kg or
+    N/kg), its structural ``rank`` (of the 4 mass-and-COM directions, over all candidates) and the
+    undetermined combinations.
     """
 
     poses: FloatArray
@@ -64,7 +68,7 @@ class PoseSet:
 
     @property
     def min_singular_value(self) -> float:
-        """The smallest of the ``rank`` determined singular values (what the choice maximises)."""
+        """Return the smallest of the ``rank`` determined singular values (the choice's goal)."""
         return float(self.singular_values[self.rank - 1]) if self.rank else 0.0
 
     @property
@@ -92,13 +96,14 @@ def propose_static_poses(
     length_scale: float = LENGTH_SCALE,
 ) -> PoseSet:
     """
-    ``count`` static poses within ``[lower, upper]`` that determine mass and COM well: from
-    ``candidates`` uniform random poses, a greedy choice maximising the smallest determined
-    singular value ``s_r`` of the stacked static regressor ``[A_1; ...; A_K]`` in ``(m, m c / L)``
-    (log det of the nonzero part while fewer than ``r`` directions are seen), then one pass of
-    single swaps that raise ``s_r``. ``r`` is the rank over all candidates: the directions no
-    pose can see (e.g. a COM offset along a horizontal joint axis that every pose keeps
-    horizontal) are named in ``undetermined``.
+    Propose ``count`` static poses within ``[lower, upper]`` that determine mass and COM well.
+
+    From ``candidates`` uniform random poses, a greedy choice maximising the smallest determined
+    singular value ``s_r`` of the stacked static regressor ``[A_1; ...; A_K]`` in
+    ``(m, m c / L)`` (log det of the nonzero part while fewer than ``r`` directions are seen),
+    then one pass of single swaps that raise ``s_r``. ``r`` is the rank over all candidates: the
+    directions no pose can see (e.g. a COM offset along a horizontal joint axis that every pose
+    keeps horizontal) are named in ``undetermined``.
     """
     if count < 1 or candidates < count:
         raise ValueError(
@@ -158,8 +163,9 @@ def propose_static_poses(
 
 def order_poses(poses: FloatArray, start: int = 0) -> FloatArray:
     """
-    The poses in nearest-neighbour order from ``poses[start]`` (largest joint move as the
-    distance), to keep the moves between them short.
+    Return the poses in nearest-neighbour order from ``poses[start]``.
+
+    The largest joint move is the distance; the order keeps the moves between poses short.
     """
     remaining = list(range(len(poses)))
     order = [remaining.pop(start)]

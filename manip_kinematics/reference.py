@@ -31,10 +31,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from manip_kinematics.description import Joint, JointType, RigidBody, Robot
 import numpy as np
 import numpy.typing as npt
-
-from manip_kinematics.description import Joint, JointType, RigidBody, Robot
 
 FloatArray = npt.NDArray[np.float64]
 
