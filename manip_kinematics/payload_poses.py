@@ -54,7 +54,7 @@ def static_regressor(robot: Robot, q: npt.ArrayLike) -> FloatArray:
 @dataclass(frozen=True)
 class PoseSet:
     """
-    Poses ``(K, n)`` chosen by :func:`propose_static_poses` and how well they determine.
+    Poses ``(K, n)`` chosen by :func:`propose_static_poses` and how well they fix the payload.
 
     With the singular values of their stacked static regressor in ``(m, m c / L)`` (N m/kg or
     N/kg), its structural ``rank`` (of the 4 mass-and-COM directions, over all candidates) and the
