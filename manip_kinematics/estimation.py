@@ -39,8 +39,10 @@ OFFLINE_CHUNK = 20_000
 
 def _derivative_weights(tau: FloatArray, order: int, span: float) -> FloatArray:
     """
-    Rows ``(d/dt, d2/dt2)`` of weights ``w`` with ``derivative(t_0) = w @ X`` for local times
-    ``tau`` (normalised by ``span``) and a fit of ``order``; stacked over leading axes of ``tau``.
+    Return the derivative weights ``w`` with ``derivative(t_0) = w @ X``, rows ``(d/dt, d2/dt2)``.
+
+    For local times ``tau`` (normalised by ``span``) and a fit of ``order``; stacked over leading
+    axes of ``tau``.
     """
     powers = np.arange(order + 1)
     vandermonde = tau[..., :, None] ** powers  # (..., W, p+1)
@@ -56,8 +58,10 @@ def _derivative_weights(tau: FloatArray, order: int, span: float) -> FloatArray:
 
 class _EndpointWeights:
     """
-    Fast weights for one causal window: the fit in ``u = 2 tau + 1`` (``u`` in ``[-1, 1]``, the
-    newest sample at ``u = 1``) by the normal equations ``G c = V^T X``, ``G = V^T V``.
+    Fast weights for one causal window.
+
+    The fit in ``u = 2 tau + 1`` (``u`` in ``[-1, 1]``, the newest sample at ``u = 1``) by the
+    normal equations ``G c = V^T X``, ``G = V^T V``.
 
     Only two functionals of ``c`` are wanted, the derivatives at ``u = 1``:
     ``dx/dt = (2/h) sum_j j c_j = e_1 . c`` and ``d2x/dt2 = (2/h)^2 sum_j j (j-1) c_j = e_2 . c``.
@@ -70,11 +74,12 @@ class _EndpointWeights:
 
     def __init__(self, order: int, window: int) -> None:
         self.order = order
-        self._end_derivatives = [(float(j), float(j * (j - 1))) for j in range(order + 1)]  # E^T
+        # E^T
+        self._end_derivatives = [(float(j), float(j * (j - 1))) for j in range(order + 1)]
         self._vandermonde = np.ones((window, order + 1))
 
     def __call__(self, offsets: FloatArray, span: float) -> FloatArray:
-        """Weights ``(2, W)`` for stamp ``offsets`` from the newest stamp (``<= 0``) over ``span``."""
+        """Return the weights ``(2, W)`` for stamp ``offsets`` (``<= 0``) over ``span``."""
         vandermonde = self._vandermonde  # V_kj = u_k^j, (W, p+1), column 0 stays 1
         scale = 2.0 / span
         u = vandermonde[:, 1]
@@ -90,11 +95,15 @@ class _EndpointWeights:
         return weights
 
 
-def _cholesky_solve(gram: list[list[float]], rhs: list[list[float]]) -> list[list[float]] | None:
+def _cholesky_solve(
+    gram: list[list[float]], rhs: list[list[float]]
+) -> list[list[float]] | None:
     """
-    ``Y`` with ``G Y = B`` for a small symmetric positive definite ``G``: ``G = L L^T``, then
-    ``L Z = B`` forward and ``L^T Y = Z`` back. Plain float loops: at this size (3 or 4 unknowns)
-    cheaper than a LAPACK call. ``None`` when a pivot is not positive (``G`` singular to rounding).
+    Solve ``G Y = B`` for a small symmetric positive definite ``G`` by Cholesky.
+
+    ``G = L L^T``, then ``L Z = B`` forward and ``L^T Y = Z`` back. Plain float loops: at this size
+    (3 or 4 unknowns) cheaper than a LAPACK call. ``None`` when a pivot is not positive (``G``
+    singular to rounding).
     """
     size = len(gram)
     floor = 1e-12 * gram[0][0]
@@ -133,9 +142,12 @@ def _cholesky_solve(gram: list[list[float]], rhs: list[list[float]]) -> list[lis
     return solution
 
 
-def _symmetric_3x3_solve(gram: list[list[float]], rhs: list[list[float]], floor: float) -> list[list[float]] | None:
+def _symmetric_3x3_solve(
+    gram: list[list[float]], rhs: list[list[float]], floor: float
+) -> list[list[float]] | None:
     """
-    :func:`_cholesky_solve` for the 3x3 case (the default order-2 fit), by the adjugate:
+    Solve as :func:`_cholesky_solve` in the 3x3 case (the default order-2 fit), by the adjugate.
+
     ``G^-1 = adj(G) / det G``, ``adj`` from the six distinct cofactors of a symmetric ``G``.
     ``None`` when the smallest leading minor (``det G`` or the 2x2 one) is not positive.
     """
@@ -147,13 +159,18 @@ def _symmetric_3x3_solve(gram: list[list[float]], rhs: list[list[float]], floor:
         return None
     cof_d, cof_e = a * f - c * c, b * c - a * e
     inverse = ((cof_a, cof_b, cof_c), (cof_b, cof_d, cof_e), (cof_c, cof_e, minor))
-    return [[(r0 * x0 + r1 * x1 + r2 * x2) / det for x0, x1, x2 in zip(*rhs)] for r0, r1, r2 in inverse]
+    return [
+        [(r0 * x0 + r1 * x1 + r2 * x2) / det for x0, x1, x2 in zip(*rhs)]
+        for r0, r1, r2 in inverse
+    ]
 
 
 class CausalSavitzkyGolay:
     """
-    Causal derivative estimator: least-squares polynomial of ``order`` over the last ``window``
-    samples, evaluated at the newest sample ``t_0`` (see the module docstring for the formula).
+    Causal derivative estimator, evaluated at the newest sample.
+
+    The least-squares polynomial of ``order`` over the last ``window`` samples, evaluated at the
+    newest sample ``t_0`` (see the module docstring for the formula).
 
     ``update(t, x)`` returns ``(dx/dt, d2x/dt2)`` at ``t`` once ``window`` samples are held, else
     ``None`` (warming up). Stamp rules, so that no input divides by zero:
@@ -174,7 +191,9 @@ class CausalSavitzkyGolay:
         if int(order) != order or order < 1:
             raise ValueError(f'order must be an integer >= 1, got {order!r}')
         if int(window) != window or window < order + 1:
-            raise ValueError(f'window must be an integer >= order + 1 = {order + 1}, got {window!r}')
+            raise ValueError(
+                f'window must be an integer >= order + 1 = {order + 1}, got {window!r}'
+            )
         self.dof = int(dof)
         self.window = int(window)
         self.order = int(order)
@@ -182,17 +201,18 @@ class CausalSavitzkyGolay:
         self._x = np.zeros((self.window, self.dof))
         self._count = 0
         self._weights = _EndpointWeights(self.order, self.window)
-        self._cached_offsets = b''  # the window's stamp offsets (bytes) the cached weights are for
+        # the window's stamp offsets (bytes) the cached weights are for
+        self._cached_offsets = b''
         self._cached_weights: FloatArray | None = None
 
     @property
     def warm(self) -> bool:
-        """True once the window is full, i.e. :meth:`update` returns estimates."""
+        """Tell whether the window is full, i.e. :meth:`update` returns estimates."""
         return self._count >= self.window
 
     @property
     def count(self) -> int:
-        """Samples held, at most ``window``."""
+        """Return the number of samples held, at most ``window``."""
         return min(self._count, self.window)
 
     def reset(self) -> None:
@@ -201,8 +221,10 @@ class CausalSavitzkyGolay:
 
     def update(self, t: float, x: FloatArray) -> tuple[FloatArray, FloatArray] | None:
         """
-        Add the sample ``(t, x)`` (``x`` of shape ``(dof,)``) and return ``(dx/dt, d2x/dt2)`` at
-        ``t``, each ``(dof,)``, or ``None`` while fewer than ``window`` samples are held.
+        Add the sample ``(t, x)`` and return ``(dx/dt, d2x/dt2)`` at ``t``.
+
+        ``x`` has shape ``(dof,)``; each derivative is ``(dof,)``, or ``None`` while fewer than
+        ``window`` samples are held.
 
         Raises ``ValueError`` when ``t`` or ``x`` is not finite or ``x`` has the wrong shape.
         """
@@ -214,8 +236,10 @@ class CausalSavitzkyGolay:
             raise ValueError('t and x must be finite')
         return self._update_checked(t, values)
 
-    def _update_checked(self, t: float, values: FloatArray) -> tuple[FloatArray, FloatArray] | None:
-        """:meth:`update` for a finite float ``t`` and finite ``values`` of shape ``(dof,)``."""
+    def _update_checked(
+        self, t: float, values: FloatArray
+    ) -> tuple[FloatArray, FloatArray] | None:
+        """Run :meth:`update` for a finite float ``t`` and finite ``values`` ``(dof,)``."""
         if self._count and t == self._t[-1]:
             self._x[-1] = values  # same stamp: merge into the newest sample
         else:
@@ -233,7 +257,8 @@ class CausalSavitzkyGolay:
     def _estimate(self) -> tuple[FloatArray, FloatArray]:
         offsets = self._t - self._t[-1]  # exact differences, newest at 0
         key = offsets.tobytes()
-        if self._cached_weights is None or key != self._cached_offsets:  # uniform stamps reuse them
+        # uniform stamps reuse them
+        if self._cached_weights is None or key != self._cached_offsets:
             span = -float(offsets[0])
             self._cached_offsets = key
             self._cached_weights = self._weights(offsets, span)
@@ -249,8 +274,10 @@ def smooth_derivatives(
     order: int = 3,
 ) -> tuple[FloatArray, FloatArray]:
     """
-    Offline (non-causal) ``(dx/dt, d2x/dt2)`` of samples ``x`` (shape ``(N, n)`` or ``(N,)``)
-    at strictly increasing stamps ``t`` (shape ``(N,)``); outputs have the shape of ``x``.
+    Return offline (non-causal) ``(dx/dt, d2x/dt2)`` of samples ``x``.
+
+    ``x``: shape ``(N, n)`` or ``(N,)``, at strictly increasing stamps ``t`` (shape ``(N,)``);
+    outputs have the shape of ``x``.
 
     - ``"savgol"``: for each sample ``i`` the least-squares polynomial of ``order`` over the
       ``window`` samples centred on ``i`` (shifted inward at the ends, so the window always holds
@@ -270,16 +297,24 @@ def smooth_derivatives(
     if stamps.ndim != 1:
         raise ValueError(f't must be 1-D, got shape {stamps.shape}')
     if values.ndim not in (1, 2) or values.shape[0] != stamps.shape[0]:
-        raise ValueError(f'x must have shape (N,) or (N, n) with N = len(t) = {stamps.shape[0]}, got {values.shape}')
+        raise ValueError(
+            f'x must have shape (N,) or (N, n) with N = len(t) = {stamps.shape[0]}, '
+            f'got {values.shape}'
+        )
     if not np.all(np.isfinite(stamps)):
-        raise ValueError(f't must be finite; first bad index {int(np.argmin(np.isfinite(stamps)))}')
+        raise ValueError(
+            f't must be finite; first bad index {int(np.argmin(np.isfinite(stamps)))}'
+        )
     if not np.all(np.isfinite(values)):
         bad = int(np.argwhere(~np.isfinite(values))[0][0])
         raise ValueError(f'x must be finite; first bad sample index {bad}')
     steps = np.diff(stamps)
     if np.any(steps <= 0.0):
         k = int(np.argmax(steps <= 0.0))
-        raise ValueError(f't must be strictly increasing; t[{k + 1}] = {stamps[k + 1]!r} <= t[{k}] = {stamps[k]!r}')
+        raise ValueError(
+            f't must be strictly increasing; t[{k + 1}] = {stamps[k + 1]!r} <= t[{k}] = '
+            f'{stamps[k]!r}'
+        )
     column = values.ndim == 1
     samples = values[:, None] if column else values
     count = stamps.shape[0]
@@ -295,7 +330,9 @@ def smooth_derivatives(
         if int(window) != window or window % 2 == 0 or window <= order:
             raise ValueError(f'window must be an odd integer > order = {order}, got {window!r}')
         if count < window:
-            raise ValueError(f"method 'savgol' needs at least window = {window} samples, got {count}")
+            raise ValueError(
+                f"method 'savgol' needs at least window = {window} samples, got {count}"
+            )
         first, second = _centred_savgol(stamps, samples, int(window), int(order))
     else:
         raise ValueError(f'method must be one of {OFFLINE_METHODS}, got {method!r}')
