@@ -79,7 +79,7 @@ class _EndpointWeights:
         self._vandermonde = np.ones((window, order + 1))
 
     def __call__(self, offsets: FloatArray, span: float) -> FloatArray:
-        """Return the weights ``(2, W)`` for stamp ``offsets`` (``<= 0``) over ``span``."""
+        """Return weights ``(2, W)`` for ``offsets`` from the newest stamp (``<= 0``), ``span``."""
         vandermonde = self._vandermonde  # V_kj = u_k^j, (W, p+1), column 0 stays 1
         scale = 2.0 / span
         u = vandermonde[:, 1]
