@@ -1,6 +1,8 @@
 """
-Loads from outside the arm: the gripper Jacobian, an external wrench at the gripper centre M in
-the kinetostatic backward pass, and the external wrench estimated from measured efforts.
+Loads from outside the arm.
+
+The gripper Jacobian, an external wrench at the gripper centre M in the kinetostatic backward
+pass, and the external wrench estimated from measured efforts.
 
 Conventions (every function here):
 
@@ -44,16 +46,15 @@ Every function takes ``N`` samples along a leading axis and loops over joints on
 
 from __future__ import annotations
 
-import enum
 from collections.abc import Sequence
 from dataclasses import dataclass
-
-import numpy as np
-import numpy.typing as npt
+import enum
 
 from manip_kinematics.description import JointType, Robot
 from manip_kinematics.kinematics import skew
 from manip_kinematics.kinetostatics import Reactions
+import numpy as np
+import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -83,8 +84,9 @@ class WrenchConvention(enum.Enum):
 @dataclass(frozen=True)
 class ChainFrames:
     """
-    Link poses and the gripper pose in the base frame: ``link`` ``(N, n, 4, 4)`` (``T_i``),
-    ``gripper`` ``(N, 4, 4)`` (``T_M = T_n G``).
+    Link poses and the gripper pose in the base frame.
+
+    ``link`` ``(N, n, 4, 4)`` (``T_i``), ``gripper`` ``(N, 4, 4)`` (``T_M = T_n G``).
     """
 
     link: FloatArray
@@ -108,7 +110,9 @@ def _samples(robot: Robot, q: npt.ArrayLike) -> FloatArray:
 
 def chain_frames(robot: Robot, q: npt.ArrayLike) -> ChainFrames:
     """
-    The link frames by the matrix method, ``T_i = T_{i-1} O_i J_i(q_i)``, with the joint motion
+    Compute the link frames and the gripper frame by the matrix method.
+
+    ``T_i = T_{i-1} O_i J_i(q_i)``, with the joint motion
     ``J_i = [[E + sin q [a]x + (1 - cos q) [a]x^2, 0], [0, 1]]`` (revolute, Rodrigues) or
     ``[[E, q a], [0, 1]]`` (prismatic) for the unit axis ``a``; ``T_M = T_n G``.
 
@@ -143,8 +147,9 @@ def _prismatic(robot: Robot) -> npt.NDArray[np.bool_]:
 
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
     """
-    ``a x b`` along the last axis (broadcast), written out: cheaper than ``np.cross`` on the
-    few vectors of one sample.
+    Return ``a x b`` along the last axis (broadcast).
+
+    Written out: cheaper than ``np.cross`` on the few vectors of one sample.
     """
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
@@ -156,22 +161,23 @@ def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
 
 
 def _rotate(rotation: FloatArray, vectors: FloatArray) -> FloatArray:
-    """``R v`` for stacks of rotations ``(..., 3, 3)`` and vectors ``(..., 3)``."""
+    """Return ``R v`` for stacks of rotations ``(..., 3, 3)`` and vectors ``(..., 3)``."""
     rotated: FloatArray = (rotation @ vectors[..., None])[..., 0]
     return rotated
 
 
 def _rotate_back(rotation: FloatArray, vectors: FloatArray) -> FloatArray:
-    """``R^T v`` for stacks of rotations ``(..., 3, 3)`` and vectors ``(..., 3)``."""
+    """Return ``R^T v`` for stacks of rotations ``(..., 3, 3)`` and vectors ``(..., 3)``."""
     rotated: FloatArray = (vectors[..., None, :] @ rotation)[..., 0, :]
     return rotated
 
 
 def joint_axes(robot: Robot, frames: ChainFrames) -> FloatArray:
     """
-    ``z_i = R_i a_i``, each joint's unit axis in base axes, ``(N, n, 3)`` (a rotation about
-    ``a_i`` leaves ``a_i`` fixed, so ``R_i a_i`` is also the axis of the joint frame before its
-    motion).
+    Return ``z_i = R_i a_i``, each joint's unit axis in base axes, ``(N, n, 3)``.
+
+    A rotation about ``a_i`` leaves ``a_i`` fixed, so ``R_i a_i`` is also the axis of the joint
+    frame before its motion.
     """
     return _rotate(frames.link[..., :3, :3], _axes(robot))
 
@@ -180,9 +186,10 @@ def gripper_jacobian(
     robot: Robot, frames: ChainFrames, in_gripper_axes: bool = False
 ) -> FloatArray:
     """
-    The gripper Jacobian at M, ``(N, 6, n)`` with ``[v_M; omega] = J qd`` (module doc):
-    column ``i`` is ``[z_i x (p_M - p_i); z_i]`` for a revolute joint, ``[z_i; 0]`` for a
-    prismatic one, in base axes; ``in_gripper_axes``: ``diag(R_M^T, R_M^T) J``.
+    Return the gripper Jacobian at M, ``(N, 6, n)`` with ``[v_M; omega] = J qd``.
+
+    From the module doc: column ``i`` is ``[z_i x (p_M - p_i); z_i]`` for a revolute joint,
+    ``[z_i; 0]`` for a prismatic one, in base axes; ``in_gripper_axes``: ``diag(R_M^T, R_M^T) J``.
 
     Example: a one-joint arm turning about z with M at ``(0.4, 0, 0)`` has ``J = [0, 0.4, 0,
     0, 0, 1]^T`` at ``q = 0``.
@@ -203,14 +210,15 @@ def gripper_jacobian(
 
 
 def frame_names(robot: Robot) -> tuple[str, ...]:
-    """The frames a wrench may be given in: the base frame, the chain's links, the gripper."""
+    """Return the frames a wrench may be given in: the base frame, the links, the gripper."""
     return (robot.base_frame,) + robot.link_names + (robot.gripper.name,)
 
 
 def frame_pose(robot: Robot, frames: ChainFrames, name: str) -> FloatArray:
     """
-    The pose ``(N, 4, 4)`` of the frame called ``name`` (:func:`frame_names`) in the base frame;
-    ``ValueError`` naming the known frames otherwise.
+    Return the pose ``(N, 4, 4)`` of the frame called ``name`` in the base frame.
+
+    ``name``: one of :func:`frame_names`; ``ValueError`` naming the known frames otherwise.
     """
     if name == robot.gripper.name:
         return frames.gripper
@@ -233,10 +241,12 @@ def wrench_at_gripper(
     in_gripper_axes: bool = False,
 ) -> FloatArray:
     """
-    ``W_ext`` at M, ``(N, 6)``, from ``wrench`` ``[F_O; M_O]`` (``(6,)`` or ``(N, 6)``) given in
-    the axes of ``frame`` with the moment about its origin (module doc):
-    ``F = R_O F_O``, ``M_M = R_O M_O + (p_O - p_M) x F``, negated for ``BY_GRIPPER``. Base axes, or
-    gripper axes (``R_M^T F``, ``R_M^T M_M``) with ``in_gripper_axes``.
+    Return ``W_ext`` at M, ``(N, 6)``, from a wrench given in the axes of ``frame``.
+
+    ``wrench``: ``[F_O; M_O]`` (``(6,)`` or ``(N, 6)``) with the moment about the origin of
+    ``frame`` (module doc): ``F = R_O F_O``, ``M_M = R_O M_O + (p_O - p_M) x F``, negated for
+    ``BY_GRIPPER``. Base axes, or gripper axes (``R_M^T F``, ``R_M^T M_M``) with
+    ``in_gripper_axes``.
     """
     values = np.asarray(wrench, dtype=np.float64)
     if values.shape not in ((6,), (frames.samples, 6)):
@@ -255,12 +265,12 @@ def wrench_at_gripper(
 
 
 def to_gripper_axes(frames: ChainFrames, wrench: FloatArray) -> FloatArray:
-    """A wrench at M from base axes to gripper axes: ``[R_M^T F; R_M^T M]``, ``(N, 6)``."""
+    """Turn a wrench at M from base axes to gripper axes: ``[R_M^T F; R_M^T M]``, ``(N, 6)``."""
     return _rotate_back(frames.gripper[:, None, :3, :3], wrench.reshape(-1, 2, 3)).reshape(-1, 6)
 
 
 def to_base_axes(frames: ChainFrames, wrench: FloatArray) -> FloatArray:
-    """A wrench at M from gripper axes to base axes: ``[R_M F; R_M M]``, ``(N, 6)``."""
+    """Turn a wrench at M from gripper axes to base axes: ``[R_M F; R_M M]``, ``(N, 6)``."""
     return _rotate(frames.gripper[:, None, :3, :3], wrench.reshape(-1, 2, 3)).reshape(-1, 6)
 
 
@@ -268,8 +278,10 @@ def with_external_wrench(
     robot: Robot, reactions: Reactions, frames: ChainFrames, wrench: FloatArray
 ) -> Reactions:
     """
-    The reactions and efforts with ``W_ext`` (``(N, 6)``, base axes, moment about M) acting on
-    the gripper, by superposition (the backward pass is linear in the loads; module doc):
+    Return the reactions and efforts with ``W_ext`` acting on the gripper.
+
+    ``W_ext``: ``(N, 6)``, base axes, moment about M; by superposition (the backward pass is
+    linear in the loads; module doc):
 
         F_i' = F_i - F_ext,    M_i' = M_i - (M_ext + (p_M - p_i) x F_ext)      (base axes),
 
@@ -298,7 +310,7 @@ def with_external_wrench(
 @dataclass(frozen=True)
 class WrenchEstimate:
     """
-    :func:`estimate_external_wrench` for ``N`` samples.
+    Result of :func:`estimate_external_wrench` for ``N`` samples.
 
     ``wrench``: ``W_ext`` ``(N, 6)`` in gripper axes, force at M, moment about M.
     ``effort_residual``: ``tau_meas - tau_model`` ``(N, n)``, per joint.
@@ -322,9 +334,10 @@ class WrenchEstimate:
         self, sample: int = 0, tolerance: float = UNOBSERVABLE_TOLERANCE
     ) -> FloatArray:
         """
-        The wrench directions (gripper axes, rows of unit 6-vectors) that the efforts of
-        ``sample`` cannot see: the null space of ``J^T``, singular values ``<= tolerance``.
-        With fewer than 6 joints there are at least ``6 - n``.
+        Return the wrench directions that the efforts of ``sample`` cannot see.
+
+        Gripper axes, rows of unit 6-vectors: the null space of ``J^T``, singular values
+        ``<= tolerance``. With fewer than 6 joints there are at least ``6 - n``.
         """
         unseen = self.singular_values[sample] <= tolerance
         return np.array(self.directions[sample][unseen])
@@ -337,8 +350,10 @@ def estimate_external_wrench(
     max_damping: float = MAX_DAMPING,
 ) -> WrenchEstimate:
     """
-    The wrench on the gripper that best explains ``r = tau_meas - tau_model``: the damped
-    least-squares solution of ``J^T W = -r`` (module doc: ``tau = tau_model - J^T W_ext``).
+    Estimate the wrench on the gripper that best explains ``r = tau_meas - tau_model``.
+
+    The damped least-squares solution of ``J^T W = -r`` (module doc:
+    ``tau = tau_model - J^T W_ext``).
 
     ``jacobian_local``: ``(N, 6, n)``, :func:`gripper_jacobian` in gripper axes, so ``W`` comes in
     gripper axes; ``effort_residual``: ``(N, n)``.
@@ -380,9 +395,10 @@ def estimate_external_wrench(
 
 def describe_direction(direction: Sequence[float] | FloatArray, threshold: float = 0.05) -> str:
     """
-    A unit wrench direction in words, its components of magnitude ``>= threshold`` (gripper
-    axes), sign fixed so that the largest is positive: ``[0, 0, 0, 0.6, 0.8, 0]`` ->
-    ``"0.60 Mx + 0.80 My"``.
+    Describe a unit wrench direction in words.
+
+    Its components of magnitude ``>= threshold`` (gripper axes), sign fixed so that the largest is
+    positive: ``[0, 0, 0, 0.6, 0.8, 0]`` -> ``"0.60 Mx + 0.80 My"``.
     """
     vector = np.asarray(direction, dtype=np.float64)
     if vector[np.argmax(np.abs(vector))] < 0.0:
