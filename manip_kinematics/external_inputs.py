@@ -1,7 +1,8 @@
 """
-Loads from outside the arm on the node's per-input path (no rclpy): the ``tool_wrench`` input
-and the external wrench estimated from measured efforts (issue 14; the method is
-:mod:`manip_kinematics.external`, the conventions docs/external_loads.md).
+Loads from outside the arm on the node's per-input path (no rclpy).
+
+The ``tool_wrench`` input and the external wrench estimated from measured efforts (issue 14; the
+method is :mod:`manip_kinematics.external`, the conventions docs/external_loads.md).
 
     tool_wrench (stamp, frame_id, [F; M]) --ToolWrenchBuffer.offer--> the recent wrenches
     samples, Outputs --ExternalLoads.apply--> Outputs with the tool wrench, one estimate per sample
@@ -26,29 +27,28 @@ the whole external wrench and can be compared with a wrist sensor's reading.
 from __future__ import annotations
 
 import bisect
+from dataclasses import dataclass
 import math
 import struct
-from dataclasses import dataclass
-
-import numpy as np
-import numpy.typing as npt
 
 from manip_kinematics.cdr import CDR_HEADER_SIZE, CDR_LITTLE_ENDIAN
 from manip_kinematics.description import Robot
 from manip_kinematics.external import (
-    ChainFrames,
-    WrenchConvention,
-    WrenchEstimate,
     chain_frames,
+    ChainFrames,
     describe_direction,
     estimate_external_wrench,
     frame_names,
     gripper_jacobian,
     with_external_wrench,
     wrench_at_gripper,
+    WrenchConvention,
+    WrenchEstimate,
 )
 from manip_kinematics.kinetostatics import Reactions
 from manip_kinematics.outputs import Outputs
+import numpy as np
+import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -70,11 +70,12 @@ _U32 = struct.Struct('<I')
 
 def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
     """
-    ``(sec, nanosec, frame_id, [fx, fy, fz, tx, ty, tz])`` of a little-endian CDR
-    geometry_msgs/WrenchStamped, or ``None`` for another encoding; ``ValueError`` for bytes that
-    are truncated or inconsistent. Layout after the encapsulation header: ``int32 sec, uint32
-    nanosec, string frame_id`` (uint32 length with the NUL, bytes, NUL), then 6 float64, 8-aligned
-    from the end of the encapsulation header.
+    Parse a little-endian CDR geometry_msgs/WrenchStamped.
+
+    Returns ``(sec, nanosec, frame_id, [fx, fy, fz, tx, ty, tz])``, or ``None`` for another
+    encoding; ``ValueError`` for bytes that are truncated or inconsistent. Layout after the
+    encapsulation header: ``int32 sec, uint32 nanosec, string frame_id`` (uint32 length with the
+    NUL, bytes, NUL), then 6 float64, 8-aligned from the end of the encapsulation header.
     """
     if raw[:2] != CDR_LITTLE_ENDIAN[:2]:
         return None
@@ -85,7 +86,7 @@ def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
     length = _U32.unpack_from(body, 8)[0]
     if length < 1 or 12 + length > len(body) or body[12 + length - 1] != 0:
         raise ValueError('bad frame_id string in WrenchStamped')
-    frame_id = bytes(body[12 : 12 + length - 1]).decode('utf-8')
+    frame_id = bytes(body[12:12 + length - 1]).decode('utf-8')
     start = (12 + length + 7) & ~7
     if not 0 <= len(body) - (start + 48) <= _MAX_END_PADDING:
         raise ValueError(f'WrenchStamped of {len(raw)} bytes does not end after its 6 numbers')
@@ -96,8 +97,10 @@ def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
 @dataclass(frozen=True)
 class ToolWrench:
     """
-    One accepted tool wrench: ``stamp`` (ns), ``frame`` (a name of ``frame_names(robot)``, the
-    prefix removed) and ``values`` ``[F; M]`` ``(6,)`` as given, before the convention.
+    One accepted tool wrench.
+
+    ``stamp`` (ns), ``frame`` (a name of ``frame_names(robot)``, the prefix removed) and
+    ``values`` ``[F; M]`` ``(6,)`` as given, before the convention.
     """
 
     stamp: int
@@ -137,22 +140,23 @@ class ToolWrenchBuffer:
         self.period = _Period()
 
     def known_frames(self) -> list[str]:
-        """The frame ids a tool wrench may carry (prefix applied)."""
+        """Return the frame ids a tool wrench may carry (prefix applied)."""
         return [self.frame_prefix + name for name in self._known]
 
     def frame_of(self, frame_id: str) -> str | None:
         """
-        The frame name (prefix removed) of ``frame_id``; ``None`` when it is not one of
-        :meth:`known_frames`.
+        Return the frame name (prefix removed) of ``frame_id``.
+
+        ``None`` when it is not one of :meth:`known_frames`.
         """
         if frame_id in self._frames:
             return self._frames[frame_id]
         name = None
         if (
             frame_id.startswith(self.frame_prefix)
-            and frame_id[len(self.frame_prefix) :] in self._known
+            and frame_id[len(self.frame_prefix):] in self._known
         ):
-            name = frame_id[len(self.frame_prefix) :]
+            name = frame_id[len(self.frame_prefix):]
         if len(self._frames) < FRAME_CACHE_LIMIT:
             self._frames[frame_id] = name
         return name
@@ -192,7 +196,7 @@ class ToolWrenchBuffer:
         return ''
 
     def select(self, stamp_ns: int) -> ToolWrench | None:
-        """The wrench a sample stamped ``stamp_ns`` uses, or ``None`` (counted by reason)."""
+        """Return the wrench a sample stamped ``stamp_ns`` uses, or ``None`` (counted why)."""
         index = bisect.bisect_right(self._stamps, stamp_ns) - 1
         reason = ''
         if not self._stamps:
@@ -216,8 +220,10 @@ class ToolWrenchBuffer:
 @dataclass(frozen=True)
 class SampleEstimate:
     """
-    The external wrench estimate of one sample: ``wrench`` ``[F; M]`` ``(6,)`` on the gripper
-    (gripper axes, force at M, moment about M) and ``residual`` ``tau_meas - tau_model`` ``(n,)``.
+    The external wrench estimate of one sample.
+
+    ``wrench`` ``[F; M]`` ``(6,)`` on the gripper (gripper axes, force at M, moment about M) and
+    ``residual`` ``tau_meas - tau_model`` ``(n,)``.
     """
 
     wrench: FloatArray
@@ -240,8 +246,10 @@ class _Fit:
 
 class ExternalLoads:
     """
-    Per batch of samples: the tool wrench in the reactions and efforts, and the external
-    wrench estimate where the efforts were measured (module doc).
+    Loads from outside the arm, per batch of samples.
+
+    The tool wrench in the reactions and efforts, and the external wrench estimate where the
+    efforts were measured (module doc).
     """
 
     def __init__(
@@ -270,6 +278,8 @@ class ExternalLoads:
         efforts: list[FloatArray | None],
     ) -> tuple[Outputs, list[SampleEstimate | None]]:
         """
+        Add the tool wrench to ``outputs`` and estimate the external wrench.
+
         ``outputs`` of ``N`` samples (joint positions ``q`` ``(N, n)``, their stamps and
         measured efforts) with the tool wrench added where one is used, and the estimate of each
         sample whose efforts were measured (``None`` elsewhere).
@@ -292,7 +302,7 @@ class ExternalLoads:
             external = np.zeros((count, 6))
             for k, wrench in enumerate(chosen):
                 if wrench is not None:
-                    one = ChainFrames(frames.link[k : k + 1], frames.gripper[k : k + 1])
+                    one = ChainFrames(frames.link[k:k + 1], frames.gripper[k:k + 1])
                     external[k] = wrench_at_gripper(
                         self.robot, one, wrench.values, wrench.frame, self.convention
                     )[0]
@@ -308,7 +318,7 @@ class ExternalLoads:
         efforts: list[FloatArray | None],
         estimates: list[SampleEstimate | None],
     ) -> None:
-        """The fit for the samples ``measured``, against the model without the tool wrench."""
+        """Fit the samples ``measured``, against the model without the tool wrench."""
         rows = np.asarray(measured, dtype=np.intp)
         picked = ChainFrames(frames.link[rows], frames.gripper[rows])
         jacobian = gripper_jacobian(self.robot, picked, in_gripper_axes=True)
@@ -335,9 +345,10 @@ class ExternalLoads:
 
     def report(self) -> tuple[str, list[tuple[str, object]]]:
         """
-        What /diagnostics says: why the period since the last report deserves a WARN (``""``:
-        it does not) and the key-value pairs (lifetime counts, figures of the newest fit). Starts
-        a new period.
+        Return what /diagnostics says, and start a new period.
+
+        Why the period since the last report deserves a WARN (``""``: it does not) and the
+        key-value pairs (lifetime counts, figures of the newest fit).
         """
         warning = self._warning()
         values = self._values()
@@ -433,8 +444,9 @@ class ExternalLoads:
 
 def _first_samples(outputs: Outputs, count: int) -> Outputs:
     """
-    ``outputs`` with reactions of the first ``count`` samples only: the compiled path hands
-    out views of a buffer with room for more rows than the batch has.
+    Return ``outputs`` with reactions of the first ``count`` samples only.
+
+    The compiled path hands out views of a buffer with room for more rows than the batch has.
     """
     r = outputs.reactions
     if r.effort.shape[0] == count:
