@@ -196,7 +196,7 @@ class ToolWrenchBuffer:
         return ''
 
     def select(self, stamp_ns: int) -> ToolWrench | None:
-        """Return the wrench a sample stamped ``stamp_ns`` uses, or ``None`` (counted why)."""
+        """Return the wrench a sample at ``stamp_ns`` uses, or ``None`` (counted by reason)."""
         index = bisect.bisect_right(self._stamps, stamp_ns) - 1
         reason = ''
         if not self._stamps:
