@@ -1,6 +1,8 @@
 """
-Payload identification: the payload's 10 inertial parameters from measured efforts, by linear
-least squares (static poses that determine mass and COM: :mod:`manip_kinematics.payload_poses`).
+Payload identification: the payload's 10 inertial parameters from measured efforts.
+
+By linear least squares (static poses that determine mass and COM:
+:mod:`manip_kinematics.payload_poses`).
 
 The payload is a rigid body fixed in the gripper frame. Its inertial parameters about the
 gripper centre M, in gripper axes, are
@@ -29,18 +31,17 @@ determine mass and COM, never the inertia.
 
 from __future__ import annotations
 
-import enum
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+import enum
+import math
 
-import numpy as np
-import numpy.typing as npt
-
-from manip_kinematics.description import RigidBody, Robot, inertia_problem
+from manip_kinematics.description import inertia_problem, RigidBody, Robot
 from manip_kinematics.external import chain_frames, gripper_jacobian
 from manip_kinematics.kinematics import skew
 from manip_kinematics.outputs import compute_outputs
+import numpy as np
+import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -91,14 +92,15 @@ def _inertia_tensor(terms: FloatArray) -> FloatArray:
 
 
 def _shift_terms(h: FloatArray, mass: float) -> FloatArray:
-    """The parallel-axis terms ``(h^T h E - h h^T) / m = m (c^T c E - c c^T)`` as 6 terms."""
+    """Return the parallel-axis terms ``(h^T h E - h h^T) / m = m (c^T c E - c c^T)`` (6)."""
     return _inertia_vector((h @ h * np.eye(3) - np.outer(h, h)) / mass)
 
 
 def payload_parameters(body: RigidBody) -> FloatArray:
     """
-    ``pi`` of a body given in the gripper frame (module doc): ``m``, ``m c``, and the inertia
-    about M, ``I_C + m (c^T c E - c c^T)``.
+    Return ``pi`` of a body given in the gripper frame (module doc).
+
+    ``m``, ``m c``, and the inertia about M, ``I_C + m (c^T c E - c c^T)``.
     """
     com = np.asarray(body.com, dtype=np.float64)
     h = body.mass * com
@@ -111,8 +113,10 @@ def payload_parameters(body: RigidBody) -> FloatArray:
 
 def payload_body(parameters: Sequence[float] | FloatArray) -> RigidBody:
     """
-    The body of ``pi``: mass ``m``, COM ``c = h / m``, inertia about the COM
-    ``I_C = I_M - (h^T h E - h h^T) / m``; ``ValueError`` for ``m <= 0``.
+    Return the body of ``pi``.
+
+    Mass ``m``, COM ``c = h / m``, inertia about the COM ``I_C = I_M - (h^T h E - h h^T) / m``;
+    ``ValueError`` for ``m <= 0``.
     """
     p = np.asarray(parameters, dtype=np.float64)
     mass, h = float(p[0]), p[1:4]
@@ -125,10 +129,11 @@ def payload_body(parameters: Sequence[float] | FloatArray) -> RigidBody:
 
 def body_jacobian(parameters: FloatArray) -> FloatArray:
     """
-    ``d (m, c, I_C terms) / d pi`` (10 x 10) at ``pi``, for the standard errors of the body
-    (delta method): ``dc/dm = -h / m^2``, ``dc/dh = E / m``, ``dI_C/dI_M = E``,
-    ``dI_C/dm = S(h) / m^2``, ``dI_C/dh_k = -(2 h_k E - e_k h^T - h e_k^T) / m`` with
-    ``S(h) = h^T h E - h h^T``.
+    Return ``d (m, c, I_C terms) / d pi`` (10 x 10) at ``pi``.
+
+    For the standard errors of the body (delta method): ``dc/dm = -h / m^2``, ``dc/dh = E / m``,
+    ``dI_C/dI_M = E``, ``dI_C/dm = S(h) / m^2``, ``dI_C/dh_k = -(2 h_k E - e_k h^T - h e_k^T) / m``
+    with ``S(h) = h^T h E - h h^T``.
     """
     mass, h = float(parameters[0]), np.asarray(parameters[1:4], dtype=np.float64)
     out = np.zeros((PARAMETERS, PARAMETERS))
@@ -150,8 +155,9 @@ def payload_regressor(
     relative_acceleration: FloatArray, omega: FloatArray, epsilon: FloatArray
 ) -> FloatArray:
     """
-    ``Y`` ``(N, 6, 10)`` with ``[F; N] = Y pi`` (module doc), from ``a - g``, ``omega``, ``eps``
-    ``(N, 3)`` in gripper axes:
+    Return the payload wrench regressor ``Y`` ``(N, 6, 10)`` with ``[F; N] = Y pi`` (module doc).
+
+    From ``a - g``, ``omega``, ``eps`` ``(N, 3)`` in gripper axes:
 
         F = (a - g) m + ([eps]x + [omega]x^2) h,
         N = -[a - g]x h + (L(eps) + [omega]x L(omega)) (I terms),
@@ -169,7 +175,7 @@ def payload_regressor(
 
 
 def _inertia_map(v: FloatArray) -> FloatArray:
-    """``L(v)`` ``(N, 3, 6)``: ``I v`` as a linear map of the 6 inertia terms."""
+    """Return ``L(v)`` ``(N, 3, 6)``: ``I v`` as a linear map of the 6 inertia terms."""
     out = np.zeros(v.shape[:-1] + (3, 6))
     x, y, z = v[..., 0], v[..., 1], v[..., 2]
     out[..., 0, 0], out[..., 0, 3], out[..., 0, 4] = x, y, z
@@ -181,8 +187,10 @@ def _inertia_map(v: FloatArray) -> FloatArray:
 @dataclass(frozen=True)
 class EffortRows:
     """
-    ``regressor`` ``A`` ``(N, n, 10)`` and ``model_effort`` (efforts of the arm with no
-    payload) ``(N, n)`` of ``N`` samples: ``tau_meas - model_effort = A pi``.
+    Effort rows of ``N`` samples: ``tau_meas - model_effort = A pi``.
+
+    ``regressor`` ``A`` ``(N, n, 10)`` and ``model_effort`` (efforts of the arm with no payload)
+    ``(N, n)``.
     """
 
     regressor: FloatArray
@@ -193,9 +201,10 @@ def effort_rows(
     robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike
 ) -> EffortRows:
     """
-    ``A_k = J_local,k^T Y_k`` and the payload-free efforts (module doc): the gripper motion and
-    the efforts from :func:`~manip_kinematics.outputs.compute_outputs` with a massless payload,
-    ``J_local`` from :func:`~manip_kinematics.external.gripper_jacobian`.
+    Return ``A_k = J_local,k^T Y_k`` and the payload-free efforts (module doc).
+
+    The gripper motion and the efforts from :func:`~manip_kinematics.outputs.compute_outputs`
+    with a massless payload, ``J_local`` from :func:`~manip_kinematics.external.gripper_jacobian`.
     """
     outputs = compute_outputs(robot, q, qd, qdd, payload=RigidBody.massless())
     motion = outputs.gripper
@@ -216,10 +225,11 @@ def effort_rows(
 
 class NormalEquations:
     """
-    Per-joint normal equations of ``tau_meas - tau_model = A pi``, added chunk by chunk so a
-    recording of any length takes bounded memory: ``G_j = sum_k A_kj^T A_kj`` (10 x 10),
-    ``c_j = sum_k A_kj^T r_kj``, ``s_j = sum_k r_kj^2`` for each joint ``j`` (``A_kj`` is row
-    ``j`` of ``A_k``, ``r`` the effort residual).
+    Per-joint normal equations of ``tau_meas - tau_model = A pi``.
+
+    Added chunk by chunk so a recording of any length takes bounded memory:
+    ``G_j = sum_k A_kj^T A_kj`` (10 x 10), ``c_j = sum_k A_kj^T r_kj``, ``s_j = sum_k r_kj^2`` for
+    each joint ``j`` (``A_kj`` is row ``j`` of ``A_k``, ``r`` the effort residual).
     """
 
     def __init__(self, dof: int) -> None:
@@ -230,8 +240,9 @@ class NormalEquations:
 
     def add(self, regressor: FloatArray, residual: FloatArray) -> None:
         """
-        Add samples: ``regressor`` ``(N, n, 10)``, ``residual`` ``tau_meas - tau_model``
-        ``(N, n)``.
+        Add samples.
+
+        ``regressor`` ``(N, n, 10)``, ``residual`` ``tau_meas - tau_model`` ``(N, n)``.
         """
         if (
             regressor.shape[1:] != self.gram.shape[:1] + (PARAMETERS,)
@@ -294,14 +305,14 @@ class PayloadFit:
 
     @property
     def standard_errors(self) -> FloatArray:
-        """Standard errors of ``pi`` (``inf`` along undetermined directions)."""
+        """Return the standard errors of ``pi`` (``inf`` along undetermined directions)."""
         errors: FloatArray = np.sqrt(np.maximum(np.diag(self.covariance), 0.0))
         errors[_touches(np.eye(PARAMETERS), self.null_basis)] = math.inf
         return errors
 
 
 def _touches(jacobian: FloatArray, null_basis: FloatArray) -> npt.NDArray[np.bool_]:
-    """Which rows of ``jacobian`` (a map of ``pi``) change along an undetermined direction."""
+    """Tell which rows of ``jacobian`` (a map of ``pi``) change along an undetermined direction."""
     if null_basis.shape[1] == 0:
         return np.zeros(jacobian.shape[0], dtype=bool)
     return np.asarray(np.abs(jacobian @ null_basis).max(axis=1) > UNSEEN_COMPONENT, dtype=bool)
@@ -321,7 +332,7 @@ class _Solution:
 def describe_parameters(
     direction: FloatArray, columns: Sequence[int] | npt.NDArray[np.int_], threshold: float = 0.05
 ) -> str:
-    """A parameter direction in words: ``"0.71 m*cx + 0.71 m*cy"`` (largest component positive)."""
+    """Describe a parameter direction in words: ``"0.71 m*cx + 0.71 m*cy"`` (largest positive)."""
     vector = np.asarray(direction, dtype=np.float64) / np.linalg.norm(direction)
     if vector[np.argmax(np.abs(vector))] < 0.0:
         vector = -vector
@@ -340,8 +351,9 @@ def _solve(
     rank_tolerance: float,
 ) -> _Solution:
     """
-    Weighted least squares over ``columns``, the other parameters held at ``prior``;
-    directions that the data do not determine keep ``prior`` (module doc of :func:`fit_payload`).
+    Solve weighted least squares over ``columns``, the other parameters held at ``prior``.
+
+    Directions that the data do not determine keep ``prior`` (module doc of :func:`fit_payload`).
     """
     cols = np.asarray(columns)
     fixed = np.setdiff1d(np.arange(PARAMETERS), cols)
@@ -395,8 +407,10 @@ def _weighted_solve(
     equations: NormalEquations, columns: Sequence[int], prior: FloatArray, rank_tolerance: float
 ) -> _Solution:
     """
-    Feasible weighted least squares: an equal-weight fit gives each joint's noise ``sigma_j``,
-    the second fit weighs joint ``j`` by ``1 / sigma_j^2``.
+    Solve feasible weighted least squares.
+
+    An equal-weight fit gives each joint's noise ``sigma_j``, the second fit weighs joint ``j`` by
+    ``1 / sigma_j^2``.
     """
     first = _solve(equations, columns, prior, np.ones(equations.gram.shape[0]), rank_tolerance)
     return _solve(equations, columns, prior, _weights(first.joint_noise), rank_tolerance)
@@ -406,9 +420,11 @@ def _mass_com_solve(
     equations: NormalEquations, prior: RigidBody, rank_tolerance: float
 ) -> tuple[_Solution, int]:
     """
-    Mass and COM with the inertia about the COM held at ``prior.inertia``: the inertia about
-    M, ``I_C + (h^T h E - h h^T) / m``, depends on the fitted ``(m, h)``, so the fit is repeated
-    with that term from the previous one until it no longer changes (a fixed point).
+    Fit mass and COM with the inertia about the COM held at ``prior.inertia``.
+
+    The inertia about M, ``I_C + (h^T h E - h h^T) / m``, depends on the fitted ``(m, h)``, so the
+    fit is repeated with that term from the previous one until it no longer changes (a fixed
+    point).
     """
     start = payload_parameters(prior)
     held = _inertia_vector(np.asarray(prior.inertia, dtype=np.float64))
@@ -437,7 +453,7 @@ def fit_payload(
     inertia_tolerance: float = INERTIA_TOLERANCE,
 ) -> PayloadFit:
     """
-    The payload from accumulated normal equations (module doc).
+    Fit the payload from accumulated normal equations (module doc).
 
     Weighted linear least squares (each joint weighed by its residual noise, estimated by a first
     equal-weight fit). The fitted columns are equilibrated ``D = diag(G)^-1/2`` and
@@ -491,8 +507,10 @@ def _result(
     kept_inertia: FloatArray | None = None,
 ) -> PayloadFit:
     """
-    The fit as a body with standard errors; ``kept_inertia``: the inertia about the COM to
-    write instead of the fitted one (exactly, not through the parallel-axis round trip).
+    Return the fit as a body with standard errors.
+
+    ``kept_inertia``: the inertia about the COM to write instead of the fitted one (exactly, not
+    through the parallel-axis round trip).
     """
     parameters, covariance = solution.parameters, solution.covariance
     problems: list[str] = []
