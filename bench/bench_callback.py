@@ -27,11 +27,11 @@ import array
 import cProfile
 import json
 import os
+from pathlib import Path
 import pstats
 import statistics
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np

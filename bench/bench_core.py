@@ -26,29 +26,31 @@ same-run ratios are meant to be compared across runs.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
 import json
 import os
+from pathlib import Path
 import platform
 import statistics
 import sys
 import time
-from collections.abc import Callable
-from dataclasses import asdict, dataclass
-from pathlib import Path
-
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'test'))  # reference_pinocchio, random_chains
 
-import pinocchio as pin  # noqa: E402
-from random_chains import random_states, seven_joint_chain  # noqa: E402
-from reference_pinocchio import PinocchioArm, build  # noqa: E402
-
-from manip_kinematics.description import Robot, bundled_descriptions, load_description  # noqa: E402
+from manip_kinematics.description import (  # noqa: E402
+    bundled_descriptions,
+    load_description,
+    Robot,
+)
 from manip_kinematics.kinematics import chain_motion, gripper_motion  # noqa: E402
 from manip_kinematics.kinetostatics import reactions  # noqa: E402
 from manip_kinematics.outputs import compute_outputs, make_workspace  # noqa: E402
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+from random_chains import random_states, seven_joint_chain  # noqa: E402
+from reference_pinocchio import build, PinocchioArm  # noqa: E402
 
 TARGET_ROBOT = 'ur5e'
 SINGLE_TARGET_US = 150.0

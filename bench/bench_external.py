@@ -27,18 +27,17 @@ import argparse
 import array
 import json
 import os
+from pathlib import Path
 import statistics
 import sys
 import time
-from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'bench'))
 
 from bench_callback import JITTER, RATE_HZ, ROBOT, SEED  # noqa: E402
+import numpy as np  # noqa: E402
 
 
 def joint_states(

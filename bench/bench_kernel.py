@@ -27,35 +27,33 @@ outputs are checked against the numpy core (max |diff| printed; exit 1 above 1e-
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
 import json
 import os
+from pathlib import Path
 import statistics
 import sys
 import time
-from collections.abc import Callable
-from dataclasses import asdict, dataclass
-from pathlib import Path
-
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'test'))  # reference_pinocchio, random_chains
 sys.path.insert(0, str(ROOT / 'bench'))  # bench_core
 
 from bench_core import machine, pinocchio_outputs, time_block  # noqa: E402
-from random_chains import random_states, seven_joint_chain  # noqa: E402
-from reference_pinocchio import build  # noqa: E402
-
-from manip_kinematics.description import Robot, load_description  # noqa: E402
+from manip_kinematics.description import load_description, Robot  # noqa: E402
 from manip_kinematics.estimation import CausalSavitzkyGolay  # noqa: E402
 from manip_kinematics.kernel import (  # noqa: E402
     BUILD_PROBLEM,
-    GRIPPER_FIELDS,
-    REACTION_FIELDS,
     CompiledCausalSavitzkyGolay,
+    GRIPPER_FIELDS,
     Kernel,
+    REACTION_FIELDS,
 )
 from manip_kinematics.outputs import compute_outputs, make_workspace  # noqa: E402
+import numpy as np  # noqa: E402
+from random_chains import random_states, seven_joint_chain  # noqa: E402
+from reference_pinocchio import build  # noqa: E402
 
 SINGLE_TARGET_US = 10.0
 """Issue 15: one sample, all outputs, at most this many microseconds from Python."""

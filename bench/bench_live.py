@@ -32,16 +32,16 @@ otherwise this script picks a random domain and LOCALHOST itself.
 from __future__ import annotations
 
 import argparse
+from dataclasses import asdict, dataclass, field
 import json
 import math
 import os
+from pathlib import Path
 import random
 import signal
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -19,9 +19,8 @@ from __future__ import annotations
 import argparse
 import math
 
-import numpy as np
-
 from manip_kinematics.stream import JointStream, StreamConfig
+import numpy as np
 
 EPOCH = 1.7e9  # s, wall-clock stamps as a ROS node sees them
 LAG_SEARCH = 0.2  # s, the lag is searched in [-LAG_SEARCH, LAG_SEARCH]

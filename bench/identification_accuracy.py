@@ -20,32 +20,31 @@ Prints a Markdown table (and writes it with ``--out``).
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import sys
 import tempfile
 import time
-from pathlib import Path
-
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
 
 from manip_kinematics.description import load_description  # noqa: E402
 from manip_kinematics.identification import (  # noqa: E402
-    Fit,
-    NormalEquations,
     effort_rows,
+    Fit,
     fit_payload,
+    NormalEquations,
 )
 from manip_kinematics.payload_poses import order_poses, propose_static_poses  # noqa: E402
 from manip_kinematics.tools.identify_payload import identify  # noqa: E402
-from manip_kinematics.tools.propose_payload_poses import (
+from manip_kinematics.tools.propose_payload_poses import (  # noqa: E402
     parse_limits,
     trajectory_yaml,
-)  # noqa: E402
+)
+import numpy as np  # noqa: E402
 from payload_recordings import (  # noqa: E402
-    TOOL,
     pinocchio_efforts,
     sine_motion,
+    TOOL,
     trajectory_motion,
     write_effort_bag,
 )

@@ -19,17 +19,11 @@ beyond this relay is the math, the estimation and the message filling.
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Sequence
+import sys
 from typing import Any
 
-import numpy as np
 from builtin_interfaces.msg import Time
-from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import JointState
-
 from manip_kinematics import outputs as contract
 from manip_kinematics.cdr import header_stamp
 from manip_kinematics.description import load_description
@@ -42,7 +36,12 @@ from manip_kinematics.node import (
     selected_topics,
     subscription_events,
 )
-from manip_kinematics.outputs import WrenchFrame, output_topics
+from manip_kinematics.outputs import output_topics, WrenchFrame
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
 
 RELAY_NAME = 'null_relay'
 FLAGS = ('publish_unstamped', 'publish_local', 'publish_stamped', 'publish_reactions', 'publish_efforts')

@@ -25,13 +25,13 @@ import argparse
 import json
 import math
 import os
+from pathlib import Path
 import random
 import signal
 import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 EPOCH_SEC = 1_700_000_000  # integer seconds: stamp = EPOCH_SEC + seq / rate, exact in nanoseconds
 OUTPUT_TOPIC = 'gripper/accel_stamped'
