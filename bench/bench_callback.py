@@ -1,6 +1,7 @@
 """
-In-process cost of one input: the node's joint_states callback against the null relay's, in
-the same run, with where the node's extra time goes.
+In-process cost of one input: the node's joint_states callback against the null relay's.
+
+In the same run, with where the node's extra time goes.
 
     .venv/bin/python bench/bench_callback.py [--quick] [--json F]
 
@@ -56,15 +57,18 @@ STAGES = (
 
 def joint_states(names: list[str], count: int, start_ns: int) -> list[Any]:
     """
-    ``count`` serialized JointState messages (as the raw subscriptions receive them) of a
-    smooth motion, stamps at RATE_HZ with jitter.
+    Return ``count`` serialized JointState messages of a smooth motion.
+
+    Serialized as the raw subscriptions receive them; stamps at RATE_HZ with jitter.
     """
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
     rng = np.random.default_rng(SEED)
     period_ns = 1e9 / RATE_HZ
-    stamps = start_ns + np.round(np.cumsum(period_ns * (1.0 + rng.uniform(-JITTER, JITTER, count)))).astype(np.int64)
+    stamps = start_ns + np.round(
+        np.cumsum(period_ns * (1.0 + rng.uniform(-JITTER, JITTER, count)))
+    ).astype(np.int64)
     t = (stamps - start_ns) * 1e-9
     frequency = 0.5 + np.arange(len(names)) * 0.1
     q = np.sin(t[:, None] * frequency)
@@ -72,7 +76,9 @@ def joint_states(names: list[str], count: int, start_ns: int) -> list[Any]:
     messages = []
     for k in range(count):
         message = JointState(name=list(names))
-        message.header.stamp.sec, message.header.stamp.nanosec = divmod(int(stamps[k]), 1_000_000_000)
+        message.header.stamp.sec, message.header.stamp.nanosec = divmod(
+            int(stamps[k]), 1_000_000_000
+        )
         message.position = array.array('d', q[k].tolist())
         message.velocity = array.array('d', qd[k].tolist())
         messages.append(bytes(serialize_message(message)))
@@ -100,7 +106,9 @@ def main(argv: list[str] | None = None) -> int:
     rclpy.init(context=context)
     nodes: list[Any] = []
     try:
-        overrides = [Parameter('description', value=ROBOT), Parameter('diagnostics_period', value=0.0)]
+        overrides = [
+            Parameter('description', value=ROBOT), Parameter('diagnostics_period', value=0.0)
+        ]
         node = KinematicsNode(context=context, parameter_overrides=overrides + [
             Parameter('compute_path', value=args.compute_path)])
         nodes.append(node)
@@ -109,7 +117,9 @@ def main(argv: list[str] | None = None) -> int:
         relay = NullRelay(context=context, parameter_overrides=overrides[:1])
         nodes.append(relay)
         warm_up = 200
-        messages = joint_states(list(node.robot.joint_names), warm_up + (blocks + 1) * calls, time.time_ns())
+        messages = joint_states(
+            list(node.robot.joint_names), warm_up + (blocks + 1) * calls, time.time_ns()
+        )
         for message in messages[:warm_up]:
             node._on_joint_state(message)
         stream = iter(messages[warm_up:])
@@ -138,7 +148,8 @@ def main(argv: list[str] | None = None) -> int:
 
     median = {name: statistics.median(values) for name, values in times.items()}
     relay_us, node_us = median['relay callback'], median['node callback']
-    print(f'# one input, in process: node callback vs null relay, {ROBOT}, {len(node.published_topics)} topics  '
+    print(f'# one input, in process: node callback vs null relay, {ROBOT}, '
+          f'{len(node.published_topics)} topics  '
           f"{time.strftime('%Y-%m-%d %H:%M %Z')}")
     print('load average: %.2f %.2f %.2f' % os.getloadavg())
     counts = dict(published)
@@ -150,7 +161,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f'| node | {node_us:.1f} | {node_us / relay_us:.2f} |')
 
     stats = pstats.Stats(profile)
-    total = sum(entry[3] for key, entry in stats.stats.items() if key[2] == '_on_joint_state')  # type: ignore[attr-defined]
+    total = sum(
+        entry[3]
+        for key, entry in stats.stats.items()  # type: ignore[attr-defined]
+        if key[2] == '_on_joint_state'
+    )
     print(f'\nnode callback under cProfile: {total / calls * 1e6:.1f} µs per input\n')
     print('| stage | µs per input (cProfile) | share |\n|---|---|---|')
     stages = {}
@@ -162,7 +177,8 @@ def main(argv: list[str] | None = None) -> int:
     other = total / calls * 1e6 - sum(stages.values())
     print(f'| rest of the callback | {other:.1f} | {other / (total / calls * 1e6):.0%} |')
     if args.json:
-        args.json.write_text(json.dumps({'relay_us': relay_us, 'node_us': node_us, 'ratio': node_us / relay_us,
+        args.json.write_text(json.dumps({'relay_us': relay_us, 'node_us': node_us,
+                                         'ratio': node_us / relay_us,
                                          'stages_cprofile_us': stages}, indent=2))
     return 0
 
