@@ -463,6 +463,8 @@ def run_selection(tree: Path, selection: str) -> Outcome:
 
 def check_copy_is_imported(tree: Path) -> None:
     """
+    Check that the tests import the copy, not the working tree.
+
     The copy, not the working tree, must be what the tests import: the package and its
     compiled kernel (an editable install's finder could supply the working tree's).
     """

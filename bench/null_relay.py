@@ -1,4 +1,4 @@
-"""
+r"""
 A null relay: the live node's I/O with none of its work, the baseline of ``bench_live.py``.
 
 It subscribes to ``joint_states`` with the node's QoS and, for every message, publishes the same
@@ -14,7 +14,8 @@ handlers, and ``-p executor:=single|events`` picks the executor (the same
 :func:`manip_kinematics.node.spin_until_shutdown` loop as the node's main()). What the node costs
 beyond this relay is the math, the estimation and the message filling.
 
-    .venv/bin/python bench/null_relay.py --ros-args -p description:=ur5e -p publish_reactions:=false
+    .venv/bin/python bench/null_relay.py --ros-args -p description:=ur5e \
+        -p publish_reactions:=false
 """
 
 from __future__ import annotations
@@ -44,7 +45,9 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 RELAY_NAME = 'null_relay'
-FLAGS = ('publish_unstamped', 'publish_local', 'publish_stamped', 'publish_reactions', 'publish_efforts')
+FLAGS = (
+    'publish_unstamped', 'publish_local', 'publish_stamped', 'publish_reactions', 'publish_efforts'
+)
 
 
 class NullRelay(Node):
@@ -72,7 +75,8 @@ class NullRelay(Node):
         qos = (qos_profile_sensor_data if input_qos == 'sensor_data'
                else QoSProfile(depth=INPUT_DEPTH, reliability=ReliabilityPolicy.RELIABLE))
         self.create_subscription(JointState, contract.INPUT_TOPIC, self._on_joint_state, qos,
-                                 event_callbacks=subscription_events(self, contract.INPUT_TOPIC), raw=True)
+                                 event_callbacks=subscription_events(self, contract.INPUT_TOPIC),
+                                 raw=True)
         self.relayed = 0
 
     def _on_joint_state(self, message: bytes) -> None:
