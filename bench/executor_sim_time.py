@@ -1,5 +1,5 @@
 """
-A 1 s ROS-time timer under ``use_sim_time`` on each executor: when does it fire?
+A 1 s ROS-time timer under ``use_sim_time`` on each executor: when it fires.
 
     .venv/bin/python bench/executor_sim_time.py [--seconds 3]
 
@@ -26,7 +26,7 @@ PERIOD_S = 1.0  # the timer's period
 
 
 def fire_times(executor_name: str, seconds: float) -> tuple[list[float], float]:
-    """Simulated times (s) at which the timer fired, and the simulated time covered."""
+    """Return the simulated times (s) at which the timer fired, and the simulated time covered."""
     import rclpy
     from builtin_interfaces.msg import Time
     from rclpy.parameter import Parameter
@@ -36,7 +36,9 @@ def fire_times(executor_name: str, seconds: float) -> tuple[list[float], float]:
 
     context = rclpy.Context()
     rclpy.init(args=sys.argv[:1], context=context)
-    timed = rclpy.create_node('timed', context=context, parameter_overrides=[Parameter('use_sim_time', value=True)])
+    timed = rclpy.create_node(
+        'timed', context=context, parameter_overrides=[Parameter('use_sim_time', value=True)]
+    )
     clock_node = rclpy.create_node('clock_publisher', context=context)
     fired: list[float] = []
     timed.create_timer(PERIOD_S, lambda: fired.append(timed.get_clock().now().nanoseconds * 1e-9))
@@ -63,11 +65,14 @@ def fire_times(executor_name: str, seconds: float) -> tuple[list[float], float]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--seconds', type=float, default=3.0, help='wall-clock seconds per executor')
+    parser.add_argument(
+        '--seconds', type=float, default=3.0, help='wall-clock seconds per executor'
+    )
     args = parser.parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 100)))
-    print('| executor | simulated s | fires | interval min / max (simulated s) |\n|---|---|---|---|')
+    print('| executor | simulated s | fires | interval min / max (simulated s) |\n'
+          '|---|---|---|---|')
     for name in ('single', 'events'):
         fired, covered = fire_times(name, args.seconds)
         gaps = [b - a for a, b in zip(fired, fired[1:])] or [float('nan')]
