@@ -1,6 +1,7 @@
 """
-In-process cost of the loads from outside the arm (issue 14) per input, against the same
-node with them switched off, in one run.
+In-process cost of the loads from outside the arm (issue 14) per input.
+
+Against the same node with them switched off, in one run.
 
     .venv/bin/python bench/bench_external.py [--quick] [--json F]
 
@@ -44,8 +45,9 @@ def joint_states(
     names: list[str], count: int, start_ns: int, efforts: bool
 ) -> tuple[list[bytes], list[int]]:
     """
-    Serialized JointStates of a smooth motion (with constant efforts when ``efforts``) and
-    their stamps (ns).
+    Return serialized JointStates of a smooth motion and their stamps (ns).
+
+    With constant efforts when ``efforts``.
     """
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState

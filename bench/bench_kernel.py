@@ -1,6 +1,7 @@
 """
-Compiled kernel benchmark: one sample, all outputs, and batches, against the numpy core and
-Pinocchio from Python, in the same run.
+Compiled kernel benchmark: one sample, all outputs, and batches.
+
+Against the numpy core and Pinocchio from Python, in the same run.
 
     .venv/bin/python bench/bench_kernel.py [--quick] [--json results.json]
 

@@ -27,7 +27,10 @@ LAG_SEARCH = 0.2  # s, the lag is searched in [-LAG_SEARCH, LAG_SEARCH]
 GOLDEN_TOLERANCE = 1e-7  # s
 
 
-def run_case(rate: float, freq: float, window: int, order: int, measured_velocity: bool, args: argparse.Namespace):
+def run_case(
+    rate: float, freq: float, window: int, order: int, measured_velocity: bool,
+    args: argparse.Namespace,
+):
     rng = np.random.default_rng(args.seed)
     count = int(args.duration * rate)
     local = np.arange(count) / rate
@@ -67,7 +70,11 @@ def run_case(rate: float, freq: float, window: int, order: int, measured_velocit
 
 
 def fit_lag(t, estimate, truth) -> float:
-    """The delay ``d`` in ``[-LAG_SEARCH, LAG_SEARCH]`` minimising ``|estimate - truth(t - d)|^2``."""
+    """
+    Return the delay ``d`` in ``[-LAG_SEARCH, LAG_SEARCH]`` minimising the squared error.
+
+    The squared error: ``|estimate - truth(t - d)|^2``.
+    """
 
     def cost(d: float) -> float:
         return float(np.sum((estimate - truth(t - d)) ** 2))
@@ -86,24 +93,40 @@ def fit_lag(t, estimate, truth) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument('--rates', type=float, nargs='+', default=[100.0, 1000.0], help='Hz')
-    parser.add_argument('--freqs', type=float, nargs='+', default=[1.0, 2.0], help='motion frequencies, Hz')
+    parser.add_argument(
+        '--freqs', type=float, nargs='+', default=[1.0, 2.0], help='motion frequencies, Hz'
+    )
     parser.add_argument('--windows', type=int, nargs='+', default=[5, 7, 15, 31])
     parser.add_argument('--order', type=int, default=2, help='StreamConfig.order')
     parser.add_argument('--amplitude', type=float, default=1.0, help='rad')
     parser.add_argument('--duration', type=float, default=3.0, help='s per case')
     parser.add_argument('--settle', type=float, default=0.5, help='s ignored at the start')
-    parser.add_argument('--jitter', type=float, default=0.0, help='stamp jitter, fraction of the period (uniform +-)')
-    parser.add_argument('--resolution', type=float, default=0.0, help='position quantisation step, rad (0: none)')
-    parser.add_argument('--velocity-noise', type=float, default=0.0, help='std of white noise on measured qd, rad/s')
+    parser.add_argument(
+        '--jitter', type=float, default=0.0,
+        help='stamp jitter, fraction of the period (uniform +-)',
+    )
+    parser.add_argument(
+        '--resolution', type=float, default=0.0, help='position quantisation step, rad (0: none)'
+    )
+    parser.add_argument(
+        '--velocity-noise', type=float, default=0.0,
+        help='std of white noise on measured qd, rad/s',
+    )
     parser.add_argument('--seed', type=int, default=1)
     args = parser.parse_args()
     print(
         f'motion q = {args.amplitude} sin(2 pi f t); order {args.order}; jitter {args.jitter}; '
-        f'resolution {args.resolution} rad; velocity noise {args.velocity_noise} rad/s; errors in % of the acceleration amplitude'
+        f'resolution {args.resolution} rad; velocity noise {args.velocity_noise} rad/s; '
+        'errors in % of the acceleration amplitude'
     )
-    header = f"{'rate Hz':>8} {'f Hz':>5} {'window':>6} {'span ms':>8} | {'qd measured: max%':>17} {'rms%':>7} {'lag ms':>7} | {'positions only: max%':>20} {'rms%':>7} {'lag ms':>7}"
+    header = (
+        f"{'rate Hz':>8} {'f Hz':>5} {'window':>6} {'span ms':>8} | {'qd measured: max%':>17} "
+        f"{'rms%':>7} {'lag ms':>7} | {'positions only: max%':>20} {'rms%':>7} {'lag ms':>7}"
+    )
     print(header)
     print('-' * len(header))
     for rate in args.rates:
@@ -115,7 +138,8 @@ def main() -> None:
                 positions = run_case(rate, freq, window, args.order, False, args)
                 span = 1e3 * (window - 1) / rate
                 print(
-                    f'{rate:8.0f} {freq:5.1f} {window:6d} {span:8.1f} | {measured[0]:17.3f} {measured[1]:7.3f} {measured[2]:7.2f}'
+                    f'{rate:8.0f} {freq:5.1f} {window:6d} {span:8.1f} | {measured[0]:17.3f} '
+                    f'{measured[1]:7.3f} {measured[2]:7.2f}'
                     f' | {positions[0]:20.3f} {positions[1]:7.3f} {positions[2]:7.2f}'
                 )
 
