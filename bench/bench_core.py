@@ -1,6 +1,7 @@
 """
-Core benchmark: single-sample latency and batch throughput of ``compute_outputs`` against
-Pinocchio called from Python in the same run.
+Core benchmark: single-sample latency and batch throughput of ``compute_outputs``.
+
+Against Pinocchio called from Python in the same run.
 
     .venv/bin/python bench/bench_core.py [--quick] [--json results.json]
 
@@ -58,7 +59,8 @@ SINGLE_TARGET_US = 150.0
 BATCH_TARGET_RATIO = 3.0
 """Issue 6: batch throughput at least this many times the Pinocchio Python loop's."""
 AGREEMENT_TOLERANCE = 1e-9
-"""Largest difference to Pinocchio accepted by the sanity check (the tests hold 1e-12 and better)."""
+"""Largest difference to Pinocchio accepted by the sanity check (the tests hold 1e-12 and
+better)."""
 SAMPLE_POOL = 64
 """Distinct random samples cycled through by the single-sample loops."""
 
@@ -84,8 +86,10 @@ class BatchResult:
     pinocchio_loop_timed_samples: int
 
 
-def pinocchio_outputs(arm: PinocchioArm, dof: int) -> Callable[[np.ndarray, np.ndarray, np.ndarray], tuple]:
-    """The Pinocchio calls that give the same quantities as ``compute_outputs``."""
+def pinocchio_outputs(
+    arm: PinocchioArm, dof: int
+) -> Callable[[np.ndarray, np.ndarray, np.ndarray], tuple]:
+    """Return the Pinocchio calls that give the same quantities as ``compute_outputs``."""
     model, data, frame = arm.model, arm.data, arm.gripper_frame
     world, local = pin.LOCAL_WORLD_ALIGNED, pin.LOCAL
     joints = range(1, dof + 1)
@@ -105,8 +109,10 @@ def pinocchio_outputs(arm: PinocchioArm, dof: int) -> Callable[[np.ndarray, np.n
     return outputs
 
 
-def max_difference(robot: Robot, arm: PinocchioArm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> float:
-    """Largest difference between our outputs and Pinocchio's over the given samples."""
+def max_difference(
+    robot: Robot, arm: PinocchioArm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+) -> float:
+    """Return the largest difference between our outputs and Pinocchio's over the samples."""
     ours = compute_outputs(robot, q, qd, qdd)
     theirs = pinocchio_outputs(arm, robot.dof)
     worst = 0.0
@@ -124,7 +130,7 @@ def max_difference(robot: Robot, arm: PinocchioArm, q: np.ndarray, qd: np.ndarra
 
 
 def time_block(function: Callable[[int], object], calls: int) -> float:
-    """Seconds per call of ``function(k)`` over ``calls`` calls."""
+    """Return the seconds per call of ``function(k)`` over ``calls`` calls."""
     started = time.perf_counter()
     for k in range(calls):
         function(k)
@@ -163,8 +169,9 @@ def bench_single(robot: Robot, repeats: int, calls: int) -> SingleResult:
 
 def bench_stages(robot: Robot, repeats: int, calls: int) -> dict[str, float]:
     """
-    Median µs per single-sample call of each core stage (where the time goes): the public
-    stage functions (they build the robot's constants per call), then the stages of the
+    Return the median µs per single-sample call of each core stage (where the time goes).
+
+    The public stage functions (they build the robot's constants per call), then the stages of the
     one-sample path ``compute_outputs(workspace, ...)`` takes (``path: ...``: the kinematics
     recursion, the gripper map, the reactions), the call itself, and the one-off forms: making a
     workspace, and ``compute_outputs(robot, ...)``, which makes one per call.
@@ -185,10 +192,15 @@ def bench_stages(robot: Robot, repeats: int, calls: int) -> dict[str, float]:
         'make_workspace': lambda k: make_workspace(robot),
         'compute_outputs(robot, ...)': lambda k: compute_outputs(robot, q, qd, qdd),
     }
-    return {name: statistics.median(time_block(f, calls) for _ in range(repeats)) * 1e6 for name, f in stages.items()}
+    return {
+        name: statistics.median(time_block(f, calls) for _ in range(repeats)) * 1e6
+        for name, f in stages.items()
+    }
 
 
-def bench_batch(robot: Robot, samples: int, chunk: int, loop_samples: int, repeats: int) -> BatchResult:
+def bench_batch(
+    robot: Robot, samples: int, chunk: int, loop_samples: int, repeats: int
+) -> BatchResult:
     states = random_states(robot, seed=3, samples=min(samples, chunk))
     q, qd, qdd = states.q, states.qd, states.qdd
     theirs = pinocchio_outputs(build(robot), robot.dof)
@@ -217,7 +229,9 @@ def bench_batch(robot: Robot, samples: int, chunk: int, loop_samples: int, repea
         theirs_t.append(theirs_run())
     ours_rate = samples / statistics.median(ours_t)
     theirs_rate = samples / statistics.median(theirs_t)
-    return BatchResult(robot.name, samples, ours_rate, theirs_rate, ours_rate / theirs_rate, loop_samples)
+    return BatchResult(
+        robot.name, samples, ours_rate, theirs_rate, ours_rate / theirs_rate, loop_samples
+    )
 
 
 def machine() -> dict[str, object]:
@@ -245,12 +259,18 @@ def robots() -> list[Robot]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--quick', action='store_true', help='fewer repeats and smaller batches (a smoke run)')
-    parser.add_argument('--repeats', type=int, help='timing blocks per figure (median taken); default 9, quick 3')
-    parser.add_argument('--calls', type=int, help='calls per single-sample timing block; default 400, quick 100')
-    parser.add_argument('--batch', type=int, nargs='+', help='batch sizes; default 100000 1000000, quick 20000')
-    parser.add_argument('--chunk', type=int, default=100_000, help='samples per compute_outputs call in a batch')
-    parser.add_argument('--loop-samples', type=int, help='samples of the timed Pinocchio loop; default 20000, quick 2000')
+    parser.add_argument('--quick', action='store_true',
+                        help='fewer repeats and smaller batches (a smoke run)')
+    parser.add_argument('--repeats', type=int,
+                        help='timing blocks per figure (median taken); default 9, quick 3')
+    parser.add_argument('--calls', type=int,
+                        help='calls per single-sample timing block; default 400, quick 100')
+    parser.add_argument('--batch', type=int, nargs='+',
+                        help='batch sizes; default 100000 1000000, quick 20000')
+    parser.add_argument('--chunk', type=int, default=100_000,
+                        help='samples per compute_outputs call in a batch')
+    parser.add_argument('--loop-samples', type=int,
+                        help='samples of the timed Pinocchio loop; default 20000, quick 2000')
     parser.add_argument('--json', type=Path, help='also write the results here')
     args = parser.parse_args(argv)
     repeats = args.repeats or (3 if args.quick else 9)
@@ -261,22 +281,25 @@ def main(argv: list[str] | None = None) -> int:
     info = machine()
     load_before = os.getloadavg()
     print(f"# core benchmark  {info['date']}")
-    print(f"machine: {info['cpu']}, {info['cores']} cores; python {info['python']}, numpy {info['numpy']}, "
-          f"pinocchio {info['pinocchio']}")
+    print(f"machine: {info['cpu']}, {info['cores']} cores; python {info['python']}, "
+          f"numpy {info['numpy']}, pinocchio {info['pinocchio']}")
     print('load average (1, 5, 15 min) before: %.2f %.2f %.2f' % load_before)
     print(f'\n## single sample, all outputs (median of {repeats} blocks of {calls} calls)\n')
-    print('| robot | joints | ours (µs) | Pinocchio (µs) | ours / Pinocchio | ours min..max (µs) | max |diff| |')
+    print('| robot | joints | ours (µs) | Pinocchio (µs) | ours / Pinocchio | ours min..max (µs) '
+          '| max |diff| |')
     print('|---|---|---|---|---|---|---|')
     singles = []
     for robot in robots():
         result = bench_single(robot, repeats, calls)
         singles.append(result)
-        print(f'| {result.robot} | {result.dof} | {result.ours_us:.1f} | {result.pinocchio_us:.1f} | '
-              f'{result.ratio:.2f} | {result.ours_spread_us[0]:.1f}..{result.ours_spread_us[1]:.1f} | '
+        print(f'| {result.robot} | {result.dof} | {result.ours_us:.1f} | '
+              f'{result.pinocchio_us:.1f} | {result.ratio:.2f} | '
+              f'{result.ours_spread_us[0]:.1f}..{result.ours_spread_us[1]:.1f} | '
               f'{result.max_difference:.1e} |', flush=True)
     target = load_description(TARGET_ROBOT)
     stages = bench_stages(target, repeats, calls)
-    print(f'\n{TARGET_ROBOT} stages (µs per call): ' + ', '.join(f'{k} {v:.1f}' for k, v in stages.items()))
+    print(f'\n{TARGET_ROBOT} stages (µs per call): '
+          + ', '.join(f'{k} {v:.1f}' for k, v in stages.items()))
 
     batch_repeats = 3
     print(f'\n## batch, {TARGET_ROBOT} (median of {batch_repeats} runs; Pinocchio loop timed '
@@ -287,15 +310,16 @@ def main(argv: list[str] | None = None) -> int:
     for samples in batches:
         result = bench_batch(target, samples, args.chunk, loop_samples, batch_repeats)
         batch_results.append(result)
-        print(f'| {samples:,} | {result.ours_samples_per_s:,.0f} | {result.pinocchio_loop_samples_per_s:,.0f} | '
-              f'{result.ratio:.2f} |', flush=True)
+        print(f'| {samples:,} | {result.ours_samples_per_s:,.0f} | '
+              f'{result.pinocchio_loop_samples_per_s:,.0f} | {result.ratio:.2f} |', flush=True)
 
     load_after = os.getloadavg()
     print('\nload average (1, 5, 15 min) after: %.2f %.2f %.2f' % load_after)
     single_target = next(r for r in singles if r.robot == TARGET_ROBOT)
     agreement = max(r.max_difference for r in singles)
     print('\n## targets (issue 6)\n')
-    print(f'- single sample {TARGET_ROBOT} <= {SINGLE_TARGET_US:.0f} µs: {single_target.ours_us:.1f} µs -> '
+    print(f'- single sample {TARGET_ROBOT} <= {SINGLE_TARGET_US:.0f} µs: '
+          f'{single_target.ours_us:.1f} µs -> '
           f"{'met' if single_target.ours_us <= SINGLE_TARGET_US else 'NOT met'}")
     worst_batch = min(r.ratio for r in batch_results)
     print(f'- batch >= {BATCH_TARGET_RATIO:.0f}x the Pinocchio loop: {worst_batch:.2f}x -> '
