@@ -19,11 +19,12 @@ serialized messages as deployed (``node-objects`` / ``relay-objects``: message o
 ``single`` (SingleThreadedExecutor, ``-p executor:=single``) or ``events``
 (``rclpy.experimental.EventsExecutor`` in a ``spin_once`` loop, ``-p executor:=events``), each
 as deployed (one incompatible-QoS warning per endpoint), ``*-loud`` (rclpy's default QoS event
-handlers, as before) or ``*-bare`` (no handlers), see :func:`patch_event_handlers`; topics ``default`` (all flags on: 8 gripper
-topics + one wrench per joint + efforts) or ``minimal`` (``*_stamped`` base-frame twist and accel
-and ``joint_efforts``). Every configuration runs at 1 kHz; the highest sustained rate (no drops and
-the requested rate actually published) is searched for the default topics. The ratios node/relay
-are taken between runs of the same executor and topics.
+handlers, as before) or ``*-bare`` (no handlers), see :func:`patch_event_handlers`; topics
+``default`` (all flags on: 8 gripper topics + one wrench per joint + efforts) or ``minimal``
+(``*_stamped`` base-frame twist and accel and ``joint_efforts``). Every configuration runs at
+1 kHz; the highest sustained rate (no drops and the requested rate actually published) is
+searched for the default topics. The ratios node/relay are taken between runs of the same
+executor and topics.
 
 Set ``ROS_DOMAIN_ID`` and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (``bench/run_all.sh`` does);
 otherwise this script picks a random domain and LOCALHOST itself.
@@ -49,13 +50,15 @@ ROBOT = 'ur5e'
 TARGETS = ('node', 'relay')
 """As deployed: both publish serialized messages (``publish_serialized`` true, the default)."""
 OBJECT_TARGETS = ('node-objects', 'relay-objects')
-"""The same two with ``-p publish_serialized:=false``: message objects, rclpy's usual publishing."""
+"""The same two with ``-p publish_serialized:=false``: message objects, rclpy's usual
+publishing."""
 EXECUTORS = ('single', 'events', 'single-nobatch', 'events-nobatch', 'single-loud', 'events-loud',
              'single-bare', 'events-bare')
 """``single`` / ``events``: the target's main() with ``-p executor:=single|events``, as deployed
 (one incompatible-QoS warning per publisher and subscription). ``*-loud``: with rclpy's default
 QoS event handlers instead (as before the speed work); ``*-bare``: with no event handler at all.
-``*-nobatch``: the node with ``BACKLOG_BATCH = 1``, one input per callback (the relay unchanged)."""
+``*-nobatch``: the node with ``BACKLOG_BATCH = 1``, one input per callback (the relay
+unchanged)."""
 TOPIC_SETS: dict[str, dict[str, bool]] = {
     'default': {'publish_unstamped': True, 'publish_local': True, 'publish_stamped': True,
                 'publish_reactions': True, 'publish_efforts': True},
@@ -85,7 +88,8 @@ def _ros_environment() -> dict[str, str]:
 
 def patch_event_handlers(handlers: str) -> None:
     """
-    Measurement-only patch of every publisher and subscription the target creates:
+    Patch every publisher and subscription the target creates (for measurement only).
+
     ``loud`` gives them rclpy's default QoS event handlers (incompatible QoS and incompatible type,
     two waitables each: what the node and the relay had before), ``bare`` no handler at all (not
     even the node's one incompatible-QoS warning).
@@ -96,11 +100,16 @@ def patch_event_handlers(handlers: str) -> None:
     create_publisher, create_subscription = Node.create_publisher, Node.create_subscription
 
     def publisher(self: Node, *args: Any, **kwargs: Any) -> Any:
-        kwargs['event_callbacks'] = None if handlers == 'loud' else PublisherEventCallbacks(use_default_callbacks=False)
+        kwargs['event_callbacks'] = (
+            None if handlers == 'loud' else PublisherEventCallbacks(use_default_callbacks=False)
+        )
         return create_publisher(self, *args, **kwargs)
 
     def subscription(self: Node, *args: Any, **kwargs: Any) -> Any:
-        kwargs['event_callbacks'] = None if handlers == 'loud' else SubscriptionEventCallbacks(use_default_callbacks=False)
+        kwargs['event_callbacks'] = (
+            None if handlers == 'loud'
+            else SubscriptionEventCallbacks(use_default_callbacks=False)
+        )
         return create_subscription(self, *args, **kwargs)
 
     Node.create_publisher = publisher  # type: ignore[method-assign]
@@ -109,10 +118,9 @@ def patch_event_handlers(handlers: str) -> None:
 
 def serve(target: str, executor_name: str, profile: str | None, ros_args: list[str]) -> int:
     """
-    The target's own main() (``-p executor:=...``
+    Run the target's own main() (``-p executor:=...`` is in ``ros_args``).
 
-    is in ``ros_args``), after the event-handler patch of ``*-loud`` / ``*-bare`` and under
-    cProfile with ``profile``.
+    After the event-handler patch of ``*-loud`` / ``*-bare`` and under cProfile with ``profile``.
     """
     variant = executor_name.split('-', 1)[1] if '-' in executor_name else ''
     if variant in ('loud', 'bare'):
@@ -178,9 +186,14 @@ def drive(args: argparse.Namespace) -> int:
     probe_stamp = 0
     while time.monotonic() < deadline:  # discovery, then a few probe messages until outputs flow
         executor.spin_once(timeout_sec=0.02)
-        if publisher.get_subscription_count() > 0 and node.count_publishers(args.measure_topic) > 0:
+        if (
+            publisher.get_subscription_count() > 0
+            and node.count_publishers(args.measure_topic) > 0
+        ):
             probe_stamp = time.time_ns()
-            message.header.stamp.sec, message.header.stamp.nanosec = divmod(probe_stamp, 1_000_000_000)
+            message.header.stamp.sec, message.header.stamp.nanosec = divmod(
+                probe_stamp, 1_000_000_000
+            )
             publisher.publish(message)
             if arrivals:
                 break
@@ -264,8 +277,9 @@ class Run:
 
 def _measured_topic(topic_set: str) -> tuple[str, str, int]:
     """
-    Last topic published per input (its arrival ends the input's work), its type, and the
-    number of topics.
+    Return the last topic published per input, its type, and the number of topics.
+
+    The last topic's arrival ends the input's work.
     """
     from manip_kinematics.node import selected_topics
     from manip_kinematics.description import load_description
@@ -279,7 +293,11 @@ def _measured_topic(topic_set: str) -> tuple[str, str, int]:
 def _target_command(target: str, executor: str, topic_set: str, profile: str | None) -> list[str]:
     python = sys.executable
     ros_args = ['--ros-args', '-p', f'description:={ROBOT}']
-    ros_args += [arg for name, value in TOPIC_SETS[topic_set].items() for arg in ('-p', f'{name}:={str(value).lower()}')]
+    ros_args += [
+        arg
+        for name, value in TOPIC_SETS[topic_set].items()
+        for arg in ('-p', f'{name}:={str(value).lower()}')
+    ]
     if target.startswith('node'):
         ros_args += ['-p', 'diagnostics_period:=1.0']
     if target.endswith('-objects'):
@@ -288,10 +306,13 @@ def _target_command(target: str, executor: str, topic_set: str, profile: str | N
         ros_args += ['-p', 'compute_path:=numpy']
     ros_args += ['-p', f"executor:={executor.split('-', 1)[0]}"]
     if '-' not in executor and not profile:
-        entry = ['-m', 'manip_kinematics.node'] if target.startswith('node') else [str(ROOT / 'bench' / 'null_relay.py')]
+        entry = (
+            ['-m', 'manip_kinematics.node'] if target.startswith('node')
+            else [str(ROOT / 'bench' / 'null_relay.py')]
+        )
         return [python, *entry, *ros_args]
-    command = [python, str(Path(__file__).resolve()), '--role', 'serve', '--target', target.split('-')[0],
-               '--executor', executor]
+    command = [python, str(Path(__file__).resolve()), '--role', 'serve',
+               '--target', target.split('-')[0], '--executor', executor]
     if profile:
         command += ['--profile', profile]
     return command + ['--', *ros_args]
@@ -307,16 +328,22 @@ def _stop(process: subprocess.Popen[bytes]) -> None:
             process.wait()
 
 
-def run_one(run: Run, warmup: float, duration: float, drain: float, env: dict[str, str], profile: str | None = None) -> Run:
+def run_one(
+    run: Run, warmup: float, duration: float, drain: float, env: dict[str, str],
+    profile: str | None = None,
+) -> Run:
     topic, type_name, count = _measured_topic(run.topics)
     run.outputs_per_input = count
-    target = subprocess.Popen(_target_command(run.target, run.executor, run.topics, profile), env=env,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=ROOT)
+    target = subprocess.Popen(_target_command(run.target, run.executor, run.topics, profile),
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                              cwd=ROOT)
     try:
         driver = subprocess.run(
-            [sys.executable, str(Path(__file__).resolve()), '--role', 'drive', '--rate', str(run.requested_hz),
+            [sys.executable, str(Path(__file__).resolve()), '--role', 'drive',
+             '--rate', str(run.requested_hz),
              '--warmup', str(warmup), '--duration', str(duration), '--drain', str(drain),
-             '--target-pid', str(target.pid), '--measure-topic', topic, '--measure-type', type_name],
+             '--target-pid', str(target.pid), '--measure-topic', topic,
+             '--measure-type', type_name],
             env=env, capture_output=True, text=True, cwd=ROOT,
             timeout=DISCOVERY_TIMEOUT_S + warmup + duration + drain + 30,
         )
@@ -334,14 +361,20 @@ def run_one(run: Run, warmup: float, duration: float, drain: float, env: dict[st
 def _row(run: Run) -> str:
     r = run.result
     if 'error' in r:
-        return f"| {run.target} | {run.executor} | {run.topics} ({run.outputs_per_input}) | {run.requested_hz} | error: {r['error'][:60]} |||||"
-    return (f'| {run.target} | {run.executor} | {run.topics} ({run.outputs_per_input}) | {run.requested_hz} | '
-            f"{r['published_hz']:.0f} | {r['drops']} / {r['published']} | {r['p50_ms']:.2f} / {r['p90_ms']:.2f} / "
-            f"{r['p99_ms']:.2f} / {r['max_ms']:.1f} | {r['cpu_percent']:.0f} | {r['cpu_ms_per_output']:.3f} |")
+        return (f'| {run.target} | {run.executor} | {run.topics} ({run.outputs_per_input}) | '
+                f"{run.requested_hz} | error: {r['error'][:60]} |||||")
+    return (f'| {run.target} | {run.executor} | {run.topics} ({run.outputs_per_input}) | '
+            f'{run.requested_hz} | '
+            f"{r['published_hz']:.0f} | {r['drops']} / {r['published']} | "
+            f"{r['p50_ms']:.2f} / {r['p90_ms']:.2f} / "
+            f"{r['p99_ms']:.2f} / {r['max_ms']:.1f} | {r['cpu_percent']:.0f} | "
+            f"{r['cpu_ms_per_output']:.3f} |")
 
 
-HEADER = ('| target | executor | topics (msgs/input) | requested Hz | published Hz | drops / inputs | '
-          'latency p50 / p90 / p99 / max (ms) | CPU % | CPU ms / processed input |\n|---|---|---|---|---|---|---|---|---|')
+HEADER = ('| target | executor | topics (msgs/input) | requested Hz | published Hz | '
+          'drops / inputs | '
+          'latency p50 / p90 / p99 / max (ms) | CPU % | CPU ms / processed input |\n'
+          '|---|---|---|---|---|---|---|---|---|')
 
 
 def sustained(run: Run) -> bool:
@@ -363,7 +396,9 @@ def orchestrate(args: argparse.Namespace) -> int:
         print('\n## 1 kHz, selected configurations\n\n' + HEADER, flush=True)
         for spec in args.only:
             target, executor, topics = spec.split('/')
-            run = run_one(Run(target, executor, topics, args.rate_hz, 0), warmup, duration, drain, env)
+            run = run_one(
+                Run(target, executor, topics, args.rate_hz, 0), warmup, duration, drain, env
+            )
             runs.append(run)
             print(_row(run), flush=True)
         print('\nload average after: %.2f %.2f %.2f' % os.getloadavg())
@@ -371,7 +406,9 @@ def orchestrate(args: argparse.Namespace) -> int:
     print('\n## 1 kHz\n\n' + HEADER, flush=True)
     for topics in topic_sets:
         for executor in executors:
-            objects = OBJECT_TARGETS if topics == 'default' and executor in ('single', 'events') else ()
+            objects = (
+                OBJECT_TARGETS if topics == 'default' and executor in ('single', 'events') else ()
+            )
             for target in TARGETS + objects:
                 run = run_one(Run(target, executor, topics, 1000, 0), warmup, duration, drain, env)
                 runs.append(run)
@@ -384,7 +421,9 @@ def orchestrate(args: argparse.Namespace) -> int:
         for target in TARGETS:
             best[(target, executor)] = 0
             for rate in search:
-                run = run_one(Run(target, executor, 'default', rate, 0), warmup, duration, drain, env)
+                run = run_one(
+                    Run(target, executor, 'default', rate, 0), warmup, duration, drain, env
+                )
                 runs.append(run)
                 print(_row(run), flush=True)
                 if not sustained(run):
@@ -394,19 +433,30 @@ def orchestrate(args: argparse.Namespace) -> int:
           + ', '.join(f"{t}/{e} {r or '<' + str(search[0])}" for (t, e), r in best.items()))
 
     print('\n## node / relay at 1 kHz (same executor and topics)\n')
-    print('node vs relay: both serialized (like for like, what the math adds); node-objects vs relay-objects: '
-          "both message objects; node vs relay-objects: the node as deployed against rclpy's usual publishing.\n")
+    print('node vs relay: both serialized (like for like, what the math adds); '
+          'node-objects vs relay-objects: '
+          'both message objects; node vs relay-objects: the node as deployed against '
+          "rclpy's usual publishing.\n")
     print('| executor | topics | node / relay | drops | p99 (ms) | p99 ratio | CPU/input ratio |')
     print('|---|---|---|---|---|---|---|')
-    at_1k = {(r.target, r.executor, r.topics): r.result for r in runs if r.requested_hz == 1000 and 'error' not in r.result}
+    at_1k = {
+        (r.target, r.executor, r.topics): r.result
+        for r in runs
+        if r.requested_hz == 1000 and 'error' not in r.result
+    }
     pairs = (('node', 'relay'), ('node-objects', 'relay-objects'), ('node', 'relay-objects'))
     for topics in topic_sets:
         for executor in executors:
             for node_target, relay_target in pairs:
-                node, relay = at_1k.get((node_target, executor, topics)), at_1k.get((relay_target, executor, topics))
+                node, relay = (
+                    at_1k.get((node_target, executor, topics)),
+                    at_1k.get((relay_target, executor, topics)),
+                )
                 if node and relay:
-                    print(f"| {executor} | {topics} | {node_target} / {relay_target} | {node['drops']} / {relay['drops']} | "
-                          f"{node['p99_ms']:.2f} / {relay['p99_ms']:.2f} | {node['p99_ms'] / relay['p99_ms']:.2f} | "
+                    print(f'| {executor} | {topics} | {node_target} / {relay_target} | '
+                          f"{node['drops']} / {relay['drops']} | "
+                          f"{node['p99_ms']:.2f} / {relay['p99_ms']:.2f} | "
+                          f"{node['p99_ms'] / relay['p99_ms']:.2f} | "
                           f"{node['cpu_ms_per_output'] / relay['cpu_ms_per_output']:.2f} |")
     print('\nload average after: %.2f %.2f %.2f' % os.getloadavg())
 
@@ -417,8 +467,10 @@ def orchestrate(args: argparse.Namespace) -> int:
         for executor in ('single', 'events'):
             for target in TARGETS:
                 path = str(args.profile_dir / f'{target}_{executor}_1khz.prof')
-                run_one(Run(target, executor, 'default', 1000, 0), warmup, duration, drain, env, profile=path)
-                print(f'\n## cProfile of the {target} (executor {executor}, 1 kHz, default topics): top by tottime\n')
+                run_one(Run(target, executor, 'default', 1000, 0), warmup, duration, drain, env,
+                        profile=path)
+                print(f'\n## cProfile of the {target} (executor {executor}, 1 kHz, default '
+                      'topics): top by tottime\n')
                 stats = pstats.Stats(path)
                 stats.sort_stats('tottime').print_stats(18)
     if args.json:
@@ -436,12 +488,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--role', choices=('orchestrate', 'serve', 'drive'), default='orchestrate')
     parser.add_argument('--quick', action='store_true', help='short windows, fewer configurations')
     parser.add_argument('--json', type=Path, help="write every run's figures here")
-    parser.add_argument('--profile-dir', type=Path, help='also profile node and relay with cProfile into DIR')
+    parser.add_argument('--profile-dir', type=Path,
+                        help='also profile node and relay with cProfile into DIR')
     parser.add_argument('--target', choices=TARGETS, default='node')
     parser.add_argument('--executor', choices=EXECUTORS, default='single')
     parser.add_argument('--only', nargs='+', metavar='TARGET/EXECUTOR/TOPICS',
                         help='run just these 1 kHz configurations, e.g. node/events-loud/default')
-    parser.add_argument('--rate-hz', type=int, default=1000, help='with --only: the rate of those runs')
+    parser.add_argument('--rate-hz', type=int, default=1000,
+                        help='with --only: the rate of those runs')
     parser.add_argument('--profile', help='serve: write a cProfile of the spin to this file')
     parser.add_argument('--rate', type=float, default=1000.0)
     parser.add_argument('--warmup', type=float, default=2.0)
