@@ -68,11 +68,13 @@ def run_publisher(args: argparse.Namespace) -> int:
     names = [j.name for j in robot.joints]
     scales = [PRISMATIC_SCALE if j.type is JointType.PRISMATIC else 1.0 for j in robot.joints]
     context = rclpy.context.Context()
-    rclpy.init(args=sys.argv[:1], context=context)  # not our argv: "NAME:=VALUE" would read as a remap
+    # not our argv: "NAME:=VALUE" would read as a remap
+    rclpy.init(args=sys.argv[:1], context=context)
     node = rclpy.create_node('soak_publisher', context=context)
     try:
         publisher = node.create_publisher(
-            JointState, INPUT_TOPIC, QoSProfile(depth=args.depth, reliability=ReliabilityPolicy.RELIABLE)
+            JointState, INPUT_TOPIC,
+            QoSProfile(depth=args.depth, reliability=ReliabilityPolicy.RELIABLE),
         )
         deadline = time.monotonic() + MATCH_TIMEOUT
         while publisher.get_subscription_count() < 1:
@@ -100,10 +102,13 @@ def run_publisher(args: argparse.Namespace) -> int:
             message.header.stamp.sec = EPOCH_SEC + (seq * step_ns) // 1_000_000_000
             message.header.stamp.nanosec = (seq * step_ns) % 1_000_000_000
             message.position = [MOTION_AMPLITUDE * s * math.sin(p) for s, p in zip(scales, phases)]
-            message.velocity = [MOTION_AMPLITUDE * s * omega * math.cos(p) for s, p in zip(scales, phases)]
+            message.velocity = [
+                MOTION_AMPLITUDE * s * omega * math.cos(p) for s, p in zip(scales, phases)
+            ]
             publisher.publish(message)
         elapsed = time.perf_counter() - start
-        print(json.dumps({'sent': count, 'elapsed': elapsed, 'late_over_10ms': late, 'step_ns': step_ns}), flush=True)
+        print(json.dumps({'sent': count, 'elapsed': elapsed, 'late_over_10ms': late,
+                          'step_ns': step_ns}), flush=True)
         time.sleep(1.0)  # keep the writer alive while reliable samples drain
         return 0
     finally:
@@ -162,7 +167,9 @@ def run_soak(args: argparse.Namespace) -> int:
     received: list[int] = []
 
     def on_output(message: AccelStamped) -> None:
-        stamp_ns = (message.header.stamp.sec - EPOCH_SEC) * 1_000_000_000 + message.header.stamp.nanosec
+        stamp_ns = (
+            (message.header.stamp.sec - EPOCH_SEC) * 1_000_000_000 + message.header.stamp.nanosec
+        )
         received.append(round(stamp_ns / step_ns))
 
     diagnostics: dict[str, str] = {}
@@ -180,15 +187,20 @@ def run_soak(args: argparse.Namespace) -> int:
                     compute_means.append(mean)
 
     context = rclpy.context.Context()
-    rclpy.init(args=sys.argv[:1], context=context)  # not our argv: "NAME:=VALUE" would read as a remap
+    # not our argv: "NAME:=VALUE" would read as a remap
+    rclpy.init(args=sys.argv[:1], context=context)
     receiver = rclpy.create_node('soak_receiver', context=context)
     receiver.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(receiver)
     receiver.create_subscription(
-        AccelStamped, OUTPUT_TOPIC, on_output, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        AccelStamped, OUTPUT_TOPIC, on_output,
+        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
     )
-    node_cmd = args.node_command.split() if args.node_command else [sys.executable, '-m', 'manip_kinematics.node']
+    node_cmd = (
+        args.node_command.split() if args.node_command
+        else [sys.executable, '-m', 'manip_kinematics.node']
+    )
     node_cmd += ['--ros-args', '-p', f'description:={args.description}']
     for parameter in args.node_parameter:
         node_cmd += ['-p', parameter]
@@ -204,7 +216,8 @@ def run_soak(args: argparse.Namespace) -> int:
                 print(f'the node did not start (exit status {node.poll()}):\n{log.read()[-4000:]}')
                 return 2
         publisher = subprocess.Popen(
-            [sys.executable, __file__, '--role', 'publisher', '--rate', str(args.rate), '--duration', str(args.duration),
+            [sys.executable, __file__, '--role', 'publisher', '--rate', str(args.rate),
+             '--duration', str(args.duration),
              '--description', args.description, '--depth', str(args.depth)],
             env=env, stdout=subprocess.PIPE, text=True,
         )
@@ -256,43 +269,63 @@ def run_soak(args: argparse.Namespace) -> int:
     growth_mb = (final_rss - baseline_rss) / 1024 if final_rss and baseline_rss else math.nan
     cpu_share = (
         (final_cpu - baseline_cpu) / (final_time - baseline_time)
-        if final_cpu is not None and baseline_cpu is not None and baseline_time and final_time > baseline_time
+        if final_cpu is not None and baseline_cpu is not None and baseline_time
+        and final_time > baseline_time
         else math.nan
     )
-    print(f"domain {env['ROS_DOMAIN_ID']}, rate {args.rate:g} Hz, duration {args.duration:g} s, robot {args.description}")
-    print(f"publisher: sent {sent} in {sent_info.get('elapsed', math.nan):.2f} s, late by > 10 ms: {sent_info.get('late_over_10ms')}")
-    print(f'outputs received {len(received)} (expected {len(expected)} after a warm-up of {warmup}); '
-          f'drops {drops}; duplicates {duplicates}')
+    print(f"domain {env['ROS_DOMAIN_ID']}, rate {args.rate:g} Hz, duration {args.duration:g} s, "
+          f'robot {args.description}')
+    print(f"publisher: sent {sent} in {sent_info.get('elapsed', math.nan):.2f} s, "
+          f"late by > 10 ms: {sent_info.get('late_over_10ms')}")
+    print(f'outputs received {len(received)} (expected {len(expected)} after a warm-up of '
+          f'{warmup}); drops {drops}; duplicates {duplicates}')
     node_received = int(diagnostics.get('messages received', -1))
     node_published = int(diagnostics.get('outputs published', -1))
     median_compute = sorted(compute_means)[len(compute_means) // 2] if compute_means else math.nan
-    print(f'node diagnostics (last): received {node_received}, published {node_published}; callback time '
-          f"(median of the periods' means) {median_compute:.3f} ms; lost before the node's callback "
-          f'{sent - node_received}, between node and receiver {node_published - len(received)}')
-    print(f'node RSS: {baseline_rss} KiB after {args.settle:g} s settle, {final_rss} KiB at the end, peak {peak_rss} KiB; '
+    print(f'node diagnostics (last): received {node_received}, published {node_published}; '
+          'callback time '
+          f"(median of the periods' means) {median_compute:.3f} ms; lost before the node's "
+          f'callback {sent - node_received}, between node and receiver '
+          f'{node_published - len(received)}')
+    print(f'node RSS: {baseline_rss} KiB after {args.settle:g} s settle, {final_rss} KiB at the '
+          f'end, peak {peak_rss} KiB; '
           f'growth {growth_mb:.2f} MB (limit {args.rss_limit_mb:g} MB)')
-    per_message = (final_cpu - start_cpu) / max(node_received, 1) * 1e3 if final_cpu and start_cpu is not None else math.nan
-    print(f'node CPU: {100 * cpu_share:.0f} % of one core after the settle; ~{per_message:.2f} ms CPU per message '
+    per_message = (
+        (final_cpu - start_cpu) / max(node_received, 1) * 1e3
+        if final_cpu and start_cpu is not None else math.nan
+    )
+    print(f'node CPU: {100 * cpu_share:.0f} % of one core after the settle; '
+          f'~{per_message:.2f} ms CPU per message '
           f'the node received (whole run, all threads)')
     warnings = [line for line in node_log.splitlines() if 'WARN' in line or 'ERROR' in line]
-    print(f'node log: {len(warnings)} warning/error lines' + (f'; first: {warnings[0]}' if warnings else ''))
+    print(f'node log: {len(warnings)} warning/error lines'
+          + (f'; first: {warnings[0]}' if warnings else ''))
     passed = drops == 0 and sent > 0 and growth_mb < args.rss_limit_mb
     print('PASS' if passed else 'FAIL')
     return 0 if passed else 1
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--role', choices=('soak', 'publisher'), default='soak', help=argparse.SUPPRESS)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        '--role', choices=('soak', 'publisher'), default='soak', help=argparse.SUPPRESS
+    )
     parser.add_argument('--duration', type=float, default=600.0, help='s of publishing')
     parser.add_argument('--rate', type=float, default=1000.0, help='Hz')
-    parser.add_argument('--description', default='angular_3dof', help='bundled description or YAML path')
-    parser.add_argument('--settle', type=float, default=None, help='s before the RSS baseline (default: 10 %% of the duration, >= 2 s)')
+    parser.add_argument('--description', default='angular_3dof',
+                        help='bundled description or YAML path')
+    parser.add_argument('--settle', type=float, default=None,
+                        help='s before the RSS baseline (default: 10 %% of the duration, >= 2 s)')
     parser.add_argument('--rss-limit-mb', type=float, default=5.0)
     parser.add_argument('--depth', type=int, default=100, help='publisher queue depth (reliable)')
     parser.add_argument('--node-parameter', action='append', default=[], metavar='NAME:=VALUE',
                         help='extra node parameter, repeatable (e.g. executor:=events)')
-    parser.add_argument('--node-command', default='', help='command that starts the node (default: python -m manip_kinematics.node)')
+    parser.add_argument(
+        '--node-command', default='',
+        help='command that starts the node (default: python -m manip_kinematics.node)',
+    )
     args = parser.parse_args()
     if args.settle is None:
         args.settle = max(2.0, 0.1 * args.duration)
