@@ -332,7 +332,11 @@ class _Solution:
 def describe_parameters(
     direction: FloatArray, columns: Sequence[int] | npt.NDArray[np.int_], threshold: float = 0.05
 ) -> str:
-    """Describe a parameter direction in words: ``"0.71 m*cx + 0.71 m*cy"`` (largest positive)."""
+    """
+    Describe a parameter direction in words: ``"0.71 m*cx + 0.71 m*cy"``.
+
+    The largest component is made positive.
+    """
     vector = np.asarray(direction, dtype=np.float64) / np.linalg.norm(direction)
     if vector[np.argmax(np.abs(vector))] < 0.0:
         vector = -vector

@@ -264,7 +264,11 @@ class ChainMotion:
         return int(self.T.shape[0])
 
     def point_velocity(self, link: int, rho: FloatArray) -> FloatArray:
-        """Return ``v = Td_link [rho; 1]`` of a point fixed at ``rho`` in the link; ``(N, 3)``."""
+        """
+        Return the velocity of a point fixed at ``rho`` in the link frame.
+
+        ``v = Td_link [rho; 1]``; ``(N, 3)``.
+        """
         return self.Td[:, link, :3, :3] @ rho + self.Td[:, link, :3, 3]
 
     def point_acceleration(self, link: int, rho: FloatArray) -> FloatArray:

@@ -85,7 +85,11 @@ class Reactions:
 
 
 def link_bodies(robot: Robot, payload: RigidBody | None = None) -> list[RigidBody]:
-    """Return each link's body in its link frame, the payload lumped into the last link."""
+    """
+    Return each link's body in its link frame, the payload lumped into the last link.
+
+    The payload is given in the gripper frame.
+    """
     payload = robot.payload if payload is None else payload
     bodies = [joint.link.body for joint in robot.joints]
     if payload.mass > 0.0 or np.any(payload.inertia):
