@@ -161,11 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f'| node | {node_us:.1f} | {node_us / relay_us:.2f} |')
 
     stats = pstats.Stats(profile)
-    total = sum(
-        entry[3]
-        for key, entry in stats.stats.items()  # type: ignore[attr-defined]
-        if key[2] == '_on_joint_state'
-    )
+    total = sum(entry[3] for key, entry in stats.stats.items()  # type: ignore[attr-defined]
+                if key[2] == '_on_joint_state')
     print(f'\nnode callback under cProfile: {total / calls * 1e6:.1f} µs per input\n')
     print('| stage | µs per input (cProfile) | share |\n|---|---|---|')
     stages = {}

@@ -186,10 +186,8 @@ def drive(args: argparse.Namespace) -> int:
     probe_stamp = 0
     while time.monotonic() < deadline:  # discovery, then a few probe messages until outputs flow
         executor.spin_once(timeout_sec=0.02)
-        if (
-            publisher.get_subscription_count() > 0
-            and node.count_publishers(args.measure_topic) > 0
-        ):
+        if (publisher.get_subscription_count() > 0
+                and node.count_publishers(args.measure_topic) > 0):
             probe_stamp = time.time_ns()
             message.header.stamp.sec, message.header.stamp.nanosec = divmod(
                 probe_stamp, 1_000_000_000
@@ -293,11 +291,8 @@ def _measured_topic(topic_set: str) -> tuple[str, str, int]:
 def _target_command(target: str, executor: str, topic_set: str, profile: str | None) -> list[str]:
     python = sys.executable
     ros_args = ['--ros-args', '-p', f'description:={ROBOT}']
-    ros_args += [
-        arg
-        for name, value in TOPIC_SETS[topic_set].items()
-        for arg in ('-p', f'{name}:={str(value).lower()}')
-    ]
+    ros_args += [arg for name, value in TOPIC_SETS[topic_set].items()
+                 for arg in ('-p', f'{name}:={str(value).lower()}')]
     if target.startswith('node'):
         ros_args += ['-p', 'diagnostics_period:=1.0']
     if target.endswith('-objects'):
@@ -328,10 +323,8 @@ def _stop(process: subprocess.Popen[bytes]) -> None:
             process.wait()
 
 
-def run_one(
-    run: Run, warmup: float, duration: float, drain: float, env: dict[str, str],
-    profile: str | None = None,
-) -> Run:
+def run_one(run: Run, warmup: float, duration: float, drain: float, env: dict[str, str],
+            profile: str | None = None) -> Run:
     topic, type_name, count = _measured_topic(run.topics)
     run.outputs_per_input = count
     target = subprocess.Popen(_target_command(run.target, run.executor, run.topics, profile),
@@ -439,19 +432,14 @@ def orchestrate(args: argparse.Namespace) -> int:
           "rclpy's usual publishing.\n")
     print('| executor | topics | node / relay | drops | p99 (ms) | p99 ratio | CPU/input ratio |')
     print('|---|---|---|---|---|---|---|')
-    at_1k = {
-        (r.target, r.executor, r.topics): r.result
-        for r in runs
-        if r.requested_hz == 1000 and 'error' not in r.result
-    }
+    at_1k = {(r.target, r.executor, r.topics): r.result for r in runs
+             if r.requested_hz == 1000 and 'error' not in r.result}
     pairs = (('node', 'relay'), ('node-objects', 'relay-objects'), ('node', 'relay-objects'))
     for topics in topic_sets:
         for executor in executors:
             for node_target, relay_target in pairs:
-                node, relay = (
-                    at_1k.get((node_target, executor, topics)),
-                    at_1k.get((relay_target, executor, topics)),
-                )
+                node, relay = (at_1k.get((node_target, executor, topics)),
+                               at_1k.get((relay_target, executor, topics)))
                 if node and relay:
                     print(f'| {executor} | {topics} | {node_target} / {relay_target} | '
                           f"{node['drops']} / {relay['drops']} | "

@@ -27,10 +27,8 @@ LAG_SEARCH = 0.2  # s, the lag is searched in [-LAG_SEARCH, LAG_SEARCH]
 GOLDEN_TOLERANCE = 1e-7  # s
 
 
-def run_case(
-    rate: float, freq: float, window: int, order: int, measured_velocity: bool,
-    args: argparse.Namespace,
-):
+def run_case(rate: float, freq: float, window: int, order: int, measured_velocity: bool,
+             args: argparse.Namespace):
     rng = np.random.default_rng(args.seed)
     count = int(args.duration * rate)
     local = np.arange(count) / rate
@@ -105,17 +103,13 @@ def main() -> None:
     parser.add_argument('--amplitude', type=float, default=1.0, help='rad')
     parser.add_argument('--duration', type=float, default=3.0, help='s per case')
     parser.add_argument('--settle', type=float, default=0.5, help='s ignored at the start')
-    parser.add_argument(
-        '--jitter', type=float, default=0.0,
-        help='stamp jitter, fraction of the period (uniform +-)',
-    )
+    parser.add_argument('--jitter', type=float, default=0.0,
+                        help='stamp jitter, fraction of the period (uniform +-)')
     parser.add_argument(
         '--resolution', type=float, default=0.0, help='position quantisation step, rad (0: none)'
     )
-    parser.add_argument(
-        '--velocity-noise', type=float, default=0.0,
-        help='std of white noise on measured qd, rad/s',
-    )
+    parser.add_argument('--velocity-noise', type=float, default=0.0,
+                        help='std of white noise on measured qd, rad/s')
     parser.add_argument('--seed', type=int, default=1)
     args = parser.parse_args()
     print(

@@ -465,8 +465,8 @@ def check_copy_is_imported(tree: Path) -> None:
     """
     Check that the tests import the copy, not the working tree.
 
-    The copy, not the working tree, must be what the tests import: the package and its
-    compiled kernel (an editable install's finder could supply the working tree's).
+    Both the package and its compiled kernel (an editable install's finder could supply the
+    working tree's).
     """
     env = dict(os.environ, PYTHONPATH=str(tree))
     code = ('import sys, manip_kinematics, manip_kinematics._kernel as k; '

@@ -322,10 +322,9 @@ def main() -> int:
     parser.add_argument('--depth', type=int, default=100, help='publisher queue depth (reliable)')
     parser.add_argument('--node-parameter', action='append', default=[], metavar='NAME:=VALUE',
                         help='extra node parameter, repeatable (e.g. executor:=events)')
-    parser.add_argument(
-        '--node-command', default='',
-        help='command that starts the node (default: python -m manip_kinematics.node)',
-    )
+    parser.add_argument('--node-command', default='',
+                        help='command that starts the node (default: python -m '
+                             'manip_kinematics.node)')
     args = parser.parse_args()
     if args.settle is None:
         args.settle = max(2.0, 0.1 * args.duration)

@@ -278,11 +278,11 @@ class ExternalLoads:
         efforts: list[FloatArray | None],
     ) -> tuple[Outputs, list[SampleEstimate | None]]:
         """
-        Add the tool wrench to ``outputs`` and estimate the external wrench.
+        Return ``outputs`` with the tool wrench added, and the external wrench estimates.
 
-        ``outputs`` of ``N`` samples (joint positions ``q`` ``(N, n)``, their stamps and
-        measured efforts) with the tool wrench added where one is used, and the estimate of each
-        sample whose efforts were measured (``None`` elsewhere).
+        For ``N`` samples (joint positions ``q`` ``(N, n)``, their stamps and measured efforts):
+        the tool wrench is added where one is used; the estimate is made for each sample whose
+        efforts were measured (``None`` elsewhere).
         """
         count = len(stamps_ns)
         chosen = (

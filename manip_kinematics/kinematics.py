@@ -168,11 +168,8 @@ class ChainPlan:
         # t = sin(q scale + phase): (1, sin q, cos q) for revolute joints, (1, 0, 0) for prismatic
         # ones (whose s = q is filled in afterwards).
         trig_scale = np.where(prismatic[:, None, None], 0.0, np.array([0.0, 1.0, 1.0]))
-        trig_phase = np.where(
-            prismatic[:, None, None],
-            np.array([0.5 * np.pi, 0.0, 0.0]),
-            np.array([0.5 * np.pi, 0.0, 0.5 * np.pi]),
-        )
+        trig_phase = np.where(prismatic[:, None, None], np.array([0.5 * np.pi, 0.0, 0.0]),
+                              np.array([0.5 * np.pi, 0.0, 0.5 * np.pi]))
         # the block matrix [[A, Ad, Add], [0, A, 2 Ad], [0, 0, A]] against
         # w = (1, qd, qdd, qd^2) (x) t
         step_basis = np.zeros((dof, 4, 3, 12, 12))
@@ -217,10 +214,8 @@ def joint_samples(
     """
     if type(q) is np.ndarray and type(qd) is np.ndarray and type(qdd) is np.ndarray:
         single = (len(robot.joints),)
-        if (
-            q.shape == qd.shape == qdd.shape == single
-            and q.dtype is qd.dtype is qdd.dtype is _FLOAT64
-        ):
+        if (q.shape == qd.shape == qdd.shape == single
+                and q.dtype is qd.dtype is qdd.dtype is _FLOAT64):
             # the common single sample
             return q.reshape(1, -1), qd.reshape(1, -1), qdd.reshape(1, -1)
     q, qd, qdd = (
@@ -302,14 +297,8 @@ def _joint_matrices(plan: ChainPlan, q: FloatArray) -> FloatArray:
     return (_trig_terms(plan, q) @ plan.basis).reshape(q.shape[::-1] + (3, 4, 4))
 
 
-def _jet_rows(
-    plan: ChainPlan,
-    q: FloatArray,
-    qd: FloatArray,
-    qdd: FloatArray,
-    rows: FloatArray,
-    step: FloatArray | None,
-) -> None:
+def _jet_rows(plan: ChainPlan, q: FloatArray, qd: FloatArray, qdd: FloatArray, rows: FloatArray,
+              step: FloatArray | None) -> None:
     """
     Fill ``rows`` (joint-major ``(n, N, 4, 12)``) with ``[T_i, Td_i, Tdd_i]`` (module doc).
 
@@ -321,15 +310,8 @@ def _jet_rows(
     qd4 = qd.T[:, :, None, None]
     if step is None or samples <= SMALL_BATCH:
         # every block entry is linear in w = (1, qd, qdd, qd^2) (x) t: one product builds them all
-        speeds = np.concatenate(
-            (
-                np.ones((dof, samples, 1)),
-                qd.T[..., None],
-                qdd.T[..., None],
-                (qd.T * qd.T)[..., None],
-            ),
-            axis=2,
-        )
+        speeds = np.concatenate((np.ones((dof, samples, 1)), qd.T[..., None], qdd.T[..., None],
+                                 (qd.T * qd.T)[..., None]), axis=2)
         w = (speeds[..., :, None] * _trig_terms(plan, q)[..., None, :]).reshape(
             dof, samples, 1, 12
         )
@@ -481,12 +463,11 @@ def batch_motion(
     plan: ChainPlan, q: FloatArray, qd: FloatArray, qdd: FloatArray
 ) -> tuple[FloatArray, FloatArray, GripperMotion]:
     """
-    Compute the motion that ``compute_outputs`` needs of a batch.
+    Compute what :func:`~manip_kinematics.outputs.compute_outputs` needs of a batch.
 
-    What :func:`~manip_kinematics.outputs.compute_outputs` needs of ``(N, n)`` samples
-    (:func:`joint_samples`), by the robot's ``plan``: ``T_i`` and ``Tdd_i`` of every link,
-    ``(N, n, 4, 4)``, and the gripper motion (the angular rates ``[w]x = Rd R^T`` of the last
-    link only).
+    For ``(N, n)`` samples (:func:`joint_samples`), by the robot's ``plan``: ``T_i`` and ``Tdd_i``
+    of every link, ``(N, n, 4, 4)``, and the gripper motion (the angular rates ``[w]x = Rd R^T``
+    of the last link only).
     """
     frames, rates = _chain_frames(plan, q, qd, qdd, slice(-1, None))
     T, Td, Tdd = frames[..., 0:4], frames[..., 4:8], frames[..., 8:12]

@@ -252,11 +252,10 @@ def frame_reactions(links: LinkArrays, T: FloatArray, Tdd: FloatArray) -> Reacti
 
 class SampleReactionWork(SampleWork):
     """
-    Work buffers of the one-sample path: :class:`SampleWork` plus the kinetostatic equations.
+    :class:`SampleWork` plus the buffers of the kinetostatic equations for one sample.
 
-    The buffers of the kinetostatic equations for one sample (:meth:`outputs`; module doc): every
-    step one numpy call on views made once. Owned by its maker, one thread at a time
-    (:class:`~manip_kinematics.outputs.Workspace`).
+    Solved by :meth:`outputs` (module doc), every step one numpy call on views made once. Owned by
+    its maker, one thread at a time (:class:`~manip_kinematics.outputs.Workspace`).
 
     The kinematics runs from a base accelerating at ``-g``, so its rows hold
     ``H_i = Tdd_i - g e4^T`` (``relative``, top 3 rows) and its gripper map adds ``g`` back;
