@@ -1,5 +1,7 @@
-"""Core benchmark: single-sample latency and batch throughput of ``compute_outputs`` against
-Pinocchio called from Python in the same run.
+"""
+Core benchmark: single-sample latency and batch throughput of ``compute_outputs``.
+
+Against Pinocchio called from Python in the same run.
 
     .venv/bin/python bench/bench_core.py [--quick] [--json results.json]
 
@@ -25,37 +27,40 @@ same-run ratios are meant to be compared across runs.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
 import json
 import os
+from pathlib import Path
 import platform
 import statistics
 import sys
 import time
-from collections.abc import Callable
-from dataclasses import asdict, dataclass
-from pathlib import Path
-
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "test"))  # reference_pinocchio, random_chains
+sys.path.insert(0, str(ROOT / 'test'))  # reference_pinocchio, random_chains
 
-import pinocchio as pin  # noqa: E402
-from random_chains import random_states, seven_joint_chain  # noqa: E402
-from reference_pinocchio import PinocchioArm, build  # noqa: E402
-
-from manip_kinematics.description import Robot, bundled_descriptions, load_description  # noqa: E402
+from manip_kinematics.description import (  # noqa: E402
+    bundled_descriptions,
+    load_description,
+    Robot,
+)
 from manip_kinematics.kinematics import chain_motion, gripper_motion  # noqa: E402
 from manip_kinematics.kinetostatics import reactions  # noqa: E402
 from manip_kinematics.outputs import compute_outputs, make_workspace  # noqa: E402
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+from random_chains import random_states, seven_joint_chain  # noqa: E402
+from reference_pinocchio import build, PinocchioArm  # noqa: E402
 
-TARGET_ROBOT = "ur5e"
+TARGET_ROBOT = 'ur5e'
 SINGLE_TARGET_US = 150.0
 """Issue 6: all outputs of one ur5e sample within this many microseconds."""
 BATCH_TARGET_RATIO = 3.0
 """Issue 6: batch throughput at least this many times the Pinocchio Python loop's."""
 AGREEMENT_TOLERANCE = 1e-9
-"""Largest difference to Pinocchio accepted by the sanity check (the tests hold 1e-12 and better)."""
+"""Largest difference to Pinocchio accepted by the sanity check (the tests hold 1e-12 and
+better)."""
 SAMPLE_POOL = 64
 """Distinct random samples cycled through by the single-sample loops."""
 
@@ -81,8 +86,10 @@ class BatchResult:
     pinocchio_loop_timed_samples: int
 
 
-def pinocchio_outputs(arm: PinocchioArm, dof: int) -> Callable[[np.ndarray, np.ndarray, np.ndarray], tuple]:
-    """The Pinocchio calls that give the same quantities as ``compute_outputs``."""
+def pinocchio_outputs(
+    arm: PinocchioArm, dof: int
+) -> Callable[[np.ndarray, np.ndarray, np.ndarray], tuple]:
+    """Return the Pinocchio calls that give the same quantities as ``compute_outputs``."""
     model, data, frame = arm.model, arm.data, arm.gripper_frame
     world, local = pin.LOCAL_WORLD_ALIGNED, pin.LOCAL
     joints = range(1, dof + 1)
@@ -102,8 +109,10 @@ def pinocchio_outputs(arm: PinocchioArm, dof: int) -> Callable[[np.ndarray, np.n
     return outputs
 
 
-def max_difference(robot: Robot, arm: PinocchioArm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> float:
-    """Largest difference between our outputs and Pinocchio's over the given samples."""
+def max_difference(
+    robot: Robot, arm: PinocchioArm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+) -> float:
+    """Return the largest difference between our outputs and Pinocchio's over the samples."""
     ours = compute_outputs(robot, q, qd, qdd)
     theirs = pinocchio_outputs(arm, robot.dof)
     worst = 0.0
@@ -121,7 +130,7 @@ def max_difference(robot: Robot, arm: PinocchioArm, q: np.ndarray, qd: np.ndarra
 
 
 def time_block(function: Callable[[int], object], calls: int) -> float:
-    """Seconds per call of ``function(k)`` over ``calls`` calls."""
+    """Return the seconds per call of ``function(k)`` over ``calls`` calls."""
     started = time.perf_counter()
     for k in range(calls):
         function(k)
@@ -159,31 +168,39 @@ def bench_single(robot: Robot, repeats: int, calls: int) -> SingleResult:
 
 
 def bench_stages(robot: Robot, repeats: int, calls: int) -> dict[str, float]:
-    """Median µs per single-sample call of each core stage (where the time goes): the public
-    stage functions (they build the robot's constants per call), then the stages of the
+    """
+    Return the median µs per single-sample call of each core stage (where the time goes).
+
+    The public stage functions (they build the robot's constants per call), then the stages of the
     one-sample path ``compute_outputs(workspace, ...)`` takes (``path: ...``: the kinematics
     recursion, the gripper map, the reactions), the call itself, and the one-off forms: making a
-    workspace, and ``compute_outputs(robot, ...)``, which makes one per call."""
+    workspace, and ``compute_outputs(robot, ...)``, which makes one per call.
+    """
     states = random_states(robot, seed=2, samples=1)
     q, qd, qdd = states.q[0], states.qd[0], states.qdd[0]
     chain = chain_motion(robot, q, qd, qdd)
     workspace = make_workspace(robot)
     work, links = workspace.sample.run(states.q, states.qd, states.qdd), workspace.links
     stages: dict[str, Callable[[int], object]] = {
-        "chain_motion": lambda k: chain_motion(robot, q, qd, qdd),
-        "gripper_motion": lambda k: gripper_motion(robot, chain),
-        "reactions": lambda k: reactions(robot, chain),
-        "path: kinematics": lambda k: work.run(states.q, states.qd, states.qdd),
-        "path: gripper": lambda k: work.gripper(),
-        "path: reactions": lambda k: work.reactions(links),
-        "compute_outputs": lambda k: compute_outputs(workspace, q, qd, qdd),
-        "make_workspace": lambda k: make_workspace(robot),
-        "compute_outputs(robot, ...)": lambda k: compute_outputs(robot, q, qd, qdd),
+        'chain_motion': lambda k: chain_motion(robot, q, qd, qdd),
+        'gripper_motion': lambda k: gripper_motion(robot, chain),
+        'reactions': lambda k: reactions(robot, chain),
+        'path: kinematics': lambda k: work.run(states.q, states.qd, states.qdd),
+        'path: gripper': lambda k: work.gripper(),
+        'path: reactions': lambda k: work.reactions(links),
+        'compute_outputs': lambda k: compute_outputs(workspace, q, qd, qdd),
+        'make_workspace': lambda k: make_workspace(robot),
+        'compute_outputs(robot, ...)': lambda k: compute_outputs(robot, q, qd, qdd),
     }
-    return {name: statistics.median(time_block(f, calls) for _ in range(repeats)) * 1e6 for name, f in stages.items()}
+    return {
+        name: statistics.median(time_block(f, calls) for _ in range(repeats)) * 1e6
+        for name, f in stages.items()
+    }
 
 
-def bench_batch(robot: Robot, samples: int, chunk: int, loop_samples: int, repeats: int) -> BatchResult:
+def bench_batch(
+    robot: Robot, samples: int, chunk: int, loop_samples: int, repeats: int
+) -> BatchResult:
     states = random_states(robot, seed=3, samples=min(samples, chunk))
     q, qd, qdd = states.q, states.qd, states.qdd
     theirs = pinocchio_outputs(build(robot), robot.dof)
@@ -212,25 +229,27 @@ def bench_batch(robot: Robot, samples: int, chunk: int, loop_samples: int, repea
         theirs_t.append(theirs_run())
     ours_rate = samples / statistics.median(ours_t)
     theirs_rate = samples / statistics.median(theirs_t)
-    return BatchResult(robot.name, samples, ours_rate, theirs_rate, ours_rate / theirs_rate, loop_samples)
+    return BatchResult(
+        robot.name, samples, ours_rate, theirs_rate, ours_rate / theirs_rate, loop_samples
+    )
 
 
 def machine() -> dict[str, object]:
-    model = "unknown"
+    model = 'unknown'
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                model = line.split(':', 1)[1].strip()
                 break
     except OSError:
         pass
     return {
-        "cpu": model,
-        "cores": os.cpu_count(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "pinocchio": pin.__version__,
-        "date": time.strftime("%Y-%m-%d %H:%M %Z"),
+        'cpu': model,
+        'cores': os.cpu_count(),
+        'python': platform.python_version(),
+        'numpy': np.__version__,
+        'pinocchio': pin.__version__,
+        'date': time.strftime('%Y-%m-%d %H:%M %Z'),
     }
 
 
@@ -239,14 +258,20 @@ def robots() -> list[Robot]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="fewer repeats and smaller batches (a smoke run)")
-    parser.add_argument("--repeats", type=int, help="timing blocks per figure (median taken); default 9, quick 3")
-    parser.add_argument("--calls", type=int, help="calls per single-sample timing block; default 400, quick 100")
-    parser.add_argument("--batch", type=int, nargs="+", help="batch sizes; default 100000 1000000, quick 20000")
-    parser.add_argument("--chunk", type=int, default=100_000, help="samples per compute_outputs call in a batch")
-    parser.add_argument("--loop-samples", type=int, help="samples of the timed Pinocchio loop; default 20000, quick 2000")
-    parser.add_argument("--json", type=Path, help="also write the results here")
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--quick', action='store_true',
+                        help='fewer repeats and smaller batches (a smoke run)')
+    parser.add_argument('--repeats', type=int,
+                        help='timing blocks per figure (median taken); default 9, quick 3')
+    parser.add_argument('--calls', type=int,
+                        help='calls per single-sample timing block; default 400, quick 100')
+    parser.add_argument('--batch', type=int, nargs='+',
+                        help='batch sizes; default 100000 1000000, quick 20000')
+    parser.add_argument('--chunk', type=int, default=100_000,
+                        help='samples per compute_outputs call in a batch')
+    parser.add_argument('--loop-samples', type=int,
+                        help='samples of the timed Pinocchio loop; default 20000, quick 2000')
+    parser.add_argument('--json', type=Path, help='also write the results here')
     args = parser.parse_args(argv)
     repeats = args.repeats or (3 if args.quick else 9)
     calls = args.calls or (100 if args.quick else 400)
@@ -256,55 +281,59 @@ def main(argv: list[str] | None = None) -> int:
     info = machine()
     load_before = os.getloadavg()
     print(f"# core benchmark  {info['date']}")
-    print(f"machine: {info['cpu']}, {info['cores']} cores; python {info['python']}, numpy {info['numpy']}, "
-          f"pinocchio {info['pinocchio']}")
-    print("load average (1, 5, 15 min) before: %.2f %.2f %.2f" % load_before)
-    print(f"\n## single sample, all outputs (median of {repeats} blocks of {calls} calls)\n")
-    print("| robot | joints | ours (µs) | Pinocchio (µs) | ours / Pinocchio | ours min..max (µs) | max |diff| |")
-    print("|---|---|---|---|---|---|---|")
+    print(f"machine: {info['cpu']}, {info['cores']} cores; python {info['python']}, "
+          f"numpy {info['numpy']}, pinocchio {info['pinocchio']}")
+    print('load average (1, 5, 15 min) before: %.2f %.2f %.2f' % load_before)
+    print(f'\n## single sample, all outputs (median of {repeats} blocks of {calls} calls)\n')
+    print('| robot | joints | ours (µs) | Pinocchio (µs) | ours / Pinocchio | ours min..max (µs) '
+          '| max |diff| |')
+    print('|---|---|---|---|---|---|---|')
     singles = []
     for robot in robots():
         result = bench_single(robot, repeats, calls)
         singles.append(result)
-        print(f"| {result.robot} | {result.dof} | {result.ours_us:.1f} | {result.pinocchio_us:.1f} | "
-              f"{result.ratio:.2f} | {result.ours_spread_us[0]:.1f}..{result.ours_spread_us[1]:.1f} | "
-              f"{result.max_difference:.1e} |", flush=True)
+        print(f'| {result.robot} | {result.dof} | {result.ours_us:.1f} | '
+              f'{result.pinocchio_us:.1f} | {result.ratio:.2f} | '
+              f'{result.ours_spread_us[0]:.1f}..{result.ours_spread_us[1]:.1f} | '
+              f'{result.max_difference:.1e} |', flush=True)
     target = load_description(TARGET_ROBOT)
     stages = bench_stages(target, repeats, calls)
-    print(f"\n{TARGET_ROBOT} stages (µs per call): " + ", ".join(f"{k} {v:.1f}" for k, v in stages.items()))
+    print(f'\n{TARGET_ROBOT} stages (µs per call): '
+          + ', '.join(f'{k} {v:.1f}' for k, v in stages.items()))
 
     batch_repeats = 3
-    print(f"\n## batch, {TARGET_ROBOT} (median of {batch_repeats} runs; Pinocchio loop timed "
-          f"on {loop_samples} samples and scaled)\n")
-    print("| samples | ours (samples/s) | Pinocchio loop (samples/s) | ours / Pinocchio |")
-    print("|---|---|---|---|")
+    print(f'\n## batch, {TARGET_ROBOT} (median of {batch_repeats} runs; Pinocchio loop timed '
+          f'on {loop_samples} samples and scaled)\n')
+    print('| samples | ours (samples/s) | Pinocchio loop (samples/s) | ours / Pinocchio |')
+    print('|---|---|---|---|')
     batch_results = []
     for samples in batches:
         result = bench_batch(target, samples, args.chunk, loop_samples, batch_repeats)
         batch_results.append(result)
-        print(f"| {samples:,} | {result.ours_samples_per_s:,.0f} | {result.pinocchio_loop_samples_per_s:,.0f} | "
-              f"{result.ratio:.2f} |", flush=True)
+        print(f'| {samples:,} | {result.ours_samples_per_s:,.0f} | '
+              f'{result.pinocchio_loop_samples_per_s:,.0f} | {result.ratio:.2f} |', flush=True)
 
     load_after = os.getloadavg()
-    print("\nload average (1, 5, 15 min) after: %.2f %.2f %.2f" % load_after)
+    print('\nload average (1, 5, 15 min) after: %.2f %.2f %.2f' % load_after)
     single_target = next(r for r in singles if r.robot == TARGET_ROBOT)
     agreement = max(r.max_difference for r in singles)
-    print("\n## targets (issue 6)\n")
-    print(f"- single sample {TARGET_ROBOT} <= {SINGLE_TARGET_US:.0f} µs: {single_target.ours_us:.1f} µs -> "
+    print('\n## targets (issue 6)\n')
+    print(f'- single sample {TARGET_ROBOT} <= {SINGLE_TARGET_US:.0f} µs: '
+          f'{single_target.ours_us:.1f} µs -> '
           f"{'met' if single_target.ours_us <= SINGLE_TARGET_US else 'NOT met'}")
     worst_batch = min(r.ratio for r in batch_results)
-    print(f"- batch >= {BATCH_TARGET_RATIO:.0f}x the Pinocchio loop: {worst_batch:.2f}x -> "
+    print(f'- batch >= {BATCH_TARGET_RATIO:.0f}x the Pinocchio loop: {worst_batch:.2f}x -> '
           f"{'met' if worst_batch >= BATCH_TARGET_RATIO else 'NOT met'}")
-    print(f"- agreement with Pinocchio: max |diff| {agreement:.1e} "
+    print(f'- agreement with Pinocchio: max |diff| {agreement:.1e} '
           f"({'ok' if agreement <= AGREEMENT_TOLERANCE else 'MISMATCH'})")
     if args.json:
         args.json.write_text(json.dumps({
-            "machine": info, "load_before": load_before, "load_after": load_after,
-            "single": [asdict(r) for r in singles], "stages_us": stages,
-            "batch": [asdict(r) for r in batch_results],
+            'machine': info, 'load_before': load_before, 'load_after': load_after,
+            'single': [asdict(r) for r in singles], 'stages_us': stages,
+            'batch': [asdict(r) for r in batch_results],
         }, indent=2))
     return 0 if agreement <= AGREEMENT_TOLERANCE else 1
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -1,4 +1,5 @@
-"""A null relay: the live node's I/O with none of its work, the baseline of ``bench_live.py``.
+r"""
+A null relay: the live node's I/O with none of its work, the baseline of ``bench_live.py``.
 
 It subscribes to ``joint_states`` with the node's QoS and, for every message, publishes the same
 number and types of messages as ``kinematics_node`` would (the topics of
@@ -13,22 +14,17 @@ handlers, and ``-p executor:=single|events`` picks the executor (the same
 :func:`manip_kinematics.node.spin_until_shutdown` loop as the node's main()). What the node costs
 beyond this relay is the math, the estimation and the message filling.
 
-    .venv/bin/python bench/null_relay.py --ros-args -p description:=ur5e -p publish_reactions:=false
+    .venv/bin/python bench/null_relay.py --ros-args -p description:=ur5e \
+        -p publish_reactions:=false
 """
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Sequence
+import sys
 from typing import Any
 
-import numpy as np
 from builtin_interfaces.msg import Time
-from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import JointState
-
 from manip_kinematics import outputs as contract
 from manip_kinematics.cdr import header_stamp
 from manip_kinematics.description import load_description
@@ -41,10 +37,17 @@ from manip_kinematics.node import (
     selected_topics,
     subscription_events,
 )
-from manip_kinematics.outputs import WrenchFrame, output_topics
+from manip_kinematics.outputs import output_topics, WrenchFrame
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
 
-RELAY_NAME = "null_relay"
-FLAGS = ("publish_unstamped", "publish_local", "publish_stamped", "publish_reactions", "publish_efforts")
+RELAY_NAME = 'null_relay'
+FLAGS = (
+    'publish_unstamped', 'publish_local', 'publish_stamped', 'publish_reactions', 'publish_efforts'
+)
 
 
 class NullRelay(Node):
@@ -52,12 +55,12 @@ class NullRelay(Node):
 
     def __init__(self, node_name: str = RELAY_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        description = str(self.declare_parameter("description", "angular_3dof").value)
-        wrench_frame = WrenchFrame(str(self.declare_parameter("wrench_frame", "link").value))
-        input_qos = str(self.declare_parameter("input_qos", "reliable").value)
-        self.executor_name = str(self.declare_parameter("executor", "single").value)
+        description = str(self.declare_parameter('description', 'angular_3dof').value)
+        wrench_frame = WrenchFrame(str(self.declare_parameter('wrench_frame', 'link').value))
+        input_qos = str(self.declare_parameter('input_qos', 'reliable').value)
+        self.executor_name = str(self.declare_parameter('executor', 'single').value)
         flags = {name: bool(self.declare_parameter(name, True).value) for name in FLAGS}
-        serialized = bool(self.declare_parameter("publish_serialized", True).value)
+        serialized = bool(self.declare_parameter('publish_serialized', True).value)
         robot = load_description(description)
         self.topics = selected_topics(output_topics(robot, wrench_frame), flags)
         form = SerializedOutputMessages if serialized else OutputMessages
@@ -69,10 +72,11 @@ class NullRelay(Node):
                                   event_callbacks=publisher_events(self, topic.name))
             for topic in self.topics
         ]
-        qos = (qos_profile_sensor_data if input_qos == "sensor_data"
+        qos = (qos_profile_sensor_data if input_qos == 'sensor_data'
                else QoSProfile(depth=INPUT_DEPTH, reliability=ReliabilityPolicy.RELIABLE))
         self.create_subscription(JointState, contract.INPUT_TOPIC, self._on_joint_state, qos,
-                                 event_callbacks=subscription_events(self, contract.INPUT_TOPIC), raw=True)
+                                 event_callbacks=subscription_events(self, contract.INPUT_TOPIC),
+                                 raw=True)
         self.relayed = 0
 
     def _on_joint_state(self, message: bytes) -> None:
@@ -91,5 +95,5 @@ def main(args: Sequence[str] | None = None) -> int:
     return run_node(NullRelay, args, RELAY_NAME)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

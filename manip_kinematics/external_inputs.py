@@ -1,6 +1,8 @@
-"""Loads from outside the arm on the node's per-input path (no rclpy): the ``tool_wrench`` input
-and the external wrench estimated from measured efforts (issue 14; the method is
-:mod:`manip_kinematics.external`, the conventions docs/external_loads.md).
+"""
+Loads from outside the arm on the node's per-input path (no rclpy).
+
+The ``tool_wrench`` input and the external wrench estimated from measured efforts (issue 14; the
+method is :mod:`manip_kinematics.external`, the conventions docs/external_loads.md).
 
     tool_wrench (stamp, frame_id, [F; M]) --ToolWrenchBuffer.offer--> the recent wrenches
     samples, Outputs --ExternalLoads.apply--> Outputs with the tool wrench, one estimate per sample
@@ -25,29 +27,28 @@ the whole external wrench and can be compared with a wrist sensor's reading.
 from __future__ import annotations
 
 import bisect
+from dataclasses import dataclass
 import math
 import struct
-from dataclasses import dataclass
-
-import numpy as np
-import numpy.typing as npt
 
 from manip_kinematics.cdr import CDR_HEADER_SIZE, CDR_LITTLE_ENDIAN
 from manip_kinematics.description import Robot
 from manip_kinematics.external import (
-    ChainFrames,
-    WrenchConvention,
-    WrenchEstimate,
     chain_frames,
+    ChainFrames,
     describe_direction,
     estimate_external_wrench,
     frame_names,
     gripper_jacobian,
     with_external_wrench,
     wrench_at_gripper,
+    WrenchConvention,
+    WrenchEstimate,
 )
 from manip_kinematics.kinetostatics import Reactions
 from manip_kinematics.outputs import Outputs
+import numpy as np
+import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -56,44 +57,51 @@ TOOL_WRENCH_HISTORY = 32
 #: Distinct frame ids whose lookup is remembered (a hostile stream of names stays bounded).
 FRAME_CACHE_LIMIT = 64
 #: Why a tool_wrench message is refused (counted in ``ToolWrenchBuffer.refused``).
-REFUSAL_REASONS = ("unknown_frame", "non_finite", "absurd_magnitude", "undecodable")
+REFUSAL_REASONS = ('unknown_frame', 'non_finite', 'absurd_magnitude', 'undecodable')
 #: Why a sample uses no tool wrench (counted in ``ToolWrenchBuffer.unused``).
-UNUSED_REASONS = ("none_received", "stale", "ahead")
+UNUSED_REASONS = ('none_received', 'stale', 'ahead')
 #: A fit whose condition number is above this is reported as ill-conditioned on /diagnostics.
 ILL_CONDITIONED = 1e3
 #: Most bytes after a WrenchStamped's last field (CDR end padding).
 _MAX_END_PADDING = 8
-_STAMP = struct.Struct("<iI")
-_U32 = struct.Struct("<I")
+_STAMP = struct.Struct('<iI')
+_U32 = struct.Struct('<I')
 
 
 def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
-    """``(sec, nanosec, frame_id, [fx, fy, fz, tx, ty, tz])`` of a little-endian CDR
-    geometry_msgs/WrenchStamped, or ``None`` for another encoding; ``ValueError`` for bytes that
-    are truncated or inconsistent. Layout after the encapsulation header: ``int32 sec, uint32
-    nanosec, string frame_id`` (uint32 length with the NUL, bytes, NUL), then 6 float64, 8-aligned
-    from the end of the encapsulation header."""
+    """
+    Parse a little-endian CDR geometry_msgs/WrenchStamped.
+
+    Returns ``(sec, nanosec, frame_id, [fx, fy, fz, tx, ty, tz])``, or ``None`` for another
+    encoding; ``ValueError`` for bytes that are truncated or inconsistent. Layout after the
+    encapsulation header: ``int32 sec, uint32 nanosec, string frame_id`` (uint32 length with the
+    NUL, bytes, NUL), then 6 float64, 8-aligned from the end of the encapsulation header.
+    """
     if raw[:2] != CDR_LITTLE_ENDIAN[:2]:
         return None
     body = memoryview(raw)[CDR_HEADER_SIZE:]
     if len(body) < 12:
-        raise ValueError(f"truncated WrenchStamped ({len(raw)} bytes)")
+        raise ValueError(f'truncated WrenchStamped ({len(raw)} bytes)')
     sec, nanosec = _STAMP.unpack_from(body, 0)
     length = _U32.unpack_from(body, 8)[0]
     if length < 1 or 12 + length > len(body) or body[12 + length - 1] != 0:
-        raise ValueError("bad frame_id string in WrenchStamped")
-    frame_id = bytes(body[12 : 12 + length - 1]).decode("utf-8")
+        raise ValueError('bad frame_id string in WrenchStamped')
+    frame_id = bytes(body[12:12 + length - 1]).decode('utf-8')
     start = (12 + length + 7) & ~7
     if not 0 <= len(body) - (start + 48) <= _MAX_END_PADDING:
-        raise ValueError(f"WrenchStamped of {len(raw)} bytes does not end after its 6 numbers")
-    values = np.frombuffer(body, dtype="<f8", count=6, offset=start).astype(np.float64)
+        raise ValueError(f'WrenchStamped of {len(raw)} bytes does not end after its 6 numbers')
+    values = np.frombuffer(body, dtype='<f8', count=6, offset=start).astype(np.float64)
     return int(sec), int(nanosec), frame_id, values
 
 
 @dataclass(frozen=True)
 class ToolWrench:
-    """One accepted tool wrench: ``stamp`` (ns), ``frame`` (a name of ``frame_names(robot)``, the
-    prefix removed) and ``values`` ``[F; M]`` ``(6,)`` as given, before the convention."""
+    """
+    One accepted tool wrench.
+
+    ``stamp`` (ns), ``frame`` (a name of ``frame_names(robot)``, the prefix removed) and
+    ``values`` ``[F; M]`` ``(6,)`` as given, before the convention.
+    """
 
     stamp: int
     frame: str
@@ -113,7 +121,7 @@ class ToolWrenchBuffer:
     """The recent accepted tool wrenches and the counters of the rules in the module doc."""
 
     def __init__(
-        self, robot: Robot, max_age_ns: int, max_abs: float, frame_prefix: str = ""
+        self, robot: Robot, max_age_ns: int, max_abs: float, frame_prefix: str = ''
     ) -> None:
         self.robot = robot
         self.max_age_ns = int(max_age_ns)
@@ -127,25 +135,28 @@ class ToolWrenchBuffer:
         self.used = 0
         self.refused = dict.fromkeys(REFUSAL_REASONS, 0)
         self.unused = dict.fromkeys(UNUSED_REASONS, 0)
-        self.last_refusal = ""
+        self.last_refusal = ''
         self.last_age_ns: int | None = None  # sample stamp minus the chosen (or nearest) wrench's
         self.period = _Period()
 
     def known_frames(self) -> list[str]:
-        """The frame ids a tool wrench may carry (prefix applied)."""
+        """Return the frame ids a tool wrench may carry (prefix applied)."""
         return [self.frame_prefix + name for name in self._known]
 
     def frame_of(self, frame_id: str) -> str | None:
-        """The frame name (prefix removed) of ``frame_id``; ``None`` when it is not one of
-        :meth:`known_frames`."""
+        """
+        Return the frame name (prefix removed) of ``frame_id``.
+
+        ``None`` when it is not one of :meth:`known_frames`.
+        """
         if frame_id in self._frames:
             return self._frames[frame_id]
         name = None
         if (
             frame_id.startswith(self.frame_prefix)
-            and frame_id[len(self.frame_prefix) :] in self._known
+            and frame_id[len(self.frame_prefix):] in self._known
         ):
-            name = frame_id[len(self.frame_prefix) :]
+            name = frame_id[len(self.frame_prefix):]
         if len(self._frames) < FRAME_CACHE_LIMIT:
             self._frames[frame_id] = name
         return name
@@ -155,25 +166,25 @@ class ToolWrenchBuffer:
         self.received += 1
         self.refused[reason] += 1
         self.period.refused += 1
-        self.last_refusal = f"{reason}: {text}"
+        self.last_refusal = f'{reason}: {text}'
         return self.last_refusal
 
     def offer(self, stamp_ns: int, frame_id: str, values: FloatArray) -> str:
         """Take one tool wrench; ``""`` when accepted, else the refusal (reason: text)."""
         frame = self.frame_of(frame_id)
         if frame is None:
-            shown = frame_id if len(frame_id) <= 80 else frame_id[:80] + "..."
+            shown = frame_id if len(frame_id) <= 80 else frame_id[:80] + '...'
             return self.refuse(
-                "unknown_frame",
-                f"frame_id {shown!r} is not one of " + ", ".join(map(repr, self.known_frames())),
+                'unknown_frame',
+                f'frame_id {shown!r} is not one of ' + ', '.join(map(repr, self.known_frames())),
             )
         array = np.asarray(values, dtype=np.float64)
         if array.shape != (6,) or not bool(np.isfinite(array).all()):
-            return self.refuse("non_finite", f"components {array.tolist()} are not all finite")
+            return self.refuse('non_finite', f'components {array.tolist()} are not all finite')
         if float(np.abs(array).max()) > self.max_abs:
             return self.refuse(
-                "absurd_magnitude",
-                f"a component is above {self.max_abs:g} " "(limits.max_abs_effort)",
+                'absurd_magnitude',
+                f'a component is above {self.max_abs:g} ' '(limits.max_abs_effort)',
             )
         self.received += 1
         wrench = ToolWrench(int(stamp_ns), frame, array.copy())
@@ -182,21 +193,21 @@ class ToolWrenchBuffer:
         self._wrenches.insert(index, wrench)
         if len(self._stamps) > TOOL_WRENCH_HISTORY:
             del self._stamps[0], self._wrenches[0]
-        return ""
+        return ''
 
     def select(self, stamp_ns: int) -> ToolWrench | None:
-        """The wrench a sample stamped ``stamp_ns`` uses, or ``None`` (counted by reason)."""
+        """Return the wrench a sample at ``stamp_ns`` uses, or ``None`` (counted by reason)."""
         index = bisect.bisect_right(self._stamps, stamp_ns) - 1
-        reason = ""
+        reason = ''
         if not self._stamps:
-            reason = "none_received"
+            reason = 'none_received'
         elif index < 0:
             self.last_age_ns = stamp_ns - self._stamps[0]
-            reason = "ahead"
+            reason = 'ahead'
         else:
             self.last_age_ns = stamp_ns - self._stamps[index]
             if self.last_age_ns > self.max_age_ns:
-                reason = "stale"
+                reason = 'stale'
         if reason:
             self.unused[reason] += 1
             self.period.unused += 1
@@ -208,8 +219,11 @@ class ToolWrenchBuffer:
 
 @dataclass(frozen=True)
 class SampleEstimate:
-    """The external wrench estimate of one sample: ``wrench`` ``[F; M]`` ``(6,)`` on the gripper
-    (gripper axes, force at M, moment about M) and ``residual`` ``tau_meas - tau_model`` ``(n,)``.
+    """
+    The external wrench estimate of one sample.
+
+    ``wrench`` ``[F; M]`` ``(6,)`` on the gripper (gripper axes, force at M, moment about M) and
+    ``residual`` ``tau_meas - tau_model`` ``(n,)``.
     """
 
     wrench: FloatArray
@@ -231,8 +245,12 @@ class _Fit:
 
 
 class ExternalLoads:
-    """Per batch of samples: the tool wrench in the reactions and efforts, and the external
-    wrench estimate where the efforts were measured (module doc)."""
+    """
+    Loads from outside the arm, per batch of samples.
+
+    The tool wrench in the reactions and efforts, and the external wrench estimate where the
+    efforts were measured (module doc).
+    """
 
     def __init__(
         self,
@@ -259,9 +277,13 @@ class ExternalLoads:
         stamps_ns: list[int],
         efforts: list[FloatArray | None],
     ) -> tuple[Outputs, list[SampleEstimate | None]]:
-        """``outputs`` of ``N`` samples (joint positions ``q`` ``(N, n)``, their stamps and
-        measured efforts) with the tool wrench added where one is used, and the estimate of each
-        sample whose efforts were measured (``None`` elsewhere)."""
+        """
+        Return ``outputs`` with the tool wrench added, and the external wrench estimates.
+
+        For ``N`` samples (joint positions ``q`` ``(N, n)``, their stamps and measured efforts):
+        the tool wrench is added where one is used; the estimate is made for each sample whose
+        efforts were measured (``None`` elsewhere).
+        """
         count = len(stamps_ns)
         chosen = (
             [self.tool.select(s) for s in stamps_ns] if self.tool is not None else [None] * count
@@ -280,7 +302,7 @@ class ExternalLoads:
             external = np.zeros((count, 6))
             for k, wrench in enumerate(chosen):
                 if wrench is not None:
-                    one = ChainFrames(frames.link[k : k + 1], frames.gripper[k : k + 1])
+                    one = ChainFrames(frames.link[k:k + 1], frames.gripper[k:k + 1])
                     external[k] = wrench_at_gripper(
                         self.robot, one, wrench.values, wrench.frame, self.convention
                     )[0]
@@ -296,7 +318,7 @@ class ExternalLoads:
         efforts: list[FloatArray | None],
         estimates: list[SampleEstimate | None],
     ) -> None:
-        """The fit for the samples ``measured``, against the model without the tool wrench."""
+        """Fit the samples ``measured``, against the model without the tool wrench."""
         rows = np.asarray(measured, dtype=np.intp)
         picked = ChainFrames(frames.link[rows], frames.gripper[rows])
         jacobian = gripper_jacobian(self.robot, picked, in_gripper_axes=True)
@@ -322,9 +344,12 @@ class ExternalLoads:
     # -- diagnostics --------------------------------------------------------------------------
 
     def report(self) -> tuple[str, list[tuple[str, object]]]:
-        """What /diagnostics says: why the period since the last report deserves a WARN (``""``:
-        it does not) and the key-value pairs (lifetime counts, figures of the newest fit). Starts
-        a new period."""
+        """
+        Return what /diagnostics says, and start a new period.
+
+        Why the period since the last report deserves a WARN (``""``: it does not) and the
+        key-value pairs (lifetime counts, figures of the newest fit).
+        """
         warning = self._warning()
         values = self._values()
         self.fit.period_max_condition, self.fit.period_damped = 0.0, 0
@@ -336,38 +361,38 @@ class ExternalLoads:
         values: list[tuple[str, object]] = []
         tool = self.tool
         if tool is None:
-            values.append(("tool_wrench", "off (tool_wrench.enabled false)"))
+            values.append(('tool_wrench', 'off (tool_wrench.enabled false)'))
         else:
             age = tool.last_age_ns
             values += [
-                ("tool_wrench", f"on, convention {self.convention.value}"),
-                ("tool_wrench frames", ", ".join(tool.known_frames())),
-                ("tool_wrench received", tool.received),
-                ("samples with tool_wrench", tool.used),
+                ('tool_wrench', f'on, convention {self.convention.value}'),
+                ('tool_wrench frames', ', '.join(tool.known_frames())),
+                ('tool_wrench received', tool.received),
+                ('samples with tool_wrench', tool.used),
             ]
-            values += [(f"samples without tool_wrench: {r}", n) for r, n in tool.unused.items()]
-            values += [(f"tool_wrench refused: {r}", n) for r, n in tool.refused.items()]
+            values += [(f'samples without tool_wrench: {r}', n) for r, n in tool.unused.items()]
+            values += [(f'tool_wrench refused: {r}', n) for r, n in tool.refused.items()]
             values += [
                 (
-                    "tool_wrench age at the last sample (s)",
-                    "none yet" if age is None else f"{age * 1e-9:.4f}",
+                    'tool_wrench age at the last sample (s)',
+                    'none yet' if age is None else f'{age * 1e-9:.4f}',
                 ),
-                ("tool_wrench last refusal", tool.last_refusal or "none"),
+                ('tool_wrench last refusal', tool.last_refusal or 'none'),
             ]
         fit = self.fit
         if not self.estimate:
             values.append(
                 (
-                    "external wrench estimate",
-                    "off (publish_external_wrench and " "publish_effort_residual false)",
+                    'external wrench estimate',
+                    'off (publish_external_wrench and ' 'publish_effort_residual false)',
                 )
             )
             return values
         values += [
-            ("external wrench estimates", fit.estimates),
-            ("samples without efforts for every joint", fit.without_efforts),
-            ("estimates withheld (not finite)", fit.non_finite),
-            ("estimates damped (near a singularity)", fit.damped),
+            ('external wrench estimates', fit.estimates),
+            ('samples without efforts for every joint', fit.without_efforts),
+            ('estimates withheld (not finite)', fit.non_finite),
+            ('estimates damped (near a singularity)', fit.damped),
         ]
         return values + self._fit_values()
 
@@ -375,26 +400,26 @@ class ExternalLoads:
         fit, dof = self.fit, self.robot.dof
         if fit.estimate is None:
             seen = (
-                "none yet"
+                'none yet'
                 if dof >= 6
-                else f"at least {6 - dof} of 6 (the efforts of "
-                f"{dof} joints cannot see every wrench direction); none estimated yet"
+                else f'at least {6 - dof} of 6 (the efforts of '
+                f'{dof} joints cannot see every wrench direction); none estimated yet'
             )
-            return [("fit condition (last)", "none yet"), ("unobservable directions", seen)]
+            return [('fit condition (last)', 'none yet'), ('unobservable directions', seen)]
         estimate, i = fit.estimate, fit.sample
         unseen = estimate.unobservable(i)
-        text = "none"
+        text = 'none'
         if len(unseen):
-            text = f"{len(unseen)} of 6 (gripper axes, {dof} joints): " + "; ".join(
+            text = f'{len(unseen)} of 6 (gripper axes, {dof} joints): ' + '; '.join(
                 describe_direction(d) for d in unseen
             )
         shown = estimate.singular_values[i][: min(dof, 6)]
         return [
-            ("fit condition (last)", _number(float(estimate.condition[i]))),
-            ("fit condition (max of period)", _number(fit.period_max_condition)),
-            ("fit damping lambda^2 (last)", f"{float(estimate.damping[i]):.3g}"),
-            ("fit singular values (last)", ", ".join(f"{v:.3g}" for v in shown)),
-            ("unobservable directions", text),
+            ('fit condition (last)', _number(float(estimate.condition[i]))),
+            ('fit condition (max of period)', _number(fit.period_max_condition)),
+            ('fit damping lambda^2 (last)', f'{float(estimate.damping[i]):.3g}'),
+            ('fit singular values (last)', ', '.join(f'{v:.3g}' for v in shown)),
+            ('unobservable directions', text),
         ]
 
     def _warning(self) -> str:
@@ -402,24 +427,27 @@ class ExternalLoads:
         tool = self.tool
         if tool is not None:
             if tool.period.refused:
-                notes.append(f"{tool.period.refused} tool_wrench refused ({tool.last_refusal})")
+                notes.append(f'{tool.period.refused} tool_wrench refused ({tool.last_refusal})')
             if tool.period.unused:
-                notes.append(f"{tool.period.unused} samples without a fresh tool_wrench")
+                notes.append(f'{tool.period.unused} samples without a fresh tool_wrench')
         if (
             self.estimate
             and self.robot.dof >= 6
             and self.fit.period_max_condition > ILL_CONDITIONED
         ):
             notes.append(
-                "external wrench fit ill-conditioned (condition "
-                f"{_number(self.fit.period_max_condition)})"
+                'external wrench fit ill-conditioned (condition '
+                f'{_number(self.fit.period_max_condition)})'
             )
-        return "; ".join(notes)
+        return '; '.join(notes)
 
 
 def _first_samples(outputs: Outputs, count: int) -> Outputs:
-    """``outputs`` with reactions of the first ``count`` samples only: the compiled path hands
-    out views of a buffer with room for more rows than the batch has."""
+    """
+    Return ``outputs`` with reactions of the first ``count`` samples only.
+
+    The compiled path hands out views of a buffer with room for more rows than the batch has.
+    """
     r = outputs.reactions
     if r.effort.shape[0] == count:
         return outputs
@@ -428,4 +456,4 @@ def _first_samples(outputs: Outputs, count: int) -> Outputs:
 
 
 def _number(value: float) -> str:
-    return "inf" if not math.isfinite(value) else f"{value:.4g}"
+    return 'inf' if not math.isfinite(value) else f'{value:.4g}'

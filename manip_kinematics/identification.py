@@ -1,5 +1,8 @@
-"""Payload identification: the payload's 10 inertial parameters from measured efforts, by linear
-least squares (static poses that determine mass and COM: :mod:`manip_kinematics.payload_poses`).
+"""
+Payload identification: the payload's 10 inertial parameters from measured efforts.
+
+By linear least squares (static poses that determine mass and COM:
+:mod:`manip_kinematics.payload_poses`).
 
 The payload is a rigid body fixed in the gripper frame. Its inertial parameters about the
 gripper centre M, in gripper axes, are
@@ -28,22 +31,21 @@ determine mass and COM, never the inertia.
 
 from __future__ import annotations
 
-import enum
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+import enum
+import math
 
-import numpy as np
-import numpy.typing as npt
-
-from manip_kinematics.description import RigidBody, Robot, inertia_problem
+from manip_kinematics.description import inertia_problem, RigidBody, Robot
 from manip_kinematics.external import chain_frames, gripper_jacobian
 from manip_kinematics.kinematics import skew
 from manip_kinematics.outputs import compute_outputs
+import numpy as np
+import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 
-PARAMETER_NAMES = ("m", "m*cx", "m*cy", "m*cz", "Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz")
+PARAMETER_NAMES = ('m', 'm*cx', 'm*cy', 'm*cz', 'Ixx', 'Iyy', 'Izz', 'Ixy', 'Ixz', 'Iyz')
 """The payload's inertial parameters about M in gripper axes (kg, kg m, kg m^2; I about M)."""
 PARAMETERS = len(PARAMETER_NAMES)
 MASS_COM = slice(0, 4)
@@ -67,12 +69,12 @@ FIXED_POINT_ITERATIONS = 50
 class Fit(enum.Enum):
     """Which parameters are fitted."""
 
-    ALL = "all"
+    ALL = 'all'
     """All 10: needs motion that accelerates and turns the gripper."""
-    MASS_COM = "mass-com"
+    MASS_COM = 'mass-com'
     """Mass and COM, with the inertia about the COM held at the prior's: for recordings at rest,
     or when that inertia is known (motion with a wrong held inertia biases mass and COM)."""
-    AUTO = "auto"
+    AUTO = 'auto'
     """All 10; the fitted inertia is kept only if every term comes out to
     :data:`INERTIA_TOLERANCE` and physical, else the prior's inertia about the COM is written
     with the mass and COM of the 10-parameter fit."""
@@ -90,13 +92,16 @@ def _inertia_tensor(terms: FloatArray) -> FloatArray:
 
 
 def _shift_terms(h: FloatArray, mass: float) -> FloatArray:
-    """The parallel-axis terms ``(h^T h E - h h^T) / m = m (c^T c E - c c^T)`` as 6 terms."""
+    """Return the parallel-axis terms ``(h^T h E - h h^T) / m = m (c^T c E - c c^T)`` (6)."""
     return _inertia_vector((h @ h * np.eye(3) - np.outer(h, h)) / mass)
 
 
 def payload_parameters(body: RigidBody) -> FloatArray:
-    """``pi`` of a body given in the gripper frame (module doc): ``m``, ``m c``, and the inertia
-    about M, ``I_C + m (c^T c E - c c^T)``."""
+    """
+    Return ``pi`` of a body given in the gripper frame (module doc).
+
+    ``m``, ``m c``, and the inertia about M, ``I_C + m (c^T c E - c c^T)``.
+    """
     com = np.asarray(body.com, dtype=np.float64)
     h = body.mass * com
     about_m = np.asarray(body.inertia, dtype=np.float64) + body.mass * (
@@ -107,22 +112,29 @@ def payload_parameters(body: RigidBody) -> FloatArray:
 
 
 def payload_body(parameters: Sequence[float] | FloatArray) -> RigidBody:
-    """The body of ``pi``: mass ``m``, COM ``c = h / m``, inertia about the COM
-    ``I_C = I_M - (h^T h E - h h^T) / m``; ``ValueError`` for ``m <= 0``."""
+    """
+    Return the body of ``pi``.
+
+    Mass ``m``, COM ``c = h / m``, inertia about the COM ``I_C = I_M - (h^T h E - h h^T) / m``;
+    ``ValueError`` for ``m <= 0``.
+    """
     p = np.asarray(parameters, dtype=np.float64)
     mass, h = float(p[0]), p[1:4]
     if not mass > 0.0:
         raise ValueError(
-            f"mass {mass:.6g} kg is not positive: no centre of mass or inertia about it"
+            f'mass {mass:.6g} kg is not positive: no centre of mass or inertia about it'
         )
     return RigidBody(mass, h / mass, _inertia_tensor(p[INERTIA] - _shift_terms(h, mass)))
 
 
 def body_jacobian(parameters: FloatArray) -> FloatArray:
-    """``d (m, c, I_C terms) / d pi`` (10 x 10) at ``pi``, for the standard errors of the body
-    (delta method): ``dc/dm = -h / m^2``, ``dc/dh = E / m``, ``dI_C/dI_M = E``,
-    ``dI_C/dm = S(h) / m^2``, ``dI_C/dh_k = -(2 h_k E - e_k h^T - h e_k^T) / m`` with
-    ``S(h) = h^T h E - h h^T``."""
+    """
+    Return ``d (m, c, I_C terms) / d pi`` (10 x 10) at ``pi``.
+
+    For the standard errors of the body (delta method): ``dc/dm = -h / m^2``, ``dc/dh = E / m``,
+    ``dI_C/dI_M = E``, ``dI_C/dm = S(h) / m^2``, ``dI_C/dh_k = -(2 h_k E - e_k h^T - h e_k^T) / m``
+    with ``S(h) = h^T h E - h h^T``.
+    """
     mass, h = float(parameters[0]), np.asarray(parameters[1:4], dtype=np.float64)
     out = np.zeros((PARAMETERS, PARAMETERS))
     out[0, 0] = 1.0
@@ -142,8 +154,10 @@ def body_jacobian(parameters: FloatArray) -> FloatArray:
 def payload_regressor(
     relative_acceleration: FloatArray, omega: FloatArray, epsilon: FloatArray
 ) -> FloatArray:
-    """``Y`` ``(N, 6, 10)`` with ``[F; N] = Y pi`` (module doc), from ``a - g``, ``omega``, ``eps``
-    ``(N, 3)`` in gripper axes:
+    """
+    Return the payload wrench regressor ``Y`` ``(N, 6, 10)`` with ``[F; N] = Y pi`` (module doc).
+
+    From ``a - g``, ``omega``, ``eps`` ``(N, 3)`` in gripper axes:
 
         F = (a - g) m + ([eps]x + [omega]x^2) h,
         N = -[a - g]x h + (L(eps) + [omega]x L(omega)) (I terms),
@@ -161,7 +175,7 @@ def payload_regressor(
 
 
 def _inertia_map(v: FloatArray) -> FloatArray:
-    """``L(v)`` ``(N, 3, 6)``: ``I v`` as a linear map of the 6 inertia terms."""
+    """Return ``L(v)`` ``(N, 3, 6)``: ``I v`` as a linear map of the 6 inertia terms."""
     out = np.zeros(v.shape[:-1] + (3, 6))
     x, y, z = v[..., 0], v[..., 1], v[..., 2]
     out[..., 0, 0], out[..., 0, 3], out[..., 0, 4] = x, y, z
@@ -172,8 +186,12 @@ def _inertia_map(v: FloatArray) -> FloatArray:
 
 @dataclass(frozen=True)
 class EffortRows:
-    """``regressor`` ``A`` ``(N, n, 10)`` and ``model_effort`` (efforts of the arm with no
-    payload) ``(N, n)`` of ``N`` samples: ``tau_meas - model_effort = A pi``."""
+    """
+    Effort rows of ``N`` samples: ``tau_meas - model_effort = A pi``.
+
+    ``regressor`` ``A`` ``(N, n, 10)`` and ``model_effort`` (efforts of the arm with no payload)
+    ``(N, n)``.
+    """
 
     regressor: FloatArray
     model_effort: FloatArray
@@ -182,13 +200,16 @@ class EffortRows:
 def effort_rows(
     robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike
 ) -> EffortRows:
-    """``A_k = J_local,k^T Y_k`` and the payload-free efforts (module doc): the gripper motion and
-    the efforts from :func:`~manip_kinematics.outputs.compute_outputs` with a massless payload,
-    ``J_local`` from :func:`~manip_kinematics.external.gripper_jacobian`."""
+    """
+    Return ``A_k = J_local,k^T Y_k`` and the payload-free efforts (module doc).
+
+    The gripper motion and the efforts from :func:`~manip_kinematics.outputs.compute_outputs`
+    with a massless payload, ``J_local`` from :func:`~manip_kinematics.external.gripper_jacobian`.
+    """
     outputs = compute_outputs(robot, q, qd, qdd, payload=RigidBody.massless())
     motion = outputs.gripper
     gravity_local = np.einsum(
-        "sji,j->si", motion.pose[:, :3, :3], np.asarray(robot.gravity, dtype=np.float64)
+        'sji,j->si', motion.pose[:, :3, :3], np.asarray(robot.gravity, dtype=np.float64)
     )
     regressor = payload_regressor(
         motion.acceleration_local - gravity_local, motion.omega_local, motion.epsilon_local
@@ -196,17 +217,20 @@ def effort_rows(
     jacobian = gripper_jacobian(
         robot, chain_frames(robot, np.atleast_2d(np.asarray(q, dtype=np.float64))), True
     )
-    return EffortRows(np.einsum("sjn,sjp->snp", jacobian, regressor), outputs.reactions.effort)
+    return EffortRows(np.einsum('sjn,sjp->snp', jacobian, regressor), outputs.reactions.effort)
 
 
 # --- least squares -------------------------------------------------------------------------------
 
 
 class NormalEquations:
-    """Per-joint normal equations of ``tau_meas - tau_model = A pi``, added chunk by chunk so a
-    recording of any length takes bounded memory: ``G_j = sum_k A_kj^T A_kj`` (10 x 10),
-    ``c_j = sum_k A_kj^T r_kj``, ``s_j = sum_k r_kj^2`` for each joint ``j`` (``A_kj`` is row
-    ``j`` of ``A_k``, ``r`` the effort residual)."""
+    """
+    Per-joint normal equations of ``tau_meas - tau_model = A pi``.
+
+    Added chunk by chunk so a recording of any length takes bounded memory:
+    ``G_j = sum_k A_kj^T A_kj`` (10 x 10), ``c_j = sum_k A_kj^T r_kj``, ``s_j = sum_k r_kj^2`` for
+    each joint ``j`` (``A_kj`` is row ``j`` of ``A_k``, ``r`` the effort residual).
+    """
 
     def __init__(self, dof: int) -> None:
         self.gram = np.zeros((dof, PARAMETERS, PARAMETERS))
@@ -215,19 +239,22 @@ class NormalEquations:
         self.samples = 0
 
     def add(self, regressor: FloatArray, residual: FloatArray) -> None:
-        """Add samples: ``regressor`` ``(N, n, 10)``, ``residual`` ``tau_meas - tau_model``
-        ``(N, n)``."""
+        """
+        Add samples.
+
+        ``regressor`` ``(N, n, 10)``, ``residual`` ``tau_meas - tau_model`` ``(N, n)``.
+        """
         if (
             regressor.shape[1:] != self.gram.shape[:1] + (PARAMETERS,)
             or residual.shape != regressor.shape[:2]
         ):
             raise ValueError(
-                f"expected regressor (N, {self.gram.shape[0]}, {PARAMETERS}) and residual (N, n), "
-                f"got {regressor.shape} and {residual.shape}"
+                f'expected regressor (N, {self.gram.shape[0]}, {PARAMETERS}) and residual (N, n), '
+                f'got {regressor.shape} and {residual.shape}'
             )
-        self.gram += np.einsum("snp,snq->npq", regressor, regressor)
-        self.moment += np.einsum("snp,sn->np", regressor, residual)
-        self.square += np.einsum("sn,sn->n", residual, residual)
+        self.gram += np.einsum('snp,snq->npq', regressor, regressor)
+        self.moment += np.einsum('snp,sn->np', regressor, residual)
+        self.square += np.einsum('sn,sn->n', residual, residual)
         self.samples += int(regressor.shape[0])
 
     def residual_squares(self, parameters: FloatArray) -> FloatArray:
@@ -235,7 +262,7 @@ class NormalEquations:
         value = (
             self.square
             - 2.0 * self.moment @ parameters
-            + np.einsum("p,npq,q->n", parameters, self.gram, parameters)
+            + np.einsum('p,npq,q->n', parameters, self.gram, parameters)
         )
         squares: FloatArray = np.maximum(value, 0.0)
         return squares
@@ -243,7 +270,8 @@ class NormalEquations:
 
 @dataclass(frozen=True)
 class PayloadFit:
-    """The result of :func:`fit_payload`.
+    """
+    The result of :func:`fit_payload`.
 
     ``parameters`` ``pi`` (10, about M) with ``covariance`` (10 x 10, zero for parameters not
     fitted, on the determined directions only); ``fitted``: the names fitted; ``undetermined``:
@@ -277,14 +305,14 @@ class PayloadFit:
 
     @property
     def standard_errors(self) -> FloatArray:
-        """Standard errors of ``pi`` (``inf`` along undetermined directions)."""
+        """Return the standard errors of ``pi`` (``inf`` along undetermined directions)."""
         errors: FloatArray = np.sqrt(np.maximum(np.diag(self.covariance), 0.0))
         errors[_touches(np.eye(PARAMETERS), self.null_basis)] = math.inf
         return errors
 
 
 def _touches(jacobian: FloatArray, null_basis: FloatArray) -> npt.NDArray[np.bool_]:
-    """Which rows of ``jacobian`` (a map of ``pi``) change along an undetermined direction."""
+    """Tell which rows of ``jacobian`` (a map of ``pi``) change along an undetermined direction."""
     if null_basis.shape[1] == 0:
         return np.zeros(jacobian.shape[0], dtype=bool)
     return np.asarray(np.abs(jacobian @ null_basis).max(axis=1) > UNSEEN_COMPONENT, dtype=bool)
@@ -304,15 +332,19 @@ class _Solution:
 def describe_parameters(
     direction: FloatArray, columns: Sequence[int] | npt.NDArray[np.int_], threshold: float = 0.05
 ) -> str:
-    """A parameter direction in words: ``"0.71 m*cx + 0.71 m*cy"`` (largest component positive)."""
+    """
+    Describe a parameter direction in words: ``"0.71 m*cx + 0.71 m*cy"``.
+
+    The largest component is made positive.
+    """
     vector = np.asarray(direction, dtype=np.float64) / np.linalg.norm(direction)
     if vector[np.argmax(np.abs(vector))] < 0.0:
         vector = -vector
     terms = [(v, PARAMETER_NAMES[c]) for v, c in zip(vector, columns) if abs(v) >= threshold]
     if len(terms) == 1:
         return terms[0][1]
-    text = " ".join(f"{'-' if v < 0 else '+'} {abs(v):.2f} {name}" for v, name in terms)
-    return text[2:] if text.startswith("+ ") else text
+    text = ' '.join(f"{'-' if v < 0 else '+'} {abs(v):.2f} {name}" for v, name in terms)
+    return text[2:] if text.startswith('+ ') else text
 
 
 def _solve(
@@ -322,13 +354,15 @@ def _solve(
     weights: FloatArray,
     rank_tolerance: float,
 ) -> _Solution:
-    """Weighted least squares over ``columns``, the other parameters held at ``prior``;
-    directions that the data do not determine keep ``prior`` (module doc of :func:`fit_payload`).
+    """
+    Solve weighted least squares over ``columns``, the other parameters held at ``prior``.
+
+    Directions that the data do not determine keep ``prior`` (module doc of :func:`fit_payload`).
     """
     cols = np.asarray(columns)
     fixed = np.setdiff1d(np.arange(PARAMETERS), cols)
-    gram = np.einsum("n,npq->pq", weights, equations.gram)
-    moment = np.einsum("n,np->p", weights, equations.moment)
+    gram = np.einsum('n,npq->pq', weights, equations.gram)
+    moment = np.einsum('n,np->p', weights, equations.moment)
     g = gram[np.ix_(cols, cols)]
     rhs = moment[cols] - gram[np.ix_(cols, fixed)] @ prior[fixed] - g @ prior[cols]
     diagonal = np.diag(g).copy()
@@ -376,8 +410,12 @@ def _weights(noise: FloatArray) -> FloatArray:
 def _weighted_solve(
     equations: NormalEquations, columns: Sequence[int], prior: FloatArray, rank_tolerance: float
 ) -> _Solution:
-    """Feasible weighted least squares: an equal-weight fit gives each joint's noise ``sigma_j``,
-    the second fit weighs joint ``j`` by ``1 / sigma_j^2``."""
+    """
+    Solve feasible weighted least squares.
+
+    An equal-weight fit gives each joint's noise ``sigma_j``, the second fit weighs joint ``j`` by
+    ``1 / sigma_j^2``.
+    """
     first = _solve(equations, columns, prior, np.ones(equations.gram.shape[0]), rank_tolerance)
     return _solve(equations, columns, prior, _weights(first.joint_noise), rank_tolerance)
 
@@ -385,9 +423,13 @@ def _weighted_solve(
 def _mass_com_solve(
     equations: NormalEquations, prior: RigidBody, rank_tolerance: float
 ) -> tuple[_Solution, int]:
-    """Mass and COM with the inertia about the COM held at ``prior.inertia``: the inertia about
-    M, ``I_C + (h^T h E - h h^T) / m``, depends on the fitted ``(m, h)``, so the fit is repeated
-    with that term from the previous one until it no longer changes (a fixed point)."""
+    """
+    Fit mass and COM with the inertia about the COM held at ``prior.inertia``.
+
+    The inertia about M, ``I_C + (h^T h E - h h^T) / m``, depends on the fitted ``(m, h)``, so the
+    fit is repeated with that term from the previous one until it no longer changes (a fixed
+    point).
+    """
     start = payload_parameters(prior)
     held = _inertia_vector(np.asarray(prior.inertia, dtype=np.float64))
     current = start.copy()
@@ -414,7 +456,8 @@ def fit_payload(
     rank_tolerance: float = RANK_TOLERANCE,
     inertia_tolerance: float = INERTIA_TOLERANCE,
 ) -> PayloadFit:
-    """The payload from accumulated normal equations (module doc).
+    """
+    Fit the payload from accumulated normal equations (module doc).
 
     Weighted linear least squares (each joint weighed by its residual noise, estimated by a first
     equal-weight fit). The fitted columns are equilibrated ``D = diag(G)^-1/2`` and
@@ -429,7 +472,7 @@ def fit_payload(
     if fit is Fit.MASS_COM:
         solution, iterations = _mass_com_solve(equations, prior, rank_tolerance)
         notes.append(
-            f"inertia about the COM kept from the prior ({iterations} parallel-axis iteration(s))"
+            f'inertia about the COM kept from the prior ({iterations} parallel-axis iteration(s))'
         )
         return _result(
             Fit.MASS_COM, solution, tuple(PARAMETER_NAMES[:4]), equations, notes, prior.inertia
@@ -440,21 +483,21 @@ def fit_payload(
         return result
     reason = None
     if any(any(name in text for name in PARAMETER_NAMES[4:]) for text in full.undetermined):
-        reason = "the recording does not determine the inertia"
+        reason = 'the recording does not determine the inertia'
     elif result.inertia_se is not None and float(result.inertia_se.max()) > inertia_tolerance:
         reason = (
-            f"inertia standard error up to {float(result.inertia_se.max()):.3g} kg m^2 > "
-            f"{inertia_tolerance:g}"
+            f'inertia standard error up to {float(result.inertia_se.max()):.3g} kg m^2 > '
+            f'{inertia_tolerance:g}'
         )
     elif result.problems:
-        reason = "the fitted inertia is not physical"
+        reason = 'the fitted inertia is not physical'
     if reason is None:
         return PayloadFit(
-            **{**result.__dict__, "fit": Fit.AUTO, "notes": ("all 10 parameters fitted",)}
+            **{**result.__dict__, 'fit': Fit.AUTO, 'notes': ('all 10 parameters fitted',)}
         )
     notes = [
-        f"inertia about the COM kept from the prior: {reason}; mass and COM from the fit of all "
-        "10 parameters (the inertia a nuisance, so motion does not bias them)"
+        f'inertia about the COM kept from the prior: {reason}; mass and COM from the fit of all '
+        '10 parameters (the inertia a nuisance, so motion does not bias them)'
     ]
     return _result(Fit.AUTO, full, PARAMETER_NAMES, equations, notes, prior.inertia)
 
@@ -467,8 +510,12 @@ def _result(
     notes: list[str],
     kept_inertia: FloatArray | None = None,
 ) -> PayloadFit:
-    """The fit as a body with standard errors; ``kept_inertia``: the inertia about the COM to
-    write instead of the fitted one (exactly, not through the parallel-axis round trip)."""
+    """
+    Return the fit as a body with standard errors.
+
+    ``kept_inertia``: the inertia about the COM to write instead of the fitted one (exactly, not
+    through the parallel-axis round trip).
+    """
     parameters, covariance = solution.parameters, solution.covariance
     problems: list[str] = []
     payload: RigidBody | None = None
@@ -486,9 +533,9 @@ def _result(
             inertia_se = errors[4:10]
         problem = inertia_problem(np.asarray(payload.inertia))
         if problem is not None:
-            problems.append(f"inertia about the COM {problem}")
+            problems.append(f'inertia about the COM {problem}')
     else:
-        problems.append(f"mass {parameters[0]:.6g} kg is not positive")
+        problems.append(f'mass {parameters[0]:.6g} kg is not positive')
     # fmt: off
     return PayloadFit(
         fit, parameters, covariance, fitted, solution.undetermined, solution.singular_values,
