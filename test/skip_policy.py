@@ -51,7 +51,7 @@ ALLOWED_SKIPS: tuple[AllowedSkip, ...] = (
         'test/test_xmllint.py::test_xmllint',
         'ament_xmllint and the xmllint binary (libxml2-utils) are not both installed',
         'ament_xmllint has no Jazzy wheel (apt ROS only) and xmllint comes only with the system '
-        "package libxml2-utils, which the pip-only setup does not install; the same "
+        'package libxml2-utils, which the pip-only setup does not install; the same '
         "package_format3 validation runs there through lxml's libxml2 "
         '(test_package_xml_is_valid_against_package_format3)',
     ),
