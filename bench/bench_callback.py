@@ -44,7 +44,7 @@ JITTER = 0.2  # fraction of the period, uniform +-
 SEED = 11
 #: The node's callback split: (row, function name as cProfile reports it, file suffix).
 STAGES = (
-    ("compiled fast path: StreamFastPath.push", "push", "kernel.py"),
+    ("compiled fast path: StreamFastPath.push", "push", "fast_path.py"),
     ("stream: JointStream.push", "push", "stream.py"),
     ("compute_outputs", "compute_outputs", "outputs.py"),
     ("compiled kernel (LiveOutputs)", "__call__", "kernel.py"),
@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
             Parameter("compute_path", value=args.compute_path)])
         nodes.append(node)
         if args.no_fast_path:
-            node._fast_path = None
+            node._live.fast_path = None
         relay = NullRelay(context=context, parameter_overrides=overrides[:1])
         nodes.append(relay)
         warm_up = 200
@@ -139,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{time.strftime('%Y-%m-%d %H:%M %Z')}")
     print("load average: %.2f %.2f %.2f" % os.getloadavg())
     counts = dict(published)
-    fast = "off" if node._fast_path is None else f"took {node._fast_path.taken}"
+    fast = "off" if node._live.fast_path is None else f"took {node._live.fast_path.taken}"
     print(f"(node: {counts['messages processed']} inputs processed, "
           f"{counts['outputs published']} output sets published; fast path {fast})")
     print("\n| target | µs per input | ratio to the relay |\n|---|---|---|")

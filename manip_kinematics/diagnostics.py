@@ -22,7 +22,7 @@ why. Rates are counts over the period divided by its length in steady seconds.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from manip_kinematics.stream import REJECTION_REASONS, StreamStats
 
@@ -45,6 +45,43 @@ class NodeState:
     compute_mean: float = 0.0  # s per sample over the period
     compute_max: float = 0.0
     clock_note: str = ""  # what is wrong with the node's clock, "" when nothing
+
+
+@dataclass
+class NodeCounters:
+    """
+    What the node counts for its reports, besides the stream's counters.
+
+    ``faults`` by key (``internal_error``, ``non_finite_output``), output sets ``published``,
+    the compute times of the current period (s per sample), and the steady times (s) at which
+    the newest message, and the newest accepted one, arrived.
+    """
+
+    faults: dict[str, int] = field(default_factory=dict)
+    published: int = 0
+    compute_sum: float = 0.0
+    compute_max: float = 0.0
+    compute_count: int = 0
+    last_input: float | None = None
+    last_accepted: float | None = None
+
+    def computed(self, elapsed: float, samples: int = 1) -> None:
+        """Count ``samples`` whose inputs took ``elapsed`` s from the callback to published."""
+        self.compute_sum += elapsed
+        self.compute_count += samples
+        self.compute_max = max(self.compute_max, elapsed / samples)
+
+    def state(self, now: float, robot: str, waiting: str, stats: StreamStats | None,
+              clock_note: str) -> NodeState:
+        """Return the :class:`NodeState` of a report, and start the next compute period."""
+        mean = self.compute_sum / self.compute_count if self.compute_count else 0.0
+        state = NodeState(now=now, robot=robot, description_waiting=waiting, stats=stats,
+                          published=self.published, faults=dict(self.faults),
+                          last_input=self.last_input, last_accepted=self.last_accepted,
+                          compute_mean=mean, compute_max=self.compute_max,
+                          clock_note=clock_note)
+        self.compute_sum, self.compute_max, self.compute_count = 0.0, 0.0, 0
+        return state
 
 
 @dataclass(frozen=True)

@@ -55,10 +55,8 @@ Rules, in the order they are applied to a message:
 
 from __future__ import annotations
 
-import array
 import dataclasses
 import math
-import numbers
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -67,37 +65,35 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
-from manip_kinematics.errors import JointStateError
+from manip_kinematics.errors import JointStateError, Problem
 from manip_kinematics.estimation import CausalSavitzkyGolay
-
-FloatArray = npt.NDArray[np.float64]
-#: One JointState field: a list, an ``array('d')`` (rclpy's) or a numpy array of floats.
-Values = Sequence[float] | FloatArray
-
-#: Keys of ``StreamStats.rejected``, one per rejection rule, in the order they are checked.
-REJECTION_REASONS = (
-    "undecodable",
-    "negative_stamp",
-    "empty",
-    "length_mismatch",
-    "duplicate_name",
-    "non_finite",
-    "absurd_magnitude",
-    "missing_joints",
+from manip_kinematics.joint_state_rules import (
+    NS_PER_S,
+    REJECTION_REASONS,
+    WIRE_REJECTION_REASONS,
+    ZERO_STAMP,
+    BoolArray,
+    Columns,
+    FloatArray,
+    JointStateRules,
+    Values,
+    is_integer,
 )
-#: The rule-0 reasons: found by the caller on the wire bytes, counted by ``JointStream.refuse``.
-WIRE_REJECTION_REASONS = ("undecodable",)
+
+__all__ = [
+    'NEVER', 'NS_PER_S', 'REJECTION_REASONS', 'RESET_REASONS', 'SAME_STAMP_TOLERANCE',
+    'WIRE_REJECTION_REASONS', 'ZERO_STAMP', 'FloatArray', 'Fit', 'JointStream', 'Sample',
+    'StreamConfig', 'StreamStats', 'Values', 'stamp_ns',
+]
+
 #: Keys of ``StreamStats.resets``, one per cause of an estimator reset.
 RESET_REASONS = (
     "stamp_backwards", "gap", "stale_joints", "velocity_source_changed", "non_finite_estimate",
 )
 #: Times at most this far apart (ns) are one sample.
 SAME_STAMP_TOLERANCE = 1
-#: The stamp that means "unset": the receive time is used instead.
-ZERO_STAMP = 0
 #: Receive times kept for the input-rate estimate.
 RATE_HISTORY = 64
-NS_PER_S = 1_000_000_000
 #: The time of a joint never received: older than any stamp, yet ``time - NEVER`` fits in int64
 #: for every stamp (int32 seconds, below 2**62 ns).
 NEVER = -(2**62)
@@ -110,10 +106,6 @@ def stamp_ns(sec: int, nanosec: int) -> int:
 
 def _seconds_to_ns(seconds: float) -> int:
     return round(seconds * NS_PER_S)
-
-
-def _is_integer(value: object) -> bool:
-    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 class Fit(Protocol):
@@ -139,20 +131,20 @@ class StreamConfig:
     max_abs_velocity: float = 1e4  # rad/s or m/s
     max_abs_effort: float = 1e7  # N m or N
 
-    def problems(self) -> list[str]:
-        """Every invalid field, named; empty when the configuration is usable."""
+    def problems(self) -> list[Problem]:
+        """Every invalid field, its name the path (``Problem('order', 'must be ...')``)."""
         found = []
-        if not (_is_integer(self.order) and self.order >= 1):
-            found.append(f"order must be an integer >= 1, got {self.order!r}")
-        elif not (_is_integer(self.window) and self.window >= int(self.order) + 2):
-            found.append(f"window must be an integer >= order + 2 = {self.order + 2}, "
-                         f"got {self.window!r}")
-        for name in ("max_age", "reset_gap", "max_abs_position", "max_abs_velocity",
-                     "max_abs_effort"):
+        if not (is_integer(self.order) and self.order >= 1):
+            found.append(Problem('order', f'must be an integer >= 1, got {self.order!r}'))
+        elif not (is_integer(self.window) and self.window >= int(self.order) + 2):
+            found.append(Problem('window', f'must be an integer >= order + 2 = '
+                                           f'{self.order + 2}, got {self.window!r}'))
+        for name in ('max_age', 'reset_gap', 'max_abs_position', 'max_abs_velocity',
+                     'max_abs_effort'):
             value = getattr(self, name)
             number = not isinstance(value, bool) and isinstance(value, (int, float))
             if not (number and math.isfinite(value) and value > 0):
-                found.append(f"{name} must be a finite number > 0, got {value!r}")
+                found.append(Problem(name, f'must be a finite number > 0, got {value!r}'))
         return found
 
 
@@ -196,66 +188,11 @@ class StreamStats:
         return (int(now) - self.last_receive_time) / NS_PER_S
 
 
-Columns = list[int] | slice | npt.NDArray[np.intp]
-"""Where a message's configured joints go in the robot's joint order."""
-BoolArray = npt.NDArray[np.bool_]
-Validated = tuple[int, Columns, FloatArray, FloatArray | None, BoolArray | None]
-"""A valid message: the time used, the columns of its configured joints, their positions, their
-velocities (``None``: none measured) and which of those are measured (``None``: all)."""
-
-
-def _float_array(values: object) -> FloatArray | None:
-    """``values`` as a float64 array without copying when it already is one (rclpy's
-    ``array('d')``, a float64 ndarray; an empty list or tuple); ``None`` for anything else."""
-    if type(values) is array.array and values.typecode == "d":
-        return np.frombuffer(values, dtype=np.float64)
-    if type(values) is np.ndarray and values.dtype == np.float64 and values.ndim == 1:
-        return values
-    if type(values) in (list, tuple) and not values:
-        return _NO_VALUES
-    return None
-
-
-_NO_VALUES: FloatArray = np.zeros(0)
-
-
 def _with_effort(sample: Sample, effort: FloatArray | None) -> Sample:
     """``sample`` carrying ``effort`` (:attr:`Sample.effort`)."""
     if effort is None:
         return sample
     return dataclasses.replace(sample, effort=effort)
-
-
-def _measured(velocity: FloatArray | None) -> tuple[FloatArray | None, BoolArray | None]:
-    """``(velocity, measured)`` of a message's configured joints (see :data:`Validated`): NaN
-    marks a joint without a measured velocity; NaN throughout is the same as no array."""
-    if velocity is None:
-        return None, None
-    absent = np.isnan(velocity)
-    if not absent.any():
-        return velocity, None
-    if absent.all():
-        return None, None
-    return velocity, ~absent
-
-
-@dataclass(frozen=True)
-class _Layout:
-    """The joint names of a valid message and where their values go: ``rows`` picks the
-    configured joints' values out of the message (``None``: all, in order) and ``columns`` places
-    them in the robot's order (``slice(None)``: the message is in the robot's order)."""
-
-    names: list[str]
-    rows: npt.NDArray[np.intp] | None
-    columns: Columns
-
-    @staticmethod
-    def of(names: list[str], rows: list[int], columns: list[int],
-           joint_names: Sequence[str]) -> _Layout:
-        if list(joint_names) == names:
-            return _Layout(list(names), None, slice(None))
-        picked = None if rows == list(range(len(names))) else np.array(rows, dtype=np.intp)
-        return _Layout(list(names), picked, np.array(columns, dtype=np.intp))
 
 
 @dataclass
@@ -292,10 +229,11 @@ class JointStream:
             raise ValueError(f"joint_names must be unique, got {names!r}")
         problems = config.problems()
         if problems:
-            raise ValueError("invalid StreamConfig: " + "; ".join(problems))
+            raise ValueError('invalid StreamConfig: '
+                             + '; '.join(f'{p.path} {p.message}' for p in problems))
         self.joint_names = tuple(names)
         self.config = config
-        self._index = {name: i for i, name in enumerate(names)}
+        self._rules = JointStateRules(names, config)
         n = len(names)
         self._positions = fit(n, int(config.window), int(config.order) + 1)
         self._velocities = fit(n, int(config.window), int(config.order))
@@ -315,7 +253,6 @@ class JointStream:
         self._last_receive: int | None = None
         self._receive_times: deque[int] = deque(maxlen=RATE_HISTORY)
         self._mask: bytes | None = None  # measured-velocity flags of the fits in use, as bytes
-        self._layout: _Layout | None = None  # where the last valid message's joints went
         self._mask_use = (False, False)  # (any velocity measured, any estimated) under the mask
         self._estimated_joints: tuple[str, ...] = ()  # joints with estimated qd under the mask
 
@@ -336,7 +273,7 @@ class JointStream:
         rejected, ``reason`` one of :data:`REJECTION_REASONS`."""
         self._received += 1
         try:
-            time, columns, pos, vel, measured = self._validate(
+            time, columns, pos, vel, measured = self._rules.validate(
                 stamp, receive_time, names, position, velocity, effort)
         except JointStateError as error:
             self._rejected[error.reason] += 1
@@ -356,7 +293,7 @@ class JointStream:
         sample = self._estimate(time)
         if sample is None or not len(effort):
             return sample
-        return _with_effort(sample, self._chain_efforts(effort))
+        return _with_effort(sample, self._rules.chain_efforts(effort))
 
     @property
     def zero_stamps(self) -> int:
@@ -403,146 +340,6 @@ class JointStream:
         )
 
     # -- steps --------------------------------------------------------------------------------
-
-    def _validate(
-        self,
-        stamp: int,
-        receive_time: int,
-        names: Sequence[str],
-        position: Values,
-        velocity: Values,
-        effort: Values,
-    ) -> Validated:
-        """Apply the rejection rules; return the message as :data:`Validated`."""
-        fast = self._validate_fast(stamp, receive_time, names, (position, velocity, effort))
-        if fast is not None:
-            return fast
-        if _is_integer(stamp) and stamp < 0:
-            seconds, nanoseconds = divmod(int(stamp), NS_PER_S)
-            raise JointStateError("negative_stamp", f"stamp {seconds} s {nanoseconds} ns is "
-                                                    "before 1970; rclcpp cannot represent it")
-        try:
-            name_list = list(names)
-            lengths = {"position": len(position), "velocity": len(velocity), "effort": len(effort)}
-        except Exception as error:  # noqa: BLE001 - any malformed field is a rejection
-            raise JointStateError("length_mismatch",
-                                  f"a field is not a sequence: {error}") from None
-        if not name_list:
-            raise JointStateError("empty", f"no joint names ({lengths['position']} positions)")
-        count = len(name_list)
-        if lengths["position"] != count:
-            raise JointStateError("length_mismatch",
-                                  f"{lengths['position']} positions for {count} names")
-        for key in ("velocity", "effort"):
-            if lengths[key] not in (0, count):
-                raise JointStateError("length_mismatch",
-                                      f"{lengths[key]} {key} values for {count} names")
-        text_names = [n for n in name_list if isinstance(n, str)]
-        if len(set(text_names)) != len(text_names):
-            repeated = sorted({n for n in text_names if text_names.count(n) > 1})
-            raise JointStateError("duplicate_name",
-                                  f"names given more than once: {', '.join(repeated)}")
-        time = self._time(stamp, receive_time)
-        rows = [k for k, n in enumerate(name_list) if isinstance(n, str) and n in self._index]
-        if not rows:
-            shown = ", ".join(map(str, name_list[:5])) + (", ..." if count > 5 else "")
-            raise JointStateError("missing_joints",
-                                  f"none of the configured joints in the message ({shown})")
-        columns = [self._index[name_list[k]] for k in rows]
-        pos = self._numbers(position, rows, name_list, "position", nan_is_absent=False)
-        vel = eff = None
-        if lengths["velocity"]:
-            vel = self._numbers(velocity, rows, name_list, "velocity", nan_is_absent=True)
-        if lengths["effort"]:
-            eff = self._numbers(effort, rows, name_list, "effort", nan_is_absent=True)
-        # Only once every value is a number (NaN: absent) is any judged absurd (non_finite takes
-        # precedence); abs(NaN) > limit is False, so absent values pass.
-        config = self.config
-        for key, values, limit in (("position", pos, config.max_abs_position),
-                                   ("velocity", vel, config.max_abs_velocity),
-                                   ("effort", eff, config.max_abs_effort)):
-            for k, value in zip(rows, values or ()):
-                if abs(value) > limit:
-                    raise JointStateError("absurd_magnitude", f"|{key}| of joint '{name_list[k]}' "
-                                                              f"= {abs(value):g} > {limit:g}")
-        self._layout = _Layout.of(name_list, rows, columns, self.joint_names)
-        velocities, measured = _measured(None if vel is None else np.array(vel))
-        return time, columns, np.array(pos), velocities, measured
-
-    def _validate_fast(
-        self, stamp: int, receive_time: int, names: Sequence[str],
-        fields: tuple[Values, ...],
-    ) -> Validated | None:
-        """:meth:`_validate` of the ``(position, velocity, effort)`` ``fields`` for the common
-        message: the same names as the last valid one and float64 arrays (rclpy's ``array('d')``,
-        numpy, views of the raw bytes), every configured position finite, every configured
-        velocity and effort finite or NaN (absent), each within its limit, checked in a few
-        vectorised calls. ``None`` whenever anything differs or fails: the full rules then run
-        (and name the problem). Same result as the full rules otherwise."""
-        layout = self._layout
-        if layout is None or names != layout.names:
-            return None
-        if not (type(stamp) is int and type(receive_time) is int and stamp >= 0):
-            return None
-        position, velocity, effort = (_float_array(fields[0]), _float_array(fields[1]),
-                                      _float_array(fields[2]))
-        count = len(layout.names)
-        if (position is None or velocity is None or effort is None or position.size != count
-                or velocity.size not in (0, count) or effort.size not in (0, count)):
-            return None
-        rows, config = layout.rows, self.config
-        if rows is not None:
-            position = position[rows]
-        if not np.abs(position).max() <= config.max_abs_position:  # False for NaN; inf > any limit
-            return None
-        measured = None
-        if velocity.size:
-            if rows is not None:
-                velocity = velocity[rows]
-            if not np.abs(velocity).max() <= config.max_abs_velocity:
-                absent = np.isnan(velocity)
-                if absent.all():
-                    velocity = _NO_VALUES
-                elif np.abs(velocity[~absent]).max() <= config.max_abs_velocity:
-                    measured = ~absent
-                else:
-                    return None
-        if effort.size:
-            if rows is not None:
-                effort = effort[rows]
-            if not np.abs(effort).max() <= config.max_abs_effort:
-                absent = np.isnan(effort)
-                if not (absent.all() or np.abs(effort[~absent]).max() <= config.max_abs_effort):
-                    return None
-        time = receive_time if stamp == ZERO_STAMP else stamp
-        return time, layout.columns, position, velocity if velocity.size else None, measured
-
-    @staticmethod
-    def _time(stamp: int, receive_time: int) -> int:
-        """The time used (ns): the stamp, or the receive time for a zero stamp."""
-        if not (_is_integer(stamp) and _is_integer(receive_time)):
-            raise JointStateError("non_finite", f"stamp {stamp!r} or receive time "
-                                                f"{receive_time!r} is not integer nanoseconds")
-        return int(receive_time) if stamp == ZERO_STAMP else int(stamp)
-
-    @staticmethod
-    def _numbers(values: Values, rows: list[int], names: list[str], key: str,
-                 nan_is_absent: bool) -> list[float]:
-        """The configured joints' ``key`` values, checked finite (or NaN, when ``nan_is_absent``:
-        the broadcaster's mark of an absent interface)."""
-        picked = []
-        for k in rows:
-            try:
-                value = float(values[k])
-            except Exception:  # noqa: BLE001 - any malformed value is a rejection
-                raise JointStateError("non_finite", f"{key} of joint '{names[k]}' is not a "
-                                                    f"number: {values[k]!r}") from None
-            if not math.isfinite(value) and not (nan_is_absent and math.isnan(value)):
-                note = " (only NaN marks an absent interface)" if nan_is_absent else ""
-                raise JointStateError("non_finite",
-                                      f"{key} of joint '{names[k]}' is {value}{note}")
-            picked.append(value)
-        return picked
 
     def _merge(self, time: int, columns: Columns, pos: FloatArray, vel: FloatArray | None,
                measured: BoolArray | None) -> None:
@@ -644,29 +441,6 @@ class JointStream:
         self._processed += 1
         return Sample(stamp=time, q=merged.q.copy(), qd=qd, qdd=qdd,
                       velocity_estimated=any_estimated, estimated_joints=self._estimated_joints)
-
-    def _chain_efforts(self, effort: Values) -> FloatArray | None:
-        """The efforts of the message just validated (its layout is ``self._layout``) in the
-        robot's joint order when it names every configured joint and each has a finite effort;
-        ``None`` otherwise (a partial message, a NaN effort: an absent interface)."""
-        layout, count = self._layout, len(self.joint_names)
-        if layout is None or len(effort) != len(layout.names):
-            return None
-        rows = layout.rows
-        if (len(layout.names) if rows is None else len(rows)) != count:
-            return None
-        values = _float_array(effort)
-        try:
-            if values is None:
-                order: Sequence[int] = range(count) if rows is None else rows.tolist()
-                picked = np.array([float(effort[k]) for k in order])
-            else:
-                picked = values if rows is None else values[rows]
-        except (TypeError, ValueError):
-            return None
-        out = np.empty(count)
-        out[layout.columns] = picked
-        return out if bool(np.isfinite(out).all()) else None
 
     def _reset_estimators(self, reason: str) -> None:
         if reason in self._resets:

@@ -1,4 +1,4 @@
-"""The compiled fast path (``kernel.StreamFastPath``) against the Python stream it stands in for.
+"""The compiled fast path (``fast_path.StreamFastPath``) against the Python stream it stands in for.
 
 Two pipelines take the same serialized JointState messages: the reference pushes each into a
 :class:`JointStream` (compiled fits), computes the outputs by the kernel and fills
@@ -28,7 +28,8 @@ from manip_kinematics import kernel
 from manip_kinematics.cdr import parse_joint_state
 from manip_kinematics.description import Robot, load_description
 from manip_kinematics.errors import JointStateError
-from manip_kinematics.kernel import CompiledCausalSavitzkyGolay, StreamFastPath, make_computer
+from manip_kinematics.fast_path import StreamFastPath
+from manip_kinematics.kernel import CompiledCausalSavitzkyGolay, make_computer
 from manip_kinematics.messages import OutputMessages, SerializedOutputMessages, stamp_message
 from manip_kinematics.outputs import WrenchFrame, output_topics
 from manip_kinematics.stream import JointStream, StreamConfig
@@ -371,26 +372,26 @@ def test_the_node_publishes_through_the_fast_path_what_pinocchio_computes(ros) -
 
     node = ros.kinematics_node(description="ur5e", compute_path="compiled",
                                **{"payload.mass": 1.5, "payload.com": [0.01, -0.02, 0.05]})
-    assert node.publishes_serialized and node._fast_path is not None
+    assert node.publishes_serialized and node._live.fast_path is not None
     _feed_and_check(ros, node, 40)
-    assert node._fast_path.taken >= 40 - 16  # all after the warm-up and the arming sample
+    assert node._live.fast_path.taken >= 40 - 16  # all after the warm-up and the arming sample
     assert node.set_parameters([Parameter("payload.mass", value=4.0)])[0].successful
-    fast = node._fast_path
+    fast = node._live.fast_path
     _feed_and_check(ros, node, 40)
     assert node.payload.mass == 4.0 and fast.taken > 0
 
 
 def test_the_numpy_path_has_no_fast_path(ros) -> None:
     node = ros.kinematics_node(description="ur5e", compute_path="numpy")
-    assert node._fast_path is None
+    assert node._live.fast_path is None
 
 
 def test_the_environment_switch_turns_the_fast_path_off(ros, monkeypatch) -> None:
-    from manip_kinematics.node import FAST_PATH_SWITCH
+    from manip_kinematics.live_path import FAST_PATH_SWITCH
 
     monkeypatch.setenv(FAST_PATH_SWITCH, "off")
     node = ros.kinematics_node(description="ur5e", compute_path="compiled")
-    assert node.compute_path == "compiled" and node._fast_path is None
+    assert node.compute_path == "compiled" and node._live.fast_path is None
 
 
 def test_a_failing_fast_path_is_counted_turned_off_and_the_input_still_published(ros) -> None:
@@ -405,7 +406,7 @@ def test_a_failing_fast_path_is_counted_turned_off_and_the_input_still_published
         def rearm(self, layout: Any, sampled: bool) -> None:
             raise RuntimeError("injected")
 
-    node._fast_path = Broken()
+    node._live.fast_path = Broken()
     _feed_and_check(ros, node, 20)  # every input through the Python path, outputs right
-    assert node._fast_path is None
+    assert node._live.fast_path is None
     assert node.faults["internal_error"] == 1

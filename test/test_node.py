@@ -148,7 +148,7 @@ def test_bytes_the_fast_reader_refuses_go_to_rclpy_and_garbage_is_a_counted_reje
     names = list(node.robot.joint_names)
     message = joint_state(names, wall_clock_ns(), [0.1, 0.2, 0.3], [0.4, 0.5, 0.6])
     padded = bytes(serialize_message(message)) + bytes(64)  # more end padding than the reader takes
-    fields = node._joint_state(padded)
+    fields = node._live.reader.read(padded)
     assert fields.layout is None  # read by rclpy
     assert (list(fields.name), list(fields.position), list(fields.velocity)) == (names, [0.1, 0.2, 0.3], [0.4, 0.5, 0.6])
     node._on_joint_state(b"\x00\x01\x00\x00 not a JointState")
@@ -333,6 +333,21 @@ def test_bad_parameters_are_all_named_at_start_up(ros):
     text = str(raised.value)
     for key in overrides:
         assert key in text
+
+
+def test_start_up_problems_carry_the_parameter_as_their_path(ros):
+    """Each problem names its parameter structurally (``Problem.path``), not inside a text: the
+    stream settings by their parameter names, the URDF source by its keys; the lines read as
+    before."""
+    overrides = {"urdf_path": "/nonexistent.urdf", "estimator.window": 2, "max_age": 0.0}
+    with pytest.raises(ParameterError) as raised:
+        KinematicsNode(context=ros.context, namespace=ros.namespace,
+                       parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+    by_path = {p.path: p.message for p in raised.value.items}
+    assert by_path["estimator.window"] == "window must be an integer >= order + 2 = 4, got 2"
+    assert by_path["max_age"] == "max_age must be a finite number > 0, got 0.0"
+    assert by_path["base_link"] == by_path["tip_link"] == "required with urdf_path"
+    assert "estimator.window: window must be an integer >= order + 2 = 4, got 2" in raised.value.problems
 
 
 def write_broken_description(tmp_path):
@@ -522,7 +537,7 @@ def test_bundled_descriptions_all_start(ros):
 
 def test_non_finite_outputs_are_withheld_and_counted(ros, monkeypatch):
     node = ros.kinematics_node(description="angular_3dof")
-    healthy_computer = node._computer
+    healthy_computer = node._live.computer
     real = healthy_computer.live
 
     def poisoned(*args, **kwargs):
@@ -530,7 +545,7 @@ def test_non_finite_outputs_are_withheld_and_counted(ros, monkeypatch):
         outputs.reactions.effort[...] = np.inf
         return outputs
 
-    monkeypatch.setattr(node, "_computer", dataclasses.replace(healthy_computer, live=poisoned))
+    monkeypatch.setattr(node._live, "computer", dataclasses.replace(healthy_computer, live=poisoned))
     collector = output_collector(ros, node.robot)
     pub = publisher(ros)
     assert ros.wait_for(lambda: pub.get_subscription_count() > 0 and collector.connected())
@@ -541,7 +556,7 @@ def test_non_finite_outputs_are_withheld_and_counted(ros, monkeypatch):
     assert node.faults == {"internal_error": 0, "non_finite_output": processed}
     # Positive control instead of a quiet wait: healthy outputs after the poisoned ones. Once the
     # last of them arrived, any withheld output published before would have arrived too.
-    monkeypatch.setattr(node, "_computer", healthy_computer)
+    monkeypatch.setattr(node._live, "computer", healthy_computer)
     poisoned_stamps = {stamp_ns(m.header.stamp) for m in messages}
     messages, last = ConstantAcceleration(*MOTIONS["angular_3dof"]).messages(list(node.robot.joint_names), 100.0,
                                                                               SAMPLES)
@@ -560,8 +575,8 @@ def test_an_exception_in_the_computation_is_counted_and_the_node_goes_on(ros, mo
         raise RuntimeError("injected")
 
     node = ros.kinematics_node(description="angular_3dof")
-    healthy_computer = node._computer
-    monkeypatch.setattr(node, "_computer", dataclasses.replace(healthy_computer, live=broken))
+    healthy_computer = node._live.computer
+    monkeypatch.setattr(node._live, "computer", dataclasses.replace(healthy_computer, live=broken))
     collector = output_collector(ros, node.robot)
     pub = publisher(ros)
     assert ros.wait_for(lambda: pub.get_subscription_count() > 0 and collector.connected())
@@ -570,7 +585,7 @@ def test_an_exception_in_the_computation_is_counted_and_the_node_goes_on(ros, mo
     ros.feed(node, pub, messages)
     failed = node.stream_stats().processed
     assert failed > 0 and node.faults["internal_error"] == failed
-    monkeypatch.setattr(node, "_computer", healthy_computer)
+    monkeypatch.setattr(node._live, "computer", healthy_computer)
     messages, last = motion.messages(list(node.robot.joint_names), 100.0, SAMPLES)
     ros.feed(node, pub, messages)
     assert ros.wait_for(lambda: collector.has_stamp(contract.TWIST_STAMPED_TOPIC, last))

@@ -110,10 +110,10 @@ def test_node_warns_of_a_subscriber_with_incompatible_qos(ros, monkeypatch):
     from geometry_msgs.msg import TwistStamped
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    import manip_kinematics.node as node_module
+    import manip_kinematics.qos_events as qos_events
 
     warned: list[str] = []
-    monkeypatch.setattr(node_module, "qos_warning", lambda node, topic, status: warned.append(topic))
+    monkeypatch.setattr(qos_events, "qos_warning", lambda node, topic, status: warned.append(topic))
     ros.kinematics_node(description=ROBOT)
     # a transient-local subscriber cannot match the node's volatile publisher
     demanding = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -178,23 +178,23 @@ def test_node_drains_a_backlog_into_one_batch_with_exact_outputs_in_order(ros, m
     robot = load_description(ROBOT)
     node = ros.kinematics_node(description=ROBOT)
     if path == "python":  # another computer: the fast path then declines every input
-        original = node._computer.live
+        original = node._live.computer.live
 
         def recording(q, qd, qdd):
             batches.append(int(np.atleast_2d(q).shape[0]))
             return original(q, qd, qdd)
 
-        monkeypatch.setattr(node, "_computer", dataclasses.replace(node._computer, live=recording))
+        monkeypatch.setattr(node._live, "computer", dataclasses.replace(node._live.computer, live=recording))
     else:
-        assert node._fast_path is not None, "the compiled fast path is not on"
-        take_waiting = node._take_waiting
+        assert node._live.fast_path is not None, "the compiled fast path is not on"
+        take_waiting = node._live.take_waiting
 
         def recording_take():  # a callback's first input plus those taken behind it
             waiting = take_waiting()
             batches.append(1 + len(waiting))
             return waiting
 
-        monkeypatch.setattr(node, "_take_waiting", recording_take)
+        monkeypatch.setattr(node._live, "take_waiting", recording_take)
     collector = ros.collector([("joint_efforts", JointState)])
     publisher = ros.node("burst_driver").create_publisher(
         JointState, "joint_states", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
@@ -212,7 +212,7 @@ def test_node_drains_a_backlog_into_one_batch_with_exact_outputs_in_order(ros, m
     assert ros.wait_for(lambda: publisher.get_subscription_count() >= 2)
     window = StreamConfig().window
     k = WARM_UP
-    taken_before = node._fast_path.taken if path == "fast" else 0
+    taken_before = node._live.fast_path.taken if path == "fast" else 0
     bursts = 0
     try:
         for _ in range(BURST_ATTEMPTS):
@@ -242,6 +242,6 @@ def test_node_drains_a_backlog_into_one_batch_with_exact_outputs_in_order(ros, m
         truth = reference(arm, Q0 + QD0 * t + 0.5 * QDD * t * t, QD0 + QDD * t, QDD)
         np.testing.assert_allclose(m.effort, np.ravel(truth.effort), atol=TOLERANCE, rtol=0)
     if path == "fast":  # the bursts went through the compiled path, backlog included
-        assert node._fast_path is not None
-        assert node._fast_path.taken - taken_before >= bursts * (BURST - 1), (
-            node._fast_path.taken - taken_before, bursts)
+        assert node._live.fast_path is not None
+        assert node._live.fast_path.taken - taken_before >= bursts * (BURST - 1), (
+            node._live.fast_path.taken - taken_before, bursts)

@@ -50,11 +50,11 @@ def test_a_payload_change_at_run_time_reaches_the_compiled_kernel(ros) -> None:
 
     node = ros.kinematics_node(description="ur5e")
     assert node.compute_path == "compiled"
-    before = node._computer
+    before = node._live.computer
     assert node.set_parameters([Parameter("payload.mass", value=2.5)])[0].successful
-    assert node._computer is not before and node._computer.path == "compiled"
+    assert node._live.computer is not before and node._live.computer.path == "compiled"
     q = np.array(MOTION[0])
-    ours = node._computer.outputs(q, q * 0.0, q * 0.0)
+    ours = node._live.computer.outputs(q, q * 0.0, q * 0.0)
     from reference_pinocchio import build, reference
 
     expected = reference(build(node.robot, node.payload), q, q * 0.0, q * 0.0)
@@ -77,7 +77,7 @@ def test_auto_without_a_build_runs_the_numpy_core(ros, monkeypatch) -> None:
     monkeypatch.setattr(kernel, "BUILD_PROBLEM", "compiled kernel not built: No module named 'x'")
     node = ros.kinematics_node(description="ur5e")
     assert node.compute_path == "numpy"
-    assert node._computer.reason == "compiled kernel not built: No module named 'x'"
+    assert node._live.computer.reason == "compiled kernel not built: No module named 'x'"
 
 
 def test_an_unknown_compute_path_is_refused(ros) -> None:

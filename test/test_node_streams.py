@@ -951,7 +951,7 @@ def test_diagnostics_clear_after_bad_input_and_faults_and_keep_lifetime_counts(r
     # Internal faults: ERROR while they happen, then it clears; the count stays.
     def broken(*args: Any, **kwargs: Any) -> Any:
         raise RuntimeError("injected")
-    monkeypatch.setattr(node, "_computer", dataclasses.replace(node._computer, live=broken))
+    monkeypatch.setattr(node._live, "computer", dataclasses.replace(node._live.computer, live=broken))
     mark = len(diagnostics.statuses)
     failed = diagnostics.wait(ros, lambda s: s["level"] == ERROR, spin=good, after=mark)
     assert "internal fault(s) in the last period" in failed["message"]

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from manip_kinematics.errors import JointStateError
+from manip_kinematics.joint_state_rules import JointStateRules
 from manip_kinematics.stream import (
     REJECTION_REASONS,
     WIRE_REJECTION_REASONS,
@@ -580,14 +581,14 @@ def test_fast_validation_of_float_arrays_agrees_with_the_full_rules(monkeypatch)
     (all of them, or some joints') as well."""
     rng = np.random.default_rng(11)
     taken = []
-    original = JointStream._validate_fast
+    original = JointStateRules.validate_fast
 
     def counting(self, *args):
         result = original(self, *args)
         taken.append(result is not None)
         return result
 
-    monkeypatch.setattr(JointStream, "_validate_fast", counting)
+    monkeypatch.setattr(JointStateRules, "validate_fast", counting)
     streams = {form: JointStream(NAMES, StreamConfig(window=5)) for form in FORMS}
     layouts = [list(NAMES), ["wrist", "shoulder", "elbow"], ["extra", *NAMES], ["elbow", "wrist"]]
     specials = [math.nan, math.inf, -math.inf, 2e4, -3e7]
@@ -646,14 +647,14 @@ def test_broadcaster_messages_with_nan_take_the_vectorised_check(monkeypatch) ->
     """Position-only hardware sends NaN velocities in every message: they must not fall back to
     the per-value rules (the 1 kHz path), and neither must NaN efforts or a NaN finger."""
     outcomes = []
-    original = JointStream._validate_fast
+    original = JointStateRules.validate_fast
 
     def recording(self, *args):
         result = original(self, *args)
         outcomes.append(result is not None)
         return result
 
-    monkeypatch.setattr(JointStream, "_validate_fast", recording)
+    monkeypatch.setattr(JointStateRules, "validate_fast", recording)
     for velocity_nan in ((), ("elbow",), NAMES):
         stream = JointStream(NAMES)
         outcomes.clear()
@@ -692,6 +693,18 @@ def test_stats_report_rate_freshness_and_warm_up(form) -> None:
 def test_stream_rejects_invalid_configuration(config: StreamConfig, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         JointStream(NAMES, config)
+
+
+def test_configuration_problems_name_their_field_as_the_path() -> None:
+    problems = StreamConfig(window=3, order=2, max_age=0.0).problems()
+    assert [(p.path, p.message) for p in problems] == [
+        ("window", "must be an integer >= order + 2 = 4, got 3"),
+        ("max_age", "must be a finite number > 0, got 0.0"),
+    ]
+    with pytest.raises(ValueError) as raised:
+        JointStream(NAMES, StreamConfig(window=3, order=2, max_age=0.0))
+    assert str(raised.value) == ("invalid StreamConfig: window must be an integer >= order + 2 = 4, "
+                                 "got 3; max_age must be a finite number > 0, got 0.0")
 
 
 def test_stream_rejects_duplicate_configured_joint_names() -> None:

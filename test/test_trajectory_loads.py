@@ -166,6 +166,21 @@ def test_invalid_trajectory_names_every_problem(case):
     assert len(caught.value.problems) == len(expected)
 
 
+def test_trajectory_problems_carry_their_key_path():
+    from manip_kinematics.errors import ProblemsError
+
+    change, _ = INVALID["two problems at once"]
+    with pytest.raises(TrajectoryError) as caught:
+        parse_trajectory(broken(change), load_description("angular_3dof"), "plan.yaml")
+    assert isinstance(caught.value, ProblemsError)
+    assert [(p.path, p.message) for p in caught.value.items] == [
+        ("points[0].positions",
+         "missing (quintic interpolation needs positions, velocities and accelerations)"),
+        ("points[1].accelerations", "4 values for 3 joint_names"),
+    ]
+    assert caught.value.problems[1] == "points[1].accelerations: 4 values for 3 joint_names"
+
+
 def test_command_line_reports_an_invalid_file_once_with_exit_code_2(tmp_path, capsys):
     path = write_yaml(tmp_path / "t.yaml", broken(lambda d: d["points"][1].__setitem__("positions", [1, 1])))
     code = main([str(path), "-o", str(tmp_path / "out")])

@@ -90,7 +90,7 @@ def identify(
         [f"--chunk must be >= 1, got {chunk}"] if chunk < 1 else []
     )
     if problems:
-        raise ToolError("; ".join(problems))
+        raise ToolError("; ".join(map(str, problems)))
     robot = load_description(description)
     bag = Path(bag)
     equations = NormalEquations(robot.dof)

@@ -239,7 +239,8 @@ def process_bag(
     a constant wrench on the gripper or a bag topic (tools/external_io.py); ``frame_prefix``:
     prepended to every frame id of the output bag (the node's ``frame_prefix``)."""
     problems = differentiator.problems() + ([f"--chunk must be >= 1, got {chunk}"] if chunk < 1 else [])
-    problems += [f"--{p.replace('_', '-')}" for p in limits.problems() if p.startswith("max_abs")]
+    problems += [f"--{p.path.replace('_', '-')} {p.message}"
+                 for p in limits.problems() if p.path.startswith('max_abs')]
     if problems:
         raise ToolError("; ".join(problems))
     robot = load_description(description)

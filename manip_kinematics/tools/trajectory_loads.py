@@ -47,7 +47,7 @@ import numpy as np
 import numpy.typing as npt
 
 from manip_kinematics.description import Robot, load_description
-from manip_kinematics.errors import ManipKinematicsError, problem_lines
+from manip_kinematics.errors import Problem, problem_lines, ProblemsError
 from manip_kinematics.inputs import (
     TRAJECTORY_BYTES,
     TRAJECTORY_NODES,
@@ -94,15 +94,20 @@ LIMITS = {
 }
 
 
-class TrajectoryError(ManipKinematicsError):
-    """A trajectory file is invalid; ``problems`` lists each with its key path."""
+class TrajectoryError(ProblemsError):
+    """
+    A trajectory file is invalid.
 
-    def __init__(self, problems: Sequence[str], source: str) -> None:
-        self.problems = list(problems)
+    ``items`` lists each problem as a :class:`~manip_kinematics.errors.Problem` (its key path,
+    ``points[2].velocities``, and what is wrong); ``problems`` their lines.
+    """
+
+    def __init__(self, problems: Sequence[Problem | str], source: str) -> None:
         self.source = source
         super().__init__(
-            f"invalid trajectory {source}: {len(self.problems)} problem(s)\n"
-            f"{problem_lines(self.problems)}"
+            problems,
+            f"invalid trajectory {source}: {len(problems)} problem(s)\n"
+            f"{problem_lines(problems)}"
         )
 
 
@@ -121,37 +126,31 @@ class Trajectory:
 def parse_trajectory(data: Any, robot: Robot, source: str = "<trajectory>") -> Trajectory:
     """Validate a JointTrajectory mapping (module doc) against ``robot``; every problem is
     collected and raised together as :class:`TrajectoryError`."""
-    problems: list[str] = []
+    problems: list[Problem] = []
     if not isinstance(data, dict):
-        raise TrajectoryError(
-            [
-                f"top level: expected a mapping with joint_names and points, got {type(data).__name__}"
-            ],
-            source,
-        )
+        raise TrajectoryError([Problem("top level", "expected a mapping with joint_names and "
+                                                    f"points, got {type(data).__name__}")], source)
     names = data.get("joint_names")
     points = data.get("points")
     if names is None:
-        problems.append("joint_names: missing")
+        problems.append(Problem("joint_names", "missing"))
     elif not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-        problems.append(f"joint_names: expected a list of strings, got {quote(names)}")
+        problems.append(Problem("joint_names", f"expected a list of strings, got {quote(names)}"))
         names = None
     else:
         unknown = [n for n in names if n not in robot.joint_names]
         if unknown:
-            problems.append(
-                f"joint_names: unknown joints {quote(unknown)} (the description {robot.name!r} has "
-                f"{list(robot.joint_names)})"
-            )
+            problems.append(Problem("joint_names", f"unknown joints {quote(unknown)} (the "
+                                    f"description {robot.name!r} has {list(robot.joint_names)})"))
         missing = [n for n in robot.joint_names if n not in names]
         if missing:
-            problems.append(f"joint_names: missing joints {missing} of the description {robot.name!r}")
+            problems.append(Problem("joint_names", f"missing joints {missing} of the description {robot.name!r}"))
         if len(set(names)) != len(names):
-            problems.append(f"joint_names: a name is given more than once: {quote(names)}")
+            problems.append(Problem("joint_names", f"a name is given more than once: {quote(names)}"))
     if points is None:
-        problems.append("points: missing")
+        problems.append(Problem("points", "missing"))
     elif not isinstance(points, list) or len(points) < 2:
-        problems.append(f"points: expected a list of at least 2 points, got {quote(points)}")
+        problems.append(Problem("points", f"expected a list of at least 2 points, got {quote(points)}"))
         points = None
     count = len(names) if names is not None else None
     times_ns: list[int | None] = []
@@ -159,28 +158,27 @@ def parse_trajectory(data: Any, robot: Robot, source: str = "<trajectory>") -> T
     for k, point in enumerate(points or []):
         path = f"points[{k}]"
         if not isinstance(point, dict):
-            problems.append(f"{path}: expected a mapping, got {quote(point)}")
+            problems.append(Problem(path, f"expected a mapping, got {quote(point)}"))
             times_ns.append(None)
             continue
         for key in rows:
             value = point.get(key)
             if value is None or (isinstance(value, list) and not value):
-                problems.append(f"{path}.{key}: missing (quintic interpolation needs positions, velocities and accelerations)")
+                problems.append(Problem(f"{path}.{key}", "missing (quintic interpolation needs positions, velocities and accelerations)"))
                 continue
             if not isinstance(value, list) or not all(_is_number(v) for v in value):
-                problems.append(f"{path}.{key}: expected a list of numbers, got {quote(value)}")
+                problems.append(Problem(f"{path}.{key}", f"expected a list of numbers, got {quote(value)}"))
                 continue
             if count is not None and len(value) != count:
-                problems.append(f"{path}.{key}: {len(value)} values for {count} joint_names")
+                problems.append(Problem(f"{path}.{key}", f"{len(value)} values for {count} joint_names"))
                 continue
             numbers = [_finite(v) for v in value]
             if not all(v is not None for v in numbers):
-                problems.append(f"{path}.{key}: values must be finite, got {quote(value)}")
+                problems.append(Problem(f"{path}.{key}", f"values must be finite, got {quote(value)}"))
                 continue
             if max(abs(v) for v in numbers) > LIMITS[key]:  # type: ignore[arg-type]
-                problems.append(
-                    f"{path}.{key}: {quote(value)} is absurd: the limit is |value| <= {LIMITS[key]:g}"
-                )
+                problems.append(Problem(f"{path}.{key}", f"{quote(value)} is absurd: the limit "
+                                                         f"is |value| <= {LIMITS[key]:g}"))
                 continue
             rows[key].append(numbers)  # type: ignore[arg-type]
         times_ns.append(_time_ns(point.get("time_from_start"), f"{path}.time_from_start", problems))
@@ -188,10 +186,9 @@ def parse_trajectory(data: Any, robot: Robot, source: str = "<trajectory>") -> T
     if len(known) == len(times_ns):
         for k in range(1, len(known)):
             if known[k] <= known[k - 1]:
-                problems.append(
-                    f"points[{k}].time_from_start: {known[k] / NS_PER_S:.9f} s is not after "
-                    f"points[{k - 1}] ({known[k - 1] / NS_PER_S:.9f} s); times must increase"
-                )
+                problems.append(Problem(
+                    f"points[{k}].time_from_start", f"{known[k] / NS_PER_S:.9f} s is not after "
+                    f"points[{k - 1}] ({known[k - 1] / NS_PER_S:.9f} s); times must increase"))
     if problems:
         raise TrajectoryError(problems, source)
     assert names is not None and points is not None
@@ -214,25 +211,24 @@ def _finite(value: int | float) -> float | None:
     return number if math.isfinite(number) else None
 
 
-def _time_ns(value: Any, path: str, problems: list[str]) -> int | None:
+def _time_ns(value: Any, path: str, problems: list[Problem]) -> int | None:
     if not isinstance(value, dict):
-        problems.append(f"{path}: missing or not a mapping {{sec, nanosec}}, got {quote(value)}")
+        problems.append(Problem(path, f"missing or not a mapping {{sec, nanosec}}, got {quote(value)}"))
         return None
     sec, nanosec = value.get("sec"), value.get("nanosec", 0)
     bad = False
     if not isinstance(sec, int) or isinstance(sec, bool):
-        problems.append(f"{path}.sec: expected an integer, got {quote(sec)}")
+        problems.append(Problem(f"{path}.sec", f"expected an integer, got {quote(sec)}"))
         bad = True
     if not isinstance(nanosec, int) or isinstance(nanosec, bool) or not 0 <= nanosec < NS_PER_S:
-        problems.append(f"{path}.nanosec: expected an integer in [0, 1e9), got {quote(nanosec)}")
+        problems.append(Problem(f"{path}.nanosec", f"expected an integer in [0, 1e9), got {quote(nanosec)}"))
         bad = True
     if bad:
         return None
     assert isinstance(sec, int) and isinstance(nanosec, int)
     if not 0 <= sec <= MAX_SECONDS:
-        problems.append(
-            f"{path}.sec: must be in [0, {MAX_SECONDS}] (an int32 Duration), got {quote(sec)}"
-        )
+        problems.append(Problem(f"{path}.sec", f"must be in [0, {MAX_SECONDS}] (an int32 "
+                                               f"Duration), got {quote(sec)}"))
         return None
     return sec * NS_PER_S + nanosec
 
