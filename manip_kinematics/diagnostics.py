@@ -1,4 +1,5 @@
-"""What the node reports on ``/diagnostics``, from its counters (no ROS).
+"""
+What the node reports on ``/diagnostics``, from its counters (no ROS).
 
 A :class:`Reporter` is asked for a :class:`Report` once per diagnostics period, on a steady
 clock (so reports come with ``use_sim_time`` and no ``/clock`` too). The *level* and the
@@ -44,7 +45,7 @@ class NodeState:
     last_accepted: float | None  # when the newest message that the stream accepted arrived
     compute_mean: float = 0.0  # s per sample over the period
     compute_max: float = 0.0
-    clock_note: str = ""  # what is wrong with the node's clock, "" when nothing
+    clock_note: str = ''  # what is wrong with the node's clock, "" when nothing
 
 
 @dataclass
@@ -108,11 +109,11 @@ class _Counts:
 
 
 def _counted(counts: Mapping[str, int]) -> str:
-    return ", ".join(f"{key} {count}" for key, count in counts.items() if count)
+    return ', '.join(f'{key} {count}' for key, count in counts.items() if count)
 
 
 def _age(now: float, then: float | None) -> str:
-    return "none yet" if then is None else f"{now - then:.3f}"
+    return 'none yet' if then is None else f'{now - then:.3f}'
 
 
 class Reporter:
@@ -129,9 +130,9 @@ class Reporter:
         self._time, self._counts = state.now, counts
         stats = state.stats
         if stats is None:
-            why = state.description_waiting + (f"; {state.clock_note}" if state.clock_note else "")
-            waiting: list[tuple[str, object]] = [("waiting", why), *self._fault_values(state)]
-            return Report(WARN, f"not publishing: {why}", waiting)
+            why = state.description_waiting + (f'; {state.clock_note}' if state.clock_note else '')
+            waiting: list[tuple[str, object]] = [('waiting', why), *self._fault_values(state)]
+            return Report(WARN, f'not publishing: {why}', waiting)
 
         received = counts.received - previous.received
         published = counts.published - previous.published
@@ -139,63 +140,63 @@ class Reporter:
         rejected = {reason: now - before for reason, now, before
                     in zip(REJECTION_REASONS, counts.rejected, previous.rejected)}
         rejected_count = sum(rejected.values())
-        why = ""
+        why = ''
         if not published:
             if not received:
                 if state.last_input is None:
-                    why = "no message yet"
+                    why = 'no message yet'
                 else:
-                    why = f"no input for {state.now - state.last_input:.3g} s"
+                    why = f'no input for {state.now - state.last_input:.3g} s'
             elif rejected_count == received:
-                why = f"every message of the last period rejected ({_counted(rejected)})"
+                why = f'every message of the last period rejected ({_counted(rejected)})'
             else:
-                why = stats.waiting or "no sample in the last period"
+                why = stats.waiting or 'no sample in the last period'
             if state.clock_note:
-                why += f"; {state.clock_note}"
+                why += f'; {state.clock_note}'
         if faults:
-            level, message = ERROR, f"{faults} internal fault(s) in the last period, see log"
+            level, message = ERROR, f'{faults} internal fault(s) in the last period, see log'
             if why:
-                message += f"; not publishing: {why}"
+                message += f'; not publishing: {why}'
         elif why:
-            level, message = WARN, f"not publishing: {why}"
+            level, message = WARN, f'not publishing: {why}'
         elif rejected_count:
             level = WARN
-            message = (f"publishing; {rejected_count} message(s) rejected in the last period "
-                       f"({_counted(rejected)})")
+            message = (f'publishing; {rejected_count} message(s) rejected in the last period '
+                       f'({_counted(rejected)})')
         else:
-            level, message = OK, "publishing"
+            level, message = OK, 'publishing'
 
         if stats.processed == 0:
-            estimated = "no sample yet"
+            estimated = 'no sample yet'
         else:
-            estimated = ", ".join(stats.estimated_joints) or "none (all measured)"
+            estimated = ', '.join(stats.estimated_joints) or 'none (all measured)'
         values: list[tuple[str, object]] = [
-            ("robot", state.robot),
-            ("input rate (Hz)", f"{received / elapsed:.1f}"),
-            ("output rate (Hz)", f"{published / elapsed:.1f}"),
-            ("period (s)", f"{elapsed:.3f}"),
-            ("messages received", stats.received),
-            ("messages processed", stats.processed),
-            ("outputs published", state.published),
+            ('robot', state.robot),
+            ('input rate (Hz)', f'{received / elapsed:.1f}'),
+            ('output rate (Hz)', f'{published / elapsed:.1f}'),
+            ('period (s)', f'{elapsed:.3f}'),
+            ('messages received', stats.received),
+            ('messages processed', stats.processed),
+            ('outputs published', state.published),
         ]
-        values += [(f"rejected: {reason}", stats.rejected[reason]) for reason in REJECTION_REASONS]
-        values.append(("rejected in the last period", _counted(rejected) or "none"))
+        values += [(f'rejected: {reason}', stats.rejected[reason]) for reason in REJECTION_REASONS]
+        values.append(('rejected in the last period', _counted(rejected) or 'none'))
         values += self._fault_values(state)
         values += [
-            ("compute time mean (ms)", f"{state.compute_mean * 1e3:.3f}"),
-            ("compute time max (ms)", f"{state.compute_max * 1e3:.3f}"),
-            ("estimator state", stats.estimator_state),
-            ("estimator resets", ", ".join(f"{k} {v}" for k, v in stats.resets.items())),
-            ("velocities estimated from positions", estimated),
-            ("zero stamps", stats.zero_stamps),
-            ("late merges", stats.late_merges),
-            ("last input (s ago)", _age(state.now, state.last_input)),
-            ("freshest data age (s)", _age(state.now, state.last_accepted)),
-            ("clock", state.clock_note or "ok"),
-            ("waiting", why),
+            ('compute time mean (ms)', f'{state.compute_mean * 1e3:.3f}'),
+            ('compute time max (ms)', f'{state.compute_max * 1e3:.3f}'),
+            ('estimator state', stats.estimator_state),
+            ('estimator resets', ', '.join(f'{k} {v}' for k, v in stats.resets.items())),
+            ('velocities estimated from positions', estimated),
+            ('zero stamps', stats.zero_stamps),
+            ('late merges', stats.late_merges),
+            ('last input (s ago)', _age(state.now, state.last_input)),
+            ('freshest data age (s)', _age(state.now, state.last_accepted)),
+            ('clock', state.clock_note or 'ok'),
+            ('waiting', why),
         ]
         return Report(level, message, values)
 
     @staticmethod
     def _fault_values(state: NodeState) -> list[tuple[str, object]]:
-        return [(f"fault: {key}", count) for key, count in state.faults.items()]
+        return [(f'fault: {key}', count) for key, count in state.faults.items()]

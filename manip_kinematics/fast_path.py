@@ -1,4 +1,5 @@
-"""The compiled fast path: one steady JointState from its bytes to the output bytes in one call.
+"""
+The compiled fast path: one steady JointState from its bytes to the output bytes in one call.
 
 :class:`StreamFastPath` stands in for :meth:`JointStream.push
 <manip_kinematics.stream.JointStream.push>`, the compiled kernel and
@@ -9,14 +10,13 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
-
-import numpy as np
-import numpy.typing as npt
+from typing import Any, TYPE_CHECKING
 
 from manip_kinematics import kernel as compiled
 from manip_kinematics.kernel import CompiledCausalSavitzkyGolay, Kernel, KernelUnavailable
 from manip_kinematics.stream import JointStream
+import numpy as np
+import numpy.typing as npt
 
 if TYPE_CHECKING:  # messages.py needs rclpy; this module does not
     from manip_kinematics.cdr import JointStateLayout
@@ -24,8 +24,11 @@ if TYPE_CHECKING:  # messages.py needs rclpy; this module does not
 
 
 class StreamFastPath:
-    """The common input in one C call: the JointState checks, the merge, the Savitzky-Golay
-    update, the outputs and their serialized bytes (``_kernel.c``, ``StreamFastPath``).
+    """
+    The common input in one C call.
+
+    The JointState checks, the merge, the Savitzky-Golay update, the outputs and their serialized
+    bytes (``_kernel.c``, ``StreamFastPath``).
 
     ``stream`` stays the owner of every piece of state: it must be built with
     ``fit=CompiledCausalSavitzkyGolay``, and the C side updates the stream's own fits and merged
@@ -60,7 +63,7 @@ class StreamFastPath:
                 and isinstance(velocities, CompiledCausalSavitzkyGolay)):
             raise ValueError("the stream's fits must be CompiledCausalSavitzkyGolay")
         if tuple(stream.joint_names) != tuple(kernel.robot.joint_names):
-            raise ValueError("the stream and the kernel name different joints")
+            raise ValueError('the stream and the kernel name different joints')
         layout, n = kernel.layout, kernel.robot.dof
         # the kernel-buffer index of every gather-row entry: gather a buffer holding 0, 1, 2 ...
         index = np.arange(layout.size, dtype=np.float64)[None, :]
@@ -99,12 +102,12 @@ class StreamFastPath:
             stream._receive_times.append(receive_time)
             stream._last_time = self._native.last_time
             if status == self.ESTIMATE_NON_FINITE:
-                stream._reset_estimators("non_finite_estimate")
-                stream._waiting = "estimate not finite (estimator reset)"
+                stream._reset_estimators('non_finite_estimate')
+                stream._waiting = 'estimate not finite (estimator reset)'
                 self._native.disarm()
             else:
                 stream._processed += 1
-                stream._waiting = ""
+                stream._waiting = ''
         return status
 
     def disarm(self) -> None:
@@ -113,8 +116,9 @@ class StreamFastPath:
 
     @property
     def layout(self) -> JointStateLayout | None:
-        """The byte layout the path was last armed for (``None`` before the first arming)."""
-        return None if self._armed_for is None else self._armed_for[0]  # type: ignore[return-value]
+        """Return the byte layout the path was last armed for (``None``: not armed yet)."""
+        armed_for = self._armed_for
+        return None if armed_for is None else armed_for[0]  # type: ignore[return-value]
 
     def has_finite_efforts(self, raw: bytes) -> bool:
         """
@@ -132,8 +136,12 @@ class StreamFastPath:
         return bool(np.isfinite(efforts).any())
 
     def rearm(self, layout: JointStateLayout | None, sampled: bool) -> None:
-        """After ``stream`` took a message itself (of byte ``layout``; ``sampled``: it returned a
-        sample): arm on its state when that is steady, else disarm."""
+        """
+        Arm on the stream's state when that is steady, else disarm.
+
+        Called after ``stream`` took a message itself (of byte ``layout``; ``sampled``: it
+        returned a sample).
+        """
         stream, native = self._stream, self._native
         accepted = stream._rules.layout
         if (not sampled or layout is None or accepted is None or stream._mask is None
@@ -152,8 +160,12 @@ class StreamFastPath:
                    merged.time, int(stream._origin), int(stream._last_time))
 
     def _layout_arguments(self, layout: JointStateLayout, accepted: Any) -> tuple[Any, ...] | None:
-        """The byte-layout arguments of ``arm``; None unless the message names every configured
-        joint (a partial message is a merge of sources: the Python path's)."""
+        """
+        Return the byte-layout arguments of ``arm``.
+
+        None unless the message names every configured joint (a partial message is a merge of
+        sources: the Python path's).
+        """
         if list(accepted.names) != list(layout.names):
             return None
         n = len(self._stream.joint_names)

@@ -1,4 +1,5 @@
-"""The rejection rules of one JointState message, and where its joints go (no ROS).
+"""
+The rejection rules of one JointState message, and where its joints go (no ROS).
 
 :class:`JointStateRules` applies rule 1 of :mod:`manip_kinematics.stream` (the rejections) to
 the fields of one message and returns it as :data:`Validated`: the time used, the columns of
@@ -12,16 +13,15 @@ vectorised calls and gives the same result.
 from __future__ import annotations
 
 import array
-import math
-import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
+import math
+import numbers
 from typing import Protocol
 
+from manip_kinematics.errors import JointStateError
 import numpy as np
 import numpy.typing as npt
-
-from manip_kinematics.errors import JointStateError
 
 FloatArray = npt.NDArray[np.float64]
 #: One JointState field: a list, an ``array('d')`` (rclpy's) or a numpy array of floats.
@@ -29,20 +29,20 @@ Values = Sequence[float] | FloatArray
 
 #: Keys of ``StreamStats.rejected``, one per rejection rule, in the order they are checked.
 REJECTION_REASONS = (
-    "undecodable",
-    "negative_stamp",
-    "empty",
-    "length_mismatch",
-    "duplicate_name",
-    "non_finite",
-    "absurd_magnitude",
-    "missing_joints",
+    'undecodable',
+    'negative_stamp',
+    'empty',
+    'length_mismatch',
+    'duplicate_name',
+    'non_finite',
+    'absurd_magnitude',
+    'missing_joints',
 )
 #: The rule-0 reasons: found by the caller on the wire bytes, counted by ``JointStream.refuse``.
-WIRE_REJECTION_REASONS = ("undecodable",)
+WIRE_REJECTION_REASONS = ('undecodable',)
 #: Keys of ``StreamStats.resets``, one per cause of an estimator reset.
 RESET_REASONS = (
-    "stamp_backwards", "gap", "stale_joints", "velocity_source_changed", "non_finite_estimate",
+    'stamp_backwards', 'gap', 'stale_joints', 'velocity_source_changed', 'non_finite_estimate',
 )
 #: Times at most this far apart (ns) are one sample.
 SAME_STAMP_TOLERANCE = 1
@@ -57,7 +57,7 @@ def is_integer(value: object) -> bool:
 
 
 class Limits(Protocol):
-    """The magnitude limits a message must keep (:class:`~manip_kinematics.stream.StreamConfig`)."""
+    """The magnitude limits a message must keep (``stream.StreamConfig``)."""
 
     @property
     def max_abs_position(self) -> float: ...
@@ -78,9 +78,13 @@ velocities (``None``: none measured) and which of those are measured (``None``: 
 
 
 def float_array(values: object) -> FloatArray | None:
-    """``values`` as a float64 array without copying when it already is one (rclpy's
-    ``array('d')``, a float64 ndarray; an empty list or tuple); ``None`` for anything else."""
-    if type(values) is array.array and values.typecode == "d":
+    """
+    Return ``values`` as a float64 array, without a copy when it already is one.
+
+    It already is one as rclpy's ``array('d')``, a float64 ndarray, or an empty list or tuple;
+    ``None`` for anything else.
+    """
+    if type(values) is array.array and values.typecode == 'd':
         return np.frombuffer(values, dtype=np.float64)
     if type(values) is np.ndarray and values.dtype == np.float64 and values.ndim == 1:
         return values
@@ -93,8 +97,11 @@ NO_VALUES: FloatArray = np.zeros(0)
 
 
 def measured_velocities(velocity: FloatArray | None) -> tuple[FloatArray | None, BoolArray | None]:
-    """``(velocity, measured)`` of a message's configured joints (see :data:`Validated`): NaN
-    marks a joint without a measured velocity; NaN throughout is the same as no array."""
+    """
+    ``(velocity, measured)`` of a message's configured joints (see :data:`Validated`).
+
+    NaN marks a joint without a measured velocity; NaN throughout is the same as no array.
+    """
     if velocity is None:
         return None, None
     absent = np.isnan(velocity)
@@ -107,9 +114,13 @@ def measured_velocities(velocity: FloatArray | None) -> tuple[FloatArray | None,
 
 @dataclass(frozen=True)
 class MessageLayout:
-    """The joint names of a valid message and where their values go: ``rows`` picks the
-    configured joints' values out of the message (``None``: all, in order) and ``columns`` places
-    them in the robot's order (``slice(None)``: the message is in the robot's order)."""
+    """
+    The joint names of a valid message and where their values go.
+
+    ``rows`` picks the configured joints' values out of the message (``None``: all, in order) and
+    ``columns`` places them in the robot's order (``slice(None)``: the message is in the robot's
+    order).
+    """
 
     names: list[str]
     rows: npt.NDArray[np.intp] | None
@@ -125,7 +136,8 @@ class MessageLayout:
 
 
 class JointStateRules:
-    """The rejection rules for the configured ``joint_names`` and ``limits``.
+    """
+    The rejection rules for the configured ``joint_names`` and ``limits``.
 
     :attr:`layout` is the layout of the last valid message (``None`` before one): where its
     configured joints' values go, for the fast check of the next one and for the efforts.
@@ -152,52 +164,52 @@ class JointStateRules:
             return fast
         if is_integer(stamp) and stamp < 0:
             seconds, nanoseconds = divmod(int(stamp), NS_PER_S)
-            raise JointStateError("negative_stamp", f"stamp {seconds} s {nanoseconds} ns is "
-                                                    "before 1970; rclcpp cannot represent it")
+            raise JointStateError('negative_stamp', f'stamp {seconds} s {nanoseconds} ns is '
+                                                    'before 1970; rclcpp cannot represent it')
         try:
             name_list = list(names)
-            lengths = {"position": len(position), "velocity": len(velocity), "effort": len(effort)}
+            lengths = {'position': len(position), 'velocity': len(velocity), 'effort': len(effort)}
         except Exception as error:  # noqa: BLE001 - any malformed field is a rejection
-            raise JointStateError("length_mismatch",
-                                  f"a field is not a sequence: {error}") from None
+            raise JointStateError('length_mismatch',
+                                  f'a field is not a sequence: {error}') from None
         if not name_list:
-            raise JointStateError("empty", f"no joint names ({lengths['position']} positions)")
+            raise JointStateError('empty', f"no joint names ({lengths['position']} positions)")
         count = len(name_list)
-        if lengths["position"] != count:
-            raise JointStateError("length_mismatch",
+        if lengths['position'] != count:
+            raise JointStateError('length_mismatch',
                                   f"{lengths['position']} positions for {count} names")
-        for key in ("velocity", "effort"):
+        for key in ('velocity', 'effort'):
             if lengths[key] not in (0, count):
-                raise JointStateError("length_mismatch",
-                                      f"{lengths[key]} {key} values for {count} names")
+                raise JointStateError('length_mismatch',
+                                      f'{lengths[key]} {key} values for {count} names')
         text_names = [n for n in name_list if isinstance(n, str)]
         if len(set(text_names)) != len(text_names):
             repeated = sorted({n for n in text_names if text_names.count(n) > 1})
-            raise JointStateError("duplicate_name",
+            raise JointStateError('duplicate_name',
                                   f"names given more than once: {', '.join(repeated)}")
         time = self._time(stamp, receive_time)
         rows = [k for k, n in enumerate(name_list) if isinstance(n, str) and n in self._index]
         if not rows:
-            shown = ", ".join(map(str, name_list[:5])) + (", ..." if count > 5 else "")
-            raise JointStateError("missing_joints",
-                                  f"none of the configured joints in the message ({shown})")
+            shown = ', '.join(map(str, name_list[:5])) + (', ...' if count > 5 else '')
+            raise JointStateError('missing_joints',
+                                  f'none of the configured joints in the message ({shown})')
         columns = [self._index[name_list[k]] for k in rows]
-        pos = self._numbers(position, rows, name_list, "position", nan_is_absent=False)
+        pos = self._numbers(position, rows, name_list, 'position', nan_is_absent=False)
         vel = eff = None
-        if lengths["velocity"]:
-            vel = self._numbers(velocity, rows, name_list, "velocity", nan_is_absent=True)
-        if lengths["effort"]:
-            eff = self._numbers(effort, rows, name_list, "effort", nan_is_absent=True)
+        if lengths['velocity']:
+            vel = self._numbers(velocity, rows, name_list, 'velocity', nan_is_absent=True)
+        if lengths['effort']:
+            eff = self._numbers(effort, rows, name_list, 'effort', nan_is_absent=True)
         # Only once every value is a number (NaN: absent) is any judged absurd (non_finite takes
         # precedence); abs(NaN) > limit is False, so absent values pass.
         config = self.limits
-        for key, values, limit in (("position", pos, config.max_abs_position),
-                                   ("velocity", vel, config.max_abs_velocity),
-                                   ("effort", eff, config.max_abs_effort)):
+        for key, values, limit in (('position', pos, config.max_abs_position),
+                                   ('velocity', vel, config.max_abs_velocity),
+                                   ('effort', eff, config.max_abs_effort)):
             for k, value in zip(rows, values or ()):
                 if abs(value) > limit:
-                    raise JointStateError("absurd_magnitude", f"|{key}| of joint '{name_list[k]}' "
-                                                              f"= {abs(value):g} > {limit:g}")
+                    raise JointStateError('absurd_magnitude', f"|{key}| of joint '{name_list[k]}' "
+                                                              f'= {abs(value):g} > {limit:g}')
         self.layout = MessageLayout.of(name_list, rows, columns, self.joint_names)
         velocities, measured = measured_velocities(None if vel is None else np.array(vel))
         return time, columns, np.array(pos), velocities, measured
@@ -206,12 +218,15 @@ class JointStateRules:
         self, stamp: int, receive_time: int, names: Sequence[str],
         fields: tuple[Values, ...],
     ) -> Validated | None:
-        """:meth:`validate` of the ``(position, velocity, effort)`` ``fields`` for the common
-        message: the same names as the last valid one and float64 arrays (rclpy's ``array('d')``,
-        numpy, views of the raw bytes), every configured position finite, every configured
-        velocity and effort finite or NaN (absent), each within its limit, checked in a few
-        vectorised calls. ``None`` whenever anything differs or fails: the full rules then run
-        (and name the problem). Same result as the full rules otherwise."""
+        """
+        :meth:`validate` of the ``(position, velocity, effort)`` ``fields`` for the common message.
+
+        The same names as the last valid one and float64 arrays (rclpy's ``array('d')``, numpy,
+        views of the raw bytes), every configured position finite, every configured velocity and
+        effort finite or NaN (absent), each within its limit, checked in a few vectorised calls.
+        ``None`` whenever anything differs or fails: the full rules then run (and name the
+        problem). Same result as the full rules otherwise.
+        """
         layout = self.layout
         if layout is None or names != layout.names:
             return None
@@ -252,35 +267,42 @@ class JointStateRules:
 
     @staticmethod
     def _time(stamp: int, receive_time: int) -> int:
-        """The time used (ns): the stamp, or the receive time for a zero stamp."""
+        """Return the time used (ns): the stamp, or the receive time for a zero stamp."""
         if not (is_integer(stamp) and is_integer(receive_time)):
-            raise JointStateError("non_finite", f"stamp {stamp!r} or receive time "
-                                                f"{receive_time!r} is not integer nanoseconds")
+            raise JointStateError('non_finite', f'stamp {stamp!r} or receive time '
+                                                f'{receive_time!r} is not integer nanoseconds')
         return int(receive_time) if stamp == ZERO_STAMP else int(stamp)
 
     @staticmethod
     def _numbers(values: Values, rows: list[int], names: list[str], key: str,
                  nan_is_absent: bool) -> list[float]:
-        """The configured joints' ``key`` values, checked finite (or NaN, when ``nan_is_absent``:
-        the broadcaster's mark of an absent interface)."""
+        """
+        Return the configured joints' ``key`` values, checked finite.
+
+        NaN passes too when ``nan_is_absent`` (the broadcaster's mark of an absent interface).
+        """
         picked = []
         for k in rows:
             try:
                 value = float(values[k])
             except Exception:  # noqa: BLE001 - any malformed value is a rejection
-                raise JointStateError("non_finite", f"{key} of joint '{names[k]}' is not a "
-                                                    f"number: {values[k]!r}") from None
+                raise JointStateError('non_finite', f"{key} of joint '{names[k]}' is not a "
+                                                    f'number: {values[k]!r}') from None
             if not math.isfinite(value) and not (nan_is_absent and math.isnan(value)):
-                note = " (only NaN marks an absent interface)" if nan_is_absent else ""
-                raise JointStateError("non_finite",
+                note = ' (only NaN marks an absent interface)' if nan_is_absent else ''
+                raise JointStateError('non_finite',
                                       f"{key} of joint '{names[k]}' is {value}{note}")
             picked.append(value)
         return picked
 
     def chain_efforts(self, effort: Values) -> FloatArray | None:
-        """The efforts of the message just validated (its layout is ``self.layout``) in the
-        robot's joint order when it names every configured joint and each has a finite effort;
-        ``None`` otherwise (a partial message, a NaN effort: an absent interface)."""
+        """
+        Return the efforts of the message just validated, in the robot's joint order.
+
+        That is when it names every configured joint (its layout is ``self.layout``) and each
+        has a finite effort; ``None`` otherwise (a partial message, a NaN effort: an absent
+        interface).
+        """
         layout, count = self.layout, len(self.joint_names)
         if layout is None or len(effort) != len(layout.names):
             return None

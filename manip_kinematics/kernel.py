@@ -1,4 +1,5 @@
-"""The compiled per-sample kernel (``_kernel.c``) and the switch between it and the numpy core.
+"""
+The compiled per-sample kernel (``_kernel.c``) and the switch between it and the numpy core.
 
 One call computes every output of :func:`~manip_kinematics.outputs.compute_outputs` for one
 sample, by the same equations (kinematics.py, kinetostatics.py):
@@ -29,23 +30,22 @@ which it picked and why.
 
 from __future__ import annotations
 
-import importlib
-import sys
 from dataclasses import dataclass
 from functools import cached_property
+import importlib
 from importlib.machinery import EXTENSION_SUFFIXES
 from pathlib import Path
+import sys
 from typing import Any, Literal, Protocol
-
-import numpy as np
-import numpy.typing as npt
 
 from manip_kinematics.description import JointType, RigidBody, Robot
 from manip_kinematics.errors import ManipKinematicsError
-from manip_kinematics.estimation import CausalSavitzkyGolay, _derivative_weights
+from manip_kinematics.estimation import _derivative_weights, CausalSavitzkyGolay
 from manip_kinematics.kinematics import GripperMotion, joint_samples
-from manip_kinematics.kinetostatics import Reactions, link_bodies
-from manip_kinematics.outputs import Outputs, WrenchFrame, compute_outputs, make_workspace
+from manip_kinematics.kinetostatics import link_bodies, Reactions
+from manip_kinematics.outputs import compute_outputs, make_workspace, Outputs, WrenchFrame
+import numpy as np
+import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -54,35 +54,42 @@ KERNEL_ABI = 3
 
 
 def _built_elsewhere() -> list[str]:
-    """Other ``manip_kinematics`` folders on ``sys.path`` that hold a built ``_kernel``: a source
-    folder run beside its install (``colcon test`` runs pytest in the source folder, and
-    ``colcon build`` puts the extension into ``install/`` only)."""
+    """
+    Return the other ``manip_kinematics`` folders on ``sys.path`` that hold a built ``_kernel``.
+
+    Such is a source folder run beside its install (``colcon test`` runs pytest in the source
+    folder, and ``colcon build`` puts the extension into ``install/`` only).
+    """
     here = Path(__file__).resolve().parent
     found = []
     for entry in sys.path:
-        folder = Path(entry or ".") / "manip_kinematics"
+        folder = Path(entry or '.') / 'manip_kinematics'
         try:
             if folder.resolve() == here or not folder.is_dir():
                 continue
         except OSError:
             continue
-        if any((folder / f"_kernel{suffix}").is_file() for suffix in EXTENSION_SUFFIXES):
+        if any((folder / f'_kernel{suffix}').is_file() for suffix in EXTENSION_SUFFIXES):
             found.append(str(folder))
     return found
 
 
 def _import_extension() -> Any:
-    """``manip_kinematics._kernel``: the package's own build, else one on ``sys.path`` beside it
-    (:func:`_built_elsewhere`); ImportError when there is none."""
+    """
+    Import ``manip_kinematics._kernel``: the package's own build, else one beside it.
+
+    The one beside it is on ``sys.path`` (:func:`_built_elsewhere`); ImportError when there is
+    none.
+    """
     try:
-        return importlib.import_module("manip_kinematics._kernel")
+        return importlib.import_module('manip_kinematics._kernel')
     except ImportError:
         elsewhere = _built_elsewhere()
         if not elsewhere:
             raise
-        package = sys.modules["manip_kinematics"]
+        package = sys.modules['manip_kinematics']
         package.__path__ = [*package.__path__, *elsewhere]  # modules stay the source's
-        return importlib.import_module("manip_kinematics._kernel")
+        return importlib.import_module('manip_kinematics._kernel')
 
 
 _extension: Any = None
@@ -91,17 +98,17 @@ BUILD_PROBLEM: str | None = None
 try:
     _extension = _import_extension()
 except ImportError as exc:
-    BUILD_PROBLEM = f"compiled kernel not built: {exc}"
+    BUILD_PROBLEM = f'compiled kernel not built: {exc}'
 else:
-    if getattr(_extension, "ABI", None) != KERNEL_ABI:
+    if getattr(_extension, 'ABI', None) != KERNEL_ABI:
         BUILD_PROBLEM = (
             f"compiled kernel is stale (ABI {getattr(_extension, 'ABI', None)}, expected "
-            f"{KERNEL_ABI}): rebuild it (bash scripts/setup.sh, or colcon build)"
+            f'{KERNEL_ABI}): rebuild it (bash scripts/setup.sh, or colcon build)'
         )
         _extension = None
 
-Prefer = Literal["auto", "numpy", "compiled"]
-PREFER_CHOICES: tuple[str, ...] = ("auto", "numpy", "compiled")
+Prefer = Literal['auto', 'numpy', 'compiled']
+PREFER_CHOICES: tuple[str, ...] = ('auto', 'numpy', 'compiled')
 
 
 class KernelUnavailable(ManipKinematicsError, RuntimeError):
@@ -109,23 +116,24 @@ class KernelUnavailable(ManipKinematicsError, RuntimeError):
 
 
 def kernel_available() -> bool:
-    """True when the compiled kernel is built and of the expected ABI."""
+    """Return whether the compiled kernel is built and of the expected ABI."""
     return _extension is not None
 
 
 def extension() -> Any:
-    """The compiled module (``None`` when it cannot be used): for :mod:`~manip_kinematics.fast_path`."""
+    """Return the compiled module (``None`` when it cannot be used), for ``fast_path``."""
     return _extension
 
 
-GRIPPER_FIELDS = ("pose", "velocity", "acceleration", "omega", "epsilon",
-                  "velocity_local", "acceleration_local", "omega_local", "epsilon_local")
-REACTION_FIELDS = ("force", "moment", "force_local", "moment_local", "effort")
+GRIPPER_FIELDS = ('pose', 'velocity', 'acceleration', 'omega', 'epsilon',
+                  'velocity_local', 'acceleration_local', 'omega_local', 'epsilon_local')
+REACTION_FIELDS = ('force', 'moment', 'force_local', 'moment_local', 'effort')
 
 
 @dataclass(frozen=True)
 class OutputLayout:
-    """Where each output of one sample stands in the flat float64 buffer, for ``dof`` joints:
+    """
+    Where each output of one sample stands in the flat float64 buffer, for ``dof`` joints.
 
     ======================  ===================  ============================================
     values                  offset               content
@@ -140,7 +148,8 @@ class OutputLayout:
     ``effort``              40 + 12 n, n         ``M_i . z_i`` or ``F_i . z_i``
     ======================  ===================  ============================================
 
-    ``size = 40 + 13 n``. Units SI (m/s, m/s^2, rad/s, rad/s^2, N, N m)."""
+    ``size = 40 + 13 n``. Units SI (m/s, m/s^2, rad/s, rad/s^2, N, N m).
+    """
 
     dof: int
 
@@ -151,42 +160,48 @@ class OutputLayout:
     def slices(self) -> dict[str, tuple[slice, tuple[int, ...]]]:
         """Field name -> (slice of one sample's buffer, shape of that field for one sample)."""
         n = self.dof
-        fields: dict[str, tuple[slice, tuple[int, ...]]] = {"pose": (slice(0, 16), (4, 4))}
+        fields: dict[str, tuple[slice, tuple[int, ...]]] = {'pose': (slice(0, 16), (4, 4))}
         for k, name in enumerate(GRIPPER_FIELDS[1:]):
             fields[name] = (slice(16 + 3 * k, 19 + 3 * k), (3,))
         for k, name in enumerate(REACTION_FIELDS[:4]):
             fields[name] = (slice(40 + 3 * n * k, 40 + 3 * n * (k + 1)), (n, 3))
-        fields["effort"] = (slice(40 + 12 * n, 40 + 13 * n), (n,))
+        fields['effort'] = (slice(40 + 12 * n, 40 + 13 * n), (n,))
         return fields
 
     def wrench_slices(self, wrench_frame: WrenchFrame) -> tuple[slice, slice]:
-        """The (force, moment) slices in the axes ``wrench_frame`` names."""
+        """Return the (force, moment) slices in the axes ``wrench_frame`` names."""
         fields = self.slices()
         if wrench_frame is WrenchFrame.LINK:
-            return fields["force_local"][0], fields["moment_local"][0]
-        return fields["force"][0], fields["moment"][0]
+            return fields['force_local'][0], fields['moment_local'][0]
+        return fields['force'][0], fields['moment'][0]
 
     def new_buffer(self, samples: int | None = None) -> FloatArray:
-        """A zeroed buffer: one sample ``(size,)``, or ``(samples, size)``."""
+        """Return a zeroed buffer: one sample ``(size,)``, or ``(samples, size)``."""
         return np.zeros(self.size if samples is None else (samples, self.size))
 
     @cached_property
     def _cuts(self) -> tuple[tuple[slice, tuple[int, ...]], ...]:
-        """The slices and shapes of :data:`GRIPPER_FIELDS` then :data:`REACTION_FIELDS`."""
+        """Return the slices and shapes of :data:`GRIPPER_FIELDS`, :data:`REACTION_FIELDS`."""
         fields = self.slices()
         return tuple(fields[name] for name in GRIPPER_FIELDS + REACTION_FIELDS)
 
     def views(self, values: FloatArray) -> Outputs:
-        """:class:`Outputs` whose arrays are views of ``values`` ``(N, size)``: they show what
-        is written there later."""
+        """
+        Return :class:`Outputs` whose arrays are views of ``values`` ``(N, size)``.
+
+        They show what is written there later.
+        """
         samples = values.shape[0]
         parts = [values[:, cut].reshape((samples, *shape)) for cut, shape in self._cuts]
-        assert all(np.shares_memory(part, values) for part in parts), "a view must not be a copy"
+        assert all(np.shares_memory(part, values) for part in parts), 'a view must not be a copy'
         return Outputs(GripperMotion(*parts[:9]), Reactions(*parts[9:]))
 
     def unpack(self, values: FloatArray) -> Outputs:
-        """:class:`Outputs` of ``(size,)`` or ``(N, size)`` values, with a leading sample axis:
-        views of one fresh copy, never of ``values``."""
+        """
+        :class:`Outputs` of ``(size,)`` or ``(N, size)`` values, with a leading sample axis.
+
+        Views of one fresh copy, never of ``values``.
+        """
         rows = np.array(values, dtype=np.float64, ndmin=2)
         samples = rows.shape[0]
         parts = [rows[:, cut].reshape((samples, *shape)) for cut, shape in self._cuts]
@@ -207,7 +222,8 @@ def _contiguous(value: npt.ArrayLike) -> FloatArray:
 
 
 class Kernel:
-    """The compiled kernel for one robot, payload and wrench frame, owning its work buffers.
+    """
+    The compiled kernel for one robot, payload and wrench frame, owning its work buffers.
 
     ``payload`` overrides ``robot.payload`` (lumped into the last link as the numpy core does,
     :func:`~manip_kinematics.kinetostatics.link_bodies`). ``compute(q, qd, qdd, out)``: ``q``,
@@ -242,8 +258,11 @@ class Kernel:
         self.compute_many = self._native.compute_many
 
     def outputs(self, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> Outputs:
-        """:func:`~manip_kinematics.outputs.compute_outputs` by the kernel, for ``(n,)`` or
-        ``(N, n)`` samples (fresh arrays with a leading sample axis)."""
+        """
+        Return :func:`~manip_kinematics.outputs.compute_outputs` by the kernel.
+
+        For ``(n,)`` or ``(N, n)`` samples (fresh arrays with a leading sample axis).
+        """
         q, qd, qdd = (_contiguous(x) for x in joint_samples(self.robot, q, qd, qdd))
         out = self.layout.new_buffer(q.shape[0])
         self.compute_many(q, qd, qdd, out)
@@ -265,10 +284,14 @@ class SampleOutputs(Protocol):
 
 
 class LiveOutputs:
-    """The kernel's outputs of ``(n,)`` or ``(N, n)`` samples as :class:`Outputs` whose arrays
-    are views of one buffer that this object owns and reuses: no copy, no new arrays per call.
+    """
+    The kernel's outputs as :class:`Outputs` whose arrays are views of a buffer it reuses.
+
+    Outputs of ``(n,)`` or ``(N, n)`` samples, in one buffer that this object owns: no copy,
+    no new arrays per call.
     A result is valid until the next call (the live node uses each one before computing the
-    next); its arrays have ``capacity`` rows, of which the first ``N`` are this call's."""
+    next); its arrays have ``capacity`` rows, of which the first ``N`` are this call's.
+    """
 
     def __init__(self, kernel: Kernel, capacity: int = 8) -> None:
         self._kernel = kernel
@@ -291,14 +314,18 @@ class LiveOutputs:
 
 @dataclass(frozen=True)
 class Computer:
-    """What :func:`make_computer` picked: ``compute(q, qd, qdd, out)`` of the same signature on
-    both paths, ``path`` (``"compiled"`` or ``"numpy"``) and ``reason``, a sentence for the
-    start-up log. ``live(q, qd, qdd)`` returns :class:`Outputs` of ``(n,)`` or ``(N, n)``
-    samples: on the numpy path fresh arrays from :func:`compute_outputs`, on the compiled path
-    the views of :class:`LiveOutputs` (valid until the next ``live`` call)."""
+    """
+    What :func:`make_computer` picked.
+
+    ``compute(q, qd, qdd, out)`` of the same signature on both paths, ``path`` (``"compiled"`` or
+    ``"numpy"``) and ``reason``, a sentence for the start-up log. ``live(q, qd, qdd)`` returns
+    :class:`Outputs` of ``(n,)`` or ``(N, n)`` samples: on the numpy path fresh arrays from
+    :func:`compute_outputs`, on the compiled path the views of :class:`LiveOutputs` (valid until
+    the next ``live`` call).
+    """
 
     compute: OutputComputer
-    path: Literal["compiled", "numpy"]
+    path: Literal['compiled', 'numpy']
     reason: str
     layout: OutputLayout
     wrench_frame: WrenchFrame
@@ -316,8 +343,11 @@ class Computer:
 
 
 def numpy_outputs(robot: Robot, payload: RigidBody | None = None) -> SampleOutputs:
-    """``outputs(q, qd, qdd)`` = :func:`compute_outputs` with ``payload``, in a workspace of its
-    own (:func:`make_workspace`, made once)."""
+    """
+    Return ``outputs(q, qd, qdd)``, :func:`compute_outputs` with ``payload``.
+
+    In a workspace of its own (:func:`make_workspace`, made once).
+    """
     workspace = make_workspace(robot, payload)
 
     def outputs(q: FloatArray, qd: FloatArray, qdd: FloatArray) -> Outputs:
@@ -327,8 +357,11 @@ def numpy_outputs(robot: Robot, payload: RigidBody | None = None) -> SampleOutpu
 
 
 def numpy_computer(robot: Robot, payload: RigidBody | None = None) -> OutputComputer:
-    """``compute(q, qd, qdd, out)`` by the numpy core: :func:`compute_outputs` packed into the
-    kernel's layout (one workspace, made once)."""
+    """
+    ``compute(q, qd, qdd, out)`` by the numpy core.
+
+    :func:`compute_outputs` packed into the kernel's layout (one workspace, made once).
+    """
     layout = OutputLayout(robot.dof)
     workspace = make_workspace(robot, payload)
 
@@ -340,10 +373,13 @@ def numpy_computer(robot: Robot, payload: RigidBody | None = None) -> OutputComp
 
 def make_computer(
     robot: Robot, payload: RigidBody | None = None,
-    wrench_frame: WrenchFrame = WrenchFrame.LINK, prefer: str = "auto",
+    wrench_frame: WrenchFrame = WrenchFrame.LINK, prefer: str = 'auto',
 ) -> Computer:
-    """The output computer for ``robot``: the compiled kernel when ``prefer`` is ``"compiled"``
-    or ``"auto"`` and it is built, else the numpy core.
+    """
+    Return the output computer for ``robot``: the compiled kernel or the numpy core.
+
+    The compiled kernel when ``prefer`` is ``"compiled"`` or ``"auto"`` and it is built, else
+    the numpy core.
 
     ``prefer="compiled"`` with no usable kernel raises :class:`KernelUnavailable` (the message
     says why); ``"auto"`` falls back to numpy and ``reason`` says why; an unknown ``prefer`` is a
@@ -352,25 +388,27 @@ def make_computer(
     if prefer not in PREFER_CHOICES:
         raise ValueError(f"prefer: expected one of {', '.join(PREFER_CHOICES)}, got {prefer!r}")
     layout = OutputLayout(robot.dof)
-    if prefer == "numpy" or (_extension is None and prefer == "auto"):
-        reason = "numpy core requested" if prefer == "numpy" else str(BUILD_PROBLEM)
-        return Computer(numpy_computer(robot, payload), "numpy", reason, layout, wrench_frame,
+    if prefer == 'numpy' or (_extension is None and prefer == 'auto'):
+        reason = 'numpy core requested' if prefer == 'numpy' else str(BUILD_PROBLEM)
+        return Computer(numpy_computer(robot, payload), 'numpy', reason, layout, wrench_frame,
                         numpy_outputs(robot, payload))
     if _extension is None:
-        raise KernelUnavailable(f"compiled kernel requested, but {BUILD_PROBLEM}")
+        raise KernelUnavailable(f'compiled kernel requested, but {BUILD_PROBLEM}')
     kernel = Kernel(robot, payload, wrench_frame)
-    reason = "compiled kernel requested" if prefer == "compiled" else "compiled kernel built"
-    return Computer(kernel.compute, "compiled", reason, layout, wrench_frame, LiveOutputs(kernel),
+    reason = 'compiled kernel requested' if prefer == 'compiled' else 'compiled kernel built'
+    return Computer(kernel.compute, 'compiled', reason, layout, wrench_frame, LiveOutputs(kernel),
                     kernel)
 
 
 class CompiledCausalSavitzkyGolay:
-    """:class:`~manip_kinematics.estimation.CausalSavitzkyGolay` in C: the last ``window``
-    samples, the polynomial of ``order`` fitted by least squares, its derivatives at the newest
-    stamp ``t_0`` (in ``u = 2 (t - t_0) / h + 1``: ``G Y = E^T``, ``G = V^T V``, weights
-    ``(V Y)^T``, cached while the stamp offsets repeat). Same stamp rules: an equal stamp merges
-    into the newest sample, an older one resets. When the normal equations are singular to
-    rounding, the weights come from numpy's SVD route, as in the numpy estimator.
+    """
+    :class:`~manip_kinematics.estimation.CausalSavitzkyGolay` in C.
+
+    The last ``window`` samples, the polynomial of ``order`` fitted by least squares, its
+    derivatives at the newest stamp ``t_0`` (in ``u = 2 (t - t_0) / h + 1``: ``G Y = E^T``, ``G =
+    V^T V``, weights ``(V Y)^T``, cached while the stamp offsets repeat). Same stamp rules: an
+    equal stamp merges into the newest sample, an older one resets. When the normal equations are
+    singular to rounding, the weights come from numpy's SVD route, as in the numpy estimator.
 
     ``update_into(t, x, out)`` writes ``(dx/dt, d2x/dt2)`` into ``out`` (``2 dof`` float64) and
     returns True once warm; ``update(t, x)`` returns them as fresh arrays, or None.
@@ -396,8 +434,11 @@ class CompiledCausalSavitzkyGolay:
         self._fit.reset()
 
     def update_into(self, t: float, x: FloatArray, out: FloatArray) -> bool:
-        """Add ``(t, x)``; True with the estimates in ``out`` once warm, else False. ``x``:
-        C-contiguous float64 ``(dof,)``. ``ValueError`` when ``t`` or ``x`` is not finite."""
+        """
+        Add ``(t, x)``; True with the estimates in ``out`` once warm, else False.
+
+        ``x``: C-contiguous float64 ``(dof,)``. ``ValueError`` when ``t`` or ``x`` is not finite.
+        """
         status = self._update(t, x, out)
         if status == 2:  # singular to rounding: the SVD route, as the numpy estimator
             offsets = np.array(self._fit.offsets())
@@ -410,19 +451,22 @@ class CompiledCausalSavitzkyGolay:
     def _update_checked(
         self, t: float, values: FloatArray
     ) -> tuple[FloatArray, FloatArray] | None:
-        """:meth:`update` for a finite ``t`` and finite float64 ``values`` ``(dof,)`` (what
-        :class:`~manip_kinematics.stream.JointStream` calls): fresh arrays, or None."""
+        """
+        Return :meth:`update` of a finite ``t`` and finite float64 ``values`` ``(dof,)``.
+
+        What :class:`~manip_kinematics.stream.JointStream` calls: fresh arrays, or None.
+        """
         out = np.empty(2 * self.dof)
         if not self.update_into(t, np.ascontiguousarray(values), out):
             return None
-        return out[: self.dof], out[self.dof :]
+        return out[:self.dof], out[self.dof:]
 
     def update(self, t: float, x: npt.ArrayLike) -> tuple[FloatArray, FloatArray] | None:
         """As :meth:`CausalSavitzkyGolay.update`: ``(dx/dt, d2x/dt2)``, or None while warming."""
         values = np.ascontiguousarray(x, dtype=np.float64)
         if values.shape != (self.dof,):
-            raise ValueError(f"x must have shape ({self.dof},), got {values.shape}")
+            raise ValueError(f'x must have shape ({self.dof},), got {values.shape}')
         out = np.empty(2 * self.dof)
         if not self.update_into(float(t), values, out):
             return None
-        return out[: self.dof], out[self.dof :]
+        return out[:self.dof], out[self.dof:]

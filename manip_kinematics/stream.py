@@ -1,4 +1,5 @@
-"""Real JointState streams to joint vectors ``q, qd, qdd`` in the robot's joint order (no ROS).
+"""
+Real JointState streams to joint vectors ``q, qd, qdd`` in the robot's joint order (no ROS).
 
 :class:`JointStream` takes the fields of each sensor_msgs/JointState message (already unpacked by
 the node) and returns a :class:`Sample` when every configured joint is known and fresh and the
@@ -55,30 +56,29 @@ Rules, in the order they are applied to a message:
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from collections import deque
 from collections.abc import Callable, Sequence
+import dataclasses
 from dataclasses import dataclass, field
+import math
 from typing import Protocol
-
-import numpy as np
-import numpy.typing as npt
 
 from manip_kinematics.errors import JointStateError, Problem
 from manip_kinematics.estimation import CausalSavitzkyGolay
 from manip_kinematics.joint_state_rules import (
-    NS_PER_S,
-    REJECTION_REASONS,
-    WIRE_REJECTION_REASONS,
-    ZERO_STAMP,
     BoolArray,
     Columns,
     FloatArray,
-    JointStateRules,
-    Values,
     is_integer,
+    JointStateRules,
+    NS_PER_S,
+    REJECTION_REASONS,
+    Values,
+    WIRE_REJECTION_REASONS,
+    ZERO_STAMP,
 )
+import numpy as np
+import numpy.typing as npt
 
 __all__ = [
     'NEVER', 'NS_PER_S', 'REJECTION_REASONS', 'RESET_REASONS', 'SAME_STAMP_TOLERANCE',
@@ -88,7 +88,7 @@ __all__ = [
 
 #: Keys of ``StreamStats.resets``, one per cause of an estimator reset.
 RESET_REASONS = (
-    "stamp_backwards", "gap", "stale_joints", "velocity_source_changed", "non_finite_estimate",
+    'stamp_backwards', 'gap', 'stale_joints', 'velocity_source_changed', 'non_finite_estimate',
 )
 #: Times at most this far apart (ns) are one sample.
 SAME_STAMP_TOLERANCE = 1
@@ -116,7 +116,9 @@ class Fit(Protocol):
 
     def reset(self) -> None: ...
 
-    def _update_checked(self, t: float, values: FloatArray) -> tuple[FloatArray, FloatArray] | None: ...
+    def _update_checked(
+        self, t: float, values: FloatArray
+    ) -> tuple[FloatArray, FloatArray] | None: ...
 
 
 @dataclass(frozen=True)
@@ -181,8 +183,7 @@ class StreamStats:
     estimated_joints: tuple[str, ...] = ()  # joints whose qd came from positions, newest sample
 
     def freshest_age(self, now: int) -> float | None:
-        """Seconds from the newest accepted message's receive time to ``now`` (ns); ``None`` if
-        none."""
+        """Return the seconds from the newest accepted receive time to ``now`` (ns), or None."""
         if self.last_receive_time is None:
             return None
         return (int(now) - self.last_receive_time) / NS_PER_S
@@ -220,13 +221,17 @@ class JointStream:
 
     def __init__(self, joint_names: Sequence[str], config: StreamConfig = StreamConfig(),
                  fit: Callable[[int, int, int], Fit] = CausalSavitzkyGolay) -> None:
-        """``fit``: the estimator class, ``fit(dof, window, order)`` (the compiled path passes
-        :class:`~manip_kinematics.kernel.CompiledCausalSavitzkyGolay`, the same fits in C)."""
+        """
+        Set up the stream of ``joint_names`` by ``config``.
+
+        ``fit``: the estimator class, ``fit(dof, window, order)`` (the compiled path passes
+        :class:`~manip_kinematics.kernel.CompiledCausalSavitzkyGolay`, the same fits in C).
+        """
         names = list(joint_names)
         if not names or not all(isinstance(n, str) and n for n in names):
-            raise ValueError(f"joint_names must be non-empty strings, got {names!r}")
+            raise ValueError(f'joint_names must be non-empty strings, got {names!r}')
         if len(set(names)) != len(names):
-            raise ValueError(f"joint_names must be unique, got {names!r}")
+            raise ValueError(f'joint_names must be unique, got {names!r}')
         problems = config.problems()
         if problems:
             raise ValueError('invalid StreamConfig: '
@@ -247,8 +252,8 @@ class JointStream:
         self._late_merges = 0
         self._rejected = dict.fromkeys(REJECTION_REASONS, 0)
         self._resets = dict.fromkeys(RESET_REASONS, 0)
-        self._waiting = "no message yet"
-        self._reset_note = ""
+        self._waiting = 'no message yet'
+        self._reset_note = ''
         self._last_time: int | None = None
         self._last_receive: int | None = None
         self._receive_times: deque[int] = deque(maxlen=RATE_HISTORY)
@@ -267,10 +272,13 @@ class JointStream:
         velocity: Values,
         effort: Values,
     ) -> Sample | None:
-        """Take one JointState message, its header ``stamp`` and ``receive_time`` in integer
-        nanoseconds; return the new :class:`Sample`, or ``None`` while not ready (reason in
-        ``stats().waiting``). Raises ``JointStateError(reason, detail)`` when the message is
-        rejected, ``reason`` one of :data:`REJECTION_REASONS`."""
+        """
+        Take one JointState message; return the new :class:`Sample`, or ``None`` (not ready).
+
+        The header ``stamp`` and ``receive_time`` are integer nanoseconds; why it is not ready
+        is in ``stats().waiting``. Raises ``JointStateError(reason, detail)`` when the message is
+        rejected, ``reason`` one of :data:`REJECTION_REASONS`.
+        """
         self._received += 1
         try:
             time, columns, pos, vel, measured = self._rules.validate(
@@ -297,33 +305,36 @@ class JointStream:
 
     @property
     def zero_stamps(self) -> int:
-        """Accepted messages whose zero stamp was replaced by the receive time."""
+        """Return the count of accepted messages whose zero stamp became the receive time."""
         return self._zero_stamps
 
     def refuse(self, error: JointStateError) -> None:
-        """Count a message that the caller found invalid before it could be pushed (rule 0:
-        ``undecodable``), as :meth:`push` counts its own rejections."""
+        """
+        Count a message that the caller found invalid before it could be pushed.
+
+        That is rule 0 (``undecodable``), counted as :meth:`push` counts its own rejections.
+        """
         if error.reason not in self._rejected:
-            raise ValueError(f"unknown rejection reason {error.reason!r}")
+            raise ValueError(f'unknown rejection reason {error.reason!r}')
         self._received += 1
         self._rejected[error.reason] += 1
 
     def reset(self) -> None:
         """Forget merged values, estimator state and timeline (counters are kept)."""
         self._merged.clear()
-        self._reset_estimators("requested")
+        self._reset_estimators('requested')
         self._last_time = None
-        self._waiting = "no message since reset"
+        self._waiting = 'no message since reset'
 
     def stats(self) -> StreamStats:
-        """A snapshot of counters and state."""
+        """Return a snapshot of counters and state."""
         count = self._warm_count()
         if count >= self.config.window:
-            state = "warm"
+            state = 'warm'
         elif self._reset_note and count <= 1:
-            state = f"reset: {self._reset_note}"
+            state = f'reset: {self._reset_note}'
         else:
-            state = f"warming {count}/{self.config.window}"
+            state = f'warming {count}/{self.config.window}'
         return StreamStats(
             received=self._received,
             processed=self._processed,
@@ -358,8 +369,11 @@ class JointStream:
         merged.time[columns] = time
 
     def _is_late(self, time: int, columns: Columns) -> bool:
-        """Whether a message older than the newest time is a *late* one from another source: no
-        older than ``max_age`` and, for each of its joints, newer than that joint's last value."""
+        """
+        Whether a message older than the newest time is a *late* one from another source.
+
+        No older than ``max_age`` and, for each of its joints, newer than that joint's last value.
+        """
         last = self._last_time
         if last is None or time >= last - SAME_STAMP_TOLERANCE or time < last - self._max_age:
             return False
@@ -367,15 +381,19 @@ class JointStream:
         return not bool((previous > time + SAME_STAMP_TOLERANCE).any())
 
     def _advance_time(self, time: int) -> int:
-        """Apply the time rules before merging a message taken at ``time``; return the time to
-        use (the previous one when within :data:`SAME_STAMP_TOLERANCE` of it)."""
+        """
+        Apply the time rules before merging a message taken at ``time``.
+
+        Return the time to use (the previous one when within :data:`SAME_STAMP_TOLERANCE` of
+        it).
+        """
         last = self._last_time
         if last is not None:
             if time < last - SAME_STAMP_TOLERANCE:
                 self._merged.clear()  # a new timeline: values from the old one are not fresh
-                self._reset_estimators("stamp_backwards")
+                self._reset_estimators('stamp_backwards')
             elif time - last > self._reset_gap:
-                self._reset_estimators("gap")
+                self._reset_estimators('gap')
             elif time - last <= SAME_STAMP_TOLERANCE:
                 time = last  # the same sample: the estimator merges it, no zero time step
         self._last_time = time
@@ -389,13 +407,13 @@ class JointStream:
         ages = time - times
         missing = [self.joint_names[i] for i in np.flatnonzero(times == NEVER)]
         if missing:
-            self._waiting = "missing joints: " + ", ".join(missing)
+            self._waiting = 'missing joints: ' + ', '.join(missing)
             return False
         stale = np.flatnonzero(ages > self._max_age)
-        self._waiting = "stale joints: " + ", ".join(
-            f"{self.joint_names[i]} ({ages[i] / NS_PER_S:.3g} s)" for i in stale)
+        self._waiting = 'stale joints: ' + ', '.join(
+            f'{self.joint_names[i]} ({ages[i] / NS_PER_S:.3g} s)' for i in stale)
         if self._positions.count or self._velocities.count:
-            self._reset_estimators("stale_joints")
+            self._reset_estimators('stale_joints')
         return False
 
     def _estimate(self, time: int) -> Sample | None:
@@ -404,7 +422,7 @@ class JointStream:
         mask = measured.tobytes()
         if mask != self._mask:
             if self._mask is not None:
-                self._reset_estimators("velocity_source_changed")
+                self._reset_estimators('velocity_source_changed')
             self._mask = mask
             self._mask_use = (bool(measured.any()), not bool(measured.all()))
             self._estimated_joints = tuple(
@@ -421,7 +439,7 @@ class JointStream:
             from_positions = self._positions._update_checked(seconds, merged.q)
         if ((any_measured and from_velocities is None)
                 or (any_estimated and from_positions is None)):
-            self._waiting = f"estimator warming {self._warm_count()}/{self.config.window}"
+            self._waiting = f'estimator warming {self._warm_count()}/{self.config.window}'
             return None
         if from_positions is None:  # every velocity measured: qdd = d(qd)/dt
             assert from_velocities is not None
@@ -434,10 +452,10 @@ class JointStream:
             qd[estimated] = from_positions[0][estimated]
             qdd[estimated] = from_positions[1][estimated]
         if not math.isfinite(float(qd.sum() + qdd.sum())):  # NaN and inf propagate through sums
-            self._reset_estimators("non_finite_estimate")
-            self._waiting = "estimate not finite (estimator reset)"
+            self._reset_estimators('non_finite_estimate')
+            self._waiting = 'estimate not finite (estimator reset)'
             return None
-        self._waiting = ""
+        self._waiting = ''
         self._processed += 1
         return Sample(stamp=time, q=merged.q.copy(), qd=qd, qdd=qdd,
                       velocity_estimated=any_estimated, estimated_joints=self._estimated_joints)
@@ -451,7 +469,7 @@ class JointStream:
         self._mask = None
 
     def _warm_count(self) -> int:
-        """Samples held by the fits in use (the larger count when both are idle)."""
+        """Return the samples held by the fits in use (the larger count when both are idle)."""
         if self._mask is None:
             return max(self._positions.count, self._velocities.count)
         any_measured, any_estimated = self._mask_use

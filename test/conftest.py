@@ -1,5 +1,7 @@
-"""Shared fixtures of the ROS tests: DDS isolation, a private rclpy Context per test, node
-factories and a bounded wait.
+"""
+Shared fixtures of the ROS tests.
+
+DDS isolation, a private rclpy Context per test, node factories and a bounded wait.
 
 The environment is set at import, before any test module imports rclpy: discovery stays on this
 host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) and, unless the caller chose one, the run gets
@@ -9,16 +11,16 @@ that happen to share a domain still do not hear each other.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 import itertools
 import os
+from pathlib import Path
 import sys
 import time
-from collections.abc import Callable, Iterator
-from pathlib import Path
 from typing import Any
 
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(10 + os.getpid() % 90))
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # `from reference_pinocchio import ...`
 
@@ -28,10 +30,10 @@ from skip_policy import SkipPolicy  # noqa: E402
 
 def pytest_configure(config: pytest.Config) -> None:
     """Every skip is listed at the end; in CI one not in test/skip_policy.py fails the run."""
-    config.pluginmanager.register(SkipPolicy(), "manip_kinematics_skip_policy")
+    config.pluginmanager.register(SkipPolicy(), 'manip_kinematics_skip_policy')
 
 
-DOMAIN_ID = int(os.environ["ROS_DOMAIN_ID"])
+DOMAIN_ID = int(os.environ['ROS_DOMAIN_ID'])
 #: Upper bound of every wait for a message that is expected to arrive (s).
 WAIT_TIMEOUT_S = 10.0
 SPIN_STEP_S = 0.005
@@ -59,7 +61,7 @@ class RosHarness:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=DOMAIN_ID)
         self.executor = SingleThreadedExecutor(context=self.context)
-        self.namespace = f"/t{os.getpid()}_{next(_namespaces)}"
+        self.namespace = f'/t{os.getpid()}_{next(_namespaces)}'
         self.nodes: list[Any] = []
 
     def add(self, node: Any) -> Any:
@@ -67,22 +69,29 @@ class RosHarness:
         self.executor.add_node(node)
         return node
 
-    def node(self, name: str = "test_peer", **kwargs: Any) -> Any:
+    def node(self, name: str = 'test_peer', **kwargs: Any) -> Any:
         """A plain rclpy node in the test's namespace."""
         from rclpy.node import Node
 
-        kwargs.setdefault("namespace", self.namespace)
+        kwargs.setdefault('namespace', self.namespace)
         return self.add(Node(name, context=self.context, **kwargs))
 
     def kinematics_node(self, **parameters: Any) -> Any:
-        """A KinematicsNode in the test's namespace; ``parameters`` become overrides
-        (``payload_mass=...`` style keys: use ``**{"payload.mass": 1.0}``)."""
+        """
+        A KinematicsNode in the test's namespace.
+
+        ``parameters`` become overrides (``payload_mass=...`` style keys: use ``**{"payload.mass":
+        1.0}``).
+        """
+        from manip_kinematics.node import KinematicsNode
         from rclpy.parameter import Parameter
 
-        from manip_kinematics.node import KinematicsNode
-
         overrides = [Parameter(k, value=v) for k, v in parameters.items()]
-        return self.add(KinematicsNode(context=self.context, namespace=self.namespace, parameter_overrides=overrides))
+        return self.add(
+            KinematicsNode(
+                context=self.context, namespace=self.namespace, parameter_overrides=overrides
+            )
+        )
 
     def wait_for(self, predicate: Callable[[], bool], timeout: float = WAIT_TIMEOUT_S) -> bool:
         """Spin until ``predicate()`` holds; False when ``timeout`` s pass first."""
@@ -95,15 +104,21 @@ class RosHarness:
 
     def collector(self, topics: list[tuple[str, type]], depth: int = 100) -> Collector:
         """Subscribe to each ``(relative name, message type)``; messages land in ``.messages``."""
-        return Collector(self.node("test_listener"), topics, depth)
+        return Collector(self.node('test_listener'), topics, depth)
 
-    def feed(self, node: Any, publisher: Any, messages: list[Any], timeout: float = WAIT_TIMEOUT_S) -> None:
-        """Publish ``messages`` one by one, each time spinning until ``node`` has received it
-        (bounded), so no reliable depth-10 queue overflows at any input rate."""
+    def feed(
+        self, node: Any, publisher: Any, messages: list[Any], timeout: float = WAIT_TIMEOUT_S
+    ) -> None:
+        """
+        Publish ``messages`` one by one, each time spinning until ``node`` has received it
+        (bounded), so no reliable depth-10 queue overflows at any input rate.
+        """
         for message in messages:
             before = node.stream_stats().received
             publisher.publish(message)
-            assert self.wait_for(lambda: node.stream_stats().received > before, timeout), "node got no message"
+            assert self.wait_for(
+                lambda: node.stream_stats().received > before, timeout
+            ), 'node got no message'
 
     def close(self) -> None:
         for node in reversed(self.nodes):
@@ -121,8 +136,10 @@ class Collector:
 
         qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self.messages: dict[str, list[Any]] = {name: [] for name, _ in topics}
-        self.subscriptions = [node.create_subscription(message_type, name, self.messages[name].append, qos)
-                              for name, message_type in topics]
+        self.subscriptions = [
+            node.create_subscription(message_type, name, self.messages[name].append, qos)
+            for name, message_type in topics
+        ]
 
     def connected(self) -> bool:
         """Every subscription has matched a publisher."""
@@ -138,14 +155,21 @@ class Collector:
         return sum(len(v) for v in self.messages.values())
 
 
-def joint_state(names: list[str], stamp_nanoseconds: int, position: list[float], velocity: list[float] | None = None,
-                effort: list[float] | None = None) -> Any:
+def joint_state(
+    names: list[str],
+    stamp_nanoseconds: int,
+    position: list[float],
+    velocity: list[float] | None = None,
+    effort: list[float] | None = None,
+) -> Any:
     """A sensor_msgs/JointState with a header stamp given in integer nanoseconds."""
     from builtin_interfaces.msg import Time
     from sensor_msgs.msg import JointState
 
     message = JointState()
-    message.header.stamp = Time(sec=stamp_nanoseconds // 1_000_000_000, nanosec=stamp_nanoseconds % 1_000_000_000)
+    message.header.stamp = Time(
+        sec=stamp_nanoseconds // 1_000_000_000, nanosec=stamp_nanoseconds % 1_000_000_000
+    )
     message.name = list(names)
     message.position = [float(v) for v in position]
     message.velocity = [float(v) for v in (velocity if velocity is not None else [])]
@@ -176,16 +200,18 @@ def vector(v: Any) -> list[float]:
     return [v.x, v.y, v.z]
 
 
-def output_collector(harness: RosHarness, robot: Any, wrench_frame: str = "link") -> Collector:
+def output_collector(harness: RosHarness, robot: Any, wrench_frame: str = 'link') -> Collector:
     """A collector on every topic of the output contract."""
     from manip_kinematics.messages import MESSAGE_TYPES
-    from manip_kinematics.outputs import WrenchFrame, output_topics
+    from manip_kinematics.outputs import output_topics, WrenchFrame
 
     topics = output_topics(robot, WrenchFrame(wrench_frame))
     return harness.collector([(t.name, MESSAGE_TYPES[t.type]) for t in topics])
 
 
-def wait_for_outputs(harness: RosHarness, node: Any, collector: Collector, timeout: float = WAIT_TIMEOUT_S) -> bool:
+def wait_for_outputs(
+    harness: RosHarness, node: Any, collector: Collector, timeout: float = WAIT_TIMEOUT_S
+) -> bool:
     """Wait until every collected topic holds one message per sample the node has processed."""
     def complete() -> bool:
         processed = node.stream_stats().processed
@@ -193,13 +219,19 @@ def wait_for_outputs(harness: RosHarness, node: Any, collector: Collector, timeo
     return harness.wait_for(complete, timeout)
 
 
-def expected_outputs(robot: Any, q: Any, qd: Any, qdd: Any, wrench_frame: str = "link", payload: Any = None) -> dict[str, Any]:
-    """Pinocchio's value of every contract topic, as ``{topic: (linear, angular)}`` or, for
-    joint_efforts, ``{topic: effort}``."""
+def expected_outputs(
+    robot: Any, q: Any, qd: Any, qdd: Any, wrench_frame: str = 'link', payload: Any = None
+) -> dict[str, Any]:
+    """
+    Pinocchio's value of every contract topic, as ``{topic: (linear, angular)}`` or, for
+    joint_efforts, ``{topic: effort}``.
+    """
     import numpy as np
     from reference_pinocchio import build, reference, topic_values
 
-    ref = reference(build(robot, payload), np.asarray(q, float), np.asarray(qd, float), np.asarray(qdd, float))
+    ref = reference(
+        build(robot, payload), np.asarray(q, float), np.asarray(qd, float), np.asarray(qdd, float)
+    )
     return topic_values(robot, ref, wrench_frame)
 
 
@@ -207,40 +239,59 @@ def message_values(message: Any) -> Any:
     """``(linear, angular)`` of a Twist/Accel/Wrench message (stamped or not), or the efforts."""
     import numpy as np
 
-    body = getattr(message, "twist", None) or getattr(message, "accel", None) or getattr(message, "wrench", None) or message
-    if hasattr(body, "effort") and hasattr(body, "name"):
+    body = (
+        getattr(message, 'twist', None)
+        or getattr(message, 'accel', None)
+        or getattr(message, 'wrench', None)
+        or message
+    )
+    if hasattr(body, 'effort') and hasattr(body, 'name'):
         return np.array(body.effort)
-    if hasattr(body, "force"):
+    if hasattr(body, 'force'):
         return np.array(vector(body.force)), np.array(vector(body.torque))
     return np.array(vector(body.linear)), np.array(vector(body.angular))
 
 
-def assert_outputs_match(collector: Collector, robot: Any, expected: dict[str, Any], stamp_nanoseconds: int | None,
-                         tolerance: float, wrench_frame: str = "link") -> None:
-    """The newest message on every topic equals ``expected`` within ``tolerance`` (absolute, SI
-    units); stamped ones carry the contract's frame_id and ``stamp_nanoseconds`` (unless None)."""
+def assert_outputs_match(
+    collector: Collector,
+    robot: Any,
+    expected: dict[str, Any],
+    stamp_nanoseconds: int | None,
+    tolerance: float,
+    wrench_frame: str = 'link',
+) -> None:
+    """
+    The newest message on every topic equals ``expected`` within ``tolerance`` (absolute, SI
+    units); stamped ones carry the contract's frame_id and ``stamp_nanoseconds`` (unless None).
+    """
+    from manip_kinematics.outputs import output_topics, WrenchFrame
     import numpy as np
 
-    from manip_kinematics.outputs import WrenchFrame, output_topics
-
     frames = {t.name: t.frame_id for t in output_topics(robot, WrenchFrame(wrench_frame))}
-    assert set(collector.messages) == set(expected), "collector and expectation cover different topics"
+    assert set(collector.messages) == set(
+        expected
+    ), 'collector and expectation cover different topics'
     for name, want in expected.items():
         message = collector.last(name)
         if frames[name] is not None:
             if stamp_nanoseconds is not None:
-                assert stamp_ns(message.header.stamp) == stamp_nanoseconds, f"{name}: stamp"
-            assert message.header.frame_id == frames[name], f"{name}: frame_id"
+                assert stamp_ns(message.header.stamp) == stamp_nanoseconds, f'{name}: stamp'
+            assert message.header.frame_id == frames[name], f'{name}: frame_id'
         got = message_values(message)
         if isinstance(want, tuple):
-            np.testing.assert_allclose(got[0], want[0], rtol=0, atol=tolerance, err_msg=f"{name} linear/force")
-            np.testing.assert_allclose(got[1], want[1], rtol=0, atol=tolerance, err_msg=f"{name} angular/moment")
+            np.testing.assert_allclose(
+                got[0], want[0], rtol=0, atol=tolerance, err_msg=f'{name} linear/force'
+            )
+            np.testing.assert_allclose(
+                got[1], want[1], rtol=0, atol=tolerance, err_msg=f'{name} angular/moment'
+            )
         else:
-            np.testing.assert_allclose(got, want, rtol=0, atol=tolerance, err_msg=f"{name} effort")
+            np.testing.assert_allclose(got, want, rtol=0, atol=tolerance, err_msg=f'{name} effort')
 
 
 class ConstantAcceleration:
-    """q(t) = q0 + v0 t + a t^2 / 2, qd = v0 + a t: the estimator is exact on it once warm.
+    """
+    q(t) = q0 + v0 t + a t^2 / 2, qd = v0 + a t: the estimator is exact on it once warm.
 
     ``messages(...)`` gives JointStates at wall-clock stamps; ``order`` lists the names in the
     order the message carries them (any permutation, extra names get zero values).
@@ -256,7 +307,9 @@ class ConstantAcceleration:
         t = (stamp_nanoseconds - self.start_ns) * 1e-9  # exact integer difference first
         return self.q0 + self.v0 * t + 0.5 * self.a * t * t, self.v0 + self.a * t, self.a.copy()
 
-    def messages(self, joint_names: list[str], rate_hz: float, count: int, order: list[str] | None = None) -> tuple[list[Any], int]:
+    def messages(
+        self, joint_names: list[str], rate_hz: float, count: int, order: list[str] | None = None
+    ) -> tuple[list[Any], int]:
         """``count`` messages at ``rate_hz``; returns them and the last stamp (ns)."""
         times = stamps(rate_hz, count)
         self.start_ns = times[0]

@@ -1,4 +1,5 @@
-"""The compiled kernel (``manip_kinematics/_kernel.c`` through ``kernel.py``) against the numpy
+"""
+The compiled kernel (``manip_kinematics/_kernel.c`` through ``kernel.py``) against the numpy
 core and Pinocchio.
 
 The kernel's reactions are the paper's backward pass link by link; the numpy core sums a
@@ -16,35 +17,34 @@ from __future__ import annotations
 
 import array
 import os
+from pathlib import Path
 import shutil
 import subprocess
 import sys
 import sysconfig
-import zlib
-from pathlib import Path
 from typing import Any
-
-import numpy as np
-import pytest
+import zlib
 
 from manip_kinematics import kernel
 from manip_kinematics.description import (
-    RigidBody,
-    Robot,
     bundled_descriptions,
     load_description,
+    RigidBody,
+    Robot,
     robot_from_dict,
 )
 from manip_kinematics.estimation import CausalSavitzkyGolay
 from manip_kinematics.kernel import (
-    GRIPPER_FIELDS,
-    REACTION_FIELDS,
     CompiledCausalSavitzkyGolay,
+    GRIPPER_FIELDS,
     Kernel,
-    OutputLayout,
     make_computer,
+    OutputLayout,
+    REACTION_FIELDS,
 )
-from manip_kinematics.outputs import Outputs, WrenchFrame, compute_outputs
+from manip_kinematics.outputs import compute_outputs, Outputs, WrenchFrame
+import numpy as np
+import pytest
 from random_chains import (
     random_chain,
     random_chain_dict,
@@ -63,16 +63,18 @@ PINOCCHIO_TOLERANCE = 1e-9
 
 
 def _dh_chain(seed: int, dof: int) -> Robot:
-    """A random chain placed by DH rows (theta offsets, alpha != 0), link data rotated by the
-    loader, revolute and prismatic joints, a payload and a random gravity."""
+    """
+    A random chain placed by DH rows (theta offsets, alpha != 0), link data rotated by the
+    loader, revolute and prismatic joints, a payload and a random gravity.
+    """
     data = random_chain_dict(seed, dof)
     rng = np.random.default_rng(seed + 1)
-    for joint in data["joints"]:
-        del joint["origin"], joint["axis"]
+    for joint in data['joints']:
+        del joint['origin'], joint['axis']
         a, d = rng.uniform(-0.4, 0.4, size=2)
         alpha, theta = rng.uniform(-np.pi, np.pi, size=2)
-        joint["dh"] = {"a": float(a), "alpha": float(alpha), "d": float(d), "theta": float(theta)}
-    return robot_from_dict(data, f"dh_chain({seed})")
+        joint['dh'] = {'a': float(a), 'alpha': float(alpha), 'd': float(d), 'theta': float(theta)}
+    return robot_from_dict(data, f'dh_chain({seed})')
 
 
 def _payload(seed: int) -> RigidBody:
@@ -83,15 +85,15 @@ def _payload(seed: int) -> RigidBody:
 
 ROBOTS: list[tuple[str, Robot]] = [
     *((name, load_description(name)) for name in bundled_descriptions()),
-    ("seven_joint", seven_joint_chain()),
-    *((f"mixed_{s}", random_chain(s, dof=1 + s % 7)) for s in range(500, 514)),
-    *((f"revolute_{s}", random_chain(s, dof=6, prismatic_fraction=0.0, mixed=False))
+    ('seven_joint', seven_joint_chain()),
+    *((f'mixed_{s}', random_chain(s, dof=1 + s % 7)) for s in range(500, 514)),
+    *((f'revolute_{s}', random_chain(s, dof=6, prismatic_fraction=0.0, mixed=False))
       for s in range(520, 524)),
-    *((f"prismatic_{s}", random_chain(s, dof=3, prismatic_fraction=1.0, mixed=False))
+    *((f'prismatic_{s}', random_chain(s, dof=3, prismatic_fraction=1.0, mixed=False))
       for s in range(530, 533)),
-    *((f"no_payload_{s}", random_chain(s, dof=5, payload=False)) for s in range(540, 543)),
-    ("zero_gravity", random_chain(550, dof=6, gravity=(0.0, 0.0, 0.0))),
-    *((f"dh_{s}", _dh_chain(s, dof=2 + s % 6)) for s in range(560, 566)),
+    *((f'no_payload_{s}', random_chain(s, dof=5, payload=False)) for s in range(540, 543)),
+    ('zero_gravity', random_chain(550, dof=6, gravity=(0.0, 0.0, 0.0))),
+    *((f'dh_{s}', _dh_chain(s, dof=2 + s % 6)) for s in range(560, 566)),
 ]
 ROBOT_IDS = [name for name, _ in ROBOTS]
 
@@ -118,7 +120,7 @@ def test_the_compiled_kernel_is_built() -> None:
 
 def test_the_robots_cover_every_kind_of_chain() -> None:
     kinds = [{j.type.value for j in robot.joints} for _, robot in ROBOTS]
-    assert {"revolute"} in kinds and {"prismatic"} in kinds and {"revolute", "prismatic"} in kinds
+    assert {'revolute'} in kinds and {'prismatic'} in kinds and {'revolute', 'prismatic'} in kinds
     assert any(robot.payload.mass == 0.0 for _, robot in ROBOTS)
     assert any(robot.payload.mass > 0.0 for _, robot in ROBOTS)
     assert any(not np.any(robot.gravity) for _, robot in ROBOTS)
@@ -126,7 +128,7 @@ def test_the_robots_cover_every_kind_of_chain() -> None:
     assert {robot.dof for _, robot in ROBOTS} >= set(range(1, 8))
 
 
-@pytest.mark.parametrize(("name", "robot"), ROBOTS, ids=ROBOT_IDS)
+@pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=ROBOT_IDS)
 def test_kernel_equals_the_numpy_core_one_sample_at_a_time(name: str, robot: Robot) -> None:
     states = random_states(robot, seed=zlib.crc32(name.encode()), samples=8, speed=3.0, accel=8.0)
     override = _payload(zlib.crc32(name.encode()) + 1)
@@ -141,7 +143,7 @@ def test_kernel_equals_the_numpy_core_one_sample_at_a_time(name: str, robot: Rob
             _assert_close(computer.layout.unpack(out), expected, CORE_TOLERANCE, context)
 
 
-@pytest.mark.parametrize(("name", "robot"), ROBOTS[::3], ids=ROBOT_IDS[::3])
+@pytest.mark.parametrize(('name', 'robot'), ROBOTS[::3], ids=ROBOT_IDS[::3])
 def test_kernel_over_many_samples_equals_the_numpy_batch_path(name: str, robot: Robot) -> None:
     states = random_states(robot, seed=zlib.crc32(name.encode()) + 2, samples=300)
     computer = Kernel(robot)
@@ -150,7 +152,7 @@ def test_kernel_over_many_samples_equals_the_numpy_batch_path(name: str, robot: 
     _assert_close(ours, expected, CORE_TOLERANCE, name)
 
 
-@pytest.mark.parametrize(("name", "robot"), ROBOTS, ids=ROBOT_IDS)
+@pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=ROBOT_IDS)
 def test_kernel_matches_pinocchio(name: str, robot: Robot) -> None:
     states = random_states(robot, seed=zlib.crc32(name.encode()) + 3, samples=3)
     override = _payload(zlib.crc32(name.encode()) + 4)
@@ -183,31 +185,31 @@ def test_layout_offsets_are_the_documented_ones() -> None:
     layout = OutputLayout(7)
     fields = layout.slices()
     assert layout.size == 40 + 13 * 7
-    assert fields["pose"] == (slice(0, 16), (4, 4))
-    assert fields["velocity"][0] == slice(16, 19) and fields["epsilon_local"][0] == slice(37, 40)
-    assert fields["force"] == (slice(40, 61), (7, 3))
-    assert fields["moment_local"][0] == slice(40 + 63, 40 + 84)
-    assert fields["effort"] == (slice(40 + 84, 40 + 91), (7,))
+    assert fields['pose'] == (slice(0, 16), (4, 4))
+    assert fields['velocity'][0] == slice(16, 19) and fields['epsilon_local'][0] == slice(37, 40)
+    assert fields['force'] == (slice(40, 61), (7, 3))
+    assert fields['moment_local'][0] == slice(40 + 63, 40 + 84)
+    assert fields['effort'] == (slice(40 + 84, 40 + 91), (7,))
     covered = sorted(i for cut, _ in fields.values() for i in range(layout.size)[cut])
     assert covered == list(range(layout.size))  # every value belongs to exactly one field
 
 
 def test_pack_then_unpack_returns_the_outputs() -> None:
-    robot = load_description("ur5e")
+    robot = load_description('ur5e')
     states = random_states(robot, seed=3, samples=5)
     expected = compute_outputs(robot, states.q, states.qd, states.qdd)
     layout = OutputLayout(robot.dof)
     buffer = layout.new_buffer(5)
     layout.pack(expected, buffer)
-    _assert_close(layout.unpack(buffer), expected, 1e-300, "round trip")
+    _assert_close(layout.unpack(buffer), expected, 1e-300, 'round trip')
 
 
 def test_wrench_slices_pick_the_chosen_axes() -> None:
     layout = OutputLayout(3)
     fields = layout.slices()
-    local = (fields["force_local"][0], fields["moment_local"][0])
+    local = (fields['force_local'][0], fields['moment_local'][0])
     assert layout.wrench_slices(WrenchFrame.LINK) == local
-    assert layout.wrench_slices(WrenchFrame.BASE) == (fields["force"][0], fields["moment"][0])
+    assert layout.wrench_slices(WrenchFrame.BASE) == (fields['force'][0], fields['moment'][0])
 
 
 def test_unpacked_outputs_do_not_alias_the_buffer_and_calls_do_not_interfere() -> None:
@@ -227,41 +229,41 @@ def test_unpacked_outputs_do_not_alias_the_buffer_and_calls_do_not_interfere() -
     other_out = other.layout.new_buffer()
     other.compute(states.q[0], states.qd[0], states.qdd[0], other_out)
     computer.compute(states.q[1], states.qd[1], states.qdd[1], out)
-    _assert_close(other.layout.unpack(other_out), first, 1e-300, "separate workspaces")
+    _assert_close(other.layout.unpack(other_out), first, 1e-300, 'separate workspaces')
 
 
 def test_any_float64_buffer_is_accepted_not_only_numpy() -> None:
-    robot = load_description("angular_3dof")
+    robot = load_description('angular_3dof')
     computer = Kernel(robot)
     q, qd, qdd = [0.3, -0.4, 0.5], [1.0, 0.5, -0.2], [0.1, 2.0, -1.0]
-    out = array.array("d", bytes(8 * computer.layout.size))
-    computer.compute(array.array("d", q), array.array("d", qd), array.array("d", qdd), out)
+    out = array.array('d', bytes(8 * computer.layout.size))
+    computer.compute(array.array('d', q), array.array('d', qd), array.array('d', qdd), out)
     expected = compute_outputs(robot, np.array(q), np.array(qd), np.array(qdd))
-    _assert_close(computer.layout.unpack(np.array(out)), expected, CORE_TOLERANCE, "array.array")
+    _assert_close(computer.layout.unpack(np.array(out)), expected, CORE_TOLERANCE, 'array.array')
 
 
 def test_bad_arguments_raise_naming_the_argument() -> None:
-    robot = load_description("ur5e")
+    robot = load_description('ur5e')
     computer = Kernel(robot)
     good, out = np.zeros(6), computer.layout.new_buffer()
-    with pytest.raises(ValueError, match=r"qd: expected 6 values, got 5"):
+    with pytest.raises(ValueError, match=r'qd: expected 6 values, got 5'):
         computer.compute(good, np.zeros(5), good, out)
-    with pytest.raises(ValueError, match=r"out: expected 118 values"):
+    with pytest.raises(ValueError, match=r'out: expected 118 values'):
         computer.compute(good, good, good, np.zeros(117))
-    with pytest.raises(TypeError, match=r"q: expected float64 items"):
+    with pytest.raises(TypeError, match=r'q: expected float64 items'):
         computer.compute(np.zeros(6, dtype=np.float32), good, good, out)
-    with pytest.raises(TypeError, match=r"qdd: expected a C-contiguous float64 array"):
+    with pytest.raises(TypeError, match=r'qdd: expected a C-contiguous float64 array'):
         computer.compute(good, good, np.zeros(12)[::2], out)
-    with pytest.raises(TypeError, match=r"qd: expected a C-contiguous float64 array, got list"):
+    with pytest.raises(TypeError, match=r'qd: expected a C-contiguous float64 array, got list'):
         computer.compute(good, [0.0] * 6, good, out)
     read_only = computer.layout.new_buffer()
     read_only.flags.writeable = False
-    with pytest.raises(TypeError, match=r"out: expected a C-contiguous writable"):
+    with pytest.raises(TypeError, match=r'out: expected a C-contiguous writable'):
         computer.compute(good, good, good, read_only)
-    with pytest.raises(TypeError, match=r"takes 4 arguments"):
+    with pytest.raises(TypeError, match=r'takes 4 arguments'):
         computer.compute(good, good, good)  # type: ignore[call-arg]
     three, two = np.zeros((3, 6)), np.zeros((2, 6))
-    mismatch = r"qdd: expected 6 values per sample for the samples of q"
+    mismatch = r'qdd: expected 6 values per sample for the samples of q'
     with pytest.raises(ValueError, match=mismatch):
         computer.compute_many(three, three, two, computer.layout.new_buffer(3))
     assert not np.any(out)  # nothing was written by a refused call
@@ -271,11 +273,11 @@ def test_make_computer_numpy_and_compiled_paths_agree() -> None:
     robot = seven_joint_chain()
     payload = _payload(77)
     states = random_states(robot, seed=21, samples=3)
-    compiled = make_computer(robot, payload, WrenchFrame.BASE, prefer="compiled")
-    numpy_path = make_computer(robot, payload, WrenchFrame.BASE, prefer="numpy")
+    compiled = make_computer(robot, payload, WrenchFrame.BASE, prefer='compiled')
+    numpy_path = make_computer(robot, payload, WrenchFrame.BASE, prefer='numpy')
     auto = make_computer(robot, payload, WrenchFrame.BASE)
-    assert (compiled.path, numpy_path.path, auto.path) == ("compiled", "numpy", "compiled")
-    assert numpy_path.reason == "numpy core requested" and auto.reason == "compiled kernel built"
+    assert (compiled.path, numpy_path.path, auto.path) == ('compiled', 'numpy', 'compiled')
+    assert numpy_path.reason == 'numpy core requested' and auto.reason == 'compiled kernel built'
     assert compiled.layout == numpy_path.layout and compiled.wrench_frame is WrenchFrame.BASE
     for k in range(3):
         args = states.q[k], states.qd[k], states.qdd[k]
@@ -283,79 +285,82 @@ def test_make_computer_numpy_and_compiled_paths_agree() -> None:
         a, b = compiled.layout.new_buffer(), numpy_path.layout.new_buffer()
         compiled(*args, a)
         numpy_path(*args, b)
-        _assert_close(compiled.layout.unpack(a), expected, CORE_TOLERANCE, ("compiled", k))
-        _assert_close(numpy_path.layout.unpack(b), expected, 1e-300, ("numpy", k))
-        _assert_close(auto.outputs(*args), expected, CORE_TOLERANCE, ("auto", k))
+        _assert_close(compiled.layout.unpack(a), expected, CORE_TOLERANCE, ('compiled', k))
+        _assert_close(numpy_path.layout.unpack(b), expected, 1e-300, ('numpy', k))
+        _assert_close(auto.outputs(*args), expected, CORE_TOLERANCE, ('auto', k))
 
 
 def test_make_computer_without_a_build_falls_back_or_refuses(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    robot = load_description("ur5e")
-    monkeypatch.setattr(kernel, "_extension", None)
-    monkeypatch.setattr(kernel, "BUILD_PROBLEM", "compiled kernel not built: No module named 'x'")
+    robot = load_description('ur5e')
+    monkeypatch.setattr(kernel, '_extension', None)
+    monkeypatch.setattr(kernel, 'BUILD_PROBLEM', "compiled kernel not built: No module named 'x'")
     auto = make_computer(robot)
-    assert auto.path == "numpy" and auto.reason == "compiled kernel not built: No module named 'x'"
+    assert auto.path == 'numpy' and auto.reason == "compiled kernel not built: No module named 'x'"
     refusal = r"compiled kernel requested, but .*No module named 'x'"
     with pytest.raises(kernel.KernelUnavailable, match=refusal):
-        make_computer(robot, prefer="compiled")
+        make_computer(robot, prefer='compiled')
     with pytest.raises(kernel.KernelUnavailable, match=r"No module named 'x'"):
         Kernel(robot)
     unknown = r"prefer: expected one of auto, numpy, compiled, got 'fast'"
     with pytest.raises(ValueError, match=unknown):
-        make_computer(robot, prefer="fast")
+        make_computer(robot, prefer='fast')
 
 
 def _run_python(code: str, cwd: Path, package_dir: Path) -> subprocess.CompletedProcess[str]:
-    """``python -S -c code`` in ``cwd`` importing the package from ``package_dir`` only: no
-    site processing, so the editable install's finder (which would supply ``_kernel`` from the
-    checkout) is not loaded; numpy and PyYAML come from the interpreter's site-packages."""
-    paths = [str(package_dir), sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]]
+    """
+    ``python -S -c code`` in ``cwd`` importing the package from ``package_dir`` only.
+
+    No site processing, so the editable install's finder (which would supply ``_kernel`` from the
+    checkout) is not loaded; numpy and PyYAML come from the interpreter's site-packages.
+    """
+    paths = [str(package_dir), sysconfig.get_paths()['purelib'], sysconfig.get_paths()['platlib']]
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(paths))
-    return subprocess.run([sys.executable, "-S", "-c", code], capture_output=True, text=True,
+    return subprocess.run([sys.executable, '-S', '-c', code], capture_output=True, text=True,
                           timeout=120, cwd=cwd, env=env)
 
 
 def test_a_stale_build_is_refused_with_the_reason(tmp_path: Path) -> None:
-    fake = tmp_path / "manip_kinematics"
-    shutil.copytree(REPO / "manip_kinematics", fake,
-                    ignore=shutil.ignore_patterns("*.so", "__pycache__"))
-    (fake / "_kernel.py").write_text("ABI = 0\n")  # a module of the right name, of another ABI
+    fake = tmp_path / 'manip_kinematics'
+    shutil.copytree(REPO / 'manip_kinematics', fake,
+                    ignore=shutil.ignore_patterns('*.so', '__pycache__'))
+    (fake / '_kernel.py').write_text('ABI = 0\n')  # a module of the right name, of another ABI
     result = _run_python(
-        "import manip_kinematics.kernel as k; print(k.kernel_available()); print(k.BUILD_PROBLEM)",
+        'import manip_kinematics.kernel as k; print(k.kernel_available()); print(k.BUILD_PROBLEM)',
         tmp_path, tmp_path,
     )
     assert result.returncode == 0, result.stderr
-    available, problem = result.stdout.strip().split("\n")
-    assert available == "False"
-    assert f"stale (ABI 0, expected {kernel.KERNEL_ABI})" in problem and "rebuild" in problem
+    available, problem = result.stdout.strip().split('\n')
+    assert available == 'False'
+    assert f'stale (ABI 0, expected {kernel.KERNEL_ABI})' in problem and 'rebuild' in problem
 
 
 def test_the_build_succeeds_without_a_compiler_and_the_package_runs_numpy(tmp_path: Path) -> None:
-    source = tmp_path / "src"
+    source = tmp_path / 'src'
     shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(
-        ".git", ".venv", "build", "install", "log", "__pycache__", "*.egg-info", "*.so", "test",
-        "bench"))
+        '.git', '.venv', 'build', 'install', 'log', '__pycache__', '*.egg-info', '*.so', 'test',
+        'bench'))
     result = subprocess.run(
-        [sys.executable, "setup.py", "build", "--build-base", str(tmp_path / "build")],
+        [sys.executable, 'setup.py', 'build', '--build-base', str(tmp_path / 'build')],
         cwd=source, capture_output=True, text=True, timeout=300,
-        env=dict(os.environ, CC="/bin/false", LDSHARED="/bin/false"),
+        env=dict(os.environ, CC='/bin/false', LDSHARED='/bin/false'),
     )
     output = result.stdout + result.stderr
     assert result.returncode == 0, output
     assert 'building extension "manip_kinematics._kernel" failed' in output  # the warning
-    lib = next((tmp_path / "build").glob("lib*"))
-    assert (lib / "manip_kinematics" / "kernel.py").is_file()
-    assert not list(lib.rglob("_kernel*.so"))
+    lib = next((tmp_path / 'build').glob('lib*'))
+    assert (lib / 'manip_kinematics' / 'kernel.py').is_file()
+    assert not list(lib.rglob('_kernel*.so'))
     code = (
-        "from manip_kinematics.kernel import make_computer, kernel_available; "
-        "from manip_kinematics.description import load_description; "
+        'from manip_kinematics.kernel import make_computer, kernel_available; '
+        'from manip_kinematics.description import load_description; '
         f"c = make_computer(load_description({str(REPO / 'config' / 'robots' / 'ur5e.yaml')!r})); "
-        "print(kernel_available(), c.path, c.reason)"
+        'print(kernel_available(), c.path, c.reason)'
     )
     run = _run_python(code, tmp_path, lib)
     assert run.returncode == 0, run.stderr
-    assert run.stdout.startswith("False numpy compiled kernel not built:"), run.stdout
+    assert run.stdout.startswith('False numpy compiled kernel not built:'), run.stdout
 
 
 def _model_arrays(robot: Robot) -> list[Any]:
@@ -396,11 +401,13 @@ def _assert_same_estimate(
         assert np.all(error <= SG_TOLERANCE * (scale[k] + 1e-300)), (context, k, error / scale[k])
 
 
-@pytest.mark.parametrize("order", [1, 2, 3, 4])
-@pytest.mark.parametrize("window", [5, 15, 21])
+@pytest.mark.parametrize('order', [1, 2, 3, 4])
+@pytest.mark.parametrize('window', [5, 15, 21])
 def test_compiled_savgol_equals_the_numpy_estimator_step_by_step(order: int, window: int) -> None:
-    """Jittered epoch stamps, uniform stretches (cached weights), repeated stamps (merge),
-    a stamp going backwards (reset), several joints."""
+    """
+    Jittered epoch stamps, uniform stretches (cached weights), repeated stamps (merge),
+    a stamp going backwards (reset), several joints.
+    """
     rng = np.random.default_rng(1000 * order + window)
     dof = 1 + (order + window) % 6
     compiled = CompiledCausalSavitzkyGolay(dof, window, order)
@@ -437,8 +444,11 @@ def test_compiled_savgol_reproduces_a_polynomial_exactly() -> None:
 
 
 def test_compiled_savgol_on_a_window_singular_to_rounding_takes_the_svd_route() -> None:
-    """Three of four stamps within 1e-12 s: the normal equations lose their pivot; both
-    estimators then use the SVD route and agree."""
+    """
+    Three of four stamps within 1e-12 s: the normal equations lose their pivot.
+
+    Both estimators then use the SVD route and agree.
+    """
     compiled, numpy_fit = CompiledCausalSavitzkyGolay(2, 4, 2), CausalSavitzkyGolay(2, 4, 2)
     results = []
     for t, x in ((0.0, [1.0, 2.0]), (1e-13, [1.5, 2.5]), (2e-13, [2.0, 2.0]), (1.0, [0.5, -1.0])):
@@ -451,11 +461,11 @@ def test_compiled_savgol_on_a_window_singular_to_rounding_takes_the_svd_route() 
 
 def test_compiled_savgol_refuses_what_the_numpy_estimator_refuses() -> None:
     fit = CompiledCausalSavitzkyGolay(2, 5, 2)
-    with pytest.raises(ValueError, match="t and x must be finite"):
-        fit.update(float("nan"), np.zeros(2))
-    with pytest.raises(ValueError, match="t and x must be finite"):
-        fit.update(0.0, np.array([0.0, float("inf")]))
-    with pytest.raises(ValueError, match=r"x must have shape \(2,\), got \(3,\)"):
+    with pytest.raises(ValueError, match='t and x must be finite'):
+        fit.update(float('nan'), np.zeros(2))
+    with pytest.raises(ValueError, match='t and x must be finite'):
+        fit.update(0.0, np.array([0.0, float('inf')]))
+    with pytest.raises(ValueError, match=r'x must have shape \(2,\), got \(3,\)'):
         fit.update(0.0, np.zeros(3))
     assert fit.count == 0  # refused samples are not taken
     for args in ((0, 5, 2), (2, 2, 2), (2, 5, 0)):
@@ -477,12 +487,14 @@ def _head(outputs: Outputs, count: int) -> Outputs:
 
 
 def test_live_outputs_equal_the_numpy_core_for_one_and_many_samples() -> None:
-    """``Computer.live``: views of one reused buffer on the compiled path, fresh arrays on the
-    numpy path; the first N rows are the call's samples, growing past the capacity works."""
+    """
+    ``Computer.live``: views of one reused buffer on the compiled path, fresh arrays on the
+    numpy path; the first N rows are the call's samples, growing past the capacity works.
+    """
     robot = seven_joint_chain()
     payload = _payload(31)
-    compiled = make_computer(robot, payload, prefer="compiled")
-    numpy_path = make_computer(robot, payload, prefer="numpy")
+    compiled = make_computer(robot, payload, prefer='compiled')
+    numpy_path = make_computer(robot, payload, prefer='numpy')
     states = random_states(robot, seed=41, samples=20)
     for count in (1, 3, 8, 20, 2):
         q, qd, qdd = states.q[:count], states.qd[:count], states.qdd[:count]
@@ -493,8 +505,8 @@ def test_live_outputs_equal_the_numpy_core_for_one_and_many_samples() -> None:
     sample = [(states.q[k], states.qd[k], states.qdd[k]) for k in range(2)]
     one = compiled.live(*sample[0])
     first = compute_outputs(robot, *sample[0], payload)
-    _assert_close(_head(one, 1), first, CORE_TOLERANCE, "(n,)")
+    _assert_close(_head(one, 1), first, CORE_TOLERANCE, '(n,)')
     again = compiled.live(*sample[1])
     assert again is one  # the same views, now holding the second sample
     second = compute_outputs(robot, *sample[1], payload)
-    _assert_close(_head(one, 1), second, CORE_TOLERANCE, "second call")
+    _assert_close(_head(one, 1), second, CORE_TOLERANCE, 'second call')

@@ -1,4 +1,5 @@
-"""The compiled fast path (``fast_path.StreamFastPath``) against the Python stream it stands in for.
+"""
+The compiled fast path (``fast_path.StreamFastPath``) against the Python stream it stands in for.
 
 Two pipelines take the same serialized JointState messages: the reference pushes each into a
 :class:`JointStream` (compiled fits), computes the outputs by the kernel and fills
@@ -15,25 +16,24 @@ published bytes are also compared with rclpy's serializer of the message objects
 from __future__ import annotations
 
 import array
-import math
 from dataclasses import dataclass
+import math
 from typing import Any
-
-import numpy as np
-import pytest
-from rclpy.serialization import serialize_message
-from sensor_msgs.msg import JointState
 
 from manip_kinematics import kernel
 from manip_kinematics.cdr import parse_joint_state
-from manip_kinematics.description import Robot, load_description
+from manip_kinematics.description import load_description, Robot
 from manip_kinematics.errors import JointStateError
 from manip_kinematics.fast_path import StreamFastPath
 from manip_kinematics.kernel import CompiledCausalSavitzkyGolay, make_computer
 from manip_kinematics.messages import OutputMessages, SerializedOutputMessages, stamp_message
-from manip_kinematics.outputs import WrenchFrame, output_topics
+from manip_kinematics.outputs import output_topics, WrenchFrame
 from manip_kinematics.stream import JointStream, StreamConfig
+import numpy as np
+import pytest
 from random_chains import seven_joint_chain
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
 
 START_NS = 1_700_000_000 * 10**9
 
@@ -45,9 +45,9 @@ def _message(names: list[str], stamp: int, position: list[float],
     if not -(2**31) <= sec < 2**31:
         sec, nanosec = 0, 0
     message.header.stamp.sec, message.header.stamp.nanosec = sec, nanosec
-    message.position = array.array("d", position)
-    message.velocity = array.array("d", velocity or [])
-    message.effort = array.array("d", effort or [])
+    message.position = array.array('d', position)
+    message.velocity = array.array('d', velocity or [])
+    message.effort = array.array('d', effort or [])
     return bytes(serialize_message(message))
 
 
@@ -78,21 +78,25 @@ def fuzz_messages(robot: Robot, count: int, seed: int) -> list[tuple[bytes, int]
         event = rng.random()
         when = stamp
         receive = stamp + int(rng.integers(50_000, 400_000))
-        values: dict[str, Any] = {"q": q.copy(), "qd": qd.copy(), "eff": None if eff is None else eff.copy()}
+        values: dict[str, Any] = {
+            'q': q.copy(),
+            'qd': qd.copy(),
+            'eff': None if eff is None else eff.copy(),
+        }
         j = int(rng.integers(n))
         if event < 0.80:
             pass  # the common case
         elif event < 0.81:
-            values["qd"][j] = rng.choice([np.inf, -np.inf])
+            values['qd'][j] = rng.choice([np.inf, -np.inf])
         elif event < 0.82:
-            values["q"][j] = rng.choice([np.nan, np.inf, -np.inf])
+            values['q'][j] = rng.choice([np.nan, np.inf, -np.inf])
         elif event < 0.83:
-            values["eff"] = effort.copy()
-            values["eff"][j] = rng.choice([np.inf, np.nan, 2e7])
+            values['eff'] = effort.copy()
+            values['eff'][j] = rng.choice([np.inf, np.nan, 2e7])
         elif event < 0.84:
-            values["q"][j] = rng.choice([1.5e4, -2e4])
+            values['q'][j] = rng.choice([1.5e4, -2e4])
         elif event < 0.85:
-            values["qd"][j] = 2e4
+            values['qd'][j] = 2e4
         elif event < 0.86:
             when = 0  # unset stamp: the receive time is used
         elif event < 0.865:
@@ -111,10 +115,10 @@ def fuzz_messages(robot: Robot, count: int, seed: int) -> list[tuple[bytes, int]
         elif event < 0.92:
             order = order[: max(1, n - 2)]  # partial: a merge of sources
         elif event < 0.93:
-            values["qd"] = None  # no velocity array
+            values['qd'] = None  # no velocity array
         elif event < 0.94:
-            messages.append((_message(names + ["gripper_finger"], when,
-                                      [*q.tolist(), float("nan")]), receive))
+            messages.append((_message(names + ['gripper_finger'], when,
+                                      [*q.tolist(), float('nan')]), receive))
             continue
         elif event < 0.942:  # two sources: the second one's message arrives late
             half = n // 2
@@ -126,12 +130,12 @@ def fuzz_messages(robot: Robot, count: int, seed: int) -> list[tuple[bytes, int]
             messages.append((_message([], when, []), receive))
             continue
         elif event < 0.95:
-            messages.append((_message(["not_a_joint"], when, [0.0]), receive))
+            messages.append((_message(['not_a_joint'], when, [0.0]), receive))
             continue
         msg_names = [names[i] for i in order]
-        vel = None if values["qd"] is None else [float(values["qd"][i]) for i in order]
-        eff_values = None if values["eff"] is None else [float(values["eff"][i]) for i in order]
-        messages.append((_message(msg_names, when, [float(values["q"][i]) for i in order],
+        vel = None if values['qd'] is None else [float(values['qd'][i]) for i in order]
+        eff_values = None if values['eff'] is None else [float(values['eff'][i]) for i in order]
+        messages.append((_message(msg_names, when, [float(values['q'][i]) for i in order],
                                   vel, eff_values), receive))
     return messages
 
@@ -148,7 +152,7 @@ class Pipeline:
     @classmethod
     def build(cls, robot: Robot, config: StreamConfig, wrench_frame: WrenchFrame) -> Pipeline:
         stream = JointStream(robot.joint_names, config, fit=CompiledCausalSavitzkyGolay)
-        computer = make_computer(robot, wrench_frame=wrench_frame, prefer="compiled")
+        computer = make_computer(robot, wrench_frame=wrench_frame, prefer='compiled')
         topics = output_topics(robot, wrench_frame)
         return cls(robot, stream, computer,
                    SerializedOutputMessages(robot.joint_names, topics, wrench_frame))
@@ -161,14 +165,14 @@ class Pipeline:
             sample = self.stream.push(fields.sec * 10**9 + fields.nanosec, receive, fields.name,
                                       fields.position, fields.velocity, fields.effort)
         except JointStateError as error:
-            return ("rejected", error.reason, error.detail)
+            return ('rejected', error.reason, error.detail)
         if sample is None:
-            return ("waiting",)
+            return ('waiting',)
         outputs = self.computer.live(sample.q, sample.qd, sample.qdd)
         if not self.messages.fill_finite(outputs, stamp_message(sample.stamp), sample.q,
                                          sample.qd):
-            return ("non_finite_output",)
-        return ("published", tuple(self.messages.payloads()))
+            return ('non_finite_output',)
+        return ('published', tuple(self.messages.payloads()))
 
 
 def _state(stream: JointStream) -> tuple[Any, ...]:
@@ -179,17 +183,17 @@ def _state(stream: JointStream) -> tuple[Any, ...]:
 
 
 CASES = [
-    ("ur5e", WrenchFrame.LINK, StreamConfig(), 0),
-    ("ur5e", WrenchFrame.BASE, StreamConfig(window=7, order=1, reset_gap=0.05), 1),
-    ("seven", WrenchFrame.LINK, StreamConfig(window=9, order=3), 2),
+    ('ur5e', WrenchFrame.LINK, StreamConfig(), 0),
+    ('ur5e', WrenchFrame.BASE, StreamConfig(window=7, order=1, reset_gap=0.05), 1),
+    ('seven', WrenchFrame.LINK, StreamConfig(window=9, order=3), 2),
 ]
 
 
-@pytest.mark.parametrize(("arm", "wrench_frame", "config", "seed"), CASES)
+@pytest.mark.parametrize(('arm', 'wrench_frame', 'config', 'seed'), CASES)
 def test_fast_path_decides_and_publishes_as_the_python_stream(
     arm: str, wrench_frame: WrenchFrame, config: StreamConfig, seed: int
 ) -> None:
-    robot = seven_joint_chain() if arm == "seven" else load_description(arm)
+    robot = seven_joint_chain() if arm == 'seven' else load_description(arm)
     reference = Pipeline.build(robot, config, wrench_frame)
     tested = Pipeline.build(robot, config, wrench_frame)
     fast = StreamFastPath(tested.stream, tested.computer.kernel, tested.messages)
@@ -203,32 +207,36 @@ def test_fast_path_decides_and_publishes_as_the_python_stream(
             got = tested.python(raw, receive)
             fields = parse_joint_state(raw)
             assert fields is not None
-            fast.rearm(fields.layout, got[0] in ("published", "non_finite_output"))
+            fast.rearm(fields.layout, got[0] in ('published', 'non_finite_output'))
         elif status == StreamFastPath.PUBLISH:
-            got = ("published", tuple(tested.messages.payloads()))
+            got = ('published', tuple(tested.messages.payloads()))
         else:
-            got = ("waiting",) if status == StreamFastPath.ESTIMATE_NON_FINITE else (
-                "non_finite_output",)
-        kind = got[1] if got[0] == "rejected" else got[0]
+            got = ('waiting',) if status == StreamFastPath.ESTIMATE_NON_FINITE else (
+                'non_finite_output',)
+        kind = got[1] if got[0] == 'rejected' else got[0]
         kinds[kind] = kinds.get(kind, 0) + 1
-        assert got == expected, f"message {index}: fast path status {status}"
-        assert _state(tested.stream) == _state(reference.stream), f"message {index}"
+        assert got == expected, f'message {index}: fast path status {status}'
+        assert _state(tested.stream) == _state(reference.stream), f'message {index}'
     # the fast path did the common case, and every kind of decision came up
     # (the fuzz resets the estimator often: a third of the messages are warm-up)
     assert statuses[StreamFastPath.PUBLISH] > 0.4 * 3000, (statuses, kinds)
     assert statuses[StreamFastPath.DECLINED] > 0.1 * 3000, (statuses, kinds)
-    for kind in ("published", "waiting", "non_finite", "absurd_magnitude", "negative_stamp",
-                 "empty", "missing_joints"):
+    for kind in ('published', 'waiting', 'non_finite', 'absurd_magnitude', 'negative_stamp',
+                 'empty', 'missing_joints'):
         assert kind in kinds, kinds
     stats = tested.stream.stats()
-    assert stats.late_merges and stats.zero_stamps and stats.resets["stamp_backwards"]
-    assert stats.resets["gap"] and stats.resets["velocity_source_changed"], stats
+    assert stats.late_merges and stats.zero_stamps and stats.resets['stamp_backwards']
+    assert stats.resets['gap'] and stats.resets['velocity_source_changed'], stats
 
 
 def test_fast_path_takes_nan_velocity_and_effort_of_absent_interfaces() -> None:
-    """The broadcaster's NaN for a joint without a velocity (or effort) interface: the fast path
-    publishes, with qd of that joint estimated from positions, the same bytes as the stream."""
-    robot = load_description("ur5e")
+    """
+    The broadcaster's NaN for a joint without a velocity (or effort) interface.
+
+    The fast path publishes, with qd of that joint estimated from positions, the same bytes as the
+    stream.
+    """
+    robot = load_description('ur5e')
     names, n = list(robot.joint_names), robot.dof
     reference = Pipeline.build(robot, StreamConfig(), WrenchFrame.LINK)
     tested = Pipeline.build(robot, StreamConfig(), WrenchFrame.LINK)
@@ -244,19 +252,21 @@ def test_fast_path_takes_nan_velocity_and_effort_of_absent_interfaces() -> None:
         status = fast.push(raw, stamp + 1000)
         if status == StreamFastPath.DECLINED:
             got = tested.python(raw, stamp + 1000)
-            fast.rearm(parse_joint_state(raw).layout, got[0] == "published")  # type: ignore[union-attr]
+            fast.rearm(parse_joint_state(raw).layout, got[0] == 'published')  # type: ignore[union-attr]
         else:
             taken += 1
-            got = ("published", tuple(tested.messages.payloads()))
+            got = ('published', tuple(tested.messages.payloads()))
         assert got == expected
     assert taken >= 60 - 16  # all but the warm-up and the arming message
     assert tested.stream.stats().estimated_joints == (names[2],)
 
 
 def test_fast_path_bytes_equal_rclpys_serializer_of_the_message_objects() -> None:
-    """What the fast path writes is what rclpy serializes for the message objects of the same
-    sample (the reference stream's, filled into rclpy messages)."""
-    robot = load_description("ur5e")
+    """
+    What the fast path writes is what rclpy serializes for the message objects of the same
+    sample (the reference stream's, filled into rclpy messages).
+    """
+    robot = load_description('ur5e')
     names, n = list(robot.joint_names), robot.dof
     reference = Pipeline.build(robot, StreamConfig(), WrenchFrame.LINK)
     tested = Pipeline.build(robot, StreamConfig(), WrenchFrame.LINK)
@@ -273,7 +283,7 @@ def test_fast_path_bytes_equal_rclpys_serializer_of_the_message_objects() -> Non
                                        fields.velocity, fields.effort)
         if fast.push(raw, stamp) == StreamFastPath.DECLINED:
             got = tested.python(raw, stamp)
-            fast.rearm(fields.layout, got[0] == "published")
+            fast.rearm(fields.layout, got[0] == 'published')
             continue
         assert sample is not None
         published += 1
@@ -286,10 +296,12 @@ def test_fast_path_bytes_equal_rclpys_serializer_of_the_message_objects() -> Non
 
 
 def _without_padding(data: bytes, kind: type, like: bytes | None = None) -> bytes:
-    """``data`` without the bytes rclpy's deserializer does not read (CDR alignment padding,
+    """
+    ``data`` without the bytes rclpy's deserializer does not read (CDR alignment padding,
     which Fast DDS leaves unspecified: uninitialised memory), found on rclpy's own serialization
     ``like`` (default ``data``) by changing each byte in turn: a byte whose change leaves the
-    deserialized message equal is padding."""
+    deserialized message equal is padding.
+    """
     from rclpy.serialization import deserialize_message
 
     probe = bytearray(like if like is not None else data)
@@ -310,7 +322,7 @@ def _without_padding(data: bytes, kind: type, like: bytes | None = None) -> byte
 
 
 def test_fast_path_declines_until_armed_and_after_a_reset() -> None:
-    robot = load_description("ur5e")
+    robot = load_description('ur5e')
     names, n = list(robot.joint_names), robot.dof
     tested = Pipeline.build(robot, StreamConfig(), WrenchFrame.LINK)
     fast = StreamFastPath(tested.stream, tested.computer.kernel, tested.messages)
@@ -319,7 +331,7 @@ def test_fast_path_declines_until_armed_and_after_a_reset() -> None:
     assert fast.push(raws[0], START_NS) == StreamFastPath.DECLINED  # not armed: first message
     for raw in raws[:20]:
         got = tested.python(raw, START_NS)
-        fast.rearm(parse_joint_state(raw).layout, got[0] == "published")  # type: ignore[union-attr]
+        fast.rearm(parse_joint_state(raw).layout, got[0] == 'published')  # type: ignore[union-attr]
     assert fast.armed
     assert fast.push(raws[20], START_NS) == StreamFastPath.PUBLISH
     tested.stream.reset()  # e.g. requested: the fits are empty, the merged arrays new
@@ -327,11 +339,11 @@ def test_fast_path_declines_until_armed_and_after_a_reset() -> None:
 
 
 def test_fast_path_needs_the_compiled_fits() -> None:
-    robot = load_description("ur5e")
+    robot = load_description('ur5e')
     stream = JointStream(robot.joint_names)
-    computer = make_computer(robot, prefer="compiled")
+    computer = make_computer(robot, prefer='compiled')
     messages = SerializedOutputMessages(robot.joint_names, output_topics(robot), WrenchFrame.LINK)
-    with pytest.raises(ValueError, match="CompiledCausalSavitzkyGolay"):
+    with pytest.raises(ValueError, match='CompiledCausalSavitzkyGolay'):
         StreamFastPath(stream, computer.kernel, messages)  # type: ignore[arg-type]
 
 
@@ -343,8 +355,8 @@ NODE_MOTION = ([0.1, -1.2, 1.4, -0.5, 1.2, 0.3], [0.3, -0.2, 0.4, 0.5, -0.6, 0.7
 
 def _feed_and_check(ros: Any, node: Any, samples: int) -> None:
     from conftest import (
-        ConstantAcceleration,
         assert_outputs_match,
+        ConstantAcceleration,
         expected_outputs,
         output_collector,
     )
@@ -353,7 +365,7 @@ def _feed_and_check(ros: Any, node: Any, samples: int) -> None:
     motion = ConstantAcceleration(*NODE_MOTION)
     messages, last = motion.messages(list(robot.joint_names), 1000.0, samples)
     collector = output_collector(ros, robot)
-    pub = ros.node(f"driver_{id(collector)}").create_publisher(JointState, "joint_states", 10)
+    pub = ros.node(f'driver_{id(collector)}').create_publisher(JointState, 'joint_states', 10)
     assert ros.wait_for(lambda: pub.get_subscription_count() > 0 and collector.connected())
     before = node.stream_stats().processed
     ros.feed(node, pub, messages)
@@ -366,47 +378,49 @@ def _feed_and_check(ros: Any, node: Any, samples: int) -> None:
 
 
 def test_the_node_publishes_through_the_fast_path_what_pinocchio_computes(ros) -> None:
-    """The node's inputs after the warm-up go through the fast path, and what it publishes
-    matches Pinocchio; after a payload change the fast path uses the new payload."""
+    """
+    The node's inputs after the warm-up go through the fast path, and what it publishes
+    matches Pinocchio; after a payload change the fast path uses the new payload.
+    """
     from rclpy.parameter import Parameter
 
-    node = ros.kinematics_node(description="ur5e", compute_path="compiled",
-                               **{"payload.mass": 1.5, "payload.com": [0.01, -0.02, 0.05]})
+    node = ros.kinematics_node(description='ur5e', compute_path='compiled',
+                               **{'payload.mass': 1.5, 'payload.com': [0.01, -0.02, 0.05]})
     assert node.publishes_serialized and node._live.fast_path is not None
     _feed_and_check(ros, node, 40)
     assert node._live.fast_path.taken >= 40 - 16  # all after the warm-up and the arming sample
-    assert node.set_parameters([Parameter("payload.mass", value=4.0)])[0].successful
+    assert node.set_parameters([Parameter('payload.mass', value=4.0)])[0].successful
     fast = node._live.fast_path
     _feed_and_check(ros, node, 40)
     assert node.payload.mass == 4.0 and fast.taken > 0
 
 
 def test_the_numpy_path_has_no_fast_path(ros) -> None:
-    node = ros.kinematics_node(description="ur5e", compute_path="numpy")
+    node = ros.kinematics_node(description='ur5e', compute_path='numpy')
     assert node._live.fast_path is None
 
 
 def test_the_environment_switch_turns_the_fast_path_off(ros, monkeypatch) -> None:
     from manip_kinematics.live_path import FAST_PATH_SWITCH
 
-    monkeypatch.setenv(FAST_PATH_SWITCH, "off")
-    node = ros.kinematics_node(description="ur5e", compute_path="compiled")
-    assert node.compute_path == "compiled" and node._live.fast_path is None
+    monkeypatch.setenv(FAST_PATH_SWITCH, 'off')
+    node = ros.kinematics_node(description='ur5e', compute_path='compiled')
+    assert node.compute_path == 'compiled' and node._live.fast_path is None
 
 
 def test_a_failing_fast_path_is_counted_turned_off_and_the_input_still_published(ros) -> None:
-    node = ros.kinematics_node(description="ur5e", compute_path="compiled")
+    node = ros.kinematics_node(description='ur5e', compute_path='compiled')
 
     class Broken:
         taken = 0
 
         def push(self, raw: bytes, receive_time: int) -> int:
-            raise RuntimeError("injected")
+            raise RuntimeError('injected')
 
         def rearm(self, layout: Any, sampled: bool) -> None:
-            raise RuntimeError("injected")
+            raise RuntimeError('injected')
 
     node._live.fast_path = Broken()
     _feed_and_check(ros, node, 20)  # every input through the Python path, outputs right
     assert node._live.fast_path is None
-    assert node.faults["internal_error"] == 1
+    assert node.faults['internal_error'] == 1

@@ -1,4 +1,5 @@
-"""The kinematics node on JointStates shaped exactly as ros2_control's joint_state_broadcaster
+"""
+The kinematics node on JointStates shaped exactly as ros2_control's joint_state_broadcaster
 publishes them, in-process over real DDS, checked against Pinocchio.
 
 What the broadcaster publishes (read in ros2_controllers, branch jazzy,
@@ -22,39 +23,38 @@ whatever they carry; and say on /diagnostics which velocities are estimated.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+import math
 
+from conftest import joint_state, output_collector, wall_clock_ns
+from manip_kinematics.stream import REJECTION_REASONS
 import numpy as np
 import pytest
-from conftest import joint_state, output_collector, wall_clock_ns
 from sensor_msgs.msg import JointState
 from test_node_streams import (
-    NS_PER_S,
-    WINDOW,
-    Diagnostics,
-    Truth,
     assert_exact,
     connect,
+    Diagnostics,
     driver,
     jittered_stamps,
     motion_from,
+    NS_PER_S,
     output_stamps,
     send,
+    Truth,
+    WINDOW,
 )
-
-from manip_kinematics.stream import REJECTION_REASONS
 
 pytestmark = pytest.mark.ros
 
 NAN = math.nan
-ROBOT = "ur5e"
+ROBOT = 'ur5e'
 #: The broadcaster's default frame_id parameter.
-BROADCASTER_FRAME_ID = "base_link"
+BROADCASTER_FRAME_ID = 'base_link'
 #: Joints of a gripper on other hardware, in the same message (a Robotiq 2F-85's driven joint
 #: with a position interface only, and a passive knuckle whose interfaces are never read).
-GRIPPER_POSITION = {"finger_joint": 0.42, "right_outer_knuckle_joint": NAN}
+GRIPPER_POSITION = {'finger_joint': 0.42, 'right_outer_knuckle_joint': NAN}
 #: Jitter of the controller manager's update time, as a fraction of the period (a real-time loop).
 JITTER = 0.05
 #: Constant-acceleration motion of ur5e (rad, rad/s, rad/s^2): the estimator is exact on it.
@@ -66,24 +66,26 @@ COUNT = WINDOW + 25
 
 @dataclass(frozen=True)
 class Hardware:
-    """Which of the arm's joints export a velocity and an effort state interface (all export
-    position); the broadcaster fills the others with NaN."""
+    """
+    Which of the arm's joints export a velocity and an effort state interface (all export
+    position); the broadcaster fills the others with NaN.
+    """
 
     name: str
     velocity: tuple[str, ...]
     effort: tuple[str, ...]
 
 
-ARM = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
-       "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
+ARM = ('shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint',
+       'wrist_1_joint', 'wrist_2_joint', 'wrist_3_joint')
 #: ur_robot_driver on an e-series arm (500 Hz): position, velocity and effort of every joint.
-UR_E_SERIES = Hardware("ur_e_series", ARM, ARM)
+UR_E_SERIES = Hardware('ur_e_series', ARM, ARM)
 #: mock_components/GenericSystem with position and velocity state interfaces: no effort.
-MOCK_COMPONENTS = Hardware("mock_components", ARM, ())
+MOCK_COMPONENTS = Hardware('mock_components', ARM, ())
 #: Position-only hardware (many servo buses, a position-only mock): no velocity, no effort.
-POSITION_ONLY = Hardware("position_only", (), ())
+POSITION_ONLY = Hardware('position_only', (), ())
 #: A wrist on other, position-only hardware: velocity for the first three joints only.
-MIXED = Hardware("mixed", ARM[:3], ARM[:3])
+MIXED = Hardware('mixed', ARM[:3], ARM[:3])
 
 
 def broadcaster_message(stamp_ns: int, q: np.ndarray, qd: np.ndarray,
@@ -118,24 +120,26 @@ def broadcaster_run(stamps: Sequence[int], hardware: Hardware, truth: Truth) -> 
 
 
 def test_messages_are_shaped_as_the_broadcaster_publishes_them():
-    """The test's own premise: sorted names with the gripper among them, three full-length arrays,
-    NaN exactly where an interface is absent."""
+    """
+    The test's own premise: sorted names with the gripper among them, three full-length arrays,
+    NaN exactly where an interface is absent.
+    """
     message = broadcaster_message(1, np.arange(6.0), np.ones(6), MIXED)
-    assert list(message.name) == ["elbow_joint", "finger_joint", "right_outer_knuckle_joint",
-                                  "shoulder_lift_joint", "shoulder_pan_joint", "wrist_1_joint",
-                                  "wrist_2_joint", "wrist_3_joint"]
+    assert list(message.name) == ['elbow_joint', 'finger_joint', 'right_outer_knuckle_joint',
+                                  'shoulder_lift_joint', 'shoulder_pan_joint', 'wrist_1_joint',
+                                  'wrist_2_joint', 'wrist_3_joint']
     count = len(message.name)
     assert len(message.position) == len(message.velocity) == len(message.effort) == count
     nan_velocity = [n for n, v in zip(message.name, message.velocity) if math.isnan(v)]
-    assert nan_velocity == ["finger_joint", "right_outer_knuckle_joint", "wrist_1_joint",
-                            "wrist_2_joint", "wrist_3_joint"]
+    assert nan_velocity == ['finger_joint', 'right_outer_knuckle_joint', 'wrist_1_joint',
+                            'wrist_2_joint', 'wrist_3_joint']
     nan_position = [n for n, p in zip(message.name, message.position) if math.isnan(p)]
-    assert nan_position == ["right_outer_knuckle_joint"]
+    assert nan_position == ['right_outer_knuckle_joint']
 
 
-@pytest.mark.parametrize("hardware", [UR_E_SERIES, MOCK_COMPONENTS, POSITION_ONLY, MIXED],
+@pytest.mark.parametrize('hardware', [UR_E_SERIES, MOCK_COMPONENTS, POSITION_ONLY, MIXED],
                          ids=lambda h: h.name)
-@pytest.mark.parametrize("rate_hz", [500.0, 1000.0], ids=["500Hz", "1kHz"])
+@pytest.mark.parametrize('rate_hz', [500.0, 1000.0], ids=['500Hz', '1kHz'])
 def test_broadcaster_stream_matches_pinocchio_and_names_the_estimated_velocities(ros, rate_hz,
                                                                                 hardware):
     node = ros.kinematics_node(description=ROBOT, diagnostics_period=0.1)
@@ -154,23 +158,25 @@ def test_broadcaster_stream_matches_pinocchio_and_names_the_estimated_velocities
 
     stats = node.stream_stats()
     assert stats.rejected == dict.fromkeys(REJECTION_REASONS, 0)
-    assert node.faults == {"internal_error": 0, "non_finite_output": 0}
+    assert node.faults == {'internal_error': 0, 'non_finite_output': 0}
     assert stats.processed == COUNT - (WINDOW - 1)  # every message once the window is full
     assert output_stamps(collector) == stamps[WINDOW - 1:]
     assert_exact(collector, truth)
     estimated = tuple(name for name in ARM if name not in hardware.velocity)
     assert stats.estimated_joints == estimated
 
-    status = diagnostics.wait(ros, lambda s: s.get("messages received") == str(COUNT))
-    said = status["velocities estimated from positions"]
-    assert said == (", ".join(estimated) or "none (all measured)")
-    assert (status["level"], status["message"]) == (b"\x00", "publishing")
+    status = diagnostics.wait(ros, lambda s: s.get('messages received') == str(COUNT))
+    said = status['velocities estimated from positions']
+    assert said == (', '.join(estimated) or 'none (all measured)')
+    assert (status['level'], status['message']) == (b'\x00', 'publishing')
 
 
-@pytest.mark.parametrize("rate_hz", [500.0, 1000.0], ids=["500Hz", "1kHz"])
+@pytest.mark.parametrize('rate_hz', [500.0, 1000.0], ids=['500Hz', '1kHz'])
 def test_broken_arm_values_reject_the_message_and_the_stream_goes_on(ros, rate_hz):
-    """A NaN or inf position of an arm joint, and an infinite velocity or effort (inf is no
-    'absent' marker), reject that message only; the gripper's NaN never does."""
+    """
+    A NaN or inf position of an arm joint, and an infinite velocity or effort (inf is no
+    'absent' marker), reject that message only; the gripper's NaN never does.
+    """
     node = ros.kinematics_node(description=ROBOT)
     robot = node.robot
     collector = output_collector(ros, robot)
@@ -182,10 +188,10 @@ def test_broken_arm_values_reject_the_message_and_the_stream_goes_on(ros, rate_h
     stamps = jittered_stamps(rng, start, rate_hz, COUNT, jitter=JITTER)
     truth = Truth(robot)
     messages = broadcaster_run(stamps, UR_E_SERIES, truth)
-    broken = {WINDOW + 2: ("position", "elbow_joint", NAN),
-              WINDOW + 5: ("position", "wrist_3_joint", math.inf),
-              WINDOW + 8: ("velocity", "shoulder_pan_joint", -math.inf),
-              WINDOW + 11: ("effort", "wrist_1_joint", math.inf)}
+    broken = {WINDOW + 2: ('position', 'elbow_joint', NAN),
+              WINDOW + 5: ('position', 'wrist_3_joint', math.inf),
+              WINDOW + 8: ('velocity', 'shoulder_pan_joint', -math.inf),
+              WINDOW + 11: ('effort', 'wrist_1_joint', math.inf)}
     for k, (field, joint, value) in broken.items():
         values = list(getattr(messages[k], field))
         values[list(messages[k].name).index(joint)] = value
@@ -193,7 +199,7 @@ def test_broken_arm_values_reject_the_message_and_the_stream_goes_on(ros, rate_h
     send(ros, node, pub, messages, collector)
 
     stats = node.stream_stats()
-    assert stats.rejected == {**dict.fromkeys(REJECTION_REASONS, 0), "non_finite": len(broken)}
+    assert stats.rejected == {**dict.fromkeys(REJECTION_REASONS, 0), 'non_finite': len(broken)}
     assert stats.processed == COUNT - (WINDOW - 1) - len(broken)
     published = [s for k, s in enumerate(stamps) if k >= WINDOW - 1 and k not in broken]
     assert output_stamps(collector) == published

@@ -1,23 +1,25 @@
-"""kinematics_node's ``executor`` parameter: the deployed main() with each executor delivers
-outputs and ends with exit status 0 on SIGINT (and SIGTERM) within a bounded time."""
+"""
+kinematics_node's ``executor`` parameter.
+
+The deployed main() with each executor delivers outputs and ends with exit status 0 on SIGINT (and
+SIGTERM) within a bounded time.
+"""
 
 from __future__ import annotations
 
 import dataclasses
-
 import os
 import signal
 import subprocess
 import sys
 import time
 
-import numpy as np
-import pytest
 from conftest import RosHarness
-from sensor_msgs.msg import JointState
-
 from manip_kinematics.description import load_description
 from manip_kinematics.stream import StreamConfig
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
 
 #: Upper bound for the node process to start and answer its first input (s).
 STARTUP_TIMEOUT_S = 60.0
@@ -30,22 +32,38 @@ PUBLISH_PERIOD_S = 0.01
 SPIN_STEP_S = 0.005
 EXIT_OK = 0
 EXIT_BAD_CONFIGURATION = 2
-ROBOT = "angular_3dof"
+ROBOT = 'angular_3dof'
 
 
 def _start_node(executor: str, namespace: str) -> subprocess.Popen[str]:
-    command = [sys.executable, "-m", "manip_kinematics.node", "--ros-args", "-r", f"__ns:={namespace}",
-               "-p", f"description:={ROBOT}", "-p", f"executor:={executor}", "-p", "diagnostics_period:=0.0"]
-    return subprocess.Popen(command, env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    command = [
+        sys.executable,
+        '-m',
+        'manip_kinematics.node',
+        '--ros-args',
+        '-r',
+        f'__ns:={namespace}',
+        '-p',
+        f'description:={ROBOT}',
+        '-p',
+        f'executor:={executor}',
+        '-p',
+        'diagnostics_period:=0.0',
+    ]
+    return subprocess.Popen(
+        command, env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
 
 
 def _outputs_arrive(harness: RosHarness, namespace: str, process: subprocess.Popen[str]) -> int:
-    """Publish joint_states into ``namespace`` until OUTPUTS_WANTED joint_efforts arrived (or
-    the timeout); return how many arrived."""
-    node = harness.node("executor_probe", namespace=namespace)
+    """
+    Publish joint_states into ``namespace`` until OUTPUTS_WANTED joint_efforts arrived (or
+    the timeout); return how many arrived.
+    """
+    node = harness.node('executor_probe', namespace=namespace)
     arrived: list[JointState] = []
-    node.create_subscription(JointState, "joint_efforts", arrived.append, 10)
-    publisher = node.create_publisher(JointState, "joint_states", 10)
+    node.create_subscription(JointState, 'joint_efforts', arrived.append, 10)
+    publisher = node.create_publisher(JointState, 'joint_states', 10)
     names = list(load_description(ROBOT).joint_names)
     deadline = time.monotonic() + STARTUP_TIMEOUT_S
     next_publish = time.monotonic()
@@ -53,7 +71,9 @@ def _outputs_arrive(harness: RosHarness, namespace: str, process: subprocess.Pop
     while time.monotonic() < deadline and len(arrived) < OUTPUTS_WANTED and process.poll() is None:
         if time.monotonic() >= next_publish:
             stamp = time.time_ns()
-            message = JointState(name=names, position=[0.01 * k, 0.2, -0.1], velocity=[0.1, 0.0, 0.0])
+            message = JointState(
+                name=names, position=[0.01 * k, 0.2, -0.1], velocity=[0.1, 0.0, 0.0]
+            )
             message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
             publisher.publish(message)
             k += 1
@@ -62,10 +82,12 @@ def _outputs_arrive(harness: RosHarness, namespace: str, process: subprocess.Pop
     return len(arrived)
 
 
-@pytest.mark.parametrize("executor", ["single", "events"])
-@pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize('executor', ['single', 'events'])
+@pytest.mark.parametrize(
+    'signal_number', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM']
+)
 def test_node_executor_publishes_and_exits_cleanly_on_signal(ros, executor, signal_number):
-    namespace = f"{ros.namespace}_{executor}_{signal_number.name}"
+    namespace = f'{ros.namespace}_{executor}_{signal_number.name}'
     process = _start_node(executor, namespace)
     try:
         arrived = _outputs_arrive(ros, namespace, process)
@@ -74,7 +96,7 @@ def test_node_executor_publishes_and_exits_cleanly_on_signal(ros, executor, sign
         process.send_signal(signal_number)
         output, _ = process.communicate(timeout=EXIT_TIMEOUT_S)
         assert process.returncode == EXIT_OK, output
-        assert "Traceback" not in output, output
+        assert 'Traceback' not in output, output
     finally:
         if process.poll() is None:
             process.kill()
@@ -83,10 +105,10 @@ def test_node_executor_publishes_and_exits_cleanly_on_signal(ros, executor, sign
 
 def test_node_rejects_unknown_executor():
     result = subprocess.run(
-        [sys.executable, "-m", "manip_kinematics.node", "--ros-args", "-p", "executor:=multi"],
+        [sys.executable, '-m', 'manip_kinematics.node', '--ros-args', '-p', 'executor:=multi'],
         capture_output=True, text=True, timeout=STARTUP_TIMEOUT_S, env=dict(os.environ))
     assert result.returncode == EXIT_BAD_CONFIGURATION, result.stdout + result.stderr
-    assert "executor" in result.stdout + result.stderr
+    assert 'executor' in result.stdout + result.stderr
 
 
 # --- QoS event handlers: one warning per endpoint instead of rclpy's defaults ---------------------
@@ -99,8 +121,10 @@ HANDLERS_PER_ENDPOINT = 1
 def test_node_endpoints_carry_only_the_qos_warning_handler(ros):
     node = ros.kinematics_node(description=ROBOT)
     own = {node.resolve_topic_name(t.name) for t in node.published_topics}
-    own |= {"/diagnostics", node.resolve_topic_name("joint_states")}
-    endpoints = [e for e in list(node.publishers) + list(node.subscriptions) if e.topic_name in own]
+    own |= {'/diagnostics', node.resolve_topic_name('joint_states')}
+    endpoints = [
+        e for e in list(node.publishers) + list(node.subscriptions) if e.topic_name in own
+    ]
     assert len(endpoints) == len(own)  # rclpy's own /parameter_events and /rosout are not ours
     for endpoint in endpoints:
         assert len(endpoint.event_handlers) == HANDLERS_PER_ENDPOINT, endpoint.topic_name
@@ -108,18 +132,25 @@ def test_node_endpoints_carry_only_the_qos_warning_handler(ros):
 
 def test_node_warns_of_a_subscriber_with_incompatible_qos(ros, monkeypatch):
     from geometry_msgs.msg import TwistStamped
+    import manip_kinematics.qos_events as qos_events
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    import manip_kinematics.qos_events as qos_events
-
     warned: list[str] = []
-    monkeypatch.setattr(qos_events, "qos_warning", lambda node, topic, status: warned.append(topic))
+    monkeypatch.setattr(
+        qos_events, 'qos_warning', lambda node, topic, status: warned.append(topic)
+    )
     ros.kinematics_node(description=ROBOT)
     # a transient-local subscriber cannot match the node's volatile publisher
-    demanding = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    ros.node("demanding_listener").create_subscription(TwistStamped, "gripper/twist_stamped", lambda m: None, demanding)
-    assert ros.wait_for(lambda: bool(warned)), "no incompatible-QoS warning"
-    assert warned[0] == "gripper/twist_stamped"
+    demanding = QoSProfile(
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+    ros.node('demanding_listener').create_subscription(
+        TwistStamped, 'gripper/twist_stamped', lambda m: None, demanding
+    )
+    assert ros.wait_for(lambda: bool(warned)), 'no incompatible-QoS warning'
+    assert warned[0] == 'gripper/twist_stamped'
 
 
 # --- a backlog is drained into one batched compute_outputs, outputs still exact and in order ------
@@ -146,9 +177,13 @@ class BurstProbe:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
         self.received: list[JointState] = []
-        self.node = Node("burst_probe", context=ros.context, namespace=ros.namespace)
-        self.node.create_subscription(JointState, "joint_states", self.received.append,
-                                      QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        self.node = Node('burst_probe', context=ros.context, namespace=ros.namespace)
+        self.node.create_subscription(
+            JointState,
+            'joint_states',
+            self.received.append,
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
+        )
         self.executor = SingleThreadedExecutor(context=ros.context)
         self.executor.add_node(self.node)
 
@@ -166,10 +201,13 @@ class BurstProbe:
         self.executor.shutdown()
 
 
-@pytest.mark.parametrize("path", ["python", "fast"])
+@pytest.mark.parametrize('path', ['python', 'fast'])
 def test_node_drains_a_backlog_into_one_batch_with_exact_outputs_in_order(ros, monkeypatch, path):
-    """python: the backlog's samples go through one batched computation; fast: the compiled
-    fast path takes the backlog's inputs one by one in the same callback."""
+    """
+    python: the backlog's samples go through one batched computation; fast.
+
+    The compiled fast path takes the backlog's inputs one by one in the same callback.
+    """
     from conftest import joint_state
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from reference_pinocchio import build, reference
@@ -177,16 +215,18 @@ def test_node_drains_a_backlog_into_one_batch_with_exact_outputs_in_order(ros, m
     batches: list[int] = []
     robot = load_description(ROBOT)
     node = ros.kinematics_node(description=ROBOT)
-    if path == "python":  # another computer: the fast path then declines every input
+    if path == 'python':  # another computer: the fast path then declines every input
         original = node._live.computer.live
 
         def recording(q, qd, qdd):
             batches.append(int(np.atleast_2d(q).shape[0]))
             return original(q, qd, qdd)
 
-        monkeypatch.setattr(node._live, "computer", dataclasses.replace(node._live.computer, live=recording))
+        monkeypatch.setattr(
+            node._live, 'computer', dataclasses.replace(node._live.computer, live=recording)
+        )
     else:
-        assert node._live.fast_path is not None, "the compiled fast path is not on"
+        assert node._live.fast_path is not None, 'the compiled fast path is not on'
         take_waiting = node._live.take_waiting
 
         def recording_take():  # a callback's first input plus those taken behind it
@@ -194,10 +234,10 @@ def test_node_drains_a_backlog_into_one_batch_with_exact_outputs_in_order(ros, m
             batches.append(1 + len(waiting))
             return waiting
 
-        monkeypatch.setattr(node._live, "take_waiting", recording_take)
-    collector = ros.collector([("joint_efforts", JointState)])
-    publisher = ros.node("burst_driver").create_publisher(
-        JointState, "joint_states", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        monkeypatch.setattr(node._live, 'take_waiting', recording_take)
+    collector = ros.collector([('joint_efforts', JointState)])
+    publisher = ros.node('burst_driver').create_publisher(
+        JointState, 'joint_states', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     assert ros.wait_for(lambda: publisher.get_subscription_count() > 0 and collector.connected())
     start_ns = time.time_ns()
     step_ns = round(1e9 / RATE_HZ)
@@ -212,7 +252,7 @@ def test_node_drains_a_backlog_into_one_batch_with_exact_outputs_in_order(ros, m
     assert ros.wait_for(lambda: publisher.get_subscription_count() >= 2)
     window = StreamConfig().window
     k = WARM_UP
-    taken_before = node._live.fast_path.taken if path == "fast" else 0
+    taken_before = node._live.fast_path.taken if path == 'fast' else 0
     bursts = 0
     try:
         for _ in range(BURST_ATTEMPTS):
@@ -223,25 +263,32 @@ def test_node_drains_a_backlog_into_one_batch_with_exact_outputs_in_order(ros, m
             for _ in range(BURST):
                 publisher.publish(message(k))
                 k += 1
-            assert probe.wait_for(lambda: len(probe.received) >= target), "the probe missed a burst"
-            assert ros.wait_for(lambda: len(collector.messages["joint_efforts"]) >= expected)
+            assert probe.wait_for(
+                lambda: len(probe.received) >= target
+            ), 'the probe missed a burst'
+            assert ros.wait_for(lambda: len(collector.messages['joint_efforts']) >= expected)
             if max(batches) > 1:
                 break
     finally:
         probe.close()
-    assert max(batches) > 1, f"no backlog reached the node in {BURST_ATTEMPTS} bursts: {batches}"
+    assert max(batches) > 1, f'no backlog reached the node in {BURST_ATTEMPTS} bursts: {batches}'
 
     arm = build(robot)
-    outputs = collector.messages["joint_efforts"]
+    outputs = collector.messages['joint_efforts']
     sent = [start_ns + j * step_ns for j in range(k)]
-    received = [int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec) for m in outputs]
+    received = [
+        int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec) for m in outputs
+    ]
     first = sent.index(received[0])
-    assert received == sent[first:], (first, [(r - start_ns) // step_ns for r in received])  # all, in order
+    assert received == sent[first:], (
+        first,
+        [(r - start_ns) // step_ns for r in received],
+    )  # all, in order
     for m, stamp in zip(outputs, received):
         t = (stamp - start_ns) * 1e-9
         truth = reference(arm, Q0 + QD0 * t + 0.5 * QDD * t * t, QD0 + QDD * t, QDD)
         np.testing.assert_allclose(m.effort, np.ravel(truth.effort), atol=TOLERANCE, rtol=0)
-    if path == "fast":  # the bursts went through the compiled path, backlog included
+    if path == 'fast':  # the bursts went through the compiled path, backlog included
         assert node._live.fast_path is not None
         assert node._live.fast_path.taken - taken_before >= bursts * (BURST - 1), (
             node._live.fast_path.taken - taken_before, bursts)

@@ -1,31 +1,27 @@
-"""The node's loads from outside the arm, through real DDS: the ``tool_wrench`` input in the
-reactions and efforts, and ``gripper/external_wrench`` / ``joint_efforts_residual`` estimated
-from measured efforts.
+"""
+The node's loads from outside the arm, through real DDS.
+
+The ``tool_wrench`` input in the reactions and efforts, and ``gripper/external_wrench`` /
+``joint_efforts_residual`` estimated from measured efforts.
 
 Reference: Pinocchio alone. Efforts are ``rnea(q, v, a, fext)`` and the reactions ``data.f``
 after it, with ``fext`` the wrench on the last body formed by Pinocchio's own force transport
 (``SE3.act`` of a ``Force`` from the frame it is given in), so no package code builds the
-expected values."""
+expected values.
+"""
 
 from __future__ import annotations
 
+from builtin_interfaces.msg import Time
+from conftest import assert_outputs_match, ConstantAcceleration, output_collector, stamp_ns, vector
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import WrenchStamped
+from manip_kinematics import outputs as contract
 import numpy as np
 import pinocchio as pin
 import pytest
-from builtin_interfaces.msg import Time
-from conftest import (
-    ConstantAcceleration,
-    assert_outputs_match,
-    output_collector,
-    stamp_ns,
-    vector,
-)
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import WrenchStamped
 from reference_pinocchio import build, reference, topic_values
 from sensor_msgs.msg import JointState
-
-from manip_kinematics import outputs as contract
 
 pytestmark = pytest.mark.ros
 
@@ -33,12 +29,12 @@ SAMPLES = 20
 TOLERANCE = 1e-7  # reactions and efforts (N, N m), as test_node_reactions
 ESTIMATE_TOLERANCE = 1e-6  # the issue's bound on the estimated wrench (N, N m)
 UR5E = (
-    "ur5e",
+    'ur5e',
     [0.3, -1.2, 1.4, -0.8, 1.1, 0.2],
     [0.2, -0.1, 0.15, 0.1, -0.2, 0.3],
     [0.5, -0.4, 0.3, 0.6, -0.5, 0.4],
 )
-ANGULAR = ("angular_3dof", [0.3, 0.4, -0.6], [0.5, -0.3, 0.8], [1.5, 2.0, -1.0])
+ANGULAR = ('angular_3dof', [0.3, 0.4, -0.6], [0.5, -0.3, 0.8], [1.5, 2.0, -1.0])
 #: A wrench on the gripper: [F (N); M (N m)] in the axes of the frame it is given in.
 WRENCH = np.array([12.0, -7.0, 25.0, 1.5, -2.0, 0.8])
 MS = 1_000_000
@@ -48,8 +44,10 @@ MS = 1_000_000
 
 
 def pin_fext(arm, q, frame: str, robot, wrench) -> list:
-    """``fext`` for ``wrench`` ``[F; M]`` given in ``frame`` (the base, a link or the gripper
-    frame: its axes, moment about its origin), by Pinocchio's transport."""
+    """
+    ``fext`` for ``wrench`` ``[F; M]`` given in ``frame`` (the base, a link or the gripper
+    frame: its axes, moment about its origin), by Pinocchio's transport.
+    """
     model, data = arm.model, arm.data
     pin.forwardKinematics(model, data, q)
     pin.updateFramePlacements(model, data)
@@ -76,7 +74,7 @@ def pin_expected(robot, q, qd, qdd, fext=None) -> dict:
         rotations = [arm.data.oMi[i + 1].rotation for i in range(n)]
         ref.force = np.array([r @ arm.data.f[i + 1].linear for i, r in enumerate(rotations)])
         ref.moment = np.array([r @ arm.data.f[i + 1].angular for i, r in enumerate(rotations)])
-    return topic_values(robot, ref, "base")
+    return topic_values(robot, ref, 'base')
 
 
 def pin_efforts(robot, q, qd, qdd, wrench_gripper) -> np.ndarray:
@@ -113,27 +111,29 @@ def wrench_message(stamp: int, frame_id: str, values) -> WrenchStamped:
 
 
 class Rig:
-    """A node (base-axes wrenches), a JointState driver, a tool_wrench driver, and collectors on
-    every contract topic, the two estimate topics and /diagnostics."""
+    """
+    A node (base-axes wrenches), a JointState driver, a tool_wrench driver, and collectors on
+    every contract topic, the two estimate topics and /diagnostics.
+    """
 
     def __init__(self, ros, arm=UR5E, **parameters):
         self.ros = ros
         name, self.q0, self.v0, self.a = arm
-        self.node = ros.kinematics_node(description=name, wrench_frame="base", **parameters)
+        self.node = ros.kinematics_node(description=name, wrench_frame='base', **parameters)
         self.robot = self.node.robot
-        self.outputs = output_collector(ros, self.robot, "base")
+        self.outputs = output_collector(ros, self.robot, 'base')
         self.external = ros.collector(
             [
                 (contract.EXTERNAL_WRENCH_TOPIC, WrenchStamped),
                 (contract.EFFORT_RESIDUAL_TOPIC, JointState),
             ]
         )
-        self.diagnostics = ros.node("diag_listener").create_subscription(
-            DiagnosticArray, "/diagnostics", self._on_diagnostics, 10
+        self.diagnostics = ros.node('diag_listener').create_subscription(
+            DiagnosticArray, '/diagnostics', self._on_diagnostics, 10
         )
         self.statuses: list[DiagnosticStatus] = []
-        driver = ros.node("driver")
-        self.pub = driver.create_publisher(JointState, "joint_states", 10)
+        driver = ros.node('driver')
+        self.pub = driver.create_publisher(JointState, 'joint_states', 10)
         self.tool = driver.create_publisher(WrenchStamped, contract.TOOL_WRENCH_TOPIC, 10)
         wanted = [lambda: self.pub.get_subscription_count() > 0, self.outputs.connected]
         if self.node.external is not None and self.node.external.tool is not None:
@@ -141,11 +141,15 @@ class Rig:
         assert ros.wait_for(lambda: all(w() for w in wanted))
 
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
-        self.statuses += [s for s in message.status if s.name.startswith("external loads (")]
+        self.statuses += [s for s in message.status if s.name.startswith('external loads (')]
 
     def motion(self, efforts_wrench=None, count=SAMPLES):
-        """Constant-acceleration JointStates (measured velocities); with ``efforts_wrench``, each
-        carries Pinocchio's efforts with that wrench (gripper axes) on the gripper."""
+        """
+        Constant-acceleration JointStates (measured velocities).
+
+        With ``efforts_wrench``, each carries Pinocchio's efforts with that wrench (gripper axes)
+        on the gripper.
+        """
         motion = ConstantAcceleration(self.q0, self.v0, self.a)
         messages, last = motion.messages(list(self.robot.joint_names), 1000.0, count)
         if efforts_wrench is not None:
@@ -159,7 +163,7 @@ class Rig:
         tool = self.node.external.tool
         before = tool.received
         self.tool.publish(wrench_message(stamp, frame_id, values))
-        assert self.ros.wait_for(lambda: tool.received > before), "node got no tool_wrench"
+        assert self.ros.wait_for(lambda: tool.received > before), 'node got no tool_wrench'
 
     def run(self, messages):
         processed = self.node.stream_stats().processed
@@ -180,21 +184,21 @@ def first_stamp(messages) -> int:
 # --- tool_wrench in the reactions and efforts ------------------------------------------------
 
 
-@pytest.mark.parametrize("frame_kind", ["base", "link", "gripper"])
-@pytest.mark.parametrize("convention", ["on_gripper", "by_gripper"])
+@pytest.mark.parametrize('frame_kind', ['base', 'link', 'gripper'])
+@pytest.mark.parametrize('convention', ['on_gripper', 'by_gripper'])
 def test_tool_wrench_in_any_frame_gives_pinocchio_rnea_with_fext(ros, frame_kind, convention):
-    rig = Rig(ros, **{"tool_wrench.enabled": True, "tool_wrench.convention": convention})
+    rig = Rig(ros, **{'tool_wrench.enabled': True, 'tool_wrench.convention': convention})
     robot = rig.robot
-    frame = {"base": robot.base_frame, "link": robot.link_names[2], "gripper": robot.gripper.name}[
+    frame = {'base': robot.base_frame, 'link': robot.link_names[2], 'gripper': robot.gripper.name}[
         frame_kind
     ]
     motion, messages, last = rig.motion()
-    sent = WRENCH if convention == "on_gripper" else -WRENCH  # the gripper's wrench on the world
+    sent = WRENCH if convention == 'on_gripper' else -WRENCH  # the gripper's wrench on the world
     rig.send_wrench(first_stamp(messages) - 1 * MS, frame, sent)
     rig.run(messages)
     q, qd, qdd = motion.at(last)
     expected = pin_expected(robot, q, qd, qdd, pin_fext(build(robot), q, frame, robot, WRENCH))
-    assert_outputs_match(rig.outputs, robot, expected, last, TOLERANCE, "base")
+    assert_outputs_match(rig.outputs, robot, expected, last, TOLERANCE, 'base')
     # the positive control of the comparison: without the wrench the efforts differ clearly
     plain = pin_expected(robot, q, qd, qdd)[contract.EFFORTS_TOPIC]
     assert np.abs(plain - expected[contract.EFFORTS_TOPIC]).max() > 0.1
@@ -202,7 +206,7 @@ def test_tool_wrench_in_any_frame_gives_pinocchio_rnea_with_fext(ros, frame_kind
 
 
 def test_stale_unknown_frame_and_non_finite_wrenches_are_not_used_and_counted(ros):
-    rig = Rig(ros, ANGULAR, **{"tool_wrench.enabled": True, "max_age": 0.05})
+    rig = Rig(ros, ANGULAR, **{'tool_wrench.enabled': True, 'max_age': 0.05})
     robot, tool = rig.robot, rig.node.external.tool
     gripper = robot.gripper.name
 
@@ -211,24 +215,24 @@ def test_stale_unknown_frame_and_non_finite_wrenches_are_not_used_and_counted(ro
         q, qd, qdd = motion.at(last)
         fext = None if fext_frame is None else pin_fext(build(robot), q, fext_frame, robot, WRENCH)
         assert_outputs_match(
-            rig.outputs, robot, pin_expected(robot, q, qd, qdd, fext), last, TOLERANCE, "base"
+            rig.outputs, robot, pin_expected(robot, q, qd, qdd, fext), last, TOLERANCE, 'base'
         )
 
     motion, messages, last = rig.motion()
     rig.send_wrench(first_stamp(messages) - 200 * MS, gripper, WRENCH)  # 0.2 s > max_age
     check(messages, last, motion, None)
-    assert tool.unused["stale"] > 0
+    assert tool.unused['stale'] > 0
     assert tool.used == 0
 
     motion, messages, last = rig.motion()
-    rig.send_wrench(first_stamp(messages) - 1 * MS, "nowhere_link", WRENCH)
+    rig.send_wrench(first_stamp(messages) - 1 * MS, 'nowhere_link', WRENCH)
     rig.send_wrench(first_stamp(messages) - 1 * MS, gripper, [np.nan, 0, 0, 0, 0, 0])
     rig.send_wrench(first_stamp(messages) - 1 * MS, gripper, [0, 0, 1e9, 0, 0, 0])
     check(messages, last, motion, None)
-    assert tool.refused["unknown_frame"] == 1
-    assert tool.refused["non_finite"] == 1
-    assert tool.refused["absurd_magnitude"] == 1
-    assert "nowhere_link" in tool.last_refusal or "absurd" in tool.last_refusal
+    assert tool.refused['unknown_frame'] == 1
+    assert tool.refused['non_finite'] == 1
+    assert tool.refused['absurd_magnitude'] == 1
+    assert 'nowhere_link' in tool.last_refusal or 'absurd' in tool.last_refusal
     assert tool.used == 0
 
     # a wrench newer than every sample is not used either (the older buffered one is stale)
@@ -245,8 +249,8 @@ def test_stale_unknown_frame_and_non_finite_wrenches_are_not_used_and_counted(ro
 
     status = wait_for_status(rig)
     values = {kv.key: kv.value for kv in status.values}
-    assert values["tool_wrench refused: unknown_frame"] == "1"
-    assert int(values["samples without tool_wrench: stale"]) > 0
+    assert values['tool_wrench refused: unknown_frame'] == '1'
+    assert int(values['samples without tool_wrench: stale']) > 0
 
 
 def wait_for_status(rig) -> DiagnosticStatus:
@@ -256,22 +260,22 @@ def wait_for_status(rig) -> DiagnosticStatus:
 
 
 def test_unknown_frame_status_is_a_warning_that_names_the_frame(ros):
-    rig = Rig(ros, ANGULAR, **{"tool_wrench.enabled": True, "diagnostics_period": 0.2})
+    rig = Rig(ros, ANGULAR, **{'tool_wrench.enabled': True, 'diagnostics_period': 0.2})
     wait_for_status(rig)  # a period before the refusal
     motion, messages, _ = rig.motion()
-    rig.send_wrench(first_stamp(messages), "sensor_link", WRENCH)
+    rig.send_wrench(first_stamp(messages), 'sensor_link', WRENCH)
     status = wait_for_status(rig)
     assert status.level == DiagnosticStatus.WARN
-    assert "sensor_link" in status.message and "unknown_frame" in status.message
+    assert 'sensor_link' in status.message and 'unknown_frame' in status.message
 
 
 def test_frame_prefix_applies_to_the_tool_wrench_frame(ros):
-    rig = Rig(ros, ANGULAR, **{"tool_wrench.enabled": True, "frame_prefix": "left/"})
+    rig = Rig(ros, ANGULAR, **{'tool_wrench.enabled': True, 'frame_prefix': 'left/'})
     robot, tool = rig.robot, rig.node.external.tool
     motion, messages, last = rig.motion()
     rig.send_wrench(first_stamp(messages) - 1 * MS, robot.gripper.name, WRENCH)  # no prefix
-    assert tool.refused["unknown_frame"] == 1 and "'left/" in tool.last_refusal
-    rig.send_wrench(first_stamp(messages) - 1 * MS, "left/" + robot.link_names[1], WRENCH)
+    assert tool.refused['unknown_frame'] == 1 and "'left/" in tool.last_refusal
+    rig.send_wrench(first_stamp(messages) - 1 * MS, 'left/' + robot.link_names[1], WRENCH)
     processed = rig.node.stream_stats().processed
     rig.ros.feed(rig.node, rig.pub, messages)
     efforts = rig.outputs.messages[contract.EFFORTS_TOPIC]
@@ -282,7 +286,7 @@ def test_frame_prefix_applies_to_the_tool_wrench_frame(ros):
     fext = pin_fext(build(robot), q, robot.link_names[1], robot, WRENCH)
     want = pin_expected(robot, q, qd, qdd, fext)[contract.EFFORTS_TOPIC]
     got = efforts[-1]
-    assert got.header.frame_id == "left/" + robot.base_frame
+    assert got.header.frame_id == 'left/' + robot.base_frame
     np.testing.assert_allclose(got.effort, want, rtol=0, atol=TOLERANCE)
 
 
@@ -324,10 +328,13 @@ def test_estimate_from_pinocchio_efforts_with_an_external_wrench_matches_it(ros)
 
 
 def test_tool_wrench_and_measured_efforts_together(ros):
-    """A wrist sensor reading the wrench that the efforts also carry: joint_efforts (model plus
-    sensor) equal the measured efforts, and the estimate (against the model without the
-    sensor) equals the sensor's wrench."""
-    rig = Rig(ros, **{"tool_wrench.enabled": True})
+    """
+    A wrist sensor reading the wrench that the efforts also carry.
+
+    Joint_efforts (model plus sensor) equal the measured efforts, and the estimate (against the
+    model without the sensor) equals the sensor's wrench.
+    """
+    rig = Rig(ros, **{'tool_wrench.enabled': True})
     robot = rig.robot
     motion, messages, last = rig.motion(efforts_wrench=WRENCH)
     rig.send_wrench(first_stamp(messages) - 1 * MS, robot.gripper.name, WRENCH)
@@ -367,8 +374,8 @@ def test_three_joints_estimate_explains_the_efforts_and_diagnostics_name_the_uns
     assert np.abs(got - WRENCH).max() > 1.0  # the unseen part of WRENCH is not recovered
     status = wait_for_status(rig)
     values = {kv.key: kv.value for kv in status.values}
-    assert values["unobservable directions"].startswith("3 of 6")
-    assert float(values["fit condition (last)"]) >= 1.0
+    assert values['unobservable directions'].startswith('3 of 6')
+    assert float(values['fit condition (last)']) >= 1.0
 
 
 def test_no_estimate_without_efforts_for_every_joint(ros):
@@ -381,7 +388,7 @@ def test_no_estimate_without_efforts_for_every_joint(ros):
         message.velocity, message.effort = list(message.velocity[:2]), list(message.effort[:2])
     _, absent, _ = rig.motion(efforts_wrench=WRENCH)
     for message in absent:  # joint_state_broadcaster: NaN for a joint without an effort interface
-        message.effort = [float("nan")] + list(message.effort[1:])
+        message.effort = [float('nan')] + list(message.effort[1:])
     rig.run(plain)
     rig.ros.feed(rig.node, rig.pub, partial)
     processed = rig.node.stream_stats().processed
@@ -398,7 +405,7 @@ def test_no_estimate_without_efforts_for_every_joint(ros):
 
 def test_publish_flags_and_enabled_switch_off_the_topics_and_the_subscription(ros):
     node = ros.kinematics_node(
-        description="angular_3dof", publish_external_wrench=False, publish_effort_residual=False
+        description='angular_3dof', publish_external_wrench=False, publish_effort_residual=False
     )
     assert node.external is None
     assert node.count_publishers(contract.EFFORTS_TOPIC) > 0  # positive control
@@ -406,7 +413,7 @@ def test_publish_flags_and_enabled_switch_off_the_topics_and_the_subscription(ro
     assert node.count_publishers(contract.EFFORT_RESIDUAL_TOPIC) == 0
     assert node.count_subscribers(contract.TOOL_WRENCH_TOPIC) == 0
     only = ros.kinematics_node(
-        description="angular_3dof", publish_external_wrench=False, **{"tool_wrench.enabled": True}
+        description='angular_3dof', publish_external_wrench=False, **{'tool_wrench.enabled': True}
     )
     assert only.count_publishers(contract.EFFORT_RESIDUAL_TOPIC) > 0
     assert only.count_subscribers(contract.TOOL_WRENCH_TOPIC) > 0
@@ -415,20 +422,20 @@ def test_publish_flags_and_enabled_switch_off_the_topics_and_the_subscription(ro
 def test_bad_convention_stops_start_up_naming_the_parameter(ros):
     from manip_kinematics.params import ParameterError
 
-    with pytest.raises(ParameterError, match="tool_wrench.convention"):
-        ros.kinematics_node(**{"tool_wrench.convention": "sensor_frame"})
+    with pytest.raises(ParameterError, match='tool_wrench.convention'):
+        ros.kinematics_node(**{'tool_wrench.convention': 'sensor_frame'})
 
 
 def test_garbage_tool_wrench_bytes_are_refused_and_the_node_keeps_running(ros):
-    rig = Rig(ros, ANGULAR, **{"tool_wrench.enabled": True})
+    rig = Rig(ros, ANGULAR, **{'tool_wrench.enabled': True})
     tool = rig.node.external.tool
     rig.node.external._on_tool_wrench(
-        b"\x00\x01\x00\x00\x01\x02"
+        b'\x00\x01\x00\x00\x01\x02'
     )  # what the raw subscription gets
-    assert tool.refused["undecodable"] == 1
+    assert tool.refused['undecodable'] == 1
     motion, messages, last = rig.motion()
     rig.run(messages)  # still publishing, without a wrench
     q, qd, qdd = motion.at(last)
     assert_outputs_match(
-        rig.outputs, rig.robot, pin_expected(rig.robot, q, qd, qdd), last, TOLERANCE, "base"
+        rig.outputs, rig.robot, pin_expected(rig.robot, q, qd, qdd), last, TOLERANCE, 'base'
     )

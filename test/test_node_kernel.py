@@ -1,22 +1,25 @@
-"""The node's ``compute_path`` switch: the compiled kernel by default when it is built, the numpy
-core on request, a clear refusal when the kernel is required and missing, a warning when ``auto``
-falls back. Both paths' published outputs match Pinocchio (real rclpy and DDS)."""
+"""
+The node's ``compute_path`` switch.
+
+The compiled kernel by default when it is built, the numpy core on request, a clear refusal when
+the kernel is required and missing, a warning when ``auto`` falls back. Both paths' published
+outputs match Pinocchio (real rclpy and DDS).
+"""
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
 from conftest import (
-    ConstantAcceleration,
     assert_outputs_match,
+    ConstantAcceleration,
     expected_outputs,
     output_collector,
     wait_for_outputs,
 )
-from sensor_msgs.msg import JointState
-
 from manip_kinematics import kernel
 from manip_kinematics.params import ParameterError
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
 
 TOLERANCE = 1e-9
 SAMPLES = 40
@@ -24,19 +27,19 @@ MOTION = ([0.1, -1.2, 1.4, -0.5, 1.2, 0.3], [0.3, -0.2, 0.4, 0.5, -0.6, 0.7],
           [1.0, -0.5, 0.8, -1.2, 0.6, 2.0])
 
 
-@pytest.mark.parametrize(("compute_path", "expected_path"),
-                         [("auto", "compiled"), ("compiled", "compiled"), ("numpy", "numpy")])
+@pytest.mark.parametrize(('compute_path', 'expected_path'),
+                         [('auto', 'compiled'), ('compiled', 'compiled'), ('numpy', 'numpy')])
 def test_each_compute_path_publishes_what_pinocchio_computes(
     ros, compute_path: str, expected_path: str,
 ) -> None:
-    payload = {"payload.mass": 1.5, "payload.com": [0.01, -0.02, 0.05]}
-    node = ros.kinematics_node(description="ur5e", compute_path=compute_path, **payload)
+    payload = {'payload.mass': 1.5, 'payload.com': [0.01, -0.02, 0.05]}
+    node = ros.kinematics_node(description='ur5e', compute_path=compute_path, **payload)
     assert node.compute_path == expected_path
     robot = node.robot
     motion = ConstantAcceleration(*MOTION)
     messages, last = motion.messages(list(robot.joint_names), 1000.0, SAMPLES)
     collector = output_collector(ros, robot)
-    pub = ros.node("driver").create_publisher(JointState, "joint_states", 10)
+    pub = ros.node('driver').create_publisher(JointState, 'joint_states', 10)
     assert ros.wait_for(lambda: pub.get_subscription_count() > 0 and collector.connected())
     ros.feed(node, pub, messages)
     assert wait_for_outputs(ros, node, collector)
@@ -48,11 +51,11 @@ def test_each_compute_path_publishes_what_pinocchio_computes(
 def test_a_payload_change_at_run_time_reaches_the_compiled_kernel(ros) -> None:
     from rclpy.parameter import Parameter
 
-    node = ros.kinematics_node(description="ur5e")
-    assert node.compute_path == "compiled"
+    node = ros.kinematics_node(description='ur5e')
+    assert node.compute_path == 'compiled'
     before = node._live.computer
-    assert node.set_parameters([Parameter("payload.mass", value=2.5)])[0].successful
-    assert node._live.computer is not before and node._live.computer.path == "compiled"
+    assert node.set_parameters([Parameter('payload.mass', value=2.5)])[0].successful
+    assert node._live.computer is not before and node._live.computer.path == 'compiled'
     q = np.array(MOTION[0])
     ours = node._live.computer.outputs(q, q * 0.0, q * 0.0)
     from reference_pinocchio import build, reference
@@ -63,23 +66,23 @@ def test_a_payload_change_at_run_time_reaches_the_compiled_kernel(ros) -> None:
 
 
 def test_compiled_required_but_not_built_stops_start_up_naming_why(ros, monkeypatch) -> None:
-    monkeypatch.setattr(kernel, "_extension", None)
-    monkeypatch.setattr(kernel, "BUILD_PROBLEM", "compiled kernel not built: No module named 'x'")
+    monkeypatch.setattr(kernel, '_extension', None)
+    monkeypatch.setattr(kernel, 'BUILD_PROBLEM', "compiled kernel not built: No module named 'x'")
     with pytest.raises(ParameterError) as raised:
-        ros.kinematics_node(description="ur5e", compute_path="compiled")
-    refusal = ("compute_path: compiled kernel requested, but compiled kernel not built: "
+        ros.kinematics_node(description='ur5e', compute_path='compiled')
+    refusal = ('compute_path: compiled kernel requested, but compiled kernel not built: '
                "No module named 'x'")
     assert any(refusal in p for p in raised.value.problems), raised.value.problems
 
 
 def test_auto_without_a_build_runs_the_numpy_core(ros, monkeypatch) -> None:
-    monkeypatch.setattr(kernel, "_extension", None)
-    monkeypatch.setattr(kernel, "BUILD_PROBLEM", "compiled kernel not built: No module named 'x'")
-    node = ros.kinematics_node(description="ur5e")
-    assert node.compute_path == "numpy"
+    monkeypatch.setattr(kernel, '_extension', None)
+    monkeypatch.setattr(kernel, 'BUILD_PROBLEM', "compiled kernel not built: No module named 'x'")
+    node = ros.kinematics_node(description='ur5e')
+    assert node.compute_path == 'numpy'
     assert node._live.computer.reason == "compiled kernel not built: No module named 'x'"
 
 
 def test_an_unknown_compute_path_is_refused(ros) -> None:
-    with pytest.raises(ParameterError, match="compute_path"):
-        ros.kinematics_node(description="ur5e", compute_path="fast")
+    with pytest.raises(ParameterError, match='compute_path'):
+        ros.kinematics_node(description='ur5e', compute_path='fast')

@@ -1,5 +1,7 @@
-"""``identify_payload``: the payload's mass, centre of mass and inertia from a recording of
-JointState with measured efforts (:mod:`manip_kinematics.identification`).
+"""
+``identify_payload``: the payload's mass, centre of mass and inertia from a recording.
+
+The recording is of JointState with measured efforts (:mod:`manip_kinematics.identification`).
 
     identify_payload BAG -o PAYLOAD.yaml --description D [--params PARAMS.yaml] [--topic T]
                      [--fit auto|all|mass-com] [--differentiator savgol|central] [--window N]
@@ -24,37 +26,36 @@ the report says why (exit 2).
 from __future__ import annotations
 
 import argparse
-import os
-import sys
-import tempfile
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+import os
 from pathlib import Path
+import sys
+import tempfile
 from typing import Any
 
-import numpy as np
-import numpy.typing as npt
-
-from manip_kinematics.description import RigidBody, load_description
+from manip_kinematics.description import load_description, RigidBody
 from manip_kinematics.identification import (
-    PARAMETER_NAMES,
-    Fit,
-    NormalEquations,
-    PayloadFit,
     effort_rows,
+    Fit,
     fit_payload,
+    NormalEquations,
+    PARAMETER_NAMES,
+    PayloadFit,
 )
-from manip_kinematics.tools import Progress, ToolError, run_tool
-from manip_kinematics.tools.bagio import BagError, JointStateBag, ReadStats, absolute_topic
+from manip_kinematics.tools import Progress, run_tool, ToolError
+from manip_kinematics.tools.bagio import absolute_topic, BagError, JointStateBag, ReadStats
 from manip_kinematics.tools.process_bag import (
     DEFAULT_METHOD,
     DEFAULT_ORDER,
     DEFAULT_TOPIC,
     DEFAULT_WINDOW,
-    Differentiator,
     differentiate_chunks,
+    Differentiator,
 )
+import numpy as np
+import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -62,7 +63,7 @@ DEFAULT_CHUNK = 5_000
 """Samples per processing chunk (bounded memory for any recording length)."""
 DEFAULT_MAX_SAMPLES = 5_000_000
 """Most messages read (about 3 hours at 500 Hz); ``--max-samples`` raises it."""
-PARAMS_SUFFIX = ".params.yaml"
+PARAMS_SUFFIX = '.params.yaml'
 
 
 @dataclass(frozen=True)
@@ -87,21 +88,21 @@ def identify(
 ) -> Identification:
     """Read the bag, accumulate the normal equations chunk by chunk, fit (module doc)."""
     problems = differentiator.problems() + (
-        [f"--chunk must be >= 1, got {chunk}"] if chunk < 1 else []
+        [f'--chunk must be >= 1, got {chunk}'] if chunk < 1 else []
     )
     if problems:
-        raise ToolError("; ".join(map(str, problems)))
+        raise ToolError('; '.join(map(str, problems)))
     robot = load_description(description)
     bag = Path(bag)
     equations = NormalEquations(robot.dof)
     with JointStateBag(bag, topic, robot.joint_names, description, efforts=True) as source:
         if source.message_count > max_samples:
             raise ToolError(
-                f"topic {source.topic} has {source.message_count} messages, "
-                "more than --max-samples "
-                f"{max_samples}; raise --max-samples to read them all"
+                f'topic {source.topic} has {source.message_count} messages, '
+                'more than --max-samples '
+                f'{max_samples}; raise --max-samples to read them all'
             )
-        bar = Progress("identify_payload", source.message_count, progress)
+        bar = Progress('identify_payload', source.message_count, progress)
         efforts: deque[FloatArray] = deque()
         pending = np.zeros((0, robot.dof))
         first_ns: list[int] = []
@@ -117,7 +118,7 @@ def identify(
                 residual = measured - rows.model_effort
                 if not (np.all(np.isfinite(rows.regressor)) and np.all(np.isfinite(residual))):
                     raise ToolError(
-                        f"non-finite regressor near t = {part.t[0]:.6f} s (absurd input values?)"
+                        f'non-finite regressor near t = {part.t[0]:.6f} s (absurd input values?)'
                     )
                 equations.add(rows.regressor, residual)
                 bar.advance(count)
@@ -126,18 +127,18 @@ def identify(
         stats = source.stats
     if equations.samples == 0:
         raise BagError(
-            f"topic {absolute_topic(topic)} in bag {str(bag)!r} has no sample "
-            "with finite efforts for "
-            f"every joint ({dict(stats.skipped)})"
+            f'topic {absolute_topic(topic)} in bag {str(bag)!r} has no sample '
+            'with finite efforts for '
+            f'every joint ({dict(stats.skipped)})'
         )
     result = fit_payload(equations, fit, prior=robot.payload)
     settings = {
-        "bag": str(bag),
-        "topic": absolute_topic(topic),
-        "description": description,
-        "fit": fit.value,
-        "differentiator": differentiator.method,
-        "velocity source": stats.velocity_source,
+        'bag': str(bag),
+        'topic': absolute_topic(topic),
+        'description': description,
+        'fit': fit.value,
+        'differentiator': differentiator.method,
+        'velocity source': stats.velocity_source,
     }
     return Identification(result, stats, settings)
 
@@ -146,114 +147,114 @@ def identify(
 
 
 def _number(value: float) -> str:
-    return f"{value:.6g}" if value != 0.0 else "0.0"
+    return f'{value:.6g}' if value != 0.0 else '0.0'
 
 
 def _inertia_terms(inertia: FloatArray) -> dict[str, float]:
     i = np.asarray(inertia)
     return {
-        "ixx": i[0, 0],
-        "iyy": i[1, 1],
-        "izz": i[2, 2],
-        "ixy": i[0, 1],
-        "ixz": i[0, 2],
-        "iyz": i[1, 2],
+        'ixx': i[0, 0],
+        'iyy': i[1, 1],
+        'izz': i[2, 2],
+        'ixy': i[0, 1],
+        'ixz': i[0, 2],
+        'iyz': i[1, 2],
     }
 
 
 def report_lines(result: Identification) -> list[str]:
-    """The report, one line each (printed, and the comments of the payload file)."""
+    """Return the report, one line each (printed, and the comments of the payload file)."""
     fit, stats = result.fit, result.stats
     lines = [
-        f"identify_payload: {fit.samples} samples of {stats.messages} messages "
+        f'identify_payload: {fit.samples} samples of {stats.messages} messages '
         f"from {result.settings['bag']} "
         f"({result.settings['topic']}, description {result.settings['description']})"
     ]
     skipped = {k: v for k, v in stats.skipped.items() if v}
     if skipped or stats.zero_stamps:
-        lines.append(f"skipped: {skipped}; zero stamps (bag time used): {stats.zero_stamps}")
+        lines.append(f'skipped: {skipped}; zero stamps (bag time used): {stats.zero_stamps}')
     lines.append(
         f"fit: {fit.fit.value} ({', '.join(fit.notes)}); velocities: {stats.velocity_source}"
     )
     lines.append(
-        f"condition of the regressor (columns equilibrated): {fit.condition:.4g}; "
-        f"singular values {np.array2string(fit.singular_values, precision=3)}"
+        f'condition of the regressor (columns equilibrated): {fit.condition:.4g}; '
+        f'singular values {np.array2string(fit.singular_values, precision=3)}'
     )
     if fit.undetermined:
         lines.append(
             "not determined by this recording (kept from the description's payload): "
-            + "; ".join(fit.undetermined)
+            + '; '.join(fit.undetermined)
         )
     if fit.payload is not None:
         body = fit.payload
-        lines.append(f"mass: {body.mass:.6g} kg +- {fit.mass_se:.3g}")
+        lines.append(f'mass: {body.mass:.6g} kg +- {fit.mass_se:.3g}')
         lines.append(
-            "com (gripper frame): "
-            + ", ".join(
-                f"{axis} {value:.6g} m +- {error:.3g}"
-                for axis, value, error in zip("xyz", body.com, fit.com_se)
+            'com (gripper frame): '
+            + ', '.join(
+                f'{axis} {value:.6g} m +- {error:.3g}'
+                for axis, value, error in zip('xyz', body.com, fit.com_se)
             )
         )
         terms = _inertia_terms(body.inertia)
         if fit.inertia_se is None:
             lines.append(
-                "inertia about the COM (kept): "
-                + ", ".join(f"{k} {_number(v)}" for k, v in terms.items())
+                'inertia about the COM (kept): '
+                + ', '.join(f'{k} {_number(v)}' for k, v in terms.items())
             )
         else:
             lines.append(
-                "inertia about the COM (kg m^2): "
-                + ", ".join(
-                    f"{k} {_number(v)} +- {e:.3g}"
+                'inertia about the COM (kg m^2): '
+                + ', '.join(
+                    f'{k} {_number(v)} +- {e:.3g}'
                     for (k, v), e in zip(terms.items(), fit.inertia_se)
                 )
             )
     errors = fit.standard_errors
     lines.append(
-        "parameters about M: "
-        + ", ".join(
-            f"{name} {value:.6g} +- {error:.3g}"
+        'parameters about M: '
+        + ', '.join(
+            f'{name} {value:.6g} +- {error:.3g}'
             for name, value, error in zip(PARAMETER_NAMES, fit.parameters, errors)
             if name in fit.fitted
         )
     )
-    lines.append("residual RMS per joint: " + ", ".join(f"{v:.4g}" for v in fit.joint_noise))
-    lines.extend(f"NOT PHYSICAL: {problem}" for problem in fit.problems)
+    lines.append('residual RMS per joint: ' + ', '.join(f'{v:.4g}' for v in fit.joint_noise))
+    lines.extend(f'NOT PHYSICAL: {problem}' for problem in fit.problems)
     return lines
 
 
 def payload_yaml(body: RigidBody, comments: Sequence[str]) -> str:
-    """The ``payload:`` block of a description (gripper frame, inertia about the COM)."""
+    """Return the ``payload:`` block of a description (gripper frame, inertia about the COM)."""
     terms = _inertia_terms(body.inertia)
-    lines = [f"# {line}" for line in comments]
+    lines = [f'# {line}' for line in comments]
     lines += [
-        "payload:",
-        f"  mass: {_number(body.mass)}",
+        'payload:',
+        f'  mass: {_number(body.mass)}',
         f"  com: [{', '.join(_number(v) for v in body.com)}]",
-        "  inertia: {" + ", ".join(f"{k}: {_number(v)}" for k, v in terms.items()) + "}",
+        '  inertia: {' + ', '.join(f'{k}: {_number(v)}' for k, v in terms.items()) + '}',
     ]
-    return "\n".join(lines) + "\n"
+    return '\n'.join(lines) + '\n'
 
 
 def payload_params_yaml(body: RigidBody, source: str) -> str:
-    """The matching ``payload.*`` parameters, for ``--ros-args --params-file`` (any node name)."""
+    """Return the matching ``payload.*`` parameters, for ``--ros-args --params-file``."""
     terms = _inertia_terms(body.inertia)
     return (
-        "\n".join(
+        '\n'.join(
             [
-                "# payload.* parameters of kinematics_node, identified by identify_payload "
-                f"from {source}",
-                "/**:",
-                "  ros__parameters:",
-                "    payload:",
-                f"      mass: {_number(body.mass)}",
+                '# payload.* parameters of kinematics_node, identified by identify_payload '
+                f'from {source}',
+                '/**:',
+                '  ros__parameters:',
+                '    payload:',
+                f'      mass: {_number(body.mass)}',
                 f"      com: [{', '.join(_number(v) for v in body.com)}]",
-                "      inertia: {"
-                + ", ".join(f"{k}: {_number(v)}" for k, v in terms.items())
-                + "}",
+                '      inertia: {'
+                + ', '.join(f'{k}: {_number(v)}' for k, v in terms.items())
+                + '}',
             ]
         )
-        + "\n"
+        + '\n'
     )
 
 
@@ -263,20 +264,20 @@ def check_output_file(path: Path, force: bool, protected: Sequence[Path]) -> Non
         other = other.resolve()
         if resolved == other or other in resolved.parents:
             raise ToolError(
-                f"refusing to write {str(path)!r}: it is (inside) the input {str(other)!r}"
+                f'refusing to write {str(path)!r}: it is (inside) the input {str(other)!r}'
             )
     if path.exists():
         if path.is_dir():
-            raise ToolError(f"output {str(path)!r} is a directory; give a file name")
+            raise ToolError(f'output {str(path)!r} is a directory; give a file name')
         if not force:
-            raise ToolError(f"output file {str(path)!r} exists (use --force to replace it)")
+            raise ToolError(f'output file {str(path)!r} exists (use --force to replace it)')
 
 
 def write_file_atomic(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.partial-", dir=path.parent)
+    handle, temporary = tempfile.mkstemp(prefix=f'.{path.name}.partial-', dir=path.parent)
     try:
-        with os.fdopen(handle, "w", encoding="utf-8") as stream:
+        with os.fdopen(handle, 'w', encoding='utf-8') as stream:
             stream.write(text)
         umask = os.umask(0)
         os.umask(umask)
@@ -288,7 +289,7 @@ def write_file_atomic(path: Path, text: str) -> None:
 
 
 def default_params_path(output: Path) -> Path:
-    name = output.name[: -len(".yaml")] if output.name.endswith(".yaml") else output.name
+    name = output.name[: -len('.yaml')] if output.name.endswith('.yaml') else output.name
     return output.with_name(name + PARAMS_SUFFIX)
 
 
@@ -297,16 +298,16 @@ def write_outputs(result: Identification, output: Path, params: Path) -> None:
     fit = result.fit
     if fit.payload is None or fit.problems:
         raise ToolError(
-            "the estimate is not a physical payload, nothing written: "
-            + "; ".join(fit.problems)
+            'the estimate is not a physical payload, nothing written: '
+            + '; '.join(fit.problems)
             + (
-                " (try --fit mass-com, or record more motion)"
+                ' (try --fit mass-com, or record more motion)'
                 if fit.fit is not Fit.MASS_COM
-                else ""
+                else ''
             )
         )
     write_file_atomic(output, payload_yaml(fit.payload, report_lines(result)))
-    write_file_atomic(params, payload_params_yaml(fit.payload, result.settings["bag"]))
+    write_file_atomic(params, payload_params_yaml(fit.payload, result.settings['bag']))
 
 
 # --- command line -------------------------------------------------------------------------------
@@ -314,59 +315,59 @@ def write_outputs(result: Identification, output: Path, params: Path) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="identify_payload",
-        description="Estimate the payload (mass, centre of mass, inertia; gripper frame) from a "
-        "rosbag2 of sensor_msgs/JointState with measured efforts, by linear least squares. "
-        "Writes the payload: "
-        "block of a description and the matching payload.* parameters. May overwrite only its two "
-        "output files, and only with --force.",
+        prog='identify_payload',
+        description='Estimate the payload (mass, centre of mass, inertia; gripper frame) from a '
+        'rosbag2 of sensor_msgs/JointState with measured efforts, by linear least squares. '
+        'Writes the payload: '
+        'block of a description and the matching payload.* parameters. May overwrite only its two '
+        'output files, and only with --force.',
     )
-    parser.add_argument("bag", type=Path, help="input rosbag2 directory")
+    parser.add_argument('bag', type=Path, help='input rosbag2 directory')
     parser.add_argument(
-        "-o", "--output", type=Path, required=True, help="payload YAML file to write"
+        '-o', '--output', type=Path, required=True, help='payload YAML file to write'
     )
     parser.add_argument(
-        "--params",
+        '--params',
         type=Path,
         default=None,
         help=f"parameters file to write (default: the output's name with {PARAMS_SUFFIX})",
     )
     parser.add_argument(
-        "--description", required=True, help="bundled description name or YAML path"
+        '--description', required=True, help='bundled description name or YAML path'
     )
     parser.add_argument(
-        "--topic", default=DEFAULT_TOPIC, help=f"JointState topic (default {DEFAULT_TOPIC})"
+        '--topic', default=DEFAULT_TOPIC, help=f'JointState topic (default {DEFAULT_TOPIC})'
     )
     parser.add_argument(
-        "--fit",
+        '--fit',
         choices=[f.value for f in Fit],
         default=Fit.AUTO.value,
-        help="parameters to fit: all 10, mass and COM only, or auto (all if the motion "
-        "determines the "
-        "inertia, default)",
+        help='parameters to fit: all 10, mass and COM only, or auto (all if the motion '
+        'determines the '
+        'inertia, default)',
     )
     parser.add_argument(
-        "--differentiator",
-        choices=("savgol", "central"),
+        '--differentiator',
+        choices=('savgol', 'central'),
         default=DEFAULT_METHOD,
-        help="non-causal derivative estimator (default savgol, as process_bag)",
+        help='non-causal derivative estimator (default savgol, as process_bag)',
     )
     parser.add_argument(
-        "--window", type=int, default=DEFAULT_WINDOW, help="savgol window, odd (default 15)"
+        '--window', type=int, default=DEFAULT_WINDOW, help='savgol window, odd (default 15)'
     )
     parser.add_argument(
-        "--order", type=int, default=DEFAULT_ORDER, help="savgol polynomial order (default 3)"
+        '--order', type=int, default=DEFAULT_ORDER, help='savgol polynomial order (default 3)'
     )
     parser.add_argument(
-        "--max-samples",
+        '--max-samples',
         type=int,
         default=DEFAULT_MAX_SAMPLES,
-        help=f"refuse bags with more messages than this (default {DEFAULT_MAX_SAMPLES})",
+        help=f'refuse bags with more messages than this (default {DEFAULT_MAX_SAMPLES})',
     )
     parser.add_argument(
-        "--quiet", action="store_true", help="no progress bar and no report on stdout"
+        '--quiet', action='store_true', help='no progress bar and no report on stdout'
     )
-    parser.add_argument("--force", action="store_true", help="replace existing output files")
+    parser.add_argument('--force', action='store_true', help='replace existing output files')
     return parser
 
 
@@ -377,7 +378,7 @@ def _main(argv: Sequence[str] | None) -> int:
     for target in (args.output, params):
         check_output_file(target, args.force, protected)
     if args.output.resolve() == params.resolve():
-        raise ToolError("--params must differ from -o")
+        raise ToolError('--params must differ from -o')
     result = identify(
         args.bag,
         description=args.description,
@@ -388,16 +389,16 @@ def _main(argv: Sequence[str] | None) -> int:
         progress=not args.quiet,
     )
     if not args.quiet:
-        print("\n".join(report_lines(result)))
+        print('\n'.join(report_lines(result)))
     write_outputs(result, args.output, params)
     if not args.quiet:
-        print(f"identify_payload: wrote {args.output} and {params}", file=sys.stderr)
+        print(f'identify_payload: wrote {args.output} and {params}', file=sys.stderr)
     return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return run_tool("identify_payload", _main, argv)
+    return run_tool('identify_payload', _main, argv)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

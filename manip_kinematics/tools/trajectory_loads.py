@@ -1,4 +1,5 @@
-"""``trajectory_loads``: the loads of a *planned* motion, before the robot moves.
+"""
+``trajectory_loads``: the loads of a *planned* motion, before the robot moves.
 
     trajectory_loads TRAJ.yaml -o OUT_DIR [--description NAME_OR_PATH] [--dense-rate 1000]
                      [--max-samples 1000000] [--wrench-frame link|base] [--no-plots] [--quiet]
@@ -36,43 +37,50 @@ points), ``summary.md``/``summary.json`` (peaks over the dense series), ``grippe
 from __future__ import annotations
 
 import argparse
-import math
-import sys
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+import math
 from pathlib import Path
+import sys
 from typing import Any
 
-import numpy as np
-import numpy.typing as npt
-
-from manip_kinematics.description import Robot, load_description
+from manip_kinematics.description import load_description, Robot
 from manip_kinematics.errors import Problem, problem_lines, ProblemsError
 from manip_kinematics.inputs import (
-    TRAJECTORY_BYTES,
-    TRAJECTORY_NODES,
     InputError,
     load_yaml,
     quote,
     read_bounded,
+    TRAJECTORY_BYTES,
+    TRAJECTORY_NODES,
 )
+from manip_kinematics.outputs import compute_outputs, make_workspace, Workspace, WrenchFrame
 from manip_kinematics.stream import StreamConfig
-from manip_kinematics.outputs import Workspace, WrenchFrame, compute_outputs, make_workspace
 from manip_kinematics.tools import (
     FORCE_HELP,
+    input_paths,
     OUTPUT_HELP,
     Progress,
-    ToolError,
-    input_paths,
     run_tool,
     staged_directory,
+    ToolError,
 )
 from manip_kinematics.tools.external_io import (
-    ToolWrenchOptions, add_tool_wrench_arguments, constant_tool_wrench,
+    add_tool_wrench_arguments,
+    constant_tool_wrench,
+    ToolWrenchOptions,
 )
 from manip_kinematics.tools.report import (
-    CSV_NAME, CsvColumns, LoadReport, Summary, load_series, write_plots, write_summary,
+    CSV_NAME,
+    CsvColumns,
+    load_series,
+    LoadReport,
+    Summary,
+    write_plots,
+    write_summary,
 )
+import numpy as np
+import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -82,15 +90,15 @@ DEFAULT_DENSE_RATE = 1000.0
 MAX_DENSE_SAMPLES = 1_000_000
 #: Dense samples computed at once.
 DENSE_CHUNK = 20_000
-POINTS_CSV = "points.csv"
+POINTS_CSV = 'points.csv'
 NS_PER_S = 1_000_000_000
 #: builtin_interfaces/Duration.sec is an int32.
 MAX_SECONDS = 2**31 - 1
 #: Magnitude limits of the points: positions and velocities as the node's JointState limits.
 LIMITS = {
-    "positions": StreamConfig.max_abs_position,
-    "velocities": StreamConfig.max_abs_velocity,
-    "accelerations": 1e8,
+    'positions': StreamConfig.max_abs_position,
+    'velocities': StreamConfig.max_abs_velocity,
+    'accelerations': 1e8,
 }
 
 
@@ -106,15 +114,18 @@ class TrajectoryError(ProblemsError):
         self.source = source
         super().__init__(
             problems,
-            f"invalid trajectory {source}: {len(problems)} problem(s)\n"
-            f"{problem_lines(problems)}"
+            f'invalid trajectory {source}: {len(problems)} problem(s)\n'
+            f'{problem_lines(problems)}'
         )
 
 
 @dataclass(frozen=True)
 class Trajectory:
-    """Waypoints in the description's joint order: ``time`` (s from start, ``(K,)``), ``q``,
-    ``qd``, ``qdd`` (``(K, n)``)."""
+    """
+    Waypoints in the description's joint order.
+
+    ``time`` (s from start, ``(K,)``), ``q``, ``qd``, ``qdd`` (``(K, n)``).
+    """
 
     time: FloatArray
     time_ns: npt.NDArray[np.int64]
@@ -123,79 +134,110 @@ class Trajectory:
     qdd: FloatArray
 
 
-def parse_trajectory(data: Any, robot: Robot, source: str = "<trajectory>") -> Trajectory:
-    """Validate a JointTrajectory mapping (module doc) against ``robot``; every problem is
-    collected and raised together as :class:`TrajectoryError`."""
+def parse_trajectory(data: Any, robot: Robot, source: str = '<trajectory>') -> Trajectory:
+    """
+    Validate a JointTrajectory mapping (module doc) against ``robot``.
+
+    Every problem is collected and raised together as :class:`TrajectoryError`.
+    """
     problems: list[Problem] = []
     if not isinstance(data, dict):
-        raise TrajectoryError([Problem("top level", "expected a mapping with joint_names and "
-                                                    f"points, got {type(data).__name__}")], source)
-    names = data.get("joint_names")
-    points = data.get("points")
+        raise TrajectoryError([Problem('top level', 'expected a mapping with joint_names and '
+                                                    f'points, got {type(data).__name__}')], source)
+    names = data.get('joint_names')
+    points = data.get('points')
     if names is None:
-        problems.append(Problem("joint_names", "missing"))
+        problems.append(Problem('joint_names', 'missing'))
     elif not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-        problems.append(Problem("joint_names", f"expected a list of strings, got {quote(names)}"))
+        problems.append(Problem('joint_names', f'expected a list of strings, got {quote(names)}'))
         names = None
     else:
         unknown = [n for n in names if n not in robot.joint_names]
         if unknown:
-            problems.append(Problem("joint_names", f"unknown joints {quote(unknown)} (the "
-                                    f"description {robot.name!r} has {list(robot.joint_names)})"))
+            problems.append(Problem('joint_names', f'unknown joints {quote(unknown)} (the '
+                                    f'description {robot.name!r} has {list(robot.joint_names)})'))
         missing = [n for n in robot.joint_names if n not in names]
         if missing:
-            problems.append(Problem("joint_names", f"missing joints {missing} of the description {robot.name!r}"))
+            problems.append(
+                Problem(
+                    'joint_names', f'missing joints {missing} of the description {robot.name!r}'
+                )
+            )
         if len(set(names)) != len(names):
-            problems.append(Problem("joint_names", f"a name is given more than once: {quote(names)}"))
+            problems.append(
+                Problem('joint_names', f'a name is given more than once: {quote(names)}')
+            )
     if points is None:
-        problems.append(Problem("points", "missing"))
+        problems.append(Problem('points', 'missing'))
     elif not isinstance(points, list) or len(points) < 2:
-        problems.append(Problem("points", f"expected a list of at least 2 points, got {quote(points)}"))
+        problems.append(
+            Problem('points', f'expected a list of at least 2 points, got {quote(points)}')
+        )
         points = None
     count = len(names) if names is not None else None
     times_ns: list[int | None] = []
-    rows: dict[str, list[list[float]]] = {"positions": [], "velocities": [], "accelerations": []}
+    rows: dict[str, list[list[float]]] = {'positions': [], 'velocities': [], 'accelerations': []}
     for k, point in enumerate(points or []):
-        path = f"points[{k}]"
+        path = f'points[{k}]'
         if not isinstance(point, dict):
-            problems.append(Problem(path, f"expected a mapping, got {quote(point)}"))
+            problems.append(Problem(path, f'expected a mapping, got {quote(point)}'))
             times_ns.append(None)
             continue
         for key in rows:
             value = point.get(key)
             if value is None or (isinstance(value, list) and not value):
-                problems.append(Problem(f"{path}.{key}", "missing (quintic interpolation needs positions, velocities and accelerations)"))
+                problems.append(
+                    Problem(
+                        f'{path}.{key}',
+                        'missing (quintic interpolation needs positions, velocities and '
+                        'accelerations)',
+                    )
+                )
                 continue
             if not isinstance(value, list) or not all(_is_number(v) for v in value):
-                problems.append(Problem(f"{path}.{key}", f"expected a list of numbers, got {quote(value)}"))
+                problems.append(
+                    Problem(f'{path}.{key}', f'expected a list of numbers, got {quote(value)}')
+                )
                 continue
             if count is not None and len(value) != count:
-                problems.append(Problem(f"{path}.{key}", f"{len(value)} values for {count} joint_names"))
+                problems.append(
+                    Problem(f'{path}.{key}', f'{len(value)} values for {count} joint_names')
+                )
                 continue
             numbers = [_finite(v) for v in value]
             if not all(v is not None for v in numbers):
-                problems.append(Problem(f"{path}.{key}", f"values must be finite, got {quote(value)}"))
+                problems.append(
+                    Problem(f'{path}.{key}', f'values must be finite, got {quote(value)}')
+                )
                 continue
             if max(abs(v) for v in numbers) > LIMITS[key]:  # type: ignore[arg-type]
-                problems.append(Problem(f"{path}.{key}", f"{quote(value)} is absurd: the limit "
-                                                         f"is |value| <= {LIMITS[key]:g}"))
+                problems.append(Problem(f'{path}.{key}', f'{quote(value)} is absurd: the limit '
+                                                         f'is |value| <= {LIMITS[key]:g}'))
                 continue
             rows[key].append(numbers)  # type: ignore[arg-type]
-        times_ns.append(_time_ns(point.get("time_from_start"), f"{path}.time_from_start", problems))
+        times_ns.append(
+            _time_ns(point.get('time_from_start'), f'{path}.time_from_start', problems)
+        )
     known = [t for t in times_ns if t is not None]
     if len(known) == len(times_ns):
         for k in range(1, len(known)):
             if known[k] <= known[k - 1]:
                 problems.append(Problem(
-                    f"points[{k}].time_from_start", f"{known[k] / NS_PER_S:.9f} s is not after "
-                    f"points[{k - 1}] ({known[k - 1] / NS_PER_S:.9f} s); times must increase"))
+                    f'points[{k}].time_from_start', f'{known[k] / NS_PER_S:.9f} s is not after '
+                    f'points[{k - 1}] ({known[k - 1] / NS_PER_S:.9f} s); times must increase'))
     if problems:
         raise TrajectoryError(problems, source)
     assert names is not None and points is not None
     order = [names.index(j) for j in robot.joint_names]
     stamps = np.array(known, dtype=np.int64)
     arrays = {key: np.array(value, dtype=np.float64)[:, order] for key, value in rows.items()}
-    return Trajectory(stamps.astype(np.float64) / NS_PER_S, stamps, arrays["positions"], arrays["velocities"], arrays["accelerations"])
+    return Trajectory(
+        stamps.astype(np.float64) / NS_PER_S,
+        stamps,
+        arrays['positions'],
+        arrays['velocities'],
+        arrays['accelerations'],
+    )
 
 
 def _is_number(value: Any) -> bool:
@@ -213,22 +255,26 @@ def _finite(value: int | float) -> float | None:
 
 def _time_ns(value: Any, path: str, problems: list[Problem]) -> int | None:
     if not isinstance(value, dict):
-        problems.append(Problem(path, f"missing or not a mapping {{sec, nanosec}}, got {quote(value)}"))
+        problems.append(
+            Problem(path, f'missing or not a mapping {{sec, nanosec}}, got {quote(value)}')
+        )
         return None
-    sec, nanosec = value.get("sec"), value.get("nanosec", 0)
+    sec, nanosec = value.get('sec'), value.get('nanosec', 0)
     bad = False
     if not isinstance(sec, int) or isinstance(sec, bool):
-        problems.append(Problem(f"{path}.sec", f"expected an integer, got {quote(sec)}"))
+        problems.append(Problem(f'{path}.sec', f'expected an integer, got {quote(sec)}'))
         bad = True
     if not isinstance(nanosec, int) or isinstance(nanosec, bool) or not 0 <= nanosec < NS_PER_S:
-        problems.append(Problem(f"{path}.nanosec", f"expected an integer in [0, 1e9), got {quote(nanosec)}"))
+        problems.append(
+            Problem(f'{path}.nanosec', f'expected an integer in [0, 1e9), got {quote(nanosec)}')
+        )
         bad = True
     if bad:
         return None
     assert isinstance(sec, int) and isinstance(nanosec, int)
     if not 0 <= sec <= MAX_SECONDS:
-        problems.append(Problem(f"{path}.sec", f"must be in [0, {MAX_SECONDS}] (an int32 "
-                                               f"Duration), got {quote(sec)}"))
+        problems.append(Problem(f'{path}.sec', f'must be in [0, {MAX_SECONDS}] (an int32 '
+                                               f'Duration), got {quote(sec)}'))
         return None
     return sec * NS_PER_S + nanosec
 
@@ -238,7 +284,7 @@ def load_trajectory(path: Path | str, robot: Robot) -> Trajectory:
     path = Path(path)
     try:
         data = load_yaml(
-            read_bounded(path, TRAJECTORY_BYTES, "trajectory file"), "", TRAJECTORY_NODES
+            read_bounded(path, TRAJECTORY_BYTES, 'trajectory file'), '', TRAJECTORY_NODES
         )
     except InputError as error:
         raise TrajectoryError([str(error)], str(path)) from None
@@ -261,10 +307,12 @@ def quintic_coefficients(h: FloatArray, q0: FloatArray, v0: FloatArray, a0: Floa
     ])
 
 
-def interpolate(trajectory: Trajectory, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+def interpolate(
+    trajectory: Trajectory, t: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``q, qd, qdd`` at times ``t`` (within the trajectory) by the quintic Hermite segments."""
     times = trajectory.time
-    segment = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+    segment = np.clip(np.searchsorted(times, t, side='right') - 1, 0, len(times) - 2)
     h_all = np.diff(times)
     c = quintic_coefficients(
         h_all, trajectory.q[:-1], trajectory.qd[:-1], trajectory.qdd[:-1],
@@ -279,8 +327,12 @@ def interpolate(trajectory: Trajectory, t: FloatArray) -> tuple[FloatArray, Floa
 
 
 def dense_count(trajectory: Trajectory, rate: float) -> tuple[int, int]:
-    """``(grid, total)``: samples of the grid ``t_0 + k / rate`` and of the dense series (the
-    grid plus the point times off it), counted without making them."""
+    """
+    Return ``(grid, total)``: the samples of the grid and of the dense series.
+
+    The grid is ``t_0 + k / rate``, the dense series the grid plus the point times off it;
+    counted without making them.
+    """
     start, stop = int(trajectory.time_ns[0]), int(trajectory.time_ns[-1])
     step = NS_PER_S / rate
     grid = int(math.floor((stop - start) / step)) + 1
@@ -292,14 +344,18 @@ def dense_count(trajectory: Trajectory, rate: float) -> tuple[int, int]:
 def check_dense_count(
     trajectory: Trajectory, rate: float, max_samples: int = MAX_DENSE_SAMPLES
 ) -> int:
-    """The number of dense samples, or :class:`ToolError` past ``max_samples``, naming the
-    limit and how to raise it."""
+    """
+    Return the number of dense samples.
+
+    Raises :class:`ToolError` past ``max_samples``, naming the limit and how to raise it.
+    """
     _, total = dense_count(trajectory, rate)
     if total > max_samples:
         duration = (int(trajectory.time_ns[-1]) - int(trajectory.time_ns[0])) / NS_PER_S
         raise ToolError(
-            f"--dense-rate {rate:g} Hz over {duration:g} s gives {total} samples, more than the limit of "
-            f"{max_samples} (--max-samples); check the times and the rate, lower --dense-rate or raise --max-samples"
+            f'--dense-rate {rate:g} Hz over {duration:g} s gives {total} samples, more than the '
+            f'limit of {max_samples} (--max-samples); check the times and the rate, lower '
+            '--dense-rate or raise --max-samples'
         )
     return total
 
@@ -307,8 +363,12 @@ def check_dense_count(
 def dense_time_chunks(
     trajectory: Trajectory, rate: float, chunk: int = DENSE_CHUNK
 ) -> Iterator[npt.NDArray[np.int64]]:
-    """The nanosecond times of the dense series (the grid ``t_0 + k / rate`` and every point),
-    in increasing order, at most about ``chunk`` grid samples at a time."""
+    """
+    Yield the nanosecond times of the dense series, in increasing order.
+
+    The grid ``t_0 + k / rate`` and every point, at most about ``chunk`` grid samples at a
+    time.
+    """
     start = int(trajectory.time_ns[0])
     step = NS_PER_S / rate
     grid, _ = dense_count(trajectory, rate)
@@ -341,7 +401,7 @@ def _write_series(
             outputs = constant_tool_wrench(workspace.robot, outputs, q, tool_wrench)
         series = load_series(outputs, t, stamps)
         if not np.isfinite(series.columns()).all():
-            raise ToolError("non-finite loads (absurd trajectory values?)")
+            raise ToolError('non-finite loads (absurd trajectory values?)')
         report.add(series, CsvColumns.of(outputs, report.wrench_frame, q, qd, qdd))
         bar.advance(len(stamps))
 
@@ -350,7 +410,7 @@ def trajectory_loads(
     trajectory_file: Path | str,
     out_dir: Path | str,
     *,
-    description: str = "angular_3dof",
+    description: str = 'angular_3dof',
     dense_rate: float = DEFAULT_DENSE_RATE,
     wrench_frame: WrenchFrame = WrenchFrame.LINK,
     plots: bool = True,
@@ -359,44 +419,62 @@ def trajectory_loads(
     progress: bool = True,
     tool_wrench: ToolWrenchOptions | None = None,
 ) -> Summary:
-    """Loads of the planned trajectory in ``trajectory_file`` into ``out_dir`` (module doc);
-    ``tool_wrench``: a constant wrench on the gripper (tools/external_io.py)."""
+    """
+    Compute the loads of the planned trajectory in ``trajectory_file`` into ``out_dir``.
+
+    See the module doc.
+
+    ``tool_wrench``: a constant wrench on the gripper (tools/external_io.py).
+    """
     if not (math.isfinite(dense_rate) and dense_rate > 0):
-        raise ToolError(f"--dense-rate must be a positive number of Hz, got {dense_rate}")
+        raise ToolError(f'--dense-rate must be a positive number of Hz, got {dense_rate}')
     robot = load_description(description)
     trajectory = load_trajectory(trajectory_file, robot)
     if tool_wrench is not None and tool_wrench.problems(robot):
-        raise ToolError("; ".join(tool_wrench.problems(robot)))
+        raise ToolError('; '.join(tool_wrench.problems(robot)))
     total = check_dense_count(trajectory, dense_rate, max_samples)
     inputs = input_paths(trajectory_file, description)
     workspace = make_workspace(robot)  # the batch path's plan and link bodies, for every chunk
-    with staged_directory(Path(out_dir), force, inputs, "trajectory_loads") as stage:
-        with (stage / POINTS_CSV).open("w", encoding="utf-8", newline="") as points_csv:
+    with staged_directory(Path(out_dir), force, inputs, 'trajectory_loads') as stage:
+        with (stage / POINTS_CSV).open('w', encoding='utf-8', newline='') as points_csv:
             at_points = LoadReport(robot, len(trajectory.time), wrench_frame, points_csv)
             outputs = compute_outputs(workspace, trajectory.q, trajectory.qd, trajectory.qdd)
             if tool_wrench is not None:
                 outputs = constant_tool_wrench(robot, outputs, trajectory.q, tool_wrench)
-            at_points.add(load_series(outputs, trajectory.time, trajectory.time_ns),
-                          CsvColumns.of(outputs, wrench_frame, trajectory.q, trajectory.qd, trajectory.qdd))
-        with (stage / CSV_NAME).open("w", encoding="utf-8", newline="") as dense_csv:
+            at_points.add(
+                load_series(outputs, trajectory.time, trajectory.time_ns),
+                CsvColumns.of(outputs, wrench_frame, trajectory.q, trajectory.qd, trajectory.qdd),
+            )
+        with (stage / CSV_NAME).open('w', encoding='utf-8', newline='') as dense_csv:
             report = LoadReport(robot, total, wrench_frame, dense_csv)
-            bar = Progress("trajectory_loads", total, progress)
+            bar = Progress('trajectory_loads', total, progress)
             try:
                 _write_series(workspace, trajectory, dense_rate, report, bar, tool_wrench)
             finally:
                 bar.close()
-        points_summary = at_points.summary("trajectory_loads (at the points)", str(trajectory_file), {})
+        points_summary = at_points.summary(
+            'trajectory_loads (at the points)', str(trajectory_file), {}
+        )
         summary = report.summary(
-            "trajectory_loads", str(trajectory_file),
-            {"description": description, "dense rate [Hz]": dense_rate,
-             "interpolation": "quintic Hermite",
-             **({"tool wrench": tool_wrench.describe(robot)} if tool_wrench is not None else {})},
+            'trajectory_loads',
+            str(trajectory_file),
             {
-                "points": len(trajectory.time),
-                "peaks at the points only": {
-                    "speed [m/s]": points_summary.peak_speed.value,
-                    "acceleration [m/s^2]": points_summary.peak_acceleration.value,
-                    **{f"{j.name} |effort| [{j.peak_effort.unit}]": abs(j.peak_effort.value) for j in points_summary.joints},
+                'description': description,
+                'dense rate [Hz]': dense_rate,
+                'interpolation': 'quintic Hermite',
+                **(
+                    {'tool wrench': tool_wrench.describe(robot)} if tool_wrench is not None else {}
+                ),
+            },
+            {
+                'points': len(trajectory.time),
+                'peaks at the points only': {
+                    'speed [m/s]': points_summary.peak_speed.value,
+                    'acceleration [m/s^2]': points_summary.peak_acceleration.value,
+                    **{
+                        f'{j.name} |effort| [{j.peak_effort.unit}]': abs(j.peak_effort.value)
+                        for j in points_summary.joints
+                    },
                 },
             },
         )
@@ -409,25 +487,32 @@ def trajectory_loads(
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="trajectory_loads",
-        description="Loads (reactions, efforts, gripper speed and acceleration) of a planned "
-                    "trajectory_msgs/JointTrajectory given in YAML, at its points and densely.",
+        prog='trajectory_loads',
+        description='Loads (reactions, efforts, gripper speed and acceleration) of a planned '
+                    'trajectory_msgs/JointTrajectory given in YAML, at its points and densely.',
     )
-    parser.add_argument("trajectory", type=Path, help="JointTrajectory YAML file")
-    parser.add_argument("-o", "--output", type=Path, required=True, help=OUTPUT_HELP)
-    parser.add_argument("--description", default="angular_3dof", help="bundled description name or YAML path")
-    parser.add_argument("--dense-rate", type=float, default=DEFAULT_DENSE_RATE, help="dense samples per second (default 1000)")
+    parser.add_argument('trajectory', type=Path, help='JointTrajectory YAML file')
+    parser.add_argument('-o', '--output', type=Path, required=True, help=OUTPUT_HELP)
     parser.add_argument(
-        "--max-samples",
+        '--description', default='angular_3dof', help='bundled description name or YAML path'
+    )
+    parser.add_argument(
+        '--dense-rate',
+        type=float,
+        default=DEFAULT_DENSE_RATE,
+        help='dense samples per second (default 1000)',
+    )
+    parser.add_argument(
+        '--max-samples',
         type=int,
         default=MAX_DENSE_SAMPLES,
-        help=f"refuse a dense series longer than this (default {MAX_DENSE_SAMPLES})",
+        help=f'refuse a dense series longer than this (default {MAX_DENSE_SAMPLES})',
     )
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.add_argument("--wrench-frame", choices=[f.value for f in WrenchFrame], default="link",
-                        help="axes of the reaction wrench components in the CSV")
-    parser.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
-    parser.add_argument("--force", action="store_true", help=FORCE_HELP)
+    parser.add_argument('--quiet', action='store_true', help='no progress bar')
+    parser.add_argument('--wrench-frame', choices=[f.value for f in WrenchFrame], default='link',
+                        help='axes of the reaction wrench components in the CSV')
+    parser.add_argument('--no-plots', action='store_true', help='do not write PNG plots')
+    parser.add_argument('--force', action='store_true', help=FORCE_HELP)
     add_tool_wrench_arguments(parser, topic=False)
     return parser
 
@@ -446,13 +531,13 @@ def _main(argv: Sequence[str] | None) -> int:
         progress=not args.quiet,
         tool_wrench=ToolWrenchOptions.from_args(args),
     )
-    print(f"trajectory_loads: {summary.samples} dense samples -> {args.output}", file=sys.stderr)
+    print(f'trajectory_loads: {summary.samples} dense samples -> {args.output}', file=sys.stderr)
     return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return run_tool("trajectory_loads", _main, argv)
+    return run_tool('trajectory_loads', _main, argv)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())
