@@ -70,7 +70,7 @@ class RosHarness:
         return node
 
     def node(self, name: str = 'test_peer', **kwargs: Any) -> Any:
-        """A plain rclpy node in the test's namespace."""
+        """Return a plain rclpy node in the test's namespace."""
         from rclpy.node import Node
 
         kwargs.setdefault('namespace', self.namespace)
@@ -78,7 +78,7 @@ class RosHarness:
 
     def kinematics_node(self, **parameters: Any) -> Any:
         """
-        A KinematicsNode in the test's namespace.
+        Return a KinematicsNode in the test's namespace.
 
         ``parameters`` become overrides (``payload_mass=...`` style keys: use ``**{"payload.mass":
         1.0}``).
@@ -110,8 +110,9 @@ class RosHarness:
         self, node: Any, publisher: Any, messages: list[Any], timeout: float = WAIT_TIMEOUT_S
     ) -> None:
         """
-        Publish ``messages`` one by one, each time spinning until ``node`` has received it
-        (bounded), so no reliable depth-10 queue overflows at any input rate.
+        Publish ``messages`` one by one, each time spinning until ``node`` has received it.
+
+        The wait is bounded; no reliable depth-10 queue overflows at any input rate.
         """
         for message in messages:
             before = node.stream_stats().received
@@ -162,7 +163,7 @@ def joint_state(
     velocity: list[float] | None = None,
     effort: list[float] | None = None,
 ) -> Any:
-    """A sensor_msgs/JointState with a header stamp given in integer nanoseconds."""
+    """Return a sensor_msgs/JointState with a header stamp given in integer nanoseconds."""
     from builtin_interfaces.msg import Time
     from sensor_msgs.msg import JointState
 
@@ -178,7 +179,7 @@ def joint_state(
 
 
 def stamps(rate_hz: float, count: int, start_ns: int | None = None) -> list[int]:
-    """``count`` wall-clock stamps (integer ns) at ``rate_hz``, ending about now."""
+    """Return ``count`` wall-clock times (integer ns) at ``rate_hz``, ending about now."""
     step = round(1e9 / rate_hz)
     first = (wall_clock_ns() - count * step) if start_ns is None else start_ns
     return [first + k * step for k in range(count)]
@@ -186,7 +187,7 @@ def stamps(rate_hz: float, count: int, start_ns: int | None = None) -> list[int]
 
 @pytest.fixture
 def ros() -> Iterator[RosHarness]:
-    """A fresh private Context with its executor; everything is shut down afterwards."""
+    """Yield a fresh private Context with its executor; all is shut down afterwards."""
     harness = RosHarness()
     try:
         yield harness
@@ -201,7 +202,7 @@ def vector(v: Any) -> list[float]:
 
 
 def output_collector(harness: RosHarness, robot: Any, wrench_frame: str = 'link') -> Collector:
-    """A collector on every topic of the output contract."""
+    """Return a collector on every topic of the output contract."""
     from manip_kinematics.messages import MESSAGE_TYPES
     from manip_kinematics.outputs import output_topics, WrenchFrame
 
@@ -223,8 +224,9 @@ def expected_outputs(
     robot: Any, q: Any, qd: Any, qdd: Any, wrench_frame: str = 'link', payload: Any = None
 ) -> dict[str, Any]:
     """
-    Pinocchio's value of every contract topic, as ``{topic: (linear, angular)}`` or, for
-    joint_efforts, ``{topic: effort}``.
+    Return Pinocchio's value of every contract topic.
+
+    As ``{topic: (linear, angular)}`` or, for joint_efforts, ``{topic: effort}``.
     """
     import numpy as np
     from reference_pinocchio import build, reference, topic_values
@@ -261,8 +263,10 @@ def assert_outputs_match(
     wrench_frame: str = 'link',
 ) -> None:
     """
-    The newest message on every topic equals ``expected`` within ``tolerance`` (absolute, SI
-    units); stamped ones carry the contract's frame_id and ``stamp_nanoseconds`` (unless None).
+    Assert that the newest message on every topic equals ``expected`` within ``tolerance``.
+
+    The tolerance is absolute, in SI units; stamped ones carry the contract's frame_id and
+    ``stamp_nanoseconds`` (unless None).
     """
     from manip_kinematics.outputs import output_topics, WrenchFrame
     import numpy as np

@@ -1,6 +1,8 @@
 """
-identify_payload and propose_payload_poses on real rosbag2 files (rosbags Writer, mcap and
-sqlite3) of synthetic recordings: Pinocchio's efforts with the payload as a body of its own, plus
+identify_payload and propose_payload_poses on real rosbag2 files of synthetic recordings.
+
+The files are written by the rosbags Writer (mcap and sqlite3); the recordings carry Pinocchio's
+efforts with the payload as a body of its own, plus
 Gaussian effort noise, along poses the proposal tool planned and along exciting motion.
 """
 
@@ -14,19 +16,19 @@ import yaml
 
 pytest.importorskip('rosbags', reason='the offline extra (rosbags) is not installed')
 
-from manip_kinematics.description import RigidBody, load_description, parse_body  # noqa: E402
+from manip_kinematics.description import load_description, parse_body, RigidBody  # noqa: E402,I100
 from manip_kinematics.identification import Fit  # noqa: E402
 from manip_kinematics.tools import EXIT_BAD_INPUT  # noqa: E402
 from manip_kinematics.tools import identify_payload as tool  # noqa: E402
 from manip_kinematics.tools import propose_payload_poses as poses_tool  # noqa: E402
 from manip_kinematics.tools.trajectory_loads import interpolate, load_trajectory  # noqa: E402
-from payload_recordings import (
-    TOOL,
+from payload_recordings import (  # noqa: E402
     pinocchio_efforts,
     sine_motion,
+    TOOL,
     trajectory_motion,
     write_effort_bag,
-)  # noqa: E402
+)
 
 STANDARD_ERRORS = 4.0
 """Recovered values must lie within this many standard errors of the truth."""

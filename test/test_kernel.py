@@ -1,6 +1,5 @@
 """
-The compiled kernel (``manip_kinematics/_kernel.c`` through ``kernel.py``) against the numpy
-core and Pinocchio.
+The compiled kernel (``_kernel.c`` through ``kernel.py``) against the numpy core and Pinocchio.
 
 The kernel's reactions are the paper's backward pass link by link; the numpy core sums a
 pseudo-inertia; Pinocchio runs RNEA. Checked: every output of ``compute_outputs`` to 1e-12 on
@@ -64,8 +63,10 @@ PINOCCHIO_TOLERANCE = 1e-9
 
 def _dh_chain(seed: int, dof: int) -> Robot:
     """
-    A random chain placed by DH rows (theta offsets, alpha != 0), link data rotated by the
-    loader, revolute and prismatic joints, a payload and a random gravity.
+    Return a random chain placed by DH rows (theta offsets, alpha != 0).
+
+    Its link data are rotated by the loader; revolute and prismatic joints, a payload and a
+    random gravity.
     """
     data = random_chain_dict(seed, dof)
     rng = np.random.default_rng(seed + 1)
@@ -405,8 +406,10 @@ def _assert_same_estimate(
 @pytest.mark.parametrize('window', [5, 15, 21])
 def test_compiled_savgol_equals_the_numpy_estimator_step_by_step(order: int, window: int) -> None:
     """
-    Jittered epoch stamps, uniform stretches (cached weights), repeated stamps (merge),
-    a stamp going backwards (reset), several joints.
+    Check the compiled fit against the numpy one, update by update.
+
+    Jittered epoch stamps, uniform stretches (cached weights), repeated stamps (merge), a stamp
+    going backwards (reset), several joints.
     """
     rng = np.random.default_rng(1000 * order + window)
     dof = 1 + (order + window) % 6
@@ -480,7 +483,7 @@ def test_compiled_savgol_refuses_what_the_numpy_estimator_refuses() -> None:
 
 
 def _head(outputs: Outputs, count: int) -> Outputs:
-    """The first ``count`` samples of ``outputs``."""
+    """Return the first ``count`` samples of ``outputs``."""
     parts = (outputs.gripper, outputs.reactions)
     return Outputs(*(type(p)(*(getattr(p, name)[:count] for name in p.__dataclass_fields__))
                      for p in parts))
@@ -488,8 +491,9 @@ def _head(outputs: Outputs, count: int) -> Outputs:
 
 def test_live_outputs_equal_the_numpy_core_for_one_and_many_samples() -> None:
     """
-    ``Computer.live``: views of one reused buffer on the compiled path, fresh arrays on the
-    numpy path; the first N rows are the call's samples, growing past the capacity works.
+    Check ``Computer.live``: views of one reused buffer (compiled), fresh arrays (numpy).
+
+    The first N rows are the call's samples; growing past the capacity works.
     """
     robot = seven_joint_chain()
     payload = _payload(31)

@@ -158,7 +158,7 @@ class Pipeline:
                    SerializedOutputMessages(robot.joint_names, topics, wrench_frame))
 
     def python(self, raw: bytes, receive: int) -> tuple[Any, ...]:
-        """The slow path: the result of one message, and the bytes published (if any)."""
+        """Return the slow path's result of one message, and the bytes published (if any)."""
         fields = parse_joint_state(raw)
         assert fields is not None
         try:
@@ -252,7 +252,8 @@ def test_fast_path_takes_nan_velocity_and_effort_of_absent_interfaces() -> None:
         status = fast.push(raw, stamp + 1000)
         if status == StreamFastPath.DECLINED:
             got = tested.python(raw, stamp + 1000)
-            fast.rearm(parse_joint_state(raw).layout, got[0] == 'published')  # type: ignore[union-attr]
+            layout = parse_joint_state(raw).layout  # type: ignore[union-attr]
+            fast.rearm(layout, got[0] == 'published')
         else:
             taken += 1
             got = ('published', tuple(tested.messages.payloads()))
@@ -263,8 +264,9 @@ def test_fast_path_takes_nan_velocity_and_effort_of_absent_interfaces() -> None:
 
 def test_fast_path_bytes_equal_rclpys_serializer_of_the_message_objects() -> None:
     """
-    What the fast path writes is what rclpy serializes for the message objects of the same
-    sample (the reference stream's, filled into rclpy messages).
+    Check that the fast path writes what rclpy serializes for the same sample's messages.
+
+    The message objects are the reference stream's, filled into rclpy messages.
     """
     robot = load_description('ur5e')
     names, n = list(robot.joint_names), robot.dof
@@ -297,8 +299,10 @@ def test_fast_path_bytes_equal_rclpys_serializer_of_the_message_objects() -> Non
 
 def _without_padding(data: bytes, kind: type, like: bytes | None = None) -> bytes:
     """
-    ``data`` without the bytes rclpy's deserializer does not read (CDR alignment padding,
-    which Fast DDS leaves unspecified: uninitialised memory), found on rclpy's own serialization
+    Return ``data`` without the bytes rclpy's deserializer does not read.
+
+    Those are CDR alignment padding, which Fast DDS leaves unspecified (uninitialised memory),
+    found on rclpy's own serialization
     ``like`` (default ``data``) by changing each byte in turn: a byte whose change leaves the
     deserialized message equal is padding.
     """
@@ -331,7 +335,8 @@ def test_fast_path_declines_until_armed_and_after_a_reset() -> None:
     assert fast.push(raws[0], START_NS) == StreamFastPath.DECLINED  # not armed: first message
     for raw in raws[:20]:
         got = tested.python(raw, START_NS)
-        fast.rearm(parse_joint_state(raw).layout, got[0] == 'published')  # type: ignore[union-attr]
+        layout = parse_joint_state(raw).layout  # type: ignore[union-attr]
+        fast.rearm(layout, got[0] == 'published')
     assert fast.armed
     assert fast.push(raws[20], START_NS) == StreamFastPath.PUBLISH
     tested.stream.reset()  # e.g. requested: the fits are empty, the merged arrays new
@@ -379,8 +384,10 @@ def _feed_and_check(ros: Any, node: Any, samples: int) -> None:
 
 def test_the_node_publishes_through_the_fast_path_what_pinocchio_computes(ros) -> None:
     """
-    The node's inputs after the warm-up go through the fast path, and what it publishes
-    matches Pinocchio; after a payload change the fast path uses the new payload.
+    Check that the node's inputs after the warm-up go through the fast path, as Pinocchio.
+
+    What it publishes matches Pinocchio; after a payload change the fast path uses the new
+    payload.
     """
     from rclpy.parameter import Parameter
 

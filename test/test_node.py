@@ -336,7 +336,7 @@ def test_use_sim_time_keeps_the_input_stamps(ros):
 
 
 def diagnostics_of(ros, node, predicate):
-    """The newest of the node's diagnostic statuses (as dicts) for which ``predicate`` holds."""
+    """Return the newest of the node's diagnostic statuses (dicts) where ``predicate`` holds."""
     statuses = []
     peer = ros.node('diagnostics_listener')
     name = node.get_fully_qualified_name()
@@ -480,8 +480,9 @@ def test_executable_exits_nonzero_naming_each_bad_key_without_traceback(tmp_path
 
 def test_params_file_lists_every_declared_parameter_with_its_default(ros):
     """
-    Every parameter is in the file with the node's default, except the payload, whose defaults
-    come from the description: it is documented there, commented out.
+    Check that every parameter is in the file with the node's default, but the payload.
+
+    The payload's defaults come from the description: it is documented there, commented out.
     """
     from manip_kinematics.params import PAYLOAD_PARAMETERS
 
@@ -513,8 +514,10 @@ def test_params_file_lists_every_declared_parameter_with_its_default(ros):
 
 def test_params_file_starts_the_executable(tmp_path):
     """
-    The shipped params file is accepted by --params-file (a bad override after it proves the
-    node got as far as validating parameters, then exits quickly).
+    Check that the shipped params file is accepted by --params-file.
+
+    A bad override after it proves the node got as far as validating parameters, then exits
+    quickly.
     """
     result = subprocess.run(
         [
@@ -610,7 +613,7 @@ def test_nothing_is_published_while_waiting_for_the_description_topic(ros):
 
 def advertised_or_empty(ros, node):
     """
-    The node's publishers in the test's namespace.
+    Return the node's publishers in the test's namespace.
 
     Positive control instead of a quiet wait: a publisher created on the node now, after everything
     it advertised, must be seen first; endpoints the node made earlier are announced before it.
@@ -686,8 +689,6 @@ def test_bundled_descriptions_all_start(ros):
         assert [t.name for t in node.published_topics] == [
             t.name for t in output_topics(node.robot)
         ]
-
-
 
 
 def test_non_finite_outputs_are_withheld_and_counted(ros, monkeypatch):

@@ -1,6 +1,7 @@
 """
-The kinematics node on JointStates shaped exactly as ros2_control's joint_state_broadcaster
-publishes them, in-process over real DDS, checked against Pinocchio.
+The kinematics node on JointStates shaped exactly as the joint_state_broadcaster sends them.
+
+That is ros2_control's broadcaster; in-process over real DDS, checked against Pinocchio.
 
 What the broadcaster publishes (read in ros2_controllers, branch jazzy,
 joint_state_broadcaster/src/joint_state_broadcaster.cpp, ``init_joint_data``,
@@ -67,8 +68,9 @@ COUNT = WINDOW + 25
 @dataclass(frozen=True)
 class Hardware:
     """
-    Which of the arm's joints export a velocity and an effort state interface (all export
-    position); the broadcaster fills the others with NaN.
+    Which of the arm's joints export a velocity and an effort state interface.
+
+    All export position; the broadcaster fills the others with NaN.
     """
 
     name: str
@@ -90,7 +92,7 @@ MIXED = Hardware('mixed', ARM[:3], ARM[:3])
 
 def broadcaster_message(stamp_ns: int, q: np.ndarray, qd: np.ndarray,
                         hardware: Hardware) -> JointState:
-    """The broadcaster's JointState for the arm at ``(q, qd)`` and the gripper beside it."""
+    """Return the broadcaster's JointState for the arm at ``(q, qd)`` and the gripper beside it."""
     values = {name: (q[k], qd[k]) for k, name in enumerate(ARM)}
     names = sorted([*ARM, *GRIPPER_POSITION])
     position, velocity, effort = [], [], []
@@ -121,8 +123,10 @@ def broadcaster_run(stamps: Sequence[int], hardware: Hardware, truth: Truth) -> 
 
 def test_messages_are_shaped_as_the_broadcaster_publishes_them():
     """
-    The test's own premise: sorted names with the gripper among them, three full-length arrays,
-    NaN exactly where an interface is absent.
+    Check the test's own premise: the messages are shaped as the broadcaster's.
+
+    Sorted names with the gripper among them, three full-length arrays, NaN exactly where an
+    interface is absent.
     """
     message = broadcaster_message(1, np.arange(6.0), np.ones(6), MIXED)
     assert list(message.name) == ['elbow_joint', 'finger_joint', 'right_outer_knuckle_joint',
@@ -140,8 +144,8 @@ def test_messages_are_shaped_as_the_broadcaster_publishes_them():
 @pytest.mark.parametrize('hardware', [UR_E_SERIES, MOCK_COMPONENTS, POSITION_ONLY, MIXED],
                          ids=lambda h: h.name)
 @pytest.mark.parametrize('rate_hz', [500.0, 1000.0], ids=['500Hz', '1kHz'])
-def test_broadcaster_stream_matches_pinocchio_and_names_the_estimated_velocities(ros, rate_hz,
-                                                                                hardware):
+def test_broadcaster_stream_matches_pinocchio_and_names_the_estimated_velocities(
+        ros, rate_hz, hardware):
     node = ros.kinematics_node(description=ROBOT, diagnostics_period=0.1)
     robot = node.robot
     assert robot.joint_names == ARM
@@ -174,6 +178,8 @@ def test_broadcaster_stream_matches_pinocchio_and_names_the_estimated_velocities
 @pytest.mark.parametrize('rate_hz', [500.0, 1000.0], ids=['500Hz', '1kHz'])
 def test_broken_arm_values_reject_the_message_and_the_stream_goes_on(ros, rate_hz):
     """
+    Check that a broken arm value rejects that message only.
+
     A NaN or inf position of an arm joint, and an infinite velocity or effort (inf is no
     'absent' marker), reject that message only; the gripper's NaN never does.
     """

@@ -57,8 +57,9 @@ def _start_node(executor: str, namespace: str) -> subprocess.Popen[str]:
 
 def _outputs_arrive(harness: RosHarness, namespace: str, process: subprocess.Popen[str]) -> int:
     """
-    Publish joint_states into ``namespace`` until OUTPUTS_WANTED joint_efforts arrived (or
-    the timeout); return how many arrived.
+    Publish joint_states into ``namespace`` until OUTPUTS_WANTED joint_efforts arrived.
+
+    Or until the timeout; return how many arrived.
     """
     node = harness.node('executor_probe', namespace=namespace)
     arrived: list[JointState] = []
@@ -111,7 +112,7 @@ def test_node_rejects_unknown_executor():
     assert 'executor' in result.stdout + result.stderr
 
 
-# --- QoS event handlers: one warning per endpoint instead of rclpy's defaults ---------------------
+# --- QoS event handlers: one warning per endpoint instead of rclpy's defaults --------------------
 
 #: Event handlers per publisher/subscription: the node's incompatible-QoS warning only (rclpy's
 #: defaults would add two: incompatible QoS and incompatible type).
@@ -153,7 +154,7 @@ def test_node_warns_of_a_subscriber_with_incompatible_qos(ros, monkeypatch):
     assert warned[0] == 'gripper/twist_stamped'
 
 
-# --- a backlog is drained into one batched compute_outputs, outputs still exact and in order ------
+# --- a backlog is drained into one batched compute_outputs, outputs still exact and in order -----
 
 #: Messages published back to back without spinning the node (below the input depth of 10).
 BURST = 8

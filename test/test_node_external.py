@@ -45,8 +45,9 @@ MS = 1_000_000
 
 def pin_fext(arm, q, frame: str, robot, wrench) -> list:
     """
-    ``fext`` for ``wrench`` ``[F; M]`` given in ``frame`` (the base, a link or the gripper
-    frame: its axes, moment about its origin), by Pinocchio's transport.
+    Return ``fext`` for ``wrench`` ``[F; M]`` given in ``frame``, by Pinocchio's transport.
+
+    The frame is the base, a link or the gripper frame: its axes, moment about its origin.
     """
     model, data = arm.model, arm.data
     pin.forwardKinematics(model, data, q)
@@ -112,7 +113,9 @@ def wrench_message(stamp: int, frame_id: str, values) -> WrenchStamped:
 
 class Rig:
     """
-    A node (base-axes wrenches), a JointState driver, a tool_wrench driver, and collectors on
+    A node with its drivers and collectors.
+
+    The node (base-axes wrenches), a JointState driver, a tool_wrench driver, and collectors on
     every contract topic, the two estimate topics and /diagnostics.
     """
 

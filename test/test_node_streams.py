@@ -69,14 +69,14 @@ ARM_MOTION = ([0.3, 0.4, -0.6], [0.5, -0.3, 0.8], [1.5, 2.0, -1.0])
 JITTER_FRACTION = 0.3
 
 
-# --- helpers ---------------------------------------------------------------------------------------
+# --- helpers -------------------------------------------------------------------------------------
 
 def reliable(depth: int = DRIVER_DEPTH) -> QoSProfile:
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def driver(ros, name: str = 'driver', topic: str = 'joint_states') -> Any:
-    """A JointState publisher on its own node (one node per driver, as on a real robot)."""
+    """Return a JointState publisher on its own node (one per driver, as on a real robot)."""
     return ros.node(name).create_publisher(JointState, topic, reliable())
 
 
@@ -162,8 +162,9 @@ class Diagnostics:
         after: int = 0,
     ) -> dict[str, Any]:
         """
-        The newest status from index ``after`` on for which ``predicate`` holds (``spin`` runs
-        between spins).
+        Return the newest status from index ``after`` on for which ``predicate`` holds.
+
+        ``spin`` runs between spins.
         """
         def found() -> bool:
             if spin is not None:
@@ -223,7 +224,7 @@ def since(collector: Collector, start: int) -> Published:
 
 
 def output_stamps(collector: Collector | Published) -> list[int]:
-    """The stamps of the published samples, in order; every topic holds one message per sample."""
+    """Return the stamps of the published samples, in order (one message per topic each)."""
     stamps = [stamp_ns(m.header.stamp) for m in collector.messages[contract.TWIST_STAMPED_TOPIC]]
     for name, messages in collector.messages.items():
         assert len(messages) == len(
@@ -262,7 +263,7 @@ def assert_exact(
 
 def jittered_stamps(rng: np.random.Generator, start_ns: int, rate_hz: float, count: int,
                     jitter: float = JITTER_FRACTION) -> list[int]:
-    """``count`` increasing stamps (ns) at ``rate_hz`` with uniform jitter of +-``jitter`` periods."""
+    """Return ``count`` increasing stamps (ns) at ``rate_hz``, jittered by +-``jitter`` periods."""
     period = NS_PER_S / rate_hz
     offsets = np.arange(count) * period + rng.uniform(-jitter, jitter, count) * period
     return [start_ns + int(round(x)) for x in offsets]
@@ -276,7 +277,7 @@ def motion_messages(
     with_velocity: bool = True,
 ) -> list[JointState]:
     """
-    JointStates of ``motion`` at ``stamps`` (motion time 0 = ``motion.start_ns``).
+    Return JointStates of ``motion`` at ``stamps`` (motion time 0 = ``motion.start_ns``).
 
     The true state of each stamp goes into ``truth``.
     """
@@ -294,7 +295,7 @@ def motion_from(start_ns: int, q0, v0, a) -> ConstantAcceleration:
     return motion
 
 
-# --- 1. fuzz ---------------------------------------------------------------------------------------
+# --- 1. fuzz -------------------------------------------------------------------------------------
 
 @dataclass
 class FuzzMessage:
@@ -307,11 +308,12 @@ def expected_reason(stamp_nanoseconds: int, names: Sequence[str], position: Sequ
                     velocity: Sequence[float], effort: Sequence[float], configured: set[str],
                     limits: StreamConfig) -> str | None:
     """
-    The rejection reason by the documented rules and precedence (docs/estimation.md, Rejection
-    rules): negative_stamp, empty, length_mismatch, duplicate_name, non_finite, absurd_magnitude,
-    missing_joints. Only configured joints' values are checked; other names are ignored with their
-    values. A NaN velocity or effort is an absent interface (joint_state_broadcaster), not a fault;
-    +-inf is.
+    Return the rejection reason by the documented rules and precedence.
+
+    The rules are docs/estimation.md's (Rejection rules): negative_stamp, empty,
+    length_mismatch, duplicate_name, non_finite, absurd_magnitude, missing_joints. Only
+    configured joints' values are checked; other names are ignored with their values. A NaN
+    velocity or effort is an absent interface (joint_state_broadcaster), not a fault; +-inf is.
     """
     if stamp_nanoseconds < 0:
         return 'negative_stamp'
@@ -386,7 +388,7 @@ class Fuzzer:
 
     # stamps
     def next_stamp(self) -> tuple[int, bool]:
-        """The next stamp (ns) and whether it is the zero stamp."""
+        """Return the next stamp (ns) and whether it is the zero stamp."""
         rng = self.rng
         event = rng.random()
         if event < 0.03:
@@ -597,7 +599,7 @@ def test_fuzzed_stream_never_crashes_never_publishes_non_finite_and_counts_each_
     assert status['fault: internal_error'] == '0' and status['fault: non_finite_output'] == '0'
 
 
-# --- 2. merging ------------------------------------------------------------------------------------
+# --- 2. merging ----------------------------------------------------------------------------------
 
 def test_two_drivers_merge_by_name_publish_only_when_all_fresh_and_a_stale_one_stops_outputs(ros):
     node = ros.kinematics_node(description='angular_3dof', diagnostics_period=0.1)
@@ -754,7 +756,7 @@ def test_drivers_at_different_rates_keep_the_newest_value_of_each_joint(ros):
         assert all(all(math.isfinite(x) for x in numbers_of(m)) for m in messages), name
 
 
-# --- 3. time jumps ---------------------------------------------------------------------------------
+# --- 3. time jumps -------------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize(
@@ -762,10 +764,13 @@ def test_drivers_at_different_rates_keep_the_newest_value_of_each_joint(ros):
 )
 def test_stamps_jumping_back_and_forth_reset_the_estimator_without_a_spike(ros, with_velocity):
     """
+    Check that time jumps reset the estimator without a spike.
+
     Segments of different constant-acceleration motions at 1 kHz, joined by a bag loop (back to
     the first stamp), a simulator reset (back 2.5 s, new motion), a short forward jump (below
-    reset_gap: no reset), a gap above reset_gap (new motion) and a 5.5 ms step back. Every published
-    value equals Pinocchio on the true motion of its segment: no spike, no mixed windows.
+    reset_gap: no reset), a gap above reset_gap (new motion) and a 5.5 ms step back. Every
+    published value equals Pinocchio on the true motion of its segment: no spike, no mixed
+    windows.
     """
     node = ros.kinematics_node(description='angular_3dof')
     robot = node.robot
@@ -851,7 +856,7 @@ def test_output_stamps_are_the_input_stamps_exactly_after_a_switch_of_timeline(r
     assert_exact(collector, truth)
 
 
-# --- 4. replayed clock -----------------------------------------------------------------------------
+# --- 4. replayed clock ---------------------------------------------------------------------------
 
 
 def test_replayed_clock_far_from_wall_time_keeps_stamps_diagnoses_in_sim_time_and_loops_cleanly(
@@ -911,7 +916,7 @@ def test_replayed_clock_far_from_wall_time_keeps_stamps_diagnoses_in_sim_time_an
     assert node.stream_stats().processed == first_pass
     got = output_stamps(collector)
     assert (
-        got == stamps[WINDOW - 1 :]
+        got == stamps[WINDOW - 1:]
     )  # the outputs carry the input (sim) stamps, to the nanosecond
     assert_exact(collector, truth)
 
@@ -934,7 +939,7 @@ def test_replayed_clock_far_from_wall_time_keeps_stamps_diagnoses_in_sim_time_an
     assert 0.0 <= age <= WAIT_TIMEOUT_S, age
 
 
-# --- 5. realistic rates ----------------------------------------------------------------------------
+# --- 5. realistic rates --------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize(
@@ -978,7 +983,9 @@ def test_smooth_motion_at_real_rates_stays_within_one_percent_of_the_amplitude(
     ros, rate_hz, window
 ):
     """
-    q = A sin(2 pi f t) per joint, f = 1 Hz, jittered stamps, positions only (the hardest path).
+    Check a smooth motion, q = A sin(2 pi f t) per joint, f = 1 Hz, positions only.
+
+    Jittered stamps, positions only (the hardest path).
 
     The window recommended for each rate (docs/estimation.md).
     """
@@ -1017,7 +1024,8 @@ def test_smooth_motion_at_real_rates_stays_within_one_percent_of_the_amplitude(
     for name, error in output_errors(collector, truth).items():
         assert (
             error.max() <= SMOOTH_FRACTION * amplitudes[name]
-        ), f'{name}: error {error.max():.3g} > {SMOOTH_FRACTION:.0%} of amplitude {amplitudes[name]:.3g}'
+        ), (f'{name}: error {error.max():.3g} > {SMOOTH_FRACTION:.0%} of amplitude '
+            f'{amplitudes[name]:.3g}')
 
 
 def test_stamps_on_whole_seconds_are_real_stamps_not_zero_stamps(ros):
@@ -1049,15 +1057,17 @@ def test_stamps_on_whole_seconds_are_real_stamps_not_zero_stamps(ros):
     assert_exact(collector, truth)
 
 
-# --- 6. diagnostics that tell the truth ---------------------------------------------------------
+# --- 6. diagnostics that tell the truth ----------------------------------------------------------
 
 OK, WARN, ERROR = b'\x00', b'\x01', b'\x02'
 
 
 class Feeder:
     """
+    Input that flows while diagnostics are awaited.
+
     Each call publishes the next message of a constant-acceleration motion (stamps 1 ms apart,
-    or zero) and waits until the node took it: input that flows while diagnostics are awaited.
+    or zero) and waits until the node took it.
     """
 
     def __init__(self, ros, node, publisher, names: Sequence[str],
@@ -1146,6 +1156,7 @@ def test_diagnostics_say_when_outputs_stop_and_when_input_stops(ros):
 
     # All input stops: the first report whose period had no input says so, at rate zero.
     received = str(node.stream_stats().received)
+
     def since_last() -> list[dict[str, Any]]:
         return [s for s in diagnostics.statuses if s['messages received'] == received]
     assert ros.wait_for(lambda: len(since_last()) >= 2)

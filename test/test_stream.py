@@ -76,7 +76,7 @@ def motion(local: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def stamps(count: int, seed: int = 0, start: int = EPOCH + NS) -> list[int]:
-    """``count`` increasing stamps (ns) about PERIOD apart, with jitter."""
+    """Return ``count`` increasing times (ns) about PERIOD apart, with jitter."""
     rng = np.random.default_rng(seed)
     steps = np.round(PERIOD * (1.0 + rng.uniform(-JITTER, JITTER, count))).astype(np.int64)
     return [start + int(x) for x in np.cumsum(steps)]
@@ -195,8 +195,8 @@ def test_stream_holds_back_a_stale_joint_then_warms_up_again_without_a_spike(for
     assert stream.stats().resets['stale_joints'] == 1
     back = stale_from + ns(3 * config.max_age)
     resumed = [k for k, (t, _) in enumerate(outputs) if t >= back][0]
-    assert all(s is None for _, s in outputs[resumed : resumed + WINDOW - 1])
-    for _, sample in outputs[resumed + WINDOW - 1 :]:
+    assert all(s is None for _, s in outputs[resumed:resumed + WINDOW - 1])
+    for _, sample in outputs[resumed + WINDOW - 1:]:
         assert sample is not None
         assert_exact(sample)
 
@@ -246,7 +246,7 @@ def test_backwards_stamp_resets_the_estimator_then_warms_up_without_a_spike(form
     assert stream.stats().resets['stamp_backwards'] == 1
     assert all(s is None for s in outputs[: WINDOW - 1])
     assert stream.stats().rejected == dict.fromkeys(REJECTION_REASONS, 0)
-    for sample in outputs[WINDOW - 1 :]:
+    for sample in outputs[WINDOW - 1:]:
         assert sample is not None
         assert_exact(sample)
 
@@ -462,7 +462,9 @@ def test_wire_level_rejections_are_counted_like_the_others(reason) -> None:
 def broadcaster_push(stream: JointStream, t: float, form: str, velocity_nan=(), effort_nan=True,
                      extra: bool = True) -> Sample | None:
     """
-    What joint_state_broadcaster publishes for the motion at ``t``: every joint (its names
+    Push what joint_state_broadcaster publishes for the motion at ``t``.
+
+    Every joint (its names
     sorted, as the broadcaster orders joints from the URDF), velocity NaN for the joints in
     ``velocity_nan`` and effort NaN everywhere (``effort_nan``), plus a gripper finger of other
     hardware whose interfaces are all NaN (``extra``).
@@ -481,8 +483,10 @@ def broadcaster_push(stream: JointStream, t: float, form: str, velocity_nan=(), 
 @pytest.mark.parametrize('effort_nan', [True, False], ids=['effort_nan', 'effort_measured'])
 def test_nan_velocities_throughout_are_positions_only(form, effort_nan) -> None:
     """
-    A position-only hardware: velocity all NaN gives the very samples of a message without a
-    velocity array, and diagnostics can name every joint as estimated.
+    Check position-only hardware: velocity all NaN is the same as no velocity array.
+
+    It gives the very samples of a message without a velocity array, and diagnostics can name
+    every joint as estimated.
     """
     nan_stream, plain = JointStream(NAMES), JointStream(NAMES)
     times = stamps(3 * WINDOW)
@@ -593,8 +597,8 @@ def test_fuzzed_messages_raise_only_joint_state_errors_and_never_output_non_fini
             continue
         if sample is not None:
             published += 1
-            for array in (sample.q, sample.qd, sample.qdd):
-                assert array.shape == (3,) and np.all(np.isfinite(array))
+            for values in (sample.q, sample.qd, sample.qdd):
+                assert values.shape == (3,) and np.all(np.isfinite(values))
     stats = stream.stats()
     assert stats.received == 3000
     assert stats.processed == published
@@ -603,6 +607,8 @@ def test_fuzzed_messages_raise_only_joint_state_errors_and_never_output_non_fini
 
 def test_fast_validation_of_float_arrays_agrees_with_the_full_rules(monkeypatch) -> None:
     """
+    Check the vectorised check on array('d') fields and views of the raw bytes.
+
     rclpy delivers array('d') fields and the node views of the raw bytes.
 
     The vectorised check must give exactly what the per-value rules give for lists, sample for

@@ -1,6 +1,8 @@
 """
-trajectory_loads: quintic Hermite interpolation exact on quintics, closed-form peaks of known
-planned motions, validation messages, and the example trajectory end to end.
+trajectory_loads: interpolation, peaks, validation, and the example trajectory end to end.
+
+Quintic Hermite interpolation exact on quintics, closed-form peaks of known planned motions,
+validation messages, and the example trajectory end to end.
 """
 
 from __future__ import annotations
@@ -318,6 +320,7 @@ def test_progress_is_shown_on_a_terminal(tmp_path, monkeypatch):
     import io
 
     class Terminal(io.StringIO):
+
         def isatty(self):
             return True
 

@@ -46,39 +46,16 @@ from typing import Any
 
 from manip_kinematics.description import load_description, Robot
 from manip_kinematics.errors import Problem, problem_lines, ProblemsError
-from manip_kinematics.inputs import (
-    InputError,
-    load_yaml,
-    quote,
-    read_bounded,
-    TRAJECTORY_BYTES,
-    TRAJECTORY_NODES,
-)
+from manip_kinematics.inputs import (InputError, load_yaml, quote, read_bounded,
+                                     TRAJECTORY_BYTES, TRAJECTORY_NODES)
 from manip_kinematics.outputs import compute_outputs, make_workspace, Workspace, WrenchFrame
 from manip_kinematics.stream import StreamConfig
-from manip_kinematics.tools import (
-    FORCE_HELP,
-    input_paths,
-    OUTPUT_HELP,
-    Progress,
-    run_tool,
-    staged_directory,
-    ToolError,
-)
-from manip_kinematics.tools.external_io import (
-    add_tool_wrench_arguments,
-    constant_tool_wrench,
-    ToolWrenchOptions,
-)
-from manip_kinematics.tools.report import (
-    CSV_NAME,
-    CsvColumns,
-    load_series,
-    LoadReport,
-    Summary,
-    write_plots,
-    write_summary,
-)
+from manip_kinematics.tools import (FORCE_HELP, input_paths, OUTPUT_HELP, Progress, run_tool,
+                                    staged_directory, ToolError)
+from manip_kinematics.tools.external_io import (add_tool_wrench_arguments, constant_tool_wrench,
+                                                ToolWrenchOptions)
+from manip_kinematics.tools.report import (CSV_NAME, CsvColumns, load_series, LoadReport,
+                                           Summary, write_plots, write_summary)
 import numpy as np
 import numpy.typing as npt
 
@@ -158,21 +135,16 @@ def parse_trajectory(data: Any, robot: Robot, source: str = '<trajectory>') -> T
                                     f'description {robot.name!r} has {list(robot.joint_names)})'))
         missing = [n for n in robot.joint_names if n not in names]
         if missing:
-            problems.append(
-                Problem(
-                    'joint_names', f'missing joints {missing} of the description {robot.name!r}'
-                )
-            )
+            problems.append(Problem('joint_names', f'missing joints {missing} of the '
+                                                   f'description {robot.name!r}'))
         if len(set(names)) != len(names):
-            problems.append(
-                Problem('joint_names', f'a name is given more than once: {quote(names)}')
-            )
+            problems.append(Problem('joint_names',
+                                    f'a name is given more than once: {quote(names)}'))
     if points is None:
         problems.append(Problem('points', 'missing'))
     elif not isinstance(points, list) or len(points) < 2:
-        problems.append(
-            Problem('points', f'expected a list of at least 2 points, got {quote(points)}')
-        )
+        problems.append(Problem('points',
+                                f'expected a list of at least 2 points, got {quote(points)}'))
         points = None
     count = len(names) if names is not None else None
     times_ns: list[int | None] = []
@@ -186,38 +158,29 @@ def parse_trajectory(data: Any, robot: Robot, source: str = '<trajectory>') -> T
         for key in rows:
             value = point.get(key)
             if value is None or (isinstance(value, list) and not value):
-                problems.append(
-                    Problem(
-                        f'{path}.{key}',
-                        'missing (quintic interpolation needs positions, velocities and '
-                        'accelerations)',
-                    )
-                )
+                problems.append(Problem(f'{path}.{key}', 'missing (quintic interpolation needs '
+                                        'positions, velocities and accelerations)'))
                 continue
             if not isinstance(value, list) or not all(_is_number(v) for v in value):
-                problems.append(
-                    Problem(f'{path}.{key}', f'expected a list of numbers, got {quote(value)}')
-                )
+                problems.append(Problem(f'{path}.{key}',
+                                        f'expected a list of numbers, got {quote(value)}'))
                 continue
             if count is not None and len(value) != count:
-                problems.append(
-                    Problem(f'{path}.{key}', f'{len(value)} values for {count} joint_names')
-                )
+                problems.append(Problem(f'{path}.{key}',
+                                        f'{len(value)} values for {count} joint_names'))
                 continue
             numbers = [_finite(v) for v in value]
             if not all(v is not None for v in numbers):
-                problems.append(
-                    Problem(f'{path}.{key}', f'values must be finite, got {quote(value)}')
-                )
+                problems.append(Problem(f'{path}.{key}',
+                                        f'values must be finite, got {quote(value)}'))
                 continue
             if max(abs(v) for v in numbers) > LIMITS[key]:  # type: ignore[arg-type]
                 problems.append(Problem(f'{path}.{key}', f'{quote(value)} is absurd: the limit '
                                                          f'is |value| <= {LIMITS[key]:g}'))
                 continue
             rows[key].append(numbers)  # type: ignore[arg-type]
-        times_ns.append(
-            _time_ns(point.get('time_from_start'), f'{path}.time_from_start', problems)
-        )
+        times_ns.append(_time_ns(point.get('time_from_start'), f'{path}.time_from_start',
+                                 problems))
     known = [t for t in times_ns if t is not None]
     if len(known) == len(times_ns):
         for k in range(1, len(known)):
@@ -231,13 +194,8 @@ def parse_trajectory(data: Any, robot: Robot, source: str = '<trajectory>') -> T
     order = [names.index(j) for j in robot.joint_names]
     stamps = np.array(known, dtype=np.int64)
     arrays = {key: np.array(value, dtype=np.float64)[:, order] for key, value in rows.items()}
-    return Trajectory(
-        stamps.astype(np.float64) / NS_PER_S,
-        stamps,
-        arrays['positions'],
-        arrays['velocities'],
-        arrays['accelerations'],
-    )
+    return Trajectory(stamps.astype(np.float64) / NS_PER_S, stamps, arrays['positions'],
+                      arrays['velocities'], arrays['accelerations'])
 
 
 def _is_number(value: Any) -> bool:
@@ -255,9 +213,8 @@ def _finite(value: int | float) -> float | None:
 
 def _time_ns(value: Any, path: str, problems: list[Problem]) -> int | None:
     if not isinstance(value, dict):
-        problems.append(
-            Problem(path, f'missing or not a mapping {{sec, nanosec}}, got {quote(value)}')
-        )
+        problems.append(Problem(path,
+                                f'missing or not a mapping {{sec, nanosec}}, got {quote(value)}'))
         return None
     sec, nanosec = value.get('sec'), value.get('nanosec', 0)
     bad = False
@@ -265,9 +222,8 @@ def _time_ns(value: Any, path: str, problems: list[Problem]) -> int | None:
         problems.append(Problem(f'{path}.sec', f'expected an integer, got {quote(sec)}'))
         bad = True
     if not isinstance(nanosec, int) or isinstance(nanosec, bool) or not 0 <= nanosec < NS_PER_S:
-        problems.append(
-            Problem(f'{path}.nanosec', f'expected an integer in [0, 1e9), got {quote(nanosec)}')
-        )
+        problems.append(Problem(f'{path}.nanosec',
+                                f'expected an integer in [0, 1e9), got {quote(nanosec)}'))
         bad = True
     if bad:
         return None
@@ -422,9 +378,7 @@ def trajectory_loads(
     """
     Compute the loads of the planned trajectory in ``trajectory_file`` into ``out_dir``.
 
-    See the module doc.
-
-    ``tool_wrench``: a constant wrench on the gripper (tools/external_io.py).
+    See the module doc; ``tool_wrench``: a constant wrench on the gripper (tools/external_io.py).
     """
     if not (math.isfinite(dense_rate) and dense_rate > 0):
         raise ToolError(f'--dense-rate must be a positive number of Hz, got {dense_rate}')
@@ -452,29 +406,21 @@ def trajectory_loads(
                 _write_series(workspace, trajectory, dense_rate, report, bar, tool_wrench)
             finally:
                 bar.close()
-        points_summary = at_points.summary(
-            'trajectory_loads (at the points)', str(trajectory_file), {}
-        )
+        points_summary = at_points.summary('trajectory_loads (at the points)',
+                                           str(trajectory_file), {})
+        wrench = {'tool wrench': tool_wrench.describe(robot)} if tool_wrench is not None else {}
+        peak_efforts = {f'{j.name} |effort| [{j.peak_effort.unit}]': abs(j.peak_effort.value)
+                        for j in points_summary.joints}
         summary = report.summary(
-            'trajectory_loads',
-            str(trajectory_file),
-            {
-                'description': description,
-                'dense rate [Hz]': dense_rate,
-                'interpolation': 'quintic Hermite',
-                **(
-                    {'tool wrench': tool_wrench.describe(robot)} if tool_wrench is not None else {}
-                ),
-            },
+            'trajectory_loads', str(trajectory_file),
+            {'description': description, 'dense rate [Hz]': dense_rate,
+             'interpolation': 'quintic Hermite', **wrench},
             {
                 'points': len(trajectory.time),
                 'peaks at the points only': {
                     'speed [m/s]': points_summary.peak_speed.value,
                     'acceleration [m/s^2]': points_summary.peak_acceleration.value,
-                    **{
-                        f'{j.name} |effort| [{j.peak_effort.unit}]': abs(j.peak_effort.value)
-                        for j in points_summary.joints
-                    },
+                    **peak_efforts,
                 },
             },
         )
@@ -493,21 +439,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument('trajectory', type=Path, help='JointTrajectory YAML file')
     parser.add_argument('-o', '--output', type=Path, required=True, help=OUTPUT_HELP)
-    parser.add_argument(
-        '--description', default='angular_3dof', help='bundled description name or YAML path'
-    )
-    parser.add_argument(
-        '--dense-rate',
-        type=float,
-        default=DEFAULT_DENSE_RATE,
-        help='dense samples per second (default 1000)',
-    )
-    parser.add_argument(
-        '--max-samples',
-        type=int,
-        default=MAX_DENSE_SAMPLES,
-        help=f'refuse a dense series longer than this (default {MAX_DENSE_SAMPLES})',
-    )
+    parser.add_argument('--description', default='angular_3dof',
+                        help='bundled description name or YAML path')
+    parser.add_argument('--dense-rate', type=float, default=DEFAULT_DENSE_RATE,
+                        help='dense samples per second (default 1000)')
+    parser.add_argument('--max-samples', type=int, default=MAX_DENSE_SAMPLES,
+                        help='refuse a dense series longer than this '
+                             f'(default {MAX_DENSE_SAMPLES})')
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
     parser.add_argument('--wrench-frame', choices=[f.value for f in WrenchFrame], default='link',
                         help='axes of the reaction wrench components in the CSV')
@@ -520,17 +458,10 @@ def build_parser() -> argparse.ArgumentParser:
 def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     summary = trajectory_loads(
-        args.trajectory,
-        args.output,
-        description=args.description,
-        dense_rate=args.dense_rate,
-        wrench_frame=WrenchFrame(args.wrench_frame),
-        plots=not args.no_plots,
-        force=args.force,
-        max_samples=args.max_samples,
-        progress=not args.quiet,
-        tool_wrench=ToolWrenchOptions.from_args(args),
-    )
+        args.trajectory, args.output, description=args.description, dense_rate=args.dense_rate,
+        wrench_frame=WrenchFrame(args.wrench_frame), plots=not args.no_plots, force=args.force,
+        max_samples=args.max_samples, progress=not args.quiet,
+        tool_wrench=ToolWrenchOptions.from_args(args))
     print(f'trajectory_loads: {summary.samples} dense samples -> {args.output}', file=sys.stderr)
     return 0
 
