@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from manip_kinematics.diagnostics import ERROR, NodeState, OK, Reporter, WARN
+from manip_kinematics.diagnostics import ERROR, NodeCounters, NodeState, OK, Reporter, WARN
 from manip_kinematics.stream import JointStream, StreamConfig
 import pytest
 
@@ -136,3 +136,19 @@ def test_a_clock_note_is_given_as_the_reason_only_when_nothing_is_published(publ
     report, values = node.report(clock_note='no /clock')
     assert values['clock'] == 'no /clock'
     assert report.message.endswith('; no /clock') is (not published)
+
+
+def test_node_counters_report_the_compute_times_of_the_period_then_start_a_new_one():
+    counts = NodeCounters({'internal_error': 0})
+    counts.computed(0.003, 3)  # a backlog of three inputs in 3 ms: 1 ms each
+    counts.computed(0.004)
+    counts.published, counts.last_input, counts.last_accepted = 4, 2.0, 1.5
+    counts.faults['internal_error'] += 1
+    state = counts.state(5.0, 'arm', '', None, '')
+    assert state.compute_mean == pytest.approx(0.007 / 4)
+    assert state.compute_max == pytest.approx(0.004)
+    assert (state.published, state.last_input, state.last_accepted) == (4, 2.0, 1.5)
+    assert state.faults == {'internal_error': 1}
+    following = counts.state(6.0, 'arm', '', None, '')
+    assert following.compute_mean == following.compute_max == 0.0
+    assert following.published == 4 and following.faults == {'internal_error': 1}

@@ -295,6 +295,32 @@ def motion_from(start_ns: int, q0, v0, a) -> ConstantAcceleration:
     return motion
 
 
+@dataclass
+class Rig:
+    """A node, a collector on its outputs, its JointState drivers and (optionally) diagnostics."""
+
+    node: Any
+    collector: Collector
+    drivers: list[Any]
+    diagnostics: Diagnostics | None
+
+    @property
+    def robot(self) -> Any:
+        """Return the node's robot."""
+        return self.node.robot
+
+
+def rig(ros, *drivers: str, description: str = 'angular_3dof', diagnostics: bool = False,
+        **parameters: Any) -> Rig:
+    """Start a node, a collector and one driver per name (default one), all matched."""
+    node = ros.kinematics_node(description=description, **parameters)
+    collector = output_collector(ros, node.robot)
+    watched = Diagnostics(ros, node) if diagnostics else None
+    publishers = [driver(ros, name) for name in drivers or ('driver',)]
+    connect(ros, publishers, collector)
+    return Rig(node, collector, publishers, watched)
+
+
 # --- 1. fuzz -------------------------------------------------------------------------------------
 
 @dataclass
@@ -538,13 +564,10 @@ class Fuzzer:
 
 
 def test_fuzzed_stream_never_crashes_never_publishes_non_finite_and_counts_each_rejection(ros):
-    node = ros.kinematics_node(description='angular_3dof', diagnostics_period=0.2)
-    robot = node.robot
+    wired = rig(ros, diagnostics=True, diagnostics_period=0.2)
+    node, robot, collector, diagnostics, (pub,) = (
+        wired.node, wired.robot, wired.collector, wired.diagnostics, wired.drivers)
     names = list(robot.joint_names)
-    collector = output_collector(ros, robot)
-    diagnostics = Diagnostics(ros, node)
-    pub = driver(ros)
-    connect(ros, [pub], collector)
 
     fuzzer = Fuzzer(names, FUZZ_SEED)
     fuzz = list(fuzzer.messages(FUZZ_MESSAGES))
@@ -602,13 +625,10 @@ def test_fuzzed_stream_never_crashes_never_publishes_non_finite_and_counts_each_
 # --- 2. merging ----------------------------------------------------------------------------------
 
 def test_two_drivers_merge_by_name_publish_only_when_all_fresh_and_a_stale_one_stops_outputs(ros):
-    node = ros.kinematics_node(description='angular_3dof', diagnostics_period=0.1)
-    robot = node.robot
+    wired = rig(ros, 'arm_driver', 'gripper_driver', diagnostics=True, diagnostics_period=0.1)
+    node, robot, collector, diagnostics, (arm, gripper) = (
+        wired.node, wired.robot, wired.collector, wired.diagnostics, wired.drivers)
     arm_names, gripper_names = ['phi', 'theta1'], ['theta2']
-    collector = output_collector(ros, robot)
-    diagnostics = Diagnostics(ros, node)
-    arm, gripper = driver(ros, 'arm_driver'), driver(ros, 'gripper_driver')
-    connect(ros, [arm, gripper], collector)
     index = {name: i for i, name in enumerate(robot.joint_names)}
     truth = Truth(robot)
     start = wall_clock_ns() - 10 * NS_PER_S
@@ -721,12 +741,10 @@ def test_drivers_at_different_rates_keep_the_newest_value_of_each_joint(ros):
     Every sample holds each joint's newest value, and every message publishes once the estimator is
     warm.
     """
-    node = ros.kinematics_node(description='angular_3dof')
-    robot = node.robot
+    wired = rig(ros, 'arm_driver', 'gripper_driver')
+    node, robot, collector = wired.node, wired.robot, wired.collector
+    arm, gripper = wired.drivers
     index = {name: i for i, name in enumerate(robot.joint_names)}
-    collector = output_collector(ros, robot)
-    arm, gripper = driver(ros, 'arm_driver'), driver(ros, 'gripper_driver')
-    connect(ros, [arm, gripper], collector)
     rng = np.random.default_rng(11)
     start = wall_clock_ns() - 10 * NS_PER_S
     motion = motion_from(start, *ARM_MOTION)
@@ -772,12 +790,9 @@ def test_stamps_jumping_back_and_forth_reset_the_estimator_without_a_spike(ros, 
     published value equals Pinocchio on the true motion of its segment: no spike, no mixed
     windows.
     """
-    node = ros.kinematics_node(description='angular_3dof')
-    robot = node.robot
+    wired = rig(ros)
+    node, robot, collector, (pub,) = wired.node, wired.robot, wired.collector, wired.drivers
     names = list(robot.joint_names)
-    collector = output_collector(ros, robot)
-    pub = driver(ros)
-    connect(ros, [pub], collector)
     truth = Truth(robot)
     ms = 1_000_000
     t0 = wall_clock_ns() - 60 * NS_PER_S
@@ -833,12 +848,9 @@ def test_output_stamps_are_the_input_stamps_exactly_after_a_switch_of_timeline(r
 
     Every output stamp equals its input stamp to the nanosecond (stamps are integers end to end).
     """
-    node = ros.kinematics_node(description='angular_3dof')
-    robot = node.robot
+    wired = rig(ros)
+    node, robot, collector, (pub,) = wired.node, wired.robot, wired.collector, wired.drivers
     names = list(robot.joint_names)
-    collector = output_collector(ros, robot)
-    pub = driver(ros)
-    connect(ros, [pub], collector)
     truth = Truth(robot)
     rng = np.random.default_rng(17)
     starts = [wall_clock_ns() + 123_456_789, 12 * NS_PER_S + 987_654_321,
@@ -949,11 +961,8 @@ def test_replayed_clock_far_from_wall_time_keeps_stamps_diagnoses_in_sim_time_an
 def test_jittered_stamps_at_real_rates_give_exact_outputs_under_constant_acceleration(
     ros, rate_hz, with_velocity
 ):
-    node = ros.kinematics_node(description='ur5e')
-    robot = node.robot
-    collector = output_collector(ros, robot)
-    pub = driver(ros)
-    connect(ros, [pub], collector)
+    wired = rig(ros, description='ur5e')
+    node, robot, collector, (pub,) = wired.node, wired.robot, wired.collector, wired.drivers
     rng = np.random.default_rng(int(rate_hz))
     count = WINDOW + 15
     stamps = jittered_stamps(
@@ -989,12 +998,9 @@ def test_smooth_motion_at_real_rates_stays_within_one_percent_of_the_amplitude(
 
     The window recommended for each rate (docs/estimation.md).
     """
-    node = ros.kinematics_node(description='angular_3dof', **{'estimator.window': window})
-    robot = node.robot
+    wired = rig(ros, **{'estimator.window': window})
+    node, robot, collector, (pub,) = wired.node, wired.robot, wired.collector, wired.drivers
     names = list(robot.joint_names)
-    collector = output_collector(ros, robot)
-    pub = driver(ros)
-    connect(ros, [pub], collector)
     rng = np.random.default_rng(5)
     frequency, amplitude, phase = 1.0, np.array([0.8, 0.5, 0.6]), np.array([0.0, 1.0, 2.0])
     w = 2 * math.pi * frequency
@@ -1035,11 +1041,8 @@ def test_stamps_on_whole_seconds_are_real_stamps_not_zero_stamps(ros):
     The first stamp is the node's internal epoch (internal time 0.0), which must not be mistaken
     for the zero-stamp marker.
     """
-    node = ros.kinematics_node(description='angular_3dof')
-    robot = node.robot
-    collector = output_collector(ros, robot)
-    pub = driver(ros)
-    connect(ros, [pub], collector)
+    wired = rig(ros)
+    node, robot, collector, (pub,) = wired.node, wired.robot, wired.collector, wired.drivers
     start = (wall_clock_ns() // NS_PER_S - 10) * NS_PER_S
     stamps = [start + k * 10_000_000 for k in range(WINDOW + 5)]
     truth = Truth(robot)
@@ -1196,13 +1199,10 @@ def test_diagnostics_come_with_sim_time_and_no_clock_and_say_why_nothing_is_publ
 
 
 def test_negative_stamps_and_garbage_bytes_are_rejections_not_faults(ros):
-    node = ros.kinematics_node(description='angular_3dof', diagnostics_period=0.1)
-    robot = node.robot
+    wired = rig(ros, diagnostics=True, diagnostics_period=0.1)
+    node, robot, collector, diagnostics, (pub,) = (
+        wired.node, wired.robot, wired.collector, wired.diagnostics, wired.drivers)
     names = list(robot.joint_names)
-    collector = output_collector(ros, robot)
-    diagnostics = Diagnostics(ros, node)
-    pub = driver(ros)
-    connect(ros, [pub], collector)
     truth = Truth(robot)
     start = wall_clock_ns() - 10 * NS_PER_S
     motion = motion_from(start, *ARM_MOTION)
