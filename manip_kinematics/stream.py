@@ -1,4 +1,5 @@
-"""Real JointState streams to joint vectors ``q, qd, qdd`` in the robot's joint order (no ROS).
+"""
+Real JointState streams to joint vectors ``q, qd, qdd`` in the robot's joint order (no ROS).
 
 :class:`JointStream` takes the fields of each sensor_msgs/JointState message (already unpacked by
 the node) and returns a :class:`Sample` when every configured joint is known and fresh and the
@@ -55,49 +56,44 @@ Rules, in the order they are applied to a message:
 
 from __future__ import annotations
 
-import array
-import dataclasses
-import math
-import numbers
 from collections import deque
 from collections.abc import Callable, Sequence
+import dataclasses
 from dataclasses import dataclass, field
+import math
 from typing import Protocol
 
+from manip_kinematics.errors import JointStateError, Problem
+from manip_kinematics.estimation import CausalSavitzkyGolay
+from manip_kinematics.joint_state_rules import (
+    BoolArray,
+    Columns,
+    FloatArray,
+    is_integer,
+    JointStateRules,
+    NS_PER_S,
+    REJECTION_REASONS,
+    Values,
+    WIRE_REJECTION_REASONS,
+    ZERO_STAMP,
+)
 import numpy as np
 import numpy.typing as npt
 
-from manip_kinematics.errors import JointStateError
-from manip_kinematics.estimation import CausalSavitzkyGolay
+__all__ = [
+    'NEVER', 'NS_PER_S', 'REJECTION_REASONS', 'RESET_REASONS', 'SAME_STAMP_TOLERANCE',
+    'WIRE_REJECTION_REASONS', 'ZERO_STAMP', 'FloatArray', 'Fit', 'JointStream', 'Sample',
+    'StreamConfig', 'StreamStats', 'Values', 'stamp_ns',
+]
 
-FloatArray = npt.NDArray[np.float64]
-#: One JointState field: a list, an ``array('d')`` (rclpy's) or a numpy array of floats.
-Values = Sequence[float] | FloatArray
-
-#: Keys of ``StreamStats.rejected``, one per rejection rule, in the order they are checked.
-REJECTION_REASONS = (
-    "undecodable",
-    "negative_stamp",
-    "empty",
-    "length_mismatch",
-    "duplicate_name",
-    "non_finite",
-    "absurd_magnitude",
-    "missing_joints",
-)
-#: The rule-0 reasons: found by the caller on the wire bytes, counted by ``JointStream.refuse``.
-WIRE_REJECTION_REASONS = ("undecodable",)
 #: Keys of ``StreamStats.resets``, one per cause of an estimator reset.
 RESET_REASONS = (
-    "stamp_backwards", "gap", "stale_joints", "velocity_source_changed", "non_finite_estimate",
+    'stamp_backwards', 'gap', 'stale_joints', 'velocity_source_changed', 'non_finite_estimate',
 )
 #: Times at most this far apart (ns) are one sample.
 SAME_STAMP_TOLERANCE = 1
-#: The stamp that means "unset": the receive time is used instead.
-ZERO_STAMP = 0
 #: Receive times kept for the input-rate estimate.
 RATE_HISTORY = 64
-NS_PER_S = 1_000_000_000
 #: The time of a joint never received: older than any stamp, yet ``time - NEVER`` fits in int64
 #: for every stamp (int32 seconds, below 2**62 ns).
 NEVER = -(2**62)
@@ -112,10 +108,6 @@ def _seconds_to_ns(seconds: float) -> int:
     return round(seconds * NS_PER_S)
 
 
-def _is_integer(value: object) -> bool:
-    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
-
-
 class Fit(Protocol):
     """What :class:`JointStream` uses of its estimators (:class:`CausalSavitzkyGolay`)."""
 
@@ -124,7 +116,9 @@ class Fit(Protocol):
 
     def reset(self) -> None: ...
 
-    def _update_checked(self, t: float, values: FloatArray) -> tuple[FloatArray, FloatArray] | None: ...
+    def _update_checked(
+        self, t: float, values: FloatArray
+    ) -> tuple[FloatArray, FloatArray] | None: ...
 
 
 @dataclass(frozen=True)
@@ -139,20 +133,20 @@ class StreamConfig:
     max_abs_velocity: float = 1e4  # rad/s or m/s
     max_abs_effort: float = 1e7  # N m or N
 
-    def problems(self) -> list[str]:
-        """Every invalid field, named; empty when the configuration is usable."""
+    def problems(self) -> list[Problem]:
+        """Every invalid field, its name the path (``Problem('order', 'must be ...')``)."""
         found = []
-        if not (_is_integer(self.order) and self.order >= 1):
-            found.append(f"order must be an integer >= 1, got {self.order!r}")
-        elif not (_is_integer(self.window) and self.window >= int(self.order) + 2):
-            found.append(f"window must be an integer >= order + 2 = {self.order + 2}, "
-                         f"got {self.window!r}")
-        for name in ("max_age", "reset_gap", "max_abs_position", "max_abs_velocity",
-                     "max_abs_effort"):
+        if not (is_integer(self.order) and self.order >= 1):
+            found.append(Problem('order', f'must be an integer >= 1, got {self.order!r}'))
+        elif not (is_integer(self.window) and self.window >= int(self.order) + 2):
+            found.append(Problem('window', f'must be an integer >= order + 2 = '
+                                           f'{self.order + 2}, got {self.window!r}'))
+        for name in ('max_age', 'reset_gap', 'max_abs_position', 'max_abs_velocity',
+                     'max_abs_effort'):
             value = getattr(self, name)
             number = not isinstance(value, bool) and isinstance(value, (int, float))
             if not (number and math.isfinite(value) and value > 0):
-                found.append(f"{name} must be a finite number > 0, got {value!r}")
+                found.append(Problem(name, f'must be a finite number > 0, got {value!r}'))
         return found
 
 
@@ -189,34 +183,10 @@ class StreamStats:
     estimated_joints: tuple[str, ...] = ()  # joints whose qd came from positions, newest sample
 
     def freshest_age(self, now: int) -> float | None:
-        """Seconds from the newest accepted message's receive time to ``now`` (ns); ``None`` if
-        none."""
+        """Return the seconds from the newest accepted receive time to ``now`` (ns), or None."""
         if self.last_receive_time is None:
             return None
         return (int(now) - self.last_receive_time) / NS_PER_S
-
-
-Columns = list[int] | slice | npt.NDArray[np.intp]
-"""Where a message's configured joints go in the robot's joint order."""
-BoolArray = npt.NDArray[np.bool_]
-Validated = tuple[int, Columns, FloatArray, FloatArray | None, BoolArray | None]
-"""A valid message: the time used, the columns of its configured joints, their positions, their
-velocities (``None``: none measured) and which of those are measured (``None``: all)."""
-
-
-def _float_array(values: object) -> FloatArray | None:
-    """``values`` as a float64 array without copying when it already is one (rclpy's
-    ``array('d')``, a float64 ndarray; an empty list or tuple); ``None`` for anything else."""
-    if type(values) is array.array and values.typecode == "d":
-        return np.frombuffer(values, dtype=np.float64)
-    if type(values) is np.ndarray and values.dtype == np.float64 and values.ndim == 1:
-        return values
-    if type(values) in (list, tuple) and not values:
-        return _NO_VALUES
-    return None
-
-
-_NO_VALUES: FloatArray = np.zeros(0)
 
 
 def _with_effort(sample: Sample, effort: FloatArray | None) -> Sample:
@@ -224,38 +194,6 @@ def _with_effort(sample: Sample, effort: FloatArray | None) -> Sample:
     if effort is None:
         return sample
     return dataclasses.replace(sample, effort=effort)
-
-
-def _measured(velocity: FloatArray | None) -> tuple[FloatArray | None, BoolArray | None]:
-    """``(velocity, measured)`` of a message's configured joints (see :data:`Validated`): NaN
-    marks a joint without a measured velocity; NaN throughout is the same as no array."""
-    if velocity is None:
-        return None, None
-    absent = np.isnan(velocity)
-    if not absent.any():
-        return velocity, None
-    if absent.all():
-        return None, None
-    return velocity, ~absent
-
-
-@dataclass(frozen=True)
-class _Layout:
-    """The joint names of a valid message and where their values go: ``rows`` picks the
-    configured joints' values out of the message (``None``: all, in order) and ``columns`` places
-    them in the robot's order (``slice(None)``: the message is in the robot's order)."""
-
-    names: list[str]
-    rows: npt.NDArray[np.intp] | None
-    columns: Columns
-
-    @staticmethod
-    def of(names: list[str], rows: list[int], columns: list[int],
-           joint_names: Sequence[str]) -> _Layout:
-        if list(joint_names) == names:
-            return _Layout(list(names), None, slice(None))
-        picked = None if rows == list(range(len(names))) else np.array(rows, dtype=np.intp)
-        return _Layout(list(names), picked, np.array(columns, dtype=np.intp))
 
 
 @dataclass
@@ -283,19 +221,24 @@ class JointStream:
 
     def __init__(self, joint_names: Sequence[str], config: StreamConfig = StreamConfig(),
                  fit: Callable[[int, int, int], Fit] = CausalSavitzkyGolay) -> None:
-        """``fit``: the estimator class, ``fit(dof, window, order)`` (the compiled path passes
-        :class:`~manip_kinematics.kernel.CompiledCausalSavitzkyGolay`, the same fits in C)."""
+        """
+        Set up the stream of ``joint_names`` by ``config``.
+
+        ``fit``: the estimator class, ``fit(dof, window, order)`` (the compiled path passes
+        :class:`~manip_kinematics.kernel.CompiledCausalSavitzkyGolay`, the same fits in C).
+        """
         names = list(joint_names)
         if not names or not all(isinstance(n, str) and n for n in names):
-            raise ValueError(f"joint_names must be non-empty strings, got {names!r}")
+            raise ValueError(f'joint_names must be non-empty strings, got {names!r}')
         if len(set(names)) != len(names):
-            raise ValueError(f"joint_names must be unique, got {names!r}")
+            raise ValueError(f'joint_names must be unique, got {names!r}')
         problems = config.problems()
         if problems:
-            raise ValueError("invalid StreamConfig: " + "; ".join(problems))
+            raise ValueError('invalid StreamConfig: '
+                             + '; '.join(f'{p.path} {p.message}' for p in problems))
         self.joint_names = tuple(names)
         self.config = config
-        self._index = {name: i for i, name in enumerate(names)}
+        self._rules = JointStateRules(names, config)
         n = len(names)
         self._positions = fit(n, int(config.window), int(config.order) + 1)
         self._velocities = fit(n, int(config.window), int(config.order))
@@ -309,13 +252,12 @@ class JointStream:
         self._late_merges = 0
         self._rejected = dict.fromkeys(REJECTION_REASONS, 0)
         self._resets = dict.fromkeys(RESET_REASONS, 0)
-        self._waiting = "no message yet"
-        self._reset_note = ""
+        self._waiting = 'no message yet'
+        self._reset_note = ''
         self._last_time: int | None = None
         self._last_receive: int | None = None
         self._receive_times: deque[int] = deque(maxlen=RATE_HISTORY)
         self._mask: bytes | None = None  # measured-velocity flags of the fits in use, as bytes
-        self._layout: _Layout | None = None  # where the last valid message's joints went
         self._mask_use = (False, False)  # (any velocity measured, any estimated) under the mask
         self._estimated_joints: tuple[str, ...] = ()  # joints with estimated qd under the mask
 
@@ -330,13 +272,16 @@ class JointStream:
         velocity: Values,
         effort: Values,
     ) -> Sample | None:
-        """Take one JointState message, its header ``stamp`` and ``receive_time`` in integer
-        nanoseconds; return the new :class:`Sample`, or ``None`` while not ready (reason in
-        ``stats().waiting``). Raises ``JointStateError(reason, detail)`` when the message is
-        rejected, ``reason`` one of :data:`REJECTION_REASONS`."""
+        """
+        Take one JointState message; return the new :class:`Sample`, or ``None`` (not ready).
+
+        The header ``stamp`` and ``receive_time`` are integer nanoseconds; why it is not ready
+        is in ``stats().waiting``. Raises ``JointStateError(reason, detail)`` when the message is
+        rejected, ``reason`` one of :data:`REJECTION_REASONS`.
+        """
         self._received += 1
         try:
-            time, columns, pos, vel, measured = self._validate(
+            time, columns, pos, vel, measured = self._rules.validate(
                 stamp, receive_time, names, position, velocity, effort)
         except JointStateError as error:
             self._rejected[error.reason] += 1
@@ -356,37 +301,40 @@ class JointStream:
         sample = self._estimate(time)
         if sample is None or not len(effort):
             return sample
-        return _with_effort(sample, self._chain_efforts(effort))
+        return _with_effort(sample, self._rules.chain_efforts(effort))
 
     @property
     def zero_stamps(self) -> int:
-        """Accepted messages whose zero stamp was replaced by the receive time."""
+        """Return the count of accepted messages whose zero stamp became the receive time."""
         return self._zero_stamps
 
     def refuse(self, error: JointStateError) -> None:
-        """Count a message that the caller found invalid before it could be pushed (rule 0:
-        ``undecodable``), as :meth:`push` counts its own rejections."""
+        """
+        Count a message that the caller found invalid before it could be pushed.
+
+        That is rule 0 (``undecodable``), counted as :meth:`push` counts its own rejections.
+        """
         if error.reason not in self._rejected:
-            raise ValueError(f"unknown rejection reason {error.reason!r}")
+            raise ValueError(f'unknown rejection reason {error.reason!r}')
         self._received += 1
         self._rejected[error.reason] += 1
 
     def reset(self) -> None:
         """Forget merged values, estimator state and timeline (counters are kept)."""
         self._merged.clear()
-        self._reset_estimators("requested")
+        self._reset_estimators('requested')
         self._last_time = None
-        self._waiting = "no message since reset"
+        self._waiting = 'no message since reset'
 
     def stats(self) -> StreamStats:
-        """A snapshot of counters and state."""
+        """Return a snapshot of counters and state."""
         count = self._warm_count()
         if count >= self.config.window:
-            state = "warm"
+            state = 'warm'
         elif self._reset_note and count <= 1:
-            state = f"reset: {self._reset_note}"
+            state = f'reset: {self._reset_note}'
         else:
-            state = f"warming {count}/{self.config.window}"
+            state = f'warming {count}/{self.config.window}'
         return StreamStats(
             received=self._received,
             processed=self._processed,
@@ -403,146 +351,6 @@ class JointStream:
         )
 
     # -- steps --------------------------------------------------------------------------------
-
-    def _validate(
-        self,
-        stamp: int,
-        receive_time: int,
-        names: Sequence[str],
-        position: Values,
-        velocity: Values,
-        effort: Values,
-    ) -> Validated:
-        """Apply the rejection rules; return the message as :data:`Validated`."""
-        fast = self._validate_fast(stamp, receive_time, names, (position, velocity, effort))
-        if fast is not None:
-            return fast
-        if _is_integer(stamp) and stamp < 0:
-            seconds, nanoseconds = divmod(int(stamp), NS_PER_S)
-            raise JointStateError("negative_stamp", f"stamp {seconds} s {nanoseconds} ns is "
-                                                    "before 1970; rclcpp cannot represent it")
-        try:
-            name_list = list(names)
-            lengths = {"position": len(position), "velocity": len(velocity), "effort": len(effort)}
-        except Exception as error:  # noqa: BLE001 - any malformed field is a rejection
-            raise JointStateError("length_mismatch",
-                                  f"a field is not a sequence: {error}") from None
-        if not name_list:
-            raise JointStateError("empty", f"no joint names ({lengths['position']} positions)")
-        count = len(name_list)
-        if lengths["position"] != count:
-            raise JointStateError("length_mismatch",
-                                  f"{lengths['position']} positions for {count} names")
-        for key in ("velocity", "effort"):
-            if lengths[key] not in (0, count):
-                raise JointStateError("length_mismatch",
-                                      f"{lengths[key]} {key} values for {count} names")
-        text_names = [n for n in name_list if isinstance(n, str)]
-        if len(set(text_names)) != len(text_names):
-            repeated = sorted({n for n in text_names if text_names.count(n) > 1})
-            raise JointStateError("duplicate_name",
-                                  f"names given more than once: {', '.join(repeated)}")
-        time = self._time(stamp, receive_time)
-        rows = [k for k, n in enumerate(name_list) if isinstance(n, str) and n in self._index]
-        if not rows:
-            shown = ", ".join(map(str, name_list[:5])) + (", ..." if count > 5 else "")
-            raise JointStateError("missing_joints",
-                                  f"none of the configured joints in the message ({shown})")
-        columns = [self._index[name_list[k]] for k in rows]
-        pos = self._numbers(position, rows, name_list, "position", nan_is_absent=False)
-        vel = eff = None
-        if lengths["velocity"]:
-            vel = self._numbers(velocity, rows, name_list, "velocity", nan_is_absent=True)
-        if lengths["effort"]:
-            eff = self._numbers(effort, rows, name_list, "effort", nan_is_absent=True)
-        # Only once every value is a number (NaN: absent) is any judged absurd (non_finite takes
-        # precedence); abs(NaN) > limit is False, so absent values pass.
-        config = self.config
-        for key, values, limit in (("position", pos, config.max_abs_position),
-                                   ("velocity", vel, config.max_abs_velocity),
-                                   ("effort", eff, config.max_abs_effort)):
-            for k, value in zip(rows, values or ()):
-                if abs(value) > limit:
-                    raise JointStateError("absurd_magnitude", f"|{key}| of joint '{name_list[k]}' "
-                                                              f"= {abs(value):g} > {limit:g}")
-        self._layout = _Layout.of(name_list, rows, columns, self.joint_names)
-        velocities, measured = _measured(None if vel is None else np.array(vel))
-        return time, columns, np.array(pos), velocities, measured
-
-    def _validate_fast(
-        self, stamp: int, receive_time: int, names: Sequence[str],
-        fields: tuple[Values, ...],
-    ) -> Validated | None:
-        """:meth:`_validate` of the ``(position, velocity, effort)`` ``fields`` for the common
-        message: the same names as the last valid one and float64 arrays (rclpy's ``array('d')``,
-        numpy, views of the raw bytes), every configured position finite, every configured
-        velocity and effort finite or NaN (absent), each within its limit, checked in a few
-        vectorised calls. ``None`` whenever anything differs or fails: the full rules then run
-        (and name the problem). Same result as the full rules otherwise."""
-        layout = self._layout
-        if layout is None or names != layout.names:
-            return None
-        if not (type(stamp) is int and type(receive_time) is int and stamp >= 0):
-            return None
-        position, velocity, effort = (_float_array(fields[0]), _float_array(fields[1]),
-                                      _float_array(fields[2]))
-        count = len(layout.names)
-        if (position is None or velocity is None or effort is None or position.size != count
-                or velocity.size not in (0, count) or effort.size not in (0, count)):
-            return None
-        rows, config = layout.rows, self.config
-        if rows is not None:
-            position = position[rows]
-        if not np.abs(position).max() <= config.max_abs_position:  # False for NaN; inf > any limit
-            return None
-        measured = None
-        if velocity.size:
-            if rows is not None:
-                velocity = velocity[rows]
-            if not np.abs(velocity).max() <= config.max_abs_velocity:
-                absent = np.isnan(velocity)
-                if absent.all():
-                    velocity = _NO_VALUES
-                elif np.abs(velocity[~absent]).max() <= config.max_abs_velocity:
-                    measured = ~absent
-                else:
-                    return None
-        if effort.size:
-            if rows is not None:
-                effort = effort[rows]
-            if not np.abs(effort).max() <= config.max_abs_effort:
-                absent = np.isnan(effort)
-                if not (absent.all() or np.abs(effort[~absent]).max() <= config.max_abs_effort):
-                    return None
-        time = receive_time if stamp == ZERO_STAMP else stamp
-        return time, layout.columns, position, velocity if velocity.size else None, measured
-
-    @staticmethod
-    def _time(stamp: int, receive_time: int) -> int:
-        """The time used (ns): the stamp, or the receive time for a zero stamp."""
-        if not (_is_integer(stamp) and _is_integer(receive_time)):
-            raise JointStateError("non_finite", f"stamp {stamp!r} or receive time "
-                                                f"{receive_time!r} is not integer nanoseconds")
-        return int(receive_time) if stamp == ZERO_STAMP else int(stamp)
-
-    @staticmethod
-    def _numbers(values: Values, rows: list[int], names: list[str], key: str,
-                 nan_is_absent: bool) -> list[float]:
-        """The configured joints' ``key`` values, checked finite (or NaN, when ``nan_is_absent``:
-        the broadcaster's mark of an absent interface)."""
-        picked = []
-        for k in rows:
-            try:
-                value = float(values[k])
-            except Exception:  # noqa: BLE001 - any malformed value is a rejection
-                raise JointStateError("non_finite", f"{key} of joint '{names[k]}' is not a "
-                                                    f"number: {values[k]!r}") from None
-            if not math.isfinite(value) and not (nan_is_absent and math.isnan(value)):
-                note = " (only NaN marks an absent interface)" if nan_is_absent else ""
-                raise JointStateError("non_finite",
-                                      f"{key} of joint '{names[k]}' is {value}{note}")
-            picked.append(value)
-        return picked
 
     def _merge(self, time: int, columns: Columns, pos: FloatArray, vel: FloatArray | None,
                measured: BoolArray | None) -> None:
@@ -561,8 +369,11 @@ class JointStream:
         merged.time[columns] = time
 
     def _is_late(self, time: int, columns: Columns) -> bool:
-        """Whether a message older than the newest time is a *late* one from another source: no
-        older than ``max_age`` and, for each of its joints, newer than that joint's last value."""
+        """
+        Whether a message older than the newest time is a *late* one from another source.
+
+        No older than ``max_age`` and, for each of its joints, newer than that joint's last value.
+        """
         last = self._last_time
         if last is None or time >= last - SAME_STAMP_TOLERANCE or time < last - self._max_age:
             return False
@@ -570,15 +381,19 @@ class JointStream:
         return not bool((previous > time + SAME_STAMP_TOLERANCE).any())
 
     def _advance_time(self, time: int) -> int:
-        """Apply the time rules before merging a message taken at ``time``; return the time to
-        use (the previous one when within :data:`SAME_STAMP_TOLERANCE` of it)."""
+        """
+        Apply the time rules before merging a message taken at ``time``.
+
+        Return the time to use (the previous one when within :data:`SAME_STAMP_TOLERANCE` of
+        it).
+        """
         last = self._last_time
         if last is not None:
             if time < last - SAME_STAMP_TOLERANCE:
                 self._merged.clear()  # a new timeline: values from the old one are not fresh
-                self._reset_estimators("stamp_backwards")
+                self._reset_estimators('stamp_backwards')
             elif time - last > self._reset_gap:
-                self._reset_estimators("gap")
+                self._reset_estimators('gap')
             elif time - last <= SAME_STAMP_TOLERANCE:
                 time = last  # the same sample: the estimator merges it, no zero time step
         self._last_time = time
@@ -592,13 +407,13 @@ class JointStream:
         ages = time - times
         missing = [self.joint_names[i] for i in np.flatnonzero(times == NEVER)]
         if missing:
-            self._waiting = "missing joints: " + ", ".join(missing)
+            self._waiting = 'missing joints: ' + ', '.join(missing)
             return False
         stale = np.flatnonzero(ages > self._max_age)
-        self._waiting = "stale joints: " + ", ".join(
-            f"{self.joint_names[i]} ({ages[i] / NS_PER_S:.3g} s)" for i in stale)
+        self._waiting = 'stale joints: ' + ', '.join(
+            f'{self.joint_names[i]} ({ages[i] / NS_PER_S:.3g} s)' for i in stale)
         if self._positions.count or self._velocities.count:
-            self._reset_estimators("stale_joints")
+            self._reset_estimators('stale_joints')
         return False
 
     def _estimate(self, time: int) -> Sample | None:
@@ -607,7 +422,7 @@ class JointStream:
         mask = measured.tobytes()
         if mask != self._mask:
             if self._mask is not None:
-                self._reset_estimators("velocity_source_changed")
+                self._reset_estimators('velocity_source_changed')
             self._mask = mask
             self._mask_use = (bool(measured.any()), not bool(measured.all()))
             self._estimated_joints = tuple(
@@ -624,7 +439,7 @@ class JointStream:
             from_positions = self._positions._update_checked(seconds, merged.q)
         if ((any_measured and from_velocities is None)
                 or (any_estimated and from_positions is None)):
-            self._waiting = f"estimator warming {self._warm_count()}/{self.config.window}"
+            self._waiting = f'estimator warming {self._warm_count()}/{self.config.window}'
             return None
         if from_positions is None:  # every velocity measured: qdd = d(qd)/dt
             assert from_velocities is not None
@@ -637,36 +452,13 @@ class JointStream:
             qd[estimated] = from_positions[0][estimated]
             qdd[estimated] = from_positions[1][estimated]
         if not math.isfinite(float(qd.sum() + qdd.sum())):  # NaN and inf propagate through sums
-            self._reset_estimators("non_finite_estimate")
-            self._waiting = "estimate not finite (estimator reset)"
+            self._reset_estimators('non_finite_estimate')
+            self._waiting = 'estimate not finite (estimator reset)'
             return None
-        self._waiting = ""
+        self._waiting = ''
         self._processed += 1
         return Sample(stamp=time, q=merged.q.copy(), qd=qd, qdd=qdd,
                       velocity_estimated=any_estimated, estimated_joints=self._estimated_joints)
-
-    def _chain_efforts(self, effort: Values) -> FloatArray | None:
-        """The efforts of the message just validated (its layout is ``self._layout``) in the
-        robot's joint order when it names every configured joint and each has a finite effort;
-        ``None`` otherwise (a partial message, a NaN effort: an absent interface)."""
-        layout, count = self._layout, len(self.joint_names)
-        if layout is None or len(effort) != len(layout.names):
-            return None
-        rows = layout.rows
-        if (len(layout.names) if rows is None else len(rows)) != count:
-            return None
-        values = _float_array(effort)
-        try:
-            if values is None:
-                order: Sequence[int] = range(count) if rows is None else rows.tolist()
-                picked = np.array([float(effort[k]) for k in order])
-            else:
-                picked = values if rows is None else values[rows]
-        except (TypeError, ValueError):
-            return None
-        out = np.empty(count)
-        out[layout.columns] = picked
-        return out if bool(np.isfinite(out).all()) else None
 
     def _reset_estimators(self, reason: str) -> None:
         if reason in self._resets:
@@ -677,7 +469,7 @@ class JointStream:
         self._mask = None
 
     def _warm_count(self) -> int:
-        """Samples held by the fits in use (the larger count when both are idle)."""
+        """Return the samples held by the fits in use (the larger count when both are idle)."""
         if self._mask is None:
             return max(self._positions.count, self._velocities.count)
         any_measured, any_estimated = self._mask_use
