@@ -1,5 +1,5 @@
-"""CDR bytes of the messages this package reads and writes (no ROS): a writer that lays out a
-message once, and a fast reader of sensor_msgs/JointState.
+"""CDR bytes of the messages this package reads and writes (no ROS): message templates laid
+out by a library serializer, and a fast reader of sensor_msgs/JointState.
 
 ROS 2 middlewares carry messages as CDR (XCDR1): a 4-byte encapsulation header (``00 01 00 00``:
 plain CDR, little endian), then the fields in order, each primitive aligned to its size counted
@@ -7,20 +7,29 @@ from the end of that header; a string is a uint32 length (NUL included), the byt
 sequence a uint32 count, then its elements. Fast DDS may add padding after the last field
 (:data:`MAX_END_PADDING`) and leaves every padding byte unspecified.
 
+The outputs: every output type has a fixed layout for a given frame id and joint count, so a
+library serializer (rclpy's live, rosbags' offline) serializes each topic once with sentinel
+values (:data:`FLOAT_SENTINEL`, :data:`SEC_SENTINEL`), :meth:`Template.locate` finds where they
+went, and a :class:`MessageBuffer` of the templates takes a sample in one scatter (or ``k`` in
+one, for a bag). Nothing here knows a message's layout: the serializer does.
+
 The live node reads ``joint_states`` as raw bytes with :func:`parse_joint_state` (and, for every
 later message of the same :class:`JointStateLayout`, with :meth:`JointStateLayout.read`), which
 skips rclpy's conversion into a Python message (about 30 µs per JointState here); ``process_bag``
-decodes whole chunks of a bag the same way. The node's serialized outputs are laid out by
-:class:`CdrWriter`.
+decodes whole chunks of a bag the same way.
 """
 
 from __future__ import annotations
 
 import struct
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+
+from manip_kinematics.errors import ManipKinematicsError
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -48,41 +57,194 @@ def header_stamp(raw: bytes) -> tuple[int, int] | None:
     return int(sec), int(nanosec)
 
 
-class CdrWriter:
-    """Lays out one message's data (after the encapsulation header); each method appends a field
-    and returns its offset in :attr:`data`."""
+FLOAT_SENTINEL = 2.0**49 + 0.125
+"""Slot ``k`` of a sentinel message holds ``FLOAT_SENTINEL + k``: exact, distinct 8-byte patterns."""
+SEC_SENTINEL = 0x5EC0_C0DE
+NANOSEC_SENTINEL = 0x0AC0_FFEE
 
-    def __init__(self) -> None:
-        self.data = bytearray()
 
-    def _align(self, size: int) -> int:
-        self.data += bytes(-len(self.data) % size)
-        return len(self.data)
+class TemplateError(ManipKinematicsError, ValueError):
+    """A serialized sentinel message is not a template: not little-endian CDR, or a sentinel
+    not found exactly once, or a slot not 8-aligned."""
 
-    def uint32(self, value: int = 0) -> int:
-        offset = self._align(4)
-        self.data += _U32.pack(value)
-        return offset
 
-    def string(self, text: str) -> int:
-        encoded = text.encode("utf-8") + b"\0"
-        offset = self.uint32(len(encoded))
-        self.data += encoded
-        return offset
+@dataclass(frozen=True)
+class Template:
+    """One message's CDR bytes (encapsulation header included) laid out by a library serializer,
+    and where its values go: the byte offset of each float64 slot, and of ``header.stamp.sec``
+    (``None`` without a header; ``nanosec`` follows it)."""
 
-    def float64s(self, count: int) -> int:
-        """``count`` float64 slots (zero), 8-aligned; the offset of the first."""
-        offset = self._align(8)
-        self.data += bytes(8 * count)
-        return offset
+    data: bytes
+    doubles: tuple[int, ...]
+    stamp: int | None
 
-    def header(self, frame_id: str) -> int:
-        """std_msgs/Header: ``stamp.sec`` (int32), ``stamp.nanosec`` (uint32), ``frame_id``; the
-        offset of ``sec``."""
-        offset = self.uint32()
-        self.uint32()
-        self.string(frame_id)
-        return offset
+    @classmethod
+    def locate(cls, data: bytes, slots: int, stamped: bool) -> Template:
+        """The template of ``data``, a message serialized with ``FLOAT_SENTINEL + k`` in slot
+        ``k`` (``k < slots``) and, when ``stamped``, the stamp ``(SEC_SENTINEL,
+        NANOSEC_SENTINEL)``; raises :class:`TemplateError` when they are not found exactly once
+        each, aligned, in little-endian CDR."""
+        if data[:2] != CDR_LITTLE_ENDIAN[:2]:
+            raise TemplateError(f"not little-endian CDR (encapsulation {data[:4].hex()})")
+        doubles = tuple(_find(data, struct.pack("<d", FLOAT_SENTINEL + k), 8)
+                        for k in range(slots))
+        stamp = _find(data, _STAMP.pack(SEC_SENTINEL, NANOSEC_SENTINEL), 4) if stamped else None
+        return cls(bytes(data), doubles, stamp)
+
+    def zero_padding(self, fields: Mapping[str, Any]) -> Template:
+        """This template with every byte that holds no field of the message set to zero: a
+        serializer may leave alignment padding as its buffer held it (Fast CDR does).
+
+        ``fields``: the message as nested fields, in serialization order, as the serializer was
+        given it (its slots in order, ``header.stamp``, strings, sequences of strings or
+        numbers). The fields are walked in order from the encapsulation header: a string or a
+        sequence count is a uint32 at the next 4-aligned offset, a number at its located slot;
+        the walk checks each against the bytes. Raises :class:`TemplateError` when one does not
+        match (the caller keeps the serializer's bytes); the caller also checks that the result
+        reads back as its message."""
+        data = self.data
+        keep = bytearray(b"\x01" * CDR_HEADER_SIZE + bytes(len(data) - CDR_HEADER_SIZE))
+        slots = iter(self.doubles)
+        cursor = CDR_HEADER_SIZE
+
+        def mark(offset: int, size: int) -> int:
+            keep[offset:offset + size] = b"\x01" * size
+            return offset + size
+
+        def word(value: int) -> int:
+            offset = cursor + (-(cursor - CDR_HEADER_SIZE) % 4)
+            if data[offset:offset + 4] != _U32.pack(value):
+                raise TemplateError(f"no uint32 {value} at offset {offset}")
+            return mark(offset, 4)
+
+        def doubles(count: int) -> int:
+            end = cursor
+            for _ in range(count):
+                offset = next(slots, None)
+                if offset is None or offset < end:
+                    raise TemplateError("the slots are not in field order")
+                end = mark(offset, 8)
+            return end
+
+        for kind, value in _items(fields):
+            if kind == "stamp":
+                if self.stamp is None:
+                    raise TemplateError("a stamp in the fields of a template without one")
+                cursor = mark(self.stamp, 8)
+            elif kind == "string":
+                encoded = value.encode("utf-8") + b"\0"
+                cursor = word(len(encoded))
+                if data[cursor:cursor + len(encoded)] != encoded:
+                    raise TemplateError(f"string {value!r} not at offset {cursor}")
+                cursor = mark(cursor, len(encoded))
+            elif kind == "count":
+                cursor = word(value)
+            else:
+                cursor = doubles(value)
+        zeroed = bytes(b if k else 0 for b, k in zip(data, keep))
+        return Template(zeroed, self.doubles, self.stamp)
+
+    def value_bytes(self) -> set[int]:
+        """The byte offsets the slots and the stamp occupy."""
+        taken = {o + i for o in self.doubles for i in range(8)}
+        if self.stamp is not None:
+            taken.update(range(self.stamp, self.stamp + 8))
+        return taken
+
+
+def _items(fields: Mapping[str, Any]) -> Iterator[tuple[str, Any]]:
+    """The message ``fields`` as the walk of :meth:`Template.zero_padding` takes them: ``stamp``,
+    ``string`` (text), ``count`` (a sequence's length) and ``doubles`` (how many)."""
+    for name, value in fields.items():
+        if name == "stamp" and isinstance(value, Mapping):
+            yield "stamp", None
+        elif isinstance(value, Mapping):
+            if value and all(isinstance(v, float) for v in value.values()):
+                yield "doubles", len(value)
+            else:
+                yield from _items(value)
+        elif isinstance(value, str):
+            yield "string", value
+        elif isinstance(value, (list, tuple)):
+            yield "count", len(value)
+            if all(isinstance(v, str) for v in value):
+                for text in value:
+                    yield "string", text
+            elif value:
+                yield "doubles", len(value)
+        elif isinstance(value, float):
+            yield "doubles", 1
+        else:
+            raise TemplateError(f"field {name}: {type(value).__name__} is not walked")
+
+
+def _find(data: bytes, pattern: bytes, alignment: int, start: int = 0, unique: bool = True) -> int:
+    """The offset of ``pattern`` in ``data`` (from ``start``, ``alignment``-aligned after the
+    encapsulation header; only once in it when ``unique``), or :class:`TemplateError`."""
+    offset = data.find(pattern, start)
+    while offset >= 0 and (offset - CDR_HEADER_SIZE) % alignment:
+        offset = data.find(pattern, offset + 1)
+    if offset < 0:
+        raise TemplateError(f"{pattern.hex()} not found at a {alignment}-aligned offset")
+    if unique and data.find(pattern, offset + 1) >= 0:
+        raise TemplateError(f"sentinel {pattern.hex()} found more than once")
+    return offset
+
+
+class MessageBuffer:
+    """Several messages' templates in one buffer, each message's data 8-aligned in it, so that
+    one sample is one scatter into the buffer's float64 slots and two into its stamps
+    (:meth:`write`; :meth:`payloads` cuts each message's bytes out), and ``k`` samples are one
+    scatter into ``k`` copies of it (:meth:`encode`). The bytes are little-endian CDR on any host.
+
+    :attr:`items` is the float64 item of every slot, message by message; :attr:`sec_items` the
+    uint32 item of each header's ``stamp.sec``; :attr:`spans` each message's bytes."""
+
+    def __init__(self, templates: Sequence[Template]) -> None:
+        data = bytearray()
+        items: list[int] = []
+        secs: list[int] = []
+        self.spans: list[tuple[int, int]] = []
+        for template in templates:
+            data += bytes(-(len(data) + CDR_HEADER_SIZE) % 8)  # the data after the header 8-aligned
+            start = len(data)
+            items += [(start + offset) // 8 for offset in template.doubles]
+            if template.stamp is not None:
+                secs.append((start + template.stamp) // 4)
+            data += template.data
+            self.spans.append((start, len(data)))
+        data += bytes(-len(data) % 8)
+        self.buffer: npt.NDArray[np.uint8] = np.frombuffer(bytes(data), dtype=np.uint8).copy()
+        self.float64 = self.buffer.view("<f8")  # little endian, as the encapsulation header says
+        self.uint32 = self.buffer.view("<u4")
+        self.items: npt.NDArray[np.intp] = np.asarray(items, dtype=np.intp)
+        self.sec_items: npt.NDArray[np.intp] = np.asarray(secs, dtype=np.intp)
+        view = self.buffer.data  # a memoryview of the bytes
+        self._views = [view[start:end] for start, end in self.spans]
+
+    def write(self, values: FloatArray, sec: int, nanosec: int) -> None:
+        """One sample: ``values`` into the slots (in :attr:`items` order), the stamp into every
+        header (``sec`` an int32, written in two's complement)."""
+        self.float64[self.items] = values
+        self.uint32[self.sec_items] = sec & 0xFFFFFFFF
+        self.uint32[self.sec_items + 1] = nanosec
+
+    def payloads(self) -> list[bytes]:
+        """Every message's bytes as last written, in order (copies)."""
+        return [bytes(view) for view in self._views]
+
+    def encode(self, values: FloatArray, time_ns: npt.ArrayLike) -> list[npt.NDArray[np.uint8]]:
+        """``k`` samples (``values`` ``(k, slots)``, stamps ``time_ns`` int64 ns): for each
+        message, its ``(k, size)`` bytes, row ``i`` sample ``i``."""
+        count = values.shape[0]
+        rows = np.tile(self.buffer, (count, 1))
+        rows.view("<f8")[:, self.items] = values
+        if self.sec_items.size:
+            sec, nanosec = np.divmod(np.asarray(time_ns, dtype=np.int64), 1_000_000_000)
+            words = rows.view("<u4")
+            words[:, self.sec_items] = (sec & 0xFFFFFFFF).astype(np.uint32)[:, None]
+            words[:, self.sec_items + 1] = nanosec.astype(np.uint32)[:, None]
+        return [rows[:, start:end] for start, end in self.spans]
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,7 @@ from rclpy.qos import qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
 
 from manip_kinematics import outputs as contract
+from manip_kinematics.cdr import TemplateError
 from manip_kinematics.description import Robot
 from manip_kinematics.external import WrenchConvention
 from manip_kinematics.external_inputs import (
@@ -33,7 +34,8 @@ from manip_kinematics.external_inputs import (
     parse_wrench_stamped,
 )
 from manip_kinematics.messages import MESSAGE_TYPES, ExternalOutputMessages, diagnostic_status
-from manip_kinematics.outputs import Outputs, external_topics
+from manip_kinematics.output_table import external_topics, selected_topics
+from manip_kinematics.outputs import Outputs
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -68,21 +70,16 @@ class ExternalWiring:
         tool = None
         if settings["tool_wrench.enabled"]:
             tool = ToolWrenchBuffer(robot, round(max_age_s * 1e9), max_abs, frame_prefix)
-        gates = {
-            contract.EXTERNAL_WRENCH_TOPIC: settings["publish_external_wrench"],
-            contract.EFFORT_RESIDUAL_TOPIC: settings["publish_effort_residual"],
-        }
-        topics = [t for t in external_topics(robot, frame_prefix) if gates[t.name]]
+        topics = selected_topics(external_topics(robot, frame_prefix), settings)
         self.loads = ExternalLoads(robot, tool, convention, estimate=bool(topics))
         #: Whether inputs with efforts need the Python path: the estimate from them is published.
         self.estimates = bool(topics)
         self.topics = topics
-        self.messages = ExternalOutputMessages(robot.joint_names, topics, serialized)
-        if serialized and topics:
-            mismatch = self.messages.matches_rclpy()
-            if mismatch:
-                node.get_logger().warning(f"external outputs as message objects: {mismatch}")
-                self.messages = ExternalOutputMessages(robot.joint_names, topics, serialized=False)
+        try:
+            self.messages = ExternalOutputMessages(robot.joint_names, topics, serialized)
+        except TemplateError as error:
+            node.get_logger().warning(f"external outputs as message objects: {error}")
+            self.messages = ExternalOutputMessages(robot.joint_names, topics, serialized=False)
         self._publishers = [
             node.create_publisher(
                 MESSAGE_TYPES[t.type],

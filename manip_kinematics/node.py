@@ -52,7 +52,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
 from manip_kinematics import outputs as contract
-from manip_kinematics.cdr import JointStateLayout, RawJointState, parse_joint_state
+from manip_kinematics.cdr import JointStateLayout, RawJointState, TemplateError, parse_joint_state
 from manip_kinematics.description import RigidBody, Robot, load_description
 from manip_kinematics.diagnostics import NodeState, Reporter
 from manip_kinematics.errors import DescriptionError, JointStateError, Problem
@@ -65,7 +65,7 @@ from manip_kinematics.messages import (
     diagnostic_status,
     stamp_message,
 )
-from manip_kinematics import kernel
+from manip_kinematics import kernel, output_table
 from manip_kinematics.names import renamed
 from manip_kinematics.outputs import Topic, WrenchFrame, output_topics
 from manip_kinematics.params import (
@@ -159,25 +159,8 @@ def spin_until_shutdown(executor: Executor, context: Any = None) -> None:
 
 
 def selected_topics(topics: Sequence[Topic], flags: dict[str, Any]) -> list[Topic]:
-    """The topics the ``publish_*`` flags keep: ``publish_unstamped`` gates Twist/Accel,
-    ``publish_stamped`` their stamped twins, ``publish_local`` (together with those) the
-    gripper-axes forms, ``publish_reactions`` reactions/*, ``publish_efforts`` joint_efforts."""
-    local = {contract.TWIST_LOCAL_TOPIC, contract.ACCEL_LOCAL_TOPIC,
-             contract.TWIST_LOCAL_STAMPED_TOPIC, contract.ACCEL_LOCAL_STAMPED_TOPIC}
-    keep = []
-    for topic in topics:
-        if topic.name.startswith(contract.REACTIONS_PREFIX):
-            wanted = flags["publish_reactions"]
-        elif topic.name == contract.EFFORTS_TOPIC:
-            wanted = flags["publish_efforts"]
-        else:
-            stamped = topic.frame_id is not None
-            wanted = flags["publish_stamped"] if stamped else flags["publish_unstamped"]
-            if topic.name in local:
-                wanted = wanted and flags["publish_local"]
-        if wanted:
-            keep.append(topic)
-    return keep
+    """The topics whose output-table row's ``publish_*`` gates are all on in ``flags``."""
+    return output_table.selected_topics(topics, flags)
 
 
 def gripper_frame_hint(prefix: str, tip_link: str, gripper: str, offset: Sequence[float]) -> str:
@@ -485,15 +468,13 @@ class KinematicsNode(Node):
         return self._external
 
     def _output_messages(self, robot: Robot, topics: list[Topic]) -> OutputMessages:
-        """The serialized form when ``publish_serialized`` is on and its layout matches rclpy's
-        serialization of every topic; otherwise message objects (with a warning saying why)."""
-        if not self._settings["publish_serialized"]:
-            return OutputMessages(robot.joint_names, topics, self._wrench_frame)
-        messages = SerializedOutputMessages(robot.joint_names, topics, self._wrench_frame)
-        mismatch = messages.matches_rclpy()
-        if not mismatch:
-            return messages
-        self.get_logger().warning(f"publishing message objects: {mismatch}")
+        """The serialized form when ``publish_serialized`` is on and rclpy's serialization of
+        every topic is a template; otherwise message objects (with a warning saying why)."""
+        if self._settings["publish_serialized"]:
+            try:
+                return SerializedOutputMessages(robot.joint_names, topics, self._wrench_frame)
+            except TemplateError as error:
+                self.get_logger().warning(f"publishing message objects: {error}")
         return OutputMessages(robot.joint_names, topics, self._wrench_frame)
 
     @property

@@ -21,7 +21,6 @@ a workspace.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import Enum
 
 import numpy as np
 import numpy.typing as npt
@@ -34,16 +33,45 @@ from manip_kinematics.kinetostatics import (
     SampleReactionWork,
     frame_reactions,
 )
-from manip_kinematics.names import topic_tokens
+from manip_kinematics.output_table import (  # the topic contract, re-exported
+    ACCEL_LOCAL_STAMPED_TOPIC,
+    ACCEL_LOCAL_TOPIC,
+    ACCEL_STAMPED_TOPIC,
+    ACCEL_STAMPED_TYPE,
+    ACCEL_TOPIC,
+    ACCEL_TYPE,
+    EFFORT_RESIDUAL_TOPIC,
+    EFFORTS_TOPIC,
+    EXTERNAL_WRENCH_TOPIC,
+    GRIPPER_FIELDS,
+    INPUT_TOPIC,
+    JOINT_STATE_TYPE,
+    REACTIONS_PREFIX,
+    TOOL_WRENCH_TOPIC,
+    TWIST_LOCAL_STAMPED_TOPIC,
+    TWIST_LOCAL_TOPIC,
+    TWIST_STAMPED_TOPIC,
+    TWIST_STAMPED_TYPE,
+    TWIST_TOPIC,
+    TWIST_TYPE,
+    WRENCH_STAMPED_TYPE,
+    Topic,
+    WrenchFrame,
+    external_topics,
+    output_topics,
+)
+
+__all__ = [
+    "ACCEL_LOCAL_STAMPED_TOPIC", "ACCEL_LOCAL_TOPIC", "ACCEL_STAMPED_TOPIC", "ACCEL_STAMPED_TYPE",
+    "ACCEL_TOPIC", "ACCEL_TYPE", "EFFORT_RESIDUAL_TOPIC", "EFFORTS_TOPIC", "EXTERNAL_WRENCH_TOPIC",
+    "GRIPPER_FIELDS", "INPUT_TOPIC", "JOINT_STATE_TYPE", "REACTIONS_PREFIX", "TOOL_WRENCH_TOPIC",
+    "TWIST_LOCAL_STAMPED_TOPIC", "TWIST_LOCAL_TOPIC", "TWIST_STAMPED_TOPIC", "TWIST_STAMPED_TYPE",
+    "TWIST_TOPIC", "TWIST_TYPE", "WRENCH_STAMPED_TYPE", "Outputs", "Topic", "Workspace",
+    "WrenchFrame", "compute_outputs", "external_topics", "make_workspace", "output_topics",
+    "wrench_arrays",
+]
 
 FloatArray = npt.NDArray[np.float64]
-
-
-class WrenchFrame(Enum):
-    """Axes the reaction wrenches are expressed in. The moment is always about the joint origin."""
-
-    LINK = "link"
-    BASE = "base"
 
 
 @dataclass(frozen=True)
@@ -123,104 +151,9 @@ def compute_outputs(
     return Outputs(gripper, frame_reactions(links, T, Tdd))
 
 
-# --- topic contract (relative names: they remap and namespace cleanly) --------------------------
-
-INPUT_TOPIC = "joint_states"
-TWIST_TOPIC = "gripper/twist"
-ACCEL_TOPIC = "gripper/accel"
-TWIST_LOCAL_TOPIC = "gripper/twist_local"
-ACCEL_LOCAL_TOPIC = "gripper/accel_local"
-TWIST_STAMPED_TOPIC = "gripper/twist_stamped"
-ACCEL_STAMPED_TOPIC = "gripper/accel_stamped"
-TWIST_LOCAL_STAMPED_TOPIC = "gripper/twist_local_stamped"
-ACCEL_LOCAL_STAMPED_TOPIC = "gripper/accel_local_stamped"
-EFFORTS_TOPIC = "joint_efforts"
-REACTIONS_PREFIX = "reactions/"
-
-TWIST_TYPE = "geometry_msgs/msg/Twist"
-ACCEL_TYPE = "geometry_msgs/msg/Accel"
-TWIST_STAMPED_TYPE = "geometry_msgs/msg/TwistStamped"
-ACCEL_STAMPED_TYPE = "geometry_msgs/msg/AccelStamped"
-WRENCH_STAMPED_TYPE = "geometry_msgs/msg/WrenchStamped"
-JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
-
-
-GRIPPER_FIELDS: dict[str, tuple[str, str]] = {
-    TWIST_TOPIC: ("velocity", "omega"),
-    ACCEL_TOPIC: ("acceleration", "epsilon"),
-    TWIST_LOCAL_TOPIC: ("velocity_local", "omega_local"),
-    ACCEL_LOCAL_TOPIC: ("acceleration_local", "epsilon_local"),
-    TWIST_STAMPED_TOPIC: ("velocity", "omega"),
-    ACCEL_STAMPED_TOPIC: ("acceleration", "epsilon"),
-    TWIST_LOCAL_STAMPED_TOPIC: ("velocity_local", "omega_local"),
-    ACCEL_LOCAL_STAMPED_TOPIC: ("acceleration_local", "epsilon_local"),
-}
-"""Gripper topic -> the :class:`GripperMotion` fields of its (linear, angular) parts."""
-
-
-@dataclass(frozen=True)
-class Topic:
-    """One output topic: relative name, ROS type name, and the ``frame_id`` its header carries
-    (``None`` for unstamped types)."""
-
-    name: str
-    type: str
-    frame_id: str | None
-
-
-def output_topics(
-    robot: Robot, wrench_frame: WrenchFrame = WrenchFrame.LINK, frame_prefix: str = ""
-) -> list[Topic]:
-    """Every topic the node publishes, in publication order.
-
-    Stamped gripper twins carry the base frame (``*_stamped``) or the gripper frame
-    (``*_local_stamped``). ``reactions/<joint>`` carries the frame of the link that joint moves,
-    or the base frame when ``wrench_frame`` is ``BASE``; ``<joint>`` is the joint's topic-name
-    token (:func:`~manip_kinematics.names.topic_tokens`: the name itself when it is a valid
-    token). ``joint_efforts`` carries the base frame. Every frame id is ``frame_prefix + name``,
-    a plain concatenation with no separator added, as robot_state_publisher prefixes each frame
-    it publishes (``frame_prefix`` parameter).
-    """
-    base, tip = frame_prefix + robot.base_frame, frame_prefix + robot.gripper.name
-    topics = [
-        Topic(TWIST_TOPIC, TWIST_TYPE, None),
-        Topic(ACCEL_TOPIC, ACCEL_TYPE, None),
-        Topic(TWIST_LOCAL_TOPIC, TWIST_TYPE, None),
-        Topic(ACCEL_LOCAL_TOPIC, ACCEL_TYPE, None),
-        Topic(TWIST_STAMPED_TOPIC, TWIST_STAMPED_TYPE, base),
-        Topic(ACCEL_STAMPED_TOPIC, ACCEL_STAMPED_TYPE, base),
-        Topic(TWIST_LOCAL_STAMPED_TOPIC, TWIST_STAMPED_TYPE, tip),
-        Topic(ACCEL_LOCAL_STAMPED_TOPIC, ACCEL_STAMPED_TYPE, tip),
-    ]
-    for joint, token in zip(robot.joints, topic_tokens(robot.joint_names)):
-        frame = frame_prefix + joint.link.name if wrench_frame is WrenchFrame.LINK else base
-        topics.append(Topic(REACTIONS_PREFIX + token, WRENCH_STAMPED_TYPE, frame))
-    topics.append(Topic(EFFORTS_TOPIC, JOINT_STATE_TYPE, base))
-    return topics
-
-
 def wrench_arrays(outputs: Outputs, wrench_frame: WrenchFrame) -> tuple[FloatArray, FloatArray]:
     """Reaction force and moment, ``(N, n, 3)`` each, in the chosen axes."""
     r = outputs.reactions
     if wrench_frame is WrenchFrame.LINK:
         return r.force_local, r.moment_local
     return r.force, r.moment
-
-
-# --- loads from outside the arm (issue 14; docs/external_loads.md) ------------------------------
-
-TOOL_WRENCH_TOPIC = "tool_wrench"
-"""Input: ``geometry_msgs/WrenchStamped``, a wrench on the gripper (a wrist F/T sensor)."""
-EXTERNAL_WRENCH_TOPIC = "gripper/external_wrench"
-EFFORT_RESIDUAL_TOPIC = "joint_efforts_residual"
-
-
-def external_topics(robot: Robot, frame_prefix: str = "") -> list[Topic]:
-    """The topics published for samples whose JointState carries a finite effort for every joint:
-    ``gripper/external_wrench`` (the estimated wrench on the gripper, gripper frame: force at M,
-    moment about M, gripper axes) and ``joint_efforts_residual`` (measured minus model efforts,
-    base frame as ``joint_efforts``). Frame ids are prefixed as in :func:`output_topics`."""
-    return [
-        Topic(EXTERNAL_WRENCH_TOPIC, WRENCH_STAMPED_TYPE, frame_prefix + robot.gripper.name),
-        Topic(EFFORT_RESIDUAL_TOPIC, JOINT_STATE_TYPE, frame_prefix + robot.base_frame),
-    ]

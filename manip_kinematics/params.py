@@ -29,6 +29,7 @@ from rclpy.parameter import Parameter
 
 from manip_kinematics.description import RigidBody, parse_body
 from manip_kinematics.errors import DescriptionError, Problem, ProblemsError
+from manip_kinematics.output_table import TABLE, Output, gates
 
 ParameterValue = str | bool | int | float | list[float]
 
@@ -129,6 +130,13 @@ def _parameter_type(default: ParameterValue) -> int:
 
 # --- the table -------------------------------------------------------------------------------
 
+
+def gate_specs(table: Sequence[Output] = TABLE, estimate: bool = False) -> tuple[ParameterSpec, ...]:
+    """The ``publish_*`` parameters of the output table's rows (``estimate`` rows or the others),
+    in order of first use: name, default and description from each :class:`Gate`."""
+    return tuple(ParameterSpec(g.name, g.default, g.description) for g in gates(table, estimate))
+
+
 SOURCE_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec("description", "angular_3dof",
                   "Robot description: a YAML file path or a bundled name (angular_3dof, spherical_3dof, "
@@ -164,11 +172,7 @@ OUTPUT_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec("input_qos", "reliable",
                   "QoS of the joint_states subscription: reliable (depth 10) or sensor_data (best effort).",
                   choices=INPUT_QOS_CHOICES),
-    ParameterSpec("publish_unstamped", True, "Publish gripper/twist, gripper/accel (and their _local forms)."),
-    ParameterSpec("publish_local", True, "Publish the gripper-axes forms (*_local, *_local_stamped)."),
-    ParameterSpec("publish_stamped", True, "Publish the stamped twins (*_stamped, *_local_stamped)."),
-    ParameterSpec("publish_reactions", True, "Publish reactions/<joint> (WrenchStamped)."),
-    ParameterSpec("publish_efforts", True, "Publish joint_efforts (JointState)."),
+    *gate_specs(),  # publish_unstamped, publish_local, ...: the output table's gates
     ParameterSpec("publish_serialized", True,
                   "Publish the outputs as serialized (CDR) messages laid out once, checked against rclpy's "
                   "serializer at start-up (message objects if the check fails); false: message objects.",),
@@ -200,12 +204,7 @@ EXTERNAL_SPECS: tuple[ParameterSpec, ...] = (
                   "gripper; a compensated wrist sensor's tool-on-sensor reading) or by_gripper "
                   "(the gripper's wrench on the environment; its negative).",
                   choices=WRENCH_CONVENTIONS),
-    ParameterSpec("publish_external_wrench", True,
-                  "Publish gripper/external_wrench (WrenchStamped, gripper frame), estimated from "
-                  "the measured efforts, for inputs with a finite effort for every joint."),
-    ParameterSpec("publish_effort_residual", True,
-                  "Publish joint_efforts_residual (JointState: measured minus model efforts) for "
-                  "inputs with a finite effort for every joint."),
+    *gate_specs(estimate=True),  # publish_external_wrench, publish_effort_residual
 )
 
 #: Ranges of the stream parameters (their defaults come from ``StreamConfig``).

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 
 from manip_kinematics.description import load_description
 from manip_kinematics.external_inputs import (
@@ -202,8 +202,15 @@ def test_wrench_stamped_reader_leaves_other_encodings_to_rclpy():
 def test_estimate_topics_serialized_layout_matches_rclpy(name):
     robot = load_description(name)
     topics = external_topics(robot, "arm/")
+    rng = np.random.default_rng(3)
+    values = rng.normal(size=6), *rng.normal(size=(3, robot.dof))
     for subset in (topics, topics[:1], topics[1:]):
-        assert ExternalOutputMessages(robot.joint_names, subset).matches_rclpy(seed=3) == ""
+        serialized = ExternalOutputMessages(robot.joint_names, subset)
+        objects = ExternalOutputMessages(robot.joint_names, subset, serialized=False)
+        for form in (serialized, objects):
+            form.fill(Time(sec=7, nanosec=8), *values)
+        for payload, message in zip(serialized.payloads(), objects.payloads(), strict=True):
+            assert deserialize_message(payload, type(message)) == message
 
 
 def test_apply_takes_outputs_with_spare_rows_as_the_compiled_path_hands_them_out():

@@ -132,9 +132,10 @@ def test_message_objects_carry_the_same_outputs_as_serialized_messages(ros):
 
 
 def test_node_publishes_message_objects_when_the_serialized_layout_does_not_match(ros, monkeypatch):
-    from manip_kinematics.messages import SerializedOutputMessages
+    from manip_kinematics import messages
 
-    monkeypatch.setattr(SerializedOutputMessages, "matches_rclpy", lambda self, seed=0: "gripper/twist: differs")
+    real = messages.serialize_message  # a middleware whose bytes are not little-endian CDR
+    monkeypatch.setattr(messages, "serialize_message", lambda m: b"\0\0\0\0" + bytes(real(m))[4:])
     node = ros.kinematics_node(description="angular_3dof")
     assert not node.publishes_serialized
     collector, expected, last, _ = run_constant_acceleration(ros, node, node.robot, 100.0)

@@ -275,9 +275,9 @@ def test_output_bag_values_match_pinocchio_through_rosbags_and_rclpy(cubic_run):
 
 
 @pytest.mark.parametrize("wrench_frame", list(WrenchFrame))
-def test_output_bytes_equal_what_the_node_serialises(wrench_frame):
+def test_output_bytes_equal_what_the_node_serialises(wrench_frame, tmp_path):
     rclpy_serialization = pytest.importorskip("rclpy.serialization")
-    from manip_kinematics.messages import OutputMessages, stamp_message
+    from manip_kinematics.messages import OutputMessages, SerializedOutputMessages, stamp_message
     from manip_kinematics.outputs import compute_outputs
     from manip_kinematics.tools import bagio
 
@@ -288,11 +288,13 @@ def test_output_bytes_equal_what_the_node_serialises(wrench_frame):
     outputs = compute_outputs(robot, q, qd, qdd)
     topics = output_topics(robot, wrench_frame)
     node_messages = OutputMessages(robot.joint_names, topics, wrench_frame)
-    store = bagio.typestore()
-    encoded = {t.name: bagio.build_template(store, t, robot.joint_names).encode(
-        bagio.topic_values(t, outputs, wrench_frame, robot.joint_names, q, qd), stamps) for t in topics}
+    node_bytes = SerializedOutputMessages(robot.joint_names, topics, wrench_frame)
+    writer = bagio.OutputBagWriter(tmp_path / "bag", robot, wrench_frame)
+    encoded = dict(zip((t.name for t in topics), writer.encode(outputs, q, qd, stamps), strict=True))
     for k in range(len(stamps)):
         node_messages.fill(outputs, stamp_message(int(stamps[k])), q[k], qd[k], sample=k)
+        node_bytes.fill(outputs, stamp_message(int(stamps[k])), q[k], qd[k], sample=k)
+        assert [encoded[t.name][k].tobytes() for t in topics] == node_bytes.payloads()
         for name, message in node_messages.messages():
             ours = encoded[name][k].tobytes()
             theirs = bytes(rclpy_serialization.serialize_message(message))
@@ -348,9 +350,7 @@ def test_batch_mcap_writer_writes_the_same_file_as_rosbags_write(tmp_path):
     topics = contract.output_topics(robot)
     outputs = compute_outputs(robot, q, qd, qdd)
     wrench_frame = contract.WrenchFrame.LINK
-    rows = [bagio.build_template(store, t, robot.joint_names).encode(
-        bagio.topic_values(t, outputs, wrench_frame, robot.joint_names, q, qd), stamps)
-        for t in topics]
+    rows = bagio.OutputBagWriter(tmp_path / "unused", robot, wrench_frame).encode(outputs, q, qd, stamps)
     plain = Writer(single, version=9, storage_plugin=StoragePlugin.MCAP)
     plain.open()
     connections = [plain.add_connection("/" + t.name, t.type, typestore=store,

@@ -10,7 +10,6 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from manip_kinematics import outputs as contract
 from manip_kinematics.tools import ToolError, require
 
 FloatArray = npt.NDArray[np.float64]
@@ -29,11 +28,6 @@ DEFAULT_DESCRIPTION = "angular_3dof"
 DEFAULT_CHUNK = 20_000
 #: rosbag2 storage plugins the reader understands.
 SUPPORTED_STORAGE = ("sqlite3", "mcap")
-
-# (linear, angular) GripperMotion attributes of each gripper topic: the node's mapping
-# (manip_kinematics.messages); tests check the bytes against that module's messages.
-GRIPPER_FIELDS = contract.GRIPPER_FIELDS
-
 
 class BagError(ToolError):
     """A bag cannot be read or written; the message names the bag, topic or message."""

@@ -13,21 +13,34 @@ already-serialised messages (the recorder).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from manip_kinematics import outputs as contract
+from manip_kinematics.cdr import (
+    FLOAT_SENTINEL,
+    NANOSEC_SENTINEL,
+    SEC_SENTINEL,
+    MessageBuffer,
+    Template,
+    TemplateError,
+)
 from manip_kinematics.description import Robot
-from manip_kinematics.names import topic_tokens
-from manip_kinematics.outputs import Outputs, Topic, WrenchFrame, wrench_arrays
+from manip_kinematics.output_table import (
+    MESSAGES,
+    TABLE,
+    FillPlan,
+    Topic,
+    WrenchFrame,
+    output_topics,
+)
+from manip_kinematics.outputs import Outputs
 from manip_kinematics.tools import require
 from manip_kinematics.tools.bag_common import (
     BAG_VERSION,
-    GRIPPER_FIELDS,
     INFINITE_NS,
     NS_PER_S,
     PUBLISHER_DEPTH,
@@ -42,135 +55,45 @@ IntArray = npt.NDArray[np.int64]
 
 # --- serialisation templates ---------------------------------------------------------------------
 
-_FLOAT_MARKER = 2.0**49 + 0.125  # marker k = _FLOAT_MARKER + k: exact, distinct 8-byte patterns
-_SEC_MARKER = 0x5EC0_C0DE
-_NANOSEC_MARKER = 0x0AC0_FFEE
+
+def rosbags_message(store: Any, type_name: str, fields: Mapping[str, Any]) -> Any:
+    """A rosbags message of ``type_name`` with the nested ``fields`` set, every other field its
+    default (0, ``""``, empty), built from the typestore's field definitions."""
+    nodetype = require("rosbags.interfaces").Nodetype
+    _, definitions = store.fielddefs[type_name]
+    values: dict[str, Any] = {}
+    for name, (kind, detail) in definitions:
+        given = fields.get(name)
+        if kind == nodetype.NAME:
+            values[name] = rosbags_message(store, detail, given or {})
+        elif kind == nodetype.BASE:
+            values[name] = given if given is not None else ("" if detail[0] == "string" else 0)
+        elif kind == nodetype.SEQUENCE and detail[0][0] == nodetype.BASE:
+            if detail[0][1][0] == "string":
+                values[name] = list(given or [])
+            else:
+                values[name] = np.array(given or [], dtype=np.float64)
+        else:
+            raise BagError(f"{type_name}.{name}: no template for this field kind")
+    return store.types[type_name](**values)
 
 
-class MessageTemplate:
-    """A message type whose CDR bytes are fixed except for ``slots`` float64 values and an
-    optional header stamp; ``encode`` writes ``k`` samples into ``k`` copies of the template."""
-
-    def __init__(self, serialized: bytes, slots: int, stamped: bool) -> None:
-        self.template = np.frombuffer(serialized, dtype=np.uint8).copy()
-        self.slots = slots
-        self.float_offsets = [
-            self._find(np.float64(_FLOAT_MARKER + k).tobytes()) for k in range(slots)
-        ]
-        self.stamp_offsets = (
-            (
-                self._find(np.int32(_SEC_MARKER).tobytes()),
-                self._find(np.uint32(_NANOSEC_MARKER).tobytes()),
-            )
-            if stamped
-            else None
-        )
-
-    def _find(self, pattern: bytes) -> int:
-        data = self.template.tobytes()
-        offset = data.find(pattern)
-        if offset < 0 or data.find(pattern, offset + 1) >= 0:
-            raise AssertionError(
-                f"marker {pattern.hex()} not found exactly once in the message template"
-            )
-        return offset
-
-    def encode(self, values: FloatArray, time_ns: IntArray | None) -> npt.NDArray[np.uint8]:
-        """``(k, size)`` bytes: row ``i`` is the message with ``values[i]`` (``(k, slots)``) and
-        header stamp ``time_ns[i]``."""
-        count = values.shape[0]
-        rows = np.tile(self.template, (count, 1))
-        floats = (
-            np.ascontiguousarray(values, dtype="<f8").view(np.uint8).reshape(count, self.slots, 8)
-        )
-        for k, offset in enumerate(self.float_offsets):
-            rows[:, offset:offset + 8] = floats[:, k]
-        if self.stamp_offsets is not None:
-            assert time_ns is not None
-            sec, nanosec = np.divmod(np.asarray(time_ns, dtype=np.int64), NS_PER_S)
-            sec_off, nsec_off = self.stamp_offsets
-            rows[:, sec_off:sec_off + 4] = sec.astype("<i4").view(np.uint8).reshape(count, 4)
-            rows[:, nsec_off:nsec_off + 4] = (
-                nanosec.astype("<u4").view(np.uint8).reshape(count, 4)
-            )
-        return rows
-
-
-def _markers(start: int, count: int) -> list[float]:
-    return [_FLOAT_MARKER + k for k in range(start, start + count)]
-
-
-def build_template(store: Any, topic: Topic, joint_names: Sequence[str]) -> MessageTemplate:
-    """The :class:`MessageTemplate` of one output topic (see :func:`topic_values` for slots)."""
-    types = store.types
-    vector = types["geometry_msgs/msg/Vector3"]
-    header = None
-    if topic.frame_id is not None:
-        header = types["std_msgs/msg/Header"](
-            stamp=types["builtin_interfaces/msg/Time"](sec=_SEC_MARKER, nanosec=_NANOSEC_MARKER),
-            frame_id=topic.frame_id,
-        )
-    m = _markers(0, 6)
-    linear, angular = vector(*m[:3]), vector(*m[3:])
-    n = len(joint_names)
-    if topic.type in (contract.TWIST_TYPE, contract.ACCEL_TYPE):
-        message, slots = types[topic.type](linear=linear, angular=angular), 6
-    elif topic.type == contract.TWIST_STAMPED_TYPE:
-        message, slots = (
-            types[topic.type](
-                header=header, twist=types[contract.TWIST_TYPE](linear=linear, angular=angular)
-            ),
-            6,
-        )
-    elif topic.type == contract.ACCEL_STAMPED_TYPE:
-        message, slots = (
-            types[topic.type](
-                header=header, accel=types[contract.ACCEL_TYPE](linear=linear, angular=angular)
-            ),
-            6,
-        )
-    elif topic.type == contract.WRENCH_STAMPED_TYPE:
-        wrench = types["geometry_msgs/msg/Wrench"](force=linear, torque=angular)
-        message, slots = types[topic.type](header=header, wrench=wrench), 6
-    elif topic.type == contract.JOINT_STATE_TYPE:
-        arrays = [np.array(_markers(k * n, n), dtype=np.float64) for k in range(3)]
-        message = types[topic.type](
-            header=header,
-            name=list(joint_names),
-            position=arrays[0],
-            velocity=arrays[1],
-            effort=arrays[2],
-        )
-        slots = 3 * n
-    else:
-        raise ValueError(f"no template for topic {topic.name!r} ({topic.type})")
-    serialized = bytes(store.serialize_cdr(message, topic.type))
-    return MessageTemplate(serialized, slots, header is not None)
-
-
-def topic_values(
-    topic: Topic,
-    outputs: Outputs,
-    wrench_frame: WrenchFrame,
-    joint_names: Sequence[str],
-    q: FloatArray,
-    qd: FloatArray,
-) -> FloatArray:
-    """The template slots of ``topic`` for every sample, ``(N, slots)``: ``(linear, angular)``
-    for gripper topics (:data:`GRIPPER_FIELDS`), ``(force, torque)`` for ``reactions/<joint>``,
-    ``(q, qd, effort)`` for ``joint_efforts`` -- the node's mapping."""
-    g = outputs.gripper
-    if topic.name in GRIPPER_FIELDS:
-        linear, angular = GRIPPER_FIELDS[topic.name]
-        return np.concatenate([getattr(g, linear), getattr(g, angular)], axis=1)
-    if topic.name.startswith(contract.REACTIONS_PREFIX):
-        tokens = topic_tokens(joint_names)
-        joint = tokens.index(topic.name[len(contract.REACTIONS_PREFIX):])
-        force, moment = wrench_arrays(outputs, wrench_frame)
-        return np.concatenate([force[:, joint], moment[:, joint]], axis=1)
-    if topic.type == contract.JOINT_STATE_TYPE:
-        return np.concatenate([q, qd, outputs.reactions.effort], axis=1)
-    raise ValueError(f"no values for topic {topic.name!r} ({topic.type})")
+def bag_buffer(store: Any, plan: FillPlan, joint_names: Sequence[str]) -> MessageBuffer:
+    """The templates of ``plan``'s topics, each serialised once by rosbags with its sentinel
+    message (:meth:`~manip_kinematics.output_table.FillPlan.sentinel_message`), in one
+    :class:`~manip_kinematics.cdr.MessageBuffer`."""
+    templates = []
+    for index, topic in enumerate(plan.topics):
+        fields = plan.sentinel_message(index, joint_names, FLOAT_SENTINEL,
+                                       (SEC_SENTINEL, NANOSEC_SENTINEL))
+        message = rosbags_message(store, topic.type, fields)
+        serialized = bytes(store.serialize_cdr(message, topic.type))
+        try:
+            templates.append(Template.locate(serialized, plan.slot_counts[index],
+                                             MESSAGES[topic.type].header))
+        except TemplateError as error:
+            raise BagError(f"{topic.name}: {error}") from None
+    return MessageBuffer(templates)
 
 
 # --- writing -------------------------------------------------------------------------------------
@@ -287,8 +210,8 @@ class RawBagWriter:
 
 
 class OutputBagWriter:
-    """The node's output topics (``output_topics(robot, wrench_frame, frame_prefix)``, under
-    ``namespace``), optionally with the input JointState topic, in an MCAP rosbag2. Frame ids are
+    """The node's output topics (``output_topics(robot, wrench_frame, frame_prefix)``, or
+    ``topics`` of the output table, under ``namespace``) in an MCAP rosbag2. Frame ids are
     ``frame_prefix + name``, as the node's ``frame_prefix`` parameter makes them."""
 
     def __init__(
@@ -298,16 +221,19 @@ class OutputBagWriter:
         wrench_frame: WrenchFrame = WrenchFrame.LINK,
         namespace: str = "/",
         frame_prefix: str = "",
+        topics: Sequence[Topic] | None = None,
     ) -> None:
         self.robot = robot
         self.wrench_frame = wrench_frame
         self.bag = RawBagWriter(path)
-        self.topics = contract.output_topics(robot, wrench_frame, frame_prefix)
+        if topics is None:
+            topics = output_topics(robot, wrench_frame, frame_prefix)
+        self.topics = list(topics)
         self.joint_names = robot.joint_names
         self.namespace = namespace
-        self._templates = [
-            build_template(self.bag.store, t, self.joint_names) for t in self.topics
-        ]
+        rows = [row for row in TABLE if not row.estimate]
+        self.plan = FillPlan(rows, self.topics, robot.dof, wrench_frame)
+        self._buffer = bag_buffer(self.bag.store, self.plan, self.joint_names)
         self._connections: list[Any] = []
 
     def __enter__(self) -> OutputBagWriter:
@@ -322,15 +248,18 @@ class OutputBagWriter:
     def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
         self.bag.__exit__(exc_type, exc, tb)
 
+    def encode(
+        self, outputs: Outputs, q: FloatArray, qd: FloatArray, time_ns: IntArray
+    ) -> list[npt.NDArray[np.uint8]]:
+        """Every topic's messages of ``N`` samples, ``(N, size)`` bytes each, in topic order."""
+        plan = self.plan
+        extended = plan.extended(plan.gather_many(outputs), {"q": q, "qd": qd})
+        return self._buffer.encode(extended[:, plan.pick], time_ns)
+
     def write(
         self, outputs: Outputs, q: FloatArray, qd: FloatArray, time_ns: IntArray, bag_ns: IntArray
     ) -> None:
         """Write ``N`` samples: for each sample every topic in publication order, header stamps
         ``time_ns`` and bag timestamps ``bag_ns``."""
-        encoded = [
-            template.encode(
-                topic_values(topic, outputs, self.wrench_frame, self.joint_names, q, qd), time_ns
-            )
-            for topic, template in zip(self.topics, self._templates)
-        ]
+        encoded = self.encode(outputs, q, qd, time_ns)
         self.bag.write_batch(self._connections, encoded, np.asarray(bag_ns, dtype=np.int64))

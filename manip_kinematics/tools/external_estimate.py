@@ -19,12 +19,13 @@ from manip_kinematics import outputs as contract
 from manip_kinematics.cdr import parse_joint_state
 from manip_kinematics.description import Robot
 from manip_kinematics.external import chain_frames, estimate_external_wrench, gripper_jacobian
-from manip_kinematics.outputs import Outputs, external_topics
+from manip_kinematics.output_table import TABLE, FillPlan, external_topics
+from manip_kinematics.outputs import Outputs
 from manip_kinematics.tools.bagio import (
     JointStateBag,
     RawBagWriter,
     absolute_topic,
-    build_template,
+    bag_buffer,
     find_connections,
     open_reader,
     qos_profile,
@@ -108,7 +109,8 @@ class EstimateWriter:
     ) -> None:
         self.bag, self.robot = bag, robot
         self.topics = external_topics(robot, frame_prefix)
-        self._templates = [build_template(bag.store, t, robot.joint_names) for t in self.topics]
+        self.plan = FillPlan([r for r in TABLE if r.estimate], self.topics, robot.dof)
+        self._buffer = bag_buffer(bag.store, self.plan, robot.joint_names)
         self._connections: list[Any] = []
         self.namespace = namespace
         self.estimates = 0
@@ -153,10 +155,10 @@ class EstimateWriter:
                 self.bag.add_topic(absolute_topic(t.name, self.namespace), t.type, qos)
                 for t in self.topics
             ]
-        values = [wrench, np.concatenate([q[rows], qd[rows], residual], axis=1)]
-        encoded = [
-            template.encode(v, time_ns[rows]) for template, v in zip(self._templates, values)
-        ]
+        extended = self.plan.extended(np.zeros((rows.size, 0)), {
+            "external_force": wrench[:, :3], "external_moment": wrench[:, 3:],
+            "q": q[rows], "qd": qd[rows], "effort_residual": residual})
+        encoded = self._buffer.encode(extended[:, self.plan.pick], time_ns[rows])
         self.bag.write_batch(self._connections, encoded, np.asarray(bag_ns, dtype=np.int64)[rows])
         self.estimates += int(rows.size)
         self.damped += int((estimate.damping[finite] > 0).sum())
