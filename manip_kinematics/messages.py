@@ -38,7 +38,8 @@ from manip_kinematics.cdr import (
     Template,
     TemplateError,
 )
-from manip_kinematics.output_table import MESSAGES, TABLE, FillPlan, Output, Topic, WrenchFrame
+from manip_kinematics.fill_plan import FillPlan
+from manip_kinematics.output_table import MESSAGES, TABLE, Output, Topic, WrenchFrame
 from manip_kinematics.outputs import Outputs, wrench_arrays
 
 FloatArray = npt.NDArray[np.float64]
@@ -137,7 +138,7 @@ class _Objects:
         self.messages: list[Any] = []
         self.headers: list[Any] = []
         self.vectors: list[Any] = []
-        self.arrays: list[tuple[Any, str, IndexArray]] = []  # (holder, field, row indices)
+        self.arrays: list[tuple[Any, str, IndexArray | slice]] = []  # (holder, field, indices)
         picks: list[IndexArray] = []
         for index, topic in enumerate(plan.topics):
             shape = MESSAGES[topic.type]
@@ -149,7 +150,7 @@ class _Objects:
             for path, indices in zip(shape.fields, plan.fields[index]):
                 holder, name = _resolve(message, path)
                 if shape.per_joint:
-                    self.arrays.append((holder, name, indices))
+                    self.arrays.append((holder, name, _as_slice(indices)))
                 else:
                     self.vectors.append(getattr(holder, name))
                     picks.append(indices)
@@ -165,6 +166,13 @@ class _Objects:
             header.stamp = stamp
         for holder, name, indices in self.arrays:
             setattr(holder, name, extended[indices].tolist())
+
+
+def _as_slice(indices: IndexArray) -> IndexArray | slice:
+    """Return ``indices`` as a slice when they are a run (a view is cheaper than a copy)."""
+    if indices.size and np.array_equal(indices, np.arange(indices[0], indices[0] + indices.size)):
+        return slice(int(indices[0]), int(indices[0]) + indices.size)
+    return indices
 
 
 def _buffer(plan: FillPlan, joint_names: Sequence[str]) -> MessageBuffer:
@@ -207,7 +215,13 @@ class OutputMessages:
                              len(self.joint_names), wrench_frame)
         if self.plan.given != ('q', 'qd'):
             raise ValueError(f'per-sample rows take q and qd only, not {self.plan.given}')
-        self.row_size = self.plan.row_size  # length of a :meth:`gather` row
+        self.row_size = size = self.plan.row_size  # length of a :meth:`gather` row
+        # the extended row [gather row | q | qd] of the sample being filled
+        self._extended = np.zeros(self.plan.size)
+        self._row = self._extended[:size]
+        self._q = self._extended[size:size + len(self.joint_names)]
+        self._qd = self._extended[size + len(self.joint_names):]
+        self._gather = self.plan.gather
         self._build()
 
     def _build(self) -> None:
@@ -234,12 +248,15 @@ class OutputMessages:
         each), then the reaction forces and moments in ``wrench_frame`` axes (``3 n`` each),
         then the efforts (``n``), as the table's rows use them first.
         """
-        return self.plan.gather(outputs, sample)
+        return self._gather(outputs, sample)
 
     def fill(self, outputs: Outputs, stamp: Time, q: FloatArray, qd: FloatArray,
              sample: int = 0) -> None:
         """Write sample ``sample`` of ``outputs`` and the header ``stamp`` into every message."""
-        self.fill_row(self.plan.gather(outputs, sample), stamp, q, qd)
+        self._gather(outputs, sample, self._row)
+        self._q[:] = q
+        self._qd[:] = qd
+        self._write(stamp)
 
     def fill_finite(self, outputs: Outputs, stamp: Time, q: FloatArray, qd: FloatArray,
                     sample: int = 0) -> bool:
@@ -248,15 +265,24 @@ class OutputMessages:
 
         Otherwise write nothing and return False.
         """
-        row = self.plan.gather(outputs, sample)
+        row = self._gather(outputs, sample, self._row)
         if not np.isfinite(row).all():
             return False
-        self.fill_row(row, stamp, q, qd)
+        self._q[:] = q
+        self._qd[:] = qd
+        self._write(stamp)
         return True
 
     def fill_row(self, row: FloatArray, stamp: Time, q: FloatArray, qd: FloatArray) -> None:
         """Write a :meth:`gather` row, the header ``stamp`` and ``q``, ``qd`` into the messages."""
-        self._objects.write(np.concatenate((row, q, qd)), stamp)
+        self._row[:] = row
+        self._q[:] = q
+        self._qd[:] = qd
+        self._write(stamp)
+
+    def _write(self, stamp: Time) -> None:
+        """Write the extended row and ``stamp`` into the messages."""
+        self._objects.write(self._extended, stamp)
 
 
 @dataclass(frozen=True)
@@ -324,9 +350,9 @@ class SerializedOutputMessages(OutputMessages):
                                4 * self._sec_items, items[in_q], items[in_qd], none, size,
                                items, pick)
 
-    def fill_row(self, row: FloatArray, stamp: Time, q: FloatArray, qd: FloatArray) -> None:
-        """Write a :meth:`gather` row, the header ``stamp`` and ``q``, ``qd`` into the bytes."""
-        self._float64[self._items] = np.concatenate((row, q, qd))[self._pick]
+    def _write(self, stamp: Time) -> None:
+        """Write the extended row and ``stamp`` into the bytes."""
+        self._float64[self._items] = self._extended[self._pick]
         self._uint32[self._sec_items] = stamp.sec & 0xFFFFFFFF  # int32 in two's complement
         self._uint32[self._sec_items + 1] = stamp.nanosec
 

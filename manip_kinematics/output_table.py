@@ -13,10 +13,11 @@ From the table derive, for a robot:
 - the topics (:func:`output_topics`, :func:`external_topics`): names, types and frame ids;
 - what the ``publish_*`` flags keep (:func:`selected_topics`), and the gates themselves
   (:func:`gates`: name, default, description; ``params.py`` declares them);
-- where every number goes (:class:`FillPlan`): the flat row of values one sample fills, the
-  message fields each part of it lands in, and the *sentinel message* of each topic, which a
-  library serializer turns into that topic's CDR template (:mod:`manip_kinematics.cdr`): rclpy's
-  for the live node (``messages.py``), rosbags' for the bags (``tools/bag_writer.py``);
+- where every number goes (:class:`~manip_kinematics.fill_plan.FillPlan`): the flat row of
+  values one sample fills, the message fields each part of it lands in, and the *sentinel
+  message* of each topic, which a library serializer turns into that topic's CDR template
+  (:mod:`manip_kinematics.cdr`): rclpy's for the live node (``messages.py``), rosbags' for the
+  bags (``tools/bag_writer.py``);
 - the topics that carry a value (:func:`carrying`; the report of a recorded bag reads those).
 
 No ROS here. docs/outputs.md adds a row, step by step.
@@ -29,17 +30,10 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-import numpy.typing as npt
-
 from manip_kinematics.names import topic_tokens
 
-if TYPE_CHECKING:  # outputs.py imports this module
+if TYPE_CHECKING:
     from manip_kinematics.description import Robot
-    from manip_kinematics.outputs import Outputs
-
-FloatArray = npt.NDArray[np.float64]
-IndexArray = npt.NDArray[np.intp]
 
 
 class WrenchFrame(Enum):
@@ -432,110 +426,3 @@ GRIPPER_FIELDS: dict[str, tuple[str, str]] = {
     if all(SOURCES[v].field.startswith('gripper.') for v in row.value)
 }
 """Gripper topic -> the :class:`GripperMotion` fields of its (linear, angular) parts."""
-
-
-# --- where every number goes ---------------------------------------------------------------------
-
-
-def _size(shape: Shape, dof: int) -> int:
-    return {Shape.VECTOR: 3, Shape.JOINT_VECTORS: 3 * dof, Shape.JOINTS: dof}[shape]
-
-
-class FillPlan:
-    """
-    Where every number of ``topics`` comes from, for ``dof`` joints.
-
-    One sample's values lie in one flat row, the *extended row*: first the values ``Outputs``
-    holds (:attr:`computed`, in first use over ``rows``: :meth:`gather` makes this part, the
-    *gather row*), then those the caller hands in (:attr:`given`, e.g. ``q``, ``qd``). ``rows``
-    are the table rows the row is laid out for (all the per-sample rows, or all the estimate
-    rows), so that a subset of topics shares the layout. :attr:`pick` lists, topic by topic and
-    field by field, the extended-row index of every float64 of the messages, in the order of
-    the sentinels of :meth:`sentinel_message`.
-    """
-
-    def __init__(self, rows: Sequence[Output], topics: Sequence[Topic], dof: int,
-                 wrench_frame: WrenchFrame = WrenchFrame.LINK) -> None:
-        self.topics = list(topics)
-        self.dof = dof
-        self.wrench_frame = wrench_frame
-        used: list[str] = []
-        for row in (*rows, *(t.row for t in self.topics if t.row is not None)):
-            used += [name for name in row.value if name not in used]
-        self.computed = tuple(name for name in used if SOURCES[name].field)
-        self.given = tuple(name for name in used if not SOURCES[name].field)
-        self.offsets: dict[str, int] = {}
-        offset = 0
-        for name in self.computed + self.given:
-            self.offsets[name] = offset
-            offset += _size(SOURCES[name].shape, dof)
-        self.row_size = sum(_size(SOURCES[name].shape, dof) for name in self.computed)
-        self.size = offset
-        self._fields = [tuple(s.field_for(wrench_frame).split('.')) for s in
-                        (SOURCES[name] for name in self.computed)]
-        self.fields: list[list[IndexArray]] = [self._topic_fields(t) for t in self.topics]
-        self.slot_counts = [sum(len(f) for f in fields) for fields in self.fields]
-        self.pick: IndexArray = np.concatenate(
-            [np.concatenate(f) for f in self.fields if f] or [np.zeros(0, dtype=np.intp)]
-        ).astype(np.intp)
-
-    def _topic_fields(self, topic: Topic) -> list[IndexArray]:
-        """Extended-row indices of each field of ``topic``."""
-        if topic.row is None:
-            raise ValueError(f'{topic.name}: not a topic of the output table')
-        out = []
-        for name in topic.row.value:
-            source, start = SOURCES[name], self.offsets[name]
-            if source.shape is Shape.JOINT_VECTORS:
-                start += 3 * topic.joint
-            size = self.dof if source.shape is Shape.JOINTS else 3
-            out.append(start + np.arange(size, dtype=np.intp))
-        return out
-
-    def gather(self, outputs: Outputs, sample: int = 0) -> FloatArray:
-        """Return the gather row of sample ``sample``: every computed value, in order."""
-        parts = [getattr(getattr(outputs, group), name)[sample] for group, name in self._fields]
-        return np.concatenate([p.ravel() for p in parts])
-
-    def gather_many(self, outputs: Outputs) -> FloatArray:
-        """Return the gather rows of every sample of ``outputs``, ``(N, row_size)``."""
-        parts = [getattr(getattr(outputs, group), name) for group, name in self._fields]
-        return np.concatenate([p.reshape(p.shape[0], -1) for p in parts], axis=1)
-
-    def extended(self, gathered: FloatArray, given: Mapping[str, npt.ArrayLike]) -> FloatArray:
-        """Return ``gathered`` (``(row_size,)`` or ``(N, row_size)``) with ``given`` after it."""
-        lead = gathered.shape[:-1]
-        parts = [gathered] + [np.asarray(given[name], dtype=np.float64).reshape(*lead, -1)
-                              for name in self.given]
-        return np.concatenate(parts, axis=-1)
-
-    def sentinel_message(self, index: int, joint_names: Sequence[str],
-                         first: float, stamp: tuple[int, int]) -> dict[str, Any]:
-        """
-        Return topic ``index``'s message as nested fields, its float64 slots ``first + k``.
-
-        ``k`` counts the topic's slots in :attr:`pick` order; the header (if any) carries
-        ``stamp`` ``(sec, nanosec)`` and the topic's frame id, a JointState the joint names.
-        Each backend builds it as its message class and serializes it once.
-        """
-        topic = self.topics[index]
-        shape = MESSAGES[topic.type]
-        fields: dict[str, Any] = {}
-        if shape.header:
-            fields['header'] = {'stamp': {'sec': stamp[0], 'nanosec': stamp[1]},
-                                'frame_id': topic.frame_id or ''}
-        if shape.per_joint:
-            fields['name'] = list(joint_names)
-        k = 0
-        for path, indices in zip(shape.fields, self.fields[index]):
-            values = [first + k + i for i in range(len(indices))]
-            k += len(indices)
-            *parents, last = path.split('.')
-            target = fields
-            for part in parents:
-                target = target.setdefault(part, {})
-            if shape.per_joint:
-                target[last] = values
-            else:
-                target[last] = dict(zip('xyz', values))
-        return fields

@@ -29,10 +29,10 @@ from manip_kinematics.cdr import (
     TemplateError,
 )
 from manip_kinematics.description import Robot
+from manip_kinematics.fill_plan import FillPlan
 from manip_kinematics.output_table import (
     MESSAGES,
     TABLE,
-    FillPlan,
     Topic,
     WrenchFrame,
     output_topics,

@@ -19,7 +19,8 @@ from manip_kinematics import outputs as contract
 from manip_kinematics.cdr import parse_joint_state
 from manip_kinematics.description import Robot
 from manip_kinematics.external import chain_frames, estimate_external_wrench, gripper_jacobian
-from manip_kinematics.output_table import TABLE, FillPlan, external_topics
+from manip_kinematics.fill_plan import FillPlan
+from manip_kinematics.output_table import TABLE, external_topics
 from manip_kinematics.outputs import Outputs
 from manip_kinematics.tools.bagio import (
     JointStateBag,
