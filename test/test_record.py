@@ -135,11 +135,56 @@ def test_recording_of_the_live_node_feeds_process_bag_and_the_report(ros, tmp_pa
 
 def test_nothing_recorded_is_an_error_and_leaves_no_bag(tmp_path, capsys):
     out = tmp_path / "rec"
-    code = main(["-o", str(out), "--duration", "0.3", "--namespace", "/nobody_publishes_here_%d" % id(out)])
+    code = main(["-o", str(out), "--duration", "0.3", "--wait", "0.5",
+                 "--namespace", "/nobody_publishes_here_%d" % id(out)])
     err = capsys.readouterr().err
     assert code == EXIT_BAD_INPUT
     assert "record_outputs: error: nothing recorded in 0.3 s" in err and "Traceback" not in err
+    assert "no message within the 0.5 s wait for the first one" in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_duration_counts_from_the_first_message_not_from_the_start(ros, tmp_path):
+    """The first message comes well after ``--duration`` has passed since the start (slow
+    discovery under load): the recording still gets it, and those after it."""
+    import threading
+    import time
+
+    from conftest import joint_state
+
+    from manip_kinematics.tools.record import record_outputs
+
+    duration = 0.3
+    result: dict[str, object] = {}
+
+    def run() -> None:
+        try:
+            result["counts"] = record_outputs(
+                tmp_path / "rec", duration=duration, wait=60.0, namespace=ros.namespace,
+                description="angular_3dof")
+        except Exception as error:  # noqa: BLE001 - reported by the assertion below
+            result["error"] = error
+
+    publisher = ros.node("late_feeder").create_publisher(
+        message_class(contract.JOINT_STATE_TYPE), contract.INPUT_TOPIC, 10)
+    started = time.monotonic()
+    recorder = threading.Thread(target=run)
+    recorder.start()
+    try:
+        # nothing is published until twice the duration has passed since the start
+        ros.wait_for(lambda: time.monotonic() > started + 2 * duration)
+        k = 0
+        while recorder.is_alive() and time.monotonic() < started + 60.0:
+            publisher.publish(joint_state(["phi", "theta1", "theta2"], 10 * NS + k, [0.1, 0.2, 0.3]))
+            k += 1
+            ros.wait_for(lambda: not recorder.is_alive(), timeout=0.01)
+    finally:
+        recorder.join(timeout=90.0)
+    assert "error" not in result, result.get("error")
+    counts = result["counts"]
+    assert isinstance(counts, dict) and counts[f"{ros.namespace}/joint_states"] > 0
+    recorded = read_raw(tmp_path / "rec")
+    assert len(recorded[f"{ros.namespace}/joint_states"]) == counts[f"{ros.namespace}/joint_states"]
 
 
 def test_a_report_that_would_replace_the_recording_is_refused_before_recording(tmp_path, capsys):

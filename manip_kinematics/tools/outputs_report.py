@@ -4,15 +4,14 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from operator import attrgetter
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from manip_kinematics import outputs as contract
 from manip_kinematics.description import Robot, load_description
-from manip_kinematics.names import topic_tokens
-from manip_kinematics.outputs import WrenchFrame
+from manip_kinematics.output_table import MESSAGES, Output, Topic, WrenchFrame, carrying, topics_of
 from manip_kinematics.tools import Progress, ToolError, input_paths, staged_directory
 from manip_kinematics.tools.bag_common import (
     DEFAULT_CHUNK,
@@ -36,8 +35,10 @@ from manip_kinematics.tools.report import (
 
 #: Most output stamps waiting for their last topic in --report-only (dropped messages).
 PENDING_LIMIT = 10_000
-#: Record key of a joint's reaction in --report-only (so a joint named "twist" is no clash).
-_REACTION_KEY = "reaction:"
+#: What the report reads from a bag of the outputs; the topics are the stamped rows of the
+#: output table that carry these values (samples of several topics join by stamp).
+REPORT_VALUES = ("velocity", "omega", "acceleration", "epsilon", "wrench_force", "wrench_moment",
+                 "q", "qd", "effort")
 
 
 def report_from_outputs_bag(
@@ -54,32 +55,28 @@ def report_from_outputs_bag(
 ) -> Summary:
     """Report, CSV and plots from a bag of the node's output topics (``record_outputs``).
 
-    Samples are joined by header stamp over ``gripper/twist_stamped`` (v_M, omega),
-    ``gripper/accel_stamped`` (a_M, epsilon), every ``reactions/<joint>`` and ``joint_efforts``
-    (q, qd, effort); a stamp missing on some topic (a dropped message) is left out and counted.
+    Samples are joined by header stamp over the stamped topics of the output table that carry
+    :data:`REPORT_VALUES`: ``gripper/twist_stamped`` (v_M, omega), ``gripper/accel_stamped``
+    (a_M, epsilon), every ``reactions/<joint>`` and ``joint_efforts`` (q, qd, effort); a stamp
+    missing on some topic (a dropped message) is left out and counted.
     ``wrench_frame`` only labels the CSV's force/moment axes (magnitudes do not depend on it).
     """
     robot = load_description(description)
     bag_dir, out_dir = Path(bag_dir), Path(out_dir)
-    names = {
-        "twist": absolute_topic(contract.TWIST_STAMPED_TOPIC, namespace),
-        "accel": absolute_topic(contract.ACCEL_STAMPED_TOPIC, namespace),
-        "efforts": absolute_topic(contract.EFFORTS_TOPIC, namespace),
-    }
-    types = {
-        "twist": contract.TWIST_STAMPED_TYPE,
-        "accel": contract.ACCEL_STAMPED_TYPE,
-        "efforts": contract.JOINT_STATE_TYPE,
-    }
-    for j, token in zip(robot.joint_names, topic_tokens(robot.joint_names)):
-        names[_REACTION_KEY + j] = absolute_topic(contract.REACTIONS_PREFIX + token, namespace)
-        types[_REACTION_KEY + j] = contract.WRENCH_STAMPED_TYPE
+    found = carrying(REPORT_VALUES)
+    missing = [name for name in REPORT_VALUES if name not in found]
+    if missing:
+        raise ToolError(f"no stamped row of the output table carries {', '.join(missing)}")
+    rows = list(dict.fromkeys(row for row, _ in found.values()))
+    topics = topics_of(rows, robot, wrench_frame)
+    names = {absolute_topic(t.name, namespace): t for t in topics}
+    efforts = absolute_topic(topics_of([found["effort"][0]], robot)[0].name, namespace)
     reader = open_reader(bag_dir)
     try:
-        by_key = {key: find_connections(reader, names[key], types[key], bag_dir) for key in names}
+        by_key = {key: find_connections(reader, key, t.type, bag_dir) for key, t in names.items()}
         key_of = {c.id: key for key, conns in by_key.items() for c in conns}
         connections = [c for conns in by_key.values() for c in conns]
-        expected = int(sum(c.msgcount for c in by_key["efforts"]))
+        expected = int(sum(c.msgcount for c in by_key[efforts]))
         with staged_directory(
             out_dir, force, input_paths(bag_dir, description), "process_bag"
         ) as stage:
@@ -87,7 +84,8 @@ def report_from_outputs_bag(
             bar = Progress("report", expected, progress)
             try:
                 report = LoadReport(robot, expected, wrench_frame, csv_file, csv_qdd=False)
-                incomplete = _stream_records(reader, connections, key_of, robot, report, bar, csv)
+                incomplete = _stream_records(reader, connections, key_of, robot, report, bar, csv,
+                                             _Values(found, names, robot))
             finally:
                 if csv_file is not None:
                     csv_file.close()
@@ -119,6 +117,7 @@ def _stream_records(
     report: LoadReport,
     bar: Progress,
     csv: bool,
+    values: _Values,
 ) -> int:
     """Join messages by stamp and feed complete samples to ``report`` in chunks; returns the
     number of stamps left out because a topic was missing."""
@@ -133,7 +132,7 @@ def _stream_records(
         if not complete:
             return
         complete.sort(key=lambda item: item[0])
-        _feed(complete, robot, report, first_ns, csv)
+        _feed(complete, values, report, first_ns, csv)
         bar.advance(len(complete))
         complete.clear()
 
@@ -165,31 +164,53 @@ def _stream_records(
     return incomplete + len(pending)
 
 
+class _Values:
+    """The report's values read back from joined records, by the rows of the output table that
+    carry them (:func:`~manip_kinematics.output_table.carrying`) and the field each fills."""
+
+    def __init__(
+        self, found: dict[str, tuple[Output, str]], names: dict[str, Topic], robot: Robot
+    ) -> None:
+        self._found = found
+        self._robot = robot
+        self._topics: dict[Output, list[str]] = {}
+        for name, topic in names.items():
+            assert topic.row is not None
+            self._topics.setdefault(topic.row, []).append(name)
+
+    def read(self, value: str, records: list[tuple[int, dict[str, Any]]]) -> np.ndarray:
+        """``value`` of every record: ``(k, 3)``, ``(k, n, 3)`` (per joint) or ``(k, n)``."""
+        row, field = self._found[value]
+        names = self._topics[row]
+        if MESSAGES[row.type].per_joint:  # a JointState: reordered by joint name
+            return np.array([_ordered(r[names[0]], self._robot.joint_names, field, names[0])
+                             for _, r in records])
+        get = attrgetter(field)
+        if row.per_joint:
+            return np.array([[_vec(get(r[name])) for name in names] for _, r in records])
+        return np.array([_vec(get(r[names[0]])) for _, r in records])
+
+
+def _vec(v: Any) -> list[float]:
+    return [v.x, v.y, v.z]
+
+
 def _feed(
     records: list[tuple[int, dict[str, Any]]],
-    robot: Robot,
+    values: _Values,
     report: LoadReport,
     first_ns: list[int],
     csv: bool,
 ) -> None:
-    def vec(v: Any) -> list[float]:
-        return [v.x, v.y, v.z]
-
     time_ns = np.array([s for s, _ in records], dtype=np.int64)
     if not first_ns:
         first_ns.append(int(time_ns[0]))
     t = (time_ns - first_ns[0]).astype(np.float64) / NS_PER_S
-    velocity = np.array([vec(r["twist"].twist.linear) for _, r in records])
-    omega = np.array([vec(r["twist"].twist.angular) for _, r in records])
-    acceleration = np.array([vec(r["accel"].accel.linear) for _, r in records])
-    epsilon = np.array([vec(r["accel"].accel.angular) for _, r in records])
-    keys = [_REACTION_KEY + j for j in robot.joint_names]
-    force = np.array([[vec(r[key].wrench.force) for key in keys] for _, r in records])
-    moment = np.array([[vec(r[key].wrench.torque) for key in keys] for _, r in records])
-    columns = [_ordered(r["efforts"], robot.joint_names) for _, r in records]
-    q = np.array([c[0] for c in columns])
-    qd = np.array([c[1] for c in columns])
-    effort = np.array([c[2] for c in columns])
+    read = values.read
+    velocity, omega = read("velocity", records), read("omega", records)
+    acceleration, epsilon = read("acceleration", records), read("epsilon", records)
+    force, moment = read("wrench_force", records), read("wrench_moment", records)
+    q, qd, effort = read("q", records), read("qd", records), read("effort", records)
     series = series_of_vectors(t, time_ns, velocity, acceleration, force, moment, effort)
     data = (
         CsvColumns(q, qd, None, velocity, omega, acceleration, epsilon, force, moment)
@@ -199,17 +220,15 @@ def _feed(
     report.add(series, data)
 
 
-def _ordered(message: Any, joints: Sequence[str]) -> tuple[list[float], list[float], list[float]]:
+def _ordered(message: Any, joints: Sequence[str], field: str, topic: str) -> list[float]:
+    """``field`` of a JointState ``message`` in the order of ``joints`` (zeros when the message
+    has no value per name in it)."""
     names = list(message.name)
     missing = [j for j in joints if j not in names]
     if missing:
-        raise BagError(f"joint_efforts names {names}, missing {missing} of the description")
-    index = [names.index(j) for j in joints]
-
-    def pick(values: Any) -> list[float]:
-        values = list(values)
-        return (
-            [float(values[i]) for i in index] if len(values) == len(names) else [0.0] * len(joints)
-        )
-
-    return pick(message.position), pick(message.velocity), pick(message.effort)
+        raise BagError(f"{topic.lstrip('/').rsplit('/', 1)[-1]} names {names}, "
+                       f"missing {missing} of the description")
+    values = list(getattr(message, field))
+    if len(values) != len(names):
+        return [0.0] * len(joints)
+    return [float(values[names.index(j)]) for j in joints]

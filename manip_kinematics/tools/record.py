@@ -1,8 +1,11 @@
 """``record_outputs``: record the node's topics into a rosbag2 where there is no ``ros2 bag``
 (pip-installed ROS), then optionally render the report and plots from the recording.
 
-    record_outputs -o BAG_DIR [--duration 5] [--description NAME_OR_PATH] [--wrench-frame link]
-                   [--namespace /] [--report REPORT_DIR] [--no-input]
+    record_outputs -o BAG_DIR [--duration 5] [--wait 10] [--description NAME_OR_PATH]
+                   [--wrench-frame link] [--namespace /] [--report REPORT_DIR] [--no-input]
+
+``--duration`` counts from the first message received (waited for ``--wait`` s at most), so
+that the time discovery takes is not taken from the recording.
 
 Topics: every topic of :func:`manip_kinematics.outputs.output_topics` plus the input
 ``joint_states`` (so ``process_bag`` can run on the same bag), resolved under ``--namespace``.
@@ -44,6 +47,8 @@ from manip_kinematics.tools import (
 from manip_kinematics.tools.bagio import RawBagWriter, absolute_topic, qos_profile
 
 DEFAULT_DURATION_S = 5.0
+#: Longest wait for the first message (s); the recording's clock starts at it.
+FIRST_MESSAGE_WAIT_S = 10.0
 #: Queue depth of the recording subscriptions (deep, so a burst is not dropped).
 RECORD_DEPTH = 1000
 #: Seconds between looks for publishers of topics not yet subscribed.
@@ -102,6 +107,7 @@ def make_recorder(bag: RawBagWriter, topics: Sequence[RecordedTopic], context: A
             self.wanted = list(topics)
             self.counts: dict[str, int] = {t.name: 0 for t in topics}
             self.type_mismatch: dict[str, str] = {}
+            self.first_message: float | None = None  # time.monotonic() of the first one
             self._recording: dict[str, Any] = {}
             self.create_timer(DISCOVERY_PERIOD_S, self.discover)
             self.discover()
@@ -139,6 +145,8 @@ def make_recorder(bag: RawBagWriter, topics: Sequence[RecordedTopic], context: A
             def write(raw: bytes) -> None:
                 self.bag.write(connection, clock.now().nanoseconds, raw)
                 self.counts[name] += 1
+                if self.first_message is None:
+                    self.first_message = time.monotonic()
 
             return write
 
@@ -155,11 +163,18 @@ def record_outputs(
     with_input: bool = True,
     force: bool = False,
     args: Sequence[str] | None = None,
+    wait: float = FIRST_MESSAGE_WAIT_S,
 ) -> dict[str, int]:
-    """Record for ``duration`` s (until Ctrl-C when ``duration <= 0``); returns messages per topic.
+    """Record for ``duration`` s from the first message (until Ctrl-C when ``duration <= 0``);
+    returns messages per topic.
 
-    An interrupted recording (Ctrl-C, external shutdown) is closed and kept: it is complete up to
-    that moment. Nothing recorded at all is an error (and no bag is left)."""
+    The clock starts when the first message arrives, not before discovery: on a loaded machine
+    finding the node's publishers can take longer than a short recording. The first message is
+    waited for at most ``wait`` s. An interrupted recording (Ctrl-C, external shutdown) is
+    closed and kept: it is complete up to that moment. Nothing recorded at all is an error (and
+    no bag is left)."""
+    if not wait > 0:
+        raise ToolError(f"--wait must be > 0 s, got {wait:g}")
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
@@ -175,12 +190,19 @@ def record_outputs(
             with RawBagWriter(stage / out_dir.name) as bag:
                 recorder = make_recorder(bag, topics, context)
                 executor.add_node(recorder)
-                print(f"record_outputs: recording {len(topics)} topics for "
-                      f"{'ever (Ctrl-C to stop)' if duration <= 0 else f'{duration:g} s'} -> {out_dir}", file=sys.stderr)
-                deadline = time.monotonic() + duration
+                length = ("ever (Ctrl-C to stop)" if duration <= 0 else
+                          f"{duration:g} s from the first message (waiting up to {wait:g} s for it)")
+                print(f"record_outputs: recording {len(topics)} topics for {length} -> {out_dir}",
+                      file=sys.stderr)
+                give_up = time.monotonic() + wait
                 try:
-                    while context.ok() and (duration <= 0 or time.monotonic() < deadline):
+                    while context.ok():
                         executor.spin_once(timeout_sec=SPIN_STEP_S)
+                        if duration <= 0:
+                            continue
+                        first = recorder.first_message
+                        if time.monotonic() >= (give_up if first is None else first + duration):
+                            break
                 except (KeyboardInterrupt, ExternalShutdownException):
                     print("record_outputs: stopped, closing the bag", file=sys.stderr)
                 counts = dict(recorder.counts)
@@ -190,10 +212,12 @@ def record_outputs(
                 if silent:
                     print(f"record_outputs: warning: no message on {', '.join(silent)}", file=sys.stderr)
                 if not any(counts.values()):
+                    domain = os.environ.get("ROS_DOMAIN_ID", "0")
                     raise ToolError(
-                        f"nothing recorded in {duration:g} s on {len(topics)} topics under namespace {namespace!r} "
-                        f"(is the node running, with the same ROS_DOMAIN_ID = {os.environ.get('ROS_DOMAIN_ID', '0')}?)"
-                    )
+                        f"nothing recorded in {duration:g} s: no message within the {wait:g} s "
+                        f"wait for the first one on {len(topics)} topics under namespace "
+                        f"{namespace!r} (is the node running, with the same ROS_DOMAIN_ID = "
+                        f"{domain}?)")
             _flatten(stage, out_dir.name)
     finally:
         if recorder is not None:
@@ -237,7 +261,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "-o", "--output", type=Path, required=True, help="bag directory to create; " + OUTPUT_HELP
     )
-    parser.add_argument("--duration", type=float, default=DEFAULT_DURATION_S, help="seconds to record (<= 0: until Ctrl-C)")
+    parser.add_argument("--duration", type=float, default=DEFAULT_DURATION_S,
+                        help="seconds to record from the first message (<= 0: until Ctrl-C)")
+    parser.add_argument("--wait", type=float, default=FIRST_MESSAGE_WAIT_S,
+                        help="seconds to wait for the first message before giving up "
+                             f"(default {FIRST_MESSAGE_WAIT_S:g})")
     parser.add_argument("--description", default="angular_3dof", help="the node's description (topic names per joint)")
     parser.add_argument("--wrench-frame", choices=[f.value for f in WrenchFrame], default="link",
                         help="the node's wrench_frame (frame ids of reactions/<joint>)")
@@ -266,6 +294,7 @@ def _main(argv: Sequence[str] | None) -> int:
     counts = record_outputs(
         args.output, duration=args.duration, description=args.description, wrench_frame=frame,
         namespace=args.namespace, with_input=not args.no_input, force=args.force, args=ros_args,
+        wait=args.wait,
     )
     print(f"record_outputs: {sum(counts.values())} messages -> {args.output}", file=sys.stderr)
     if args.report is not None:
