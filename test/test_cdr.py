@@ -1,7 +1,9 @@
-"""CDR JointState reading against rosbags' and rclpy's serializers; CdrWriter is checked through
-the node's serialized outputs (test_messages.py)."""
+"""CDR JointState reading against rosbags' and rclpy's serializers; the message templates
+(sentinels located, padding zeroed) and the buffer that fills them, against rosbags."""
 
 from __future__ import annotations
+
+import struct
 
 import numpy as np
 import pytest
@@ -12,7 +14,17 @@ from rosbags.typesys import Stores, get_typestore  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from manip_kinematics import outputs as contract  # noqa: E402
-from manip_kinematics.cdr import MAX_END_PADDING, header_stamp, parse_joint_state  # noqa: E402
+from manip_kinematics.cdr import (  # noqa: E402
+    FLOAT_SENTINEL,
+    MAX_END_PADDING,
+    NANOSEC_SENTINEL,
+    SEC_SENTINEL,
+    MessageBuffer,
+    Template,
+    TemplateError,
+    header_stamp,
+    parse_joint_state,
+)
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 NS = 1_000_000_000
@@ -103,3 +115,106 @@ def test_damaged_bytes_raise_value_error_only():
         except ValueError:
             refused += 1
     assert refused > 1000  # the damage was real
+
+
+# --- templates --------------------------------------------------------------------------------
+
+
+def sentinel_joint_state(names: list[str], frame_id: str) -> dict:
+    """A JointState with sentinel values, as nested fields in serialization order."""
+    n = len(names)
+    values = [FLOAT_SENTINEL + k for k in range(3 * n)]
+    return {"header": {"stamp": {"sec": SEC_SENTINEL, "nanosec": NANOSEC_SENTINEL},
+                       "frame_id": frame_id},
+            "name": names, "position": values[:n], "velocity": values[n:2 * n],
+            "effort": values[2 * n:]}
+
+
+def rosbags_joint_state(fields: dict) -> bytes:
+    types = STORE.types
+    header = types["std_msgs/msg/Header"](
+        stamp=types["builtin_interfaces/msg/Time"](**fields["header"]["stamp"]),
+        frame_id=fields["header"]["frame_id"])
+    message = types[contract.JOINT_STATE_TYPE](
+        header=header, name=fields["name"],
+        **{k: np.array(fields[k]) for k in ("position", "velocity", "effort")})
+    return bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE))
+
+
+def padding_of(data: bytes) -> list[int]:
+    """The bytes rosbags' reader does not depend on: changing one leaves the message as rosbags
+    reads and rewrites it unchanged (an independent definition of the padding)."""
+    found = []
+    for i in range(4, len(data)):
+        probe = bytearray(data)
+        probe[i] ^= 0xA5
+        try:
+            again = bytes(STORE.serialize_cdr(
+                STORE.deserialize_cdr(bytes(probe), contract.JOINT_STATE_TYPE),
+                contract.JOINT_STATE_TYPE))
+        except Exception:  # noqa: BLE001 - a byte the reader needs
+            continue
+        if again == data:
+            found.append(i)
+    return found
+
+
+@pytest.mark.parametrize(("names", "frame_id"), [
+    (["a", "bb", "ccc"], ""), (["shoulder_pan_joint", "elbow"], "base_link"), (["j"], "ü/x"),
+])
+def test_zero_padding_zeroes_what_the_serializer_left_in_the_padding(names, frame_id):
+    fields = sentinel_joint_state(names, frame_id)
+    clean = rosbags_joint_state(fields)
+    padding = padding_of(clean)
+    assert padding  # these layouts have alignment padding
+    dirty = bytearray(clean)
+    for i in padding:
+        dirty[i] = 0x5A  # as Fast CDR leaves what its buffer held
+    template = Template.locate(bytes(dirty), 3 * len(names), stamped=True)
+    assert template.zero_padding(fields).data == clean
+    assert Template.locate(clean, 3 * len(names), stamped=True).zero_padding(fields).data == clean
+
+
+def test_zero_padding_refuses_bytes_the_fields_do_not_explain():
+    fields = sentinel_joint_state(["a", "bb"], "base")
+    data = bytearray(rosbags_joint_state(fields))
+    data[data.find(b"bb\0")] = ord("x")  # a name that is not the one serialized
+    template = Template.locate(bytes(data), 6, stamped=True)
+    with pytest.raises(TemplateError, match="string 'bb' not at offset"):
+        template.zero_padding(fields)
+
+
+def test_locate_finds_every_sentinel_once_or_says_what_is_wrong():
+    fields = sentinel_joint_state(["a", "bb"], "base")
+    data = rosbags_joint_state(fields)
+    template = Template.locate(data, 6, stamped=True)
+    assert [struct.unpack_from("<d", data, o)[0] for o in template.doubles] == \
+        [FLOAT_SENTINEL + k for k in range(6)]
+    assert struct.unpack_from("<iI", data, template.stamp) == (SEC_SENTINEL, NANOSEC_SENTINEL)
+    with pytest.raises(TemplateError, match="not found at a 8-aligned offset"):
+        Template.locate(data, 7, stamped=True)  # one slot more than the message has
+    twice = fields | {"effort": fields["position"]}
+    with pytest.raises(TemplateError, match="found more than once"):
+        Template.locate(rosbags_joint_state(twice), 2, stamped=True)
+    big_endian = b"\x00\x00" + data[2:]
+    with pytest.raises(TemplateError, match="not little-endian CDR"):
+        Template.locate(big_endian, 6, stamped=True)
+
+
+def test_a_buffer_writes_one_sample_as_it_encodes_many():
+    templates = [Template.locate(rosbags_joint_state(sentinel_joint_state(names, frame)),
+                                 3 * len(names), stamped=True)
+                 for names, frame in ((["a", "bb"], "base"), (["ccc"], "x"))]
+    buffer = MessageBuffer(templates)
+    rng = np.random.default_rng(1)
+    values = rng.normal(size=(3, buffer.items.size))
+    stamps = np.array([1, 1_700_000_000_123_456_789, (2**31 - 1) * NS + 999_999_999])
+    encoded = buffer.encode(values, stamps)
+    for k in range(3):
+        sec, nanosec = divmod(int(stamps[k]), NS)
+        buffer.write(values[k], sec, nanosec)
+        assert [rows[k].tobytes() for rows in encoded] == buffer.payloads()
+        first = STORE.deserialize_cdr(buffer.payloads()[0], contract.JOINT_STATE_TYPE)
+        assert (first.header.stamp.sec, first.header.stamp.nanosec) == (sec, nanosec)
+        np.testing.assert_array_equal(first.velocity, values[k, 2:4])
+        assert first.name == ["a", "bb"] and first.header.frame_id == "base"
