@@ -90,6 +90,17 @@ class PerTopicMessages:
                 message.effort = outputs.reactions.effort[sample].tolist()
 
 
+def outputs_finite(outputs: Any, wrench_frame: Any) -> bool:
+    """The finite check the node used before the gather: one ``isfinite`` over every output."""
+    from manip_kinematics.outputs import wrench_arrays
+
+    g = outputs.gripper
+    force, moment = wrench_arrays(outputs, wrench_frame)
+    arrays = (g.velocity, g.acceleration, g.omega, g.epsilon, g.velocity_local, g.acceleration_local,
+              g.omega_local, g.epsilon_local, force, moment, outputs.reactions.effort)
+    return bool(np.isfinite(np.concatenate([a.ravel() for a in arrays])).all())
+
+
 def _flatten(message: Any) -> list[float]:
     """Every float field of a message, depth first (to compare two fills)."""
     out: list[float] = []
@@ -124,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     from builtin_interfaces.msg import Time
 
     from manip_kinematics.description import load_description
-    from manip_kinematics.messages import OutputMessages, SerializedOutputMessages, outputs_finite
+    from manip_kinematics.messages import OutputMessages, SerializedOutputMessages
     from manip_kinematics.outputs import WrenchFrame, compute_outputs, make_workspace
     from manip_kinematics.outputs import output_topics
 

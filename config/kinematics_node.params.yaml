@@ -25,7 +25,7 @@
     publish_stamped: true            # gripper/*_stamped twins
     publish_reactions: true          # reactions/<joint>
     publish_efforts: true            # joint_efforts
-    publish_serialized: true         # publish CDR bytes laid out once (checked at start-up); false: message objects
+    publish_serialized: true         # publish CDR bytes laid out once by rclpy; false: message objects
     executor: single                 # single (SingleThreadedExecutor) | events (EventsExecutor, less CPU per input)
     compute_path: auto               # auto (compiled kernel if built, else numpy + warning) | numpy | compiled
     publish_external_wrench: true    # gripper/external_wrench, for inputs with efforts of every joint

@@ -40,7 +40,7 @@ from manip_kinematics.cdr import (
 )
 from manip_kinematics.fill_plan import FillPlan
 from manip_kinematics.output_table import MESSAGES, TABLE, Output, Topic, WrenchFrame
-from manip_kinematics.outputs import Outputs, wrench_arrays
+from manip_kinematics.outputs import Outputs
 
 FloatArray = npt.NDArray[np.float64]
 IndexArray = npt.NDArray[np.intp]
@@ -119,16 +119,6 @@ def rclpy_template(type_name: str, fields: Mapping[str, Any], slots: int,
     except Exception:  # noqa: BLE001 - whatever rclpy raises, the zeroed bytes are not it
         pass
     return template  # the middleware's bytes as they are: a template all the same
-
-
-def outputs_finite(outputs: Outputs, wrench_frame: WrenchFrame) -> bool:
-    """Return whether every published number of ``outputs`` is finite (one ``isfinite``)."""
-    g = outputs.gripper
-    force, moment = wrench_arrays(outputs, wrench_frame)
-    arrays = (g.velocity, g.acceleration, g.omega, g.epsilon, g.velocity_local,
-              g.acceleration_local, g.omega_local, g.epsilon_local, force, moment,
-              outputs.reactions.effort)
-    return bool(np.isfinite(np.concatenate([a.ravel() for a in arrays])).all())
 
 
 class _Objects:
