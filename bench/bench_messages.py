@@ -1,5 +1,7 @@
-"""Micro-benchmark of the node's message filling against the per-topic fill it replaced, in the
-same run, with the one-sample ``compute_outputs`` for scale.
+"""
+Micro-benchmark of the node's message filling against the per-topic fill it replaced.
+
+In the same run, with the one-sample ``compute_outputs`` for scale.
 
     .venv/bin/python bench/bench_messages.py [--quick] [--json F]
 
@@ -24,45 +26,54 @@ block; ratios are within the run. The script also checks that both fills write t
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 import json
 import os
+from pathlib import Path
 import statistics
 import sys
 import time
-from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-ROBOT = "ur5e"
+ROBOT = 'ur5e'
 SEED = 7
 STATES = 64
 
 
 class PerTopicMessages:
-    """The fill the node used before the gather (same messages, same layout): per topic, a
-    ``set_vector`` (``tolist`` and three sets) for each of its two vectors, and the header stamp."""
+    """
+    The fill the node used before the gather (same messages, same layout): per topic.
+
+    A ``set_vector`` (``tolist`` and three sets) for each of its two vectors, and the header stamp.
+    """
 
     def __init__(self, joint_names: Any, topics: Any, wrench_frame: Any) -> None:
         from manip_kinematics.messages import MESSAGE_TYPES
         from manip_kinematics.outputs import GRIPPER_FIELDS, JOINT_STATE_TYPE, REACTIONS_PREFIX
 
         self.wrench_frame = wrench_frame
-        self.slots: list[tuple[Any, ...]] = []  # (topic name, message, linear, angular, header, joint)
+        self.slots: list[tuple[Any, ...]] = (
+            []
+        )  # (topic name, message, linear, angular, header, joint)
         reaction_index = {REACTIONS_PREFIX + name: i for i, name in enumerate(joint_names)}
         for topic in topics:
             message = MESSAGE_TYPES[topic.type]()
-            header = getattr(message, "header", None)
+            header = getattr(message, 'header', None)
             if header is not None:
-                header.frame_id = topic.frame_id or ""
+                header.frame_id = topic.frame_id or ''
             if topic.name in GRIPPER_FIELDS:
-                body = getattr(message, "twist", None) or getattr(message, "accel", None) or message
+                body = (
+                    getattr(message, 'twist', None) or getattr(message, 'accel', None) or message
+                )
                 self.slots.append((topic.name, message, body.linear, body.angular, header, -1))
             elif topic.name in reaction_index:
                 w = message.wrench
-                self.slots.append((topic.name, message, w.force, w.torque, header, reaction_index[topic.name]))
+                self.slots.append(
+                    (topic.name, message, w.force, w.torque, header, reaction_index[topic.name])
+                )
             elif topic.type == JOINT_STATE_TYPE:
                 message.name = list(joint_names)
                 self.slots.append((topic.name, message, None, None, header, -1))
@@ -91,13 +102,26 @@ class PerTopicMessages:
 
 
 def outputs_finite(outputs: Any, wrench_frame: Any) -> bool:
-    """The finite check the node used before the gather: one ``isfinite`` over every output."""
+    """
+    Return the finite check the node used before the gather: one ``isfinite`` over every output.
+    """
     from manip_kinematics.outputs import wrench_arrays
 
     g = outputs.gripper
     force, moment = wrench_arrays(outputs, wrench_frame)
-    arrays = (g.velocity, g.acceleration, g.omega, g.epsilon, g.velocity_local, g.acceleration_local,
-              g.omega_local, g.epsilon_local, force, moment, outputs.reactions.effort)
+    arrays = (
+        g.velocity,
+        g.acceleration,
+        g.omega,
+        g.epsilon,
+        g.velocity_local,
+        g.acceleration_local,
+        g.omega_local,
+        g.epsilon_local,
+        force,
+        moment,
+        outputs.reactions.effort,
+    )
     return bool(np.isfinite(np.concatenate([a.ravel() for a in arrays])).all())
 
 
@@ -108,15 +132,21 @@ def _flatten(message: Any) -> list[float]:
         value = getattr(message, name)
         if isinstance(value, float):
             out.append(value)
-        elif hasattr(value, "get_fields_and_field_types"):
+        elif hasattr(value, 'get_fields_and_field_types'):
             out += _flatten(value)
         elif not isinstance(value, (str, int)):
             out += [v for v in value if isinstance(v, float)]
     return out
 
 
-def _block_median(variants: dict[str, Callable[[int], None]], blocks: int, calls: int) -> dict[str, float]:
-    """µs per call of each variant: median over ``blocks`` blocks of ``calls`` calls, variants interleaved."""
+def _block_median(
+    variants: dict[str, Callable[[int], None]], blocks: int, calls: int
+) -> dict[str, float]:
+    """
+    µs per call of each variant: median over ``blocks`` blocks of ``calls`` calls.
+
+    Variants interleaved.
+    """
     times: dict[str, list[float]] = {name: [] for name in variants}
     for _ in range(blocks):
         for name, run in variants.items():
@@ -128,9 +158,9 @@ def _block_median(variants: dict[str, Callable[[int], None]], blocks: int, calls
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--json", type=Path)
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--quick', action='store_true')
+    parser.add_argument('--json', type=Path)
     args = parser.parse_args(argv)
     from builtin_interfaces.msg import Time
 
@@ -155,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     before.fill(outputs[3], stamp, states[3][0], states[3][1])
     assert now.fill_finite(outputs[3], stamp, states[3][0], states[3][1])
     for (_, old), (_, new) in zip([(s[0], s[1]) for s in before.slots], now.messages()):
-        assert _flatten(old) == _flatten(new), "fills differ"
+        assert _flatten(old) == _flatten(new), 'fills differ'
 
     def fill_before(k: int) -> None:
         o = outputs[k % STATES]
@@ -166,34 +196,43 @@ def main(argv: list[str] | None = None) -> int:
         now.fill_finite(outputs[k % STATES], stamp, states[k % STATES][0], states[k % STATES][1])
 
     def fill_serialized(k: int) -> None:
-        serialized.fill_finite(outputs[k % STATES], stamp, states[k % STATES][0], states[k % STATES][1])
+        serialized.fill_finite(
+            outputs[k % STATES], stamp, states[k % STATES][0], states[k % STATES][1]
+        )
         serialized.payloads()
 
     blocks, calls = (5, 500) if args.quick else (9, 2000)
-    print(f"# message fill and one-sample compute_outputs, {ROBOT}, {len(topics)} topics  "
+    print(f'# message fill and one-sample compute_outputs, {ROBOT}, {len(topics)} topics  '
           f"{time.strftime('%Y-%m-%d %H:%M %Z')}")
-    print("load average before: %.2f %.2f %.2f" % os.getloadavg())
-    fills = _block_median({"fill, per topic (before)": fill_before, "fill_finite, gathered objects": fill_now,
-                           "fill_finite + payloads, serialized (deployed)": fill_serialized}, blocks, calls)
+    print('load average before: %.2f %.2f %.2f' % os.getloadavg())
+    fills = _block_median(
+        {
+            'fill, per topic (before)': fill_before,
+            'fill_finite, gathered objects': fill_now,
+            'fill_finite + payloads, serialized (deployed)': fill_serialized,
+        },
+        blocks,
+        calls,
+    )
 
     workspace = make_workspace(robot)  # as the node keeps one
     computes: dict[str, Callable[[int], None]] = {
-        "compute_outputs, all outputs": lambda k: compute_outputs(workspace, *states[k % STATES]),
+        'compute_outputs, all outputs': lambda k: compute_outputs(workspace, *states[k % STATES]),
     }
     compute = _block_median(computes, blocks, calls // 2)
 
-    print("\n| step | µs per input | ratio to the first row of its group |\n|---|---|---|")
+    print('\n| step | µs per input | ratio to the first row of its group |\n|---|---|---|')
     results = {}
     for group in (fills, compute):
         first = next(iter(group.values()))
         for name, value in group.items():
-            print(f"| {name} | {value:.1f} | {value / first:.2f} |")
+            print(f'| {name} | {value:.1f} | {value / first:.2f} |')
             results[name] = value
-    print("\nload average after: %.2f %.2f %.2f" % os.getloadavg())
+    print('\nload average after: %.2f %.2f %.2f' % os.getloadavg())
     if args.json:
         args.json.write_text(json.dumps(results, indent=2))
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

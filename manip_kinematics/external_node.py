@@ -1,8 +1,10 @@
-"""The node's wiring of the loads from outside the arm (issue 14): the ``tool_wrench``
-subscription, the ``gripper/external_wrench`` and ``joint_efforts_residual`` publishers and their
-/diagnostics status. A thin rclpy adapter over :mod:`manip_kinematics.external_inputs`; the node
-calls :meth:`ExternalWiring.adjust` on every batch of samples and :meth:`ExternalWiring.publish`
-after each sample's outputs.
+"""
+The node's wiring of the loads from outside the arm (issue 14): the ``tool_wrench`` subscription.
+
+The ``gripper/external_wrench`` and ``joint_efforts_residual`` publishers and their /diagnostics
+status. A thin rclpy adapter over :mod:`manip_kinematics.external_inputs`; the node calls
+:meth:`ExternalWiring.adjust` on every batch of samples and :meth:`ExternalWiring.publish` after
+each sample's outputs.
 
 ``tool_wrench`` is read as raw bytes
 (:func:`~manip_kinematics.external_inputs.parse_wrench_stamped`) on a best-effort
@@ -15,27 +17,26 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-import numpy.typing as npt
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
-from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
-from rclpy.serialization import deserialize_message
-
 from manip_kinematics import outputs as contract
 from manip_kinematics.cdr import TemplateError
 from manip_kinematics.description import Robot
 from manip_kinematics.external import WrenchConvention
 from manip_kinematics.external_inputs import (
     ExternalLoads,
+    parse_wrench_stamped,
     SampleEstimate,
     ToolWrenchBuffer,
-    parse_wrench_stamped,
 )
-from manip_kinematics.messages import MESSAGE_TYPES, ExternalOutputMessages, diagnostic_status
+from manip_kinematics.messages import diagnostic_status, ExternalOutputMessages, MESSAGE_TYPES
 from manip_kinematics.output_table import external_topics, selected_topics
 from manip_kinematics.outputs import Outputs
+import numpy as np
+import numpy.typing as npt
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -44,12 +45,14 @@ OUTPUT_DEPTH = 10
 
 
 class ExternalWiring:
-    """The tool wrench input and the estimate's outputs of one node, for ``robot``.
+    """
+    The tool wrench input and the estimate's outputs of one node, for ``robot``.
 
     ``settings``: the values of :data:`manip_kinematics.params.EXTERNAL_SPECS`; ``max_age_s`` and
     ``max_abs`` the stream's ``max_age`` and ``limits.max_abs_effort``; ``receive_time_ns`` the
     node's clock (for zero stamps); ``publisher_events``/``subscription_events`` the node's event
-    callbacks factories (one incompatible-QoS warning per entity)."""
+    callbacks factories (one incompatible-QoS warning per entity).
+    """
 
     def __init__(
         self,
@@ -66,9 +69,9 @@ class ExternalWiring:
     ) -> None:
         self._node = node
         self._receive_time_ns = receive_time_ns
-        convention = WrenchConvention(settings["tool_wrench.convention"])
+        convention = WrenchConvention(settings['tool_wrench.convention'])
         tool = None
-        if settings["tool_wrench.enabled"]:
+        if settings['tool_wrench.enabled']:
             tool = ToolWrenchBuffer(robot, round(max_age_s * 1e9), max_abs, frame_prefix)
         topics = selected_topics(external_topics(robot, frame_prefix), settings)
         self.loads = ExternalLoads(robot, tool, convention, estimate=bool(topics))
@@ -78,7 +81,7 @@ class ExternalWiring:
         try:
             self.messages = ExternalOutputMessages(robot.joint_names, topics, serialized)
         except TemplateError as error:
-            node.get_logger().warning(f"external outputs as message objects: {error}")
+            node.get_logger().warning(f'external outputs as message objects: {error}')
             self.messages = ExternalOutputMessages(robot.joint_names, topics, serialized=False)
         self._publishers = [
             node.create_publisher(
@@ -102,8 +105,8 @@ class ExternalWiring:
                 event_callbacks=subscription_events(node, contract.TOOL_WRENCH_TOPIC),
             )
             node.get_logger().info(
-                f"tool_wrench on {node.resolve_topic_name(contract.TOOL_WRENCH_TOPIC)} "
-                f"(best effort, convention {convention.value}, frames "
+                f'tool_wrench on {node.resolve_topic_name(contract.TOOL_WRENCH_TOPIC)} '
+                f'(best effort, convention {convention.value}, frames '
                 f"{', '.join(tool.known_frames())})"
             )
 
@@ -114,8 +117,11 @@ class ExternalWiring:
     # -- per input ----------------------------------------------------------------------------
 
     def _on_tool_wrench(self, raw: bytes | WrenchStamped) -> None:
-        """One tool_wrench message: decoded, checked and kept, or refused with a throttled
-        warning and a counter. Never raises."""
+        """
+        One tool_wrench message: decoded, checked and kept.
+
+        Or refused with a throttled warning and a counter. Never raises.
+        """
         tool = self.loads.tool
         assert tool is not None
         try:
@@ -140,7 +146,7 @@ class ExternalWiring:
                 Exception
             ) as error:  # noqa: BLE001 - whatever the decoder raises, the bytes are bad
                 self._warn(
-                    tool.refuse("undecodable", f"not a geometry_msgs/WrenchStamped: {error}")
+                    tool.refuse('undecodable', f'not a geometry_msgs/WrenchStamped: {error}')
                 )
                 return
             sec, nanosec, frame_id, values = fields
@@ -152,21 +158,25 @@ class ExternalWiring:
                 self._warn(refusal)
         except Exception as error:  # noqa: BLE001 - never let a message kill the node
             self._node.get_logger().error(
-                f"tool_wrench callback failed: {error!r}", throttle_duration_sec=WARN_THROTTLE_S
+                f'tool_wrench callback failed: {error!r}', throttle_duration_sec=WARN_THROTTLE_S
             )
 
     def _warn(self, refusal: str) -> None:
         self._node.get_logger().warning(
-            f"tool_wrench refused ({refusal})", throttle_duration_sec=WARN_THROTTLE_S
+            f'tool_wrench refused ({refusal})', throttle_duration_sec=WARN_THROTTLE_S
         )
 
     def adjust(
         self, outputs: Outputs, samples: list[Any], stamp_ns: Callable[[Any], int]
     ) -> Outputs:
-        """The batch's outputs with the tool wrench (where one is used; ``stamp_ns(sample)``: the
-        sample's stamp in integer ns); the estimates of the samples with measured efforts are kept
-        for :meth:`publish`, and :attr:`pending` says whether there are any. Without a tool wrench
-        and without efforts it costs a look at each sample's ``effort``."""
+        """
+        Return the batch's outputs with the tool wrench.
+
+        (where one is used; ``stamp_ns(sample)``: the sample's stamp in integer ns); the estimates
+        of the samples with measured efforts are kept for :meth:`publish`, and :attr:`pending` says
+        whether there are any. Without a tool wrench and without efforts it costs a look at each
+        sample's ``effort``.
+        """
         loads = self.loads
         if loads.tool is None:
             for sample in samples:
@@ -184,8 +194,11 @@ class ExternalWiring:
         return outputs
 
     def publish(self, k: int, stamp: Any, q: FloatArray, qd: FloatArray) -> None:
-        """Publish sample ``k``'s estimate, if it has one, with header ``stamp`` (after its other
-        outputs)."""
+        """
+        Publish sample ``k``'s estimate, if it has one, with header ``stamp``.
+
+        (after its other outputs).
+        """
         estimate = self._estimates[k] if self.pending and k < len(self._estimates) else None
         if estimate is None or not self._publishers:
             return
@@ -197,10 +210,14 @@ class ExternalWiring:
     # -- diagnostics --------------------------------------------------------------------------
 
     def diagnostic_status(self, name: str, hardware_id: str) -> DiagnosticStatus:
-        """The ``external loads (<node>)`` status: WARN when the period since the last one had a
-        refused tool wrench, samples without a fresh one or an ill-conditioned fit."""
+        """
+        Return the ``external loads (<node>)`` status.
+
+        WARN when the period since the last one had a refused tool wrench, samples without a fresh
+        one or an ill-conditioned fit.
+        """
         warning, values = self.loads.report()
-        values = [("external outputs published", self.published)] + values
+        values = [('external outputs published', self.published)] + values
         if warning:
             level, text = DiagnosticStatus.WARN, warning
         else:
@@ -211,8 +228,8 @@ class ExternalWiring:
         parts = []
         if self.loads.tool is not None:
             parts.append(
-                "tool_wrench in use" if self.loads.tool.used else "tool_wrench: none used yet"
+                'tool_wrench in use' if self.loads.tool.used else 'tool_wrench: none used yet'
             )
         if self.topics:
-            parts.append(f"external wrench estimated for {self.loads.fit.estimates} samples")
-        return "; ".join(parts) or "off"
+            parts.append(f'external wrench estimated for {self.loads.fit.estimates} samples')
+        return '; '.join(parts) or 'off'

@@ -12,19 +12,11 @@ messages (``messages.py``) and the bag writers (``tools/bag_writer.py``,
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any, TYPE_CHECKING
 
+from manip_kinematics.output_table import MESSAGES, Output, Shape, SOURCES, Topic, WrenchFrame
 import numpy as np
 import numpy.typing as npt
-
-from manip_kinematics.output_table import (
-    MESSAGES,
-    SOURCES,
-    Output,
-    Shape,
-    Topic,
-    WrenchFrame,
-)
 
 if TYPE_CHECKING:
     from manip_kinematics.outputs import Outputs

@@ -18,29 +18,28 @@ numbers. Two forms, filled from the same plan:
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+import importlib
 from typing import Any
 
-import numpy as np
-import numpy.typing as npt
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3
-from rclpy.serialization import deserialize_message, serialize_message
-
 from manip_kinematics.cdr import (
     FLOAT_SENTINEL,
+    MessageBuffer,
     NANOSEC_SENTINEL,
     SEC_SENTINEL,
-    MessageBuffer,
     Template,
     TemplateError,
 )
 from manip_kinematics.fill_plan import FillPlan
-from manip_kinematics.output_table import MESSAGES, TABLE, Output, Topic, WrenchFrame
+from manip_kinematics.output_table import MESSAGES, Output, TABLE, Topic, WrenchFrame
 from manip_kinematics.outputs import Outputs
+import numpy as np
+import numpy.typing as npt
+from rclpy.serialization import deserialize_message, serialize_message
 
 FloatArray = npt.NDArray[np.float64]
 IndexArray = npt.NDArray[np.intp]

@@ -28,7 +28,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from enum import Enum
-from typing import TYPE_CHECKING, Any
+from typing import Any, TYPE_CHECKING
 
 from manip_kinematics.names import topic_tokens
 
@@ -107,7 +107,7 @@ class Source:
     link_field: str = ''
 
     def field_for(self, wrench_frame: WrenchFrame) -> str:
-        """The ``Outputs`` field of this value for ``wrench_frame``."""
+        """Return the ``Outputs`` field of this value for ``wrench_frame``."""
         if self.link_field and wrench_frame is WrenchFrame.LINK:
             return self.link_field
         return self.field

@@ -1,5 +1,8 @@
-"""Everything the node publishes for one or N samples, and the topic contract shared by the live
-node and the offline tools (same topic names, message types and frame ids).
+"""
+Everything the node publishes for one or N samples.
+
+And the topic contract shared by the live node and the offline tools (same topic names, message
+types and frame ids).
 
     q, qd, qdd --kinematics--> GripperMotion --kinetostatics--> Reactions
 
@@ -22,16 +25,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-import numpy.typing as npt
-
 from manip_kinematics.description import RigidBody, Robot
-from manip_kinematics.kinematics import ChainPlan, GripperMotion, batch_motion, joint_samples
+from manip_kinematics.kinematics import batch_motion, ChainPlan, GripperMotion, joint_samples
 from manip_kinematics.kinetostatics import (
+    frame_reactions,
     LinkArrays,
     Reactions,
     SampleReactionWork,
-    frame_reactions,
 )
 from manip_kinematics.output_table import (  # the topic contract, re-exported
     ACCEL_LOCAL_STAMPED_TOPIC,
@@ -42,12 +42,15 @@ from manip_kinematics.output_table import (  # the topic contract, re-exported
     ACCEL_TYPE,
     EFFORT_RESIDUAL_TOPIC,
     EFFORTS_TOPIC,
+    external_topics,
     EXTERNAL_WRENCH_TOPIC,
     GRIPPER_FIELDS,
     INPUT_TOPIC,
     JOINT_STATE_TYPE,
+    output_topics,
     REACTIONS_PREFIX,
     TOOL_WRENCH_TOPIC,
+    Topic,
     TWIST_LOCAL_STAMPED_TOPIC,
     TWIST_LOCAL_TOPIC,
     TWIST_STAMPED_TOPIC,
@@ -55,20 +58,19 @@ from manip_kinematics.output_table import (  # the topic contract, re-exported
     TWIST_TOPIC,
     TWIST_TYPE,
     WRENCH_STAMPED_TYPE,
-    Topic,
     WrenchFrame,
-    external_topics,
-    output_topics,
 )
+import numpy as np
+import numpy.typing as npt
 
 __all__ = [
-    "ACCEL_LOCAL_STAMPED_TOPIC", "ACCEL_LOCAL_TOPIC", "ACCEL_STAMPED_TOPIC", "ACCEL_STAMPED_TYPE",
-    "ACCEL_TOPIC", "ACCEL_TYPE", "EFFORT_RESIDUAL_TOPIC", "EFFORTS_TOPIC", "EXTERNAL_WRENCH_TOPIC",
-    "GRIPPER_FIELDS", "INPUT_TOPIC", "JOINT_STATE_TYPE", "REACTIONS_PREFIX", "TOOL_WRENCH_TOPIC",
-    "TWIST_LOCAL_STAMPED_TOPIC", "TWIST_LOCAL_TOPIC", "TWIST_STAMPED_TOPIC", "TWIST_STAMPED_TYPE",
-    "TWIST_TOPIC", "TWIST_TYPE", "WRENCH_STAMPED_TYPE", "Outputs", "Topic", "Workspace",
-    "WrenchFrame", "compute_outputs", "external_topics", "make_workspace", "output_topics",
-    "wrench_arrays",
+    'ACCEL_LOCAL_STAMPED_TOPIC', 'ACCEL_LOCAL_TOPIC', 'ACCEL_STAMPED_TOPIC', 'ACCEL_STAMPED_TYPE',
+    'ACCEL_TOPIC', 'ACCEL_TYPE', 'EFFORT_RESIDUAL_TOPIC', 'EFFORTS_TOPIC', 'EXTERNAL_WRENCH_TOPIC',
+    'GRIPPER_FIELDS', 'INPUT_TOPIC', 'JOINT_STATE_TYPE', 'REACTIONS_PREFIX', 'TOOL_WRENCH_TOPIC',
+    'TWIST_LOCAL_STAMPED_TOPIC', 'TWIST_LOCAL_TOPIC', 'TWIST_STAMPED_TOPIC', 'TWIST_STAMPED_TYPE',
+    'TWIST_TOPIC', 'TWIST_TYPE', 'WRENCH_STAMPED_TYPE', 'Outputs', 'Topic', 'Workspace',
+    'WrenchFrame', 'compute_outputs', 'external_topics', 'make_workspace', 'output_topics',
+    'wrench_arrays',
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -84,13 +86,17 @@ class Outputs:
 
 @dataclass(frozen=True)
 class Workspace:
-    """What :func:`compute_outputs` needs besides the robot, made once by :func:`make_workspace`
-    and owned by its caller (module doc): the robot and the payload it was made for, the chain's
-    constants ``plan`` (:class:`~manip_kinematics.kinematics.ChainPlan`), the link bodies with
-    the payload lumped into the last link ``links``
-    (:class:`~manip_kinematics.kinetostatics.LinkArrays`) and the one-sample work buffers
-    ``sample`` (:class:`~manip_kinematics.kinetostatics.SampleReactionWork`). A batch uses the
-    plan and the links only. One thread at a time; a new payload is a new workspace."""
+    """
+    What :func:`compute_outputs` needs besides the robot.
+
+    Made once by :func:`make_workspace` and owned by its caller (module doc): the robot and the
+    payload it was made for, the chain's constants ``plan``
+    (:class:`~manip_kinematics.kinematics.ChainPlan`), the link bodies with the payload lumped into
+    the last link ``links`` (:class:`~manip_kinematics.kinetostatics.LinkArrays`) and the
+    one-sample work buffers ``sample``
+    (:class:`~manip_kinematics.kinetostatics.SampleReactionWork`). A batch uses the plan and the
+    links only. One thread at a time; a new payload is a new workspace.
+    """
 
     robot: Robot
     payload: RigidBody
@@ -100,8 +106,11 @@ class Workspace:
 
 
 def make_workspace(robot: Robot, payload: RigidBody | None = None) -> Workspace:
-    """A :class:`Workspace` for ``robot`` carrying ``payload`` (``None``: the description's),
-    as Pinocchio's ``model.createData()``."""
+    """
+    Return a :class:`Workspace` for ``robot`` carrying ``payload`` (``None``: the description's).
+
+    As Pinocchio's ``model.createData()``.
+    """
     plan = ChainPlan.build(robot)
     return Workspace(
         robot, robot.payload if payload is None else payload, plan,
@@ -116,8 +125,10 @@ def compute_outputs(
     qdd: npt.ArrayLike,
     payload: RigidBody | None = None,
 ) -> Outputs:
-    """Gripper twist and classical acceleration, joint reactions and efforts for ``(n,)`` or
-    ``(N, n)`` joint samples, in fresh arrays.
+    """
+    Gripper twist and classical acceleration.
+
+    Joint reactions and efforts for ``(n,)`` or ``(N, n)`` joint samples, in fresh arrays.
 
     ``q -> T_i = T_{i-1} A_i, Td_i, Tdd_i`` (product rule) ``-> v_M = Td_n [g; 1]``,
     ``a_M = Tdd_n [g; 1]``, ``[w]x = Rd R^T`` ``->`` d'Alembert from the gripper back to the base.
@@ -127,17 +138,18 @@ def compute_outputs(
     it needs and drops it (module doc). One sample goes through the workspace's work buffers
     (:class:`~manip_kinematics.kinetostatics.SampleReactionWork`), a batch through the batch
     path (:func:`~manip_kinematics.kinematics.batch_motion`,
-    :func:`~manip_kinematics.kinetostatics.frame_reactions`)."""
+    :func:`~manip_kinematics.kinetostatics.frame_reactions`).
+    """
     workspace: Workspace | None
     if isinstance(model, Workspace):
         if payload is not None:
-            raise ValueError("payload: a Workspace carries its payload; "
-                             "make_workspace(robot, payload) for another one")
+            raise ValueError('payload: a Workspace carries its payload; '
+                             'make_workspace(robot, payload) for another one')
         workspace, robot = model, model.robot
     elif isinstance(model, Robot):
         workspace, robot = None, model
     else:
-        raise TypeError(f"model: expected a Workspace or a Robot, got {type(model).__name__}")
+        raise TypeError(f'model: expected a Workspace or a Robot, got {type(model).__name__}')
     q, qd, qdd = joint_samples(robot, q, qd, qdd)
     if q.shape[0] == 1:
         if workspace is None:

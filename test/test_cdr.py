@@ -1,5 +1,8 @@
-"""CDR JointState reading against rosbags' and rclpy's serializers; the message templates
-(sentinels located, padding zeroed) and the buffer that fills them, against rosbags."""
+"""
+CDR JointState reading against rosbags' and rclpy's serializers; the message templates.
+
+(sentinels located, padding zeroed) and the buffer that fills them, against rosbags.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +11,7 @@ import struct
 import numpy as np
 import pytest
 
-pytest.importorskip("rosbags")
+pytest.importorskip('rosbags')
 from rclpy.serialization import serialize_message  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -36,22 +39,40 @@ def random_joint_states(count: int, seed: int):
     rng = np.random.default_rng(seed)
     for k in range(count):
         n = int(rng.integers(0, 7))
-        names = ["j" * int(rng.integers(1, 6)) + str(i) for i in range(n)]
+        names = ['j' * int(rng.integers(1, 6)) + str(i) for i in range(n)]
         sec, nanosec = int(rng.integers(0, 2**31 - 1)), int(rng.integers(0, NS))
-        frame_id = "f" * int(rng.integers(0, 9))
-        position, velocity, effort = rng.normal(size=n), rng.normal(size=n if k % 2 else 0), rng.normal(size=n if k % 3 else 0)
-        header = types["std_msgs/msg/Header"](stamp=types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
-                                              frame_id=frame_id)
-        theirs = types[contract.JOINT_STATE_TYPE](header=header, name=names, position=position, velocity=velocity,
-                                                  effort=effort)
-        ours = JointState(name=names, position=position.tolist(), velocity=velocity.tolist(), effort=effort.tolist())
-        ours.header.stamp.sec, ours.header.stamp.nanosec, ours.header.frame_id = sec, nanosec, frame_id
+        frame_id = 'f' * int(rng.integers(0, 9))
+        position, velocity, effort = (
+            rng.normal(size=n),
+            rng.normal(size=n if k % 2 else 0),
+            rng.normal(size=n if k % 3 else 0),
+        )
+        header = types['std_msgs/msg/Header'](
+            stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec), frame_id=frame_id
+        )
+        theirs = types[contract.JOINT_STATE_TYPE](
+            header=header, name=names, position=position, velocity=velocity, effort=effort
+        )
+        ours = JointState(
+            name=names,
+            position=position.tolist(),
+            velocity=velocity.tolist(),
+            effort=effort.tolist(),
+        )
+        ours.header.stamp.sec, ours.header.stamp.nanosec, ours.header.frame_id = (
+            sec,
+            nanosec,
+            frame_id,
+        )
         yield theirs, ours
 
 
 def assert_decoded(decoded, message) -> None:
-    assert (decoded.sec, decoded.nanosec, decoded.name) == (message.header.stamp.sec, message.header.stamp.nanosec,
-                                                            list(message.name))
+    assert (decoded.sec, decoded.nanosec, decoded.name) == (
+        message.header.stamp.sec,
+        message.header.stamp.nanosec,
+        list(message.name),
+    )
     np.testing.assert_array_equal(decoded.position, message.position)
     np.testing.assert_array_equal(decoded.velocity, message.velocity)
     np.testing.assert_array_equal(decoded.effort, message.effort)
@@ -59,16 +80,21 @@ def assert_decoded(decoded, message) -> None:
 
 def test_joint_state_decoder_agrees_with_rosbags_and_rclpy_bytes():
     for theirs, ours in random_joint_states(100, seed=2):
-        for raw in (bytes(STORE.serialize_cdr(theirs, contract.JOINT_STATE_TYPE)), bytes(serialize_message(ours))):
+        for raw in (
+            bytes(STORE.serialize_cdr(theirs, contract.JOINT_STATE_TYPE)),
+            bytes(serialize_message(ours)),
+        ):
             decoded = parse_joint_state(raw)
             assert_decoded(decoded, theirs)
             assert decoded.layout.matches(raw) and decoded.layout.size == len(raw)
             assert_decoded(decoded.layout.read(raw), theirs)
-            with pytest.raises(ValueError, match="stray bytes"):
-                parse_joint_state(raw + b"\x00" * (MAX_END_PADDING + 2))
-            with pytest.raises(ValueError, match="truncated"):
+            with pytest.raises(ValueError, match='stray bytes'):
+                parse_joint_state(raw + b'\x00' * (MAX_END_PADDING + 2))
+            with pytest.raises(ValueError, match='truncated'):
                 parse_joint_state(raw[:7])
-        big_endian = bytes(STORE.serialize_cdr(theirs, contract.JOINT_STATE_TYPE, little_endian=False))
+        big_endian = bytes(
+            STORE.serialize_cdr(theirs, contract.JOINT_STATE_TYPE, little_endian=False)
+        )
         assert parse_joint_state(big_endian) is None  # left to a full deserializer
 
 
@@ -78,8 +104,12 @@ def test_a_layout_reads_later_messages_of_the_same_shape_and_refuses_others():
     layout = parse_joint_state(bytes(serialize_message(first))).layout
     for message in messages:
         raw = bytes(serialize_message(message))
-        same_shape = (list(message.name), message.header.frame_id, len(message.velocity), len(message.effort)) == (
-            list(first.name), first.header.frame_id, len(first.velocity), len(first.effort))
+        same_shape = (
+            list(message.name),
+            message.header.frame_id,
+            len(message.velocity),
+            len(message.effort),
+        ) == (list(first.name), first.header.frame_id, len(first.velocity), len(first.effort))
         assert layout.matches(raw) == same_shape
         if same_shape:
             assert_decoded(layout.read(raw), message)
@@ -90,14 +120,22 @@ def test_header_stamp_reads_the_stamp_of_little_endian_bytes_only():
         stamp = (theirs.header.stamp.sec, theirs.header.stamp.nanosec)
         assert header_stamp(bytes(serialize_message(ours))) == stamp
         assert header_stamp(bytes(STORE.serialize_cdr(theirs, contract.JOINT_STATE_TYPE))) == stamp
-        assert header_stamp(bytes(STORE.serialize_cdr(theirs, contract.JOINT_STATE_TYPE, little_endian=False))) is None
+        assert (
+            header_stamp(
+                bytes(STORE.serialize_cdr(theirs, contract.JOINT_STATE_TYPE, little_endian=False))
+            )
+            is None
+        )
 
 
 def test_damaged_bytes_raise_value_error_only():
-    """The node's fallback to rclpy and its 'undecodable' rejection rely on this: a truncated,
-    bit-flipped or random buffer is read or refused with ValueError, never another exception."""
-    message = JointState(name=["a", "bb", "ccc"], position=[1.0, 2.0, 3.0], velocity=[0.5] * 3)
-    message.header.frame_id = "base_link"
+    """
+    The node's fallback to rclpy and its 'undecodable' rejection rely on this: a truncated.
+
+    Bit-flipped or random buffer is read or refused with ValueError, never another exception.
+    """
+    message = JointState(name=['a', 'bb', 'ccc'], position=[1.0, 2.0, 3.0], velocity=[0.5] * 3)
+    message.header.frame_id = 'base_link'
     whole = bytes(serialize_message(message))
     rng = np.random.default_rng(5)
     refused = 0
@@ -109,7 +147,9 @@ def test_damaged_bytes_raise_value_error_only():
             for _ in range(int(rng.integers(1, 5))):
                 damaged[int(rng.integers(len(damaged)))] = int(rng.integers(256))
         else:
-            damaged = bytearray(b"\x00\x01\x00\x00") + bytearray(rng.bytes(int(rng.integers(0, 80))))
+            damaged = bytearray(b'\x00\x01\x00\x00') + bytearray(
+                rng.bytes(int(rng.integers(0, 80)))
+            )
         try:
             parse_joint_state(bytes(damaged))
         except ValueError:
@@ -121,29 +161,33 @@ def test_damaged_bytes_raise_value_error_only():
 
 
 def sentinel_joint_state(names: list[str], frame_id: str) -> dict:
-    """A JointState with sentinel values, as nested fields in serialization order."""
+    """Return a JointState with sentinel values, as nested fields in serialization order."""
     n = len(names)
     values = [FLOAT_SENTINEL + k for k in range(3 * n)]
-    return {"header": {"stamp": {"sec": SEC_SENTINEL, "nanosec": NANOSEC_SENTINEL},
-                       "frame_id": frame_id},
-            "name": names, "position": values[:n], "velocity": values[n:2 * n],
-            "effort": values[2 * n:]}
+    return {'header': {'stamp': {'sec': SEC_SENTINEL, 'nanosec': NANOSEC_SENTINEL},
+                       'frame_id': frame_id},
+            'name': names, 'position': values[:n], 'velocity': values[n:2 * n],
+            'effort': values[2 * n:]}
 
 
 def rosbags_joint_state(fields: dict) -> bytes:
     types = STORE.types
-    header = types["std_msgs/msg/Header"](
-        stamp=types["builtin_interfaces/msg/Time"](**fields["header"]["stamp"]),
-        frame_id=fields["header"]["frame_id"])
+    header = types['std_msgs/msg/Header'](
+        stamp=types['builtin_interfaces/msg/Time'](**fields['header']['stamp']),
+        frame_id=fields['header']['frame_id'])
     message = types[contract.JOINT_STATE_TYPE](
-        header=header, name=fields["name"],
-        **{k: np.array(fields[k]) for k in ("position", "velocity", "effort")})
+        header=header, name=fields['name'],
+        **{k: np.array(fields[k]) for k in ('position', 'velocity', 'effort')})
     return bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE))
 
 
 def padding_of(data: bytes) -> list[int]:
-    """The bytes rosbags' reader does not depend on: changing one leaves the message as rosbags
-    reads and rewrites it unchanged (an independent definition of the padding)."""
+    """
+    Return the bytes rosbags' reader does not depend on.
+
+    Changing one leaves the message as rosbags reads and rewrites it unchanged (an independent
+    definition of the padding).
+    """
     found = []
     for i in range(4, len(data)):
         probe = bytearray(data)
@@ -159,8 +203,8 @@ def padding_of(data: bytes) -> list[int]:
     return found
 
 
-@pytest.mark.parametrize(("names", "frame_id"), [
-    (["a", "bb", "ccc"], ""), (["shoulder_pan_joint", "elbow"], "base_link"), (["j"], "ü/x"),
+@pytest.mark.parametrize(('names', 'frame_id'), [
+    (['a', 'bb', 'ccc'], ''), (['shoulder_pan_joint', 'elbow'], 'base_link'), (['j'], 'ü/x'),
 ])
 def test_zero_padding_zeroes_what_the_serializer_left_in_the_padding(names, frame_id):
     fields = sentinel_joint_state(names, frame_id)
@@ -176,35 +220,35 @@ def test_zero_padding_zeroes_what_the_serializer_left_in_the_padding(names, fram
 
 
 def test_zero_padding_refuses_bytes_the_fields_do_not_explain():
-    fields = sentinel_joint_state(["a", "bb"], "base")
+    fields = sentinel_joint_state(['a', 'bb'], 'base')
     data = bytearray(rosbags_joint_state(fields))
-    data[data.find(b"bb\0")] = ord("x")  # a name that is not the one serialized
+    data[data.find(b'bb\0')] = ord('x')  # a name that is not the one serialized
     template = Template.locate(bytes(data), 6, stamped=True)
     with pytest.raises(TemplateError, match="string 'bb' not at offset"):
         template.zero_padding(fields)
 
 
 def test_locate_finds_every_sentinel_once_or_says_what_is_wrong():
-    fields = sentinel_joint_state(["a", "bb"], "base")
+    fields = sentinel_joint_state(['a', 'bb'], 'base')
     data = rosbags_joint_state(fields)
     template = Template.locate(data, 6, stamped=True)
-    assert [struct.unpack_from("<d", data, o)[0] for o in template.doubles] == \
+    assert [struct.unpack_from('<d', data, o)[0] for o in template.doubles] == \
         [FLOAT_SENTINEL + k for k in range(6)]
-    assert struct.unpack_from("<iI", data, template.stamp) == (SEC_SENTINEL, NANOSEC_SENTINEL)
-    with pytest.raises(TemplateError, match="not found at a 8-aligned offset"):
+    assert struct.unpack_from('<iI', data, template.stamp) == (SEC_SENTINEL, NANOSEC_SENTINEL)
+    with pytest.raises(TemplateError, match='not found at a 8-aligned offset'):
         Template.locate(data, 7, stamped=True)  # one slot more than the message has
-    twice = fields | {"effort": fields["position"]}
-    with pytest.raises(TemplateError, match="found more than once"):
+    twice = fields | {'effort': fields['position']}
+    with pytest.raises(TemplateError, match='found more than once'):
         Template.locate(rosbags_joint_state(twice), 2, stamped=True)
-    big_endian = b"\x00\x00" + data[2:]
-    with pytest.raises(TemplateError, match="not little-endian CDR"):
+    big_endian = b'\x00\x00' + data[2:]
+    with pytest.raises(TemplateError, match='not little-endian CDR'):
         Template.locate(big_endian, 6, stamped=True)
 
 
 def test_a_buffer_writes_one_sample_as_it_encodes_many():
     templates = [Template.locate(rosbags_joint_state(sentinel_joint_state(names, frame)),
                                  3 * len(names), stamped=True)
-                 for names, frame in ((["a", "bb"], "base"), (["ccc"], "x"))]
+                 for names, frame in ((['a', 'bb'], 'base'), (['ccc'], 'x'))]
     buffer = MessageBuffer(templates)
     rng = np.random.default_rng(1)
     values = rng.normal(size=(3, buffer.items.size))
@@ -217,4 +261,4 @@ def test_a_buffer_writes_one_sample_as_it_encodes_many():
         first = STORE.deserialize_cdr(buffer.payloads()[0], contract.JOINT_STATE_TYPE)
         assert (first.header.stamp.sec, first.header.stamp.nanosec) == (sec, nanosec)
         np.testing.assert_array_equal(first.velocity, values[k, 2:4])
-        assert first.name == ["a", "bb"] and first.header.frame_id == "base"
+        assert first.name == ['a', 'bb'] and first.header.frame_id == 'base'

@@ -1,9 +1,13 @@
-"""Loads from outside the arm offline: ``process_bag`` with a constant tool wrench or a
-WrenchStamped topic of the bag, the external wrench estimate and the residuals it writes when the
-bag has efforts, and ``trajectory_loads`` with a constant tool wrench.
+"""
+Loads from outside the arm offline.
+
+``process_bag`` with a constant tool wrench or a WrenchStamped topic of the bag, the external
+wrench estimate and the residuals it writes when the bag has efforts, and ``trajectory_loads`` with
+a constant tool wrench.
 
 Bags are real rosbag2 files written and read through rosbags; expected values come from Pinocchio
-(``rnea(q, v, a, fext)``, ``data.f``, its own force transport), as in test_node_external."""
+(``rnea(q, v, a, fext)``, ``data.f``, its own force transport), as in test_node_external.
+"""
 
 from __future__ import annotations
 
@@ -11,21 +15,20 @@ import csv
 import json
 from pathlib import Path
 
-import numpy as np
-import pinocchio as pin
-import pytest
-import yaml
-from rosbags.highlevel import AnyReader
-from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
-from test_node_external import WRENCH, pin_efforts, pin_expected, pin_fext
-
 from manip_kinematics import outputs as contract
 from manip_kinematics.description import load_description
 from manip_kinematics.tools import EXIT_BAD_INPUT
 from manip_kinematics.tools.process_bag import main as process_bag_main
 from manip_kinematics.tools.trajectory_loads import main as trajectory_main
+import numpy as np
+import pinocchio as pin
+import pytest
 from reference_pinocchio import build
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import get_typestore, Stores
+from test_node_external import pin_efforts, pin_expected, pin_fext, WRENCH
+import yaml
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 NS = 1_000_000_000
@@ -34,7 +37,7 @@ START_NS = 1_700_000_000 * NS
 RATE_HZ = 200.0
 COUNT = 80
 TOLERANCE = 1e-6  # N, N m: savgol of order 3 is exact on the cubic motion
-ROBOT = load_description("ur5e")
+ROBOT = load_description('ur5e')
 
 
 def cubic_motion(count: int = COUNT):
@@ -58,24 +61,27 @@ def cubic_motion(count: int = COUNT):
     )
 
 
-def header(stamp: int, frame_id: str = ""):
+def header(stamp: int, frame_id: str = ''):
     types = STORE.types
-    return types["std_msgs/msg/Header"](
-        stamp=types["builtin_interfaces/msg/Time"](sec=stamp // NS, nanosec=stamp % NS),
+    return types['std_msgs/msg/Header'](
+        stamp=types['builtin_interfaces/msg/Time'](sec=stamp // NS, nanosec=stamp % NS),
         frame_id=frame_id,
     )
 
 
 def write_bag(path: Path, stamps, q, qd, effort=None, wrenches=()) -> Path:
-    """JointState (measured velocities, efforts or none) and, for ``wrenches`` ``[(stamp,
-    frame_id, values)]``, a /tool_wrench WrenchStamped topic; bag times 0.25 ms after the stamps.
+    """
+    JointState (measured velocities, efforts or none) and.
+
+    For ``wrenches`` ``[(stamp, frame_id, values)]``, a /tool_wrench WrenchStamped topic; bag times
+    0.25 ms after the stamps.
     """
     types = STORE.types
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.open()
-    joints = writer.add_connection("/joint_states", contract.JOINT_STATE_TYPE, typestore=STORE)
+    joints = writer.add_connection('/joint_states', contract.JOINT_STATE_TYPE, typestore=STORE)
     tool = (
-        writer.add_connection("/tool_wrench", contract.WRENCH_STAMPED_TYPE, typestore=STORE)
+        writer.add_connection('/tool_wrench', contract.WRENCH_STAMPED_TYPE, typestore=STORE)
         if wrenches
         else None
     )
@@ -98,10 +104,10 @@ def write_bag(path: Path, stamps, q, qd, effort=None, wrenches=()) -> Path:
             )
         else:
             w_stamp, frame, values = wrenches[k]
-            vector = types["geometry_msgs/msg/Vector3"]
+            vector = types['geometry_msgs/msg/Vector3']
             message = types[contract.WRENCH_STAMPED_TYPE](
                 header=header(w_stamp, frame),
-                wrench=types["geometry_msgs/msg/Wrench"](
+                wrench=types['geometry_msgs/msg/Wrench'](
                     force=vector(*values[:3]), torque=vector(*values[3:])
                 ),
             )
@@ -131,12 +137,12 @@ def run(capsys, bag: Path, out: Path, *extra) -> tuple[int, str]:
     code = process_bag_main(
         [
             str(bag),
-            "-o",
+            '-o',
             str(out),
-            "--description",
-            "ur5e",
-            "--no-plots",
-            "--quiet",
+            '--description',
+            'ur5e',
+            '--no-plots',
+            '--quiet',
             *map(str, extra),
         ]
     )
@@ -159,12 +165,12 @@ def motion_at(stamps, q, qd, qdd, stamp):
 def test_process_bag_writes_the_estimate_and_residuals_when_the_bag_has_efforts(tmp_path, capsys):
     stamps, q, qd, qdd = cubic_motion()
     effort = np.array([pin_efforts(ROBOT, q[k], qd[k], qdd[k], WRENCH) for k in range(COUNT)])
-    bag = write_bag(tmp_path / "in", stamps, q, qd, effort)
-    code, err = run(capsys, bag, tmp_path / "out")
+    bag = write_bag(tmp_path / 'in', stamps, q, qd, effort)
+    code, err = run(capsys, bag, tmp_path / 'out')
     assert code == 0, err
-    out = tmp_path / "out" / "outputs_bag"
-    wrenches = read_topic(out, "/" + contract.EXTERNAL_WRENCH_TOPIC)
-    residuals = read_topic(out, "/" + contract.EFFORT_RESIDUAL_TOPIC)
+    out = tmp_path / 'out' / 'outputs_bag'
+    wrenches = read_topic(out, '/' + contract.EXTERNAL_WRENCH_TOPIC)
+    residuals = read_topic(out, '/' + contract.EFFORT_RESIDUAL_TOPIC)
     assert sorted(wrenches) == stamps.tolist() and sorted(residuals) == stamps.tolist()
     arm = build(ROBOT)
     for stamp in stamps[::7].tolist():
@@ -175,29 +181,33 @@ def test_process_bag_writes_the_estimate_and_residuals_when_the_bag_has_efforts(
         want = pin_efforts(ROBOT, qk, qdk, qddk, WRENCH) - plain
         assert list(residuals[stamp].name) == list(ROBOT.joint_names)
         np.testing.assert_allclose(residuals[stamp].effort, want, rtol=0, atol=TOLERANCE)
-    notes = json.loads((tmp_path / "out" / "summary.json").read_text())["notes"]
-    assert notes["external wrench estimates"] == COUNT
+    notes = json.loads((tmp_path / 'out' / 'summary.json').read_text())['notes']
+    assert notes['external wrench estimates'] == COUNT
 
 
 def test_no_estimate_topics_for_a_bag_without_efforts(tmp_path, capsys):
     stamps, q, qd, _ = cubic_motion()
-    bag = write_bag(tmp_path / "in", stamps, q, qd)
-    code, err = run(capsys, bag, tmp_path / "out")
+    bag = write_bag(tmp_path / 'in', stamps, q, qd)
+    code, err = run(capsys, bag, tmp_path / 'out')
     assert code == 0, err
-    out = tmp_path / "out" / "outputs_bag"
-    assert read_topic(out, "/" + contract.EFFORTS_TOPIC)  # positive control: the outputs are there
-    assert read_topic(out, "/" + contract.EXTERNAL_WRENCH_TOPIC) == {}
-    notes = json.loads((tmp_path / "out" / "summary.json").read_text())["notes"]
-    assert notes["external wrench estimates"].startswith("none")
+    out = tmp_path / 'out' / 'outputs_bag'
+    assert read_topic(out, '/' + contract.EFFORTS_TOPIC)  # positive control: the outputs are there
+    assert read_topic(out, '/' + contract.EXTERNAL_WRENCH_TOPIC) == {}
+    notes = json.loads((tmp_path / 'out' / 'summary.json').read_text())['notes']
+    assert notes['external wrench estimates'].startswith('none')
 
 
 # --- tool wrench --------------------------------------------------------------------------------
 
 
 def assert_efforts_match(out: Path, stamps, q, qd, qdd, frame_of_stamp) -> None:
-    """joint_efforts and base-axes-free checks: efforts of each sample against Pinocchio with the
-    wrench ``frame_of_stamp(stamp)`` names (``None``: no wrench)."""
-    efforts = read_topic(out / "outputs_bag", "/" + contract.EFFORTS_TOPIC)
+    """
+    joint_efforts and base-axes-free checks.
+
+    Efforts of each sample against Pinocchio with the wrench ``frame_of_stamp(stamp)`` names
+    (``None``: no wrench).
+    """
+    efforts = read_topic(out / 'outputs_bag', '/' + contract.EFFORTS_TOPIC)
     assert sorted(efforts) == stamps.tolist()
     for stamp in stamps.tolist():
         qk, qdk, qddk = motion_at(stamps, q, qd, qdd, stamp)
@@ -205,32 +215,32 @@ def assert_efforts_match(out: Path, stamps, q, qd, qdd, frame_of_stamp) -> None:
         fext = None if frame is None else pin_fext(build(ROBOT), qk, frame, ROBOT, WRENCH)
         want = pin_expected(ROBOT, qk, qdk, qddk, fext)[contract.EFFORTS_TOPIC]
         np.testing.assert_allclose(
-            efforts[stamp].effort, want, rtol=0, atol=TOLERANCE, err_msg=f"{stamp}"
+            efforts[stamp].effort, want, rtol=0, atol=TOLERANCE, err_msg=f'{stamp}'
         )
 
 
-@pytest.mark.parametrize("frame_kind", ["base", "link", "gripper"])
+@pytest.mark.parametrize('frame_kind', ['base', 'link', 'gripper'])
 def test_constant_tool_wrench_gives_pinocchio_rnea_with_fext(tmp_path, capsys, frame_kind):
-    frame = {"base": ROBOT.base_frame, "link": ROBOT.link_names[3], "gripper": ROBOT.gripper.name}[
+    frame = {'base': ROBOT.base_frame, 'link': ROBOT.link_names[3], 'gripper': ROBOT.gripper.name}[
         frame_kind
     ]
     stamps, q, qd, qdd = cubic_motion(40)
-    bag = write_bag(tmp_path / "in", stamps, q, qd)
+    bag = write_bag(tmp_path / 'in', stamps, q, qd)
     code, err = run(
         capsys,
         bag,
-        tmp_path / "out",
-        "--tool-wrench",
+        tmp_path / 'out',
+        '--tool-wrench',
         *(-WRENCH),
-        "--tool-wrench-frame",
+        '--tool-wrench-frame',
         frame,
-        "--tool-wrench-convention",
-        "by_gripper",
+        '--tool-wrench-convention',
+        'by_gripper',
     )
     assert code == 0, err
-    assert_efforts_match(tmp_path / "out", stamps, q, qd, qdd, lambda _: frame)
+    assert_efforts_match(tmp_path / 'out', stamps, q, qd, qdd, lambda _: frame)
     reactions = read_topic(
-        tmp_path / "out" / "outputs_bag", "/" + contract.REACTIONS_PREFIX + ROBOT.joint_names[1]
+        tmp_path / 'out' / 'outputs_bag', '/' + contract.REACTIONS_PREFIX + ROBOT.joint_names[1]
     )
     stamp = int(stamps[17])
     qk, qdk, qddk = motion_at(stamps, q, qd, qdd, stamp)
@@ -248,7 +258,7 @@ def test_tool_wrench_topic_uses_the_newest_fresh_wrench_and_counts_the_rest(tmp_
     gripper, link = ROBOT.gripper.name, ROBOT.link_names[2]
     wrenches = [
         (int(stamps[0]) - 2 * MS, gripper, WRENCH),  # used by samples 0..19 (0.1 s at 200 Hz)
-        (int(stamps[30]) - 1 * MS, "sensor_link", WRENCH),  # unknown frame: refused
+        (int(stamps[30]) - 1 * MS, 'sensor_link', WRENCH),  # unknown frame: refused
         (int(stamps[40]) - 1 * MS, link, WRENCH),  # used by samples 40..59
         (
             int(stamps[60]) - 1 * MS,
@@ -256,8 +266,8 @@ def test_tool_wrench_topic_uses_the_newest_fresh_wrench_and_counts_the_rest(tmp_
             [np.nan, 0, 0, 0, 0, 0],
         ),  # refused; the link one goes stale
     ]
-    bag = write_bag(tmp_path / "in", stamps, q, qd, wrenches=wrenches)
-    code, err = run(capsys, bag, tmp_path / "out", "--tool-wrench-topic", "/tool_wrench")
+    bag = write_bag(tmp_path / 'in', stamps, q, qd, wrenches=wrenches)
+    code, err = run(capsys, bag, tmp_path / 'out', '--tool-wrench-topic', '/tool_wrench')
     assert code == 0, err
     index = {int(s): k for k, s in enumerate(stamps)}
 
@@ -270,78 +280,78 @@ def test_tool_wrench_topic_uses_the_newest_fresh_wrench_and_counts_the_rest(tmp_
             return gripper
         return None
 
-    assert_efforts_match(tmp_path / "out", stamps, q, qd, qdd, frame_of)
+    assert_efforts_match(tmp_path / 'out', stamps, q, qd, qdd, frame_of)
     used = sum(frame_of(int(s)) is not None for s in stamps)
     assert 0 < used < COUNT
-    notes = json.loads((tmp_path / "out" / "summary.json").read_text())["notes"]
-    assert notes["samples with a tool wrench"] == used
-    assert notes["tool wrench refused"]["unknown_frame"] == 1
-    assert notes["tool wrench refused"]["non_finite"] == 1
-    assert notes["samples without a tool wrench"]["stale"] == COUNT - used
+    notes = json.loads((tmp_path / 'out' / 'summary.json').read_text())['notes']
+    assert notes['samples with a tool wrench'] == used
+    assert notes['tool wrench refused']['unknown_frame'] == 1
+    assert notes['tool wrench refused']['non_finite'] == 1
+    assert notes['samples without a tool wrench']['stale'] == COUNT - used
 
 
 @pytest.mark.parametrize(
-    ("args", "says"),
+    ('args', 'says'),
     [
-        (["--tool-wrench", 1, 2, 3, 4, 5, 6, "--tool-wrench-frame", "nowhere"], "'nowhere'"),
-        (["--tool-wrench", 1, 2, 3, 4, 5, 6, "--tool-wrench-topic", "/tool_wrench"], "not both"),
-        (["--tool-wrench", "nan", 2, 3, 4, 5, 6], "finite"),
-        (["--tool-wrench-topic", "/missing"], "/missing"),
+        (['--tool-wrench', 1, 2, 3, 4, 5, 6, '--tool-wrench-frame', 'nowhere'], "'nowhere'"),
+        (['--tool-wrench', 1, 2, 3, 4, 5, 6, '--tool-wrench-topic', '/tool_wrench'], 'not both'),
+        (['--tool-wrench', 'nan', 2, 3, 4, 5, 6], 'finite'),
+        (['--tool-wrench-topic', '/missing'], '/missing'),
     ],
 )
 def test_bad_tool_wrench_options_stop_with_a_message_and_leave_nothing(
     tmp_path, capsys, args, says
 ):
     stamps, q, qd, _ = cubic_motion(30)
-    bag = write_bag(tmp_path / "in", stamps, q, qd)
-    code, err = run(capsys, bag, tmp_path / "out", *args)
+    bag = write_bag(tmp_path / 'in', stamps, q, qd)
+    code, err = run(capsys, bag, tmp_path / 'out', *args)
     assert code == EXIT_BAD_INPUT
-    assert says in err and "Traceback" not in err
-    assert not (tmp_path / "out").exists()
+    assert says in err and 'Traceback' not in err
+    assert not (tmp_path / 'out').exists()
 
 
 def test_trajectory_loads_with_a_constant_tool_wrench(tmp_path, capsys):
     trajectory = {
-        "joint_names": list(ROBOT.joint_names),
-        "points": [
+        'joint_names': list(ROBOT.joint_names),
+        'points': [
             {
-                "positions": [0.3, -1.2, 1.4, -0.8, 1.1, 0.2],
-                "velocities": [0.0] * 6,
-                "accelerations": [0.0] * 6,
-                "time_from_start": {"sec": 0, "nanosec": 0},
+                'positions': [0.3, -1.2, 1.4, -0.8, 1.1, 0.2],
+                'velocities': [0.0] * 6,
+                'accelerations': [0.0] * 6,
+                'time_from_start': {'sec': 0, 'nanosec': 0},
             },
             {
-                "positions": [0.5, -1.0, 1.2, -0.6, 1.3, 0.4],
-                "velocities": [0.1] * 6,
-                "accelerations": [0.2] * 6,
-                "time_from_start": {"sec": 1, "nanosec": 0},
+                'positions': [0.5, -1.0, 1.2, -0.6, 1.3, 0.4],
+                'velocities': [0.1] * 6,
+                'accelerations': [0.2] * 6,
+                'time_from_start': {'sec': 1, 'nanosec': 0},
             },
         ],
     }
-    path = tmp_path / "traj.yaml"
-    path.write_text(yaml.safe_dump(trajectory), encoding="utf-8")
+    path = tmp_path / 'traj.yaml'
+    path.write_text(yaml.safe_dump(trajectory), encoding='utf-8')
     frame = ROBOT.link_names[4]
     code = trajectory_main(
         [
             str(path),
-            "-o",
-            str(tmp_path / "out"),
-            "--description",
-            "ur5e",
-            "--no-plots",
-            "--tool-wrench",
+            '-o',
+            str(tmp_path / 'out'),
+            '--description',
+            'ur5e',
+            '--no-plots',
+            '--tool-wrench',
             *map(str, WRENCH),
-            "--tool-wrench-frame",
+            '--tool-wrench-frame',
             frame,
         ]
     )
     assert code == 0, capsys.readouterr().err
-    with (tmp_path / "out" / "points.csv").open(encoding="utf-8") as file:
+    with (tmp_path / 'out' / 'points.csv').open(encoding='utf-8') as file:
         rows = list(csv.DictReader(file))
-    for row, point in zip(rows, trajectory["points"]):
+    for row, point in zip(rows, trajectory['points']):
         qk, qdk, qddk = (
-            np.array(point[key]) for key in ("positions", "velocities", "accelerations")
+            np.array(point[key]) for key in ('positions', 'velocities', 'accelerations')
         )
         want = pin_expected(ROBOT, qk, qdk, qddk, pin_fext(build(ROBOT), qk, frame, ROBOT, WRENCH))
-        got = [float(row[f"{j}.effort [N m]"]) for j in ROBOT.joint_names]
+        got = [float(row[f'{j}.effort [N m]']) for j in ROBOT.joint_names]
         np.testing.assert_allclose(got, want[contract.EFFORTS_TOPIC], rtol=0, atol=1e-6)

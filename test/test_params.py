@@ -1,67 +1,73 @@
-"""Parameters that work anywhere: the params file under any node name and namespace, and integer
-values for double parameters (YAML types ``1`` as an integer: ``-p max_age:=1``, ``max_age: 1``
-in a params file, ``echo_period:=1`` from a launch argument, ``ros2 param set ... 1``)."""
+"""
+Parameters that work anywhere: the params file under any node name and namespace.
+
+And integer values for double parameters (YAML types ``1`` as an integer: ``-p max_age:=1``,
+``max_age: 1`` in a params file, ``echo_period:=1`` from a launch argument, ``ros2 param set ...
+1``).
+"""
 
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
-
-import pytest
-import yaml
-from rcl_interfaces.msg import ParameterType
-from rcl_interfaces.srv import SetParameters
-from rclpy.parameter import Parameter
 
 from manip_kinematics.node import KinematicsNode
 from manip_kinematics.params import (
+    integer_widening,
     OUTPUT_SPECS,
-    SOURCE_SPECS,
     ParameterError,
     ParameterSpec,
-    integer_widening,
+    SOURCE_SPECS,
     widened,
 )
+import pytest
+from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
-PARAMS_FILE = ROOT / "config" / "kinematics_node.params.yaml"
-RENAMED = ["-r", "__ns:=/arm", "-r", "__node:=other"]
+PARAMS_FILE = ROOT / 'config' / 'kinematics_node.params.yaml'
+RENAMED = ['-r', '__ns:=/arm', '-r', '__node:=other']
 STARTUP_TIMEOUT_S = 60.0
 
 
-def flatten(mapping, prefix=""):
+def flatten(mapping, prefix=''):
     for key, value in mapping.items():
         if isinstance(value, dict):
-            yield from flatten(value, f"{prefix}{key}.")
+            yield from flatten(value, f'{prefix}{key}.')
         else:
-            yield f"{prefix}{key}", value
+            yield f'{prefix}{key}', value
 
 
 def shipped_values() -> dict:
     ((key, body),) = yaml.safe_load(PARAMS_FILE.read_text()).items()
-    return dict(flatten(body["ros__parameters"]))
+    return dict(flatten(body['ros__parameters']))
 
 
 def plain_node(ros, params_file: Path):
-    """A plain rclpy node, renamed and namespaced on its command line, that declares whatever
-    parameters the file gives it (so it has only those that applied to it)."""
+    """
+    Return a plain rclpy node, renamed and namespaced on its command line.
+
+    That declares whatever parameters the file gives it (so it has only those that applied to it).
+    """
     from rclpy.node import Node
 
     return ros.add(
         Node(
-            "kinematics",
+            'kinematics',
             context=ros.context,
             automatically_declare_parameters_from_overrides=True,
-            cli_args=["--ros-args", "--params-file", str(params_file), *RENAMED],
+            cli_args=['--ros-args', '--params-file', str(params_file), *RENAMED],
         )
     )
 
 
 def test_shipped_params_file_applies_to_a_renamed_namespaced_node(ros):
     node = plain_node(ros, PARAMS_FILE)
-    assert node.get_fully_qualified_name() == "/arm/other"
+    assert node.get_fully_qualified_name() == '/arm/other'
     values = shipped_values()
     assert len(values) > 20
     for name, value in values.items():
@@ -71,46 +77,50 @@ def test_shipped_params_file_applies_to_a_renamed_namespaced_node(ros):
 
 
 def test_a_params_file_keyed_by_node_name_does_not_apply_to_a_renamed_node(ros, tmp_path):
-    """Positive control for the test above: the old key (the node's default name) is ignored
-    under another name and namespace, so the parameters never arrive."""
-    body = yaml.safe_load(PARAMS_FILE.read_text())["/**"]
-    old = tmp_path / "old.params.yaml"
-    old.write_text(yaml.safe_dump({"manip_kinematics": body}))
+    """
+    Positive control for the test above: the old key.
+
+    (the node's default name) is ignored under another name and namespace, so the parameters never
+    arrive.
+    """
+    body = yaml.safe_load(PARAMS_FILE.read_text())['/**']
+    old = tmp_path / 'old.params.yaml'
+    old.write_text(yaml.safe_dump({'manip_kinematics': body}))
     node = plain_node(ros, old)
-    assert not node.has_parameter("description") and not node.has_parameter("estimator.window")
+    assert not node.has_parameter('description') and not node.has_parameter('estimator.window')
 
 
 def test_kinematics_node_renamed_and_namespaced_uses_the_params_file(ros, tmp_path):
     data = yaml.safe_load(PARAMS_FILE.read_text())
-    data["/**"]["ros__parameters"].update(
-        description="ur5e", echo_period=2.5, frame_prefix="arm1/"
+    data['/**']['ros__parameters'].update(
+        description='ur5e', echo_period=2.5, frame_prefix='arm1/'
     )
-    path = tmp_path / "arm.params.yaml"
+    path = tmp_path / 'arm.params.yaml'
     path.write_text(yaml.safe_dump(data))
     node = ros.add(
         KinematicsNode(
-            context=ros.context, cli_args=["--ros-args", "--params-file", str(path), *RENAMED]
+            context=ros.context, cli_args=['--ros-args', '--params-file', str(path), *RENAMED]
         )
     )
-    assert node.get_fully_qualified_name() == "/arm/other"
-    assert node.robot.name == "ur5e"
-    assert node.get_parameter("echo_period").value == 2.5
-    assert {t.frame_id for t in node.published_topics if t.frame_id} >= {"arm1/base", "arm1/tool0"}
+    assert node.get_fully_qualified_name() == '/arm/other'
+    assert node.robot.name == 'ur5e'
+    assert node.get_parameter('echo_period').value == 2.5
+    assert {t.frame_id for t in node.published_topics if t.frame_id} >= {'arm1/base', 'arm1/tool0'}
 
 
 # --- integers for doubles ---------------------------------------------------------------------
 
 INTEGER_OVERRIDES = {
-    "echo_period": 1,
-    "max_age": 1,
-    "reset_gap": 2,
-    "diagnostics_period": 3,
-    "limits.max_abs_velocity": 100,
-    "payload.mass": 2,
-    "payload.com": [0, 0, 1],
-    "payload.inertia.ixx": 1,
-    "payload.inertia.iyy": 1,
-    "payload.inertia.izz": 1,
+    'echo_period': 1,
+    'max_age': 1,
+    'reset_gap': 2,
+    'diagnostics_period': 3,
+    'limits.max_abs_velocity': 100,
+    'payload.mass': 2,
+    'payload.com': [0, 0, 1],
+    'payload.inertia.ixx': 1,
+    'payload.inertia.iyy': 1,
+    'payload.inertia.izz': 1,
 }
 
 
@@ -128,10 +138,10 @@ def assert_doubles(node, values: dict) -> None:
 
 
 def test_integer_values_of_double_parameters_on_the_command_line(ros):
-    arguments = ["--ros-args"]
+    arguments = ['--ros-args']
     for name, value in INTEGER_OVERRIDES.items():
-        text = "[" + ", ".join(map(str, value)) + "]" if isinstance(value, list) else str(value)
-        arguments += ["-p", f"{name}:={text}"]
+        text = '[' + ', '.join(map(str, value)) + ']' if isinstance(value, list) else str(value)
+        arguments += ['-p', f'{name}:={text}']
     node = ros.add(
         KinematicsNode(context=ros.context, namespace=ros.namespace, cli_args=arguments)
     )
@@ -141,52 +151,52 @@ def test_integer_values_of_double_parameters_on_the_command_line(ros):
 
 
 def test_integer_values_of_double_parameters_in_a_params_file(ros, tmp_path):
-    path = tmp_path / "ints.params.yaml"
-    body = {"max_age": 1, "echo_period": 1, "payload": {"mass": 2, "com": [0, 0, 1]}}
-    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": body}}))
-    assert "max_age: 1\n" in path.read_text()  # written as an integer
+    path = tmp_path / 'ints.params.yaml'
+    body = {'max_age': 1, 'echo_period': 1, 'payload': {'mass': 2, 'com': [0, 0, 1]}}
+    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': body}}))
+    assert 'max_age: 1\n' in path.read_text()  # written as an integer
     node = ros.add(
         KinematicsNode(
             context=ros.context,
             namespace=ros.namespace,
-            cli_args=["--ros-args", "--params-file", str(path)],
+            cli_args=['--ros-args', '--params-file', str(path)],
         )
     )
     assert_doubles(
-        node, {"max_age": 1, "echo_period": 1, "payload.mass": 2, "payload.com": [0, 0, 1]}
+        node, {'max_age': 1, 'echo_period': 1, 'payload.mass': 2, 'payload.com': [0, 0, 1]}
     )
 
 
 def test_tip_offset_of_integers_is_taken_as_doubles(ros):
-    urdf = ROOT / "urdf" / "angular_3dof.urdf"
+    urdf = ROOT / 'urdf' / 'angular_3dof.urdf'
     node = ros.add(
         KinematicsNode(
             context=ros.context,
             namespace=ros.namespace,
             cli_args=[
-                "--ros-args",
-                "-p",
-                f"urdf_path:={urdf}",
-                "-p",
-                "base_link:=base",
-                "-p",
-                "tip_link:=gripper",
-                "-p",
-                "tip_offset:=[0, 0, 1, 0, 0, 0]",
+                '--ros-args',
+                '-p',
+                f'urdf_path:={urdf}',
+                '-p',
+                'base_link:=base',
+                '-p',
+                'tip_link:=gripper',
+                '-p',
+                'tip_offset:=[0, 0, 1, 0, 0, 0]',
             ],
         )
     )
-    assert_doubles(node, {"tip_offset": [0, 0, 1, 0, 0, 0]})
+    assert_doubles(node, {'tip_offset': [0, 0, 1, 0, 0, 0]})
     assert node.robot.gripper.origin[2, 3] == pytest.approx(1.3)  # 0.3 to the gripper link, then 1
 
 
 @pytest.mark.parametrize(
-    ("name", "value", "reason"),
+    ('name', 'value', 'reason'),
     [
-        ("max_age", -1, "out of range"),  # widened to -1.0, then refused by its range
-        ("max_age", "soon", "max_age"),
-        ("echo_period", True, "echo_period"),
-        ("payload.com", [0, 1], "payload.com"),
+        ('max_age', -1, 'out of range'),  # widened to -1.0, then refused by its range
+        ('max_age', 'soon', 'max_age'),
+        ('echo_period', True, 'echo_period'),
+        ('payload.com', [0, 1], 'payload.com'),
     ],
 )
 def test_wrong_values_of_double_parameters_are_still_refused_at_start_up(ros, name, value, reason):
@@ -203,39 +213,39 @@ def test_integer_values_of_runtime_double_parameters_are_set_as_doubles(ros):
     node = ros.kinematics_node()
     results = node.set_parameters(
         [
-            Parameter("echo_period", value=1),
-            Parameter("payload.mass", value=3),
-            Parameter("payload.com", value=[0, 0, 1]),
+            Parameter('echo_period', value=1),
+            Parameter('payload.mass', value=3),
+            Parameter('payload.com', value=[0, 0, 1]),
         ]
     )
     assert all(r.successful for r in results), [r.reason for r in results]
-    assert_doubles(node, {"echo_period": 1, "payload.mass": 3, "payload.com": [0, 0, 1]})
+    assert_doubles(node, {'echo_period': 1, 'payload.mass': 3, 'payload.com': [0, 0, 1]})
     assert node._echo_period == 1.0 and node.payload.mass == 3.0
 
 
 def test_integer_value_through_the_parameter_service(ros):
     """What ``ros2 param set /node echo_period 1`` sends: an integer ParameterValue."""
     node = ros.kinematics_node()
-    client = ros.node("param_client").create_client(
-        SetParameters, f"{node.get_fully_qualified_name()}/set_parameters"
+    client = ros.node('param_client').create_client(
+        SetParameters, f'{node.get_fully_qualified_name()}/set_parameters'
     )
     assert ros.wait_for(client.service_is_ready)
     future = client.call_async(
-        SetParameters.Request(parameters=[Parameter("echo_period", value=1).to_parameter_msg()])
+        SetParameters.Request(parameters=[Parameter('echo_period', value=1).to_parameter_msg()])
     )
     assert ros.wait_for(future.done)
     result = future.result().results[0]
     assert result.successful, result.reason
-    assert_doubles(node, {"echo_period": 1})
+    assert_doubles(node, {'echo_period': 1})
 
 
 @pytest.mark.parametrize(
-    ("name", "value", "reason"),
+    ('name', 'value', 'reason'),
     [
-        ("echo_period", -1, "echo_period"),  # out of range as a double
-        ("echo_period", "often", "type"),
-        ("max_age", 1, "read-only"),  # widened, then refused for what it is: read-only
-        ("payload.mass", -2, "out of range"),
+        ('echo_period', -1, 'echo_period'),  # out of range as a double
+        ('echo_period', 'often', 'type'),
+        ('max_age', 1, 'read-only'),  # widened, then refused for what it is: read-only
+        ('payload.mass', -2, 'out of range'),
     ],
 )
 def test_wrong_runtime_values_are_still_refused(ros, name, value, reason):
@@ -247,24 +257,28 @@ def test_wrong_runtime_values_are_still_refused(ros, name, value, reason):
 
 
 def test_executable_takes_integer_doubles_from_the_command_line():
-    """The real command line: with integers for doubles, the only problem reported is the bad
-    estimator.order that stops the node (so it exits instead of spinning)."""
+    """
+    The real command line: with integers for doubles.
+
+    The only problem reported is the bad estimator.order that stops the node (so it exits instead
+    of spinning).
+    """
     result = subprocess.run(
         [
             sys.executable,
-            "-m",
-            "manip_kinematics.node",
-            "--ros-args",
-            "--params-file",
+            '-m',
+            'manip_kinematics.node',
+            '--ros-args',
+            '--params-file',
             str(PARAMS_FILE),
-            "-p",
-            "max_age:=1",
-            "-p",
-            "echo_period:=1",
-            "-p",
-            "payload.mass:=2",
-            "-p",
-            "estimator.order:=0",
+            '-p',
+            'max_age:=1',
+            '-p',
+            'echo_period:=1',
+            '-p',
+            'payload.mass:=2',
+            '-p',
+            'estimator.order:=0',
         ],
         capture_output=True,
         text=True,
@@ -273,35 +287,35 @@ def test_executable_takes_integer_doubles_from_the_command_line():
     )
     output = result.stdout + result.stderr
     assert result.returncode == 2, output
-    assert "1 problem(s)" in output and "estimator.order" in output, output
-    assert "max_age" not in output and "echo_period" not in output and "Traceback" not in output
+    assert '1 problem(s)' in output and 'estimator.order' in output, output
+    assert 'max_age' not in output and 'echo_period' not in output and 'Traceback' not in output
 
 
 # --- the widening rule itself -----------------------------------------------------------------
 
 
 def test_widened_only_turns_integers_into_doubles():
-    double, array = ParameterSpec("d", 0.5, ""), ParameterSpec("a", [0.0, 0.0], "")
+    double, array = ParameterSpec('d', 0.5, ''), ParameterSpec('a', [0.0, 0.0], '')
     assert widened(double, 1) == 1.0 and type(widened(double, 1)) is float
     assert widened(array, [1, 2]) == [1.0, 2.0]
-    for value in (True, "1", 1.5, None):
+    for value in (True, '1', 1.5, None):
         assert widened(double, value) is None, value
     assert (
         widened(array, [1, 2.5]) is None
         and widened(array, [True, False]) is None
         and widened(array, []) is None
     )
-    assert widened(ParameterSpec("i", 3, ""), 4) is None  # an integer parameter stays integer
-    assert widened(ParameterSpec("b", False, ""), 1) is None
-    assert widened(ParameterSpec("s", "", ""), 1) is None
+    assert widened(ParameterSpec('i', 3, ''), 4) is None  # an integer parameter stays integer
+    assert widened(ParameterSpec('b', False, ''), 1) is None
+    assert widened(ParameterSpec('s', '', ''), 1) is None
 
 
 def test_widening_callback_leaves_other_parameters_alone():
     widen = integer_widening(OUTPUT_SPECS + SOURCE_SPECS)
     given = [
-        Parameter("echo_period", value=2),
-        Parameter("unknown", value=2),
-        Parameter("executor", value="single"),
+        Parameter('echo_period', value=2),
+        Parameter('unknown', value=2),
+        Parameter('executor', value='single'),
     ]
     out = widen(given)
     assert out[0].type_ is Parameter.Type.DOUBLE and out[0].value == 2.0

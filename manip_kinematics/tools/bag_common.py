@@ -1,5 +1,8 @@
-"""What the bag reader and writer share: the error class, the Jazzy typestore, topic names,
-stamps, and the reader's samples and statistics (``rosbags`` is imported lazily)."""
+"""
+What the bag reader and writer share: the error class, the Jazzy typestore, topic names, stamps.
+
+And the reader's samples and statistics (``rosbags`` is imported lazily).
+"""
 
 from __future__ import annotations
 
@@ -7,10 +10,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from manip_kinematics.tools import require, ToolError
 import numpy as np
 import numpy.typing as npt
-
-from manip_kinematics.tools import ToolError, require
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -23,11 +25,11 @@ INFINITE_NS = 2**63 - 1
 PUBLISHER_DEPTH = 10
 NS_PER_S = 1_000_000_000
 #: Default robot description of the bag tools.
-DEFAULT_DESCRIPTION = "angular_3dof"
+DEFAULT_DESCRIPTION = 'angular_3dof'
 #: Samples per chunk the bag tools read and write at a time.
 DEFAULT_CHUNK = 20_000
 #: rosbag2 storage plugins the reader understands.
-SUPPORTED_STORAGE = ("sqlite3", "mcap")
+SUPPORTED_STORAGE = ('sqlite3', 'mcap')
 
 class BagError(ToolError):
     """A bag cannot be read or written; the message names the bag, topic or message."""
@@ -35,16 +37,16 @@ class BagError(ToolError):
 
 def typestore() -> Any:
     """rosbags' ROS 2 Jazzy typestore (message classes, definitions, RIHS01 hashes)."""
-    typesys = require("rosbags.typesys")
+    typesys = require('rosbags.typesys')
     return typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
 
 
-def absolute_topic(name: str, namespace: str = "/") -> str:
+def absolute_topic(name: str, namespace: str = '/') -> str:
     """``/namespace/name`` for a relative topic name; absolute names are kept."""
-    if name.startswith("/"):
+    if name.startswith('/'):
         return name
-    prefix = "/" + namespace.strip("/")
-    return (prefix.rstrip("/") + "/" + name) if prefix != "/" else "/" + name
+    prefix = '/' + namespace.strip('/')
+    return (prefix.rstrip('/') + '/' + name) if prefix != '/' else '/' + name
 
 
 def stamp_ns(sec: int, nanosec: int) -> int:
@@ -53,14 +55,15 @@ def stamp_ns(sec: int, nanosec: int) -> int:
 
 
 def first_line(error: BaseException) -> str:
-    """The first line of an error's message (its type's name when empty)."""
+    """Return the first line of an error's message (its type's name when empty)."""
     text = str(error).strip() or type(error).__name__
     return text.splitlines()[0] if text else type(error).__name__
 
 
 @dataclass(frozen=True)
 class JointSamples:
-    """A chunk of JointState samples in the description's joint order.
+    """
+    A chunk of JointState samples in the description's joint order.
 
     ``time_ns``: the time used per sample (header stamp, or the bag time when the stamp is 0, as
     the live node does); ``bag_ns``: the bag (receive) timestamp; ``position``/``velocity``:
@@ -86,45 +89,52 @@ SKIPPED_LISTED = 10
 
 @dataclass
 class ReadStats:
-    """What the reader skipped, by reason (reported in the summary), and where: the first
-    :data:`SKIPPED_LISTED` skipped samples, each with its message number, stamp and reason."""
+    """
+    What the reader skipped, by reason (reported in the summary), and where.
+
+    The first :data:`SKIPPED_LISTED` skipped samples, each with its message number, stamp and
+    reason.
+    """
 
     messages: int = 0
     samples: int = 0
     skipped: dict[str, int] = field(
         default_factory=lambda: {
-            "malformed": 0,
-            "negative_stamp": 0,
-            "non_finite": 0,
-            "absurd_magnitude": 0,
-            "stamp_not_increasing": 0,
+            'malformed': 0,
+            'negative_stamp': 0,
+            'non_finite': 0,
+            'absurd_magnitude': 0,
+            'stamp_not_increasing': 0,
         }
     )
     skipped_at: list[str] = field(default_factory=list)
     zero_stamps: int = 0
-    velocity_source: str = ""  # "measured", "differentiated positions", or which joints had which
+    velocity_source: str = ''  # "measured", "differentiated positions", or which joints had which
     measured_velocities: dict[str, int] = field(default_factory=dict)  # samples, per joint
     velocity_samples: int = 0  # accepted samples counted by count_velocities
 
     def count_velocities(
         self, joint_names: Sequence[str], measured: npt.NDArray[np.bool_]
     ) -> None:
-        """Count the accepted samples ``(k, n)`` whose velocity of each joint was measured (not
-        NaN) and say in :attr:`velocity_source` where ``qd`` comes from."""
+        """
+        Count the accepted samples ``(k, n)`` whose velocity of each joint was measured.
+
+        (not NaN) and say in :attr:`velocity_source` where ``qd`` comes from.
+        """
         self.velocity_samples += int(measured.shape[0])
         for name, count in zip(joint_names, measured.sum(axis=0).tolist()):
             self.measured_velocities[name] = self.measured_velocities.get(name, 0) + int(count)
         total = self.velocity_samples
         counts = [self.measured_velocities[name] for name in joint_names]
         if all(c == total for c in counts):
-            self.velocity_source = "measured"
+            self.velocity_source = 'measured'
         elif not any(counts):
-            self.velocity_source = "differentiated positions"
+            self.velocity_source = 'differentiated positions'
         else:
-            self.velocity_source = "; ".join(
-                f"{name}: "
-                + ("measured" if c == total else "differentiated positions")
-                + (f" where NaN ({total - c} of {total} samples)" if 0 < c < total else "")
+            self.velocity_source = '; '.join(
+                f'{name}: '
+                + ('measured' if c == total else 'differentiated positions')
+                + (f' where NaN ({total - c} of {total} samples)' if 0 < c < total else '')
                 for name, c in zip(joint_names, counts)
             )
 
@@ -132,5 +142,5 @@ class ReadStats:
         """Note where a sample was skipped (``message``: its number in the topic, 1 first)."""
         if len(self.skipped_at) < SKIPPED_LISTED:
             sec, nanosec = divmod(int(time_ns), NS_PER_S)
-            where = f"message {message}, stamp" if message is not None else "stamp"
-            self.skipped_at.append(f"{where} {sec}.{nanosec:09d} s: {reason}: {detail}")
+            where = f'message {message}, stamp' if message is not None else 'stamp'
+            self.skipped_at.append(f'{where} {sec}.{nanosec:09d} s: {reason}: {detail}')

@@ -1,4 +1,5 @@
-"""Writing rosbag2 files through rosbags' public ``Writer`` (``add_connection``, ``write``).
+"""
+Writing rosbag2 files through rosbags' public ``Writer`` (``add_connection``, ``write``).
 
 :class:`OutputBagWriter` writes the node's outputs (topics, types and frame ids from
 :func:`manip_kinematics.outputs.output_topics`) into a version-9 rosbag2 in MCAP storage,
@@ -17,38 +18,31 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import numpy.typing as npt
-
 from manip_kinematics.cdr import (
     FLOAT_SENTINEL,
+    MessageBuffer,
     NANOSEC_SENTINEL,
     SEC_SENTINEL,
-    MessageBuffer,
     Template,
     TemplateError,
 )
 from manip_kinematics.description import Robot
 from manip_kinematics.fill_plan import FillPlan
-from manip_kinematics.output_table import (
-    MESSAGES,
-    TABLE,
-    Topic,
-    WrenchFrame,
-    output_topics,
-)
+from manip_kinematics.output_table import MESSAGES, output_topics, TABLE, Topic, WrenchFrame
 from manip_kinematics.outputs import Outputs
 from manip_kinematics.tools import require
 from manip_kinematics.tools.bag_common import (
+    absolute_topic,
     BAG_VERSION,
+    BagError,
+    first_line,
     INFINITE_NS,
     NS_PER_S,
     PUBLISHER_DEPTH,
-    BagError,
-    absolute_topic,
-    first_line,
     typestore,
 )
+import numpy as np
+import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -57,9 +51,12 @@ IntArray = npt.NDArray[np.int64]
 
 
 def rosbags_message(store: Any, type_name: str, fields: Mapping[str, Any]) -> Any:
-    """A rosbags message of ``type_name`` with the nested ``fields`` set, every other field its
-    default (0, ``""``, empty), built from the typestore's field definitions."""
-    nodetype = require("rosbags.interfaces").Nodetype
+    """
+    Return a rosbags message of ``type_name`` with the nested ``fields`` set.
+
+    Every other field its default (0, ``""``, empty), built from the typestore's field definitions.
+    """
+    nodetype = require('rosbags.interfaces').Nodetype
     _, definitions = store.fielddefs[type_name]
     values: dict[str, Any] = {}
     for name, (kind, detail) in definitions:
@@ -67,21 +64,26 @@ def rosbags_message(store: Any, type_name: str, fields: Mapping[str, Any]) -> An
         if kind == nodetype.NAME:
             values[name] = rosbags_message(store, detail, given or {})
         elif kind == nodetype.BASE:
-            values[name] = given if given is not None else ("" if detail[0] == "string" else 0)
+            values[name] = given if given is not None else ('' if detail[0] == 'string' else 0)
         elif kind == nodetype.SEQUENCE and detail[0][0] == nodetype.BASE:
-            if detail[0][1][0] == "string":
+            if detail[0][1][0] == 'string':
                 values[name] = list(given or [])
             else:
                 values[name] = np.array(given or [], dtype=np.float64)
         else:
-            raise BagError(f"{type_name}.{name}: no template for this field kind")
+            raise BagError(f'{type_name}.{name}: no template for this field kind')
     return store.types[type_name](**values)
 
 
 def bag_buffer(store: Any, plan: FillPlan, joint_names: Sequence[str]) -> MessageBuffer:
-    """The templates of ``plan``'s topics, each serialised once by rosbags with its sentinel
-    message (:meth:`~manip_kinematics.output_table.FillPlan.sentinel_message`), in one
-    :class:`~manip_kinematics.cdr.MessageBuffer`."""
+    """
+    Return the templates of ``plan``'s topics.
+
+    Each serialised once by rosbags with its sentinel message.
+
+    (:meth:`~manip_kinematics.output_table.FillPlan.sentinel_message`), in one
+    :class:`~manip_kinematics.cdr.MessageBuffer`.
+    """
     templates = []
     for index, topic in enumerate(plan.topics):
         fields = plan.sentinel_message(index, joint_names, FLOAT_SENTINEL,
@@ -92,7 +94,7 @@ def bag_buffer(store: Any, plan: FillPlan, joint_names: Sequence[str]) -> Messag
             templates.append(Template.locate(serialized, plan.slot_counts[index],
                                              MESSAGES[topic.type].header))
         except TemplateError as error:
-            raise BagError(f"{topic.name}: {error}") from None
+            raise BagError(f'{topic.name}: {error}') from None
     return MessageBuffer(templates)
 
 
@@ -107,11 +109,15 @@ def qos_profile(
     lifespan_ns: int = INFINITE_NS,
     lease_ns: int = INFINITE_NS,
     liveliness_manual: bool = False,
-    history: str = "keep_last",
+    history: str = 'keep_last',
 ) -> Any:
-    """A rosbags ``Qos`` as rosbag2 records a publisher's offered profile. ``history`` is a
-    QosHistory name (lower case); discovery reports ``unknown`` history and depth 0."""
-    interfaces = require("rosbags.interfaces")
+    """
+    Return a rosbags ``Qos`` as rosbag2 records a publisher's offered profile.
+
+    ``history`` is a QosHistory name (lower case); discovery reports ``unknown`` history and depth
+    0.
+    """
+    interfaces = require('rosbags.interfaces')
 
     def duration(ns: int) -> Any:
         sec, nsec = divmod(int(ns), NS_PER_S)
@@ -139,11 +145,15 @@ def qos_profile(
 
 
 class RawBagWriter:
-    """A version-9 MCAP rosbag2 of serialised messages (use as a context manager; on an exception
-    the bag is aborted). Connections may be added at any time while open."""
+    """
+    A version-9 MCAP rosbag2 of serialised messages.
+
+    (use as a context manager; on an exception the bag is aborted). Connections may be added at any
+    time while open.
+    """
 
     def __init__(self, path: Path | str) -> None:
-        rosbag2 = require("rosbags.rosbag2")
+        rosbag2 = require('rosbags.rosbag2')
         self.path = Path(path)
         self.store = typestore()
         self._writer = rosbag2.Writer(
@@ -166,12 +176,15 @@ class RawBagWriter:
         try:
             self._writer.open()
         except Exception as error:
-            raise BagError(f"cannot create bag {str(self.path)!r}: {first_line(error)}") from None
+            raise BagError(f'cannot create bag {str(self.path)!r}: {first_line(error)}') from None
         self._open = True
 
     def add_topic(self, name: str, msgtype: str, qos: Sequence[Any] = ()) -> Any:
-        """Register ``name`` (absolute) with ``msgtype`` from the Jazzy typestore; returns the
-        connection (registering the same name twice returns the first)."""
+        """
+        Register ``name`` (absolute) with ``msgtype`` from the Jazzy typestore.
+
+        Returns the connection (registering the same name twice returns the first).
+        """
         if name not in self._connections:
             self._connections[name] = self._writer.add_connection(
                 name, msgtype, typestore=self.store, offered_qos_profiles=list(qos)
@@ -187,9 +200,13 @@ class RawBagWriter:
         rows: Sequence[npt.NDArray[np.uint8]],
         timestamps: IntArray,
     ) -> None:
-        """Write ``k`` samples of fixed-size messages: sample ``i`` is ``rows[c][i]`` on
-        ``connections[c]`` for every ``c`` in order, all at ``timestamps[i]``, through rosbags'
-        public ``Writer.write`` (each message a zero-copy view of its row)."""
+        """
+        Write ``k`` samples of fixed-size messages.
+
+        Sample ``i`` is ``rows[c][i]`` on ``connections[c]`` for every ``c`` in order, all at
+        ``timestamps[i]``, through rosbags' public ``Writer.write`` (each message a zero-copy view
+        of its row).
+        """
         views = [memoryview(np.ascontiguousarray(r).tobytes()) for r in rows]
         widths = [int(r.shape[1]) for r in rows]
         pairs = list(zip(connections, views, widths))
@@ -210,17 +227,21 @@ class RawBagWriter:
 
 
 class OutputBagWriter:
-    """The node's output topics (``output_topics(robot, wrench_frame, frame_prefix)``, or
-    ``topics`` of the output table, under ``namespace``) in an MCAP rosbag2. Frame ids are
-    ``frame_prefix + name``, as the node's ``frame_prefix`` parameter makes them."""
+    """
+    The node's output topics.
+
+    (``output_topics(robot, wrench_frame, frame_prefix)``, or ``topics`` of the output table, under
+    ``namespace``) in an MCAP rosbag2. Frame ids are ``frame_prefix + name``, as the node's
+    ``frame_prefix`` parameter makes them.
+    """
 
     def __init__(
         self,
         path: Path | str,
         robot: Robot,
         wrench_frame: WrenchFrame = WrenchFrame.LINK,
-        namespace: str = "/",
-        frame_prefix: str = "",
+        namespace: str = '/',
+        frame_prefix: str = '',
         topics: Sequence[Topic] | None = None,
     ) -> None:
         self.robot = robot
@@ -253,13 +274,16 @@ class OutputBagWriter:
     ) -> list[npt.NDArray[np.uint8]]:
         """Every topic's messages of ``N`` samples, ``(N, size)`` bytes each, in topic order."""
         plan = self.plan
-        extended = plan.extended(plan.gather_many(outputs), {"q": q, "qd": qd})
+        extended = plan.extended(plan.gather_many(outputs), {'q': q, 'qd': qd})
         return self._buffer.encode(extended[:, plan.pick], time_ns)
 
     def write(
         self, outputs: Outputs, q: FloatArray, qd: FloatArray, time_ns: IntArray, bag_ns: IntArray
     ) -> None:
-        """Write ``N`` samples: for each sample every topic in publication order, header stamps
-        ``time_ns`` and bag timestamps ``bag_ns``."""
+        """
+        Write ``N`` samples: for each sample every topic in publication order.
+
+        Header stamps ``time_ns`` and bag timestamps ``bag_ns``.
+        """
         encoded = self.encode(outputs, q, qd, time_ns)
         self.bag.write_batch(self._connections, encoded, np.asarray(bag_ns, dtype=np.int64))

@@ -1,36 +1,38 @@
-"""The external wrench estimate offline (issue 14): measured efforts read in step with
-``process_bag``'s samples, matched by stamp, and ``gripper/external_wrench`` and
-``joint_efforts_residual`` written into the outputs bag, against the model without the tool
-wrench, as the node publishes them (used by :mod:`manip_kinematics.tools.external_io`).
+"""
+The external wrench estimate offline (issue 14).
+
+Measured efforts read in step with ``process_bag``'s samples, matched by stamp, and
+``gripper/external_wrench`` and ``joint_efforts_residual`` written into the outputs bag, against
+the model without the tool wrench, as the node publishes them (used by
+:mod:`manip_kinematics.tools.external_io`).
 """
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from collections.abc import Iterator
+import math
 from pathlib import Path
 from typing import Any
-
-import numpy as np
-import numpy.typing as npt
 
 from manip_kinematics import outputs as contract
 from manip_kinematics.cdr import parse_joint_state
 from manip_kinematics.description import Robot
 from manip_kinematics.external import chain_frames, estimate_external_wrench, gripper_jacobian
 from manip_kinematics.fill_plan import FillPlan
-from manip_kinematics.output_table import TABLE, external_topics
+from manip_kinematics.output_table import external_topics, TABLE
 from manip_kinematics.outputs import Outputs
 from manip_kinematics.tools.bagio import (
-    JointStateBag,
-    RawBagWriter,
     absolute_topic,
     bag_buffer,
     find_connections,
+    JointStateBag,
     open_reader,
     qos_profile,
+    RawBagWriter,
 )
+import numpy as np
+import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -58,8 +60,11 @@ def first_message_has_efforts(path: Path, topic: str) -> bool:
 
 
 class EffortTrack:
-    """The measured efforts of the samples, by stamp: a second
-    :class:`~manip_kinematics.tools.bagio.JointStateBag` of the topic, read in step."""
+    """
+    The measured efforts of the samples, by stamp.
+
+    A second :class:`~manip_kinematics.tools.bagio.JointStateBag` of the topic, read in step.
+    """
 
     def __init__(self, path: Path, topic: str, robot: Robot, description: str) -> None:
         self._bag = JointStateBag(path, topic, robot.joint_names, description, efforts=True)
@@ -76,8 +81,11 @@ class EffortTrack:
         self._bag.__exit__(*exc)
 
     def lookup(self, time_ns: IntArray) -> tuple[npt.NDArray[np.bool_], FloatArray]:
-        """``(found, efforts)`` for the samples at ``time_ns`` (increasing): the efforts of the
-        message with that stamp where it had a finite one for every joint."""
+        """
+        ``(found, efforts)`` for the samples at ``time_ns`` (increasing).
+
+        The efforts of the message with that stamp where it had a finite one for every joint.
+        """
         last = int(time_ns[-1])
         while not self._done and (self._time.size == 0 or int(self._time[-1]) < last):
             chunk = next(self._chunks, None)
@@ -102,11 +110,14 @@ class EffortTrack:
 
 
 class EstimateWriter:
-    """``gripper/external_wrench`` and ``joint_efforts_residual`` into an open outputs bag
-    (topics added at the first estimate, under ``namespace``); counts for the summary."""
+    """
+    ``gripper/external_wrench`` and ``joint_efforts_residual`` into an open outputs bag.
+
+    (topics added at the first estimate, under ``namespace``); counts for the summary.
+    """
 
     def __init__(
-        self, bag: RawBagWriter, robot: Robot, namespace: str = "/", frame_prefix: str = ""
+        self, bag: RawBagWriter, robot: Robot, namespace: str = '/', frame_prefix: str = ''
     ) -> None:
         self.bag, self.robot = bag, robot
         self.topics = external_topics(robot, frame_prefix)
@@ -131,8 +142,11 @@ class EstimateWriter:
         time_ns: IntArray,
         bag_ns: IntArray,
     ) -> None:
-        """The estimate of every sample with ``found`` efforts, against ``model`` (the outputs
-        without a tool wrench)."""
+        """
+        Return the estimate of every sample with ``found`` efforts, against ``model``.
+
+        (the outputs without a tool wrench).
+        """
         self.without_efforts += int((~found).sum())
         rows = np.flatnonzero(found)
         if rows.size == 0:
@@ -157,8 +171,8 @@ class EstimateWriter:
                 for t in self.topics
             ]
         extended = self.plan.extended(np.zeros((rows.size, 0)), {
-            "external_force": wrench[:, :3], "external_moment": wrench[:, 3:],
-            "q": q[rows], "qd": qd[rows], "effort_residual": residual})
+            'external_force': wrench[:, :3], 'external_moment': wrench[:, 3:],
+            'q': q[rows], 'qd': qd[rows], 'effort_residual': residual})
         encoded = self._buffer.encode(extended[:, self.plan.pick], time_ns[rows])
         self.bag.write_batch(self._connections, encoded, np.asarray(bag_ns, dtype=np.int64)[rows])
         self.estimates += int(rows.size)
@@ -171,12 +185,12 @@ class EstimateWriter:
 
     def notes(self) -> dict[str, Any]:
         return {
-            "external wrench estimates": self.estimates,
-            "samples without efforts for every joint": self.without_efforts,
-            "estimates damped (near a singularity)": self.damped,
-            "fit condition (max)": (
-                self.max_condition if math.isfinite(self.max_condition) else "inf"
+            'external wrench estimates': self.estimates,
+            'samples without efforts for every joint': self.without_efforts,
+            'estimates damped (near a singularity)': self.damped,
+            'fit condition (max)': (
+                self.max_condition if math.isfinite(self.max_condition) else 'inf'
             ),
-            "peak |F_ext| [N]": self.peak_force,
-            "peak |M_ext| [N m]": self.peak_moment,
+            'peak |F_ext| [N]': self.peak_force,
+            'peak |M_ext| [N m]': self.peak_moment,
         }

@@ -1,5 +1,9 @@
-"""A report, CSV and plots from a bag of the node's *outputs* (``process_bag --report-only``,
-``record_outputs``): samples joined by header stamp over the output topics."""
+"""
+A report, CSV and plots from a bag of the node's *outputs*.
+
+(``process_bag --report-only``, ``record_outputs``): samples joined by header stamp over the output
+topics.
+"""
 
 from __future__ import annotations
 
@@ -8,18 +12,16 @@ from operator import attrgetter
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from manip_kinematics.description import Robot, load_description
-from manip_kinematics.output_table import MESSAGES, Output, Topic, WrenchFrame, carrying, topics_of
-from manip_kinematics.tools import Progress, ToolError, input_paths, staged_directory
+from manip_kinematics.description import load_description, Robot
+from manip_kinematics.output_table import carrying, MESSAGES, Output, Topic, topics_of, WrenchFrame
+from manip_kinematics.tools import input_paths, Progress, staged_directory, ToolError
 from manip_kinematics.tools.bag_common import (
+    absolute_topic,
+    BagError,
     DEFAULT_CHUNK,
     DEFAULT_DESCRIPTION,
-    NS_PER_S,
-    BagError,
-    absolute_topic,
     first_line,
+    NS_PER_S,
     stamp_ns,
 )
 from manip_kinematics.tools.bag_reader import find_connections, open_reader
@@ -27,18 +29,19 @@ from manip_kinematics.tools.report import (
     CSV_NAME,
     CsvColumns,
     LoadReport,
-    Summary,
     series_of_vectors,
+    Summary,
     write_plots,
     write_summary,
 )
+import numpy as np
 
 #: Most output stamps waiting for their last topic in --report-only (dropped messages).
 PENDING_LIMIT = 10_000
 #: What the report reads from a bag of the outputs; the topics are the stamped rows of the
 #: output table that carry these values (samples of several topics join by stamp).
-REPORT_VALUES = ("velocity", "omega", "acceleration", "epsilon", "wrench_force", "wrench_moment",
-                 "q", "qd", "effort")
+REPORT_VALUES = ('velocity', 'omega', 'acceleration', 'epsilon', 'wrench_force', 'wrench_moment',
+                 'q', 'qd', 'effort')
 
 
 def report_from_outputs_bag(
@@ -47,13 +50,14 @@ def report_from_outputs_bag(
     *,
     description: str = DEFAULT_DESCRIPTION,
     wrench_frame: WrenchFrame = WrenchFrame.LINK,
-    namespace: str = "/",
+    namespace: str = '/',
     plots: bool = True,
     csv: bool = True,
     progress: bool = True,
     force: bool = False,
 ) -> Summary:
-    """Report, CSV and plots from a bag of the node's output topics (``record_outputs``).
+    """
+    Report, CSV and plots from a bag of the node's output topics (``record_outputs``).
 
     Samples are joined by header stamp over the stamped topics of the output table that carry
     :data:`REPORT_VALUES`: ``gripper/twist_stamped`` (v_M, omega), ``gripper/accel_stamped``
@@ -70,7 +74,7 @@ def report_from_outputs_bag(
     rows = list(dict.fromkeys(row for row, _ in found.values()))
     topics = topics_of(rows, robot, wrench_frame)
     names = {absolute_topic(t.name, namespace): t for t in topics}
-    efforts = absolute_topic(topics_of([found["effort"][0]], robot)[0].name, namespace)
+    efforts = absolute_topic(topics_of([found['effort'][0]], robot)[0].name, namespace)
     reader = open_reader(bag_dir)
     try:
         by_key = {key: find_connections(reader, key, t.type, bag_dir) for key, t in names.items()}
@@ -78,10 +82,10 @@ def report_from_outputs_bag(
         connections = [c for conns in by_key.values() for c in conns]
         expected = int(sum(c.msgcount for c in by_key[efforts]))
         with staged_directory(
-            out_dir, force, input_paths(bag_dir, description), "process_bag"
+            out_dir, force, input_paths(bag_dir, description), 'process_bag'
         ) as stage:
-            csv_file = (stage / CSV_NAME).open("w", encoding="utf-8", newline="") if csv else None
-            bar = Progress("report", expected, progress)
+            csv_file = (stage / CSV_NAME).open('w', encoding='utf-8', newline='') if csv else None
+            bar = Progress('report', expected, progress)
             try:
                 report = LoadReport(robot, expected, wrench_frame, csv_file, csv_qdd=False)
                 incomplete = _stream_records(reader, connections, key_of, robot, report, bar, csv,
@@ -92,14 +96,14 @@ def report_from_outputs_bag(
                 bar.close()
             if report.samples == 0:
                 raise BagError(
-                    f"bag {str(bag_dir)!r} has no complete output sample "
-                    "(every topic at one stamp)"
+                    f'bag {str(bag_dir)!r} has no complete output sample '
+                    '(every topic at one stamp)'
                 )
             summary = report.summary(
-                "process_bag --report-only",
+                'process_bag --report-only',
                 str(bag_dir),
-                {"namespace": namespace, "description": description, "source": "recorded outputs"},
-                {"incomplete stamps (left out)": incomplete},
+                {'namespace': namespace, 'description': description, 'source': 'recorded outputs'},
+                {'incomplete stamps (left out)': incomplete},
             )
             write_summary(summary, stage)
             if plots:
@@ -119,8 +123,11 @@ def _stream_records(
     csv: bool,
     values: _Values,
 ) -> int:
-    """Join messages by stamp and feed complete samples to ``report`` in chunks; returns the
-    number of stamps left out because a topic was missing."""
+    """
+    Join messages by stamp and feed complete samples to ``report`` in chunks.
+
+    Returns the number of stamps left out because a topic was missing.
+    """
     keys = set(key_of.values())
     pending: dict[int, dict[str, Any]] = {}
     complete: list[tuple[int, dict[str, Any]]] = []
@@ -158,15 +165,19 @@ def _stream_records(
         raise
     except Exception as error:
         raise BagError(
-            f"cannot read bag (corrupt file?): {first_line(error)}"
+            f'cannot read bag (corrupt file?): {first_line(error)}'
         ) from None
     flush()
     return incomplete + len(pending)
 
 
 class _Values:
-    """The report's values read back from joined records, by the rows of the output table that
-    carry them (:func:`~manip_kinematics.output_table.carrying`) and the field each fills."""
+    """
+    The report's values read back from joined records.
+
+    By the rows of the output table that carry them
+    (:func:`~manip_kinematics.output_table.carrying`) and the field each fills.
+    """
 
     def __init__(
         self, found: dict[str, tuple[Output, str]], names: dict[str, Topic], robot: Robot
@@ -207,10 +218,10 @@ def _feed(
         first_ns.append(int(time_ns[0]))
     t = (time_ns - first_ns[0]).astype(np.float64) / NS_PER_S
     read = values.read
-    velocity, omega = read("velocity", records), read("omega", records)
-    acceleration, epsilon = read("acceleration", records), read("epsilon", records)
-    force, moment = read("wrench_force", records), read("wrench_moment", records)
-    q, qd, effort = read("q", records), read("qd", records), read("effort", records)
+    velocity, omega = read('velocity', records), read('omega', records)
+    acceleration, epsilon = read('acceleration', records), read('epsilon', records)
+    force, moment = read('wrench_force', records), read('wrench_moment', records)
+    q, qd, effort = read('q', records), read('qd', records), read('effort', records)
     series = series_of_vectors(t, time_ns, velocity, acceleration, force, moment, effort)
     data = (
         CsvColumns(q, qd, None, velocity, omega, acceleration, epsilon, force, moment)
@@ -221,13 +232,16 @@ def _feed(
 
 
 def _ordered(message: Any, joints: Sequence[str], field: str, topic: str) -> list[float]:
-    """``field`` of a JointState ``message`` in the order of ``joints`` (zeros when the message
-    has no value per name in it)."""
+    """
+    ``field`` of a JointState ``message`` in the order of ``joints``.
+
+    (zeros when the message has no value per name in it).
+    """
     names = list(message.name)
     missing = [j for j in joints if j not in names]
     if missing:
         raise BagError(f"{topic.lstrip('/').rsplit('/', 1)[-1]} names {names}, "
-                       f"missing {missing} of the description")
+                       f'missing {missing} of the description')
     values = list(getattr(message, field))
     if len(values) != len(names):
         return [0.0] * len(joints)

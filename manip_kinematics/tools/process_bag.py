@@ -1,5 +1,7 @@
-"""``process_bag``: a recorded JointState rosbag2 to the node's outputs, a CSV, a peak-load report
-and plots, offline.
+"""
+``process_bag``: a recorded JointState rosbag2 to the node's outputs, a CSV.
+
+A peak-load report and plots, offline.
 
     process_bag INPUT_BAG_DIR -o OUT_DIR [--topic /joint_states] [--description NAME_OR_PATH]
                 [--wrench-frame link|base] [--differentiator savgol|central] [--window N]
@@ -35,57 +37,64 @@ the report, CSV and plots from the recorded values (:func:`report_from_outputs_b
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+import sys
 from typing import Any
 
-import numpy as np
-import numpy.typing as npt
-
-from manip_kinematics.description import Robot, load_description
+from manip_kinematics.description import load_description, Robot
 from manip_kinematics.estimation import OFFLINE_METHODS, smooth_derivatives
+from manip_kinematics.outputs import compute_outputs, make_workspace, Outputs, WrenchFrame
 from manip_kinematics.stream import StreamConfig
-from manip_kinematics.outputs import Outputs, WrenchFrame, compute_outputs, make_workspace
 from manip_kinematics.tools import (
     FORCE_HELP,
+    input_paths,
     OUTPUT_HELP,
     Progress,
-    ToolError,
-    input_paths,
     run_tool,
     staged_directory,
+    ToolError,
 )
 from manip_kinematics.tools.bagio import (
+    BagError,
     DEFAULT_CHUNK,
     DEFAULT_DESCRIPTION,
-    NS_PER_S,
-    BagError,
     JointSamples,
     JointStateBag,
+    NS_PER_S,
     OutputBagWriter,
     ReadStats,
 )
 from manip_kinematics.tools.external_io import (
-    OfflineExternal, ToolWrenchOptions, add_tool_wrench_arguments,
+    add_tool_wrench_arguments,
+    OfflineExternal,
+    ToolWrenchOptions,
 )
 from manip_kinematics.tools.outputs_report import (
-    report_from_outputs_bag as report_from_outputs_bag,  # re-exported
+    report_from_outputs_bag as report_from_outputs_bag,
 )
 from manip_kinematics.tools.report import (
-    CSV_NAME, CsvColumns, LoadReport, Summary, load_series, write_plots, write_summary,
+    CSV_NAME,
+    CsvColumns,
+    load_series,
+    LoadReport,
+    Summary,
+    write_plots,
+    write_summary,
 )
+import numpy as np
+import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 
-DEFAULT_TOPIC = "/joint_states"
-DEFAULT_METHOD = "savgol"
+DEFAULT_TOPIC = '/joint_states'
+DEFAULT_METHOD = 'savgol'
 DEFAULT_WINDOW = 15
 DEFAULT_ORDER = 3
 #: Halo of a central-difference chunk: d2x/dt2 at the ends uses 4 samples (edge_order=2, twice).
 CENTRAL_HALO = 4
-OUTPUT_BAG = "outputs_bag"
+OUTPUT_BAG = 'outputs_bag'
 
 
 @dataclass(frozen=True)
@@ -99,36 +108,50 @@ class Differentiator:
     def problems(self) -> list[str]:
         found = []
         if self.method not in OFFLINE_METHODS:
-            found.append(f"--differentiator must be one of {', '.join(OFFLINE_METHODS)}, got {self.method!r}")
-        elif self.method == "savgol":
+            found.append(
+                f"--differentiator must be one of {', '.join(OFFLINE_METHODS)}, got {self.method!r}"
+            )
+        elif self.method == 'savgol':
             if self.order < 2:
-                found.append(f"--order must be >= 2 for savgol, got {self.order}")
+                found.append(f'--order must be >= 2 for savgol, got {self.order}')
             if self.window % 2 == 0 or self.window <= self.order:
-                found.append(f"--window must be odd and > --order = {self.order}, got {self.window}")
+                found.append(
+                    f'--window must be odd and > --order = {self.order}, got {self.window}'
+                )
         return found
 
     @property
     def halo(self) -> int:
-        """Neighbours each side a chunk needs (>= the reach of the estimator, window - 1 at the ends)."""
-        return self.window if self.method == "savgol" else CENTRAL_HALO
+        """
+        Neighbours each side a chunk needs (>= the reach of the estimator, window - 1 at the ends).
+        """
+        return self.window if self.method == 'savgol' else CENTRAL_HALO
 
-    def derivatives(self, t: FloatArray, position: FloatArray, velocity: FloatArray | None) -> tuple[FloatArray, FloatArray]:
-        """``(qd, qdd)``: measured ``qd`` and ``d qd/dt``, or ``dq/dt`` and ``d2q/dt2``, sample by
-        sample and joint by joint: where ``velocity`` is NaN (not measured, the broadcaster's
-        mark) ``qd``, ``qdd`` come from positions, and ``d qd/dt`` of a measured neighbour takes
-        that ``dq/dt`` in the NaN's place."""
+    def derivatives(
+        self, t: FloatArray, position: FloatArray, velocity: FloatArray | None
+    ) -> tuple[FloatArray, FloatArray]:
+        """
+        ``(qd, qdd)``: measured ``qd`` and ``d qd/dt``, or ``dq/dt`` and ``d2q/dt2``.
+
+        Sample by sample and joint by joint: where ``velocity`` is NaN (not measured, the
+        broadcaster's mark) ``qd``, ``qdd`` come from positions, and ``d qd/dt`` of a measured
+        neighbour takes that ``dq/dt`` in the NaN's place.
+        """
         try:
             if velocity is not None:
                 absent = np.isnan(velocity)
                 if not absent.any():
-                    return velocity, smooth_derivatives(t, velocity, self.method, self.window, self.order)[0]
+                    return (
+                        velocity,
+                        smooth_derivatives(t, velocity, self.method, self.window, self.order)[0],
+                    )
                 qd_p, qdd_p = smooth_derivatives(t, position, self.method, self.window, self.order)
                 qd = np.where(absent, qd_p, velocity)
                 qdd = smooth_derivatives(t, qd, self.method, self.window, self.order)[0]
                 return qd, np.where(absent, qdd_p, qdd)
             return smooth_derivatives(t, position, self.method, self.window, self.order)
         except ValueError as error:
-            raise ToolError(f"differentiator {self.method!r}: {error}") from None
+            raise ToolError(f'differentiator {self.method!r}: {error}') from None
 
 
 @dataclass(frozen=True)
@@ -141,12 +164,16 @@ class Processed:
     qdd: FloatArray
 
 
-def differentiate_chunks(chunks: Iterator[JointSamples], differentiator: Differentiator, first_ns: list[int]) -> Iterator[Processed]:
-    """Differentiate a chunked series so that each sample's result equals that of the whole series.
+def differentiate_chunks(
+    chunks: Iterator[JointSamples], differentiator: Differentiator, first_ns: list[int]
+) -> Iterator[Processed]:
+    """
+    Differentiate a chunked series so that each sample's result equals that of the whole series.
 
     Each sample is emitted once ``halo`` later samples are buffered; the computation runs over the
     buffer, which also keeps up to ``halo`` already-emitted samples in front. ``first_ns[0]`` is
-    set to the first time (the origin of ``t``)."""
+    set to the first time (the origin of ``t``).
+    """
     halo = differentiator.halo
     buffer: JointSamples | None = None
     context = 0  # leading samples of the buffer already emitted
@@ -175,20 +202,24 @@ def differentiate_chunks(chunks: Iterator[JointSamples], differentiator: Differe
 def _finite_outputs_only(
     robot: Robot, part: Processed, outputs: Outputs, series: Any, stats: ReadStats
 ) -> tuple[Processed, Outputs, Any]:
-    """``part``, its outputs and series without the samples whose outputs are not finite (counted
-    as ``non_finite_output`` and noted with their stamps; the node withholds such outputs)."""
+    """
+    ``part``, its outputs and series without the samples whose outputs are not finite.
+
+    (counted as ``non_finite_output`` and noted with their stamps; the node withholds such
+    outputs).
+    """
     finite = np.isfinite(series.columns()).all(axis=1)
     if finite.all():
         return part, outputs, series
-    stats.skipped["non_finite_output"] = stats.skipped.get("non_finite_output", 0) + int(
+    stats.skipped['non_finite_output'] = stats.skipped.get('non_finite_output', 0) + int(
         (~finite).sum()
     )
     for row in np.flatnonzero(~finite):
         stats.note(
             None,
             int(part.samples.time_ns[row]),
-            "non_finite_output",
-            "outputs not finite, withheld",
+            'non_finite_output',
+            'outputs not finite, withheld',
         )
     keep = np.flatnonzero(finite)
     s = part.samples
@@ -213,8 +244,12 @@ def _concat(a: JointSamples, b: JointSamples) -> JointSamples:
     if a.velocity is not None or b.velocity is not None:  # None: no velocity measured, NaN
         velocity = np.concatenate([np.full(s.position.shape, np.nan) if s.velocity is None
                                    else s.velocity for s in (a, b)])
-    return JointSamples(np.concatenate([a.time_ns, b.time_ns]), np.concatenate([a.bag_ns, b.bag_ns]),
-                        np.concatenate([a.position, b.position]), velocity)
+    return JointSamples(
+        np.concatenate([a.time_ns, b.time_ns]),
+        np.concatenate([a.bag_ns, b.bag_ns]),
+        np.concatenate([a.position, b.position]),
+        velocity,
+    )
 
 
 def process_bag(
@@ -232,27 +267,30 @@ def process_bag(
     force: bool = False,
     limits: StreamConfig = StreamConfig(),
     tool_wrench: ToolWrenchOptions | None = None,
-    frame_prefix: str = "",
+    frame_prefix: str = '',
 ) -> Summary:
-    """Process a JointState bag into ``out_dir`` (module doc); returns the summary. ``limits``:
-    the magnitude limits a sample must keep (the node's ``limits.max_abs_*``); ``tool_wrench``:
-    a constant wrench on the gripper or a bag topic (tools/external_io.py); ``frame_prefix``:
-    prepended to every frame id of the output bag (the node's ``frame_prefix``)."""
+    """
+    Process a JointState bag into ``out_dir`` (module doc); returns the summary.
+
+    ``limits``: the magnitude limits a sample must keep (the node's ``limits.max_abs_*``);
+    ``tool_wrench``: a constant wrench on the gripper or a bag topic (tools/external_io.py);
+    ``frame_prefix``: prepended to every frame id of the output bag (the node's ``frame_prefix``).
+    """
     problems = differentiator.problems() + ([f"--chunk must be >= 1, got {chunk}"] if chunk < 1 else [])
     problems += [f"--{p.replace('_', '-')}" for p in limits.problems() if p.startswith("max_abs")]
     if problems:
-        raise ToolError("; ".join(problems))
+        raise ToolError('; '.join(problems))
     robot = load_description(description)
     workspace = make_workspace(robot)  # the batch path's plan and link bodies, for every chunk
     bag, out_dir = Path(bag), Path(out_dir)
     inputs = input_paths(bag, description)
     with (
         JointStateBag(bag, topic, robot.joint_names, description, limits) as source,
-        staged_directory(out_dir, force, inputs, "process_bag") as stage,
+        staged_directory(out_dir, force, inputs, 'process_bag') as stage,
     ):
-        bar = Progress("process_bag", source.message_count, progress)
+        bar = Progress('process_bag', source.message_count, progress)
         first_ns: list[int] = []
-        csv_file = (stage / CSV_NAME).open("w", encoding="utf-8", newline="") if csv else None
+        csv_file = (stage / CSV_NAME).open('w', encoding='utf-8', newline='') if csv else None
         try:
             report = LoadReport(robot, source.message_count, wrench_frame, csv_file)
             with OutputBagWriter(stage / OUTPUT_BAG, robot, wrench_frame,
@@ -273,31 +311,42 @@ def process_bag(
                     if external.changes_outputs:
                         series = load_series(outputs, part.t, s.time_ns)
                     writer.write(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
-                    report.add(series, CsvColumns.of(outputs, wrench_frame, s.position, part.qd, part.qdd) if csv else None)
+                    report.add(
+                        series,
+                        (
+                            CsvColumns.of(outputs, wrench_frame, s.position, part.qd, part.qdd)
+                            if csv
+                            else None
+                        ),
+                    )
                     bar.advance(len(s))
         finally:
             if csv_file is not None:
                 csv_file.close()
             bar.close()
         if report.samples == 0:
-            raise BagError(f"topic {source.topic} in bag {str(bag)!r} has no usable JointState samples")
+            raise BagError(
+                f'topic {source.topic} in bag {str(bag)!r} has no usable JointState samples'
+            )
         stats = source.stats
         settings = {
-            "topic": source.topic, "description": description, "differentiator": differentiator.method,
-            "window": differentiator.window if differentiator.method == "savgol" else "-",
-            "order": differentiator.order if differentiator.method == "savgol" else "-",
-            "velocity source": stats.velocity_source,
-            "limits": f"|position| <= {limits.max_abs_position:g}, |velocity| <= {limits.max_abs_velocity:g}",
+            'topic': source.topic,
+            'description': description,
+            'differentiator': differentiator.method,
+            'window': differentiator.window if differentiator.method == 'savgol' else '-',
+            'order': differentiator.order if differentiator.method == 'savgol' else '-',
+            'velocity source': stats.velocity_source,
+            'limits': f'|position| <= {limits.max_abs_position:g}, |velocity| <= {limits.max_abs_velocity:g}',
         }
         notes: dict[str, Any] = {
-            "messages read": stats.messages,
-            "skipped": dict(stats.skipped),
-            "zero stamps (bag time used)": stats.zero_stamps,
+            'messages read': stats.messages,
+            'skipped': dict(stats.skipped),
+            'zero stamps (bag time used)': stats.zero_stamps,
         }
         if stats.skipped_at:
-            notes["skipped samples (first ones)"] = list(stats.skipped_at)
+            notes['skipped samples (first ones)'] = list(stats.skipped_at)
         notes.update(external.notes())
-        summary = report.summary("process_bag", str(bag), settings, notes)
+        summary = report.summary('process_bag', str(bag), settings, notes)
         write_summary(summary, stage)
         if plots:
             write_plots(report, summary, stage)
@@ -309,36 +358,63 @@ def process_bag(
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="process_bag",
+        prog='process_bag',
         description="Compute the node's outputs, a peak-load report, a CSV and plots from a rosbag2 "
-                    "of sensor_msgs/JointState (sqlite3 or mcap), offline.",
+        'of sensor_msgs/JointState (sqlite3 or mcap), offline.',
     )
-    parser.add_argument("bag", type=Path, help="input rosbag2 directory")
-    parser.add_argument("-o", "--output", type=Path, required=True, help=OUTPUT_HELP)
-    parser.add_argument("--topic", default=DEFAULT_TOPIC, help=f"JointState topic (default {DEFAULT_TOPIC})")
-    parser.add_argument("--description", default=DEFAULT_DESCRIPTION, help="bundled description name or YAML path")
-    parser.add_argument("--wrench-frame", choices=[f.value for f in WrenchFrame], default="link",
-                        help="axes of the reaction wrenches (as the node's wrench_frame parameter)")
-    parser.add_argument("--differentiator", choices=OFFLINE_METHODS, default=DEFAULT_METHOD,
-                        help="non-causal derivative estimator (default savgol)")
-    parser.add_argument("--window", type=int, default=DEFAULT_WINDOW, help="savgol window, odd (default 15)")
-    parser.add_argument("--order", type=int, default=DEFAULT_ORDER, help="savgol polynomial order (default 3)")
-    parser.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="samples per processing chunk")
+    parser.add_argument('bag', type=Path, help='input rosbag2 directory')
+    parser.add_argument('-o', '--output', type=Path, required=True, help=OUTPUT_HELP)
+    parser.add_argument(
+        '--topic', default=DEFAULT_TOPIC, help=f'JointState topic (default {DEFAULT_TOPIC})'
+    )
+    parser.add_argument(
+        '--description', default=DEFAULT_DESCRIPTION, help='bundled description name or YAML path'
+    )
+    parser.add_argument(
+        '--wrench-frame',
+        choices=[f.value for f in WrenchFrame],
+        default='link',
+        help="axes of the reaction wrenches (as the node's wrench_frame parameter)",
+    )
+    parser.add_argument('--differentiator', choices=OFFLINE_METHODS, default=DEFAULT_METHOD,
+                        help='non-causal derivative estimator (default savgol)')
+    parser.add_argument(
+        '--window', type=int, default=DEFAULT_WINDOW, help='savgol window, odd (default 15)'
+    )
+    parser.add_argument(
+        '--order', type=int, default=DEFAULT_ORDER, help='savgol polynomial order (default 3)'
+    )
+    parser.add_argument(
+        '--chunk', type=int, default=DEFAULT_CHUNK, help='samples per processing chunk'
+    )
     defaults = StreamConfig()
-    parser.add_argument("--max-abs-position", type=float, default=defaults.max_abs_position,
-                        help="skip samples with a larger |position| (the node's limits.max_abs_position, "
-                             f"default {defaults.max_abs_position:g})")
-    parser.add_argument("--max-abs-velocity", type=float, default=defaults.max_abs_velocity,
-                        help="skip samples with a larger |velocity| (the node's limits.max_abs_velocity, "
-                             f"default {defaults.max_abs_velocity:g})")
-    parser.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
-    parser.add_argument("--no-csv", action="store_true", help="do not write the CSV")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.add_argument("--force", action="store_true", help=FORCE_HELP)
-    parser.add_argument("--report-only", action="store_true",
-                        help="the bag holds the node's outputs (record_outputs): only report, CSV and plots")
-    parser.add_argument("--namespace", default="/", help="namespace of the output topics for --report-only")
-    parser.add_argument("--frame-prefix", default="",
+    parser.add_argument(
+        '--max-abs-position',
+        type=float,
+        default=defaults.max_abs_position,
+        help="skip samples with a larger |position| (the node's limits.max_abs_position, "
+        f'default {defaults.max_abs_position:g})',
+    )
+    parser.add_argument(
+        '--max-abs-velocity',
+        type=float,
+        default=defaults.max_abs_velocity,
+        help="skip samples with a larger |velocity| (the node's limits.max_abs_velocity, "
+        f'default {defaults.max_abs_velocity:g})',
+    )
+    parser.add_argument('--no-plots', action='store_true', help='do not write PNG plots')
+    parser.add_argument('--no-csv', action='store_true', help='do not write the CSV')
+    parser.add_argument('--quiet', action='store_true', help='no progress bar')
+    parser.add_argument('--force', action='store_true', help=FORCE_HELP)
+    parser.add_argument(
+        '--report-only',
+        action='store_true',
+        help="the bag holds the node's outputs (record_outputs): only report, CSV and plots",
+    )
+    parser.add_argument(
+        '--namespace', default='/', help='namespace of the output topics for --report-only'
+    )
+    parser.add_argument('--frame-prefix', default='',
                         help="prepended to every frame id of the output bag, as the node's "
                              "frame_prefix parameter (plain concatenation, e.g. 'robot1/')")
     add_tool_wrench_arguments(parser, topic=True)
@@ -350,32 +426,49 @@ def _main(argv: Sequence[str] | None) -> int:
     frame = WrenchFrame(args.wrench_frame)
     if args.report_only:
         summary = report_from_outputs_bag(
-            args.bag, args.output, description=args.description, wrench_frame=frame, namespace=args.namespace,
-            plots=not args.no_plots, csv=not args.no_csv, progress=not args.quiet, force=args.force,
+            args.bag,
+            args.output,
+            description=args.description,
+            wrench_frame=frame,
+            namespace=args.namespace,
+            plots=not args.no_plots,
+            csv=not args.no_csv,
+            progress=not args.quiet,
+            force=args.force,
         )
     else:
         summary = process_bag(
-            args.bag, args.output, topic=args.topic, description=args.description, wrench_frame=frame,
-            differentiator=Differentiator(args.differentiator, args.window, args.order), chunk=args.chunk,
-            plots=not args.no_plots, csv=not args.no_csv, progress=not args.quiet, force=args.force,
-            limits=StreamConfig(max_abs_position=args.max_abs_position, max_abs_velocity=args.max_abs_velocity),
+            args.bag,
+            args.output,
+            topic=args.topic,
+            description=args.description,
+            wrench_frame=frame,
+            differentiator=Differentiator(args.differentiator, args.window, args.order),
+            chunk=args.chunk,
+            plots=not args.no_plots,
+            csv=not args.no_csv,
+            progress=not args.quiet,
+            force=args.force,
+            limits=StreamConfig(
+                max_abs_position=args.max_abs_position, max_abs_velocity=args.max_abs_velocity
+            ),
             tool_wrench=ToolWrenchOptions.from_args(args),
             frame_prefix=args.frame_prefix,
         )
-    skipped = summary.notes.get("skipped", {})
+    skipped = summary.notes.get('skipped', {})
     if sum(skipped.values()):
-        counts = ", ".join(f"{count} {reason}" for reason, count in skipped.items() if count)
-        print(f"process_bag: warning: skipped {counts} (summary.md says where)", file=sys.stderr)
-        for where in summary.notes.get("skipped samples (first ones)", []):
-            print(f"process_bag:   {where}", file=sys.stderr)
+        counts = ', '.join(f'{count} {reason}' for reason, count in skipped.items() if count)
+        print(f'process_bag: warning: skipped {counts} (summary.md says where)', file=sys.stderr)
+        for where in summary.notes.get('skipped samples (first ones)', []):
+            print(f'process_bag:   {where}', file=sys.stderr)
     if not args.quiet:
-        print(f"process_bag: {summary.samples} samples -> {args.output}", file=sys.stderr)
+        print(f'process_bag: {summary.samples} samples -> {args.output}', file=sys.stderr)
     return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return run_tool("process_bag", _main, argv)
+    return run_tool('process_bag', _main, argv)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

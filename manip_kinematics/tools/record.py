@@ -1,4 +1,6 @@
-"""``record_outputs``: record the node's topics into a rosbag2 where there is no ``ros2 bag``
+"""
+``record_outputs``: record the node's topics into a rosbag2 where there is no ``ros2 bag``.
+
 (pip-installed ROS), then optionally render the report and plots from the recording.
 
     record_outputs -o BAG_DIR [--duration 5] [--wait 10] [--description NAME_OR_PATH]
@@ -23,28 +25,28 @@ On a full ROS install ``ros2 bag record`` does the same:
 from __future__ import annotations
 
 import argparse
-import importlib
-import os
-import sys
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+import importlib
+import os
 from pathlib import Path
+import sys
+import time
 from typing import Any
 
 from manip_kinematics import outputs as contract
 from manip_kinematics.description import load_description
-from manip_kinematics.outputs import WrenchFrame, output_topics
+from manip_kinematics.outputs import output_topics, WrenchFrame
 from manip_kinematics.tools import (
     FORCE_HELP,
-    OUTPUT_HELP,
-    ToolError,
     input_paths,
+    OUTPUT_HELP,
     output_problem,
     run_tool,
     staged_directory,
+    ToolError,
 )
-from manip_kinematics.tools.bagio import RawBagWriter, absolute_topic, qos_profile
+from manip_kinematics.tools.bagio import absolute_topic, qos_profile, RawBagWriter
 
 DEFAULT_DURATION_S = 5.0
 #: Longest wait for the first message (s); the recording's clock starts at it.
@@ -62,26 +64,39 @@ class RecordedTopic:
     type: str  # ROS type name, e.g. geometry_msgs/msg/Twist
 
 
-def recorded_topics(description: str, wrench_frame: WrenchFrame, namespace: str = "/", with_input: bool = True) -> list[RecordedTopic]:
-    """The node's topics (input first when ``with_input``) as absolute names under ``namespace``."""
+def recorded_topics(
+    description: str, wrench_frame: WrenchFrame, namespace: str = '/', with_input: bool = True
+) -> list[RecordedTopic]:
+    """
+    Return the node's topics.
+
+    (input first when ``with_input``) as absolute names under ``namespace``.
+    """
     robot = load_description(description)
-    topics = [RecordedTopic(absolute_topic(contract.INPUT_TOPIC, namespace), contract.JOINT_STATE_TYPE)] if with_input else []
-    topics += [RecordedTopic(absolute_topic(t.name, namespace), t.type) for t in output_topics(robot, wrench_frame)]
+    topics = (
+        [RecordedTopic(absolute_topic(contract.INPUT_TOPIC, namespace), contract.JOINT_STATE_TYPE)]
+        if with_input
+        else []
+    )
+    topics += [
+        RecordedTopic(absolute_topic(t.name, namespace), t.type)
+        for t in output_topics(robot, wrench_frame)
+    ]
     return topics
 
 
 def message_class(type_name: str) -> type:
-    """The rclpy message class of ``pkg/msg/Name``."""
-    package, _, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{package}.msg"), name)  # type: ignore[no-any-return]
+    """Return the rclpy message class of ``pkg/msg/Name``."""
+    package, _, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)  # type: ignore[no-any-return]
 
 
 def _bag_qos(profile: Any) -> Any:
-    """A publisher's rclpy QoSProfile as the rosbags Qos rosbag2 stores in the metadata."""
+    """Return a publisher's rclpy QoSProfile as the rosbags Qos rosbag2 stores in the metadata."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, ReliabilityPolicy
 
-    history = {HistoryPolicy.KEEP_LAST: "keep_last", HistoryPolicy.KEEP_ALL: "keep_all",
-               HistoryPolicy.SYSTEM_DEFAULT: "system_default"}.get(profile.history, "unknown")
+    history = {HistoryPolicy.KEEP_LAST: 'keep_last', HistoryPolicy.KEEP_ALL: 'keep_all',
+               HistoryPolicy.SYSTEM_DEFAULT: 'system_default'}.get(profile.history, 'unknown')
     return qos_profile(
         history=history,
         reliable=profile.reliability == ReliabilityPolicy.RELIABLE,
@@ -94,9 +109,18 @@ def _bag_qos(profile: Any) -> Any:
     )
 
 
-def make_recorder(bag: RawBagWriter, topics: Sequence[RecordedTopic], context: Any = None, node_name: str = "record_outputs") -> Any:
-    """An rclpy node that records ``topics`` raw into ``bag`` (already open). Its ``counts``
-    maps topic to messages written; ``missing()`` lists topics without a subscription yet."""
+def make_recorder(
+    bag: RawBagWriter,
+    topics: Sequence[RecordedTopic],
+    context: Any = None,
+    node_name: str = 'record_outputs',
+) -> Any:
+    """
+    Return an rclpy node that records ``topics`` raw into ``bag`` (already open).
+
+    Its ``counts`` maps topic to messages written; ``missing()`` lists topics without a
+    subscription yet.
+    """
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -124,19 +148,29 @@ def make_recorder(bag: RawBagWriter, topics: Sequence[RecordedTopic], context: A
                     continue
                 types = {p.topic_type for p in publishers}
                 if types != {topic.type}:
-                    self.type_mismatch[topic.name] = ", ".join(sorted(types))
+                    self.type_mismatch[topic.name] = ', '.join(sorted(types))
                     continue
                 profiles = [p.qos_profile for p in publishers]
                 reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
                 latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
                 qos = QoSProfile(
                     depth=RECORD_DEPTH,
-                    reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                    durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+                    reliability=(
+                        ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT
+                    ),
+                    durability=(
+                        DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE
+                    ),
                 )
-                connection = self.bag.add_topic(topic.name, topic.type, [_bag_qos(p) for p in profiles])
+                connection = self.bag.add_topic(
+                    topic.name, topic.type, [_bag_qos(p) for p in profiles]
+                )
                 self._recording[topic.name] = self.create_subscription(
-                    message_class(topic.type), topic.name, self._writer(topic.name, connection), qos, raw=True
+                    message_class(topic.type),
+                    topic.name,
+                    self._writer(topic.name, connection),
+                    qos,
+                    raw=True,
                 )
 
         def _writer(self, name: str, connection: Any) -> Any:
@@ -157,24 +191,27 @@ def record_outputs(
     out_dir: Path | str,
     *,
     duration: float = DEFAULT_DURATION_S,
-    description: str = "angular_3dof",
+    description: str = 'angular_3dof',
     wrench_frame: WrenchFrame = WrenchFrame.LINK,
-    namespace: str = "/",
+    namespace: str = '/',
     with_input: bool = True,
     force: bool = False,
     args: Sequence[str] | None = None,
     wait: float = FIRST_MESSAGE_WAIT_S,
 ) -> dict[str, int]:
-    """Record for ``duration`` s from the first message (until Ctrl-C when ``duration <= 0``);
-    returns messages per topic.
+    """
+    Record for ``duration`` s from the first message (until Ctrl-C when ``duration <= 0``).
+
+    Returns messages per topic.
 
     The clock starts when the first message arrives, not before discovery: on a loaded machine
     finding the node's publishers can take longer than a short recording. The first message is
     waited for at most ``wait`` s. An interrupted recording (Ctrl-C, external shutdown) is
     closed and kept: it is complete up to that moment. Nothing recorded at all is an error (and
-    no bag is left)."""
+    no bag is left).
+    """
     if not wait > 0:
-        raise ToolError(f"--wait must be > 0 s, got {wait:g}")
+        raise ToolError(f'--wait must be > 0 s, got {wait:g}')
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
@@ -186,13 +223,16 @@ def record_outputs(
     recorder = None
     executor = SingleThreadedExecutor(context=context)
     try:
-        with staged_directory(out_dir, force, input_paths(description), "record_outputs") as stage:
+        with staged_directory(out_dir, force, input_paths(description), 'record_outputs') as stage:
             with RawBagWriter(stage / out_dir.name) as bag:
                 recorder = make_recorder(bag, topics, context)
                 executor.add_node(recorder)
-                length = ("ever (Ctrl-C to stop)" if duration <= 0 else
-                          f"{duration:g} s from the first message (waiting up to {wait:g} s for it)")
-                print(f"record_outputs: recording {len(topics)} topics for {length} -> {out_dir}",
+                length = (
+                    'ever (Ctrl-C to stop)'
+                    if duration <= 0
+                    else f'{duration:g} s from the first message (waiting up to {wait:g} s for it)'
+                )
+                print(f'record_outputs: recording {len(topics)} topics for {length} -> {out_dir}',
                       file=sys.stderr)
                 give_up = time.monotonic() + wait
                 try:
@@ -204,20 +244,26 @@ def record_outputs(
                         if time.monotonic() >= (give_up if first is None else first + duration):
                             break
                 except (KeyboardInterrupt, ExternalShutdownException):
-                    print("record_outputs: stopped, closing the bag", file=sys.stderr)
+                    print('record_outputs: stopped, closing the bag', file=sys.stderr)
                 counts = dict(recorder.counts)
                 for name, types in recorder.type_mismatch.items():
-                    print(f"record_outputs: warning: {name} carries {types}, not the expected type; not recorded", file=sys.stderr)
+                    print(
+                        f'record_outputs: warning: {name} carries {types}, not the expected type; not recorded',
+                        file=sys.stderr,
+                    )
                 silent = [name for name, count in counts.items() if count == 0]
                 if silent:
-                    print(f"record_outputs: warning: no message on {', '.join(silent)}", file=sys.stderr)
+                    print(
+                        f"record_outputs: warning: no message on {', '.join(silent)}",
+                        file=sys.stderr,
+                    )
                 if not any(counts.values()):
-                    domain = os.environ.get("ROS_DOMAIN_ID", "0")
+                    domain = os.environ.get('ROS_DOMAIN_ID', '0')
                     raise ToolError(
-                        f"nothing recorded in {duration:g} s: no message within the {wait:g} s "
-                        f"wait for the first one on {len(topics)} topics under namespace "
-                        f"{namespace!r} (is the node running, with the same ROS_DOMAIN_ID = "
-                        f"{domain}?)")
+                        f'nothing recorded in {duration:g} s: no message within the {wait:g} s '
+                        f'wait for the first one on {len(topics)} topics under namespace '
+                        f'{namespace!r} (is the node running, with the same ROS_DOMAIN_ID = '
+                        f'{domain}?)')
             _flatten(stage, out_dir.name)
     finally:
         if recorder is not None:
@@ -230,8 +276,11 @@ def record_outputs(
 
 
 def _stop_on_sigterm() -> Any:
-    """Make SIGTERM stop a recording like Ctrl-C (a private Context installs no rclpy handler);
-    returns the function that restores the previous handler."""
+    """
+    Make SIGTERM stop a recording like Ctrl-C (a private Context installs no rclpy handler).
+
+    Returns the function that restores the previous handler.
+    """
     import signal
     import threading
 
@@ -255,48 +304,52 @@ def _flatten(stage: Path, name: str) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="record_outputs",
+        prog='record_outputs',
         description="Record the kinematics node's topics (raw CDR) into an MCAP rosbag2 without the ros2 CLI.",
     )
     parser.add_argument(
-        "-o", "--output", type=Path, required=True, help="bag directory to create; " + OUTPUT_HELP
+        '-o', '--output', type=Path, required=True, help='bag directory to create; ' + OUTPUT_HELP
     )
-    parser.add_argument("--duration", type=float, default=DEFAULT_DURATION_S,
-                        help="seconds to record from the first message (<= 0: until Ctrl-C)")
-    parser.add_argument("--wait", type=float, default=FIRST_MESSAGE_WAIT_S,
-                        help="seconds to wait for the first message before giving up "
-                             f"(default {FIRST_MESSAGE_WAIT_S:g})")
-    parser.add_argument("--description", default="angular_3dof", help="the node's description (topic names per joint)")
-    parser.add_argument("--wrench-frame", choices=[f.value for f in WrenchFrame], default="link",
-                        help="the node's wrench_frame (frame ids of reactions/<joint>)")
-    parser.add_argument("--namespace", default="/", help="namespace the node runs in")
-    parser.add_argument("--no-input", action="store_true", help="do not record joint_states")
+    parser.add_argument('--duration', type=float, default=DEFAULT_DURATION_S,
+                        help='seconds to record from the first message (<= 0: until Ctrl-C)')
+    parser.add_argument('--wait', type=float, default=FIRST_MESSAGE_WAIT_S,
+                        help='seconds to wait for the first message before giving up '
+                             f'(default {FIRST_MESSAGE_WAIT_S:g})')
     parser.add_argument(
-        "--report",
+        '--description',
+        default='angular_3dof',
+        help="the node's description (topic names per joint)",
+    )
+    parser.add_argument('--wrench-frame', choices=[f.value for f in WrenchFrame], default='link',
+                        help="the node's wrench_frame (frame ids of reactions/<joint>)")
+    parser.add_argument('--namespace', default='/', help='namespace the node runs in')
+    parser.add_argument('--no-input', action='store_true', help='do not record joint_states')
+    parser.add_argument(
+        '--report',
         type=Path,
         default=None,
-        help="then write report, CSV and plots into this directory (the same rules as -o)",
+        help='then write report, CSV and plots into this directory (the same rules as -o)',
     )
-    parser.add_argument("--force", action="store_true", help=FORCE_HELP + " (for -o and --report)")
+    parser.add_argument('--force', action='store_true', help=FORCE_HELP + ' (for -o and --report)')
     return parser
 
 
 def _main(argv: Sequence[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    split = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
     args = build_parser().parse_args(argv[:split])  # ROS arguments (remapping, ...) go to rclpy
-    ros_args = ["record_outputs"] + argv[split:]
+    ros_args = ['record_outputs'] + argv[split:]
     frame = WrenchFrame(args.wrench_frame)
     if args.report is not None:  # before recording: the report must not replace the recording
         problem = output_problem(args.report, args.force, [args.output])
         if problem:
-            raise ToolError(f"--report: {problem}")
+            raise ToolError(f'--report: {problem}')
     counts = record_outputs(
         args.output, duration=args.duration, description=args.description, wrench_frame=frame,
         namespace=args.namespace, with_input=not args.no_input, force=args.force, args=ros_args,
         wait=args.wait,
     )
-    print(f"record_outputs: {sum(counts.values())} messages -> {args.output}", file=sys.stderr)
+    print(f'record_outputs: {sum(counts.values())} messages -> {args.output}', file=sys.stderr)
     if args.report is not None:
         from manip_kinematics.tools.outputs_report import report_from_outputs_bag
 
@@ -304,13 +357,16 @@ def _main(argv: Sequence[str] | None) -> int:
             args.output, args.report, description=args.description, wrench_frame=frame,
             namespace=args.namespace, force=args.force,
         )
-        print(f"record_outputs: report of {summary.samples} samples -> {args.report}", file=sys.stderr)
+        print(
+            f'record_outputs: report of {summary.samples} samples -> {args.report}',
+            file=sys.stderr,
+        )
     return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return run_tool("record_outputs", _main, argv)
+    return run_tool('record_outputs', _main, argv)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())
