@@ -10,7 +10,8 @@ Rows (ur5e, all 15 topics, ``wrench_frame`` link, one sample):
   before (:class:`PerTopicMessages` below, a copy of it: per topic a ``set_vector`` call, a
   ``tolist`` and three attribute sets per vector);
 - ``fill_finite, gathered objects``: :meth:`OutputMessages.fill_finite`, one gather, one
-  ``isfinite``, one fancy index and one ``tolist`` for all the topics (``publish_serialized:=false``);
+  ``isfinite``, one fancy index and one ``tolist`` for all the topics
+  (``publish_serialized:=false``);
 - ``fill_finite + payloads, serialized (deployed)``: :class:`SerializedOutputMessages`, the same
   gather scattered into the messages' CDR bytes, then each topic's bytes cut out (what the node
   publishes by default; publishing these bytes also skips rclpy's message conversion, which this
@@ -102,9 +103,7 @@ class PerTopicMessages:
 
 
 def outputs_finite(outputs: Any, wrench_frame: Any) -> bool:
-    """
-    Return the finite check the node used before the gather: one ``isfinite`` over every output.
-    """
+    """Check as the node did before the gather: one ``isfinite`` over every output."""
     from manip_kinematics.outputs import wrench_arrays
 
     g = outputs.gripper

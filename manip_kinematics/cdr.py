@@ -51,9 +51,9 @@ _NO_VALUES: FloatArray = np.zeros(0)
 
 def header_stamp(raw: bytes) -> tuple[int, int] | None:
     """
-    ``(sec, nanosec)`` of the Header that starts a little-endian CDR message.
+    Return ``(sec, nanosec)`` of the Header that starts a little-endian CDR message.
 
-    Or ``None`` for another encoding.
+    ``None`` for another encoding.
     """
     if raw[:2] != CDR_LITTLE_ENDIAN[:2]:
         return None
@@ -62,26 +62,27 @@ def header_stamp(raw: bytes) -> tuple[int, int] | None:
 
 
 FLOAT_SENTINEL = 2.0**49 + 0.125
-"""Slot ``k`` of a sentinel message holds ``FLOAT_SENTINEL + k``: exact, distinct 8-byte patterns."""
+"""Slot ``k`` of a sentinel message holds ``FLOAT_SENTINEL + k``: exact, distinct patterns."""
 SEC_SENTINEL = 0x5EC0_C0DE
 NANOSEC_SENTINEL = 0x0AC0_FFEE
 
 
 class TemplateError(ManipKinematicsError, ValueError):
     """
-    A serialized sentinel message is not a template: not little-endian CDR.
+    A serialized sentinel message is not a template.
 
-    Or a sentinel not found exactly once, or a slot not 8-aligned.
+    It is not little-endian CDR, a sentinel is not found exactly once, or a slot is not aligned.
     """
 
 
 @dataclass(frozen=True)
 class Template:
     """
-    One message's CDR bytes (encapsulation header included) laid out by a library serializer.
+    One message's CDR bytes laid out by a library serializer, and where its values go.
 
-    And where its values go: the byte offset of each float64 slot, and of ``header.stamp.sec``
-    (``None`` without a header; ``nanosec`` follows it).
+    ``data`` includes the encapsulation header; ``doubles`` is the byte offset of each float64
+    slot, ``stamp`` that of ``header.stamp.sec`` (``None`` without a header; ``nanosec`` follows
+    it).
     """
 
     data: bytes
@@ -91,13 +92,11 @@ class Template:
     @classmethod
     def locate(cls, data: bytes, slots: int, stamped: bool) -> Template:
         """
-        Return the template of ``data``.
+        Return the template of ``data``, a message serialized with sentinel values.
 
-        A message serialized with ``FLOAT_SENTINEL + k`` in slot ``k``.
-
-        (``k < slots``) and, when ``stamped``, the stamp ``(SEC_SENTINEL, NANOSEC_SENTINEL)``;
-        raises :class:`TemplateError` when they are not found exactly once each, aligned, in
-        little-endian CDR.
+        Slot ``k`` (``k < slots``) holds ``FLOAT_SENTINEL + k`` and, when ``stamped``, the stamp
+        is ``(SEC_SENTINEL, NANOSEC_SENTINEL)``. Raises :class:`TemplateError` when they are not
+        found exactly once each, aligned, in little-endian CDR.
         """
         if data[:2] != CDR_LITTLE_ENDIAN[:2]:
             raise TemplateError(f'not little-endian CDR (encapsulation {data[:4].hex()})')
@@ -203,10 +202,10 @@ def _items(fields: Mapping[str, Any]) -> Iterator[tuple[str, Any]]:
 
 def _find(data: bytes, pattern: bytes, alignment: int, start: int = 0, unique: bool = True) -> int:
     """
-    Return the offset of ``pattern`` in ``data``.
+    Return the offset of ``pattern`` in ``data``, or raise :class:`TemplateError`.
 
-    (from ``start``, ``alignment``-aligned after the encapsulation header; only once in it when
-    ``unique``), or :class:`TemplateError`.
+    The search starts at ``start``; the offset is ``alignment``-aligned after the encapsulation
+    header and, when ``unique``, the only one in ``data``.
     """
     offset = data.find(pattern, start)
     while offset >= 0 and (offset - CDR_HEADER_SIZE) % alignment:
@@ -325,7 +324,7 @@ class JointStateLayout:
         """
         Return the fields of ``raw``, a message that :meth:`matches` this layout.
 
-        (values are read-only views of ``raw``; ``name`` is this layout's list).
+        The values are read-only views of ``raw``; ``name`` is this layout's list.
         """
         sec, nanosec = _STAMP.unpack_from(raw, CDR_HEADER_SIZE)
         return RawJointState(
@@ -349,7 +348,7 @@ def parse_joint_state(raw: bytes | memoryview) -> RawJointState | None:
     """
     Decode a little-endian CDR sensor_msgs/JointState (what DDS on x86/ARM carries).
 
-    Or ``None`` when it is not little-endian CDR (the caller falls back to a full deserializer).
+    ``None`` when it is not little-endian CDR (the caller falls back to a full deserializer).
 
     Layout after the 4-byte encapsulation header, each field aligned to its size relative to the
     header's end: ``int32 sec, uint32 nanosec, string frame_id, sequence<string> name,

@@ -118,9 +118,9 @@ class ExternalWiring:
 
     def _on_tool_wrench(self, raw: bytes | WrenchStamped) -> None:
         """
-        One tool_wrench message: decoded, checked and kept.
+        Take one tool_wrench message: decode, check and keep it.
 
-        Or refused with a throttled warning and a counter. Never raises.
+        A refused one gets a throttled warning and a counter. Never raises.
         """
         tool = self.loads.tool
         assert tool is not None
@@ -170,9 +170,9 @@ class ExternalWiring:
         self, outputs: Outputs, samples: list[Any], stamp_ns: Callable[[Any], int]
     ) -> Outputs:
         """
-        Return the batch's outputs with the tool wrench.
+        Return the batch's outputs with the tool wrench, where one is used.
 
-        (where one is used; ``stamp_ns(sample)``: the sample's stamp in integer ns); the estimates
+        ``stamp_ns(sample)``: the sample's stamp in integer ns. The estimates
         of the samples with measured efforts are kept for :meth:`publish`, and :attr:`pending` says
         whether there are any. Without a tool wrench and without efforts it costs a look at each
         sample's ``effort``.
@@ -197,7 +197,7 @@ class ExternalWiring:
         """
         Publish sample ``k``'s estimate, if it has one, with header ``stamp``.
 
-        (after its other outputs).
+        Called after the sample's other outputs.
         """
         estimate = self._estimates[k] if self.pending and k < len(self._estimates) else None
         if estimate is None or not self._publishers:

@@ -176,7 +176,7 @@ class Output:
     """
 
     topic: str
-    type: str
+    type: str  # noqa: A003 - the ROS message type name
     frame: Frame
     value: tuple[str, ...]
     gates: tuple[Gate, ...]
@@ -311,7 +311,7 @@ class Topic:
     """
 
     name: str
-    type: str
+    type: str  # noqa: A003 - the ROS message type name
     frame_id: str | None
     row: Output | None = None
     joint: int = -1

@@ -1,8 +1,8 @@
 """
-Everything the node publishes for one or N samples.
+Everything the node publishes for one or N samples, and the topic contract (re-exported).
 
-And the topic contract shared by the live node and the offline tools (same topic names, message
-types and frame ids).
+The topic contract (topic names, message types, frame ids) is the output table of
+:mod:`manip_kinematics.output_table`, shared by the live node and the offline tools.
 
     q, qd, qdd --kinematics--> GripperMotion --kinetostatics--> Reactions
 

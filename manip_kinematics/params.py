@@ -80,15 +80,15 @@ class ParameterSpec:
     """
     One parameter: name, default (its type is the parameter's type), description.
 
-    And optional numeric range ``(low, high)`` (inclusive), allowed string ``choices`` or array
-    ``length``.
+    Optional: a numeric ``range`` ``(low, high)`` (inclusive), allowed string ``choices`` or an
+    array ``length``.
     """
 
     name: str
     default: ParameterValue
     description: str
     read_only: bool = True
-    range: tuple[float, float] | None = None
+    range: tuple[float, float] | None = None  # noqa: A003 - as ROS names it
     choices: tuple[str, ...] = ()
     length: int | None = None
 
@@ -129,9 +129,7 @@ class ParameterSpec:
 
 
 def _parameter_type(default: ParameterValue) -> int:
-    """
-    Return the ``ParameterType`` constant of ``default``'s type (an int; the message is untyped).
-    """
+    """Return the ``ParameterType`` of ``default``'s type (an int; the message is untyped)."""
     if isinstance(default, bool):
         return int(ParameterType.PARAMETER_BOOL)
     if isinstance(default, int):
@@ -152,9 +150,8 @@ def gate_specs(
     """
     Return the ``publish_*`` parameters of the output table's rows.
 
-    (``estimate`` rows or the others).
-
-    In order of first use: name, default and description from each :class:`Gate`.
+    Of the ``estimate`` rows or of the others, in order of first use: name, default and
+    description from each :class:`~manip_kinematics.output_table.Gate`.
     """
     return tuple(ParameterSpec(g.name, g.default, g.description) for g in gates(table, estimate))
 
@@ -217,8 +214,8 @@ OUTPUT_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         'wrench_frame',
         'link',
-        'Axes of reactions/<joint>: link (the frame of the link the joint moves) or base. The moment '
-        'is about the joint origin either way.',
+        'Axes of reactions/<joint>: link (the frame of the link the joint moves) or base. '
+        'The moment is about the joint origin either way.',
         choices=WRENCH_FRAMES,
     ),
     ParameterSpec(
@@ -364,9 +361,9 @@ def payload_specs(payload: RigidBody) -> tuple[ParameterSpec, ...]:
 
 def widened(spec: ParameterSpec, value: Any) -> ParameterValue | None:
     """
-    ``value`` as ``spec``'s type when it is an integer where the parameter is a double.
+    Return ``value`` as ``spec``'s type when it is integers where the parameter is doubles.
 
-    Or integers where it is a double array (``None`` otherwise). YAML, and so ``-p``,
+    An integer for a double, integers for a double array; ``None`` otherwise. YAML, and so ``-p``,
     ``--params-file`` and launch arguments, types ``1`` as an integer and ``[0, 0, 1]`` as an
     integer array; ROS would refuse them for a double parameter.
     """
@@ -384,9 +381,9 @@ def integer_widening(
     specs: Sequence[ParameterSpec],
 ) -> Callable[[list[Parameter]], list[Parameter]]:
     """
-    Return a pre-set parameters callback.
+    Return a pre-set parameters callback that widens integers to doubles.
 
-    (``Node.add_pre_set_parameters_callback``) that turns the integers given to double parameters
+    For ``Node.add_pre_set_parameters_callback``: it turns the integers given to double parameters
     of ``specs`` into doubles (:func:`widened`), so that ``set_parameters`` with ``echo_period`` 1
     sets 1.0 instead of failing on its type.
     """
@@ -482,7 +479,7 @@ class PayloadValues:
                 out.com = list(value)
             elif (
                 name.startswith(PAYLOAD_INERTIA_PREFIX)
-                and name[len(PAYLOAD_INERTIA_PREFIX) :] in INERTIA_TERMS
+                and name[len(PAYLOAD_INERTIA_PREFIX):] in INERTIA_TERMS
             ):
                 out.inertia[name[len(PAYLOAD_INERTIA_PREFIX):]] = value
         return out

@@ -6,7 +6,7 @@ PINOCCHIO (an independent rigid-body library) on a model built from the descript
 test/independent_model.py, not by this package's loader or core.
 
     python test/generate_msg_examples.py           # rewrite msg_examples/*.yaml
-    python test/generate_msg_examples.py --check   # exit 1 if a file differs from what it would write
+    python test/generate_msg_examples.py --check   # exit 1 if a file differs from its output
 
 For each arm ``<arm>`` two files:
 
@@ -36,7 +36,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from independent_model import IndependentArm, answers, build_from_text  # noqa: E402
+from independent_model import answers, build_from_text, IndependentArm  # noqa: E402, I100
 
 from manip_kinematics import outputs as contract  # noqa: E402
 
@@ -84,9 +84,7 @@ def independent_arm(arm: str) -> IndependentArm:
 
 
 def joint_vectors(arm: str) -> tuple[list[str], np.ndarray, np.ndarray]:
-    """
-    Return the description's joint names and the example's q, qd in the description's joint order.
-    """
+    """Return the description's joint names and the example's q, qd in its joint order."""
     joint_names = independent_arm(arm).joint_names
     example = EXAMPLES[arm]
     index = {name: k for k, name in enumerate(example['name'])}
@@ -102,10 +100,10 @@ def topic_entries(
     model: IndependentArm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
 ) -> dict[str, Any]:
     """
-    Every output topic in publication order.
+    Return every output topic in publication order, its frame_id and Pinocchio's values.
 
-    (README's topic table: the gripper topics, one ``reactions/<joint>`` per joint in link axes,
-    ``joint_efforts``) with its frame_id and Pinocchio's values.
+    README's topic table: the gripper topics, one ``reactions/<joint>`` per joint in link axes,
+    ``joint_efforts``.
     """
     ref = answers(model, q, qd, qdd)
     stamped_frames = {
@@ -174,7 +172,8 @@ def expected_document(arm: str) -> dict[str, Any]:
     return {
         'description': arm,
         'message': f'{arm}.yaml',
-        'computed_by': "Pinocchio on test/independent_model.py's model of the YAML, via test/generate_msg_examples.py",
+        'computed_by': "Pinocchio on test/independent_model.py's model of the YAML, "
+        'via test/generate_msg_examples.py',
         'wrench_frame': 'link',
         'tolerance': TOLERANCE,
         'joints': names,
@@ -198,8 +197,10 @@ def _dump(document: dict[str, Any]) -> str:
 
 def message_text(arm: str) -> str:
     header = (
-        f'# sensor_msgs/msg/JointState for the bundled {arm} description (YAML for ros2 topic pub):\n'
-        f"#   ros2 topic pub -r 100 /joint_states sensor_msgs/msg/JointState \"$(cat {arm}.yaml)\"\n"
+        f'# sensor_msgs/msg/JointState for the bundled {arm} description '
+        '(YAML for ros2 topic pub):\n'
+        '#   ros2 topic pub -r 100 /joint_states sensor_msgs/msg/JointState '
+        f'"$(cat {arm}.yaml)"\n'
         f'# Zero stamp: the node uses the receive time. Published repeatedly, the velocities are\n'
         f'# constant, so the estimated acceleration is 0. Expected outputs, by Pinocchio:\n'
         f'# {arm}.expected.yaml (written by test/generate_msg_examples.py; do not edit by hand).\n'
@@ -210,8 +211,10 @@ def message_text(arm: str) -> str:
 def expected_text(arm: str) -> str:
     header = (
         f'# Outputs of kinematics_node (description: {arm}) for {arm}.yaml published repeatedly\n'
-        f'# (constant velocities, so qdd = 0), computed by PINOCCHIO with test/generate_msg_examples.py.\n'
-        f'# Vectors in SI units; wrenches: on the link by the previous one, link axes, about the joint origin.\n'
+        '# (constant velocities, so qdd = 0), computed by PINOCCHIO with '
+        'test/generate_msg_examples.py.\n'
+        '# Vectors in SI units; wrenches: on the link by the previous one, link axes, about the '
+        'joint origin.\n'
     )
     return header + _dump(expected_document(arm))
 

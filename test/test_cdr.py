@@ -1,7 +1,7 @@
 """
-CDR JointState reading against rosbags' and rclpy's serializers; the message templates.
+CDR: JointState reading and the message templates, against rosbags' and rclpy's serializers.
 
-(sentinels located, padding zeroed) and the buffer that fills them, against rosbags.
+The templates: sentinels located, padding zeroed, and the buffer that fills them.
 """
 
 from __future__ import annotations
@@ -12,22 +12,21 @@ import numpy as np
 import pytest
 
 pytest.importorskip('rosbags')
-from rclpy.serialization import serialize_message  # noqa: E402
-from rosbags.typesys import Stores, get_typestore  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-
-from manip_kinematics import outputs as contract  # noqa: E402
+from manip_kinematics import outputs as contract  # noqa: E402, I100 - after the skip
 from manip_kinematics.cdr import (  # noqa: E402
     FLOAT_SENTINEL,
+    header_stamp,
     MAX_END_PADDING,
-    NANOSEC_SENTINEL,
-    SEC_SENTINEL,
     MessageBuffer,
+    NANOSEC_SENTINEL,
+    parse_joint_state,
+    SEC_SENTINEL,
     Template,
     TemplateError,
-    header_stamp,
-    parse_joint_state,
 )
+from rclpy.serialization import serialize_message  # noqa: E402
+from rosbags.typesys import get_typestore, Stores  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 NS = 1_000_000_000

@@ -71,7 +71,7 @@ def header(stamp: int, frame_id: str = ''):
 
 def write_bag(path: Path, stamps, q, qd, effort=None, wrenches=()) -> Path:
     """
-    JointState (measured velocities, efforts or none) and.
+    Write a bag of JointState (measured velocities, efforts or none).
 
     For ``wrenches`` ``[(stamp, frame_id, values)]``, a /tool_wrench WrenchStamped topic; bag times
     0.25 ms after the stamps.

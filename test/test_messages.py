@@ -1,7 +1,7 @@
 """
-Output messages: the serialized (CDR) form against rclpy's and rosbags' serializers.
+Output messages: the serialized (CDR) form and the object form.
 
-And the object form.
+Against rclpy's and rosbags' serializers.
 """
 
 from __future__ import annotations
@@ -58,9 +58,9 @@ def rosbags_bytes(message, type_name: str) -> bytes:
 def test_serialized_bytes_are_the_messages_with_zero_padding_for_every_bundled_robot(
         name, wrench_frame, flags, prefix) -> None:
     """
-    The bytes read back as the filled message objects.
+    The bytes read back as the filled message objects and equal rosbags' serialization.
 
-    (rclpy) and equal rosbags' serialization of them byte for byte: Fast CDR's padding, which holds
+    Read back by rclpy; equal byte for byte to rosbags': Fast CDR's padding, which holds
     whatever its buffer held, is zero.
     """
     robot = load_description(name)

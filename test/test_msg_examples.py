@@ -35,7 +35,7 @@ def fill_message(message, fields, path='message'):
     """
     Set ``fields`` into a ROS message the way ``ros2 topic pub`` does.
 
-    (rosidl_runtime_py's set_message_fields, which is not installed here): an unknown key or a
+    As rosidl_runtime_py's set_message_fields, which is not installed here: an unknown key or a
     wrong type fails.
     """
     for key, value in fields.items():

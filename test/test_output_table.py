@@ -1,8 +1,9 @@
 """
-The output table: its rows checked, what derives from it against the contract as documented.
+The output table: its rows, what derives from it, and the worked example of docs/outputs.md.
 
-And the worked example of docs/outputs.md (one row added to a copy of the table) flowing through
-the live fill, the serialized bytes, the selection, the parameters and a bag.
+What derives from it is held to the contract as documented; the worked example (one row added
+to a copy of the table) flows through the live fill, the serialized bytes, the selection, the
+parameters and a bag.
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ def test_a_bad_row_is_named_with_what_is_wrong(row, problem) -> None:
 
 
 def test_the_topics_are_the_documented_contract() -> None:
-    """README's topic table, written out here by hand: names, types and frames."""
+    """Match README's topic table, written out here by hand: names, types and frames."""
     robot = load_description('ur5e')
     links = [j.link.name for j in robot.joints]
     twist, accel = 'geometry_msgs/msg/Twist', 'geometry_msgs/msg/Accel'
@@ -89,10 +90,10 @@ def test_the_topics_are_the_documented_contract() -> None:
 
 def test_the_selection_follows_the_documented_flags() -> None:
     """
-    publish_unstamped gates Twist/Accel, publish_stamped their stamped twins, publish_local.
+    Every combination of the five flags keeps the topics the documentation says.
 
-    (with those) the gripper-axes forms, publish_reactions reactions/*, publish_efforts
-    joint_efforts: every combination of the five flags.
+    publish_unstamped gates Twist/Accel, publish_stamped their stamped twins, publish_local (with
+    those) the gripper-axes forms, publish_reactions reactions/*, publish_efforts joint_efforts.
     """
     robot = load_description('angular_3dof')
     topics = output_topics(robot)
@@ -132,7 +133,7 @@ def test_gripper_fields_pair_each_gripper_topic_with_its_motion_fields() -> None
     assert len(table.GRIPPER_FIELDS) == 8
 
 
-# --- the worked example of docs/outputs.md --------------------------------------------------------
+# --- the worked example of docs/outputs.md ------------------------------------------------------
 
 REACTIONS_BASE = Gate('publish_reactions_base', False,
                       'Publish reactions_base/<joint>: the reactions in base axes, whatever '
@@ -167,9 +168,10 @@ def _vector(v) -> list[float]:
 @pytest.mark.parametrize('serialized', [False, True], ids=['objects', 'serialized'])
 def test_a_row_added_to_the_table_is_filled_live(serialized) -> None:
     """
-    Both live forms fill the new topics with the base-axes reactions while reactions/<joint>
-    keeps the link axes (wrench_frame link); the bytes read back as rclpy's messages and equal
-    rosbags' serialization of them.
+    Both live forms fill the new topics with the base-axes reactions.
+
+    reactions/<joint> keeps the link axes (wrench_frame link); the bytes read back as rclpy's
+    messages and equal rosbags' serialization of them.
     """
     pytest.importorskip('rclpy')
     from rclpy.serialization import deserialize_message, serialize_message

@@ -69,7 +69,7 @@ def _fields(outputs: Outputs) -> dict[str, np.ndarray]:
 def _assert_rows_equal(single: Outputs, batch: Outputs, k: int, context: object) -> None:
     expected = _fields(batch)
     for name, value in _fields(single).items():
-        assert value.shape == expected[name][k : k + 1].shape, (context, name)
+        assert value.shape == expected[name][k:k + 1].shape, (context, name)
         error = np.max(np.abs(value[0] - expected[name][k]))
         assert error < PATH_TOLERANCE, (context, name, error)
 
@@ -128,7 +128,7 @@ def test_one_sample_chain_motion_equals_the_batch_path(name: str, robot: Robot) 
         single = chain_motion(robot, states.q[k], states.qd[k], states.qdd[k])
         for field in CHAIN_FIELDS:
             value = getattr(single, field)
-            assert value.shape == getattr(batch, field)[k : k + 1].shape, field
+            assert value.shape == getattr(batch, field)[k:k + 1].shape, field
             assert np.max(np.abs(value[0] - getattr(batch, field)[k])) < PATH_TOLERANCE, (
                 name,
                 k,
@@ -293,9 +293,10 @@ def test_a_kept_workspace_gives_what_the_per_call_one_gives(
     name: str, robot: Robot, samples: int
 ) -> None:
     """
-    ``compute_outputs(workspace, ...)`` call after call equals ``compute_outputs(robot, ...,
-    payload)``, which builds a fresh workspace per call, on both paths; the workspace carries
-    the payload it was made for.
+    A kept workspace gives, call after call, what a fresh one per call gives, on both paths.
+
+    ``compute_outputs(workspace, ...)`` equals ``compute_outputs(robot, ..., payload)``, which
+    builds a fresh workspace per call; the workspace carries the payload it was made for.
     """
     states = random_states(robot, seed=zlib.crc32(name.encode()) + 12, samples=3 * samples)
     override = _payload(zlib.crc32(name.encode()) + 12)

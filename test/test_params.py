@@ -1,9 +1,9 @@
 """
-Parameters that work anywhere: the params file under any node name and namespace.
+Parameters that work anywhere: the params file under any name, integers for doubles.
 
-And integer values for double parameters (YAML types ``1`` as an integer: ``-p max_age:=1``,
-``max_age: 1`` in a params file, ``echo_period:=1`` from a launch argument, ``ros2 param set ...
-1``).
+The params file under any node name and namespace, and integer values for double parameters
+(YAML types ``1`` as an integer: ``-p max_age:=1``, ``max_age: 1`` in a params file,
+``echo_period:=1`` from a launch argument, ``ros2 param set ... 1``).
 """
 
 from __future__ import annotations
@@ -78,10 +78,10 @@ def test_shipped_params_file_applies_to_a_renamed_namespaced_node(ros):
 
 def test_a_params_file_keyed_by_node_name_does_not_apply_to_a_renamed_node(ros, tmp_path):
     """
-    Positive control for the test above: the old key.
+    Positive control for the test above: the old key is ignored under another name.
 
-    (the node's default name) is ignored under another name and namespace, so the parameters never
-    arrive.
+    The old key (the node's default name) is ignored under another name and namespace, so the
+    parameters never arrive.
     """
     body = yaml.safe_load(PARAMS_FILE.read_text())['/**']
     old = tmp_path / 'old.params.yaml'

@@ -17,25 +17,28 @@ import yaml
 
 rosbags = pytest.importorskip('rosbags', reason='the offline extra (rosbags) is not installed')
 
-from rosbags.highlevel import AnyReader  # noqa: E402
-from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
-from rosbags.typesys import Stores, get_typestore  # noqa: E402
-
-from manip_kinematics import outputs as contract  # noqa: E402
+from manip_kinematics import outputs as contract  # noqa: E402, I100 - after the skip
 from manip_kinematics.description import load_description, load_description_text  # noqa: E402
-from manip_kinematics.outputs import WrenchFrame, output_topics  # noqa: E402
+from manip_kinematics.outputs import output_topics, WrenchFrame  # noqa: E402
 from manip_kinematics.tools import EXIT_BAD_INPUT  # noqa: E402
 from manip_kinematics.tools.process_bag import (  # noqa: E402
-    OUTPUT_BAG, Differentiator, main, process_bag, report_from_outputs_bag,
+    Differentiator,
+    main,
+    OUTPUT_BAG,
+    process_bag,
+    report_from_outputs_bag,
 )
-from small_arms import (
+from rosbags.highlevel import AnyReader  # noqa: E402
+from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
+from rosbags.typesys import get_typestore, Stores  # noqa: E402
+from small_arms import (  # noqa: E402
     GRAVITY,
     PENDULUM,
     PENDULUM_COM,
     PENDULUM_MASS,
     TURNTABLE,
     TURNTABLE_RADIUS,
-)  # noqa: E402
+)
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 NS = 1_000_000_000
@@ -55,7 +58,6 @@ STORAGES = ['sqlite3', 'mcap']
 #: Alignment padding in one of our output messages: before the doubles and, in JointState, before
 #: each float64 sequence (at most 7 bytes each).
 MAX_PADDING_BYTES = 7 * 4
-
 
 
 # --- helpers ---------------------------------------------------------------------------------
@@ -456,7 +458,7 @@ def test_output_metadata_is_rosbag2_version_9_mcap(cubic_run):
 
 
 def test_batch_mcap_writer_writes_the_same_file_as_rosbags_write(tmp_path):
-    """OutputBagWriter's batches against a plain rosbags Writer fed one message at a time."""
+    """Hold OutputBagWriter's batches to a plain rosbags Writer fed one message at a time."""
     from manip_kinematics.outputs import compute_outputs
     from manip_kinematics.tools import bagio
 
@@ -706,7 +708,7 @@ def test_report_from_the_output_bag_reproduces_the_peaks(tmp_path):
     }
 
 
-# --- live node against the offline tool (written last) ---------------------------------------------
+# --- live node against the offline tool (written last) -------------------------------------
 
 
 def _live_outputs(ros, description: str, messages: list, robot) -> dict[int, dict[str, object]]:
@@ -802,11 +804,13 @@ def test_live_node_and_process_bag_agree_exactly_under_constant_acceleration(
 
 def _fit_slope_error_constant(window: int, order: int) -> float:
     """
-    |slope at the window's end| of the least-squares polynomial of ``order`` fitted to
-    ``t^(order+1) / (order+1)!`` at unit spacing (np.polyfit, independent of the package's
-    estimator). A fit's leading error for ``qdd = d qd/dt`` at a window end is this times
-    ``max|d^(order+1) qd / dt^(order+1)| dt^order``: the live causal fit (order 2) always, the
-    offline centred fit (order 3) at the first and last samples, where its window is shifted.
+    Return |slope at the window's end| of a least-squares polynomial fit.
+
+    The polynomial of ``order`` fitted to ``t^(order+1) / (order+1)!`` at unit spacing
+    (np.polyfit, independent of the package's estimator). A fit's leading error for
+    ``qdd = d qd/dt`` at a window end is this times ``max|d^(order+1) qd / dt^(order+1)|
+    dt^order``: the live causal fit (order 2) always, the offline centred fit (order 3) at the
+    first and last samples, where its window is shifted.
     """
     t = np.arange(-(window - 1), 1, dtype=np.float64)
     target = t ** (order + 1) / math.factorial(order + 1)
@@ -872,7 +876,7 @@ def test_live_node_and_process_bag_agree_within_the_estimator_difference(ros, tm
     assert worst > 0.0  # the estimators do differ on a sinusoid: the test can fail the other way
 
 
-# --- hardening: --force never loses a user's file, SIGTERM, one bad sample, hostile descriptions --
+# --- hardening: --force never loses a user's file, SIGTERM, one bad sample, bad descriptions
 
 
 def _tree(folder: Path) -> dict[str, bytes]:
@@ -977,7 +981,8 @@ def test_sigterm_removes_the_partial_directory_like_sigint(tmp_path):
         "    assert [p for p in os.listdir(sys.argv[2]) if '.partial-' in p]\n"
         '    os.kill(os.getpid(), signal.SIGTERM)\n'
         'bagio.OutputBagWriter.write = write\n'
-        "sys.exit(process_bag.main([sys.argv[1], '-o', sys.argv[3], '--quiet', '--chunk', '10']))\n"
+        "sys.exit(process_bag.main([sys.argv[1], '-o', sys.argv[3], '--quiet', "
+        "'--chunk', '10']))\n"
     )
     result = subprocess.run([sys.executable, '-c', code, str(bag), str(tmp_path), str(out)],
                             capture_output=True, text=True, timeout=300)
@@ -1003,7 +1008,8 @@ def test_one_absurd_sample_is_skipped_counted_and_located_and_the_run_finishes(t
     assert notes['skipped']['absurd_magnitude'] == 1
     sec, nanosec = divmod(int(stamps[1000]), NS)
     where = (
-        f"message 1001, stamp {sec}.{nanosec:09d} s: absurd_magnitude: |velocity| of joint 'theta1' = 1e+200"
+        f'message 1001, stamp {sec}.{nanosec:09d} s: absurd_magnitude: '
+        "|velocity| of joint 'theta1' = 1e+200"
         ' > 10000'
     )
     assert notes['skipped samples (first ones)'] == [where]
@@ -1047,7 +1053,8 @@ def test_a_hostile_description_exits_2_with_a_message_in_bounded_memory(tmp_path
     )
     deep = tmp_path / 'deep.yaml'
     deep.write_text('joints: ' + '[' * 3000 + ']' * 3000 + '\n', encoding='utf-8')
-    # libyaml's scanner may refuse the deep one first ("exceeded maximum nesting depth"): either way a message
+    # libyaml's scanner may refuse the deep one first ("exceeded maximum nesting depth"): either
+    # way a message
     for description, message in ((bomb, 'nodes with aliases expanded'), (deep, 'nest')):
         result = run_bounded(
             [
@@ -1074,7 +1081,8 @@ def test_a_hostile_description_exits_2_with_a_message_in_bounded_memory(tmp_path
             'nested deeper than 64 levels',
         ),
         (
-            'rosbag2_bagfile_information: {storage_identifier: mcap}\nrosbag2_bagfile_information: {}\n',
+            'rosbag2_bagfile_information: {storage_identifier: mcap}\n'
+            'rosbag2_bagfile_information: {}\n',
             'duplicate key',
         ),
     ],
@@ -1171,9 +1179,10 @@ def test_mixed_broadcaster_bag_uses_measured_velocities_and_positions_joint_by_j
     tmp_path, serializer
 ):
     """
-    theta1 has no velocity interface (NaN); phi's measured velocity is deliberately off by.
+    Velocities measured for some joints only (joint_state_broadcaster's NaN), against Pinocchio.
 
-    0.01 rad/s so that its use is visible; efforts are NaN. Outputs against Pinocchio.
+    theta1 has no velocity interface (NaN); phi's measured velocity is deliberately off by
+    0.01 rad/s so that its use is visible; efforts are NaN.
     """
     from reference_pinocchio import build, reference
 
@@ -1205,9 +1214,9 @@ def test_mixed_broadcaster_bag_uses_measured_velocities_and_positions_joint_by_j
 
 def test_a_velocity_nan_in_some_messages_takes_the_position_derivative_there(tmp_path):
     """
-    Per sample and joint: phi's velocity is NaN in messages 101..120 only, and measured.
+    Per sample and joint: phi's qd is the position derivative exactly where it is NaN.
 
-    (off by 0.01) elsewhere, so its qd is the position derivative exactly there.
+    phi's velocity is NaN in messages 101..120 only, and measured (off by 0.01) elsewhere.
     """
     stamps, q, qd, qdd = cubic_motion(300)
     measured = qd.copy()
@@ -1293,7 +1302,7 @@ def test_frame_prefix_is_prepended_to_every_frame_id_of_the_output_bag(
     """
     ``--frame-prefix``: the node's frame_prefix rule.
 
-    (plain concatenation, robot_state_publisher's).
+    A plain concatenation, as robot_state_publisher's.
     """
     stamps, q, qd, _ = cubic_motion(60)
     bag = write_joint_state_bag(tmp_path / 'in', 'mcap', JOINTS, stamps, q, qd)

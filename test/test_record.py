@@ -16,22 +16,21 @@ import yaml
 pytest.importorskip('rosbags', reason='the offline extra (rosbags) is not installed')
 rclpy = pytest.importorskip('rclpy')
 
-from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
-from rclpy.serialization import deserialize_message  # noqa: E402
-from rosbags.highlevel import AnyReader  # noqa: E402
-from rosbags.typesys import Stores, get_typestore  # noqa: E402
-
-from manip_kinematics import outputs as contract  # noqa: E402
+from manip_kinematics import outputs as contract  # noqa: E402, I100 - after the skip
 from manip_kinematics.description import load_description  # noqa: E402
 from manip_kinematics.outputs import WrenchFrame  # noqa: E402
 from manip_kinematics.tools import EXIT_BAD_INPUT  # noqa: E402
 from manip_kinematics.tools.bagio import RawBagWriter  # noqa: E402
-from manip_kinematics.tools.record import (
+from manip_kinematics.tools.record import (  # noqa: E402
     main,
     make_recorder,
     message_class,
     recorded_topics,
-)  # noqa: E402
+)
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+from rosbags.highlevel import AnyReader  # noqa: E402
+from rosbags.typesys import get_typestore, Stores  # noqa: E402
 
 pytestmark = pytest.mark.ros
 STORE = get_typestore(Stores.ROS2_JAZZY)
@@ -191,7 +190,7 @@ def test_the_duration_counts_from_the_first_message_not_from_the_start(ros, tmp_
     """
     The first message comes well after ``--duration`` has passed since the start.
 
-    (slow discovery under load): the recording still gets it, and those after it.
+    As with slow discovery under load: the recording still gets it, and those after it.
     """
     import threading
     import time
@@ -258,8 +257,8 @@ def test_force_never_replaces_the_current_directory(tmp_path, capsys, monkeypatc
     assert [p.name for p in tmp_path.iterdir()] == ['mine.txt']
 
 
-def test_force_keeps_a_file_the_manifest_does_not_list_and_refuses_before_recording(tmp_path,
-                                                                                   capsys):
+def test_force_keeps_a_file_the_manifest_does_not_list_and_refuses_before_recording(
+        tmp_path, capsys):
     from manip_kinematics.tools import MANIFEST
 
     out = tmp_path / 'rec'

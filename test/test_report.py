@@ -1,7 +1,7 @@
 """
-report: streaming peaks, plot envelopes, summary text, CSV header, plots.
+Report: streaming peaks, plot envelopes, summary text, CSV header, plots, tool helpers.
 
-And the shared tool helpers (staged output directory, progress bar).
+The shared tool helpers: staged output directory, progress bar.
 """
 
 from __future__ import annotations
@@ -140,7 +140,8 @@ def test_summary_peaks_equal_the_series_maxima_and_round_trip_through_json(tmp_p
     text = (tmp_path / 'summary.md').read_text()
     for joint in summary.joints:
         assert (
-            f'| {joint.name} | revolute | {joint.peak_force.value:.6g} N at {joint.peak_force.time_s:.4f} s'
+            f'| {joint.name} | revolute | {joint.peak_force.value:.6g} N at '
+            f'{joint.peak_force.time_s:.4f} s'
             in text
         )
     assert f'{summary.peak_speed.value:.6g} m/s' in text
@@ -198,6 +199,7 @@ def test_staged_directory_appears_only_when_complete(tmp_path):
 
 
 class FakeTerminal(io.StringIO):
+
     def isatty(self) -> bool:
         return True
 

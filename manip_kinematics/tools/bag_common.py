@@ -1,7 +1,8 @@
 """
-What the bag reader and writer share: the error class, the Jazzy typestore, topic names, stamps.
+What the bag reader and writer share.
 
-And the reader's samples and statistics (``rosbags`` is imported lazily).
+The error class, the Jazzy typestore, topic names, stamps, and the reader's samples and
+statistics (``rosbags`` is imported lazily).
 """
 
 from __future__ import annotations
@@ -31,12 +32,13 @@ DEFAULT_CHUNK = 20_000
 #: rosbag2 storage plugins the reader understands.
 SUPPORTED_STORAGE = ('sqlite3', 'mcap')
 
+
 class BagError(ToolError):
     """A bag cannot be read or written; the message names the bag, topic or message."""
 
 
 def typestore() -> Any:
-    """rosbags' ROS 2 Jazzy typestore (message classes, definitions, RIHS01 hashes)."""
+    """Return the ROS 2 Jazzy typestore of rosbags (message classes, definitions, hashes)."""
     typesys = require('rosbags.typesys')
     return typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
 
@@ -119,7 +121,7 @@ class ReadStats:
         """
         Count the accepted samples ``(k, n)`` whose velocity of each joint was measured.
 
-        (not NaN) and say in :attr:`velocity_source` where ``qd`` comes from.
+        Measured: not NaN. :attr:`velocity_source` then says where ``qd`` comes from.
         """
         self.velocity_samples += int(measured.shape[0])
         for name, count in zip(joint_names, measured.sum(axis=0).tolist()):

@@ -148,8 +148,8 @@ class RawBagWriter:
     """
     A version-9 MCAP rosbag2 of serialised messages.
 
-    (use as a context manager; on an exception the bag is aborted). Connections may be added at any
-    time while open.
+    Use it as a context manager; on an exception the bag is aborted. Connections may be added at
+    any time while open.
     """
 
     def __init__(self, path: Path | str) -> None:
@@ -172,7 +172,7 @@ class RawBagWriter:
         else:
             self.abort()
 
-    def open(self) -> None:
+    def open(self) -> None:  # noqa: A003 - as rosbags' Writer names it
         try:
             self._writer.open()
         except Exception as error:
@@ -228,10 +228,10 @@ class RawBagWriter:
 
 class OutputBagWriter:
     """
-    The node's output topics.
+    The node's output topics in an MCAP rosbag2.
 
-    (``output_topics(robot, wrench_frame, frame_prefix)``, or ``topics`` of the output table, under
-    ``namespace``) in an MCAP rosbag2. Frame ids are ``frame_prefix + name``, as the node's
+    The topics are ``output_topics(robot, wrench_frame, frame_prefix)``, or ``topics`` of the
+    output table, under ``namespace``. Frame ids are ``frame_prefix + name``, as the node's
     ``frame_prefix`` parameter makes them.
     """
 

@@ -113,7 +113,7 @@ class EstimateWriter:
     """
     ``gripper/external_wrench`` and ``joint_efforts_residual`` into an open outputs bag.
 
-    (topics added at the first estimate, under ``namespace``); counts for the summary.
+    The topics are added at the first estimate, under ``namespace``; counts for the summary.
     """
 
     def __init__(
@@ -143,9 +143,9 @@ class EstimateWriter:
         bag_ns: IntArray,
     ) -> None:
         """
-        Return the estimate of every sample with ``found`` efforts, against ``model``.
+        Write the estimate of every sample with ``found`` efforts, against ``model``.
 
-        (the outputs without a tool wrench).
+        ``model``: the outputs without a tool wrench.
         """
         self.without_efforts += int((~found).sum())
         rows = np.flatnonzero(found)

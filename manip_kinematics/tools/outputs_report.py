@@ -1,8 +1,8 @@
 """
 A report, CSV and plots from a bag of the node's *outputs*.
 
-(``process_bag --report-only``, ``record_outputs``): samples joined by header stamp over the output
-topics.
+For ``process_bag --report-only`` and ``record_outputs --report``: samples joined by header stamp
+over the output topics.
 """
 
 from __future__ import annotations
@@ -233,9 +233,9 @@ def _feed(
 
 def _ordered(message: Any, joints: Sequence[str], field: str, topic: str) -> list[float]:
     """
-    ``field`` of a JointState ``message`` in the order of ``joints``.
+    Return ``field`` of a JointState ``message`` in the order of ``joints``.
 
-    (zeros when the message has no value per name in it).
+    Zeros when the message has no value per name in that field.
     """
     names = list(message.name)
     missing = [j for j in joints if j not in names]

@@ -108,9 +108,8 @@ class Differentiator:
     def problems(self) -> list[str]:
         found = []
         if self.method not in OFFLINE_METHODS:
-            found.append(
-                f"--differentiator must be one of {', '.join(OFFLINE_METHODS)}, got {self.method!r}"
-            )
+            found.append(f"--differentiator must be one of {', '.join(OFFLINE_METHODS)}, "
+                         f'got {self.method!r}')
         elif self.method == 'savgol':
             if self.order < 2:
                 found.append(f'--order must be >= 2 for savgol, got {self.order}')
@@ -122,9 +121,7 @@ class Differentiator:
 
     @property
     def halo(self) -> int:
-        """
-        Neighbours each side a chunk needs (>= the reach of the estimator, window - 1 at the ends).
-        """
+        """Return the neighbours each side a chunk needs (>= the estimator's reach)."""
         return self.window if self.method == 'savgol' else CENTRAL_HALO
 
     def derivatives(
@@ -203,10 +200,10 @@ def _finite_outputs_only(
     robot: Robot, part: Processed, outputs: Outputs, series: Any, stats: ReadStats
 ) -> tuple[Processed, Outputs, Any]:
     """
-    ``part``, its outputs and series without the samples whose outputs are not finite.
+    Return ``part``, its outputs and series without the samples whose outputs are not finite.
 
-    (counted as ``non_finite_output`` and noted with their stamps; the node withholds such
-    outputs).
+    They are counted as ``non_finite_output`` and noted with their stamps; the node withholds
+    such outputs.
     """
     finite = np.isfinite(series.columns()).all(axis=1)
     if finite.all():
@@ -336,7 +333,8 @@ def process_bag(
             'window': differentiator.window if differentiator.method == 'savgol' else '-',
             'order': differentiator.order if differentiator.method == 'savgol' else '-',
             'velocity source': stats.velocity_source,
-            'limits': f'|position| <= {limits.max_abs_position:g}, |velocity| <= {limits.max_abs_velocity:g}',
+            'limits': f'|position| <= {limits.max_abs_position:g}, '
+                      f'|velocity| <= {limits.max_abs_velocity:g}',
         }
         notes: dict[str, Any] = {
             'messages read': stats.messages,
@@ -359,8 +357,8 @@ def process_bag(
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='process_bag',
-        description="Compute the node's outputs, a peak-load report, a CSV and plots from a rosbag2 "
-        'of sensor_msgs/JointState (sqlite3 or mcap), offline.',
+        description="Compute the node's outputs, a peak-load report, a CSV and plots from a "
+        'rosbag2 of sensor_msgs/JointState (sqlite3 or mcap), offline.',
     )
     parser.add_argument('bag', type=Path, help='input rosbag2 directory')
     parser.add_argument('-o', '--output', type=Path, required=True, help=OUTPUT_HELP)

@@ -1,7 +1,7 @@
 """
 ``record_outputs``: record the node's topics into a rosbag2 where there is no ``ros2 bag``.
 
-(pip-installed ROS), then optionally render the report and plots from the recording.
+For pip-installed ROS; then, optionally, the report and plots from the recording.
 
     record_outputs -o BAG_DIR [--duration 5] [--wait 10] [--description NAME_OR_PATH]
                    [--wrench-frame link] [--namespace /] [--report REPORT_DIR] [--no-input]
@@ -61,16 +61,16 @@ SPIN_STEP_S = 0.01
 @dataclass(frozen=True)
 class RecordedTopic:
     name: str  # absolute
-    type: str  # ROS type name, e.g. geometry_msgs/msg/Twist
+    type: str  # noqa: A003 - the ROS type name, e.g. geometry_msgs/msg/Twist
 
 
 def recorded_topics(
     description: str, wrench_frame: WrenchFrame, namespace: str = '/', with_input: bool = True
 ) -> list[RecordedTopic]:
     """
-    Return the node's topics.
+    Return the node's topics as absolute names under ``namespace``.
 
-    (input first when ``with_input``) as absolute names under ``namespace``.
+    The input comes first when ``with_input``.
     """
     robot = load_description(description)
     topics = (
@@ -125,6 +125,7 @@ def make_recorder(
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
     class OutputRecorder(Node):
+
         def __init__(self) -> None:
             super().__init__(node_name, context=context, start_parameter_services=False)
             self.bag = bag
@@ -248,7 +249,8 @@ def record_outputs(
                 counts = dict(recorder.counts)
                 for name, types in recorder.type_mismatch.items():
                     print(
-                        f'record_outputs: warning: {name} carries {types}, not the expected type; not recorded',
+                        f'record_outputs: warning: {name} carries {types}, not the expected '
+                        'type; not recorded',
                         file=sys.stderr,
                     )
                 silent = [name for name, count in counts.items() if count == 0]
@@ -305,7 +307,8 @@ def _flatten(stage: Path, name: str) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='record_outputs',
-        description="Record the kinematics node's topics (raw CDR) into an MCAP rosbag2 without the ros2 CLI.",
+        description="Record the kinematics node's topics (raw CDR) into an MCAP rosbag2 "
+        'without the ros2 CLI.',
     )
     parser.add_argument(
         '-o', '--output', type=Path, required=True, help='bag directory to create; ' + OUTPUT_HELP

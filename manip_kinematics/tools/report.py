@@ -243,7 +243,7 @@ class Envelope:
 @dataclass
 class JointPeaks:
     name: str
-    type: str
+    type: str  # noqa: A003 - the joint type, as the description names it
     peak_force: Peak
     peak_moment: Peak
     peak_effort: Peak
@@ -281,7 +281,8 @@ class Summary:
             f'# Loads report: {self.robot}',
             '',
             f'- source: `{self.source}` ({self.tool})',
-            f'- samples: {self.samples}, duration {self.duration_s:.4f} s, first stamp {self.start_stamp_ns} ns',
+            f'- samples: {self.samples}, duration {self.duration_s:.4f} s, '
+            f'first stamp {self.start_stamp_ns} ns',
             '- settings: ' + ', '.join(f'{k} = {v}' for k, v in self.settings.items()),
         ]
         for key, value in self.notes.items():
@@ -295,7 +296,8 @@ class Summary:
             lines.append(f'- {key}: {value}')
         lines += [
             '',
-            f'Times are seconds from {self.time_origin}. |F|, |M|: reaction force and moment on link i',
+            f'Times are seconds from {self.time_origin}. '
+            '|F|, |M|: reaction force and moment on link i',
             'by link i-1 at joint i (moment about the joint origin). Effort: the component along',
             'the joint axis, with its sign, at the largest |effort|.',
             '',
@@ -303,9 +305,10 @@ class Summary:
             '',
             '| quantity | peak | time |',
             '|---|---|---|',
-            f'| speed \\|v_M\\| | {self.peak_speed.value:.6g} {self.peak_speed.unit} | {self.peak_speed.time_s:.4f} s |',
-            f'| acceleration \\|a_M\\| | {self.peak_acceleration.value:.6g} {self.peak_acceleration.unit} | '
-            f'{self.peak_acceleration.time_s:.4f} s |',
+            f'| speed \\|v_M\\| | {self.peak_speed.value:.6g} {self.peak_speed.unit} | '
+            f'{self.peak_speed.time_s:.4f} s |',
+            f'| acceleration \\|a_M\\| | {self.peak_acceleration.value:.6g} '
+            f'{self.peak_acceleration.unit} | {self.peak_acceleration.time_s:.4f} s |',
             '',
             '## Joints',
             '',
@@ -314,7 +317,8 @@ class Summary:
         ]
         for j in self.joints:
             lines.append(
-                f'| {j.name} | {j.type} | {fmt(j.peak_force)} | {fmt(j.peak_moment)} | {fmt(j.peak_effort)} |'
+                f'| {j.name} | {j.type} | {fmt(j.peak_force)} | {fmt(j.peak_moment)} | '
+                f'{fmt(j.peak_effort)} |'
             )
         return '\n'.join(lines) + '\n'
 
@@ -330,10 +334,11 @@ def _json_default(value: Any) -> Any:
 @dataclass(frozen=True)
 class CsvColumns:
     """
-    The vectors of ``N`` samples written besides :class:`LoadSeries`: joint state.
+    The vectors of ``N`` samples written besides :class:`LoadSeries`.
 
-    (``qdd`` may be ``None`` when unknown, e.g. from a recording of outputs), gripper motion in
-    base axes and the reaction wrenches ``(N, n, 3)`` in the wrench frame's axes.
+    The joint state (``qdd`` may be ``None`` when unknown, e.g. from a recording of outputs),
+    the gripper motion in base axes and the reaction wrenches ``(N, n, 3)`` in the wrench
+    frame's axes.
     """
 
     q: FloatArray
@@ -363,9 +368,10 @@ class CsvColumns:
 
 class CsvWriter:
     """
-    One row per sample: time, joint state, gripper motion (base axes), reactions.
+    The CSV: one row per sample; the header gives each column's unit.
 
-    (in the wrench frame's axes), magnitudes and efforts; the header gives each column's unit.
+    Time, joint state, gripper motion (base axes), reactions (in the wrench frame's axes),
+    magnitudes and efforts.
     """
 
     def __init__(self, stream: TextIO, robot: Robot, with_qdd: bool = True) -> None:
@@ -508,10 +514,11 @@ def write_plots(
     report: LoadReport, summary: Summary, out_dir: Path, markers: Sequence[float] = ()
 ) -> list[Path]:
     """
-    ``gripper.png`` (speed and acceleration against time) and ``joint_<name>.png`` per joint.
+    Write ``gripper.png`` and a ``joint_<name>.png`` per joint.
 
-    (|F|, |M|, effort), axes with units, each peak marked and labelled. ``markers``: times (s)
-    drawn as dotted vertical lines (trajectory points).
+    Speed and acceleration against time, and per joint |F|, |M| and effort, axes with units,
+    each peak marked and labelled. ``markers``: times (s) drawn as dotted vertical lines
+    (trajectory points).
     """
     matplotlib = require('matplotlib')
     matplotlib.use('Agg', force=True)
