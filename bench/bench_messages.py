@@ -36,6 +36,7 @@ import sys
 import time
 from typing import Any
 
+from manip_kinematics.outputs import wrench_arrays
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -104,8 +105,6 @@ class PerTopicMessages:
 
 def outputs_finite(outputs: Any, wrench_frame: Any) -> bool:
     """Check as the node did before the gather: one ``isfinite`` over every output."""
-    from manip_kinematics.outputs import wrench_arrays
-
     g = outputs.gripper
     force, moment = wrench_arrays(outputs, wrench_frame)
     arrays = (

@@ -127,8 +127,11 @@ class _Objects:
         self.messages: list[Any] = []
         self.headers: list[Any] = []
         self.vectors: list[Any] = []
-        self.arrays: list[tuple[Any, str, IndexArray | slice]] = []  # (holder, field, indices)
+        # (holder, field, indices, 0 | 1 | 2: the indices are the extended row's, q, qd)
+        self.arrays: list[tuple[Any, str, IndexArray | slice, int]] = []
         picks: list[IndexArray] = []
+        n = len(joint_names)
+        given = {plan.offsets.get('q', -1): 1, plan.offsets.get('qd', -1): 2}
         for index, topic in enumerate(plan.topics):
             shape = MESSAGES[topic.type]
             fields = plan.sentinel_message(index, joint_names, 0.0, (0, 0))
@@ -139,13 +142,22 @@ class _Objects:
             for path, indices in zip(shape.fields, plan.fields[index]):
                 holder, name = _resolve(message, path)
                 if shape.per_joint:
-                    self.arrays.append((holder, name, _as_slice(indices)))
+                    run = _as_slice(indices)
+                    whole = isinstance(run, slice) and run.stop - run.start == n
+                    source = given.get(run.start, 0) if whole else 0  # type: ignore[union-attr]
+                    self.arrays.append((holder, name, run, source))
                 else:
                     self.vectors.append(getattr(holder, name))
                     picks.append(indices)
         self.pick = np.concatenate(picks or [np.zeros(0, dtype=np.intp)])
+        #: whether a fill reads the given part of the extended row other than as whole q, qd
+        self.reads_given = bool((self.pick >= plan.row_size).any()) or any(
+            source == 0 and np.arange(plan.size)[indices].max(initial=-1) >= plan.row_size
+            for _, _, indices, source in self.arrays)
 
-    def write(self, extended: FloatArray, stamp: Time) -> None:
+    def write(self, extended: FloatArray, stamp: Time, q: FloatArray | None = None,
+              qd: FloatArray | None = None) -> None:
+        """Fill the messages from ``extended``; ``q``, ``qd`` (if given) instead of its part."""
         values = extended[self.pick].tolist()
         for vector, x, y, z in zip(self.vectors, values[0::3], values[1::3], values[2::3]):
             vector.x = x
@@ -153,8 +165,13 @@ class _Objects:
             vector.z = z
         for header in self.headers:
             header.stamp = stamp
-        for holder, name, indices in self.arrays:
-            setattr(holder, name, extended[indices].tolist())
+        for holder, name, indices, source in self.arrays:
+            if source == 1 and q is not None:
+                setattr(holder, name, q.tolist())
+            elif source == 2 and qd is not None:
+                setattr(holder, name, qd.tolist())
+            else:
+                setattr(holder, name, extended[indices].tolist())
 
 
 def _as_slice(indices: IndexArray) -> IndexArray | slice:
@@ -243,9 +260,7 @@ class OutputMessages:
              sample: int = 0) -> None:
         """Write sample ``sample`` of ``outputs`` and the header ``stamp`` into every message."""
         self._gather(outputs, sample, self._row)
-        self._q[:] = q
-        self._qd[:] = qd
-        self._write(stamp)
+        self._write(stamp, q, qd)
 
     def fill_finite(self, outputs: Outputs, stamp: Time, q: FloatArray, qd: FloatArray,
                     sample: int = 0) -> bool:
@@ -257,21 +272,21 @@ class OutputMessages:
         row = self._gather(outputs, sample, self._row)
         if not np.isfinite(row).all():
             return False
-        self._q[:] = q
-        self._qd[:] = qd
-        self._write(stamp)
+        self._write(stamp, q, qd)
         return True
 
     def fill_row(self, row: FloatArray, stamp: Time, q: FloatArray, qd: FloatArray) -> None:
         """Write a :meth:`gather` row, the header ``stamp`` and ``q``, ``qd`` into the messages."""
         self._row[:] = row
-        self._q[:] = q
-        self._qd[:] = qd
-        self._write(stamp)
+        self._write(stamp, q, qd)
 
-    def _write(self, stamp: Time) -> None:
-        """Write the extended row and ``stamp`` into the messages."""
-        self._objects.write(self._extended, stamp)
+    def _write(self, stamp: Time, q: FloatArray, qd: FloatArray) -> None:
+        """Write the extended row (its gather row filled), ``q``, ``qd`` and ``stamp``."""
+        objects = self._objects
+        if objects.reads_given:
+            self._q[:] = q
+            self._qd[:] = qd
+        objects.write(self._extended, stamp, q, qd)
 
 
 @dataclass(frozen=True)
@@ -339,8 +354,10 @@ class SerializedOutputMessages(OutputMessages):
                                4 * self._sec_items, items[in_q], items[in_qd], none, size,
                                items, pick)
 
-    def _write(self, stamp: Time) -> None:
-        """Write the extended row and ``stamp`` into the bytes."""
+    def _write(self, stamp: Time, q: FloatArray, qd: FloatArray) -> None:
+        """Write the extended row (its gather row filled), ``q``, ``qd`` and ``stamp``."""
+        self._q[:] = q
+        self._qd[:] = qd
         self._float64[self._items] = self._extended[self._pick]
         self._uint32[self._sec_items] = stamp.sec & 0xFFFFFFFF  # int32 in two's complement
         self._uint32[self._sec_items + 1] = stamp.nanosec
