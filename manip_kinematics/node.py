@@ -25,8 +25,9 @@ import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from manip_kinematics import kernel
+from manip_kinematics import kernel, output_table
 from manip_kinematics import outputs as contract
+from manip_kinematics.cdr import TemplateError
 from manip_kinematics.description import RigidBody, Robot
 from manip_kinematics.diagnostics import NodeCounters, Reporter
 from manip_kinematics.errors import Problem
@@ -88,25 +89,8 @@ _STREAM_FIELDS = {field: name for name, field in STREAM_PARAMETERS.items()}
 
 
 def selected_topics(topics: Sequence[Topic], flags: dict[str, Any]) -> list[Topic]:
-    """The topics the ``publish_*`` flags keep: ``publish_unstamped`` gates Twist/Accel,
-    ``publish_stamped`` their stamped twins, ``publish_local`` (together with those) the
-    gripper-axes forms, ``publish_reactions`` reactions/*, ``publish_efforts`` joint_efforts."""
-    local = {contract.TWIST_LOCAL_TOPIC, contract.ACCEL_LOCAL_TOPIC,
-             contract.TWIST_LOCAL_STAMPED_TOPIC, contract.ACCEL_LOCAL_STAMPED_TOPIC}
-    keep = []
-    for topic in topics:
-        if topic.name.startswith(contract.REACTIONS_PREFIX):
-            wanted = flags["publish_reactions"]
-        elif topic.name == contract.EFFORTS_TOPIC:
-            wanted = flags["publish_efforts"]
-        else:
-            stamped = topic.frame_id is not None
-            wanted = flags["publish_stamped"] if stamped else flags["publish_unstamped"]
-            if topic.name in local:
-                wanted = wanted and flags["publish_local"]
-        if wanted:
-            keep.append(topic)
-    return keep
+    """Return the topics whose output-table row's ``publish_*`` gates are all on in ``flags``."""
+    return output_table.selected_topics(topics, flags)
 
 
 class KinematicsNode(Node):
@@ -242,20 +226,22 @@ class KinematicsNode(Node):
         return wiring if wiring.loads.active else None
 
     def _output_messages(self, robot: Robot, topics: list[Topic]) -> OutputMessages:
-        """The serialized form when ``publish_serialized`` is on and its layout matches rclpy's
-        serialization of every topic; otherwise message objects (with a warning saying why)."""
-        if not self._settings["publish_serialized"]:
-            return OutputMessages(robot.joint_names, topics, self._wrench_frame)
-        messages = SerializedOutputMessages(robot.joint_names, topics, self._wrench_frame)
-        mismatch = messages.matches_rclpy()
-        if not mismatch:
-            return messages
-        self.get_logger().warning(f"publishing message objects: {mismatch}")
+        """
+        Build the output messages: serialized or message objects.
+
+        The serialized form when ``publish_serialized`` is on and rclpy's serialization of
+        every topic is a template; otherwise message objects (with a warning saying why).
+        """
+        if self._settings['publish_serialized']:
+            try:
+                return SerializedOutputMessages(robot.joint_names, topics, self._wrench_frame)
+            except TemplateError as error:
+                self.get_logger().warning(f'publishing message objects: {error}')
         return OutputMessages(robot.joint_names, topics, self._wrench_frame)
 
     @property
     def publishes_serialized(self) -> bool:
-        """Whether the outputs go out as serialized messages (:class:`SerializedOutputMessages`)."""
+        """Return whether the outputs go out serialized (:class:`SerializedOutputMessages`)."""
         return isinstance(self._messages, SerializedOutputMessages)
 
     # -- state, for diagnostics and tests -----------------------------------------------------
@@ -292,7 +278,7 @@ class KinematicsNode(Node):
 
     @property
     def published_topics(self) -> list[Topic]:
-        """The output topics this node publishes (after the publish_* flags), in order."""
+        """Return the output topics this node publishes (after the publish_* flags), in order."""
         return self._messages.topics if self._messages is not None else []
 
     def stream_stats(self) -> StreamStats | None:

@@ -20,7 +20,7 @@ from manip_kinematics.outputs import external_topics
 from manip_kinematics.stream import JointStream, StreamConfig
 import numpy as np
 import pytest
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 
 MS = 1_000_000
 START_NS = 1_700_000_000 * 1_000_000_000
@@ -204,8 +204,15 @@ def test_wrench_stamped_reader_leaves_other_encodings_to_rclpy():
 def test_estimate_topics_serialized_layout_matches_rclpy(name):
     robot = load_description(name)
     topics = external_topics(robot, 'arm/')
+    rng = np.random.default_rng(3)
+    values = rng.normal(size=6), *rng.normal(size=(3, robot.dof))
     for subset in (topics, topics[:1], topics[1:]):
-        assert ExternalOutputMessages(robot.joint_names, subset).matches_rclpy(seed=3) == ''
+        serialized = ExternalOutputMessages(robot.joint_names, subset)
+        objects = ExternalOutputMessages(robot.joint_names, subset, serialized=False)
+        for form in (serialized, objects):
+            form.fill(Time(sec=7, nanosec=8), *values)
+        for payload, message in zip(serialized.payloads(), objects.payloads(), strict=True):
+            assert deserialize_message(payload, type(message)) == message
 
 
 def test_apply_takes_outputs_with_spare_rows_as_the_compiled_path_hands_them_out():
