@@ -275,7 +275,7 @@ def test_fast_path_bytes_equal_rclpys_serializer_of_the_message_objects() -> Non
     fast = StreamFastPath(tested.stream, tested.computer.kernel, tested.messages)
     objects = OutputMessages(robot.joint_names, tested.messages.topics, WrenchFrame.LINK)
     published = steady = 0
-    key = b""
+    key = b''
     for k in range(40):
         stamp = START_NS + k * 1_000_000 + 7
         raw = _message(names, stamp, [math.sin(1e-3 * k + j) for j in range(n)],

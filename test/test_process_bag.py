@@ -682,6 +682,12 @@ def test_bad_differentiator_settings_are_named(tmp_path, capsys):
     assert not (tmp_path / 'out').exists()
 
 
+def test_differentiator_problems_are_keyed_by_option():
+    assert [p.path for p in Differentiator('savgol', window=4, order=1).problems()] == [
+        'order', 'window']
+    assert [p.path for p in Differentiator('spline').problems()] == ['differentiator']
+    assert Differentiator().problems() == []
+
 # --- report from an outputs bag ------------------------------------------------------------------
 
 

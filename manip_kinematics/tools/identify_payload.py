@@ -36,6 +36,7 @@ import tempfile
 from typing import Any
 
 from manip_kinematics.description import load_description, RigidBody
+from manip_kinematics.errors import Problem
 from manip_kinematics.identification import (
     effort_rows,
     Fit,
@@ -53,6 +54,7 @@ from manip_kinematics.tools.process_bag import (
     DEFAULT_WINDOW,
     differentiate_chunks,
     Differentiator,
+    option_problem,
 )
 import numpy as np
 import numpy.typing as npt
@@ -88,10 +90,9 @@ def identify(
 ) -> Identification:
     """Read the bag, accumulate the normal equations chunk by chunk, fit (module doc)."""
     problems = differentiator.problems() + (
-        [f'--chunk must be >= 1, got {chunk}'] if chunk < 1 else []
-    )
+        [Problem('chunk', f'must be >= 1, got {chunk}')] if chunk < 1 else [])
     if problems:
-        raise ToolError('; '.join(map(str, problems)))
+        raise ToolError('; '.join(map(option_problem, problems)))
     robot = load_description(description)
     bag = Path(bag)
     equations = NormalEquations(robot.dof)

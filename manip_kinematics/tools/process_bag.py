@@ -44,6 +44,7 @@ import sys
 from typing import Any
 
 from manip_kinematics.description import load_description, Robot
+from manip_kinematics.errors import Problem
 from manip_kinematics.estimation import OFFLINE_METHODS, smooth_derivatives
 from manip_kinematics.outputs import compute_outputs, make_workspace, Outputs, WrenchFrame
 from manip_kinematics.stream import StreamConfig
@@ -105,18 +106,18 @@ class Differentiator:
     window: int = DEFAULT_WINDOW
     order: int = DEFAULT_ORDER
 
-    def problems(self) -> list[str]:
+    def problems(self) -> list[Problem]:
+        """Return what is wrong with these settings, each under its option's name."""
         found = []
         if self.method not in OFFLINE_METHODS:
-            found.append(f"--differentiator must be one of {', '.join(OFFLINE_METHODS)}, "
-                         f'got {self.method!r}')
+            found.append(Problem('differentiator', f"must be one of {', '.join(OFFLINE_METHODS)}, "
+                                 f'got {self.method!r}'))
         elif self.method == 'savgol':
             if self.order < 2:
-                found.append(f'--order must be >= 2 for savgol, got {self.order}')
+                found.append(Problem('order', f'must be >= 2 for savgol, got {self.order}'))
             if self.window % 2 == 0 or self.window <= self.order:
-                found.append(
-                    f'--window must be odd and > --order = {self.order}, got {self.window}'
-                )
+                found.append(Problem(
+                    'window', f'must be odd and > --order = {self.order}, got {self.window}'))
         return found
 
     @property
@@ -149,6 +150,11 @@ class Differentiator:
             return smooth_derivatives(t, position, self.method, self.window, self.order)
         except ValueError as error:
             raise ToolError(f'differentiator {self.method!r}: {error}') from None
+
+
+def option_problem(problem: Problem) -> str:
+    """Render ``problem`` as a command-line option's: ``--max-abs-velocity must be ...``."""
+    return f"--{problem.path.replace('_', '-')} {problem.message}"
 
 
 @dataclass(frozen=True)
@@ -273,11 +279,11 @@ def process_bag(
     ``tool_wrench``: a constant wrench on the gripper or a bag topic (tools/external_io.py);
     ``frame_prefix``: prepended to every frame id of the output bag (the node's ``frame_prefix``).
     """
-    problems = differentiator.problems() + ([f"--chunk must be >= 1, got {chunk}"] if chunk < 1 else [])
-    problems += [f"--{p.path.replace('_', '-')} {p.message}"
-                 for p in limits.problems() if p.path.startswith('max_abs')]
+    problems = differentiator.problems() + (
+        [Problem('chunk', f'must be >= 1, got {chunk}')] if chunk < 1 else [])
+    problems += [p for p in limits.problems() if p.path.startswith('max_abs')]
     if problems:
-        raise ToolError('; '.join(problems))
+        raise ToolError('; '.join(map(option_problem, problems)))
     robot = load_description(description)
     workspace = make_workspace(robot)  # the batch path's plan and link bodies, for every chunk
     bag, out_dir = Path(bag), Path(out_dir)
