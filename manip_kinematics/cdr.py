@@ -303,7 +303,10 @@ class JointStateLayout:
     Byte positions in one serialized JointState (offsets into the whole message, header included).
 
     Every message with the same length and the same bytes at :attr:`key_slices` (encapsulation,
-    frame id, names, sequence counts) has the same layout: only stamps and values differ.
+    frame id, names, sequence counts) has the same layout: only stamps and values differ. The
+    alignment padding between those fields is left out of the key: a serializer may leave it
+    unspecified (Fast CDR leaves whatever its buffer held), and it must not make two messages
+    of one layout differ.
     """
 
     size: int
@@ -344,6 +347,17 @@ class JointStateLayout:
         return np.frombuffer(raw, dtype='<f8', count=count, offset=offset)
 
 
+def _joined(ranges: tuple[tuple[int, int], ...]) -> tuple[tuple[int, int], ...]:
+    """Return ascending ``(start, end)`` ranges with touching neighbours merged into one."""
+    merged: list[tuple[int, int]] = []
+    for start, end in ranges:
+        if merged and merged[-1][1] == start:
+            merged[-1] = (merged[-1][0], end)
+        else:
+            merged.append((start, end))
+    return tuple(merged)
+
+
 def parse_joint_state(raw: bytes | memoryview) -> RawJointState | None:
     """
     Decode a little-endian CDR sensor_msgs/JointState (what DDS on x86/ARM carries).
@@ -367,10 +381,13 @@ def parse_joint_state(raw: bytes | memoryview) -> RawJointState | None:
             raise ValueError('truncated JointState')
         return int(_U32.unpack_from(body, offset)[0]), offset + 4
 
+    fixed: list[tuple[int, int]] = []  # (start, end) in body of every byte but padding
+
     def string(offset: int) -> tuple[str, int]:
         length, offset = u32(offset)
         if length < 1 or offset + length > size:
             raise ValueError('bad string in JointState')
+        fixed.append((offset - 4, offset + length))
         return bytes(body[offset:offset + length - 1]).decode('utf-8'), offset + length
 
     def doubles(offset: int) -> tuple[int, int, int, int]:
@@ -389,6 +406,7 @@ def parse_joint_state(raw: bytes | memoryview) -> RawJointState | None:
         raise ValueError('truncated JointState')
     _, offset = string(8)
     count, offset = u32(offset)
+    fixed.append((offset - 4, offset))
     if count > size:
         raise ValueError('bad name count in JointState')
     names = []
@@ -402,9 +420,8 @@ def parse_joint_state(raw: bytes | memoryview) -> RawJointState | None:
     if not 0 <= size - offset <= MAX_END_PADDING:
         raise ValueError(f'{size - offset} stray bytes after the JointState')
     h = CDR_HEADER_SIZE
-    slices = ((0, h), (STAMP_END, h + sequences[0][1] + 4)) + tuple(
-        (h + at, h + at + 4) for _, at, _ in sequences[1:]
-    )
+    fixed += [(at, at + 4) for _, at, _ in sequences]
+    slices = ((0, h),) + _joined(tuple((h + a, h + b) for a, b in fixed))
     layout = JointStateLayout(
         len(data),
         h + sequences[0][2],

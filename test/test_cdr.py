@@ -114,6 +114,29 @@ def test_a_layout_reads_later_messages_of_the_same_shape_and_refuses_others():
             assert_decoded(layout.read(raw), message)
 
 
+def test_a_layout_ignores_the_alignment_padding_a_serializer_leaves_unspecified():
+    message = JointState(name=['a', 'bc', 'def', 'ghij'], position=[1.0, 2.0, 3.0, 4.0])
+    message.header.frame_id = 'w'
+    raw = bytes(serialize_message(message))
+    layout = parse_joint_state(raw).layout
+    key = set()
+    for a, b in layout.key_slices:
+        key.update(range(a, b))
+    value_start = layout.position_offset
+    padding = [i for i in range(12, value_start) if i not in key]
+    # 'w' (2 bytes) pads 2, 'a' 2, 'bc' 1, 'ghij' 3, and the float64s' 8-alignment pads 4
+    assert len(padding) == 2 + 2 + 1 + 3 + 4
+    garbage = bytearray(raw)
+    for i in padding:
+        garbage[i] ^= 0xA5
+    assert layout.matches(bytes(garbage))
+    assert_decoded(layout.read(bytes(garbage)), message)
+    for i in sorted(key - set(range(4, 12)))[4:]:  # any byte of the frame id, names or counts
+        changed = bytearray(raw)
+        changed[i] ^= 0x01
+        assert not layout.matches(bytes(changed)), i
+
+
 def test_header_stamp_reads_the_stamp_of_little_endian_bytes_only():
     for theirs, ours in random_joint_states(20, seed=7):
         stamp = (theirs.header.stamp.sec, theirs.header.stamp.nanosec)

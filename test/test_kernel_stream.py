@@ -274,18 +274,13 @@ def test_fast_path_bytes_equal_rclpys_serializer_of_the_message_objects() -> Non
     tested = Pipeline.build(robot, StreamConfig(), WrenchFrame.LINK)
     fast = StreamFastPath(tested.stream, tested.computer.kernel, tested.messages)
     objects = OutputMessages(robot.joint_names, tested.messages.topics, WrenchFrame.LINK)
-    published = steady = 0
-    key = b''
+    published = 0
     for k in range(40):
         stamp = START_NS + k * 1_000_000 + 7
         raw = _message(names, stamp, [math.sin(1e-3 * k + j) for j in range(n)],
                        [math.cos(1e-3 * k + j) for j in range(n)], [float(j) for j in range(n)])
         fields = parse_joint_state(raw)
         assert fields is not None
-        # after the warm-up and the arming sample, the fast path takes every message whose layout
-        # key (padding bytes included: rclpy leaves them uninitialised) is the previous one's
-        steady += k > 14 and fields.layout.key == key
-        key = fields.layout.key
         sample = reference.stream.push(stamp, stamp, fields.name, fields.position,
                                        fields.velocity, fields.effort)
         if fast.push(raw, stamp) == StreamFastPath.DECLINED:
@@ -299,7 +294,9 @@ def test_fast_path_bytes_equal_rclpys_serializer_of_the_message_objects() -> Non
         for (name, message), payload in zip(objects.messages(), tested.messages.payloads()):
             assert _without_padding(serialize_message(message), type(message)) == \
                 _without_padding(payload, type(message), like=serialize_message(message)), name
-    assert published == steady >= 40 - 16  # after the warm-up (14 held back), the arming sample
+    # every message after the warm-up (window - 1 = 14 held back) and the arming one (the first
+    # published), whatever rclpy left in the padding bytes
+    assert published == 40 - (StreamConfig().window - 1) - 1
 
 
 def _without_padding(data: bytes, kind: type, like: bytes | None = None) -> bytes:
