@@ -24,7 +24,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 import enum
-import math
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +36,9 @@ from manip_kinematics.schema import MAX_ABS_LENGTH as MAX_ABS_LENGTH
 from manip_kinematics.schema import MAX_MASS as MAX_MASS
 from manip_kinematics.schema import MAX_NAME_LENGTH as MAX_NAME_LENGTH  # noqa: F401 (re-export)
 from manip_kinematics.schema import Problems
+from manip_kinematics.transforms import dh_transform as dh_transform
+from manip_kinematics.transforms import rpy_matrix as rpy_matrix
+from manip_kinematics.transforms import transform as transform
 import numpy as np
 import numpy.typing as npt
 
@@ -155,46 +157,7 @@ class Robot:
         return tuple(j.link.name for j in self.joints)
 
 
-# --- homogeneous transforms -------------------------------------------------------------------
-
-
-def rpy_matrix(rpy: Sequence[float] | FloatArray) -> FloatArray:
-    """URDF fixed-axis roll-pitch-yaw: ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
-    r, p, y = rpy
-    cr, sr, cp, sp = math.cos(r), math.sin(r), math.cos(p), math.sin(p)
-    cy, sy = math.cos(y), math.sin(y)
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
-
-
-def transform(
-    rotation: FloatArray | None = None, translation: Sequence[float] | FloatArray | None = None
-) -> FloatArray:
-    """Return the 4x4 homogeneous matrix ``[[R, p], [0, 1]]``."""
-    t = np.eye(4)
-    if rotation is not None:
-        t[:3, :3] = rotation
-    if translation is not None:
-        t[:3, 3] = translation
-    return t
-
-
-def dh_transform(a: float, alpha: float, d: float, theta: float) -> FloatArray:
-    """Return the standard DH transform ``Rz(theta) Tz(d) Tx(a) Rx(alpha)``."""
-    ct, st, ca, sa = math.cos(theta), math.sin(theta), math.cos(alpha), math.sin(alpha)
-    return np.array(
-        [
-            [ct, -st * ca, st * sa, a * ct],
-            [st, ct * ca, -ct * sa, a * st],
-            [0.0, sa, ca, d],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
-    )
+# --- inertia (transforms: manip_kinematics.transforms) -----------------------------------------
 
 
 def inertia_matrix(

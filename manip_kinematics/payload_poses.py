@@ -1,7 +1,8 @@
 """
 Static poses that determine a payload's mass and centre of mass well.
 
-:mod:`manip_kinematics.identification` holds the parameters and the regressor.
+:mod:`manip_kinematics.payload_regressor` holds the parameters and the regressor,
+:mod:`manip_kinematics.identification` the least squares.
 
 At rest ``a = omega = eps = 0``, so the payload wrench regressor reduces to
 ``Y = [[-g, 0], [0, [g]x]]`` in ``(m, h = m c)`` with ``g`` gravity in gripper axes, and a pose
@@ -18,12 +19,8 @@ import math
 
 from manip_kinematics.description import Robot
 from manip_kinematics.external import chain_frames, gripper_jacobian
-from manip_kinematics.identification import (
-    describe_parameters,
-    MASS_COM,
-    payload_regressor,
-    RANK_TOLERANCE,
-)
+from manip_kinematics.identification import describe_parameters, RANK_TOLERANCE
+from manip_kinematics.payload_regressor import MASS_COM, payload_regressor
 import numpy as np
 import numpy.typing as npt
 

@@ -43,11 +43,12 @@ import warnings
 
 from manip_kinematics.description import (
     combine_bodies, inertia_problem, INERTIA_TOLERANCE, JointType, RigidBody, Robot,
-    robot_from_dict, rpy_matrix, STANDARD_GRAVITY, transform,
+    robot_from_dict, STANDARD_GRAVITY,
 )
 from manip_kinematics.errors import DescriptionError, MAX_PROBLEMS, Problem
 from manip_kinematics.inputs import InputError, quote, read_bounded, URDF_BYTES
 from manip_kinematics.schema import MAX_ABS_ANGLE, MAX_ABS_INERTIA, MAX_ABS_LENGTH, MAX_MASS
+from manip_kinematics.transforms import rpy_matrix, transform
 from manip_kinematics.urdf_tree import read_tree, UrdfJoint, UrdfTree
 import numpy as np
 import numpy.typing as npt

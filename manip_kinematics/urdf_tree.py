@@ -20,10 +20,11 @@ import re
 from typing import Any
 import xml.parsers.expat
 
-from manip_kinematics.description import inertia_matrix, RigidBody, rpy_matrix, transform
+from manip_kinematics.description import inertia_matrix, RigidBody
 from manip_kinematics.errors import DescriptionError, Problem
 from manip_kinematics.inputs import quote, URDF_BYTES, URDF_ELEMENTS
 from manip_kinematics.schema import MAX_ABS_ANGLE, MAX_ABS_LENGTH, MAX_NAME_LENGTH
+from manip_kinematics.transforms import rpy_matrix, transform
 import numpy as np
 import numpy.typing as npt
 
