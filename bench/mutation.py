@@ -132,13 +132,13 @@ MUTANTS: tuple[Mutant, ...] = (
     ),
     Mutant(
         'stamps_rounded_to_microseconds',
-        'output stamps rounded to whole microseconds',
-        'manip_kinematics/node.py',
+        'output stamps rounded to whole microseconds (the Python publish path)',
+        'manip_kinematics/live_path.py',
         '                stamp = stamp_message(sample.stamp)\n',
         '                stamp = stamp_message(sample.stamp // 1000 * 1000)  # MUTANT: us\n',
         (
-            'test/test_node_reactions.py -k description_payload',
-            'test/test_msg_examples.py -k advancing',
+            'test/test_node_kernel.py -k output_stamps_equal',
+            'test/test_node_streams.py -k switch_of_timeline',
         ),
     ),
     Mutant(
@@ -156,8 +156,8 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'non_finite_position_accepted',
         'a NaN or inf position of a configured joint is accepted',
-        'manip_kinematics/stream.py',
-        '        pos = self._numbers(position, rows, name_list, "position", nan_is_absent=False)',
+        'manip_kinematics/joint_state_rules.py',
+        "        pos = self._numbers(position, rows, name_list, 'position', nan_is_absent=False)",
         '        pos = [float(position[k]) for k in rows]  # MUTANT: positions not checked finite',
         ('test/test_stream.py -k rejects_bad_messages',),
     ),
@@ -237,7 +237,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'rpy_roll_yaw_swapped',
         'URDF rpy read as (yaw, pitch, roll)',
-        'manip_kinematics/description.py',
+        'manip_kinematics/transforms.py',
         '    r, p, y = rpy\n',
         '    y, p, r = rpy  # MUTANT: roll and yaw swapped\n',
         ('test/test_independent_refs.py -k loader_and_core', 'test/test_description.py'),
@@ -272,16 +272,16 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'nan_velocity_rejected',
         'a NaN velocity (broadcaster: no velocity interface) rejects the message, not estimated',
-        'manip_kinematics/stream.py',
-        '            vel = self._numbers(velocity, rows, name_list, "velocity", '
+        'manip_kinematics/joint_state_rules.py',
+        "            vel = self._numbers(velocity, rows, name_list, 'velocity', "
         'nan_is_absent=True)',
-        '            vel = self._numbers(velocity, rows, name_list, "velocity", '
+        "            vel = self._numbers(velocity, rows, name_list, 'velocity', "
         'nan_is_absent=False)',
         (
             "test/test_stream.py -k 'nan_velocit'",
             'test/test_node_broadcaster.py -k matches_pinocchio',
         ),
-        also=(('manip_kinematics/stream.py',
+        also=(('manip_kinematics/joint_state_rules.py',
                '            if not np.abs(velocity).max() <= config.max_abs_velocity:\n',
                '            if not np.abs(velocity).max() <= config.max_abs_velocity:\n'
                '                return None  # MUTANT: to the full rules\n'),),
@@ -289,14 +289,14 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'nan_effort_rejected',
         'a NaN effort (broadcaster: no effort interface) rejects the message, not ignored',
-        'manip_kinematics/stream.py',
-        '            eff = self._numbers(effort, rows, name_list, "effort", nan_is_absent=True)',
-        '            eff = self._numbers(effort, rows, name_list, "effort", nan_is_absent=False)',
+        'manip_kinematics/joint_state_rules.py',
+        "            eff = self._numbers(effort, rows, name_list, 'effort', nan_is_absent=True)",
+        "            eff = self._numbers(effort, rows, name_list, 'effort', nan_is_absent=False)",
         (
             "test/test_stream.py -k 'nan_effort or nan_velocities_throughout'",
             'test/test_node_broadcaster.py -k matches_pinocchio',
         ),
-        also=(('manip_kinematics/stream.py',
+        also=(('manip_kinematics/joint_state_rules.py',
                '            if not np.abs(effort).max() <= config.max_abs_effort:\n',
                '            if not np.abs(effort).max() <= config.max_abs_effort:\n'
                '                return None  # MUTANT: to the full rules\n'),),
@@ -304,8 +304,8 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'negative_stamp_republished',
         'a stamp before 1970 is accepted (and republished) instead of rejected',
-        'manip_kinematics/stream.py',
-        '        if _is_integer(stamp) and stamp < 0:\n',
+        'manip_kinematics/joint_state_rules.py',
+        '        if is_integer(stamp) and stamp < 0:\n',
         '        if False:  # MUTANT: negative stamps accepted\n',
         (
             'test/test_stream.py -k rejects_bad_messages',

@@ -12,7 +12,9 @@ from conftest import (
     assert_outputs_match,
     ConstantAcceleration,
     expected_outputs,
+    joint_state,
     output_collector,
+    stamp_ns,
     wait_for_outputs,
 )
 from manip_kinematics import kernel
@@ -46,6 +48,40 @@ def test_each_compute_path_publishes_what_pinocchio_computes(
     q, qd, qdd = motion.at(last)
     expected = expected_outputs(robot, q, qd, qdd, payload=node.payload)
     assert_outputs_match(collector, robot, expected, last, TOLERANCE)
+
+
+@pytest.mark.parametrize('compute_path', ['numpy', 'compiled'])
+def test_output_stamps_equal_the_input_stamps_to_the_nanosecond(ros, compute_path: str) -> None:
+    """
+    Each output carries its input's stamp exactly, the sub-microsecond digits too.
+
+    On ``numpy`` the node has no fast path, so every output is stamped by the Python publish path
+    (``live_path``); on ``compiled`` the fast path takes the steady inputs. Two timelines (one
+    like the wall clock, one near zero, as after a simulator restart), every input stamp with
+    non-zero digits below the microsecond.
+    """
+    node = ros.kinematics_node(description='ur5e', compute_path=compute_path)
+    assert (node._live.fast_path is None) == (compute_path == 'numpy')
+    names = list(node.robot.joint_names)
+    collector = output_collector(ros, node.robot)
+    pub = ros.node('driver').create_publisher(JointState, 'joint_states', 10)
+    assert ros.wait_for(lambda: pub.get_subscription_count() > 0 and collector.connected())
+    motion = ConstantAcceleration(*MOTION)
+    expected: list[int] = []
+    for start in (1_700_000_000_123_456_789, 12_987_654_321):
+        sent = [start + k * 1_000_037 for k in range(SAMPLES)]  # 37 ns steps: digits vary
+        assert all(s % 1000 for s in sent)
+        motion.start_ns = start
+        before = node.stream_stats().processed
+        ros.feed(node, pub, [joint_state(names, s, *motion.at(s)[:2]) for s in sent])
+        assert wait_for_outputs(ros, node, collector)
+        published = node.stream_stats().processed - before
+        assert 0 < published < SAMPLES  # the estimator warms up on each timeline
+        expected += sent[-published:]
+    assert node.stream_stats().resets['stamp_backwards'] == 1
+    for name, messages in collector.messages.items():
+        if hasattr(messages[0], 'header'):
+            assert [stamp_ns(m.header.stamp) for m in messages] == expected, name
 
 
 def test_a_payload_change_at_run_time_reaches_the_compiled_kernel(ros) -> None:
