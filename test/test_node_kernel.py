@@ -3,7 +3,7 @@ The node's ``compute_path`` switch.
 
 The compiled kernel by default when it is built, the numpy core on request, a clear refusal when
 the kernel is required and missing, a warning when ``auto`` falls back. Both paths' published
-outputs match Pinocchio (real rclpy and DDS).
+outputs match Pinocchio and carry their input stamps to the nanosecond (real rclpy and DDS).
 """
 
 from __future__ import annotations
