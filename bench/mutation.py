@@ -367,10 +367,9 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'frame_prefix_not_on_reaction_frames',
         'frame_prefix not applied to the link frames of reactions/<joint>',
-        'manip_kinematics/outputs.py',
-        '        frame = frame_prefix + joint.link.name if wrench_frame is WrenchFrame.LINK '
-        'else base',
-        '        frame = joint.link.name if wrench_frame is WrenchFrame.LINK else base  # MUTANT',
+        'manip_kinematics/output_table.py',
+        '            link = frame_prefix + joint.link.name\n',
+        '            link = joint.link.name  # MUTANT\n',
         (
             "test/test_frames.py -k 'prefix and not node'",
             'test/test_frames.py -k node_publishes_prefixed',
