@@ -1,7 +1,8 @@
 """
 The node's parameters: one table of declarations (type, default, range, description).
 
-Their start-up validation, and the payload parameters' parsing.
+Their start-up validation. The payload parameters' runtime values and parsing are
+:mod:`manip_kinematics.payload_params`'s (re-exported here).
 
 Every parameter is declared with a ``ParameterDescriptor``; numeric ones with a range carry a
 ``FloatingPointRange`` or ``IntegerRange``. Parameters that shape the node's topics, its model or
@@ -18,19 +19,40 @@ double arrays. The parameter's type stays double.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, fields
 import math
 from typing import Any
 
-from manip_kinematics.description import parse_body, RigidBody
-from manip_kinematics.errors import DescriptionError, Problem, ProblemsError
+from manip_kinematics.description import RigidBody
+from manip_kinematics.errors import Problem, ProblemsError
 from manip_kinematics.output_table import gates, Output, TABLE
-import numpy as np
+from manip_kinematics.payload_params import (
+    INERTIA_TERMS,
+    parse_payload,
+    PAYLOAD_COM,
+    PAYLOAD_INERTIA_PREFIX,
+    PAYLOAD_MASS,
+    PAYLOAD_PARAMETERS,
+    payload_rejection,
+    PayloadValues,
+)
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+
+#: Public names; the payload parameters' names and values are re-exported from
+#: :mod:`.payload_params`.
+__all__ = [
+    'COMPUTE_PATH_CHOICES', 'EXECUTOR_CHOICES', 'EXTERNAL_SPECS', 'INERTIA_TERMS',
+    'INPUT_QOS_CHOICES', 'OFF_CHAIN_CHOICES', 'OUTPUT_SPECS', 'PAYLOAD_COM',
+    'PAYLOAD_INERTIA_PREFIX', 'PAYLOAD_MASS', 'PAYLOAD_PARAMETERS', 'SOURCE_SPECS',
+    'STREAM_PARAMETERS', 'WRENCH_CONVENTIONS', 'WRENCH_FRAMES', 'ParameterError',
+    'ParameterSpec', 'ParameterValue', 'PayloadValues', 'declare', 'gate_specs',
+    'integer_widening', 'parse_payload', 'payload_rejection', 'payload_specs', 'stream_specs',
+    'widened',
+]
 
 ParameterValue = str | bool | int | float | list[float]
 
@@ -39,14 +61,6 @@ INPUT_QOS_CHOICES = ('reliable', 'sensor_data')
 OFF_CHAIN_CHOICES = ('error', 'ignore', 'lump')
 EXECUTOR_CHOICES = ('single', 'events')
 COMPUTE_PATH_CHOICES = ('auto', 'numpy', 'compiled')
-INERTIA_TERMS = ('ixx', 'iyy', 'izz', 'ixy', 'ixz', 'iyz')
-
-PAYLOAD_MASS = 'payload.mass'
-PAYLOAD_COM = 'payload.com'
-PAYLOAD_INERTIA_PREFIX = 'payload.inertia.'
-PAYLOAD_PARAMETERS = (PAYLOAD_MASS, PAYLOAD_COM) + tuple(
-    PAYLOAD_INERTIA_PREFIX + t for t in INERTIA_TERMS
-)
 
 #: Stream parameters and the ``StreamConfig`` field each one sets.
 STREAM_PARAMETERS: dict[str, str] = {
@@ -456,54 +470,3 @@ def declare(
 def _exception_reason(exc: Exception) -> str:
     text = str(exc).strip()
     return text.splitlines()[0] if text else type(exc).__name__
-
-
-# --- payload -----------------------------------------------------------------------------------
-
-
-@dataclass
-class PayloadValues:
-    """The payload parameters' current values, updated one parameter at a time."""
-
-    mass: float
-    com: list[float]
-    inertia: dict[str, float] = field(default_factory=dict)
-
-    def with_changes(self, changes: Mapping[str, Any]) -> PayloadValues:
-        """Return a copy with the payload parameters in ``changes`` applied (others ignored)."""
-        out = PayloadValues(self.mass, list(self.com), dict(self.inertia))
-        for name, value in changes.items():
-            if name == PAYLOAD_MASS:
-                out.mass = value
-            elif name == PAYLOAD_COM:
-                out.com = list(value)
-            elif (
-                name.startswith(PAYLOAD_INERTIA_PREFIX)
-                and name[len(PAYLOAD_INERTIA_PREFIX):] in INERTIA_TERMS
-            ):
-                out.inertia[name[len(PAYLOAD_INERTIA_PREFIX):]] = value
-        return out
-
-
-def parse_payload(values: PayloadValues) -> RigidBody:
-    """
-    Return the payload body from its parameter values.
-
-    Raises :class:`DescriptionError` naming each bad parameter (negative mass, ``payload.com`` not
-    3 numbers, an inertia that is not positive semi-definite or breaks the triangle inequality).
-    """
-    com: Any = [float(v) for v in values.com]
-    data = {
-        'mass': float(values.mass),
-        'com': com,
-        'inertia': {k: float(v) for k, v in values.inertia.items()},
-    }
-    body = parse_body(data, 'payload')
-    return RigidBody(
-        body.mass, np.asarray(body.com, dtype=float), np.asarray(body.inertia, dtype=float)
-    )
-
-
-def payload_rejection(error: DescriptionError) -> str:
-    """One-line reason for a refused payload change."""
-    return 'payload refused, old payload kept: ' + '; '.join(error.problems)

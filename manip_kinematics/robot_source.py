@@ -18,13 +18,11 @@ from typing import Any
 
 from manip_kinematics.description import load_description, RigidBody, Robot
 from manip_kinematics.errors import DescriptionError, Problem
-from manip_kinematics.params import (
-    declare,
-    ParameterError,
+from manip_kinematics.params import declare, ParameterError, payload_specs
+from manip_kinematics.payload_params import (
     parse_payload,
     PAYLOAD_PARAMETERS,
     payload_rejection,
-    payload_specs,
     PayloadValues,
 )
 from manip_kinematics.qos_events import subscription_events
