@@ -35,7 +35,9 @@ from manip_kinematics.tools.report import (
     write_summary,
 )
 import numpy as np
+import numpy.typing as npt
 
+FloatArray = npt.NDArray[np.float64]
 #: Most output stamps waiting for their last topic in --report-only (dropped messages).
 PENDING_LIMIT = 10_000
 #: What the report reads from a bag of the outputs; the topics are the stamped rows of the
@@ -189,7 +191,7 @@ class _Values:
             assert topic.row is not None
             self._topics.setdefault(topic.row, []).append(name)
 
-    def read(self, value: str, records: list[tuple[int, dict[str, Any]]]) -> np.ndarray:
+    def read(self, value: str, records: list[tuple[int, dict[str, Any]]]) -> FloatArray:
         """``value`` of every record: ``(k, 3)``, ``(k, n, 3)`` (per joint) or ``(k, n)``."""
         row, field = self._found[value]
         names = self._topics[row]
