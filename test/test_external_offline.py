@@ -18,6 +18,7 @@ from pathlib import Path
 from manip_kinematics import outputs as contract
 from manip_kinematics.description import load_description
 from manip_kinematics.tools import EXIT_BAD_INPUT
+from manip_kinematics.tools.external_io import MAX_ABS_WRENCH, ToolWrenchOptions
 from manip_kinematics.tools.process_bag import main as process_bag_main
 from manip_kinematics.tools.trajectory_loads import main as trajectory_main
 import numpy as np
@@ -295,7 +296,8 @@ def test_tool_wrench_topic_uses_the_newest_fresh_wrench_and_counts_the_rest(tmp_
     [
         (['--tool-wrench', 1, 2, 3, 4, 5, 6, '--tool-wrench-frame', 'nowhere'], "'nowhere'"),
         (['--tool-wrench', 1, 2, 3, 4, 5, 6, '--tool-wrench-topic', '/tool_wrench'], 'not both'),
-        (['--tool-wrench', 'nan', 2, 3, 4, 5, 6], 'finite'),
+        (['--tool-wrench', 'nan', 2, 3, 4, 5, 6], '--tool-wrench must be 6 finite numbers'),
+        (['--tool-wrench', 2 * MAX_ABS_WRENCH, 2, 3, 4, 5, 6], 'a component above'),
         (['--tool-wrench-topic', '/missing'], '/missing'),
     ],
 )
@@ -308,6 +310,13 @@ def test_bad_tool_wrench_options_stop_with_a_message_and_leave_nothing(
     assert code == EXIT_BAD_INPUT
     assert says in err and 'Traceback' not in err
     assert not (tmp_path / 'out').exists()
+
+
+def test_tool_wrench_option_problems_are_keyed_by_option():
+    bad = ToolWrenchOptions(values=(float('nan'),) + (0.0,) * 5, frame='nowhere', max_age_s=0.0)
+    assert [p.path for p in bad.problems(ROBOT)] == [
+        'tool_wrench', 'tool_wrench_frame', 'tool_wrench_max_age']
+    assert ToolWrenchOptions(values=(0.0,) * 6).problems(ROBOT) == []
 
 
 def test_trajectory_loads_with_a_constant_tool_wrench(tmp_path, capsys):

@@ -30,7 +30,7 @@ import time
 from types import ModuleType
 from typing import TextIO
 
-from manip_kinematics.errors import ManipKinematicsError
+from manip_kinematics.errors import ManipKinematicsError, Problem
 
 #: Exit code of a tool stopped by bad input (argparse uses 2 for bad arguments too).
 EXIT_BAD_INPUT = 2
@@ -44,6 +44,11 @@ PROGRESS_PERIOD = 0.2
 
 class ToolError(ManipKinematicsError):
     """Bad input or a failed step of an offline tool; the message names the file, topic, field."""
+
+
+def option_problem(problem: Problem) -> str:
+    """Render ``problem`` as a command-line option's: ``--max-abs-velocity must be ...``."""
+    return f"--{problem.path.replace('_', '-')} {problem.message}"
 
 
 #: How to install each optional package: in a ROS workspace by its rosdep key (package.xml), by

@@ -29,6 +29,7 @@ from typing import Any
 
 from manip_kinematics import outputs as contract
 from manip_kinematics.description import Robot
+from manip_kinematics.errors import Problem
 from manip_kinematics.external import (
     chain_frames, ChainFrames, frame_names, with_external_wrench, wrench_at_gripper,
     WrenchConvention,
@@ -37,7 +38,7 @@ from manip_kinematics.external_inputs import (
     parse_wrench_stamped, REFUSAL_REASONS, ToolWrenchBuffer, UNUSED_REASONS,
 )
 from manip_kinematics.outputs import Outputs
-from manip_kinematics.tools import ToolError
+from manip_kinematics.tools import option_problem, ToolError
 from manip_kinematics.tools.bagio import (
     absolute_topic, BagError, find_connections, open_reader, RawBagWriter,
 )
@@ -140,22 +141,23 @@ class ToolWrenchOptions:
         frame = self.frame if self.frame is not None else robot.gripper.name
         return f'{list(self.values)} in {frame} ({self.convention.value})'
 
-    def problems(self, robot: Robot) -> list[str]:
-        """Return what is wrong with these options for ``robot`` (each names its option)."""
+    def problems(self, robot: Robot) -> list[Problem]:
+        """Return what is wrong with these options for ``robot``, each under its option."""
         found = []
         if self.values is not None:
             if not all(math.isfinite(v) for v in self.values):
-                found.append(f'--tool-wrench: expected 6 finite numbers, got {list(self.values)}')
+                found.append(Problem('tool_wrench',
+                                     f'must be 6 finite numbers, got {list(self.values)}'))
             elif max(abs(v) for v in self.values) > MAX_ABS_WRENCH:
-                found.append(f'--tool-wrench: a component is above {MAX_ABS_WRENCH:g}')
+                found.append(Problem('tool_wrench', f'has a component above {MAX_ABS_WRENCH:g}'))
             frame = self.frame if self.frame is not None else robot.gripper.name
             if frame not in frame_names(robot):
-                found.append(
-                    f'--tool-wrench-frame: unknown frame {frame!r}: one of '
-                    + ', '.join(map(repr, frame_names(robot)))
-                )
+                found.append(Problem(
+                    'tool_wrench_frame', f'names an unknown frame {frame!r}: one of '
+                    + ', '.join(map(repr, frame_names(robot)))))
         if not (math.isfinite(self.max_age_s) and self.max_age_s > 0):
-            found.append(f'--tool-wrench-max-age must be a number > 0, got {self.max_age_s}')
+            found.append(Problem('tool_wrench_max_age',
+                                 f'must be a number > 0, got {self.max_age_s}'))
         return found
 
 
@@ -306,7 +308,7 @@ class OfflineExternal:
         self.robot, self.options = robot, options
         problems = options.problems(robot) if options is not None else []
         if problems:
-            raise ToolError('; '.join(problems))
+            raise ToolError('; '.join(map(option_problem, problems)))
         self.tool = BagToolWrench(path, robot, options) if options and options.topic else None
         self.efforts = (
             EffortTrack(path, topic, robot, description)

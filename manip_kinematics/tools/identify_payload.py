@@ -45,7 +45,7 @@ from manip_kinematics.identification import (
     PARAMETER_NAMES,
     PayloadFit,
 )
-from manip_kinematics.tools import Progress, run_tool, ToolError
+from manip_kinematics.tools import option_problem, Progress, run_tool, ToolError
 from manip_kinematics.tools.bagio import absolute_topic, BagError, JointStateBag, ReadStats
 from manip_kinematics.tools.process_bag import (
     DEFAULT_METHOD,
@@ -54,7 +54,6 @@ from manip_kinematics.tools.process_bag import (
     DEFAULT_WINDOW,
     differentiate_chunks,
     Differentiator,
-    option_problem,
 )
 import numpy as np
 import numpy.typing as npt

@@ -51,6 +51,7 @@ from manip_kinematics.stream import StreamConfig
 from manip_kinematics.tools import (
     FORCE_HELP,
     input_paths,
+    option_problem,
     OUTPUT_HELP,
     Progress,
     run_tool,
@@ -150,11 +151,6 @@ class Differentiator:
             return smooth_derivatives(t, position, self.method, self.window, self.order)
         except ValueError as error:
             raise ToolError(f'differentiator {self.method!r}: {error}') from None
-
-
-def option_problem(problem: Problem) -> str:
-    """Render ``problem`` as a command-line option's: ``--max-abs-velocity must be ...``."""
-    return f"--{problem.path.replace('_', '-')} {problem.message}"
 
 
 @dataclass(frozen=True)
