@@ -355,6 +355,13 @@ def test_trajectory_loads_with_a_constant_tool_wrench(tmp_path, capsys):
         ]
     )
     assert code == 0, capsys.readouterr().err
+    refused = trajectory_main([
+        str(path), '-o', str(tmp_path / 'refused'), '--description', 'ur5e',
+        '--tool-wrench', *map(str, WRENCH), '--tool-wrench-frame', 'nowhere'])
+    err = capsys.readouterr().err
+    assert refused == EXIT_BAD_INPUT
+    assert "--tool-wrench-frame names an unknown frame 'nowhere'" in err
+    assert 'Traceback' not in err and not (tmp_path / 'refused').exists()
     with (tmp_path / 'out' / 'points.csv').open(encoding='utf-8') as file:
         rows = list(csv.DictReader(file))
     for row, point in zip(rows, trajectory['points']):

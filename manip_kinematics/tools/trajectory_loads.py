@@ -50,8 +50,8 @@ from manip_kinematics.inputs import (InputError, load_yaml, quote, read_bounded,
                                      TRAJECTORY_BYTES, TRAJECTORY_NODES)
 from manip_kinematics.outputs import compute_outputs, make_workspace, Workspace, WrenchFrame
 from manip_kinematics.stream import StreamConfig
-from manip_kinematics.tools import (FORCE_HELP, input_paths, OUTPUT_HELP, Progress, run_tool,
-                                    staged_directory, ToolError)
+from manip_kinematics.tools import (FORCE_HELP, input_paths, option_problem, OUTPUT_HELP,
+                                    Progress, run_tool, staged_directory, ToolError)
 from manip_kinematics.tools.external_io import (add_tool_wrench_arguments, constant_tool_wrench,
                                                 ToolWrenchOptions)
 from manip_kinematics.tools.report import (CSV_NAME, CsvColumns, load_series, LoadReport,
@@ -384,8 +384,9 @@ def trajectory_loads(
         raise ToolError(f'--dense-rate must be a positive number of Hz, got {dense_rate}')
     robot = load_description(description)
     trajectory = load_trajectory(trajectory_file, robot)
-    if tool_wrench is not None and tool_wrench.problems(robot):
-        raise ToolError('; '.join(tool_wrench.problems(robot)))
+    problems = tool_wrench.problems(robot) if tool_wrench is not None else []
+    if problems:
+        raise ToolError('; '.join(map(option_problem, problems)))
     total = check_dense_count(trajectory, dense_rate, max_samples)
     inputs = input_paths(trajectory_file, description)
     workspace = make_workspace(robot)  # the batch path's plan and link bodies, for every chunk
