@@ -15,6 +15,7 @@ from collections.abc import Callable, Iterator
 import itertools
 import os
 from pathlib import Path
+import subprocess
 import sys
 import time
 from typing import Any
@@ -38,6 +39,23 @@ DOMAIN_ID = int(os.environ['ROS_DOMAIN_ID'])
 WAIT_TIMEOUT_S = 10.0
 SPIN_STEP_S = 0.005
 _namespaces = itertools.count()
+
+
+#: Upper bound for a node process that must stop at start-up to do so (s).
+NODE_EXIT_TIMEOUT_S = 60.0
+
+
+def run_node_process(*ros_args: str) -> tuple[int, str]:
+    """
+    Run ``python -m manip_kinematics.node --ros-args ROS_ARGS`` to its end.
+
+    Return its exit status and its stdout and stderr together; a node that has not stopped
+    after :data:`NODE_EXIT_TIMEOUT_S` fails the test (``subprocess.TimeoutExpired``).
+    """
+    result = subprocess.run(
+        [sys.executable, '-m', 'manip_kinematics.node', '--ros-args', *ros_args],
+        capture_output=True, text=True, timeout=NODE_EXIT_TIMEOUT_S, env=dict(os.environ))
+    return result.returncode, result.stdout + result.stderr
 
 
 def wall_clock_ns() -> int:

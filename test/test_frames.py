@@ -7,14 +7,11 @@ frame that is the tip link's only when it is that frame.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 import re
-import subprocess
-import sys
 import xml.etree.ElementTree as ET
 
-from conftest import ConstantAcceleration, wait_for_outputs
+from conftest import ConstantAcceleration, run_node_process, wait_for_outputs
 from manip_kinematics.description import (load_description, load_description_text, rpy_matrix,
                                           transform)
 from manip_kinematics.errors import DescriptionError
@@ -32,7 +29,6 @@ FEATURES = ROOT / 'test' / 'data' / 'urdf' / 'features.urdf'  # ... link3 -fixed
 UR5E_URDF = ROOT / 'urdf' / 'ur5e.urdf'
 BUNDLED = ('angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof', 'ur5e')
 OFFSET = (0.0, 0.0, 0.1, 0.0, 0.0, 0.5)
-STARTUP_TIMEOUT_S = 60.0
 pytestmark = pytest.mark.filterwarnings('ignore::manip_kinematics.urdf.UrdfWarning')
 
 
@@ -218,15 +214,8 @@ def test_node_refuses_a_gripper_frame_that_is_a_link_when_offset(ros):
 
 
 def test_executable_exits_2_on_a_gripper_frame_collision():
-    result = subprocess.run(
-        [sys.executable, '-m', 'manip_kinematics.node', '--ros-args', '-p',
-         f'urdf_path:={UR5E_URDF}', '-p', 'base_link:=base', '-p', 'tip_link:=tool0', '-p',
-         'tip_offset:=[0.0, 0.0, 0.1, 0.0, 0.0, 0.0]', '-p', 'gripper_frame:=tool0'],
-        capture_output=True,
-        text=True,
-        timeout=STARTUP_TIMEOUT_S,
-        env=dict(os.environ),
-    )
-    output = result.stdout + result.stderr
-    assert result.returncode == 2, output
+    code, output = run_node_process(
+        '-p', f'urdf_path:={UR5E_URDF}', '-p', 'base_link:=base', '-p', 'tip_link:=tool0', '-p',
+        'tip_offset:=[0.0, 0.0, 0.1, 0.0, 0.0, 0.0]', '-p', 'gripper_frame:=tool0')
+    assert code == 2, output
     assert "gripper_frame: 'tool0' is a link of the URDF" in output and 'Traceback' not in output

@@ -9,9 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
-import os
 from pathlib import Path
-import subprocess
 import sys
 
 from conftest import (
@@ -20,6 +18,7 @@ from conftest import (
     expected_outputs,
     joint_state,
     output_collector,
+    run_node_process,
     stamp_ns,
     wait_for_outputs,
     wall_clock_ns,
@@ -57,7 +56,6 @@ URDF_DIR = next(
     Path('/nonexistent'),
 )
 UR5_URDF = URDF_DIR / 'ur_description' / 'urdf' / 'ur5_robot.urdf'
-STARTUP_TIMEOUT_S = 60.0
 #: Parameters every rclpy node declares by itself.
 RCLPY_BUILTIN_PARAMETERS = {'use_sim_time', 'start_type_description_service'}
 
@@ -453,24 +451,8 @@ def write_broken_description(tmp_path):
 
 def test_executable_exits_nonzero_naming_each_bad_key_without_traceback(tmp_path):
     broken = write_broken_description(tmp_path)
-    result = subprocess.run(
-        [
-            sys.executable,
-            '-m',
-            'manip_kinematics.node',
-            '--ros-args',
-            '-p',
-            f'description:={broken}',
-            '-p',
-            'wrench_frame:=sideways',
-        ],
-        capture_output=True,
-        text=True,
-        timeout=STARTUP_TIMEOUT_S,
-        env=dict(os.environ),
-    )
-    output = result.stdout + result.stderr
-    assert result.returncode == 2, output
+    code, output = run_node_process('-p', f'description:={broken}', '-p', 'wrench_frame:=sideways')
+    assert code == 2, output
     assert 'joints[1].link.mass' in output
     assert 'joints[2].type' in output
     assert 'wrench_frame' in output
@@ -518,24 +500,8 @@ def test_params_file_starts_the_executable(tmp_path):
     A bad override after it proves the node got as far as validating parameters, then exits
     quickly.
     """
-    result = subprocess.run(
-        [
-            sys.executable,
-            '-m',
-            'manip_kinematics.node',
-            '--ros-args',
-            '--params-file',
-            str(PARAMS_FILE),
-            '-p',
-            'estimator.order:=0',
-        ],
-        capture_output=True,
-        text=True,
-        timeout=STARTUP_TIMEOUT_S,
-        env=dict(os.environ),
-    )
-    output = result.stdout + result.stderr
-    assert result.returncode == 2, output
+    code, output = run_node_process('--params-file', str(PARAMS_FILE), '-p', 'estimator.order:=0')
+    assert code == 2, output
     assert 'estimator.order' in output and 'Traceback' not in output
 
 

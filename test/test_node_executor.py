@@ -14,7 +14,7 @@ import subprocess
 import sys
 import time
 
-from conftest import RosHarness
+from conftest import RosHarness, run_node_process
 from manip_kinematics.description import load_description
 from manip_kinematics.stream import StreamConfig
 import numpy as np
@@ -105,11 +105,9 @@ def test_node_executor_publishes_and_exits_cleanly_on_signal(ros, executor, sign
 
 
 def test_node_rejects_unknown_executor():
-    result = subprocess.run(
-        [sys.executable, '-m', 'manip_kinematics.node', '--ros-args', '-p', 'executor:=multi'],
-        capture_output=True, text=True, timeout=STARTUP_TIMEOUT_S, env=dict(os.environ))
-    assert result.returncode == EXIT_BAD_CONFIGURATION, result.stdout + result.stderr
-    assert 'executor' in result.stdout + result.stderr
+    code, output = run_node_process('-p', 'executor:=multi')
+    assert code == EXIT_BAD_CONFIGURATION, output
+    assert 'executor' in output
 
 
 # --- QoS event handlers: one warning per endpoint instead of rclpy's defaults --------------------

@@ -8,11 +8,9 @@ The params file under any node name and namespace, and integer values for double
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
-import subprocess
-import sys
 
+from conftest import run_node_process
 from manip_kinematics.node import KinematicsNode
 from manip_kinematics.params import (
     integer_widening,
@@ -31,7 +29,6 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 PARAMS_FILE = ROOT / 'config' / 'kinematics_node.params.yaml'
 RENAMED = ['-r', '__ns:=/arm', '-r', '__node:=other']
-STARTUP_TIMEOUT_S = 60.0
 
 
 def flatten(mapping, prefix=''):
@@ -263,30 +260,10 @@ def test_executable_takes_integer_doubles_from_the_command_line():
     The only problem reported is the bad estimator.order that stops the node (so it exits instead
     of spinning).
     """
-    result = subprocess.run(
-        [
-            sys.executable,
-            '-m',
-            'manip_kinematics.node',
-            '--ros-args',
-            '--params-file',
-            str(PARAMS_FILE),
-            '-p',
-            'max_age:=1',
-            '-p',
-            'echo_period:=1',
-            '-p',
-            'payload.mass:=2',
-            '-p',
-            'estimator.order:=0',
-        ],
-        capture_output=True,
-        text=True,
-        timeout=STARTUP_TIMEOUT_S,
-        env=dict(os.environ),
-    )
-    output = result.stdout + result.stderr
-    assert result.returncode == 2, output
+    code, output = run_node_process(
+        '--params-file', str(PARAMS_FILE), '-p', 'max_age:=1', '-p', 'echo_period:=1', '-p',
+        'payload.mass:=2', '-p', 'estimator.order:=0')
+    assert code == 2, output
     assert '1 problem(s)' in output and 'estimator.order' in output, output
     assert 'max_age' not in output and 'echo_period' not in output and 'Traceback' not in output
 
