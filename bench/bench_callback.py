@@ -61,6 +61,13 @@ def joint_states(names: list[str], count: int, start_ns: int) -> list[Any]:
 
     Serialized as the raw subscriptions receive them; stamps at RATE_HZ with jitter.
     """
+    return stamped_joint_states(names, count, start_ns)[0]
+
+
+def stamped_joint_states(
+    names: list[str], count: int, start_ns: int, effort: tuple[float, ...] = ()
+) -> tuple[list[bytes], list[int]]:
+    """Return :func:`joint_states`' messages and their stamps (ns); ``effort`` in every one."""
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
@@ -81,8 +88,9 @@ def joint_states(names: list[str], count: int, start_ns: int) -> list[Any]:
         )
         message.position = array.array('d', q[k].tolist())
         message.velocity = array.array('d', qd[k].tolist())
+        message.effort = array.array('d', effort)
         messages.append(bytes(serialize_message(message)))
-    return messages
+    return messages, stamps.tolist()
 
 
 def main(argv: list[str] | None = None) -> int:

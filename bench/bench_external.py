@@ -25,7 +25,6 @@ callback alone, µs per message.
 from __future__ import annotations
 
 import argparse
-import array
 import json
 import os
 from pathlib import Path
@@ -37,42 +36,15 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'bench'))
 
-from bench_callback import JITTER, RATE_HZ, ROBOT, SEED  # noqa: E402
-import numpy as np  # noqa: E402
+from bench_callback import ROBOT, stamped_joint_states  # noqa: E402
 
 
 def joint_states(
     names: list[str], count: int, start_ns: int, efforts: bool
 ) -> tuple[list[bytes], list[int]]:
-    """
-    Return serialized JointStates of a smooth motion and their stamps (ns).
-
-    With constant efforts when ``efforts``.
-    """
-    from rclpy.serialization import serialize_message
-    from sensor_msgs.msg import JointState
-
-    rng = np.random.default_rng(SEED)
-    period_ns = 1e9 / RATE_HZ
-    stamps = start_ns + np.round(
-        np.cumsum(period_ns * (1.0 + rng.uniform(-JITTER, JITTER, count)))
-    ).astype(np.int64)
-    t = (stamps - start_ns) * 1e-9
-    frequency = 0.5 + np.arange(len(names)) * 0.1
-    q = np.sin(t[:, None] * frequency)
-    qd = frequency * np.cos(t[:, None] * frequency)
-    messages = []
-    for k in range(count):
-        message = JointState(name=list(names))
-        message.header.stamp.sec, message.header.stamp.nanosec = divmod(
-            int(stamps[k]), 1_000_000_000
-        )
-        message.position = array.array('d', q[k].tolist())
-        message.velocity = array.array('d', qd[k].tolist())
-        if efforts:
-            message.effort = array.array('d', [10.0, -20.0, 5.0, 1.0, 0.5, 0.2])
-        messages.append(bytes(serialize_message(message)))
-    return messages, stamps.tolist()
+    """Return serialized JointStates of a smooth motion and their stamps; efforts if asked."""
+    effort = (10.0, -20.0, 5.0, 1.0, 0.5, 0.2) if efforts else ()
+    return stamped_joint_states(names, count, start_ns, effort)
 
 
 def wrench_bytes(stamp_ns: int, frame: str) -> bytes:

@@ -58,6 +58,13 @@ def run_node_process(*ros_args: str) -> tuple[int, str]:
     return result.returncode, result.stdout + result.stderr
 
 
+def help_text(main: Callable[[list[str]], Any], capsys: Any) -> str:
+    """Return what ``main(['--help'])`` prints, whitespace collapsed (argparse wraps lines)."""
+    with pytest.raises(SystemExit):
+        main(['--help'])
+    return ' '.join(capsys.readouterr().out.split())
+
+
 def wall_clock_ns() -> int:
     """Now, in integer nanoseconds since the epoch: what a real driver puts in its stamps."""
     return time.time_ns()

@@ -11,6 +11,7 @@ import json
 import math
 from pathlib import Path
 
+from conftest import help_text
 import numpy as np
 import pytest
 import yaml
@@ -957,9 +958,7 @@ def test_force_refuses_a_file_and_a_symbolic_link(tmp_path, capsys):
 
 
 def test_help_says_what_it_may_overwrite(capsys):
-    with pytest.raises(SystemExit):
-        main(['--help'])
-    text = ' '.join(capsys.readouterr().out.split())
+    text = help_text(main, capsys)
     assert (
         'only one these tools wrote' in text
         and 'never an input' in text

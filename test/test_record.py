@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from conftest import help_text
 import numpy as np
 import pytest
 import yaml
@@ -278,9 +279,7 @@ def test_force_keeps_a_file_the_manifest_does_not_list_and_refuses_before_record
 
 
 def test_help_says_what_it_may_overwrite(capsys):
-    with pytest.raises(SystemExit):
-        main(['--help'])
-    text = ' '.join(capsys.readouterr().out.split())
+    text = help_text(main, capsys)
     assert (
         'only one these tools wrote' in text
         and 'never an input' in text

@@ -11,6 +11,7 @@ import json
 import math
 from pathlib import Path
 
+from conftest import help_text
 from manip_kinematics.description import load_description, load_description_text
 from manip_kinematics.tools import EXIT_BAD_INPUT, MANIFEST
 from manip_kinematics.tools.trajectory_loads import (
@@ -269,9 +270,7 @@ def test_force_never_removes_the_trajectory_and_the_notes_beside_it(tmp_path, mo
 
 
 def test_help_says_what_it_may_overwrite(capsys):
-    with pytest.raises(SystemExit):
-        main(['--help'])
-    text = ' '.join(capsys.readouterr().out.split())
+    text = help_text(main, capsys)
     assert (
         'only one these tools wrote' in text
         and 'never an input' in text
