@@ -20,6 +20,14 @@ import numpy as np
 
 #: The six independent inertia terms, as ``payload.inertia.<term>`` and the description name them.
 INERTIA_TERMS = ('ixx', 'iyy', 'izz', 'ixy', 'ixz', 'iyz')
+_TERM_INDEX = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+
+
+def inertia_terms(inertia: Any) -> dict[str, float]:
+    """Return the :data:`INERTIA_TERMS` of a symmetric ``(3, 3)`` inertia tensor."""
+    i = np.asarray(inertia, dtype=float)
+    return {term: float(i[index]) for term, index in zip(INERTIA_TERMS, _TERM_INDEX)}
+
 
 #: The payload parameters' names (``payload_specs`` declares them in this order).
 PAYLOAD_MASS = 'payload.mass'

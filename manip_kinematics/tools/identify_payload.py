@@ -45,6 +45,7 @@ from manip_kinematics.identification import (
     PARAMETER_NAMES,
     PayloadFit,
 )
+from manip_kinematics.payload_params import inertia_terms
 from manip_kinematics.tools import option_problem, Progress, run_tool, ToolError
 from manip_kinematics.tools.bagio import absolute_topic, BagError, JointStateBag, ReadStats
 from manip_kinematics.tools.process_bag import (
@@ -150,18 +151,6 @@ def _number(value: float) -> str:
     return f'{value:.6g}' if value != 0.0 else '0.0'
 
 
-def _inertia_terms(inertia: FloatArray) -> dict[str, float]:
-    i = np.asarray(inertia)
-    return {
-        'ixx': i[0, 0],
-        'iyy': i[1, 1],
-        'izz': i[2, 2],
-        'ixy': i[0, 1],
-        'ixz': i[0, 2],
-        'iyz': i[1, 2],
-    }
-
-
 def report_lines(result: Identification) -> list[str]:
     """Return the report, one line each (printed, and the comments of the payload file)."""
     fit, stats = result.fit, result.stats
@@ -195,7 +184,7 @@ def report_lines(result: Identification) -> list[str]:
                 for axis, value, error in zip('xyz', body.com, fit.com_se)
             )
         )
-        terms = _inertia_terms(body.inertia)
+        terms = inertia_terms(body.inertia)
         if fit.inertia_se is None:
             lines.append(
                 'inertia about the COM (kept): '
@@ -225,7 +214,7 @@ def report_lines(result: Identification) -> list[str]:
 
 def payload_yaml(body: RigidBody, comments: Sequence[str]) -> str:
     """Return the ``payload:`` block of a description (gripper frame, inertia about the COM)."""
-    terms = _inertia_terms(body.inertia)
+    terms = inertia_terms(body.inertia)
     lines = [f'# {line}' for line in comments]
     lines += [
         'payload:',
@@ -238,7 +227,7 @@ def payload_yaml(body: RigidBody, comments: Sequence[str]) -> str:
 
 def payload_params_yaml(body: RigidBody, source: str) -> str:
     """Return the matching ``payload.*`` parameters, for ``--ros-args --params-file``."""
-    terms = _inertia_terms(body.inertia)
+    terms = inertia_terms(body.inertia)
     return (
         '\n'.join(
             [
