@@ -20,10 +20,12 @@ setup(
     ],
     install_requires=['setuptools'],
     extras_require={'offline': ['rosbags', 'matplotlib']},
-    # The compiled per-sample kernel (manip_kinematics/kernel.py): optional, so a machine without
-    # a C compiler or Python headers still builds the package, which then runs the numpy path.
+    # The compiled per-sample kernel (manip_kinematics/compiled/kernel.py): optional, so a machine
+    # without a C compiler or Python headers still builds the package, which then runs the numpy
+    # path.
     ext_modules=[
-        Extension('manip_kinematics._kernel', ['manip_kinematics/_kernel.c'], optional=True)
+        Extension('manip_kinematics.compiled._kernel', ['manip_kinematics/compiled/_kernel.c'],
+                  optional=True)
     ],
     zip_safe=False,
     maintainer='manip_kinematics maintainers',
@@ -33,12 +35,12 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'kinematics_node = manip_kinematics.node:main',
-            'joint_state_demo = manip_kinematics.demo:main',
+            'kinematics_node = manip_kinematics.ros.node:main',
+            'joint_state_demo = manip_kinematics.ros.demo:main',
             'process_bag = manip_kinematics.tools.process_bag:main',
             'trajectory_loads = manip_kinematics.tools.trajectory_loads:main',
             'record_outputs = manip_kinematics.tools.record:main',
-            'urdf_to_yaml = manip_kinematics.urdf_cli:main',
+            'urdf_to_yaml = manip_kinematics.tools.urdf_to_yaml:main',
             'identify_payload = manip_kinematics.tools.identify_payload:main',
             'propose_payload_poses = manip_kinematics.tools.propose_payload_poses:main',
         ],

@@ -35,9 +35,9 @@ MEASURE = r"""
 import json, statistics, sys, time
 root = sys.argv[1]
 sys.path[:0] = [root + "/test", root + "/bench"]
-from random_chains import random_states, seven_joint_chain
-from manip_kinematics.description import load_description
-from manip_kinematics import outputs as o
+from support.random_chains import random_states, seven_joint_chain
+from manip_kinematics.model.description import load_description
+from manip_kinematics.method import outputs as o
 
 def cpu(function, calls):
     start = time.thread_time()
@@ -65,7 +65,7 @@ for name, robot in (("ur5e", load_description("ur5e")), ("7-joint", seven_joint_
 import rclpy
 from rclpy.parameter import Parameter
 from bench_callback import joint_states
-from manip_kinematics.node import KinematicsNode
+from manip_kinematics.ros.node import KinematicsNode
 context = rclpy.Context()
 rclpy.init(context=context)
 try:

@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.parameter import Parameter
 
-    from manip_kinematics.node import KinematicsNode
+    from manip_kinematics.ros.node import KinematicsNode
     from null_relay import NullRelay
 
     blocks, calls = (5, 400) if args.quick else (9, 1500)

@@ -40,18 +40,18 @@ import time
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'test'))  # reference_pinocchio, random_chains
 
-from manip_kinematics.description import (  # noqa: E402
+from manip_kinematics.method.kinematics import chain_motion, gripper_motion  # noqa: E402
+from manip_kinematics.method.kinetostatics import reactions  # noqa: E402
+from manip_kinematics.method.outputs import compute_outputs, make_workspace  # noqa: E402
+from manip_kinematics.model.description import (  # noqa: E402
     bundled_descriptions,
     load_description,
     Robot,
 )
-from manip_kinematics.kinematics import chain_motion, gripper_motion  # noqa: E402
-from manip_kinematics.kinetostatics import reactions  # noqa: E402
-from manip_kinematics.outputs import compute_outputs, make_workspace  # noqa: E402
 import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
-from random_chains import random_states, seven_joint_chain  # noqa: E402
-from reference_pinocchio import build, PinocchioArm  # noqa: E402
+from support.random_chains import random_states, seven_joint_chain  # noqa: E402
+from support.reference_pinocchio import build, PinocchioArm  # noqa: E402
 
 TARGET_ROBOT = 'ur5e'
 SINGLE_TARGET_US = 150.0

@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.parameter import Parameter
 
-    from manip_kinematics.node import KinematicsNode
+    from manip_kinematics.ros.node import KinematicsNode
 
     blocks, calls = (5, 300) if args.quick else (9, 1200)
     context = rclpy.Context()

@@ -42,19 +42,19 @@ sys.path.insert(0, str(ROOT / 'test'))  # reference_pinocchio, random_chains
 sys.path.insert(0, str(ROOT / 'bench'))  # bench_core
 
 from bench_core import machine, pinocchio_outputs, time_block  # noqa: E402
-from manip_kinematics.description import load_description, Robot  # noqa: E402
-from manip_kinematics.estimation import CausalSavitzkyGolay  # noqa: E402
-from manip_kinematics.kernel import (  # noqa: E402
+from manip_kinematics.compiled.kernel import (  # noqa: E402
     BUILD_PROBLEM,
     CompiledCausalSavitzkyGolay,
     GRIPPER_FIELDS,
     Kernel,
     REACTION_FIELDS,
 )
-from manip_kinematics.outputs import compute_outputs, make_workspace  # noqa: E402
+from manip_kinematics.method.outputs import compute_outputs, make_workspace  # noqa: E402
+from manip_kinematics.model.description import load_description, Robot  # noqa: E402
+from manip_kinematics.stream.estimation import CausalSavitzkyGolay  # noqa: E402
 import numpy as np  # noqa: E402
-from random_chains import random_states, seven_joint_chain  # noqa: E402
-from reference_pinocchio import build  # noqa: E402
+from support.random_chains import random_states, seven_joint_chain  # noqa: E402
+from support.reference_pinocchio import build  # noqa: E402
 
 SINGLE_TARGET_US = 10.0
 """Issue 15: one sample, all outputs, at most this many microseconds from Python."""

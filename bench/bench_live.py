@@ -3,7 +3,7 @@ Live benchmark: the node as its own process, fed by a separate publisher process
 
     .venv/bin/python bench/bench_live.py [--quick] [--json results.json] [--profile-dir DIR]
 
-Three processes per run: the *target* (``python -m manip_kinematics.node``, or the null relay
+Three processes per run: the *target* (``python -m manip_kinematics.ros.node``, or the null relay
 ``bench/null_relay.py``, or either spun by another executor), the *driver* (this script with
 ``--role drive``: publishes ``joint_states`` for the ur5e at a fixed rate, with the wall-clock time
 in ``header.stamp``, and subscribes to the last topic the target publishes per input), and this
@@ -126,11 +126,11 @@ def serve(target: str, executor_name: str, profile: str | None, ros_args: list[s
     if variant in ('loud', 'bare'):
         patch_event_handlers(variant)
     elif variant == 'nobatch':  # the node without draining a backlog into one compute_outputs
-        import manip_kinematics.node
+        import manip_kinematics.ros.node
 
-        manip_kinematics.node.BACKLOG_BATCH = 1
+        manip_kinematics.ros.node.BACKLOG_BATCH = 1
     if target.startswith('node'):
-        from manip_kinematics.node import main as target_main
+        from manip_kinematics.ros.node import main as target_main
     else:
         sys.path.insert(0, str(ROOT / 'bench'))
         from null_relay import main as target_main
@@ -161,8 +161,8 @@ def drive(args: argparse.Namespace) -> int:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
-    from manip_kinematics.description import load_description
-    from manip_kinematics.messages import MESSAGE_TYPES
+    from manip_kinematics.model.description import load_description
+    from manip_kinematics.ros.messages import MESSAGE_TYPES
 
     robot = load_description(ROBOT)
     names = list(robot.joint_names)
@@ -279,9 +279,9 @@ def _measured_topic(topic_set: str) -> tuple[str, str, int]:
 
     The last topic's arrival ends the input's work.
     """
-    from manip_kinematics.node import selected_topics
-    from manip_kinematics.description import load_description
-    from manip_kinematics.outputs import output_topics
+    from manip_kinematics.ros.node import selected_topics
+    from manip_kinematics.model.description import load_description
+    from manip_kinematics.wire.output_table import output_topics
 
     topics = selected_topics(output_topics(load_description(ROBOT)), TOPIC_SETS[topic_set])
     stamped = [t for t in topics if t.frame_id is not None]
@@ -302,7 +302,7 @@ def _target_command(target: str, executor: str, topic_set: str, profile: str | N
     ros_args += ['-p', f"executor:={executor.split('-', 1)[0]}"]
     if '-' not in executor and not profile:
         entry = (
-            ['-m', 'manip_kinematics.node'] if target.startswith('node')
+            ['-m', 'manip_kinematics.ros.node'] if target.startswith('node')
             else [str(ROOT / 'bench' / 'null_relay.py')]
         )
         return [python, *entry, *ros_args]

@@ -36,7 +36,7 @@ import sys
 import time
 from typing import Any
 
-from manip_kinematics.outputs import wrench_arrays
+from manip_kinematics.method.outputs import wrench_arrays
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,8 +53,9 @@ class PerTopicMessages:
     """
 
     def __init__(self, joint_names: Any, topics: Any, wrench_frame: Any) -> None:
-        from manip_kinematics.messages import MESSAGE_TYPES
-        from manip_kinematics.outputs import GRIPPER_FIELDS, JOINT_STATE_TYPE, REACTIONS_PREFIX
+        from manip_kinematics.ros.messages import MESSAGE_TYPES
+        from manip_kinematics.wire.output_table import GRIPPER_FIELDS
+        from manip_kinematics.wire.output_table import JOINT_STATE_TYPE, REACTIONS_PREFIX
 
         self.wrench_frame = wrench_frame
         self.slots: list[tuple[Any, ...]] = (
@@ -81,8 +82,9 @@ class PerTopicMessages:
                 self.slots.append((topic.name, message, None, None, header, -1))
 
     def fill(self, outputs: Any, stamp: Any, q: Any, qd: Any, sample: int = 0) -> None:
-        from manip_kinematics.messages import set_vector
-        from manip_kinematics.outputs import GRIPPER_FIELDS, wrench_arrays
+        from manip_kinematics.ros.messages import set_vector
+        from manip_kinematics.method.outputs import wrench_arrays
+        from manip_kinematics.wire.output_table import GRIPPER_FIELDS
 
         g = outputs.gripper
         force, moment = wrench_arrays(outputs, self.wrench_frame)
@@ -162,10 +164,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from builtin_interfaces.msg import Time
 
-    from manip_kinematics.description import load_description
-    from manip_kinematics.messages import OutputMessages, SerializedOutputMessages
-    from manip_kinematics.outputs import WrenchFrame, compute_outputs, make_workspace
-    from manip_kinematics.outputs import output_topics
+    from manip_kinematics.model.description import load_description
+    from manip_kinematics.ros.messages import OutputMessages, SerializedOutputMessages
+    from manip_kinematics.method.outputs import WrenchFrame, compute_outputs, make_workspace
+    from manip_kinematics.wire.output_table import output_topics
 
     robot = load_description(ROBOT)
     frame = WrenchFrame.LINK

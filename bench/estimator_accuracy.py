@@ -3,9 +3,10 @@ Accuracy and lag of the live joint-acceleration estimate (JointStream) on a smoo
 
 The motion is a sinusoid per frequency, ``q = A sin(2 pi f t)``, sampled at each rate with
 wall-clock epoch stamps (plus optional stamp jitter and position quantisation). Each case runs the
-real :class:`manip_kinematics.stream.JointStream` twice: with measured velocities (``qdd`` from a
-fit of ``order`` to ``qd``) and with positions only (``qd``, ``qdd`` from a fit of ``order + 1``
-to ``q``). Printed per case, against the closed form ``qdd = -A (2 pi f)^2 sin(2 pi f t)``:
+real :class:`manip_kinematics.stream.joint_stream.JointStream` twice: with measured velocities
+(``qdd`` from a fit of ``order`` to ``qd``) and with positions only (``qd``, ``qdd`` from a fit of
+``order + 1`` to ``q``). Printed per case, against the closed form ``qdd = -A (2 pi f)^2 sin(2 pi f
+t)``:
 
 - max and RMS acceleration error, in % of the acceleration amplitude ``A (2 pi f)^2``;
 - lag: the delay ``d`` minimising ``sum (qdd_est(t_k) - qdd(t_k - d))^2`` (golden-section search
@@ -19,7 +20,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from manip_kinematics.stream import JointStream, StreamConfig
+from manip_kinematics.stream.joint_stream import JointStream, StreamConfig
 import numpy as np
 
 EPOCH = 1.7e9  # s, wall-clock stamps as a ROS node sees them

@@ -32,7 +32,7 @@ def fire_times(executor_name: str, seconds: float) -> tuple[list[float], float]:
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
 
-    from manip_kinematics.node import make_executor
+    from manip_kinematics.ros.runner import make_executor
 
     context = rclpy.Context()
     rclpy.init(args=sys.argv[:1], context=context)

@@ -27,21 +27,17 @@ import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
 
-from manip_kinematics.description import load_description  # noqa: E402
-from manip_kinematics.identification import (  # noqa: E402
-    effort_rows,
-    Fit,
-    fit_payload,
-    NormalEquations,
-)
-from manip_kinematics.payload_poses import order_poses, propose_static_poses  # noqa: E402
+from manip_kinematics.method.identification import Fit, fit_payload, NormalEquations  # noqa: E402
+from manip_kinematics.method.payload_poses import order_poses, propose_static_poses  # noqa: E402
+from manip_kinematics.method.payload_regressor import effort_rows  # noqa: E402
+from manip_kinematics.model.description import load_description  # noqa: E402
 from manip_kinematics.tools.identify_payload import identify  # noqa: E402
 from manip_kinematics.tools.propose_payload_poses import (  # noqa: E402
     parse_limits,
     trajectory_yaml,
 )
 import numpy as np  # noqa: E402
-from payload_recordings import (  # noqa: E402
+from support.payload_recordings import (  # noqa: E402
     pinocchio_efforts,
     sine_motion,
     TOOL,

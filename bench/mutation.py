@@ -85,7 +85,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'gyroscopic_term_dropped',
         'inertia moment -I_S eps only, omega x I_S omega dropped (batch)',
-        'manip_kinematics/kinetostatics.py',
+        'manip_kinematics/method/kinetostatics.py',
         ' @ T.swapaxes(-1, -2)  # Phi = H J T^T',
         GYROSCOPIC_DROPPED,
         (
@@ -97,7 +97,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'spatial_acceleration',
         'gripper acceleration a - omega x v (spatial) instead of d2r/dt2 (batch)',
-        'manip_kinematics/kinematics.py',
+        'manip_kinematics/method/kinematics.py',
         '    stacked = np.concatenate((point.reshape(samples, 2, 3), omega, epsilon), axis=1)\n',
         '    stacked = np.concatenate((point.reshape(samples, 2, 3), omega, epsilon), axis=1)\n'
         '    stacked[:, 1] -= np.cross(stacked[:, 2], stacked[:, 0])  # MUTANT: spatial\n',
@@ -110,7 +110,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'moment_about_base_origin',
         'reaction moment about the base origin, not the joint origin O_i (batch)',
-        'manip_kinematics/kinetostatics.py',
+        'manip_kinematics/method/kinetostatics.py',
         '    shift = sums[..., 3::4, None] * T[..., None, :3, 3]  # F_i O_i^T',
         '    shift = 0.0 * sums[..., 3::4, None] * T[..., None, :3, 3]  # MUTANT: no F_i O_i^T',
         (
@@ -121,7 +121,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'moment_about_base_origin_one_sample',
         "the same, in the numpy one-sample path (the node's on compute_path numpy)",
-        'manip_kinematics/kinetostatics.py',
+        'manip_kinematics/method/kinetostatics.py',
         '        np.multiply(*self._shift_operands, out=self._shift)  # F_i O_i^T',
         '        self._shift[...] = 0.0  # MUTANT: F_i O_i^T dropped',
         (
@@ -133,7 +133,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'stamps_rounded_to_microseconds',
         'output stamps rounded to whole microseconds (the Python publish path)',
-        'manip_kinematics/live_path.py',
+        'manip_kinematics/ros/live_path.py',
         '                stamp = stamp_message(sample.stamp)\n',
         '                stamp = stamp_message(sample.stamp // 1000 * 1000)  # MUTANT: us\n',
         (
@@ -144,7 +144,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'dh_link_data_unrotated',
         'DH link COM and inertia not moved by Tx(a) Rx(alpha) into the link frame',
-        'manip_kinematics/description.py',
+        'manip_kinematics/model/description.py',
         'rot @ body.com + trailing[:3, 3], rot @ body.inertia @ rot.T',
         'body.com + trailing[:3, 3], body.inertia  # MUTANT: not rotated',
         (
@@ -156,7 +156,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'non_finite_position_accepted',
         'a NaN or inf position of a configured joint is accepted',
-        'manip_kinematics/joint_state_rules.py',
+        'manip_kinematics/stream/rules.py',
         "        pos = self._numbers(position, rows, name_list, 'position', nan_is_absent=False)",
         '        pos = [float(position[k]) for k in rows]  # MUTANT: positions not checked finite',
         ('test/test_stream.py -k rejects_bad_messages',),
@@ -164,7 +164,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'savgol_window_shifted',
         'offline Savitzky-Golay window shifted by one sample',
-        'manip_kinematics/estimation.py',
+        'manip_kinematics/stream/estimation.py',
         '        starts = np.clip(centres - half, 0, count - window)',
         '        starts = np.clip(centres - half + 1, 0, count - window)  # MUTANT: shifted',
         ('test/test_estimation.py -k centred_polyfit', 'test/test_savgol_reference.py'),
@@ -172,7 +172,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'gravity_sign_one_sample',
         "gravity sign flipped in the numpy one-sample path (the node's on compute_path numpy)",
-        'manip_kinematics/kinetostatics.py',
+        'manip_kinematics/method/kinetostatics.py',
         'super().__init__(robot, plan, base_acceleration=-np.asarray(robot.gravity, dtype=float))',
         'super().__init__(robot, plan, base_acceleration=np.asarray(robot.gravity, dtype=float))',
         (
@@ -184,7 +184,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'payload_com_unrotated',
         'payload COM left in gripper axes when lumped into the last link',
-        'manip_kinematics/kinetostatics.py',
+        'manip_kinematics/method/kinetostatics.py',
         'in_last = RigidBody(payload.mass, g[:3, :3] @ payload.com + g[:3, 3],',
         'in_last = RigidBody(payload.mass, payload.com + g[:3, 3],  # MUTANT: unrotated\n',
         (
@@ -196,7 +196,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'centripetal_term_dropped',
         'qd^2 Lambda^2 term of Add dropped (no centripetal acceleration)',
-        'manip_kinematics/kinematics.py',
+        'manip_kinematics/method/kinematics.py',
         '        step_basis[:, 3, :, 0:4, 8:12] = part_l2',
         '        step_basis[:, 3, :, 0:4, 8:12] = 0.0 * part_l2  # MUTANT: no qd^2 term',
         (
@@ -207,7 +207,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'link_omega_in_link_axes',
         'link omega from R^T Rd (link axes) instead of Rd R^T (batch chain)',
-        'manip_kinematics/kinematics.py',
+        'manip_kinematics/method/kinematics.py',
         '        np.matmul(rotations[:, :, 1:], rotations[:, :, :1].swapaxes(-1, -2), '
         'out=rates[:, part])',
         '        np.matmul(rotations[:, :, :1].swapaxes(-1, -2), rotations[:, :, 1:], '
@@ -220,7 +220,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'link_omega_epsilon_swapped_one_sample',
         'one-sample chain_motion returns epsilon as omega and back',
-        'manip_kinematics/kinematics_sample.py',
+        'manip_kinematics/method/kinematics_sample.py',
         'frames[..., 8:12], rates[:, :, 1], rates[:, :, 0]',
         'frames[..., 8:12], rates[:, :, 0], rates[:, :, 1]  # MUTANT: swapped',
         ("test/test_independent_refs.py -k 'omega_and_epsilon and one_sample'",
@@ -229,7 +229,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'effort_axis_swapped',
         'revolute effort read from the force, prismatic from the moment',
-        'manip_kinematics/kinetostatics.py',
+        'manip_kinematics/method/kinetostatics.py',
         '            offset = 3 if joint.type is JointType.REVOLUTE else 0',
         '            offset = 0 if joint.type is JointType.REVOLUTE else 3  # MUTANT',
         ('test/test_kinetostatics.py -k rest', 'test/test_paper_arms.py -k lagrang'),
@@ -237,7 +237,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'rpy_roll_yaw_swapped',
         'URDF rpy read as (yaw, pitch, roll)',
-        'manip_kinematics/transforms.py',
+        'manip_kinematics/model/transforms.py',
         '    r, p, y = rpy\n',
         '    y, p, r = rpy  # MUTANT: roll and yaw swapped\n',
         ('test/test_independent_refs.py -k loader_and_core', 'test/test_description.py'),
@@ -245,7 +245,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'wrench_local_axes_transposed',
         'link-axes wrench as R x instead of R^T x (batch)',
-        'manip_kinematics/kinetostatics.py',
+        'manip_kinematics/method/kinetostatics.py',
         '    local = wrench @ T[..., :3, :3]  # rows: x^T R = (R^T x)^T',
         '    local = wrench @ T[..., :3, :3].swapaxes(-1, -2)  # MUTANT: R x',
         (
@@ -256,7 +256,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'non_finite_outputs_published',
         'outputs published although a value is NaN or inf',
-        'manip_kinematics/messages.py',
+        'manip_kinematics/ros/messages.py',
         '        if not np.isfinite(row).all():\n            return False\n',
         '        if False:  # MUTANT: no finiteness check\n            return False\n',
         ('test/test_node.py -k non_finite_outputs',),
@@ -264,7 +264,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'stale_joint_accepted',
         'freshness judged by the newest joint, not the oldest (max_age)',
-        'manip_kinematics/stream.py',
+        'manip_kinematics/stream/joint_stream.py',
         '        if time - int(times.min()) <= self._max_age:  # False when any time is NEVER',
         '        if time - int(times.max()) <= self._max_age:  # MUTANT: newest joint',
         ('test/test_stream.py -k stale',),
@@ -272,7 +272,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'nan_velocity_rejected',
         'a NaN velocity (broadcaster: no velocity interface) rejects the message, not estimated',
-        'manip_kinematics/joint_state_rules.py',
+        'manip_kinematics/stream/rules.py',
         "            vel = self._numbers(velocity, rows, name_list, 'velocity', "
         'nan_is_absent=True)',
         "            vel = self._numbers(velocity, rows, name_list, 'velocity', "
@@ -281,7 +281,7 @@ MUTANTS: tuple[Mutant, ...] = (
             "test/test_stream.py -k 'nan_velocit'",
             'test/test_node_broadcaster.py -k matches_pinocchio',
         ),
-        also=(('manip_kinematics/joint_state_rules.py',
+        also=(('manip_kinematics/stream/rules.py',
                '            if not np.abs(velocity).max() <= config.max_abs_velocity:\n',
                '            if not np.abs(velocity).max() <= config.max_abs_velocity:\n'
                '                return None  # MUTANT: to the full rules\n'),),
@@ -289,14 +289,14 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'nan_effort_rejected',
         'a NaN effort (broadcaster: no effort interface) rejects the message, not ignored',
-        'manip_kinematics/joint_state_rules.py',
+        'manip_kinematics/stream/rules.py',
         "            eff = self._numbers(effort, rows, name_list, 'effort', nan_is_absent=True)",
         "            eff = self._numbers(effort, rows, name_list, 'effort', nan_is_absent=False)",
         (
             "test/test_stream.py -k 'nan_effort or nan_velocities_throughout'",
             'test/test_node_broadcaster.py -k matches_pinocchio',
         ),
-        also=(('manip_kinematics/joint_state_rules.py',
+        also=(('manip_kinematics/stream/rules.py',
                '            if not np.abs(effort).max() <= config.max_abs_effort:\n',
                '            if not np.abs(effort).max() <= config.max_abs_effort:\n'
                '                return None  # MUTANT: to the full rules\n'),),
@@ -304,7 +304,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'negative_stamp_republished',
         'a stamp before 1970 is accepted (and republished) instead of rejected',
-        'manip_kinematics/joint_state_rules.py',
+        'manip_kinematics/stream/rules.py',
         '        if is_integer(stamp) and stamp < 0:\n',
         '        if False:  # MUTANT: negative stamps accepted\n',
         (
@@ -315,7 +315,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'topic_tokens_not_unique',
         'two joint names mapped to one topic token (collisions not suffixed)',
-        'manip_kinematics/names.py',
+        'manip_kinematics/model/names.py',
         '        while token in taken:\n',
         '        while False and token in taken:  # MUTANT: collisions kept\n',
         ('test/test_names.py',),
@@ -334,7 +334,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'kernel_gyroscopic_term_dropped',
         'compiled kernel: omega x I_S omega left out of the inertia moment (rebuilt in the copy)',
-        'manip_kinematics/_kernel.c',
+        'manip_kinematics/compiled/_kernel.c',
         '        cross_add(omega, iw, mo);\n',
         '        /* MUTANT: gyroscopic term dropped */\n',
         (
@@ -345,7 +345,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'kernel_gravity_sign',
         'compiled kernel: gravity added instead of subtracted in m_i (a_S,i - g)',
-        'manip_kinematics/_kernel.c',
+        'manip_kinematics/compiled/_kernel.c',
         '            weighted[k] = m * (accel[k] + tdd[4 * k + 3] - gravity[k]);',
         '            weighted[k] = m * (accel[k] + tdd[4 * k + 3] + gravity[k]); /* MUTANT */',
         (
@@ -356,7 +356,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'kernel_moment_not_transferred',
         'compiled kernel: M_{i+1} not moved from O_{i+1} to O_i (no (O_{i+1} - O_i) x F_{i+1})',
-        'manip_kinematics/_kernel.c',
+        'manip_kinematics/compiled/_kernel.c',
         '            cross_add(arm, f_next, mo);\n',
         '            (void)arm; /* MUTANT: moment not transferred */\n',
         (
@@ -367,7 +367,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'frame_prefix_not_on_reaction_frames',
         'frame_prefix not applied to the link frames of reactions/<joint>',
-        'manip_kinematics/output_table.py',
+        'manip_kinematics/wire/output_table.py',
         '            link = frame_prefix + joint.link.name\n',
         '            link = joint.link.name  # MUTANT\n',
         (
@@ -468,7 +468,7 @@ def check_copy_is_imported(tree: Path) -> None:
     working tree's).
     """
     env = dict(os.environ, PYTHONPATH=str(tree))
-    code = ('import sys, manip_kinematics, manip_kinematics._kernel as k; '
+    code = ('import sys, manip_kinematics, manip_kinematics.compiled._kernel as k; '
             "sys.stdout.write(manip_kinematics.__file__ + '\\n' + k.__file__)")
     done = subprocess.run(
         [sys.executable, '-c', code], cwd=tree, env=env, capture_output=True, text=True

@@ -3,16 +3,16 @@ A null relay: the live node's I/O with none of its work, the baseline of ``bench
 
 It subscribes to ``joint_states`` with the node's QoS and, for every message, publishes the same
 number and types of messages as ``kinematics_node`` would (the topics of
-:func:`manip_kinematics.outputs.output_topics`, filtered by the same ``publish_*`` flags), with the
-input's stamp in every header. The messages are built once, by the node's own classes and in the
-same form (``-p publish_serialized:=true``, the default: serialized bytes from
+:func:`manip_kinematics.method.outputs.output_topics`, filtered by the same ``publish_*`` flags),
+with the input's stamp in every header. The messages are built once, by the node's own classes and
+in the same form (``-p publish_serialized:=true``, the default: serialized bytes from
 :class:`SerializedOutputMessages`; ``false``: message objects from :class:`OutputMessages`); per
 input only the stamp is written. Like the node, it subscribes raw and reads the input's stamp from
-its CDR bytes. Nothing is computed, estimated or validated. Like the node, its
-publishers and subscription carry one incompatible-QoS warning instead of rclpy's default event
-handlers, and ``-p executor:=single|events`` picks the executor (the same
-:func:`manip_kinematics.node.spin_until_shutdown` loop as the node's main()). What the node costs
-beyond this relay is the math, the estimation and the message filling.
+its CDR bytes. Nothing is computed, estimated or validated. Like the node, its publishers and
+subscription carry one incompatible-QoS warning instead of rclpy's default event handlers, and ``-p
+executor:=single|events`` picks the executor (the same
+:func:`manip_kinematics.ros.node.spin_until_shutdown` loop as the node's main()). What the node
+costs beyond this relay is the math, the estimation and the message filling.
 
     .venv/bin/python bench/null_relay.py --ros-args -p description:=ur5e \
         -p publish_reactions:=false
@@ -25,19 +25,15 @@ import sys
 from typing import Any
 
 from builtin_interfaces.msg import Time
-from manip_kinematics import outputs as contract
-from manip_kinematics.cdr import header_stamp
-from manip_kinematics.description import load_description
-from manip_kinematics.messages import MESSAGE_TYPES, OutputMessages, SerializedOutputMessages
-from manip_kinematics.node import (
-    INPUT_DEPTH,
-    OUTPUT_DEPTH,
-    publisher_events,
-    run_node,
-    selected_topics,
-    subscription_events,
-)
-from manip_kinematics.outputs import output_topics, WrenchFrame
+from manip_kinematics.method.outputs import WrenchFrame
+from manip_kinematics.model.description import load_description
+from manip_kinematics.ros.messages import MESSAGE_TYPES, OutputMessages, SerializedOutputMessages
+from manip_kinematics.ros.node import INPUT_DEPTH, OUTPUT_DEPTH, selected_topics
+from manip_kinematics.ros.qos_events import publisher_events, subscription_events
+from manip_kinematics.ros.runner import run_node
+from manip_kinematics.wire import output_table as contract
+from manip_kinematics.wire.cdr import header_stamp
+from manip_kinematics.wire.output_table import output_topics
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy

@@ -4,7 +4,7 @@ Soak test: the kinematics node as its own process, fed at a fixed rate by anothe
 Three processes on one DDS domain (``ROS_DOMAIN_ID`` from the environment, discovery limited to
 this host with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``):
 
-- the node: ``python -m manip_kinematics.node`` (or ``--node-command``), default parameters;
+- the node: ``python -m manip_kinematics.ros.node`` (or ``--node-command``), default parameters;
 - a publisher (this script with ``--role publisher``): ``joint_states`` at ``--rate`` on an
   absolute schedule, stamps ``EPOCH_SEC + seq / rate`` so each output names its input ``seq``;
   positions and velocities of a smooth sinusoidal motion of every joint;
@@ -62,7 +62,7 @@ def run_publisher(args: argparse.Namespace) -> int:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
-    from manip_kinematics.description import JointType, load_description
+    from manip_kinematics.model.description import JointType, load_description
 
     robot = load_description(args.description)
     names = [j.name for j in robot.joints]
@@ -160,7 +160,7 @@ def run_soak(args: argparse.Namespace) -> int:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from manip_kinematics.stream import StreamConfig
+    from manip_kinematics.stream.joint_stream import StreamConfig
 
     warmup = StreamConfig().window - 1 + WARMUP_MARGIN
     step_ns = round(1e9 / args.rate)
@@ -199,7 +199,7 @@ def run_soak(args: argparse.Namespace) -> int:
     )
     node_cmd = (
         args.node_command.split() if args.node_command
-        else [sys.executable, '-m', 'manip_kinematics.node']
+        else [sys.executable, '-m', 'manip_kinematics.ros.node']
     )
     node_cmd += ['--ros-args', '-p', f'description:={args.description}']
     for parameter in args.node_parameter:
@@ -324,7 +324,7 @@ def main() -> int:
                         help='extra node parameter, repeatable (e.g. executor:=events)')
     parser.add_argument('--node-command', default='',
                         help='command that starts the node (default: python -m '
-                             'manip_kinematics.node)')
+                             'manip_kinematics.ros.node)')
     args = parser.parse_args()
     if args.settle is None:
         args.settle = max(2.0, 0.1 * args.duration)

@@ -29,7 +29,7 @@ case "$stack" in
     ;;
 esac
 stamp="$venv/.manip_kinematics_setup"
-want="$(cat "${inputs[@]}" "$root/setup.py" "$root/manip_kinematics/"*.c | sha256sum | cut -d' ' -f1)"
+want="$(cat "${inputs[@]}" "$root/setup.py" "$root/manip_kinematics/compiled/"*.[ch] | sha256sum | cut -d' ' -f1)"
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/python" ]; then
   exit 0
 fi

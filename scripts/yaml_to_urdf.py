@@ -33,10 +33,10 @@ from xml.sax.saxutils import quoteattr
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from manip_kinematics.description import (  # noqa: E402
+from manip_kinematics.model.description import (  # noqa: E402
     combine_bodies, JointType, load_description, RigidBody, Robot,
 )
-from manip_kinematics.urdf import rotation_rpy  # noqa: E402
+from manip_kinematics.model.urdf import rotation_rpy  # noqa: E402
 import numpy as np  # noqa: E402
 
 URDF_DIR = REPO / 'urdf'

@@ -23,10 +23,10 @@ from typing import Any
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_DOMAIN_ID', str(10 + os.getpid() % 90))
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # `from reference_pinocchio import ...`
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # `from support import ...`
 
 import pytest  # noqa: E402
-from skip_policy import SkipPolicy  # noqa: E402
+from support.skip_policy import SkipPolicy  # noqa: E402
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -47,13 +47,13 @@ NODE_EXIT_TIMEOUT_S = 60.0
 
 def run_node_process(*ros_args: str) -> tuple[int, str]:
     """
-    Run ``python -m manip_kinematics.node --ros-args ROS_ARGS`` to its end.
+    Run ``python -m manip_kinematics.ros.node --ros-args ROS_ARGS`` to its end.
 
     Return its exit status and its stdout and stderr together; a node that has not stopped
     after :data:`NODE_EXIT_TIMEOUT_S` fails the test (``subprocess.TimeoutExpired``).
     """
     result = subprocess.run(
-        [sys.executable, '-m', 'manip_kinematics.node', '--ros-args', *ros_args],
+        [sys.executable, '-m', 'manip_kinematics.ros.node', '--ros-args', *ros_args],
         capture_output=True, text=True, timeout=NODE_EXIT_TIMEOUT_S, env=dict(os.environ))
     return result.returncode, result.stdout + result.stderr
 
@@ -108,7 +108,7 @@ class RosHarness:
         ``parameters`` become overrides (``payload_mass=...`` style keys: use ``**{"payload.mass":
         1.0}``).
         """
-        from manip_kinematics.node import KinematicsNode
+        from manip_kinematics.ros.node import KinematicsNode
         from rclpy.parameter import Parameter
 
         overrides = [Parameter(k, value=v) for k, v in parameters.items()]
@@ -228,8 +228,9 @@ def vector(v: Any) -> list[float]:
 
 def output_collector(harness: RosHarness, robot: Any, wrench_frame: str = 'link') -> Collector:
     """Return a collector on every topic of the output contract."""
-    from manip_kinematics.messages import MESSAGE_TYPES
-    from manip_kinematics.outputs import output_topics, WrenchFrame
+    from manip_kinematics.method.outputs import WrenchFrame
+    from manip_kinematics.ros.messages import MESSAGE_TYPES
+    from manip_kinematics.wire.output_table import output_topics
 
     topics = output_topics(robot, WrenchFrame(wrench_frame))
     return harness.collector([(t.name, MESSAGE_TYPES[t.type]) for t in topics])
@@ -254,7 +255,7 @@ def expected_outputs(
     As ``{topic: (linear, angular)}`` or, for joint_efforts, ``{topic: effort}``.
     """
     import numpy as np
-    from reference_pinocchio import build, reference, topic_values
+    from support.reference_pinocchio import build, reference, topic_values
 
     ref = reference(
         build(robot, payload), np.asarray(q, float), np.asarray(qd, float), np.asarray(qdd, float)
@@ -293,7 +294,8 @@ def assert_outputs_match(
     The tolerance is absolute, in SI units; stamped ones carry the contract's frame_id and
     ``stamp_nanoseconds`` (unless None).
     """
-    from manip_kinematics.outputs import output_topics, WrenchFrame
+    from manip_kinematics.method.outputs import WrenchFrame
+    from manip_kinematics.wire.output_table import output_topics
     import numpy as np
 
     frames = {t.name: t.frame_id for t in output_topics(robot, WrenchFrame(wrench_frame))}

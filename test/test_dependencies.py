@@ -66,7 +66,7 @@ IMPORT_KEYS.update({
 
 def local_modules() -> set[str]:
     test_helpers = {p.stem for p in (REPO / 'test').rglob('*.py')}
-    return {'manip_kinematics', '__future__'} | test_helpers
+    return {'manip_kinematics', '__future__', 'support'} | test_helpers
 
 
 def imported_modules(source: str) -> set[str]:
@@ -154,7 +154,7 @@ def test_an_import_without_a_key_is_reported():
 def test_a_missing_offline_package_names_the_rosdep_apt_and_pip_routes(
     monkeypatch, module, routes
 ):
-    from manip_kinematics.tools import require, ToolError
+    from manip_kinematics.tools.common import require, ToolError
 
     for name in (module.split('.')[0], module):
         monkeypatch.setitem(sys.modules, name, None)  # importing them now raises ImportError

@@ -7,14 +7,14 @@ import inspect
 import pkgutil
 
 import manip_kinematics
-from manip_kinematics.description import load_description, load_description_text
 from manip_kinematics.errors import DescriptionError, ManipKinematicsError, Problem
-from manip_kinematics.urdf import robot_from_urdf
+from manip_kinematics.model.description import load_description, load_description_text
+from manip_kinematics.model.urdf import robot_from_urdf
 import pytest
 
 #: Exception classes of the package that are not errors a caller sees: the YAML loader's
 #: refusal, raised inside PyYAML's composer and turned into an InputError by load_yaml.
-INTERNAL = {'manip_kinematics.inputs.YamlRefused'}
+INTERNAL = {'manip_kinematics.model.bounded_input.YamlRefused'}
 
 
 def test_a_problem_renders_its_context_path_and_message():
@@ -102,9 +102,9 @@ def test_every_public_error_of_the_package_derives_from_one_base_class():
     names = {f'{e.__module__}.{e.__qualname__}' for e in exceptions}
     # the scan sees errors of every layer: core, kernel, node parameters, tools
     assert {'manip_kinematics.errors.DescriptionError',
-            'manip_kinematics.kernel.KernelUnavailable',
-            'manip_kinematics.params.ParameterError',
-            'manip_kinematics.tools.ToolError'} <= names
+            'manip_kinematics.compiled.kernel.KernelUnavailable',
+            'manip_kinematics.ros.params.ParameterError',
+            'manip_kinematics.tools.common.ToolError'} <= names
     stray = sorted(names - INTERNAL - {
         f'{e.__module__}.{e.__qualname__}' for e in exceptions
         if issubclass(e, ManipKinematicsError)

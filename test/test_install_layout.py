@@ -93,7 +93,7 @@ def test_installed_package_resolves_bundled_descriptions_from_its_share(
     site = next((install_prefix / 'lib').glob('python3*/site-packages'))
     env = dict(os.environ, AMENT_PREFIX_PATH=str(install_prefix), PYTHONPATH=str(site))
     code = (
-        'import manip_kinematics.description as d; '
+        'import manip_kinematics.model.description as d; '
         "print(d.bundled_config_dir()); print(d.load_description('ur5e').dof)"
     )
     result = subprocess.run(
@@ -110,11 +110,12 @@ def test_build_installs_the_compiled_kernel_importable_from_the_install(
 ) -> None:
     site = next((install_prefix / 'lib').glob('python3*/site-packages'))
     assert list(
-        (site / 'manip_kinematics').glob('_kernel*.so')
+        (site / 'manip_kinematics' / 'compiled').glob('_kernel*.so')
     ), 'colcon build did not install the kernel'
     env = dict(os.environ, AMENT_PREFIX_PATH=str(install_prefix), PYTHONPATH=str(site))
     code = (
-        'import manip_kinematics.kernel as k; print(k.kernel_available(), k._extension.__file__)'
+        'import manip_kinematics.compiled.kernel as k; '
+        'print(k.kernel_available(), k._extension.__file__)'
     )
     result = subprocess.run(
         [sys.executable, '-c', code], cwd=install_prefix, env=env, capture_output=True, text=True
@@ -129,14 +130,14 @@ def test_the_source_folder_beside_its_install_finds_the_built_kernel(install_pre
     # colcon test runs pytest in the source folder, which has no compiled kernel (colcon build
     # puts it into install/ only): the source's modules must still find the installed build.
     source = install_prefix.parent.parent / 'src' / 'manip_kinematics'
-    assert not list((source / 'manip_kinematics').glob('_kernel*.so'))
+    assert not list((source / 'manip_kinematics' / 'compiled').glob('_kernel*.so'))
     site = next((install_prefix / 'lib').glob('python3*/site-packages'))
     # -S: not this venv's editable install of the checkout; numpy from the interpreter's own
     # site-packages, after the source folder and the install, as colcon test orders them.
     paths = [str(source), str(site), sysconfig.get_paths()['purelib'],
              sysconfig.get_paths()['platlib']]
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(paths))
-    code = ('import manip_kinematics, manip_kinematics.kernel as k; '
+    code = ('import manip_kinematics, manip_kinematics.compiled.kernel as k; '
             'print(k.BUILD_PROBLEM is None, manip_kinematics.__file__, k._extension.__file__)')
     result = subprocess.run([sys.executable, '-S', '-c', code], cwd=source, env=env,
                             capture_output=True, text=True, timeout=BUILD_TIMEOUT_S)

@@ -15,11 +15,11 @@ import importlib.util
 from pathlib import Path
 import py_compile
 
-from manip_kinematics.demo import JointStateDemo
-from manip_kinematics.description import RigidBody
-from manip_kinematics.node import KinematicsNode
-from manip_kinematics.params import OUTPUT_SPECS, payload_specs, SOURCE_SPECS, stream_specs
-from manip_kinematics.stream import StreamConfig
+from manip_kinematics.model.description import RigidBody
+from manip_kinematics.ros.demo import JointStateDemo
+from manip_kinematics.ros.node import KinematicsNode
+from manip_kinematics.ros.params import OUTPUT_SPECS, payload_specs, SOURCE_SPECS, stream_specs
+from manip_kinematics.stream.joint_stream import StreamConfig
 import pytest
 from rclpy.parameter import Parameter
 import yaml

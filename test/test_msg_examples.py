@@ -11,13 +11,14 @@ import array
 from pathlib import Path
 
 from conftest import assert_outputs_match, joint_state, output_collector, stamps, wait_for_outputs
-import generate_msg_examples as generator
-from manip_kinematics import outputs as contract
-from manip_kinematics.description import load_description
-from manip_kinematics.outputs import compute_outputs, output_topics, wrench_arrays, WrenchFrame
+from manip_kinematics.method.outputs import compute_outputs, wrench_arrays, WrenchFrame
+from manip_kinematics.model.description import load_description
+from manip_kinematics.wire import output_table as contract
+from manip_kinematics.wire.output_table import output_topics
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
+from support import generate_msg_examples as generator
 import yaml
 
 EXAMPLES_DIR = Path(__file__).resolve().parent.parent / 'msg_examples'
@@ -80,7 +81,7 @@ def test_expected_outputs_are_pinocchio_values_and_up_to_date():
     The generator takes nothing from the package's loader.
     """
     from_loader = [name for name, value in vars(generator).items()
-                   if getattr(value, '__module__', None) == 'manip_kinematics.description']
+                   if getattr(value, '__module__', None) == 'manip_kinematics.model.description']
     assert not from_loader, f"the generator uses the package's loader: {from_loader}"
     for path, text in generator.files().items():
         assert path.is_file(), f'missing {path.name}: run test/generate_msg_examples.py'

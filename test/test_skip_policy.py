@@ -14,7 +14,7 @@ import subprocess
 import sys
 import textwrap
 
-from skip_policy import ALLOWED_SKIPS, AllowedSkip, Skip, strict, STRICT_ENV, unexpected
+from support.skip_policy import ALLOWED_SKIPS, AllowedSkip, Skip, strict, STRICT_ENV, unexpected
 
 TEST_DIR = Path(__file__).resolve().parent
 RUN_TIMEOUT_S = 120
@@ -35,7 +35,8 @@ def run_suite(tmp_path: Path, files: dict[str, str],
     project = tmp_path / 'project'
     (project / 'test').mkdir(parents=True)
     (project / 'pytest.ini').write_text('[pytest]\ntestpaths = test\n')
-    for name in ('conftest.py', 'skip_policy.py'):
+    (project / 'test' / 'support').mkdir()
+    for name in ('conftest.py', 'support/__init__.py', 'support/skip_policy.py'):
         shutil.copy(TEST_DIR / name, project / 'test' / name)
     for name, text in files.items():
         (project / 'test' / name).write_text(text)

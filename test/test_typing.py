@@ -25,8 +25,10 @@ def package_modules() -> list[Path]:
 
 def test_the_scan_finds_every_layer_of_the_package() -> None:
     names = {p.relative_to(PACKAGE).as_posix() for p in package_modules()}
-    assert {'description.py', 'kinematics.py', 'node.py', 'params.py', 'messages.py',
-            'demo.py', 'tools/__init__.py', 'tools/process_bag.py', 'tools/bagio.py'} <= names
+    assert {'model/description.py', 'method/kinematics.py', 'ros/node.py', 'ros/params.py',
+            'ros/messages.py', 'ros/demo.py', 'tools/__init__.py', 'tools/process_bag.py',
+            'tools/bag/__init__.py', 'compiled/kernel.py', 'stream/joint_stream.py',
+            'wire/cdr.py'} <= names
 
 
 def test_every_module_passes_mypy_strict() -> None:

@@ -15,26 +15,24 @@ import math
 from pathlib import Path
 from typing import Any
 
-from manip_kinematics import outputs as contract
-from manip_kinematics.cdr import parse_joint_state
-from manip_kinematics.description import Robot
-from manip_kinematics.external import chain_frames, estimate_external_wrench, gripper_jacobian
-from manip_kinematics.fill_plan import FillPlan
-from manip_kinematics.output_table import external_topics, TABLE
-from manip_kinematics.outputs import Outputs
-from manip_kinematics.tools.bagio import (
-    absolute_topic,
-    bag_buffer,
-    find_connections,
-    JointStateBag,
-    open_reader,
-    qos_profile,
-    RawBagWriter,
+from manip_kinematics.arrays import FloatArray
+from manip_kinematics.method.external import (
+    chain_frames,
+    estimate_external_wrench,
+    gripper_jacobian,
 )
+from manip_kinematics.method.outputs import Outputs
+from manip_kinematics.model.description import Robot
+from manip_kinematics.tools.bag.common import absolute_topic
+from manip_kinematics.tools.bag.reader import find_connections, JointStateBag, open_reader
+from manip_kinematics.tools.bag.writer import bag_buffer, qos_profile, RawBagWriter
+from manip_kinematics.wire import output_table as contract
+from manip_kinematics.wire.cdr import parse_joint_state
+from manip_kinematics.wire.fill_plan import FillPlan
+from manip_kinematics.wire.output_table import external_topics, TABLE
 import numpy as np
 import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
 #: Samples per read of the effort track.
@@ -63,7 +61,7 @@ class EffortTrack:
     """
     The measured efforts of the samples, by stamp.
 
-    A second :class:`~manip_kinematics.tools.bagio.JointStateBag` of the topic, read in step.
+    A second :class:`~manip_kinematics.tools.bag.JointStateBag` of the topic, read in step.
     """
 
     def __init__(self, path: Path, topic: str, robot: Robot, description: str) -> None:

@@ -3,7 +3,7 @@ Loads from outside the arm in the offline tools (issue 14).
 
 A tool wrench for ``process_bag`` and ``trajectory_loads``, and the external wrench estimate
 that ``process_bag`` writes when the bag has efforts. The rules are the node's
-(:mod:`manip_kinematics.external_inputs`, docs/external_loads.md).
+(:mod:`manip_kinematics.stream.external_loads`, docs/external_loads.md).
 
 - **A constant tool wrench** (``--tool-wrench FX FY FZ TX TY TZ``, in ``--tool-wrench-frame``,
   default the gripper frame, with ``--tool-wrench-convention``) acts on every sample.
@@ -27,28 +27,37 @@ import math
 from pathlib import Path
 from typing import Any
 
-from manip_kinematics import outputs as contract
-from manip_kinematics.description import Robot
+from manip_kinematics.arrays import FloatArray
 from manip_kinematics.errors import Problem
-from manip_kinematics.external import (
-    chain_frames, ChainFrames, frame_names, with_external_wrench, wrench_at_gripper,
+from manip_kinematics.method.external import (
+    chain_frames,
+    ChainFrames,
+    frame_names,
+    with_external_wrench,
+    wrench_at_gripper,
     WrenchConvention,
 )
-from manip_kinematics.external_inputs import (
-    parse_wrench_stamped, REFUSAL_REASONS, ToolWrenchBuffer, UNUSED_REASONS,
+from manip_kinematics.method.outputs import Outputs
+from manip_kinematics.model.description import Robot
+from manip_kinematics.stream.external_loads import (
+    parse_wrench_stamped,
+    REFUSAL_REASONS,
+    ToolWrenchBuffer,
+    UNUSED_REASONS,
 )
-from manip_kinematics.outputs import Outputs
-from manip_kinematics.tools import option_problem, ToolError
-from manip_kinematics.tools.bagio import (
-    absolute_topic, BagError, find_connections, open_reader, RawBagWriter,
-)
+from manip_kinematics.tools.bag.common import absolute_topic, BagError
+from manip_kinematics.tools.bag.reader import find_connections, open_reader
+from manip_kinematics.tools.bag.writer import RawBagWriter
+from manip_kinematics.tools.common import option_problem, ToolError
 from manip_kinematics.tools.external_estimate import (
-    EffortTrack, EstimateWriter, first_message_has_efforts,
+    EffortTrack,
+    EstimateWriter,
+    first_message_has_efforts,
 )
+from manip_kinematics.wire import output_table as contract
 import numpy as np
 import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
 DEFAULT_MAX_AGE_S = 0.1  # the node's max_age default

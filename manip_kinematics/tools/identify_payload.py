@@ -1,13 +1,14 @@
 """
 ``identify_payload``: the payload's mass, centre of mass and inertia from a recording.
 
-The recording is of JointState with measured efforts (:mod:`manip_kinematics.identification`).
+The recording is of JointState with measured efforts
+(:mod:`manip_kinematics.method.identification`).
 
     identify_payload BAG -o PAYLOAD.yaml --description D [--params PARAMS.yaml] [--topic T]
                      [--fit auto|all|mass-com] [--differentiator savgol|central] [--window N]
                      [--order P] [--max-samples N] [--quiet] [--force]
 
-The samples are read by ``process_bag``'s reader (:class:`~manip_kinematics.tools.bagio.
+The samples are read by ``process_bag``'s reader (:class:`~manip_kinematics.tools.bag.
 JointStateBag`, the live node's rules); each one with a finite effort for every joint of the
 chain is used (a NaN effort, as ros2_control's joint_state_broadcaster fills an absent
 interface, skips the sample, counted as ``no_effort``). ``qd`` and ``qdd`` come from the same
@@ -35,19 +36,15 @@ import sys
 import tempfile
 from typing import Any
 
-from manip_kinematics.description import load_description, RigidBody
+from manip_kinematics.arrays import FloatArray
 from manip_kinematics.errors import Problem
-from manip_kinematics.identification import (
-    effort_rows,
-    Fit,
-    fit_payload,
-    NormalEquations,
-    PARAMETER_NAMES,
-    PayloadFit,
-)
-from manip_kinematics.payload_params import inertia_terms
-from manip_kinematics.tools import option_problem, Progress, run_tool, ToolError
-from manip_kinematics.tools.bagio import absolute_topic, BagError, JointStateBag, ReadStats
+from manip_kinematics.method.identification import Fit, fit_payload, NormalEquations, PayloadFit
+from manip_kinematics.method.payload_regressor import effort_rows, PARAMETER_NAMES
+from manip_kinematics.model.description import load_description, RigidBody
+from manip_kinematics.model.payload import inertia_terms
+from manip_kinematics.tools.bag.common import absolute_topic, BagError, ReadStats
+from manip_kinematics.tools.bag.reader import JointStateBag
+from manip_kinematics.tools.common import option_problem, Progress, run_tool, ToolError
 from manip_kinematics.tools.process_bag import (
     DEFAULT_METHOD,
     DEFAULT_ORDER,
@@ -57,9 +54,6 @@ from manip_kinematics.tools.process_bag import (
     Differentiator,
 )
 import numpy as np
-import numpy.typing as npt
-
-FloatArray = npt.NDArray[np.float64]
 
 DEFAULT_CHUNK = 5_000
 """Samples per processing chunk (bounded memory for any recording length)."""

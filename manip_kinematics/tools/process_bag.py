@@ -11,11 +11,11 @@ A peak-load report and plots, offline.
     process_bag --report-only OUTPUTS_BAG_DIR -o OUT_DIR [--description ...] [--namespace /]
 
 The whole series is known, so the derivatives are *non-causal*
-(:func:`manip_kinematics.estimation.smooth_derivatives`): ``savgol`` fits a polynomial of order
-``P`` to the ``N`` samples centred on each sample (exact for polynomials of order <= P);
-``central`` is second-order central differences. Where the messages carry velocities, ``qd`` is
-the measured velocity and ``qdd = d qd / dt``; otherwise ``qd = dq/dt`` and ``qdd = d2q/dt2``.
-The time of a sample is its header stamp (the bag time when the stamp is 0), as in the live node.
+(:func:`manip_kinematics.stream.estimation.smooth_derivatives`): ``savgol`` fits a polynomial of
+order ``P`` to the ``N`` samples centred on each sample (exact for polynomials of order <= P);
+``central`` is second-order central differences. Where the messages carry velocities, ``qd`` is the
+measured velocity and ``qdd = d qd / dt``; otherwise ``qd = dq/dt`` and ``qdd = d2q/dt2``. The time
+of a sample is its header stamp (the bag time when the stamp is 0), as in the live node.
 
 A sample the live node would reject (its rules, joint_state_broadcaster NaN = absent velocity:
 ``docs/offline.md``; non-finite, or above ``--max-abs-position`` /
@@ -43,12 +43,23 @@ from pathlib import Path
 import sys
 from typing import Any
 
-from manip_kinematics.description import load_description, Robot
+from manip_kinematics.arrays import FloatArray
 from manip_kinematics.errors import Problem
-from manip_kinematics.estimation import OFFLINE_METHODS, smooth_derivatives
-from manip_kinematics.outputs import compute_outputs, make_workspace, Outputs, WrenchFrame
-from manip_kinematics.stream import StreamConfig
-from manip_kinematics.tools import (
+from manip_kinematics.method.outputs import compute_outputs, make_workspace, Outputs, WrenchFrame
+from manip_kinematics.model.description import load_description, Robot
+from manip_kinematics.stream.estimation import OFFLINE_METHODS, smooth_derivatives
+from manip_kinematics.stream.joint_stream import StreamConfig
+from manip_kinematics.timestamps import NS_PER_S
+from manip_kinematics.tools.bag.common import (
+    BagError,
+    DEFAULT_CHUNK,
+    DEFAULT_DESCRIPTION,
+    JointSamples,
+    ReadStats,
+)
+from manip_kinematics.tools.bag.reader import JointStateBag
+from manip_kinematics.tools.bag.writer import OutputBagWriter
+from manip_kinematics.tools.common import (
     FORCE_HELP,
     input_paths,
     option_problem,
@@ -58,37 +69,24 @@ from manip_kinematics.tools import (
     staged_directory,
     ToolError,
 )
-from manip_kinematics.tools.bagio import (
-    BagError,
-    DEFAULT_CHUNK,
-    DEFAULT_DESCRIPTION,
-    JointSamples,
-    JointStateBag,
-    NS_PER_S,
-    OutputBagWriter,
-    ReadStats,
-)
 from manip_kinematics.tools.external_io import (
     add_tool_wrench_arguments,
     OfflineExternal,
     ToolWrenchOptions,
 )
-from manip_kinematics.tools.outputs_report import (
-    report_from_outputs_bag as report_from_outputs_bag,
-)
-from manip_kinematics.tools.report import (
+from manip_kinematics.tools.report.load_report import (
     CSV_NAME,
     CsvColumns,
-    load_series,
     LoadReport,
     Summary,
     write_plots,
     write_summary,
 )
+from manip_kinematics.tools.report.peaks import load_series
+from manip_kinematics.tools.report.recorded import (
+    report_from_outputs_bag as report_from_outputs_bag,
+)
 import numpy as np
-import numpy.typing as npt
-
-FloatArray = npt.NDArray[np.float64]
 
 DEFAULT_TOPIC = '/joint_states'
 DEFAULT_METHOD = 'savgol'

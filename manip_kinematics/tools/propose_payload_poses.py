@@ -8,7 +8,7 @@ They come as a trajectory to record for ``identify_payload``.
                           [--candidates 2000] [--seed 0] [--force]
 
 The poses are picked from random candidates within the joint limits to maximise the smallest
-singular value of the stacked static regressor (:func:`manip_kinematics.payload_poses.
+singular value of the stacked static regressor (:func:`manip_kinematics.method.payload_poses.
 propose_static_poses`). The output is a trajectory_msgs/JointTrajectory in the YAML that
 ``trajectory_loads`` reads: the first pose at t = 0, then for each pose a rest-to-rest move and a
 hold of ``--hold`` s, every point at rest (zero velocity and acceleration); the quintic between
@@ -29,14 +29,18 @@ import math
 from pathlib import Path
 import sys
 
-from manip_kinematics.description import JointType, load_description, Robot
-from manip_kinematics.payload_poses import LENGTH_SCALE, order_poses, PoseSet, propose_static_poses
-from manip_kinematics.tools import run_tool, ToolError
+from manip_kinematics.arrays import FloatArray
+from manip_kinematics.method.payload_poses import (
+    LENGTH_SCALE,
+    order_poses,
+    PoseSet,
+    propose_static_poses,
+)
+from manip_kinematics.model.description import JointType, load_description, Robot
+from manip_kinematics.timestamps import NS_PER_S
+from manip_kinematics.tools.common import run_tool, ToolError
 from manip_kinematics.tools.identify_payload import check_output_file, write_file_atomic
 import numpy as np
-import numpy.typing as npt
-
-FloatArray = npt.NDArray[np.float64]
 
 DEFAULT_POSES = 12
 DEFAULT_HOLD_S = 2.0
@@ -51,7 +55,6 @@ QUINTIC_PEAK_ACCELERATION = 10.0 / math.sqrt(3.0)
 """Peak of ``d2s/dt2`` of the same quintic (at s = 1/2 -+ sqrt(3)/6): 5.7735."""
 TIME_STEP_NS = 100_000_000
 """Times are rounded up to this (0.1 s)."""
-NS_PER_S = 1_000_000_000
 
 
 def parse_limits(robot: Robot, given: Sequence[str]) -> tuple[FloatArray, FloatArray]:

@@ -9,7 +9,7 @@ For pip-installed ROS; then, optionally, the report and plots from the recording
 ``--duration`` counts from the first message received (waited for ``--wait`` s at most), so
 that the time discovery takes is not taken from the recording.
 
-Topics: every topic of :func:`manip_kinematics.outputs.output_topics` plus the input
+Topics: every topic of :func:`manip_kinematics.method.outputs.output_topics` plus the input
 ``joint_states`` (so ``process_bag`` can run on the same bag), resolved under ``--namespace``.
 Each topic is subscribed *raw* (``raw=True``: the callback gets the CDR bytes DDS carried,
 written to the bag untouched) once a publisher of it is discovered, with a QoS that matches every
@@ -34,10 +34,11 @@ import sys
 import time
 from typing import Any
 
-from manip_kinematics import outputs as contract
-from manip_kinematics.description import load_description
-from manip_kinematics.outputs import output_topics, WrenchFrame
-from manip_kinematics.tools import (
+from manip_kinematics.method.outputs import WrenchFrame
+from manip_kinematics.model.description import load_description
+from manip_kinematics.tools.bag.common import absolute_topic
+from manip_kinematics.tools.bag.writer import qos_profile, RawBagWriter
+from manip_kinematics.tools.common import (
     FORCE_HELP,
     input_paths,
     OUTPUT_HELP,
@@ -46,7 +47,8 @@ from manip_kinematics.tools import (
     staged_directory,
     ToolError,
 )
-from manip_kinematics.tools.bagio import absolute_topic, qos_profile, RawBagWriter
+from manip_kinematics.wire import output_table as contract
+from manip_kinematics.wire.output_table import output_topics
 
 DEFAULT_DURATION_S = 5.0
 #: Longest wait for the first message (s); the recording's clock starts at it.
@@ -354,7 +356,7 @@ def _main(argv: Sequence[str] | None) -> int:
     )
     print(f'record_outputs: {sum(counts.values())} messages -> {args.output}', file=sys.stderr)
     if args.report is not None:
-        from manip_kinematics.tools.outputs_report import report_from_outputs_bag
+        from manip_kinematics.tools.report.recorded import report_from_outputs_bag
 
         summary = report_from_outputs_bag(
             args.output, args.report, description=args.description, wrench_frame=frame,

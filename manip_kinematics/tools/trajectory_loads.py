@@ -44,22 +44,46 @@ from pathlib import Path
 import sys
 from typing import Any
 
-from manip_kinematics.description import load_description, Robot
+from manip_kinematics.arrays import FloatArray
 from manip_kinematics.errors import Problem, problem_lines, ProblemsError
-from manip_kinematics.inputs import (InputError, load_yaml, quote, read_bounded,
-                                     TRAJECTORY_BYTES, TRAJECTORY_NODES)
-from manip_kinematics.outputs import compute_outputs, make_workspace, Workspace, WrenchFrame
-from manip_kinematics.stream import StreamConfig
-from manip_kinematics.tools import (FORCE_HELP, input_paths, option_problem, OUTPUT_HELP,
-                                    Progress, run_tool, staged_directory, ToolError)
-from manip_kinematics.tools.external_io import (add_tool_wrench_arguments, constant_tool_wrench,
-                                                ToolWrenchOptions)
-from manip_kinematics.tools.report import (CSV_NAME, CsvColumns, load_series, LoadReport,
-                                           Summary, write_plots, write_summary)
+from manip_kinematics.method.outputs import compute_outputs, make_workspace, Workspace, WrenchFrame
+from manip_kinematics.model.bounded_input import (
+    InputError,
+    load_yaml,
+    quote,
+    read_bounded,
+    TRAJECTORY_BYTES,
+    TRAJECTORY_NODES,
+)
+from manip_kinematics.model.description import load_description, Robot
+from manip_kinematics.stream.joint_stream import StreamConfig
+from manip_kinematics.timestamps import NS_PER_S
+from manip_kinematics.tools.common import (
+    FORCE_HELP,
+    input_paths,
+    option_problem,
+    OUTPUT_HELP,
+    Progress,
+    run_tool,
+    staged_directory,
+    ToolError,
+)
+from manip_kinematics.tools.external_io import (
+    add_tool_wrench_arguments,
+    constant_tool_wrench,
+    ToolWrenchOptions,
+)
+from manip_kinematics.tools.report.load_report import (
+    CSV_NAME,
+    CsvColumns,
+    LoadReport,
+    Summary,
+    write_plots,
+    write_summary,
+)
+from manip_kinematics.tools.report.peaks import load_series
 import numpy as np
 import numpy.typing as npt
-
-FloatArray = npt.NDArray[np.float64]
 
 DEFAULT_DENSE_RATE = 1000.0
 #: Most dense samples by default (--max-samples): 1000 s at 1 kHz. A guard against a typo in
@@ -68,7 +92,6 @@ MAX_DENSE_SAMPLES = 1_000_000
 #: Dense samples computed at once.
 DENSE_CHUNK = 20_000
 POINTS_CSV = 'points.csv'
-NS_PER_S = 1_000_000_000
 #: builtin_interfaces/Duration.sec is an int32.
 MAX_SECONDS = 2**31 - 1
 #: Magnitude limits of the points: positions and velocities as the node's JointState limits.

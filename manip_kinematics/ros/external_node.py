@@ -1,0 +1,233 @@
+"""
+The node's wiring of the loads from outside the arm (issue 14): the ``tool_wrench`` subscription.
+
+The ``gripper/external_wrench`` and ``joint_efforts_residual`` publishers and their /diagnostics
+status. A thin rclpy adapter over :mod:`manip_kinematics.stream.external_loads`; the node calls
+:meth:`ExternalWiring.adjust` on every batch of samples and :meth:`ExternalWiring.publish` after
+each sample's outputs.
+
+``tool_wrench`` is read as raw bytes
+(:func:`~manip_kinematics.stream.external_loads.parse_wrench_stamped`) on a best-effort
+subscription, which matches reliable and best-effort publishers alike (sensor drivers publish
+either way); a zero stamp takes the receive time, as a JointState's does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import WrenchStamped
+from manip_kinematics.arrays import FloatArray
+from manip_kinematics.method.external import WrenchConvention
+from manip_kinematics.method.outputs import Outputs
+from manip_kinematics.model.description import Robot
+from manip_kinematics.ros.messages import diagnostic_status, ExternalOutputMessages, MESSAGE_TYPES
+from manip_kinematics.stream.external_loads import (
+    ExternalLoads,
+    parse_wrench_stamped,
+    SampleEstimate,
+    ToolWrenchBuffer,
+)
+from manip_kinematics.wire import output_table as contract
+from manip_kinematics.wire.cdr import TemplateError
+from manip_kinematics.wire.output_table import external_topics, selected_topics
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
+
+WARN_THROTTLE_S = 5.0
+OUTPUT_DEPTH = 10
+
+
+class ExternalWiring:
+    """
+    The tool wrench input and the estimate's outputs of one node, for ``robot``.
+
+    ``settings``: the values of :data:`manip_kinematics.ros.params.EXTERNAL_SPECS`; ``max_age_s``
+    and ``max_abs`` the stream's ``max_age`` and ``limits.max_abs_effort``; ``receive_time_ns`` the
+    node's clock (for zero stamps); ``publisher_events``/``subscription_events`` the node's event
+    callbacks factories (one incompatible-QoS warning per entity).
+    """
+
+    def __init__(
+        self,
+        node: Node,
+        robot: Robot,
+        settings: dict[str, Any],
+        frame_prefix: str,
+        max_age_s: float,
+        max_abs: float,
+        receive_time_ns: Callable[[], int],
+        publisher_events: Callable[[Node, str], Any],
+        subscription_events: Callable[[Node, str], Any],
+        serialized: bool = True,
+    ) -> None:
+        self._node = node
+        self._receive_time_ns = receive_time_ns
+        convention = WrenchConvention(settings['tool_wrench.convention'])
+        tool = None
+        if settings['tool_wrench.enabled']:
+            tool = ToolWrenchBuffer(robot, round(max_age_s * 1e9), max_abs, frame_prefix)
+        topics = selected_topics(external_topics(robot, frame_prefix), settings)
+        self.loads = ExternalLoads(robot, tool, convention, estimate=bool(topics))
+        #: Whether inputs with efforts need the Python path: the estimate from them is published.
+        self.estimates = bool(topics)
+        self.topics = topics
+        try:
+            self.messages = ExternalOutputMessages(robot.joint_names, topics, serialized)
+        except TemplateError as error:
+            node.get_logger().warning(f'external outputs as message objects: {error}')
+            self.messages = ExternalOutputMessages(robot.joint_names, topics, serialized=False)
+        self._publishers = [
+            node.create_publisher(
+                MESSAGE_TYPES[t.type],
+                t.name,
+                OUTPUT_DEPTH,
+                event_callbacks=publisher_events(node, t.name),
+            )
+            for t in topics
+        ]
+        self._estimates: list[SampleEstimate | None] = []
+        self.pending = False  # whether the last batch has estimates to publish
+        self.published = 0
+        if tool is not None:
+            node.create_subscription(
+                WrenchStamped,
+                contract.TOOL_WRENCH_TOPIC,
+                self._on_tool_wrench,
+                qos_profile_sensor_data,
+                raw=True,
+                event_callbacks=subscription_events(node, contract.TOOL_WRENCH_TOPIC),
+            )
+            node.get_logger().info(
+                f'tool_wrench on {node.resolve_topic_name(contract.TOOL_WRENCH_TOPIC)} '
+                f'(best effort, convention {convention.value}, frames '
+                f"{', '.join(tool.known_frames())})"
+            )
+
+    @property
+    def tool(self) -> ToolWrenchBuffer | None:
+        return self.loads.tool
+
+    # -- per input ----------------------------------------------------------------------------
+
+    def _on_tool_wrench(self, raw: bytes | WrenchStamped) -> None:
+        """
+        Take one tool_wrench message: decode, check and keep it.
+
+        A refused one gets a throttled warning and a counter. Never raises.
+        """
+        tool = self.loads.tool
+        assert tool is not None
+        try:
+            try:
+                fields = parse_wrench_stamped(raw) if isinstance(raw, bytes) else None
+                if fields is None:
+                    message = (
+                        raw
+                        if isinstance(raw, WrenchStamped)
+                        else deserialize_message(raw, WrenchStamped)
+                    )
+                    w = message.wrench
+                    fields = (
+                        message.header.stamp.sec,
+                        message.header.stamp.nanosec,
+                        message.header.frame_id,
+                        np.array(
+                            [w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z]
+                        ),
+                    )
+            except (
+                Exception
+            ) as error:  # noqa: BLE001 - whatever the decoder raises, the bytes are bad
+                self._warn(
+                    tool.refuse('undecodable', f'not a geometry_msgs/WrenchStamped: {error}')
+                )
+                return
+            sec, nanosec, frame_id, values = fields
+            stamp = int(sec) * 1_000_000_000 + int(nanosec)
+            if stamp == 0:
+                stamp = self._receive_time_ns()
+            refusal = tool.offer(stamp, frame_id, values)
+            if refusal:
+                self._warn(refusal)
+        except Exception as error:  # noqa: BLE001 - never let a message kill the node
+            self._node.get_logger().error(
+                f'tool_wrench callback failed: {error!r}', throttle_duration_sec=WARN_THROTTLE_S
+            )
+
+    def _warn(self, refusal: str) -> None:
+        self._node.get_logger().warning(
+            f'tool_wrench refused ({refusal})', throttle_duration_sec=WARN_THROTTLE_S
+        )
+
+    def adjust(
+        self, outputs: Outputs, samples: list[Any], stamp_ns: Callable[[Any], int]
+    ) -> Outputs:
+        """
+        Return the batch's outputs with the tool wrench, where one is used.
+
+        ``stamp_ns(sample)``: the sample's stamp in integer ns. The estimates
+        of the samples with measured efforts are kept for :meth:`publish`, and :attr:`pending` says
+        whether there are any. Without a tool wrench and without efforts it costs a look at each
+        sample's ``effort``.
+        """
+        loads = self.loads
+        if loads.tool is None:
+            for sample in samples:
+                if sample.effort is not None:
+                    break
+            else:  # nothing external to do for this batch
+                loads.fit.without_efforts += len(samples)
+                self.pending = False
+                return outputs
+        efforts = [s.effort for s in samples]
+        q = np.stack([s.q for s in samples])
+        stamps = [stamp_ns(s) for s in samples]
+        outputs, self._estimates = loads.apply(outputs, q, stamps, efforts)
+        self.pending = bool(self._publishers) and any(e is not None for e in self._estimates)
+        return outputs
+
+    def publish(self, k: int, stamp: Any, q: FloatArray, qd: FloatArray) -> None:
+        """
+        Publish sample ``k``'s estimate, if it has one, with header ``stamp``.
+
+        Called after the sample's other outputs.
+        """
+        estimate = self._estimates[k] if self.pending and k < len(self._estimates) else None
+        if estimate is None or not self._publishers:
+            return
+        self.messages.fill(stamp, estimate.wrench, q, qd, estimate.residual)
+        for publisher, payload in zip(self._publishers, self.messages.payloads()):
+            publisher.publish(payload)
+        self.published += 1
+
+    # -- diagnostics --------------------------------------------------------------------------
+
+    def diagnostic_status(self, name: str, hardware_id: str) -> DiagnosticStatus:
+        """
+        Return the ``external loads (<node>)`` status.
+
+        WARN when the period since the last one had a refused tool wrench, samples without a fresh
+        one or an ill-conditioned fit.
+        """
+        warning, values = self.loads.report()
+        values = [('external outputs published', self.published)] + values
+        if warning:
+            level, text = DiagnosticStatus.WARN, warning
+        else:
+            level, text = DiagnosticStatus.OK, self._summary()
+        return diagnostic_status(name, hardware_id, level, text, values)
+
+    def _summary(self) -> str:
+        parts = []
+        if self.loads.tool is not None:
+            parts.append(
+                'tool_wrench in use' if self.loads.tool.used else 'tool_wrench: none used yet'
+            )
+        if self.topics:
+            parts.append(f'external wrench estimated for {self.loads.fit.estimates} samples')
+        return '; '.join(parts) or 'off'

@@ -1,0 +1,94 @@
+"""
+The Jazzy ``main()`` of the package's executables: init, build the node, spin, clean up.
+
+:func:`run_node` is the whole life of one process: ``rclpy.init``, the node, the executor its
+``executor_name`` names (:func:`make_executor`), spinning until SIGINT or SIGTERM (rclpy's
+signal handler shuts the context down; :func:`spin_until_shutdown`), and the clean-up in
+``finally`` (Jazzy has no ``with rclpy.init()``). A bad configuration is one message and exit
+status :data:`EXIT_BAD_CONFIGURATION`, never a traceback.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+import sys
+from typing import Any
+
+from manip_kinematics.ros.params import ParameterError
+import rclpy
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+
+EXIT_BAD_CONFIGURATION = 2
+#: Period of the spin_once loop when the EventsExecutor drives the node (s): how soon it
+#: notices a shutdown when no message arrives.
+EVENTS_SPIN_PERIOD_S = 0.1
+
+
+def make_executor(name: str, context: Any = None) -> Executor:
+    """Return the executor ``name`` names: ``single`` or ``events`` (rclpy's EventsExecutor)."""
+    if name == 'events':
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def spin_until_shutdown(executor: Executor, context: Any = None) -> None:
+    """
+    Spin until the context shuts down (SIGINT/SIGTERM through rclpy's signal handler).
+
+    The EventsExecutor is driven by ``spin_once``: its ``spin()`` received nothing and used
+    100 % CPU here (rclpy Jazzy). A signal that shuts the context down while the executor builds
+    its wait set raises RCLError ("the given context is not valid"): that, too, is a shutdown.
+    """
+    try:
+        if type(executor) is SingleThreadedExecutor:
+            executor.spin()
+            return
+        while rclpy.ok(context=context):
+            executor.spin_once(timeout_sec=EVENTS_SPIN_PERIOD_S)
+    except _rclpy.RCLError:
+        if rclpy.ok(context=context):
+            raise
+
+
+def run_node(
+    build: Callable[[], Node],
+    args: Sequence[str] | None,
+    name: str,
+    bad_configuration: tuple[type[BaseException], ...] = (ParameterError,),
+) -> int:
+    """
+    Run the node ``build()`` makes until SIGINT or SIGTERM; return the exit status.
+
+    The executor is the one its ``executor_name`` names (``single`` when it has none). Exit
+    status 0, or 2 for a bad configuration (``bad_configuration`` raised by ``build``, or rclpy
+    refusing the arguments): one message, no traceback.
+    """
+    try:
+        rclpy.init(args=None if args is None else list(args))
+    except Exception as error:  # e.g. an unreadable --params-file
+        print(f'{name}: cannot start: {error}', file=sys.stderr)
+        return EXIT_BAD_CONFIGURATION
+    node: Node | None = None
+    executor: Executor | None = None
+    status = 0
+    try:
+        node = build()
+        executor = make_executor(str(getattr(node, 'executor_name', 'single')))
+        executor.add_node(node)
+        spin_until_shutdown(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except bad_configuration as error:
+        rclpy.logging.get_logger(name).error(f'cannot start: {error}')
+        status = EXIT_BAD_CONFIGURATION
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status

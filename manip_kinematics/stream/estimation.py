@@ -1,0 +1,358 @@
+"""
+Derivatives of sampled joint signals by local least-squares polynomial fits (Savitzky-Golay).
+
+Around a time ``t_0`` a signal is approximated by the polynomial of order ``p`` that fits the
+``W`` samples ``(t_k, x_k)`` of a window best in the least-squares sense. In local, normalised
+time ``tau_k = (t_k - t_0) / h`` (``h`` = the window's time span) the fit is
+
+    x(tau) = c_0 + c_1 tau + ... + c_p tau^p,   c = argmin sum_k |x_k - x(tau_k)|^2 = V^+ X,
+
+with ``V_kj = tau_k^j`` the Vandermonde matrix of the window and ``V^+`` its pseudo-inverse, so
+
+    dx/dt (t_0) = c_1 / h,      d2x/dt2 (t_0) = 2 c_2 / h^2.
+
+Stamps need not be uniform: ``V`` is built from the actual stamps. Only stamp *differences* enter,
+and the difference of two nearby float64 numbers is exact, so wall-clock epoch stamps (~1.7e9 s)
+lose no precision; normalising by ``h`` keeps ``V`` well conditioned (``|tau| <= 1``) at any rate.
+Any polynomial of order ``<= p`` is reproduced exactly (to rounding).
+
+- :class:`CausalSavitzkyGolay` is the live, causal estimator: the window is the last ``W``
+  samples and ``t_0`` the newest stamp (the fit is evaluated at the window's end).
+- :func:`smooth_derivatives` is the offline, non-causal one for recorded data: the window is
+  centred on each sample (shifted inward at the ends), or plain central differences.
+"""
+
+from __future__ import annotations
+
+import math
+
+from manip_kinematics.arrays import FloatArray
+import numpy as np
+
+#: Methods of :func:`smooth_derivatives`.
+OFFLINE_METHODS = ('savgol', 'central')
+#: Samples processed at once by the offline fit (bounds its memory to tens of MB).
+OFFLINE_CHUNK = 20_000
+
+
+def _derivative_weights(tau: FloatArray, order: int, span: float) -> FloatArray:
+    """
+    Return the derivative weights ``w`` with ``derivative(t_0) = w @ X``, rows ``(d/dt, d2/dt2)``.
+
+    For local times ``tau`` (normalised by ``span``) and a fit of ``order``; stacked over leading
+    axes of ``tau``.
+    """
+    powers = np.arange(order + 1)
+    vandermonde = tau[..., :, None] ** powers  # (..., W, p+1)
+    pseudo_inverse = np.linalg.pinv(vandermonde)  # (..., p+1, W): c = V^+ X
+    span_arr = np.asarray(span, dtype=np.float64)[..., None]
+    first = pseudo_inverse[..., 1, :] / span_arr
+    if order >= 2:
+        second = 2.0 * pseudo_inverse[..., 2, :] / span_arr**2
+    else:
+        second = np.zeros_like(first)
+    return np.stack([first, second], axis=-2)  # (..., 2, W)
+
+
+class _EndpointWeights:
+    """
+    Fast weights for one causal window.
+
+    The fit in ``u = 2 tau + 1`` (``u`` in ``[-1, 1]``, the newest sample at ``u = 1``) by the
+    normal equations ``G c = V^T X``, ``G = V^T V``.
+
+    Only two functionals of ``c`` are wanted, the derivatives at ``u = 1``:
+    ``dx/dt = (2/h) sum_j j c_j = e_1 . c`` and ``d2x/dt2 = (2/h)^2 sum_j j (j-1) c_j = e_2 . c``.
+    So ``(dx/dt, d2x/dt2) = E G^-1 V^T X = (V Y)^T X`` with ``G Y = E^T``: a ``(p+1)``-square
+    system with two right-hand sides, solved by Cholesky (``G`` is symmetric positive definite).
+    On ``[-1, 1]`` the monomials are well conditioned for the small orders used here, so the
+    normal equations lose only a few digits. A non-positive pivot (numerically coincident stamps)
+    falls back to the SVD route, which never fails.
+    """
+
+    def __init__(self, order: int, window: int) -> None:
+        self.order = order
+        # E^T
+        self._end_derivatives = [(float(j), float(j * (j - 1))) for j in range(order + 1)]
+        self._vandermonde = np.ones((window, order + 1))
+
+    def __call__(self, offsets: FloatArray, span: float) -> FloatArray:
+        """Return weights ``(2, W)`` for ``offsets`` from the newest stamp (``<= 0``), ``span``."""
+        vandermonde = self._vandermonde  # V_kj = u_k^j, (W, p+1), column 0 stays 1
+        scale = 2.0 / span
+        u = vandermonde[:, 1]
+        np.multiply(offsets, scale, out=u)
+        u += 1.0  # u = 2 tau + 1
+        for j in range(2, self.order + 1):
+            np.multiply(vandermonde[:, j - 1], u, out=vandermonde[:, j])
+        rhs = [[first * scale, second * scale * scale] for first, second in self._end_derivatives]
+        solution = _cholesky_solve((vandermonde.T @ vandermonde).tolist(), rhs)
+        if solution is None:
+            return _derivative_weights(offsets / span, self.order, span)
+        weights: FloatArray = (vandermonde @ np.array(solution)).T
+        return weights
+
+
+def _cholesky_solve(
+    gram: list[list[float]], rhs: list[list[float]]
+) -> list[list[float]] | None:
+    """
+    Solve ``G Y = B`` for a small symmetric positive definite ``G`` by Cholesky.
+
+    ``G = L L^T``, then ``L Z = B`` forward and ``L^T Y = Z`` back. Plain float loops: at this size
+    (3 or 4 unknowns) cheaper than a LAPACK call. ``None`` when a pivot is not positive (``G``
+    singular to rounding).
+    """
+    size = len(gram)
+    floor = 1e-12 * gram[0][0]
+    if size == 3:
+        return _symmetric_3x3_solve(gram, rhs, floor)
+    lower = [[0.0] * size for _ in range(size)]
+    for i in range(size):
+        row = lower[i]
+        for j in range(i + 1):
+            other = lower[j]
+            value = gram[i][j]
+            for k in range(j):
+                value -= row[k] * other[k]
+            if i == j:
+                if not value > floor:
+                    return None
+                row[i] = math.sqrt(value)
+            else:
+                row[j] = value / other[j]
+    solution = [list(b) for b in rhs]
+    for i in range(size):  # L Z = B
+        row, target = lower[i], solution[i]
+        for k in range(i):
+            for c, value in enumerate(solution[k]):
+                target[c] -= row[k] * value
+        pivot = row[i]
+        solution[i] = [value / pivot for value in target]
+    for i in reversed(range(size)):  # L^T Y = Z
+        target = solution[i]
+        for k in range(i + 1, size):
+            factor = lower[k][i]
+            for c, value in enumerate(solution[k]):
+                target[c] -= factor * value
+        pivot = lower[i][i]
+        solution[i] = [value / pivot for value in target]
+    return solution
+
+
+def _symmetric_3x3_solve(
+    gram: list[list[float]], rhs: list[list[float]], floor: float
+) -> list[list[float]] | None:
+    """
+    Solve as :func:`_cholesky_solve` in the 3x3 case (the default order-2 fit), by the adjugate.
+
+    ``G^-1 = adj(G) / det G``, ``adj`` from the six distinct cofactors of a symmetric ``G``.
+    ``None`` when the smallest leading minor (``det G`` or the 2x2 one) is not positive.
+    """
+    (a, b, c), (_, d, e), (_, _, f) = gram
+    minor = a * d - b * b
+    cof_a, cof_b, cof_c = d * f - e * e, c * e - b * f, b * e - c * d
+    det = a * cof_a + b * cof_b + c * cof_c
+    if not (minor > floor * a and det > floor * minor):
+        return None
+    cof_d, cof_e = a * f - c * c, b * c - a * e
+    inverse = ((cof_a, cof_b, cof_c), (cof_b, cof_d, cof_e), (cof_c, cof_e, minor))
+    return [
+        [(r0 * x0 + r1 * x1 + r2 * x2) / det for x0, x1, x2 in zip(*rhs)]
+        for r0, r1, r2 in inverse
+    ]
+
+
+class CausalSavitzkyGolay:
+    """
+    Causal derivative estimator, evaluated at the newest sample.
+
+    The least-squares polynomial of ``order`` over the last ``window`` samples, evaluated at the
+    newest sample ``t_0`` (see the module docstring for the formula).
+
+    ``update(t, x)`` returns ``(dx/dt, d2x/dt2)`` at ``t`` once ``window`` samples are held, else
+    ``None`` (warming up). Stamp rules, so that no input divides by zero:
+
+    - ``t`` equal to the newest stamp: the newest sample's value is *replaced* by ``x`` (a merge of
+      two messages with the same stamp) and the fit recomputed; the window does not advance.
+    - ``t`` older than the newest stamp: the estimator resets and starts again from this sample.
+
+    With ``order == 1`` the second derivative is identically zero.
+
+    Example: for ``x(t) = 3 t^2`` sampled at any stamps, a full window with ``order >= 2`` gives
+    ``dx/dt = 6 t_0`` and ``d2x/dt2 = 6`` to rounding.
+    """
+
+    def __init__(self, dof: int, window: int = 15, order: int = 2) -> None:
+        if int(dof) != dof or dof < 1:
+            raise ValueError(f'dof must be a positive integer, got {dof!r}')
+        if int(order) != order or order < 1:
+            raise ValueError(f'order must be an integer >= 1, got {order!r}')
+        if int(window) != window or window < order + 1:
+            raise ValueError(
+                f'window must be an integer >= order + 1 = {order + 1}, got {window!r}'
+            )
+        self.dof = int(dof)
+        self.window = int(window)
+        self.order = int(order)
+        self._t = np.zeros(self.window)
+        self._x = np.zeros((self.window, self.dof))
+        self._count = 0
+        self._weights = _EndpointWeights(self.order, self.window)
+        # the window's stamp offsets (bytes) the cached weights are for
+        self._cached_offsets = b''
+        self._cached_weights: FloatArray | None = None
+
+    @property
+    def warm(self) -> bool:
+        """Tell whether the window is full, i.e. :meth:`update` returns estimates."""
+        return self._count >= self.window
+
+    @property
+    def count(self) -> int:
+        """Return the number of samples held, at most ``window``."""
+        return min(self._count, self.window)
+
+    def reset(self) -> None:
+        """Forget every sample; the next ``window`` updates warm up again."""
+        self._count = 0
+
+    def update(self, t: float, x: FloatArray) -> tuple[FloatArray, FloatArray] | None:
+        """
+        Add the sample ``(t, x)`` and return ``(dx/dt, d2x/dt2)`` at ``t``.
+
+        ``x`` has shape ``(dof,)``; each derivative is ``(dof,)``, or ``None`` while fewer than
+        ``window`` samples are held.
+
+        Raises ``ValueError`` when ``t`` or ``x`` is not finite or ``x`` has the wrong shape.
+        """
+        values = np.asarray(x, dtype=np.float64)
+        if values.shape != (self.dof,):
+            raise ValueError(f'x must have shape ({self.dof},), got {values.shape}')
+        t = float(t)
+        if not (math.isfinite(t) and np.isfinite(values).all()):
+            raise ValueError('t and x must be finite')
+        return self._update_checked(t, values)
+
+    def _update_checked(
+        self, t: float, values: FloatArray
+    ) -> tuple[FloatArray, FloatArray] | None:
+        """Run :meth:`update` for a finite float ``t`` and finite ``values`` ``(dof,)``."""
+        if self._count and t == self._t[-1]:
+            self._x[-1] = values  # same stamp: merge into the newest sample
+        else:
+            if self._count and t < self._t[-1]:
+                self._count = 0  # time went backwards: start again
+            self._t[:-1] = self._t[1:]
+            self._x[:-1] = self._x[1:]
+            self._t[-1] = t
+            self._x[-1] = values
+            self._count += 1
+        if self._count < self.window:
+            return None
+        return self._estimate()
+
+    def _estimate(self) -> tuple[FloatArray, FloatArray]:
+        offsets = self._t - self._t[-1]  # exact differences, newest at 0
+        key = offsets.tobytes()
+        # uniform stamps reuse them
+        if self._cached_weights is None or key != self._cached_offsets:
+            span = -float(offsets[0])
+            self._cached_offsets = key
+            self._cached_weights = self._weights(offsets, span)
+        derivatives = self._cached_weights @ self._x
+        return derivatives[0], derivatives[1]
+
+
+def smooth_derivatives(
+    t: FloatArray,
+    x: FloatArray,
+    method: str = 'savgol',
+    window: int = 15,
+    order: int = 3,
+) -> tuple[FloatArray, FloatArray]:
+    """
+    Return offline (non-causal) ``(dx/dt, d2x/dt2)`` of samples ``x``.
+
+    ``x``: shape ``(N, n)`` or ``(N,)``, at strictly increasing stamps ``t`` (shape ``(N,)``);
+    outputs have the shape of ``x``.
+
+    - ``"savgol"``: for each sample ``i`` the least-squares polynomial of ``order`` over the
+      ``window`` samples centred on ``i`` (shifted inward at the ends, so the window always holds
+      ``window`` samples), in local time ``tau = (t - t_i) / h``; ``dx/dt = c_1 / h``,
+      ``d2x/dt2 = 2 c_2 / h^2``. ``window`` must be odd, ``order >= 2``, ``window > order`` and
+      ``N >= window``. Exact for polynomials of order ``<= order``.
+    - ``"central"``: ``numpy.gradient`` with the stamps (second-order central differences on
+      nonuniform spacing, one-sided at the ends), applied once for ``dx/dt`` and again for
+      ``d2x/dt2``; needs ``N >= 3``. ``window`` and ``order`` are ignored.
+
+    Raises ``ValueError`` naming the argument that is wrong.
+
+    Example: ``t = [0, 0.1, 0.3, 0.4, ...]``, ``x = t**2`` gives ``dx/dt = 2 t``, ``d2x/dt2 = 2``.
+    """
+    stamps = np.asarray(t, dtype=np.float64)
+    values = np.asarray(x, dtype=np.float64)
+    if stamps.ndim != 1:
+        raise ValueError(f't must be 1-D, got shape {stamps.shape}')
+    if values.ndim not in (1, 2) or values.shape[0] != stamps.shape[0]:
+        raise ValueError(
+            f'x must have shape (N,) or (N, n) with N = len(t) = {stamps.shape[0]}, '
+            f'got {values.shape}'
+        )
+    if not np.all(np.isfinite(stamps)):
+        raise ValueError(
+            f't must be finite; first bad index {int(np.argmin(np.isfinite(stamps)))}'
+        )
+    if not np.all(np.isfinite(values)):
+        bad = int(np.argwhere(~np.isfinite(values))[0][0])
+        raise ValueError(f'x must be finite; first bad sample index {bad}')
+    steps = np.diff(stamps)
+    if np.any(steps <= 0.0):
+        k = int(np.argmax(steps <= 0.0))
+        raise ValueError(
+            f't must be strictly increasing; t[{k + 1}] = {stamps[k + 1]!r} <= t[{k}] = '
+            f'{stamps[k]!r}'
+        )
+    column = values.ndim == 1
+    samples = values[:, None] if column else values
+    count = stamps.shape[0]
+    if method == 'central':
+        if count < 3:
+            raise ValueError(f"method 'central' needs at least 3 samples, got {count}")
+        offsets = stamps - stamps[0]  # keep precision for epoch stamps
+        first = np.gradient(samples, offsets, axis=0, edge_order=2)
+        second = np.gradient(first, offsets, axis=0, edge_order=2)
+    elif method == 'savgol':
+        if int(order) != order or order < 2:
+            raise ValueError(f"order must be an integer >= 2 for method 'savgol', got {order!r}")
+        if int(window) != window or window % 2 == 0 or window <= order:
+            raise ValueError(f'window must be an odd integer > order = {order}, got {window!r}')
+        if count < window:
+            raise ValueError(
+                f"method 'savgol' needs at least window = {window} samples, got {count}"
+            )
+        first, second = _centred_savgol(stamps, samples, int(window), int(order))
+    else:
+        raise ValueError(f'method must be one of {OFFLINE_METHODS}, got {method!r}')
+    if column:
+        return first[:, 0], second[:, 0]
+    return first, second
+
+
+def _centred_savgol(
+    stamps: FloatArray, samples: FloatArray, window: int, order: int
+) -> tuple[FloatArray, FloatArray]:
+    count = stamps.shape[0]
+    half = window // 2
+    first = np.empty_like(samples)
+    second = np.empty_like(samples)
+    for begin in range(0, count, OFFLINE_CHUNK):  # bounded memory for long recordings
+        centres = np.arange(begin, min(begin + OFFLINE_CHUNK, count))
+        starts = np.clip(centres - half, 0, count - window)  # window start of each sample
+        index = starts[:, None] + np.arange(window)  # (C, W)
+        offsets = stamps[index] - stamps[centres, None]  # exact local times, sample i at 0
+        span = stamps[index[:, -1]] - stamps[index[:, 0]]
+        weights = _derivative_weights(offsets / span[:, None], order, span)  # (C, 2, W)
+        derivatives = np.einsum('ikw,iwn->ikn', weights, samples[index])
+        first[centres], second[centres] = derivatives[:, 0, :], derivatives[:, 1, :]
+    return first, second

@@ -1,0 +1,457 @@
+"""
+Loads from outside the arm on the node's per-input path (no rclpy).
+
+The ``tool_wrench`` input and the external wrench estimated from measured efforts (issue 14; the
+method is :mod:`manip_kinematics.method.external`, the conventions docs/external_loads.md).
+
+    tool_wrench (stamp, frame_id, [F; M]) --ToolWrenchBuffer.offer--> the recent wrenches
+    samples, Outputs --ExternalLoads.apply--> Outputs with the tool wrench, one estimate per sample
+
+Rules of the tool wrench, applied by :class:`ToolWrenchBuffer`:
+
+- its ``frame_id`` is ``frame_prefix + name`` with ``name`` the base frame, a link of the chain
+  or the gripper frame (:func:`~manip_kinematics.method.external.frame_names`); the moment is about
+  that frame's origin, in its axes. Any other frame id, a non-finite component, or a component
+  above ``max_abs`` is refused and counted (:data:`REFUSAL_REASONS`);
+- a JointState sample at stamp ``t`` uses the newest accepted wrench stamped at or before ``t``
+  when it is at most ``max_age`` older than ``t``; otherwise no wrench (counted by reason,
+  :data:`UNUSED_REASONS`): ``none_received``, ``stale`` (the newest one at or before ``t`` is
+  older than ``max_age``) or ``ahead`` (every recent wrench is stamped after ``t``).
+
+The estimate (:class:`ExternalLoads`) is made for every sample whose JointState carried a finite
+effort for every joint: the residual ``tau_meas - tau_model`` against the model *without* the
+tool wrench (the arm's motion, weight and payload), so that ``gripper/external_wrench`` estimates
+the whole external wrench and can be compared with a wrist sensor's reading.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass
+import math
+import struct
+
+from manip_kinematics.arrays import FloatArray
+from manip_kinematics.method.external import (
+    chain_frames,
+    ChainFrames,
+    describe_direction,
+    estimate_external_wrench,
+    frame_names,
+    gripper_jacobian,
+    with_external_wrench,
+    wrench_at_gripper,
+    WrenchConvention,
+    WrenchEstimate,
+)
+from manip_kinematics.method.kinetostatics import Reactions
+from manip_kinematics.method.outputs import Outputs
+from manip_kinematics.model.description import Robot
+from manip_kinematics.wire.cdr import CDR_HEADER_SIZE, CDR_LITTLE_ENDIAN
+import numpy as np
+
+#: Accepted tool wrenches kept for the choice of the one at or before a sample's stamp.
+TOOL_WRENCH_HISTORY = 32
+#: Distinct frame ids whose lookup is remembered (a hostile stream of names stays bounded).
+FRAME_CACHE_LIMIT = 64
+#: Why a tool_wrench message is refused (counted in ``ToolWrenchBuffer.refused``).
+REFUSAL_REASONS = ('unknown_frame', 'non_finite', 'absurd_magnitude', 'undecodable')
+#: Why a sample uses no tool wrench (counted in ``ToolWrenchBuffer.unused``).
+UNUSED_REASONS = ('none_received', 'stale', 'ahead')
+#: A fit whose condition number is above this is reported as ill-conditioned on /diagnostics.
+ILL_CONDITIONED = 1e3
+#: Most bytes after a WrenchStamped's last field (CDR end padding).
+_MAX_END_PADDING = 8
+_STAMP = struct.Struct('<iI')
+_U32 = struct.Struct('<I')
+
+
+def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
+    """
+    Parse a little-endian CDR geometry_msgs/WrenchStamped.
+
+    Returns ``(sec, nanosec, frame_id, [fx, fy, fz, tx, ty, tz])``, or ``None`` for another
+    encoding; ``ValueError`` for bytes that are truncated or inconsistent. Layout after the
+    encapsulation header: ``int32 sec, uint32 nanosec, string frame_id`` (uint32 length with the
+    NUL, bytes, NUL), then 6 float64, 8-aligned from the end of the encapsulation header.
+    """
+    if raw[:2] != CDR_LITTLE_ENDIAN[:2]:
+        return None
+    body = memoryview(raw)[CDR_HEADER_SIZE:]
+    if len(body) < 12:
+        raise ValueError(f'truncated WrenchStamped ({len(raw)} bytes)')
+    sec, nanosec = _STAMP.unpack_from(body, 0)
+    length = _U32.unpack_from(body, 8)[0]
+    if length < 1 or 12 + length > len(body) or body[12 + length - 1] != 0:
+        raise ValueError('bad frame_id string in WrenchStamped')
+    frame_id = bytes(body[12:12 + length - 1]).decode('utf-8')
+    start = (12 + length + 7) & ~7
+    if not 0 <= len(body) - (start + 48) <= _MAX_END_PADDING:
+        raise ValueError(f'WrenchStamped of {len(raw)} bytes does not end after its 6 numbers')
+    values = np.frombuffer(body, dtype='<f8', count=6, offset=start).astype(np.float64)
+    return int(sec), int(nanosec), frame_id, values
+
+
+@dataclass(frozen=True)
+class ToolWrench:
+    """
+    One accepted tool wrench.
+
+    ``stamp`` (ns), ``frame`` (a name of ``frame_names(robot)``, the prefix removed) and
+    ``values`` ``[F; M]`` ``(6,)`` as given, before the convention.
+    """
+
+    stamp: int
+    frame: str
+    values: FloatArray
+
+
+@dataclass
+class _Period:
+    """Counts since the last diagnostics report (they set its level)."""
+
+    refused: int = 0
+    unused: int = 0
+    used: int = 0
+
+
+class ToolWrenchBuffer:
+    """The recent accepted tool wrenches and the counters of the rules in the module doc."""
+
+    def __init__(
+        self, robot: Robot, max_age_ns: int, max_abs: float, frame_prefix: str = ''
+    ) -> None:
+        self.robot = robot
+        self.max_age_ns = int(max_age_ns)
+        self.max_abs = float(max_abs)
+        self.frame_prefix = frame_prefix
+        self._known = frame_names(robot)
+        self._frames: dict[str, str | None] = {}
+        self._stamps: list[int] = []
+        self._wrenches: list[ToolWrench] = []
+        self.received = 0
+        self.used = 0
+        self.refused = dict.fromkeys(REFUSAL_REASONS, 0)
+        self.unused = dict.fromkeys(UNUSED_REASONS, 0)
+        self.last_refusal = ''
+        self.last_age_ns: int | None = None  # sample stamp minus the chosen (or nearest) wrench's
+        self.period = _Period()
+
+    def known_frames(self) -> list[str]:
+        """Return the frame ids a tool wrench may carry (prefix applied)."""
+        return [self.frame_prefix + name for name in self._known]
+
+    def frame_of(self, frame_id: str) -> str | None:
+        """
+        Return the frame name (prefix removed) of ``frame_id``.
+
+        ``None`` when it is not one of :meth:`known_frames`.
+        """
+        if frame_id in self._frames:
+            return self._frames[frame_id]
+        name = None
+        if (
+            frame_id.startswith(self.frame_prefix)
+            and frame_id[len(self.frame_prefix):] in self._known
+        ):
+            name = frame_id[len(self.frame_prefix):]
+        if len(self._frames) < FRAME_CACHE_LIMIT:
+            self._frames[frame_id] = name
+        return name
+
+    def refuse(self, reason: str, text: str) -> str:
+        """Count a refusal; returns its text (``reason``: one of :data:`REFUSAL_REASONS`)."""
+        self.received += 1
+        self.refused[reason] += 1
+        self.period.refused += 1
+        self.last_refusal = f'{reason}: {text}'
+        return self.last_refusal
+
+    def offer(self, stamp_ns: int, frame_id: str, values: FloatArray) -> str:
+        """Take one tool wrench; ``""`` when accepted, else the refusal (reason: text)."""
+        frame = self.frame_of(frame_id)
+        if frame is None:
+            shown = frame_id if len(frame_id) <= 80 else frame_id[:80] + '...'
+            return self.refuse(
+                'unknown_frame',
+                f'frame_id {shown!r} is not one of ' + ', '.join(map(repr, self.known_frames())),
+            )
+        array = np.asarray(values, dtype=np.float64)
+        if array.shape != (6,) or not bool(np.isfinite(array).all()):
+            return self.refuse('non_finite', f'components {array.tolist()} are not all finite')
+        if float(np.abs(array).max()) > self.max_abs:
+            return self.refuse(
+                'absurd_magnitude',
+                f'a component is above {self.max_abs:g} ' '(limits.max_abs_effort)',
+            )
+        self.received += 1
+        wrench = ToolWrench(int(stamp_ns), frame, array.copy())
+        index = bisect.bisect_right(self._stamps, wrench.stamp)
+        self._stamps.insert(index, wrench.stamp)
+        self._wrenches.insert(index, wrench)
+        if len(self._stamps) > TOOL_WRENCH_HISTORY:
+            del self._stamps[0], self._wrenches[0]
+        return ''
+
+    def select(self, stamp_ns: int) -> ToolWrench | None:
+        """Return the wrench a sample at ``stamp_ns`` uses, or ``None`` (counted by reason)."""
+        index = bisect.bisect_right(self._stamps, stamp_ns) - 1
+        reason = ''
+        if not self._stamps:
+            reason = 'none_received'
+        elif index < 0:
+            self.last_age_ns = stamp_ns - self._stamps[0]
+            reason = 'ahead'
+        else:
+            self.last_age_ns = stamp_ns - self._stamps[index]
+            if self.last_age_ns > self.max_age_ns:
+                reason = 'stale'
+        if reason:
+            self.unused[reason] += 1
+            self.period.unused += 1
+            return None
+        self.used += 1
+        self.period.used += 1
+        return self._wrenches[index]
+
+
+@dataclass(frozen=True)
+class SampleEstimate:
+    """
+    The external wrench estimate of one sample.
+
+    ``wrench`` ``[F; M]`` ``(6,)`` on the gripper (gripper axes, force at M, moment about M) and
+    ``residual`` ``tau_meas - tau_model`` ``(n,)``.
+    """
+
+    wrench: FloatArray
+    residual: FloatArray
+
+
+@dataclass
+class _Fit:
+    """The newest fit's figures for /diagnostics."""
+
+    estimate: WrenchEstimate | None = None
+    sample: int = 0
+    period_max_condition: float = 0.0
+    period_damped: int = 0
+    estimates: int = 0
+    without_efforts: int = 0
+    non_finite: int = 0
+    damped: int = 0
+
+
+class ExternalLoads:
+    """
+    Loads from outside the arm, per batch of samples.
+
+    The tool wrench in the reactions and efforts, and the external wrench estimate where the
+    efforts were measured (module doc).
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        tool: ToolWrenchBuffer | None,
+        convention: WrenchConvention = WrenchConvention.ON_GRIPPER,
+        estimate: bool = True,
+    ) -> None:
+        self.robot = robot
+        self.tool = tool
+        self.convention = convention
+        self.estimate = estimate
+        self.fit = _Fit()
+
+    @property
+    def active(self) -> bool:
+        """Whether anything is done per sample at all."""
+        return self.tool is not None or self.estimate
+
+    def apply(
+        self,
+        outputs: Outputs,
+        q: FloatArray,
+        stamps_ns: list[int],
+        efforts: list[FloatArray | None],
+    ) -> tuple[Outputs, list[SampleEstimate | None]]:
+        """
+        Return ``outputs`` with the tool wrench added, and the external wrench estimates.
+
+        For ``N`` samples (joint positions ``q`` ``(N, n)``, their stamps and measured efforts):
+        the tool wrench is added where one is used; the estimate is made for each sample whose
+        efforts were measured (``None`` elsewhere).
+        """
+        count = len(stamps_ns)
+        chosen = (
+            [self.tool.select(s) for s in stamps_ns] if self.tool is not None else [None] * count
+        )
+        measured = [k for k, e in enumerate(efforts) if e is not None] if self.estimate else []
+        if self.estimate:
+            self.fit.without_efforts += count - len(measured)
+        estimates: list[SampleEstimate | None] = [None] * count
+        if not measured and all(w is None for w in chosen):
+            return outputs, estimates
+        outputs = _first_samples(outputs, count)
+        frames = chain_frames(self.robot, q)
+        if measured:
+            self._estimate(frames, outputs, measured, efforts, estimates)
+        if any(w is not None for w in chosen):
+            external = np.zeros((count, 6))
+            for k, wrench in enumerate(chosen):
+                if wrench is not None:
+                    one = ChainFrames(frames.link[k:k + 1], frames.gripper[k:k + 1])
+                    external[k] = wrench_at_gripper(
+                        self.robot, one, wrench.values, wrench.frame, self.convention
+                    )[0]
+            reactions = with_external_wrench(self.robot, outputs.reactions, frames, external)
+            outputs = Outputs(outputs.gripper, reactions)
+        return outputs, estimates
+
+    def _estimate(
+        self,
+        frames: ChainFrames,
+        outputs: Outputs,
+        measured: list[int],
+        efforts: list[FloatArray | None],
+        estimates: list[SampleEstimate | None],
+    ) -> None:
+        """Fit the samples ``measured``, against the model without the tool wrench."""
+        rows = np.asarray(measured, dtype=np.intp)
+        picked = ChainFrames(frames.link[rows], frames.gripper[rows])
+        jacobian = gripper_jacobian(self.robot, picked, in_gripper_axes=True)
+        measured_efforts = np.array([efforts[k] for k in measured])
+        result = estimate_external_wrench(
+            jacobian, measured_efforts - outputs.reactions.effort[rows]
+        )
+        fit = self.fit
+        for i, k in enumerate(measured):
+            wrench, residual = result.wrench[i], result.effort_residual[i]
+            if not (np.isfinite(wrench).all() and np.isfinite(residual).all()):
+                fit.non_finite += 1
+                continue
+            estimates[k] = SampleEstimate(wrench, residual)
+            fit.estimates += 1
+            fit.estimate, fit.sample = result, i
+            condition = float(result.condition[i])
+            fit.period_max_condition = max(fit.period_max_condition, condition)
+            if result.damping[i] > 0.0:
+                fit.damped += 1
+                fit.period_damped += 1
+
+    # -- diagnostics --------------------------------------------------------------------------
+
+    def report(self) -> tuple[str, list[tuple[str, object]]]:
+        """
+        Return what /diagnostics says, and start a new period.
+
+        Why the period since the last report deserves a WARN (``""``: it does not) and the
+        key-value pairs (lifetime counts, figures of the newest fit).
+        """
+        warning = self._warning()
+        values = self._values()
+        self.fit.period_max_condition, self.fit.period_damped = 0.0, 0
+        if self.tool is not None:
+            self.tool.period = _Period()
+        return warning, values
+
+    def _values(self) -> list[tuple[str, object]]:
+        values: list[tuple[str, object]] = []
+        tool = self.tool
+        if tool is None:
+            values.append(('tool_wrench', 'off (tool_wrench.enabled false)'))
+        else:
+            age = tool.last_age_ns
+            values += [
+                ('tool_wrench', f'on, convention {self.convention.value}'),
+                ('tool_wrench frames', ', '.join(tool.known_frames())),
+                ('tool_wrench received', tool.received),
+                ('samples with tool_wrench', tool.used),
+            ]
+            values += [(f'samples without tool_wrench: {r}', n) for r, n in tool.unused.items()]
+            values += [(f'tool_wrench refused: {r}', n) for r, n in tool.refused.items()]
+            values += [
+                (
+                    'tool_wrench age at the last sample (s)',
+                    'none yet' if age is None else f'{age * 1e-9:.4f}',
+                ),
+                ('tool_wrench last refusal', tool.last_refusal or 'none'),
+            ]
+        fit = self.fit
+        if not self.estimate:
+            values.append(
+                (
+                    'external wrench estimate',
+                    'off (publish_external_wrench and ' 'publish_effort_residual false)',
+                )
+            )
+            return values
+        values += [
+            ('external wrench estimates', fit.estimates),
+            ('samples without efforts for every joint', fit.without_efforts),
+            ('estimates withheld (not finite)', fit.non_finite),
+            ('estimates damped (near a singularity)', fit.damped),
+        ]
+        return values + self._fit_values()
+
+    def _fit_values(self) -> list[tuple[str, object]]:
+        fit, dof = self.fit, self.robot.dof
+        if fit.estimate is None:
+            seen = (
+                'none yet'
+                if dof >= 6
+                else f'at least {6 - dof} of 6 (the efforts of '
+                f'{dof} joints cannot see every wrench direction); none estimated yet'
+            )
+            return [('fit condition (last)', 'none yet'), ('unobservable directions', seen)]
+        estimate, i = fit.estimate, fit.sample
+        unseen = estimate.unobservable(i)
+        text = 'none'
+        if len(unseen):
+            text = f'{len(unseen)} of 6 (gripper axes, {dof} joints): ' + '; '.join(
+                describe_direction(d) for d in unseen
+            )
+        shown = estimate.singular_values[i][: min(dof, 6)]
+        return [
+            ('fit condition (last)', _number(float(estimate.condition[i]))),
+            ('fit condition (max of period)', _number(fit.period_max_condition)),
+            ('fit damping lambda^2 (last)', f'{float(estimate.damping[i]):.3g}'),
+            ('fit singular values (last)', ', '.join(f'{v:.3g}' for v in shown)),
+            ('unobservable directions', text),
+        ]
+
+    def _warning(self) -> str:
+        notes = []
+        tool = self.tool
+        if tool is not None:
+            if tool.period.refused:
+                notes.append(f'{tool.period.refused} tool_wrench refused ({tool.last_refusal})')
+            if tool.period.unused:
+                notes.append(f'{tool.period.unused} samples without a fresh tool_wrench')
+        if (
+            self.estimate
+            and self.robot.dof >= 6
+            and self.fit.period_max_condition > ILL_CONDITIONED
+        ):
+            notes.append(
+                'external wrench fit ill-conditioned (condition '
+                f'{_number(self.fit.period_max_condition)})'
+            )
+        return '; '.join(notes)
+
+
+def _first_samples(outputs: Outputs, count: int) -> Outputs:
+    """
+    Return ``outputs`` with reactions of the first ``count`` samples only.
+
+    The compiled path hands out views of a buffer with room for more rows than the batch has.
+    """
+    r = outputs.reactions
+    if r.effort.shape[0] == count:
+        return outputs
+    arrays = (r.force, r.moment, r.force_local, r.moment_local, r.effort)
+    return Outputs(outputs.gripper, Reactions(*(a[:count] for a in arrays)))
+
+
+def _number(value: float) -> str:
+    return 'inf' if not math.isfinite(value) else f'{value:.4g}'

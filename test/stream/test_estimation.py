@@ -1,0 +1,243 @@
+"""Causal and offline Savitzky-Golay derivatives against closed forms and numpy.polyfit."""
+
+from __future__ import annotations
+
+from manip_kinematics.stream import estimation
+from manip_kinematics.stream.estimation import CausalSavitzkyGolay, smooth_derivatives
+import numpy as np
+import pytest
+
+EPOCH = 1.7e9  # s, wall-clock stamps
+RATE = 1000.0  # Hz
+JITTER = 0.3  # fraction of the nominal period, uniform +-
+EXACT = 1e-8  # absolute tolerance for "exact to rounding" (values of order 1..10)
+POLYFIT = 1e-7  # absolute tolerance against numpy.polyfit, first derivative (values ~1e3)
+# POLYFIT_SECOND: the same for the second derivative (values ~1e5-1e6 on ms windows of noise)
+POLYFIT_SECOND = 1e-4
+
+
+def jittered_stamps(count: int, rng: np.random.Generator, start: float = EPOCH) -> np.ndarray:
+    """Nonuniform, increasing stamps at ~RATE starting at ``start``."""
+    steps = (1.0 + rng.uniform(-JITTER, JITTER, count)) / RATE
+    return start + np.cumsum(steps)
+
+
+def test_causal_estimate_is_exact_for_constant_acceleration_with_epoch_stamps() -> None:
+    rng = np.random.default_rng(0)
+    stamps = jittered_stamps(60, rng)
+    local = stamps - EPOCH  # exact: the stamps as float64 are the true sample times
+    acceleration = np.array([2.0, -3.5])
+    velocity0 = np.array([0.4, 1.1])
+    estimator = CausalSavitzkyGolay(dof=2, window=15, order=2)
+    checked = 0
+    for t, tl in zip(stamps, local):
+        x = 0.3 + velocity0 * tl + 0.5 * acceleration * tl**2
+        result = estimator.update(t, x)
+        if result is None:
+            continue
+        np.testing.assert_allclose(result[0], velocity0 + acceleration * tl, rtol=0, atol=EXACT)
+        np.testing.assert_allclose(result[1], acceleration, rtol=0, atol=EXACT)
+        checked += 1
+    assert checked == len(stamps) - 15 + 1
+
+
+def test_causal_estimate_returns_none_until_window_is_full() -> None:
+    estimator = CausalSavitzkyGolay(dof=1, window=5, order=2)
+    results = [estimator.update(0.01 * k, np.array([float(k)])) for k in range(6)]
+    assert [r is None for r in results] == [True, True, True, True, False, False]
+    assert estimator.warm
+
+
+def test_causal_estimate_matches_polyfit_evaluated_at_newest_sample() -> None:
+    rng = np.random.default_rng(1)
+    window, order = 9, 3
+    stamps = jittered_stamps(window, rng, start=0.0)
+    values = rng.normal(size=(window, 2))
+    estimator = CausalSavitzkyGolay(dof=2, window=window, order=order)
+    for t, x in zip(stamps, values):
+        result = estimator.update(t, x)
+    assert result is not None
+    local = stamps - stamps[-1]
+    for j in range(2):
+        poly = np.polynomial.Polynomial.fit(local, values[:, j], order)
+        assert result[0][j] == pytest.approx(poly.deriv(1)(0.0), abs=POLYFIT)
+        assert result[1][j] == pytest.approx(poly.deriv(2)(0.0), abs=POLYFIT_SECOND)
+
+
+def test_duplicate_stamp_replaces_newest_sample_instead_of_dividing_by_zero() -> None:
+    rng = np.random.default_rng(2)
+    window, order = 7, 2
+    stamps = jittered_stamps(window, rng, start=5.0)
+    values = rng.normal(size=(window, 1))
+    replaced = values.copy()
+    replaced[-1] = 0.25
+    merged = CausalSavitzkyGolay(1, window, order)
+    for t, x in zip(stamps, values):
+        merged.update(t, x)
+    result = merged.update(stamps[-1], replaced[-1])  # same stamp, new value
+    assert result is not None and np.all(np.isfinite(result[0])) and np.all(np.isfinite(result[1]))
+    poly = np.polynomial.Polynomial.fit(stamps - stamps[-1], replaced[:, 0], order)
+    assert result[0][0] == pytest.approx(poly.deriv(1)(0.0), abs=POLYFIT)
+    assert result[1][0] == pytest.approx(poly.deriv(2)(0.0), abs=POLYFIT_SECOND)
+
+
+def test_backwards_stamp_restarts_warm_up() -> None:
+    estimator = CausalSavitzkyGolay(dof=1, window=4, order=2)
+    for k in range(5):
+        estimator.update(1.0 + 0.01 * k, np.array([float(k)]))
+    assert estimator.warm
+    assert estimator.update(0.5, np.array([0.0])) is None
+    assert estimator.count == 1
+
+
+def test_reset_requires_a_new_warm_up() -> None:
+    estimator = CausalSavitzkyGolay(dof=1, window=3, order=1)
+    for k in range(3):
+        estimator.update(0.1 * k, np.array([1.0]))
+    estimator.reset()
+    assert not estimator.warm
+    assert estimator.update(1.0, np.array([1.0])) is None
+
+
+def test_order_one_gives_zero_second_derivative_and_exact_slope() -> None:
+    estimator = CausalSavitzkyGolay(dof=1, window=4, order=1)
+    for k in range(4):
+        result = estimator.update(0.1 * k, np.array([2.0 + 3.0 * 0.1 * k]))
+    assert result is not None
+    assert result[0][0] == pytest.approx(3.0, abs=EXACT)
+    assert result[1][0] == 0.0
+
+
+@pytest.mark.parametrize(
+    ('kwargs', 'match'),
+    [({'dof': 0}, 'dof'), ({'dof': 1, 'order': 0}, 'order'),
+     ({'dof': 1, 'window': 3, 'order': 3}, 'window')],
+)
+def test_causal_estimator_rejects_bad_parameters(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        CausalSavitzkyGolay(**kwargs)
+
+
+@pytest.mark.parametrize(
+    ('t', 'x', 'match'),
+    [(np.nan, [1.0], 'finite'), (0.0, [np.inf], 'finite'), (0.0, [1.0, 2.0], 'shape')],
+)
+def test_causal_update_rejects_bad_samples(t: float, x: list, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        CausalSavitzkyGolay(dof=1).update(t, np.array(x))
+
+
+@pytest.mark.parametrize('size', [2, 3, 4, 5, 6])
+def test_small_normal_equation_solver_matches_numpy(size: int) -> None:
+    rng = np.random.default_rng(size)
+    factor = rng.normal(size=(size + 3, size))
+    gram, rhs = factor.T @ factor, rng.normal(size=(size, 2))
+    solution = estimation._cholesky_solve(gram.tolist(), rhs.tolist())
+    assert solution is not None
+    np.testing.assert_allclose(
+        np.array(solution), np.linalg.solve(gram, rhs), rtol=1e-10, atol=1e-12
+    )
+
+
+@pytest.mark.parametrize('size', [3, 4])
+def test_small_normal_equation_solver_refuses_a_singular_matrix(size: int) -> None:
+    factor = np.ones((size + 2, size))  # rank one
+    assert (
+        estimation._cholesky_solve((factor.T @ factor).tolist(), np.ones((size, 2)).tolist())
+        is None
+    )
+
+
+@pytest.mark.parametrize('order', [1, 2, 3, 4, 5])
+def test_causal_weights_match_the_pseudo_inverse_route_for_every_order(order: int) -> None:
+    rng = np.random.default_rng(order)
+    window = order + 6
+    offsets = jittered_stamps(window, rng, start=0.0)
+    offsets -= offsets[-1]
+    span = -offsets[0]
+    fast = estimation._EndpointWeights(order, window)(offsets, span)
+    reference = estimation._derivative_weights(offsets / span, order, span)
+    for row in range(2):
+        scale = max(np.abs(reference[row]).max(), 1.0)
+        np.testing.assert_allclose(fast[row], reference[row], rtol=0, atol=1e-9 * scale)
+
+
+def test_causal_weights_fall_back_to_the_pseudo_inverse_when_stamps_coincide() -> None:
+    # two distinct times: order 2 is underdetermined
+    offsets = np.array([-1.0, -1.0, -1.0, -1.0, 0.0])
+    weights = estimation._EndpointWeights(2, 5)(offsets, 1.0)
+    np.testing.assert_array_equal(weights, estimation._derivative_weights(offsets, 2, 1.0))
+    assert np.all(np.isfinite(weights))
+
+
+# -- offline -------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize('chunk', [20_000, 7], ids=['one_chunk', 'many_chunks'])
+def test_offline_savgol_is_exact_for_cubics_everywhere_including_the_ends(
+    chunk: int, monkeypatch
+) -> None:
+    monkeypatch.setattr(estimation, 'OFFLINE_CHUNK', chunk)
+    rng = np.random.default_rng(3)
+    stamps = jittered_stamps(200, rng)
+    local = stamps - EPOCH
+    # rows: powers 0..3
+    coefficients = np.array([[0.1, -0.2], [1.0, 0.5], [-2.0, 0.3], [4.0, -1.5]])
+    x = sum(coefficients[p] * local[:, None] ** p for p in range(4))
+    dx = sum(p * coefficients[p] * local[:, None] ** (p - 1) for p in range(1, 4))
+    ddx = sum(p * (p - 1) * coefficients[p] * local[:, None] ** (p - 2) for p in range(2, 4))
+    first, second = smooth_derivatives(stamps, x, method='savgol', window=15, order=3)
+    assert first.shape == second.shape == x.shape
+    np.testing.assert_allclose(first, dx, rtol=0, atol=EXACT)
+    np.testing.assert_allclose(second, ddx, rtol=0, atol=EXACT * 10)
+
+
+def test_offline_savgol_matches_centred_polyfit() -> None:
+    rng = np.random.default_rng(4)
+    window, order = 7, 3
+    stamps = jittered_stamps(30, rng, start=0.0)
+    x = rng.normal(size=30)
+    first, second = smooth_derivatives(stamps, x, window=window, order=order)
+    assert first.shape == (30,)
+    for i in (0, 2, 3, 15, 27, 29):
+        start = min(max(i - window // 2, 0), 30 - window)
+        rows = slice(start, start + window)
+        poly = np.polynomial.Polynomial.fit(stamps[rows] - stamps[i], x[rows], order)
+        assert first[i] == pytest.approx(poly.deriv(1)(0.0), abs=POLYFIT)
+        assert second[i] == pytest.approx(poly.deriv(2)(0.0), abs=POLYFIT_SECOND)
+
+
+def test_offline_central_differences_are_exact_for_quadratics_on_nonuniform_stamps() -> None:
+    rng = np.random.default_rng(5)
+    stamps = jittered_stamps(50, rng)
+    local = stamps - EPOCH
+    x = np.stack([1.0 + 2.0 * local - 3.0 * local**2, 0.5 * local**2], axis=1)
+    first, second = smooth_derivatives(stamps, x, method='central')
+    np.testing.assert_allclose(
+        first, np.stack([2.0 - 6.0 * local, local], axis=1), rtol=0, atol=EXACT
+    )
+    np.testing.assert_allclose(second, np.broadcast_to([-6.0, 1.0], x.shape), rtol=0, atol=EXACT)
+
+
+@pytest.mark.parametrize(
+    ('t', 'x', 'kwargs', 'match'),
+    [
+        (np.array([0.0, 0.1, 0.1, 0.2]), np.zeros(4), {'method': 'central'},
+         'strictly increasing'),
+        (np.array([0.0, 0.2, 0.1, 0.3]), np.zeros(4), {'method': 'central'},
+         'strictly increasing'),
+        (np.array([0.0, np.nan, 0.2]), np.zeros(3), {'method': 'central'}, 't must be finite'),
+        (np.arange(5.0), np.array([0.0, 1.0, np.nan, 0.0, 0.0]), {'method': 'central'},
+         'x must be finite'),
+        (np.arange(5.0), np.zeros((4, 2)), {}, 'x must have shape'),
+        (np.arange(5.0)[:, None], np.zeros(5), {}, 't must be 1-D'),
+        (np.arange(20.0), np.zeros(20), {'window': 8}, 'odd'),
+        (np.arange(20.0), np.zeros(20), {'order': 1}, 'order'),
+        (np.arange(5.0), np.zeros(5), {'window': 7}, 'at least window'),
+        (np.arange(2.0), np.zeros(2), {'method': 'central'}, 'at least 3'),
+        (np.arange(20.0), np.zeros(20), {'method': 'spline'}, 'method'),
+    ],
+)
+def test_offline_derivatives_reject_bad_input_with_a_clear_message(t, x, kwargs, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        smooth_derivatives(t, x, **kwargs)
