@@ -177,7 +177,7 @@ def test_the_core_layers_do_not_import_ros():
 
 @pytest.fixture
 def planted(tmp_path: Path) -> Path:
-    """A small package of the same shape, with one violation of each rule."""
+    """Build a small package of the same shape, with one violation of each rule."""
     root = tmp_path / 'manip_kinematics'
     files = {
         '__init__.py': '',
