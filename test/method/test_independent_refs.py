@@ -23,8 +23,9 @@ import numpy as np
 import pinocchio as pin
 from pinocchio.utils import rotate
 import pytest
-from support.independent_model import answers, build_from_dict, link_rotations, rot_x, rot_y, rot_z
+from support.independent_model import build_from_dict, link_rotations, rot_x, rot_y, rot_z
 from support.random_chains import random_chain_dict, random_states, random_trajectory
+from support.reference_pinocchio import PinocchioArm, Reference, reference
 import yaml
 
 FD_STEP = 1e-3
@@ -218,28 +219,9 @@ def _dh_pinocchio(rotate_bodies: bool = True) -> tuple[pin.Model, int]:
     return model, frame
 
 
-def _pinocchio_sample(model: pin.Model, frame: int, q, qd, qdd) -> dict:
-    data = model.createData()
-    pin.forwardKinematics(model, data, q, qd, qdd)
-    pin.updateFramePlacements(model, data)
-    out = {'pose': data.oMf[frame].homogeneous}
-    for suffix, reference in (('', pin.LOCAL_WORLD_ALIGNED), ('_local', pin.LOCAL)):
-        v = pin.getFrameVelocity(model, data, frame, reference)
-        a = pin.getFrameClassicalAcceleration(model, data, frame, reference)
-        out |= {
-            'velocity' + suffix: v.linear,
-            'omega' + suffix: v.angular,
-            'acceleration' + suffix: a.linear,
-            'epsilon' + suffix: a.angular,
-        }
-    out['effort'] = pin.rnea(model, data, q, qd, qdd)
-    n = model.njoints - 1
-    out['rotations'] = np.array([data.oMi[i + 1].rotation for i in range(n)])
-    out['force_local'] = np.array([data.f[i + 1].linear for i in range(n)])
-    out['moment_local'] = np.array([data.f[i + 1].angular for i in range(n)])
-    out['force'] = np.einsum('nij,nj->ni', out['rotations'], out['force_local'])
-    out['moment'] = np.einsum('nij,nj->ni', out['rotations'], out['moment_local'])
-    return out
+def _pinocchio_sample(model: pin.Model, frame: int, q, qd, qdd) -> Reference:
+    """Pinocchio's answers (:func:`support.reference_pinocchio.reference`) of a bare model."""
+    return reference(PinocchioArm(model, model.createData(), frame), q, qd, qdd)
 
 
 DH_SAMPLES = 6
@@ -275,13 +257,13 @@ def test_dh_arm_matches_pinocchio_built_by_hand_from_the_dh_numbers(path: str) -
     for k, (row, sample) in enumerate(index):
         ours = rows[row]
         want = _pinocchio_sample(model, frame, states.q[k], states.qd[k], states.qdd[k])
-        assert np.max(np.abs(ours.gripper.pose[sample] - want['pose'])) < PINOCCHIO_TOLERANCE
-        assert np.max(np.abs(chain.T[k, :, :3, :3] - want['rotations'])) < PINOCCHIO_TOLERANCE
+        assert np.max(np.abs(ours.gripper.pose[sample] - want.pose)) < PINOCCHIO_TOLERANCE
+        assert np.max(np.abs(chain.T[k, :, :3, :3] - want.link_rotations)) < PINOCCHIO_TOLERANCE
         for name in GRIPPER_VECTORS:
-            error = np.max(np.abs(getattr(ours.gripper, name)[sample] - want[name]))
+            error = np.max(np.abs(getattr(ours.gripper, name)[sample] - getattr(want, name)))
             assert error < PINOCCHIO_TOLERANCE, (k, name, error)
         for name in REACTION_FIELDS:
-            error = np.max(np.abs(getattr(ours.reactions, name)[sample] - want[name]))
+            error = np.max(np.abs(getattr(ours.reactions, name)[sample] - getattr(want, name)))
             assert error < PINOCCHIO_TOLERANCE, (k, name, error)
 
 
@@ -300,11 +282,11 @@ def test_dh_link_data_left_unrotated_would_miss_pinocchio() -> None:
     for k in range(2):
         args = (states.q[k], states.qd[k], states.qdd[k])
         assert (
-            np.max(np.abs(ours[k] - _pinocchio_sample(right, frame, *args)['effort']))
+            np.max(np.abs(ours[k] - _pinocchio_sample(right, frame, *args).effort))
             < PINOCCHIO_TOLERANCE
         )
         assert (
-            np.max(np.abs(ours[k] - _pinocchio_sample(wrong, frame, *args)['effort']))
+            np.max(np.abs(ours[k] - _pinocchio_sample(wrong, frame, *args).effort))
             > 1e6 * PINOCCHIO_TOLERANCE
         )
 
@@ -330,7 +312,7 @@ def test_loader_and_core_match_pinocchio_on_a_model_built_without_the_loader(see
     states = random_states(robot, seed=seed, samples=3)
     batch = compute_outputs(robot, states.q, states.qd, states.qdd)
     for k in range(3):
-        want = answers(arm, states.q[k], states.qd[k], states.qdd[k])
+        want = reference(arm, states.q[k], states.qd[k], states.qdd[k])
         single = compute_outputs(robot, states.q[k], states.qd[k], states.qdd[k])
         for ours, sample in ((batch, k), (single, 0)):
             assert np.max(np.abs(ours.gripper.pose[sample] - want.pose)) < PINOCCHIO_TOLERANCE

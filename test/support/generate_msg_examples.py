@@ -37,7 +37,8 @@ import yaml
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # `from support import ...`
 
 from manip_kinematics.wire import output_table as contract  # noqa: E402, I100
-from support.independent_model import answers, build_from_text, IndependentArm  # noqa: E402
+from support.independent_model import build_from_text, IndependentArm  # noqa: E402
+from support.reference_pinocchio import reference  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT_DIR = ROOT / 'msg_examples'
@@ -104,7 +105,7 @@ def topic_entries(
     README's topic table: the gripper topics, one ``reactions/<joint>`` per joint in link axes,
     ``joint_efforts``.
     """
-    ref = answers(model, q, qd, qdd)
+    ref = reference(model, q, qd, qdd)
     stamped_frames = {
         contract.TWIST_STAMPED_TOPIC: model.base_frame,
         contract.ACCEL_STAMPED_TOPIC: model.base_frame,

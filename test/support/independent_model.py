@@ -151,68 +151,6 @@ def build_from_text(text: str) -> IndependentArm:
     return build_from_dict(yaml.safe_load(text))
 
 
-@dataclass
-class Answers:
-    """
-    Pinocchio's answers for one sample.
-
-    Base-frame axes unless ``_local`` (gripper axes for the gripper vectors, link axes for the
-    wrenches); wrenches on link i by link i-1, moment about the joint origin.
-    """
-
-    pose: np.ndarray
-    velocity: np.ndarray
-    omega: np.ndarray
-    acceleration: np.ndarray
-    epsilon: np.ndarray
-    velocity_local: np.ndarray
-    omega_local: np.ndarray
-    acceleration_local: np.ndarray
-    epsilon_local: np.ndarray
-    force_local: np.ndarray
-    moment_local: np.ndarray
-    force: np.ndarray
-    moment: np.ndarray
-    effort: np.ndarray
-    link_rotations: np.ndarray
-
-
-def answers(arm: IndependentArm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Answers:
-    """Gripper motion (frame velocity and classical acceleration) and RNEA wrenches."""
-    model, data = arm.model, arm.data
-    q, qd, qdd = (np.asarray(x, dtype=float) for x in (q, qd, qdd))
-    pin.forwardKinematics(model, data, q, qd, qdd)
-    pin.updateFramePlacements(model, data)
-    world, local = pin.LOCAL_WORLD_ALIGNED, pin.LOCAL
-    v = pin.getFrameVelocity(model, data, arm.gripper_frame, world)
-    a = pin.getFrameClassicalAcceleration(model, data, arm.gripper_frame, world)
-    v_l = pin.getFrameVelocity(model, data, arm.gripper_frame, local)
-    a_l = pin.getFrameClassicalAcceleration(model, data, arm.gripper_frame, local)
-    pose = data.oMf[arm.gripper_frame].homogeneous.copy()
-    effort = pin.rnea(model, data, q, qd, qdd).copy()
-    n = model.njoints - 1
-    rotations = np.array([data.oMi[i + 1].rotation for i in range(n)])
-    force_local = np.array([data.f[i + 1].linear for i in range(n)])
-    moment_local = np.array([data.f[i + 1].angular for i in range(n)])
-    return Answers(
-        pose,
-        v.linear.copy(),
-        v.angular.copy(),
-        a.linear.copy(),
-        a.angular.copy(),
-        v_l.linear.copy(),
-        v_l.angular.copy(),
-        a_l.linear.copy(),
-        a_l.angular.copy(),
-        force_local,
-        moment_local,
-        np.einsum('nij,nj->ni', rotations, force_local),
-        np.einsum('nij,nj->ni', rotations, moment_local),
-        effort,
-        rotations,
-    )
-
-
 def link_rotations(arm: IndependentArm, q: np.ndarray) -> np.ndarray:
     """``R_i(q)`` of every link frame (the joint frame after its motion), ``(n, 3, 3)``."""
     pin.forwardKinematics(arm.model, arm.data, np.asarray(q, dtype=float))

@@ -9,6 +9,7 @@ acceleration) and dynamics (RNEA, joint wrenches ``data.f``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 from manip_kinematics.model.description import JointType, RigidBody, Robot
 from manip_kinematics.wire import output_table as contract
@@ -56,9 +57,11 @@ class Reference:
     """
     Pinocchio's answers for one sample, named like the package's outputs.
 
-    Base-frame axes unless ``_local``.
+    Base-frame axes unless ``_local`` (gripper axes for the gripper vectors, link axes for the
+    wrenches); wrenches on link i by link i-1, moment about the joint origin.
     """
 
+    pose: np.ndarray
     velocity: np.ndarray
     omega: np.ndarray
     acceleration: np.ndarray
@@ -72,26 +75,43 @@ class Reference:
     moment_local: np.ndarray
     force: np.ndarray
     moment: np.ndarray
+    link_rotations: np.ndarray
 
 
-def reference(arm: PinocchioArm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Reference:
-    """Gripper motion and joint wrenches for one sample by Pinocchio."""
+class Arm(Protocol):
+    """A Pinocchio model and data with the gripper centre M as an operational frame."""
+
+    model: pin.Model
+    data: pin.Data
+    gripper_frame: int
+
+
+def reference(arm: Arm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Reference:
+    """
+    Gripper motion and joint wrenches for one sample by Pinocchio alone.
+
+    The one answer builder of the tests, for an arm built from a ``Robot`` (:func:`build`) or
+    from the YAML text without the package's loader
+    (:func:`support.independent_model.build_from_text`): frame velocity and classical
+    acceleration of M, RNEA efforts and the joint wrenches ``data.f``.
+    """
     model, data = arm.model, arm.data
+    q, qd, qdd = (np.asarray(x, dtype=float) for x in (q, qd, qdd))
     pin.forwardKinematics(model, data, q, qd, qdd)
     pin.updateFramePlacements(model, data)
-    world = pin.LOCAL_WORLD_ALIGNED
+    world, local = pin.LOCAL_WORLD_ALIGNED, pin.LOCAL
     v = pin.getFrameVelocity(model, data, arm.gripper_frame, world)
     a = pin.getFrameClassicalAcceleration(model, data, arm.gripper_frame, world)
-    v_local = pin.getFrameVelocity(model, data, arm.gripper_frame, pin.LOCAL)
-    a_local = pin.getFrameClassicalAcceleration(model, data, arm.gripper_frame, pin.LOCAL)
-    tau = pin.rnea(model, data, q, qd, qdd)
+    v_local = pin.getFrameVelocity(model, data, arm.gripper_frame, local)
+    a_local = pin.getFrameClassicalAcceleration(model, data, arm.gripper_frame, local)
+    pose = data.oMf[arm.gripper_frame].homogeneous.copy()
+    effort = pin.rnea(model, data, q, qd, qdd).copy()
     n = model.njoints - 1
+    rotations = np.array([data.oMi[i + 1].rotation for i in range(n)])
     force_local = np.array([data.f[i + 1].linear for i in range(n)])
     moment_local = np.array([data.f[i + 1].angular for i in range(n)])
-    rotations = [data.oMi[i + 1].rotation for i in range(n)]
-    force = np.array([r @ f for r, f in zip(rotations, force_local)])
-    moment = np.array([r @ m for r, m in zip(rotations, moment_local)])
     return Reference(
+        pose,
         v.linear.copy(),
         v.angular.copy(),
         a.linear.copy(),
@@ -100,11 +120,12 @@ def reference(arm: PinocchioArm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray)
         v_local.angular.copy(),
         a_local.linear.copy(),
         a_local.angular.copy(),
-        tau.copy(),
+        effort,
         force_local,
         moment_local,
-        force,
-        moment,
+        np.einsum('nij,nj->ni', rotations, force_local),
+        np.einsum('nij,nj->ni', rotations, moment_local),
+        rotations,
     )
 
 
