@@ -16,8 +16,9 @@ centre of mass ``S_i``.
 
     dT_i/dq_j = T_{j-1} O_j Lambda_j J_j (T_j^-1 T_i) = U_j T_i,   U_j = T_j Lambda_j T_j^-1
 
-for ``j <= i``, and ``dT_i/dq_j = 0`` for ``j > i``. ``U_j`` is joint ``j``'s unit twist in base axes: for a
-revolute joint ``[[ [z_j]x, -[z_j]x p_j ], [0, 0]]``, for a prismatic one ``[[0, z_j], [0, 0]]``.
+for ``j <= i``, and ``dT_i/dq_j = 0`` for ``j > i``. ``U_j`` is joint ``j``'s unit twist in base
+axes: for a revolute joint ``[[ [z_j]x, -[z_j]x p_j ], [0, 0]]``, for a prismatic one
+``[[0, z_j], [0, 0]]``.
 Its rate follows from ``d(T^-1)/dt = -T^-1 Td T^-1``:
 
     Ud_j = Td_j Lambda_j T_j^-1 - T_j Lambda_j T_j^-1 Td_j T_j^-1 = V_j U_j - U_j V_j,
