@@ -76,6 +76,7 @@ from dataclasses import dataclass
 
 from manip_kinematics.arrays import FloatArray
 from manip_kinematics.method.kinematics import chain_motion, joint_generator, skew, vee
+from manip_kinematics.method.kinematics_sample import SampleWork
 from manip_kinematics.method.kinetostatics import link_bodies
 from manip_kinematics.model.description import RigidBody, Robot
 import numpy as np
@@ -163,14 +164,22 @@ def _inverse(T: FloatArray) -> FloatArray:
     return inverse
 
 
-def centre_jacobians(model: DynamicsModel, q: npt.ArrayLike, qd: npt.ArrayLike) -> CentreJacobians:
+def centre_jacobians(
+    model: DynamicsModel, q: npt.ArrayLike, qd: npt.ArrayLike, work: SampleWork | None = None
+) -> CentreJacobians:
     """
     Compute the Jacobians of every link's centre of mass by the matrix method (module doc).
 
-    ``q``, ``qd``: ``(n,)`` or ``(N, n)``.
+    ``q``, ``qd``: ``(n,)`` or ``(N, n)``. ``work``: the caller's one-sample kinematics buffers
+    (:class:`~manip_kinematics.method.kinematics_sample.SampleWork` of the robot), used for one
+    sample instead of building the chain's plan per call.
     """
     q_samples = np.atleast_2d(np.asarray(q, dtype=np.float64))
-    chain = chain_motion(model.robot, q_samples, qd, np.zeros_like(q_samples))
+    qd_samples = np.atleast_2d(np.asarray(qd, dtype=np.float64))
+    if work is not None and q_samples.shape == qd_samples.shape == (1, model.robot.dof):
+        chain = work.run(q_samples, qd_samples, np.zeros_like(q_samples)).chain()
+    else:
+        chain = chain_motion(model.robot, q_samples, qd_samples, np.zeros_like(q_samples))
     T, Td = chain.T, chain.Td  # (N, n, 4, 4)
     T_inv = _inverse(T)
     U = T @ model.generators @ T_inv  # U_j = T_j Lambda_j T_j^-1
@@ -191,17 +200,18 @@ def centre_jacobians(model: DynamicsModel, q: npt.ArrayLike, qd: npt.ArrayLike) 
 
 
 def joint_space_dynamics(
-    model: DynamicsModel, q: npt.ArrayLike, qd: npt.ArrayLike
+    model: DynamicsModel, q: npt.ArrayLike, qd: npt.ArrayLike, work: SampleWork | None = None
 ) -> JointSpaceDynamics:
     """
     Compute ``M``, ``Md``, ``C qd``, ``C^T qd``, ``g`` and ``p = M qd`` (module doc).
 
-    ``model``: :meth:`DynamicsModel.build`; ``q``, ``qd``: ``(n,)`` or ``(N, n)``.
+    ``model``: :meth:`DynamicsModel.build`; ``q``, ``qd``: ``(n,)`` or ``(N, n)``; ``work``: as
+    :func:`centre_jacobians`.
 
     Example: ``joint_space_dynamics(DynamicsModel.build(load_description('ur5e')), q, qd)
     .coriolis_transpose`` is ``C(q, qd)^T qd``, ``(1, 6)`` for one sample.
     """
-    jac = centre_jacobians(model, q, qd)
+    jac = centre_jacobians(model, q, qd, work)
     m = model.masses[None, :, None, None]
     Jv, Jvd, Jw, Jwd = jac.linear, jac.linear_rate, jac.angular, jac.angular_rate
     Jv_t, Jvd_t, Jw_t, Jwd_t = (x.swapaxes(-1, -2) for x in (Jv, Jvd, Jw, Jwd))
@@ -217,7 +227,7 @@ def joint_space_dynamics(
         m * (Jvd_t @ Jv + Jv_t @ Jvd) + Jwd_t @ I_base @ Jw + Jw_t @ I_base @ Jwd
         + Jw_t @ I_rate @ Jw
     ).sum(axis=1)
-    gyroscopic = np.cross(jac.omega, I_omega[..., 0])[..., None]  # omega_i x I_i omega_i
+    gyroscopic = omega_x @ I_omega  # omega_i x I_i omega_i
     coriolis = (m * Jv_t @ Jvd @ qd_col + Jw_t @ (I_base @ Jwd @ qd_col + gyroscopic)).sum(axis=1)
     coriolis_transpose = (m * Jvd_t @ v_s + Jwd_t @ I_omega).sum(axis=1)  # C^T qd
     gravity = -(m * Jv_t @ model.gravity[:, None]).sum(axis=1)  # g = -sum m J_v^T g_vec

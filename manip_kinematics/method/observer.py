@@ -68,6 +68,7 @@ from manip_kinematics.method.external import (
     gripper_jacobian,
     WrenchEstimate,
 )
+from manip_kinematics.method.kinematics_sample import SampleWork
 from manip_kinematics.timestamps import NS_PER_S
 import numpy as np
 import numpy.typing as npt
@@ -174,6 +175,7 @@ class MomentumObserver:
             raise ValueError('invalid observer parameters: ' + '; '.join(map(str, problems)))
         self.model = model
         self.config = config
+        self._work = SampleWork(model.robot)  # one-sample kinematics buffers, ours alone
         self._gain = np.array(config.gain, dtype=np.float64)
         self._reset_gap_ns = int(round(config.reset_gap * NS_PER_S))
         self._state = _ObserverState()
@@ -218,7 +220,7 @@ class MomentumObserver:
         )
         state_finite = bool(np.isfinite(q_row).all() and np.isfinite(qd_row).all())
         if state_finite:
-            terms = joint_space_dynamics(self.model, q_row, qd_row)
+            terms = joint_space_dynamics(self.model, q_row, qd_row, self._work)
             momentum, known = terms.momentum[0], terms.coriolis_transpose[0] - terms.gravity[0]
         else:
             momentum = known = np.zeros(self.model.robot.dof)
