@@ -38,13 +38,27 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Iterator, Sequence
+import contextlib
 from dataclasses import dataclass
+import math
 from pathlib import Path
 import sys
 from typing import Any
 
 from manip_kinematics.arrays import FloatArray
 from manip_kinematics.errors import Problem
+from manip_kinematics.method.dynamics import DynamicsModel
+from manip_kinematics.method.observer import (
+    ContactDetector,
+    ContactThresholds,
+    DEFAULT_GAIN,
+    DEFAULT_RELEASE_RATIO,
+    DEFAULT_THRESHOLD_FACTOR,
+    MomentumObserver,
+    observe,
+    ObserverConfig,
+    ObserverSample,
+)
 from manip_kinematics.method.outputs import compute_outputs, make_workspace, Outputs, WrenchFrame
 from manip_kinematics.model.description import load_description, Robot
 from manip_kinematics.stream.estimation import OFFLINE_METHODS, smooth_derivatives
@@ -54,6 +68,7 @@ from manip_kinematics.tools.bag.common import (
     BagError,
     DEFAULT_CHUNK,
     DEFAULT_DESCRIPTION,
+    IntArray,
     JointSamples,
     ReadStats,
 )
@@ -69,6 +84,7 @@ from manip_kinematics.tools.common import (
     staged_directory,
     ToolError,
 )
+from manip_kinematics.tools.external_estimate import EffortTrack
 from manip_kinematics.tools.external_io import (
     add_tool_wrench_arguments,
     OfflineExternal,
@@ -249,6 +265,152 @@ def _concat(a: JointSamples, b: JointSamples) -> JointSamples:
     )
 
 
+DEFAULT_CALIBRATION_S = 2.0
+"""Free motion at the start of a recording whose residuals set the contact thresholds, s."""
+
+
+@dataclass(frozen=True)
+class ContactOptions:
+    """
+    Collision detection offline: the momentum observer on the measured efforts (docs/contact.md).
+
+    ``gain``: ``K_O`` (1/s), one for every joint or one per joint; ``threshold``: ``high`` per
+    joint (N m or N; one for every joint, or one per joint; ``low = high / 2``), or ``()`` to set
+    them from the first ``calibration`` s of the recording (``high = factor * rms(r)``), which
+    must then be free of contact.
+    """
+
+    gain: tuple[float, ...] = (DEFAULT_GAIN,)
+    threshold: tuple[float, ...] = ()
+    calibration: float = DEFAULT_CALIBRATION_S
+    factor: float = DEFAULT_THRESHOLD_FACTOR
+
+    @staticmethod
+    def _each(values: tuple[float, ...], dof: int) -> tuple[float, ...]:
+        return values * dof if len(values) == 1 else values
+
+    def config(self, dof: int) -> ObserverConfig:
+        """Return the observer's parameters for ``dof`` joints."""
+        return ObserverConfig(self._each(self.gain, dof))
+
+    def thresholds(self, dof: int) -> ContactThresholds | None:
+        """Return the thresholds given by hand, or ``None`` (set from the calibration)."""
+        if not self.threshold:
+            return None
+        high = self._each(self.threshold, dof)
+        return ContactThresholds(high, tuple(DEFAULT_RELEASE_RATIO * h for h in high))
+
+    def problems(self, dof: int) -> list[Problem]:
+        """Return what is wrong, each under its option's name (``observer_gain[2]``)."""
+        found = self.config(dof).problems(dof, prefix='observer_')
+        found = [p for p in found if not p.path.startswith('observer_reset_gap')]
+        given = self.thresholds(dof)
+        if given is not None:
+            found += [Problem(p.path.replace('contact_high', 'contact_threshold'), p.message)
+                      for p in given.problems(dof, prefix='contact_')
+                      if not p.path.startswith('contact_low')]  # low = high / 2
+        elif not (math.isfinite(self.calibration) and self.calibration > 0.0):
+            found.append(Problem('contact_calibration', f'must be > 0 s, got {self.calibration}'))
+        if not (math.isfinite(self.factor) and self.factor > 0.0):
+            found.append(Problem('contact_factor', f'must be > 0, got {self.factor}'))
+        return found
+
+
+class OfflineContact:
+    """
+    The observer and the detector over a recording, chunk by chunk, and its contact intervals.
+
+    The efforts come from a second reader of the topic (:class:`EffortTrack`); a sample without
+    a finite effort for every joint stops the observer's joints until the next one.
+    """
+
+    def __init__(self, path: Path, topic: str, robot: Robot, description: str,
+                 options: ContactOptions) -> None:
+        self.robot, self.options = robot, options
+        self.track = EffortTrack(path, topic, robot, description)
+        self.observer = MomentumObserver(DynamicsModel.build(robot), options.config(robot.dof))
+        given = options.thresholds(robot.dof)
+        self.detector = None if given is None else ContactDetector(given, robot.dof)
+        self._calibration: list[ObserverSample] = []
+        self._first_ns: int | None = None
+        self._open: tuple[int, int, set[int]] | None = None  # first, last stamp, joints
+        self.intervals: list[tuple[int, int, set[int]]] = []
+
+    def __enter__(self) -> OfflineContact:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.track.__exit__(None, None, None)
+
+    def add(self, time_ns: IntArray, q: FloatArray, qd: FloatArray) -> None:
+        """Run the observer over one chunk's samples and the detector over its answers."""
+        found, efforts = self.track.lookup(time_ns)
+        efforts[~found] = np.nan
+        trace = observe(self.observer, time_ns, q, qd, efforts)
+        if self._first_ns is None:
+            self._first_ns = int(time_ns[0])
+        for k, stamp in enumerate(trace.stamps.tolist()):
+            answer = ObserverSample(stamp, trace.external_torque[k], trace.running[k],
+                                    trace.restarts[k])
+            if self.detector is None:
+                self._calibration.append(answer)
+                if stamp - self._first_ns >= self.options.calibration * NS_PER_S:
+                    self._calibrate()
+                continue
+            self._detect(answer)
+
+    def _calibrate(self) -> None:
+        """Set the thresholds from the calibration window and run the detector over it."""
+        running = [a for a in self._calibration if a.running.all()]
+        residuals = np.array([a.external_torque for a in running or self._calibration])
+        thresholds = ContactThresholds.from_free_motion(residuals, self.options.factor,
+                                                        DEFAULT_RELEASE_RATIO)
+        self.detector = ContactDetector(thresholds, self.robot.dof)
+        for answer in self._calibration:
+            self._detect(answer)
+        self._calibration = []
+
+    def _detect(self, answer: ObserverSample) -> None:
+        assert self.detector is not None
+        result = self.detector.push(answer)
+        if result.contact:
+            joints = set(np.flatnonzero(result.exceeding).tolist())
+            if self._open is None:
+                self._open = (result.stamp, result.stamp, joints)
+            else:
+                self._open = (self._open[0], result.stamp, self._open[2] | joints)
+        elif self._open is not None:
+            self.intervals.append(self._open)
+            self._open = None
+
+    def notes(self) -> dict[str, Any]:
+        """Return the summary's notes: the estimator, the thresholds, the contact intervals."""
+        if self.detector is None and self._calibration:
+            self._calibrate()
+        if self._open is not None:
+            self.intervals.append(self._open)
+            self._open = None
+        origin = self._first_ns or 0
+        names = self.robot.joint_names
+        shown = [
+            f'{(first - origin) / NS_PER_S:.3f}-{(last - origin) / NS_PER_S:.3f} s '
+            f'(stamps {first}-{last} ns): ' + ', '.join(names[j] for j in sorted(joints))
+            for first, last, joints in self.intervals
+        ]
+        high = self.detector.thresholds.high if self.detector is not None else ()
+        source = ('given' if self.options.threshold else
+                  f'{self.options.factor:g} x rms of the first {self.options.calibration:g} s')
+        return {
+            'external estimator': 'momentum_observer (K_O '
+                                  + ', '.join(f'{k:g}' for k in self.observer.gain) + ' 1/s)',
+            'contact thresholds': ', '.join(f'{h:.4g}' for h in high) + f' ({source})',
+            'contacts': len(self.intervals),
+            'contact intervals': shown or ['none'],
+            'observer restarts': {c: n for c, n in self.observer.restarts.items() if n},
+            'observer samples without efforts (per joint)': self.observer.stopped.tolist(),
+        }
+
+
 def process_bag(
     bag: Path | str,
     out_dir: Path | str,
@@ -265,13 +427,19 @@ def process_bag(
     limits: StreamConfig = StreamConfig(),
     tool_wrench: ToolWrenchOptions | None = None,
     frame_prefix: str = '',
+    contact: ContactOptions | None = None,
 ) -> Summary:
     """
     Process a JointState bag into ``out_dir`` (module doc); returns the summary.
 
     ``limits``: the magnitude limits a sample must keep (the node's ``limits.max_abs_*``);
     ``tool_wrench``: a constant wrench on the gripper or a bag topic (tools/external_io.py);
-    ``frame_prefix``: prepended to every frame id of the output bag (the node's ``frame_prefix``).
+    ``frame_prefix``: prepended to every frame id of the output bag (the node's ``frame_prefix``);
+    ``contact``: run the momentum observer and collision detection on the measured efforts and
+    report the contact intervals in the summary (:class:`ContactOptions`).
+
+    Example: ``process_bag('run1', 'out', description='ur5e', contact=ContactOptions())
+    .notes['contact intervals']``.
     """
     problems = differentiator.problems() + (
         [Problem('chunk', f'must be >= 1, got {chunk}')] if chunk < 1 else [])
@@ -279,6 +447,8 @@ def process_bag(
     if problems:
         raise ToolError('; '.join(map(option_problem, problems)))
     robot = load_description(description)
+    if contact is not None and contact.problems(robot.dof):
+        raise ToolError('; '.join(map(option_problem, contact.problems(robot.dof))))
     workspace = make_workspace(robot)  # the batch path's plan and link bodies, for every chunk
     bag, out_dir = Path(bag), Path(out_dir)
     inputs = input_paths(bag, description)
@@ -294,7 +464,8 @@ def process_bag(
             with OutputBagWriter(stage / OUTPUT_BAG, robot, wrench_frame,
                                  frame_prefix=frame_prefix) as writer, \
                     OfflineExternal(bag, source.topic, robot, description, tool_wrench,
-                                    writer.bag, frame_prefix) as external:
+                                    writer.bag, frame_prefix) as external, \
+                    _contact(bag, source.topic, robot, description, contact) as contacts:
                 for part in differentiate_chunks(source.chunks(chunk), differentiator, first_ns):
                     s = part.samples
                     outputs = compute_outputs(workspace, s.position, part.qd, part.qdd)
@@ -309,6 +480,8 @@ def process_bag(
                     if external.changes_outputs:
                         series = load_series(outputs, part.t, s.time_ns)
                     writer.write(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
+                    if contacts is not None:
+                        contacts.add(s.time_ns, s.position, part.qd)
                     report.add(
                         series,
                         (
@@ -345,11 +518,23 @@ def process_bag(
         if stats.skipped_at:
             notes['skipped samples (first ones)'] = list(stats.skipped_at)
         notes.update(external.notes())
+        if contacts is not None:
+            notes.update(contacts.notes())
         summary = report.summary('process_bag', str(bag), settings, notes)
         write_summary(summary, stage)
         if plots:
             write_plots(report, summary, stage)
     return summary
+
+
+@contextlib.contextmanager
+def _contact(bag: Path, topic: str, robot: Robot, description: str,
+             options: ContactOptions | None) -> Iterator[OfflineContact | None]:
+    if options is None:
+        yield None
+        return
+    with OfflineContact(bag, topic, robot, description, options) as contacts:
+        yield contacts
 
 
 # --- command line -------------------------------------------------------------------------------
@@ -417,6 +602,21 @@ def build_parser() -> argparse.ArgumentParser:
                         help="prepended to every frame id of the output bag, as the node's "
                              "frame_prefix parameter (plain concatenation, e.g. 'robot1/')")
     add_tool_wrench_arguments(parser, topic=True)
+    parser.add_argument('--contact', action='store_true',
+                        help='run the momentum observer on the measured efforts and report the '
+                             'contact intervals in the summary (docs/contact.md)')
+    parser.add_argument('--observer-gain', type=float, nargs='+', default=[DEFAULT_GAIN],
+                        metavar='K', help='observer gain K_O (1/s): one for every joint or one '
+                                          f'per joint (default {DEFAULT_GAIN:g})')
+    parser.add_argument('--contact-threshold', type=float, nargs='+', default=[], metavar='H',
+                        help='contact thresholds (N m or N): one for every joint or one per '
+                             'joint (default: from the calibration window)')
+    parser.add_argument('--contact-calibration', type=float, default=DEFAULT_CALIBRATION_S,
+                        metavar='S', help='free motion at the start that sets the thresholds, s '
+                                          f'(default {DEFAULT_CALIBRATION_S:g})')
+    parser.add_argument('--contact-factor', type=float, default=DEFAULT_THRESHOLD_FACTOR,
+                        help='threshold = factor x rms of the calibration window '
+                             f'(default {DEFAULT_THRESHOLD_FACTOR:g})')
     return parser
 
 
@@ -453,6 +653,9 @@ def _main(argv: Sequence[str] | None) -> int:
             ),
             tool_wrench=ToolWrenchOptions.from_args(args),
             frame_prefix=args.frame_prefix,
+            contact=ContactOptions(tuple(args.observer_gain), tuple(args.contact_threshold),
+                                   args.contact_calibration, args.contact_factor)
+            if args.contact else None,
         )
     skipped = summary.notes.get('skipped', {})
     if sum(skipped.values()):

@@ -1,0 +1,107 @@
+"""
+process_bag --contact: the contact intervals of a recording, by the momentum observer.
+
+The recording is the contact simulator's (:mod:`support.contact_sim`: Pinocchio's forward
+dynamics of the UR5e with a known force at the gripper, the issue's sensor noise), written as a
+JointState bag with positions, velocities and efforts.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rosbags = pytest.importorskip('rosbags', reason='the offline extra (rosbags) is not installed')
+
+from manip_kinematics.model.description import load_description  # noqa: E402, I100
+from manip_kinematics.tools.common import EXIT_BAD_INPUT  # noqa: E402
+from manip_kinematics.tools.process_bag import (  # noqa: E402
+    ContactOptions,
+    main,
+    process_bag,
+)
+from manip_kinematics.wire import output_table as contract  # noqa: E402
+from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
+from rosbags.typesys import get_typestore, Stores  # noqa: E402
+from support.contact_sim import ContactEvent, Recording, simulate, UR5E_HOME  # noqa: E402
+
+STORE = get_typestore(Stores.ROS2_JAZZY)
+NS = 1_000_000_000
+START_NS = 1_700_000_000 * NS
+CONTACT = ContactEvent(2.5, 3.2, (-12.0, 6.0, -14.0))
+"""About 20 N at the gripper, after the 2 s calibration window."""
+DETECTION_DELAY = 0.020
+"""The 20 N target of issue 22, s."""
+RELEASE_WITHIN = 0.2
+"""The contact interval ends this soon after the force, s."""
+
+
+def write_bag(path: Path, recording: Recording, names: tuple[str, ...]) -> Path:
+    types = STORE.types
+    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    connection = writer.add_connection('/joint_states', contract.JOINT_STATE_TYPE, typestore=STORE)
+    for k, stamp in enumerate((START_NS + recording.stamps).tolist()):
+        header = types['std_msgs/msg/Header'](
+            stamp=types['builtin_interfaces/msg/Time'](sec=stamp // NS, nanosec=stamp % NS),
+            frame_id='')
+        message = types[contract.JOINT_STATE_TYPE](
+            header=header, name=list(names), position=recording.q[k], velocity=recording.qd[k],
+            effort=recording.effort[k])
+        writer.write(connection, stamp + 250_000,
+                     bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE)))
+    writer.close()
+    return path
+
+
+@pytest.fixture(scope='module')
+def contact_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    robot = load_description('ur5e')
+    recording = simulate(robot, 4.0, [CONTACT], seed=2, centre=UR5E_HOME, integrator='euler')
+    return write_bag(tmp_path_factory.mktemp('contact') / 'bag', recording, robot.joint_names)
+
+
+def test_the_summary_reports_the_contact_interval(contact_bag: Path, tmp_path: Path) -> None:
+    summary = process_bag(contact_bag, tmp_path / 'out', description='ur5e', plots=False,
+                          progress=False, contact=ContactOptions())
+    notes = summary.notes
+    assert notes['contacts'] == 1
+    (interval,) = notes['contact intervals']
+    span = interval.split(' s ')[0]
+    start, end = (float(x) for x in span.split('-'))
+    assert CONTACT.start <= start <= CONTACT.start + DETECTION_DELAY
+    assert CONTACT.end - 0.002 <= end <= CONTACT.end + RELEASE_WITHIN
+    assert 'shoulder_lift_joint' in interval
+    assert notes['external estimator'].startswith('momentum_observer (K_O 50, ')
+    assert '8 x rms of the first 2 s' in notes['contact thresholds']
+    assert (tmp_path / 'out' / 'summary.json').read_text(encoding='utf-8').count(
+        'contact intervals') == 1
+
+
+def test_thresholds_by_hand_above_the_contact_report_none(contact_bag: Path,
+                                                          tmp_path: Path) -> None:
+    summary = process_bag(contact_bag, tmp_path / 'out', description='ur5e', plots=False,
+                          progress=False, contact=ContactOptions(threshold=(100.0,)))
+    assert summary.notes['contacts'] == 0
+    assert summary.notes['contact intervals'] == ['none']
+    assert summary.notes['contact thresholds'].startswith('100, 100, 100, 100, 100, 100 (given)')
+
+
+def test_a_bad_observer_gain_is_refused_naming_the_option(contact_bag: Path, tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str],
+                                                          ) -> None:
+    code = main([str(contact_bag), '-o', str(tmp_path / 'out'), '--description', 'ur5e',
+                 '--contact', '--observer-gain', '50', '50', '0', '50', '50', '50', '--quiet'])
+    assert code == EXIT_BAD_INPUT
+    assert '--observer-gain[2] must be a number in (0, 10000]' in capsys.readouterr().err
+    assert not (tmp_path / 'out').exists()
+
+
+def test_contact_options_name_each_bad_option() -> None:
+    problems = ContactOptions(gain=(50.0, 50.0), threshold=(1.0, -1.0), factor=0.0).problems(6)
+    paths = [p.path for p in problems]
+    assert paths == ['observer_gain', 'contact_threshold', 'contact_threshold[1]',
+                     'contact_factor']
+    assert np.all([p.message for p in problems])
