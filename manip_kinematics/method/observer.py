@@ -456,6 +456,76 @@ class ContactDetector:
         return ContactSample(answer.stamp, now, self._on.copy(), onset)
 
 
+class CalibratingDetector:
+    """
+    A :class:`ContactDetector` whose thresholds are given, or set from the first answers.
+
+    With ``thresholds`` ``None``, the answers of the first ``calibration`` seconds (which must
+    be free motion) set them (:meth:`ContactThresholds.from_free_motion` with ``factor`` and
+    ``release_ratio``, over the samples where every joint runs); until then :meth:`push`
+    returns ``None``. ``calibration``, ``factor`` and the given thresholds are checked here
+    (``ValueError`` naming ``contact.calibration``, ``contact.factor``, ``contact.high[i]``).
+    """
+
+    def __init__(
+        self,
+        dof: int,
+        thresholds: ContactThresholds | None = None,
+        calibration: float = 2.0,
+        factor: float = DEFAULT_THRESHOLD_FACTOR,
+        release_ratio: float = DEFAULT_RELEASE_RATIO,
+    ) -> None:
+        problems = []
+        if thresholds is None:
+            if not (_is_number(calibration) and math.isfinite(calibration) and calibration > 0):
+                problems.append(Problem('contact.calibration', f'must be a number > 0 s, got '
+                                                               f'{calibration!r}'))
+            if not (_is_number(factor) and math.isfinite(factor) and factor > 0):
+                problems.append(Problem('contact.factor', f'must be a number > 0, got '
+                                                          f'{factor!r}'))
+        else:
+            problems += thresholds.problems(dof)
+        if problems:
+            raise ValueError('invalid contact thresholds: ' + '; '.join(map(str, problems)))
+        self.dof = dof
+        self.calibration_ns = int(round(calibration * NS_PER_S))
+        self.factor, self.release_ratio = factor, release_ratio
+        self.detector = None if thresholds is None else ContactDetector(thresholds, dof)
+        self._first: int | None = None
+        self._seen: list[FloatArray] = []
+
+    @property
+    def calibrating(self) -> bool:
+        """Whether the thresholds are still being set."""
+        return self.detector is None
+
+    def push(self, answer: ObserverSample) -> ContactSample | None:
+        """Return the detector's answer, or ``None`` while calibrating."""
+        if self.detector is not None:
+            return self.detector.push(answer)
+        if self._first is None:
+            self._first = answer.stamp
+        if answer.running.all():
+            self._seen.append(answer.external_torque)
+        if answer.stamp - self._first >= self.calibration_ns:
+            self.finish()
+        return None
+
+    def finish(self) -> None:
+        """Set the thresholds from what was seen so far (nothing seen: stay calibrating)."""
+        if self.detector is None and self._seen:
+            thresholds = ContactThresholds.from_free_motion(
+                np.array(self._seen), self.factor, self.release_ratio
+            )
+            self.detector = ContactDetector(thresholds, self.dof)
+            self._seen = []
+
+    @property
+    def contacts(self) -> int:
+        """Contact onsets so far."""
+        return 0 if self.detector is None else self.detector.contacts
+
+
 def contact_intervals(
     stamps: npt.ArrayLike, contact: npt.ArrayLike
 ) -> list[tuple[int, int]]:

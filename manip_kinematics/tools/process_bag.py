@@ -49,7 +49,7 @@ from manip_kinematics.arrays import FloatArray
 from manip_kinematics.errors import Problem
 from manip_kinematics.method.dynamics import DynamicsModel
 from manip_kinematics.method.observer import (
-    ContactDetector,
+    CalibratingDetector,
     ContactThresholds,
     DEFAULT_GAIN,
     DEFAULT_RELEASE_RATIO,
@@ -321,7 +321,8 @@ class OfflineContact:
     The observer and the detector over a recording, chunk by chunk, and its contact intervals.
 
     The efforts come from a second reader of the topic (:class:`EffortTrack`); a sample without
-    a finite effort for every joint stops the observer's joints until the next one.
+    a finite effort for every joint stops the observer's joints until the next one. Without
+    thresholds by hand, the first ``calibration`` seconds set them and see no contact.
     """
 
     def __init__(self, path: Path, topic: str, robot: Robot, description: str,
@@ -329,9 +330,8 @@ class OfflineContact:
         self.robot, self.options = robot, options
         self.track = EffortTrack(path, topic, robot, description)
         self.observer = MomentumObserver(DynamicsModel.build(robot), options.config(robot.dof))
-        given = options.thresholds(robot.dof)
-        self.detector = None if given is None else ContactDetector(given, robot.dof)
-        self._calibration: list[ObserverSample] = []
+        self.detector = CalibratingDetector(robot.dof, options.thresholds(robot.dof),
+                                            options.calibration, options.factor)
         self._first_ns: int | None = None
         self._open: tuple[int, int, set[int]] | None = None  # first, last stamp, joints
         self.intervals: list[tuple[int, int, set[int]]] = []
@@ -350,43 +350,21 @@ class OfflineContact:
         if self._first_ns is None:
             self._first_ns = int(time_ns[0])
         for k, stamp in enumerate(trace.stamps.tolist()):
-            answer = ObserverSample(stamp, trace.external_torque[k], trace.running[k],
-                                    trace.restarts[k])
-            if self.detector is None:
-                self._calibration.append(answer)
-                if stamp - self._first_ns >= self.options.calibration * NS_PER_S:
-                    self._calibrate()
-                continue
-            self._detect(answer)
-
-    def _calibrate(self) -> None:
-        """Set the thresholds from the calibration window and run the detector over it."""
-        running = [a for a in self._calibration if a.running.all()]
-        residuals = np.array([a.external_torque for a in running or self._calibration])
-        thresholds = ContactThresholds.from_free_motion(residuals, self.options.factor,
-                                                        DEFAULT_RELEASE_RATIO)
-        self.detector = ContactDetector(thresholds, self.robot.dof)
-        for answer in self._calibration:
-            self._detect(answer)
-        self._calibration = []
-
-    def _detect(self, answer: ObserverSample) -> None:
-        assert self.detector is not None
-        result = self.detector.push(answer)
-        if result.contact:
-            joints = set(np.flatnonzero(result.exceeding).tolist())
-            if self._open is None:
-                self._open = (result.stamp, result.stamp, joints)
-            else:
-                self._open = (self._open[0], result.stamp, self._open[2] | joints)
-        elif self._open is not None:
-            self.intervals.append(self._open)
-            self._open = None
+            result = self.detector.push(ObserverSample(
+                stamp, trace.external_torque[k], trace.running[k], trace.restarts[k]))
+            if result is not None and result.contact:
+                joints = set(np.flatnonzero(result.exceeding).tolist())
+                if self._open is None:
+                    self._open = (stamp, stamp, joints)
+                else:
+                    self._open = (self._open[0], stamp, self._open[2] | joints)
+            elif self._open is not None:
+                self.intervals.append(self._open)
+                self._open = None
 
     def notes(self) -> dict[str, Any]:
         """Return the summary's notes: the estimator, the thresholds, the contact intervals."""
-        if self.detector is None and self._calibration:
-            self._calibrate()
+        self.detector.finish()
         if self._open is not None:
             self.intervals.append(self._open)
             self._open = None
@@ -397,7 +375,8 @@ class OfflineContact:
             f'(stamps {first}-{last} ns): ' + ', '.join(names[j] for j in sorted(joints))
             for first, last, joints in self.intervals
         ]
-        high = self.detector.thresholds.high if self.detector is not None else ()
+        detector = self.detector.detector
+        high = detector.thresholds.high if detector is not None else ()
         source = ('given' if self.options.threshold else
                   f'{self.options.factor:g} x rms of the first {self.options.calibration:g} s')
         return {

@@ -13,6 +13,7 @@ import math
 
 from manip_kinematics.method.dynamics import DynamicsModel
 from manip_kinematics.method.observer import (
+    CalibratingDetector,
     contact_intervals,
     ContactDetector,
     ContactSample,
@@ -417,3 +418,26 @@ def test_contact_intervals_are_the_runs_of_contact() -> None:
     assert contact_intervals(range(6), [0, 1, 1, 0, 1, 0]) == [(1, 2), (4, 4)]
     assert contact_intervals(range(3), [1, 1, 1]) == [(0, 2)]
     assert contact_intervals(range(3), [0, 0, 0]) == []
+
+
+def test_calibrating_detector_sets_thresholds_from_the_first_seconds() -> None:
+    detector = CalibratingDetector(1, calibration=0.01, factor=2.0, release_ratio=0.5)
+    noise = [0.1, -0.1] * 3  # rms 0.1: high = 0.2, low = 0.1
+    answers = [detector.push(sample(k * STEP_NS, [value])) for k, value in enumerate(noise)]
+    assert answers[:5] == [None] * 5 and not detector.calibrating  # 10 ms reached at sample 5
+    assert detector.detector is not None
+    assert detector.detector.thresholds.high == pytest.approx((0.2,))
+    assert detector.detector.thresholds.low == pytest.approx((0.1,))
+    later = [detector.push(sample((6 + k) * STEP_NS, [v])) for k, v in enumerate([0.25, 0.05])]
+    assert [a.contact for a in later if a is not None] == [True, False]
+    assert detector.contacts == 1
+
+
+@pytest.mark.parametrize('options, key', [
+    ({'calibration': 0.0}, r'contact\.calibration'),
+    ({'factor': -1.0}, r'contact\.factor'),
+    ({'thresholds': ContactThresholds((1.0,), (2.0,))}, r'contact\.low\[0\]'),
+])
+def test_calibrating_detector_refuses_bad_options_by_name(options: dict, key: str) -> None:
+    with pytest.raises(ValueError, match=key):
+        CalibratingDetector(1, **options)
