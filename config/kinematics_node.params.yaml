@@ -38,6 +38,15 @@
       enabled: false                 # subscribe to tool_wrench (WrenchStamped, best effort)
       convention: on_gripper         # on_gripper (environment on gripper) | by_gripper (its negative)
 
+    # --- external torques and contact (docs/contact.md) ---
+    external_estimator: residual     # residual (model with estimated accelerations) | momentum_observer
+    observer:
+      gain: [50.0]                   # K_O (1/s): one for every joint, or one per joint
+    contact:
+      threshold: [0.0]               # N m or N, one or one per joint; [0.0]: from the calibration
+      calibration: 2.0               # s of free motion after start-up that set the thresholds
+      factor: 8.0                    # threshold = factor x rms of tau_ext over the calibration
+
     # --- JointState stream: estimator, merging, time, limits ---
     estimator:
       window: 15                     # samples in the causal Savitzky-Golay fit

@@ -20,10 +20,20 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from manip_kinematics.arrays import FloatArray
+from manip_kinematics.errors import Problem
+from manip_kinematics.method.dynamics import DynamicsModel
 from manip_kinematics.method.external import WrenchConvention
+from manip_kinematics.method.observer import (
+    CalibratingDetector,
+    ContactThresholds,
+    DEFAULT_RELEASE_RATIO,
+    MomentumObserver,
+    ObserverConfig,
+)
 from manip_kinematics.method.outputs import Outputs
 from manip_kinematics.model.description import Robot
 from manip_kinematics.ros.messages import diagnostic_status, ExternalOutputMessages, MESSAGE_TYPES
+from manip_kinematics.ros.params import ParameterError
 from manip_kinematics.stream.external_loads import (
     ExternalLoads,
     parse_wrench_stamped,
@@ -72,7 +82,9 @@ class ExternalWiring:
         if settings['tool_wrench.enabled']:
             tool = ToolWrenchBuffer(robot, round(max_age_s * 1e9), max_abs, frame_prefix)
         topics = selected_topics(external_topics(robot, frame_prefix), settings)
-        self.loads = ExternalLoads(robot, tool, convention, estimate=bool(topics))
+        observer, detector = observer_of(robot, settings)
+        self.loads = ExternalLoads(robot, tool, convention, estimate=bool(topics),
+                                   observer=observer, detector=detector)
         #: Whether inputs with efforts need the Python path: the estimate from them is published.
         self.estimates = bool(topics)
         self.topics = topics
@@ -176,7 +188,7 @@ class ExternalWiring:
         sample's ``effort``.
         """
         loads = self.loads
-        if loads.tool is None:
+        if loads.tool is None and loads.observer is None:
             for sample in samples:
                 if sample.effort is not None:
                     break
@@ -186,8 +198,9 @@ class ExternalWiring:
                 return outputs
         efforts = [s.effort for s in samples]
         q = np.stack([s.q for s in samples])
+        qd = np.stack([s.qd for s in samples])
         stamps = [stamp_ns(s) for s in samples]
-        outputs, self._estimates = loads.apply(outputs, q, stamps, efforts)
+        outputs, self._estimates = loads.apply(outputs, q, stamps, efforts, qd)
         self.pending = bool(self._publishers) and any(e is not None for e in self._estimates)
         return outputs
 
@@ -230,4 +243,42 @@ class ExternalWiring:
             )
         if self.topics:
             parts.append(f'external wrench estimated for {self.loads.fit.estimates} samples')
+        if self.loads.detector is not None:
+            parts.append(f'{self.loads.detector.contacts} contacts')
         return '; '.join(parts) or 'off'
+
+
+def _each(values: list[float], dof: int) -> tuple[float, ...]:
+    return tuple(values) * dof if len(values) == 1 else tuple(values)
+
+
+def observer_of(
+    robot: Robot, settings: dict[str, Any]
+) -> tuple[MomentumObserver | None, CalibratingDetector | None]:
+    """
+    Return the momentum observer and the contact detector the parameters ask for, or ``None``s.
+
+    ``settings``: the values of :data:`~manip_kinematics.ros.params.EXTERNAL_SPECS`;
+    :class:`~manip_kinematics.ros.params.ParameterError` naming each bad one
+    (``observer.gain[2]``, ``contact.threshold[1]``).
+    """
+    if settings['external_estimator'] != 'momentum_observer':
+        return None, None
+    dof = robot.dof
+    config = ObserverConfig(_each(list(settings['observer.gain']), dof))
+    problems = [p for p in config.problems(dof) if p.path != 'observer.reset_gap']
+    given = list(settings['contact.threshold'])
+    thresholds = None
+    if given != [0.0]:
+        high = _each(given, dof)
+        thresholds = ContactThresholds(high, tuple(DEFAULT_RELEASE_RATIO * h for h in high))
+        problems += [Problem(p.path.replace('contact.high', 'contact.threshold'), p.message)
+                     for p in thresholds.problems(dof) if not p.path.startswith('contact.low')]
+    if problems:
+        raise ParameterError(problems)
+    try:
+        detector = CalibratingDetector(dof, thresholds, float(settings['contact.calibration']),
+                                       float(settings['contact.factor']))
+    except ValueError as error:  # contact.calibration or contact.factor, named
+        raise ParameterError([str(error)]) from None
+    return MomentumObserver(DynamicsModel.build(robot), config), detector

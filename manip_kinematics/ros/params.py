@@ -25,6 +25,7 @@ import math
 from typing import Any
 
 from manip_kinematics.errors import Problem, ProblemsError
+from manip_kinematics.method.observer import DEFAULT_GAIN, DEFAULT_THRESHOLD_FACTOR, MAX_GAIN
 from manip_kinematics.model.description import RigidBody
 from manip_kinematics.model.payload import (
     INERTIA_TERMS,
@@ -41,7 +42,8 @@ from rclpy.parameter import Parameter
 #: Public names; the payload parameters' names and values are re-exported from
 #: :mod:`.payload_params`.
 __all__ = [
-    'COMPUTE_PATH_CHOICES', 'EXECUTOR_CHOICES', 'EXTERNAL_SPECS', 'INPUT_QOS_CHOICES',
+    'COMPUTE_PATH_CHOICES', 'ESTIMATOR_CHOICES', 'EXECUTOR_CHOICES', 'EXTERNAL_SPECS',
+    'INPUT_QOS_CHOICES',
     'OFF_CHAIN_CHOICES', 'OUTPUT_SPECS', 'SOURCE_SPECS', 'STREAM_PARAMETERS',
     'WRENCH_CONVENTIONS', 'WRENCH_FRAMES', 'ParameterError', 'ParameterSpec', 'ParameterValue',
     'declare', 'gate_specs', 'integer_widening', 'payload_specs', 'stream_specs', 'widened',
@@ -266,6 +268,7 @@ OUTPUT_SPECS: tuple[ParameterSpec, ...] = (
 )
 
 WRENCH_CONVENTIONS = ('on_gripper', 'by_gripper')
+ESTIMATOR_CHOICES = ('residual', 'momentum_observer')
 
 #: Loads from outside the arm (issue 14, docs/external_loads.md): the tool_wrench input and the
 #: outputs of the external wrench estimate. Read-only after start-up.
@@ -279,6 +282,26 @@ EXTERNAL_SPECS: tuple[ParameterSpec, ...] = (
                   "(the gripper's wrench on the environment; its negative).",
                   choices=WRENCH_CONVENTIONS),
     *gate_specs(estimate=True),  # publish_external_wrench, publish_effort_residual
+    # issue 22, docs/contact.md
+    ParameterSpec('external_estimator', 'residual',
+                  'How gripper/external_wrench and joint_efforts_residual are estimated: residual '
+                  '(measured minus model efforts, with the estimated accelerations) or '
+                  'momentum_observer (no accelerations; tau_ext through a first-order filter of '
+                  'gain observer.gain, with collision detection on /diagnostics).',
+                  choices=ESTIMATOR_CHOICES),
+    ParameterSpec('observer.gain', [DEFAULT_GAIN],
+                  'Momentum observer gain K_O (1/s): one number for every joint, or one per '
+                  f'joint, each in (0, {MAX_GAIN:g}].'),
+    ParameterSpec('contact.threshold', [0.0],
+                  'Contact when |tau_ext| of a joint exceeds this (N m or N; off below half of '
+                  'it): one number for every joint, or one per joint; [0.0]: set from the first '
+                  'contact.calibration s of free motion (contact.factor x rms).'),
+    ParameterSpec('contact.calibration', 2.0,
+                  'Free motion after start-up that sets the contact thresholds (s).',
+                  range=(0.0, 3600.0)),
+    ParameterSpec('contact.factor', DEFAULT_THRESHOLD_FACTOR,
+                  'Contact threshold = factor x rms of tau_ext over the calibration.',
+                  range=(0.0, 1e6)),
 )
 
 #: Ranges of the stream parameters (their defaults come from ``StreamConfig``).

@@ -22,6 +22,13 @@ The estimate (:class:`ExternalLoads`) is made for every sample whose JointState 
 effort for every joint: the residual ``tau_meas - tau_model`` against the model *without* the
 tool wrench (the arm's motion, weight and payload), so that ``gripper/external_wrench`` estimates
 the whole external wrench and can be compared with a wrist sensor's reading.
+
+With a :class:`~manip_kinematics.method.observer.MomentumObserver` (``external_estimator``
+``momentum_observer``, docs/contact.md) the residual is ``-tau_ext`` of the observer instead,
+which needs no accelerations: every sample is fed to it (a sample without efforts stops its
+joints until the next one with efforts), and a sample gets an estimate when it has efforts and
+every joint of the observer runs. A :class:`~manip_kinematics.method.observer.CalibratingDetector`
+on the observer's answers counts the contacts (/diagnostics).
 """
 
 from __future__ import annotations
@@ -45,6 +52,11 @@ from manip_kinematics.method.external import (
     WrenchEstimate,
 )
 from manip_kinematics.method.kinetostatics import Reactions
+from manip_kinematics.method.observer import (
+    CalibratingDetector,
+    ContactSample,
+    MomentumObserver,
+)
 from manip_kinematics.method.outputs import Outputs
 from manip_kinematics.model.description import Robot
 from manip_kinematics.wire.cdr import CDR_HEADER_SIZE, CDR_LITTLE_ENDIAN
@@ -229,6 +241,14 @@ class SampleEstimate:
 
 
 @dataclass
+class _Observed:
+    """What the momentum observer and the detector did, for /diagnostics."""
+
+    not_running: int = 0  # samples with efforts but a joint of the observer not running
+    last: ContactSample | None = None
+
+
+@dataclass
 class _Fit:
     """The newest fit's figures for /diagnostics."""
 
@@ -256,11 +276,16 @@ class ExternalLoads:
         tool: ToolWrenchBuffer | None,
         convention: WrenchConvention = WrenchConvention.ON_GRIPPER,
         estimate: bool = True,
+        observer: MomentumObserver | None = None,
+        detector: CalibratingDetector | None = None,
     ) -> None:
         self.robot = robot
         self.tool = tool
         self.convention = convention
         self.estimate = estimate
+        self.observer = observer
+        self.detector = detector
+        self.observed = _Observed()
         self.fit = _Fit()
 
     @property
@@ -274,13 +299,15 @@ class ExternalLoads:
         q: FloatArray,
         stamps_ns: list[int],
         efforts: list[FloatArray | None],
+        qd: FloatArray | None = None,
     ) -> tuple[Outputs, list[SampleEstimate | None]]:
         """
         Return ``outputs`` with the tool wrench added, and the external wrench estimates.
 
         For ``N`` samples (joint positions ``q`` ``(N, n)``, their stamps and measured efforts):
         the tool wrench is added where one is used; the estimate is made for each sample whose
-        efforts were measured (``None`` elsewhere).
+        efforts were measured (``None`` elsewhere). ``qd`` ``(N, n)``: the velocities, which the
+        momentum observer needs.
         """
         count = len(stamps_ns)
         chosen = (
@@ -290,12 +317,17 @@ class ExternalLoads:
         if self.estimate:
             self.fit.without_efforts += count - len(measured)
         estimates: list[SampleEstimate | None] = [None] * count
+        observed = None
+        if self.observer is not None and self.estimate:
+            if qd is None:
+                raise ValueError('qd: the momentum observer needs the velocities')
+            measured, observed = self._observe(q, qd, stamps_ns, efforts)
         if not measured and all(w is None for w in chosen):
             return outputs, estimates
         outputs = _first_samples(outputs, count)
         frames = chain_frames(self.robot, q)
         if measured:
-            self._estimate(frames, outputs, measured, efforts, estimates)
+            self._estimate(frames, outputs, measured, efforts, estimates, observed)
         if any(w is not None for w in chosen):
             external = np.zeros((count, 6))
             for k, wrench in enumerate(chosen):
@@ -315,15 +347,21 @@ class ExternalLoads:
         measured: list[int],
         efforts: list[FloatArray | None],
         estimates: list[SampleEstimate | None],
+        observed: FloatArray | None = None,
     ) -> None:
-        """Fit the samples ``measured``, against the model without the tool wrench."""
+        """
+        Fit the samples ``measured``, against the model without the tool wrench.
+
+        ``observed``: the observer's ``-tau_ext`` of those samples ``(len(measured), n)``, the
+        residual to fit instead of ``tau_meas - tau_model``.
+        """
         rows = np.asarray(measured, dtype=np.intp)
         picked = ChainFrames(frames.link[rows], frames.gripper[rows])
         jacobian = gripper_jacobian(self.robot, picked, in_gripper_axes=True)
-        measured_efforts = np.array([efforts[k] for k in measured])
-        result = estimate_external_wrench(
-            jacobian, measured_efforts - outputs.reactions.effort[rows]
-        )
+        if observed is None:
+            measured_efforts = np.array([efforts[k] for k in measured])
+            observed = measured_efforts - outputs.reactions.effort[rows]
+        result = estimate_external_wrench(jacobian, observed)
         fit = self.fit
         for i, k in enumerate(measured):
             wrench, residual = result.wrench[i], result.effort_residual[i]
@@ -338,6 +376,36 @@ class ExternalLoads:
             if result.damping[i] > 0.0:
                 fit.damped += 1
                 fit.period_damped += 1
+
+    def _observe(
+        self, q: FloatArray, qd: FloatArray, stamps_ns: list[int],
+        efforts: list[FloatArray | None],
+    ) -> tuple[list[int], FloatArray]:
+        """
+        Feed every sample to the observer and the detector (module doc).
+
+        Returns the samples to estimate (efforts measured, every joint running) and their
+        residuals ``-tau_ext``.
+        """
+        observer = self.observer
+        assert observer is not None
+        missing = np.full(self.robot.dof, np.nan)
+        rows, residuals = [], []
+        for k, stamp in enumerate(stamps_ns):
+            effort = efforts[k]
+            answer = observer.push(stamp, q[k], qd[k], missing if effort is None else effort)
+            if self.detector is not None:
+                result = self.detector.push(answer)
+                if result is not None:
+                    self.observed.last = result
+            if effort is None:
+                continue
+            if not answer.running.all():
+                self.observed.not_running += 1
+                continue
+            rows.append(k)
+            residuals.append(-answer.external_torque)
+        return rows, np.array(residuals).reshape(len(rows), self.robot.dof)
 
     # -- diagnostics --------------------------------------------------------------------------
 
@@ -392,7 +460,38 @@ class ExternalLoads:
             ('estimates withheld (not finite)', fit.non_finite),
             ('estimates damped (near a singularity)', fit.damped),
         ]
-        return values + self._fit_values()
+        return values + self._observer_values() + self._fit_values()
+
+    def _observer_values(self) -> list[tuple[str, object]]:
+        observer = self.observer
+        if observer is None:
+            return [('external estimator', 'residual (measured minus model efforts)')]
+        names = self.robot.joint_names
+        values: list[tuple[str, object]] = [
+            ('external estimator',
+             'momentum_observer (K_O ' + ', '.join(f'{k:g}' for k in observer.gain) + ' 1/s)'),
+            ('observer restarts', ', '.join(f'{c} {n}' for c, n in observer.restarts.items())),
+            ('observer samples stopped (non-finite effort)',
+             ', '.join(f'{name} {n}' for name, n in zip(names, observer.stopped.tolist()))),
+            ('estimates withheld (observer restarting)', self.observed.not_running),
+        ]
+        detector = self.detector
+        if detector is None:
+            return values
+        last = self.observed.last
+        if detector.detector is None:
+            state = 'calibrating the thresholds'
+        elif last is not None and last.contact:
+            state = 'in contact: ' + ', '.join(n for n, on in zip(names, last.exceeding) if on)
+        else:
+            state = 'no contact'
+        high = detector.detector.thresholds.high if detector.detector is not None else ()
+        values += [
+            ('contact', state),
+            ('contacts', detector.contacts),
+            ('contact thresholds', ', '.join(f'{h:.4g}' for h in high) or 'not set yet'),
+        ]
+        return values
 
     def _fit_values(self) -> list[tuple[str, object]]:
         fit, dof = self.fit, self.robot.dof
