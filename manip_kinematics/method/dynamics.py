@@ -236,3 +236,47 @@ def joint_space_dynamics(
         mass_matrix, mass_matrix_rate, coriolis[..., 0], coriolis_transpose[..., 0],
         gravity[..., 0], momentum[..., 0],
     )
+
+
+@dataclass(frozen=True)
+class MomentumTerms:
+    """
+    What the momentum observer needs of one or ``N`` samples, ``(N, n)`` each (module doc).
+
+    ``momentum`` ``p = M qd``, ``coriolis_transpose`` ``C^T qd``, ``gravity`` ``g``.
+    """
+
+    momentum: FloatArray
+    coriolis_transpose: FloatArray
+    gravity: FloatArray
+
+
+def momentum_terms(
+    model: DynamicsModel, q: npt.ArrayLike, qd: npt.ArrayLike, work: SampleWork | None = None
+) -> MomentumTerms:
+    """
+    Compute ``p = M qd``, ``C^T qd`` and ``g`` without forming ``M`` or ``Md``.
+
+    With each link's momentum ``h_i = [m_i v_S,i; I_i omega_i]`` (about its centre of mass,
+    base axes) and ``J_i = [J_v,i; J_w,i]`` (6 x n), ``v_S,i = J_v,i qd`` and
+    ``omega_i = J_w,i qd`` give
+
+        p      = M qd = sum_i J_i^T h_i,
+        C^T qd = sum_i Jd_i^T h_i                      (module doc),
+        g      = -sum_i m_i J_v,i^T g_vec.
+
+    ``work``: as :func:`centre_jacobians`. Example: ``momentum_terms(model, q, qd).momentum`` is
+    ``joint_space_dynamics(model, q, qd).momentum``, at a fraction of the cost.
+    """
+    jac = centre_jacobians(model, q, qd, work)
+    m = model.masses[None, :, None]
+    R = jac.rotation
+    I_base = R @ model.inertias @ R.swapaxes(-1, -2)  # I_i = R_i I_S,i R_i^T
+    h = np.concatenate((m * jac.velocity, (I_base @ jac.omega[..., None])[..., 0]), axis=-1)
+    J = np.concatenate((jac.linear, jac.angular), axis=-2)  # (N, n, 6, n)
+    Jd = np.concatenate((jac.linear_rate, jac.angular_rate), axis=-2)
+    momentum = (h[:, :, None, :] @ J)[:, :, 0].sum(axis=1)  # sum_i J_i^T h_i
+    coriolis_transpose = (h[:, :, None, :] @ Jd)[:, :, 0].sum(axis=1)  # sum_i Jd_i^T h_i
+    weight = m * model.gravity  # m_i g_vec, (1, n, 3) -> broadcast over samples
+    gravity = -(weight[:, :, None, :] @ jac.linear)[:, :, 0].sum(axis=1)
+    return MomentumTerms(momentum, coriolis_transpose, gravity)

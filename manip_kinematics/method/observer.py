@@ -61,7 +61,7 @@ import math
 
 from manip_kinematics.arrays import FloatArray
 from manip_kinematics.errors import Problem
-from manip_kinematics.method.dynamics import DynamicsModel, joint_space_dynamics
+from manip_kinematics.method.dynamics import DynamicsModel, momentum_terms
 from manip_kinematics.method.external import (
     chain_frames,
     estimate_external_wrench,
@@ -220,7 +220,7 @@ class MomentumObserver:
         )
         state_finite = bool(np.isfinite(q_row).all() and np.isfinite(qd_row).all())
         if state_finite:
-            terms = joint_space_dynamics(self.model, q_row, qd_row, self._work)
+            terms = momentum_terms(self.model, q_row, qd_row, self._work)
             momentum, known = terms.momentum[0], terms.coriolis_transpose[0] - terms.gravity[0]
         else:
             momentum = known = np.zeros(self.model.robot.dof)
@@ -321,7 +321,7 @@ def observe(
     restarts: list[str | None] = []
     for start in range(0, samples, BATCH_CHUNK):
         part = slice(start, start + BATCH_CHUNK)
-        terms = joint_space_dynamics(observer.model, q_safe[part], qd_safe[part])
+        terms = momentum_terms(observer.model, q_safe[part], qd_safe[part])
         known = tau_all[part] + terms.coriolis_transpose - terms.gravity
         for k in range(known.shape[0]):
             index = start + k

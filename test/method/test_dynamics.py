@@ -9,7 +9,7 @@ gradient of the kinetic energy ``1/2 qd^T M qd``), and to a pendulum by hand.
 
 from __future__ import annotations
 
-from manip_kinematics.method.dynamics import DynamicsModel, joint_space_dynamics
+from manip_kinematics.method.dynamics import DynamicsModel, joint_space_dynamics, momentum_terms
 from manip_kinematics.model.description import (
     load_description,
     load_description_text,
@@ -164,3 +164,17 @@ def test_a_payload_override_changes_the_terms_like_pinocchios_payload_body() -> 
         terms.gravity[0], pin.computeGeneralizedGravity(arm.model, arm.data, q), rtol=0,
         atol=PINOCCHIO_TOLERANCE,
     )
+
+
+@pytest.mark.parametrize('robot', robots()[::3], ids=lambda robot: robot.name)
+def test_momentum_terms_match_pinocchio(robot: Robot) -> None:
+    states = random_states(robot, seed=17, samples=SAMPLES)
+    terms = momentum_terms(DynamicsModel.build(robot), states.q, states.qd)
+    for k in range(SAMPLES):
+        q, qd = states.q[k], states.qd[k]
+        ref = pinocchio_terms(robot, q, qd)
+        np.testing.assert_allclose(terms.momentum[k], ref['M'] @ qd, rtol=0,
+                                   atol=PINOCCHIO_TOLERANCE)
+        np.testing.assert_allclose(terms.coriolis_transpose[k], ref['C'].T @ qd, rtol=0,
+                                   atol=PINOCCHIO_TOLERANCE)
+        np.testing.assert_allclose(terms.gravity[k], ref['g'], rtol=0, atol=PINOCCHIO_TOLERANCE)
