@@ -13,8 +13,12 @@ calibration window, ``low = high / 2``), printed: the largest ``high`` (N m), fa
 the 60 s of free motion, the detection delay of each contact (ms, from its onset to the first
 sample in contact), and the rms error of the estimated force during the steady 20 N contact (N).
 
+Then the cost per sample of :meth:`MomentumObserver.push` (the live node's path), against the
+one-sample ``compute_outputs`` of the same workspace in the same run (the ratio is what to read
+on a shared machine).
+
 Run: ``.venv/bin/python bench/observer_accuracy.py`` (``--help`` for options; ``--quick`` for a
-shorter free motion).
+shorter free motion; ``--cost-only`` for the cost alone).
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 import sys
+import timeit
 
 from manip_kinematics.method.dynamics import DynamicsModel
 from manip_kinematics.method.observer import (
@@ -33,6 +38,7 @@ from manip_kinematics.method.observer import (
     ObserverConfig,
     ObserverSample,
 )
+from manip_kinematics.method.outputs import compute_outputs, make_workspace
 from manip_kinematics.model.description import load_description
 import numpy as np
 
@@ -52,6 +58,34 @@ DIRECTION = np.array([-1.0, 0.5, -0.5]) / np.sqrt(1.5)
 SETTLE_S = 0.2
 
 
+def cost(repeats: int) -> None:
+    """Print the per-sample cost of the observer against one-sample compute_outputs."""
+    robot = load_description('ur5e')
+    model = DynamicsModel.build(robot)
+    observer = MomentumObserver(model, ObserverConfig((50.0,) * robot.dof))
+    workspace = make_workspace(robot)
+    q, qd, qdd = UR5E_HOME.copy(), np.full(robot.dof, 0.3), np.full(robot.dof, 0.5)
+    effort = np.ones(robot.dof)
+    stamp = [0]
+
+    def push() -> None:
+        stamp[0] += 2_000_000
+        observer.push(stamp[0], q, qd, effort)
+
+    def outputs() -> None:
+        compute_outputs(workspace, q, qd, qdd)
+
+    rounds = []
+    for _ in range(5):  # interleaved, the best of each
+        rounds.append((min(timeit.repeat(push, number=repeats, repeat=3)),
+                       min(timeit.repeat(outputs, number=repeats, repeat=3))))
+    observer_s = min(r[0] for r in rounds) / repeats
+    outputs_s = min(r[1] for r in rounds) / repeats
+    print(f'\nper sample (UR5e, best of 5 interleaved rounds of {repeats}): observer push '
+          f'{observer_s * 1e6:.0f} us, compute_outputs (one sample) {outputs_s * 1e6:.0f} us, '
+          f'ratio {observer_s / outputs_s:.1f}')
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--free', type=float, default=60.0, help='free motion, s')
@@ -62,7 +96,12 @@ def main() -> None:
     parser.add_argument('--effort-noise', type=float, nargs='+', default=[EFFORT_NOISE, 0.2])
     parser.add_argument('--factors', type=float, nargs='+', default=[5.0, 8.0, 12.0])
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--cost-only', action='store_true', help='only the cost per sample')
+    parser.add_argument('--repeats', type=int, default=200, help='calls per timing round')
     args = parser.parse_args()
+    if args.cost_only:
+        cost(args.repeats)
+        return
     free = 10.0 if args.quick else args.free
     strong_start = CALIBRATION_S + free + 1.0
     strong = ContactEvent(strong_start, strong_start + 1.0, tuple(20.0 * DIRECTION))
@@ -111,6 +150,7 @@ def main() -> None:
             print(f'| {gain:g} | {velocity_noise:g} | {effort_noise:g} | {factor:g} '
                   f'| {max(thresholds.high):.3f} | {onsets} | {delays[0]} | {delays[1]} '
                   f'| {force_error:.2f} |')
+    cost(args.repeats)
 
 
 if __name__ == '__main__':
