@@ -4,9 +4,15 @@
 # Then record the node's outputs for a few seconds into a rosbag2 (MCAP) and render the
 # peak-load report and plots from that recording into out/demo/.
 #   DEMO_SECONDS=10 DESCRIPTION=angular_3dof bash scripts/demo.sh
+# The environment is setup.sh's venv (MANIP_KINEMATICS_VENV, MANIP_KINEMATICS_STACK choose it).
+# MANIP_KINEMATICS_SKIP_SETUP=1 runs the executables of the environment MANIP_KINEMATICS_VENV
+# names as it is, without setup.sh: for an environment you keep yourself (setup.sh refuses one it
+# did not make).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-bash "$root/scripts/setup.sh"
+if [ "${MANIP_KINEMATICS_SKIP_SETUP:-0}" != 1 ]; then
+  bash "$root/scripts/setup.sh"
+fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( (RANDOM % 90) + 10 ))}"
 seconds="${DEMO_SECONDS:-10}"
@@ -15,6 +21,13 @@ record_seconds="${RECORD_SECONDS:-6}"
 out="${DEMO_OUT:-$root/out/demo}"
 venv=".venv"; [ "${MANIP_KINEMATICS_STACK:-latest}" = noble ] && venv=".venv-noble"  # setup.sh's
 bin="${MANIP_KINEMATICS_VENV:-$root/$venv}/lib/manip_kinematics"
+for executable in kinematics_node joint_state_demo record_outputs; do
+  if [ ! -x "$bin/$executable" ]; then
+    echo "demo.sh: $bin/$executable is missing: the environment has no manip_kinematics" \
+         "installed (run bash scripts/setup.sh, or install the package into it)" >&2
+    exit 2
+  fi
+done
 
 # Only a folder this script made (it holds the marker file) is replaced; anything else is kept.
 marker="$out/.manip_kinematics-demo"

@@ -4,6 +4,8 @@
 #   bash scripts/run_tests.sh [pytest args]                              (latest, .venv)
 #   MANIP_KINEMATICS_STACK=noble bash scripts/run_tests.sh [pytest args]  (noble, .venv-noble)
 # DDS traffic is isolated per run: a random ROS_DOMAIN_ID and localhost-only discovery.
+# MANIP_KINEMATICS_SKIP_SETUP=1 runs on the environment MANIP_KINEMATICS_VENV names as it is (one
+# you keep yourself: setup.sh refuses a venv it did not make).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 stack="${MANIP_KINEMATICS_STACK:-latest}"
@@ -13,7 +15,9 @@ case "$stack" in
   *) echo "run_tests.sh: unknown stack '$stack' (choose latest or noble)" >&2; exit 2 ;;
 esac
 venv="${MANIP_KINEMATICS_VENV:-$default_venv}"
-MANIP_KINEMATICS_VENV="$venv" bash "$root/scripts/setup.sh" "$stack"
+if [ "${MANIP_KINEMATICS_SKIP_SETUP:-0}" != 1 ]; then
+  MANIP_KINEMATICS_VENV="$venv" bash "$root/scripts/setup.sh" "$stack"
+fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( (RANDOM % 90) + 10 ))}"
 cd "$root"

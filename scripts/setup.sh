@@ -6,6 +6,9 @@
 # noble: Ubuntu 24.04's Python stack, requirements/noble.txt under noble-lock.txt, Python 3.12,
 #        venv .venv-noble. A machine without Python 3.12 fails here, saying so.
 # MANIP_KINEMATICS_VENV overrides the venv folder. Prints nothing but errors when up to date.
+# Only a venv this script made is ever (re)created or installed into: it writes a marker file into
+# each venv it creates (a venv from before the marker carries its stamp, which counts as one). A
+# folder that exists, is not empty and has neither is refused, untouched.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 stack="${1:-${MANIP_KINEMATICS_STACK:-latest}}"
@@ -29,6 +32,23 @@ case "$stack" in
     ;;
 esac
 stamp="$venv/.manip_kinematics_setup"
+marker="$venv/.manip_kinematics_venv"
+# Refuse a folder that holds anything but has neither mark (bash globs: no `ls` needed).
+foreign=()
+if [ ! -f "$marker" ] && [ ! -f "$stamp" ]; then
+  if [ -d "$venv" ]; then
+    shopt -s nullglob dotglob; foreign=("$venv"/*); shopt -u nullglob dotglob
+  elif [ -e "$venv" ] || [ -L "$venv" ]; then
+    foreign=("$venv")
+  fi
+fi
+if [ "${#foreign[@]}" -gt 0 ]; then
+  echo "setup.sh: $venv exists and was not made by setup.sh (it has no ${marker##*/}):" \
+       "not creating or installing anything there." >&2
+  echo "setup.sh: set MANIP_KINEMATICS_VENV to a new or empty folder, or remove $venv" \
+       "yourself; to run demo.sh or run_tests.sh on an environment you keep, set MANIP_KINEMATICS_SKIP_SETUP=1." >&2
+  exit 3
+fi
 want="$(cat "${inputs[@]}" "$root/setup.py" "$root/manip_kinematics/compiled/"*.[ch] | sha256sum | cut -d' ' -f1)"
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/python" ]; then
   exit 0
@@ -60,6 +80,8 @@ else
   python="python3"
 fi
 
+mkdir -p "$venv"
+echo "made by manip_kinematics scripts/setup.sh" > "$marker"
 "$python" -m venv "$venv"
 pip_install() {
   # pip warns about every missing local index folder of this machine's pip config: keep it quiet.
