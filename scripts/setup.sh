@@ -46,7 +46,8 @@ if [ "${#foreign[@]}" -gt 0 ]; then
   echo "setup.sh: $venv exists and was not made by setup.sh (it has no ${marker##*/}):" \
        "not creating or installing anything there." >&2
   echo "setup.sh: set MANIP_KINEMATICS_VENV to a new or empty folder, or remove $venv" \
-       "yourself; to run demo.sh or run_tests.sh on an environment you keep, set MANIP_KINEMATICS_SKIP_SETUP=1." >&2
+       "yourself; to run demo.sh or run_tests.sh on an environment you keep," \
+       "set MANIP_KINEMATICS_SKIP_SETUP=1." >&2
   exit 3
 fi
 want="$(cat "${inputs[@]}" "$root/setup.py" "$root/manip_kinematics/compiled/"*.[ch] | sha256sum | cut -d' ' -f1)"
