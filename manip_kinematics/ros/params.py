@@ -32,6 +32,7 @@ from manip_kinematics.model.payload import (
     PAYLOAD_INERTIA_PREFIX,
     PAYLOAD_MASS,
 )
+from manip_kinematics.stream.external_loads import LONGEST_DURATION_S
 from manip_kinematics.wire.output_table import gates, Output, TABLE
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
@@ -42,6 +43,7 @@ from rclpy.parameter import Parameter
 #: :mod:`.payload_params`.
 __all__ = [
     'COMPUTE_PATH_CHOICES', 'EXECUTOR_CHOICES', 'EXTERNAL_SPECS', 'INPUT_QOS_CHOICES',
+    'LONGEST_DURATION_S',
     'OFF_CHAIN_CHOICES', 'OUTPUT_SPECS', 'SOURCE_SPECS', 'STREAM_PARAMETERS',
     'WRENCH_CONVENTIONS', 'WRENCH_FRAMES', 'ParameterError', 'ParameterSpec', 'ParameterValue',
     'declare', 'gate_specs', 'integer_widening', 'payload_specs', 'stream_specs', 'widened',
@@ -293,9 +295,12 @@ _STREAM_DOCS: dict[str, tuple[str, tuple[float, float]]] = {
     ),
     'max_age': (
         "Largest age (s) of a joint's newest value for it to count as fresh when merging.",
-        (0.0, _INF),
+        (0.0, LONGEST_DURATION_S),
     ),
-    'reset_gap': ('A stamp gap longer than this (s) resets the estimator.', (0.0, _INF)),
+    'reset_gap': (
+        'A stamp gap longer than this (s) resets the estimator.',
+        (0.0, LONGEST_DURATION_S),
+    ),
     'limits.max_abs_position': (
         'Reject messages with |position| above this (rad or m).',
         (0.0, _INF),

@@ -13,6 +13,13 @@ Rules of the tool wrench, applied by :class:`ToolWrenchBuffer`:
   or the gripper frame (:func:`~manip_kinematics.method.external.frame_names`); the moment is about
   that frame's origin, in its axes. Any other frame id, a non-finite component, or a component
   above ``max_abs`` is refused and counted (:data:`REFUSAL_REASONS`);
+- a wrench stamped more than ``max_age`` after a sample is refused and counted (``future``): at
+  its arrival against the newest sample so far, and, for one that came before any sample (or
+  before the stamps went back), when a sample comes. A wrench stamped hours ahead thus never
+  locks genuine ones out;
+- the history keeps the :data:`TOOL_WRENCH_HISTORY` wrenches that arrived last; when it is full
+  the one that arrived first leaves (counted in ``evicted``), never a newer arrival, whatever its
+  stamp;
 - a JointState sample at stamp ``t`` uses the newest accepted wrench stamped at or before ``t``
   when it is at most ``max_age`` older than ``t``; otherwise no wrench (counted by reason,
   :data:`UNUSED_REASONS`): ``none_received``, ``stale`` (the newest one at or before ``t`` is
@@ -50,12 +57,15 @@ from manip_kinematics.model.description import Robot
 from manip_kinematics.wire.cdr import CDR_HEADER_SIZE, CDR_LITTLE_ENDIAN
 import numpy as np
 
+#: Longest ``max_age`` (and the stream's ``reset_gap``; s, 317 years) the node and the tools take:
+#: above it a value is a typo, and not much further up its nanoseconds overflow int64 (9.2e9 s).
+LONGEST_DURATION_S = 1e10
 #: Accepted tool wrenches kept for the choice of the one at or before a sample's stamp.
 TOOL_WRENCH_HISTORY = 32
 #: Distinct frame ids whose lookup is remembered (a hostile stream of names stays bounded).
 FRAME_CACHE_LIMIT = 64
 #: Why a tool_wrench message is refused (counted in ``ToolWrenchBuffer.refused``).
-REFUSAL_REASONS = ('unknown_frame', 'non_finite', 'absurd_magnitude', 'undecodable')
+REFUSAL_REASONS = ('unknown_frame', 'non_finite', 'absurd_magnitude', 'undecodable', 'future')
 #: Why a sample uses no tool wrench (counted in ``ToolWrenchBuffer.unused``).
 UNUSED_REASONS = ('none_received', 'stale', 'ahead')
 #: A fit whose condition number is above this is reported as ill-conditioned on /diagnostics.
@@ -116,7 +126,21 @@ class _Period:
 
 
 class ToolWrenchBuffer:
-    """The recent accepted tool wrenches and the counters of the rules in the module doc."""
+    """
+    The recent accepted tool wrenches and the counters of the rules in the module doc.
+
+    Example (a wrench an hour ahead is refused, the genuine one after it is used)::
+
+        >>> tool = ToolWrenchBuffer(load_description('angular_3dof'), 100_000_000, 1e7)
+        >>> tool.select(10**9) is None  # the first sample: none received yet
+        True
+        >>> tool.offer(10**9 + 3600 * 10**9, 'gripper', [0, 0, 9, 0, 0, 0])
+        'future: stamped 3600 s after the newest sample (more than max_age 0.1 s)'
+        >>> tool.offer(10**9 + 1_000_000, 'gripper', [0, 0, 5, 0, 0, 0])
+        ''
+        >>> tool.select(10**9 + 5_000_000).values[2]
+        5.0
+    """
 
     def __init__(
         self, robot: Robot, max_age_ns: int, max_abs: float, frame_prefix: str = ''
@@ -127,15 +151,39 @@ class ToolWrenchBuffer:
         self.frame_prefix = frame_prefix
         self._known = frame_names(robot)
         self._frames: dict[str, str | None] = {}
-        self._stamps: list[int] = []
-        self._wrenches: list[ToolWrench] = []
+        self._stamps: list[int] = []  # sorted
+        self._wrenches: list[ToolWrench] = []  # in the order of _stamps
+        self._arrivals: list[int] = []  # the arrival number of each, in the order of _stamps
+        self._arrived = 0
+        self._newest_sample: int | None = None  # the stamp of the last sample that chose
         self.received = 0
         self.used = 0
+        self.evicted = 0
         self.refused = dict.fromkeys(REFUSAL_REASONS, 0)
         self.unused = dict.fromkeys(UNUSED_REASONS, 0)
         self.last_refusal = ''
         self.last_age_ns: int | None = None  # sample stamp minus the chosen (or nearest) wrench's
         self.period = _Period()
+
+    @property
+    def accepted(self) -> int:
+        """Return how many wrenches were taken and not refused since (held, used or evicted)."""
+        return self.received - sum(self.refused.values())
+
+    def held(self) -> int:
+        """Return how many wrenches the history holds now."""
+        return len(self._stamps)
+
+    def start_period(self) -> None:
+        """Start a new diagnostics period: its counts go back to zero (in place)."""
+        self.period.refused = self.period.unused = self.period.used = 0
+
+    def clear(self) -> None:
+        """Forget the held wrenches and the newest sample (in place); the counts stay."""
+        self._stamps.clear()
+        self._wrenches.clear()
+        self._arrivals.clear()
+        self._newest_sample = None
 
     def known_frames(self) -> list[str]:
         """Return the frame ids a tool wrench may carry (prefix applied)."""
@@ -162,10 +210,19 @@ class ToolWrenchBuffer:
     def refuse(self, reason: str, text: str) -> str:
         """Count a refusal; returns its text (``reason``: one of :data:`REFUSAL_REASONS`)."""
         self.received += 1
+        return self._count_refusal(reason, text)
+
+    def _count_refusal(self, reason: str, text: str) -> str:
         self.refused[reason] += 1
         self.period.refused += 1
         self.last_refusal = f'{reason}: {text}'
         return self.last_refusal
+
+    def _future_text(self, stamp_ns: int, sample_ns: int) -> str:
+        return (
+            f'stamped {(stamp_ns - sample_ns) * 1e-9:.6g} s after the newest sample '
+            f'(more than max_age {self.max_age_ns * 1e-9:g} s)'
+        )
 
     def offer(self, stamp_ns: int, frame_id: str, values: FloatArray) -> str:
         """Take one tool wrench; ``""`` when accepted, else the refusal (reason: text)."""
@@ -184,17 +241,30 @@ class ToolWrenchBuffer:
                 'absurd_magnitude',
                 f'a component is above {self.max_abs:g} ' '(limits.max_abs_effort)',
             )
+        stamp = int(stamp_ns)
+        newest = self._newest_sample
+        if newest is not None and stamp - newest > self.max_age_ns:
+            return self.refuse('future', self._future_text(stamp, newest))
         self.received += 1
-        wrench = ToolWrench(int(stamp_ns), frame, array.copy())
-        index = bisect.bisect_right(self._stamps, wrench.stamp)
-        self._stamps.insert(index, wrench.stamp)
-        self._wrenches.insert(index, wrench)
+        index = bisect.bisect_right(self._stamps, stamp)
+        self._stamps.insert(index, stamp)
+        self._wrenches.insert(index, ToolWrench(stamp, frame, array.copy()))
+        self._arrivals.insert(index, self._arrived)
+        self._arrived += 1
         if len(self._stamps) > TOOL_WRENCH_HISTORY:
-            del self._stamps[0], self._wrenches[0]
+            self._drop(self._arrivals.index(min(self._arrivals)))
+            self.evicted += 1
         return ''
+
+    def _drop(self, index: int) -> None:
+        del self._stamps[index], self._wrenches[index], self._arrivals[index]
 
     def select(self, stamp_ns: int) -> ToolWrench | None:
         """Return the wrench a sample at ``stamp_ns`` uses, or ``None`` (counted by reason)."""
+        self._newest_sample = stamp_ns
+        while self._stamps and self._stamps[-1] - stamp_ns > self.max_age_ns:
+            self._count_refusal('future', self._future_text(self._stamps[-1], stamp_ns))
+            self._drop(len(self._stamps) - 1)
         index = bisect.bisect_right(self._stamps, stamp_ns) - 1
         reason = ''
         if not self._stamps:
@@ -352,7 +422,7 @@ class ExternalLoads:
         values = self._values()
         self.fit.period_max_condition, self.fit.period_damped = 0.0, 0
         if self.tool is not None:
-            self.tool.period = _Period()
+            self.tool.start_period()
         return warning, values
 
     def _values(self) -> list[tuple[str, object]]:
@@ -366,6 +436,8 @@ class ExternalLoads:
                 ('tool_wrench', f'on, convention {self.convention.value}'),
                 ('tool_wrench frames', ', '.join(tool.known_frames())),
                 ('tool_wrench received', tool.received),
+                ('tool_wrench accepted', tool.accepted),
+                ('tool_wrench evicted (history full)', tool.evicted),
                 ('samples with tool_wrench', tool.used),
             ]
             values += [(f'samples without tool_wrench: {r}', n) for r, n in tool.unused.items()]

@@ -10,8 +10,10 @@ that ``process_bag`` writes when the bag has efforts. The rules are the node's
 - **A WrenchStamped topic of the bag** (``process_bag --tool-wrench-topic /tool_wrench``): each
   JointState sample uses the newest wrench stamped at or before it, at most
   ``--tool-wrench-max-age`` older (the node's ``max_age`` rule), read in bag order alongside the
-  samples (memory bounded by the window between two samples). Unknown frames, non-finite or
-  absurd components are refused and counted, as the node counts them.
+  samples: a sample chooses among the wrenches recorded before it (bag time), as the node
+  receives them, through the node's :class:`ToolWrenchBuffer`, so both make the same choice for
+  every sample. Unknown frames, non-finite or absurd components and wrenches stamped more than
+  the max age after a sample are refused and counted, as the node counts them.
 - **The estimate**: where a JointState carries a finite effort for every joint (read by
   :mod:`manip_kinematics.tools.external_estimate` in step with the samples, matched by
   stamp), ``gripper/external_wrench`` and ``joint_efforts_residual`` go into the outputs bag,
@@ -40,6 +42,7 @@ from manip_kinematics.method.external import (
 from manip_kinematics.method.outputs import Outputs
 from manip_kinematics.model.description import Robot
 from manip_kinematics.stream.external_loads import (
+    LONGEST_DURATION_S,
     parse_wrench_stamped,
     REFUSAL_REASONS,
     ToolWrenchBuffer,
@@ -130,9 +133,13 @@ class ToolWrenchOptions:
         topic = getattr(args, 'tool_wrench_topic', None)
         if values is not None and topic is not None:
             raise ToolError('give --tool-wrench or --tool-wrench-topic, not both')
+        if values is None and args.tool_wrench_frame is not None:
+            raise ToolError(
+                '--tool-wrench-frame needs --tool-wrench'
+                + (' (a --tool-wrench-topic message names its frame in its frame_id)'
+                   if topic is not None else '')
+            )
         if values is None and topic is None:
-            if args.tool_wrench_frame is not None:
-                raise ToolError('--tool-wrench-frame needs --tool-wrench')
             return None
         return ToolWrenchOptions(
             None if values is None else tuple(float(v) for v in values),
@@ -153,6 +160,9 @@ class ToolWrenchOptions:
     def problems(self, robot: Robot) -> list[Problem]:
         """Return what is wrong with these options for ``robot``, each under its option."""
         found = []
+        if self.topic is not None and not self.topic.strip('/ '):
+            found.append(Problem('tool_wrench_topic',
+                                 f'{self.topic!r} names no topic (give one such as /tool_wrench)'))
         if self.values is not None:
             if not all(math.isfinite(v) for v in self.values):
                 found.append(Problem('tool_wrench',
@@ -164,9 +174,10 @@ class ToolWrenchOptions:
                 found.append(Problem(
                     'tool_wrench_frame', f'names an unknown frame {frame!r}: one of '
                     + ', '.join(map(repr, frame_names(robot)))))
-        if not (math.isfinite(self.max_age_s) and self.max_age_s > 0):
+        if not 0 < self.max_age_s <= LONGEST_DURATION_S:  # also NaN
             found.append(Problem('tool_wrench_max_age',
-                                 f'must be a number > 0, got {self.max_age_s}'))
+                                 f'must be a number of seconds in (0, {LONGEST_DURATION_S:g}], '
+                                 f'got {self.max_age_s}'))
         return found
 
 
@@ -212,7 +223,7 @@ class BagToolWrench:
             raise
         self.topic = absolute_topic(options.topic)
         self._messages = self._reader.messages(connections=connections)
-        self._pending: tuple[int, str, FloatArray] | None = None
+        self._pending: tuple[int, int, str, FloatArray] | None = None
         self._done = False
         self.path = path
 
@@ -222,8 +233,12 @@ class BagToolWrench:
     def __exit__(self, *exc: object) -> None:
         self._reader.close()
 
-    def _next(self) -> tuple[int, str, FloatArray] | None:
-        """Return the next wrench of the topic in bag order (zero stamps take the bag time)."""
+    def _next(self) -> tuple[int, int, str, FloatArray] | None:
+        """
+        Return the next wrench of the topic in bag order: bag time, stamp, frame id, values.
+
+        A zero stamp takes the bag time.
+        """
         while not self._done:
             try:
                 item = next(self._messages, None)
@@ -254,19 +269,27 @@ class BagToolWrench:
                 continue
             sec, nanosec, frame_id, values = fields
             stamp = sec * 1_000_000_000 + nanosec
-            return (stamp if stamp != 0 else int(timestamp)), frame_id, values
+            return int(timestamp), (stamp if stamp != 0 else int(timestamp)), frame_id, values
         return None
 
-    def apply(self, outputs: Outputs, q: FloatArray, time_ns: IntArray) -> Outputs:
-        """Return ``outputs`` of samples ``q`` at ``time_ns`` (increasing) with their wrenches."""
+    def apply(
+        self, outputs: Outputs, q: FloatArray, time_ns: IntArray, bag_ns: IntArray
+    ) -> Outputs:
+        """
+        Return ``outputs`` of samples ``q`` at ``time_ns`` with their wrenches.
+
+        The node's order: every wrench the bag holds before a sample (bag times ``bag_ns``,
+        increasing; a wrench at the same bag time counts as before) is offered to the buffer
+        before that sample chooses, whatever its stamp.
+        """
         chosen: list[Any] = []
-        for stamp in time_ns.tolist():
+        for stamp, arrival in zip(time_ns.tolist(), bag_ns.tolist()):
             while True:
                 if self._pending is None:
                     self._pending = self._next()
-                if self._pending is None or self._pending[0] > stamp:
+                if self._pending is None or self._pending[0] > arrival:
                     break
-                self.buffer.offer(*self._pending)
+                self.buffer.offer(*self._pending[1:])
                 self._pending = None
             chosen.append(self.buffer.select(stamp))
         used = [k for k, w in enumerate(chosen) if w is not None]
@@ -290,6 +313,7 @@ class BagToolWrench:
         return {
             'tool wrench topic': self.topic,
             'tool wrench messages': b.received,
+            'tool wrench evicted (history full)': b.evicted,
             'samples with a tool wrench': b.used,
             'samples without a tool wrench': {r: b.unused[r] for r in UNUSED_REASONS},
             'tool wrench refused': {r: b.refused[r] for r in REFUSAL_REASONS},
@@ -318,7 +342,8 @@ class OfflineExternal:
         problems = options.problems(robot) if options is not None else []
         if problems:
             raise ToolError('; '.join(map(option_problem, problems)))
-        self.tool = BagToolWrench(path, robot, options) if options and options.topic else None
+        self.tool = (BagToolWrench(path, robot, options)
+                     if options is not None and options.topic is not None else None)
         self.efforts = (
             EffortTrack(path, topic, robot, description)
             if first_message_has_efforts(path, topic)
@@ -354,7 +379,7 @@ class OfflineExternal:
         if self.options is None:
             return model
         if self.tool is not None:
-            return self.tool.apply(model, q, time_ns)
+            return self.tool.apply(model, q, time_ns, bag_ns)
         return constant_tool_wrench(self.robot, model, q, self.options)
 
     def notes(self) -> dict[str, Any]:

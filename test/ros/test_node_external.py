@@ -13,7 +13,15 @@ expected values.
 from __future__ import annotations
 
 from builtin_interfaces.msg import Time
-from conftest import assert_outputs_match, ConstantAcceleration, output_collector, stamp_ns, vector
+from conftest import (
+    assert_outputs_match,
+    ConstantAcceleration,
+    joint_state,
+    output_collector,
+    stamp_ns,
+    vector,
+    wait_for_outputs,
+)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from manip_kinematics.wire import output_table as contract
@@ -21,7 +29,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from sensor_msgs.msg import JointState
-from support.reference_pinocchio import build, reference, topic_values
+from support.external_pinocchio import pin_efforts, pin_expected, pin_fext, WRENCH
+from support.reference_pinocchio import build
+import support.tool_wrench_timeline as timeline
 
 pytestmark = pytest.mark.ros
 
@@ -35,60 +45,7 @@ UR5E = (
     [0.5, -0.4, 0.3, 0.6, -0.5, 0.4],
 )
 ANGULAR = ('angular_3dof', [0.3, 0.4, -0.6], [0.5, -0.3, 0.8], [1.5, 2.0, -1.0])
-#: A wrench on the gripper: [F (N); M (N m)] in the axes of the frame it is given in.
-WRENCH = np.array([12.0, -7.0, 25.0, 1.5, -2.0, 0.8])
 MS = 1_000_000
-
-
-# --- Pinocchio with an external wrench ------------------------------------------------------
-
-
-def pin_fext(arm, q, frame: str, robot, wrench) -> list:
-    """
-    Return ``fext`` for ``wrench`` ``[F; M]`` given in ``frame``, by Pinocchio's transport.
-
-    The frame is the base, a link or the gripper frame: its axes, moment about its origin.
-    """
-    model, data = arm.model, arm.data
-    pin.forwardKinematics(model, data, q)
-    pin.updateFramePlacements(model, data)
-    force = pin.Force(np.array(wrench[:3]), np.array(wrench[3:]))
-    if frame == robot.base_frame:
-        world = force
-    elif frame == robot.gripper.name:
-        world = data.oMf[arm.gripper_frame].act(force)
-    else:
-        world = data.oMi[list(robot.link_names).index(frame) + 1].act(force)
-    fext = [pin.Force.Zero() for _ in range(model.njoints)]
-    last = model.njoints - 1
-    fext[last] = data.oMi[last].actInv(world)
-    return fext
-
-
-def pin_expected(robot, q, qd, qdd, fext=None) -> dict:
-    """Every contract topic's value (base-axes wrenches) by Pinocchio, with ``fext`` applied."""
-    arm = build(robot)
-    ref = reference(arm, q, qd, qdd)
-    if fext is not None:
-        ref.effort = pin.rnea(arm.model, arm.data, q, qd, qdd, fext).copy()
-        n = robot.dof
-        rotations = [arm.data.oMi[i + 1].rotation for i in range(n)]
-        ref.force = np.array([r @ arm.data.f[i + 1].linear for i, r in enumerate(rotations)])
-        ref.moment = np.array([r @ arm.data.f[i + 1].angular for i, r in enumerate(rotations)])
-    return topic_values(robot, ref, 'base')
-
-
-def pin_efforts(robot, q, qd, qdd, wrench_gripper) -> np.ndarray:
-    """Pinocchio's efforts with ``wrench_gripper`` (gripper axes, about M) on the gripper."""
-    arm = build(robot)
-    return pin.rnea(
-        arm.model,
-        arm.data,
-        q,
-        qd,
-        qdd,
-        pin_fext(arm, q, robot.gripper.name, robot, wrench_gripper),
-    ).copy()
 
 
 def pin_jacobian_local(robot, q) -> np.ndarray:
@@ -254,6 +211,34 @@ def test_stale_unknown_frame_and_non_finite_wrenches_are_not_used_and_counted(ro
     values = {kv.key: kv.value for kv in status.values}
     assert values['tool_wrench refused: unknown_frame'] == '1'
     assert int(values['samples without tool_wrench: stale']) > 0
+
+
+def test_wrenches_an_hour_ahead_lock_nothing_out_and_the_choice_is_process_bags(ros):
+    """The timeline of support.tool_wrench_timeline, as test_external_offline runs it offline."""
+    zeros = [0.0] * 6
+    rig = Rig(ros, ('ur5e', list(timeline.POSE), zeros, zeros), **{'tool_wrench.enabled': True})
+    robot, tool = rig.robot, rig.node.external.tool
+    names = list(robot.joint_names)
+    for k, wrenches in timeline.timeline():
+        for w in wrenches:
+            rig.send_wrench(w.stamp, timeline.frame_name(robot, w.frame_kind), WRENCH)
+        ros.feed(rig.node, rig.pub,
+                 [joint_state(names, timeline.sample_stamp(k), list(timeline.POSE), zeros)])
+    assert wait_for_outputs(ros, rig.node, rig.outputs)
+    efforts = {stamp_ns(m.header.stamp): m for m in rig.outputs.messages[contract.EFFORTS_TOPIC]}
+    expected = timeline.expected_frame_kinds()
+    assert len(efforts) >= timeline.COUNT // 2 and set(efforts) <= set(expected)
+    q = np.array(timeline.POSE)
+    for stamp, message in sorted(efforts.items()):
+        kind = expected[stamp]
+        fext = (None if kind is None
+                else pin_fext(build(robot), q, timeline.frame_name(robot, kind), robot, WRENCH))
+        want = pin_expected(robot, q, np.zeros(6), np.zeros(6), fext)[contract.EFFORTS_TOPIC]
+        np.testing.assert_allclose(message.effort, want, rtol=0, atol=TOLERANCE,
+                                   err_msg=f'sample at {stamp}: expected wrench {kind}')
+    assert {expected[s] for s in efforts} == {'gripper', 'link', 'base', None}
+    assert tool.refused['future'] == 2 * timeline.FLOOD + 1 - tool.evicted
+    assert tool.received == 2 * timeline.FLOOD + 4
 
 
 def wait_for_status(rig) -> DiagnosticStatus:

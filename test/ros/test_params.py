@@ -8,12 +8,14 @@ The params file under any node name and namespace, and integer values for double
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from conftest import run_node_process
 from manip_kinematics.ros.node import KinematicsNode
 from manip_kinematics.ros.params import (
     integer_widening,
+    LONGEST_DURATION_S,
     OUTPUT_SPECS,
     ParameterError,
     ParameterSpec,
@@ -204,6 +206,35 @@ def test_wrong_values_of_double_parameters_are_still_refused_at_start_up(ros, na
             parameter_overrides=[Parameter(name, value=value)],
         )
     assert name in str(raised.value) and reason in str(raised.value)
+
+
+@pytest.mark.parametrize('name', ['max_age', 'reset_gap'])
+@pytest.mark.parametrize('value', [1e308, math.inf])
+def test_an_absurd_duration_is_refused_at_start_up_naming_the_parameter(ros, name, value):
+    with pytest.raises(ParameterError) as raised:  # not an OverflowError out of the ns conversion
+        KinematicsNode(
+            context=ros.context,
+            namespace=ros.namespace,
+            parameter_overrides=[Parameter(name, value=value)],
+        )
+    assert name in str(raised.value) and 'out of range' in str(raised.value), str(raised.value)
+
+
+@pytest.mark.parametrize('name', ['max_age', 'reset_gap'])
+def test_an_absurd_duration_is_refused_at_run_time(ros, name):
+    node = ros.kinematics_node()
+    before = node.get_parameter(name).value
+    result = node.set_parameters([Parameter(name, value=1e308)])[0]
+    assert not result.successful and name in result.reason, result.reason
+    assert node.get_parameter(name).value == before
+
+
+def test_the_longest_duration_is_taken(ros):
+    # (numpy path: the compiled path's int64 argument is compiled/fast_path.py's to bound)
+    node = ros.kinematics_node(
+        max_age=LONGEST_DURATION_S, reset_gap=LONGEST_DURATION_S, compute_path='numpy',
+        **{'tool_wrench.enabled': True})
+    assert node._config.max_age == node._config.reset_gap == LONGEST_DURATION_S
 
 
 def test_integer_values_of_runtime_double_parameters_are_set_as_doubles(ros):

@@ -57,9 +57,72 @@ def test_a_late_wrench_is_placed_by_its_stamp_and_the_history_is_bounded():
     assert tool.select(990 * MS).frame == 'forearm'
     assert tool.select(1000 * MS).frame == 'gripper'
     for k in range(3 * TOOL_WRENCH_HISTORY):
-        tool.offer(2000 * MS + k, 'base', WRENCH)
-    assert len(tool._stamps) == TOOL_WRENCH_HISTORY
+        assert tool.offer(1001 * MS + k, 'base', WRENCH) == ''
+    assert tool.held() == TOOL_WRENCH_HISTORY
     assert tool._stamps == sorted(tool._stamps)
+    assert tool.evicted == 3 * TOOL_WRENCH_HISTORY + 2 - TOOL_WRENCH_HISTORY
+    assert tool.accepted == tool.received == 3 * TOOL_WRENCH_HISTORY + 2
+
+
+HOUR = 3600 * 1000 * MS
+
+
+def test_a_wrench_more_than_max_age_after_the_newest_sample_is_refused_and_counted():
+    tool = buffer()
+    assert tool.offer(1000 * MS, 'gripper', WRENCH) == ''
+    assert tool.select(1000 * MS).frame == 'gripper'
+    assert tool.offer(1100 * MS, 'forearm', WRENCH) == ''  # exactly max_age ahead: taken
+    refusal = tool.offer(1100 * MS + 1, 'base', WRENCH)
+    assert refusal.startswith('future: stamped 0.1 s after the newest sample'), refusal
+    assert tool.refused['future'] == 1 and tool.received == 3 and tool.accepted == 2
+    assert tool.select(1100 * MS).frame == 'forearm'
+
+
+def test_an_hour_ahead_wrench_does_not_stop_the_later_genuine_ones():
+    tool = buffer()
+    assert tool.select(1000 * MS) is None
+    tool.offer(1000 * MS + HOUR, 'base', WRENCH)
+    for k in range(5):
+        stamp = 1001 * MS + 10 * k * MS
+        assert tool.offer(stamp, 'gripper', [0, 0, k, 0, 0, 0]) == ''
+        assert tool.select(stamp + 1 * MS).values[2] == k
+    assert tool.used == 5 and tool.refused['future'] == 1
+
+
+@pytest.mark.parametrize('count', [TOOL_WRENCH_HISTORY, 3 * TOOL_WRENCH_HISTORY])
+def test_future_wrenches_that_fill_the_history_before_any_sample_cannot_evict_genuine_ones(
+    count
+):
+    tool = buffer()
+    for k in range(count):
+        assert tool.offer(1000 * MS + HOUR + k, 'base', WRENCH) == ''  # no sample to judge by yet
+    assert tool.offer(999 * MS, 'gripper', WRENCH) == ''
+    chosen = tool.select(1000 * MS)
+    assert chosen is not None and chosen.frame == 'gripper' and chosen.stamp == 999 * MS
+    # every future one still held is refused when the sample comes; the rest were evicted
+    assert tool.refused['future'] + tool.evicted == count
+    assert tool.refused['future'] == TOOL_WRENCH_HISTORY - 1
+    assert tool.held() == 1 and tool.received == count + 1
+    # and once a sample has been seen, no further future wrench gets in at all
+    assert tool.offer(1000 * MS + HOUR, 'base', WRENCH).startswith('future')
+    assert tool.offer(1005 * MS, 'forearm', WRENCH) == ''
+    assert tool.select(1010 * MS).frame == 'forearm'
+
+
+def test_the_counts_add_up_and_a_new_period_is_started_in_place():
+    tool = buffer()
+    period = tool.period
+    tool.offer(1000 * MS, 'gripper', WRENCH)
+    tool.offer(1000 * MS, 'nowhere', WRENCH)
+    tool.select(1000 * MS)
+    tool.select(2000 * MS)
+    assert (period.refused, period.used, period.unused) == (1, 1, 1)
+    tool.start_period()
+    assert tool.period is period and (period.refused, period.used, period.unused) == (0, 0, 0)
+    assert tool.received == tool.accepted + sum(tool.refused.values())
+    tool.clear()
+    assert tool.held() == 0 and tool.select(1000 * MS) is None
+    assert tool.unused['none_received'] == 1 and tool.used == 1  # lifetime counts stay
 
 
 @pytest.mark.parametrize(

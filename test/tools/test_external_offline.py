@@ -27,8 +27,9 @@ import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
+from support.external_pinocchio import pin_efforts, pin_expected, pin_fext, WRENCH
 from support.reference_pinocchio import build
-from test_node_external import pin_efforts, pin_expected, pin_fext, WRENCH
+import support.tool_wrench_timeline as timeline
 import yaml
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
@@ -291,6 +292,64 @@ def test_tool_wrench_topic_uses_the_newest_fresh_wrench_and_counts_the_rest(tmp_
     assert notes['samples without a tool wrench']['stale'] == COUNT - used
 
 
+def write_timeline_bag(path: Path) -> Path:
+    """
+    Write support.tool_wrench_timeline as a bag: its arrival order is the bag order.
+
+    Sample ``k`` at bag time ``stamp + 0.25 ms``; the wrenches that arrive before it from
+    ``stamp - 0.5 ms`` on, 1 us apart.
+    """
+    types = STORE.types
+    vector = types['geometry_msgs/msg/Vector3']
+    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    joints = writer.add_connection('/joint_states', contract.JOINT_STATE_TYPE, typestore=STORE)
+    tool = writer.add_connection('/tool_wrench', contract.WRENCH_STAMPED_TYPE, typestore=STORE)
+    for k, wrenches in timeline.timeline():
+        stamp = timeline.sample_stamp(k)
+        for j, w in enumerate(wrenches):
+            message = types[contract.WRENCH_STAMPED_TYPE](
+                header=header(w.stamp, timeline.frame_name(ROBOT, w.frame_kind)),
+                wrench=types['geometry_msgs/msg/Wrench'](
+                    force=vector(*WRENCH[:3]), torque=vector(*WRENCH[3:])),
+            )
+            writer.write(tool, stamp - 500_000 + 1000 * j,
+                         bytes(STORE.serialize_cdr(message, contract.WRENCH_STAMPED_TYPE)))
+        message = types[contract.JOINT_STATE_TYPE](
+            header=header(stamp), name=list(ROBOT.joint_names),
+            position=np.array(timeline.POSE), velocity=np.zeros(6),
+            effort=np.array([], dtype=np.float64),
+        )
+        writer.write(joints, stamp + 250_000,
+                     bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE)))
+    writer.close()
+    return path
+
+
+def test_wrenches_an_hour_ahead_lock_nothing_out_and_the_choice_is_the_nodes(tmp_path, capsys):
+    """The timeline test_node_external runs through the node, here through process_bag."""
+    bag = write_timeline_bag(tmp_path / 'in')
+    code, err = run(capsys, bag, tmp_path / 'out', '--tool-wrench-topic', '/tool_wrench')
+    assert code == 0, err
+    efforts = read_topic(tmp_path / 'out' / 'outputs_bag', '/' + contract.EFFORTS_TOPIC)
+    expected = timeline.expected_frame_kinds()
+    assert sorted(efforts) == sorted(expected)
+    q = np.array(timeline.POSE)
+    for stamp, kind in expected.items():
+        fext = (None if kind is None
+                else pin_fext(build(ROBOT), q, timeline.frame_name(ROBOT, kind), ROBOT, WRENCH))
+        want = pin_expected(ROBOT, q, np.zeros(6), np.zeros(6), fext)[contract.EFFORTS_TOPIC]
+        np.testing.assert_allclose(efforts[stamp].effort, want, rtol=0, atol=TOLERANCE,
+                                   err_msg=f'sample at {stamp}: expected wrench {kind}')
+    notes = json.loads((tmp_path / 'out' / 'summary.json').read_text())['notes']
+    used = sum(kind is not None for kind in expected.values())
+    assert notes['samples with a tool wrench'] == used
+    assert notes['samples without a tool wrench']['stale'] == timeline.COUNT - used
+    refused = notes['tool wrench refused']['future']
+    assert refused + notes['tool wrench evicted (history full)'] == 2 * timeline.FLOOD + 1
+    assert notes['tool wrench messages'] == 2 * timeline.FLOOD + 4
+
+
 @pytest.mark.parametrize(
     ('args', 'says'),
     [
@@ -299,6 +358,13 @@ def test_tool_wrench_topic_uses_the_newest_fresh_wrench_and_counts_the_rest(tmp_
         (['--tool-wrench', 'nan', 2, 3, 4, 5, 6], '--tool-wrench must be 6 finite numbers'),
         (['--tool-wrench', 2 * MAX_ABS_WRENCH, 2, 3, 4, 5, 6], 'a component above'),
         (['--tool-wrench-topic', '/missing'], '/missing'),
+        (['--tool-wrench-topic', ''], "--tool-wrench-topic '' names no topic"),
+        (['--tool-wrench-topic', '/tool_wrench', '--tool-wrench-max-age', '1e308'],
+         '--tool-wrench-max-age must be a number of seconds in (0, 1e+10], got 1e+308'),
+        (['--tool-wrench-topic', '/tool_wrench', '--tool-wrench-max-age', 'inf'],
+         '--tool-wrench-max-age must be a number of seconds'),
+        (['--tool-wrench-topic', '/tool_wrench', '--tool-wrench-frame', 'base'],
+         '--tool-wrench-frame needs --tool-wrench (a --tool-wrench-topic message names its frame'),
     ],
 )
 def test_bad_tool_wrench_options_stop_with_a_message_and_leave_nothing(
