@@ -37,21 +37,33 @@ IntArray = npt.NDArray[np.int64]
 
 #: Samples per read of the effort track.
 EFFORT_CHUNK = 20_000
+#: JointStates looked at for an effort array before a bag is taken to have none (the probe
+#: stops at the first one with efforts).
+EFFORT_PROBE = 1000
 
 
-def first_message_has_efforts(path: Path, topic: str) -> bool:
-    """Whether the first JointState of ``topic`` carries an effort array (finite or not)."""
+def efforts_in_bag(path: Path, topic: str, probe: int = EFFORT_PROBE) -> bool:
+    """
+    Whether a JointState of ``topic`` carries an effort array, among its first ``probe``.
+
+    Messages that do not decode are passed over (``process_bag`` counts them on its own pass):
+    a corrupt or effort-less first message does not decide for the whole bag. Stops at the first
+    with efforts.
+    """
     reader = open_reader(path)
     try:
         connections = find_connections(reader, topic, contract.JOINT_STATE_TYPE, path)
-        for connection, _, raw in reader.messages(connections=connections):
+        for seen, (connection, _, raw) in enumerate(reader.messages(connections=connections)):
+            if seen >= probe:
+                return False
             try:
                 message = parse_joint_state(bytes(raw))  # also takes a middleware's end padding
-            except ValueError:
-                message = None
-            if message is None:
-                return len(reader.deserialize(bytes(raw), connection.msgtype).effort) > 0
-            return len(message.effort) > 0
+                if message is None:
+                    message = reader.deserialize(bytes(raw), connection.msgtype)
+                if len(message.effort) > 0:
+                    return True
+            except Exception:  # noqa: BLE001 - whatever the decoders raise, this one is corrupt
+                continue
         return False
     finally:
         reader.close()

@@ -17,8 +17,8 @@ that ``process_bag`` writes when the bag has efforts. The rules are the node's
 - **The estimate**: where a JointState carries a finite effort for every joint (read by
   :mod:`manip_kinematics.tools.external_estimate` in step with the samples, matched by
   stamp), ``gripper/external_wrench`` and ``joint_efforts_residual`` go into the outputs bag,
-  against the model without the tool wrench, as the node publishes them. A bag whose first
-  message has no effort array is not read a second time.
+  against the model without the tool wrench, as the node publishes them. A bag without an
+  effort array in its first ``EFFORT_PROBE`` JointStates is not read a second time.
 """
 
 from __future__ import annotations
@@ -53,9 +53,10 @@ from manip_kinematics.tools.bag.reader import find_connections, open_reader
 from manip_kinematics.tools.bag.writer import RawBagWriter
 from manip_kinematics.tools.common import option_problem, ToolError
 from manip_kinematics.tools.external_estimate import (
+    EFFORT_PROBE,
+    efforts_in_bag,
     EffortTrack,
     EstimateWriter,
-    first_message_has_efforts,
 )
 from manip_kinematics.wire import output_table as contract
 import numpy as np
@@ -346,7 +347,7 @@ class OfflineExternal:
                      if options is not None and options.topic is not None else None)
         self.efforts = (
             EffortTrack(path, topic, robot, description)
-            if first_message_has_efforts(path, topic)
+            if efforts_in_bag(path, topic)
             else None
         )
         self.writer = (EstimateWriter(bag, robot, frame_prefix=frame_prefix)
@@ -392,5 +393,6 @@ class OfflineExternal:
         if self.writer is not None:
             notes.update(self.writer.notes())
         else:
-            notes['external wrench estimates'] = 'none (the first JointState has no efforts)'
+            notes['external wrench estimates'] = (
+                f'none (no effort array in the first {EFFORT_PROBE} JointStates)')
         return notes

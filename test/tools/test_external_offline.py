@@ -21,6 +21,7 @@ from manip_kinematics.tools.external_io import MAX_ABS_WRENCH, ToolWrenchOptions
 from manip_kinematics.tools.process_bag import main as process_bag_main
 from manip_kinematics.tools.trajectory_loads import main as trajectory_main
 from manip_kinematics.wire import output_table as contract
+from manip_kinematics.wire.cdr import CDR_LITTLE_ENDIAN
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -71,12 +72,12 @@ def header(stamp: int, frame_id: str = ''):
     )
 
 
-def write_bag(path: Path, stamps, q, qd, effort=None, wrenches=()) -> Path:
+def write_bag(path: Path, stamps, q, qd, effort=None, wrenches=(), first_raw=None) -> Path:
     """
     Write a bag of JointState (measured velocities, efforts or none).
 
     For ``wrenches`` ``[(stamp, frame_id, values)]``, a /tool_wrench WrenchStamped topic; bag times
-    0.25 ms after the stamps.
+    0.25 ms after the stamps. ``first_raw``: bytes of a first /joint_states message before all.
     """
     types = STORE.types
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
@@ -87,6 +88,8 @@ def write_bag(path: Path, stamps, q, qd, effort=None, wrenches=()) -> Path:
         if wrenches
         else None
     )
+    if first_raw is not None:
+        writer.write(joints, int(stamps[0]) - MS, first_raw)
     events = [(int(s), 0, k) for k, s in enumerate(stamps)] + [
         (int(w[0]), 1, k) for k, w in enumerate(wrenches)
     ]
@@ -185,6 +188,30 @@ def test_process_bag_writes_the_estimate_and_residuals_when_the_bag_has_efforts(
         np.testing.assert_allclose(residuals[stamp].effort, want, rtol=0, atol=TOLERANCE)
     notes = json.loads((tmp_path / 'out' / 'summary.json').read_text())['notes']
     assert notes['external wrench estimates'] == COUNT
+
+
+def test_a_first_joint_state_without_efforts_does_not_decide_for_the_bag(tmp_path, capsys):
+    stamps, q, qd, qdd = cubic_motion()
+    effort = [pin_efforts(ROBOT, q[k], qd[k], qdd[k], WRENCH) for k in range(COUNT)]
+    effort[0] = np.array([], dtype=np.float64)
+    bag = write_bag(tmp_path / 'in', stamps, q, qd, effort)
+    code, err = run(capsys, bag, tmp_path / 'out')
+    assert code == 0, err
+    wrenches = read_topic(tmp_path / 'out' / 'outputs_bag', '/' + contract.EXTERNAL_WRENCH_TOPIC)
+    assert sorted(wrenches) == stamps.tolist()[1:]
+    for stamp in stamps.tolist()[1::9]:
+        np.testing.assert_allclose(wrench_of(wrenches[stamp]), WRENCH, rtol=0, atol=TOLERANCE)
+
+
+def test_a_corrupt_first_joint_state_is_reported_by_its_place_not_a_traceback(tmp_path, capsys):
+    stamps, q, qd, qdd = cubic_motion(30)
+    effort = np.array([pin_efforts(ROBOT, q[k], qd[k], qdd[k], WRENCH) for k in range(30)])
+    raw = bytes(CDR_LITTLE_ENDIAN) + b'\xff' * 40  # a name count far past the end
+    bag = write_bag(tmp_path / 'in', stamps, q, qd, effort, first_raw=raw)
+    code, err = run(capsys, bag, tmp_path / 'out')
+    assert code == EXIT_BAD_INPUT, err
+    assert 'message 1 on /joint_states' in err and 'cannot be deserialised' in err
+    assert 'Traceback' not in err and not (tmp_path / 'out').exists()
 
 
 def test_no_estimate_topics_for_a_bag_without_efforts(tmp_path, capsys):
