@@ -53,14 +53,28 @@ class PoseSet:
     Poses ``(K, n)`` chosen by :func:`propose_static_poses` and how well they fix the payload.
 
     With the singular values of their stacked static regressor in ``(m, m c / L)`` (N m/kg or
-    N/kg), its structural ``rank`` (of the 4 mass-and-COM directions, over all candidates) and the
-    undetermined combinations.
+    N/kg), its structural ``rank`` (of the 4 mass-and-COM directions, over all candidates), the
+    combinations no candidate determines, and ``chosen_rank``: the rank of the chosen poses' own
+    regressor, its singular values above ``rank_tolerance`` times the largest
+    (:data:`~manip_kinematics.method.identification.RANK_TOLERANCE`).
     """
 
     poses: FloatArray
     singular_values: FloatArray
     rank: int
     undetermined: tuple[str, ...]
+    rank_tolerance: float = RANK_TOLERANCE
+
+    @property
+    def chosen_rank(self) -> int:
+        """Return the rank of the chosen poses' stacked regressor (against ``rank_tolerance``)."""
+        largest = float(self.singular_values[0]) if self.singular_values.size else 0.0
+        return int((self.singular_values > self.rank_tolerance * largest).sum()) if largest else 0
+
+    @property
+    def determines_all_it_can(self) -> bool:
+        """Whether the chosen poses determine every direction some pose of the arm can."""
+        return self.chosen_rank >= self.rank
 
     @property
     def min_singular_value(self) -> float:
@@ -69,6 +83,7 @@ class PoseSet:
 
     @property
     def condition(self) -> float:
+        """Return the largest over the smallest of the ``rank`` singular values."""
         return (
             float(self.singular_values[0] / self.singular_values[self.rank - 1])
             if self.rank

@@ -20,8 +20,15 @@ payload is the prior that undetermined directions keep.
 Writes ``PAYLOAD.yaml`` (the ``payload:`` block of a description, the report as comments) and
 ``PARAMS.yaml`` (default ``PAYLOAD.params.yaml``: the matching ``payload.*`` parameters for
 ``--params-file``). Neither may exist unless ``--force``, which replaces only those two files and
-never the bag or the description. Nothing is written when the estimate is not a physical body;
-the report says why (exit 2).
+never the bag or the description. Nothing is written when the estimate is not a physical body,
+or when the recording does not determine the mass; the report says why (exit 2).
+
+A quantity that depends on a direction the recording does not determine (rank against
+:data:`~manip_kinematics.method.identification.RANK_TOLERANCE`: the COM from one static pose, or
+from several identical ones; the inertia from poses at rest) is *not written* to ``PARAMS.yaml``:
+the node keeps its description's value for it, the value the fit kept. That file's comments and
+the report name what was left out; in ``PAYLOAD.yaml`` such a line carries the comment
+``# not determined by the recording: the description's value``.
 """
 
 from __future__ import annotations
@@ -202,43 +209,97 @@ def report_lines(result: Identification) -> list[str]:
         )
     )
     lines.append('residual RMS per joint: ' + ', '.join(f'{v:.4g}' for v in fit.joint_noise))
+    left_out = Determined.of(fit).left_out()
+    if left_out and fit.payload is not None:
+        lines.append(
+            f"not determined, so not written to the parameters file: {', '.join(left_out)} "
+            "(the node keeps its description's values)"
+        )
     lines.extend(f'NOT PHYSICAL: {problem}' for problem in fit.problems)
     return lines
 
 
-def payload_yaml(body: RigidBody, comments: Sequence[str]) -> str:
-    """Return the ``payload:`` block of a description (gripper frame, inertia about the COM)."""
+#: The comment on a ``PAYLOAD.yaml`` line whose value the recording does not determine.
+KEPT_COMMENT = "# not determined by the recording: the description's value"
+
+
+@dataclass(frozen=True)
+class Determined:
+    """Which of the body's quantities the recording determines (finite standard errors)."""
+
+    mass: bool
+    com: bool
+    inertia: bool
+
+    @staticmethod
+    def of(fit: PayloadFit) -> Determined:
+        """Return what ``fit`` determines; a kept inertia (``inertia_se`` None) is not."""
+        return Determined(
+            bool(np.isfinite(fit.mass_se)),
+            bool(np.all(np.isfinite(fit.com_se))),
+            fit.inertia_se is not None and bool(np.all(np.isfinite(fit.inertia_se))),
+        )
+
+    def left_out(self) -> list[str]:
+        """Return the names of the quantities not determined."""
+        return [name for name, known in zip(('mass', 'com', 'inertia'), (self.mass, self.com,
+                                                                        self.inertia)) if not known]
+
+
+def payload_yaml(
+    body: RigidBody, comments: Sequence[str], determined: Determined | None = None
+) -> str:
+    """
+    Return the ``payload:`` block of a description (gripper frame, inertia about the COM).
+
+    A quantity ``determined`` says the recording does not fix carries :data:`KEPT_COMMENT`.
+    """
     terms = inertia_terms(body.inertia)
+    known = determined if determined is not None else Determined(True, True, True)
+
+    def mark(line: str, determined_here: bool) -> str:
+        return line if determined_here else f'{line}  {KEPT_COMMENT}'
+
     lines = [f'# {line}' for line in comments]
     lines += [
         'payload:',
-        f'  mass: {_number(body.mass)}',
-        f"  com: [{', '.join(_number(v) for v in body.com)}]",
-        '  inertia: {' + ', '.join(f'{k}: {_number(v)}' for k, v in terms.items()) + '}',
+        mark(f'  mass: {_number(body.mass)}', known.mass),
+        mark(f"  com: [{', '.join(_number(v) for v in body.com)}]", known.com),
+        mark('  inertia: {' + ', '.join(f'{k}: {_number(v)}' for k, v in terms.items()) + '}',
+             known.inertia),
     ]
     return '\n'.join(lines) + '\n'
 
 
-def payload_params_yaml(body: RigidBody, source: str) -> str:
-    """Return the matching ``payload.*`` parameters, for ``--ros-args --params-file``."""
+def payload_params_yaml(
+    body: RigidBody, source: str, determined: Determined | None = None
+) -> str:
+    """
+    Return the matching ``payload.*`` parameters, for ``--ros-args --params-file``.
+
+    Only the quantities ``determined`` (default all): the node keeps its description's value for
+    the others, and a comment names them.
+    """
     terms = inertia_terms(body.inertia)
-    return (
-        '\n'.join(
-            [
-                '# payload.* parameters of kinematics_node, identified by identify_payload '
-                f'from {source}',
-                '/**:',
-                '  ros__parameters:',
-                '    payload:',
-                f'      mass: {_number(body.mass)}',
-                f"      com: [{', '.join(_number(v) for v in body.com)}]",
-                '      inertia: {'
-                + ', '.join(f'{k}: {_number(v)}' for k, v in terms.items())
-                + '}',
-            ]
+    known = determined if determined is not None else Determined(True, True, True)
+    lines = [
+        '# payload.* parameters of kinematics_node, identified by identify_payload '
+        f'from {source}',
+    ]
+    if known.left_out():
+        lines.append(
+            f"# not written, the recording does not determine them: {', '.join(known.left_out())}"
+            " (the node keeps its description's values)"
         )
-        + '\n'
-    )
+    lines += ['/**:', '  ros__parameters:', '    payload:']
+    if known.mass:
+        lines.append(f'      mass: {_number(body.mass)}')
+    if known.com:
+        lines.append(f"      com: [{', '.join(_number(v) for v in body.com)}]")
+    if known.inertia:
+        lines.append('      inertia: {' + ', '.join(f'{k}: {_number(v)}' for k, v in terms.items())
+                     + '}')
+    return '\n'.join(lines) + '\n'
 
 
 def check_output_file(path: Path, force: bool, protected: Sequence[Path]) -> None:
@@ -289,8 +350,16 @@ def write_outputs(result: Identification, output: Path, params: Path) -> None:
                 else ''
             )
         )
-    write_file_atomic(output, payload_yaml(fit.payload, report_lines(result)))
-    write_file_atomic(params, payload_params_yaml(fit.payload, result.settings['bag']))
+    determined = Determined.of(fit)
+    if not determined.mass:
+        raise ToolError(
+            'the recording does not determine the mass, nothing written (not determined: '
+            + '; '.join(fit.undetermined) + '); record the poses propose_payload_poses gives'
+        )
+    write_file_atomic(output, payload_yaml(fit.payload, report_lines(result), determined))
+    write_file_atomic(
+        params, payload_params_yaml(fit.payload, result.settings['bag'], determined)
+    )
 
 
 # --- command line -------------------------------------------------------------------------------

@@ -18,7 +18,10 @@ arm to the first pose before playing it, and check the motion for collisions (``
 a simulator): the tool knows the joint limits you give, not the robot's surroundings.
 
 Revolute joints default to ``[-pi, pi]``; prismatic joints need ``--limit``. May overwrite only
-its output file, and only with ``--force``.
+its output file, and only with ``--force``. Poses that determine fewer of the mass-and-COM
+directions than the arm's static poses can (their stacked regressor's rank against
+:data:`~manip_kinematics.method.identification.RANK_TOLERANCE`, e.g. ``--poses 1``) are refused,
+nothing written (exit 2).
 """
 
 from __future__ import annotations
@@ -55,6 +58,12 @@ QUINTIC_PEAK_ACCELERATION = 10.0 / math.sqrt(3.0)
 """Peak of ``d2s/dt2`` of the same quintic (at s = 1/2 -+ sqrt(3)/6): 5.7735."""
 TIME_STEP_NS = 100_000_000
 """Times are rounded up to this (0.1 s)."""
+SPEED_RANGE = (1e-3, 1e6)
+"""Accepted ``--max-velocity`` and ``--max-acceleration`` (rad or m, per s or s^2)."""
+LONGEST_HOLD_S = 1e6
+"""Longest ``--hold`` (s)."""
+MAX_ABS_LIMIT = 1e4
+"""Largest ``--limit`` bound (rad or m), the node's ``limits.max_abs_position`` default."""
 
 
 def parse_limits(robot: Robot, given: Sequence[str]) -> tuple[FloatArray, FloatArray]:
@@ -81,8 +90,12 @@ def parse_limits(robot: Robot, given: Sequence[str]) -> tuple[FloatArray, FloatA
         except ValueError:
             problems.append(f'--limit {text!r}: expected JOINT=LO:HI with numbers')
             continue
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            problems.append(f'--limit {text!r}: need finite LO < HI')
+        if not (-MAX_ABS_LIMIT <= lo < hi <= MAX_ABS_LIMIT):  # also NaN
+            problems.append(
+                f'--limit {text!r}: need LO < HI within [-{MAX_ABS_LIMIT:g}, {MAX_ABS_LIMIT:g}]')
+            continue
+        if name in seen:
+            problems.append(f'--limit {text!r}: a second --limit for joint {name!r}')
             continue
         k = robot.joint_names.index(name)
         lower[k], upper[k] = lo, hi
@@ -156,9 +169,9 @@ def summary_lines(
         + ', '.join(
             f'{n} [{lo:.4g}, {hi:.4g}]' for n, lo, hi in zip(robot.joint_names, lower, upper)
         ),
-        f'static regressor in (m, m c / {LENGTH_SCALE} m): rank {chosen.rank} of 4, '
-        'smallest singular value '
-        f'{chosen.min_singular_value:.4g}, condition {chosen.condition:.4g}',
+        f'static regressor in (m, m c / {LENGTH_SCALE} m): rank {chosen.chosen_rank} of 4 '
+        f'(singular values above {chosen.rank_tolerance:g} x the largest), smallest singular '
+        f'value {chosen.min_singular_value:.4g}, condition {chosen.condition:.4g}',
     ]
     if chosen.undetermined:
         lines.append('no static pose of this arm determines: ' + '; '.join(chosen.undetermined))
@@ -225,16 +238,17 @@ def _main(argv: Sequence[str] | None) -> int:
         problems.append(f'--poses must be in [1, 1000], got {args.poses}')
     if not args.poses <= args.candidates <= 100_000:
         problems.append(f'--candidates must be in [--poses, 100000], got {args.candidates}')
-    for name in ('hold', 'max_velocity', 'max_acceleration'):
+    if not 0.0 <= args.hold <= LONGEST_HOLD_S:  # also NaN
+        problems.append(f'--hold must be a number of seconds in [0, {LONGEST_HOLD_S:g}], '
+                        f'got {args.hold}')
+    low, high = SPEED_RANGE
+    for name in ('max_velocity', 'max_acceleration'):
         value = getattr(args, name)
-        if (
-            not (math.isfinite(value) and value >= 0.0 and (name == 'hold' or value > 0.0))
-            or value > 1e6
-        ):
-            problems.append(
-                f"--{name.replace('_', '-')} must be a positive number (hold may be 0), "
-                f'got {value}'
-            )
+        if not low <= value <= high:  # also NaN
+            problems.append(f"--{name.replace('_', '-')} must be in [{low:g}, {high:g}], "
+                            f'got {value}')
+    if args.seed < 0:
+        problems.append(f'--seed must be a whole number >= 0, got {args.seed}')
     if problems:
         raise ToolError('; '.join(problems))
     robot = load_description(args.description)
@@ -245,6 +259,15 @@ def _main(argv: Sequence[str] | None) -> int:
         robot, args.poses, lower, upper, seed=args.seed, candidates=args.candidates
     )
     lines = summary_lines(robot, args.description, chosen, lower, upper)
+    if not chosen.determines_all_it_can:
+        raise ToolError(
+            f'--poses {args.poses}: the poses determine {chosen.chosen_rank} of the '
+            f'{chosen.rank} mass-and-COM directions that static poses of this arm can (singular '
+            'values '
+            + ', '.join(f'{v:.3g}' for v in chosen.singular_values)
+            + f', at most {chosen.rank_tolerance:g} x the largest counts as none); nothing '
+            'written: give more --poses'
+        )
     poses = order_poses(chosen.poses)
     write_file_atomic(
         args.output,

@@ -119,7 +119,9 @@ def test_static_poses_recover_mass_and_com_within_their_standard_errors(
     assert (
         block['mass'] == written['payload']['mass'] and block['com'] == written['payload']['com']
     )
-    assert set(block['inertia']) == {'ixx', 'iyy', 'izz', 'ixy', 'ixz', 'iyz'}
+    assert 'inertia' not in block  # poses at rest do not determine it: the node keeps its own
+    assert '# not written, the recording does not determine them: inertia' in (
+        tool.default_params_path(out).read_text())
     assert '# fit: auto (inertia about the COM kept from the prior: ' in out.read_text()
     assert (
         body.inertia.tolist() == np.zeros((3, 3)).tolist()
@@ -282,3 +284,104 @@ def test_propose_poses_needs_limits_for_prismatic_joints_and_names_unknown_joint
     ]
     assert poses_tool.main(args + ['--limit=x=0:0.5', '--limit=y=0:0.5', '--limit=z=0.1:0.4']) == 0
     assert 'no static pose of this arm determines: m*cx; m*cy; m*cz' in out.read_text()
+
+
+# --- what a recording cannot determine ----------------------------------------------------------
+
+#: One ur5e pose at rest within LIMITS.
+ONE_POSE = np.array([0.4, -1.3, 1.2, -0.9, 1.4, 0.3])
+
+
+def _poses_file(tmp_path: Path, poses: np.ndarray) -> Path:
+    robot = load_description('ur5e')
+    path = tmp_path / 'poses.yaml'
+    path.write_text(poses_tool.trajectory_yaml(robot, poses, 1.0, 1.0, 2.0, []))
+    return path
+
+
+def _static_gravity_rank(poses: np.ndarray) -> int:
+    """
+    Rank of the mass-and-COM rows at rest, from Pinocchio's gravity regressor.
+
+    Independent of the package: ``computeStaticRegressor`` of the payload's body at the tool
+    flange gives the static wrench rows in ``(m, m c)`` at each pose.
+    """
+    import pinocchio as pin
+    from support.reference_pinocchio import build
+
+    arm = build(load_description('ur5e'))
+    rows = []
+    for q in poses:
+        pin.computeJointJacobians(arm.model, arm.data, q)
+        pin.updateFramePlacements(arm.model, arm.data)
+        jacobian = pin.getFrameJacobian(arm.model, arm.data, arm.gripper_frame, pin.LOCAL)
+        gravity = arm.data.oMf[arm.gripper_frame].rotation.T @ arm.model.gravity.linear
+        # the static wrench on the flange of a body (m, h = m c): F = m g, M = h x g
+        wrench_rows = np.zeros((6, 4))
+        wrench_rows[:3, 0] = gravity
+        wrench_rows[3:, 1:] = -pin.skew(gravity)
+        rows.append(jacobian.T @ wrench_rows)
+    singular = np.linalg.svd(np.vstack(rows), compute_uv=False)
+    return int((singular > 1e-7 * singular[0]).sum())
+
+
+@pytest.mark.parametrize('copies', [1, 3])
+def test_one_pose_or_identical_ones_do_not_write_the_com_they_cannot_determine(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], copies: int
+) -> None:
+    poses = np.repeat(ONE_POSE[None, :], copies, axis=0)
+    assert _static_gravity_rank(poses) == 3  # the COM along gravity is unseen (Pinocchio)
+    robot = load_description('ur5e')
+    stamps, q, qd, qdd = trajectory_motion(robot, _poses_file(tmp_path, poses), RATE_HZ)
+    effort = pinocchio_efforts(robot, TOOL, q, qd, qdd, noise=NOISE, seed=52)
+    bag = write_effort_bag(tmp_path / 'one', robot, stamps, q, effort, qd)
+    out = tmp_path / 'payload.yaml'
+    assert tool.main([str(bag), '-o', str(out), '--description', 'ur5e']) == 0
+    printed = capsys.readouterr().out
+    assert 'not determined, so not written to the parameters file: com, inertia' in printed
+    text = tool.default_params_path(out).read_text(encoding='utf-8')
+    block = yaml.safe_load(text)['/**']['ros__parameters']['payload']
+    assert set(block) == {'mass'}  # the COM is not written as a value
+    assert abs(block['mass'] - TOOL.mass) < 0.05
+    assert '# not written, the recording does not determine them: com, inertia' in text
+    com_line = next(line for line in out.read_text().splitlines() if line.startswith('  com:'))
+    assert com_line.endswith(tool.KEPT_COMMENT)
+
+
+def test_propose_refuses_poses_that_determine_less_than_the_arm_can(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / 'poses.yaml'
+    args = ['--description', 'ur5e', '-o', str(out), '--candidates', '100',
+            *[f'--limit={text}' for text in LIMITS]]
+    assert poses_tool.main(args + ['--poses', '1']) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert '--poses 1: the poses determine 3 of the 4 mass-and-COM directions' in err, err
+    assert 'give more --poses' in err and not out.exists()
+    assert poses_tool.main(args + ['--poses', '2']) == 0  # two poses can: rank 4
+    assert 'rank 4 of 4 (singular values above 1e-07 x the largest)' in capsys.readouterr().out
+    poses = load_trajectory(out, load_description('ur5e')).q[::2]
+    assert _static_gravity_rank(poses) == 4
+
+
+@pytest.mark.parametrize(
+    ('extra', 'says'),
+    [
+        (['--max-velocity', '1e-300'], '--max-velocity must be in [0.001, 1e+06], got 1e-300'),
+        (['--max-velocity', '0'], '--max-velocity must be in [0.001, 1e+06], got 0.0'),
+        (['--max-acceleration', 'nan'], '--max-acceleration must be in [0.001, 1e+06]'),
+        (['--hold', '-1'], '--hold must be a number of seconds in [0, 1e+06], got -1.0'),
+        (['--limit', 'elbow_joint=-1e308:1e308'], 'need LO < HI within [-10000, 10000]'),
+        (['--seed', '-1'], '--seed must be a whole number >= 0, got -1'),
+        (['--limit', 'elbow_joint=-1:1', '--limit', 'elbow_joint=-2:2'],
+         "--limit 'elbow_joint=-2:2': a second --limit for joint 'elbow_joint'"),
+    ],
+)
+def test_propose_refuses_absurd_options_naming_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], says: str
+) -> None:
+    out = tmp_path / 'poses.yaml'
+    code = poses_tool.main(['--description', 'ur5e', '-o', str(out), '--candidates', '50', *extra])
+    err = capsys.readouterr().err
+    assert code == EXIT_BAD_INPUT and says in err and 'Traceback' not in err, err
+    assert 'hold may be 0' not in err and not out.exists()
