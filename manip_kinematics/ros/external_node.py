@@ -124,7 +124,10 @@ class ExternalWiring:
         assert tool is not None
         try:
             try:
-                fields = parse_wrench_stamped(raw) if isinstance(raw, bytes) else None
+                try:
+                    fields = parse_wrench_stamped(raw) if isinstance(raw, bytes) else None
+                except ValueError:  # bytes the fast reader leaves to rclpy, which decides
+                    fields = None
                 if fields is None:
                     message = (
                         raw

@@ -13,13 +13,15 @@ Rules of the tool wrench, applied by :class:`ToolWrenchBuffer`:
   or the gripper frame (:func:`~manip_kinematics.method.external.frame_names`); the moment is about
   that frame's origin, in its axes. Any other frame id, a non-finite component, or a component
   above ``max_abs`` is refused and counted (:data:`REFUSAL_REASONS`);
-- a wrench stamped more than ``max_age`` after a sample is refused and counted (``future``): at
-  its arrival against the newest sample so far, and, for one that came before any sample (or
-  before the stamps went back), when a sample comes. A wrench stamped hours ahead thus never
-  locks genuine ones out;
-- the history keeps the :data:`TOOL_WRENCH_HISTORY` wrenches that arrived last; when it is full
-  the one that arrived first leaves (counted in ``evicted``), never a newer arrival, whatever its
-  stamp;
+- a wrench stamped more than ``max_age`` after a sample is refused and counted (``future``)
+  when that sample chooses: a wrench stamped hours ahead never locks genuine ones out. (Not at
+  its arrival: a wrench sensor with less latency than the joint states is ahead of them);
+- the history keeps :data:`TOOL_WRENCH_HISTORY` wrenches. When it is full, the one that leaves
+  (counted in ``evicted``) is, in this order: one that no later sample can choose (older than
+  the newest wrench at or before the newest sample), else the one stamped furthest after the
+  newest sample when it is more than ``max_age`` after it, else the one that arrived first. A
+  flood of wrenches stamped ahead, before or after a genuine one, thus never evicts it once a
+  sample has come;
 - a JointState sample at stamp ``t`` uses the newest accepted wrench stamped at or before ``t``
   when it is at most ``max_age`` older than ``t``; otherwise no wrench (counted by reason,
   :data:`UNUSED_REASONS`): ``none_received``, ``stale`` (the newest one at or before ``t`` is
@@ -54,7 +56,7 @@ from manip_kinematics.method.external import (
 from manip_kinematics.method.kinetostatics import Reactions
 from manip_kinematics.method.outputs import Outputs
 from manip_kinematics.model.description import Robot
-from manip_kinematics.wire.cdr import CDR_HEADER_SIZE, CDR_LITTLE_ENDIAN
+from manip_kinematics.wire.cdr import CDR_HEADER_SIZE, CDR_LITTLE_ENDIAN, terminated_string
 import numpy as np
 
 #: Longest ``max_age`` (and the stream's ``reset_gap``; s, 317 years) the node and the tools take:
@@ -81,7 +83,9 @@ def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
     Parse a little-endian CDR geometry_msgs/WrenchStamped.
 
     Returns ``(sec, nanosec, frame_id, [fx, fy, fz, tx, ty, tz])``, or ``None`` for another
-    encoding; ``ValueError`` for bytes that are truncated or inconsistent. Layout after the
+    encoding; ``ValueError`` for bytes that are truncated or inconsistent, or a frame_id that is
+    not as a serializer writes it (:func:`~manip_kinematics.wire.cdr.terminated_string`; the node
+    then hands the bytes to rclpy). Layout after the
     encapsulation header: ``int32 sec, uint32 nanosec, string frame_id`` (uint32 length with the
     NUL, bytes, NUL), then 6 float64, 8-aligned from the end of the encapsulation header.
     """
@@ -92,9 +96,7 @@ def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
         raise ValueError(f'truncated WrenchStamped ({len(raw)} bytes)')
     sec, nanosec = _STAMP.unpack_from(body, 0)
     length = _U32.unpack_from(body, 8)[0]
-    if length < 1 or 12 + length > len(body) or body[12 + length - 1] != 0:
-        raise ValueError('bad frame_id string in WrenchStamped')
-    frame_id = bytes(body[12:12 + length - 1]).decode('utf-8')
+    frame_id = terminated_string(body, 12, length, 'WrenchStamped frame_id')
     start = (12 + length + 7) & ~7
     if not 0 <= len(body) - (start + 48) <= _MAX_END_PADDING:
         raise ValueError(f'WrenchStamped of {len(raw)} bytes does not end after its 6 numbers')
@@ -129,17 +131,17 @@ class ToolWrenchBuffer:
     """
     The recent accepted tool wrenches and the counters of the rules in the module doc.
 
-    Example (a wrench an hour ahead is refused, the genuine one after it is used)::
+    Example (a wrench an hour ahead is refused when a sample comes; the genuine one is used)::
 
         >>> tool = ToolWrenchBuffer(load_description('angular_3dof'), 100_000_000, 1e7)
-        >>> tool.select(10**9) is None  # the first sample: none received yet
-        True
         >>> tool.offer(10**9 + 3600 * 10**9, 'gripper', [0, 0, 9, 0, 0, 0])
-        'future: stamped 3600 s after the newest sample (more than max_age 0.1 s)'
+        ''
         >>> tool.offer(10**9 + 1_000_000, 'gripper', [0, 0, 5, 0, 0, 0])
         ''
         >>> tool.select(10**9 + 5_000_000).values[2]
         5.0
+        >>> tool.last_refusal
+        'future: stamped 3600 s after the sample (more than max_age 0.1 s)'
     """
 
     def __init__(
@@ -220,7 +222,7 @@ class ToolWrenchBuffer:
 
     def _future_text(self, stamp_ns: int, sample_ns: int) -> str:
         return (
-            f'stamped {(stamp_ns - sample_ns) * 1e-9:.6g} s after the newest sample '
+            f'stamped {(stamp_ns - sample_ns) * 1e-9:.6g} s after the sample '
             f'(more than max_age {self.max_age_ns * 1e-9:g} s)'
         )
 
@@ -242,9 +244,6 @@ class ToolWrenchBuffer:
                 f'a component is above {self.max_abs:g} ' '(limits.max_abs_effort)',
             )
         stamp = int(stamp_ns)
-        newest = self._newest_sample
-        if newest is not None and stamp - newest > self.max_age_ns:
-            return self.refuse('future', self._future_text(stamp, newest))
         self.received += 1
         index = bisect.bisect_right(self._stamps, stamp)
         self._stamps.insert(index, stamp)
@@ -252,9 +251,20 @@ class ToolWrenchBuffer:
         self._arrivals.insert(index, self._arrived)
         self._arrived += 1
         if len(self._stamps) > TOOL_WRENCH_HISTORY:
-            self._drop(self._arrivals.index(min(self._arrivals)))
+            self._drop(self._to_evict())
             self.evicted += 1
         return ''
+
+    def _to_evict(self) -> int:
+        """Return the index of the wrench that leaves a full history (class doc, in order)."""
+        newest = self._newest_sample
+        if newest is not None:
+            chosen = bisect.bisect_right(self._stamps, newest) - 1
+            if chosen > 0:
+                return 0  # older than the one the newest sample chose: no later sample wants it
+            if self._stamps[-1] - newest > self.max_age_ns:
+                return len(self._stamps) - 1
+        return self._arrivals.index(min(self._arrivals))
 
     def _drop(self, index: int) -> None:
         del self._stamps[index], self._wrenches[index], self._arrivals[index]
@@ -354,7 +364,8 @@ class ExternalLoads:
         """
         count = len(stamps_ns)
         chosen = (
-            [self.tool.select(s) for s in stamps_ns] if self.tool is not None else [None] * count
+            [self.tool.select(s) for s in stamps_ns]
+            if self.tool is not None else [None] * count
         )
         measured = [k for k, e in enumerate(efforts) if e is not None] if self.estimate else []
         if self.estimate:

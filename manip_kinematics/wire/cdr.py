@@ -48,6 +48,26 @@ _STAMP = struct.Struct('<iI')
 _NO_VALUES: FloatArray = np.zeros(0)
 
 
+def terminated_string(body: memoryview, start: int, length: int, what: str) -> str:
+    """
+    Return the CDR string of ``length`` bytes (NUL included) at ``body[start:]``.
+
+    Only the bytes a ROS 2 serializer writes are read: at least the NUL, which is the last byte
+    and the only NUL, and UTF-8 before it. Anything else raises ``ValueError`` naming ``what``;
+    the caller hands such bytes to the full deserializer, which has its own rules for them
+    (rclpy reads the bytes up to the first NUL, a missing terminator included).
+    """
+    if length < 1 or start + length > len(body):
+        raise ValueError(f'bad string in {what}')
+    text = bytes(body[start:start + length])
+    if text[-1] != 0 or 0 in text[:-1]:
+        raise ValueError(f'string in {what} without its one terminating NUL')
+    try:
+        return text[:-1].decode('utf-8')
+    except UnicodeDecodeError:
+        raise ValueError(f'string in {what} is not UTF-8') from None
+
+
 def header_stamp(raw: bytes) -> tuple[int, int] | None:
     """
     Return ``(sec, nanosec)`` of the Header that starts a little-endian CDR message.
@@ -366,7 +386,9 @@ def parse_joint_state(raw: bytes | memoryview) -> RawJointState | None:
     Layout after the 4-byte encapsulation header, each field aligned to its size relative to the
     header's end: ``int32 sec, uint32 nanosec, string frame_id, sequence<string> name,
     sequence<float64> position, velocity, effort``, then up to :data:`MAX_END_PADDING` bytes of
-    end padding. Raises ``ValueError`` when the bytes are truncated or inconsistent.
+    end padding. Raises ``ValueError`` when the bytes are truncated or inconsistent, or a string
+    is not as a serializer writes it (:func:`terminated_string`): the live reader then hands them
+    to rclpy, so that the node reads what rclpy reads.
     """
     data = bytes(raw)
     if data[:2] != CDR_LITTLE_ENDIAN[:2]:
@@ -384,10 +406,9 @@ def parse_joint_state(raw: bytes | memoryview) -> RawJointState | None:
 
     def string(offset: int) -> tuple[str, int]:
         length, offset = u32(offset)
-        if length < 1 or offset + length > size:
-            raise ValueError('bad string in JointState')
+        text = terminated_string(body, offset, length, 'JointState')
         fixed.append((offset - 4, offset + length))
-        return bytes(body[offset:offset + length - 1]).decode('utf-8'), offset + length
+        return text, offset + length
 
     def doubles(offset: int) -> tuple[int, int, int, int]:
         """count, offset of the count, offset of the first value, end."""

@@ -28,8 +28,10 @@ from manip_kinematics.wire import output_table as contract
 import numpy as np
 import pinocchio as pin
 import pytest
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from support.external_pinocchio import pin_efforts, pin_expected, pin_fext, WRENCH
+from support.hostile_cdr import hand_wrench_stamped
 from support.reference_pinocchio import build
 import support.tool_wrench_timeline as timeline
 
@@ -237,7 +239,8 @@ def test_wrenches_an_hour_ahead_lock_nothing_out_and_the_choice_is_process_bags(
         np.testing.assert_allclose(message.effort, want, rtol=0, atol=TOLERANCE,
                                    err_msg=f'sample at {stamp}: expected wrench {kind}')
     assert {expected[s] for s in efforts} == {'gripper', 'link', 'base', None}
-    assert tool.refused['future'] == 2 * timeline.FLOOD + 1 - tool.evicted
+    assert tool.refused['future'] > 0
+    assert tool.refused['future'] + tool.evicted + tool.held() == tool.received
     assert tool.received == 2 * timeline.FLOOD + 4
 
 
@@ -427,3 +430,21 @@ def test_garbage_tool_wrench_bytes_are_refused_and_the_node_keeps_running(ros):
     assert_outputs_match(
         rig.outputs, rig.robot, pin_expected(rig.robot, q, qd, qdd), last, TOLERANCE, 'base'
     )
+
+
+@pytest.mark.parametrize(('frame_id', 'used'), [(b'gripper', True), (b'gripper\x00x\x00', True),
+                                                (b'grip\x00per\x00', False)])
+def test_a_frame_id_without_its_one_nul_is_read_as_rclpy_reads_it(ros, frame_id, used):
+    """rclpy reads the bytes up to the first NUL: 'gripper' for the first two, 'grip' after."""
+    rig = Rig(ros, ANGULAR, **{'tool_wrench.enabled': True})
+    tool = rig.node.external.tool
+    motion, messages, last = rig.motion()
+    stamp = first_stamp(messages) - 1 * MS
+    raw = hand_wrench_stamped(frame_id, list(WRENCH), (stamp // 10**9, stamp % 10**9))
+    assert deserialize_message(raw, WrenchStamped).header.frame_id == (
+        'gripper' if used else 'grip')  # what rclpy makes of these bytes
+    rig.node.external._on_tool_wrench(raw)  # what the raw subscription gets
+    assert tool.refused['undecodable'] == 0
+    assert tool.refused['unknown_frame'] == (0 if used else 1)
+    rig.run(messages)
+    assert (tool.used > 0) == used

@@ -25,6 +25,7 @@ from manip_kinematics.wire.output_table import external_topics
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
+from support.hostile_cdr import hand_wrench_stamped
 
 MS = 1_000_000
 START_NS = 1_700_000_000 * 1_000_000_000
@@ -57,7 +58,7 @@ def test_a_late_wrench_is_placed_by_its_stamp_and_the_history_is_bounded():
     assert tool.select(990 * MS).frame == 'forearm'
     assert tool.select(1000 * MS).frame == 'gripper'
     for k in range(3 * TOOL_WRENCH_HISTORY):
-        assert tool.offer(1001 * MS + k, 'base', WRENCH) == ''
+        assert tool.offer(2000 * MS + k, 'base', WRENCH) == ''
     assert tool.held() == TOOL_WRENCH_HISTORY
     assert tool._stamps == sorted(tool._stamps)
     assert tool.evicted == 3 * TOOL_WRENCH_HISTORY + 2 - TOOL_WRENCH_HISTORY
@@ -67,15 +68,16 @@ def test_a_late_wrench_is_placed_by_its_stamp_and_the_history_is_bounded():
 HOUR = 3600 * 1000 * MS
 
 
-def test_a_wrench_more_than_max_age_after_the_newest_sample_is_refused_and_counted():
+def test_a_wrench_more_than_max_age_after_a_sample_is_refused_when_the_sample_comes():
     tool = buffer()
     assert tool.offer(1000 * MS, 'gripper', WRENCH) == ''
+    assert tool.offer(1100 * MS, 'forearm', WRENCH) == ''  # exactly max_age after the sample
+    assert tool.offer(1100 * MS + 1, 'base', WRENCH) == ''  # taken, judged by a sample
     assert tool.select(1000 * MS).frame == 'gripper'
-    assert tool.offer(1100 * MS, 'forearm', WRENCH) == ''  # exactly max_age ahead: taken
-    refusal = tool.offer(1100 * MS + 1, 'base', WRENCH)
-    assert refusal.startswith('future: stamped 0.1 s after the newest sample'), refusal
     assert tool.refused['future'] == 1 and tool.received == 3 and tool.accepted == 2
-    assert tool.select(1100 * MS).frame == 'forearm'
+    assert tool.last_refusal == (
+        'future: stamped 0.1 s after the sample (more than max_age 0.1 s)')
+    assert tool.held() == 2 and tool.select(1200 * MS).frame == 'forearm'  # the base one is gone
 
 
 def test_an_hour_ahead_wrench_does_not_stop_the_later_genuine_ones():
@@ -90,23 +92,45 @@ def test_an_hour_ahead_wrench_does_not_stop_the_later_genuine_ones():
 
 
 @pytest.mark.parametrize('count', [TOOL_WRENCH_HISTORY, 3 * TOOL_WRENCH_HISTORY])
-def test_future_wrenches_that_fill_the_history_before_any_sample_cannot_evict_genuine_ones(
-    count
+@pytest.mark.parametrize('genuine_first', [False, True])
+def test_a_flood_stamped_ahead_cannot_evict_a_genuine_wrench_once_a_sample_came(
+    count, genuine_first
 ):
     tool = buffer()
+    assert tool.offer(990 * MS, 'forearm', WRENCH) == ''
+    assert tool.select(995 * MS).frame == 'forearm'
+    flood = [(1000 * MS + HOUR + k, 'base') for k in range(count)]
+    genuine = [(999 * MS, 'gripper')]
+    for stamp, frame in (genuine + flood if genuine_first else flood + genuine):
+        assert tool.offer(stamp, frame, WRENCH) == ''
+    chosen = tool.select(1000 * MS)
+    assert chosen is not None and (chosen.frame, chosen.stamp) == ('gripper', 999 * MS)
+    # every wrench is accounted for: refused when the sample came, evicted, or still held
+    assert tool.refused['future'] + tool.evicted + tool.held() == tool.received == count + 2
+    assert tool.held() == 2  # forearm (superseded now) and gripper
+
+
+@pytest.mark.parametrize('count', [TOOL_WRENCH_HISTORY, 3 * TOOL_WRENCH_HISTORY])
+def test_a_flood_stamped_ahead_before_any_sample_leaves_the_genuine_one_that_follows(count):
+    tool = buffer()
     for k in range(count):
-        assert tool.offer(1000 * MS + HOUR + k, 'base', WRENCH) == ''  # no sample to judge by yet
+        assert tool.offer(1000 * MS + HOUR + k, 'base', WRENCH) == ''  # nothing to judge by yet
     assert tool.offer(999 * MS, 'gripper', WRENCH) == ''
     chosen = tool.select(1000 * MS)
     assert chosen is not None and chosen.frame == 'gripper' and chosen.stamp == 999 * MS
-    # every future one still held is refused when the sample comes; the rest were evicted
-    assert tool.refused['future'] + tool.evicted == count
-    assert tool.refused['future'] == TOOL_WRENCH_HISTORY - 1
-    assert tool.held() == 1 and tool.received == count + 1
-    # and once a sample has been seen, no further future wrench gets in at all
-    assert tool.offer(1000 * MS + HOUR, 'base', WRENCH).startswith('future')
-    assert tool.offer(1005 * MS, 'forearm', WRENCH) == ''
-    assert tool.select(1010 * MS).frame == 'forearm'
+    assert tool.refused['future'] == TOOL_WRENCH_HISTORY - 1  # the rest were evicted
+    assert tool.refused['future'] + tool.evicted + tool.held() == tool.received == count + 1
+
+
+def test_a_full_history_drops_the_wrenches_no_later_sample_can_choose_first():
+    tool = buffer()
+    for k in range(TOOL_WRENCH_HISTORY):
+        tool.offer(1000 * MS + k * MS, 'base', WRENCH)
+    assert tool.select(1020 * MS).stamp == 1020 * MS
+    for k in range(5):  # newer ones arrive: the superseded older ones leave, oldest first
+        tool.offer(1040 * MS + k * MS, 'gripper', WRENCH)
+    assert tool.evicted == 5 and tool._stamps[0] == 1005 * MS
+    assert tool.select(1021 * MS).stamp == 1021 * MS
 
 
 def test_the_counts_add_up_and_a_new_period_is_started_in_place():
@@ -260,6 +284,13 @@ def test_wrench_stamped_reader_matches_rclpys_serializer():
 )
 def test_wrench_stamped_reader_refuses_truncated_bytes(raw):
     with pytest.raises(ValueError):
+        parse_wrench_stamped(raw)
+
+
+@pytest.mark.parametrize('frame_id', [b'gripper', b'grip\x00per\x00', b'gripper\x00\x00', b''])
+def test_wrench_stamped_reader_leaves_a_frame_id_without_its_one_nul_to_rclpy(frame_id):
+    raw = hand_wrench_stamped(frame_id, list(WRENCH), (1, 2))
+    with pytest.raises(ValueError, match='string in WrenchStamped frame_id'):
         parse_wrench_stamped(raw)
 
 

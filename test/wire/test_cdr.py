@@ -24,9 +24,10 @@ from manip_kinematics.wire.cdr import (  # noqa: E402
     Template,
     TemplateError,
 )
-from rclpy.serialization import serialize_message  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from rosbags.typesys import get_typestore, Stores  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
+from support.hostile_cdr import CANONICAL_NAMES, hand_joint_state, HOSTILE_NAMES  # noqa: E402
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 NS = 1_000_000_000
@@ -177,6 +178,27 @@ def test_damaged_bytes_raise_value_error_only():
         except ValueError:
             refused += 1
     assert refused > 1000  # the damage was real
+
+
+@pytest.mark.parametrize('case', CANONICAL_NAMES)
+def test_serializer_strings_read_as_rclpy_reads_them(case):
+    raw = hand_joint_state(CANONICAL_NAMES[case])
+    assert parse_joint_state(raw).name == list(deserialize_message(raw, JointState).name)
+
+
+@pytest.mark.parametrize('case', HOSTILE_NAMES)
+def test_a_string_without_its_one_terminating_nul_is_left_to_the_full_deserializer(case):
+    raw = hand_joint_state(HOSTILE_NAMES[case])
+    rclpy_names = list(deserialize_message(raw, JointState).name)  # rclpy reads it, its own way
+    with pytest.raises(ValueError, match='string in JointState'):
+        parse_joint_state(raw)
+    assert rclpy_names  # (it is a message rclpy takes: the reader's fallback returns this)
+
+
+@pytest.mark.parametrize('frame_id', [b'base', b'ba\x00se\x00'])
+def test_a_hostile_frame_id_is_left_to_the_full_deserializer(frame_id):
+    with pytest.raises(ValueError, match='string in JointState'):
+        parse_joint_state(hand_joint_state([b'a\x00'], frame_id))
 
 
 # --- templates --------------------------------------------------------------------------------
