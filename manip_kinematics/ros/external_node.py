@@ -31,7 +31,7 @@ from manip_kinematics.stream.external_loads import (
     ToolWrenchBuffer,
 )
 from manip_kinematics.wire import output_table as contract
-from manip_kinematics.wire.cdr import TemplateError
+from manip_kinematics.wire.cdr import NotAsSerialized, TemplateError
 from manip_kinematics.wire.output_table import external_topics, selected_topics
 import numpy as np
 from rclpy.node import Node
@@ -126,7 +126,7 @@ class ExternalWiring:
             try:
                 try:
                     fields = parse_wrench_stamped(raw) if isinstance(raw, bytes) else None
-                except ValueError:  # bytes the fast reader leaves to rclpy, which decides
+                except NotAsSerialized:  # rclpy reads these its own way
                     fields = None
                 if fields is None:
                     message = (

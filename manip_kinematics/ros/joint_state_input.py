@@ -4,7 +4,10 @@ The node's ``joint_states`` input: a message to its fields, and the backlog behi
 The subscription is raw, so a message is its CDR bytes. :class:`JointStateReader` reads the
 first message of a layout with :func:`~manip_kinematics.wire.cdr.parse_joint_state` and the later
 ones of the same layout in place (:class:`~manip_kinematics.wire.cdr.JointStateLayout`); bytes that
-it does not read (another encoding, a layout it refuses) are deserialized by rclpy.
+it does not read (another encoding, bytes not as a serializer writes them) are deserialized by
+rclpy; bytes that do not fit (a count or length past the end) are refused without rclpy, whose
+C type support would print a line to stderr for each (:class:`~manip_kinematics.wire.cdr.
+NotAsSerialized`).
 :func:`take_waiting` takes the messages already queued behind the one being handled.
 """
 
@@ -13,7 +16,12 @@ from __future__ import annotations
 from typing import Any
 
 from manip_kinematics.errors import JointStateError
-from manip_kinematics.wire.cdr import JointStateLayout, parse_joint_state, RawJointState
+from manip_kinematics.wire.cdr import (
+    JointStateLayout,
+    NotAsSerialized,
+    parse_joint_state,
+    RawJointState,
+)
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
@@ -36,8 +44,11 @@ class JointStateReader:
                 return layout.read(message)
             try:
                 fields = parse_joint_state(message)
-            except ValueError:
-                fields = None
+            except NotAsSerialized:
+                fields = None  # rclpy reads these its own way
+            except ValueError as error:
+                raise JointStateError('undecodable', f'{len(message)} bytes are not a '
+                                                     f'sensor_msgs/JointState: {error}') from None
             if fields is not None:
                 self.layout = fields.layout
                 return fields

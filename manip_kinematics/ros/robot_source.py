@@ -33,6 +33,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
 URDF_SOURCES = ('urdf_path', 'robot_description', 'robot_description_topic')
+#: Shortest period (s) between two log lines about descriptions arriving on the topic.
+LOG_THROTTLE_S = 5.0
 
 
 def gripper_frame_hint(prefix: str, tip_link: str, gripper: str, offset: Sequence[float]) -> str:
@@ -93,6 +95,8 @@ class RobotSource:
         self._frame_prefix = frame_prefix
         self._text: str | None = None
         self._started = False
+        self.ignored_changes = 0  # descriptions that changed on the topic after the start
+        self.invalid = 0  # invalid descriptions on the topic before it
 
     def load(self) -> Robot | None:
         """Return the robot from the configured source; ``None`` when it comes from a topic."""
@@ -158,14 +162,19 @@ class RobotSource:
         self._text = message.data
         logger, topic = self._node.get_logger(), self.values['robot_description_topic']
         if self._started:
-            logger.warning('robot description changed on the topic; restart the node to use it')
+            self.ignored_changes += 1
+            logger.warning(f'robot description changed on the topic ({self.ignored_changes} '
+                           'change(s) so far); restart the node to use it',
+                           throttle_duration_sec=LOG_THROTTLE_S)
             return
         try:
             robot = self.from_urdf(message.data, topic)
             self._start(robot)
         except (DescriptionError, ParameterError) as error:
+            self.invalid += 1
             self.waiting = 'the robot description on the topic is invalid (see log)'
-            logger.error(f'{topic}: {error}')
+            logger.error(f'{topic} ({self.invalid} invalid so far): {error}',
+                         throttle_duration_sec=LOG_THROTTLE_S)
             return
         except Exception as error:  # never let a message kill the node
             self._started = True  # it may have started in part: never start twice

@@ -56,7 +56,12 @@ from manip_kinematics.method.external import (
 from manip_kinematics.method.kinetostatics import Reactions
 from manip_kinematics.method.outputs import Outputs
 from manip_kinematics.model.description import Robot
-from manip_kinematics.wire.cdr import CDR_HEADER_SIZE, CDR_LITTLE_ENDIAN, terminated_string
+from manip_kinematics.wire.cdr import (
+    CDR_HEADER_SIZE,
+    CDR_LITTLE_ENDIAN,
+    NotAsSerialized,
+    terminated_string,
+)
 import numpy as np
 
 #: Longest ``max_age`` (and the stream's ``reset_gap``; s, 317 years) the node and the tools take:
@@ -96,10 +101,17 @@ def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
         raise ValueError(f'truncated WrenchStamped ({len(raw)} bytes)')
     sec, nanosec = _STAMP.unpack_from(body, 0)
     length = _U32.unpack_from(body, 8)[0]
-    frame_id = terminated_string(body, 12, length, 'WrenchStamped frame_id')
+    try:
+        frame_id, odd = terminated_string(body, 12, length, 'WrenchStamped frame_id'), ''
+    except NotAsSerialized as error:  # read on: do the numbers fit?
+        frame_id, odd = '', str(error)
     start = (12 + length + 7) & ~7
-    if not 0 <= len(body) - (start + 48) <= _MAX_END_PADDING:
-        raise ValueError(f'WrenchStamped of {len(raw)} bytes does not end after its 6 numbers')
+    if len(body) < start + 48:
+        raise ValueError(f'truncated WrenchStamped ({len(raw)} bytes)')
+    if len(body) - (start + 48) > _MAX_END_PADDING:
+        odd = odd or f'WrenchStamped of {len(raw)} bytes does not end after its 6 numbers'
+    if odd:
+        raise NotAsSerialized(odd)
     values = np.frombuffer(body, dtype='<f8', count=6, offset=start).astype(np.float64)
     return int(sec), int(nanosec), frame_id, values
 

@@ -48,24 +48,36 @@ _STAMP = struct.Struct('<iI')
 _NO_VALUES: FloatArray = np.zeros(0)
 
 
+class NotAsSerialized(ValueError):
+    """
+    Bytes that fit in their buffer but are not as a ROS 2 serializer writes them.
+
+    A string without its one terminating NUL, not UTF-8, or stray bytes after the last field. A
+    full deserializer reads them its own way (rclpy: a string up to its first NUL), so the node
+    hands them to rclpy. Every other ``ValueError`` of the readers here means bytes that do not
+    fit (a count or length past the end), which rclpy refuses as well, printing a line to stderr
+    for each (its C type support's ``sequence size exceeds remaining buffer``): those the node
+    refuses itself, throttled.
+    """
+
+
 def terminated_string(body: memoryview, start: int, length: int, what: str) -> str:
     """
     Return the CDR string of ``length`` bytes (NUL included) at ``body[start:]``.
 
     Only the bytes a ROS 2 serializer writes are read: at least the NUL, which is the last byte
-    and the only NUL, and UTF-8 before it. Anything else raises ``ValueError`` naming ``what``;
-    the caller hands such bytes to the full deserializer, which has its own rules for them
-    (rclpy reads the bytes up to the first NUL, a missing terminator included).
+    and the only NUL, and UTF-8 before it; anything else raises :class:`NotAsSerialized` naming
+    ``what``. A string past the end raises ``ValueError``.
     """
-    if length < 1 or start + length > len(body):
+    if start + length > len(body):
         raise ValueError(f'bad string in {what}')
     text = bytes(body[start:start + length])
-    if text[-1] != 0 or 0 in text[:-1]:
-        raise ValueError(f'string in {what} without its one terminating NUL')
+    if length < 1 or text[-1] != 0 or 0 in text[:-1]:
+        raise NotAsSerialized(f'string in {what} without its one terminating NUL')
     try:
         return text[:-1].decode('utf-8')
     except UnicodeDecodeError:
-        raise ValueError(f'string in {what} is not UTF-8') from None
+        raise NotAsSerialized(f'string in {what} is not UTF-8') from None
 
 
 def header_stamp(raw: bytes) -> tuple[int, int] | None:
@@ -386,9 +398,10 @@ def parse_joint_state(raw: bytes | memoryview) -> RawJointState | None:
     Layout after the 4-byte encapsulation header, each field aligned to its size relative to the
     header's end: ``int32 sec, uint32 nanosec, string frame_id, sequence<string> name,
     sequence<float64> position, velocity, effort``, then up to :data:`MAX_END_PADDING` bytes of
-    end padding. Raises ``ValueError`` when the bytes are truncated or inconsistent, or a string
-    is not as a serializer writes it (:func:`terminated_string`): the live reader then hands them
-    to rclpy, so that the node reads what rclpy reads.
+    end padding. Raises ``ValueError`` when the bytes are truncated or inconsistent, and its
+    subclass :class:`NotAsSerialized` for bytes that fit but are not as a serializer writes them
+    (:func:`terminated_string`, stray bytes at the end): the live reader hands those to rclpy,
+    so that the node reads what rclpy reads.
     """
     data = bytes(raw)
     if data[:2] != CDR_LITTLE_ENDIAN[:2]:
@@ -404,9 +417,15 @@ def parse_joint_state(raw: bytes | memoryview) -> RawJointState | None:
 
     fixed: list[tuple[int, int]] = []  # (start, end) in body of every byte but padding
 
+    odd: list[str] = []  # why the bytes are not as serialized (read on: do they fit?)
+
     def string(offset: int) -> tuple[str, int]:
         length, offset = u32(offset)
-        text = terminated_string(body, offset, length, 'JointState')
+        try:
+            text = terminated_string(body, offset, length, 'JointState')
+        except NotAsSerialized as error:
+            odd.append(str(error))
+            text = ''
         fixed.append((offset - 4, offset + length))
         return text, offset + length
 
@@ -438,7 +457,9 @@ def parse_joint_state(raw: bytes | memoryview) -> RawJointState | None:
         values, count_at, first, offset = doubles(offset)
         sequences.append((values, count_at, first))
     if not 0 <= size - offset <= MAX_END_PADDING:
-        raise ValueError(f'{size - offset} stray bytes after the JointState')
+        odd.append(f'{size - offset} stray bytes after the JointState')
+    if odd:
+        raise NotAsSerialized(odd[0])
     h = CDR_HEADER_SIZE
     fixed += [(at, at + 4) for _, at, _ in sequences]
     slices = ((0, h),) + _joined(tuple((h + a, h + b) for a, b in fixed))

@@ -568,6 +568,33 @@ def test_urdf_from_transient_local_topic_published_before_the_node_starts(ros):
 
 
 @needs_urdf
+def test_descriptions_arriving_on_the_topic_are_logged_throttled(ros, capfd):
+    text = UR5_URDF.read_text()
+    publisher_node = ros.node('robot_state_publisher')
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    publisher_ = publisher_node.create_publisher(String, 'robot_description', latched)
+    node = ros.kinematics_node(robot_description_topic=ros.namespace + '/robot_description',
+                               base_link='base_link', tip_link='tool0')
+    source = node._source
+    assert ros.wait_for(lambda: publisher_.get_subscription_count() > 0)
+    invalid = [f'<robot name="broken{k}">' for k in range(20)]
+    for data in invalid:  # before the start: each one is invalid
+        publisher_.publish(String(data=data))
+        assert ros.wait_for(lambda: source._text == data)
+    publisher_.publish(String(data=text))
+    assert ros.wait_for(lambda: node.robot is not None)
+    changed = [text + f'<!-- change {k} -->' for k in range(20)]
+    for data in changed:  # after it: each one is a change the node does not take
+        publisher_.publish(String(data=data))
+        assert ros.wait_for(lambda: source._text == data)
+    assert source.invalid == len(invalid) and source.ignored_changes == len(changed)
+    err = capfd.readouterr().err
+    assert err.count('invalid so far') == 1, err  # one line per 5 s, with the count
+    assert err.count('robot description changed on the topic') == 1, err
+
+
+@needs_urdf
 def test_nothing_is_published_while_waiting_for_the_description_topic(ros):
     node = ros.kinematics_node(robot_description_topic=ros.namespace + '/robot_description',
                                base_link='base_link', tip_link='tool0', diagnostics_period=0.1)
