@@ -26,7 +26,13 @@ import sys
 from manip_kinematics.arrays import FloatArray
 from manip_kinematics.errors import DescriptionError
 from manip_kinematics.model.description import JointType, load_description, Robot
-from manip_kinematics.ros.params import declare, ParameterError, ParameterSpec
+from manip_kinematics.ros.params import (
+    declare,
+    parameter_help,
+    ParameterError,
+    ParameterSpec,
+    wants_help,
+)
 from manip_kinematics.wire.output_table import INPUT_TOPIC
 import numpy as np
 from rclpy.exceptions import ParameterException
@@ -114,9 +120,17 @@ class JointStateDemo(Node):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Run ``ros2 run manip_kinematics joint_state_demo``; exit 0, or 2 on a bad description."""
+    """
+    Run ``ros2 run manip_kinematics joint_state_demo``; exit 0, or 2 on a bad description.
+
+    ``-h``/``--help`` prints the parameters and exits 0 without starting anything.
+    """
     from manip_kinematics.ros.runner import run_node
 
+    if wants_help(args):
+        summary = (__doc__ or '').strip().split('\n\n')[0].replace('``', '')
+        print(parameter_help(NODE_NAME, summary, DEMO_PARAMETERS), end='')
+        return 0
     return run_node(JointStateDemo, args, NODE_NAME,
                     (DescriptionError, ParameterError, ParameterException))
 

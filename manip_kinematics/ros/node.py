@@ -284,7 +284,7 @@ class KinematicsNode(Node):
     def _apply_parameters(self, parameters: list[Parameter]) -> None:
         """After a successful set: the next outputs use the new payload / echo period."""
         if self._payload_parameters.apply():
-            self.get_logger().info(f'payload changed: mass {self.payload.mass:g} kg')
+            self.get_logger().info(f'payload changed: {self._payload_parameters.last_change}')
             if self._robot is not None and self._live is not None:  # a new kernel or workspace
                 self._live.use(self._make_computer(self._robot))
         for p in parameters:

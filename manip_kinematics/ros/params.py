@@ -22,6 +22,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 import math
+import sys
 from typing import Any
 
 from manip_kinematics.errors import Problem, ProblemsError
@@ -46,7 +47,8 @@ __all__ = [
     'LONGEST_DURATION_S',
     'OFF_CHAIN_CHOICES', 'OUTPUT_SPECS', 'SOURCE_SPECS', 'STREAM_PARAMETERS',
     'WRENCH_CONVENTIONS', 'WRENCH_FRAMES', 'ParameterError', 'ParameterSpec', 'ParameterValue',
-    'declare', 'gate_specs', 'integer_widening', 'payload_specs', 'stream_specs', 'widened',
+    'declare', 'gate_specs', 'integer_widening', 'parameter_help', 'payload_specs',
+    'stream_specs', 'wants_help', 'widened',
 ]
 
 ParameterValue = str | bool | int | float | list[float]
@@ -463,6 +465,42 @@ def declare(
             value = spec.default
         values[spec.name] = value
     return values, problems
+
+
+def wants_help(args: Sequence[str] | None) -> bool:
+    """
+    Whether a command line (``sys.argv`` when ``None``) asks for help.
+
+    ``-h`` or ``--help`` outside a ``--ros-args`` block.
+    """
+    arguments = sys.argv[1:] if args is None else list(args)
+    inside = False
+    for argument in arguments:
+        if argument == '--ros-args':
+            inside = True
+        elif argument == '--':
+            inside = False
+        elif not inside and argument in ('-h', '--help'):
+            return True
+    return False
+
+
+def parameter_help(program: str, summary: str, specs: Sequence[ParameterSpec]) -> str:
+    """
+    Return the ``--help`` text of an executable whose settings are ROS parameters.
+
+    One line per parameter: name, default, range or choices, description.
+    """
+    lines = [f'usage: ros2 run manip_kinematics {program} [--ros-args -p NAME:=VALUE ...]', '',
+             summary, '', 'parameters:']
+    for spec in specs:
+        limits = ''
+        if spec.range is not None:
+            limits = f' in [{spec.range[0]:g}, {spec.range[1]:g}]'
+        elif spec.choices:
+            limits = f" one of {', '.join(spec.choices)}"
+        lines.append(f'  {spec.name} (default {spec.default!r}{limits}): {spec.description}')
+    return '\n'.join(lines) + '\n'
 
 
 def _exception_reason(exc: Exception) -> str:

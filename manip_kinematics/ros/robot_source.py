@@ -19,6 +19,7 @@ from typing import Any
 from manip_kinematics.errors import DescriptionError, Problem
 from manip_kinematics.model.description import load_description, RigidBody, Robot
 from manip_kinematics.model.payload import (
+    inertia_terms,
     parse_payload,
     PAYLOAD_PARAMETERS,
     payload_rejection,
@@ -26,6 +27,7 @@ from manip_kinematics.model.payload import (
 )
 from manip_kinematics.ros.params import declare, ParameterError, payload_specs
 from manip_kinematics.ros.qos_events import subscription_events
+import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -185,6 +187,32 @@ class RobotSource:
         logger.info(f'robot description received: {robot.name}, {robot.dof} joints')
 
 
+def payload_change(before: RigidBody, after: RigidBody) -> str:
+    """
+    Say what changed from payload ``before`` to ``after``: mass, COM, inertia (about the COM).
+
+    >>> payload_change(RigidBody(1.0, np.zeros(3), np.zeros((3, 3))),
+    ...                RigidBody(1.0, np.array([0.0, 0.0, 0.1]), np.zeros((3, 3))))
+    'com [0, 0, 0] -> [0, 0, 0.1] m (mass 1 kg)'
+    """
+    def vector(values: Any) -> str:
+        return '[' + ', '.join(f'{float(v):g}' for v in values) + ']'
+
+    parts = []
+    if after.mass != before.mass:
+        parts.append(f'mass {before.mass:g} -> {after.mass:g} kg')
+    if not np.array_equal(after.com, before.com):
+        parts.append(f'com {vector(before.com)} -> {vector(after.com)} m')
+    if not np.array_equal(after.inertia, before.inertia):
+        terms = inertia_terms(np.asarray(after.inertia))
+        parts.append('inertia about the COM -> '
+                     + ', '.join(f'{k} {v:g}' for k, v in terms.items()) + ' kg m^2')
+    if not parts:
+        return f'the same values (mass {after.mass:g} kg)'
+    text = '; '.join(parts)
+    return text if after.mass != before.mass else f'{text} (mass {after.mass:g} kg)'
+
+
 class PayloadParameters:
     """
     The ``payload.*`` parameters of ``node``, their defaults the payload of ``robot``.
@@ -203,6 +231,7 @@ class PayloadParameters:
             {name.rsplit('.', 1)[1]: payload[name] for name in PAYLOAD_PARAMETERS[2:]},
         )
         self.body = RigidBody.massless()
+        self.last_change = ''
         try:
             self.body = parse_payload(self.values)
         except DescriptionError as error:
@@ -223,8 +252,14 @@ class PayloadParameters:
         return SetParametersResult(successful=True)
 
     def apply(self) -> bool:
-        """Make the change :meth:`check` accepted the payload; whether there was one."""
+        """
+        Make the change :meth:`check` accepted the payload; whether there was one.
+
+        :attr:`last_change` then says what changed (:func:`payload_change`).
+        """
         if self._pending is None:
             return False
+        before = self.body
         (self.values, self.body), self._pending = self._pending, None
+        self.last_change = payload_change(before, self.body)
         return True

@@ -15,6 +15,7 @@ from conftest import expected_outputs, stamp_ns, wall_clock_ns
 from geometry_msgs.msg import TwistStamped
 from manip_kinematics.model.description import bundled_descriptions, JointType, load_description
 from manip_kinematics.ros.demo import JointStateDemo, MotionLaw
+from manip_kinematics.ros.params import wants_help
 from manip_kinematics.wire import output_table as contract
 import numpy as np
 import pytest
@@ -113,6 +114,26 @@ def test_node_running_on_the_demo_publishes_the_twist_pinocchio_gives(ros, capfd
         [got.angular.x, got.angular.y, got.angular.z], want[1], rtol=0, atol=TWIST_TOLERANCE
     )
     assert ros.wait_for(lambda: '|v_M|' in capfd.readouterr().err)
+
+
+@pytest.mark.parametrize('flag', ['--help', '-h'])
+def test_demo_help_prints_the_parameters_and_starts_nothing(flag):
+    result = subprocess.run(
+        [sys.executable, '-m', 'manip_kinematics.ros.demo', flag],
+        capture_output=True, text=True, timeout=STARTUP_TIMEOUT_S, env=dict(os.environ),
+        stdin=subprocess.DEVNULL,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert result.stdout.startswith('usage: ros2 run manip_kinematics joint_state_demo')
+    assert 'rate_hz (default 100.0 in [0.1, 10000])' in result.stdout
+    assert result.stderr == ''  # no node started: it would log its start
+
+
+def test_help_is_asked_for_outside_ros_args_only():
+    assert wants_help(['--help']) and wants_help(['-h', '--ros-args', '-p', 'a:=1'])
+    assert not wants_help(['--ros-args', '-p', 'description:=--help'])
+    assert not wants_help(['--ros-args', '--help'])  # rclpy's own
+    assert wants_help(['--ros-args', '-p', 'a:=1', '--', '--help'])
 
 
 def test_demo_with_an_unknown_description_exits_nonzero_without_traceback():

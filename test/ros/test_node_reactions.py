@@ -137,6 +137,16 @@ def test_accepted_payload_change_adds_m_times_a_minus_g_to_every_upstream_force(
     )
 
 
+def test_a_payload_change_is_logged_for_what_changed(ros, capfd):
+    node = ros.kinematics_node(description='angular_3dof', **POINT_PAYLOAD)
+    mass = POINT_PAYLOAD['payload.mass']
+    assert node.set_parameters([Parameter('payload.com', value=[0.0, 0.0, 0.25])])[0].successful
+    assert node.set_parameters([Parameter('payload.mass', value=NEW_MASS)])[0].successful
+    err = capfd.readouterr().err
+    assert f'payload changed: com [0, 0, 0] -> [0, 0, 0.25] m (mass {mass:g} kg)' in err, err
+    assert f'payload changed: mass {mass:g} -> {NEW_MASS:g} kg' in err, err
+
+
 def test_payload_change_through_the_atomic_parameter_service_is_used(ros, description):
     """
     A new inertia must be set in one atomic request.
