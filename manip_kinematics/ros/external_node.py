@@ -217,20 +217,22 @@ class ExternalWiring:
         WARN when the period since the last one had a refused tool wrench, samples without a fresh
         one or an ill-conditioned fit.
         """
+        tool = self.loads.tool
+        used = tool.period.used if tool is not None else 0  # before report() starts a new period
         warning, values = self.loads.report()
         values = [('external outputs published', self.published)] + values
         if warning:
             level, text = DiagnosticStatus.WARN, warning
         else:
-            level, text = DiagnosticStatus.OK, self._summary()
+            level, text = DiagnosticStatus.OK, self._summary(used)
         return diagnostic_status(name, hardware_id, level, text, values)
 
-    def _summary(self) -> str:
+    def _summary(self, used: int) -> str:
+        """Say what the period did (``used``: its samples with a tool wrench)."""
         parts = []
         if self.loads.tool is not None:
-            parts.append(
-                'tool_wrench in use' if self.loads.tool.used else 'tool_wrench: none used yet'
-            )
+            parts.append(f'tool_wrench in use ({used} samples in this period)' if used
+                         else 'tool_wrench: no samples in this period')
         if self.topics:
             parts.append(f'external wrench estimated for {self.loads.fit.estimates} samples')
         return '; '.join(parts) or 'off'

@@ -91,7 +91,8 @@ def identify(
 ) -> Identification:
     """Read the bag, accumulate the normal equations chunk by chunk, fit (module doc)."""
     problems = differentiator.problems() + (
-        [Problem('chunk', f'must be >= 1, got {chunk}')] if chunk < 1 else [])
+        [Problem('chunk', f'must be >= 1, got {chunk}')] if chunk < 1 else []) + (
+        [Problem('max_samples', f'must be >= 1, got {max_samples}')] if max_samples < 1 else [])
     if problems:
         raise ToolError('; '.join(map(option_problem, problems)))
     robot = load_description(description)

@@ -323,8 +323,14 @@ def process_bag(
                 csv_file.close()
             bar.close()
         if report.samples == 0:
+            stats = source.stats
+            skipped = {k: v for k, v in stats.skipped.items() if v}
             raise BagError(
-                f'topic {source.topic} in bag {str(bag)!r} has no usable JointState samples'
+                f'topic {source.topic} in bag {str(bag)!r} has no usable JointState samples: '
+                f'{stats.messages} message(s), '
+                + (f"skipped {', '.join(f'{v} {k}' for k, v in skipped.items())}"
+                   if skipped else 'none skipped')
+                + (f" (first: {'; '.join(stats.skipped_at[:3])})" if stats.skipped_at else '')
             )
         stats = source.stats
         settings = {

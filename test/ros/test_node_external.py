@@ -260,6 +260,21 @@ def test_unknown_frame_status_is_a_warning_that_names_the_frame(ros):
     assert 'sensor_link' in status.message and 'unknown_frame' in status.message
 
 
+def test_a_period_without_samples_does_not_say_the_tool_wrench_is_in_use(ros):
+    rig = Rig(ros, ANGULAR, **{'tool_wrench.enabled': True, 'diagnostics_period': 0.2})
+    motion, messages, _ = rig.motion()
+    rig.send_wrench(first_stamp(messages) - 1 * MS, rig.robot.gripper.name, WRENCH)
+    start = len(rig.statuses)
+    rig.run(messages)
+    wait_for_status(rig)
+    wait_for_status(rig)  # a whole period after the last sample
+    busy = [s.message for s in rig.statuses[start:] if 'tool_wrench in use (' in s.message]
+    assert busy and 'samples in this period)' in busy[0], busy  # the positive control
+    idle = rig.statuses[-1]
+    assert idle.level == DiagnosticStatus.OK
+    assert idle.message.startswith('tool_wrench: no samples in this period'), idle.message
+
+
 def test_frame_prefix_applies_to_the_tool_wrench_frame(ros):
     rig = Rig(ros, ANGULAR, **{'tool_wrench.enabled': True, 'frame_prefix': 'left/'})
     robot, tool = rig.robot, rig.node.external.tool

@@ -214,6 +214,15 @@ def test_a_corrupt_first_joint_state_is_reported_by_its_place_not_a_traceback(tm
     assert 'Traceback' not in err and not (tmp_path / 'out').exists()
 
 
+def test_a_bag_whose_every_sample_is_refused_says_why(tmp_path, capsys):
+    stamps, q, qd, _ = cubic_motion(30)
+    bag = write_bag(tmp_path / 'in', stamps, q, qd, np.full((30, 6), 1e12))
+    code, err = run(capsys, bag, tmp_path / 'out')
+    assert code == EXIT_BAD_INPUT, err
+    assert 'no usable JointState samples: 30 message(s), skipped 30 absurd_magnitude' in err, err
+    assert 'message 1, stamp' in err and not (tmp_path / 'out').exists()
+
+
 def test_no_estimate_topics_for_a_bag_without_efforts(tmp_path, capsys):
     stamps, q, qd, _ = cubic_motion()
     bag = write_bag(tmp_path / 'in', stamps, q, qd)

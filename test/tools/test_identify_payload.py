@@ -243,6 +243,17 @@ def test_existing_outputs_and_the_input_bag_are_never_overwritten(
     assert 'payload' in yaml.safe_load(mine.read_text(encoding='utf-8'))
 
 
+def test_a_max_samples_below_one_is_refused_naming_the_option(
+    tmp_path: Path, ur5e_poses: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bag = _static_bag(tmp_path, ur5e_poses)
+    out = tmp_path / 'payload.yaml'
+    code = tool.main([str(bag), '-o', str(out), '--description', 'ur5e', '--max-samples', '-1'])
+    assert code == EXIT_BAD_INPUT
+    assert '--max-samples must be >= 1, got -1' in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_a_non_physical_estimate_writes_nothing(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
