@@ -243,8 +243,8 @@ class Determined:
 
     def left_out(self) -> list[str]:
         """Return the names of the quantities not determined."""
-        return [name for name, known in zip(('mass', 'com', 'inertia'), (self.mass, self.com,
-                                                                        self.inertia)) if not known]
+        known = {'mass': self.mass, 'com': self.com, 'inertia': self.inertia}
+        return [name for name, determined in known.items() if not determined]
 
 
 def payload_yaml(

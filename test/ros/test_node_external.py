@@ -450,7 +450,7 @@ def test_garbage_tool_wrench_bytes_are_refused_and_the_node_keeps_running(ros):
 @pytest.mark.parametrize(('frame_id', 'used'), [(b'gripper', True), (b'gripper\x00x\x00', True),
                                                 (b'grip\x00per\x00', False)])
 def test_a_frame_id_without_its_one_nul_is_read_as_rclpy_reads_it(ros, frame_id, used):
-    """rclpy reads the bytes up to the first NUL: 'gripper' for the first two, 'grip' after."""
+    """Read up to the first NUL, as rclpy reads: 'gripper' for the first two, 'grip' after."""
     rig = Rig(ros, ANGULAR, **{'tool_wrench.enabled': True})
     tool = rig.node.external.tool
     motion, messages, last = rig.motion()
