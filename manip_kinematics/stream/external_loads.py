@@ -88,10 +88,10 @@ def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
     Parse a little-endian CDR geometry_msgs/WrenchStamped.
 
     Returns ``(sec, nanosec, frame_id, [fx, fy, fz, tx, ty, tz])``, or ``None`` for another
-    encoding; ``ValueError`` for bytes that are truncated or inconsistent, or a frame_id that is
-    not as a serializer writes it (:func:`~manip_kinematics.wire.cdr.terminated_string`; the node
-    then hands the bytes to rclpy). Layout after the
-    encapsulation header: ``int32 sec, uint32 nanosec, string frame_id`` (uint32 length with the
+    encoding; ``ValueError`` for bytes that are truncated or inconsistent, and its subclass
+    :class:`~manip_kinematics.wire.cdr.NotAsSerialized` for bytes that fit but are not as a
+    serializer writes them (a frame_id without its one terminating NUL, stray bytes at the end;
+    the node hands those to rclpy). Layout after the encapsulation header: ``int32 sec, uint32 nanosec, string frame_id`` (uint32 length with the
     NUL, bytes, NUL), then 6 float64, 8-aligned from the end of the encapsulation header.
     """
     if raw[:2] != CDR_LITTLE_ENDIAN[:2]:
