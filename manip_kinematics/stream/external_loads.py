@@ -91,8 +91,9 @@ def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
     encoding; ``ValueError`` for bytes that are truncated or inconsistent, and its subclass
     :class:`~manip_kinematics.wire.cdr.NotAsSerialized` for bytes that fit but are not as a
     serializer writes them (a frame_id without its one terminating NUL, stray bytes at the end;
-    the node hands those to rclpy). Layout after the encapsulation header: ``int32 sec, uint32 nanosec, string frame_id`` (uint32 length with the
-    NUL, bytes, NUL), then 6 float64, 8-aligned from the end of the encapsulation header.
+    the node hands those to rclpy). Layout after the encapsulation header: ``int32 sec, uint32
+    nanosec, string frame_id`` (uint32 length with the NUL, bytes, NUL), then 6 float64,
+    8-aligned from the end of the encapsulation header.
     """
     if raw[:2] != CDR_LITTLE_ENDIAN[:2]:
         return None
