@@ -22,6 +22,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 import math
+import sys
 from typing import Any
 
 from manip_kinematics.errors import Problem, ProblemsError
@@ -33,20 +34,21 @@ from manip_kinematics.model.payload import (
     PAYLOAD_INERTIA_PREFIX,
     PAYLOAD_MASS,
 )
+from manip_kinematics.stream.external_loads import LONGEST_DURATION_S
 from manip_kinematics.wire.output_table import gates, Output, TABLE
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-#: Public names; the payload parameters' names and values are re-exported from
-#: :mod:`.payload_params`.
+#: Public names.
 __all__ = [
     'COMPUTE_PATH_CHOICES', 'ESTIMATOR_CHOICES', 'EXECUTOR_CHOICES', 'EXTERNAL_SPECS',
-    'INPUT_QOS_CHOICES',
+    'INPUT_QOS_CHOICES', 'LONGEST_DURATION_S',
     'OFF_CHAIN_CHOICES', 'OUTPUT_SPECS', 'SOURCE_SPECS', 'STREAM_PARAMETERS',
     'WRENCH_CONVENTIONS', 'WRENCH_FRAMES', 'ParameterError', 'ParameterSpec', 'ParameterValue',
-    'declare', 'gate_specs', 'integer_widening', 'payload_specs', 'stream_specs', 'widened',
+    'declare', 'gate_specs', 'integer_widening', 'parameter_help', 'payload_specs',
+    'stream_specs', 'wants_help', 'widened',
 ]
 
 ParameterValue = str | bool | int | float | list[float]
@@ -316,9 +318,12 @@ _STREAM_DOCS: dict[str, tuple[str, tuple[float, float]]] = {
     ),
     'max_age': (
         "Largest age (s) of a joint's newest value for it to count as fresh when merging.",
-        (0.0, _INF),
+        (0.0, LONGEST_DURATION_S),
     ),
-    'reset_gap': ('A stamp gap longer than this (s) resets the estimator.', (0.0, _INF)),
+    'reset_gap': (
+        'A stamp gap longer than this (s) resets the estimator.',
+        (0.0, LONGEST_DURATION_S),
+    ),
     'limits.max_abs_position': (
         'Reject messages with |position| above this (rad or m).',
         (0.0, _INF),
@@ -481,6 +486,42 @@ def declare(
             value = spec.default
         values[spec.name] = value
     return values, problems
+
+
+def wants_help(args: Sequence[str] | None) -> bool:
+    """
+    Whether a command line (``sys.argv`` when ``None``) asks for help.
+
+    ``-h`` or ``--help`` outside a ``--ros-args`` block.
+    """
+    arguments = sys.argv[1:] if args is None else list(args)
+    inside = False
+    for argument in arguments:
+        if argument == '--ros-args':
+            inside = True
+        elif argument == '--':
+            inside = False
+        elif not inside and argument in ('-h', '--help'):
+            return True
+    return False
+
+
+def parameter_help(program: str, summary: str, specs: Sequence[ParameterSpec]) -> str:
+    """
+    Return the ``--help`` text of an executable whose settings are ROS parameters.
+
+    One line per parameter: name, default, range or choices, description.
+    """
+    lines = [f'usage: ros2 run manip_kinematics {program} [--ros-args -p NAME:=VALUE ...]', '',
+             summary, '', 'parameters:']
+    for spec in specs:
+        limits = ''
+        if spec.range is not None:
+            limits = f' in [{spec.range[0]:g}, {spec.range[1]:g}]'
+        elif spec.choices:
+            limits = f" one of {', '.join(spec.choices)}"
+        lines.append(f'  {spec.name} (default {spec.default!r}{limits}): {spec.description}')
+    return '\n'.join(lines) + '\n'
 
 
 def _exception_reason(exc: Exception) -> str:

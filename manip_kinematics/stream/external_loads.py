@@ -13,6 +13,15 @@ Rules of the tool wrench, applied by :class:`ToolWrenchBuffer`:
   or the gripper frame (:func:`~manip_kinematics.method.external.frame_names`); the moment is about
   that frame's origin, in its axes. Any other frame id, a non-finite component, or a component
   above ``max_abs`` is refused and counted (:data:`REFUSAL_REASONS`);
+- a wrench stamped more than ``max_age`` after a sample is refused and counted (``future``)
+  when that sample chooses: a wrench stamped hours ahead never locks genuine ones out. (Not at
+  its arrival: a wrench sensor with less latency than the joint states is ahead of them);
+- the history keeps :data:`TOOL_WRENCH_HISTORY` wrenches. When it is full, the one that leaves
+  (counted in ``evicted``) is, in this order: one that no later sample can choose (older than
+  the newest wrench at or before the newest sample), else the one stamped furthest after the
+  newest sample when it is more than ``max_age`` after it, else the one that arrived first. A
+  flood of wrenches stamped ahead, before or after a genuine one, thus never evicts it once a
+  sample has come;
 - a JointState sample at stamp ``t`` uses the newest accepted wrench stamped at or before ``t``
   when it is at most ``max_age`` older than ``t``; otherwise no wrench (counted by reason,
   :data:`UNUSED_REASONS`): ``none_received``, ``stale`` (the newest one at or before ``t`` is
@@ -59,15 +68,23 @@ from manip_kinematics.method.observer import (
 )
 from manip_kinematics.method.outputs import Outputs
 from manip_kinematics.model.description import Robot
-from manip_kinematics.wire.cdr import CDR_HEADER_SIZE, CDR_LITTLE_ENDIAN
+from manip_kinematics.wire.cdr import (
+    CDR_HEADER_SIZE,
+    CDR_LITTLE_ENDIAN,
+    NotAsSerialized,
+    terminated_string,
+)
 import numpy as np
 
+#: Longest ``max_age`` (and the stream's ``reset_gap``; s, 317 years) the node and the tools take:
+#: above it a value is a typo, and not much further up its nanoseconds overflow int64 (9.2e9 s).
+LONGEST_DURATION_S = 1e10
 #: Accepted tool wrenches kept for the choice of the one at or before a sample's stamp.
 TOOL_WRENCH_HISTORY = 32
 #: Distinct frame ids whose lookup is remembered (a hostile stream of names stays bounded).
 FRAME_CACHE_LIMIT = 64
 #: Why a tool_wrench message is refused (counted in ``ToolWrenchBuffer.refused``).
-REFUSAL_REASONS = ('unknown_frame', 'non_finite', 'absurd_magnitude', 'undecodable')
+REFUSAL_REASONS = ('unknown_frame', 'non_finite', 'absurd_magnitude', 'undecodable', 'future')
 #: Why a sample uses no tool wrench (counted in ``ToolWrenchBuffer.unused``).
 UNUSED_REASONS = ('none_received', 'stale', 'ahead')
 #: A fit whose condition number is above this is reported as ill-conditioned on /diagnostics.
@@ -83,9 +100,12 @@ def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
     Parse a little-endian CDR geometry_msgs/WrenchStamped.
 
     Returns ``(sec, nanosec, frame_id, [fx, fy, fz, tx, ty, tz])``, or ``None`` for another
-    encoding; ``ValueError`` for bytes that are truncated or inconsistent. Layout after the
-    encapsulation header: ``int32 sec, uint32 nanosec, string frame_id`` (uint32 length with the
-    NUL, bytes, NUL), then 6 float64, 8-aligned from the end of the encapsulation header.
+    encoding; ``ValueError`` for bytes that are truncated or inconsistent, and its subclass
+    :class:`~manip_kinematics.wire.cdr.NotAsSerialized` for bytes that fit but are not as a
+    serializer writes them (a frame_id without its one terminating NUL, stray bytes at the end;
+    the node hands those to rclpy). Layout after the encapsulation header: ``int32 sec, uint32
+    nanosec, string frame_id`` (uint32 length with the NUL, bytes, NUL), then 6 float64,
+    8-aligned from the end of the encapsulation header.
     """
     if raw[:2] != CDR_LITTLE_ENDIAN[:2]:
         return None
@@ -94,12 +114,17 @@ def parse_wrench_stamped(raw: bytes) -> tuple[int, int, str, FloatArray] | None:
         raise ValueError(f'truncated WrenchStamped ({len(raw)} bytes)')
     sec, nanosec = _STAMP.unpack_from(body, 0)
     length = _U32.unpack_from(body, 8)[0]
-    if length < 1 or 12 + length > len(body) or body[12 + length - 1] != 0:
-        raise ValueError('bad frame_id string in WrenchStamped')
-    frame_id = bytes(body[12:12 + length - 1]).decode('utf-8')
+    try:
+        frame_id, odd = terminated_string(body, 12, length, 'WrenchStamped frame_id'), ''
+    except NotAsSerialized as error:  # read on: do the numbers fit?
+        frame_id, odd = '', str(error)
     start = (12 + length + 7) & ~7
-    if not 0 <= len(body) - (start + 48) <= _MAX_END_PADDING:
-        raise ValueError(f'WrenchStamped of {len(raw)} bytes does not end after its 6 numbers')
+    if len(body) < start + 48:
+        raise ValueError(f'truncated WrenchStamped ({len(raw)} bytes)')
+    if len(body) - (start + 48) > _MAX_END_PADDING:
+        odd = odd or f'WrenchStamped of {len(raw)} bytes does not end after its 6 numbers'
+    if odd:
+        raise NotAsSerialized(odd)
     values = np.frombuffer(body, dtype='<f8', count=6, offset=start).astype(np.float64)
     return int(sec), int(nanosec), frame_id, values
 
@@ -128,7 +153,21 @@ class _Period:
 
 
 class ToolWrenchBuffer:
-    """The recent accepted tool wrenches and the counters of the rules in the module doc."""
+    """
+    The recent accepted tool wrenches and the counters of the rules in the module doc.
+
+    Example (a wrench an hour ahead is refused when a sample comes; the genuine one is used)::
+
+        >>> tool = ToolWrenchBuffer(load_description('angular_3dof'), 100_000_000, 1e7)
+        >>> tool.offer(10**9 + 3600 * 10**9, 'gripper', [0, 0, 9, 0, 0, 0])
+        ''
+        >>> tool.offer(10**9 + 1_000_000, 'gripper', [0, 0, 5, 0, 0, 0])
+        ''
+        >>> tool.select(10**9 + 5_000_000).values[2]
+        5.0
+        >>> tool.last_refusal
+        'future: stamped 3600 s after the sample (more than max_age 0.1 s)'
+    """
 
     def __init__(
         self, robot: Robot, max_age_ns: int, max_abs: float, frame_prefix: str = ''
@@ -139,15 +178,39 @@ class ToolWrenchBuffer:
         self.frame_prefix = frame_prefix
         self._known = frame_names(robot)
         self._frames: dict[str, str | None] = {}
-        self._stamps: list[int] = []
-        self._wrenches: list[ToolWrench] = []
+        self._stamps: list[int] = []  # sorted
+        self._wrenches: list[ToolWrench] = []  # in the order of _stamps
+        self._arrivals: list[int] = []  # the arrival number of each, in the order of _stamps
+        self._arrived = 0
+        self._newest_sample: int | None = None  # the stamp of the last sample that chose
         self.received = 0
         self.used = 0
+        self.evicted = 0
         self.refused = dict.fromkeys(REFUSAL_REASONS, 0)
         self.unused = dict.fromkeys(UNUSED_REASONS, 0)
         self.last_refusal = ''
         self.last_age_ns: int | None = None  # sample stamp minus the chosen (or nearest) wrench's
         self.period = _Period()
+
+    @property
+    def accepted(self) -> int:
+        """Return how many wrenches were taken and not refused since (held, used or evicted)."""
+        return self.received - sum(self.refused.values())
+
+    def held(self) -> int:
+        """Return how many wrenches the history holds now."""
+        return len(self._stamps)
+
+    def start_period(self) -> None:
+        """Start a new diagnostics period: its counts go back to zero (in place)."""
+        self.period.refused = self.period.unused = self.period.used = 0
+
+    def clear(self) -> None:
+        """Forget the held wrenches and the newest sample (in place); the counts stay."""
+        self._stamps.clear()
+        self._wrenches.clear()
+        self._arrivals.clear()
+        self._newest_sample = None
 
     def known_frames(self) -> list[str]:
         """Return the frame ids a tool wrench may carry (prefix applied)."""
@@ -174,10 +237,19 @@ class ToolWrenchBuffer:
     def refuse(self, reason: str, text: str) -> str:
         """Count a refusal; returns its text (``reason``: one of :data:`REFUSAL_REASONS`)."""
         self.received += 1
+        return self._count_refusal(reason, text)
+
+    def _count_refusal(self, reason: str, text: str) -> str:
         self.refused[reason] += 1
         self.period.refused += 1
         self.last_refusal = f'{reason}: {text}'
         return self.last_refusal
+
+    def _future_text(self, stamp_ns: int, sample_ns: int) -> str:
+        return (
+            f'stamped {(stamp_ns - sample_ns) * 1e-9:.6g} s after the sample '
+            f'(more than max_age {self.max_age_ns * 1e-9:g} s)'
+        )
 
     def offer(self, stamp_ns: int, frame_id: str, values: FloatArray) -> str:
         """Take one tool wrench; ``""`` when accepted, else the refusal (reason: text)."""
@@ -196,17 +268,38 @@ class ToolWrenchBuffer:
                 'absurd_magnitude',
                 f'a component is above {self.max_abs:g} ' '(limits.max_abs_effort)',
             )
+        stamp = int(stamp_ns)
         self.received += 1
-        wrench = ToolWrench(int(stamp_ns), frame, array.copy())
-        index = bisect.bisect_right(self._stamps, wrench.stamp)
-        self._stamps.insert(index, wrench.stamp)
-        self._wrenches.insert(index, wrench)
+        index = bisect.bisect_right(self._stamps, stamp)
+        self._stamps.insert(index, stamp)
+        self._wrenches.insert(index, ToolWrench(stamp, frame, array.copy()))
+        self._arrivals.insert(index, self._arrived)
+        self._arrived += 1
         if len(self._stamps) > TOOL_WRENCH_HISTORY:
-            del self._stamps[0], self._wrenches[0]
+            self._drop(self._to_evict())
+            self.evicted += 1
         return ''
+
+    def _to_evict(self) -> int:
+        """Return the index of the wrench that leaves a full history (class doc, in order)."""
+        newest = self._newest_sample
+        if newest is not None:
+            chosen = bisect.bisect_right(self._stamps, newest) - 1
+            if chosen > 0:
+                return 0  # older than the one the newest sample chose: no later sample wants it
+            if self._stamps[-1] - newest > self.max_age_ns:
+                return len(self._stamps) - 1
+        return self._arrivals.index(min(self._arrivals))
+
+    def _drop(self, index: int) -> None:
+        del self._stamps[index], self._wrenches[index], self._arrivals[index]
 
     def select(self, stamp_ns: int) -> ToolWrench | None:
         """Return the wrench a sample at ``stamp_ns`` uses, or ``None`` (counted by reason)."""
+        self._newest_sample = stamp_ns
+        while self._stamps and self._stamps[-1] - stamp_ns > self.max_age_ns:
+            self._count_refusal('future', self._future_text(self._stamps[-1], stamp_ns))
+            self._drop(len(self._stamps) - 1)
         index = bisect.bisect_right(self._stamps, stamp_ns) - 1
         reason = ''
         if not self._stamps:
@@ -311,7 +404,8 @@ class ExternalLoads:
         """
         count = len(stamps_ns)
         chosen = (
-            [self.tool.select(s) for s in stamps_ns] if self.tool is not None else [None] * count
+            [self.tool.select(s) for s in stamps_ns]
+            if self.tool is not None else [None] * count
         )
         measured = [k for k, e in enumerate(efforts) if e is not None] if self.estimate else []
         if self.estimate:
@@ -420,7 +514,7 @@ class ExternalLoads:
         values = self._values()
         self.fit.period_max_condition, self.fit.period_damped = 0.0, 0
         if self.tool is not None:
-            self.tool.period = _Period()
+            self.tool.start_period()
         return warning, values
 
     def _values(self) -> list[tuple[str, object]]:
@@ -434,6 +528,8 @@ class ExternalLoads:
                 ('tool_wrench', f'on, convention {self.convention.value}'),
                 ('tool_wrench frames', ', '.join(tool.known_frames())),
                 ('tool_wrench received', tool.received),
+                ('tool_wrench accepted', tool.accepted),
+                ('tool_wrench evicted (history full)', tool.evicted),
                 ('samples with tool_wrench', tool.used),
             ]
             values += [(f'samples without tool_wrench: {r}', n) for r, n in tool.unused.items()]

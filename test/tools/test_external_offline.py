@@ -21,14 +21,16 @@ from manip_kinematics.tools.external_io import MAX_ABS_WRENCH, ToolWrenchOptions
 from manip_kinematics.tools.process_bag import main as process_bag_main
 from manip_kinematics.tools.trajectory_loads import main as trajectory_main
 from manip_kinematics.wire import output_table as contract
+from manip_kinematics.wire.cdr import CDR_LITTLE_ENDIAN
 import numpy as np
 import pinocchio as pin
 import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
+from support.external_pinocchio import pin_efforts, pin_expected, pin_fext, WRENCH
 from support.reference_pinocchio import build
-from test_node_external import pin_efforts, pin_expected, pin_fext, WRENCH
+import support.tool_wrench_timeline as timeline
 import yaml
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
@@ -70,12 +72,12 @@ def header(stamp: int, frame_id: str = ''):
     )
 
 
-def write_bag(path: Path, stamps, q, qd, effort=None, wrenches=()) -> Path:
+def write_bag(path: Path, stamps, q, qd, effort=None, wrenches=(), first_raw=None) -> Path:
     """
     Write a bag of JointState (measured velocities, efforts or none).
 
     For ``wrenches`` ``[(stamp, frame_id, values)]``, a /tool_wrench WrenchStamped topic; bag times
-    0.25 ms after the stamps.
+    0.25 ms after the stamps. ``first_raw``: bytes of a first /joint_states message before all.
     """
     types = STORE.types
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
@@ -86,6 +88,8 @@ def write_bag(path: Path, stamps, q, qd, effort=None, wrenches=()) -> Path:
         if wrenches
         else None
     )
+    if first_raw is not None:
+        writer.write(joints, int(stamps[0]) - MS, first_raw)
     events = [(int(s), 0, k) for k, s in enumerate(stamps)] + [
         (int(w[0]), 1, k) for k, w in enumerate(wrenches)
     ]
@@ -184,6 +188,39 @@ def test_process_bag_writes_the_estimate_and_residuals_when_the_bag_has_efforts(
         np.testing.assert_allclose(residuals[stamp].effort, want, rtol=0, atol=TOLERANCE)
     notes = json.loads((tmp_path / 'out' / 'summary.json').read_text())['notes']
     assert notes['external wrench estimates'] == COUNT
+
+
+def test_a_first_joint_state_without_efforts_does_not_decide_for_the_bag(tmp_path, capsys):
+    stamps, q, qd, qdd = cubic_motion()
+    effort = [pin_efforts(ROBOT, q[k], qd[k], qdd[k], WRENCH) for k in range(COUNT)]
+    effort[0] = np.array([], dtype=np.float64)
+    bag = write_bag(tmp_path / 'in', stamps, q, qd, effort)
+    code, err = run(capsys, bag, tmp_path / 'out')
+    assert code == 0, err
+    wrenches = read_topic(tmp_path / 'out' / 'outputs_bag', '/' + contract.EXTERNAL_WRENCH_TOPIC)
+    assert sorted(wrenches) == stamps.tolist()[1:]
+    for stamp in stamps.tolist()[1::9]:
+        np.testing.assert_allclose(wrench_of(wrenches[stamp]), WRENCH, rtol=0, atol=TOLERANCE)
+
+
+def test_a_corrupt_first_joint_state_is_reported_by_its_place_not_a_traceback(tmp_path, capsys):
+    stamps, q, qd, qdd = cubic_motion(30)
+    effort = np.array([pin_efforts(ROBOT, q[k], qd[k], qdd[k], WRENCH) for k in range(30)])
+    raw = bytes(CDR_LITTLE_ENDIAN) + b'\xff' * 40  # a name count far past the end
+    bag = write_bag(tmp_path / 'in', stamps, q, qd, effort, first_raw=raw)
+    code, err = run(capsys, bag, tmp_path / 'out')
+    assert code == EXIT_BAD_INPUT, err
+    assert 'message 1 on /joint_states' in err and 'cannot be deserialised' in err
+    assert 'Traceback' not in err and not (tmp_path / 'out').exists()
+
+
+def test_a_bag_whose_every_sample_is_refused_says_why(tmp_path, capsys):
+    stamps, q, qd, _ = cubic_motion(30)
+    bag = write_bag(tmp_path / 'in', stamps, q, qd, np.full((30, 6), 1e12))
+    code, err = run(capsys, bag, tmp_path / 'out')
+    assert code == EXIT_BAD_INPUT, err
+    assert 'no usable JointState samples: 30 message(s), skipped 30 absurd_magnitude' in err, err
+    assert 'message 1, stamp' in err and not (tmp_path / 'out').exists()
 
 
 def test_no_estimate_topics_for_a_bag_without_efforts(tmp_path, capsys):
@@ -291,6 +328,63 @@ def test_tool_wrench_topic_uses_the_newest_fresh_wrench_and_counts_the_rest(tmp_
     assert notes['samples without a tool wrench']['stale'] == COUNT - used
 
 
+def write_timeline_bag(path: Path) -> Path:
+    """
+    Write support.tool_wrench_timeline as a bag: its arrival order is the bag order.
+
+    Sample ``k`` at bag time ``stamp + 0.25 ms``; the wrenches that arrive before it from
+    ``stamp - 0.5 ms`` on, 1 us apart.
+    """
+    types = STORE.types
+    vector = types['geometry_msgs/msg/Vector3']
+    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    joints = writer.add_connection('/joint_states', contract.JOINT_STATE_TYPE, typestore=STORE)
+    tool = writer.add_connection('/tool_wrench', contract.WRENCH_STAMPED_TYPE, typestore=STORE)
+    for k, wrenches in timeline.timeline():
+        stamp = timeline.sample_stamp(k)
+        for j, w in enumerate(wrenches):
+            message = types[contract.WRENCH_STAMPED_TYPE](
+                header=header(w.stamp, timeline.frame_name(ROBOT, w.frame_kind)),
+                wrench=types['geometry_msgs/msg/Wrench'](
+                    force=vector(*WRENCH[:3]), torque=vector(*WRENCH[3:])),
+            )
+            writer.write(tool, stamp - 500_000 + 1000 * j,
+                         bytes(STORE.serialize_cdr(message, contract.WRENCH_STAMPED_TYPE)))
+        message = types[contract.JOINT_STATE_TYPE](
+            header=header(stamp), name=list(ROBOT.joint_names),
+            position=np.array(timeline.POSE), velocity=np.zeros(6),
+            effort=np.array([], dtype=np.float64),
+        )
+        writer.write(joints, stamp + 250_000,
+                     bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE)))
+    writer.close()
+    return path
+
+
+def test_wrenches_an_hour_ahead_lock_nothing_out_and_the_choice_is_the_nodes(tmp_path, capsys):
+    """The timeline test_node_external runs through the node, here through process_bag."""
+    bag = write_timeline_bag(tmp_path / 'in')
+    code, err = run(capsys, bag, tmp_path / 'out', '--tool-wrench-topic', '/tool_wrench')
+    assert code == 0, err
+    efforts = read_topic(tmp_path / 'out' / 'outputs_bag', '/' + contract.EFFORTS_TOPIC)
+    expected = timeline.expected_frame_kinds()
+    assert sorted(efforts) == sorted(expected)
+    q = np.array(timeline.POSE)
+    for stamp, kind in expected.items():
+        fext = (None if kind is None
+                else pin_fext(build(ROBOT), q, timeline.frame_name(ROBOT, kind), ROBOT, WRENCH))
+        want = pin_expected(ROBOT, q, np.zeros(6), np.zeros(6), fext)[contract.EFFORTS_TOPIC]
+        np.testing.assert_allclose(efforts[stamp].effort, want, rtol=0, atol=TOLERANCE,
+                                   err_msg=f'sample at {stamp}: expected wrench {kind}')
+    notes = json.loads((tmp_path / 'out' / 'summary.json').read_text())['notes']
+    used = sum(kind is not None for kind in expected.values())
+    assert notes['samples with a tool wrench'] == used
+    assert notes['samples without a tool wrench']['stale'] == timeline.COUNT - used
+    assert notes['tool wrench refused']['future'] > 0
+    assert notes['tool wrench messages'] == 2 * timeline.FLOOD + 4
+
+
 @pytest.mark.parametrize(
     ('args', 'says'),
     [
@@ -299,6 +393,13 @@ def test_tool_wrench_topic_uses_the_newest_fresh_wrench_and_counts_the_rest(tmp_
         (['--tool-wrench', 'nan', 2, 3, 4, 5, 6], '--tool-wrench must be 6 finite numbers'),
         (['--tool-wrench', 2 * MAX_ABS_WRENCH, 2, 3, 4, 5, 6], 'a component above'),
         (['--tool-wrench-topic', '/missing'], '/missing'),
+        (['--tool-wrench-topic', ''], "--tool-wrench-topic '' names no topic"),
+        (['--tool-wrench-topic', '/tool_wrench', '--tool-wrench-max-age', '1e308'],
+         '--tool-wrench-max-age must be a number of seconds in (0, 1e+10], got 1e+308'),
+        (['--tool-wrench-topic', '/tool_wrench', '--tool-wrench-max-age', 'inf'],
+         '--tool-wrench-max-age must be a number of seconds'),
+        (['--tool-wrench-topic', '/tool_wrench', '--tool-wrench-frame', 'base'],
+         '--tool-wrench-frame needs --tool-wrench (a --tool-wrench-topic message names its frame'),
     ],
 )
 def test_bad_tool_wrench_options_stop_with_a_message_and_leave_nothing(
