@@ -8,7 +8,8 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
-    package_data={package_name: ['py.typed']},
+    # layout.h: the output offsets, which kernel.OutputLayout reads when the kernel is not built
+    package_data={package_name: ['py.typed', 'compiled/layout.h']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -23,8 +24,12 @@ setup(
     # The compiled per-sample kernel (manip_kinematics/compiled/kernel.py): optional, so a machine
     # without a C compiler or Python headers still builds the package, which then runs the numpy
     # path.
+    # One C file per algorithm (manip_kinematics/compiled/kernel.h lists them).
     ext_modules=[
-        Extension('manip_kinematics.compiled._kernel', ['manip_kinematics/compiled/_kernel.c'],
+        Extension('manip_kinematics.compiled._kernel',
+                  sorted(glob('manip_kinematics/compiled/*.c')),
+                  include_dirs=['manip_kinematics/compiled'],
+                  depends=sorted(glob('manip_kinematics/compiled/*.h')),
                   optional=True)
     ],
     zip_safe=False,

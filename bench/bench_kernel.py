@@ -21,7 +21,7 @@ path ``compute_outputs`` on ``(N, n)`` arrays in chunks of ``--chunk``. Robots: 
 7-joint chain of ``test/random_chains.py``. Savitzky-Golay: one causal update (window 15, the
 node's position fit of order 3, jittered stamps so the weights are recomputed every call, and
 uniform stamps so they are cached), ``CompiledCausalSavitzkyGolay.update_into`` against
-``CausalSavitzkyGolay._update_checked`` (what the stream calls). Before timing, the kernel's
+``CausalSavitzkyGolay.update_finite`` (what the stream calls). Before timing, the kernel's
 outputs are checked against the numpy core (max |diff| printed; exit 1 above 1e-9).
 """
 
@@ -183,7 +183,7 @@ def bench_savgol(dof: int, jitter: bool, repeats: int, calls: int) -> tuple[floa
     compiled = CompiledCausalSavitzkyGolay(dof, window, order)
     numpy_fit = CausalSavitzkyGolay(dof, window, order)
     out = np.empty(2 * dof)
-    update_into, update = compiled.update_into, numpy_fit._update_checked
+    update_into, update = compiled.update_into, numpy_fit.update_finite
     position = [0, 0]
 
     def compiled_call(k: int) -> object:

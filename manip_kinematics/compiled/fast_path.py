@@ -2,25 +2,85 @@
 The compiled fast path: one steady JointState from its bytes to the output bytes in one call.
 
 :class:`StreamFastPath` stands in for :meth:`JointStream.push
-<manip_kinematics.stream.joint_stream.JointStream.push>`, the compiled kernel and
-:meth:`SerializedOutputMessages.fill_finite
-<manip_kinematics.ros.messages.SerializedOutputMessages.fill_finite>` for the common input, in
-``_kernel.c`` (``StreamFastPath``), and declines everything else, changing nothing.
+<manip_kinematics.stream.joint_stream.JointStream.push>`, the compiled kernel and the serialized
+output fill (``SerializedOutputMessages.fill_finite`` of the ROS layer) for the common input, in
+``fast_path.c``, and declines everything else, changing nothing.
+
+Who owns what: the stream owns its state. The fast path asks it through its public interface
+only: :meth:`~manip_kinematics.stream.joint_stream.JointStream.steady_state` (the arrays and
+numbers the C side arms on), :attr:`~manip_kinematics.stream.joint_stream.JointStream.estimators`
+(the fits it updates in place) and, for each message it takes,
+:meth:`~manip_kinematics.stream.joint_stream.JointStream.commit_sample`. The C side holds each
+buffer it writes (the stream's merged arrays, the output bytes) as a ``Py_buffer`` while it may
+write it, and the stream clears those arrays in place, so no pointer outlives its array.
 """
 
 from __future__ import annotations
 
-from typing import Any, TYPE_CHECKING
+from enum import IntEnum
+from typing import Any, Protocol
 
+from manip_kinematics.arrays import FloatArray
 from manip_kinematics.compiled import kernel as compiled
 from manip_kinematics.compiled.kernel import CompiledCausalSavitzkyGolay, Kernel, KernelUnavailable
+from manip_kinematics.method.outputs import Outputs
 from manip_kinematics.stream.joint_stream import JointStream
+from manip_kinematics.stream.rules import MessageLayout
+from manip_kinematics.wire.cdr import JointStateLayout
+from manip_kinematics.wire.fill_plan import IndexArray
 import numpy as np
 import numpy.typing as npt
 
-if TYPE_CHECKING:  # messages.py needs rclpy; this module does not
-    from manip_kinematics.ros.messages import SerializedOutputMessages
-    from manip_kinematics.wire.cdr import JointStateLayout
+
+class OutputSlots(Protocol):
+    """
+    Where a fill writes in the serialized output buffer (what ``slots()`` returns).
+
+    Indices count float64 items of ``buffer``, ``stamps`` bytes: ``doubles`` take the gather
+    row's ``pick`` entries, ``position`` and ``velocity`` take ``q`` and ``qd`` in joint order,
+    ``effort`` takes ``row[effort_row:]``.
+    """
+
+    @property
+    def buffer(self) -> npt.NDArray[np.uint8]: ...
+
+    @property
+    def doubles(self) -> IndexArray: ...
+
+    @property
+    def pick(self) -> IndexArray: ...
+
+    @property
+    def stamps(self) -> IndexArray: ...
+
+    @property
+    def position(self) -> IndexArray: ...
+
+    @property
+    def velocity(self) -> IndexArray: ...
+
+    @property
+    def effort(self) -> IndexArray: ...
+
+    @property
+    def effort_row(self) -> int: ...
+
+
+class SerializedOutputs(Protocol):
+    """The serialized output messages the fast path writes (the ROS layer's, by this shape)."""
+
+    def gather(self, outputs: Outputs, sample: int = 0) -> FloatArray: ...
+
+    def slots(self) -> OutputSlots: ...
+
+
+class FastPathStatus(IntEnum):
+    """What :meth:`StreamFastPath.push` returns (the C side returns these very members)."""
+
+    DECLINED = 0  # not the common case: nothing changed, the stream takes the message
+    PUBLISH = 1  # accepted, a sample: every output and the stamp are in the bytes
+    ESTIMATE_NON_FINITE = 2  # accepted, the estimate is not finite: the estimator was reset
+    OUTPUT_NON_FINITE = 3  # accepted, a sample, but an output is not finite: nothing written
 
 
 class StreamFastPath:
@@ -28,37 +88,35 @@ class StreamFastPath:
     The common input in one C call.
 
     The JointState checks, the merge, the Savitzky-Golay update, the outputs and their serialized
-    bytes (``_kernel.c``, ``StreamFastPath``).
+    bytes (``fast_path.c``).
 
     ``stream`` stays the owner of every piece of state: it must be built with
-    ``fit=CompiledCausalSavitzkyGolay``, and the C side updates the stream's own fits and merged
-    arrays in place, and the counters here. :meth:`rearm` after each message the stream took
-    itself hands the C side the stream's steady state: the last accepted message's byte layout
-    (every configured joint in it), the estimator warm, the measured-velocity pattern of the fits
-    in use. :meth:`push` then takes a message of that layout and returns:
+    ``fit=CompiledCausalSavitzkyGolay``; the C side updates the stream's own fits and merged
+    arrays in place and reports each message it took by ``stream.commit_sample``. :meth:`rearm`
+    after each message the stream took itself hands the C side the stream's steady state: the
+    last accepted message's byte layout (every configured joint in it), the estimator warm, the
+    measured-velocity pattern of the fits in use. :meth:`push` then takes a message of that
+    layout and returns a :class:`FastPathStatus`:
 
-    - :data:`DECLINED` (0): anything but the common case (another layout, a zero, late, same,
-      backwards stamp or a gap, a rejection, another NaN-velocity pattern, a singular fit):
-      nothing changed; the caller pushes the message into ``stream``, which decides and names.
-    - :data:`PUBLISH` (1): accepted, a sample; every output and the stamp are in the bytes of
-      ``messages`` (what :meth:`SerializedOutputMessages.fill_finite` writes for it).
-    - :data:`ESTIMATE_NON_FINITE` (2): accepted, the estimate is not finite: the stream reset its
+    - ``DECLINED``: anything but the common case (another layout, a zero, late, same, backwards
+      stamp or a gap, a rejection, another NaN-velocity pattern, a singular fit): nothing
+      changed; the caller pushes the message into ``stream``, which decides and names.
+    - ``PUBLISH``: accepted, a sample; every output and the stamp are in the bytes of
+      ``messages`` (what ``fill_finite`` writes for it).
+    - ``ESTIMATE_NON_FINITE``: accepted, the estimate is not finite: the stream reset its
       estimator, as :meth:`JointStream.push` does; nothing to publish.
-    - :data:`OUTPUT_NON_FINITE` (3): accepted, a sample, but an output is not finite: nothing
-      written (``fill_finite`` returns False).
+    - ``OUTPUT_NON_FINITE``: accepted, a sample, but an output is not finite: nothing written
+      (``fill_finite`` returns False).
 
-    test/test_kernel_stream.py fuzzes it against the stream alone for identical decisions,
-    reasons, state and bytes.
+    test/compiled/test_fast_path.py fuzzes it against the numpy stream and core for identical
+    decisions, reasons, state and (to rounding) outputs.
     """
 
-    DECLINED, PUBLISH, ESTIMATE_NON_FINITE, OUTPUT_NON_FINITE = 0, 1, 2, 3
-
-    def __init__(self, stream: JointStream, kernel: Kernel,
-                 messages: SerializedOutputMessages) -> None:
+    def __init__(self, stream: JointStream, kernel: Kernel, messages: SerializedOutputs) -> None:
         extension = compiled.extension()
         if extension is None:
             raise KernelUnavailable(compiled.BUILD_PROBLEM)
-        positions, velocities = stream._positions, stream._velocities
+        positions, velocities = stream.estimators
         if not (isinstance(positions, CompiledCausalSavitzkyGolay)
                 and isinstance(velocities, CompiledCausalSavitzkyGolay)):
             raise ValueError("the stream's fits must be CompiledCausalSavitzkyGolay")
@@ -77,13 +135,14 @@ class StreamFastPath:
         config = stream.config
         self._stream = stream
         self._native = extension.StreamFastPath(
-            kernel._native, positions._fit, velocities._fit, slots.buffer, _int64s(doubles),
+            kernel.native, positions.native, velocities.native, slots.buffer, _int64s(doubles),
             _int64s(sources), _int64s(row), _int64s(slots.stamps),
             float(config.max_abs_position), float(config.max_abs_velocity),
-            float(config.max_abs_effort), int(stream._reset_gap))
+            float(config.max_abs_effort), stream.reset_gap_ns, tuple(FastPathStatus))
         self._native_push = self._native.push
+        self._commit = stream.commit_sample
         self.taken = 0  # messages the fast path took (any status but DECLINED)
-        self._armed_for: tuple[object, object] | None = None
+        self._armed_for: tuple[JointStateLayout, MessageLayout] | None = None
         self._arm_prefix: tuple[Any, ...] = ()
 
     @property
@@ -91,23 +150,22 @@ class StreamFastPath:
         """Whether :meth:`push` can take a message now."""
         return bool(self._native.armed)
 
-    def push(self, raw: bytes, receive_time: int) -> int:
-        """One serialized JointState received at ``receive_time`` (ns); a status above."""
-        status: int = self._native_push(raw, receive_time)
+    def push(self, raw: bytes, receive_time: int) -> FastPathStatus:
+        """
+        One serialized JointState received at ``receive_time`` (ns); a :class:`FastPathStatus`.
+
+        Example (``fast`` armed on a warm stream of ur5e messages, ``raw`` the next one)::
+
+            >>> fast.push(raw, receive_time)
+            <FastPathStatus.PUBLISH: 1>
+        """
+        status: FastPathStatus = self._native_push(raw, receive_time)
         if status:
             self.taken += 1
-            stream = self._stream
-            stream._received += 1
-            stream._last_receive = receive_time
-            stream._receive_times.append(receive_time)
-            stream._last_time = self._native.last_time
-            if status == self.ESTIMATE_NON_FINITE:
-                stream._reset_estimators('non_finite_estimate')
-                stream._waiting = 'estimate not finite (estimator reset)'
+            finite = status is not FastPathStatus.ESTIMATE_NON_FINITE
+            self._commit(self._native.last_time, receive_time, finite)
+            if not finite:
                 self._native.disarm()
-            else:
-                stream._processed += 1
-                stream._waiting = ''
         return status
 
     def disarm(self) -> None:
@@ -118,7 +176,7 @@ class StreamFastPath:
     def layout(self) -> JointStateLayout | None:
         """Return the byte layout the path was last armed for (``None``: not armed yet)."""
         armed_for = self._armed_for
-        return None if armed_for is None else armed_for[0]  # type: ignore[return-value]
+        return None if armed_for is None else armed_for[0]
 
     def has_finite_efforts(self, raw: bytes) -> bool:
         """
@@ -137,17 +195,17 @@ class StreamFastPath:
 
     def rearm(self, layout: JointStateLayout | None, sampled: bool) -> None:
         """
-        Arm on the stream's state when that is steady, else disarm.
+        Arm on the stream's steady state when there is one, else disarm.
 
         Called after ``stream`` took a message itself (of byte ``layout``; ``sampled``: it
         returned a sample).
         """
-        stream, native = self._stream, self._native
-        accepted = stream._rules.layout
-        if (not sampled or layout is None or accepted is None or stream._mask is None
-                or stream._origin is None or stream._last_time is None):
+        native = self._native
+        steady = self._stream.steady_state() if sampled and layout is not None else None
+        if steady is None or layout is None:
             native.disarm()
             return
+        accepted = steady.layout
         if self._armed_for is None or self._armed_for[0] is not layout \
                 or self._armed_for[1] is not accepted:
             prefix = self._layout_arguments(layout, accepted)
@@ -155,11 +213,12 @@ class StreamFastPath:
                 native.disarm()
                 return
             self._armed_for, self._arm_prefix = (layout, accepted), prefix
-        merged = stream._merged
-        native.arm(*self._arm_prefix, stream._mask, merged.q, merged.qd, merged.measured,
-                   merged.time, int(stream._origin), int(stream._last_time))
+        native.arm(*self._arm_prefix, steady.mask, steady.q, steady.qd, steady.measured,
+                   steady.time, steady.origin, steady.last_time)
 
-    def _layout_arguments(self, layout: JointStateLayout, accepted: Any) -> tuple[Any, ...] | None:
+    def _layout_arguments(
+        self, layout: JointStateLayout, accepted: MessageLayout
+    ) -> tuple[Any, ...] | None:
         """
         Return the byte-layout arguments of ``arm``.
 

@@ -1,5 +1,5 @@
 """
-The compiled per-sample kernel (``_kernel.c``) and the switch between it and the numpy core.
+The compiled per-sample kernel (``_kernel``) and the switch between it and the numpy core.
 
 One call computes every output of :func:`~manip_kinematics.method.outputs.compute_outputs` for one
 sample, by the same equations (kinematics.py, kinetostatics.py):
@@ -13,7 +13,12 @@ sample, by the same equations (kinematics.py, kinetostatics.py):
     effort_i = M_i . z_i (revolute) or F_i . z_i (prismatic), in link axes.
 
 The reactions are the paper's backward pass link by link (the numpy core sums a pseudo-inertia
-instead), so the two paths share no code below the model: tests hold them to each other.
+instead), so the two paths share no code below the model: tests hold them to each other and to
+:mod:`manip_kinematics.method.reference`.
+
+The C sources sit beside this module, one file per algorithm (``kernel.h`` lists them):
+``chain.c``, ``reactions.c``, ``savgol.c``, ``fast_path.c``, ``module.c``, and ``layout.h``, the
+one statement of the output offsets, which :class:`OutputLayout` reads.
 
 :class:`Kernel` is built once from the immutable
 :class:`~manip_kinematics.model.description.Robot`, a payload and a wrench frame, and owns its work
@@ -33,10 +38,12 @@ which it picked and why.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum
 from functools import cached_property
 import importlib
 from importlib.machinery import EXTENSION_SUFFIXES
 from pathlib import Path
+import re
 import sys
 from typing import Any, Literal, Protocol
 
@@ -46,11 +53,11 @@ from manip_kinematics.method.kinematics import GripperMotion, joint_samples
 from manip_kinematics.method.kinetostatics import link_bodies, Reactions
 from manip_kinematics.method.outputs import compute_outputs, make_workspace, Outputs, WrenchFrame
 from manip_kinematics.model.description import JointType, RigidBody, Robot
-from manip_kinematics.stream.estimation import _derivative_weights, CausalSavitzkyGolay
+from manip_kinematics.stream.estimation import CausalSavitzkyGolay, derivative_weights
 import numpy as np
 import numpy.typing as npt
 
-KERNEL_ABI = 3
+KERNEL_ABI = 4
 """The ``ABI`` the compiled module must report; a build of another version is refused."""
 
 
@@ -130,43 +137,83 @@ GRIPPER_FIELDS = ('pose', 'velocity', 'acceleration', 'omega', 'epsilon',
                   'velocity_local', 'acceleration_local', 'omega_local', 'epsilon_local')
 REACTION_FIELDS = ('force', 'moment', 'force_local', 'moment_local', 'effort')
 
+LAYOUT_HEADER = Path(__file__).with_name('layout.h')
+"""The C header that states the output offsets once (the compiled module exports its rows)."""
+
+LayoutRow = tuple[str, int, int, int, int]
+"""``(name, at, at_per_joint, length, length_per_joint)``: a field of ``dof`` joints starts at
+``at + at_per_joint dof`` and holds ``length + length_per_joint dof`` values."""
+
+_HEADER_ROW = re.compile(r'^\s*X\((\w+),\s*(\d+),\s*(\d+),\s*(\d+),\s*(\d+)\)', re.MULTILINE)
+
+
+def read_layout_header(path: Path = LAYOUT_HEADER) -> tuple[LayoutRow, ...]:
+    """
+    Return the rows of ``LAYOUT_FIELDS`` in the C header ``path`` (the module exports the same).
+
+    ``ValueError`` naming the file when it holds no such rows.
+    """
+    rows = tuple((name, int(a), int(b), int(c), int(d))
+                 for name, a, b, c, d in _HEADER_ROW.findall(path.read_text(encoding='utf-8')))
+    if not rows:
+        raise ValueError(f'{path}: no LAYOUT_FIELDS rows')
+    return rows
+
+
+def layout_rows() -> tuple[LayoutRow, ...]:
+    """Return the output layout's rows: the module's ``OUTPUT_FIELDS``, else the header's."""
+    if _extension is not None:
+        return tuple((str(name), int(a), int(b), int(c), int(d))
+                     for name, a, b, c, d in _extension.OUTPUT_FIELDS)
+    return read_layout_header()
+
+
+_LAYOUT_ROWS = layout_rows()
+if {row[0] for row in _LAYOUT_ROWS} != set(GRIPPER_FIELDS + REACTION_FIELDS):
+    raise ImportError(f'{LAYOUT_HEADER.name}: the fields are not those of Outputs: '
+                      f'{[row[0] for row in _LAYOUT_ROWS]}')
+
+
+def _field_shape(name: str, length: int, length_per_joint: int, dof: int) -> tuple[int, ...]:
+    """Return the shape of one sample's field: per joint ``(n, k)`` or ``(n,)``, else fixed."""
+    if length_per_joint:
+        return (dof, length_per_joint) if length_per_joint > 1 else (dof,)
+    return (4, 4) if name == 'pose' else (length,)
+
 
 @dataclass(frozen=True)
 class OutputLayout:
     """
     Where each output of one sample stands in the flat float64 buffer, for ``dof`` joints.
 
-    ======================  ===================  ============================================
-    values                  offset               content
-    ======================  ===================  ============================================
-    ``pose``                0, 16                ``T_M``, 4x4 row-major
-    ``velocity`` ...        16, 3 each           ``v_M, a_M, w, e`` in base axes, then the
-    ``epsilon_local``       ... 40               same four in gripper axes (``R_M^T x``)
-    ``force``               40, 3 n              ``F_i`` base axes, joint-major ``(n, 3)``
-    ``moment``              40 + 3 n, 3 n        ``M_i`` about ``O_i``, base axes
-    ``force_local``         40 + 6 n, 3 n        ``R_i^T F_i`` (link ``i`` axes)
-    ``moment_local``        40 + 9 n, 3 n        ``R_i^T M_i``
-    ``effort``              40 + 12 n, n         ``M_i . z_i`` or ``F_i . z_i``
-    ======================  ===================  ============================================
+    The offsets are those of ``layout.h`` (:func:`layout_rows`): the gripper block first
+    (``pose`` ``T_M`` 4x4 row-major; ``velocity``, ``acceleration``, ``omega``, ``epsilon`` in base
+    axes, then the same four in gripper axes, ``R_M^T x``), then the reactions joint-major
+    (``force`` ``F_i`` and ``moment`` ``M_i`` about ``O_i`` in base axes, ``(n, 3)`` each, the
+    same in link ``i`` axes, ``R_i^T x``, and ``effort`` ``M_i . z_i`` or ``F_i . z_i``,
+    ``(n,)``). Units SI (m/s, m/s^2, rad/s, rad/s^2, N, N m).
 
-    ``size = 40 + 13 n``. Units SI (m/s, m/s^2, rad/s, rad/s^2, N, N m).
+    Example::
+
+        >>> OutputLayout(6).slices()['effort']
+        (slice(112, 118, None), (6,))
     """
 
     dof: int
 
-    @property
+    @cached_property
     def size(self) -> int:
-        return 40 + 13 * self.dof
+        """Return the values per sample: the end of the last field."""
+        return max(int(cut.stop) for cut, _ in self.slices().values())
 
     def slices(self) -> dict[str, tuple[slice, tuple[int, ...]]]:
         """Field name -> (slice of one sample's buffer, shape of that field for one sample)."""
         n = self.dof
-        fields: dict[str, tuple[slice, tuple[int, ...]]] = {'pose': (slice(0, 16), (4, 4))}
-        for k, name in enumerate(GRIPPER_FIELDS[1:]):
-            fields[name] = (slice(16 + 3 * k, 19 + 3 * k), (3,))
-        for k, name in enumerate(REACTION_FIELDS[:4]):
-            fields[name] = (slice(40 + 3 * n * k, 40 + 3 * n * (k + 1)), (n, 3))
-        fields['effort'] = (slice(40 + 12 * n, 40 + 13 * n), (n,))
+        fields: dict[str, tuple[slice, tuple[int, ...]]] = {}
+        for name, at, at_per_joint, length, length_per_joint in _LAYOUT_ROWS:
+            start = at + at_per_joint * n
+            fields[name] = (slice(start, start + length + length_per_joint * n),
+                            _field_shape(name, length, length_per_joint, n))
         return fields
 
     def wrench_slices(self, wrench_frame: WrenchFrame) -> tuple[slice, slice]:
@@ -222,6 +269,27 @@ def _contiguous(value: npt.ArrayLike) -> FloatArray:
     return array
 
 
+def max_joints() -> int | None:
+    """Return the most joints the compiled kernel takes (``None``: it is not built)."""
+    return None if _extension is None else int(_extension.MAX_JOINTS)
+
+
+def _kernel_problem(robot: Robot) -> str | None:
+    """Return why the compiled kernel cannot compute ``robot`` (``None``: it can)."""
+    if _extension is None:
+        return str(BUILD_PROBLEM)
+    limit = int(_extension.MAX_JOINTS)
+    if robot.dof > limit:
+        return f'the compiled kernel takes at most {limit} joints, {robot.name} has {robot.dof}'
+    return None
+
+
+def _refuse_second_init(instance: object) -> None:
+    """``TypeError`` when ``instance`` was initialised before (its native object is in use)."""
+    if '_native' in vars(instance):
+        raise TypeError(f'{type(instance).__name__} is initialised once: make a new one')
+
+
 class Kernel:
     """
     The compiled kernel for one robot, payload and wrench frame, owning its work buffers.
@@ -230,15 +298,28 @@ class Kernel:
     :func:`~manip_kinematics.method.kinetostatics.link_bodies`). ``compute(q, qd, qdd, out)``:
     ``q``, ``qd``, ``qdd`` C-contiguous float64 ``(n,)``; ``out`` C-contiguous writable float64 of
     :attr:`layout` ``.size`` values. ``compute_many`` does ``(N, n)`` samples into
-    ``(N, size)``. Raises :class:`KernelUnavailable` when the extension is not built.
+    ``(N, size)``. Raises :class:`KernelUnavailable` when the extension is not built or the robot
+    has more joints than it takes (:func:`max_joints`). Initialised once: ``__init__`` again is a
+    ``TypeError`` (a fast path holds the buffers sized by the first).
+
+    Example::
+
+        >>> kernel = Kernel(load_description('ur5e'))
+        >>> out = kernel.layout.new_buffer()
+        >>> kernel.compute(np.zeros(6), np.zeros(6), np.zeros(6), out)
+        >>> kernel.layout.unpack(out).reactions.effort.shape
+        (1, 6)
     """
 
     def __init__(
         self, robot: Robot, payload: RigidBody | None = None,
         wrench_frame: WrenchFrame = WrenchFrame.LINK,
     ) -> None:
-        if _extension is None:
-            raise KernelUnavailable(BUILD_PROBLEM)
+        _refuse_second_init(self)
+        problem = _kernel_problem(robot)
+        if problem is not None:
+            raise KernelUnavailable(problem)
+        assert _extension is not None
         self.robot = robot
         self.payload = robot.payload if payload is None else payload
         self.wrench_frame = wrench_frame
@@ -257,6 +338,11 @@ class Kernel:
         )
         self.compute = self._native.compute
         self.compute_many = self._native.compute_many
+
+    @property
+    def native(self) -> Any:
+        """Return the compiled ``Kernel`` object (what ``StreamFastPath`` computes with)."""
+        return self._native
 
     def outputs(self, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> Outputs:
         """
@@ -379,8 +465,8 @@ def make_computer(
     """
     Return the output computer for ``robot``: the compiled kernel or the numpy core.
 
-    The compiled kernel when ``prefer`` is ``"compiled"`` or ``"auto"`` and it is built, else
-    the numpy core.
+    The compiled kernel when ``prefer`` is ``"compiled"`` or ``"auto"`` and it is built and takes
+    the robot (at most :func:`max_joints` joints), else the numpy core.
 
     ``prefer="compiled"`` with no usable kernel raises :class:`KernelUnavailable` (the message
     says why); ``"auto"`` falls back to numpy and ``reason`` says why; an unknown ``prefer`` is a
@@ -389,16 +475,25 @@ def make_computer(
     if prefer not in PREFER_CHOICES:
         raise ValueError(f"prefer: expected one of {', '.join(PREFER_CHOICES)}, got {prefer!r}")
     layout = OutputLayout(robot.dof)
-    if prefer == 'numpy' or (_extension is None and prefer == 'auto'):
-        reason = 'numpy core requested' if prefer == 'numpy' else str(BUILD_PROBLEM)
+    problem = _kernel_problem(robot)
+    if prefer == 'numpy' or (problem is not None and prefer == 'auto'):
+        reason = 'numpy core requested' if prefer == 'numpy' else str(problem)
         return Computer(numpy_computer(robot, payload), 'numpy', reason, layout, wrench_frame,
                         numpy_outputs(robot, payload))
-    if _extension is None:
-        raise KernelUnavailable(f'compiled kernel requested, but {BUILD_PROBLEM}')
+    if problem is not None:
+        raise KernelUnavailable(f'compiled kernel requested, but {problem}')
     kernel = Kernel(robot, payload, wrench_frame)
     reason = 'compiled kernel requested' if prefer == 'compiled' else 'compiled kernel built'
     return Computer(kernel.compute, 'compiled', reason, layout, wrench_frame, LiveOutputs(kernel),
                     kernel)
+
+
+class FitStatus(IntEnum):
+    """What the compiled fit's ``update`` returns."""
+
+    WARMING = 0  # the window is not full: no estimate
+    ESTIMATED = 1  # the estimates are in ``out``
+    WEIGHTS_NEEDED = 2  # the normal equations are singular to rounding: weights by the SVD route
 
 
 class CompiledCausalSavitzkyGolay:
@@ -412,27 +507,42 @@ class CompiledCausalSavitzkyGolay:
     singular to rounding, the weights come from numpy's SVD route, as in the numpy estimator.
 
     ``update_into(t, x, out)`` writes ``(dx/dt, d2x/dt2)`` into ``out`` (``2 dof`` float64) and
-    returns True once warm; ``update(t, x)`` returns them as fresh arrays, or None.
+    returns True once warm; ``update(t, x)`` returns them as fresh arrays, or None. Initialised
+    once: ``__init__`` again is a ``TypeError`` (a fast path holds the window sized by the
+    first).
+
+    Example::
+
+        >>> fit = CompiledCausalSavitzkyGolay(1, window=5, order=2)
+        >>> [fit.update(0.01 * k, np.array([(0.01 * k) ** 2])) for k in range(5)][-1]
+        (array([0.08]), array([2.]))
     """
 
     def __init__(self, dof: int, window: int = 15, order: int = 2) -> None:
+        _refuse_second_init(self)
         CausalSavitzkyGolay(dof, window, order)  # the same argument checks and messages
         if _extension is None:
             raise KernelUnavailable(BUILD_PROBLEM)
         self.dof, self.window, self.order = int(dof), int(window), int(order)
-        self._fit = _extension.CausalFit(self.dof, self.window, self.order)
-        self._update = self._fit.update
+        self._native = _extension.CausalFit(self.dof, self.window, self.order,
+                                            statuses=tuple(FitStatus))
+        self._update = self._native.update
+
+    @property
+    def native(self) -> Any:
+        """Return the compiled ``CausalFit`` object (what ``StreamFastPath`` updates in place)."""
+        return self._native
 
     @property
     def warm(self) -> bool:
-        return int(self._fit.count) >= self.window
+        return int(self._native.count) >= self.window
 
     @property
     def count(self) -> int:
-        return int(self._fit.count)
+        return int(self._native.count)
 
     def reset(self) -> None:
-        self._fit.reset()
+        self._native.reset()
 
     def update_into(self, t: float, x: FloatArray, out: FloatArray) -> bool:
         """
@@ -441,15 +551,15 @@ class CompiledCausalSavitzkyGolay:
         ``x``: C-contiguous float64 ``(dof,)``. ``ValueError`` when ``t`` or ``x`` is not finite.
         """
         status = self._update(t, x, out)
-        if status == 2:  # singular to rounding: the SVD route, as the numpy estimator
-            offsets = np.array(self._fit.offsets())
+        if status is FitStatus.WEIGHTS_NEEDED:  # the SVD route, as the numpy estimator
+            offsets = np.array(self._native.offsets())
             span = -float(offsets[0])
-            weights = _derivative_weights(offsets / span, self.order, span)
-            self._fit.set_weights(np.ascontiguousarray(weights))
-            self._fit.estimate(out)
+            weights = derivative_weights(offsets / span, self.order, span)
+            self._native.set_weights(np.ascontiguousarray(weights))
+            self._native.estimate(out)
         return bool(status)
 
-    def _update_checked(
+    def update_finite(
         self, t: float, values: FloatArray
     ) -> tuple[FloatArray, FloatArray] | None:
         """

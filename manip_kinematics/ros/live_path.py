@@ -22,7 +22,7 @@ import time
 from typing import Any
 
 from manip_kinematics.compiled import kernel
-from manip_kinematics.compiled.fast_path import StreamFastPath
+from manip_kinematics.compiled.fast_path import FastPathStatus, StreamFastPath
 from manip_kinematics.errors import JointStateError
 from manip_kinematics.ros.diagnostics import NodeCounters
 from manip_kinematics.ros.external_node import ExternalWiring
@@ -37,7 +37,7 @@ from sensor_msgs.msg import JointState
 #: Environment variable: ``off`` keeps the compiled fast path off (a benchmarking switch: the
 #: before/after of docs/benchmarks.md in one build).
 FAST_PATH_SWITCH = 'MANIP_KINEMATICS_FAST_PATH'
-DECLINED = StreamFastPath.DECLINED
+DECLINED = FastPathStatus.DECLINED
 
 
 class LivePath:
@@ -147,9 +147,9 @@ class LivePath:
         """Publish what the fast path wrote for an input it took (status from its push)."""
         counts = self.counts
         counts.last_input = counts.last_accepted = started
-        if status == StreamFastPath.OUTPUT_NON_FINITE:
+        if status == FastPathStatus.OUTPUT_NON_FINITE:
             self.fault('non_finite_output', 'non-finite outputs withheld')
-        if status != StreamFastPath.PUBLISH:
+        if status != FastPathStatus.PUBLISH:
             return
         try:
             for publisher, payload in zip(self.publishers, self.messages.payloads()):

@@ -35,7 +35,7 @@ OFFLINE_METHODS = ('savgol', 'central')
 OFFLINE_CHUNK = 20_000
 
 
-def _derivative_weights(tau: FloatArray, order: int, span: float) -> FloatArray:
+def derivative_weights(tau: FloatArray, order: int, span: float) -> FloatArray:
     """
     Return the derivative weights ``w`` with ``derivative(t_0) = w @ X``, rows ``(d/dt, d2/dt2)``.
 
@@ -88,7 +88,7 @@ class _EndpointWeights:
         rhs = [[first * scale, second * scale * scale] for first, second in self._end_derivatives]
         solution = _cholesky_solve((vandermonde.T @ vandermonde).tolist(), rhs)
         if solution is None:
-            return _derivative_weights(offsets / span, self.order, span)
+            return derivative_weights(offsets / span, self.order, span)
         weights: FloatArray = (vandermonde @ np.array(solution)).T
         return weights
 
@@ -232,9 +232,9 @@ class CausalSavitzkyGolay:
         t = float(t)
         if not (math.isfinite(t) and np.isfinite(values).all()):
             raise ValueError('t and x must be finite')
-        return self._update_checked(t, values)
+        return self.update_finite(t, values)
 
-    def _update_checked(
+    def update_finite(
         self, t: float, values: FloatArray
     ) -> tuple[FloatArray, FloatArray] | None:
         """Run :meth:`update` for a finite float ``t`` and finite ``values`` ``(dof,)``."""
@@ -352,7 +352,7 @@ def _centred_savgol(
         index = starts[:, None] + np.arange(window)  # (C, W)
         offsets = stamps[index] - stamps[centres, None]  # exact local times, sample i at 0
         span = stamps[index[:, -1]] - stamps[index[:, 0]]
-        weights = _derivative_weights(offsets / span[:, None], order, span)  # (C, 2, W)
+        weights = derivative_weights(offsets / span[:, None], order, span)  # (C, 2, W)
         derivatives = np.einsum('ikw,iwn->ikn', weights, samples[index])
         first[centres], second[centres] = derivatives[:, 0, :], derivatives[:, 1, :]
     return first, second

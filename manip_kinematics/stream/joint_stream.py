@@ -71,6 +71,7 @@ from manip_kinematics.stream.rules import (
     Columns,
     is_integer,
     JointStateRules,
+    MessageLayout,
     REJECTION_REASONS,
     RESET_REASONS,
     SAME_STAMP_TOLERANCE,
@@ -81,13 +82,15 @@ from manip_kinematics.timestamps import NS_PER_S
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ['Fit', 'JointStream', 'NEVER', 'Sample', 'StreamConfig', 'StreamStats']
+__all__ = ['Fit', 'JointStream', 'NEVER', 'Sample', 'SteadyState', 'StreamConfig', 'StreamStats']
 
 #: Receive times kept for the input-rate estimate.
 RATE_HISTORY = 64
 #: The time of a joint never received: older than any stamp, yet ``time - NEVER`` fits in int64
 #: for every stamp (int32 seconds, below 2**62 ns).
 NEVER = -(2**62)
+#: ``waiting`` after an estimate that is not finite.
+NON_FINITE_ESTIMATE_WAITING = 'estimate not finite (estimator reset)'
 
 
 def _seconds_to_ns(seconds: float) -> int:
@@ -102,7 +105,7 @@ class Fit(Protocol):
 
     def reset(self) -> None: ...
 
-    def _update_checked(
+    def update_finite(
         self, t: float, values: FloatArray
     ) -> tuple[FloatArray, FloatArray] | None: ...
 
@@ -184,7 +187,12 @@ def _with_effort(sample: Sample, effort: FloatArray | None) -> Sample:
 
 @dataclass
 class _Merged:
-    """The newest value of every configured joint (time :data:`NEVER`: never received)."""
+    """
+    The newest value of every configured joint (time :data:`NEVER`: never received).
+
+    The arrays are made once and only ever written in place (:meth:`clear` too), so a compiled
+    path holding them (:meth:`JointStream.steady_state`) never points at a replaced array.
+    """
 
     size: int
     q: FloatArray = field(init=False)
@@ -193,13 +201,38 @@ class _Merged:
     time: npt.NDArray[np.int64] = field(init=False)
 
     def __post_init__(self) -> None:
-        self.clear()
-
-    def clear(self) -> None:
         self.q = np.zeros(self.size)
         self.qd = np.zeros(self.size)
         self.measured = np.zeros(self.size, dtype=bool)
         self.time = np.full(self.size, NEVER, dtype=np.int64)
+
+    def clear(self) -> None:
+        self.q.fill(0.0)
+        self.qd.fill(0.0)
+        self.measured.fill(False)
+        self.time.fill(NEVER)
+
+
+@dataclass(frozen=True)
+class SteadyState:
+    """
+    What a compiled path needs to take the stream's next common message itself.
+
+    From :meth:`JointStream.steady_state`: the last accepted message's ``layout``, the
+    measured-velocity flags of the fits in use (``mask``, one byte per joint), the estimators'
+    time origin and the newest time (ns), and the stream's merged arrays ``q``, ``qd``,
+    ``measured``, ``time`` themselves (not copies: the taker merges into them in place, as
+    :meth:`JointStream.push` would, then reports by :meth:`JointStream.commit_sample`).
+    """
+
+    layout: MessageLayout
+    mask: bytes
+    origin: int
+    last_time: int
+    q: FloatArray
+    qd: FloatArray
+    measured: npt.NDArray[np.bool_]
+    time: npt.NDArray[np.int64]
 
 
 class JointStream:
@@ -289,6 +322,55 @@ class JointStream:
         if sample is None or not len(effort):
             return sample
         return _with_effort(sample, self._rules.chain_efforts(effort))
+
+    @property
+    def estimators(self) -> tuple[Fit, Fit]:
+        """
+        Return the stream's fits ``(positions, velocities)`` (the fit of order + 1, of order).
+
+        For a compiled path that updates them in place (:meth:`steady_state`); they stay the
+        stream's.
+        """
+        return self._positions, self._velocities
+
+    @property
+    def reset_gap_ns(self) -> int:
+        """Return ``config.reset_gap`` in ns: a longer step between samples resets."""
+        return self._reset_gap
+
+    def steady_state(self) -> SteadyState | None:
+        """
+        Return the stream's steady state after a sample, or ``None`` when it is not steady.
+
+        Steady: a message was accepted, its sample estimated (the fits in use and their
+        measured-velocity flags known). A compiled path arms on it (see :class:`SteadyState`).
+        """
+        layout, mask = self._rules.layout, self._mask
+        if layout is None or mask is None or self._origin is None or self._last_time is None:
+            return None
+        merged = self._merged
+        return SteadyState(layout, mask, self._origin, self._last_time, merged.q, merged.qd,
+                           merged.measured, merged.time)
+
+    def commit_sample(self, time: int, receive_time: int, estimate_finite: bool) -> None:
+        """
+        Count a message that a compiled path took from the :meth:`steady_state` it armed on.
+
+        It merged the message's values (``time``, ns) into the merged arrays and updated the fits
+        itself, as :meth:`push` would; this records the rest as :meth:`push` does: the message
+        received at ``receive_time``, a sample processed, or, when the estimate was not finite,
+        the estimators reset.
+        """
+        self._received += 1
+        self._last_receive = receive_time
+        self._receive_times.append(receive_time)
+        self._last_time = time
+        if estimate_finite:
+            self._processed += 1
+            self._waiting = ''
+        else:
+            self._reset_estimators('non_finite_estimate')
+            self._waiting = NON_FINITE_ESTIMATE_WAITING
 
     @property
     def zero_stamps(self) -> int:
@@ -421,9 +503,9 @@ class JointStream:
         # Only the fits in use are fed; a change of which are in use resets both (above).
         from_velocities = from_positions = None
         if any_measured:
-            from_velocities = self._velocities._update_checked(seconds, merged.qd)
+            from_velocities = self._velocities.update_finite(seconds, merged.qd)
         if any_estimated:
-            from_positions = self._positions._update_checked(seconds, merged.q)
+            from_positions = self._positions.update_finite(seconds, merged.q)
         if ((any_measured and from_velocities is None)
                 or (any_estimated and from_positions is None)):
             self._waiting = f'estimator warming {self._warm_count()}/{self.config.window}'
@@ -440,7 +522,7 @@ class JointStream:
             qdd[estimated] = from_positions[1][estimated]
         if not math.isfinite(float(qd.sum() + qdd.sum())):  # NaN and inf propagate through sums
             self._reset_estimators('non_finite_estimate')
-            self._waiting = 'estimate not finite (estimator reset)'
+            self._waiting = NON_FINITE_ESTIMATE_WAITING
             return None
         self._waiting = ''
         self._processed += 1

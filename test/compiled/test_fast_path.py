@@ -21,7 +21,7 @@ import math
 from typing import Any
 
 from manip_kinematics.compiled import kernel
-from manip_kinematics.compiled.fast_path import StreamFastPath
+from manip_kinematics.compiled.fast_path import FastPathStatus, StreamFastPath
 from manip_kinematics.compiled.kernel import CompiledCausalSavitzkyGolay, make_computer
 from manip_kinematics.errors import JointStateError
 from manip_kinematics.method.outputs import WrenchFrame
@@ -204,15 +204,15 @@ def test_fast_path_decides_and_publishes_as_the_python_stream(
         expected = reference.python(raw, receive)
         status = fast.push(raw, receive)
         statuses[status] = statuses.get(status, 0) + 1
-        if status == StreamFastPath.DECLINED:
+        if status == FastPathStatus.DECLINED:
             got = tested.python(raw, receive)
             fields = parse_joint_state(raw)
             assert fields is not None
             fast.rearm(fields.layout, got[0] in ('published', 'non_finite_output'))
-        elif status == StreamFastPath.PUBLISH:
+        elif status == FastPathStatus.PUBLISH:
             got = ('published', tuple(tested.messages.payloads()))
         else:
-            got = ('waiting',) if status == StreamFastPath.ESTIMATE_NON_FINITE else (
+            got = ('waiting',) if status == FastPathStatus.ESTIMATE_NON_FINITE else (
                 'non_finite_output',)
         kind = got[1] if got[0] == 'rejected' else got[0]
         kinds[kind] = kinds.get(kind, 0) + 1
@@ -220,8 +220,8 @@ def test_fast_path_decides_and_publishes_as_the_python_stream(
         assert _state(tested.stream) == _state(reference.stream), f'message {index}'
     # the fast path did the common case, and every kind of decision came up
     # (the fuzz resets the estimator often: a third of the messages are warm-up)
-    assert statuses[StreamFastPath.PUBLISH] > 0.4 * 3000, (statuses, kinds)
-    assert statuses[StreamFastPath.DECLINED] > 0.1 * 3000, (statuses, kinds)
+    assert statuses[FastPathStatus.PUBLISH] > 0.4 * 3000, (statuses, kinds)
+    assert statuses[FastPathStatus.DECLINED] > 0.1 * 3000, (statuses, kinds)
     for kind in ('published', 'waiting', 'non_finite', 'absurd_magnitude', 'negative_stamp',
                  'empty', 'missing_joints'):
         assert kind in kinds, kinds
@@ -251,7 +251,7 @@ def test_fast_path_takes_nan_velocity_and_effort_of_absent_interfaces() -> None:
         raw = _message(names, stamp, [math.sin(t + j) for j in range(n)], velocity, effort)
         expected = reference.python(raw, stamp + 1000)
         status = fast.push(raw, stamp + 1000)
-        if status == StreamFastPath.DECLINED:
+        if status == FastPathStatus.DECLINED:
             got = tested.python(raw, stamp + 1000)
             layout = parse_joint_state(raw).layout  # type: ignore[union-attr]
             fast.rearm(layout, got[0] == 'published')
@@ -284,7 +284,7 @@ def test_fast_path_bytes_equal_rclpys_serializer_of_the_message_objects() -> Non
         assert fields is not None
         sample = reference.stream.push(stamp, stamp, fields.name, fields.position,
                                        fields.velocity, fields.effort)
-        if fast.push(raw, stamp) == StreamFastPath.DECLINED:
+        if fast.push(raw, stamp) == FastPathStatus.DECLINED:
             got = tested.python(raw, stamp)
             fast.rearm(fields.layout, got[0] == 'published')
             continue
@@ -335,15 +335,15 @@ def test_fast_path_declines_until_armed_and_after_a_reset() -> None:
     fast = StreamFastPath(tested.stream, tested.computer.kernel, tested.messages)
     raws = [_message(names, START_NS + k * 1_000_000, [0.1 * j for j in range(n)],
                      [0.0] * n) for k in range(30)]
-    assert fast.push(raws[0], START_NS) == StreamFastPath.DECLINED  # not armed: first message
+    assert fast.push(raws[0], START_NS) == FastPathStatus.DECLINED  # not armed: first message
     for raw in raws[:20]:
         got = tested.python(raw, START_NS)
         layout = parse_joint_state(raw).layout  # type: ignore[union-attr]
         fast.rearm(layout, got[0] == 'published')
     assert fast.armed
-    assert fast.push(raws[20], START_NS) == StreamFastPath.PUBLISH
+    assert fast.push(raws[20], START_NS) == FastPathStatus.PUBLISH
     tested.stream.reset()  # e.g. requested: the fits are empty, the merged arrays new
-    assert fast.push(raws[21], START_NS) == StreamFastPath.DECLINED
+    assert fast.push(raws[21], START_NS) == FastPathStatus.DECLINED
 
 
 def test_fast_path_needs_the_compiled_fits() -> None:

@@ -156,7 +156,7 @@ def test_causal_weights_match_the_pseudo_inverse_route_for_every_order(order: in
     offsets -= offsets[-1]
     span = -offsets[0]
     fast = estimation._EndpointWeights(order, window)(offsets, span)
-    reference = estimation._derivative_weights(offsets / span, order, span)
+    reference = estimation.derivative_weights(offsets / span, order, span)
     for row in range(2):
         scale = max(np.abs(reference[row]).max(), 1.0)
         np.testing.assert_allclose(fast[row], reference[row], rtol=0, atol=1e-9 * scale)
@@ -166,7 +166,7 @@ def test_causal_weights_fall_back_to_the_pseudo_inverse_when_stamps_coincide() -
     # two distinct times: order 2 is underdetermined
     offsets = np.array([-1.0, -1.0, -1.0, -1.0, 0.0])
     weights = estimation._EndpointWeights(2, 5)(offsets, 1.0)
-    np.testing.assert_array_equal(weights, estimation._derivative_weights(offsets, 2, 1.0))
+    np.testing.assert_array_equal(weights, estimation.derivative_weights(offsets, 2, 1.0))
     assert np.all(np.isfinite(weights))
 
 

@@ -1,0 +1,477 @@
+/* StreamFastPath: the common input in one call. A JointState of the layout of the last accepted
+ * one, while the stream is warm and steady (fast_path.StreamFastPath arms it from the Python
+ * JointStream's steady state, whose merged arrays and fits it updates in place). push() applies
+ * joint_stream.py's rules for that case only:
+ *
+ *   time = stamp > 0, last + 1 < time <= last + reset_gap (not late, same, backwards or a gap);
+ *   every configured position finite, |q| <= max_abs_position; velocity NaN (absent) or
+ *   |qd| <= max_abs_velocity, with the NaN pattern of the fits in use; effort NaN or
+ *   |effort| <= max_abs_effort; every configured joint in the message (so all are fresh);
+ *   the fits in use warm, their new weights non-singular;
+ *
+ * then merges, updates the fits (CausalFit arithmetic), computes the outputs
+ * (kernel_compute_one) and writes them and the stamp into the serialized output buffer. Anything
+ * else returns DECLINED before any state changes; the Python stream then takes the message and
+ * names the reason.
+ *
+ * Every buffer written through a raw pointer (the output bytes, the stream's merged arrays) is
+ * held as a Py_buffer from arm or init until disarm or dealloc, so its memory cannot move or be
+ * freed while pointed at (numpy refuses to resize an array with an export).
+ */
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+#include "kernel.h"
+
+/* What push returns: an index into the statuses tuple given to __init__. */
+enum { FAST_DECLINED = 0, FAST_PUBLISH = 1, FAST_ESTIMATE_NON_FINITE = 2,
+       FAST_OUTPUT_NON_FINITE = 3, FAST_STATUSES = 4 };
+
+/* The stream's merged arrays the C side writes: q, qd (float64), measured (bool), time (int64). */
+enum { MERGED_Q = 0, MERGED_QD = 1, MERGED_MEASURED = 2, MERGED_TIME = 3, MERGED_ARRAYS = 4 };
+
+typedef struct {
+    PyObject_HEAD
+    int ready;
+    KernelObject *kernel;
+    CausalFitObject *positions, *velocities;
+    PyObject *statuses[FAST_STATUSES];
+    Py_buffer buffer_view;  /* the serialized output messages (writable), held until dealloc */
+    unsigned char *buffer;
+    Py_ssize_t buffer_size;
+    int n;
+    Py_ssize_t *memory_i;   /* one block of indices, below */
+    Py_ssize_t *slots, *sources, *finite, *stamps;
+    Py_ssize_t slot_count, finite_count, stamp_count;
+    double max_position, max_velocity, max_effort;
+    long long reset_gap;
+    double *work;           /* source (size + 2 n), estimates (4 n), q, qd, qdd (3 n) */
+    /* armed state */
+    int armed, any_measured, any_estimated;
+    Py_ssize_t size, key_count, position_offset, velocity_offset, effort_offset;
+    Py_ssize_t velocity_count, effort_count;
+    Py_ssize_t *keys;       /* key slices (2 per slice), then rows (n) */
+    Py_ssize_t *rows;
+    PyObject *key;          /* bytes */
+    unsigned char *mask;    /* n */
+    Py_buffer merged[MERGED_ARRAYS]; /* held while armed */
+    int merged_held;        /* how many of merged are held */
+    double *q, *qd;
+    long long *time;
+    long long origin, last_time;
+} FastPathObject;
+
+static void FastPath_disarm(FastPathObject *self)
+{
+    self->armed = 0;
+    Py_CLEAR(self->key);
+    for (int k = 0; k < self->merged_held; k++)
+        PyBuffer_Release(&self->merged[k]);
+    self->merged_held = 0;
+    self->q = self->qd = NULL, self->time = NULL;
+    PyMem_Free(self->keys);
+    PyMem_Free(self->mask);
+    self->keys = NULL, self->rows = NULL, self->mask = NULL;
+}
+
+static void FastPath_dealloc(FastPathObject *self)
+{
+    FastPath_disarm(self);
+    if (self->buffer != NULL)
+        PyBuffer_Release(&self->buffer_view);
+    for (int k = 0; k < FAST_STATUSES; k++)
+        Py_CLEAR(self->statuses[k]);
+    Py_CLEAR(self->kernel);
+    Py_CLEAR(self->positions);
+    Py_CLEAR(self->velocities);
+    PyMem_Free(self->memory_i);
+    PyMem_Free(self->work);
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+/* int64 values of a bytes object (native order) into `out`; their count, or -1 */
+static Py_ssize_t int64s(PyObject *data, Py_ssize_t *out, Py_ssize_t room, const char *name)
+{
+    if (!PyBytes_Check(data) || PyBytes_GET_SIZE(data) % 8 != 0 ||
+        PyBytes_GET_SIZE(data) / 8 > room) {
+        PyErr_Format(PyExc_ValueError, "%s: expected bytes of at most %zd int64", name, room);
+        return -1;
+    }
+    Py_ssize_t count = PyBytes_GET_SIZE(data) / 8;
+    for (Py_ssize_t k = 0; k < count; k++) {
+        long long value;
+        memcpy(&value, PyBytes_AS_STRING(data) + 8 * k, 8);
+        out[k] = (Py_ssize_t)value;
+    }
+    return count;
+}
+
+/* A positive number of ns from a Python int; one beyond int64 saturates (no such gap occurs). */
+static int positive_ns(PyObject *value, long long *out, const char *name)
+{
+    int overflow = 0;
+    long long ns = PyLong_AsLongLongAndOverflow(value, &overflow);
+    if (ns == -1 && PyErr_Occurred())
+        return -1;
+    if (overflow > 0)
+        ns = LLONG_MAX;
+    if (overflow < 0 || ns <= 0) {
+        PyErr_Format(PyExc_ValueError, "%s: expected an integer number of ns > 0, got %R", name,
+                     value);
+        return -1;
+    }
+    *out = ns;
+    return 0;
+}
+
+/* StreamFastPath(kernel, positions, velocities, buffer, slots, sources, finite, stamps,
+ *                max_abs_position, max_abs_velocity, max_abs_effort, reset_gap_ns, statuses)
+ * slots: float64 index in buffer of each output double; sources: its index in
+ * [outputs (size) | q (n) | qd (n)]; finite: the output indices that must be finite; stamps:
+ * byte offset of each header's stamp.sec (int64 bytes each); reset_gap_ns: a Python int (one
+ * beyond int64 means no gap ever resets); statuses: the 4 objects push returns for declined,
+ * publish, estimate not finite and output not finite. */
+static int FastPath_init(FastPathObject *self, PyObject *args, PyObject *kwargs)
+{
+    (void)kwargs;
+    PyObject *kernel, *positions, *velocities, *buffer, *slots, *sources, *finite, *stamps;
+    PyObject *reset_gap, *statuses;
+    double max_position, max_velocity, max_effort;
+    if (refuse_second_init(self->ready, "StreamFastPath") < 0)
+        return -1;
+    if (!PyArg_ParseTuple(args, "O!O!O!OSSSSdddO!O!", &KernelType, &kernel, &CausalFitType,
+                          &positions, &CausalFitType, &velocities, &buffer, &slots, &sources,
+                          &finite, &stamps, &max_position, &max_velocity, &max_effort,
+                          &PyLong_Type, &reset_gap, &PyTuple_Type, &statuses))
+        return -1;
+    KernelObject *k = (KernelObject *)kernel;
+    CausalFitObject *p = (CausalFitObject *)positions, *v = (CausalFitObject *)velocities;
+    if (require_init(k->ready, "Kernel") < 0 || require_init(p->ready, "CausalFit") < 0 ||
+        require_init(v->ready, "CausalFit") < 0)
+        return -1;
+    if (p->dof != k->dof || v->dof != k->dof) {
+        PyErr_SetString(PyExc_ValueError, "the fits and the kernel differ in dof");
+        return -1;
+    }
+    long long gap;
+    if (positive_ns(reset_gap, &gap, "reset_gap_ns") < 0)
+        return -1;
+    if (take_statuses(statuses, self->statuses, FAST_STATUSES, "statuses") < 0)
+        return -1;
+    Py_ssize_t total = PyBytes_GET_SIZE(slots) / 8 + PyBytes_GET_SIZE(sources) / 8 +
+                       PyBytes_GET_SIZE(finite) / 8 + PyBytes_GET_SIZE(stamps) / 8 + 4;
+    PyMem_Free(self->memory_i);
+    PyMem_Free(self->work);
+    self->memory_i = PyMem_Calloc((size_t)total, sizeof(Py_ssize_t));
+    self->work = PyMem_Calloc((size_t)(k->size + 9 * k->dof), sizeof(double));
+    if (self->memory_i == NULL || self->work == NULL) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    Py_ssize_t *at = self->memory_i;
+    self->slots = at;
+    if ((self->slot_count = int64s(slots, at, total, "slots")) < 0)
+        return -1;
+    at += self->slot_count;
+    self->sources = at;
+    if (int64s(sources, at, total, "sources") != self->slot_count) {
+        if (!PyErr_Occurred())
+            PyErr_SetString(PyExc_ValueError, "sources: one per slot");
+        return -1;
+    }
+    at += self->slot_count;
+    self->finite = at;
+    if ((self->finite_count = int64s(finite, at, total, "finite")) < 0)
+        return -1;
+    at += self->finite_count;
+    self->stamps = at;
+    if ((self->stamp_count = int64s(stamps, at, total, "stamps")) < 0)
+        return -1;
+    Py_buffer view;
+    if (PyObject_GetBuffer(buffer, &view, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) < 0)
+        return -1;
+    const Py_ssize_t source_size = k->size + 2 * k->dof;
+    for (Py_ssize_t i = 0; i < self->slot_count; i++)
+        if (self->slots[i] < 0 || 8 * (self->slots[i] + 1) > view.len ||
+            self->sources[i] < 0 || self->sources[i] >= source_size) {
+            PyErr_Format(PyExc_ValueError, "slot %zd or its source out of range", i);
+            PyBuffer_Release(&view);
+            return -1;
+        }
+    for (Py_ssize_t i = 0; i < self->finite_count; i++)
+        if (self->finite[i] < 0 || self->finite[i] >= k->size) {
+            PyErr_Format(PyExc_ValueError, "finite index %zd out of range", i);
+            PyBuffer_Release(&view);
+            return -1;
+        }
+    for (Py_ssize_t i = 0; i < self->stamp_count; i++)
+        if (self->stamps[i] < 0 || self->stamps[i] + 8 > view.len) {
+            PyErr_Format(PyExc_ValueError, "stamp offset %zd out of range", i);
+            PyBuffer_Release(&view);
+            return -1;
+        }
+    self->buffer_view = view; /* held until dealloc: the bytes cannot move meanwhile */
+    self->buffer = view.buf, self->buffer_size = view.len;
+    Py_INCREF(kernel), Py_INCREF(positions), Py_INCREF(velocities);
+    Py_XSETREF(self->kernel, k);
+    Py_XSETREF(self->positions, p);
+    Py_XSETREF(self->velocities, v);
+    self->n = k->dof;
+    self->max_position = max_position, self->max_velocity = max_velocity;
+    self->max_effort = max_effort, self->reset_gap = gap;
+    FastPath_disarm(self);
+    self->ready = 1;
+    return 0;
+}
+
+/* arm(size, key, key_slices, position_offset, velocity_offset, effort_offset, velocity_count,
+ *     effort_count, rows, mask, q, qd, measured, time, origin, last_time)
+ * rows: the message index of each configured joint (int64 bytes, n); mask: measured-velocity
+ * flags (n bytes); q, qd (float64), measured (bool), time (int64): the stream's merged arrays,
+ * held (Py_buffer) until disarm. */
+static PyObject *FastPath_arm(FastPathObject *self, PyObject *args)
+{
+    Py_ssize_t size, position_offset, velocity_offset, effort_offset, velocity_count,
+        effort_count;
+    PyObject *key, *slices, *rows, *mask, *arrays[MERGED_ARRAYS];
+    long long origin, last_time;
+    if (require_init(self->ready, "StreamFastPath") < 0)
+        return NULL;
+    if (!PyArg_ParseTuple(args, "nSSnnnnnSSOOOOLL", &size, &key, &slices, &position_offset,
+                          &velocity_offset, &effort_offset, &velocity_count, &effort_count,
+                          &rows, &mask, &arrays[0], &arrays[1], &arrays[2], &arrays[3], &origin,
+                          &last_time))
+        return NULL;
+    FastPath_disarm(self);
+    const int n = self->n;
+    const Py_ssize_t slice_values = PyBytes_GET_SIZE(slices) / 8;
+    self->keys = PyMem_Calloc((size_t)(slice_values + n + 1), sizeof(Py_ssize_t));
+    self->mask = PyMem_Calloc((size_t)n, 1);
+    if (self->keys == NULL || self->mask == NULL)
+        return PyErr_NoMemory();
+    if (int64s(slices, self->keys, slice_values, "key_slices") < 0)
+        return NULL;
+    self->rows = self->keys + slice_values;
+    if (int64s(rows, self->rows, n, "rows") != n || PyBytes_GET_SIZE(mask) != n) {
+        if (!PyErr_Occurred())
+            PyErr_SetString(PyExc_ValueError, "rows and mask: one per joint");
+        return NULL;
+    }
+    Py_ssize_t key_length = 0;
+    for (Py_ssize_t k = 0; k + 1 < slice_values; k += 2) {
+        Py_ssize_t a = self->keys[k], b = self->keys[k + 1];
+        if (a < 0 || b < a || b > size) {
+            PyErr_SetString(PyExc_ValueError, "key slice out of range");
+            return NULL;
+        }
+        key_length += b - a;
+    }
+    if (key_length != PyBytes_GET_SIZE(key) || slice_values % 2) {
+        PyErr_SetString(PyExc_ValueError, "key: the bytes of the key slices");
+        return NULL;
+    }
+    Py_ssize_t width = 0;
+    for (int k = 0; k < n; k++) {
+        if (self->rows[k] < 0) {
+            PyErr_Format(PyExc_ValueError, "rows: joint %d has the message index %zd (< 0)", k,
+                         self->rows[k]);
+            return NULL;
+        }
+        width = self->rows[k] + 1 > width ? self->rows[k] + 1 : width;
+    }
+    Py_ssize_t counts[3] = {n, velocity_count, effort_count};
+    Py_ssize_t offsets[3] = {position_offset, velocity_offset, effort_offset};
+    for (int f = 0; f < 3; f++)
+        if (counts[f] && (offsets[f] < 0 || offsets[f] + 8 * width > size)) {
+            PyErr_SetString(PyExc_ValueError, "value offsets out of range");
+            return NULL;
+        }
+    static const Py_ssize_t itemsizes[MERGED_ARRAYS] = {8, 8, 1, 8};
+    for (int k = 0; k < MERGED_ARRAYS; k++) {
+        Py_buffer *view = &self->merged[k];
+        if (PyObject_GetBuffer(arrays[k], view, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) < 0) {
+            FastPath_disarm(self);
+            return NULL;
+        }
+        self->merged_held = k + 1;
+        if (view->len != n * itemsizes[k] || view->itemsize != itemsizes[k]) {
+            PyErr_Format(PyExc_ValueError, "merged array %d: expected %d items of %zd bytes", k,
+                         n, itemsizes[k]);
+            FastPath_disarm(self);
+            return NULL;
+        }
+    }
+    memcpy(self->mask, PyBytes_AS_STRING(mask), (size_t)n);
+    self->any_measured = self->any_estimated = 0;
+    for (int k = 0; k < n; k++) {
+        self->any_measured |= self->mask[k] != 0;
+        self->any_estimated |= self->mask[k] == 0;
+    }
+    self->key = Py_NewRef(key);
+    self->q = self->merged[MERGED_Q].buf, self->qd = self->merged[MERGED_QD].buf;
+    self->time = self->merged[MERGED_TIME].buf;
+    self->size = size, self->key_count = slice_values / 2;
+    self->position_offset = position_offset, self->velocity_offset = velocity_offset;
+    self->effort_offset = effort_offset;
+    self->velocity_count = velocity_count, self->effort_count = effort_count;
+    self->origin = origin, self->last_time = last_time;
+    self->armed = 1;
+    Py_RETURN_NONE;
+}
+
+static PyObject *FastPath_disarm_method(FastPathObject *self, PyObject *unused)
+{
+    (void)unused;
+    FastPath_disarm(self);
+    Py_RETURN_NONE;
+}
+
+static inline double read_double(const char *at)
+{
+    double value;
+    memcpy(&value, at, 8);
+    return value;
+}
+
+#define RETURN_STATUS(status) return Py_NewRef(self->statuses[status])
+
+/* push(raw: bytes, receive_time: int) -> one of the statuses (see the comment at the top) */
+static PyObject *FastPath_push(FastPathObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 2 || !PyBytes_CheckExact(args[0]) || !PyLong_CheckExact(args[1])) {
+        PyErr_SetString(PyExc_TypeError, "push(raw: bytes, receive_time: int)");
+        return NULL;
+    }
+    if (require_init(self->ready, "StreamFastPath") < 0)
+        return NULL;
+    if (!self->armed || PyBytes_GET_SIZE(args[0]) != self->size)
+        RETURN_STATUS(FAST_DECLINED);
+    const char *raw = PyBytes_AS_STRING(args[0]);
+    const char *key = PyBytes_AS_STRING(self->key);
+    for (Py_ssize_t k = 0; k < self->key_count; k++) {
+        Py_ssize_t a = self->keys[2 * k], b = self->keys[2 * k + 1];
+        if (memcmp(raw + a, key, (size_t)(b - a)) != 0)
+            RETURN_STATUS(FAST_DECLINED);
+        key += b - a;
+    }
+    int32_t sec;
+    uint32_t nanosec;
+    memcpy(&sec, raw + 4, 4);
+    memcpy(&nanosec, raw + 8, 4);
+    const long long time = (long long)sec * 1000000000LL + (long long)nanosec;
+    const long long step = time - self->last_time;
+    /* zero (receive time used) and negative stamps, late, backwards and same-stamp messages,
+     * gaps, and a second beyond int32 (rclpy cannot stamp the outputs) go the Python way */
+    if (time <= 0 || step <= 1 || step > self->reset_gap ||
+        time / 1000000000LL > 2147483647LL || time - self->origin >= (1LL << 53))
+        RETURN_STATUS(FAST_DECLINED);
+    const int n = self->n;
+    double *source = self->work, *estimates = source + self->kernel->size + 2 * n;
+    double *q = estimates + 4 * n, *qd = q + n, *qdd = qd + n;
+    const char *positions = raw + self->position_offset;
+    for (int c = 0; c < n; c++) {
+        q[c] = read_double(positions + 8 * self->rows[c]);
+        if (!(fabs(q[c]) <= self->max_position)) /* NaN and inf fail too */
+            RETURN_STATUS(FAST_DECLINED);
+    }
+    const char *velocities = raw + self->velocity_offset;
+    for (int c = 0; c < n; c++) {
+        double value = self->velocity_count ? read_double(velocities + 8 * self->rows[c]) : NAN;
+        int measured = !isnan(value);
+        if (measured != (self->mask[c] != 0) || (measured && !(fabs(value) <= self->max_velocity)))
+            RETURN_STATUS(FAST_DECLINED);
+        qd[c] = measured ? value : self->qd[c];
+    }
+    if (self->effort_count) {
+        const char *efforts = raw + self->effort_offset;
+        for (int c = 0; c < n; c++) {
+            double value = read_double(efforts + 8 * self->rows[c]);
+            if (!isnan(value) && !(fabs(value) <= self->max_effort))
+                RETURN_STATUS(FAST_DECLINED);
+        }
+    }
+    /* seconds from the estimators' origin, as (time - origin) / NS_PER_S: both exact doubles */
+    const double t = (double)(time - self->origin) / 1e9;
+    if ((self->any_measured && !fit_prepare(self->velocities, t)) ||
+        (self->any_estimated && !fit_prepare(self->positions, t)))
+        RETURN_STATUS(FAST_DECLINED);
+    /* accepted: merge (every configured joint is in the message), then the fits in use */
+    memcpy(self->q, q, n * sizeof(double));
+    memcpy(self->qd, qd, n * sizeof(double));
+    for (int c = 0; c < n; c++)
+        self->time[c] = time;
+    self->last_time = time;
+    double *from_velocities = estimates, *from_positions = estimates + 2 * n;
+    if (self->any_measured)
+        fit_commit(self->velocities, t, qd, from_velocities);
+    if (self->any_estimated)
+        fit_commit(self->positions, t, q, from_positions);
+    int finite = 1;
+    for (int c = 0; c < n; c++) {
+        if (!self->mask[c]) {
+            qd[c] = from_positions[c];
+            qdd[c] = from_positions[n + c];
+        } else {
+            qdd[c] = from_velocities[c];
+        }
+        /* joint_stream.py tests the sum of qd and qdd; with |values| bounded (limits, stamps
+         * >= 2 ns apart) no sum of finite ones overflows, so this is the same test */
+        finite = finite && isfinite(qd[c]) && isfinite(qdd[c]);
+    }
+    if (!finite)
+        RETURN_STATUS(FAST_ESTIMATE_NON_FINITE);
+    const Py_ssize_t size = self->kernel->size;
+    kernel_compute_one(self->kernel, q, qd, qdd, source);
+    memcpy(source + size, q, n * sizeof(double));
+    memcpy(source + size + n, qd, n * sizeof(double));
+    for (Py_ssize_t i = 0; i < self->finite_count; i++)
+        if (!isfinite(source[self->finite[i]]))
+            RETURN_STATUS(FAST_OUTPUT_NON_FINITE);
+    for (Py_ssize_t i = 0; i < self->slot_count; i++)
+        memcpy(self->buffer + 8 * self->slots[i], source + self->sources[i], 8);
+    const uint32_t stamp[2] = {(uint32_t)(time / 1000000000LL), (uint32_t)(time % 1000000000LL)};
+    for (Py_ssize_t i = 0; i < self->stamp_count; i++)
+        memcpy(self->buffer + self->stamps[i], stamp, 8);
+    RETURN_STATUS(FAST_PUBLISH);
+}
+
+static PyObject *FastPath_get_armed(FastPathObject *self, void *closure)
+{
+    (void)closure;
+    return PyBool_FromLong(self->armed);
+}
+
+static PyObject *FastPath_get_last_time(FastPathObject *self, void *closure)
+{
+    (void)closure;
+    return PyLong_FromLongLong(self->last_time);
+}
+
+static PyMethodDef FastPath_methods[] = {
+    {"push", (PyCFunction)(void (*)(void))FastPath_push, METH_FASTCALL,
+     "push(raw, receive_time) -> declined, published into the buffer, estimate not finite, or "
+     "outputs not finite (the statuses given to __init__)"},
+    {"arm", (PyCFunction)FastPath_arm, METH_VARARGS, "arm(...): the stream's steady state"},
+    {"disarm", (PyCFunction)FastPath_disarm_method, METH_NOARGS, "decline every push"},
+    {NULL, NULL, 0, NULL},
+};
+
+static PyGetSetDef FastPath_getset[] = {
+    {"armed", (getter)FastPath_get_armed, NULL, "whether push can take a message", NULL},
+    {"last_time", (getter)FastPath_get_last_time, NULL, "ns, time of the newest taken", NULL},
+    {NULL, NULL, NULL, NULL, NULL},
+};
+
+PyTypeObject FastPathType = {
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "manip_kinematics.compiled._kernel.StreamFastPath",
+    .tp_basicsize = sizeof(FastPathObject),
+    .tp_dealloc = (destructor)FastPath_dealloc,
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "One common JointState through the stream, the kernel and the output bytes.",
+    .tp_methods = FastPath_methods,
+    .tp_getset = FastPath_getset,
+    .tp_init = (initproc)FastPath_init,
+    .tp_new = PyType_GenericNew,
+};
