@@ -40,12 +40,8 @@ import time
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'test'))  # reference_pinocchio, random_chains
 
-from manip_kinematics.method.kinematics import (  # noqa: E402
-    batch_motion,
-    chain_motion,
-    gripper_motion,
-)
-from manip_kinematics.method.kinetostatics import frame_reactions, reactions  # noqa: E402
+from manip_kinematics.method.kinematics import chain_motion, gripper_motion  # noqa: E402
+from manip_kinematics.method.kinetostatics import reactions  # noqa: E402
 from manip_kinematics.method.outputs import compute_outputs, make_workspace  # noqa: E402
 from manip_kinematics.model.description import (  # noqa: E402
     bundled_descriptions,
@@ -175,25 +171,19 @@ def bench_stages(robot: Robot, repeats: int, calls: int) -> dict[str, float]:
     """
     Return the median µs per single-sample call of each core stage (where the time goes).
 
-    The public stage functions (they build the robot's constants per call), then the stages of the
-    one-sample path ``compute_outputs(workspace, ...)`` takes (``path: ...``: the kinematics
-    recursion, the gripper map, the reactions), the call itself, and the one-off forms: making a
-    workspace, and ``compute_outputs(robot, ...)``, which makes one per call.
+    The public stage functions (they build the robot's constants per call), then
+    ``compute_outputs(workspace, ...)`` (one sample is a batch of one), and the one-off forms:
+    making a workspace, and ``compute_outputs(robot, ...)``, which makes one per call.
     """
     states = random_states(robot, seed=2, samples=1)
     q, qd, qdd = states.q[0], states.qd[0], states.qdd[0]
     chain = chain_motion(robot, q, qd, qdd)
     workspace = make_workspace(robot)
-    work, links = workspace.sample.run(states.q, states.qd, states.qdd), workspace.links
     stages: dict[str, Callable[[int], object]] = {
         'chain_motion': lambda k: chain_motion(robot, q, qd, qdd),
         'gripper_motion': lambda k: gripper_motion(robot, chain),
         'reactions': lambda k: reactions(robot, chain),
-        'path: kinematics': lambda k: work.run(states.q, states.qd, states.qdd),
-        'path: gripper': lambda k: work.gripper(),
-        'path: reactions': lambda k: work.reactions(links),
         'compute_outputs': lambda k: compute_outputs(workspace, q, qd, qdd),
-        'batch path, N = 1': lambda k: one_by_batch(workspace, states),
         'make_workspace': lambda k: make_workspace(robot),
         'compute_outputs(robot, ...)': lambda k: compute_outputs(robot, q, qd, qdd),
     }
@@ -201,12 +191,6 @@ def bench_stages(robot: Robot, repeats: int, calls: int) -> dict[str, float]:
         name: statistics.median(time_block(f, calls) for _ in range(repeats)) * 1e6
         for name, f in stages.items()
     }
-
-
-def one_by_batch(workspace: object, states: object) -> object:
-    """The numpy batch path on one ``(1, n)`` sample: ``batch_motion`` and ``frame_reactions``."""
-    T, Tdd, gripper = batch_motion(workspace.plan, states.q, states.qd, states.qdd)
-    return gripper, frame_reactions(workspace.links, T, Tdd)
 
 
 def bench_batch(
@@ -311,8 +295,6 @@ def main(argv: list[str] | None = None) -> int:
     stages = bench_stages(target, repeats, calls)
     print(f'\n{TARGET_ROBOT} stages (µs per call): '
           + ', '.join(f'{k} {v:.1f}' for k, v in stages.items()))
-    print(f"{TARGET_ROBOT} one sample: batch path (N = 1) / compute_outputs(workspace, ...) "
-          f"= {stages['batch path, N = 1'] / stages['compute_outputs']:.2f}")
 
     batch_repeats = 3
     print(f'\n## batch, {TARGET_ROBOT} (median of {batch_repeats} runs; Pinocchio loop timed '

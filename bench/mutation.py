@@ -119,18 +119,6 @@ MUTANTS: tuple[Mutant, ...] = (
         ),
     ),
     Mutant(
-        'moment_about_base_origin_one_sample',
-        "the same, in the numpy one-sample path (the node's on compute_path numpy)",
-        'manip_kinematics/method/kinetostatics.py',
-        '        np.multiply(*self._shift_operands, out=self._shift)  # F_i O_i^T',
-        '        self._shift[...] = 0.0  # MUTANT: F_i O_i^T dropped',
-        (
-            "test/test_kinetostatics.py -k 'one_sample and (rest or pinocchio)'",
-            'test/test_outputs.py',
-            "test/test_node_kernel.py -k 'pinocchio and numpy'",
-        ),
-    ),
-    Mutant(
         'stamps_rounded_to_microseconds',
         'output stamps rounded to whole microseconds (the Python publish path)',
         'manip_kinematics/ros/live_path.py',
@@ -170,18 +158,6 @@ MUTANTS: tuple[Mutant, ...] = (
         ('test/test_estimation.py -k centred_polyfit', 'test/test_savgol_reference.py'),
     ),
     Mutant(
-        'gravity_sign_one_sample',
-        "gravity sign flipped in the numpy one-sample path (the node's on compute_path numpy)",
-        'manip_kinematics/method/kinetostatics.py',
-        'super().__init__(robot, plan, base_acceleration=-np.asarray(robot.gravity, dtype=float))',
-        'super().__init__(robot, plan, base_acceleration=np.asarray(robot.gravity, dtype=float))',
-        (
-            "test/test_kinetostatics.py -k 'one_sample and rest'",
-            'test/test_outputs.py',
-            "test/test_node_kernel.py -k 'pinocchio and numpy'",
-        ),
-    ),
-    Mutant(
         'payload_com_unrotated',
         'payload COM left in gripper axes when lumped into the last link',
         'manip_kinematics/method/kinetostatics.py',
@@ -216,15 +192,6 @@ MUTANTS: tuple[Mutant, ...] = (
             "test/test_independent_refs.py -k 'omega_and_epsilon and batch'",
             'test/test_kinematics.py -k pinocchio',
         ),
-    ),
-    Mutant(
-        'link_omega_epsilon_swapped_one_sample',
-        'one-sample chain_motion returns epsilon as omega and back',
-        'manip_kinematics/method/kinematics_sample.py',
-        'frames[..., 8:12], rates[:, :, 1], rates[:, :, 0]',
-        'frames[..., 8:12], rates[:, :, 0], rates[:, :, 1]  # MUTANT: swapped',
-        ("test/test_independent_refs.py -k 'omega_and_epsilon and one_sample'",
-         'test/test_outputs.py -k chain_motion'),
     ),
     Mutant(
         'effort_axis_swapped',
@@ -334,34 +301,34 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant(
         'kernel_gyroscopic_term_dropped',
         'compiled kernel: omega x I_S omega left out of the inertia moment (rebuilt in the copy)',
-        'manip_kinematics/compiled/_kernel.c',
+        'manip_kinematics/compiled/reactions.c',
         '        cross_add(omega, iw, mo);\n',
         '        /* MUTANT: gyroscopic term dropped */\n',
         (
-            'test/test_kernel.py -k matches_pinocchio',
-            'test/test_kernel.py -k equals_the_numpy_core_one_sample',
+            'test/compiled/test_kernel.py -k matches_pinocchio',
+            'test/compiled/test_kernel.py -k equals_the_numpy_core_one_sample',
         ),
     ),
     Mutant(
         'kernel_gravity_sign',
         'compiled kernel: gravity added instead of subtracted in m_i (a_S,i - g)',
-        'manip_kinematics/compiled/_kernel.c',
+        'manip_kinematics/compiled/reactions.c',
         '            weighted[k] = m * (accel[k] + tdd[4 * k + 3] - gravity[k]);',
         '            weighted[k] = m * (accel[k] + tdd[4 * k + 3] + gravity[k]); /* MUTANT */',
         (
-            'test/test_kernel.py -k matches_pinocchio',
-            'test/test_node_reactions.py -k statics',
+            'test/compiled/test_kernel.py -k matches_pinocchio',
+            'test/ros/test_node_reactions.py -k statics',
         ),
     ),
     Mutant(
         'kernel_moment_not_transferred',
         'compiled kernel: M_{i+1} not moved from O_{i+1} to O_i (no (O_{i+1} - O_i) x F_{i+1})',
-        'manip_kinematics/compiled/_kernel.c',
+        'manip_kinematics/compiled/reactions.c',
         '            cross_add(arm, f_next, mo);\n',
         '            (void)arm; /* MUTANT: moment not transferred */\n',
         (
-            'test/test_kernel.py -k matches_pinocchio',
-            'test/test_node_reactions.py -k description_payload',
+            'test/compiled/test_kernel.py -k matches_pinocchio',
+            'test/ros/test_node_reactions.py -k description_payload',
         ),
     ),
     Mutant(
@@ -411,13 +378,13 @@ def touches_c(mutant: Mutant) -> bool:
 
 def build_kernel(tree: Path) -> str | None:
     """Build the compiled kernel in place in the copy; the reason when that fails."""
-    for old in (tree / 'manip_kinematics').glob('_kernel*.so'):
+    for old in (tree / 'manip_kinematics' / 'compiled').glob('_kernel*.so'):
         old.unlink()  # so that a failed build cannot leave the working tree's build in use
     done = subprocess.run(
         [sys.executable, 'setup.py', '-q', 'build_ext', '--inplace'],
         cwd=tree, capture_output=True, text=True, timeout=SELECTION_TIMEOUT_S,
     )
-    built = list((tree / 'manip_kinematics').glob('_kernel*.so'))
+    built = list((tree / 'manip_kinematics' / 'compiled').glob('_kernel*.so'))
     if done.returncode != 0 or not built:
         lines = (done.stdout + done.stderr).strip().splitlines()
         return f'kernel build failed: {lines[-1] if lines else done.returncode}'

@@ -46,18 +46,14 @@ How it is evaluated (same formulas, fewer numpy calls):
 - Large batches run in chunks of :data:`CHUNK_SAMPLES` samples to bound the temporaries.
 - ``compute_outputs`` on N samples (:func:`batch_motion`) forms ``Rd R^T``, ``Rdd R^T`` for the
   last link only: the gripper needs no other, the reactions none.
-- One sample (what the live node computes) takes
-  :class:`~manip_kinematics.method.kinematics_sample.SampleWork`: the same recursion in
-  work buffers whose views are made once, a plain 2-D ``np.dot`` per joint, and the
-  gripper vectors as one linear map of ``R_n^T [Rd_n, td_n, Rdd_n, tdd_n]`` and
-  ``(R_n, Rd_n, Rdd_n) R_n^T`` (``[w]x = Rd R^T`` in base axes, ``R^T Rd`` in link axes).
-  Results are fresh arrays, never views of the buffers.
+- One sample is a batch of one (plain 2-D ``np.dot`` products per joint). The live node's
+  one-sample path is the compiled kernel (:mod:`manip_kinematics.compiled.kernel`); this one is
+  its no-compiler fallback.
 
 Who owns what (as Pinocchio's ``model`` and ``data``): the ``Robot`` is immutable and shared
 freely; the plan and the work buffers belong to the caller that made them, nothing is cached
 here. :func:`batch_motion` takes a plan; the other functions take the robot and build what they
-need per call (the reference forms, for tests and one-off use). A ``SampleWork`` is
-overwritten by every call, so one thread uses it at a time: one per thread.
+need per call (the reference forms, for tests and one-off use). Every result is a fresh array.
 """
 
 from __future__ import annotations
@@ -348,16 +344,10 @@ def chain_motion(
     ``[e]x = Rdd R^T + Rd Rd^T``.
 
     ``q``, ``qd``, ``qdd``: joint positions (rad or m), velocities and accelerations, shape
-    ``(n,)`` or ``(N, n)``. Builds the robot's :class:`ChainPlan` (and, for one sample, a
-    :class:`~manip_kinematics.method.kinematics_sample.SampleWork`) per call.
+    ``(n,)`` or ``(N, n)``. Builds the robot's :class:`ChainPlan` per call.
     """
     q, qd, qdd = joint_samples(robot, q, qd, qdd)
     plan = ChainPlan.build(robot)
-    if q.shape[0] == 1:
-        # kinematics_sample imports this module
-        from manip_kinematics.method.kinematics_sample import SampleWork
-
-        return SampleWork(robot, plan).run(q, qd, qdd).chain()
     frames, rates = _chain_frames(plan, q, qd, qdd, slice(None))
     T, Td, Tdd = frames[..., 0:4], frames[..., 4:8], frames[..., 8:12]
     return ChainMotion(T, Td, Tdd, rates[:, :, 0], rates[:, :, 1])

@@ -43,9 +43,7 @@ and the moment are suffix sums of the same terms:
 one linear map of ``(sum Phi, F O^T)``. The link bodies (payload lumped in) become
 :class:`LinkArrays` once per robot and payload, kept by the caller (in a
 :class:`~manip_kinematics.method.outputs.Workspace`); nothing is cached here. Large batches run in
-chunks of ``CHUNK_SAMPLES`` samples. One sample (:class:`SampleReactionWork`) works in the
-kinematics' work buffers, whose recursion starts from a base accelerating at ``-g`` so that its
-rows already hold ``H_i``.
+chunks of ``CHUNK_SAMPLES`` samples; one sample is a batch of one.
 """
 
 from __future__ import annotations
@@ -53,14 +51,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from manip_kinematics.arrays import FloatArray
-from manip_kinematics.method.kinematics import (
-    ChainMotion,
-    ChainPlan,
-    CHUNK_SAMPLES,
-    GripperMotion,
-    SMALL_BATCH,
-)
-from manip_kinematics.method.kinematics_sample import SampleWork
+from manip_kinematics.method.kinematics import ChainMotion, CHUNK_SAMPLES, SMALL_BATCH
 from manip_kinematics.model.description import combine_bodies, JointType, RigidBody, Robot
 import numpy as np
 
@@ -244,64 +235,3 @@ def frame_reactions(links: LinkArrays, T: FloatArray, Tdd: FloatArray) -> Reacti
             wrench[part], local[part], effort[part] = _solve(links, T[part], Tdd[part])
     return Reactions(wrench[:, :, 0], wrench[:, :, 1], local[:, :, 0], local[:, :, 1], effort)
 
-
-# --- one sample -------------------------------------------------------------------------------
-
-
-class SampleReactionWork(SampleWork):
-    """
-    :class:`SampleWork` plus the buffers of the kinetostatic equations for one sample.
-
-    Solved by :meth:`outputs` (module doc), every step one numpy call on views made once. Owned by
-    its maker, one thread at a time (:class:`~manip_kinematics.method.outputs.Workspace`).
-
-    The kinematics runs from a base accelerating at ``-g``, so its rows hold
-    ``H_i = Tdd_i - g e4^T`` (``relative``, top 3 rows) and its gripper map adds ``g`` back;
-    ``phi``: ``Phi_i = H_i J_i T_i^T``; ``sums``: ``sum_{k >= i} Phi_k`` (12 entries) then
-    ``F_i O_i^T`` (9); the wrench is one linear map of ``sums``. ``plan``: the robot's
-    :class:`~manip_kinematics.method.kinematics.ChainPlan`, built when ``None``.
-    """
-
-    def __init__(self, robot: Robot, plan: ChainPlan | None = None) -> None:
-        super().__init__(robot, plan, base_acceleration=-np.asarray(robot.gravity, dtype=float))
-        dof = self.dof
-        rows = self.rows
-        self._relative = rows[:, :3, 8:12]  # H = Tdd - g e4^T
-        self._weighted = np.empty((dof, 3, 4))
-        self._frames_t = rows[:, :, 0:4].swapaxes(-1, -2)
-        self._phi = np.empty((dof, 3, 4))
-        self._phi_flat = self._phi.reshape(dof, 12)
-        self._upper = np.triu(np.ones((dof, dof)))
-        self._sums = np.empty((dof, 21))
-        self._suffix = self._sums[:, 0:12]
-        sums = self._suffix.reshape(dof, 3, 4)
-        self._shift_operands = (sums[:, :, 3, None], rows[:, None, :3, 3])  # F_i, O_i
-        self._shift = self._sums[:, 12:21].reshape(dof, 3, 3)
-        self._rotation_4 = self.rotation[None]
-        written = ((self._phi_flat, self._phi), (sums, self._sums), (self._shift, self._sums))
-        assert all(np.shares_memory(view, buffer) for view, buffer in written), (
-            'a work view must not be a copy'
-        )
-
-    def reactions(self, links: LinkArrays) -> Reactions:
-        """Return :func:`reactions` of the last :meth:`run`, in fresh arrays (module doc)."""
-        dof = self.dof
-        np.matmul(self._relative, links.pseudo_inertia, out=self._weighted)
-        np.matmul(self._weighted, self._frames_t, out=self._phi)  # Phi = H J T^T
-        np.matmul(self._upper, self._phi_flat, out=self._suffix)  # sum_{k >= i} Phi_k
-        np.multiply(*self._shift_operands, out=self._shift)  # F_i O_i^T
-        wrench = (self._sums @ _WRENCH_MAP).reshape(1, dof, 2, 3)  # F_i, M_i
-        local = wrench @ self._rotation_4  # rows x^T R = (R^T x)^T
-        effort = (local.reshape(1, dof, 1, 6) @ links.axis_column).reshape(1, dof)
-        return Reactions(wrench[:, :, 0], wrench[:, :, 1], local[:, :, 0], local[:, :, 1], effort)
-
-    def outputs(self, links: LinkArrays) -> tuple[GripperMotion, Reactions]:
-        """
-        Return the gripper motion and the reactions of the last :meth:`run`, in fresh arrays.
-
-        :func:`~manip_kinematics.method.kinematics.gripper_motion` and :func:`reactions` with the
-        link bodies ``links``: ``F_i = sum_{k >= i} Phi_k e4``, ``M_i = 2 vee(sum_{k >= i} Phi_k -
-        F_i O_i^T)``, ``Phi_k = (Tdd_k - g e4^T) J_k T_k^T``; ``effort_i = M_i . z_i`` (revolute)
-        or ``F_i . z_i`` (prismatic).
-        """
-        return self.gripper(), self.reactions(links)

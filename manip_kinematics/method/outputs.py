@@ -14,12 +14,11 @@ freely; a :class:`Workspace` from :func:`make_workspace` is the data, owned by i
     workspace = make_workspace(robot, payload)        # once: at start, and on a payload change
     outputs = compute_outputs(workspace, q, qd, qdd)  # per sample (or per batch)
 
-No module keeps a cache, a weak reference or a lock. A workspace's buffers are overwritten by
-every one-sample call (its results are fresh arrays), so one thread uses a workspace at a time:
-make one per thread. ``compute_outputs(robot, q, qd, qdd, payload)`` is the convenience for a
-one-off or batch call: it builds what the call needs and drops it, which costs little next to a
-batch but several times a one-sample computation; a caller computing sample after sample keeps
-a workspace.
+No module keeps a cache, a weak reference or a lock. A workspace holds constants only (every
+result is a fresh array), so threads may share one. ``compute_outputs(robot, q, qd, qdd,
+payload)`` is the convenience for a one-off or batch call: it builds what the call needs and drops
+it, which costs little next to a batch but several times a one-sample computation; a caller
+computing sample after sample keeps a workspace.
 """
 
 from __future__ import annotations
@@ -34,12 +33,7 @@ from manip_kinematics.method.kinematics import (
     GripperMotion,
     joint_samples,
 )
-from manip_kinematics.method.kinetostatics import (
-    frame_reactions,
-    LinkArrays,
-    Reactions,
-    SampleReactionWork,
-)
+from manip_kinematics.method.kinetostatics import frame_reactions, LinkArrays, Reactions
 from manip_kinematics.model.description import RigidBody, Robot
 import numpy.typing as npt
 
@@ -72,16 +66,14 @@ class Workspace:
     payload it was made for, the chain's constants ``plan``
     (:class:`~manip_kinematics.method.kinematics.ChainPlan`), the link bodies with the payload
     lumped into the last link ``links``
-    (:class:`~manip_kinematics.method.kinetostatics.LinkArrays`) and the one-sample work buffers
-    ``sample`` (:class:`~manip_kinematics.method.kinetostatics.SampleReactionWork`). A batch uses
-    the plan and the links only. One thread at a time; a new payload is a new workspace.
+    (:class:`~manip_kinematics.method.kinetostatics.LinkArrays`). A new payload is a new
+    workspace.
     """
 
     robot: Robot
     payload: RigidBody
     plan: ChainPlan
     links: LinkArrays
-    sample: SampleReactionWork
 
 
 def make_workspace(robot: Robot, payload: RigidBody | None = None) -> Workspace:
@@ -90,11 +82,8 @@ def make_workspace(robot: Robot, payload: RigidBody | None = None) -> Workspace:
 
     As Pinocchio's ``model.createData()``.
     """
-    plan = ChainPlan.build(robot)
-    return Workspace(
-        robot, robot.payload if payload is None else payload, plan,
-        LinkArrays.build(robot, payload), SampleReactionWork(robot, plan),
-    )
+    return Workspace(robot, robot.payload if payload is None else payload, ChainPlan.build(robot),
+                     LinkArrays.build(robot, payload))
 
 
 def compute_outputs(
@@ -114,10 +103,16 @@ def compute_outputs(
 
     ``model``: a :class:`Workspace` (its robot and payload; ``payload`` must then be ``None``),
     or a ``Robot`` with ``payload`` overriding the description's, for which the call builds what
-    it needs and drops it (module doc). One sample goes through the workspace's work buffers
-    (:class:`~manip_kinematics.method.kinetostatics.SampleReactionWork`), a batch through the batch
-    path (:func:`~manip_kinematics.method.kinematics.batch_motion`,
+    it needs and drops it (module doc). One sample is a batch of one
+    (:func:`~manip_kinematics.method.kinematics.batch_motion`,
     :func:`~manip_kinematics.method.kinetostatics.frame_reactions`).
+
+    Example::
+
+        >>> outputs = compute_outputs(load_description('ur5e'), np.zeros(6), np.zeros(6),
+        ...                           np.zeros(6))
+        >>> outputs.reactions.effort.shape
+        (1, 6)
     """
     workspace: Workspace | None
     if isinstance(model, Workspace):
@@ -130,10 +125,6 @@ def compute_outputs(
     else:
         raise TypeError(f'model: expected a Workspace or a Robot, got {type(model).__name__}')
     q, qd, qdd = joint_samples(robot, q, qd, qdd)
-    if q.shape[0] == 1:
-        if workspace is None:
-            workspace = make_workspace(robot, payload)
-        return Outputs(*workspace.sample.run(q, qd, qdd).outputs(workspace.links))
     if workspace is None:
         plan, links = ChainPlan.build(robot), LinkArrays.build(robot, payload)
     else:

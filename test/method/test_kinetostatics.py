@@ -7,10 +7,9 @@ Expected values come from link poses computed here (a few lines of Rodrigues, in
 core's recursion), from Pinocchio (RNEA efforts and the joint wrenches ``data.f``) and from a
 closed form for a body spinning about a non-principal axis.
 
-Every wrench test runs on both evaluation paths (``path``): the batch path (``reactions`` of a
-``chain_motion`` of several samples) and the one-sample path the live node takes
-(``compute_outputs`` of one sample: a workspace's ``kinetostatics.SampleReactionWork`` buffers,
-whose recursion starts from a base accelerating at ``-g``).
+Every wrench test runs on both evaluation forms (``path``): a batch (``reactions`` of a
+``chain_motion`` of several samples) and one sample (``compute_outputs`` of one sample, the 2-D
+form of the batch path and the numpy fallback of the node's compiled kernel).
 """
 
 from __future__ import annotations

@@ -1,13 +1,12 @@
 """
-The one-sample path of ``compute_outputs`` against the batch path and Pinocchio.
+``compute_outputs`` on one sample and on batches, against each other and Pinocchio.
 
-One sample goes through a workspace's work buffers (``outputs.make_workspace``:
-``kinematics.SampleWork``, ``kinetostatics.SampleReactionWork``): the same recursion, the
-reactions by the pseudo-inertia form of the same d'Alembert equations. Checked here: row for row
-equal to the batch path (both of its forms, small and large batches) on random chains with
-prismatic joints, gripper offsets and payloads, with and without a run-time payload; equal to
-Pinocchio; results that stay valid after later calls and never share memory with the work
-buffers; every input form; a kept workspace equal to the per-call one; one workspace per thread.
+One sample is a batch of one (2-D products per joint); up to ``SMALL_BATCH`` samples the block
+matrices come out of one product, above it they are assembled block by block. Checked here: one
+sample row for row equal to the same sample in both batch forms on random chains with prismatic
+joints, gripper offsets and payloads, with and without a run-time payload; equal to Pinocchio;
+results that stay valid after later calls; every input form; a kept workspace equal to the
+per-call one; threads each with a workspace.
 """
 
 from __future__ import annotations
@@ -196,8 +195,6 @@ def test_results_are_safe_to_keep_and_never_alias_the_work_buffers() -> None:
         assert np.array_equal(value, kept[name]), name
     for field in CHAIN_FIELDS:
         assert np.array_equal(getattr(chain, field), kept_chain[field]), field
-    for value in _fields(first).values():
-        assert not np.shares_memory(value, workspace.sample._work)
 
 
 def test_every_input_form_of_one_sample_gives_the_same_outputs() -> None:
@@ -266,32 +263,6 @@ def test_threads_each_with_their_own_workspace_get_their_own_results() -> None:
     assert not failures, failures[:5]
 
 
-def test_the_free_fall_work_still_reports_the_robot_motion() -> None:
-    """
-    The reactions' work buffers run the kinematics from a base accelerating at ``-g``.
-
-    Their chain and gripper motion are the robot's own.
-    """
-    robot = random_chain(410, dof=5)
-    states = random_states(robot, seed=10, samples=1)
-    work = kinetostatics.SampleReactionWork(robot).run(states.q, states.qd, states.qdd)
-    chain = chain_motion(robot, states.q[0:2], states.qd[0:2], states.qdd[0:2])
-    ours = work.chain()
-    for field in CHAIN_FIELDS:
-        assert (
-            np.max(np.abs(getattr(ours, field)[0] - getattr(chain, field)[0])) < PATH_TOLERANCE
-        ), field
-    assert (
-        np.max(
-            np.abs(
-                work.gripper().acceleration[0]
-                - kinematics.gripper_motion(robot, chain).acceleration[0]
-            )
-        )
-        < PATH_TOLERANCE
-    )
-
-
 @pytest.mark.parametrize('samples', (1,) + BATCH_SIZES)
 @pytest.mark.parametrize(('name', 'robot'), ROBOTS[::3], ids=ROBOT_IDS[::3])
 def test_a_kept_workspace_gives_what_the_per_call_one_gives(
@@ -323,17 +294,22 @@ def test_workspaces_of_one_robot_share_no_buffers() -> None:
     """
     Two workspaces of the same robot are independent.
 
-    Computing in one leaves the other's buffers untouched (nothing is shared through the robot: no
-    cache).
+    Each has its own plan and links, and computing in either (one sample or a batch) leaves the
+    constants of both unchanged (nothing is cached in them).
     """
     robot = load_description('ur5e')
     states = random_states(robot, seed=13, samples=2)
     a, b = make_workspace(robot), make_workspace(robot)
+
+    def arrays(workspace: Workspace) -> list[np.ndarray]:
+        return [value for part in (workspace.plan, workspace.links)
+                for value in vars(part).values() if isinstance(value, np.ndarray)]
+
+    before = [value.copy() for value in arrays(a) + arrays(b)]
     compute_outputs(a, states.q[0], states.qd[0], states.qdd[0])
-    before = a.sample._work.copy()
     compute_outputs(b, states.q[1], states.qd[1], states.qdd[1])
-    assert np.array_equal(a.sample._work, before)
-    assert not np.shares_memory(a.sample._work, b.sample._work)
+    compute_outputs(a, states.q, states.qd, states.qdd)
+    assert all(np.array_equal(x, y) for x, y in zip(arrays(a) + arrays(b), before))
     assert a.plan is not b.plan and a.links is not b.links
 
 
