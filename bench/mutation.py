@@ -307,6 +307,7 @@ MUTANTS: tuple[Mutant, ...] = (
         (
             'test/compiled/test_kernel.py -k matches_pinocchio',
             'test/compiled/test_kernel.py -k equals_the_numpy_core_one_sample',
+            'test/compiled/test_kernel.py -k equals_the_reference',
         ),
     ),
     Mutant(
@@ -317,6 +318,7 @@ MUTANTS: tuple[Mutant, ...] = (
         '            weighted[k] = m * (accel[k] + tdd[4 * k + 3] + gravity[k]); /* MUTANT */',
         (
             'test/compiled/test_kernel.py -k matches_pinocchio',
+            'test/compiled/test_fast_path.py -k decides_and_publishes',
             'test/ros/test_node_reactions.py -k statics',
         ),
     ),
@@ -329,6 +331,17 @@ MUTANTS: tuple[Mutant, ...] = (
         (
             'test/compiled/test_kernel.py -k matches_pinocchio',
             'test/ros/test_node_reactions.py -k description_payload',
+        ),
+    ),
+    Mutant(
+        'kernel_centripetal_sign',
+        'compiled kernel: the qd^2 A Lambda^2 term of Add subtracted (the fast path uses it)',
+        'manip_kinematics/compiled/chain.c',
+        '                add[k] = w * al[k] + v2 * (c * ol2[k] - s * ol[k]);',
+        '                add[k] = w * al[k] - v2 * (c * ol2[k] - s * ol[k]); /* MUTANT */',
+        (
+            'test/compiled/test_fast_path.py -k decides_and_publishes',
+            'test/compiled/test_kernel.py -k equals_the_reference',
         ),
     ),
     Mutant(

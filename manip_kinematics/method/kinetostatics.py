@@ -234,4 +234,3 @@ def frame_reactions(links: LinkArrays, T: FloatArray, Tdd: FloatArray) -> Reacti
             part = slice(start, start + CHUNK_SAMPLES)
             wrench[part], local[part], effort[part] = _solve(links, T[part], Tdd[part])
     return Reactions(wrench[:, :, 0], wrench[:, :, 1], local[:, :, 0], local[:, :, 1], effort)
-

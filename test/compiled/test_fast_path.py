@@ -1,16 +1,20 @@
 """
 The compiled fast path (``fast_path.StreamFastPath``) against the Python stream it stands in for.
 
-Two pipelines take the same serialized JointState messages: the reference pushes each into a
-:class:`JointStream` (compiled fits), computes the outputs by the kernel and fills
-:class:`SerializedOutputMessages` (the node's slow path); the other tries the fast path first and
-falls back to the same Python steps when it declines, re-arming after each. Held equal after
-every message: the decision (sample, nothing, or the rejection reason and its text), the stream's
-stats, its merged state, and every output topic's bytes. The messages are a steady 1 kHz motion
-with everything the rules know mixed in: NaN and inf velocities and efforts, NaN/inf/absurd
-positions, zero, negative, duplicate, backwards and late stamps, gaps, other layouts (names
-reordered, extra names, partial messages, no velocity or effort arrays), empty messages. The
-published bytes are also compared with rclpy's serializer of the message objects.
+Two pipelines take the same serialized JointState messages. The reference pushes each message
+into a :class:`JointStream` (the compiled fits, called from Python: ``CausalFit.update``, held to
+the numpy estimator in test_kernel.py), computes the outputs by the numpy core (no compiled code)
+and fills :class:`SerializedOutputMessages`. The other tries the fast path first (its own fit
+steps and the compiled kernel) and falls back to the node's slow path (the compiled kernel) when
+it declines, re-arming after each. Held equal after every message: the decision (sample,
+nothing, or the rejection reason and its text), the stream's stats and steady state (merged
+arrays exactly), and every output topic's bytes: the float64 values to :data:`PATHS_TOLERANCE`,
+every other byte exactly; a sign bug planted in the kernel fails it (the numpy core is the
+independent side). The messages are a steady 1 kHz motion with everything the rules know mixed in:
+NaN and inf velocities and efforts, NaN/inf/absurd positions, zero, negative, duplicate, backwards
+and late stamps, gaps, other layouts (names reordered, extra names, partial messages, no velocity
+or effort arrays), empty messages. The published bytes are also compared with rclpy's serializer of
+the message objects.
 """
 
 from __future__ import annotations
@@ -37,6 +41,10 @@ from sensor_msgs.msg import JointState
 from support.random_chains import seven_joint_chain
 
 START_NS = 1_700_000_000 * 10**9
+PATHS_TOLERANCE = 1e-9
+"""Relative (to ``1 + |value|``) agreement of a published float64 between the fast path and the
+reference: the same estimates, the kernel and the numpy core agree to rounding (1e-12 in
+test_kernel.py); a wrong sign or term is off by far more."""
 
 
 def _message(names: list[str], stamp: int, position: list[float],
@@ -151,9 +159,11 @@ class Pipeline:
     messages: SerializedOutputMessages
 
     @classmethod
-    def build(cls, robot: Robot, config: StreamConfig, wrench_frame: WrenchFrame) -> Pipeline:
+    def build(cls, robot: Robot, config: StreamConfig, wrench_frame: WrenchFrame,
+              path: str = 'compiled') -> Pipeline:
+        """Build the node's slow path, its outputs by ``path``: the kernel or the numpy core."""
         stream = JointStream(robot.joint_names, config, fit=CompiledCausalSavitzkyGolay)
-        computer = make_computer(robot, wrench_frame=wrench_frame, prefer='compiled')
+        computer = make_computer(robot, wrench_frame=wrench_frame, prefer=path)
         topics = output_topics(robot, wrench_frame)
         return cls(robot, stream, computer,
                    SerializedOutputMessages(robot.joint_names, topics, wrench_frame))
@@ -177,10 +187,31 @@ class Pipeline:
 
 
 def _state(stream: JointStream) -> tuple[Any, ...]:
-    merged = stream._merged
-    return (stream.stats(), merged.q.tobytes(), merged.qd.tobytes(), merged.measured.tobytes(),
-            merged.time.tobytes(), stream._origin, stream._mask,
-            stream._positions.count, stream._velocities.count)
+    """Return the stream's state through its public interface: stats, steady state, fits."""
+    steady = stream.steady_state()
+    arrays = () if steady is None else (
+        steady.q.tobytes(), steady.qd.tobytes(), steady.measured.tobytes(),
+        steady.time.tobytes(), steady.origin, steady.last_time, steady.mask)
+    return (stream.stats(), arrays, *(fit.count for fit in stream.estimators))
+
+
+def _assert_same_buffers(ours: SerializedOutputMessages, theirs: SerializedOutputMessages,
+                         context: str) -> None:
+    """
+    Assert that two fills of the same layout wrote the same bytes, floats to rounding.
+
+    The float64 items (every output, ``q``, ``qd``) agree to :data:`PATHS_TOLERANCE`; every other
+    byte (names, lengths, frame ids, stamps) exactly.
+    """
+    slots = ours.slots()
+    items = np.concatenate((slots.doubles, slots.position, slots.velocity))
+    a, b = slots.buffer.copy(), theirs.slots().buffer.copy()
+    assert a.size == b.size and a.size % 8 == 0, context
+    values_a, values_b = a.view('<f8')[items], b.view('<f8')[items]
+    error = np.abs(values_a - values_b) / (1.0 + np.abs(values_b))
+    assert float(error.max()) <= PATHS_TOLERANCE, (context, float(error.max()))
+    a.view('<f8')[items] = b.view('<f8')[items] = 0.0
+    assert a.tobytes() == b.tobytes(), context
 
 
 CASES = [
@@ -195,7 +226,7 @@ def test_fast_path_decides_and_publishes_as_the_python_stream(
     arm: str, wrench_frame: WrenchFrame, config: StreamConfig, seed: int
 ) -> None:
     robot = seven_joint_chain() if arm == 'seven' else load_description(arm)
-    reference = Pipeline.build(robot, config, wrench_frame)
+    reference = Pipeline.build(robot, config, wrench_frame, path='numpy')
     tested = Pipeline.build(robot, config, wrench_frame)
     fast = StreamFastPath(tested.stream, tested.computer.kernel, tested.messages)
     statuses: dict[int, int] = {}
@@ -216,8 +247,13 @@ def test_fast_path_decides_and_publishes_as_the_python_stream(
                 'non_finite_output',)
         kind = got[1] if got[0] == 'rejected' else got[0]
         kinds[kind] = kinds.get(kind, 0) + 1
-        assert got == expected, f'message {index}: fast path status {status}'
-        assert _state(tested.stream) == _state(reference.stream), f'message {index}'
+        context = f'message {index}: fast path status {status!r}'
+        assert got[0] == expected[0], context
+        if got[0] == 'published':
+            _assert_same_buffers(tested.messages, reference.messages, context)
+        else:
+            assert got == expected, context
+        assert _state(tested.stream) == _state(reference.stream), context
     # the fast path did the common case, and every kind of decision came up
     # (the fuzz resets the estimator often: a third of the messages are warm-up)
     assert statuses[FastPathStatus.PUBLISH] > 0.4 * 3000, (statuses, kinds)
@@ -342,8 +378,101 @@ def test_fast_path_declines_until_armed_and_after_a_reset() -> None:
         fast.rearm(layout, got[0] == 'published')
     assert fast.armed
     assert fast.push(raws[20], START_NS) == FastPathStatus.PUBLISH
-    tested.stream.reset()  # e.g. requested: the fits are empty, the merged arrays new
+    tested.stream.reset()  # e.g. requested: the fits are empty, the merged arrays cleared
     assert fast.push(raws[21], START_NS) == FastPathStatus.DECLINED
+
+
+def _warm(tested: Pipeline, fast: StreamFastPath, raws: list[bytes], receive: int) -> None:
+    """Push ``raws`` by the Python path, re-arming after each (the node's order)."""
+    for raw in raws:
+        got = tested.python(raw, receive)
+        layout = parse_joint_state(raw).layout  # type: ignore[union-attr]
+        fast.rearm(layout, got[0] == 'published')
+
+
+def test_a_huge_reset_gap_is_taken_by_the_fast_path_and_decided_as_the_stream() -> None:
+    """
+    ``reset_gap`` 1e10 s (1e19 ns, beyond int64): no OverflowError; no gap ever resets.
+
+    A step of 1000 s is then no gap: the fast path takes it as the Python stream does (before,
+    the C argument overflowed and the fast path could not be built).
+    """
+    robot = load_description('ur5e')
+    names, n = list(robot.joint_names), robot.dof
+    config = StreamConfig(reset_gap=1e10, max_age=2000.0)
+    reference = Pipeline.build(robot, config, WrenchFrame.LINK, path='numpy')
+    tested = Pipeline.build(robot, config, WrenchFrame.LINK)
+    fast = StreamFastPath(tested.stream, tested.computer.kernel, tested.messages)
+    stamps = [START_NS + k * 1_000_000 for k in range(20)]
+    stamps += [stamps[-1] + 1000 * 10**9 + k * 1_000_000 for k in range(1, 4)]
+    raws = [_message(names, stamp, [0.1 * j + 1e-3 * k for j in range(n)], [0.0] * n)
+            for k, stamp in enumerate(stamps)]
+    for raw, stamp in zip(raws[:18], stamps):
+        reference.python(raw, stamp)
+    _warm(tested, fast, raws[:18], START_NS)
+    for raw, stamp in zip(raws[18:], stamps[18:]):
+        expected = reference.python(raw, stamp)
+        assert fast.push(raw, stamp) == FastPathStatus.PUBLISH
+        assert expected[0] == 'published'
+        _assert_same_buffers(tested.messages, reference.messages, str(stamp))
+    assert tested.stream.stats().resets == reference.stream.stats().resets
+    assert tested.stream.stats().resets['gap'] == 0
+
+
+def test_arming_refuses_a_negative_row_index() -> None:
+    """
+    A negative message index of a joint is refused (as one past the message), nothing armed.
+
+    Before, only too large indices were refused: a negative one read before the message bytes.
+    """
+    robot = load_description('ur5e')
+    n = robot.dof
+    computer = make_computer(robot, prefer='compiled')
+    assert computer.kernel is not None
+    positions, velocities = (CompiledCausalSavitzkyGolay(n, 15, order) for order in (3, 2))
+    native = kernel.extension().StreamFastPath(
+        computer.kernel.native, positions.native, velocities.native, np.zeros(64, np.uint8),
+        b'', b'', b'', b'', 1e4, 1e4, 1e7, 250_000_000, tuple(FastPathStatus))
+    merged = (np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=np.int64))
+    size = 64 + 8 * n
+
+    def arm(rows: list[int]) -> None:
+        native.arm(size, b'', b'', 40, 0, 0, 0, 0, np.array(rows, dtype=np.int64).tobytes(),
+                   bytes(n), *merged, START_NS, START_NS)
+
+    arm(list(range(n)))
+    assert native.armed
+    with pytest.raises(ValueError, match=r'rows: joint 2 has the message index -1 \(< 0\)'):
+        arm([0, 1, -1, 3, 4, 5])
+    assert not native.armed
+    with pytest.raises(ValueError, match='value offsets out of range'):
+        arm([0, 1, 2, 3, 4, 40])
+    assert not native.armed
+
+
+def test_the_stream_clears_its_merged_arrays_in_place() -> None:
+    """
+    A reset or a backwards stamp clears the arrays the fast path holds; it never replaces them.
+
+    So no pointer of the C side ever points at a replaced array.
+    """
+    robot = load_description('ur5e')
+    names, n = list(robot.joint_names), robot.dof
+    tested = Pipeline.build(robot, StreamConfig(), WrenchFrame.LINK)
+    fast = StreamFastPath(tested.stream, tested.computer.kernel, tested.messages)
+    raws = [_message(names, START_NS + k * 1_000_000, [0.1 * j for j in range(n)], [0.0] * n)
+            for k in range(40)]
+    _warm(tested, fast, raws[:20], START_NS)
+    steady = tested.stream.steady_state()
+    assert steady is not None and fast.armed
+    held = (steady.q, steady.qd, steady.measured, steady.time)
+    tested.stream.reset()
+    assert not held[0].any() and not held[2].any()  # cleared ...
+    _warm(tested, fast, raws[:1], START_NS)  # ... and a backwards stamp clears again
+    _warm(tested, fast, raws[20:], START_NS)
+    again = tested.stream.steady_state()
+    assert again is not None and fast.armed
+    assert all(a is b for a, b in zip((again.q, again.qd, again.measured, again.time), held))
 
 
 def test_fast_path_needs_the_compiled_fits() -> None:

@@ -1,12 +1,15 @@
 """
-The compiled kernel (``_kernel.c`` through ``kernel.py``) against the numpy core and Pinocchio.
+The compiled kernel (``compiled/*.c``) against the reference, the numpy core and Pinocchio.
 
 The kernel's reactions are the paper's backward pass link by link; the numpy core sums a
-pseudo-inertia; Pinocchio runs RNEA. Checked: every output of ``compute_outputs`` to 1e-12 on
-random chains (revolute only, prismatic only, mixed, DH rows, with and without payloads, run-time
-payload overrides, any gravity direction) and on the bundled arms; to 1e-9 against Pinocchio; the
-buffer layout; bad arguments; the ``make_computer`` switch; an optional build without a compiler;
-the compiled Savitzky-Golay update against ``CausalSavitzkyGolay`` step by step.
+pseudo-inertia; Pinocchio runs RNEA; ``method/reference.py`` states the method line by line.
+Checked: every output of ``compute_outputs`` to 1e-12 on random chains (revolute only, prismatic
+only, mixed, DH rows, with and without payloads, run-time payload overrides, any gravity
+direction) and on the bundled arms; to the reference's tolerance against ``reference.compute``;
+to 1e-9 against Pinocchio; the buffer layout (``layout.h``, read by ``OutputLayout``); bad
+arguments; objects initialised once; the ``make_computer`` switch, with the joint limit; an
+optional build without a compiler; the compiled Savitzky-Golay update against
+``CausalSavitzkyGolay`` step by step.
 
 CI builds the extension (scripts/setup.sh), so a missing build FAILS these tests, it does not
 skip them.
@@ -27,12 +30,16 @@ import zlib
 from manip_kinematics.compiled import kernel
 from manip_kinematics.compiled.kernel import (
     CompiledCausalSavitzkyGolay,
+    FitStatus,
     GRIPPER_FIELDS,
     Kernel,
+    layout_rows,
     make_computer,
     OutputLayout,
     REACTION_FIELDS,
+    read_layout_header,
 )
+from manip_kinematics.method import reference as paper
 from manip_kinematics.method.outputs import compute_outputs, Outputs, WrenchFrame
 from manip_kinematics.model.description import (
     bundled_descriptions,
@@ -59,6 +66,9 @@ CORE_TOLERANCE = 1e-12
 N m; the largest difference seen is below 1e-12 absolute)."""
 PINOCCHIO_TOLERANCE = 1e-9
 """Absolute agreement with Pinocchio, as in the other core tests."""
+REFERENCE_TOLERANCE = 1e-10
+"""Absolute agreement with ``method/reference.py`` (its loops and Rodrigues matrices round
+differently), as the numpy core is held to it in test/method/test_reference.py."""
 
 
 def _dh_chain(seed: int, dof: int) -> Robot:
@@ -169,6 +179,29 @@ def test_kernel_matches_pinocchio(name: str, robot: Robot) -> None:
                 assert error < PINOCCHIO_TOLERANCE, (name, payload is None, k, field, error)
 
 
+@pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=ROBOT_IDS)
+def test_kernel_equals_the_reference_implementation(name: str, robot: Robot) -> None:
+    """
+    Every output of the kernel equals ``reference.compute``, the paper's method line by line.
+
+    With the description's payload and a run-time one; the gripper pose included.
+    """
+    states = random_states(robot, seed=zlib.crc32(name.encode()) + 5, samples=3, speed=3.0,
+                           accel=8.0)
+    override = _payload(zlib.crc32(name.encode()) + 6)
+    for payload in (None, override):
+        computer = Kernel(robot, payload)
+        out = computer.layout.new_buffer()
+        for k in range(3):
+            q, qd, qdd = states.q[k], states.qd[k], states.qdd[k]
+            computer.compute(q, qd, qdd, out)
+            ours = _fields(computer.layout.unpack(out))
+            expected = paper.compute(robot, q, qd, qdd, payload)
+            for field, value in ours.items():
+                error = float(np.max(np.abs(value[0] - getattr(expected, field))))
+                assert error < REFERENCE_TOLERANCE, (name, payload is None, k, field, error)
+
+
 def test_the_gripper_pose_is_the_forward_kinematics() -> None:
     robot = seven_joint_chain()
     states = random_states(robot, seed=11, samples=4)
@@ -193,6 +226,22 @@ def test_layout_offsets_are_the_documented_ones() -> None:
     assert fields['effort'] == (slice(40 + 84, 40 + 91), (7,))
     covered = sorted(i for cut, _ in fields.values() for i in range(layout.size)[cut])
     assert covered == list(range(layout.size))  # every value belongs to exactly one field
+
+
+def test_the_layout_is_read_from_the_header_the_module_is_built_from() -> None:
+    """``layout.h`` is the one statement: the module exports its rows, the layout reads them."""
+    rows = read_layout_header()
+    assert rows == layout_rows()  # the built module's OUTPUT_FIELDS
+    assert [row[0] for row in rows] == list(GRIPPER_FIELDS + REACTION_FIELDS)
+    native = Kernel(load_description('ur5e')).native
+    assert native.size == OutputLayout(native.dof).size  # what the C side writes per sample
+
+
+def test_a_header_without_layout_rows_is_refused_naming_the_file(tmp_path: Path) -> None:
+    header = tmp_path / 'layout.h'
+    header.write_text('/* no rows */\n')
+    with pytest.raises(ValueError, match=r'layout\.h: no LAYOUT_FIELDS rows'):
+        read_layout_header(header)
 
 
 def test_pack_then_unpack_returns_the_outputs() -> None:
@@ -291,6 +340,40 @@ def test_make_computer_numpy_and_compiled_paths_agree() -> None:
         _assert_close(auto.outputs(*args), expected, CORE_TOLERANCE, ('auto', k))
 
 
+def _long_chain(dof: int) -> Robot:
+    """Return a chain of ``dof`` revolute joints (alternating axes, 1 cm links, 0.1 kg each)."""
+    data = random_chain_dict(1, 1)
+    data['joints'] = [
+        {'name': f'j{k}', 'type': 'revolute', 'axis': [0.0, k % 2, 1 - k % 2],
+         'origin': {'xyz': [0.0, 0.0, 0.01], 'rpy': [0.0, 0.0, 0.0]},
+         'link': {'name': f'link{k}', 'mass': 0.1, 'com': [0.0, 0.0, 0.005],
+                  'inertia': {'ixx': 1e-5, 'iyy': 1e-5, 'izz': 1e-5}}}
+        for k in range(dof)]
+    return robot_from_dict(data, f'long_chain({dof})')
+
+
+@pytest.mark.slow  # a 4097-joint description takes several seconds to load and plan
+def test_a_chain_over_the_kernel_s_joint_limit_falls_back_to_numpy_or_is_refused() -> None:
+    """
+    A chain of more joints than the kernel takes (4096): ``auto`` takes the numpy core, says why.
+
+    ``compiled`` is refused with the reason, and ``Kernel`` itself too (not a bare ValueError of
+    the C argument check).
+    """
+    limit = kernel.max_joints()
+    assert limit == 4096
+    robot = _long_chain(limit + 1)
+    auto = make_computer(robot)
+    reason = f'the compiled kernel takes at most {limit} joints, {robot.name} has {limit + 1}'
+    assert auto.path == 'numpy' and auto.reason == reason
+    with pytest.raises(kernel.KernelUnavailable, match=f'compiled kernel requested, but {reason}'):
+        make_computer(robot, prefer='compiled')
+    with pytest.raises(kernel.KernelUnavailable, match='at most 4096 joints'):
+        Kernel(robot)
+    q = np.full(robot.dof, 0.01)
+    assert np.isfinite(auto.outputs(q, q, q).reactions.effort).all()  # the numpy core takes it
+
+
 def test_make_computer_without_a_build_falls_back_or_refuses(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -364,6 +447,71 @@ def test_the_build_succeeds_without_a_compiler_and_the_package_runs_numpy(tmp_pa
     run = _run_python(code, tmp_path, lib)
     assert run.returncode == 0, run.stderr
     assert run.stdout.startswith('False numpy compiled kernel not built:'), run.stdout
+
+
+def _native_arguments(robot: Robot) -> list[Any]:
+    """Return the compiled ``Kernel``'s constructor arguments for ``robot`` (no payload)."""
+    kinds = bytes(1 if j.type.value == 'prismatic' else 0 for j in robot.joints)
+    bodies = [j.link.body for j in robot.joints]
+    return [kinds, *(np.ascontiguousarray(x, dtype=np.float64) for x in (
+        [j.origin for j in robot.joints], [j.axis for j in robot.joints],
+        [b.mass for b in bodies], [b.com for b in bodies], [b.inertia for b in bodies],
+        robot.gripper.origin, robot.gravity))]
+
+
+def test_a_kernel_is_initialised_once() -> None:
+    """
+    ``__init__`` again on a kernel is refused: a fast path holds buffers sized by the first call.
+
+    Before, re-initialising a 2-joint kernel as a 7-joint one made the next fast-path push write
+    past the fast path's work buffer. The refused call changes nothing.
+    """
+    small, large = load_description('cartesian_3dof'), seven_joint_chain()
+    native = kernel.extension().Kernel(*_native_arguments(small))
+    with pytest.raises(TypeError, match='Kernel is initialised once: make a new one'):
+        native.__init__(*_native_arguments(large))
+    assert native.dof == small.dof and native.size == OutputLayout(small.dof).size
+    wrapped = Kernel(small)
+    with pytest.raises(TypeError, match='Kernel is initialised once: make a new one'):
+        wrapped.__init__(large)  # type: ignore[misc]
+    assert wrapped.robot is small and wrapped.native.dof == small.dof
+    q = np.array([0.1, 0.2, 0.3])
+    _assert_close(wrapped.outputs(q, q, q), compute_outputs(small, q, q, q), CORE_TOLERANCE,
+                  'after the refused __init__')
+
+
+def test_a_compiled_fit_is_initialised_once() -> None:
+    native = kernel.extension().CausalFit(2, 5, 2)
+    with pytest.raises(TypeError, match='CausalFit is initialised once: make a new one'):
+        native.__init__(7, 21, 3)
+    fit = CompiledCausalSavitzkyGolay(2, 5, 2)
+    with pytest.raises(TypeError, match='CompiledCausalSavitzkyGolay is initialised once'):
+        fit.__init__(7, 21, 3)  # type: ignore[misc]
+    assert fit.native.count == 0 and (fit.dof, fit.window) == (2, 5)
+
+
+def test_uninitialised_compiled_objects_refuse_every_call() -> None:
+    """``Type.__new__(Type)`` without ``__init__``: every call is refused, nothing touched."""
+    extension = kernel.extension()
+    bare_kernel = extension.Kernel.__new__(extension.Kernel)
+    with pytest.raises(TypeError, match='Kernel is not initialised'):
+        bare_kernel.compute(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0))
+    with pytest.raises(TypeError, match='Kernel is not initialised'):
+        bare_kernel.compute_many(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0))
+    bare_fit = extension.CausalFit.__new__(extension.CausalFit)
+    with pytest.raises(TypeError, match='CausalFit is not initialised'):
+        bare_fit.update(0.0, np.zeros(0), np.zeros(0))
+    bare_path = extension.StreamFastPath.__new__(extension.StreamFastPath)
+    with pytest.raises(TypeError, match='StreamFastPath is not initialised'):
+        bare_path.push(b'', 0)
+
+
+def test_the_compiled_fit_returns_its_statuses() -> None:
+    fit = CompiledCausalSavitzkyGolay(1, 3, 1)
+    out = np.empty(2)
+    statuses = [fit.native.update(0.1 * k, np.array([float(k)]), out) for k in range(3)]
+    assert statuses == [FitStatus.WARMING, FitStatus.WARMING, FitStatus.ESTIMATED]
+    assert all(type(status) is FitStatus for status in statuses)
 
 
 def _model_arrays(robot: Robot) -> list[Any]:

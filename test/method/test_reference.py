@@ -145,7 +145,7 @@ def test_one_sample_path_equals_the_reference(name: str, robot: Robot) -> None:
     """
     The one-sample path equals the reference.
 
-    ``compute_outputs`` of one sample (the live node's path): every gripper vector in both
+    ``compute_outputs`` of one sample (the node's numpy fallback): every gripper vector in both
     axes, the gripper pose, every reaction in both axes and every effort.
     """
     states = _states(name, robot)
