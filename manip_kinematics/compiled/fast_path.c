@@ -10,9 +10,10 @@
  *   the fits in use warm, their new weights non-singular;
  *
  * then merges, updates the fits (CausalFit arithmetic), computes the outputs
- * (kernel_compute_one) and writes them and the stamp into the serialized output buffer. Anything
- * else returns DECLINED before any state changes; the Python stream then takes the message and
- * names the reason.
+ * (kernel_compute_one), writes them and the stamp into the serialized output buffer, and commits
+ * the message to the stream: commit(time, receive_time, estimate_finite), the stream's
+ * JointStream.commit_sample, which counts it as its push would. Anything else returns DECLINED
+ * before any state changes; the Python stream then takes the message and names the reason.
  *
  * Every buffer written through a raw pointer (the output bytes, the stream's merged arrays) is
  * held as a Py_buffer from arm or init until disarm or dealloc, so its memory cannot move or be
@@ -37,6 +38,8 @@ typedef struct {
     KernelObject *kernel;
     CausalFitObject *positions, *velocities;
     PyObject *statuses[FAST_STATUSES];
+    PyObject *commit;       /* the stream's commit_sample(time, receive_time, estimate_finite) */
+    Py_ssize_t taken;       /* messages taken (any status but DECLINED) */
     Py_buffer buffer_view;  /* the serialized output messages (writable), held until dealloc */
     unsigned char *buffer;
     Py_ssize_t buffer_size;
@@ -82,6 +85,7 @@ static void FastPath_dealloc(FastPathObject *self)
         PyBuffer_Release(&self->buffer_view);
     for (int k = 0; k < FAST_STATUSES; k++)
         Py_CLEAR(self->statuses[k]);
+    Py_CLEAR(self->commit);
     Py_CLEAR(self->kernel);
     Py_CLEAR(self->positions);
     Py_CLEAR(self->velocities);
@@ -126,25 +130,31 @@ static int positive_ns(PyObject *value, long long *out, const char *name)
 }
 
 /* StreamFastPath(kernel, positions, velocities, buffer, slots, sources, finite, stamps,
- *                max_abs_position, max_abs_velocity, max_abs_effort, reset_gap_ns, statuses)
+ *                max_abs_position, max_abs_velocity, max_abs_effort, reset_gap_ns, statuses,
+ *                commit)
  * slots: float64 index in buffer of each output double; sources: its index in
  * [outputs (size) | q (n) | qd (n)]; finite: the output indices that must be finite; stamps:
  * byte offset of each header's stamp.sec (int64 bytes each); reset_gap_ns: a Python int (one
  * beyond int64 means no gap ever resets); statuses: the 4 objects push returns for declined,
- * publish, estimate not finite and output not finite. */
+ * publish, estimate not finite and output not finite; commit: called with (time, receive_time,
+ * estimate_finite) for each message taken, after the state is updated. */
 static int FastPath_init(FastPathObject *self, PyObject *args, PyObject *kwargs)
 {
     (void)kwargs;
     PyObject *kernel, *positions, *velocities, *buffer, *slots, *sources, *finite, *stamps;
-    PyObject *reset_gap, *statuses;
+    PyObject *reset_gap, *statuses, *commit;
     double max_position, max_velocity, max_effort;
     if (refuse_second_init(self->ready, "StreamFastPath") < 0)
         return -1;
-    if (!PyArg_ParseTuple(args, "O!O!O!OSSSSdddO!O!", &KernelType, &kernel, &CausalFitType,
+    if (!PyArg_ParseTuple(args, "O!O!O!OSSSSdddO!O!O", &KernelType, &kernel, &CausalFitType,
                           &positions, &CausalFitType, &velocities, &buffer, &slots, &sources,
                           &finite, &stamps, &max_position, &max_velocity, &max_effort,
-                          &PyLong_Type, &reset_gap, &PyTuple_Type, &statuses))
+                          &PyLong_Type, &reset_gap, &PyTuple_Type, &statuses, &commit))
         return -1;
+    if (!PyCallable_Check(commit)) {
+        PyErr_SetString(PyExc_TypeError, "commit: expected a callable");
+        return -1;
+    }
     KernelObject *k = (KernelObject *)kernel;
     CausalFitObject *p = (CausalFitObject *)positions, *v = (CausalFitObject *)velocities;
     if (require_init(k->ready, "Kernel") < 0 || require_init(p->ready, "CausalFit") < 0 ||
@@ -214,6 +224,7 @@ static int FastPath_init(FastPathObject *self, PyObject *args, PyObject *kwargs)
     self->buffer_view = view; /* held until dealloc: the bytes cannot move meanwhile */
     self->buffer = view.buf, self->buffer_size = view.len;
     Py_INCREF(kernel), Py_INCREF(positions), Py_INCREF(velocities);
+    Py_XSETREF(self->commit, Py_NewRef(commit));
     Py_XSETREF(self->kernel, k);
     Py_XSETREF(self->positions, p);
     Py_XSETREF(self->velocities, v);
@@ -336,6 +347,24 @@ static inline double read_double(const char *at)
 
 #define RETURN_STATUS(status) return Py_NewRef(self->statuses[status])
 
+/* The stream counts a message taken at `time` (ns), received at `receive_time` (a Python int);
+ * -1 with the exception set when commit raised. */
+static int commit_taken(FastPathObject *self, long long time, PyObject *receive_time,
+                        int estimate_finite)
+{
+    self->taken++;
+    PyObject *stamp = PyLong_FromLongLong(time);
+    if (stamp == NULL)
+        return -1;
+    PyObject *argv[3] = {stamp, receive_time, estimate_finite ? Py_True : Py_False};
+    PyObject *result = PyObject_Vectorcall(self->commit, argv, 3, NULL);
+    Py_DECREF(stamp);
+    if (result == NULL)
+        return -1;
+    Py_DECREF(result);
+    return 0;
+}
+
 /* push(raw: bytes, receive_time: int) -> one of the statuses (see the comment at the top) */
 static PyObject *FastPath_push(FastPathObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
@@ -419,21 +448,30 @@ static PyObject *FastPath_push(FastPathObject *self, PyObject *const *args, Py_s
          * >= 2 ns apart) no sum of finite ones overflows, so this is the same test */
         finite = finite && isfinite(qd[c]) && isfinite(qdd[c]);
     }
-    if (!finite)
+    if (!finite) { /* the stream resets its estimators: nothing to take until the next arm */
+        FastPath_disarm(self);
+        if (commit_taken(self, time, args[1], 0) < 0)
+            return NULL;
         RETURN_STATUS(FAST_ESTIMATE_NON_FINITE);
+    }
     const Py_ssize_t size = self->kernel->size;
     kernel_compute_one(self->kernel, q, qd, qdd, source);
     memcpy(source + size, q, n * sizeof(double));
     memcpy(source + size + n, qd, n * sizeof(double));
-    for (Py_ssize_t i = 0; i < self->finite_count; i++)
-        if (!isfinite(source[self->finite[i]]))
-            RETURN_STATUS(FAST_OUTPUT_NON_FINITE);
-    for (Py_ssize_t i = 0; i < self->slot_count; i++)
-        memcpy(self->buffer + 8 * self->slots[i], source + self->sources[i], 8);
-    const uint32_t stamp[2] = {(uint32_t)(time / 1000000000LL), (uint32_t)(time % 1000000000LL)};
-    for (Py_ssize_t i = 0; i < self->stamp_count; i++)
-        memcpy(self->buffer + self->stamps[i], stamp, 8);
-    RETURN_STATUS(FAST_PUBLISH);
+    int outputs_finite = 1;
+    for (Py_ssize_t i = 0; i < self->finite_count && outputs_finite; i++)
+        outputs_finite = isfinite(source[self->finite[i]]);
+    if (outputs_finite) {
+        for (Py_ssize_t i = 0; i < self->slot_count; i++)
+            memcpy(self->buffer + 8 * self->slots[i], source + self->sources[i], 8);
+        const uint32_t stamp[2] = {(uint32_t)(time / 1000000000LL),
+                                   (uint32_t)(time % 1000000000LL)};
+        for (Py_ssize_t i = 0; i < self->stamp_count; i++)
+            memcpy(self->buffer + self->stamps[i], stamp, 8);
+    }
+    if (commit_taken(self, time, args[1], 1) < 0)
+        return NULL;
+    RETURN_STATUS(outputs_finite ? FAST_PUBLISH : FAST_OUTPUT_NON_FINITE);
 }
 
 static PyObject *FastPath_get_armed(FastPathObject *self, void *closure)
@@ -448,6 +486,12 @@ static PyObject *FastPath_get_last_time(FastPathObject *self, void *closure)
     return PyLong_FromLongLong(self->last_time);
 }
 
+static PyObject *FastPath_get_taken(FastPathObject *self, void *closure)
+{
+    (void)closure;
+    return PyLong_FromSsize_t(self->taken);
+}
+
 static PyMethodDef FastPath_methods[] = {
     {"push", (PyCFunction)(void (*)(void))FastPath_push, METH_FASTCALL,
      "push(raw, receive_time) -> declined, published into the buffer, estimate not finite, or "
@@ -460,6 +504,7 @@ static PyMethodDef FastPath_methods[] = {
 static PyGetSetDef FastPath_getset[] = {
     {"armed", (getter)FastPath_get_armed, NULL, "whether push can take a message", NULL},
     {"last_time", (getter)FastPath_get_last_time, NULL, "ns, time of the newest taken", NULL},
+    {"taken", (getter)FastPath_get_taken, NULL, "messages taken (any status but declined)", NULL},
     {NULL, NULL, NULL, NULL, NULL},
 };
 

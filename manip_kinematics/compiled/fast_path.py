@@ -18,6 +18,7 @@ write it, and the stream clears those arrays in place, so no pointer outlives it
 from __future__ import annotations
 
 from enum import IntEnum
+from collections.abc import Callable
 from typing import Any, Protocol
 
 from manip_kinematics.arrays import FloatArray
@@ -92,7 +93,8 @@ class StreamFastPath:
 
     ``stream`` stays the owner of every piece of state: it must be built with
     ``fit=CompiledCausalSavitzkyGolay``; the C side updates the stream's own fits and merged
-    arrays in place and reports each message it took by ``stream.commit_sample``. :meth:`rearm`
+    arrays in place and reports each message it took by calling ``stream.commit_sample`` (so
+    :meth:`push` is the C call itself, no Python frame in between). :meth:`rearm`
     after each message the stream took itself hands the C side the stream's steady state: the
     last accepted message's byte layout (every configured joint in it), the estimator warm, the
     measured-velocity pattern of the fits in use. :meth:`push` then takes a message of that
@@ -138,10 +140,17 @@ class StreamFastPath:
             kernel.native, positions.native, velocities.native, slots.buffer, _int64s(doubles),
             _int64s(sources), _int64s(row), _int64s(slots.stamps),
             float(config.max_abs_position), float(config.max_abs_velocity),
-            float(config.max_abs_effort), stream.reset_gap_ns, tuple(FastPathStatus))
-        self._native_push = self._native.push
-        self._commit = stream.commit_sample
-        self.taken = 0  # messages the fast path took (any status but DECLINED)
+            float(config.max_abs_effort), stream.reset_gap_ns, tuple(FastPathStatus),
+            stream.commit_sample)
+        self.push: Callable[[bytes, int], FastPathStatus] = self._native.push
+        """
+        Push one serialized JointState received at ``receive_time`` (ns); a :class:`FastPathStatus`.
+
+        Example (``fast`` armed on a warm stream of ur5e messages, ``raw`` the next one)::
+
+            >>> fast.push(raw, receive_time)
+            <FastPathStatus.PUBLISH: 1>
+        """
         self._armed_for: tuple[JointStateLayout, MessageLayout] | None = None
         self._arm_prefix: tuple[Any, ...] = ()
 
@@ -150,23 +159,10 @@ class StreamFastPath:
         """Whether :meth:`push` can take a message now."""
         return bool(self._native.armed)
 
-    def push(self, raw: bytes, receive_time: int) -> FastPathStatus:
-        """
-        One serialized JointState received at ``receive_time`` (ns); a :class:`FastPathStatus`.
-
-        Example (``fast`` armed on a warm stream of ur5e messages, ``raw`` the next one)::
-
-            >>> fast.push(raw, receive_time)
-            <FastPathStatus.PUBLISH: 1>
-        """
-        status: FastPathStatus = self._native_push(raw, receive_time)
-        if status:
-            self.taken += 1
-            finite = status is not FastPathStatus.ESTIMATE_NON_FINITE
-            self._commit(self._native.last_time, receive_time, finite)
-            if not finite:
-                self._native.disarm()
-        return status
+    @property
+    def taken(self) -> int:
+        """Return the messages the fast path took (any status but ``DECLINED``)."""
+        return int(self._native.taken)
 
     def disarm(self) -> None:
         """Decline every message until the next :meth:`rearm`."""

@@ -432,7 +432,8 @@ def test_arming_refuses_a_negative_row_index() -> None:
     positions, velocities = (CompiledCausalSavitzkyGolay(n, 15, order) for order in (3, 2))
     native = kernel.extension().StreamFastPath(
         computer.kernel.native, positions.native, velocities.native, np.zeros(64, np.uint8),
-        b'', b'', b'', b'', 1e4, 1e4, 1e7, 250_000_000, tuple(FastPathStatus))
+        b'', b'', b'', b'', 1e4, 1e4, 1e7, 250_000_000, tuple(FastPathStatus),
+        lambda time, receive_time, estimate_finite: None)
     merged = (np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=np.int64))
     size = 64 + 8 * n
 
