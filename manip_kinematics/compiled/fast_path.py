@@ -17,8 +17,8 @@ write it, and the stream clears those arrays in place, so no pointer outlives it
 
 from __future__ import annotations
 
-from enum import IntEnum
 from collections.abc import Callable
+from enum import IntEnum
 from typing import Any, Protocol
 
 from manip_kinematics.arrays import FloatArray
@@ -144,7 +144,7 @@ class StreamFastPath:
             stream.commit_sample)
         self.push: Callable[[bytes, int], FastPathStatus] = self._native.push
         """
-        Push one serialized JointState received at ``receive_time`` (ns); a :class:`FastPathStatus`.
+        Take one serialized JointState received at ``receive_time`` (ns); a FastPathStatus.
 
         Example (``fast`` armed on a warm stream of ur5e messages, ``raw`` the next one)::
 
