@@ -171,23 +171,18 @@ def bench_stages(robot: Robot, repeats: int, calls: int) -> dict[str, float]:
     """
     Return the median µs per single-sample call of each core stage (where the time goes).
 
-    The public stage functions (they build the robot's constants per call), then the stages of the
-    one-sample path ``compute_outputs(workspace, ...)`` takes (``path: ...``: the kinematics
-    recursion, the gripper map, the reactions), the call itself, and the one-off forms: making a
-    workspace, and ``compute_outputs(robot, ...)``, which makes one per call.
+    The public stage functions (they build the robot's constants per call), then
+    ``compute_outputs(workspace, ...)`` (one sample is a batch of one), and the one-off forms:
+    making a workspace, and ``compute_outputs(robot, ...)``, which makes one per call.
     """
     states = random_states(robot, seed=2, samples=1)
     q, qd, qdd = states.q[0], states.qd[0], states.qdd[0]
     chain = chain_motion(robot, q, qd, qdd)
     workspace = make_workspace(robot)
-    work, links = workspace.sample.run(states.q, states.qd, states.qdd), workspace.links
     stages: dict[str, Callable[[int], object]] = {
         'chain_motion': lambda k: chain_motion(robot, q, qd, qdd),
         'gripper_motion': lambda k: gripper_motion(robot, chain),
         'reactions': lambda k: reactions(robot, chain),
-        'path: kinematics': lambda k: work.run(states.q, states.qd, states.qdd),
-        'path: gripper': lambda k: work.gripper(),
-        'path: reactions': lambda k: work.reactions(links),
         'compute_outputs': lambda k: compute_outputs(workspace, q, qd, qdd),
         'make_workspace': lambda k: make_workspace(robot),
         'compute_outputs(robot, ...)': lambda k: compute_outputs(robot, q, qd, qdd),
