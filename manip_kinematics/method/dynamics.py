@@ -75,8 +75,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from manip_kinematics.arrays import FloatArray
-from manip_kinematics.method.kinematics import chain_motion, joint_generator, skew, vee
-from manip_kinematics.method.kinematics_sample import SampleWork
+from manip_kinematics.method.kinematics import chain_motion, ChainPlan, joint_generator, skew, vee
 from manip_kinematics.method.kinetostatics import link_bodies
 from manip_kinematics.model.description import RigidBody, Robot
 import numpy as np
@@ -91,7 +90,8 @@ class DynamicsModel:
     ``robot``; ``generators`` ``Lambda_j`` ``(n, 4, 4)`` in the link frames; ``masses`` ``m_i``
     ``(n,)``; ``centres`` ``[c_i; 1]`` ``(n, 4)`` and ``inertias`` ``I_S,i`` ``(n, 3, 3)`` in the
     link frames, the payload lumped into the last link; ``gravity`` ``g_vec`` ``(3,)``, base axes;
-    ``below`` ``(n, n)``, 1 where joint ``j`` moves link ``i`` (``j <= i``), else 0.
+    ``below`` ``(n, n)``, 1 where joint ``j`` moves link ``i`` (``j <= i``), else 0; ``plan`` the
+    robot's :class:`~manip_kinematics.method.kinematics.ChainPlan`, made once.
     """
 
     robot: Robot
@@ -101,6 +101,7 @@ class DynamicsModel:
     inertias: FloatArray
     gravity: FloatArray
     below: FloatArray
+    plan: ChainPlan
 
     @staticmethod
     def build(robot: Robot, payload: RigidBody | None = None) -> DynamicsModel:
@@ -113,7 +114,7 @@ class DynamicsModel:
         below = np.tril(np.ones((robot.dof, robot.dof)))  # [i, j]: j <= i
         return DynamicsModel(
             robot, generators, masses, centres, inertias,
-            np.asarray(robot.gravity, dtype=np.float64), below,
+            np.asarray(robot.gravity, dtype=np.float64), below, ChainPlan.build(robot),
         )
 
 
@@ -165,21 +166,16 @@ def _inverse(T: FloatArray) -> FloatArray:
 
 
 def centre_jacobians(
-    model: DynamicsModel, q: npt.ArrayLike, qd: npt.ArrayLike, work: SampleWork | None = None
+    model: DynamicsModel, q: npt.ArrayLike, qd: npt.ArrayLike
 ) -> CentreJacobians:
     """
     Compute the Jacobians of every link's centre of mass by the matrix method (module doc).
 
-    ``q``, ``qd``: ``(n,)`` or ``(N, n)``. ``work``: the caller's one-sample kinematics buffers
-    (:class:`~manip_kinematics.method.kinematics_sample.SampleWork` of the robot), used for one
-    sample instead of building the chain's plan per call.
+    ``q``, ``qd``: ``(n,)`` or ``(N, n)``; the chain by the model's plan.
     """
     q_samples = np.atleast_2d(np.asarray(q, dtype=np.float64))
     qd_samples = np.atleast_2d(np.asarray(qd, dtype=np.float64))
-    if work is not None and q_samples.shape == qd_samples.shape == (1, model.robot.dof):
-        chain = work.run(q_samples, qd_samples, np.zeros_like(q_samples)).chain()
-    else:
-        chain = chain_motion(model.robot, q_samples, qd_samples, np.zeros_like(q_samples))
+    chain = chain_motion(model.robot, q_samples, qd_samples, np.zeros_like(q_samples), model.plan)
     T, Td = chain.T, chain.Td  # (N, n, 4, 4)
     T_inv = _inverse(T)
     U = T @ model.generators @ T_inv  # U_j = T_j Lambda_j T_j^-1
@@ -200,18 +196,17 @@ def centre_jacobians(
 
 
 def joint_space_dynamics(
-    model: DynamicsModel, q: npt.ArrayLike, qd: npt.ArrayLike, work: SampleWork | None = None
+    model: DynamicsModel, q: npt.ArrayLike, qd: npt.ArrayLike
 ) -> JointSpaceDynamics:
     """
     Compute ``M``, ``Md``, ``C qd``, ``C^T qd``, ``g`` and ``p = M qd`` (module doc).
 
-    ``model``: :meth:`DynamicsModel.build`; ``q``, ``qd``: ``(n,)`` or ``(N, n)``; ``work``: as
-    :func:`centre_jacobians`.
+    ``model``: :meth:`DynamicsModel.build`; ``q``, ``qd``: ``(n,)`` or ``(N, n)``.
 
     Example: ``joint_space_dynamics(DynamicsModel.build(load_description('ur5e')), q, qd)
     .coriolis_transpose`` is ``C(q, qd)^T qd``, ``(1, 6)`` for one sample.
     """
-    jac = centre_jacobians(model, q, qd, work)
+    jac = centre_jacobians(model, q, qd)
     m = model.masses[None, :, None, None]
     Jv, Jvd, Jw, Jwd = jac.linear, jac.linear_rate, jac.angular, jac.angular_rate
     Jv_t, Jvd_t, Jw_t, Jwd_t = (x.swapaxes(-1, -2) for x in (Jv, Jvd, Jw, Jwd))
@@ -252,7 +247,7 @@ class MomentumTerms:
 
 
 def momentum_terms(
-    model: DynamicsModel, q: npt.ArrayLike, qd: npt.ArrayLike, work: SampleWork | None = None
+    model: DynamicsModel, q: npt.ArrayLike, qd: npt.ArrayLike
 ) -> MomentumTerms:
     """
     Compute ``p = M qd``, ``C^T qd`` and ``g`` without forming ``M`` or ``Md``.
@@ -265,10 +260,10 @@ def momentum_terms(
         C^T qd = sum_i Jd_i^T h_i                      (module doc),
         g      = -sum_i m_i J_v,i^T g_vec.
 
-    ``work``: as :func:`centre_jacobians`. Example: ``momentum_terms(model, q, qd).momentum`` is
+    Example: ``momentum_terms(model, q, qd).momentum`` is
     ``joint_space_dynamics(model, q, qd).momentum``, at a fraction of the cost.
     """
-    jac = centre_jacobians(model, q, qd, work)
+    jac = centre_jacobians(model, q, qd)
     m = model.masses[None, :, None]
     R = jac.rotation
     I_base = R @ model.inertias @ R.swapaxes(-1, -2)  # I_i = R_i I_S,i R_i^T

@@ -334,7 +334,8 @@ def _jet_rows(plan: ChainPlan, q: FloatArray, qd: FloatArray, qdd: FloatArray, r
 
 
 def chain_motion(
-    robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike
+    robot: Robot, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike,
+    plan: ChainPlan | None = None,
 ) -> ChainMotion:
     """
     Compute all link frames ``T_i`` and their derivatives by the matrix-method recursion.
@@ -344,10 +345,11 @@ def chain_motion(
     ``[e]x = Rdd R^T + Rd Rd^T``.
 
     ``q``, ``qd``, ``qdd``: joint positions (rad or m), velocities and accelerations, shape
-    ``(n,)`` or ``(N, n)``. Builds the robot's :class:`ChainPlan` per call.
+    ``(n,)`` or ``(N, n)``. ``plan``: the robot's :class:`ChainPlan`, kept by a caller that
+    computes sample after sample; built per call when ``None``.
     """
     q, qd, qdd = joint_samples(robot, q, qd, qdd)
-    plan = ChainPlan.build(robot)
+    plan = ChainPlan.build(robot) if plan is None else plan
     frames, rates = _chain_frames(plan, q, qd, qdd, slice(None))
     T, Td, Tdd = frames[..., 0:4], frames[..., 4:8], frames[..., 8:12]
     return ChainMotion(T, Td, Tdd, rates[:, :, 0], rates[:, :, 1])

@@ -68,7 +68,6 @@ from manip_kinematics.method.external import (
     gripper_jacobian,
     WrenchEstimate,
 )
-from manip_kinematics.method.kinematics_sample import SampleWork
 from manip_kinematics.timestamps import NS_PER_S
 import numpy as np
 import numpy.typing as npt
@@ -175,7 +174,6 @@ class MomentumObserver:
             raise ValueError('invalid observer parameters: ' + '; '.join(map(str, problems)))
         self.model = model
         self.config = config
-        self._work = SampleWork(model.robot)  # one-sample kinematics buffers, ours alone
         self._gain = np.array(config.gain, dtype=np.float64)
         self._reset_gap_ns = int(round(config.reset_gap * NS_PER_S))
         self._state = _ObserverState()
@@ -220,7 +218,7 @@ class MomentumObserver:
         )
         state_finite = bool(np.isfinite(q_row).all() and np.isfinite(qd_row).all())
         if state_finite:
-            terms = momentum_terms(self.model, q_row, qd_row, self._work)
+            terms = momentum_terms(self.model, q_row, qd_row)
             momentum, known = terms.momentum[0], terms.coriolis_transpose[0] - terms.gravity[0]
         else:
             momentum = known = np.zeros(self.model.robot.dof)
