@@ -10,7 +10,7 @@
 
   <!-- Every key was checked against ros/rosdistro (rosdep/python.yaml, rosdep/base.yaml and
        jazzy/distribution.yaml); test/test_dependencies.py keeps imports and keys in step. -->
-  <!-- the optional compiled kernel (manip_kinematics/compiled/_kernel.c): Python headers; the C compiler
+  <!-- the optional compiled kernel (manip_kinematics/compiled/*.c): Python headers; the C compiler
        comes with the ROS build tools (rosdistro's base.yaml has no generic compiler key) -->
   <build_depend>python3-dev</build_depend>
 

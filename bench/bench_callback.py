@@ -46,8 +46,9 @@ JITTER = 0.2  # fraction of the period, uniform +-
 SEED = 11
 #: The node's callback split: (row, function name as cProfile reports it, file suffix).
 STAGES = (
-    ('compiled fast path: StreamFastPath.push', 'push', 'fast_path.py'),
-    ('stream: JointStream.push', 'push', 'stream.py'),
+    ('compiled fast path: StreamFastPath.push', "<method 'push' of "
+     "'manip_kinematics.compiled._kernel.StreamFastPath' objects>", '~'),
+    ('stream: JointStream.push', 'push', 'joint_stream.py'),
     ('compute_outputs', 'compute_outputs', 'outputs.py'),
     ('compiled kernel (LiveOutputs)', '__call__', 'kernel.py'),
     ('message fill', 'fill_finite', 'messages.py'),

@@ -89,9 +89,9 @@ MUTANTS: tuple[Mutant, ...] = (
         ' @ T.swapaxes(-1, -2)  # Phi = H J T^T',
         GYROSCOPIC_DROPPED,
         (
-            "test/test_kinetostatics.py -k 'pinocchio and batch'",
-            'test/test_paper_arms.py -k lagrang',
-            "test/test_independent_refs.py -k 'dh_arm_matches and batch'",
+            "test/method/test_kinetostatics.py -k 'pinocchio and batch'",
+            'test/method/test_paper_arms.py -k lagrang',
+            "test/method/test_independent_refs.py -k 'dh_arm_matches and batch'",
         ),
     ),
     Mutant(
@@ -102,9 +102,9 @@ MUTANTS: tuple[Mutant, ...] = (
         '    stacked = np.concatenate((point.reshape(samples, 2, 3), omega, epsilon), axis=1)\n'
         '    stacked[:, 1] -= np.cross(stacked[:, 2], stacked[:, 0])  # MUTANT: spatial\n',
         (
-            "test/test_kinematics.py -k 'finite_differences'",
-            'test/test_kinematics.py -k pinocchio',
-            'test/test_independent_refs.py -k loader_and_core',
+            "test/method/test_kinematics.py -k 'finite_differences'",
+            'test/method/test_kinematics.py -k pinocchio',
+            'test/method/test_independent_refs.py -k loader_and_core',
         ),
     ),
     Mutant(
@@ -114,8 +114,8 @@ MUTANTS: tuple[Mutant, ...] = (
         '    shift = sums[..., 3::4, None] * T[..., None, :3, 3]  # F_i O_i^T',
         '    shift = 0.0 * sums[..., 3::4, None] * T[..., None, :3, 3]  # MUTANT: no F_i O_i^T',
         (
-            "test/test_kinetostatics.py -k 'batch and (rest or pinocchio)'",
-            'test/test_paper_arms.py -k lagrang',
+            "test/method/test_kinetostatics.py -k 'batch and (rest or pinocchio)'",
+            'test/method/test_paper_arms.py -k lagrang',
         ),
     ),
     Mutant(
@@ -125,8 +125,8 @@ MUTANTS: tuple[Mutant, ...] = (
         '                stamp = stamp_message(sample.stamp)\n',
         '                stamp = stamp_message(sample.stamp // 1000 * 1000)  # MUTANT: us\n',
         (
-            'test/test_node_kernel.py -k output_stamps_equal',
-            'test/test_node_streams.py -k switch_of_timeline',
+            'test/ros/test_node_kernel.py -k output_stamps_equal',
+            'test/ros/test_node_streams.py -k switch_of_timeline',
         ),
     ),
     Mutant(
@@ -136,8 +136,8 @@ MUTANTS: tuple[Mutant, ...] = (
         'rot @ body.com + trailing[:3, 3], rot @ body.inertia @ rot.T',
         'body.com + trailing[:3, 3], body.inertia  # MUTANT: not rotated',
         (
-            'test/test_description.py -k dh',
-            'test/test_independent_refs.py -k dh_arm_matches',
+            'test/model/test_description.py -k dh',
+            'test/method/test_independent_refs.py -k dh_arm_matches',
             'test/test_msg_examples.py -k core_on_the_loaded',
         ),
     ),
@@ -147,7 +147,7 @@ MUTANTS: tuple[Mutant, ...] = (
         'manip_kinematics/stream/rules.py',
         "        pos = self._numbers(position, rows, name_list, 'position', nan_is_absent=False)",
         '        pos = [float(position[k]) for k in rows]  # MUTANT: positions not checked finite',
-        ('test/test_stream.py -k rejects_bad_messages',),
+        ('test/stream/test_joint_stream.py -k rejects_bad_messages',),
     ),
     Mutant(
         'savgol_window_shifted',
@@ -155,7 +155,7 @@ MUTANTS: tuple[Mutant, ...] = (
         'manip_kinematics/stream/estimation.py',
         '        starts = np.clip(centres - half, 0, count - window)',
         '        starts = np.clip(centres - half + 1, 0, count - window)  # MUTANT: shifted',
-        ('test/test_estimation.py -k centred_polyfit', 'test/test_savgol_reference.py'),
+        ('test/stream/test_estimation.py -k centred_polyfit', 'test/stream/test_savgol_reference.py'),
     ),
     Mutant(
         'payload_com_unrotated',
@@ -164,9 +164,9 @@ MUTANTS: tuple[Mutant, ...] = (
         'in_last = RigidBody(payload.mass, g[:3, :3] @ payload.com + g[:3, 3],',
         'in_last = RigidBody(payload.mass, payload.com + g[:3, 3],  # MUTANT: unrotated\n',
         (
-            "test/test_node_reactions.py -k 'rotated and (description_payload or atomic)'",
-            "test/test_kinetostatics.py -k 'payload_argument_match'",
-            "test/test_kinetostatics.py -k 'pinocchio_rnea'",
+            "test/ros/test_node_reactions.py -k 'rotated and (description_payload or atomic)'",
+            "test/method/test_kinetostatics.py -k 'payload_argument_match'",
+            "test/method/test_kinetostatics.py -k 'pinocchio_rnea'",
         ),
     ),
     Mutant(
@@ -176,8 +176,8 @@ MUTANTS: tuple[Mutant, ...] = (
         '        step_basis[:, 3, :, 0:4, 8:12] = part_l2',
         '        step_basis[:, 3, :, 0:4, 8:12] = 0.0 * part_l2  # MUTANT: no qd^2 term',
         (
-            'test/test_kinematics.py -k finite_differences',
-            'test/test_independent_refs.py -k loader_and_core',
+            'test/method/test_kinematics.py -k finite_differences',
+            'test/method/test_independent_refs.py -k loader_and_core',
         ),
     ),
     Mutant(
@@ -189,8 +189,8 @@ MUTANTS: tuple[Mutant, ...] = (
         '        np.matmul(rotations[:, :, :1].swapaxes(-1, -2), rotations[:, :, 1:], '
         'out=rates[:, part])',
         (
-            "test/test_independent_refs.py -k 'omega_and_epsilon and batch'",
-            'test/test_kinematics.py -k pinocchio',
+            "test/method/test_independent_refs.py -k 'omega_and_epsilon and batch'",
+            'test/method/test_kinematics.py -k pinocchio',
         ),
     ),
     Mutant(
@@ -199,7 +199,7 @@ MUTANTS: tuple[Mutant, ...] = (
         'manip_kinematics/method/kinetostatics.py',
         '            offset = 3 if joint.type is JointType.REVOLUTE else 0',
         '            offset = 0 if joint.type is JointType.REVOLUTE else 3  # MUTANT',
-        ('test/test_kinetostatics.py -k rest', 'test/test_paper_arms.py -k lagrang'),
+        ('test/method/test_kinetostatics.py -k rest', 'test/method/test_paper_arms.py -k lagrang'),
     ),
     Mutant(
         'rpy_roll_yaw_swapped',
@@ -207,7 +207,7 @@ MUTANTS: tuple[Mutant, ...] = (
         'manip_kinematics/model/transforms.py',
         '    r, p, y = rpy\n',
         '    y, p, r = rpy  # MUTANT: roll and yaw swapped\n',
-        ('test/test_independent_refs.py -k loader_and_core', 'test/test_description.py'),
+        ('test/method/test_independent_refs.py -k loader_and_core', 'test/model/test_description.py'),
     ),
     Mutant(
         'wrench_local_axes_transposed',
@@ -216,8 +216,8 @@ MUTANTS: tuple[Mutant, ...] = (
         '    local = wrench @ T[..., :3, :3]  # rows: x^T R = (R^T x)^T',
         '    local = wrench @ T[..., :3, :3].swapaxes(-1, -2)  # MUTANT: R x',
         (
-            "test/test_kinetostatics.py -k 'pinocchio and batch'",
-            'test/test_independent_refs.py -k dh_arm_matches',
+            "test/method/test_kinetostatics.py -k 'pinocchio and batch'",
+            'test/method/test_independent_refs.py -k dh_arm_matches',
         ),
     ),
     Mutant(
@@ -226,7 +226,7 @@ MUTANTS: tuple[Mutant, ...] = (
         'manip_kinematics/ros/messages.py',
         '        if not np.isfinite(row).all():\n            return False\n',
         '        if False:  # MUTANT: no finiteness check\n            return False\n',
-        ('test/test_node.py -k non_finite_outputs',),
+        ('test/ros/test_node.py -k non_finite_outputs',),
     ),
     Mutant(
         'stale_joint_accepted',
@@ -234,7 +234,7 @@ MUTANTS: tuple[Mutant, ...] = (
         'manip_kinematics/stream/joint_stream.py',
         '        if time - int(times.min()) <= self._max_age:  # False when any time is NEVER',
         '        if time - int(times.max()) <= self._max_age:  # MUTANT: newest joint',
-        ('test/test_stream.py -k stale',),
+        ('test/stream/test_joint_stream.py -k stale',),
     ),
     Mutant(
         'nan_velocity_rejected',
@@ -245,8 +245,8 @@ MUTANTS: tuple[Mutant, ...] = (
         "            vel = self._numbers(velocity, rows, name_list, 'velocity', "
         'nan_is_absent=False)',
         (
-            "test/test_stream.py -k 'nan_velocit'",
-            'test/test_node_broadcaster.py -k matches_pinocchio',
+            "test/stream/test_joint_stream.py -k 'nan_velocit'",
+            'test/ros/test_node_broadcaster.py -k matches_pinocchio',
         ),
         also=(('manip_kinematics/stream/rules.py',
                '            if not np.abs(velocity).max() <= config.max_abs_velocity:\n',
@@ -260,8 +260,8 @@ MUTANTS: tuple[Mutant, ...] = (
         "            eff = self._numbers(effort, rows, name_list, 'effort', nan_is_absent=True)",
         "            eff = self._numbers(effort, rows, name_list, 'effort', nan_is_absent=False)",
         (
-            "test/test_stream.py -k 'nan_effort or nan_velocities_throughout'",
-            'test/test_node_broadcaster.py -k matches_pinocchio',
+            "test/stream/test_joint_stream.py -k 'nan_effort or nan_velocities_throughout'",
+            'test/ros/test_node_broadcaster.py -k matches_pinocchio',
         ),
         also=(('manip_kinematics/stream/rules.py',
                '            if not np.abs(effort).max() <= config.max_abs_effort:\n',
@@ -275,8 +275,8 @@ MUTANTS: tuple[Mutant, ...] = (
         '        if is_integer(stamp) and stamp < 0:\n',
         '        if False:  # MUTANT: negative stamps accepted\n',
         (
-            'test/test_stream.py -k rejects_bad_messages',
-            'test/test_node_streams.py -k negative_stamps',
+            'test/stream/test_joint_stream.py -k rejects_bad_messages',
+            'test/ros/test_node_streams.py -k negative_stamps',
         ),
     ),
     Mutant(
@@ -285,17 +285,17 @@ MUTANTS: tuple[Mutant, ...] = (
         'manip_kinematics/model/names.py',
         '        while token in taken:\n',
         '        while False and token in taken:  # MUTANT: collisions kept\n',
-        ('test/test_names.py',),
+        ('test/model/test_names.py',),
     ),
     Mutant(
         'force_removes_unlisted_files',
         '--force replaces an output directory holding files its manifest does not list',
-        'manip_kinematics/tools/__init__.py',
+        'manip_kinematics/tools/common.py',
         '            if relative != MANIFEST and relative not in listed:\n',
         "            if False:  # MUTANT: every file taken as the tool's own\n",
         (
-            'test/test_process_bag.py -k force_keeps_files',
-            'test/test_record.py -k force_keeps',
+            'test/tools/test_process_bag.py -k force_keeps_files',
+            'test/tools/test_record.py -k force_keeps',
         ),
     ),
     Mutant(
@@ -351,8 +351,8 @@ MUTANTS: tuple[Mutant, ...] = (
         '            link = frame_prefix + joint.link.name\n',
         '            link = joint.link.name  # MUTANT\n',
         (
-            "test/test_frames.py -k 'prefix and not node'",
-            'test/test_frames.py -k node_publishes_prefixed',
+            "test/ros/test_frames.py -k 'prefix and not node'",
+            'test/ros/test_frames.py -k node_publishes_prefixed',
         ),
     ),
 )
