@@ -155,7 +155,8 @@ MUTANTS: tuple[Mutant, ...] = (
         'manip_kinematics/stream/estimation.py',
         '        starts = np.clip(centres - half, 0, count - window)',
         '        starts = np.clip(centres - half + 1, 0, count - window)  # MUTANT: shifted',
-        ('test/stream/test_estimation.py -k centred_polyfit', 'test/stream/test_savgol_reference.py'),
+        ('test/stream/test_estimation.py -k centred_polyfit',
+         'test/stream/test_savgol_reference.py'),
     ),
     Mutant(
         'payload_com_unrotated',
@@ -207,7 +208,8 @@ MUTANTS: tuple[Mutant, ...] = (
         'manip_kinematics/model/transforms.py',
         '    r, p, y = rpy\n',
         '    y, p, r = rpy  # MUTANT: roll and yaw swapped\n',
-        ('test/method/test_independent_refs.py -k loader_and_core', 'test/model/test_description.py'),
+        ('test/method/test_independent_refs.py -k loader_and_core',
+         'test/model/test_description.py'),
     ),
     Mutant(
         'wrench_local_axes_transposed',

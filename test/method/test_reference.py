@@ -32,7 +32,7 @@ from manip_kinematics.model.description import (
 import numpy as np
 import pinocchio as pin
 import pytest
-from support.independent_model import answers, build_from_dict
+from support.independent_model import build_from_dict
 from support.random_chains import (
     random_chain_dict,
     random_inertia,
@@ -271,7 +271,7 @@ def test_reference_matches_pinocchio_on_a_model_built_without_the_loader(
     for k in range(SAMPLES):
         q, qd, qdd = states.q[k], states.qd[k], states.qdd[k]
         ours = reference.compute(robot, q, qd, qdd)
-        theirs = answers(arm, q, qd, qdd)
+        theirs = pinocchio_reference(arm, q, qd, qdd)
         _assert_close(ours.pose, theirs.pose, PINOCCHIO_TOLERANCE, f'{name} pose')
         for field in GRIPPER_FIELDS + WRENCH_FIELDS:
             _assert_close(getattr(ours, field), getattr(theirs, field), PINOCCHIO_TOLERANCE,
