@@ -15,6 +15,11 @@ counts stay among the values. In order, the first that holds decides:
 - ``WARN``, "publishing; <n> message(s) rejected in the last period (...)";
 - ``OK``, "publishing".
 
+Every status the node publishes is named ``<node>: <task>`` (:func:`status_name`, the node's
+fully qualified name): :data:`JOINT_STATES_TASK` for this report, :data:`EXTERNAL_LOADS_TASK` for
+the loads from outside the arm (``external_node``), so one diagnostic_aggregator rule
+(``contains: ['/manip_kinematics:']`` or ``startswith``) catches both.
+
 So when input stops, the first report whose period had no input says so and its input rate is
 zero; when outputs stop while input goes on, the first report whose period had no output says
 why. Rates are counts over the period divided by its length in steady seconds.
@@ -30,6 +35,19 @@ from manip_kinematics.stream.rules import REJECTION_REASONS
 
 #: Levels of diagnostic_msgs/DiagnosticStatus.
 OK, WARN, ERROR = 0, 1, 2
+#: The tasks the node reports on, each a status of its own (:func:`status_name`).
+JOINT_STATES_TASK = 'joint_states'
+EXTERNAL_LOADS_TASK = 'external loads'
+
+
+def status_name(node: str, task: str) -> str:
+    """
+    Return the name of the node's status on ``task``: ``<node>: <task>``.
+
+    >>> status_name('/arm/manip_kinematics', EXTERNAL_LOADS_TASK)
+    '/arm/manip_kinematics: external loads'
+    """
+    return f'{node}: {task}'
 
 
 @dataclass(frozen=True)

@@ -209,7 +209,8 @@ class ExternalWiring:
 
     def diagnostic_status(self, name: str, hardware_id: str) -> DiagnosticStatus:
         """
-        Return the ``external loads (<node>)`` status.
+        Return the ``<node>: external loads`` status (``name``: from
+        :func:`~manip_kinematics.ros.diagnostics.status_name`).
 
         WARN when the period since the last one had a refused tool wrench, samples without a fresh
         one or an ill-conditioned fit.

@@ -30,7 +30,13 @@ from manip_kinematics.errors import Problem
 from manip_kinematics.method.outputs import WrenchFrame
 from manip_kinematics.model.description import RigidBody, Robot
 from manip_kinematics.model.names import renamed
-from manip_kinematics.ros.diagnostics import NodeCounters, Reporter
+from manip_kinematics.ros.diagnostics import (
+    EXTERNAL_LOADS_TASK,
+    JOINT_STATES_TASK,
+    NodeCounters,
+    Reporter,
+    status_name,
+)
 from manip_kinematics.ros.external_node import ExternalWiring
 from manip_kinematics.ros.live_path import LivePath
 from manip_kinematics.ros.messages import (
@@ -332,11 +338,12 @@ class KinematicsNode(Node):
     def _publish_diagnostics(self) -> None:
         report, robot = self._diagnostics_report(), self._robot.name if self._robot else ''
         name = self.get_fully_qualified_name()
-        statuses = [diagnostic_status(f'{name}: joint_states', robot, bytes([report.level]),
-                                      report.message, report.values)]
+        statuses = [diagnostic_status(status_name(name, JOINT_STATES_TASK), robot,
+                                      bytes([report.level]), report.message, report.values)]
         external = self.external
         if external is not None:
-            statuses.append(external.diagnostic_status(f'external loads ({name})', robot))
+            statuses.append(external.diagnostic_status(status_name(name, EXTERNAL_LOADS_TASK),
+                                                       robot))
         self._diagnostics.publish(DiagnosticArray(header=self._header_now(), status=statuses))
 
     def _header_now(self) -> Header:

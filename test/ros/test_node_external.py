@@ -16,6 +16,7 @@ from builtin_interfaces.msg import Time
 from conftest import assert_outputs_match, ConstantAcceleration, output_collector, stamp_ns, vector
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
+from manip_kinematics.ros.diagnostics import EXTERNAL_LOADS_TASK, status_name
 from manip_kinematics.wire import output_table as contract
 import numpy as np
 import pinocchio as pin
@@ -135,6 +136,7 @@ class Rig:
             DiagnosticArray, '/diagnostics', self._on_diagnostics, 10
         )
         self.statuses: list[DiagnosticStatus] = []
+        self.status_names: list[list[str]] = []  # of each DiagnosticArray, in order
         driver = ros.node('driver')
         self.pub = driver.create_publisher(JointState, 'joint_states', 10)
         self.tool = driver.create_publisher(WrenchStamped, contract.TOOL_WRENCH_TOPIC, 10)
@@ -144,7 +146,9 @@ class Rig:
         assert ros.wait_for(lambda: all(w() for w in wanted))
 
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
-        self.statuses += [s for s in message.status if s.name.startswith('external loads (')]
+        name = status_name(self.node.get_fully_qualified_name(), EXTERNAL_LOADS_TASK)
+        self.statuses += [s for s in message.status if s.name == name]
+        self.status_names.append([s.name for s in message.status])
 
     def motion(self, efforts_wrench=None, count=SAMPLES):
         """
@@ -358,6 +362,13 @@ def test_tool_wrench_and_measured_efforts_together(ros):
         rtol=0,
         atol=ESTIMATE_TOLERANCE,
     )
+
+
+def test_both_diagnostics_statuses_are_named_node_colon_task(ros):
+    rig = Rig(ros, ANGULAR, diagnostics_period=0.2)
+    assert rig.ros.wait_for(lambda: bool(rig.status_names), timeout=5.0)
+    node = rig.node.get_fully_qualified_name()
+    assert rig.status_names[-1] == [f'{node}: joint_states', f'{node}: external loads']
 
 
 def test_three_joints_estimate_explains_the_efforts_and_diagnostics_name_the_unseen(ros):
