@@ -21,8 +21,9 @@ Units are SI (m, kg, kg m^2, rad), per REP 103.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+import difflib
 import enum
 from pathlib import Path
 from typing import Any
@@ -52,6 +53,30 @@ STANDARD_GRAVITY: tuple[float, float, float] = (0.0, 0.0, -9.80665)
 
 INERTIA_TOLERANCE = 1e-12
 """Slack, in kg m^2, allowed in the positive semi-definite and triangle-inequality checks."""
+
+
+SUGGESTIONS = 3
+"""Names a "did you mean" offers at most (:func:`did_you_mean`)."""
+SUGGESTION_CUTOFF = 0.6
+"""Similarity ratio (``difflib.SequenceMatcher``) a known name needs to be suggested."""
+
+
+def did_you_mean(name: str, known: Iterable[str]) -> str:
+    """
+    Return a "did you mean" hint for a misspelt ``name``: the closest of ``known``, or ``''``.
+
+    The closest names by ``difflib.get_close_matches`` (at most :data:`SUGGESTIONS`, ratio at
+    least :data:`SUGGESTION_CUTOFF`), best first, as ``' (did you mean 'a' or 'b'?)'``.
+
+    >>> did_you_mean('wrist_3_lnk', ['wrist_3_link', 'wrist_2_link', 'base'])
+    " (did you mean 'wrist_3_link' or 'wrist_2_link'?)"
+    >>> did_you_mean('gripper', ['base', 'tool0'])
+    ''
+    """
+    close = difflib.get_close_matches(name, list(known), n=SUGGESTIONS, cutoff=SUGGESTION_CUTOFF)
+    if not close:
+        return ''
+    return f" (did you mean {' or '.join(repr(c) for c in close)}?)"
 
 
 class JointType(enum.Enum):
@@ -443,6 +468,7 @@ def load_description(name_or_path: str) -> Robot:
         missing = Problem(
             'description', f'no file {str(path)!r} and no bundled description of that name '
             f"(bundled: {', '.join(bundled) or 'none found'})"
+            + did_you_mean(name_or_path, bundled)
         )
         raise DescriptionError([missing], name_or_path, located=False)
     try:

@@ -24,7 +24,10 @@ to ``tip_link``. Its moving joints become the model's joints, in order from the 
 
 A link's ``<inertial>`` gives ``com = origin.xyz`` and the inertia in link axes
 ``I_link = R(origin.rpy) I R(origin.rpy)^T``. A used link without ``<inertial>`` is massless;
-one :class:`UrdfWarning` (``warnings.warn``) per conversion names all such links. ``<visual>``,
+one :class:`UrdfWarning` (``warnings.warn``) per conversion names all such links; the node logs
+it through its logger (``ros/robot_source.py``), ``urdf_to_yaml`` prints it on stderr. A
+``base_link`` or ``tip_link`` that is no link gets a "did you mean" (or, for a joint's name, that
+joint's child link). ``<visual>``,
 ``<collision>``, ``<limit>``, ``<dynamics>``, transmissions and plugins are ignored.
 
 The XML is untrusted: :mod:`manip_kinematics.model.urdf_tree` parses it with expat, refuses any
@@ -46,6 +49,7 @@ from manip_kinematics.errors import DescriptionError, MAX_PROBLEMS, Problem
 from manip_kinematics.model.bounded_input import InputError, quote, read_bounded, URDF_BYTES
 from manip_kinematics.model.description import (
     combine_bodies,
+    did_you_mean,
     inertia_problem,
     INERTIA_TOLERANCE,
     JointType,
@@ -84,7 +88,7 @@ def _chain_path(tree: UrdfTree, base_link: str, tip_link: str, source: str) -> l
     """Return the joints from ``base_link`` down to ``tip_link``, base first."""
     selected = (('base_link', base_link), ('tip_link', tip_link))
     unknown = [
-        Problem('', f'{role} {name!r} is not a link of the URDF')
+        Problem('', f'{role} {name!r} is not a link of the URDF' + _link_hint(tree, name))
         for role, name in selected
         if name not in tree.links
     ]
@@ -108,6 +112,18 @@ def _chain_path(tree: UrdfTree, base_link: str, tip_link: str, source: str) -> l
         link = joint.parent
         seen.add(link)
     return path[::-1]
+
+
+def _link_hint(tree: UrdfTree, name: str) -> str:
+    """
+    Return what ``name``, not a link of ``tree``, may have meant.
+
+    The joint of that name's child link, or the closest link names (:func:`did_you_mean`).
+    """
+    joint = tree.joints.get(name)
+    if joint is not None:
+        return f' but a joint; its child link is {joint.child!r}'
+    return did_you_mean(name, tree.links)
 
 
 def _is_below(tree: UrdfTree, lower: str, upper: str) -> bool:

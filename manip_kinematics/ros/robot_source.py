@@ -7,7 +7,8 @@ or bundled name (``description``), a URDF file (``urdf_path``), a URDF string
 (``robot_description_topic``, as robot_state_publisher latches it). Every problem is a
 :class:`~manip_kinematics.errors.Problem` whose path starts with the parameter that named the
 source (:meth:`DescriptionError.named <manip_kinematics.errors.DescriptionError.named>`).
-:class:`PayloadParameters` declares the ``payload.*`` parameters with the robot's payload as
+A URDF's warnings (:class:`~manip_kinematics.model.urdf.UrdfWarning`) go to the node's logger, so
+to /rosout, not to Python's ``warnings``. :class:`PayloadParameters` declares the ``payload.*`` parameters with the robot's payload as
 their defaults, and checks a change before it takes effect.
 """
 
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from typing import Any
+import warnings
 
 from manip_kinematics.errors import DescriptionError, Problem
 from manip_kinematics.model.description import load_description, RigidBody, Robot
@@ -69,6 +71,13 @@ def _urdf_loader() -> Any:
     from manip_kinematics.model.urdf import robot_from_urdf
 
     return robot_from_urdf
+
+
+def _urdf_warning() -> Any:
+    """Return ``urdf.UrdfWarning``, imported on use."""
+    from manip_kinematics.model.urdf import UrdfWarning
+
+    return UrdfWarning
 
 
 def _urdf_reader() -> Any:
@@ -130,14 +139,33 @@ class RobotSource:
     def from_urdf(self, text: str | bytes, where: str) -> Robot:
         """Return the robot of the URDF ``text`` (from ``where``) by the source parameters."""
         s = self.values
-        robot: Robot = _urdf_loader()(
-            text, s['base_link'], s['tip_link'], tuple(s['tip_offset']), s['off_chain_links'],
-            source=where, gripper_frame=s['gripper_frame'],
-        )
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter('always', _urdf_warning())
+            try:
+                robot: Robot = _urdf_loader()(
+                    text, s['base_link'], s['tip_link'], tuple(s['tip_offset']),
+                    s['off_chain_links'], source=where, gripper_frame=s['gripper_frame'],
+                )
+            finally:
+                self._log_warnings(caught)
         if robot.gripper.name != s['tip_link']:
             self._node.get_logger().info(gripper_frame_hint(
                 self._frame_prefix, s['tip_link'], robot.gripper.name, s['tip_offset']))
         return robot
+
+    def _log_warnings(self, caught: list[warnings.WarningMessage]) -> None:
+        """
+        Log the URDF's warnings (``UrdfWarning``) through the node's logger, so /rosout has them.
+
+        Any other warning raised while loading goes back to Python's warnings, as it came.
+        """
+        urdf_warning = _urdf_warning()
+        for warning in caught:
+            if issubclass(warning.category, urdf_warning):
+                self._node.get_logger().warning(str(warning.message))
+            else:
+                warnings.warn_explicit(warning.message, warning.category, warning.filename,
+                                       warning.lineno, source=warning.source)
 
     def subscribe(self, start: Callable[[Robot], None],
                   fault: Callable[[str, str], None]) -> None:

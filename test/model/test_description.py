@@ -17,6 +17,7 @@ from manip_kinematics.method.kinematics import forward_kinematics
 from manip_kinematics.method.outputs import compute_outputs
 from manip_kinematics.model.description import (
     bundled_descriptions,
+    did_you_mean,
     inertia_problem,
     JointType,
     load_description,
@@ -520,6 +521,21 @@ def test_unknown_bundled_name_lists_bundled_names() -> None:
     with pytest.raises(DescriptionError, match='no bundled description of that name') as info:
         load_description('scara_4dof')
     assert all(name in info.value.problems[0] for name in EXPECTED_BUNDLED)
+
+
+def test_a_misspelt_bundled_name_gets_a_suggestion() -> None:
+    with pytest.raises(DescriptionError, match=r"\(did you mean 'ur5e'\?\)$"):
+        load_description('ur5')
+
+
+def test_did_you_mean_offers_the_closest_names_best_first_and_nothing_when_none_is_close() -> None:
+    known = ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint']
+    assert did_you_mean('elbow', known) == " (did you mean 'elbow_joint'?)"
+    assert did_you_mean('shoulder_pan', known).startswith(" (did you mean 'shoulder_pan_joint'")
+    assert did_you_mean('shoulder_lift_jiont', known).startswith(
+        " (did you mean 'shoulder_lift_joint'")
+    assert did_you_mean('wrist', known) == ''
+    assert did_you_mean('x', []) == ''
 
 
 def test_invalid_yaml_syntax_names_the_file(tmp_path: Path) -> None:

@@ -294,6 +294,21 @@ def test_urdf_rejects_bad_chain_selection(base, tip, pattern):
 
 
 @pytest.mark.parametrize(
+    ('base', 'tip', 'pattern'),
+    [
+        ('base', 'lnk3', r"tip_link 'lnk3' is not a link of the URDF \(did you mean 'link3'"),
+        ('bsae', 'tool', r"base_link 'bsae' is not a link of the URDF \(did you mean 'base'\?\)"),
+        ('base', 'tool_joint',
+         r"tip_link 'tool_joint' is not a link of the URDF but a joint; its child link is 'tool'"),
+        ('base', 'gripper', r"tip_link 'gripper' is not a link of the URDF$"),
+    ],
+)
+def test_a_misspelt_link_or_a_joint_name_gets_a_suggestion(base, tip, pattern):
+    with pytest.raises(DescriptionError, match=pattern):
+        features(base_link=base, tip_link=tip, off_chain_links='ignore')
+
+
+@pytest.mark.parametrize(
     'offset', [(0, 0, 0), (0, 0, 0, 0, 0, float('nan')), ('a', 0, 0, 0, 0, 0)]
 )
 def test_urdf_rejects_bad_tip_offset(offset):
