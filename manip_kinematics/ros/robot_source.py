@@ -8,8 +8,9 @@ or bundled name (``description``), a URDF file (``urdf_path``), a URDF string
 :class:`~manip_kinematics.errors.Problem` whose path starts with the parameter that named the
 source (:meth:`DescriptionError.named <manip_kinematics.errors.DescriptionError.named>`).
 A URDF's warnings (:class:`~manip_kinematics.model.urdf.UrdfWarning`) go to the node's logger, so
-to /rosout, not to Python's ``warnings``. :class:`PayloadParameters` declares the ``payload.*`` parameters with the robot's payload as
-their defaults, and checks a change before it takes effect.
+to /rosout, not to Python's ``warnings``. :class:`PayloadParameters` declares the ``payload.*``
+parameters with the robot's payload as their defaults, and checks a change before it takes
+effect.
 """
 
 from __future__ import annotations
