@@ -71,7 +71,8 @@ ARGUMENTS = (
     ('base_link', '', 'URDF: first link of the chain (required with a URDF source).'),
     ('tip_link', '', 'URDF: last link of the chain; its origin (+ tip_offset) is M.'),
     ('tip_offset', '[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]',
-     'URDF: gripper frame in the tip link, [x, y, z, roll, pitch, yaw], all with a decimal point.'),
+     'URDF: gripper frame in the tip link, [x, y, z, roll, pitch, yaw], each with a decimal '
+     'point.'),
     ('off_chain_links', 'error', 'URDF: links off the chain on moving joints: error|ignore|lump.'),
     ('namespace', '', "Namespace of every node started here ('' = none)."),
     ('use_sim_time', 'false', 'Use /clock time in every node started here.'),

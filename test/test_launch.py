@@ -264,7 +264,7 @@ class Built:
 
 @pytest.fixture
 def build(monkeypatch) -> Iterator[Any]:
-    """Return ``build(**arguments)``: the file's launch description for those values."""
+    """Return a builder: keyword arguments (launch argument values) to the built description."""
     jazzy = JazzyLaunch(ROOT)
     with monkeypatch.context() as patch:  # the stand-ins only while the file imports them
         for name, stand_in in jazzy.modules().items():
