@@ -29,12 +29,12 @@ outputs:
     angular: [-0.004244232100062169, 0.0, -0.05984969919624322]
   gripper/twist_stamped:
     type: geometry_msgs/msg/TwistStamped
-    frame_id: base
+    frame_id: gripper_base_axes
     linear: [-0.18768805289649296, 0.0769719029133718, 0.030493096546962424]
     angular: [-0.09588510772084058, 0.1755165123780745, 0.3]
   gripper/accel_stamped:
     type: geometry_msgs/msg/AccelStamped
-    frame_id: base
+    frame_id: gripper_base_axes
     linear: [-0.046926949534686915, -0.11301917578371543, -0.05367032577423187]
     angular: [-0.052654953713422326, -0.028765532316252156, 4.336808689942018e-18]
   gripper/twist_local_stamped:

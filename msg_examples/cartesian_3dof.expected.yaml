@@ -29,12 +29,12 @@ outputs:
     angular: [0.0, 0.0, 0.0]
   gripper/twist_stamped:
     type: geometry_msgs/msg/TwistStamped
-    frame_id: base
+    frame_id: gripper_base_axes
     linear: [0.1, -0.2, -0.15]
     angular: [0.0, 0.0, 0.0]
   gripper/accel_stamped:
     type: geometry_msgs/msg/AccelStamped
-    frame_id: base
+    frame_id: gripper_base_axes
     linear: [0.0, 0.0, 0.0]
     angular: [0.0, 0.0, 0.0]
   gripper/twist_local_stamped:

@@ -29,12 +29,12 @@ outputs:
     angular: [0.0, 0.0, 0.0]
   gripper/twist_stamped:
     type: geometry_msgs/msg/TwistStamped
-    frame_id: base
+    frame_id: gripper_base_axes
     linear: [0.3071697305239065, 0.02338282809821482, 0.1]
     angular: [0.0, 0.0, -0.4]
   gripper/accel_stamped:
     type: geometry_msgs/msg/AccelStamped
-    frame_id: base
+    frame_id: gripper_base_axes
     linear: [0.07377489996305503, -0.19935211093801147, 0.0]
     angular: [0.0, 0.0, 0.0]
   gripper/twist_local_stamped:

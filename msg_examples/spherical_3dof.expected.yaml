@@ -29,12 +29,12 @@ outputs:
     angular: [0.1045060064020748, 0.0, 0.10760341363492841]
   gripper/twist_stamped:
     type: geometry_msgs/msg/TwistStamped
-    frame_id: base
+    frame_id: gripper_base_axes
     linear: [-0.06716743046450432, 0.20525307126473086, 0.26846543823134716]
     angular: [0.11682550269259512, -0.2763182982008655, 0.5]
   gripper/accel_stamped:
     type: geometry_msgs/msg/AccelStamped
-    frame_id: base
+    frame_id: gripper_base_axes
     linear: [-0.21882823961626227, -0.0729069195867607, 0.048460568603195794]
     angular: [0.13815914910043275, 0.05841275134629757, 0.0]
   gripper/twist_local_stamped:

@@ -29,12 +29,12 @@ outputs:
     angular: [0.7857189690862557, 0.380550487930439, -0.32799211345280066]
   gripper/twist_stamped:
     type: geometry_msgs/msg/TwistStamped
-    frame_id: base
+    frame_id: tool0_base_axes
     linear: [0.23443044435259283, -0.02147090789031017, -0.021334971616877103]
     angular: [0.8956721297700064, -0.43129159619588964, -0.41034700674810154]
   gripper/accel_stamped:
     type: geometry_msgs/msg/AccelStamped
-    frame_id: base
+    frame_id: tool0_base_axes
     linear: [0.02049946904685617, 0.09077212845335396, 0.045785355205360326]
     angular: [0.3499057017644502, 0.7223408865110965, 0.4749120363608287]
   gripper/twist_local_stamped:

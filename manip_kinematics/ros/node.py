@@ -10,9 +10,10 @@ the stream and the computer (or, for a steady input, to the compiled
 :mod:`~manip_kinematics.compiled.fast_path` in one call), and publishes the topics of
 :func:`~manip_kinematics.method.outputs.output_topics` (minus those the ``publish_*`` flags switch
 off) with the input's stamp, serialized. ``/diagnostics`` comes on a steady timer
-(:mod:`~manip_kinematics.ros.diagnostics`). A backlog (inputs queued behind the one being handled)
-is taken in the same callback: up to ``BACKLOG_BATCH - 1`` more inputs through the stream in order,
-their samples in one computer call, published in order. ``main()`` runs it
+(:mod:`~manip_kinematics.ros.diagnostics`). The frames the outputs name that no link of the URDF
+is go on TF (:mod:`~manip_kinematics.ros.tf`). A backlog (inputs queued behind the one being
+handled) is taken in the same callback: up to ``BACKLOG_BATCH - 1`` more inputs through the stream
+in order, their samples in one computer call, published in order. ``main()`` runs it
 (:mod:`~manip_kinematics.ros.runner`). Stamps are integer nanoseconds from the input bytes to the
 outputs, so an output's stamp is exactly its input's; the zero-stamp rule is the stream's.
 """
@@ -56,14 +57,20 @@ from manip_kinematics.ros.params import (
     stream_specs,
 )
 from manip_kinematics.ros.qos_events import publisher_events, subscription_events, WARN_THROTTLE_S
-from manip_kinematics.ros.robot_source import PayloadParameters, RobotSource, topic_problem
+from manip_kinematics.ros.robot_source import (
+    gripper_frame_hint,
+    PayloadParameters,
+    RobotSource,
+    topic_problem,
+)
 from manip_kinematics.ros.runner import run_node
+from manip_kinematics.ros.tf import FramePublisher, StaticFrame, tf_message_type
 from manip_kinematics.stream.estimation import CausalSavitzkyGolay
 from manip_kinematics.stream.joint_stream import Fit, JointStream, StreamConfig, StreamStats
 from manip_kinematics.wire import output_table
 from manip_kinematics.wire import output_table as contract
 from manip_kinematics.wire.cdr import TemplateError
-from manip_kinematics.wire.output_table import output_topics, Topic
+from manip_kinematics.wire.output_table import introduced_frames, output_topics, Topic
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.node import Node
@@ -168,6 +175,7 @@ class KinematicsNode(Node):
         self._robot: Robot | None = None
         self._messages: OutputMessages | None = None
         self._live: LivePath | None = None  # the path of one input, once the robot is known
+        self._frames: FramePublisher | None = None  # the node's own frames on TF
         self._counts = NodeCounters(dict.fromkeys(NODE_FAULTS, 0))
         self._reporter = Reporter(time.perf_counter())
 
@@ -205,6 +213,7 @@ class KinematicsNode(Node):
         live.subscription = self.create_subscription(
             JointState, contract.INPUT_TOPIC, live.on_joint_state, qos,
             event_callbacks=subscription_events(self, contract.INPUT_TOPIC), raw=True)
+        self._frames = self._frame_publisher(robot, topics, qos)
         self.get_logger().info(
             f"{robot.name}: {robot.dof} joints ({', '.join(robot.joint_names)}); {len(topics)} "
             f'output topics; listening on {self.resolve_topic_name(contract.INPUT_TOPIC)} '
@@ -212,6 +221,41 @@ class KinematicsNode(Node):
         for name, token in renamed(robot.joint_names):
             self.get_logger().info(f'joint {name!r} is not a topic-name token: its reactions go '
                                    f'to {contract.REACTIONS_PREFIX}{token}')
+
+    def _frame_publisher(self, robot: Robot, topics: list[Topic], qos: QoSProfile
+                         ) -> FramePublisher | None:
+        """
+        Publish on TF the frames the outputs name that robot_state_publisher does not.
+
+        ``None`` when there are none, or without tf2_msgs (then a warning names them).
+        """
+        prefix = self._settings['frame_prefix']
+        frames = introduced_frames(topics, robot, prefix)
+        static = self._source.static_frames
+        if not frames and not static:
+            return None
+        message = tf_message_type()
+        if message is None:
+            names = [f.name for f in frames] + [prefix + f.child for f in static]
+            self.get_logger().warning(
+                f"tf2_msgs is not installed: the frames {', '.join(names)} are not published on "
+                'TF, so RViz cannot draw the outputs in them (apt install ros-jazzy-tf2-msgs)')
+            for frame in static:
+                self.get_logger().info(gripper_frame_hint(prefix, frame.parent, frame.child,
+                                                          frame.offset))
+            return None
+        return FramePublisher(self, robot, frames, static, prefix, message,
+                              contract.INPUT_TOPIC, qos, self._receive_time_ns)
+
+    @property
+    def static_frames(self) -> list[StaticFrame]:
+        """Return the robot's frames that no URDF link is (the gripper with a tip offset)."""
+        return list(self._source.static_frames)
+
+    @property
+    def frame_publisher(self) -> FramePublisher | None:
+        """Return what publishes the node's own frames on TF (``None``: none, or no tf2_msgs)."""
+        return self._frames
 
     def _make_computer(self, robot: Robot) -> kernel.Computer:
         """Return the outputs' computer for ``robot`` and the payload (``compute_path``)."""

@@ -29,6 +29,7 @@ from manip_kinematics.model.payload import (
 )
 from manip_kinematics.ros.params import declare, ParameterError, payload_specs
 from manip_kinematics.ros.qos_events import subscription_events
+from manip_kinematics.ros.tf import StaticFrame
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -42,8 +43,9 @@ def gripper_frame_hint(prefix: str, tip_link: str, gripper: str, offset: Sequenc
     """
     Tell a user whose gripper frame is not a link of the URDF how to put it into the TF tree.
 
-    The command is tf2_ros's on Jazzy: ``--x ... --yaw`` in the URDF's fixed-axis
-    roll-pitch-yaw, ``--frame-id``, ``--child-frame-id``.
+    For a node that cannot publish it itself (no tf2_msgs). The command is tf2_ros's on Jazzy:
+    ``--x ... --yaw`` in the URDF's fixed-axis roll-pitch-yaw, ``--frame-id``,
+    ``--child-frame-id``.
     """
     axes = ('x', 'y', 'z', 'roll', 'pitch', 'yaw')
     values = ' '.join(f'--{axis} {float(v):g}' for axis, v in zip(axes, offset))
@@ -103,6 +105,9 @@ class RobotSource:
         self._frame_prefix = frame_prefix
         self._text: str | None = None
         self._started = False
+        #: Frames of the robot that no link of its URDF is (the gripper with a tip offset),
+        #: which the node publishes on /tf_static (:mod:`~manip_kinematics.ros.tf`).
+        self.static_frames: list[StaticFrame] = []
 
     def load(self) -> Robot | None:
         """Return the robot from the configured source; ``None`` when it comes from a topic."""
@@ -149,9 +154,10 @@ class RobotSource:
                 )
             finally:
                 self._log_warnings(caught)
-        if robot.gripper.name != s['tip_link']:
-            self._node.get_logger().info(gripper_frame_hint(
-                self._frame_prefix, s['tip_link'], robot.gripper.name, s['tip_offset']))
+        self.static_frames = []
+        if robot.gripper.name != s['tip_link']:  # a frame of its own: the node publishes it
+            self.static_frames = [StaticFrame(s['tip_link'], robot.gripper.name,
+                                              tuple(float(v) for v in s['tip_offset']))]
         return robot
 
     def _log_warnings(self, caught: list[warnings.WarningMessage]) -> None:

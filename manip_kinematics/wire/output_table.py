@@ -141,13 +141,36 @@ SOURCES: dict[str, Source] = {
 
 
 class Frame(Enum):
-    """The ``frame_id`` of a row's header (every frame id gets ``frame_prefix`` in front)."""
+    """
+    The ``frame_id`` of a row's header (every frame id gets ``frame_prefix`` in front).
+
+    Each is a frame whose origin is the point the row's numbers refer to and whose axes are the
+    axes they are in (:data:`FRAME_MEANINGS`), so RViz, which draws a TwistStamped, AccelStamped or
+    WrenchStamped at the origin of its frame and in its axes, draws it where it acts. The node
+    publishes on TF the frames it introduces (:func:`introduced_frames`): those with base axes at
+    a moving point, and a gripper frame that is no link of the URDF.
+    """
 
     NONE = 'none'  # a type without a header
-    BASE = 'base'  # the robot's base frame
-    GRIPPER = 'gripper'  # the gripper frame
-    LINK = 'link'  # the link the row's joint moves (a per-joint row)
-    WRENCH = 'wrench'  # LINK or BASE, as the wrench_frame parameter says
+    BASE = 'base'  # the robot's base frame (a JointState's: its numbers refer to no point)
+    GRIPPER = 'gripper'  # the gripper frame: origin M, gripper axes
+    GRIPPER_BASE_AXES = 'gripper_base_axes'  # origin M, base axes: <gripper>_base_axes
+    LINK = 'link'  # the frame of the link the row's joint moves: origin O_i, link i axes
+    LINK_BASE_AXES = 'link_base_axes'  # origin O_i, base axes: <link>_base_axes
+    WRENCH = 'wrench'  # LINK or LINK_BASE_AXES, as the wrench_frame parameter says
+
+
+BASE_AXES_SUFFIX = '_base_axes'
+"""Appended to the gripper's or a link's name for the frame at its origin with base axes."""
+
+FRAME_MEANINGS: dict[Frame, tuple[str, str]] = {
+    Frame.BASE: ('none (joint values)', 'base'),
+    Frame.GRIPPER: ('M, the gripper centre', 'gripper'),
+    Frame.GRIPPER_BASE_AXES: ('M, the gripper centre', 'base'),
+    Frame.LINK: ('O_i, the origin of joint i', 'link i'),
+    Frame.LINK_BASE_AXES: ('O_i, the origin of joint i', 'base'),
+}
+"""The point a frame's origin is, and the axes it has (docs/frames.md)."""
 
 
 @dataclass(frozen=True)
@@ -219,6 +242,7 @@ EFFORT_RESIDUAL = Gate('publish_effort_residual', True,
                        'efforts) for inputs with a finite effort for every joint.')
 
 _NONE, _BASE, _GRIPPER, _WRENCH = Frame.NONE, Frame.BASE, Frame.GRIPPER, Frame.WRENCH
+_AT_M = Frame.GRIPPER_BASE_AXES
 _TW, _AC, _TWS, _ACS = TWIST_TYPE, ACCEL_TYPE, TWIST_STAMPED_TYPE, ACCEL_STAMPED_TYPE
 
 TABLE: tuple[Output, ...] = (
@@ -228,8 +252,8 @@ TABLE: tuple[Output, ...] = (
     Output(TWIST_LOCAL_TOPIC, _TW, _NONE, ('velocity_local', 'omega_local'), (UNSTAMPED, LOCAL)),
     Output(ACCEL_LOCAL_TOPIC, _AC, _NONE, ('acceleration_local', 'epsilon_local'),
            (UNSTAMPED, LOCAL)),
-    Output(TWIST_STAMPED_TOPIC, _TWS, _BASE, ('velocity', 'omega'), (STAMPED,)),
-    Output(ACCEL_STAMPED_TOPIC, _ACS, _BASE, ('acceleration', 'epsilon'), (STAMPED,)),
+    Output(TWIST_STAMPED_TOPIC, _TWS, _AT_M, ('velocity', 'omega'), (STAMPED,)),
+    Output(ACCEL_STAMPED_TOPIC, _ACS, _AT_M, ('acceleration', 'epsilon'), (STAMPED,)),
     Output(TWIST_LOCAL_STAMPED_TOPIC, _TWS, _GRIPPER, ('velocity_local', 'omega_local'),
            (STAMPED, LOCAL)),
     Output(ACCEL_LOCAL_STAMPED_TOPIC, _ACS, _GRIPPER, ('acceleration_local', 'epsilon_local'),
@@ -262,7 +286,7 @@ def table_problems(table: Iterable[Output]) -> list[str]:
         if shape.header == (row.frame is Frame.NONE):
             problems.append(where + f'frame {row.frame.value} for a type with'
                             + ('' if shape.header else 'out') + ' a header')
-        if row.frame in (Frame.LINK, Frame.WRENCH) and not row.per_joint:
+        if row.frame in (Frame.LINK, Frame.LINK_BASE_AXES, Frame.WRENCH) and not row.per_joint:
             problems.append(where + f'frame {row.frame.value} needs a per-joint topic ({JOINT})')
         if len(row.value) != len(shape.fields):
             problems.append(where + f'{len(row.value)} values for the {len(shape.fields)} '
@@ -309,6 +333,7 @@ class Topic:
     frame_id: str | None
     row: Output | None = None
     joint: int = -1
+    frame: Frame = Frame.NONE  # what frame_id is (WRENCH resolved by wrench_frame)
 
 
 def topics_of(
@@ -319,24 +344,62 @@ def topics_of(
     Return the topics of ``rows`` for ``robot``, in row order, a per-joint row joint by joint.
 
     Frame ids are ``frame_prefix + name`` (a plain concatenation, as robot_state_publisher's
-    ``frame_prefix``): the base frame, the gripper frame, or the link a joint moves (the base
-    frame instead for :attr:`Frame.WRENCH` with ``wrench_frame`` base).
+    ``frame_prefix``): the base frame, the gripper frame, the link a joint moves, or one of these
+    with :data:`BASE_AXES_SUFFIX` for the frame at its origin with base axes
+    (:class:`Frame`; :attr:`Frame.WRENCH` is the link's frame or its base-axes twin as
+    ``wrench_frame`` says).
     """
     base, gripper = frame_prefix + robot.base_frame, frame_prefix + robot.gripper.name
+    names = {Frame.NONE: None, Frame.BASE: base, Frame.GRIPPER: gripper,
+             Frame.GRIPPER_BASE_AXES: gripper + BASE_AXES_SUFFIX}
+    wrench = Frame.LINK if wrench_frame is WrenchFrame.LINK else Frame.LINK_BASE_AXES
     tokens = topic_tokens(robot.joint_names)
     topics = []
     for row in rows:
         if not row.per_joint:
-            frame = {Frame.NONE: None, Frame.BASE: base, Frame.GRIPPER: gripper}[row.frame]
-            topics.append(Topic(row.topic, row.type, frame, row))
+            topics.append(Topic(row.topic, row.type, names[row.frame], row, frame=row.frame))
             continue
         for j, (joint, token) in enumerate(zip(robot.joints, tokens)):
             link = frame_prefix + joint.link.name
-            frame = {Frame.NONE: None, Frame.BASE: base, Frame.GRIPPER: gripper,
-                     Frame.LINK: link,
-                     Frame.WRENCH: link if wrench_frame is WrenchFrame.LINK else base}[row.frame]
-            topics.append(Topic(row.topic.replace(JOINT, token), row.type, frame, row, j))
+            kind = wrench if row.frame is Frame.WRENCH else row.frame
+            frame = {Frame.LINK: link, Frame.LINK_BASE_AXES: link + BASE_AXES_SUFFIX}.get(
+                kind, names.get(kind))
+            topics.append(Topic(row.topic.replace(JOINT, token), row.type, frame, row, j, kind))
     return topics
+
+
+@dataclass(frozen=True)
+class IntroducedFrame:
+    """
+    A frame that only the node knows, to publish on TF: ``name`` in ``parent`` (both prefixed).
+
+    ``frame``: :attr:`Frame.GRIPPER_BASE_AXES` (parent the gripper frame) or
+    :attr:`Frame.LINK_BASE_AXES` (parent the frame of link ``joint``): at the parent's origin,
+    with the base frame's axes, so its rotation in the parent is ``R^T``, ``R`` the parent's
+    rotation in the base frame, which changes with ``q``.
+    """
+
+    name: str
+    parent: str
+    frame: Frame
+    joint: int = -1
+
+
+def introduced_frames(topics: Iterable[Topic], robot: Robot,
+                      frame_prefix: str = '') -> list[IntroducedFrame]:
+    """Return the base-axes frames that ``topics`` name, once each, in topic order."""
+    found: dict[str, IntroducedFrame] = {}
+    for topic in topics:
+        if topic.frame_id is None or topic.frame_id in found:
+            continue
+        if topic.frame is Frame.GRIPPER_BASE_AXES:
+            parent = frame_prefix + robot.gripper.name
+            found[topic.frame_id] = IntroducedFrame(topic.frame_id, parent, topic.frame)
+        elif topic.frame is Frame.LINK_BASE_AXES:
+            parent = frame_prefix + robot.joints[topic.joint].link.name
+            found[topic.frame_id] = IntroducedFrame(topic.frame_id, parent, topic.frame,
+                                                    topic.joint)
+    return list(found.values())
 
 
 def output_topics(
@@ -346,13 +409,14 @@ def output_topics(
     """
     Return every topic the node publishes for each sample, in publication order.
 
-    Stamped gripper twins carry the base frame (``*_stamped``) or the gripper frame
-    (``*_local_stamped``). ``reactions/<joint>`` carries the frame of the link that joint moves,
-    or the base frame when ``wrench_frame`` is ``BASE``; ``<joint>`` is the joint's topic-name
-    token (:func:`~manip_kinematics.model.names.topic_tokens`: the name itself when it is a valid
-    token). ``joint_efforts`` carries the base frame. Every frame id is ``frame_prefix + name``,
-    a plain concatenation with no separator added, as robot_state_publisher prefixes each frame
-    it publishes (``frame_prefix`` parameter).
+    Stamped gripper twins carry the frame at M with base axes (``*_stamped``:
+    ``<gripper>_base_axes``) or the gripper frame (``*_local_stamped``). ``reactions/<joint>``
+    carries the frame of the link that joint moves (origin O_i), or the frame at O_i with base
+    axes (``<link>_base_axes``) when ``wrench_frame`` is ``BASE``; ``<joint>`` is the joint's
+    topic-name token (:func:`~manip_kinematics.model.names.topic_tokens`: the name itself when it
+    is a valid token). ``joint_efforts`` carries the base frame. Every frame id is
+    ``frame_prefix + name``, a plain concatenation with no separator added, as
+    robot_state_publisher prefixes each frame it publishes (``frame_prefix`` parameter).
     """
     return topics_of([r for r in table if not r.estimate], robot, wrench_frame, frame_prefix)
 

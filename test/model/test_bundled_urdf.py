@@ -35,7 +35,7 @@ from manip_kinematics.model.description import (
 from manip_kinematics.model.transforms import rpy_matrix
 from manip_kinematics.model.urdf import robot_from_urdf_file, UrdfWarning
 from manip_kinematics.ros.demo import MotionLaw
-from manip_kinematics.wire.output_table import output_topics
+from manip_kinematics.wire.output_table import introduced_frames, output_topics
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -329,18 +329,21 @@ def test_urdf_and_yaml_give_the_same_outputs(name):
 @pytest.mark.parametrize('name', BUNDLED)
 @pytest.mark.parametrize('wrench_frame', list(WrenchFrame))
 @pytest.mark.parametrize('prefix', ['', 'arm1/'])
-def test_every_frame_id_published_for_the_yaml_is_a_link_of_its_urdf(name, wrench_frame, prefix):
+def test_every_frame_id_published_for_the_yaml_is_on_tf(name, wrench_frame, prefix):
     """
-    Every frame_id published for the YAML is a link of its URDF.
+    Every frame_id published for the YAML is a link of its URDF or a frame the node publishes.
 
     robot_state_publisher publishes each link of the URDF as ``frame_prefix + name``
-    (src/robot_state_publisher.cpp: ``frame_prefix + seg.root`` / ``+ seg.tip``).
+    (src/robot_state_publisher.cpp: ``frame_prefix + seg.root`` / ``+ seg.tip``); the node
+    publishes the base-axes frames it introduces (``output_table.introduced_frames``).
     """
     robot = load_description(name)
     published = {
         t.frame_id for t in output_topics(robot, wrench_frame, prefix) if t.frame_id is not None
     }
     tf_frames = {prefix + link for link in urdf_link_names(urdf_path(name))}
+    topics = output_topics(robot, wrench_frame, prefix)
+    tf_frames |= {f.name for f in introduced_frames(topics, robot, prefix)}  # the node's own
     assert published <= tf_frames, published - tf_frames
     # The node on the URDF itself (tip_link = the gripper link) publishes the same frame ids.
     loaded = urdf_robot(name, robot)

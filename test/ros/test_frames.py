@@ -20,7 +20,7 @@ from manip_kinematics.model.urdf import GRIPPER_SUFFIX, robot_from_urdf, robot_f
 from manip_kinematics.ros.messages import MESSAGE_TYPES
 from manip_kinematics.ros.params import ParameterError
 from manip_kinematics.ros.robot_source import gripper_frame_hint
-from manip_kinematics.wire.output_table import output_topics
+from manip_kinematics.wire.output_table import BASE_AXES_SUFFIX, introduced_frames, output_topics
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
@@ -80,7 +80,9 @@ def test_node_publishes_prefixed_frame_ids_on_every_stamped_topic(ros, serialize
     assert wait_for_outputs(ros, node, collector)
     tf_frames = {
         prefix + link for link in links_of(UR5E_URDF)
-    }  # what robot_state_publisher publishes
+    }  # what robot_state_publisher publishes, and the node (test_tf.py)
+    tf_frames |= {f.name for f in introduced_frames(output_topics(robot, WrenchFrame.LINK, prefix),
+                                                    robot, prefix)}
     for topic in topics:
         received = {m.header.frame_id for m in collector.messages[topic.name]}
         assert received == {prefix + topic.frame_id}, topic.name
@@ -180,15 +182,19 @@ def test_node_with_urdf_and_offset_publishes_its_own_gripper_frame(ros):
         frame_prefix='arm1/',
     )
     frames = {t.name: t.frame_id for t in node.published_topics}
-    assert frames['gripper/twist_local_stamped'] == 'arm1/tool0' + GRIPPER_SUFFIX
-    assert frames['gripper/twist_stamped'] == 'arm1/base'
+    gripper = 'arm1/tool0' + GRIPPER_SUFFIX
+    assert frames['gripper/twist_local_stamped'] == gripper
+    assert frames['gripper/twist_stamped'] == gripper + BASE_AXES_SUFFIX  # at M, base axes
     assert frames['reactions/wrist_3_joint'] == 'arm1/wrist_3_link'
     tf_frames = {'arm1/' + link for link in links_of(UR5E_URDF)}
-    assert {f for f in frames.values() if f} - tf_frames == {'arm1/tool0' + GRIPPER_SUFFIX}
+    assert {f for f in frames.values() if f} - tf_frames == {gripper, gripper + BASE_AXES_SUFFIX}
+    # the node publishes both (test_tf.py): the gripper frame fixed in the tip link
+    assert [(f.parent, f.child) for f in node.static_frames] == [
+        ('tool0', 'tool0' + GRIPPER_SUFFIX)]
 
 
 @pytest.mark.parametrize('wrench_frame', ['link', 'base'])
-def test_node_with_urdf_and_no_offset_publishes_only_link_names(ros, wrench_frame):
+def test_node_with_urdf_and_no_offset_names_links_and_their_base_axes_twins(ros, wrench_frame):
     node = ros.kinematics_node(
         urdf_path=str(UR5E_URDF),
         base_link='base',
@@ -197,8 +203,12 @@ def test_node_with_urdf_and_no_offset_publishes_only_link_names(ros, wrench_fram
         frame_prefix='arm1/',
     )
     frames = {t.frame_id for t in node.published_topics if t.frame_id}
-    assert frames <= {'arm1/' + link for link in links_of(UR5E_URDF)}
+    links = {'arm1/' + link for link in links_of(UR5E_URDF)}
+    twins = {link + BASE_AXES_SUFFIX for link in links}  # at a link's origin, base axes
+    assert frames <= links | twins
     assert 'arm1/tool0' in frames and 'arm1/base' in frames
+    assert ('arm1/wrist_3_link' + BASE_AXES_SUFFIX in frames) is (wrench_frame == 'base')
+    assert node.static_frames == []  # no frame of its own to publish
 
 
 def test_node_refuses_a_gripper_frame_that_is_a_link_when_offset(ros):

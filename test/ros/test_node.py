@@ -27,6 +27,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from manip_kinematics.method.outputs import WrenchFrame
 from manip_kinematics.model.description import load_description
+from manip_kinematics.ros.diagnostics import JOINT_STATES_TASK, status_name
 from manip_kinematics.ros.node import KinematicsNode
 from manip_kinematics.ros.params import ParameterError
 from manip_kinematics.wire import output_table as contract
@@ -205,17 +206,17 @@ def test_joints_are_matched_by_name_in_any_order_and_extra_joints_ignored(ros):
     assert_outputs_match(collector, robot, expected, last, TOLERANCE)
 
 
-def test_wrench_frame_base_gives_reactions_in_base_axes_with_base_frame_id(ros):
+def test_wrench_frame_base_gives_reactions_in_base_axes_in_the_base_axes_frame_at_the_joint(ros):
     node = ros.kinematics_node(description='angular_3dof', wrench_frame='base')
     robot = node.robot
     collector, expected, last, _ = run_constant_acceleration(
         ros, node, robot, 100.0, wrench_frame='base'
     )
     assert_outputs_match(collector, robot, expected, last, TOLERANCE, wrench_frame='base')
-    for joint in robot.joints:
+    for joint in robot.joints:  # at O_i with base axes (docs/frames.md)
         assert (
             collector.last(contract.REACTIONS_PREFIX + joint.name).header.frame_id
-            == robot.base_frame
+            == joint.link.name + '_base_axes'
         )
 
 
@@ -337,14 +338,14 @@ def diagnostics_of(ros, node, predicate):
     """Return the newest of the node's diagnostic statuses (dicts) where ``predicate`` holds."""
     statuses = []
     peer = ros.node('diagnostics_listener')
-    name = node.get_fully_qualified_name()
+    name = status_name(node.get_fully_qualified_name(), JOINT_STATES_TASK)
     peer.create_subscription(
         DiagnosticArray,
         '/diagnostics',
         lambda m: statuses.extend(
             {'level': s.level, 'message': s.message, **{kv.key: kv.value for kv in s.values}}
             for s in m.status
-            if s.name.startswith(name)
+            if s.name == name
         ),
         10,
     )

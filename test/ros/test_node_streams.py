@@ -27,6 +27,7 @@ from conftest import (
 )
 from diagnostic_msgs.msg import DiagnosticArray
 from manip_kinematics.method.outputs import WrenchFrame
+from manip_kinematics.ros.diagnostics import JOINT_STATES_TASK, status_name
 from manip_kinematics.ros.node import KinematicsNode
 from manip_kinematics.ros.runner import make_executor
 from manip_kinematics.stream.joint_stream import StreamConfig
@@ -143,13 +144,13 @@ class Diagnostics:
 
     def __init__(self, ros, node) -> None:
         self.statuses: list[dict[str, Any]] = []
-        name = node.get_fully_qualified_name()
+        name = status_name(node.get_fully_qualified_name(), JOINT_STATES_TASK)
 
         def take(message: DiagnosticArray) -> None:
             self.statuses.extend(
                 {'level': s.level, 'message': s.message, **{kv.key: kv.value for kv in s.values}}
                 for s in message.status
-                if s.name.startswith(name)
+                if s.name == name
             )
 
         ros.node('diagnostics_listener').create_subscription(

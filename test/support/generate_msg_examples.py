@@ -105,9 +105,10 @@ def topic_entries(
     ``joint_efforts``.
     """
     ref = answers(model, q, qd, qdd)
+    at_m_base_axes = model.gripper_name + '_base_axes'  # docs/frames.md: at M, base axes
     stamped_frames = {
-        contract.TWIST_STAMPED_TOPIC: model.base_frame,
-        contract.ACCEL_STAMPED_TOPIC: model.base_frame,
+        contract.TWIST_STAMPED_TOPIC: at_m_base_axes,
+        contract.ACCEL_STAMPED_TOPIC: at_m_base_axes,
         contract.TWIST_LOCAL_STAMPED_TOPIC: model.gripper_name,
         contract.ACCEL_LOCAL_STAMPED_TOPIC: model.gripper_name,
     }

@@ -1327,12 +1327,14 @@ def test_frame_prefix_is_prepended_to_every_frame_id_of_the_output_bag(
     recorded = read_bag(out / OUTPUT_BAG)
     links = {j: 'robot1/' + joint.link.name for j, joint in zip(robot.joint_names, robot.joints)}
     base = 'robot1/' + robot.base_frame
-    want = {contract.TWIST_STAMPED_TOPIC: base, contract.ACCEL_STAMPED_TOPIC: base,
+    at_m = 'robot1/' + robot.gripper.name + '_base_axes'  # docs/frames.md
+    want = {contract.TWIST_STAMPED_TOPIC: at_m, contract.ACCEL_STAMPED_TOPIC: at_m,
             contract.TWIST_LOCAL_STAMPED_TOPIC: 'robot1/' + robot.gripper.name,
             contract.ACCEL_LOCAL_STAMPED_TOPIC: 'robot1/' + robot.gripper.name,
             contract.EFFORTS_TOPIC: base}
     for joint in robot.joint_names:
-        want[contract.REACTIONS_PREFIX + joint] = links[joint] if wrench_frame == 'link' else base
+        want[contract.REACTIONS_PREFIX + joint] = (
+            links[joint] if wrench_frame == 'link' else links[joint] + '_base_axes')
     for name, frame in want.items():
         entries = recorded['/' + name]
         assert {STORE.deserialize_cdr(e[1], e[2]).header.frame_id for e in entries} == {

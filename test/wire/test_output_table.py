@@ -69,8 +69,8 @@ def test_the_topics_are_the_documented_contract() -> None:
     expected = [
         ('gripper/twist', twist, None), ('gripper/accel', accel, None),
         ('gripper/twist_local', twist, None), ('gripper/accel_local', accel, None),
-        ('gripper/twist_stamped', twist + 'Stamped', 'p/base'),
-        ('gripper/accel_stamped', accel + 'Stamped', 'p/base'),
+        ('gripper/twist_stamped', twist + 'Stamped', 'p/tool0_base_axes'),
+        ('gripper/accel_stamped', accel + 'Stamped', 'p/tool0_base_axes'),
         ('gripper/twist_local_stamped', twist + 'Stamped', 'p/tool0'),
         ('gripper/accel_local_stamped', accel + 'Stamped', 'p/tool0'),
         *((f'reactions/{j}', WRENCH_STAMPED_TYPE, f'p/{link}')
@@ -81,7 +81,7 @@ def test_the_topics_are_the_documented_contract() -> None:
     assert got == expected
     in_base = [t.frame_id for t in output_topics(robot, WrenchFrame.BASE, 'p/')
                if t.name.startswith('reactions/')]
-    assert in_base == ['p/base'] * robot.dof
+    assert in_base == [f'p/{link}_base_axes' for link in links]
     assert [(t.name, t.type, t.frame_id) for t in external_topics(robot, 'p/')] == [
         ('gripper/external_wrench', WRENCH_STAMPED_TYPE, 'p/tool0'),
         ('joint_efforts_residual', 'sensor_msgs/msg/JointState', 'p/base')]
