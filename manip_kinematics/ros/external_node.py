@@ -209,10 +209,9 @@ class ExternalWiring:
 
     def diagnostic_status(self, name: str, hardware_id: str) -> DiagnosticStatus:
         """
-        Return the ``<node>: external loads`` status (``name``: from
-        :func:`~manip_kinematics.ros.diagnostics.status_name`).
+        Return the ``<node>: external loads`` status.
 
-        WARN when the period since the last one had a refused tool wrench, samples without a fresh
+        ``name``: from :func:`~manip_kinematics.ros.diagnostics.status_name`. WARN when the period since the last one had a refused tool wrench, samples without a fresh
         one or an ill-conditioned fit.
         """
         warning, values = self.loads.report()
