@@ -211,8 +211,9 @@ class ExternalWiring:
         """
         Return the ``<node>: external loads`` status.
 
-        ``name``: from :func:`~manip_kinematics.ros.diagnostics.status_name`. WARN when the period since the last one had a refused tool wrench, samples without a fresh
-        one or an ill-conditioned fit.
+        ``name``: from :func:`~manip_kinematics.ros.diagnostics.status_name`. WARN when the period
+        since the last one had a refused tool wrench, samples without a fresh one or an
+        ill-conditioned fit.
         """
         warning, values = self.loads.report()
         values = [('external outputs published', self.published)] + values
