@@ -1,0 +1,231 @@
+"""
+The frames the node publishes on TF, held to the URDF through Pinocchio's own URDF parser.
+
+tf2_msgs has no wheel: the module builds it from its interface definition into a temporary
+folder (``support.tf2_msgs_build``, about 10 s) and puts it on ``sys.path`` for these tests only.
+The TF tree a test resolves is the one RViz would see: robot_state_publisher's part (every URDF
+link's placement at ``q``, computed here by Pinocchio from the URDF file) and what the node
+published on ``/tf`` and ``/tf_static``. Every stamped output's frame then has, in the base
+frame, the origin of the point its numbers refer to and the axes they are in, and its numbers
+rotated into base axes are Pinocchio's.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+from pathlib import Path
+import sys
+from typing import Any
+
+from conftest import ConstantAcceleration, stamp_ns, vector, wait_for_outputs
+from manip_kinematics.ros.messages import MESSAGE_TYPES
+from manip_kinematics.ros.tf import quaternion_xyzw, TF_STATIC_QOS
+from manip_kinematics.wire import output_table as contract
+from manip_kinematics.wire.output_table import BASE_AXES_SUFFIX
+import numpy as np
+import pinocchio as pin
+import pytest
+from rcl_interfaces.msg import Log
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from support.tf2_msgs_build import build_tf2_msgs, BuildError
+
+pytestmark = pytest.mark.ros
+
+ROOT = Path(__file__).resolve().parents[2]
+UR5E_URDF = ROOT / 'urdf' / 'ur5e.urdf'
+PREFIX = 'arm1/'
+OFFSET = (0.01, -0.02, 0.1, 0.3, -0.2, 0.5)  # tip_offset: x y z roll pitch yaw
+JOINTS = ('shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
+          'wrist_2_joint', 'wrist_3_joint')
+MOTION = ([0.3, -1.2, 1.4, -0.8, 1.1, 0.2], [0.2, -0.1, 0.15, 0.1, -0.2, 0.3],
+          [0.5, -0.4, 0.3, 0.6, -0.5, 0.4])
+POSE_TOLERANCE = 1e-9  # m and rotation-matrix entries (float64 transforms, quaternions)
+VELOCITY_TOLERANCE = 1e-7  # m/s: the estimated velocity of a constant acceleration, as node tests
+SAMPLES = 20
+#: /rosout's QoS in rcl (rcl/logging_rosout.c): reliable, transient local, depth 1000.
+ROSOUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+@pytest.fixture(scope='module')
+def tf2_msgs(tmp_path_factory) -> Any:
+    """Build tf2_msgs, import it for this module's tests, and forget it after them."""
+    folder = tmp_path_factory.mktemp('tf2_msgs')
+    try:
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            path = build_tf2_msgs(folder)
+    except BuildError as error:
+        pytest.fail(f'tf2_msgs could not be built: {error}')
+    sys.path.insert(0, str(path))
+    try:
+        from tf2_msgs.msg import TFMessage
+
+        yield TFMessage
+    finally:
+        sys.path.remove(str(path))
+        for name in [m for m in sys.modules if m == 'tf2_msgs' or m.startswith('tf2_msgs.')]:
+            del sys.modules[name]
+
+
+def rotation_of(q: Any) -> np.ndarray:
+    return pin.Quaternion(q.w, q.x, q.y, q.z).toRotationMatrix()
+
+
+def pose_of(transform: Any) -> pin.SE3:
+    t = transform.transform
+    return pin.SE3(rotation_of(t.rotation), np.array(vector(t.translation)))
+
+
+class Tree:
+    """A TF tree: robot_state_publisher's links (Pinocchio at ``q``) and the node's frames."""
+
+    def __init__(self, q: np.ndarray, transforms: list[Any]) -> None:
+        model = pin.buildModelFromUrdf(str(UR5E_URDF))
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, q)
+        self.model, self.data = model, data
+        base = data.oMf[model.getFrameId('base')]
+        self.poses = {PREFIX + f.name: base.actInv(data.oMf[i])
+                      for i, f in enumerate(model.frames) if f.type == pin.FrameType.BODY}
+        self.parents = {t.child_frame_id: (t.header.frame_id, pose_of(t)) for t in transforms}
+
+    def pose(self, frame: str) -> pin.SE3:
+        """Return ``frame``'s pose in the base frame."""
+        if frame in self.poses:
+            return self.poses[frame]
+        assert frame in self.parents, f'{frame} is on no TF'
+        parent, pose = self.parents[frame]
+        return self.pose(parent) * pose
+
+    def joint_origin(self, joint: str) -> pin.SE3:
+        """Return O_i: joint ``joint``'s frame in the base frame."""
+        base = self.data.oMf[self.model.getFrameId('base')]
+        return base.actInv(self.data.oMi[self.model.getJointId(joint)])
+
+
+def tip_offset() -> pin.SE3:
+    return pin.SE3(pin.rpy.rpyToMatrix(*OFFSET[3:]), np.array(OFFSET[:3]))
+
+
+def run(ros, tf_message, wrench_frame: str) -> tuple[Any, dict[str, Any], list[Any], Any]:
+    """Run the node on the UR5e URDF with OFFSET; return it, the outputs, the TF and the motion."""
+    node = ros.kinematics_node(urdf_path=str(UR5E_URDF), base_link='base', tip_link='tool0',
+                               tip_offset=list(OFFSET), frame_prefix=PREFIX,
+                               wrench_frame=wrench_frame)
+    assert node.frame_publisher is not None
+    stamped = [t for t in node.published_topics if t.frame_id is not None]
+    collector = ros.collector([(t.name, MESSAGE_TYPES[t.type]) for t in stamped])
+    listener = ros.node('tf_listener')
+    dynamic: list[Any] = []
+    static: list[Any] = []
+    listener.create_subscription(tf_message, '/tf', dynamic.append,
+                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    listener.create_subscription(tf_message, '/tf_static', static.append, TF_STATIC_QOS)
+    publisher = ros.node('driver').create_publisher(JointState, 'joint_states', 10)
+    assert ros.wait_for(lambda: publisher.get_subscription_count() >= 2 and collector.connected())
+    motion = ConstantAcceleration(*MOTION)
+    messages, last = motion.messages(list(JOINTS), 1000.0, SAMPLES)
+    ros.feed(node, publisher, messages)
+    assert wait_for_outputs(ros, node, collector)
+    assert ros.wait_for(lambda: static and any(
+        stamp_ns(t.header.stamp) == last for m in dynamic for t in m.transforms))
+    at_last = [t for m in dynamic for t in m.transforms if stamp_ns(t.header.stamp) == last]
+    transforms = [t for m in static for t in m.transforms] + at_last
+    outputs = {name: next(m for m in messages_ if stamp_ns(m.header.stamp) == last)
+               for name, messages_ in collector.messages.items()}
+    return node, outputs, transforms, motion.at(last)
+
+
+def test_quaternions_are_pinocchios_up_to_sign():
+    rng = np.random.default_rng(7)
+    rotations = [pin.exp3(rng.normal(size=3) * s) for s in (0.1, 1.0, 3.0) for _ in range(50)]
+    rotations += [np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]),
+                  np.diag([-1.0, -1.0, 1.0])]  # w = 0: x, y or z the largest
+    for rotation in rotations:
+        got = np.array(quaternion_xyzw(rotation))
+        want = pin.Quaternion(rotation).coeffs()  # x, y, z, w
+        assert got[3] >= 0.0
+        assert min(np.abs(got - want).max(), np.abs(got + want).max()) < POSE_TOLERANCE
+
+
+@pytest.mark.parametrize('wrench_frame', ['link', 'base'])
+def test_every_stamped_output_frame_is_on_tf_at_its_point_in_its_axes(
+        ros, tf2_msgs, wrench_frame):
+    node, outputs, transforms, (q, qd, qdd) = run(ros, tf2_msgs, wrench_frame)
+    tree = Tree(q, transforms)
+    gripper = tree.pose(PREFIX + 'tool0') * tip_offset()  # M and the gripper axes, from the URDF
+    base_axes = np.eye(3)
+    for topic in node.published_topics:
+        if topic.frame_id is None:
+            continue
+        frame = tree.pose(outputs[topic.name].header.frame_id)
+        if topic.name in (contract.TWIST_STAMPED_TOPIC, contract.ACCEL_STAMPED_TOPIC):
+            want = pin.SE3(base_axes, gripper.translation)  # at M, base axes
+        elif topic.name.endswith('_local_stamped'):
+            want = gripper
+        elif topic.name.startswith(contract.REACTIONS_PREFIX):
+            origin = tree.joint_origin(JOINTS[topic.joint])  # O_i and link i's axes
+            want = origin if wrench_frame == 'link' else pin.SE3(base_axes, origin.translation)
+        else:  # joint_efforts: the base frame
+            want = pin.SE3.Identity()
+        np.testing.assert_allclose(frame.translation, want.translation, atol=POSE_TOLERANCE,
+                                   err_msg=topic.name)
+        np.testing.assert_allclose(frame.rotation, want.rotation, atol=POSE_TOLERANCE,
+                                   err_msg=topic.name)
+
+
+def test_the_gripper_velocity_in_either_frame_is_pinocchios_once_rotated_to_base_axes(
+        ros, tf2_msgs):
+    node, outputs, transforms, (q, qd, qdd) = run(ros, tf2_msgs, 'link')
+    tree = Tree(q, transforms)
+    model, data = tree.model, tree.data
+    tool0 = model.getFrameId('tool0')
+    model.addFrame(pin.Frame('M', model.frames[tool0].parentJoint, tool0,
+                             model.frames[tool0].placement * tip_offset(), pin.FrameType.OP_FRAME))
+    data = model.createData()
+    pin.forwardKinematics(model, data, q, qd)
+    pin.updateFramePlacements(model, data)
+    v_m = pin.getFrameVelocity(model, data, model.getFrameId('M'),
+                               pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    base = data.oMf[model.getFrameId('base')].rotation
+    for name in (contract.TWIST_STAMPED_TOPIC, contract.TWIST_LOCAL_STAMPED_TOPIC):
+        message = outputs[name]
+        axes = tree.pose(message.header.frame_id).rotation  # the frame's axes in base axes
+        np.testing.assert_allclose(axes @ vector(message.twist.linear), base.T @ v_m.linear,
+                                   atol=VELOCITY_TOLERANCE, err_msg=name)
+        np.testing.assert_allclose(axes @ vector(message.twist.angular), base.T @ v_m.angular,
+                                   atol=VELOCITY_TOLERANCE, err_msg=name)
+
+
+def test_the_gripper_frame_with_a_tip_offset_is_static_in_the_tip_link(ros, tf2_msgs):
+    _, outputs, transforms, _ = run(ros, tf2_msgs, 'link')
+    static = {t.child_frame_id: t for t in transforms if t.header.frame_id == PREFIX + 'tool0'}
+    assert set(static) == {PREFIX + 'tool0_gripper'}
+    pose = pose_of(static[PREFIX + 'tool0_gripper'])
+    np.testing.assert_allclose(pose.homogeneous, tip_offset().homogeneous, atol=POSE_TOLERANCE)
+    names = {t.child_frame_id for t in transforms}
+    assert PREFIX + 'tool0_gripper' + BASE_AXES_SUFFIX in names
+
+
+def test_a_yaml_description_without_base_axes_frames_publishes_no_tf(ros, tf2_msgs):
+    node = ros.kinematics_node(description='ur5e', publish_stamped=False)
+    assert node.frame_publisher is None  # every frame it names is a link of the bundled URDF
+
+
+def test_without_tf2_msgs_the_node_starts_and_says_which_frames_are_missing(ros, monkeypatch):
+    monkeypatch.setitem(sys.modules, 'tf2_msgs', None)  # import fails, as on a machine without it
+    monkeypatch.setitem(sys.modules, 'tf2_msgs.msg', None)
+    logs: list[Log] = []
+    ros.node('rosout_listener').create_subscription(Log, '/rosout', logs.append, ROSOUT_QOS)
+    node = ros.kinematics_node(urdf_path=str(UR5E_URDF), base_link='base', tip_link='tool0',
+                               tip_offset=list(OFFSET))
+    assert node.frame_publisher is None and node.robot is not None
+    assert len(node.published_topics) > 0
+    logger = node.get_logger().name
+    missing = ('tf2_msgs is not installed: the frames tool0_gripper_base_axes, tool0_gripper '
+               'are not published on TF')
+    assert ros.wait_for(lambda: any(log.name == logger and missing in log.msg for log in logs))
+    assert ros.wait_for(lambda: any(  # the command that publishes the gripper frame instead
+        log.name == logger and 'static_transform_publisher' in log.msg for log in logs))
