@@ -9,8 +9,10 @@ introduced_frames`), with the same ``frame_prefix``:
 - on ``/tf_static`` (transient local, depth 1, tf2_ros's ``StaticBroadcasterQoS``): the gripper
   frame when a tip offset makes it a frame of its own (no link of the URDF), in the tip link,
   at the offset (:class:`StaticFrame`);
-- on ``/tf`` (depth 100, tf2_ros's ``DynamicBroadcasterQoS``), for each ``joint_states``
-  message, stamped with its stamp as robot_state_publisher stamps a moving joint's transform:
+- on ``/tf`` (depth 100, tf2_ros's ``DynamicBroadcasterQoS``), for a ``joint_states`` message
+  whose stamp is at least :data:`PUBLISH_PERIOD_NS` after the last one published, stamped with
+  its stamp, as robot_state_publisher (3.3, ``callbackJointState``) publishes a moving joint's
+  transform at its default ``publish_frequency`` of 20 Hz:
   the frames at M and at each O_i with the base frame's axes (``<gripper>_base_axes``,
   ``<link>_base_axes``), each a child of the frame whose origin it shares, rotated by ``R^T``
   (``R``: that frame's rotation in the base frame at the message's ``q``), so its axes are the
@@ -46,6 +48,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
+#: robot_state_publisher's default publish_frequency (20 Hz), as a period between stamps. TF
+#: listeners interpolate between them (tf2's BufferCore), as between robot_state_publisher's.
+PUBLISH_PERIOD_NS = NS_PER_S // 20
 TF_TOPIC = '/tf'
 TF_STATIC_TOPIC = '/tf_static'
 #: tf2_ros (jazzy) qos.hpp: DynamicBroadcasterQoS(depth 100), StaticBroadcasterQoS(depth 1,
@@ -147,6 +152,7 @@ class FramePublisher:
         self._node, self._robot, self._frames = node, robot, list(frames)
         self._message_type, self._receive_time_ns = tf_message, receive_time_ns
         self._positions: dict[str, float] = {}
+        self._last_stamp_ns: int | None = None  # of the last transforms on /tf
         self._index = {name: i for i, name in enumerate(robot.joint_names)}
         self.published = 0  # TFMessages on /tf
         self._publishers: list[Any] = []
@@ -190,6 +196,10 @@ class FramePublisher:
             stamp_ns = message.header.stamp.sec * NS_PER_S + message.header.stamp.nanosec
             if stamp_ns == 0:
                 stamp_ns = self._receive_time_ns()
+            if (self._last_stamp_ns is not None
+                    and self._last_stamp_ns <= stamp_ns < self._last_stamp_ns + PUBLISH_PERIOD_NS):
+                return
+            self._last_stamp_ns = stamp_ns
             q = np.array([self._positions[name] for name in self._robot.joint_names])
             self._tf.publish(self._message_type(transforms=self.transforms(q, stamp_ns)))
             self.published += 1

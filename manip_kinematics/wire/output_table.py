@@ -385,6 +385,33 @@ class IntroducedFrame:
     joint: int = -1
 
 
+FRAME_NAMES: dict[Frame, str] = {
+    Frame.BASE: '<base>', Frame.GRIPPER: '<gripper>',
+    Frame.GRIPPER_BASE_AXES: '<gripper>' + BASE_AXES_SUFFIX, Frame.LINK: '<link_i>',
+    Frame.LINK_BASE_AXES: '<link_i>' + BASE_AXES_SUFFIX,
+}
+"""Each frame's name, as docs/frames.md writes it (before ``frame_prefix``)."""
+
+
+def frame_rows(table: Iterable[Output] = TABLE) -> list[tuple[str, str, str, str, str]]:
+    """
+    Return the frame table of docs/frames.md: topic, ``wrench_frame``, frame, point, axes.
+
+    One row per stamped topic, two for :attr:`Frame.WRENCH` (``wrench_frame`` ``link`` and
+    ``base``; ``''`` where it does not matter).
+    """
+    rows = []
+    for row in table:
+        if row.frame is Frame.NONE:
+            continue
+        kinds = ([('link', Frame.LINK), ('base', Frame.LINK_BASE_AXES)]
+                 if row.frame is Frame.WRENCH else [('', row.frame)])
+        for wrench_frame, kind in kinds:
+            point, axes = FRAME_MEANINGS[kind]
+            rows.append((row.topic, wrench_frame, FRAME_NAMES[kind], point, axes))
+    return rows
+
+
 def introduced_frames(topics: Iterable[Topic], robot: Robot,
                       frame_prefix: str = '') -> list[IntroducedFrame]:
     """Return the base-axes frames that ``topics`` name, once each, in topic order."""

@@ -20,7 +20,12 @@ from manip_kinematics.model.urdf import GRIPPER_SUFFIX, robot_from_urdf, robot_f
 from manip_kinematics.ros.messages import MESSAGE_TYPES
 from manip_kinematics.ros.params import ParameterError
 from manip_kinematics.ros.robot_source import gripper_frame_hint
-from manip_kinematics.wire.output_table import BASE_AXES_SUFFIX, introduced_frames, output_topics
+from manip_kinematics.wire.output_table import (
+    BASE_AXES_SUFFIX,
+    frame_rows,
+    introduced_frames,
+    output_topics,
+)
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
@@ -230,3 +235,18 @@ def test_executable_exits_2_on_a_gripper_frame_collision():
         'tip_offset:=[0.0, 0.0, 0.1, 0.0, 0.0, 0.0]', '-p', 'gripper_frame:=tool0')
     assert code == 2, output
     assert "gripper_frame: 'tool0' is a link of the URDF" in output and 'Traceback' not in output
+
+
+# --- docs/frames.md -----------------------------------------------------------------------------
+
+
+def test_the_frame_table_of_the_docs_is_the_output_tables():
+    lines = (ROOT / 'docs' / 'frames.md').read_text().splitlines()
+    start = lines.index('| --- | --- | --- | --- | --- |')
+    documented = []
+    for line in lines[start + 1:]:
+        if not line.startswith('|'):
+            break
+        cells = [c.strip().strip('`') for c in line.strip('|').split('|')]
+        documented.append(tuple('' if c == 'any' else c for c in cells))
+    assert documented == [tuple(row) for row in frame_rows()]

@@ -20,7 +20,7 @@ from typing import Any
 
 from conftest import ConstantAcceleration, stamp_ns, vector, wait_for_outputs
 from manip_kinematics.ros.messages import MESSAGE_TYPES
-from manip_kinematics.ros.tf import quaternion_xyzw, TF_STATIC_QOS
+from manip_kinematics.ros.tf import PUBLISH_PERIOD_NS, quaternion_xyzw, TF_STATIC_QOS
 from manip_kinematics.wire import output_table as contract
 from manip_kinematics.wire.output_table import BASE_AXES_SUFFIX
 import numpy as np
@@ -43,7 +43,8 @@ MOTION = ([0.3, -1.2, 1.4, -0.8, 1.1, 0.2], [0.2, -0.1, 0.15, 0.1, -0.2, 0.3],
           [0.5, -0.4, 0.3, 0.6, -0.5, 0.4])
 POSE_TOLERANCE = 1e-9  # m and rotation-matrix entries (float64 transforms, quaternions)
 VELOCITY_TOLERANCE = 1e-7  # m/s: the estimated velocity of a constant acceleration, as node tests
-SAMPLES = 20
+SAMPLES = 40
+INPUT_RATE_HZ = 250.0  # 40 inputs in 156 ms: TF at the first, 50 ms, 100 ms and 150 ms
 #: /rosout's QoS in rcl (rcl/logging_rosout.c): reliable, transient local, depth 1000.
 ROSOUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -126,16 +127,20 @@ def run(ros, tf_message, wrench_frame: str) -> tuple[Any, dict[str, Any], list[A
     publisher = ros.node('driver').create_publisher(JointState, 'joint_states', 10)
     assert ros.wait_for(lambda: publisher.get_subscription_count() >= 2 and collector.connected())
     motion = ConstantAcceleration(*MOTION)
-    messages, last = motion.messages(list(JOINTS), 1000.0, SAMPLES)
+    messages, last = motion.messages(list(JOINTS), INPUT_RATE_HZ, SAMPLES)
     ros.feed(node, publisher, messages)
     assert wait_for_outputs(ros, node, collector)
-    assert ros.wait_for(lambda: static and any(
-        stamp_ns(t.header.stamp) == last for m in dynamic for t in m.transforms))
-    at_last = [t for m in dynamic for t in m.transforms if stamp_ns(t.header.stamp) == last]
-    transforms = [t for m in static for t in m.transforms] + at_last
-    outputs = {name: next(m for m in messages_ if stamp_ns(m.header.stamp) == last)
+    assert ros.wait_for(lambda: bool(static) and len(dynamic) == node.frame_publisher.published)
+    # at robot_state_publisher's rate (20 Hz) by stamps: the first input's, then 50 ms later...
+    stamps = sorted({stamp_ns(t.header.stamp) for m in dynamic for t in m.transforms})
+    assert stamps[0] == stamp_ns(messages[0].header.stamp) and len(stamps) == 1 + (
+        last - stamps[0]) // PUBLISH_PERIOD_NS
+    at = stamps[-1]
+    transforms = [t for m in static for t in m.transforms] + [
+        t for m in dynamic for t in m.transforms if stamp_ns(t.header.stamp) == at]
+    outputs = {name: next(m for m in messages_ if stamp_ns(m.header.stamp) == at)
                for name, messages_ in collector.messages.items()}
-    return node, outputs, transforms, motion.at(last)
+    return node, outputs, transforms, motion.at(at)
 
 
 def test_quaternions_are_pinocchios_up_to_sign():
