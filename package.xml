@@ -27,6 +27,12 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <!-- kinematics_lifecycle_node (rclpy.lifecycle's services); the frames the node puts on TF -->
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
+  <!-- what kinematics.launch.py starts with rsp:=true and rviz:=true (rviz/manip_kinematics.rviz) -->
+  <exec_depend>robot_state_publisher</exec_depend>
+  <exec_depend>rviz2</exec_depend>
   <!-- The offline tools (process_bag, trajectory_loads, record_outputs); the node runs without.
        rosbags has no apt key, only this pip key: on Ubuntu 24.04 rosdep's pip installs need
        PIP_BREAK_SYSTEM_PACKAGES=1 (PEP 668), or pip install rosbags in a venv instead. -->

@@ -37,6 +37,7 @@ setup(
     entry_points={
         'console_scripts': [
             'kinematics_node = manip_kinematics.ros.node:main',
+            'kinematics_lifecycle_node = manip_kinematics.ros.lifecycle_node:main',
             'joint_state_demo = manip_kinematics.ros.demo:main',
             'process_bag = manip_kinematics.tools.process_bag:main',
             'trajectory_loads = manip_kinematics.tools.trajectory_loads:main',

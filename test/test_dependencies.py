@@ -52,6 +52,8 @@ IMPORT_KEYS = {
     'builtin_interfaces': 'builtin_interfaces',
     'rosgraph_msgs': 'rosgraph_msgs',
     'trajectory_msgs': 'trajectory_msgs',
+    'lifecycle_msgs': 'lifecycle_msgs',
+    'tf2_msgs': 'tf2_msgs',
 }
 
 #: The ament linters' tests: ament_flake8, ament_pep257 and ament_xmllint are released in

@@ -19,8 +19,9 @@ import sysconfig
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-EXECUTABLES = ('kinematics_node', 'joint_state_demo', 'process_bag', 'trajectory_loads',
-               'record_outputs', 'urdf_to_yaml', 'identify_payload', 'propose_payload_poses')
+EXECUTABLES = ('kinematics_node', 'kinematics_lifecycle_node', 'joint_state_demo', 'process_bag',
+               'trajectory_loads', 'record_outputs', 'urdf_to_yaml', 'identify_payload',
+               'propose_payload_poses')
 BUNDLED = ('angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof', 'ur5e')
 BUILD_TIMEOUT_S = 300
 
@@ -84,6 +85,7 @@ def test_build_installs_the_bundled_descriptions_and_params(install_prefix: Path
         assert (share / 'urdf' / f'{name}.urdf').is_file()
     assert (share / 'config' / 'kinematics_node.params.yaml').is_file()
     assert (share / 'launch' / 'kinematics.launch.py').is_file()
+    assert (share / 'rviz' / 'manip_kinematics.rviz').is_file()
     assert any((share / 'msg_examples').glob('*.yaml'))
 
 

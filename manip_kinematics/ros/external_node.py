@@ -93,8 +93,9 @@ class ExternalWiring:
         self._estimates: list[SampleEstimate | None] = []
         self.pending = False  # whether the last batch has estimates to publish
         self.published = 0
+        self._subscription: Any = None
         if tool is not None:
-            node.create_subscription(
+            self._subscription = node.create_subscription(
                 WrenchStamped,
                 contract.TOOL_WRENCH_TOPIC,
                 self._on_tool_wrench,
@@ -107,6 +108,15 @@ class ExternalWiring:
                 f'(best effort, convention {convention.value}, frames '
                 f"{', '.join(tool.known_frames())})"
             )
+
+    def close(self) -> None:
+        """Destroy the tool_wrench subscription and the estimate's publishers."""
+        if self._subscription is not None:
+            self._node.destroy_subscription(self._subscription)
+            self._subscription = None
+        for publisher in self._publishers:
+            self._node.destroy_publisher(publisher)
+        self._publishers = []
 
     @property
     def tool(self) -> ToolWrenchBuffer | None:

@@ -52,6 +52,7 @@ from manip_kinematics.ros.params import (
     integer_widening,
     OUTPUT_SPECS,
     ParameterError,
+    ParameterSpec,
     SOURCE_SPECS,
     STREAM_PARAMETERS,
     stream_specs,
@@ -130,15 +131,27 @@ class KinematicsNode(Node):
         if period > 0.0:  # steady: ROS time may stand still (use_sim_time, no /clock yet)
             steady = Clock(clock_type=ClockType.STEADY_TIME)
             self.create_timer(period, self._publish_diagnostics, clock=steady)
+        self._begin(robot)
+
+    def _begin(self, robot: Robot | None) -> None:
+        """Start on ``robot``, or wait for it on the description topic (``None``)."""
         if robot is not None:
             self._start(robot)
         else:
             self._source.subscribe(self._start, self._fault)
 
+    def _source_specs(self) -> tuple[ParameterSpec, ...]:
+        """Return the specs of the robot source's parameters (read-only in the plain node)."""
+        return SOURCE_SPECS
+
+    def _load_robot(self) -> Robot | None:
+        """Return the robot of the source parameters (``None``: it comes from the topic)."""
+        return self._source.load()
+
     def _declare_parameters(self) -> Robot | None:
         """Declare and check every parameter; load the robot unless it comes from a topic."""
         problems: list[Problem | str] = []
-        source, found = declare(self, SOURCE_SPECS)
+        source, found = declare(self, self._source_specs())
         problems += found
         self._settings, found = declare(self, OUTPUT_SPECS)
         problems += found
@@ -149,7 +162,7 @@ class KinematicsNode(Node):
         self._source = RobotSource(self, source, self._settings['frame_prefix'])
         robot = None
         try:
-            robot = self._source.load()
+            robot = self._load_robot()
         except ParameterError as error:
             problems += error.items
         self._payload_parameters = PayloadParameters(self, robot)
@@ -256,6 +269,20 @@ class KinematicsNode(Node):
     def frame_publisher(self) -> FramePublisher | None:
         """Return what publishes the node's own frames on TF (``None``: none, or no tf2_msgs)."""
         return self._frames
+
+    def _stop(self) -> None:
+        """Stop the outputs: destroy what :meth:`_start` made, and forget the robot."""
+        live, self._live = self._live, None
+        if live is not None:
+            if live.subscription is not None:
+                self.destroy_subscription(live.subscription)
+            for publisher in live.publishers:
+                self.destroy_publisher(publisher)
+            if live.external is not None:
+                live.external.close()
+        if self._frames is not None:
+            self._frames.close()
+        self._frames, self._messages, self._robot = None, None, None
 
     def _make_computer(self, robot: Robot) -> kernel.Computer:
         """Return the outputs' computer for ``robot`` and the payload (``compute_path``)."""
