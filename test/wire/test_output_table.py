@@ -137,8 +137,8 @@ def test_gripper_fields_pair_each_gripper_topic_with_its_motion_fields() -> None
 REACTIONS_BASE = Gate('publish_reactions_base', False,
                       'Publish reactions_base/<joint>: the reactions in base axes, whatever '
                       'wrench_frame says.')
-NEW_ROW = Output('reactions_base/' + JOINT, WRENCH_STAMPED_TYPE, Frame.BASE, ('force', 'moment'),
-                 (REACTIONS_BASE,))
+NEW_ROW = Output('reactions_base/' + JOINT, WRENCH_STAMPED_TYPE, Frame.LINK_BASE_AXES,
+                 ('force', 'moment'), (REACTIONS_BASE,))
 EXTENDED = (*TABLE, NEW_ROW)  # the table with one row added, nothing else
 
 
@@ -149,7 +149,8 @@ def test_a_row_added_to_the_table_is_a_topic_selected_by_its_own_parameter() -> 
     topics = output_topics(robot, WrenchFrame.LINK, 'p/', table=EXTENDED)
     added = [t for t in topics if t.row is NEW_ROW]
     assert [(t.name, t.frame_id) for t in added] == [
-        (f'reactions_base/{j}', 'p/base') for j in robot.joint_names]
+        (f'reactions_base/{j}', f'p/{joint.link.name}_base_axes')
+        for j, joint in zip(robot.joint_names, robot.joints)]
     flags = {**dict.fromkeys(FLAGS, True), 'publish_reactions_base': False}
     assert selected_topics(topics, flags) == output_topics(robot, WrenchFrame.LINK, 'p/')
     assert selected_topics(topics, {**flags, 'publish_reactions_base': True}) == topics
@@ -206,7 +207,7 @@ def test_a_row_added_to_the_table_is_filled_live(serialized) -> None:
         np.testing.assert_array_equal(_vector(new.wrench.torque), outputs.reactions.moment[0, j])
         np.testing.assert_array_equal(_vector(old.wrench.force),
                                       outputs.reactions.force_local[0, j])
-        assert new.header.frame_id == robot.base_frame
+        assert new.header.frame_id == robot.joints[j].link.name + '_base_axes'  # at O_i
         assert (new.header.stamp.sec, new.header.stamp.nanosec) == (1_797_000_000, 42)
 
 
@@ -240,4 +241,4 @@ def test_a_row_added_to_the_table_goes_into_a_bag(tmp_path) -> None:
             np.testing.assert_array_equal(_vector(m.wrench.force), outputs.reactions.force[k, j])
             np.testing.assert_array_equal(_vector(m.wrench.torque),
                                           outputs.reactions.moment[k, j])
-            assert m.header.frame_id == robot.base_frame
+            assert m.header.frame_id == robot.joints[j].link.name + '_base_axes'
