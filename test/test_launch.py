@@ -92,6 +92,7 @@ class JazzyLaunch:
         jazzy = self
 
         class LaunchConfiguration:
+
             def __init__(self, variable_name: str, *, default: Any = None) -> None:
                 self.name, self.default = variable_name, default
                 jazzy.used.add(variable_name)
@@ -104,6 +105,7 @@ class JazzyLaunch:
                 return perform(self.default, context)
 
         class EqualsSubstitution:
+
             def __init__(self, left: Any, right: Any) -> None:
                 self.left, self.right = left, right
 
@@ -118,6 +120,7 @@ class JazzyLaunch:
                 return str(same).lower()
 
         class IfElseSubstitution:
+
             def __init__(self, condition: Any, if_value: Any = '', else_value: Any = '') -> None:
                 if if_value == else_value == '':
                     raise RuntimeError('One of if_value and else_value must be specified')
@@ -130,6 +133,7 @@ class JazzyLaunch:
                 return perform(self.if_value if condition else self.else_value, context)
 
         class FileContent:
+
             def __init__(self, path: Any) -> None:
                 self.path = path
 
@@ -137,6 +141,7 @@ class JazzyLaunch:
                 return Path(perform(self.path, context)).read_text()
 
         class IfCondition:
+
             def __init__(self, predicate_expression: Any) -> None:
                 self.expression = predicate_expression
 
@@ -147,6 +152,7 @@ class JazzyLaunch:
                 return text in ('true', '1')
 
         class ParameterValue:
+
             def __init__(self, value: Any, *, value_type: Any = None) -> None:
                 assert value_type is str, 'only value_type=str is emulated'
                 self.value = value
@@ -155,12 +161,14 @@ class JazzyLaunch:
                 return perform(self.value, context)
 
         class DeclareLaunchArgument:
+
             def __init__(self, name: str, *, default_value: Any = None,
                          description: str | None = None, choices: list[str] | None = None
                          ) -> None:
                 self.name, self.default_value, self.choices = name, default_value, choices
 
         class Node:
+
             def __init__(self, *, executable: str, package: str | None = None,
                          name: str | None = None, namespace: Any = None,
                          exec_name: Any = None, parameters: list[Any] | None = None,
@@ -172,6 +180,7 @@ class JazzyLaunch:
                 self.arguments, self.condition = arguments or [], condition
 
         class LaunchDescription:
+
             def __init__(self, initial_entities: Any = None, *,
                          deprecated_reason: str | None = None) -> None:
                 self.entities = list(initial_entities or [])

@@ -194,8 +194,8 @@ class KinematicsLifecycleNode(KinematicsNode, LifecycleNode):
             except DescriptionError as error:
                 raise ParameterError(named('robot_description_topic', error)) from None
         topics = selected_topics(output_topics(robot, self._wrench_frame, prefix), self._settings)
-        invalid = [Problem(topic.name, error) for topic in topics
-                   if (error := topic_problem(self, topic.name))]
+        invalid = [Problem(topic.name, reason) for topic in topics
+                   if (reason := topic_problem(self, topic.name))]
         if invalid:
             raise ParameterError(invalid)
         return robot
