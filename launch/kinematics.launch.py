@@ -31,7 +31,10 @@ same way, so every frame_id the node publishes is in the TF tree). With ``rsp:=t
 robot_state_publisher reads ``urdf``: by default ``urdf_path`` when given, else the bundled
 ``urdf/<description>.urdf``. ``rviz:=true`` opens RViz with ``rviz_config`` (by default the
 shipped ``rviz/manip_kinematics.rviz``, whose topics are those of the empty namespace), its fixed
-frame ``frame_prefix`` + ``base_link`` (``base`` for a YAML description). Names are passed as
+frame ``frame_prefix`` + ``base_link`` (``base`` for a YAML description). ``lifecycle:=true``
+runs the managed ``kinematics_lifecycle_node`` instead, with the same parameters: it waits,
+unconfigured, for ``ros2 lifecycle set /<namespace>/manip_kinematics configure`` and
+``activate``. Names are passed as
 strings (``tip_link:=1`` stays the link ``'1'``); other values are typed by YAML
 (``echo_period:=1`` is an integer, which the node takes as 1.0).
 
@@ -81,6 +84,8 @@ ARGUMENTS = (
     ('demo', 'false', 'Also run joint_state_demo for the same description.'),
     ('rsp', 'false', 'Also run robot_state_publisher with the URDF (for RViz, Foxglove).'),
     ('urdf', None, 'URDF for robot_state_publisher (default: urdf_path, else the bundled one).'),
+    ('lifecycle', 'false',
+     'Run kinematics_lifecycle_node (unconfigured until ros2 lifecycle set ... configure).'),
     ('rviz', 'false', 'Also open RViz with rviz_config.'),
     ('rviz_config', None, 'RViz configuration (default: the shipped manip_kinematics.rviz).'),
 )
@@ -113,7 +118,8 @@ def generate_launch_description():
         arguments + [
             Node(
                 package='manip_kinematics',
-                executable='kinematics_node',
+                executable=IfElseSubstitution(LaunchConfiguration('lifecycle'),
+                                              'kinematics_lifecycle_node', 'kinematics_node'),
                 name='manip_kinematics',
                 namespace=namespace,
                 output='screen',

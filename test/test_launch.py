@@ -27,6 +27,7 @@ from typing import Any
 
 from manip_kinematics.model.description import RigidBody
 from manip_kinematics.ros.demo import JointStateDemo
+from manip_kinematics.ros.lifecycle_node import KinematicsLifecycleNode
 from manip_kinematics.ros.node import KinematicsNode
 from manip_kinematics.ros.params import OUTPUT_SPECS, payload_specs, SOURCE_SPECS, stream_specs
 from manip_kinematics.stream.joint_stream import StreamConfig
@@ -55,7 +56,7 @@ RVIZ_PARAMETERS = {'use_sim_time'}
 REQUIRED_ARGUMENTS = {
     'params_file', 'description', 'urdf_path', 'robot_description_topic', 'base_link',
     'tip_link', 'tip_offset', 'off_chain_links', 'namespace', 'use_sim_time', 'frame_prefix',
-    'echo_period', 'demo', 'rsp', 'urdf', 'rviz', 'rviz_config',
+    'echo_period', 'demo', 'rsp', 'urdf', 'rviz', 'rviz_config', 'lifecycle',
 }
 
 
@@ -169,7 +170,7 @@ class JazzyLaunch:
 
         class Node:
 
-            def __init__(self, *, executable: str, package: str | None = None,
+            def __init__(self, *, executable: Any, package: str | None = None,
                          name: str | None = None, namespace: Any = None,
                          exec_name: Any = None, parameters: list[Any] | None = None,
                          remappings: Any = None, ros_arguments: Any = None,
@@ -231,7 +232,7 @@ class Built:
                 self.context[name] = arguments[name]
             elif argument.default_value is not None:
                 self.context[name] = perform(argument.default_value, self.context)
-        self.nodes = {e.executable: e for e in description.entities
+        self.nodes = {perform(e.executable, self.context): e for e in description.entities
                       if isinstance(e, jazzy.Node)}
 
     def starts(self, executable: str) -> bool:
@@ -419,6 +420,21 @@ def test_launch_arguments_start_the_node_on_the_robot_description_topic(build, r
     rsp.publish(String(data=UR5E_URDF.read_text()))
     assert ros.wait_for(lambda: node.robot is not None)
     assert node.robot.dof == 6 and node.robot.gripper.name == 'tool0'
+
+
+def test_lifecycle_true_runs_the_managed_node_with_the_same_values(build, ros):
+    launched = build(lifecycle='true', urdf_path=str(UR5E_URDF), base_link='base',
+                     tip_link='tool0')
+    assert 'kinematics_lifecycle_node' in launched.nodes
+    assert 'kinematics_node' not in launched.nodes
+    files, values = launched.parameters('kinematics_lifecycle_node')
+    node = ros.add(KinematicsLifecycleNode(
+        context=ros.context, namespace=ros.namespace,
+        cli_args=['--ros-args'] + [a for f in files for a in ('--params-file', f)],
+        parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]))
+    assert node.configured_robot is None  # unconfigured until a manager says configure
+    node.trigger_configure()
+    assert node.configured_robot.dof == 6
 
 
 @pytest.mark.skipif(
