@@ -18,8 +18,10 @@ introduced_frames`), with the same ``frame_prefix``:
   (``R``: that frame's rotation in the base frame at the message's ``q``), so its axes are the
   base's.
 
-``joint_states`` messages are merged by joint name (a driver may publish the joints in several
-messages); a transform is published once every joint has a finite position. A zero stamp takes
+``joint_states`` is read raw, in place (the live path's
+:class:`~manip_kinematics.ros.joint_state_input.JointStateReader`); messages are merged by joint
+name (a driver may publish the joints in several messages); a transform is published once every
+joint has a finite position. A zero stamp takes
 the node clock's time, as the outputs do.
 
 tf2_msgs is imported only here and only when there is a frame to publish
@@ -39,6 +41,7 @@ from manip_kinematics.arrays import FloatArray
 from manip_kinematics.method.reference import joint_motion
 from manip_kinematics.model.description import Robot
 from manip_kinematics.model.transforms import rpy_matrix
+from manip_kinematics.ros.joint_state_input import JointStateReader
 from manip_kinematics.ros.qos_events import WARN_THROTTLE_S
 from manip_kinematics.timestamps import NS_PER_S
 from manip_kinematics.wire.output_table import Frame, IntroducedFrame
@@ -152,6 +155,7 @@ class FramePublisher:
         self._node, self._robot, self._frames = node, robot, list(frames)
         self._message_type, self._receive_time_ns = tf_message, receive_time_ns
         self._positions: dict[str, float] = {}
+        self._reader = JointStateReader()  # raw bytes, read in place as the live path reads them
         self._last_stamp_ns: int | None = None  # of the last transforms on /tf
         self._index = {name: i for i, name in enumerate(robot.joint_names)}
         self.published = 0  # TFMessages on /tf
@@ -169,10 +173,12 @@ class FramePublisher:
                 transforms.append(transform)
             self._static.publish(tf_message(transforms=transforms))
         if self._frames:
+            self._message = tf_message(transforms=[
+                _transform(f.parent, f.name, (0.0, 0.0, 0.0), np.eye(3)) for f in self._frames])
             self._tf = node.create_publisher(tf_message, TF_TOPIC, TF_QOS)
             self._publishers.append(self._tf)
             self._subscriptions.append(node.create_subscription(
-                JointState, input_topic, self._on_joint_state, input_qos))
+                JointState, input_topic, self._on_joint_state, input_qos, raw=True))
         names = [f.name for f in self._frames] + [frame_prefix + f.child for f in static]
         if names:
             node.get_logger().info(f"TF: publishing the frames {', '.join(names)}")
@@ -185,15 +191,16 @@ class FramePublisher:
             self._node.destroy_publisher(publisher)
         self._publishers, self._subscriptions = [], []
 
-    def _on_joint_state(self, message: JointState) -> None:
+    def _on_joint_state(self, message: bytes | JointState) -> None:
         """Publish the moving frames at ``message``'s positions (merged by joint name)."""
         try:
-            for name, value in zip(message.name, message.position):
+            fields = self._reader.read(message)
+            for name, value in zip(fields.name, fields.position):
                 if name in self._index and math.isfinite(value):
                     self._positions[name] = float(value)
             if len(self._positions) < len(self._index):
                 return
-            stamp_ns = message.header.stamp.sec * NS_PER_S + message.header.stamp.nanosec
+            stamp_ns = fields.sec * NS_PER_S + fields.nanosec
             if stamp_ns == 0:
                 stamp_ns = self._receive_time_ns()
             if (self._last_stamp_ns is not None
@@ -201,20 +208,27 @@ class FramePublisher:
                 return
             self._last_stamp_ns = stamp_ns
             q = np.array([self._positions[name] for name in self._robot.joint_names])
-            self._tf.publish(self._message_type(transforms=self.transforms(q, stamp_ns)))
+            self.transforms(q, stamp_ns)  # into self._message's transforms
+            self._tf.publish(self._message)
             self.published += 1
         except Exception as error:  # noqa: BLE001 - never let a message kill the node
             self._node.get_logger().error(f'TF from joint_states failed: {error!r}',
                                           throttle_duration_sec=WARN_THROTTLE_S)
 
     def transforms(self, q: FloatArray, stamp_ns: int) -> list[TransformStamped]:
-        """Return the moving frames' transforms at ``q``, stamped ``stamp_ns``."""
+        """
+        Return the moving frames' transforms at ``q``, stamped ``stamp_ns``.
+
+        The message's own transforms, made once and updated in place (a message built anew per
+        input costs several times more than the numbers).
+        """
         links, gripper = link_rotations(self._robot, q)
-        out = []
-        for frame in self._frames:
+        sec, nanosec = divmod(stamp_ns, NS_PER_S)
+        for frame, transform in zip(self._frames, self._message.transforms):
             rotation = gripper if frame.frame is Frame.GRIPPER_BASE_AXES else links[frame.joint]
-            transform = _transform(frame.parent, frame.name, (0.0, 0.0, 0.0), rotation.T)
-            transform.header.stamp.sec, transform.header.stamp.nanosec = divmod(stamp_ns,
-                                                                                NS_PER_S)
-            out.append(transform)
-        return out
+            x, y, z, w = quaternion_xyzw(rotation.T)
+            r = transform.transform.rotation
+            r.x, r.y, r.z, r.w = x, y, z, w
+            transform.header.stamp.sec, transform.header.stamp.nanosec = sec, nanosec
+        transforms: list[TransformStamped] = self._message.transforms
+        return transforms
