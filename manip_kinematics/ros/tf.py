@@ -34,6 +34,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 import math
+import struct
 from typing import Any
 
 from geometry_msgs.msg import Quaternion, Transform, TransformStamped, Vector3
@@ -130,6 +131,14 @@ def link_rotations(robot: Robot, q: FloatArray) -> tuple[list[FloatArray], Float
     return rotations, (T @ robot.gripper.origin)[:3, :3]
 
 
+def _raw_stamp_ns(message: bytes | JointState) -> int | None:
+    """Return the header stamp of little-endian CDR JointState bytes (``None``: other input)."""
+    if type(message) is not bytes or len(message) < 12 or message[:2] != b'\x00\x01':
+        return None
+    sec, nanosec = struct.unpack_from('<iI', message, 4)
+    return int(sec) * NS_PER_S + int(nanosec)
+
+
 def _transform(parent: str, child: str, translation: Sequence[float], rotation: FloatArray
                ) -> TransformStamped:
     x, y, z, w = quaternion_xyzw(rotation)
@@ -157,6 +166,7 @@ class FramePublisher:
         self._positions: dict[str, float] = {}
         self._reader = JointStateReader()  # raw bytes, read in place as the live path reads them
         self._last_stamp_ns: int | None = None  # of the last transforms on /tf
+        self._whole = False  # whether the last input read had every joint of the chain
         self._index = {name: i for i, name in enumerate(robot.joint_names)}
         self.published = 0  # TFMessages on /tf
         self._publishers: list[Any] = []
@@ -192,28 +202,45 @@ class FramePublisher:
         self._publishers, self._subscriptions = [], []
 
     def _on_joint_state(self, message: bytes | JointState) -> None:
-        """Publish the moving frames at ``message``'s positions (merged by joint name)."""
+        """
+        Publish the moving frames at ``message``'s positions (merged by joint name).
+
+        An input within :data:`PUBLISH_PERIOD_NS` of the last published stamp is not read
+        further than its stamp, unless the inputs so far came in parts (some joints in each):
+        then each is merged, so that the positions published are every joint's latest.
+        """
         try:
+            stamp_ns = _raw_stamp_ns(message) if self._whole else None
+            if stamp_ns is not None and self._skips(stamp_ns):
+                return
             fields = self._reader.read(message)
+            seen = 0
             for name, value in zip(fields.name, fields.position):
                 if name in self._index and math.isfinite(value):
                     self._positions[name] = float(value)
+                    seen += 1
+            self._whole = seen == len(self._index)
             if len(self._positions) < len(self._index):
                 return
             stamp_ns = fields.sec * NS_PER_S + fields.nanosec
-            if stamp_ns == 0:
-                stamp_ns = self._receive_time_ns()
-            if (self._last_stamp_ns is not None
-                    and self._last_stamp_ns <= stamp_ns < self._last_stamp_ns + PUBLISH_PERIOD_NS):
+            if self._skips(stamp_ns):
                 return
-            self._last_stamp_ns = stamp_ns
+            self._last_stamp_ns = stamp_ns or self._receive_time_ns()
             q = np.array([self._positions[name] for name in self._robot.joint_names])
-            self.transforms(q, stamp_ns)  # into self._message's transforms
+            self.transforms(q, self._last_stamp_ns)  # into self._message's transforms
             self._tf.publish(self._message)
             self.published += 1
         except Exception as error:  # noqa: BLE001 - never let a message kill the node
             self._node.get_logger().error(f'TF from joint_states failed: {error!r}',
                                           throttle_duration_sec=WARN_THROTTLE_S)
+
+    def _skips(self, stamp_ns: int) -> bool:
+        """Whether an input stamped ``stamp_ns`` (0: now) falls within the publish period."""
+        last = self._last_stamp_ns
+        if last is None:
+            return False
+        stamp_ns = stamp_ns or self._receive_time_ns()
+        return last <= stamp_ns < last + PUBLISH_PERIOD_NS
 
     def transforms(self, q: FloatArray, stamp_ns: int) -> list[TransformStamped]:
         """

@@ -234,3 +234,33 @@ def test_without_tf2_msgs_the_node_starts_and_says_which_frames_are_missing(ros,
     assert ros.wait_for(lambda: any(log.name == logger and missing in log.msg for log in logs))
     assert ros.wait_for(lambda: any(  # the command that publishes the gripper frame instead
         log.name == logger and 'static_transform_publisher' in log.msg for log in logs))
+
+
+def test_joint_states_in_parts_are_merged_before_the_frames_are_published(ros, tf2_msgs):
+    node = ros.kinematics_node(urdf_path=str(UR5E_URDF), base_link='base', tip_link='tool0',
+                               frame_prefix=PREFIX)
+    dynamic: list[Any] = []
+    ros.node('tf_listener').create_subscription(
+        tf2_msgs, '/tf', dynamic.append,
+        QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    publisher = ros.node('driver').create_publisher(JointState, 'joint_states', 10)
+    assert ros.wait_for(lambda: publisher.get_subscription_count() >= 2)
+    q = np.array(MOTION[0])
+    start = 1_797_000_000 * 10**9
+    parts = []
+    for k, stamp in enumerate((start, start + PUBLISH_PERIOD_NS)):  # two publishes
+        for joints in (slice(0, 3), slice(3, 6)):  # each input: three of the six joints
+            message = JointState(name=list(JOINTS[joints]), position=list(q[joints] + 0.1 * k))
+            message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp, 10**9)
+            parts.append(message)
+    for message in parts:
+        publisher.publish(message)
+    assert ros.wait_for(lambda: len(dynamic) == 2 and node.frame_publisher.published == 2)
+    # the second is published at the first part of the second pair: its three joints new, the
+    # other three still the first pair's
+    merged = np.concatenate([q[:3] + 0.1, q[3:]])
+    tree = Tree(merged, list(dynamic[-1].transforms))
+    gripper_at_m = tree.pose(PREFIX + 'tool0_base_axes')
+    np.testing.assert_allclose(gripper_at_m.rotation, np.eye(3), atol=POSE_TOLERANCE)
+    np.testing.assert_allclose(gripper_at_m.translation, tree.pose(PREFIX + 'tool0').translation,
+                               atol=POSE_TOLERANCE)
