@@ -193,7 +193,8 @@ class RobotSource:
         self._text = message.data
         logger, topic = self._node.get_logger(), self.values['robot_description_topic']
         if self._started:
-            logger.warning('robot description changed on the topic; restart the node to use it')
+            logger.warning('robot description changed on the topic; restart the node to use it '
+                           '(kinematics_lifecycle_node applies it by a reconfigure)')
             return
         try:
             robot = self.from_urdf(message.data, topic)
