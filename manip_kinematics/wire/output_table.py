@@ -172,6 +172,23 @@ FRAME_MEANINGS: dict[Frame, tuple[str, str]] = {
 }
 """The point a frame's origin is, and the axes it has (docs/frames.md)."""
 
+_M, _O = 'M', 'O_i'
+VALUE_PLACES: dict[str, tuple[str, str]] = {
+    'velocity': (_M, 'base'), 'omega': (_M, 'base'), 'acceleration': (_M, 'base'),
+    'epsilon': (_M, 'base'), 'velocity_local': (_M, 'gripper'), 'omega_local': (_M, 'gripper'),
+    'acceleration_local': (_M, 'gripper'), 'epsilon_local': (_M, 'gripper'),
+    'force': (_O, 'base'), 'moment': (_O, 'base'), 'force_local': (_O, 'link'),
+    'moment_local': (_O, 'link'), 'wrench_force': (_O, 'wrench'), 'wrench_moment': (_O, 'wrench'),
+    'external_force': (_M, 'gripper'), 'external_moment': (_M, 'gripper'),
+}
+"""The point each vector value refers to and the axes it is in (``wrench``: as wrench_frame)."""
+FRAME_PLACES: dict[Frame, tuple[str, str]] = {
+    Frame.GRIPPER: (_M, 'gripper'), Frame.GRIPPER_BASE_AXES: (_M, 'base'),
+    Frame.LINK: (_O, 'link'), Frame.LINK_BASE_AXES: (_O, 'base'), Frame.WRENCH: (_O, 'wrench'),
+}
+"""The point and axes of each frame a vector row may carry; :func:`table_problems` holds every
+stamped row's values to its frame's."""
+
 
 @dataclass(frozen=True)
 class Gate:
@@ -286,8 +303,10 @@ def table_problems(table: Iterable[Output]) -> list[str]:
         if shape.header == (row.frame is Frame.NONE):
             problems.append(where + f'frame {row.frame.value} for a type with'
                             + ('' if shape.header else 'out') + ' a header')
+        placed = True  # whether the frame can be held to the values' place (below)
         if row.frame in (Frame.LINK, Frame.LINK_BASE_AXES, Frame.WRENCH) and not row.per_joint:
             problems.append(where + f'frame {row.frame.value} needs a per-joint topic ({JOINT})')
+            placed = False
         if len(row.value) != len(shape.fields):
             problems.append(where + f'{len(row.value)} values for the {len(shape.fields)} '
                             f'fields {", ".join(shape.fields)}')
@@ -303,8 +322,14 @@ def table_problems(table: Iterable[Output]) -> list[str]:
                       else (Shape.VECTOR,))
             if source.shape not in wanted:
                 problems.append(where + f'{name} ({source.shape.value}) cannot fill {field}')
+                continue
             if source.field and row.estimate:
                 problems.append(where + f'{name} is computed, not part of the estimate')
+            place = VALUE_PLACES.get(name)
+            if (placed and shape.header and place is not None
+                    and FRAME_PLACES.get(row.frame) != place):
+                problems.append(where + f'{name} is at {place[0]} in {place[1]} axes; frame '
+                                f'{row.frame.value} is not (docs/frames.md)')
     return problems
 
 

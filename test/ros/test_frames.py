@@ -22,9 +22,19 @@ from manip_kinematics.ros.params import ParameterError
 from manip_kinematics.ros.robot_source import gripper_frame_hint
 from manip_kinematics.wire.output_table import (
     BASE_AXES_SUFFIX,
+    Frame,
     frame_rows,
     introduced_frames,
+    Output,
     output_topics,
+    REACTIONS,
+    REACTIONS_TOPIC,
+    STAMPED,
+    TABLE,
+    table_problems,
+    TWIST_STAMPED_TOPIC,
+    TWIST_STAMPED_TYPE,
+    WRENCH_STAMPED_TYPE,
 )
 import numpy as np
 import pytest
@@ -250,3 +260,19 @@ def test_the_frame_table_of_the_docs_is_the_output_tables():
         cells = [c.strip().strip('`') for c in line.strip('|').split('|')]
         documented.append(tuple('' if c == 'any' else c for c in cells))
     assert documented == [tuple(row) for row in frame_rows()]
+
+
+@pytest.mark.parametrize(('row', 'why'), [
+    (Output(TWIST_STAMPED_TOPIC, TWIST_STAMPED_TYPE, Frame.BASE, ('velocity', 'omega'),
+            (STAMPED,)), 'velocity is at M in base axes; frame base is not'),
+    (Output(TWIST_STAMPED_TOPIC, TWIST_STAMPED_TYPE, Frame.GRIPPER, ('velocity', 'omega'),
+            (STAMPED,)), 'velocity is at M in base axes; frame gripper is not'),
+    (Output(REACTIONS_TOPIC, WRENCH_STAMPED_TYPE, Frame.LINK, ('force', 'moment'),
+            (REACTIONS,)), 'force is at O_i in base axes; frame link is not'),
+    (Output(REACTIONS_TOPIC, WRENCH_STAMPED_TYPE, Frame.LINK_BASE_AXES,
+            ('force_local', 'moment_local'), (REACTIONS,)), 'force_local is at O_i in link axes'),
+])
+def test_a_row_whose_frame_is_not_where_its_numbers_act_is_refused(row, why):
+    others = tuple(r for r in TABLE if r.topic != row.topic)
+    assert table_problems(others) == []
+    assert any(why in problem for problem in table_problems((*others, row)))
