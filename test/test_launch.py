@@ -448,3 +448,51 @@ def test_launch_description_builds_with_launch_ros():
 
     description = module.generate_launch_description()
     assert len([e for e in description.entities if isinstance(e, Node)]) == 4
+
+
+# --- the RViz configuration -------------------------------------------------------------------
+
+#: The display classes rviz/manip_kinematics.rviz uses, as ros2/rviz (branch jazzy) names them in
+#: rviz_default_plugins/plugins_description.xml (and rviz_common's Group), with the message type
+#: each subscribes to.
+RVIZ_DISPLAYS = {
+    'rviz_default_plugins/Grid': None,
+    'rviz_default_plugins/RobotModel': None,
+    'rviz_default_plugins/TF': None,
+    'rviz_default_plugins/TwistStamped': 'geometry_msgs/msg/TwistStamped',
+    'rviz_default_plugins/AccelStamped': 'geometry_msgs/msg/AccelStamped',
+    'rviz_default_plugins/Wrench': 'geometry_msgs/msg/WrenchStamped',
+    'rviz_common/Group': None,
+}
+
+
+def rviz_displays(displays: list[dict[str, Any]]) -> Iterator[dict[str, Any]]:
+    for display in displays:
+        yield display
+        yield from rviz_displays(display.get('Displays', []))
+
+
+def test_the_rviz_configuration_shows_the_outputs_on_their_topics_and_types():
+    from manip_kinematics.model.description import load_description
+    from manip_kinematics.wire.output_table import external_topics, output_topics
+
+    config = yaml.safe_load((ROOT / 'rviz' / 'manip_kinematics.rviz').read_text())
+    displays = list(rviz_displays(config['Visualization Manager']['Displays']))
+    assert {d['Class'] for d in displays} <= set(RVIZ_DISPLAYS)
+    types = {}
+    for name in ('angular_3dof', 'ur5e'):
+        robot = load_description(name)
+        types.update({'/' + t.name: t.type
+                      for t in output_topics(robot) + external_topics(robot)})
+    shown = {}
+    for display in displays:
+        wanted = RVIZ_DISPLAYS[display['Class']]
+        if wanted is not None:
+            topic = display['Topic']['Value']
+            assert types.get(topic) == wanted, (display['Name'], topic)
+            shown[topic] = display['Class']
+    assert {'/gripper/twist_stamped', '/gripper/accel_stamped', '/gripper/external_wrench',
+            '/reactions/theta1', '/reactions/wrist_3_joint'} <= set(shown)
+    model = next(d for d in displays if d['Class'] == 'rviz_default_plugins/RobotModel')
+    assert model['Description Topic']['Value'] == '/robot_description'
+    assert model['Description Topic']['Durability Policy'] == 'Transient Local'
