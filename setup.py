@@ -17,6 +17,7 @@ setup(
         ('share/' + package_name + '/config/robots', glob('config/robots/*.yaml')),
         ('share/' + package_name + '/msg_examples', glob('msg_examples/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.py')),
+        ('share/' + package_name + '/rviz', glob('rviz/*.rviz')),
         ('share/' + package_name + '/urdf', glob('urdf/*.urdf')),
     ],
     install_requires=['setuptools'],
@@ -41,6 +42,7 @@ setup(
     entry_points={
         'console_scripts': [
             'kinematics_node = manip_kinematics.ros.node:main',
+            'kinematics_lifecycle_node = manip_kinematics.ros.lifecycle_node:main',
             'joint_state_demo = manip_kinematics.ros.demo:main',
             'process_bag = manip_kinematics.tools.process_bag:main',
             'trajectory_loads = manip_kinematics.tools.trajectory_loads:main',

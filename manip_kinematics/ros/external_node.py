@@ -105,8 +105,9 @@ class ExternalWiring:
         self._estimates: list[SampleEstimate | None] = []
         self.pending = False  # whether the last batch has estimates to publish
         self.published = 0
+        self._subscription: Any = None
         if tool is not None:
-            node.create_subscription(
+            self._subscription = node.create_subscription(
                 WrenchStamped,
                 contract.TOOL_WRENCH_TOPIC,
                 self._on_tool_wrench,
@@ -119,6 +120,15 @@ class ExternalWiring:
                 f'(best effort, convention {convention.value}, frames '
                 f"{', '.join(tool.known_frames())})"
             )
+
+    def close(self) -> None:
+        """Destroy the tool_wrench subscription and the estimate's publishers."""
+        if self._subscription is not None:
+            self._node.destroy_subscription(self._subscription)
+            self._subscription = None
+        for publisher in self._publishers:
+            self._node.destroy_publisher(publisher)
+        self._publishers = []
 
     @property
     def tool(self) -> ToolWrenchBuffer | None:
@@ -225,10 +235,11 @@ class ExternalWiring:
 
     def diagnostic_status(self, name: str, hardware_id: str) -> DiagnosticStatus:
         """
-        Return the ``external loads (<node>)`` status.
+        Return the ``<node>: external loads`` status.
 
-        WARN when the period since the last one had a refused tool wrench, samples without a fresh
-        one or an ill-conditioned fit.
+        ``name``: from :func:`~manip_kinematics.ros.diagnostics.status_name`. WARN when the period
+        since the last one had a refused tool wrench, samples without a fresh one or an
+        ill-conditioned fit.
         """
         tool = self.loads.tool
         used = tool.period.used if tool is not None else 0  # before report() starts a new period

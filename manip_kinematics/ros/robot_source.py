@@ -7,14 +7,17 @@ or bundled name (``description``), a URDF file (``urdf_path``), a URDF string
 (``robot_description_topic``, as robot_state_publisher latches it). Every problem is a
 :class:`~manip_kinematics.errors.Problem` whose path starts with the parameter that named the
 source (:meth:`DescriptionError.named <manip_kinematics.errors.DescriptionError.named>`).
-:class:`PayloadParameters` declares the ``payload.*`` parameters with the robot's payload as
-their defaults, and checks a change before it takes effect.
+A URDF's warnings (:class:`~manip_kinematics.model.urdf.UrdfWarning`) go to the node's logger, so
+to /rosout, not to Python's ``warnings``. :class:`PayloadParameters` declares the ``payload.*``
+parameters with the robot's payload as their defaults, and checks a change before it takes
+effect.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from typing import Any
+import warnings
 
 from manip_kinematics.errors import DescriptionError, Problem
 from manip_kinematics.model.description import load_description, RigidBody, Robot
@@ -27,6 +30,7 @@ from manip_kinematics.model.payload import (
 )
 from manip_kinematics.ros.params import declare, ParameterError, payload_specs
 from manip_kinematics.ros.qos_events import subscription_events
+from manip_kinematics.ros.tf import StaticFrame
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -43,8 +47,9 @@ def gripper_frame_hint(prefix: str, tip_link: str, gripper: str, offset: Sequenc
     """
     Tell a user whose gripper frame is not a link of the URDF how to put it into the TF tree.
 
-    The command is tf2_ros's on Jazzy: ``--x ... --yaw`` in the URDF's fixed-axis
-    roll-pitch-yaw, ``--frame-id``, ``--child-frame-id``.
+    For a node that cannot publish it itself (no tf2_msgs). The command is tf2_ros's on Jazzy:
+    ``--x ... --yaw`` in the URDF's fixed-axis roll-pitch-yaw, ``--frame-id``,
+    ``--child-frame-id``.
     """
     axes = ('x', 'y', 'z', 'roll', 'pitch', 'yaw')
     values = ' '.join(f'--{axis} {float(v):g}' for axis, v in zip(axes, offset))
@@ -75,6 +80,13 @@ def _urdf_loader() -> Any:
     return robot_from_urdf
 
 
+def _urdf_warning() -> Any:
+    """Return ``urdf.UrdfWarning``, imported on use."""
+    from manip_kinematics.model.urdf import UrdfWarning
+
+    return UrdfWarning
+
+
 def _urdf_reader() -> Any:
     """Return ``urdf.read_urdf_file`` (bounded size, bytes), imported on use."""
     from manip_kinematics.model.urdf import read_urdf_file
@@ -99,6 +111,9 @@ class RobotSource:
         self._started = False
         self.ignored_changes = 0  # descriptions that changed on the topic after the start
         self.invalid = 0  # invalid descriptions on the topic before it
+        #: Frames of the robot that no link of its URDF is (the gripper with a tip offset),
+        #: which the node publishes on /tf_static (:mod:`~manip_kinematics.ros.tf`).
+        self.static_frames: list[StaticFrame] = []
 
     def load(self) -> Robot | None:
         """Return the robot from the configured source; ``None`` when it comes from a topic."""
@@ -136,14 +151,34 @@ class RobotSource:
     def from_urdf(self, text: str | bytes, where: str) -> Robot:
         """Return the robot of the URDF ``text`` (from ``where``) by the source parameters."""
         s = self.values
-        robot: Robot = _urdf_loader()(
-            text, s['base_link'], s['tip_link'], tuple(s['tip_offset']), s['off_chain_links'],
-            source=where, gripper_frame=s['gripper_frame'],
-        )
-        if robot.gripper.name != s['tip_link']:
-            self._node.get_logger().info(gripper_frame_hint(
-                self._frame_prefix, s['tip_link'], robot.gripper.name, s['tip_offset']))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter('always', _urdf_warning())
+            try:
+                robot: Robot = _urdf_loader()(
+                    text, s['base_link'], s['tip_link'], tuple(s['tip_offset']),
+                    s['off_chain_links'], source=where, gripper_frame=s['gripper_frame'],
+                )
+            finally:
+                self._log_warnings(caught)
+        self.static_frames = []
+        if robot.gripper.name != s['tip_link']:  # a frame of its own: the node publishes it
+            self.static_frames = [StaticFrame(s['tip_link'], robot.gripper.name,
+                                              tuple(float(v) for v in s['tip_offset']))]
         return robot
+
+    def _log_warnings(self, caught: list[warnings.WarningMessage]) -> None:
+        """
+        Log the URDF's warnings (``UrdfWarning``) through the node's logger, so /rosout has them.
+
+        Any other warning raised while loading goes back to Python's warnings, as it came.
+        """
+        urdf_warning = _urdf_warning()
+        for warning in caught:
+            if issubclass(warning.category, urdf_warning):
+                self._node.get_logger().warning(str(warning.message))
+            else:
+                warnings.warn_explicit(warning.message, warning.category, warning.filename,
+                                       warning.lineno, source=warning.source)
 
     def subscribe(self, start: Callable[[Robot], None],
                   fault: Callable[[str, str], None]) -> None:
@@ -166,7 +201,8 @@ class RobotSource:
         if self._started:
             self.ignored_changes += 1
             logger.warning(f'robot description changed on the topic ({self.ignored_changes} '
-                           'change(s) so far); restart the node to use it',
+                           'change(s) so far); restart the node to use it '
+                           '(kinematics_lifecycle_node applies it by a reconfigure)',
                            throttle_duration_sec=LOG_THROTTLE_S)
             return
         try:

@@ -20,7 +20,22 @@ from manip_kinematics.model.urdf import GRIPPER_SUFFIX, robot_from_urdf, robot_f
 from manip_kinematics.ros.messages import MESSAGE_TYPES
 from manip_kinematics.ros.params import ParameterError
 from manip_kinematics.ros.robot_source import gripper_frame_hint
-from manip_kinematics.wire.output_table import output_topics
+from manip_kinematics.wire.output_table import (
+    BASE_AXES_SUFFIX,
+    Frame,
+    frame_rows,
+    introduced_frames,
+    Output,
+    output_topics,
+    REACTIONS,
+    REACTIONS_TOPIC,
+    STAMPED,
+    TABLE,
+    table_problems,
+    TWIST_STAMPED_TOPIC,
+    TWIST_STAMPED_TYPE,
+    WRENCH_STAMPED_TYPE,
+)
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
@@ -80,7 +95,9 @@ def test_node_publishes_prefixed_frame_ids_on_every_stamped_topic(ros, serialize
     assert wait_for_outputs(ros, node, collector)
     tf_frames = {
         prefix + link for link in links_of(UR5E_URDF)
-    }  # what robot_state_publisher publishes
+    }  # what robot_state_publisher publishes, and the node (test_tf.py)
+    tf_frames |= {f.name for f in introduced_frames(output_topics(robot, WrenchFrame.LINK, prefix),
+                                                    robot, prefix)}
     for topic in topics:
         received = {m.header.frame_id for m in collector.messages[topic.name]}
         assert received == {prefix + topic.frame_id}, topic.name
@@ -180,15 +197,19 @@ def test_node_with_urdf_and_offset_publishes_its_own_gripper_frame(ros):
         frame_prefix='arm1/',
     )
     frames = {t.name: t.frame_id for t in node.published_topics}
-    assert frames['gripper/twist_local_stamped'] == 'arm1/tool0' + GRIPPER_SUFFIX
-    assert frames['gripper/twist_stamped'] == 'arm1/base'
+    gripper = 'arm1/tool0' + GRIPPER_SUFFIX
+    assert frames['gripper/twist_local_stamped'] == gripper
+    assert frames['gripper/twist_stamped'] == gripper + BASE_AXES_SUFFIX  # at M, base axes
     assert frames['reactions/wrist_3_joint'] == 'arm1/wrist_3_link'
     tf_frames = {'arm1/' + link for link in links_of(UR5E_URDF)}
-    assert {f for f in frames.values() if f} - tf_frames == {'arm1/tool0' + GRIPPER_SUFFIX}
+    assert {f for f in frames.values() if f} - tf_frames == {gripper, gripper + BASE_AXES_SUFFIX}
+    # the node publishes both (test_tf.py): the gripper frame fixed in the tip link
+    assert [(f.parent, f.child) for f in node.static_frames] == [
+        ('tool0', 'tool0' + GRIPPER_SUFFIX)]
 
 
 @pytest.mark.parametrize('wrench_frame', ['link', 'base'])
-def test_node_with_urdf_and_no_offset_publishes_only_link_names(ros, wrench_frame):
+def test_node_with_urdf_and_no_offset_names_links_and_their_base_axes_twins(ros, wrench_frame):
     node = ros.kinematics_node(
         urdf_path=str(UR5E_URDF),
         base_link='base',
@@ -197,8 +218,12 @@ def test_node_with_urdf_and_no_offset_publishes_only_link_names(ros, wrench_fram
         frame_prefix='arm1/',
     )
     frames = {t.frame_id for t in node.published_topics if t.frame_id}
-    assert frames <= {'arm1/' + link for link in links_of(UR5E_URDF)}
+    links = {'arm1/' + link for link in links_of(UR5E_URDF)}
+    twins = {link + BASE_AXES_SUFFIX for link in links}  # at a link's origin, base axes
+    assert frames <= links | twins
     assert 'arm1/tool0' in frames and 'arm1/base' in frames
+    assert ('arm1/wrist_3_link' + BASE_AXES_SUFFIX in frames) is (wrench_frame == 'base')
+    assert node.static_frames == []  # no frame of its own to publish
 
 
 def test_node_refuses_a_gripper_frame_that_is_a_link_when_offset(ros):
@@ -220,3 +245,34 @@ def test_executable_exits_2_on_a_gripper_frame_collision():
         'tip_offset:=[0.0, 0.0, 0.1, 0.0, 0.0, 0.0]', '-p', 'gripper_frame:=tool0')
     assert code == 2, output
     assert "gripper_frame: 'tool0' is a link of the URDF" in output and 'Traceback' not in output
+
+
+# --- docs/frames.md -----------------------------------------------------------------------------
+
+
+def test_the_frame_table_of_the_docs_is_the_output_tables():
+    lines = (ROOT / 'docs' / 'frames.md').read_text().splitlines()
+    start = lines.index('| --- | --- | --- | --- | --- |')
+    documented = []
+    for line in lines[start + 1:]:
+        if not line.startswith('|'):
+            break
+        cells = [c.strip().strip('`') for c in line.strip('|').split('|')]
+        documented.append(tuple('' if c == 'any' else c for c in cells))
+    assert documented == [tuple(row) for row in frame_rows()]
+
+
+@pytest.mark.parametrize(('row', 'why'), [
+    (Output(TWIST_STAMPED_TOPIC, TWIST_STAMPED_TYPE, Frame.BASE, ('velocity', 'omega'),
+            (STAMPED,)), 'velocity is at M in base axes; frame base is not'),
+    (Output(TWIST_STAMPED_TOPIC, TWIST_STAMPED_TYPE, Frame.GRIPPER, ('velocity', 'omega'),
+            (STAMPED,)), 'velocity is at M in base axes; frame gripper is not'),
+    (Output(REACTIONS_TOPIC, WRENCH_STAMPED_TYPE, Frame.LINK, ('force', 'moment'),
+            (REACTIONS,)), 'force is at O_i in base axes; frame link is not'),
+    (Output(REACTIONS_TOPIC, WRENCH_STAMPED_TYPE, Frame.LINK_BASE_AXES,
+            ('force_local', 'moment_local'), (REACTIONS,)), 'force_local is at O_i in link axes'),
+])
+def test_a_row_whose_frame_is_not_where_its_numbers_act_is_refused(row, why):
+    others = tuple(r for r in TABLE if r.topic != row.topic)
+    assert table_problems(others) == []
+    assert any(why in problem for problem in table_problems((*others, row)))

@@ -43,17 +43,20 @@ def test_every_row_of_the_table_is_consistent() -> None:
      'a: frame base for a type without a header'),
     (Output('b', WRENCH_STAMPED_TYPE, Frame.LINK, ('velocity', 'omega'), (table.STAMPED,)),
      'b: frame link needs a per-joint topic (<joint>)'),
-    (Output('c', WRENCH_STAMPED_TYPE, Frame.BASE, ('velocity',), (table.STAMPED,)),
+    (Output('c', WRENCH_STAMPED_TYPE, Frame.GRIPPER_BASE_AXES, ('velocity',), (table.STAMPED,)),
      'c: 1 values for the 2 fields wrench.force, wrench.torque'),
-    (Output('d', WRENCH_STAMPED_TYPE, Frame.BASE, ('velocity', 'speed'), (table.STAMPED,)),
+    (Output('d', WRENCH_STAMPED_TYPE, Frame.GRIPPER_BASE_AXES, ('velocity', 'speed'),
+            (table.STAMPED,)),
      "d: 'speed' is not a value of SOURCES"),
-    (Output('e', WRENCH_STAMPED_TYPE, Frame.BASE, ('force', 'omega'), (table.STAMPED,)),
+    (Output('e', WRENCH_STAMPED_TYPE, Frame.GRIPPER_BASE_AXES, ('force', 'omega'),
+            (table.STAMPED,)),
      'e: force (joint_vectors) cannot fill wrench.force'),
     (Output('f', 'sensor_msgs/msg/JointState', Frame.BASE, ('q', 'qd', 'velocity'),
             (table.EFFORTS,)), 'f: velocity (vector) cannot fill effort'),
     (Output('g', 'geometry_msgs/msg/Pose', Frame.NONE, ('q',), (table.EFFORTS,)),
      'g: no MessageShape for geometry_msgs/msg/Pose in MESSAGES'),
-    (Output('h', WRENCH_STAMPED_TYPE, Frame.GRIPPER, ('velocity', 'omega'), ()), 'h: no gate'),
+    (Output('h', WRENCH_STAMPED_TYPE, Frame.GRIPPER_BASE_AXES, ('velocity', 'omega'), ()),
+     'h: no gate'),
     (Output(table.TWIST_TOPIC, 'geometry_msgs/msg/Twist', Frame.NONE, ('velocity', 'omega'),
             (table.UNSTAMPED,)), 'gripper/twist: a second row of the same topic'),
 ])
@@ -69,8 +72,8 @@ def test_the_topics_are_the_documented_contract() -> None:
     expected = [
         ('gripper/twist', twist, None), ('gripper/accel', accel, None),
         ('gripper/twist_local', twist, None), ('gripper/accel_local', accel, None),
-        ('gripper/twist_stamped', twist + 'Stamped', 'p/base'),
-        ('gripper/accel_stamped', accel + 'Stamped', 'p/base'),
+        ('gripper/twist_stamped', twist + 'Stamped', 'p/tool0_base_axes'),
+        ('gripper/accel_stamped', accel + 'Stamped', 'p/tool0_base_axes'),
         ('gripper/twist_local_stamped', twist + 'Stamped', 'p/tool0'),
         ('gripper/accel_local_stamped', accel + 'Stamped', 'p/tool0'),
         *((f'reactions/{j}', WRENCH_STAMPED_TYPE, f'p/{link}')
@@ -81,7 +84,7 @@ def test_the_topics_are_the_documented_contract() -> None:
     assert got == expected
     in_base = [t.frame_id for t in output_topics(robot, WrenchFrame.BASE, 'p/')
                if t.name.startswith('reactions/')]
-    assert in_base == ['p/base'] * robot.dof
+    assert in_base == [f'p/{link}_base_axes' for link in links]
     assert [(t.name, t.type, t.frame_id) for t in external_topics(robot, 'p/')] == [
         ('gripper/external_wrench', WRENCH_STAMPED_TYPE, 'p/tool0'),
         ('joint_efforts_residual', 'sensor_msgs/msg/JointState', 'p/base')]
@@ -137,8 +140,8 @@ def test_gripper_fields_pair_each_gripper_topic_with_its_motion_fields() -> None
 REACTIONS_BASE = Gate('publish_reactions_base', False,
                       'Publish reactions_base/<joint>: the reactions in base axes, whatever '
                       'wrench_frame says.')
-NEW_ROW = Output('reactions_base/' + JOINT, WRENCH_STAMPED_TYPE, Frame.BASE, ('force', 'moment'),
-                 (REACTIONS_BASE,))
+NEW_ROW = Output('reactions_base/' + JOINT, WRENCH_STAMPED_TYPE, Frame.LINK_BASE_AXES,
+                 ('force', 'moment'), (REACTIONS_BASE,))
 EXTENDED = (*TABLE, NEW_ROW)  # the table with one row added, nothing else
 
 
@@ -149,7 +152,8 @@ def test_a_row_added_to_the_table_is_a_topic_selected_by_its_own_parameter() -> 
     topics = output_topics(robot, WrenchFrame.LINK, 'p/', table=EXTENDED)
     added = [t for t in topics if t.row is NEW_ROW]
     assert [(t.name, t.frame_id) for t in added] == [
-        (f'reactions_base/{j}', 'p/base') for j in robot.joint_names]
+        (f'reactions_base/{j}', f'p/{joint.link.name}_base_axes')
+        for j, joint in zip(robot.joint_names, robot.joints)]
     flags = {**dict.fromkeys(FLAGS, True), 'publish_reactions_base': False}
     assert selected_topics(topics, flags) == output_topics(robot, WrenchFrame.LINK, 'p/')
     assert selected_topics(topics, {**flags, 'publish_reactions_base': True}) == topics
@@ -206,7 +210,7 @@ def test_a_row_added_to_the_table_is_filled_live(serialized) -> None:
         np.testing.assert_array_equal(_vector(new.wrench.torque), outputs.reactions.moment[0, j])
         np.testing.assert_array_equal(_vector(old.wrench.force),
                                       outputs.reactions.force_local[0, j])
-        assert new.header.frame_id == robot.base_frame
+        assert new.header.frame_id == robot.joints[j].link.name + '_base_axes'  # at O_i
         assert (new.header.stamp.sec, new.header.stamp.nanosec) == (1_797_000_000, 42)
 
 
@@ -240,4 +244,4 @@ def test_a_row_added_to_the_table_goes_into_a_bag(tmp_path) -> None:
             np.testing.assert_array_equal(_vector(m.wrench.force), outputs.reactions.force[k, j])
             np.testing.assert_array_equal(_vector(m.wrench.torque),
                                           outputs.reactions.moment[k, j])
-            assert m.header.frame_id == robot.base_frame
+            assert m.header.frame_id == robot.joints[j].link.name + '_base_axes'
