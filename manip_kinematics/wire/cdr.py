@@ -48,7 +48,7 @@ _STAMP = struct.Struct('<iI')
 _NO_VALUES: FloatArray = np.zeros(0)
 
 
-class NotAsSerialized(ValueError):
+class NotAsSerialized(ManipKinematicsError, ValueError):
     """
     Bytes that fit in their buffer but are not as a ROS 2 serializer writes them.
 
