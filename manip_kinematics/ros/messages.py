@@ -13,7 +13,8 @@ numbers. Two forms, filled from the same plan:
   (:func:`rclpy_template`), so the layout is the middleware's by construction.
 
 :class:`ExternalOutputMessages` does the same for the estimate rows (``gripper/external_wrench``,
-``joint_efforts_residual``).
+``joint_efforts_residual``), :class:`ContactOutputMessages` for the momentum observer's
+(``joint_external_torques``, ``gripper/contact``, ``contact/<joint>``).
 """
 
 from __future__ import annotations
@@ -99,9 +100,13 @@ def _resolve(message: Any, path: str) -> tuple[Any, str]:
 
 
 def rclpy_template(type_name: str, fields: Mapping[str, Any], slots: int,
-                   stamped: bool) -> Template:
+                   stamped: bool, flagged: Sequence[Mapping[str, Any]] = ()) -> Template:
     """
     Return the template of a sentinel message (``fields``) as rclpy serializes it.
+
+    ``flagged``: the sentinel message with each boolean slot in turn true
+    (:meth:`~manip_kinematics.wire.fill_plan.FillPlan.sentinel_message`), serialized too to
+    locate the flags.
 
     Fast CDR leaves alignment padding as its buffer held it: the padding is set to zero
     (:meth:`~manip_kinematics.wire.cdr.Template.zero_padding`) when the zeroed bytes read back as
@@ -110,7 +115,8 @@ def rclpy_template(type_name: str, fields: Mapping[str, Any], slots: int,
     (:meth:`~manip_kinematics.wire.cdr.Template.locate`).
     """
     message = build_message(type_name, fields)
-    template = Template.locate(bytes(serialize_message(message)), slots, stamped)
+    others = [bytes(serialize_message(build_message(type_name, f))) for f in flagged]
+    template = Template.locate(bytes(serialize_message(message)), slots, stamped, others)
     try:
         zeroed = template.zero_padding(fields)
         if deserialize_message(zeroed.data, type(message)) == message:
@@ -129,6 +135,7 @@ class _Objects:
         self.vectors: list[Any] = []
         # (holder, field, indices, 0 | 1 | 2: the indices are the extended row's, q, qd)
         self.arrays: list[tuple[Any, str, IndexArray | slice, int]] = []
+        self.flags: list[tuple[Any, str, int]] = []  # (holder, field, extended-row index)
         picks: list[IndexArray] = []
         n = len(joint_names)
         given = {plan.offsets.get('q', -1): 1, plan.offsets.get('qd', -1): 2}
@@ -141,7 +148,9 @@ class _Objects:
                 self.headers.append(message.header)
             for path, indices in zip(shape.fields, plan.fields[index]):
                 holder, name = _resolve(message, path)
-                if shape.per_joint:
+                if shape.boolean:
+                    self.flags.append((holder, name, int(indices[0])))
+                elif shape.per_joint:
                     run = _as_slice(indices)
                     whole = isinstance(run, slice) and run.stop - run.start == n
                     source = given.get(run.start, 0) if whole else 0  # type: ignore[union-attr]
@@ -172,6 +181,8 @@ class _Objects:
                 setattr(holder, name, qd.tolist())
             else:
                 setattr(holder, name, extended[indices].tolist())
+        for holder, name, index in self.flags:
+            setattr(holder, name, bool(extended[index] != 0.0))
 
 
 def _as_slice(indices: IndexArray) -> IndexArray | slice:
@@ -185,11 +196,13 @@ def _buffer(plan: FillPlan, joint_names: Sequence[str]) -> MessageBuffer:
     """Return the serialized templates of a plan's topics, by rclpy, in one buffer."""
     templates = []
     for index, topic in enumerate(plan.topics):
-        fields = plan.sentinel_message(index, joint_names, FLOAT_SENTINEL,
-                                       (SEC_SENTINEL, NANOSEC_SENTINEL))
+        stamp = (SEC_SENTINEL, NANOSEC_SENTINEL)
+        fields = plan.sentinel_message(index, joint_names, FLOAT_SENTINEL, stamp)
+        flagged = [plan.sentinel_message(index, joint_names, FLOAT_SENTINEL, stamp, k)
+                   for k in range(plan.flag_counts[index])]
         try:
             templates.append(rclpy_template(topic.type, fields, plan.slot_counts[index],
-                                            MESSAGES[topic.type].header))
+                                            MESSAGES[topic.type].header, flagged))
         except TemplateError as error:
             raise TemplateError(f'{topic.name}: {error}') from None
     return MessageBuffer(templates)
@@ -382,7 +395,46 @@ def diagnostic_status(
     )
 
 
-class ExternalOutputMessages:
+class GivenOutputMessages:
+    """
+    Topics of rows whose values the caller hands in (estimate rows), refilled per sample.
+
+    As serialized (CDR) bytes laid out by rclpy, like :class:`SerializedOutputMessages`
+    (raises :class:`~manip_kinematics.wire.cdr.TemplateError` when they cannot be), or, with
+    ``serialized=False``, message objects. ``rows``: the table rows the layout is for (``topics``
+    any subset of their topics).
+    """
+
+    def __init__(self, joint_names: Sequence[str], topics: Sequence[Topic],
+                 rows: Sequence[Output], serialized: bool = True) -> None:
+        self.joint_names = tuple(joint_names)
+        self.topics = list(topics)
+        self.serialized = serialized
+        self.plan = FillPlan(rows, self.topics, len(self.joint_names))
+        if self.plan.computed:
+            raise ValueError(f'estimate rows carry no computed outputs: {self.plan.computed}')
+        if serialized:
+            self._bytes = _buffer(self.plan, self.joint_names)
+        else:
+            self._objects = _Objects(self.plan, self.joint_names)
+
+    def fill_values(self, stamp: Time, values: Mapping[str, npt.ArrayLike]) -> None:
+        """Write one sample: ``values`` (every name of ``plan.given``) and the header ``stamp``."""
+        extended = self.plan.extended(np.zeros(0), values)
+        if self.serialized:
+            self._bytes.write(extended[self.plan.pick], stamp.sec, stamp.nanosec,
+                              extended[self.plan.flag_pick] != 0.0)
+        else:
+            self._objects.write(extended, stamp)
+
+    def payloads(self) -> list[object]:
+        """Return what to hand each topic's ``publish`` after a fill: bytes or message objects."""
+        if self.serialized:
+            return list(self._bytes.payloads())
+        return list(self._objects.messages)
+
+
+class ExternalOutputMessages(GivenOutputMessages):
     """
     The estimate rows' topics (``external_topics``, any subset), refilled per sample.
 
@@ -396,17 +448,9 @@ class ExternalOutputMessages:
 
     def __init__(self, joint_names: Sequence[str], topics: Sequence[Topic],
                  serialized: bool = True, rows: Sequence[Output] | None = None) -> None:
-        self.joint_names = tuple(joint_names)
-        self.topics = list(topics)
-        self.serialized = serialized
-        estimate_rows = [r for r in TABLE if r.estimate] if rows is None else rows
-        self.plan = FillPlan(estimate_rows, self.topics, len(self.joint_names))
-        if self.plan.computed:
-            raise ValueError(f'estimate rows carry no computed outputs: {self.plan.computed}')
-        if serialized:
-            self._bytes = _buffer(self.plan, self.joint_names)
-        else:
-            self._objects = _Objects(self.plan, self.joint_names)
+        estimate_rows = ([r for r in TABLE if r.estimate and not r.contact] if rows is None
+                         else rows)
+        super().__init__(joint_names, topics, estimate_rows, serialized)
 
     def fill(self, stamp: Time, wrench: FloatArray, q: FloatArray, qd: FloatArray,
              residual: FloatArray) -> None:
@@ -416,16 +460,34 @@ class ExternalOutputMessages:
         ``wrench`` ``[F; M]`` (6, gripper axes, at M), the joint state the model used and the
         effort residual (``(n,)`` each).
         """
-        extended = self.plan.extended(np.zeros(0), {
+        self.fill_values(stamp, {
             'external_force': wrench[:3], 'external_moment': wrench[3:], 'q': q, 'qd': qd,
             'effort_residual': residual})
-        if self.serialized:
-            self._bytes.write(extended[self.plan.pick], stamp.sec, stamp.nanosec)
-        else:
-            self._objects.write(extended, stamp)
 
-    def payloads(self) -> list[object]:
-        """Return what to hand each topic's ``publish`` after a fill: bytes or message objects."""
-        if self.serialized:
-            return list(self._bytes.payloads())
-        return list(self._objects.messages)
+
+class ContactOutputMessages(GivenOutputMessages):
+    """
+    The momentum observer's topics (``contact_topics``, any subset), refilled per sample.
+
+    ``joint_external_torques`` (JointState: the joint names, the ``position`` and ``velocity``
+    the observer took, ``effort`` ``tau_ext``), ``gripper/contact`` (Bool: any joint in
+    contact), ``contact/<joint>`` (Bool: that joint in contact). Serialized or objects, as
+    :class:`GivenOutputMessages`.
+    """
+
+    def __init__(self, joint_names: Sequence[str], topics: Sequence[Topic],
+                 serialized: bool = True, rows: Sequence[Output] | None = None) -> None:
+        super().__init__(joint_names, topics,
+                         [r for r in TABLE if r.contact] if rows is None else rows, serialized)
+
+    def fill(self, stamp: Time, q: FloatArray, qd: FloatArray, external_torque: FloatArray,
+             contact: bool, exceeding: npt.ArrayLike) -> None:
+        """
+        Write one sample and the header ``stamp``.
+
+        The joint state the observer took and its ``tau_ext`` (``(n,)`` each, finite), whether
+        the arm is in contact and which joints are (``(n,)`` booleans).
+        """
+        self.fill_values(stamp, {
+            'q': q, 'qd': qd, 'external_torque': external_torque, 'contact': float(contact),
+            'contact_joints': np.asarray(exceeding, dtype=np.float64)})

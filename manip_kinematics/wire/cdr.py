@@ -113,28 +113,34 @@ class Template:
 
     ``data`` includes the encapsulation header; ``doubles`` is the byte offset of each float64
     slot, ``stamp`` that of ``header.stamp.sec`` (``None`` without a header; ``nanosec`` follows
-    it).
+    it), ``flags`` that of each boolean slot (a uint8, 0 or 1), all false in ``data``.
     """
 
     data: bytes
     doubles: tuple[int, ...]
     stamp: int | None
+    flags: tuple[int, ...] = ()
 
     @classmethod
-    def locate(cls, data: bytes, slots: int, stamped: bool) -> Template:
+    def locate(cls, data: bytes, slots: int, stamped: bool,
+               flagged: Sequence[bytes] = ()) -> Template:
         """
         Return the template of ``data``, a message serialized with sentinel values.
 
         Slot ``k`` (``k < slots``) holds ``FLOAT_SENTINEL + k`` and, when ``stamped``, the stamp
-        is ``(SEC_SENTINEL, NANOSEC_SENTINEL)``. Raises :class:`TemplateError` when they are not
-        found exactly once each, aligned, in little-endian CDR.
+        is ``(SEC_SENTINEL, NANOSEC_SENTINEL)``; every boolean slot is false. ``flagged[k]`` is
+        the same message serialized with boolean slot ``k`` alone true (a bool takes only 0 and
+        1, so it holds no sentinel): the one byte that is 0 in ``data`` and 1 there is slot
+        ``k``'s. Raises :class:`TemplateError` when a sentinel is not found exactly once,
+        aligned, in little-endian CDR, or a flag's byte not exactly once.
         """
         if data[:2] != CDR_LITTLE_ENDIAN[:2]:
             raise TemplateError(f'not little-endian CDR (encapsulation {data[:4].hex()})')
         doubles = tuple(_find(data, struct.pack('<d', FLOAT_SENTINEL + k), 8)
                         for k in range(slots))
         stamp = _find(data, _STAMP.pack(SEC_SENTINEL, NANOSEC_SENTINEL), 4) if stamped else None
-        return cls(bytes(data), doubles, stamp)
+        flags = tuple(_find_flag(data, other, k) for k, other in enumerate(flagged))
+        return cls(bytes(data), doubles, stamp, flags)
 
     def zero_padding(self, fields: Mapping[str, Any]) -> Template:
         """
@@ -153,6 +159,7 @@ class Template:
         data = self.data
         keep = bytearray(b'\x01' * CDR_HEADER_SIZE + bytes(len(data) - CDR_HEADER_SIZE))
         slots = iter(self.doubles)
+        flag_slots = iter(self.flags)
         cursor = CDR_HEADER_SIZE
 
         def mark(offset: int, size: int) -> int:
@@ -174,6 +181,15 @@ class Template:
                 end = mark(offset, 8)
             return end
 
+        def flags(count: int) -> int:
+            end = cursor
+            for _ in range(count):
+                offset = next(flag_slots, None)
+                if offset is None or offset < end:
+                    raise TemplateError('the boolean slots are not in field order')
+                end = mark(offset, 1)
+            return end
+
         for kind, value in _items(fields):
             if kind == 'stamp':
                 if self.stamp is None:
@@ -187,14 +203,16 @@ class Template:
                 cursor = mark(cursor, len(encoded))
             elif kind == 'count':
                 cursor = word(value)
+            elif kind == 'flags':
+                cursor = flags(value)
             else:
                 cursor = doubles(value)
         zeroed = bytes(b if k else 0 for b, k in zip(data, keep))
-        return Template(zeroed, self.doubles, self.stamp)
+        return Template(zeroed, self.doubles, self.stamp, self.flags)
 
     def value_bytes(self) -> set[int]:
         """Return the byte offsets the slots and the stamp occupy."""
-        taken = {o + i for o in self.doubles for i in range(8)}
+        taken = {o + i for o in self.doubles for i in range(8)} | set(self.flags)
         if self.stamp is not None:
             taken.update(range(self.stamp, self.stamp + 8))
         return taken
@@ -206,7 +224,7 @@ def _items(fields: Mapping[str, Any]) -> Iterator[tuple[str, Any]]:
 
     ``stamp``.
 
-    ``string`` (text), ``count`` (a sequence's length) and ``doubles`` (how many).
+    ``string`` (text), ``count`` (a sequence's length), ``doubles`` and ``flags`` (how many).
     """
     for name, value in fields.items():
         if name == 'stamp' and isinstance(value, Mapping):
@@ -225,10 +243,29 @@ def _items(fields: Mapping[str, Any]) -> Iterator[tuple[str, Any]]:
                     yield 'string', text
             elif value:
                 yield 'doubles', len(value)
+        elif isinstance(value, bool):
+            yield 'flags', 1
         elif isinstance(value, float):
             yield 'doubles', 1
         else:
             raise TemplateError(f'field {name}: {type(value).__name__} is not walked')
+
+
+def _find_flag(data: bytes, flagged: bytes, k: int) -> int:
+    """
+    Return the offset of boolean slot ``k``: the one byte that is 0 in ``data``, 1 in ``flagged``.
+
+    Bytes that differ otherwise (padding a serializer leaves as its buffer held it) are not
+    flags; :class:`TemplateError` when the lengths differ or no byte, or more than one, is.
+    """
+    if len(flagged) != len(data):
+        raise TemplateError(f'boolean slot {k}: {len(flagged)} bytes with it true, '
+                            f'{len(data)} with it false')
+    found = [i for i, (a, b) in enumerate(zip(data, flagged))
+             if i >= CDR_HEADER_SIZE and a == 0 and b == 1]
+    if len(found) != 1:
+        raise TemplateError(f'boolean slot {k}: found at {len(found)} offsets, not once')
+    return found[0]
 
 
 def _find(data: bytes, pattern: bytes, alignment: int, start: int = 0, unique: bool = True) -> int:
@@ -257,13 +294,15 @@ class MessageBuffer:
     scatter into ``k`` copies of it (:meth:`encode`). The bytes are little-endian CDR on any host.
 
     :attr:`items` is the float64 item of every slot, message by message; :attr:`sec_items` the
-    uint32 item of each header's ``stamp.sec``; :attr:`spans` each message's bytes.
+    uint32 item of each header's ``stamp.sec``; :attr:`flag_items` the byte of every boolean
+    slot; :attr:`spans` each message's bytes.
     """
 
     def __init__(self, templates: Sequence[Template]) -> None:
         data = bytearray()
         items: list[int] = []
         secs: list[int] = []
+        flags: list[int] = []
         self.spans: list[tuple[int, int]] = []
         for template in templates:
             data += bytes(
@@ -273,6 +312,7 @@ class MessageBuffer:
             items += [(start + offset) // 8 for offset in template.doubles]
             if template.stamp is not None:
                 secs.append((start + template.stamp) // 4)
+            flags += [start + offset for offset in template.flags]
             data += template.data
             self.spans.append((start, len(data)))
         data += bytes(-len(data) % 8)
@@ -281,16 +321,21 @@ class MessageBuffer:
         self.uint32 = self.buffer.view('<u4')
         self.items: npt.NDArray[np.intp] = np.asarray(items, dtype=np.intp)
         self.sec_items: npt.NDArray[np.intp] = np.asarray(secs, dtype=np.intp)
+        self.flag_items: npt.NDArray[np.intp] = np.asarray(flags, dtype=np.intp)
         view = self.buffer.data  # a memoryview of the bytes
         self._views = [view[start:end] for start, end in self.spans]
 
-    def write(self, values: FloatArray, sec: int, nanosec: int) -> None:
+    def write(self, values: FloatArray, sec: int, nanosec: int,
+              flags: npt.ArrayLike | None = None) -> None:
         """
         One sample: ``values`` into the slots (in :attr:`items` order).
 
-        The stamp into every header (``sec`` an int32, written in two's complement).
+        The stamp into every header (``sec`` an int32, written in two's complement); ``flags``
+        (booleans, in :attr:`flag_items` order) into the boolean slots as 0 or 1.
         """
         self.float64[self.items] = values
+        if flags is not None:
+            self.buffer[self.flag_items] = np.asarray(flags, dtype=bool)
         self.uint32[self.sec_items] = sec & 0xFFFFFFFF
         self.uint32[self.sec_items + 1] = nanosec
 
@@ -298,15 +343,18 @@ class MessageBuffer:
         """Every message's bytes as last written, in order (copies)."""
         return [bytes(view) for view in self._views]
 
-    def encode(self, values: FloatArray, time_ns: npt.ArrayLike) -> list[npt.NDArray[np.uint8]]:
+    def encode(self, values: FloatArray, time_ns: npt.ArrayLike,
+               flags: npt.ArrayLike | None = None) -> list[npt.NDArray[np.uint8]]:
         """
         ``k`` samples (``values`` ``(k, slots)``, stamps ``time_ns`` int64 ns): for each message.
 
-        Its ``(k, size)`` bytes, row ``i`` sample ``i``.
+        Its ``(k, size)`` bytes, row ``i`` sample ``i``; ``flags`` ``(k, flag slots)`` booleans.
         """
         count = values.shape[0]
         rows = np.tile(self.buffer, (count, 1))
         rows.view('<f8')[:, self.items] = values
+        if flags is not None:
+            rows[:, self.flag_items] = np.asarray(flags, dtype=bool).reshape(count, -1)
         if self.sec_items.size:
             sec, nanosec = np.divmod(np.asarray(time_ns, dtype=np.int64), 1_000_000_000)
             words = rows.view('<u4')

@@ -11,12 +11,12 @@ messages (``messages.py``) and the bag writers (``tools/bag_writer.py``,
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, TYPE_CHECKING
 
 from manip_kinematics.arrays import FloatArray
 from manip_kinematics.method.outputs import WrenchFrame
-from manip_kinematics.wire.output_table import MESSAGES, Output, Shape, SOURCES, Topic
+from manip_kinematics.wire.output_table import FLAG_SHAPES, MESSAGES, Output, Shape, SOURCES, Topic
 import numpy as np
 import numpy.typing as npt
 
@@ -27,7 +27,8 @@ IndexArray = npt.NDArray[np.intp]
 
 
 def _size(shape: Shape, dof: int) -> int:
-    return {Shape.VECTOR: 3, Shape.JOINT_VECTORS: 3 * dof, Shape.JOINTS: dof}[shape]
+    return {Shape.VECTOR: 3, Shape.JOINT_VECTORS: 3 * dof, Shape.JOINTS: dof, Shape.FLAG: 1,
+            Shape.JOINT_FLAGS: dof}[shape]
 
 
 class FillPlan:
@@ -66,10 +67,13 @@ class FillPlan:
         """``gather(outputs, sample=0, out=None)``: the gather row of sample ``sample`` (every
         computed value, in order), into ``out`` (``(row_size,)``) when given."""
         self.fields: list[list[IndexArray]] = [self._topic_fields(t) for t in self.topics]
-        self.slot_counts = [sum(len(f) for f in fields) for fields in self.fields]
-        self.pick: IndexArray = np.concatenate(
-            [np.concatenate(f) for f in self.fields if f] or [np.zeros(0, dtype=np.intp)]
-        ).astype(np.intp)
+        flags = [MESSAGES[t.type].boolean for t in self.topics]
+        self.slot_counts = [0 if flag else sum(len(f) for f in fields)
+                            for fields, flag in zip(self.fields, flags)]
+        self.flag_counts = [sum(len(f) for f in fields) if flag else 0
+                            for fields, flag in zip(self.fields, flags)]
+        self.pick: IndexArray = _joined(f for f, flag in zip(self.fields, flags) if not flag)
+        self.flag_pick: IndexArray = _joined(f for f, flag in zip(self.fields, flags) if flag)
 
     def _compiled_gather(self) -> Callable[..., FloatArray]:
         """
@@ -106,7 +110,10 @@ class FillPlan:
             source, start = SOURCES[name], self.offsets[name]
             if source.shape is Shape.JOINT_VECTORS:
                 start += 3 * topic.joint
-            size = self.dof if source.shape is Shape.JOINTS else 3
+            if source.shape is Shape.JOINT_FLAGS and topic.joint >= 0:
+                start += topic.joint  # a per-joint topic: its joint's flag
+            size = (self.dof if source.shape is Shape.JOINTS
+                    else 1 if source.shape in FLAG_SHAPES else 3)
             out.append(start + np.arange(size, dtype=np.intp))
         return out
 
@@ -123,13 +130,18 @@ class FillPlan:
         return np.concatenate(parts, axis=-1)
 
     def sentinel_message(self, index: int, joint_names: Sequence[str],
-                         first: float, stamp: tuple[int, int]) -> dict[str, Any]:
+                         first: float, stamp: tuple[int, int], true_flag: int = -1,
+                         ) -> dict[str, Any]:
         """
         Return topic ``index``'s message as nested fields, its float64 slots ``first + k``.
 
         ``k`` counts the topic's slots in :attr:`pick` order; the header (if any) carries
         ``stamp`` ``(sec, nanosec)`` and the topic's frame id, a JointState the joint names.
-        Each backend builds it as its message class and serializes it once.
+        Its boolean slots are ``False`` but the one numbered ``true_flag`` (in
+        :attr:`flag_pick` order): a flag holds no sentinel, so a backend serializes the message
+        once with every flag false and once per flag with that one true, and the byte that
+        changes is the flag's (:meth:`~manip_kinematics.wire.cdr.Template.locate`). Each
+        backend builds it as its message class and serializes it.
         """
         topic = self.topics[index]
         shape = MESSAGES[topic.type]
@@ -139,16 +151,26 @@ class FillPlan:
                                 'frame_id': topic.frame_id or ''}
         if shape.per_joint:
             fields['name'] = list(joint_names)
-        k = 0
+        k = flag = 0
         for path, indices in zip(shape.fields, self.fields[index]):
-            values = [first + k + i for i in range(len(indices))]
-            k += len(indices)
             *parents, last = path.split('.')
             target = fields
             for part in parents:
                 target = target.setdefault(part, {})
+            if shape.boolean:
+                target[last] = flag == true_flag
+                flag += 1
+                continue
+            values = [first + k + i for i in range(len(indices))]
+            k += len(indices)
             if shape.per_joint:
                 target[last] = values
             else:
                 target[last] = dict(zip('xyz', values))
         return fields
+
+
+def _joined(fields: Iterable[list[IndexArray]]) -> IndexArray:
+    """Return the indices of ``fields`` (each topic's, each field's) as one array."""
+    parts = [np.concatenate(f) for f in fields if f]
+    return np.concatenate(parts or [np.zeros(0, dtype=np.intp)]).astype(np.intp)

@@ -45,6 +45,7 @@ TWIST_STAMPED_TYPE = 'geometry_msgs/msg/TwistStamped'
 ACCEL_STAMPED_TYPE = 'geometry_msgs/msg/AccelStamped'
 WRENCH_STAMPED_TYPE = 'geometry_msgs/msg/WrenchStamped'
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
+BOOL_TYPE = 'std_msgs/msg/Bool'
 
 
 @dataclass(frozen=True)
@@ -54,13 +55,14 @@ class MessageShape:
 
     ``fields``: the dotted paths of the fields, in order; each is a geometry_msgs/Vector3 (three
     numbers) or, with ``per_joint``, a float64 sequence of one number per joint (the type's
-    ``name`` then carries the joint names). ``header``: the type starts with a std_msgs/Header
-    (stamp and frame id).
+    ``name`` then carries the joint names), or, with ``boolean``, one ``bool`` (a uint8 in CDR).
+    ``header``: the type starts with a std_msgs/Header (stamp and frame id).
     """
 
     fields: tuple[str, ...]
     header: bool = False
     per_joint: bool = False
+    boolean: bool = False
 
 
 MESSAGES: dict[str, MessageShape] = {
@@ -71,6 +73,7 @@ MESSAGES: dict[str, MessageShape] = {
     WRENCH_STAMPED_TYPE: MessageShape(('wrench.force', 'wrench.torque'), header=True),
     JOINT_STATE_TYPE: MessageShape(('position', 'velocity', 'effort'), header=True,
                                    per_joint=True),
+    BOOL_TYPE: MessageShape(('data',), boolean=True),
 }
 
 
@@ -78,11 +81,18 @@ MESSAGES: dict[str, MessageShape] = {
 
 
 class Shape(Enum):
-    """The shape of one sample of a value: a 3-vector, a 3-vector per joint, a number per joint."""
+    """
+    The shape of one sample of a value.
+
+    A 3-vector, a 3-vector per joint, a number per joint; a flag (a boolean: 0.0 or 1.0 in the
+    extended row, a ``bool`` field in the message), a flag per joint.
+    """
 
     VECTOR = 'vector'
     JOINT_VECTORS = 'joint_vectors'
     JOINTS = 'joints'
+    FLAG = 'flag'
+    JOINT_FLAGS = 'joint_flags'
 
 
 @dataclass(frozen=True)
@@ -108,6 +118,8 @@ class Source:
 
 
 _V, _JV, _J = Shape.VECTOR, Shape.JOINT_VECTORS, Shape.JOINTS
+FLAG_SHAPES = (Shape.FLAG, Shape.JOINT_FLAGS)
+"""The shapes of boolean values (a ``bool`` field; a uint8 slot of the CDR templates)."""
 
 SOURCES: dict[str, Source] = {
     'velocity': Source(_V, 'v_M, velocity of M (m/s), base axes', 'gripper.velocity'),
@@ -133,6 +145,10 @@ SOURCES: dict[str, Source] = {
     'external_force': Source(_V, 'estimated external force at M (N), gripper axes'),
     'external_moment': Source(_V, 'estimated external moment about M (N m), gripper axes'),
     'effort_residual': Source(_J, 'measured minus model efforts'),
+    # issue 22, docs/contact.md
+    'external_torque': Source(_J, 'tau_ext of the momentum observer (N m or N)'),
+    'contact': Source(Shape.FLAG, 'any joint in contact (collision detection)'),
+    'contact_joints': Source(Shape.JOINT_FLAGS, 'each joint above its contact threshold'),
 }
 """Every value a row can carry, by name (the row's ``value`` names them)."""
 
@@ -166,7 +182,10 @@ class Output:
 
     ``value``: one name of :data:`SOURCES` per field of ``MESSAGES[type]``; ``gates``: the
     ``publish_*`` parameters that must all be true; ``estimate``: a row of the external wrench
-    estimate, published only for inputs with a finite effort for every joint.
+    estimate, published only for inputs with a finite effort for every joint; ``contact``: an
+    estimate row of the momentum observer and its collision detection (issue 22,
+    docs/contact.md; :func:`contact_topics`), published with ``external_estimator``
+    ``momentum_observer`` only, and not among :func:`external_topics`.
     """
 
     topic: str
@@ -175,6 +194,7 @@ class Output:
     value: tuple[str, ...]
     gates: tuple[Gate, ...]
     estimate: bool = False
+    contact: bool = False
 
     @property
     def per_joint(self) -> bool:
@@ -201,6 +221,9 @@ TOOL_WRENCH_TOPIC = 'tool_wrench'
 """Input: ``geometry_msgs/WrenchStamped``, a wrench on the gripper (a wrist F/T sensor)."""
 EXTERNAL_WRENCH_TOPIC = 'gripper/external_wrench'
 EFFORT_RESIDUAL_TOPIC = 'joint_efforts_residual'
+EXTERNAL_TORQUES_TOPIC = 'joint_external_torques'
+CONTACT_TOPIC = 'gripper/contact'
+CONTACT_JOINT_TOPIC = 'contact/' + JOINT
 
 UNSTAMPED = Gate('publish_unstamped', True,
                  'Publish gripper/twist, gripper/accel (and their _local forms).')
@@ -217,6 +240,16 @@ EXTERNAL_WRENCH = Gate('publish_external_wrench', True,
 EFFORT_RESIDUAL = Gate('publish_effort_residual', True,
                        'Publish joint_efforts_residual (JointState: measured minus model '
                        'efforts) for inputs with a finite effort for every joint.')
+EXTERNAL_TORQUES = Gate('publish_external_torques', True,
+                        'Publish joint_external_torques (JointState: effort tau_ext of the '
+                        'momentum observer) with external_estimator momentum_observer, for '
+                        'inputs with a finite effort for every joint.')
+CONTACT = Gate('publish_contact', True,
+               'Publish gripper/contact (Bool, one per sample: a joint is above its contact '
+               'threshold) with external_estimator momentum_observer.')
+CONTACT_JOINTS = Gate('publish_contact_joints', True,
+                      'Publish contact/<joint> (Bool, one per sample: that joint is above its '
+                      'contact threshold) with external_estimator momentum_observer.')
 
 _NONE, _BASE, _GRIPPER, _WRENCH = Frame.NONE, Frame.BASE, Frame.GRIPPER, Frame.WRENCH
 _TW, _AC, _TWS, _ACS = TWIST_TYPE, ACCEL_TYPE, TWIST_STAMPED_TYPE, ACCEL_STAMPED_TYPE
@@ -242,6 +275,13 @@ TABLE: tuple[Output, ...] = (
            ('external_force', 'external_moment'), (EXTERNAL_WRENCH,), estimate=True),
     Output(EFFORT_RESIDUAL_TOPIC, JOINT_STATE_TYPE, _BASE, ('q', 'qd', 'effort_residual'),
            (EFFORT_RESIDUAL,), estimate=True),
+    # the momentum observer's torques and collision detection (docs/contact.md)
+    Output(EXTERNAL_TORQUES_TOPIC, JOINT_STATE_TYPE, _BASE, ('q', 'qd', 'external_torque'),
+           (EXTERNAL_TORQUES,), estimate=True, contact=True),
+    Output(CONTACT_TOPIC, BOOL_TYPE, _NONE, ('contact',), (CONTACT,), estimate=True,
+           contact=True),
+    Output(CONTACT_JOINT_TOPIC, BOOL_TYPE, _NONE, ('contact_joints',), (CONTACT_JOINTS,),
+           estimate=True, contact=True),
 )
 """Every output topic, in publication order (docs/outputs.md)."""
 
@@ -269,12 +309,16 @@ def table_problems(table: Iterable[Output]) -> list[str]:
                             f'fields {", ".join(shape.fields)}')
         if not row.gates:
             problems.append(where + 'no gate')
+        if row.contact and not row.estimate:
+            problems.append(where + 'a contact row must be an estimate row')
         for name, field in zip(row.value, shape.fields):
             source = SOURCES.get(name)
             if source is None:
                 problems.append(where + f'{name!r} is not a value of SOURCES')
                 continue
             wanted = ((Shape.JOINTS,) if shape.per_joint
+                      else (Shape.JOINT_FLAGS, Shape.FLAG) if shape.boolean and row.per_joint
+                      else (Shape.FLAG,) if shape.boolean
                       else (Shape.JOINT_VECTORS, Shape.VECTOR) if row.per_joint
                       else (Shape.VECTOR,))
             if source.shape not in wanted:
@@ -368,7 +412,22 @@ def external_topics(
     moment about M, gripper axes) and ``joint_efforts_residual`` (measured minus model efforts,
     base frame as ``joint_efforts``). Frame ids are prefixed as in :func:`output_topics`.
     """
-    return topics_of([r for r in table if r.estimate], robot, WrenchFrame.LINK, frame_prefix)
+    return topics_of([r for r in table if r.estimate and not r.contact], robot, WrenchFrame.LINK,
+                     frame_prefix)
+
+
+def contact_topics(
+    robot: Robot, frame_prefix: str = '', table: Sequence[Output] = TABLE,
+) -> list[Topic]:
+    """
+    Return the topics of the momentum observer and its collision detection (the ``contact`` rows).
+
+    ``joint_external_torques`` (JointState, base frame: the joint state used and, as ``effort``,
+    ``tau_ext``), ``gripper/contact`` (Bool: any joint in contact) and ``contact/<joint>`` (Bool:
+    that joint in contact), published with ``external_estimator`` ``momentum_observer``
+    (docs/contact.md). Frame ids are prefixed as in :func:`output_topics`.
+    """
+    return topics_of([r for r in table if r.contact], robot, WrenchFrame.LINK, frame_prefix)
 
 
 def selected_topics(topics: Iterable[Topic], flags: Mapping[str, Any]) -> list[Topic]:
@@ -395,17 +454,19 @@ def gates(table: Iterable[Output] = TABLE, estimate: bool = False) -> tuple[Gate
 
 def carrying(
     wanted: Sequence[str], table: Iterable[Output] = TABLE, stamped: bool = True,
+    estimate: bool = False,
 ) -> dict[str, tuple[Output, str]]:
     """
     Return, for each value in ``wanted``, the first row that carries it, and the field it fills.
 
-    ``stamped``: rows with a header only (samples of several topics join by stamp). A value
-    that no row carries is left out.
+    ``stamped``: rows with a header only (samples of several topics join by stamp);
+    ``estimate``: among the estimate rows (else the others). A value that no row carries is
+    left out.
     """
     found: dict[str, tuple[Output, str]] = {}
     for row in table:
         shape = MESSAGES[row.type]
-        if row.estimate or (stamped and not shape.header):
+        if row.estimate != estimate or (stamped and not shape.header):
             continue
         for name, field in zip(row.value, shape.fields):
             if name in wanted and name not in found:

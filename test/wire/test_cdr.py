@@ -306,3 +306,95 @@ def test_a_buffer_writes_one_sample_as_it_encodes_many():
         assert (first.header.stamp.sec, first.header.stamp.nanosec) == (sec, nanosec)
         np.testing.assert_array_equal(first.velocity, values[k, 2:4])
         assert first.name == ['a', 'bb'] and first.header.frame_id == 'base'
+
+
+# --- boolean (uint8) slots: std_msgs/Bool and messages with several flags ----------------------
+
+BOOL_TYPE = 'std_msgs/msg/Bool'
+MULTI_TYPE = 'test_msgs/msg/Flags'
+"""A message with floats and flags interleaved, to locate several flags in one message."""
+MULTI_DEFINITION = 'float64 a\nbool b\nbool c\nfloat64 d\nbool e\n'
+
+
+def multi_store():
+    from rosbags.typesys import get_types_from_msg
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg(MULTI_DEFINITION, MULTI_TYPE))
+    return store
+
+
+def multi_bytes(store, a: float, b: bool, c: bool, d: float, e: bool) -> bytes:
+    message = store.types[MULTI_TYPE](a=a, b=b, c=c, d=d, e=e)
+    return bytes(store.serialize_cdr(message, MULTI_TYPE))
+
+
+def test_locate_finds_each_flag_by_the_one_byte_its_truth_changes():
+    store = multi_store()
+    sentinel = (FLOAT_SENTINEL, False, False, FLOAT_SENTINEL + 1, False)
+    data = multi_bytes(store, *sentinel)
+    flagged = [multi_bytes(store, FLOAT_SENTINEL, k == 0, k == 1, FLOAT_SENTINEL + 1, k == 2)
+               for k in range(3)]
+    template = Template.locate(data, 2, stamped=False, flagged=flagged)
+    # CDR by hand: a at 4, b at 12, c at 13, d 8-aligned at 20, e at 28
+    assert template.doubles == (4, 20)
+    assert template.flags == (12, 13, 28)
+    rng = np.random.default_rng(12)
+    buffer = MessageBuffer([template])
+    for _ in range(8):
+        a, d = rng.normal(size=2)
+        b, c, e = (bool(x) for x in rng.integers(0, 2, size=3))
+        buffer.write(np.array([a, d]), 0, 0, [b, c, e])
+        assert buffer.payloads()[0] == multi_bytes(store, a, b, c, d, e)
+
+
+def test_a_flag_that_is_not_found_once_is_refused():
+    store = multi_store()
+    data = multi_bytes(store, FLOAT_SENTINEL, False, False, FLOAT_SENTINEL + 1, False)
+    both = multi_bytes(store, FLOAT_SENTINEL, True, True, FLOAT_SENTINEL + 1, False)
+    with pytest.raises(TemplateError, match='boolean slot 0: found at 2 offsets, not once'):
+        Template.locate(data, 2, stamped=False, flagged=[both])
+    with pytest.raises(TemplateError, match='boolean slot 0: found at 0 offsets'):
+        Template.locate(data, 2, stamped=False, flagged=[data])
+    with pytest.raises(TemplateError, match='boolean slot 0: 5 bytes with it true'):
+        Template.locate(data, 2, stamped=False, flagged=[data[:5]])
+
+
+def test_a_bool_template_is_rclpy_and_rosbags_bool_byte_for_byte():
+    """
+    rclpy's Bool, its padding zeroed, reads back as each value and carries rosbags' bytes.
+
+    Fast CDR pads a Bool to 8 bytes (the padding whatever its buffer held); rosbags writes the
+    5 bytes of the message: the template is rosbags' bytes followed by zeros.
+    """
+    from std_msgs.msg import Bool
+
+    from manip_kinematics.ros.messages import rclpy_template
+
+    template = rclpy_template(BOOL_TYPE, {'data': False}, 0, False, [{'data': True}])
+    assert template.flags == (4,)
+    buffer = MessageBuffer([template])
+    for value in (True, False, True):
+        buffer.write(np.zeros(0), 0, 0, [value])
+        (payload,) = buffer.payloads()
+        assert deserialize_message(payload, Bool) == Bool(data=value)
+        theirs = bytes(STORE.serialize_cdr(STORE.types[BOOL_TYPE](data=value), BOOL_TYPE))
+        assert payload[:len(theirs)] == theirs
+        assert payload[len(theirs):] == bytes(len(payload) - len(theirs))
+        assert bytes(serialize_message(Bool(data=value)))[:len(theirs)] == theirs
+
+
+def test_zero_padding_walks_the_flags_in_field_order():
+    store = multi_store()
+    fields = {'a': FLOAT_SENTINEL, 'b': False, 'c': False, 'd': FLOAT_SENTINEL + 1, 'e': False}
+    clean = multi_bytes(store, *fields.values())
+    flagged = [multi_bytes(store, FLOAT_SENTINEL, k == 0, k == 1, FLOAT_SENTINEL + 1, k == 2)
+               for k in range(3)]
+    dirty = bytearray(clean)
+    dirty[14:20] = b'\x5a' * 6  # the padding between c and d
+    dirty_flagged = [bytes(f[:14]) + b'\x5a' * 6 + bytes(f[20:]) for f in flagged]
+    template = Template.locate(bytes(dirty), 2, stamped=False, flagged=dirty_flagged)
+    assert template.zero_padding(fields).data == clean
+    swapped = Template(template.data, template.doubles, None, (13, 12, 28))
+    with pytest.raises(TemplateError, match='boolean slots are not in field order'):
+        swapped.zero_padding(fields)

@@ -15,6 +15,8 @@ from manip_kinematics.method.outputs import compute_outputs, WrenchFrame
 from manip_kinematics.model.description import load_description
 from manip_kinematics.wire import output_table as table
 from manip_kinematics.wire.output_table import (
+    BOOL_TYPE,
+    contact_topics,
     external_topics,
     Frame,
     Gate,
@@ -56,6 +58,14 @@ def test_every_row_of_the_table_is_consistent() -> None:
     (Output('h', WRENCH_STAMPED_TYPE, Frame.GRIPPER, ('velocity', 'omega'), ()), 'h: no gate'),
     (Output(table.TWIST_TOPIC, 'geometry_msgs/msg/Twist', Frame.NONE, ('velocity', 'omega'),
             (table.UNSTAMPED,)), 'gripper/twist: a second row of the same topic'),
+    (Output('i', BOOL_TYPE, Frame.NONE, ('q',), (table.CONTACT,), estimate=True),
+     'i: q (joints) cannot fill data'),
+    (Output('j', BOOL_TYPE, Frame.NONE, ('contact_joints',), (table.CONTACT,), estimate=True),
+     'j: contact_joints (joint_flags) cannot fill data'),
+    (Output('k', WRENCH_STAMPED_TYPE, Frame.BASE, ('contact', 'omega'), (table.STAMPED,)),
+     'k: contact (flag) cannot fill wrench.force'),
+    (Output('l', BOOL_TYPE, Frame.NONE, ('contact',), (table.CONTACT,), contact=True),
+     'l: a contact row must be an estimate row'),
 ])
 def test_a_bad_row_is_named_with_what_is_wrong(row, problem) -> None:
     assert table_problems((*TABLE, row)) == [problem]
@@ -85,6 +95,10 @@ def test_the_topics_are_the_documented_contract() -> None:
     assert [(t.name, t.type, t.frame_id) for t in external_topics(robot, 'p/')] == [
         ('gripper/external_wrench', WRENCH_STAMPED_TYPE, 'p/tool0'),
         ('joint_efforts_residual', 'sensor_msgs/msg/JointState', 'p/base')]
+    assert [(t.name, t.type, t.frame_id) for t in contact_topics(robot, 'p/')] == [
+        ('joint_external_torques', 'sensor_msgs/msg/JointState', 'p/base'),
+        ('gripper/contact', 'std_msgs/msg/Bool', None),
+        *((f'contact/{j}', 'std_msgs/msg/Bool', None) for j in robot.joint_names)]
 
 
 def test_the_selection_follows_the_documented_flags() -> None:
@@ -113,8 +127,9 @@ def test_the_selection_follows_the_documented_flags() -> None:
 
 def test_the_gates_are_the_publish_parameters_in_order() -> None:
     assert [g.name for g in gates()] == list(FLAGS)
-    assert [g.name for g in gates(estimate=True)] == ['publish_external_wrench',
-                                                      'publish_effort_residual']
+    assert [g.name for g in gates(estimate=True)] == [
+        'publish_external_wrench', 'publish_effort_residual', 'publish_external_torques',
+        'publish_contact', 'publish_contact_joints']
     assert all(g.default is True for g in gates() + gates(estimate=True))
 
 
@@ -241,3 +256,105 @@ def test_a_row_added_to_the_table_goes_into_a_bag(tmp_path) -> None:
             np.testing.assert_array_equal(_vector(m.wrench.torque),
                                           outputs.reactions.moment[k, j])
             assert m.header.frame_id == robot.base_frame
+
+
+# --- the boolean rows: gripper/contact and contact/<joint> (issue 22) --------------------------
+
+
+def test_a_per_joint_bool_row_takes_its_joints_flag_and_a_single_one_the_arms() -> None:
+    from manip_kinematics.wire.fill_plan import FillPlan
+
+    robot = load_description('ur5e')
+    topics = contact_topics(robot)
+    plan = FillPlan([r for r in TABLE if r.contact], topics, robot.dof)
+    assert plan.given == ('q', 'qd', 'external_torque', 'contact', 'contact_joints')
+    contact, joints = plan.offsets['contact'], plan.offsets['contact_joints']
+    assert plan.flag_pick.tolist() == [contact, *range(joints, joints + robot.dof)]
+    assert plan.slot_counts == [3 * robot.dof] + [0] * (1 + robot.dof)
+    assert plan.flag_counts == [0] + [1] * (1 + robot.dof)
+    assert plan.sentinel_message(3, robot.joint_names, 0.5, (0, 0), true_flag=0) == \
+        {'data': True}
+    assert plan.sentinel_message(3, robot.joint_names, 0.5, (0, 0)) == {'data': False}
+
+
+@pytest.mark.parametrize('serialized', [False, True], ids=['objects', 'serialized'])
+def test_the_contact_rows_fill_live_as_rclpy_and_rosbags_write_them(serialized) -> None:
+    """
+    Random values, set on rclpy's own messages, serialize to the bytes of the live fill.
+
+    The flags: rclpy's serialization of each Bool, its end padding zero; the JointState equal
+    to rosbags' byte for byte.
+    """
+    pytest.importorskip('rclpy')
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Bool
+
+    from manip_kinematics.ros.messages import ContactOutputMessages, stamp_message
+    from manip_kinematics.tools.bag.common import typestore
+
+    store = typestore()
+
+    def rosbags_bytes(message, type_name: str) -> bytes:
+        theirs = store.deserialize_cdr(bytes(serialize_message(message)), type_name)
+        return bytes(store.serialize_cdr(theirs, type_name))
+
+    robot = load_description('ur5e')
+    topics = contact_topics(robot, 'p/')
+    messages = ContactOutputMessages(robot.joint_names, topics, serialized)
+    rng = np.random.default_rng(21)
+    for _ in range(4):
+        q, qd, torque = rng.normal(size=(3, robot.dof))
+        exceeding = rng.integers(0, 2, size=robot.dof).astype(bool)
+        contact = bool(exceeding.any())
+        messages.fill(stamp_message(1_797_000_000_000_000_077), q, qd, torque, contact,
+                      exceeding)
+        expected = [JointState(name=list(robot.joint_names), position=q.tolist(),
+                               velocity=qd.tolist(), effort=torque.tolist())]
+        expected[0].header.stamp.sec, expected[0].header.stamp.nanosec = 1_797_000_000, 77
+        expected[0].header.frame_id = 'p/base'
+        expected += [Bool(data=contact)] + [Bool(data=bool(x)) for x in exceeding]
+        for topic, payload, want in zip(topics, messages.payloads(), expected, strict=True):
+            if not serialized:
+                assert payload == want, topic.name
+                continue
+            assert deserialize_message(payload, type(want)) == want, topic.name
+            theirs = rosbags_bytes(want, topic.type)
+            if topic.type == BOOL_TYPE:  # Fast CDR pads a Bool to 8 bytes
+                ours = bytes(serialize_message(want))
+                assert payload == theirs + bytes(len(ours) - len(theirs)), topic.name
+            else:
+                assert payload == theirs, topic.name
+
+
+def test_the_contact_rows_go_into_a_bag_as_rosbags_writes_them(tmp_path) -> None:
+    pytest.importorskip('rosbags')
+    from manip_kinematics.tools.bag.common import typestore
+    from manip_kinematics.tools.bag.writer import bag_buffer
+    from manip_kinematics.wire.fill_plan import FillPlan
+
+    robot = load_description('angular_3dof')
+    topics = contact_topics(robot)
+    plan = FillPlan([r for r in TABLE if r.contact], topics, robot.dof)
+    store = typestore()
+    buffer = bag_buffer(store, plan, robot.joint_names)
+    rng = np.random.default_rng(22)
+    q, qd, torque = rng.normal(size=(3, 5, robot.dof))
+    exceeding = rng.integers(0, 2, size=(5, robot.dof)).astype(float)
+    contact = exceeding.any(axis=1).astype(float)
+    extended = plan.extended(np.zeros((5, 0)), {'q': q, 'qd': qd, 'external_torque': torque,
+                                                'contact': contact, 'contact_joints': exceeding})
+    stamps = np.arange(5) * 2_000_000 + 7_000_000_000
+    encoded = buffer.encode(extended[:, plan.pick], stamps, extended[:, plan.flag_pick] != 0)
+    types = store.types
+    for k in range(5):
+        header = types['std_msgs/msg/Header'](
+            stamp=types['builtin_interfaces/msg/Time'](sec=7, nanosec=2_000_000 * k),
+            frame_id=robot.base_frame)
+        want = [types['sensor_msgs/msg/JointState'](
+            header=header, name=list(robot.joint_names), position=q[k], velocity=qd[k],
+            effort=torque[k])]
+        want += [types[BOOL_TYPE](data=bool(v)) for v in (contact[k], *exceeding[k])]
+        for topic, rows, message in zip(topics, encoded, want, strict=True):
+            assert rows[k].tobytes() == bytes(store.serialize_cdr(message, topic.type)), \
+                topic.name

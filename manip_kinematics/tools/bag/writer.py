@@ -86,13 +86,17 @@ def bag_buffer(store: Any, plan: FillPlan, joint_names: Sequence[str]) -> Messag
     """
     templates = []
     for index, topic in enumerate(plan.topics):
-        fields = plan.sentinel_message(index, joint_names, FLOAT_SENTINEL,
-                                       (SEC_SENTINEL, NANOSEC_SENTINEL))
+        stamp = (SEC_SENTINEL, NANOSEC_SENTINEL)
+        fields = plan.sentinel_message(index, joint_names, FLOAT_SENTINEL, stamp)
         message = rosbags_message(store, topic.type, fields)
         serialized = bytes(store.serialize_cdr(message, topic.type))
+        flagged = [  # each boolean slot true in turn: where its byte is
+            bytes(store.serialize_cdr(rosbags_message(store, topic.type, plan.sentinel_message(
+                index, joint_names, FLOAT_SENTINEL, stamp, k)), topic.type))
+            for k in range(plan.flag_counts[index])]
         try:
             templates.append(Template.locate(serialized, plan.slot_counts[index],
-                                             MESSAGES[topic.type].header))
+                                             MESSAGES[topic.type].header, flagged))
         except TemplateError as error:
             raise BagError(f'{topic.name}: {error}') from None
     return MessageBuffer(templates)
