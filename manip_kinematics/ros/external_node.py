@@ -1,8 +1,9 @@
 """
 The node's wiring of the loads from outside the arm (issue 14): the ``tool_wrench`` subscription.
 
-The ``gripper/external_wrench`` and ``joint_efforts_residual`` publishers and their /diagnostics
-status. A thin rclpy adapter over :mod:`manip_kinematics.stream.external_loads`; the node calls
+The ``gripper/external_wrench`` and ``joint_efforts_residual`` publishers, those of the momentum
+observer (``joint_external_torques``, ``gripper/contact``, ``contact/<joint>``; docs/contact.md)
+and their /diagnostics status. A thin rclpy adapter over :mod:`manip_kinematics.stream.external_loads`; the node calls
 :meth:`ExternalWiring.adjust` on every batch of samples and :meth:`ExternalWiring.publish` after
 each sample's outputs.
 
@@ -32,17 +33,28 @@ from manip_kinematics.method.observer import (
 )
 from manip_kinematics.method.outputs import Outputs
 from manip_kinematics.model.description import Robot
-from manip_kinematics.ros.messages import diagnostic_status, ExternalOutputMessages, MESSAGE_TYPES
+from manip_kinematics.ros.messages import (
+    ContactOutputMessages,
+    diagnostic_status,
+    ExternalOutputMessages,
+    MESSAGE_TYPES,
+)
 from manip_kinematics.ros.params import ParameterError
 from manip_kinematics.stream.external_loads import (
     ExternalLoads,
+    ObservedSample,
     parse_wrench_stamped,
     SampleEstimate,
     ToolWrenchBuffer,
 )
 from manip_kinematics.wire import output_table as contract
 from manip_kinematics.wire.cdr import NotAsSerialized, TemplateError
-from manip_kinematics.wire.output_table import external_topics, selected_topics
+from manip_kinematics.wire.output_table import (
+    contact_topics,
+    external_topics,
+    selected_topics,
+    Topic,
+)
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
@@ -83,26 +95,41 @@ class ExternalWiring:
             tool = ToolWrenchBuffer(robot, round(max_age_s * 1e9), max_abs, frame_prefix)
         topics = selected_topics(external_topics(robot, frame_prefix), settings)
         observer, detector = observer_of(robot, settings)
-        self.loads = ExternalLoads(robot, tool, convention, estimate=bool(topics),
+        # the observer's own topics: with external_estimator momentum_observer only
+        observed = (selected_topics(contact_topics(robot, frame_prefix), settings)
+                    if observer is not None else [])
+        self.loads = ExternalLoads(robot, tool, convention, estimate=bool(topics or observed),
                                    observer=observer, detector=detector)
         #: Whether inputs with efforts need the Python path: the estimate from them is published.
-        self.estimates = bool(topics)
+        self.estimates = bool(topics or observed)
         self.topics = topics
+        self.contact_topics = observed
+        #: Whether every input takes the Python path, with efforts or not: the momentum
+        #: observer integrates over every sample, and gripper/contact is one per sample.
+        self.observes_every_input = observer is not None and self.estimates
         try:
             self.messages = ExternalOutputMessages(robot.joint_names, topics, serialized)
+            self.contact_messages = ContactOutputMessages(robot.joint_names, observed, serialized)
         except TemplateError as error:
             node.get_logger().warning(f'external outputs as message objects: {error}')
             self.messages = ExternalOutputMessages(robot.joint_names, topics, serialized=False)
-        self._publishers = [
-            node.create_publisher(
-                MESSAGE_TYPES[t.type],
-                t.name,
-                OUTPUT_DEPTH,
-                event_callbacks=publisher_events(node, t.name),
-            )
-            for t in topics
-        ]
+            self.contact_messages = ContactOutputMessages(robot.joint_names, observed,
+                                                          serialized=False)
+
+        def publisher(topic: Topic) -> Any:
+            return node.create_publisher(MESSAGE_TYPES[topic.type], topic.name, OUTPUT_DEPTH,
+                                         event_callbacks=publisher_events(node, topic.name))
+
+        self._publishers = [publisher(t) for t in topics]
+        self._contact_publishers = [publisher(t) for t in observed]
+        #: per contact topic: whether it carries tau_ext (published only when every joint runs)
+        self._carries_torque = [t.row is not None and 'external_torque' in t.row.value
+                                for t in observed]
+        self._no_joints = np.zeros(robot.dof, dtype=bool)
         self._estimates: list[SampleEstimate | None] = []
+        self._observed: list[ObservedSample] = []
+        self.contact_published = 0  # samples whose contact flags were published
+        self.torques_published = 0  # samples whose joint_external_torques was published
         self.pending = False  # whether the last batch has estimates to publish
         self.published = 0
         if tool is not None:
@@ -204,22 +231,51 @@ class ExternalWiring:
         qd = np.stack([s.qd for s in samples])
         stamps = [stamp_ns(s) for s in samples]
         outputs, self._estimates = loads.apply(outputs, q, stamps, efforts, qd)
-        self.pending = bool(self._publishers) and any(e is not None for e in self._estimates)
+        self._observed = loads.observed.batch if self._contact_publishers else []
+        self.pending = bool(self._observed) or (
+            bool(self._publishers) and any(e is not None for e in self._estimates))
         return outputs
 
     def publish(self, k: int, stamp: Any, q: FloatArray, qd: FloatArray) -> None:
         """
         Publish sample ``k``'s estimate, if it has one, with header ``stamp``.
 
-        Called after the sample's other outputs.
+        And the observer's topics of the sample (:meth:`_publish_observed`). Called after the
+        sample's other outputs.
         """
         estimate = self._estimates[k] if self.pending and k < len(self._estimates) else None
-        if estimate is None or not self._publishers:
-            return
-        self.messages.fill(stamp, estimate.wrench, q, qd, estimate.residual)
-        for publisher, payload in zip(self._publishers, self.messages.payloads()):
-            publisher.publish(payload)
-        self.published += 1
+        if estimate is not None and self._publishers:
+            self.messages.fill(stamp, estimate.wrench, q, qd, estimate.residual)
+            for publisher, payload in zip(self._publishers, self.messages.payloads()):
+                publisher.publish(payload)
+            self.published += 1
+        if k < len(self._observed):
+            self._publish_observed(self._observed[k], stamp, q, qd)
+
+    def _publish_observed(self, observed: ObservedSample, stamp: Any, q: FloatArray,
+                          qd: FloatArray) -> None:
+        """
+        Publish one sample's contact flags, and its ``tau_ext`` where every joint runs.
+
+        ``gripper/contact`` and ``contact/<joint>`` go out for every sample the observer took
+        (false while the thresholds calibrate, and for a joint that is not running);
+        ``joint_external_torques`` only for a sample with efforts, every joint of the observer
+        running and ``tau_ext`` finite: never NaN, and never the 0 a stopped joint reports.
+        """
+        answer, result = observed.answer, observed.contact
+        torque = answer.external_torque
+        with_torque = (observed.measured and bool(answer.running.all())
+                       and bool(np.isfinite(torque).all()))
+        exceeding = result.exceeding if result is not None else self._no_joints
+        self.contact_messages.fill(stamp, q, qd, torque if with_torque else np.zeros_like(torque),
+                                   result is not None and result.contact, exceeding)
+        payloads = self.contact_messages.payloads()
+        for publisher, payload, torques in zip(self._contact_publishers, payloads,
+                                               self._carries_torque):
+            if with_torque or not torques:
+                publisher.publish(payload)
+        self.contact_published += 1
+        self.torques_published += int(with_torque)
 
     # -- diagnostics --------------------------------------------------------------------------
 
@@ -234,6 +290,9 @@ class ExternalWiring:
         used = tool.period.used if tool is not None else 0  # before report() starts a new period
         warning, values = self.loads.report()
         values = [('external outputs published', self.published)] + values
+        if self._contact_publishers:
+            values += [('contact flags published (samples)', self.contact_published),
+                       ('joint_external_torques published', self.torques_published)]
         if warning:
             level, text = DiagnosticStatus.WARN, warning
         else:

@@ -131,8 +131,11 @@ class LivePath:
                 or self.computer is not self._fast_path_computer):
             return DECLINED
         try:
-            if self._estimates_from_efforts() and fast.has_finite_efforts(message):
-                return DECLINED  # the Python path publishes the estimate too
+            external = self.external
+            if external is not None and external.estimates and (
+                    external.observes_every_input or fast.has_finite_efforts(message)):
+                return DECLINED  # the Python path publishes the estimate too (and feeds the
+                # momentum observer every input: a gap in its samples would bias its integral)
             return fast.push(message, self._receive_time_ns())
         except Exception as error:  # never let the fast path kill the node: turn it off
             return self._fast_path_failed(error)

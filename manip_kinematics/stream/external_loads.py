@@ -43,7 +43,7 @@ on the observer's answers counts the contacts (/diagnostics).
 from __future__ import annotations
 
 import bisect
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 import struct
 
@@ -65,6 +65,7 @@ from manip_kinematics.method.observer import (
     CalibratingDetector,
     ContactSample,
     MomentumObserver,
+    ObserverSample,
 )
 from manip_kinematics.method.outputs import Outputs
 from manip_kinematics.model.description import Robot
@@ -333,12 +334,27 @@ class SampleEstimate:
     residual: FloatArray
 
 
+@dataclass(frozen=True)
+class ObservedSample:
+    """
+    The momentum observer's answer for one sample of a batch, and the detector's.
+
+    ``contact``: ``None`` while the detector calibrates its thresholds (or without one);
+    ``measured``: the sample carried efforts.
+    """
+
+    answer: ObserverSample
+    contact: ContactSample | None
+    measured: bool
+
+
 @dataclass
 class _Observed:
-    """What the momentum observer and the detector did, for /diagnostics."""
+    """What the momentum observer and the detector did, for /diagnostics and the outputs."""
 
     not_running: int = 0  # samples with efforts but a joint of the observer not running
     last: ContactSample | None = None
+    batch: list[ObservedSample] = field(default_factory=list)  # the last apply's, per sample
 
 
 @dataclass
@@ -412,6 +428,7 @@ class ExternalLoads:
             self.fit.without_efforts += count - len(measured)
         estimates: list[SampleEstimate | None] = [None] * count
         observed = None
+        self.observed.batch = []
         if self.observer is not None and self.estimate:
             if qd is None:
                 raise ValueError('qd: the momentum observer needs the velocities')
@@ -478,7 +495,7 @@ class ExternalLoads:
         """
         Feed every sample to the observer and the detector (module doc).
 
-        Returns the samples to estimate (efforts measured, every joint running) and their
+        Each answer is kept in ``observed.batch`` (the contact outputs). Returns the samples to estimate (efforts measured, every joint running) and their
         residuals ``-tau_ext``.
         """
         observer = self.observer
@@ -488,10 +505,12 @@ class ExternalLoads:
         for k, stamp in enumerate(stamps_ns):
             effort = efforts[k]
             answer = observer.push(stamp, q[k], qd[k], missing if effort is None else effort)
+            result = None
             if self.detector is not None:
                 result = self.detector.push(answer)
                 if result is not None:
                     self.observed.last = result
+            self.observed.batch.append(ObservedSample(answer, result, effort is not None))
             if effort is None:
                 continue
             if not answer.running.all():

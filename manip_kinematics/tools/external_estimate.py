@@ -1,10 +1,12 @@
 """
-The external wrench estimate offline (issue 14).
+The external wrench estimate offline (issue 14), and the momentum observer's topics (issue 22).
 
 Measured efforts read in step with ``process_bag``'s samples, matched by stamp, and
 ``gripper/external_wrench`` and ``joint_efforts_residual`` written into the outputs bag, against
 the model without the tool wrench, as the node publishes them (used by
-:mod:`manip_kinematics.tools.external_io`).
+:mod:`manip_kinematics.tools.external_io`). With ``process_bag --contact``,
+:class:`ContactWriter` writes ``joint_external_torques``, ``gripper/contact`` and
+``contact/<joint>`` as the node publishes them with ``external_estimator momentum_observer``.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from manip_kinematics.tools.bag.writer import bag_buffer, qos_profile, RawBagWri
 from manip_kinematics.wire import output_table as contract
 from manip_kinematics.wire.cdr import parse_joint_state
 from manip_kinematics.wire.fill_plan import FillPlan
-from manip_kinematics.wire.output_table import external_topics, TABLE
+from manip_kinematics.wire.output_table import contact_topics, external_topics, TABLE
 import numpy as np
 import numpy.typing as npt
 
@@ -131,7 +133,8 @@ class EstimateWriter:
     ) -> None:
         self.bag, self.robot = bag, robot
         self.topics = external_topics(robot, frame_prefix)
-        self.plan = FillPlan([r for r in TABLE if r.estimate], self.topics, robot.dof)
+        self.plan = FillPlan([r for r in TABLE if r.estimate and not r.contact], self.topics,
+                             robot.dof)
         self._buffer = bag_buffer(bag.store, self.plan, robot.joint_names)
         self._connections: list[Any] = []
         self.namespace = namespace
@@ -204,3 +207,79 @@ class EstimateWriter:
             'peak |F_ext| [N]': self.peak_force,
             'peak |M_ext| [N m]': self.peak_moment,
         }
+
+
+class ContactWriter:
+    """
+    ``joint_external_torques``, ``gripper/contact`` and ``contact/<joint>`` into an outputs bag.
+
+    As the node publishes them (docs/contact.md): a Bool per sample on ``gripper/contact`` and
+    each ``contact/<joint>``, its bag time the sample's stamp (the recording then shows the delay
+    in samples); ``joint_external_torques`` (header stamp the sample's, bag time the input's, as
+    the other estimate topics) for the samples whose ``tau_ext`` ran on every joint. The topics
+    are added at the first write, under ``namespace``.
+    """
+
+    def __init__(
+        self, bag: RawBagWriter, robot: Robot, namespace: str = '/', frame_prefix: str = ''
+    ) -> None:
+        self.bag, self.robot = bag, robot
+        self.topics = contact_topics(robot, frame_prefix)
+        self.plan = FillPlan([r for r in TABLE if r.contact], self.topics, robot.dof)
+        self._buffer = bag_buffer(bag.store, self.plan, robot.joint_names)
+        self._torques = [t.row is not None and 'external_torque' in t.row.value
+                         for t in self.topics]
+        self._connections: list[Any] = []
+        self.namespace = namespace
+        self.samples = 0  # samples written (their flags)
+        self.torques = 0  # of them, with joint_external_torques
+
+    def write(
+        self,
+        time_ns: IntArray,
+        bag_ns: IntArray,
+        q: FloatArray,
+        qd: FloatArray,
+        external_torque: FloatArray,
+        running: npt.NDArray[np.bool_],
+        contact: npt.NDArray[np.bool_],
+        exceeding: npt.NDArray[np.bool_],
+    ) -> None:
+        """
+        Write ``N`` samples.
+
+        ``external_torque`` ``(N, n)`` the observer's ``tau_ext``; ``running`` ``(N,)`` whether
+        it holds for every joint (efforts measured, every joint's integral running, finite:
+        else no ``joint_external_torques`` for the sample); ``contact`` ``(N,)`` and
+        ``exceeding`` ``(N, n)`` the detector's (false while it calibrates).
+        """
+        count = len(time_ns)
+        if count == 0:
+            return
+        if not self._connections:
+            qos = [qos_profile()]
+            self._connections = [
+                self.bag.add_topic(absolute_topic(t.name, self.namespace), t.type, qos)
+                for t in self.topics
+            ]
+        running = running & np.isfinite(external_torque).all(axis=1)
+        torque = np.where(running[:, None], external_torque, 0.0)  # never NaN in a message
+        extended = self.plan.extended(np.zeros((count, 0)), {
+            'q': q, 'qd': qd, 'external_torque': torque, 'contact': contact.astype(np.float64),
+            'contact_joints': exceeding.astype(np.float64)})
+        encoded = self._buffer.encode(extended[:, self.plan.pick], time_ns,
+                                      extended[:, self.plan.flag_pick] != 0.0)
+        rows = np.flatnonzero(running)
+        with_torque = [(c, e[rows]) for c, e, t in zip(self._connections, encoded, self._torques)
+                       if t]
+        if rows.size and with_torque:
+            connections, encoded_rows = zip(*with_torque)
+            self.bag.write_batch(list(connections), list(encoded_rows),
+                                 np.asarray(bag_ns, dtype=np.int64)[rows])
+        flags = [(c, e) for c, e, t in zip(self._connections, encoded, self._torques) if not t]
+        if flags:
+            connections, encoded_rows = zip(*flags)
+            self.bag.write_batch(list(connections), list(encoded_rows),
+                                 np.asarray(time_ns, dtype=np.int64))
+        self.samples += count
+        self.torques += int(rows.size)

@@ -73,7 +73,7 @@ from manip_kinematics.tools.bag.common import (
     ReadStats,
 )
 from manip_kinematics.tools.bag.reader import JointStateBag
-from manip_kinematics.tools.bag.writer import OutputBagWriter
+from manip_kinematics.tools.bag.writer import OutputBagWriter, RawBagWriter
 from manip_kinematics.tools.common import (
     FORCE_HELP,
     input_paths,
@@ -84,7 +84,7 @@ from manip_kinematics.tools.common import (
     staged_directory,
     ToolError,
 )
-from manip_kinematics.tools.external_estimate import EffortTrack
+from manip_kinematics.tools.external_estimate import ContactWriter, EffortTrack
 from manip_kinematics.tools.external_io import (
     add_tool_wrench_arguments,
     OfflineExternal,
@@ -322,12 +322,17 @@ class OfflineContact:
 
     The efforts come from a second reader of the topic (:class:`EffortTrack`); a sample without
     a finite effort for every joint stops the observer's joints until the next one. Without
-    thresholds by hand, the first ``calibration`` seconds set them and see no contact.
+    thresholds by hand, the first ``calibration`` seconds set them and see no contact. With a
+    ``bag`` (the outputs bag), ``joint_external_torques``, ``gripper/contact`` and
+    ``contact/<joint>`` go into it (:class:`ContactWriter`).
     """
 
     def __init__(self, path: Path, topic: str, robot: Robot, description: str,
-                 options: ContactOptions) -> None:
+                 options: ContactOptions, bag: RawBagWriter | None = None,
+                 frame_prefix: str = '') -> None:
         self.robot, self.options = robot, options
+        self.writer = (ContactWriter(bag, robot, frame_prefix=frame_prefix)
+                       if bag is not None else None)
         self.track = EffortTrack(path, topic, robot, description)
         self.observer = MomentumObserver(DynamicsModel.build(robot), options.config(robot.dof))
         self.detector = CalibratingDetector(robot.dof, options.thresholds(robot.dof),
@@ -342,16 +347,26 @@ class OfflineContact:
     def __exit__(self, *exc: object) -> None:
         self.track.__exit__(None, None, None)
 
-    def add(self, time_ns: IntArray, q: FloatArray, qd: FloatArray) -> None:
-        """Run the observer over one chunk's samples and the detector over its answers."""
+    def add(self, time_ns: IntArray, q: FloatArray, qd: FloatArray,
+            bag_ns: IntArray | None = None) -> None:
+        """
+        Run the observer over one chunk's samples and the detector over its answers.
+
+        And write them into the outputs bag (``bag_ns``: the input's bag times), when there is
+        one.
+        """
         found, efforts = self.track.lookup(time_ns)
         efforts[~found] = np.nan
         trace = observe(self.observer, time_ns, q, qd, efforts)
         if self._first_ns is None:
             self._first_ns = int(time_ns[0])
+        contact = np.zeros(len(time_ns), dtype=bool)
+        exceeding = np.zeros((len(time_ns), self.robot.dof), dtype=bool)
         for k, stamp in enumerate(trace.stamps.tolist()):
             result = self.detector.push(ObserverSample(
                 stamp, trace.external_torque[k], trace.running[k], trace.restarts[k]))
+            if result is not None:
+                contact[k], exceeding[k] = result.contact, result.exceeding
             if result is not None and result.contact:
                 joints = set(np.flatnonzero(result.exceeding).tolist())
                 if self._open is None:
@@ -361,6 +376,10 @@ class OfflineContact:
             elif self._open is not None:
                 self.intervals.append(self._open)
                 self._open = None
+        if self.writer is not None:
+            self.writer.write(time_ns, time_ns if bag_ns is None else bag_ns, q, qd,
+                              trace.external_torque, found & trace.running.all(axis=1),
+                              contact, exceeding)
 
     def notes(self) -> dict[str, Any]:
         """Return the summary's notes: the estimator, the thresholds, the contact intervals."""
@@ -387,6 +406,9 @@ class OfflineContact:
             'contact intervals': shown or ['none'],
             'observer restarts': {c: n for c, n in self.observer.restarts.items() if n},
             'observer samples without efforts (per joint)': self.observer.stopped.tolist(),
+            **({'contact topics written (samples; with joint_external_torques)':
+                f'{self.writer.samples}; {self.writer.torques}'} if self.writer is not None
+               else {}),
         }
 
 
@@ -444,7 +466,8 @@ def process_bag(
                                  frame_prefix=frame_prefix) as writer, \
                     OfflineExternal(bag, source.topic, robot, description, tool_wrench,
                                     writer.bag, frame_prefix) as external, \
-                    _contact(bag, source.topic, robot, description, contact) as contacts:
+                    _contact(bag, source.topic, robot, description, contact, writer.bag,
+                             frame_prefix) as contacts:
                 for part in differentiate_chunks(source.chunks(chunk), differentiator, first_ns):
                     s = part.samples
                     outputs = compute_outputs(workspace, s.position, part.qd, part.qdd)
@@ -460,7 +483,7 @@ def process_bag(
                         series = load_series(outputs, part.t, s.time_ns)
                     writer.write(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
                     if contacts is not None:
-                        contacts.add(s.time_ns, s.position, part.qd)
+                        contacts.add(s.time_ns, s.position, part.qd, s.bag_ns)
                     report.add(
                         series,
                         (
@@ -514,11 +537,13 @@ def process_bag(
 
 @contextlib.contextmanager
 def _contact(bag: Path, topic: str, robot: Robot, description: str,
-             options: ContactOptions | None) -> Iterator[OfflineContact | None]:
+             options: ContactOptions | None, out: RawBagWriter,
+             frame_prefix: str) -> Iterator[OfflineContact | None]:
     if options is None:
         yield None
         return
-    with OfflineContact(bag, topic, robot, description, options) as contacts:
+    with OfflineContact(bag, topic, robot, description, options, out,
+                        frame_prefix) as contacts:
         yield contacts
 
 

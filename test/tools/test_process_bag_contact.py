@@ -32,10 +32,17 @@ NS = 1_000_000_000
 START_NS = 1_700_000_000 * NS
 CONTACT = ContactEvent(2.5, 3.2, (-12.0, 6.0, -14.0))
 """About 20 N at the gripper, after the 2 s calibration window."""
+SAMPLE_PERIOD_NS = 2_000_000
+"""500 Hz."""
 DETECTION_DELAY = 0.020
 """The 20 N target of issue 22, s."""
 RELEASE_WITHIN = 0.2
 """The contact interval ends this soon after the force, s."""
+SETTLE = 0.1
+"""s after the onset: five time constants 1/K_O at the default K_O = 50 1/s."""
+TORQUE_RMS_TOLERANCE = 0.5
+"""joint_external_torques against the simulator's tau_ext during the steady contact, rms per
+joint, N m (docs/contact.md; as test/ros/test_node_contact.py)."""
 
 
 def write_bag(path: Path, recording: Recording, names: tuple[str, ...]) -> Path:
@@ -57,10 +64,15 @@ def write_bag(path: Path, recording: Recording, names: tuple[str, ...]) -> Path:
 
 
 @pytest.fixture(scope='module')
-def contact_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    robot = load_description('ur5e')
-    recording = simulate(robot, 4.0, [CONTACT], seed=2, centre=UR5E_HOME, integrator='euler')
-    return write_bag(tmp_path_factory.mktemp('contact') / 'bag', recording, robot.joint_names)
+def contact_recording() -> Recording:
+    return simulate(load_description('ur5e'), 4.0, [CONTACT], seed=2, centre=UR5E_HOME,
+                    integrator='euler')
+
+
+@pytest.fixture(scope='module')
+def contact_bag(tmp_path_factory: pytest.TempPathFactory, contact_recording: Recording) -> Path:
+    return write_bag(tmp_path_factory.mktemp('contact') / 'bag', contact_recording,
+                     load_description('ur5e').joint_names)
 
 
 def test_the_summary_reports_the_contact_interval(contact_bag: Path, tmp_path: Path) -> None:
@@ -105,3 +117,60 @@ def test_contact_options_name_each_bad_option() -> None:
     assert paths == ['observer_gain', 'contact_threshold', 'contact_threshold[1]',
                      'contact_factor']
     assert np.all([p.message for p in problems])
+
+
+def read_outputs(path: Path) -> dict[str, list[tuple[int, object]]]:
+    """Every message of a bag by topic: ``(bag time, message)``, in bag order."""
+    from rosbags.highlevel import AnyReader
+
+    read: dict[str, list[tuple[int, object]]] = {}
+    with AnyReader([path], default_typestore=STORE) as reader:
+        for connection, timestamp, raw in reader.messages():
+            read.setdefault(connection.topic, []).append(
+                (timestamp, STORE.deserialize_cdr(bytes(raw), connection.msgtype)))
+    return read
+
+
+def test_the_outputs_bag_has_a_contact_bool_per_sample_at_its_stamp(
+    contact_bag: Path, contact_recording: Recording, tmp_path: Path,
+) -> None:
+    robot = load_description('ur5e')
+    names = list(robot.joint_names)
+    process_bag(contact_bag, tmp_path / 'out', description='ur5e', plots=False, csv=False,
+                progress=False, contact=ContactOptions(), frame_prefix='arm/')
+    read = read_outputs(tmp_path / 'out' / 'outputs_bag')
+    stamps = (START_NS + contact_recording.stamps).tolist()
+    flags = read['/gripper/contact']
+    assert [timestamp for timestamp, _ in flags] == stamps  # one per sample, at its stamp
+    contact = np.array([m.data for _, m in flags])
+    t = contact_recording.times
+    onset, release = int(np.argmax(t >= CONTACT.start)), int(np.argmax(t >= CONTACT.end))
+    assert not contact[:onset].any()
+    first = int(np.argmax(contact))
+    assert 0 <= (first - onset) * SAMPLE_PERIOD_NS <= DETECTION_DELAY * NS
+    assert contact[first:release].all()
+    exceeding = np.array([[m.data for _, m in read[f'/contact/{j}']] for j in names]).T
+    assert [timestamp for timestamp, _ in read['/contact/elbow_joint']] == stamps
+    np.testing.assert_array_equal(contact, exceeding.any(axis=1))
+    assert exceeding[first:release, names.index('shoulder_lift_joint')].any()
+    # joint_external_torques: every sample but the first (the integral starts there)
+    torques = read['/joint_external_torques']
+    assert [m.header.stamp.sec * NS + m.header.stamp.nanosec for _, m in torques] == stamps[1:]
+    assert [timestamp for timestamp, _ in torques] == [s + 250_000 for s in stamps[1:]]
+    assert all(m.header.frame_id == 'arm/base' and list(m.name) == names for _, m in torques)
+    effort = np.array([m.effort for _, m in torques])
+    assert np.isfinite(effort).all()
+    steady = np.flatnonzero((t >= CONTACT.start + SETTLE) & (t < CONTACT.end))
+    error = effort[steady - 1] - contact_recording.external_torque[steady]
+    assert (np.sqrt((error**2).mean(axis=0)) <= TORQUE_RMS_TOLERANCE).all()
+    assert np.abs(contact_recording.external_torque[steady]).max() > 5 * TORQUE_RMS_TOLERANCE
+    np.testing.assert_array_equal(torques[-1][1].position, contact_recording.q[-1])
+
+
+def test_without_contact_the_outputs_bag_has_no_observer_topics(contact_bag: Path,
+                                                               tmp_path: Path) -> None:
+    process_bag(contact_bag, tmp_path / 'out', description='ur5e', plots=False, csv=False,
+                progress=False)
+    topics = set(read_outputs(tmp_path / 'out' / 'outputs_bag'))
+    assert '/gripper/external_wrench' in topics
+    assert not topics & {'/gripper/contact', '/joint_external_torques', '/contact/elbow_joint'}
