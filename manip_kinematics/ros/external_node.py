@@ -3,9 +3,9 @@ The node's wiring of the loads from outside the arm (issue 14): the ``tool_wrenc
 
 The ``gripper/external_wrench`` and ``joint_efforts_residual`` publishers, those of the momentum
 observer (``joint_external_torques``, ``gripper/contact``, ``contact/<joint>``; docs/contact.md)
-and their /diagnostics status. A thin rclpy adapter over :mod:`manip_kinematics.stream.external_loads`; the node calls
-:meth:`ExternalWiring.adjust` on every batch of samples and :meth:`ExternalWiring.publish` after
-each sample's outputs.
+and their /diagnostics status. A thin rclpy adapter over
+:mod:`manip_kinematics.stream.external_loads`; the node calls :meth:`ExternalWiring.adjust` on
+every batch of samples and :meth:`ExternalWiring.publish` after each sample's outputs.
 
 ``tool_wrench`` is read as raw bytes
 (:func:`~manip_kinematics.stream.external_loads.parse_wrench_stamped`) on a best-effort

@@ -495,8 +495,8 @@ class ExternalLoads:
         """
         Feed every sample to the observer and the detector (module doc).
 
-        Each answer is kept in ``observed.batch`` (the contact outputs). Returns the samples to estimate (efforts measured, every joint running) and their
-        residuals ``-tau_ext``.
+        Each answer is kept in ``observed.batch`` (the contact outputs). Returns the samples to
+        estimate (efforts measured, every joint running) and their residuals ``-tau_ext``.
         """
         observer = self.observer
         assert observer is not None

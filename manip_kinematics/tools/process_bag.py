@@ -406,10 +406,14 @@ class OfflineContact:
             'contact intervals': shown or ['none'],
             'observer restarts': {c: n for c, n in self.observer.restarts.items() if n},
             'observer samples without efforts (per joint)': self.observer.stopped.tolist(),
-            **({'contact topics written (samples; with joint_external_torques)':
-                f'{self.writer.samples}; {self.writer.torques}'} if self.writer is not None
-               else {}),
+            **self._written(),
         }
+
+    def _written(self) -> dict[str, str]:
+        if self.writer is None:
+            return {}
+        return {'contact topics written (samples; with joint_external_torques)':
+                f'{self.writer.samples}; {self.writer.torques}'}
 
 
 def process_bag(

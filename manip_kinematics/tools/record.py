@@ -5,12 +5,16 @@ For pip-installed ROS; then, optionally, the report and plots from the recording
 
     record_outputs -o BAG_DIR [--duration 5] [--wait 10] [--description NAME_OR_PATH]
                    [--wrench-frame link] [--namespace /] [--report REPORT_DIR] [--no-input]
+                   [--contact]
 
 ``--duration`` counts from the first message received (waited for ``--wait`` s at most), so
 that the time discovery takes is not taken from the recording.
 
 Topics: every topic of :func:`manip_kinematics.method.outputs.output_topics` plus the input
-``joint_states`` (so ``process_bag`` can run on the same bag), resolved under ``--namespace``.
+``joint_states`` (so ``process_bag`` can run on the same bag), resolved under ``--namespace``;
+with ``--contact`` the momentum observer's as well (the ``contact`` rows of the output table:
+``joint_external_torques``, ``gripper/contact``, ``contact/<joint>``; the node publishes them
+with ``external_estimator momentum_observer``).
 Each topic is subscribed *raw* (``raw=True``: the callback gets the CDR bytes DDS carried,
 written to the bag untouched) once a publisher of it is discovered, with a QoS that matches every
 publisher (reliable only if all publishers are, transient-local only if all are), as rosbag2
@@ -48,7 +52,7 @@ from manip_kinematics.tools.common import (
     ToolError,
 )
 from manip_kinematics.wire import output_table as contract
-from manip_kinematics.wire.output_table import output_topics
+from manip_kinematics.wire.output_table import contact_topics, output_topics
 
 DEFAULT_DURATION_S = 5.0
 #: Longest wait for the first message (s); the recording's clock starts at it.
@@ -67,12 +71,14 @@ class RecordedTopic:
 
 
 def recorded_topics(
-    description: str, wrench_frame: WrenchFrame, namespace: str = '/', with_input: bool = True
+    description: str, wrench_frame: WrenchFrame, namespace: str = '/', with_input: bool = True,
+    contact: bool = False,
 ) -> list[RecordedTopic]:
     """
     Return the node's topics as absolute names under ``namespace``.
 
-    The input comes first when ``with_input``.
+    The input comes first when ``with_input``; the momentum observer's topics last when
+    ``contact``.
     """
     robot = load_description(description)
     topics = (
@@ -84,6 +90,9 @@ def recorded_topics(
         RecordedTopic(absolute_topic(t.name, namespace), t.type)
         for t in output_topics(robot, wrench_frame)
     ]
+    if contact:
+        topics += [RecordedTopic(absolute_topic(t.name, namespace), t.type)
+                   for t in contact_topics(robot)]
     return topics
 
 
@@ -201,6 +210,7 @@ def record_outputs(
     force: bool = False,
     args: Sequence[str] | None = None,
     wait: float = FIRST_MESSAGE_WAIT_S,
+    contact: bool = False,
 ) -> dict[str, int]:
     """
     Record for ``duration`` s from the first message (until Ctrl-C when ``duration <= 0``).
@@ -219,7 +229,7 @@ def record_outputs(
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     out_dir = Path(out_dir)
-    topics = recorded_topics(description, wrench_frame, namespace, with_input)
+    topics = recorded_topics(description, wrench_frame, namespace, with_input, contact)
     restore = _stop_on_sigterm()
     context = rclpy.context.Context()
     rclpy.init(args=list(args) if args is not None else None, context=context)
@@ -329,6 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="the node's wrench_frame (frame ids of reactions/<joint>)")
     parser.add_argument('--namespace', default='/', help='namespace the node runs in')
     parser.add_argument('--no-input', action='store_true', help='do not record joint_states')
+    parser.add_argument('--contact', action='store_true',
+                        help="also record the momentum observer's topics (joint_external_torques, "
+                             'gripper/contact, contact/<joint>; docs/contact.md)')
     parser.add_argument(
         '--report',
         type=Path,
@@ -352,7 +365,7 @@ def _main(argv: Sequence[str] | None) -> int:
     counts = record_outputs(
         args.output, duration=args.duration, description=args.description, wrench_frame=frame,
         namespace=args.namespace, with_input=not args.no_input, force=args.force, args=ros_args,
-        wait=args.wait,
+        wait=args.wait, contact=args.contact,
     )
     print(f'record_outputs: {sum(counts.values())} messages -> {args.output}', file=sys.stderr)
     if args.report is not None:

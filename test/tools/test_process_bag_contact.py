@@ -167,10 +167,48 @@ def test_the_outputs_bag_has_a_contact_bool_per_sample_at_its_stamp(
     np.testing.assert_array_equal(torques[-1][1].position, contact_recording.q[-1])
 
 
-def test_without_contact_the_outputs_bag_has_no_observer_topics(contact_bag: Path,
-                                                               tmp_path: Path) -> None:
+def test_without_contact_the_outputs_bag_has_no_observer_topics(
+    contact_bag: Path, tmp_path: Path,
+) -> None:
     process_bag(contact_bag, tmp_path / 'out', description='ur5e', plots=False, csv=False,
                 progress=False)
     topics = set(read_outputs(tmp_path / 'out' / 'outputs_bag'))
     assert '/gripper/external_wrench' in topics
     assert not topics & {'/gripper/contact', '/joint_external_torques', '/contact/elbow_joint'}
+
+
+def test_report_only_reads_the_contact_interval_back_from_the_outputs_bag(
+    contact_bag: Path, tmp_path: Path,
+) -> None:
+    from manip_kinematics.tools.report.recorded import report_from_outputs_bag
+
+    process_bag(contact_bag, tmp_path / 'out', description='ur5e', plots=False, csv=False,
+                progress=False, contact=ContactOptions())
+    report = report_from_outputs_bag(tmp_path / 'out' / 'outputs_bag', tmp_path / 'report',
+                                     description='ur5e', plots=False, csv=False,
+                                     progress=False)
+    notes = report.notes
+    assert notes['contact samples (gripper/contact messages)'] == 2000
+    assert notes['contacts'] == 1
+    (interval,) = notes['contact intervals']
+    start, end = (float(x) for x in interval.split(' s ')[0].split('-'))
+    assert CONTACT.start <= start <= CONTACT.start + DETECTION_DELAY  # bag times: the stamps
+    assert CONTACT.end - 0.002 <= end <= CONTACT.end + RELEASE_WITHIN
+    assert interval.endswith('shoulder_lift_joint') or 'shoulder_lift_joint, ' in interval
+    assert notes['joint_external_torques messages'] == 1999
+    peak = notes['peak |tau_ext| per joint [N m or N]']
+    assert len(peak) == 6 and max(peak) > 5.0
+
+
+def test_record_outputs_records_the_observer_topics_on_request() -> None:
+    from manip_kinematics.method.outputs import WrenchFrame
+    from manip_kinematics.tools.record import recorded_topics
+
+    robot = load_description('angular_3dof')
+    plain = recorded_topics('angular_3dof', WrenchFrame.LINK, '/cell')
+    topics = recorded_topics('angular_3dof', WrenchFrame.LINK, '/cell', contact=True)
+    assert topics[:len(plain)] == plain
+    assert [(t.name, t.type) for t in topics[len(plain):]] == [
+        ('/cell/joint_external_torques', contract.JOINT_STATE_TYPE),
+        ('/cell/gripper/contact', contract.BOOL_TYPE),
+        *((f'/cell/contact/{j}', contract.BOOL_TYPE) for j in robot.joint_names)]

@@ -362,7 +362,7 @@ def test_a_flag_that_is_not_found_once_is_refused():
 
 def test_a_bool_template_is_rclpy_and_rosbags_bool_byte_for_byte():
     """
-    rclpy's Bool, its padding zeroed, reads back as each value and carries rosbags' bytes.
+    The Bool rclpy serializes, its padding zeroed, reads back and carries rosbags' bytes.
 
     Fast CDR pads a Bool to 8 bytes (the padding whatever its buffer held); rosbags writes the
     5 bytes of the message: the template is rosbags' bytes followed by zeros.

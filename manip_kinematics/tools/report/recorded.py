@@ -2,7 +2,9 @@
 A report, CSV and plots from a bag of the node's *outputs*.
 
 For ``process_bag --report-only`` and ``record_outputs --report``: samples joined by header stamp
-over the output topics.
+over the output topics. Where the bag holds the momentum observer's topics (the ``contact`` rows
+of the output table: ``gripper/contact``, ``contact/<joint>``, ``joint_external_torques``), the
+summary adds the contact intervals and the peak ``|tau_ext|`` (:func:`contact_notes`).
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from manip_kinematics.arrays import FloatArray
+from manip_kinematics.method.observer import contact_intervals
 from manip_kinematics.method.outputs import WrenchFrame
 from manip_kinematics.model.description import load_description, Robot
 from manip_kinematics.timestamps import NS_PER_S, stamp_ns
@@ -43,6 +46,9 @@ PENDING_LIMIT = 10_000
 #: output table that carry these values (samples of several topics join by stamp).
 REPORT_VALUES = ('velocity', 'omega', 'acceleration', 'epsilon', 'wrench_force', 'wrench_moment',
                  'q', 'qd', 'effort')
+#: What the report reads of the momentum observer, where the bag has it: the first estimate row
+#: of the output table carrying each (docs/contact.md).
+CONTACT_VALUES = ('contact', 'contact_joints', 'external_torque')
 
 
 def report_from_outputs_bag(
@@ -100,11 +106,13 @@ def report_from_outputs_bag(
                     f'bag {str(bag_dir)!r} has no complete output sample '
                     '(every topic at one stamp)'
                 )
+            notes: dict[str, Any] = {'incomplete stamps (left out)': incomplete}
+            notes.update(contact_notes(reader, bag_dir, robot, namespace))
             summary = report.summary(
                 'process_bag --report-only',
                 str(bag_dir),
                 {'namespace': namespace, 'description': description, 'source': 'recorded outputs'},
-                {'incomplete stamps (left out)': incomplete},
+                notes,
             )
             write_summary(summary, stage)
             if plots:
@@ -112,6 +120,78 @@ def report_from_outputs_bag(
     finally:
         reader.close()
     return summary
+
+
+def contact_notes(reader: Any, bag_dir: Path, robot: Robot, namespace: str) -> dict[str, Any]:
+    """
+    Return the summary's notes on the momentum observer's topics of a bag; ``{}`` without them.
+
+    The rows of the output table that carry :data:`CONTACT_VALUES`: the contact intervals from
+    the ``gripper/contact`` Bools (one per sample; their *bag* times: the sample stamps in a
+    ``process_bag`` outputs bag, the receive times in a ``record_outputs`` recording; seconds
+    from the first), the joints in contact in each from ``contact/<joint>`` (the k-th message
+    of each is sample k's), and the peak ``|tau_ext|`` per joint of ``joint_external_torques``.
+    """
+    found = carrying(CONTACT_VALUES, stamped=False, estimate=True)
+    if 'contact' not in found:
+        return {}
+    names = list(robot.joint_names)
+
+    def topics(value: str) -> list[str]:
+        if value not in found:
+            return []
+        return [absolute_topic(t.name, namespace) for t in topics_of([found[value][0]], robot)]
+
+    (contact_topic,) = topics('contact')
+    present = {c.topic for c in reader.connections}
+    if contact_topic not in present:
+        return {}
+    joint_topics = topics('contact_joints')
+    torque_topic = next(iter(topics('external_torque')), '')
+    wanted = [t for t in [contact_topic, *joint_topics, torque_topic] if t in present]
+    flags: dict[str, list[tuple[int, bool]]] = {t: [] for t in wanted if t != torque_topic}
+    peak = np.zeros(len(names))
+    torques = 0
+    connections = [c for c in reader.connections if c.topic in wanted]
+    try:
+        for connection, timestamp, raw in reader.messages(connections=connections):
+            message = reader.deserialize(raw, connection.msgtype)
+            if connection.topic == torque_topic:
+                values = _ordered(message, names, 'effort', torque_topic)
+                peak = np.maximum(peak, np.abs(values))
+                torques += 1
+            else:
+                flags[connection.topic].append((int(timestamp), bool(message.data)))
+    except ToolError:
+        raise
+    except Exception as error:
+        raise BagError(f'cannot read bag {str(bag_dir)!r} (corrupt file?): '
+                       f'{first_line(error)}') from None
+    samples = flags[contact_topic]
+    times = np.array([t for t, _ in samples], dtype=np.int64)
+    contact = np.array([c for _, c in samples], dtype=bool)
+    origin = int(times[0]) if times.size else 0
+    joints = [t for t in joint_topics if t in flags]
+    aligned = bool(joints) and all(len(flags[t]) == len(samples) for t in joints)
+    shown = []
+    for first, last in contact_intervals(times, contact):
+        text = (f'{(first - origin) / NS_PER_S:.3f}-{(last - origin) / NS_PER_S:.3f} s '
+                f'(bag times {first}-{last} ns)')
+        if aligned:
+            inside = (times >= first) & (times <= last)
+            loaded = [names[j] for j, t in enumerate(joint_topics)
+                      if np.array([c for _, c in flags[t]])[inside].any()]
+            text += ': ' + ', '.join(loaded)
+        shown.append(text)
+    notes: dict[str, Any] = {
+        'contact samples (gripper/contact messages)': len(samples),
+        'contacts': len(shown),
+        'contact intervals': shown or ['none'],
+    }
+    if torque_topic in present:
+        notes['joint_external_torques messages'] = torques
+        notes['peak |tau_ext| per joint [N m or N]'] = [float(v) for v in peak]
+    return notes
 
 
 def _stream_records(
