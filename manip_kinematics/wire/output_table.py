@@ -6,7 +6,9 @@ joint, named by the joint's topic-name token), its message type, its frame, the 
 carries (one entry of :data:`SOURCES` per field of the type that :data:`MESSAGES` lists) and the
 ``publish_*`` parameters that gate it (:class:`Gate`). :data:`TABLE` holds them all, the
 external wrench estimate's rows too (``estimate=True``: published only for inputs with a finite
-effort for every joint, by ``external_node`` live and ``tools/external_estimate`` offline).
+effort for every joint, by ``external_node`` live and ``tools/external_estimate`` offline), and
+the momentum observer's (``contact=True``: ``joint_external_torques``, ``gripper/contact``,
+``contact/<joint>``; :func:`contact_topics`, docs/contact.md).
 
 From the table derive, for a robot:
 
