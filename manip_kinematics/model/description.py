@@ -16,7 +16,12 @@ x_i the common perpendicular). The loader rewrites DH rows into URDF semantics; 
 of mass and inertia are then read in the DH frame ``i`` and moved to the link frame. Nothing
 downstream knows which form was used.
 
-Units are SI (m, kg, kg m^2, rad), per REP 103.
+A joint's drive (:class:`JointDrive`: friction, armature, effort offset, and what the
+JointState's ``effort`` of that joint means) is read from the description's ``drive:`` block
+(every joint) and each joint's own ``drive:`` block (its overrides); docs/drives.md.
+
+Units are SI (m, kg, kg m^2, rad), per REP 103; a prismatic joint's drive is in N, N s/m, kg
+and m/s.
 """
 
 from __future__ import annotations
@@ -52,6 +57,10 @@ STANDARD_GRAVITY: tuple[float, float, float] = (0.0, 0.0, -9.80665)
 
 INERTIA_TOLERANCE = 1e-12
 """Slack, in kg m^2, allowed in the positive semi-definite and triangle-inequality checks."""
+
+
+DEFAULT_COULOMB_SMOOTHING = 0.01
+"""Speed (rad/s, or m/s) below which the Coulomb friction is smoothed: ``Fc tanh(qd / eps)``."""
 
 
 class JointType(enum.Enum):
@@ -101,13 +110,54 @@ class Link:
     body: RigidBody
 
 
+class EffortMeaning(enum.Enum):
+    """
+    What a JointState's ``effort`` of a joint is (docs/drives.md has the drivers' table).
+
+    ``torque``: the torque (N m) or force (N) the drive applies at the joint;
+    ``current``: a motor current (A), ``tau = sign k_t G (i - i0)``;
+    ``gravity_compensated``: the joint torque minus the model's gravity torque (zero at rest);
+    ``none``: not a torque at all (mock hardware, an unfilled interface): ignored.
+    """
+
+    TORQUE = 'torque'
+    CURRENT = 'current'
+    GRAVITY_COMPENSATED = 'gravity_compensated'
+    NONE = 'none'
+
+
+@dataclass(frozen=True)
+class JointDrive:
+    """
+    The drive of one joint, as the description gives it (the equations: method/drive.py).
+
+    Revolute (prismatic) units: ``coulomb`` ``Fc`` N m (N), ``viscous`` ``Fv`` N m s/rad
+    (N s/m), ``coulomb_smoothing`` ``eps`` rad/s (m/s), ``offset`` N m (N), ``armature`` (the
+    rotor inertia reflected to the joint, ``G^2 I_rotor``) kg m^2 (kg). For
+    ``effort_meaning`` current: ``torque_constant`` ``k_t`` (N m/A, motor side; ``None``: not
+    known), ``gear_ratio`` ``G``, ``sign`` (+1 or -1) and ``current_offset`` ``i0`` (A).
+    """
+
+    coulomb: float = 0.0
+    viscous: float = 0.0
+    coulomb_smoothing: float = DEFAULT_COULOMB_SMOOTHING
+    offset: float = 0.0
+    armature: float = 0.0
+    effort_meaning: EffortMeaning = EffortMeaning.TORQUE
+    torque_constant: float | None = None
+    gear_ratio: float = 1.0
+    sign: float = 1.0
+    current_offset: float = 0.0
+
+
 @dataclass(frozen=True)
 class Joint:
     """
     Joint ``i`` of the chain.
 
     ``origin`` is the 4x4 placement of the joint frame in the link ``i-1`` frame at ``q = 0``;
-    ``axis`` is the unit joint axis in the joint frame; ``link`` is the link it moves.
+    ``axis`` is the unit joint axis in the joint frame; ``link`` is the link it moves;
+    ``drive`` its drive (friction, armature, what its effort means).
     """
 
     name: str
@@ -115,6 +165,7 @@ class Joint:
     origin: FloatArray
     axis: FloatArray
     link: Link
+    drive: JointDrive = field(default_factory=JointDrive)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'origin', _frozen(self.origin, (4, 4)))
@@ -212,8 +263,23 @@ def combine_bodies(a: RigidBody, b: RigidBody) -> RigidBody:
 # --- loading ----------------------------------------------------------------------------------
 
 
-_DESCRIPTION_KEYS = ('name', 'base_frame', 'gravity', 'joints', 'gripper', 'payload')
-_JOINT_KEYS = ('name', 'type', 'origin', 'dh', 'axis', 'link')
+_DESCRIPTION_KEYS = ('name', 'base_frame', 'gravity', 'joints', 'gripper', 'payload', 'drive')
+_JOINT_KEYS = ('name', 'type', 'origin', 'dh', 'axis', 'link', 'drive')
+#: The keys of a ``drive:`` block, with (revolute unit, prismatic unit, smallest value); ``None``
+#: as the smallest value: any sign.
+DRIVE_KEYS: dict[str, tuple[str, str, float | None]] = {
+    'coulomb': ('N m', 'N', 0.0),
+    'viscous': ('N m s/rad', 'N s/m', 0.0),
+    'coulomb_smoothing': ('rad/s', 'm/s', 0.0),
+    'offset': ('N m', 'N', None),
+    'armature': ('kg m^2', 'kg', 0.0),
+    'torque_constant': ('N m/A', 'N m/A', 0.0),
+    'gear_ratio': ('', '', 0.0),
+    'current_offset': ('A', 'A', None),
+}
+_DRIVE_KEYS = (*DRIVE_KEYS, 'effort_meaning', 'sign')
+MAX_ABS_DRIVE = 1e6
+"""Largest |value| of a drive term (N m, N m s/rad, kg m^2, A, ...)."""
 _LINK_KEYS = ('name', 'mass', 'com', 'inertia')
 _BODY_KEYS = ('mass', 'com', 'inertia')
 _ORIGIN_KEYS = ('xyz', 'rpy')
@@ -284,6 +350,68 @@ def parse_body(
     return result
 
 
+def _drive_values(
+    problems: Problems, value: Any, path: str, prismatic: bool | None
+) -> dict[str, Any]:
+    """
+    Read one ``drive:`` block into :class:`JointDrive` keyword arguments (given keys only).
+
+    ``prismatic``: the joint's kind, for the units in the messages (``None``: the robot's block,
+    for every joint).
+    """
+    block = problems.mapping(value, path, _DRIVE_KEYS)
+    if block is None:
+        return {}
+    out: dict[str, Any] = {}
+    for key, (revolute_unit, prismatic_unit, smallest) in DRIVE_KEYS.items():
+        if key not in block:
+            continue
+        unit = (prismatic_unit if prismatic else revolute_unit) if prismatic is not None else (
+            revolute_unit if revolute_unit == prismatic_unit
+            else f'{revolute_unit} (revolute) or {prismatic_unit} (prismatic)')
+        number = problems.number(block[key], f'{path}.{key}', MAX_ABS_DRIVE, unit)
+        if number is None:
+            continue
+        if smallest is not None and number < smallest:
+            joint = {None: 'every', True: 'a prismatic', False: 'a revolute'}[prismatic]
+            problems.add(f'{path}.{key}', f'{number:g} is negative ({key} of {joint} joint, '
+                         f'in {unit})' if unit else f'{number:g} is negative')
+            continue
+        if key in ('coulomb_smoothing', 'torque_constant', 'gear_ratio') and number == 0.0:
+            problems.add(f'{path}.{key}', f'must be > 0 {unit}'.rstrip())
+            continue
+        out[key] = number
+    if 'sign' in block:
+        sign = block['sign']
+        if isinstance(sign, bool) or sign not in (1, -1):
+            problems.add(f'{path}.sign', f'expected 1 or -1, got {quote(sign)}')
+        else:
+            out['sign'] = float(sign)
+    if 'effort_meaning' in block:
+        try:
+            out['effort_meaning'] = EffortMeaning(block['effort_meaning'])
+        except ValueError:
+            problems.add(f'{path}.effort_meaning', f"unknown {quote(block['effort_meaning'])} "
+                         f"(expected one of: {', '.join(m.value for m in EffortMeaning)})")
+    return out
+
+
+def _joint_drive(
+    problems: Problems, robot_values: dict[str, Any], joint_block: Any, path: str,
+    prismatic: bool,
+) -> JointDrive:
+    """Return the drive of joint ``path``: the robot's ``drive:`` values, then the joint's."""
+    values = dict(robot_values)
+    if joint_block is not None:
+        values.update(_drive_values(problems, joint_block, f'{path}.drive', prismatic))
+    drive = JointDrive(**values)
+    if drive.effort_meaning is EffortMeaning.CURRENT and drive.torque_constant is None:
+        problems.add(f'{path}.drive.torque_constant', 'effort_meaning current needs the motor '
+                     'torque constant (N m/A) and gear_ratio (in drive: or the joint drive:); '
+                     'identify_dynamics estimates k_t G')
+    return drive
+
+
 def robot_from_dict(data: Any, source: str = '<description>') -> Robot:
     """
     Build and validate a :class:`Robot` from the YAML mapping.
@@ -305,6 +433,8 @@ def robot_from_dict(data: Any, source: str = '<description>') -> Robot:
         problems.add('joints', f'expected a non-empty list of joints, got {quote(raw_joints)}')
         raw_joints = []
 
+    robot_drive = (_drive_values(problems, top['drive'], 'drive', None)
+                   if top.get('drive') is not None else {})
     joints: list[Joint] = []
     pending = np.eye(4)  # DH: Tx(a) Rx(alpha) of the previous row, carried to the next placement
     for i, raw in enumerate(raw_joints):
@@ -362,7 +492,9 @@ def robot_from_dict(data: Any, source: str = '<description>') -> Robot:
             body = RigidBody(
                 body.mass, rot @ body.com + trailing[:3, 3], rot @ body.inertia @ rot.T
             )
-        joints.append(Joint(jname, jtype, origin, axis, Link(lname, body)))
+        drive = _joint_drive(problems, robot_drive, joint.get('drive'), path,
+                             jtype is JointType.PRISMATIC)
+        joints.append(Joint(jname, jtype, origin, axis, Link(lname, body), drive))
         pending = trailing
 
     raw_gripper = top.get('gripper', {'name': 'gripper'})

@@ -24,8 +24,12 @@ to ``tip_link``. Its moving joints become the model's joints, in order from the 
 
 A link's ``<inertial>`` gives ``com = origin.xyz`` and the inertia in link axes
 ``I_link = R(origin.rpy) I R(origin.rpy)^T``. A used link without ``<inertial>`` is massless;
-one :class:`UrdfWarning` (``warnings.warn``) per conversion names all such links. ``<visual>``,
-``<collision>``, ``<limit>``, ``<dynamics>``, transmissions and plugins are ignored.
+one :class:`UrdfWarning` (``warnings.warn``) per conversion names all such links. A moving joint's
+``<dynamics friction="Fc" damping="Fv"/>`` is its drive's Coulomb and viscous friction (N m and
+N m s/rad; N and N s/m for a prismatic joint; a negative value is refused, naming the joint);
+the rest of a drive (armature, offset, effort meaning) comes from a YAML description
+(docs/drives.md). ``<visual>``, ``<collision>``, ``<limit>``, transmissions and plugins are
+ignored.
 
 The XML is untrusted: :mod:`manip_kinematics.model.urdf_tree` parses it with expat, refuses any
 DOCTYPE (and so any entity declaration or external reference) before it is read, and fetches
@@ -46,8 +50,10 @@ from manip_kinematics.errors import DescriptionError, MAX_PROBLEMS, Problem
 from manip_kinematics.model.bounded_input import InputError, quote, read_bounded, URDF_BYTES
 from manip_kinematics.model.description import (
     combine_bodies,
+    DRIVE_KEYS,
     inertia_problem,
     INERTIA_TOLERANCE,
+    JointDrive,
     JointType,
     RigidBody,
     Robot,
@@ -56,7 +62,7 @@ from manip_kinematics.model.description import (
 )
 from manip_kinematics.model.schema import MAX_ABS_ANGLE, MAX_ABS_INERTIA, MAX_ABS_LENGTH, MAX_MASS
 from manip_kinematics.model.transforms import rpy_matrix, transform
-from manip_kinematics.model.urdf_tree import read_tree, UrdfJoint, UrdfTree
+from manip_kinematics.model.urdf_tree import parse_xml, read_tree, UrdfJoint, UrdfTree
 import numpy as np
 
 OFF_CHAIN_POLICIES = ('error', 'ignore', 'lump')
@@ -230,6 +236,42 @@ def _six(value: Sequence[float], what: str, source: str) -> FloatArray:
     return values
 
 
+def _joint_dynamics(xml_text: str | bytes, names: Sequence[str]) -> tuple[
+        dict[str, dict[str, float]], list[Problem]]:
+    """
+    Return the ``<dynamics friction damping>`` of the joints ``names`` as ``drive:`` values.
+
+    ``{'coulomb': friction, 'viscous': damping}`` for each joint that has either; the problems
+    of values that are not finite non-negative numbers, each naming its joint.
+    """
+    wanted = set(names)
+    found: dict[str, dict[str, float]] = {}
+    problems: list[Problem] = []
+    for element in parse_xml(xml_text).findall('joint'):
+        name = element.attrib.get('name', '')
+        dynamics = element.find('dynamics')
+        if name not in wanted or dynamics is None:
+            continue
+        values = {}
+        for attribute, key in (('friction', 'coulomb'), ('damping', 'viscous')):
+            text = dynamics.attrib.get(attribute)
+            if text is None:
+                continue
+            try:
+                number = float(text)
+            except ValueError:
+                number = math.nan
+            if not math.isfinite(number) or number < 0.0:
+                problems.append(Problem(
+                    f'joint {name!r}', f'<dynamics {attribute}={text!r}>: expected a finite '
+                    'number >= 0 (N m or N m s/rad; N or N s/m on a prismatic joint)'))
+            else:
+                values[key] = number
+        if values:
+            found[name] = values
+    return found, problems
+
+
 def robot_from_urdf(
     xml_text: str | bytes,
     base_link: str,
@@ -310,6 +352,9 @@ def robot_from_urdf(
         raise DescriptionError(problems, source)
     massless = [name for name in used if tree.links[name].body is None]
 
+    dynamics, problems = _joint_dynamics(xml_text, [j.name for j in moving])
+    if problems:
+        raise DescriptionError(problems, source)
     joints = []
     for k, (joint, group) in enumerate(zip(moving, groups)):
         origin = pending @ joint.origin
@@ -320,6 +365,7 @@ def robot_from_urdf(
                 'origin': _origin_dict(origin),
                 'axis': [float(v) for v in joint.axis],
                 'link': {'name': joint.child, **_body_dict(_combined(group.bodies))},
+                **({'drive': dynamics[joint.name]} if joint.name in dynamics else {}),
             }
         )
         if k + 1 < len(groups):
@@ -440,6 +486,21 @@ def _body_dict(body: RigidBody) -> dict[str, Any]:
     }
 
 
+def drive_dict(drive: JointDrive) -> dict[str, Any]:
+    """Return the ``drive:`` block of ``drive``: the keys whose values are not the defaults."""
+    default = JointDrive()
+    out: dict[str, Any] = {}
+    for key in DRIVE_KEYS:
+        value = getattr(drive, key)
+        if value != getattr(default, key):
+            out[key] = float(value)
+    if drive.sign != default.sign:
+        out['sign'] = int(drive.sign)
+    if drive.effort_meaning is not default.effort_meaning:
+        out['effort_meaning'] = drive.effort_meaning.value
+    return out
+
+
 def robot_to_dict(robot: Robot) -> dict[str, Any]:
     """
     Return the canonical YAML description of ``robot``, ready for ``yaml.safe_dump``.
@@ -458,6 +519,7 @@ def robot_to_dict(robot: Robot) -> dict[str, Any]:
                 'origin': _origin_dict(j.origin),
                 'axis': [float(v) for v in j.axis],
                 'link': {'name': j.link.name, **_body_dict(j.link.body)},
+                **({'drive': drive_dict(j.drive)} if drive_dict(j.drive) else {}),
             }
             for j in robot.joints
         ],

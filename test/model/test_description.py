@@ -642,7 +642,8 @@ def test_the_problem_list_is_capped_with_a_count_of_the_rest() -> None:
     data.update({f'extra_{k}': k for k in range(500)})
     with pytest.raises(DescriptionError) as info:
         robot_from_dict(data)
-    expected = 'unknown key (expected one of: name, base_frame, gravity, joints, gripper, payload)'
+    expected = ('unknown key (expected one of: name, base_frame, gravity, joints, gripper, '
+                'payload, drive)')
     assert info.value.problems[:20] == [f'description.extra_{k}: {expected}' for k in range(20)]
     assert info.value.problems[-1] == '... and 480 more'
     assert str(info.value).count('\n') == 21
