@@ -29,7 +29,9 @@
     executor: single                 # single (SingleThreadedExecutor) | events (EventsExecutor, less CPU per input)
     compute_path: auto               # auto (compiled kernel if built, else numpy + warning) | numpy | compiled
     publish_external_wrench: true    # gripper/external_wrench, for inputs with efforts of every joint
-    publish_effort_residual: true    # joint_efforts_residual (measured minus model), same inputs
+    publish_effort_residual: true    # joint_efforts_residual (measured minus drive efforts), same inputs
+    publish_drive_efforts: true      # joint_efforts_drive (rigid body + friction + armature qdd + offset), same inputs
+    effort_meaning: description      # description | torque | current | gravity_compensated | none (docs/drives.md)
     diagnostics_period: 1.0          # s, /diagnostics period; 0 = off
     echo_period: 0.0                 # runtime; s, log a one-line summary at most this often; 0 = off
 

@@ -1,8 +1,10 @@
 """
 The node's wiring of the loads from outside the arm (issue 14): the ``tool_wrench`` subscription.
 
-The ``gripper/external_wrench`` and ``joint_efforts_residual`` publishers and their /diagnostics
-status. A thin rclpy adapter over :mod:`manip_kinematics.stream.external_loads`; the node calls
+The ``gripper/external_wrench``, ``joint_efforts_residual`` and ``joint_efforts_drive``
+publishers and their /diagnostics status; the ``effort_meaning`` parameter (issue 21: what the
+JointState's efforts are, overriding the description's drives). Efforts that do not fit the model
+(all zero, out of scale at rest) get no wrench and no residual, and a WARN. A thin rclpy adapter over :mod:`manip_kinematics.stream.external_loads`; the node calls
 :meth:`ExternalWiring.adjust` on every batch of samples and :meth:`ExternalWiring.publish` after
 each sample's outputs.
 
@@ -20,6 +22,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from manip_kinematics.arrays import FloatArray
+from manip_kinematics.method.drive import DriveModel, EffortMeaning
 from manip_kinematics.method.external import WrenchConvention
 from manip_kinematics.method.outputs import Outputs
 from manip_kinematics.model.description import Robot
@@ -40,6 +43,11 @@ from rclpy.serialization import deserialize_message
 
 WARN_THROTTLE_S = 5.0
 OUTPUT_DEPTH = 10
+#: ``effort_meaning``'s value that keeps the description's meaning per joint.
+EFFORT_MEANING_FROM_DESCRIPTION = 'description'
+#: The estimate topics that carry the drive efforts only (published even when the efforts do
+#: not fit the model).
+_DRIVE_ONLY = (contract.DRIVE_EFFORTS_TOPIC,)
 
 
 class ExternalWiring:
@@ -72,7 +80,16 @@ class ExternalWiring:
         if settings['tool_wrench.enabled']:
             tool = ToolWrenchBuffer(robot, round(max_age_s * 1e9), max_abs, frame_prefix)
         topics = selected_topics(external_topics(robot, frame_prefix), settings)
-        self.loads = ExternalLoads(robot, tool, convention, estimate=bool(topics))
+        meaning = settings.get('effort_meaning', EFFORT_MEANING_FROM_DESCRIPTION)
+        drives = DriveModel.from_robot(robot).with_meaning(
+            None if meaning == EFFORT_MEANING_FROM_DESCRIPTION else EffortMeaning(meaning))
+        self.loads = ExternalLoads(robot, tool, convention, estimate=bool(topics), drives=drives)
+        unknown = drives.unknown_scales()
+        if unknown and topics:
+            node.get_logger().error(
+                f"effort_meaning current without a torque constant for {', '.join(unknown)}: "
+                'no external wrench or residual (drive.torque_constant in the description, '
+                'or identify_dynamics)')
         #: Whether inputs with efforts need the Python path: the estimate from them is published.
         self.estimates = bool(topics)
         self.topics = topics
@@ -186,8 +203,10 @@ class ExternalWiring:
                 return outputs
         efforts = [s.effort for s in samples]
         q = np.stack([s.q for s in samples])
+        qd = np.stack([s.qd for s in samples])
+        qdd = np.stack([s.qdd for s in samples])
         stamps = [stamp_ns(s) for s in samples]
-        outputs, self._estimates = loads.apply(outputs, q, stamps, efforts)
+        outputs, self._estimates = loads.apply(outputs, q, stamps, efforts, qd, qdd)
         self.pending = bool(self._publishers) and any(e is not None for e in self._estimates)
         return outputs
 
@@ -200,10 +219,16 @@ class ExternalWiring:
         estimate = self._estimates[k] if self.pending and k < len(self._estimates) else None
         if estimate is None or not self._publishers:
             return
-        self.messages.fill(stamp, estimate.wrench, q, qd, estimate.residual)
-        for publisher, payload in zip(self._publishers, self.messages.payloads()):
-            publisher.publish(payload)
-        self.published += 1
+        fits = estimate.wrench is not None and estimate.residual is not None
+        self.messages.fill(stamp, estimate.wrench if estimate.wrench is not None
+                           else np.zeros(6), q, qd,
+                           estimate.residual if estimate.residual is not None
+                           else np.zeros_like(q), estimate.drive_effort)
+        for topic, publisher, payload in zip(self.topics, self._publishers,
+                                             self.messages.payloads()):
+            if fits or topic.name in _DRIVE_ONLY:
+                publisher.publish(payload)
+        self.published += int(fits)
 
     # -- diagnostics --------------------------------------------------------------------------
 
@@ -212,7 +237,7 @@ class ExternalWiring:
         Return the ``external loads (<node>)`` status.
 
         WARN when the period since the last one had a refused tool wrench, samples without a fresh
-        one or an ill-conditioned fit.
+        one, an ill-conditioned fit, or efforts that do not fit the model.
         """
         warning, values = self.loads.report()
         values = [('external outputs published', self.published)] + values

@@ -409,16 +409,17 @@ class ExternalOutputMessages:
             self._objects = _Objects(self.plan, self.joint_names)
 
     def fill(self, stamp: Time, wrench: FloatArray, q: FloatArray, qd: FloatArray,
-             residual: FloatArray) -> None:
+             residual: FloatArray, drive_effort: FloatArray | None = None) -> None:
         """
         Write one sample and the header ``stamp``.
 
-        ``wrench`` ``[F; M]`` (6, gripper axes, at M), the joint state the model used and the
-        effort residual (``(n,)`` each).
+        ``wrench`` ``[F; M]`` (6, gripper axes, at M), the joint state the model used, the
+        effort residual and the drive efforts (``(n,)`` each; ``None``: the residual's place).
         """
         extended = self.plan.extended(np.zeros(0), {
             'external_force': wrench[:3], 'external_moment': wrench[3:], 'q': q, 'qd': qd,
-            'effort_residual': residual})
+            'effort_residual': residual,
+            'drive_effort': residual if drive_effort is None else drive_effort})
         if self.serialized:
             self._bytes.write(extended[self.plan.pick], stamp.sec, stamp.nanosec)
         else:

@@ -41,7 +41,7 @@ from rclpy.parameter import Parameter
 #: Public names; the payload parameters' names and values are re-exported from
 #: :mod:`.payload_params`.
 __all__ = [
-    'COMPUTE_PATH_CHOICES', 'EXECUTOR_CHOICES', 'EXTERNAL_SPECS', 'INPUT_QOS_CHOICES',
+    'COMPUTE_PATH_CHOICES', 'EFFORT_MEANINGS', 'EXECUTOR_CHOICES', 'EXTERNAL_SPECS', 'INPUT_QOS_CHOICES',
     'OFF_CHAIN_CHOICES', 'OUTPUT_SPECS', 'SOURCE_SPECS', 'STREAM_PARAMETERS',
     'WRENCH_CONVENTIONS', 'WRENCH_FRAMES', 'ParameterError', 'ParameterSpec', 'ParameterValue',
     'declare', 'gate_specs', 'integer_widening', 'payload_specs', 'stream_specs', 'widened',
@@ -266,6 +266,7 @@ OUTPUT_SPECS: tuple[ParameterSpec, ...] = (
 )
 
 WRENCH_CONVENTIONS = ('on_gripper', 'by_gripper')
+EFFORT_MEANINGS = ('description', 'torque', 'current', 'gravity_compensated', 'none')
 
 #: Loads from outside the arm (issue 14, docs/external_loads.md): the tool_wrench input and the
 #: outputs of the external wrench estimate. Read-only after start-up.
@@ -278,7 +279,14 @@ EXTERNAL_SPECS: tuple[ParameterSpec, ...] = (
                   "gripper; a compensated wrist sensor's tool-on-sensor reading) or by_gripper "
                   "(the gripper's wrench on the environment; its negative).",
                   choices=WRENCH_CONVENTIONS),
-    *gate_specs(estimate=True),  # publish_external_wrench, publish_effort_residual
+    ParameterSpec('effort_meaning', 'description',
+                  "What joint_states' efforts are: description (as the description's drive: "
+                  'blocks say, per joint; default torque), torque (N m or N at the joint), '
+                  'current (A; torque constant and gear ratio from the description), '
+                  'gravity_compensated (the driver subtracted the gravity torque) or none '
+                  '(ignored: no external wrench or residual). docs/drives.md.',
+                  choices=EFFORT_MEANINGS),
+    *gate_specs(estimate=True),  # publish_external_wrench, publish_effort_residual, ...
 )
 
 #: Ranges of the stream parameters (their defaults come from ``StreamConfig``).

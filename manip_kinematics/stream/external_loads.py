@@ -19,19 +19,40 @@ Rules of the tool wrench, applied by :class:`ToolWrenchBuffer`:
   older than ``max_age``) or ``ahead`` (every recent wrench is stamped after ``t``).
 
 The estimate (:class:`ExternalLoads`) is made for every sample whose JointState carried a finite
-effort for every joint: the residual ``tau_meas - tau_model`` against the model *without* the
-tool wrench (the arm's motion, weight and payload), so that ``gripper/external_wrench`` estimates
-the whole external wrench and can be compared with a wrist sensor's reading.
+effort for every joint: the efforts become joint torques as the drives say
+(:meth:`DriveModel.joint_torque_from_effort <manip_kinematics.method.drive.DriveModel.
+joint_torque_from_effort>`: a current times ``sign k_t G``, a gravity-compensated effort plus the
+model's gravity torque; ``none``: no estimate at all), and the residual
+``tau_meas - tau_drive`` is taken against the drive effort of the model *without* the tool
+wrench (the arm's motion, weight and payload, plus friction, armature and offset,
+:mod:`manip_kinematics.method.drive`), so that ``gripper/external_wrench`` estimates the whole
+external wrench and can be compared with a wrist sensor's reading.
+
+Efforts that do not fit the model get no wrench and no residual (:func:`effort_misfit`, counted,
+/diagnostics WARN naming the joints and the likely cause):
+
+- ``zero``: every effort exactly 0.0 while the model needs more than :data:`ZERO_MODEL_EFFORT`
+  on some joint (mock hardware, an unfilled interface);
+- ``scale``: at rest (every ``|qd| <`` :data:`REST_SPEED`), a joint whose drive effort is above
+  :data:`SCALE_MIN_TORQUE` reports a torque whose ratio to it is outside
+  ``[1/SCALE_BAND, SCALE_BAND]`` and whose residual is above its Coulomb friction plus
+  :data:`STATIC_RESIDUAL_FLOOR` (currents read as N m, a gravity-compensated effort, a wrong
+  sign, a missing torque constant, or a contact heavier than the arm's weight).
+
+In motion, a residual that keeps the sign of a joint's velocity (mean ``r_j sign(qd_j)`` above
+:data:`FRICTION_HINT`) is friction the drive model lacks: the estimate is published, with a WARN
+that names the joints (run ``identify_dynamics``).
 """
 
 from __future__ import annotations
 
 import bisect
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 import struct
 
 from manip_kinematics.arrays import FloatArray
+from manip_kinematics.method.drive import DriveModel, EffortMeaning
 from manip_kinematics.method.external import (
     chain_frames,
     ChainFrames,
@@ -45,10 +66,11 @@ from manip_kinematics.method.external import (
     WrenchEstimate,
 )
 from manip_kinematics.method.kinetostatics import Reactions
-from manip_kinematics.method.outputs import Outputs
-from manip_kinematics.model.description import Robot
+from manip_kinematics.method.outputs import compute_outputs, Outputs
+from manip_kinematics.model.description import RigidBody, Robot
 from manip_kinematics.wire.cdr import CDR_HEADER_SIZE, CDR_LITTLE_ENDIAN
 import numpy as np
+import numpy.typing as npt
 
 #: Accepted tool wrenches kept for the choice of the one at or before a sample's stamp.
 TOOL_WRENCH_HISTORY = 32
@@ -60,6 +82,22 @@ REFUSAL_REASONS = ('unknown_frame', 'non_finite', 'absurd_magnitude', 'undecodab
 UNUSED_REASONS = ('none_received', 'stale', 'ahead')
 #: A fit whose condition number is above this is reported as ill-conditioned on /diagnostics.
 ILL_CONDITIONED = 1e3
+#: Largest |drive effort| (N m or N) for which all-zero efforts could be right (mock hardware).
+ZERO_MODEL_EFFORT = 0.05
+#: Speed (rad/s or m/s) below which every joint counts as at rest for the static check.
+REST_SPEED = 0.01
+#: Least |drive effort| (N m or N) of a joint whose measured-to-model ratio is checked at rest.
+SCALE_MIN_TORQUE = 1.0
+#: A ratio of measured to model torque at rest outside [1/SCALE_BAND, SCALE_BAND] is a misfit.
+SCALE_BAND = 4.0
+#: Residual (N m or N) beyond the Coulomb friction that a joint at rest may show (stiction, noise).
+STATIC_RESIDUAL_FLOOR = 0.5
+#: Mean of ``r_j sign(qd_j)`` (N m or N) in motion above which friction is said to be missing.
+FRICTION_HINT = 0.3
+#: Least speed (rad/s or m/s) of a joint for the friction hint.
+FRICTION_HINT_SPEED = 0.05
+#: Why a sample's estimate is withheld (counted in ``ExternalLoads.fit.misfit``).
+MISFIT_REASONS = ('zero', 'scale')
 #: Most bytes after a WrenchStamped's last field (CDR end padding).
 _MAX_END_PADDING = 8
 _STAMP = struct.Struct('<iI')
@@ -220,12 +258,57 @@ class SampleEstimate:
     """
     The external wrench estimate of one sample.
 
-    ``wrench`` ``[F; M]`` ``(6,)`` on the gripper (gripper axes, force at M, moment about M) and
-    ``residual`` ``tau_meas - tau_model`` ``(n,)``.
+    ``wrench`` ``[F; M]`` ``(6,)`` on the gripper (gripper axes, force at M, moment about M),
+    ``residual`` ``tau_meas - tau_drive`` ``(n,)`` (both ``None`` when the efforts do not fit
+    the model: ``misfit`` says why) and ``drive_effort`` ``tau_drive`` ``(n,)``.
     """
 
-    wrench: FloatArray
-    residual: FloatArray
+    wrench: FloatArray | None
+    residual: FloatArray | None
+    drive_effort: FloatArray
+    misfit: str = ''
+
+
+@dataclass(frozen=True)
+class Misfit:
+    """
+    Which samples' efforts do not fit the model, and where (:func:`effort_misfit`).
+
+    ``zero`` ``(N,)``: every effort exactly 0.0 while the model needs some; ``scale`` ``(N,)``:
+    at rest, a joint's torque out of scale; ``joints`` ``(N, n)``: the joints concerned;
+    ``ratio`` ``(N, n)``: measured over drive torque at rest (NaN where not checked).
+    """
+
+    zero: npt.NDArray[np.bool_]
+    scale: npt.NDArray[np.bool_]
+    joints: npt.NDArray[np.bool_]
+    ratio: FloatArray
+
+    @property
+    def any(self) -> npt.NDArray[np.bool_]:  # noqa: A003 - as numpy names it
+        return self.zero | self.scale
+
+
+def effort_misfit(drives: DriveModel, effort: FloatArray, torque: FloatArray,
+                  drive_effort: FloatArray, qd: FloatArray) -> Misfit:
+    """
+    Return where the efforts do not fit the model (the rules of the module doc).
+
+    ``effort``: as reported ``(N, n)``; ``torque``: the joint torques they stand for;
+    ``drive_effort``: the model's ``tau_drive``; ``qd``: the joint velocities.
+    """
+    needed = np.abs(drive_effort) > ZERO_MODEL_EFFORT
+    zero = np.all(effort == 0.0, axis=1) & needed.any(axis=1)
+    rest = np.all(np.abs(qd) < REST_SPEED, axis=1)[:, None]
+    checked = rest & (np.abs(drive_effort) > SCALE_MIN_TORQUE)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        ratio = np.where(checked, torque / drive_effort, np.nan)
+    out_of_band = checked & ~((ratio >= 1.0 / SCALE_BAND) & (ratio <= SCALE_BAND))
+    large = np.abs(torque - drive_effort) > drives.coulomb + STATIC_RESIDUAL_FLOOR
+    bad = out_of_band & large
+    scale = bad.any(axis=1) & ~zero
+    joints = np.where(zero[:, None], needed, bad)
+    return Misfit(zero, scale, joints, ratio)
 
 
 @dataclass
@@ -240,6 +323,16 @@ class _Fit:
     without_efforts: int = 0
     non_finite: int = 0
     damped: int = 0
+    ignored: int = 0  # samples with efforts, effort_meaning none
+    misfit: dict[str, int] = field(default_factory=lambda: dict.fromkeys(MISFIT_REASONS, 0))
+    period_misfit: dict[str, int] = field(
+        default_factory=lambda: dict.fromkeys(MISFIT_REASONS, 0))
+    period_joints: set[str] = field(default_factory=set)
+    period_ratio: dict[str, float] = field(default_factory=dict)  # joint -> newest ratio at rest
+    period_model_effort: float = 0.0  # largest |drive effort| of a zero-effort sample
+    # friction hint: per joint, sum of r_j sign(qd_j) and count, over the period, in motion
+    period_friction_sum: FloatArray = field(default_factory=lambda: np.zeros(0))
+    period_friction_count: FloatArray = field(default_factory=lambda: np.zeros(0))
 
 
 class ExternalLoads:
@@ -247,7 +340,10 @@ class ExternalLoads:
     Loads from outside the arm, per batch of samples.
 
     The tool wrench in the reactions and efforts, and the external wrench estimate where the
-    efforts were measured (module doc).
+    efforts were measured (module doc). ``drives``: the joints' drive model, effort meaning
+    included (default: the description's, :meth:`DriveModel.from_robot
+    <manip_kinematics.method.drive.DriveModel.from_robot>`); ``payload``: the one the outputs
+    are computed with (for the gravity torque of gravity-compensated efforts).
     """
 
     def __init__(
@@ -256,12 +352,18 @@ class ExternalLoads:
         tool: ToolWrenchBuffer | None,
         convention: WrenchConvention = WrenchConvention.ON_GRIPPER,
         estimate: bool = True,
+        drives: DriveModel | None = None,
+        payload: RigidBody | None = None,
     ) -> None:
         self.robot = robot
         self.tool = tool
         self.convention = convention
         self.estimate = estimate
+        self.drives = DriveModel.from_robot(robot) if drives is None else drives
+        self.payload = payload
         self.fit = _Fit()
+        self.fit.period_friction_sum = np.zeros(robot.dof)
+        self.fit.period_friction_count = np.zeros(robot.dof)
 
     @property
     def active(self) -> bool:
@@ -274,13 +376,17 @@ class ExternalLoads:
         q: FloatArray,
         stamps_ns: list[int],
         efforts: list[FloatArray | None],
+        qd: FloatArray | None = None,
+        qdd: FloatArray | None = None,
     ) -> tuple[Outputs, list[SampleEstimate | None]]:
         """
         Return ``outputs`` with the tool wrench added, and the external wrench estimates.
 
-        For ``N`` samples (joint positions ``q`` ``(N, n)``, their stamps and measured efforts):
-        the tool wrench is added where one is used; the estimate is made for each sample whose
-        efforts were measured (``None`` elsewhere).
+        For ``N`` samples (joint positions ``q``, velocities ``qd`` and accelerations ``qdd``
+        ``(N, n)``, their stamps and measured efforts): the tool wrench is added where one is
+        used; the estimate is made for each sample whose efforts were measured (``None``
+        elsewhere). ``qd``, ``qdd``: zeros when not given (a drive model without friction or
+        armature does not need them).
         """
         count = len(stamps_ns)
         chosen = (
@@ -289,13 +395,18 @@ class ExternalLoads:
         measured = [k for k, e in enumerate(efforts) if e is not None] if self.estimate else []
         if self.estimate:
             self.fit.without_efforts += count - len(measured)
+            if measured and not self.drives.reads_efforts:
+                self.fit.ignored += len(measured)
+                measured = []
         estimates: list[SampleEstimate | None] = [None] * count
         if not measured and all(w is None for w in chosen):
             return outputs, estimates
         outputs = _first_samples(outputs, count)
         frames = chain_frames(self.robot, q)
         if measured:
-            self._estimate(frames, outputs, measured, efforts, estimates)
+            zeros = np.zeros_like(q)
+            self._estimate(frames, outputs, measured, efforts, estimates, q,
+                           zeros if qd is None else qd, zeros if qdd is None else qdd)
         if any(w is not None for w in chosen):
             external = np.zeros((count, 6))
             for k, wrench in enumerate(chosen):
@@ -308,6 +419,15 @@ class ExternalLoads:
             outputs = Outputs(outputs.gripper, reactions)
         return outputs, estimates
 
+    def joint_torques(self, effort: FloatArray, q: FloatArray) -> FloatArray:
+        """Return the joint torques the reported ``effort`` ``(N, n)`` at ``q`` stands for."""
+        gravity = None
+        if self.drives.needs_gravity:
+            zeros = np.zeros_like(q)
+            gravity = compute_outputs(self.robot, q, zeros, zeros,
+                                      self.payload).reactions.effort
+        return self.drives.joint_torque_from_effort(effort, gravity)
+
     def _estimate(
         self,
         frames: ChainFrames,
@@ -315,22 +435,35 @@ class ExternalLoads:
         measured: list[int],
         efforts: list[FloatArray | None],
         estimates: list[SampleEstimate | None],
+        q: FloatArray,
+        qd: FloatArray,
+        qdd: FloatArray,
     ) -> None:
-        """Fit the samples ``measured``, against the model without the tool wrench."""
+        """Fit the samples ``measured``, against the drive effort without the tool wrench."""
         rows = np.asarray(measured, dtype=np.intp)
+        reported = np.array([efforts[k] for k in measured])
+        torque = self.joint_torques(reported, q[rows])
+        drive = self.drives.drive_effort(qd[rows], qdd[rows], outputs.reactions.effort[rows])
+        misfit = effort_misfit(self.drives, reported, torque, drive, qd[rows])
+        self._note_misfit(misfit, torque - drive, drive, qd[rows])
         picked = ChainFrames(frames.link[rows], frames.gripper[rows])
         jacobian = gripper_jacobian(self.robot, picked, in_gripper_axes=True)
-        measured_efforts = np.array([efforts[k] for k in measured])
-        result = estimate_external_wrench(
-            jacobian, measured_efforts - outputs.reactions.effort[rows]
-        )
+        result = estimate_external_wrench(jacobian, torque - drive)
         fit = self.fit
         for i, k in enumerate(measured):
             wrench, residual = result.wrench[i], result.effort_residual[i]
-            if not (np.isfinite(wrench).all() and np.isfinite(residual).all()):
+            if misfit.zero[i] or misfit.scale[i]:
+                reason = 'zero' if misfit.zero[i] else 'scale'
+                fit.misfit[reason] += 1
+                fit.period_misfit[reason] += 1
+                if np.isfinite(drive[i]).all():
+                    estimates[k] = SampleEstimate(None, None, drive[i], reason)
+                continue
+            if not (np.isfinite(wrench).all() and np.isfinite(residual).all()
+                    and np.isfinite(drive[i]).all()):
                 fit.non_finite += 1
                 continue
-            estimates[k] = SampleEstimate(wrench, residual)
+            estimates[k] = SampleEstimate(wrench, residual, drive[i])
             fit.estimates += 1
             fit.estimate, fit.sample = result, i
             condition = float(result.condition[i])
@@ -338,6 +471,23 @@ class ExternalLoads:
             if result.damping[i] > 0.0:
                 fit.damped += 1
                 fit.period_damped += 1
+
+    def _note_misfit(self, misfit: Misfit, residual: FloatArray, drive: FloatArray,
+                     qd: FloatArray) -> None:
+        """Keep, for the period's report, the joints that do not fit and the friction hint."""
+        fit, names = self.fit, self.robot.joint_names
+        for i in np.flatnonzero(misfit.any):
+            fit.period_joints.update(n for n, bad in zip(names, misfit.joints[i]) if bad)
+            if misfit.zero[i]:
+                fit.period_model_effort = max(fit.period_model_effort,
+                                              float(np.abs(drive[i]).max()))
+            for j in np.flatnonzero(misfit.joints[i] & np.isfinite(misfit.ratio[i])):
+                fit.period_ratio[names[j]] = float(misfit.ratio[i, j])
+        moving = (np.abs(qd) > FRICTION_HINT_SPEED) & ~misfit.any[:, None]
+        with np.errstate(invalid='ignore'):
+            signed = np.where(moving, residual * np.sign(qd), 0.0)
+        fit.period_friction_sum += np.nan_to_num(signed).sum(axis=0)
+        fit.period_friction_count += moving.sum(axis=0)
 
     # -- diagnostics --------------------------------------------------------------------------
 
@@ -350,7 +500,12 @@ class ExternalLoads:
         """
         warning = self._warning()
         values = self._values()
-        self.fit.period_max_condition, self.fit.period_damped = 0.0, 0
+        fit = self.fit
+        fit.period_max_condition, fit.period_damped = 0.0, 0
+        fit.period_misfit = dict.fromkeys(MISFIT_REASONS, 0)
+        fit.period_joints, fit.period_ratio, fit.period_model_effort = set(), {}, 0.0
+        fit.period_friction_sum = np.zeros(self.robot.dof)
+        fit.period_friction_count = np.zeros(self.robot.dof)
         if self.tool is not None:
             self.tool.period = _Period()
         return warning, values
@@ -387,8 +542,13 @@ class ExternalLoads:
             )
             return values
         values += [
+            ('effort meaning', _meanings(self.drives)),
+            ('drive model', _drive_summary(self.drives)),
             ('external wrench estimates', fit.estimates),
             ('samples without efforts for every joint', fit.without_efforts),
+            ('samples with efforts ignored (effort_meaning none)', fit.ignored),
+            ('estimates withheld: efforts all zero', fit.misfit['zero']),
+            ('estimates withheld: efforts out of scale at rest', fit.misfit['scale']),
             ('estimates withheld (not finite)', fit.non_finite),
             ('estimates damped (near a singularity)', fit.damped),
         ]
@@ -428,6 +588,7 @@ class ExternalLoads:
                 notes.append(f'{tool.period.refused} tool_wrench refused ({tool.last_refusal})')
             if tool.period.unused:
                 notes.append(f'{tool.period.unused} samples without a fresh tool_wrench')
+        notes += self._effort_warnings()
         if (
             self.estimate
             and self.robot.dof >= 6
@@ -438,6 +599,66 @@ class ExternalLoads:
                 f'{_number(self.fit.period_max_condition)})'
             )
         return '; '.join(notes)
+
+
+    def _effort_warnings(self) -> list[str]:
+        """Return what the period's efforts say about the model (module doc), one note each."""
+        fit, names = self.fit, self.robot.joint_names
+        notes = []
+        unknown = self.drives.unknown_scales()
+        if unknown and self.estimate:
+            notes.append(f"effort_meaning current without a torque constant for {', '.join(unknown)}"
+                         ': no external wrench or residual (give drive.torque_constant and '
+                         'gear_ratio in the description, or run identify_dynamics)')
+        joints = [n for n in names if n in fit.period_joints]
+        if fit.period_misfit['zero']:
+            notes.append(
+                f"{fit.period_misfit['zero']} samples with every effort exactly 0.0 while the "
+                f'model needs up to {fit.period_model_effort:.3g} N m (joints '
+                f"{', '.join(joints)}): mock hardware or an effort interface that is not "
+                'filled; no external wrench or residual published (effort_meaning none to '
+                'ignore these efforts)')
+        if fit.period_misfit['scale']:
+            ratios = ', '.join(f'{n} (measured/model {fit.period_ratio[n]:.3g})'
+                               for n in joints if n in fit.period_ratio)
+            notes.append(
+                f"{fit.period_misfit['scale']} samples at rest with efforts out of scale with "
+                f'the model on {ratios}: a wrong effort_meaning (currents read as N m? '
+                'gravity-compensated efforts?), a missing torque constant or sign, or a '
+                "contact heavier than the arm's weight; no external wrench or residual "
+                'published')
+        count = fit.period_friction_count
+        with np.errstate(invalid='ignore', divide='ignore'):
+            mean = np.where(count > 0, fit.period_friction_sum / np.maximum(count, 1), 0.0)
+        missing = [f'{n} ({m:.2g} N m)' for n, m, c in zip(names, mean, count)
+                   if c > 0 and m > FRICTION_HINT]
+        if missing:
+            notes.append(
+                f"residual follows the sign of the velocity on {', '.join(missing)}: "
+                'friction missing from the drive model (identify_dynamics); the external '
+                'wrench carries it')
+        return notes
+
+
+def _meanings(drives: DriveModel) -> str:
+    """Return the joints' effort meanings, one word when they agree."""
+    meanings = {m.value for m in drives.meaning}
+    if len(meanings) == 1:
+        text = meanings.pop()
+    else:
+        text = ', '.join(f'{n}: {m.value}' for n, m in zip(drives.joint_names, drives.meaning))
+    unknown = drives.unknown_scales()
+    return text + (f" (no torque constant: {', '.join(unknown)})" if unknown else '')
+
+
+def _drive_summary(drives: DriveModel) -> str:
+    """Return the drive model in one line (largest terms over the joints)."""
+    if drives.rigid:
+        return 'rigid body only (no friction, armature or offset)'
+    return (f'Coulomb up to {float(drives.coulomb.max()):.3g}, viscous up to '
+            f'{float(drives.viscous.max()):.3g}, armature up to '
+            f'{float(drives.armature.max()):.3g}, |offset| up to '
+            f'{float(np.abs(drives.offset).max()):.3g} (SI, per joint)')
 
 
 def _first_samples(outputs: Outputs, count: int) -> Outputs:

@@ -132,7 +132,9 @@ SOURCES: dict[str, Source] = {
     'qd': Source(_J, 'joint velocities used (rad/s or m/s)'),
     'external_force': Source(_V, 'estimated external force at M (N), gripper axes'),
     'external_moment': Source(_V, 'estimated external moment about M (N m), gripper axes'),
-    'effort_residual': Source(_J, 'measured minus model efforts'),
+    'effort_residual': Source(_J, 'measured joint torques minus the drive efforts'),
+    'drive_effort': Source(_J, 'drive efforts: rigid body + friction + armature qdd + offset '
+                           '(N m or N)'),
 }
 """Every value a row can carry, by name (the row's ``value`` names them)."""
 
@@ -201,6 +203,7 @@ TOOL_WRENCH_TOPIC = 'tool_wrench'
 """Input: ``geometry_msgs/WrenchStamped``, a wrench on the gripper (a wrist F/T sensor)."""
 EXTERNAL_WRENCH_TOPIC = 'gripper/external_wrench'
 EFFORT_RESIDUAL_TOPIC = 'joint_efforts_residual'
+DRIVE_EFFORTS_TOPIC = 'joint_efforts_drive'
 
 UNSTAMPED = Gate('publish_unstamped', True,
                  'Publish gripper/twist, gripper/accel (and their _local forms).')
@@ -215,8 +218,12 @@ EXTERNAL_WRENCH = Gate('publish_external_wrench', True,
                        'from the measured efforts, for inputs with a finite effort for every '
                        'joint.')
 EFFORT_RESIDUAL = Gate('publish_effort_residual', True,
-                       'Publish joint_efforts_residual (JointState: measured minus model '
-                       'efforts) for inputs with a finite effort for every joint.')
+                       'Publish joint_efforts_residual (JointState: measured joint torques minus '
+                       'the drive efforts) for inputs with a finite effort for every joint.')
+DRIVE_EFFORTS = Gate('publish_drive_efforts', True,
+                     'Publish joint_efforts_drive (JointState: rigid-body efforts plus the drive '
+                     "model's friction, armature qdd and offset) for inputs with a finite effort "
+                     'for every joint.')
 
 _NONE, _BASE, _GRIPPER, _WRENCH = Frame.NONE, Frame.BASE, Frame.GRIPPER, Frame.WRENCH
 _TW, _AC, _TWS, _ACS = TWIST_TYPE, ACCEL_TYPE, TWIST_STAMPED_TYPE, ACCEL_STAMPED_TYPE
@@ -242,6 +249,9 @@ TABLE: tuple[Output, ...] = (
            ('external_force', 'external_moment'), (EXTERNAL_WRENCH,), estimate=True),
     Output(EFFORT_RESIDUAL_TOPIC, JOINT_STATE_TYPE, _BASE, ('q', 'qd', 'effort_residual'),
            (EFFORT_RESIDUAL,), estimate=True),
+    # the drive efforts (docs/drives.md), beside the measured ones they are compared with
+    Output(DRIVE_EFFORTS_TOPIC, JOINT_STATE_TYPE, _BASE, ('q', 'qd', 'drive_effort'),
+           (DRIVE_EFFORTS,), estimate=True),
 )
 """Every output topic, in publication order (docs/outputs.md)."""
 

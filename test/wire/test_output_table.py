@@ -84,7 +84,8 @@ def test_the_topics_are_the_documented_contract() -> None:
     assert in_base == ['p/base'] * robot.dof
     assert [(t.name, t.type, t.frame_id) for t in external_topics(robot, 'p/')] == [
         ('gripper/external_wrench', WRENCH_STAMPED_TYPE, 'p/tool0'),
-        ('joint_efforts_residual', 'sensor_msgs/msg/JointState', 'p/base')]
+        ('joint_efforts_residual', 'sensor_msgs/msg/JointState', 'p/base'),
+        ('joint_efforts_drive', 'sensor_msgs/msg/JointState', 'p/base')]
 
 
 def test_the_selection_follows_the_documented_flags() -> None:
@@ -114,7 +115,8 @@ def test_the_selection_follows_the_documented_flags() -> None:
 def test_the_gates_are_the_publish_parameters_in_order() -> None:
     assert [g.name for g in gates()] == list(FLAGS)
     assert [g.name for g in gates(estimate=True)] == ['publish_external_wrench',
-                                                      'publish_effort_residual']
+                                                      'publish_effort_residual',
+                                                      'publish_drive_efforts']
     assert all(g.default is True for g in gates() + gates(estimate=True))
 
 
