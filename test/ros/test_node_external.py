@@ -408,7 +408,8 @@ def test_no_estimate_without_efforts_for_every_joint(ros):
 
 def test_publish_flags_and_enabled_switch_off_the_topics_and_the_subscription(ros):
     node = ros.kinematics_node(
-        description='angular_3dof', publish_external_wrench=False, publish_effort_residual=False
+        description='angular_3dof', publish_external_wrench=False, publish_effort_residual=False,
+        publish_drive_efforts=False,
     )
     assert node.external is None
     assert node.count_publishers(contract.EFFORTS_TOPIC) > 0  # positive control
