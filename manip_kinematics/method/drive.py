@@ -41,7 +41,7 @@ from manip_kinematics.model.description import EffortMeaning, JointDrive, JointT
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ['DRIVE_PARAMETERS', 'DriveModel', 'EffortMeaning']
+__all__ = ['DRIVE_PARAMETERS', 'DriveModel']
 
 DRIVE_PARAMETERS = ('coulomb', 'viscous', 'offset', 'armature')
 """The drive terms linear in the effort, in the order of :meth:`DriveModel.regressor`'s columns."""

@@ -22,10 +22,10 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from manip_kinematics.arrays import FloatArray
-from manip_kinematics.method.drive import DriveModel, EffortMeaning
+from manip_kinematics.method.drive import DriveModel
 from manip_kinematics.method.external import WrenchConvention
 from manip_kinematics.method.outputs import Outputs
-from manip_kinematics.model.description import Robot
+from manip_kinematics.model.description import EffortMeaning, Robot
 from manip_kinematics.ros.messages import diagnostic_status, ExternalOutputMessages, MESSAGE_TYPES
 from manip_kinematics.stream.external_loads import (
     ExternalLoads,

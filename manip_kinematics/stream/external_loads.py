@@ -52,7 +52,7 @@ import math
 import struct
 
 from manip_kinematics.arrays import FloatArray
-from manip_kinematics.method.drive import DriveModel, EffortMeaning
+from manip_kinematics.method.drive import DriveModel
 from manip_kinematics.method.external import (
     chain_frames,
     ChainFrames,

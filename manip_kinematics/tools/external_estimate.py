@@ -2,13 +2,17 @@
 The external wrench estimate offline (issue 14).
 
 Measured efforts read in step with ``process_bag``'s samples, matched by stamp, and
-``gripper/external_wrench`` and ``joint_efforts_residual`` written into the outputs bag, against
-the model without the tool wrench, as the node publishes them (used by
-:mod:`manip_kinematics.tools.external_io`).
+``gripper/external_wrench``, ``joint_efforts_residual`` and ``joint_efforts_drive`` written into
+the outputs bag, against the drive efforts of the model without the tool wrench, as the node
+publishes them (used by :mod:`manip_kinematics.tools.external_io`). The efforts become joint
+torques as the drives say (``--effort-meaning``, else the description's); samples whose efforts
+do not fit the model (:func:`~manip_kinematics.stream.external_loads.effort_misfit`: all zero,
+out of scale at rest) are not written, and counted.
 """
 
 from __future__ import annotations
 
+import argparse
 from collections import deque
 from collections.abc import Iterator
 import math
@@ -16,16 +20,19 @@ from pathlib import Path
 from typing import Any
 
 from manip_kinematics.arrays import FloatArray
+from manip_kinematics.method.drive import DriveModel
 from manip_kinematics.method.external import (
     chain_frames,
     estimate_external_wrench,
     gripper_jacobian,
 )
-from manip_kinematics.method.outputs import Outputs
-from manip_kinematics.model.description import Robot
+from manip_kinematics.method.outputs import compute_outputs, Outputs
+from manip_kinematics.model.description import EffortMeaning, Robot
+from manip_kinematics.stream.external_loads import effort_misfit
 from manip_kinematics.tools.bag.common import absolute_topic
 from manip_kinematics.tools.bag.reader import find_connections, JointStateBag, open_reader
 from manip_kinematics.tools.bag.writer import bag_buffer, qos_profile, RawBagWriter
+from manip_kinematics.tools.common import ToolError
 from manip_kinematics.wire import output_table as contract
 from manip_kinematics.wire.cdr import parse_joint_state
 from manip_kinematics.wire.fill_plan import FillPlan
@@ -34,6 +41,39 @@ import numpy as np
 import numpy.typing as npt
 
 IntArray = npt.NDArray[np.int64]
+
+#: ``--effort-meaning`` choices: ``description`` keeps each joint's meaning from the description.
+EFFORT_MEANING_CHOICES = ('description', *(m.value for m in EffortMeaning))
+
+
+def add_effort_meaning_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--effort-meaning`` (what the bag's efforts are; docs/drives.md) to ``parser``."""
+    parser.add_argument(
+        '--effort-meaning', choices=EFFORT_MEANING_CHOICES, default='description',
+        help="what the JointStates' efforts are: description (as its drive: blocks say; "
+             'default torque), torque (N m or N), current (A, times the torque constant and '
+             'gear ratio of the description), gravity_compensated (the driver subtracted the '
+             'gravity torque) or none (ignored)')
+
+
+def effort_meaning_option(value: str) -> EffortMeaning | None:
+    """Return ``--effort-meaning``'s value as an override (``None``: the description's)."""
+    return None if value == 'description' else EffortMeaning(value)
+
+
+def drive_model(robot: Robot, meaning: EffortMeaning | None) -> DriveModel:
+    """
+    Return ``robot``'s drives with the effort ``meaning`` (``None``: the description's).
+
+    A current without a torque constant is refused (:class:`ToolError` naming the joints).
+    """
+    drives = DriveModel.from_robot(robot).with_meaning(meaning)
+    unknown = drives.unknown_scales()
+    if unknown:
+        raise ToolError(f"--effort-meaning current: the description gives no torque_constant "
+                        f"for {', '.join(unknown)} (add drive: torque_constant and gear_ratio, "
+                        'or run identify_dynamics, which estimates them)')
+    return drives
 
 #: Samples per read of the effort track.
 EFFORT_CHUNK = 20_000
@@ -112,12 +152,17 @@ class EstimateWriter:
     ``gripper/external_wrench`` and ``joint_efforts_residual`` into an open outputs bag.
 
     The topics are added at the first estimate, under ``namespace``; counts for the summary.
+    ``drives``: the drive model and effort meaning (default: the description's).
     """
 
     def __init__(
-        self, bag: RawBagWriter, robot: Robot, namespace: str = '/', frame_prefix: str = ''
+        self, bag: RawBagWriter, robot: Robot, namespace: str = '/', frame_prefix: str = '',
+        drives: DriveModel | None = None,
     ) -> None:
         self.bag, self.robot = bag, robot
+        self.drives = DriveModel.from_robot(robot) if drives is None else drives
+        self.withheld = {'zero': 0, 'scale': 0}
+        self.ignored = 0
         self.topics = external_topics(robot, frame_prefix)
         self.plan = FillPlan([r for r in TABLE if r.estimate], self.topics, robot.dof)
         self._buffer = bag_buffer(bag.store, self.plan, robot.joint_names)
@@ -139,26 +184,43 @@ class EstimateWriter:
         efforts: FloatArray,
         time_ns: IntArray,
         bag_ns: IntArray,
+        qdd: FloatArray | None = None,
     ) -> None:
         """
         Write the estimate of every sample with ``found`` efforts, against ``model``.
 
-        ``model``: the outputs without a tool wrench.
+        ``model``: the outputs without a tool wrench; ``qdd``: the accelerations it used (for
+        the armature; zeros when not given).
         """
         self.without_efforts += int((~found).sum())
         rows = np.flatnonzero(found)
         if rows.size == 0:
             return
+        if not self.drives.reads_efforts:
+            self.ignored += int(rows.size)
+            return
+        accelerations = np.zeros_like(qd) if qdd is None else qdd
+        drive = self.drives.drive_effort(qd[rows], accelerations[rows],
+                                         model.reactions.effort[rows])
+        gravity = None
+        if self.drives.needs_gravity:
+            zeros = np.zeros_like(q[rows])
+            gravity = compute_outputs(self.robot, q[rows], zeros, zeros).reactions.effort
+        torque = self.drives.joint_torque_from_effort(efforts[rows], gravity)
+        misfit = effort_misfit(self.drives, efforts[rows], torque, drive, qd[rows])
+        self.withheld['zero'] += int(misfit.zero.sum())
+        self.withheld['scale'] += int(misfit.scale.sum())
         frames = chain_frames(self.robot, q[rows])
         jacobian = gripper_jacobian(self.robot, frames, in_gripper_axes=True)
-        estimate = estimate_external_wrench(jacobian, efforts[rows] - model.reactions.effort[rows])
+        estimate = estimate_external_wrench(jacobian, torque - drive)
         finite = np.isfinite(estimate.wrench).all(axis=1) & np.isfinite(
             estimate.effort_residual
-        ).all(axis=1)
-        rows, wrench, residual = (
+        ).all(axis=1) & np.isfinite(drive).all(axis=1) & ~misfit.any
+        rows, wrench, residual, drive = (
             rows[finite],
             estimate.wrench[finite],
             estimate.effort_residual[finite],
+            drive[finite],
         )
         if rows.size == 0:
             return
@@ -170,7 +232,7 @@ class EstimateWriter:
             ]
         extended = self.plan.extended(np.zeros((rows.size, 0)), {
             'external_force': wrench[:, :3], 'external_moment': wrench[:, 3:],
-            'q': q[rows], 'qd': qd[rows], 'effort_residual': residual})
+            'q': q[rows], 'qd': qd[rows], 'effort_residual': residual, 'drive_effort': drive})
         encoded = self._buffer.encode(extended[:, self.plan.pick], time_ns[rows])
         self.bag.write_batch(self._connections, encoded, np.asarray(bag_ns, dtype=np.int64)[rows])
         self.estimates += int(rows.size)
@@ -185,6 +247,10 @@ class EstimateWriter:
         return {
             'external wrench estimates': self.estimates,
             'samples without efforts for every joint': self.without_efforts,
+            'samples with efforts ignored (effort_meaning none)': self.ignored,
+            'estimates withheld: efforts all zero (mock hardware?)': self.withheld['zero'],
+            'estimates withheld: efforts out of scale at rest (effort_meaning?)':
+                self.withheld['scale'],
             'estimates damped (near a singularity)': self.damped,
             'fit condition (max)': (
                 self.max_condition if math.isfinite(self.max_condition) else 'inf'

@@ -38,7 +38,7 @@ from manip_kinematics.method.external import (
     WrenchConvention,
 )
 from manip_kinematics.method.outputs import Outputs
-from manip_kinematics.model.description import Robot
+from manip_kinematics.model.description import EffortMeaning, Robot
 from manip_kinematics.stream.external_loads import (
     parse_wrench_stamped,
     REFUSAL_REASONS,
@@ -50,6 +50,7 @@ from manip_kinematics.tools.bag.reader import find_connections, open_reader
 from manip_kinematics.tools.bag.writer import RawBagWriter
 from manip_kinematics.tools.common import option_problem, ToolError
 from manip_kinematics.tools.external_estimate import (
+    drive_model,
     EffortTrack,
     EstimateWriter,
     first_message_has_efforts,
@@ -313,6 +314,7 @@ class OfflineExternal:
         options: ToolWrenchOptions | None,
         bag: RawBagWriter,
         frame_prefix: str = '',
+        effort_meaning: EffortMeaning | None = None,
     ) -> None:
         self.robot, self.options = robot, options
         problems = options.problems(robot) if options is not None else []
@@ -324,7 +326,8 @@ class OfflineExternal:
             if first_message_has_efforts(path, topic)
             else None
         )
-        self.writer = (EstimateWriter(bag, robot, frame_prefix=frame_prefix)
+        self.writer = (EstimateWriter(bag, robot, frame_prefix=frame_prefix,
+                                      drives=drive_model(robot, effort_meaning))
                        if self.efforts is not None else None)
 
     def __enter__(self) -> OfflineExternal:
@@ -341,16 +344,18 @@ class OfflineExternal:
         return self.options is not None
 
     def apply(
-        self, model: Outputs, q: FloatArray, qd: FloatArray, time_ns: IntArray, bag_ns: IntArray
+        self, model: Outputs, q: FloatArray, qd: FloatArray, time_ns: IntArray, bag_ns: IntArray,
+        qdd: FloatArray | None = None,
     ) -> Outputs:
         """
         Return the outputs to write for one chunk (``model``: without a tool wrench).
 
-        Writes the chunk's estimates.
+        Writes the chunk's estimates (``qdd``: the accelerations of ``model``, for the drives'
+        armature).
         """
         if self.efforts is not None and self.writer is not None and len(time_ns):
             found, efforts = self.efforts.lookup(time_ns)
-            self.writer.write(model, q, qd, found, efforts, time_ns, bag_ns)
+            self.writer.write(model, q, qd, found, efforts, time_ns, bag_ns, qdd)
         if self.options is None:
             return model
         if self.tool is not None:

@@ -6,7 +6,7 @@ The recording is of JointState with measured efforts
 
     identify_payload BAG -o PAYLOAD.yaml --description D [--params PARAMS.yaml] [--topic T]
                      [--fit auto|all|mass-com] [--differentiator savgol|central] [--window N]
-                     [--order P] [--max-samples N] [--quiet] [--force]
+                     [--order P] [--max-samples N] [--effort-meaning M] [--quiet] [--force]
 
 The samples are read by ``process_bag``'s reader (:class:`~manip_kinematics.tools.bag.
 JointStateBag`, the live node's rules); each one with a finite effort for every joint of the
@@ -14,8 +14,12 @@ chain is used (a NaN effort, as ros2_control's joint_state_broadcaster fills an 
 interface, skips the sample, counted as ``no_effort``). ``qd`` and ``qdd`` come from the same
 offline differentiator as ``process_bag`` (measured velocities where finite, joint by joint,
 else differentiated positions). The
-fit is linear least squares of ``tau_meas - tau_model(no payload) = A pi``; the description's own
-payload is the prior that undetermined directions keep.
+fit is linear least squares of ``tau_meas - tau_drive(no payload) = A pi``: the efforts as joint
+torques (``--effort-meaning``, else the description's drives; docs/drives.md) minus the drive
+efforts of the arm without payload (rigid body plus the description's friction, armature and
+offset). The description's own payload is the prior that undetermined directions keep.
+Gravity-compensated efforts are refused: the driver subtracted a gravity torque that includes
+whatever payload it was told of.
 
 Writes ``PAYLOAD.yaml`` (the ``payload:`` block of a description, the report as comments) and
 ``PARAMS.yaml`` (default ``PAYLOAD.params.yaml``: the matching ``payload.*`` parameters for
@@ -40,11 +44,16 @@ from manip_kinematics.arrays import FloatArray
 from manip_kinematics.errors import Problem
 from manip_kinematics.method.identification import Fit, fit_payload, NormalEquations, PayloadFit
 from manip_kinematics.method.payload_regressor import effort_rows, PARAMETER_NAMES
-from manip_kinematics.model.description import load_description, RigidBody
+from manip_kinematics.model.description import EffortMeaning, load_description, RigidBody
 from manip_kinematics.model.payload import inertia_terms
 from manip_kinematics.tools.bag.common import absolute_topic, BagError, ReadStats
 from manip_kinematics.tools.bag.reader import JointStateBag
 from manip_kinematics.tools.common import option_problem, Progress, run_tool, ToolError
+from manip_kinematics.tools.external_estimate import (
+    add_effort_meaning_argument,
+    drive_model,
+    effort_meaning_option,
+)
 from manip_kinematics.tools.process_bag import (
     DEFAULT_METHOD,
     DEFAULT_ORDER,
@@ -81,13 +90,23 @@ def identify(
     chunk: int = DEFAULT_CHUNK,
     max_samples: int = DEFAULT_MAX_SAMPLES,
     progress: bool = True,
+    effort_meaning: EffortMeaning | None = None,
 ) -> Identification:
-    """Read the bag, accumulate the normal equations chunk by chunk, fit (module doc)."""
+    """
+    Read the bag, accumulate the normal equations chunk by chunk, fit (module doc).
+
+    ``effort_meaning``: what the bag's efforts are (``None``: the description's).
+    """
     problems = differentiator.problems() + (
         [Problem('chunk', f'must be >= 1, got {chunk}')] if chunk < 1 else [])
     if problems:
         raise ToolError('; '.join(map(option_problem, problems)))
     robot = load_description(description)
+    drives = drive_model(robot, effort_meaning)
+    if drives.needs_gravity or not drives.reads_efforts:
+        which = 'gravity_compensated' if drives.needs_gravity else 'none'
+        raise ToolError(f'effort meaning {which}: the payload cannot be identified from these '
+                        'efforts (give torques or currents)')
     bag = Path(bag)
     equations = NormalEquations(robot.dof)
     with JointStateBag(bag, topic, robot.joint_names, description, efforts=True) as source:
@@ -110,7 +129,8 @@ def identify(
                     pending = np.concatenate([pending, efforts.popleft()])
                 measured, pending = pending[:count], pending[count:]
                 rows = effort_rows(robot, part.samples.position, part.qd, part.qdd)
-                residual = measured - rows.model_effort
+                residual = drives.joint_torque_from_effort(measured) - drives.drive_effort(
+                    part.qd, part.qdd, rows.model_effort)
                 if not (np.all(np.isfinite(rows.regressor)) and np.all(np.isfinite(residual))):
                     raise ToolError(
                         f'non-finite regressor near t = {part.t[0]:.6f} s (absurd input values?)'
@@ -134,6 +154,7 @@ def identify(
         'fit': fit.value,
         'differentiator': differentiator.method,
         'velocity source': stats.velocity_source,
+        'effort meaning': ', '.join(sorted({m.value for m in drives.meaning})),
     }
     return Identification(result, stats, settings)
 
@@ -157,7 +178,8 @@ def report_lines(result: Identification) -> list[str]:
     if skipped or stats.zero_stamps:
         lines.append(f'skipped: {skipped}; zero stamps (bag time used): {stats.zero_stamps}')
     lines.append(
-        f"fit: {fit.fit.value} ({', '.join(fit.notes)}); velocities: {stats.velocity_source}"
+        f"fit: {fit.fit.value} ({', '.join(fit.notes)}); velocities: {stats.velocity_source}; "
+        f"effort meaning: {result.settings['effort meaning']}"
     )
     lines.append(
         f'condition of the regressor (columns equilibrated): {fit.condition:.4g}; '
@@ -347,6 +369,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=DEFAULT_MAX_SAMPLES,
         help=f'refuse bags with more messages than this (default {DEFAULT_MAX_SAMPLES})',
     )
+    add_effort_meaning_argument(parser)
     parser.add_argument(
         '--quiet', action='store_true', help='no progress bar and no report on stdout'
     )
@@ -370,6 +393,7 @@ def _main(argv: Sequence[str] | None) -> int:
         differentiator=Differentiator(args.differentiator, args.window, args.order),
         max_samples=args.max_samples,
         progress=not args.quiet,
+        effort_meaning=effort_meaning_option(args.effort_meaning),
     )
     if not args.quiet:
         print('\n'.join(report_lines(result)))

@@ -46,7 +46,7 @@ from typing import Any
 from manip_kinematics.arrays import FloatArray
 from manip_kinematics.errors import Problem
 from manip_kinematics.method.outputs import compute_outputs, make_workspace, Outputs, WrenchFrame
-from manip_kinematics.model.description import load_description, Robot
+from manip_kinematics.model.description import EffortMeaning, load_description, Robot
 from manip_kinematics.stream.estimation import OFFLINE_METHODS, smooth_derivatives
 from manip_kinematics.stream.joint_stream import StreamConfig
 from manip_kinematics.timestamps import NS_PER_S
@@ -68,6 +68,10 @@ from manip_kinematics.tools.common import (
     run_tool,
     staged_directory,
     ToolError,
+)
+from manip_kinematics.tools.external_estimate import (
+    add_effort_meaning_argument,
+    effort_meaning_option,
 )
 from manip_kinematics.tools.external_io import (
     add_tool_wrench_arguments,
@@ -265,13 +269,15 @@ def process_bag(
     limits: StreamConfig = StreamConfig(),
     tool_wrench: ToolWrenchOptions | None = None,
     frame_prefix: str = '',
+    effort_meaning: EffortMeaning | None = None,
 ) -> Summary:
     """
     Process a JointState bag into ``out_dir`` (module doc); returns the summary.
 
     ``limits``: the magnitude limits a sample must keep (the node's ``limits.max_abs_*``);
     ``tool_wrench``: a constant wrench on the gripper or a bag topic (tools/external_io.py);
-    ``frame_prefix``: prepended to every frame id of the output bag (the node's ``frame_prefix``).
+    ``frame_prefix``: prepended to every frame id of the output bag (the node's ``frame_prefix``);
+    ``effort_meaning``: what the bag's efforts are (``None``: the description's, docs/drives.md).
     """
     problems = differentiator.problems() + (
         [Problem('chunk', f'must be >= 1, got {chunk}')] if chunk < 1 else [])
@@ -294,7 +300,7 @@ def process_bag(
             with OutputBagWriter(stage / OUTPUT_BAG, robot, wrench_frame,
                                  frame_prefix=frame_prefix) as writer, \
                     OfflineExternal(bag, source.topic, robot, description, tool_wrench,
-                                    writer.bag, frame_prefix) as external:
+                                    writer.bag, frame_prefix, effort_meaning) as external:
                 for part in differentiate_chunks(source.chunks(chunk), differentiator, first_ns):
                     s = part.samples
                     outputs = compute_outputs(workspace, s.position, part.qd, part.qdd)
@@ -305,7 +311,8 @@ def process_bag(
                     if len(part.samples) == 0:
                         continue
                     s = part.samples
-                    outputs = external.apply(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
+                    outputs = external.apply(outputs, s.position, part.qd, s.time_ns, s.bag_ns,
+                                             part.qdd)
                     if external.changes_outputs:
                         series = load_series(outputs, part.t, s.time_ns)
                     writer.write(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
@@ -417,6 +424,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="prepended to every frame id of the output bag, as the node's "
                              "frame_prefix parameter (plain concatenation, e.g. 'robot1/')")
     add_tool_wrench_arguments(parser, topic=True)
+    add_effort_meaning_argument(parser)
     return parser
 
 
@@ -453,6 +461,7 @@ def _main(argv: Sequence[str] | None) -> int:
             ),
             tool_wrench=ToolWrenchOptions.from_args(args),
             frame_prefix=args.frame_prefix,
+            effort_meaning=effort_meaning_option(args.effort_meaning),
         )
     skipped = summary.notes.get('skipped', {})
     if sum(skipped.values()):
