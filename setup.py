@@ -42,6 +42,7 @@ setup(
             'record_outputs = manip_kinematics.tools.record:main',
             'urdf_to_yaml = manip_kinematics.tools.urdf_to_yaml:main',
             'identify_payload = manip_kinematics.tools.identify_payload:main',
+            'identify_dynamics = manip_kinematics.tools.identify_dynamics:main',
             'propose_payload_poses = manip_kinematics.tools.propose_payload_poses:main',
         ],
     },
