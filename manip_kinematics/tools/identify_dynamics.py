@@ -30,7 +30,8 @@ For each joint the report gives every parameter with its standard error (``sigma
 X)^-1``, ``sigma^2`` the residual variance), the condition number of the columns scaled to unit
 RMS, and the parameters the recording **cannot determine** (a scaled singular value below
 :data:`UNDETERMINED` of the largest: a joint that does not move, never reverses, or never
-accelerates). Those are not written: the description's values stay and the report names them.
+accelerates), or whose standard error is above :data:`MAX_STANDARD_ERROR`. Those are not
+written: the description's values stay and the report names them.
 A negative friction or armature is written as 0 and said so.
 
 OUT is D with each joint's ``drive:`` block replaced by what was identified, and the report as
@@ -88,6 +89,10 @@ DEFAULT_HELD_OUT = 0.25
 """Share of the recording, at its end, kept out of the fit to measure the prediction error."""
 UNDETERMINED = 1e-3
 """A scaled singular value below this times the largest marks its parameters undetermined."""
+MAX_STANDARD_ERROR = {'coulomb': 0.1, 'viscous': 0.1, 'offset': 0.1, 'armature': 0.01}
+"""A parameter with a larger standard error is not determined (N m or N, N m s/rad or N s/m,
+kg m^2 or kg): a column that only noise excites (a joint held still: its accelerations are
+differentiated encoder noise) is well conditioned but carries no information."""
 SCALE_RELATIVE_ERROR = 0.05
 """A torque constant with a larger relative standard error is not determined."""
 PARTICIPATION = 0.3
@@ -306,6 +311,9 @@ def identify_dynamics(
             rms, held = rms * to_torque, held * to_torque
         else:
             theta, errors = beta, np.sqrt(np.maximum(np.diag(covariance), 0.0))
+        undetermined = sorted(set(undetermined) | {
+            k for k, name in enumerate(names)
+            if name in MAX_STANDARD_ERROR and errors[k] > MAX_STANDARD_ERROR[name]})
         errors = np.where(np.isin(np.arange(theta.size), undetermined), np.inf, errors)
         values = dict(zip(names, (float(v) for v in theta)))
         clipped = tuple(k for k in ('coulomb', 'viscous', 'armature')

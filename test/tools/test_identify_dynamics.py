@@ -1,0 +1,143 @@
+"""
+``identify_dynamics`` on recordings of an arm simulated by forward dynamics (test/support).
+
+The simulator (Pinocchio ``aba``, its own friction and armature) knows the true drive
+parameters; the tool sees only a rosbag2 of JointStates, as ``ros2 bag record`` writes one.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from conftest import help_text
+from manip_kinematics.method.drive import DriveModel
+from manip_kinematics.method.outputs import compute_outputs
+from manip_kinematics.model.description import EffortMeaning, load_description
+from manip_kinematics.tools.identify_dynamics import identify_dynamics, main
+import numpy as np
+import pytest
+from support.drive_sim import Drives, fourier_reference, simulate
+from support.payload_recordings import TOOL, write_effort_bag
+import yaml
+
+SECONDS = 10.0
+DRIVES = Drives(coulomb=2.0, viscous=1.0, armature=0.05, offset=0.2,
+                torque_constant=np.array([0.12, 0.12, 0.1, 0.09, 0.09, 0.08]), gear_ratio=100.0,
+                sign=np.array([1, 1, -1, 1, -1, 1]))
+POSITION_NOISE, EFFORT_NOISE = 2e-6, 0.05
+#: Errors allowed against the simulator's truth: friction and offset (N m, N m s/rad), armature
+#: (kg m^2; the 500 Hz differentiation of positions biases it by a few 1e-3).
+FRICTION_TOLERANCE, ARMATURE_TOLERANCE = 0.05, 0.01
+DRIVE_EFFORT_RMS = 0.3
+"""The issue's target for predicted drive efforts on another trajectory (N m rms per joint)."""
+TORQUE_CONSTANT_RELATIVE = 0.01
+
+
+def _bag(tmp_path: Path, robot, report='torque', seed=1, reference=None, name='bag'):
+    reference = reference or fourier_reference(robot, seed)
+    run = simulate(robot, reference, SECONDS, DRIVES, report=report,
+                   position_noise=POSITION_NOISE, effort_noise=EFFORT_NOISE, seed=seed)
+    return write_effort_bag(tmp_path / name, robot, run.stamps_ns, run.q, run.effort,
+                            velocity=run.qd), run
+
+
+@pytest.fixture(scope='module')
+def torque_case(tmp_path_factory):  # type: ignore[no-untyped-def]
+    tmp_path = tmp_path_factory.mktemp('torque')
+    robot = load_description('ur5e')
+    bag, _ = _bag(tmp_path, robot)
+    out = tmp_path / 'identified.yaml'
+    assert main([str(bag), '-o', str(out), '--description', 'ur5e', '--quiet']) == 0
+    return robot, out, tmp_path
+
+
+def test_friction_offset_and_armature_are_the_simulated_ones(torque_case) -> None:
+    _, out, _ = torque_case
+    drives = DriveModel.from_robot(load_description(str(out)))
+    assert np.abs(drives.coulomb - 2.0).max() < FRICTION_TOLERANCE
+    assert np.abs(drives.viscous - 1.0).max() < FRICTION_TOLERANCE
+    assert np.abs(drives.offset - 0.2).max() < FRICTION_TOLERANCE
+    assert np.abs(drives.armature - 0.05).max() < ARMATURE_TOLERANCE
+    assert out.read_text().startswith('# identify_dynamics: ')
+
+
+def test_the_identified_drives_predict_another_trajectory(torque_case) -> None:
+    robot, out, _ = torque_case
+    run = simulate(robot, fourier_reference(robot, 7, amplitude=0.6, base_hz=0.13), 4.0, DRIVES)
+    drives = DriveModel.from_robot(load_description(str(out)))
+    rigid = compute_outputs(robot, run.true_q, run.true_qd, run.true_qdd).reactions.effort
+    predicted = drives.drive_effort(run.true_qd, run.true_qdd, rigid)
+    error = np.sqrt(np.mean((predicted - (run.motor_torque + 0.2)) ** 2, axis=0))
+    assert error.max() < DRIVE_EFFORT_RMS
+    # positive control: the description without drives misses by the friction
+    bare = np.sqrt(np.mean((rigid - run.motor_torque) ** 2, axis=0))
+    assert bare.min() > 1.0
+
+
+def test_a_joint_that_does_not_move_is_named_and_its_values_not_written(tmp_path) -> None:
+    robot = load_description('ur5e')
+    moving = fourier_reference(robot, 2)
+
+    def still_wrist(t):  # type: ignore[no-untyped-def]
+        q, qd, qdd = moving(t)
+        q[:, 5], qd[:, 5], qdd[:, 5] = 0.4, 0.0, 0.0
+        return q, qd, qdd
+
+    bag, _ = _bag(tmp_path, robot, reference=still_wrist)
+    result = identify_dynamics(bag, description='ur5e', progress=False)
+    wrist = result.joints[5]
+    assert {'coulomb', 'viscous', 'armature'} <= set(wrist.undetermined)
+    assert all(np.isinf(wrist.errors[k]) for k in ('coulomb', 'viscous', 'armature'))
+    assert not result.joints[0].undetermined
+    out = tmp_path / 'out.yaml'
+    assert main([str(bag), '-o', str(out), '--description', 'ur5e', '--quiet']) == 0
+    written = load_description(str(out)).joints[5].drive
+    assert written.coulomb == 0.0 and written.armature == 0.0  # the description's
+    assert 'wrist_3_joint: NOT DETERMINED by this recording' in out.read_text()
+
+
+def test_torque_constants_of_currents_are_identified_with_a_tool_on(tmp_path) -> None:
+    data = yaml.safe_load(open('config/robots/ur5e.yaml'))
+    data['payload'] = {'mass': TOOL.mass, 'com': TOOL.com.tolist(),
+                       'inertia': {'ixx': 0.0041, 'iyy': 0.0052, 'izz': 0.0033}}
+    data['drive'] = {'gear_ratio': 100.0}
+    description = tmp_path / 'with_tool.yaml'
+    description.write_text(yaml.safe_dump(data))
+    robot = load_description(str(description))
+    bag, _ = _bag(tmp_path, robot, report='current')
+    result = identify_dynamics(bag, description=str(description),
+                               effort_meaning=EffortMeaning.CURRENT, progress=False)
+    assert result.meaning is EffortMeaning.CURRENT
+    truth = DRIVES.per_joint('sign', 6) * DRIVES.per_joint('torque_constant', 6) * 100.0
+    scale = np.array([j.values['scale'] for j in result.joints])
+    assert np.abs(scale / truth - 1.0).max() < TORQUE_CONSTANT_RELATIVE
+    coulomb = np.array([j.values['coulomb'] for j in result.joints])
+    assert np.abs(coulomb - 2.0).max() < FRICTION_TOLERANCE
+
+
+def test_currents_without_a_load_on_the_last_joint_leave_its_constant_undetermined(
+        tmp_path) -> None:
+    robot = load_description('ur5e')
+    bag, _ = _bag(tmp_path, robot, report='current', seed=4)
+    out = tmp_path / 'out.yaml'
+    assert main([str(bag), '-o', str(out), '--description', 'ur5e', '--effort-meaning',
+                 'current', '--quiet']) == 0
+    written = load_description(str(out))
+    assert written.joints[5].drive.effort_meaning is EffortMeaning.NONE
+    assert written.joints[1].drive.effort_meaning is EffortMeaning.CURRENT
+    assert 'wrist_3_joint: the torque constant needs a rigid-body load' in out.read_text()
+
+
+def test_an_existing_output_is_not_replaced_without_force(torque_case, capsys) -> None:
+    _, out, tmp_path = torque_case
+    before = out.read_text()
+    assert main([str(tmp_path / 'bag'), '-o', str(out), '--description', 'ur5e',
+                 '--quiet']) == 2
+    assert 'exists (use --force' in capsys.readouterr().err
+    assert out.read_text() == before
+
+
+def test_help_names_the_options(capsys) -> None:
+    text = help_text(main, capsys)
+    for option in ('--effort-meaning', '--held-out', '--description', '--force'):
+        assert option in text
