@@ -4,7 +4,8 @@ The node's wiring of the loads from outside the arm (issue 14): the ``tool_wrenc
 The ``gripper/external_wrench``, ``joint_efforts_residual`` and ``joint_efforts_drive``
 publishers and their /diagnostics status; the ``effort_meaning`` parameter (issue 21: what the
 JointState's efforts are, overriding the description's drives). Efforts that do not fit the model
-(all zero, out of scale at rest) get no wrench and no residual, and a WARN. A thin rclpy adapter over :mod:`manip_kinematics.stream.external_loads`; the node calls
+(all zero, out of scale at rest) get no wrench and no residual, and a WARN. A thin rclpy adapter
+over :mod:`manip_kinematics.stream.external_loads`; the node calls
 :meth:`ExternalWiring.adjust` on every batch of samples and :meth:`ExternalWiring.publish` after
 each sample's outputs.
 

@@ -41,7 +41,8 @@ from rclpy.parameter import Parameter
 #: Public names; the payload parameters' names and values are re-exported from
 #: :mod:`.payload_params`.
 __all__ = [
-    'COMPUTE_PATH_CHOICES', 'EFFORT_MEANINGS', 'EXECUTOR_CHOICES', 'EXTERNAL_SPECS', 'INPUT_QOS_CHOICES',
+    'COMPUTE_PATH_CHOICES', 'EFFORT_MEANINGS', 'EXECUTOR_CHOICES', 'EXTERNAL_SPECS',
+    'INPUT_QOS_CHOICES',
     'OFF_CHAIN_CHOICES', 'OUTPUT_SPECS', 'SOURCE_SPECS', 'STREAM_PARAMETERS',
     'WRENCH_CONVENTIONS', 'WRENCH_FRAMES', 'ParameterError', 'ParameterSpec', 'ParameterValue',
     'declare', 'gate_specs', 'integer_widening', 'payload_specs', 'stream_specs', 'widened',

@@ -600,16 +600,16 @@ class ExternalLoads:
             )
         return '; '.join(notes)
 
-
     def _effort_warnings(self) -> list[str]:
         """Return what the period's efforts say about the model (module doc), one note each."""
         fit, names = self.fit, self.robot.joint_names
         notes = []
         unknown = self.drives.unknown_scales()
         if unknown and self.estimate:
-            notes.append(f"effort_meaning current without a torque constant for {', '.join(unknown)}"
-                         ': no external wrench or residual (give drive.torque_constant and '
-                         'gear_ratio in the description, or run identify_dynamics)')
+            notes.append('effort_meaning current without a torque constant for '
+                         f"{', '.join(unknown)}: no external wrench or residual (give "
+                         'drive.torque_constant and gear_ratio in the description, or run '
+                         'identify_dynamics)')
         joints = [n for n in names if n in fit.period_joints]
         if fit.period_misfit['zero']:
             notes.append(

@@ -70,10 +70,11 @@ def drive_model(robot: Robot, meaning: EffortMeaning | None) -> DriveModel:
     drives = DriveModel.from_robot(robot).with_meaning(meaning)
     unknown = drives.unknown_scales()
     if unknown:
-        raise ToolError(f"--effort-meaning current: the description gives no torque_constant "
+        raise ToolError('--effort-meaning current: the description gives no torque_constant '
                         f"for {', '.join(unknown)} (add drive: torque_constant and gear_ratio, "
                         'or run identify_dynamics, which estimates them)')
     return drives
+
 
 #: Samples per read of the effort track.
 EFFORT_CHUNK = 20_000

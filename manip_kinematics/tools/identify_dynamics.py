@@ -374,8 +374,8 @@ def report_lines(result: DynamicsIdentification) -> list[str]:
                      f'{fit.rms_fit:.3g}, held out {fit.rms_held_out:.3g} '
                      f'({fit.samples} + {fit.held_out} samples)')
         if fit.undetermined:
-            lines.append(f'  {fit.name}: NOT DETERMINED by this recording (the description\'s '
-                         f"values kept): {', '.join(fit.undetermined)}")
+            lines.append(f'  {fit.name}: NOT DETERMINED by this recording (kept from the '
+                         f"description): {', '.join(fit.undetermined)}")
         if 'scale' in fit.undetermined:
             lines.append(f'  {fit.name}: the torque constant needs a rigid-body load on the '
                          'joint (a tool, more acceleration); without one in the description '

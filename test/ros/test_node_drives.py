@@ -97,7 +97,8 @@ class Rig:
         motion = ConstantAcceleration(Q0, V0, A)
         messages, last = motion.messages(list(self.robot.joint_names), 1000.0, SAMPLES)
         for message in messages:
-            message.effort = [float(v) for v in efforts(*motion.at(stamp_ns(message.header.stamp)))]
+            state = motion.at(stamp_ns(message.header.stamp))
+            message.effort = [float(v) for v in efforts(*state)]
         return motion, messages, last
 
     def run(self, messages) -> int:

@@ -1,0 +1,225 @@
+"""
+Drive identification and external wrench accuracy on an arm simulated by forward dynamics.
+
+The issue-21 targets, measured on ``test/support/drive_sim.py`` (the bundled ur5e, Pinocchio
+``aba`` with its own friction and armature, 2 kHz, sampled at 500 Hz): Coulomb ``Fc`` and viscous
+1 N m s/rad, armature 0.05 kg m^2, offset 0.2 N m on every joint, position noise ``sigma_q``,
+effort noise 0.05 N m. For each case:
+
+1. an excitation recording (finite Fourier series, ``length`` s) is written as a rosbag2 and
+   identified by ``identify_dynamics`` (the tool's function, as the command runs it);
+2. a different trajectory (another seed, another base frequency; 20 s) is simulated three times:
+   free motion, a constant 20 N force on the gripper (base axes, at M), and with efforts
+   reported as currents; each is estimated as ``process_bag`` does (offline Savitzky-Golay 15/3
+   on positions with the measured velocities, ``tau_rb`` of the description, the identified
+   drives, the damped least squares of ``estimate_external_wrench``);
+3. the same estimate with the description's rigid body only (today's model) is the baseline.
+
+Reported: drive effort error (predicted minus the simulator's motor torque plus offset, rms per
+joint, worst joint), |F_ext| in free motion (rms, peak), the 20 N contact's error (rms of the
+force error vector, base axes), for torques and for currents (unknown torque constants, a 1.7 kg
+tool on the gripper in the description so that the last wrist carries a load), and the
+mock-hardware case through the node's per-sample rules (``ExternalLoads``). Then the time of
+``identify_dynamics`` on the 60 s recording against ``identify_payload`` on the same bag.
+
+    python bench/drive_accuracy.py [--quick] [--out docs/drive_accuracy.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import sys
+import tempfile
+import time
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
+
+from manip_kinematics.method.drive import DriveModel  # noqa: E402
+from manip_kinematics.method.external import (  # noqa: E402
+    chain_frames,
+    estimate_external_wrench,
+    gripper_jacobian,
+)
+from manip_kinematics.method.outputs import compute_outputs  # noqa: E402
+from manip_kinematics.model.description import EffortMeaning, load_description  # noqa: E402
+from manip_kinematics.stream.external_loads import ExternalLoads  # noqa: E402
+from manip_kinematics.tools.identify_dynamics import (  # noqa: E402
+    description_yaml,
+    identify_dynamics,
+)
+from manip_kinematics.tools.identify_payload import identify  # noqa: E402
+from manip_kinematics.tools.process_bag import Differentiator  # noqa: E402
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+from support.drive_sim import Drives, fourier_reference, simulate  # noqa: E402
+from support.payload_recordings import TOOL, write_effort_bag  # noqa: E402
+from support.reference_pinocchio import build  # noqa: E402
+import yaml  # noqa: E402
+
+CONTACT = np.array([0.0, 0.0, -20.0, 0.0, 0.0, 0.0])
+"""The constant contact: 20 N down at M (base axes)."""
+EVALUATION_SECONDS = 20.0
+EFFORT_NOISE = 0.05
+GEAR = 100.0
+K_T = np.array([0.12, 0.12, 0.1, 0.09, 0.09, 0.08])
+
+
+def drives(coulomb: float) -> Drives:
+    return Drives(coulomb=coulomb, viscous=1.0, armature=0.05, offset=0.2, torque_constant=K_T,
+                  gear_ratio=GEAR, sign=np.array([1, 1, -1, 1, -1, 1]))
+
+
+def tool_description(folder: Path) -> str:
+    data = yaml.safe_load(open(Path(__file__).resolve().parent.parent / 'config/robots/ur5e.yaml'))
+    data['payload'] = {'mass': TOOL.mass, 'com': [float(v) for v in TOOL.com],
+                       'inertia': {'ixx': 0.0041, 'iyy': 0.0052, 'izz': 0.0033}}
+    data['drive'] = {'gear_ratio': GEAR}
+    path = folder / 'ur5e_tool.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+def estimate(robot, model, run):  # type: ignore[no-untyped-def]
+    """Return ``(drive effort error (N, n), wrench in base axes (N, 6))``, as process_bag."""
+    t = (run.stamps_ns - run.stamps_ns[0]) * 1e-9
+    qd, qdd = Differentiator('savgol', 15, 3).derivatives(t, run.q, run.qd)
+    rigid = compute_outputs(robot, run.q, qd, qdd).reactions.effort
+    drive = model.drive_effort(qd, qdd, rigid)
+    torque = model.joint_torque_from_effort(run.effort)
+    frames = chain_frames(robot, run.q)
+    fit = estimate_external_wrench(gripper_jacobian(robot, frames, in_gripper_axes=True),
+                                   torque - drive)
+    arm = build(robot)
+    base = np.empty_like(fit.wrench)
+    for k, q in enumerate(run.true_q):  # gripper axes -> base axes, by Pinocchio
+        pin.forwardKinematics(arm.model, arm.data, q)
+        pin.updateFramePlacements(arm.model, arm.data)
+        rotation = arm.data.oMf[arm.gripper_frame].rotation
+        base[k] = np.concatenate([rotation @ fit.wrench[k, :3], rotation @ fit.wrench[k, 3:]])
+    return drive - (run.motor_torque + 0.2 + run.external_torque), base
+
+
+def edge(values: np.ndarray, cut: int = 25) -> np.ndarray:
+    """Drop the first and last samples (the differentiator's and controller's start-up)."""
+    return values[cut:-cut]
+
+
+def case(folder: Path, coulomb: float, sigma_q: float, length: float, seed: int,
+         report: str = 'torque') -> dict[str, object]:
+    """One row: identify from ``length`` s, evaluate on another trajectory."""
+    description = tool_description(folder) if report == 'current' else 'ur5e'
+    robot = load_description(description)
+    truth = drives(coulomb)
+    excitation = simulate(robot, fourier_reference(robot, seed), length, truth, report=report,
+                          position_noise=sigma_q, effort_noise=EFFORT_NOISE, seed=seed)
+    bag = write_effort_bag(folder / f'bag_{seed}_{report}_{length:g}_{coulomb:g}_{sigma_q:g}',
+                           robot, excitation.stamps_ns, excitation.q, excitation.effort,
+                           velocity=excitation.qd)
+    meaning = EffortMeaning.CURRENT if report == 'current' else None
+    started = time.perf_counter()
+    result = identify_dynamics(bag, description=description, effort_meaning=meaning,
+                               progress=False)
+    seconds = time.perf_counter() - started
+    out = folder / f'identified_{seed}_{report}.yaml'
+    out.write_text(description_yaml(description, result))
+    identified = DriveModel.from_robot(load_description(str(out)))
+    rigid_only = DriveModel.from_robot(robot).with_meaning(meaning)
+    if report == 'current':  # today's model, but with the torque constants known
+        rigid_only = rigid_only.with_values(scale=truth.per_joint('sign', 6) * K_T * GEAR)
+    reference = fourier_reference(robot, seed + 100, amplitude=0.6, base_hz=0.13)
+    row: dict[str, object] = {'report': report, 'Fc': coulomb, 'sigma_q': sigma_q,
+                              'length': length, 'identify_s': seconds,
+                              'undetermined': sum(len(j.undetermined) for j in result.joints)}
+    for contact in (False, True):
+        run = simulate(robot, reference, EVALUATION_SECONDS, truth, report=report,
+                       wrench=CONTACT if contact else None, position_noise=sigma_q,
+                       effort_noise=EFFORT_NOISE, seed=seed + 1)
+        for label, model in (('identified', identified), ('rigid', rigid_only)):
+            error, wrench = estimate(robot, model, run)
+            force = edge(wrench[:, :3])
+            if contact:
+                miss = np.linalg.norm(force - CONTACT[:3], axis=1)
+                row[f'{label} contact rms'] = float(np.sqrt(np.mean(miss ** 2)))
+            else:
+                size = np.linalg.norm(force, axis=1)
+                row[f'{label} free rms'] = float(np.sqrt(np.mean(size ** 2)))
+                row[f'{label} free peak'] = float(size.max())
+                row[f'{label} drive rms'] = float(np.sqrt(np.mean(edge(error) ** 2, axis=0)).max())
+    return row
+
+
+def mock_hardware() -> str:
+    """Return what the node's rules do with all-zero efforts of a moving ur5e."""
+    robot = load_description('ur5e')
+    run = simulate(robot, fourier_reference(robot, 5), 2.0, drives(2.0), report='zeros')
+    loads = ExternalLoads(robot, None)
+    outputs = compute_outputs(robot, run.true_q, run.true_qd, run.true_qdd)
+    _, estimates = loads.apply(outputs, run.true_q, list(run.stamps_ns.tolist()),
+                               list(run.effort), run.true_qd, run.true_qdd)
+    published = sum(1 for e in estimates if e is not None and e.wrench is not None)
+    warning, _ = loads.report()
+    return (f'{len(estimates)} samples with all-zero efforts: {published} wrenches or '
+            f'residuals published; /diagnostics WARN: "{warning[:160]}..."')
+
+
+def timing(folder: Path) -> str:
+    """Return the time of identify_dynamics on a 60 s recording, against identify_payload."""
+    robot = load_description('ur5e')
+    run = simulate(robot, fourier_reference(robot, 9), 60.0, drives(2.0),
+                   position_noise=2e-6, effort_noise=EFFORT_NOISE)
+    bag = write_effort_bag(folder / 'bag_timing', robot, run.stamps_ns, run.q, run.effort,
+                           velocity=run.qd)
+    times: dict[str, list[float]] = {'identify_dynamics': [], 'identify_payload': []}
+    for _ in range(3):  # interleaved
+        started = time.perf_counter()
+        identify_dynamics(bag, description='ur5e', progress=False)
+        times['identify_dynamics'].append(time.perf_counter() - started)
+        started = time.perf_counter()
+        identify(bag, description='ur5e', progress=False)
+        times['identify_payload'].append(time.perf_counter() - started)
+    dynamics, payload = (float(np.median(times[k])) for k in times)
+    return (f'60 s at 500 Hz (30 001 samples): identify_dynamics {dynamics:.2f} s, '
+            f'identify_payload {payload:.2f} s on the same bag (median of 3, interleaved): '
+            f'ratio {dynamics / payload:.2f}')
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--quick', action='store_true', help='the target row only')
+    parser.add_argument('--out', type=Path, default=None, help='write the tables here too')
+    args = parser.parse_args()
+    rows = []
+    cases = [(2.0, 2e-6, 60.0, 1, 'torque'), (2.0, 2e-6, 60.0, 1, 'current')]
+    if not args.quick:
+        cases += [(0.5, 2e-6, 60.0, 2, 'torque'), (2.0, 2e-5, 60.0, 3, 'torque'),
+                  (2.0, 2e-6, 15.0, 4, 'torque'), (2.0, 2e-6, 30.0, 5, 'torque')]
+    with tempfile.TemporaryDirectory() as name:
+        folder = Path(name)
+        for spec in cases:
+            rows.append(case(folder, *spec))
+            print(rows[-1], file=sys.stderr)
+        mock = mock_hardware()
+        speed = timing(folder)
+    header = ('| efforts | Fc [N m] | sigma_q [rad] | length [s] | undetermined | drive rms, '
+              'worst joint [N m] | free |F| rms / peak [N] | 20 N contact rms err [N] | '
+              'rigid only: drive rms [N m] | rigid only: free rms / peak [N] | rigid only: '
+              'contact rms err [N] |')
+    lines = [header, '|' + ' --- |' * 11]
+    for r in rows:
+        lines.append(
+            f"| {r['report']} | {r['Fc']:g} | {r['sigma_q']:g} | {r['length']:g} | "
+            f"{r['undetermined']} | {r['identified drive rms']:.3f} | "
+            f"{r['identified free rms']:.2f} / {r['identified free peak']:.2f} | "
+            f"{r['identified contact rms']:.2f} | {r['rigid drive rms']:.2f} | "
+            f"{r['rigid free rms']:.1f} / {r['rigid free peak']:.1f} | "
+            f"{r['rigid contact rms']:.1f} |")
+    text = '\n'.join(lines + ['', f'mock hardware: {mock}', '', f'speed: {speed}']) + '\n'
+    print(text)
+    if args.out is not None:
+        args.out.write_text(text)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
