@@ -14,13 +14,14 @@ from manip_kinematics.method.drive import DriveModel
 from manip_kinematics.method.outputs import compute_outputs
 from manip_kinematics.model.description import EffortMeaning, load_description
 from manip_kinematics.tools.identify_dynamics import identify_dynamics, main
+from manip_kinematics.tools.process_bag import process_bag
 import numpy as np
 import pytest
 from support.drive_sim import Drives, fourier_reference, simulate
 from support.payload_recordings import TOOL, write_effort_bag
 import yaml
 
-SECONDS = 10.0
+SECONDS = 6.0
 DRIVES = Drives(coulomb=2.0, viscous=1.0, armature=0.05, offset=0.2,
                 torque_constant=np.array([0.12, 0.12, 0.1, 0.09, 0.09, 0.08]), gear_ratio=100.0,
                 sign=np.array([1, 1, -1, 1, -1, 1]))
@@ -31,11 +32,14 @@ FRICTION_TOLERANCE, ARMATURE_TOLERANCE = 0.05, 0.01
 DRIVE_EFFORT_RMS = 0.3
 """The issue's target for predicted drive efforts on another trajectory (N m rms per joint)."""
 TORQUE_CONSTANT_RELATIVE = 0.01
+PHANTOM_PEAK = 15.0
+"""|F_ext| (N) in free motion that effort noise near a wrist singularity can reach."""
 
 
-def _bag(tmp_path: Path, robot, report='torque', seed=1, reference=None, name='bag'):
+def _bag(tmp_path: Path, robot, report='torque', seed=1, reference=None, name='bag',
+         seconds=SECONDS):
     reference = reference or fourier_reference(robot, seed)
-    run = simulate(robot, reference, SECONDS, DRIVES, report=report,
+    run = simulate(robot, reference, seconds, DRIVES, report=report,
                    position_noise=POSITION_NOISE, effort_noise=EFFORT_NOISE, seed=seed)
     return write_effort_bag(tmp_path / name, robot, run.stamps_ns, run.q, run.effort,
                             velocity=run.qd), run
@@ -141,3 +145,19 @@ def test_help_names_the_options(capsys) -> None:
     text = help_text(main, capsys)
     for option in ('--effort-meaning', '--held-out', '--description', '--force'):
         assert option in text
+
+
+def test_process_bag_uses_the_identified_drives_for_the_external_wrench(torque_case) -> None:
+    robot, out, tmp_path = torque_case
+    later, _ = _bag(tmp_path, robot, seed=11, name='later', seconds=2.0)
+    with_drives = process_bag(later, tmp_path / 'with_drives', description=str(out),
+                              plots=False, csv=False, progress=False)
+    rigid = process_bag(later, tmp_path / 'rigid', description='ur5e', plots=False, csv=False,
+                        progress=False)
+    assert with_drives.notes['external wrench estimates'] == with_drives.samples
+    assert with_drives.notes['peak |F_ext| [N]'] < PHANTOM_PEAK
+    assert rigid.notes['peak |F_ext| [N]'] > 10 * PHANTOM_PEAK  # the friction it misses
+    ignored = process_bag(later, tmp_path / 'ignored', description=str(out), plots=False,
+                          csv=False, progress=False, effort_meaning=EffortMeaning.NONE)
+    assert ignored.notes['external wrench estimates'] == 0
+    assert ignored.notes['samples with efforts ignored (effort_meaning none)'] > 0
