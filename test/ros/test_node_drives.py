@@ -207,3 +207,21 @@ def test_bad_effort_meaning_stops_start_up_naming_the_parameter(ros):
     with pytest.raises(Exception, match='effort_meaning'):
         ros.kinematics_node(description='ur5e', effort_meaning='amps')
     assert load_description('ur5e').dof == 6
+
+
+def test_friction_missing_from_the_model_is_published_with_a_warn_naming_the_joints(ros):
+    rig = Rig(ros, description='ur5e')
+    robot = rig.robot
+    arm = build(robot)
+
+    def with_friction(q, qd, qdd):  # type: ignore[no-untyped-def]
+        return pin.rnea(arm.model, arm.data, q, qd, qdd) + COULOMB * np.sign(qd)
+
+    _, messages, _ = rig.messages(with_friction)
+    count = rig.run(messages)
+    wrenches = rig.external.messages[contract.EXTERNAL_WRENCH_TOPIC]
+    assert ros.wait_for(lambda: len(wrenches) >= count)  # published: it is a measurement
+    assert ros.wait_for(lambda: any(s.level == DiagnosticStatus.WARN for s in rig.statuses))
+    warn = next(s for s in rig.statuses if s.level == DiagnosticStatus.WARN)
+    assert 'friction missing from the drive model' in warn.message
+    assert all(name in warn.message for name in robot.joint_names)  # every joint moves (V0)
