@@ -256,7 +256,7 @@ def test_publish_flags_cut_topics(ros):
     got = advertised(ros, node)
     assert set(got) == {contract.TWIST_STAMPED_TOPIC, contract.ACCEL_STAMPED_TOPIC,
                         contract.EFFORTS_TOPIC, contract.EXTERNAL_WRENCH_TOPIC,
-                        contract.EFFORT_RESIDUAL_TOPIC}
+                        contract.EFFORT_RESIDUAL_TOPIC, contract.DRIVE_EFFORTS_TOPIC}
 
 
 def subscription_reliability(ros, node):
