@@ -8,9 +8,9 @@ effort noise 0.05 N m. For each case:
 
 1. an excitation recording (finite Fourier series, ``length`` s) is written as a rosbag2 and
    identified by ``identify_dynamics`` (the tool's function, as the command runs it);
-2. a different trajectory (another seed, another base frequency; 20 s) is simulated three times:
-   free motion, a constant 20 N force on the gripper (base axes, at M), and with efforts
-   reported as currents; each is estimated as ``process_bag`` does (offline Savitzky-Golay 15/3
+2. a different trajectory (another seed, another base frequency; 20 s; the same for every row)
+   is simulated twice: free motion, and a 20 N force on the gripper (base axes, at M; ramped in
+   over 0.5 s, the first second not scored); each is estimated as ``process_bag`` does (offline Savitzky-Golay 15/3
    on positions with the measured velocities, ``tau_rb`` of the description, the identified
    drives, the damped least squares of ``estimate_external_wrench``);
 3. the same estimate with the description's rigid body only (today's model) is the baseline.
@@ -60,6 +60,8 @@ import yaml  # noqa: E402
 CONTACT = np.array([0.0, 0.0, -20.0, 0.0, 0.0, 0.0])
 """The constant contact: 20 N down at M (base axes)."""
 EVALUATION_SECONDS = 20.0
+EVALUATION_SEED = 101
+"""The evaluation trajectory, the same for every row (the excitation uses seed 1)."""
 EFFORT_NOISE = 0.05
 GEAR = 100.0
 K_T = np.array([0.12, 0.12, 0.1, 0.09, 0.09, 0.08])
@@ -100,9 +102,20 @@ def estimate(robot, model, run):  # type: ignore[no-untyped-def]
     return drive - (run.motor_torque + 0.2 + run.external_torque), base
 
 
-def edge(values: np.ndarray, cut: int = 25) -> np.ndarray:
-    """Drop the first and last samples (the differentiator's and controller's start-up)."""
-    return values[cut:-cut]
+EDGE = 25
+"""Samples dropped at each end (the differentiator's reach)."""
+CONTACT_SETTLE = 500
+"""Samples (1 s) dropped at the start of the contact run: the contact ramps in over 0.5 s."""
+
+
+def contact_ramp(t: float) -> np.ndarray:
+    """Return the contact at time ``t``: ramped in over 0.5 s, then constant."""
+    return CONTACT * min(t / 0.5, 1.0)
+
+
+def edge(values: np.ndarray, cut: int = EDGE) -> np.ndarray:
+    """Drop the first ``cut`` and the last :data:`EDGE` samples."""
+    return values[cut:-EDGE]
 
 
 def case(folder: Path, coulomb: float, sigma_q: float, length: float, seed: int,
@@ -127,17 +140,17 @@ def case(folder: Path, coulomb: float, sigma_q: float, length: float, seed: int,
     rigid_only = DriveModel.from_robot(robot).with_meaning(meaning)
     if report == 'current':  # today's model, but with the torque constants known
         rigid_only = rigid_only.with_values(scale=truth.per_joint('sign', 6) * K_T * GEAR)
-    reference = fourier_reference(robot, seed + 100, amplitude=0.6, base_hz=0.13)
+    reference = fourier_reference(robot, EVALUATION_SEED, amplitude=0.6, base_hz=0.13)
     row: dict[str, object] = {'report': report, 'Fc': coulomb, 'sigma_q': sigma_q,
                               'length': length, 'identify_s': seconds,
                               'undetermined': sum(len(j.undetermined) for j in result.joints)}
     for contact in (False, True):
         run = simulate(robot, reference, EVALUATION_SECONDS, truth, report=report,
-                       wrench=CONTACT if contact else None, position_noise=sigma_q,
+                       wrench=contact_ramp if contact else None, position_noise=sigma_q,
                        effort_noise=EFFORT_NOISE, seed=seed + 1)
         for label, model in (('identified', identified), ('rigid', rigid_only)):
             error, wrench = estimate(robot, model, run)
-            force = edge(wrench[:, :3])
+            force = edge(wrench[:, :3], CONTACT_SETTLE if contact else EDGE)
             if contact:
                 miss = np.linalg.norm(force - CONTACT[:3], axis=1)
                 row[f'{label} contact rms'] = float(np.sqrt(np.mean(miss ** 2)))
@@ -192,8 +205,8 @@ def main() -> int:
     rows = []
     cases = [(2.0, 2e-6, 60.0, 1, 'torque'), (2.0, 2e-6, 60.0, 1, 'current')]
     if not args.quick:
-        cases += [(0.5, 2e-6, 60.0, 2, 'torque'), (2.0, 2e-5, 60.0, 3, 'torque'),
-                  (2.0, 2e-6, 15.0, 4, 'torque'), (2.0, 2e-6, 30.0, 5, 'torque')]
+        cases += [(0.5, 2e-6, 60.0, 1, 'torque'), (2.0, 2e-5, 60.0, 1, 'torque'),
+                  (2.0, 2e-6, 15.0, 1, 'torque'), (2.0, 2e-6, 30.0, 1, 'torque')]
     with tempfile.TemporaryDirectory() as name:
         folder = Path(name)
         for spec in cases:
