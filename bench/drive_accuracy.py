@@ -10,9 +10,10 @@ effort noise 0.05 N m. For each case:
    identified by ``identify_dynamics`` (the tool's function, as the command runs it);
 2. a different trajectory (another seed, another base frequency; 20 s; the same for every row)
    is simulated twice: free motion, and a 20 N force on the gripper (base axes, at M; ramped in
-   over 0.5 s, the first second not scored); each is estimated as ``process_bag`` does (offline Savitzky-Golay 15/3
-   on positions with the measured velocities, ``tau_rb`` of the description, the identified
-   drives, the damped least squares of ``estimate_external_wrench``);
+   over 0.5 s, the first second not scored); each is estimated as ``process_bag`` does
+   (offline Savitzky-Golay 15/3 on positions with the measured velocities, ``tau_rb`` of the
+   description, the identified drives, the damped least squares of
+   ``estimate_external_wrench``);
 3. the same estimate with the description's rigid body only (today's model) is the baseline.
 
 Reported: drive effort error (predicted minus the simulator's motor torque plus offset, rms per
