@@ -120,16 +120,21 @@ def edge(values: np.ndarray, cut: int = EDGE) -> np.ndarray:
 
 
 def case(folder: Path, coulomb: float, sigma_q: float, length: float, seed: int,
-         report: str = 'torque') -> dict[str, object]:
-    """One row: identify from ``length`` s, evaluate on another trajectory."""
+         report: str = 'torque', velocity: bool = True) -> dict[str, object]:
+    """One row: identify from ``length`` s, evaluate on another trajectory.
+
+    ``velocity``: whether the JointStates carry the simulated velocities (else every velocity
+    and acceleration is differentiated from the noisy positions).
+    """
     description = tool_description(folder) if report == 'current' else 'ur5e'
     robot = load_description(description)
     truth = drives(coulomb)
     excitation = simulate(robot, fourier_reference(robot, seed), length, truth, report=report,
-                          position_noise=sigma_q, effort_noise=EFFORT_NOISE, seed=seed)
-    bag = write_effort_bag(folder / f'bag_{seed}_{report}_{length:g}_{coulomb:g}_{sigma_q:g}',
-                           robot, excitation.stamps_ns, excitation.q, excitation.effort,
-                           velocity=excitation.qd)
+                          position_noise=sigma_q, effort_noise=EFFORT_NOISE, seed=seed,
+                          velocity=velocity)
+    bag = write_effort_bag(
+        folder / f'bag_{seed}_{report}_{length:g}_{coulomb:g}_{sigma_q:g}_{velocity}',
+        robot, excitation.stamps_ns, excitation.q, excitation.effort, velocity=excitation.qd)
     meaning = EffortMeaning.CURRENT if report == 'current' else None
     started = time.perf_counter()
     result = identify_dynamics(bag, description=description, effort_meaning=meaning,
@@ -143,12 +148,13 @@ def case(folder: Path, coulomb: float, sigma_q: float, length: float, seed: int,
         rigid_only = rigid_only.with_values(scale=truth.per_joint('sign', 6) * K_T * GEAR)
     reference = fourier_reference(robot, EVALUATION_SEED, amplitude=0.6, base_hz=0.13)
     row: dict[str, object] = {'report': report, 'Fc': coulomb, 'sigma_q': sigma_q,
+                              'velocity': 'measured' if velocity else 'from q',
                               'length': length, 'identify_s': seconds,
                               'undetermined': sum(len(j.undetermined) for j in result.joints)}
     for contact in (False, True):
         run = simulate(robot, reference, EVALUATION_SECONDS, truth, report=report,
                        wrench=contact_ramp if contact else None, position_noise=sigma_q,
-                       effort_noise=EFFORT_NOISE, seed=seed + 1)
+                       effort_noise=EFFORT_NOISE, seed=seed + 1, velocity=velocity)
         for label, model in (('identified', identified), ('rigid', rigid_only)):
             error, wrench = estimate(robot, model, run)
             force = edge(wrench[:, :3], CONTACT_SETTLE if contact else EDGE)
@@ -207,7 +213,8 @@ def main() -> int:
     cases = [(2.0, 2e-6, 60.0, 1, 'torque'), (2.0, 2e-6, 60.0, 1, 'current')]
     if not args.quick:
         cases += [(0.5, 2e-6, 60.0, 1, 'torque'), (2.0, 2e-5, 60.0, 1, 'torque'),
-                  (2.0, 2e-6, 15.0, 1, 'torque'), (2.0, 2e-6, 30.0, 1, 'torque')]
+                  (2.0, 2e-6, 15.0, 1, 'torque'), (2.0, 2e-6, 30.0, 1, 'torque'),
+                  (2.0, 2e-6, 60.0, 1, 'torque', False), (2.0, 2e-5, 60.0, 1, 'torque', False)]
     with tempfile.TemporaryDirectory() as name:
         folder = Path(name)
         for spec in cases:
@@ -215,14 +222,16 @@ def main() -> int:
             print(rows[-1], file=sys.stderr)
         mock = mock_hardware()
         speed = timing(folder)
-    header = ('| efforts | Fc [N m] | sigma_q [rad] | length [s] | undetermined | drive rms, '
+    header = ('| efforts | Fc [N m] | sigma_q [rad] | velocities | length [s] | undetermined | '
+              'drive rms, '
               'worst joint [N m] | free |F| rms / peak [N] | 20 N contact rms err [N] | '
               'rigid only: drive rms [N m] | rigid only: free rms / peak [N] | rigid only: '
               'contact rms err [N] |')
-    lines = [header, '|' + ' --- |' * 11]
+    lines = [header, '|' + ' --- |' * 12]
     for r in rows:
         lines.append(
-            f"| {r['report']} | {r['Fc']:g} | {r['sigma_q']:g} | {r['length']:g} | "
+            f"| {r['report']} | {r['Fc']:g} | {r['sigma_q']:g} | {r['velocity']} | "
+            f"{r['length']:g} | "
             f"{r['undetermined']} | {r['identified drive rms']:.3f} | "
             f"{r['identified free rms']:.2f} / {r['identified free peak']:.2f} | "
             f"{r['identified contact rms']:.2f} | {r['rigid drive rms']:.2f} | "
