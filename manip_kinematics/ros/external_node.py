@@ -1,11 +1,14 @@
 """
 The node's wiring of the loads from outside the arm (issue 14): the ``tool_wrench`` subscription.
 
-The ``gripper/external_wrench`` and ``joint_efforts_residual`` publishers, those of the momentum
-observer (``joint_external_torques``, ``gripper/contact``, ``contact/<joint>``; docs/contact.md)
-and their /diagnostics status. A thin rclpy adapter over
-:mod:`manip_kinematics.stream.external_loads`; the node calls :meth:`ExternalWiring.adjust` on
-every batch of samples and :meth:`ExternalWiring.publish` after each sample's outputs.
+The ``gripper/external_wrench``, ``joint_efforts_residual`` and ``joint_efforts_drive``
+publishers, those of the momentum observer (``joint_external_torques``, ``gripper/contact``,
+``contact/<joint>``; docs/contact.md) and their /diagnostics status; the ``effort_meaning``
+parameter (issue 21: what the JointState's efforts are, overriding the description's drives).
+Efforts that do not fit the model (all zero, out of scale at rest) get no wrench and no residual,
+and a WARN. A thin rclpy adapter over :mod:`manip_kinematics.stream.external_loads`; the node
+calls :meth:`ExternalWiring.adjust` on every batch of samples and :meth:`ExternalWiring.publish`
+after each sample's outputs.
 
 ``tool_wrench`` is read as raw bytes
 (:func:`~manip_kinematics.stream.external_loads.parse_wrench_stamped`) on a best-effort
@@ -22,6 +25,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from manip_kinematics.arrays import FloatArray
 from manip_kinematics.errors import Problem
+from manip_kinematics.method.drive import DriveModel
 from manip_kinematics.method.dynamics import DynamicsModel
 from manip_kinematics.method.external import WrenchConvention
 from manip_kinematics.method.observer import (
@@ -32,7 +36,7 @@ from manip_kinematics.method.observer import (
     ObserverConfig,
 )
 from manip_kinematics.method.outputs import Outputs
-from manip_kinematics.model.description import Robot
+from manip_kinematics.model.description import EffortMeaning, Robot
 from manip_kinematics.ros.messages import (
     ContactOutputMessages,
     diagnostic_status,
@@ -62,6 +66,11 @@ from rclpy.serialization import deserialize_message
 
 WARN_THROTTLE_S = 5.0
 OUTPUT_DEPTH = 10
+#: ``effort_meaning``'s value that keeps the description's meaning per joint.
+EFFORT_MEANING_FROM_DESCRIPTION = 'description'
+#: The estimate topics that carry the drive efforts only (published even when the efforts do
+#: not fit the model).
+_DRIVE_ONLY = (contract.DRIVE_EFFORTS_TOPIC,)
 
 
 class ExternalWiring:
@@ -98,8 +107,17 @@ class ExternalWiring:
         # the observer's own topics: with external_estimator momentum_observer only
         observed = (selected_topics(contact_topics(robot, frame_prefix), settings)
                     if observer is not None else [])
+        meaning = settings.get('effort_meaning', EFFORT_MEANING_FROM_DESCRIPTION)
+        drives = DriveModel.from_robot(robot).with_meaning(
+            None if meaning == EFFORT_MEANING_FROM_DESCRIPTION else EffortMeaning(meaning))
         self.loads = ExternalLoads(robot, tool, convention, estimate=bool(topics or observed),
-                                   observer=observer, detector=detector)
+                                   observer=observer, detector=detector, drives=drives)
+        unknown = drives.unknown_scales()
+        if unknown and (topics or observed):
+            node.get_logger().error(
+                f"effort_meaning current without a torque constant for {', '.join(unknown)}: "
+                'no external wrench or residual (drive.torque_constant in the description, '
+                'or identify_dynamics)')
         #: Whether inputs with efforts need the Python path: the estimate from them is published.
         self.estimates = bool(topics or observed)
         self.topics = topics
@@ -239,8 +257,9 @@ class ExternalWiring:
         efforts = [s.effort for s in samples]
         q = np.stack([s.q for s in samples])
         qd = np.stack([s.qd for s in samples])
+        qdd = np.stack([s.qdd for s in samples])
         stamps = [stamp_ns(s) for s in samples]
-        outputs, self._estimates = loads.apply(outputs, q, stamps, efforts, qd)
+        outputs, self._estimates = loads.apply(outputs, q, stamps, efforts, qd, qdd)
         self._observed = loads.observed.batch if self._contact_publishers else []
         self.pending = bool(self._observed) or (
             bool(self._publishers) and any(e is not None for e in self._estimates))
@@ -255,12 +274,23 @@ class ExternalWiring:
         """
         estimate = self._estimates[k] if self.pending and k < len(self._estimates) else None
         if estimate is not None and self._publishers:
-            self.messages.fill(stamp, estimate.wrench, q, qd, estimate.residual)
-            for publisher, payload in zip(self._publishers, self.messages.payloads()):
-                publisher.publish(payload)
-            self.published += 1
+            self._publish_estimate(estimate, stamp, q, qd)
         if k < len(self._observed):
             self._publish_observed(self._observed[k], stamp, q, qd)
+
+    def _publish_estimate(self, estimate: SampleEstimate, stamp: Any, q: FloatArray,
+                          qd: FloatArray) -> None:
+        """Publish one sample's estimate; only the drive efforts where the efforts misfit."""
+        fits = estimate.wrench is not None and estimate.residual is not None
+        self.messages.fill(stamp, estimate.wrench if estimate.wrench is not None
+                           else np.zeros(6), q, qd,
+                           estimate.residual if estimate.residual is not None
+                           else np.zeros_like(q), estimate.drive_effort)
+        for topic, publisher, payload in zip(self.topics, self._publishers,
+                                             self.messages.payloads()):
+            if fits or topic.name in _DRIVE_ONLY:
+                publisher.publish(payload)
+        self.published += int(fits)
 
     def _publish_observed(self, observed: ObservedSample, stamp: Any, q: FloatArray,
                           qd: FloatArray) -> None:
@@ -294,8 +324,8 @@ class ExternalWiring:
         Return the ``<node>: external loads`` status.
 
         ``name``: from :func:`~manip_kinematics.ros.diagnostics.status_name`. WARN when the period
-        since the last one had a refused tool wrench, samples without a fresh one or an
-        ill-conditioned fit.
+        since the last one had a refused tool wrench, samples without a fresh one, an
+        ill-conditioned fit, or efforts that do not fit the model.
         """
         tool = self.loads.tool
         used = tool.period.used if tool is not None else 0  # before report() starts a new period

@@ -40,7 +40,7 @@ from manip_kinematics.method.external import (
     WrenchConvention,
 )
 from manip_kinematics.method.outputs import Outputs
-from manip_kinematics.model.description import Robot
+from manip_kinematics.model.description import EffortMeaning, Robot
 from manip_kinematics.stream.external_loads import (
     LONGEST_DURATION_S,
     parse_wrench_stamped,
@@ -53,6 +53,7 @@ from manip_kinematics.tools.bag.reader import find_connections, open_reader
 from manip_kinematics.tools.bag.writer import RawBagWriter
 from manip_kinematics.tools.common import option_problem, ToolError
 from manip_kinematics.tools.external_estimate import (
+    drive_model,
     EFFORT_PROBE,
     efforts_in_bag,
     EffortTrack,
@@ -338,6 +339,7 @@ class OfflineExternal:
         options: ToolWrenchOptions | None,
         bag: RawBagWriter,
         frame_prefix: str = '',
+        effort_meaning: EffortMeaning | None = None,
     ) -> None:
         self.robot, self.options = robot, options
         problems = options.problems(robot) if options is not None else []
@@ -350,7 +352,8 @@ class OfflineExternal:
             if efforts_in_bag(path, topic)
             else None
         )
-        self.writer = (EstimateWriter(bag, robot, frame_prefix=frame_prefix)
+        self.writer = (EstimateWriter(bag, robot, frame_prefix=frame_prefix,
+                                      drives=drive_model(robot, effort_meaning))
                        if self.efforts is not None else None)
 
     def __enter__(self) -> OfflineExternal:
@@ -367,16 +370,18 @@ class OfflineExternal:
         return self.options is not None
 
     def apply(
-        self, model: Outputs, q: FloatArray, qd: FloatArray, time_ns: IntArray, bag_ns: IntArray
+        self, model: Outputs, q: FloatArray, qd: FloatArray, time_ns: IntArray, bag_ns: IntArray,
+        qdd: FloatArray | None = None,
     ) -> Outputs:
         """
         Return the outputs to write for one chunk (``model``: without a tool wrench).
 
-        Writes the chunk's estimates.
+        Writes the chunk's estimates (``qdd``: the accelerations of ``model``, for the drives'
+        armature).
         """
         if self.efforts is not None and self.writer is not None and len(time_ns):
             found, efforts = self.efforts.lookup(time_ns)
-            self.writer.write(model, q, qd, found, efforts, time_ns, bag_ns)
+            self.writer.write(model, q, qd, found, efforts, time_ns, bag_ns, qdd)
         if self.options is None:
             return model
         if self.tool is not None:

@@ -60,7 +60,7 @@ from manip_kinematics.method.observer import (
     ObserverSample,
 )
 from manip_kinematics.method.outputs import compute_outputs, make_workspace, Outputs, WrenchFrame
-from manip_kinematics.model.description import load_description, Robot
+from manip_kinematics.model.description import EffortMeaning, load_description, Robot
 from manip_kinematics.stream.estimation import OFFLINE_METHODS, smooth_derivatives
 from manip_kinematics.stream.joint_stream import StreamConfig
 from manip_kinematics.timestamps import NS_PER_S
@@ -84,7 +84,12 @@ from manip_kinematics.tools.common import (
     staged_directory,
     ToolError,
 )
-from manip_kinematics.tools.external_estimate import ContactWriter, EffortTrack
+from manip_kinematics.tools.external_estimate import (
+    add_effort_meaning_argument,
+    ContactWriter,
+    effort_meaning_option,
+    EffortTrack,
+)
 from manip_kinematics.tools.external_io import (
     add_tool_wrench_arguments,
     OfflineExternal,
@@ -433,6 +438,7 @@ def process_bag(
     tool_wrench: ToolWrenchOptions | None = None,
     frame_prefix: str = '',
     contact: ContactOptions | None = None,
+    effort_meaning: EffortMeaning | None = None,
 ) -> Summary:
     """
     Process a JointState bag into ``out_dir`` (module doc); returns the summary.
@@ -440,6 +446,7 @@ def process_bag(
     ``limits``: the magnitude limits a sample must keep (the node's ``limits.max_abs_*``);
     ``tool_wrench``: a constant wrench on the gripper or a bag topic (tools/external_io.py);
     ``frame_prefix``: prepended to every frame id of the output bag (the node's ``frame_prefix``);
+    ``effort_meaning``: what the bag's efforts are (``None``: the description's, docs/drives.md).
     ``contact``: run the momentum observer and collision detection on the measured efforts and
     report the contact intervals in the summary (:class:`ContactOptions`).
 
@@ -469,7 +476,7 @@ def process_bag(
             with OutputBagWriter(stage / OUTPUT_BAG, robot, wrench_frame,
                                  frame_prefix=frame_prefix) as writer, \
                     OfflineExternal(bag, source.topic, robot, description, tool_wrench,
-                                    writer.bag, frame_prefix) as external, \
+                                    writer.bag, frame_prefix, effort_meaning) as external, \
                     _contact(bag, source.topic, robot, description, contact, writer.bag,
                              frame_prefix) as contacts:
                 for part in differentiate_chunks(source.chunks(chunk), differentiator, first_ns):
@@ -482,7 +489,8 @@ def process_bag(
                     if len(part.samples) == 0:
                         continue
                     s = part.samples
-                    outputs = external.apply(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
+                    outputs = external.apply(outputs, s.position, part.qd, s.time_ns, s.bag_ns,
+                                             part.qdd)
                     if external.changes_outputs:
                         series = load_series(outputs, part.t, s.time_ns)
                     writer.write(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
@@ -616,6 +624,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="prepended to every frame id of the output bag, as the node's "
                              "frame_prefix parameter (plain concatenation, e.g. 'robot1/')")
     add_tool_wrench_arguments(parser, topic=True)
+    add_effort_meaning_argument(parser)
     parser.add_argument('--contact', action='store_true',
                         help='run the momentum observer on the measured efforts and report the '
                              'contact intervals in the summary (docs/contact.md)')
@@ -667,6 +676,7 @@ def _main(argv: Sequence[str] | None) -> int:
             ),
             tool_wrench=ToolWrenchOptions.from_args(args),
             frame_prefix=args.frame_prefix,
+            effort_meaning=effort_meaning_option(args.effort_meaning),
             contact=ContactOptions(tuple(args.observer_gain), tuple(args.contact_threshold),
                                    args.contact_calibration, args.contact_factor)
             if args.contact else None,

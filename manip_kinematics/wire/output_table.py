@@ -146,7 +146,9 @@ SOURCES: dict[str, Source] = {
     'qd': Source(_J, 'joint velocities used (rad/s or m/s)'),
     'external_force': Source(_V, 'estimated external force at M (N), gripper axes'),
     'external_moment': Source(_V, 'estimated external moment about M (N m), gripper axes'),
-    'effort_residual': Source(_J, 'measured minus model efforts'),
+    'effort_residual': Source(_J, 'measured joint torques minus the drive efforts'),
+    'drive_effort': Source(_J, 'drive efforts: rigid body + friction + armature qdd + offset '
+                           '(N m or N)'),
     # issue 22, docs/contact.md
     'external_torque': Source(_J, 'tau_ext of the momentum observer (N m or N)'),
     'contact': Source(Shape.FLAG, 'any joint in contact (collision detection)'),
@@ -266,6 +268,7 @@ EFFORT_RESIDUAL_TOPIC = 'joint_efforts_residual'
 EXTERNAL_TORQUES_TOPIC = 'joint_external_torques'
 CONTACT_TOPIC = 'gripper/contact'
 CONTACT_JOINT_TOPIC = 'contact/' + JOINT
+DRIVE_EFFORTS_TOPIC = 'joint_efforts_drive'
 
 UNSTAMPED = Gate('publish_unstamped', True,
                  'Publish gripper/twist, gripper/accel (and their _local forms).')
@@ -280,8 +283,12 @@ EXTERNAL_WRENCH = Gate('publish_external_wrench', True,
                        'from the measured efforts, for inputs with a finite effort for every '
                        'joint.')
 EFFORT_RESIDUAL = Gate('publish_effort_residual', True,
-                       'Publish joint_efforts_residual (JointState: measured minus model '
-                       'efforts) for inputs with a finite effort for every joint.')
+                       'Publish joint_efforts_residual (JointState: measured joint torques minus '
+                       'the drive efforts) for inputs with a finite effort for every joint.')
+DRIVE_EFFORTS = Gate('publish_drive_efforts', True,
+                     'Publish joint_efforts_drive (JointState: rigid-body efforts plus the drive '
+                     "model's friction, armature qdd and offset) for inputs with a finite effort "
+                     'for every joint.')
 EXTERNAL_TORQUES = Gate('publish_external_torques', True,
                         'Publish joint_external_torques (JointState: effort tau_ext of the '
                         'momentum observer) with external_estimator momentum_observer, for '
@@ -318,6 +325,9 @@ TABLE: tuple[Output, ...] = (
            ('external_force', 'external_moment'), (EXTERNAL_WRENCH,), estimate=True),
     Output(EFFORT_RESIDUAL_TOPIC, JOINT_STATE_TYPE, _BASE, ('q', 'qd', 'effort_residual'),
            (EFFORT_RESIDUAL,), estimate=True),
+    # the drive efforts (docs/drives.md), beside the measured ones they are compared with
+    Output(DRIVE_EFFORTS_TOPIC, JOINT_STATE_TYPE, _BASE, ('q', 'qd', 'drive_effort'),
+           (DRIVE_EFFORTS,), estimate=True),
     # the momentum observer's torques and collision detection (docs/contact.md)
     Output(EXTERNAL_TORQUES_TOPIC, JOINT_STATE_TYPE, _BASE, ('q', 'qd', 'external_torque'),
            (EXTERNAL_TORQUES,), estimate=True, contact=True),
