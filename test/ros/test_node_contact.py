@@ -60,7 +60,7 @@ def test_the_observer_reads_the_wrench_on_a_held_arm_and_counts_the_contact(ros)
     statuses: list[DiagnosticStatus] = []
     ros.node('diag_listener').create_subscription(
         DiagnosticArray, '/diagnostics',
-        lambda m: statuses.extend(s for s in m.status if s.name.startswith('external loads (')),
+        lambda m: statuses.extend(s for s in m.status if s.name.endswith(': external loads')),
         10)
     publisher = ros.node('driver').create_publisher(JointState, 'joint_states', 10)
     assert ros.wait_for(lambda: publisher.get_subscription_count() > 0)

@@ -90,7 +90,7 @@ class Rig:
                             and self.external.connected())
 
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
-        self.statuses += [s for s in message.status if s.name.startswith('external loads (')]
+        self.statuses += [s for s in message.status if s.name.endswith(': external loads')]
 
     def messages(self, efforts):
         """Constant-acceleration JointStates with ``efforts(q, qd, qdd)`` as their efforts."""
