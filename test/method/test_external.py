@@ -371,6 +371,31 @@ def test_damping_only_near_a_singularity_and_the_estimate_stays_bounded() -> Non
     assert np.all(np.isfinite(estimate.wrench))
 
 
+DAMPED_TOLERANCE = 1e-9
+"""Agreement of the damped estimate with its closed form solved directly (N, N m)."""
+
+
+@pytest.mark.parametrize('wrist_2', [1e-4, 2e-3, 6e-3])
+def test_damping_near_a_singularity_is_the_documented_lambda_squared_and_the_closed_form(
+    wrist_2: float,
+) -> None:
+    robot = load_description('ur5e')
+    pose = UR5E_REGULAR_POSE.copy()
+    pose[4] = wrist_2  # near the wrist singularity: 0 < s_min < SINGULAR_THRESHOLD
+    jacobian = gripper_jacobian(robot, chain_frames(robot, pose[None]), in_gripper_axes=True)
+    residual = np.random.default_rng(24).normal(0.0, 2.0, (1, 6))
+    estimate = estimate_external_wrench(
+        jacobian, residual, singular_threshold=1e-2, max_damping=1e-1
+    )
+    s_min = np.linalg.svd(jacobian[0], compute_uv=False)[-1]
+    assert 0.0 < s_min < 1e-2
+    lambda_squared = 1e-1**2 * (1.0 - (s_min / 1e-2) ** 2)  # the docstring's formula
+    np.testing.assert_allclose(estimate.damping[0], lambda_squared, rtol=1e-9)
+    j, r = jacobian[0], residual[0]
+    closed_form = -np.linalg.solve(j @ j.T + lambda_squared * np.eye(6), j @ r)
+    np.testing.assert_allclose(estimate.wrench[0], closed_form, atol=DAMPED_TOLERANCE)
+
+
 def test_estimate_refuses_mismatched_shapes() -> None:
     with pytest.raises(ValueError, match='effort_residual'):
         estimate_external_wrench(np.zeros((2, 6, 3)), np.zeros((2, 4)))
