@@ -246,6 +246,29 @@ def test_backwards_stamp_resets_the_estimator_then_warms_up_without_a_spike(form
         assert_exact(sample)
 
 
+def test_backwards_stamp_of_one_source_forgets_the_other_sources_joints(form) -> None:
+    arm, wrist = ['shoulder', 'elbow'], ['wrist']
+    stream = JointStream(NAMES)
+    for t in stamps(2 * WINDOW):  # two sources on one timeline: samples flow
+        push_motion(stream, t, names=arm, form=form)
+        push_motion(stream, t, names=wrist, form=form)
+    assert stream.stats().processed > 0
+    restart = stamps(2 * WINDOW, seed=1, start=EPOCH + ns(0.5))  # the arm's source jumps back
+    outputs = [push_motion(stream, t, names=arm, form=form) for t in restart]
+    assert stream.stats().resets['stamp_backwards'] == 1
+    assert outputs == [None] * len(outputs)  # the wrist's values are from the old timeline
+    assert stream.stats().waiting == 'missing joints: wrist'
+    later = stamps(2 * WINDOW, seed=2, start=restart[-1])
+    samples = []
+    for t in later:  # the wrist's source joins the new timeline: samples of new values only
+        push_motion(stream, t, names=arm, form=form)
+        samples.append(push_motion(stream, t, names=wrist, form=form))  # completes the sample
+    assert all(s is None for s in samples[:WINDOW - 1])
+    for sample in samples[WINDOW - 1:]:
+        assert sample is not None
+        assert_exact(sample)
+
+
 def test_small_backwards_step_of_one_source_resets_the_estimator(form) -> None:
     stream = JointStream(NAMES)
     times = stamps(2 * WINDOW)
