@@ -40,6 +40,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from support.compute_paths import COMPUTE_PATHS
 from support.reference_pinocchio import build, reference
 
 pytestmark = pytest.mark.ros
@@ -843,6 +844,65 @@ def test_stamps_jumping_back_and_forth_reset_the_estimator_without_a_spike(ros, 
     # The bag loop republishes the same stamps: the truth there is the same motion, so every
     # output is checked against the motion it was computed from.
     assert_exact(collector, truth)
+
+
+@pytest.mark.parametrize('compute_path', COMPUTE_PATHS)
+def test_a_backwards_stamp_of_one_driver_does_not_publish_the_other_drivers_old_joints(
+    ros, compute_path
+):
+    """
+    An arm driver and a gripper driver on one timeline, then the arm's clock jumps back 2 s.
+
+    The gripper's values are from the old timeline: nothing is published until the gripper
+    speaks on the new one, then every sample holds the new values only (Pinocchio on the new
+    motion).
+    """
+    wired = rig(ros, 'arm_driver', 'gripper_driver', compute_path=compute_path)
+    node, robot, collector, (arm, gripper) = (
+        wired.node, wired.robot, wired.collector, wired.drivers)
+    assert node.compute_path == compute_path
+    arm_names, gripper_names = ['phi', 'theta1'], ['theta2']
+    index = {name: i for i, name in enumerate(robot.joint_names)}
+    truth = Truth(robot)
+    ms = 1_000_000
+    old_start = wall_clock_ns() - 10 * NS_PER_S
+    new_start = old_start - 2 * NS_PER_S
+    old = motion_from(old_start, *ARM_MOTION)
+    new = motion_from(new_start, [-0.5, 0.2, 0.9], [0.1, 0.6, -0.4], [-1.0, 2.5, 0.5])
+
+    def both_drivers(motion, stamps):
+        """Per stamp the arm's part then the gripper's: a complete sample at that stamp."""
+        for s in stamps:
+            q, qd, qdd = motion.at(s)
+            truth.add(s, q, qd, qdd)
+            for publisher, names in ((arm, arm_names), (gripper, gripper_names)):
+                cols = [index[n] for n in names]
+                send_each(ros, node, publisher, joint_state(names, s, q[cols], qd[cols]))
+
+    both_drivers(old, [old_start + k * ms for k in range(2 * WINDOW)])
+    assert ros.wait_for(outputs_complete(node, collector))
+    published_before = node.stream_stats().processed
+    assert published_before > 0
+    arm_only = [new_start + k * ms for k in range(2 * WINDOW)]
+    for s in arm_only:  # the arm alone on the new timeline: the gripper's joint is not fresh
+        q, qd, _ = new.at(s)
+        assert not send_each(ros, node, arm, joint_state(arm_names, s, q[:2], qd[:2]))
+    assert node.stream_stats().resets['stamp_backwards'] == 1
+    assert node.stream_stats().processed == published_before
+    rejoined = [arm_only[-1] + k * ms for k in range(1, 2 * WINDOW + 1)]
+    both_drivers(new, rejoined)
+    assert ros.wait_for(outputs_complete(node, collector))
+    # Once the estimator is warm, both parts of every rejoined stamp publish (the arm's part
+    # with the gripper's value of the stamp before), and nothing else: a sample of the arm-only
+    # phase arriving late would break this count.
+    after = since(collector, published_before)
+    stamps = output_stamps(after)
+    assert stamps == [s for s in rejoined[WINDOW - 1:] for _ in (arm, gripper)]
+    completed = Published({name: m[1::2] for name, m in after.messages.items()})  # gripper's
+    assert_exact(completed, truth)
+    gripper_positions = [m.position[index['theta2']]
+                         for m in after.messages[contract.EFFORTS_TOPIC]]
+    assert gripper_positions[0::2] == [new.at(s - ms)[0][index['theta2']] for s in stamps[0::2]]
 
 
 def test_output_stamps_are_the_input_stamps_exactly_after_a_switch_of_timeline(ros):
