@@ -186,6 +186,19 @@ def test_urdf_tip_on_a_moving_link_with_an_offset_gets_a_distinct_gripper_frame_
     np.testing.assert_allclose(robot.gripper.origin[:3, 3], [0.0, 0.0, 0.05], atol=EXACT)
 
 
+@pytest.mark.parametrize('rotation', [(0.0, 0.0, 0.5), (0.2, 0.0, 0.0), (0.0, -0.3, 0.0)])
+def test_urdf_rotation_only_tip_offset_gets_a_distinct_gripper_frame_name(rotation):
+    offset = (0.0, 0.0, 0.0, *rotation)  # the gripper's origin on the tip link, its axes turned
+    robot = features(tip_link='link3', off_chain_links='ignore', tip_offset=offset)
+    assert robot.gripper.name == 'link3' + GRIPPER_SUFFIX  # not the link's frame: rotated
+    np.testing.assert_allclose(robot.gripper.origin[:3, :3], rpy_matrix(rotation), atol=EXACT)
+    np.testing.assert_allclose(robot.gripper.origin[:3, 3], 0.0, atol=EXACT)
+    with pytest.raises(DescriptionError, match=r"gripper_frame: 'link3' is a link of the URDF: "
+                                               r"it is the tip link's frame, but tip_offset"):
+        features(tip_link='link3', off_chain_links='ignore', tip_offset=offset,
+                 gripper_frame='link3')
+
+
 def test_urdf_tip_below_a_chain_prismatic_joint_takes_that_joint():
     robot = features(tip_link='pad')
     assert robot.joint_names == ('j1', 'j2', 'j3', 'finger_joint')
