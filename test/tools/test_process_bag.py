@@ -399,21 +399,97 @@ def test_output_bag_values_match_pinocchio_through_rosbags_and_rclpy(cubic_run):
         np.testing.assert_allclose(efforts.effort, ref.effort, rtol=0, atol=PINOCCHIO_TOLERANCE)
 
 
+def independent_messages(robot, outputs, q, qd, k: int, stamp: int, wrench_frame) -> dict:
+    """
+    Return every output topic's message of sample ``k`` as rosbags message objects.
+
+    Filled by hand from docs/outputs.md, field by field from the numpy core's ``outputs``,
+    without the output table or its fill plan: ``(type, message)`` by topic name.
+    """
+    types = STORE.types
+    vector3 = types['geometry_msgs/msg/Vector3']
+
+    def vec(values) -> object:
+        x, y, z = (float(v) for v in values)
+        return vector3(x=x, y=y, z=z)
+
+    def header(frame_id: str) -> object:
+        return types['std_msgs/msg/Header'](
+            stamp=types['builtin_interfaces/msg/Time'](sec=stamp // NS, nanosec=stamp % NS),
+            frame_id=frame_id)
+
+    g, r = outputs.gripper, outputs.reactions
+    twist = {'': (g.velocity[k], g.omega[k]), '_local': (g.velocity_local[k], g.omega_local[k])}
+    accel = {'': (g.acceleration[k], g.epsilon[k]),
+             '_local': (g.acceleration_local[k], g.epsilon_local[k])}
+    frames = {'': robot.base_frame, '_local': robot.gripper.name}
+    bare = {}
+    for axes in ('', '_local'):
+        bare[f'twist{axes}'] = types['geometry_msgs/msg/Twist'](linear=vec(twist[axes][0]),
+                                                                angular=vec(twist[axes][1]))
+        bare[f'accel{axes}'] = types['geometry_msgs/msg/Accel'](linear=vec(accel[axes][0]),
+                                                                angular=vec(accel[axes][1]))
+    messages = {f'gripper/{name}': (f'geometry_msgs/msg/{name[:5].title()}', message)
+                for name, message in bare.items()}
+    for name, message in bare.items():
+        kind = name[:5]  # twist or accel
+        msgtype = f'geometry_msgs/msg/{kind.title()}Stamped'
+        frame = frames['_local' if name.endswith('_local') else '']
+        messages[f'gripper/{name}_stamped'] = (
+            msgtype, types[msgtype](header=header(frame), **{kind: message}))
+    in_link_axes = wrench_frame is WrenchFrame.LINK
+    for i, joint in enumerate(robot.joints):
+        force, moment = ((r.force_local[k, i], r.moment_local[k, i]) if in_link_axes
+                         else (r.force[k, i], r.moment[k, i]))
+        wrench = types['geometry_msgs/msg/Wrench'](force=vec(force), torque=vec(moment))
+        frame = joint.link.name if in_link_axes else robot.base_frame
+        messages[f'reactions/{joint.name}'] = ('geometry_msgs/msg/WrenchStamped', types[
+            'geometry_msgs/msg/WrenchStamped'](header=header(frame), wrench=wrench))
+    messages['joint_efforts'] = ('sensor_msgs/msg/JointState', types['sensor_msgs/msg/JointState'](
+        header=header(robot.base_frame), name=list(robot.joint_names),
+        position=np.array(q[k], dtype=np.float64), velocity=np.array(qd[k], dtype=np.float64),
+        effort=np.array(r.effort[k], dtype=np.float64)))
+    return messages
+
+
+def pinocchio_values(message) -> np.ndarray:
+    """The floats of a rosbags output message, in a fixed order (to hold them to Pinocchio)."""
+    body = getattr(message, 'twist', None) or getattr(message, 'accel', None) or message
+    body = getattr(message, 'wrench', None) or body
+    if hasattr(body, 'effort'):
+        return np.asarray(body.effort, dtype=float)
+    first, second = (body.force, body.torque) if hasattr(body, 'force') else (
+        body.linear, body.angular)
+    return np.array([first.x, first.y, first.z, second.x, second.y, second.z])
+
+
 @pytest.mark.parametrize('wrench_frame', list(WrenchFrame))
-def test_output_bytes_equal_what_the_node_serialises(wrench_frame, tmp_path):
+def test_output_bytes_equal_rosbags_serialising_independently_filled_messages(
+    wrench_frame, tmp_path
+):
+    """
+    The bag writer's and the node's bytes are rosbags' serialization of messages filled by hand.
+
+    The values are the numpy core's (so every byte can be equal), put into each message field by
+    field as docs/outputs.md says, with no use of the output table; the same values are held to
+    Pinocchio first, so a wrong-source field fails on both sides.
+    """
     rclpy_serialization = pytest.importorskip('rclpy.serialization')
     from manip_kinematics.method.outputs import compute_outputs
     from manip_kinematics.ros.messages import (
+        MESSAGE_TYPES,
         OutputMessages,
         SerializedOutputMessages,
         stamp_message,
     )
     from manip_kinematics.tools import bag as bagio
+    from support.reference_pinocchio import build, reference
 
     robot = load_description('ur5e')
+    arm = build(robot)
     rng = np.random.default_rng(11)
     q, qd, qdd = (rng.normal(size=(5, robot.dof)) for _ in range(3))
-    stamps = sample_stamps(5)
+    stamps = sample_stamps(5) + rng.integers(0, 1000, 5)  # sub-microsecond digits too
     outputs = compute_outputs(robot, q, qd, qdd)
     topics = output_topics(robot, wrench_frame)
     node_messages = OutputMessages(robot.joint_names, topics, wrench_frame)
@@ -423,19 +499,37 @@ def test_output_bytes_equal_what_the_node_serialises(wrench_frame, tmp_path):
         zip((t.name for t in topics), writer.encode(outputs, q, qd, stamps), strict=True)
     )
     for k in range(len(stamps)):
-        node_messages.fill(outputs, stamp_message(int(stamps[k])), q[k], qd[k], sample=k)
+        expected = independent_messages(robot, outputs, q, qd, k, int(stamps[k]), wrench_frame)
+        assert [t.name for t in topics] == list(expected)  # every topic, in publication order
+        ref = reference(arm, q[k], qd[k], qdd[k])
+        link = wrench_frame is WrenchFrame.LINK
+        truth = {
+            'gripper/twist': [*ref.velocity, *ref.omega],
+            'gripper/accel': [*ref.acceleration, *ref.epsilon],
+            'gripper/twist_local': [*ref.velocity_local, *ref.omega_local],
+            'gripper/accel_local': [*ref.acceleration_local, *ref.epsilon_local],
+            'joint_efforts': ref.effort,
+        }
+        for name in list(truth)[:4]:
+            truth[name + '_stamped'] = truth[name]
+        for i, joint in enumerate(robot.joints):
+            truth[f'reactions/{joint.name}'] = (
+                [*ref.force_local[i], *ref.moment_local[i]] if link
+                else [*ref.force[i], *ref.moment[i]])
         node_bytes.fill(outputs, stamp_message(int(stamps[k])), q[k], qd[k], sample=k)
-        assert [encoded[t.name][k].tobytes() for t in topics] == node_bytes.payloads()
-        for name, message in node_messages.messages():
-            ours = encoded[name][k].tobytes()
-            theirs = bytes(rclpy_serialization.serialize_message(message))
-            assert len(ours) == len(theirs), name
-            # CDR leaves alignment padding unspecified (rosbags writes 0, Fast-CDR leaves what was
-            # in its buffer): every other byte must be equal, and the message must read back equal
-            differing = [i for i in range(len(ours)) if ours[i] != theirs[i]]
-            assert all(ours[i] == 0 for i in differing), f'{name}: a non-padding byte differs'
-            assert len(differing) <= MAX_PADDING_BYTES, name
-            assert rclpy_serialization.deserialize_message(ours, type(message)) == message, name
+        node_messages.fill(outputs, stamp_message(int(stamps[k])), q[k], qd[k], sample=k)
+        payloads = dict(zip((t.name for t in topics), node_bytes.payloads(), strict=True))
+        objects = dict(node_messages.messages())
+        for topic in topics:
+            msgtype, message = expected[topic.name]
+            assert topic.type == msgtype, topic.name
+            np.testing.assert_allclose(pinocchio_values(message), truth[topic.name], rtol=0,
+                                       atol=PINOCCHIO_TOLERANCE, err_msg=topic.name)
+            theirs = bytes(STORE.serialize_cdr(message, msgtype))  # rosbags zeroes the padding
+            assert encoded[topic.name][k].tobytes() == theirs, f'bag writer: {topic.name}'
+            assert payloads[topic.name] == theirs, f'node bytes: {topic.name}'
+            assert objects[topic.name] == rclpy_serialization.deserialize_message(
+                theirs, MESSAGE_TYPES[msgtype]), f'node message objects: {topic.name}'
 
 
 def test_output_metadata_is_rosbag2_version_9_mcap(cubic_run):
