@@ -153,8 +153,34 @@ def kinematics_parameter_names() -> set[str]:
 # --- static checks ----------------------------------------------------------------------------
 
 
-def test_launch_file_compiles(tmp_path):
+def test_launch_file_compiles_and_returns_every_argument_and_node_it_makes(tmp_path):
+    """
+    ``ros2 launch`` calls ``generate_launch_description()`` with no argument and runs what it returns.
+
+    A DeclareLaunchArgument or Node made anywhere but in the returned LaunchDescription's list
+    would do nothing.
+    """
     py_compile.compile(str(LAUNCH_FILE), cfile=str(tmp_path / 'launch.pyc'), doraise=True)
+    module = tree()
+    entry = [n for n in module.body
+             if isinstance(n, ast.FunctionDef) and n.name == 'generate_launch_description']
+    assert len(entry) == 1, 'no top-level generate_launch_description()'
+    arguments = entry[0].args
+    assert not (arguments.posonlyargs or arguments.args or arguments.vararg
+                or arguments.kwonlyargs or arguments.kwarg), 'it must take no argument'
+    returns = [n for n in ast.walk(entry[0]) if isinstance(n, ast.Return)]
+    assert len(returns) == 1 and returns[0].value is not None
+    returned = resolve(returns[0].value)
+    assert isinstance(returned, ast.Call) and isinstance(returned.func, ast.Name)
+    assert returned.func.id == 'LaunchDescription' and len(returned.args) == 1
+    entities = resolve(returned.args[0])
+    assert isinstance(entities, ast.List)
+    listed = [resolve(e) for e in entities.elts]
+    for kind in ('DeclareLaunchArgument', 'Node'):
+        made = calls(module, kind)
+        assert made, kind
+        assert all(any(call is e for e in listed) for call in made), f'a {kind} not returned'
+    assert len(listed) == len(calls(module, 'DeclareLaunchArgument')) + len(nodes())
 
 
 def test_launch_file_imports_only_what_jazzy_has():
