@@ -28,9 +28,12 @@ from manip_kinematics.model.description import (
 import numpy as np
 import pytest
 from support.random_chains import random_states
+from support.reference_pinocchio import build, reference
 import yaml
 
 EXPECTED_BUNDLED = {'angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof', 'ur5e'}
+LIMITS_RELATIVE_TOLERANCE = 1e-9
+"""Agreement with Pinocchio at the limits, as a fraction of the largest component of an output."""
 SAME_ARM_TOLERANCE = 1e-12
 """Two descriptions of one arm must agree to rounding (m, m/s^2, N, N m)."""
 UR5E_HOME_TOLERANCE = 1e-12
@@ -737,12 +740,13 @@ def test_absurd_payload_parameters_are_refused_as_the_description_would_be() -> 
         parse_payload(PayloadValues(1.0, [0.0, 0.0, 1e200], {}))
 
 
-def test_values_at_the_limits_give_finite_outputs_for_a_joint_state_at_its_limits() -> None:
+def test_values_at_the_limits_give_pinocchios_outputs_for_a_joint_state_at_its_limits() -> None:
     """
-    Values at the limits give finite outputs for a JointState at its limits.
+    Values at the limits give finite outputs, Pinocchio's, for a JointState at its limits.
 
     The limits are chosen so that nothing a description and a JointState within their limits
-    give overflows: the worst corner of both, through the core.
+    give overflows: the worst corner of both, through the core, held to Pinocchio relative to
+    each output's size (an overflow turned into zeros or a clamp fails, not only a NaN).
     """
     data = _angular()
     for joint in data['joints']:
@@ -754,10 +758,22 @@ def test_values_at_the_limits_give_finite_outputs_for_a_joint_state_at_its_limit
     data['payload'] = {'mass': 1e6, 'com': [1e4, 1e4, 1e4],
                        'inertia': {'ixx': 1e9, 'iyy': 1e9, 'izz': 1e9}}
     robot = robot_from_dict(data)
-    outputs = compute_outputs(robot, [1e4] * 3, [1e4] * 3, [1e8] * 3)
-    for array in (outputs.gripper.velocity, outputs.gripper.acceleration, outputs.reactions.force,
-                  outputs.reactions.moment, outputs.reactions.effort):
-        assert np.isfinite(array).all()
+    q, qd, qdd = np.full(3, 1e4), np.full(3, 1e4), np.full(3, 1e8)
+    outputs = compute_outputs(robot, q, qd, qdd)
+    ref = reference(build(robot), q, qd, qdd)
+    pairs = {
+        'velocity': (outputs.gripper.velocity[0], ref.velocity),
+        'acceleration': (outputs.gripper.acceleration[0], ref.acceleration),
+        'force': (outputs.reactions.force[0], ref.force),
+        'moment': (outputs.reactions.moment[0], ref.moment),
+        'effort': (outputs.reactions.effort[0], ref.effort),
+    }
+    for name, (ours, theirs) in pairs.items():
+        assert np.isfinite(ours).all(), name
+        scale = float(np.max(np.abs(theirs)))
+        assert scale > 0.0, name
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=LIMITS_RELATIVE_TOLERANCE * scale,
+                                   err_msg=name)
 
 
 def test_an_axis_of_huge_components_is_normalised_without_overflow() -> None:
