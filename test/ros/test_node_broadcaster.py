@@ -169,7 +169,8 @@ def test_broadcaster_stream_matches_pinocchio_and_names_the_estimated_velocities
     estimated = tuple(name for name in ARM if name not in hardware.velocity)
     assert stats.estimated_joints == estimated
 
-    status = diagnostics.wait(ros, lambda s: s.get('messages received') == str(COUNT))
+    # the report of the period in which the last message arrived: it published in that period
+    status = diagnostics.first(ros, lambda s: s.get('messages received') == str(COUNT))
     said = status['velocities estimated from positions']
     assert said == (', '.join(estimated) or 'none (all measured)')
     assert (status['level'], status['message']) == (b'\x00', 'publishing')

@@ -13,7 +13,14 @@ expected values.
 from __future__ import annotations
 
 from builtin_interfaces.msg import Time
-from conftest import assert_outputs_match, ConstantAcceleration, output_collector, stamp_ns, vector
+from conftest import (
+    assert_outputs_match,
+    ConstantAcceleration,
+    output_collector,
+    stamp_ns,
+    vector,
+    WAIT_TIMEOUT_S,
+)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from manip_kinematics.wire import output_table as contract
@@ -250,16 +257,30 @@ def test_stale_unknown_frame_and_non_finite_wrenches_are_not_used_and_counted(ro
     check(messages, last, motion, gripper)
     assert tool.used > 0
 
-    status = wait_for_status(rig)
-    values = {kv.key: kv.value for kv in status.values}
+    status = wait_for_status(rig, lambda s: 'samples without tool_wrench: stale' in status_values(s))
+    values = status_values(status)
     assert values['tool_wrench refused: unknown_frame'] == '1'
     assert int(values['samples without tool_wrench: stale']) > 0
 
 
-def wait_for_status(rig) -> DiagnosticStatus:
+def status_values(status: DiagnosticStatus) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
+
+
+def wait_for_status(rig, condition=lambda status: True) -> DiagnosticStatus:
+    """
+    Return the first status received from now on for which ``condition`` holds.
+
+    Bounded by WAIT_TIMEOUT_S, however many periods pass on a loaded machine meanwhile (a
+    status published before the event being waited for may still be on its way).
+    """
     before = len(rig.statuses)
-    assert rig.ros.wait_for(lambda: len(rig.statuses) > before, timeout=5.0)
-    return rig.statuses[-1]
+
+    def found() -> list[DiagnosticStatus]:
+        return [s for s in rig.statuses[before:] if condition(s)]
+
+    assert rig.ros.wait_for(lambda: bool(found()), WAIT_TIMEOUT_S), rig.statuses[-1:]
+    return found()[0]
 
 
 def test_unknown_frame_status_is_a_warning_that_names_the_frame(ros):
@@ -267,7 +288,8 @@ def test_unknown_frame_status_is_a_warning_that_names_the_frame(ros):
     wait_for_status(rig)  # a period before the refusal
     motion, messages, _ = rig.motion()
     rig.send_wrench(first_stamp(messages), 'sensor_link', WRENCH)
-    status = wait_for_status(rig)
+    status = wait_for_status(
+        rig, lambda s: status_values(s).get('tool_wrench refused: unknown_frame') == '1')
     assert status.level == DiagnosticStatus.WARN
     assert 'sensor_link' in status.message and 'unknown_frame' in status.message
 
@@ -375,8 +397,8 @@ def test_three_joints_estimate_explains_the_efforts_and_diagnostics_name_the_uns
         jacobian.T @ got, jacobian.T @ WRENCH, rtol=0, atol=ESTIMATE_TOLERANCE
     )
     assert np.abs(got - WRENCH).max() > 1.0  # the unseen part of WRENCH is not recovered
-    status = wait_for_status(rig)
-    values = {kv.key: kv.value for kv in status.values}
+    status = wait_for_status(rig, lambda s: 'unobservable directions' in status_values(s))
+    values = status_values(status)
     assert values['unobservable directions'].startswith('3 of 6')
     assert float(values['fit condition (last)']) >= 1.0
 

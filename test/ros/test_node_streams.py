@@ -177,6 +177,17 @@ class Diagnostics:
         assert ros.wait_for(found, timeout), self.statuses[-1:] or 'no diagnostics'
         return [s for s in self.statuses[after:] if predicate(s)][-1]
 
+    def first(self, ros, predicate: Callable[[dict[str, Any]], bool],
+              timeout: float = WAIT_TIMEOUT_S) -> dict[str, Any]:
+        """
+        Return the first status for which ``predicate`` holds (waiting for it, bounded).
+
+        The status of the period in which something first showed, however many periods a
+        loaded machine lets pass before the test looks.
+        """
+        self.wait(ros, predicate, timeout)
+        return next(s for s in self.statuses if predicate(s))
+
 
 class Truth:
     """Pinocchio's outputs along a known motion, by output stamp."""
