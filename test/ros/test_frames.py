@@ -61,13 +61,13 @@ def test_frame_prefix_is_prepended_to_every_frame_id_without_a_separator(name, w
         assert frames >= set(robot.link_names)
 
 
-@pytest.mark.parametrize('serialized', [True, False])
-def test_node_publishes_prefixed_frame_ids_on_every_stamped_topic(ros, serialized):
+@pytest.mark.parametrize(('serialized', 'compute_path'),
+                         [(True, 'compiled'), (False, 'compiled'), (True, 'numpy')])
+def test_node_publishes_prefixed_frame_ids_on_every_stamped_topic(ros, serialized, compute_path):
     prefix = 'arm1/'
-    node = ros.kinematics_node(
-        description='ur5e', frame_prefix=prefix, publish_serialized=serialized
-    )
-    assert node.publishes_serialized is serialized
+    node = ros.kinematics_node(description='ur5e', frame_prefix=prefix,
+                               publish_serialized=serialized, compute_path=compute_path)
+    assert node.publishes_serialized is serialized and node.compute_path == compute_path
     robot = node.robot
     topics = [t for t in output_topics(robot, WrenchFrame.LINK) if t.frame_id is not None]
     collector = ros.collector([(t.name, MESSAGE_TYPES[t.type]) for t in topics])

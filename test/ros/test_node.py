@@ -37,6 +37,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from support.compute_paths import COMPUTE_PATHS
 import yaml
 
 pytestmark = pytest.mark.ros
@@ -95,11 +96,15 @@ def run_constant_acceleration(ros, node, robot, rate_hz, order=None, wrench_fram
     return collector, expected_outputs(robot, q, qd, qdd, wrench_frame), last, (q, qd)
 
 
+@pytest.mark.parametrize('compute_path', COMPUTE_PATHS)
 @pytest.mark.parametrize(
     ('name', 'rate_hz'), [('angular_3dof', 100.0), ('ur5e', 1000.0), ('spherical_3dof', 1000.0)]
 )
-def test_every_output_matches_pinocchio_under_constant_acceleration(ros, name, rate_hz):
-    node = ros.kinematics_node(description=name)
+def test_every_output_matches_pinocchio_under_constant_acceleration(
+    ros, name, rate_hz, compute_path
+):
+    node = ros.kinematics_node(description=name, compute_path=compute_path)
+    assert node.compute_path == compute_path
     robot = node.robot
     collector, expected, last, (q, qd) = run_constant_acceleration(ros, node, robot, rate_hz)
     assert_outputs_match(collector, robot, expected, last, TOLERANCE)
@@ -187,8 +192,10 @@ def test_bytes_the_fast_reader_refuses_go_to_rclpy_and_garbage_is_a_counted_reje
     assert node.stream_stats().rejected['undecodable'] == node.stream_stats().received == 1
 
 
-def test_joints_are_matched_by_name_in_any_order_and_extra_joints_ignored(ros):
-    node = ros.kinematics_node(description='ur5e')
+@pytest.mark.parametrize('compute_path', COMPUTE_PATHS)
+def test_joints_are_matched_by_name_in_any_order_and_extra_joints_ignored(ros, compute_path):
+    node = ros.kinematics_node(description='ur5e', compute_path=compute_path)
+    assert node.compute_path == compute_path
     robot = node.robot
     # The order a UR driver publishes in, plus gripper joints the node does not know.
     order = [
@@ -205,8 +212,12 @@ def test_joints_are_matched_by_name_in_any_order_and_extra_joints_ignored(ros):
     assert_outputs_match(collector, robot, expected, last, TOLERANCE)
 
 
-def test_wrench_frame_base_gives_reactions_in_base_axes_with_base_frame_id(ros):
-    node = ros.kinematics_node(description='angular_3dof', wrench_frame='base')
+@pytest.mark.parametrize('compute_path', COMPUTE_PATHS)
+def test_wrench_frame_base_gives_reactions_in_base_axes_with_base_frame_id(ros, compute_path):
+    node = ros.kinematics_node(
+        description='angular_3dof', wrench_frame='base', compute_path=compute_path
+    )
+    assert node.compute_path == compute_path
     robot = node.robot
     collector, expected, last, _ = run_constant_acceleration(
         ros, node, robot, 100.0, wrench_frame='base'

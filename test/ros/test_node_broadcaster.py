@@ -143,10 +143,14 @@ def test_messages_are_shaped_as_the_broadcaster_publishes_them():
 
 @pytest.mark.parametrize('hardware', [UR_E_SERIES, MOCK_COMPONENTS, POSITION_ONLY, MIXED],
                          ids=lambda h: h.name)
-@pytest.mark.parametrize('rate_hz', [500.0, 1000.0], ids=['500Hz', '1kHz'])
+@pytest.mark.parametrize(('rate_hz', 'compute_path'),
+                         [(500.0, 'compiled'), (1000.0, 'compiled'), (1000.0, 'numpy')],
+                         ids=['500Hz', '1kHz', '1kHz-numpy'])
 def test_broadcaster_stream_matches_pinocchio_and_names_the_estimated_velocities(
-        ros, rate_hz, hardware):
-    node = ros.kinematics_node(description=ROBOT, diagnostics_period=0.1)
+        ros, rate_hz, compute_path, hardware):
+    node = ros.kinematics_node(description=ROBOT, diagnostics_period=0.1,
+                               compute_path=compute_path)
+    assert node.compute_path == compute_path
     robot = node.robot
     assert robot.joint_names == ARM
     collector = output_collector(ros, robot)
@@ -176,15 +180,18 @@ def test_broadcaster_stream_matches_pinocchio_and_names_the_estimated_velocities
     assert (status['level'], status['message']) == (b'\x00', 'publishing')
 
 
-@pytest.mark.parametrize('rate_hz', [500.0, 1000.0], ids=['500Hz', '1kHz'])
-def test_broken_arm_values_reject_the_message_and_the_stream_goes_on(ros, rate_hz):
+@pytest.mark.parametrize(('rate_hz', 'compute_path'),
+                         [(500.0, 'compiled'), (1000.0, 'compiled'), (1000.0, 'numpy')],
+                         ids=['500Hz', '1kHz', '1kHz-numpy'])
+def test_broken_arm_values_reject_the_message_and_the_stream_goes_on(ros, rate_hz, compute_path):
     """
     Check that a broken arm value rejects that message only.
 
     A NaN or inf position of an arm joint, and an infinite velocity or effort (inf is no
     'absent' marker), reject that message only; the gripper's NaN never does.
     """
-    node = ros.kinematics_node(description=ROBOT)
+    node = ros.kinematics_node(description=ROBOT, compute_path=compute_path)
+    assert node.compute_path == compute_path
     robot = node.robot
     collector = output_collector(ros, robot)
     pub = driver(ros)

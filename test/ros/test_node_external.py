@@ -28,6 +28,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from sensor_msgs.msg import JointState
+from support.compute_paths import COMPUTE_PATHS
 from support.reference_pinocchio import build, reference, topic_values
 
 pytestmark = pytest.mark.ros
@@ -130,6 +131,8 @@ class Rig:
         self.ros = ros
         name, self.q0, self.v0, self.a = arm
         self.node = ros.kinematics_node(description=name, wrench_frame='base', **parameters)
+        if 'compute_path' in parameters:
+            assert self.node.compute_path == parameters['compute_path']
         self.robot = self.node.robot
         self.outputs = output_collector(ros, self.robot, 'base')
         self.external = ros.collector(
@@ -194,10 +197,17 @@ def first_stamp(messages) -> int:
 # --- tool_wrench in the reactions and efforts ------------------------------------------------
 
 
-@pytest.mark.parametrize('frame_kind', ['base', 'link', 'gripper'])
-@pytest.mark.parametrize('convention', ['on_gripper', 'by_gripper'])
-def test_tool_wrench_in_any_frame_gives_pinocchio_rnea_with_fext(ros, frame_kind, convention):
-    rig = Rig(ros, **{'tool_wrench.enabled': True, 'tool_wrench.convention': convention})
+@pytest.mark.parametrize(
+    ('frame_kind', 'convention', 'compute_path'),
+    [(frame, convention, 'compiled') for frame in ('base', 'link', 'gripper')
+     for convention in ('on_gripper', 'by_gripper')]
+    + [('link', 'on_gripper', 'numpy'), ('gripper', 'by_gripper', 'numpy')],
+)
+def test_tool_wrench_in_any_frame_gives_pinocchio_rnea_with_fext(
+    ros, frame_kind, convention, compute_path
+):
+    rig = Rig(ros, **{'tool_wrench.enabled': True, 'tool_wrench.convention': convention,
+                      'compute_path': compute_path})
     robot = rig.robot
     frame = {'base': robot.base_frame, 'link': robot.link_names[2], 'gripper': robot.gripper.name}[
         frame_kind
@@ -318,8 +328,9 @@ def test_frame_prefix_applies_to_the_tool_wrench_frame(ros):
 # --- the external wrench from measured efforts ----------------------------------------------
 
 
-def test_estimate_from_pinocchio_efforts_with_an_external_wrench_matches_it(ros):
-    rig = Rig(ros)
+@pytest.mark.parametrize('compute_path', COMPUTE_PATHS)
+def test_estimate_from_pinocchio_efforts_with_an_external_wrench_matches_it(ros, compute_path):
+    rig = Rig(ros, compute_path=compute_path)
     robot = rig.robot
     motion, messages, last = rig.motion(efforts_wrench=WRENCH)
     count = rig.run(messages)
@@ -352,14 +363,15 @@ def test_estimate_from_pinocchio_efforts_with_an_external_wrench_matches_it(ros)
     assert np.abs(residual.effort).max() > 1.0  # the wrench is clearly visible in the efforts
 
 
-def test_tool_wrench_and_measured_efforts_together(ros):
+@pytest.mark.parametrize('compute_path', COMPUTE_PATHS)
+def test_tool_wrench_and_measured_efforts_together(ros, compute_path):
     """
     A wrist sensor reading the wrench that the efforts also carry.
 
     Joint_efforts (model plus sensor) equal the measured efforts, and the estimate (against the
     model without the sensor) equals the sensor's wrench.
     """
-    rig = Rig(ros, **{'tool_wrench.enabled': True})
+    rig = Rig(ros, **{'tool_wrench.enabled': True, 'compute_path': compute_path})
     robot = rig.robot
     motion, messages, last = rig.motion(efforts_wrench=WRENCH)
     rig.send_wrench(first_stamp(messages) - 1 * MS, robot.gripper.name, WRENCH)
@@ -382,8 +394,11 @@ def test_tool_wrench_and_measured_efforts_together(ros):
     )
 
 
-def test_three_joints_estimate_explains_the_efforts_and_diagnostics_name_the_unseen(ros):
-    rig = Rig(ros, ANGULAR, diagnostics_period=0.2)
+@pytest.mark.parametrize('compute_path', COMPUTE_PATHS)
+def test_three_joints_estimate_explains_the_efforts_and_diagnostics_name_the_unseen(
+    ros, compute_path
+):
+    rig = Rig(ros, ANGULAR, diagnostics_period=0.2, compute_path=compute_path)
     robot = rig.robot
     motion, messages, last = rig.motion(efforts_wrench=WRENCH)
     count = rig.run(messages)

@@ -23,6 +23,7 @@ import pytest
 from rcl_interfaces.srv import SetParametersAtomically
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from support.compute_paths import COMPUTE_PATHS
 from support.reference_pinocchio import build, reference
 import yaml
 
@@ -58,6 +59,8 @@ class Rig:
     def __init__(self, ros, description='angular_3dof', **parameters):
         self.ros = ros
         self.node = ros.kinematics_node(description=description, wrench_frame='base', **parameters)
+        if 'compute_path' in parameters:
+            assert self.node.compute_path == parameters['compute_path']
         self.robot = self.node.robot
         if description != 'angular_3dof':  # the rotated variant really turns the gripper
             assert np.linalg.norm(self.robot.gripper.origin[:3, :3] - np.eye(3)) > 1.0
@@ -99,8 +102,11 @@ def wait_for_outputs_since(ros, node, collector, processed_before):
     return ros.wait_for(complete)
 
 
-def test_reactions_and_efforts_match_pinocchio_with_the_description_payload(ros, description):
-    rig = Rig(ros, description)
+@pytest.mark.parametrize('compute_path', COMPUTE_PATHS)
+def test_reactions_and_efforts_match_pinocchio_with_the_description_payload(
+    ros, description, compute_path
+):
+    rig = Rig(ros, description, compute_path=compute_path)
     q, qd, qdd, last = rig.run()
     assert_outputs_match(
         rig.collector,
@@ -112,8 +118,11 @@ def test_reactions_and_efforts_match_pinocchio_with_the_description_payload(ros,
     )
 
 
-def test_accepted_payload_change_adds_m_times_a_minus_g_to_every_upstream_force(ros):
-    rig = Rig(ros, **POINT_PAYLOAD)
+@pytest.mark.parametrize('compute_path', COMPUTE_PATHS)
+def test_accepted_payload_change_adds_m_times_a_minus_g_to_every_upstream_force(
+    ros, compute_path
+):
+    rig = Rig(ros, compute_path=compute_path, **POINT_PAYLOAD)
     rig.run()
     before = rig.forces()
     result = rig.node.set_parameters([Parameter('payload.mass', value=NEW_MASS)])[0]
@@ -137,14 +146,17 @@ def test_accepted_payload_change_adds_m_times_a_minus_g_to_every_upstream_force(
     )
 
 
-def test_payload_change_through_the_atomic_parameter_service_is_used(ros, description):
+@pytest.mark.parametrize('compute_path', COMPUTE_PATHS)
+def test_payload_change_through_the_atomic_parameter_service_is_used(
+    ros, description, compute_path
+):
     """
     A new inertia must be set in one atomic request.
 
     Term by term, the intermediate tensors (here ixx = 0.002 with iyy = izz = 0) are unphysical and
     each step would be refused.
     """
-    rig = Rig(ros, description, **POINT_PAYLOAD)
+    rig = Rig(ros, description, compute_path=compute_path, **POINT_PAYLOAD)
     client = ros.node('param_client').create_client(
         SetParametersAtomically, f'{rig.node.get_fully_qualified_name()}/set_parameters_atomically'
     )
@@ -224,9 +236,10 @@ def test_unphysical_payload_is_refused_with_a_reason_and_the_old_payload_kept(
     )
 
 
-def test_statics_base_force_is_the_total_weight(ros):
+@pytest.mark.parametrize('compute_path', COMPUTE_PATHS)
+def test_statics_base_force_is_the_total_weight(ros, compute_path):
     """At rest the force on the first link by the base is -(total mass) g (closed form)."""
-    rig = Rig(ros)
+    rig = Rig(ros, compute_path=compute_path)
     motion = ConstantAcceleration(Q0, [0.0] * 3, [0.0] * 3)
     messages, _ = motion.messages(list(rig.robot.joint_names), 100.0, SAMPLES)
     rig.ros.feed(rig.node, rig.pub, messages)

@@ -327,8 +327,13 @@ class Rig:
 
 def rig(ros, *drivers: str, description: str = 'angular_3dof', diagnostics: bool = False,
         **parameters: Any) -> Rig:
-    """Start a node, a collector and one driver per name (default one), all matched."""
+    """
+    Start a node, a collector and one driver per name (default one), all matched.
+
+    With ``compute_path`` among the parameters, the node must run that path.
+    """
     node = ros.kinematics_node(description=description, **parameters)
+    assert node.compute_path == parameters.get('compute_path', node.compute_path)
     collector = output_collector(ros, node.robot)
     watched = Diagnostics(ros, node) if diagnostics else None
     publishers = [driver(ros, name) for name in drivers or ('driver',)]
@@ -639,8 +644,12 @@ def test_fuzzed_stream_never_crashes_never_publishes_non_finite_and_counts_each_
 
 # --- 2. merging ----------------------------------------------------------------------------------
 
-def test_two_drivers_merge_by_name_publish_only_when_all_fresh_and_a_stale_one_stops_outputs(ros):
-    wired = rig(ros, 'arm_driver', 'gripper_driver', diagnostics=True, diagnostics_period=0.1)
+@pytest.mark.parametrize('compute_path', COMPUTE_PATHS)
+def test_two_drivers_merge_by_name_publish_only_when_all_fresh_and_a_stale_one_stops_outputs(
+    ros, compute_path
+):
+    wired = rig(ros, 'arm_driver', 'gripper_driver', diagnostics=True, diagnostics_period=0.1,
+                compute_path=compute_path)
     node, robot, collector, diagnostics, (arm, gripper) = (
         wired.node, wired.robot, wired.collector, wired.diagnostics, wired.drivers)
     arm_names, gripper_names = ['phi', 'theta1'], ['theta2']
@@ -749,14 +758,15 @@ def test_two_drivers_merge_by_name_publish_only_when_all_fresh_and_a_stale_one_s
     assert node.stream_stats().resets['stale_joints'] == 1
 
 
-def test_drivers_at_different_rates_keep_the_newest_value_of_each_joint(ros):
+@pytest.mark.parametrize('compute_path', COMPUTE_PATHS)
+def test_drivers_at_different_rates_keep_the_newest_value_of_each_joint(ros, compute_path):
     """
     An arm at 1 kHz and a gripper at 100 Hz on its own clock phase.
 
     Every sample holds each joint's newest value, and every message publishes once the estimator is
     warm.
     """
-    wired = rig(ros, 'arm_driver', 'gripper_driver')
+    wired = rig(ros, 'arm_driver', 'gripper_driver', compute_path=compute_path)
     node, robot, collector = wired.node, wired.robot, wired.collector
     arm, gripper = wired.drivers
     index = {name: i for i, name in enumerate(robot.joint_names)}
@@ -792,10 +802,13 @@ def test_drivers_at_different_rates_keep_the_newest_value_of_each_joint(ros):
 # --- 3. time jumps -------------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize('compute_path', COMPUTE_PATHS)
 @pytest.mark.parametrize(
     'with_velocity', [True, False], ids=['measured_velocity', 'positions_only']
 )
-def test_stamps_jumping_back_and_forth_reset_the_estimator_without_a_spike(ros, with_velocity):
+def test_stamps_jumping_back_and_forth_reset_the_estimator_without_a_spike(
+    ros, with_velocity, compute_path
+):
     """
     Check that time jumps reset the estimator without a spike.
 
@@ -805,7 +818,7 @@ def test_stamps_jumping_back_and_forth_reset_the_estimator_without_a_spike(ros, 
     published value equals Pinocchio on the true motion of its segment: no spike, no mixed
     windows.
     """
-    wired = rig(ros)
+    wired = rig(ros, compute_path=compute_path)
     node, robot, collector, (pub,) = wired.node, wired.robot, wired.collector, wired.drivers
     names = list(robot.joint_names)
     truth = Truth(robot)
@@ -1031,11 +1044,12 @@ def test_replayed_clock_far_from_wall_time_keeps_stamps_diagnoses_in_sim_time_an
 @pytest.mark.parametrize(
     'with_velocity', [True, False], ids=['measured_velocity', 'positions_only']
 )
-@pytest.mark.parametrize('rate_hz', [100.0, 1000.0])
+@pytest.mark.parametrize(('rate_hz', 'compute_path'),
+                         [(100.0, 'compiled'), (1000.0, 'compiled'), (1000.0, 'numpy')])
 def test_jittered_stamps_at_real_rates_give_exact_outputs_under_constant_acceleration(
-    ros, rate_hz, with_velocity
+    ros, rate_hz, with_velocity, compute_path
 ):
-    wired = rig(ros, description='ur5e')
+    wired = rig(ros, description='ur5e', compute_path=compute_path)
     node, robot, collector, (pub,) = wired.node, wired.robot, wired.collector, wired.drivers
     rng = np.random.default_rng(int(rate_hz))
     count = WINDOW + 15
