@@ -155,9 +155,9 @@ def kinematics_parameter_names() -> set[str]:
 
 def test_launch_file_compiles_and_returns_every_argument_and_node_it_makes(tmp_path):
     """
-    ``ros2 launch`` calls ``generate_launch_description()`` with no argument and runs what it returns.
+    Check what ``ros2 launch`` runs: ``generate_launch_description()``, called with no argument.
 
-    A DeclareLaunchArgument or Node made anywhere but in the returned LaunchDescription's list
+    It returns the launch description that is run; a DeclareLaunchArgument or Node made anywhere but in the returned LaunchDescription's list
     would do nothing.
     """
     py_compile.compile(str(LAUNCH_FILE), cfile=str(tmp_path / 'launch.pyc'), doraise=True)

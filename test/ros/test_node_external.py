@@ -267,7 +267,8 @@ def test_stale_unknown_frame_and_non_finite_wrenches_are_not_used_and_counted(ro
     check(messages, last, motion, gripper)
     assert tool.used > 0
 
-    status = wait_for_status(rig, lambda s: 'samples without tool_wrench: stale' in status_values(s))
+    status = wait_for_status(
+        rig, lambda s: 'samples without tool_wrench: stale' in status_values(s))
     values = status_values(status)
     assert values['tool_wrench refused: unknown_frame'] == '1'
     assert int(values['samples without tool_wrench: stale']) > 0

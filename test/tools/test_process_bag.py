@@ -453,7 +453,7 @@ def independent_messages(robot, outputs, q, qd, k: int, stamp: int, wrench_frame
 
 
 def pinocchio_values(message) -> np.ndarray:
-    """The floats of a rosbags output message, in a fixed order (to hold them to Pinocchio)."""
+    """Return the floats of a rosbags output message, in a fixed order (to hold to Pinocchio)."""
     body = getattr(message, 'twist', None) or getattr(message, 'accel', None) or message
     body = getattr(message, 'wrench', None) or body
     if hasattr(body, 'effort'):
