@@ -2,6 +2,8 @@
 Live benchmark: the node as its own process, fed by a separate publisher process.
 
     .venv/bin/python bench/bench_live.py [--quick] [--json results.json] [--profile-dir DIR]
+    .venv/bin/python bench/bench_live.py --window 10 --repeat 3 \
+        --only node/default/default relay/events/default node/single/default
 
 Three processes per run: the *target* (``python -m manip_kinematics.ros.node``, or the null relay
 ``bench/null_relay.py``, or either spun by another executor), the *driver* (this script with
@@ -53,12 +55,13 @@ OBJECT_TARGETS = ('node-objects', 'relay-objects')
 """The same two with ``-p publish_serialized:=false``: message objects, rclpy's usual
 publishing."""
 EXECUTORS = ('single', 'events', 'single-nobatch', 'events-nobatch', 'single-loud', 'events-loud',
-             'single-bare', 'events-bare')
+             'single-bare', 'events-bare', 'default')
 """``single`` / ``events``: the target's main() with ``-p executor:=single|events``, as deployed
 (one incompatible-QoS warning per publisher and subscription). ``*-loud``: with rclpy's default
 QoS event handlers instead (as before the speed work); ``*-bare``: with no event handler at all.
 ``*-nobatch``: the node with ``BACKLOG_BATCH = 1``, one input per callback (the relay
-unchanged)."""
+unchanged). ``default``: no ``executor`` parameter at all, the target's own default (``--only``
+runs)."""
 TOPIC_SETS: dict[str, dict[str, bool]] = {
     'default': {'publish_unstamped': True, 'publish_local': True, 'publish_stamped': True,
                 'publish_reactions': True, 'publish_efforts': True},
@@ -299,7 +302,8 @@ def _target_command(target: str, executor: str, topic_set: str, profile: str | N
         ros_args += ['-p', 'publish_serialized:=false']
     if target == 'node-numpy':  # the numpy core instead of the compiled kernel (--only runs)
         ros_args += ['-p', 'compute_path:=numpy']
-    ros_args += ['-p', f"executor:={executor.split('-', 1)[0]}"]
+    if executor != 'default':
+        ros_args += ['-p', f"executor:={executor.split('-', 1)[0]}"]
     if '-' not in executor and not profile:
         entry = (
             ['-m', 'manip_kinematics.ros.node'] if target.startswith('node')
@@ -376,9 +380,33 @@ def sustained(run: Run) -> bool:
             and r['drops'] <= SUSTAINED_DROP_FRACTION * r['published'])
 
 
+def _repeat_summary(runs: list[Run], specs: list[str]) -> str:
+    """Per configuration of ``--only`` run several times: drops, every p99 and their median."""
+    lines = ['\n## per configuration, over the repeats\n',
+             '| configuration | runs | drops (sum) | p99 of each run (ms) | median p99 (ms) | '
+             'runs with p99 <= %.0f ms and 0 drops |' % LIVE_TARGETS['p99_ms'],
+             '|---|---|---|---|---|---|']
+    for spec in specs:
+        target, executor, topics = spec.split('/')
+        results = [r.result for r in runs if (r.target, r.executor, r.topics)
+                   == (target, executor, topics) and 'error' not in r.result]
+        if not results:
+            lines.append(f'| {spec} | 0 | | | | |')
+            continue
+        p99 = sorted(r['p99_ms'] for r in results)
+        met = sum(1 for r in results
+                  if r['drops'] == 0 and r['p99_ms'] <= float(LIVE_TARGETS['p99_ms']))
+        lines.append(f"| {spec} | {len(results)} | {sum(r['drops'] for r in results)} | "
+                     + ', '.join(f"{r['p99_ms']:.2f}" for r in results)
+                     + f' | {p99[len(p99) // 2]:.2f} | {met} of {len(results)} |')
+    return '\n'.join(lines)
+
+
 def orchestrate(args: argparse.Namespace) -> int:
     env = _ros_environment()
     warmup, duration, drain = (1.0, 2.0, 0.5) if args.quick else (2.0, 6.0, 1.0)
+    if args.window is not None:
+        duration = args.window
     print(f"# live benchmark  {time.strftime('%Y-%m-%d %H:%M %Z')}  robot {ROBOT}, ROS_DOMAIN_ID "
           f"{env['ROS_DOMAIN_ID']}, window {duration:.0f} s after {warmup:.0f} s warm-up")
     print('load average before: %.2f %.2f %.2f' % os.getloadavg())
@@ -387,13 +415,15 @@ def orchestrate(args: argparse.Namespace) -> int:
     runs: list[Run] = []
     if args.only:
         print('\n## 1 kHz, selected configurations\n\n' + HEADER, flush=True)
-        for spec in args.only:
+        for spec in list(args.only) * args.repeat:
             target, executor, topics = spec.split('/')
             run = run_one(
                 Run(target, executor, topics, args.rate_hz, 0), warmup, duration, drain, env
             )
             runs.append(run)
             print(_row(run), flush=True)
+        if args.repeat > 1:
+            print(_repeat_summary(runs, args.only))
         print('\nload average after: %.2f %.2f %.2f' % os.getloadavg())
         return 0
     print('\n## 1 kHz\n\n' + HEADER, flush=True)
@@ -484,6 +514,10 @@ def main(argv: list[str] | None = None) -> int:
                         help='run just these 1 kHz configurations, e.g. node/events-loud/default')
     parser.add_argument('--rate-hz', type=int, default=1000,
                         help='with --only: the rate of those runs')
+    parser.add_argument('--window', type=float,
+                        help='measurement window of each run (s); default 6, 2 with --quick')
+    parser.add_argument('--repeat', type=int, default=1,
+                        help='with --only: run the whole list this many times, interleaved')
     parser.add_argument('--profile', help='serve: write a cProfile of the spin to this file')
     parser.add_argument('--rate', type=float, default=1000.0)
     parser.add_argument('--warmup', type=float, default=2.0)

@@ -240,9 +240,10 @@ OUTPUT_SPECS: tuple[ParameterSpec, ...] = (
     ),
     ParameterSpec(
         'executor',
-        'single',
-        'Executor main() spins the node with: single (SingleThreadedExecutor) or events '
-        '(rclpy.experimental.EventsExecutor, driven by spin_once; about half the CPU per input).',
+        'events',
+        'Executor main() spins the node with: events (rclpy.experimental.EventsExecutor, driven '
+        'by spin_once; a third of the CPU per input, p99 within 2 ms at 1 kHz) or single '
+        '(SingleThreadedExecutor, which rebuilds its wait set on every spin).',
         choices=EXECUTOR_CHOICES,
     ),
     ParameterSpec(

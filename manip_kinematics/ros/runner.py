@@ -6,11 +6,17 @@ The Jazzy ``main()`` of the package's executables: init, build the node, spin, c
 signal handler shuts the context down; :func:`spin_until_shutdown`), and the clean-up in
 ``finally`` (Jazzy has no ``with rclpy.init()``). A bad configuration is one message and exit
 status :data:`EXIT_BAD_CONFIGURATION`, never a traceback.
+
+Before spinning, the objects of the start-up (about 40 000 for the ur5e node: rclpy, the model,
+the message layouts) are moved out of the garbage collector's reach (:func:`freeze_start_up`):
+a full collection over them took about 20 ms, a stall ten times the 2 ms latency bound at 1 kHz
+(docs/benchmarks.md, "Live latency on the default executor").
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+import gc
 import sys
 from typing import Any
 
@@ -54,6 +60,17 @@ def spin_until_shutdown(executor: Executor, context: Any = None) -> None:
             raise
 
 
+def freeze_start_up() -> None:
+    """
+    Collect once, then keep every object alive now out of later collections (``gc.freeze``).
+
+    What start-up built lives as long as the process; the collector's full passes then scan only
+    what the spin creates since, so none of them stalls the callbacks for the whole heap.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def run_node(
     build: Callable[[], Node],
     args: Sequence[str] | None,
@@ -79,6 +96,7 @@ def run_node(
         node = build()
         executor = make_executor(str(getattr(node, 'executor_name', 'single')))
         executor.add_node(node)
+        freeze_start_up()
         spin_until_shutdown(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -13,9 +13,12 @@ import signal
 import subprocess
 import sys
 import time
+from types import SimpleNamespace
 
 from conftest import RosHarness, run_node_process
 from manip_kinematics.model.description import load_description
+from manip_kinematics.ros import runner
+from manip_kinematics.ros.runner import make_executor
 from manip_kinematics.stream.joint_stream import StreamConfig
 import numpy as np
 import pytest
@@ -102,6 +105,36 @@ def test_node_executor_publishes_and_exits_cleanly_on_signal(ros, executor, sign
         if process.poll() is None:
             process.kill()
             process.communicate()
+
+
+def test_the_default_executor_is_the_events_executor(ros):
+    """The executor that held p99 within 2 ms at 1 kHz (docs/benchmarks.md); single did not."""
+    assert ros.kinematics_node(description=ROBOT).executor_name == 'events'
+    executor = make_executor('events', context=ros.context)
+    try:
+        assert type(executor).__name__ == 'EventsExecutor'  # rclpy.experimental's, C++ bound
+    finally:
+        executor.shutdown()
+
+
+def test_run_node_freezes_the_start_up_objects_before_it_spins(monkeypatch):
+    """A full collection over the start-up heap is a stall of ~20 ms: it happens before spinning."""
+    from rclpy.node import Node
+
+    calls = []
+    monkeypatch.setattr(runner, 'gc', SimpleNamespace(collect=lambda: calls.append('collect'),
+                                                      freeze=lambda: calls.append('freeze')))
+    monkeypatch.setattr(runner, 'spin_until_shutdown',
+                        lambda executor, context=None: calls.append('spin'))
+    built = []
+
+    def build():
+        built.append(Node('freeze_probe'))
+        calls.append('built')
+        return built[-1]
+
+    assert runner.run_node(build, [], 'freeze_probe') == EXIT_OK
+    assert calls == ['built', 'collect', 'freeze', 'spin']
 
 
 def test_node_rejects_unknown_executor():
