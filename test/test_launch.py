@@ -157,8 +157,8 @@ def test_launch_file_compiles_and_returns_every_argument_and_node_it_makes(tmp_p
     """
     Check what ``ros2 launch`` runs: ``generate_launch_description()``, called with no argument.
 
-    It returns the launch description that is run; a DeclareLaunchArgument or Node made anywhere but in the returned LaunchDescription's list
-    would do nothing.
+    It returns the launch description that is run; a DeclareLaunchArgument or Node made
+    anywhere but in the returned LaunchDescription's list would do nothing.
     """
     py_compile.compile(str(LAUNCH_FILE), cfile=str(tmp_path / 'launch.pyc'), doraise=True)
     module = tree()

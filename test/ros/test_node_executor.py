@@ -118,7 +118,7 @@ def test_the_default_executor_is_the_events_executor(ros):
 
 
 def test_run_node_freezes_the_start_up_objects_before_it_spins(monkeypatch):
-    """A full collection over the start-up heap is a stall of ~20 ms: it happens before spinning."""
+    """A full collection over the start-up heap stalls for ~20 ms: it happens before spinning."""
     from rclpy.node import Node
 
     calls = []
