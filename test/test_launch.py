@@ -21,6 +21,7 @@ from collections.abc import Iterator
 import importlib.util
 import math
 from pathlib import Path
+import py_compile
 import sys
 import types
 from typing import Any
@@ -90,6 +91,7 @@ class JazzyLaunch:
     def __init__(self, share: Path) -> None:
         self.share = share
         self.used: set[str] = set()  # every LaunchConfiguration's name
+        self.made: list[Any] = []  # every DeclareLaunchArgument and Node, as made
         jazzy = self
 
         class LaunchConfiguration:
@@ -167,6 +169,7 @@ class JazzyLaunch:
                          description: str | None = None, choices: list[str] | None = None
                          ) -> None:
                 self.name, self.default_value, self.choices = name, default_value, choices
+                jazzy.made.append(self)
 
         class Node:
 
@@ -179,6 +182,7 @@ class JazzyLaunch:
                 self.executable, self.package, self.name = executable, package, name
                 self.namespace, self.parameters = namespace, parameters or []
                 self.arguments, self.condition = arguments or [], condition
+                jazzy.made.append(self)
 
         class LaunchDescription:
 
@@ -222,6 +226,7 @@ class Built:
 
     def __init__(self, jazzy: JazzyLaunch, description: Any, arguments: dict[str, str]) -> None:
         self.jazzy = jazzy
+        self.entities = list(description.entities)
         self.declared = {e.name: e for e in description.entities
                          if type(e).__name__ == 'DeclareLaunchArgument'}
         unknown = set(arguments) - set(self.declared)
@@ -306,6 +311,23 @@ def start_node(ros: Any, launched: Built) -> KinematicsNode:
     return ros.add(KinematicsNode(
         context=ros.context, namespace=ros.namespace, cli_args=cli,
         parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]))
+
+
+def test_launch_file_compiles_and_returns_every_argument_and_node_it_makes(build, tmp_path):
+    """
+    Check what ``ros2 launch`` runs: ``generate_launch_description()``, called with no argument.
+
+    It returns the launch description that is run; a DeclareLaunchArgument or Node made
+    anywhere but in the returned LaunchDescription's list would do nothing.
+    """
+    py_compile.compile(str(LAUNCH_FILE), cfile=str(tmp_path / 'launch.pyc'), doraise=True)
+    built = build()
+    made = built.jazzy.made
+    assert any(isinstance(m, built.jazzy.Node) for m in made), 'no Node made'
+    assert len(made) > len(built.nodes), 'no DeclareLaunchArgument made'
+    missing = [m for m in made if not any(m is e for e in built.entities)]
+    assert missing == [], 'made but not returned'
+    assert len(built.entities) == len(made)
 
 
 # --- the description itself -------------------------------------------------------------------

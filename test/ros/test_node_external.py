@@ -21,6 +21,7 @@ from conftest import (
     stamp_ns,
     vector,
     wait_for_outputs,
+    WAIT_TIMEOUT_S,
 )
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
@@ -31,6 +32,7 @@ import pinocchio as pin
 import pytest
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
+from support.compute_paths import COMPUTE_PATHS
 from support.external_pinocchio import pin_efforts, pin_expected, pin_fext, WRENCH
 from support.hostile_cdr import hand_wrench_stamped
 from support.reference_pinocchio import build
@@ -83,6 +85,8 @@ class Rig:
         self.ros = ros
         name, self.q0, self.v0, self.a = arm
         self.node = ros.kinematics_node(description=name, wrench_frame='base', **parameters)
+        if 'compute_path' in parameters:
+            assert self.node.compute_path == parameters['compute_path']
         self.robot = self.node.robot
         self.outputs = output_collector(ros, self.robot, 'base')
         self.external = ros.collector(
@@ -150,10 +154,17 @@ def first_stamp(messages) -> int:
 # --- tool_wrench in the reactions and efforts ------------------------------------------------
 
 
-@pytest.mark.parametrize('frame_kind', ['base', 'link', 'gripper'])
-@pytest.mark.parametrize('convention', ['on_gripper', 'by_gripper'])
-def test_tool_wrench_in_any_frame_gives_pinocchio_rnea_with_fext(ros, frame_kind, convention):
-    rig = Rig(ros, **{'tool_wrench.enabled': True, 'tool_wrench.convention': convention})
+@pytest.mark.parametrize(
+    ('frame_kind', 'convention', 'compute_path'),
+    [(frame, convention, 'compiled') for frame in ('base', 'link', 'gripper')
+     for convention in ('on_gripper', 'by_gripper')]
+    + [('link', 'on_gripper', 'numpy'), ('gripper', 'by_gripper', 'numpy')],
+)
+def test_tool_wrench_in_any_frame_gives_pinocchio_rnea_with_fext(
+    ros, frame_kind, convention, compute_path
+):
+    rig = Rig(ros, **{'tool_wrench.enabled': True, 'tool_wrench.convention': convention,
+                      'compute_path': compute_path})
     robot = rig.robot
     frame = {'base': robot.base_frame, 'link': robot.link_names[2], 'gripper': robot.gripper.name}[
         frame_kind
@@ -213,8 +224,9 @@ def test_stale_unknown_frame_and_non_finite_wrenches_are_not_used_and_counted(ro
     check(messages, last, motion, gripper)
     assert tool.used > 0
 
-    status = wait_for_status(rig)
-    values = {kv.key: kv.value for kv in status.values}
+    status = wait_for_status(
+        rig, lambda s: 'samples without tool_wrench: stale' in status_values(s))
+    values = status_values(status)
     assert values['tool_wrench refused: unknown_frame'] == '1'
     assert int(values['samples without tool_wrench: stale']) > 0
 
@@ -248,10 +260,24 @@ def test_wrenches_an_hour_ahead_lock_nothing_out_and_the_choice_is_process_bags(
     assert tool.received == 2 * timeline.FLOOD + 4
 
 
-def wait_for_status(rig) -> DiagnosticStatus:
+def status_values(status: DiagnosticStatus) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
+
+
+def wait_for_status(rig, condition=lambda status: True) -> DiagnosticStatus:
+    """
+    Return the first status received from now on for which ``condition`` holds.
+
+    Bounded by WAIT_TIMEOUT_S, however many periods pass on a loaded machine meanwhile (a
+    status published before the event being waited for may still be on its way).
+    """
     before = len(rig.statuses)
-    assert rig.ros.wait_for(lambda: len(rig.statuses) > before, timeout=5.0)
-    return rig.statuses[-1]
+
+    def found() -> list[DiagnosticStatus]:
+        return [s for s in rig.statuses[before:] if condition(s)]
+
+    assert rig.ros.wait_for(lambda: bool(found()), WAIT_TIMEOUT_S), rig.statuses[-1:]
+    return found()[0]
 
 
 def test_unknown_frame_status_is_a_warning_that_names_the_frame(ros):
@@ -259,7 +285,8 @@ def test_unknown_frame_status_is_a_warning_that_names_the_frame(ros):
     wait_for_status(rig)  # a period before the refusal
     motion, messages, _ = rig.motion()
     rig.send_wrench(first_stamp(messages), 'sensor_link', WRENCH)
-    status = wait_for_status(rig)
+    status = wait_for_status(
+        rig, lambda s: status_values(s).get('tool_wrench refused: unknown_frame') == '1')
     assert status.level == DiagnosticStatus.WARN
     assert 'sensor_link' in status.message and 'unknown_frame' in status.message
 
@@ -303,8 +330,9 @@ def test_frame_prefix_applies_to_the_tool_wrench_frame(ros):
 # --- the external wrench from measured efforts ----------------------------------------------
 
 
-def test_estimate_from_pinocchio_efforts_with_an_external_wrench_matches_it(ros):
-    rig = Rig(ros)
+@pytest.mark.parametrize('compute_path', COMPUTE_PATHS)
+def test_estimate_from_pinocchio_efforts_with_an_external_wrench_matches_it(ros, compute_path):
+    rig = Rig(ros, compute_path=compute_path)
     robot = rig.robot
     motion, messages, last = rig.motion(efforts_wrench=WRENCH)
     count = rig.run(messages)
@@ -337,14 +365,15 @@ def test_estimate_from_pinocchio_efforts_with_an_external_wrench_matches_it(ros)
     assert np.abs(residual.effort).max() > 1.0  # the wrench is clearly visible in the efforts
 
 
-def test_tool_wrench_and_measured_efforts_together(ros):
+@pytest.mark.parametrize('compute_path', COMPUTE_PATHS)
+def test_tool_wrench_and_measured_efforts_together(ros, compute_path):
     """
     A wrist sensor reading the wrench that the efforts also carry.
 
     Joint_efforts (model plus sensor) equal the measured efforts, and the estimate (against the
     model without the sensor) equals the sensor's wrench.
     """
-    rig = Rig(ros, **{'tool_wrench.enabled': True})
+    rig = Rig(ros, **{'tool_wrench.enabled': True, 'compute_path': compute_path})
     robot = rig.robot
     motion, messages, last = rig.motion(efforts_wrench=WRENCH)
     rig.send_wrench(first_stamp(messages) - 1 * MS, robot.gripper.name, WRENCH)
@@ -374,8 +403,11 @@ def test_both_diagnostics_statuses_are_named_node_colon_task(ros):
     assert rig.status_names[-1] == [f'{node}: joint_states', f'{node}: external loads']
 
 
-def test_three_joints_estimate_explains_the_efforts_and_diagnostics_name_the_unseen(ros):
-    rig = Rig(ros, ANGULAR, diagnostics_period=0.2)
+@pytest.mark.parametrize('compute_path', COMPUTE_PATHS)
+def test_three_joints_estimate_explains_the_efforts_and_diagnostics_name_the_unseen(
+    ros, compute_path
+):
+    rig = Rig(ros, ANGULAR, diagnostics_period=0.2, compute_path=compute_path)
     robot = rig.robot
     motion, messages, last = rig.motion(efforts_wrench=WRENCH)
     count = rig.run(messages)
@@ -389,8 +421,8 @@ def test_three_joints_estimate_explains_the_efforts_and_diagnostics_name_the_uns
         jacobian.T @ got, jacobian.T @ WRENCH, rtol=0, atol=ESTIMATE_TOLERANCE
     )
     assert np.abs(got - WRENCH).max() > 1.0  # the unseen part of WRENCH is not recovered
-    status = wait_for_status(rig)
-    values = {kv.key: kv.value for kv in status.values}
+    status = wait_for_status(rig, lambda s: 'unobservable directions' in status_values(s))
+    values = status_values(status)
     assert values['unobservable directions'].startswith('3 of 6')
     assert float(values['fit condition (last)']) >= 1.0
 
