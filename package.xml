@@ -32,6 +32,9 @@
        PIP_BREAK_SYSTEM_PACKAGES=1 (PEP 668), or pip install rosbags in a venv instead. -->
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- Parquet output and process_fleet (pip extra "fleet"): pyarrow and dask[distributed] have
+       no rosdep key (rosdep/python.yaml, base.yaml of ros/rosdistro at 8468e88 name neither),
+       so they are not declared here; the tools say how to pip install them when missing. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>pinocchio</test_depend>

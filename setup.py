@@ -19,7 +19,12 @@ setup(
         ('share/' + package_name + '/urdf', glob('urdf/*.urdf')),
     ],
     install_requires=['setuptools'],
-    extras_require={'offline': ['rosbags', 'matplotlib']},
+    # offline: the bag tools; fleet: Parquet output and process_fleet on a Dask cluster (the live
+    # node needs neither; the tools import them through tools.common.require).
+    extras_require={
+        'offline': ['rosbags', 'matplotlib'],
+        'fleet': ['rosbags', 'matplotlib', 'pyarrow', 'dask[distributed]'],
+    },
     # The compiled per-sample kernel (manip_kinematics/compiled/kernel.py): optional, so a machine
     # without a C compiler or Python headers still builds the package, which then runs the numpy
     # path.
@@ -38,6 +43,7 @@ setup(
             'kinematics_node = manip_kinematics.ros.node:main',
             'joint_state_demo = manip_kinematics.ros.demo:main',
             'process_bag = manip_kinematics.tools.process_bag:main',
+            'process_fleet = manip_kinematics.tools.process_fleet:main',
             'trajectory_loads = manip_kinematics.tools.trajectory_loads:main',
             'record_outputs = manip_kinematics.tools.record:main',
             'urdf_to_yaml = manip_kinematics.tools.urdf_to_yaml:main',

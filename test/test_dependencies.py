@@ -64,6 +64,14 @@ IMPORT_KEYS.update({
 })
 
 
+#: Optional packages that have no rosdep key (ros/rosdistro, same commit: neither
+#: rosdep/python.yaml nor rosdep/base.yaml names pyarrow, dask or distributed; dask.distributed
+#: is imported as ``dask``), with the pip extra that installs them. package.xml says so in a comment; the package imports them only through
+#: ``tools.common.require``, which names the pip route (checked below), so the node never needs
+#: them.
+NO_ROSDEP_KEY = {'pyarrow': 'fleet', 'dask': 'fleet'}
+
+
 def local_modules() -> set[str]:
     test_helpers = {p.stem for p in (REPO / 'test').rglob('*.py')}
     return {'manip_kinematics', '__future__', 'support'} | test_helpers
@@ -103,6 +111,8 @@ def declared(kinds: tuple[str, ...]) -> set[str]:
 def undeclared(imports: dict[str, list[str]], keys: set[str]) -> list[str]:
     problems = []
     for name, files in sorted(imports.items()):
+        if name in NO_ROSDEP_KEY:
+            continue
         if name not in IMPORT_KEYS:
             problems.append(f'{name} (imported by {files[0]}): no rosdep key in IMPORT_KEYS of '
                             f'{Path(__file__).name}')
@@ -165,3 +175,28 @@ def test_a_missing_offline_package_names_the_rosdep_apt_and_pip_routes(
         assert route in message, message
     key = next(r for r in routes if r.startswith('python3-'))
     assert key == IMPORT_KEYS[module.split('.')[0]]  # the message names the declared key
+
+
+def test_packages_without_a_rosdep_key_are_imported_only_through_require():
+    statements = []
+    for path in sorted((REPO / 'manip_kinematics').rglob('*.py')):
+        for node in ast.walk(ast.parse(path.read_text(encoding='utf-8'))):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            statements += [f'{path.relative_to(REPO)}: {name}' for name in names
+                           if name.split('.')[0] in NO_ROSDEP_KEY]
+    assert statements == []
+
+
+@pytest.mark.parametrize('module', ['pyarrow.parquet', 'dask.distributed'])
+def test_a_missing_fleet_package_names_the_pip_route_and_the_extra(monkeypatch, module):
+    from manip_kinematics.tools.common import require, ToolError
+
+    for name in (module.split('.')[0], module):
+        monkeypatch.setitem(sys.modules, name, None)
+    route = r"rosdep has no key.*pip install.*'manip_kinematics\[fleet\]'"
+    with pytest.raises(ToolError, match=route):
+        require(module, 'fleet')

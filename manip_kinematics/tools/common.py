@@ -4,7 +4,7 @@ What every offline tool shares.
 The error class a tool stops with (:class:`ToolError`), the staged output directory (nothing
 half-written is left behind as if complete), the progress bar, the install routes of the
 optional packages (``rosbags``, ``matplotlib``: package.xml declares them; with pip the
-``offline`` extra) and the ``main`` wrapper that turns an error into one message and exit
+``offline`` extra; ``pyarrow``, ``dask.distributed``: no rosdep key exists, the ``fleet`` extra) and the ``main`` wrapper that turns an error into one message and exit
 code 2.
 """
 
@@ -54,6 +54,10 @@ INSTALL_ROUTES = {
                'pip install rosbags in a venv made with --system-site-packages',
     'matplotlib': 'in a ROS workspace: rosdep install --from-paths src --ignore-src '
                   '(key python3-matplotlib), or sudo apt install python3-matplotlib',
+    'pyarrow': 'rosdep has no key and Ubuntu no package for it: pip install pyarrow (on a ROS '
+               'install in a venv made with --system-site-packages)',
+    'dask': 'rosdep has no key for it: pip install "dask[distributed]" (on a ROS install in a '
+            'venv made with --system-site-packages)',
 }
 
 
