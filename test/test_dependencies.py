@@ -66,9 +66,9 @@ IMPORT_KEYS.update({
 
 #: Optional packages that have no rosdep key (ros/rosdistro, same commit: neither
 #: rosdep/python.yaml nor rosdep/base.yaml names pyarrow, dask or distributed; dask.distributed
-#: is imported as ``dask``), with the pip extra that installs them. package.xml says so in a comment; the package imports them only through
-#: ``tools.common.require``, which names the pip route (checked below), so the node never needs
-#: them.
+#: is imported as ``dask``), with the pip extra that installs them. package.xml says so in a
+#: comment; the package imports them only through ``tools.common.require``, which names the pip
+#: route (checked below), so the node never needs them.
 NO_ROSDEP_KEY = {'pyarrow': 'fleet', 'dask': 'fleet'}
 
 
@@ -189,6 +189,7 @@ def test_packages_without_a_rosdep_key_are_imported_only_through_require():
             statements += [f'{path.relative_to(REPO)}: {name}' for name in names
                            if name.split('.')[0] in NO_ROSDEP_KEY]
     assert statements == []
+    assert set(NO_ROSDEP_KEY) <= set(third_party_imports(RUN_TIME_SOURCES))  # through require
 
 
 @pytest.mark.parametrize('module', ['pyarrow.parquet', 'dask.distributed'])

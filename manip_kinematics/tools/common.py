@@ -4,8 +4,8 @@ What every offline tool shares.
 The error class a tool stops with (:class:`ToolError`), the staged output directory (nothing
 half-written is left behind as if complete), the progress bar, the install routes of the
 optional packages (``rosbags``, ``matplotlib``: package.xml declares them; with pip the
-``offline`` extra; ``pyarrow``, ``dask.distributed``: no rosdep key exists, the ``fleet`` extra) and the ``main`` wrapper that turns an error into one message and exit
-code 2.
+``offline`` extra; ``pyarrow``, ``dask.distributed``: no rosdep key exists, the ``fleet``
+extra) and the ``main`` wrapper that turns an error into one message and exit code 2.
 """
 
 from __future__ import annotations

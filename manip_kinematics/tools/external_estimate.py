@@ -112,15 +112,20 @@ class EstimateWriter:
     ``gripper/external_wrench`` and ``joint_efforts_residual`` into an open outputs bag.
 
     The topics are added at the first estimate, under ``namespace``; counts for the summary.
+    With ``bag`` ``None`` nothing is written: :attr:`last` holds each chunk's estimates (the
+    Parquet file's columns).
     """
 
     def __init__(
-        self, bag: RawBagWriter, robot: Robot, namespace: str = '/', frame_prefix: str = ''
+        self, bag: RawBagWriter | None, robot: Robot, namespace: str = '/', frame_prefix: str = ''
     ) -> None:
         self.bag, self.robot = bag, robot
         self.topics = external_topics(robot, frame_prefix)
         self.plan = FillPlan([r for r in TABLE if r.estimate], self.topics, robot.dof)
-        self._buffer = bag_buffer(bag.store, self.plan, robot.joint_names)
+        self._buffer = (bag_buffer(bag.store, self.plan, robot.joint_names)
+                        if bag is not None else None)
+        #: The last chunk's estimates ``(rows, wrench (k, 6), residual (k, n))``, or ``None``.
+        self.last: tuple[IntArray, FloatArray, FloatArray] | None = None
         self._connections: list[Any] = []
         self.namespace = namespace
         self.estimates = 0
@@ -145,6 +150,7 @@ class EstimateWriter:
 
         ``model``: the outputs without a tool wrench.
         """
+        self.last = None
         self.without_efforts += int((~found).sum())
         rows = np.flatnonzero(found)
         if rows.size == 0:
@@ -162,6 +168,20 @@ class EstimateWriter:
         )
         if rows.size == 0:
             return
+        self.last = (rows, wrench, residual)
+        if self.bag is not None and self._buffer is not None:
+            self._write(rows, wrench, residual, q, qd, time_ns, bag_ns)
+        self.estimates += int(rows.size)
+        self.damped += int((estimate.damping[finite] > 0).sum())
+        self.max_condition = max(self.max_condition, float(np.max(estimate.condition[finite])))
+        self.peak_force = max(self.peak_force, float(np.linalg.norm(wrench[:, :3], axis=1).max()))
+        self.peak_moment = max(
+            self.peak_moment, float(np.linalg.norm(wrench[:, 3:], axis=1).max())
+        )
+
+    def _write(self, rows: IntArray, wrench: FloatArray, residual: FloatArray, q: FloatArray,
+               qd: FloatArray, time_ns: IntArray, bag_ns: IntArray) -> None:
+        assert self.bag is not None and self._buffer is not None
         if not self._connections:
             qos = [qos_profile()]
             self._connections = [
@@ -173,13 +193,6 @@ class EstimateWriter:
             'q': q[rows], 'qd': qd[rows], 'effort_residual': residual})
         encoded = self._buffer.encode(extended[:, self.plan.pick], time_ns[rows])
         self.bag.write_batch(self._connections, encoded, np.asarray(bag_ns, dtype=np.int64)[rows])
-        self.estimates += int(rows.size)
-        self.damped += int((estimate.damping[finite] > 0).sum())
-        self.max_condition = max(self.max_condition, float(np.max(estimate.condition[finite])))
-        self.peak_force = max(self.peak_force, float(np.linalg.norm(wrench[:, :3], axis=1).max()))
-        self.peak_moment = max(
-            self.peak_moment, float(np.linalg.norm(wrench[:, 3:], axis=1).max())
-        )
 
     def notes(self) -> dict[str, Any]:
         return {

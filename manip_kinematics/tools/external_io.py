@@ -301,7 +301,8 @@ class OfflineExternal:
     """
     Everything ``process_bag`` does for the loads from outside the arm, per chunk.
 
-    :meth:`apply` returns the outputs with the tool wrench and writes the estimate.
+    :meth:`apply` returns the outputs with the tool wrench and writes the estimate (into
+    ``bag``; ``None``: only into :attr:`last_estimate`).
     """
 
     def __init__(
@@ -311,7 +312,7 @@ class OfflineExternal:
         robot: Robot,
         description: str,
         options: ToolWrenchOptions | None,
-        bag: RawBagWriter,
+        bag: RawBagWriter | None,
         frame_prefix: str = '',
     ) -> None:
         self.robot, self.options = robot, options
@@ -356,6 +357,16 @@ class OfflineExternal:
         if self.tool is not None:
             return self.tool.apply(model, q, time_ns)
         return constant_tool_wrench(self.robot, model, q, self.options)
+
+    @property
+    def last_estimate(self) -> tuple[IntArray, FloatArray, FloatArray] | None:
+        """Return the last chunk's estimates ``(rows, wrench (k, 6), residual (k, n))`` or None."""
+        return self.writer.last if self.writer is not None else None
+
+    @property
+    def estimates(self) -> bool:
+        """Whether the recording has efforts, so that estimates are made."""
+        return self.writer is not None
 
     def notes(self) -> dict[str, Any]:
         notes: dict[str, Any] = {}

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Iterator, Sequence
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 import sys
@@ -74,6 +75,12 @@ from manip_kinematics.tools.external_io import (
     OfflineExternal,
     ToolWrenchOptions,
 )
+from manip_kinematics.tools.parquet_output import file_metadata, PARQUET_NAME, ParquetOutputWriter
+from manip_kinematics.tools.report.duty import (
+    DEFAULT_LIMIT_FRACTION,
+    DutyTracker,
+    effort_limits_from_urdf,
+)
 from manip_kinematics.tools.report.load_report import (
     CSV_NAME,
     CsvColumns,
@@ -95,6 +102,12 @@ DEFAULT_ORDER = 3
 #: Halo of a central-difference chunk: d2x/dt2 at the ends uses 4 samples (edge_order=2, twice).
 CENTRAL_HALO = 4
 OUTPUT_BAG = 'outputs_bag'
+#: What ``--format`` writes: the Parquet file for analysis, the MCAP bag for replay, or both.
+FORMATS = ('parquet', 'bag', 'both')
+#: Both by default: the bag is what RViz, Foxglove and ``ros2 bag play`` replay after a single
+#: recording (and what this tool wrote before ``--format``), the Parquet file is what analysis
+#: reads. process_fleet, where throughput and size matter, writes Parquet only by default.
+DEFAULT_FORMAT = 'both'
 
 
 @dataclass(frozen=True)
@@ -259,29 +272,44 @@ def process_bag(
     differentiator: Differentiator = Differentiator(),
     chunk: int = DEFAULT_CHUNK,
     plots: bool = True,
-    csv: bool = True,
+    csv: bool = False,
     progress: bool = True,
     force: bool = False,
     limits: StreamConfig = StreamConfig(),
     tool_wrench: ToolWrenchOptions | None = None,
     frame_prefix: str = '',
+    output_format: str = DEFAULT_FORMAT,
+    effort_limits: Path | str | None = None,
+    limit_fraction: float = DEFAULT_LIMIT_FRACTION,
 ) -> Summary:
     """
     Process a JointState bag into ``out_dir`` (module doc); returns the summary.
 
+    ``output_format``: one of :data:`FORMATS` (``outputs_bag/``, ``outputs.parquet`` or both);
+    ``csv``: also write ``loads.csv`` (for spreadsheets);
+    ``effort_limits``: a URDF whose ``<limit effort>`` the drive duty's ``time above`` uses
+    (``limit_fraction`` of it; the YAML descriptions carry no effort limits);
     ``limits``: the magnitude limits a sample must keep (the node's ``limits.max_abs_*``);
     ``tool_wrench``: a constant wrench on the gripper or a bag topic (tools/external_io.py);
     ``frame_prefix``: prepended to every frame id of the output bag (the node's ``frame_prefix``).
     """
     problems = differentiator.problems() + (
         [Problem('chunk', f'must be >= 1, got {chunk}')] if chunk < 1 else [])
+    if not 0 < limit_fraction <= 1:
+        problems.append(Problem('limit_fraction', f'must be in (0, 1], got {limit_fraction:g}'))
+    if output_format not in FORMATS:
+        problems.append(Problem('format', f"must be one of {', '.join(FORMATS)}, "
+                                f'got {output_format!r}'))
     problems += [p for p in limits.problems() if p.path.startswith('max_abs')]
     if problems:
         raise ToolError('; '.join(map(option_problem, problems)))
     robot = load_description(description)
+    limits_found = (effort_limits_from_urdf(effort_limits, robot.joint_names)
+                    if effort_limits is not None else {})
+    duty = DutyTracker(robot, limits_found, limit_fraction)
     workspace = make_workspace(robot)  # the batch path's plan and link bodies, for every chunk
     bag, out_dir = Path(bag), Path(out_dir)
-    inputs = input_paths(bag, description)
+    inputs = input_paths(bag, description, *([effort_limits] if effort_limits else []))
     with (
         JointStateBag(bag, topic, robot.joint_names, description, limits) as source,
         staged_directory(out_dir, force, inputs, 'process_bag') as stage,
@@ -291,10 +319,17 @@ def process_bag(
         csv_file = (stage / CSV_NAME).open('w', encoding='utf-8', newline='') if csv else None
         try:
             report = LoadReport(robot, source.message_count, wrench_frame, csv_file)
-            with OutputBagWriter(stage / OUTPUT_BAG, robot, wrench_frame,
-                                 frame_prefix=frame_prefix) as writer, \
-                    OfflineExternal(bag, source.topic, robot, description, tool_wrench,
-                                    writer.bag, frame_prefix) as external:
+            with ExitStack() as outputs_files:
+                writer = (outputs_files.enter_context(OutputBagWriter(
+                    stage / OUTPUT_BAG, robot, wrench_frame, frame_prefix=frame_prefix))
+                    if output_format != 'parquet' else None)
+                external = outputs_files.enter_context(OfflineExternal(
+                    bag, source.topic, robot, description, tool_wrench,
+                    writer.bag if writer is not None else None, frame_prefix))
+                table = (outputs_files.enter_context(ParquetOutputWriter(
+                    stage / PARQUET_NAME, robot,
+                    file_metadata(robot, description, 'process_bag', wrench_frame.value, str(bag)),
+                    external.estimates)) if output_format != 'bag' else None)
                 for part in differentiate_chunks(source.chunks(chunk), differentiator, first_ns):
                     s = part.samples
                     outputs = compute_outputs(workspace, s.position, part.qd, part.qdd)
@@ -308,7 +343,13 @@ def process_bag(
                     outputs = external.apply(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
                     if external.changes_outputs:
                         series = load_series(outputs, part.t, s.time_ns)
-                    writer.write(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
+                    if writer is not None:
+                        writer.write(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
+                    if table is not None:
+                        table.write(outputs, s.position, part.qd, part.qdd, s.time_ns, s.bag_ns,
+                                    external.last_estimate)
+                    duty.add(part.t, outputs.reactions.effort, part.qd,
+                             outputs.reactions.force_local, outputs.reactions.moment_local)
                     report.add(
                         series,
                         (
@@ -334,6 +375,7 @@ def process_bag(
             'window': differentiator.window if differentiator.method == 'savgol' else '-',
             'order': differentiator.order if differentiator.method == 'savgol' else '-',
             'velocity source': stats.velocity_source,
+            'format': output_format,
             'limits': f'|position| <= {limits.max_abs_position:g}, '
                       f'|velocity| <= {limits.max_abs_velocity:g}',
         }
@@ -346,10 +388,22 @@ def process_bag(
             notes['skipped samples (first ones)'] = list(stats.skipped_at)
         notes.update(external.notes())
         summary = report.summary('process_bag', str(bag), settings, notes)
+        summary.duty = [d.to_dict() for d in duty.result()]
+        summary.duty_limits = _limits_text(robot, effort_limits, limits_found)
         write_summary(summary, stage)
         if plots:
             write_plots(report, summary, stage)
     return summary
+
+
+def _limits_text(robot: Robot, urdf: Path | str | None, found: dict[str, float]) -> str:
+    """Say where the effort limits of the duty come from, and which joints have none."""
+    if urdf is None:
+        return ('none: the description has no effort limits (--effort-limits URDF reads its '
+                '<limit effort>)')
+    missing = [name for name in robot.joint_names if name not in found]
+    text = f'<limit effort> of {urdf}'
+    return text + (f" (none for {', '.join(missing)})" if missing else '')
 
 
 # --- command line -------------------------------------------------------------------------------
@@ -401,8 +455,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="skip samples with a larger |velocity| (the node's limits.max_abs_velocity, "
         f'default {defaults.max_abs_velocity:g})',
     )
+    parser.add_argument('--format', choices=FORMATS, default=DEFAULT_FORMAT,
+                        help=f'{PARQUET_NAME} (one row per sample, for analysis), '
+                             f'{OUTPUT_BAG}/ (MCAP, for replay) or both '
+                             f'(default {DEFAULT_FORMAT})')
+    parser.add_argument('--effort-limits', type=Path, metavar='URDF',
+                        help="a URDF whose joints' <limit effort> the drive duty compares with")
+    parser.add_argument('--limit-fraction', type=float, default=DEFAULT_LIMIT_FRACTION,
+                        help='the drive duty counts the time above this fraction of the effort '
+                             f'limit (default {DEFAULT_LIMIT_FRACTION:g})')
     parser.add_argument('--no-plots', action='store_true', help='do not write PNG plots')
-    parser.add_argument('--no-csv', action='store_true', help='do not write the CSV')
+    parser.add_argument('--csv', action='store_true',
+                        help=f'also write {CSV_NAME} (for spreadsheets; Parquet is smaller and '
+                             'faster)')
+    parser.add_argument('--no-csv', action='store_true',
+                        help='no CSV (the default; kept for existing scripts)')
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
     parser.add_argument('--force', action='store_true', help=FORCE_HELP)
     parser.add_argument(
@@ -445,9 +512,12 @@ def _main(argv: Sequence[str] | None) -> int:
             differentiator=Differentiator(args.differentiator, args.window, args.order),
             chunk=args.chunk,
             plots=not args.no_plots,
-            csv=not args.no_csv,
+            csv=args.csv and not args.no_csv,
             progress=not args.quiet,
             force=args.force,
+            output_format=args.format,
+            effort_limits=args.effort_limits,
+            limit_fraction=args.limit_fraction,
             limits=StreamConfig(
                 max_abs_position=args.max_abs_position, max_abs_velocity=args.max_abs_velocity
             ),

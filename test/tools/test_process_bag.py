@@ -176,7 +176,7 @@ def cubic_motion(count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
 
 
 def run_main(capsys, args: list[str]) -> tuple[int, str]:
-    code = main([str(a) for a in args] + ['--quiet'])
+    code = main([str(a) for a in args] + ['--quiet', '--csv'])
     return code, capsys.readouterr().err
 
 
@@ -239,7 +239,7 @@ def test_static_pendulum_peak_effort_is_the_weight_moment(tmp_path):
 def test_positions_only_are_differentiated_twice(tmp_path):
     stamps, q, qd, qdd = cubic_motion(400)
     bag = write_joint_state_bag(tmp_path / 'in', 'sqlite3', ['phi', 'theta1', 'theta2'], stamps, q)
-    process_bag(bag, tmp_path / 'out', progress=False, plots=False)
+    process_bag(bag, tmp_path / 'out', progress=False, plots=False, csv=True)
     data = np.genfromtxt(tmp_path / 'out' / 'loads.csv', delimiter=',', skip_header=1)
     header = (tmp_path / 'out' / 'loads.csv').read_text().splitlines()[0].split(',')
     assert header[:5] == [
@@ -265,7 +265,7 @@ def test_joint_states_serialized_by_the_middleware_with_end_padding_are_read(tmp
     bag = write_joint_state_bag(tmp_path / 'in', 'mcap', names, stamps, q, qd, serializer='rclpy')
     raw = read_bag(bag)['/joint_states'][0][1]
     assert len(raw) % 8 == 4  # 4-byte encapsulation header, then data padded to 8 bytes (and more)
-    process_bag(bag, tmp_path / 'out', progress=False, plots=False)
+    process_bag(bag, tmp_path / 'out', progress=False, plots=False, csv=True)
     csv = tmp_path / 'out' / 'loads.csv'
     np.testing.assert_array_equal(
         np.loadtxt(csv, delimiter=',', skiprows=1, usecols=1, dtype=np.int64), stamps
@@ -299,7 +299,7 @@ def test_big_endian_messages_are_read_through_rosbags(tmp_path):
             bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE, little_endian=little)),
         )
     writer.close()
-    process_bag(tmp_path / 'in', tmp_path / 'out', progress=False, plots=False)
+    process_bag(tmp_path / 'in', tmp_path / 'out', progress=False, plots=False, csv=True)
     csv = tmp_path / 'out' / 'loads.csv'
     np.testing.assert_array_equal(
         np.loadtxt(csv, delimiter=',', skiprows=1, usecols=1, dtype=np.int64), stamps
@@ -321,7 +321,7 @@ def cubic_run(tmp_path):
         stamps,
         np.column_stack([q[:, 2], q[:, 0], np.zeros(len(q)), q[:, 1]]),
     )
-    process_bag(bag, tmp_path / 'out', progress=False, plots=False)
+    process_bag(bag, tmp_path / 'out', progress=False, plots=False, csv=True)
     return tmp_path / 'out', stamps, q, qd, qdd
 
 
@@ -526,6 +526,7 @@ def test_chunked_processing_equals_unchunked(tmp_path, method, tolerance):
             chunk=chunk,
             progress=False,
             plots=False,
+            csv=True,
         )
         csv = np.genfromtxt(out / 'loads.csv', delimiter=',', skip_header=1)
         raw = [e[1] for e in read_bag(out / OUTPUT_BAG)['/' + contract.ACCEL_STAMPED_TOPIC]]
@@ -705,7 +706,7 @@ def test_report_from_the_output_bag_reproduces_the_peaks(tmp_path):
     bag = write_joint_state_bag(
         tmp_path / 'in', 'mcap', ['phi', 'theta1', 'theta2'], stamps, q, qd
     )
-    first = process_bag(bag, tmp_path / 'out', progress=False, plots=False)
+    first = process_bag(bag, tmp_path / 'out', progress=False, plots=False, csv=True)
     again = report_from_outputs_bag(
         tmp_path / 'out' / OUTPUT_BAG, tmp_path / 'report', progress=False
     )
@@ -859,7 +860,8 @@ def test_live_node_and_process_bag_agree_within_the_estimator_difference(ros, tm
         q[:, None],
         qd[:, None],
     )
-    process_bag(bag, tmp_path / 'out', description=description, progress=False, plots=False)
+    process_bag(bag, tmp_path / 'out', description=description, progress=False, plots=False,
+                csv=True)
     offline = _offline_outputs(tmp_path / 'out' / OUTPUT_BAG)
     dt = 1.0 / rate
     live_error = (
@@ -1176,7 +1178,7 @@ def test_position_only_broadcaster_bag_is_differentiated_not_skipped(tmp_path):
     stamps, q, qd, qdd = cubic_motion(400)
     nan = np.full(q.shape, np.nan)
     bag = write_joint_state_bag(tmp_path / 'in', 'mcap', JOINTS, stamps, q, nan, efforts=nan)
-    summary = process_bag(bag, tmp_path / 'out', progress=False, plots=False)
+    summary = process_bag(bag, tmp_path / 'out', progress=False, plots=False, csv=True)
     assert summary.samples == 400
     notes = json.loads((tmp_path / 'out' / 'summary.json').read_text())
     assert sum(notes['notes']['skipped'].values()) == 0
@@ -1206,7 +1208,7 @@ def test_mixed_broadcaster_bag_uses_measured_velocities_and_positions_joint_by_j
     bag = write_joint_state_bag(tmp_path / 'in', 'mcap', JOINTS, stamps, q, measured,
                                 serializer=serializer, efforts=np.full(q.shape, np.nan))
     out = tmp_path / 'out'
-    process_bag(bag, out, progress=False, plots=False)
+    process_bag(bag, out, progress=False, plots=False, csv=True)
     settings = json.loads((out / 'summary.json').read_text())['settings']
     assert settings['velocity source'] == ('phi: measured; theta1: differentiated positions; '
                                            'theta2: measured')
@@ -1236,7 +1238,7 @@ def test_a_velocity_nan_in_some_messages_takes_the_position_derivative_there(tmp
     measured[:, 0] += 0.01
     measured[100:120, 0] = np.nan
     bag = write_joint_state_bag(tmp_path / 'in', 'sqlite3', JOINTS, stamps, q, measured)
-    process_bag(bag, tmp_path / 'out', progress=False, plots=False, chunk=37)
+    process_bag(bag, tmp_path / 'out', progress=False, plots=False, chunk=37, csv=True)
     got = csv_columns(tmp_path / 'out', 'qd')[:, 0]
     want = qd[:, 0] + 0.01
     want[100:120] = qd[100:120, 0]
@@ -1278,7 +1280,7 @@ def test_skipped_samples_are_those_the_live_node_rejects(tmp_path):
     bag = write_joint_state_bag(
         tmp_path / 'in', 'mcap', JOINTS, stamps, q, velocity, efforts=effort, bag_ns=bag_ns
     )
-    summary = process_bag(bag, tmp_path / 'out', progress=False, plots=False)
+    summary = process_bag(bag, tmp_path / 'out', progress=False, plots=False, csv=True)
     want: dict[str, int] = {}
     for k in range(len(stamps)):
         reason = _node_reason(int(stamps[k]), JOINTS, q[k].tolist(), velocity[k].tolist(),
@@ -1299,7 +1301,7 @@ def test_skip_notes_use_the_live_node_words(tmp_path):
     bag = write_joint_state_bag(
         tmp_path / 'in', 'mcap', JOINTS, stamps, q, velocity, efforts=effort
     )
-    process_bag(bag, tmp_path / 'out', progress=False, plots=False)
+    process_bag(bag, tmp_path / 'out', progress=False, plots=False, csv=True)
     located = json.loads((tmp_path / 'out' / 'summary.json').read_text())['notes'][
         'skipped samples (first ones)']
     assert [w.split(': ', 1)[1] for w in located] == [

@@ -159,7 +159,8 @@ def test_recording_of_the_live_node_feeds_process_bag_and_the_report(ros, tmp_pa
     )
     assert report.samples == processed
     offline = process_bag(
-        bag_dir, tmp_path / 'offline', topic=f'{ros.namespace}/joint_states', progress=False
+        bag_dir, tmp_path / 'offline', topic=f'{ros.namespace}/joint_states', progress=False,
+        csv=True,
     )
     assert offline.samples == len(messages)
     # efforts are exact on this motion in both: the recorded live peak equals the offline value at

@@ -88,6 +88,10 @@ class Summary:
     joints: list[JointPeaks]
     notes: dict[str, Any] = field(default_factory=dict)
     time_origin: str = 'the first sample'
+    #: Drive duty per joint (:class:`~manip_kinematics.tools.report.duty.JointDuty` as dicts;
+    #: empty where not computed) and the effort limits' source.
+    duty: list[dict[str, Any]] = field(default_factory=list)
+    duty_limits: str = ''
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -142,7 +146,37 @@ class Summary:
                 f'| {j.name} | {j.type} | {fmt(j.peak_force)} | {fmt(j.peak_moment)} | '
                 f'{fmt(j.peak_effort)} |'
             )
+        if self.duty:
+            lines += self._duty_markdown()
         return '\n'.join(lines) + '\n'
+
+    def _duty_markdown(self) -> list[str]:
+        def number(value: Any) -> str:
+            return '-' if value is None else f'{value:.6g}'
+
+        fraction = self.duty[0]['limit_fraction']
+        lines = [
+            '',
+            '## Drive duty',
+            '',
+            'Efforts in N m (revolute) or N (prismatic), speeds in rad/s or m/s; forces N, '
+            'moments N m.',
+            'Axial/radial: the reaction force along / across the joint axis; tilting: the '
+            'reaction moment across it.',
+            f'Effort limits: {self.duty_limits}.',
+            '',
+            '| joint | peak \\|effort\\| | rms | cubic mean | speed-weighted cubic mean | '
+            f'mean \\|speed\\| | limit | time above {fraction:g} x limit [s] | '
+            'peak axial F | peak radial F | peak tilting M |',
+            '|---|---|---|---|---|---|---|---|---|---|---|',
+        ]
+        for d in self.duty:
+            values = [d['peak_effort'], d['rms_effort'], d['cubic_mean_effort'],
+                      d['speed_weighted_cubic_mean_effort'], d['mean_abs_speed'],
+                      d['effort_limit'], d['time_above_limit_s'], d['peak_axial_force'],
+                      d['peak_radial_force'], d['peak_tilting_moment']]
+            lines.append(f"| {d['joint']} | " + ' | '.join(map(number, values)) + ' |')
+        return lines
 
 
 def _json_default(value: Any) -> Any:
