@@ -314,19 +314,19 @@ class OfflineExternal:
         options: ToolWrenchOptions | None,
         bag: RawBagWriter | None,
         frame_prefix: str = '',
+        efforts_in_samples: bool = False,
     ) -> None:
         self.robot, self.options = robot, options
         problems = options.problems(robot) if options is not None else []
         if problems:
             raise ToolError('; '.join(map(option_problem, problems)))
         self.tool = BagToolWrench(path, robot, options) if options and options.topic else None
-        self.efforts = (
-            EffortTrack(path, topic, robot, description)
-            if first_message_has_efforts(path, topic)
-            else None
-        )
+        has_efforts = first_message_has_efforts(path, topic)
+        # the samples' own efforts (one read pass), or a second reader matched by stamp
+        self.efforts = (EffortTrack(path, topic, robot, description)
+                        if has_efforts and not efforts_in_samples else None)
         self.writer = (EstimateWriter(bag, robot, frame_prefix=frame_prefix)
-                       if self.efforts is not None else None)
+                       if has_efforts else None)
 
     def __enter__(self) -> OfflineExternal:
         return self
@@ -342,15 +342,23 @@ class OfflineExternal:
         return self.options is not None
 
     def apply(
-        self, model: Outputs, q: FloatArray, qd: FloatArray, time_ns: IntArray, bag_ns: IntArray
+        self, model: Outputs, q: FloatArray, qd: FloatArray, time_ns: IntArray, bag_ns: IntArray,
+        measured: FloatArray | None = None,
     ) -> Outputs:
         """
         Return the outputs to write for one chunk (``model``: without a tool wrench).
 
-        Writes the chunk's estimates.
+        Writes the chunk's estimates, from ``measured`` (the samples' efforts, NaN where not
+        measured: made with ``efforts_in_samples``) or from the second reader.
         """
-        if self.efforts is not None and self.writer is not None and len(time_ns):
-            found, efforts = self.efforts.lookup(time_ns)
+        if self.writer is not None and len(time_ns):
+            if self.efforts is not None:
+                found, efforts = self.efforts.lookup(time_ns)
+            elif measured is not None:
+                found = np.isfinite(measured).all(axis=1)
+                efforts = np.where(found[:, None], measured, 0.0)
+            else:
+                found, efforts = np.zeros(len(time_ns), dtype=bool), np.zeros(q.shape)
             self.writer.write(model, q, qd, found, efforts, time_ns, bag_ns)
         if self.options is None:
             return model

@@ -45,6 +45,7 @@ import sys
 from typing import Any
 
 from manip_kinematics.arrays import FloatArray
+from manip_kinematics.compiled.kernel import make_computer, PREFER_CHOICES
 from manip_kinematics.errors import Problem
 from manip_kinematics.method.outputs import compute_outputs, make_workspace, Outputs, WrenchFrame
 from manip_kinematics.model.description import load_description, Robot
@@ -238,6 +239,7 @@ def _finite_outputs_only(
         s.bag_ns[keep],
         s.position[keep],
         None if s.velocity is None else s.velocity[keep],
+        None if s.effort is None else s.effort[keep],
     )
     part = Processed(samples, part.t[keep], part.qd[keep], part.qdd[keep])
     outputs = compute_outputs(robot, samples.position, part.qd, part.qdd)
@@ -246,7 +248,8 @@ def _finite_outputs_only(
 
 def _slice(s: JointSamples, start: int, stop: int) -> JointSamples:
     return JointSamples(s.time_ns[start:stop], s.bag_ns[start:stop], s.position[start:stop],
-                        None if s.velocity is None else s.velocity[start:stop])
+                        None if s.velocity is None else s.velocity[start:stop],
+                        None if s.effort is None else s.effort[start:stop])
 
 
 def _concat(a: JointSamples, b: JointSamples) -> JointSamples:
@@ -254,11 +257,15 @@ def _concat(a: JointSamples, b: JointSamples) -> JointSamples:
     if a.velocity is not None or b.velocity is not None:  # None: no velocity measured, NaN
         velocity = np.concatenate([np.full(s.position.shape, np.nan) if s.velocity is None
                                    else s.velocity for s in (a, b)])
+    effort = None
+    if a.effort is not None and b.effort is not None:  # a reader made with efforts=True
+        effort = np.concatenate([a.effort, b.effort])
     return JointSamples(
         np.concatenate([a.time_ns, b.time_ns]),
         np.concatenate([a.bag_ns, b.bag_ns]),
         np.concatenate([a.position, b.position]),
         velocity,
+        effort,
     )
 
 
@@ -281,12 +288,15 @@ def process_bag(
     output_format: str = DEFAULT_FORMAT,
     effort_limits: Path | str | None = None,
     limit_fraction: float = DEFAULT_LIMIT_FRACTION,
+    kernel: str = 'auto',
 ) -> Summary:
     """
     Process a JointState bag into ``out_dir`` (module doc); returns the summary.
 
     ``output_format``: one of :data:`FORMATS` (``outputs_bag/``, ``outputs.parquet`` or both);
     ``csv``: also write ``loads.csv`` (for spreadsheets);
+    ``kernel``: the batch path: ``auto`` (the compiled kernel's ``compute_many`` when it is
+    built, else numpy), ``compiled`` or ``numpy`` (the two are held equal by the tests);
     ``effort_limits``: a URDF whose ``<limit effort>`` the drive duty's ``time above`` uses
     (``limit_fraction`` of it; the YAML descriptions carry no effort limits);
     ``limits``: the magnitude limits a sample must keep (the node's ``limits.max_abs_*``);
@@ -297,6 +307,9 @@ def process_bag(
         [Problem('chunk', f'must be >= 1, got {chunk}')] if chunk < 1 else [])
     if not 0 < limit_fraction <= 1:
         problems.append(Problem('limit_fraction', f'must be in (0, 1], got {limit_fraction:g}'))
+    if kernel not in PREFER_CHOICES:
+        problems.append(Problem('kernel', f"must be one of {', '.join(PREFER_CHOICES)}, "
+                                f'got {kernel!r}'))
     if output_format not in FORMATS:
         problems.append(Problem('format', f"must be one of {', '.join(FORMATS)}, "
                                 f'got {output_format!r}'))
@@ -308,10 +321,12 @@ def process_bag(
                     if effort_limits is not None else {})
     duty = DutyTracker(robot, limits_found, limit_fraction)
     workspace = make_workspace(robot)  # the batch path's plan and link bodies, for every chunk
+    computer = make_computer(robot, prefer=kernel)
+    batch = computer.kernel.outputs if computer.kernel is not None else None
     bag, out_dir = Path(bag), Path(out_dir)
     inputs = input_paths(bag, description, *([effort_limits] if effort_limits else []))
     with (
-        JointStateBag(bag, topic, robot.joint_names, description, limits) as source,
+        JointStateBag(bag, topic, robot.joint_names, description, limits, efforts=True) as source,
         staged_directory(out_dir, force, inputs, 'process_bag') as stage,
     ):
         bar = Progress('process_bag', source.message_count, progress)
@@ -325,14 +340,16 @@ def process_bag(
                     if output_format != 'parquet' else None)
                 external = outputs_files.enter_context(OfflineExternal(
                     bag, source.topic, robot, description, tool_wrench,
-                    writer.bag if writer is not None else None, frame_prefix))
+                    writer.bag if writer is not None else None, frame_prefix,
+                    efforts_in_samples=True))
                 table = (outputs_files.enter_context(ParquetOutputWriter(
                     stage / PARQUET_NAME, robot,
                     file_metadata(robot, description, 'process_bag', wrench_frame.value, str(bag)),
                     external.estimates)) if output_format != 'bag' else None)
                 for part in differentiate_chunks(source.chunks(chunk), differentiator, first_ns):
                     s = part.samples
-                    outputs = compute_outputs(workspace, s.position, part.qd, part.qdd)
+                    outputs = (batch(s.position, part.qd, part.qdd) if batch is not None
+                               else compute_outputs(workspace, s.position, part.qd, part.qdd))
                     series = load_series(outputs, part.t, s.time_ns)
                     part, outputs, series = _finite_outputs_only(
                         robot, part, outputs, series, source.stats
@@ -340,7 +357,8 @@ def process_bag(
                     if len(part.samples) == 0:
                         continue
                     s = part.samples
-                    outputs = external.apply(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
+                    outputs = external.apply(outputs, s.position, part.qd, s.time_ns, s.bag_ns,
+                                             s.effort)
                     if external.changes_outputs:
                         series = load_series(outputs, part.t, s.time_ns)
                     if writer is not None:
@@ -376,6 +394,7 @@ def process_bag(
             'order': differentiator.order if differentiator.method == 'savgol' else '-',
             'velocity source': stats.velocity_source,
             'format': output_format,
+            'batch path': computer.path,
             'limits': f'|position| <= {limits.max_abs_position:g}, '
                       f'|velocity| <= {limits.max_abs_velocity:g}',
         }
@@ -464,6 +483,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--limit-fraction', type=float, default=DEFAULT_LIMIT_FRACTION,
                         help='the drive duty counts the time above this fraction of the effort '
                              f'limit (default {DEFAULT_LIMIT_FRACTION:g})')
+    parser.add_argument('--kernel', choices=PREFER_CHOICES, default='auto',
+                        help='batch path: the compiled kernel when built (auto), or force one')
     parser.add_argument('--no-plots', action='store_true', help='do not write PNG plots')
     parser.add_argument('--csv', action='store_true',
                         help=f'also write {CSV_NAME} (for spreadsheets; Parquet is smaller and '
@@ -518,6 +539,7 @@ def _main(argv: Sequence[str] | None) -> int:
             output_format=args.format,
             effort_limits=args.effort_limits,
             limit_fraction=args.limit_fraction,
+            kernel=args.kernel,
             limits=StreamConfig(
                 max_abs_position=args.max_abs_position, max_abs_velocity=args.max_abs_velocity
             ),

@@ -13,7 +13,8 @@ machines must see ``OUT_DIR`` and the recordings at the same paths (a shared fil
 
 **Recordings**: the rosbag2 directories under ROOT (folders holding a ``metadata.yaml``); the
 robot is the first folder below ROOT (``ROOT/<robot>/...``; a bag directly in ROOT: the
-description's robot name) and the date is the UTC day of the bag's first message. Or a manifest,
+description's robot name), the date is the UTC day of the bag's first message and the
+recording's name its path below ROOT (``arm07_shift1``). Or a manifest,
 a CSV with the columns ``path,robot,description,date`` (``description`` and ``date`` may be
 empty: ``--description`` and the bag's day), paths relative to the manifest.
 
@@ -159,9 +160,9 @@ def _checked(value: str, pattern: re.Pattern[str], what: str, where: str) -> str
     return value
 
 
-def _recording_name(bag: Path, taken: set[str]) -> str:
-    """Return a unique file-name-safe name: the bag folder's name, with a path hash if taken."""
-    stem = re.sub(r'[^A-Za-z0-9_.-]', '_', bag.name).lstrip('.-') or 'bag'
+def _recording_name(bag: Path, taken: set[str], label: str = '') -> str:
+    """Return a unique file-name-safe name: ``label`` or the bag's name, a path hash if taken."""
+    stem = re.sub(r'[^A-Za-z0-9_.-]', '_', label or bag.name).lstrip('.-') or 'bag'
     name = stem[:100]
     if name in taken:
         name = f'{stem[:90]}-{hashlib.sha256(str(bag).encode()).hexdigest()[:8]}'
@@ -187,7 +188,8 @@ def find_recordings(root: Path, description: str, out_dir: Path,
         robot = relative[0] if len(relative) > 1 else default_robot
         _checked(robot, NAME, 'robot (the first folder below ROOT)', str(bag))
         tasks.append(RecordingTask(str(bag), robot, description, _bag_day(bag),
-                                   _recording_name(bag, taken), str(out_dir), settings))
+                                   _recording_name(bag, taken, '_'.join(relative)),
+                                   str(out_dir), settings))
     return tasks
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 
 import manip_kinematics
+from manip_kinematics.compiled.kernel import kernel_available
 from manip_kinematics.method.outputs import WrenchFrame
 from manip_kinematics.model.description import bundled_descriptions, load_description
 from manip_kinematics.tools.common import ToolError
@@ -34,6 +35,9 @@ JOINTS = ['phi', 'theta1', 'theta2']
 SAMPLES = 300
 #: Floats the bag carries and the Parquet file carries are the same float64 numbers.
 SAME_FLOAT = 0.0
+#: The compiled kernel against the numpy core, relative to the column's scale (the two sum the
+#: reactions differently: test/compiled/test_kernel.py's CORE_TOLERANCE).
+KERNEL_AGREEMENT = 1e-12
 
 
 @pytest.fixture(scope='module')
@@ -203,3 +207,23 @@ def test_estimate_columns_hold_the_bags_external_wrench_and_are_null_without_eff
     for k in np.flatnonzero(estimated):
         np.testing.assert_array_equal(np.concatenate([force[k], moment[k]]),
                                       estimates[int(stamps[k])])
+
+
+def test_the_compiled_batch_path_writes_the_numbers_of_the_numpy_path(tmp_path):
+    assert kernel_available(), 'CI builds the kernel (test/compiled/test_kernel.py)'
+    robot = load_description('ur5e')
+    stamps = cubic_motion(200)[0]
+    t = ((stamps - stamps[0]) / 1e9)[:, None]
+    q = np.array([0.3, -1.2, 1.4, -0.8, 1.1, 0.2]) + 0.4 * np.sin(3 * t * np.arange(1, 7))
+    bag = write_joint_state_bag(tmp_path / 'in', 'mcap', list(robot.joint_names), stamps, q)
+    tables = {}
+    for path in ('numpy', 'compiled'):
+        summary = process_bag(bag, tmp_path / path, description='ur5e', progress=False,
+                              plots=False, output_format='parquet', kernel=path)
+        assert summary.settings['batch path'] == path
+        tables[path] = pq.read_table(tmp_path / path / PARQUET_NAME)
+    for column in tables['numpy'].column_names:
+        want = tables['numpy'].column(column).to_numpy()
+        scale = max(1.0, float(np.abs(want).max()))
+        np.testing.assert_allclose(tables['compiled'].column(column).to_numpy(), want, rtol=0,
+                                   atol=KERNEL_AGREEMENT * scale, err_msg=column)

@@ -71,8 +71,9 @@ def fleet(tmp_path_factory):
     for bag in bags:
         out = root / 'single' / bag.name
         process_bag(bag, out, progress=False, plots=False, output_format='parquet')
-        single[bag.name] = (pq.read_table(out / PARQUET_NAME),
-                            json.loads((out / 'summary.json').read_text()))
+        name = f'{bag.parent.name}_{bag.name}'  # the recording's path below ROOT
+        single[name] = (pq.read_table(out / PARQUET_NAME),
+                        json.loads((out / 'summary.json').read_text()))
     return root, bags, single
 
 
@@ -80,7 +81,7 @@ def assert_equal_to_process_bag(out: Path, single) -> None:
     dataset = ds.dataset(out / DATASET, format='parquet', partitioning='hive')
     assert dataset.count_rows() == RECORDINGS_COUNT * SAMPLES
     for name, (alone, summary) in single.items():
-        robot = f'arm{int(name[3:]) % 2}'
+        robot = name.split('_')[0]  # the recording's name is its path below ROOT
         part = dataset.to_table(filter=(pc.field('robot') == robot)
                                 & (pc.field('stamp_ns') >= alone['stamp_ns'][0])
                                 & (pc.field('stamp_ns') <= alone['stamp_ns'][-1]))
