@@ -355,7 +355,7 @@ class OfflineExternal:
             if self.efforts is not None:
                 found, efforts = self.efforts.lookup(time_ns)
             elif measured is not None:
-                found = np.isfinite(measured).all(axis=1)
+                found = np.asarray(np.isfinite(measured).all(axis=1), dtype=np.bool_)
                 efforts = np.where(found[:, None], measured, 0.0)
             else:
                 found, efforts = np.zeros(len(time_ns), dtype=bool), np.zeros(q.shape)
