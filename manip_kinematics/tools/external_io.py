@@ -327,7 +327,8 @@ class OfflineExternal:
     """
     Everything ``process_bag`` does for the loads from outside the arm, per chunk.
 
-    :meth:`apply` returns the outputs with the tool wrench and writes the estimate.
+    :meth:`apply` returns the outputs with the tool wrench and writes the estimate (into
+    ``bag``; ``None``: only into :attr:`last_estimate`).
     """
 
     def __init__(
@@ -337,24 +338,23 @@ class OfflineExternal:
         robot: Robot,
         description: str,
         options: ToolWrenchOptions | None,
-        bag: RawBagWriter,
+        bag: RawBagWriter | None,
         frame_prefix: str = '',
         effort_meaning: EffortMeaning | None = None,
+        efforts_in_samples: bool = False,
     ) -> None:
         self.robot, self.options = robot, options
         problems = options.problems(robot) if options is not None else []
         if problems:
             raise ToolError('; '.join(map(option_problem, problems)))
-        self.tool = (BagToolWrench(path, robot, options)
-                     if options is not None and options.topic is not None else None)
-        self.efforts = (
-            EffortTrack(path, topic, robot, description)
-            if efforts_in_bag(path, topic)
-            else None
-        )
+        self.tool = BagToolWrench(path, robot, options) if options and options.topic else None
+        has_efforts = efforts_in_bag(path, topic)
+        # the samples' own efforts (one read pass), or a second reader matched by stamp
+        self.efforts = (EffortTrack(path, topic, robot, description)
+                        if has_efforts and not efforts_in_samples else None)
         self.writer = (EstimateWriter(bag, robot, frame_prefix=frame_prefix,
                                       drives=drive_model(robot, effort_meaning))
-                       if self.efforts is not None else None)
+                       if has_efforts else None)
 
     def __enter__(self) -> OfflineExternal:
         return self
@@ -372,21 +372,39 @@ class OfflineExternal:
     def apply(
         self, model: Outputs, q: FloatArray, qd: FloatArray, time_ns: IntArray, bag_ns: IntArray,
         qdd: FloatArray | None = None,
+        measured: FloatArray | None = None,
     ) -> Outputs:
         """
         Return the outputs to write for one chunk (``model``: without a tool wrench).
 
         Writes the chunk's estimates (``qdd``: the accelerations of ``model``, for the drives'
-        armature).
+        armature), from ``measured`` (the samples' efforts, NaN where not
+        measured: made with ``efforts_in_samples``) or from the second reader.
         """
-        if self.efforts is not None and self.writer is not None and len(time_ns):
-            found, efforts = self.efforts.lookup(time_ns)
+        if self.writer is not None and len(time_ns):
+            if self.efforts is not None:
+                found, efforts = self.efforts.lookup(time_ns)
+            elif measured is not None:
+                found = np.asarray(np.isfinite(measured).all(axis=1), dtype=np.bool_)
+                efforts = np.where(found[:, None], measured, 0.0)
+            else:
+                found, efforts = np.zeros(len(time_ns), dtype=bool), np.zeros(q.shape)
             self.writer.write(model, q, qd, found, efforts, time_ns, bag_ns, qdd)
         if self.options is None:
             return model
         if self.tool is not None:
             return self.tool.apply(model, q, time_ns, bag_ns)
         return constant_tool_wrench(self.robot, model, q, self.options)
+
+    @property
+    def last_estimate(self) -> tuple[IntArray, FloatArray, FloatArray] | None:
+        """Return the last chunk's estimates ``(rows, wrench (k, 6), residual (k, n))`` or None."""
+        return self.writer.last if self.writer is not None else None
+
+    @property
+    def estimates(self) -> bool:
+        """Whether the recording has efforts, so that estimates are made."""
+        return self.writer is not None
 
     def notes(self) -> dict[str, Any]:
         notes: dict[str, Any] = {}

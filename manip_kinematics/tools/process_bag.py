@@ -39,6 +39,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Iterator, Sequence
 import contextlib
+from contextlib import ExitStack
 from dataclasses import dataclass
 import math
 from pathlib import Path
@@ -46,6 +47,7 @@ import sys
 from typing import Any
 
 from manip_kinematics.arrays import FloatArray
+from manip_kinematics.compiled.kernel import make_computer, PREFER_CHOICES
 from manip_kinematics.errors import Problem
 from manip_kinematics.method.dynamics import DynamicsModel
 from manip_kinematics.method.observer import (
@@ -95,6 +97,12 @@ from manip_kinematics.tools.external_io import (
     OfflineExternal,
     ToolWrenchOptions,
 )
+from manip_kinematics.tools.parquet_output import file_metadata, PARQUET_NAME, ParquetOutputWriter
+from manip_kinematics.tools.report.duty import (
+    DEFAULT_LIMIT_FRACTION,
+    DutyTracker,
+    effort_limits_from_urdf,
+)
 from manip_kinematics.tools.report.load_report import (
     CSV_NAME,
     CsvColumns,
@@ -116,6 +124,12 @@ DEFAULT_ORDER = 3
 #: Halo of a central-difference chunk: d2x/dt2 at the ends uses 4 samples (edge_order=2, twice).
 CENTRAL_HALO = 4
 OUTPUT_BAG = 'outputs_bag'
+#: What ``--format`` writes: the Parquet file for analysis, the MCAP bag for replay, or both.
+FORMATS = ('parquet', 'bag', 'both')
+#: Both by default: the bag is what RViz, Foxglove and ``ros2 bag play`` replay after a single
+#: recording (and what this tool wrote before ``--format``), the Parquet file is what analysis
+#: reads. process_fleet, where throughput and size matter, writes Parquet only by default.
+DEFAULT_FORMAT = 'both'
 
 
 @dataclass(frozen=True)
@@ -246,6 +260,7 @@ def _finite_outputs_only(
         s.bag_ns[keep],
         s.position[keep],
         None if s.velocity is None else s.velocity[keep],
+        None if s.effort is None else s.effort[keep],
     )
     part = Processed(samples, part.t[keep], part.qd[keep], part.qdd[keep])
     outputs = compute_outputs(robot, samples.position, part.qd, part.qdd)
@@ -254,7 +269,8 @@ def _finite_outputs_only(
 
 def _slice(s: JointSamples, start: int, stop: int) -> JointSamples:
     return JointSamples(s.time_ns[start:stop], s.bag_ns[start:stop], s.position[start:stop],
-                        None if s.velocity is None else s.velocity[start:stop])
+                        None if s.velocity is None else s.velocity[start:stop],
+                        None if s.effort is None else s.effort[start:stop])
 
 
 def _concat(a: JointSamples, b: JointSamples) -> JointSamples:
@@ -262,11 +278,15 @@ def _concat(a: JointSamples, b: JointSamples) -> JointSamples:
     if a.velocity is not None or b.velocity is not None:  # None: no velocity measured, NaN
         velocity = np.concatenate([np.full(s.position.shape, np.nan) if s.velocity is None
                                    else s.velocity for s in (a, b)])
+    effort = None
+    if a.effort is not None and b.effort is not None:  # a reader made with efforts=True
+        effort = np.concatenate([a.effort, b.effort])
     return JointSamples(
         np.concatenate([a.time_ns, b.time_ns]),
         np.concatenate([a.bag_ns, b.bag_ns]),
         np.concatenate([a.position, b.position]),
         velocity,
+        effort,
     )
 
 
@@ -431,7 +451,7 @@ def process_bag(
     differentiator: Differentiator = Differentiator(),
     chunk: int = DEFAULT_CHUNK,
     plots: bool = True,
-    csv: bool = True,
+    csv: bool = False,
     progress: bool = True,
     force: bool = False,
     limits: StreamConfig = StreamConfig(),
@@ -439,10 +459,20 @@ def process_bag(
     frame_prefix: str = '',
     contact: ContactOptions | None = None,
     effort_meaning: EffortMeaning | None = None,
+    output_format: str = DEFAULT_FORMAT,
+    effort_limits: Path | str | None = None,
+    limit_fraction: float = DEFAULT_LIMIT_FRACTION,
+    kernel: str = 'auto',
 ) -> Summary:
     """
     Process a JointState bag into ``out_dir`` (module doc); returns the summary.
 
+    ``output_format``: one of :data:`FORMATS` (``outputs_bag/``, ``outputs.parquet`` or both);
+    ``csv``: also write ``loads.csv`` (for spreadsheets);
+    ``kernel``: the batch path: ``auto`` (the compiled kernel's ``compute_many`` when it is
+    built, else numpy), ``compiled`` or ``numpy`` (the two are held equal by the tests);
+    ``effort_limits``: a URDF whose ``<limit effort>`` the drive duty's ``time above`` uses
+    (``limit_fraction`` of it; the YAML descriptions carry no effort limits);
     ``limits``: the magnitude limits a sample must keep (the node's ``limits.max_abs_*``);
     ``tool_wrench``: a constant wrench on the gripper or a bag topic (tools/external_io.py);
     ``frame_prefix``: prepended to every frame id of the output bag (the node's ``frame_prefix``);
@@ -455,17 +485,33 @@ def process_bag(
     """
     problems = differentiator.problems() + (
         [Problem('chunk', f'must be >= 1, got {chunk}')] if chunk < 1 else [])
+    if not 0 < limit_fraction <= 1:
+        problems.append(Problem('limit_fraction', f'must be in (0, 1], got {limit_fraction:g}'))
+    if kernel not in PREFER_CHOICES:
+        problems.append(Problem('kernel', f"must be one of {', '.join(PREFER_CHOICES)}, "
+                                f'got {kernel!r}'))
+    if output_format not in FORMATS:
+        problems.append(Problem('format', f"must be one of {', '.join(FORMATS)}, "
+                                f'got {output_format!r}'))
     problems += [p for p in limits.problems() if p.path.startswith('max_abs')]
     if problems:
         raise ToolError('; '.join(map(option_problem, problems)))
     robot = load_description(description)
     if contact is not None and contact.problems(robot.dof):
         raise ToolError('; '.join(map(option_problem, contact.problems(robot.dof))))
+    if contact is not None and output_format == 'parquet':
+        raise ToolError('--contact writes its topics into the outputs bag: use --format bag or '
+                        'both with it')
+    limits_found = (effort_limits_from_urdf(effort_limits, robot.joint_names)
+                    if effort_limits is not None else {})
+    duty = DutyTracker(robot, limits_found, limit_fraction)
     workspace = make_workspace(robot)  # the batch path's plan and link bodies, for every chunk
+    computer = make_computer(robot, prefer=kernel)
+    batch = computer.kernel.outputs if computer.kernel is not None else None
     bag, out_dir = Path(bag), Path(out_dir)
-    inputs = input_paths(bag, description)
+    inputs = input_paths(bag, description, *([effort_limits] if effort_limits else []))
     with (
-        JointStateBag(bag, topic, robot.joint_names, description, limits) as source,
+        JointStateBag(bag, topic, robot.joint_names, description, limits, efforts=True) as source,
         staged_directory(out_dir, force, inputs, 'process_bag') as stage,
     ):
         bar = Progress('process_bag', source.message_count, progress)
@@ -473,15 +519,25 @@ def process_bag(
         csv_file = (stage / CSV_NAME).open('w', encoding='utf-8', newline='') if csv else None
         try:
             report = LoadReport(robot, source.message_count, wrench_frame, csv_file)
-            with OutputBagWriter(stage / OUTPUT_BAG, robot, wrench_frame,
-                                 frame_prefix=frame_prefix) as writer, \
-                    OfflineExternal(bag, source.topic, robot, description, tool_wrench,
-                                    writer.bag, frame_prefix, effort_meaning) as external, \
-                    _contact(bag, source.topic, robot, description, contact, writer.bag,
-                             frame_prefix) as contacts:
+            with ExitStack() as outputs_files:
+                writer = (outputs_files.enter_context(OutputBagWriter(
+                    stage / OUTPUT_BAG, robot, wrench_frame, frame_prefix=frame_prefix))
+                    if output_format != 'parquet' else None)
+                external = outputs_files.enter_context(OfflineExternal(
+                    bag, source.topic, robot, description, tool_wrench,
+                    writer.bag if writer is not None else None, frame_prefix, effort_meaning,
+                    efforts_in_samples=True))
+                contacts = (outputs_files.enter_context(_contact(
+                    bag, source.topic, robot, description, contact, writer.bag, frame_prefix))
+                    if writer is not None else None)
+                table = (outputs_files.enter_context(ParquetOutputWriter(
+                    stage / PARQUET_NAME, robot,
+                    file_metadata(robot, description, 'process_bag', wrench_frame.value, str(bag)),
+                    external.estimates)) if output_format != 'bag' else None)
                 for part in differentiate_chunks(source.chunks(chunk), differentiator, first_ns):
                     s = part.samples
-                    outputs = compute_outputs(workspace, s.position, part.qd, part.qdd)
+                    outputs = (batch(s.position, part.qd, part.qdd) if batch is not None
+                               else compute_outputs(workspace, s.position, part.qd, part.qdd))
                     series = load_series(outputs, part.t, s.time_ns)
                     part, outputs, series = _finite_outputs_only(
                         robot, part, outputs, series, source.stats
@@ -490,12 +546,18 @@ def process_bag(
                         continue
                     s = part.samples
                     outputs = external.apply(outputs, s.position, part.qd, s.time_ns, s.bag_ns,
-                                             part.qdd)
+                                             part.qdd, s.effort)
                     if external.changes_outputs:
                         series = load_series(outputs, part.t, s.time_ns)
-                    writer.write(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
+                    if writer is not None:
+                        writer.write(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
                     if contacts is not None:
                         contacts.add(s.time_ns, s.position, part.qd, s.bag_ns)
+                    if table is not None:
+                        table.write(outputs, s.position, part.qd, part.qdd, s.time_ns, s.bag_ns,
+                                    external.last_estimate)
+                    duty.add(part.t, outputs.reactions.effort, part.qd,
+                             outputs.reactions.force_local, outputs.reactions.moment_local)
                     report.add(
                         series,
                         (
@@ -527,6 +589,8 @@ def process_bag(
             'window': differentiator.window if differentiator.method == 'savgol' else '-',
             'order': differentiator.order if differentiator.method == 'savgol' else '-',
             'velocity source': stats.velocity_source,
+            'format': output_format,
+            'batch path': computer.path,
             'limits': f'|position| <= {limits.max_abs_position:g}, '
                       f'|velocity| <= {limits.max_abs_velocity:g}',
         }
@@ -541,6 +605,8 @@ def process_bag(
         if contacts is not None:
             notes.update(contacts.notes())
         summary = report.summary('process_bag', str(bag), settings, notes)
+        summary.duty = [d.to_dict() for d in duty.result()]
+        summary.duty_limits = _limits_text(robot, effort_limits, limits_found)
         write_summary(summary, stage)
         if plots:
             write_plots(report, summary, stage)
@@ -557,6 +623,16 @@ def _contact(bag: Path, topic: str, robot: Robot, description: str,
     with OfflineContact(bag, topic, robot, description, options, out,
                         frame_prefix) as contacts:
         yield contacts
+
+
+def _limits_text(robot: Robot, urdf: Path | str | None, found: dict[str, float]) -> str:
+    """Say where the effort limits of the duty come from, and which joints have none."""
+    if urdf is None:
+        return ('none: the description has no effort limits (--effort-limits URDF reads its '
+                '<limit effort>)')
+    missing = [name for name in robot.joint_names if name not in found]
+    text = f'<limit effort> of {urdf}'
+    return text + (f" (none for {', '.join(missing)})" if missing else '')
 
 
 # --- command line -------------------------------------------------------------------------------
@@ -608,8 +684,23 @@ def build_parser() -> argparse.ArgumentParser:
         help="skip samples with a larger |velocity| (the node's limits.max_abs_velocity, "
         f'default {defaults.max_abs_velocity:g})',
     )
+    parser.add_argument('--format', choices=FORMATS, default=DEFAULT_FORMAT,
+                        help=f'{PARQUET_NAME} (one row per sample, for analysis), '
+                             f'{OUTPUT_BAG}/ (MCAP, for replay) or both '
+                             f'(default {DEFAULT_FORMAT})')
+    parser.add_argument('--effort-limits', type=Path, metavar='URDF',
+                        help="a URDF whose joints' <limit effort> the drive duty compares with")
+    parser.add_argument('--limit-fraction', type=float, default=DEFAULT_LIMIT_FRACTION,
+                        help='the drive duty counts the time above this fraction of the effort '
+                             f'limit (default {DEFAULT_LIMIT_FRACTION:g})')
+    parser.add_argument('--kernel', choices=PREFER_CHOICES, default='auto',
+                        help='batch path: the compiled kernel when built (auto), or force one')
     parser.add_argument('--no-plots', action='store_true', help='do not write PNG plots')
-    parser.add_argument('--no-csv', action='store_true', help='do not write the CSV')
+    parser.add_argument('--csv', action='store_true',
+                        help=f'also write {CSV_NAME} (for spreadsheets; Parquet is smaller and '
+                             'faster)')
+    parser.add_argument('--no-csv', action='store_true',
+                        help='no CSV (the default; kept for existing scripts)')
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
     parser.add_argument('--force', action='store_true', help=FORCE_HELP)
     parser.add_argument(
@@ -668,9 +759,13 @@ def _main(argv: Sequence[str] | None) -> int:
             differentiator=Differentiator(args.differentiator, args.window, args.order),
             chunk=args.chunk,
             plots=not args.no_plots,
-            csv=not args.no_csv,
+            csv=args.csv and not args.no_csv,
             progress=not args.quiet,
             force=args.force,
+            output_format=args.format,
+            effort_limits=args.effort_limits,
+            limit_fraction=args.limit_fraction,
+            kernel=args.kernel,
             limits=StreamConfig(
                 max_abs_position=args.max_abs_position, max_abs_velocity=args.max_abs_velocity
             ),
