@@ -121,7 +121,8 @@ def edge(values: np.ndarray, cut: int = EDGE) -> np.ndarray:
 
 def case(folder: Path, coulomb: float, sigma_q: float, length: float, seed: int,
          report: str = 'torque', velocity: bool = True) -> dict[str, object]:
-    """One row: identify from ``length`` s, evaluate on another trajectory.
+    """
+    Return one row: identify from ``length`` s, evaluate on another trajectory.
 
     ``velocity``: whether the JointStates carry the simulated velocities (else every velocity
     and acceleration is differentiated from the noisy positions).

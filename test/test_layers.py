@@ -99,7 +99,21 @@ def imports_through_a_face(root: Path) -> list[str]:
     return [f'{item.source}:{item.line} imports {", ".join(item.names)} from the face '
             f'{item.target}' for item in imports(root)
             if item.target in faces and item.names and item.target != item.source
-            and not known[item.source].name == '__init__.py']
+            and not known[item.source].name == '__init__.py'
+            and not set(item.names) <= defined_in(known[item.target])]
+
+
+def defined_in(path: Path) -> set[str]:
+    """Return the names a module defines itself (assigned, def, class), not those it imports."""
+    names: set[str] = set()
+    for node in ast.parse(path.read_text(), str(path)).body:
+        if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+            names.add(node.name)
+        elif isinstance(node, ast.Assign):
+            names.update(t.id for t in node.targets if isinstance(t, ast.Name))
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            names.add(node.target.id)
+    return names
 
 
 def cycles(root: Path) -> list[list[str]]:

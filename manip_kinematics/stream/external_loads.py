@@ -539,7 +539,8 @@ class ExternalLoads:
         if self.observer is not None and self.estimate:
             if qd is None:
                 raise ValueError('qd: the momentum observer needs the velocities')
-            read = efforts if self.drives.reads_efforts else [None] * count
+            read: list[FloatArray | None] = (
+                efforts if self.drives.reads_efforts else [None] * count)
             measured, observed = self._observe(q, qd, stamps_ns, read)
         if not measured and all(w is None for w in chosen):
             return outputs, estimates
@@ -658,7 +659,8 @@ class ExternalLoads:
         """Return the joint torque less the drive model's friction and offset, the observer's."""
         zeros = np.zeros((1, self.robot.dof))
         torque = self.joint_torques(effort[None], q[None])
-        return (torque - self.drives.drive_effort(qd[None], zeros, zeros))[0]
+        less: FloatArray = (torque - self.drives.drive_effort(qd[None], zeros, zeros))[0]
+        return less
 
     def _note_misfit(self, misfit: Misfit, residual: FloatArray, drive: FloatArray,
                      qd: FloatArray) -> None:

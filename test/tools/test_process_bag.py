@@ -422,7 +422,8 @@ def independent_messages(robot, outputs, q, qd, k: int, stamp: int, wrench_frame
     twist = {'': (g.velocity[k], g.omega[k]), '_local': (g.velocity_local[k], g.omega_local[k])}
     accel = {'': (g.acceleration[k], g.epsilon[k]),
              '_local': (g.acceleration_local[k], g.epsilon_local[k])}
-    frames = {'': robot.base_frame, '_local': robot.gripper.name}
+    # docs/frames.md: base-axes vectors of M in the frame at M with the base's axes
+    frames = {'': robot.gripper.name + '_base_axes', '_local': robot.gripper.name}
     bare = {}
     for axes in ('', '_local'):
         bare[f'twist{axes}'] = types['geometry_msgs/msg/Twist'](linear=vec(twist[axes][0]),
@@ -442,7 +443,7 @@ def independent_messages(robot, outputs, q, qd, k: int, stamp: int, wrench_frame
         force, moment = ((r.force_local[k, i], r.moment_local[k, i]) if in_link_axes
                          else (r.force[k, i], r.moment[k, i]))
         wrench = types['geometry_msgs/msg/Wrench'](force=vec(force), torque=vec(moment))
-        frame = joint.link.name if in_link_axes else robot.base_frame
+        frame = joint.link.name + ('' if in_link_axes else '_base_axes')  # at O_i
         messages[f'reactions/{joint.name}'] = ('geometry_msgs/msg/WrenchStamped', types[
             'geometry_msgs/msg/WrenchStamped'](header=header(frame), wrench=wrench))
     messages['joint_efforts'] = ('sensor_msgs/msg/JointState', types['sensor_msgs/msg/JointState'](
