@@ -535,6 +535,8 @@ def contact_intervals(
     """
     stamp_array = np.asarray(stamps, dtype=np.int64).reshape(-1)
     flags = np.asarray(contact, dtype=bool).reshape(-1)
-    edges = np.diff(np.concatenate(([0], flags.astype(np.int8), [0])))
+    padded = np.zeros(flags.size + 2, dtype=np.int8)
+    padded[1:-1] = flags
+    edges = np.diff(padded)
     starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
     return [(int(stamp_array[a]), int(stamp_array[b])) for a, b in zip(starts, ends)]

@@ -173,4 +173,5 @@ class FillPlan:
 def _joined(fields: Iterable[list[IndexArray]]) -> IndexArray:
     """Return the indices of ``fields`` (each topic's, each field's) as one array."""
     parts = [np.concatenate(f) for f in fields if f]
-    return np.concatenate(parts or [np.zeros(0, dtype=np.intp)]).astype(np.intp)
+    joined: IndexArray = np.concatenate(parts or [np.zeros(0, dtype=np.intp)]).astype(np.intp)
+    return joined

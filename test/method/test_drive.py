@@ -14,9 +14,8 @@ from manip_kinematics.model.description import (
 )
 from manip_kinematics.model.urdf import robot_from_urdf, robot_to_dict
 import numpy as np
-import pinocchio as pin
 import pytest
-from support.drive_sim import Drives, fourier_reference, simulate
+from support.drive_sim import Drives, fourier_reference, rnea_with_armature, simulate
 from support.reference_pinocchio import build
 import yaml
 
@@ -56,9 +55,9 @@ def test_drive_effort_adds_friction_armature_and_offset_to_the_rigid_body_effort
     assert np.abs(predicted - (run.motor_torque + 0.3)).max() < SIM_STEP_FRICTION
     # without the friction, the rest is Pinocchio's rnea with the armature
     arm = build(robot)
-    arm.model.armature = np.full(6, 0.05)
     for k in range(0, run.true_q.shape[0], 97):
-        tau = pin.rnea(arm.model, arm.data, run.true_q[k], run.true_qd[k], run.true_qdd[k])
+        tau = rnea_with_armature(arm.model, arm.data, run.true_q[k], run.true_qd[k],
+                                 run.true_qdd[k], np.full(6, 0.05))
         no_friction = predicted[k] - model.friction(run.true_qd[k]) - 0.3
         assert np.abs(no_friction - tau).max() < EXACT
 

@@ -5,8 +5,9 @@ The node with drives as real ones report them (issue 21), through real DDS.
 and no confident nonsense: mock-hardware zeros give no external wrench and no residual, and a
 WARN on /diagnostics.
 
-Reference: Pinocchio (``rnea`` with ``model.armature`` and ``fext``) plus the friction written
-out here from its definition; no package code builds the expected values.
+Reference: Pinocchio (``rnea`` with ``fext``, the armature added:
+``drive_sim.rnea_with_armature``) plus the friction written out here from its definition; no
+package code builds the expected values.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from sensor_msgs.msg import JointState
+from support.drive_sim import rnea_with_armature
 from support.reference_pinocchio import build
 import yaml
 
@@ -54,7 +56,6 @@ def _description(tmp_path, current: bool = False) -> str:
 def pin_drive_effort(robot, q, qd, qdd, wrench=None) -> np.ndarray:
     """Pinocchio's rnea with the armature (and ``wrench`` on the gripper), plus the friction."""
     arm = build(robot)
-    arm.model.armature = np.full(robot.dof, ARMATURE)
     fext = None
     if wrench is not None:
         pin.forwardKinematics(arm.model, arm.data, q)
@@ -62,8 +63,7 @@ def pin_drive_effort(robot, q, qd, qdd, wrench=None) -> np.ndarray:
         world = arm.data.oMf[arm.gripper_frame].act(pin.Force(wrench[:3], wrench[3:]))
         fext = [pin.Force.Zero() for _ in range(arm.model.njoints)]
         fext[-1] = arm.data.oMi[arm.model.njoints - 1].actInv(world)
-    tau = (pin.rnea(arm.model, arm.data, q, qd, qdd) if fext is None
-           else pin.rnea(arm.model, arm.data, q, qd, qdd, fext))
+    tau = rnea_with_armature(arm.model, arm.data, q, qd, qdd, np.full(robot.dof, ARMATURE), fext)
     friction = COULOMB * np.tanh(np.asarray(qd) / EPS) + VISCOUS * np.asarray(qd)
     return np.asarray(tau) + friction + OFFSET
 

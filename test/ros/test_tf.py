@@ -187,7 +187,9 @@ def test_the_gripper_velocity_in_either_frame_is_pinocchios_once_rotated_to_base
     tree = Tree(q, transforms)
     model, data = tree.model, tree.data
     tool0 = model.getFrameId('tool0')
-    model.addFrame(pin.Frame('M', model.frames[tool0].parentJoint, tool0,
+    frame = model.frames[tool0]
+    parent = frame.parentJoint if hasattr(frame, 'parentJoint') else frame.parent  # pin 2.7
+    model.addFrame(pin.Frame('M', parent, tool0,
                              model.frames[tool0].placement * tip_offset(), pin.FrameType.OP_FRAME))
     data = model.createData()
     pin.forwardKinematics(model, data, q, qd)

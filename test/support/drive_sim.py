@@ -11,7 +11,7 @@ The plant, per joint ``j`` (revolute: N m, rad; prismatic: N, m):
     f_j(qd_j) = Fc_j tanh(qd_j / eps) + Fv_j qd_j
 
 ``tau_m`` is the motor torque (joint side), ``W_ext = [F; M]`` a wrench on the gripper (force at
-M, moment about M, base axes). ``pin.aba`` (the model's ``armature`` set to ``I_a``) gives
+M, moment about M, base axes). ``aba_with_armature`` (``crba`` plus ``I_a`` on the diagonal) gives
 ``qdd``; the integration is semi-implicit Euler at ``sim_rate_hz`` (default 2 kHz), the friction
 taken linearly implicit (``(M + dt D) qdd = tau_m - f(qd) + J^T W_ext - c - g``, ``D =
 diag(df/dqd)``: ``aba`` with ``dt D`` added to the armature) so that a steep ``tanh`` near zero
@@ -105,6 +105,28 @@ Reference = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 """``t (N,) -> q_r, qd_r, qdd_r (N, n)``: the trajectory the controller follows."""
 
 
+def rnea_with_armature(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
+                       a: np.ndarray, armature: np.ndarray, fext: list | None = None
+                       ) -> np.ndarray:
+    """
+    Return ``rnea(q, v, a) + I_a a``: the rotor inertia reflected to each joint, added here.
+
+    Written out rather than through ``model.armature``, which Pinocchio 2.7 (the noble leg's)
+    does not apply in ``rnea`` and ``aba`` and 3.x and 4.x do.
+    """
+    tau = pin.rnea(model, data, q, v, a) if fext is None else pin.rnea(model, data, q, v, a, fext)
+    return np.asarray(tau) + np.asarray(armature) * np.asarray(a)
+
+
+def aba_with_armature(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
+                      tau: np.ndarray, armature: np.ndarray) -> np.ndarray:
+    """Return ``qdd`` of ``(M(q) + diag(I_a)) qdd = tau - h(q, v)``, ``M`` by ``crba``."""
+    mass = pin.crba(model, data, q)
+    mass = np.triu(mass) + np.triu(mass, 1).T  # crba fills the upper triangle
+    bias = pin.nonLinearEffects(model, data, q, v)
+    return np.linalg.solve(mass + np.diag(np.broadcast_to(armature, v.shape)), tau - bias)
+
+
 def fourier_reference(
     robot: Robot, seed: int, amplitude: float = 0.7, base_hz: float = 0.1, harmonics: int = 5
 ) -> Reference:
@@ -194,8 +216,7 @@ def simulate(
     for step in range(t_sim.shape[0]):
         e, de = q_r[step] - q, qd_r[step] - v
         friction = drives.friction(v)
-        model.armature = armature
-        tau = pin.rnea(model, data, q, v, qdd_r[step] + kp * e + kd * de) + (
+        tau = rnea_with_armature(model, data, q, v, qdd_r[step] + kp * e + kd * de, armature) + (
             friction_feedforward * friction)
         w = wrench_at(float(t_sim[step]))
         tau_ext = np.zeros(n)
@@ -207,8 +228,8 @@ def simulate(
             tau_ext = jacobian.T @ w
         # linearly implicit friction: (M + dt D) qdd = tau_net - c - g, D the friction's slope:
         # aba with dt D added to the armature
-        model.armature = armature + dt * drives.friction_slope(v)
-        qdd = pin.aba(model, data, q, v, tau - friction + tau_ext).copy()
+        qdd = aba_with_armature(model, data, q, v, tau - friction + tau_ext,
+                                armature + dt * drives.friction_slope(v))
         if step % steps_per_sample == 0:
             k = step // steps_per_sample
             out['q'][k], out['qd'][k], out['qdd'][k], out['tau'][k] = q, v, qdd, tau

@@ -116,7 +116,7 @@ def test_contact_options_name_each_bad_option() -> None:
     paths = [p.path for p in problems]
     assert paths == ['observer_gain', 'contact_threshold', 'contact_threshold[1]',
                      'contact_factor']
-    assert np.all([p.message for p in problems])
+    assert all(p.message for p in problems)
 
 
 def read_outputs(path: Path) -> dict[str, list[tuple[int, object]]]:

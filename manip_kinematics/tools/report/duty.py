@@ -142,9 +142,12 @@ class DutyTracker:
 
     def result(self) -> list[JointDuty]:
         total = self.time
+
+        def mean(value: float) -> float:
+            return float(value / total) if total > 0 else math.nan
+
         out = []
         for i, name in enumerate(self.names):
-            mean = (lambda s: s / total) if total > 0 else (lambda s: math.nan)
             weighted = (self.speed_cube[i] / self.speed[i]) if self.speed[i] > 0 else math.nan
             out.append(JointDuty(
                 joint=name,
