@@ -46,6 +46,6 @@ profile=()
 # The other benchmarks of bench/ (their own targets; a missed target does not stop this script).
 if [[ ${#quick[@]} -eq 0 ]]; then bag_samples=300000; accuracy=(); soak_s=120; else bag_samples=30000; accuracy=(--duration 1); soak_s=10; fi
 "$python" bench/executor_sim_time.py | tee "$out/executor_sim_time.txt" || echo "executor_sim_time.py exited $?"
-"$python" bench/bench_process_bag.py "$bag_samples" | tee "$out/process_bag.txt" || echo "bench_process_bag.py exited $?"
+"$python" bench/bench_process_bag.py --samples "$bag_samples" | tee "$out/process_bag.txt" || echo "bench_process_bag.py exited $?"
 "$python" bench/estimator_accuracy.py "${accuracy[@]}" | tee "$out/estimator_accuracy.txt" || echo "estimator_accuracy.py exited $?"
 "$python" bench/soak.py --duration "$soak_s" --description ur5e | tee "$out/soak.txt" || echo "soak.py exited $?"
