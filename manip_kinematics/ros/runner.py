@@ -27,9 +27,9 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 EXIT_BAD_CONFIGURATION = 2
-#: Period of the spin_once loop when the EventsExecutor drives the node (s): how soon it
-#: notices a shutdown when no message arrives.
-EVENTS_SPIN_PERIOD_S = 0.1
+#: Timeout of each spin_once of the node's loop (s): how soon it notices a shutdown that
+#: nothing woke it for.
+SPIN_PERIOD_S = 0.1
 
 
 def make_executor(name: str, context: Any = None) -> Executor:
@@ -45,16 +45,18 @@ def spin_until_shutdown(executor: Executor, context: Any = None) -> None:
     """
     Spin until the context shuts down (SIGINT/SIGTERM through rclpy's signal handler).
 
-    The EventsExecutor is driven by ``spin_once``: its ``spin()`` received nothing and used
-    100 % CPU here (rclpy Jazzy). A signal that shuts the context down while the executor builds
-    its wait set raises RCLError ("the given context is not valid"): that, too, is a shutdown.
+    Both executors are driven by ``spin_once`` with a timeout, never by ``spin()``: the
+    EventsExecutor's ``spin()`` received nothing and used 100 % CPU here (rclpy Jazzy), and the
+    SingleThreadedExecutor's ``spin()`` waits without a timeout. rclpy's signal handler wakes the
+    wait set first and shuts the context down after; a wait that woke in between found the
+    context still valid and waited again with nothing left to wake it (CI: one SIGTERM in ~40
+    never ended). With a timeout, a shutdown is seen within :data:`SPIN_PERIOD_S`. A signal that
+    shuts the context down while the executor builds its wait set raises RCLError ("the given
+    context is not valid"): that, too, is a shutdown.
     """
     try:
-        if type(executor) is SingleThreadedExecutor:
-            executor.spin()
-            return
         while rclpy.ok(context=context):
-            executor.spin_once(timeout_sec=EVENTS_SPIN_PERIOD_S)
+            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
     except _rclpy.RCLError:
         if rclpy.ok(context=context):
             raise
