@@ -39,12 +39,13 @@ from typing import Any
 
 from manip_kinematics.errors import DescriptionError, Problem
 from manip_kinematics.model.description import RigidBody, Robot
-from manip_kinematics.ros.node import KinematicsNode, NODE_NAME, selected_topics
+from manip_kinematics.ros.node import help_text, KinematicsNode, NODE_NAME, selected_topics
 from manip_kinematics.ros.params import (
     ParameterError,
     ParameterSpec,
     payload_specs,
     SOURCE_SPECS,
+    wants_help,
 )
 from manip_kinematics.ros.qos_events import subscription_events
 from manip_kinematics.ros.robot_source import named, RobotSource, topic_problem
@@ -57,10 +58,19 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
-__all__ = ['KinematicsLifecycleNode', 'main']
+__all__ = ['HELP_SUMMARY', 'KinematicsLifecycleNode', 'main']
 
 #: The source parameters, writable: a reconfigure reads them anew.
 WRITABLE_SOURCE_SPECS = tuple(dataclasses.replace(s, read_only=False) for s in SOURCE_SPECS)
+#: What ``kinematics_lifecycle_node --help`` says the node does.
+HELP_SUMMARY = (
+    'kinematics_node as a managed (lifecycle) node; it starts unconfigured. ros2 lifecycle set '
+    '/manip_kinematics configure (loads and checks the robot from the source parameters as they '
+    'are then), activate (starts the outputs), deactivate (stops them), cleanup (forgets the '
+    'robot). The robot source parameters (description ... off_chain_links, marked [runtime]) '
+    'apply at the next configure, except robot_description_topic, subscribed at start-up; the '
+    'others are read once, at start-up.'
+)
 _LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -224,7 +234,15 @@ def main(args: Sequence[str] | None = None) -> int:
     Run ``ros2 run manip_kinematics kinematics_lifecycle_node``; return the exit status.
 
     0, or 2 for a bad configuration of a parameter read at start-up. It starts unconfigured.
+    ``-h``/``--help`` (before ``--ros-args``) prints the usage and every parameter and exits 0
+    without starting anything (no ``rclpy.init``).
+
+    Example: ``main(['--help'])`` prints ``usage: ros2 run manip_kinematics
+    kinematics_lifecycle_node ...`` and returns 0.
     """
+    if wants_help(args):
+        print(help_text('kinematics_lifecycle_node', HELP_SUMMARY, WRITABLE_SOURCE_SPECS), end='')
+        return 0
     return run_node(KinematicsLifecycleNode, args, NODE_NAME)
 
 

@@ -51,11 +51,14 @@ from manip_kinematics.ros.params import (
     EXTERNAL_SPECS,
     integer_widening,
     OUTPUT_SPECS,
+    parameter_help,
     ParameterError,
     ParameterSpec,
+    payload_specs,
     SOURCE_SPECS,
     STREAM_PARAMETERS,
     stream_specs,
+    wants_help,
 )
 from manip_kinematics.ros.qos_events import publisher_events, subscription_events, WARN_THROTTLE_S
 from manip_kinematics.ros.robot_source import (
@@ -81,8 +84,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
 __all__ = [
-    'BACKLOG_BATCH', 'INPUT_DEPTH', 'KinematicsNode', 'NODE_NAME', 'OUTPUT_DEPTH', 'main',
-    'selected_topics',
+    'BACKLOG_BATCH', 'HELP_NOTES', 'INPUT_DEPTH', 'KinematicsNode', 'NODE_NAME', 'OUTPUT_DEPTH',
+    'help_text', 'main', 'node_parameter_specs', 'selected_topics',
 ]
 
 NODE_NAME = 'manip_kinematics'
@@ -96,6 +99,47 @@ NODE_FAULTS = ('internal_error', 'non_finite_output')
 BACKLOG_BATCH = 8
 #: Parameter name of each StreamConfig field.
 _STREAM_FIELDS = {field: name for name, field in STREAM_PARAMETERS.items()}
+
+
+#: What ``kinematics_node --help`` says the node does.
+HELP_SUMMARY = (
+    'Gripper twist and acceleration (v_M, a_M) of a serial arm, its joint reactions and '
+    "efforts (d'Alembert kinetostatics) from sensor_msgs/JointState on joint_states; the robot "
+    'from a YAML description or a URDF (file, string or robot_description topic).'
+)
+#: What ``kinematics_node --help`` says after the parameters.
+HELP_NOTES = (
+    "payload.*: the defaults shown are a massless payload's; the node's are the description's "
+    "payload (a YAML description's payload: block; massless for a URDF).",
+    'Every parameter with its default: config/kinematics_node.params.yaml, installed in '
+    'share/manip_kinematics/config (use it with --ros-args --params-file FILE). Units: SI '
+    '(m, kg, s, rad, N, N m), REP 103.',
+    'Example: ros2 run manip_kinematics kinematics_node --ros-args -p urdf_path:=arm.urdf '
+    '-p base_link:=base_link -p tip_link:=tool0 -p echo_period:=1.0',
+)
+
+
+def node_parameter_specs(
+    source: Sequence[ParameterSpec] = SOURCE_SPECS,
+) -> tuple[ParameterSpec, ...]:
+    """
+    Return the specs of every parameter the node declares, in the order it declares them.
+
+    The robot source's (``source``), the outputs', the stream's, the external loads' and the
+    payload's (with a massless payload's defaults; the node takes the description's).
+    """
+    return (*source, *OUTPUT_SPECS, *stream_specs(StreamConfig), *EXTERNAL_SPECS,
+            *payload_specs(RigidBody.massless()))
+
+
+def help_text(program: str, summary: str, source: Sequence[ParameterSpec] = SOURCE_SPECS) -> str:
+    """
+    Return the ``--help`` text of ``program``, a form of the node with ``source`` parameters.
+
+    The usage, ``summary``, the ROS arguments, every parameter (:func:`node_parameter_specs`)
+    and :data:`HELP_NOTES`.
+    """
+    return parameter_help(program, summary, node_parameter_specs(source), HELP_NOTES)
 
 
 def selected_topics(topics: Sequence[Topic], flags: dict[str, Any]) -> list[Topic]:
@@ -427,7 +471,15 @@ def main(args: Sequence[str] | None = None) -> int:
 
     0, or 2 for a bad configuration (one message naming each bad parameter, no traceback). The
     ``executor`` parameter picks the executor; SIGINT and SIGTERM end either one cleanly.
+    ``-h``/``--help`` (before ``--ros-args``) prints the usage and every parameter and exits 0
+    without starting anything (no ``rclpy.init``).
+
+    Example: ``main(['--help'])`` prints ``usage: ros2 run manip_kinematics kinematics_node ...``
+    and returns 0.
     """
+    if wants_help(args):
+        print(help_text('kinematics_node', HELP_SUMMARY), end='')
+        return 0
     return run_node(KinematicsNode, args, NODE_NAME)
 
 

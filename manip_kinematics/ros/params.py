@@ -23,6 +23,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 import math
 import sys
+import textwrap
 from typing import Any
 
 from manip_kinematics.errors import Problem, ProblemsError
@@ -44,11 +45,11 @@ from rclpy.parameter import Parameter
 #: Public names.
 __all__ = [
     'COMPUTE_PATH_CHOICES', 'EFFORT_MEANINGS', 'ESTIMATOR_CHOICES', 'EXECUTOR_CHOICES',
-    'EXTERNAL_SPECS', 'INPUT_QOS_CHOICES', 'LONGEST_DURATION_S',
-    'OFF_CHAIN_CHOICES', 'OUTPUT_SPECS', 'SOURCE_SPECS', 'STREAM_PARAMETERS',
-    'WRENCH_CONVENTIONS', 'WRENCH_FRAMES', 'ParameterError', 'ParameterSpec', 'ParameterValue',
-    'declare', 'gate_specs', 'integer_widening', 'parameter_help', 'payload_specs',
-    'stream_specs', 'wants_help', 'widened',
+    'EXTERNAL_SPECS', 'HELP_WIDTH', 'INPUT_QOS_CHOICES', 'LONGEST_DURATION_S',
+    'OFF_CHAIN_CHOICES', 'OUTPUT_SPECS', 'RCLPY_PARAMETERS_HELP', 'ROS_ARGUMENTS_HELP',
+    'SOURCE_SPECS', 'STREAM_PARAMETERS', 'WRENCH_CONVENTIONS', 'WRENCH_FRAMES', 'ParameterError',
+    'ParameterSpec', 'ParameterValue', 'declare', 'gate_specs', 'integer_widening',
+    'parameter_help', 'payload_specs', 'stream_specs', 'wants_help', 'widened',
 ]
 
 ParameterValue = str | bool | int | float | list[float]
@@ -232,7 +233,8 @@ OUTPUT_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         'input_qos',
         'reliable',
-        'QoS of the joint_states subscription: reliable (depth 10) or sensor_data (best effort).',
+        'QoS of the joint_states subscription: reliable (depth 100) or sensor_data (best '
+        'effort, depth 5).',
         choices=INPUT_QOS_CHOICES,
     ),
     *gate_specs(),  # publish_unstamped, publish_local, ...: the output table's gates
@@ -515,21 +517,51 @@ def wants_help(args: Sequence[str] | None) -> bool:
     return False
 
 
-def parameter_help(program: str, summary: str, specs: Sequence[ParameterSpec]) -> str:
+#: The ROS arguments every executable takes after ``--ros-args`` (rcl's syntax), for ``--help``.
+ROS_ARGUMENTS_HELP = (
+    'ROS arguments (after --ros-args; end them with --):',
+    '  -p NAME:=VALUE        set a parameter; VALUE in YAML (-p description:=ur5e, -p NAME:=1.5,',
+    "                        a list: -p NAME:='[0.0, 0.1]'; an integer is taken for a double)",
+    '  --params-file FILE    parameters from a YAML file (keyed by node name, or /**)',
+    '  -r FROM:=TO           remap a topic (-r joint_states:=/arm/joint_states), the node name',
+    '                        (-r __node:=NAME) or the namespace (-r __ns:=/NS)',
+    '  --log-level LEVEL     debug, info, warn, error or fatal',
+)
+#: rclpy's own parameters, declared on every node.
+RCLPY_PARAMETERS_HELP = (
+    "  use_sim_time (default False) [runtime]: ROS time from /clock (rclpy's own).",
+    '  start_type_description_service (default True): serve ~/get_type_description '
+    "(rclpy's own).",
+)
+#: Columns of a ``--help`` text.
+HELP_WIDTH = 99
+
+
+def parameter_help(program: str, summary: str, specs: Sequence[ParameterSpec],
+                   notes: Sequence[str] = ()) -> str:
     """
     Return the ``--help`` text of an executable whose settings are ROS parameters.
 
-    One line per parameter: name, default, range or choices, description.
+    The usage, ``summary``, the ROS arguments (:data:`ROS_ARGUMENTS_HELP`), one line per
+    parameter (name, default, range or choices, ``[runtime]`` when it can change after start-up,
+    description; rclpy's own last), then ``notes``, one paragraph each.
     """
-    lines = [f'usage: ros2 run manip_kinematics {program} [--ros-args -p NAME:=VALUE ...]', '',
-             summary, '', 'parameters:']
+    lines = [f'usage: ros2 run manip_kinematics {program} [-h] [--ros-args -p NAME:=VALUE ...]',
+             '', *textwrap.wrap(summary, HELP_WIDTH, break_on_hyphens=False), '',
+             *ROS_ARGUMENTS_HELP, '', 'parameters:']
     for spec in specs:
         limits = ''
         if spec.range is not None:
             limits = f' in [{spec.range[0]:g}, {spec.range[1]:g}]'
         elif spec.choices:
-            limits = f" one of {', '.join(spec.choices)}"
-        lines.append(f'  {spec.name} (default {spec.default!r}{limits}): {spec.description}')
+            limits = f"; one of {', '.join(spec.choices)}"
+        runtime = '' if spec.read_only else ' [runtime]'
+        lines += textwrap.wrap(f'{spec.name} (default {spec.default!r}{limits}){runtime}: '
+                               f'{spec.description}', HELP_WIDTH, initial_indent='  ',
+                               subsequent_indent='      ', break_on_hyphens=False)
+    lines += RCLPY_PARAMETERS_HELP
+    for note in notes:
+        lines += ['', *textwrap.wrap(note, HELP_WIDTH, break_on_hyphens=False)]
     return '\n'.join(lines) + '\n'
 
 
