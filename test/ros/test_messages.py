@@ -20,7 +20,8 @@ from manip_kinematics.wire.cdr import TemplateError
 from manip_kinematics.wire.output_table import external_topics, output_topics
 import numpy as np
 import pytest
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
+from support.rosbags_serializer import rosbags_bytes
 
 ALL_ON = dict.fromkeys(
     (
@@ -38,18 +39,6 @@ MINIMAL = {
     'publish_local': False,
     'publish_reactions': False,
 }
-
-
-def rosbags_bytes(message, type_name: str) -> bytes:
-    """
-    ``message`` (rclpy) serialized by rosbags.
-
-    An independent serializer that writes its alignment padding as zeros.
-    """
-    rosbags = pytest.importorskip('rosbags.typesys')
-    store = rosbags.get_typestore(rosbags.Stores.ROS2_JAZZY)
-    theirs = store.deserialize_cdr(bytes(serialize_message(message)), type_name)
-    return bytes(store.serialize_cdr(theirs, type_name))
 
 
 @pytest.mark.parametrize('prefix', ['', 'left/'])

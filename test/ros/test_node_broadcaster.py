@@ -33,7 +33,7 @@ from manip_kinematics.stream.rules import REJECTION_REASONS
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
-from test_node_streams import (
+from support.stream_drivers import (
     assert_exact,
     connect,
     Diagnostics,

@@ -15,7 +15,7 @@ from manip_kinematics.tools.report.duty import DutyTracker, effort_limits_from_u
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from test_process_bag import cubic_motion, write_joint_state_bag
+from support.joint_state_bags import cubic_motion, write_joint_state_bag
 
 REPO = Path(__file__).resolve().parents[2]
 ROBOT = load_description('angular_3dof')

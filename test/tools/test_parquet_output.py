@@ -20,8 +20,7 @@ from manip_kinematics.wire import output_table as contract
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from support.reference_pinocchio import build, reference
-from test_process_bag import (
+from support.joint_state_bags import (
     BAG_DELAY_NS,
     cubic_motion,
     PINOCCHIO_TOLERANCE,
@@ -30,6 +29,7 @@ from test_process_bag import (
     STORE,
     write_joint_state_bag,
 )
+from support.reference_pinocchio import build, reference
 
 JOINTS = ['phi', 'theta1', 'theta2']
 SAMPLES = 300

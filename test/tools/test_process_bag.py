@@ -33,9 +33,22 @@ from manip_kinematics.tools.process_bag import (  # noqa: E402
 from manip_kinematics.tools.report.recorded import report_from_outputs_bag  # noqa: E402
 from manip_kinematics.wire import output_table as contract  # noqa: E402, I100 - after the skip
 from manip_kinematics.wire.output_table import output_topics  # noqa: E402
-from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
 from rosbags.typesys import get_typestore, Stores  # noqa: E402
+from support.joint_state_bags import (  # noqa: E402
+    BAG_DELAY_NS,
+    cubic_motion,
+    NS,
+    PINOCCHIO_TOLERANCE,
+    RATE_HZ,
+    read_bag,
+    run_main,
+    sample_stamps,
+    seconds,
+    START_NS,
+    STORE,
+    write_joint_state_bag,
+)
 from support.small_arms import (  # noqa: E402
     GRAVITY,
     PENDULUM,
@@ -45,18 +58,11 @@ from support.small_arms import (  # noqa: E402
     TURNTABLE_RADIUS,
 )
 
-STORE = get_typestore(Stores.ROS2_JAZZY)
-NS = 1_000_000_000
-START_NS = 1_700_000_000 * NS  # an epoch stamp, as a real driver writes
-BAG_DELAY_NS = 250_000  # bag (receive) time after the header stamp
-RATE_HZ = 1000.0
 #: savgol of order 3 reproduces cubics; what is left is float rounding of the fit.
 EXACT_TOLERANCE = 1e-9
 #: Live against offline where both estimators are exact: both keep times as float seconds after
 #: an integer epoch second, but they fit over different windows, so their float rounding differs.
 LIVE_TIME_ROUNDING_TOLERANCE = 1e-9
-#: Pinocchio against our outputs for the same q, qd, qdd (the core agrees to ~1e-14).
-PINOCCHIO_TOLERANCE = 1e-8
 #: Relative error of a centred order-3 fit of a 0.5 Hz sinusoid at 1 kHz (leading term ~(w h)^4).
 SINUSOID_RELATIVE_TOLERANCE = 1e-6
 STORAGES = ['sqlite3', 'mcap']
@@ -72,112 +78,6 @@ def write_description(tmp_path: Path, text: str, name: str) -> str:
     path = tmp_path / f'{name}.yaml'
     path.write_text(text, encoding='utf-8')
     return str(path)
-
-
-def rclpy_bytes(message) -> bytes:
-    """
-    Return a rosbags JointState serialized by rclpy and the middleware in use.
-
-    As ``ros2 bag record`` stores it (Fast DDS pads the end to 8 bytes).
-    """
-    from rclpy.serialization import serialize_message
-    from sensor_msgs.msg import JointState
-
-    ours = JointState(
-        name=list(message.name),
-        position=message.position.tolist(),
-        velocity=message.velocity.tolist(),
-        effort=message.effort.tolist(),
-    )
-    ours.header.stamp.sec, ours.header.stamp.nanosec = (
-        message.header.stamp.sec,
-        message.header.stamp.nanosec,
-    )
-    ours.header.frame_id = message.header.frame_id
-    return bytes(serialize_message(ours))
-
-
-def write_joint_state_bag(
-    path: Path,
-    storage: str,
-    names: list[str],
-    stamps_ns: np.ndarray,
-    positions: np.ndarray,
-    velocities: np.ndarray | None = None,
-    topic: str = '/joint_states',
-    serializer: str = 'rosbags',
-    efforts: np.ndarray | None = None,
-    bag_ns: np.ndarray | None = None,
-) -> Path:
-    """
-    Return a rosbag2 as ``ros2 bag record`` writes it: JointState with header stamps.
-
-    Bag times later.
-
-    The bytes from rosbags, or (``serializer="rclpy"``) from rclpy's middleware.
-    """
-    types = STORE.types
-    writer = Writer(path, version=9, storage_plugin=StoragePlugin[storage.upper()])
-    writer.open()
-    connection = writer.add_connection(topic, contract.JOINT_STATE_TYPE, typestore=STORE)
-    empty = np.array([], dtype=np.float64)
-    for k, stamp in enumerate(stamps_ns.tolist()):
-        header = types['std_msgs/msg/Header'](
-            stamp=types['builtin_interfaces/msg/Time'](sec=stamp // NS, nanosec=stamp % NS),
-            frame_id='',
-        )
-        message = types[contract.JOINT_STATE_TYPE](
-            header=header, name=list(names), position=np.asarray(positions[k], dtype=np.float64),
-            velocity=empty if velocities is None else np.asarray(velocities[k], dtype=np.float64),
-            effort=empty if efforts is None else np.asarray(efforts[k], dtype=np.float64))
-        raw = (
-            rclpy_bytes(message)
-            if serializer == 'rclpy'
-            else bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE))
-        )
-        writer.write(connection, stamp + BAG_DELAY_NS if bag_ns is None else int(bag_ns[k]), raw)
-    writer.close()
-    return path
-
-
-def sample_stamps(count: int, rate_hz: float = RATE_HZ) -> np.ndarray:
-    return START_NS + np.round(np.arange(count) * NS / rate_hz).astype(np.int64)
-
-
-def seconds(stamps_ns: np.ndarray) -> np.ndarray:
-    return (stamps_ns - stamps_ns[0]).astype(np.float64) / NS
-
-
-def read_bag(path: Path) -> dict[str, list[tuple[int, bytes, str]]]:
-    """``{topic: [(bag timestamp, raw bytes, msgtype)]}`` through rosbags."""
-    out: dict[str, list[tuple[int, bytes, str]]] = {}
-    with AnyReader([path], default_typestore=STORE) as reader:
-        for connection, timestamp, raw in reader.messages():
-            out.setdefault(connection.topic, []).append(
-                (timestamp, bytes(raw), connection.msgtype)
-            )
-    return out
-
-
-def cubic_motion(count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Stamps and q, qd, qdd of cubic joint trajectories (savgol of order 3 is exact on them)."""
-    stamps = sample_stamps(count)
-    t = seconds(stamps)[:, None]
-    c0, c1, c2, c3 = (
-        np.array([0.1, 0.4, -0.3]),
-        np.array([0.5, -0.2, 0.3]),
-        np.array([-0.4, 0.6, 0.2]),
-        np.array([0.3, -0.5, 0.4]),
-    )
-    q = c0 + c1 * t + c2 * t**2 + c3 * t**3
-    qd = c1 + 2 * c2 * t + 3 * c3 * t**2
-    qdd = 2 * c2 + 6 * c3 * t
-    return stamps, q, qd, qdd
-
-
-def run_main(capsys, args: list[str]) -> tuple[int, str]:
-    code = main([str(a) for a in args] + ['--quiet', '--csv'])
-    return code, capsys.readouterr().err
 
 
 # --- reading both storages, peaks against closed forms --------------------------------------

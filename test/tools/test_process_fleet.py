@@ -37,7 +37,7 @@ import pyarrow.compute as pc
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 import pytest
-from test_process_bag import sample_stamps, write_joint_state_bag
+from support.joint_state_bags import sample_stamps, write_joint_state_bag
 
 JOINTS = ['phi', 'theta1', 'theta2']
 RECORDINGS_COUNT = 8

@@ -31,6 +31,7 @@ from manip_kinematics.wire.output_table import (
 )
 import numpy as np
 import pytest
+from support.rosbags_serializer import rosbags_bytes
 
 FLAGS = ('publish_unstamped', 'publish_local', 'publish_stamped', 'publish_reactions',
          'publish_efforts')
@@ -202,7 +203,6 @@ def test_a_row_added_to_the_table_is_filled_live(serialized) -> None:
         SerializedOutputMessages,
         stamp_message,
     )
-    from test_messages import rosbags_bytes
 
     robot = load_description('ur5e')
     topics = output_topics(robot, WrenchFrame.LINK, table=EXTENDED)
@@ -297,13 +297,6 @@ def test_the_contact_rows_fill_live_as_rclpy_and_rosbags_write_them(serialized) 
     from std_msgs.msg import Bool
 
     from manip_kinematics.ros.messages import ContactOutputMessages, stamp_message
-    from manip_kinematics.tools.bag.common import typestore
-
-    store = typestore()
-
-    def rosbags_bytes(message, type_name: str) -> bytes:
-        theirs = store.deserialize_cdr(bytes(serialize_message(message)), type_name)
-        return bytes(store.serialize_cdr(theirs, type_name))
 
     robot = load_description('ur5e')
     topics = contact_topics(robot, 'p/')
