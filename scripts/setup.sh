@@ -6,6 +6,7 @@
 # noble: Ubuntu 24.04's Python stack, requirements/noble.txt under noble-lock.txt, Python 3.12,
 #        venv .venv-noble. A machine without Python 3.12 fails here, saying so.
 # MANIP_KINEMATICS_VENV overrides the venv folder. Prints nothing but errors when up to date.
+# tf2_msgs (no wheel) is built into the venv from the rosidl wheels (scripts/build_tf2_msgs.py).
 # Only a venv this script made is ever (re)created or installed into: it writes a marker file into
 # each venv it creates (a venv from before the marker carries its stamp, which counts as one). A
 # folder that exists, is not empty and has neither is refused, untouched.
@@ -50,7 +51,8 @@ if [ "${#foreign[@]}" -gt 0 ]; then
        "set MANIP_KINEMATICS_SKIP_SETUP=1." >&2
   exit 3
 fi
-want="$(cat "${inputs[@]}" "$root/setup.py" "$root/manip_kinematics/compiled/"*.[ch] | sha256sum | cut -d' ' -f1)"
+want="$(cat "${inputs[@]}" "$root/setup.py" "$root/manip_kinematics/compiled/"*.[ch] \
+  "$root/scripts/build_tf2_msgs.py" | sha256sum | cut -d' ' -f1)"
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/python" ]; then
   exit 0
 fi
@@ -91,5 +93,12 @@ pip_install() {
 }
 pip_install "${install[@]}"
 pip_install --no-deps --no-build-isolation -e "$root"
+# TF: tf2_msgs has no wheel. Its TFMessage is built from its interface definition with the rosidl
+# wheels just installed, into $venv/manip_kinematics_tf2_msgs (scripts/build_tf2_msgs.py, ~10 s,
+# gcc and g++). Without it the node runs and says which frames it cannot publish on TF.
+if ! "$venv/bin/python" "$root/scripts/build_tf2_msgs.py" --install; then
+  echo "setup.sh: tf2_msgs was not built (reason above): the node will publish no TF frames" \
+       "until it is ($venv/bin/python scripts/build_tf2_msgs.py --install builds it)." >&2
+fi
 echo "$want" > "$stamp"
 echo "environment ready ($stack stack, $("$venv/bin/python" --version)): $venv"

@@ -1,144 +1,41 @@
 """
-Build tf2_msgs/msg/TFMessage for the tests, from its interface definition, into a folder.
+tf2_msgs for the tests, built by scripts/build_tf2_msgs.py into a temporary folder.
 
-tf2_msgs has no wheel, but its one message the node publishes, ``TFMessage``
-(``geometry_msgs/TransformStamped[] transforms``, ros2/geometry2 branch jazzy,
-tf2_msgs/msg/TFMessage.msg, copied into :data:`TFMESSAGE_MSG`), builds with the rosidl wheels that
-are installed: the generators (``rosidl_generator_c``, ``rosidl_generator_py``) and type supports
-(``rosidl_typesupport_c``, ``_fastrtps_c``, ``_introspection_c``) write the C, C++ and Python
-sources, which gcc and g++ compile against the headers and libraries of the venv
-(``sys.prefix``/include and /lib), as ``rosidl_generate_interfaces`` would. The result is a Python
-package ``tf2_msgs`` in ``<folder>/python`` (its libraries in ``<folder>/lib``, found by rpath,
-those the type support dispatcher opens loaded with the extension: :data:`LIBRARIES`) that rclpy
-publishes and subscribes as the apt one. About 10 s on this machine.
-
-The rosidl command line (``rosidl generate``) cannot be used: the venv holds each generator's
-entry points twice (an egg-info and a dist-info), which it refuses ("Found duplicate entry
-point"), so the generator classes are called directly.
+The same code that ``scripts/setup.sh`` runs to install it into the venv it made
+(:func:`build_tf2_msgs` calls the script's ``install`` with the test's folder as the prefix and
+site-packages), so the tests hold what a user gets; nothing is written outside ``folder``.
 """
 
 from __future__ import annotations
 
-import importlib
-from importlib.metadata import entry_points
-import os
+import importlib.util
 from pathlib import Path
-import shutil
-import subprocess
-import sys
-import sysconfig
 from typing import Any
 
-#: ros2/geometry2, branch jazzy, tf2_msgs/msg/TFMessage.msg.
-TFMESSAGE_MSG = 'geometry_msgs/TransformStamped[] transforms\n'
-PACKAGE = 'tf2_msgs'
-COMPILE_TIMEOUT_S = 300
-#: The libraries the Python extension loads (rpath): the dispatcher's ``dlopen`` of a type support
-#: by its bare name (rosidl_typesupport_c, type_support_dispatch.hpp) then finds it loaded, by its
-#: soname, where ``LD_LIBRARY_PATH`` (read once, at the process's start) would not.
-LIBRARIES = ('rosidl_generator_py', 'rosidl_typesupport_c', 'rosidl_typesupport_fastrtps_c',
-             'rosidl_typesupport_introspection_c', 'rosidl_generator_c')
-_TYPES = 'rosidl_cli.command.generate.type_extensions'
-_TYPESUPPORTS = 'rosidl_cli.command.generate.typesupport_extensions'
+SCRIPT = Path(__file__).resolve().parents[2] / 'scripts' / 'build_tf2_msgs.py'
 
 
-class BuildError(RuntimeError):
-    """tf2_msgs could not be built (the message says which step failed and why)."""
+def _script() -> Any:
+    spec = importlib.util.spec_from_file_location('build_tf2_msgs', SCRIPT)
+    assert spec is not None and spec.loader is not None, SCRIPT
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
-def _extension(group: str, name: str) -> object:
-    for point in entry_points(group=group):
-        if point.name == name:
-            module, attribute = point.value.split(':')
-            return getattr(importlib.import_module(module), attribute)(name)
-    raise BuildError(f'no rosidl generator {name!r} ({group}) is installed')
-
-
-def _run(command: list[str], step: str) -> None:
-    result = subprocess.run(command, capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S)
-    if result.returncode != 0:
-        raise BuildError(f'{step} failed: {" ".join(command)}\n{result.stderr[-2000:]}')
+#: scripts/build_tf2_msgs.py, loaded once.
+BUILD = _script()
+#: tf2_msgs could not be built (the message says which step failed and why).
+BuildError: type[Exception] = BUILD.BuildError
 
 
 def build_tf2_msgs(folder: Path) -> Path:
     """
-    Build tf2_msgs into ``folder``; return the folder to put on ``sys.path``.
+    Install tf2_msgs into ``folder`` as setup.sh does into a venv; return the folder to import.
 
-    Raises :class:`BuildError` naming the step that failed.
+    ``folder`` stands for both the venv's prefix and its site-packages (where the ``.pth`` file
+    goes, unused here: the caller puts the returned folder on ``sys.path``). Raises
+    :class:`BuildError` naming the step that failed.
     """
-    prefix = Path(sys.prefix)
-    source = folder / 'src'
-    (source / 'msg').mkdir(parents=True)
-    (source / 'msg' / 'TFMessage.msg').write_text(TFMESSAGE_MSG)
-    generated = folder / 'generated'
-    os.environ.setdefault('AMENT_PREFIX_PATH', str(prefix))  # rosidl_generator_py asks the index
-    steps = [(_TYPES, 'c', generated / 'c' / PACKAGE),
-             (_TYPESUPPORTS, 'c', generated / 'typesupport_c' / PACKAGE),
-             (_TYPESUPPORTS, 'introspection_c', generated / 'introspection_c' / PACKAGE),
-             (_TYPESUPPORTS, 'fastrtps_c', generated / 'fastrtps_c' / PACKAGE),
-             (_TYPES, 'py', generated / 'py' / PACKAGE)]
-    for group, name, output in steps:
-        try:
-            generator: Any = _extension(group, name)
-            generator.generate(PACKAGE, [f'{source}:msg/TFMessage.msg'], [str(prefix / 'share')],
-                               output_path=output)
-        except BuildError:
-            raise
-        except Exception as error:  # noqa: BLE001 - any generator failure is a build failure
-            raise BuildError(f'rosidl generator {name} failed: {error!r}') from error
-    lib = folder / 'lib'
-    lib.mkdir()
-    includes = [f'-I{prefix / "include"}']
-    includes += [f'-I{d}' for d in sorted((prefix / 'include').iterdir()) if d.is_dir()]
-    includes += [f'-I{generated / kind}'
-                 for kind in ('c', 'typesupport_c', 'introspection_c', 'fastrtps_c')]
-    includes += [f"-I{sysconfig.get_paths()['include']}", f'-I{_numpy_include()}']
-    venv_lib = prefix / 'lib'
-    links = [f'-L{lib}', f'-L{venv_lib}', f'-Wl,-rpath,{lib}', f'-Wl,-rpath,{venv_lib}']
-    c = generated / 'c' / PACKAGE / 'msg' / 'detail'
-    shared = ['-shared', '-fPIC', '-O1', *includes]
-
-    def library(name: str, sources: list[Path], libraries: list[str], compiler: str = 'gcc'
-                ) -> None:
-        soname = f'lib{PACKAGE}__{name}.so'
-        _run([compiler, *shared, f'-Wl,-soname,{soname}', '-o', str(lib / soname),
-              *map(str, sources), *links, *(f'-l{x}' for x in libraries)], f'compiling {name}')
-
-    library('rosidl_generator_c', sorted(c.glob('*.c')),
-            ['geometry_msgs__rosidl_generator_c', 'rosidl_runtime_c', 'rcutils'])
-    library('rosidl_typesupport_introspection_c',
-            sorted((generated / 'introspection_c' / PACKAGE / 'msg' / 'detail').glob('*.c')),
-            [f'{PACKAGE}__rosidl_generator_c', 'geometry_msgs__rosidl_typesupport_introspection_c',
-             'rosidl_runtime_c'])
-    library('rosidl_typesupport_fastrtps_c',
-            sorted((generated / 'fastrtps_c' / PACKAGE / 'msg' / 'detail').glob('*.cpp')),
-            [f'{PACKAGE}__rosidl_generator_c', 'geometry_msgs__rosidl_typesupport_fastrtps_c',
-             'geometry_msgs__rosidl_generator_c', 'rosidl_typesupport_fastrtps_c',
-             'rosidl_runtime_c', 'fastcdr', 'rmw', 'rcutils'], 'g++')
-    library('rosidl_typesupport_c',
-            sorted((generated / 'typesupport_c' / PACKAGE / 'msg').glob('*.cpp')),
-            [f'{PACKAGE}__rosidl_generator_c', 'rosidl_typesupport_c', 'rosidl_runtime_c'], 'g++')
-    py = generated / 'py' / PACKAGE
-    library('rosidl_generator_py', sorted((py / 'msg').glob('*_s.c')),
-            [f'{PACKAGE}__rosidl_generator_c', 'geometry_msgs__rosidl_generator_py',
-             'geometry_msgs__rosidl_generator_c', 'rosidl_runtime_c'])
-    package = folder / 'python' / PACKAGE
-    (package / 'msg').mkdir(parents=True)
-    (package / '__init__.py').write_text('')
-    for module in (py / 'msg').glob('*.py'):
-        shutil.copy(module, package / 'msg' / module.name)
-    _run(['gcc', *shared, '-o', str(package / f'{PACKAGE}_s__rosidl_typesupport_c.so'),
-          str(py / f'_{PACKAGE}_s.ep.rosidl_typesupport_c.c'), *links, '-Wl,--no-as-needed',
-          *(f'-l{PACKAGE}__{name}' for name in LIBRARIES), '-lrosidl_runtime_c'],
-         'compiling the Python extension')
-    return folder / 'python'
-
-
-def _numpy_include() -> str:
-    import numpy
-
-    return str(numpy.get_include())
-
-
-if __name__ == '__main__':  # a manual check: python test/support/tf2_msgs_build.py FOLDER
-    print(build_tf2_msgs(Path(sys.argv[1])))
+    python: Path = BUILD.install(folder, folder / 'site-packages')
+    return python
