@@ -469,17 +469,24 @@ def build_parser() -> argparse.ArgumentParser:
                         help='output directory (created; complete recordings in it are skipped '
                              'on a new run with the same inputs)')
     parser.add_argument('--description', default=DEFAULT_DESCRIPTION,
-                        help='bundled description name or YAML path (default for the manifest)')
+                        help='bundled description name or YAML path of the recordings (with '
+                             '--manifest: of those whose row gives none; default '
+                             f'{DEFAULT_DESCRIPTION})')
     parser.add_argument('--scheduler', help='a Dask scheduler, e.g. tcp://HOST:8786 (default: a '
                                             'local process pool)')
     parser.add_argument('--workers', type=int, help='local processes (default: one per core)')
-    parser.add_argument('--topic', default=DEFAULT_TOPIC, help='JointState topic')
-    parser.add_argument('--differentiator', default='savgol', choices=('savgol', 'central'))
-    parser.add_argument('--window', type=int, default=15)
-    parser.add_argument('--order', type=int, default=3)
+    parser.add_argument('--topic', default=DEFAULT_TOPIC,
+                        help=f'JointState topic (default {DEFAULT_TOPIC})')
+    parser.add_argument('--differentiator', default='savgol', choices=('savgol', 'central'),
+                        help='non-causal derivative estimator (default savgol, as process_bag)')
+    parser.add_argument('--window', type=int, default=15, help='savgol window, odd (default 15)')
+    parser.add_argument('--order', type=int, default=3,
+                        help='savgol polynomial order (default 3)')
     parser.add_argument('--effort-limits', type=Path, metavar='URDF',
                         help="a URDF whose joints' <limit effort> the drive duty compares with")
-    parser.add_argument('--limit-fraction', type=float, default=DEFAULT_LIMIT_FRACTION)
+    parser.add_argument('--limit-fraction', type=float, default=DEFAULT_LIMIT_FRACTION,
+                        help='the drive duty counts the time above this fraction of the effort '
+                             f'limit (default {DEFAULT_LIMIT_FRACTION:g})')
     return parser
 
 

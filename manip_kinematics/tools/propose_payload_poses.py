@@ -209,24 +209,28 @@ def build_parser() -> argparse.ArgumentParser:
         help='joint limits (rad or m); revolute default [-pi, pi]; required for prismatic joints',
     )
     parser.add_argument(
-        '--hold', type=float, default=DEFAULT_HOLD_S, help='seconds at rest in each pose'
+        '--hold', type=float, default=DEFAULT_HOLD_S,
+        help=f'seconds at rest in each pose (default {DEFAULT_HOLD_S:g})'
     )
     parser.add_argument(
         '--max-velocity',
         type=float,
         default=DEFAULT_MAX_VELOCITY,
-        help='joint speed limit of the moves',
+        help=f'joint speed limit of the moves (rad/s or m/s; default {DEFAULT_MAX_VELOCITY:g})',
     )
     parser.add_argument(
         '--max-acceleration',
         type=float,
         default=DEFAULT_MAX_ACCELERATION,
-        help='joint acceleration limit of the moves',
+        help='joint acceleration limit of the moves (rad/s^2 or m/s^2; default '
+             f'{DEFAULT_MAX_ACCELERATION:g})',
     )
     parser.add_argument(
-        '--candidates', type=int, default=DEFAULT_CANDIDATES, help='random candidate poses'
+        '--candidates', type=int, default=DEFAULT_CANDIDATES,
+        help=f'random candidate poses to choose from (default {DEFAULT_CANDIDATES})'
     )
-    parser.add_argument('--seed', type=int, default=0, help='random seed of the candidates')
+    parser.add_argument('--seed', type=int, default=0,
+                        help='random seed of the candidates (default 0)')
     parser.add_argument('--force', action='store_true', help='replace an existing output file')
     return parser
 

@@ -326,18 +326,21 @@ def build_parser() -> argparse.ArgumentParser:
         '-o', '--output', type=Path, required=True, help='bag directory to create; ' + OUTPUT_HELP
     )
     parser.add_argument('--duration', type=float, default=DEFAULT_DURATION_S,
-                        help='seconds to record from the first message (<= 0: until Ctrl-C)')
+                        help='seconds to record from the first message (<= 0: until Ctrl-C; '
+                             f'default {DEFAULT_DURATION_S:g})')
     parser.add_argument('--wait', type=float, default=FIRST_MESSAGE_WAIT_S,
                         help='seconds to wait for the first message before giving up '
                              f'(default {FIRST_MESSAGE_WAIT_S:g})')
     parser.add_argument(
         '--description',
         default='angular_3dof',
-        help="the node's description (topic names per joint)",
+        help="the node's description (topic names per joint; default angular_3dof)",
     )
     parser.add_argument('--wrench-frame', choices=[f.value for f in WrenchFrame], default='link',
-                        help="the node's wrench_frame (frame ids of reactions/<joint>)")
-    parser.add_argument('--namespace', default='/', help='namespace the node runs in')
+                        help="the node's wrench_frame (frame ids of reactions/<joint>; "
+                             'default link)')
+    parser.add_argument('--namespace', default='/',
+                        help='namespace the node runs in (default /)')
     parser.add_argument('--no-input', action='store_true', help='do not record joint_states')
     parser.add_argument('--contact', action='store_true',
                         help="also record the momentum observer's topics (joint_external_torques, "

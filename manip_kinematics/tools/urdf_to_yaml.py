@@ -39,11 +39,13 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('urdf', help='URDF file')
     parser.add_argument('--base-link', required=True,
                         help='link the chain starts from (fixed base)')
-    parser.add_argument('--tip-link', required=True, help='link whose frame is the gripper frame')
+    parser.add_argument('--tip-link', required=True,
+                        help='last link of the chain; its origin (plus --tip-offset) is the '
+                             'gripper centre M')
     parser.add_argument('--tip-offset', type=float, nargs=6, default=[0.0] * 6,
-                        metavar=('X', 'Y', 'Z', 'R', 'P', 'Y'),
-                        help='fixed offset of the gripper centre M from the tip link frame '
-                        '(m, rad)')
+                        metavar=('X', 'Y', 'Z', 'ROLL', 'PITCH', 'YAW'),
+                        help='fixed offset of the gripper frame in the tip link, as the '
+                        "node's tip_offset (m, rad; default 0)")
     parser.add_argument('--gripper-frame', default='',
                         help='name of the gripper frame when --tip-offset is not zero (default: '
                         f'<tip-link>{GRIPPER_SUFFIX}); not the name of a link of the URDF')
