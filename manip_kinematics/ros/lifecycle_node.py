@@ -16,7 +16,9 @@ The transitions (rclpy.lifecycle, the services of lifecycle_msgs):
   node), loads the robot and checks it and the output topic names; a problem fails the
   transition (the node stays unconfigured) and is logged naming its parameter. With
   ``robot_description_topic`` the latest URDF received on that topic (subscribed at start-up,
-  transient local, as robot_state_publisher latches it) is the one loaded; none yet fails.
+  transient local, as robot_state_publisher latches it) is the one loaded; none yet fails. A
+  topic changed since is subscribed by the configure that finds it (forgetting the old topic's
+  URDF), which therefore fails: the next one, once the URDF has arrived, loads it.
 - **activate** creates the output publishers, the ``joint_states`` subscription and the TF
   frames (:meth:`KinematicsNode._start`); **deactivate** destroys them; **cleanup** forgets the
   robot; **shutdown** stops everything.
@@ -56,6 +58,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
 from std_msgs.msg import String
 
 __all__ = ['HELP_SUMMARY', 'KinematicsLifecycleNode', 'main']
@@ -68,7 +71,7 @@ HELP_SUMMARY = (
     '/manip_kinematics configure (loads and checks the robot from the source parameters as they '
     'are then), activate (starts the outputs), deactivate (stops them), cleanup (forgets the '
     'robot). The robot source parameters (description ... off_chain_links, marked [runtime]) '
-    'apply at the next configure, except robot_description_topic, subscribed at start-up; the '
+    'apply at the next configure (a new robot_description_topic is subscribed by it); the '
     'others are read once, at start-up.'
 )
 _LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -86,6 +89,8 @@ class KinematicsLifecycleNode(KinematicsNode, LifecycleNode):
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         self._configured: Robot | None = None
         self._description_text: str | None = None
+        self._description_topic = ''  # the topic followed now ('' = none)
+        self._description_subscription: Subscription | None = None
         self._state_note = 'unconfigured (lifecycle: configure, then activate)'
         super().__init__(node_name, **kwargs)
 
@@ -105,10 +110,26 @@ class KinematicsLifecycleNode(KinematicsNode, LifecycleNode):
     def _begin(self, robot: Robot | None) -> None:
         """Wait for configure; keep the latest URDF on the description topic, if one is set."""
         self._source.waiting = self._state_note
-        topic = self._source.values['robot_description_topic']
+        self._follow(self._source.values['robot_description_topic'])
+
+    def _follow(self, topic: str) -> bool:
+        """
+        Keep the latest URDF on ``topic`` (``''``: none); return whether it was not followed yet.
+
+        A new topic forgets the URDF of the one before: only what arrives on it counts.
+        """
+        if topic == self._description_topic:
+            return False
+        if self._description_subscription is not None:
+            self.destroy_subscription(self._description_subscription)
+            self._description_subscription = None
+        self._description_text = None
+        self._description_topic = topic
         if topic:
-            self.create_subscription(String, topic, self._on_description, _LATCHED,
-                                     event_callbacks=subscription_events(self, topic))
+            self._description_subscription = self.create_subscription(
+                String, topic, self._on_description, _LATCHED,
+                event_callbacks=subscription_events(self, topic))
+        return True
 
     def _on_description(self, message: String) -> None:
         changed = message.data != self._description_text
@@ -191,14 +212,19 @@ class KinematicsLifecycleNode(KinematicsNode, LifecycleNode):
         values, problems = self._source_values()
         if problems:
             raise ParameterError(problems)
+        topic = values['robot_description_topic']
+        if topic and (reason := topic_problem(self, topic)):
+            raise ParameterError([Problem('robot_description_topic', reason)])
+        newly = self._follow(topic)  # a topic set since the last configure is subscribed now
         prefix = self._settings['frame_prefix']
         self._source = RobotSource(self, values, prefix)
         robot = self._source.load()
         if robot is None:  # the description topic
-            topic = values['robot_description_topic']
             if self._description_text is None:
-                raise ParameterError([Problem('robot_description_topic',
-                                              f'no robot description received on {topic} yet')])
+                later = ' (subscribed now: configure again once it has arrived)' if newly else ''
+                raise ParameterError([Problem(
+                    'robot_description_topic',
+                    f'no robot description received on {topic} yet{later}')])
             try:
                 robot = self._source.from_urdf(self._description_text, topic)
             except DescriptionError as error:

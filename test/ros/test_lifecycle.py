@@ -153,6 +153,36 @@ def test_a_new_description_on_the_topic_is_applied_by_a_reconfigure(ros):
     assert node.configured_robot.dof == 6
 
 
+def test_a_new_description_topic_is_followed_from_the_next_configure_on(ros):
+    node = lifecycle_node(ros, robot_description_topic='robot_description', base_link='base',
+                          tip_link='gripper')
+    manager = Manager(ros, node)
+    peer = ros.node('robot_state_publisher')
+    first = peer.create_publisher(String, 'robot_description', LATCHED)
+    first.publish(String(data=ANGULAR_URDF.read_text()))
+    second = peer.create_publisher(String, 'right/robot_description', LATCHED)
+    second.publish(String(data=UR5E_URDF.read_text().replace('"tool0"', '"gripper"')))
+    assert ros.wait_for(lambda: node.latest_description is not None)
+    assert manager.transition(Transition.TRANSITION_CONFIGURE)
+    assert node.configured_robot.dof == 3
+    assert manager.transition(Transition.TRANSITION_CLEANUP)
+    node.set_parameters([Parameter('robot_description_topic', value='right/robot_description')])
+    assert not manager.transition(Transition.TRANSITION_CONFIGURE)  # not the old topic's URDF
+    assert manager.state() == State.PRIMARY_STATE_UNCONFIGURED
+    assert ros.wait_for(lambda: 'shoulder_pan_joint' in (node.latest_description or ''))
+    assert manager.transition(Transition.TRANSITION_CONFIGURE)
+    assert node.configured_robot.dof == 6
+
+
+def test_an_invalid_new_description_topic_fails_configure_naming_it(ros, capfd):
+    node = lifecycle_node(ros, description='ur5e')
+    manager = Manager(ros, node)
+    node.set_parameters([Parameter('robot_description_topic', value='not a topic')])
+    assert not manager.transition(Transition.TRANSITION_CONFIGURE)
+    assert manager.state() == State.PRIMARY_STATE_UNCONFIGURED
+    assert ros.wait_for(lambda: 'robot_description_topic' in capfd.readouterr().err)
+
+
 def test_a_bad_robot_fails_configure_and_leaves_it_unconfigured(ros):
     node = lifecycle_node(ros, urdf_path=str(UR5E_URDF), base_link='base', tip_link='tool_0')
     manager = Manager(ros, node)
