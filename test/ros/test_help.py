@@ -11,6 +11,7 @@ own Context, declares, with the default it declares.
 
 from __future__ import annotations
 
+import functools
 from importlib.metadata import distribution
 import os
 import subprocess
@@ -66,7 +67,9 @@ def console_scripts() -> list[str]:
                    if e.group == 'console_scripts'})
 
 
+@functools.cache
 def run_help(name: str, flag: str = '--help') -> subprocess.CompletedProcess[str]:
+    """Run ``name``'s main with ``flag`` under the guard (once per name and flag)."""
     return subprocess.run([sys.executable, '-c', RUNNER, name, flag], capture_output=True,
                           text=True, timeout=HELP_TIMEOUT_S, env=dict(os.environ),
                           stdin=subprocess.DEVNULL)
