@@ -43,7 +43,7 @@ from manip_kinematics.method.reference import joint_motion
 from manip_kinematics.model.description import Robot
 from manip_kinematics.model.transforms import rpy_matrix
 from manip_kinematics.ros.joint_state_input import JointStateReader
-from manip_kinematics.ros.qos_events import WARN_THROTTLE_S
+from manip_kinematics.ros.qos_events import publisher_events, subscription_events, WARN_THROTTLE_S
 from manip_kinematics.timestamps import NS_PER_S
 from manip_kinematics.wire.output_table import Frame, IntroducedFrame
 import numpy as np
@@ -172,7 +172,9 @@ class FramePublisher:
         self._publishers: list[Any] = []
         self._subscriptions: list[Any] = []
         if static:
-            self._static = node.create_publisher(tf_message, TF_STATIC_TOPIC, TF_STATIC_QOS)
+            self._static = node.create_publisher(
+                tf_message, TF_STATIC_TOPIC, TF_STATIC_QOS,
+                event_callbacks=publisher_events(node, TF_STATIC_TOPIC))
             self._publishers.append(self._static)
             now = node.get_clock().now().to_msg()
             transforms = []
@@ -185,10 +187,12 @@ class FramePublisher:
         if self._frames:
             self._message = tf_message(transforms=[
                 _transform(f.parent, f.name, (0.0, 0.0, 0.0), np.eye(3)) for f in self._frames])
-            self._tf = node.create_publisher(tf_message, TF_TOPIC, TF_QOS)
+            self._tf = node.create_publisher(tf_message, TF_TOPIC, TF_QOS,
+                                             event_callbacks=publisher_events(node, TF_TOPIC))
             self._publishers.append(self._tf)
             self._subscriptions.append(node.create_subscription(
-                JointState, input_topic, self._on_joint_state, input_qos, raw=True))
+                JointState, input_topic, self._on_joint_state, input_qos, raw=True,
+                event_callbacks=subscription_events(node, input_topic)))
         names = [f.name for f in self._frames] + [frame_prefix + f.child for f in static]
         if names:
             node.get_logger().info(f"TF: publishing the frames {', '.join(names)}")

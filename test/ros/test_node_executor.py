@@ -148,16 +148,21 @@ def test_node_rejects_unknown_executor():
 #: Event handlers per publisher/subscription: the node's incompatible-QoS warning only (rclpy's
 #: defaults would add two: incompatible QoS and incompatible type).
 HANDLERS_PER_ENDPOINT = 1
+#: The endpoints rclpy makes for every node.
+RCLPY_OWN_TOPICS = frozenset({'/parameter_events', '/rosout'})
 
 
 def test_node_endpoints_carry_only_the_qos_warning_handler(ros):
     node = ros.kinematics_node(description=ROBOT)
     own = {node.resolve_topic_name(t.name) for t in node.published_topics}
     own |= {'/diagnostics', node.resolve_topic_name('joint_states')}
-    endpoints = [
-        e for e in list(node.publishers) + list(node.subscriptions) if e.topic_name in own
+    endpoints = [  # rclpy's own /parameter_events and /rosout are not the node's
+        e for e in list(node.publishers) + list(node.subscriptions)
+        if e.topic_name not in RCLPY_OWN_TOPICS
     ]
-    assert len(endpoints) == len(own)  # rclpy's own /parameter_events and /rosout are not ours
+    # every endpoint of the node: the outputs, the input, and (with tf2_msgs) /tf and the frame
+    # publisher's own raw joint_states reader
+    assert own <= {e.topic_name for e in endpoints}
     for endpoint in endpoints:
         assert len(endpoint.event_handlers) == HANDLERS_PER_ENDPOINT, endpoint.topic_name
 
