@@ -23,7 +23,7 @@
     <inertial>
       <origin xyz="0 -0.0019299999999999903 -0.02561" rpy="0 0 0"/>
       <mass value="3.761"/>
-      <inertia ixx="0.0070021" ixy="1.053e-05" ixz="7.30000000000004e-07" iyy="0.00657286" iyz="-0.00049994" izz="0.00648091"/>
+      <inertia ixx="0.010267499999999999" ixy="0" ixz="0" iyy="0.010267499999999999" iyz="0" izz="0.00666"/>
     </inertial>
   </link>
   <joint name="shoulder_lift_joint" type="revolute">
@@ -42,7 +42,7 @@
     <inertial>
       <origin xyz="-0.2125 0 0.11336" rpy="0 0 0"/>
       <mass value="8.058"/>
-      <inertia ixx="0.01505885" ixy="-5.4e-05" ixz="5.63e-06" iyy="0.33388086" iyz="-1.81e-06" izz="0.33247207"/>
+      <inertia ixx="0.0151074" ixy="0" ixz="0" iyy="0.13388583541666665" iyz="0" izz="0.13388583541666665"/>
     </inertial>
   </link>
   <joint name="elbow_joint" type="revolute">
@@ -61,7 +61,7 @@
     <inertial>
       <origin xyz="-0.2422 0 0.0265" rpy="0 0 0"/>
       <mass value="2.846"/>
-      <inertia ixx="0.00399632" ixy="-1.365e-05" ixz="0.00137272" iyy="0.07879254" iyz="-6.6e-06" izz="0.0784851"/>
+      <inertia ixx="0.004095" ixy="0" ixz="0" iyy="0.03120936758333333" iyz="0" izz="0.03120936758333333"/>
     </inertial>
   </link>
   <joint name="wrist_1_joint" type="revolute">
@@ -80,7 +80,7 @@
     <inertial>
       <origin xyz="0 -0.01634 -0.0018000000000000062" rpy="0 0 0"/>
       <mass value="1.37"/>
-      <inertia ixx="0.00165491" ixy="4.380000000000001e-06" ixz="-2.8199999999999984e-06" iyy="0.00126279" iyz="-0.00010157000000000003" izz="0.00135962"/>
+      <inertia ixx="0.0025599" ixy="0" ixz="0" iyy="0.0025599" iyz="0" izz="0.0021942"/>
     </inertial>
   </link>
   <joint name="wrist_2_joint" type="revolute">
@@ -99,7 +99,7 @@
     <inertial>
       <origin xyz="0 0.01634 -0.0018000000000000062" rpy="0 0 0"/>
       <mass value="1.3"/>
-      <inertia ixx="0.00135617" ixy="4.440000000000001e-06" ixz="2.7399999999999983e-06" iyy="0.00096614" iyz="5.048000000000011e-05" izz="0.00127827"/>
+      <inertia ixx="0.0025599" ixy="0" ixz="0" iyy="0.0025599" iyz="0" izz="0.0021942"/>
     </inertial>
   </link>
   <joint name="wrist_3_joint" type="revolute">
@@ -118,7 +118,7 @@
     <inertial>
       <origin xyz="0 0 -0.001159" rpy="0 0 0"/>
       <mass value="0.365"/>
-      <inertia ixx="0.00018694" ixy="6e-08" ixz="-1.7e-07" iyy="0.00018908" iyz="-9.2e-07" izz="0.00025756"/>
+      <inertia ixx="9.890414008333333e-05" ixy="0" ixz="0" iyy="9.890414008333333e-05" iyz="0" izz="0.0001321171875"/>
     </inertial>
   </link>
   <joint name="tool0_joint" type="fixed">
