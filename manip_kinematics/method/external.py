@@ -57,12 +57,27 @@ from manip_kinematics.model.description import JointType, Robot
 import numpy as np
 import numpy.typing as npt
 
-SINGULAR_THRESHOLD = 1e-2
-"""Smallest singular value of ``J`` (SI units, m for the force rows of a revolute column) below
-which :func:`estimate_external_wrench` starts to damp."""
+EFFORT_NOISE = 0.05
+"""Effort noise per joint, N m (issue 21's drives: white, 0.05 N m rms), that the default
+damping is chosen for."""
 
-MAX_DAMPING = 1e-1
-"""Damping factor ``lambda_max`` reached when ``J`` is exactly singular."""
+WRENCH_NOISE = 2.0
+"""Largest wrench noise, N (N m for a moment direction), rms, that the default damping allows in
+any direction from :data:`EFFORT_NOISE` (issue 21's free-motion target: 2 N rms, 8 N peak)."""
+
+SINGULAR_THRESHOLD = EFFORT_NOISE / WRENCH_NOISE
+"""Smallest singular value of ``J`` (SI units, m for the force rows of a revolute column) below
+which :func:`estimate_external_wrench` damps: 0.025. With ``max_damping >= singular_threshold``
+no direction's gain exceeds ``1 / singular_threshold`` (:attr:`WrenchEstimate.noise_gain`), so
+effort noise ``sigma`` gives at most ``sigma / singular_threshold`` of wrench noise in any
+direction: 2 N from 0.05 N m. For drives of another noise level pass
+``singular_threshold = sigma / WRENCH_NOISE``. Measured in ``bench/external_conditioning.py`` and
+docs/drives.md ("The free-motion peak"); it was 0.01 (free-motion peak 9.4 N) before."""
+
+MAX_DAMPING = SINGULAR_THRESHOLD
+"""Damping factor ``lambda_max`` reached when ``J`` is exactly singular: the smallest that keeps
+every gain at most ``1 / singular_threshold`` (below the threshold the gain is then
+``s / singular_threshold^2``), so the damping biases a real contact least. It was 0.1."""
 
 UNOBSERVABLE_TOLERANCE = 1e-9
 """A wrench direction whose singular value of ``J^T`` is at most this is reported as unseen."""
@@ -318,7 +333,10 @@ class WrenchEstimate:
     ``singular_values``: ``(N, 6)`` of ``J^T`` (gripper axes), descending, zero-padded for n < 6.
     ``directions``: ``(N, 6, 6)``, row ``k`` the unit wrench direction (gripper axes) of singular
     value ``k``. ``condition``: ``sigma_max / sigma_min`` over the ``min(n, 6)`` singular values
-    (inf when one is zero). ``damping``: ``lambda^2`` used, ``(N,)``.
+    (inf when one is zero). ``damping``: ``lambda^2`` used, ``(N,)``. ``noise_gain``: ``(N,)``,
+    the largest gain ``max_k s_k / (s_k^2 + lambda^2)`` of the map from ``r`` to ``W`` (N of
+    force per N m of effort along the worst direction): white effort noise of ``sigma`` per joint
+    puts ``noise_gain * sigma`` of noise on the wrench in that direction.
     """
 
     wrench: FloatArray
@@ -328,6 +346,7 @@ class WrenchEstimate:
     directions: FloatArray
     condition: FloatArray
     damping: FloatArray
+    noise_gain: FloatArray
 
     def unobservable(
         self, sample: int = 0, tolerance: float = UNOBSERVABLE_TOLERANCE
@@ -365,7 +384,22 @@ def estimate_external_wrench(
     for n = 6) and ``-J (J^T J + lambda^2 E_n)^-1 r`` for ``n < 6`` (the minimum-norm wrench; the
     ``6 - n`` directions of the null space of ``J^T`` get no component, :meth:`unobservable`).
     Damping only near a singularity: ``lambda^2 = 0`` while ``s_min >= singular_threshold``, else
-    ``lambda^2 = max_damping^2 (1 - (s_min / singular_threshold)^2)``.
+    ``lambda^2 = max_damping^2 (1 - (s_min / singular_threshold)^2)``. The defaults are chosen
+    from the effort noise (:data:`SINGULAR_THRESHOLD`): with ``max_damping >= singular_threshold``
+    the gain ``s_k / (s_k^2 + lambda^2)`` of every direction is at most
+    ``1 / singular_threshold``, which bounds the wrench noise that effort noise causes; the price
+    is a bias on a real wrench's component along a direction with ``s_k < singular_threshold``
+    (it is scaled by ``s_k^2 / (s_k^2 + lambda^2)``).
+
+    Example: at this ur5e pose no singular value is below the threshold (the smallest is 0.22),
+    so the residual of 10 N along the gripper's z gives it back undamped::
+
+        robot = load_description('ur5e')
+        frames = chain_frames(robot, [0.0, -1.2, 1.6, -1.9, 1.2, 0.0])
+        jacobian = gripper_jacobian(robot, frames, in_gripper_axes=True)
+        fit = estimate_external_wrench(jacobian, -(jacobian[0].T @ [0, 0, 10, 0, 0, 0])[None])
+        fit.wrench.round(9), fit.damping, fit.noise_gain.round(2)
+        # (array([[0., 0., 10., 0., 0., 0.]]), array([0.]), array([4.48]))
     """
     jacobian_local = np.asarray(jacobian_local, dtype=np.float64)
     residual = np.asarray(effort_residual, dtype=np.float64)
@@ -389,7 +423,9 @@ def estimate_external_wrench(
     padded = np.zeros((samples, 6))
     padded[:, :rank] = s
     condition = np.where(s_min > 0.0, s_max / np.where(s_min > 0.0, s_min, 1.0), np.inf)
-    return WrenchEstimate(wrench, residual, unexplained, padded, vt, condition, damping)
+    noise_gain = gain.max(axis=1)
+    return WrenchEstimate(wrench, residual, unexplained, padded, vt, condition, damping,
+                          noise_gain)
 
 
 def describe_direction(direction: Sequence[float] | FloatArray, threshold: float = 0.05) -> str:

@@ -16,11 +16,14 @@ from __future__ import annotations
 from manip_kinematics.method.external import (
     chain_frames,
     describe_direction,
+    EFFORT_NOISE,
     estimate_external_wrench,
     frame_names,
     gripper_jacobian,
     to_base_axes,
+    SINGULAR_THRESHOLD,
     to_gripper_axes,
+    WRENCH_NOISE,
     with_external_wrench,
     wrench_at_gripper,
     WrenchConvention,
@@ -366,7 +369,7 @@ def test_damping_only_near_a_singularity_and_the_estimate_stays_bounded() -> Non
     assert estimate.damping[0] == 0.0 and estimate.damping[1] > 0.0 and estimate.damping[2] > 0.0
     assert estimate.condition[1] > 1e12 and estimate.unobservable(1).shape[0] == 1
     assert s[2, -1] < 1e-3  # near: an undamped fit would give |W| = 1 / s_min > 1000
-    assert np.linalg.norm(estimate.wrench[2]) < 0.1
+    assert np.linalg.norm(estimate.wrench[2]) <= 1.0 / SINGULAR_THRESHOLD  # the damping's bound
     np.testing.assert_allclose(np.linalg.norm(estimate.wrench[0]), 1.0 / s[0, -1], rtol=1e-9)
     assert np.all(np.isfinite(estimate.wrench))
 
@@ -394,6 +397,48 @@ def test_damping_near_a_singularity_is_the_documented_lambda_squared_and_the_clo
     j, r = jacobian[0], residual[0]
     closed_form = -np.linalg.solve(j @ j.T + lambda_squared * np.eye(6), j @ r)
     np.testing.assert_allclose(estimate.wrench[0], closed_form, atol=DAMPED_TOLERANCE)
+
+
+NOISE_GAIN_TOLERANCE = 1e-9
+"""Relative agreement of ``noise_gain`` with the spectral norm of the map, formed column by
+column from unit residuals."""
+
+
+@pytest.mark.parametrize('wrist_2', [0.0, 1e-4, 6e-3, 0.015, 0.03, 0.3, 1.1])
+def test_noise_gain_is_the_largest_gain_of_the_fit_and_never_exceeds_the_threshold_bound(
+    wrist_2: float,
+) -> None:
+    robot = load_description('ur5e')
+    pose = UR5E_REGULAR_POSE.copy()
+    pose[4] = wrist_2  # from the wrist singularity to a regular pose
+    jacobian = gripper_jacobian(robot, chain_frames(robot, pose[None]), in_gripper_axes=True)
+    estimate = estimate_external_wrench(jacobian, np.zeros((1, 6)))
+    unit = np.eye(6)[:, None, :]  # the fit is linear in r: its matrix, column by column
+    columns = [estimate_external_wrench(jacobian, e).wrench[0] for e in unit]
+    spectral_norm = np.linalg.norm(np.array(columns).T, ord=2)
+    np.testing.assert_allclose(estimate.noise_gain[0], spectral_norm, rtol=NOISE_GAIN_TOLERANCE)
+    assert spectral_norm <= (1.0 + NOISE_GAIN_TOLERANCE) / SINGULAR_THRESHOLD
+
+
+def test_the_default_threshold_keeps_the_wrench_noise_within_its_budget() -> None:
+    robot = load_description('ur5e')
+    pose = UR5E_REGULAR_POSE.copy()
+    pose[4] = 0.03  # s_min 0.013: undamped, as before issue 21, this gave 3.8 N of noise
+    jacobian = gripper_jacobian(robot, chain_frames(robot, pose[None]), in_gripper_axes=True)
+    rng = np.random.default_rng(25)
+    noise = rng.normal(0.0, EFFORT_NOISE, (NOISE_DRAWS, 6))
+    estimate = estimate_external_wrench(np.repeat(jacobian, NOISE_DRAWS, axis=0), noise)
+    spread = np.std(estimate.wrench, axis=0)  # per component, over independent draws
+    direction = estimate.directions[0, 5]  # of the smallest singular value
+    along = np.std(estimate.wrench @ direction)
+    assert along <= WRENCH_NOISE * (1.0 + SAMPLING_SLACK)
+    assert np.all(spread <= WRENCH_NOISE * (1.0 + SAMPLING_SLACK))
+
+
+NOISE_DRAWS = 4000
+SAMPLING_SLACK = 0.1
+"""Relative slack for a standard deviation estimated from :data:`NOISE_DRAWS` draws (its own
+relative error is about ``1 / sqrt(2 * NOISE_DRAWS)`` = 1.1 %)."""
 
 
 def test_estimate_refuses_mismatched_shapes() -> None:
