@@ -356,3 +356,177 @@ def _centred_savgol(
         derivatives = np.einsum('ikw,iwn->ikn', weights, samples[index])
         first[centres], second[centres] = derivatives[:, 0, :], derivatives[:, 1, :]
     return first, second
+
+
+class CausalKalman:
+    """
+    Causal derivative estimator by a Kalman filter on a polynomial motion model, per joint.
+
+    The state of each joint is the signal and its first ``order`` derivatives,
+    ``d = (x, dx/dt, ..., d^p x/dt^p)`` (``p = order``); the model lets ``d^p x/dt^p`` wander as
+    a random walk, ``d/dt (d^p x/dt^p) = w``, ``w`` white of spectral density ``process_noise``
+    (``(unit/s^(p+1))^2 s``, e.g. ``rad^2/s^7`` for positions with ``p = 3``: the snap's), and
+    measures ``x`` with white noise of standard deviation ``measurement_noise``. Over a step
+    ``dt`` (the stamps' difference; any spacing):
+
+        d <- F d,   F_ij = dt^(j-i) / (j-i)!   (j >= i),
+        P <- F P F^T + Q,   Q_ij = q dt^(2p+1-i-j) / ((p-i)! (p-j)! (2p+1-i-j)),
+        K = P e_0 / (P_00 + sigma^2),   d <- d + K (x_meas - d_0),
+        P <- P - K K^T (P_00 + sigma^2).
+
+    The filter starts from the exact polynomial through its first ``p + 1`` samples (``d`` by the
+    Taylor-Vandermonde system, ``P = sigma^2 V^-1 V^-T``), so a polynomial of order ``<= p`` is
+    reproduced exactly from the start, to rounding. Every joint has the same stamps and noise
+    model, so ``P`` and ``K`` are shared and only ``d`` is per joint. The state is kept scaled by
+    a step ``h`` (the last of the first ``p + 1`` samples': ``d_j h^j``, in the signal's unit) so
+    that ``P`` stays well conditioned at any rate.
+
+    The interface is :class:`CausalSavitzkyGolay`'s: ``update(t, x)`` returns ``(dx/dt,
+    d2x/dt2)`` at ``t``, or ``None`` until ``warmup`` samples are held; a stamp equal to the newest
+    one replaces the newest measurement (the step is redone from the saved prediction); an older
+    stamp restarts. ``order >= 2``.
+
+    Example: ``x(t) = 2 t^3`` at any stamps, ``order = 3``: ``dx/dt = 6 t^2``, ``d2x/dt2 =
+    12 t`` at every sample, whatever the noise settings.
+    """
+
+    def __init__(self, dof: int, order: int = 3, measurement_noise: float = 1e-5,
+                 process_noise: float = 1e4, warmup: int = 15) -> None:
+        problems = []
+        if int(dof) != dof or dof < 1:
+            problems.append(f'dof must be a positive integer, got {dof!r}')
+        if int(order) != order or order < 2:
+            problems.append(f'order must be an integer >= 2, got {order!r}')
+        for name, value in (('measurement_noise', measurement_noise),
+                            ('process_noise', process_noise)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                problems.append(f'{name} must be a finite number > 0, got {value!r}')
+        if int(warmup) != warmup or warmup < order + 1:
+            problems.append(f'warmup must be an integer >= order + 1 = {order + 1}, '
+                            f'got {warmup!r}')
+        if problems:
+            raise ValueError('; '.join(problems))
+        self.dof = int(dof)
+        self.order = int(order)
+        self.measurement_noise = float(measurement_noise)
+        self.process_noise = float(process_noise)
+        self.warmup = int(warmup)
+        self._factorial = np.array([math.factorial(k) for k in range(2 * self.order + 2)],
+                                   dtype=np.float64)
+        self.reset()
+
+    @property
+    def warm(self) -> bool:
+        """Tell whether :meth:`update` returns estimates."""
+        return self._count >= self.warmup
+
+    @property
+    def count(self) -> int:
+        """Return the number of samples taken since the last reset, at most ``warmup``."""
+        return min(self._count, self.warmup)
+
+    @property
+    def covariance(self) -> FloatArray:
+        """
+        Return the covariance ``P`` of ``(x, dx/dt, ..., d^p x/dt^p)`` at the newest stamp.
+
+        ``(p + 1, p + 1)``, in the signal's unit over ``s^i s^j``; zeros before the first
+        ``p + 1`` samples. ``sqrt(P[2, 2])`` is the standard deviation of ``d2x/dt2`` that the
+        model predicts.
+        """
+        powers = self._scale ** np.arange(self.order + 1)
+        unscaled: FloatArray = self._covariance / np.outer(powers, powers)
+        return unscaled
+
+    def reset(self) -> None:
+        """Forget the state; the next ``warmup`` updates warm up again."""
+        self._count = 0
+        self._t = 0.0
+        self._first_t: list[float] = []
+        self._first_x: list[FloatArray] = []
+        self._started = False
+        self._scale = 1.0  # h, the first step
+        self._state = np.zeros((self.order + 1, self.dof))  # d_j h^j
+        self._covariance = np.zeros((self.order + 1, self.order + 1))
+        # the prediction for the newest stamp, before its measurement (None among the first p + 1)
+        self._prior: tuple[FloatArray, FloatArray] | None = None
+
+    def update(self, t: float, x: FloatArray) -> tuple[FloatArray, FloatArray] | None:
+        """
+        Add the sample ``(t, x)`` and return ``(dx/dt, d2x/dt2)`` at ``t``.
+
+        ``x``: ``(dof,)``. Raises ``ValueError`` when ``t`` or ``x`` is not finite or ``x`` has
+        the wrong shape.
+        """
+        values = np.asarray(x, dtype=np.float64)
+        if values.shape != (self.dof,):
+            raise ValueError(f'x must have shape ({self.dof},), got {values.shape}')
+        t = float(t)
+        if not (math.isfinite(t) and np.isfinite(values).all()):
+            raise ValueError('t and x must be finite')
+        return self.update_finite(t, values)
+
+    def update_finite(
+        self, t: float, values: FloatArray
+    ) -> tuple[FloatArray, FloatArray] | None:
+        """Run :meth:`update` for a finite float ``t`` and finite ``values`` ``(dof,)``."""
+        if self._count and t < self._t:
+            self.reset()  # time went backwards: start again
+        if self._count and t == self._t:  # same stamp: the newest measurement is replaced
+            if self._prior is None:  # one of the first p + 1 samples
+                self._first_x[-1] = np.array(values)
+                if self._started:
+                    self._start()
+            else:
+                self._correct(values)
+        else:
+            if self._started:
+                self._prior = self._predict(t - self._t)
+                self._correct(values)
+            else:
+                self._first_t.append(t)
+                self._first_x.append(np.array(values))
+                if len(self._first_t) == self.order + 1:
+                    self._start()
+            self._t = t
+            self._count += 1
+        if self._count < self.warmup:
+            return None
+        return self._state[1] / self._scale, self._state[2] / self._scale**2
+
+    def _start(self) -> None:
+        """Set the state to the polynomial through the first ``p + 1`` samples."""
+        times = np.array(self._first_t) - self._first_t[-1]  # <= 0, newest at 0
+        self._scale = float(self._first_t[-1] - self._first_t[-2])
+        powers = np.arange(self.order + 1)
+        taylor = (times[:, None] / self._scale) ** powers / self._factorial[powers]  # V
+        inverse = np.linalg.inv(taylor)
+        self._state = np.asarray(inverse @ np.array(self._first_x), dtype=np.float64)
+        self._covariance = np.asarray(self.measurement_noise**2 * (inverse @ inverse.T),
+                                      dtype=np.float64)
+        self._started = True
+
+    def _predict(self, step: float) -> tuple[FloatArray, FloatArray]:
+        """Return ``(F d, F P F^T + Q)`` over ``step`` seconds, in the scaled state."""
+        p = self.order
+        ratio = step / self._scale  # the step in units of h
+        index = np.arange(p + 1)
+        gap = np.maximum(index[None, :] - index[:, None], 0)  # j - i
+        transition = np.triu(ratio ** gap / self._factorial[gap])
+        exponent = 2 * p + 1 - index[:, None] - index[None, :]
+        below = self._factorial[p - index]
+        # Q_ij h^(i+j): the scaled state's d_j h^j
+        noise = (self.process_noise * step ** exponent
+                 * self._scale ** (index[:, None] + index[None, :])
+                 / (below[:, None] * below[None, :] * exponent))
+        return transition @ self._state, transition @ self._covariance @ transition.T + noise
+
+    def _correct(self, values: FloatArray) -> None:
+        """Correct the prediction for the newest stamp by its measurement ``values``."""
+        assert self._prior is not None
+        state, covariance = self._prior
+        innovation_variance = covariance[0, 0] + self.measurement_noise**2
+        gain = covariance[:, 0] / innovation_variance
+        self._state = state + np.outer(gain, values - state[0])
+        updated = covariance - np.outer(gain, covariance[0])
+        self._covariance = 0.5 * (updated + updated.T)

@@ -20,12 +20,12 @@ from manip_kinematics.method.external import (
     estimate_external_wrench,
     frame_names,
     gripper_jacobian,
-    to_base_axes,
     SINGULAR_THRESHOLD,
+    to_base_axes,
     to_gripper_axes,
-    WRENCH_NOISE,
     with_external_wrench,
     wrench_at_gripper,
+    WRENCH_NOISE,
     WrenchConvention,
 )
 from manip_kinematics.method.kinematics import forward_kinematics

@@ -141,7 +141,7 @@ def test_the_bundled_ur5e_has_the_loads_of_urs_own_urdf_through_our_loaders():
     vendor = load('ur5e.urdf', 'base_link', 'tool0', 'error')
     assert vendor.joint_names == bundled.joint_names
     for q, qd, qdd in ur5e_states(SAMPLES):
-        ours, theirs = (compute_outputs(robot, q, qd, qdd).reactions for robot in (bundled, vendor))
+        ours, theirs = (compute_outputs(arm, q, qd, qdd).reactions for arm in (bundled, vendor))
         np.testing.assert_allclose(ours.effort, theirs.effort, rtol=0,
                                    atol=BUNDLED_UR5E_TOLERANCE)
         np.testing.assert_allclose(ours.force, theirs.force @ BASE_LINK_IN_BASE.T, rtol=0,

@@ -241,3 +241,126 @@ def test_offline_central_differences_are_exact_for_quadratics_on_nonuniform_stam
 def test_offline_derivatives_reject_bad_input_with_a_clear_message(t, x, kwargs, match) -> None:
     with pytest.raises(ValueError, match=match):
         smooth_derivatives(t, x, **kwargs)
+
+
+# --- CausalKalman --------------------------------------------------------------------------------
+
+KALMAN_EXACT = 1e-6
+"""Absolute tolerance for "exact to rounding" of CausalKalman on polynomials (values up to ~1e2;
+the start solves a Taylor-Vandermonde system over millisecond steps)."""
+VARIANCE_SLACK = 0.1
+"""Relative slack on a variance estimated over :data:`REALISATIONS` independent joints (its own
+relative error is about ``sqrt(2 / REALISATIONS)`` = 2.2 %)."""
+REALISATIONS = 4000
+
+
+@pytest.mark.parametrize('order', [2, 3, 4])
+def test_kalman_is_exact_for_polynomials_of_its_order_at_jittered_epoch_stamps(order) -> None:
+    rng = np.random.default_rng(30 + order)
+    stamps = jittered_stamps(200, rng)
+    coefficients = rng.normal(0.0, 1.0, (order + 1, 2))  # x = sum c_k tl^k, two joints
+    estimator = estimation.CausalKalman(2, order, measurement_noise=1e-3, process_noise=1e6,
+                                        warmup=order + 1)
+    checked = 0
+    for t in stamps:
+        tl = t - EPOCH
+        x = sum(coefficients[k] * tl**k for k in range(order + 1))
+        result = estimator.update(t, x)
+        if result is None:
+            continue
+        first = sum(k * coefficients[k] * tl ** (k - 1) for k in range(1, order + 1))
+        second = sum(k * (k - 1) * coefficients[k] * tl ** (k - 2) for k in range(2, order + 1))
+        np.testing.assert_allclose(result[0], first, rtol=0, atol=KALMAN_EXACT)
+        np.testing.assert_allclose(result[1], second, rtol=0, atol=KALMAN_EXACT)
+        checked += 1
+    assert checked == 200 - order
+
+
+def _van_loan(order: int, step: float, density: float) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return ``(Phi, Q)`` of the continuous model by Van Loan's method (not the filter's formula).
+
+    ``A`` shifts each derivative into the one below, white noise of ``density`` drives the last:
+    ``expm([[-A, G q G^T], [0, A^T]] dt) = [[., Phi^-1 Q], [0, Phi^T]]``; the block matrix is
+    nilpotent, so its exponential is a finite Taylor sum.
+    """
+    size = order + 1
+    shift = np.diag(np.ones(order), 1)
+    block = np.zeros((2 * size, 2 * size))
+    block[:size, :size] = -shift
+    block[order, size + order] = density
+    block[size:, size:] = shift.T
+    block *= step
+    exponential, term = np.eye(2 * size), np.eye(2 * size)
+    for k in range(1, 2 * size + 1):
+        term = term @ block / k
+        exponential = exponential + term
+    phi = exponential[size:, size:].T
+    return phi, phi @ exponential[:size, size:]
+
+
+def test_kalman_errors_have_the_covariance_it_reports_on_data_from_its_model() -> None:
+    order, step, density, noise = 3, 2e-3, 50.0, 2e-5
+    phi, q = _van_loan(order, step, density)
+    factor = np.linalg.cholesky(q)
+    rng = np.random.default_rng(40)
+    truth = rng.normal(0.0, 1.0, (order + 1, REALISATIONS))  # each joint one realisation
+    estimator = estimation.CausalKalman(REALISATIONS, order, noise, density, warmup=order + 1)
+    for k in range(600):  # long enough for the covariance to settle
+        if k:
+            truth = phi @ truth + factor @ rng.normal(0.0, 1.0, (order + 1, REALISATIONS))
+        result = estimator.update(k * step, truth[0] + rng.normal(0.0, noise, REALISATIONS))
+    assert result is not None
+    covariance = estimator.covariance
+    for derivative, estimate in ((1, result[0]), (2, result[1])):
+        variance = np.mean((estimate - truth[derivative]) ** 2)
+        assert abs(variance / covariance[derivative, derivative] - 1.0) < VARIANCE_SLACK
+
+
+def test_kalman_same_stamp_replaces_the_newest_measurement() -> None:
+    rng = np.random.default_rng(41)
+    stamps = jittered_stamps(40, rng)
+    values = rng.normal(0.0, 1.0, (40, 3))
+    plain = estimation.CausalKalman(3, 3, 1e-3, 1e2, warmup=4)
+    merged = estimation.CausalKalman(3, 3, 1e-3, 1e2, warmup=4)
+    for k, (t, x) in enumerate(zip(stamps, values)):
+        expected = plain.update(t, x)
+        merged.update(t, x + 5.0)  # a first message, then the same stamp's final values
+        got = merged.update(t, x)
+        if expected is None:
+            assert got is None
+        else:
+            np.testing.assert_allclose(got[0], expected[0], rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(got[1], expected[1], rtol=1e-12, atol=1e-12)
+
+
+def test_kalman_backwards_stamp_and_reset_restart_the_warm_up() -> None:
+    estimator = estimation.CausalKalman(1, 2, 1e-3, 1e2, warmup=5)
+    for k in range(5):
+        result = estimator.update(EPOCH + k * 1e-3, [float(k)])
+    assert result is not None and estimator.warm and estimator.count == 5
+    assert estimator.update(EPOCH, [0.0]) is None and estimator.count == 1
+    estimator.reset()
+    assert estimator.count == 0 and not estimator.warm
+
+
+@pytest.mark.parametrize(('kwargs', 'match'), [
+    ({'order': 1}, 'order must be an integer >= 2'),
+    ({'measurement_noise': 0.0}, 'measurement_noise must be a finite number > 0'),
+    ({'process_noise': float('nan')}, 'process_noise must be a finite number > 0'),
+    ({'warmup': 3}, r'warmup must be an integer >= order \+ 1 = 4'),
+    ({'dof': 0}, 'dof must be a positive integer'),
+])
+def test_kalman_rejects_bad_parameters_by_name(kwargs: dict, match: str) -> None:
+    arguments = {'dof': 2, 'order': 3, 'measurement_noise': 1e-5, 'process_noise': 1e3,
+                 'warmup': 15} | kwargs
+    with pytest.raises(ValueError, match=match):
+        estimation.CausalKalman(**arguments)
+
+
+def test_kalman_update_rejects_bad_samples() -> None:
+    estimator = estimation.CausalKalman(2)
+    with pytest.raises(ValueError, match=r'x must have shape \(2,\)'):
+        estimator.update(EPOCH, [1.0])
+    with pytest.raises(ValueError, match='t and x must be finite'):
+        estimator.update(float('inf'), [1.0, 2.0])

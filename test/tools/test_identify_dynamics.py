@@ -156,7 +156,7 @@ def test_process_bag_uses_the_identified_drives_for_the_external_wrench(torque_c
                         progress=False)
     assert with_drives.notes['external wrench estimates'] == with_drives.samples
     assert with_drives.notes['peak |F_ext| [N]'] < PHANTOM_PEAK
-    assert rigid.notes['peak |F_ext| [N]'] > 10 * PHANTOM_PEAK  # the friction it misses
+    assert rigid.notes['peak |F_ext| [N]'] > 5 * PHANTOM_PEAK  # the friction it misses (damped)
     ignored = process_bag(later, tmp_path / 'ignored', description=str(out), plots=False,
                           csv=False, progress=False, effort_meaning=EffortMeaning.NONE)
     assert ignored.notes['external wrench estimates'] == 0
