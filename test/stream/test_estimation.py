@@ -1,9 +1,16 @@
-"""Causal and offline Savitzky-Golay derivatives against closed forms and numpy.polyfit."""
+"""
+Causal and offline derivative estimators against closed forms.
+
+Savitzky-Golay against closed forms and numpy.polyfit; the Kalman filter against closed forms
+and, on data drawn from its own model (discretised independently by Van Loan's method), against
+the covariance it reports.
+"""
 
 from __future__ import annotations
 
 from manip_kinematics.stream import estimation
 from manip_kinematics.stream.estimation import CausalSavitzkyGolay, smooth_derivatives
+from manip_kinematics.stream.joint_stream import JointStream, StreamConfig
 import numpy as np
 import pytest
 
@@ -364,3 +371,23 @@ def test_kalman_update_rejects_bad_samples() -> None:
         estimator.update(EPOCH, [1.0])
     with pytest.raises(ValueError, match='t and x must be finite'):
         estimator.update(float('inf'), [1.0, 2.0])
+
+
+def test_kalman_serves_a_joint_stream_as_its_fit_and_is_exact_for_cubic_positions() -> None:
+    def kalman(dof: int, window: int, order: int) -> estimation.CausalKalman:
+        return estimation.CausalKalman(dof, order, 1e-6, 1e3, warmup=window)
+
+    stream = JointStream(['a', 'b'], StreamConfig(window=8, order=2), fit=kalman)
+    rng = np.random.default_rng(42)
+    stamps = np.round((jittered_stamps(60, rng) - EPOCH) * 1e9).astype(np.int64) + 10**18
+    samples = 0
+    for stamp in stamps.tolist():
+        tl = (stamp - int(stamps[0])) * 1e-9
+        q = [0.2 + tl - 0.5 * tl**3, -0.1 + 2.0 * tl**2]
+        sample = stream.push(stamp, stamp, ['a', 'b'], q, [], [])
+        if sample is None:
+            continue
+        samples += 1
+        np.testing.assert_allclose(sample.qd, [1.0 - 1.5 * tl**2, 4.0 * tl], atol=KALMAN_EXACT)
+        np.testing.assert_allclose(sample.qdd, [-3.0 * tl, 4.0], atol=KALMAN_EXACT)
+    assert samples == 60 - 7
