@@ -1,5 +1,5 @@
 """
-Derivatives of sampled joint signals by local least-squares polynomial fits (Savitzky-Golay).
+Derivatives of sampled joint signals: local least-squares polynomial fits (Savitzky-Golay).
 
 Around a time ``t_0`` a signal is approximated by the polynomial of order ``p`` that fits the
 ``W`` samples ``(t_k, x_k)`` of a window best in the least-squares sense. In local, normalised
@@ -20,6 +20,9 @@ Any polynomial of order ``<= p`` is reproduced exactly (to rounding).
   samples and ``t_0`` the newest stamp (the fit is evaluated at the window's end).
 - :func:`smooth_derivatives` is the offline, non-causal one for recorded data: the window is
   centred on each sample (shifted inward at the ends), or plain central differences.
+- :class:`CausalKalman` is a live, causal alternative that is not a fit over a window: a Kalman
+  filter on a polynomial motion model (its docstring), with the same interface as
+  :class:`CausalSavitzkyGolay`; docs/estimation.md compares the two.
 """
 
 from __future__ import annotations
