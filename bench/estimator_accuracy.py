@@ -13,6 +13,18 @@ t)``:
   on the closed form), in ms; positive means the estimate lags.
 
 Run: ``.venv/bin/python bench/estimator_accuracy.py`` (``--help`` for options).
+
+``--arm`` (issue 21, item 6) measures what the estimate costs downstream instead: the simulated
+ur5e of ``test/support/drive_sim.py`` (the evaluation trajectory of ``bench/drive_accuracy.py``,
+noise-free, once per rate), positions with white noise ``--position-noise``, through the real
+``JointStream`` with measured velocities and without, for each Savitzky-Golay ``--windows`` x
+``--orders`` and each ``CausalKalman`` ``--kalman`` density; printed: the drive effort error at
+the estimated state (the simulator's own drive model) against the simulator's motor torque (rms
+of the worst joint, largest) and the free-motion force estimated from efforts with 0.05 N m of
+noise (rms, peak). Tables in docs/estimation.md.
+
+    .venv/bin/python bench/estimator_accuracy.py --arm --rates 100 500 1000 \
+        --position-noise 2e-6 2e-5 --windows 5 15 31 61 --kalman 10 100 1000
 """
 
 from __future__ import annotations
