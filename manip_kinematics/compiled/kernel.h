@@ -4,6 +4,7 @@
  *   chain.c      the matrix-method recursion and the gripper outputs (kinematics.py)
  *   reactions.c  the d'Alembert backward pass and the efforts (kinetostatics.py)
  *   savgol.c     CausalFit, the causal Savitzky-Golay update (estimation.CausalSavitzkyGolay)
+ *   observer.c   MomentumObserver, the momentum observer and contact detector (observer.py)
  *   fast_path.c  StreamFastPath, one common JointState from bytes to output bytes
  *   module.c     the Kernel type (chain + reactions for Python), buffer helpers, the module
  *   layout.h     the output offsets, stated once
@@ -22,7 +23,7 @@
 #include "layout.h"
 
 /* Bumped whenever the layout or a signature changes: kernel.py refuses a stale build. */
-#define KERNEL_ABI 4
+#define KERNEL_ABI 5
 /* The most joints a Kernel takes (kernel.make_computer falls back to numpy above it). */
 #define MAX_JOINTS 4096
 
@@ -92,6 +93,10 @@ extern PyTypeObject CausalFitType;
 int fit_prepare(CausalFitObject *fit, double t);
 /* The window moves on by (t, x); the estimates (2 dof) into out (fit_prepare succeeded). */
 void fit_commit(CausalFitObject *fit, double t, const double *x, double *out);
+
+/* ---- MomentumObserver (observer.c) -------------------------------------------------------- */
+
+extern PyTypeObject ObserverType;
 
 /* ---- StreamFastPath (fast_path.c) ---------------------------------------------------------- */
 

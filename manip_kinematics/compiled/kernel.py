@@ -17,8 +17,9 @@ instead), so the two paths share no code below the model: tests hold them to eac
 :mod:`manip_kinematics.method.reference`.
 
 The C sources sit beside this module, one file per algorithm (``kernel.h`` lists them):
-``chain.c``, ``reactions.c``, ``savgol.c``, ``fast_path.c``, ``module.c``, and ``layout.h``, the
-one statement of the output offsets, which :class:`OutputLayout` reads.
+``chain.c``, ``reactions.c``, ``savgol.c``, ``observer.c`` (the momentum observer, whose Python
+face is :mod:`~manip_kinematics.compiled.observer`), ``fast_path.c``, ``module.c``, and
+``layout.h``, the one statement of the output offsets, which :class:`OutputLayout` reads.
 
 :class:`Kernel` is built once from the immutable
 :class:`~manip_kinematics.model.description.Robot`, a payload and a wrench frame, and owns its work
@@ -57,7 +58,7 @@ from manip_kinematics.stream.estimation import CausalSavitzkyGolay, derivative_w
 import numpy as np
 import numpy.typing as npt
 
-KERNEL_ABI = 4
+KERNEL_ABI = 5
 """The ``ABI`` the compiled module must report; a build of another version is refused."""
 
 

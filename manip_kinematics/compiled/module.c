@@ -312,7 +312,7 @@ static struct PyModuleDef kernel_module = {
 PyMODINIT_FUNC PyInit__kernel(void)
 {
     if (PyType_Ready(&KernelType) < 0 || PyType_Ready(&CausalFitType) < 0 ||
-        PyType_Ready(&FastPathType) < 0)
+        PyType_Ready(&FastPathType) < 0 || PyType_Ready(&ObserverType) < 0)
         return NULL;
     PyObject *module = PyModule_Create(&kernel_module);
     if (module == NULL)
@@ -323,6 +323,7 @@ PyMODINIT_FUNC PyInit__kernel(void)
                  PyModule_AddObjectRef(module, "Kernel", (PyObject *)&KernelType) < 0 ||
                  PyModule_AddObjectRef(module, "CausalFit", (PyObject *)&CausalFitType) < 0 ||
                  PyModule_AddObjectRef(module, "StreamFastPath", (PyObject *)&FastPathType) < 0 ||
+                 PyModule_AddObjectRef(module, "MomentumObserver", (PyObject *)&ObserverType) < 0 ||
                  PyModule_AddObjectRef(module, "OUTPUT_FIELDS", fields) < 0 ||
                  PyModule_AddIntConstant(module, "ABI", KERNEL_ABI) < 0 ||
                  PyModule_AddIntConstant(module, "MAX_JOINTS", MAX_JOINTS) < 0;

@@ -1,0 +1,287 @@
+"""
+The momentum observer in C (``compiled/observer.py``, ``observer.c``).
+
+Its terms ``p = M qd``, ``C^T qd``, ``g`` are held to the numpy reference
+(:func:`~manip_kinematics.method.dynamics.momentum_terms`) to rounding and, independently, to
+Pinocchio's ``crba``, ``computeCoriolisMatrix`` and ``computeGeneralizedGravity``; its answers,
+sample by sample over long recordings with restarts, stops, resets and gain changes, to the numpy
+:class:`~manip_kinematics.method.observer.MomentumObserver`; its drive model to
+:class:`~manip_kinematics.method.drive.DriveModel`; its contact hysteresis to
+:class:`~manip_kinematics.method.observer.ContactDetector`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from manip_kinematics.compiled import kernel
+from manip_kinematics.compiled.observer import CompiledMomentumObserver
+from manip_kinematics.method.drive import DriveModel
+from manip_kinematics.method.dynamics import DynamicsModel, momentum_terms
+from manip_kinematics.method.observer import (
+    ContactDetector,
+    ContactThresholds,
+    MomentumObserver,
+    ObserverConfig,
+    ObserverSample,
+)
+from manip_kinematics.method.outputs import compute_outputs
+from manip_kinematics.model.description import EffortMeaning, load_description, Robot
+import numpy as np
+import pinocchio as pin
+import pytest
+from support.contact_sim import ContactEvent, Recording, simulate, UR5E_HOME
+from support.random_chains import random_chain, random_states
+from support.reference_pinocchio import build
+
+pytestmark = pytest.mark.skipif(not kernel.kernel_available(), reason=str(kernel.BUILD_PROBLEM))
+
+REFERENCE_TOLERANCE = 1e-12
+"""Agreement with the numpy reference (N m, N m s): the same equations, another summation."""
+RESIDUAL_TOLERANCE_PER_GAIN = 2e-14
+"""Agreement of ``r`` with the numpy observer per 1/s of ``K_O`` (N m s): ``r = K_O e / (1 + K_O
+dt)`` scales the rounding of ``e = p - p_0 - s`` (a few ulps of a momentum of ~10 N m s) by
+``K_O``; 1e-12 N m at the default 50 1/s."""
+REFERENCE_RELATIVE = 1e-12
+"""Relative part of the agreement of ``r``."""
+PINOCCHIO_TOLERANCE = 1e-9
+"""Agreement with Pinocchio's terms (N m, N m s), as test/method/test_dynamics.py."""
+GAIN = 50.0
+"""``K_O`` of the recordings, 1/s."""
+STEP_NS = 2_000_000
+"""The recordings' sample period (500 Hz)."""
+
+BUNDLED_ARMS = ('ur5e', 'angular_3dof', 'cartesian_3dof', 'cylindrical_3dof', 'spherical_3dof')
+RANDOM_CHAIN_SEEDS = range(400, 412)
+"""Random 6-joint chains with prismatic joints, gripper offsets and payloads."""
+
+
+def robots() -> list[Robot]:
+    return [load_description(name) for name in BUNDLED_ARMS] + [
+        random_chain(seed) for seed in RANDOM_CHAIN_SEEDS]
+
+
+@pytest.mark.parametrize('robot', robots(), ids=lambda robot: robot.name)
+def test_terms_equal_the_numpy_reference(robot: Robot) -> None:
+    observer = CompiledMomentumObserver(robot, ObserverConfig((GAIN,) * robot.dof))
+    model = DynamicsModel.build(robot)
+    states = random_states(robot, seed=robot.dof + len(robot.name), samples=6)
+    for q, qd in zip(states.q, states.qd):
+        ours, reference = observer.terms(q, qd), momentum_terms(model, q, qd)
+        for name in ('momentum', 'coriolis_transpose', 'gravity'):
+            np.testing.assert_allclose(getattr(ours, name), getattr(reference, name), rtol=0,
+                                       atol=REFERENCE_TOLERANCE, err_msg=name)
+
+
+@pytest.mark.parametrize('robot', robots(), ids=lambda robot: robot.name)
+def test_terms_match_pinocchio(robot: Robot) -> None:
+    observer = CompiledMomentumObserver(robot, ObserverConfig((GAIN,) * robot.dof))
+    arm = build(robot)
+    states = random_states(robot, seed=3 * robot.dof + 1, samples=4)
+    for q, qd in zip(states.q, states.qd):
+        mass = np.array(pin.crba(arm.model, arm.data, q))
+        mass = np.triu(mass) + np.triu(mass, 1).T
+        coriolis = np.array(pin.computeCoriolisMatrix(arm.model, arm.data, q, qd))
+        gravity = np.array(pin.computeGeneralizedGravity(arm.model, arm.data, q))
+        terms = observer.terms(q, qd)
+        np.testing.assert_allclose(terms.momentum[0], mass @ qd, rtol=0,
+                                   atol=PINOCCHIO_TOLERANCE)
+        np.testing.assert_allclose(terms.coriolis_transpose[0], coriolis.T @ qd, rtol=0,
+                                   atol=PINOCCHIO_TOLERANCE)
+        np.testing.assert_allclose(terms.gravity[0], gravity, rtol=0, atol=PINOCCHIO_TOLERANCE)
+
+
+def test_terms_with_a_payload_match_pinocchio_with_that_payload() -> None:
+    robot = load_description('ur5e')
+    payload = replace(robot.payload, mass=3.0, com=(0.01, -0.02, 0.05))
+    observer = CompiledMomentumObserver(robot, ObserverConfig((GAIN,) * 6), payload)
+    arm = build(robot, payload)
+    states = random_states(robot, seed=8, samples=3)
+    for q, qd in zip(states.q, states.qd):
+        mass = np.array(pin.crba(arm.model, arm.data, q))
+        mass = np.triu(mass) + np.triu(mass, 1).T
+        gravity = np.array(pin.computeGeneralizedGravity(arm.model, arm.data, q))
+        terms = observer.terms(q, qd)
+        np.testing.assert_allclose(terms.momentum[0], mass @ qd, rtol=0,
+                                   atol=PINOCCHIO_TOLERANCE)
+        np.testing.assert_allclose(terms.gravity[0], gravity, rtol=0, atol=PINOCCHIO_TOLERANCE)
+
+
+@pytest.fixture(scope='module')
+def recording() -> Recording:
+    """4 s of the UR5e at 500 Hz with a 20 N contact, noisy (support.contact_sim)."""
+    return simulate(load_description('ur5e'), 4.0, [ContactEvent(2.0, 3.0, (0.0, 0.0, -20.0))],
+                    seed=11, centre=UR5E_HOME, integrator='euler')
+
+
+def both(robot: Robot, gain: float = GAIN) -> tuple[MomentumObserver, CompiledMomentumObserver]:
+    config = ObserverConfig((gain,) * robot.dof)
+    return MomentumObserver(DynamicsModel.build(robot), config), CompiledMomentumObserver(
+        robot, config)
+
+
+def assert_same(ours: ObserverSample, reference: ObserverSample, context: object,
+                gain: float = GAIN) -> None:
+    np.testing.assert_allclose(ours.external_torque, reference.external_torque,
+                               rtol=REFERENCE_RELATIVE, atol=RESIDUAL_TOLERANCE_PER_GAIN * gain,
+                               err_msg=str(context))
+    np.testing.assert_array_equal(ours.running, reference.running, err_msg=str(context))
+    assert ours.restart == reference.restart, context
+
+
+def test_a_long_recording_gives_the_answers_of_the_numpy_observer(recording: Recording) -> None:
+    reference, ours = both(load_description('ur5e'))
+    for k, stamp in enumerate(recording.stamps.tolist()):
+        args = (stamp, recording.q[k], recording.qd[k], recording.effort[k])
+        assert_same(ours.push(*args), reference.push(*args), k)
+    assert ours.restarts == reference.restarts == {
+        'first_sample': 1, 'reset': 0, 'stamp_backwards': 0, 'gap': 0, 'non_finite_state': 0}
+
+
+def test_the_contact_reads_the_same_on_both(recording: Recording) -> None:
+    reference, ours = both(load_description('ur5e'))
+    thresholds = ContactThresholds((3.0,) * 6, (1.5,) * 6)
+    detector = ContactDetector(thresholds, 6)
+    ours.set_thresholds(thresholds)
+    onsets = 0
+    for k, stamp in enumerate(recording.stamps.tolist()):
+        args = (stamp, recording.q[k], recording.qd[k], recording.effort[k])
+        expected = detector.push(reference.push(*args))
+        ours.push(*args)
+        found = ours.detect(stamp)
+        np.testing.assert_array_equal(found.exceeding, expected.exceeding, err_msg=str(k))
+        assert (found.contact, found.onset) == (expected.contact, expected.onset), k
+        onsets += found.onset
+    assert onsets >= 1 and ours.contacts == detector.contacts == onsets
+
+
+def hostile_sequence(recording: Recording, seed: int) -> list[tuple[str, tuple]]:
+    """Return the recording's samples with restarts, stops, resets and gain changes mixed in."""
+    rng = np.random.default_rng(seed)
+    events: list[tuple[str, tuple]] = []
+    offset = 0
+    for k, stamp in enumerate(recording.stamps.tolist()):
+        q, qd, effort = (x[k].copy() for x in (recording.q, recording.qd, recording.effort))
+        roll = rng.uniform()
+        if roll < 0.01:
+            effort[rng.integers(6)] = rng.choice([np.nan, np.inf, -np.inf])
+        elif roll < 0.012:
+            q[rng.integers(6)] = np.nan
+        elif roll < 0.014:
+            qd[rng.integers(6)] = np.inf
+        elif roll < 0.016:
+            offset -= 5 * STEP_NS  # a stamp going backwards
+        elif roll < 0.018:
+            offset += 400_000_000  # a gap longer than reset_gap
+        elif roll < 0.020:
+            events.append(('reset', ()))
+        elif roll < 0.022:
+            events.append(('set_gain', (tuple(rng.uniform(1.0, 500.0, size=6)),)))
+        events.append(('push', (stamp + offset, q, qd, effort)))
+    return events
+
+
+@pytest.mark.parametrize('seed', [1, 2, 3])
+def test_restarts_stops_resets_and_gain_changes_agree(recording: Recording, seed: int) -> None:
+    reference, ours = both(load_description('ur5e'))
+    for k, (what, args) in enumerate(hostile_sequence(recording, seed)):
+        if what == 'push':
+            assert_same(ours.push(*args), reference.push(*args), k, float(ours.gain.max()))
+        else:
+            getattr(ours, what)(*args)
+            getattr(reference, what)(*args)
+    assert ours.restarts == reference.restarts
+    assert sum(ours.restarts.values()) > 3
+    np.testing.assert_array_equal(ours.stopped, reference.stopped)
+    assert ours.stopped.sum() > 0
+
+
+@pytest.mark.parametrize('seed', [420, 421, 422])
+def test_random_chains_with_random_efforts_agree(seed: int) -> None:
+    robot = random_chain(seed)
+    reference, ours = both(robot, gain=200.0)
+    rng = np.random.default_rng(seed)
+    t = np.arange(1500) * 1e-3
+    phase = rng.uniform(0, 2 * np.pi, size=robot.dof)
+    q = np.sin(2.0 * t[:, None] + phase) * 0.8
+    qd = 1.6 * np.cos(2.0 * t[:, None] + phase)
+    effort = rng.normal(scale=5.0, size=q.shape)
+    for k in range(t.size):
+        args = (k * 1_000_000, q[k], qd[k], effort[k])
+        assert_same(ours.push(*args), reference.push(*args), k, gain=200.0)
+
+
+def test_the_drive_model_turns_efforts_into_the_torque_the_numpy_observer_is_given(
+    recording: Recording,
+) -> None:
+    robot = load_description('ur5e')
+    base = DriveModel.from_robot(robot)
+    meanings = (EffortMeaning.TORQUE, EffortMeaning.CURRENT, EffortMeaning.GRAVITY_COMPENSATED,
+                EffortMeaning.TORQUE, EffortMeaning.CURRENT, EffortMeaning.TORQUE)
+    drives = replace(base.with_values(
+        coulomb=[1.0, 2.0, 0.5, 0.3, 0.2, 0.1], viscous=[0.5, 0.4, 0.3, 0.2, 0.1, 0.05],
+        smoothing=[0.01, 0.02, 0.01, 0.05, 0.01, 0.01], offset=[0.1, -0.2, 0.0, 0.05, 0.0, 0.3],
+        scale=[1.0, 12.5, 1.0, 1.0, -8.0, 1.0], current_offset=[0.0, 0.1, 0.0, 0.0, -0.05, 0.0],
+    ), meaning=meanings)
+    reference, ours = both(robot)
+    ours.set_drive(drives)
+    zeros = np.zeros((1, 6))
+    for k, stamp in enumerate(recording.stamps[:600].tolist()):
+        q, qd, effort = recording.q[k], recording.qd[k], recording.effort[k]
+        gravity = compute_outputs(robot, q, np.zeros(6), np.zeros(6)).reactions.effort
+        torque = drives.joint_torque_from_effort(effort[None], gravity)
+        tau = (torque - drives.drive_effort(qd[None], zeros, zeros))[0]
+        assert_same(ours.push_effort(stamp, q, qd, effort), reference.push(stamp, q, qd, tau), k)
+
+
+def test_an_effort_meaning_none_stops_that_joint_and_counts_it(recording: Recording) -> None:
+    robot = load_description('ur5e')
+    meanings = (EffortMeaning.TORQUE,) * 5 + (EffortMeaning.NONE,)
+    ours = CompiledMomentumObserver(robot, ObserverConfig((GAIN,) * 6))
+    ours.set_drive(replace(DriveModel.from_robot(robot), meaning=meanings))
+    answers = [ours.push_effort(s, recording.q[k], recording.qd[k], recording.effort[k])
+               for k, s in enumerate(recording.stamps[:50].tolist())]
+    assert not any(a.running[5] for a in answers) and answers[-1].running[:5].all()
+    assert ours.stopped.tolist() == [0, 0, 0, 0, 0, 50]
+
+
+def test_the_held_pendulum_step_is_the_module_example() -> None:
+    observer = CompiledMomentumObserver(load_description('ur5e'), ObserverConfig((GAIN,) * 6))
+    q, rest = np.array([0.0, -1.2, 1.0, -1.4, -1.6, 0.0]), np.zeros(6)
+    gravity = observer.terms(q, rest).gravity[0]
+    first = observer.push(0, q, rest, gravity)
+    second = observer.push(2_000_000, q, rest, gravity + 1.0)
+    dt = 0.002
+    assert first.external_torque.tolist() == [0.0] * 6 and first.restart == 'first_sample'
+    # e = -dt (beta_0 + beta_1) / 2 + ... with p constant: r = -K dt / 2 / (1 + K dt)
+    np.testing.assert_allclose(second.external_torque, -GAIN * dt / 2 / (1 + GAIN * dt),
+                               rtol=0, atol=RESIDUAL_TOLERANCE_PER_GAIN * GAIN)
+
+
+@pytest.mark.parametrize('gain, key', [
+    ((50.0, 50.0, 0.0, 50.0, 50.0, 50.0), r'observer\.gain\[2\]'),
+    ((50.0,) * 5 + (1e9,), r'observer\.gain\[5\]'),
+    ((50.0,) * 5, r'observer\.gain: must have one value per joint'),
+])
+def test_a_bad_gain_is_refused_with_its_parameter_name(gain: tuple, key: str) -> None:
+    robot = load_description('ur5e')
+    with pytest.raises(ValueError, match=key):
+        CompiledMomentumObserver(robot, ObserverConfig(gain))
+    observer = CompiledMomentumObserver(robot, ObserverConfig((GAIN,) * 6))
+    with pytest.raises(ValueError, match=key):
+        observer.set_gain(gain)
+    assert observer.gain.tolist() == [GAIN] * 6
+
+
+def test_bad_thresholds_are_refused_with_their_names() -> None:
+    observer = CompiledMomentumObserver(load_description('ur5e'), ObserverConfig((GAIN,) * 6))
+    with pytest.raises(ValueError, match=r'contact\.low\[1\]'):
+        observer.set_thresholds(ContactThresholds((1.0,) * 6, (0.5, 2.0, 0.5, 0.5, 0.5, 0.5)))
+    with pytest.raises(ValueError, match='no thresholds set'):
+        observer.detect(0)
+
+
+def test_arrays_of_the_wrong_length_are_refused_naming_the_argument() -> None:
+    observer = CompiledMomentumObserver(load_description('ur5e'), ObserverConfig((GAIN,) * 6))
+    with pytest.raises(ValueError, match='qd: expected 6 values'):
+        observer.push(0, np.zeros(6), np.zeros(5), np.zeros(6))
