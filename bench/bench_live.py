@@ -68,6 +68,15 @@ TOPIC_SETS: dict[str, dict[str, bool]] = {
     'minimal': {'publish_unstamped': False, 'publish_local': False, 'publish_stamped': True,
                 'publish_reactions': False, 'publish_efforts': True},
 }
+OBSERVER_TOPICS = 'observer'
+"""``--only`` topic set (not in the full sweep): ``minimal`` plus ``external_estimator:=
+momentum_observer`` with its default topics (external wrench, residual, drive efforts,
+``joint_external_torques``, ``gripper/contact``, ``contact/<joint>``); the driver then sends
+efforts, and the latency is that of ``joint_external_torques``, the observer's last stamped
+topic. The null relay of this set publishes the ``minimal`` topics only (it knows no estimate
+topics), so node / relay here also counts the node's 11 more messages per input."""
+OBSERVER_PARAMETERS = {'external_estimator': 'momentum_observer'}
+OBSERVER_MEASURED = ('joint_external_torques', 'sensor_msgs/msg/JointState')
 DISCOVERY_TIMEOUT_S = 30.0
 SHUTDOWN_TIMEOUT_S = 10.0
 SUSTAINED_RATE_FRACTION = 0.97
@@ -184,7 +193,8 @@ def drive(args: argparse.Namespace) -> int:
     node.create_subscription(MESSAGE_TYPES[args.measure_type], args.measure_topic, on_output, 100)
     publisher = node.create_publisher(JointState, 'joint_states',
                                       QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-    message = JointState(name=names, position=[0.0] * robot.dof, velocity=[0.0] * robot.dof)
+    message = JointState(name=names, position=[0.0] * robot.dof, velocity=[0.0] * robot.dof,
+                         effort=[1.0] * robot.dof if args.efforts else [])
     deadline = time.monotonic() + DISCOVERY_TIMEOUT_S
     probe_stamp = 0
     while time.monotonic() < deadline:  # discovery, then a few probe messages until outputs flow
@@ -223,6 +233,8 @@ def drive(args: argparse.Namespace) -> int:
             t = now * 1e-9
             message.position = [0.5 * math.sin(1.3 * t + k) for k in range(robot.dof)]
             message.velocity = [0.65 * math.cos(1.3 * t + k) for k in range(robot.dof)]
+            if args.efforts:  # of the order of the UR5e's gravity torques, changing
+                message.effort = [10.0 * math.sin(0.7 * t + k) for k in range(robot.dof)]
             stamp = time.time_ns()
             message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
             publisher.publish(message)
@@ -284,9 +296,17 @@ def _measured_topic(topic_set: str) -> tuple[str, str, int]:
     """
     from manip_kinematics.ros.node import selected_topics
     from manip_kinematics.model.description import load_description
-    from manip_kinematics.wire.output_table import output_topics
+    from manip_kinematics.wire.output_table import contact_topics, external_topics, output_topics
 
-    topics = selected_topics(output_topics(load_description(ROBOT)), TOPIC_SETS[topic_set])
+    robot = load_description(ROBOT)
+    if topic_set == OBSERVER_TOPICS:
+        topics = selected_topics(output_topics(robot), TOPIC_SETS['minimal'])
+        everything = {gate.name: True for t in [*external_topics(robot), *contact_topics(robot)]
+                      if t.row is not None for gate in t.row.gates}
+        count = (len(topics) + len(selected_topics(external_topics(robot), everything))
+                 + len(selected_topics(contact_topics(robot), everything)))
+        return OBSERVER_MEASURED[0], OBSERVER_MEASURED[1], count
+    topics = selected_topics(output_topics(robot), TOPIC_SETS[topic_set])
     stamped = [t for t in topics if t.frame_id is not None]
     return stamped[-1].name, stamped[-1].type, len(topics)
 
@@ -294,8 +314,12 @@ def _measured_topic(topic_set: str) -> tuple[str, str, int]:
 def _target_command(target: str, executor: str, topic_set: str, profile: str | None) -> list[str]:
     python = sys.executable
     ros_args = ['--ros-args', '-p', f'description:={ROBOT}']
-    ros_args += [arg for name, value in TOPIC_SETS[topic_set].items()
+    flags = TOPIC_SETS['minimal' if topic_set == OBSERVER_TOPICS else topic_set]
+    ros_args += [arg for name, value in flags.items()
                  for arg in ('-p', f'{name}:={str(value).lower()}')]
+    if topic_set == OBSERVER_TOPICS and target.startswith('node'):
+        ros_args += [arg for name, value in OBSERVER_PARAMETERS.items()
+                     for arg in ('-p', f'{name}:={value}')]
     if target.startswith('node'):
         ros_args += ['-p', 'diagnostics_period:=1.0']
     if target.endswith('-objects'):
@@ -340,7 +364,8 @@ def run_one(run: Run, warmup: float, duration: float, drain: float, env: dict[st
              '--rate', str(run.requested_hz),
              '--warmup', str(warmup), '--duration', str(duration), '--drain', str(drain),
              '--target-pid', str(target.pid), '--measure-topic', topic,
-             '--measure-type', type_name],
+             '--measure-type', type_name,
+             *(['--efforts'] if run.topics == OBSERVER_TOPICS else [])],
             env=env, capture_output=True, text=True, cwd=ROOT,
             timeout=DISCOVERY_TIMEOUT_S + warmup + duration + drain + 30,
         )
@@ -526,6 +551,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--target-pid', type=int, default=0)
     parser.add_argument('--measure-topic', default='joint_efforts')
     parser.add_argument('--measure-type', default='sensor_msgs/msg/JointState')
+    parser.add_argument('--efforts', action='store_true', help='drive: send efforts too')
     args = parser.parse_args(argv)
     if args.role == 'serve':
         return serve(args.target, args.executor, args.profile, ros_args)

@@ -13,9 +13,10 @@ calibration window, ``low = high / 2``), printed: the largest ``high`` (N m), fa
 the 60 s of free motion, the detection delay of each contact (ms, from its onset to the first
 sample in contact), and the rms error of the estimated force during the steady 20 N contact (N).
 
-Then the cost per sample of :meth:`MomentumObserver.push` (the live node's path), against the
-one-sample ``compute_outputs`` of the same workspace in the same run (the ratio is what to read
-on a shared machine).
+Then the cost per sample of :meth:`MomentumObserver.push` (the live node's path) and of the
+compiled observer (``compiled/observer.py``), against the one-sample ``compute_outputs`` of the
+same workspace and the compiled kernel's ``compute``, interleaved in the same run (the ratios
+are what to read on a shared machine).
 
 Run: ``.venv/bin/python bench/observer_accuracy.py`` (``--help`` for options; ``--quick`` for a
 shorter free motion; ``--cost-only`` for the cost alone).
@@ -24,12 +25,16 @@ shorter free motion; ``--cost-only`` for the cost alone).
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 import sys
 import timeit
 
+from manip_kinematics.compiled.kernel import Kernel, kernel_available
+from manip_kinematics.compiled.observer import CompiledMomentumObserver
 from manip_kinematics.method.dynamics import DynamicsModel
 from manip_kinematics.method.observer import (
+    CalibratingDetector,
     ContactDetector,
     ContactThresholds,
     external_wrench_from_torques,
@@ -39,7 +44,8 @@ from manip_kinematics.method.observer import (
     ObserverSample,
 )
 from manip_kinematics.method.outputs import compute_outputs, make_workspace
-from manip_kinematics.model.description import load_description
+from manip_kinematics.model.description import load_description, Robot
+from manip_kinematics.stream.external_loads import ExternalLoads
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
@@ -59,31 +65,89 @@ SETTLE_S = 0.2
 
 
 def cost(repeats: int) -> None:
-    """Print the per-sample cost of the observer against one-sample compute_outputs."""
+    """
+    Print the per-sample cost of the observer against one-sample compute_outputs.
+
+    The numpy observer's push, the compiled one's (its Python face, which returns a fresh
+    ObserverSample, and the bare C call, what a fast path makes), the numpy compute_outputs
+    and the compiled kernel's compute of one sample, interleaved in the same run.
+    """
     robot = load_description('ur5e')
     model = DynamicsModel.build(robot)
-    observer = MomentumObserver(model, ObserverConfig((50.0,) * robot.dof))
+    config = ObserverConfig((50.0,) * robot.dof)
+    observer = MomentumObserver(model, config)
     workspace = make_workspace(robot)
     q, qd, qdd = UR5E_HOME.copy(), np.full(robot.dof, 0.3), np.full(robot.dof, 0.5)
     effort = np.ones(robot.dof)
     stamp = [0]
+    cases: dict[str, Callable[[], object]] = {}
 
     def push() -> None:
         stamp[0] += 2_000_000
         observer.push(stamp[0], q, qd, effort)
 
-    def outputs() -> None:
-        compute_outputs(workspace, q, qd, qdd)
+    cases['numpy observer push'] = push
+    cases['numpy compute_outputs'] = lambda: compute_outputs(workspace, q, qd, qdd)
+    if kernel_available():
+        compiled_observer = CompiledMomentumObserver(robot, config)
+        native = compiled_observer.native
+        kernel = Kernel(robot)
+        out = kernel.layout.new_buffer()
 
-    rounds = []
+        def compiled_push() -> None:
+            stamp[0] += 2_000_000
+            compiled_observer.push(stamp[0], q, qd, effort)
+
+        def native_push() -> None:
+            stamp[0] += 2_000_000
+            native.push(stamp[0], q, qd, effort)  # type: ignore[attr-defined]
+
+        cases['compiled observer push'] = compiled_push
+        cases['compiled observer C call'] = native_push
+        cases['compiled kernel compute'] = lambda: kernel.compute(q, qd, qdd, out)
+    for name, chosen in (('numpy', MomentumObserver(model, config)),
+                         ('compiled', CompiledMomentumObserver(robot, config)
+                          if kernel_available() else None)):
+        if chosen is not None:
+            cases[f'ExternalLoads.apply, {name} observer'] = _loads_apply(robot, chosen, stamp)
+    best = dict.fromkeys(cases, float('inf'))
     for _ in range(5):  # interleaved, the best of each
-        rounds.append((min(timeit.repeat(push, number=repeats, repeat=3)),
-                       min(timeit.repeat(outputs, number=repeats, repeat=3))))
-    observer_s = min(r[0] for r in rounds) / repeats
-    outputs_s = min(r[1] for r in rounds) / repeats
-    print(f'\nper sample (UR5e, best of 5 interleaved rounds of {repeats}): observer push '
-          f'{observer_s * 1e6:.0f} us, compute_outputs (one sample) {outputs_s * 1e6:.0f} us, '
-          f'ratio {observer_s / outputs_s:.1f}')
+        for name, case in cases.items():
+            best[name] = min(best[name], min(timeit.repeat(case, number=repeats, repeat=3)))
+    per = {name: seconds / repeats for name, seconds in best.items()}
+    baseline = per['numpy compute_outputs']
+    print(f'\nper sample (UR5e, best of 5 interleaved rounds of {repeats} calls):')
+    for name, seconds in per.items():
+        print(f'  {name:38s} {seconds * 1e6:8.2f} us  ratio to numpy compute_outputs '
+              f'{seconds / baseline:6.3f}')
+    if 'compiled kernel compute' in per:
+        print(f"  compiled observer C call / compiled kernel compute: "
+              f"{per['compiled observer C call'] / per['compiled kernel compute']:.2f}")
+
+
+def _loads_apply(robot: Robot, observer: object, stamp: list[int]) -> Callable[[], object]:
+    """
+    Return one call of the node's per-sample external loads with ``observer``.
+
+    :meth:`ExternalLoads.apply` of one sample with efforts: the observer, the detector (its
+    thresholds given), the drive model and the wrench fit, what the live node's Python path runs
+    per input with ``external_estimator:=momentum_observer`` beyond the outputs. The compiled
+    observer stands in for the numpy one by its interface (``push``, ``gain``, ``restarts``,
+    ``stopped``).
+    """
+    thresholds = ContactThresholds((5.0,) * robot.dof, (2.5,) * robot.dof)
+    loads = ExternalLoads(robot, None, observer=observer,  # type: ignore[arg-type]
+                          detector=CalibratingDetector(robot.dof, thresholds))
+    q, qd, qdd = (x[None] for x in (UR5E_HOME.copy(), np.full(robot.dof, 0.3),
+                                    np.full(robot.dof, 0.5)))
+    outputs = compute_outputs(robot, q, qd, qdd)
+    effort = [np.ones(robot.dof)]
+
+    def apply() -> object:
+        stamp[0] += 2_000_000
+        return loads.apply(outputs, q, [stamp[0]], list(effort), qd, qdd)
+
+    return apply
 
 
 def main() -> None:

@@ -26,13 +26,19 @@ from manip_kinematics.method.observer import (
     ObserverSample,
 )
 from manip_kinematics.method.outputs import compute_outputs
-from manip_kinematics.model.description import EffortMeaning, load_description, Robot
+from manip_kinematics.model.description import (
+    EffortMeaning,
+    load_description,
+    load_description_text,
+    Robot,
+)
 import numpy as np
 import pinocchio as pin
 import pytest
 from support.contact_sim import ContactEvent, Recording, simulate, UR5E_HOME
-from support.random_chains import random_chain, random_states
+from support.random_chains import random_chain, random_states, seven_joint_chain
 from support.reference_pinocchio import build
+from support.small_arms import PENDULUM
 
 pytestmark = pytest.mark.skipif(not kernel.kernel_available(), reason=str(kernel.BUILD_PROBLEM))
 
@@ -58,7 +64,18 @@ RANDOM_CHAIN_SEEDS = range(400, 412)
 
 def robots() -> list[Robot]:
     return [load_description(name) for name in BUNDLED_ARMS] + [
-        random_chain(seed) for seed in RANDOM_CHAIN_SEEDS]
+        random_chain(seed) for seed in RANDOM_CHAIN_SEEDS] + [
+        load_description_text(PENDULUM), seven_joint_chain(),
+        *(random_chain(430 + dof, dof=dof) for dof in (1, 2, 4, 5))]
+
+
+def test_the_robots_cover_every_kind_of_chain() -> None:
+    arms = robots()
+    kinds = [{j.type.value for j in robot.joints} for robot in arms]
+    assert {'revolute'} in kinds and {'prismatic'} in kinds and {'revolute', 'prismatic'} in kinds
+    assert any(robot.payload.mass > 0.0 for robot in arms)
+    assert any(robot.payload.mass == 0.0 for robot in arms)
+    assert {robot.dof for robot in arms} >= set(range(1, 8))
 
 
 @pytest.mark.parametrize('robot', robots(), ids=lambda robot: robot.name)
