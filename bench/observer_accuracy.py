@@ -121,8 +121,8 @@ def cost(repeats: int) -> None:
         print(f'  {name:38s} {seconds * 1e6:8.2f} us  ratio to numpy compute_outputs '
               f'{seconds / baseline:6.3f}')
     if 'compiled kernel compute' in per:
-        print(f"  compiled observer C call / compiled kernel compute: "
-              f"{per['compiled observer C call'] / per['compiled kernel compute']:.2f}")
+        ratio = per['compiled observer C call'] / per['compiled kernel compute']
+        print(f'  compiled observer C call / compiled kernel compute: {ratio:.2f}')
 
 
 def _loads_apply(robot: Robot, observer: object, stamp: list[int]) -> Callable[[], object]:
