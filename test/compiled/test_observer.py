@@ -19,6 +19,7 @@ from manip_kinematics.compiled.observer import CompiledMomentumObserver
 from manip_kinematics.method.drive import DriveModel
 from manip_kinematics.method.dynamics import DynamicsModel, momentum_terms
 from manip_kinematics.method.observer import (
+    CalibratingDetector,
     ContactDetector,
     ContactThresholds,
     MomentumObserver,
@@ -32,6 +33,7 @@ from manip_kinematics.model.description import (
     load_description_text,
     Robot,
 )
+from manip_kinematics.stream.external_loads import ExternalLoads
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -50,6 +52,9 @@ dt)`` scales the rounding of ``e = p - p_0 - s`` (a few ulps of a momentum of ~1
 ``K_O``; 1e-12 N m at the default 50 1/s."""
 REFERENCE_RELATIVE = 1e-12
 """Relative part of the agreement of ``r``."""
+WRENCH_TOLERANCE = 1e-9
+"""Agreement of the wrench fitted to ``r`` (N, N m): ``r``'s agreement through the gripper
+Jacobian's pseudo-inverse."""
 PINOCCHIO_TOLERANCE = 1e-9
 """Agreement with Pinocchio's terms (N m, N m s), as test/method/test_dynamics.py."""
 GAIN = 50.0
@@ -302,3 +307,39 @@ def test_arrays_of_the_wrong_length_are_refused_naming_the_argument() -> None:
     observer = CompiledMomentumObserver(load_description('ur5e'), ObserverConfig((GAIN,) * 6))
     with pytest.raises(ValueError, match='qd: expected 6 values'):
         observer.push(0, np.zeros(6), np.zeros(5), np.zeros(6))
+
+
+def test_external_loads_estimate_the_same_with_the_compiled_observer(
+    recording: Recording,
+) -> None:
+    """The compiled observer drops into ExternalLoads (the node's path) for the numpy one."""
+    robot = load_description('ur5e')
+    config = ObserverConfig((GAIN,) * 6)
+    thresholds = ContactThresholds((3.0,) * 6, (1.5,) * 6)
+    loads = [ExternalLoads(robot, None, observer=observer,
+                           detector=CalibratingDetector(6, thresholds))
+             for observer in (MomentumObserver(DynamicsModel.build(robot), config),
+                              CompiledMomentumObserver(robot, config))]
+    batch = 25
+    contacts = 0
+    for start in range(0, 1500, batch):
+        rows = slice(start, start + batch)
+        q, qd, qdd = recording.q[rows], recording.qd[rows], np.zeros_like(recording.q[rows])
+        outputs = compute_outputs(robot, q, qd, qdd)
+        stamps = recording.stamps[rows].tolist()
+        efforts = list(recording.effort[rows])
+        (_, reference), (_, ours) = (load.apply(outputs, q, stamps, efforts, qd, qdd)
+                                     for load in loads)
+        for k, (mine, theirs) in enumerate(zip(ours, reference)):
+            assert (mine is None) == (theirs is None), start + k
+            if mine is not None and theirs is not None and theirs.wrench is not None:
+                assert mine.wrench is not None
+                np.testing.assert_allclose(mine.wrench, theirs.wrench, rtol=REFERENCE_RELATIVE,
+                                           atol=WRENCH_TOLERANCE, err_msg=str(start + k))
+        for mine_observed, their_observed in zip(loads[1].observed.batch, loads[0].observed.batch):
+            assert mine_observed.contact is not None and their_observed.contact is not None
+            assert mine_observed.contact.contact == their_observed.contact.contact
+            contacts += mine_observed.contact.contact
+    assert contacts > 0
+    assert loads[1].observed.not_running == loads[0].observed.not_running
+    assert loads[0].fit.estimates == loads[1].fit.estimates > 1000
