@@ -5,6 +5,7 @@
  *   reactions.c  the d'Alembert backward pass and the efforts (kinetostatics.py)
  *   savgol.c     CausalFit, the causal Savitzky-Golay update (estimation.CausalSavitzkyGolay)
  *   observer.c   MomentumObserver, the momentum observer and contact detector (observer.py)
+ *   wrench.c     the external wrench fit on the gripper Jacobian (external.py)
  *   fast_path.c  StreamFastPath, one common JointState from bytes to output bytes
  *   module.c     the Kernel type (chain + reactions for Python), buffer helpers, the module
  *   layout.h     the output offsets, stated once
@@ -40,11 +41,12 @@ typedef struct {
      * inertia I about the COM (3x3), all in link axes, the payload lumped in */
     double *origin, *origin_l, *origin_l2, *axis, *mass, *com, *inertia;
     double gripper[16], gravity[3];
-    double *frames; /* work: per link [T (3x4), Td (3x4), Tdd (3x4)] = 36 doubles */
+    double *frames; /* work: per link [T (3x4), Td (3x4), Tdd (3x4)] = 36 doubles, then the
+                     * wrench fit's J^T and J^T V (n x 6 each, wrench.c) */
 } KernelObject;
 
 /* doubles of KernelObject.memory per joint */
-#define KERNEL_DOUBLES_PER_JOINT (16 * 3 + 3 + 1 + 3 + 9 + 36)
+#define KERNEL_DOUBLES_PER_JOINT (16 * 3 + 3 + 1 + 3 + 9 + 36 + 12)
 
 extern PyTypeObject KernelType;
 
@@ -56,6 +58,14 @@ void chain_frames(KernelObject *self, const double *q, const double *qd, const d
 void chain_gripper(const KernelObject *self, double *out);
 /* reactions.c: the reactions and efforts of the layout from the link frames */
 void reactions_backward(const KernelObject *self, double *out);
+
+/* wrench.c: the damped least-squares wrench on the gripper explaining the effort residual r
+ * (n), on the link frames of the last chain_frames; out (WRENCH_OUT_SIZE(n) doubles): wrench
+ * [F; M] (6, gripper axes), r + J^T W (n), singular values (6, largest first, 0 past min(n, 6)),
+ * V^T (6x6, rows by singular value), condition, damping lambda^2 */
+void wrench_fit(const KernelObject *self, const double *residual, double singular_threshold,
+                double max_damping, double *out);
+#define WRENCH_OUT_SIZE(n) (6 + (n) + 6 + 36 + 2)
 
 /* Every output of one sample into out (LAYOUT_SIZE(dof) doubles). */
 static inline void kernel_compute_one(KernelObject *self, const double *q, const double *qd,

@@ -18,7 +18,8 @@ instead), so the two paths share no code below the model: tests hold them to eac
 
 The C sources sit beside this module, one file per algorithm (``kernel.h`` lists them):
 ``chain.c``, ``reactions.c``, ``savgol.c``, ``observer.c`` (the momentum observer, whose Python
-face is :mod:`~manip_kinematics.compiled.observer`), ``fast_path.c``, ``module.c``, and
+face is :mod:`~manip_kinematics.compiled.observer`), ``wrench.c`` (the external wrench fit,
+:meth:`Kernel.external_wrench`), ``fast_path.c``, ``module.c``, and
 ``layout.h``, the one statement of the output offsets, which :class:`OutputLayout` reads.
 
 :class:`Kernel` is built once from the immutable
@@ -50,6 +51,7 @@ from typing import Any, Literal, Protocol
 
 from manip_kinematics.arrays import FloatArray
 from manip_kinematics.errors import ManipKinematicsError
+from manip_kinematics.method.external import MAX_DAMPING, SINGULAR_THRESHOLD, WrenchEstimate
 from manip_kinematics.method.kinematics import GripperMotion, joint_samples
 from manip_kinematics.method.kinetostatics import link_bodies, Reactions
 from manip_kinematics.method.outputs import compute_outputs, make_workspace, Outputs, WrenchFrame
@@ -355,6 +357,32 @@ class Kernel:
         out = self.layout.new_buffer(q.shape[0])
         self.compute_many(q, qd, qdd, out)
         return self.layout.unpack(out)
+
+
+    def external_wrench(
+        self, q: npt.ArrayLike, effort_residual: npt.ArrayLike,
+        singular_threshold: float = SINGULAR_THRESHOLD, max_damping: float = MAX_DAMPING,
+    ) -> WrenchEstimate:
+        """
+        Return :func:`~manip_kinematics.method.external.estimate_external_wrench` of one sample.
+
+        On the gripper Jacobian at ``q`` in gripper axes (``wrench.c``: one-sided Jacobi SVD of
+        ``J^T``, the same damping rule), arrays with a leading sample axis of 1. The wrench and
+        what it leaves unexplained agree with numpy's to rounding; ``directions`` may differ from
+        LAPACK's by signs and by a rotation within equal singular values.
+
+        Example: ``Kernel(load_description('ur5e')).external_wrench(q, -tau_ext).wrench``
+        is ``(1, 6)``, the force (N) and moment (N m) at the gripper in gripper axes.
+        """
+        dof = self.robot.dof
+        residual = _contiguous(effort_residual).reshape(-1)
+        out = np.zeros(6 + dof + 6 + 36 + 2)
+        self._native.external_wrench(_contiguous(q).reshape(-1), residual, out,
+                                     float(singular_threshold), float(max_damping))
+        singular = out[6 + dof:12 + dof]
+        return WrenchEstimate(out[None, :6], residual[None].copy(), out[None, 6:6 + dof],
+                              singular[None], out[None, 12 + dof:48 + dof].reshape(1, 6, 6),
+                              out[None, 48 + dof], out[None, 49 + dof])
 
 
 class OutputComputer(Protocol):

@@ -231,11 +231,51 @@ fail:
     return NULL;
 }
 
+/* external_wrench(q, residual, out, singular_threshold, max_damping): the wrench fit of one
+ * sample (wrench.c) into out (WRENCH_OUT_SIZE(dof) values) */
+static PyObject *Kernel_external_wrench(KernelObject *self, PyObject *args)
+{
+    PyObject *objects[3];
+    double threshold, damping;
+    if (require_init(self->ready, "Kernel") < 0 ||
+        !PyArg_ParseTuple(args, "OOOdd", &objects[0], &objects[1], &objects[2], &threshold,
+                          &damping))
+        return NULL;
+    if (!(threshold > 0.0) || !(damping >= 0.0)) {
+        PyErr_Format(PyExc_ValueError, "expected singular_threshold > 0 and max_damping >= 0, "
+                     "got %g and %g", threshold, damping);
+        return NULL;
+    }
+    static const char *names[] = {"q", "residual", "out"};
+    Py_buffer views[3];
+    int held = 0;
+    for (; held < 3; held++) {
+        Py_ssize_t count = held < 2 ? self->dof : WRENCH_OUT_SIZE(self->dof);
+        if (get_doubles(objects[held], &views[held], held == 2, count, names[held]) < 0)
+            break;
+    }
+    double *zeros = held == 3 ? PyMem_Calloc((size_t)self->dof, sizeof(double)) : NULL;
+    if (held == 3 && zeros == NULL)
+        PyErr_NoMemory();
+    if (zeros != NULL) {
+        chain_frames(self, views[0].buf, zeros, zeros);
+        wrench_fit(self, views[1].buf, threshold, damping, views[2].buf);
+        PyMem_Free(zeros);
+    }
+    for (int k = 0; k < held; k++)
+        PyBuffer_Release(&views[k]);
+    if (PyErr_Occurred())
+        return NULL;
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef Kernel_methods[] = {
     {"compute", (PyCFunction)(void (*)(void))Kernel_compute, METH_FASTCALL,
      "compute(q, qd, qdd, out): every output of one sample into out (float64, size values)."},
     {"compute_many", (PyCFunction)(void (*)(void))Kernel_compute_many, METH_FASTCALL,
      "compute_many(q, qd, qdd, out) -> N: N samples row by row; returns N."},
+    {"external_wrench", (PyCFunction)Kernel_external_wrench, METH_VARARGS,
+     "external_wrench(q, residual, out, singular_threshold, max_damping): the wrench fit"},
     {NULL, NULL, 0, NULL},
 };
 
@@ -323,7 +363,8 @@ PyMODINIT_FUNC PyInit__kernel(void)
                  PyModule_AddObjectRef(module, "Kernel", (PyObject *)&KernelType) < 0 ||
                  PyModule_AddObjectRef(module, "CausalFit", (PyObject *)&CausalFitType) < 0 ||
                  PyModule_AddObjectRef(module, "StreamFastPath", (PyObject *)&FastPathType) < 0 ||
-                 PyModule_AddObjectRef(module, "MomentumObserver", (PyObject *)&ObserverType) < 0 ||
+                 PyModule_AddObjectRef(module, "MomentumObserver",
+                                       (PyObject *)&ObserverType) < 0 ||
                  PyModule_AddObjectRef(module, "OUTPUT_FIELDS", fields) < 0 ||
                  PyModule_AddIntConstant(module, "ABI", KERNEL_ABI) < 0 ||
                  PyModule_AddIntConstant(module, "MAX_JOINTS", MAX_JOINTS) < 0;

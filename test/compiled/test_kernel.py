@@ -40,6 +40,11 @@ from manip_kinematics.compiled.kernel import (
     read_layout_header,
 )
 from manip_kinematics.method import reference as paper
+from manip_kinematics.method.external import (
+    chain_frames,
+    estimate_external_wrench,
+    gripper_jacobian,
+)
 from manip_kinematics.method.outputs import compute_outputs, Outputs, WrenchFrame
 from manip_kinematics.model.description import (
     bundled_descriptions,
@@ -58,6 +63,7 @@ from support.random_chains import (
     random_states,
     seven_joint_chain,
 )
+from support.external_pinocchio import pin_efforts
 from support.reference_pinocchio import build, reference
 
 REPO = Path(__file__).resolve().parents[2]
@@ -664,3 +670,74 @@ def test_live_outputs_equal_the_numpy_core_for_one_and_many_samples() -> None:
     assert again is one  # the same views, now holding the second sample
     second = compute_outputs(robot, *sample[1], payload)
     _assert_close(_head(one, 1), second, CORE_TOLERANCE, 'second call')
+
+
+# --- the external wrench fit (wrench.c) -------------------------------------------------------
+
+WRENCH_TOLERANCE = 1e-10
+"""Agreement of the compiled wrench fit with numpy's (N, N m): two SVDs, the same formula."""
+UR5E_WRIST_SINGULAR = np.array([0.3, -1.2, 1.4, -0.7, 0.0, 0.5])
+"""A UR5e pose with wrist 2 at 0: the wrist axes 1 and 3 align, one singular value is 0."""
+
+
+def _numpy_fit(robot: Robot, q: np.ndarray, residual: np.ndarray) -> Any:
+    jacobian = gripper_jacobian(robot, chain_frames(robot, q), in_gripper_axes=True)
+    return estimate_external_wrench(jacobian, residual[None])
+
+
+def _null_projector(directions: np.ndarray, rank: int) -> np.ndarray:
+    """Return the projector onto the wrench directions past the first ``rank`` (null of J^T)."""
+    null = directions[rank:]
+    return null.T @ null
+
+
+@pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=ROBOT_IDS)
+def test_the_wrench_fit_equals_the_numpy_fit(name: str, robot: Robot) -> None:
+    compiled = Kernel(robot)
+    states = random_states(robot, seed=zlib.crc32(name.encode()) + 7, samples=6)
+    rng = np.random.default_rng(zlib.crc32(name.encode()))
+    rank = min(robot.dof, 6)
+    for k, q in enumerate(states.q):
+        residual = rng.normal(scale=5.0, size=robot.dof)
+        ours, expected = compiled.external_wrench(q, residual), _numpy_fit(robot, q, residual)
+        for field in ('wrench', 'unexplained', 'singular_values', 'damping'):
+            np.testing.assert_allclose(getattr(ours, field), getattr(expected, field), rtol=0,
+                                       atol=WRENCH_TOLERANCE, err_msg=f'{name} {k} {field}')
+        np.testing.assert_allclose(ours.condition, expected.condition, rtol=1e-9)
+        np.testing.assert_allclose(
+            _null_projector(ours.directions[0], rank),
+            _null_projector(expected.directions[0], rank),
+            rtol=0, atol=WRENCH_TOLERANCE, err_msg=f'{name} {k} null space')
+
+
+def test_near_a_wrist_singularity_the_fit_damps_as_numpy_does() -> None:
+    robot = load_description('ur5e')
+    rng = np.random.default_rng(5)
+    for offset in (0.0, 1e-4, 3e-3):
+        q = UR5E_WRIST_SINGULAR + np.array([0, 0, 0, 0, offset, 0])
+        residual = rng.normal(scale=3.0, size=6)
+        ours, expected = Kernel(robot).external_wrench(q, residual), _numpy_fit(robot, q, residual)
+        assert expected.damping[0] > 0.0
+        np.testing.assert_allclose(ours.damping, expected.damping, rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(ours.wrench, expected.wrench, rtol=0, atol=1e-8)
+
+
+def test_the_wrench_fit_reads_back_a_wrench_pinocchio_applied() -> None:
+    robot = load_description('ur5e')
+    q, rest = np.array([0.4, -1.1, 1.3, -0.9, 0.7, 0.2]), np.zeros(6)
+    applied = np.array([12.0, -7.0, 25.0, 1.5, -2.0, 0.8])  # gripper axes, about M
+    residual = pin_efforts(robot, q, rest, rest, applied) - pin_efforts(robot, q, rest, rest,
+                                                                        np.zeros(6))
+    estimate = Kernel(robot).external_wrench(q, residual)
+    assert estimate.damping[0] == 0.0
+    np.testing.assert_allclose(estimate.wrench[0], applied, rtol=0, atol=PINOCCHIO_TOLERANCE)
+    np.testing.assert_allclose(estimate.unexplained[0], 0.0, rtol=0, atol=PINOCCHIO_TOLERANCE)
+
+
+def test_the_wrench_fit_refuses_bad_options_and_lengths_by_name() -> None:
+    native = Kernel(load_description('ur5e')).native
+    out = np.zeros(6 + 6 + 6 + 36 + 2)
+    with pytest.raises(ValueError, match='singular_threshold > 0'):
+        native.external_wrench(np.zeros(6), np.zeros(6), out, 0.0, 0.1)
+    with pytest.raises(ValueError, match='residual: expected 6 values'):
+        native.external_wrench(np.zeros(6), np.zeros(5), out, 1e-2, 0.1)
