@@ -33,6 +33,13 @@ import timeit
 from manip_kinematics.compiled.kernel import Kernel, kernel_available
 from manip_kinematics.compiled.observer import CompiledMomentumObserver
 from manip_kinematics.method.dynamics import DynamicsModel
+from manip_kinematics.method.external import (
+    chain_frames,
+    estimate_external_wrench,
+    gripper_jacobian,
+    MAX_DAMPING,
+    SINGULAR_THRESHOLD,
+)
 from manip_kinematics.method.observer import (
     CalibratingDetector,
     ContactDetector,
@@ -70,7 +77,9 @@ def cost(repeats: int) -> None:
 
     The numpy observer's push, the compiled one's (its Python face, which returns a fresh
     ObserverSample, and the bare C call, what a fast path makes), the numpy compute_outputs
-    and the compiled kernel's compute of one sample, interleaved in the same run.
+    and the compiled kernel's compute of one sample, the wrench fit (numpy: frames, Jacobian,
+    SVD; compiled: Kernel.external_wrench's C call) and ExternalLoads.apply with either
+    observer, interleaved in the same run.
     """
     robot = load_description('ur5e')
     model = DynamicsModel.build(robot)
@@ -105,6 +114,15 @@ def cost(repeats: int) -> None:
         cases['compiled observer push'] = compiled_push
         cases['compiled observer C call'] = native_push
         cases['compiled kernel compute'] = lambda: kernel.compute(q, qd, qdd, out)
+        fit = np.zeros(6 + robot.dof + 6 + 36 + 2)
+        cases['compiled wrench fit C call'] = lambda: kernel.native.external_wrench(
+            q, effort, fit, SINGULAR_THRESHOLD, MAX_DAMPING)
+
+    def numpy_fit() -> object:
+        jacobian = gripper_jacobian(robot, chain_frames(robot, q), in_gripper_axes=True)
+        return estimate_external_wrench(jacobian, effort[None])
+
+    cases['numpy wrench fit'] = numpy_fit
     for name, chosen in (('numpy', MomentumObserver(model, config)),
                          ('compiled', CompiledMomentumObserver(robot, config)
                           if kernel_available() else None)):
