@@ -358,7 +358,6 @@ class Kernel:
         self.compute_many(q, qd, qdd, out)
         return self.layout.unpack(out)
 
-
     def external_wrench(
         self, q: npt.ArrayLike, effort_residual: npt.ArrayLike,
         singular_threshold: float = SINGULAR_THRESHOLD, max_damping: float = MAX_DAMPING,

@@ -56,6 +56,7 @@ from manip_kinematics.model.description import (
 from manip_kinematics.stream.estimation import CausalSavitzkyGolay
 import numpy as np
 import pytest
+from support.external_pinocchio import pin_efforts
 from support.random_chains import (
     random_chain,
     random_chain_dict,
@@ -63,7 +64,6 @@ from support.random_chains import (
     random_states,
     seven_joint_chain,
 )
-from support.external_pinocchio import pin_efforts
 from support.reference_pinocchio import build, reference
 
 REPO = Path(__file__).resolve().parents[2]
