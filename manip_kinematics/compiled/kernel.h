@@ -106,7 +106,47 @@ void fit_commit(CausalFitObject *fit, double t, const double *x, double *out);
 
 /* ---- MomentumObserver (observer.c) -------------------------------------------------------- */
 
+enum { CAUSE_FIRST_SAMPLE = 0, CAUSE_RESET = 1, CAUSE_STAMP_BACKWARDS = 2, CAUSE_GAP = 3,
+       CAUSE_NON_FINITE_STATE = 4, CAUSES = 5 };
+/* DriveModel.meaning of a joint, as set_drive takes it */
+enum { MEANING_TORQUE = 0, MEANING_CURRENT = 1, MEANING_GRAVITY_COMPENSATED = 2,
+       MEANING_NONE = 3 };
+
+typedef struct {
+    PyObject_HEAD
+    int ready;
+    int n;
+    KernelObject *kernel;
+    PyObject *causes[CAUSES]; /* what push returns for each restart cause */
+    long long reset_gap;      /* ns */
+    double *memory;
+    /* per joint: K_O; p_0, s, the last beta; this sample's p, C^T qd, g, beta, tau, r; the
+     * detector's high and low; the drive model; zeros (qdd for chain_frames) */
+    double *gain, *start, *integral, *last_known;
+    double *momentum, *coriolis_transpose, *gravity, *known, *torque, *residual;
+    double *high, *low;
+    double *scale, *current_offset, *coulomb, *smoothing, *viscous, *offset, *zeros;
+    unsigned char *flags; /* per joint: started, running, finite, in contact, meaning */
+    unsigned char *started, *running, *finite, *on, *meaning;
+    long long *stopped;   /* per joint: samples with a non-finite beta_j */
+    long long restarts[CAUSES];
+    long long last_stamp, contacts;
+    int has_last, pending, thresholds_set;
+} ObserverObject;
+
+#define OBSERVER_DOUBLES_PER_JOINT 20
+#define OBSERVER_FLAGS_PER_JOINT 5
+
 extern PyTypeObject ObserverType;
+
+/* One sample into the observer: tau after the drive model, or (effort) a measured effort the
+ * drive model turns into tau; the restart cause (CAUSE_*) or -1; r in residual, running. What a
+ * fast path calls (the GIL held, as every call here). */
+int observer_take(ObserverObject *self, long long stamp, const double *q, const double *qd,
+                  const double *tau, int effort);
+/* ContactDetector.push on the last answer (thresholds_set): the joints in contact in on; 1 at
+ * an onset. */
+int observer_detect(ObserverObject *self);
 
 /* ---- StreamFastPath (fast_path.c) ---------------------------------------------------------- */
 

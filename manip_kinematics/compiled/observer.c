@@ -32,37 +32,6 @@
 #include "kernel.h"
 #include "matrix.h"
 
-enum { CAUSE_FIRST_SAMPLE = 0, CAUSE_RESET = 1, CAUSE_STAMP_BACKWARDS = 2, CAUSE_GAP = 3,
-       CAUSE_NON_FINITE_STATE = 4, CAUSES = 5 };
-/* DriveModel.meaning of a joint, as set_drive takes it */
-enum { MEANING_TORQUE = 0, MEANING_CURRENT = 1, MEANING_GRAVITY_COMPENSATED = 2,
-       MEANING_NONE = 3 };
-
-typedef struct {
-    PyObject_HEAD
-    int ready;
-    int n;
-    KernelObject *kernel;
-    PyObject *causes[CAUSES]; /* what push returns for each restart cause */
-    long long reset_gap;      /* ns */
-    double *memory;
-    /* per joint: K_O; p_0, s, the last beta; this sample's p, C^T qd, g, beta, tau, r; the
-     * detector's high and low; the drive model; zeros (qdd for chain_frames) */
-    double *gain, *start, *integral, *last_known;
-    double *momentum, *coriolis_transpose, *gravity, *known, *torque, *residual;
-    double *high, *low;
-    double *scale, *current_offset, *coulomb, *smoothing, *viscous, *offset, *zeros;
-    unsigned char *flags; /* per joint: started, running, finite, in contact, meaning */
-    unsigned char *started, *running, *finite, *on, *meaning;
-    long long *stopped;   /* per joint: samples with a non-finite beta_j */
-    long long restarts[CAUSES];
-    long long last_stamp, contacts;
-    int has_last, pending, thresholds_set;
-} ObserverObject;
-
-#define OBSERVER_DOUBLES_PER_JOINT 20
-#define OBSERVER_FLAGS_PER_JOINT 5
-
 static void Observer_dealloc(ObserverObject *self)
 {
     for (int k = 0; k < CAUSES; k++)
@@ -264,9 +233,9 @@ static void observer_drive(ObserverObject *self, const double *effort, const dou
     }
 }
 
-/* One sample: the terms, beta = tau + C^T qd - g, the step; the cause object or None */
-static PyObject *observer_push(ObserverObject *self, long long stamp, const double *q,
-                               const double *qd, const double *tau, int effort)
+/* One sample: the terms, beta = tau + C^T qd - g, the step (kernel.h) */
+int observer_take(ObserverObject *self, long long stamp, const double *q, const double *qd,
+                  const double *tau, int effort)
 {
     const int n = self->n;
     int state_finite = 1;
@@ -281,7 +250,14 @@ static PyObject *observer_push(ObserverObject *self, long long stamp, const doub
         for (int j = 0; j < n; j++) /* (C^T qd - g) + tau, numpy's order */
             self->known[j] = (self->coriolis_transpose[j] - self->gravity[j]) + tau[j];
     }
-    int cause = observer_step(self, stamp, state_finite);
+    return observer_step(self, stamp, state_finite);
+}
+
+/* observer_take for Python: the cause object, or None */
+static PyObject *observer_push(ObserverObject *self, long long stamp, const double *q,
+                               const double *qd, const double *tau, int effort)
+{
+    int cause = observer_take(self, stamp, q, qd, tau, effort);
     if (cause < 0)
         Py_RETURN_NONE;
     return Py_NewRef(self->causes[cause]);
@@ -384,6 +360,21 @@ static PyObject *Observer_answer(ObserverObject *self, PyObject *args)
     Py_RETURN_NONE;
 }
 
+int observer_detect(ObserverObject *self)
+{
+    int was = 0, now = 0;
+    for (int j = 0; j < self->n; j++) {
+        was |= self->on[j];
+        const double magnitude = fabs(self->residual[j]);
+        const int on = self->on[j] ? magnitude >= self->low[j] : magnitude > self->high[j];
+        self->on[j] = (unsigned char)(self->running[j] && on);
+        now |= self->on[j];
+    }
+    const int onset = now && !was;
+    self->contacts += onset;
+    return onset;
+}
+
 /* detect(exceeding) -> onset: ContactDetector.push on the last answer (thresholds set);
  * the joints in contact into exceeding (n bytes) */
 static PyObject *Observer_detect(ObserverObject *self, PyObject *exceeding)
@@ -403,18 +394,9 @@ static PyObject *Observer_detect(ObserverObject *self, PyObject *exceeding)
         PyBuffer_Release(&flags);
         return NULL;
     }
-    int was = 0, now = 0;
-    for (int j = 0; j < self->n; j++) {
-        was |= self->on[j];
-        const double magnitude = fabs(self->residual[j]);
-        const int on = self->on[j] ? magnitude >= self->low[j] : magnitude > self->high[j];
-        self->on[j] = (unsigned char)(self->running[j] && on);
-        now |= self->on[j];
-    }
+    const int onset = observer_detect(self);
     memcpy(flags.buf, self->on, (size_t)self->n);
     PyBuffer_Release(&flags);
-    const int onset = now && !was;
-    self->contacts += onset;
     return PyBool_FromLong(onset);
 }
 
