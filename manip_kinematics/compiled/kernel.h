@@ -4,6 +4,8 @@
  *   chain.c      the matrix-method recursion and the gripper outputs (kinematics.py)
  *   reactions.c  the d'Alembert backward pass and the efforts (kinetostatics.py)
  *   savgol.c     CausalFit, the causal Savitzky-Golay update (estimation.CausalSavitzkyGolay)
+ *   observer.c   MomentumObserver, the momentum observer and contact detector (observer.py)
+ *   wrench.c     the external wrench fit on the gripper Jacobian (external.py)
  *   fast_path.c  StreamFastPath, one common JointState from bytes to output bytes
  *   module.c     the Kernel type (chain + reactions for Python), buffer helpers, the module
  *   layout.h     the output offsets, stated once
@@ -22,7 +24,7 @@
 #include "layout.h"
 
 /* Bumped whenever the layout or a signature changes: kernel.py refuses a stale build. */
-#define KERNEL_ABI 4
+#define KERNEL_ABI 5
 /* The most joints a Kernel takes (kernel.make_computer falls back to numpy above it). */
 #define MAX_JOINTS 4096
 
@@ -39,11 +41,12 @@ typedef struct {
      * inertia I about the COM (3x3), all in link axes, the payload lumped in */
     double *origin, *origin_l, *origin_l2, *axis, *mass, *com, *inertia;
     double gripper[16], gravity[3];
-    double *frames; /* work: per link [T (3x4), Td (3x4), Tdd (3x4)] = 36 doubles */
+    double *frames; /* work: per link [T (3x4), Td (3x4), Tdd (3x4)] = 36 doubles, then the
+                     * wrench fit's J^T and J^T V (n x 6 each, wrench.c) */
 } KernelObject;
 
 /* doubles of KernelObject.memory per joint */
-#define KERNEL_DOUBLES_PER_JOINT (16 * 3 + 3 + 1 + 3 + 9 + 36)
+#define KERNEL_DOUBLES_PER_JOINT (16 * 3 + 3 + 1 + 3 + 9 + 36 + 12)
 
 extern PyTypeObject KernelType;
 
@@ -55,6 +58,14 @@ void chain_frames(KernelObject *self, const double *q, const double *qd, const d
 void chain_gripper(const KernelObject *self, double *out);
 /* reactions.c: the reactions and efforts of the layout from the link frames */
 void reactions_backward(const KernelObject *self, double *out);
+
+/* wrench.c: the damped least-squares wrench on the gripper explaining the effort residual r
+ * (n), on the link frames of the last chain_frames; out (WRENCH_OUT_SIZE(n) doubles): wrench
+ * [F; M] (6, gripper axes), r + J^T W (n), singular values (6, largest first, 0 past min(n, 6)),
+ * V^T (6x6, rows by singular value), condition, damping lambda^2 */
+void wrench_fit(const KernelObject *self, const double *residual, double singular_threshold,
+                double max_damping, double *out);
+#define WRENCH_OUT_SIZE(n) (6 + (n) + 6 + 36 + 2)
 
 /* Every output of one sample into out (LAYOUT_SIZE(dof) doubles). */
 static inline void kernel_compute_one(KernelObject *self, const double *q, const double *qd,
@@ -92,6 +103,50 @@ extern PyTypeObject CausalFitType;
 int fit_prepare(CausalFitObject *fit, double t);
 /* The window moves on by (t, x); the estimates (2 dof) into out (fit_prepare succeeded). */
 void fit_commit(CausalFitObject *fit, double t, const double *x, double *out);
+
+/* ---- MomentumObserver (observer.c) -------------------------------------------------------- */
+
+enum { CAUSE_FIRST_SAMPLE = 0, CAUSE_RESET = 1, CAUSE_STAMP_BACKWARDS = 2, CAUSE_GAP = 3,
+       CAUSE_NON_FINITE_STATE = 4, CAUSES = 5 };
+/* DriveModel.meaning of a joint, as set_drive takes it */
+enum { MEANING_TORQUE = 0, MEANING_CURRENT = 1, MEANING_GRAVITY_COMPENSATED = 2,
+       MEANING_NONE = 3 };
+
+typedef struct {
+    PyObject_HEAD
+    int ready;
+    int n;
+    KernelObject *kernel;
+    PyObject *causes[CAUSES]; /* what push returns for each restart cause */
+    long long reset_gap;      /* ns */
+    double *memory;
+    /* per joint: K_O; p_0, s, the last beta; this sample's p, C^T qd, g, beta, tau, r; the
+     * detector's high and low; the drive model; zeros (qdd for chain_frames) */
+    double *gain, *start, *integral, *last_known;
+    double *momentum, *coriolis_transpose, *gravity, *known, *torque, *residual;
+    double *high, *low;
+    double *scale, *current_offset, *coulomb, *smoothing, *viscous, *offset, *zeros;
+    unsigned char *flags; /* per joint: started, running, finite, in contact, meaning */
+    unsigned char *started, *running, *finite, *on, *meaning;
+    long long *stopped;   /* per joint: samples with a non-finite beta_j */
+    long long restarts[CAUSES];
+    long long last_stamp, contacts;
+    int has_last, pending, thresholds_set;
+} ObserverObject;
+
+#define OBSERVER_DOUBLES_PER_JOINT 20
+#define OBSERVER_FLAGS_PER_JOINT 5
+
+extern PyTypeObject ObserverType;
+
+/* One sample into the observer: tau after the drive model, or (effort) a measured effort the
+ * drive model turns into tau; the restart cause (CAUSE_*) or -1; r in residual, running. What a
+ * fast path calls (the GIL held, as every call here). */
+int observer_take(ObserverObject *self, long long stamp, const double *q, const double *qd,
+                  const double *tau, int effort);
+/* ContactDetector.push on the last answer (thresholds_set): the joints in contact in on; 1 at
+ * an onset. */
+int observer_detect(ObserverObject *self);
 
 /* ---- StreamFastPath (fast_path.c) ---------------------------------------------------------- */
 
