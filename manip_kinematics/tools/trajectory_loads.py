@@ -4,6 +4,7 @@
     trajectory_loads TRAJ.yaml -o OUT_DIR [--description NAME_OR_PATH] [--dense-rate 1000]
                      [--max-samples 1000000] [--wrench-frame link|base] [--no-plots] [--quiet]
                      [--force] [--tool-wrench FX FY FZ TX TY TZ [--tool-wrench-frame F]]
+                     [--kernel auto|compiled|numpy]
 
 Input: a trajectory_msgs/JointTrajectory in YAML (as ``ros2 topic echo`` prints it; ``header`` is
 ignored)::
@@ -31,7 +32,9 @@ plus every point's time, at most ``--max-samples`` samples (a guard against a ty
 the rate: the tool refuses and says how many it would be), computed and written in chunks with
 a progress bar. Output in OUT_DIR: ``loads.csv`` (dense), ``points.csv`` (at the
 points), ``summary.md``/``summary.json`` (peaks over the dense series), ``gripper.png`` and
-``joint_<name>.png`` with the points marked.
+``joint_<name>.png`` with the points marked. The outputs come from the compiled kernel's batch
+path when it is built (``--kernel auto``), else from the numpy core; the tests hold the two
+equal.
 """
 
 from __future__ import annotations
@@ -45,8 +48,9 @@ import sys
 from typing import Any
 
 from manip_kinematics.arrays import FloatArray
+from manip_kinematics.compiled.kernel import Computer, make_computer, PREFER_CHOICES
 from manip_kinematics.errors import Problem, problem_lines, ProblemsError
-from manip_kinematics.method.outputs import compute_outputs, make_workspace, Workspace, WrenchFrame
+from manip_kinematics.method.outputs import compute_outputs, make_workspace, Outputs, Workspace, WrenchFrame
 from manip_kinematics.model.bounded_input import (
     InputError,
     load_yaml,
@@ -368,14 +372,22 @@ def dense_times(
     return np.concatenate(list(dense_time_chunks(trajectory, rate)))
 
 
+def _batch_outputs(workspace: Workspace, computer: Computer, q: FloatArray, qd: FloatArray,
+                   qdd: FloatArray) -> Outputs:
+    """Return the outputs of ``(N, n)`` samples by the kernel's batch path, else numpy's."""
+    if computer.kernel is not None:
+        return computer.kernel.outputs(q, qd, qdd)
+    return compute_outputs(workspace, q, qd, qdd)
+
+
 def _write_series(
-    workspace: Workspace, trajectory: Trajectory, rate: float, report: LoadReport, bar: Progress,
-    tool_wrench: ToolWrenchOptions | None = None,
+    workspace: Workspace, computer: Computer, trajectory: Trajectory, rate: float,
+    report: LoadReport, bar: Progress, tool_wrench: ToolWrenchOptions | None = None,
 ) -> None:
     for stamps in dense_time_chunks(trajectory, rate):
         t = stamps.astype(np.float64) / NS_PER_S
         q, qd, qdd = interpolate(trajectory, t)
-        outputs = compute_outputs(workspace, q, qd, qdd)
+        outputs = _batch_outputs(workspace, computer, q, qd, qdd)
         if tool_wrench is not None:
             outputs = constant_tool_wrench(workspace.robot, outputs, q, tool_wrench)
         series = load_series(outputs, t, stamps)
@@ -397,14 +409,22 @@ def trajectory_loads(
     max_samples: int = MAX_DENSE_SAMPLES,
     progress: bool = True,
     tool_wrench: ToolWrenchOptions | None = None,
+    kernel: str = 'auto',
 ) -> Summary:
     """
     Compute the loads of the planned trajectory in ``trajectory_file`` into ``out_dir``.
 
-    See the module doc; ``tool_wrench``: a constant wrench on the gripper (tools/external_io.py).
+    See the module doc; ``tool_wrench``: a constant wrench on the gripper (tools/external_io.py);
+    ``kernel``: the batch path, ``auto`` (the compiled kernel when built, else numpy),
+    ``compiled`` or ``numpy``.
+
+    Example: ``trajectory_loads('traj.yaml', 'out', description='angular_3dof').settings
+    ['batch path']`` is ``'compiled'`` where the kernel is built.
     """
     if not (math.isfinite(dense_rate) and dense_rate > 0):
         raise ToolError(f'--dense-rate must be a positive number of Hz, got {dense_rate}')
+    if kernel not in PREFER_CHOICES:
+        raise ToolError(f"--kernel must be one of {', '.join(PREFER_CHOICES)}, got {kernel!r}")
     robot = load_description(description)
     trajectory = load_trajectory(trajectory_file, robot)
     problems = tool_wrench.problems(robot) if tool_wrench is not None else []
@@ -413,10 +433,12 @@ def trajectory_loads(
     total = check_dense_count(trajectory, dense_rate, max_samples)
     inputs = input_paths(trajectory_file, description)
     workspace = make_workspace(robot)  # the batch path's plan and link bodies, for every chunk
+    computer = make_computer(robot, prefer=kernel)
     with staged_directory(Path(out_dir), force, inputs, 'trajectory_loads') as stage:
         with (stage / POINTS_CSV).open('w', encoding='utf-8', newline='') as points_csv:
             at_points = LoadReport(robot, len(trajectory.time), wrench_frame, points_csv)
-            outputs = compute_outputs(workspace, trajectory.q, trajectory.qd, trajectory.qdd)
+            outputs = _batch_outputs(workspace, computer, trajectory.q, trajectory.qd,
+                                     trajectory.qdd)
             if tool_wrench is not None:
                 outputs = constant_tool_wrench(robot, outputs, trajectory.q, tool_wrench)
             at_points.add(
@@ -427,7 +449,8 @@ def trajectory_loads(
             report = LoadReport(robot, total, wrench_frame, dense_csv)
             bar = Progress('trajectory_loads', total, progress)
             try:
-                _write_series(workspace, trajectory, dense_rate, report, bar, tool_wrench)
+                _write_series(workspace, computer, trajectory, dense_rate, report, bar,
+                              tool_wrench)
             finally:
                 bar.close()
         points_summary = at_points.summary('trajectory_loads (at the points)',
@@ -438,7 +461,7 @@ def trajectory_loads(
         summary = report.summary(
             'trajectory_loads', str(trajectory_file),
             {'description': description, 'dense rate [Hz]': dense_rate,
-             'interpolation': 'quintic Hermite', **wrench},
+             'interpolation': 'quintic Hermite', 'batch path': computer.path, **wrench},
             {
                 'points': len(trajectory.time),
                 'peaks at the points only': {
@@ -475,6 +498,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='axes of the reaction wrench components in the CSV')
     parser.add_argument('--no-plots', action='store_true', help='do not write PNG plots')
     parser.add_argument('--force', action='store_true', help=FORCE_HELP)
+    parser.add_argument('--kernel', choices=PREFER_CHOICES, default='auto',
+                        help='batch path: the compiled kernel when built (auto), or force one')
     add_tool_wrench_arguments(parser, topic=False)
     return parser
 
@@ -485,7 +510,7 @@ def _main(argv: Sequence[str] | None) -> int:
         args.trajectory, args.output, description=args.description, dense_rate=args.dense_rate,
         wrench_frame=WrenchFrame(args.wrench_frame), plots=not args.no_plots, force=args.force,
         max_samples=args.max_samples, progress=not args.quiet,
-        tool_wrench=ToolWrenchOptions.from_args(args))
+        tool_wrench=ToolWrenchOptions.from_args(args), kernel=args.kernel)
     print(f'trajectory_loads: {summary.samples} dense samples -> {args.output}', file=sys.stderr)
     return 0
 

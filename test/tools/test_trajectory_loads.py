@@ -12,8 +12,9 @@ import math
 from pathlib import Path
 
 from conftest import help_text
+from manip_kinematics.compiled.kernel import kernel_available
 from manip_kinematics.model.description import load_description, load_description_text
-from manip_kinematics.tools.common import EXIT_BAD_INPUT, MANIFEST
+from manip_kinematics.tools.common import EXIT_BAD_INPUT, MANIFEST, ToolError
 from manip_kinematics.tools.trajectory_loads import (
     dense_times,
     interpolate,
@@ -34,6 +35,11 @@ EXAMPLE = ROOT / 'data' / 'trajectories' / 'angular_3dof_pick.yaml'
 NS = 1_000_000_000
 #: Interpolation of a quintic by quintic Hermite segments: exact up to float rounding.
 POLYNOMIAL_TOLERANCE = 1e-11
+#: The compiled kernel against the numpy core, relative to the value's scale (the two sum the
+#: reactions differently: test/compiled/test_kernel.py's CORE_TOLERANCE).
+KERNEL_AGREEMENT = 1e-12
+#: loads.csv carries 10 significant digits (load_report.CSV_DIGITS).
+CSV_RELATIVE = 1e-9
 
 
 def point(positions, velocities, accelerations, sec, nanosec=0):
@@ -381,3 +387,38 @@ def test_a_trajectory_file_over_the_size_limit_is_refused(tmp_path, monkeypatch,
     monkeypatch.setenv('MANIP_KINEMATICS_MAX_TRAJECTORY_BYTES', '100')
     assert main([str(EXAMPLE), '-o', str(tmp_path / 'out'), '--quiet']) == EXIT_BAD_INPUT
     assert 'over the limit of 100 bytes' in capsys.readouterr().err
+
+
+def _peaks(summary_json: Path) -> dict[str, tuple[float, int]]:
+    data = json.loads(summary_json.read_text())
+    peaks = {name: (data[name]['value'], data[name]['sample'])
+             for name in ('peak_speed', 'peak_acceleration')}
+    for joint in data['joints']:
+        for name in ('peak_force', 'peak_moment', 'peak_effort'):
+            peaks[f"{joint['name']}.{name}"] = (joint[name]['value'], joint[name]['sample'])
+    return peaks
+
+
+def test_the_compiled_batch_path_gives_the_loads_of_the_numpy_path(tmp_path):
+    assert kernel_available(), 'CI builds the kernel (test/compiled/test_kernel.py)'
+    runs = {}
+    for path in ('numpy', 'compiled'):
+        summary = trajectory_loads(EXAMPLE, tmp_path / path, plots=False, progress=False,
+                                   kernel=path)
+        assert summary.settings['batch path'] == path
+        runs[path] = tmp_path / path
+    want, got = (_peaks(runs[p] / 'summary.json') for p in ('numpy', 'compiled'))
+    assert want.keys() == got.keys()
+    for name, (value, sample) in want.items():
+        assert got[name][1] == sample, name
+        assert abs(got[name][0] - value) <= KERNEL_AGREEMENT * max(1.0, abs(value)), name
+    for table in ('loads.csv', POINTS_CSV):
+        a, b = (np.genfromtxt(runs[p] / table, delimiter=',', skip_header=1)
+                for p in ('numpy', 'compiled'))
+        scale = np.maximum(1.0, np.abs(a).max(axis=0))
+        assert (np.abs(b - a) <= CSV_RELATIVE * scale).all(), table
+
+
+def test_an_unknown_kernel_choice_is_refused_naming_the_option(tmp_path):
+    with pytest.raises(ToolError, match='--kernel must be one of auto, numpy, compiled'):
+        trajectory_loads(EXAMPLE, tmp_path / 'out', kernel='fortran')
