@@ -22,7 +22,7 @@
 #include "layout.h"
 
 /* Bumped whenever the layout or a signature changes: kernel.py refuses a stale build. */
-#define KERNEL_ABI 4
+#define KERNEL_ABI 5
 /* The most joints a Kernel takes (kernel.make_computer falls back to numpy above it). */
 #define MAX_JOINTS 4096
 

@@ -49,6 +49,7 @@ from typing import Any, Literal, Protocol
 
 from manip_kinematics.arrays import FloatArray
 from manip_kinematics.errors import ManipKinematicsError
+from manip_kinematics.method.external import ChainFrames
 from manip_kinematics.method.kinematics import GripperMotion, joint_samples
 from manip_kinematics.method.kinetostatics import link_bodies, Reactions
 from manip_kinematics.method.outputs import compute_outputs, make_workspace, Outputs, WrenchFrame
@@ -57,7 +58,7 @@ from manip_kinematics.stream.estimation import CausalSavitzkyGolay, derivative_w
 import numpy as np
 import numpy.typing as npt
 
-KERNEL_ABI = 4
+KERNEL_ABI = 5
 """The ``ABI`` the compiled module must report; a build of another version is refused."""
 
 
@@ -354,6 +355,30 @@ class Kernel:
         out = self.layout.new_buffer(q.shape[0])
         self.compute_many(q, qd, qdd, out)
         return self.layout.unpack(out)
+
+    def outputs_and_frames(
+        self, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike
+    ) -> tuple[Outputs, ChainFrames]:
+        """
+        Return :meth:`outputs` and the link frames ``T_i`` the same pass computed.
+
+        The frames as :func:`~manip_kinematics.method.external.chain_frames` returns them
+        (``link`` ``(N, n, 4, 4)``, ``gripper`` ``T_M``), for the external wrench estimate and
+        the tool wrench without a second pass along the chain.
+
+        Example: ``outputs, frames = kernel.outputs_and_frames(q, qd, qdd)``;
+        ``frames.gripper`` is ``outputs.gripper.pose``.
+        """
+        q, qd, qdd = (_contiguous(x) for x in joint_samples(self.robot, q, qd, qdd))
+        samples, dof = q.shape
+        out = self.layout.new_buffer(samples)
+        rows = np.empty((samples, dof, 3, 4))
+        self.compute_many(q, qd, qdd, out, rows)
+        link = np.empty((samples, dof, 4, 4))
+        link[..., :3, :] = rows
+        link[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
+        outputs = self.layout.views(out)  # of ``out``, made here and owned by the result
+        return outputs, ChainFrames(link, outputs.gripper.pose)
 
 
 class OutputComputer(Protocol):

@@ -186,24 +186,28 @@ static PyObject *Kernel_compute(KernelObject *self, PyObject *const *args, Py_ss
     Py_RETURN_NONE;
 }
 
-/* compute_many(q, qd, qdd, out): N samples, (N, n) inputs, (N, size) out, row by row */
+/* compute_many(q, qd, qdd, out[, links]): N samples, (N, n) inputs, (N, size) out, row by row;
+ * links (N, n, 12): each link's T_i, its top three rows (3x4 row-major), as the chain computed
+ * them for the outputs (the external wrench estimate's frames and Jacobian, with no second
+ * pass) */
 static PyObject *Kernel_compute_many(KernelObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     if (require_init(self->ready, "Kernel") < 0)
         return NULL;
-    if (nargs != 4) {
+    if (nargs != 4 && nargs != 5) {
         PyErr_Format(PyExc_TypeError,
-                     "compute_many() takes 4 arguments (q, qd, qdd, out), got %zd", nargs);
+                     "compute_many() takes 4 or 5 arguments (q, qd, qdd, out[, links]), got %zd",
+                     nargs);
         return NULL;
     }
-    static const char *names[] = {"q", "qd", "qdd", "out"};
-    Py_buffer views[4];
+    static const char *names[] = {"q", "qd", "qdd", "out", "links"};
+    Py_buffer views[5];
     int held = 0;
     Py_ssize_t samples = -1;
-    for (; held < 4; held++) {
-        if (get_doubles(args[held], &views[held], held == 3, -1, names[held]) < 0)
+    for (; held < nargs; held++) {
+        if (get_doubles(args[held], &views[held], held >= 3, -1, names[held]) < 0)
             break;
-        Py_ssize_t width = held < 3 ? self->dof : self->size;
+        Py_ssize_t width = held < 3 ? self->dof : held == 3 ? self->size : 12 * self->dof;
         Py_ssize_t count = views[held].len / 8;
         if (count % width != 0 || (samples >= 0 && count / width != samples)) {
             PyErr_Format(PyExc_ValueError, "%s: expected %zd values per sample%s, got %zd values",
@@ -213,16 +217,20 @@ static PyObject *Kernel_compute_many(KernelObject *self, PyObject *const *args, 
         }
         samples = count / width;
     }
-    if (held < 4)
+    if (held < nargs)
         goto fail;
     {
         const double *q = views[0].buf, *qd = views[1].buf, *qdd = views[2].buf;
-        double *out = views[3].buf;
+        double *out = views[3].buf, *links = nargs == 5 ? views[4].buf : NULL;
         const int n = self->dof;
-        for (Py_ssize_t k = 0; k < samples; k++)
+        for (Py_ssize_t k = 0; k < samples; k++) {
             kernel_compute_one(self, q + k * n, qd + k * n, qdd + k * n, out + k * self->size);
+            if (links != NULL)
+                for (int i = 0; i < n; i++) /* T_i: the first 12 of the link's 36 doubles */
+                    memcpy(links + (k * n + i) * 12, self->frames + 36 * i, 12 * sizeof(double));
+        }
     }
-    for (int k = 0; k < 4; k++)
+    for (int k = 0; k < held; k++)
         PyBuffer_Release(&views[k]);
     return PyLong_FromSsize_t(samples);
 fail:
@@ -235,7 +243,8 @@ static PyMethodDef Kernel_methods[] = {
     {"compute", (PyCFunction)(void (*)(void))Kernel_compute, METH_FASTCALL,
      "compute(q, qd, qdd, out): every output of one sample into out (float64, size values)."},
     {"compute_many", (PyCFunction)(void (*)(void))Kernel_compute_many, METH_FASTCALL,
-     "compute_many(q, qd, qdd, out) -> N: N samples row by row; returns N."},
+     "compute_many(q, qd, qdd, out[, links]) -> N: N samples row by row (links: each link's "
+     "T_i, top 3x4 rows); returns N."},
     {NULL, NULL, 0, NULL},
 };
 

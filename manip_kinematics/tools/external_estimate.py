@@ -25,6 +25,7 @@ from manip_kinematics.arrays import FloatArray
 from manip_kinematics.method.drive import DriveModel
 from manip_kinematics.method.external import (
     chain_frames,
+    ChainFrames,
     estimate_external_wrench,
     gripper_jacobian,
 )
@@ -76,6 +77,39 @@ def drive_model(robot: Robot, meaning: EffortMeaning | None) -> DriveModel:
                         f"for {', '.join(unknown)} (add drive: torque_constant and gear_ratio, "
                         'or run identify_dynamics, which estimates them)')
     return drives
+
+
+def joint_torques(robot: Robot, drives: DriveModel, effort: FloatArray,
+                  q: FloatArray) -> FloatArray:
+    """
+    Return the joint torques ``(N, n)`` the reported ``effort`` at ``q`` stands for.
+
+    :meth:`DriveModel.joint_torque_from_effort
+    <manip_kinematics.method.drive.DriveModel.joint_torque_from_effort>`: a current times
+    ``sign k_t G``, a gravity-compensated effort plus the model's gravity torque ``g(q)``, NaN
+    for the joints whose efforts mean nothing (``none``).
+    """
+    gravity = None
+    if drives.needs_gravity:
+        zeros = np.zeros_like(q)
+        gravity = compute_outputs(robot, q, zeros, zeros).reactions.effort
+    return drives.joint_torque_from_effort(effort, gravity)
+
+
+def observer_torques(robot: Robot, drives: DriveModel, effort: FloatArray, q: FloatArray,
+                     qd: FloatArray) -> FloatArray:
+    """
+    Return the momentum observer's ``tau_joint`` ``(N, n)``: the joint torques less friction.
+
+    As the node feeds it (``stream/external_loads.py``): :func:`joint_torques` less the drive
+    model's friction ``f(qd)`` and offset ``tau_0`` (the observer's dynamics hold the rigid
+    body; the armature term needs ``qdd``, which the observer does without). NaN rows stay
+    NaN (those samples stop the observer's joints).
+    """
+    zeros = np.zeros_like(qd)
+    less: FloatArray = (joint_torques(robot, drives, effort, q)
+                        - drives.drive_effort(qd, zeros, zeros))
+    return less
 
 
 #: Samples per read of the effort track.
@@ -206,12 +240,16 @@ class EstimateWriter:
         time_ns: IntArray,
         bag_ns: IntArray,
         qdd: FloatArray | None = None,
+        frames: ChainFrames | None = None,
     ) -> None:
         """
         Write the estimate of every sample with ``found`` efforts, against ``model``.
 
         ``model``: the outputs without a tool wrench; ``qdd``: the accelerations it used (for
-        the armature; zeros when not given).
+        the armature; zeros when not given); ``frames``: the link frames of the samples as the
+        compiled kernel computed them with ``model``
+        (:meth:`~manip_kinematics.compiled.kernel.Kernel.outputs_and_frames`), else they are
+        computed here (:func:`~manip_kinematics.method.external.chain_frames`).
         """
         self.last = None
         self.without_efforts += int((~found).sum())
@@ -224,16 +262,13 @@ class EstimateWriter:
         accelerations = np.zeros_like(qd) if qdd is None else qdd
         drive = self.drives.drive_effort(qd[rows], accelerations[rows],
                                          model.reactions.effort[rows])
-        gravity = None
-        if self.drives.needs_gravity:
-            zeros = np.zeros_like(q[rows])
-            gravity = compute_outputs(self.robot, q[rows], zeros, zeros).reactions.effort
-        torque = self.drives.joint_torque_from_effort(efforts[rows], gravity)
+        torque = joint_torques(self.robot, self.drives, efforts[rows], q[rows])
         misfit = effort_misfit(self.drives, efforts[rows], torque, drive, qd[rows])
         self.withheld['zero'] += int(misfit.zero.sum())
         self.withheld['scale'] += int(misfit.scale.sum())
-        frames = chain_frames(self.robot, q[rows])
-        jacobian = gripper_jacobian(self.robot, frames, in_gripper_axes=True)
+        at = (chain_frames(self.robot, q[rows]) if frames is None
+              else ChainFrames(frames.link[rows], frames.gripper[rows]))
+        jacobian = gripper_jacobian(self.robot, at, in_gripper_axes=True)
         estimate = estimate_external_wrench(jacobian, torque - drive)
         finite = np.isfinite(estimate.wrench).all(axis=1) & np.isfinite(
             estimate.effort_residual

@@ -184,11 +184,17 @@ class ToolWrenchOptions:
 
 
 def constant_tool_wrench(
-    robot: Robot, outputs: Outputs, q: FloatArray, options: ToolWrenchOptions
+    robot: Robot, outputs: Outputs, q: FloatArray, options: ToolWrenchOptions,
+    frames: ChainFrames | None = None,
 ) -> Outputs:
-    """Return ``outputs`` of the samples ``q`` with the constant tool wrench of ``options``."""
+    """
+    Return ``outputs`` of the samples ``q`` with the constant tool wrench of ``options``.
+
+    ``frames``: the samples' link frames when the compiled kernel computed them, else they are
+    computed here (:func:`~manip_kinematics.method.external.chain_frames`).
+    """
     assert options.values is not None
-    frames = chain_frames(robot, q)
+    frames = chain_frames(robot, q) if frames is None else frames
     frame = options.frame if options.frame is not None else robot.gripper.name
     external = wrench_at_gripper(
         robot, frames, np.array(options.values), frame, options.convention
@@ -275,10 +281,13 @@ class BagToolWrench:
         return None
 
     def apply(
-        self, outputs: Outputs, q: FloatArray, time_ns: IntArray, bag_ns: IntArray
+        self, outputs: Outputs, q: FloatArray, time_ns: IntArray, bag_ns: IntArray,
+        frames: ChainFrames | None = None,
     ) -> Outputs:
         """
         Return ``outputs`` of samples ``q`` at ``time_ns`` with their wrenches.
+
+        ``frames``: the samples' link frames when the compiled kernel computed them.
 
         The node's order: every wrench the bag holds before a sample (bag times ``bag_ns``,
         increasing; a wrench at the same bag time counts as before) is offered to the buffer
@@ -297,7 +306,7 @@ class BagToolWrench:
         used = [k for k, w in enumerate(chosen) if w is not None]
         if not used:
             return outputs
-        frames = chain_frames(self.robot, q)
+        frames = chain_frames(self.robot, q) if frames is None else frames
         external = np.zeros((len(chosen), 6))
         for frame in {chosen[k].frame for k in used}:
             rows = np.array([k for k in used if chosen[k].frame == frame], dtype=np.intp)
@@ -373,13 +382,17 @@ class OfflineExternal:
         self, model: Outputs, q: FloatArray, qd: FloatArray, time_ns: IntArray, bag_ns: IntArray,
         qdd: FloatArray | None = None,
         measured: FloatArray | None = None,
+        frames: ChainFrames | None = None,
     ) -> Outputs:
         """
         Return the outputs to write for one chunk (``model``: without a tool wrench).
 
         Writes the chunk's estimates (``qdd``: the accelerations of ``model``, for the drives'
         armature), from ``measured`` (the samples' efforts, NaN where not
-        measured: made with ``efforts_in_samples``) or from the second reader.
+        measured: made with ``efforts_in_samples``) or from the second reader. ``frames``: the
+        link frames the compiled kernel computed with ``model``
+        (:meth:`~manip_kinematics.compiled.kernel.Kernel.outputs_and_frames`); without them the
+        estimate and the tool wrench compute them in numpy.
         """
         if self.writer is not None and len(time_ns):
             if self.efforts is not None:
@@ -389,12 +402,12 @@ class OfflineExternal:
                 efforts = np.where(found[:, None], measured, 0.0)
             else:
                 found, efforts = np.zeros(len(time_ns), dtype=bool), np.zeros(q.shape)
-            self.writer.write(model, q, qd, found, efforts, time_ns, bag_ns, qdd)
+            self.writer.write(model, q, qd, found, efforts, time_ns, bag_ns, qdd, frames)
         if self.options is None:
             return model
         if self.tool is not None:
-            return self.tool.apply(model, q, time_ns, bag_ns)
-        return constant_tool_wrench(self.robot, model, q, self.options)
+            return self.tool.apply(model, q, time_ns, bag_ns, frames)
+        return constant_tool_wrench(self.robot, model, q, self.options, frames)
 
     @property
     def last_estimate(self) -> tuple[IntArray, FloatArray, FloatArray] | None:

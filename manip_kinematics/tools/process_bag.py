@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Iterator, Sequence
-import contextlib
 from contextlib import ExitStack
 from dataclasses import dataclass
 import math
@@ -50,6 +49,7 @@ from manip_kinematics.arrays import FloatArray
 from manip_kinematics.compiled.kernel import make_computer, PREFER_CHOICES
 from manip_kinematics.errors import Problem
 from manip_kinematics.method.dynamics import DynamicsModel
+from manip_kinematics.method.external import ChainFrames
 from manip_kinematics.method.observer import (
     CalibratingDetector,
     ContactThresholds,
@@ -89,8 +89,9 @@ from manip_kinematics.tools.common import (
 from manip_kinematics.tools.external_estimate import (
     add_effort_meaning_argument,
     ContactWriter,
+    drive_model,
     effort_meaning_option,
-    EffortTrack,
+    observer_torques,
 )
 from manip_kinematics.tools.external_io import (
     add_tool_wrench_arguments,
@@ -232,17 +233,18 @@ def differentiate_chunks(
 
 
 def _finite_outputs_only(
-    robot: Robot, part: Processed, outputs: Outputs, series: Any, stats: ReadStats
-) -> tuple[Processed, Outputs, Any]:
+    robot: Robot, part: Processed, outputs: Outputs, series: Any, stats: ReadStats,
+    frames: ChainFrames | None = None,
+) -> tuple[Processed, Outputs, Any, ChainFrames | None]:
     """
-    Return ``part``, its outputs and series without the samples whose outputs are not finite.
+    Return ``part``, its outputs, series and frames without the samples of non-finite outputs.
 
     They are counted as ``non_finite_output`` and noted with their stamps; the node withholds
     such outputs.
     """
     finite = np.isfinite(series.columns()).all(axis=1)
     if finite.all():
-        return part, outputs, series
+        return part, outputs, series, frames
     stats.skipped['non_finite_output'] = stats.skipped.get('non_finite_output', 0) + int(
         (~finite).sum()
     )
@@ -264,7 +266,8 @@ def _finite_outputs_only(
     )
     part = Processed(samples, part.t[keep], part.qd[keep], part.qdd[keep])
     outputs = compute_outputs(robot, samples.position, part.qd, part.qdd)
-    return part, outputs, load_series(outputs, part.t, samples.time_ns)
+    kept = None if frames is None else ChainFrames(frames.link[keep], frames.gripper[keep])
+    return part, outputs, load_series(outputs, part.t, samples.time_ns), kept
 
 
 def _slice(s: JointSamples, start: int, stop: int) -> JointSamples:
@@ -345,20 +348,23 @@ class OfflineContact:
     """
     The observer and the detector over a recording, chunk by chunk, and its contact intervals.
 
-    The efforts come from a second reader of the topic (:class:`EffortTrack`); a sample without
-    a finite effort for every joint stops the observer's joints until the next one. Without
+    The efforts are the samples' own (the one read pass), made joint torques as the drives say
+    (``effort_meaning``, else the description's: a current times ``sign k_t G``, a
+    gravity-compensated effort plus ``g(q)``) less the drive model's friction and offset, as the
+    node feeds its observer (:func:`observer_torques`); a sample without a finite effort for
+    every joint stops the observer's joints until the next one, and with ``effort_meaning``
+    ``none`` no effort is read. Without
     thresholds by hand, the first ``calibration`` seconds set them and see no contact. With a
     ``bag`` (the outputs bag), ``joint_external_torques``, ``gripper/contact`` and
     ``contact/<joint>`` go into it (:class:`ContactWriter`).
     """
 
-    def __init__(self, path: Path, topic: str, robot: Robot, description: str,
-                 options: ContactOptions, bag: RawBagWriter | None = None,
-                 frame_prefix: str = '') -> None:
+    def __init__(self, robot: Robot, options: ContactOptions, bag: RawBagWriter | None = None,
+                 frame_prefix: str = '', effort_meaning: EffortMeaning | None = None) -> None:
         self.robot, self.options = robot, options
         self.writer = (ContactWriter(bag, robot, frame_prefix=frame_prefix)
                        if bag is not None else None)
-        self.track = EffortTrack(path, topic, robot, description)
+        self.drives = drive_model(robot, effort_meaning)
         self.observer = MomentumObserver(DynamicsModel.build(robot), options.config(robot.dof))
         self.detector = CalibratingDetector(robot.dof, options.thresholds(robot.dof),
                                             options.calibration, options.factor)
@@ -366,23 +372,24 @@ class OfflineContact:
         self._open: tuple[int, int, set[int]] | None = None  # first, last stamp, joints
         self.intervals: list[tuple[int, int, set[int]]] = []
 
-    def __enter__(self) -> OfflineContact:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.track.__exit__(None, None, None)
-
     def add(self, time_ns: IntArray, q: FloatArray, qd: FloatArray,
-            bag_ns: IntArray | None = None) -> None:
+            bag_ns: IntArray | None = None, effort: FloatArray | None = None) -> None:
         """
         Run the observer over one chunk's samples and the detector over its answers.
 
-        And write them into the outputs bag (``bag_ns``: the input's bag times), when there is
-        one.
+        ``effort``: the samples' reported efforts ``(N, n)`` (NaN where not measured; ``None``:
+        none). And write them into the outputs bag (``bag_ns``: the input's bag times), when
+        there is one.
         """
-        found, efforts = self.track.lookup(time_ns)
-        efforts[~found] = np.nan
-        trace = observe(self.observer, time_ns, q, qd, efforts)
+        if effort is None or not self.drives.reads_efforts:
+            found = np.zeros(len(time_ns), dtype=bool)
+        else:
+            found = np.asarray(np.isfinite(effort).all(axis=1), dtype=np.bool_)
+        torques = np.full(q.shape, np.nan)
+        if found.any():
+            torques[found] = observer_torques(self.robot, self.drives, effort[found], q[found],
+                                              qd[found])
+        trace = observe(self.observer, time_ns, q, qd, torques)
         if self._first_ns is None:
             self._first_ns = int(time_ns[0])
         contact = np.zeros(len(time_ns), dtype=bool)
@@ -507,7 +514,7 @@ def process_bag(
     duty = DutyTracker(robot, limits_found, limit_fraction)
     workspace = make_workspace(robot)  # the batch path's plan and link bodies, for every chunk
     computer = make_computer(robot, prefer=kernel)
-    batch = computer.kernel.outputs if computer.kernel is not None else None
+    batch = computer.kernel.outputs_and_frames if computer.kernel is not None else None
     bag, out_dir = Path(bag), Path(out_dir)
     inputs = input_paths(bag, description, *([effort_limits] if effort_limits else []))
     with (
@@ -527,32 +534,35 @@ def process_bag(
                     bag, source.topic, robot, description, tool_wrench,
                     writer.bag if writer is not None else None, frame_prefix, effort_meaning,
                     efforts_in_samples=True))
-                contacts = (outputs_files.enter_context(_contact(
-                    bag, source.topic, robot, description, contact, writer.bag, frame_prefix))
-                    if writer is not None else None)
+                contacts = (OfflineContact(robot, contact, writer.bag, frame_prefix,
+                                           effort_meaning)
+                            if writer is not None and contact is not None else None)
                 table = (outputs_files.enter_context(ParquetOutputWriter(
                     stage / PARQUET_NAME, robot,
                     file_metadata(robot, description, 'process_bag', wrench_frame.value, str(bag)),
                     external.estimates)) if output_format != 'bag' else None)
                 for part in differentiate_chunks(source.chunks(chunk), differentiator, first_ns):
                     s = part.samples
-                    outputs = (batch(s.position, part.qd, part.qdd) if batch is not None
-                               else compute_outputs(workspace, s.position, part.qd, part.qdd))
+                    frames: ChainFrames | None = None  # the kernel's, for the external loads
+                    if batch is not None:
+                        outputs, frames = batch(s.position, part.qd, part.qdd)
+                    else:
+                        outputs = compute_outputs(workspace, s.position, part.qd, part.qdd)
                     series = load_series(outputs, part.t, s.time_ns)
-                    part, outputs, series = _finite_outputs_only(
-                        robot, part, outputs, series, source.stats
+                    part, outputs, series, frames = _finite_outputs_only(
+                        robot, part, outputs, series, source.stats, frames
                     )
                     if len(part.samples) == 0:
                         continue
                     s = part.samples
                     outputs = external.apply(outputs, s.position, part.qd, s.time_ns, s.bag_ns,
-                                             part.qdd, s.effort)
+                                             part.qdd, s.effort, frames)
                     if external.changes_outputs:
                         series = load_series(outputs, part.t, s.time_ns)
                     if writer is not None:
                         writer.write(outputs, s.position, part.qd, s.time_ns, s.bag_ns)
                     if contacts is not None:
-                        contacts.add(s.time_ns, s.position, part.qd, s.bag_ns)
+                        contacts.add(s.time_ns, s.position, part.qd, s.bag_ns, s.effort)
                     if table is not None:
                         table.write(outputs, s.position, part.qd, part.qdd, s.time_ns, s.bag_ns,
                                     external.last_estimate)
@@ -611,18 +621,6 @@ def process_bag(
         if plots:
             write_plots(report, summary, stage)
     return summary
-
-
-@contextlib.contextmanager
-def _contact(bag: Path, topic: str, robot: Robot, description: str,
-             options: ContactOptions | None, out: RawBagWriter,
-             frame_prefix: str) -> Iterator[OfflineContact | None]:
-    if options is None:
-        yield None
-        return
-    with OfflineContact(bag, topic, robot, description, options, out,
-                        frame_prefix) as contacts:
-        yield contacts
 
 
 def _limits_text(robot: Robot, urdf: Path | str | None, found: dict[str, float]) -> str:

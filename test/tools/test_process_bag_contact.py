@@ -212,3 +212,41 @@ def test_record_outputs_records_the_observer_topics_on_request() -> None:
         ('/cell/joint_external_torques', contract.JOINT_STATE_TYPE),
         ('/cell/gripper/contact', contract.BOOL_TYPE),
         *((f'/cell/contact/{j}', contract.BOOL_TYPE) for j in robot.joint_names)]
+
+
+#: ``k_t G`` of every joint of the current-reporting description (N m per A at the joint).
+TORQUE_PER_AMPERE = 0.125 * 100.0
+#: Currents times ``k_t G`` back to torques, then the observer's sums: float rounding only.
+CURRENT_ROUND_TRIP = 1e-9
+
+
+def test_currents_are_made_joint_torques_before_the_observer(
+    contact_bag: Path, contact_recording: Recording, tmp_path: Path,
+) -> None:
+    from dataclasses import replace
+
+    from manip_kinematics.model.description import bundled_descriptions
+
+    names = load_description('ur5e').joint_names
+    text = bundled_descriptions()['ur5e'].read_text(encoding='utf-8')
+    current_yaml = tmp_path / 'ur5e_current.yaml'
+    current_yaml.write_text(text.replace(
+        'base_frame: base\n', 'base_frame: base\ndrive: {effort_meaning: current, '
+        'torque_constant: 0.125, gear_ratio: 100}\n'), encoding='utf-8')
+    currents = replace(contact_recording, effort=contact_recording.effort / TORQUE_PER_AMPERE)
+    current_bag = write_bag(tmp_path / 'currents', currents, names)
+    runs = {}
+    for name, bag, description in (('torque', contact_bag, 'ur5e'),
+                                   ('current', current_bag, str(current_yaml))):
+        summary = process_bag(bag, tmp_path / name, description=description, plots=False,
+                              progress=False, contact=ContactOptions())
+        torques = read_outputs(tmp_path / name / 'outputs_bag')['/joint_external_torques']
+        runs[name] = summary.notes, np.array([m.effort for _, m in torques])
+    (torque_notes, from_torques), (current_notes, from_currents) = runs['torque'], runs['current']
+    assert current_notes['contacts'] == torque_notes['contacts'] == 1
+    assert current_notes['contact intervals'] == torque_notes['contact intervals']
+    np.testing.assert_allclose(from_currents, from_torques, rtol=0, atol=CURRENT_ROUND_TRIP)
+    # read as torques, the currents are 12.5 times too small: the observer's tau_ext is wrong
+    misread = process_bag(current_bag, tmp_path / 'misread', description='ur5e', plots=False,
+                          progress=False, contact=ContactOptions(threshold=(5.0,)))
+    assert misread.notes['contact intervals'] != torque_notes['contact intervals']
