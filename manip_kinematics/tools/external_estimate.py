@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 from collections import deque
 from collections.abc import Iterator
+from dataclasses import dataclass
 import math
 from pathlib import Path
 from typing import Any
@@ -196,6 +197,21 @@ class EffortTrack:
         return dict(self._bag.stats.skipped)
 
 
+@dataclass(frozen=True)
+class ChunkEstimates:
+    """
+    The estimates of one chunk: the samples ``rows`` ``(k,)`` that have one, and their values.
+
+    ``wrench`` ``(k, 6)`` (force, moment; gripper axes), ``residual`` and ``drive`` ``(k, n)``
+    (``joint_efforts_residual`` and ``joint_efforts_drive``).
+    """
+
+    rows: IntArray
+    wrench: FloatArray
+    residual: FloatArray
+    drive: FloatArray
+
+
 class EstimateWriter:
     """
     ``gripper/external_wrench`` and ``joint_efforts_residual`` into an open outputs bag.
@@ -219,8 +235,8 @@ class EstimateWriter:
                              robot.dof)
         self._buffer = (bag_buffer(bag.store, self.plan, robot.joint_names)
                         if bag is not None else None)
-        #: The last chunk's estimates ``(rows, wrench (k, 6), residual (k, n))``, or ``None``.
-        self.last: tuple[IntArray, FloatArray, FloatArray] | None = None
+        #: The last chunk's estimates, or ``None``.
+        self.last: ChunkEstimates | None = None
         self._connections: list[Any] = []
         self.namespace = namespace
         self.estimates = 0
@@ -281,9 +297,9 @@ class EstimateWriter:
         )
         if rows.size == 0:
             return
-        self.last = (rows, wrench, residual)
-        if self.bag is not None and self._buffer is not None:
-            self._write(rows, wrench, residual, drive, q, qd, time_ns, bag_ns)
+        self.last = ChunkEstimates(rows, wrench, residual, drive)
+        if self.bag is not None:
+            self.write_rows(self.last, q, qd, time_ns, bag_ns)
         self.estimates += int(rows.size)
         self.damped += int((estimate.damping[finite] > 0).sum())
         self.max_condition = max(self.max_condition, float(np.max(estimate.condition[finite])))
@@ -292,9 +308,16 @@ class EstimateWriter:
             self.peak_moment, float(np.linalg.norm(wrench[:, 3:], axis=1).max())
         )
 
-    def _write(self, rows: IntArray, wrench: FloatArray, residual: FloatArray, drive: FloatArray,
-               q: FloatArray, qd: FloatArray, time_ns: IntArray, bag_ns: IntArray) -> None:
+    def write_rows(self, estimates: ChunkEstimates, q: FloatArray, qd: FloatArray,
+                   time_ns: IntArray, bag_ns: IntArray) -> None:
+        """
+        Write the messages of ``estimates`` (of the chunk's samples ``q``, ``qd``, ``time_ns``).
+
+        Into the bag, at the bag times ``bag_ns``; the topics are added at the first call.
+        """
         assert self.bag is not None and self._buffer is not None
+        rows, wrench = estimates.rows, estimates.wrench
+        residual, drive = estimates.residual, estimates.drive
         if not self._connections:
             qos = [qos_profile()]
             self._connections = [

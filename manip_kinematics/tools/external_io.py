@@ -53,6 +53,7 @@ from manip_kinematics.tools.bag.reader import find_connections, open_reader
 from manip_kinematics.tools.bag.writer import RawBagWriter
 from manip_kinematics.tools.common import option_problem, ToolError
 from manip_kinematics.tools.external_estimate import (
+    ChunkEstimates,
     drive_model,
     EFFORT_PROBE,
     efforts_in_bag,
@@ -410,8 +411,8 @@ class OfflineExternal:
         return constant_tool_wrench(self.robot, model, q, self.options, frames)
 
     @property
-    def last_estimate(self) -> tuple[IntArray, FloatArray, FloatArray] | None:
-        """Return the last chunk's estimates ``(rows, wrench (k, 6), residual (k, n))`` or None."""
+    def last_estimate(self) -> ChunkEstimates | None:
+        """Return the last chunk's estimates, or ``None``."""
         return self.writer.last if self.writer is not None else None
 
     @property

@@ -11,8 +11,9 @@ of the output table (:data:`~manip_kinematics.wire.output_table.SOURCES`), named
   ``qdd.<joint>`` (the acceleration used, which no topic carries);
 
 ``<joint>`` is the joint's topic-name token (as in ``reactions/<joint>``), ``<axis>`` x, y, z.
-With the external wrench estimate, ``external_force.*``, ``external_moment.*`` (gripper axes)
-and ``effort_residual.<joint>`` follow, null where a sample had no estimate.
+With the external wrench estimate, ``external_force.*``, ``external_moment.*`` (gripper axes),
+``effort_residual.<joint>`` and ``drive_effort.<joint>`` (what ``joint_efforts_drive``
+carries) follow, null where a sample had no estimate.
 (``wrench_force``/``wrench_moment`` are ``force``/``force_local`` for a chosen axis set: both
 sets are written, so they are not repeated.) Each column's field metadata holds the value's
 meaning and unit from the table.
@@ -36,6 +37,7 @@ from manip_kinematics.method.outputs import Outputs
 from manip_kinematics.model.description import bundled_descriptions, Robot
 from manip_kinematics.model.names import topic_tokens
 from manip_kinematics.tools.common import require
+from manip_kinematics.tools.external_estimate import ChunkEstimates
 from manip_kinematics.wire.output_table import Shape, SOURCES
 import numpy as np
 import numpy.typing as npt
@@ -51,7 +53,7 @@ STAMP_COLUMNS = ('stamp_ns', 'bag_ns')
 #: Values of SOURCES that repeat another for one axis set (wrench_frame): not written.
 REPEATED = ('wrench_force', 'wrench_moment')
 #: Values of the external wrench estimate (null where a sample has none).
-ESTIMATE_VALUES = ('external_force', 'external_moment', 'effort_residual')
+ESTIMATE_VALUES = ('external_force', 'external_moment', 'effort_residual', 'drive_effort')
 #: Keys of the file metadata.
 METADATA_KEYS = ('robot', 'description', 'description_sha256', 'tool', 'tool_version',
                  'wrench_frame', 'source')
@@ -156,12 +158,11 @@ class ParquetOutputWriter:
             self._writer = None
 
     def values(self, outputs: Outputs, q: FloatArray, qd: FloatArray, qdd: FloatArray,
-               estimate: tuple[IntArray, FloatArray, FloatArray] | None = None
-               ) -> dict[str, FloatArray]:
+               estimate: ChunkEstimates | None = None) -> dict[str, FloatArray]:
         """
         Return ``{value: (N, width)}`` of the chunk: every value's components in column order.
 
-        ``estimate``: ``(rows, wrench (k, 6), residual (k, n))`` of the samples that have one.
+        ``estimate``: the estimates of the samples that have one.
         """
         samples = q.shape[0]
         g, r = outputs.gripper, outputs.reactions
@@ -176,17 +177,18 @@ class ParquetOutputWriter:
         if self.estimate:
             n = self.robot.dof
             wrench = np.full((samples, 6), np.nan)
-            residual = np.full((samples, n), np.nan)
+            residual, drive = np.full((samples, n), np.nan), np.full((samples, n), np.nan)
             if estimate is not None:
-                rows, w, e = estimate
-                wrench[rows], residual[rows] = w, e
+                rows = estimate.rows
+                wrench[rows], residual[rows] = estimate.wrench, estimate.residual
+                drive[rows] = estimate.drive
             blocks.update(external_force=wrench[:, :3], external_moment=wrench[:, 3:],
-                          effort_residual=residual)
+                          effort_residual=residual, drive_effort=drive)
         return blocks
 
     def write(self, outputs: Outputs, q: FloatArray, qd: FloatArray, qdd: FloatArray,
               time_ns: IntArray, bag_ns: IntArray,
-              estimate: tuple[IntArray, FloatArray, FloatArray] | None = None) -> None:
+              estimate: ChunkEstimates | None = None) -> None:
         """Write ``N`` samples as one row group (``estimate``: see :meth:`values`)."""
         pa = self.pa
         blocks = self.values(outputs, q, qd, qdd, estimate)

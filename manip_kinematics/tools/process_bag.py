@@ -9,6 +9,8 @@ A peak-load report and plots, offline.
                 [--no-plots] [--no-csv] [--quiet] [--force] [--frame-prefix PREFIX]
                 [--tool-wrench FX FY FZ TX TY TZ [--tool-wrench-frame F] | --tool-wrench-topic T]
     process_bag --report-only OUTPUTS_BAG_DIR -o OUT_DIR [--description ...] [--namespace /]
+    process_bag --from-parquet OUT_DIR/outputs.parquet --time-window START END -o WINDOW_DIR
+                [--description ...] [--frame-prefix PREFIX]
 
 The whole series is known, so the derivatives are *non-causal*
 (:func:`manip_kinematics.stream.estimation.smooth_derivatives`): ``savgol`` fits a polynomial of
@@ -32,6 +34,9 @@ into a temporary directory next to it and renamed at the end; removed on failure
 
 ``--report-only`` reads a bag of the node's *outputs* (e.g. made by ``record_outputs``) and writes
 the report, CSV and plots from the recorded values (:func:`report_from_outputs_bag`).
+``--from-parquet`` writes ``WINDOW_DIR/outputs_bag/`` for the samples between ``START`` and
+``END`` seconds of an earlier run's Parquet file, the messages that run's bag has for them
+(:func:`window_from_parquet`, :mod:`manip_kinematics.tools.parquet_window`).
 """
 
 from __future__ import annotations
@@ -99,6 +104,7 @@ from manip_kinematics.tools.external_io import (
     ToolWrenchOptions,
 )
 from manip_kinematics.tools.parquet_output import file_metadata, PARQUET_NAME, ParquetOutputWriter
+from manip_kinematics.tools.parquet_window import WindowBag, write_window_bag
 from manip_kinematics.tools.report.duty import (
     DEFAULT_LIMIT_FRACTION,
     DutyTracker,
@@ -381,14 +387,13 @@ class OfflineContact:
         none). And write them into the outputs bag (``bag_ns``: the input's bag times), when
         there is one.
         """
-        if effort is None or not self.drives.reads_efforts:
-            found = np.zeros(len(time_ns), dtype=bool)
-        else:
-            found = np.asarray(np.isfinite(effort).all(axis=1), dtype=np.bool_)
         torques = np.full(q.shape, np.nan)
-        if found.any():
-            torques[found] = observer_torques(self.robot, self.drives, effort[found], q[found],
-                                              qd[found])
+        found = np.zeros(len(time_ns), dtype=bool)
+        if effort is not None and self.drives.reads_efforts:
+            found = np.asarray(np.isfinite(effort).all(axis=1), dtype=np.bool_)
+            if found.any():
+                torques[found] = observer_torques(self.robot, self.drives, effort[found],
+                                                  q[found], qd[found])
         trace = observe(self.observer, time_ns, q, qd, torques)
         if self._first_ns is None:
             self._first_ns = int(time_ns[0])
@@ -623,6 +628,23 @@ def process_bag(
     return summary
 
 
+def window_from_parquet(parquet: Path | str, out_dir: Path | str, start_s: float, end_s: float,
+                        *, description: str | None = None, frame_prefix: str = '',
+                        force: bool = False) -> WindowBag:
+    """
+    Write ``out_dir/outputs_bag/``: the samples ``start_s <= t <= end_s`` of a Parquet file.
+
+    ``t`` in seconds from its first sample; the bag holds the messages the run that wrote the
+    file wrote for them (:func:`~manip_kinematics.tools.parquet_window.write_window_bag`).
+    ``out_dir`` is staged and replaced as process_bag's (``force``).
+
+    Example: ``window_from_parquet('out/outputs.parquet', 'peak', 118.0, 120.0).samples``.
+    """
+    with staged_directory(Path(out_dir), force, input_paths(parquet), 'process_bag') as stage:
+        return write_window_bag(parquet, stage / OUTPUT_BAG, start_s, end_s, description,
+                                frame_prefix)
+
+
 def _limits_text(robot: Robot, urdf: Path | str | None, found: dict[str, float]) -> str:
     """Say where the effort limits of the duty come from, and which joints have none."""
     if urdf is None:
@@ -642,14 +664,16 @@ def build_parser() -> argparse.ArgumentParser:
         description="Compute the node's outputs, a peak-load report, a CSV and plots from a "
         'rosbag2 of sensor_msgs/JointState (sqlite3 or mcap), offline.',
     )
-    parser.add_argument('bag', type=Path, help='input rosbag2 directory')
+    parser.add_argument('bag', type=Path, nargs='?',
+                        help='input rosbag2 directory (none with --from-parquet)')
     parser.add_argument('-o', '--output', type=Path, required=True, help=OUTPUT_HELP)
     parser.add_argument(
         '--topic', default=DEFAULT_TOPIC, help=f'JointState topic (default {DEFAULT_TOPIC})'
     )
     parser.add_argument(
-        '--description', default=DEFAULT_DESCRIPTION, help='bundled description name or YAML path'
-    )
+        '--description', default=None,
+        help=f'bundled description name or YAML path (default {DEFAULT_DESCRIPTION}; with '
+             "--from-parquet the file's)")
     parser.add_argument(
         '--wrench-frame',
         choices=[f.value for f in WrenchFrame],
@@ -714,6 +738,12 @@ def build_parser() -> argparse.ArgumentParser:
                              "frame_prefix parameter (plain concatenation, e.g. 'robot1/')")
     add_tool_wrench_arguments(parser, topic=True)
     add_effort_meaning_argument(parser)
+    parser.add_argument('--from-parquet', type=Path, metavar='PARQUET',
+                        help=f'write OUT_DIR/{OUTPUT_BAG}/ for --time-window of the '
+                             f'{PARQUET_NAME} of an earlier run (the messages its bag has; no '
+                             'input bag)')
+    parser.add_argument('--time-window', type=float, nargs=2, metavar=('START', 'END'),
+                        help='with --from-parquet: seconds from the first sample')
     parser.add_argument('--contact', action='store_true',
                         help='run the momentum observer on the measured efforts and report the '
                              'contact intervals in the summary (docs/contact.md)')
@@ -733,13 +763,28 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _main(argv: Sequence[str] | None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     frame = WrenchFrame(args.wrench_frame)
+    if args.from_parquet is not None or args.time_window is not None:
+        if args.from_parquet is None or args.time_window is None or args.bag is not None:
+            parser.error('--from-parquet PARQUET and --time-window START END go together, '
+                         'without an input bag')
+        window = window_from_parquet(args.from_parquet, args.output, *args.time_window,
+                                     description=args.description,
+                                     frame_prefix=args.frame_prefix, force=args.force)
+        if not args.quiet:
+            print(f'process_bag: {window.samples} samples ({window.estimates} with estimates) '
+                  f'-> {args.output / OUTPUT_BAG}', file=sys.stderr)
+        return 0
+    if args.bag is None:
+        parser.error('the input bag is required (or --from-parquet with --time-window)')
+    description = DEFAULT_DESCRIPTION if args.description is None else args.description
     if args.report_only:
         summary = report_from_outputs_bag(
             args.bag,
             args.output,
-            description=args.description,
+            description=description,
             wrench_frame=frame,
             namespace=args.namespace,
             plots=not args.no_plots,
@@ -752,7 +797,7 @@ def _main(argv: Sequence[str] | None) -> int:
             args.bag,
             args.output,
             topic=args.topic,
-            description=args.description,
+            description=description,
             wrench_frame=frame,
             differentiator=Differentiator(args.differentiator, args.window, args.order),
             chunk=args.chunk,

@@ -50,7 +50,13 @@ from typing import Any
 from manip_kinematics.arrays import FloatArray
 from manip_kinematics.compiled.kernel import Computer, make_computer, PREFER_CHOICES
 from manip_kinematics.errors import Problem, problem_lines, ProblemsError
-from manip_kinematics.method.outputs import compute_outputs, make_workspace, Outputs, Workspace, WrenchFrame
+from manip_kinematics.method.outputs import (
+    compute_outputs,
+    make_workspace,
+    Outputs,
+    Workspace,
+    WrenchFrame,
+)
 from manip_kinematics.model.bounded_input import (
     InputError,
     load_yaml,

@@ -33,6 +33,10 @@ __all__ = [
 CSV_DIGITS = 10
 #: Figure size (inches) and resolution of the PNG plots.
 FIGURE_SIZE = (10.0, 7.5)
+#: Fixed margins (fractions of the figure) instead of ``tight_layout``, which lays every tick
+#: label out once more before the figure is drawn (a fifth of the plots' CPU time): room for
+#: tick labels of 7 characters and the axis label on the left, the title on top.
+FIGURE_MARGINS = {'left': 0.09, 'right': 0.98, 'bottom': 0.07, 'top': 0.93, 'hspace': 0.12}
 FIGURE_DPI = 100
 
 SUMMARY_JSON = 'summary.json'
@@ -413,7 +417,7 @@ def write_plots(
     )
     axes[1].set_xlabel('time [s]')
     figure.suptitle(_plain(f'{summary.robot}: gripper centre M'))
-    figure.tight_layout()
+    figure.subplots_adjust(**FIGURE_MARGINS)
     path = out_dir / GRIPPER_PLOT
     figure.savefig(path, dpi=FIGURE_DPI)
     pyplot.close(figure)
@@ -440,7 +444,7 @@ def write_plots(
                 f'on link {report.robot.joints[i].link.name}'
             )
         )
-        figure.tight_layout()
+        figure.subplots_adjust(**FIGURE_MARGINS)
         path = out_dir / joint_plot_name(tokens[i])
         figure.savefig(path, dpi=FIGURE_DPI)
         pyplot.close(figure)
