@@ -24,6 +24,7 @@ from manip_kinematics.wire import output_table as contract
 from manip_kinematics.wire.cdr import CDR_LITTLE_ENDIAN
 import numpy as np
 import pinocchio as pin
+import pyarrow.parquet as pq
 import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -472,3 +473,26 @@ def test_trajectory_loads_with_a_constant_tool_wrench(tmp_path, capsys):
         want = pin_expected(ROBOT, qk, qdk, qddk, pin_fext(build(ROBOT), qk, frame, ROBOT, WRENCH))
         got = [float(row[f'{j}.effort [N m]']) for j in ROBOT.joint_names]
         np.testing.assert_allclose(got, want[contract.EFFORTS_TOPIC], rtol=0, atol=1e-6)
+
+
+#: The compiled kernel's frames against numpy's chain, through the fit (condition ~10 here).
+KERNEL_AGREEMENT = 1e-12
+
+
+def test_the_estimate_on_the_kernels_frames_is_the_estimate_on_numpys(tmp_path, capsys):
+    stamps, q, qd, qdd = cubic_motion()
+    effort = np.array([pin_efforts(ROBOT, q[k], qd[k], qdd[k], WRENCH) for k in range(COUNT)])
+    bag = write_bag(tmp_path / 'in', stamps, q, qd, effort)
+    tables = {}
+    for path in ('numpy', 'compiled'):
+        code, err = run(capsys, bag, tmp_path / path, '--kernel', path, '--format', 'parquet',
+                        '--tool-wrench', *WRENCH, '--tool-wrench-frame', ROBOT.link_names[3])
+        assert code == 0, err
+        tables[path] = pq.read_table(tmp_path / path / 'outputs.parquet')
+    names = tables['numpy'].column_names
+    assert any(n.startswith('external_force.') for n in names)
+    for name in names:
+        want = tables['numpy'].column(name).to_numpy()
+        got = tables['compiled'].column(name).to_numpy()
+        scale = max(1.0, float(np.abs(want).max()))
+        np.testing.assert_allclose(got, want, rtol=0, atol=KERNEL_AGREEMENT * scale, err_msg=name)
