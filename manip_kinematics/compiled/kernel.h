@@ -24,7 +24,7 @@
 #include "layout.h"
 
 /* Bumped whenever the layout or a signature changes: kernel.py refuses a stale build. */
-#define KERNEL_ABI 5
+#define KERNEL_ABI 6
 /* The most joints a Kernel takes (kernel.make_computer falls back to numpy above it). */
 #define MAX_JOINTS 4096
 

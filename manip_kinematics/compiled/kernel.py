@@ -51,7 +51,12 @@ from typing import Any, Literal, Protocol
 
 from manip_kinematics.arrays import FloatArray
 from manip_kinematics.errors import ManipKinematicsError
-from manip_kinematics.method.external import MAX_DAMPING, SINGULAR_THRESHOLD, WrenchEstimate
+from manip_kinematics.method.external import (
+    ChainFrames,
+    MAX_DAMPING,
+    SINGULAR_THRESHOLD,
+    WrenchEstimate,
+)
 from manip_kinematics.method.kinematics import GripperMotion, joint_samples
 from manip_kinematics.method.kinetostatics import link_bodies, Reactions
 from manip_kinematics.method.outputs import compute_outputs, make_workspace, Outputs, WrenchFrame
@@ -60,7 +65,7 @@ from manip_kinematics.stream.estimation import CausalSavitzkyGolay, derivative_w
 import numpy as np
 import numpy.typing as npt
 
-KERNEL_ABI = 5
+KERNEL_ABI = 6
 """The ``ABI`` the compiled module must report; a build of another version is refused."""
 
 
@@ -379,9 +384,37 @@ class Kernel:
         self._native.external_wrench(_contiguous(q).reshape(-1), residual, out,
                                      float(singular_threshold), float(max_damping))
         singular = out[6 + dof:12 + dof]
+        damping = out[49 + dof]
+        kept = singular[:min(dof, 6)]
+        denominator = kept**2 + damping  # the gain s / (s^2 + lambda^2) of each direction
+        gain = kept / np.where(denominator > 0.0, denominator, 1.0)
         return WrenchEstimate(out[None, :6], residual[None].copy(), out[None, 6:6 + dof],
                               singular[None], out[None, 12 + dof:48 + dof].reshape(1, 6, 6),
-                              out[None, 48 + dof], out[None, 49 + dof])
+                              out[None, 48 + dof], out[None, 49 + dof], gain.max()[None])
+
+    def outputs_and_frames(
+        self, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike
+    ) -> tuple[Outputs, ChainFrames]:
+        """
+        Return :meth:`outputs` and the link frames ``T_i`` the same pass computed.
+
+        The frames as :func:`~manip_kinematics.method.external.chain_frames` returns them
+        (``link`` ``(N, n, 4, 4)``, ``gripper`` ``T_M``), for the external wrench estimate and
+        the tool wrench without a second pass along the chain.
+
+        Example: ``outputs, frames = kernel.outputs_and_frames(q, qd, qdd)``;
+        ``frames.gripper`` is ``outputs.gripper.pose``.
+        """
+        q, qd, qdd = (_contiguous(x) for x in joint_samples(self.robot, q, qd, qdd))
+        samples, dof = q.shape
+        out = self.layout.new_buffer(samples)
+        rows = np.empty((samples, dof, 3, 4))
+        self.compute_many(q, qd, qdd, out, rows)
+        link = np.empty((samples, dof, 4, 4))
+        link[..., :3, :] = rows
+        link[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
+        outputs = self.layout.views(out)  # of ``out``, made here and owned by the result
+        return outputs, ChainFrames(link, outputs.gripper.pose)
 
 
 class OutputComputer(Protocol):
