@@ -51,7 +51,10 @@ from typing import Any
 
 from manip_kinematics.arrays import FloatArray
 from manip_kinematics.errors import Problem
-from manip_kinematics.method.drive import DriveModel
+from manip_kinematics.method.base_parameters import base_parameters, BaseParameters
+from manip_kinematics.method.drive import DRIVE_PARAMETERS, DriveModel
+from manip_kinematics.method.link_identification import LinkEquations, solve_links
+from manip_kinematics.method.link_regressor import link_body, link_parameters, link_regressor
 from manip_kinematics.method.outputs import compute_outputs
 from manip_kinematics.model.bounded_input import DESCRIPTION_BYTES, load_yaml, read_bounded
 from manip_kinematics.model.description import (
@@ -61,7 +64,10 @@ from manip_kinematics.model.description import (
     JointDrive,
     load_description,
     load_description_text,
+    RigidBody,
+    Robot,
 )
+from manip_kinematics.model.transforms import dh_transform
 from manip_kinematics.tools.bag.common import absolute_topic, BagError, ReadStats
 from manip_kinematics.tools.bag.reader import JointStateBag
 from manip_kinematics.tools.common import option_problem, Progress, run_tool, ToolError
@@ -79,6 +85,7 @@ from manip_kinematics.tools.process_bag import (
     Differentiator,
 )
 import numpy as np
+import numpy.typing as npt
 import yaml
 
 DEFAULT_CHUNK = 5_000
@@ -149,13 +156,37 @@ class JointFit:
 
 
 @dataclass(frozen=True)
+class LinksFit:
+    """
+    The links' base parameters (``--links``; :mod:`manip_kinematics.method.link_identification`).
+
+    ``estimate`` and ``errors`` (standard errors, ``inf`` where undetermined) of the base
+    parameters ``beta`` by unconstrained least squares, ``consistent`` the ``beta`` of the
+    physically consistent ``bodies`` (one per link: mass, COM, inertia about the COM, link
+    axes); ``undetermined``: the base parameters the recording does not determine (kept from the
+    description), in words; ``rms_held_out`` per joint (N m or N) of the consistent fit.
+    """
+
+    base: BaseParameters
+    estimate: FloatArray
+    errors: FloatArray
+    consistent: FloatArray
+    bodies: tuple[RigidBody, ...]
+    undetermined: tuple[str, ...]
+    condition: float
+    rms_held_out: FloatArray
+    iterations: int
+
+
+@dataclass(frozen=True)
 class DynamicsIdentification:
-    """Every joint's fit and how it was made (for the report)."""
+    """Every joint's fit (and the links' with ``--links``) and how it was made."""
 
     joints: tuple[JointFit, ...]
     meaning: EffortMeaning
     stats: ReadStats
     settings: dict[str, Any]
+    links: LinksFit | None = None
 
 
 def _columns(drives: DriveModel, j: int, effort: FloatArray, qd: FloatArray,
@@ -223,6 +254,67 @@ def _torque_units(beta: FloatArray, covariance: FloatArray,
     return theta, errors, undetermined
 
 
+@dataclass
+class _LinkSystem:
+    """The links' and drives' normal equations (``--links``) and the held-out rows."""
+
+    equations: LinkEquations
+    prior: FloatArray
+    held_x: list[FloatArray] = field(default_factory=list)
+    held_y: list[FloatArray] = field(default_factory=list)
+
+    @staticmethod
+    def of(robot: Robot) -> _LinkSystem:
+        return _LinkSystem(LinkEquations(base_parameters(robot), robot.dof),
+                           link_parameters(robot))
+
+    def add(self, robot: Robot, drives: DriveModel, q: FloatArray, qd: FloatArray,
+            qdd: FloatArray, measured: FloatArray, tau_rb: FloatArray,
+            fitted: npt.NDArray[np.bool_]) -> None:
+        """Add a chunk: the payload's effort ``tau_P = tau_rb - W pi_prior`` held."""
+        regressor = link_regressor(robot, q, qd, qdd)
+        target = measured - (tau_rb - regressor @ self.prior)
+        rows = self.equations.rows(regressor, drives.regressor(qd, qdd))
+        self.equations.add(rows[fitted], target[fitted])
+        if (~fitted).any():
+            self.held_x.append(rows[~fitted])
+            self.held_y.append(target[~fitted])
+
+    def solve(self, drives: DriveModel,
+              fits: list[JointFit]) -> tuple[LinksFit, list[JointFit]]:
+        """Return the links' fit and each joint's drive fit from the joint system."""
+        prior_drives = np.column_stack([getattr(drives, k) for k in DRIVE_PARAMETERS])
+        solution = solve_links(self.equations, self.prior, prior_drives)
+        base = self.equations.base
+        r = base.count
+        held = np.zeros(drives.dof)
+        held_count = 0
+        if self.held_x:
+            x, y = np.concatenate(self.held_x), np.concatenate(self.held_y)
+            held = np.sqrt(np.mean((x @ solution.consistent_x - y) ** 2, axis=0))
+            held_count = int(y.shape[0])
+        joints = []
+        for j, fit in enumerate(fits):
+            columns = range(r + len(DRIVE_PARAMETERS) * j, r + len(DRIVE_PARAMETERS) * (j + 1))
+            errors = {k: float(solution.errors[c]) for k, c in zip(DRIVE_PARAMETERS, columns)}
+            values = dict(zip(DRIVE_PARAMETERS, (float(v) for v in solution.drives[j])))
+            undetermined = tuple(
+                k for k, c in zip(DRIVE_PARAMETERS, columns)
+                if c in solution.undetermined
+                or (k in MAX_STANDARD_ERROR and errors[k] > MAX_STANDARD_ERROR[k]))
+            clipped = tuple(k for k in ('coulomb', 'viscous', 'armature')
+                            if values[k] < 0.0 and k not in undetermined)
+            joints.append(JointFit(fit.name, values, errors, undetermined, clipped,
+                                   solution.condition, float(solution.joint_noise[j]),
+                                   float(held[j]), self.equations.samples, held_count))
+        links = solution.consistent.reshape(drives.dof, -1)
+        undetermined_base = tuple(base.describe(k) for k in solution.undetermined if k < r)
+        return LinksFit(base, solution.solution[:r], solution.errors[:r],
+                        solution.consistent_x[:r], tuple(link_body(p) for p in links),
+                        undetermined_base, solution.condition, held,
+                        solution.iterations), joints
+
+
 def identify_dynamics(
     bag: Path | str,
     *,
@@ -234,9 +326,12 @@ def identify_dynamics(
     chunk: int = DEFAULT_CHUNK,
     max_samples: int = DEFAULT_MAX_SAMPLES,
     progress: bool = True,
+    links: bool = False,
 ) -> DynamicsIdentification:
     """
     Read the bag, fit every joint's drive, predict the held-out part (module doc).
+
+    ``links``: the links' base parameters too, with the drives (``--links``, module doc).
 
     >>> result = identify_dynamics('excitation_bag', description='ur5e')  # doctest: +SKIP
     >>> [j.values['coulomb'] for j in result.joints]  # doctest: +SKIP
@@ -257,8 +352,13 @@ def identify_dynamics(
                         f"current (--effort-meaning); got {', '.join(m.value for m in meanings)}")
     meaning = meanings.pop()
     current = meaning is EffortMeaning.CURRENT
+    if links and current:
+        raise ToolError('--links needs the efforts as torques (the torque constants and the '
+                        'links are not linear together): identify the torque constants first, '
+                        'then --links with --description of that output')
     names = CURRENT_PARAMETERS if current else TORQUE_PARAMETERS
     joints = [_Joint.empty(names) for _ in range(robot.dof)]
+    system = _LinkSystem.of(robot) if links else None
     bag = Path(bag)
     with JointStateBag(bag, topic, robot.joint_names, description, efforts=True) as source:
         if source.message_count > max_samples:
@@ -282,6 +382,9 @@ def identify_dynamics(
                 if not (np.isfinite(tau_rb).all() and np.isfinite(measured).all()):
                     raise ToolError(f'non-finite values near t = {part.t[0]:.6f} s')
                 fitted = np.arange(seen, seen + count) < boundary
+                if system is not None:
+                    system.add(robot, drives, part.samples.position, part.qd, part.qdd,
+                               measured, tau_rb, fitted)
                 for j, joint in enumerate(joints):
                     x, y = _columns(drives, j, measured, part.qd, part.qdd, tau_rb, current)
                     joint.add(x[fitted], y[fitted])
@@ -321,11 +424,14 @@ def identify_dynamics(
         fits.append(JointFit(name, values, dict(zip(names, (float(e) for e in errors))),
                              tuple(names[i] for i in undetermined), clipped, condition, rms,
                              held, joint.count, count))
+    links_fit = None
+    if system is not None:
+        links_fit, fits = system.solve(drives, fits)
     settings = {'bag': str(bag), 'topic': absolute_topic(topic), 'description': description,
                 'differentiator': differentiator.method,
                 'velocity source': stats.velocity_source, 'held out': held_out,
                 'coulomb smoothing': ', '.join(f'{v:g}' for v in sorted(set(drives.smoothing)))}
-    return DynamicsIdentification(tuple(fits), meaning, stats, settings)
+    return DynamicsIdentification(tuple(fits), meaning, stats, settings, links_fit)
 
 
 # --- output -------------------------------------------------------------------------------------
@@ -382,6 +488,30 @@ def report_lines(result: DynamicsIdentification) -> list[str]:
                          'its effort meaning is written as none')
         if fit.clipped:
             lines.append(f"  {fit.name}: fitted negative, written as 0: {', '.join(fit.clipped)}")
+    if result.links is not None:
+        lines.extend(_links_lines(result.links))
+    return lines
+
+
+def _links_lines(links: LinksFit) -> list[str]:
+    """Return the report of the links' base parameters."""
+    base = links.base
+    lines = [f'links: {base.count} base parameters of {len(base.names)} (the others only in '
+             f'these combinations); condition {links.condition:.3g} (with the drives); '
+             f'physically consistent fit (log-Cholesky least squares, '
+             f'{links.iterations} iterations); rms error held out '
+             + ', '.join(f'{v:.3g}' for v in links.rms_held_out)]
+    if base.unseen:
+        lines.append(f"  never in any effort: {', '.join(base.unseen)}")
+    for k in range(base.count):
+        lines.append(f'  beta_{k} = {base.describe(k)}: {links.estimate[k]:.5g} +- '
+                     f'{links.errors[k]:.2g} (consistent {links.consistent[k]:.5g})')
+    if links.undetermined:
+        lines.append('  NOT DETERMINED by this recording (the description\'s kept): '
+                     + '; '.join(links.undetermined))
+    for k, body in enumerate(links.bodies):
+        lines.append(f'  link {base.names[10 * k].split(".")[0]}: mass {body.mass:.5g} kg, '
+                     f"com [{', '.join(f'{v:.4g}' for v in body.com)}] m")
     return lines
 
 
@@ -398,6 +528,20 @@ def description_yaml(description: str, result: DynamicsIdentification) -> str:
         block['sign'] = int(drive.sign)
         block['effort_meaning'] = drive.effort_meaning.value
         data['drive'] = block
+    if result.links is not None:
+        for data, body in zip(tree['joints'], result.links.bodies):
+            link = data.setdefault('link', {})
+            # a dh joint's link data are in the DH frame, link frame * Tx(a) Rx(alpha)
+            dh = data.get('dh') or {}
+            trailing = dh_transform(float(dh.get('a', 0.0)), float(dh.get('alpha', 0.0)),
+                                    0.0, 0.0) if 'dh' in data else np.eye(4)
+            rotation = trailing[:3, :3]
+            link['mass'] = float(body.mass)
+            link['com'] = [float(v) for v in rotation.T @ (body.com - trailing[:3, 3])]
+            inertia = rotation.T @ np.asarray(body.inertia, dtype=np.float64) @ rotation
+            link['inertia'] = {key: float(inertia[a, b]) for key, (a, b) in zip(
+                ('ixx', 'iyy', 'izz', 'ixy', 'ixz', 'iyz'),
+                ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)))}
     text: str = '\n'.join(f'# {line}' for line in report_lines(result)) + '\n'
     text += str(yaml.safe_dump(tree, sort_keys=False, width=99))
     load_description_text(text, 'the identified description')  # it must load as it is
@@ -429,6 +573,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f'savgol window, odd (default {DEFAULT_WINDOW})')
     parser.add_argument('--order', type=int, default=DEFAULT_ORDER,
                         help=f'savgol polynomial order (default {DEFAULT_ORDER})')
+    parser.add_argument('--links', action='store_true',
+                        help="also the links' inertial parameters, as base parameters, "
+                             'physically consistent (written into the links of OUT)')
     parser.add_argument('--max-samples', type=int, default=DEFAULT_MAX_SAMPLES,
                         help=f'refuse bags with more messages (default {DEFAULT_MAX_SAMPLES})')
     parser.add_argument('--quiet', action='store_true', help='no progress bar, no report')
@@ -444,7 +591,7 @@ def _main(argv: Sequence[str] | None) -> int:
         args.bag, description=args.description, topic=args.topic,
         effort_meaning=effort_meaning_option(args.effort_meaning), held_out=args.held_out,
         differentiator=Differentiator(args.differentiator, args.window, args.order),
-        max_samples=args.max_samples, progress=not args.quiet)
+        max_samples=args.max_samples, progress=not args.quiet, links=args.links)
     text = description_yaml(args.description, result)
     if not args.quiet:
         print('\n'.join(report_lines(result)))
