@@ -63,6 +63,8 @@ MAX_ITERATIONS = 2000
 """Most Levenberg-Marquardt iterations of :func:`consistent_fit`."""
 STEP_TOLERANCE = 1e-12
 """Relative decrease of the cost below which the Levenberg-Marquardt iterations stop."""
+PHI_BOUND = 30.0
+"""Bound of every log-Cholesky parameter: a mass stays above ``exp(-60)`` kg, never rounds to 0."""
 DIFFERENCE_STEP = 1e-7
 """Forward-difference step of ``d pi / d phi`` (times ``max(1, |phi|)``)."""
 
@@ -328,7 +330,7 @@ def _levenberg_marquardt(
         while damping < 1e12:
             step = -np.linalg.solve(normal + damping * np.diag(np.diag(normal) + 1e-30),
                                     gradient)
-            trial_phi = phi + step[:phi.size].reshape(phi.shape)
+            trial_phi = np.clip(phi + step[:phi.size].reshape(phi.shape), -PHI_BOUND, PHI_BOUND)
             trial_extra = extra + step[phi.size:]
             trial, trial_pi = residual(trial_phi, trial_extra)
             trial_cost = float(trial @ trial)

@@ -51,7 +51,11 @@ from typing import Any
 
 from manip_kinematics.arrays import FloatArray
 from manip_kinematics.errors import Problem
-from manip_kinematics.method.base_parameters import base_parameters, BaseParameters
+from manip_kinematics.method.base_parameters import (
+    base_parameters,
+    BaseParameters,
+    to_log_cholesky,
+)
 from manip_kinematics.method.drive import DRIVE_PARAMETERS, DriveModel
 from manip_kinematics.method.link_identification import LinkEquations, solve_links
 from manip_kinematics.method.link_regressor import link_body, link_parameters, link_regressor
@@ -265,8 +269,18 @@ class _LinkSystem:
 
     @staticmethod
     def of(robot: Robot) -> _LinkSystem:
-        return _LinkSystem(LinkEquations(base_parameters(robot), robot.dof),
-                           link_parameters(robot))
+        """Return the empty system; a description link that is no body is refused."""
+        prior = link_parameters(robot)
+        problems = []
+        for k, joint in enumerate(robot.joints):
+            try:
+                to_log_cholesky(prior[10 * k:10 * (k + 1)])
+            except ValueError as exc:
+                problems.append(f'joints[{k}].link ({joint.link.name}): {exc}')
+        if problems:
+            raise ToolError('--links starts from the description\'s links, which must be '
+                            'physical bodies: ' + '; '.join(problems))
+        return _LinkSystem(LinkEquations(base_parameters(robot), robot.dof), prior)
 
     def add(self, robot: Robot, drives: DriveModel, q: FloatArray, qd: FloatArray,
             qdd: FloatArray, measured: FloatArray, tau_rb: FloatArray,

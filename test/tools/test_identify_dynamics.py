@@ -161,3 +161,86 @@ def test_process_bag_uses_the_identified_drives_for_the_external_wrench(torque_c
                           csv=False, progress=False, effort_meaning=EffortMeaning.NONE)
     assert ignored.notes['external wrench estimates'] == 0
     assert ignored.notes['samples with efforts ignored (effort_meaning none)'] > 0
+
+
+# --- the links' base parameters (--links) -------------------------------------------------------
+
+LINKS_SECONDS = 30.0
+"""Excitation for the links and drives together (the issue allows up to 60 s)."""
+
+
+def _perturbed_ur5e(tmp_path: Path) -> Path:
+    """Return a UR5e description with every link's mass (+-20 %) and COM (+-2 cm) changed."""
+    data = yaml.safe_load(open('config/robots/ur5e.yaml'))
+    rng = np.random.default_rng(5)
+    for joint in data['joints']:
+        link = joint['link']
+        link['mass'] *= float(rng.uniform(0.8, 1.2))
+        link['com'] = (np.array(link['com']) + rng.uniform(-0.02, 0.02, 3)).tolist()
+    path = tmp_path / 'true_arm.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.fixture(scope='module')
+def links_case(tmp_path_factory):  # type: ignore[no-untyped-def]
+    tmp_path = tmp_path_factory.mktemp('links')
+    true_arm = load_description(str(_perturbed_ur5e(tmp_path)))
+    reference = fourier_reference(true_arm, 3, amplitude=1.0, base_hz=0.1)
+    bag, _ = _bag(tmp_path, true_arm, reference=reference, seed=3, seconds=LINKS_SECONDS)
+    out = tmp_path / 'identified.yaml'
+    assert main([str(bag), '-o', str(out), '--description', 'ur5e', '--links', '--quiet']) == 0
+    return true_arm, out, bag
+
+
+def test_identified_links_predict_the_drive_efforts_of_another_trajectory(links_case) -> None:
+    true_arm, out, _ = links_case
+    run = simulate(true_arm, fourier_reference(true_arm, 7, amplitude=0.6, base_hz=0.13), 4.0,
+                   DRIVES)
+    truth = run.motor_torque + 0.2
+    identified = load_description(str(out))
+    for robot, below in ((identified, True), (load_description('ur5e'), False)):
+        rigid = compute_outputs(robot, run.true_q, run.true_qd, run.true_qdd).reactions.effort
+        predicted = DriveModel.from_robot(identified).drive_effort(
+            run.true_qd, run.true_qdd, rigid)
+        error = np.sqrt(np.mean((predicted - truth) ** 2, axis=0))
+        # positive control: the description's links miss by more than the target
+        assert bool(error.max() < DRIVE_EFFORT_RMS) is below
+
+
+def test_identified_links_are_physical_bodies(links_case) -> None:
+    _, out, _ = links_case
+    for joint in load_description(str(out)).joints:
+        body = joint.link.body
+        principal = np.linalg.eigvalsh(body.inertia)
+        assert body.mass > 0.0 and principal.min() >= 0.0
+        assert all(principal[k] <= principal[(k + 1) % 3] + principal[(k + 2) % 3] + 1e-12
+                   for k in range(3))
+
+
+def test_the_report_names_what_the_recording_cannot_determine(links_case) -> None:
+    _, out, _ = links_case
+    text = out.read_text()
+    assert '# links: 37 base parameters of 60' in text
+    assert 'never in any effort: shoulder_link.m' in text
+    assert 'shoulder_pan_joint: NOT DETERMINED by this recording' in text  # its armature
+
+
+def test_links_with_currents_are_refused(links_case, capsys) -> None:
+    _, _, bag = links_case
+    assert main([str(bag), '-o', str(bag.parent / 'x.yaml'), '--description', 'ur5e',
+                 '--links', '--effort-meaning', 'current', '--quiet']) == 2
+    assert '--links needs the efforts as torques' in capsys.readouterr().err
+
+
+def test_links_from_a_description_link_that_is_no_body_are_refused(tmp_path, capsys) -> None:
+    data = yaml.safe_load(open('config/robots/ur5e.yaml'))
+    data['joints'][2]['link']['inertia'] = {'ixx': 1.0, 'iyy': 0.1, 'izz': 0.1}
+    description = tmp_path / 'bad.yaml'
+    description.write_text(yaml.safe_dump(data))
+    robot = load_description('ur5e')
+    bag, _ = _bag(tmp_path, robot, seconds=0.5)
+    code = main([str(bag), '-o', str(tmp_path / 'x.yaml'), '--description', str(description),
+                 '--links', '--quiet'])
+    assert code == 2
+    assert 'joints[2].link.inertia: principal moments break the triangle' in capsys.readouterr().err
