@@ -52,6 +52,8 @@ __all__ = [
 
 BASE_TOLERANCE = 1e-8
 """A unit column whose part independent of the earlier base columns is below this is dependent."""
+ZERO_COLUMN = 1e-10
+"""A column of ``W`` whose norm is at most this times the largest holds only rounding errors."""
 STRUCTURE_SAMPLES = 64
 """Random samples ``(q, qd, qdd)`` whose stacked regressor gives the base parameters."""
 REGULARIZATION = 1e-6
@@ -149,6 +151,8 @@ def base_parameters(
     stacked = np.concatenate([link_regressor(robot, q, qd, qdd), armature], axis=-1).reshape(
         -1, links + robot.dof)
     norms = np.linalg.norm(stacked, axis=0)
+    norms[norms <= ZERO_COLUMN * norms.max()] = 0.0  # rounding errors only: never in an effort
+    stacked[:, norms == 0.0] = 0.0
     unit = stacked / np.where(norms > 0.0, norms, 1.0)
     basis: list[FloatArray] = []
     independent: list[int] = []

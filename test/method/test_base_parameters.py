@@ -22,6 +22,8 @@ from support.reference_pinocchio import build
 RANK_TOLERANCE = 1e-9
 """A singular value of the column-normalised Pinocchio regressor below this times the largest
 is zero."""
+ZERO_COLUMN = 1e-10
+"""A Pinocchio regressor column this small next to the largest holds only rounding errors."""
 RECONSTRUCTION_TOLERANCE = 1e-9
 """``W_b B`` against ``W``, relative to the largest entry."""
 ROUNDING = 1e-12
@@ -48,7 +50,8 @@ def _pinocchio_stack(robot: Robot, seed: int, samples: int = 80) -> np.ndarray:
 def test_the_count_is_the_rank_of_pinocchios_regressor(name: str, robot: Robot) -> None:
     stacked = _pinocchio_stack(robot, seed=7)
     norms = np.linalg.norm(stacked, axis=0)
-    singular = np.linalg.svd(stacked[:, norms > 0] / norms[norms > 0], compute_uv=False)
+    used = norms > ZERO_COLUMN * norms.max()  # a column of rounding errors is no column
+    singular = np.linalg.svd(stacked[:, used] / norms[used], compute_uv=False)
     assert base_parameters(robot).count == int((singular > RANK_TOLERANCE * singular[0]).sum())
 
 
@@ -58,6 +61,12 @@ def test_the_base_columns_rebuild_every_effort(name: str, robot: Robot) -> None:
     base = base_parameters(robot)
     rebuilt = base.columns(stacked) @ base.matrix
     assert np.abs(rebuilt - stacked).max() < RECONSTRUCTION_TOLERANCE * np.abs(stacked).max()
+
+
+def test_a_ur5e_has_36_base_parameters() -> None:
+    base = base_parameters(load_description('ur5e'))
+    assert base.count == 36
+    assert 'upper_arm_link.m*cz' in base.unseen  # along the three parallel axes: no effort
 
 
 def test_the_first_joints_armature_is_not_separable_from_the_links() -> None:

@@ -221,7 +221,7 @@ def test_identified_links_are_physical_bodies(links_case) -> None:
 def test_the_report_names_what_the_recording_cannot_determine(links_case) -> None:
     _, out, _ = links_case
     text = out.read_text()
-    assert '# links: 37 base parameters of 60' in text
+    assert '# links: 36 base parameters of 60' in text
     assert 'never in any effort: shoulder_link.m' in text
     assert 'shoulder_pan_joint: NOT DETERMINED by this recording' in text  # its armature
 
