@@ -56,6 +56,7 @@ setup(
             'urdf_to_yaml = manip_kinematics.tools.urdf_to_yaml:main',
             'identify_payload = manip_kinematics.tools.identify_payload:main',
             'identify_dynamics = manip_kinematics.tools.identify_dynamics:main',
+            'propose_excitation = manip_kinematics.tools.propose_excitation:main',
             'propose_payload_poses = manip_kinematics.tools.propose_payload_poses:main',
         ],
     },

@@ -21,7 +21,8 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 EXECUTABLES = ('kinematics_node', 'kinematics_lifecycle_node', 'joint_state_demo', 'process_bag',
                'trajectory_loads', 'record_outputs', 'urdf_to_yaml', 'identify_payload',
-               'propose_payload_poses', 'identify_dynamics')
+               'propose_payload_poses', 'identify_dynamics',
+               'propose_excitation')
 BUNDLED = ('angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof', 'ur5e')
 BUILD_TIMEOUT_S = 300
 

@@ -257,7 +257,7 @@ class ConsistentFit:
 
 
 def parameter_scales(prior: FloatArray) -> FloatArray:
-    """Return the scales ``s`` of the prior term: ``m0``, ``0.1 m0`` (kg m), ``0.01 m0`` (kg m^2)."""
+    """Return the scales ``s`` of the prior term: ``m0``, ``0.1 m0``, ``0.01 m0`` (SI units)."""
     scales = np.empty_like(prior)
     for i in range(prior.size // PARAMETERS):
         mass = max(float(prior[PARAMETERS * i]), 0.1)

@@ -46,8 +46,10 @@ LIMIT_SAFETY = 0.995
 @dataclass(frozen=True)
 class JointLimits:
     """
-    Per-joint limits (arrays of ``n``): position ``lower``/``upper`` (rad or m; ``-inf``/``inf``
-    for a continuous joint), ``velocity`` and ``acceleration`` (positive).
+    Per-joint limits, arrays of ``n``.
+
+    Position ``lower``/``upper`` (rad or m; ``-inf``/``inf`` for a continuous joint),
+    ``velocity`` and ``acceleration`` (positive).
     """
 
     lower: FloatArray
@@ -110,7 +112,7 @@ class FourierExcitation:
     def grid(self) -> FloatArray:
         """Return one period's grid, :data:`GRID_PER_HARMONIC` samples per highest harmonic."""
         count = GRID_PER_HARMONIC * self.harmonics
-        grid: FloatArray = np.arange(count) * (self.period / count)
+        grid: FloatArray = np.arange(count, dtype=np.float64) * (self.period / count)
         return grid
 
 

@@ -73,7 +73,7 @@ class LinkEquations:
         return out
 
     def add(self, rows: FloatArray, target: FloatArray) -> None:
-        """Add samples: ``rows`` ``X`` ``(N, n, p)``, ``target`` ``tau_meas - tau_P`` ``(N, n)``."""
+        """Add samples: ``rows`` ``X`` ``(N, n, p)``, ``target`` ``tau_meas - tau_P`` (N, n)."""
         self.gram += np.einsum('snp,snq->npq', rows, rows)
         self.moment += np.einsum('snp,sn->np', rows, target)
         self.square += np.einsum('sn,sn->n', target, target)
@@ -110,7 +110,8 @@ class LinkSolution:
 
 
 def _weighted(equations: LinkEquations, weights: FloatArray, free: npt.NDArray[np.bool_],
-              held: FloatArray) -> tuple[FloatArray, ...]:
+              held: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray,
+                                         npt.NDArray[np.bool_], FloatArray, FloatArray]:
     """
     Solve over the ``free`` columns of ``x``, the others at ``held`` (module doc).
 
@@ -126,7 +127,9 @@ def _weighted(equations: LinkEquations, weights: FloatArray, free: npt.NDArray[n
     order = np.argsort(values)[::-1]
     values, vectors = np.maximum(values[order], 0.0), vectors[:, order]
     singular = np.sqrt(values)
-    kept = singular > UNDETERMINED * max(float(singular[0]), float(np.finfo(float).tiny))
+    kept = np.asarray(
+        singular > UNDETERMINED * max(float(singular[0]), float(np.finfo(float).tiny)),
+        dtype=bool)
     kept_vectors = vectors[:, kept] * scale[:, None]  # D V_d
     inverse = (kept_vectors / values[kept]) @ kept_vectors.T
     solution = held.copy()

@@ -1,9 +1,11 @@
 """
 ``identify_dynamics``: each joint's drive (friction, offset, armature, torque constant) from a bag.
 
-    identify_dynamics BAG -o OUT.yaml --description D [--topic T] [--effort-meaning M]
-                      [--held-out F] [--differentiator savgol|central] [--window N] [--order P]
-                      [--max-samples N] [--quiet] [--force]
+    identify_dynamics BAG -o OUT.yaml --description D [--links] [--topic T]
+                      [--effort-meaning M] [--held-out F] [--differentiator savgol|central]
+                      [--window N] [--order P] [--max-samples N] [--quiet] [--force]
+
+(the options shared with ``identify_payload``: :mod:`~manip_kinematics.tools.identify_options`)
 
 The recording is of excitation motion with measured efforts. The samples are read and
 differentiated as ``identify_payload`` and ``process_bag`` do (the live node's rules; measured
@@ -34,9 +36,19 @@ accelerates), or whose standard error is above :data:`MAX_STANDARD_ERROR`. Those
 written: the description's values stay and the report names them.
 A negative friction or armature is written as 0 and said so.
 
-OUT is D with each joint's ``drive:`` block replaced by what was identified, and the report as
-comments: a description the node (``description:=OUT``) and every tool (``--description OUT``)
-accept. The links' inertial parameters are not identified (docs/drives.md).
+With ``--links`` the links' inertial parameters are identified too, with the drives in one
+least-squares system (torques only): the base parameters of the links
+(:mod:`manip_kinematics.method.base_parameters`, the payload held at the description's), each
+with its standard error, the condition number, the base parameters the recording does not
+determine (kept from the description) and the held-out error; then the physically consistent
+bodies nearest that fit (a constrained least squares in log-Cholesky parameters:
+:func:`~manip_kinematics.method.base_parameters.consistent_fit`), written into OUT's links. The
+first joint's armature is never separable from the links' inertia about its axis: it is held at
+the description's and the links take it.
+
+OUT is D with each joint's ``drive:`` block (and with ``--links`` each ``link:``) replaced by
+what was identified, and the report as comments: a description the node (``description:=OUT``)
+and every tool (``--description OUT``) accept.
 """
 
 from __future__ import annotations
@@ -75,9 +87,11 @@ from manip_kinematics.model.transforms import dh_transform
 from manip_kinematics.tools.bag.common import absolute_topic, BagError, ReadStats
 from manip_kinematics.tools.bag.reader import JointStateBag
 from manip_kinematics.tools.common import option_problem, Progress, run_tool, ToolError
-from manip_kinematics.tools.external_estimate import (
-    add_effort_meaning_argument,
-    effort_meaning_option,
+from manip_kinematics.tools.external_estimate import effort_meaning_option
+from manip_kinematics.tools.identify_options import (
+    add_identify_arguments,
+    differentiator_option,
+    protected_inputs,
 )
 from manip_kinematics.tools.identify_payload import check_output_file, write_file_atomic
 from manip_kinematics.tools.process_bag import (
@@ -278,7 +292,7 @@ class _LinkSystem:
             except ValueError as exc:
                 problems.append(f'joints[{k}].link ({joint.link.name}): {exc}')
         if problems:
-            raise ToolError('--links starts from the description\'s links, which must be '
+            raise ToolError("--links starts from the description's links, which must be "
                             'physical bodies: ' + '; '.join(problems))
         return _LinkSystem(LinkEquations(base_parameters(robot), robot.dof), prior)
 
@@ -521,7 +535,7 @@ def _links_lines(links: LinksFit) -> list[str]:
         lines.append(f'  beta_{k} = {base.describe(k)}: {links.estimate[k]:.5g} +- '
                      f'{links.errors[k]:.2g} (consistent {links.consistent[k]:.5g})')
     if links.undetermined:
-        lines.append('  NOT DETERMINED by this recording (the description\'s kept): '
+        lines.append("  NOT DETERMINED by this recording (the description's kept): "
                      + '; '.join(links.undetermined))
     for k, body in enumerate(links.bodies):
         lines.append(f'  link {base.names[10 * k].split(".")[0]}: mass {body.mass:.5g} kg, '
@@ -568,44 +582,27 @@ def build_parser() -> argparse.ArgumentParser:
         description="Identify each joint's drive (Coulomb and viscous friction, effort offset, "
                     'armature and, for currents, the torque constant) from a rosbag2 of '
                     'sensor_msgs/JointState with efforts, by linear least squares on the '
-                    "description's rigid-body efforts. Writes the description with the "
-                    'identified drive: blocks (docs/drives.md).')
-    parser.add_argument('bag', type=Path, help='input rosbag2 directory')
-    parser.add_argument('-o', '--output', type=Path, required=True,
-                        help='description YAML file to write')
-    parser.add_argument('--description', required=True,
-                        help='bundled description name or YAML path (the links held)')
-    parser.add_argument('--topic', default=DEFAULT_TOPIC,
-                        help=f'JointState topic (default {DEFAULT_TOPIC})')
-    add_effort_meaning_argument(parser)
+                    "description's rigid-body efforts (with --links, the links' base "
+                    'parameters too). Writes the description with the identified drive: '
+                    'blocks (docs/drives.md).')
+    add_identify_arguments(parser, 'description YAML file', DEFAULT_MAX_SAMPLES)
     parser.add_argument('--held-out', type=float, default=DEFAULT_HELD_OUT,
                         help='share of the recording, at its end, used only to measure the '
                              f'prediction error (default {DEFAULT_HELD_OUT})')
-    parser.add_argument('--differentiator', choices=('savgol', 'central'),
-                        default=DEFAULT_METHOD, help='non-causal derivative estimator')
-    parser.add_argument('--window', type=int, default=DEFAULT_WINDOW,
-                        help=f'savgol window, odd (default {DEFAULT_WINDOW})')
-    parser.add_argument('--order', type=int, default=DEFAULT_ORDER,
-                        help=f'savgol polynomial order (default {DEFAULT_ORDER})')
     parser.add_argument('--links', action='store_true',
                         help="also the links' inertial parameters, as base parameters, "
                              'physically consistent (written into the links of OUT)')
-    parser.add_argument('--max-samples', type=int, default=DEFAULT_MAX_SAMPLES,
-                        help=f'refuse bags with more messages (default {DEFAULT_MAX_SAMPLES})')
-    parser.add_argument('--quiet', action='store_true', help='no progress bar, no report')
-    parser.add_argument('--force', action='store_true', help='replace an existing output file')
     return parser
 
 
 def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
-    protected = [args.bag] + ([Path(args.description)] if Path(args.description).exists() else [])
-    check_output_file(args.output, args.force, protected)
+    check_output_file(args.output, args.force, protected_inputs(args))
     result = identify_dynamics(
         args.bag, description=args.description, topic=args.topic,
         effort_meaning=effort_meaning_option(args.effort_meaning), held_out=args.held_out,
-        differentiator=Differentiator(args.differentiator, args.window, args.order),
-        max_samples=args.max_samples, progress=not args.quiet, links=args.links)
+        differentiator=differentiator_option(args), max_samples=args.max_samples,
+        progress=not args.quiet, links=args.links)
     text = description_yaml(args.description, result)
     if not args.quiet:
         print('\n'.join(report_lines(result)))

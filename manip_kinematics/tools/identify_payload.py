@@ -56,10 +56,11 @@ from manip_kinematics.model.payload import inertia_terms
 from manip_kinematics.tools.bag.common import absolute_topic, BagError, ReadStats
 from manip_kinematics.tools.bag.reader import JointStateBag
 from manip_kinematics.tools.common import option_problem, Progress, run_tool, ToolError
-from manip_kinematics.tools.external_estimate import (
-    add_effort_meaning_argument,
-    drive_model,
-    effort_meaning_option,
+from manip_kinematics.tools.external_estimate import drive_model, effort_meaning_option
+from manip_kinematics.tools.identify_options import (
+    add_identify_arguments,
+    differentiator_option,
+    protected_inputs,
 )
 from manip_kinematics.tools.process_bag import (
     DEFAULT_METHOD,
@@ -397,10 +398,7 @@ def build_parser() -> argparse.ArgumentParser:
         'block of a description and the matching payload.* parameters. May overwrite only its two '
         'output files, and only with --force.',
     )
-    parser.add_argument('bag', type=Path, help='input rosbag2 directory')
-    parser.add_argument(
-        '-o', '--output', type=Path, required=True, help='payload YAML file to write'
-    )
+    add_identify_arguments(parser, 'payload YAML file', DEFAULT_MAX_SAMPLES)
     parser.add_argument(
         '--params',
         type=Path,
@@ -408,49 +406,19 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"parameters file to write (default: the output's name with {PARAMS_SUFFIX})",
     )
     parser.add_argument(
-        '--description', required=True, help='bundled description name or YAML path'
-    )
-    parser.add_argument(
-        '--topic', default=DEFAULT_TOPIC, help=f'JointState topic (default {DEFAULT_TOPIC})'
-    )
-    parser.add_argument(
         '--fit',
         choices=[f.value for f in Fit],
         default=Fit.AUTO.value,
         help='parameters to fit: all 10, mass and COM only, or auto (all if the motion '
-        'determines the '
-        'inertia, default)',
+        'determines the inertia, default)',
     )
-    parser.add_argument(
-        '--differentiator',
-        choices=('savgol', 'central'),
-        default=DEFAULT_METHOD,
-        help='non-causal derivative estimator (default savgol, as process_bag)',
-    )
-    parser.add_argument(
-        '--window', type=int, default=DEFAULT_WINDOW, help='savgol window, odd (default 15)'
-    )
-    parser.add_argument(
-        '--order', type=int, default=DEFAULT_ORDER, help='savgol polynomial order (default 3)'
-    )
-    parser.add_argument(
-        '--max-samples',
-        type=int,
-        default=DEFAULT_MAX_SAMPLES,
-        help=f'refuse bags with more messages than this (default {DEFAULT_MAX_SAMPLES})',
-    )
-    add_effort_meaning_argument(parser)
-    parser.add_argument(
-        '--quiet', action='store_true', help='no progress bar and no report on stdout'
-    )
-    parser.add_argument('--force', action='store_true', help='replace existing output files')
     return parser
 
 
 def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     params = args.params if args.params is not None else default_params_path(args.output)
-    protected = [args.bag] + ([Path(args.description)] if Path(args.description).exists() else [])
+    protected = protected_inputs(args)
     for target in (args.output, params):
         check_output_file(target, args.force, protected)
     if args.output.resolve() == params.resolve():
@@ -460,7 +428,7 @@ def _main(argv: Sequence[str] | None) -> int:
         description=args.description,
         topic=args.topic,
         fit=Fit(args.fit),
-        differentiator=Differentiator(args.differentiator, args.window, args.order),
+        differentiator=differentiator_option(args),
         max_samples=args.max_samples,
         progress=not args.quiet,
         effort_meaning=effort_meaning_option(args.effort_meaning),

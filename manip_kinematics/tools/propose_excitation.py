@@ -117,7 +117,7 @@ def _number(value: Any, path: str, problems: list[str]) -> float | None:
 
 
 def _urdf_limits(path: Path, robot: Robot) -> dict[str, dict[str, float]]:
-    """Return the ``<limit lower upper velocity>`` of ``robot``'s joints in the URDF at ``path``."""
+    """Return the ``<limit lower upper velocity>`` of the description's joints in a URDF."""
     try:
         root = parse_xml(read_bounded(path, URDF_BYTES, 'URDF file'))
     except InputError as exc:
@@ -130,7 +130,7 @@ def _urdf_limits(path: Path, robot: Robot) -> dict[str, dict[str, float]]:
         limit = element.find('limit')
         if name not in names or limit is None:
             continue
-        values = {}
+        values: dict[str, float] = {}
         for key in ('lower', 'upper', 'velocity'):
             if key in limit.attrib:
                 try:
@@ -188,10 +188,10 @@ def joint_limits(robot: Robot, options: LimitOptions) -> JointLimits:
     problems = []
     if not options.position_margin >= 0.0:
         problems.append(f'--position-margin must be >= 0, got {options.position_margin:g}')
-    for option, value in (('--velocity-scale', options.velocity_scale),
+    for option, share in (('--velocity-scale', options.velocity_scale),
                           ('--acceleration-scale', options.acceleration_scale)):
-        if not 0.0 < value <= 1.0:
-            problems.append(f'{option} must be in (0, 1], got {value:g}')
+        if not 0.0 < share <= 1.0:
+            problems.append(f'{option} must be in (0, 1], got {share:g}')
     for option, given in (('--max-velocity', options.max_velocity),
                           ('--max-acceleration', options.max_acceleration)):
         if given is not None and not (math.isfinite(given) and given > 0.0):
@@ -212,7 +212,7 @@ def joint_limits(robot: Robot, options: LimitOptions) -> JointLimits:
                 ('velocity', '--max-velocity', options.velocity_scale, options.max_velocity),
                 ('acceleration', '--max-acceleration', options.acceleration_scale,
                  options.max_acceleration)):
-            value = values.get(key)
+            value: float | None = values.get(key)
             if given is not None:
                 value = given if value is None else min(value, given)
             if value is None:
@@ -239,7 +239,7 @@ def joint_limits(robot: Robot, options: LimitOptions) -> JointLimits:
     return JointLimits(*(np.array(rows[key]) for key in LIMIT_KEYS))
 
 
-# --- the regressor --------------------------------------------------------------------------------
+# --- the regressor ------------------------------------------------------------------------------
 
 
 def identification_rows(robot: Robot, parameters: str) -> Any:
@@ -276,7 +276,7 @@ def identification_rows(robot: Robot, parameters: str) -> Any:
     return rows
 
 
-# --- the trajectory -------------------------------------------------------------------------------
+# --- the trajectory -----------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -305,7 +305,7 @@ def _points(excitation: FourierExcitation, duration: float, rate: float) -> Traj
 
 
 def dense_peaks(trajectory: Trajectory, rate: float = CHECK_RATE) -> dict[str, FloatArray]:
-    """Return the lowest and highest ``q`` and the peak ``|qd|``, ``|qdd|`` of the interpolation."""
+    """Return the lowest and highest ``q``, the peak ``|qd|``, ``|qdd|`` of the interpolation."""
     t = np.union1d(np.arange(trajectory.time[0], trajectory.time[-1], 1.0 / rate),
                    trajectory.time)
     q, qd, qdd = interpolate(trajectory, t)

@@ -1,6 +1,8 @@
 """
-Base parameters (their number against the numerical rank of Pinocchio's regressor) and the
-log-Cholesky parameters of physically consistent links.
+Base parameters and physically consistent links.
+
+The number of base parameters against the numerical rank of Pinocchio's regressor, the
+log-Cholesky parameters of physically consistent links, the consistent fit.
 """
 
 from __future__ import annotations

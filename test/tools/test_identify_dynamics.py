@@ -243,4 +243,5 @@ def test_links_from_a_description_link_that_is_no_body_are_refused(tmp_path, cap
     code = main([str(bag), '-o', str(tmp_path / 'x.yaml'), '--description', str(description),
                  '--links', '--quiet'])
     assert code == 2
-    assert 'joints[2].link.inertia: principal moments break the triangle' in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert 'joints[2].link.inertia: principal moments break the triangle' in err

@@ -1,6 +1,8 @@
 """
-``propose_excitation``: limits kept on a dense resampling of what it writes, the trajectory
-readable by ``trajectory_loads``, a simulated recording of it identifies every parameter.
+``propose_excitation``: the limits kept between the points, and what the trajectory is good for.
+
+The limits kept on a dense resampling of what it writes, the trajectory readable by
+``trajectory_loads``, a simulated recording of it identifying every parameter.
 
 The checks interpolate the written points as ``trajectory_loads`` (and a controller) do, at
 2 kHz, and compare with the limits given: the optimiser's own grid is never used.
@@ -40,7 +42,7 @@ DRIVES = Drives(coulomb=2.0, viscous=1.0, armature=0.05, offset=0.2)
 
 
 def _expected_limits(robot):  # type: ignore[no-untyped-def]
-    """The limits as the URDF, LIMITS and the options give them, read here on their own."""
+    """Return the limits as the URDF, LIMITS and the options give them, read here on their own."""
     text = URDF.read_text()
     lower, upper, velocity, acceleration = [], [], [], []
     for name in robot.joint_names:
