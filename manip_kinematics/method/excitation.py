@@ -34,7 +34,7 @@ import numpy.typing as npt
 
 __all__ = [
     'coefficients', 'condition_number', 'ExcitationProblem', 'FourierExcitation', 'fit_to_limits',
-    'GRID_PER_HARMONIC', 'JointLimits', 'optimise',
+    'GRID_PER_HARMONIC', 'JointLimits', 'optimise', 'Optimised', 'Regressor',
 ]
 
 GRID_PER_HARMONIC = 40

@@ -58,6 +58,7 @@ from manip_kinematics.method.excitation import (
     FourierExcitation,
     JointLimits,
     optimise,
+    Regressor,
 )
 from manip_kinematics.method.link_regressor import link_regressor
 from manip_kinematics.method.payload_regressor import effort_rows
@@ -242,7 +243,7 @@ def joint_limits(robot: Robot, options: LimitOptions) -> JointLimits:
 # --- the regressor ------------------------------------------------------------------------------
 
 
-def identification_rows(robot: Robot, parameters: str) -> Any:
+def identification_rows(robot: Robot, parameters: str) -> Regressor:
     """
     Return the regressor ``(q, qd, qdd) -> (N, n, p)`` of ``parameters`` (module doc).
 
