@@ -20,15 +20,24 @@ Reported: drive effort error (predicted minus the simulator's motor torque plus 
 joint, worst joint), |F_ext| in free motion (rms, peak), the 20 N contact's error (rms of the
 force error vector, base axes), for torques and for currents (unknown torque constants, a 1.7 kg
 tool on the gripper in the description so that the last wrist carries a load), and the
-mock-hardware case through the node's per-sample rules (``ExternalLoads``). Then the time of
-``identify_dynamics`` on the 60 s recording against ``identify_payload`` on the same bag.
+mock-hardware case through the node's per-sample rules (``ExternalLoads``).
 
-    python bench/drive_accuracy.py [--quick] [--out docs/drive_accuracy.md]
+The payload rows: the drives identified from the 60 s excitation as above (for currents with the
+1.7 kg tool in the description, which then comes off), then a 2.3 kg payload on the gripper and
+a 30 s recording of another excitation, identified by ``identify_payload`` with ``--description``
+the identified one (its drives, and for currents its torque constants), against the same with
+the bundled description (no drives: today's model). Mass error (%), COM error (mm).
+
+Then the time of ``identify_dynamics`` on the 60 s recording against ``identify_payload`` on the
+same bag, and of ``identify_dynamics --links``.
+
+    python bench/drive_accuracy.py [--quick | --only payload] [--out FILE]
 """
 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 import sys
 import tempfile
@@ -42,8 +51,14 @@ from manip_kinematics.method.external import (  # noqa: E402
     estimate_external_wrench,
     gripper_jacobian,
 )
+from manip_kinematics.method.identification import Fit  # noqa: E402
 from manip_kinematics.method.outputs import compute_outputs  # noqa: E402
-from manip_kinematics.model.description import EffortMeaning, load_description  # noqa: E402
+from manip_kinematics.model.description import (  # noqa: E402
+    EffortMeaning,
+    inertia_matrix,
+    load_description,
+    RigidBody,
+)
 from manip_kinematics.stream.external_loads import ExternalLoads  # noqa: E402
 from manip_kinematics.tools.identify_dynamics import (  # noqa: E402
     description_yaml,
@@ -170,6 +185,48 @@ def case(folder: Path, coulomb: float, sigma_q: float, length: float, seed: int,
     return row
 
 
+PAYLOAD = RigidBody(2.3, np.array([0.012, 0.021, 0.055]),
+                    inertia_matrix(0.006, 0.007, 0.004, 0.0003, -0.0002, 0.0001))
+"""The payload the payload rows identify (the tool of the current rows is taken off first)."""
+PAYLOAD_SECONDS = 30.0
+PAYLOAD_SEED = 21
+
+
+def payload_case(folder: Path, report: str) -> dict[str, object]:
+    """Return one payload row: drives identified, then :data:`PAYLOAD` by identify_payload."""
+    description = tool_description(folder) if report == 'current' else 'ur5e'
+    robot = load_description(description)
+    truth = drives(2.0)
+    meaning = EffortMeaning.CURRENT if report == 'current' else None
+    excitation = simulate(robot, fourier_reference(robot, 1), 60.0, truth, report=report,
+                          position_noise=2e-6, effort_noise=EFFORT_NOISE, seed=1)
+    bag = write_effort_bag(folder / f'payload_drives_{report}', robot, excitation.stamps_ns,
+                           excitation.q, excitation.effort, velocity=excitation.qd)
+    result = identify_dynamics(bag, description=description, effort_meaning=meaning,
+                               progress=False)
+    out = folder / f'payload_drives_{report}.yaml'
+    out.write_text(description_yaml(description, result))
+    loaded = replace(robot, payload=PAYLOAD)
+    run = simulate(loaded, fourier_reference(loaded, PAYLOAD_SEED), PAYLOAD_SECONDS, truth,
+                   report=report, position_noise=2e-6, effort_noise=EFFORT_NOISE,
+                   seed=PAYLOAD_SEED)
+    recording = write_effort_bag(folder / f'payload_{report}', loaded, run.stamps_ns, run.q,
+                                 run.effort, velocity=run.qd)
+    row: dict[str, object] = {'report': report}
+    bare = tool_description(folder) if report == 'current' else 'ur5e'
+    for label, used in (('identified', str(out)), ('rigid', bare)):
+        if label == 'rigid' and report == 'current':
+            row['rigid mass %'] = row['rigid com mm'] = float('nan')  # no torque constants
+            continue
+        fit = identify(recording, description=used, fit=Fit.AUTO, progress=False,
+                       effort_meaning=meaning).fit
+        body = fit.payload
+        assert body is not None
+        row[f'{label} mass %'] = 100.0 * abs(body.mass / PAYLOAD.mass - 1.0)
+        row[f'{label} com mm'] = 1000.0 * float(np.linalg.norm(body.com - PAYLOAD.com))
+    return row
+
+
 def mock_hardware() -> str:
     """Return what the node's rules do with all-zero efforts of a moving ur5e."""
     robot = load_description('ur5e')
@@ -191,7 +248,8 @@ def timing(folder: Path) -> str:
                    position_noise=2e-6, effort_noise=EFFORT_NOISE)
     bag = write_effort_bag(folder / 'bag_timing', robot, run.stamps_ns, run.q, run.effort,
                            velocity=run.qd)
-    times: dict[str, list[float]] = {'identify_dynamics': [], 'identify_payload': []}
+    times: dict[str, list[float]] = {'identify_dynamics': [], 'identify_payload': [],
+                                     'links': []}
     for _ in range(3):  # interleaved
         started = time.perf_counter()
         identify_dynamics(bag, description='ur5e', progress=False)
@@ -199,20 +257,28 @@ def timing(folder: Path) -> str:
         started = time.perf_counter()
         identify(bag, description='ur5e', progress=False)
         times['identify_payload'].append(time.perf_counter() - started)
-    dynamics, payload = (float(np.median(times[k])) for k in times)
+        started = time.perf_counter()
+        identify_dynamics(bag, description='ur5e', progress=False, links=True)
+        times['links'].append(time.perf_counter() - started)
+    dynamics, payload, links = (float(np.median(times[k])) for k in times)
     return (f'60 s at 500 Hz (30 001 samples): identify_dynamics {dynamics:.2f} s, '
             f'identify_payload {payload:.2f} s on the same bag (median of 3, interleaved): '
-            f'ratio {dynamics / payload:.2f}')
+            f'ratio {dynamics / payload:.2f}; identify_dynamics --links {links:.2f} s '
+            f'(ratio {links / payload:.2f} to identify_payload)')
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('--quick', action='store_true', help='the target row only')
+    parser.add_argument('--quick', action='store_true', help='the target rows only')
+    parser.add_argument('--only', choices=('payload',), default=None,
+                        help='only the payload rows and the timing')
     parser.add_argument('--out', type=Path, default=None, help='write the tables here too')
     args = parser.parse_args()
     rows = []
     cases = [(2.0, 2e-6, 60.0, 1, 'torque'), (2.0, 2e-6, 60.0, 1, 'current')]
-    if not args.quick:
+    if args.only == 'payload':
+        cases = []
+    elif not args.quick:
         cases += [(0.5, 2e-6, 60.0, 1, 'torque'), (2.0, 2e-5, 60.0, 1, 'torque'),
                   (2.0, 2e-6, 15.0, 1, 'torque'), (2.0, 2e-6, 30.0, 1, 'torque'),
                   (2.0, 2e-6, 60.0, 1, 'torque', False), (2.0, 2e-5, 60.0, 1, 'torque', False)]
@@ -221,6 +287,8 @@ def main() -> int:
         for spec in cases:
             rows.append(case(folder, *spec))
             print(rows[-1], file=sys.stderr)
+        payload_rows = [payload_case(folder, report) for report in ('torque', 'current')]
+        print(payload_rows, file=sys.stderr)
         mock = mock_hardware()
         speed = timing(folder)
     header = ('| efforts | Fc [N m] | sigma_q [rad] | velocities | length [s] | undetermined | '
@@ -238,6 +306,12 @@ def main() -> int:
             f"{r['identified contact rms']:.2f} | {r['rigid drive rms']:.2f} | "
             f"{r['rigid free rms']:.1f} / {r['rigid free peak']:.1f} | "
             f"{r['rigid contact rms']:.1f} |")
+    lines += ['', '| efforts | payload mass err [%] | payload COM err [mm] | rigid only: mass '
+              'err [%] | rigid only: COM err [mm] |', '|' + ' --- |' * 5]
+    for r in payload_rows:
+        lines.append(f"| {r['report']} | {r['identified mass %']:.2f} | "
+                     f"{r['identified com mm']:.2f} | {r['rigid mass %']:.2f} | "
+                     f"{r['rigid com mm']:.2f} |")
     text = '\n'.join(lines + ['', f'mock hardware: {mock}', '', f'speed: {speed}']) + '\n'
     print(text)
     if args.out is not None:

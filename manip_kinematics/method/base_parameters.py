@@ -47,7 +47,8 @@ import numpy.typing as npt
 
 __all__ = [
     'BASE_TOLERANCE', 'BaseParameters', 'base_parameters', 'ConsistentFit', 'consistent_fit',
-    'from_log_cholesky', 'REGULARIZATION', 'STRUCTURE_SAMPLES', 'to_log_cholesky',
+    'from_log_cholesky', 'MAX_ITERATIONS', 'REGULARIZATION', 'STRUCTURE_SAMPLES',
+    'to_log_cholesky',
 ]
 
 BASE_TOLERANCE = 1e-8
@@ -61,9 +62,9 @@ REGULARIZATION = 1e-6
 CONSISTENCY_FLOOR = 1e-9
 """Smallest eigenvalue (kg m^2) given to a prior pseudo-inertia that is only semi-definite
 (a point mass) so that its Cholesky factor exists."""
-MAX_ITERATIONS = 2000
+MAX_ITERATIONS = 400
 """Most Levenberg-Marquardt iterations of :func:`consistent_fit`."""
-STEP_TOLERANCE = 1e-12
+STEP_TOLERANCE = 1e-10
 """Relative decrease of the cost below which the Levenberg-Marquardt iterations stop."""
 PHI_BOUND = 30.0
 """Bound of every log-Cholesky parameter: a mass stays above ``exp(-60)`` kg, never rounds to 0."""

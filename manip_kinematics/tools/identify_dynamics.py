@@ -66,6 +66,7 @@ from manip_kinematics.errors import Problem
 from manip_kinematics.method.base_parameters import (
     base_parameters,
     BaseParameters,
+    MAX_ITERATIONS,
     to_log_cholesky,
 )
 from manip_kinematics.method.drive import DRIVE_PARAMETERS, DriveModel
@@ -527,7 +528,9 @@ def _links_lines(links: LinksFit) -> list[str]:
     lines = [f'links: {base.count} base parameters of {len(base.names)} (the others only in '
              f'these combinations); condition {links.condition:.3g} (with the drives); '
              f'physically consistent fit (log-Cholesky least squares, '
-             f'{links.iterations} iterations); rms error held out '
+             f'{links.iterations} iterations'
+             + (', stopped at the limit' if links.iterations >= MAX_ITERATIONS else '')
+             + '); rms error held out '
              + ', '.join(f'{v:.3g}' for v in links.rms_held_out)]
     if base.unseen:
         lines.append(f"  never in any effort: {', '.join(base.unseen)}")
