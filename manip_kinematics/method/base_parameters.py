@@ -64,7 +64,7 @@ CONSISTENCY_FLOOR = 1e-9
 (a point mass) so that its Cholesky factor exists."""
 MAX_ITERATIONS = 400
 """Most Levenberg-Marquardt iterations of :func:`consistent_fit`."""
-STEP_TOLERANCE = 1e-10
+STEP_TOLERANCE = 1e-14
 """Relative decrease of the cost below which the Levenberg-Marquardt iterations stop."""
 PHI_BOUND = 30.0
 """Bound of every log-Cholesky parameter: a mass stays above ``exp(-60)`` kg, never rounds to 0."""
@@ -318,36 +318,45 @@ def _pi_jacobian(phi: FloatArray, pi: FloatArray) -> FloatArray:
 def _levenberg_marquardt(
     a: FloatArray, c: FloatArray, b: FloatArray, phi: FloatArray, extra: FloatArray,
 ) -> tuple[FloatArray, FloatArray, int, float]:
-    """Minimize ``|A pi(phi) + C e - b|^2`` over ``phi`` ``(n, 10)`` and ``e`` (Marquardt)."""
+    """
+    Minimize ``|A pi(phi) + C e - b|^2`` over ``phi`` ``(n, 10)`` and ``e``.
+
+    Levenberg-Marquardt with the damping ``mu`` of Nielsen (1999): a step is taken when the
+    cost falls, and then ``mu`` is multiplied by ``max(1/3, 1 - (2 rho - 1)^3)`` (``rho`` the
+    actual over the predicted decrease), else ``mu`` by ``nu`` and ``nu`` doubled. Stops after
+    :data:`MAX_ITERATIONS`, or when the relative decrease is below :data:`STEP_TOLERANCE`.
+    """
     def residual(phi: FloatArray, extra: FloatArray) -> tuple[FloatArray, FloatArray]:
         pi = from_log_cholesky(phi)
         return a @ pi.reshape(-1) + c @ extra - b, pi
 
-    damping = 1e-3
     current, pi = residual(phi, extra)
     cost = float(current @ current)
+    jacobian = np.concatenate([a @ _pi_jacobian(phi, pi), c], axis=1)
+    damping = 1e-3 * float(np.max(np.sum(jacobian**2, axis=0), initial=1.0))
+    growth = 2.0
     iteration = 0
     for iteration in range(1, MAX_ITERATIONS + 1):
-        jacobian = np.concatenate([a @ _pi_jacobian(phi, pi), c], axis=1)
         normal = jacobian.T @ jacobian
         gradient = jacobian.T @ current
-        improved = False
-        while damping < 1e12:
-            step = -np.linalg.solve(normal + damping * np.diag(np.diag(normal) + 1e-30),
-                                    gradient)
-            trial_phi = np.clip(phi + step[:phi.size].reshape(phi.shape), -PHI_BOUND, PHI_BOUND)
-            trial_extra = extra + step[phi.size:]
-            trial, trial_pi = residual(trial_phi, trial_extra)
-            trial_cost = float(trial @ trial)
-            if np.isfinite(trial_cost) and trial_cost < cost:
-                improved = True
+        step = -np.linalg.solve(normal + damping * np.eye(normal.shape[0]), gradient)
+        trial_phi = np.clip(phi + step[:phi.size].reshape(phi.shape), -PHI_BOUND, PHI_BOUND)
+        trial_extra = extra + step[phi.size:]
+        trial, trial_pi = residual(trial_phi, trial_extra)
+        trial_cost = float(trial @ trial)
+        predicted = -float(step @ gradient) - 0.5 * float(step @ normal @ step)
+        ratio = 0.5 * (cost - trial_cost) / max(predicted, 1e-300)
+        if np.isfinite(trial_cost) and trial_cost < cost:
+            decrease = (cost - trial_cost) / max(cost, 1e-300)
+            phi, extra, current, pi, cost = trial_phi, trial_extra, trial, trial_pi, trial_cost
+            jacobian = np.concatenate([a @ _pi_jacobian(phi, pi), c], axis=1)
+            damping *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
+            growth = 2.0
+            if decrease < STEP_TOLERANCE:
                 break
-            damping *= 10.0
-        if not improved:
-            break
-        decrease = (cost - trial_cost) / max(cost, 1e-300)
-        phi, extra, current, pi, cost = trial_phi, trial_extra, trial, trial_pi, trial_cost
-        damping = max(damping / 10.0, 1e-12)
-        if decrease < STEP_TOLERANCE:
-            break
+        else:
+            damping *= growth
+            growth *= 2.0
+            if not np.isfinite(damping) or damping > 1e300:
+                break
     return phi, extra, iteration, cost
