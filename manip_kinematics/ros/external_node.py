@@ -24,6 +24,8 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from manip_kinematics.arrays import FloatArray
+from manip_kinematics.compiled.kernel import kernel_available
+from manip_kinematics.compiled.observer import CompiledMomentumObserver
 from manip_kinematics.errors import Problem
 from manip_kinematics.method.drive import DriveModel
 from manip_kinematics.method.dynamics import DynamicsModel
@@ -46,6 +48,7 @@ from manip_kinematics.ros.messages import (
 from manip_kinematics.ros.params import ParameterError
 from manip_kinematics.stream.external_loads import (
     ExternalLoads,
+    JointObserver,
     ObservedSample,
     parse_wrench_stamped,
     SampleEstimate,
@@ -331,6 +334,8 @@ class ExternalWiring:
         used = tool.period.used if tool is not None else 0  # before report() starts a new period
         warning, values = self.loads.report()
         values = [('external outputs published', self.published)] + values
+        if self.loads.observer is not None:
+            values.append(('observer path', observer_path(self.loads.observer)))
         if self._contact_publishers:
             values += [('contact flags published (samples)', self.contact_published),
                        ('joint_external_torques published', self.torques_published)]
@@ -349,8 +354,15 @@ class ExternalWiring:
         if self.topics:
             parts.append(f'external wrench estimated for {self.loads.fit.estimates} samples')
         if self.loads.detector is not None:
-            parts.append(f'{self.loads.detector.contacts} contacts')
+            parts.append(f'{self.loads.contacts} contacts')
         return '; '.join(parts) or 'off'
+
+
+def observer_path(observer: JointObserver) -> str:
+    """Say which implementation of the momentum observer runs (/diagnostics ``observer path``)."""
+    if isinstance(observer, CompiledMomentumObserver):
+        return 'compiled kernel (observer.c, contact hysteresis in it)'
+    return 'numpy (method/observer.py)'
 
 
 def _each(values: list[float], dof: int) -> tuple[float, ...]:
@@ -358,14 +370,26 @@ def _each(values: list[float], dof: int) -> tuple[float, ...]:
 
 
 def observer_of(
-    robot: Robot, settings: dict[str, Any]
-) -> tuple[MomentumObserver | None, CalibratingDetector | None]:
+    robot: Robot, settings: dict[str, Any], compiled: bool = True
+) -> tuple[JointObserver | None, CalibratingDetector | None]:
     """
     Return the momentum observer and the contact detector the parameters ask for, or ``None``s.
 
     ``settings``: the values of :data:`~manip_kinematics.ros.params.EXTERNAL_SPECS`;
     :class:`~manip_kinematics.ros.params.ParameterError` naming each bad one
-    (``observer.gain[2]``, ``contact.threshold[1]``).
+    (``observer.gain[2]``, ``contact.threshold[1]``). The observer is the compiled one
+    (:class:`~manip_kinematics.compiled.observer.CompiledMomentumObserver`, which then also
+    carries the detector's hysteresis) when ``compiled`` and the kernel is built, else the numpy
+    :class:`~manip_kinematics.method.observer.MomentumObserver`: the same answers
+    (test/compiled/test_observer.py).
+
+    Example::
+
+        >>> observer, detector = observer_of(load_description('ur5e'), {
+        ...     'external_estimator': 'momentum_observer', 'observer.gain': [50.0],
+        ...     'contact.threshold': [0.0], 'contact.calibration': 2.0, 'contact.factor': 5.0})
+        >>> type(observer).__name__, detector.calibrating
+        ('CompiledMomentumObserver', True)
     """
     if settings['external_estimator'] != 'momentum_observer':
         return None, None
@@ -386,4 +410,6 @@ def observer_of(
                                        float(settings['contact.factor']))
     except ValueError as error:  # contact.calibration or contact.factor, named
         raise ParameterError([str(error)]) from None
+    if compiled and kernel_available():
+        return CompiledMomentumObserver(robot, config), detector
     return MomentumObserver(DynamicsModel.build(robot), config), detector

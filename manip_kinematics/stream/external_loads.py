@@ -63,9 +63,11 @@ on the observer's answers counts the contacts (/diagnostics).
 from __future__ import annotations
 
 import bisect
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 import math
 import struct
+from typing import Protocol, runtime_checkable
 
 from manip_kinematics.arrays import FloatArray
 from manip_kinematics.method.drive import DriveModel
@@ -85,7 +87,7 @@ from manip_kinematics.method.kinetostatics import Reactions
 from manip_kinematics.method.observer import (
     CalibratingDetector,
     ContactSample,
-    MomentumObserver,
+    ContactThresholds,
     ObserverSample,
 )
 from manip_kinematics.method.outputs import compute_outputs, Outputs
@@ -417,6 +419,56 @@ def effort_misfit(drives: DriveModel, effort: FloatArray, torque: FloatArray,
     return Misfit(zero, scale, joints, ratio)
 
 
+class JointObserver(Protocol):
+    """
+    What :class:`ExternalLoads` asks of a momentum observer, one sample per :meth:`push`.
+
+    :class:`~manip_kinematics.method.observer.MomentumObserver` (numpy) and
+    :class:`~manip_kinematics.compiled.observer.CompiledMomentumObserver` (C) both are one.
+    """
+
+    @property
+    def gain(self) -> FloatArray:
+        """``K_O`` per joint, 1/s."""
+
+    @property
+    def restarts(self) -> Mapping[str, int]:
+        """Restarts of every joint per cause."""
+
+    @property
+    def stopped(self) -> npt.NDArray[np.int64]:
+        """Per joint, the samples with a non-finite effort."""
+
+    def push(self, stamp: int, q: FloatArray, qd: FloatArray,
+             tau_joint: FloatArray) -> ObserverSample:
+        """Feed one sample (``tau_joint`` after the drive model) and return ``r``."""
+
+
+@runtime_checkable
+class DetectingObserver(JointObserver, Protocol):
+    """
+    A :class:`JointObserver` that also carries the contact detector's hysteresis.
+
+    (:class:`~manip_kinematics.compiled.observer.CompiledMomentumObserver`): once the thresholds
+    are known they go into it, and both the Python and the compiled fast path ask it, so that
+    the contact state is one, whichever path took the sample.
+    """
+
+    @property
+    def thresholds(self) -> ContactThresholds | None:
+        """Return the thresholds set, ``None`` before :meth:`set_thresholds`."""
+
+    @property
+    def contacts(self) -> int:
+        """Contact onsets so far."""
+
+    def set_thresholds(self, thresholds: ContactThresholds) -> None:
+        """Detect contact with ``thresholds``."""
+
+    def detect(self, stamp: int) -> ContactSample:
+        """Return the detector's answer on the last sample pushed."""
+
+
 @dataclass(frozen=True)
 class ObservedSample:
     """
@@ -481,7 +533,7 @@ class ExternalLoads:
         tool: ToolWrenchBuffer | None,
         convention: WrenchConvention = WrenchConvention.ON_GRIPPER,
         estimate: bool = True,
-        observer: MomentumObserver | None = None,
+        observer: JointObserver | None = None,
         detector: CalibratingDetector | None = None,
         drives: DriveModel | None = None,
         payload: RigidBody | None = None,
@@ -492,6 +544,13 @@ class ExternalLoads:
         self.estimate = estimate
         self.observer = observer
         self.detector = detector
+        #: The observer that carries the detector's state once the thresholds are known (the
+        #: compiled one), else ``None``: the numpy detector's.
+        self.shared_detector = (observer if isinstance(observer, DetectingObserver)
+                                and detector is not None else None)
+        if self.shared_detector is not None and detector is not None \
+                and detector.detector is not None:  # thresholds given: in the observer at once
+            self.shared_detector.set_thresholds(detector.detector.thresholds)
         self.observed = _Observed()
         self.drives = DriveModel.from_robot(robot) if drives is None else drives
         self.payload = payload
@@ -640,11 +699,9 @@ class ExternalLoads:
             effort = efforts[k]
             torque = missing if effort is None else self._observed_torque(effort, q[k], qd[k])
             answer = observer.push(stamp, q[k], qd[k], torque)
-            result = None
-            if self.detector is not None:
-                result = self.detector.push(answer)
-                if result is not None:
-                    self.observed.last = result
+            result = self._detect(answer)
+            if result is not None:
+                self.observed.last = result
             self.observed.batch.append(ObservedSample(answer, result, effort is not None))
             if effort is None:
                 continue
@@ -654,6 +711,32 @@ class ExternalLoads:
             rows.append(k)
             residuals.append(-answer.external_torque)
         return rows, np.array(residuals).reshape(len(rows), self.robot.dof)
+
+    def _detect(self, answer: ObserverSample) -> ContactSample | None:
+        """
+        Return the detector's answer on ``answer`` (``None`` while calibrating, or without one).
+
+        With a :class:`DetectingObserver` the hysteresis is the observer's, from the moment the
+        thresholds are known (given, or at the end of the calibration, when every joint leaves
+        contact in both): the fast path that feeds the same observer then shares its state.
+        """
+        detector, shared = self.detector, self.shared_detector
+        if detector is None:
+            return None
+        if shared is not None and shared.thresholds is not None:
+            return shared.detect(answer.stamp)
+        result = detector.push(answer)
+        if shared is not None and detector.detector is not None:  # calibrated on this sample
+            shared.set_thresholds(detector.detector.thresholds)
+        return result
+
+    @property
+    def contacts(self) -> int:
+        """Contact onsets so far (the observer's count once it carries the detector)."""
+        shared = self.shared_detector
+        if shared is not None and shared.thresholds is not None:
+            return shared.contacts
+        return 0 if self.detector is None else self.detector.contacts
 
     def _observed_torque(self, effort: FloatArray, q: FloatArray, qd: FloatArray) -> FloatArray:
         """Return the joint torque less the drive model's friction and offset, the observer's."""
@@ -772,7 +855,7 @@ class ExternalLoads:
         high = detector.detector.thresholds.high if detector.detector is not None else ()
         values += [
             ('contact', state),
-            ('contacts', detector.contacts),
+            ('contacts', self.contacts),
             ('contact thresholds', ', '.join(f'{h:.4g}' for h in high) or 'not set yet'),
         ]
         return values

@@ -309,19 +309,31 @@ def test_arrays_of_the_wrong_length_are_refused_naming_the_argument() -> None:
         observer.push(0, np.zeros(6), np.zeros(5), np.zeros(6))
 
 
-def test_external_loads_estimate_the_same_with_the_compiled_observer(
-    recording: Recording,
+CALIBRATION_S = 1.0
+"""Calibration of the detector in the ExternalLoads test: free motion (the contact is at 2 s)."""
+
+
+@pytest.mark.parametrize('given', [True, False], ids=['given_thresholds', 'calibrated'])
+def test_external_loads_estimate_and_detect_the_same_with_the_compiled_observer(
+    recording: Recording, given: bool,
 ) -> None:
-    """The compiled observer drops into ExternalLoads (the node's path) for the numpy one."""
+    """
+    The compiled observer drops into ExternalLoads (the node's path) for the numpy one.
+
+    Once the thresholds are known (given, or calibrated from the first second) the compiled
+    observer carries the hysteresis (``ExternalLoads.shared_detector``), and its contact flags
+    and onset count are those of the numpy ContactDetector.
+    """
     robot = load_description('ur5e')
     config = ObserverConfig((GAIN,) * 6)
-    thresholds = ContactThresholds((3.0,) * 6, (1.5,) * 6)
+    thresholds = ContactThresholds((3.0,) * 6, (1.5,) * 6) if given else None
     loads = [ExternalLoads(robot, None, observer=observer,
-                           detector=CalibratingDetector(6, thresholds))
+                           detector=CalibratingDetector(6, thresholds, CALIBRATION_S))
              for observer in (MomentumObserver(DynamicsModel.build(robot), config),
                               CompiledMomentumObserver(robot, config))]
+    assert loads[0].shared_detector is None and loads[1].shared_detector is not None
     batch = 25
-    contacts = 0
+    contacts = flagged = 0
     for start in range(0, 1500, batch):
         rows = slice(start, start + batch)
         q, qd, qdd = recording.q[rows], recording.qd[rows], np.zeros_like(recording.q[rows])
@@ -336,10 +348,29 @@ def test_external_loads_estimate_the_same_with_the_compiled_observer(
                 assert mine.wrench is not None
                 np.testing.assert_allclose(mine.wrench, theirs.wrench, rtol=REFERENCE_RELATIVE,
                                            atol=WRENCH_TOLERANCE, err_msg=str(start + k))
-        for mine_observed, their_observed in zip(loads[1].observed.batch, loads[0].observed.batch):
-            assert mine_observed.contact is not None and their_observed.contact is not None
-            assert mine_observed.contact.contact == their_observed.contact.contact
+        for k, (mine_observed, their_observed) in enumerate(zip(loads[1].observed.batch,
+                                                                loads[0].observed.batch)):
+            assert (mine_observed.contact is None) == (their_observed.contact is None), start + k
+            if mine_observed.contact is None or their_observed.contact is None:
+                continue
+            flagged += 1
+            assert mine_observed.contact.contact == their_observed.contact.contact, start + k
+            np.testing.assert_array_equal(mine_observed.contact.exceeding,
+                                          their_observed.contact.exceeding, err_msg=str(start + k))
+            assert mine_observed.contact.onset == their_observed.contact.onset, start + k
             contacts += mine_observed.contact.contact
     assert contacts > 0
+    # calibrating: the samples up to the one CALIBRATION_S after the first, that one included
+    assert flagged == (1500 if given else 1500 - round(CALIBRATION_S * 500) - 1)
+    shared = loads[1].shared_detector
+    calibrated = loads[0].detector.detector if loads[0].detector is not None else None
+    assert shared is not None and calibrated is not None
+    assert shared.thresholds is not None
+    for ours, theirs in ((shared.thresholds.high, calibrated.thresholds.high),
+                         (shared.thresholds.low, calibrated.thresholds.low)):
+        # from each observer's own r in free motion: r's agreement
+        np.testing.assert_allclose(ours, theirs, rtol=REFERENCE_RELATIVE,
+                                   atol=RESIDUAL_TOLERANCE_PER_GAIN * GAIN)
+    assert loads[1].contacts == loads[0].contacts == calibrated.contacts > 0
     assert loads[1].observed.not_running == loads[0].observed.not_running
     assert loads[0].fit.estimates == loads[1].fit.estimates > 1000

@@ -15,6 +15,11 @@ from __future__ import annotations
 from conftest import ConstantAcceleration, joint_state, stamp_ns
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
+from manip_kinematics.compiled.kernel import kernel_available
+from manip_kinematics.compiled.observer import CompiledMomentumObserver
+from manip_kinematics.method.observer import MomentumObserver
+from manip_kinematics.model.description import load_description
+from manip_kinematics.ros.external_node import observer_of, observer_path
 from manip_kinematics.ros.params import ParameterError
 from manip_kinematics.wire import output_table as contract
 import numpy as np
@@ -85,6 +90,9 @@ def test_the_observer_reads_the_wrench_on_a_held_arm_and_counts_the_contact(ros)
                                            '1000, 1000 1/s)'
     assert values['contacts'] == '1'
     assert values['contact'].startswith('in contact: ')
+    assert values['observer path'] == (
+        'compiled kernel (observer.c, contact hysteresis in it)' if kernel_available()
+        else 'numpy (method/observer.py)')
 
 
 @pytest.mark.parametrize('parameters, key', [
@@ -189,3 +197,19 @@ def test_the_residual_estimator_publishes_no_observer_topics(ros) -> None:
     node = ros.kinematics_node(description='ur5e')
     assert node.external.contact_topics == []
     assert not node.external.observes_every_input
+
+
+OBSERVER_SETTINGS = {'external_estimator': 'momentum_observer', 'observer.gain': [50.0],
+                     'contact.threshold': [0.0], 'contact.calibration': 2.0,
+                     'contact.factor': 5.0}
+"""The observer parameters at their defaults (ros/params.py EXTERNAL_SPECS)."""
+
+
+@pytest.mark.skipif(not kernel_available(), reason='the compiled kernel is not built')
+def test_the_node_takes_the_compiled_observer_when_the_kernel_is_built() -> None:
+    robot = load_description('ur5e')
+    compiled, _ = observer_of(robot, OBSERVER_SETTINGS)
+    reference, _ = observer_of(robot, OBSERVER_SETTINGS, compiled=False)
+    assert isinstance(compiled, CompiledMomentumObserver)
+    assert isinstance(reference, MomentumObserver)
+    assert observer_path(reference) == 'numpy (method/observer.py)'
