@@ -52,7 +52,7 @@ from manip_kinematics.method.observer import (
 )
 from manip_kinematics.method.outputs import compute_outputs, make_workspace
 from manip_kinematics.model.description import load_description, Robot
-from manip_kinematics.stream.external_loads import ExternalLoads
+from manip_kinematics.stream.external_loads import ExternalLoads, JointObserver, WrenchFit
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
@@ -128,6 +128,10 @@ def cost(repeats: int) -> None:
                           if kernel_available() else None)):
         if chosen is not None:
             cases[f'ExternalLoads.apply, {name} observer'] = _loads_apply(robot, chosen, stamp)
+    if kernel_available():  # as the node wires it: the compiled observer and its kernel's fit
+        wired = CompiledMomentumObserver(robot, config)
+        cases['ExternalLoads.apply, compiled obs.+fit'] = _loads_apply(
+            robot, wired, stamp, wired.kernel.external_wrench)
     best = dict.fromkeys(cases, float('inf'))
     for _ in range(5):  # interleaved, the best of each
         for name, case in cases.items():
@@ -143,19 +147,21 @@ def cost(repeats: int) -> None:
         print(f'  compiled observer C call / compiled kernel compute: {ratio:.2f}')
 
 
-def _loads_apply(robot: Robot, observer: object, stamp: list[int]) -> Callable[[], object]:
+def _loads_apply(robot: Robot, observer: JointObserver, stamp: list[int],
+                 wrench_fit: WrenchFit | None = None) -> Callable[[], object]:
     """
     Return one call of the node's per-sample external loads with ``observer``.
 
     :meth:`ExternalLoads.apply` of one sample with efforts: the observer, the detector (its
     thresholds given), the drive model and the wrench fit, what the live node's Python path runs
     per input with ``external_estimator:=momentum_observer`` beyond the outputs. The compiled
-    observer stands in for the numpy one by its interface (``push``, ``gain``, ``restarts``,
-    ``stopped``).
+    observer stands in for the numpy one by its interface (``JointObserver``); ``wrench_fit``
+    the compiled kernel's fit for the numpy one, as the node wires it with the compiled observer.
     """
     thresholds = ContactThresholds((5.0,) * robot.dof, (2.5,) * robot.dof)
-    loads = ExternalLoads(robot, None, observer=observer,  # type: ignore[arg-type]
-                          detector=CalibratingDetector(robot.dof, thresholds))
+    loads = ExternalLoads(robot, None, observer=observer,
+                          detector=CalibratingDetector(robot.dof, thresholds),
+                          wrench_fit=wrench_fit)
     q, qd, qdd = (x[None] for x in (UR5E_HOME.copy(), np.full(robot.dof, 0.3),
                                     np.full(robot.dof, 0.5)))
     outputs = compute_outputs(robot, q, qd, qdd)

@@ -113,8 +113,12 @@ class ExternalWiring:
         meaning = settings.get('effort_meaning', EFFORT_MEANING_FROM_DESCRIPTION)
         drives = DriveModel.from_robot(robot).with_meaning(
             None if meaning == EFFORT_MEANING_FROM_DESCRIPTION else EffortMeaning(meaning))
+        # the compiled observer's kernel fits the wrench too (Kernel.external_wrench)
+        fit = observer.kernel.external_wrench if isinstance(
+            observer, CompiledMomentumObserver) else None
         self.loads = ExternalLoads(robot, tool, convention, estimate=bool(topics or observed),
-                                   observer=observer, detector=detector, drives=drives)
+                                   observer=observer, detector=detector, drives=drives,
+                                   wrench_fit=fit)
         unknown = drives.unknown_scales()
         if unknown and (topics or observed):
             node.get_logger().error(
@@ -361,7 +365,7 @@ class ExternalWiring:
 def observer_path(observer: JointObserver) -> str:
     """Say which implementation of the momentum observer runs (/diagnostics ``observer path``)."""
     if isinstance(observer, CompiledMomentumObserver):
-        return 'compiled kernel (observer.c, contact hysteresis in it)'
+        return 'compiled kernel (observer.c, contact hysteresis in it; wrench fit wrench.c)'
     return 'numpy (method/observer.py)'
 
 

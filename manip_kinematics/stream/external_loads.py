@@ -64,7 +64,7 @@ from __future__ import annotations
 
 import bisect
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 import math
 import struct
 from typing import Protocol, runtime_checkable
@@ -469,6 +469,18 @@ class DetectingObserver(JointObserver, Protocol):
         """Return the detector's answer on the last sample pushed."""
 
 
+class WrenchFit(Protocol):
+    """
+    The external wrench fit of one sample at ``q`` ``(n,)``, as ``estimate_external_wrench``.
+
+    (:meth:`Kernel.external_wrench <manip_kinematics.compiled.kernel.Kernel.external_wrench>`:
+    the gripper Jacobian in gripper axes and the damped fit in C, a leading sample axis of 1.)
+    """
+
+    def __call__(self, q: FloatArray, effort_residual: FloatArray) -> WrenchEstimate:
+        ...
+
+
 @dataclass(frozen=True)
 class ObservedSample:
     """
@@ -537,8 +549,12 @@ class ExternalLoads:
         detector: CalibratingDetector | None = None,
         drives: DriveModel | None = None,
         payload: RigidBody | None = None,
+        wrench_fit: WrenchFit | None = None,
     ) -> None:
         self.robot = robot
+        #: The fit of one sample in place of the numpy one (the compiled kernel's), ``None``:
+        #: :func:`~manip_kinematics.method.external.estimate_external_wrench` on the batch.
+        self.wrench_fit = wrench_fit
         self.tool = tool
         self.convention = convention
         self.estimate = estimate
@@ -604,12 +620,15 @@ class ExternalLoads:
         if not measured and all(w is None for w in chosen):
             return outputs, estimates
         outputs = _first_samples(outputs, count)
-        frames = chain_frames(self.robot, q)
+        tooled = any(w is not None for w in chosen)
+        # the link frames: for the tool wrench, and for the numpy fit's gripper Jacobian
+        frames = chain_frames(self.robot, q) if tooled or self.wrench_fit is None else None
         if measured:
             zeros = np.zeros_like(q)
             self._estimate(frames, outputs, measured, efforts, estimates, q,
                            zeros if qd is None else qd, zeros if qdd is None else qdd, observed)
-        if any(w is not None for w in chosen):
+        if tooled:
+            assert frames is not None
             external = np.zeros((count, 6))
             for k, wrench in enumerate(chosen):
                 if wrench is not None:
@@ -632,7 +651,7 @@ class ExternalLoads:
 
     def _estimate(
         self,
-        frames: ChainFrames,
+        frames: ChainFrames | None,
         outputs: Outputs,
         measured: list[int],
         efforts: list[FloatArray | None],
@@ -654,10 +673,8 @@ class ExternalLoads:
         drive = self.drives.drive_effort(qd[rows], qdd[rows], outputs.reactions.effort[rows])
         misfit = effort_misfit(self.drives, reported, torque, drive, qd[rows])
         self._note_misfit(misfit, torque - drive, drive, qd[rows])
-        picked = ChainFrames(frames.link[rows], frames.gripper[rows])
-        jacobian = gripper_jacobian(self.robot, picked, in_gripper_axes=True)
         residual = torque - drive if observed is None else observed
-        result = estimate_external_wrench(jacobian, residual)
+        result = self._fit(frames, q[rows], rows, residual)
         fit = self.fit
         for i, k in enumerate(measured):
             wrench, residual = result.wrench[i], result.effort_residual[i]
@@ -680,6 +697,26 @@ class ExternalLoads:
             if result.damping[i] > 0.0:
                 fit.damped += 1
                 fit.period_damped += 1
+
+    def _fit(self, frames: ChainFrames | None, q: FloatArray, rows: npt.NDArray[np.intp],
+             residual: FloatArray) -> WrenchEstimate:
+        """
+        Fit the wrench to ``residual`` ``(N, n)`` of the samples ``rows`` at ``q`` ``(N, n)``.
+
+        By :attr:`wrench_fit`, sample by sample, when given; else by the numpy fit on the
+        gripper Jacobians from ``frames`` (the batch's link frames).
+        """
+        fit = self.wrench_fit
+        if fit is None:
+            assert frames is not None
+            picked = ChainFrames(frames.link[rows], frames.gripper[rows])
+            jacobian = gripper_jacobian(self.robot, picked, in_gripper_axes=True)
+            return estimate_external_wrench(jacobian, residual)
+        each = [fit(q[i], residual[i]) for i in range(len(rows))]
+        if len(each) == 1:
+            return each[0]
+        return WrenchEstimate(*(np.concatenate([getattr(e, array.name) for e in each])
+                                for array in fields(WrenchEstimate)))
 
     def _observe(
         self, q: FloatArray, qd: FloatArray, stamps_ns: list[int],

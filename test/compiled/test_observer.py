@@ -17,6 +17,7 @@ from dataclasses import replace
 from manip_kinematics.compiled import kernel
 from manip_kinematics.compiled.observer import CompiledMomentumObserver
 from manip_kinematics.method.drive import DriveModel
+from manip_kinematics.method.external import WrenchEstimate
 from manip_kinematics.method.dynamics import DynamicsModel, momentum_terms
 from manip_kinematics.method.observer import (
     CalibratingDetector,
@@ -309,6 +310,8 @@ def test_arrays_of_the_wrong_length_are_refused_naming_the_argument() -> None:
         observer.push(0, np.zeros(6), np.zeros(5), np.zeros(6))
 
 
+CONDITION_RELATIVE = 1e-9
+"""Agreement of the fit's condition number (a ratio of singular values near 1e2 on the UR5e)."""
 CALIBRATION_S = 1.0
 """Calibration of the detector in the ExternalLoads test: free motion (the contact is at 2 s)."""
 
@@ -327,15 +330,24 @@ def test_external_loads_estimate_and_detect_the_same_with_the_compiled_observer(
     robot = load_description('ur5e')
     config = ObserverConfig((GAIN,) * 6)
     thresholds = ContactThresholds((3.0,) * 6, (1.5,) * 6) if given else None
+    compiled = CompiledMomentumObserver(robot, config)
+    fitted: list[int] = []
+
+    def compiled_fit(q: np.ndarray, residual: np.ndarray) -> WrenchEstimate:
+        fitted.append(1)
+        return compiled.kernel.external_wrench(q, residual)
+
     loads = [ExternalLoads(robot, None, observer=observer,
-                           detector=CalibratingDetector(6, thresholds, CALIBRATION_S))
-             for observer in (MomentumObserver(DynamicsModel.build(robot), config),
-                              CompiledMomentumObserver(robot, config))]
+                           detector=CalibratingDetector(6, thresholds, CALIBRATION_S),
+                           wrench_fit=fit)
+             for observer, fit in ((MomentumObserver(DynamicsModel.build(robot), config), None),
+                                   (compiled, compiled_fit))]
     assert loads[0].shared_detector is None and loads[1].shared_detector is not None
-    batch = 25
+    # one sample per apply (as live), then batches of 25 (a backlog)
+    starts = list(range(0, 50)) + list(range(50, 1500, 25))
     contacts = flagged = 0
-    for start in range(0, 1500, batch):
-        rows = slice(start, start + batch)
+    for start, end in zip(starts, starts[1:] + [1500]):
+        rows = slice(start, end)
         q, qd, qdd = recording.q[rows], recording.qd[rows], np.zeros_like(recording.q[rows])
         outputs = compute_outputs(robot, q, qd, qdd)
         stamps = recording.stamps[rows].tolist()
@@ -374,3 +386,12 @@ def test_external_loads_estimate_and_detect_the_same_with_the_compiled_observer(
     assert loads[1].contacts == loads[0].contacts == calibrated.contacts > 0
     assert loads[1].observed.not_running == loads[0].observed.not_running
     assert loads[0].fit.estimates == loads[1].fit.estimates > 1000
+    assert len(fitted) >= loads[1].fit.estimates  # the compiled fit made them
+    # the figures /diagnostics shows of the last fit (the compiled one's own SVD)
+    ours_fit, their_fit = loads[1].fit, loads[0].fit
+    assert ours_fit.estimate is not None and their_fit.estimate is not None
+    np.testing.assert_allclose(ours_fit.estimate.singular_values[ours_fit.sample],
+                               their_fit.estimate.singular_values[their_fit.sample],
+                               rtol=REFERENCE_RELATIVE)
+    np.testing.assert_allclose(ours_fit.period_max_condition, their_fit.period_max_condition,
+                               rtol=CONDITION_RELATIVE)

@@ -91,7 +91,8 @@ def test_the_observer_reads_the_wrench_on_a_held_arm_and_counts_the_contact(ros)
     assert values['contacts'] == '1'
     assert values['contact'].startswith('in contact: ')
     assert values['observer path'] == (
-        'compiled kernel (observer.c, contact hysteresis in it)' if kernel_available()
+        'compiled kernel (observer.c, contact hysteresis in it; wrench fit wrench.c)'
+        if kernel_available()
         else 'numpy (method/observer.py)')
 
 
