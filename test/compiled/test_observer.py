@@ -17,8 +17,8 @@ from dataclasses import replace
 from manip_kinematics.compiled import kernel
 from manip_kinematics.compiled.observer import CompiledMomentumObserver
 from manip_kinematics.method.drive import DriveModel
-from manip_kinematics.method.external import WrenchEstimate
 from manip_kinematics.method.dynamics import DynamicsModel, momentum_terms
+from manip_kinematics.method.external import WrenchEstimate
 from manip_kinematics.method.observer import (
     CalibratingDetector,
     ContactDetector,
