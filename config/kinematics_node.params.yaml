@@ -54,8 +54,13 @@
 
     # --- JointState stream: estimator, merging, time, limits ---
     estimator:
-      window: 15                     # samples in the causal Savitzky-Golay fit
+      method: savgol                 # savgol (Savitzky-Golay fit; compiled fast path) | kalman (Python path); docs/estimation.md
+      window: 15                     # samples in the causal Savitzky-Golay fit (kalman: before the first estimate, >= 50)
       order: 2                       # polynomial order of the fit to velocities (positions: order + 1)
+      kalman:
+        process_noise: 10.0          # runtime; rad^2/s^7, > 0: density of the jerk's random walk
+        position_noise: 2.0e-06      # rad or m (1 sigma) of the positions
+        velocity_noise: 0.001        # rad/s or m/s (1 sigma) of measured velocities
     max_age: 0.1                     # s, every joint's newest value must be this fresh
     reset_gap: 0.25                  # s, a longer stamp gap resets the estimator
     limits:

@@ -21,6 +21,7 @@ outputs, so an output's stamp is exactly its input's; the zero-stamp rule is the
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+import dataclasses
 import sys
 import time
 from typing import Any
@@ -53,6 +54,7 @@ from manip_kinematics.ros.params import (
     OUTPUT_SPECS,
     ParameterError,
     ParameterSpec,
+    PROCESS_NOISE,
     SOURCE_SPECS,
     STREAM_PARAMETERS,
     stream_specs,
@@ -66,7 +68,6 @@ from manip_kinematics.ros.robot_source import (
 )
 from manip_kinematics.ros.runner import run_node
 from manip_kinematics.ros.tf import FramePublisher, StaticFrame, tf_message_type
-from manip_kinematics.stream.estimation import CausalSavitzkyGolay
 from manip_kinematics.stream.joint_stream import Fit, JointStream, StreamConfig, StreamStats
 from manip_kinematics.wire import output_table
 from manip_kinematics.wire import output_table as contract
@@ -76,6 +77,7 @@ from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
@@ -155,7 +157,8 @@ class KinematicsNode(Node):
         problems += found
         self._settings, found = declare(self, OUTPUT_SPECS)
         problems += found
-        stream_values, found = declare(self, stream_specs(StreamConfig))
+        self._stream_specs = stream_specs(StreamConfig)
+        stream_values, found = declare(self, self._stream_specs)
         problems += found
         self._external_settings, found = declare(self, EXTERNAL_SPECS)  # issue 14: external_node
         problems += found
@@ -178,9 +181,10 @@ class KinematicsNode(Node):
             raise ParameterError(problems)
         self._wrench_frame = WrenchFrame(self._settings['wrench_frame'])
         self._echo_period = float(self._settings['echo_period'])
-        self.add_pre_set_parameters_callback(
-            integer_widening(OUTPUT_SPECS + self._payload_parameters.specs))
+        self.add_pre_set_parameters_callback(integer_widening(
+            OUTPUT_SPECS + self._payload_parameters.specs + self._stream_specs))
         self.add_on_set_parameters_callback(self._payload_parameters.check)
+        self.add_on_set_parameters_callback(self._check_process_noise)
         self.add_post_set_parameters_callback(self._apply_parameters)
         return robot
 
@@ -202,8 +206,9 @@ class KinematicsNode(Node):
             raise ParameterError(invalid)
         self._robot = robot
         computer = self._make_computer(robot)
-        fit: Callable[[int, int, int], Fit] = CausalSavitzkyGolay
-        if computer.path == 'compiled':
+        kalman = self._config.estimator == 'kalman'
+        fit: Callable[[int, int, int], Fit] | None = None  # the config's: savgol or kalman
+        if computer.path == 'compiled' and not kalman:
             fit = kernel.CompiledCausalSavitzkyGolay
         if computer.path == 'numpy' and self._settings['compute_path'] == 'auto':
             self.get_logger().warning(f'outputs by the numpy core: {computer.reason}')
@@ -216,8 +221,11 @@ class KinematicsNode(Node):
         live = self._live = LivePath(
             self, JointStream(robot.joint_names, self._config, fit=fit), computer, messages,
             publishers, self._counts, receive_time_ns=self._receive_time_ns,
-            backlog=BACKLOG_BATCH, fast=not self._external_settings['tool_wrench.enabled'],
+            backlog=BACKLOG_BATCH,
+            fast=not (self._external_settings['tool_wrench.enabled'] or kalman),
             echo_period=self._echo_period)
+        self.get_logger().info(f'estimator: {self.estimator_summary}; input path: '
+                               f'{self.input_path}')
         live.external = self._external_wiring(robot)
         if self._settings['input_qos'] == 'sensor_data':
             qos = qos_profile_sensor_data
@@ -330,6 +338,28 @@ class KinematicsNode(Node):
         return self._live.computer.path if self._live is not None else ''
 
     @property
+    def estimator_summary(self) -> str:
+        """Return which estimator differentiates joint_states, with its settings."""
+        config = self._config
+        if config.estimator == 'kalman':
+            return (f'kalman (process noise {config.process_noise:g} rad^2/s^7, position noise '
+                    f'{config.position_noise:g} rad, velocity noise {config.velocity_noise:g} '
+                    f'rad/s)')
+        return f'savgol (window {config.window}, order {config.order})'
+
+    @property
+    def input_path(self) -> str:
+        """Return the path an input takes: the compiled fast path or Python (and why)."""
+        live = self._live
+        if live is None:
+            return 'none yet (no robot)'
+        if live.fast_path is not None:
+            return 'compiled fast path for steady inputs, Python for the others'
+        if self._config.estimator == 'kalman':
+            return 'Python (the compiled fast path has only the savgol fit)'
+        return 'Python'
+
+    @property
     def external(self) -> ExternalWiring | None:
         """Return the tool_wrench input and external wrench outputs; ``None``: all off."""
         return self._live.external if self._live is not None else None
@@ -358,6 +388,22 @@ class KinematicsNode(Node):
         """Return the stream's counters; ``None`` before the robot is known."""
         return self._live.stream.stats() if self._live is not None else None
 
+    def _check_process_noise(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Refuse a process noise that is not a finite number > 0, or without the kalman."""
+        for p in parameters:
+            if p.name != PROCESS_NOISE:
+                continue
+            if self._config.estimator != 'kalman':
+                return SetParametersResult(
+                    successful=False, reason=f'{PROCESS_NOISE} applies to estimator.method '
+                                             f'kalman; this node uses {self._config.estimator}')
+            changed = dataclasses.replace(self._config, process_noise=p.value)
+            for problem in changed.problems():
+                if problem.path == 'process_noise':
+                    return SetParametersResult(successful=False,
+                                               reason=f'{PROCESS_NOISE}: {problem.message}')
+        return SetParametersResult(successful=True)
+
     def _apply_parameters(self, parameters: list[Parameter]) -> None:
         """After a successful set: the next outputs use the new payload / echo period."""
         if self._payload_parameters.apply():
@@ -365,6 +411,11 @@ class KinematicsNode(Node):
             if self._robot is not None and self._live is not None:  # a new kernel or workspace
                 self._live.use(self._make_computer(self._robot))
         for p in parameters:
+            if p.name == PROCESS_NOISE:
+                self._config = dataclasses.replace(self._config, process_noise=float(p.value))
+                if self._live is not None:
+                    self._live.stream.set_process_noise(float(p.value))
+                self.get_logger().info(f'estimator: {self.estimator_summary}')
             if p.name == 'echo_period':
                 self._echo_period = float(p.value)
                 if self._live is not None:
@@ -402,9 +453,12 @@ class KinematicsNode(Node):
         return list(self._diagnostics_report().values)
 
     def _diagnostics_report(self) -> Any:
-        return self._reporter.report(self._counts.state(
+        report = self._reporter.report(self._counts.state(
             time.perf_counter(), self._robot.name if self._robot else '', self._source.waiting,
             self.stream_stats(), self._clock_note()))
+        values = [*report.values, ('estimator', self.estimator_summary),
+                  ('input path', self.input_path)]
+        return dataclasses.replace(report, values=values)
 
     def _publish_diagnostics(self) -> None:
         report, robot = self._diagnostics_report(), self._robot.name if self._robot else ''

@@ -7,7 +7,7 @@ Their start-up validation. The payload parameters' runtime values and parsing ar
 Every parameter is declared with a ``ParameterDescriptor``; numeric ones with a range carry a
 ``FloatingPointRange`` or ``IntegerRange``. Parameters that shape the node's topics, its model or
 its estimator are read-only after start-up (set them with ``-p`` or ``--params-file``); the
-payload and ``echo_period`` can change at runtime. ``config/kinematics_node.params.yaml`` lists
+payload, ``echo_period`` and ``estimator.kalman.process_noise`` can change at runtime. ``config/kinematics_node.params.yaml`` lists
 every parameter with its default, keyed ``/**`` so that it applies under any node name and
 namespace.
 
@@ -35,6 +35,7 @@ from manip_kinematics.model.payload import (
     PAYLOAD_MASS,
 )
 from manip_kinematics.stream.external_loads import LONGEST_DURATION_S
+from manip_kinematics.stream.joint_stream import ESTIMATORS
 from manip_kinematics.wire.output_table import gates, Output, TABLE
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
@@ -45,7 +46,7 @@ from rclpy.parameter import Parameter
 __all__ = [
     'COMPUTE_PATH_CHOICES', 'EFFORT_MEANINGS', 'ESTIMATOR_CHOICES', 'EXECUTOR_CHOICES',
     'EXTERNAL_SPECS', 'INPUT_QOS_CHOICES', 'LONGEST_DURATION_S',
-    'OFF_CHAIN_CHOICES', 'OUTPUT_SPECS', 'SOURCE_SPECS', 'STREAM_PARAMETERS',
+    'OFF_CHAIN_CHOICES', 'OUTPUT_SPECS', 'PROCESS_NOISE', 'SOURCE_SPECS', 'STREAM_PARAMETERS',
     'WRENCH_CONVENTIONS', 'WRENCH_FRAMES', 'ParameterError', 'ParameterSpec', 'ParameterValue',
     'declare', 'gate_specs', 'integer_widening', 'parameter_help', 'payload_specs',
     'stream_specs', 'wants_help', 'widened',
@@ -68,7 +69,13 @@ STREAM_PARAMETERS: dict[str, str] = {
     'limits.max_abs_position': 'max_abs_position',
     'limits.max_abs_velocity': 'max_abs_velocity',
     'limits.max_abs_effort': 'max_abs_effort',
+    'estimator.method': 'estimator',
+    'estimator.kalman.process_noise': 'process_noise',
+    'estimator.kalman.position_noise': 'position_noise',
+    'estimator.kalman.velocity_noise': 'velocity_noise',
 }
+#: The stream parameter that can change at runtime (the Kalman filters take it from the next step).
+PROCESS_NOISE = 'estimator.kalman.process_noise'
 
 _INF = math.inf
 
@@ -315,10 +322,31 @@ EXTERNAL_SPECS: tuple[ParameterSpec, ...] = (
                   range=(0.0, 1e6)),
 )
 
-#: Ranges of the stream parameters (their defaults come from ``StreamConfig``).
-_STREAM_DOCS: dict[str, tuple[str, tuple[float, float]]] = {
+#: Ranges of the stream parameters (their defaults come from ``StreamConfig``; ``None``: choices).
+_STREAM_DOCS: dict[str, tuple[str, tuple[float, float] | None]] = {
+    'estimator.method': (
+        'How q_dot and q_ddot are estimated from joint_states: savgol (causal Savitzky-Golay '
+        'fit of estimator.window samples; the compiled fast path) or kalman (a Kalman filter '
+        'on a polynomial motion model, estimator.kalman.*; the Python path). '
+        'docs/estimation.md gives the setting per rate and encoder noise.',
+        None,
+    ),
+    'estimator.kalman.process_noise': (
+        'kalman: spectral density q of the jerk\'s random walk (rad^2/s^7 or m^2/s^7), > 0; '
+        '10 meets the effort targets at 100 Hz to 1 kHz (docs/estimation.md). Runtime.',
+        (0.0, _INF),
+    ),
+    'estimator.kalman.position_noise': (
+        'kalman: standard deviation of the position noise (rad or m), > 0.',
+        (0.0, _INF),
+    ),
+    'estimator.kalman.velocity_noise': (
+        'kalman: standard deviation of the measured-velocity noise (rad/s or m/s), > 0.',
+        (0.0, _INF),
+    ),
     'estimator.window': (
-        'Samples in the causal Savitzky-Golay window (>= estimator.order + 2).',
+        'Samples in the causal Savitzky-Golay window (>= estimator.order + 2); kalman: samples '
+        'before the first estimate, at least 50.',
         (2, 10_000),
     ),
     'estimator.order': (
@@ -352,9 +380,13 @@ def stream_specs(config_type: type) -> tuple[ParameterSpec, ...]:
     for name, field_name in STREAM_PARAMETERS.items():
         doc, value_range = _STREAM_DOCS[name]
         given = defaults[field_name]
+        if isinstance(given, str):
+            specs.append(ParameterSpec(name, given, doc, choices=ESTIMATORS))
+            continue
         integer = isinstance(given, int) and not isinstance(given, bool)
         default: int | float = int(given) if integer else float(given)
-        specs.append(ParameterSpec(name, default, doc, range=value_range))
+        specs.append(ParameterSpec(name, default, doc, read_only=name != PROCESS_NOISE,
+                                   range=value_range))
     return tuple(specs)
 
 

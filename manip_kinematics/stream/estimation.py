@@ -423,6 +423,17 @@ class CausalKalman:
         """Tell whether :meth:`update` returns estimates."""
         return self._count >= self.warmup
 
+    def set_process_noise(self, value: float) -> None:
+        """
+        Use the density ``value`` from the next step on (the state and ``P`` are kept).
+
+        Raises ``ValueError`` naming ``process_noise`` unless ``value`` is a finite number > 0.
+        """
+        number = not isinstance(value, bool) and isinstance(value, (int, float))
+        if not (number and math.isfinite(value) and value > 0):
+            raise ValueError(f'process_noise must be a finite number > 0, got {value!r}')
+        self.process_noise = float(value)
+
     @property
     def count(self) -> int:
         """Return the number of samples taken since the last reset, at most ``warmup``."""

@@ -65,7 +65,7 @@ from typing import Protocol
 
 from manip_kinematics.arrays import FloatArray
 from manip_kinematics.errors import JointStateError, Problem
-from manip_kinematics.stream.estimation import CausalSavitzkyGolay
+from manip_kinematics.stream.estimation import CausalKalman, CausalSavitzkyGolay
 from manip_kinematics.stream.rules import (
     BoolArray,
     Columns,
@@ -82,7 +82,16 @@ from manip_kinematics.timestamps import NS_PER_S
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ['Fit', 'JointStream', 'NEVER', 'Sample', 'SteadyState', 'StreamConfig', 'StreamStats']
+__all__ = ['ESTIMATORS', 'Fit', 'JointStream', 'KALMAN_WARMUP', 'NEVER', 'Sample', 'SteadyState',
+           'StreamConfig', 'StreamStats']
+
+#: ``StreamConfig.estimator``: the causal Savitzky-Golay fit or the Kalman filter
+#: (docs/estimation.md).
+ESTIMATORS = ('savgol', 'kalman')
+#: Samples the Kalman filter takes before its first estimate, at least (``window`` when larger):
+#: its estimates start from an exact polynomial through ``order + 2`` samples, whose derivatives
+#: carry the full encoder noise; 50 samples is what bench/estimator_accuracy.py --arm measured.
+KALMAN_WARMUP = 50
 
 #: Receive times kept for the input-rate estimate.
 RATE_HISTORY = 64
@@ -121,17 +130,27 @@ class StreamConfig:
     max_abs_position: float = 1e4  # rad or m; larger is absurd
     max_abs_velocity: float = 1e4  # rad/s or m/s
     max_abs_effort: float = 1e7  # N m or N
+    estimator: str = 'savgol'  # one of ESTIMATORS: the Savitzky-Golay fit or the Kalman filter
+    process_noise: float = 10.0  # rad^2/s^7 (m^2/s^7): the Kalman filter's jerk-rate density
+    position_noise: float = 2e-6  # rad or m: the Kalman filter's position noise (1 sigma)
+    velocity_noise: float = 1e-3  # rad/s or m/s: the Kalman filter's measured-velocity noise
 
     def problems(self) -> list[Problem]:
         """Every invalid field, its name the path (``Problem('order', 'must be ...')``)."""
         found = []
-        if not (is_integer(self.order) and self.order >= 1):
-            found.append(Problem('order', f'must be an integer >= 1, got {self.order!r}'))
+        if self.estimator not in ESTIMATORS:
+            found.append(Problem('estimator', f"must be one of {', '.join(ESTIMATORS)}, "
+                                              f'got {self.estimator!r}'))
+        low = 2 if self.estimator == 'kalman' else 1
+        if not (is_integer(self.order) and self.order >= low):
+            why = ' with the kalman estimator' if low == 2 else ''
+            found.append(Problem('order', f'must be an integer >= {low}{why}, '
+                                          f'got {self.order!r}'))
         elif not (is_integer(self.window) and self.window >= int(self.order) + 2):
             found.append(Problem('window', f'must be an integer >= order + 2 = '
                                            f'{self.order + 2}, got {self.window!r}'))
         for name in ('max_age', 'reset_gap', 'max_abs_position', 'max_abs_velocity',
-                     'max_abs_effort'):
+                     'max_abs_effort', 'process_noise', 'position_noise', 'velocity_noise'):
             value = getattr(self, name)
             number = not isinstance(value, bool) and isinstance(value, (int, float))
             if not (number and math.isfinite(value) and value > 0):
@@ -176,6 +195,19 @@ class StreamStats:
         if self.last_receive_time is None:
             return None
         return (int(now) - self.last_receive_time) / NS_PER_S
+
+
+def _fits(dof: int, config: StreamConfig,
+          fit: Callable[[int, int, int], Fit] | None) -> tuple[Fit, Fit]:
+    """Return the fits ``(positions, velocities)`` of ``config`` (``fit``: the given class)."""
+    window, order = int(config.window), int(config.order)
+    if fit is not None:
+        return fit(dof, window, order + 1), fit(dof, window, order)
+    if config.estimator == 'kalman':
+        warmup = max(window, KALMAN_WARMUP)
+        return (CausalKalman(dof, order + 1, config.position_noise, config.process_noise, warmup),
+                CausalKalman(dof, order, config.velocity_noise, config.process_noise, warmup))
+    return CausalSavitzkyGolay(dof, window, order + 1), CausalSavitzkyGolay(dof, window, order)
 
 
 def _with_effort(sample: Sample, effort: FloatArray | None) -> Sample:
@@ -239,13 +271,19 @@ class JointStream:
     """Merge, validate and differentiate a JointState stream (see the module docstring)."""
 
     def __init__(self, joint_names: Sequence[str], config: StreamConfig = StreamConfig(),
-                 fit: Callable[[int, int, int], Fit] = CausalSavitzkyGolay) -> None:
+                 fit: Callable[[int, int, int], Fit] | None = None) -> None:
         """
         Set up the stream of ``joint_names`` by ``config``.
 
         ``fit``: the estimator class, ``fit(dof, window, order)`` (the compiled path passes
         :class:`~manip_kinematics.compiled.kernel.CompiledCausalSavitzkyGolay`, the same fits in
-        C).
+        C); ``None``: ``config.estimator``'s, :class:`CausalSavitzkyGolay` or
+        :class:`CausalKalman` (positions: ``position_noise``, velocities: ``velocity_noise``,
+        both ``process_noise``; the first estimate after :data:`KALMAN_WARMUP` samples, or
+        ``window`` when larger).
+
+        Example: ``JointStream(['j'], StreamConfig(estimator='kalman')).estimators[0]`` is a
+        ``CausalKalman`` of order 3 (positions are fitted with ``order + 1``).
         """
         names = list(joint_names)
         if not names or not all(isinstance(n, str) and n for n in names):
@@ -260,8 +298,11 @@ class JointStream:
         self.config = config
         self._rules = JointStateRules(names, config)
         n = len(names)
-        self._positions = fit(n, int(config.window), int(config.order) + 1)
-        self._velocities = fit(n, int(config.window), int(config.order))
+        self._positions, self._velocities = _fits(n, config, fit)
+        #: samples before the first estimate (what "warming i/N" counts to)
+        self._warmup = int(config.window)
+        if fit is None and config.estimator == 'kalman':
+            self._warmup = max(self._warmup, KALMAN_WARMUP)
         self._merged = _Merged(n)
         self._max_age = _seconds_to_ns(config.max_age)
         self._reset_gap = _seconds_to_ns(config.reset_gap)
@@ -322,6 +363,26 @@ class JointStream:
         if sample is None or not len(effort):
             return sample
         return _with_effort(sample, self._rules.chain_efforts(effort))
+
+    def set_process_noise(self, value: float) -> None:
+        """
+        Give the Kalman filters the process noise density ``value`` (rad^2/s^7) from now on.
+
+        Their state is kept (no reset). Raises ``ValueError`` naming ``process_noise`` when the
+        value is not a finite number > 0 or the stream's estimator is not the Kalman filter.
+        """
+        fits = (self._positions, self._velocities)
+        if not all(isinstance(f, CausalKalman) for f in fits):
+            raise ValueError('process_noise applies to the kalman estimator only; this stream '
+                             f'differentiates by {self.config.estimator}')
+        config = dataclasses.replace(self.config, process_noise=value)
+        problems = [p for p in config.problems() if p.path == 'process_noise']
+        if problems:
+            raise ValueError(f'process_noise {problems[0].message}')
+        for kalman in fits:
+            assert isinstance(kalman, CausalKalman)
+            kalman.set_process_noise(value)
+        self.config = config
 
     @property
     def estimators(self) -> tuple[Fit, Fit]:
@@ -398,12 +459,12 @@ class JointStream:
     def stats(self) -> StreamStats:
         """Return a snapshot of counters and state."""
         count = self._warm_count()
-        if count >= self.config.window:
+        if count >= self._warmup:
             state = 'warm'
         elif self._reset_note and count <= 1:
             state = f'reset: {self._reset_note}'
         else:
-            state = f'warming {count}/{self.config.window}'
+            state = f'warming {count}/{self._warmup}'
         return StreamStats(
             received=self._received,
             processed=self._processed,
@@ -508,7 +569,7 @@ class JointStream:
             from_positions = self._positions.update_finite(seconds, merged.q)
         if ((any_measured and from_velocities is None)
                 or (any_estimated and from_positions is None)):
-            self._waiting = f'estimator warming {self._warm_count()}/{self.config.window}'
+            self._waiting = f'estimator warming {self._warm_count()}/{self._warmup}'
             return None
         if from_positions is None:  # every velocity measured: qdd = d(qd)/dt
             assert from_velocities is not None
