@@ -384,6 +384,10 @@ class KinematicsNode(Node):
         """Return the output topics this node publishes (after the publish_* flags), in order."""
         return self._messages.topics if self._messages is not None else []
 
+    def stream_estimators(self) -> tuple[Fit, ...]:
+        """Return the stream's fits ``(positions, velocities)``; ``()`` before the robot."""
+        return self._live.stream.estimators if self._live is not None else ()
+
     def stream_stats(self) -> StreamStats | None:
         """Return the stream's counters; ``None`` before the robot is known."""
         return self._live.stream.stats() if self._live is not None else None
