@@ -73,11 +73,11 @@ from manip_kinematics.wire import output_table
 from manip_kinematics.wire import output_table as contract
 from manip_kinematics.wire.cdr import TemplateError
 from manip_kinematics.wire.output_table import introduced_frames, output_topics, Topic
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header

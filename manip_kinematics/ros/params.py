@@ -7,9 +7,9 @@ Their start-up validation. The payload parameters' runtime values and parsing ar
 Every parameter is declared with a ``ParameterDescriptor``; numeric ones with a range carry a
 ``FloatingPointRange`` or ``IntegerRange``. Parameters that shape the node's topics, its model or
 its estimator are read-only after start-up (set them with ``-p`` or ``--params-file``); the
-payload, ``echo_period`` and ``estimator.kalman.process_noise`` can change at runtime. ``config/kinematics_node.params.yaml`` lists
-every parameter with its default, keyed ``/**`` so that it applies under any node name and
-namespace.
+payload, ``echo_period`` and ``estimator.kalman.process_noise`` can change at runtime.
+``config/kinematics_node.params.yaml`` lists every parameter with its default, keyed ``/**`` so
+that it applies under any node name and namespace.
 
 A double parameter takes an integer value as that double (``max_age:=1``, ``max_age: 1`` in a
 params file, ``echo_period:=1`` from a launch argument, all typed as integers by YAML), at
@@ -332,7 +332,7 @@ _STREAM_DOCS: dict[str, tuple[str, tuple[float, float] | None]] = {
         None,
     ),
     'estimator.kalman.process_noise': (
-        'kalman: spectral density q of the jerk\'s random walk (rad^2/s^7 or m^2/s^7), > 0; '
+        "kalman: spectral density q of the jerk's random walk (rad^2/s^7 or m^2/s^7), > 0; "
         '10 meets the effort targets at 100 Hz to 1 kHz (docs/estimation.md). Runtime.',
         (0.0, _INF),
     ),

@@ -33,7 +33,15 @@ from manip_kinematics.arrays import FloatArray
 import numpy as np
 
 #: Methods of :func:`smooth_derivatives`.
-OFFLINE_METHODS = ('savgol', 'central')
+OFFLINE_METHODS = ('savgol', 'central', 'kalman')
+#: Defaults of :func:`smooth_derivatives`'s ``"kalman"``: the settings docs/estimation.md
+#: recommends (process noise density in unit^2/s^7 for ``order = 3``, noise in the unit of x).
+OFFLINE_PROCESS_NOISE = 10.0
+OFFLINE_MEASUREMENT_NOISE = 2e-6
+#: Samples of history that a chunk of ``"kalman"`` needs for its estimates to equal those of the
+#: whole series: the filter forgets its start as ``exp(-t / tau)``, ``tau`` ~ 0.05-0.1 s for the
+#: recommended settings, so 5000 samples (5 s at 1 kHz, 50 s at 100 Hz) forget it below rounding.
+KALMAN_HALO = 5000
 #: Samples processed at once by the offline fit (bounds its memory to tens of MB).
 OFFLINE_CHUNK = 20_000
 
@@ -273,6 +281,8 @@ def smooth_derivatives(
     method: str = 'savgol',
     window: int = 15,
     order: int = 3,
+    process_noise: float = OFFLINE_PROCESS_NOISE,
+    measurement_noise: float = OFFLINE_MEASUREMENT_NOISE,
 ) -> tuple[FloatArray, FloatArray]:
     """
     Return offline (non-causal) ``(dx/dt, d2x/dt2)`` of samples ``x``.
@@ -288,6 +298,13 @@ def smooth_derivatives(
     - ``"central"``: ``numpy.gradient`` with the stamps (second-order central differences on
       nonuniform spacing, one-sided at the ends), applied once for ``dx/dt`` and again for
       ``d2x/dt2``; needs ``N >= 3``. ``window`` and ``order`` are ignored.
+    - ``"kalman"``: :class:`CausalKalman` of ``order`` (``>= 2``; the state up to
+      ``d^order x/dt^order``) with ``process_noise`` and ``measurement_noise``, run forward: the
+      estimates the live node publishes with ``estimator.method: kalman`` (causal, so they lag as
+      the node's do), from the ``order + 1``-th sample on; the first ``order`` samples get the
+      derivatives of the polynomial through the first ``order + 1`` (where the filter starts).
+      Needs ``N >= order + 1``; ``window`` is ignored. Exact for polynomials of order
+      ``<= order``.
 
     Raises ``ValueError`` naming the argument that is wrong.
 
@@ -335,10 +352,41 @@ def smooth_derivatives(
                 f"method 'savgol' needs at least window = {window} samples, got {count}"
             )
         first, second = _centred_savgol(stamps, samples, int(window), int(order))
+    elif method == 'kalman':
+        first, second = _forward_kalman(stamps, samples, order, process_noise, measurement_noise)
     else:
         raise ValueError(f'method must be one of {OFFLINE_METHODS}, got {method!r}')
     if column:
         return first[:, 0], second[:, 0]
+    return first, second
+
+
+def _forward_kalman(stamps: FloatArray, samples: FloatArray, order: int, process_noise: float,
+                    measurement_noise: float) -> tuple[FloatArray, FloatArray]:
+    kalman = CausalKalman(samples.shape[1], order, measurement_noise, process_noise,
+                          warmup=int(order) + 1)  # raises, naming what is wrong
+    count = stamps.shape[0]
+    if count < kalman.order + 1:
+        raise ValueError(f"method 'kalman' needs at least order + 1 = {kalman.order + 1} "
+                         f'samples, got {count}')
+    offsets = stamps - stamps[0]  # keep precision for epoch stamps
+    first = np.empty_like(samples)
+    second = np.empty_like(samples)
+    for k in range(count):
+        estimate = kalman.update_finite(float(offsets[k]), samples[k])
+        if estimate is not None:
+            first[k], second[k] = estimate
+    # The first samples: the polynomial through the first order + 1, differentiated there.
+    p = kalman.order
+    local = offsets[:p + 1] - offsets[p]
+    scale = local[0]
+    vandermonde = (local[:, None] / scale) ** np.arange(p + 1)
+    coefficients = np.linalg.solve(vandermonde, samples[:p + 1])  # x = sum c_j (t / scale)^j
+    powers = np.arange(p + 1)
+    tau = local[:p, None] / scale
+    first[:p] = (powers[1:] * tau ** (powers[1:] - 1)) @ coefficients[1:] / scale
+    curvature = powers[2:] * (powers[2:] - 1) * tau ** (powers[2:] - 2)
+    second[:p] = curvature @ coefficients[2:] / scale**2
     return first, second
 
 

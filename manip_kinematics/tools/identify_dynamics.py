@@ -423,7 +423,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--held-out', type=float, default=DEFAULT_HELD_OUT,
                         help='share of the recording, at its end, used only to measure the '
                              f'prediction error (default {DEFAULT_HELD_OUT})')
-    parser.add_argument('--differentiator', choices=('savgol', 'central'),
+    parser.add_argument('--differentiator', choices=('savgol', 'central', 'kalman'),
                         default=DEFAULT_METHOD, help='non-causal derivative estimator')
     parser.add_argument('--window', type=int, default=DEFAULT_WINDOW,
                         help=f'savgol window, odd (default {DEFAULT_WINDOW})')

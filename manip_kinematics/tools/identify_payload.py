@@ -423,7 +423,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         '--differentiator',
-        choices=('savgol', 'central'),
+        choices=('savgol', 'central', 'kalman'),
         default=DEFAULT_METHOD,
         help='non-causal derivative estimator (default savgol, as process_bag)',
     )

@@ -63,7 +63,7 @@ from manip_kinematics.method.observer import (
 )
 from manip_kinematics.method.outputs import compute_outputs, make_workspace, Outputs, WrenchFrame
 from manip_kinematics.model.description import EffortMeaning, load_description, Robot
-from manip_kinematics.stream.estimation import OFFLINE_METHODS, smooth_derivatives
+from manip_kinematics.stream.estimation import KALMAN_HALO, OFFLINE_METHODS, smooth_derivatives
 from manip_kinematics.stream.joint_stream import StreamConfig
 from manip_kinematics.timestamps import NS_PER_S
 from manip_kinematics.tools.bag.common import (
@@ -157,7 +157,7 @@ class Differentiator:
     @property
     def halo(self) -> int:
         """Return the neighbours each side a chunk needs (>= the estimator's reach)."""
-        return self.window if self.method == 'savgol' else CENTRAL_HALO
+        return {'savgol': self.window, 'kalman': KALMAN_HALO}.get(self.method, CENTRAL_HALO)
 
     def derivatives(
         self, t: FloatArray, position: FloatArray, velocity: FloatArray | None

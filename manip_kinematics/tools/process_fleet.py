@@ -474,7 +474,8 @@ def build_parser() -> argparse.ArgumentParser:
                                             'local process pool)')
     parser.add_argument('--workers', type=int, help='local processes (default: one per core)')
     parser.add_argument('--topic', default=DEFAULT_TOPIC, help='JointState topic')
-    parser.add_argument('--differentiator', default='savgol', choices=('savgol', 'central'))
+    parser.add_argument('--differentiator', default='savgol',
+                        choices=('savgol', 'central', 'kalman'))
     parser.add_argument('--window', type=int, default=15)
     parser.add_argument('--order', type=int, default=3)
     parser.add_argument('--effort-limits', type=Path, metavar='URDF',

@@ -64,7 +64,7 @@ def _kalman_node(ros, **parameters):
 
 def _effort_sigma(arm, q, qd, qdd, covariance) -> np.ndarray:
     """
-    Standard deviation of each joint effort from estimate errors of covariance ``covariance``.
+    Return the standard deviation of each joint effort from errors of covariance ``covariance``.
 
     The errors of ``(q, qd, qdd)`` of each joint are independent across joints with the same
     ``3 x 3`` covariance ``P``: ``Var tau_i = sum_{a, b} (J_a P_ab J_b^T)_ii`` with ``J`` the

@@ -19,9 +19,12 @@ from manip_kinematics.ros.params import (
     OUTPUT_SPECS,
     ParameterError,
     ParameterSpec,
+    PROCESS_NOISE,
     SOURCE_SPECS,
+    stream_specs,
     widened,
 )
+from manip_kinematics.stream.joint_stream import StreamConfig
 import pytest
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import SetParameters
@@ -328,3 +331,21 @@ def test_widening_callback_leaves_other_parameters_alone():
     out = widen(given)
     assert out[0].type_ is Parameter.Type.DOUBLE and out[0].value == 2.0
     assert out[1] is given[1] and out[2] is given[2]
+
+
+def test_estimator_method_offers_savgol_and_kalman_and_only_the_process_noise_is_runtime():
+    specs = {spec.name: spec for spec in stream_specs(StreamConfig)}
+    method = specs['estimator.method']
+    assert (method.default, method.choices) == ('savgol', ('savgol', 'kalman'))
+    assert method.problem('ekf').message == "'ekf' is not one of savgol, kalman"
+    assert specs[PROCESS_NOISE].default == StreamConfig().process_noise == 10.0
+    assert [name for name, spec in specs.items() if not spec.read_only] == [PROCESS_NOISE]
+    assert 'docs/estimation.md' in method.description
+
+
+def test_shipped_params_file_sets_the_kalman_settings_to_their_defaults():
+    values = shipped_values()
+    assert values['estimator.method'] == 'savgol'
+    assert values['estimator.kalman.process_noise'] == 10.0
+    assert values['estimator.kalman.position_noise'] == 2e-6
+    assert values['estimator.kalman.velocity_noise'] == 1e-3

@@ -243,6 +243,12 @@ def test_offline_central_differences_are_exact_for_quadratics_on_nonuniform_stam
         (np.arange(5.0), np.zeros(5), {'window': 7}, 'at least window'),
         (np.arange(2.0), np.zeros(2), {'method': 'central'}, 'at least 3'),
         (np.arange(20.0), np.zeros(20), {'method': 'spline'}, 'method'),
+        (np.arange(20.0), np.zeros(20), {'method': 'kalman', 'process_noise': 0.0},
+         'process_noise must be a finite number > 0, got 0.0'),
+        (np.arange(20.0), np.zeros(20), {'method': 'kalman', 'measurement_noise': -1.0},
+         'measurement_noise must be a finite number > 0'),
+        (np.arange(20.0), np.zeros(20), {'method': 'kalman', 'order': 1}, 'order'),
+        (np.arange(3.0), np.zeros(3), {'method': 'kalman'}, 'at least order . 1 = 4 samples'),
     ],
 )
 def test_offline_derivatives_reject_bad_input_with_a_clear_message(t, x, kwargs, match) -> None:
@@ -391,3 +397,27 @@ def test_kalman_serves_a_joint_stream_as_its_fit_and_is_exact_for_cubic_position
         np.testing.assert_allclose(sample.qd, [1.0 - 1.5 * tl**2, 4.0 * tl], atol=KALMAN_EXACT)
         np.testing.assert_allclose(sample.qdd, [-3.0 * tl, 4.0], atol=KALMAN_EXACT)
     assert samples == 60 - 7
+
+
+def test_offline_kalman_is_exact_for_cubics_from_the_first_sample_at_jittered_epoch_stamps(
+) -> None:
+    rng = np.random.default_rng(8)
+    stamps = jittered_stamps(80, rng)
+    local = stamps - EPOCH
+    x = np.stack([0.3 - local + 2.0 * local**3, 1.5 * local**2 - 4.0 * local**3], axis=1)
+    first, second = smooth_derivatives(stamps, x, method='kalman', order=3)
+    np.testing.assert_allclose(
+        first, np.stack([-1.0 + 6.0 * local**2, 3.0 * local - 12.0 * local**2], axis=1),
+        rtol=0, atol=KALMAN_EXACT)
+    np.testing.assert_allclose(
+        second, np.stack([12.0 * local, 3.0 - 24.0 * local], axis=1), rtol=0, atol=KALMAN_EXACT)
+
+
+def test_set_process_noise_refuses_a_value_that_is_not_positive_by_name() -> None:
+    kalman = estimation.CausalKalman(2, 3, 1e-6, 10.0)
+    for bad in (0.0, -1.0, float('nan'), float('inf'), True):
+        with pytest.raises(ValueError, match=r'process_noise must be a finite number > 0'):
+            kalman.set_process_noise(bad)
+    assert kalman.process_noise == 10.0
+    kalman.set_process_noise(100)
+    assert kalman.process_noise == 100.0

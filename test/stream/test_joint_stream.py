@@ -13,7 +13,8 @@ import array
 import math
 
 from manip_kinematics.errors import JointStateError
-from manip_kinematics.stream.joint_stream import JointStream, Sample, StreamConfig
+from manip_kinematics.stream.estimation import CausalKalman
+from manip_kinematics.stream.joint_stream import JointStream, KALMAN_WARMUP, Sample, StreamConfig
 from manip_kinematics.stream.rules import JointStateRules
 from manip_kinematics.stream.rules import REJECTION_REASONS, WIRE_REJECTION_REASONS
 from manip_kinematics.timestamps import stamp_ns
@@ -746,6 +747,13 @@ def test_stats_report_rate_freshness_and_warm_up(form) -> None:
         (StreamConfig(order=0), 'order'),
         (StreamConfig(max_age=0.0), 'max_age'),
         (StreamConfig(reset_gap=math.nan), 'reset_gap'),
+        (StreamConfig(estimator='ekf'), "estimator must be one of savgol, kalman, got 'ekf'"),
+        (StreamConfig(estimator='kalman', order=1),
+         'order must be an integer >= 2 with the kalman estimator, got 1'),
+        (StreamConfig(estimator='kalman', process_noise=-1.0),
+         'process_noise must be a finite number > 0, got -1.0'),
+        (StreamConfig(estimator='kalman', position_noise=0.0), 'position_noise'),
+        (StreamConfig(estimator='kalman', velocity_noise=math.nan), 'velocity_noise'),
     ],
 )
 def test_stream_rejects_invalid_configuration(config: StreamConfig, match: str) -> None:
@@ -770,3 +778,61 @@ def test_configuration_problems_name_their_field_as_the_path() -> None:
 def test_stream_rejects_duplicate_configured_joint_names() -> None:
     with pytest.raises(ValueError, match='unique'):
         JointStream(['a', 'a'])
+
+
+# --- estimator: kalman ---------------------------------------------------------------------
+
+
+def _cubic(tl: float) -> tuple[list[float], list[float], list[float]]:
+    """q, qd, qdd of cubic joint motions at local time ``tl`` (s)."""
+    q = [0.2 + tl - 0.5 * tl**3, -0.1 + 2.0 * tl**2, 0.4 * tl**3]
+    qd = [1.0 - 1.5 * tl**2, 4.0 * tl, 1.2 * tl**2]
+    qdd = [-3.0 * tl, 4.0, 2.4 * tl]
+    return q, qd, qdd
+
+
+@pytest.mark.parametrize('measured', [False, True])
+def test_kalman_stream_holds_back_its_warm_up_then_is_exact_for_cubic_motion(measured) -> None:
+    stream = JointStream(NAMES, StreamConfig(estimator='kalman'))
+    assert all(isinstance(f, CausalKalman) for f in stream.estimators)
+    rng = np.random.default_rng(3)
+    stamps = EPOCH + np.cumsum(PERIOD + rng.integers(-PERIOD // 4, PERIOD // 4, 120))
+    published = 0
+    for k, stamp in enumerate(stamps.tolist()):
+        q, qd, qdd = _cubic((stamp - int(stamps[0])) / NS)
+        sample = stream.push(stamp, stamp, NAMES, q, qd if measured else [], [])
+        if k + 1 < KALMAN_WARMUP:
+            assert sample is None
+            assert stream.stats().estimator_state == f'warming {k + 1}/{KALMAN_WARMUP}'
+            continue
+        assert sample is not None
+        published += 1
+        np.testing.assert_allclose(sample.qd, qd, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(sample.qdd, qdd, rtol=0, atol=1e-6)
+    assert published == len(stamps) - KALMAN_WARMUP + 1
+    assert stream.stats().estimator_state == 'warm'
+
+
+def test_kalman_stream_takes_a_new_process_noise_without_a_reset() -> None:
+    stream = JointStream(NAMES, StreamConfig(estimator='kalman'))
+    for k in range(KALMAN_WARMUP):
+        stamp = EPOCH + k * PERIOD
+        stream.push(stamp, stamp, NAMES, _cubic(k * PERIOD / NS)[0], [], [])
+    stream.set_process_noise(1e4)
+    assert stream.config.process_noise == 1e4
+    assert all(f.process_noise == 1e4 for f in stream.estimators)
+    stamp = EPOCH + KALMAN_WARMUP * PERIOD
+    q, qd, qdd = _cubic(KALMAN_WARMUP * PERIOD / NS)
+    sample = stream.push(stamp, stamp, NAMES, q, [], [])
+    assert sample is not None and stream.stats().resets == dict.fromkeys(stream.stats().resets, 0)
+    np.testing.assert_allclose(sample.qdd, qdd, rtol=0, atol=1e-6)
+
+
+def test_set_process_noise_is_refused_by_name_when_bad_or_without_the_kalman() -> None:
+    kalman = JointStream(NAMES, StreamConfig(estimator='kalman'))
+    with pytest.raises(ValueError, match=r'process_noise must be a finite number > 0, got 0.0'):
+        kalman.set_process_noise(0.0)
+    assert kalman.config.process_noise == StreamConfig().process_noise
+    with pytest.raises(ValueError, match=r'process_noise applies to the kalman estimator only; '
+                                         r'this stream differentiates by savgol'):
+        JointStream(NAMES).set_process_noise(10.0)
