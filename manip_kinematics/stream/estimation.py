@@ -512,6 +512,8 @@ class CausalKalman:
         self._covariance = np.zeros((self.order + 1, self.order + 1))
         # the prediction for the newest stamp, before its measurement (None among the first p + 1)
         self._prior: tuple[FloatArray, FloatArray] | None = None
+        self._model_key: tuple[float, float, float] | None = None  # (step, h, q) of _model
+        self._model: tuple[FloatArray, FloatArray] = (self._covariance, self._covariance)
 
     def update(self, t: float, x: FloatArray) -> tuple[FloatArray, FloatArray] | None:
         """
@@ -570,6 +572,15 @@ class CausalKalman:
 
     def _predict(self, step: float) -> tuple[FloatArray, FloatArray]:
         """Return ``(F d, F P F^T + Q)`` over ``step`` seconds, in the scaled state."""
+        key = (step, self._scale, self.process_noise)
+        if key != self._model_key:  # F and Q repeat while the step does (a steady rate)
+            self._model_key = key
+            self._model = self._transition_and_noise(step)
+        transition, noise = self._model
+        return transition @ self._state, transition @ self._covariance @ transition.T + noise
+
+    def _transition_and_noise(self, step: float) -> tuple[FloatArray, FloatArray]:
+        """Return ``F`` and ``Q`` over ``step`` seconds, in the scaled state."""
         p = self.order
         ratio = step / self._scale  # the step in units of h
         index = np.arange(p + 1)
@@ -581,7 +592,7 @@ class CausalKalman:
         noise = (self.process_noise * step ** exponent
                  * self._scale ** (index[:, None] + index[None, :])
                  / (below[:, None] * below[None, :] * exponent))
-        return transition @ self._state, transition @ self._covariance @ transition.T + noise
+        return transition, noise
 
     def _correct(self, values: FloatArray) -> None:
         """Correct the prediction for the newest stamp by its measurement ``values``."""
