@@ -22,6 +22,7 @@ rosbags = pytest.importorskip('rosbags', reason='the offline extra (rosbags) is 
 from manip_kinematics.model.description import load_description  # noqa: E402, I100
 from manip_kinematics.stream.estimation import (  # noqa: E402
     CausalKalman,
+    KALMAN_HALO,
     OFFLINE_MEASUREMENT_NOISE,
     OFFLINE_PROCESS_NOISE,
 )
@@ -53,6 +54,9 @@ SETTLE = 150
 ERROR_SIGMAS = 5.0
 #: Chunked against whole: the filter restarted KALMAN_HALO samples back has forgotten its start.
 CHUNK_TOLERANCE = 1e-9
+#: A recording long enough that later chunks start filtering KALMAN_HALO samples back, not at 0.
+LONG_SAMPLES = 2 * KALMAN_HALO + 1000
+LONG_CHUNK = 2500
 SEED = 21
 
 
@@ -77,9 +81,9 @@ def _write_bag(path: Path, names: list[str], stamps: np.ndarray, positions: np.n
     return path
 
 
-def _noisy_motion_bag(path: Path):
+def _noisy_motion_bag(path: Path, samples: int = SAMPLES):
     robot = load_description(ROBOT)
-    stamps = START_NS + np.round(np.arange(SAMPLES) * NS / RATE_HZ).astype(np.int64)
+    stamps = START_NS + np.round(np.arange(samples) * NS / RATE_HZ).astype(np.int64)
     t = (stamps - stamps[0]).astype(np.float64) / NS
     w = 2.0 * math.pi * FREQUENCY
     angle = w * t[:, None] + PHASES
@@ -120,13 +124,14 @@ def test_kalman_efforts_of_a_noisy_bag_match_pinocchio_within_the_filters_error(
 
 
 def test_kalman_chunked_processing_equals_the_whole_series(tmp_path):
-    robot, *_ = _noisy_motion_bag(tmp_path / 'in')
+    _noisy_motion_bag(tmp_path / 'in', LONG_SAMPLES)
     results = []
-    for chunk in (SAMPLES + 1, 97):
+    for chunk in (LONG_SAMPLES + 1, LONG_CHUNK):
         out = tmp_path / f'out{chunk}'
         process_bag(tmp_path / 'in', out, differentiator=Differentiator('kalman'), chunk=chunk,
                     progress=False, plots=False, csv=True)
         results.append(np.genfromtxt(out / 'loads.csv', delimiter=',', skip_header=1))
+    assert results[0].shape[0] == LONG_SAMPLES
     np.testing.assert_allclose(results[1], results[0], rtol=CHUNK_TOLERANCE,
                                atol=CHUNK_TOLERANCE)
 
