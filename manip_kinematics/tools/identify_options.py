@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from manip_kinematics.stream.estimation import OFFLINE_METHODS
 from manip_kinematics.tools.external_estimate import add_effort_meaning_argument
 from manip_kinematics.tools.process_bag import (
     DEFAULT_METHOD,
@@ -41,10 +42,10 @@ def add_identify_arguments(parser: argparse.ArgumentParser, output: str,
     parser.add_argument('--topic', default=DEFAULT_TOPIC,
                         help=f'JointState topic (default {DEFAULT_TOPIC})')
     add_effort_meaning_argument(parser)
-    parser.add_argument('--differentiator', choices=('savgol', 'central'),
+    parser.add_argument('--differentiator', choices=OFFLINE_METHODS,
                         default=DEFAULT_METHOD,
-                        help=f'non-causal derivative estimator (default {DEFAULT_METHOD}, as '
-                             'process_bag)')
+                        help=f'derivative estimator (default {DEFAULT_METHOD}, as process_bag; '
+                             'savgol and central are non-causal, kalman is the causal filter)')
     parser.add_argument('--window', type=int, default=DEFAULT_WINDOW,
                         help=f'savgol window, odd (default {DEFAULT_WINDOW})')
     parser.add_argument('--order', type=int, default=DEFAULT_ORDER,

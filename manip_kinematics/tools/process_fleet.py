@@ -67,6 +67,7 @@ from manip_kinematics.model.bounded_input import (
     read_bounded,
 )
 from manip_kinematics.model.description import bundled_descriptions, load_description
+from manip_kinematics.stream.estimation import OFFLINE_METHODS
 from manip_kinematics.tools.bag.common import DEFAULT_CHUNK, DEFAULT_DESCRIPTION
 from manip_kinematics.tools.common import require, run_tool, ToolError
 from manip_kinematics.tools.parquet_output import PARQUET_NAME
@@ -477,8 +478,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--workers', type=int, help='local processes (default: one per core)')
     parser.add_argument('--topic', default=DEFAULT_TOPIC,
                         help=f'JointState topic (default {DEFAULT_TOPIC})')
-    parser.add_argument('--differentiator', default='savgol', choices=('savgol', 'central'),
-                        help='non-causal derivative estimator (default savgol, as process_bag)')
+    parser.add_argument('--differentiator', default='savgol', choices=OFFLINE_METHODS,
+                        help='derivative estimator (default savgol, as process_bag; savgol and '
+                             'central are non-causal, kalman is the causal filter)')
     parser.add_argument('--window', type=int, default=15, help='savgol window, odd (default 15)')
     parser.add_argument('--order', type=int, default=3,
                         help='savgol polynomial order (default 3)')
