@@ -83,7 +83,9 @@ class ExternalWiring:
     ``settings``: the values of :data:`manip_kinematics.ros.params.EXTERNAL_SPECS`; ``max_age_s``
     and ``max_abs`` the stream's ``max_age`` and ``limits.max_abs_effort``; ``receive_time_ns`` the
     node's clock (for zero stamps); ``publisher_events``/``subscription_events`` the node's event
-    callbacks factories (one incompatible-QoS warning per entity).
+    callbacks factories (one incompatible-QoS warning per entity). ``compiled``: whether the
+    observer and the wrench fit may be the compiled kernel's (the node's ``compute_path`` is not
+    ``numpy``).
     """
 
     def __init__(
@@ -98,6 +100,7 @@ class ExternalWiring:
         publisher_events: Callable[[Node, str], Any],
         subscription_events: Callable[[Node, str], Any],
         serialized: bool = True,
+        compiled: bool = True,
     ) -> None:
         self._node = node
         self._receive_time_ns = receive_time_ns
@@ -106,7 +109,7 @@ class ExternalWiring:
         if settings['tool_wrench.enabled']:
             tool = ToolWrenchBuffer(robot, round(max_age_s * 1e9), max_abs, frame_prefix)
         topics = selected_topics(external_topics(robot, frame_prefix), settings)
-        observer, detector = observer_of(robot, settings)
+        observer, detector = observer_of(robot, settings, compiled)
         # the observer's own topics: with external_estimator momentum_observer only
         observed = (selected_topics(contact_topics(robot, frame_prefix), settings)
                     if observer is not None else [])

@@ -347,7 +347,8 @@ class KinematicsNode(Node):
             self, robot, self._external_settings, self._settings['frame_prefix'],
             self._config.max_age, self._config.max_abs_effort, self._receive_time_ns,
             publisher_events, subscription_events,
-            serialized=bool(self._settings['publish_serialized']))
+            serialized=bool(self._settings['publish_serialized']),
+            compiled=self._settings['compute_path'] != 'numpy')
         return wiring if wiring.loads.active else None
 
     def _output_messages(self, robot: Robot, topics: list[Topic]) -> OutputMessages:

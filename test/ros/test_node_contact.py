@@ -56,8 +56,12 @@ def held_efforts(robot, q) -> np.ndarray:
     return pin.rnea(model, data, q, zero, zero, fext).copy()
 
 
-def test_the_observer_reads_the_wrench_on_a_held_arm_and_counts_the_contact(ros) -> None:
+@pytest.mark.parametrize('compute_path', ['auto', 'numpy'])
+def test_the_observer_reads_the_wrench_on_a_held_arm_and_counts_the_contact(
+    ros, compute_path
+) -> None:
     node = ros.kinematics_node(description='ur5e', external_estimator='momentum_observer',
+                               compute_path=compute_path,
                                diagnostics_period=0.2, **{'observer.gain': [GAIN],
                                                           'contact.threshold': [1.0]})
     robot = node.robot
@@ -92,7 +96,7 @@ def test_the_observer_reads_the_wrench_on_a_held_arm_and_counts_the_contact(ros)
     assert values['contact'].startswith('in contact: ')
     assert values['observer path'] == (
         'compiled kernel (observer.c, contact hysteresis in it; wrench fit wrench.c)'
-        if kernel_available()
+        if kernel_available() and compute_path != 'numpy'
         else 'numpy (method/observer.py)')
 
 
