@@ -1,5 +1,5 @@
 """
-The tests' own layout: no file under test/ imports a test module.
+The tests' own layout: no file under test/ imports a test module, no two share a name.
 
 Helpers shared by test files live in ``test/support/`` (``from support.x import ...``); a test
 file that imports another (``from test_process_bag import ...``) runs that module's import-time
@@ -93,3 +93,29 @@ def test_the_check_passes_imports_from_support_and_the_package(tmp_path: Path) -
         'from manip_kinematics.tools.process_bag import main\n'
         'from conftest import help_text\n')
     assert imports_of_test_modules(tree) == []
+
+
+def shared_basenames(root: Path) -> list[str]:
+    """
+    Return each test file name that two folders under ``root`` both hold.
+
+    The test folders are no packages (pytest's ``prepend`` import mode): two files of one name
+    are one module ``test_x``, and the second stops the collection ("import file mismatch").
+    """
+    seen: dict[str, list[str]] = {}
+    for path in sorted(root.rglob('test_*.py')):
+        seen.setdefault(path.name, []).append(str(path.parent.relative_to(root)))
+    return [f"{name} in {', '.join(folders)}" for name, folders in seen.items()
+            if len(folders) > 1]
+
+
+def test_no_two_test_files_share_a_name() -> None:
+    assert shared_basenames(TESTS) == []
+
+
+def test_the_name_check_finds_two_files_of_one_name(tmp_path: Path) -> None:
+    for folder in ('method', 'compiled'):
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / 'test_observer.py').write_text('def test_x():\n    pass\n')
+    (tmp_path / 'compiled' / 'test_kernel.py').write_text('def test_y():\n    pass\n')
+    assert shared_basenames(tmp_path) == ['test_observer.py in compiled, method']
