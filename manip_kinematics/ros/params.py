@@ -48,7 +48,8 @@ __all__ = [
     'COMPUTE_PATH_CHOICES', 'EFFORT_MEANINGS', 'ESTIMATOR_CHOICES', 'EXECUTOR_CHOICES',
     'EXTERNAL_SPECS', 'HELP_WIDTH', 'INPUT_QOS_CHOICES', 'LONGEST_DURATION_S',
     'OFF_CHAIN_CHOICES', 'OUTPUT_SPECS', 'PROCESS_NOISE', 'RCLPY_PARAMETERS_HELP',
-    'ROS_ARGUMENTS_HELP', 'SOURCE_SPECS', 'STREAM_PARAMETERS', 'WRENCH_CONVENTIONS', 'WRENCH_FRAMES', 'ParameterError',
+    'ROS_ARGUMENTS_HELP', 'SOURCE_SPECS', 'STREAM_PARAMETERS', 'WRENCH_CONVENTIONS',
+    'WRENCH_FRAMES', 'ParameterError',
     'ParameterSpec', 'ParameterValue', 'declare', 'gate_specs', 'integer_widening',
     'parameter_help', 'payload_specs', 'stream_specs', 'wants_help', 'widened',
 ]
