@@ -1,5 +1,5 @@
 """
-Writing rosbag2 files through rosbags' public ``Writer`` (``add_connection``, ``write``).
+Writing rosbag2 files: the output bag and raw bags of serialised messages, in MCAP storage.
 
 :class:`OutputBagWriter` writes the node's outputs (topics, types and frame ids from
 :func:`manip_kinematics.method.outputs.output_topics`) into a version-9 rosbag2 in MCAP storage,
@@ -9,7 +9,9 @@ the alignment padding, which CDR leaves unspecified): every output type has a fi
 given frame id and joint count, so each topic gets a *template* serialised once by rosbags with
 marker values, and the samples of a chunk are written into copies of it by numpy (tests compare
 the bytes with rosbags' and rclpy's serialisers). :class:`RawBagWriter` writes
-already-serialised messages (the recorder).
+already-serialised messages (the recorder, and the output bag underneath) through
+:class:`~manip_kinematics.tools.bag.mcap.McapWriter`, which writes the file rosbags' ``Writer``
+writes, its records built from the MCAP specification.
 """
 
 from __future__ import annotations
@@ -24,13 +26,12 @@ from manip_kinematics.model.description import Robot
 from manip_kinematics.timestamps import NS_PER_S
 from manip_kinematics.tools.bag.common import (
     absolute_topic,
-    BAG_VERSION,
     BagError,
-    first_line,
     INFINITE_NS,
     PUBLISHER_DEPTH,
     typestore,
 )
+from manip_kinematics.tools.bag.mcap import Channel, McapWriter
 from manip_kinematics.tools.common import require
 from manip_kinematics.wire.cdr import (
     FLOAT_SENTINEL,
@@ -152,18 +153,17 @@ class RawBagWriter:
     """
     A version-9 MCAP rosbag2 of serialised messages.
 
-    Use it as a context manager; on an exception the bag is aborted. Connections may be added at
-    any time while open.
+    The file rosbags' ``Writer`` would write (:class:`~manip_kinematics.tools.bag.mcap.McapWriter`
+    builds it from the format's specification, a batch of samples at numpy speed). Use it as a
+    context manager; on an exception the bag is aborted. Connections may be added at any time
+    while open.
     """
 
     def __init__(self, path: Path | str) -> None:
-        rosbag2 = require('rosbags.rosbag2')
         self.path = Path(path)
         self.store = typestore()
-        self._writer = rosbag2.Writer(
-            self.path, version=BAG_VERSION, storage_plugin=rosbag2.StoragePlugin.MCAP
-        )
-        self._connections: dict[str, Any] = {}
+        self._file = McapWriter(self.path)
+        self._connections: dict[str, Channel] = {}
         self._open = False
 
     def __enter__(self) -> RawBagWriter:
@@ -177,30 +177,26 @@ class RawBagWriter:
             self.abort()
 
     def open(self) -> None:  # noqa: A003 - as rosbags' Writer names it
-        try:
-            self._writer.open()
-        except Exception as error:
-            raise BagError(f'cannot create bag {str(self.path)!r}: {first_line(error)}') from None
+        self._file.open()
         self._open = True
 
-    def add_topic(self, name: str, msgtype: str, qos: Sequence[Any] = ()) -> Any:
+    def add_topic(self, name: str, msgtype: str, qos: Sequence[Any] = ()) -> Channel:
         """
         Register ``name`` (absolute) with ``msgtype`` from the Jazzy typestore.
 
         Returns the connection (registering the same name twice returns the first).
         """
         if name not in self._connections:
-            self._connections[name] = self._writer.add_connection(
-                name, msgtype, typestore=self.store, offered_qos_profiles=list(qos)
-            )
+            self._connections[name] = self._file.add_channel(name, msgtype, self.store, qos)
         return self._connections[name]
 
-    def write(self, connection: Any, timestamp_ns: int, data: bytes | memoryview) -> None:
-        self._writer.write(connection, int(timestamp_ns), data)
+    def write(self, connection: Channel, timestamp_ns: int, data: bytes | memoryview) -> None:
+        """Write one serialised message on ``connection`` at ``timestamp_ns``."""
+        self._file.write(connection, timestamp_ns, data)
 
     def write_batch(
         self,
-        connections: Sequence[Any],
+        connections: Sequence[Channel],
         rows: Sequence[npt.NDArray[np.uint8]],
         timestamps: IntArray,
     ) -> None:
@@ -208,26 +204,20 @@ class RawBagWriter:
         Write ``k`` samples of fixed-size messages.
 
         Sample ``i`` is ``rows[c][i]`` on ``connections[c]`` for every ``c`` in order, all at
-        ``timestamps[i]``, through rosbags' public ``Writer.write`` (each message a zero-copy view
-        of its row).
+        ``timestamps[i]``: the bytes of one :meth:`write` per message in that order, built by
+        numpy a chunk at a time (:meth:`~manip_kinematics.tools.bag.mcap.McapWriter.write_batch`).
         """
-        views = [memoryview(np.ascontiguousarray(r).tobytes()) for r in rows]
-        widths = [int(r.shape[1]) for r in rows]
-        pairs = list(zip(connections, views, widths))
-        write = self._writer.write
-        for i, timestamp in enumerate(timestamps.tolist()):
-            for connection, view, width in pairs:
-                write(connection, timestamp, view[i * width:(i + 1) * width])
+        self._file.write_batch(connections, rows, timestamps)
 
     def close(self) -> None:
         if self._open:
             self._open = False
-            self._writer.close()
+            self._file.close()
 
     def abort(self) -> None:
         if self._open:
             self._open = False
-            self._writer.abort()
+            self._file.abort()
 
 
 class OutputBagWriter:
