@@ -218,10 +218,11 @@ def yaml_value(head: str, value: Any, indent: int) -> list[str]:
     """Return ``head`` and the scalar (or empty collection) ``value``, on one line or two."""
     text = yaml_scalar(value)
     column = len(head) + 1
-    if column + len(text) <= YAML_WIDTH:
+    if column + len(text) <= YAML_WIDTH or column <= indent:  # a sequence item stays on its line
         return [f'{head} {text}']
     if ' ' in text or text.startswith(("'", '"')):
-        raise BagError(f'metadata value {text[:40]}...: too long for the rosbag2 metadata')
+        raise BagError(f'{text[:40]}...: a value with spaces this long would be folded in the '
+                       'rosbag2 metadata, which this writer does not do')
     return [f'{head} ', ' ' * indent + text]  # the emitter's space, then the word's own line
 
 
@@ -279,12 +280,20 @@ class McapWriter:
         self._start = NO_START
         self._end = 0
         self._chunk_indexes: list[bytes] = []
-        self._new_chunk()
+        self._chunk = bytearray()
+        self._chunk_start = NO_START
+        self._chunk_end = 0
+        #: per channel, in the order of its first message in the chunk: (time, offset) entries
+        self._chunk_entries: dict[int, list[bytes]] = {}
 
     # --- life cycle ------------------------------------------------------------------------------
 
     def open(self) -> None:  # noqa: A003 - as rosbags' Writer names it
         """Create the bag directory and its MCAP file (neither may exist), write the header."""
+        try:
+            dump_yaml(self.metadata())  # the bag's name must fit the metadata before any work
+        except BagError as error:
+            raise BagError(f'cannot create bag {str(self.path)!r}: {error}') from None
         if self.path.exists():
             raise BagError(f'cannot create bag {str(self.path)!r}: it exists already, not '
                            'overwriting')
@@ -334,8 +343,9 @@ class McapWriter:
         for opcode, start, end in groups:
             if start != end:
                 self._emit(record(SUMMARY_OFFSET, struct.pack('<BQQ', opcode, start, end - start)))
+        metadata_index_length = statistics_start - metadata_index_start
         self._emit(record(SUMMARY_OFFSET, struct.pack(
-            '<BQQ', METADATA_INDEX, metadata_index_start, statistics_start - metadata_index_start)))
+            '<BQQ', METADATA_INDEX, metadata_index_start, metadata_index_length)))
         self._emit(record(SUMMARY_OFFSET, struct.pack(
             '<BQQ', STATISTICS, statistics_start, summary_offset_start - statistics_start)))
         self._emit(record(FOOTER, struct.pack('<QQI', schema_start, summary_offset_start,
@@ -517,8 +527,7 @@ class McapWriter:
         self._chunk = bytearray()
         self._chunk_start = NO_START
         self._chunk_end = 0
-        #: per channel, in the order of its first message in the chunk: (time, offset) entries
-        self._chunk_entries: dict[int, list[bytes]] = {}
+        self._chunk_entries = {}
 
     def _count(self, channel_id: int, count: int, first: int, last: int) -> None:
         self._counts[channel_id] += count
