@@ -1,21 +1,24 @@
 """
-Throughput of process_bag in samples per CPU-second, against the tree before, interleaved.
+Throughput of process_bag in samples per CPU-second, against a baseline, interleaved.
 
 The recording of issue 24: ur5e, 1 kHz, positions, velocities and efforts in every message (as
 joint_state_broadcaster sends them), so the external wrench estimate is on. Every run is a
 fresh ``python -m manip_kinematics.tools.process_bag`` process, timed by its CPU time (user +
 system, from ``os.wait4``; interpreter start and imports included, as a user pays them); the
 runs are interleaved round by round and the median of the rounds is printed, with the ratio to
-the baseline tree's run of the same kind in the same rounds.
+the baseline's run of the same kind in the same rounds.
 
-    python bench/bench_process_bag.py [--samples 200000] [--rounds 3] [--baseline /work/before]
+    python bench/bench_process_bag.py [--samples 200000] [--rounds 3] [--baseline [DIR]]
                                       [--stages]
 
-``--baseline DIR``: a checkout with its own ``.venv`` (the tree before this change), run on
-the same bag with its defaults (output bag + CSV + plots) and with ``--no-csv``. ``--stages``:
-one in-process run of ``--format parquet`` and one of ``--format both`` with a CPU timer around
-each stage's per-chunk calls (a profiler's per-call cost would distort the per-message stages),
-as a table of the stages' shares.
+``--baseline``: this tree with the output bag written as before the MCAP writer of
+``tools/bag/mcap.py``, one rosbags ``Writer.write`` per message (:class:`RosbagsRawBagWriter`,
+the old ``RawBagWriter``, swapped in for the run), on ``--format both``. ``--baseline DIR``: a
+checkout with its own ``.venv`` (the tree before a change), run on the same bag with its defaults
+(output bag + CSV + plots) and with ``--no-csv``. ``--stages``: one in-process run of
+``--format parquet`` and one of ``--format both`` (and, with ``--baseline``, one of ``--format
+both`` with the rosbags writer) with a CPU timer around each stage's per-chunk calls (a
+profiler's per-call cost would distort the per-message stages), as a table of the stages' shares.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ import time
 from typing import Any
 
 from manip_kinematics.model.description import load_description
+from manip_kinematics.tools.bag.common import BAG_VERSION, BagError, first_line, typestore
 import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
@@ -40,6 +44,84 @@ NS = 1_000_000_000
 REPO = Path(__file__).resolve().parent.parent
 #: 100 arms recording 8 h a day at 1 kHz.
 FLEET_SAMPLES_PER_DAY = 100 * 8 * 3600 * 1000
+#: ``--baseline`` without a directory: this tree with the rosbags per-message bag writer.
+ROSBAGS_WRITER = Path('rosbags-writer')
+ROSBAGS_LABEL = 'baseline: --format both, bag by rosbags Writer.write per message'
+
+
+class RosbagsRawBagWriter:
+    """
+    The ``RawBagWriter`` before ``tools/bag/mcap.py``: rosbags' ``Writer.write`` per message.
+
+    The baseline of the bag writer, same interface (``store``, ``add_topic``, ``write``,
+    ``write_batch``, ``close``, ``abort``, a context manager).
+    """
+
+    def __init__(self, path: Path | str) -> None:
+        self.path = Path(path)
+        self.store = typestore()
+        self.writer = Writer(self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        self.connections: dict[str, Any] = {}
+        self.opened = False
+
+    def __enter__(self) -> RosbagsRawBagWriter:
+        self.open()
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+    def open(self) -> None:  # noqa: A003 - as rosbags' Writer names it
+        try:
+            self.writer.open()
+        except Exception as error:
+            raise BagError(f'cannot create bag {str(self.path)!r}: {first_line(error)}') from None
+        self.opened = True
+
+    def add_topic(self, name: str, msgtype: str, qos: Any = ()) -> Any:
+        if name not in self.connections:
+            self.connections[name] = self.writer.add_connection(
+                name, msgtype, typestore=self.store, offered_qos_profiles=list(qos))
+        return self.connections[name]
+
+    def write(self, connection: Any, timestamp_ns: int, data: bytes | memoryview) -> None:
+        self.writer.write(connection, int(timestamp_ns), data)
+
+    def write_batch(self, connections: Any, rows: Any, timestamps: Any) -> None:
+        views = [memoryview(np.ascontiguousarray(r).tobytes()) for r in rows]
+        widths = [int(r.shape[1]) for r in rows]
+        pairs = list(zip(connections, views, widths))
+        write = self.writer.write
+        for i, timestamp in enumerate(timestamps.tolist()):
+            for connection, view, width in pairs:
+                write(connection, timestamp, view[i * width:(i + 1) * width])
+
+    def close(self) -> None:
+        if self.opened:
+            self.opened = False
+            self.writer.close()
+
+    def abort(self) -> None:
+        if self.opened:
+            self.opened = False
+            self.writer.abort()
+
+
+def use_rosbags_writer() -> None:
+    """Make the output bag's writer :class:`RosbagsRawBagWriter` (OutputBagWriter looks it up)."""
+    from manip_kinematics.tools.bag import writer
+    writer.RawBagWriter = RosbagsRawBagWriter  # type: ignore[misc, assignment]
+
+
+def run_with_rosbags_writer(arguments: list[str]) -> None:
+    """Run process_bag's ``main`` with ``arguments``, the bag written by rosbags per message."""
+    use_rosbags_writer()
+    from manip_kinematics.tools import process_bag
+    sys.argv = ['process_bag', *arguments]
+    process_bag.main()
 
 
 def make_bag(path: Path, samples: int, description: str = 'ur5e') -> None:
@@ -105,8 +187,12 @@ def _timed(table: dict[str, float], stage: str, function: Any) -> Any:
     return plain
 
 
-def stage_table(bag: Path, work: Path, output_format: str) -> None:
-    """Print the CPU time of each stage of one in-process run (per-chunk timers, no profiler)."""
+def stage_table(bag: Path, work: Path, output_format: str, rosbags_writer: bool = False) -> None:
+    """
+    Print the CPU time of each stage of one in-process run (per-chunk timers, no profiler).
+
+    ``rosbags_writer``: the bag written by :class:`RosbagsRawBagWriter` (the baseline).
+    """
     from manip_kinematics.compiled import kernel
     from manip_kinematics.tools import external_io, parquet_output, process_bag as tool
     from manip_kinematics.tools.bag import reader, writer
@@ -126,19 +212,25 @@ def stage_table(bag: Path, work: Path, output_format: str) -> None:
         (tool, 'load_series', 'report, peaks, duty'),
         (tool, 'write_plots', 'plots'),
     ]
+    if rosbags_writer:
+        patches.append((writer, 'RawBagWriter', ''))
     saved = [(owner, name, getattr(owner, name)) for owner, name, _ in patches]
+    if rosbags_writer:
+        patches.pop()
+        use_rosbags_writer()
     for owner, name, stage in patches:
         setattr(owner, name, _timed(table, stage, getattr(owner, name)))
     try:
         begin = time.process_time()
-        tool.process_bag(bag, work / f'stages-{output_format}', description='ur5e',
-                         progress=False, output_format=output_format)
+        tool.process_bag(bag, work / f'stages-{output_format}-{rosbags_writer}',
+                         description='ur5e', progress=False, output_format=output_format)
         total = time.process_time() - begin
     finally:
         for owner, name, original in saved:
             setattr(owner, name, original)
-    print(f'\nstages of --format {output_format} (in-process CPU time {total:.2f} s, '
-          f'imports excluded):')
+    writer_name = 'rosbags Writer.write per message' if rosbags_writer else 'tools/bag/mcap.py'
+    print(f'\nstages of --format {output_format}, bag by {writer_name} (in-process CPU time '
+          f'{total:.2f} s, imports excluded):')
     print('| stage | CPU s | share |\n|---|---|---|')
     for stage, seconds in sorted(table.items(), key=lambda item: -item[1]):
         print(f'| {stage} | {seconds:.2f} | {100 * seconds / total:.1f} % |')
@@ -146,48 +238,73 @@ def stage_table(bag: Path, work: Path, output_format: str) -> None:
     print(f'| rest (set-up, summary, staging) | {rest:.2f} | {100 * rest / total:.1f} % |')
 
 
+def same_bags(one: Path, other: Path) -> bool:
+    """Return whether the output directories ``one`` and ``other`` hold the same bag files."""
+    files = sorted(p.relative_to(one) for p in one.rglob('*') if p.suffix in ('.mcap', '.yaml'))
+    others = sorted(p.relative_to(other) for p in other.rglob('*')
+                    if p.suffix in ('.mcap', '.yaml'))
+    return bool(files) and files == others and all(
+        (one / f).read_bytes() == (other / f).read_bytes() for f in files)
+
+
 def main() -> None:
+    if sys.argv[1:2] == ['--run-with-rosbags-writer']:  # one baseline process (see runs below)
+        run_with_rosbags_writer(sys.argv[2:])
+        return
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--samples', type=int, default=200_000)
     parser.add_argument('--rounds', type=int, default=3)
-    parser.add_argument('--baseline', type=Path, help='the tree before, with its .venv')
+    parser.add_argument('--baseline', type=Path, nargs='?', const=ROSBAGS_WRITER,
+                        help='alone: the rosbags per-message bag writer in this tree; DIR: the '
+                        'tree before, with its .venv')
     parser.add_argument('--stages', action='store_true')
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         bag = work / 'bag'
         make_bag(bag, args.samples)
-        tool = ['-m', 'manip_kinematics.tools.process_bag', str(bag), '--description', 'ur5e',
-                '--quiet']
-        runs: list[tuple[str, Path, list[str]]] = [
-            ('--format parquet', REPO, [sys.executable, *tool, '--format', 'parquet']),
+        arguments = [str(bag), '--description', 'ur5e', '--quiet']
+        tool = ['-m', 'manip_kinematics.tools.process_bag', *arguments]
+        before = 'before: bag + CSV + plots (its default)'
+        # (label, working directory, command, the label of its baseline)
+        runs: list[tuple[str, Path, list[str], str]] = [
+            ('--format parquet', REPO, [sys.executable, *tool, '--format', 'parquet'], before),
             ('--format parquet --no-plots', REPO,
-             [sys.executable, *tool, '--format', 'parquet', '--no-plots']),
-            ('--format both', REPO, [sys.executable, *tool, '--format', 'both']),
+             [sys.executable, *tool, '--format', 'parquet', '--no-plots'], before),
+            ('--format both', REPO, [sys.executable, *tool, '--format', 'both'],
+             ROSBAGS_LABEL if args.baseline == ROSBAGS_WRITER else before),
         ]
-        if args.baseline is not None:
+        if args.baseline == ROSBAGS_WRITER:
+            runs.append((ROSBAGS_LABEL, REPO, [sys.executable, str(Path(__file__).resolve()),
+                                               '--run-with-rosbags-writer', *arguments,
+                                               '--format', 'both'], ROSBAGS_LABEL))
+        elif args.baseline is not None:
             python = str(args.baseline / '.venv' / 'bin' / 'python')
-            runs += [('before: bag + CSV + plots (its default)', args.baseline, [python, *tool]),
+            runs += [(before, args.baseline, [python, *tool], before),
                      ('before: bag + plots (--no-csv)', args.baseline,
-                      [python, *tool, '--no-csv'])]
-        times: dict[str, list[float]] = {label: [] for label, _, _ in runs}
+                      [python, *tool, '--no-csv'], before)]
+        times: dict[str, list[float]] = {label: [] for label, _, _, _ in runs}
         for round_ in range(args.rounds):
-            for k, (label, cwd, command) in enumerate(runs):
+            for k, (label, cwd, command, _) in enumerate(runs):
                 out = work / f'out-{round_}-{k}'
                 times[label].append(cpu_seconds(command + ['-o', str(out)], cwd))
         rates = {label: args.samples / statistics.median(t) for label, t in times.items()}
-        base = rates.get('before: bag + CSV + plots (its default)')
         print(f'{args.samples} samples (ur5e, 1 kHz, positions + velocities + efforts), '
               f'median of {args.rounds} interleaved rounds, CPU time per process:')
-        print('| run | samples / CPU-s | vs. before (its default) | core-h / day, 100 arms x '
-              '8 h x 1 kHz |\n|---|---|---|---|')
-        for label, rate in rates.items():
-            ratio = f'{rate / base:.2f} x' if base else '-'
+        print('| run | samples / CPU-s | vs. its baseline | core-h / day, 100 arms x 8 h x 1 kHz '
+              '|\n|---|---|---|---|')
+        for label, _, _, baseline in runs:
+            rate = rates[label]
+            ratio = f'{rate / rates[baseline]:.2f} x' if baseline in rates else '-'
             print(f'| {label} | {rate:,.0f} | {ratio} | {FLEET_SAMPLES_PER_DAY / rate / 3600:.0f}'
                   ' |')
         if args.stages:
             stage_table(bag, work, 'parquet')
             stage_table(bag, work, 'both')
+            if args.baseline == ROSBAGS_WRITER:
+                stage_table(bag, work, 'both', rosbags_writer=True)
+                print('\nthe two --format both runs wrote the same bag (mcap and metadata.yaml): '
+                      f'{same_bags(work / "stages-both-False", work / "stages-both-True")}')
 
 
 if __name__ == '__main__':
