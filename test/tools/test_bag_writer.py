@@ -15,11 +15,12 @@ import struct
 
 import numpy as np
 import pytest
+import yaml
 
 pytest.importorskip('rosbags', reason='the offline extra (rosbags) is not installed')
 
 from manip_kinematics.tools.bag.common import BagError  # noqa: E402, I100 - after the skip
-from manip_kinematics.tools.bag.mcap import CHUNK_THRESHOLD, dump_yaml  # noqa: E402
+from manip_kinematics.tools.bag.mcap import CHUNK_THRESHOLD, dump_yaml, yaml_scalar  # noqa: E402
 from manip_kinematics.tools.bag.writer import qos_profile, RawBagWriter  # noqa: E402
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer  # noqa: E402
 from rosbags.typesys import get_typestore, Stores  # noqa: E402
@@ -222,6 +223,14 @@ def test_output_bag_messages_read_back_through_rosbags_reader(tmp_path):
 def test_dump_yaml_writes_a_long_word_on_its_own_line_under_a_deep_key():
     text = dump_yaml({'a': {'b': [{'type_description_hash': 'RIHS01_' + '0' * 64}]}})
     assert text == 'a:\n  b:\n  - type_description_hash: \n      RIHS01_' + '0' * 64 + '\n'
+
+
+@pytest.mark.parametrize('word', [
+    '/arm/joint_states', 'sensor_msgs/msg/JointState', 'RIHS01_0a1b', 'keep_last', 'reliable',
+    'bag.mcap', 'a-b', 'inf', 'nan', 'e5', 'x1_000', 'Yes', 'NO', 'on', 'Off', 'null', 'y'])
+def test_yaml_scalar_writes_a_word_as_pyyaml_safe_dump_does(word):
+    """The words yaml_scalar writes plain without the dumper, and YAML's bool and null words."""
+    assert yaml_scalar(word) == yaml.safe_dump({'k': word})[len('k: '):-1]
 
 
 # --- refused input ---------------------------------------------------------------------------

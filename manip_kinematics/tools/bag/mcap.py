@@ -47,6 +47,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from importlib.metadata import version
 from pathlib import Path
+import re
 import struct
 from typing import Any, BinaryIO
 
@@ -78,6 +79,12 @@ YAML_WIDTH = 80
 YAML_INDENT = 2
 #: A width no scalar reaches: PyYAML then writes every scalar on one line.
 YAML_UNLIMITED = 2**30
+#: Words PyYAML's safe dumper writes plain without a look (no indicator first, no space, not
+#: a number, date or bool, see :data:`YAML_WORDS`): topic and type names, hashes, QoS values.
+#: Other strings go through the dumper, which costs about a millisecond each.
+PLAIN_WORD = re.compile(r'[A-Za-z/][A-Za-z0-9_./-]*')
+#: YAML 1.1 booleans and null among those words (any case): quoted by the dumper.
+YAML_WORDS = frozenset({'yes', 'no', 'y', 'n', 'true', 'false', 'on', 'off', 'null'})
 #: Line breaks YAML knows; the metadata's strings have none.
 YAML_BREAKS = '\n\r\x85\u2028\u2029'
 
@@ -236,6 +243,8 @@ def yaml_scalar(value: Any) -> str:
         return str(value)
     if isinstance(value, (list, Mapping)) and not value:
         return '[]' if isinstance(value, list) else '{}'
+    if isinstance(value, str) and PLAIN_WORD.fullmatch(value) and value.lower() not in YAML_WORDS:
+        return value
     if isinstance(value, str) and not any(c in value for c in YAML_BREAKS):
         dumped: str = yaml.safe_dump({'k': value}, width=YAML_UNLIMITED, allow_unicode=True)
         return dumped[len('k: '):-1]
@@ -573,20 +582,26 @@ class McapWriter:
                 entries[:, 1] = (np.arange(lo, hi + 1, dtype=np.int64) * sample_size
                                  + (int(starts[c]) + offset))
                 self._index(channels[c].id, entries.tobytes())
-            self._chunk += flat[base:end].data
-            if full:
-                self._close_chunk()
+            if full:  # the segment's records go to the file from flat, not through the chunk
+                self._close_chunk(flat[base:end].data)
+            else:
+                self._chunk += flat[base:end].data
             first, base = last + 1, end
 
-    def _close_chunk(self) -> None:
-        """Write the open chunk, its message indices; keep its chunk index for the summary."""
-        records = self._chunk
-        size = len(records)
+    def _close_chunk(self, tail: memoryview | None = None) -> None:
+        """
+        Write the open chunk, its message indices; keep its chunk index for the summary.
+
+        ``tail``: the chunk's last records, not yet in it.
+        """
+        size = len(self._chunk) + (len(tail) if tail is not None else 0)
         head = struct.pack('<QQQI', self._chunk_start, self._chunk_end, size, NO_CRC)
         head += string(COMPRESSION) + struct.pack('<Q', size)
         chunk_start = self._position
         self._emit(RECORD_PREFIX.pack(CHUNK, len(head) + size) + head)
-        self._emit(records)
+        self._emit(self._chunk)
+        if tail is not None:
+            self._emit(tail)
         chunk_end = self._position
         offsets = []
         for channel_id, pieces in self._chunk_entries.items():
