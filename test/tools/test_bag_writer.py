@@ -20,7 +20,12 @@ import yaml
 pytest.importorskip('rosbags', reason='the offline extra (rosbags) is not installed')
 
 from manip_kinematics.tools.bag.common import BagError  # noqa: E402, I100 - after the skip
-from manip_kinematics.tools.bag.mcap import CHUNK_THRESHOLD, dump_yaml, yaml_scalar  # noqa: E402
+from manip_kinematics.tools.bag.mcap import (  # noqa: E402
+    BATCH_BYTES,
+    CHUNK_THRESHOLD,
+    dump_yaml,
+    yaml_scalar,
+)
 from manip_kinematics.tools.bag.writer import qos_profile, RawBagWriter  # noqa: E402
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer  # noqa: E402
 from rosbags.typesys import get_typestore, Stores  # noqa: E402
@@ -146,6 +151,13 @@ def test_batches_across_several_chunks_with_several_widths_are_rosbags_bytes(tmp
         scenario.batch([0, 1, 2, 3], widths, count, first, seed=first)
     mcap = assert_same_as_rosbags(tmp_path, scenario)
     assert chunk_count(mcap) == 6
+
+
+def test_a_batch_larger_than_the_records_built_at_a_time_is_rosbags_bytes(tmp_path):
+    widths = [52, 180, 1000, 7]
+    samples = 3 * BATCH_BYTES // sum(31 + w for w in widths) + 5  # four slices, the last short
+    mcap = assert_same_as_rosbags(tmp_path, topics(4).batch([0, 1, 2, 3], widths, samples))
+    assert chunk_count(mcap) >= 3 * BATCH_BYTES // CHUNK_THRESHOLD  # a chunk per MiB, or more
 
 
 def test_a_single_message_is_rosbags_bytes(tmp_path):

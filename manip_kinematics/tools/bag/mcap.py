@@ -11,9 +11,10 @@ metadata, statistics, and summary offsets. ``metadata.yaml`` is the rosbag2 vers
 information, as rosbags writes it (keys sorted).
 
 What makes it fast is :meth:`McapWriter.write_batch`: ``k`` samples of fixed-width messages on
-``C`` channels become one numpy structured array of ``k`` rows, each row the ``C`` message
-records of one sample; the chunk boundaries are found by one ``searchsorted`` per chunk over the
-messages' end offsets, and each chunk's message indices are filled by numpy per channel.
+``C`` channels become numpy structured arrays of rows (8 MiB of records at a time), each row the
+``C`` message records of one sample; the chunk boundaries are found by one ``searchsorted`` per
+chunk over the messages' end offsets, and each chunk's message indices are filled by numpy per
+channel.
 
 MCAP record layout (all integers little endian; ``string`` = uint32 length + UTF-8):
 
@@ -64,6 +65,8 @@ PROFILE = 'ros2'
 LIBRARY = f'rosbags-{version("rosbags")}'
 #: A chunk is closed after the message that takes its records past this many bytes (rosbags).
 CHUNK_THRESHOLD = 2**20
+#: Records built at a time by :meth:`McapWriter.write_batch` (bounds its memory, not its bytes).
+BATCH_BYTES = 8 * CHUNK_THRESHOLD
 #: rosbags writes no compression and leaves every CRC 0 ("not computed" in the specification).
 COMPRESSION = ''
 NO_CRC = 0
@@ -456,20 +459,13 @@ class McapWriter:
             raise BagError(f'timestamps: {int(stamps.min())} ns is negative')
         stamps = stamps.astype(np.uint64)
         widths = [int(block.shape[1]) for block in data]
-        sample = np.dtype([(f'm{c}', message_dtype(w)) for c, w in enumerate(widths)])
-        records = np.empty(k, sample)
-        for c, (channel, width, block) in enumerate(zip(channels, widths, data)):
-            message = records[f'm{c}']
-            message['opcode'] = MESSAGE
-            message['length'] = MESSAGE_FIELDS + width
-            message['channel_id'] = channel.id
-            message['sequence'] = 0
-            message['log_time'] = stamps
-            message['publish_time'] = stamps
-            message['data'] = block
         for channel in channels:
             self._count(channel.id, k, int(stamps.min()), int(stamps.max()))
-        self._place(channels, records.view(np.uint8), widths, stamps)
+        sample_size = sum(MESSAGE_PREFIX.size + w for w in widths)
+        step = max(1, BATCH_BYTES // sample_size)  # samples whose records are built at a time
+        for a in range(0, k, step):
+            self._place(channels, self._records([b[a:a + step] for b in data], channels,
+                                                stamps[a:a + step]), widths, stamps[a:a + step])
 
     # --- metadata --------------------------------------------------------------------------------
 
@@ -545,6 +541,24 @@ class McapWriter:
 
     def _index(self, channel_id: int, entries: bytes) -> None:
         self._chunk_entries.setdefault(channel_id, []).append(entries)
+
+    @staticmethod
+    def _records(data: Sequence[npt.NDArray[np.uint8]], channels: Sequence[Channel],
+                 stamps: npt.NDArray[np.uint64]) -> npt.NDArray[np.uint8]:
+        """Return the message records of samples ``stamps`` as bytes, sample by sample."""
+        sample = np.dtype([(f'm{c}', message_dtype(int(block.shape[1])))
+                           for c, block in enumerate(data)])
+        records = np.empty(stamps.shape[0], sample)
+        for c, (channel, block) in enumerate(zip(channels, data)):
+            message = records[f'm{c}']
+            message['opcode'] = MESSAGE
+            message['length'] = MESSAGE_FIELDS + block.shape[1]
+            message['channel_id'] = channel.id
+            message['sequence'] = 0
+            message['log_time'] = stamps
+            message['publish_time'] = stamps
+            message['data'] = block
+        return records.view(np.uint8)
 
     def _place(self, channels: Sequence[Channel], flat: npt.NDArray[np.uint8],
                widths: Sequence[int], stamps: npt.NDArray[np.uint64]) -> None:
