@@ -1,7 +1,7 @@
 """
 ``identify_dynamics``: each joint's drive (friction, offset, armature, torque constant) from a bag.
 
-    identify_dynamics BAG -o OUT.yaml --description D [--links] [--topic T]
+    identify_dynamics BAG -o OUT.yaml --description D [--links | --payload] [--topic T]
                       [--effort-meaning M] [--held-out F] [--differentiator savgol|central]
                       [--window N] [--order P] [--max-samples N] [--quiet] [--force]
 
@@ -46,6 +46,22 @@ bodies nearest that fit (a constrained least squares in log-Cholesky parameters:
 first joint's armature is never separable from the links' inertia about its axis: it is held at
 the description's and the links take it.
 
+With ``--payload`` the payload's 10 inertial parameters ``pi`` (about M, gripper axes:
+:mod:`manip_kinematics.method.payload_regressor`) are identified with the drives, in one
+weighted fit over every joint (:class:`_PayloadSystem`): the measured effort is ``e_j = b_j
+(tau_0,j + A_j pi + Y_d,j d_j)``, ``tau_0`` the rigid-body effort without a payload, ``A = J^T
+Y`` the payload's effort rows, ``b_j = 1`` for torques and ``1 / c_j`` for currents (the error
+in the measured current). For torques that is linear; for currents bilinear in ``b_j`` and
+``pi``, fitted by Gauss-Newton on the summed normal equations of ``[tau_0, A, Y_d]``, started
+from the payload fitted on the joints whose own fit found their constant. The payload loads the
+last wrist, so its constant is determined too when the payload's COM is off that axis. Each
+joint is weighed by ``1 / sigma_j^2`` from a first equal-weight fit. A parameter of an
+undetermined direction or with a standard error above :data:`MAX_PAYLOAD_ERROR` is held at the
+description's (an inertia term holds all six: the description's inertia about the COM, with the
+fitted mass and COM), and the report says so; a fitted inertia that is no body is not written
+either. ``--payload`` with ``--links`` is refused: the payload is fixed to the last link, and
+to the efforts the two are one rigid body. OUT's ``payload:`` block is the payload identified.
+
 OUT is D with each joint's ``drive:`` block (and with ``--links`` each ``link:``) replaced by
 what was identified, and the report as comments: a description the node (``description:=OUT``)
 and every tool (``--description OUT``) accept.
@@ -56,7 +72,7 @@ from __future__ import annotations
 import argparse
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 import sys
 from typing import Any
@@ -73,11 +89,23 @@ from manip_kinematics.method.drive import DRIVE_PARAMETERS, DriveModel
 from manip_kinematics.method.link_identification import LinkEquations, solve_links
 from manip_kinematics.method.link_regressor import link_body, link_parameters, link_regressor
 from manip_kinematics.method.outputs import compute_outputs
+from manip_kinematics.method.payload_regressor import (
+    body_jacobian,
+    effort_rows,
+    INERTIA,
+    inertia_terms,
+    parallel_axis_terms,
+    PARAMETER_NAMES,
+    PARAMETERS as PAYLOAD_PARAMETERS,
+    payload_body,
+    payload_parameters,
+)
 from manip_kinematics.model.bounded_input import DESCRIPTION_BYTES, load_yaml, read_bounded
 from manip_kinematics.model.description import (
     bundled_descriptions,
     DRIVE_KEYS,
     EffortMeaning,
+    inertia_problem,
     JointDrive,
     load_description,
     load_description_text,
@@ -123,6 +151,7 @@ SCALE_RELATIVE_ERROR = 0.05
 """A torque constant with a larger relative standard error is not determined."""
 PARTICIPATION = 0.3
 """A parameter takes part in an undetermined direction when its share of it is above this."""
+INERTIA_KEYS = ('ixx', 'iyy', 'izz', 'ixy', 'ixz', 'iyz')
 TORQUE_PARAMETERS = ('coulomb', 'viscous', 'offset', 'armature')
 CURRENT_PARAMETERS = ('scale', 'coulomb', 'viscous', 'offset', 'armature')
 
@@ -206,6 +235,7 @@ class DynamicsIdentification:
     stats: ReadStats
     settings: dict[str, Any]
     links: LinksFit | None = None
+    payload: PayloadIdentification | None = None
 
 
 def _columns(drives: DriveModel, j: int, effort: FloatArray, qd: FloatArray,
@@ -344,6 +374,381 @@ class _LinkSystem:
                         solution.iterations), joints
 
 
+# --- the payload in the joint system (--payload) ------------------------------------------------
+
+MAX_PAYLOAD_ERROR = (0.02, 0.002, 0.002, 0.002) + (1e-3,) * 6
+"""Largest standard error of a determined payload parameter: mass (kg), ``m c`` (kg m), inertia
+about M (kg m^2, as ``identify_payload --fit auto`` keeps an inertia)."""
+MAX_ROUNDS = 10
+"""Most rounds of holding undetermined parameters and fitting the rest again."""
+GAUSS_NEWTON_ITERATIONS = 50
+"""Most Gauss-Newton steps of the payload fit (a torque fit takes one, a current fit a few)."""
+LINE_SEARCH_HALVINGS = 30
+"""Most halvings of a Gauss-Newton step that does not lower the weighted residual."""
+GAUSS_NEWTON_TOLERANCE = 1e-10
+"""A step below this (relative) ends the Gauss-Newton iterations."""
+
+
+@dataclass(frozen=True)
+class PayloadIdentification:
+    """
+    The payload identified with the drives (``--payload``).
+
+    ``parameters`` ``pi`` (about M, gripper axes: :mod:`~manip_kinematics.method.
+    payload_regressor`) with ``errors`` (standard errors, ``inf`` where held); ``body`` the
+    payload written (None: the fitted mass is not positive, the description's kept) with
+    ``mass_se`` (kg), ``com_se`` (m) and ``inertia_se`` (about the COM) by the delta method;
+    ``undetermined``: the names of ``pi`` the recording does not determine (held at the
+    description's); ``inertia_kept``: the inertia about the COM is the description's (the
+    recording cannot see it, or its fit is no physical body: ``problem``).
+    """
+
+    parameters: FloatArray
+    errors: FloatArray
+    body: RigidBody | None
+    mass_se: float
+    com_se: FloatArray
+    inertia_se: FloatArray
+    undetermined: tuple[str, ...]
+    inertia_kept: bool
+    condition: float
+    problem: str | None = None
+
+
+@dataclass(frozen=True)
+class _Step:
+    """
+    A least-squares step over the free parameters (:func:`_equilibrated_solve`).
+
+    ``inverse`` of the normal matrix on the determined directions; ``singular`` (descending),
+    ``kept`` and ``vectors`` of the equilibrated matrix; ``unusable``: zero columns.
+    """
+
+    delta: FloatArray
+    inverse: FloatArray
+    singular: FloatArray
+    kept: npt.NDArray[np.bool_]
+    vectors: FloatArray
+    unusable: npt.NDArray[np.bool_]
+
+
+def _equilibrated_solve(hessian: FloatArray, rhs: FloatArray,
+                        free: npt.NDArray[np.bool_]) -> _Step:
+    """
+    Solve ``H delta = g`` over the ``free`` parameters.
+
+    Columns equilibrated (``D = diag(H)^-1/2``), ``D H D = V L V^T``, directions with a scaled
+    singular value below :data:`UNDETERMINED` of the largest left out (minimum norm).
+    """
+    h = hessian[np.ix_(free, free)]
+    diagonal = np.diag(h).copy()
+    usable = diagonal > 0.0
+    scale = np.where(usable, 1.0 / np.sqrt(np.where(usable, diagonal, 1.0)), 0.0)
+    values, vectors = np.linalg.eigh(scale[:, None] * h * scale[None, :])
+    order = np.argsort(values)[::-1]
+    values, vectors = np.maximum(values[order], 0.0), vectors[:, order]
+    singular = np.sqrt(values)
+    kept = np.asarray(
+        singular > UNDETERMINED * max(float(singular[0]), float(np.finfo(float).tiny)),
+        dtype=bool)
+    kept_vectors = vectors[:, kept] * scale[:, None]
+    inverse = (kept_vectors / values[kept]) @ kept_vectors.T
+    return _Step(inverse @ rhs[free], inverse, singular, kept, vectors, ~usable)
+
+
+@dataclass
+class _PayloadSystem:
+    """
+    The payload's 10 parameters beside every joint's drive parameters: one weighted fit.
+
+    Per joint ``j``, with ``tau_0`` the rigid-body effort without a payload, ``A = J_local^T Y``
+    the payload's effort rows (:func:`~manip_kinematics.method.payload_regressor.effort_rows`)
+    and ``Y_d`` the drive columns, the measured effort is
+
+        e_j = b_j (tau_0,j + A_j pi + Y_d,j d_j) = X_j z_j,   X_j = [tau_0,j, A_j, Y_d,j],
+        z_j = (b_j, b_j pi, b_j d_j)
+
+    with ``b_j = 1`` for torques (linear) and ``b_j = 1 / c_j`` for currents (the error in the
+    measured current; bilinear in ``b_j`` and ``pi``). The normal equations of ``X_j`` are
+    summed per joint, and ``theta = (pi, (b_j, b_j d_j) per joint)`` fitted on them by
+    Gauss-Newton (:meth:`solve`).
+    """
+
+    dof: int
+    current: bool
+    prior: FloatArray
+    gram: FloatArray
+    moment: FloatArray
+    square: FloatArray
+    samples: int = 0
+    held_x: list[FloatArray] = field(default_factory=list)
+    held_y: list[FloatArray] = field(default_factory=list)
+
+    @staticmethod
+    def of(robot: Robot, current: bool) -> _PayloadSystem:
+        size = 1 + PAYLOAD_PARAMETERS + len(TORQUE_PARAMETERS)
+        return _PayloadSystem(robot.dof, current, payload_parameters(robot.payload),
+                              np.zeros((robot.dof, size, size)), np.zeros((robot.dof, size)),
+                              np.zeros(robot.dof))
+
+    def add(self, robot: Robot, drives: DriveModel, q: FloatArray, qd: FloatArray,
+            qdd: FloatArray, measured: FloatArray, fitted: npt.NDArray[np.bool_]) -> None:
+        """Add a chunk (class doc)."""
+        rows = effort_rows(robot, q, qd, qdd)
+        x = np.concatenate([rows.model_effort[..., None], rows.regressor,
+                            drives.regressor(qd, qdd)], axis=-1)
+        self.gram += np.einsum('snp,snq->npq', x[fitted], x[fitted])
+        self.moment += np.einsum('snp,sn->np', x[fitted], measured[fitted])
+        self.square += np.einsum('sn,sn->n', measured[fitted], measured[fitted])
+        self.samples += int(fitted.sum())
+        if (~fitted).any():
+            self.held_x.append(x[~fitted])
+            self.held_y.append(measured[~fitted])
+
+    def _z(self, theta: FloatArray) -> FloatArray:
+        """Return every joint's ``z_j = (b_j, b_j pi, b_j d_j)`` ``(n, 15)``."""
+        pi = theta[:PAYLOAD_PARAMETERS]
+        joints = theta[PAYLOAD_PARAMETERS:].reshape(self.dof, -1)
+        b = joints[:, 0]
+        z: FloatArray = np.concatenate([b[:, None], b[:, None] * pi[None, :], joints[:, 1:]],
+                                       axis=1)
+        return z
+
+    def _jacobian(self, theta: FloatArray) -> FloatArray:
+        """Return ``d z_j / d theta`` ``(n, 15, 10 + 5 n)``."""
+        pi = theta[:PAYLOAD_PARAMETERS]
+        b = theta[PAYLOAD_PARAMETERS:].reshape(self.dof, -1)[:, 0]
+        width = 1 + len(TORQUE_PARAMETERS)
+        out = np.zeros((self.dof, self.gram.shape[1], theta.size))
+        for j in range(self.dof):
+            column = PAYLOAD_PARAMETERS + width * j
+            out[j, 1:1 + PAYLOAD_PARAMETERS, :PAYLOAD_PARAMETERS] = b[j] * np.eye(
+                PAYLOAD_PARAMETERS)
+            out[j, 0, column] = 1.0
+            out[j, 1:1 + PAYLOAD_PARAMETERS, column] = pi
+            out[j, 1 + PAYLOAD_PARAMETERS:, column + 1:column + width] = np.eye(width - 1)
+        return out
+
+    def residual_squares(self, theta: FloatArray) -> FloatArray:
+        """Return ``sum_k (e_kj - X_kj z_j)^2`` per joint."""
+        z = self._z(theta)
+        value = (self.square - 2.0 * np.einsum('np,np->n', self.moment, z)
+                 + np.einsum('np,npq,nq->n', z, self.gram, z))
+        squares: FloatArray = np.maximum(value, 0.0)
+        return squares
+
+    def _held_inertia(self, theta: FloatArray) -> FloatArray:
+        """Return ``I_M`` of the prior's inertia about its COM with ``theta``'s ``m`` and ``h``."""
+        mass, h = float(theta[0]), theta[1:4]
+        if not mass > 0.0:
+            return self.prior[INERTIA]
+        prior_c = payload_body(self.prior).inertia if self.prior[0] > 0.0 else np.zeros((3, 3))
+        terms: FloatArray = inertia_terms(prior_c) + parallel_axis_terms(h, mass)
+        return terms
+
+    def _gauss_newton(self, theta: FloatArray, weights: FloatArray,
+                      free: npt.NDArray[np.bool_]) -> tuple[FloatArray, _Step]:
+        """Return ``theta`` after Gauss-Newton steps on the ``free`` parameters, the last step."""
+        theta = theta.copy()
+        step = None
+        for _ in range(GAUSS_NEWTON_ITERATIONS):
+            if not free[INERTIA].all():
+                theta[INERTIA] = self._held_inertia(theta)
+            jacobian = self._jacobian(theta)
+            z = self._z(theta)
+            gradient = self.moment - np.einsum('npq,nq->np', self.gram, z)
+            hessian = np.einsum('n,npa,npq,nqb->ab', weights, jacobian, self.gram, jacobian)
+            rhs = np.einsum('n,npa,np->a', weights, jacobian, gradient)
+            step = _equilibrated_solve(hessian, rhs, free)
+            cost = float(weights @ self.residual_squares(theta))
+            for _ in range(LINE_SEARCH_HALVINGS):  # a bilinear fit: halve a step that does worse
+                trial = theta.copy()
+                trial[free] += step.delta
+                if float(weights @ self.residual_squares(trial)) <= cost:
+                    break
+                step = replace(step, delta=step.delta / 2.0)
+            theta[free] += step.delta
+            if np.all(np.abs(step.delta) <= GAUSS_NEWTON_TOLERANCE * (1.0 + np.abs(theta[free]))):
+                break
+        assert step is not None
+        return theta, step
+
+    def _joints_given_payload(self, theta: FloatArray) -> FloatArray:
+        """
+        Return ``theta`` with every joint's ``u = (b, b d)`` fitted on its payload ``pi``.
+
+        ``z_j = M u``, ``M = [[1, 0], [pi, 0], [0, E]]``: ``u = (M^T G M)^-1 M^T m`` (linear).
+        """
+        theta = theta.copy()
+        width = 1 + len(TORQUE_PARAMETERS)
+        lift = np.zeros((self.gram.shape[1], width))
+        lift[0, 0] = 1.0
+        lift[1:1 + PAYLOAD_PARAMETERS, 0] = theta[:PAYLOAD_PARAMETERS]
+        lift[1 + PAYLOAD_PARAMETERS:, 1:] = np.eye(width - 1)
+        for j in range(self.dof):
+            k0 = PAYLOAD_PARAMETERS + width * j
+            normal = lift.T @ self.gram[j] @ lift
+            theta[k0:k0 + width] = np.linalg.lstsq(normal, lift.T @ self.moment[j],
+                                                   rcond=None)[0]
+        return theta
+
+    def solve(self, drives: DriveModel, names: Sequence[str],
+              fits: Sequence[JointFit]) -> tuple[PayloadIdentification, list[JointFit]]:
+        """
+        Fit ``theta`` by weighted least squares (class doc), the payload and every drive.
+
+        Each joint weighed by ``1 / sigma_j^2`` (``sigma_j`` its residual, in its measured unit)
+        from a first equal-weight fit; a parameter of an undetermined direction or with a
+        standard error above its bound is held (the payload's at the description's, an inertia
+        term holding all six at the description's inertia about the COM; a torque constant at
+        the description's, or none: that joint then carries no torque) and the rest fitted
+        again. Started from the description's payload and each joint's own drive fit ``fits``.
+        """
+        width = 1 + len(TORQUE_PARAMETERS)
+        start = np.zeros((self.dof, width))
+        prior_b = np.zeros(self.dof)
+        for j, fit in enumerate(fits):
+            c = fit.values.get('scale', 1.0)
+            prior_c = float(drives.scale[j]) if self.current else 1.0
+            prior_b[j] = 1.0 / prior_c if np.isfinite(prior_c) and prior_c != 0.0 else 0.0
+            b = 1.0 / c if np.isfinite(c) and c != 0.0 else (prior_b[j] or 1.0)
+            start[j, 0] = b
+            start[j, 1:] = b * np.array([fit.values[k] if np.isfinite(fit.values[k]) else 0.0
+                                         for k in TORQUE_PARAMETERS])
+        theta = np.concatenate([self.prior, start.reshape(-1)])
+        free = np.ones(theta.size, dtype=bool)
+        b_index = PAYLOAD_PARAMETERS + width * np.arange(self.dof)
+        if not self.current:
+            free[b_index] = False  # b_j = 1
+        held = theta.copy()
+        if self.current:
+            # the payload first from the joints whose own fit found their constant, then each
+            # joint's (b, b d) on it (linear), then all together
+            known = np.array(['scale' not in fit.undetermined for fit in fits])
+            if known.any() and not known.all():
+                theta, _ = self._gauss_newton(theta, known.astype(float), free)
+            theta = self._joints_given_payload(theta)
+        theta, _ = self._gauss_newton(theta, np.ones(self.dof), free)
+        noise = np.sqrt(self.residual_squares(theta) / max(self.samples, 1))
+        top = float(noise.max())
+        weights = 1.0 / np.maximum(noise, 1e-6 * top) ** 2 if top > 0.0 else np.ones(self.dof)
+        for _ in range(MAX_ROUNDS):
+            theta, step = self._gauss_newton(theta, weights, free)
+            index = np.flatnonzero(free)
+            out = set(index[step.unusable].tolist())
+            for k in np.flatnonzero(~step.kept):
+                out.update(index[step.vectors[:, k] ** 2 > PARTICIPATION].tolist())
+            dof_left = max(self.samples * self.dof - int(step.kept.sum()), 1)
+            sigma2 = float(weights @ self.residual_squares(theta)) / dof_left
+            covariance = np.zeros((theta.size, theta.size))
+            covariance[np.ix_(free, free)] = sigma2 * step.inverse
+            values, errors = self._physical(theta, covariance)
+            bound = np.concatenate([np.array(MAX_PAYLOAD_ERROR), np.tile(
+                [np.inf] + [MAX_STANDARD_ERROR[k] for k in TORQUE_PARAMETERS], self.dof)])
+            bound[b_index] = SCALE_RELATIVE_ERROR * np.abs(values[b_index])
+            out.update(np.flatnonzero(free & (errors > bound)).tolist())
+            if out & set(range(INERTIA.start, INERTIA.stop)):
+                out.update(range(INERTIA.start, INERTIA.stop))  # the inertia held whole
+            if not out:
+                break
+            free[sorted(out)] = False
+            theta[~free] = held[~free]
+            for j in range(self.dof):
+                if not free[b_index[j]]:
+                    # a torque constant held: the description's (none: b = 0, no torque rows)
+                    theta[b_index[j]] = prior_b[j]
+                    scaled = slice(b_index[j] + 1, b_index[j] + width)
+                    theta[scaled] = prior_b[j] * held[scaled] / (held[b_index[j]] or 1.0)
+        values, errors = self._physical(theta, covariance)
+        errors[~free] = np.inf
+        condition = (float(step.singular[0] / step.singular[step.kept][-1])
+                     if step.kept.any() else float('inf'))
+        payload = self._payload(theta, errors, covariance, free, condition)
+        held_rms = np.zeros(self.dof)
+        held_count = 0
+        to_torque = np.abs(values[b_index]) if self.current else np.ones(self.dof)
+        if self.held_x:
+            x, y = np.concatenate(self.held_x), np.concatenate(self.held_y)
+            held_rms = np.sqrt(np.mean((np.einsum('snp,np->sn', x, self._z(theta)) - y) ** 2,
+                                       axis=0)) * to_torque
+            held_count = int(y.shape[0])
+        noise = np.sqrt(self.residual_squares(theta) / max(self.samples, 1)) * to_torque
+        keys = CURRENT_PARAMETERS if self.current else TORQUE_PARAMETERS
+        out_fits = []
+        for j, name in enumerate(names):
+            block = b_index[j] + (np.arange(width) if self.current else np.arange(1, width))
+            joint_values = {k: float(values[c]) for k, c in zip(keys, block)}
+            joint_errors = {k: float(errors[c]) for k, c in zip(keys, block)}
+            undetermined = tuple(k for k, c in zip(keys, block) if not free[c])
+            if self.current and 'scale' in undetermined:  # nothing is determined without c
+                undetermined = keys
+                joint_errors = {k: float('inf') for k in keys}
+            clipped = tuple(k for k in ('coulomb', 'viscous', 'armature')
+                            if joint_values[k] < 0.0 and k not in undetermined)
+            out_fits.append(JointFit(name, joint_values, joint_errors, undetermined, clipped,
+                                     condition, float(noise[j]), float(held_rms[j]),
+                                     self.samples, held_count))
+        return payload, out_fits
+
+    def _physical(self, theta: FloatArray,
+                  covariance: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """
+        Return ``theta`` with each joint's ``(b, b d)`` as ``(c, d)``, their standard errors.
+
+        ``c = 1 / b``, ``d = (b d) / b``; by the delta method ``se(c) = se(b) / b^2`` and
+        ``var(d_k) = (var(bd_k) - 2 d_k cov(bd_k, b) + d_k^2 var(b)) / b^2``.
+        """
+        values = theta.copy()
+        variance = np.maximum(np.diag(covariance), 0.0).copy()
+        width = 1 + len(TORQUE_PARAMETERS)
+        for j in range(self.dof):
+            k0 = PAYLOAD_PARAMETERS + width * j
+            b = float(theta[k0])
+            if b == 0.0:
+                values[k0:k0 + width] = np.nan
+                variance[k0:k0 + width] = np.inf
+                continue
+            d = theta[k0 + 1:k0 + width] / b
+            values[k0], values[k0 + 1:k0 + width] = 1.0 / b, d
+            var_b = covariance[k0, k0]
+            variance[k0] = var_b / b ** 4
+            for i, c in enumerate(range(k0 + 1, k0 + width)):
+                variance[c] = max((covariance[c, c] - 2 * d[i] * covariance[c, k0]
+                                   + d[i] ** 2 * var_b) / b ** 2, 0.0)
+        return values, np.sqrt(variance)
+
+    def _payload(self, solution: FloatArray, errors: FloatArray, covariance: FloatArray,
+                 free: npt.NDArray[np.bool_], condition: float) -> PayloadIdentification:
+        """Return the payload of the solution, its standard errors (delta method)."""
+        pi = solution[:PAYLOAD_PARAMETERS]
+        undetermined = tuple(n for n, f in zip(PARAMETER_NAMES, free) if not f)
+        inertia_kept = not free[INERTIA].all()
+        nothing = np.full(3, np.inf)
+        if not pi[0] > 0.0:
+            return PayloadIdentification(pi, errors[:PAYLOAD_PARAMETERS], None, float('inf'),
+                                         nothing, np.full(6, np.inf), undetermined, inertia_kept,
+                                         condition, f'fitted mass {pi[0]:.4g} kg is not positive')
+        body = payload_body(pi)
+        jacobian = body_jacobian(pi)
+        sub = covariance[:PAYLOAD_PARAMETERS, :PAYLOAD_PARAMETERS]
+        body_se = np.sqrt(np.maximum(np.diag(jacobian @ sub @ jacobian.T), 0.0))
+        depends = np.abs(jacobian[:, ~free[:PAYLOAD_PARAMETERS]]).sum(axis=1) > 0.0
+        body_se = np.where(depends & ~free[:PAYLOAD_PARAMETERS], np.inf, body_se)
+        body_se[1:4] = np.where(~free[0] | ~free[1:4], np.inf, body_se[1:4])
+        problem = None
+        if not inertia_kept:
+            problem = inertia_problem(body.inertia)
+            inertia_kept = problem is not None  # a fitted inertia that is no body
+        if inertia_kept:  # the description's inertia about the COM, exactly
+            prior_c = (payload_body(self.prior).inertia if self.prior[0] > 0.0
+                       else np.zeros((3, 3)))
+            body = RigidBody(body.mass, body.com, prior_c)
+            body_se[4:] = np.inf
+        return PayloadIdentification(pi, errors[:PAYLOAD_PARAMETERS], body, float(body_se[0]),
+                                     body_se[1:4], body_se[4:], undetermined, inertia_kept,
+                                     condition, problem)
+
+
 def identify_dynamics(
     bag: Path | str,
     *,
@@ -356,11 +761,13 @@ def identify_dynamics(
     max_samples: int = DEFAULT_MAX_SAMPLES,
     progress: bool = True,
     links: bool = False,
+    payload: bool = False,
 ) -> DynamicsIdentification:
     """
     Read the bag, fit every joint's drive, predict the held-out part (module doc).
 
     ``links``: the links' base parameters too, with the drives (``--links``, module doc).
+    ``payload``: the payload's 10 inertial parameters too, with the drives (``--payload``).
 
     >>> result = identify_dynamics('excitation_bag', description='ur5e')  # doctest: +SKIP
     >>> [j.values['coulomb'] for j in result.joints]  # doctest: +SKIP
@@ -385,9 +792,16 @@ def identify_dynamics(
         raise ToolError('--links needs the efforts as torques (the torque constants and the '
                         'links are not linear together): identify the torque constants first, '
                         'then --links with --description of that output')
+    if links and payload:
+        raise ToolError('--payload and --links cannot be combined: the payload is fixed to the '
+                        'last link, so to the efforts the two are one rigid body and the '
+                        "payload is not separable from the last link's parameters; identify "
+                        'the links with --links (no payload on), then the payload with '
+                        '--payload and --description of that output')
     names = CURRENT_PARAMETERS if current else TORQUE_PARAMETERS
     joints = [_Joint.empty(names) for _ in range(robot.dof)]
     system = _LinkSystem.of(robot) if links else None
+    payload_system = _PayloadSystem.of(robot, current) if payload else None
     bag = Path(bag)
     with JointStateBag(bag, topic, robot.joint_names, description, efforts=True) as source:
         if source.message_count > max_samples:
@@ -414,6 +828,8 @@ def identify_dynamics(
                 if system is not None:
                     system.add(robot, drives, part.samples.position, part.qd, part.qdd,
                                measured, tau_rb, fitted)
+                if payload_system is not None:
+                    payload_system.add(robot, drives, q, part.qd, part.qdd, measured, fitted)
                 for j, joint in enumerate(joints):
                     x, y = _columns(drives, j, measured, part.qd, part.qdd, tau_rb, current)
                     joint.add(x[fitted], y[fitted])
@@ -456,11 +872,15 @@ def identify_dynamics(
     links_fit = None
     if system is not None:
         links_fit, fits = system.solve(drives, fits)
+    payload_fit = None
+    if payload_system is not None:
+        payload_fit, fits = payload_system.solve(drives, robot.joint_names, fits)
     settings = {'bag': str(bag), 'topic': absolute_topic(topic), 'description': description,
                 'differentiator': differentiator.method,
                 'velocity source': stats.velocity_source, 'held out': held_out,
                 'coulomb smoothing': ', '.join(f'{v:g}' for v in sorted(set(drives.smoothing)))}
-    return DynamicsIdentification(tuple(fits), meaning, stats, settings, links_fit)
+    return DynamicsIdentification(tuple(fits), meaning, stats, settings, links_fit,
+                                  payload_fit)
 
 
 # --- output -------------------------------------------------------------------------------------
@@ -519,6 +939,39 @@ def report_lines(result: DynamicsIdentification) -> list[str]:
             lines.append(f"  {fit.name}: fitted negative, written as 0: {', '.join(fit.clipped)}")
     if result.links is not None:
         lines.extend(_links_lines(result.links))
+    if result.payload is not None:
+        lines.extend(_payload_lines(result.payload))
+    return lines
+
+
+def _payload_lines(payload: PayloadIdentification) -> list[str]:
+    """Return the report of the payload (``--payload``)."""
+    lines = [f'payload (with the drives, one weighted fit; condition {payload.condition:.3g}): '
+             + ', '.join(f'{n} {v:.5g} +- {e:.2g}' for n, v, e in zip(
+                 PARAMETER_NAMES, payload.parameters, payload.errors) if np.isfinite(e))]
+    body = payload.body
+    if body is None:
+        lines.append(f"  payload: {payload.problem}; NOT WRITTEN (the description's kept)")
+        return lines
+    lines.append(f'  payload: mass {body.mass:.5g} +- {payload.mass_se:.2g} kg, com ['
+                 + ', '.join(f'{v:.5g}' for v in body.com) + '] +- ['
+                 + ', '.join(f'{v:.2g}' for v in payload.com_se) + '] m')
+    if payload.undetermined:
+        lines.append("  payload: NOT DETERMINED by this recording (the description's kept): "
+                     + ', '.join(payload.undetermined))
+    if payload.problem is not None:
+        lines.append(f'  payload: the fitted inertia is no body ({payload.problem}); the '
+                     "description's inertia about the COM is written")
+    elif payload.inertia_kept:
+        lines.append('  payload: the recording cannot see the inertia (too little rotation and '
+                     "angular acceleration of the gripper); the description's inertia about "
+                     'the COM is written')
+    else:
+        terms = inertia_terms(body.inertia)
+        lines.append('  payload: inertia about the COM ' + ', '.join(
+            f'{k} {v:.4g} +- {e:.2g}' for k, v, e in zip(
+                INERTIA_KEYS, terms, payload.inertia_se))
+            + ' kg m^2')
     return lines
 
 
@@ -573,6 +1026,11 @@ def description_yaml(description: str, result: DynamicsIdentification) -> str:
             link['inertia'] = {key: float(inertia[a, b]) for key, (a, b) in zip(
                 ('ixx', 'iyy', 'izz', 'ixy', 'ixz', 'iyz'),
                 ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)))}
+    if result.payload is not None and result.payload.body is not None:
+        body = result.payload.body
+        tree['payload'] = {
+            'mass': float(body.mass), 'com': [float(v) for v in body.com],
+            'inertia': {k: float(v) for k, v in zip(INERTIA_KEYS, inertia_terms(body.inertia))}}
     text: str = '\n'.join(f'# {line}' for line in report_lines(result)) + '\n'
     text += str(yaml.safe_dump(tree, sort_keys=False, width=99))
     load_description_text(text, 'the identified description')  # it must load as it is
@@ -595,6 +1053,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--links', action='store_true',
                         help="also the links' inertial parameters, as base parameters, "
                              'physically consistent (written into the links of OUT)')
+    parser.add_argument('--payload', action='store_true',
+                        help="also the payload's mass, COM and (when the motion shows it) "
+                             'inertia, in the same fit (written into the payload of OUT); '
+                             'not with --links')
     return parser
 
 
@@ -605,7 +1067,7 @@ def _main(argv: Sequence[str] | None) -> int:
         args.bag, description=args.description, topic=args.topic,
         effort_meaning=effort_meaning_option(args.effort_meaning), held_out=args.held_out,
         differentiator=differentiator_option(args), max_samples=args.max_samples,
-        progress=not args.quiet, links=args.links)
+        progress=not args.quiet, links=args.links, payload=args.payload)
     text = description_yaml(args.description, result)
     if not args.quiet:
         print('\n'.join(report_lines(result)))

@@ -7,12 +7,18 @@ parameters; the tool sees only a rosbag2 of JointStates, as ``ros2 bag record`` 
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 from conftest import help_text
 from manip_kinematics.method.drive import DriveModel
 from manip_kinematics.method.outputs import compute_outputs
-from manip_kinematics.model.description import EffortMeaning, load_description
+from manip_kinematics.model.description import (
+    EffortMeaning,
+    inertia_matrix,
+    load_description,
+    RigidBody,
+)
 from manip_kinematics.tools.identify_dynamics import identify_dynamics, main
 from manip_kinematics.tools.process_bag import process_bag
 import numpy as np
@@ -245,3 +251,102 @@ def test_links_from_a_description_link_that_is_no_body_are_refused(tmp_path, cap
     assert code == 2
     err = capsys.readouterr().err
     assert 'joints[2].link.inertia: principal moments break the triangle' in err
+
+
+# --- the payload with the drives (--payload) ----------------------------------------------------
+
+PAYLOAD = RigidBody(2.3, np.array([0.012, 0.021, 0.055]),
+                    inertia_matrix(0.006, 0.007, 0.004, 0.0003, -0.0002, 0.0001))
+"""The payload on the simulated gripper (its COM 6 cm from M)."""
+PAYLOAD_SECONDS = 30.0
+PAYLOAD_AMPLITUDE = 1.2
+"""An excitation that turns the gripper enough to show the payload's inertia."""
+MASS_RELATIVE, COM_TOLERANCE = 0.01, 0.002
+"""The issue's targets: payload mass within 1 %, COM within 2 mm."""
+INERTIA_TOLERANCE = 2e-3
+"""Inertia terms about the COM (kg m^2), against the simulated payload's."""
+SCALE_RELATIVE = 0.03
+"""A torque constant identified on the payload alone (the last wrist's)."""
+
+
+def _payload_bag(tmp_path: Path, report: str, *, seconds: float = PAYLOAD_SECONDS,
+                 amplitude: float = PAYLOAD_AMPLITUDE):  # type: ignore[no-untyped-def]
+    loaded = replace(load_description('ur5e'), payload=PAYLOAD)
+    reference = fourier_reference(loaded, 1, amplitude=amplitude)
+    return _bag(tmp_path, loaded, report=report, reference=reference, seconds=seconds,
+                name=f'payload_{report}')[0]
+
+
+@pytest.fixture(scope='module')
+def payload_torque_case(tmp_path_factory):  # type: ignore[no-untyped-def]
+    tmp_path = tmp_path_factory.mktemp('payload_torque')
+    bag = _payload_bag(tmp_path, 'torque')
+    out = tmp_path / 'identified.yaml'
+    assert main([str(bag), '-o', str(out), '--description', 'ur5e', '--payload',
+                 '--quiet']) == 0
+    return out, bag
+
+
+def test_the_payload_is_identified_with_the_drives_and_written(payload_torque_case) -> None:
+    out, _ = payload_torque_case
+    identified = load_description(str(out))
+    body = identified.payload
+    assert abs(body.mass / PAYLOAD.mass - 1.0) < MASS_RELATIVE
+    assert np.linalg.norm(body.com - PAYLOAD.com) < COM_TOLERANCE
+    assert np.abs(body.inertia - PAYLOAD.inertia).max() < INERTIA_TOLERANCE
+    drives = DriveModel.from_robot(identified)
+    assert np.abs(drives.coulomb - 2.0).max() < FRICTION_TOLERANCE
+    assert np.abs(drives.armature - 0.05).max() < ARMATURE_TOLERANCE
+    text = out.read_text()
+    assert '# payload (with the drives, one weighted fit' in text
+    assert 'payload: inertia about the COM ixx' in text
+
+
+def test_the_identified_payload_and_drives_predict_another_trajectory(
+        payload_torque_case) -> None:
+    out, _ = payload_torque_case
+    loaded = replace(load_description('ur5e'), payload=PAYLOAD)
+    run = simulate(loaded, fourier_reference(loaded, 7, amplitude=0.6, base_hz=0.13), 4.0,
+                   DRIVES)
+    identified = load_description(str(out))
+    rigid = compute_outputs(identified, run.true_q, run.true_qd, run.true_qdd).reactions.effort
+    predicted = DriveModel.from_robot(identified).drive_effort(run.true_qd, run.true_qdd, rigid)
+    error = np.sqrt(np.mean((predicted - (run.motor_torque + 0.2)) ** 2, axis=0))
+    assert error.max() < DRIVE_EFFORT_RMS
+
+
+def test_payload_from_currents_of_unknown_torque_constants(tmp_path) -> None:
+    bag = _payload_bag(tmp_path, 'current')
+    result = identify_dynamics(bag, description='ur5e', effort_meaning=EffortMeaning.CURRENT,
+                               progress=False, payload=True)
+    assert result.payload is not None and result.payload.body is not None
+    body = result.payload.body
+    assert abs(body.mass / PAYLOAD.mass - 1.0) < MASS_RELATIVE
+    assert np.linalg.norm(body.com - PAYLOAD.com) < COM_TOLERANCE
+    truth = DRIVES.per_joint('sign', 6) * DRIVES.per_joint('torque_constant', 6) * 100.0
+    scale = np.array([j.values['scale'] for j in result.joints])
+    # the last wrist's constant too: the payload loads that joint, and the payload is fitted
+    assert np.abs(scale / truth - 1.0).max() < SCALE_RELATIVE
+    assert not any(j.undetermined for j in result.joints)
+
+
+def test_a_recording_that_cannot_see_the_inertia_says_so(tmp_path) -> None:
+    bag = _payload_bag(tmp_path, 'torque', seconds=10.0, amplitude=0.7)
+    out = tmp_path / 'out.yaml'
+    assert main([str(bag), '-o', str(out), '--description', 'ur5e', '--payload',
+                 '--quiet']) == 0
+    text = out.read_text()
+    assert ("payload: NOT DETERMINED by this recording (the description's kept): Ixx, Iyy, "
+            'Izz, Ixy, Ixz, Iyz') in text
+    assert 'the recording cannot see the inertia' in text
+    body = load_description(str(out)).payload
+    assert abs(body.mass / PAYLOAD.mass - 1.0) < MASS_RELATIVE
+    assert np.linalg.norm(body.com - PAYLOAD.com) < COM_TOLERANCE
+    assert np.abs(body.inertia).max() == 0.0  # the description's (no payload)
+
+
+def test_payload_with_links_is_refused(payload_torque_case, capsys) -> None:
+    _, bag = payload_torque_case
+    assert main([str(bag), '-o', str(bag.parent / 'x.yaml'), '--description', 'ur5e',
+                 '--links', '--payload', '--quiet']) == 2
+    assert "payload is not separable from the last link's parameters" in capsys.readouterr().err
