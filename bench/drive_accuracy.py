@@ -26,10 +26,13 @@ The payload rows: the drives identified from the 60 s excitation as above (for c
 1.7 kg tool in the description, which then comes off), then a 2.3 kg payload on the gripper and
 a 30 s recording of another excitation, identified by ``identify_payload`` with ``--description``
 the identified one (its drives, and for currents its torque constants), against the same with
-the bundled description (no drives: today's model). Mass error (%), COM error (mm).
+the bundled description (no drives: today's model). Mass error (%), COM error (mm). Then the
+rows of ``identify_dynamics --payload``: the payload with the drives from one 60 s excitation
+recording with the payload on, on the bare description (for currents: no tool, every torque
+constant unknown).
 
 Then the time of ``identify_dynamics`` on the 60 s recording against ``identify_payload`` on the
-same bag, and of ``identify_dynamics --links``.
+same bag, and of ``identify_dynamics --links`` and ``--payload``.
 
     python bench/drive_accuracy.py [--quick | --only payload] [--out FILE]
 """
@@ -227,6 +230,40 @@ def payload_case(folder: Path, report: str) -> dict[str, object]:
     return row
 
 
+def payload_with_drives_case(folder: Path, report: str) -> dict[str, object]:
+    """
+    Return a payload row of ``identify_dynamics --payload``: one excitation with the payload on.
+
+    The bare ur5e description (no drives, no payload, no tool: for currents every torque
+    constant unknown), 60 s of the drive rows' excitation with :data:`PAYLOAD` on the gripper.
+    """
+    robot = load_description('ur5e')
+    loaded = replace(robot, payload=PAYLOAD)
+    meaning = EffortMeaning.CURRENT if report == 'current' else None
+    run = simulate(loaded, fourier_reference(loaded, 1), 60.0, drives(2.0), report=report,
+                   position_noise=2e-6, effort_noise=EFFORT_NOISE, seed=1)
+    bag = write_effort_bag(folder / f'payload_with_drives_{report}', loaded, run.stamps_ns,
+                           run.q, run.effort, velocity=run.qd)
+    result = identify_dynamics(bag, description='ur5e', effort_meaning=meaning,
+                               progress=False, payload=True)
+    assert result.payload is not None and result.payload.body is not None
+    body = result.payload.body
+    row: dict[str, object] = {
+        'report': f'{report}, identify_dynamics --payload',
+        'identified mass %': 100.0 * abs(body.mass / PAYLOAD.mass - 1.0),
+        'identified com mm': 1000.0 * float(np.linalg.norm(body.com - PAYLOAD.com)),
+        'rigid mass %': float('nan'), 'rigid com mm': float('nan'),
+        'inertia': ('not determined' if result.payload.inertia_kept else
+                    f'worst term {np.abs(body.inertia - PAYLOAD.inertia).max():.1e} kg m^2 off'),
+    }
+    if report == 'current':
+        truth = drives(2.0).per_joint('sign', 6) * K_T * GEAR
+        scale = np.array([j.values['scale'] for j in result.joints])
+        row['inertia'] = (f"{row['inertia']}; torque constants: worst "
+                          f'{100.0 * np.abs(scale / truth - 1.0).max():.2f} % off')
+    return row
+
+
 def mock_hardware() -> str:
     """Return what the node's rules do with all-zero efforts of a moving ur5e."""
     robot = load_description('ur5e')
@@ -249,7 +286,7 @@ def timing(folder: Path) -> str:
     bag = write_effort_bag(folder / 'bag_timing', robot, run.stamps_ns, run.q, run.effort,
                            velocity=run.qd)
     times: dict[str, list[float]] = {'identify_dynamics': [], 'identify_payload': [],
-                                     'links': []}
+                                     'links': [], 'payload': []}
     for _ in range(3):  # interleaved
         started = time.perf_counter()
         identify_dynamics(bag, description='ur5e', progress=False)
@@ -260,11 +297,15 @@ def timing(folder: Path) -> str:
         started = time.perf_counter()
         identify_dynamics(bag, description='ur5e', progress=False, links=True)
         times['links'].append(time.perf_counter() - started)
-    dynamics, payload, links = (float(np.median(times[k])) for k in times)
+        started = time.perf_counter()
+        identify_dynamics(bag, description='ur5e', progress=False, payload=True)
+        times['payload'].append(time.perf_counter() - started)
+    dynamics, payload, links, with_payload = (float(np.median(times[k])) for k in times)
     return (f'60 s at 500 Hz (30 001 samples): identify_dynamics {dynamics:.2f} s, '
             f'identify_payload {payload:.2f} s on the same bag (median of 3, interleaved): '
             f'ratio {dynamics / payload:.2f}; identify_dynamics --links {links:.2f} s '
-            f'(ratio {links / payload:.2f} to identify_payload)')
+            f'(ratio {links / payload:.2f} to identify_payload); identify_dynamics --payload '
+            f'{with_payload:.2f} s (ratio {with_payload / payload:.2f})')
 
 
 def main() -> int:
@@ -288,6 +329,8 @@ def main() -> int:
             rows.append(case(folder, *spec))
             print(rows[-1], file=sys.stderr)
         payload_rows = [payload_case(folder, report) for report in ('torque', 'current')]
+        payload_rows += [payload_with_drives_case(folder, report)
+                         for report in ('torque', 'current')]
         print(payload_rows, file=sys.stderr)
         mock = mock_hardware()
         speed = timing(folder)
@@ -312,6 +355,8 @@ def main() -> int:
         lines.append(f"| {r['report']} | {r['identified mass %']:.2f} | "
                      f"{r['identified com mm']:.2f} | {r['rigid mass %']:.2f} | "
                      f"{r['rigid com mm']:.2f} |")
+    lines += [''] + [f"{r['report']}: inertia {r['inertia']}" for r in payload_rows
+                     if 'inertia' in r]
     text = '\n'.join(lines + ['', f'mock hardware: {mock}', '', f'speed: {speed}']) + '\n'
     print(text)
     if args.out is not None:

@@ -58,7 +58,8 @@ last wrist, so its constant is determined too when the payload's COM is off that
 joint is weighed by ``1 / sigma_j^2`` from a first equal-weight fit. A parameter of an
 undetermined direction or with a standard error above :data:`MAX_PAYLOAD_ERROR` is held at the
 description's (an inertia term holds all six: the description's inertia about the COM, with the
-fitted mass and COM), and the report says so; a fitted inertia that is no body is not written
+fitted mass and COM; when only its standard errors hold it, the mass and COM written are those
+of the 10-parameter fit, as ``identify_payload --fit auto``), and the report says so; a fitted inertia that is no body is not written
 either. ``--payload`` with ``--links`` is refused: the payload is fixed to the last link, and
 to the efforts the two are one rigid body. OUT's ``payload:`` block is the payload identified.
 
@@ -621,6 +622,7 @@ class _PayloadSystem:
         if not self.current:
             free[b_index] = False  # b_j = 1
         held = theta.copy()
+        full: tuple[FloatArray, FloatArray] | None = None
         if self.current:
             # the payload first from the joints whose own fit found their constant, then each
             # joint's (b, b d) on it (linear), then all together
@@ -651,6 +653,11 @@ class _PayloadSystem:
                 out.update(range(INERTIA.start, INERTIA.stop))  # the inertia held whole
             if not out:
                 break
+            if free[INERTIA].all() and not out & set(range(INERTIA.start)) and (
+                    out & set(range(INERTIA.start, INERTIA.stop))):
+                # as identify_payload --fit auto: the mass and COM of the 10-parameter fit
+                full = (theta[:INERTIA.start].copy(),
+                        covariance[:INERTIA.start, :INERTIA.start].copy())
             free[sorted(out)] = False
             theta[~free] = held[~free]
             for j in range(self.dof):
@@ -663,7 +670,11 @@ class _PayloadSystem:
         errors[~free] = np.inf
         condition = (float(step.singular[0] / step.singular[step.kept][-1])
                      if step.kept.any() else float('inf'))
-        payload = self._payload(theta, errors, covariance, free, condition)
+        if full is not None and free[:INERTIA.start].all():
+            mass_com = full
+        else:
+            mass_com = (theta[:INERTIA.start], covariance[:INERTIA.start, :INERTIA.start])
+        payload = self._payload(theta, errors, covariance, free, condition, mass_com)
         held_rms = np.zeros(self.dof)
         held_count = 0
         to_torque = np.abs(values[b_index]) if self.current else np.ones(self.dof)
@@ -718,14 +729,29 @@ class _PayloadSystem:
         return values, np.sqrt(variance)
 
     def _payload(self, solution: FloatArray, errors: FloatArray, covariance: FloatArray,
-                 free: npt.NDArray[np.bool_], condition: float) -> PayloadIdentification:
-        """Return the payload of the solution, its standard errors (delta method)."""
-        pi = solution[:PAYLOAD_PARAMETERS]
+                 free: npt.NDArray[np.bool_], condition: float,
+                 mass_com: tuple[FloatArray, FloatArray]) -> PayloadIdentification:
+        """
+        Return the payload of the solution, its standard errors (delta method).
+
+        ``mass_com``: ``(m, m c)`` and their covariance, of the 10-parameter fit when the
+        inertia was held only for its standard errors (as ``identify_payload --fit auto``).
+        """
+        pi = solution[:PAYLOAD_PARAMETERS].copy()
+        covariance = covariance.copy()
+        pi[:INERTIA.start] = mass_com[0]
+        covariance[:INERTIA.start, :INERTIA.start] = mass_com[1]
+        covariance[:INERTIA.start, INERTIA.start:] = 0.0
+        covariance[INERTIA.start:, :INERTIA.start] = 0.0
+        errors = errors[:PAYLOAD_PARAMETERS].copy()
+        errors[:INERTIA.start] = np.where(
+            np.isfinite(errors[:INERTIA.start]),
+            np.sqrt(np.maximum(np.diag(mass_com[1]), 0.0)), np.inf)
         undetermined = tuple(n for n, f in zip(PARAMETER_NAMES, free) if not f)
         inertia_kept = not free[INERTIA].all()
         nothing = np.full(3, np.inf)
         if not pi[0] > 0.0:
-            return PayloadIdentification(pi, errors[:PAYLOAD_PARAMETERS], None, float('inf'),
+            return PayloadIdentification(pi, errors, None, float('inf'),
                                          nothing, np.full(6, np.inf), undetermined, inertia_kept,
                                          condition, f'fitted mass {pi[0]:.4g} kg is not positive')
         body = payload_body(pi)
@@ -744,7 +770,7 @@ class _PayloadSystem:
                        else np.zeros((3, 3)))
             body = RigidBody(body.mass, body.com, prior_c)
             body_se[4:] = np.inf
-        return PayloadIdentification(pi, errors[:PAYLOAD_PARAMETERS], body, float(body_se[0]),
+        return PayloadIdentification(pi, errors, body, float(body_se[0]),
                                      body_se[1:4], body_se[4:], undetermined, inertia_kept,
                                      condition, problem)
 

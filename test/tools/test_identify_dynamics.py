@@ -149,7 +149,7 @@ def test_an_existing_output_is_not_replaced_without_force(torque_case, capsys) -
 
 def test_help_names_the_options(capsys) -> None:
     text = help_text(main, capsys)
-    for option in ('--effort-meaning', '--held-out', '--description', '--force'):
+    for option in ('--effort-meaning', '--held-out', '--description', '--force', '--payload'):
         assert option in text
 
 
