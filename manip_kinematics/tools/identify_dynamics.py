@@ -59,9 +59,10 @@ joint is weighed by ``1 / sigma_j^2`` from a first equal-weight fit. A parameter
 undetermined direction or with a standard error above :data:`MAX_PAYLOAD_ERROR` is held at the
 description's (an inertia term holds all six: the description's inertia about the COM, with the
 fitted mass and COM; when only its standard errors hold it, the mass and COM written are those
-of the 10-parameter fit, as ``identify_payload --fit auto``), and the report says so; a fitted inertia that is no body is not written
-either. ``--payload`` with ``--links`` is refused: the payload is fixed to the last link, and
-to the efforts the two are one rigid body. OUT's ``payload:`` block is the payload identified.
+of the 10-parameter fit, as ``identify_payload --fit auto``), and the report says so; a
+fitted inertia that is no body is not written either. ``--payload`` with ``--links`` is
+refused: the payload is fixed to the last link, and to the efforts the two are one rigid body.
+OUT's ``payload:`` block is the payload identified.
 
 OUT is D with each joint's ``drive:`` block (and with ``--links`` each ``link:``) replaced by
 what was identified, and the report as comments: a description the node (``description:=OUT``)
