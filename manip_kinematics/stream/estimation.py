@@ -174,6 +174,21 @@ def _symmetric_3x3_solve(
     ]
 
 
+def checked_sample(t: float, x: FloatArray, dof: int) -> tuple[float, FloatArray]:
+    """
+    Return ``(t, x)`` as a float and a float64 ``(dof,)`` array, for a causal estimator's update.
+
+    Raises ``ValueError`` when ``x`` has the wrong shape or ``t`` or ``x`` is not finite.
+    """
+    values = np.asarray(x, dtype=np.float64)
+    if values.shape != (dof,):
+        raise ValueError(f'x must have shape ({dof},), got {values.shape}')
+    t = float(t)
+    if not (math.isfinite(t) and np.isfinite(values).all()):
+        raise ValueError('t and x must be finite')
+    return t, values
+
+
 class CausalSavitzkyGolay:
     """
     Causal derivative estimator, evaluated at the newest sample.
@@ -237,13 +252,7 @@ class CausalSavitzkyGolay:
 
         Raises ``ValueError`` when ``t`` or ``x`` is not finite or ``x`` has the wrong shape.
         """
-        values = np.asarray(x, dtype=np.float64)
-        if values.shape != (self.dof,):
-            raise ValueError(f'x must have shape ({self.dof},), got {values.shape}')
-        t = float(t)
-        if not (math.isfinite(t) and np.isfinite(values).all()):
-            raise ValueError('t and x must be finite')
-        return self.update_finite(t, values)
+        return self.update_finite(*checked_sample(t, x, self.dof))
 
     def update_finite(
         self, t: float, values: FloatArray
@@ -522,13 +531,7 @@ class CausalKalman:
         ``x``: ``(dof,)``. Raises ``ValueError`` when ``t`` or ``x`` is not finite or ``x`` has
         the wrong shape.
         """
-        values = np.asarray(x, dtype=np.float64)
-        if values.shape != (self.dof,):
-            raise ValueError(f'x must have shape ({self.dof},), got {values.shape}')
-        t = float(t)
-        if not (math.isfinite(t) and np.isfinite(values).all()):
-            raise ValueError('t and x must be finite')
-        return self.update_finite(t, values)
+        return self.update_finite(*checked_sample(t, x, self.dof))
 
     def update_finite(
         self, t: float, values: FloatArray
