@@ -250,8 +250,12 @@ static PyObject *Kernel_external_wrench(KernelObject *self, PyObject *args)
                           &damping))
         return NULL;
     if (!(threshold > 0.0) || !(damping >= 0.0)) {
-        PyErr_Format(PyExc_ValueError, "expected singular_threshold > 0 and max_damping >= 0, "
-                     "got %g and %g", threshold, damping);
+        /* PyErr_Format has no float conversions (Python 3.12 refuses %g): format here */
+        char message[160];
+        PyOS_snprintf(message, sizeof message,
+                      "expected singular_threshold > 0 and max_damping >= 0, got %g and %g",
+                      threshold, damping);
+        PyErr_SetString(PyExc_ValueError, message);
         return NULL;
     }
     static const char *names[] = {"q", "residual", "out"};

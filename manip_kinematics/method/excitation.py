@@ -99,9 +99,9 @@ class FourierExcitation:
         k = np.arange(1, self.harmonics + 1, dtype=np.float64)
         angle = w * k[None, :] * np.asarray(t, dtype=np.float64)[:, None]  # (N, H)
         s, c = np.sin(angle), np.cos(angle)
-        q = s @ (self.a / (k * w)).T - c @ (self.b / (k * w)).T
-        qd = c @ self.a.T + s @ self.b.T
-        qdd = -s @ (self.a * k * w).T + c @ (self.b * k * w).T
+        q: FloatArray = s @ (self.a / (k * w)).T - c @ (self.b / (k * w)).T
+        qd: FloatArray = c @ self.a.T + s @ self.b.T
+        qdd: FloatArray = -s @ (self.a * k * w).T + c @ (self.b * k * w).T
         return q, qd, qdd
 
     def evaluate(self, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:

@@ -571,7 +571,8 @@ class McapWriter:
         count = len(channels)
         sizes = np.array([MESSAGE_PREFIX.size + w for w in widths], dtype=np.int64)
         sample_size = int(sizes.sum())
-        starts = np.concatenate(([0], np.cumsum(sizes)[:-1]))  # of each message in its sample
+        # where each message starts in its sample
+        starts = np.concatenate((np.zeros(1, dtype=np.int64), np.cumsum(sizes)[:-1]))
         k = int(stamps.shape[0])
         ends = (np.arange(k, dtype=np.int64)[:, None] * sample_size + starts + sizes).ravel()
         first, base = 0, 0  # the segment's first message and its offset in flat
