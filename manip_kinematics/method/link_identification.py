@@ -28,7 +28,8 @@ from manip_kinematics.method.drive import DRIVE_PARAMETERS
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ['LinkEquations', 'LinkSolution', 'PARTICIPATION', 'solve_links', 'UNDETERMINED']
+__all__ = ['equilibrated_inverse', 'EquilibratedInverse', 'LinkEquations', 'LinkSolution',
+           'PARTICIPATION', 'solve_links', 'UNDETERMINED']
 
 UNDETERMINED = 1e-3
 """A scaled singular value below this times the largest marks its direction undetermined."""
@@ -121,9 +122,36 @@ def _weighted(equations: LinkEquations, weights: FloatArray, free: npt.NDArray[n
     moment = np.einsum('n,np->p', weights, equations.moment)
     g = gram[np.ix_(free, free)]
     rhs = moment[free] - gram[np.ix_(free, ~free)] @ held[~free]
-    diagonal = np.diag(g).copy()
-    scale = np.where(diagonal > 0.0, 1.0 / np.sqrt(np.where(diagonal > 0.0, diagonal, 1.0)), 0.0)
-    values, vectors = np.linalg.eigh(scale[:, None] * g * scale[None, :])
+    fit = equilibrated_inverse(g)
+    solution = held.copy()
+    solution[free] = fit.inverse @ rhs
+    return solution, fit.inverse, fit.singular, fit.kept, fit.vectors, fit.scale
+
+
+@dataclass(frozen=True)
+class EquilibratedInverse:
+    """
+    The minimum-norm inverse of a symmetric positive semidefinite ``H``, columns equilibrated.
+
+    ``D = diag(H)^-1/2`` (0 where the diagonal is not positive), ``D H D = V L V^T``, singular
+    values ``sqrt(L)`` in descending order; the directions whose singular value is below
+    :data:`UNDETERMINED` of the largest are left out (``kept`` false), and ``inverse =
+    D V_d L_d^-1 V_d^T D``.
+    """
+
+    inverse: FloatArray
+    singular: FloatArray
+    kept: npt.NDArray[np.bool_]
+    vectors: FloatArray
+    scale: FloatArray
+
+
+def equilibrated_inverse(matrix: FloatArray) -> EquilibratedInverse:
+    """Return :class:`EquilibratedInverse` of the symmetric positive semidefinite ``matrix``."""
+    diagonal = np.diag(matrix).copy()
+    usable = diagonal > 0.0
+    scale = np.where(usable, 1.0 / np.sqrt(np.where(usable, diagonal, 1.0)), 0.0)
+    values, vectors = np.linalg.eigh(scale[:, None] * matrix * scale[None, :])
     order = np.argsort(values)[::-1]
     values, vectors = np.maximum(values[order], 0.0), vectors[:, order]
     singular = np.sqrt(values)
@@ -132,9 +160,7 @@ def _weighted(equations: LinkEquations, weights: FloatArray, free: npt.NDArray[n
         dtype=bool)
     kept_vectors = vectors[:, kept] * scale[:, None]  # D V_d
     inverse = (kept_vectors / values[kept]) @ kept_vectors.T
-    solution = held.copy()
-    solution[free] = inverse @ rhs
-    return solution, inverse, singular, kept, vectors, scale
+    return EquilibratedInverse(inverse, singular, kept, vectors, scale)
 
 
 def _bound(names: tuple[str, ...], base: BaseParameters, dof: int) -> FloatArray:

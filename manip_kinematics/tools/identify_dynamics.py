@@ -88,7 +88,11 @@ from manip_kinematics.method.base_parameters import (
     to_log_cholesky,
 )
 from manip_kinematics.method.drive import DRIVE_PARAMETERS, DriveModel
-from manip_kinematics.method.link_identification import LinkEquations, solve_links
+from manip_kinematics.method.link_identification import (
+    equilibrated_inverse,
+    LinkEquations,
+    solve_links,
+)
 from manip_kinematics.method.link_regressor import link_body, link_parameters, link_regressor
 from manip_kinematics.method.outputs import compute_outputs
 from manip_kinematics.method.payload_regressor import (
@@ -443,19 +447,9 @@ def _equilibrated_solve(hessian: FloatArray, rhs: FloatArray,
     singular value below :data:`UNDETERMINED` of the largest left out (minimum norm).
     """
     h = hessian[np.ix_(free, free)]
-    diagonal = np.diag(h).copy()
-    usable = diagonal > 0.0
-    scale = np.where(usable, 1.0 / np.sqrt(np.where(usable, diagonal, 1.0)), 0.0)
-    values, vectors = np.linalg.eigh(scale[:, None] * h * scale[None, :])
-    order = np.argsort(values)[::-1]
-    values, vectors = np.maximum(values[order], 0.0), vectors[:, order]
-    singular = np.sqrt(values)
-    kept = np.asarray(
-        singular > UNDETERMINED * max(float(singular[0]), float(np.finfo(float).tiny)),
-        dtype=bool)
-    kept_vectors = vectors[:, kept] * scale[:, None]
-    inverse = (kept_vectors / values[kept]) @ kept_vectors.T
-    return _Step(inverse @ rhs[free], inverse, singular, kept, vectors, ~usable)
+    fit = equilibrated_inverse(h)
+    return _Step(fit.inverse @ rhs[free], fit.inverse, fit.singular, fit.kept, fit.vectors,
+                 ~(np.diag(h) > 0.0))
 
 
 @dataclass
