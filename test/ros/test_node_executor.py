@@ -53,8 +53,10 @@ def _start_node(executor: str, namespace: str) -> subprocess.Popen[str]:
         '-p',
         'diagnostics_period:=0.0',
     ]
+    # faulthandler: a crash at exit prints the stack of every thread into the output asserted on
     return subprocess.Popen(
-        command, env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        command, env=dict(os.environ, PYTHONFAULTHANDLER='1'), stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True,
     )
 
 
@@ -125,7 +127,7 @@ def test_run_node_freezes_the_start_up_objects_before_it_spins(monkeypatch):
     monkeypatch.setattr(runner, 'gc', SimpleNamespace(collect=lambda: calls.append('collect'),
                                                       freeze=lambda: calls.append('freeze')))
     monkeypatch.setattr(runner, 'spin_until_shutdown',
-                        lambda executor, context=None: calls.append('spin'))
+                        lambda executor, context=None, stop=None: calls.append('spin'))
     built = []
 
     def build():
