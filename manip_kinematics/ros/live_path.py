@@ -29,6 +29,7 @@ from manip_kinematics.ros.external_node import ExternalWiring
 from manip_kinematics.ros.joint_state_input import JointStateReader, take_waiting
 from manip_kinematics.ros.messages import OutputMessages, SerializedOutputMessages, stamp_message
 from manip_kinematics.ros.qos_events import WARN_THROTTLE_S
+from manip_kinematics.ros.tf import FramePublisher
 from manip_kinematics.stream.joint_stream import JointStream, Sample
 import numpy as np
 from rclpy.node import Node
@@ -58,6 +59,9 @@ class LivePath:
         self.counts, self.echo_period = counts, echo_period
         self.external: ExternalWiring | None = None  # tool_wrench, the external wrench estimate
         self.subscription: Any = None  # for the backlog; None: no draining
+        #: The node's frames on TF, fed by every input the stream accepts, on either path (TF has
+        #: no joint_states reader of its own). A new fast path must feed it too (take_fast).
+        self.frames: FramePublisher | None = None
         self.reader = JointStateReader()
         self._node, self._logger = node, node.get_logger()
         self._receive_time_ns, self._backlog, self._fast = receive_time_ns, backlog, fast
@@ -136,7 +140,10 @@ class LivePath:
                     external.observes_every_input or fast.has_finite_efforts(message)):
                 return DECLINED  # the Python path publishes the estimate too (and feeds the
                 # momentum observer every input: a gap in its samples would bias its integral)
-            return fast.push(message, self._receive_time_ns())
+            status = fast.push(message, self._receive_time_ns())
+            if status and self.frames is not None:  # taken: TF from the stream's merged q
+                self.frames.take_fast(message, self.stream)
+            return status
         except Exception as error:  # never let the fast path kill the node: turn it off
             return self._fast_path_failed(error)
 
@@ -181,6 +188,8 @@ class LivePath:
             stamp = fields.sec * 1_000_000_000 + fields.nanosec
             sample = stream.push(stamp, self._receive_time_ns(), fields.name, fields.position,
                                  fields.velocity, fields.effort)
+            if self.frames is not None:  # accepted (push did not raise): TF at its positions
+                self.frames.take(stamp, fields.name, fields.position)
             if self.fast_path is not None:  # hand it the stream's state, or turn it off
                 try:
                     steady = sample is not None and not (

@@ -11,7 +11,8 @@ the stream and the computer (or, for a steady input, to the compiled
 :func:`~manip_kinematics.method.outputs.output_topics` (minus those the ``publish_*`` flags switch
 off) with the input's stamp, serialized. ``/diagnostics`` comes on a steady timer
 (:mod:`~manip_kinematics.ros.diagnostics`). The frames the outputs name that no link of the URDF
-is go on TF (:mod:`~manip_kinematics.ros.tf`). A backlog (inputs queued behind the one being
+is go on TF (:mod:`~manip_kinematics.ros.tf`), fed by the same reader (the node has one
+``joint_states`` subscription). A backlog (inputs queued behind the one being
 handled) is taken in the same callback: up to ``BACKLOG_BATCH - 1`` more inputs through the stream
 in order, their samples in one computer call, published in order. ``main()`` runs it
 (:mod:`~manip_kinematics.ros.runner`). Stamps are integer nanoseconds from the input bytes to the
@@ -278,7 +279,7 @@ class KinematicsNode(Node):
         live.subscription = self.create_subscription(
             JointState, contract.INPUT_TOPIC, live.on_joint_state, qos,
             event_callbacks=subscription_events(self, contract.INPUT_TOPIC), raw=True)
-        self._frames = self._frame_publisher(robot, topics, qos)
+        self._frames = live.frames = self._frame_publisher(robot, topics)
         self.get_logger().info(
             f"{robot.name}: {robot.dof} joints ({', '.join(robot.joint_names)}); {len(topics)} "
             f'output topics; listening on {self.resolve_topic_name(contract.INPUT_TOPIC)} '
@@ -287,12 +288,13 @@ class KinematicsNode(Node):
             self.get_logger().info(f'joint {name!r} is not a topic-name token: its reactions go '
                                    f'to {contract.REACTIONS_PREFIX}{token}')
 
-    def _frame_publisher(self, robot: Robot, topics: list[Topic], qos: QoSProfile
-                         ) -> FramePublisher | None:
+    def _frame_publisher(self, robot: Robot, topics: list[Topic]) -> FramePublisher | None:
         """
         Publish on TF the frames the outputs name that robot_state_publisher does not.
 
-        ``None`` when there are none, or without tf2_msgs (then a warning names them).
+        ``None`` when there are none, or without tf2_msgs (then a warning names them). It has no
+        subscription: the live path feeds it each input the stream accepts (one joint_states
+        reader per node).
         """
         prefix = self._settings['frame_prefix']
         frames = introduced_frames(topics, robot, prefix)
@@ -309,8 +311,7 @@ class KinematicsNode(Node):
                 self.get_logger().info(gripper_frame_hint(prefix, frame.parent, frame.child,
                                                           frame.offset))
             return None
-        return FramePublisher(self, robot, frames, static, prefix, message,
-                              contract.INPUT_TOPIC, qos, self._receive_time_ns)
+        return FramePublisher(self, robot, frames, static, prefix, message, self._receive_time_ns)
 
     @property
     def static_frames(self) -> list[StaticFrame]:

@@ -18,11 +18,14 @@ introduced_frames`), with the same ``frame_prefix``:
   (``R``: that frame's rotation in the base frame at the message's ``q``), so its axes are the
   base's.
 
-``joint_states`` is read raw, in place (the live path's
-:class:`~manip_kinematics.ros.joint_state_input.JointStateReader`); messages are merged by joint
-name (a driver may publish the joints in several messages); a transform is published once every
-joint has a finite position. A zero stamp takes
-the node clock's time, as the outputs do.
+The moving frames have no ``joint_states`` subscription of their own: the node's one reader (the
+live path, :class:`~manip_kinematics.ros.live_path.LivePath`) hands :class:`FramePublisher` each
+input the stream accepted, the fields it read (:meth:`FramePublisher.take`) or, for an input the
+compiled fast path took, the stream's merged positions (:meth:`FramePublisher.take_fast`). An
+input the node declines (undecodable, or rejected by a rule of
+:mod:`~manip_kinematics.stream.joint_stream`) gives no frame. Positions are merged by joint name
+(a driver may publish the joints in several messages); a transform is published once every joint
+has a finite position. A zero stamp takes the node clock's time, as the outputs do.
 
 tf2_msgs is imported only here and only when there is a frame to publish
 (:func:`tf_message_type`): without it (no wheel; apt: ros-jazzy-tf2-msgs) the node says so and
@@ -31,7 +34,7 @@ publishes its outputs without these frames.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 import math
 import struct
@@ -39,17 +42,17 @@ from typing import Any
 
 from geometry_msgs.msg import Quaternion, Transform, TransformStamped, Vector3
 from manip_kinematics.arrays import FloatArray
-from manip_kinematics.method.reference import joint_motion
+from manip_kinematics.method.external import chain_frames
 from manip_kinematics.model.description import Robot
 from manip_kinematics.model.transforms import rpy_matrix
-from manip_kinematics.ros.joint_state_input import JointStateReader
-from manip_kinematics.ros.qos_events import publisher_events, subscription_events, WARN_THROTTLE_S
+from manip_kinematics.ros.qos_events import publisher_events, WARN_THROTTLE_S
+from manip_kinematics.stream.joint_stream import JointStream
+from manip_kinematics.stream.rules import Values
 from manip_kinematics.timestamps import NS_PER_S
 from manip_kinematics.wire.output_table import Frame, IntroducedFrame
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
 #: robot_state_publisher's default publish_frequency (20 Hz), as a period between stamps. TF
@@ -92,47 +95,44 @@ def quaternion_xyzw(rotation: FloatArray) -> tuple[float, float, float, float]:
     Return the unit quaternion ``(x, y, z, w)`` of a rotation matrix, ``w >= 0``.
 
     Shepperd's method: the largest of ``4 w^2 = 1 + tr R`` and ``4 x^2 = 1 + 2 R_00 - tr R``
-    (and y, z alike) is taken first, so no square root of a small number is divided by.
+    (and y, z alike) is taken first, so no square root of a small number is divided by. The
+    entries are read once as Python floats (numpy's scalar indexing costs more than the sums).
 
     >>> quaternion_xyzw(np.diag([1.0, -1.0, -1.0]))  # half a turn about x
     (1.0, 0.0, 0.0, 0.0)
     """
-    r = rotation
-    trace = r[0, 0] + r[1, 1] + r[2, 2]
-    squares = [1.0 + trace, 1.0 + 2.0 * r[0, 0] - trace, 1.0 + 2.0 * r[1, 1] - trace,
-               1.0 + 2.0 * r[2, 2] - trace]  # 4 w^2, 4 x^2, 4 y^2, 4 z^2
-    k = int(np.argmax(squares))
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(rotation).tolist()
+    trace = r00 + r11 + r22
+    squares = (1.0 + trace, 1.0 + 2.0 * r00 - trace, 1.0 + 2.0 * r11 - trace,
+               1.0 + 2.0 * r22 - trace)  # 4 w^2, 4 x^2, 4 y^2, 4 z^2
+    k = max(range(4), key=squares.__getitem__)  # the first largest, as np.argmax
     s = 2.0 * math.sqrt(squares[k])  # 4 times the largest component
     if k == 0:
-        q = (r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1], squares[0])
+        q = (r21 - r12, r02 - r20, r10 - r01, squares[0])
     elif k == 1:
-        q = (squares[1], r[0, 1] + r[1, 0], r[0, 2] + r[2, 0], r[2, 1] - r[1, 2])
+        q = (squares[1], r01 + r10, r02 + r20, r21 - r12)
     elif k == 2:
-        q = (r[0, 1] + r[1, 0], squares[2], r[1, 2] + r[2, 1], r[0, 2] - r[2, 0])
+        q = (r01 + r10, squares[2], r12 + r21, r02 - r20)
     else:
-        q = (r[0, 2] + r[2, 0], r[1, 2] + r[2, 1], squares[3], r[1, 0] - r[0, 1])
+        q = (r02 + r20, r12 + r21, squares[3], r10 - r01)
     sign = -1.0 if q[3] < 0.0 else 1.0
-    x, y, z, w = (sign * float(c) / s + 0.0 for c in q)
+    x, y, z, w = (sign * c / s + 0.0 for c in q)
     return x, y, z, w
 
 
-def link_rotations(robot: Robot, q: FloatArray) -> tuple[list[FloatArray], FloatArray]:
+def link_rotations(robot: Robot, q: FloatArray) -> tuple[FloatArray, FloatArray]:
     """
-    Return each link's rotation ``R_i`` in the base frame, and the gripper's ``R_M``.
+    Return each link's rotation ``R_i`` in the base frame ``(n, 3, 3)``, and the gripper's ``R_M``.
 
-    The matrix method's forward pass on positions alone: ``T_i = T_{i-1} O_i J_i(q_i)``,
-    ``T_M = T_n G`` (:func:`~manip_kinematics.method.reference.joint_motion`).
+    The matrix method's forward pass on positions alone, ``T_i = T_{i-1} O_i J_i(q_i)``,
+    ``T_M = T_n G`` (:func:`~manip_kinematics.method.external.chain_frames`).
     """
-    T = np.eye(4)
-    rotations = []
-    for joint, q_i in zip(robot.joints, q):
-        T = T @ joint.origin @ joint_motion(joint, float(q_i))[0]  # T_i = T_{i-1} O_i J_i
-        rotations.append(T[:3, :3])
-    return rotations, (T @ robot.gripper.origin)[:3, :3]
+    frames = chain_frames(robot, q)
+    return frames.link[0, :, :3, :3], frames.gripper[0, :3, :3]
 
 
-def _raw_stamp_ns(message: bytes | JointState) -> int | None:
-    """Return the header stamp of little-endian CDR JointState bytes (``None``: other input)."""
+def _raw_stamp_ns(message: bytes) -> int | None:
+    """Return the header stamp of little-endian CDR JointState bytes (``None``: other bytes)."""
     if type(message) is not bytes or len(message) < 12 or message[:2] != b'\x00\x01':
         return None
     sec, nanosec = struct.unpack_from('<iI', message, 4)
@@ -153,24 +153,30 @@ class FramePublisher:
     """
     The frames of ``frames`` (moving) and ``static`` (fixed) of ``node``'s robot, on TF.
 
-    ``input_qos``: the ``joint_states`` subscription's QoS (the node's own); ``receive_time_ns``
-    the node clock (for zero stamps). :meth:`close` destroys the publishers and the subscription.
+    It reads no topic: the node's ``joint_states`` reader hands it each input the stream
+    accepted (:meth:`take`, :meth:`take_fast`). ``receive_time_ns``: the node clock (for zero
+    stamps). :meth:`close` destroys the publishers.
+
+    Example (``node`` a KinematicsNode of the ur5e URDF with a tip offset)::
+
+        >>> frames = node.frame_publisher
+        >>> frames.take(1_797_000_000 * NS_PER_S, node.robot.joint_names, [0.0] * 6)
+        >>> frames.published
+        1
     """
 
     def __init__(self, node: Node, robot: Robot, frames: Sequence[IntroducedFrame],
                  static: Sequence[StaticFrame], frame_prefix: str, tf_message: Any,
-                 input_topic: str, input_qos: QoSProfile,
-                 receive_time_ns: Any) -> None:
+                 receive_time_ns: Callable[[], int]) -> None:
         self._node, self._robot, self._frames = node, robot, list(frames)
         self._message_type, self._receive_time_ns = tf_message, receive_time_ns
         self._positions: dict[str, float] = {}
-        self._reader = JointStateReader()  # raw bytes, read in place as the live path reads them
         self._last_stamp_ns: int | None = None  # of the last transforms on /tf
-        self._whole = False  # whether the last input read had every joint of the chain
+        self._whole = False  # whether the last input taken had every joint of the chain
         self._index = {name: i for i, name in enumerate(robot.joint_names)}
         self.published = 0  # TFMessages on /tf
         self._publishers: list[Any] = []
-        self._subscriptions: list[Any] = []
+        self._tf: Any = None  # the /tf publisher; None: no moving frame, or closed
         if static:
             self._static = node.create_publisher(
                 tf_message, TF_STATIC_TOPIC, TF_STATIC_QOS,
@@ -190,53 +196,81 @@ class FramePublisher:
             self._tf = node.create_publisher(tf_message, TF_TOPIC, TF_QOS,
                                              event_callbacks=publisher_events(node, TF_TOPIC))
             self._publishers.append(self._tf)
-            self._subscriptions.append(node.create_subscription(
-                JointState, input_topic, self._on_joint_state, input_qos, raw=True,
-                event_callbacks=subscription_events(node, input_topic)))
         names = [f.name for f in self._frames] + [frame_prefix + f.child for f in static]
         if names:
             node.get_logger().info(f"TF: publishing the frames {', '.join(names)}")
 
     def close(self) -> None:
-        """Stop publishing: destroy the publishers and the subscription."""
-        for subscription in self._subscriptions:
-            self._node.destroy_subscription(subscription)
+        """Stop publishing: destroy the publishers; inputs taken later change nothing."""
+        self._tf = None
         for publisher in self._publishers:
             self._node.destroy_publisher(publisher)
-        self._publishers, self._subscriptions = [], []
+        self._publishers = []
 
-    def _on_joint_state(self, message: bytes | JointState) -> None:
+    def take(self, stamp_ns: int, names: Sequence[str], positions: Values) -> None:
         """
-        Publish the moving frames at ``message``'s positions (merged by joint name).
+        Take one input the stream accepted: its header stamp (ns, 0: unset), names, positions.
 
-        An input within :data:`PUBLISH_PERIOD_NS` of the last published stamp is not read
-        further than its stamp, unless the inputs so far came in parts (some joints in each):
-        then each is merged, so that the positions published are every joint's latest.
+        The positions are merged by joint name, and the moving frames published at the merged
+        ``q`` when every joint has one and the stamp is due (:data:`PUBLISH_PERIOD_NS` after the
+        last published). An input within the period is not merged when the inputs so far were
+        whole (every joint in each), as robot_state_publisher skips it; when they came in parts
+        each is merged, so that the positions published are every joint's latest.
         """
+        if self._tf is None:
+            return
         try:
-            stamp_ns = _raw_stamp_ns(message) if self._whole else None
-            if stamp_ns is not None and self._skips(stamp_ns):
+            if self._whole and self._skips(stamp_ns):
                 return
-            fields = self._reader.read(message)
+            index, merged = self._index, self._positions
             seen = 0
-            for name, value in zip(fields.name, fields.position):
-                if name in self._index and math.isfinite(value):
-                    self._positions[name] = float(value)
+            for name, value in zip(names, positions):
+                if name in index and math.isfinite(value):
+                    merged[name] = float(value)
                     seen += 1
-            self._whole = seen == len(self._index)
-            if len(self._positions) < len(self._index):
+            self._whole = seen == len(index)
+            if len(merged) < len(index) or self._skips(stamp_ns):
                 return
-            stamp_ns = fields.sec * NS_PER_S + fields.nanosec
-            if self._skips(stamp_ns):
-                return
-            self._last_stamp_ns = stamp_ns or self._receive_time_ns()
-            q = np.array([self._positions[name] for name in self._robot.joint_names])
-            self.transforms(q, self._last_stamp_ns)  # into self._message's transforms
-            self._tf.publish(self._message)
-            self.published += 1
+            self._publish(np.array([merged[name] for name in self._robot.joint_names]), stamp_ns)
         except Exception as error:  # noqa: BLE001 - never let a message kill the node
-            self._node.get_logger().error(f'TF from joint_states failed: {error!r}',
-                                          throttle_duration_sec=WARN_THROTTLE_S)
+            self._failed(error)
+
+    def take_fast(self, message: bytes, stream: JointStream) -> None:
+        """
+        Take one input the compiled fast path took from ``stream``: ``message``, its bytes.
+
+        Such an input names every joint and has a non-zero stamp; its positions are in the
+        stream's merged ``q`` (:meth:`JointStream.steady_state
+        <manip_kinematics.stream.joint_stream.JointStream.steady_state>`), where the fast path
+        merged them. Published as :meth:`take` would; an input whose estimate was not finite
+        (the stream reset its estimator and has no steady state) gives no frame.
+        """
+        if self._tf is None:
+            return
+        try:
+            stamp_ns = _raw_stamp_ns(message)
+            self._whole = True
+            if stamp_ns is None or self._skips(stamp_ns):
+                return
+            steady = stream.steady_state()
+            if steady is None:
+                return
+            q = steady.q.copy()
+            self._positions = dict(zip(self._robot.joint_names, q.tolist()))
+            self._publish(q, stamp_ns)
+        except Exception as error:  # noqa: BLE001 - never let a message kill the node
+            self._failed(error)
+
+    def _publish(self, q: FloatArray, stamp_ns: int) -> None:
+        """Publish the moving frames at ``q``, stamped ``stamp_ns`` (0: the node clock's now)."""
+        self._last_stamp_ns = stamp_ns or self._receive_time_ns()
+        self.transforms(q, self._last_stamp_ns)  # into self._message's transforms
+        self._tf.publish(self._message)
+        self.published += 1
+
+    def _failed(self, error: Exception) -> None:
+        self._node.get_logger().error(f'TF from joint_states failed: {error!r}',
+                                      throttle_duration_sec=WARN_THROTTLE_S)
 
     def _skips(self, stamp_ns: int) -> bool:
         """Whether an input stamped ``stamp_ns`` (0: now) falls within the publish period."""

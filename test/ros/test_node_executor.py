@@ -160,9 +160,11 @@ def test_node_endpoints_carry_only_the_qos_warning_handler(ros):
         e for e in list(node.publishers) + list(node.subscriptions)
         if e.topic_name not in RCLPY_OWN_TOPICS
     ]
-    # every endpoint of the node: the outputs, the input, and (with tf2_msgs) /tf and the frame
-    # publisher's own raw joint_states reader
+    # every endpoint of the node: the outputs, the input, and (with tf2_msgs) /tf; the frames on
+    # /tf are fed by the one joint_states reader, which has no twin
     assert own <= {e.topic_name for e in endpoints}
+    topics = [e.topic_name for e in node.subscriptions]
+    assert topics.count(node.resolve_topic_name('joint_states')) == 1
     for endpoint in endpoints:
         assert len(endpoint.event_handlers) == HANDLERS_PER_ENDPOINT, endpoint.topic_name
 

@@ -18,9 +18,15 @@ from pathlib import Path
 import sys
 from typing import Any
 
-from conftest import ConstantAcceleration, stamp_ns, vector, wait_for_outputs
+from conftest import ConstantAcceleration, joint_state, stamp_ns, vector, wait_for_outputs
 from manip_kinematics.ros.messages import MESSAGE_TYPES
-from manip_kinematics.ros.tf import PUBLISH_PERIOD_NS, quaternion_xyzw, TF_STATIC_QOS
+from manip_kinematics.ros.tf import (
+    link_rotations,
+    PUBLISH_PERIOD_NS,
+    quaternion_xyzw,
+    TF_QOS,
+    TF_STATIC_QOS,
+)
 from manip_kinematics.wire import output_table as contract
 from manip_kinematics.wire.output_table import BASE_AXES_SUFFIX
 import numpy as np
@@ -28,7 +34,10 @@ import pinocchio as pin
 import pytest
 from rcl_interfaces.msg import Log
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
+from support.random_chains import random_chain
+from support.reference_pinocchio import build
 from support.tf2_msgs_build import build_tf2_msgs, BuildError
 
 pytestmark = pytest.mark.ros
@@ -125,7 +134,7 @@ def run(ros, tf_message, wrench_frame: str) -> tuple[Any, dict[str, Any], list[A
                                  QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     listener.create_subscription(tf_message, '/tf_static', static.append, TF_STATIC_QOS)
     publisher = ros.node('driver').create_publisher(JointState, 'joint_states', 10)
-    assert ros.wait_for(lambda: publisher.get_subscription_count() >= 2 and collector.connected())
+    assert ros.wait_for(lambda: publisher.get_subscription_count() >= 1 and collector.connected())
     motion = ConstantAcceleration(*MOTION)
     messages, last = motion.messages(list(JOINTS), INPUT_RATE_HZ, SAMPLES)
     ros.feed(node, publisher, messages)
@@ -246,7 +255,7 @@ def test_joint_states_in_parts_are_merged_before_the_frames_are_published(ros, t
         tf2_msgs, '/tf', dynamic.append,
         QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     publisher = ros.node('driver').create_publisher(JointState, 'joint_states', 10)
-    assert ros.wait_for(lambda: publisher.get_subscription_count() >= 2)
+    assert ros.wait_for(lambda: publisher.get_subscription_count() >= 1)
     q = np.array(MOTION[0])
     start = 1_797_000_000 * 10**9
     parts = []
@@ -266,3 +275,99 @@ def test_joint_states_in_parts_are_merged_before_the_frames_are_published(ros, t
     np.testing.assert_allclose(gripper_at_m.rotation, np.eye(3), atol=POSE_TOLERANCE)
     np.testing.assert_allclose(gripper_at_m.translation, tree.pose(PREFIX + 'tool0').translation,
                                atol=POSE_TOLERANCE)
+
+
+#: A pose of the ur5e away from every singularity and zero (rad).
+KNOWN_POSE = (0.4, -1.1, 1.3, -0.7, 1.2, -0.3)
+STAMP_NS = 1_797_000_000 * 10**9
+
+
+def pinocchio_rotations(robot: Any, q: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Return Pinocchio's ``R_i`` of every joint frame and ``R_M``, by framesForwardKinematics."""
+    arm = build(robot)
+    pin.framesForwardKinematics(arm.model, arm.data, np.asarray(q, dtype=float))
+    links = np.array([arm.data.oMi[i + 1].rotation for i in range(robot.dof)])
+    return links, arm.data.oMf[arm.gripper_frame].rotation
+
+
+@pytest.mark.parametrize('seed', range(5))
+def test_the_frames_rotations_are_pinocchios_for_random_chains(seed):
+    robot = random_chain(seed)  # revolute and prismatic joints, random placements and axes
+    q = np.random.default_rng(seed).uniform(-2.0, 2.0, robot.dof)
+    links, gripper = link_rotations(robot, q)
+    want_links, want_gripper = pinocchio_rotations(robot, q)
+    np.testing.assert_allclose(links, want_links, atol=POSE_TOLERANCE)
+    np.testing.assert_allclose(gripper, want_gripper, atol=POSE_TOLERANCE)
+
+
+def tf_node(ros: Any, tf_message: Any) -> tuple[Any, list[Any], Any]:
+    """Return a ur5e node with every base-axes frame, what /tf receives, and a driver."""
+    node = ros.kinematics_node(description='ur5e', wrench_frame='base')
+    assert node.frame_publisher is not None
+    dynamic: list[Any] = []
+    ros.node('tf_listener').create_subscription(tf_message, '/tf', dynamic.append, TF_QOS)
+    publisher = ros.node('driver').create_publisher(JointState, 'joint_states', 10)
+    assert ros.wait_for(lambda: publisher.get_subscription_count() >= 1)
+    return node, dynamic, publisher
+
+
+def test_the_frames_published_at_a_known_pose_are_pinocchios(ros, tf2_msgs):
+    node, dynamic, publisher = tf_node(ros, tf2_msgs)
+    robot = node.robot
+    publisher.publish(joint_state(list(robot.joint_names), STAMP_NS, list(KNOWN_POSE)))
+    assert ros.wait_for(lambda: len(dynamic) == 1)
+    links, gripper = pinocchio_rotations(robot, KNOWN_POSE)
+    # R^T in the frame whose origin it shares: the gripper's, and each joint's link's
+    want = {robot.gripper.name: gripper.T}
+    want |= {joint.link.name: links[i].T for i, joint in enumerate(robot.joints)}
+    transforms = dynamic[0].transforms
+    assert sorted(t.header.frame_id for t in transforms) == sorted(want)
+    for t in transforms:
+        assert t.child_frame_id == t.header.frame_id + BASE_AXES_SUFFIX
+        assert stamp_ns(t.header.stamp) == STAMP_NS
+        np.testing.assert_allclose(vector(t.transform.translation), np.zeros(3),
+                                   atol=POSE_TOLERANCE)
+        np.testing.assert_allclose(rotation_of(t.transform.rotation), want[t.header.frame_id],
+                                   atol=POSE_TOLERANCE, err_msg=t.header.frame_id)
+
+
+def test_the_node_reads_joint_states_once_with_its_frames_on_tf(ros, tf2_msgs):
+    node, _, _ = tf_node(ros, tf2_msgs)
+    topic = node.resolve_topic_name('joint_states')
+    assert [s.topic_name for s in node.subscriptions].count(topic) == 1
+    assert [p.topic_name for p in node.publishers].count('/tf') == 1
+
+
+@pytest.mark.parametrize('bad, reason', [
+    ({'position': [0.1, float('nan'), 0.3, 0.4, 0.5, 0.6]}, 'non_finite'),
+    ({'position': [0.1, 0.2, 0.3]}, 'length_mismatch'),
+    ({'position': [1e5] * 6}, 'absurd_magnitude'),
+    ({'velocity': [float('inf')] * 6}, 'non_finite'),
+])
+def test_an_input_the_node_declines_publishes_no_frame(ros, tf2_msgs, bad, reason):
+    node, dynamic, publisher = tf_node(ros, tf2_msgs)
+    names = list(node.robot.joint_names)
+    good = [joint_state(names, STAMP_NS + k * 3 * PUBLISH_PERIOD_NS, list(KNOWN_POSE))
+            for k in range(2)]
+    declined = joint_state(names, STAMP_NS + PUBLISH_PERIOD_NS, list(KNOWN_POSE))
+    for field, values in bad.items():
+        setattr(declined, field, values)
+    ros.feed(node, publisher, [good[0], declined, good[1]])
+    assert node.stream_stats().rejected[reason] == 1
+    assert ros.wait_for(lambda: len(dynamic) == 2)  # the good ones', none at the declined stamp
+    assert [stamp_ns(m.transforms[0].header.stamp) for m in dynamic] == [
+        stamp_ns(m.header.stamp) for m in good]
+    assert node.frame_publisher.published == 2
+
+
+def test_undecodable_bytes_publish_no_frame(ros, tf2_msgs):
+    node, dynamic, _ = tf_node(ros, tf2_msgs)
+    names = list(node.robot.joint_names)
+    raw = ros.node('raw_driver').create_publisher(JointState, 'joint_states', 10)
+    assert ros.wait_for(lambda: raw.get_subscription_count() >= 1)
+    good = [serialize_message(joint_state(names, STAMP_NS + k * 3 * PUBLISH_PERIOD_NS,
+                                          list(KNOWN_POSE))) for k in range(2)]
+    ros.feed(node, raw, [good[0], good[1][:40], good[1]])  # cut short: not a JointState
+    assert node.stream_stats().rejected['undecodable'] == 1
+    assert ros.wait_for(lambda: len(dynamic) == 2)
+    assert node.frame_publisher.published == 2
