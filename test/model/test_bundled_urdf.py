@@ -47,6 +47,11 @@ BUNDLED = ('angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof
 STATES = 20
 PLACEMENT_TOLERANCE = 1e-12  # m and rotation-matrix entries; the files carry 17 digits
 EFFORT_TOLERANCE = 1e-9  # N m or N
+ROUNDING = 1e-15  # entries of unit axes and rotation matrices: float64 rounding of values <= 1
+BODY_TOLERANCE = 1e-12  # kg, m, kg m^2 (and the mass matrix's entries); 17 digits in the files
+LIMIT_RELATIVE_TOLERANCE = 1e-15  # of each limit: the URDF prints them with 17 digits
+UR_DIGITS_TOLERANCE = 1e-9  # m, rotation entries: UR's file prints pi/2 as 1.570796327
+MOTION_TOLERANCE = 1e-10  # m/s, rad/s, m/s^2, rad/s^2: two parses of the same 17-digit numbers
 
 
 def urdf_path(name: str) -> Path:
@@ -121,7 +126,7 @@ def test_pinocchio_link_and_gripper_placements_match_the_yaml_chain(arm):
             np.testing.assert_allclose(
                 data.oMf[frame].homogeneous,
                 expected,
-                atol=PLACEMENT_TOLERANCE,
+                rtol=0, atol=PLACEMENT_TOLERANCE,
                 err_msg=f'{name}: {joint.link.name}',
             )
         gripper = model.getFrameId(robot.gripper.name, pin.FrameType.BODY)
@@ -129,7 +134,7 @@ def test_pinocchio_link_and_gripper_placements_match_the_yaml_chain(arm):
         np.testing.assert_allclose(
             data.oMf[gripper].homogeneous,
             forward_kinematics(robot, q)[0],
-            atol=PLACEMENT_TOLERANCE,
+            rtol=0, atol=PLACEMENT_TOLERANCE,
             err_msg=f'{name}: gripper',
         )
 
@@ -145,14 +150,16 @@ def test_pinocchio_joint_types_and_axes_match_the_yaml(arm):
         linear, angular = column[:3], column[3:]
         if joint.type is JointType.REVOLUTE:
             np.testing.assert_allclose(
-                angular, joint.axis, atol=1e-15, err_msg=f'{name}: {joint.name}'
+                angular, joint.axis, rtol=0, atol=ROUNDING, err_msg=f'{name}: {joint.name}'
             )
-            np.testing.assert_allclose(linear, 0.0, atol=1e-15, err_msg=f'{name}: {joint.name}')
+            np.testing.assert_allclose(linear, 0.0, rtol=0, atol=ROUNDING,
+                                       err_msg=f'{name}: {joint.name}')
         else:
             np.testing.assert_allclose(
-                linear, joint.axis, atol=1e-15, err_msg=f'{name}: {joint.name}'
+                linear, joint.axis, rtol=0, atol=ROUNDING, err_msg=f'{name}: {joint.name}'
             )
-            np.testing.assert_allclose(angular, 0.0, atol=1e-15, err_msg=f'{name}: {joint.name}')
+            np.testing.assert_allclose(angular, 0.0, rtol=0, atol=ROUNDING,
+                                       err_msg=f'{name}: {joint.name}')
 
 
 def test_pinocchio_masses_and_inertias_match_the_yaml_links_and_payload(arm):
@@ -161,12 +168,14 @@ def test_pinocchio_masses_and_inertias_match_the_yaml_links_and_payload(arm):
     for index, (joint, body) in enumerate(zip(robot.joints, bodies), start=1):
         inertia = model.inertias[index]  # in the joint (= link) frame, fixed children merged
         where = f'{name}: {joint.link.name}'
-        assert inertia.mass == pytest.approx(body.mass, abs=1e-12), where
-        np.testing.assert_allclose(inertia.lever, body.com, atol=1e-12, err_msg=where)
-        np.testing.assert_allclose(inertia.inertia, body.inertia, atol=1e-12, err_msg=where)
+        assert inertia.mass == pytest.approx(body.mass, abs=BODY_TOLERANCE), where
+        np.testing.assert_allclose(inertia.lever, body.com, rtol=0, atol=BODY_TOLERANCE,
+                                   err_msg=where)
+        np.testing.assert_allclose(inertia.inertia, body.inertia, rtol=0, atol=BODY_TOLERANCE,
+                                   err_msg=where)
     total = sum(j.link.body.mass for j in robot.joints) + robot.payload.mass
     assert sum(model.inertias[i].mass for i in range(1, model.njoints)) == pytest.approx(
-        total, abs=1e-12
+        total, abs=BODY_TOLERANCE
     )
 
 
@@ -176,7 +185,7 @@ def test_pinocchio_efforts_of_the_urdf_match_the_outputs_of_the_yaml(arm):
     for q, qd, qdd in random_states(robot, np.random.default_rng(2)):
         tau = pin.rnea(model, data, q, qd, qdd)
         effort = compute_outputs(robot, q, qd, qdd).reactions.effort[0]
-        np.testing.assert_allclose(effort, tau, atol=EFFORT_TOLERANCE, err_msg=name)
+        np.testing.assert_allclose(effort, tau, rtol=0, atol=EFFORT_TOLERANCE, err_msg=name)
 
 
 def test_pinocchio_mass_matrix_of_the_urdf_matches_a_model_built_from_the_yaml(arm):
@@ -187,7 +196,7 @@ def test_pinocchio_mass_matrix_of_the_urdf_matches_a_model_built_from_the_yaml(a
         np.testing.assert_allclose(
             pin.crba(model, data, q),
             pin.crba(reference.model, reference.data, q),
-            atol=1e-12,
+            rtol=0, atol=BODY_TOLERANCE,
             err_msg=name,
         )
 
@@ -213,14 +222,15 @@ def test_ur5e_limits_are_universal_robots_published_ones():
     model = pin.buildModelFromUrdf(str(urdf_path('ur5e')))
     tau = 2.0 * math.pi
     np.testing.assert_allclose(
-        model.upperPositionLimit, [tau, tau, math.pi, tau, tau, tau], rtol=1e-15
+        model.upperPositionLimit, [tau, tau, math.pi, tau, tau, tau], rtol=LIMIT_RELATIVE_TOLERANCE
     )
     np.testing.assert_allclose(
-        model.lowerPositionLimit, [-tau, -tau, -math.pi, -tau, -tau, -tau], rtol=1e-15
+        model.lowerPositionLimit, [-tau, -tau, -math.pi, -tau, -tau, -tau],
+        rtol=LIMIT_RELATIVE_TOLERANCE
     )
-    np.testing.assert_allclose(model.velocityLimit, [math.pi] * 6, rtol=1e-15)
+    np.testing.assert_allclose(model.velocityLimit, [math.pi] * 6, rtol=LIMIT_RELATIVE_TOLERANCE)
     np.testing.assert_allclose(
-        model.effortLimit, [150.0, 150.0, 150.0, 28.0, 28.0, 28.0], rtol=1e-15
+        model.effortLimit, [150.0, 150.0, 150.0, 28.0, 28.0, 28.0], rtol=LIMIT_RELATIVE_TOLERANCE
     )
 
 
@@ -248,14 +258,16 @@ def test_ur5e_frames_are_placed_as_in_universal_robots_description():
     robot = load_description('ur5e')
     for joint in robot.joints:
         xyz, rpy = universal_robots[joint.name]
-        np.testing.assert_allclose(joint.origin[:3, 3], xyz, atol=1e-9, err_msg=joint.name)
+        np.testing.assert_allclose(joint.origin[:3, 3], xyz, rtol=0, atol=UR_DIGITS_TOLERANCE,
+                                   err_msg=joint.name)
         np.testing.assert_allclose(
-            joint.origin[:3, :3], rpy_matrix(rpy), atol=1e-9, err_msg=joint.name
+            joint.origin[:3, :3], rpy_matrix(rpy), rtol=0, atol=UR_DIGITS_TOLERANCE,
+            err_msg=joint.name
         )
     tool0 = rpy_matrix((0, -math.pi / 2, -math.pi / 2)) @ rpy_matrix((math.pi / 2, 0, math.pi / 2))
     assert robot.gripper.name == 'tool0'
-    np.testing.assert_allclose(robot.gripper.origin[:3, :3], tool0, atol=1e-15)
-    np.testing.assert_allclose(robot.gripper.origin[:3, 3], 0.0, atol=1e-15)
+    np.testing.assert_allclose(robot.gripper.origin[:3, :3], tool0, rtol=0, atol=ROUNDING)
+    np.testing.assert_allclose(robot.gripper.origin[:3, 3], 0.0, rtol=0, atol=ROUNDING)
     assert robot.link_names == (
         'shoulder_link',
         'upper_arm_link',
@@ -284,20 +296,22 @@ def test_urdf_loader_reads_back_the_yaml_description(name):
     assert loaded.base_frame == robot.base_frame
     assert loaded.gripper.name == robot.gripper.name
     np.testing.assert_allclose(
-        loaded.gripper.origin, robot.gripper.origin, atol=PLACEMENT_TOLERANCE
+        loaded.gripper.origin, robot.gripper.origin, rtol=0, atol=PLACEMENT_TOLERANCE
     )
     assert loaded.joint_names == robot.joint_names and loaded.link_names == robot.link_names
     bodies = [j.link.body for j in robot.joints[:-1]] + [last_link_with_payload(robot)]
     for mine, theirs, body in zip(loaded.joints, robot.joints, bodies):
         assert mine.type is theirs.type, mine.name
         np.testing.assert_allclose(
-            mine.origin, theirs.origin, atol=PLACEMENT_TOLERANCE, err_msg=mine.name
+            mine.origin, theirs.origin, rtol=0, atol=PLACEMENT_TOLERANCE, err_msg=mine.name
         )
-        np.testing.assert_allclose(mine.axis, theirs.axis, atol=1e-15, err_msg=mine.name)
-        assert mine.link.body.mass == pytest.approx(body.mass, abs=1e-12), mine.name
-        np.testing.assert_allclose(mine.link.body.com, body.com, atol=1e-12, err_msg=mine.name)
+        np.testing.assert_allclose(mine.axis, theirs.axis, rtol=0, atol=ROUNDING,
+                                   err_msg=mine.name)
+        assert mine.link.body.mass == pytest.approx(body.mass, abs=BODY_TOLERANCE), mine.name
+        np.testing.assert_allclose(mine.link.body.com, body.com, rtol=0, atol=BODY_TOLERANCE,
+                                   err_msg=mine.name)
         np.testing.assert_allclose(
-            mine.link.body.inertia, body.inertia, atol=1e-12, err_msg=mine.name
+            mine.link.body.inertia, body.inertia, rtol=0, atol=BODY_TOLERANCE, err_msg=mine.name
         )
 
 
@@ -311,14 +325,14 @@ def test_urdf_and_yaml_give_the_same_outputs(name):
         np.testing.assert_allclose(
             getattr(urdf_out.gripper, field),
             getattr(yaml_out.gripper, field),
-            atol=1e-10,
+            rtol=0, atol=MOTION_TOLERANCE,
             err_msg=field,
         )
     for field in ('force_local', 'moment_local', 'effort'):
         np.testing.assert_allclose(
             getattr(urdf_out.reactions, field),
             getattr(yaml_out.reactions, field),
-            atol=EFFORT_TOLERANCE,
+            rtol=0, atol=EFFORT_TOLERANCE,
             err_msg=field,
         )
 

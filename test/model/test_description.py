@@ -39,6 +39,8 @@ SAME_ARM_TOLERANCE = 1e-12
 """Two descriptions of one arm must agree to rounding (m, m/s^2, N, N m)."""
 UR5E_HOME_TOLERANCE = 1e-12
 """The UR5e home pose is a sum of DH lengths (m)."""
+ROUNDING = 1e-15
+"""Entries of unit axes and rotation matrices (values <= 1): float64 rounding, a few ulps."""
 
 
 def _two_joint() -> dict[str, Any]:
@@ -95,10 +97,10 @@ def test_every_bundled_description_loads_as_written(name: str) -> None:
         j['link'].get('mass', 0.0) for j in raw['joints']
     ]
     for joint in robot.joints:
-        assert np.linalg.norm(joint.axis) == pytest.approx(1.0, abs=1e-15)
+        assert np.linalg.norm(joint.axis) == pytest.approx(1.0, rel=0, abs=ROUNDING)
         assert inertia_problem(joint.link.body.inertia) is None
         rotation = joint.origin[:3, :3]
-        assert np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-15)
+        assert np.allclose(rotation @ rotation.T, np.eye(3), rtol=0.0, atol=ROUNDING)
     # Loading by path gives the same robot as loading by bundled name.
     by_path = load_description(str(path))
     assert np.array_equal(forward_kinematics(by_path, np.zeros(robot.dof)),
@@ -160,7 +162,7 @@ def test_loader_normalises_the_axis() -> None:
     data = _two_joint()
     data['joints'][0]['axis'] = [0.0, 3.0, 4.0]
     robot = robot_from_dict(data)
-    assert np.allclose(robot.joints[0].axis, [0.0, 0.6, 0.8], atol=1e-15)
+    assert np.allclose(robot.joints[0].axis, [0.0, 0.6, 0.8], rtol=0.0, atol=ROUNDING)  # /5
 
 
 # --- DH rows equal the explicit-origin form ---------------------------------------------------
@@ -222,8 +224,8 @@ def _explicit_from_dh(raw: dict[str, Any]) -> dict[str, Any]:
     tool = np.eye(4)
     tool[0, 3] = a_prev
     tool[:3, :3] = _rot_x(alpha_prev)
-    assert (np.allclose(data['gripper']['origin']['xyz'], 0.0)
-            and np.allclose(data['gripper']['origin']['rpy'], 0.0))
+    origin = data['gripper']['origin']
+    assert not np.any(origin['xyz']) and not np.any(origin['rpy'])  # the DH rows hold it all
     data['gripper']['origin'] = {'xyz': list(tool[:3, 3]), 'rpy': [alpha_prev, 0.0, 0.0]}
     return data
 
@@ -290,7 +292,8 @@ def test_dh_row_theta_offset_and_trailing_alpha_reach_the_gripper() -> None:
     robot = robot_from_dict(data)
     q = 0.9
     assert np.allclose(
-        forward_kinematics(robot, [q])[0], _dh_matrix(a, alpha, d, theta + q), rtol=0.0, atol=1e-15
+        forward_kinematics(robot, [q])[0], _dh_matrix(a, alpha, d, theta + q), rtol=0.0,
+        atol=ROUNDING
     )
 
 
@@ -798,7 +801,7 @@ def test_an_axis_of_huge_components_is_normalised_without_overflow() -> None:
     data['joints'][0]['axis'] = [1e300, 1e300, 0.0]
     robot = robot_from_dict(data)
     np.testing.assert_allclose(
-        robot.joints[0].axis, [math.sqrt(0.5), math.sqrt(0.5), 0.0], rtol=0, atol=1e-15
+        robot.joints[0].axis, [math.sqrt(0.5), math.sqrt(0.5), 0.0], rtol=0, atol=ROUNDING
     )
 
 

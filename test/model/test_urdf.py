@@ -38,6 +38,8 @@ EXACT = 1e-12
 """Closed-form checks and round trips: only floating-point rounding may differ."""
 PINOCCHIO_TOLERANCE = 1e-9
 """Agreement with Pinocchio on real URDFs (issue 7)."""
+LONG_RUN_TOLERANCE = 1e-9
+"""kg, m: 2000 fixed joints merged one by one, each sum rounded (~2000 ulps of 200)."""
 SAMPLES = 6
 SEED = 7
 
@@ -73,13 +75,13 @@ def test_urdf_joint_types_map_continuous_to_revolute_and_keep_prismatic():
 
 def test_urdf_missing_origin_is_identity_and_missing_axis_is_x():
     j1 = features(off_chain_links='ignore').joints[0]
-    np.testing.assert_allclose(j1.origin, np.eye(4), atol=EXACT)
-    np.testing.assert_allclose(j1.axis, [1.0, 0.0, 0.0], atol=EXACT)
+    np.testing.assert_allclose(j1.origin, np.eye(4), rtol=0, atol=EXACT)
+    np.testing.assert_allclose(j1.axis, [1.0, 0.0, 0.0], rtol=0, atol=EXACT)
 
 
 def test_urdf_axis_is_normalised():
     np.testing.assert_allclose(
-        features(off_chain_links='ignore').joints[2].axis, [0.0, 1.0, 0.0], atol=EXACT
+        features(off_chain_links='ignore').joints[2].axis, [0.0, 1.0, 0.0], rtol=0, atol=EXACT
     )
 
 
@@ -90,14 +92,14 @@ def test_urdf_fixed_joint_composes_into_next_joint_origin():
     expected = np.array(
         [[0.0, -1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.1], [0.0, 0.0, 1.0, 0.5], [0.0, 0.0, 0.0, 1.0]]
     )
-    np.testing.assert_allclose(j2.origin, expected, atol=EXACT)
+    np.testing.assert_allclose(j2.origin, expected, rtol=0, atol=EXACT)
 
 
 def test_urdf_links_above_base_link_are_ground_and_compose_into_first_origin():
     robot = features(base_link='world', off_chain_links='ignore')
     assert robot.base_frame == 'world'
     np.testing.assert_allclose(
-        robot.joints[0].origin, transform(None, [0.0, 0.0, 1.0]), atol=EXACT
+        robot.joints[0].origin, transform(None, [0.0, 0.0, 1.0]), rtol=0, atol=EXACT
     )
 
 
@@ -111,10 +113,10 @@ def test_urdf_inertial_origin_rotates_inertia_and_fixed_child_is_merged_by_paral
     parts = [(1.0, [0.1, 0.0, 0.0], np.diag([0.02, 0.01, 0.025])),
              (2.0, [0.0, 0.2, 0.5], np.diag([0.004, 0.003, 0.005]))]
     assert body.mass == pytest.approx(3.0, abs=EXACT)
-    np.testing.assert_allclose(body.com, [0.1 / 3, 0.4 / 3, 1.0 / 3], atol=EXACT)
+    np.testing.assert_allclose(body.com, [0.1 / 3, 0.4 / 3, 1.0 / 3], rtol=0, atol=EXACT)
     expected_about_origin = sum(about_origin(*p) for p in parts)
     np.testing.assert_allclose(
-        about_origin(body.mass, body.com, body.inertia), expected_about_origin, atol=EXACT
+        about_origin(body.mass, body.com, body.inertia), expected_about_origin, rtol=0, atol=EXACT
     )
 
 
@@ -125,12 +127,12 @@ def test_urdf_fixed_children_off_the_chain_and_the_tip_are_lumped_into_their_lin
              (0.25, [0.0, 0.0, 0.1], 1e-4 * np.eye(3)), (0.5, [0.05, 0.0, 0.0], 2e-4 * np.eye(3))]
     assert body.mass == pytest.approx(2.25, abs=EXACT)
     np.testing.assert_allclose(
-        body.com, sum(m * np.array(c) for m, c, _ in parts) / 2.25, atol=EXACT
+        body.com, sum(m * np.array(c) for m, c, _ in parts) / 2.25, rtol=0, atol=EXACT
     )
     np.testing.assert_allclose(
         about_origin(body.mass, body.com, body.inertia),
         sum(about_origin(*p) for p in parts),
-        atol=EXACT,
+        rtol=0, atol=EXACT,
     )
 
 
@@ -145,7 +147,7 @@ def test_urdf_lump_fixes_moving_off_chain_links_at_zero():
         about_origin(lumped.mass, lumped.com, lumped.inertia),
         about_origin(ignored.mass, ignored.com, ignored.inertia)
         + sum(about_origin(*f) for f in fingers),
-        atol=EXACT,
+        rtol=0, atol=EXACT,
     )
 
 
@@ -168,13 +170,13 @@ def test_urdf_gripper_is_tip_link_frame_times_tip_offset():
     robot = features(off_chain_links='ignore', tip_offset=offset)
     assert robot.gripper.name == 'tool' + GRIPPER_SUFFIX  # a frame of its own, not the link "tool"
     expected = transform(None, [0.0, 0.0, 0.1]) @ transform(rpy_matrix(offset[3:]), offset[:3])
-    np.testing.assert_allclose(robot.gripper.origin, expected, atol=EXACT)
+    np.testing.assert_allclose(robot.gripper.origin, expected, rtol=0, atol=EXACT)
 
 
 def test_urdf_tip_on_a_moving_link_is_the_gripper_frame_itself():
     robot = features(tip_link='link3', off_chain_links='ignore')
     assert robot.gripper.name == 'link3'
-    np.testing.assert_allclose(robot.gripper.origin, np.eye(4), atol=EXACT)
+    np.testing.assert_allclose(robot.gripper.origin, np.eye(4), rtol=0, atol=EXACT)
     assert robot.joints[2].link.body.mass == pytest.approx(2.25, abs=EXACT)  # tool is still lumped
 
 
@@ -183,7 +185,7 @@ def test_urdf_tip_on_a_moving_link_with_an_offset_gets_a_distinct_gripper_frame_
         tip_link='link3', off_chain_links='ignore', tip_offset=(0.0, 0.0, 0.05, 0.0, 0.0, 0.0)
     )
     assert robot.gripper.name == 'link3' + GRIPPER_SUFFIX
-    np.testing.assert_allclose(robot.gripper.origin[:3, 3], [0.0, 0.0, 0.05], atol=EXACT)
+    np.testing.assert_allclose(robot.gripper.origin[:3, 3], [0.0, 0.0, 0.05], rtol=0, atol=EXACT)
 
 
 @pytest.mark.parametrize('rotation', [(0.0, 0.0, 0.5), (0.2, 0.0, 0.0), (0.0, -0.3, 0.0)])
@@ -191,8 +193,9 @@ def test_urdf_rotation_only_tip_offset_gets_a_distinct_gripper_frame_name(rotati
     offset = (0.0, 0.0, 0.0, *rotation)  # the gripper's origin on the tip link, its axes turned
     robot = features(tip_link='link3', off_chain_links='ignore', tip_offset=offset)
     assert robot.gripper.name == 'link3' + GRIPPER_SUFFIX  # not the link's frame: rotated
-    np.testing.assert_allclose(robot.gripper.origin[:3, :3], rpy_matrix(rotation), atol=EXACT)
-    np.testing.assert_allclose(robot.gripper.origin[:3, 3], 0.0, atol=EXACT)
+    np.testing.assert_allclose(robot.gripper.origin[:3, :3], rpy_matrix(rotation), rtol=0,
+                               atol=EXACT)
+    np.testing.assert_allclose(robot.gripper.origin[:3, 3], 0.0, rtol=0, atol=EXACT)
     with pytest.raises(DescriptionError, match=r"gripper_frame: 'link3' is a link of the URDF: "
                                                r"it is the tip link's frame, but tip_offset"):
         features(tip_link='link3', off_chain_links='ignore', tip_offset=offset,
@@ -202,7 +205,8 @@ def test_urdf_rotation_only_tip_offset_gets_a_distinct_gripper_frame_name(rotati
 def test_urdf_tip_below_a_chain_prismatic_joint_takes_that_joint():
     robot = features(tip_link='pad')
     assert robot.joint_names == ('j1', 'j2', 'j3', 'finger_joint')
-    np.testing.assert_allclose(robot.gripper.origin, transform(None, [0.0, 0.0, 0.03]), atol=EXACT)
+    np.testing.assert_allclose(robot.gripper.origin, transform(None, [0.0, 0.0, 0.03]), rtol=0,
+                               atol=EXACT)
 
 
 def test_urdf_link_without_inertial_is_massless_with_one_warning_naming_it():
@@ -238,7 +242,8 @@ def test_urdf_rpy_extraction_inverts_rpy_matrix_even_at_gimbal_lock():
               np.array([0.0, HALF_PI - 1e-9, 0.2])]
     for rpy in cases:
         rotation = rpy_matrix(rpy)
-        np.testing.assert_allclose(rpy_matrix(rotation_rpy(rotation)), rotation, atol=EXACT)
+        np.testing.assert_allclose(rpy_matrix(rotation_rpy(rotation)), rotation, rtol=0,
+                                   atol=EXACT)
 
 
 # --- refusals ---------------------------------------------------------------------------------
@@ -675,9 +680,10 @@ def test_two_thousand_fixed_joints_in_a_row_are_merged_without_recursion():
     robot = robot_from_urdf(text, 'base', tip)
     body = robot.joints[0].link.body
     # by hand: 1 kg at x = 0 and 2000 x 0.1 kg at x = 0.001 k, k = 1..2000
-    assert body.mass == pytest.approx(1.0 + 200.0, abs=1e-9)
-    assert body.com[0] == pytest.approx(0.1 * 0.001 * (2000 * 2001 / 2) / 201.0, abs=1e-12)
-    np.testing.assert_allclose(robot.gripper.origin[:3, 3], [2.0, 0.0, 0.0], atol=1e-9)
+    assert body.mass == pytest.approx(1.0 + 200.0, abs=LONG_RUN_TOLERANCE)
+    assert body.com[0] == pytest.approx(0.1 * 0.001 * (2000 * 2001 / 2) / 201.0, abs=EXACT)
+    np.testing.assert_allclose(robot.gripper.origin[:3, 3], [2.0, 0.0, 0.0], rtol=0,
+                               atol=LONG_RUN_TOLERANCE)
 
 
 def test_urdf_to_yaml_merges_a_long_fixed_run(tmp_path, capsys):
@@ -691,7 +697,7 @@ def test_urdf_to_yaml_merges_a_long_fixed_run(tmp_path, capsys):
         == 0
     )
     assert load_description(str(tmp_path / 'run.yaml')).joints[0].link.body.mass == pytest.approx(
-        201.0
+        201.0, abs=LONG_RUN_TOLERANCE
     )
 
 
@@ -776,7 +782,7 @@ def test_a_urdf_declaring_its_encoding_loads_from_its_bytes(tmp_path, encoding):
     )
     robot = robot_from_urdf_file(path, 'base', 'bras_é')
     assert robot.gripper.name == 'bras_é'
-    assert robot.joints[0].link.body.mass == pytest.approx(1.1)
+    assert robot.joints[0].link.body.mass == pytest.approx(1.1, abs=EXACT)  # 1 + 0.1 kg
 
 
 def test_urdf_to_yaml_never_writes_over_its_input(tmp_path, capsys):

@@ -11,6 +11,7 @@ import pytest
 NAMES = ('a', 'b')
 PERIOD = 1.0  # s between reports (steady)
 STEP = 1_000_000  # ns between stamps
+TIME_ROUNDING = 1e-15  # s: a mean of a few float seconds of order 1e-3, to rounding
 
 
 class Node:
@@ -145,8 +146,8 @@ def test_node_counters_report_the_compute_times_of_the_period_then_start_a_new_o
     counts.published, counts.last_input, counts.last_accepted = 4, 2.0, 1.5
     counts.faults['internal_error'] += 1
     state = counts.state(5.0, 'arm', '', None, '')
-    assert state.compute_mean == pytest.approx(0.007 / 4)
-    assert state.compute_max == pytest.approx(0.004)
+    assert state.compute_mean == pytest.approx(0.007 / 4, abs=TIME_ROUNDING)  # 7 ms, 4 inputs
+    assert state.compute_max == 0.004
     assert (state.published, state.last_input, state.last_accepted) == (4, 2.0, 1.5)
     assert state.faults == {'internal_error': 1}
     following = counts.state(6.0, 'arm', '', None, '')

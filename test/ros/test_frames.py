@@ -45,6 +45,8 @@ FEATURES = ROOT / 'test' / 'data' / 'urdf' / 'features.urdf'  # ... link3 -fixed
 UR5E_URDF = ROOT / 'urdf' / 'ur5e.urdf'
 BUNDLED = ('angular_3dof', 'spherical_3dof', 'cylindrical_3dof', 'cartesian_3dof', 'ur5e')
 OFFSET = (0.0, 0.0, 0.1, 0.0, 0.0, 0.5)
+#: m and rotation entries: the gripper frame hint prints each number with %g (6 digits).
+HINT_TOLERANCE = 1e-5
 pytestmark = pytest.mark.filterwarnings('ignore::manip_kinematics.model.urdf.UrdfWarning')
 
 
@@ -185,7 +187,7 @@ def test_gripper_frame_hint_gives_the_transform_from_the_tip_link():
         rpy_matrix([values['roll'], values['pitch'], values['yaw']]),
         [values['x'], values['y'], values['z']],
     )
-    np.testing.assert_allclose(tip @ published, robot.gripper.origin, atol=1e-5)  # printed with %g
+    np.testing.assert_allclose(tip @ published, robot.gripper.origin, rtol=0, atol=HINT_TOLERANCE)
 
 
 def test_node_with_urdf_and_offset_publishes_its_own_gripper_frame(ros):

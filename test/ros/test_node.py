@@ -50,6 +50,8 @@ SAMPLES = 20
 #: Outputs vs Pinocchio, SI units. The estimator is exact on constant acceleration up to the
 #: rounding of float64 stamps (~1e-10 s against a window of 14 ms..140 ms); observed <= 3e-9.
 TOLERANCE = 1e-7
+#: rad, rad/s: joint_efforts echoes the input's positions and measured velocities.
+ECHO_TOLERANCE = 1e-12
 URDF_DIR = next(
     (
         Path(p) / 'cmeel.prefix' / 'share' / 'example-robot-data' / 'robots'
@@ -111,8 +113,8 @@ def test_every_output_matches_pinocchio_under_constant_acceleration(
     assert_outputs_match(collector, robot, expected, last, TOLERANCE)
     efforts = collector.last(contract.EFFORTS_TOPIC)
     assert list(efforts.name) == list(robot.joint_names)
-    np.testing.assert_allclose(efforts.position, q, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(efforts.velocity, qd, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(efforts.position, q, rtol=0, atol=ECHO_TOLERANCE)
+    np.testing.assert_allclose(efforts.velocity, qd, rtol=0, atol=ECHO_TOLERANCE)
 
 
 def test_a_shutdown_that_lands_in_the_callback_is_not_a_fault():
@@ -572,13 +574,16 @@ def test_urdf_from_transient_local_topic_published_before_the_node_starts(ros):
     assert wait_for_outputs(ros, node, collector)
     v, w, a, tau = pinocchio_urdf_reference(robot.gravity, *motion.at(last))
     twist = collector.last(contract.TWIST_TOPIC)
-    np.testing.assert_allclose([twist.linear.x, twist.linear.y, twist.linear.z], v, atol=TOLERANCE)
+    np.testing.assert_allclose([twist.linear.x, twist.linear.y, twist.linear.z], v, rtol=0,
+                               atol=TOLERANCE)
     np.testing.assert_allclose(
-        [twist.angular.x, twist.angular.y, twist.angular.z], w, atol=TOLERANCE
+        [twist.angular.x, twist.angular.y, twist.angular.z], w, rtol=0, atol=TOLERANCE
     )
     accel = collector.last(contract.ACCEL_TOPIC)
-    np.testing.assert_allclose([accel.linear.x, accel.linear.y, accel.linear.z], a, atol=TOLERANCE)
-    np.testing.assert_allclose(collector.last(contract.EFFORTS_TOPIC).effort, tau, atol=TOLERANCE)
+    np.testing.assert_allclose([accel.linear.x, accel.linear.y, accel.linear.z], a, rtol=0,
+                               atol=TOLERANCE)
+    np.testing.assert_allclose(collector.last(contract.EFFORTS_TOPIC).effort, tau, rtol=0,
+                               atol=TOLERANCE)
 
 
 @needs_urdf

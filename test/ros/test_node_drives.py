@@ -30,6 +30,7 @@ pytestmark = pytest.mark.ros
 SAMPLES = 20
 ESTIMATE_TOLERANCE = 1e-6  # N, N m
 DRIVE_TOLERANCE = 1e-7  # N m
+EFFORT_TOLERANCE = 1e-7  # N m: the paper's rigid-body efforts against Pinocchio's rnea
 Q0 = [0.3, -1.2, 1.4, -0.8, 1.1, 0.2]
 V0 = [0.2, -0.1, 0.15, 0.1, -0.2, 0.3]
 A = [0.5, -0.4, 0.3, 0.6, -0.5, 0.4]
@@ -157,7 +158,8 @@ def test_drive_efforts_are_published_and_the_estimate_is_against_them(ros, tmp_p
     # the paper's rigid-body efforts are unchanged: Pinocchio's rnea without the armature
     arm = build(robot)
     np.testing.assert_allclose(rig.outputs.last(contract.EFFORTS_TOPIC).effort,
-                               pin.rnea(arm.model, arm.data, q, qd, qdd), rtol=0, atol=1e-7)
+                               pin.rnea(arm.model, arm.data, q, qd, qdd), rtol=0,
+                               atol=EFFORT_TOLERANCE)
 
 
 def test_currents_with_the_declared_torque_constants_give_the_wrench(ros, tmp_path):

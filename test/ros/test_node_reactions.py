@@ -234,7 +234,7 @@ def test_unphysical_payload_is_refused_with_a_reason_and_the_old_payload_kept(
     assert not results.successful
     assert reason in results.reason
     assert rig.node.payload is old
-    assert rig.node.get_parameter('payload.mass').value == pytest.approx(old.mass)
+    assert rig.node.get_parameter('payload.mass').value == old.mass
     q, qd, qdd, last = rig.run()
     assert_outputs_match(
         rig.collector,

@@ -34,6 +34,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[2]
 PARAMS_FILE = ROOT / 'config' / 'kinematics_node.params.yaml'
 RENAMED = ['-r', '__ns:=/arm', '-r', '__node:=other']
+PLACEMENT_ROUNDING = 1e-12  # m: a sum of two placements, to rounding
 
 
 def flatten(mapping, prefix=''):
@@ -189,7 +190,8 @@ def test_tip_offset_of_integers_is_taken_as_doubles(ros):
         )
     )
     assert_doubles(node, {'tip_offset': [0, 0, 1, 0, 0, 0]})
-    assert node.robot.gripper.origin[2, 3] == pytest.approx(1.3)  # 0.3 to the gripper link, then 1
+    # 0.3 to the gripper link, then 1
+    assert node.robot.gripper.origin[2, 3] == pytest.approx(1.3, abs=PLACEMENT_ROUNDING)
 
 
 @pytest.mark.parametrize(

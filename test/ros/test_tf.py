@@ -184,9 +184,10 @@ def test_every_stamped_output_frame_is_on_tf_at_its_point_in_its_axes(
             want = origin if wrench_frame == 'link' else pin.SE3(base_axes, origin.translation)
         else:  # joint_efforts: the base frame
             want = pin.SE3.Identity()
-        np.testing.assert_allclose(frame.translation, want.translation, atol=POSE_TOLERANCE,
+        np.testing.assert_allclose(frame.translation, want.translation, rtol=0,
+                                   atol=POSE_TOLERANCE,
                                    err_msg=topic.name)
-        np.testing.assert_allclose(frame.rotation, want.rotation, atol=POSE_TOLERANCE,
+        np.testing.assert_allclose(frame.rotation, want.rotation, rtol=0, atol=POSE_TOLERANCE,
                                    err_msg=topic.name)
 
 
@@ -210,9 +211,9 @@ def test_the_gripper_velocity_in_either_frame_is_pinocchios_once_rotated_to_base
         message = outputs[name]
         axes = tree.pose(message.header.frame_id).rotation  # the frame's axes in base axes
         np.testing.assert_allclose(axes @ vector(message.twist.linear), base.T @ v_m.linear,
-                                   atol=VELOCITY_TOLERANCE, err_msg=name)
+                                   rtol=0, atol=VELOCITY_TOLERANCE, err_msg=name)
         np.testing.assert_allclose(axes @ vector(message.twist.angular), base.T @ v_m.angular,
-                                   atol=VELOCITY_TOLERANCE, err_msg=name)
+                                   rtol=0, atol=VELOCITY_TOLERANCE, err_msg=name)
 
 
 def test_the_gripper_frame_with_a_tip_offset_is_static_in_the_tip_link(ros, tf2_msgs):
@@ -220,7 +221,8 @@ def test_the_gripper_frame_with_a_tip_offset_is_static_in_the_tip_link(ros, tf2_
     static = {t.child_frame_id: t for t in transforms if t.header.frame_id == PREFIX + 'tool0'}
     assert set(static) == {PREFIX + 'tool0_gripper'}
     pose = pose_of(static[PREFIX + 'tool0_gripper'])
-    np.testing.assert_allclose(pose.homogeneous, tip_offset().homogeneous, atol=POSE_TOLERANCE)
+    np.testing.assert_allclose(pose.homogeneous, tip_offset().homogeneous, rtol=0,
+                               atol=POSE_TOLERANCE)
     names = {t.child_frame_id for t in transforms}
     assert PREFIX + 'tool0_gripper' + BASE_AXES_SUFFIX in names
 
@@ -272,9 +274,9 @@ def test_joint_states_in_parts_are_merged_before_the_frames_are_published(ros, t
     merged = np.concatenate([q[:3] + 0.1, q[3:]])
     tree = Tree(merged, list(dynamic[-1].transforms))
     gripper_at_m = tree.pose(PREFIX + 'tool0_base_axes')
-    np.testing.assert_allclose(gripper_at_m.rotation, np.eye(3), atol=POSE_TOLERANCE)
+    np.testing.assert_allclose(gripper_at_m.rotation, np.eye(3), rtol=0, atol=POSE_TOLERANCE)
     np.testing.assert_allclose(gripper_at_m.translation, tree.pose(PREFIX + 'tool0').translation,
-                               atol=POSE_TOLERANCE)
+                               rtol=0, atol=POSE_TOLERANCE)
 
 
 #: A pose of the ur5e away from every singularity and zero (rad).
@@ -296,8 +298,8 @@ def test_the_frames_rotations_are_pinocchios_for_random_chains(seed):
     q = np.random.default_rng(seed).uniform(-2.0, 2.0, robot.dof)
     links, gripper = link_rotations(robot, q)
     want_links, want_gripper = pinocchio_rotations(robot, q)
-    np.testing.assert_allclose(links, want_links, atol=POSE_TOLERANCE)
-    np.testing.assert_allclose(gripper, want_gripper, atol=POSE_TOLERANCE)
+    np.testing.assert_allclose(links, want_links, rtol=0, atol=POSE_TOLERANCE)
+    np.testing.assert_allclose(gripper, want_gripper, rtol=0, atol=POSE_TOLERANCE)
 
 
 def tf_node(ros: Any, tf_message: Any) -> tuple[Any, list[Any], Any]:
@@ -326,9 +328,9 @@ def test_the_frames_published_at_a_known_pose_are_pinocchios(ros, tf2_msgs):
         assert t.child_frame_id == t.header.frame_id + BASE_AXES_SUFFIX
         assert stamp_ns(t.header.stamp) == STAMP_NS
         np.testing.assert_allclose(vector(t.transform.translation), np.zeros(3),
-                                   atol=POSE_TOLERANCE)
+                                   rtol=0, atol=POSE_TOLERANCE)
         np.testing.assert_allclose(rotation_of(t.transform.rotation), want[t.header.frame_id],
-                                   atol=POSE_TOLERANCE, err_msg=t.header.frame_id)
+                                   rtol=0, atol=POSE_TOLERANCE, err_msg=t.header.frame_id)
 
 
 def test_the_node_reads_joint_states_once_with_its_frames_on_tf(ros, tf2_msgs):
