@@ -29,11 +29,18 @@ DEMO_RATE_HZ = 200.0
 MESSAGES = 20
 TWIST_TOLERANCE = 1e-9  # m/s, rad/s: the twist uses the demo's exact velocities
 STARTUP_TIMEOUT_S = 60.0
+#: Relative float64 rounding of a position (a few ulps), which a difference quotient divides by
+#: the step: the rounding part of every finite-difference bound.
+POSITION_ROUNDING = 1e-15
+#: rad/s: the rounding of a slope between two stamped samples (positions of order 1 rad over
+#: 5 ms: 1e-16 / 5e-3 ~ 2e-14, with a wide margin).
+SLOPE_ROUNDING = 1e-12
 
 
 def fd_bound(law: MotionLaw, order: int) -> np.ndarray:
     """Bound of the central-difference error of the ``order``-th derivative (plus rounding)."""
-    rounding = 1e-15 / STEP_S**order * 10.0 * np.max(np.abs(law.centre) + law.amplitude)
+    largest = np.max(np.abs(law.centre) + law.amplitude)
+    rounding = POSITION_ROUNDING / STEP_S**order * 10.0 * largest
     return law.amplitude * law.omega ** (2 + order) * STEP_S**2 / 6.0 + rounding
 
 
@@ -84,7 +91,7 @@ def test_demo_publishes_wall_clock_stamps_and_velocities_consistent_with_positio
     qd = np.array([m.velocity for m in received])
     dt = np.diff(times)[:, None] * 1e-9
     # Mean slope between two samples equals the mean of their velocities up to |q'''| dt^2 / 12.
-    bound = law.amplitude * law.omega**3 * dt**2 / 12.0 + 1e-12
+    bound = law.amplitude * law.omega**3 * dt**2 / 12.0 + SLOPE_ROUNDING
     assert np.all(np.abs(np.diff(q, axis=0) / dt - 0.5 * (qd[1:] + qd[:-1])) <= bound)
     assert q[:, 2].min() > 0.0  # the extension r
 

@@ -77,14 +77,14 @@ def outputs_flow(ros: Any, node: KinematicsLifecycleNode, joints: tuple[str, ...
     publisher = ros.node('driver').create_publisher(JointState, 'joint_states', 10)
     try:
         if not ros.wait_for(lambda: publisher.get_subscription_count() > 0
-                            and subscription.get_publisher_count() > 0, timeout=2.0):
+                            and subscription.get_publisher_count() > 0):
             return False
         n = len(joints)
         messages, _ = ConstantAcceleration([0.1] * n, [0.2] * n, [0.3] * n).messages(
             list(joints), 500.0, 20)
         for message in messages:
             publisher.publish(message)
-        return ros.wait_for(lambda: len(got) > 0, timeout=5.0)
+        return ros.wait_for(lambda: len(got) > 0)
     finally:
         listener.destroy_subscription(subscription)
 

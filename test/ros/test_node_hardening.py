@@ -8,7 +8,7 @@ absurd efforts.
 
 from __future__ import annotations
 
-from conftest import ConstantAcceleration
+from conftest import ConstantAcceleration, expected_outputs, stamp_ns
 from manip_kinematics.model.urdf import robot_from_urdf_file
 from manip_kinematics.ros.params import ParameterError
 from manip_kinematics.wire import output_table as contract
@@ -19,6 +19,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 pytestmark = pytest.mark.ros
+
+#: N m: the efforts against Pinocchio's under constant acceleration (the estimator is exact to
+#: the rounding of float64 stamps, as in test_node.py).
+EFFORT_TOLERANCE = 1e-7
 
 LATIN1_URDF = """<?xml version="1.0" encoding="ISO-8859-1"?>
 <robot name="bras"><link name="socle"/>
@@ -80,4 +84,8 @@ def test_an_absurd_payload_at_run_time_is_refused_and_the_outputs_stay_finite(ro
     ros.feed(node, pub, messages)
     assert ros.wait_for(lambda: len(efforts) >= node.stream_stats().processed > 0)
     values = np.array([m.effort for m in efforts])
-    assert np.isfinite(values).all() and np.abs(values).max() < 1e3
+    assert np.isfinite(values).all()
+    # the old payload's efforts, Pinocchio's at the motion's state of the last output's stamp
+    q, qd, qdd = motion.at(stamp_ns(efforts[-1].header.stamp))
+    want = expected_outputs(robot, q, qd, qdd, payload=before)[contract.EFFORTS_TOPIC]
+    np.testing.assert_allclose(values[-1], want, rtol=0, atol=EFFORT_TOLERANCE)
