@@ -32,6 +32,28 @@ enum { FAST_DECLINED = 0, FAST_PUBLISH = 1, FAST_ESTIMATE_NON_FINITE = 2,
 /* The stream's merged arrays the C side writes: q, qd (float64), measured (bool), time (int64). */
 enum { MERGED_Q = 0, MERGED_QD = 1, MERGED_MEASURED = 2, MERGED_TIME = 3, MERGED_ARRAYS = 4 };
 
+/* An estimate's serialized messages (GivenOutputMessages.slots): float64 items taking
+ * row[sources], flag bytes taking flag_row[flag_sources], the stamps' byte offsets. */
+typedef struct {
+    Py_buffer view;
+    Py_ssize_t *memory; /* items, sources, flags, flag_sources, stamps */
+    Py_ssize_t *items, *sources, *flags, *flag_sources, *stamps;
+    Py_ssize_t count, flag_count, stamp_count;
+} ExtraOutput;
+
+/* The observer's output row: [F (3), M (3), q, qd, -r, tau_drive, r] (n each) and its flag row
+ * [contact, in contact per joint (n)]: fast_path.py maps the messages' fields onto them. */
+#define OBSERVED_ROW(n) (6 + 5 * (n))
+#define OBSERVED_FLAGS(n) (1 + (n))
+enum { EXTRA_OUTPUTS = 2 };
+/* The arrays of ExternalLoads written in place: the last fit (WRENCH_OUT_SIZE(n) + n: the
+ * fitted residual), the friction hint's sum and count (n each). */
+enum { HELD_FIT = 0, HELD_FRICTION_SUM = 1, HELD_FRICTION_COUNT = 2, OBSERVER_ARRAYS = 3 };
+/* external_loads.py's misfit rules and friction hint, then the wrench fit's */
+enum { ZERO_MODEL_EFFORT = 0, REST_SPEED = 1, SCALE_MIN_TORQUE = 2, SCALE_BAND = 3,
+       STATIC_RESIDUAL_FLOOR = 4, FRICTION_HINT_SPEED = 5, SINGULAR_THRESHOLD = 6,
+       MAX_DAMPING = 7, MISFIT_CONSTANTS = 8 };
+
 typedef struct {
     PyObject_HEAD
     int ready;
@@ -63,6 +85,15 @@ typedef struct {
     double *q, *qd;
     long long *time;
     long long origin, last_time;
+    /* the momentum observer, attached (attach_observer) until detach or dealloc */
+    ObserverObject *observer;
+    PyObject *observed;      /* ExternalLoads.commit_compiled(condition, damping) */
+    ExtraOutput extra[EXTRA_OUTPUTS];
+    int extra_count;
+    Py_buffer held[OBSERVER_ARRAYS]; /* last fit, friction sum, friction count */
+    int held_count;
+    double constants[MISFIT_CONSTANTS];
+    double *observer_work;   /* see attach_observer */
 } FastPathObject;
 
 static void FastPath_disarm(FastPathObject *self)
@@ -78,9 +109,27 @@ static void FastPath_disarm(FastPathObject *self)
     self->keys = NULL, self->rows = NULL, self->mask = NULL;
 }
 
+static void FastPath_detach(FastPathObject *self)
+{
+    for (int k = 0; k < self->extra_count; k++) {
+        PyBuffer_Release(&self->extra[k].view);
+        PyMem_Free(self->extra[k].memory);
+        self->extra[k].memory = NULL;
+    }
+    self->extra_count = 0;
+    for (int k = 0; k < self->held_count; k++)
+        PyBuffer_Release(&self->held[k]);
+    self->held_count = 0;
+    Py_CLEAR(self->observer);
+    Py_CLEAR(self->observed);
+    PyMem_Free(self->observer_work);
+    self->observer_work = NULL;
+}
+
 static void FastPath_dealloc(FastPathObject *self)
 {
     FastPath_disarm(self);
+    FastPath_detach(self);
     if (self->buffer != NULL)
         PyBuffer_Release(&self->buffer_view);
     for (int k = 0; k < FAST_STATUSES; k++)
@@ -365,6 +414,372 @@ static int commit_taken(FastPathObject *self, long long time, PyObject *receive_
     return 0;
 }
 
+
+/* ---- the momentum observer in the same call ------------------------------------------------
+ *
+ * attach_observer(observer, commit, last_fit, friction_sum, friction_count, armature,
+ *                 constants)
+ * observer: the compiled MomentumObserver the Python path feeds too (its state is the one
+ * state: this path steps it in place); commit: ExternalLoads.commit_compiled(condition,
+ * damping), called for each sample the observer took here; last_fit (WRENCH_OUT_SIZE(n) + n
+ * float64: the fit's output, then the residual it fitted), friction_sum, friction_count (n
+ * float64 each): ExternalLoads' arrays, written in place and held until detach; armature
+ * (float64 bytes, n): I_a of the drive effort; constants (float64 bytes, MISFIT_CONSTANTS).
+ * The observer's drive model (set_drive) turns the efforts into its torque. */
+static PyObject *FastPath_attach_observer(FastPathObject *self, PyObject *args)
+{
+    PyObject *observer, *commit, *arrays[OBSERVER_ARRAYS], *armature, *constants;
+    if (require_init(self->ready, "StreamFastPath") < 0)
+        return NULL;
+    if (!PyArg_ParseTuple(args, "O!OOOOSS", &ObserverType, &observer, &commit, &arrays[0],
+                          &arrays[1], &arrays[2], &armature, &constants))
+        return NULL;
+    ObserverObject *o = (ObserverObject *)observer;
+    const int n = self->n;
+    if (require_init(o->ready, "MomentumObserver") < 0)
+        return NULL;
+    if (o->n != n || !PyCallable_Check(commit)) {
+        PyErr_SetString(PyExc_ValueError, "attach_observer: an observer of the kernel's joints "
+                                          "and a callable commit");
+        return NULL;
+    }
+    if (PyBytes_GET_SIZE(armature) != 8 * n ||
+        PyBytes_GET_SIZE(constants) != 8 * MISFIT_CONSTANTS) {
+        PyErr_SetString(PyExc_ValueError, "attach_observer: armature (n) and constants (8) "
+                                          "as float64 bytes");
+        return NULL;
+    }
+    FastPath_detach(self);
+    const int w_p = self->positions->window, w_v = self->velocities->window;
+    const size_t doubles = (size_t)(5 * n + OBSERVED_ROW(n) + WRENCH_OUT_SIZE(n) + 3 * n +
+                                    (w_p + w_p * n) + (w_v + w_v * n) + 4 * n + 2 * n);
+    self->observer_work = PyMem_Calloc(doubles, sizeof(double));
+    if (self->observer_work == NULL)
+        return PyErr_NoMemory();
+    static const Py_ssize_t sizes[OBSERVER_ARRAYS] = {-1, 1, 1};
+    for (int k = 0; k < OBSERVER_ARRAYS; k++) {
+        const Py_ssize_t count = k == HELD_FIT ? WRENCH_OUT_SIZE(n) + n : sizes[k] * n;
+        static const char *names[] = {"last_fit", "friction_sum", "friction_count"};
+        if (get_doubles(arrays[k], &self->held[k], 1, count, names[k]) < 0) {
+            FastPath_detach(self);
+            return NULL;
+        }
+        self->held_count = k + 1;
+    }
+    memcpy(self->observer_work, PyBytes_AS_STRING(armature), (size_t)n * sizeof(double));
+    memcpy(self->constants, PyBytes_AS_STRING(constants), sizeof(self->constants));
+    self->observer = (ObserverObject *)Py_NewRef(observer);
+    self->observed = Py_NewRef(commit);
+    Py_RETURN_NONE;
+}
+
+/* add_observer_output(buffer, items, sources, flags, flag_sources, stamps): one estimate's
+ * serialized messages (int64 bytes each; see ExtraOutput), held until detach */
+static PyObject *FastPath_add_observer_output(FastPathObject *self, PyObject *args)
+{
+    PyObject *buffer, *items, *sources, *flags, *flag_sources, *stamps;
+    if (require_init(self->ready, "StreamFastPath") < 0)
+        return NULL;
+    if (!PyArg_ParseTuple(args, "OSSSSS", &buffer, &items, &sources, &flags, &flag_sources,
+                          &stamps))
+        return NULL;
+    if (self->observer == NULL || self->extra_count >= EXTRA_OUTPUTS) {
+        PyErr_SetString(PyExc_ValueError, "add_observer_output: attach_observer first, "
+                                          "at most 2 outputs");
+        return NULL;
+    }
+    const int n = self->n;
+    ExtraOutput *out = &self->extra[self->extra_count];
+    const Py_ssize_t total = (PyBytes_GET_SIZE(items) + PyBytes_GET_SIZE(sources) +
+                              PyBytes_GET_SIZE(flags) + PyBytes_GET_SIZE(flag_sources) +
+                              PyBytes_GET_SIZE(stamps)) / 8 + 1;
+    out->memory = PyMem_Calloc((size_t)total, sizeof(Py_ssize_t));
+    if (out->memory == NULL)
+        return PyErr_NoMemory();
+    Py_ssize_t *at = out->memory;
+    int ok = 1;
+    out->items = at;
+    ok = ok && (out->count = int64s(items, at, total, "items")) >= 0;
+    at += ok ? out->count : 0;
+    out->sources = at;
+    ok = ok && int64s(sources, at, total, "sources") == out->count;
+    at += ok ? out->count : 0;
+    out->flags = at;
+    ok = ok && (out->flag_count = int64s(flags, at, total, "flags")) >= 0;
+    at += ok ? out->flag_count : 0;
+    out->flag_sources = at;
+    ok = ok && int64s(flag_sources, at, total, "flag_sources") == out->flag_count;
+    at += ok ? out->flag_count : 0;
+    out->stamps = at;
+    ok = ok && (out->stamp_count = int64s(stamps, at, total, "stamps")) >= 0;
+    if (ok && PyObject_GetBuffer(buffer, &out->view, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) < 0)
+        ok = 0;
+    else if (ok) {
+        const Py_ssize_t len = out->view.len;
+        for (Py_ssize_t i = 0; ok && i < out->count; i++)
+            ok = out->items[i] >= 0 && 8 * (out->items[i] + 1) <= len &&
+                 out->sources[i] >= 0 && out->sources[i] < OBSERVED_ROW(n);
+        for (Py_ssize_t i = 0; ok && i < out->flag_count; i++)
+            ok = out->flags[i] >= 0 && out->flags[i] < len && out->flag_sources[i] >= 0 &&
+                 out->flag_sources[i] < OBSERVED_FLAGS(n);
+        for (Py_ssize_t i = 0; ok && i < out->stamp_count; i++)
+            ok = out->stamps[i] >= 0 && out->stamps[i] + 8 <= len;
+        if (!ok) {
+            PyBuffer_Release(&out->view);
+            PyErr_SetString(PyExc_ValueError, "add_observer_output: a slot out of range");
+        }
+    }
+    if (!ok) {
+        if (!PyErr_Occurred())
+            PyErr_SetString(PyExc_ValueError, "add_observer_output: one source per slot");
+        PyMem_Free(out->memory);
+        out->memory = NULL;
+        return NULL;
+    }
+    self->extra_count++;
+    Py_RETURN_NONE;
+}
+
+static PyObject *FastPath_detach_observer(FastPathObject *self, PyObject *unused)
+{
+    (void)unused;
+    FastPath_detach(self);
+    Py_RETURN_NONE;
+}
+
+/* Where the observer's part keeps its numbers (observer_work, laid out by attach_observer) */
+typedef struct {
+    double *armature, *effort, *tau, *drive, *friction, *row, *fit;
+    double *merged_q, *merged_qd, *merged_time;
+    double *positions_t, *positions_x, *velocities_t, *velocities_x;
+    double *start, *integral, *last_known, *residual;
+    unsigned char *running;
+    Py_ssize_t positions_count, velocities_count;
+    long long last_time;
+} ObservedWork;
+
+static ObservedWork observed_work(const FastPathObject *self)
+{
+    const int n = self->n, w_p = self->positions->window, w_v = self->velocities->window;
+    ObservedWork w;
+    double *at = self->observer_work;
+    w.armature = at, w.effort = at + n, w.tau = at + 2 * n, w.drive = at + 3 * n;
+    w.friction = at + 4 * n;
+    at += 5 * n;
+    w.row = at, at += OBSERVED_ROW(n);
+    w.fit = at, at += WRENCH_OUT_SIZE(n);
+    w.merged_q = at, w.merged_qd = at + n, w.merged_time = at + 2 * n, at += 3 * n;
+    w.positions_t = at, w.positions_x = at + w_p, at += w_p + w_p * n;
+    w.velocities_t = at, w.velocities_x = at + w_v, at += w_v + w_v * n;
+    w.start = at, w.integral = at + n, w.last_known = at + 2 * n, w.residual = at + 3 * n;
+    at += 4 * n;
+    w.running = (unsigned char *)at; /* 2 n bytes of room: n used */
+    w.positions_count = w.velocities_count = 0;
+    w.last_time = 0;
+    return w;
+}
+
+static void save_fit(const CausalFitObject *fit, double *t, double *x, Py_ssize_t *count)
+{
+    memcpy(t, fit->t, (size_t)fit->window * sizeof(double));
+    memcpy(x, fit->x, (size_t)fit->window * fit->dof * sizeof(double));
+    *count = fit->count;
+}
+
+static void restore_fit(CausalFitObject *fit, const double *t, const double *x,
+                        Py_ssize_t count)
+{
+    memcpy(fit->t, t, (size_t)fit->window * sizeof(double));
+    memcpy(fit->x, x, (size_t)fit->window * fit->dof * sizeof(double));
+    fit->count = count;
+}
+
+/* The stream's merged arrays and fits before this message (so a decline changes nothing) */
+static void save_stream(const FastPathObject *self, ObservedWork *w)
+{
+    const size_t bytes = (size_t)self->n * sizeof(double);
+    memcpy(w->merged_q, self->q, bytes);
+    memcpy(w->merged_qd, self->qd, bytes);
+    memcpy(w->merged_time, self->time, bytes);
+    w->last_time = self->last_time;
+    save_fit(self->positions, w->positions_t, w->positions_x, &w->positions_count);
+    save_fit(self->velocities, w->velocities_t, w->velocities_x, &w->velocities_count);
+}
+
+static void restore_stream(FastPathObject *self, const ObservedWork *w)
+{
+    const size_t bytes = (size_t)self->n * sizeof(double);
+    memcpy(self->q, w->merged_q, bytes);
+    memcpy(self->qd, w->merged_qd, bytes);
+    memcpy(self->time, w->merged_time, bytes);
+    self->last_time = w->last_time;
+    restore_fit(self->positions, w->positions_t, w->positions_x, w->positions_count);
+    restore_fit(self->velocities, w->velocities_t, w->velocities_x, w->velocities_count);
+}
+
+/* The observer's integral before its step (every joint started, no restart: the prechecks) */
+static void save_observer(const ObserverObject *o, ObservedWork *w)
+{
+    const size_t bytes = (size_t)o->n * sizeof(double);
+    memcpy(w->start, o->start, bytes);
+    memcpy(w->integral, o->integral, bytes);
+    memcpy(w->last_known, o->last_known, bytes);
+    memcpy(w->residual, o->residual, bytes);
+    memcpy(w->running, o->running, (size_t)o->n);
+}
+
+static void restore_observer(ObserverObject *o, const ObservedWork *w, long long last_stamp)
+{
+    const size_t bytes = (size_t)o->n * sizeof(double);
+    memcpy(o->start, w->start, bytes);
+    memcpy(o->integral, w->integral, bytes);
+    memcpy(o->last_known, w->last_known, bytes);
+    memcpy(o->residual, w->residual, bytes);
+    memcpy(o->running, w->running, (size_t)o->n);
+    o->last_stamp = last_stamp;
+}
+
+/* Whether the observer can take a sample at `time` here: thresholds set (not calibrating),
+ * its integral running on every joint, and no restart due (first sample, reset, stamp
+ * backwards, gap). Changes nothing. */
+static int observer_steady(const ObserverObject *o, long long time)
+{
+    if (!o->thresholds_set || !o->has_last || time < o->last_stamp ||
+        time - o->last_stamp > o->reset_gap)
+        return 0;
+    for (int j = 0; j < o->n; j++)
+        if (!o->started[j])
+            return 0;
+    return 1;
+}
+
+/* effort_misfit of external_loads.py for one sample: whether the efforts do not fit the model
+ * (every effort exactly zero while the model needs some; at rest, a torque out of scale) */
+static int effort_misfit(const FastPathObject *self, const double *effort, const double *tau,
+                         const double *drive, const double *qd)
+{
+    const int n = self->n;
+    const double *c = self->constants, *coulomb = self->observer->coulomb;
+    int all_zero = 1, needed = 0, rest = 1, bad = 0;
+    for (int j = 0; j < n; j++) {
+        all_zero = all_zero && effort[j] == 0.0;
+        needed = needed || fabs(drive[j]) > c[ZERO_MODEL_EFFORT];
+        rest = rest && fabs(qd[j]) < c[REST_SPEED];
+    }
+    if (all_zero && needed)
+        return 1;
+    for (int j = 0; rest && j < n; j++) {
+        if (!(fabs(drive[j]) > c[SCALE_MIN_TORQUE]))
+            continue;
+        const double ratio = tau[j] / drive[j];
+        const int in_band = ratio >= 1.0 / c[SCALE_BAND] && ratio <= c[SCALE_BAND];
+        bad = bad || (!in_band && fabs(tau[j] - drive[j]) > coulomb[j] +
+                                      c[STATIC_RESIDUAL_FLOOR]);
+    }
+    return bad;
+}
+
+static void write_extra(const ExtraOutput *out, const double *row, const unsigned char *flags,
+                        const uint32_t stamp[2])
+{
+    unsigned char *buffer = out->view.buf;
+    for (Py_ssize_t i = 0; i < out->count; i++)
+        memcpy(buffer + 8 * out->items[i], row + out->sources[i], 8);
+    for (Py_ssize_t i = 0; i < out->flag_count; i++)
+        buffer[out->flags[i]] = flags[out->flag_sources[i]] ? 1 : 0;
+    for (Py_ssize_t i = 0; i < out->stamp_count; i++)
+        memcpy(buffer + out->stamps[i], stamp, 8);
+}
+
+/* The observer's part of one accepted sample (q, qd, qdd estimated, `outputs` the kernel's):
+ * the drive model, the misfit rules, the observer's step, the wrench fit, the contact
+ * hysteresis, the friction hint and the estimate's bytes. 0 when the sample is not the common
+ * case: then the observer is as it was (the caller restores the stream). */
+static int observe_sample(FastPathObject *self, ObservedWork *w, long long time,
+                          const double *q, const double *qd, const double *qdd,
+                          const double *outputs)
+{
+    ObserverObject *o = self->observer;
+    const int n = self->n;
+    if (!observer_prepare(o, q, qd, w->effort, 1, w->tau))
+        return 0;
+    const double *tau_rb = outputs + LAYOUT_AT(effort, n);
+    for (int j = 0; j < n; j++) {
+        if (!isfinite(o->known[j]))
+            return 0; /* a stopped joint: the Python path's */
+        w->friction[j] = o->coulomb[j] * tanh(qd[j] / o->smoothing[j]) + o->viscous[j] * qd[j];
+        /* DriveModel.drive_effort: tau_rb + f(qd) + I_a qdd + tau_0, numpy's order */
+        w->drive[j] = ((tau_rb[j] + w->friction[j]) + w->armature[j] * qdd[j]) + o->offset[j];
+        if (!isfinite(w->drive[j]) || !isfinite(w->tau[j]))
+            return 0;
+    }
+    if (effort_misfit(self, w->effort, w->tau, w->drive, qd))
+        return 0; /* counted and named by the Python path */
+    const long long last_stamp = o->last_stamp;
+    save_observer(o, w);
+    observer_advance(o, time);
+    double *row = w->row, *fitted = row + 6 + 2 * n;
+    int fine = 1;
+    for (int j = 0; j < n; j++) {
+        fine = fine && o->running[j] && isfinite(o->residual[j]);
+        fitted[j] = -o->residual[j]; /* the residual tau_meas - tau_model = -tau_ext */
+    }
+    if (fine) {
+        wrench_fit(o->kernel, fitted, self->constants[SINGULAR_THRESHOLD],
+                   self->constants[MAX_DAMPING], w->fit);
+        for (int k = 0; k < 6 + n; k++)
+            fine = fine && isfinite(w->fit[k]);
+    }
+    if (!fine) {
+        restore_observer(o, w, last_stamp);
+        return 0;
+    }
+    observer_detect(o);
+    unsigned char flags[1 + MAX_JOINTS];
+    flags[0] = 0;
+    for (int j = 0; j < n; j++) {
+        flags[1 + j] = o->on[j];
+        flags[0] |= o->on[j];
+    }
+    double *sum = self->held[HELD_FRICTION_SUM].buf, *count = self->held[HELD_FRICTION_COUNT].buf;
+    for (int j = 0; j < n; j++) /* the friction hint: r_j sign(qd_j) in motion */
+        if (fabs(qd[j]) > self->constants[FRICTION_HINT_SPEED]) {
+            sum[j] += (w->tau[j] - w->drive[j]) * (qd[j] > 0.0 ? 1.0 : -1.0);
+            count[j] += 1.0;
+        }
+    memcpy(row, w->fit, 6 * sizeof(double));
+    memcpy(row + 6, q, (size_t)n * sizeof(double));
+    memcpy(row + 6 + n, qd, (size_t)n * sizeof(double));
+    memcpy(row + 6 + 3 * n, w->drive, (size_t)n * sizeof(double));
+    memcpy(row + 6 + 4 * n, o->residual, (size_t)n * sizeof(double));
+    const uint32_t stamp[2] = {(uint32_t)(time / 1000000000LL), (uint32_t)(time % 1000000000LL)};
+    for (int k = 0; k < self->extra_count; k++)
+        write_extra(&self->extra[k], row, flags, stamp);
+    double *last_fit = self->held[HELD_FIT].buf;
+    memcpy(last_fit, w->fit, (size_t)WRENCH_OUT_SIZE(n) * sizeof(double));
+    memcpy(last_fit + WRENCH_OUT_SIZE(n), fitted, (size_t)n * sizeof(double));
+    return 1;
+}
+
+/* ExternalLoads.commit_compiled(condition, damping) of the fit just made; -1 when it raised */
+static int commit_observed(FastPathObject *self)
+{
+    const double *tail = self->held[HELD_FIT].buf;
+    tail += WRENCH_OUT_SIZE(self->n) - 2;
+    PyObject *condition = PyFloat_FromDouble(tail[0]), *damping = PyFloat_FromDouble(tail[1]);
+    PyObject *result = NULL;
+    if (condition != NULL && damping != NULL) {
+        PyObject *argv[2] = {condition, damping};
+        result = PyObject_Vectorcall(self->observed, argv, 2, NULL);
+    }
+    Py_XDECREF(condition);
+    Py_XDECREF(damping);
+    if (result == NULL)
+        return -1;
+    Py_DECREF(result);
+    return 0;
+}
+
 /* push(raw: bytes, receive_time: int) -> one of the statuses (see the comment at the top) */
 static PyObject *FastPath_push(FastPathObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
@@ -412,12 +827,22 @@ static PyObject *FastPath_push(FastPathObject *self, PyObject *const *args, Py_s
             RETURN_STATUS(FAST_DECLINED);
         qd[c] = measured ? value : self->qd[c];
     }
+    ObservedWork work;
+    if (self->observer != NULL) /* efforts for every joint, the observer steady */
+        work = observed_work(self);
+    if (self->observer != NULL && (!self->effort_count || !observer_steady(self->observer, time)))
+        RETURN_STATUS(FAST_DECLINED);
     if (self->effort_count) {
         const char *efforts = raw + self->effort_offset;
         for (int c = 0; c < n; c++) {
             double value = read_double(efforts + 8 * self->rows[c]);
             if (!isnan(value) && !(fabs(value) <= self->max_effort))
                 RETURN_STATUS(FAST_DECLINED);
+            if (self->observer != NULL) {
+                if (isnan(value))
+                    RETURN_STATUS(FAST_DECLINED);
+                work.effort[c] = value;
+            }
         }
     }
     /* seconds from the estimators' origin, as (time - origin) / NS_PER_S: both exact doubles */
@@ -426,6 +851,8 @@ static PyObject *FastPath_push(FastPathObject *self, PyObject *const *args, Py_s
         (self->any_estimated && !fit_prepare(self->positions, t)))
         RETURN_STATUS(FAST_DECLINED);
     /* accepted: merge (every configured joint is in the message), then the fits in use */
+    if (self->observer != NULL)
+        save_stream(self, &work);
     memcpy(self->q, q, n * sizeof(double));
     memcpy(self->qd, qd, n * sizeof(double));
     for (int c = 0; c < n; c++)
@@ -461,6 +888,11 @@ static PyObject *FastPath_push(FastPathObject *self, PyObject *const *args, Py_s
     int outputs_finite = 1;
     for (Py_ssize_t i = 0; i < self->finite_count && outputs_finite; i++)
         outputs_finite = isfinite(source[self->finite[i]]);
+    if (self->observer != NULL &&
+        (!outputs_finite || !observe_sample(self, &work, time, q, qd, qdd, source))) {
+        restore_stream(self, &work); /* not the common case: the Python path's */
+        RETURN_STATUS(FAST_DECLINED);
+    }
     if (outputs_finite) {
         for (Py_ssize_t i = 0; i < self->slot_count; i++)
             memcpy(self->buffer + 8 * self->slots[i], source + self->sources[i], 8);
@@ -470,6 +902,8 @@ static PyObject *FastPath_push(FastPathObject *self, PyObject *const *args, Py_s
             memcpy(self->buffer + self->stamps[i], stamp, 8);
     }
     if (commit_taken(self, time, args[1], 1) < 0)
+        return NULL;
+    if (self->observer != NULL && commit_observed(self) < 0)
         return NULL;
     RETURN_STATUS(outputs_finite ? FAST_PUBLISH : FAST_OUTPUT_NON_FINITE);
 }
@@ -492,12 +926,25 @@ static PyObject *FastPath_get_taken(FastPathObject *self, void *closure)
     return PyLong_FromSsize_t(self->taken);
 }
 
+static PyObject *FastPath_get_observing(FastPathObject *self, void *closure)
+{
+    (void)closure;
+    return PyBool_FromLong(self->observer != NULL);
+}
+
 static PyMethodDef FastPath_methods[] = {
     {"push", (PyCFunction)(void (*)(void))FastPath_push, METH_FASTCALL,
      "push(raw, receive_time) -> declined, published into the buffer, estimate not finite, or "
      "outputs not finite (the statuses given to __init__)"},
     {"arm", (PyCFunction)FastPath_arm, METH_VARARGS, "arm(...): the stream's steady state"},
     {"disarm", (PyCFunction)FastPath_disarm_method, METH_NOARGS, "decline every push"},
+    {"attach_observer", (PyCFunction)FastPath_attach_observer, METH_VARARGS,
+     "attach_observer(observer, commit, last_fit, friction_sum, friction_count, armature, "
+     "constants): the momentum observer in the same call"},
+    {"add_observer_output", (PyCFunction)FastPath_add_observer_output, METH_VARARGS,
+     "add_observer_output(buffer, items, sources, flags, flag_sources, stamps)"},
+    {"detach_observer", (PyCFunction)FastPath_detach_observer, METH_NOARGS,
+     "the observer's inputs go the Python way again"},
     {NULL, NULL, 0, NULL},
 };
 
@@ -505,6 +952,7 @@ static PyGetSetDef FastPath_getset[] = {
     {"armed", (getter)FastPath_get_armed, NULL, "whether push can take a message", NULL},
     {"last_time", (getter)FastPath_get_last_time, NULL, "ns, time of the newest taken", NULL},
     {"taken", (getter)FastPath_get_taken, NULL, "messages taken (any status but declined)", NULL},
+    {"observing", (getter)FastPath_get_observing, NULL, "whether the observer is attached", NULL},
     {NULL, NULL, NULL, NULL, NULL},
 };
 

@@ -13,18 +13,37 @@ numbers the C side arms on), :attr:`~manip_kinematics.stream.joint_stream.JointS
 :meth:`~manip_kinematics.stream.joint_stream.JointStream.commit_sample`. The C side holds each
 buffer it writes (the stream's merged arrays, the output bytes) as a ``Py_buffer`` while it may
 write it, and the stream clears those arrays in place, so no pointer outlives its array.
+
+With the momentum observer on (:meth:`StreamFastPath.attach_observer`) the same call also steps
+the compiled observer (:class:`~manip_kinematics.compiled.observer.CompiledMomentumObserver`,
+whose C state the Python path feeds as well), applies the misfit rules and the friction hint of
+:class:`~manip_kinematics.stream.external_loads.ExternalLoads`, fits the wrench (``wrench.c``)
+and writes the bytes of the estimate's and the observer's topics; the loads count each such
+sample by :meth:`ExternalLoads.commit_compiled
+<manip_kinematics.stream.external_loads.ExternalLoads.commit_compiled>`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from enum import IntEnum
 from typing import Any, Protocol
 
 from manip_kinematics.arrays import FloatArray
 from manip_kinematics.compiled import kernel as compiled
-from manip_kinematics.compiled.kernel import CompiledCausalSavitzkyGolay, Kernel, KernelUnavailable
+from manip_kinematics.compiled.kernel import (
+    CompiledCausalSavitzkyGolay,
+    Kernel,
+    KernelUnavailable,
+    wrench_estimate,
+    wrench_out_size,
+)
+from manip_kinematics.compiled.observer import CompiledMomentumObserver
+from manip_kinematics.method.external import MAX_DAMPING, SINGULAR_THRESHOLD, WrenchEstimate
 from manip_kinematics.method.outputs import Outputs
+from manip_kinematics.model.description import EffortMeaning
+from manip_kinematics.stream import external_loads as rules
+from manip_kinematics.stream.external_loads import ExternalLoads
 from manip_kinematics.stream.joint_stream import JointStream
 from manip_kinematics.stream.rules import MessageLayout
 from manip_kinematics.wire.cdr import JointStateLayout
@@ -73,6 +92,54 @@ class SerializedOutputs(Protocol):
     def gather(self, outputs: Outputs, sample: int = 0) -> FloatArray: ...
 
     def slots(self) -> OutputSlots: ...
+
+
+class GivenSlots(Protocol):
+    """Where an estimate's serialized messages are filled (the ROS layer's ``GivenSlots``)."""
+
+    @property
+    def buffer(self) -> npt.NDArray[np.uint8]: ...
+
+    @property
+    def items(self) -> IndexArray: ...
+
+    @property
+    def pick(self) -> IndexArray: ...
+
+    @property
+    def flags(self) -> IndexArray: ...
+
+    @property
+    def flag_pick(self) -> IndexArray: ...
+
+    @property
+    def stamps(self) -> IndexArray: ...
+
+    @property
+    def offsets(self) -> Mapping[str, int]: ...
+
+
+class SerializedGiven(Protocol):
+    """An estimate's serialized messages (``GivenOutputMessages`` of the ROS layer)."""
+
+    def slots(self) -> GivenSlots: ...
+
+
+def observed_row(dof: int) -> dict[str, tuple[int, int]]:
+    """
+    Return where each value the observer's part writes stands in its row: ``(start, size)``.
+
+    ``fast_path.c``'s ``OBSERVED_ROW``: the wrench, the joint state, ``-tau_ext`` (the residual
+    fitted), the drive efforts and ``tau_ext``.
+    """
+    return {'external_force': (0, 3), 'external_moment': (3, 3), 'q': (6, dof),
+            'qd': (6 + dof, dof), 'effort_residual': (6 + 2 * dof, dof),
+            'drive_effort': (6 + 3 * dof, dof), 'external_torque': (6 + 4 * dof, dof)}
+
+
+def observed_flags(dof: int) -> dict[str, tuple[int, int]]:
+    """Return where each flag stands in the observer's flag row (``OBSERVED_FLAGS``)."""
+    return {'contact': (0, 1), 'contact_joints': (1, dof)}
 
 
 class FastPathStatus(IntEnum):
@@ -167,6 +234,90 @@ class StreamFastPath:
     def disarm(self) -> None:
         """Decline every message until the next :meth:`rearm`."""
         self._native.disarm()
+
+    @property
+    def observing(self) -> bool:
+        """Whether :meth:`push` also takes the observer's part (:meth:`attach_observer`)."""
+        return bool(self._native.observing)
+
+    def attach_observer(self, loads: ExternalLoads, outputs: Sequence[SerializedGiven]) -> bool:
+        """
+        Take the momentum observer's part of every input in :meth:`push` from now on.
+
+        ``loads``: the node's external loads, whose observer must be the compiled one carrying
+        the contact detector (:attr:`ExternalLoads.shared_detector
+        <manip_kinematics.stream.external_loads.ExternalLoads.shared_detector>`) and whose
+        drives read every joint's effort; ``outputs``: the serialized messages of the estimate's
+        and the observer's topics (their fields among :func:`observed_row` and
+        :func:`observed_flags`). Returns whether it is attached (False: the loads are not of
+        that kind, and every input with the observer on stays the Python path's).
+
+        :meth:`push` then takes an input only when its efforts are all finite, the thresholds
+        are known (not calibrating), every joint's integral runs and no restart is due, the
+        efforts fit the model (:func:`~manip_kinematics.stream.external_loads.effort_misfit`)
+        and the observer's answer and the fit are finite; anything else is ``DECLINED`` with
+        nothing changed (the stream's fits and merged arrays and the observer as they were).
+        For a ``PUBLISH`` every topic of ``outputs`` is filled: the fit fits, every joint runs.
+        """
+        observer, drives = loads.observer, loads.drives
+        if (not isinstance(observer, CompiledMomentumObserver) or loads.tool is not None
+                or not loads.estimate or loads.shared_detector is not observer
+                or any(m is EffortMeaning.NONE for m in drives.meaning)
+                or not bool(np.isfinite(drives.scale).all())):
+            return False
+        dof = observer.robot.dof
+        values, flags = observed_row(dof), observed_flags(dof)
+        plans = [self._observed_sources(given.slots(), values, flags) for given in outputs]
+        if any(plan is None for plan in plans):
+            return False
+        observer.set_drive(drives)
+        size = wrench_out_size(dof)
+        last_fit = np.zeros(size + dof)
+        constants = np.array([rules.ZERO_MODEL_EFFORT, rules.REST_SPEED, rules.SCALE_MIN_TORQUE,
+                              rules.SCALE_BAND, rules.STATIC_RESIDUAL_FLOOR,
+                              rules.FRICTION_HINT_SPEED, SINGULAR_THRESHOLD, MAX_DAMPING])
+        native = self._native
+        native.attach_observer(observer.native, loads.commit_compiled, last_fit,
+                               loads.fit.period_friction_sum, loads.fit.period_friction_count,
+                               np.ascontiguousarray(drives.armature, dtype=np.float64).tobytes(),
+                               constants.tobytes())
+        for plan in plans:
+            assert plan is not None
+            native.add_observer_output(*plan)
+
+        def newest_fit() -> WrenchEstimate:
+            return wrench_estimate(last_fit[:size], last_fit[size:])
+
+        loads.compiled_fit = newest_fit
+        return True
+
+    def detach_observer(self) -> None:
+        """Leave every input with the observer on to the Python path again."""
+        self._native.detach_observer()
+
+    @staticmethod
+    def _observed_sources(
+        slots: GivenSlots, values: dict[str, tuple[int, int]], flags: dict[str, tuple[int, int]]
+    ) -> tuple[Any, ...] | None:
+        """Return ``add_observer_output``'s arguments for ``slots``; None: a field it lacks."""
+        extent = 1 + max([o + values.get(n, flags.get(n, (0, 0)))[1]
+                          for n, o in slots.offsets.items()] + [0])
+        to_value = np.full(extent, -1, dtype=np.int64)
+        to_flag = np.full(extent, -1, dtype=np.int64)
+        for name, offset in slots.offsets.items():
+            if name in values:
+                start, count = values[name]
+                to_value[offset:offset + count] = start + np.arange(count)
+            elif name in flags:
+                start, count = flags[name]
+                to_flag[offset:offset + count] = start + np.arange(count)
+            else:
+                return None
+        sources, flag_sources = to_value[slots.pick], to_flag[slots.flag_pick]
+        if (sources < 0).any() or (flag_sources < 0).any():
+            return None
+        return (slots.buffer, _int64s(slots.items), _int64s(sources), _int64s(slots.flags),
+                _int64s(flag_sources), _int64s(slots.stamps))
 
     @property
     def layout(self) -> JointStateLayout | None:

@@ -24,7 +24,7 @@
 #include "layout.h"
 
 /* Bumped whenever the layout or a signature changes: kernel.py refuses a stale build. */
-#define KERNEL_ABI 6
+#define KERNEL_ABI 7
 /* The most joints a Kernel takes (kernel.make_computer falls back to numpy above it). */
 #define MAX_JOINTS 4096
 
@@ -126,6 +126,7 @@ typedef struct {
     double *momentum, *coriolis_transpose, *gravity, *known, *torque, *residual;
     double *high, *low;
     double *scale, *current_offset, *coulomb, *smoothing, *viscous, *offset, *zeros;
+    double *scratch;      /* the joint torques of observer_take */
     unsigned char *flags; /* per joint: started, running, finite, in contact, meaning */
     unsigned char *started, *running, *finite, *on, *meaning;
     long long *stopped;   /* per joint: samples with a non-finite beta_j */
@@ -134,7 +135,7 @@ typedef struct {
     int has_last, pending, thresholds_set;
 } ObserverObject;
 
-#define OBSERVER_DOUBLES_PER_JOINT 20
+#define OBSERVER_DOUBLES_PER_JOINT 21
 #define OBSERVER_FLAGS_PER_JOINT 5
 
 extern PyTypeObject ObserverType;
@@ -144,6 +145,16 @@ extern PyTypeObject ObserverType;
  * fast path calls (the GIL held, as every call here). */
 int observer_take(ObserverObject *self, long long stamp, const double *q, const double *qd,
                   const double *tau, int effort);
+/* observer_take in two halves, for a fast path that may still decline between them:
+ * observer_prepare computes the terms and beta of one sample into `known` and changes nothing
+ * else (0: q or qd not finite, nothing computed); with `effort`, tau is a measured effort that
+ * the drive model turns into the observer's torque, its joint torque (before friction and
+ * offset) into joint_torque (n). observer_advance then takes the step (as observer_take). */
+int observer_prepare(ObserverObject *self, const double *q, const double *qd, const double *tau,
+                     int effort, double *joint_torque);
+int observer_advance(ObserverObject *self, long long stamp);
+/* DriveModel.joint_torque_from_effort (g(q) of the last terms for gravity-compensated joints) */
+void observer_effort_torque(const ObserverObject *self, const double *effort, double *tau);
 /* ContactDetector.push on the last answer (thresholds_set): the joints in contact in on; 1 at
  * an onset. */
 int observer_detect(ObserverObject *self);

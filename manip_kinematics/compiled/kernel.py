@@ -65,7 +65,7 @@ from manip_kinematics.stream.estimation import CausalSavitzkyGolay, derivative_w
 import numpy as np
 import numpy.typing as npt
 
-KERNEL_ABI = 6
+KERNEL_ABI = 7
 """The ``ABI`` the compiled module must report; a build of another version is refused."""
 
 
@@ -380,17 +380,10 @@ class Kernel:
         """
         dof = self.robot.dof
         residual = _contiguous(effort_residual).reshape(-1)
-        out = np.zeros(6 + dof + 6 + 36 + 2)
+        out = np.zeros(wrench_out_size(dof))
         self._native.external_wrench(_contiguous(q).reshape(-1), residual, out,
                                      float(singular_threshold), float(max_damping))
-        singular = out[6 + dof:12 + dof]
-        damping = out[49 + dof]
-        kept = singular[:min(dof, 6)]
-        denominator = kept**2 + damping  # the gain s / (s^2 + lambda^2) of each direction
-        gain = kept / np.where(denominator > 0.0, denominator, 1.0)
-        return WrenchEstimate(out[None, :6], residual[None].copy(), out[None, 6:6 + dof],
-                              singular[None], out[None, 12 + dof:48 + dof].reshape(1, 6, 6),
-                              out[None, 48 + dof], out[None, 49 + dof], gain.max()[None])
+        return wrench_estimate(out, residual)
 
     def outputs_and_frames(
         self, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike
@@ -415,6 +408,31 @@ class Kernel:
         link[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
         outputs = self.layout.views(out)  # of ``out``, made here and owned by the result
         return outputs, ChainFrames(link, outputs.gripper.pose)
+
+
+def wrench_out_size(dof: int) -> int:
+    """Return the doubles ``wrench.c``'s fit writes for ``dof`` joints (``WRENCH_OUT_SIZE``)."""
+    return 6 + dof + 6 + 36 + 2
+
+
+def wrench_estimate(out: FloatArray, residual: FloatArray) -> WrenchEstimate:
+    """
+    Return the :class:`~manip_kinematics.method.external.WrenchEstimate` of one fit of ``wrench.c``.
+
+    ``out``: what the fit wrote (:func:`wrench_out_size`); ``residual`` ``(n,)``: what it fitted.
+    Arrays with a leading sample axis of 1, copies.
+    """
+    dof = residual.shape[-1]
+    out = np.array(out[:wrench_out_size(dof)], dtype=np.float64)
+    singular = out[6 + dof:12 + dof]
+    damping = out[49 + dof]
+    kept = singular[:min(dof, 6)]
+    denominator = kept**2 + damping  # the gain s / (s^2 + lambda^2) of each direction
+    gain = kept / np.where(denominator > 0.0, denominator, 1.0)
+    return WrenchEstimate(out[None, :6], np.array(residual, dtype=np.float64)[None],
+                          out[None, 6:6 + dof], singular[None],
+                          out[None, 12 + dof:48 + dof].reshape(1, 6, 6), out[None, 48 + dof],
+                          out[None, 49 + dof], gain.max()[None])
 
 
 class OutputComputer(Protocol):

@@ -97,7 +97,7 @@ static int Observer_init(ObserverObject *self, PyObject *args, PyObject *kwargs)
         &self->gain, &self->start, &self->integral, &self->last_known, &self->momentum,
         &self->coriolis_transpose, &self->gravity, &self->known, &self->torque, &self->residual,
         &self->high, &self->low, &self->scale, &self->current_offset, &self->coulomb,
-        &self->smoothing, &self->viscous, &self->offset, &self->zeros, NULL};
+        &self->smoothing, &self->viscous, &self->offset, &self->zeros, &self->scratch, NULL};
     for (int f = 0; fields[f] != NULL; f++, p += n)
         *fields[f] = p;
     unsigned char *b = self->flags;
@@ -215,42 +215,69 @@ static int observer_step(ObserverObject *self, long long stamp, int state_finite
     return cause;
 }
 
-/* tau of a measured effort (DriveModel.joint_torque_from_effort, then less f(qd) and tau_0 as
- * ExternalLoads._observed_torque); g(q) of observer_terms for gravity-compensated joints */
-static void observer_drive(ObserverObject *self, const double *effort, const double *qd)
+/* The joint torque a measured effort stands for (DriveModel.joint_torque_from_effort); g(q) of
+ * observer_terms for gravity-compensated joints (kernel.h) */
+void observer_effort_torque(const ObserverObject *self, const double *effort, double *tau)
 {
     for (int j = 0; j < self->n; j++) {
-        double tau = effort[j];
+        tau[j] = effort[j];
         if (self->meaning[j] == MEANING_CURRENT)
-            tau = self->scale[j] * (effort[j] - self->current_offset[j]);
+            tau[j] = self->scale[j] * (effort[j] - self->current_offset[j]);
         else if (self->meaning[j] == MEANING_GRAVITY_COMPENSATED)
-            tau = effort[j] + self->gravity[j];
+            tau[j] = effort[j] + self->gravity[j];
         else if (self->meaning[j] == MEANING_NONE)
-            tau = NAN;
+            tau[j] = NAN;
+    }
+}
+
+/* tau of a measured effort less f(qd) and tau_0, as ExternalLoads._observed_torque, into
+ * self->torque (the joint torque itself into joint_torque) */
+static void observer_drive(ObserverObject *self, const double *effort, const double *qd,
+                           double *joint_torque)
+{
+    observer_effort_torque(self, effort, joint_torque);
+    for (int j = 0; j < self->n; j++) {
         const double friction = self->coulomb[j] * tanh(qd[j] / self->smoothing[j]) +
                                 self->viscous[j] * qd[j];
-        self->torque[j] = tau - (0.0 + friction + 0.0 + self->offset[j]);
+        self->torque[j] = joint_torque[j] - (0.0 + friction + 0.0 + self->offset[j]);
     }
+}
+
+/* The terms and beta = (C^T qd - g) + tau of one sample into self->known, nothing else changed
+ * (kernel.h); effort: tau from a measured effort by the drive model (its joint torque into
+ * joint_torque, n doubles, when effort) */
+int observer_prepare(ObserverObject *self, const double *q, const double *qd, const double *tau,
+                     int effort, double *joint_torque)
+{
+    const int n = self->n;
+    int state_finite = 1;
+    for (int j = 0; j < n; j++)
+        state_finite = state_finite && isfinite(q[j]) && isfinite(qd[j]);
+    if (!state_finite)
+        return 0;
+    observer_terms(self, q, qd);
+    if (effort) {
+        observer_drive(self, tau, qd, joint_torque);
+        tau = self->torque;
+    }
+    for (int j = 0; j < n; j++) /* (C^T qd - g) + tau, numpy's order */
+        self->known[j] = (self->coriolis_transpose[j] - self->gravity[j]) + tau[j];
+    return 1;
+}
+
+/* The step on the terms of the last observer_prepare that returned 1 (kernel.h) */
+int observer_advance(ObserverObject *self, long long stamp)
+{
+    return observer_step(self, stamp, 1);
 }
 
 /* One sample: the terms, beta = tau + C^T qd - g, the step (kernel.h) */
 int observer_take(ObserverObject *self, long long stamp, const double *q, const double *qd,
                   const double *tau, int effort)
 {
-    const int n = self->n;
-    int state_finite = 1;
-    for (int j = 0; j < n; j++)
-        state_finite = state_finite && isfinite(q[j]) && isfinite(qd[j]);
-    if (state_finite) {
-        observer_terms(self, q, qd);
-        if (effort) {
-            observer_drive(self, tau, qd);
-            tau = self->torque;
-        }
-        for (int j = 0; j < n; j++) /* (C^T qd - g) + tau, numpy's order */
-            self->known[j] = (self->coriolis_transpose[j] - self->gravity[j]) + tau[j];
-    }
-    return observer_step(self, stamp, state_finite);
+    double *joint_torque = self->scratch;
+    return observer_step(self, stamp,
+                         observer_prepare(self, q, qd, tau, effort, joint_torque));
 }
 
 /* observer_take for Python: the cause object, or None */
@@ -522,7 +549,15 @@ static PyMethodDef Observer_methods[] = {
     {NULL, NULL, 0, NULL},
 };
 
+static PyObject *Observer_get_exceeding(ObserverObject *self, void *closure)
+{
+    (void)closure;
+    return PyBytes_FromStringAndSize((const char *)self->on, self->ready ? self->n : 0);
+}
+
 static PyGetSetDef Observer_getset[] = {
+    {"exceeding", (getter)Observer_get_exceeding, NULL,
+     "per joint, in contact after the last detect (bytes)", NULL},
     {"restarts", (getter)Observer_get_restarts, NULL, "restarts per cause", NULL},
     {"stopped", (getter)Observer_get_stopped, NULL, "per joint, non-finite samples", NULL},
     {"contacts", (getter)Observer_get_contacts, NULL, "contact onsets", NULL},

@@ -168,6 +168,11 @@ class CompiledMomentumObserver:
         exceeding: BoolArray = self._exceeding.copy()
         return ContactSample(int(stamp), bool(exceeding.any()), exceeding, onset)
 
+    @property
+    def exceeding(self) -> BoolArray:
+        """Return, per joint, whether it was in contact at the last :meth:`detect` (a copy)."""
+        return np.frombuffer(self._native.exceeding, dtype=np.uint8).astype(bool)
+
     def clear_contact(self) -> None:
         """Leave contact on every joint (the observer restarted)."""
         self._native.clear_contact()

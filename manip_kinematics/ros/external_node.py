@@ -43,6 +43,7 @@ from manip_kinematics.ros.messages import (
     ContactOutputMessages,
     diagnostic_status,
     ExternalOutputMessages,
+    GivenOutputMessages,
     MESSAGE_TYPES,
 )
 from manip_kinematics.ros.params import ParameterError
@@ -188,6 +189,33 @@ class ExternalWiring:
     @property
     def tool(self) -> ToolWrenchBuffer | None:
         return self.loads.tool
+
+    def serialized_outputs(self) -> list[GivenOutputMessages] | None:
+        """
+        Return the estimate's and the observer's serialized messages, for the compiled fast path.
+
+        ``None`` when they are message objects (no bytes to write).
+        """
+        outputs = [self.messages, self.contact_messages]
+        if not all(m.serialized for m in outputs):
+            return None
+        return list(outputs)
+
+    def publish_compiled(self) -> None:
+        """
+        Publish the topics the compiled fast path filled for a sample it took with the observer.
+
+        Every one of them (the fit fits and every joint runs, or it would have declined), in the
+        order :meth:`publish` uses.
+        """
+        for publisher, payload in zip(self._publishers, self.messages.payloads()):
+            publisher.publish(payload)
+        for publisher, payload in zip(self._contact_publishers,
+                                      self.contact_messages.payloads()):
+            publisher.publish(payload)
+        self.published += 1
+        self.contact_published += 1
+        self.torques_published += 1
 
     # -- per input ----------------------------------------------------------------------------
 

@@ -56,7 +56,7 @@ class LivePath:
                  echo_period: float) -> None:
         self.stream, self.messages, self.publishers = stream, messages, publishers
         self.counts, self.echo_period = counts, echo_period
-        self.external: ExternalWiring | None = None  # tool_wrench, the external wrench estimate
+        self._external: ExternalWiring | None = None  # tool_wrench, the external wrench estimate
         self.subscription: Any = None  # for the backlog; None: no draining
         self.reader = JointStateReader()
         self._node, self._logger = node, node.get_logger()
@@ -66,6 +66,16 @@ class LivePath:
         self._callback_started = 0.0  # steady time (time.perf_counter) of the current callback
         self.use(computer)
 
+    @property
+    def external(self) -> ExternalWiring | None:
+        """Return the tool_wrench input and the external wrench estimate (``None``: all off)."""
+        return self._external
+
+    @external.setter
+    def external(self, wiring: ExternalWiring | None) -> None:
+        self._external = wiring
+        self._attach_observer()
+
     def use(self, computer: kernel.Computer) -> None:
         """Compute the outputs by ``computer`` from now on (a new payload: a new computer)."""
         self.computer = self._fast_path_computer = computer
@@ -74,6 +84,19 @@ class LivePath:
                 and type(self.messages) is SerializedOutputMessages
                 and os.environ.get(FAST_PATH_SWITCH) != 'off'):
             self.fast_path = StreamFastPath(self.stream, computer.kernel, self.messages)
+        self._attach_observer()
+
+    def _attach_observer(self) -> None:
+        """Let the fast path take the momentum observer's inputs too, when it can."""
+        fast, external = self.fast_path, self._external
+        if fast is None or external is None or not external.observes_every_input:
+            return
+        outputs = external.serialized_outputs()
+        try:
+            if outputs is not None:
+                fast.attach_observer(external.loads, outputs)
+        except Exception as error:  # noqa: BLE001 - the Python path takes them all then
+            self._fast_path_failed(error)
 
     def on_joint_state(self, message: bytes | JointState) -> None:
         """
@@ -121,8 +144,10 @@ class LivePath:
         self._logger.error(text, throttle_duration_sec=WARN_THROTTLE_S)
 
     def _estimates_from_efforts(self) -> bool:
-        """Whether an input with efforts gets the external-wrench estimate (Python path only)."""
-        return self.external is not None and self.external.estimates
+        """Whether an input with efforts needs the Python path for its external estimate."""
+        fast = self.fast_path
+        return (self._external is not None and self._external.estimates
+                and not (fast is not None and fast.observing))
 
     def _push_fast(self, message: bytes | JointState) -> int:
         """Push ``message`` through the compiled fast path; DECLINED (0) when it does not."""
@@ -131,11 +156,12 @@ class LivePath:
                 or self.computer is not self._fast_path_computer):
             return DECLINED
         try:
-            external = self.external
-            if external is not None and external.estimates and (
+            external = self._external
+            if external is not None and external.estimates and not fast.observing and (
                     external.observes_every_input or fast.has_finite_efforts(message)):
                 return DECLINED  # the Python path publishes the estimate too (and feeds the
                 # momentum observer every input: a gap in its samples would bias its integral)
+            # observing: the fast path takes the observer's part too, or declines the input
             return fast.push(message, self._receive_time_ns())
         except Exception as error:  # never let the fast path kill the node: turn it off
             return self._fast_path_failed(error)
@@ -158,6 +184,9 @@ class LivePath:
             for publisher, payload in zip(self.publishers, self.messages.payloads()):
                 publisher.publish(payload)
             counts.published += 1
+            fast = self.fast_path
+            if fast is not None and fast.observing and self._external is not None:
+                self._external.publish_compiled()
         except Exception as error:
             if self._node.context.ok():  # not SIGINT/SIGTERM shutting the context down
                 self.fault('internal_error', f'publishing outputs failed: {error!r}')

@@ -395,6 +395,26 @@ def diagnostic_status(
     )
 
 
+@dataclass(frozen=True)
+class GivenSlots:
+    """
+    Where :class:`GivenOutputMessages`'s serialized fill writes in its buffer (for the compiled path).
+
+    ``items`` (float64 items of ``buffer``) take the extended row's ``pick`` entries, the bytes
+    ``flags`` its ``flag_pick`` entries as 0 or 1; ``stamps`` the byte offset of each header's
+    ``stamp.sec``. ``offsets``: where each given value (``external_force``, ``q`` ...) starts in
+    the extended row.
+    """
+
+    buffer: npt.NDArray[np.uint8]
+    items: IndexArray
+    pick: IndexArray
+    flags: IndexArray
+    flag_pick: IndexArray
+    stamps: IndexArray
+    offsets: Mapping[str, int]
+
+
 class GivenOutputMessages:
     """
     Topics of rows whose values the caller hands in (estimate rows), refilled per sample.
@@ -426,6 +446,14 @@ class GivenOutputMessages:
                               extended[self.plan.flag_pick] != 0.0)
         else:
             self._objects.write(extended, stamp)
+
+    def slots(self) -> GivenSlots:
+        """Return where a serialized fill writes (``ValueError`` for message objects)."""
+        if not self.serialized:
+            raise ValueError('message objects have no slots: serialized=False')
+        plan, data = self.plan, self._bytes
+        return GivenSlots(data.buffer, data.items, plan.pick, data.flag_items, plan.flag_pick,
+                          4 * data.sec_items, dict(plan.offsets))
 
     def payloads(self) -> list[object]:
         """Return what to hand each topic's ``publish`` after a fill: bytes or message objects."""

@@ -63,7 +63,7 @@ on the observer's answers counts the contacts (/diagnostics).
 from __future__ import annotations
 
 import bisect
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 import math
 import struct
@@ -468,6 +468,10 @@ class DetectingObserver(JointObserver, Protocol):
     def detect(self, stamp: int) -> ContactSample:
         """Return the detector's answer on the last sample pushed."""
 
+    @property
+    def exceeding(self) -> npt.NDArray[np.bool_]:
+        """Return, per joint, whether it was in contact at the last :meth:`detect`."""
+
 
 class WrenchFit(Protocol):
     """
@@ -500,6 +504,7 @@ class _Observed:
     """What the momentum observer and the detector did, for /diagnostics and the outputs."""
 
     not_running: int = 0  # samples with efforts but a joint of the observer not running
+    compiled: int = 0  # samples the compiled fast path took, observer and estimate included
     last: ContactSample | None = None
     batch: list[ObservedSample] = field(default_factory=list)  # the last apply's, per sample
 
@@ -510,6 +515,9 @@ class _Fit:
 
     estimate: WrenchEstimate | None = None
     sample: int = 0
+    #: the newest fit is the compiled fast path's (ExternalLoads.commit_compiled), read by
+    #: ``compiled_fit`` when asked: ``estimate`` is then an older one
+    from_compiled: bool = False
     period_max_condition: float = 0.0
     period_damped: int = 0
     estimates: int = 0
@@ -571,8 +579,31 @@ class ExternalLoads:
         self.drives = DriveModel.from_robot(robot) if drives is None else drives
         self.payload = payload
         self.fit = _Fit()
+        #: written in place by the compiled fast path (commit_compiled), never replaced
         self.fit.period_friction_sum = np.zeros(robot.dof)
         self.fit.period_friction_count = np.zeros(robot.dof)
+        #: the newest fit of the compiled fast path, as a WrenchEstimate (its attach sets it)
+        self.compiled_fit: Callable[[], WrenchEstimate] | None = None
+
+    def commit_compiled(self, condition: float, damping: float) -> None:
+        """
+        Count a sample that the compiled fast path took with the observer on.
+
+        It stepped the observer (:attr:`shared_detector`, whose state it is: the contact
+        hysteresis and onsets too), found the efforts fit the model, added the friction hint
+        into ``fit.period_friction_sum`` and ``period_friction_count`` in place, and fitted the
+        wrench (``condition``, ``damping`` ``lambda^2``; the whole fit by :attr:`compiled_fit`);
+        this counts the estimate as :meth:`apply` does.
+        """
+        fit = self.fit
+        fit.estimates += 1
+        fit.from_compiled = True
+        self.observed.compiled += 1
+        if condition > fit.period_max_condition:
+            fit.period_max_condition = condition
+        if damping > 0.0:
+            fit.damped += 1
+            fit.period_damped += 1
 
     @property
     def active(self) -> bool:
@@ -691,7 +722,7 @@ class ExternalLoads:
                 continue
             estimates[k] = SampleEstimate(wrench, residual, drive[i])
             fit.estimates += 1
-            fit.estimate, fit.sample = result, i
+            fit.estimate, fit.sample, fit.from_compiled = result, i, False
             condition = float(result.condition[i])
             fit.period_max_condition = max(fit.period_max_condition, condition)
             if result.damping[i] > 0.0:
@@ -814,8 +845,8 @@ class ExternalLoads:
         fit.period_max_condition, fit.period_damped = 0.0, 0
         fit.period_misfit = dict.fromkeys(MISFIT_REASONS, 0)
         fit.period_joints, fit.period_ratio, fit.period_model_effort = set(), {}, 0.0
-        fit.period_friction_sum = np.zeros(self.robot.dof)
-        fit.period_friction_count = np.zeros(self.robot.dof)
+        fit.period_friction_sum[:] = 0.0  # in place: the compiled fast path writes them
+        fit.period_friction_count[:] = 0.0
         if self.tool is not None:
             self.tool.start_period()
         return warning, values
@@ -878,15 +909,18 @@ class ExternalLoads:
             ('observer samples stopped (non-finite effort)',
              ', '.join(f'{name} {n}' for name, n in zip(names, observer.stopped.tolist()))),
             ('estimates withheld (observer restarting)', self.observed.not_running),
+            ('observer samples by the compiled fast path', self.observed.compiled),
         ]
         detector = self.detector
         if detector is None:
             return values
-        last = self.observed.last
+        last, shared = self.observed.last, self.shared_detector
+        exceeding = (shared.exceeding if shared is not None and shared.thresholds is not None
+                     else None if last is None or not last.contact else last.exceeding)
         if detector.detector is None:
             state = 'calibrating the thresholds'
-        elif last is not None and last.contact:
-            state = 'in contact: ' + ', '.join(n for n, on in zip(names, last.exceeding) if on)
+        elif exceeding is not None and exceeding.any():
+            state = 'in contact: ' + ', '.join(n for n, on in zip(names, exceeding) if on)
         else:
             state = 'no contact'
         high = detector.detector.thresholds.high if detector.detector is not None else ()
@@ -899,7 +933,10 @@ class ExternalLoads:
 
     def _fit_values(self) -> list[tuple[str, object]]:
         fit, dof = self.fit, self.robot.dof
-        if fit.estimate is None:
+        estimate, i = fit.estimate, fit.sample
+        if fit.from_compiled and self.compiled_fit is not None:
+            estimate, i = self.compiled_fit(), 0
+        if estimate is None:
             seen = (
                 'none yet'
                 if dof >= 6
@@ -907,7 +944,6 @@ class ExternalLoads:
                 f'{dof} joints cannot see every wrench direction); none estimated yet'
             )
             return [('fit condition (last)', 'none yet'), ('unobservable directions', seen)]
-        estimate, i = fit.estimate, fit.sample
         unseen = estimate.unobservable(i)
         text = 'none'
         if len(unseen):
