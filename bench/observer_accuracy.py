@@ -16,7 +16,10 @@ sample in contact), and the rms error of the estimated force during the steady 2
 Then the cost per sample of :meth:`MomentumObserver.push` (the live node's path) and of the
 compiled observer (``compiled/observer.py``), against the one-sample ``compute_outputs`` of the
 same workspace and the compiled kernel's ``compute``, interleaved in the same run (the ratios
-are what to read on a shared machine).
+are what to read on a shared machine); and the live node's compiled fast path of one input
+(``StreamFastPath.push``: the stream's checks and fits, the kernel and the output bytes) without
+and with the observer's part (``attach_observer``: the observer's step, the misfit rules and the
+friction hint, the wrench fit and the bytes of the estimate's and the observer's topics).
 
 Run: ``.venv/bin/python bench/observer_accuracy.py`` (``--help`` for options; ``--quick`` for a
 shorter free motion; ``--cost-only`` for the cost alone).
@@ -30,7 +33,13 @@ from pathlib import Path
 import sys
 import timeit
 
-from manip_kinematics.compiled.kernel import Kernel, kernel_available
+from manip_kinematics.compiled.fast_path import FastPathStatus, StreamFastPath
+from manip_kinematics.compiled.kernel import (
+    CompiledCausalSavitzkyGolay,
+    Kernel,
+    kernel_available,
+    make_computer,
+)
 from manip_kinematics.compiled.observer import CompiledMomentumObserver
 from manip_kinematics.method.dynamics import DynamicsModel
 from manip_kinematics.method.external import (
@@ -52,8 +61,23 @@ from manip_kinematics.method.observer import (
 )
 from manip_kinematics.method.outputs import compute_outputs, make_workspace
 from manip_kinematics.model.description import load_description, Robot
+from manip_kinematics.ros.joint_state_input import JointStateReader
+from manip_kinematics.ros.messages import (
+    ContactOutputMessages,
+    ExternalOutputMessages,
+    SerializedOutputMessages,
+)
 from manip_kinematics.stream.external_loads import ExternalLoads, JointObserver, WrenchFit
+from manip_kinematics.stream.joint_stream import JointStream, StreamConfig
+from manip_kinematics.wire.output_table import (
+    contact_topics,
+    external_topics,
+    output_topics,
+    selected_topics,
+)
 import numpy as np
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
 
@@ -132,6 +156,9 @@ def cost(repeats: int) -> None:
         wired = CompiledMomentumObserver(robot, config)
         cases['ExternalLoads.apply, compiled obs.+fit'] = _loads_apply(
             robot, wired, stamp, wired.kernel.external_wrench)
+        for observed in (False, True):
+            name = 'fast path push' + (', observer on' if observed else '')
+            cases[name] = _fast_path_push(robot, observed, 20 * repeats * 3 + 100)
     best = dict.fromkeys(cases, float('inf'))
     for _ in range(5):  # interleaved, the best of each
         for name, case in cases.items():
@@ -145,6 +172,67 @@ def cost(repeats: int) -> None:
     if 'compiled kernel compute' in per:
         ratio = per['compiled observer C call'] / per['compiled kernel compute']
         print(f'  compiled observer C call / compiled kernel compute: {ratio:.2f}')
+
+
+MINIMAL_TOPICS = {'publish_unstamped': False, 'publish_local': False, 'publish_stamped': True,
+                  'publish_reactions': False, 'publish_efforts': True}
+"""bench_live.py's ``minimal`` topic set."""
+
+
+def _fast_path_push(robot: Robot, observed: bool, count: int) -> Callable[[], object]:
+    """
+    Return one call of the node's compiled fast path on the next of ``count`` JointStates.
+
+    A 1 kHz motion with efforts, on a warm stream (the ``minimal`` topics); ``observed``: with
+    the observer's part attached (thresholds given, its integral running), as the node does with
+    ``external_estimator:=momentum_observer`` and its default topics.
+    """
+    names, dof = list(robot.joint_names), robot.dof
+    start, reader = 1_700_000_000 * 10**9, JointStateReader()
+    raws = []
+    for k in range(count):
+        t = k * 1e-3
+        message = JointState(name=names,  # never at rest (a misfit at rest goes to Python)
+                             position=(UR5E_HOME + 0.3 * t + 0.2 * np.sin(t)).tolist(),
+                             velocity=np.full(dof, 0.3 + 0.2 * np.cos(t)).tolist(),
+                             effort=(10.0 + np.sin(t + np.arange(dof))).tolist())
+        message.header.stamp.sec, message.header.stamp.nanosec = divmod(start + k * 10**6, 10**9)
+        raws.append(bytes(serialize_message(message)))
+    stream = JointStream(robot.joint_names, StreamConfig(), fit=CompiledCausalSavitzkyGolay)
+    computer = make_computer(robot)
+    assert computer.kernel is not None
+    messages = SerializedOutputMessages(names, selected_topics(output_topics(robot),
+                                                               MINIMAL_TOPICS),
+                                        computer.wrench_frame)
+    fast = StreamFastPath(stream, computer.kernel, messages)
+    warm = 0
+    while not fast.armed:  # the Python path warms the stream
+        fields = reader.read(raws[warm])
+        sample = stream.push(fields.sec * 10**9 + fields.nanosec, 0, fields.name,
+                             fields.position, fields.velocity, fields.effort)
+        fast.rearm(fields.layout, sample is not None)
+        warm += 1
+    if observed:
+        observer = CompiledMomentumObserver(robot, ObserverConfig((50.0,) * dof))
+        thresholds = ContactThresholds((500.0,) * dof, (250.0,) * dof)
+        loads = ExternalLoads(robot, None, observer=observer,
+                              detector=CalibratingDetector(dof, thresholds),
+                              wrench_fit=observer.kernel.external_wrench)
+        given = [ExternalOutputMessages(names, external_topics(robot)),
+                 ContactOutputMessages(names, contact_topics(robot))]
+        assert fast.attach_observer(loads, given)
+        steady = stream.steady_state()
+        assert steady is not None
+        observer.push(steady.last_time, steady.q, steady.qd, np.zeros(dof))  # running
+    remaining = iter(raws[warm:])
+    publish = FastPathStatus.PUBLISH
+
+    def push() -> object:
+        status = fast.push(next(remaining), 0)
+        assert status == publish, status
+        return status
+
+    return push
 
 
 def _loads_apply(robot: Robot, observer: JointObserver, stamp: list[int],

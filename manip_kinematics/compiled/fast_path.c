@@ -87,7 +87,7 @@ typedef struct {
     long long origin, last_time;
     /* the momentum observer, attached (attach_observer) until detach or dealloc */
     ObserverObject *observer;
-    PyObject *observed;      /* ExternalLoads.commit_compiled(condition, damping) */
+    PyObject *observed;      /* ExternalLoads.commit_compiled(condition, damping, noise_gain) */
     ExtraOutput extra[EXTRA_OUTPUTS];
     int extra_count;
     Py_buffer held[OBSERVER_ARRAYS]; /* last fit, friction sum, friction count */
@@ -421,7 +421,7 @@ static int commit_taken(FastPathObject *self, long long time, PyObject *receive_
  *                 constants)
  * observer: the compiled MomentumObserver the Python path feeds too (its state is the one
  * state: this path steps it in place); commit: ExternalLoads.commit_compiled(condition,
- * damping), called for each sample the observer took here; last_fit (WRENCH_OUT_SIZE(n) + n
+ * damping, noise_gain), called for each sample the observer took here; last_fit (WRENCH_OUT_SIZE(n) + n
  * float64: the fit's output, then the residual it fitted), friction_sum, friction_count (n
  * float64 each): ExternalLoads' arrays, written in place and held until detach; armature
  * (float64 bytes, n): I_a of the drive effort; constants (float64 bytes, MISFIT_CONSTANTS).
@@ -761,19 +761,30 @@ static int observe_sample(FastPathObject *self, ObservedWork *w, long long time,
     return 1;
 }
 
-/* ExternalLoads.commit_compiled(condition, damping) of the fit just made; -1 when it raised */
+/* ExternalLoads.commit_compiled(condition, damping, noise_gain) of the fit just made (the noise
+ * gain max_k s_k / (s_k^2 + lambda^2) over the min(n, 6) kept, as kernel.wrench_estimate); -1
+ * when it raised */
 static int commit_observed(FastPathObject *self)
 {
-    const double *tail = self->held[HELD_FIT].buf;
-    tail += WRENCH_OUT_SIZE(self->n) - 2;
+    const int n = self->n, kept = n < 6 ? n : 6;
+    const double *fit = self->held[HELD_FIT].buf, *singular = fit + 6 + n;
+    const double *tail = fit + WRENCH_OUT_SIZE(n) - 2;
+    double gain = -INFINITY;
+    for (int k = 0; k < kept; k++) {
+        const double denominator = singular[k] * singular[k] + tail[1];
+        const double g = singular[k] / (denominator > 0.0 ? denominator : 1.0);
+        gain = g > gain ? g : gain;
+    }
     PyObject *condition = PyFloat_FromDouble(tail[0]), *damping = PyFloat_FromDouble(tail[1]);
+    PyObject *noise_gain = PyFloat_FromDouble(gain);
     PyObject *result = NULL;
-    if (condition != NULL && damping != NULL) {
-        PyObject *argv[2] = {condition, damping};
-        result = PyObject_Vectorcall(self->observed, argv, 2, NULL);
+    if (condition != NULL && damping != NULL && noise_gain != NULL) {
+        PyObject *argv[3] = {condition, damping, noise_gain};
+        result = PyObject_Vectorcall(self->observed, argv, 3, NULL);
     }
     Py_XDECREF(condition);
     Py_XDECREF(damping);
+    Py_XDECREF(noise_gain);
     if (result == NULL)
         return -1;
     Py_DECREF(result);

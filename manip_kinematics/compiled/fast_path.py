@@ -259,9 +259,11 @@ class StreamFastPath:
         nothing changed (the stream's fits and merged arrays and the observer as they were).
         For a ``PUBLISH`` every topic of ``outputs`` is filled: the fit fits, every joint runs.
         """
-        observer, drives = loads.observer, loads.drives
-        if (not isinstance(observer, CompiledMomentumObserver) or loads.tool is not None
-                or not loads.estimate or loads.shared_detector is not observer
+        observer, drives, shared = loads.observer, loads.drives, loads.shared_detector
+        if not isinstance(observer, CompiledMomentumObserver) or not isinstance(
+                shared, CompiledMomentumObserver) or shared is not observer:
+            return False
+        if (loads.tool is not None or not loads.estimate
                 or any(m is EffortMeaning.NONE for m in drives.meaning)
                 or not bool(np.isfinite(drives.scale).all())):
             return False

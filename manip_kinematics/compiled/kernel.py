@@ -417,7 +417,7 @@ def wrench_out_size(dof: int) -> int:
 
 def wrench_estimate(out: FloatArray, residual: FloatArray) -> WrenchEstimate:
     """
-    Return the :class:`~manip_kinematics.method.external.WrenchEstimate` of one fit of ``wrench.c``.
+    Return the :class:`~manip_kinematics.method.external.WrenchEstimate` of one ``wrench.c`` fit.
 
     ``out``: what the fit wrote (:func:`wrench_out_size`); ``residual`` ``(n,)``: what it fitted.
     Arrays with a leading sample axis of 1, copies.

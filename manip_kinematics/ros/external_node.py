@@ -133,8 +133,10 @@ class ExternalWiring:
         self.estimates = bool(topics or observed)
         self.topics = topics
         self.contact_topics = observed
-        #: Whether every input takes the Python path, with efforts or not: the momentum
-        #: observer integrates over every sample, and gripper/contact is one per sample.
+        #: Whether the momentum observer must see every input, with efforts or not: it
+        #: integrates over every sample, and gripper/contact is one per sample. The Python path
+        #: takes them all unless the compiled fast path takes the observer's part too
+        #: (``StreamFastPath.attach_observer``, :meth:`serialized_outputs`).
         self.observes_every_input = observer is not None and self.estimates
         try:
             self.messages = ExternalOutputMessages(robot.joint_names, topics, serialized)
@@ -213,9 +215,10 @@ class ExternalWiring:
         for publisher, payload in zip(self._contact_publishers,
                                       self.contact_messages.payloads()):
             publisher.publish(payload)
-        self.published += 1
-        self.contact_published += 1
-        self.torques_published += 1
+        self.published += int(bool(self._publishers))  # as publish counts them
+        observed = int(bool(self._contact_publishers))
+        self.contact_published += observed
+        self.torques_published += observed
 
     # -- per input ----------------------------------------------------------------------------
 

@@ -5,7 +5,9 @@ The node's path of one input: bytes in, the stream, the computer, the output byt
 messages and their publishers, the compiled fast path and the external loads. For each input
 (:meth:`LivePath.on_joint_state`) it offers the bytes to the fast path
 (:class:`~manip_kinematics.compiled.fast_path.StreamFastPath`: checks, fits, kernel and output
-bytes in one C call). What the fast path declines goes the Python way: the fields read
+bytes in one C call; with the momentum observer on, its step, the estimate and the bytes of its
+topics too, :meth:`~manip_kinematics.compiled.fast_path.StreamFastPath.attach_observer`).
+What the fast path declines goes the Python way: the fields read
 (:class:`~manip_kinematics.ros.joint_state_input.JointStateReader`), the stream's rules and
 estimator (:meth:`JointStream.push <manip_kinematics.stream.joint_stream.JointStream.push>`), the
 outputs computed (one computer call for the samples of a backlog) and filled. Nothing here computes

@@ -398,7 +398,7 @@ def diagnostic_status(
 @dataclass(frozen=True)
 class GivenSlots:
     """
-    Where :class:`GivenOutputMessages`'s serialized fill writes in its buffer (for the compiled path).
+    Where :class:`GivenOutputMessages`'s serialized fill writes (for the compiled fast path).
 
     ``items`` (float64 items of ``buffer``) take the extended row's ``pick`` entries, the bytes
     ``flags`` its ``flag_pick`` entries as 0 or 1; ``stamps`` the byte offset of each header's

@@ -114,6 +114,11 @@ REFUSAL_REASONS = ('unknown_frame', 'non_finite', 'absurd_magnitude', 'undecodab
 UNUSED_REASONS = ('none_received', 'stale', 'ahead')
 #: A fit whose condition number is above this is reported as ill-conditioned on /diagnostics.
 ILL_CONDITIONED = 1e3
+#: A fit whose noise gain (``WrenchEstimate.noise_gain``: N of wrench per N m of effort noise in
+#: its worst direction) is above this is reported near a singularity on /diagnostics: half the
+#: most the default damping allows (``1 / SINGULAR_THRESHOLD`` = 40), 1 N of wrench noise from
+#: the 0.05 N m of effort noise the damping is chosen for.
+NOISE_GAIN_WARN = 20.0
 #: Largest |drive effort| (N m or N) for which all-zero efforts could be right (mock hardware).
 ZERO_MODEL_EFFORT = 0.05
 #: Speed (rad/s or m/s) below which every joint counts as at rest for the static check.
@@ -519,6 +524,7 @@ class _Fit:
     #: ``compiled_fit`` when asked: ``estimate`` is then an older one
     from_compiled: bool = False
     period_max_condition: float = 0.0
+    period_max_noise_gain: float = 0.0
     period_damped: int = 0
     estimates: int = 0
     without_efforts: int = 0
@@ -585,15 +591,15 @@ class ExternalLoads:
         #: the newest fit of the compiled fast path, as a WrenchEstimate (its attach sets it)
         self.compiled_fit: Callable[[], WrenchEstimate] | None = None
 
-    def commit_compiled(self, condition: float, damping: float) -> None:
+    def commit_compiled(self, condition: float, damping: float, noise_gain: float) -> None:
         """
         Count a sample that the compiled fast path took with the observer on.
 
         It stepped the observer (:attr:`shared_detector`, whose state it is: the contact
         hysteresis and onsets too), found the efforts fit the model, added the friction hint
         into ``fit.period_friction_sum`` and ``period_friction_count`` in place, and fitted the
-        wrench (``condition``, ``damping`` ``lambda^2``; the whole fit by :attr:`compiled_fit`);
-        this counts the estimate as :meth:`apply` does.
+        wrench (``condition``, ``damping`` ``lambda^2``, ``noise_gain``; the whole fit by
+        :attr:`compiled_fit`); this counts the estimate as :meth:`apply` does.
         """
         fit = self.fit
         fit.estimates += 1
@@ -601,6 +607,8 @@ class ExternalLoads:
         self.observed.compiled += 1
         if condition > fit.period_max_condition:
             fit.period_max_condition = condition
+        if noise_gain > fit.period_max_noise_gain:
+            fit.period_max_noise_gain = noise_gain
         if damping > 0.0:
             fit.damped += 1
             fit.period_damped += 1
@@ -725,6 +733,8 @@ class ExternalLoads:
             fit.estimate, fit.sample, fit.from_compiled = result, i, False
             condition = float(result.condition[i])
             fit.period_max_condition = max(fit.period_max_condition, condition)
+            fit.period_max_noise_gain = max(fit.period_max_noise_gain,
+                                            float(result.noise_gain[i]))
             if result.damping[i] > 0.0:
                 fit.damped += 1
                 fit.period_damped += 1
@@ -843,6 +853,7 @@ class ExternalLoads:
         values = self._values()
         fit = self.fit
         fit.period_max_condition, fit.period_damped = 0.0, 0
+        fit.period_max_noise_gain = 0.0
         fit.period_misfit = dict.fromkeys(MISFIT_REASONS, 0)
         fit.period_joints, fit.period_ratio, fit.period_model_effort = set(), {}, 0.0
         fit.period_friction_sum[:] = 0.0  # in place: the compiled fast path writes them
@@ -954,6 +965,8 @@ class ExternalLoads:
         return [
             ('fit condition (last)', _number(float(estimate.condition[i]))),
             ('fit condition (max of period)', _number(fit.period_max_condition)),
+            ('fit noise gain, N per N m of effort noise (max of period)',
+             _number(fit.period_max_noise_gain)),
             ('fit damping lambda^2 (last)', f'{float(estimate.damping[i]):.3g}'),
             ('fit singular values (last)', ', '.join(f'{v:.3g}' for v in shown)),
             ('unobservable directions', text),
@@ -977,6 +990,12 @@ class ExternalLoads:
                 'external wrench fit ill-conditioned (condition '
                 f'{_number(self.fit.period_max_condition)})'
             )
+        if self.estimate and self.fit.period_max_noise_gain > NOISE_GAIN_WARN:
+            notes.append(
+                'external wrench fit near a singularity: up to '
+                f'{_number(self.fit.period_max_noise_gain)} N (N m) of wrench per N m of effort '
+                f'noise in its worst direction (above {NOISE_GAIN_WARN:g}); the estimate is '
+                'noisy there')
         return '; '.join(notes)
 
     def _effort_warnings(self) -> list[str]:

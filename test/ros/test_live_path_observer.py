@@ -33,8 +33,8 @@ from std_msgs.msg import Bool
 from support.contact_sim import ContactEvent, simulate, UR5E_HOME
 import yaml
 
-pytestmark = [pytest.mark.ros,
-              pytest.mark.skipif(not kernel_available(), reason='the compiled kernel is not built')]
+pytestmark = [pytest.mark.ros, pytest.mark.skipif(not kernel_available(),
+                                                  reason='the compiled kernel is not built')]
 
 PATHS_TOLERANCE = 1e-12
 """Agreement of a published float64 between the two paths, relative to ``1 + |value|``: the same
@@ -69,7 +69,7 @@ FAST_KEY = 'observer samples by the compiled fast path'
 
 
 def _messages(names: list[str], friction: float) -> list[Any]:
-    """The recording as JointStates, ``friction`` (N m, Coulomb) added to its efforts."""
+    """Return the recording as JointStates, ``friction`` (N m, Coulomb) added to its efforts."""
     robot_dof = len(names)
     recording = simulate_recording()
     messages = []
@@ -168,6 +168,9 @@ def _with_drives(tmp_path: Any) -> str:
     (False, {}, 1.0),  # friction the model lacks: the friction hint's WARN
     (True, {}, 2.0),  # the drive model subtracts it
     (True, {'effort_meaning': 'gravity_compensated'}, 0.0),  # g(q) added to the efforts
+    (False, {'publish_external_wrench': False, 'publish_effort_residual': False,
+             'publish_drive_efforts': False, 'publish_contact_joints': False,
+             'publish_reactions': False, 'publish_local': False}, 0.0),  # fewer topics
 ])
 def test_the_fast_path_with_the_observer_publishes_what_the_python_path_does(
     monkeypatch: Any, tmp_path: Any, drives: bool, parameters: dict[str, Any], friction: float,
@@ -190,7 +193,7 @@ def test_the_fast_path_with_the_observer_publishes_what_the_python_path_does(
     # the recording's every case happened: contact, the observer's topics, a misfit, restarts
     contact = [m.data for topic, m in python if topic == contract.CONTACT_TOPIC]
     assert not all(contact)
-    if not parameters:  # (read as gravity-compensated, the efforts bias r past any contact)
+    if 'effort_meaning' not in parameters:  # (gravity-compensated: r biased past any contact)
         assert any(contact) and python_values['contacts'] != '0'
     assert isinstance(python[-1][1], Bool)
     share = int(fast_values.pop(FAST_KEY)) / fast_stats.processed
@@ -198,8 +201,89 @@ def test_the_fast_path_with_the_observer_publishes_what_the_python_path_does(
     assert python_values.pop(FAST_KEY) == '0'
     assert fast_values == python_values
     assert python_values['estimates withheld: efforts all zero'] == '1'
+    estimates = python_values['external wrench estimates']
+    assert python_values['external outputs published'] == (
+        '0' if 'publish_external_wrench' in parameters else estimates)
     assert ('friction missing from the drive model' in python_values['message']) == (
         not drives and friction > 0.0)
     assert 'gap 1' in python_values['observer restarts']
     for field in ('received', 'processed', 'rejected', 'resets', 'last_stamp'):
         assert getattr(fast_stats, field) == getattr(python_stats, field), field
+
+
+# --- a WARN near a singularity, on both paths ------------------------------------------------
+
+UR5E_WRIST_SINGULAR = np.array([0.3, -1.2, 1.4, -0.7, 0.0, 0.5])
+"""A UR5e pose with wrist 2 at 0: the wrist axes 1 and 3 align, one singular value is 0."""
+NEAR_SINGULAR_VALUE = 0.03
+"""Pinocchio's smallest singular value of the gripper Jacobian at the near pose (SI): its
+direction's gain ``1 / s`` is 33 N per N m, above ``NOISE_GAIN_WARN`` (20) and below where the
+damping starts (``SINGULAR_THRESHOLD``, 0.025)."""
+FAR_WRIST = 1.1
+"""wrist 2 (rad) of the pose far from the singularity."""
+HELD_SAMPLES = 40
+NEAR_SINGULARITY = 'external wrench fit near a singularity'
+
+
+def _smallest_singular_value(arm: Any, q: np.ndarray) -> float:
+    """Return Pinocchio's smallest singular value of the gripper frame's Jacobian at ``q``."""
+    import pinocchio as pin
+
+    jacobian = pin.computeFrameJacobian(arm.model, arm.data, q, arm.gripper_frame, pin.LOCAL)
+    return float(np.linalg.svd(jacobian, compute_uv=False).min())
+
+
+def _near_wrist_pose(arm: Any) -> np.ndarray:
+    """Return the pose of smallest singular value NEAR_SINGULAR_VALUE (bisection on wrist 2)."""
+    low, high = 0.0, 0.5
+    for _ in range(60):
+        middle = 0.5 * (low + high)
+        q = UR5E_WRIST_SINGULAR + np.array([0, 0, 0, 0, middle, 0])
+        low, high = (middle, high) if _smallest_singular_value(arm, q) < NEAR_SINGULAR_VALUE \
+            else (low, middle)
+    return UR5E_WRIST_SINGULAR + np.array([0, 0, 0, 0, low, 0])
+
+
+def _held_status(fast: bool, monkeypatch: Any, q: np.ndarray, effort: np.ndarray) -> str:
+    """Hold the arm at ``q`` with ``effort`` (HELD_SAMPLES inputs); return the loads' message."""
+    if fast:
+        monkeypatch.delenv(FAST_PATH_SWITCH, raising=False)
+    else:
+        monkeypatch.setenv(FAST_PATH_SWITCH, 'off')
+    harness = RosHarness()
+    try:
+        node = harness.kinematics_node(description='ur5e', external_estimator='momentum_observer',
+                                       diagnostics_period=100.0,
+                                       **{'contact.threshold': [1.0]})
+        driver = harness.node('driver').create_publisher(JointState, 'joint_states', 10)
+        assert harness.wait_for(lambda: driver.get_subscription_count() > 0)
+        names = list(node.robot.joint_names)
+        harness.feed(node, driver, [
+            joint_state(names, START_NS + k * 2_000_000, q.tolist(), [0.0] * len(names),
+                        effort.tolist()) for k in range(HELD_SAMPLES)])
+        status = node.external.diagnostic_status('external loads', 'ur5e')
+        values = {kv.key: kv.value for kv in status.values}
+        taken = int(values[FAST_KEY])
+        assert (taken > HELD_SAMPLES // 2) if fast else taken == 0
+        return str(status.message)
+    finally:
+        harness.close()
+
+
+@pytest.mark.parametrize('fast', [True, False])
+def test_a_fit_near_a_wrist_singularity_warns_on_diagnostics_on_both_paths(
+    monkeypatch: Any, fast: bool,
+) -> None:
+    import pinocchio as pin
+    from manip_kinematics.model.description import load_description
+    from support.reference_pinocchio import build
+
+    arm = build(load_description('ur5e'))
+    near = _near_wrist_pose(arm)
+    far = UR5E_WRIST_SINGULAR + np.array([0, 0, 0, 0, FAR_WRIST, 0])
+    assert _smallest_singular_value(arm, far) > 4 * NEAR_SINGULAR_VALUE
+    zeros = np.zeros(6)
+    for q, warned in ((near, True), (far, False)):
+        gravity = pin.rnea(arm.model, arm.data, q, zeros, zeros).copy()  # held still
+        message = _held_status(fast, monkeypatch, q, gravity)
+        assert (NEAR_SINGULARITY in message) == warned, message
