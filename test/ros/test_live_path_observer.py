@@ -287,3 +287,56 @@ def test_a_fit_near_a_wrist_singularity_warns_on_diagnostics_on_both_paths(
         gravity = pin.rnea(arm.model, arm.data, q, zeros, zeros).copy()  # held still
         message = _held_status(fast, monkeypatch, q, gravity)
         assert (NEAR_SINGULARITY in message) == warned, message
+
+
+# --- through real DDS: the fast path takes the observer's inputs, and detects the contact ------
+
+DETECTION_DELAY = 0.020
+"""Issue 22's target for a 20 N contact, s: 10 samples at 500 Hz."""
+
+
+def test_the_fast_path_takes_the_observer_inputs_and_the_contact_is_detected(
+    monkeypatch: Any,
+) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    monkeypatch.delenv(FAST_PATH_SWITCH, raising=False)
+    harness = RosHarness()
+    try:
+        node = harness.kinematics_node(description='ur5e', external_estimator='momentum_observer',
+                                       diagnostics_period=0.2,
+                                       **{'contact.calibration': CALIBRATION})
+        names = list(node.robot.joint_names)
+        recording = simulate_recording()
+        collector = harness.collector([(contract.CONTACT_TOPIC, Bool)], depth=1000)
+        statuses: list[Any] = []
+        harness.node('diag_listener').create_subscription(
+            DiagnosticArray, '/diagnostics',
+            lambda m: statuses.extend(s for s in m.status if s.name.endswith(': external loads')
+                                      and s.name.startswith(harness.namespace)), 10)
+        driver = harness.node('driver').create_publisher(JointState, 'joint_states', 10)
+        assert harness.wait_for(lambda: driver.get_subscription_count() > 0)
+        assert harness.wait_for(collector.connected)
+        harness.feed(node, driver, [
+            joint_state(names, START_NS + stamp, recording.q[k].tolist(),
+                        recording.qd[k].tolist(), recording.effort[k].tolist())
+            for k, stamp in enumerate(recording.stamps.tolist())])
+        count = node.stream_stats().processed
+        skipped = len(recording.stamps) - count
+        flags = collector.messages[contract.CONTACT_TOPIC]
+        assert harness.wait_for(lambda: len(flags) == count)
+        before = len(statuses)
+        assert harness.wait_for(lambda: len(statuses) > before, timeout=5.0)
+        values = {kv.key: kv.value for kv in statuses[-1].values}
+    finally:
+        harness.close()
+    # the observer's inputs after the calibration are the fast path's
+    assert int(values[FAST_KEY]) >= EXPECTED_FAST_SHARE * count
+    assert values['contacts'] != '0'
+    # one Bool per sample: true within 20 ms of the onset, never before it
+    contact = np.concatenate([np.zeros(skipped, dtype=bool), [m.data for m in flags]])
+    t = recording.times
+    onset = int(np.argmax(t >= CONTACT.start))
+    assert not contact[:onset].any()
+    first = int(np.argmax(contact))
+    assert first >= onset and t[first] - t[onset] <= DETECTION_DELAY
