@@ -18,6 +18,16 @@
  * Every buffer written through a raw pointer (the output bytes, the stream's merged arrays) is
  * held as a Py_buffer from arm or init until disarm or dealloc, so its memory cannot move or be
  * freed while pointed at (numpy refuses to resize an array with an export).
+ *
+ * With the momentum observer attached (attach_observer, fast_path.StreamFastPath.
+ * attach_observer), the same call takes only inputs with a finite effort for every joint while
+ * the observer is steady (thresholds set, every joint running, no restart due) and then, after
+ * the kernel: the drive model, external_loads.py's misfit rules, the observer's step on its own
+ * state (observer.c), the wrench fit (wrench.c), the contact hysteresis, the friction hint into
+ * ExternalLoads' arrays and the bytes of the estimate's and the observer's messages; it commits
+ * the sample to ExternalLoads.commit_compiled after the stream's commit. A case found uncommon
+ * after the stream's fits moved on (a misfit, a non-finite output, answer or fit) puts the
+ * stream and the observer back as they were and returns DECLINED.
  */
 #include <math.h>
 #include <stdint.h>
