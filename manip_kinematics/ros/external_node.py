@@ -43,6 +43,7 @@ from manip_kinematics.ros.messages import (
     ContactOutputMessages,
     diagnostic_status,
     ExternalOutputMessages,
+    GivenOutputMessages,
     MESSAGE_TYPES,
 )
 from manip_kinematics.ros.params import ParameterError
@@ -132,8 +133,10 @@ class ExternalWiring:
         self.estimates = bool(topics or observed)
         self.topics = topics
         self.contact_topics = observed
-        #: Whether every input takes the Python path, with efforts or not: the momentum
-        #: observer integrates over every sample, and gripper/contact is one per sample.
+        #: Whether the momentum observer must see every input, with efforts or not: it
+        #: integrates over every sample, and gripper/contact is one per sample. The Python path
+        #: takes them all unless the compiled fast path takes the observer's part too
+        #: (``StreamFastPath.attach_observer``, :meth:`serialized_outputs`).
         self.observes_every_input = observer is not None and self.estimates
         try:
             self.messages = ExternalOutputMessages(robot.joint_names, topics, serialized)
@@ -188,6 +191,34 @@ class ExternalWiring:
     @property
     def tool(self) -> ToolWrenchBuffer | None:
         return self.loads.tool
+
+    def serialized_outputs(self) -> list[GivenOutputMessages] | None:
+        """
+        Return the estimate's and the observer's serialized messages, for the compiled fast path.
+
+        ``None`` when they are message objects (no bytes to write).
+        """
+        outputs = [self.messages, self.contact_messages]
+        if not all(m.serialized for m in outputs):
+            return None
+        return list(outputs)
+
+    def publish_compiled(self) -> None:
+        """
+        Publish the topics the compiled fast path filled for a sample it took with the observer.
+
+        Every one of them (the fit fits and every joint runs, or it would have declined), in the
+        order :meth:`publish` uses.
+        """
+        for publisher, payload in zip(self._publishers, self.messages.payloads()):
+            publisher.publish(payload)
+        for publisher, payload in zip(self._contact_publishers,
+                                      self.contact_messages.payloads()):
+            publisher.publish(payload)
+        self.published += int(bool(self._publishers))  # as publish counts them
+        observed = int(bool(self._contact_publishers))
+        self.contact_published += observed
+        self.torques_published += observed
 
     # -- per input ----------------------------------------------------------------------------
 

@@ -63,7 +63,7 @@ on the observer's answers counts the contacts (/diagnostics).
 from __future__ import annotations
 
 import bisect
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 import math
 import struct
@@ -114,6 +114,11 @@ REFUSAL_REASONS = ('unknown_frame', 'non_finite', 'absurd_magnitude', 'undecodab
 UNUSED_REASONS = ('none_received', 'stale', 'ahead')
 #: A fit whose condition number is above this is reported as ill-conditioned on /diagnostics.
 ILL_CONDITIONED = 1e3
+#: A fit whose noise gain (``WrenchEstimate.noise_gain``: N of wrench per N m of effort noise in
+#: its worst direction) is above this is reported near a singularity on /diagnostics: half the
+#: most the default damping allows (``1 / SINGULAR_THRESHOLD`` = 40), 1 N of wrench noise from
+#: the 0.05 N m of effort noise the damping is chosen for.
+NOISE_GAIN_WARN = 20.0
 #: Largest |drive effort| (N m or N) for which all-zero efforts could be right (mock hardware).
 ZERO_MODEL_EFFORT = 0.05
 #: Speed (rad/s or m/s) below which every joint counts as at rest for the static check.
@@ -468,6 +473,10 @@ class DetectingObserver(JointObserver, Protocol):
     def detect(self, stamp: int) -> ContactSample:
         """Return the detector's answer on the last sample pushed."""
 
+    @property
+    def exceeding(self) -> npt.NDArray[np.bool_]:
+        """Return, per joint, whether it was in contact at the last :meth:`detect`."""
+
 
 class WrenchFit(Protocol):
     """
@@ -500,6 +509,7 @@ class _Observed:
     """What the momentum observer and the detector did, for /diagnostics and the outputs."""
 
     not_running: int = 0  # samples with efforts but a joint of the observer not running
+    compiled: int = 0  # samples the compiled fast path took, observer and estimate included
     last: ContactSample | None = None
     batch: list[ObservedSample] = field(default_factory=list)  # the last apply's, per sample
 
@@ -510,7 +520,11 @@ class _Fit:
 
     estimate: WrenchEstimate | None = None
     sample: int = 0
+    #: the newest fit is the compiled fast path's (ExternalLoads.commit_compiled), read by
+    #: ``compiled_fit`` when asked: ``estimate`` is then an older one
+    from_compiled: bool = False
     period_max_condition: float = 0.0
+    period_max_noise_gain: float = 0.0
     period_damped: int = 0
     estimates: int = 0
     without_efforts: int = 0
@@ -571,8 +585,33 @@ class ExternalLoads:
         self.drives = DriveModel.from_robot(robot) if drives is None else drives
         self.payload = payload
         self.fit = _Fit()
+        #: written in place by the compiled fast path (commit_compiled), never replaced
         self.fit.period_friction_sum = np.zeros(robot.dof)
         self.fit.period_friction_count = np.zeros(robot.dof)
+        #: the newest fit of the compiled fast path, as a WrenchEstimate (its attach sets it)
+        self.compiled_fit: Callable[[], WrenchEstimate] | None = None
+
+    def commit_compiled(self, condition: float, damping: float, noise_gain: float) -> None:
+        """
+        Count a sample that the compiled fast path took with the observer on.
+
+        It stepped the observer (:attr:`shared_detector`, whose state it is: the contact
+        hysteresis and onsets too), found the efforts fit the model, added the friction hint
+        into ``fit.period_friction_sum`` and ``period_friction_count`` in place, and fitted the
+        wrench (``condition``, ``damping`` ``lambda^2``, ``noise_gain``; the whole fit by
+        :attr:`compiled_fit`); this counts the estimate as :meth:`apply` does.
+        """
+        fit = self.fit
+        fit.estimates += 1
+        fit.from_compiled = True
+        self.observed.compiled += 1
+        if condition > fit.period_max_condition:
+            fit.period_max_condition = condition
+        if noise_gain > fit.period_max_noise_gain:
+            fit.period_max_noise_gain = noise_gain
+        if damping > 0.0:
+            fit.damped += 1
+            fit.period_damped += 1
 
     @property
     def active(self) -> bool:
@@ -691,9 +730,11 @@ class ExternalLoads:
                 continue
             estimates[k] = SampleEstimate(wrench, residual, drive[i])
             fit.estimates += 1
-            fit.estimate, fit.sample = result, i
+            fit.estimate, fit.sample, fit.from_compiled = result, i, False
             condition = float(result.condition[i])
             fit.period_max_condition = max(fit.period_max_condition, condition)
+            fit.period_max_noise_gain = max(fit.period_max_noise_gain,
+                                            float(result.noise_gain[i]))
             if result.damping[i] > 0.0:
                 fit.damped += 1
                 fit.period_damped += 1
@@ -812,10 +853,11 @@ class ExternalLoads:
         values = self._values()
         fit = self.fit
         fit.period_max_condition, fit.period_damped = 0.0, 0
+        fit.period_max_noise_gain = 0.0
         fit.period_misfit = dict.fromkeys(MISFIT_REASONS, 0)
         fit.period_joints, fit.period_ratio, fit.period_model_effort = set(), {}, 0.0
-        fit.period_friction_sum = np.zeros(self.robot.dof)
-        fit.period_friction_count = np.zeros(self.robot.dof)
+        fit.period_friction_sum[:] = 0.0  # in place: the compiled fast path writes them
+        fit.period_friction_count[:] = 0.0
         if self.tool is not None:
             self.tool.start_period()
         return warning, values
@@ -878,15 +920,18 @@ class ExternalLoads:
             ('observer samples stopped (non-finite effort)',
              ', '.join(f'{name} {n}' for name, n in zip(names, observer.stopped.tolist()))),
             ('estimates withheld (observer restarting)', self.observed.not_running),
+            ('observer samples by the compiled fast path', self.observed.compiled),
         ]
         detector = self.detector
         if detector is None:
             return values
-        last = self.observed.last
+        last, shared = self.observed.last, self.shared_detector
+        exceeding = (shared.exceeding if shared is not None and shared.thresholds is not None
+                     else None if last is None or not last.contact else last.exceeding)
         if detector.detector is None:
             state = 'calibrating the thresholds'
-        elif last is not None and last.contact:
-            state = 'in contact: ' + ', '.join(n for n, on in zip(names, last.exceeding) if on)
+        elif exceeding is not None and exceeding.any():
+            state = 'in contact: ' + ', '.join(n for n, on in zip(names, exceeding) if on)
         else:
             state = 'no contact'
         high = detector.detector.thresholds.high if detector.detector is not None else ()
@@ -899,7 +944,10 @@ class ExternalLoads:
 
     def _fit_values(self) -> list[tuple[str, object]]:
         fit, dof = self.fit, self.robot.dof
-        if fit.estimate is None:
+        estimate, i = fit.estimate, fit.sample
+        if fit.from_compiled and self.compiled_fit is not None:
+            estimate, i = self.compiled_fit(), 0
+        if estimate is None:
             seen = (
                 'none yet'
                 if dof >= 6
@@ -907,7 +955,6 @@ class ExternalLoads:
                 f'{dof} joints cannot see every wrench direction); none estimated yet'
             )
             return [('fit condition (last)', 'none yet'), ('unobservable directions', seen)]
-        estimate, i = fit.estimate, fit.sample
         unseen = estimate.unobservable(i)
         text = 'none'
         if len(unseen):
@@ -918,6 +965,8 @@ class ExternalLoads:
         return [
             ('fit condition (last)', _number(float(estimate.condition[i]))),
             ('fit condition (max of period)', _number(fit.period_max_condition)),
+            ('fit noise gain, N per N m of effort noise (max of period)',
+             _number(fit.period_max_noise_gain)),
             ('fit damping lambda^2 (last)', f'{float(estimate.damping[i]):.3g}'),
             ('fit singular values (last)', ', '.join(f'{v:.3g}' for v in shown)),
             ('unobservable directions', text),
@@ -941,6 +990,12 @@ class ExternalLoads:
                 'external wrench fit ill-conditioned (condition '
                 f'{_number(self.fit.period_max_condition)})'
             )
+        if self.estimate and self.fit.period_max_noise_gain > NOISE_GAIN_WARN:
+            notes.append(
+                'external wrench fit near a singularity: up to '
+                f'{_number(self.fit.period_max_noise_gain)} N (N m) of wrench per N m of effort '
+                f'noise in its worst direction (above {NOISE_GAIN_WARN:g}); the estimate is '
+                'noisy there')
         return '; '.join(notes)
 
     def _effort_warnings(self) -> list[str]:
