@@ -65,6 +65,32 @@ def derivative_weights(tau: FloatArray, order: int, span: float) -> FloatArray:
     return np.stack([first, second], axis=-2)  # (..., 2, W)
 
 
+def centred_weights(tau: FloatArray, order: int, span: FloatArray) -> FloatArray:
+    """
+    Return :func:`derivative_weights` of the windows ``tau`` ``(C, W)``, spans ``span`` ``(C,)``.
+
+    Each distinct window (the bits of its ``tau`` and ``span``) is fitted once and its weights
+    are given to every sample that has it, so the result is that of :func:`derivative_weights`
+    on all rows, bit for bit. On uniform stamps a recording has few distinct windows (338 in
+    200 000 samples at 1 kHz: the local times repeat to the last bit), so the pseudo-inverse runs
+    for those only; on jittered stamps every window is distinct and this costs a sort more.
+
+    Example: ``centred_weights(np.tile([-0.5, 0.0, 0.5], (4, 1)), 2, np.ones(4))`` fits once and
+    returns ``(4, 2, 3)`` weights, each ``[[-1, 0, 1], [4, -8, 4]]`` to rounding.
+    """
+    key = np.concatenate([tau, span[:, None]], axis=1).view(np.int64)  # the bits, -0.0 too
+    order_of_rows = np.lexsort(key.T[::-1])
+    ordered = key[order_of_rows]
+    starts = np.concatenate([[True], (ordered[1:] != ordered[:-1]).any(axis=1)])
+    if starts.all():  # every window distinct: nothing to share
+        return derivative_weights(tau, order, span)
+    first = order_of_rows[starts]  # one row of each distinct window
+    inverse = np.empty(tau.shape[0], dtype=np.intp)
+    inverse[order_of_rows] = np.cumsum(starts) - 1
+    distinct: FloatArray = derivative_weights(tau[first], order, span[first])
+    return distinct[inverse]
+
+
 class _EndpointWeights:
     """
     Fast weights for one causal window.
@@ -412,7 +438,7 @@ def _centred_savgol(
         index = starts[:, None] + np.arange(window)  # (C, W)
         offsets = stamps[index] - stamps[centres, None]  # exact local times, sample i at 0
         span = stamps[index[:, -1]] - stamps[index[:, 0]]
-        weights = derivative_weights(offsets / span[:, None], order, span)  # (C, 2, W)
+        weights = centred_weights(offsets / span[:, None], order, span)  # (C, 2, W)
         derivatives = np.einsum('ikw,iwn->ikn', weights, samples[index])
         first[centres], second[centres] = derivatives[:, 0, :], derivatives[:, 1, :]
     return first, second

@@ -199,6 +199,53 @@ def test_offline_savgol_is_exact_for_cubics_everywhere_including_the_ends(
     np.testing.assert_allclose(second, ddx, rtol=0, atol=EXACT * 10)
 
 
+def _uniform_windows(samples: int, window: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(tau, span)`` of the centred windows of a 1 kHz recording, as process_bag forms them."""
+    stamps = np.arange(samples, dtype=np.int64) * 1_000_000 / 1e9  # s from the first sample
+    half = window // 2
+    centres = np.arange(samples)
+    index = np.clip(centres - half, 0, samples - window)[:, None] + np.arange(window)
+    span = stamps[index[:, -1]] - stamps[index[:, 0]]
+    return (stamps[index] - stamps[centres, None]) / span[:, None], span
+
+
+def test_shared_centred_weights_are_those_of_every_window_bit_for_bit() -> None:
+    tau, span = _uniform_windows(50_000, 15)
+    distinct = np.unique(np.column_stack([tau, span]), axis=0).shape[0]
+    assert distinct < 1000  # the windows repeat: the sharing has something to share
+    jittered = jittered_stamps(2000, np.random.default_rng(9), start=0.0)
+    index = np.clip(np.arange(2000) - 7, 0, 2000 - 15)[:, None] + np.arange(15)
+    jitter_span = jittered[index[:, -1]] - jittered[index[:, 0]]
+    jitter_tau = (jittered[index] - jittered[np.arange(2000), None]) / jitter_span[:, None]
+    mixed_tau, mixed_span = np.concatenate([tau[:3000], jitter_tau]), np.concatenate(
+        [span[:3000], jitter_span])
+    for order in (2, 3, 4):
+        for windows, spans in ((tau, span), (jitter_tau, jitter_span), (mixed_tau, mixed_span)):
+            shared = estimation.centred_weights(windows, order, spans)
+            every = estimation.derivative_weights(windows, order, spans)
+            np.testing.assert_array_equal(shared.view(np.int64), every.view(np.int64))
+
+
+def test_offline_savgol_on_uniform_stamps_equals_the_fit_of_every_window(monkeypatch) -> None:
+    t = np.arange(60_000) * 1e-3
+    x = np.column_stack([np.sin(3.0 * t), np.cos(0.7 * t) + 0.1 * t**2])
+    shared = smooth_derivatives(t, x, window=15, order=3)
+    monkeypatch.setattr(estimation, 'centred_weights', estimation.derivative_weights)
+    every = smooth_derivatives(t, x, window=15, order=3)
+    for ours, theirs in zip(shared, every):
+        np.testing.assert_array_equal(ours, theirs)
+
+
+def test_offline_savgol_on_a_long_uniform_recording_is_exact_for_cubics() -> None:
+    t = np.arange(120_000) * 1e-3  # 2 min at 1 kHz: the shared windows of every chunk
+    x = 0.4 - 0.3 * t + 0.02 * t**2 - 1e-4 * t**3
+    dx = -0.3 + 0.04 * t - 3e-4 * t**2
+    ddx = 0.04 - 6e-4 * t
+    first, second = smooth_derivatives(t, x, window=15, order=3)
+    np.testing.assert_allclose(first, dx, rtol=0, atol=EXACT)
+    np.testing.assert_allclose(second, ddx, rtol=0, atol=EXACT * 100)
+
+
 def test_offline_savgol_matches_centred_polyfit() -> None:
     rng = np.random.default_rng(4)
     window, order = 7, 3
