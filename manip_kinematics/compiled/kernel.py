@@ -378,19 +378,54 @@ class Kernel:
         Example: ``Kernel(load_description('ur5e')).external_wrench(q, -tau_ext).wrench``
         is ``(1, 6)``, the force (N) and moment (N m) at the gripper in gripper axes.
         """
+        residual = _contiguous(effort_residual).reshape(1, -1)
+        return self.external_wrenches(_contiguous(q).reshape(1, -1), residual,
+                                      singular_threshold, max_damping)
+
+    @property
+    def has_batch_wrench_fit(self) -> bool:
+        """Whether the build has :meth:`external_wrenches`' one-call batch (a newer build)."""
+        return hasattr(self._native, 'external_wrench_many')
+
+    def external_wrenches(
+        self, q: npt.ArrayLike, effort_residual: npt.ArrayLike,
+        singular_threshold: float = SINGULAR_THRESHOLD, max_damping: float = MAX_DAMPING,
+    ) -> WrenchEstimate:
+        """
+        Return :func:`~manip_kinematics.method.external.estimate_external_wrench` of ``N`` samples.
+
+        ``q`` and ``effort_residual`` ``(N, n)``; :meth:`external_wrench` of each sample, in one
+        call (``wrench.c`` row by row, the link frames from the kernel's chain at each ``q``).
+        The wrench, what it leaves unexplained, the singular values, condition, damping and
+        noise gain agree with numpy's to rounding; ``directions`` may differ from LAPACK's by
+        signs and by a rotation within equal singular values.
+
+        Example: ``Kernel(load_description('ur5e')).external_wrenches(q, -tau_ext).wrench``
+        is ``(N, 6)``, the force (N) and moment (N m) at the gripper in gripper axes.
+        """
         dof = self.robot.dof
-        residual = _contiguous(effort_residual).reshape(-1)
-        out = np.zeros(6 + dof + 6 + 36 + 2)
-        self._native.external_wrench(_contiguous(q).reshape(-1), residual, out,
-                                     float(singular_threshold), float(max_damping))
-        singular = out[6 + dof:12 + dof]
-        damping = out[49 + dof]
-        kept = singular[:min(dof, 6)]
-        denominator = kept**2 + damping  # the gain s / (s^2 + lambda^2) of each direction
+        q = _contiguous(q)
+        residual = _contiguous(effort_residual)
+        if q.ndim != 2 or q.shape[1] != dof or residual.shape != q.shape:
+            raise ValueError(f'expected q and effort_residual (N, {dof}), got {q.shape} and '
+                             f'{residual.shape}')
+        samples = q.shape[0]
+        out = np.zeros((samples, 6 + dof + 6 + 36 + 2))
+        if self.has_batch_wrench_fit:
+            self._native.external_wrench_many(q, residual, out, float(singular_threshold),
+                                              float(max_damping))
+        else:  # a build from before the batch entry: one call a sample
+            for k in range(samples):
+                self._native.external_wrench(q[k], residual[k], out[k],
+                                             float(singular_threshold), float(max_damping))
+        singular = out[:, 6 + dof:12 + dof]
+        damping = out[:, 49 + dof]
+        kept = singular[:, :min(dof, 6)]
+        denominator = kept**2 + damping[:, None]  # the gain s / (s^2 + lambda^2) per direction
         gain = kept / np.where(denominator > 0.0, denominator, 1.0)
-        return WrenchEstimate(out[None, :6], residual[None].copy(), out[None, 6:6 + dof],
-                              singular[None], out[None, 12 + dof:48 + dof].reshape(1, 6, 6),
-                              out[None, 48 + dof], out[None, 49 + dof], gain.max()[None])
+        return WrenchEstimate(out[:, :6], residual.copy(), out[:, 6:6 + dof], singular,
+                              out[:, 12 + dof:48 + dof].reshape(samples, 6, 6),
+                              out[:, 48 + dof], damping, gain.max(axis=1))
 
     def outputs_and_frames(
         self, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike

@@ -281,6 +281,66 @@ static PyObject *Kernel_external_wrench(KernelObject *self, PyObject *args)
     Py_RETURN_NONE;
 }
 
+/* external_wrench_many(q, residual, out, singular_threshold, max_damping) -> N: the wrench fit
+ * of N samples, (N, n) q and residual, (N, WRENCH_OUT_SIZE(n)) out, row by row as
+ * external_wrench does each */
+static PyObject *Kernel_external_wrench_many(KernelObject *self, PyObject *args)
+{
+    PyObject *objects[3];
+    double threshold, damping;
+    if (require_init(self->ready, "Kernel") < 0 ||
+        !PyArg_ParseTuple(args, "OOOdd", &objects[0], &objects[1], &objects[2], &threshold,
+                          &damping))
+        return NULL;
+    if (!(threshold > 0.0) || !(damping >= 0.0)) {
+        char message[160];
+        PyOS_snprintf(message, sizeof message,
+                      "expected singular_threshold > 0 and max_damping >= 0, got %g and %g",
+                      threshold, damping);
+        PyErr_SetString(PyExc_ValueError, message);
+        return NULL;
+    }
+    static const char *names[] = {"q", "residual", "out"};
+    Py_buffer views[3];
+    int held = 0;
+    Py_ssize_t samples = -1;
+    for (; held < 3; held++) {
+        if (get_doubles(objects[held], &views[held], held == 2, -1, names[held]) < 0)
+            break;
+        Py_ssize_t width = held < 2 ? self->dof : WRENCH_OUT_SIZE(self->dof);
+        Py_ssize_t count = views[held].len / 8;
+        if (count % width != 0 || (samples >= 0 && count / width != samples)) {
+            PyErr_Format(PyExc_ValueError, "%s: expected %zd values per sample%s, got %zd values",
+                         names[held], width, samples >= 0 ? " for the samples of q" : "", count);
+            held++;
+            break;
+        }
+        samples = count / width;
+    }
+    double *zeros = NULL;
+    if (held == 3 && !PyErr_Occurred()) {
+        zeros = PyMem_Calloc((size_t)self->dof, sizeof(double));
+        if (zeros == NULL)
+            PyErr_NoMemory();
+    }
+    if (zeros != NULL) {
+        const double *q = views[0].buf, *residual = views[1].buf;
+        double *out = views[2].buf;
+        const int n = self->dof;
+        for (Py_ssize_t k = 0; k < samples; k++) {
+            chain_frames(self, q + k * n, zeros, zeros);
+            wrench_fit(self, residual + k * n, threshold, damping,
+                       out + k * WRENCH_OUT_SIZE(n));
+        }
+        PyMem_Free(zeros);
+    }
+    for (int k = 0; k < held; k++)
+        PyBuffer_Release(&views[k]);
+    if (PyErr_Occurred())
+        return NULL;
+    return PyLong_FromSsize_t(samples);
+}
+
 static PyMethodDef Kernel_methods[] = {
     {"compute", (PyCFunction)(void (*)(void))Kernel_compute, METH_FASTCALL,
      "compute(q, qd, qdd, out): every output of one sample into out (float64, size values)."},
@@ -289,6 +349,9 @@ static PyMethodDef Kernel_methods[] = {
      "T_i, top 3x4 rows); returns N."},
     {"external_wrench", (PyCFunction)Kernel_external_wrench, METH_VARARGS,
      "external_wrench(q, residual, out, singular_threshold, max_damping): the wrench fit"},
+    {"external_wrench_many", (PyCFunction)Kernel_external_wrench_many, METH_VARARGS,
+     "external_wrench_many(q, residual, out, singular_threshold, max_damping) -> N: the wrench "
+     "fit of N samples row by row"},
     {NULL, NULL, 0, NULL},
 };
 

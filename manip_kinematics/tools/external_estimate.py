@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from manip_kinematics.arrays import FloatArray
+from manip_kinematics.compiled.kernel import Kernel
 from manip_kinematics.method.drive import DriveModel
 from manip_kinematics.method.external import (
     chain_frames,
@@ -219,14 +220,20 @@ class EstimateWriter:
     The topics are added at the first estimate, under ``namespace``; counts for the summary.
     ``drives``: the drive model and effort meaning (default: the description's). With ``bag``
     ``None`` nothing is written: :attr:`last` holds each chunk's estimates (the Parquet file's
-    columns).
+    columns). ``kernel``: the compiled kernel of ``robot``, whose batch wrench fit
+    (:meth:`~manip_kinematics.compiled.kernel.Kernel.external_wrenches`, ``wrench.c``) then
+    replaces numpy's (:func:`~manip_kinematics.method.external.estimate_external_wrench`); the
+    two are held equal by the tests, and :attr:`fit_path` says which ran.
     """
 
     def __init__(
         self, bag: RawBagWriter | None, robot: Robot, namespace: str = '/', frame_prefix: str = '',
-        drives: DriveModel | None = None,
+        drives: DriveModel | None = None, kernel: Kernel | None = None,
     ) -> None:
         self.bag, self.robot = bag, robot
+        self.kernel = kernel
+        #: Which wrench fit runs: ``compiled`` (wrench.c) or ``numpy``.
+        self.fit_path = 'compiled' if kernel is not None else 'numpy'
         self.drives = DriveModel.from_robot(robot) if drives is None else drives
         self.withheld = {'zero': 0, 'scale': 0}
         self.ignored = 0
@@ -282,10 +289,13 @@ class EstimateWriter:
         misfit = effort_misfit(self.drives, efforts[rows], torque, drive, qd[rows])
         self.withheld['zero'] += int(misfit.zero.sum())
         self.withheld['scale'] += int(misfit.scale.sum())
-        at = (chain_frames(self.robot, q[rows]) if frames is None
-              else ChainFrames(frames.link[rows], frames.gripper[rows]))
-        jacobian = gripper_jacobian(self.robot, at, in_gripper_axes=True)
-        estimate = estimate_external_wrench(jacobian, torque - drive)
+        if self.kernel is not None:  # the frames and the Jacobian of each q in C, then the fit
+            estimate = self.kernel.external_wrenches(q[rows], torque - drive)
+        else:
+            at = (chain_frames(self.robot, q[rows]) if frames is None
+                  else ChainFrames(frames.link[rows], frames.gripper[rows]))
+            jacobian = gripper_jacobian(self.robot, at, in_gripper_axes=True)
+            estimate = estimate_external_wrench(jacobian, torque - drive)
         finite = np.isfinite(estimate.wrench).all(axis=1) & np.isfinite(
             estimate.effort_residual
         ).all(axis=1) & np.isfinite(drive).all(axis=1) & ~misfit.any
@@ -339,6 +349,8 @@ class EstimateWriter:
             'estimates withheld: efforts out of scale at rest (effort_meaning?)':
                 self.withheld['scale'],
             'estimates damped (near a singularity)': self.damped,
+            'wrench fit': ('compiled (wrench.c, batch)' if self.kernel is not None
+                           else 'numpy (estimate_external_wrench)'),
             'fit condition (max)': (
                 self.max_condition if math.isfinite(self.max_condition) else 'inf'
             ),

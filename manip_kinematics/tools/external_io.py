@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from manip_kinematics.arrays import FloatArray
+from manip_kinematics.compiled.kernel import Kernel
 from manip_kinematics.errors import Problem
 from manip_kinematics.method.external import (
     chain_frames,
@@ -338,7 +339,8 @@ class OfflineExternal:
     Everything ``process_bag`` does for the loads from outside the arm, per chunk.
 
     :meth:`apply` returns the outputs with the tool wrench and writes the estimate (into
-    ``bag``; ``None``: only into :attr:`last_estimate`).
+    ``bag``; ``None``: only into :attr:`last_estimate`). ``kernel``: the compiled kernel of
+    ``robot``, for the estimate's batch wrench fit (:class:`EstimateWriter`); ``None``: numpy's.
     """
 
     def __init__(
@@ -352,6 +354,7 @@ class OfflineExternal:
         frame_prefix: str = '',
         effort_meaning: EffortMeaning | None = None,
         efforts_in_samples: bool = False,
+        kernel: Kernel | None = None,
     ) -> None:
         self.robot, self.options = robot, options
         problems = options.problems(robot) if options is not None else []
@@ -363,7 +366,8 @@ class OfflineExternal:
         self.efforts = (EffortTrack(path, topic, robot, description)
                         if has_efforts and not efforts_in_samples else None)
         self.writer = (EstimateWriter(bag, robot, frame_prefix=frame_prefix,
-                                      drives=drive_model(robot, effort_meaning))
+                                      drives=drive_model(robot, effort_meaning),
+                                      kernel=kernel)
                        if has_efforts else None)
 
     def __enter__(self) -> OfflineExternal:

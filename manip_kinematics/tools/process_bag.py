@@ -538,7 +538,7 @@ def process_bag(
                 external = outputs_files.enter_context(OfflineExternal(
                     bag, source.topic, robot, description, tool_wrench,
                     writer.bag if writer is not None else None, frame_prefix, effort_meaning,
-                    efforts_in_samples=True))
+                    efforts_in_samples=True, kernel=computer.kernel))
                 contacts = (OfflineContact(robot, contact, writer.bag, frame_prefix,
                                            effort_meaning)
                             if writer is not None and contact is not None else None)

@@ -741,3 +741,59 @@ def test_the_wrench_fit_refuses_bad_options_and_lengths_by_name() -> None:
         native.external_wrench(np.zeros(6), np.zeros(6), out, 0.0, 0.1)
     with pytest.raises(ValueError, match='residual: expected 6 values'):
         native.external_wrench(np.zeros(6), np.zeros(5), out, 1e-2, 0.1)
+
+
+@pytest.mark.parametrize(('name', 'robot'), ROBOTS, ids=ROBOT_IDS)
+def test_the_batch_wrench_fit_equals_the_numpy_fit_and_each_single_fit(
+    name: str, robot: Robot
+) -> None:
+    compiled = Kernel(robot)
+    assert compiled.has_batch_wrench_fit, 'the build has external_wrench_many'
+    states = random_states(robot, seed=zlib.crc32(name.encode()) + 11, samples=12)
+    residual = np.random.default_rng(zlib.crc32(name.encode()) + 1).normal(
+        scale=5.0, size=states.q.shape)
+    ours = compiled.external_wrenches(states.q, residual)
+    jacobian = gripper_jacobian(robot, chain_frames(robot, states.q), in_gripper_axes=True)
+    expected = estimate_external_wrench(jacobian, residual)
+    for field in ('wrench', 'effort_residual', 'unexplained', 'singular_values', 'damping',
+                  'noise_gain'):
+        np.testing.assert_allclose(getattr(ours, field), getattr(expected, field), rtol=0,
+                                   atol=WRENCH_TOLERANCE, err_msg=f'{name} {field}')
+    np.testing.assert_allclose(ours.condition, expected.condition, rtol=1e-9)
+    for k in range(len(states.q)):  # the same C fit as one call a sample, to the bit
+        one = compiled.external_wrench(states.q[k], residual[k])
+        for field in ('wrench', 'unexplained', 'singular_values', 'directions', 'condition',
+                      'damping', 'noise_gain'):
+            np.testing.assert_array_equal(getattr(ours, field)[k], getattr(one, field)[0],
+                                          err_msg=f'{name} {k} {field}')
+
+
+def test_the_batch_wrench_fit_damps_near_a_wrist_singularity_as_numpy_does() -> None:
+    robot = load_description('ur5e')
+    q = UR5E_WRIST_SINGULAR + np.array([0, 0, 0, 0, 1.0, 0]) * np.array([[0.0], [1e-4], [3e-3]])
+    residual = np.random.default_rng(6).normal(scale=3.0, size=q.shape)
+    ours = Kernel(robot).external_wrenches(q, residual)
+    expected = _numpy_fit_many(robot, q, residual)
+    assert (expected.damping > 0.0).all()
+    np.testing.assert_allclose(ours.damping, expected.damping, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(ours.wrench, expected.wrench, rtol=0, atol=1e-8)
+
+
+def _numpy_fit_many(robot: Robot, q: np.ndarray, residual: np.ndarray) -> Any:
+    jacobian = gripper_jacobian(robot, chain_frames(robot, q), in_gripper_axes=True)
+    return estimate_external_wrench(jacobian, residual)
+
+
+def test_the_batch_wrench_fit_refuses_mismatched_samples_by_name() -> None:
+    compiled = Kernel(load_description('ur5e'))
+    out = np.zeros((3, 6 + 6 + 6 + 36 + 2))
+    with pytest.raises(ValueError, match='residual: expected 6 values per sample for the '
+                                         'samples of q'):
+        compiled.native.external_wrench_many(np.zeros((3, 6)), np.zeros((2, 6)), out, 1e-2, 0.1)
+    with pytest.raises(ValueError, match='out: expected 56 values per sample'):
+        compiled.native.external_wrench_many(np.zeros((3, 6)), np.zeros((3, 6)),
+                                             np.zeros((3, 50)), 1e-2, 0.1)
+    with pytest.raises(ValueError, match='singular_threshold > 0'):
+        compiled.native.external_wrench_many(np.zeros((3, 6)), np.zeros((3, 6)), out, 0.0, 0.1)
+    with pytest.raises(ValueError, match=r'expected q and effort_residual \(N, 6\)'):
+        compiled.external_wrenches(np.zeros((3, 6)), np.zeros((3, 5)))

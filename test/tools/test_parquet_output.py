@@ -215,12 +215,18 @@ def test_the_compiled_batch_path_writes_the_numbers_of_the_numpy_path(tmp_path):
     stamps = cubic_motion(200)[0]
     t = ((stamps - stamps[0]) / 1e9)[:, None]
     q = np.array([0.3, -1.2, 1.4, -0.8, 1.1, 0.2]) + 0.4 * np.sin(3 * t * np.arange(1, 7))
-    bag = write_joint_state_bag(tmp_path / 'in', 'mcap', list(robot.joint_names), stamps, q)
+    q[:40, 4] = 0.02 * t[:40, 0]  # wrist 2 through 0: the wrist singularity, the fit damped
+    efforts = 10.0 * np.sin(2 * t + np.arange(6)) + 1.0  # with the estimate (the wrench fit)
+    bag = write_joint_state_bag(tmp_path / 'in', 'mcap', list(robot.joint_names), stamps, q,
+                                efforts=efforts)
     tables = {}
     for path in ('numpy', 'compiled'):
         summary = process_bag(bag, tmp_path / path, description='ur5e', progress=False,
                               plots=False, output_format='parquet', kernel=path)
         assert summary.settings['batch path'] == path
+        assert summary.notes['wrench fit'].startswith(path)
+        assert summary.notes['external wrench estimates'] == len(stamps)
+        assert summary.notes['estimates damped (near a singularity)'] > 0
         tables[path] = pq.read_table(tmp_path / path / PARQUET_NAME)
     for column in tables['numpy'].column_names:
         want = tables['numpy'].column(column).to_numpy()
