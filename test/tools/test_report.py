@@ -6,6 +6,7 @@ The shared tool helpers: staged output directory, progress bar.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 
@@ -14,6 +15,9 @@ from manip_kinematics.model.description import load_description
 from manip_kinematics.tools.common import Progress, staged_directory, ToolError
 from manip_kinematics.tools.report.load_report import (
     CsvColumns,
+    FIGURE_DPI,
+    FIGURE_MARGINS,
+    FIGURE_SIZE,
     LoadReport,
     write_plots,
     write_summary,
@@ -29,6 +33,8 @@ import numpy as np
 import pytest
 
 ROBOT = load_description('angular_3dof')
+#: A curve autoscaled into its panel spans its height less matplotlib's 5 % margins each side.
+AUTOSCALED_SHARE = 0.8
 
 
 def synthetic_series(t: np.ndarray, n: int = 3) -> LoadSeries:
@@ -178,6 +184,35 @@ def test_plots_are_png_files_with_a_figure_per_joint(tmp_path):
     for path in written:
         assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
         assert matplotlib.image.imread(path).shape[:2] == (750, 1000)
+
+
+def test_a_joint_s_plot_does_not_depend_on_the_joint_drawn_before_it(tmp_path):
+    pytest.importorskip('matplotlib')
+    t = np.linspace(0.0, 2.0, 300)
+    series = synthetic_series(t)
+    first = series.force.copy(), series.moment.copy(), series.effort.copy()
+    for quantity in first:  # joint 0 another curve: 50 times larger, its peak elsewhere
+        quantity[:, 0] = 50.0 * (1.0 + t) * np.cos(7.0 * t)
+    other = dataclasses.replace(series, force=np.abs(first[0]), moment=np.abs(first[1]),
+                                effort=first[2])
+    images = {}
+    for name, chunk in (('same', series), ('other', other)):
+        report = LoadReport(ROBOT, len(t), WrenchFrame.LINK)
+        report.add(chunk, None)
+        (tmp_path / name).mkdir()
+        written = write_plots(report, report.summary('test', name, {}), tmp_path / name)
+        images[name] = [path.read_bytes() for path in written]
+    assert images['same'][1] != images['other'][1]  # joint 0 differs: the test can see it
+    assert images['same'][2:] == images['other'][2:]  # joints 1 and 2: the same pixels
+    import matplotlib.image
+
+    panel = FIGURE_SIZE[1] * FIGURE_DPI * (FIGURE_MARGINS['top'] - FIGURE_MARGINS['bottom']) / (
+        3 + 2 * FIGURE_MARGINS['hspace'])  # the height of one of the three panels, pixels
+    for image in images['same'][1:]:  # each |F| curve (green) fills its panel's height
+        rgb = matplotlib.image.imread(io.BytesIO(image))[..., :3]
+        green = (np.abs(rgb - np.array([0x2C, 0xA0, 0x2C]) / 255.0) < 0.1).all(axis=-1)
+        rows = np.flatnonzero(green.any(axis=1))
+        assert rows.max() - rows.min() > AUTOSCALED_SHARE * panel
 
 
 # --- shared tool helpers ---------------------------------------------------------------------

@@ -370,6 +370,51 @@ def write_summary(summary: Summary, out_dir: Path) -> None:
     (out_dir / SUMMARY_MD).write_text(summary.to_markdown(), encoding='utf-8')
 
 
+#: zlib level of the PNG files: 1 writes them in half the time of matplotlib's 6, ~15 % larger
+#: (plots of lines on white compress well either way).
+PNG_COMPRESSION = 1
+
+
+class _Panel:
+    """
+    One axes of a figure: a curve, its peak's dot and label, re-aimed at each quantity.
+
+    Made once per figure and filled by :meth:`show` for every plot of that layout (the figure,
+    its axes and their ticks are built once, not once per joint).
+    """
+
+    def __init__(self, axis: Any, color: str, markers: Sequence[float]) -> None:
+        self.axis = axis
+        (self.curve,) = axis.plot([], [], color=color, linewidth=0.9)
+        (self.dot,) = axis.plot([], [], 'o', color='crimson', markersize=6)
+        self.label = axis.annotate(
+            '', (0.0, 0.0), textcoords='offset points', xytext=(8, -4), fontsize=9,
+            color='crimson',
+            bbox={'boxstyle': 'round,pad=0.2', 'fc': 'white', 'ec': 'crimson', 'alpha': 0.8},
+        )
+        for marker in markers:
+            axis.axvline(marker, color='grey', linestyle=':', linewidth=0.7)
+        axis.grid(True, alpha=0.3)
+
+    def show(self, times: FloatArray, values: FloatArray, peak: Peak, label: str,
+             unit: str) -> None:
+        """Draw ``values`` against ``times`` with ``peak`` marked and labelled."""
+        self.curve.set_data(times, values)
+        marked = peak.sample >= 0
+        self.dot.set_data([peak.time_s] if marked else [], [peak.value] if marked else [])
+        self.label.set_visible(marked)
+        if marked:
+            near_right = times.size and peak.time_s > times[0] + 0.75 * (times[-1] - times[0])
+            self.label.set_text(f'peak {peak.value:.4g} {unit}\nat {peak.time_s:.3f} s')
+            self.label.xy = (peak.time_s, peak.value)
+            self.label.xyann = (-8, -4) if near_right else (8, -4)
+            self.label.set_horizontalalignment('right' if near_right else 'left')
+            self.label.set_verticalalignment('top' if peak.value >= 0 else 'bottom')
+        self.axis.set_ylabel(f'{label} [{unit}]')
+        self.axis.relim()
+        self.axis.autoscale_view()
+
+
 def write_plots(
     report: LoadReport, summary: Summary, out_dir: Path, markers: Sequence[float] = ()
 ) -> list[Path]:
@@ -378,7 +423,10 @@ def write_plots(
 
     Speed and acceleration against time, and per joint |F|, |M| and effort, axes with units,
     each peak marked and labelled. ``markers``: times (s) drawn as dotted vertical lines
-    (trajectory points).
+    (trajectory points). Each curve is the min/max envelope of its samples
+    (:class:`~manip_kinematics.tools.report.peaks.Envelope`: at most ``2 PLOT_POINTS`` points,
+    the smallest and the largest sample of each block at their own times, so every peak is
+    drawn); the joints' figures are one figure re-filled for each joint.
     """
     matplotlib = require('matplotlib')
     matplotlib.use('Agg', force=True)
@@ -387,66 +435,37 @@ def write_plots(
     n = report.robot.dof
     written = []
 
-    def panel(axis: Any, column: int, peak: Peak, label: str, unit: str, color: str) -> None:
-        axis.plot(times[:, column], values[:, column], color=color, linewidth=0.9)
-        if peak.sample >= 0:
-            axis.plot([peak.time_s], [peak.value], 'o', color='crimson', markersize=6)
-            near_right = times.size and peak.time_s > times[0, column] + 0.75 * (
-                times[-1, column] - times[0, column]
-            )
-            axis.annotate(
-                f'peak {peak.value:.4g} {unit}\nat {peak.time_s:.3f} s',
-                (peak.time_s, peak.value),
-                textcoords='offset points',
-                xytext=(-8, -4) if near_right else (8, -4),
-                ha='right' if near_right else 'left',
-                va='top' if peak.value >= 0 else 'bottom',
-                fontsize=9,
-                color='crimson',
-                bbox={'boxstyle': 'round,pad=0.2', 'fc': 'white', 'ec': 'crimson', 'alpha': 0.8},
-            )
-        for marker in markers:
-            axis.axvline(marker, color='grey', linestyle=':', linewidth=0.7)
-        axis.set_ylabel(f'{label} [{unit}]')
-        axis.grid(True, alpha=0.3)
+    def save(figure: Any, name: str) -> None:
+        path = out_dir / name
+        figure.savefig(path, dpi=FIGURE_DPI, pil_kwargs={'compress_level': PNG_COMPRESSION})
+        written.append(path)
 
     figure, axes = pyplot.subplots(2, 1, sharex=True, figsize=FIGURE_SIZE)
-    panel(axes[0], 0, summary.peak_speed, 'gripper speed |v_M|', 'm/s', 'tab:blue')
-    panel(
-        axes[1], 1, summary.peak_acceleration, 'gripper acceleration |a_M|', 'm/s^2', 'tab:orange'
-    )
+    figure.subplots_adjust(**FIGURE_MARGINS)
+    speed, acceleration = (_Panel(a, c, markers) for a, c in zip(axes, ('tab:blue', 'tab:orange')))
+    speed.show(times[:, 0], values[:, 0], summary.peak_speed, 'gripper speed |v_M|', 'm/s')
+    acceleration.show(times[:, 1], values[:, 1], summary.peak_acceleration,
+                      'gripper acceleration |a_M|', 'm/s^2')
     axes[1].set_xlabel('time [s]')
     figure.suptitle(_plain(f'{summary.robot}: gripper centre M'))
-    figure.subplots_adjust(**FIGURE_MARGINS)
-    path = out_dir / GRIPPER_PLOT
-    figure.savefig(path, dpi=FIGURE_DPI)
+    save(figure, GRIPPER_PLOT)
     pyplot.close(figure)
-    written.append(path)
 
     tokens = topic_tokens([joint.name for joint in summary.joints])
+    figure, axes = pyplot.subplots(3, 1, sharex=True, figsize=FIGURE_SIZE)
+    figure.subplots_adjust(**FIGURE_MARGINS)
+    force, moment, effort = (_Panel(a, c, markers)
+                             for a, c in zip(axes, ('tab:green', 'tab:purple', 'tab:brown')))
+    axes[2].axhline(0.0, color='black', linewidth=0.5)
+    axes[2].set_xlabel('time [s]')
+    title = figure.suptitle('')
     for i, joint in enumerate(summary.joints):
-        figure, axes = pyplot.subplots(3, 1, sharex=True, figsize=FIGURE_SIZE)
-        panel(axes[0], 2 + i, joint.peak_force, '|F|', 'N', 'tab:green')
-        panel(axes[1], 2 + n + i, joint.peak_moment, '|M|', 'N m', 'tab:purple')
-        panel(
-            axes[2],
-            2 + 2 * n + i,
-            joint.peak_effort,
-            'effort',
-            joint.peak_effort.unit,
-            'tab:brown',
-        )
-        axes[2].axhline(0.0, color='black', linewidth=0.5)
-        axes[2].set_xlabel('time [s]')
-        figure.suptitle(
-            _plain(
-                f'{summary.robot}: reaction at joint {joint.name} ({joint.type}), '
-                f'on link {report.robot.joints[i].link.name}'
-            )
-        )
-        figure.subplots_adjust(**FIGURE_MARGINS)
-        path = out_dir / joint_plot_name(tokens[i])
-        figure.savefig(path, dpi=FIGURE_DPI)
-        pyplot.close(figure)
-        written.append(path)
+        force.show(times[:, 2 + i], values[:, 2 + i], joint.peak_force, '|F|', 'N')
+        moment.show(times[:, 2 + n + i], values[:, 2 + n + i], joint.peak_moment, '|M|', 'N m')
+        effort.show(times[:, 2 + 2 * n + i], values[:, 2 + 2 * n + i], joint.peak_effort,
+                    'effort', joint.peak_effort.unit)
+        title.set_text(_plain(f'{summary.robot}: reaction at joint {joint.name} ({joint.type}), '
+                              f'on link {report.robot.joints[i].link.name}'))
+        save(figure, joint_plot_name(tokens[i]))
+    pyplot.close(figure)
     return written
