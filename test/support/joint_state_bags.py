@@ -8,6 +8,7 @@ process_bag's ``main`` run quietly.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from manip_kinematics.tools.process_bag import main
@@ -64,13 +65,15 @@ def write_joint_state_bag(
     serializer: str = 'rosbags',
     efforts: np.ndarray | None = None,
     bag_ns: np.ndarray | None = None,
+    edit: Callable[[int, bytes], bytes] | None = None,
 ) -> Path:
     """
     Return a rosbag2 as ``ros2 bag record`` writes it: JointState with header stamps.
 
     Bag times later.
 
-    The bytes from rosbags, or (``serializer="rclpy"``) from rclpy's middleware.
+    The bytes from rosbags, or (``serializer="rclpy"``) from rclpy's middleware; ``edit(k, raw)``
+    returns the bytes to write for message ``k`` (a test's padding or swapped fields).
     """
     types = STORE.types
     writer = Writer(path, version=9, storage_plugin=StoragePlugin[storage.upper()])
@@ -91,6 +94,8 @@ def write_joint_state_bag(
             if serializer == 'rclpy'
             else bytes(STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE))
         )
+        if edit is not None:
+            raw = edit(k, raw)
         writer.write(connection, stamp + BAG_DELAY_NS if bag_ns is None else int(bag_ns[k]), raw)
     writer.close()
     return path

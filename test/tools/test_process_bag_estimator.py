@@ -27,16 +27,10 @@ from manip_kinematics.stream.estimation import (  # noqa: E402
     OFFLINE_PROCESS_NOISE,
 )
 from manip_kinematics.tools.process_bag import Differentiator, main, process_bag  # noqa: E402
-from manip_kinematics.wire import output_table as contract  # noqa: E402
 import pinocchio as pin  # noqa: E402
-from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
-from rosbags.typesys import get_typestore, Stores  # noqa: E402
+from support.joint_state_bags import NS, START_NS, write_joint_state_bag  # noqa: E402
 from support.reference_pinocchio import build  # noqa: E402
 
-STORE = get_typestore(Stores.ROS2_JAZZY)
-NS = 1_000_000_000
-START_NS = 1_700_000_000 * NS  # an epoch stamp, as a real driver writes
-BAG_DELAY_NS = 250_000  # bag (receive) time after the header stamp
 RATE_HZ = 500.0
 SAMPLES = 400
 ROBOT = 'angular_3dof'
@@ -60,27 +54,6 @@ LONG_CHUNK = 2500
 SEED = 21
 
 
-def _write_bag(path: Path, names: list[str], stamps: np.ndarray, positions: np.ndarray) -> Path:
-    """Write a rosbag2 (MCAP) of JointStates with header stamps and positions only."""
-    types = STORE.types
-    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
-    writer.open()
-    connection = writer.add_connection('/joint_states', contract.JOINT_STATE_TYPE,
-                                       typestore=STORE)
-    empty = np.array([], dtype=np.float64)
-    for stamp, position in zip(stamps.tolist(), positions):
-        header = types['std_msgs/msg/Header'](
-            stamp=types['builtin_interfaces/msg/Time'](sec=stamp // NS, nanosec=stamp % NS),
-            frame_id='')
-        message = types[contract.JOINT_STATE_TYPE](
-            header=header, name=list(names), position=np.asarray(position, dtype=np.float64),
-            velocity=empty, effort=empty)
-        writer.write(connection, stamp + BAG_DELAY_NS,
-                     STORE.serialize_cdr(message, contract.JOINT_STATE_TYPE))
-    writer.close()
-    return path
-
-
 def _noisy_motion_bag(path: Path, samples: int = SAMPLES):
     robot = load_description(ROBOT)
     stamps = START_NS + np.round(np.arange(samples) * NS / RATE_HZ).astype(np.int64)
@@ -91,7 +64,7 @@ def _noisy_motion_bag(path: Path, samples: int = SAMPLES):
     qd = AMPLITUDE * w * np.cos(angle)
     qdd = -AMPLITUDE * w * w * np.sin(angle)
     noisy = q + np.random.default_rng(SEED).normal(0.0, OFFLINE_MEASUREMENT_NOISE, q.shape)
-    _write_bag(path, list(robot.joint_names), stamps, noisy)
+    write_joint_state_bag(path, 'mcap', list(robot.joint_names), stamps, noisy)
     return robot, t, q, qd, qdd
 
 

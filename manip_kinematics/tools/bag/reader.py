@@ -178,7 +178,7 @@ class JointStateBag:
             _, timestamp, raw = item
             raw = bytes(raw)
             self.stats.messages += 1
-            if layout is not None and layout.layout.matches(raw):
+            if layout is not None and layout.matches(raw):
                 if not batch:
                     first = self.stats.messages
                 batch.append(raw)
@@ -278,7 +278,8 @@ class JointStateBag:
         has_effort = message.effort.shape == (count,)
         columns = np.array([names.index(j) for j in self.joint_names], dtype=np.intp)
         checked = (
-            _CheckedLayout(message.layout, columns, has_velocity, has_effort)
+            _CheckedLayout(message.layout, columns, has_velocity, has_effort,
+                           _reference_spans(message.layout, raw))
             if message.layout is not None
             else None
         )
@@ -350,6 +351,47 @@ class _CheckedLayout:
     columns: npt.NDArray[np.intp]
     has_velocity: bool
     has_effort: bool
+    #: The bytes of the message the layout was read from, over the spans of
+    #: :func:`_reference_spans` (what :meth:`matches` compares first).
+    reference: tuple[tuple[int, int, bytes], ...] = ()
+
+    def matches(self, raw: bytes) -> bool:
+        """
+        Return :meth:`JointStateLayout.matches <manip_kinematics.wire.cdr.JointStateLayout.matches>`.
+
+        First against the reference message over a few wide spans (the key slices and the
+        padding between them): equal there, ``raw`` has the reference's key, so it matches; else
+        the layout's own test decides (another padding, or another layout).
+        """
+        if len(raw) != self.layout.size:
+            return False
+        for start, stop, part in self.reference:
+            if raw[start:stop] != part:
+                return self.layout.matches(raw)
+        return True
+
+
+def _reference_spans(layout: JointStateLayout, raw: bytes) -> tuple[tuple[int, int, bytes], ...]:
+    """
+    Return ``raw``'s bytes over the key slices of ``layout``, merged across padding.
+
+    Two neighbouring key slices merge when the gap between them holds no stamp and no value
+    (only alignment padding), so a message of the usual kind is checked in 4 comparisons, not
+    one per slice. ``raw``: a message that matches ``layout``.
+    """
+    values = [(CDR_HEADER_SIZE, STAMP_END)] + [
+        (offset, offset + 8 * count) for offset, count in (
+            (layout.position_offset, layout.position_count),
+            (layout.velocity_offset, layout.velocity_count),
+            (layout.effort_offset, layout.effort_count)) if count]
+    spans: list[tuple[int, int]] = []
+    for start, stop in layout.key_slices:
+        end = spans[-1][1] if spans else -1
+        if spans and not any(low < start and high > end for low, high in values):
+            spans[-1] = (spans[-1][0], stop)
+        else:
+            spans.append((start, stop))
+    return tuple((start, stop, raw[start:stop]) for start, stop in spans)
 
 
 def _why(
