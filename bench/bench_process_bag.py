@@ -9,16 +9,20 @@ runs are interleaved round by round and the median of the rounds is printed, wit
 the baseline's run of the same kind in the same rounds.
 
     python bench/bench_process_bag.py [--samples 200000] [--rounds 3] [--baseline [DIR]]
-                                      [--stages]
+                                      [--stages] [--bag DIR]
 
 ``--baseline``: this tree with the output bag written as before the MCAP writer of
 ``tools/bag/mcap.py``, one rosbags ``Writer.write`` per message (:class:`RosbagsRawBagWriter`,
 the old ``RawBagWriter``, swapped in for the run), on ``--format both``. ``--baseline DIR``: a
-checkout with its own ``.venv`` (the tree before a change), run on the same bag with its defaults
-(output bag + CSV + plots) and with ``--no-csv``. ``--stages``: one in-process run of
-``--format parquet`` and one of ``--format both`` (and, with ``--baseline``, one of ``--format
-both`` with the rosbags writer) with a CPU timer around each stage's per-chunk calls (a
-profiler's per-call cost would distort the per-message stages), as a table of the stages' shares.
+checkout with its own ``.venv`` (the tree before a change, one that has ``--format``), run on the
+same bag with the same three kinds of run, round by round beside this tree's. ``--stages``: one
+in-process run of ``--format parquet`` and one of ``--format both`` (and, with ``--baseline``,
+one of ``--format both`` with the rosbags writer; with ``--baseline DIR``, the same two in a
+process of DIR's ``.venv``) with a CPU timer around each stage's per-chunk calls (a profiler's
+per-call cost would distort the per-message stages), as a table of the stages' shares.
+``--bag DIR``: an existing recording (made by an earlier run of this bench, kept with
+``--keep-bag DIR``) instead of writing one. The load average of the machine is printed at the
+start and the end (the rates move with it; the ratios of interleaved rounds less).
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import argparse
 import inspect
 import os
 from pathlib import Path
+import shutil
 import statistics
 import subprocess
 import sys
@@ -191,19 +196,23 @@ def stage_table(bag: Path, work: Path, output_format: str, rosbags_writer: bool 
     """
     Print the CPU time of each stage of one in-process run (per-chunk timers, no profiler).
 
-    ``rosbags_writer``: the bag written by :class:`RosbagsRawBagWriter` (the baseline).
+    ``rosbags_writer``: the bag written by :class:`RosbagsRawBagWriter` (the baseline). The tree
+    is the one ``manip_kinematics`` is imported from (a baseline's, run by its ``.venv``).
     """
+    import manip_kinematics
     from manip_kinematics.compiled import kernel
     from manip_kinematics.tools import external_io, parquet_output, process_bag as tool
     from manip_kinematics.tools.bag import reader, writer
     from manip_kinematics.tools.report import duty, load_report
 
+    tree = Path(manip_kinematics.__file__).resolve().parent.parent
     table: dict[str, float] = {}
     patches = [
         (reader.JointStateBag, 'chunks', 'read + decode'),
         (tool.Differentiator, 'derivatives', 'differentiate (savgol)'),
         (tool, 'compute_outputs', 'kinematics + kinetostatics'),
         (kernel.Kernel, 'outputs', 'kinematics + kinetostatics'),
+        (kernel.Kernel, 'outputs_and_frames', 'kinematics + kinetostatics'),
         (external_io.OfflineExternal, 'apply', 'external estimate'),
         (parquet_output.ParquetOutputWriter, 'write', 'Parquet'),
         (writer.OutputBagWriter, 'write', 'MCAP bag'),
@@ -229,8 +238,8 @@ def stage_table(bag: Path, work: Path, output_format: str, rosbags_writer: bool 
         for owner, name, original in saved:
             setattr(owner, name, original)
     writer_name = 'rosbags Writer.write per message' if rosbags_writer else 'tools/bag/mcap.py'
-    print(f'\nstages of --format {output_format}, bag by {writer_name} (in-process CPU time '
-          f'{total:.2f} s, imports excluded):')
+    print(f'\nstages of --format {output_format}, bag by {writer_name}, tree {tree} '
+          f'(in-process CPU time {total:.2f} s, imports excluded):')
     print('| stage | CPU s | share |\n|---|---|---|')
     for stage, seconds in sorted(table.items(), key=lambda item: -item[1]):
         print(f'| {stage} | {seconds:.2f} | {100 * seconds / total:.1f} % |')
@@ -251,6 +260,11 @@ def main() -> None:
     if sys.argv[1:2] == ['--run-with-rosbags-writer']:  # one baseline process (see runs below)
         run_with_rosbags_writer(sys.argv[2:])
         return
+    if sys.argv[1:2] == ['--stages-in-this-process']:  # a baseline's stages, in its .venv
+        bag, work = Path(sys.argv[2]), Path(sys.argv[3])
+        for output_format in sys.argv[4:]:
+            stage_table(bag, work, output_format)
+        return
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--samples', type=int, default=200_000)
     parser.add_argument('--rounds', type=int, default=3)
@@ -258,31 +272,39 @@ def main() -> None:
                         help='alone: the rosbags per-message bag writer in this tree; DIR: the '
                         'tree before, with its .venv')
     parser.add_argument('--stages', action='store_true')
+    parser.add_argument('--bag', type=Path, help='an existing recording (of --samples samples)')
+    parser.add_argument('--keep-bag', type=Path, help='keep the recording made here at this path')
     args = parser.parse_args()
+    print(f'load average at the start: {os.getloadavg()[0]:.2f} (1 min), {os.cpu_count()} cores')
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        bag = work / 'bag'
-        make_bag(bag, args.samples)
+        bag = work / 'bag' if args.bag is None else args.bag
+        if args.bag is None:
+            make_bag(bag, args.samples)
+        if args.keep_bag is not None:
+            shutil.copytree(bag, args.keep_bag)
         arguments = [str(bag), '--description', 'ur5e', '--quiet']
         tool = ['-m', 'manip_kinematics.tools.process_bag', *arguments]
-        before = 'before: bag + CSV + plots (its default)'
+        kinds = [['--format', 'parquet'], ['--format', 'parquet', '--no-plots'],
+                 ['--format', 'both']]
         # (label, working directory, command, the label of its baseline)
-        runs: list[tuple[str, Path, list[str], str]] = [
-            ('--format parquet', REPO, [sys.executable, *tool, '--format', 'parquet'], before),
-            ('--format parquet --no-plots', REPO,
-             [sys.executable, *tool, '--format', 'parquet', '--no-plots'], before),
-            ('--format both', REPO, [sys.executable, *tool, '--format', 'both'],
-             ROSBAGS_LABEL if args.baseline == ROSBAGS_WRITER else before),
-        ]
+        runs: list[tuple[str, Path, list[str], str]] = []
+        for kind in kinds:
+            label = ' '.join(kind)
+            if args.baseline == ROSBAGS_WRITER:
+                baseline = ROSBAGS_LABEL if kind[-1] == 'both' else '-'
+            else:
+                baseline = f'before: {label}' if args.baseline is not None else '-'
+            runs.append((label, REPO, [sys.executable, *tool, *kind], baseline))
         if args.baseline == ROSBAGS_WRITER:
             runs.append((ROSBAGS_LABEL, REPO, [sys.executable, str(Path(__file__).resolve()),
                                                '--run-with-rosbags-writer', *arguments,
                                                '--format', 'both'], ROSBAGS_LABEL))
         elif args.baseline is not None:
             python = str(args.baseline / '.venv' / 'bin' / 'python')
-            runs += [(before, args.baseline, [python, *tool], before),
-                     ('before: bag + plots (--no-csv)', args.baseline,
-                      [python, *tool, '--no-csv'], before)]
+            for kind in kinds:
+                label = f"before: {' '.join(kind)}"
+                runs.append((label, args.baseline, [python, *tool, *kind], label))
         times: dict[str, list[float]] = {label: [] for label, _, _, _ in runs}
         for round_ in range(args.rounds):
             for k, (label, cwd, command, _) in enumerate(runs):
@@ -298,13 +320,22 @@ def main() -> None:
             ratio = f'{rate / rates[baseline]:.2f} x' if baseline in rates else '-'
             print(f'| {label} | {rate:,.0f} | {ratio} | {FLEET_SAMPLES_PER_DAY / rate / 3600:.0f}'
                   ' |')
+        print('\nCPU s of each round: ' + '; '.join(
+            f"{label}: {', '.join(f'{t:.2f}' for t in times[label])}" for label, *_ in runs))
         if args.stages:
             stage_table(bag, work, 'parquet')
             stage_table(bag, work, 'both')
+            if args.baseline not in (None, ROSBAGS_WRITER):
+                baseline_python = str(args.baseline / '.venv' / 'bin' / 'python')
+                (work / 'before').mkdir()
+                subprocess.run([baseline_python, str(Path(__file__).resolve()),
+                                '--stages-in-this-process', str(bag), str(work / 'before'),
+                                'parquet', 'both'], cwd=args.baseline, check=True)
             if args.baseline == ROSBAGS_WRITER:
                 stage_table(bag, work, 'both', rosbags_writer=True)
                 print('\nthe two --format both runs wrote the same bag (mcap and metadata.yaml): '
                       f'{same_bags(work / "stages-both-False", work / "stages-both-True")}')
+    print(f'load average at the end: {os.getloadavg()[0]:.2f} (1 min)')
 
 
 if __name__ == '__main__':

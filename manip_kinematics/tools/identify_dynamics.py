@@ -31,7 +31,8 @@ the report gives the prediction error there (N m; for currents times ``|c|``).
 For each joint the report gives every parameter with its standard error (``sigma^2 (X^T
 X)^-1``, ``sigma^2`` the residual variance), the condition number of the columns scaled to unit
 RMS, and the parameters the recording **cannot determine** (a scaled singular value below
-:data:`UNDETERMINED` of the largest: a joint that does not move, never reverses, or never
+:data:`~manip_kinematics.method.link_identification.UNDETERMINED` of the largest: a joint
+that does not move, never reverses, or never
 accelerates), or whose standard error is above :data:`MAX_STANDARD_ERROR`. Those are not
 written: the description's values stay and the report names them.
 A negative friction or armature is written as 0 and said so.
@@ -80,6 +81,7 @@ import sys
 from typing import Any
 
 from manip_kinematics.arrays import FloatArray
+from manip_kinematics.compiled.kernel import make_computer, PREFER_CHOICES
 from manip_kinematics.errors import Problem
 from manip_kinematics.method.base_parameters import (
     base_parameters,
@@ -92,6 +94,7 @@ from manip_kinematics.method.link_identification import (
     equilibrated_inverse,
     LinkEquations,
     solve_links,
+    UNDETERMINED,
 )
 from manip_kinematics.method.link_regressor import link_body, link_parameters, link_regressor
 from manip_kinematics.method.outputs import compute_outputs
@@ -147,8 +150,6 @@ DEFAULT_MAX_SAMPLES = 2_000_000
 """Most messages read (about 1 hour at 500 Hz)."""
 DEFAULT_HELD_OUT = 0.25
 """Share of the recording, at its end, kept out of the fit to measure the prediction error."""
-UNDETERMINED = 1e-3
-"""A scaled singular value below this times the largest marks its parameters undetermined."""
 MAX_STANDARD_ERROR = {'coulomb': 0.1, 'viscous': 0.1, 'offset': 0.1, 'armature': 0.01}
 """A parameter with a larger standard error is not determined (N m or N, N m s/rad or N s/m,
 kg m^2 or kg): a column that only noise excites (a joint held still: its accelerations are
@@ -444,7 +445,8 @@ def _equilibrated_solve(hessian: FloatArray, rhs: FloatArray,
     Solve ``H delta = g`` over the ``free`` parameters.
 
     Columns equilibrated (``D = diag(H)^-1/2``), ``D H D = V L V^T``, directions with a scaled
-    singular value below :data:`UNDETERMINED` of the largest left out (minimum norm).
+    singular value below :data:`~manip_kinematics.method.link_identification.UNDETERMINED`
+    of the largest left out (minimum norm).
     """
     h = hessian[np.ix_(free, free)]
     fit = equilibrated_inverse(h)
@@ -783,12 +785,17 @@ def identify_dynamics(
     progress: bool = True,
     links: bool = False,
     payload: bool = False,
+    kernel: str = 'auto',
 ) -> DynamicsIdentification:
     """
     Read the bag, fit every joint's drive, predict the held-out part (module doc).
 
     ``links``: the links' base parameters too, with the drives (``--links``, module doc).
     ``payload``: the payload's 10 inertial parameters too, with the drives (``--payload``).
+    ``kernel``: the batch path of the rigid-body efforts ``tau_rb``: ``auto`` (the compiled
+    kernel's ``compute_many`` when it is built, else numpy's
+    :func:`~manip_kinematics.method.outputs.compute_outputs`), ``compiled`` or ``numpy`` (the
+    tests hold the two identifications equal); ``settings['batch path']`` says which ran.
 
     >>> result = identify_dynamics('excitation_bag', description='ur5e')  # doctest: +SKIP
     >>> [j.values['coulomb'] for j in result.joints]  # doctest: +SKIP
@@ -799,6 +806,9 @@ def identify_dynamics(
         problems.append(Problem('chunk', f'must be >= 1, got {chunk}'))
     if not 0.0 < held_out < 1.0:
         problems.append(Problem('held_out', f'must be in (0, 1), got {held_out}'))
+    if kernel not in PREFER_CHOICES:
+        problems.append(Problem('kernel', f"must be one of {', '.join(PREFER_CHOICES)}, "
+                                f'got {kernel!r}'))
     if problems:
         raise ToolError('; '.join(map(option_problem, problems)))
     robot = load_description(description)
@@ -820,6 +830,8 @@ def identify_dynamics(
                         'the links with --links (no payload on), then the payload with '
                         '--payload and --description of that output')
     names = CURRENT_PARAMETERS if current else TORQUE_PARAMETERS
+    computer = make_computer(robot, prefer=kernel)
+    batch = computer.kernel  # the compiled kernel's batch path, or None: numpy's
     joints = [_Joint.empty(names) for _ in range(robot.dof)]
     system = _LinkSystem.of(robot) if links else None
     payload_system = _PayloadSystem.of(robot, current) if payload else None
@@ -842,7 +854,8 @@ def identify_dynamics(
                     pending = np.concatenate([pending, efforts.popleft()])
                 measured, pending = pending[:count], pending[count:]
                 q = part.samples.position
-                tau_rb = compute_outputs(robot, q, part.qd, part.qdd).reactions.effort
+                tau_rb = (batch.outputs(q, part.qd, part.qdd) if batch is not None else
+                          compute_outputs(robot, q, part.qd, part.qdd)).reactions.effort
                 if not (np.isfinite(tau_rb).all() and np.isfinite(measured).all()):
                     raise ToolError(f'non-finite values near t = {part.t[0]:.6f} s')
                 fitted = np.arange(seen, seen + count) < boundary
@@ -899,6 +912,7 @@ def identify_dynamics(
     settings = {'bag': str(bag), 'topic': absolute_topic(topic), 'description': description,
                 'differentiator': differentiator.method,
                 'velocity source': stats.velocity_source, 'held out': held_out,
+                'batch path': computer.path,
                 'coulomb smoothing': ', '.join(f'{v:g}' for v in sorted(set(drives.smoothing)))}
     return DynamicsIdentification(tuple(fits), meaning, stats, settings, links_fit,
                                   payload_fit)
@@ -938,7 +952,7 @@ def report_lines(result: DynamicsIdentification) -> list[str]:
     lines = [f"identify_dynamics: {s['bag']} ({s['topic']}, description {s['description']}); "
              f"efforts: {result.meaning.value}; velocities: {s['velocity source']}; "
              f"coulomb smoothing {s['coulomb smoothing']} (held); held out: the last "
-             f"{s['held out']:.0%}"]
+             f"{s['held out']:.0%}; batch path (tau_rb): {s['batch path']}"]
     skipped = {k: v for k, v in result.stats.skipped.items() if v}
     if skipped:
         lines.append(f'skipped: {skipped}')
@@ -1078,6 +1092,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="also the payload's mass, COM and (when the motion shows it) "
                              'inertia, in the same fit (written into the payload of OUT); '
                              'not with --links')
+    parser.add_argument('--kernel', choices=PREFER_CHOICES, default='auto',
+                        help='batch path of the rigid-body efforts: the compiled kernel when '
+                             'built (auto), or force one')
     return parser
 
 
@@ -1088,7 +1105,8 @@ def _main(argv: Sequence[str] | None) -> int:
         args.bag, description=args.description, topic=args.topic,
         effort_meaning=effort_meaning_option(args.effort_meaning), held_out=args.held_out,
         differentiator=differentiator_option(args), max_samples=args.max_samples,
-        progress=not args.quiet, links=args.links, payload=args.payload)
+        progress=not args.quiet, links=args.links, payload=args.payload,
+        kernel=args.kernel)
     text = description_yaml(args.description, result)
     if not args.quiet:
         print('\n'.join(report_lines(result)))

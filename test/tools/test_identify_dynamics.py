@@ -11,6 +11,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from conftest import help_text
+from manip_kinematics.compiled.kernel import kernel_available
 from manip_kinematics.method.drive import DriveModel
 from manip_kinematics.method.outputs import compute_outputs
 from manip_kinematics.model.description import (
@@ -19,7 +20,8 @@ from manip_kinematics.model.description import (
     load_description,
     RigidBody,
 )
-from manip_kinematics.tools.identify_dynamics import identify_dynamics, main
+from manip_kinematics.tools.common import ToolError
+from manip_kinematics.tools.identify_dynamics import identify_dynamics, main, report_lines
 from manip_kinematics.tools.process_bag import process_bag
 import numpy as np
 import pytest
@@ -138,6 +140,54 @@ def test_currents_without_a_load_on_the_last_joint_leave_its_constant_undetermin
     assert 'wrist_3_joint: the torque constant needs a rigid-body load' in out.read_text()
 
 
+#: The compiled and the numpy batch paths: the determined drive parameters of a torque fit
+#: (the two compute tau_rb to rounding, ~1e-15 relative, and the fit's condition carries that).
+PATH_AGREEMENT = 1e-12
+#: The same for a current fit (the parameters divided by the fitted 1 / c, the delta method's
+#: standard errors) and for every fit's standard errors and rms errors, which come from the
+#: residual sum of squares ``y^T y - 2 theta^T X^T y + theta^T X^T X theta``: it cancels
+#: |y|^2 / rss ~ 1e5 times, so the 1e-15 of tau_rb is 1e-10 there.
+PATH_AGREEMENT_CANCELLING = 1e-9
+
+
+def _same_identification(numpy_fit, compiled_fit, values_tolerance: float) -> None:
+    assert numpy_fit.settings['batch path'] == 'numpy'
+    assert compiled_fit.settings['batch path'] == 'compiled'
+    for ours, theirs in zip(compiled_fit.joints, numpy_fit.joints):
+        assert ours.undetermined == theirs.undetermined and ours.clipped == theirs.clipped
+        for key in theirs.values:
+            if key in theirs.undetermined:
+                continue
+            assert ours.values[key] == pytest.approx(theirs.values[key], rel=values_tolerance)
+            assert ours.errors[key] == pytest.approx(theirs.errors[key],
+                                                     rel=PATH_AGREEMENT_CANCELLING)
+        assert ours.condition == pytest.approx(theirs.condition, rel=values_tolerance)
+        for field in ('rms_fit', 'rms_held_out'):
+            assert getattr(ours, field) == pytest.approx(  # NaN: a current without its c
+                getattr(theirs, field), rel=PATH_AGREEMENT_CANCELLING, nan_ok=True)
+
+
+def test_the_compiled_batch_path_identifies_the_drives_the_numpy_path_does(
+        torque_case, tmp_path) -> None:
+    assert kernel_available(), 'CI builds the kernel (test/compiled/test_kernel.py)'
+    _, _, case_path = torque_case
+    torque = {path: identify_dynamics(case_path / 'bag', description='ur5e', progress=False,
+                                      kernel=path) for path in ('numpy', 'compiled')}
+    _same_identification(torque['numpy'], torque['compiled'], PATH_AGREEMENT)
+    bag, _ = _bag(tmp_path, load_description('ur5e'), report='current', seed=4)
+    current = {path: identify_dynamics(bag, description='ur5e', progress=False, kernel=path,
+                                       effort_meaning=EffortMeaning.CURRENT)
+               for path in ('numpy', 'compiled')}
+    _same_identification(current['numpy'], current['compiled'], PATH_AGREEMENT_CANCELLING)
+    assert 'batch path (tau_rb): compiled' in report_lines(torque['compiled'])[0]
+
+
+def test_an_unknown_batch_path_is_refused_by_name(torque_case) -> None:
+    _, _, case_path = torque_case
+    with pytest.raises(ToolError, match="--kernel must be one of auto, numpy, compiled, got 'c'"):
+        identify_dynamics(case_path / 'bag', description='ur5e', progress=False, kernel='c')
+
+
 def test_an_existing_output_is_not_replaced_without_force(torque_case, capsys) -> None:
     _, out, tmp_path = torque_case
     before = out.read_text()
@@ -149,7 +199,8 @@ def test_an_existing_output_is_not_replaced_without_force(torque_case, capsys) -
 
 def test_help_names_the_options(capsys) -> None:
     text = help_text(main, capsys)
-    for option in ('--effort-meaning', '--held-out', '--description', '--force', '--payload'):
+    for option in ('--effort-meaning', '--held-out', '--description', '--force', '--payload',
+                   '--kernel'):
         assert option in text
 
 
