@@ -46,7 +46,7 @@ KALMAN_HALO = 5000
 OFFLINE_CHUNK = 20_000
 
 
-def derivative_weights(tau: FloatArray, order: int, span: float) -> FloatArray:
+def derivative_weights(tau: FloatArray, order: int, span: float | FloatArray) -> FloatArray:
     """
     Return the derivative weights ``w`` with ``derivative(t_0) = w @ X``, rows ``(d/dt, d2/dt2)``.
 

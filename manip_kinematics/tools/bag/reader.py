@@ -357,7 +357,7 @@ class _CheckedLayout:
 
     def matches(self, raw: bytes) -> bool:
         """
-        Return :meth:`JointStateLayout.matches <manip_kinematics.wire.cdr.JointStateLayout.matches>`.
+        Return whether ``raw`` has this layout (``JointStateLayout.matches``).
 
         First against the reference message over a few wide spans (the key slices and the
         padding between them): equal there, ``raw`` has the reference's key, so it matches; else
