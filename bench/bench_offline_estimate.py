@@ -4,7 +4,10 @@ The external wrench estimate of process_bag on the kernel's frames against numpy
 One chunk of random ur5e samples; each round computes the outputs by the compiled kernel and
 the estimate (frames, Jacobian, fit) twice, interleaved: once with the frames run again in numpy
 (``chain_frames``, as before issue 24) and once with the frames of the kernel's own pass
-(``Kernel.outputs_and_frames``). Prints the median CPU time per sample of each and their ratio.
+(``Kernel.outputs_and_frames``), and a third time with the fit in C too
+(``Kernel.external_wrenches``, what process_bag runs when the kernel is built). Prints the median
+CPU time per sample of each, their ratio, and how far the compiled fit's wrenches are from
+numpy's (relative to the largest).
 
     python bench/bench_offline_estimate.py [--samples 20000] [--rounds 5]
 """
@@ -35,7 +38,9 @@ def main() -> None:
     found = np.ones(n, dtype=bool)
     kernel = Kernel(robot)
     writer = EstimateWriter(None, robot)
-    times: dict[str, list[float]] = {'numpy frames (before)': [], 'kernel frames': []}
+    compiled = EstimateWriter(None, robot, kernel=kernel)
+    times: dict[str, list[float]] = {'numpy frames (before)': [], 'kernel frames': [],
+                                     'kernel frames and fit': []}
     for _ in range(args.rounds):
         begin = time.process_time()
         outputs = kernel.outputs(q, qd, qdd)
@@ -45,12 +50,22 @@ def main() -> None:
         outputs, frames = kernel.outputs_and_frames(q, qd, qdd)
         writer.write(outputs, q, qd, found, effort, stamps, stamps, qdd, frames)
         times['kernel frames'].append(time.process_time() - begin)
+        begin = time.process_time()
+        outputs = kernel.outputs(q, qd, qdd)
+        compiled.write(outputs, q, qd, found, effort, stamps, stamps, qdd)
+        times['kernel frames and fit'].append(time.process_time() - begin)
     base = statistics.median(times['numpy frames (before)'])
     print(f'{n} samples, median of {args.rounds} interleaved rounds, kernel outputs + estimate:')
     print('| frames | CPU us / sample | vs. numpy frames |\n|---|---|---|')
+    assert writer.last is not None and compiled.last is not None
     for label, values in times.items():
         median = statistics.median(values)
         print(f'| {label} | {median / n * 1e6:.1f} | {median / base:.2f} x |')
+    same_rows = np.array_equal(writer.last.rows, compiled.last.rows)
+    scale = float(np.abs(writer.last.wrench).max())
+    print(f'the same samples estimated: {same_rows}; compiled fit against numpy\'s, largest '
+          f'difference / largest wrench: '
+          f'{float(np.abs(compiled.last.wrench - writer.last.wrench).max()) / scale:.1e}')
 
 
 if __name__ == '__main__':
