@@ -63,8 +63,8 @@ def main() -> None:
         print(f'| {label} | {median / n * 1e6:.1f} | {median / base:.2f} x |')
     same_rows = np.array_equal(writer.last.rows, compiled.last.rows)
     scale = float(np.abs(writer.last.wrench).max())
-    print(f'the same samples estimated: {same_rows}; compiled fit against numpy\'s, largest '
-          f'difference / largest wrench: '
+    print(f'the same samples estimated: {same_rows}; compiled fit against the numpy fit, '
+          'largest difference / largest wrench: '
           f'{float(np.abs(compiled.last.wrench - writer.last.wrench).max()) / scale:.1e}')
 
 
