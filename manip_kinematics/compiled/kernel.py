@@ -378,9 +378,19 @@ class Kernel:
         Example: ``Kernel(load_description('ur5e')).external_wrench(q, -tau_ext).wrench``
         is ``(1, 6)``, the force (N) and moment (N m) at the gripper in gripper axes.
         """
-        residual = _contiguous(effort_residual).reshape(1, -1)
-        return self.external_wrenches(_contiguous(q).reshape(1, -1), residual,
-                                      singular_threshold, max_damping)
+        dof = self.robot.dof
+        residual = _contiguous(effort_residual).reshape(-1)
+        out = np.zeros(6 + dof + 6 + 36 + 2)
+        self._native.external_wrench(_contiguous(q).reshape(-1), residual, out,
+                                     float(singular_threshold), float(max_damping))
+        singular = out[6 + dof:12 + dof]
+        damping = out[49 + dof]
+        kept = singular[:min(dof, 6)]
+        denominator = kept**2 + damping  # the gain s / (s^2 + lambda^2) of each direction
+        gain = kept / np.where(denominator > 0.0, denominator, 1.0)
+        return WrenchEstimate(out[None, :6], residual[None].copy(), out[None, 6:6 + dof],
+                              singular[None], out[None, 12 + dof:48 + dof].reshape(1, 6, 6),
+                              out[None, 48 + dof], out[None, 49 + dof], gain.max()[None])
 
     @property
     def has_batch_wrench_fit(self) -> bool:
@@ -424,8 +434,8 @@ class Kernel:
         denominator = kept**2 + damping[:, None]  # the gain s / (s^2 + lambda^2) per direction
         gain = kept / np.where(denominator > 0.0, denominator, 1.0)
         return WrenchEstimate(out[:, :6], residual.copy(), out[:, 6:6 + dof], singular,
-                              out[:, 12 + dof:48 + dof].reshape(samples, 6, 6),
-                              out[:, 48 + dof], damping, gain.max(axis=1))
+                              out[:, 12 + dof:48 + dof].reshape(samples, 6, 6), out[:, 48 + dof],
+                              damping, gain.max(axis=1))
 
     def outputs_and_frames(
         self, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike
