@@ -239,25 +239,35 @@ fail:
     return NULL;
 }
 
+/* the arguments of both wrench fits, (q, residual, out, singular_threshold, max_damping), into
+ * objects, threshold and damping; -1 with the error set when they do not parse or fit */
+static int parse_wrench_args(KernelObject *self, PyObject *args, PyObject *objects[3],
+                             double *threshold, double *damping)
+{
+    if (require_init(self->ready, "Kernel") < 0 ||
+        !PyArg_ParseTuple(args, "OOOdd", &objects[0], &objects[1], &objects[2], threshold,
+                          damping))
+        return -1;
+    if (!(*threshold > 0.0) || !(*damping >= 0.0)) {
+        /* PyErr_Format has no float conversions (Python 3.12 refuses %g): format here */
+        char message[160];
+        PyOS_snprintf(message, sizeof message,
+                      "expected singular_threshold > 0 and max_damping >= 0, got %g and %g",
+                      *threshold, *damping);
+        PyErr_SetString(PyExc_ValueError, message);
+        return -1;
+    }
+    return 0;
+}
+
 /* external_wrench(q, residual, out, singular_threshold, max_damping): the wrench fit of one
  * sample (wrench.c) into out (WRENCH_OUT_SIZE(dof) values) */
 static PyObject *Kernel_external_wrench(KernelObject *self, PyObject *args)
 {
     PyObject *objects[3];
     double threshold, damping;
-    if (require_init(self->ready, "Kernel") < 0 ||
-        !PyArg_ParseTuple(args, "OOOdd", &objects[0], &objects[1], &objects[2], &threshold,
-                          &damping))
+    if (parse_wrench_args(self, args, objects, &threshold, &damping) < 0)
         return NULL;
-    if (!(threshold > 0.0) || !(damping >= 0.0)) {
-        /* PyErr_Format has no float conversions (Python 3.12 refuses %g): format here */
-        char message[160];
-        PyOS_snprintf(message, sizeof message,
-                      "expected singular_threshold > 0 and max_damping >= 0, got %g and %g",
-                      threshold, damping);
-        PyErr_SetString(PyExc_ValueError, message);
-        return NULL;
-    }
     static const char *names[] = {"q", "residual", "out"};
     Py_buffer views[3];
     int held = 0;
@@ -288,18 +298,8 @@ static PyObject *Kernel_external_wrench_many(KernelObject *self, PyObject *args)
 {
     PyObject *objects[3];
     double threshold, damping;
-    if (require_init(self->ready, "Kernel") < 0 ||
-        !PyArg_ParseTuple(args, "OOOdd", &objects[0], &objects[1], &objects[2], &threshold,
-                          &damping))
+    if (parse_wrench_args(self, args, objects, &threshold, &damping) < 0)
         return NULL;
-    if (!(threshold > 0.0) || !(damping >= 0.0)) {
-        char message[160];
-        PyOS_snprintf(message, sizeof message,
-                      "expected singular_threshold > 0 and max_damping >= 0, got %g and %g",
-                      threshold, damping);
-        PyErr_SetString(PyExc_ValueError, message);
-        return NULL;
-    }
     static const char *names[] = {"q", "residual", "out"};
     Py_buffer views[3];
     int held = 0;
