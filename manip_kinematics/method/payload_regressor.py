@@ -21,7 +21,8 @@ with measured efforts,
 
     tau_meas,k - tau_model,k (no payload) = A_k pi + noise,     A_k = J_local,k^T Y_k   (n x 10),
 
-(:func:`effort_rows`), fitted by linear least squares in
+(:func:`effort_rows`; :func:`effort_rows_of` from a batch's outputs and link frames computed
+elsewhere, the compiled kernel's), fitted by linear least squares in
 :mod:`manip_kinematics.method.identification`. At rest ``a = omega = eps = 0`` and ``Y`` reduces to
 ``[[-g, 0], [0, [g]x]]`` in ``(m, h)``: static poses determine mass and COM, never the inertia.
 """
@@ -32,9 +33,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from manip_kinematics.arrays import FloatArray
-from manip_kinematics.method.external import chain_frames, gripper_jacobian
+from manip_kinematics.method.external import chain_frames, ChainFrames, gripper_jacobian
 from manip_kinematics.method.kinematics import skew
-from manip_kinematics.method.outputs import compute_outputs
+from manip_kinematics.method.outputs import compute_outputs, Outputs
 from manip_kinematics.model.description import RigidBody, Robot
 import numpy as np
 import numpy.typing as npt
@@ -170,10 +171,26 @@ def effort_rows(
     Return ``A_k = J_local,k^T Y_k`` and the payload-free efforts (module doc).
 
     The gripper motion and the efforts from
-    :func:`~manip_kinematics.method.outputs.compute_outputs` with a massless payload, ``J_local``
-    from :func:`~manip_kinematics.method.external.gripper_jacobian`.
+    :func:`~manip_kinematics.method.outputs.compute_outputs` with a massless payload, the link
+    frames from :func:`~manip_kinematics.method.external.chain_frames`
+    (:func:`effort_rows_of` of them).
     """
     outputs = compute_outputs(robot, q, qd, qdd, payload=RigidBody.massless())
+    frames = chain_frames(robot, np.atleast_2d(np.asarray(q, dtype=np.float64)))
+    return effort_rows_of(robot, outputs, frames)
+
+
+def effort_rows_of(robot: Robot, outputs: Outputs, frames: ChainFrames) -> EffortRows:
+    """
+    Return :func:`effort_rows` of a batch whose outputs and link frames are computed.
+
+    ``outputs``: :func:`~manip_kinematics.method.outputs.compute_outputs` of the ``N`` samples
+    with a massless payload (or the compiled kernel's, ``Kernel(robot,
+    RigidBody.massless()).outputs_and_frames``); ``frames`` their link frames ``T_i`` and
+    ``T_M``. The payload's motion in gripper axes, ``a - g`` with ``g_local = R_M^T g``, gives
+    ``Y_k``; ``J_local`` is :func:`~manip_kinematics.method.external.gripper_jacobian` of the
+    frames.
+    """
     motion = outputs.gripper
     gravity_local = np.einsum(
         'sji,j->si', motion.pose[:, :3, :3], np.asarray(robot.gravity, dtype=np.float64)
@@ -181,7 +198,5 @@ def effort_rows(
     regressor = payload_regressor(
         motion.acceleration_local - gravity_local, motion.omega_local, motion.epsilon_local
     )
-    jacobian = gripper_jacobian(
-        robot, chain_frames(robot, np.atleast_2d(np.asarray(q, dtype=np.float64))), True
-    )
+    jacobian = gripper_jacobian(robot, frames, True)
     return EffortRows(np.einsum('sjn,sjp->snp', jacobian, regressor), outputs.reactions.effort)

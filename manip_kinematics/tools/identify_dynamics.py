@@ -81,7 +81,7 @@ import sys
 from typing import Any
 
 from manip_kinematics.arrays import FloatArray
-from manip_kinematics.compiled.kernel import make_computer, PREFER_CHOICES
+from manip_kinematics.compiled.kernel import make_computer
 from manip_kinematics.errors import Problem
 from manip_kinematics.method.base_parameters import (
     base_parameters,
@@ -100,7 +100,7 @@ from manip_kinematics.method.link_regressor import link_body, link_parameters, l
 from manip_kinematics.method.outputs import compute_outputs
 from manip_kinematics.method.payload_regressor import (
     body_jacobian,
-    effort_rows,
+    EffortRows,
     INERTIA,
     inertia_terms,
     parallel_axis_terms,
@@ -129,9 +129,14 @@ from manip_kinematics.tools.external_estimate import effort_meaning_option
 from manip_kinematics.tools.identify_options import (
     add_identify_arguments,
     differentiator_option,
+    kernel_problems,
     protected_inputs,
 )
-from manip_kinematics.tools.identify_payload import check_output_file, write_file_atomic
+from manip_kinematics.tools.identify_payload import (
+    check_output_file,
+    PayloadRows,
+    write_file_atomic,
+)
 from manip_kinematics.tools.process_bag import (
     DEFAULT_METHOD,
     DEFAULT_ORDER,
@@ -489,10 +494,9 @@ class _PayloadSystem:
                               np.zeros((robot.dof, size, size)), np.zeros((robot.dof, size)),
                               np.zeros(robot.dof))
 
-    def add(self, robot: Robot, drives: DriveModel, q: FloatArray, qd: FloatArray,
-            qdd: FloatArray, measured: FloatArray, fitted: npt.NDArray[np.bool_]) -> None:
-        """Add a chunk (class doc)."""
-        rows = effort_rows(robot, q, qd, qdd)
+    def add(self, rows: EffortRows, drives: DriveModel, qd: FloatArray, qdd: FloatArray,
+            measured: FloatArray, fitted: npt.NDArray[np.bool_]) -> None:
+        """Add a chunk of effort rows ``rows`` (class doc)."""
         x = np.concatenate([rows.model_effort[..., None], rows.regressor,
                             drives.regressor(qd, qdd)], axis=-1)
         self.gram += np.einsum('snp,snq->npq', x[fitted], x[fitted])
@@ -795,7 +799,9 @@ def identify_dynamics(
     ``kernel``: the batch path of the rigid-body efforts ``tau_rb``: ``auto`` (the compiled
     kernel's ``compute_many`` when it is built, else numpy's
     :func:`~manip_kinematics.method.outputs.compute_outputs`), ``compiled`` or ``numpy`` (the
-    tests hold the two identifications equal); ``settings['batch path']`` says which ran.
+    tests hold the two identifications equal); with ``payload`` the payload's effort rows on the
+    same path (:class:`~manip_kinematics.tools.identify_payload.PayloadRows`);
+    ``settings['batch path']`` says which ran.
 
     >>> result = identify_dynamics('excitation_bag', description='ur5e')  # doctest: +SKIP
     >>> [j.values['coulomb'] for j in result.joints]  # doctest: +SKIP
@@ -806,9 +812,7 @@ def identify_dynamics(
         problems.append(Problem('chunk', f'must be >= 1, got {chunk}'))
     if not 0.0 < held_out < 1.0:
         problems.append(Problem('held_out', f'must be in (0, 1), got {held_out}'))
-    if kernel not in PREFER_CHOICES:
-        problems.append(Problem('kernel', f"must be one of {', '.join(PREFER_CHOICES)}, "
-                                f'got {kernel!r}'))
+    problems += kernel_problems(kernel)
     if problems:
         raise ToolError('; '.join(map(option_problem, problems)))
     robot = load_description(description)
@@ -835,6 +839,7 @@ def identify_dynamics(
     joints = [_Joint.empty(names) for _ in range(robot.dof)]
     system = _LinkSystem.of(robot) if links else None
     payload_system = _PayloadSystem.of(robot, current) if payload else None
+    payload_rows = PayloadRows.of(robot, kernel) if payload else None  # on the path of tau_rb
     bag = Path(bag)
     with JointStateBag(bag, topic, robot.joint_names, description, efforts=True) as source:
         if source.message_count > max_samples:
@@ -862,8 +867,9 @@ def identify_dynamics(
                 if system is not None:
                     system.add(robot, drives, part.samples.position, part.qd, part.qdd,
                                measured, tau_rb, fitted)
-                if payload_system is not None:
-                    payload_system.add(robot, drives, q, part.qd, part.qdd, measured, fitted)
+                if payload_system is not None and payload_rows is not None:
+                    payload_system.add(payload_rows(q, part.qd, part.qdd), drives, part.qd,
+                                       part.qdd, measured, fitted)
                 for j, joint in enumerate(joints):
                     x, y = _columns(drives, j, measured, part.qd, part.qdd, tau_rb, current)
                     joint.add(x[fitted], y[fitted])
@@ -913,6 +919,7 @@ def identify_dynamics(
                 'differentiator': differentiator.method,
                 'velocity source': stats.velocity_source, 'held out': held_out,
                 'batch path': computer.path,
+                'batch path of': 'tau_rb, payload rows' if payload else 'tau_rb',
                 'coulomb smoothing': ', '.join(f'{v:g}' for v in sorted(set(drives.smoothing)))}
     return DynamicsIdentification(tuple(fits), meaning, stats, settings, links_fit,
                                   payload_fit)
@@ -952,7 +959,7 @@ def report_lines(result: DynamicsIdentification) -> list[str]:
     lines = [f"identify_dynamics: {s['bag']} ({s['topic']}, description {s['description']}); "
              f"efforts: {result.meaning.value}; velocities: {s['velocity source']}; "
              f"coulomb smoothing {s['coulomb smoothing']} (held); held out: the last "
-             f"{s['held out']:.0%}; batch path (tau_rb): {s['batch path']}"]
+             f"{s['held out']:.0%}; batch path ({s['batch path of']}): {s['batch path']}"]
     skipped = {k: v for k, v in result.stats.skipped.items() if v}
     if skipped:
         lines.append(f'skipped: {skipped}')
@@ -1092,9 +1099,6 @@ def build_parser() -> argparse.ArgumentParser:
                         help="also the payload's mass, COM and (when the motion shows it) "
                              'inertia, in the same fit (written into the payload of OUT); '
                              'not with --links')
-    parser.add_argument('--kernel', choices=PREFER_CHOICES, default='auto',
-                        help='batch path of the rigid-body efforts: the compiled kernel when '
-                             'built (auto), or force one')
     return parser
 
 

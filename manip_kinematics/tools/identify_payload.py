@@ -6,7 +6,8 @@ The recording is of JointState with measured efforts
 
     identify_payload BAG -o PAYLOAD.yaml --description D [--params PARAMS.yaml] [--topic T]
                      [--fit auto|all|mass-com] [--differentiator savgol|central] [--window N]
-                     [--order P] [--max-samples N] [--effort-meaning M] [--quiet] [--force]
+                     [--order P] [--max-samples N] [--effort-meaning M]
+                     [--kernel auto|numpy|compiled] [--quiet] [--force]
 
 The samples are read by ``process_bag``'s reader (:class:`~manip_kinematics.tools.bag.
 JointStateBag`, the live node's rules); each one with a finite effort for every joint of the
@@ -17,7 +18,10 @@ else differentiated positions). The
 fit is linear least squares of ``tau_meas - tau_drive(no payload) = A pi``: the efforts as joint
 torques (``--effort-meaning``, else the description's drives; docs/drives.md) minus the drive
 efforts of the arm without payload (rigid body plus the description's friction, armature and
-offset). The description's own payload is the prior that undetermined directions keep.
+offset). The description's own payload is the prior that undetermined directions keep. The
+payload-free efforts, the gripper's motion and the link frames of each chunk come from the
+compiled kernel's batch path when it is built (``--kernel``, :class:`PayloadRows`), else from
+numpy's; the report's first line says which ran.
 Gravity-compensated efforts are refused: the driver subtracted a gravity torque that includes
 whatever payload it was told of.
 
@@ -48,10 +52,16 @@ import tempfile
 from typing import Any
 
 from manip_kinematics.arrays import FloatArray
+from manip_kinematics.compiled.kernel import Kernel, make_computer
 from manip_kinematics.errors import Problem
 from manip_kinematics.method.identification import Fit, fit_payload, NormalEquations, PayloadFit
-from manip_kinematics.method.payload_regressor import effort_rows, PARAMETER_NAMES
-from manip_kinematics.model.description import EffortMeaning, load_description, RigidBody
+from manip_kinematics.method.payload_regressor import (
+    effort_rows,
+    effort_rows_of,
+    EffortRows,
+    PARAMETER_NAMES,
+)
+from manip_kinematics.model.description import EffortMeaning, load_description, RigidBody, Robot
 from manip_kinematics.model.payload import inertia_terms
 from manip_kinematics.tools.bag.common import absolute_topic, BagError, ReadStats
 from manip_kinematics.tools.bag.reader import JointStateBag
@@ -60,6 +70,7 @@ from manip_kinematics.tools.external_estimate import drive_model, effort_meaning
 from manip_kinematics.tools.identify_options import (
     add_identify_arguments,
     differentiator_option,
+    kernel_problems,
     protected_inputs,
 )
 from manip_kinematics.tools.process_bag import (
@@ -71,12 +82,43 @@ from manip_kinematics.tools.process_bag import (
     Differentiator,
 )
 import numpy as np
+import numpy.typing as npt
 
 DEFAULT_CHUNK = 5_000
 """Samples per processing chunk (bounded memory for any recording length)."""
 DEFAULT_MAX_SAMPLES = 5_000_000
 """Most messages read (about 3 hours at 500 Hz); ``--max-samples`` raises it."""
 PARAMS_SUFFIX = '.params.yaml'
+
+
+@dataclass(frozen=True)
+class PayloadRows:
+    """
+    The payload's effort rows of chunks on one batch path (``--kernel``).
+
+    ``kernel``: the compiled kernel of the arm with a massless payload, whose
+    ``outputs_and_frames`` gives the payload-free efforts, the gripper's motion and the link
+    frames in one pass (:func:`~manip_kinematics.method.payload_regressor.effort_rows_of` of
+    them); ``None``: numpy's :func:`~manip_kinematics.method.payload_regressor.effort_rows`.
+    ``path``: ``"compiled"`` or ``"numpy"``.
+    """
+
+    robot: Robot
+    path: str
+    kernel: Kernel | None
+
+    @staticmethod
+    def of(robot: Robot, prefer: str) -> PayloadRows:
+        """Return the rows on the path ``prefer`` (``auto``, ``numpy``, ``compiled``) picks."""
+        computer = make_computer(robot, RigidBody.massless(), prefer=prefer)
+        return PayloadRows(robot, computer.path, computer.kernel)
+
+    def __call__(self, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> EffortRows:
+        """Return the effort rows of the ``(N, n)`` samples."""
+        if self.kernel is None:
+            return effort_rows(self.robot, q, qd, qdd)
+        outputs, frames = self.kernel.outputs_and_frames(q, qd, qdd)
+        return effort_rows_of(self.robot, outputs, frames)
 
 
 @dataclass(frozen=True)
@@ -99,15 +141,20 @@ def identify(
     max_samples: int = DEFAULT_MAX_SAMPLES,
     progress: bool = True,
     effort_meaning: EffortMeaning | None = None,
+    kernel: str = 'auto',
 ) -> Identification:
     """
     Read the bag, accumulate the normal equations chunk by chunk, fit (module doc).
 
-    ``effort_meaning``: what the bag's efforts are (``None``: the description's).
+    ``effort_meaning``: what the bag's efforts are (``None``: the description's). ``kernel``:
+    the batch path of the effort rows (:class:`PayloadRows`): ``auto`` (the compiled kernel when
+    it is built, else numpy's), ``compiled`` or ``numpy`` (the tests hold the two
+    identifications equal); ``settings['batch path']`` says which ran.
     """
     problems = differentiator.problems() + (
         [Problem('chunk', f'must be >= 1, got {chunk}')] if chunk < 1 else []) + (
-        [Problem('max_samples', f'must be >= 1, got {max_samples}')] if max_samples < 1 else [])
+        [Problem('max_samples', f'must be >= 1, got {max_samples}')] if max_samples < 1 else []
+    ) + kernel_problems(kernel)
     if problems:
         raise ToolError('; '.join(map(option_problem, problems)))
     robot = load_description(description)
@@ -116,6 +163,7 @@ def identify(
         which = 'gravity_compensated' if drives.needs_gravity else 'none'
         raise ToolError(f'effort meaning {which}: the payload cannot be identified from these '
                         'efforts (give torques or currents)')
+    payload_rows = PayloadRows.of(robot, kernel)
     bag = Path(bag)
     equations = NormalEquations(robot.dof)
     with JointStateBag(bag, topic, robot.joint_names, description, efforts=True) as source:
@@ -137,7 +185,7 @@ def identify(
                 while pending.shape[0] < count:
                     pending = np.concatenate([pending, efforts.popleft()])
                 measured, pending = pending[:count], pending[count:]
-                rows = effort_rows(robot, part.samples.position, part.qd, part.qdd)
+                rows = payload_rows(part.samples.position, part.qd, part.qdd)
                 residual = drives.joint_torque_from_effort(measured) - drives.drive_effort(
                     part.qd, part.qdd, rows.model_effort)
                 if not (np.all(np.isfinite(rows.regressor)) and np.all(np.isfinite(residual))):
@@ -164,6 +212,7 @@ def identify(
         'differentiator': differentiator.method,
         'velocity source': stats.velocity_source,
         'effort meaning': ', '.join(sorted({m.value for m in drives.meaning})),
+        'batch path': payload_rows.path,
     }
     return Identification(result, stats, settings)
 
@@ -181,7 +230,8 @@ def report_lines(result: Identification) -> list[str]:
     lines = [
         f'identify_payload: {fit.samples} samples of {stats.messages} messages '
         f"from {result.settings['bag']} "
-        f"({result.settings['topic']}, description {result.settings['description']})"
+        f"({result.settings['topic']}, description {result.settings['description']}); "
+        f"batch path (payload rows): {result.settings['batch path']}"
     ]
     skipped = {k: v for k, v in stats.skipped.items() if v}
     if skipped or stats.zero_stamps:
@@ -432,6 +482,7 @@ def _main(argv: Sequence[str] | None) -> int:
         max_samples=args.max_samples,
         progress=not args.quiet,
         effort_meaning=effort_meaning_option(args.effort_meaning),
+        kernel=args.kernel,
     )
     if not args.quiet:
         print('\n'.join(report_lines(result)))

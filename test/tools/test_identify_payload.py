@@ -16,7 +16,8 @@ import yaml
 
 pytest.importorskip('rosbags', reason='the offline extra (rosbags) is not installed')
 
-from manip_kinematics.method.identification import Fit  # noqa: E402, I100
+from manip_kinematics.compiled.kernel import kernel_available  # noqa: E402, I100
+from manip_kinematics.method.identification import Fit  # noqa: E402
 from manip_kinematics.model.description import (  # noqa: E402
     load_description,
     parse_body,
@@ -24,7 +25,7 @@ from manip_kinematics.model.description import (  # noqa: E402
 )
 from manip_kinematics.tools import identify_payload as tool  # noqa: E402
 from manip_kinematics.tools import propose_payload_poses as poses_tool  # noqa: E402
-from manip_kinematics.tools.common import EXIT_BAD_INPUT  # noqa: E402
+from manip_kinematics.tools.common import EXIT_BAD_INPUT, ToolError  # noqa: E402
 from manip_kinematics.tools.trajectory_loads import interpolate, load_trajectory  # noqa: E402
 from support.payload_recordings import (  # noqa: E402
     pinocchio_efforts,
@@ -139,14 +140,21 @@ def test_positions_only_bag_is_differentiated_and_still_recovers_mass_and_com(
     assert np.all(np.abs(fit.payload.com - TOOL.com) < STANDARD_ERRORS * fit.com_se)
 
 
-def test_exciting_motion_recovers_the_inertia_too(tmp_path: Path) -> None:
+def _motion_bag(tmp_path: Path) -> Path:
     robot = load_description('ur5e')
     stamps, q, qd, qdd = sine_motion(
         robot, seconds=30.0, rate_hz=RATE_HZ, seed=52, amplitude=1.6, frequency=0.5
     )
     effort = pinocchio_efforts(robot, TOOL, q, qd, qdd, noise=0.01, seed=53)
-    bag = write_effort_bag(tmp_path / 'motion', robot, stamps, q, effort, qd)
-    fit = tool.identify(bag, description='ur5e', fit=Fit.ALL, progress=False).fit
+    return write_effort_bag(tmp_path / 'motion', robot, stamps, q, effort, qd)
+
+
+@pytest.mark.parametrize('kernel', ['numpy', 'compiled'])
+def test_exciting_motion_recovers_the_inertia_too(tmp_path: Path, kernel: str) -> None:
+    bag = _motion_bag(tmp_path)
+    result = tool.identify(bag, description='ur5e', fit=Fit.ALL, progress=False, kernel=kernel)
+    assert result.settings['batch path'] == kernel
+    fit = result.fit
     assert fit.payload is not None and fit.inertia_se is not None and fit.problems == ()
     truth = np.array(
         [
@@ -167,6 +175,72 @@ def test_exciting_motion_recovers_the_inertia_too(tmp_path: Path) -> None:
     )
     assert np.all(fit.inertia_se < 1e-3)
     assert abs(fit.payload.mass - TOOL.mass) < STANDARD_ERRORS * fit.mass_se
+
+
+#: The compiled and the numpy batch paths of the effort rows compute the payload-free efforts,
+#: the gripper's motion and the link frames to rounding (~1e-15 relative); the body fitted on
+#: them, relative to its size (the mass, |c|, the largest inertia term). The inertia about the
+#: COM is ``I_M - m (c^T c E - c c^T)``, half of ``I_M`` cancelling, and the inertia columns of
+#: the rows are ~1e-2 of the mass column, so there the 1e-15 shows as ~1e-12 (measured 1.1e-12
+#: on the exciting motion; the mass 1.6e-14, the COM 3e-13).
+PATH_AGREEMENT = 1e-11
+#: The standard errors and the residual RMS per joint: they come from the residual sum of
+#: squares ``y^T y - 2 pi^T A^T y + pi^T A^T A pi``, which cancels ``|y|^2 / rss`` ~ 1e7 times
+#: on the exciting motion (efforts of tens of N m, noise 0.01 N m), so the 1e-15 of the rows is
+#: ~1e-9 there (measured 1.9e-9 on the residual RMS, 3.8e-10 on the standard errors).
+PATH_AGREEMENT_CANCELLING = 1e-8
+
+
+def _same_payload(numpy_result: tool.Identification, compiled_result: tool.Identification) -> None:
+    assert numpy_result.settings['batch path'] == 'numpy'
+    assert compiled_result.settings['batch path'] == 'compiled'
+    ours, theirs = compiled_result.fit, numpy_result.fit
+    assert (ours.fit, ours.fitted, ours.undetermined, ours.problems) == (
+        theirs.fit, theirs.fitted, theirs.undetermined, theirs.problems
+    )
+    assert ours.payload is not None and theirs.payload is not None
+    assert ours.payload.mass == pytest.approx(theirs.payload.mass, rel=PATH_AGREEMENT)
+    com, inertia = theirs.payload.com, theirs.payload.inertia
+    np.testing.assert_allclose(
+        ours.payload.com, com, rtol=0.0, atol=PATH_AGREEMENT * np.linalg.norm(com)
+    )
+    np.testing.assert_allclose(  # a kept inertia (zero here) is the prior's on both, exactly
+        ours.payload.inertia, inertia, rtol=0.0, atol=PATH_AGREEMENT * np.abs(inertia).max()
+    )
+    finite = np.isfinite(theirs.standard_errors)
+    assert np.array_equal(np.isfinite(ours.standard_errors), finite) and finite.any()
+    np.testing.assert_allclose(
+        ours.standard_errors[finite], theirs.standard_errors[finite],
+        rtol=PATH_AGREEMENT_CANCELLING,
+    )
+    np.testing.assert_allclose(
+        ours.joint_noise, theirs.joint_noise, rtol=PATH_AGREEMENT_CANCELLING
+    )
+
+
+def test_the_compiled_batch_path_identifies_the_payload_the_numpy_path_does(
+    tmp_path: Path, ur5e_poses: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert kernel_available(), 'CI builds the kernel (test/compiled/test_kernel.py)'
+    cases = ((_static_bag(tmp_path, ur5e_poses), Fit.AUTO), (_motion_bag(tmp_path), Fit.ALL))
+    for bag, fit in cases:
+        results = {
+            kernel: tool.identify(bag, description='ur5e', fit=fit, progress=False, kernel=kernel)
+            for kernel in ('numpy', 'compiled')
+        }
+        _same_payload(results['numpy'], results['compiled'])
+    first_line = tool.report_lines(results['compiled'])[0]
+    assert first_line.endswith('batch path (payload rows): compiled')
+    out = tmp_path / 'payload.yaml'
+    assert tool.main([str(bag), '-o', str(out), '--description', 'ur5e', '--kernel', 'numpy']) == 0
+    assert 'batch path (payload rows): numpy' in capsys.readouterr().out
+    assert out.read_text().splitlines()[0].endswith('batch path (payload rows): numpy')
+
+
+def test_an_unknown_batch_path_is_refused_by_name(tmp_path: Path, ur5e_poses: Path) -> None:
+    bag = _static_bag(tmp_path, ur5e_poses)
+    with pytest.raises(ToolError, match="--kernel must be one of auto, numpy, compiled, got 'c'"):
+        tool.identify(bag, description='ur5e', progress=False, kernel='c')
 
 
 def test_samples_without_efforts_are_skipped_and_counted(tmp_path: Path, ur5e_poses: Path) -> None:
