@@ -366,10 +366,15 @@ def test_the_identified_payload_and_drives_predict_another_trajectory(
     assert error.max() < DRIVE_EFFORT_RMS
 
 
-def test_payload_from_currents_of_unknown_torque_constants(tmp_path) -> None:
-    bag = _payload_bag(tmp_path, 'current')
-    result = identify_dynamics(bag, description='ur5e', effort_meaning=EffortMeaning.CURRENT,
-                               progress=False, payload=True)
+@pytest.fixture(scope='module')
+def payload_current_bag(tmp_path_factory):  # type: ignore[no-untyped-def]
+    return _payload_bag(tmp_path_factory.mktemp('payload_current'), 'current')
+
+
+def test_payload_from_currents_of_unknown_torque_constants(payload_current_bag) -> None:
+    result = identify_dynamics(payload_current_bag, description='ur5e',
+                               effort_meaning=EffortMeaning.CURRENT, progress=False,
+                               payload=True)
     assert result.payload is not None and result.payload.body is not None
     body = result.payload.body
     assert abs(body.mass / PAYLOAD.mass - 1.0) < MASS_RELATIVE
@@ -401,3 +406,50 @@ def test_payload_with_links_is_refused(payload_torque_case, capsys) -> None:
     assert main([str(bag), '-o', str(bag.parent / 'x.yaml'), '--description', 'ur5e',
                  '--links', '--payload', '--quiet']) == 2
     assert "payload is not separable from the last link's parameters" in capsys.readouterr().err
+
+
+#: The compiled and the numpy batch paths of ``--payload`` (``tau_rb`` and the payload's effort
+#: rows from the kernel's outputs and link frames) on a torque fit: the payload relative to its
+#: size (the mass, ``|c|``, the largest inertia term) and the drives' parameters. The rows agree
+#: to rounding of their largest terms (gravity's, ~10 m/s^2 times the lever); the inertia
+#: columns, driven by ``eps`` and ``omega^2`` of a few rad/s^2, carry that as ~1e-12 of their own
+#: size, and the inertia about the COM cancels about half of ``I_M``: measured 5.2e-12 on the
+#: inertia, 5.7e-13 on the drives' parameters, 5e-12 on the condition (so 20x below this). A
+#: current fit (Gauss-Newton on the bilinear ``b_j pi``, divided by the fitted ``1 / c``) is held
+#: to :data:`PATH_AGREEMENT_CANCELLING` throughout (measured at most 2.2e-10, its drives' values
+#: and rms errors).
+PAYLOAD_PATH_AGREEMENT = 1e-10
+
+
+def _same_payload(numpy_fit, compiled_fit,  # type: ignore[no-untyped-def]
+                  tolerance: float) -> None:
+    ours, theirs = compiled_fit.payload, numpy_fit.payload
+    assert ours.undetermined == theirs.undetermined and ours.problem == theirs.problem
+    assert ours.inertia_kept == theirs.inertia_kept
+    assert ours.body.mass == pytest.approx(theirs.body.mass, rel=tolerance)
+    com, inertia = theirs.body.com, theirs.body.inertia
+    np.testing.assert_allclose(ours.body.com, com, rtol=0.0,
+                               atol=tolerance * np.linalg.norm(com))
+    np.testing.assert_allclose(ours.body.inertia, inertia, rtol=0.0,
+                               atol=tolerance * np.abs(inertia).max())
+    finite = np.isfinite(theirs.errors)
+    assert np.array_equal(np.isfinite(ours.errors), finite) and finite.any()
+    np.testing.assert_allclose(ours.errors[finite], theirs.errors[finite],
+                               rtol=PATH_AGREEMENT_CANCELLING)
+
+
+def test_the_compiled_batch_path_identifies_the_payload_and_drives_the_numpy_path_does(
+        payload_torque_case, payload_current_bag) -> None:
+    assert kernel_available(), 'CI builds the kernel (test/compiled/test_kernel.py)'
+    _, bag = payload_torque_case
+    torque = {path: identify_dynamics(bag, description='ur5e', progress=False, payload=True,
+                                      kernel=path) for path in ('numpy', 'compiled')}
+    _same_identification(torque['numpy'], torque['compiled'], PAYLOAD_PATH_AGREEMENT)
+    _same_payload(torque['numpy'], torque['compiled'], PAYLOAD_PATH_AGREEMENT)
+    current = {path: identify_dynamics(payload_current_bag, description='ur5e', progress=False,
+                                       effort_meaning=EffortMeaning.CURRENT, payload=True,
+                                       kernel=path) for path in ('numpy', 'compiled')}
+    _same_identification(current['numpy'], current['compiled'], PATH_AGREEMENT_CANCELLING)
+    _same_payload(current['numpy'], current['compiled'], PATH_AGREEMENT_CANCELLING)
+    assert 'batch path (tau_rb, payload rows): compiled' in report_lines(torque['compiled'])[0]
+    assert 'batch path (tau_rb, payload rows): numpy' in report_lines(torque['numpy'])[0]
