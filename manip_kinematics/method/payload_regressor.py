@@ -199,4 +199,5 @@ def effort_rows_of(robot: Robot, outputs: Outputs, frames: ChainFrames) -> Effor
         motion.acceleration_local - gravity_local, motion.omega_local, motion.epsilon_local
     )
     jacobian = gripper_jacobian(robot, frames, True)
-    return EffortRows(np.einsum('sjn,sjp->snp', jacobian, regressor), outputs.reactions.effort)
+    rows: FloatArray = np.swapaxes(jacobian, 1, 2) @ regressor  # A_k = J_local,k^T Y_k
+    return EffortRows(rows, outputs.reactions.effort)

@@ -150,7 +150,8 @@ PATH_AGREEMENT = 1e-12
 PATH_AGREEMENT_CANCELLING = 1e-9
 
 
-def _same_identification(numpy_fit, compiled_fit, values_tolerance: float) -> None:
+def _same_identification(numpy_fit, compiled_fit, values_tolerance: float,
+                         errors_tolerance: float = PATH_AGREEMENT_CANCELLING) -> None:
     assert numpy_fit.settings['batch path'] == 'numpy'
     assert compiled_fit.settings['batch path'] == 'compiled'
     for ours, theirs in zip(compiled_fit.joints, numpy_fit.joints):
@@ -159,12 +160,11 @@ def _same_identification(numpy_fit, compiled_fit, values_tolerance: float) -> No
             if key in theirs.undetermined:
                 continue
             assert ours.values[key] == pytest.approx(theirs.values[key], rel=values_tolerance)
-            assert ours.errors[key] == pytest.approx(theirs.errors[key],
-                                                     rel=PATH_AGREEMENT_CANCELLING)
+            assert ours.errors[key] == pytest.approx(theirs.errors[key], rel=errors_tolerance)
         assert ours.condition == pytest.approx(theirs.condition, rel=values_tolerance)
         for field in ('rms_fit', 'rms_held_out'):
             assert getattr(ours, field) == pytest.approx(  # NaN: a current without its c
-                getattr(theirs, field), rel=PATH_AGREEMENT_CANCELLING, nan_ok=True)
+                getattr(theirs, field), rel=errors_tolerance, nan_ok=True)
 
 
 def test_the_compiled_batch_path_identifies_the_drives_the_numpy_path_does(
@@ -413,16 +413,20 @@ def test_payload_with_links_is_refused(payload_torque_case, capsys) -> None:
 #: size (the mass, ``|c|``, the largest inertia term) and the drives' parameters. The rows agree
 #: to rounding of their largest terms (gravity's, ~10 m/s^2 times the lever); the inertia
 #: columns, driven by ``eps`` and ``omega^2`` of a few rad/s^2, carry that as ~1e-12 of their own
-#: size, and the inertia about the COM cancels about half of ``I_M``: measured 5.2e-12 on the
-#: inertia, 5.7e-13 on the drives' parameters, 5e-12 on the condition (so 20x below this). A
-#: current fit (Gauss-Newton on the bilinear ``b_j pi``, divided by the fitted ``1 / c``) is held
-#: to :data:`PATH_AGREEMENT_CANCELLING` throughout (measured at most 2.2e-10, its drives' values
-#: and rms errors).
+#: size, and the inertia about the COM cancels about half of ``I_M``: measured 0.5 to 1.6e-11 on
+#: the inertia (as the rounding of the rows moves), 1.5e-12 on the drives' parameters. The
+#: standard errors and rms errors are held to :data:`PATH_AGREEMENT_CANCELLING` (measured
+#: 1.5e-10).
 PAYLOAD_PATH_AGREEMENT = 1e-10
+#: The same for a current fit, values and errors alike: Gauss-Newton on the bilinear ``b_j pi``,
+#: the payload fitted with every ``1 / c_j`` (condition 48 against the torque fit's 12), each
+#: value divided by its fitted ``1 / c``, the errors from the cancelling residual sum of squares:
+#: measured at most 2.5e-10 on the values (the inertia) and 8.4e-10 on the errors (a drive's).
+PAYLOAD_CURRENT_PATH_AGREEMENT = 1e-8
 
 
 def _same_payload(numpy_fit, compiled_fit,  # type: ignore[no-untyped-def]
-                  tolerance: float) -> None:
+                  tolerance: float, errors_tolerance: float) -> None:
     ours, theirs = compiled_fit.payload, numpy_fit.payload
     assert ours.undetermined == theirs.undetermined and ours.problem == theirs.problem
     assert ours.inertia_kept == theirs.inertia_kept
@@ -434,8 +438,7 @@ def _same_payload(numpy_fit, compiled_fit,  # type: ignore[no-untyped-def]
                                atol=tolerance * np.abs(inertia).max())
     finite = np.isfinite(theirs.errors)
     assert np.array_equal(np.isfinite(ours.errors), finite) and finite.any()
-    np.testing.assert_allclose(ours.errors[finite], theirs.errors[finite],
-                               rtol=PATH_AGREEMENT_CANCELLING)
+    np.testing.assert_allclose(ours.errors[finite], theirs.errors[finite], rtol=errors_tolerance)
 
 
 def test_the_compiled_batch_path_identifies_the_payload_and_drives_the_numpy_path_does(
@@ -445,11 +448,14 @@ def test_the_compiled_batch_path_identifies_the_payload_and_drives_the_numpy_pat
     torque = {path: identify_dynamics(bag, description='ur5e', progress=False, payload=True,
                                       kernel=path) for path in ('numpy', 'compiled')}
     _same_identification(torque['numpy'], torque['compiled'], PAYLOAD_PATH_AGREEMENT)
-    _same_payload(torque['numpy'], torque['compiled'], PAYLOAD_PATH_AGREEMENT)
+    _same_payload(torque['numpy'], torque['compiled'], PAYLOAD_PATH_AGREEMENT,
+                  PATH_AGREEMENT_CANCELLING)
     current = {path: identify_dynamics(payload_current_bag, description='ur5e', progress=False,
                                        effort_meaning=EffortMeaning.CURRENT, payload=True,
                                        kernel=path) for path in ('numpy', 'compiled')}
-    _same_identification(current['numpy'], current['compiled'], PATH_AGREEMENT_CANCELLING)
-    _same_payload(current['numpy'], current['compiled'], PATH_AGREEMENT_CANCELLING)
+    _same_identification(current['numpy'], current['compiled'], PAYLOAD_CURRENT_PATH_AGREEMENT,
+                         PAYLOAD_CURRENT_PATH_AGREEMENT)
+    _same_payload(current['numpy'], current['compiled'], PAYLOAD_CURRENT_PATH_AGREEMENT,
+                  PAYLOAD_CURRENT_PATH_AGREEMENT)
     assert 'batch path (tau_rb, payload rows): compiled' in report_lines(torque['compiled'])[0]
     assert 'batch path (tau_rb, payload rows): numpy' in report_lines(torque['numpy'])[0]

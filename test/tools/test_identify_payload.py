@@ -181,13 +181,15 @@ def test_exciting_motion_recovers_the_inertia_too(tmp_path: Path, kernel: str) -
 #: the gripper's motion and the link frames to rounding (~1e-15 relative); the body fitted on
 #: them, relative to its size (the mass, |c|, the largest inertia term). The inertia about the
 #: COM is ``I_M - m (c^T c E - c c^T)``, half of ``I_M`` cancelling, and the inertia columns of
-#: the rows are ~1e-2 of the mass column, so there the 1e-15 shows as ~1e-12 (measured 1.1e-12
-#: on the exciting motion; the mass 1.6e-14, the COM 3e-13).
+#: the rows are ~1e-2 of the mass column, so there the 1e-15 shows as ~1e-12 (measured 1.1 to
+#: 1.2e-12 on the exciting motion as the rounding of the rows moves; the mass and the COM below
+#: 3e-13).
 PATH_AGREEMENT = 1e-11
 #: The standard errors and the residual RMS per joint: they come from the residual sum of
 #: squares ``y^T y - 2 pi^T A^T y + pi^T A^T A pi``, which cancels ``|y|^2 / rss`` ~ 1e7 times
 #: on the exciting motion (efforts of tens of N m, noise 0.01 N m), so the 1e-15 of the rows is
-#: ~1e-9 there (measured 1.9e-9 on the residual RMS, 3.8e-10 on the standard errors).
+#: ~1e-9 there (measured 0.4 to 1.9e-9 on the residual RMS, below 4e-10 on the standard
+#: errors).
 PATH_AGREEMENT_CANCELLING = 1e-8
 
 
