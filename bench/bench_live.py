@@ -73,8 +73,8 @@ OBSERVER_TOPICS = 'observer'
 momentum_observer`` with its default topics (external wrench, residual, drive efforts,
 ``joint_external_torques``, ``gripper/contact``, ``contact/<joint>``); the driver then sends
 efforts, and the latency is that of ``joint_external_torques``, the observer's last stamped
-topic. The null relay of this set publishes the ``minimal`` topics only (it knows no estimate
-topics), so node / relay here also counts the node's 11 more messages per input."""
+topic. The null relay of this set publishes the same 14 messages per input (``-p
+external_estimator:=momentum_observer``, bench/null_relay.py)."""
 OBSERVER_PARAMETERS = {'external_estimator': 'momentum_observer'}
 OBSERVER_MEASURED = ('joint_external_torques', 'sensor_msgs/msg/JointState')
 DISCOVERY_TIMEOUT_S = 30.0
@@ -317,7 +317,7 @@ def _target_command(target: str, executor: str, topic_set: str, profile: str | N
     flags = TOPIC_SETS['minimal' if topic_set == OBSERVER_TOPICS else topic_set]
     ros_args += [arg for name, value in flags.items()
                  for arg in ('-p', f'{name}:={str(value).lower()}')]
-    if topic_set == OBSERVER_TOPICS and target.startswith('node'):
+    if topic_set == OBSERVER_TOPICS:  # the relay then publishes the observer's topics too
         ros_args += [arg for name, value in OBSERVER_PARAMETERS.items()
                      for arg in ('-p', f'{name}:={value}')]
     if target.startswith('node'):

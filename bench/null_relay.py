@@ -14,6 +14,13 @@ executor:=single|events`` picks the executor (the same
 :func:`manip_kinematics.ros.node.spin_until_shutdown` loop as the node's main()). What the node
 costs beyond this relay is the math, the estimation and the message filling.
 
+With ``-p external_estimator:=momentum_observer`` it publishes, like the node with efforts coming
+in, the estimate's and the observer's topics too (``gripper/external_wrench``,
+``joint_efforts_residual``, ``joint_efforts_drive``, ``joint_external_torques``,
+``gripper/contact``, ``contact/<joint>``: :func:`~manip_kinematics.wire.output_table.external_topics`
+and :func:`~manip_kinematics.wire.output_table.contact_topics`), serialized once, the stamp
+written per input; any other value: none of them.
+
     .venv/bin/python bench/null_relay.py --ros-args -p description:=ur5e \
         -p publish_reactions:=false
 """
@@ -27,13 +34,20 @@ from typing import Any
 from builtin_interfaces.msg import Time
 from manip_kinematics.method.outputs import WrenchFrame
 from manip_kinematics.model.description import load_description
-from manip_kinematics.ros.messages import MESSAGE_TYPES, OutputMessages, SerializedOutputMessages
+from manip_kinematics.ros.messages import (
+    ContactOutputMessages,
+    ExternalOutputMessages,
+    GivenOutputMessages,
+    MESSAGE_TYPES,
+    OutputMessages,
+    SerializedOutputMessages,
+)
 from manip_kinematics.ros.node import INPUT_DEPTH, OUTPUT_DEPTH, selected_topics
 from manip_kinematics.ros.qos_events import publisher_events, subscription_events
 from manip_kinematics.ros.runner import run_node
 from manip_kinematics.wire import output_table as contract
 from manip_kinematics.wire.cdr import header_stamp
-from manip_kinematics.wire.output_table import output_topics
+from manip_kinematics.wire.output_table import contact_topics, external_topics, output_topics
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
@@ -44,6 +58,9 @@ RELAY_NAME = 'null_relay'
 FLAGS = (
     'publish_unstamped', 'publish_local', 'publish_stamped', 'publish_reactions', 'publish_efforts'
 )
+#: ``external_estimator``'s value with which the relay publishes the estimate's and the
+#: observer's topics as well.
+OBSERVING = 'momentum_observer'
 
 
 class NullRelay(Node):
@@ -68,6 +85,19 @@ class NullRelay(Node):
                                   event_callbacks=publisher_events(self, topic.name))
             for topic in self.topics
         ]
+        observing = str(self.declare_parameter('external_estimator', 'residual').value) == OBSERVING
+        self._given: list[tuple[GivenOutputMessages, Any, Any, list[Any]]] = []
+        estimate = ExternalOutputMessages(robot.joint_names, external_topics(robot))
+        estimate.fill(Time(), np.zeros(6), zeros, zeros, zeros)
+        contact = ContactOutputMessages(robot.joint_names, contact_topics(robot))
+        contact.fill(Time(), zeros, zeros, zeros, False, np.zeros(robot.dof, dtype=bool))
+        for given in [estimate, contact] if observing else []:
+            slots = given.slots()
+            publishers = [self.create_publisher(MESSAGE_TYPES[t.type], t.name, OUTPUT_DEPTH,
+                                                event_callbacks=publisher_events(self, t.name))
+                          for t in given.topics]
+            self._given.append((given, slots.buffer.view(np.uint32), slots.stamps // 4,
+                                publishers))
         qos = (qos_profile_sensor_data if input_qos == 'sensor_data'
                else QoSProfile(depth=INPUT_DEPTH, reliability=ReliabilityPolicy.RELIABLE))
         self.create_subscription(JointState, contract.INPUT_TOPIC, self._on_joint_state, qos,
@@ -84,6 +114,11 @@ class NullRelay(Node):
         self._messages.set_stamp(stamp)
         for publisher, payload in zip(self._outgoing, self._messages.payloads()):
             publisher.publish(payload)
+        for given, uint32, sec_items, publishers in self._given:
+            uint32[sec_items] = stamp.sec & 0xFFFFFFFF
+            uint32[sec_items + 1] = stamp.nanosec
+            for publisher, payload in zip(publishers, given.payloads()):
+                publisher.publish(payload)
         self.relayed += 1
 
 
