@@ -17,9 +17,10 @@ costs beyond this relay is the math, the estimation and the message filling.
 With ``-p external_estimator:=momentum_observer`` it publishes, like the node with efforts coming
 in, the estimate's and the observer's topics too (``gripper/external_wrench``,
 ``joint_efforts_residual``, ``joint_efforts_drive``, ``joint_external_torques``,
-``gripper/contact``, ``contact/<joint>``: :func:`~manip_kinematics.wire.output_table.external_topics`
-and :func:`~manip_kinematics.wire.output_table.contact_topics`), serialized once, the stamp
-written per input; any other value: none of them.
+``gripper/contact``, ``contact/<joint>``:
+:func:`~manip_kinematics.wire.output_table.external_topics` and
+:func:`~manip_kinematics.wire.output_table.contact_topics`), serialized once, the stamp written
+per input; any other value: none of them.
 
     .venv/bin/python bench/null_relay.py --ros-args -p description:=ur5e \
         -p publish_reactions:=false
@@ -85,7 +86,8 @@ class NullRelay(Node):
                                   event_callbacks=publisher_events(self, topic.name))
             for topic in self.topics
         ]
-        observing = str(self.declare_parameter('external_estimator', 'residual').value) == OBSERVING
+        estimator = str(self.declare_parameter('external_estimator', 'residual').value)
+        observing = estimator == OBSERVING
         self._given: list[tuple[GivenOutputMessages, Any, Any, list[Any]]] = []
         estimate = ExternalOutputMessages(robot.joint_names, external_topics(robot))
         estimate.fill(Time(), np.zeros(6), zeros, zeros, zeros)
