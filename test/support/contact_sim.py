@@ -13,6 +13,14 @@ Independent of the package's dynamics: the arm is a Pinocchio model of the descr
 - **Integration**: classical Runge-Kutta 4 at ``sim_rate`` (default 2 kHz) of ``qdd = aba(q, qd,
   tau, f_ext)``, the contact force given to ``aba`` as a spatial force on the last joint (its
   force and its moment about the joint origin, in the joint's frame).
+- **Drives** (``drives``, a :class:`support.drive_sim.Drives`; default none): the plant of
+  :mod:`support.drive_sim`, with its functions (``Drives.friction``, ``aba_with_armature``,
+  ``rnea_with_armature``): ``(M + diag(I_a)) qdd + c + g + f(qd) = tau_m + J_M^T F``, ``f`` the
+  Coulomb (``tanh``) and viscous friction, integrated by linearly implicit Euler (the friction's
+  slope times the step added to the armature, so the steep ``tanh`` stays stable; ``rk4`` is
+  refused with drives). The controller adds the armature to its ``rnea`` and feeds the friction
+  forward, so ``tau_m = rnea + I_a qdd_c + f(qd)``, and the drives report ``tau_m + offset``:
+  what the drive delivers, friction and armature included, as a current-measuring drive does.
 - **Contact**: a force ``F`` (N, base axes) at the gripper centre M, constant over each
   :class:`ContactEvent` (a step at its start and end). The true joint torques are
   ``tau_ext = J_M^T F`` with Pinocchio's frame Jacobian of M.
@@ -34,6 +42,7 @@ from dataclasses import dataclass
 from manip_kinematics.model.description import Robot
 import numpy as np
 import pinocchio as pin
+from support.drive_sim import aba_with_armature, Drives, rnea_with_armature
 from support.reference_pinocchio import build
 
 FloatArray = np.ndarray
@@ -159,6 +168,7 @@ def simulate(
     velocity_noise: float = VELOCITY_NOISE,
     effort_noise: float = EFFORT_NOISE,
     integrator: str = 'rk4',
+    drives: Drives | None = None,
 ) -> Recording:
     """
     Simulate ``duration`` s of tracking with the ``contacts`` and return the samples (module doc).
@@ -169,9 +179,15 @@ def simulate(
 
     Example: ``simulate(load_description('ur5e'), 2.0, [ContactEvent(1.0, 1.5, (0, 0, -20))],
     centre=UR5E_HOME)`` has 1000 samples, 250 of them with 20 N pushing down on M.
+
+    ``drives``: friction, armature and offset of the drives (module doc); they need
+    ``integrator='euler'`` (linearly implicit).
     """
     if integrator not in ('rk4', 'euler'):
         raise ValueError(f"integrator: expected 'rk4' or 'euler', got {integrator!r}")
+    if drives is not None and integrator != 'euler':
+        raise ValueError("drives: need integrator='euler' (linearly implicit friction), got "
+                         f'{integrator!r}')
     arm = build(robot)
     model, data = arm.model, arm.data
     gripper = model.frames[arm.gripper_frame]
@@ -214,14 +230,20 @@ def simulate(
     times = np.arange(steps) * h
     q_ref, qd_ref, qdd_ref = reference.at(times)
     feedforward = qdd_ref + STIFFNESS * q_ref + DAMPING * qd_ref
+    armature = np.zeros(dof) if drives is None else drives.per_joint('armature', dof)
+    offset = np.zeros(dof) if drives is None else drives.per_joint('offset', dof)
     for step in range(steps):
         # computed torque: qdd_d + K_p (q_d - q) + K_d (qd_d - qd)
         command = feedforward[step] - STIFFNESS * q - DAMPING * qd
-        tau = pin.rnea(model, data, q, qd, command)
         f_base = _applied_force(contacts, times[step]) if contacts else NO_FORCE
+        if drives is not None:
+            friction = drives.friction(qd)
+            tau = rnea_with_armature(model, data, q, qd, command, armature) + friction
+        else:
+            tau = pin.rnea(model, data, q, qd, command)
         if step % ratio == 0:
             k = step // ratio
-            true_q[k], true_qd[k], true_effort[k], force[k] = q, qd, tau, f_base
+            true_q[k], true_qd[k], true_effort[k], force[k] = q, qd, tau + offset, f_base
             if f_base.any():
                 pin.computeJointJacobians(model, data, q)
                 pin.updateFramePlacements(model, data)
@@ -229,6 +251,16 @@ def simulate(
                                                 pin.LOCAL_WORLD_ALIGNED)
                 external[k] = jacobian[:3].T @ f_base
                 force_local[k] = data.oMf[arm.gripper_frame].rotation.T @ f_base
+        if drives is not None:  # linearly implicit friction, (M + I_a + h D) qdd: as drive_sim
+            generalized = np.zeros(dof)
+            if f_base.any():
+                jacobian = pin.computeFrameJacobian(model, data, q, arm.gripper_frame,
+                                                    pin.LOCAL_WORLD_ALIGNED)
+                generalized = jacobian[:3].T @ f_base
+            qd = qd + h * aba_with_armature(model, data, q, qd, tau - friction + generalized,
+                                            armature + h * drives.friction_slope(qd))
+            q = q + h * qd
+            continue
         if integrator == 'euler':  # semi-implicit Euler
             qd = qd + h * acceleration(q, qd, tau, f_base)
             q = q + h * qd

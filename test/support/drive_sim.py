@@ -67,14 +67,14 @@ class Drives:
         return np.broadcast_to(np.asarray(getattr(self, name), dtype=float), (n,)).copy()
 
     def friction(self, qd: np.ndarray) -> np.ndarray:
-        n = qd.shape[-1]
-        return (self.per_joint('coulomb', n) * np.tanh(qd / self.eps)
-                + self.per_joint('viscous', n) * qd)
+        """Return ``f(qd) = Fc tanh(qd / eps) + Fv qd``, ``qd`` ``(n,)`` or ``(N, n)``."""
+        coulomb, viscous = np.asarray(self.coulomb, float), np.asarray(self.viscous, float)
+        return coulomb * np.tanh(qd / self.eps) + viscous * qd
 
     def friction_slope(self, qd: np.ndarray) -> np.ndarray:
-        n = qd.shape[-1]
-        return (self.per_joint('coulomb', n) / self.eps / np.cosh(qd / self.eps) ** 2
-                + self.per_joint('viscous', n))
+        """Return ``df/dqd``, ``qd`` ``(n,)`` or ``(N, n)``."""
+        coulomb, viscous = np.asarray(self.coulomb, float), np.asarray(self.viscous, float)
+        return coulomb / self.eps / np.cosh(qd / self.eps) ** 2 + viscous
 
 
 @dataclass
