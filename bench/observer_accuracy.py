@@ -21,8 +21,14 @@ are what to read on a shared machine); and the live node's compiled fast path of
 and with the observer's part (``attach_observer``: the observer's step, the misfit rules and the
 friction hint, the wrench fit and the bytes of the estimate's and the observer's topics).
 
+``--friction``: instead, the issue's targets with the drives' friction (docs/drives.md's targets:
+Coulomb 2 N m, viscous 1 N m s/rad, armature 0.05 kg m^2, offset 0.2 N m; the simulator's drives,
+linearly implicit Euler at 2 kHz, the sensor noise of the targets), the observer fed the effort
+less the friction and offset of a drive model: the simulator's, its Coulomb and viscous friction
+``--friction-error`` low and high, and none (the rigid body only); ``K_O`` 50 1/s, ``k`` 8.
+
 Run: ``.venv/bin/python bench/observer_accuracy.py`` (``--help`` for options; ``--quick`` for a
-shorter free motion; ``--cost-only`` for the cost alone).
+shorter free motion; ``--cost-only`` for the cost alone; ``--friction`` for the friction table).
 """
 
 from __future__ import annotations
@@ -41,6 +47,7 @@ from manip_kinematics.compiled.kernel import (
     make_computer,
 )
 from manip_kinematics.compiled.observer import CompiledMomentumObserver
+from manip_kinematics.method.drive import DriveModel
 from manip_kinematics.method.dynamics import DynamicsModel
 from manip_kinematics.method.external import (
     chain_frames,
@@ -89,6 +96,7 @@ from support.contact_sim import (  # noqa: E402
     UR5E_HOME,
     VELOCITY_NOISE,
 )
+from support.drive_sim import Drives  # noqa: E402
 
 CALIBRATION_S = 5.0
 DIRECTION = np.array([-1.0, 0.5, -0.5]) / np.sqrt(1.5)
@@ -262,6 +270,64 @@ def _loads_apply(robot: Robot, observer: JointObserver, stamp: list[int],
     return apply
 
 
+FRICTION_DRIVES = Drives(coulomb=2.0, viscous=1.0, armature=0.05, offset=0.2)
+"""The simulated drives of ``--friction``: docs/drives.md's targets."""
+
+
+def friction_targets(free: float, seed: int, error: float) -> None:
+    """Print the targets with friction, for drive models matched, ``error`` off, and none."""
+    strong_start = CALIBRATION_S + free + 1.0
+    strong = ContactEvent(strong_start, strong_start + 1.0, tuple(20.0 * DIRECTION))
+    weak = ContactEvent(strong_start + 2.5, strong_start + 3.5, tuple(10.0 * DIRECTION))
+    robot = load_description('ur5e')
+    recording = simulate(robot, weak.end + 1.0, [strong, weak], seed=seed, centre=UR5E_HOME,
+                         integrator='euler', drives=FRICTION_DRIVES)
+    model = DynamicsModel.build(robot)
+    times = recording.times
+    calibration = (times >= 0.1) & (times < CALIBRATION_S)
+    free_window = (times >= CALIBRATION_S) & (times < CALIBRATION_S + free)
+    steady = (times >= strong.start + SETTLE_S) & (times < strong.end)
+    print(f'UR5e with friction (Coulomb {FRICTION_DRIVES.coulomb} N m, viscous '
+          f'{FRICTION_DRIVES.viscous} N m s/rad, armature {FRICTION_DRIVES.armature} kg m^2, '
+          f'offset {FRICTION_DRIVES.offset} N m), 500 Hz, noise {POSITION_NOISE:g} rad, '
+          f'{VELOCITY_NOISE:g} rad/s, {EFFORT_NOISE:g} N m; {free:g} s of free motion; '
+          f'K_O 50 1/s, k 8; seed {seed}')
+    print('| drive model (Coulomb, viscous) | high per joint (N m) | false contacts '
+          '| delay 20 N (ms) | delay 10 N (ms) | force error 20 N (N rms) |')
+    print('|---|---|---|---|---|---|')
+    zeros = np.zeros_like(recording.qd)
+    rigid = DriveModel.from_robot(robot)
+    for label, scale in (('matched', 1.0), (f'{100 * error:g} % low', 1.0 - error),
+                         (f'{100 * error:g} % high', 1.0 + error), ('none (rigid body)', None)):
+        drives = rigid if scale is None else rigid.with_values(
+            coulomb=np.full(robot.dof, float(FRICTION_DRIVES.coulomb) * scale),
+            viscous=np.full(robot.dof, float(FRICTION_DRIVES.viscous) * scale),
+            offset=np.full(robot.dof, float(FRICTION_DRIVES.offset)))
+        torque = recording.effort - drives.drive_effort(recording.qd, zeros, zeros)
+        observer = MomentumObserver(model, ObserverConfig((50.0,) * robot.dof))
+        trace = observe(observer, recording.stamps, recording.q, recording.qd, torque)
+        thresholds = ContactThresholds.from_free_motion(trace.external_torque[calibration])
+        detector = ContactDetector(thresholds, robot.dof)
+        flags = np.array([
+            detector.push(ObserverSample(int(s), r, running, None)).contact
+            for s, r, running in zip(trace.stamps, trace.external_torque, trace.running)
+        ])
+        onsets = np.flatnonzero(np.diff(flags[free_window].astype(int)) == 1).size + int(
+            flags[free_window][0])
+        delays = []
+        for event in (strong, weak):
+            during = np.flatnonzero((times >= event.start) & (times < event.end) & flags)
+            delays.append(f'{1e3 * (times[during[0]] - event.start):.0f}' if during.size
+                          else 'missed')
+        wrench = external_wrench_from_torques(model, recording.q[steady],
+                                              trace.external_torque[steady])
+        force_error = np.sqrt(((wrench.wrench[:, :3] - recording.force_local[steady]) ** 2)
+                              .sum(axis=1).mean())
+        high = ', '.join(f'{h:.2f}' for h in thresholds.high)
+        print(f'| {label} | {high} | {onsets} | {delays[0]} | {delays[1]} '
+              f'| {force_error:.2f} |', flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--free', type=float, default=60.0, help='free motion, s')
@@ -274,11 +340,18 @@ def main() -> None:
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--cost-only', action='store_true', help='only the cost per sample')
     parser.add_argument('--repeats', type=int, default=200, help='calls per timing round')
+    parser.add_argument('--friction', action='store_true',
+                        help="only the targets with the drives' friction (module doc)")
+    parser.add_argument('--friction-error', type=float, default=0.2,
+                        help="the mis-identified model's friction error, a fraction")
     args = parser.parse_args()
     if args.cost_only:
         cost(args.repeats)
         return
     free = 10.0 if args.quick else args.free
+    if args.friction:
+        friction_targets(free, args.seed, args.friction_error)
+        return
     strong_start = CALIBRATION_S + free + 1.0
     strong = ContactEvent(strong_start, strong_start + 1.0, tuple(20.0 * DIRECTION))
     weak = ContactEvent(strong_start + 2.5, strong_start + 3.5, tuple(10.0 * DIRECTION))
