@@ -427,22 +427,21 @@ static int commit_taken(FastPathObject *self, long long time, PyObject *receive_
 
 /* ---- the momentum observer in the same call ------------------------------------------------
  *
- * attach_observer(observer, commit, last_fit, friction_sum, friction_count, armature,
- *                 constants)
+ * attach_observer(observer, commit, last_fit, friction_sum, friction_count, constants)
  * observer: the compiled MomentumObserver the Python path feeds too (its state is the one
  * state: this path steps it in place); commit: ExternalLoads.commit_compiled(condition,
  * damping, noise_gain), called for each sample the observer took here; last_fit (WRENCH_OUT_SIZE(n) + n
  * float64: the fit's output, then the residual it fitted), friction_sum, friction_count (n
- * float64 each): ExternalLoads' arrays, written in place and held until detach; armature
- * (float64 bytes, n): I_a of the drive effort; constants (float64 bytes, MISFIT_CONSTANTS).
- * The observer's drive model (set_drive) turns the efforts into its torque. */
+ * float64 each): ExternalLoads' arrays, written in place and held until detach; constants
+ * (float64 bytes, MISFIT_CONSTANTS). The observer's drive model (set_drive) turns the efforts
+ * into its torque, and its armature (the one of its momentum) is the I_a of the drive effort. */
 static PyObject *FastPath_attach_observer(FastPathObject *self, PyObject *args)
 {
-    PyObject *observer, *commit, *arrays[OBSERVER_ARRAYS], *armature, *constants;
+    PyObject *observer, *commit, *arrays[OBSERVER_ARRAYS], *constants;
     if (require_init(self->ready, "StreamFastPath") < 0)
         return NULL;
-    if (!PyArg_ParseTuple(args, "O!OOOOSS", &ObserverType, &observer, &commit, &arrays[0],
-                          &arrays[1], &arrays[2], &armature, &constants))
+    if (!PyArg_ParseTuple(args, "O!OOOOS", &ObserverType, &observer, &commit, &arrays[0],
+                          &arrays[1], &arrays[2], &constants))
         return NULL;
     ObserverObject *o = (ObserverObject *)observer;
     const int n = self->n;
@@ -453,10 +452,8 @@ static PyObject *FastPath_attach_observer(FastPathObject *self, PyObject *args)
                                           "and a callable commit");
         return NULL;
     }
-    if (PyBytes_GET_SIZE(armature) != 8 * n ||
-        PyBytes_GET_SIZE(constants) != 8 * MISFIT_CONSTANTS) {
-        PyErr_SetString(PyExc_ValueError, "attach_observer: armature (n) and constants (8) "
-                                          "as float64 bytes");
+    if (PyBytes_GET_SIZE(constants) != 8 * MISFIT_CONSTANTS) {
+        PyErr_SetString(PyExc_ValueError, "attach_observer: constants (8) as float64 bytes");
         return NULL;
     }
     FastPath_detach(self);
@@ -476,7 +473,7 @@ static PyObject *FastPath_attach_observer(FastPathObject *self, PyObject *args)
         }
         self->held_count = k + 1;
     }
-    memcpy(self->observer_work, PyBytes_AS_STRING(armature), (size_t)n * sizeof(double));
+    memcpy(self->observer_work, o->armature, (size_t)n * sizeof(double)); /* w.armature */
     memcpy(self->constants, PyBytes_AS_STRING(constants), sizeof(self->constants));
     self->observer = (ObserverObject *)Py_NewRef(observer);
     self->observed = Py_NewRef(commit);
@@ -960,8 +957,8 @@ static PyMethodDef FastPath_methods[] = {
     {"arm", (PyCFunction)FastPath_arm, METH_VARARGS, "arm(...): the stream's steady state"},
     {"disarm", (PyCFunction)FastPath_disarm_method, METH_NOARGS, "decline every push"},
     {"attach_observer", (PyCFunction)FastPath_attach_observer, METH_VARARGS,
-     "attach_observer(observer, commit, last_fit, friction_sum, friction_count, armature, "
-     "constants): the momentum observer in the same call"},
+     "attach_observer(observer, commit, last_fit, friction_sum, friction_count, constants): "
+     "the momentum observer in the same call"},
     {"add_observer_output", (PyCFunction)FastPath_add_observer_output, METH_VARARGS,
      "add_observer_output(buffer, items, sources, flags, flag_sources, stamps)"},
     {"detach_observer", (PyCFunction)FastPath_detach_observer, METH_NOARGS,

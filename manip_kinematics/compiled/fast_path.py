@@ -247,10 +247,11 @@ class StreamFastPath:
         ``loads``: the node's external loads, whose observer must be the compiled one carrying
         the contact detector (:attr:`ExternalLoads.shared_detector
         <manip_kinematics.stream.external_loads.ExternalLoads.shared_detector>`) and whose
-        drives read every joint's effort; ``outputs``: the serialized messages of the estimate's
-        and the observer's topics (their fields among :func:`observed_row` and
-        :func:`observed_flags`). Returns whether it is attached (False: the loads are not of
-        that kind, and every input with the observer on stays the Python path's).
+        drives read every joint's effort and have the observer's armature; ``outputs``: the
+        serialized messages of the estimate's and the observer's topics (their fields among
+        :func:`observed_row` and :func:`observed_flags`). Returns whether it is attached (False:
+        the loads are not of that kind, and every input with the observer on stays the Python
+        path's).
 
         :meth:`push` then takes an input only when its efforts are all finite, the thresholds
         are known (not calibrating), every joint's integral runs and no restart is due, the
@@ -265,7 +266,8 @@ class StreamFastPath:
             return False
         if (loads.tool is not None or not loads.estimate
                 or any(m is EffortMeaning.NONE for m in drives.meaning)
-                or not bool(np.isfinite(drives.scale).all())):
+                or not bool(np.isfinite(drives.scale).all())
+                or not np.array_equal(drives.armature, observer.armature)):
             return False
         dof = observer.robot.dof
         values, flags = observed_row(dof), observed_flags(dof)
@@ -279,9 +281,9 @@ class StreamFastPath:
                               rules.SCALE_BAND, rules.STATIC_RESIDUAL_FLOOR,
                               rules.FRICTION_HINT_SPEED, SINGULAR_THRESHOLD, MAX_DAMPING])
         native = self._native
+        # the observer's armature (its momentum's) is the drive effort's I_a too: one source
         native.attach_observer(observer.native, loads.commit_compiled, last_fit,
                                loads.fit.period_friction_sum, loads.fit.period_friction_count,
-                               np.ascontiguousarray(drives.armature, dtype=np.float64).tobytes(),
                                constants.tobytes())
         for plan in plans:
             assert plan is not None

@@ -24,7 +24,7 @@
 #include "layout.h"
 
 /* Bumped whenever the layout or a signature changes: kernel.py refuses a stale build. */
-#define KERNEL_ABI 7
+#define KERNEL_ABI 8
 /* The most joints a Kernel takes (kernel.make_computer falls back to numpy above it). */
 #define MAX_JOINTS 4096
 
@@ -121,11 +121,13 @@ typedef struct {
     long long reset_gap;      /* ns */
     double *memory;
     /* per joint: K_O; p_0, s, the last beta; this sample's p, C^T qd, g, beta, tau, r; the
-     * detector's high and low; the drive model; zeros (qdd for chain_frames) */
+     * detector's high and low; the drive model; I_a (in p = (M + diag(I_a)) qd); zeros (qdd
+     * for chain_frames) */
     double *gain, *start, *integral, *last_known;
     double *momentum, *coriolis_transpose, *gravity, *known, *torque, *residual;
     double *high, *low;
-    double *scale, *current_offset, *coulomb, *smoothing, *viscous, *offset, *zeros;
+    double *scale, *current_offset, *coulomb, *smoothing, *viscous, *offset, *armature;
+    double *zeros;
     double *scratch;      /* the joint torques of observer_take */
     unsigned char *flags; /* per joint: started, running, finite, in contact, meaning */
     unsigned char *started, *running, *finite, *on, *meaning;
@@ -135,7 +137,7 @@ typedef struct {
     int has_last, pending, thresholds_set;
 } ObserverObject;
 
-#define OBSERVER_DOUBLES_PER_JOINT 21
+#define OBSERVER_DOUBLES_PER_JOINT 22
 #define OBSERVER_FLAGS_PER_JOINT 5
 
 extern PyTypeObject ObserverType;

@@ -65,7 +65,7 @@ from manip_kinematics.stream.estimation import CausalSavitzkyGolay, derivative_w
 import numpy as np
 import numpy.typing as npt
 
-KERNEL_ABI = 7
+KERNEL_ABI = 8
 """The ``ABI`` the compiled module must report; a build of another version is refused."""
 
 

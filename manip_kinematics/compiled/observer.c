@@ -9,11 +9,13 @@
  * over the links after j, with P_j = sum_{i>=j} m_i v_S,i, H_j = sum_{i>=j} s_i x m_i v_S,i +
  * I_i w_i, W_j = sum_{i>=j} m_i g_vec, G_j = sum_{i>=j} s_i x m_i g_vec:
  *
- *   revolute:   p_j = z_j . (H_j - o_j x P_j),   g_j = -z_j . (G_j - o_j x W_j),
+ *   revolute:   p_j = z_j . (H_j - o_j x P_j) + I_a,j qd_j,   g_j = -z_j . (G_j - o_j x W_j),
  *               (C^T qd)_j = zd_j . (H_j - o_j x P_j) - z_j . (od_j x P_j)   (v x m v = 0);
- *   prismatic:  p_j = z_j . P_j,   g_j = -z_j . W_j,   (C^T qd)_j = zd_j . P_j.
+ *   prismatic:  p_j = z_j . P_j + I_a,j qd_j,   g_j = -z_j . W_j,   (C^T qd)_j = zd_j . P_j.
  *
- * One backward pass, O(n). Then the discrete observer of observer.py, joint by joint:
+ * (I_a,j: the drive's armature, the rotor's inertia or mass reflected to the joint, a constant
+ * diagonal inertia: p = (M + diag(I_a)) qd, and C^T qd and g are unchanged.) One backward
+ * pass, O(n). Then the discrete observer of observer.py, joint by joint:
  *
  *   beta_k = tau_k + (C^T qd)_k - g_k,
  *   e_k    = p_k - p_0 - s_{k-1} - dt (beta_{k-1} + beta_k) / 2,
@@ -23,8 +25,9 @@
  * with its restarts (first sample, reset, stamp backwards, gap, non-finite q or qd: every joint)
  * and stops (a non-finite beta_j: joint j, counted), and the contact detector's hysteresis
  * (ContactDetector: on above high, off below low, a joint not running is not in contact). The
- * drive model (DriveModel.joint_torque_from_effort less friction and offset) turns a measured
- * effort into tau for push_effort. The Python face is observer.py beside this file.
+ * drive model (DriveModel.joint_torque_from_effort less friction and offset; its armature is in
+ * p) turns a measured effort into tau for push_effort. The Python face is observer.py beside
+ * this file.
  */
 #include <math.h>
 #include <string.h>
@@ -64,16 +67,17 @@ static int copy_doubles(PyObject *obj, double *dst, int n, const char *name)
     return 0;
 }
 
-/* MomentumObserver(kernel, gain (n float64), reset_gap_ns (int > 0), causes (5 objects)) */
+/* MomentumObserver(kernel, gain (n float64), armature (n float64, I_a >= 0), reset_gap_ns
+ * (int > 0), causes (5 objects)) */
 static int Observer_init(ObserverObject *self, PyObject *args, PyObject *kwargs)
 {
     (void)kwargs;
-    PyObject *kernel, *gain, *causes;
+    PyObject *kernel, *gain, *armature, *causes;
     long long gap;
     if (refuse_second_init(self->ready, "MomentumObserver") < 0)
         return -1;
-    if (!PyArg_ParseTuple(args, "O!OLO!", &KernelType, &kernel, &gain, &gap, &PyTuple_Type,
-                          &causes))
+    if (!PyArg_ParseTuple(args, "O!OOLO!", &KernelType, &kernel, &gain, &armature, &gap,
+                          &PyTuple_Type, &causes))
         return -1;
     KernelObject *k = (KernelObject *)kernel;
     if (require_init(k->ready, "Kernel") < 0)
@@ -97,14 +101,26 @@ static int Observer_init(ObserverObject *self, PyObject *args, PyObject *kwargs)
         &self->gain, &self->start, &self->integral, &self->last_known, &self->momentum,
         &self->coriolis_transpose, &self->gravity, &self->known, &self->torque, &self->residual,
         &self->high, &self->low, &self->scale, &self->current_offset, &self->coulomb,
-        &self->smoothing, &self->viscous, &self->offset, &self->zeros, &self->scratch, NULL};
+        &self->smoothing, &self->viscous, &self->offset, &self->armature, &self->zeros,
+        &self->scratch, NULL};
     for (int f = 0; fields[f] != NULL; f++, p += n)
         *fields[f] = p;
     unsigned char *b = self->flags;
     self->started = b, self->running = b + n, self->finite = b + 2 * n, self->on = b + 3 * n;
     self->meaning = b + 4 * n;
-    if (copy_doubles(gain, self->gain, n, "gain") < 0)
+    if (copy_doubles(gain, self->gain, n, "gain") < 0 ||
+        copy_doubles(armature, self->armature, n, "armature") < 0)
         return -1;
+    for (int j = 0; j < n; j++) {
+        if (!(isfinite(self->armature[j]) && self->armature[j] >= 0.0)) {
+            char message[96];
+            PyOS_snprintf(message, sizeof(message),
+                          "armature[%d]: expected a finite number >= 0, got %g", j,
+                          self->armature[j]);
+            PyErr_SetString(PyExc_ValueError, message);
+            return -1;
+        }
+    }
     for (int j = 0; j < n; j++)
         self->scale[j] = self->smoothing[j] = 1.0; /* torque, no friction (set_drive) */
     Py_INCREF(kernel);
@@ -117,7 +133,8 @@ static int Observer_init(ObserverObject *self, PyObject *args, PyObject *kwargs)
     return 0;
 }
 
-/* p, C^T qd and g of (q, qd) into self->momentum, coriolis_transpose, gravity (module doc) */
+/* p = (M + diag(I_a)) qd, C^T qd and g of (q, qd) into self->momentum, coriolis_transpose,
+ * gravity (module doc) */
 static void observer_terms(ObserverObject *self, const double *q, const double *qd)
 {
     KernelObject *k = self->kernel;
@@ -147,7 +164,8 @@ static void observer_terms(ObserverObject *self, const double *q, const double *
         rotate(t, a, z);   /* z_j = R_j a_j */
         rotate(td, a, zd); /* zd_j = Rd_j a_j */
         if (k->prismatic[i]) {
-            self->momentum[i] = z[0] * P[0] + z[1] * P[1] + z[2] * P[2];
+            self->momentum[i] = z[0] * P[0] + z[1] * P[1] + z[2] * P[2] +
+                                self->armature[i] * qd[i];
             self->gravity[i] = -(z[0] * W[0] + z[1] * W[1] + z[2] * W[2]);
             self->coriolis_transpose[i] = zd[0] * P[0] + zd[1] * P[1] + zd[2] * P[2];
             continue;
@@ -158,7 +176,8 @@ static void observer_terms(ObserverObject *self, const double *q, const double *
         cross_add(minus_o, P, about);  /* H_j - o_j x P_j */
         cross_add(minus_o, W, weight); /* G_j - o_j x W_j */
         cross_add(od, P, drift);       /* od_j x P_j */
-        self->momentum[i] = z[0] * about[0] + z[1] * about[1] + z[2] * about[2];
+        self->momentum[i] = z[0] * about[0] + z[1] * about[1] + z[2] * about[2] +
+                            self->armature[i] * qd[i];
         self->gravity[i] = -(z[0] * weight[0] + z[1] * weight[1] + z[2] * weight[2]);
         self->coriolis_transpose[i] = zd[0] * about[0] + zd[1] * about[1] + zd[2] * about[2] -
                                       (z[0] * drift[0] + z[1] * drift[1] + z[2] * drift[2]);
@@ -231,7 +250,8 @@ void observer_effort_torque(const ObserverObject *self, const double *effort, do
 }
 
 /* tau of a measured effort less f(qd) and tau_0, as ExternalLoads._observed_torque, into
- * self->torque (the joint torque itself into joint_torque) */
+ * self->torque (the joint torque itself into joint_torque); the armature's I_a qdd is not
+ * subtracted: it is in p (observer_terms) */
 static void observer_drive(ObserverObject *self, const double *effort, const double *qd,
                            double *joint_torque)
 {
@@ -239,7 +259,7 @@ static void observer_drive(ObserverObject *self, const double *effort, const dou
     for (int j = 0; j < self->n; j++) {
         const double friction = self->coulomb[j] * tanh(qd[j] / self->smoothing[j]) +
                                 self->viscous[j] * qd[j];
-        self->torque[j] = joint_torque[j] - (0.0 + friction + 0.0 + self->offset[j]);
+        self->torque[j] = joint_torque[j] - (friction + self->offset[j]);
     }
 }
 

@@ -2,8 +2,9 @@
 The momentum observer in the compiled kernel (``observer.c``), one sample per call.
 
 :class:`CompiledMomentumObserver` is :class:`~manip_kinematics.method.observer.MomentumObserver`
-(the reference it is held to, test/compiled/test_observer.py): the same terms ``p = M qd``,
-``C^T qd`` and ``g`` (:func:`~manip_kinematics.method.dynamics.momentum_terms`), here by one
+(the reference it is held to, test/compiled/test_compiled_observer.py): the same terms
+``p = (M + diag(I_a)) qd`` (the drives' armature in the momentum), ``C^T qd`` and ``g``
+(:func:`~manip_kinematics.method.dynamics.momentum_terms`), here by one
 backward pass over the link frames of a :class:`~manip_kinematics.compiled.kernel.Kernel`
 instead of the Jacobians' matrices, the same discrete update, restarts and stops:
 
@@ -14,7 +15,8 @@ instead of the Jacobians' matrices, the same discrete update, restarts and stops
 
 It also carries the drive model (:meth:`CompiledMomentumObserver.set_drive`: a measured effort to
 ``tau`` as :class:`~manip_kinematics.stream.external_loads.ExternalLoads` does, less friction
-and offset) and the contact detector's hysteresis
+and offset: the armature is the one given at construction, in ``p``) and the contact detector's
+hysteresis
 (:class:`~manip_kinematics.method.observer.ContactDetector`, :meth:`set_thresholds`,
 :meth:`detect`), so that one C call per sample does all of it.
 
@@ -38,6 +40,8 @@ from manip_kinematics.compiled.kernel import Kernel, KernelUnavailable
 from manip_kinematics.method.drive import DriveModel
 from manip_kinematics.method.dynamics import DynamicsModel, MomentumTerms
 from manip_kinematics.method.observer import (
+    armature_problems,
+    armature_row,
     BoolArray,
     ContactSample,
     ContactThresholds,
@@ -64,14 +68,16 @@ class CompiledMomentumObserver:
     :class:`~manip_kinematics.method.observer.MomentumObserver` in C (module doc).
 
     ``robot``, ``payload`` (lumped into the last link, as the numpy model): the arm; ``config``
-    checked as the numpy observer does (``ValueError`` naming ``observer.gain[i]``...). Raises
+    checked as the numpy observer does (``ValueError`` naming ``observer.gain[i]``...);
+    ``armature``: the drives' ``I_a`` ``(n,)`` in the momentum (``None``: 0). Raises
     :class:`~manip_kinematics.compiled.kernel.KernelUnavailable` when the extension is not built.
     :attr:`restarts` and :attr:`stopped` count as the numpy observer's do.
     """
 
     def __init__(self, robot: Robot, config: ObserverConfig,
-                 payload: RigidBody | None = None) -> None:
-        problems = config.problems(robot.dof)
+                 payload: RigidBody | None = None,
+                 armature: npt.ArrayLike | None = None) -> None:
+        problems = config.problems(robot.dof) + armature_problems(armature, robot.dof)
         if problems:
             raise ValueError('invalid observer parameters: ' + '; '.join(map(str, problems)))
         extension = compiled.extension()
@@ -81,9 +87,10 @@ class CompiledMomentumObserver:
         self.model = DynamicsModel.build(robot, payload)
         self.config = config
         self.kernel = Kernel(robot, payload)
+        self._armature = armature_row(armature, robot.dof)
         self._native = extension.MomentumObserver(
-            self.kernel.native, _row(config.gain), int(round(config.reset_gap * NS_PER_S)),
-            RESTART_CAUSES)
+            self.kernel.native, _row(config.gain), _row(self._armature),
+            int(round(config.reset_gap * NS_PER_S)), RESTART_CAUSES)
         dof = robot.dof
         self._residual = np.zeros(dof)
         self._running = np.zeros(dof, dtype=bool)
@@ -100,6 +107,11 @@ class CompiledMomentumObserver:
         """``K_O`` per joint, 1/s (a copy)."""
         return np.array(self.config.gain, dtype=np.float64)
 
+    @property
+    def armature(self) -> npt.NDArray[np.float64]:
+        """``I_a`` per joint, in the momentum (a copy)."""
+        return self._armature.copy()
+
     def set_gain(self, gain: Sequence[float]) -> None:
         """Change ``K_O`` at run time; ``ValueError`` naming ``observer.gain[i]`` if bad."""
         config = ObserverConfig(tuple(gain), self.config.reset_gap)
@@ -110,9 +122,17 @@ class CompiledMomentumObserver:
         self.config = config
 
     def set_drive(self, drives: DriveModel) -> None:
-        """Turn efforts into ``tau`` by ``drives`` in :meth:`push_effort` (module doc)."""
+        """
+        Turn efforts into ``tau`` by ``drives`` in :meth:`push_effort` (module doc).
+
+        ``drives.armature`` must be the observer's (:attr:`armature`, one source), else
+        ``ValueError`` naming ``drives.armature``.
+        """
         if drives.dof != self.robot.dof:
             raise ValueError(f'drives: expected {self.robot.dof} joints, got {drives.dof}')
+        if not np.array_equal(drives.armature, self._armature):
+            raise ValueError(f'drives.armature: {drives.armature.tolist()} is not the '
+                             f"observer's armature {self._armature.tolist()}")
         meaning = bytes(MEANING_CODES[m] for m in drives.meaning)
         self._native.set_drive(meaning, *(_row(a) for a in (
             drives.scale, drives.current_offset, drives.coulomb, drives.smoothing,
@@ -133,7 +153,7 @@ class CompiledMomentumObserver:
         return np.array(self._native.stopped, dtype=np.int64)
 
     def terms(self, q: npt.ArrayLike, qd: npt.ArrayLike) -> MomentumTerms:
-        """Return ``p = M qd``, ``C^T qd`` and ``g`` of one sample, ``(1, n)`` each."""
+        """Return ``p = (M + diag(I_a)) qd``, ``C^T qd`` and ``g`` of one sample, ``(1, n)``."""
         out = np.zeros((3, self.robot.dof))
         self._native.terms(_row(q), _row(qd), out[0], out[1], out[2])
         return MomentumTerms(out[0:1], out[1:2], out[2:3])

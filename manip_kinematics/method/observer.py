@@ -9,8 +9,17 @@ momentum ``p = M(q) qd`` changes as ``pd = tau + tau_ext + C^T qd - g``, so the 
     r(t) = K_O ( p(t) - p(0) - int_0^t (tau + C^T qd - g + r) ds )
 
 obeys ``rd = K_O (tau_ext - r)``: each joint's ``r`` is ``tau_ext`` seen through a first-order
-filter of gain ``K_O`` (1/s, time constant ``1 / K_O``). ``tau`` is the measured effort after any
-drive model (friction, armature) has been subtracted: the caller passes it as ``tau_joint``.
+filter of gain ``K_O`` (1/s, time constant ``1 / K_O``). ``tau`` is the measured effort after the
+drive model's friction and offset have been subtracted: the caller passes it as ``tau_joint``.
+
+**Armature.** A drive's rotor, reflected to its joint, adds ``I_a,j qdd_j`` to the effort
+(:mod:`~manip_kinematics.method.drive`): a constant diagonal inertia, so it goes into the
+momentum instead of being subtracted with a ``qdd`` the observer does not have,
+
+    p = (M(q) + diag(I_a)) qd,
+
+with ``C^T qd`` and ``g`` unchanged (``d/dt diag(I_a) = 0``). ``armature``: ``I_a`` per joint
+(kg m^2, or kg for a prismatic joint), the drive model's (0 without one).
 
 **Discrete form.** Between samples ``k-1`` and ``k`` (``dt = t_k - t_{k-1}``, from the stamps), the
 known terms ``beta = tau + C^T qd - g`` are integrated by the trapezoid and the feedback ``r`` by
@@ -131,6 +140,26 @@ class ObserverConfig:
         return found
 
 
+def armature_problems(armature: npt.ArrayLike | None, dof: int) -> list[Problem]:
+    """Every invalid ``I_a`` of an observer's ``armature`` (``armature[1]``), ``[]`` for None."""
+    if armature is None:
+        return []
+    values = np.asarray(armature, dtype=np.float64).reshape(-1)
+    if values.shape != (dof,):
+        return [Problem('armature', f'must have one value per joint ({dof}), got {values.size}')]
+    return [Problem(f'armature[{i}]', f'must be a finite number >= 0, got {value!r}')
+            for i, value in enumerate(values.tolist())
+            if not (math.isfinite(value) and value >= 0.0)]
+
+
+def armature_row(armature: npt.ArrayLike | None, dof: int) -> FloatArray:
+    """Return ``I_a`` as a read-only ``(dof,)`` float64 row, zeros for ``None`` (checked)."""
+    row = (np.zeros(dof) if armature is None
+           else np.array(armature, dtype=np.float64).reshape(-1))
+    row.flags.writeable = False
+    return row
+
+
 @dataclass(frozen=True)
 class ObserverSample:
     """
@@ -164,17 +193,21 @@ class MomentumObserver:
     The generalized momentum observer of one robot (module doc), fed one sample at a time.
 
     ``model``: the robot's :class:`~manip_kinematics.method.dynamics.DynamicsModel`; ``config``:
-    checked here, ``ValueError`` naming each bad parameter. The observer owns its state; callers
-    read :attr:`restarts` and :attr:`stopped` (per joint, samples with a non-finite effort).
+    checked here, ``ValueError`` naming each bad parameter; ``armature``: the drives' ``I_a``
+    ``(n,)`` (module doc; ``None``: 0). The observer owns its state; callers read
+    :attr:`restarts` and :attr:`stopped` (per joint, samples with a non-finite effort).
     """
 
-    def __init__(self, model: DynamicsModel, config: ObserverConfig) -> None:
+    def __init__(self, model: DynamicsModel, config: ObserverConfig,
+                 armature: npt.ArrayLike | None = None) -> None:
         problems = config.problems(model.robot.dof)
+        problems += armature_problems(armature, model.robot.dof)
         if problems:
             raise ValueError('invalid observer parameters: ' + '; '.join(map(str, problems)))
         self.model = model
         self.config = config
         self._gain = np.array(config.gain, dtype=np.float64)
+        self._armature = armature_row(armature, model.robot.dof)
         self._reset_gap_ns = int(round(config.reset_gap * NS_PER_S))
         self._state = _ObserverState()
         self._pending: str = 'first_sample'
@@ -185,6 +218,11 @@ class MomentumObserver:
     def gain(self) -> FloatArray:
         """``K_O`` per joint, 1/s (a copy)."""
         return self._gain.copy()
+
+    @property
+    def armature(self) -> FloatArray:
+        """``I_a`` per joint, in the momentum (module doc; a copy)."""
+        return self._armature.copy()
 
     def set_gain(self, gain: Sequence[float]) -> None:
         """
@@ -219,7 +257,9 @@ class MomentumObserver:
         state_finite = bool(np.isfinite(q_row).all() and np.isfinite(qd_row).all())
         if state_finite:
             terms = momentum_terms(self.model, q_row, qd_row)
-            momentum, known = terms.momentum[0], terms.coriolis_transpose[0] - terms.gravity[0]
+            # p = (M(q) + diag(I_a)) qd
+            momentum = terms.momentum[0] + self._armature * qd_row
+            known = terms.coriolis_transpose[0] - terms.gravity[0]
         else:
             momentum = known = np.zeros(self.model.robot.dof)
         return self.step(stamp, momentum, known + tau, state_finite)
@@ -228,7 +268,7 @@ class MomentumObserver:
         self, stamp: int, momentum: FloatArray, known: FloatArray, state_finite: bool = True
     ) -> ObserverSample:
         """
-        Advance by one sample given its ``p = M qd`` and ``beta = tau + C^T qd - g``.
+        Advance by one sample given its ``p = (M + diag(I_a)) qd`` and ``beta = tau + C^T qd - g``.
 
         What :meth:`push` does after the dynamics; :func:`observe` computes those for a batch.
         A non-finite ``beta_j`` stops joint ``j`` (module doc); ``state_finite`` False stops all.
@@ -320,10 +360,12 @@ def observe(
     for start in range(0, samples, BATCH_CHUNK):
         part = slice(start, start + BATCH_CHUNK)
         terms = momentum_terms(observer.model, q_safe[part], qd_safe[part])
+        # p = (M(q) + diag(I_a)) qd
+        momentum = terms.momentum + observer.armature * qd_safe[part]
         known = tau_all[part] + terms.coriolis_transpose - terms.gravity
         for k in range(known.shape[0]):
             index = start + k
-            answer = observer.step(int(stamp_array[index]), terms.momentum[k], known[k],
+            answer = observer.step(int(stamp_array[index]), momentum[k], known[k],
                                    bool(state_finite[index]))
             external[index], running[index] = answer.external_torque, answer.running
             restarts.append(answer.restart)

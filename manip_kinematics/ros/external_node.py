@@ -110,13 +110,13 @@ class ExternalWiring:
         if settings['tool_wrench.enabled']:
             tool = ToolWrenchBuffer(robot, round(max_age_s * 1e9), max_abs, frame_prefix)
         topics = selected_topics(external_topics(robot, frame_prefix), settings)
-        observer, detector = observer_of(robot, settings, compiled)
-        # the observer's own topics: with external_estimator momentum_observer only
-        observed = (selected_topics(contact_topics(robot, frame_prefix), settings)
-                    if observer is not None else [])
         meaning = settings.get('effort_meaning', EFFORT_MEANING_FROM_DESCRIPTION)
         drives = DriveModel.from_robot(robot).with_meaning(
             None if meaning == EFFORT_MEANING_FROM_DESCRIPTION else EffortMeaning(meaning))
+        observer, detector = observer_of(robot, settings, compiled, drives)
+        # the observer's own topics: with external_estimator momentum_observer only
+        observed = (selected_topics(contact_topics(robot, frame_prefix), settings)
+                    if observer is not None else [])
         # the compiled observer's kernel fits the wrench too (Kernel.external_wrench)
         fit = observer.kernel.external_wrench if isinstance(
             observer, CompiledMomentumObserver) else None
@@ -408,7 +408,8 @@ def _each(values: list[float], dof: int) -> tuple[float, ...]:
 
 
 def observer_of(
-    robot: Robot, settings: dict[str, Any], compiled: bool = True
+    robot: Robot, settings: dict[str, Any], compiled: bool = True,
+    drives: DriveModel | None = None,
 ) -> tuple[JointObserver | None, CalibratingDetector | None]:
     """
     Return the momentum observer and the contact detector the parameters ask for, or ``None``s.
@@ -419,7 +420,9 @@ def observer_of(
     (:class:`~manip_kinematics.compiled.observer.CompiledMomentumObserver`, which then also
     carries the detector's hysteresis) when ``compiled`` and the kernel is built, else the numpy
     :class:`~manip_kinematics.method.observer.MomentumObserver`: the same answers
-    (test/compiled/test_observer.py).
+    (test/compiled/test_compiled_observer.py). Its momentum holds the armature of ``drives``
+    (``p = (M + diag(I_a)) qd``; ``None``: the description's drives), the drive model the
+    node's :class:`~manip_kinematics.stream.external_loads.ExternalLoads` gets too.
 
     Example::
 
@@ -448,6 +451,7 @@ def observer_of(
                                        float(settings['contact.factor']))
     except ValueError as error:  # contact.calibration or contact.factor, named
         raise ParameterError([str(error)]) from None
+    armature = (DriveModel.from_robot(robot) if drives is None else drives).armature
     if compiled and kernel_available():
-        return CompiledMomentumObserver(robot, config), detector
-    return MomentumObserver(DynamicsModel.build(robot), config), detector
+        return CompiledMomentumObserver(robot, config, armature=armature), detector
+    return MomentumObserver(DynamicsModel.build(robot), config, armature), detector

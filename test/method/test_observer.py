@@ -31,6 +31,7 @@ from manip_kinematics.method.observer import (
 )
 from manip_kinematics.model.description import (
     bundled_descriptions,
+    DEFAULT_COULOMB_SMOOTHING,
     load_description,
     load_description_text,
     robot_from_dict,
@@ -42,8 +43,10 @@ from support.contact_sim import (
     ContactEvent,
     MAX_ACCELERATION,
     Recording,
+    SIM_RATE,
     simulate,
     UR5E_HOME,
+    VELOCITY_NOISE,
 )
 from support.drive_sim import Drives
 from support.reference_pinocchio import build
@@ -86,9 +89,33 @@ DRIVES = Drives(coulomb=2.0, viscous=1.0, armature=0.05, offset=0.2)
 0.05 kg m^2, offset 0.2 N m on every joint)."""
 FRICTION_ERROR = 0.2
 """The mis-identified model's Coulomb and viscous friction are this fraction off the drives'."""
-ARMATURE_BIAS = 0.05 * MAX_ACCELERATION
-"""The observer's model has no armature (as the node's): without noise its ``r`` is off by up to
-``I_a |qdd|``, 0.05 kg m^2 times the reference's 3 rad/s^2, N m."""
+ARMATURE_BIAS = DRIVES.armature * MAX_ACCELERATION
+"""``I_a max|qdd|``, 0.05 kg m^2 times the reference's 3 rad/s^2, N m: what ``r`` carries when the
+armature is left out of the observer's momentum (subtracting ``I_a qdd`` would need ``qdd``)."""
+SAMPLE_FILTER = DEFAULT_GAIN * STEP_NS / 1e9 / (1.0 + DEFAULT_GAIN * STEP_NS / 1e9)
+"""What one sample's unmodelled torque (times ``dt``) moves ``r`` by, ``K dt / (1 + K dt)``."""
+THRESHOLD_FLOOR = (DEFAULT_GAIN * 2.0 * DRIVES.coulomb / SIM_RATE
+                   + SAMPLE_FILTER * 3.0 * VELOCITY_NOISE * DRIVES.coulomb
+                   / DEFAULT_COULOMB_SMOOTHING)
+"""The lowest ``high`` of the calibration, N m (0.155). With the armature in the momentum, the
+wrist's free-motion ``r`` is rms 0.013-0.015 N m, and 8 times that is below its values at velocity
+reversals (up to 0.143 over the 60 s: the default factor alone raised 19 false samples there): the
+simulator's implicit-friction impulse (:data:`REVERSAL_IMPULSE` at its 2 kHz, 0.1) plus one
+sample's friction error from 3 sigma of velocity noise on the ``tanh``'s slope ``Fc / eps``
+(200 N m s/rad), seen through the filter (0.055)."""
+FINE_SIM_RATE = 8000.0
+"""Simulation steps per second of the armature's free-motion recording (4 per 2 kHz step)."""
+REVERSAL_IMPULSE = DEFAULT_GAIN * 2.0 * DRIVES.coulomb / FINE_SIM_RATE
+"""Bound on ``r`` from the simulator's linearly implicit friction, N m: each step ``h`` adds
+``h f'(qd) qdd`` to the friction the observer evaluates at the samples, which over a velocity
+reversal integrates to ``h (f(qd_after) - f(qd_before))``, at most ``h 2 Fc``; the observer reports
+an unmodelled momentum impulse ``J`` as at most ``K_O J`` (its filter), decaying with ``1 / K_O``.
+At 8 kHz, ``50 * 2 * 2 / 8000 = 0.025`` N m (at the 2 kHz of the other recordings it is 0.1)."""
+ARMATURE_IN_MOMENTUM_TOLERANCE = CONSISTENCY_TOLERANCE + REVERSAL_IMPULSE
+"""With matched friction and the armature in the momentum, free motion without noise reads within
+this, N m (0.045, three times tighter than ``I_a max|qdd|`` = 0.15): the discretisation of the
+simulator against the observer's trapezoid and filter lag (:data:`CONSISTENCY_TOLERANCE`), and the
+reversal impulse of its implicit friction (:data:`REVERSAL_IMPULSE`). Measured 0.014."""
 MISMATCHED_FORCE_RMS = 5.0
 """With the friction 20 % off, the steady 20 N force is within this, rms, N (measured 3.3-3.5 N:
 the 2 N target is not met)."""
@@ -126,7 +153,7 @@ def matched_drives() -> DriveModel:
 
 
 def run_observer(recording: Recording, model: DynamicsModel, drives: DriveModel) -> ObserverTrace:
-    observer = MomentumObserver(model, ObserverConfig(gain=(DEFAULT_GAIN,) * 6))
+    observer = MomentumObserver(model, ObserverConfig(gain=(DEFAULT_GAIN,) * 6), drives.armature)
     return observe(observer, recording.stamps, recording.q, recording.qd,
                    observed_torque(drives, recording.effort, recording.qd))
 
@@ -142,8 +169,8 @@ def window(recording: Recording, start: float, end: float) -> np.ndarray:
 
 
 def calibrated_thresholds(recording: Recording, trace: ObserverTrace) -> ContactThresholds:
-    return ContactThresholds.from_free_motion(trace.external_torque[window(recording,
-                                                                           *CALIBRATION)])
+    return ContactThresholds.from_free_motion(
+        trace.external_torque[window(recording, *CALIBRATION)], floor=THRESHOLD_FLOOR)
 
 
 def detect(recording: Recording, trace: ObserverTrace) -> list[ContactSample]:
@@ -229,8 +256,7 @@ def test_contact_intervals_are_the_two_contacts(
 def test_the_joints_in_contact_are_those_the_force_loads_beyond_their_threshold(
     recording: Recording, trace: ObserverTrace, detected: list[ContactSample]
 ) -> None:
-    calibration = window(recording, *CALIBRATION)
-    thresholds = ContactThresholds.from_free_motion(trace.external_torque[calibration])
+    thresholds = calibrated_thresholds(recording, trace)
     steady = np.flatnonzero(window(recording, STRONG.start + SETTLE, STRONG.end))
     loaded = np.abs(recording.external_torque[steady]) > 2.0 * np.array(thresholds.high)
     unloaded = np.abs(recording.external_torque[steady]) < 0.5 * np.array(thresholds.low)
@@ -260,18 +286,48 @@ def test_without_noise_or_friction_the_observer_reads_free_motion_as_no_external
     assert np.abs(clean.external_torque[free]).max() <= CONSISTENCY_TOLERANCE
 
 
-def test_without_noise_and_the_friction_matched_the_observer_is_off_by_the_armature_alone(
-    recording: Recording, model: DynamicsModel, matched_drives: DriveModel
+FINE_DURATION = 3.0
+"""Seconds of free motion in the armature's recording (the reference reaches 2.9 rad/s^2)."""
+
+
+@pytest.fixture(scope='module')
+def fine_driven() -> Recording:
+    """Return free motion with the drives' friction, armature and offset, at 8 kHz inside."""
+    return simulate(load_description('ur5e'), FINE_DURATION, seed=0, centre=UR5E_HOME,
+                    integrator='euler', drives=DRIVES, sim_rate=FINE_SIM_RATE)
+
+
+def clean_free_motion(recording: Recording, model: DynamicsModel, drives: DriveModel,
+                      armature: np.ndarray) -> np.ndarray:
+    """Return ``|r|`` of the noise-free samples after the first 0.1 s, the friction matched."""
+    observer = MomentumObserver(model, ObserverConfig(gain=(DEFAULT_GAIN,) * 6), armature)
+    clean = observe(observer, recording.stamps, recording.true_q, recording.true_qd,
+                    observed_torque(drives, recording.true_effort, recording.true_qd))
+    after: np.ndarray = np.abs(clean.external_torque[recording.times >= 0.1])
+    return after
+
+
+def test_with_the_armature_in_the_momentum_free_motion_reads_within_the_discretisation(
+    fine_driven: Recording, model: DynamicsModel, matched_drives: DriveModel
 ) -> None:
-    first = slice(0, int(FREE_MOTION[0] * 1e9 / STEP_NS))
-    observer = MomentumObserver(model, ObserverConfig(gain=(DEFAULT_GAIN,) * 6))
-    clean = observe(observer, recording.stamps[first], recording.true_q[first],
-                    recording.true_qd[first],
-                    observed_torque(matched_drives, recording.true_effort[first],
-                                    recording.true_qd[first]))
-    # the Coulomb friction (2 N m) and the offset are gone; I_a qdd is not in the model
-    assert np.abs(clean.external_torque[window(recording, 0.1, FREE_MOTION[0])[first]]).max() \
-        <= ARMATURE_BIAS
+    # p = (M + diag(I_a)) qd: the drives' I_a qdd is accounted for without qdd
+    error = clean_free_motion(fine_driven, model, matched_drives, matched_drives.armature)
+    assert error.max() <= ARMATURE_IN_MOMENTUM_TOLERANCE
+
+
+def test_with_the_armature_left_out_of_the_momentum_free_motion_reads_its_inertia(
+    fine_driven: Recording, model: DynamicsModel, matched_drives: DriveModel
+) -> None:
+    # I_a zeroed in the observer only: r carries -I_a qdd through the filter
+    error = clean_free_motion(fine_driven, model, matched_drives, np.zeros(6))
+    assert error.max() > ARMATURE_BIAS / 2.0
+
+
+def test_a_bad_armature_is_refused_with_its_index(model: DynamicsModel) -> None:
+    with pytest.raises(ValueError, match=r'armature\[2\]: must be a finite number >= 0'):
+        MomentumObserver(model, ObserverConfig((DEFAULT_GAIN,) * 6), [0.0, 0.0, -0.1, 0, 0, 0])
+    with pytest.raises(ValueError, match=r'armature: must have one value per joint \(6\)'):
+        MomentumObserver(model, ObserverConfig((DEFAULT_GAIN,) * 6), [0.0])
 
 
 def test_the_observer_follows_the_true_external_torque_during_a_contact(
