@@ -3,7 +3,9 @@ The momentum observer in C (``compiled/observer.py``, ``observer.c``).
 
 Its terms ``p = M qd``, ``C^T qd``, ``g`` are held to the numpy reference
 (:func:`~manip_kinematics.method.dynamics.momentum_terms`) to rounding and, independently, to
-Pinocchio's ``crba``, ``computeCoriolisMatrix`` and ``computeGeneralizedGravity``; its answers,
+Pinocchio's ``crba``, ``computeCoriolisMatrix`` and ``computeGeneralizedGravity``, and with the
+drives' armature ``p = (M + diag(I_a)) qd`` to ``crba`` of a model whose ``armature`` holds
+``I_a``; its answers (with and without armature),
 sample by sample over long recordings with restarts, stops, resets and gain changes, to the numpy
 :class:`~manip_kinematics.method.observer.MomentumObserver`; its drive model to
 :class:`~manip_kinematics.method.drive.DriveModel`; its contact hysteresis to
@@ -114,6 +116,28 @@ def test_terms_match_pinocchio(robot: Robot) -> None:
         np.testing.assert_allclose(terms.gravity[0], gravity, rtol=0, atol=PINOCCHIO_TOLERANCE)
 
 
+@pytest.mark.parametrize('robot', robots(), ids=lambda robot: robot.name)
+def test_terms_with_armature_match_pinocchio_with_that_armature(robot: Robot) -> None:
+    armature = some_armature(robot, robot.dof + 17)
+    observer = CompiledMomentumObserver(robot, ObserverConfig((GAIN,) * robot.dof),
+                                        armature=armature)
+    arm = build(robot)
+    arm.model.armature = armature  # crba adds it to the diagonal
+    states = random_states(robot, seed=5 * robot.dof + 2, samples=4)
+    for q, qd in zip(states.q, states.qd):
+        mass = np.array(pin.crba(arm.model, arm.data, q))
+        mass = np.triu(mass) + np.triu(mass, 1).T
+        coriolis = np.array(pin.computeCoriolisMatrix(arm.model, arm.data, q, qd))
+        gravity = np.array(pin.computeGeneralizedGravity(arm.model, arm.data, q))
+        terms = observer.terms(q, qd)
+        # p = (M(q) + diag(I_a)) qd; C^T qd and g without it
+        np.testing.assert_allclose(terms.momentum[0], mass @ qd, rtol=0,
+                                   atol=PINOCCHIO_TOLERANCE)
+        np.testing.assert_allclose(terms.coriolis_transpose[0], coriolis.T @ qd, rtol=0,
+                                   atol=PINOCCHIO_TOLERANCE)
+        np.testing.assert_allclose(terms.gravity[0], gravity, rtol=0, atol=PINOCCHIO_TOLERANCE)
+
+
 def test_terms_with_a_payload_match_pinocchio_with_that_payload() -> None:
     robot = load_description('ur5e')
     payload = replace(robot.payload, mass=3.0, com=(0.01, -0.02, 0.05))
@@ -137,10 +161,17 @@ def recording() -> Recording:
                     seed=11, centre=UR5E_HOME, integrator='euler')
 
 
-def both(robot: Robot, gain: float = GAIN) -> tuple[MomentumObserver, CompiledMomentumObserver]:
+def both(robot: Robot, gain: float = GAIN, armature: np.ndarray | None = None
+         ) -> tuple[MomentumObserver, CompiledMomentumObserver]:
     config = ObserverConfig((gain,) * robot.dof)
-    return MomentumObserver(DynamicsModel.build(robot), config), CompiledMomentumObserver(
-        robot, config)
+    return MomentumObserver(DynamicsModel.build(robot), config, armature), \
+        CompiledMomentumObserver(robot, config, armature=armature)
+
+
+def some_armature(robot: Robot, seed: int) -> np.ndarray:
+    """Return an ``I_a`` per joint, 0.01-0.2 (kg m^2, kg for a prismatic joint)."""
+    armature: np.ndarray = np.random.default_rng(seed).uniform(0.01, 0.2, size=robot.dof)
+    return armature
 
 
 def assert_same(ours: ObserverSample, reference: ObserverSample, context: object,
@@ -220,9 +251,11 @@ def test_restarts_stops_resets_and_gain_changes_agree(recording: Recording, seed
 
 
 @pytest.mark.parametrize('seed', [420, 421, 422])
-def test_random_chains_with_random_efforts_agree(seed: int) -> None:
+@pytest.mark.parametrize('with_armature', [False, True], ids=['rigid', 'armature'])
+def test_random_chains_with_random_efforts_agree(seed: int, with_armature: bool) -> None:
     robot = random_chain(seed)
-    reference, ours = both(robot, gain=200.0)
+    armature = some_armature(robot, seed) if with_armature else None
+    reference, ours = both(robot, gain=200.0, armature=armature)
     rng = np.random.default_rng(seed)
     t = np.arange(1500) * 1e-3
     phase = rng.uniform(0, 2 * np.pi, size=robot.dof)
@@ -243,10 +276,11 @@ def test_the_drive_model_turns_efforts_into_the_torque_the_numpy_observer_is_giv
                 EffortMeaning.TORQUE, EffortMeaning.CURRENT, EffortMeaning.TORQUE)
     drives = replace(base.with_values(
         coulomb=[1.0, 2.0, 0.5, 0.3, 0.2, 0.1], viscous=[0.5, 0.4, 0.3, 0.2, 0.1, 0.05],
+        armature=[0.2, 0.15, 0.1, 0.05, 0.02, 0.01],
         smoothing=[0.01, 0.02, 0.01, 0.05, 0.01, 0.01], offset=[0.1, -0.2, 0.0, 0.05, 0.0, 0.3],
         scale=[1.0, 12.5, 1.0, 1.0, -8.0, 1.0], current_offset=[0.0, 0.1, 0.0, 0.0, -0.05, 0.0],
     ), meaning=meanings)
-    reference, ours = both(robot)
+    reference, ours = both(robot, armature=drives.armature)
     ours.set_drive(drives)
     zeros = np.zeros((1, 6))
     for k, stamp in enumerate(recording.stamps[:600].tolist()):
@@ -255,6 +289,41 @@ def test_the_drive_model_turns_efforts_into_the_torque_the_numpy_observer_is_giv
         torque = drives.joint_torque_from_effort(effort[None], gravity)
         tau = (torque - drives.drive_effort(qd[None], zeros, zeros))[0]
         assert_same(ours.push_effort(stamp, q, qd, effort), reference.push(stamp, q, qd, tau), k)
+
+
+def test_a_long_recording_with_armature_gives_the_answers_of_the_numpy_observer(
+    recording: Recording,
+) -> None:
+    robot = load_description('ur5e')
+    reference, ours = both(robot, armature=some_armature(robot, 5))
+    for k, stamp in enumerate(recording.stamps.tolist()):
+        args = (stamp, recording.q[k], recording.qd[k], recording.effort[k])
+        assert_same(ours.push(*args), reference.push(*args), k)
+
+
+def test_a_drive_model_of_another_armature_is_refused_naming_it() -> None:
+    robot = load_description('ur5e')
+    observer = CompiledMomentumObserver(robot, ObserverConfig((GAIN,) * 6),
+                                        armature=[0.05] * 6)
+    with pytest.raises(ValueError, match=r"drives\.armature: .* is not the observer's"):
+        observer.set_drive(DriveModel.from_robot(robot).with_values(armature=[0.04] * 6))
+    observer.set_drive(DriveModel.from_robot(robot).with_values(armature=[0.05] * 6))
+
+
+def test_a_bad_armature_is_refused_with_its_index_here_and_in_c() -> None:
+    robot = load_description('ur5e')
+    with pytest.raises(ValueError, match=r'armature\[4\]: must be a finite number >= 0'):
+        CompiledMomentumObserver(robot, ObserverConfig((GAIN,) * 6),
+                                 armature=[0.0, 0.0, 0.0, 0.0, float('nan'), 0.0])
+    extension = kernel.extension()
+    assert extension is not None
+    native = kernel.Kernel(robot).native
+    with pytest.raises(ValueError, match=r'armature\[1\]: expected a finite number >= 0'):
+        extension.MomentumObserver(native, np.full(6, GAIN), np.array([0, -1.0, 0, 0, 0, 0]),
+                                   1_000_000, ('a', 'b', 'c', 'd', 'e'))
+    with pytest.raises(ValueError, match='armature: expected 6 values'):
+        extension.MomentumObserver(native, np.full(6, GAIN), np.zeros(5), 1_000_000,
+                                   ('a', 'b', 'c', 'd', 'e'))
 
 
 def test_an_effort_meaning_none_stops_that_joint_and_counts_it(recording: Recording) -> None:

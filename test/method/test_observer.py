@@ -99,7 +99,7 @@ THRESHOLD_FLOOR = (DEFAULT_GAIN * 2.0 * DRIVES.coulomb / SIM_RATE
                    / DEFAULT_COULOMB_SMOOTHING)
 """The lowest ``high`` of the calibration, N m (0.155). With the armature in the momentum, the
 wrist's free-motion ``r`` is rms 0.013-0.015 N m, and 8 times that is below its values at velocity
-reversals (up to 0.143 over the 60 s: the default factor alone raised 19 false samples there): the
+reversals (up to 0.148 over the 60 s: the factor alone gave 77 samples of false contact): the
 simulator's implicit-friction impulse (:data:`REVERSAL_IMPULSE` at its 2 kHz, 0.1) plus one
 sample's friction error from 3 sigma of velocity noise on the ``tanh``'s slope ``Fc / eps``
 (200 N m s/rad), seen through the filter (0.055)."""
