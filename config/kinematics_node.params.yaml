@@ -48,6 +48,7 @@
       threshold: [0.0]               # N m or N, one or one per joint; [0.0]: from the calibration
       calibration: 2.0               # s of free motion after start-up that set the thresholds
       factor: 8.0                    # threshold = factor x rms of tau_ext over the calibration
+      floor: 0.0                     # N m or N: no calibrated threshold below it (friction peaks)
     publish_external_torques: true   # joint_external_torques (JointState, effort tau_ext), with the observer
     publish_contact: true            # gripper/contact (Bool, one per sample), with the observer
     publish_contact_joints: true     # contact/<joint> (Bool: that joint above its threshold), with the observer

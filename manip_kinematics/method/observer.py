@@ -502,9 +502,10 @@ class CalibratingDetector:
 
     With ``thresholds`` ``None``, the answers of the first ``calibration`` seconds (which must
     be free motion) set them (:meth:`ContactThresholds.from_free_motion` with ``factor`` and
-    ``release_ratio``, over the samples where every joint runs); until then :meth:`push`
-    returns ``None``. ``calibration``, ``factor`` and the given thresholds are checked here
-    (``ValueError`` naming ``contact.calibration``, ``contact.factor``, ``contact.high[i]``).
+    ``release_ratio``, over the samples where every joint runs, none below ``floor``); until
+    then :meth:`push` returns ``None``. ``calibration``, ``factor``, ``floor`` and the given
+    thresholds are checked here (``ValueError`` naming ``contact.calibration``,
+    ``contact.factor``, ``contact.floor``, ``contact.high[i]``).
     """
 
     def __init__(
@@ -514,6 +515,7 @@ class CalibratingDetector:
         calibration: float = 2.0,
         factor: float = DEFAULT_THRESHOLD_FACTOR,
         release_ratio: float = DEFAULT_RELEASE_RATIO,
+        floor: float = 0.0,
     ) -> None:
         problems = []
         if thresholds is None:
@@ -523,13 +525,16 @@ class CalibratingDetector:
             if not (_is_number(factor) and math.isfinite(factor) and factor > 0):
                 problems.append(Problem('contact.factor', f'must be a number > 0, got '
                                                           f'{factor!r}'))
+            if not (_is_number(floor) and math.isfinite(floor) and floor >= 0):
+                problems.append(Problem('contact.floor', f'must be a number >= 0, got '
+                                                         f'{floor!r}'))
         else:
             problems += thresholds.problems(dof)
         if problems:
             raise ValueError('invalid contact thresholds: ' + '; '.join(map(str, problems)))
         self.dof = dof
         self.calibration_ns = int(round(calibration * NS_PER_S))
-        self.factor, self.release_ratio = factor, release_ratio
+        self.factor, self.release_ratio, self.floor = factor, release_ratio, floor
         self.detector = None if thresholds is None else ContactDetector(thresholds, dof)
         self._first: int | None = None
         self._seen: list[FloatArray] = []
@@ -555,7 +560,7 @@ class CalibratingDetector:
         """Set the thresholds from what was seen so far (nothing seen: stay calibrating)."""
         if self.detector is None and self._seen:
             thresholds = ContactThresholds.from_free_motion(
-                np.array(self._seen), self.factor, self.release_ratio
+                np.array(self._seen), self.factor, self.release_ratio, self.floor
             )
             self.detector = ContactDetector(thresholds, self.dof)
             self._seen = []

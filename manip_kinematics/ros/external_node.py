@@ -428,7 +428,8 @@ def observer_of(
 
         >>> observer, detector = observer_of(load_description('ur5e'), {
         ...     'external_estimator': 'momentum_observer', 'observer.gain': [50.0],
-        ...     'contact.threshold': [0.0], 'contact.calibration': 2.0, 'contact.factor': 5.0})
+        ...     'contact.threshold': [0.0], 'contact.calibration': 2.0, 'contact.factor': 5.0,
+        ...     'contact.floor': 0.0})
         >>> type(observer).__name__, detector.calibrating
         ('CompiledMomentumObserver', True)
     """
@@ -448,8 +449,9 @@ def observer_of(
         raise ParameterError(problems)
     try:
         detector = CalibratingDetector(dof, thresholds, float(settings['contact.calibration']),
-                                       float(settings['contact.factor']))
-    except ValueError as error:  # contact.calibration or contact.factor, named
+                                       float(settings['contact.factor']),
+                                       floor=float(settings['contact.floor']))
+    except ValueError as error:  # contact.calibration, contact.factor or contact.floor, named
         raise ParameterError([str(error)]) from None
     armature = (DriveModel.from_robot(robot) if drives is None else drives).armature
     if compiled and kernel_available():

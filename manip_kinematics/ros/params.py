@@ -323,6 +323,10 @@ EXTERNAL_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec('contact.factor', DEFAULT_THRESHOLD_FACTOR,
                   'Contact threshold = factor x rms of tau_ext over the calibration.',
                   range=(0.0, 1e6)),
+    ParameterSpec('contact.floor', 0.0,
+                  'Lowest threshold the calibration sets (N m or N): for what free motion '
+                  'shows too rarely for its rms, e.g. friction peaks at velocity reversals.',
+                  range=(0.0, 1e6)),
 )
 
 #: Ranges of the stream parameters (their defaults come from ``StreamConfig``; ``None``: choices).

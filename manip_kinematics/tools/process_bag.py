@@ -310,14 +310,15 @@ class ContactOptions:
 
     ``gain``: ``K_O`` (1/s), one for every joint or one per joint; ``threshold``: ``high`` per
     joint (N m or N; one for every joint, or one per joint; ``low = high / 2``), or ``()`` to set
-    them from the first ``calibration`` s of the recording (``high = factor * rms(r)``), which
-    must then be free of contact.
+    them from the first ``calibration`` s of the recording (``high = max(factor * rms(r),
+    floor)``), which must then be free of contact.
     """
 
     gain: tuple[float, ...] = (DEFAULT_GAIN,)
     threshold: tuple[float, ...] = ()
     calibration: float = DEFAULT_CALIBRATION_S
     factor: float = DEFAULT_THRESHOLD_FACTOR
+    floor: float = 0.0
 
     @staticmethod
     def _each(values: tuple[float, ...], dof: int) -> tuple[float, ...]:
@@ -347,6 +348,8 @@ class ContactOptions:
             found.append(Problem('contact_calibration', f'must be > 0 s, got {self.calibration}'))
         if not (math.isfinite(self.factor) and self.factor > 0.0):
             found.append(Problem('contact_factor', f'must be > 0, got {self.factor}'))
+        if not (math.isfinite(self.floor) and self.floor >= 0.0):
+            found.append(Problem('contact_floor', f'must be >= 0, got {self.floor}'))
         return found
 
 
@@ -371,9 +374,12 @@ class OfflineContact:
         self.writer = (ContactWriter(bag, robot, frame_prefix=frame_prefix)
                        if bag is not None else None)
         self.drives = drive_model(robot, effort_meaning)
-        self.observer = MomentumObserver(DynamicsModel.build(robot), options.config(robot.dof))
+        # the momentum holds the drives' armature, as the node's observer (p = (M + I_a) qd)
+        self.observer = MomentumObserver(DynamicsModel.build(robot), options.config(robot.dof),
+                                         self.drives.armature)
         self.detector = CalibratingDetector(robot.dof, options.thresholds(robot.dof),
-                                            options.calibration, options.factor)
+                                            options.calibration, options.factor,
+                                            floor=options.floor)
         self._first_ns: int | None = None
         self._open: tuple[int, int, set[int]] | None = None  # first, last stamp, joints
         self.intervals: list[tuple[int, int, set[int]]] = []
@@ -434,7 +440,8 @@ class OfflineContact:
         detector = self.detector.detector
         high = detector.thresholds.high if detector is not None else ()
         source = ('given' if self.options.threshold else
-                  f'{self.options.factor:g} x rms of the first {self.options.calibration:g} s')
+                  f'{self.options.factor:g} x rms of the first {self.options.calibration:g} s'
+                  + (f', at least {self.options.floor:g}' if self.options.floor > 0.0 else ''))
         return {
             'external estimator': 'momentum_observer (K_O '
                                   + ', '.join(f'{k:g}' for k in self.observer.gain) + ' 1/s)',
@@ -759,6 +766,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--contact-factor', type=float, default=DEFAULT_THRESHOLD_FACTOR,
                         help='threshold = factor x rms of the calibration window '
                              f'(default {DEFAULT_THRESHOLD_FACTOR:g})')
+    parser.add_argument('--contact-floor', type=float, default=0.0, metavar='H',
+                        help='lowest threshold the calibration sets, N m or N (default 0: '
+                             'none); e.g. for friction peaks at velocity reversals')
     return parser
 
 
@@ -816,7 +826,8 @@ def _main(argv: Sequence[str] | None) -> int:
             frame_prefix=args.frame_prefix,
             effort_meaning=effort_meaning_option(args.effort_meaning),
             contact=ContactOptions(tuple(args.observer_gain), tuple(args.contact_threshold),
-                                   args.contact_calibration, args.contact_factor)
+                                   args.contact_calibration, args.contact_factor,
+                                   args.contact_floor)
             if args.contact else None,
         )
     skipped = summary.notes.get('skipped', {})

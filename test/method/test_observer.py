@@ -640,9 +640,20 @@ def test_calibrating_detector_sets_thresholds_from_the_first_seconds() -> None:
     assert detector.contacts == 1
 
 
+def test_calibrating_detector_sets_no_threshold_below_its_floor() -> None:
+    detector = CalibratingDetector(2, calibration=0.01, factor=2.0, release_ratio=0.5, floor=0.5)
+    noise = [[0.1, 1.0], [-0.1, -1.0]] * 3  # rms 0.1 and 1.0: 2 x rms = 0.2 (< floor) and 2.0
+    for k, values in enumerate(noise):
+        detector.push(sample(k * STEP_NS, values))
+    assert detector.detector is not None
+    assert detector.detector.thresholds.high == pytest.approx((0.5, 2.0))
+    assert detector.detector.thresholds.low == pytest.approx((0.25, 1.0))
+
+
 @pytest.mark.parametrize('options, key', [
     ({'calibration': 0.0}, r'contact\.calibration'),
     ({'factor': -1.0}, r'contact\.factor'),
+    ({'floor': -0.1}, r'contact\.floor'),
     ({'thresholds': ContactThresholds((1.0,), (2.0,))}, r'contact\.low\[0\]'),
 ])
 def test_calibrating_detector_refuses_bad_options_by_name(options: dict, key: str) -> None:

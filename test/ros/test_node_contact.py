@@ -105,6 +105,7 @@ def test_the_observer_reads_the_wrench_on_a_held_arm_and_counts_the_contact(
     ({'observer.gain': [50.0, 50.0]}, r'observer\.gain: must have one value per joint \(6\)'),
     ({'observer.gain': [1e9]}, r'observer\.gain\[0\]'),
     ({'contact.threshold': [1.0, -2.0, 1.0, 1.0, 1.0, 1.0]}, r'contact\.threshold\[1\]'),
+    ({'contact.floor': -1.0}, r'contact\.floor'),
 ])
 def test_bad_observer_parameters_are_refused_at_start_up_with_their_names(
     ros, parameters, key
@@ -206,7 +207,7 @@ def test_the_residual_estimator_publishes_no_observer_topics(ros) -> None:
 
 OBSERVER_SETTINGS = {'external_estimator': 'momentum_observer', 'observer.gain': [50.0],
                      'contact.threshold': [0.0], 'contact.calibration': 2.0,
-                     'contact.factor': 5.0}
+                     'contact.factor': 5.0, 'contact.floor': 0.0}
 """The observer parameters at their defaults (ros/params.py EXTERNAL_SPECS)."""
 
 

@@ -101,6 +101,17 @@ def test_thresholds_by_hand_above_the_contact_report_none(contact_bag: Path,
     assert summary.notes['contact thresholds'].startswith('100, 100, 100, 100, 100, 100 (given)')
 
 
+def test_a_floor_above_the_calibrated_thresholds_is_every_threshold(
+    contact_bag: Path, tmp_path: Path,
+) -> None:
+    floor = 100.0  # above 8 x rms of any joint's free-motion residual and the contact's torque
+    summary = process_bag(contact_bag, tmp_path / 'out', description='ur5e', plots=False,
+                          progress=False, contact=ContactOptions(floor=floor))
+    assert summary.notes['contacts'] == 0
+    assert summary.notes['contact thresholds'] == (
+        '100, 100, 100, 100, 100, 100 (8 x rms of the first 2 s, at least 100)')
+
+
 def test_a_bad_observer_gain_is_refused_naming_the_option(contact_bag: Path, tmp_path: Path,
                                                           capsys: pytest.CaptureFixture[str],
                                                           ) -> None:
@@ -112,10 +123,11 @@ def test_a_bad_observer_gain_is_refused_naming_the_option(contact_bag: Path, tmp
 
 
 def test_contact_options_name_each_bad_option() -> None:
-    problems = ContactOptions(gain=(50.0, 50.0), threshold=(1.0, -1.0), factor=0.0).problems(6)
+    problems = ContactOptions(gain=(50.0, 50.0), threshold=(1.0, -1.0), factor=0.0,
+                              floor=-1.0).problems(6)
     paths = [p.path for p in problems]
     assert paths == ['observer_gain', 'contact_threshold', 'contact_threshold[1]',
-                     'contact_factor']
+                     'contact_factor', 'contact_floor']
     assert all(p.message for p in problems)
 
 
