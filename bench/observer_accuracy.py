@@ -38,6 +38,7 @@ from collections.abc import Callable
 from pathlib import Path
 import sys
 import timeit
+from typing import Any
 
 from manip_kinematics.compiled.fast_path import FastPathStatus, StreamFastPath
 from manip_kinematics.compiled.kernel import (
@@ -274,6 +275,29 @@ FRICTION_DRIVES = Drives(coulomb=2.0, viscous=1.0, armature=0.05, offset=0.2)
 """The simulated drives of ``--friction``: docs/drives.md's targets."""
 
 
+def detections(trace: Any, thresholds: ContactThresholds, times: np.ndarray,
+               free_window: np.ndarray, events: tuple[Any, ...]) -> tuple[int, list[str]]:
+    """
+    Run the detector over ``trace``; return the false contacts and each event's delay.
+
+    The false contacts: the onsets within ``free_window``; the delays: ms from each event's start
+    to its first flagged sample (``'missed'``: none within the event).
+    """
+    detector = ContactDetector(thresholds, len(thresholds.high))
+    flags = np.array([
+        detector.push(ObserverSample(int(s), r, running, None)).contact
+        for s, r, running in zip(trace.stamps, trace.external_torque, trace.running)
+    ])
+    onsets = np.flatnonzero(np.diff(flags[free_window].astype(int)) == 1).size + int(
+        flags[free_window][0])
+    delays = []
+    for event in events:
+        during = np.flatnonzero((times >= event.start) & (times < event.end) & flags)
+        delays.append(f'{1e3 * (times[during[0]] - event.start):.0f}' if during.size
+                      else 'missed')
+    return onsets, delays
+
+
 def friction_targets(free: float, seed: int, error: float) -> None:
     """Print the targets with friction, for drive models matched, ``error`` off, and none."""
     strong_start = CALIBRATION_S + free + 1.0
@@ -307,18 +331,7 @@ def friction_targets(free: float, seed: int, error: float) -> None:
         observer = MomentumObserver(model, ObserverConfig((50.0,) * robot.dof))
         trace = observe(observer, recording.stamps, recording.q, recording.qd, torque)
         thresholds = ContactThresholds.from_free_motion(trace.external_torque[calibration])
-        detector = ContactDetector(thresholds, robot.dof)
-        flags = np.array([
-            detector.push(ObserverSample(int(s), r, running, None)).contact
-            for s, r, running in zip(trace.stamps, trace.external_torque, trace.running)
-        ])
-        onsets = np.flatnonzero(np.diff(flags[free_window].astype(int)) == 1).size + int(
-            flags[free_window][0])
-        delays = []
-        for event in (strong, weak):
-            during = np.flatnonzero((times >= event.start) & (times < event.end) & flags)
-            delays.append(f'{1e3 * (times[during[0]] - event.start):.0f}' if during.size
-                          else 'missed')
+        onsets, delays = detections(trace, thresholds, times, free_window, (strong, weak))
         wrench = external_wrench_from_torques(model, recording.q[steady],
                                               trace.external_torque[steady])
         force_error = np.sqrt(((wrench.wrench[:, :3] - recording.force_local[steady]) ** 2)
@@ -384,18 +397,7 @@ def main() -> None:
         for factor in args.factors:
             thresholds = ContactThresholds.from_free_motion(trace.external_torque[calibration],
                                                             factor=factor)
-            detector = ContactDetector(thresholds, robot.dof)
-            flags = np.array([
-                detector.push(ObserverSample(int(s), r, running, None)).contact
-                for s, r, running in zip(trace.stamps, trace.external_torque, trace.running)
-            ])
-            onsets = np.flatnonzero(np.diff(flags[free_window].astype(int)) == 1).size + int(
-                flags[free_window][0])
-            delays = []
-            for event in (strong, weak):
-                during = np.flatnonzero((times >= event.start) & (times < event.end) & flags)
-                delays.append(f'{1e3 * (times[during[0]] - event.start):.0f}' if during.size
-                              else 'missed')
+            onsets, delays = detections(trace, thresholds, times, free_window, (strong, weak))
             print(f'| {gain:g} | {velocity_noise:g} | {effort_noise:g} | {factor:g} '
                   f'| {max(thresholds.high):.3f} | {onsets} | {delays[0]} | {delays[1]} '
                   f'| {force_error:.2f} |')

@@ -98,32 +98,17 @@ def test_terms_equal_the_numpy_reference(robot: Robot) -> None:
                                        atol=REFERENCE_TOLERANCE, err_msg=name)
 
 
+@pytest.mark.parametrize('with_armature', [False, True], ids=['rigid', 'armature'])
 @pytest.mark.parametrize('robot', robots(), ids=lambda robot: robot.name)
-def test_terms_match_pinocchio(robot: Robot) -> None:
-    observer = CompiledMomentumObserver(robot, ObserverConfig((GAIN,) * robot.dof))
+def test_terms_match_pinocchio(robot: Robot, with_armature: bool) -> None:
     arm = build(robot)
-    states = random_states(robot, seed=3 * robot.dof + 1, samples=4)
-    for q, qd in zip(states.q, states.qd):
-        mass = np.array(pin.crba(arm.model, arm.data, q))
-        mass = np.triu(mass) + np.triu(mass, 1).T
-        coriolis = np.array(pin.computeCoriolisMatrix(arm.model, arm.data, q, qd))
-        gravity = np.array(pin.computeGeneralizedGravity(arm.model, arm.data, q))
-        terms = observer.terms(q, qd)
-        np.testing.assert_allclose(terms.momentum[0], mass @ qd, rtol=0,
-                                   atol=PINOCCHIO_TOLERANCE)
-        np.testing.assert_allclose(terms.coriolis_transpose[0], coriolis.T @ qd, rtol=0,
-                                   atol=PINOCCHIO_TOLERANCE)
-        np.testing.assert_allclose(terms.gravity[0], gravity, rtol=0, atol=PINOCCHIO_TOLERANCE)
-
-
-@pytest.mark.parametrize('robot', robots(), ids=lambda robot: robot.name)
-def test_terms_with_armature_match_pinocchio_with_that_armature(robot: Robot) -> None:
-    armature = some_armature(robot, robot.dof + 17)
+    armature = None
+    if with_armature:
+        armature = some_armature(robot, robot.dof + 17)
+        arm.model.armature = armature  # crba adds it to the diagonal
     observer = CompiledMomentumObserver(robot, ObserverConfig((GAIN,) * robot.dof),
                                         armature=armature)
-    arm = build(robot)
-    arm.model.armature = armature  # crba adds it to the diagonal
-    states = random_states(robot, seed=5 * robot.dof + 2, samples=4)
+    states = random_states(robot, seed=3 * robot.dof + 1 + with_armature, samples=4)
     for q, qd in zip(states.q, states.qd):
         mass = np.array(pin.crba(arm.model, arm.data, q))
         mass = np.triu(mass) + np.triu(mass, 1).T
