@@ -102,16 +102,14 @@ def test_terms_equal_the_numpy_reference(robot: Robot) -> None:
 @pytest.mark.parametrize('robot', robots(), ids=lambda robot: robot.name)
 def test_terms_match_pinocchio(robot: Robot, with_armature: bool) -> None:
     arm = build(robot)
-    armature = None
-    if with_armature:
-        armature = some_armature(robot, robot.dof + 17)
-        arm.model.armature = armature  # crba adds it to the diagonal
+    armature = some_armature(robot, robot.dof + 17) if with_armature else np.zeros(robot.dof)
     observer = CompiledMomentumObserver(robot, ObserverConfig((GAIN,) * robot.dof),
-                                        armature=armature)
+                                        armature=armature if with_armature else None)
     states = random_states(robot, seed=3 * robot.dof + 1 + with_armature, samples=4)
     for q, qd in zip(states.q, states.qd):
+        # Pinocchio's M(q) (without model.armature: the noble stack's crba does not add it)
         mass = np.array(pin.crba(arm.model, arm.data, q))
-        mass = np.triu(mass) + np.triu(mass, 1).T
+        mass = np.triu(mass) + np.triu(mass, 1).T + np.diag(armature)
         coriolis = np.array(pin.computeCoriolisMatrix(arm.model, arm.data, q, qd))
         gravity = np.array(pin.computeGeneralizedGravity(arm.model, arm.data, q))
         terms = observer.terms(q, qd)
