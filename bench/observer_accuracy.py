@@ -275,6 +275,23 @@ FRICTION_DRIVES = Drives(coulomb=2.0, viscous=1.0, armature=0.05, offset=0.2)
 """The simulated drives of ``--friction``: docs/drives.md's targets."""
 
 
+def contact_events(free: float) -> tuple[ContactEvent, ContactEvent]:
+    """Return the 20 N and the 10 N contact, after the calibration and ``free`` s free motion."""
+    strong_start = CALIBRATION_S + free + 1.0
+    strong = ContactEvent(strong_start, strong_start + 1.0, tuple(20.0 * DIRECTION))
+    weak = ContactEvent(strong_start + 2.5, strong_start + 3.5, tuple(10.0 * DIRECTION))
+    return strong, weak
+
+
+def windows(times: np.ndarray, free: float,
+            strong: ContactEvent) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the calibration, the free-motion and the steady-contact masks of ``times``."""
+    calibration = (times >= 0.1) & (times < CALIBRATION_S)
+    free_window = (times >= CALIBRATION_S) & (times < CALIBRATION_S + free)
+    steady = (times >= strong.start + SETTLE_S) & (times < strong.end)
+    return calibration, free_window, steady
+
+
 def detections(trace: Any, thresholds: ContactThresholds, times: np.ndarray,
                free_window: np.ndarray, events: tuple[Any, ...]) -> tuple[int, list[str]]:
     """
@@ -300,17 +317,13 @@ def detections(trace: Any, thresholds: ContactThresholds, times: np.ndarray,
 
 def friction_targets(free: float, seed: int, error: float) -> None:
     """Print the targets with friction, for drive models matched, ``error`` off, and none."""
-    strong_start = CALIBRATION_S + free + 1.0
-    strong = ContactEvent(strong_start, strong_start + 1.0, tuple(20.0 * DIRECTION))
-    weak = ContactEvent(strong_start + 2.5, strong_start + 3.5, tuple(10.0 * DIRECTION))
+    strong, weak = contact_events(free)
     robot = load_description('ur5e')
     recording = simulate(robot, weak.end + 1.0, [strong, weak], seed=seed, centre=UR5E_HOME,
                          integrator='euler', drives=FRICTION_DRIVES)
     model = DynamicsModel.build(robot)
     times = recording.times
-    calibration = (times >= 0.1) & (times < CALIBRATION_S)
-    free_window = (times >= CALIBRATION_S) & (times < CALIBRATION_S + free)
-    steady = (times >= strong.start + SETTLE_S) & (times < strong.end)
+    calibration, free_window, steady = windows(times, free, strong)
     print(f'UR5e with friction (Coulomb {FRICTION_DRIVES.coulomb} N m, viscous '
           f'{FRICTION_DRIVES.viscous} N m s/rad, armature {FRICTION_DRIVES.armature} kg m^2, '
           f'offset {FRICTION_DRIVES.offset} N m), 500 Hz, noise {POSITION_NOISE:g} rad, '
@@ -365,17 +378,13 @@ def main() -> None:
     if args.friction:
         friction_targets(free, args.seed, args.friction_error)
         return
-    strong_start = CALIBRATION_S + free + 1.0
-    strong = ContactEvent(strong_start, strong_start + 1.0, tuple(20.0 * DIRECTION))
-    weak = ContactEvent(strong_start + 2.5, strong_start + 3.5, tuple(10.0 * DIRECTION))
+    strong, weak = contact_events(free)
     robot = load_description('ur5e')
     clean = simulate(robot, weak.end + 1.0, [strong, weak], seed=args.seed, centre=UR5E_HOME,
                      position_noise=0.0, velocity_noise=0.0, effort_noise=0.0)
     model = DynamicsModel.build(robot)
     times = clean.times
-    calibration = (times >= 0.1) & (times < CALIBRATION_S)
-    free_window = (times >= CALIBRATION_S) & (times < CALIBRATION_S + free)
-    steady = (times >= strong.start + SETTLE_S) & (times < strong.end)
+    calibration, free_window, steady = windows(times, free, strong)
     print(f'UR5e, 500 Hz, position noise {POSITION_NOISE:g} rad, {free:g} s of free motion '
           f'({int(free_window.sum())} samples), contacts of 20 N and 10 N; seed {args.seed}')
     print('| K_O (1/s) | velocity noise (rad/s) | effort noise (N m) | k | max high (N m) '
